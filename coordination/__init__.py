@@ -1,1 +1,18 @@
-"""fleetsync package."""
+"""Time coordination over time-varying networks (Sections III-IV of Cichella et al. 2015).
+
+Graph matrices (Q_n of Remark 2, Laplacians, Lbar), the coordination law (20) as numba kernels,
+network models that give the adjacency A(t), the network's quality of service (17), and desired
+offsets o(t). Imports nothing else of fleetsync.
+"""
+
+from coordination.graphs import laplacian, projected_laplacian, q_matrix
+from coordination.law import alpha_term, coordination_acceleration, error_dynamics_matrix
+
+__all__ = [
+    "alpha_term",
+    "coordination_acceleration",
+    "error_dynamics_matrix",
+    "laplacian",
+    "projected_laplacian",
+    "q_matrix",
+]

@@ -1,0 +1,173 @@
+r"""The time-coordination law (20) as numba kernels, vectorised over the vehicles.
+
+The law drives the virtual times gamma_i (4) of the n vehicles:
+
+.. math::
+    \ddot\gamma = -b (\dot\gamma - 1_n) - a L(t) (\gamma - o(t)) - \bar\alpha(x_{PF})
+                    - a\, m \odot (\gamma - o(t) - \gamma_0(t) 1_n)
+
+where L(t) is the Laplacian of the network at time t, o(t) the desired offsets (the fleet is
+coordinated when gamma_i - gamma_j = o_i - o_j; o = 0 is the paper's simultaneous arrival), and
+the last term is an optional virtual leader gamma_0(t) (absolute time) heard by the vehicles
+with m_i > 0 (m = 0 recovers the paper exactly).
+
+The kernels are compiled with ``@njit(cache=True)`` so that the simulation loop can call them at
+every step; they are ordinary callables from Python as well. Argument shapes are checked with
+constant-message ValueErrors (numba cannot format messages).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+from coordination.graphs import laplacian, q_matrix
+
+__all__ = ["alpha_term", "coordination_acceleration", "error_dynamics_matrix"]
+
+
+@njit(cache=True)
+def coordination_acceleration(
+    gamma: NDArray[np.float64],
+    gamma_dot: NDArray[np.float64],
+    adjacency: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+    offsets: NDArray[np.float64],
+    a: float,
+    b: float,
+    leader_gain_mask: NDArray[np.float64],
+    leader_gamma: float,
+) -> NDArray[np.float64]:
+    r"""Coordination control input gamma_ddot of law (20), with offsets and a virtual leader.
+
+    .. math::
+        \ddot\gamma_i = -b (\dot\gamma_i - 1)
+            - a \sum_j A_{ij} \big((\gamma_i - o_i) - (\gamma_j - o_j)\big)
+            - \bar\alpha_i - a\, m_i (\gamma_i - o_i - \gamma_0)
+
+    i.e. ``-b z - a L (gamma - o) - alpha`` with L = diag(A 1) - A (the paper's (20) in matrix
+    form; its sum form over the neighbour set N_i for o = 0, m = 0).
+
+    Parameters
+    ----------
+    gamma, gamma_dot : ndarray, shape (n,)
+        Virtual times gamma_i (s) and their rates (dimensionless).
+    adjacency : ndarray, shape (n, n), float64
+        Link weights at this instant; row i lists whom vehicle i hears (A_ij > 0), the diagonal
+        is ignored. Symmetric for the paper's bidirectional networks (Assumption 2).
+    alpha : ndarray, shape (n,)
+        Path-following term alpha_i of (20) (see :func:`alpha_term`); zeros for ideal following.
+    offsets : ndarray, shape (n,)
+        Desired offsets o_i (s) at this instant.
+    a, b : float
+        Coordination gains of (20), a >= 0 (1/s^2), b >= 0 (1/s).
+    leader_gain_mask : ndarray, shape (n,), float64
+        m_i, weight of the link from the virtual leader to vehicle i (all zero: no leader).
+    leader_gamma : float
+        gamma_0(t) of the virtual leader (s); t for a leader that keeps absolute time.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        gamma_ddot (1/s).
+    """
+    n = gamma.shape[0]
+    if gamma_dot.shape[0] != n or alpha.shape[0] != n or offsets.shape[0] != n:
+        raise ValueError("coordination_acceleration: gamma_dot, alpha and offsets must be (n,)")
+    if leader_gain_mask.shape[0] != n:
+        raise ValueError("coordination_acceleration: leader_gain_mask must be (n,)")
+    if adjacency.shape[0] != n or adjacency.shape[1] != n:
+        raise ValueError("coordination_acceleration: adjacency must be (n, n)")
+    if a < 0.0 or b < 0.0:
+        raise ValueError("coordination_acceleration: gains a and b must be >= 0")
+    out = np.empty(n)
+    for i in range(n):
+        e_i = gamma[i] - offsets[i]
+        consensus = 0.0
+        for j in range(n):
+            if j != i:
+                w = adjacency[i, j]
+                if w != 0.0:
+                    consensus += w * (e_i - (gamma[j] - offsets[j]))
+        leader = leader_gain_mask[i] * (e_i - leader_gamma)
+        out[i] = -b * (gamma_dot[i] - 1.0) - a * (consensus + leader) - alpha[i]
+    return out
+
+
+@njit(cache=True)
+def alpha_term(
+    xdot_d: NDArray[np.float64], e_x: NDArray[np.float64], delta: float
+) -> NDArray[np.float64]:
+    r"""Path-following dependent term of (20), one value per vehicle.
+
+    .. math::
+        \bar\alpha_i = \frac{\dot x_{d,i}^T e_{x,i}}{\|\dot x_{d,i}\| + \delta}
+
+    with e_x,i = x_d,i - x_i (8). A vehicle behind its reference (e_x along xdot_d) gets
+    alpha_i > 0, which slows its gamma_i so the reference waits for it (Remark 4).
+
+    Parameters
+    ----------
+    xdot_d : ndarray, shape (n, 3)
+        Commanded velocities dx_d,i(gamma_i(t))/dt (m/s).
+    e_x : ndarray, shape (n, 3)
+        Position errors x_d,i - x_i (m).
+    delta : float
+        Design parameter delta > 0 (m/s).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        alpha; it carries the units of e_x (m) and enters gamma_ddot (1/s) as is, as in (20).
+    """
+    n = xdot_d.shape[0]
+    if e_x.shape[0] != n or xdot_d.shape[1] != 3 or e_x.shape[1] != 3:
+        raise ValueError("alpha_term: xdot_d and e_x must both be (n, 3)")
+    if not delta > 0.0:
+        raise ValueError("alpha_term: delta must be > 0")
+    out = np.empty(n)
+    for i in range(n):
+        dot = 0.0
+        sq = 0.0
+        for k in range(3):
+            dot += xdot_d[i, k] * e_x[i, k]
+            sq += xdot_d[i, k] * xdot_d[i, k]
+        out[i] = dot / (np.sqrt(sq) + delta)
+    return out
+
+
+def error_dynamics_matrix(adjacency: ArrayLike, a: float, b: float) -> NDArray[np.float64]:
+    r"""State matrix of the time-coordination error dynamics for one network.
+
+    With xi = Q (gamma - o) (18) and z = gamma_dot - 1 (19), law (20) gives exactly (L 1 = 0,
+    so L (gamma - o) = L Q^T xi; o constant):
+
+    .. math::
+        \frac{d}{dt}\begin{bmatrix}\xi\\ z\end{bmatrix} =
+        \begin{bmatrix} 0 & Q \\ -a L Q^T & -b I_n \end{bmatrix}
+        \begin{bmatrix}\xi\\ z\end{bmatrix}
+        - \begin{bmatrix}0\\ I_n\end{bmatrix}\bar\alpha
+
+    Parameters
+    ----------
+    adjacency : array_like, shape (n, n)
+        Link weights (row i: whom vehicle i hears).
+    a, b : float
+        Gains of (20), >= 0.
+
+    Returns
+    -------
+    ndarray, shape (2n - 1, 2n - 1)
+    """
+    adj = np.asarray(adjacency, dtype=float)
+    if adj.ndim != 2 or adj.shape[0] != adj.shape[1] or adj.shape[0] < 2:
+        raise ValueError(f"adjacency must be a square (n, n) array with n >= 2, got {adj.shape}")
+    if a < 0 or b < 0:
+        raise ValueError(f"gains a and b must be >= 0, got a={a}, b={b}")
+    n = adj.shape[0]
+    q = q_matrix(n)
+    lap = laplacian(adj)
+    top = np.hstack([np.zeros((n - 1, n - 1)), q])
+    bottom = np.hstack([-a * lap @ q.T, -b * np.eye(n)])
+    return np.vstack([top, bottom])
