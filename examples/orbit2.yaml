@@ -1,0 +1,51 @@
+# orbit2: the flight test of Section VI (Fig. 10) of Cichella et al.
+#
+# Two quadrotors fly the same horizontal circle of radius 2 m at constant speed. They are
+# separated by a phase on the orbit that the ground station changes during the flight:
+# 180 deg, then 90 deg, then 180 deg, then 270 deg. The paths are given (not planned); the
+# coordination law (20) with desired offsets gamma_1 - gamma_2 = d(t) moves the vehicles to
+# each new phase separation.
+#
+# On a circle of radius r flown at speed v, a phase of phi degrees is a path-time offset of
+# (phi / 360) * (2 pi r / v) seconds: here 2 pi * 2 / 1 = 12.566 s per revolution.
+name: orbit2
+description: Flight test of Fig. 10 - phase-on-orbit changes between two vehicles.
+seed: 3
+
+vehicle_defaults:
+  limits: {v_min: 0.0, v_max: 3.0, a_max: 4.0}
+  planning_limits: {v_min: 0.5, v_max: 1.2, a_max: 0.8}
+  model: {type: quadrotor, preset: crazyflie}
+
+vehicles:
+  - {name: uav1, start: [2, 0, 1], goal: [2, 0, 1]}
+  - {name: uav2, start: [-2, 0, 1], goal: [-2, 0, 1]}
+
+clearance: 0.5
+geofence: {min: [-4, -4, 0], max: [4, 4, 3]}
+
+# Both vehicles get the same circle; they differ only in their virtual time gamma.
+paths:
+  uav1: {type: circle, center: [0, 0, 1], radius: 2.0, speed: 1.0, phase_deg: 0, duration: 160}
+  uav2: {type: circle, center: [0, 0, 1], radius: 2.0, speed: 1.0, phase_deg: 0, duration: 160}
+
+coordination:
+  a: 3.0                     # the flight test's gains (Section VI)
+  b: 5.0
+  delta: 5.0
+  # uav2 is half a revolution ahead at the start: a phase separation of 180 deg.
+  initial_gamma: {uav1: 0.0, uav2: 6.283}
+  offsets:                   # desired gamma_i offsets d_i, s (phase = d / 12.566 s * 360 deg)
+    - {t: 0, offsets: {uav1: 0.0, uav2: 6.283}}      # 180 deg
+    - {t: 40, offsets: {uav1: 0.0, uav2: 3.1416}}    # 90 deg
+    - {t: 54, offsets: {uav1: 0.0, uav2: 6.283}}     # 180 deg
+    - {t: 90, offsets: {uav1: 0.0, uav2: 9.4248}}    # 270 deg
+
+network: {type: all_to_all, qos_window_s: 1.0}
+
+following:
+  type: se3
+
+simulation:
+  step_s: 0.002
+  duration_s: 130.0

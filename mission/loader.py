@@ -1,0 +1,221 @@
+"""Read a mission file into a :class:`mission.spec.Mission`, with one clear message on error.
+
+Every failure becomes :class:`mission.errors.BadInput` whose message names the file, the
+field path (``vehicles[3].limits.v_max``) or the YAML line and column, and what is wrong.
+Hostile input is bounded: the file size, the expanded node count of the YAML graph (aliases
+can make a small file describe a huge document) and the nesting depth are limited.
+"""
+
+from __future__ import annotations
+
+import difflib
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from mission.errors import BadInput
+from mission.spec import Mission, MissionFieldError
+
+__all__ = ["format_location", "load_mission", "mission_from_dict", "mission_from_text"]
+
+MAX_FILE_BYTES = 5 * 1024 * 1024
+MAX_NODES = 200_000
+MAX_DEPTH = 40
+
+
+def format_location(loc: tuple[Any, ...]) -> str:
+    """Turn a pydantic location tuple into ``vehicles[3].limits.v_max``."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+class _NoDuplicatesLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate mapping keys (a silent overwrite otherwise)."""
+
+
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    seen: set[Any] = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            hashable = key in seen
+        except TypeError:
+            raise yaml.constructor.ConstructorError(
+                None, None, "a mapping key must be a plain value", key_node.start_mark
+            ) from None
+        if hashable:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key '{key}'", key_node.start_mark
+            )
+        seen.add(key)
+    return loader.construct_mapping(node, deep=True)
+
+
+_NoDuplicatesLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping
+)
+
+
+def _graph_size(node: yaml.Node, source: str) -> None:
+    """Bound the expanded size and depth of a composed YAML graph, counting shared nodes
+    once per reference, so that alias bombs are refused before they are built."""
+    sizes: dict[int, int] = {}
+
+    def size(n: yaml.Node, depth: int) -> int:
+        if depth > MAX_DEPTH:
+            raise BadInput(f"{source}: the YAML nests deeper than {MAX_DEPTH} levels")
+        key = id(n)
+        if key in sizes:
+            return sizes[key]
+        if isinstance(n, yaml.SequenceNode):
+            total = 1 + sum(size(c, depth + 1) for c in n.value)
+        elif isinstance(n, yaml.MappingNode):
+            total = 1 + sum(size(k, depth + 1) + size(v, depth + 1) for k, v in n.value)
+        else:
+            total = 1
+        if total > MAX_NODES:
+            raise BadInput(f"{source}: the YAML expands to more than {MAX_NODES} values")
+        sizes[key] = total
+        return total
+
+    size(node, 0)
+
+
+def _parse_yaml(text: str, source: str) -> Any:
+    try:
+        node = yaml.compose(text, Loader=_NoDuplicatesLoader)
+        if node is None:
+            raise BadInput(f"{source}: the file is empty; a mission needs at least 'vehicles'")
+        _graph_size(node, source)
+        return yaml.load(text, Loader=_NoDuplicatesLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        what = exc.problem or exc.context or "invalid YAML"
+        raise BadInput(f"{source}: YAML syntax error{where}: {what}") from None
+    except yaml.YAMLError as exc:
+        raise BadInput(f"{source}: not valid YAML: {exc}") from None
+    except RecursionError:
+        raise BadInput(f"{source}: the YAML nests too deeply") from None
+
+
+def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The pydantic model class that owns the last key of ``loc`` (for suggestions)."""
+    model: Any = Mission
+    for part in loc[:-1]:
+        if isinstance(part, int) or model is None:
+            continue
+        field = model.model_fields.get(part) if hasattr(model, "model_fields") else None
+        if field is None:
+            # a discriminated union member such as 'sphere' or 'quadrotor'
+            return None if not isinstance(part, str) else model
+        model = _field_model(field.annotation)
+    return model if hasattr(model, "model_fields") else None
+
+
+def _field_model(annotation: Any) -> Any:
+    import typing
+
+    for arg in (annotation, *typing.get_args(annotation)):
+        if isinstance(arg, type) and issubclass(arg, BaseModel):
+            return arg
+        for inner in typing.get_args(arg):
+            if isinstance(inner, type) and issubclass(inner, BaseModel):
+                return inner
+            for deeper in typing.get_args(inner):
+                if isinstance(deeper, type) and issubclass(deeper, BaseModel):
+                    return deeper
+    return None
+
+
+def _describe(err: dict[str, Any]) -> str:
+    loc = tuple(err.get("loc", ()))
+    kind = err.get("type", "")
+    ctx = err.get("ctx") or {}
+    inner = ctx.get("error")
+    if isinstance(inner, MissionFieldError):
+        prefix = format_location(loc)
+        path = f"{prefix}.{inner.path}" if prefix else inner.path
+        return f"{path}: {inner.message}"
+    path = format_location(loc) or "(top level)"
+    if kind == "extra_forbidden":
+        key = str(loc[-1]) if loc else ""
+        model = _model_at(loc)
+        hint = ""
+        if model is not None:
+            close = difflib.get_close_matches(key, list(model.model_fields), n=1, cutoff=0.5)
+            if close:
+                hint = f"; did you mean '{close[0]}'?"
+            else:
+                hint = f"; valid keys are {', '.join(model.model_fields)}"
+        return f"{path}: unknown key '{key}'{hint}"
+    if kind == "missing":
+        return f"{path}: required field is missing"
+    msg = err.get("msg", "invalid value")
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    got = err.get("input")
+    shown = repr(got)
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    return f"{path}: {msg} (got {shown})" if kind != "model_type" else f"{path}: {msg}"
+
+
+def mission_from_dict(data: Any, source: str = "mission") -> Mission:
+    """Validate a parsed mission document; raise :class:`BadInput` with the first problem."""
+    if not isinstance(data, dict):
+        raise BadInput(
+            f"{source}: a mission must be a YAML mapping with 'vehicles', got {type(data).__name__}"
+        )
+    try:
+        return Mission.model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors()
+        first = _describe(errors[0])
+        more = f" (and {len(errors) - 1} more problem(s))" if len(errors) > 1 else ""
+        raise BadInput(f"{source}: {first}{more}") from None
+    except MissionFieldError as exc:
+        raise BadInput(f"{source}: {exc}") from None
+    except RecursionError:
+        raise BadInput(f"{source}: the document nests too deeply") from None
+
+
+def mission_from_text(text: str, source: str = "mission") -> Mission:
+    """Parse and validate mission YAML text."""
+    return mission_from_dict(_parse_yaml(text, source), source)
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file.
+
+    Raises
+    ------
+    BadInput
+        The file is missing, unreadable, not YAML, or breaks a rule of the schema.
+    """
+    p = Path(path)
+    source = str(path)
+    if not p.exists():
+        raise BadInput(f"{source}: no such file")
+    if p.is_dir():
+        raise BadInput(f"{source}: is a folder, expected a mission YAML file")
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise BadInput(f"{source}: cannot read: {exc.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise BadInput(f"{source}: {len(raw)} bytes is too large for a mission file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise BadInput(f"{source}: not a UTF-8 text file (byte {exc.start})") from None
+    if "\x00" in text:
+        raise BadInput(f"{source}: binary data, not a YAML text file")
+    return mission_from_text(text, source)

@@ -1,0 +1,597 @@
+"""The mission file: pydantic v2 models of a fleetsync mission, SI units throughout.
+
+A mission names the vehicles and their limits, the clearance E, the arrival schedule, the
+geofence and obstacles, optional given paths, and the settings of every stage (planner,
+coordination, network, following, simulation). Every model forbids unknown keys, so a typo
+is an error rather than a silently ignored setting.
+
+The cross-field rules of the paper are checked here too:
+
+- (1a)-(1b): ``0 <= v_min < v_d,min <= v_d,max < v_max`` and ``a_d,max < a_max`` per vehicle;
+- (3): starts (and goals) at least E apart, since a plan cannot separate them;
+- the geofence contains every start, goal and given path.
+
+Errors raised by these checks are :class:`MissionFieldError` carrying the field path
+(``vehicles[3].limits.v_max``), which :mod:`mission.loader` turns into one clear message.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+__all__ = [
+    "Arrival",
+    "BezierPath",
+    "BoxObstacle",
+    "CirclePath",
+    "Coordination",
+    "CylinderObstacle",
+    "Disturbance",
+    "Disturbances",
+    "FinalTime",
+    "Following",
+    "Geofence",
+    "IdealModel",
+    "InitialOffset",
+    "Limits",
+    "Mission",
+    "MissionFieldError",
+    "Network",
+    "OffsetStep",
+    "PlannerSettings",
+    "PlanningLimits",
+    "QuadrotorModel",
+    "ScheduleInterval",
+    "Simulation",
+    "SphereObstacle",
+    "Vehicle",
+]
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegativeFloat = Annotated[float, Field(ge=0)]
+
+
+class MissionFieldError(ValueError):
+    """A mission rule broken at a field path such as ``vehicles[3].limits.v_max``."""
+
+    def __init__(self, path: str, message: str) -> None:
+        super().__init__(f"{path}: {message}")
+        self.path = path
+        self.message = message
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+# --------------------------------------------------------------------------- vehicles
+class Limits(_Model):
+    """Physical limits of a vehicle, the right-hand sides of (1a)-(1b) and (6)-(7)."""
+
+    v_min: NonNegativeFloat = Field(
+        0.0, description="Minimum speed v_min the vehicle can fly, m/s."
+    )
+    v_max: PositiveFloat = Field(14.0, description="Maximum speed v_max, m/s.")
+    a_max: PositiveFloat = Field(10.0, description="Maximum acceleration a_max, m/s^2.")
+
+
+class PlanningLimits(_Model):
+    """Desired (planning) limits v_d,min, v_d,max, a_d,max of (1a)-(1b).
+
+    They must lie strictly inside the physical limits, so that the coordination law has room
+    to speed vehicles up and slow them down ((6)-(7)).
+    """
+
+    v_min: NonNegativeFloat = Field(0.5, description="Desired minimum speed v_d,min, m/s.")
+    v_max: PositiveFloat = Field(10.0, description="Desired maximum speed v_d,max, m/s.")
+    a_max: PositiveFloat = Field(5.0, description="Desired maximum acceleration a_d,max, m/s^2.")
+
+
+class IdealModel(_Model):
+    """A point that is exactly where its reference is (x = x_d, so x_PF = 0)."""
+
+    type: Literal["ideal"] = "ideal"
+
+
+class QuadrotorModel(_Model):
+    """A rigid-body quadrotor on SE(3); a preset with optional overrides."""
+
+    type: Literal["quadrotor"] = "quadrotor"
+    preset: Literal["1.5kg", "crazyflie"] = Field(
+        "1.5kg", description="Parameter set: a 1.5 kg-class vehicle, or a Crazyflie-class one."
+    )
+    mass_kg: PositiveFloat | None = Field(None, description="Mass override, kg.")
+    inertia_kg_m2: Vec3 | None = Field(None, description="Principal inertia override, kg m^2.")
+    arm_length_m: PositiveFloat | None = Field(None, description="Rotor arm length override, m.")
+    rotor_thrust_max_n: PositiveFloat | None = Field(
+        None, description="Maximum thrust of one rotor override, N."
+    )
+    yaw_moment_coefficient_m: PositiveFloat | None = Field(
+        None, description="Rotor drag-moment to thrust ratio override, m."
+    )
+
+
+VehicleModel = Annotated[IdealModel | QuadrotorModel, Field(discriminator="type")]
+
+
+class Vehicle(_Model):
+    """One vehicle: its name, where it starts and ends, and its limits."""
+
+    name: str = Field(min_length=1, max_length=64, description="Unique vehicle name.")
+    start: Vec3 = Field(description="Start position x_i(0), m (z up).")
+    goal: Vec3 = Field(description="Goal position x_i(t_i*), m.")
+    start_velocity: Vec3 | None = Field(None, description="Boundary velocity at the start, m/s.")
+    goal_velocity: Vec3 | None = Field(None, description="Boundary velocity at the goal, m/s.")
+    limits: Limits = Field(default_factory=Limits, description="Physical limits.")
+    planning_limits: PlanningLimits = Field(
+        default_factory=PlanningLimits, description="Desired limits for planning."
+    )
+    model: VehicleModel = Field(default_factory=QuadrotorModel, description="Vehicle model.")
+
+
+# --------------------------------------------------------------------------- geometry
+class Geofence(_Model):
+    """An axis-aligned box every position of the mission must stay inside, m."""
+
+    min: Vec3 = Field(description="Lower corner, m.")
+    max: Vec3 = Field(description="Upper corner, m.")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Geofence:
+        for axis, (lo, hi) in enumerate(zip(self.min, self.max, strict=True)):
+            if not lo < hi:
+                raise MissionFieldError(f"max[{axis}]", f"must exceed min[{axis}] = {lo}")
+        return self
+
+
+class SphereObstacle(_Model):
+    type: Literal["sphere"] = "sphere"
+    center: Vec3 = Field(description="Centre, m.")
+    radius: PositiveFloat = Field(description="Radius, m.")
+
+
+class BoxObstacle(_Model):
+    type: Literal["box"] = "box"
+    center: Vec3 = Field(description="Centre, m.")
+    size: Annotated[list[PositiveFloat], Field(min_length=3, max_length=3)] = Field(
+        description="Edge lengths along x, y, z, m."
+    )
+
+
+class CylinderObstacle(_Model):
+    type: Literal["cylinder"] = "cylinder"
+    center: Vec3 = Field(description="Centre, m (the axis is vertical).")
+    radius: PositiveFloat = Field(description="Radius, m.")
+    height: PositiveFloat = Field(description="Height, m.")
+
+
+Obstacle = Annotated[SphereObstacle | BoxObstacle | CylinderObstacle, Field(discriminator="type")]
+
+
+# --------------------------------------------------------------------------- paths
+class CirclePath(_Model):
+    """A given circular path at constant speed (the flight test of Fig. 10)."""
+
+    type: Literal["circle"] = "circle"
+    center: Vec3 = Field(description="Centre of the circle, m (horizontal circle).")
+    radius: PositiveFloat = Field(description="Radius, m.")
+    speed: PositiveFloat = Field(description="Speed along the circle, m/s.")
+    phase_deg: float = Field(0.0, description="Phase at t = 0, degrees, counter-clockwise.")
+    duration: PositiveFloat = Field(description="Duration of the path, s.")
+
+
+class BezierPath(_Model):
+    """A given Bezier curve x(t) = sum_k P_k b_{k,N}(t / duration)."""
+
+    type: Literal["bezier"] = "bezier"
+    control_points: Annotated[list[Vec3], Field(min_length=2)] = Field(
+        description="Control points P_0..P_N, m."
+    )
+    duration: PositiveFloat = Field(description="Duration of the curve, s.")
+
+
+GivenPath = Annotated[CirclePath | BezierPath, Field(discriminator="type")]
+
+
+# --------------------------------------------------------------------------- stages
+class Arrival(_Model):
+    """Arrival schedule: simultaneous (2), or per-vehicle offsets t_i* = t* + offset_i."""
+
+    type: Literal["simultaneous", "offsets"] = "simultaneous"
+    offsets: dict[str, float] = Field(
+        default_factory=dict, description="Arrival offset per vehicle name, s (type offsets)."
+    )
+
+
+class FinalTime(_Model):
+    """The shared final time t*: fixed, or free within bounds."""
+
+    type: Literal["fixed", "free"] = "free"
+    value: PositiveFloat | None = Field(None, description="t* for type fixed, s.")
+    min: PositiveFloat = Field(0.5, description="Lower bound of a free t*, s.")
+    max: PositiveFloat = Field(600.0, description="Upper bound of a free t*, s.")
+
+
+class PlannerSettings(_Model):
+    """Settings of Problem 1."""
+
+    degree: Annotated[int, Field(ge=3, le=20)] = Field(8, description="Bezier degree N.")
+    objective: Literal["energy", "time", "weighted"] = Field(
+        "weighted", description="energy: int ||x''||^2; time: t*; weighted: both."
+    )
+    time_weight: NonNegativeFloat = Field(
+        10.0, description="Weight of t* against the energy in the weighted objective."
+    )
+    final_time: FinalTime = Field(default_factory=FinalTime)
+    obstacle_clearance: NonNegativeFloat = Field(
+        0.5, description="Distance kept from obstacles, m."
+    )
+
+
+class OffsetStep(_Model):
+    """From time ``t`` on, the desired offsets gamma_i - gamma_j = d_i - d_j, s."""
+
+    t: NonNegativeFloat = Field(description="Start of this step, s.")
+    offsets: dict[str, float] = Field(description="Desired offset d_i per vehicle name, s.")
+
+
+class Coordination(_Model):
+    """Gains and initial state of the coordination law (20)."""
+
+    a: PositiveFloat = Field(1.5, description="Consensus gain a, 1/s^2.")
+    b: PositiveFloat = Field(3.6, description="Speed-tracking gain b, 1/s.")
+    delta: PositiveFloat = Field(3.0, description="delta in alpha_i, m/s.")
+    use_alpha: bool = Field(True, description="Use the path-following term alpha of (20).")
+    initial_gamma: dict[str, float] = Field(
+        default_factory=dict, description="gamma_i(0) per vehicle name, s (default 0)."
+    )
+    initial_gamma_dot: dict[str, float] = Field(
+        default_factory=dict, description="gamma_dot_i(0) per vehicle name (default 1)."
+    )
+    offsets: list[OffsetStep] = Field(
+        default_factory=list, description="Desired offsets over time (piecewise constant)."
+    )
+    leader: list[str] = Field(
+        default_factory=list,
+        description="Vehicles linked to a virtual leader gamma_0(t) = t (absolute time).",
+    )
+
+
+class ScheduleInterval(_Model):
+    """Links held over [t_start, t_end)."""
+
+    t_start: NonNegativeFloat = Field(description="Start of the interval, s.")
+    t_end: PositiveFloat = Field(description="End of the interval, s.")
+    edges: list[Annotated[list[str], Field(min_length=2, max_length=2)]] = Field(
+        default_factory=list, description="Links as pairs of vehicle names."
+    )
+
+
+class Network(_Model):
+    """The communication network and the QoS window T of (17)."""
+
+    type: Literal["all_to_all", "range", "lossy", "schedule"] = "all_to_all"
+    range_m: PositiveFloat = Field(20.0, description="Link range R for type range, m.")
+    loss_probability: Annotated[float, Field(ge=0, le=1)] = Field(
+        0.2, description="Probability that a link drops per update, for type lossy."
+    )
+    update_period_s: PositiveFloat = Field(0.1, description="Update period of a lossy network, s.")
+    seed: int = Field(0, description="Seed of the link drops.")
+    schedule: list[ScheduleInterval] = Field(
+        default_factory=list, description="Intervals of links for type schedule."
+    )
+    periodic: bool = Field(False, description="Repeat the schedule after its last interval.")
+    directed: bool = Field(
+        False, description="Directed links (outside the paper's guarantee, Assumption 2)."
+    )
+    delay_s: NonNegativeFloat = Field(
+        0.0, description="Communication delay, s (outside the paper's guarantee)."
+    )
+    qos_window_s: PositiveFloat = Field(1.0, description="QoS window T of (17), s.")
+
+
+class Disturbance(_Model):
+    """A bounded input disturbance."""
+
+    kind: Literal["none", "constant", "sinusoid", "random"] = "none"
+    bound: NonNegativeFloat = Field(0.0, description="Amplitude bound (N or N m).")
+    frequency_hz: PositiveFloat = Field(1.0, description="Frequency of a sinusoid or random hold.")
+
+
+class Disturbances(_Model):
+    thrust: Disturbance = Field(default_factory=Disturbance, description="On total thrust, N.")
+    moment: Disturbance = Field(default_factory=Disturbance, description="On body moments, N m.")
+    seed: int = Field(0, description="Seed of random disturbances.")
+
+
+class InitialOffset(_Model):
+    """Initial deviation of a vehicle from its reference."""
+
+    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0], description="m.")
+    velocity: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0], description="m/s.")
+    attitude_deg: Vec3 = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0], description="Roll, pitch, yaw offset, degrees."
+    )
+
+
+class GeometricGains(_Model):
+    """Gains of the geometric controller (Lee, Leok, McClamroch)."""
+
+    k_x: PositiveFloat | None = Field(None, description="Position gain, N/m (default by preset).")
+    k_v: PositiveFloat | None = Field(None, description="Velocity gain, N s/m.")
+    k_R: PositiveFloat | None = Field(None, description="Attitude gain, N m.")
+    k_omega: PositiveFloat | None = Field(None, description="Angular-rate gain, N m s.")
+
+
+class Following(_Model):
+    """How the vehicles follow their references."""
+
+    type: Literal["ideal", "se3"] = "ideal"
+    gains: GeometricGains = Field(default_factory=GeometricGains)
+    disturbances: Disturbances = Field(default_factory=Disturbances)
+    initial_offsets: dict[str, InitialOffset] = Field(
+        default_factory=dict, description="Initial offsets per vehicle name."
+    )
+
+
+class Simulation(_Model):
+    """Fixed-step simulation settings."""
+
+    step_s: PositiveFloat | None = Field(
+        None, description="Integration step, s (default 0.01 ideal, 0.001 se3)."
+    )
+    duration_s: PositiveFloat | None = Field(
+        None, description="Simulated time, s (default: the longest path plus 2 s)."
+    )
+    log_rate_hz: PositiveFloat = Field(100.0, description="Logging rate, Hz.")
+
+
+class VehicleDefaults(_Model):
+    """Settings shared by every vehicle unless a vehicle overrides them."""
+
+    limits: dict[str, Any] = Field(default_factory=dict)
+    planning_limits: dict[str, Any] = Field(default_factory=dict)
+    model: dict[str, Any] | None = None
+    start_velocity: Vec3 | None = None
+    goal_velocity: Vec3 | None = None
+
+
+# --------------------------------------------------------------------------- mission
+_KNOWN_STEP_LIMIT = 1_000_000
+
+
+def _merge_defaults(data: Any) -> Any:
+    if not isinstance(data, dict) or "vehicle_defaults" not in data:
+        return data
+    defaults = data["vehicle_defaults"]
+    vehicles = data.get("vehicles")
+    if not isinstance(defaults, dict) or not isinstance(vehicles, list):
+        return data  # the field validators report the wrong type
+    merged = []
+    for vehicle in vehicles:
+        if not isinstance(vehicle, dict):
+            merged.append(vehicle)
+            continue
+        out = dict(vehicle)
+        for key, value in defaults.items():
+            if key in ("limits", "planning_limits") and isinstance(value, dict):
+                own = out.get(key, {})
+                out[key] = {**value, **own} if isinstance(own, dict) else own
+            elif key == "model" and isinstance(value, dict):
+                own = out.get(key)
+                out[key] = {**value, **own} if isinstance(own, dict) else (own or dict(value))
+            elif key not in out:
+                out[key] = value
+        merged.append(out)
+    return {**data, "vehicles": merged}
+
+
+class Mission(_Model):
+    """A whole mission, as read from YAML."""
+
+    name: str = Field("mission", min_length=1, max_length=128, description="Mission name.")
+    description: str = Field("", description="Free text.")
+    seed: int = Field(0, description="Master seed (used where a stage has none of its own).")
+    vehicle_defaults: VehicleDefaults = Field(
+        default_factory=VehicleDefaults, description="Settings shared by all vehicles."
+    )
+    vehicles: list[Vehicle] = Field(description="The fleet, at least 2 vehicles.")
+    clearance: float = Field(1.0, description="Clearance E of (3), m.")
+    arrival: Arrival = Field(default_factory=Arrival)
+    geofence: Geofence | None = Field(None, description="Box the mission must stay inside.")
+    obstacles: list[Obstacle] = Field(default_factory=list, description="Static obstacles.")
+    paths: dict[str, GivenPath] = Field(
+        default_factory=dict,
+        description="Given paths per vehicle name; a mission gives all paths or none.",
+    )
+    planner: PlannerSettings = Field(default_factory=PlannerSettings)
+    coordination: Coordination = Field(default_factory=Coordination)
+    network: Network = Field(default_factory=Network)
+    following: Following = Field(default_factory=Following)
+    simulation: Simulation = Field(default_factory=Simulation)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_defaults(cls, data: Any) -> Any:
+        return _merge_defaults(data)
+
+    @model_validator(mode="after")
+    def _check(self) -> Mission:
+        check_mission(self)
+        return self
+
+    @property
+    def names(self) -> list[str]:
+        return [v.name for v in self.vehicles]
+
+    @property
+    def uses_given_paths(self) -> bool:
+        return bool(self.paths)
+
+
+def _distance(p: list[float], q: list[float]) -> float:
+    return math.dist(p, q)
+
+
+def _check_names(mission: Mission, mapping: dict[str, Any], path: str) -> None:
+    known = set(mission.names)
+    for key in mapping:
+        if key not in known:
+            raise MissionFieldError(f"{path}.{key}", _unknown_vehicle(key, mission.names))
+
+
+def _unknown_vehicle(name: str, names: list[str]) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, names, n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    return f"unknown vehicle '{name}'{hint}; vehicles are {', '.join(names)}"
+
+
+def check_mission(m: Mission) -> None:
+    """Check the cross-field rules of a mission; raise :class:`MissionFieldError`."""
+    if len(m.vehicles) < 2:
+        raise MissionFieldError(
+            "vehicles", f"a cooperative mission needs at least 2 vehicles, got {len(m.vehicles)}"
+        )
+    seen: dict[str, int] = {}
+    for i, v in enumerate(m.vehicles):
+        if v.name in seen:
+            raise MissionFieldError(
+                f"vehicles[{i}].name",
+                f"duplicate vehicle name '{v.name}' (also vehicles[{seen[v.name]}])",
+            )
+        seen[v.name] = i
+    if not m.clearance > 0:
+        raise MissionFieldError("clearance", f"clearance E must be > 0 m, got {m.clearance}")
+
+    for i, v in enumerate(m.vehicles):
+        lim, des = v.limits, v.planning_limits
+        p = f"vehicles[{i}]"
+        # (1a): 0 <= v_min < v_d,min <= v_d,max < v_max ; (1b): a_d,max < a_max
+        if not lim.v_min < des.v_min:
+            raise MissionFieldError(
+                f"{p}.planning_limits.v_min",
+                f"v_d,min = {des.v_min} must exceed the physical v_min = {lim.v_min} (1a)",
+            )
+        if not des.v_min <= des.v_max:
+            raise MissionFieldError(
+                f"{p}.planning_limits.v_max",
+                f"v_d,max = {des.v_max} must be at least v_d,min = {des.v_min} (1a)",
+            )
+        if not des.v_max < lim.v_max:
+            raise MissionFieldError(
+                f"{p}.limits.v_max",
+                f"the physical v_max = {lim.v_max} must exceed v_d,max = {des.v_max} (1a)",
+            )
+        if not des.a_max < lim.a_max:
+            raise MissionFieldError(
+                f"{p}.limits.a_max",
+                f"the physical a_max = {lim.a_max} must exceed a_d,max = {des.a_max} (1b)",
+            )
+
+    for field in ("start", "goal"):
+        pts = [getattr(v, field) for v in m.vehicles]
+        for i in range(len(pts)):
+            for j in range(i):
+                d = _distance(pts[i], pts[j])
+                if d < m.clearance:
+                    raise MissionFieldError(
+                        f"vehicles[{i}].{field}",
+                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {d:.3g} m apart, "
+                        f"closer than the clearance E = {m.clearance} m",
+                    )
+
+    if m.geofence is not None:
+        lo, hi = m.geofence.min, m.geofence.max
+        for i, v in enumerate(m.vehicles):
+            for field in ("start", "goal"):
+                pt = getattr(v, field)
+                if any(not lo[k] <= pt[k] <= hi[k] for k in range(3)):
+                    raise MissionFieldError(
+                        f"vehicles[{i}].{field}",
+                        f"{v.name} {field} {pt} is outside the geofence {lo} .. {hi}",
+                    )
+
+    if m.arrival.type == "offsets":
+        _check_names(m, m.arrival.offsets, "arrival.offsets")
+    elif m.arrival.offsets:
+        raise MissionFieldError("arrival.offsets", "offsets need arrival.type: offsets")
+
+    ft = m.planner.final_time
+    if ft.type == "fixed" and ft.value is None:
+        raise MissionFieldError("planner.final_time.value", "a fixed final time needs a value, s")
+    if ft.type == "free" and not ft.min < ft.max:
+        raise MissionFieldError("planner.final_time.max", f"must exceed min = {ft.min}")
+
+    if m.paths:
+        _check_names(m, m.paths, "paths")
+        missing = [n for n in m.names if n not in m.paths]
+        if missing:
+            raise MissionFieldError(
+                "paths", f"given paths must cover every vehicle; missing {', '.join(missing)}"
+            )
+        for name, path in m.paths.items():
+            if isinstance(path, CirclePath) and m.geofence is not None:
+                lo, hi = m.geofence.min, m.geofence.max
+                c, r = path.center, path.radius
+                if not (
+                    lo[0] <= c[0] - r
+                    and c[0] + r <= hi[0]
+                    and lo[1] <= c[1] - r
+                    and c[1] + r <= hi[1]
+                    and lo[2] <= c[2] <= hi[2]
+                ):
+                    raise MissionFieldError(f"paths.{name}", "the circle leaves the geofence")
+
+    c = m.coordination
+    _check_names(m, c.initial_gamma, "coordination.initial_gamma")
+    _check_names(m, c.initial_gamma_dot, "coordination.initial_gamma_dot")
+    for k, step in enumerate(c.offsets):
+        _check_names(m, step.offsets, f"coordination.offsets[{k}].offsets")
+        if k and step.t <= c.offsets[k - 1].t:
+            raise MissionFieldError(
+                f"coordination.offsets[{k}].t", "offset steps must have increasing times"
+            )
+    for k, name in enumerate(c.leader):
+        if name not in seen:
+            raise MissionFieldError(f"coordination.leader[{k}]", _unknown_vehicle(name, m.names))
+
+    net = m.network
+    if net.type == "schedule" and not net.schedule:
+        raise MissionFieldError(
+            "network.schedule", "a schedule network needs at least one interval"
+        )
+    for k, interval in enumerate(net.schedule):
+        p = f"network.schedule[{k}]"
+        if not interval.t_start < interval.t_end:
+            raise MissionFieldError(f"{p}.t_end", f"must exceed t_start = {interval.t_start}")
+        if k and interval.t_start < net.schedule[k - 1].t_end - 1e-12:
+            raise MissionFieldError(f"{p}.t_start", "intervals must not overlap")
+        for e, (u, w) in enumerate(interval.edges):
+            for side, name in enumerate((u, w)):
+                if name not in seen:
+                    raise MissionFieldError(
+                        f"{p}.edges[{e}][{side}]", _unknown_vehicle(name, m.names)
+                    )
+            if u == w:
+                raise MissionFieldError(f"{p}.edges[{e}]", f"a link from '{u}' to itself")
+
+    f = m.following
+    _check_names(m, f.initial_offsets, "following.initial_offsets")
+    if f.type == "se3":
+        for i, v in enumerate(m.vehicles):
+            if not isinstance(v.model, QuadrotorModel):
+                raise MissionFieldError(
+                    f"vehicles[{i}].model", "following.type se3 needs a quadrotor model"
+                )
+    s = m.simulation
+    step = s.step_s or (0.001 if f.type == "se3" else 0.01)
+    if s.duration_s is not None and s.duration_s / step > 50 * _KNOWN_STEP_LIMIT:
+        raise MissionFieldError(
+            "simulation.duration_s", f"{s.duration_s} s at a {step} s step is too many steps"
+        )

@@ -1,0 +1,108 @@
+"""A short, human-readable summary of a mission (``fleetsync validate``)."""
+
+from __future__ import annotations
+
+from rich.console import Group
+from rich.table import Table
+from rich.text import Text
+
+from mission.spec import IdealModel, Mission
+
+__all__ = ["mission_summary", "network_description", "stages_description"]
+
+
+def network_description(m: Mission) -> str:
+    """One line that says which network the mission uses."""
+    net = m.network
+    if net.type == "all_to_all":
+        text = "all-to-all"
+    elif net.type == "range":
+        text = f"range-limited, R = {net.range_m:g} m"
+    elif net.type == "lossy":
+        text = (
+            f"lossy all-to-all, p = {net.loss_probability:g} per {net.update_period_s:g} s "
+            f"update, seed {net.seed}"
+        )
+    else:
+        text = f"scripted schedule of {len(net.schedule)} interval(s)"
+        if net.periodic:
+            text += ", periodic"
+    extras = []
+    if net.directed:
+        extras.append("directed")
+    if net.delay_s > 0:
+        extras.append(f"delay {net.delay_s:g} s")
+    if extras:
+        text += f" ({', '.join(extras)}: outside the paper's guarantee)"
+    return f"{text}; QoS window T = {net.qos_window_s:g} s"
+
+
+def stages_description(m: Mission) -> list[str]:
+    """What each stage will do with this mission."""
+    if m.paths:
+        plan = f"given paths ({', '.join(sorted({p.type for p in m.paths.values()}))})"
+    else:
+        ft = m.planner.final_time
+        final = (
+            f"t* = {ft.value:g} s"
+            if ft.type == "fixed"
+            else f"free t* in [{ft.min:g}, {ft.max:g}] s"
+        )
+        arrival = "simultaneous arrival" if m.arrival.type == "simultaneous" else "arrival offsets"
+        plan = (
+            f"plan degree-{m.planner.degree} Bezier curves, {m.planner.objective} objective, "
+            f"{final}, {arrival}, E = {m.clearance:g} m"
+        )
+    c = m.coordination
+    coord = f"law (20) with a = {c.a:g}, b = {c.b:g}, delta = {c.delta:g}" + (
+        "" if c.use_alpha else ", without alpha"
+    )
+    if c.offsets:
+        coord += f", {len(c.offsets)} offset step(s)"
+    if c.leader:
+        coord += f", virtual leader linked to {', '.join(c.leader)}"
+    f = m.following
+    follow = "ideal following (x = x_d)" if f.type == "ideal" else "SE(3) geometric controller"
+    if f.type == "se3":
+        d = f.disturbances
+        kinds = [
+            f"{name} {dist.kind} <= {dist.bound:g}"
+            for name, dist in (("thrust", d.thrust), ("moment", d.moment))
+            if dist.kind != "none"
+        ]
+        if kinds:
+            follow += f", disturbances: {', '.join(kinds)}"
+    if f.initial_offsets:
+        follow += f", initial offsets for {', '.join(f.initial_offsets)}"
+    step = m.simulation.step_s or (0.001 if f.type == "se3" else 0.01)
+    duration = f"{m.simulation.duration_s:g} s" if m.simulation.duration_s else "path length + 2 s"
+    return [
+        f"plan:       {plan}",
+        f"network:    {network_description(m)}",
+        f"coordinate: {coord}",
+        f"follow:     {follow}",
+        f"simulate:   step {step:g} s for {duration}",
+    ]
+
+
+def mission_summary(m: Mission) -> Group:
+    """A rich renderable: a vehicle table and the stage lines."""
+    table = Table(title=f"mission '{m.name}': {len(m.vehicles)} vehicles", title_justify="left")
+    for col in ("vehicle", "start -> goal [m]", "v_d [m/s]", "a_d [m/s2]", "v/a max", "model"):
+        table.add_column(col)
+    for v in m.vehicles:
+        model = "ideal" if isinstance(v.model, IdealModel) else f"quad {v.model.preset}"
+        table.add_row(
+            v.name,
+            f"{_vec(v.start)} -> {_vec(v.goal)}",
+            f"{v.planning_limits.v_min:g}-{v.planning_limits.v_max:g}",
+            f"<= {v.planning_limits.a_max:g}",
+            f"{v.limits.v_max:g} / {v.limits.a_max:g}",
+            model,
+        )
+    lines = [Text(line) for line in stages_description(m)]
+    return Group(table, *lines, Text("mission is valid", style="bold green"))
+
+
+def _vec(p: list[float]) -> str:
+    return "(" + ",".join(f"{x:g}" for x in p) + ")"

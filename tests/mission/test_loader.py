@@ -1,0 +1,217 @@
+"""Bad mission input: one clear message naming the field, exit code 2, no traceback."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mission.errors import BadInput
+from mission.loader import load_mission, mission_from_dict
+from tests.conftest import EXAMPLES
+
+
+def base() -> dict:
+    return yaml.safe_load((EXAMPLES / "swap8.yaml").read_text())
+
+
+def message(data: dict) -> str:
+    with pytest.raises(BadInput) as info:
+        mission_from_dict(data, "m.yaml")
+    return str(info.value)
+
+
+def test_examples_load():
+    swap8 = load_mission(EXAMPLES / "swap8.yaml")
+    assert len(swap8.vehicles) == 8
+    assert swap8.coordination.initial_gamma == {"uav1": 2.0, "uav4": 3.0, "uav6": 1.0, "uav8": 1.5}
+    # vehicle_defaults reach every vehicle
+    assert all(v.planning_limits.v_max == 10.0 and v.limits.v_max == 14.0 for v in swap8.vehicles)
+    orbit = load_mission(EXAMPLES / "orbit2.yaml")
+    assert set(orbit.paths) == {"uav1", "uav2"}
+    assert [s.t for s in orbit.coordination.offsets] == [0, 40, 54, 90]
+
+
+def test_vehicle_overrides_defaults():
+    d = base()
+    d["vehicles"][2]["limits"] = {"v_max": 20.0}
+    m = mission_from_dict(d)
+    assert m.vehicles[2].limits.v_max == 20.0
+    assert m.vehicles[2].limits.a_max == 12.0  # the rest still from the defaults
+    assert m.vehicles[1].limits.v_max == 14.0
+
+
+def test_missing_file(cli, tmp_path: Path):
+    r = cli("validate", tmp_path / "absent.yaml")
+    assert r.exit_code == 2
+    assert "absent.yaml: no such file" in r.stderr
+    assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_yaml_syntax_error_has_line_and_column(cli, tmp_path: Path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("name: x\nvehicles:\n  - {name: a, start: [0, 0, 0]\n  - b\n")
+    r = cli("validate", f)
+    assert r.exit_code == 2
+    assert "YAML syntax error at line 4, column" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_unknown_key_suggests_nearest():
+    d = base()
+    d["vehicles"][3]["limits"] = {"v_mx": 12.0}
+    msg = message(d)
+    assert "vehicles[3].limits.v_mx: unknown key 'v_mx'; did you mean 'v_max'?" in msg
+    d = base()
+    d["clearence"] = 2.0
+    assert "clearence: unknown key 'clearence'; did you mean 'clearance'?" in message(d)
+
+
+def test_wrong_type_names_the_field():
+    d = base()
+    d["vehicles"][3]["limits"] = {"v_max": "fast"}
+    msg = message(d)
+    assert msg.startswith("m.yaml: vehicles[3].limits.v_max:")
+    assert "'fast'" in msg
+    d = base()
+    d["vehicles"][0]["start"] = [0, 0]
+    assert "vehicles[0].start" in message(d)
+
+
+def test_duplicate_names():
+    d = base()
+    d["vehicles"][5]["name"] = "uav2"
+    msg = message(d)
+    assert "vehicles[5].name: duplicate vehicle name 'uav2' (also vehicles[1])" in msg
+
+
+def test_fewer_than_two_vehicles():
+    d = base()
+    d["vehicles"] = d["vehicles"][:1]
+    d["coordination"]["initial_gamma"] = {"uav1": 2.0}
+    d["following"]["initial_offsets"] = {}
+    assert "vehicles: a cooperative mission needs at least 2 vehicles, got 1" in message(d)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "path"),
+    [
+        ("limits", {"v_max": 9.0}, "vehicles[3].limits.v_max"),  # v_max <= v_d,max breaks (1a)
+        ("limits", {"a_max": 5.0}, "vehicles[3].limits.a_max"),  # a_d,max = a_max breaks (1b)
+        ("limits", {"v_min": 0.6}, "vehicles[3].planning_limits.v_min"),  # v_min >= v_d,min
+        ("planning_limits", {"v_min": 11.0}, "vehicles[3].planning_limits.v_max"),
+    ],
+)
+def test_limits_break_1a_1b(field, value, path):
+    d = base()
+    d["vehicles"][3][field] = value
+    msg = message(d)
+    assert f"m.yaml: {path}:" in msg
+    assert "(1a)" in msg or "(1b)" in msg
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0])
+def test_clearance_must_be_positive(value):
+    d = base()
+    d["clearance"] = value
+    assert "clearance: clearance E must be > 0 m" in message(d)
+
+
+def test_starts_and_goals_closer_than_clearance():
+    d = base()
+    d["vehicles"][1]["start"] = [-19.5, -20, 10]
+    msg = message(d)
+    assert "vehicles[1].start: uav2 and uav1 start 0.5 m apart, closer than the clearance" in msg
+    d = base()
+    d["vehicles"][1]["goal"] = [19.8, 20, 10]
+    assert "vehicles[1].goal" in message(d)
+
+
+def test_point_outside_geofence():
+    d = base()
+    d["vehicles"][4]["goal"] = [-30, -20, 10]
+    assert "vehicles[4].goal: uav5 goal [-30.0, -20.0, 10.0] is outside the geofence" in message(d)
+
+
+def test_geofence_must_be_ordered():
+    d = base()
+    d["geofence"] = {"min": [0, 0, 0], "max": [10, -1, 10]}
+    assert "geofence.max[1]: must exceed min[1]" in message(d)
+
+
+def test_unknown_vehicle_in_schedule_and_gamma():
+    d = base()
+    d["network"] = {
+        "type": "schedule",
+        "schedule": [{"t_start": 0, "t_end": 5, "edges": [["uav1", "uav9"]]}],
+    }
+    assert "network.schedule[0].edges[0][1]: unknown vehicle 'uav9'" in message(d)
+    d = base()
+    d["coordination"]["initial_gamma"] = {"uav0": 1.0}
+    assert "coordination.initial_gamma.uav0: unknown vehicle 'uav0'" in message(d)
+
+
+def test_negative_gain():
+    d = base()
+    d["coordination"]["b"] = -3.6
+    assert "coordination.b: Input should be greater than 0" in message(d)
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "[1, 2, 3]\n", "just a string\n"])
+def test_empty_or_non_mapping(cli, tmp_path: Path, text: str):
+    f = tmp_path / "m.yaml"
+    f.write_text(text)
+    r = cli("validate", f)
+    assert r.exit_code == 2
+    assert "m.yaml:" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_nan_and_inf_rejected():
+    d = base()
+    d["clearance"] = float("nan")
+    assert "clearance" in message(d)
+    d = base()
+    d["vehicles"][0]["goal"] = [float("inf"), 0, 10]
+    assert "vehicles[0].goal[0]" in message(d)
+
+
+def test_alias_bomb_is_refused(tmp_path: Path):
+    lines = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    for k in range(1, 9):
+        lines.append(f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 10) + "]")
+    lines.append("vehicles: *a8")
+    f = tmp_path / "bomb.yaml"
+    f.write_text("\n".join(lines))
+    with pytest.raises(BadInput, match="expands to more than"):
+        load_mission(f)
+
+
+def test_binary_file(tmp_path: Path):
+    f = tmp_path / "bin.yaml"
+    f.write_bytes(bytes(range(256)))
+    with pytest.raises(BadInput, match=r"bin\.yaml"):
+        load_mission(f)
+
+
+def test_duplicate_yaml_key(tmp_path: Path):
+    f = tmp_path / "dup.yaml"
+    f.write_text("clearance: 1\nclearance: 2\nvehicles: []\n")
+    with pytest.raises(BadInput, match="duplicate key 'clearance'"):
+        load_mission(f)
+
+
+def test_validate_prints_summary(cli):
+    r = cli("validate", EXAMPLES / "swap8.yaml")
+    assert r.exit_code == 0, r.stderr
+    assert "8 vehicles" in r.stdout
+    assert "range-limited, R = 20 m" in r.stdout
+    assert "mission is valid" in r.stdout
+
+
+def test_model_is_frozen_and_copyable():
+    m = load_mission(EXAMPLES / "swap8.yaml")
+    m2 = copy.deepcopy(m)
+    assert m2 == m
