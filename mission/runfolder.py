@@ -1,0 +1,142 @@
+"""The run folder: where a command writes its results, atomically.
+
+Every file is written to a hidden temporary file in the same folder and renamed into place
+(``os.replace`` is atomic on POSIX), so an interrupted run leaves each file either complete
+or absent. A folder that already holds results is not overwritten without ``force``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from mission.errors import BadInput
+
+__all__ = ["RESULT_FILES", "RunFolder", "atomic_write"]
+
+#: The files a run folder may hold (DESIGN.md, "Files a run writes").
+RESULT_FILES = (
+    "mission.yaml",
+    "plan.json",
+    "certificate.json",
+    "sim.npz",
+    "metrics.json",
+    "report.md",
+)
+
+
+@contextlib.contextmanager
+def atomic_write(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary file next to ``path``; rename it onto ``path`` only on success."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _finite(value.tolist())
+    if isinstance(value, float | np.floating):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
+class RunFolder:
+    """A folder of results.
+
+    Parameters
+    ----------
+    path : Path
+        The folder; created if missing.
+    force : bool
+        Allow replacing results that are already there.
+    """
+
+    def __init__(self, path: str | Path, *, force: bool = False) -> None:
+        self.path = Path(path)
+        self.force = force
+        if self.path.exists() and not self.path.is_dir():
+            raise BadInput(f"{self.path}: exists and is not a folder")
+
+    def existing_results(self) -> list[str]:
+        """Result files already in the folder."""
+        if not self.path.is_dir():
+            return []
+        found = [name for name in RESULT_FILES if (self.path / name).exists()]
+        if (self.path / "figures").is_dir() and any((self.path / "figures").iterdir()):
+            found.append("figures/")
+        return found
+
+    def prepare(self) -> None:
+        """Create the folder, refusing to overwrite earlier results unless forced."""
+        existing = self.existing_results()
+        if existing and not self.force:
+            raise BadInput(
+                f"{self.path}: already holds results ({', '.join(existing)}); "
+                "choose another folder with -o, or pass --force to overwrite"
+            )
+        (self.path / "figures").mkdir(parents=True, exist_ok=True)
+
+    def file(self, name: str) -> Path:
+        return self.path / name
+
+    def write_text(self, name: str, text: str) -> Path:
+        target = self.path / name
+        with atomic_write(target) as handle:
+            handle.write(text)
+        return target
+
+    def write_json(self, name: str, data: Any) -> Path:
+        """Write JSON; NaN and infinities (not JSON) become null."""
+        text = json.dumps(_finite(data), indent=2, default=_json_default, allow_nan=False)
+        return self.write_text(name, text + "\n")
+
+    def write_npz(self, name: str, **arrays: Any) -> Path:
+        target = self.path / name
+        with atomic_write(target, "wb") as handle:
+            np.savez_compressed(handle, **arrays)
+        return target
+
+    def write_with(self, name: str, writer: Callable[[IO[Any]], None], mode: str = "wb") -> Path:
+        """Write a file through ``writer(handle)``, atomically (e.g. a matplotlib figure)."""
+        target = self.path / name
+        with atomic_write(target, mode) as handle:
+            writer(handle)
+        return target
+
+    def write_figure(self, name: str, figure: Any, dpi: int = 120) -> Path:
+        """Save a matplotlib Figure as ``figures/NAME.png``."""
+        return self.write_with(
+            f"figures/{name}.png",
+            lambda handle: figure.savefig(handle, format="png", dpi=dpi, bbox_inches="tight"),
+        )
