@@ -6,11 +6,35 @@ offsets o(t). Imports nothing else of fleetsync.
 """
 
 from coordination.graphs import laplacian, projected_laplacian, q_matrix
-from coordination.law import alpha_term, coordination_acceleration, error_dynamics_matrix
+from coordination.law import (
+    alpha_term,
+    coordination_acceleration,
+    coordination_acceleration_delayed,
+    error_dynamics_matrix,
+)
+from coordination.networks import (
+    AllToAll,
+    CompiledNetwork,
+    Delayed,
+    Lossy,
+    NetworkModel,
+    RangeLimited,
+    Scheduled,
+    adjacency_kernel,
+)
 
 __all__ = [
+    "AllToAll",
+    "CompiledNetwork",
+    "Delayed",
+    "Lossy",
+    "NetworkModel",
+    "RangeLimited",
+    "Scheduled",
+    "adjacency_kernel",
     "alpha_term",
     "coordination_acceleration",
+    "coordination_acceleration_delayed",
     "error_dynamics_matrix",
     "laplacian",
     "projected_laplacian",

@@ -24,7 +24,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from coordination.graphs import laplacian, q_matrix
 
-__all__ = ["alpha_term", "coordination_acceleration", "error_dynamics_matrix"]
+__all__ = [
+    "alpha_term",
+    "coordination_acceleration",
+    "coordination_acceleration_delayed",
+    "error_dynamics_matrix",
+]
 
 
 @njit(cache=True)
@@ -90,6 +95,63 @@ def coordination_acceleration(
                 w = adjacency[i, j]
                 if w != 0.0:
                     consensus += w * (e_i - (gamma[j] - offsets[j]))
+        leader = leader_gain_mask[i] * (e_i - leader_gamma)
+        out[i] = -b * (gamma_dot[i] - 1.0) - a * (consensus + leader) - alpha[i]
+    return out
+
+
+@njit(cache=True)
+def coordination_acceleration_delayed(
+    gamma: NDArray[np.float64],
+    gamma_dot: NDArray[np.float64],
+    heard: NDArray[np.float64],
+    adjacency: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+    offsets: NDArray[np.float64],
+    a: float,
+    b: float,
+    leader_gain_mask: NDArray[np.float64],
+    leader_gamma: float,
+) -> NDArray[np.float64]:
+    r"""Law (20) when the neighbours' states arrive late (outside the paper's Assumption 2).
+
+    .. math::
+        \ddot\gamma_i = -b (\dot\gamma_i - 1)
+            - a \sum_j A_{ij} \big((\gamma_i - o_i) - h_j\big) - \bar\alpha_i
+            - a\, m_i (\gamma_i - o_i - \gamma_0)
+
+    where h_j = gamma_j(t - tau) - o_j(t - tau) is the coordination state vehicle j sent tau
+    seconds ago. With h = gamma - offsets it equals :func:`coordination_acceleration`.
+
+    Parameters
+    ----------
+    heard : ndarray, shape (n,)
+        h_j, the delayed coordination states (s) as received.
+
+    The other parameters are those of :func:`coordination_acceleration`.
+    """
+    n = gamma.shape[0]
+    if heard.shape[0] != n:
+        raise ValueError("coordination_acceleration_delayed: heard must be (n,)")
+    if gamma_dot.shape[0] != n or alpha.shape[0] != n or offsets.shape[0] != n:
+        raise ValueError(
+            "coordination_acceleration_delayed: gamma_dot, alpha and offsets must be (n,)"
+        )
+    if leader_gain_mask.shape[0] != n:
+        raise ValueError("coordination_acceleration_delayed: leader_gain_mask must be (n,)")
+    if adjacency.shape[0] != n or adjacency.shape[1] != n:
+        raise ValueError("coordination_acceleration_delayed: adjacency must be (n, n)")
+    if a < 0.0 or b < 0.0:
+        raise ValueError("coordination_acceleration_delayed: gains a and b must be >= 0")
+    out = np.empty(n)
+    for i in range(n):
+        e_i = gamma[i] - offsets[i]
+        consensus = 0.0
+        for j in range(n):
+            if j != i:
+                w = adjacency[i, j]
+                if w != 0.0:
+                    consensus += w * (e_i - heard[j])
         leader = leader_gain_mask[i] * (e_i - leader_gamma)
         out[i] = -b * (gamma_dot[i] - 1.0) - a * (consensus + leader) - alpha[i]
     return out

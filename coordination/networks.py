@@ -1,0 +1,548 @@
+r"""Communication network models: the adjacency A(t) that the law (20) sees.
+
+Every model gives the adjacency two ways that agree exactly:
+
+- ``model.adjacency(t, positions)``: plain numpy, the reference, returns (n, n) bool;
+- ``model.compile(n, duration_s)`` -> :class:`CompiledNetwork`, arrays for the numba
+  :func:`adjacency_kernel` that the simulation loop calls every step:
+
+.. math::
+    A_{ij}(t) = S_{ij}(t)\, [\|x_i - x_j\| \le R]\, M_{ij}(\lfloor t / T_u \rfloor),
+    \qquad i \ne j, \quad A_{ii} = 0,
+
+with S(t) a piecewise-constant schedule, R a communication range (inf: none) and M a packet-loss
+mask redrawn every update period T_u. Row i lists the vehicles that vehicle i hears, so a
+directed model may give A != A^T (graphs.laplacian is then the in-degree Laplacian).
+
+Models: :class:`AllToAll` (V-A), :class:`RangeLimited` (V-B, R = 20 m), :class:`Lossy` (each link
+dropped with probability p per update, seeded), :class:`Scheduled` (edge lists held over time
+intervals), and, outside the paper's guarantee (Assumption 2: bidirectional, no delay), directed
+variants of Scheduled and Lossy and :class:`Delayed`. Each model has ``within_paper_guarantee``.
+Models compose by wrapping: ``Lossy(0.2, 0.1, seed=1, base=RangeLimited(20.0))``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "TIME_SLACK",
+    "AllToAll",
+    "CompiledNetwork",
+    "Delayed",
+    "Lossy",
+    "NetworkModel",
+    "RangeLimited",
+    "Scheduled",
+    "adjacency_kernel",
+]
+
+TIME_SLACK = 1e-9
+"""Allowance at switching instants: update u starts at (u - TIME_SLACK) T_u and a schedule
+segment TIME_SLACK seconds before its time, so that a floating-point t on a boundary falls in the
+interval it names (0.3 / 0.1 = 2.9999999999999996 must be update 3, not 2)."""
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledNetwork:
+    """Arrays of a network model for :func:`adjacency_kernel` (A(t) in the module docstring).
+
+    Attributes
+    ----------
+    schedule_times : ndarray, shape (S+1,)
+        Switching times (s), strictly increasing, schedule_times[0] = 0. Segment s holds on
+        [schedule_times[s], schedule_times[s+1]); the last segment is held for later t and the
+        first for t < 0.
+    schedule_adjacency : ndarray, shape (S, n, n), float64
+        S_ij per segment (all ones off the diagonal when nothing is scheduled).
+    range_m : float
+        Communication range R (m); inf for none.
+    loss_period_s : float
+        Update period T_u of the loss masks (s); inf when there is no loss.
+    loss_masks : ndarray, shape (U, n, n), float64
+        M_ij per update u = floor(t / T_u), clipped to [0, U-1] (ones when there is no loss).
+    delay_s : float
+        Communication delay (s), 0 for none. The kernel gives which links exist; a delay is
+        applied by the loop, which feeds the neighbours' states of t - delay_s to
+        :func:`coordination.law.coordination_acceleration_delayed`.
+    directed : bool
+        True if A(t) may be non-symmetric.
+    within_paper_guarantee : bool
+        False for directed links or a delay (outside Assumption 2 of the paper).
+    duration_s : float
+        The horizon the arrays were compiled for (loss masks cover [0, duration_s]).
+    """
+
+    schedule_times: NDArray[np.float64]
+    schedule_adjacency: NDArray[np.float64]
+    range_m: float
+    loss_period_s: float
+    loss_masks: NDArray[np.float64]
+    delay_s: float
+    directed: bool
+    within_paper_guarantee: bool
+    duration_s: float
+
+    @property
+    def n(self) -> int:
+        """Number of vehicles."""
+        return int(self.schedule_adjacency.shape[1])
+
+    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.float64]:
+        """A(t) from the compiled arrays (calls :func:`adjacency_kernel`), shape (n, n)."""
+        pos = _check_positions(positions, self.n)
+        return adjacency_kernel(
+            self.schedule_times,
+            self.schedule_adjacency,
+            self.range_m,
+            self.loss_period_s,
+            self.loss_masks,
+            float(t),
+            pos,
+        )
+
+
+@njit(cache=True)
+def adjacency_kernel(
+    schedule_times: NDArray[np.float64],
+    schedule_adjacency: NDArray[np.float64],
+    range_m: float,
+    loss_period_s: float,
+    loss_masks: NDArray[np.float64],
+    t: float,
+    positions: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """A(t) = S(t) * [||x_i - x_j|| <= R] * M(floor(t / T_u)) off the diagonal, shape (n, n).
+
+    Parameters are the fields of :class:`CompiledNetwork`, the time t (s) and the positions
+    (n, 3) (m) of the vehicles at t. Returns float64 weights (0 or the schedule's weight).
+    """
+    n = positions.shape[0]
+    if schedule_adjacency.shape[1] != n or loss_masks.shape[1] != n:
+        raise ValueError("adjacency_kernel: positions must be (n, 3) for the compiled n")
+    n_seg = schedule_adjacency.shape[0]
+    seg = 0
+    # last segment whose start is <= t (linear scan: schedules are short)
+    for s in range(1, n_seg):
+        if schedule_times[s] <= t + TIME_SLACK:
+            seg = s
+        else:
+            break
+    upd = 0
+    if t > 0.0 and loss_period_s < np.inf:
+        upd = int(np.floor(t / loss_period_s + TIME_SLACK))
+        if upd > loss_masks.shape[0] - 1:
+            upd = loss_masks.shape[0] - 1
+    r2 = range_m * range_m
+    out = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            if i == j:
+                continue
+            w = schedule_adjacency[seg, i, j] * loss_masks[upd, i, j]
+            if w == 0.0:
+                continue
+            dx = positions[i, 0] - positions[j, 0]
+            dy = positions[i, 1] - positions[j, 1]
+            dz = positions[i, 2] - positions[j, 2]
+            if dx * dx + dy * dy + dz * dz <= r2:
+                out[i, j] = w
+    return out
+
+
+@runtime_checkable
+class NetworkModel(Protocol):
+    """What every network model provides."""
+
+    @property
+    def directed(self) -> bool: ...
+
+    @property
+    def within_paper_guarantee(self) -> bool: ...
+
+    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]: ...
+
+    def compile(self, n: int, duration_s: float) -> CompiledNetwork: ...
+
+
+def _check_positions(positions: ArrayLike, n: int | None = None) -> NDArray[np.float64]:
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] < 1:
+        raise ValueError(f"positions must be an (n, 3) array, got shape {pos.shape}")
+    if n is not None and pos.shape[0] != n:
+        raise ValueError(f"positions must have {n} rows (one per vehicle), got {pos.shape[0]}")
+    return pos
+
+
+def _check_compile_args(n: int, duration_s: float) -> None:
+    if int(n) != n or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n}")
+    if not (np.isfinite(duration_s) and duration_s >= 0):
+        raise ValueError(f"duration_s must be finite and >= 0, got {duration_s}")
+
+
+def _off_diagonal_ones(n: int) -> NDArray[np.bool_]:
+    return ~np.eye(n, dtype=bool)
+
+
+def _in_range(positions: NDArray[np.float64], range_m: float) -> NDArray[np.bool_]:
+    # the same sum of squares, in the same order, as adjacency_kernel (bitwise agreement)
+    d = positions[:, None, :] - positions[None, :, :]
+    d2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2]
+    return d2 <= range_m * range_m
+
+
+def _base_compiled(n: int, duration_s: float) -> CompiledNetwork:
+    return CompiledNetwork(
+        schedule_times=np.array([0.0, max(duration_s, 0.0) or 1.0]),
+        schedule_adjacency=_off_diagonal_ones(n)[None].astype(np.float64),
+        range_m=math.inf,
+        loss_period_s=math.inf,
+        loss_masks=np.ones((1, n, n)),
+        delay_s=0.0,
+        directed=False,
+        within_paper_guarantee=True,
+        duration_s=float(duration_s),
+    )
+
+
+@dataclass(frozen=True)
+class AllToAll:
+    """Every vehicle hears every other at all times (Section V-A: l_ii = n-1, l_ij = -1)."""
+
+    @property
+    def directed(self) -> bool:
+        return False
+
+    @property
+    def within_paper_guarantee(self) -> bool:
+        return True
+
+    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
+        """Ones off the diagonal, shape (n, n) bool."""
+        pos = _check_positions(positions)
+        return _off_diagonal_ones(pos.shape[0])
+
+    def compile(self, n: int, duration_s: float) -> CompiledNetwork:
+        """Arrays for :func:`adjacency_kernel` over [0, duration_s] (s)."""
+        _check_compile_args(n, duration_s)
+        return _base_compiled(n, duration_s)
+
+
+@dataclass(frozen=True)
+class RangeLimited:
+    """A link between i and j iff ||x_i - x_j|| <= range_m (Section V-B uses 20 m).
+
+    Parameters
+    ----------
+    range_m : float
+        Communication range R > 0 (m).
+    base : NetworkModel, optional
+        Links further restricted by range (default all-to-all), e.g. a :class:`Scheduled`.
+    """
+
+    range_m: float
+    base: NetworkModel | None = None
+
+    def __post_init__(self) -> None:
+        if not (self.range_m > 0):
+            raise ValueError(f"range_m must be > 0 (m), got {self.range_m}")
+        if self.base is not None and not isinstance(self.base, NetworkModel):
+            raise ValueError(f"base must be a network model, got {type(self.base).__name__}")
+
+    @property
+    def _base(self) -> NetworkModel:
+        return self.base if self.base is not None else AllToAll()
+
+    @property
+    def directed(self) -> bool:
+        return self._base.directed
+
+    @property
+    def within_paper_guarantee(self) -> bool:
+        return self._base.within_paper_guarantee
+
+    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
+        """Base links between vehicles at most range_m apart, shape (n, n) bool."""
+        pos = _check_positions(positions)
+        return self._base.adjacency(t, pos) & _in_range(pos, self.range_m)
+
+    def compile(self, n: int, duration_s: float) -> CompiledNetwork:
+        """Arrays for :func:`adjacency_kernel` over [0, duration_s] (s)."""
+        _check_compile_args(n, duration_s)
+        inner = self._base.compile(n, duration_s)
+        return dataclasses.replace(inner, range_m=min(inner.range_m, float(self.range_m)))
+
+
+@dataclass(frozen=True, eq=False)
+class Lossy:
+    """Random packet loss: each link is dropped with probability p, redrawn every period_s.
+
+    Update u covers [u period_s, (u+1) period_s). Its draws come from
+    ``numpy.random.default_rng([seed, u])`` (one independent stream per update, so the link
+    state at any t is reproducible without replaying earlier updates), one uniform per link:
+    per link and per update independent Bernoulli(1 - p) survivals. Undirected: one draw per
+    unordered pair (the mask is symmetric); directed: one per ordered pair.
+
+    Parameters
+    ----------
+    p : float
+        Drop probability in [0, 1].
+    period_s : float
+        Update period (s), > 0.
+    seed : int
+        Non-negative seed.
+    base : NetworkModel, optional
+        The links that can be lost (default all-to-all).
+    directed : bool
+        Drop the two directions of a link independently (outside the paper's guarantee).
+    """
+
+    p: float
+    period_s: float
+    seed: int
+    base: NetworkModel | None
+    directed_loss: bool
+
+    def __init__(
+        self,
+        p: float,
+        period_s: float,
+        seed: int,
+        base: NetworkModel | None = None,
+        directed: bool = False,
+    ) -> None:
+        if not (0.0 <= p <= 1.0):
+            raise ValueError(f"p (drop probability) must be in [0, 1], got {p}")
+        if not (period_s > 0 and np.isfinite(period_s)):
+            raise ValueError(f"period_s must be finite and > 0 (s), got {period_s}")
+        if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed}")
+        if base is not None and not isinstance(base, NetworkModel):
+            raise ValueError(f"base must be a network model, got {type(base).__name__}")
+        object.__setattr__(self, "p", float(p))
+        object.__setattr__(self, "period_s", float(period_s))
+        object.__setattr__(self, "seed", int(seed))
+        object.__setattr__(self, "base", base)
+        object.__setattr__(self, "directed_loss", bool(directed))
+
+    @property
+    def _base(self) -> NetworkModel:
+        return self.base if self.base is not None else AllToAll()
+
+    @property
+    def directed(self) -> bool:
+        return self.directed_loss or self._base.directed
+
+    @property
+    def within_paper_guarantee(self) -> bool:
+        return not self.directed_loss and self._base.within_paper_guarantee
+
+    def update_index(self, t: float) -> int:
+        """u = floor(t / period_s + TIME_SLACK), 0 for t <= 0."""
+        return int(np.floor(t / self.period_s + TIME_SLACK)) if t > 0 else 0
+
+    def mask(self, update: int, n: int) -> NDArray[np.bool_]:
+        """Surviving links of update ``update`` for n vehicles, shape (n, n) bool."""
+        draws = np.random.default_rng([int(self.seed), int(update)]).random((n, n))
+        keep = draws >= self.p
+        if not self.directed_loss:
+            upper = np.triu(keep, 1)
+            keep = upper | upper.T
+        np.fill_diagonal(keep, False)
+        return keep
+
+    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
+        """Base links that survive the current update, shape (n, n) bool."""
+        pos = _check_positions(positions)
+        return self._base.adjacency(t, pos) & self.mask(self.update_index(t), pos.shape[0])
+
+    def compile(self, n: int, duration_s: float) -> CompiledNetwork:
+        """Arrays for :func:`adjacency_kernel`; loss masks for every update in [0, duration_s].
+
+        Memory: (floor(duration_s / period_s) + 1) n^2 float64 values.
+        """
+        _check_compile_args(n, duration_s)
+        inner = self._base.compile(n, duration_s)
+        if inner.loss_period_s < math.inf:
+            raise ValueError("base must not itself be Lossy: use one Lossy with the combined p")
+        n_updates = int(np.floor(duration_s / self.period_s)) + 1
+        masks = np.stack([self.mask(u, n) for u in range(n_updates)]).astype(np.float64)
+        return dataclasses.replace(
+            inner,
+            loss_period_s=float(self.period_s),
+            loss_masks=masks,
+            directed=self.directed,
+            within_paper_guarantee=self.within_paper_guarantee,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Scheduled:
+    """A scripted switching topology: edge list s holds on [times[s], times[s+1]).
+
+    The first list also holds for t < 0 and the last one after times[-1] (a finite schedule
+    ends with its final graph held forever).
+
+    Parameters
+    ----------
+    times : array_like, shape (S+1,)
+        Switching times (s), strictly increasing, times[0] = 0.
+    edges : sequence of S sequences of (i, j)
+        Links of each interval, by vehicle index 0..n_vehicles-1. Undirected: (i, j) links both
+        ways. Directed: (i, j) means vehicle i hears vehicle j.
+    n_vehicles : int
+        Number of vehicles (validates the indices).
+    directed : bool
+        Directed links (outside the paper's guarantee).
+    """
+
+    times: NDArray[np.float64]
+    edges: tuple[tuple[tuple[int, int], ...], ...]
+    n_vehicles: int
+    directed_links: bool = False
+
+    def __init__(
+        self,
+        times: ArrayLike,
+        edges: Sequence[Sequence[tuple[int, int]]],
+        n_vehicles: int,
+        directed: bool = False,
+    ) -> None:
+        t = np.asarray(times, dtype=np.float64)
+        if t.ndim != 1 or t.size < 2:
+            raise ValueError(
+                f"times must be a 1-D array of S+1 >= 2 switching times, got {t.shape}"
+            )
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ValueError("times must be finite and strictly increasing")
+        if t[0] != 0.0:
+            raise ValueError(f"times[0] must be 0 (the mission clock's start), got {t[0]}")
+        if int(n_vehicles) != n_vehicles or n_vehicles < 1:
+            raise ValueError(f"n_vehicles must be a positive integer, got {n_vehicles}")
+        n = int(n_vehicles)
+        if len(edges) != t.size - 1:
+            raise ValueError(
+                f"edges must hold one edge list per interval: {t.size - 1} for {t.size} times, "
+                f"got {len(edges)}"
+            )
+        checked = []
+        for s, seg in enumerate(edges):
+            pairs = []
+            for e in seg:
+                if len(e) != 2:
+                    raise ValueError(f"edges[{s}] has {e!r}, not a pair (i, j)")
+                i, j = e
+                for v in (i, j):
+                    if int(v) != v or not (0 <= v < n):
+                        raise ValueError(
+                            f"edges[{s}] names vehicle {v}, but vehicles are 0..{n - 1} "
+                            f"(n_vehicles = {n})"
+                        )
+                if i == j:
+                    raise ValueError(f"edges[{s}] has a self-loop ({i}, {j})")
+                pairs.append((int(i), int(j)))
+            checked.append(tuple(pairs))
+        t.setflags(write=False)
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "edges", tuple(checked))
+        object.__setattr__(self, "n_vehicles", n)
+        object.__setattr__(self, "directed_links", bool(directed))
+
+    @property
+    def directed(self) -> bool:
+        return self.directed_links
+
+    @property
+    def within_paper_guarantee(self) -> bool:
+        return not self.directed_links
+
+    def segment_adjacency(self) -> NDArray[np.bool_]:
+        """The adjacency of every interval, shape (S, n, n) bool."""
+        n = self.n_vehicles
+        out = np.zeros((len(self.edges), n, n), dtype=bool)
+        for s, seg in enumerate(self.edges):
+            for i, j in seg:
+                out[s, i, j] = True
+                if not self.directed_links:
+                    out[s, j, i] = True
+        return out
+
+    def segment_index(self, t: float) -> int:
+        """Index s of the interval holding at t (clipped to the first and last)."""
+        s = int(np.searchsorted(self.times, t + TIME_SLACK, side="right")) - 1
+        return min(max(s, 0), len(self.edges) - 1)
+
+    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
+        """The scheduled links at t, shape (n, n) bool."""
+        _check_positions(positions, self.n_vehicles)
+        return self.segment_adjacency()[self.segment_index(t)]
+
+    def compile(self, n: int, duration_s: float) -> CompiledNetwork:
+        """Arrays for :func:`adjacency_kernel` (the whole schedule, whatever duration_s)."""
+        _check_compile_args(n, duration_s)
+        if n != self.n_vehicles:
+            raise ValueError(
+                f"n = {n} does not match the schedule's n_vehicles = {self.n_vehicles}"
+            )
+        base = _base_compiled(n, duration_s)
+        return dataclasses.replace(
+            base,
+            schedule_times=np.array(self.times, dtype=np.float64),
+            schedule_adjacency=self.segment_adjacency().astype(np.float64),
+            directed=self.directed,
+            within_paper_guarantee=self.within_paper_guarantee,
+        )
+
+
+@dataclass(frozen=True)
+class Delayed:
+    """A base network whose messages arrive delay_s late (outside the paper's guarantee).
+
+    The links are those of the base model at t; what crosses them is the sender's state at
+    t - delay_s. The simulation loop keeps that history (CompiledNetwork.delay_s).
+
+    Parameters
+    ----------
+    base : NetworkModel
+    delay_s : float
+        Communication delay (s), >= 0.
+    """
+
+    base: NetworkModel
+    delay_s: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.base, NetworkModel):
+            raise ValueError(f"base must be a network model, got {type(self.base).__name__}")
+        if not (np.isfinite(self.delay_s) and self.delay_s >= 0):
+            raise ValueError(f"delay_s must be finite and >= 0 (s), got {self.delay_s}")
+
+    @property
+    def directed(self) -> bool:
+        return self.base.directed
+
+    @property
+    def within_paper_guarantee(self) -> bool:
+        return self.delay_s == 0 and self.base.within_paper_guarantee
+
+    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
+        """The base model's links at t, shape (n, n) bool."""
+        return self.base.adjacency(t, positions)
+
+    def compile(self, n: int, duration_s: float) -> CompiledNetwork:
+        """The base arrays with delay_s set."""
+        inner = self.base.compile(n, duration_s)
+        return dataclasses.replace(
+            inner,
+            delay_s=inner.delay_s + float(self.delay_s),
+            within_paper_guarantee=self.within_paper_guarantee,
+        )
