@@ -1,0 +1,113 @@
+"""Translate a :class:`mission.spec.Mission` into the engines' inputs.
+
+The engines take numpy arrays and their own small dataclasses and never see the YAML; this
+module is the one place that knows both sides.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coordination.networks import AllToAll, Delayed, Lossy, NetworkModel, RangeLimited, Scheduled
+from mission.errors import BadInput
+from mission.spec import Mission
+
+__all__ = [
+    "initial_gamma",
+    "initial_gamma_dot",
+    "network_model",
+    "offset_schedule_arrays",
+]
+
+
+def _index(m: Mission) -> dict[str, int]:
+    return {name: i for i, name in enumerate(m.names)}
+
+
+def network_model(m: Mission, horizon_s: float) -> NetworkModel:
+    """The coordination network of the mission as a :mod:`coordination.networks` model.
+
+    A ``schedule`` network holds each interval's links over [t_start, t_end); gaps between
+    intervals have no links, and after the last interval its links are held (or, with
+    ``periodic``, the schedule repeats up to ``horizon_s``).
+    """
+    net = m.network
+    model: NetworkModel
+    if net.type == "all_to_all":
+        model = AllToAll()
+    elif net.type == "range":
+        model = RangeLimited(net.range_m)
+    elif net.type == "lossy":
+        model = Lossy(
+            net.loss_probability, net.update_period_s, net.seed, base=None, directed=net.directed
+        )
+    else:
+        model = _scheduled(m, horizon_s)
+    if net.delay_s > 0:
+        model = Delayed(model, net.delay_s)
+    return model
+
+
+def _scheduled(m: Mission, horizon_s: float) -> Scheduled:
+    net = m.network
+    idx = _index(m)
+    intervals = [
+        (iv.t_start, iv.t_end, [(idx[a], idx[b]) for a, b in iv.edges]) for iv in net.schedule
+    ]
+    if net.periodic:
+        period = intervals[-1][1]
+        repeated = []
+        k = 0
+        while k * period < horizon_s:
+            repeated += [(t0 + k * period, t1 + k * period, e) for t0, t1, e in intervals]
+            k += 1
+        intervals = repeated
+    times: list[float] = [0.0]
+    edges: list[list[tuple[int, int]]] = []
+    for t0, t1, e in intervals:
+        if t0 > times[-1] + 1e-12:  # a gap: no links
+            edges.append([])
+            times.append(t0)
+        edges.append(e)
+        times.append(t1)
+    return Scheduled(np.array(times), edges, len(m.vehicles), directed=net.directed)
+
+
+def initial_gamma(m: Mission) -> NDArray[np.float64]:
+    """gamma(0), s, per vehicle (default 0)."""
+    return np.array([m.coordination.initial_gamma.get(name, 0.0) for name in m.names])
+
+
+def initial_gamma_dot(m: Mission) -> NDArray[np.float64]:
+    """gamma_dot(0) per vehicle (default 1, the nominal pace)."""
+    return np.array([m.coordination.initial_gamma_dot.get(name, 1.0) for name in m.names])
+
+
+def offset_schedule_arrays(m: Mission) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The desired offsets o(t) as (times (S+1,), offsets (S, n)), piecewise constant.
+
+    A vehicle a step does not name keeps offset 0. With no steps, o = 0 for all t.
+    """
+    steps = m.coordination.offsets
+    n = len(m.vehicles)
+    if not steps:
+        return np.array([0.0, np.inf]), np.zeros((1, n))
+    times = [s.t for s in steps]
+    if times[0] > 0:
+        times = [0.0, *times]
+        values = [np.zeros(n)]
+    else:
+        values = []
+    for s in steps:
+        values.append(np.array([s.offsets.get(name, 0.0) for name in m.names]))
+    return np.array([*times, np.inf]), np.array(values)
+
+
+def check_qos_window(m: Mission, mission_duration_s: float) -> None:
+    """The QoS window T of (17) must fit in the mission."""
+    if m.network.qos_window_s > mission_duration_s:
+        raise BadInput(
+            f"network.qos_window_s: the QoS window T = {m.network.qos_window_s:g} s is longer "
+            f"than the mission ({mission_duration_s:.3g} s)"
+        )
