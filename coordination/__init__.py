@@ -22,6 +22,7 @@ from coordination.networks import (
     Scheduled,
     adjacency_kernel,
 )
+from coordination.qos import QoS, mu_exact, mu_hat, window_lambda_min
 
 __all__ = [
     "AllToAll",
@@ -29,6 +30,7 @@ __all__ = [
     "Delayed",
     "Lossy",
     "NetworkModel",
+    "QoS",
     "RangeLimited",
     "Scheduled",
     "adjacency_kernel",
@@ -37,6 +39,9 @@ __all__ = [
     "coordination_acceleration_delayed",
     "error_dynamics_matrix",
     "laplacian",
+    "mu_exact",
+    "mu_hat",
     "projected_laplacian",
     "q_matrix",
+    "window_lambda_min",
 ]
