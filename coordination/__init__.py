@@ -22,6 +22,7 @@ from coordination.networks import (
     Scheduled,
     adjacency_kernel,
 )
+from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
 from coordination.qos import QoS, mu_exact, mu_hat, window_lambda_min
 
 __all__ = [
@@ -30,9 +31,11 @@ __all__ = [
     "Delayed",
     "Lossy",
     "NetworkModel",
+    "OffsetSchedule",
     "QoS",
     "RangeLimited",
     "Scheduled",
+    "VirtualLeader",
     "adjacency_kernel",
     "alpha_term",
     "coordination_acceleration",
@@ -41,6 +44,7 @@ __all__ = [
     "laplacian",
     "mu_exact",
     "mu_hat",
+    "offsets_kernel",
     "projected_laplacian",
     "q_matrix",
     "window_lambda_min",
