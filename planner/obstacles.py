@@ -1,0 +1,161 @@
+r"""Static obstacles: sphere, axis-aligned box, vertical cylinder (metres).
+
+Each obstacle gives its python-fcl collision object (used by ``verify.plan_check`` for the
+certified distance) and an exact signed distance in numpy (used by the planner and by
+tests): positive outside, negative inside, 1-Lipschitz in the point, which is what makes
+the Lipschitz bound between time samples sound.
+
+- sphere: :math:`\phi(p) = \|p - c\| - r`;
+- box with half extents h: with :math:`q = |p - c| - h`,
+  :math:`\phi(p) = \|\max(q, 0)\| + \min(\max_i q_i, 0)`;
+- cylinder (axis z) of radius r and half height hz: with
+  :math:`q = (\|(p - c)_{xy}\| - r,\ |(p - c)_z| - h_z)`, the same formula in 2-D.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:  # python-fcl is imported lazily: it costs ~0.1 s
+    import fcl
+
+__all__ = ["Box", "Cylinder", "Obstacle", "Sphere"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _vector3(value: ArrayLike, name: str) -> FloatArray:
+    v = np.array(value, dtype=np.float64)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be a finite array of shape (3,), got {value!r}")
+    v.setflags(write=False)
+    return v
+
+
+def _positive(value: float, name: str) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return v
+
+
+def _points(points: ArrayLike) -> tuple[FloatArray, bool]:
+    p = np.asarray(points, dtype=np.float64)
+    single = p.ndim == 1
+    p = np.atleast_2d(p)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must have shape (3,) or (m, 3), got {np.shape(points)}")
+    return p, single
+
+
+def _box_formula(q: FloatArray) -> FloatArray:
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+    inside = np.minimum(q.max(axis=1), 0.0)
+    return outside + inside
+
+
+def _result(d: FloatArray, single: bool) -> FloatArray | float:
+    return float(d[0]) if single else d
+
+
+@dataclass(frozen=True, eq=False)
+class Sphere:
+    """Sphere of centre ``center`` (m) and radius ``radius`` (m)."""
+
+    center: FloatArray
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector3(self.center, "center"))
+        object.__setattr__(self, "radius", _positive(self.radius, "radius"))
+
+    def signed_distance(self, points: ArrayLike) -> FloatArray | float:
+        """Signed distance (m) of points (m, 3) or (3,): positive outside."""
+        p, single = _points(points)
+        return _result(np.linalg.norm(p - self.center, axis=1) - self.radius, single)
+
+    def aabb(self) -> tuple[FloatArray, FloatArray]:
+        """Axis-aligned bounding box (lo, hi), m."""
+        return self.center - self.radius, self.center + self.radius
+
+    def fcl_object(self) -> fcl.CollisionObject:
+        """python-fcl collision object at the obstacle's pose."""
+        import fcl
+
+        return fcl.CollisionObject(fcl.Sphere(self.radius), fcl.Transform(self.center.copy()))
+
+
+@dataclass(frozen=True, eq=False)
+class Box:
+    """Axis-aligned box of centre ``center`` (m) and half extents ``half_extents`` (m)."""
+
+    center: FloatArray
+    half_extents: FloatArray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector3(self.center, "center"))
+        h = _vector3(self.half_extents, "half_extents")
+        if np.any(h <= 0.0):
+            raise ValueError(f"half_extents must all be > 0, got {h.tolist()}")
+        object.__setattr__(self, "half_extents", h)
+
+    def signed_distance(self, points: ArrayLike) -> FloatArray | float:
+        """Signed distance (m) of points (m, 3) or (3,): positive outside."""
+        p, single = _points(points)
+        return _result(_box_formula(np.abs(p - self.center) - self.half_extents), single)
+
+    def aabb(self) -> tuple[FloatArray, FloatArray]:
+        """Axis-aligned bounding box (lo, hi), m."""
+        return self.center - self.half_extents, self.center + self.half_extents
+
+    def fcl_object(self) -> fcl.CollisionObject:
+        """python-fcl collision object at the obstacle's pose."""
+        import fcl
+
+        size = 2.0 * self.half_extents
+        return fcl.CollisionObject(fcl.Box(*size), fcl.Transform(self.center.copy()))
+
+
+@dataclass(frozen=True, eq=False)
+class Cylinder:
+    """Cylinder with axis +z, centre ``center`` (m), ``radius`` (m), ``half_height`` (m)."""
+
+    center: FloatArray
+    radius: float
+    half_height: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector3(self.center, "center"))
+        object.__setattr__(self, "radius", _positive(self.radius, "radius"))
+        object.__setattr__(self, "half_height", _positive(self.half_height, "half_height"))
+
+    def signed_distance(self, points: ArrayLike) -> FloatArray | float:
+        """Signed distance (m) of points (m, 3) or (3,): positive outside."""
+        p, single = _points(points)
+        rel = p - self.center
+        q = np.stack(
+            [np.hypot(rel[:, 0], rel[:, 1]) - self.radius, np.abs(rel[:, 2]) - self.half_height],
+            axis=1,
+        )
+        return _result(_box_formula(q), single)
+
+    def aabb(self) -> tuple[FloatArray, FloatArray]:
+        """Axis-aligned bounding box (lo, hi), m."""
+        h = np.array([self.radius, self.radius, self.half_height])
+        return self.center - h, self.center + h
+
+    def fcl_object(self) -> fcl.CollisionObject:
+        """python-fcl collision object at the obstacle's pose (fcl's cylinder axis is z)."""
+        import fcl
+
+        return fcl.CollisionObject(
+            fcl.Cylinder(self.radius, 2.0 * self.half_height), fcl.Transform(self.center.copy())
+        )
+
+
+Obstacle = Sphere | Box | Cylinder
+"""Any static obstacle."""
