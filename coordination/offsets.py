@@ -56,7 +56,7 @@ class OffsetSchedule:
     Parameters
     ----------
     times : array_like, shape (S+1,)
-        Switching times (s), strictly increasing, times[0] = 0.
+        Switching times (s), strictly increasing, times[0] = 0; times[-1] may be inf.
     offsets : array_like, shape (S, n)
         Desired offsets o_i (s of virtual time) of each interval; only differences matter.
 
@@ -74,8 +74,8 @@ class OffsetSchedule:
         o = np.asarray(offsets, dtype=np.float64)
         if t.ndim != 1 or t.size < 2:
             raise ValueError(f"times must be 1-D with S+1 >= 2 switching times, got {t.shape}")
-        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-            raise ValueError("times must be finite and strictly increasing")
+        if not np.all(np.isfinite(t[:-1])) or np.isnan(t[-1]) or np.any(np.diff(t) <= 0):
+            raise ValueError("times must be strictly increasing, finite except times[-1] = inf")
         if t[0] != 0.0:
             raise ValueError(f"times[0] must be 0 (the mission clock's start), got {t[0]}")
         if o.ndim != 2 or o.shape[0] != t.size - 1 or o.shape[1] < 1:

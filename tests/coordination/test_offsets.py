@@ -44,6 +44,8 @@ def test_phase_on_orbit_offsets() -> None:
     )
     np.testing.assert_allclose(sched.offsets[:, 0] - sched.offsets[:, 1], [4.0, 2.0, 4.0, 6.0])
     assert OffsetSchedule.constant([0.0, 2.0]).at(55.0).tolist() == [0.0, 2.0]
+    forever = OffsetSchedule([0.0, 5.0, np.inf], [[0.0, 0.0], [0.0, 1.0]])
+    assert forever.at(1e9).tolist() == [0.0, 1.0]
 
 
 def test_virtual_leader_mask_and_clock() -> None:
@@ -70,6 +72,8 @@ def test_bad_input_raises() -> None:
         OffsetSchedule([1.0, 2.0], [[0.0]])
     with pytest.raises(ValueError, match="finite"):
         OffsetSchedule([0.0, 2.0], [[np.nan]])
+    with pytest.raises(ValueError, match="times must be"):
+        OffsetSchedule([0.0, np.inf, np.inf], [[0.0], [1.0]])
     with pytest.raises(ValueError, match="orbit_period_s"):
         OffsetSchedule.from_phase_deg([0.0, 1.0], [[0.0]], 0.0)
     with pytest.raises(ValueError, match="vehicle 4"):
