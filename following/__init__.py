@@ -1,1 +1,76 @@
-"""fleetsync package."""
+"""Path following on SE(3) (Section II-B): quadrotor model, geometric controller, disturbances.
+
+Usable alone from Python; imports nothing else of fleetsync.
+
+- :mod:`following.quadrotor`: :class:`QuadrotorParams` (presets :func:`quadrotor_1p5kg`,
+  :func:`crazyflie`), :class:`QuadrotorState`, :class:`FleetParams`, rigid-body RK4 and rotor
+  saturation kernels.
+- :mod:`following.controller`: Lee-Leok-McClamroch controller, :class:`GeometricGains`.
+- :mod:`following.reference`: chain rule for x_d(gamma(t)).
+- :mod:`following.disturbances`: bounded thrust/moment disturbances.
+- :mod:`following.errors`: x_PF = [e_x; e_v; e_R] (11).
+- :mod:`following.tracking`: one fleet step, and a tracking run along sampled references.
+"""
+
+from following.controller import (
+    ControlOutput,
+    GeometricGains,
+    flat_attitude_kernel,
+    geometric_control,
+    geometric_control_kernel,
+    pack_gains,
+)
+from following.disturbances import (
+    InputDisturbance,
+    constant_disturbance,
+    disturbance_kernel,
+    no_disturbance,
+    random_disturbance,
+    sinusoidal_disturbance,
+)
+from following.errors import attitude_error, hat, path_following_error, vee
+from following.quadrotor import (
+    STATE_SIZE,
+    FleetParams,
+    QuadrotorParams,
+    QuadrotorState,
+    crazyflie,
+    quadrotor_1p5kg,
+    rigid_body_rk4_kernel,
+    saturate_wrench_kernel,
+)
+from following.reference import chain_rule, chain_rule_kernel
+from following.tracking import FleetScratch, TrackingLog, fleet_step_kernel, simulate_tracking
+
+__all__ = [
+    "STATE_SIZE",
+    "ControlOutput",
+    "FleetParams",
+    "FleetScratch",
+    "GeometricGains",
+    "InputDisturbance",
+    "QuadrotorParams",
+    "QuadrotorState",
+    "TrackingLog",
+    "attitude_error",
+    "chain_rule",
+    "chain_rule_kernel",
+    "constant_disturbance",
+    "crazyflie",
+    "disturbance_kernel",
+    "flat_attitude_kernel",
+    "fleet_step_kernel",
+    "geometric_control",
+    "geometric_control_kernel",
+    "hat",
+    "no_disturbance",
+    "pack_gains",
+    "path_following_error",
+    "quadrotor_1p5kg",
+    "random_disturbance",
+    "rigid_body_rk4_kernel",
+    "saturate_wrench_kernel",
+    "simulate_tracking",
+    "sinusoidal_disturbance",
+    "vee",
+]
