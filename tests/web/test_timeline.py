@@ -1,0 +1,128 @@
+"""The mission as a function of time: interpolation, links, close pairs, plotted series."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from tests.web import runs
+from web import geometry, timeline
+from web.rundata import load_run
+
+coords = st.floats(-20, 20, allow_nan=False, allow_infinity=False)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    return load_run(runs.write_run(tmp_path_factory.mktemp("run") / "run"))
+
+
+@pytest.fixture(scope="module")
+def plan_only(tmp_path_factory):
+    return load_run(runs.write_run(tmp_path_factory.mktemp("plan") / "run", sim=False))
+
+
+def test_positions_at_log_times_are_the_logged_positions(run):
+    k = [0, 17, 350, len(run.sim.t) - 1]
+    np.testing.assert_allclose(timeline.positions_at(run, run.sim.t[k]), run.sim.x[k])
+
+
+def test_positions_between_log_samples_are_interpolated_linearly(run):
+    t0, t1 = run.sim.t[100], run.sim.t[101]
+    mid = timeline.positions_at(run, [0.25 * t0 + 0.75 * t1])[0]
+    np.testing.assert_allclose(mid, 0.25 * run.sim.x[100] + 0.75 * run.sim.x[101])
+
+
+def test_without_a_simulation_vehicles_fly_the_plan_at_nominal_pace(plan_only):
+    t = np.array([0.0, 1.5, runs.DURATION_S, runs.DURATION_S + 3.0])
+    x = timeline.positions_at(plan_only, t)
+    for i, tr in enumerate(plan_only.trajectories):
+        np.testing.assert_allclose(x[:, i], tr.evaluate(t))
+    np.testing.assert_allclose(x[-1], plan_only.goals)  # held at the goal
+    frame = timeline.frame_at(plan_only, 1.0)
+    assert frame.links.shape == (0, 2)
+
+
+def test_frame_links_are_the_logged_adjacency_of_that_instant(run):
+    k = 250
+    frame = timeline.frame_at(run, float(run.sim.t[k]) + 1e-4)
+    a = run.sim.adjacency[k]
+    expected = {(i, j) for i, j in itertools.combinations(range(4), 2) if a[i, j] or a[j, i]}
+    assert {tuple(p) for p in frame.links} == expected
+
+
+def test_the_crossing_pair_is_flagged_closer_than_e_only_near_the_crossing(run):
+    # vehicles 0 and 1 cross the origin at gamma = 3 s
+    k = int(np.argmin(np.linalg.norm(run.sim.x[:, 0] - run.sim.x[:, 1], axis=1)))
+    assert timeline.frame_at(run, float(run.sim.t[k])).close.tolist() == [[0, 1]]
+    assert timeline.frame_at(run, 0.5).close.shape == (0, 2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    arrays(np.float64, st.tuples(st.integers(2, 12), st.just(3)), elements=coords),
+    st.floats(0.1, 15.0),
+)
+def test_close_pairs_are_exactly_the_pairs_closer_than_e(x, clearance):
+    got = {tuple(p) for p in timeline.close_pairs(x, clearance)}
+    n = len(x)
+    want = {
+        (i, j)
+        for i, j in itertools.combinations(range(n), 2)
+        if np.linalg.norm(x[i] - x[j]) < clearance
+    }
+    assert got == want
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    arrays(np.float64, st.tuples(st.integers(1, 5), st.integers(2, 8), st.just(3)), elements=coords)
+)
+def test_min_separation_is_the_smallest_pairwise_distance(x):
+    brute = [
+        min(np.linalg.norm(f[i] - f[j]) for i, j in itertools.combinations(range(len(f)), 2))
+        for f in x
+    ]
+    np.testing.assert_allclose(timeline.min_separation(x), brute)
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(bool, st.tuples(st.integers(2, 9), st.integers(2, 9)).map(lambda s: (s[0], s[0]))))
+def test_link_pairs_are_the_undirected_off_diagonal_links(a):
+    pairs = timeline.link_pairs(a)
+    assert all(i < j for i, j in pairs)
+    got = {tuple(p) for p in pairs}
+    n = len(a)
+    assert got == {(i, j) for i in range(n) for j in range(i + 1, n) if a[i, j] or a[j, i]}
+
+
+@given(st.integers(1, 3000), st.integers(2, 500))
+def test_plot_indices_keep_both_ends_and_stay_within_budget(count, budget):
+    idx = timeline.plot_indices(count, budget)
+    assert idx[0] == 0 and idx[-1] == count - 1
+    assert len(idx) <= budget and np.all(np.diff(idx) > 0)
+
+
+def test_box_edges_are_the_twelve_axis_parallel_edges():
+    edges = geometry.box_edges([-1, -2, 0], [1, 2, 3])
+    lengths = sorted(np.round(np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1), 9))
+    assert lengths == [2.0] * 4 + [3.0] * 4 + [4.0] * 4
+
+
+def test_quadrotor_mesh_is_a_valid_triangle_mesh_of_the_requested_arm():
+    v, f = geometry.quadrotor_mesh(0.5)
+    assert f.min() == 0 and f.max() == len(v) - 1
+    reach = np.linalg.norm(v[:, :2], axis=1).max()
+    assert 0.5 < reach <= 0.5 + 0.45 * 0.5 + 1e-6  # rotor discs at the arm tips
+
+
+@given(st.integers(0, 300))
+def test_vehicle_colours_are_distinct_for_any_fleet(n):
+    c = geometry.vehicle_colors(n)
+    assert c.shape == (n, 3)
+    assert len({tuple(row) for row in c}) == n

@@ -1,0 +1,195 @@
+"""The viewer's server side: timeline control, layers, batched fleets, serve and export."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import urllib.request
+
+import numpy as np
+import pytest
+
+from mission.errors import BadInput
+from tests.web import runs
+from tests.web.conftest import wait_until
+from web.export import MAX_FRAMES, export_html, frame_times
+from web.rundata import load_run
+from web.viewer import build_scene, close_server, open_server, serve
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return runs.write_run(tmp_path_factory.mktemp("viewer") / "run")
+
+
+@pytest.fixture
+def server():
+    s = open_server("127.0.0.1", 0)
+    yield s
+    close_server(s)
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_seeking_moves_every_vehicle_to_its_logged_position(server, run_dir, batched):
+    run = load_run(run_dir)
+    viewer = build_scene(server, run, batched=batched, environment_map=False)
+    assert viewer.batched is batched
+    np.testing.assert_allclose(viewer.vehicle_positions(), run.sim.x[0], atol=1e-6)
+    k = 333
+    viewer.seek(float(run.sim.t[k]))
+    np.testing.assert_allclose(viewer.vehicle_positions(), run.sim.x[k], atol=1e-5)
+    viewer.seek(1e9)  # clamped to the end of the timeline
+    assert viewer.time == run.duration_s
+    np.testing.assert_allclose(viewer.vehicle_positions(), run.goals, atol=1e-5)
+
+
+def test_the_time_slider_drives_the_scene_and_follows_seek(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir), environment_map=False)
+    viewer.gui.time.value = 2.5
+    assert viewer.time == 2.5
+    viewer.seek(4.0)
+    assert viewer.gui.time.value == 4.0
+
+
+def test_playback_advances_at_the_chosen_speed_and_stops_at_the_end(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir), environment_map=False)
+    viewer.speed = 2.0
+    viewer.play()
+    viewer.tick(0.5)
+    assert viewer.time == pytest.approx(1.0)
+    viewer.tick(100.0)
+    assert viewer.time == viewer.duration_s
+    assert not viewer.playing
+    assert viewer.gui.play.label == "Play"
+    viewer.play()  # from the end, play starts over
+    assert viewer.time == 0.0 and viewer.gui.play.label == "Pause"
+    with pytest.raises(ValueError, match="speed"):
+        viewer.speed = 0.0
+
+
+def test_hidden_layers_are_hidden_in_the_scene(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir), environment_map=False)
+    viewer.seek(1.0)
+    assert viewer._links.visible and viewer._trails.visible and viewer._paths.visible
+    viewer.set_layer("links", False)
+    viewer.set_layer("trails", False)
+    viewer.set_layer("paths", False)
+    viewer.set_layer("labels", False)
+    assert not viewer.gui.toggles["links"].value
+    assert not (viewer._links.visible or viewer._trails.visible or viewer._paths.visible)
+    assert not any(label.visible for label in viewer._labels)
+    with pytest.raises(ValueError, match="layer"):
+        viewer.set_layer("clouds", True)
+
+
+def test_pairs_closer_than_e_are_drawn_only_while_they_are(server, run_dir):
+    run = load_run(run_dir)
+    viewer = build_scene(server, run, environment_map=False)
+    k = int(np.argmin(np.linalg.norm(run.sim.x[:, 0] - run.sim.x[:, 1], axis=1)))
+    viewer.seek(float(run.sim.t[k]))
+    assert viewer._close.visible
+    np.testing.assert_allclose(viewer._close.points[0], run.sim.x[k, :2], atol=1e-5)
+    viewer.seek(0.5)
+    assert not viewer._close.visible
+
+
+def test_a_plan_only_run_animates_at_nominal_pace(server, tmp_path):
+    run = load_run(runs.write_run(tmp_path / "run", sim=False))
+    viewer = build_scene(server, run, environment_map=False)
+    viewer.seek(runs.DURATION_S / 2)
+    expected = np.stack([tr.evaluate(runs.DURATION_S / 2) for tr in run.trajectories])
+    np.testing.assert_allclose(viewer.vehicle_positions(), expected, atol=1e-5)
+    assert "references" not in viewer.gui.toggles
+    assert not viewer._links.visible
+
+
+def test_plots_mark_the_current_time(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir), environment_map=False)
+    assert len(viewer.gui.plots.charts) == 4  # gamma, gamma_dot, mu_hat, min separation
+    viewer.seek(3.0)
+    viewer.pause()  # forces the marker update
+    for handle, *_ in viewer.gui.plots.charts:
+        x, marker = handle.data[0], handle.data[-1]
+        marked = x[np.isfinite(marker)]
+        assert marked.min() <= 3.0 <= marked.max()
+
+
+def test_serve_prints_nothing_itself_when_given_on_ready_and_serves_the_page(run_dir):
+    stop = threading.Event()
+    urls: list[str] = []
+    thread = threading.Thread(
+        target=serve,
+        args=(run_dir,),
+        kwargs={"port": 0, "on_ready": urls.append, "stop_event": stop},
+    )
+    thread.start()
+    try:
+        wait_until(lambda: urls, what="the server")
+        with urllib.request.urlopen(urls[0], timeout=10) as response:
+            assert response.status == 200
+            assert b"<html" in response.read().lower()
+    finally:
+        stop.set()
+        thread.join(timeout=20)
+    assert not thread.is_alive()
+
+
+def test_serve_exits_cleanly_on_ctrl_c(run_dir):
+    code = f"from web.viewer import serve; print('returned', serve({str(run_dir)!r}, port=0))"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = proc.stdout.readline()
+        assert "http://127.0.0.1:" in line and "Ctrl-C" in line
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    assert "returned http://127.0.0.1:" in out
+
+
+def test_serve_refuses_a_corrupt_run_folder_before_listening(tmp_path):
+    folder = runs.write_run(tmp_path / "run")
+    (folder / "plan.json").write_text("{")
+    with pytest.raises(BadInput, match=r"plan\.json"):
+        serve(folder, port=0)
+
+
+def test_export_writes_one_html_file_atomically(tmp_path, run_dir):
+    out = tmp_path / "out" / "mission.html"
+    out.parent.mkdir()
+    assert export_html(run_dir, out, fps=5, environment_map=False) == out
+    text = out.read_text(encoding="utf-8")
+    assert "__VISER_EMBED_DATA__" in text and "<script" in text
+    assert sorted(p.name for p in out.parent.iterdir()) == ["mission.html"]
+
+
+def test_export_of_a_corrupt_folder_raises_and_writes_nothing(tmp_path):
+    folder = runs.write_run(tmp_path / "run")
+    (folder / "sim.npz").write_bytes(b"junk")
+    with pytest.raises(BadInput, match=r"sim\.npz"):
+        export_html(folder, tmp_path / "mission.html")
+    assert not (tmp_path / "mission.html").exists()
+
+
+def test_frame_times_cover_the_timeline_and_refuse_bad_rates():
+    t = frame_times(7.05, 10.0)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(7.05)
+    assert np.allclose(np.diff(t[:-1]), 0.1)
+    with pytest.raises(ValueError, match="fps"):
+        frame_times(7.0, 0.0)
+    with pytest.raises(ValueError, match="frames"):
+        frame_times(MAX_FRAMES, 10.0)

@@ -1,0 +1,102 @@
+"""A run as one self-contained HTML file that plays the mission from file:// (no server).
+
+The scene of :mod:`web.viewer` is built on a private Viser server, recorded with Viser's
+scene serializer while the timeline is stepped at a fixed frame rate (``insert_sleep``
+between frames), and written as Viser's standalone player with the recording embedded.
+GUI panels and plots are not part of a recording; the file holds the scene and a timeline.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mission.runfolder import atomic_write
+from web.rundata import RunData, load_run
+from web.viewer import build_scene, close_server, open_server
+
+__all__ = ["MAX_FRAMES", "export_html", "frame_times"]
+
+#: Upper bound on recorded frames (the file grows with every frame).
+MAX_FRAMES = 3000
+
+
+def frame_times(duration_s: float, fps: float) -> np.ndarray:
+    """Frame times 0, 1/fps, ... up to and including the end of the timeline, s."""
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be finite and > 0 Hz, got {fps}")
+    if not (np.isfinite(duration_s) and duration_s >= 0):
+        raise ValueError(f"duration_s must be finite and >= 0 s, got {duration_s}")
+    count = int(np.floor(duration_s * fps + 1e-9)) + 1
+    if count > MAX_FRAMES:
+        raise ValueError(
+            f"fps = {fps} Hz over {duration_s:.3g} s is {count} frames, more than "
+            f"{MAX_FRAMES}; lower fps"
+        )
+    times = np.arange(count) / fps
+    if times[-1] < duration_s - 1e-9:
+        times = np.append(times, duration_s)
+    return times
+
+
+def export_html(
+    run: str | Path | RunData,
+    out_path: str | Path,
+    fps: float = 20.0,
+    *,
+    layers: dict[str, bool] | None = None,
+    environment_map: bool = True,
+    dark_mode: bool = False,
+) -> Path:
+    """Write the mission as one HTML file that plays in a browser from file://.
+
+    Parameters
+    ----------
+    run : str, Path or RunData
+        A run folder or a loaded run.
+    out_path : str or Path
+        The HTML file to write; replaced atomically (temporary file, then rename).
+    fps : float
+        Frames per second of mission time recorded, Hz (the file grows linearly in it).
+    layers : dict or None
+        Which layers to record ("paths", "links", "labels", "trails", "references");
+        defaults as in the live viewer.
+    environment_map : bool
+        Keep Viser's HDRI lighting (False: plain lights, lighter for software WebGL).
+    dark_mode : bool
+        Dark colour scheme of the player.
+
+    Returns
+    -------
+    Path
+        out_path.
+
+    Raises
+    ------
+    BadInput
+        The run folder is missing or corrupt.
+    ValueError
+        fps is not positive, or asks for more than MAX_FRAMES frames.
+    """
+    data = run if isinstance(run, RunData) else load_run(run)
+    times = frame_times(data.duration_s, fps)
+    target = Path(out_path)
+    server = open_server("127.0.0.1", 0)
+    try:
+        viewer = build_scene(
+            server, data, gui=False, layers=layers, environment_map=environment_map
+        )
+        serializer = server.get_scene_serializer()
+        previous = 0.0
+        for t in times:
+            serializer.insert_sleep(float(t - previous))
+            viewer.seek(float(t))
+            previous = float(t)
+        serializer.insert_sleep(1.0)  # hold the final state before the player loops
+        html = serializer.as_html(dark_mode=dark_mode)
+    finally:
+        close_server(server)
+    with atomic_write(target, "wb") as handle:
+        handle.write(html.encode("utf-8"))
+    return target

@@ -1,0 +1,168 @@
+"""Shapes and colours of the scene: a small quadrotor mesh, box edges, sampled paths.
+
+All shapes are plain numpy arrays (vertices (V, 3), faces (F, 3), segments (S, 2, 3)) so that
+one mesh is shared by every vehicle (batched instances on the client) and tests can check
+them without a browser.
+"""
+
+from __future__ import annotations
+
+import colorsys
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from planner.trajectory import Trajectory
+
+__all__ = [
+    "box_edges",
+    "cylinder_mesh",
+    "polyline_segments",
+    "quadrotor_mesh",
+    "sample_path",
+    "scene_bounds",
+    "vehicle_colors",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def vehicle_colors(n: int) -> NDArray[np.uint8]:
+    """n distinct RGB colours (uint8, shape (n, 3)), deterministic.
+
+    Hues step by the golden angle so that neighbours in the list stay far apart for any n;
+    pure red is kept free for the pairs closer than E.
+    """
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}")
+    golden = 0.381966011250105
+    out = np.empty((n, 3), dtype=np.uint8)
+    for i in range(n):
+        hue = (0.08 + i * golden) % 1.0
+        value = 0.85 if (i // 7) % 2 == 0 else 0.65
+        rgb = colorsys.hsv_to_rgb(hue, 0.75, value)
+        out[i] = np.round(np.array(rgb) * 255).astype(np.uint8)
+    return out
+
+
+def _box(center: ArrayLike, half: ArrayLike, yaw: float = 0.0) -> tuple[FloatArray, NDArray]:
+    c, h = np.asarray(center, float), np.asarray(half, float)
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    v = corners * h
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    v = v @ rot.T + c
+    # corner index = 4 * ix + 2 * iy + iz
+    f = np.array(
+        [
+            [0, 1, 3], [0, 3, 2],  # x-
+            [4, 6, 7], [4, 7, 5],  # x+
+            [0, 4, 5], [0, 5, 1],  # y-
+            [2, 3, 7], [2, 7, 6],  # y+
+            [0, 2, 6], [0, 6, 4],  # z-
+            [1, 5, 7], [1, 7, 3],  # z+
+        ]
+    )  # fmt: skip
+    return v, f
+
+
+def _disc(center: ArrayLike, radius: float, half_height: float, segments: int = 12):
+    c = np.asarray(center, float)
+    ang = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    ring = np.stack([radius * np.cos(ang), radius * np.sin(ang), np.zeros(segments)], axis=1)
+    lift = np.array([0.0, 0.0, half_height])
+    top, bottom = ring + lift, ring - lift
+    v = np.vstack([top, bottom, [[0, 0, half_height]], [[0, 0, -half_height]]]) + c
+    ct, cb = 2 * segments, 2 * segments + 1
+    faces = []
+    for k in range(segments):
+        k1 = (k + 1) % segments
+        faces += [[ct, k, k1], [cb, segments + k1, segments + k]]
+        faces += [[k, segments + k, segments + k1], [k, segments + k1, k1]]
+    return v, np.array(faces)
+
+
+def quadrotor_mesh(arm_m: float = 0.3) -> tuple[NDArray[np.float32], NDArray[np.uint32]]:
+    """A low-poly quadrotor in the X configuration, centred on the origin, z up.
+
+    Parameters
+    ----------
+    arm_m : float
+        Distance from the centre to a rotor axis, m.
+
+    Returns
+    -------
+    vertices : ndarray, shape (V, 3), float32, m
+    faces : ndarray, shape (F, 3), uint32
+    """
+    if not (np.isfinite(arm_m) and arm_m > 0):
+        raise ValueError(f"arm_m must be finite and > 0 m, got {arm_m}")
+    a = float(arm_m)
+    parts = [_box([0, 0, 0], [0.28 * a, 0.28 * a, 0.1 * a])]
+    for yaw in (np.pi / 4, -np.pi / 4):
+        parts.append(_box([0, 0, 0.02 * a], [a, 0.05 * a, 0.04 * a], yaw))
+    for k in range(4):
+        ang = np.pi / 4 + k * np.pi / 2
+        tip = [a * np.cos(ang), a * np.sin(ang), 0.1 * a]
+        parts.append(_disc(tip, 0.45 * a, 0.03 * a))
+    vertices, faces, offset = [], [], 0
+    for v, f in parts:
+        vertices.append(v)
+        faces.append(f + offset)
+        offset += v.shape[0]
+    return np.vstack(vertices).astype(np.float32), np.vstack(faces).astype(np.uint32)
+
+
+def cylinder_mesh(
+    radius: float, half_height: float, segments: int = 32
+) -> tuple[NDArray[np.float32], NDArray[np.uint32]]:
+    """A closed vertical cylinder (axis z) centred on the origin, as (vertices, faces), m."""
+    if not (radius > 0 and half_height > 0):
+        raise ValueError(f"radius and half_height must be > 0 m, got {radius}, {half_height}")
+    v, f = _disc([0.0, 0.0, 0.0], radius, half_height, segments)
+    return v.astype(np.float32), f.astype(np.uint32)
+
+
+def box_edges(lo: ArrayLike, hi: ArrayLike) -> FloatArray:
+    """The 12 edges of the axis-aligned box [lo, hi] as segments, shape (12, 2, 3), m."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    if lo.shape != (3,) or hi.shape != (3,) or np.any(hi <= lo):
+        raise ValueError(f"lo and hi must be (3,) with hi > lo, got {lo} and {hi}")
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    edges = []
+    for i in range(8):
+        for j in range(i + 1, 8):
+            # corners differ in exactly one coordinate (index bits 4, 2, 1)
+            if bin(i ^ j).count("1") == 1:
+                edges.append([corners[i], corners[j]])
+    return np.array(edges)
+
+
+def sample_path(trajectory: Trajectory, samples_per_piece: int = 64) -> FloatArray:
+    """Points along a planned path x(t), t in [0, t*], dense enough to draw it, shape (m, 3).
+
+    Each Bezier piece gets samples_per_piece + 1 points (shared ends counted once), capped
+    at 2000 points for long multi-piece paths.
+    """
+    if samples_per_piece < 1:
+        raise ValueError(f"samples_per_piece must be >= 1, got {samples_per_piece}")
+    count = min(trajectory.n_pieces * samples_per_piece + 1, 2000)
+    return trajectory.evaluate(np.linspace(0.0, trajectory.duration, count))
+
+
+def polyline_segments(points: ArrayLike) -> FloatArray:
+    """Consecutive points (..., m, 3) as segments (..., m-1, 2, 3)."""
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([p[..., :-1, :], p[..., 1:, :]], axis=-2)
+
+
+def scene_bounds(points: ArrayLike, geofence: tuple[ArrayLike, ArrayLike] | None) -> FloatArray:
+    """Lower and upper corners (2, 3) of everything drawn: the points and the geofence."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    if geofence is not None:
+        lo = np.minimum(lo, np.asarray(geofence[0], float))
+        hi = np.maximum(hi, np.asarray(geofence[1], float))
+    return np.stack([lo, hi])
