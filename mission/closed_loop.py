@@ -1,0 +1,595 @@
+r"""The closed loop of a mission: references x_d,i(gamma_i), network, law (20), followers.
+
+One compiled (numba) loop advances the whole fleet with a fixed step h. At t_k = k h:
+
+1. each vehicle's reference and its gamma-derivatives at gamma_i(t_k), from the padded Bezier
+   arrays (:func:`planner.bernstein.evaluate_kernel`); outside [0, t_i*] the reference is held
+   at the start or goal with zero derivatives (the vehicle holds its goal);
+2. the links A(t_k) from the vehicles' actual positions (:func:`coordination.networks.
+   adjacency_kernel`);
+3. alpha_i = xdot_d,i . e_x,i / (||xdot_d,i|| + delta) with xdot_d = x_d' gamma_dot
+   (:func:`coordination.law.alpha_term`; zero when switched off, the red curve of Fig. 9);
+4. the coordination input gamma_ddot of (20) with desired offsets o(t_k) and an optional
+   virtual leader (:mod:`coordination.law`); with a communication delay of D = delay_s / h
+   steps the neighbours' gamma_j - o_j are those of step k - D (a ring buffer; outside the
+   paper's guarantee);
+5. the commanded motion by the chain rule, xdot_d = x' gamma_dot, xddot_d = x'' gamma_dot^2 +
+   x' gamma_ddot (and jerk and snap with gamma^(3) = gamma^(4) = 0, for the attitude
+   feed-forward only; :mod:`following.reference`);
+6. the follower: "ideal", x = x_d and x_PF = 0; or "se3", the quadrotor with the geometric
+   controller, rotor saturation and input disturbances, one RK4 step of h
+   (:func:`following.tracking.fleet_step_kernel`);
+7. gamma, gamma_dot integrated exactly for gamma_ddot held over the step:
+   gamma += h gamma_dot + h^2/2 gamma_ddot, gamma_dot += h gamma_ddot.
+
+The coordination error logged is ||x_TC|| = ||[xi; z]|| with xi = Q (gamma - o) (18) and
+z = gamma_dot - 1 (19); ||Q e|| = ||e - mean(e) 1|| since Q^T Q = I - 1 1^T / n.
+
+The loop runs in chunks of simulated time and calls ``progress(t_done, t_total)`` between them;
+it has no randomness of its own (a random disturbance is drawn from its seed beforehand), so the
+same inputs give the same numbers, whatever the chunk size.
+
+Note: numba's on-disk cache keys a compiled function on its own source file only; after editing
+an engine kernel, clear ``__pycache__`` of :mod:`mission` to recompile this loop.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+from coordination.law import alpha_term, coordination_acceleration_delayed
+from coordination.networks import CompiledNetwork, NetworkModel, adjacency_kernel
+from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
+from following.controller import (
+    GeometricGains,
+    flat_attitude_kernel,
+    geometric_control_kernel,
+    pack_gains,
+)
+from following.disturbances import InputDisturbance, no_disturbance
+from following.quadrotor import FleetParams, QuadrotorParams, QuadrotorState, quadrotor_1p5kg
+from following.reference import chain_rule_kernel
+from following.tracking import FleetScratch, fleet_step_kernel
+from planner.bernstein import elevate, evaluate_kernel
+from planner.trajectory import Trajectory
+
+__all__ = ["SE3Follower", "SimulationLog", "simulate_closed_loop"]
+
+_DERIVATIVES = 5  # x_d and 4 gamma-derivatives (snap enters the attitude feed-forward)
+
+
+@dataclass(frozen=True)
+class SE3Follower:
+    """Set-up of the SE(3) follower: vehicles, gains, disturbance and initial offsets.
+
+    Attributes
+    ----------
+    vehicle : QuadrotorParams or sequence of n
+        Default: :func:`following.quadrotor.quadrotor_1p5kg`.
+    gains : GeometricGains, sequence of n, or None
+        None: :meth:`GeometricGains.for_vehicle` of each vehicle.
+    disturbance : InputDisturbance or None
+        Input disturbance on thrust and moments (None: none).
+    position_offset_m : array_like (n, 3) or None
+        x_i(0) - x_d,i(gamma_i(0)) (m).
+    velocity_offset_mps : array_like (n, 3) or None
+        v_i(0) - xdot_d,i(0) (m/s).
+    attitude_offset_rad : array_like (n, 3) or None
+        Rotation vector r_i with R_i(0) = exp(hat(r_i)) R_flat,i, where R_flat,i is the attitude
+        that flies xddot_d,i(0) (rad).
+    yaw_rad : float or array_like (n,)
+        Constant heading reference psi_d,i (rad).
+    """
+
+    vehicle: QuadrotorParams | Sequence[QuadrotorParams] = field(default_factory=quadrotor_1p5kg)
+    gains: GeometricGains | Sequence[GeometricGains] | None = None
+    disturbance: InputDisturbance | None = None
+    position_offset_m: ArrayLike | None = None
+    velocity_offset_mps: ArrayLike | None = None
+    attitude_offset_rad: ArrayLike | None = None
+    yaw_rad: float | ArrayLike = 0.0
+
+
+@dataclass(frozen=True)
+class SimulationLog:
+    """Samples of a closed-loop run at the log rate (K samples, n vehicles), SI units.
+
+    Attributes
+    ----------
+    t : (K,) s
+    gamma, gamma_dot, gamma_ddot : (K, n)
+        Virtual times (s), rates (-) and the coordination input (1/s) applied after t.
+    x, v : (K, n, 3)
+        Flown position (m) and velocity (m/s).
+    R : (K, n, 3, 3)
+        Attitude (for the ideal follower, the attitude that flies xddot_des).
+    x_des, xdot_des, xddot_des : (K, n, 3)
+        x_d,i(gamma_i(t)) and its time derivatives by the chain rule (m, m/s, m/s^2).
+    e_x_norm : (K, n)
+        ||x_d - x|| (m).
+    x_pf_norm : (K, n)
+        ||x_PF,i|| = ||[e_x; e_v; e_R]|| (11); 0 for the ideal follower.
+    alpha : (K, n)
+        The path-following term of (20) (0 when switched off).
+    offsets : (K, n)
+        Desired offsets o(t) (s).
+    adjacency : (K, n, n) bool
+        Links A(t) (row i: whom vehicle i hears).
+    x_tc_norm : (K,)
+        ||[Q (gamma - o); gamma_dot - 1]|| (Theorem 1, Fig. 8).
+    follower : str
+        "ideal" or "se3".
+    dt_s, log_dt_s : float
+        Integration step and log interval (s).
+    delay_steps : int
+        Communication delay in steps (0: none).
+    use_alpha : bool
+    within_paper_guarantee : bool
+        False for directed links or a delay (outside Assumption 2).
+    wall_time_s : float
+        Wall-clock time of the loop (s), without compilation.
+    compile_time_s : float
+        Wall-clock time of the numba compilation, or of loading it from the cache (s).
+    """
+
+    t: NDArray[np.float64]
+    gamma: NDArray[np.float64]
+    gamma_dot: NDArray[np.float64]
+    gamma_ddot: NDArray[np.float64]
+    x: NDArray[np.float64]
+    v: NDArray[np.float64]
+    R: NDArray[np.float64]
+    x_des: NDArray[np.float64]
+    xdot_des: NDArray[np.float64]
+    xddot_des: NDArray[np.float64]
+    e_x_norm: NDArray[np.float64]
+    x_pf_norm: NDArray[np.float64]
+    alpha: NDArray[np.float64]
+    offsets: NDArray[np.float64]
+    adjacency: NDArray[np.bool_]
+    x_tc_norm: NDArray[np.float64]
+    follower: str
+    dt_s: float
+    log_dt_s: float
+    delay_steps: int
+    use_alpha: bool
+    within_paper_guarantee: bool
+    wall_time_s: float
+    compile_time_s: float
+
+
+@dataclass(frozen=True)
+class _PaddedPaths:
+    """Reference arrays for the kernel, padded over vehicles to one degree N and K pieces.
+
+    coeffs[d] : (n, K, N + 1 - d, 3), control points of d^d x / dgamma^d per piece;
+    breaks : (n, K + 1) (padded after each vehicle's own breaks); n_pieces : (n,) int64.
+    """
+
+    coeffs: tuple[NDArray[np.float64], ...]
+    breaks: NDArray[np.float64]
+    n_pieces: NDArray[np.int64]
+
+
+def _pad_paths(trajectories: Sequence[Trajectory]) -> _PaddedPaths:
+    degree = max(max(tr.degree for tr in trajectories), _DERIVATIVES - 1)
+    k_max = max(tr.n_pieces for tr in trajectories)
+    n = len(trajectories)
+    breaks = np.empty((n, k_max + 1))
+    n_pieces = np.empty(n, dtype=np.int64)
+    coeffs = [np.empty((n, k_max, degree + 1 - d, 3)) for d in range(_DERIVATIVES)]
+    for i, tr in enumerate(trajectories):
+        # Degree elevation is exact, so every vehicle can share one array shape.
+        points = np.stack([elevate(p, degree - tr.degree) for p in tr.control_points])
+        lifted = Trajectory(tr.breaks, points)
+        k = tr.n_pieces
+        n_pieces[i] = k
+        breaks[i, : k + 1] = tr.breaks
+        breaks[i, k + 1 :] = tr.breaks[-1]
+        for d in range(_DERIVATIVES):
+            dp = lifted.derivative_points(d)
+            coeffs[d][i, :k] = dp
+            coeffs[d][i, k:] = dp[-1]  # unused padding
+    return _PaddedPaths(tuple(np.ascontiguousarray(c) for c in coeffs), breaks, n_pieces)
+
+
+@njit(cache=True)
+def _path_at(gamma, breaks, n_pieces, c0, c1, c2, c3, c4, orders, out):
+    """x_d,i and its first ``orders - 1`` gamma-derivatives at gamma_i into out (n, 5, 3)."""
+    n = gamma.shape[0]
+    for i in range(n):
+        k_i = n_pieces[i]
+        g = gamma[i]
+        for d in range(_DERIVATIVES):
+            for c in range(3):
+                out[i, d, c] = 0.0
+        if g < 0.0 or g > breaks[i, k_i]:
+            # Held at the start or the goal: the derivatives stay 0.
+            last = c0.shape[2] - 1
+            for c in range(3):
+                out[i, 0, c] = c0[i, 0, 0, c] if g < 0.0 else c0[i, k_i - 1, last, c]
+            continue
+        k = 0
+        while k < k_i - 1 and g >= breaks[i, k + 1]:
+            k += 1
+        tau = (g - breaks[i, k]) / (breaks[i, k + 1] - breaks[i, k])
+        if tau > 1.0:
+            tau = 1.0
+        p = evaluate_kernel(c0[i, k], tau)
+        for c in range(3):
+            out[i, 0, c] = p[c]
+        if orders > 1:
+            p = evaluate_kernel(c1[i, k], tau)
+            for c in range(3):
+                out[i, 1, c] = p[c]
+        if orders > 2:
+            p = evaluate_kernel(c2[i, k], tau)
+            for c in range(3):
+                out[i, 2, c] = p[c]
+        if orders > 3:
+            p = evaluate_kernel(c3[i, k], tau)
+            for c in range(3):
+                out[i, 3, c] = p[c]
+        if orders > 4:
+            p = evaluate_kernel(c4[i, k], tau)
+            for c in range(3):
+                out[i, 4, c] = p[c]
+
+
+@njit(cache=True)
+def _run_steps(
+    k_begin, k_end, steps, log_every, dt, se3,
+    # coordination
+    gamma, gamma_dot, a, b, delta, use_alpha, leader_mask, leader_gamma0,
+    offset_times, offset_values, heard_ring, delay_steps,
+    # network
+    schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks,
+    # paths
+    breaks, n_pieces, c0, c1, c2, c3, c4,
+    # vehicles
+    state, mass, inertia, inertia_inv, allocation, allocation_inv, rotor_min, rotor_max,
+    gravity, gains, d_constant, d_amplitude, d_angular_frequency, d_phase, d_period, d_table,
+    # scratch
+    path, reference, positions, velocities, e_x, xdot_d, yaw_ref, gamma_ddot_zero,
+    thrust_cmd, moment_cmd, thrust, moment, x_pf, r_d, omega_d, e_omega, disturbance, r_log,
+    # logs
+    log_t, log_gamma, log_gamma_dot, log_gamma_ddot, log_x, log_v, log_R, log_x_des,
+    log_xdot_des, log_xddot_des, log_e_x, log_x_pf, log_alpha, log_offsets, log_adjacency,
+    log_x_tc,
+):  # fmt: skip
+    n = gamma.shape[0]
+    ring = heard_ring.shape[0]
+    orders = 5 if se3 else 3
+    for k in range(k_begin, k_end):
+        t = k * dt
+        _path_at(gamma, breaks, n_pieces, c0, c1, c2, c3, c4, orders, path)
+        if se3:
+            # State at t_k, kept for the log (the step below advances ``state``).
+            for i in range(n):
+                for c in range(3):
+                    positions[i, c] = state[i, c]
+                    velocities[i, c] = state[i, 3 + c]
+                    for d in range(3):
+                        r_log[i, c, d] = state[i, 6 + 3 * c + d]
+        for i in range(n):
+            for c in range(3):
+                xdot_d[i, c] = path[i, 1, c] * gamma_dot[i]
+                if not se3:
+                    positions[i, c] = path[i, 0, c]
+                e_x[i, c] = path[i, 0, c] - positions[i, c]
+        adjacency = adjacency_kernel(
+            schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks, t, positions
+        )
+        alpha = alpha_term(xdot_d, e_x, delta)
+        if not use_alpha:
+            alpha[:] = 0.0
+        offsets = offsets_kernel(offset_times, offset_values, t)
+        # What vehicle j sent D steps ago: gamma_j - o_j (the ring holds the last D + 1).
+        # Slot (k + 1) mod (D + 1) = (k - D) mod (D + 1) was written at step k - D (or holds
+        # the initial value while k < D: the history before t = 0 is taken as gamma(0) - o(0)).
+        for i in range(n):
+            heard_ring[k % ring, i] = gamma[i] - offsets[i]
+        heard = heard_ring[(k + 1) % ring]
+        gamma_ddot = coordination_acceleration_delayed(
+            gamma, gamma_dot, heard, adjacency, alpha, offsets, a, b, leader_mask,
+            leader_gamma0 + t,
+        )  # fmt: skip
+        chain_rule_kernel(path, gamma_dot, gamma_ddot, gamma_ddot_zero, gamma_ddot_zero, reference)
+        if se3:
+            if k < steps:
+                fleet_step_kernel(
+                    t, dt, state, reference, yaw_ref, mass, inertia, inertia_inv, allocation,
+                    allocation_inv, rotor_min, rotor_max, gravity, gains, d_constant,
+                    d_amplitude, d_angular_frequency, d_phase, d_period, d_table, thrust_cmd,
+                    moment_cmd, thrust, moment, x_pf, r_d, omega_d, e_omega, disturbance,
+                )  # fmt: skip
+            else:
+                geometric_control_kernel(
+                    state, reference, yaw_ref, mass, inertia, gravity, gains, thrust_cmd,
+                    moment_cmd, x_pf, r_d, omega_d, e_omega,
+                )  # fmt: skip
+        else:
+            for i in range(n):
+                for c in range(3):
+                    velocities[i, c] = reference[i, 1, c]
+
+        if k % log_every == 0:
+            j = k // log_every
+            log_t[j] = t
+            mean_e = 0.0
+            for i in range(n):
+                mean_e += gamma[i] - offsets[i]
+            mean_e /= n
+            x_tc = 0.0
+            for i in range(n):
+                dev = gamma[i] - offsets[i] - mean_e
+                x_tc += dev * dev + (gamma_dot[i] - 1.0) * (gamma_dot[i] - 1.0)
+            log_x_tc[j] = math.sqrt(x_tc)
+            if not se3:
+                accel = reference[:, 2, :].copy()
+                flat_attitude_kernel(accel, yaw_ref[:, 0].copy(), gravity, r_log)
+            for i in range(n):
+                log_gamma[j, i] = gamma[i]
+                log_gamma_dot[j, i] = gamma_dot[i]
+                log_gamma_ddot[j, i] = gamma_ddot[i]
+                log_alpha[j, i] = alpha[i]
+                log_offsets[j, i] = offsets[i]
+                ex2 = 0.0
+                pf2 = 0.0
+                for c in range(3):
+                    log_x[j, i, c] = positions[i, c]
+                    log_v[j, i, c] = velocities[i, c]
+                    log_x_des[j, i, c] = reference[i, 0, c]
+                    log_xdot_des[j, i, c] = reference[i, 1, c]
+                    log_xddot_des[j, i, c] = reference[i, 2, c]
+                    ex2 += e_x[i, c] * e_x[i, c]
+                    for d in range(3):
+                        log_R[j, i, c, d] = r_log[i, c, d]
+                if se3:
+                    for c in range(9):
+                        pf2 += x_pf[i, c] * x_pf[i, c]
+                log_e_x[j, i] = math.sqrt(ex2)
+                log_x_pf[j, i] = math.sqrt(pf2)
+                for m in range(n):
+                    log_adjacency[j, i, m] = adjacency[i, m] != 0.0
+        if k < steps:
+            h = dt
+            for i in range(n):
+                gamma[i] += h * gamma_dot[i] + 0.5 * h * h * gamma_ddot[i]
+                gamma_dot[i] += h * gamma_ddot[i]
+
+
+def _per_vehicle(value: ArrayLike | None, shape: tuple[int, ...], name: str) -> NDArray:
+    if value is None:
+        return np.zeros(shape)
+    a = np.asarray(value, dtype=float)
+    try:
+        a = np.broadcast_to(a, shape)
+    except ValueError:
+        raise ValueError(f"{name} must broadcast to shape {shape}, got {a.shape}") from None
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def _check_gain(value: float, name: str, positive: bool) -> float:
+    v = float(value)
+    if not math.isfinite(v) or v < 0 or (positive and v == 0):
+        raise ValueError(f"{name} must be {'> 0' if positive else '>= 0'}, got {value}")
+    return v
+
+
+def simulate_closed_loop(
+    trajectories: Sequence[Trajectory],
+    network: CompiledNetwork | NetworkModel,
+    *,
+    duration_s: float,
+    a: float = 1.5,
+    b: float = 3.6,
+    delta: float = 3.0,
+    gamma0: ArrayLike | None = None,
+    gamma_dot0: ArrayLike | None = None,
+    use_alpha: bool = True,
+    offsets: OffsetSchedule | None = None,
+    leader: VirtualLeader | None = None,
+    follower: Literal["ideal", "se3"] | SE3Follower = "ideal",
+    dt_s: float | None = None,
+    log_dt_s: float = 0.01,
+    chunk_s: float = 1.0,
+    progress: Callable[[float, float], None] | None = None,
+) -> SimulationLog:
+    """Run the mission's closed loop (module docstring) and return its log.
+
+    Parameters
+    ----------
+    trajectories : sequence of n Trajectory
+        Desired paths x_d,i, parametrised by the virtual time gamma_i (s).
+    network : CompiledNetwork or a network model
+        A model is compiled for n vehicles and the run's duration.
+    duration_s : float
+        Simulated time (s); rounded up to a whole number of log intervals.
+    a, b, delta : float
+        Gains of (20) (1/s^2, 1/s) and delta of alpha (m/s); the paper's 1.5, 3.6, 3 by default.
+    gamma0, gamma_dot0 : array_like (n,), optional
+        gamma(0) (default 0) and gamma_dot(0) (default 1).
+    use_alpha : bool
+        False drops alpha from (20) (the ablation of Fig. 9, red).
+    offsets : OffsetSchedule, optional
+        Desired offsets o(t) (default 0: simultaneous arrival).
+    leader : VirtualLeader, optional
+        gamma_0(t) = t + gamma0_at_zero heard by the linked vehicles.
+    follower : "ideal", "se3" or SE3Follower
+        "se3" is SE3Follower() (1.5 kg class, no disturbance, no offsets).
+    dt_s : float, optional
+        Fixed step (s); default 1e-3 for se3, 1e-2 for ideal. log_dt_s must be a multiple.
+    log_dt_s : float
+        Log interval (s).
+    chunk_s : float
+        Simulated time between progress calls (s).
+    progress : callable(t_done_s, t_total_s), optional
+        Called after every chunk.
+    """
+    trajectories = tuple(trajectories)
+    n = len(trajectories)
+    if n < 1 or not all(isinstance(tr, Trajectory) for tr in trajectories):
+        raise ValueError("trajectories must be a non-empty sequence of planner Trajectory")
+    if isinstance(follower, str):
+        if follower not in ("ideal", "se3"):
+            raise ValueError(f"follower must be 'ideal', 'se3' or an SE3Follower, got {follower!r}")
+        setup = SE3Follower() if follower == "se3" else None
+    elif isinstance(follower, SE3Follower):
+        setup = follower
+    else:
+        raise ValueError(f"follower must be 'ideal', 'se3' or an SE3Follower, got {follower!r}")
+    se3 = setup is not None
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s must be > 0, got {duration_s}")
+    a = _check_gain(a, "a", positive=False)
+    b = _check_gain(b, "b", positive=False)
+    delta = _check_gain(delta, "delta", positive=True)
+    dt = (1e-3 if se3 else 1e-2) if dt_s is None else float(dt_s)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt_s must be > 0, got {dt_s}")
+    if not (math.isfinite(log_dt_s) and log_dt_s > 0):
+        raise ValueError(f"log_dt_s must be > 0, got {log_dt_s}")
+    log_every = round(log_dt_s / dt)
+    if log_every < 1 or abs(log_every * dt - log_dt_s) > 1e-9 * log_dt_s:
+        raise ValueError(f"log_dt_s ({log_dt_s}) must be a whole multiple of dt_s ({dt})")
+    if not (math.isfinite(chunk_s) and chunk_s > 0):
+        raise ValueError(f"chunk_s must be > 0, got {chunk_s}")
+    samples = math.ceil(duration_s / (log_every * dt) - 1e-9) + 1
+    steps = (samples - 1) * log_every
+
+    if isinstance(network, CompiledNetwork):
+        net = network
+    elif isinstance(network, NetworkModel):
+        net = network.compile(n, steps * dt)
+    else:
+        raise ValueError(f"network must be a CompiledNetwork or a network model, got {network!r}")
+    if net.n != n:
+        raise ValueError(f"network is compiled for {net.n} vehicles, trajectories has {n}")
+    delay_steps = round(net.delay_s / dt)
+
+    gamma = _per_vehicle(gamma0, (n,), "gamma0").copy()
+    gamma_dot = _per_vehicle(1.0 if gamma_dot0 is None else gamma_dot0, (n,), "gamma_dot0").copy()
+    if offsets is None:
+        offsets = OffsetSchedule.constant(np.zeros(n))
+    if not isinstance(offsets, OffsetSchedule) or offsets.n != n:
+        raise ValueError(f"offsets must be an OffsetSchedule for {n} vehicles")
+    if leader is not None and (not isinstance(leader, VirtualLeader) or leader.n_vehicles != n):
+        raise ValueError(f"leader must be a VirtualLeader for {n} vehicles")
+    leader_mask = np.zeros(n) if leader is None else leader.gain_mask()
+    leader_gamma0 = 0.0 if leader is None else leader.gamma0_at_zero
+
+    paths = _pad_paths(trajectories)
+    path = np.zeros((n, _DERIVATIVES, 3))
+    reference = np.zeros((n, _DERIVATIVES, 3))
+
+    # Vehicles (placeholders for the ideal follower, which only needs gravity for R).
+    setup_ = setup or SE3Follower()
+    fleet = FleetParams.from_params(setup_.vehicle, n)
+    if setup_.gains is None:
+        gains = pack_gains([GeometricGains.for_vehicle(p) for p in fleet.vehicles], n)
+    else:
+        gains = pack_gains(setup_.gains, n)
+    disturbance = setup_.disturbance if setup_.disturbance is not None else no_disturbance(n)
+    if disturbance.n != n:
+        raise ValueError(f"disturbance is for {disturbance.n} vehicles, not {n}")
+    yaw_ref = np.zeros((n, 3))
+    yaw_ref[:, 0] = _per_vehicle(setup_.yaw_rad, (n,), "yaw_rad")
+    _path_at(gamma, *_path_args(paths), _DERIVATIVES, path)
+    zeros = np.zeros(n)
+    chain_rule_kernel(path, gamma_dot, zeros, zeros, zeros, reference)
+    r_flat = np.zeros((n, 3, 3))
+    flat_attitude_kernel(
+        np.ascontiguousarray(reference[:, 2]), yaw_ref[:, 0].copy(), fleet.gravity_mps2, r_flat
+    )
+    if se3:
+        rot = Rotation.from_rotvec(
+            _per_vehicle(setup_.attitude_offset_rad, (n, 3), "attitude_offset_rad")
+        ).as_matrix()
+        initial = QuadrotorState(
+            x=reference[:, 0] + _per_vehicle(setup_.position_offset_m, (n, 3), "position_offset_m"),
+            v=reference[:, 1]
+            + _per_vehicle(setup_.velocity_offset_mps, (n, 3), "velocity_offset_mps"),
+            R=rot @ r_flat,
+            Omega=np.zeros((n, 3)),
+        )
+        state = initial.packed()
+    else:
+        state = np.zeros((n, 18))
+    scratch = FleetScratch.empty(n)
+
+    ring = np.zeros((delay_steps + 1, n))
+    ring[:] = gamma - offsets.at(0.0)
+    logs = dict(
+        t=np.empty(samples),
+        gamma=np.empty((samples, n)),
+        gamma_dot=np.empty((samples, n)),
+        gamma_ddot=np.empty((samples, n)),
+        x=np.empty((samples, n, 3)),
+        v=np.empty((samples, n, 3)),
+        R=np.empty((samples, n, 3, 3)),
+        x_des=np.empty((samples, n, 3)),
+        xdot_des=np.empty((samples, n, 3)),
+        xddot_des=np.empty((samples, n, 3)),
+        e_x_norm=np.empty((samples, n)),
+        x_pf_norm=np.empty((samples, n)),
+        alpha=np.empty((samples, n)),
+        offsets=np.empty((samples, n)),
+        adjacency=np.empty((samples, n, n), dtype=np.bool_),
+        x_tc_norm=np.empty(samples),
+    )
+    chunk_steps = max(1, round(chunk_s / dt))
+    args_static = (
+        steps, log_every, dt, se3,
+        gamma, gamma_dot, a, b, delta, bool(use_alpha), leader_mask, leader_gamma0,
+        offsets.times, offsets.offsets, ring, delay_steps,
+        net.schedule_times, net.schedule_adjacency, float(net.range_m), float(net.loss_period_s),
+        net.loss_masks,
+        *_path_args(paths),
+        state, fleet.mass_kg, fleet.inertia, fleet.inertia_inv, fleet.allocation,
+        fleet.allocation_inv, fleet.rotor_min_n, fleet.rotor_max_n, fleet.gravity_mps2, gains,
+        *disturbance.kernel_arrays(),
+        path, reference, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
+        yaw_ref, zeros, *scratch.arrays(), r_flat,
+        *logs.values(),
+    )  # fmt: skip
+    # Zero steps: compiles (or loads from numba's cache) without running, timed apart.
+    start = time.perf_counter()
+    _run_steps(0, 0, *args_static)
+    compile_s = time.perf_counter() - start
+    wall = 0.0
+    total_s = steps * dt
+    for k0 in range(0, max(steps, 1), chunk_steps):
+        k1 = min(k0 + chunk_steps, steps)
+        start = time.perf_counter()
+        # The last chunk also takes the final sample (k = steps), which logs but does not step.
+        _run_steps(k0, k1 + 1 if k1 == steps else k1, *args_static)
+        wall += time.perf_counter() - start
+        if progress is not None:
+            progress(k1 * dt, total_s)
+    return SimulationLog(
+        **logs,
+        follower="se3" if se3 else "ideal",
+        dt_s=dt,
+        log_dt_s=log_every * dt,
+        delay_steps=delay_steps,
+        use_alpha=bool(use_alpha),
+        within_paper_guarantee=bool(net.within_paper_guarantee),
+        wall_time_s=wall,
+        compile_time_s=compile_s,
+    )
+
+
+def _path_args(paths: _PaddedPaths) -> tuple:
+    return (paths.breaks, paths.n_pieces, *paths.coeffs)

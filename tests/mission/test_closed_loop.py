@@ -1,0 +1,243 @@
+"""The compiled fleet loop of mission.closed_loop against plain Python loops, and its behaviour."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from coordination.graphs import laplacian, q_matrix
+from coordination.networks import AllToAll, Delayed, RangeLimited
+from coordination.offsets import OffsetSchedule, VirtualLeader
+from following import (
+    FleetParams,
+    GeometricGains,
+    QuadrotorState,
+    chain_rule,
+    constant_disturbance,
+    quadrotor_1p5kg,
+    random_disturbance,
+    simulate_tracking,
+)
+from mission.closed_loop import SE3Follower, simulate_closed_loop
+from planner.trajectory import bezier_trajectory, circle_trajectory
+
+
+def line(start, velocity, duration):
+    """Constant-velocity straight path (evenly spaced control points), degree 3."""
+    start, velocity = np.asarray(start, float), np.asarray(velocity, float)
+    return bezier_trajectory(start + np.linspace(0, 1, 4)[:, None] * velocity * duration, duration)
+
+
+def mixed_fleet():
+    """Three paths: a rest-to-rest quintic that ends early (clamping), a line, a circle (K > 1)."""
+    quintic = np.array([[0, 0, 1], [0, 0, 1], [0, 0, 1], [6, 2, 1], [6, 2, 1], [6, 2, 1.0]])
+    return [
+        bezier_trajectory(quintic, 1.2),
+        line([3.0, -4.0, 1.0], [-2.0, 3.0, 0.0], 5.0),
+        circle_trajectory([2.0, 1.0, 1.5], 3.0, 3.0, 0.3, 4.0),
+    ]
+
+
+def reference_ideal_loop(trajs, model, steps, dt, a, b, delta, gamma0, offsets, leader, delay):
+    """Plain Python/numpy loop of the ideal follower, written from (20) in matrix form."""
+    n = len(trajs)
+    q = q_matrix(n)
+    gamma, gamma_dot = np.array(gamma0, float), np.ones(n)
+    mask = leader.gain_mask() if leader is not None else np.zeros(n)
+    history = []  # gamma - o per step, for the delay
+    rec = {k: [] for k in ("gamma", "gamma_dot", "gamma_ddot", "x_des", "xdot_des", "xddot_des",
+                           "adjacency", "x_tc_norm")}  # fmt: skip
+    for k in range(steps + 1):
+        t = k * dt
+        x_d = np.array([tr.evaluate(g) for tr, g in zip(trajs, gamma, strict=True)])
+        d1 = np.array([tr.evaluate(g, 1) for tr, g in zip(trajs, gamma, strict=True)])
+        d2 = np.array([tr.evaluate(g, 2) for tr, g in zip(trajs, gamma, strict=True)])
+        adj = model.adjacency(t, x_d)
+        o = offsets.at(t)
+        history.append(gamma - o)
+        heard = history[max(k - delay, 0)]
+        lap = laplacian(adj)
+        xdot_d = d1 * gamma_dot[:, None]
+        e_x = np.zeros((n, 3))  # ideal following
+        alpha = (xdot_d * e_x).sum(1) / (np.linalg.norm(xdot_d, axis=1) + delta)
+        # -a L (gamma - o) with the neighbours' delayed states: -a (deg e_i - sum_j A_ij h_j)
+        consensus = lap.diagonal() * (gamma - o) - (adj * ~np.eye(n, dtype=bool)) @ heard
+        gamma0_t = leader.gamma0(t) if leader is not None else 0.0
+        gdd = (-b * (gamma_dot - 1) - a * consensus - alpha
+               - a * mask * (gamma - o - gamma0_t))  # fmt: skip
+        for key, value in (("gamma", gamma), ("gamma_dot", gamma_dot), ("gamma_ddot", gdd),
+                           ("x_des", x_d), ("xdot_des", xdot_d),
+                           ("xddot_des", d2 * gamma_dot[:, None] ** 2 + d1 * gdd[:, None]),
+                           ("adjacency", adj)):  # fmt: skip
+            rec[key].append(np.array(value))
+        rec["x_tc_norm"].append(np.linalg.norm(np.concatenate([q @ (gamma - o), gamma_dot - 1])))
+        gamma = gamma + dt * gamma_dot + 0.5 * dt**2 * gdd
+        gamma_dot = gamma_dot + dt * gdd
+    return {k: np.array(v) for k, v in rec.items()}
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.05])
+def test_ideal_loop_matches_a_plain_python_loop(delay_s):
+    trajs = mixed_fleet()
+    model = RangeLimited(6.0)
+    if delay_s:
+        model = Delayed(model, delay_s)
+    offsets = OffsetSchedule([0.0, 0.5, np.inf], [[0.0, 0.2, -0.1], [0.3, 0.0, 0.0]])
+    leader = VirtualLeader([2], 3, weight=0.5, gamma0_at_zero=0.1)
+    dt, steps = 0.01, 200
+    kw = dict(a=1.5, b=3.6, delta=3.0, gamma0=[0.4, 0.0, 1.0], offsets=offsets, leader=leader)
+    log = simulate_closed_loop(trajs, model, duration_s=steps * dt, dt_s=dt, log_dt_s=dt, **kw)
+    ref = reference_ideal_loop(trajs, model, steps, dt, **kw, delay=round(delay_s / dt))
+    assert log.t.shape == (steps + 1,)
+    for key in ("gamma", "gamma_dot", "gamma_ddot", "x_des", "xdot_des", "xddot_des",
+                "x_tc_norm"):  # fmt: skip
+        np.testing.assert_allclose(getattr(log, key), ref[key], rtol=1e-11, atol=1e-11,
+                                   err_msg=key)  # fmt: skip
+    np.testing.assert_array_equal(log.adjacency, ref["adjacency"])
+    np.testing.assert_array_equal(log.x, log.x_des)
+    np.testing.assert_array_equal(log.x_pf_norm, 0.0)
+    # The case exercises what it claims: links switch, vehicle 0 reaches its goal and holds it.
+    assert len({a.tobytes() for a in log.adjacency}) > 1
+    held = log.gamma[:, 0] > 1.2
+    assert held.any()
+    np.testing.assert_allclose(log.x_des[held, 0], [[6, 2, 1.0]] * held.sum(), atol=1e-12)
+    np.testing.assert_array_equal(log.xdot_des[held, 0], 0.0)
+    assert log.within_paper_guarantee == (delay_s == 0)
+    assert log.delay_steps == round(delay_s / dt)
+
+
+def test_two_vehicles_coordinate_at_the_rate_of_the_error_dynamics():
+    """All-to-all, n = 2: e = gamma_1 - gamma_2 obeys e'' = -b e' - 2 a e exactly."""
+    trajs = [line([0, 0, 1], [3, 0, 0], 20.0), line([0, 5, 1], [3, 0, 0], 20.0)]
+    a, b = 1.5, 3.6
+    log = simulate_closed_loop(trajs, AllToAll(), duration_s=8.0, a=a, b=b, gamma0=[0.0, 1.0],
+                               dt_s=1e-3, log_dt_s=0.01)  # fmt: skip
+    e = log.gamma[:, 0] - log.gamma[:, 1]
+    system = np.array([[0.0, 1.0], [-2 * a, -b]])
+    exact = np.array([(expm(system * t) @ [-1.0, 0.0])[0] for t in log.t])
+    np.testing.assert_allclose(e, exact, atol=2e-3)
+    assert abs(e[-1]) < 1e-2 * abs(e[0])
+    np.testing.assert_allclose(log.gamma_dot[-1], 1.0, atol=1e-2)
+    # Coordination moves both: the one ahead slows down, the one behind speeds up.
+    assert log.gamma_dot[:, 1].min() < 0.9 and log.gamma_dot[:, 0].max() > 1.1
+
+
+def test_se3_loop_matches_a_python_composition_of_the_engines():
+    """The compiled loop against one built step by step from the Python-level engine calls."""
+    trajs = mixed_fleet()
+    n, dt, steps = 3, 1e-3, 60
+    model = RangeLimited(6.0)
+    params = quadrotor_1p5kg()
+    gains = GeometricGains.for_vehicle(params)
+    offset = np.array([[0.3, -0.2, 0.1], [0.0, 0.0, 0.0], [-0.5, 0.4, 0.0]])
+    dist = constant_disturbance(n, [0.2, -0.1, 0.0], [0.01, 0.0, -0.005]) + random_disturbance(
+        n, 0.5, 0.01, duration_s=1.0, period_s=0.02, seed=7
+    )
+    follower = SE3Follower(vehicle=params, gains=gains, disturbance=dist,
+                           position_offset_m=offset, yaw_rad=[0.0, 0.5, -1.0])  # fmt: skip
+    gamma0 = np.array([0.2, 0.0, 0.5])
+    a, b, delta = 1.5, 3.6, 3.0
+    log = simulate_closed_loop(trajs, model, duration_s=steps * dt, gamma0=gamma0,
+                               follower=follower, dt_s=dt, log_dt_s=dt)  # fmt: skip
+
+    fleet = FleetParams.from_params(params, n)
+    gamma, gamma_dot = gamma0.copy(), np.ones(n)
+    state = QuadrotorState(x=log.x[0], v=log.v[0], R=log.R[0], Omega=np.zeros((n, 3)))
+    yaw = np.zeros((n, 3))
+    yaw[:, 0] = [0.0, 0.5, -1.0]
+    for k in range(steps):
+        t = k * dt
+        path = np.array(
+            [[tr.evaluate(g, d) for d in range(5)] for tr, g in zip(trajs, gamma, strict=True)]
+        )
+        adj = model.adjacency(t, state.x)
+        np.testing.assert_array_equal(log.adjacency[k], adj)
+        xdot_d = path[:, 1] * gamma_dot[:, None]
+        e_x = path[:, 0] - state.x
+        alpha = (xdot_d * e_x).sum(1) / (np.linalg.norm(xdot_d, axis=1) + delta)
+        gdd = -b * (gamma_dot - 1) - a * laplacian(adj) @ gamma - alpha
+        reference = chain_rule(path, gamma_dot, gdd)
+        np.testing.assert_allclose(log.gamma_ddot[k], gdd, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(log.alpha[k], alpha, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(log.x[k], state.x, atol=1e-9)
+        np.testing.assert_allclose(log.xddot_des[k], reference[:, 2], rtol=1e-9, atol=1e-9)
+        one = simulate_tracking(state, fleet, gains, np.stack([reference, reference]),
+                                np.stack([yaw, yaw]), dt, disturbance=dist, t0_s=t)  # fmt: skip
+        np.testing.assert_allclose(log.x_pf_norm[k], np.linalg.norm(one.x_pf[0], axis=1),
+                                   rtol=1e-9, atol=1e-12)  # fmt: skip
+        state = QuadrotorState(x=one.x[1], v=one.v[1], R=one.R[1], Omega=one.Omega[1])
+        gamma = gamma + dt * gamma_dot + 0.5 * dt**2 * gdd
+        gamma_dot = gamma_dot + dt * gdd
+    np.testing.assert_allclose(log.x[-1], state.x, atol=1e-9)
+    np.testing.assert_allclose(log.e_x_norm[0], np.linalg.norm(offset, axis=1), atol=1e-12)
+
+
+def lagging_pair(use_alpha):
+    trajs = [line([0, 0, 2], [5, 0, 0], 10.0), line([0, 6, 2], [5, 0, 0], 10.0)]
+    behind = np.array([[-2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # vehicle 0 is 2 m behind x_d
+    return simulate_closed_loop(trajs, AllToAll(), duration_s=4.0, use_alpha=use_alpha,
+                                follower=SE3Follower(position_offset_m=behind))  # fmt: skip
+
+
+def test_alpha_slows_the_virtual_time_of_a_vehicle_behind_its_reference():
+    """Remark 4: with e_x along xdot_d, alpha > 0 and gamma_ddot < 0; the reference waits."""
+    with_alpha, without = lagging_pair(True), lagging_pair(False)
+    speed, delta = 5.0, 3.0
+    assert with_alpha.alpha[0, 0] == pytest.approx(speed * 2.0 / (speed + delta), rel=1e-9)
+    assert with_alpha.gamma_ddot[0, 0] == pytest.approx(-with_alpha.alpha[0, 0], rel=1e-9)
+    assert with_alpha.gamma_dot[:, 0].min() < 0.8
+    # The vehicle on its reference slows too, to stay coordinated with the one behind.
+    assert with_alpha.gamma_dot[:, 1].min() < 0.95
+    # Without alpha the virtual times ignore the error and keep gamma_dot = 1.
+    np.testing.assert_allclose(without.gamma_dot, 1.0, atol=1e-12)
+    np.testing.assert_array_equal(without.alpha, 0.0)
+    # The reference waits, so early on the vehicle is closer to it (with alpha the vehicle
+    # approaches its desired point faster, Section V-C).
+    early = (with_alpha.t > 0.05) & (with_alpha.t <= 0.5)
+    assert np.all(with_alpha.e_x_norm[early, 0] < without.e_x_norm[early, 0] - 0.01)
+
+
+def test_runs_are_deterministic_and_independent_of_the_chunking():
+    trajs = mixed_fleet()
+    dist = random_disturbance(3, 0.5, 0.01, duration_s=2.0, seed=3)
+    follower = SE3Follower(disturbance=dist, position_offset_m=[[0.5, 0, 0]] * 3)
+    calls = []
+    one = simulate_closed_loop(trajs, RangeLimited(6.0), duration_s=1.5, follower=follower,
+                               chunk_s=0.25, progress=lambda d, t: calls.append((d, t)))  # fmt: skip
+    two = simulate_closed_loop(trajs, RangeLimited(6.0), duration_s=1.5, follower=follower,
+                               chunk_s=10.0)  # fmt: skip
+    for key in ("gamma", "gamma_dot", "gamma_ddot", "x", "v", "R", "x_pf_norm", "adjacency"):
+        np.testing.assert_array_equal(getattr(one, key), getattr(two, key), err_msg=key)
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and done[-1] == pytest.approx(1.5) and len(calls) == 6
+    assert all(t == pytest.approx(1.5) for _, t in calls)
+    other = SE3Follower(disturbance=random_disturbance(3, 0.5, 0.01, duration_s=2.0, seed=4),
+                        position_offset_m=[[0.5, 0, 0]] * 3)  # fmt: skip
+    three = simulate_closed_loop(trajs, RangeLimited(6.0), duration_s=1.5, follower=other)
+    assert not np.array_equal(one.x, three.x)
+    R = one.R.reshape(-1, 3, 3)
+    assert np.abs(np.einsum("kji,kjl->kil", R, R) - np.eye(3)).max() < 1e-12
+
+
+def test_log_grid_and_bad_input():
+    trajs = mixed_fleet()
+    log = simulate_closed_loop(trajs, AllToAll(), duration_s=1.234, log_dt_s=0.05)
+    assert log.t[-1] == pytest.approx(1.25) and np.allclose(np.diff(log.t), 0.05)
+    assert log.dt_s == 0.01 and log.follower == "ideal"
+    cases = [
+        (dict(log_dt_s=0.015), "log_dt_s"),
+        (dict(gamma0=[0.0, 1.0]), "gamma0"),
+        (dict(follower="pid"), "follower"),
+        (dict(a=-1.0), "a must be"),
+        (dict(delta=0.0), "delta must be"),
+        (dict(duration_s=-1.0), "duration_s"),
+        (dict(network=AllToAll().compile(4, 1.0)), "compiled for 4 vehicles"),
+        (dict(offsets=OffsetSchedule.constant([0.0, 1.0])), "offsets"),
+    ]
+    for kwargs, word in cases:
+        args = dict(duration_s=1.0, network=AllToAll()) | kwargs
+        with pytest.raises(ValueError, match=word):
+            simulate_closed_loop(trajs, **args)
+    with pytest.raises(ValueError, match="trajectories"):
+        simulate_closed_loop([], AllToAll(), duration_s=1.0)
