@@ -3,8 +3,10 @@ r"""The closed loop of a mission: references x_d,i(gamma_i), network, law (20), 
 One compiled (numba) loop advances the whole fleet with a fixed step h. At t_k = k h:
 
 1. each vehicle's reference and its gamma-derivatives at gamma_i(t_k), from the padded Bezier
-   arrays (:func:`planner.bernstein.evaluate_kernel`); outside [0, t_i*] the reference is held
-   at the start or goal with zero derivatives (the vehicle holds its goal);
+   arrays (:func:`planner.bernstein.trajectory_state_kernel` for x_d, x_d', x_d'' in one de
+   Casteljau pass, :func:`planner.bernstein.evaluate_kernel` on the derivative curves for
+   x_d''', x_d''''); outside [0, t_i*] the reference is held at the start or goal with zero
+   derivatives (the vehicle holds its goal);
 2. the links A(t_k) from the vehicles' actual positions (:func:`coordination.networks.
    adjacency_kernel`);
 3. alpha_i = xdot_d,i . e_x,i / (||xdot_d,i|| + delta) with xdot_d = x_d' gamma_dot
@@ -59,7 +61,7 @@ from following.disturbances import InputDisturbance, no_disturbance
 from following.quadrotor import FleetParams, QuadrotorParams, QuadrotorState, quadrotor_1p5kg
 from following.reference import chain_rule_kernel
 from following.tracking import FleetScratch, fleet_step_kernel
-from planner.bernstein import elevate, evaluate_kernel
+from planner.bernstein import elevate, evaluate_kernel, trajectory_state_kernel
 from planner.trajectory import Trajectory
 
 __all__ = ["SE3Follower", "SimulationLog", "simulate_closed_loop"]
@@ -137,6 +139,8 @@ class SimulationLog:
         False for directed links or a delay (outside Assumption 2).
     wall_time_s : float
         Wall-clock time of the loop (s), without compilation.
+    cpu_time_s : float
+        CPU time of the calling thread in the loop (s): the loop's cost on a shared machine.
     compile_time_s : float
         Wall-clock time of the numba compilation, or of loading it from the cache (s).
     """
@@ -164,6 +168,7 @@ class SimulationLog:
     use_alpha: bool
     within_paper_guarantee: bool
     wall_time_s: float
+    cpu_time_s: float
     compile_time_s: float
 
 
@@ -171,7 +176,8 @@ class SimulationLog:
 class _PaddedPaths:
     """Reference arrays for the kernel, padded over vehicles to one degree N and K pieces.
 
-    coeffs[d] : (n, K, N + 1 - d, 3), control points of d^d x / dgamma^d per piece;
+    coeffs[d] : (n, K, N + 1 - d, 3), control points of d^d x / dgamma^d per piece (d = 0..4;
+    the kernel reads d = 0, 3, 4);
     breaks : (n, K + 1) (padded after each vehicle's own breaks); n_pieces : (n,) int64.
     """
 
@@ -203,46 +209,38 @@ def _pad_paths(trajectories: Sequence[Trajectory]) -> _PaddedPaths:
 
 
 @njit(cache=True)
-def _path_at(gamma, breaks, n_pieces, c0, c1, c2, c3, c4, orders, out):
-    """x_d,i and its first ``orders - 1`` gamma-derivatives at gamma_i into out (n, 5, 3)."""
+def _path_at(gamma, breaks, n_pieces, c0, c3, c4, orders, out):
+    """x_d,i and its first ``orders - 1`` gamma-derivatives at gamma_i into out (n, 5, 3).
+
+    Position, first and second derivative come from one de Casteljau pass
+    (:func:`planner.bernstein.trajectory_state_kernel`, which also holds the start and goal
+    outside [0, t_i*]); the third and fourth, needed by the SE(3) feed-forward only, from the
+    derivative curves (:func:`planner.bernstein.evaluate_kernel`).
+    """
     n = gamma.shape[0]
     for i in range(n):
         k_i = n_pieces[i]
         g = gamma[i]
-        for d in range(_DERIVATIVES):
+        pva = trajectory_state_kernel(breaks[i, : k_i + 1], c0[i, :k_i], g)
+        for d in range(3):
             for c in range(3):
-                out[i, d, c] = 0.0
-        if g < 0.0 or g > breaks[i, k_i]:
-            # Held at the start or the goal: the derivatives stay 0.
-            last = c0.shape[2] - 1
-            for c in range(3):
-                out[i, 0, c] = c0[i, 0, 0, c] if g < 0.0 else c0[i, k_i - 1, last, c]
-            continue
+                out[i, d, c] = pva[d, c]
+        for c in range(3):
+            out[i, 3, c] = 0.0
+            out[i, 4, c] = 0.0
+        if orders <= 3 or g < 0.0 or g > breaks[i, k_i]:
+            continue  # held at the start or goal: the derivatives stay 0
         k = 0
         while k < k_i - 1 and g >= breaks[i, k + 1]:
             k += 1
         tau = (g - breaks[i, k]) / (breaks[i, k + 1] - breaks[i, k])
         if tau > 1.0:
             tau = 1.0
-        p = evaluate_kernel(c0[i, k], tau)
+        p = evaluate_kernel(c3[i, k], tau)
+        q = evaluate_kernel(c4[i, k], tau)
         for c in range(3):
-            out[i, 0, c] = p[c]
-        if orders > 1:
-            p = evaluate_kernel(c1[i, k], tau)
-            for c in range(3):
-                out[i, 1, c] = p[c]
-        if orders > 2:
-            p = evaluate_kernel(c2[i, k], tau)
-            for c in range(3):
-                out[i, 2, c] = p[c]
-        if orders > 3:
-            p = evaluate_kernel(c3[i, k], tau)
-            for c in range(3):
-                out[i, 3, c] = p[c]
-        if orders > 4:
-            p = evaluate_kernel(c4[i, k], tau)
-            for c in range(3):
-                out[i, 4, c] = p[c]
+            out[i, 3, c] = p[c]
+            out[i, 4, c] = q[c]
 
 
 @njit(cache=True)
@@ -254,7 +252,7 @@ def _run_steps(
     # network
     schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks,
     # paths
-    breaks, n_pieces, c0, c1, c2, c3, c4,
+    breaks, n_pieces, c0, c3, c4,
     # vehicles
     state, mass, inertia, inertia_inv, allocation, allocation_inv, rotor_min, rotor_max,
     gravity, gains, d_constant, d_amplitude, d_angular_frequency, d_phase, d_period, d_table,
@@ -271,7 +269,7 @@ def _run_steps(
     orders = 5 if se3 else 3
     for k in range(k_begin, k_end):
         t = k * dt
-        _path_at(gamma, breaks, n_pieces, c0, c1, c2, c3, c4, orders, path)
+        _path_at(gamma, breaks, n_pieces, c0, c3, c4, orders, path)
         if se3:
             # State at t_k, kept for the log (the step below advances ``state``).
             for i in range(n):
@@ -569,13 +567,16 @@ def simulate_closed_loop(
     _run_steps(0, 0, *args_static)
     compile_s = time.perf_counter() - start
     wall = 0.0
+    cpu = 0.0
     total_s = steps * dt
     for k0 in range(0, max(steps, 1), chunk_steps):
         k1 = min(k0 + chunk_steps, steps)
         start = time.perf_counter()
+        start_cpu = time.thread_time()
         # The last chunk also takes the final sample (k = steps), which logs but does not step.
         _run_steps(k0, k1 + 1 if k1 == steps else k1, *args_static)
         wall += time.perf_counter() - start
+        cpu += time.thread_time() - start_cpu
         if progress is not None:
             progress(k1 * dt, total_s)
     return SimulationLog(
@@ -587,9 +588,10 @@ def simulate_closed_loop(
         use_alpha=bool(use_alpha),
         within_paper_guarantee=bool(net.within_paper_guarantee),
         wall_time_s=wall,
+        cpu_time_s=cpu,
         compile_time_s=compile_s,
     )
 
 
 def _path_args(paths: _PaddedPaths) -> tuple:
-    return (paths.breaks, paths.n_pieces, *paths.coeffs)
+    return (paths.breaks, paths.n_pieces, paths.coeffs[0], paths.coeffs[3], paths.coeffs[4])
