@@ -11,6 +11,9 @@ Figures, per case:
   instant) per second, up to the page's confirmation;
 - ``server_updates_per_s``: the same without waiting for the page;
 - ``page_fps``: frames the page rendered per second meanwhile (software WebGL here);
+- ``playback_hz``: scene updates per second of the viewer's own playback loop over 3 s
+  (its target is ``playback_target_hz``), and ``playback_page_fps`` the page's frame
+  rate meanwhile;
 - ``build_s``: time to build the scene and plots; ``sync_s``: the closing round trip.
 
 Usage::
@@ -29,7 +32,7 @@ import numpy as np
 
 from planner.trajectory import bezier_trajectory
 from web.rundata import RunData, sim_from_arrays
-from web.viewer import build_scene, close_server, open_server
+from web.viewer import PLAYBACK_FPS, build_scene, close_server, open_server
 
 CHROMIUM_ARGS = [
     "--no-sandbox",
@@ -108,6 +111,21 @@ def measure(n: int, seconds: float, browser) -> dict:
         page_fps = None
         if page is not None:
             page_fps = (page.evaluate("() => window.__frames") - frames0) / total
+        # real playback: the viewer's own loop at its nominal rate
+        viewer.seek(0.0)
+        viewer.start()
+        f0 = page.evaluate("() => window.__frames") if page else 0
+        before, p0 = viewer.frames_rendered, time.perf_counter()
+        viewer.play()
+        time.sleep(3.0)
+        viewer.pause()
+        elapsed = time.perf_counter() - p0
+        playback_hz = (viewer.frames_rendered - before) / elapsed
+        playback_page_fps = None
+        if page is not None:
+            playback_page_fps = (page.evaluate("() => window.__frames") - f0) / elapsed
+        viewer.stop()
+        if page is not None:
             page.close()
         return {
             "bench": "view",
@@ -119,6 +137,9 @@ def measure(n: int, seconds: float, browser) -> dict:
             "updates_per_s": round(updates / total, 1),
             "server_updates_per_s": round(updates / pushed, 1),
             "page_fps": None if page_fps is None else round(page_fps, 1),
+            "playback_hz": round(playback_hz, 1),
+            "playback_target_hz": PLAYBACK_FPS,
+            "playback_page_fps": None if playback_page_fps is None else round(playback_page_fps, 1),
             "sync_s": None if sync_s is None else round(sync_s, 3),
             "build_s": round(build_s, 3),
         }

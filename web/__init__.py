@@ -1,1 +1,32 @@
-"""fleetsync package."""
+"""The browser viewer of a run: a live Viser scene with a timeline, and a shareable HTML file.
+
+- :func:`web.rundata.load_run` reads a run folder (plan.json, sim.npz, mission.yaml,
+  metrics.json) into a :class:`web.rundata.RunData`, raising ``mission.errors.BadInput``
+  for a missing or corrupt folder;
+- :func:`web.viewer.serve` serves it until Ctrl-C; :func:`web.viewer.build_scene` draws it
+  on a server of your own;
+- :func:`web.export.export_html` writes one self-contained HTML file that plays it.
+
+The names are loaded on first use, so ``import web`` stays cheap (``fleetsync --help``).
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+__all__ = ["RunData", "build_scene", "export_html", "load_run", "serve"]
+
+_HOME = {
+    "RunData": "web.rundata",
+    "load_run": "web.rundata",
+    "build_scene": "web.viewer",
+    "serve": "web.viewer",
+    "export_html": "web.export",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOME:
+        return getattr(import_module(_HOME[name]), name)
+    raise AttributeError(f"module 'web' has no attribute {name!r}")

@@ -21,6 +21,7 @@ __all__ = [
     "quadrotor_mesh",
     "sample_path",
     "scene_bounds",
+    "sphere_mesh",
     "vehicle_colors",
 ]
 
@@ -28,7 +29,7 @@ FloatArray = NDArray[np.float64]
 
 
 def vehicle_colors(n: int) -> NDArray[np.uint8]:
-    """n distinct RGB colours (uint8, shape (n, 3)), deterministic.
+    """n RGB colours (uint8, shape (n, 3)), deterministic, all distinct for n <= 400.
 
     Hues step by the golden angle so that neighbours in the list stay far apart for any n;
     pure red is kept free for the pairs closer than E.
@@ -121,6 +122,35 @@ def cylinder_mesh(
         raise ValueError(f"radius and half_height must be > 0 m, got {radius}, {half_height}")
     v, f = _disc([0.0, 0.0, 0.0], radius, half_height, segments)
     return v.astype(np.float32), f.astype(np.uint32)
+
+
+def sphere_mesh(
+    radius: float, rings: int = 8, segments: int = 16
+) -> tuple[NDArray[np.float32], NDArray[np.uint32]]:
+    """A UV sphere of the given radius centred on the origin, as (vertices, faces), m."""
+    if not radius > 0 or rings < 2 or segments < 3:
+        raise ValueError(
+            f"need radius > 0 m, rings >= 2, segments >= 3; got {radius}, {rings}, {segments}"
+        )
+    polar = np.linspace(0.0, np.pi, rings + 1)[1:-1]
+    azim = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    p, a = np.meshgrid(polar, azim, indexing="ij")
+    body = np.stack([np.sin(p) * np.cos(a), np.sin(p) * np.sin(a), np.cos(p)], axis=-1)
+    v = np.vstack([[[0.0, 0.0, 1.0]], body.reshape(-1, 3), [[0.0, 0.0, -1.0]]]) * radius
+    top, bottom = 0, v.shape[0] - 1
+
+    def ring(r: int, k: int) -> int:
+        return 1 + r * segments + k % segments
+
+    faces = []
+    for k in range(segments):
+        faces.append([top, ring(0, k), ring(0, k + 1)])
+        faces.append([bottom, ring(rings - 2, k + 1), ring(rings - 2, k)])
+        for r in range(rings - 2):
+            a0, a1 = ring(r, k), ring(r, k + 1)
+            b0, b1 = ring(r + 1, k), ring(r + 1, k + 1)
+            faces += [[a0, b0, b1], [a0, b1, a1]]
+    return v.astype(np.float32), np.array(faces, dtype=np.uint32)
 
 
 def box_edges(lo: ArrayLike, hi: ArrayLike) -> FloatArray:

@@ -42,7 +42,7 @@ PLAN_FORMAT = "fleetsync.plan/1"
 FloatArray = NDArray[np.float64]
 Obstacle = Sphere | Box | Cylinder
 
-#: Arrays sim.npz must hold for the viewer (DESIGN.md); x_des and names are optional.
+#: Arrays sim.npz must hold for the viewer (DESIGN.md); x_des, R and names are optional.
 _SIM_REQUIRED = ("t", "gamma", "gamma_dot", "x", "adjacency")
 
 
@@ -66,6 +66,8 @@ class SimData:
         Actual and desired positions, m (x_des = x_d,i(gamma_i(t))).
     adjacency : ndarray, shape (K, n, n), bool
         Communication links at each log time (A_ij: i hears j).
+    wxyz : ndarray, shape (K, n, 4), or None
+        Attitude quaternions (scalar first) from the logged rotation matrices R, if any.
     """
 
     t: FloatArray
@@ -74,6 +76,7 @@ class SimData:
     x: FloatArray
     x_des: FloatArray
     adjacency: NDArray[np.bool_]
+    wxyz: FloatArray | None = None
 
     @property
     def n_vehicles(self) -> int:
@@ -279,7 +282,7 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
     ----------
     arrays : mapping
         At least t (K,), gamma, gamma_dot (K, n), x (K, n, 3), adjacency (K, n, n);
-        optionally x_des (K, n, 3) (defaults to x).
+        optionally x_des (K, n, 3) (defaults to x) and the attitude R (K, n, 3, 3).
     n : int
         Number of vehicles of the plan.
     source : str
@@ -312,10 +315,11 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
         "x": (k, n, 3),
         "x_des": (k, n, 3),
         "adjacency": (k, n, n),
+        "R": (k, n, 3, 3),
     }
     out: dict[str, NDArray[Any]] = {"t": t}
     for key, shape in expected.items():
-        if key == "x_des" and key not in arrays:
+        if key in ("x_des", "R") and key not in arrays:
             continue
         a = get(key, bool if key == "adjacency" else np.float64)
         if a.shape != shape:
@@ -327,6 +331,12 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
             raise BadInput(f"{source}: {key} holds non-finite values")
         out[key] = a
     out.setdefault("x_des", out["x"])
+    wxyz = None
+    if "R" in out:
+        from scipy.spatial.transform import Rotation
+
+        xyzw = Rotation.from_matrix(out["R"].reshape(-1, 3, 3)).as_quat()
+        wxyz = _readonly(xyzw[:, [3, 0, 1, 2]].reshape(k, n, 4))
     return SimData(
         t=_readonly(out["t"]),
         gamma=_readonly(out["gamma"]),
@@ -334,6 +344,7 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
         x=_readonly(out["x"]),
         x_des=_readonly(out["x_des"]),
         adjacency=_readonly(out["adjacency"], bool),
+        wxyz=wxyz,
     )
 
 
@@ -352,7 +363,7 @@ def read_sim(path: Path, names: tuple[str, ...]) -> SimData:
             )
         if logged != list(names):
             order = np.array([logged.index(name) for name in names])
-            for key in ("gamma", "gamma_dot", "x", "x_des"):
+            for key in ("gamma", "gamma_dot", "x", "x_des", "R"):
                 if key in arrays and np.ndim(arrays[key]) >= 2:
                     if np.shape(arrays[key])[1] == len(order):
                         arrays[key] = np.asarray(arrays[key])[:, order]

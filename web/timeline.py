@@ -49,6 +49,9 @@ class Frame:
         Vehicle positions, m.
     x_des : ndarray, shape (n, 3)
         Reference positions x_d,i(gamma_i(t)), m.
+    wxyz : ndarray, shape (n, 4)
+        Attitudes (scalar-first quaternions) of the latest log sample; level without a log
+        of R.
     links : ndarray, shape (p, 2), int
         Undirected communication links (i < j) at t; empty without a simulation.
     close : ndarray, shape (q, 2), int
@@ -58,6 +61,7 @@ class Frame:
     t: float
     x: FloatArray
     x_des: FloatArray
+    wxyz: FloatArray
     links: NDArray[np.intp]
     close: NDArray[np.intp]
 
@@ -140,12 +144,17 @@ def frame_at(run: RunData, t: float) -> Frame:
     t = float(np.clip(t, 0.0, run.duration_s))
     x = positions_at(run, [t])[0]
     x_des = positions_at(run, [t], reference=True)[0]
+    wxyz = np.tile([1.0, 0.0, 0.0, 0.0], (run.n_vehicles, 1))
     if run.sim is not None:
         k = int(np.clip(np.searchsorted(run.sim.t, t, side="right") - 1, 0, len(run.sim.t) - 1))
         links = link_pairs(run.sim.adjacency[k])
+        if run.sim.wxyz is not None:
+            wxyz = run.sim.wxyz[k]
     else:
         links = np.empty((0, 2), dtype=np.intp)
-    return Frame(t=t, x=x, x_des=x_des, links=links, close=close_pairs(x, run.clearance_m))
+    return Frame(
+        t=t, x=x, x_des=x_des, wxyz=wxyz, links=links, close=close_pairs(x, run.clearance_m)
+    )
 
 
 def min_separation(x: ArrayLike) -> FloatArray:

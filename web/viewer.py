@@ -3,7 +3,8 @@
 The scene (z up) holds a ground grid, the geofence box, obstacles, each vehicle's planned
 path in its own colour, the vehicles as small quadrotors with labels, their trails, the
 communication links of the current instant and, in red, every pair closer than the
-clearance E. The GUI has play/pause, a time slider, the playback speed, toggles for the
+clearance E (a segment between them and a halo of radius E/2 around each, so halos overlap
+exactly when a pair is too close). The GUI has play/pause, a time slider, the playback speed, toggles for the
 layers and uPlot charts of gamma_i(t), gamma_dot_i(t), mu_hat(t) (Fig. 5) and the minimum
 separation against E, each with the current time marked.
 
@@ -63,6 +64,7 @@ MU_HAT_BUDGET = 4_000_000
 _LINK_RGB = (90, 120, 200)
 _CLOSE_RGB = (230, 20, 20)
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
+_HIDDEN_SCALE = 1e-6  # a batched instance that is not shown
 
 
 def _hex(rgb: Any) -> str:
@@ -127,7 +129,9 @@ class MissionViewer:
         self._plot_wall = 0.0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.frames_rendered = 0  # scene updates sent so far (for benchmarks)
         self._frame = timeline.frame_at(run, 0.0)
+        self._oriented = run.sim is not None and run.sim.wxyz is not None
         self._colors = geometry.vehicle_colors(run.n_vehicles)
         self._times = timeline.log_times(run)
         self._build_scene()
@@ -379,6 +383,23 @@ class MissionViewer:
             "/close_pairs", empty, _CLOSE_RGB, thickness=5.0, thickness_units="screen",
             visible=False,
         )  # fmt: skip
+        self._halos = None
+        if run.clearance_m is not None:
+            # radius E/2: two halos overlap exactly when their vehicles are closer than E
+            hv, hf = geometry.sphere_mesh(0.5 * run.clearance_m)
+            self._halos = scene.add_batched_meshes_simple(
+                "/close_halos",
+                hv,
+                hf,
+                batched_wxyzs=np.tile(_IDENTITY, (run.n_vehicles, 1)),
+                batched_positions=x0,
+                batched_scales=np.full(run.n_vehicles, _HIDDEN_SCALE),
+                batched_colors=_CLOSE_RGB,
+                opacity=0.35,
+                cast_shadow=False,
+                receive_shadow=False,
+                visible=False,
+            )
         self._trail_colors = np.broadcast_to(
             self._colors[:, None, None, :], (run.n_vehicles, TRAIL_POINTS - 1, 2, 3)
         ).reshape(-1, 2, 3)
@@ -437,12 +458,16 @@ class MissionViewer:
             with self.server.atomic():
                 if self.batched:
                     self._bodies.batched_positions = frame.x
+                    if self._oriented:
+                        self._bodies.batched_wxyzs = frame.wxyz
                     if self.layers["labels"]:
                         for i, label in enumerate(self._labels):
                             label.position = frame.x[i] + self._label_offset
                 else:
                     for i, handle in enumerate(self._frames):
                         handle.position = frame.x[i]
+                        if self._oriented:
+                            handle.wxyz = frame.wxyz[i]
                 if self._references is not None:
                     if self.layers["references"]:
                         self._references.batched_positions = frame.x_des
@@ -468,8 +493,18 @@ class MissionViewer:
                     _CLOSE_RGB,
                     True,
                 )
+                if self._halos is not None:
+                    if len(frame.close):
+                        scales = np.full(run.n_vehicles, _HIDDEN_SCALE)
+                        scales[np.unique(frame.close)] = 1.0
+                        self._halos.batched_positions = x
+                        self._halos.batched_scales = scales
+                        self._halos.visible = True
+                    elif self._halos.visible:
+                        self._halos.visible = False
             self._frame = frame
             self._time = frame.t
+            self.frames_rendered += 1
             self._update_plots(force=force_plots)
 
     def _update_plots(self, force: bool) -> None:

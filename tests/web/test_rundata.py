@@ -103,6 +103,11 @@ CORRUPTIONS = {
         "sim.npz",
         "strictly increasing",
     ),
+    "npz R wrong shape": (
+        _write_sim(lambda a: a.update(R=np.zeros((len(a["t"]), 4, 3)))),
+        "sim.npz",
+        "R must have shape",
+    ),
     "npz NaN": (
         _write_sim(lambda a: a["x"].__setitem__((5, 1, 0), np.nan)),
         "sim.npz",
@@ -159,3 +164,23 @@ def test_a_mission_and_trajectories_give_the_same_run_as_the_folder(tmp_path):
     assert len(direct.obstacles) == len(from_folder.obstacles) == 3
     np.testing.assert_array_equal(direct.geofence[1], from_folder.geofence[1])
     assert direct.source == "crossing" and direct.sim is None
+
+
+def test_a_vehicle_with_breaks_is_read_as_a_piecewise_trajectory(tmp_path):
+    from planner.trajectory import circle_trajectory
+
+    circle = circle_trajectory([0, 0, 2], 2.0, 1.0, 0.0, 12.0)
+    plan = runs.plan_dict(2)
+    plan["vehicles"][1] = {
+        "name": "orbit",
+        "t_final": 12.0,
+        "breaks": circle.breaks.tolist(),
+        "control_points": circle.control_points.tolist(),
+    }
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "plan.json").write_text(json.dumps(plan))
+    run = load_run(folder)
+    t = np.linspace(0.0, 12.0, 37)
+    np.testing.assert_allclose(run.trajectories[1].evaluate(t), circle.evaluate(t))
+    assert run.duration_s == 12.0

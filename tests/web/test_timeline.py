@@ -126,3 +126,9 @@ def test_vehicle_colours_are_distinct_for_any_fleet(n):
     c = geometry.vehicle_colors(n)
     assert c.shape == (n, 3)
     assert len({tuple(row) for row in c}) == n
+
+
+def test_sphere_mesh_vertices_lie_on_the_sphere_and_faces_are_valid():
+    v, f = geometry.sphere_mesh(0.5)
+    np.testing.assert_allclose(np.linalg.norm(v, axis=1), 0.5, rtol=1e-6)
+    assert f.min() == 0 and f.max() == len(v) - 1

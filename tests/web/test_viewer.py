@@ -94,8 +94,10 @@ def test_pairs_closer_than_e_are_drawn_only_while_they_are(server, run_dir):
     viewer.seek(float(run.sim.t[k]))
     assert viewer._close.visible
     np.testing.assert_allclose(viewer._close.points[0], run.sim.x[k, :2], atol=1e-5)
+    assert viewer._halos.visible
+    np.testing.assert_array_equal(viewer._halos.batched_scales > 0.5, [True, True, False, False])
     viewer.seek(0.5)
-    assert not viewer._close.visible
+    assert not viewer._close.visible and not viewer._halos.visible
 
 
 def test_a_plan_only_run_animates_at_nominal_pace(server, tmp_path):
@@ -193,3 +195,26 @@ def test_frame_times_cover_the_timeline_and_refuse_bad_rates():
         frame_times(7.0, 0.0)
     with pytest.raises(ValueError, match="frames"):
         frame_times(MAX_FRAMES, 10.0)
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_logged_attitudes_turn_the_vehicles(server, tmp_path, batched):
+    folder = runs.write_run(tmp_path / "run", mission=False)
+    arrays = runs.sim_arrays()
+    k, n = arrays["x"].shape[:2]
+    yaw = np.linspace(0.0, np.pi / 2, k)[:, None] * np.arange(1, n + 1)[None] / n
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.zeros((k, n, 3, 3))
+    rot[..., 0, 0], rot[..., 0, 1], rot[..., 1, 0], rot[..., 1, 1] = c, -s, s, c
+    rot[..., 2, 2] = 1.0
+    np.savez(folder / "sim.npz", R=rot, **arrays)
+    run = load_run(folder)
+    viewer = build_scene(server, run, batched=batched, environment_map=False)
+    j = 400
+    viewer.seek(float(run.sim.t[j]))
+    if batched:
+        wxyz = np.asarray(viewer._bodies.batched_wxyzs, dtype=float)
+    else:
+        wxyz = np.stack([np.asarray(f.wxyz, dtype=float) for f in viewer._frames])
+    expected = np.stack([np.cos(yaw[j] / 2), 0 * yaw[j], 0 * yaw[j], np.sin(yaw[j] / 2)], axis=1)
+    np.testing.assert_allclose(np.abs(np.sum(wxyz * expected, axis=1)), 1.0, atol=1e-5)
