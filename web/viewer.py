@@ -240,8 +240,9 @@ class MissionViewer:
             raise ValueError(f"layer must be one of {', '.join(LAYERS)}, got {layer!r}")
         with self._lock:
             self.layers[layer] = bool(visible)
-            if self.gui is not None and self.gui.toggles[layer].value != bool(visible):
-                self.gui.toggles[layer].value = bool(visible)
+            toggle = self.gui.toggles.get(layer) if self.gui is not None else None
+            if toggle is not None and toggle.value != bool(visible):
+                toggle.value = bool(visible)
                 return  # the checkbox callback comes back here
             self._render(self._time)
             if layer == "paths":

@@ -121,7 +121,7 @@ def test_plots_mark_the_current_time(server, run_dir):
         assert marked.min() <= 3.0 <= marked.max()
 
 
-def test_serve_prints_nothing_itself_when_given_on_ready_and_serves_the_page(run_dir):
+def test_serve_prints_nothing_itself_when_given_on_ready_and_serves_the_page(run_dir, capsys):
     stop = threading.Event()
     urls: list[str] = []
     thread = threading.Thread(
@@ -139,6 +139,7 @@ def test_serve_prints_nothing_itself_when_given_on_ready_and_serves_the_page(run
         stop.set()
         thread.join(timeout=20)
     assert not thread.is_alive()
+    assert capsys.readouterr().out == ""
 
 
 def test_serve_exits_cleanly_on_ctrl_c(run_dir):
