@@ -24,22 +24,22 @@ vehicles:
 clearance: 0.5
 geofence: {min: [-4, -4, 0], max: [4, 4, 3]}
 
-# Both vehicles get the same circle; they differ only in their virtual time gamma.
+# The same circle for both; uav2 starts half a revolution ahead (180 deg of phase).
 paths:
   uav1: {type: circle, center: [0, 0, 1], radius: 2.0, speed: 1.0, phase_deg: 0, duration: 160}
-  uav2: {type: circle, center: [0, 0, 1], radius: 2.0, speed: 1.0, phase_deg: 0, duration: 160}
+  uav2: {type: circle, center: [0, 0, 1], radius: 2.0, speed: 1.0, phase_deg: 180, duration: 160}
 
 coordination:
   a: 3.0                     # the flight test's gains (Section VI)
   b: 5.0
   delta: 5.0
-  # uav2 is half a revolution ahead at the start: a phase separation of 180 deg.
-  initial_gamma: {uav1: 0.0, uav2: 6.283}
-  offsets:                   # desired gamma_i offsets d_i, s (phase = d / 12.566 s * 360 deg)
-    - {t: 0, offsets: {uav1: 0.0, uav2: 6.283}}      # 180 deg
-    - {t: 40, offsets: {uav1: 0.0, uav2: 3.1416}}    # 90 deg
-    - {t: 54, offsets: {uav1: 0.0, uav2: 6.283}}     # 180 deg
-    - {t: 90, offsets: {uav1: 0.0, uav2: 9.4248}}    # 270 deg
+  # Desired offsets d_i of gamma_i - gamma_j = d_i - d_j, s: a path-time offset of d s
+  # changes the phase separation by d / 12.566 s * 360 deg (from the 180 deg of the paths).
+  offsets:
+    - {t: 0, offsets: {uav2: 0.0}}          # 180 deg
+    - {t: 40, offsets: {uav2: -3.1416}}     # 90 deg, for 14 s as in the flight test
+    - {t: 54, offsets: {uav2: 0.0}}         # 180 deg
+    - {t: 90, offsets: {uav2: 3.1416}}      # 270 deg
 
 network: {type: all_to_all, qos_window_s: 1.0}
 

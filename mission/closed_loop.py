@@ -513,7 +513,8 @@ def simulate_closed_loop(
     )
     if se3:
         rot = Rotation.from_rotvec(
-            _per_vehicle(setup_.attitude_offset_rad, (n, 3), "attitude_offset_rad")
+            # scipy needs a writable buffer, and _per_vehicle may return a read-only broadcast
+            np.array(_per_vehicle(setup_.attitude_offset_rad, (n, 3), "attitude_offset_rad"))
         ).as_matrix()
         initial = QuadrotorState(
             x=reference[:, 0] + _per_vehicle(setup_.position_offset_m, (n, 3), "position_offset_m"),

@@ -1,0 +1,128 @@
+"""Figures of a simulated mission, in the style of the paper's Figs. 4-9.
+
+Every function takes arrays and returns a :class:`matplotlib.figure.Figure` built without
+pyplot, so no global figure state is kept and nothing needs a display.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
+
+__all__ = [
+    "coordination_figure",
+    "qos_figure",
+    "separation_figure",
+    "x_tc_figure",
+]
+
+
+def _colors(n: int) -> list:
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10" if n <= 10 else "turbo"]
+    return [cmap(i % 10) if n <= 10 else cmap(i / max(n - 1, 1)) for i in range(n)]
+
+
+def coordination_figure(
+    t: ArrayLike,
+    gamma: ArrayLike,
+    gamma_dot: ArrayLike,
+    gamma_ddot: ArrayLike,
+    names: Sequence[str],
+    title: str = "",
+) -> Figure:
+    """gamma_i(t), gamma_dot_i(t) and the coordination input gamma_ddot_i(t) (Figs. 4, 6, 7)."""
+    t = np.asarray(t)
+    fig = Figure(figsize=(7.5, 8.0), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    colors = _colors(len(names))
+    for data, ax, label in zip(
+        (gamma, gamma_dot, gamma_ddot),
+        axes,
+        (r"$\gamma_i$ [s]", r"$\dot\gamma_i$", r"$\ddot\gamma_i$ [1/s]"),
+        strict=True,
+    ):
+        data = np.asarray(data)
+        for i, name in enumerate(names):
+            ax.plot(t, data[:, i], color=colors[i], lw=1.2, label=name)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].plot(t, t, "k--", lw=0.8, label="t")
+    axes[1].axhline(1.0, color="k", ls="--", lw=0.8)
+    axes[0].legend(ncol=min(len(names) + 1, 5), fontsize=7, loc="upper left")
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(title or "Time coordination")
+    return fig
+
+
+def qos_figure(t: ArrayLike, mu_hat: ArrayLike, window_s: float, title: str = "") -> Figure:
+    """The QoS estimate mu_hat(t) of Fig. 5."""
+    fig = Figure(figsize=(7.0, 3.2), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(np.asarray(t), np.asarray(mu_hat), color="tab:blue", lw=1.5)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"$\hat\mu(t)$")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.set_title(title or rf"QoS estimate, T = {window_s:g} s")
+    return fig
+
+
+def x_tc_figure(curves: dict[str, tuple[ArrayLike, ArrayLike]], title: str = "") -> Figure:
+    """||x_TC(t)|| for one or more runs (Fig. 8: blue V-A, red V-B, green V-C)."""
+    fig = Figure(figsize=(7.0, 3.4), layout="constrained")
+    ax = fig.subplots()
+    palette = {"V-A": "tab:blue", "V-B": "tab:red", "V-C": "tab:green"}
+    for label, (t, norm) in curves.items():
+        ax.semilogy(
+            np.asarray(t),
+            np.maximum(np.asarray(norm), 1e-12),
+            lw=1.5,
+            label=label,
+            color=palette.get(label),
+        )
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"$\|x_{TC}(t)\|$")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Time-coordination error")
+    return fig
+
+
+def separation_figure(
+    curves: dict[str, tuple[ArrayLike, ArrayLike]],
+    clearance_m: float,
+    title: str = "",
+) -> Figure:
+    """Minimum pairwise distance min_ij ||x_i(t) - x_j(t)|| over time against E (Fig. 9).
+
+    ``curves`` maps a label to (t (K,), x (K, n, 3)).
+    """
+    fig = Figure(figsize=(7.0, 3.4), layout="constrained")
+    ax = fig.subplots()
+    palette = {"ideal": "tab:blue", "with alpha": "tab:green", "without alpha": "tab:red"}
+    for label, (t, x) in curves.items():
+        ax.plot(
+            np.asarray(t), min_pairwise_distance(x), lw=1.5, label=label, color=palette.get(label)
+        )
+    ax.axhline(clearance_m, color="k", ls="--", lw=1.0, label=f"E = {clearance_m:g} m")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"$\min_{i\neq j}\|x_i - x_j\|$ [m]")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Separation between the vehicles")
+    return fig
+
+
+def min_pairwise_distance(x: ArrayLike) -> np.ndarray:
+    """min over pairs of ||x_i - x_j|| per sample, x of shape (K, n, 3) -> (K,)."""
+    x = np.asarray(x, dtype=float)
+    n = x.shape[1]
+    iu, ju = np.triu_indices(n, 1)
+    d = np.linalg.norm(x[:, iu] - x[:, ju], axis=-1)
+    return d.min(axis=1)

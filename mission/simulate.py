@@ -1,0 +1,237 @@
+"""The simulation stage: a mission's closed loop (law (20) over its network, its follower).
+
+:func:`simulate_mission` turns the mission's coordination, network, following and
+simulation settings into the inputs of :func:`mission.closed_loop.simulate_closed_loop`,
+runs it, and computes the metrics of :mod:`mission.metrics`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coordination.offsets import OffsetSchedule, VirtualLeader
+from following.controller import GeometricGains
+from following.disturbances import (
+    InputDisturbance,
+    constant_disturbance,
+    no_disturbance,
+    random_disturbance,
+    sinusoidal_disturbance,
+)
+from following.quadrotor import QuadrotorParams, crazyflie, quadrotor_1p5kg
+from mission.closed_loop import SE3Follower, SimulationLog, simulate_closed_loop
+from mission.metrics import simulation_metrics
+from mission.spec import Disturbance, Mission, QuadrotorModel
+from mission.translate import (
+    check_qos_window,
+    initial_gamma,
+    initial_gamma_dot,
+    network_model,
+    offset_schedule_arrays,
+)
+from planner.trajectory import Trajectory
+
+__all__ = ["SimulationOutcome", "quadrotor_params", "se3_follower", "simulate_mission"]
+
+
+@dataclass(frozen=True)
+class SimulationOutcome:
+    """A closed-loop run and its metrics (flat dict, SI units)."""
+
+    log: SimulationLog
+    metrics: dict[str, Any]
+
+
+def quadrotor_params(model: QuadrotorModel) -> QuadrotorParams:
+    """The :class:`following.quadrotor.QuadrotorParams` of a mission's vehicle model."""
+    params = quadrotor_1p5kg() if model.preset == "1.5kg" else crazyflie()
+    overrides: dict[str, Any] = {}
+    if model.mass_kg is not None:
+        overrides["mass_kg"] = model.mass_kg
+    if model.inertia_kg_m2 is not None:
+        overrides["inertia_kgm2"] = np.array(model.inertia_kg_m2)
+    if model.arm_length_m is not None:
+        overrides["arm_length_m"] = model.arm_length_m
+    if model.rotor_thrust_max_n is not None:
+        overrides["rotor_thrust_max_n"] = model.rotor_thrust_max_n
+    if model.yaw_moment_coefficient_m is not None:
+        overrides["yaw_moment_coefficient_m"] = model.yaw_moment_coefficient_m
+    return dataclasses.replace(params, **overrides) if overrides else params
+
+
+def _channel(
+    d: Disturbance, n: int, duration_s: float, seed: int, thrust: bool
+) -> InputDisturbance:
+    bound = d.bound
+    thrust_value, moment_value = (bound, 0.0) if thrust else (0.0, bound)
+    if d.kind == "none" or bound == 0:
+        return no_disturbance(n)
+    if d.kind == "constant":
+        return constant_disturbance(n, thrust_value, moment_value)
+    if d.kind == "sinusoid":
+        return sinusoidal_disturbance(n, thrust_value, moment_value, d.frequency_hz)
+    return random_disturbance(
+        n,
+        thrust_value,
+        moment_value,
+        duration_s=duration_s,
+        period_s=1.0 / d.frequency_hz,
+        seed=seed,
+    )
+
+
+def se3_follower(m: Mission, duration_s: float) -> SE3Follower:
+    """The SE(3) follower set-up of a mission: vehicles, gains, disturbances, offsets."""
+    n = len(m.vehicles)
+    vehicles = [quadrotor_params(v.model) for v in m.vehicles]  # type: ignore[arg-type]
+    g = m.following.gains
+    gains: list[GeometricGains] | None = None
+    if any(k is not None for k in (g.k_x, g.k_v, g.k_R, g.k_omega)):
+        gains = []
+        for params in vehicles:
+            base = GeometricGains.for_vehicle(params)
+            gains.append(
+                GeometricGains(
+                    base.k_x if g.k_x is None else g.k_x,
+                    base.k_v if g.k_v is None else g.k_v,
+                    base.k_R if g.k_R is None else g.k_R,
+                    base.k_Omega if g.k_omega is None else g.k_omega,
+                )
+            )
+    dist = m.following.disturbances
+    # thrust and moment draw from different streams of the one seed
+    disturbance = _channel(dist.thrust, n, duration_s, dist.seed * 2, True) + _channel(
+        dist.moment, n, duration_s, dist.seed * 2 + 1, False
+    )
+    offsets = m.following.initial_offsets
+    pos = np.array([offsets[k].position if k in offsets else [0.0] * 3 for k in m.names])
+    vel = np.array([offsets[k].velocity if k in offsets else [0.0] * 3 for k in m.names])
+    att = np.radians(
+        np.array([offsets[k].attitude_deg if k in offsets else [0.0] * 3 for k in m.names])
+    )
+    return SE3Follower(
+        vehicle=vehicles,
+        gains=gains,
+        disturbance=disturbance,
+        position_offset_m=pos,
+        velocity_offset_mps=vel,
+        attitude_offset_rad=att,
+    )
+
+
+def simulation_duration(m: Mission, trajectories: Sequence[Trajectory]) -> float:
+    """The simulated time: the mission's, or the longest path plus 2 s."""
+    if m.simulation.duration_s is not None:
+        return float(m.simulation.duration_s)
+    return float(max(tr.duration for tr in trajectories) + 2.0)
+
+
+def simulate_mission(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    *,
+    use_alpha: bool | None = None,
+    network_type: str | None = None,
+    follower: str | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> SimulationOutcome:
+    """Simulate a mission along its paths.
+
+    Parameters
+    ----------
+    m : Mission
+    trajectories : sequence of Trajectory
+        The paths x_d,i in the order of ``m.vehicles`` (planned or given).
+    use_alpha, network_type, follower : optional
+        Overrides of the mission's settings (the paper's ablations).
+    progress : callable(t_done_s, t_total_s), optional
+    """
+    if network_type is not None or follower is not None or use_alpha is not None:
+        changes: dict[str, Any] = {}
+        if network_type is not None:
+            changes["network"] = m.network.model_copy(update={"type": network_type})
+        if follower is not None:
+            changes["following"] = m.following.model_copy(update={"type": follower})
+        if use_alpha is not None:
+            changes["coordination"] = m.coordination.model_copy(update={"use_alpha": use_alpha})
+        m = m.model_copy(update=changes)
+    duration = simulation_duration(m, trajectories)
+    check_qos_window(m, duration)
+    n = len(m.vehicles)
+    times, values = offset_schedule_arrays(m)
+    offsets = OffsetSchedule(times, values)
+    leader = None
+    if m.coordination.leader:
+        leader = VirtualLeader([m.names.index(name) for name in m.coordination.leader], n)
+    is_se3 = m.following.type == "se3"
+    follow: Any = se3_follower(m, duration) if is_se3 else "ideal"
+    step = m.simulation.step_s or (1e-3 if is_se3 else 1e-2)
+    log_dt = 1.0 / m.simulation.log_rate_hz
+    log_dt = max(step, round(log_dt / step) * step)
+    c = m.coordination
+    log = simulate_closed_loop(
+        trajectories,
+        network_model(m, duration),
+        duration_s=duration,
+        a=c.a,
+        b=c.b,
+        delta=c.delta,
+        gamma0=initial_gamma(m),
+        gamma_dot0=initial_gamma_dot(m),
+        use_alpha=c.use_alpha,
+        offsets=offsets,
+        leader=leader,
+        follower=follow,
+        dt_s=step,
+        log_dt_s=log_dt,
+        progress=progress,
+    )
+    metrics = simulation_metrics(
+        log.t,
+        log.gamma,
+        log.gamma_dot,
+        log.gamma_ddot,
+        log.x,
+        log.x_des,
+        log.xdot_des,
+        log.xddot_des,
+        m.names,
+        m.clearance,
+        np.array([v.limits.v_max for v in m.vehicles]),
+        np.array([v.limits.a_max for v in m.vehicles]),
+        np.array([tr.duration for tr in trajectories]),
+        offsets=log.offsets,
+    )
+    metrics["follower"] = m.following.type
+    metrics["network"] = m.network.type
+    metrics["use_alpha"] = c.use_alpha
+    metrics["within_paper_guarantee"] = bool(log.within_paper_guarantee)
+    metrics["step_s"] = step
+    metrics["duration_s"] = duration
+    return SimulationOutcome(log, metrics)
+
+
+def sim_arrays(m: Mission, log: SimulationLog) -> dict[str, np.ndarray]:
+    """The arrays of ``sim.npz`` (DESIGN.md), plus the extra logged signals."""
+    return {
+        "t": log.t,
+        "names": np.array(m.names),
+        "gamma": log.gamma,
+        "gamma_dot": log.gamma_dot,
+        "gamma_ddot": log.gamma_ddot,
+        "x": log.x,
+        "x_des": log.x_des,
+        "v": log.v,
+        "xdot_des": log.xdot_des,
+        "adjacency": log.adjacency.astype(bool),
+        "e_x_norm": log.e_x_norm,
+        "x_pf_norm": log.x_pf_norm,
+        "x_tc_norm": log.x_tc_norm,
+        "offsets": log.offsets,
+        "R": log.R,
+    }
