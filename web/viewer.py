@@ -408,9 +408,9 @@ class MissionViewer:
         extent = float(max(np.max(hi - lo), 1.0))
         self.server.initial_camera.look_at = tuple(float(c) for c in center)
         self.server.initial_camera.position = (
-            float(center[0] - 0.9 * extent),
-            float(center[1] - 1.1 * extent),
-            float(center[2] + 0.9 * extent),
+            float(center[0] - 0.7 * extent),
+            float(center[1] - 0.9 * extent),
+            float(center[2] + 0.7 * extent),
         )
 
     def _pale(self, i: int) -> NDArray[np.uint8]:
