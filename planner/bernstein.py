@@ -563,7 +563,11 @@ def _batch_tol(tol: ArrayLike, m: int) -> FloatArray:
 
 
 def certified_minimum_batch(
-    coeffs: ArrayLike, tol: ArrayLike = 1e-6, *, max_depth: int = 52
+    coeffs: ArrayLike,
+    tol: ArrayLike = 1e-6,
+    *,
+    max_depth: int = 52,
+    max_boxes: int = 4096,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     r"""Certified minima of many scalar polynomials on [0, 1], by branch and bound.
 
@@ -576,7 +580,8 @@ def certified_minimum_batch(
 
     The lower bound subtracts an allowance for rounding of (levels + 1) * N * eps * max|c|
     (each de Casteljau level is a convex combination), so it is sound in floating point for
-    the given coefficients.
+    the given coefficients. For the same reason a requested tol below the floating-point
+    resolution 4 (max_depth + 1) N eps max|c| is raised to it.
 
     Parameters
     ----------
@@ -585,8 +590,11 @@ def certified_minimum_batch(
     tol : float or array_like, shape (m,)
         Requested width upper - lower per polynomial, > 0.
     max_depth : int
-        Most bisection levels; reached only when tol is below the rounding allowance, in
-        which case the returned width exceeds tol (the interval stays valid).
+        Most bisection levels.
+    max_boxes : int
+        Most live boxes per polynomial (a guard for plateaus flatter than tol over a wide
+        range). A polynomial that reaches either limit stops refining: its interval stays
+        valid but may be wider than tol.
 
     Returns
     -------
@@ -601,8 +609,10 @@ def certified_minimum_batch(
     max_depth = _degree(max_depth, "max_depth")
     m, n1 = c.shape
     n = n1 - 1
-    tol_arr = _batch_tol(tol, m)
+    max_boxes = _degree(max_boxes, "max_boxes")
     scale = np.abs(c).max(axis=1) if m else np.zeros(0)
+    resolution = 4.0 * (max_depth + 1) * max(n, 1) * _EPS * scale
+    tol_arr = np.maximum(_batch_tol(tol, m), resolution)
     lm, rm = _subdivision_matrices(n, 0.5)
     lmt, rmt = lm.T.copy(), rm.T.copy()
 
@@ -622,6 +632,8 @@ def certified_minimum_batch(
         active = box_lower < upper[owner] - tol_arr[owner]
         if depth == max_depth:
             active[:] = False
+        crowded = np.bincount(owner[active], minlength=m) > max_boxes // 2
+        active &= ~crowded[owner]
         done = ~active
         np.minimum.at(settled, owner[done], box_lower[done])
         if not active.any():
@@ -646,7 +658,11 @@ def certified_minimum_batch(
 
 
 def certified_maximum_batch(
-    coeffs: ArrayLike, tol: ArrayLike = 1e-6, *, max_depth: int = 52
+    coeffs: ArrayLike,
+    tol: ArrayLike = 1e-6,
+    *,
+    max_depth: int = 52,
+    max_boxes: int = 4096,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Certified maxima of many scalar polynomials: the minima of -p.
 
@@ -656,7 +672,7 @@ def certified_maximum_batch(
         p(tau) = lower <= max_{[0,1]} p <= upper.
     """
     lo, hi, tau = certified_minimum_batch(
-        -np.asarray(coeffs, dtype=np.float64), tol, max_depth=max_depth
+        -np.asarray(coeffs, dtype=np.float64), tol, max_depth=max_depth, max_boxes=max_boxes
     )
     return -hi, -lo, tau
 

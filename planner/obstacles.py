@@ -62,6 +62,23 @@ def _result(d: FloatArray, single: bool) -> FloatArray | float:
     return float(d[0]) if single else d
 
 
+def _boxes(lo: ArrayLike, hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    lo_a = np.atleast_2d(np.asarray(lo, dtype=np.float64))
+    hi_a = np.atleast_2d(np.asarray(hi, dtype=np.float64))
+    if lo_a.shape != hi_a.shape or lo_a.ndim != 2 or lo_a.shape[1] != 3:
+        raise ValueError(
+            f"lo and hi must both have shape (m, 3) or (3,), got {np.shape(lo)} and {np.shape(hi)}"
+        )
+    if np.any(lo_a > hi_a):
+        raise ValueError("lo must be <= hi on every axis")
+    return lo_a, hi_a
+
+
+def _gap(lo: FloatArray, hi: FloatArray, olo: FloatArray, ohi: FloatArray) -> FloatArray:
+    """Per-axis gap between intervals [lo, hi] and [olo, ohi] (0 where they overlap)."""
+    return np.maximum(0.0, np.maximum(olo - hi, lo - ohi))
+
+
 @dataclass(frozen=True, eq=False)
 class Sphere:
     """Sphere of centre ``center`` (m) and radius ``radius`` (m)."""
@@ -81,6 +98,15 @@ class Sphere:
     def aabb(self) -> tuple[FloatArray, FloatArray]:
         """Axis-aligned bounding box (lo, hi), m."""
         return self.center - self.radius, self.center + self.radius
+
+    def box_distance(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
+        """Exact distance (m) from the sphere to axis-aligned boxes [lo, hi] (m, 3); 0 if they meet.
+
+        The nearest box point to the centre is the centre clamped to the box.
+        """
+        lo_a, hi_a = _boxes(lo, hi)
+        gap = _gap(lo_a, hi_a, self.center, self.center)
+        return np.maximum(np.linalg.norm(gap, axis=1) - self.radius, 0.0)
 
     def fcl_object(self) -> fcl.CollisionObject:
         """python-fcl collision object at the obstacle's pose."""
@@ -111,6 +137,16 @@ class Box:
     def aabb(self) -> tuple[FloatArray, FloatArray]:
         """Axis-aligned bounding box (lo, hi), m."""
         return self.center - self.half_extents, self.center + self.half_extents
+
+    def box_distance(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
+        """Exact distance (m) from the box to axis-aligned boxes [lo, hi] (m, 3); 0 if they meet.
+
+        Both are products of intervals, so the squared distance is the sum of the squared
+        per-axis interval gaps.
+        """
+        lo_a, hi_a = _boxes(lo, hi)
+        olo, ohi = self.aabb()
+        return np.linalg.norm(_gap(lo_a, hi_a, olo, ohi), axis=1)
 
     def fcl_object(self) -> fcl.CollisionObject:
         """python-fcl collision object at the obstacle's pose."""
@@ -147,6 +183,19 @@ class Cylinder:
         """Axis-aligned bounding box (lo, hi), m."""
         h = np.array([self.radius, self.radius, self.half_height])
         return self.center - h, self.center + h
+
+    def box_distance(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
+        """Exact distance (m) from the cylinder to axis-aligned boxes [lo, hi] (m, 3); 0 if they meet.
+
+        Cylinder and box are both (planar set) x (interval in z), so the squared distance is
+        the squared rectangle-to-disk distance in xy plus the squared gap in z.
+        """
+        lo_a, hi_a = _boxes(lo, hi)
+        c = self.center
+        xy_gap = _gap(lo_a[:, :2], hi_a[:, :2], c[:2], c[:2])
+        d_xy = np.maximum(np.linalg.norm(xy_gap, axis=1) - self.radius, 0.0)
+        d_z = _gap(lo_a[:, 2], hi_a[:, 2], c[2] - self.half_height, c[2] + self.half_height)
+        return np.hypot(d_xy, d_z)
 
     def fcl_object(self) -> fcl.CollisionObject:
         """python-fcl collision object at the obstacle's pose (fcl's cylinder axis is z)."""
