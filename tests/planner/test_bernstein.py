@@ -264,3 +264,32 @@ def test_kernels_agree_with_numpy_evaluation():
 def test_bad_input_names_the_argument(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_linear_maps_apply_to_casadi_symbols():
+    # the planner multiplies symbolic control points by these numpy matrices
+    import casadi
+
+    degree = 6
+    rng = np.random.default_rng(5)
+    values = rng.normal(size=(degree + 1, 3))
+    points = casadi.SX.sym("P", degree + 1, 3)
+    lm, _ = bz.subdivision_matrices(degree, 0.3)
+    maps = {
+        "derivative": (bz.derivative_matrix(degree), bz.derivative(values)),
+        "elevation": (bz.elevation_matrix(degree, 2), bz.elevate(values, 2)),
+        "subdivision": (lm, bz.subdivide(values, 0.3)[0]),
+        "restriction": (
+            bz.restriction_matrix(degree, 0.2, 0.7),
+            bz.restrict(values, 0.2, 0.7),
+        ),
+    }
+    for name, (matrix, expected) in maps.items():
+        fn = casadi.Function(name, [points], [casadi.mtimes(matrix, points)])
+        np.testing.assert_allclose(np.array(fn(values)), expected, atol=1e-12, err_msg=name)
+    x = points[:, 0]
+    sq = casadi.mtimes(bz.product_matrix(degree, degree), casadi.vec(casadi.mtimes(x, x.T)))
+    fn = casadi.Function("sq", [points], [sq])
+    np.testing.assert_allclose(
+        np.array(fn(values)).ravel(), bz.product(values[:, 0], values[:, 0]), atol=1e-12
+    )
