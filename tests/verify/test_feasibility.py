@@ -1,0 +1,240 @@
+"""Bound (21) (ERRATA form), the guaranteed separation of Remark 6, and gain tuning."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coordination.graphs import laplacian, q_matrix
+from verify.certificate import LaplacianSchedule
+from verify.feasibility import (
+    MissionLimits,
+    admissible_error,
+    alpha_gain,
+    coordination_gain_bound,
+    guaranteed_separation,
+    required_clearance,
+    x_tc_norm,
+)
+from verify.sdp_full import certify_full_state
+from verify.tuning import tune_gains
+
+LIMITS = MissionLimits(v_min=0.5, v_max=6.0, a_max=8.0, v_dmin=1.0, v_dmax=5.0, a_dmax=3.0)
+
+
+def _worst_case_limits_hold(m, kappa1, kappa2, lim, g, g_alpha):
+    """(6)-(7) under the worst case the proof allows, evaluated directly (not via the module)."""
+    kappa = kappa1 + g_alpha * kappa2
+    gd_min, gd_max = 1.0 - kappa * m, 1.0 + kappa * m
+    gdd_max = g * kappa * m + g_alpha * m
+    ok6 = np.all(gd_min * lim.v_dmin >= lim.v_min - 1e-12) and np.all(
+        gd_max * lim.v_dmax <= lim.v_max + 1e-12
+    )
+    ok7 = np.all(gdd_max * lim.v_dmax + gd_max**2 * lim.a_dmax <= lim.a_max * (1 + 1e-12))
+    return bool(ok6 and ok7)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    kappa1=st.floats(1.0, 50.0),
+    kappa2=st.floats(0.0, 20.0),
+    a=st.floats(0.1, 5.0),
+    b=st.floats(0.1, 20.0),
+    lnorm=st.floats(0.5, 32.0),
+    g_alpha=st.floats(0.05, 1.0),
+    v_dmax=st.floats(0.5, 10.0),
+    margin=st.floats(1.01, 3.0),
+    a_dmax=st.floats(0.5, 5.0),
+    a_ratio=st.floats(1.01, 6.0),
+)
+def test_admissible_error_is_exactly_where_the_limits_stop_holding(
+    kappa1, kappa2, a, b, lnorm, g_alpha, v_dmax, margin, a_dmax, a_ratio
+) -> None:
+    lim = MissionLimits(
+        v_min=0.5 * v_dmax / margin,
+        v_max=v_dmax * margin,
+        a_max=a_dmax * a_ratio,
+        v_dmin=0.5 * v_dmax,
+        v_dmax=v_dmax,
+        a_dmax=a_dmax,
+    )
+    res = admissible_error(kappa1, kappa2, lim, a=a, b=b, laplacian_norm=lnorm, g_alpha=g_alpha)
+    g = coordination_gain_bound(a, b, lnorm)
+    assert res.bound > 0
+    assert _worst_case_limits_hold(res.bound, kappa1, kappa2, lim, g, g_alpha)
+    assert not _worst_case_limits_hold(res.bound * 1.001 + 1e-12, kappa1, kappa2, lim, g, g_alpha)
+    assert res.binding in {
+        "speed (6)",
+        "acceleration (7), gamma_dot^2 term",
+        "acceleration (7), combined",
+    }
+    assert res.bound == min(res.speed_term, res.accel_term, res.combined_term)
+
+
+def test_binding_limit_and_meets() -> None:
+    tight_speed = MissionLimits(
+        v_min=0.99, v_max=5.01, a_max=100.0, v_dmin=1.0, v_dmax=5.0, a_dmax=1.0
+    )
+    res = admissible_error(4.0, 0.5, tight_speed, a=1.5, b=3.6, laplacian_norm=8.0)
+    assert res.binding == "speed (6)"
+    assert res.bound == pytest.approx(0.002 / 4.5)
+    assert res.meets is None
+    res = admissible_error(
+        4.0, 0.5, tight_speed, a=1.5, b=3.6, laplacian_norm=8.0, x_tc0_norm=1e-4, rho=1e-4
+    )
+    assert res.meets is True
+    res = admissible_error(
+        4.0, 0.5, tight_speed, a=1.5, b=3.6, laplacian_norm=8.0, x_tc0_norm=1.0, rho=0.0
+    )
+    assert res.meets is False
+    assert res.to_dict()["admissible_met"] is False
+
+
+def test_limits_without_room_give_zero() -> None:
+    lim = MissionLimits(v_min=1.0, v_max=6.0, a_max=8.0, v_dmin=1.0, v_dmax=5.0, a_dmax=3.0)
+    assert admissible_error(4.0, 0.5, lim, a=1.5, b=3.6, laplacian_norm=8.0).bound == 0.0
+    lim = MissionLimits(v_min=0.5, v_max=6.0, a_max=3.0, v_dmin=1.0, v_dmax=5.0, a_dmax=3.0)
+    assert admissible_error(4.0, 0.5, lim, a=1.5, b=3.6, laplacian_norm=8.0).bound == 0.0
+
+
+def test_per_vehicle_limits_take_the_worst_vehicle() -> None:
+    shared = admissible_error(3.0, 1.0, LIMITS, a=1.5, b=3.6, laplacian_norm=8.0)
+    per = MissionLimits(
+        v_min=[0.5, 0.5, 0.99], v_max=6.0, a_max=8.0, v_dmin=1.0, v_dmax=5.0, a_dmax=3.0
+    )
+    worse = admissible_error(3.0, 1.0, per, a=1.5, b=3.6, laplacian_norm=8.0)
+    assert worse.bound < shared.bound and worse.binding == "speed (6)"
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 10_000), n=st.integers(2, 9), a=st.floats(0.1, 4.0), b=st.floats(0.1, 10.0)
+)
+def test_g_bounds_the_coordination_acceleration(seed, n, a, b) -> None:
+    # |gamma_ddot_i + alpha_i| = |(b z + a L Q^T xi)_i| <= G ||x_TC||
+    rng = np.random.default_rng(seed)
+    adj = np.triu((rng.random((n, n)) < 0.6).astype(float), 1)
+    lap = laplacian(adj + adj.T)
+    lnorm = np.linalg.eigvalsh(lap)[-1]
+    q = q_matrix(n)
+    mat = np.hstack([a * lap @ q.T, b * np.eye(n)])
+    assert np.linalg.norm(mat, 2) <= coordination_gain_bound(a, b, lnorm) * (1 + 1e-12)
+
+
+def test_x_tc_norm_ignores_a_common_shift_and_uses_offsets() -> None:
+    g = np.array([2.0, 0.0, 0.0, 3.0])
+    gd = np.array([1.0, 1.2, 0.8, 1.0])
+    base = x_tc_norm(g, gd)
+    assert x_tc_norm(g + 7.0, gd) == pytest.approx(base)
+    assert x_tc_norm(g, np.ones(4)) == pytest.approx(np.linalg.norm(g - g.mean()))
+    assert x_tc_norm(g, np.ones(4), offsets0=g) == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="gamma0"):
+        x_tc_norm([1.0], [1.0])
+    with pytest.raises(ValueError, match="offsets0"):
+        x_tc_norm(g, gd, offsets0=[0.0])
+
+
+def test_guaranteed_separation_and_required_clearance_agree() -> None:
+    kw = {"kappa1": 4.0, "kappa2": 0.4, "x_tc0_norm": 0.05, "rho": 0.1, "v_dmax": 5.0}
+    need = required_clearance(**kw, min_separation_m=0.5)
+    sep = guaranteed_separation(need, **kw, min_separation_m=0.5)
+    assert sep.guaranteed_m == pytest.approx(0.5)
+    assert sep.required_clearance_m == pytest.approx(need)
+    xi_sup = 4.0 * 0.05 + 0.4 * 0.1
+    assert sep.timing_loss_m == pytest.approx(math.sqrt(2) * 5.0 * xi_sup)
+    assert sep.following_loss_m == pytest.approx(math.sqrt(2) * 0.1)
+    # a smaller alpha gain (larger delta) needs less clearance
+    assert required_clearance(**kw, g_alpha=alpha_gain(5.0, 3.0)) < required_clearance(**kw)
+    low = guaranteed_separation(1.0, **kw)
+    assert low.guaranteed_m < 1.0 and low.to_dict()["guaranteed_separation_m"] == low.guaranteed_m
+
+
+def test_swap8_style_separation_with_a_certificate() -> None:
+    # all-to-all, paper gains: the full-state certificate gives a usable margin where the
+    # paper's chain gives none
+    sched = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, 8, 8)))
+    cert = certify_full_state(sched, 1.5, 3.6)
+    gamma0 = np.array([2.0, 0, 0, 3.0, 0, 1.0, 0, 1.5])
+    x0 = x_tc_norm(gamma0, np.ones(8))
+    sep = guaranteed_separation(
+        1.0, kappa1=cert.kappa1, kappa2=cert.kappa2, x_tc0_norm=x0, rho=0.0, v_dmax=6.5
+    )
+    assert sep.xi_sup == pytest.approx(cert.kappa1 * x0)
+    assert sep.guaranteed_m < 1.0 < sep.required_clearance_m
+
+
+@pytest.mark.parametrize(
+    "call, word",
+    [
+        (lambda: MissionLimits(v_min=0.0, v_max=6, a_max=8, v_dmin=1, v_dmax=5, a_dmax=3), "v_min"),
+        (
+            lambda: MissionLimits(
+                v_min=[1, 2], v_max=[1, 2, 3], a_max=8, v_dmin=1, v_dmax=5, a_dmax=3
+            ),
+            "shape",
+        ),
+        (
+            lambda: admissible_error(1.0, 1.0, LIMITS, a=1, b=1, laplacian_norm=1, g_alpha=2.0),
+            "g_alpha",
+        ),
+        (lambda: admissible_error(-1.0, 1.0, LIMITS, a=1, b=1, laplacian_norm=1), "kappa1"),
+        (lambda: admissible_error(1.0, 1.0, LIMITS, a=1, b=1, laplacian_norm=1, rho=-1.0), "rho"),
+        (lambda: alpha_gain(5.0, 0.0), "delta"),
+        (
+            lambda: guaranteed_separation(-1.0, kappa1=1, kappa2=1, x_tc0_norm=0, rho=0, v_dmax=1),
+            "planned",
+        ),
+        (lambda: required_clearance(1, 1, x_tc0_norm=math.nan, rho=0, v_dmax=1), "x_tc0_norm"),
+    ],
+)
+def test_bad_input_names_the_argument(call, word) -> None:
+    with pytest.raises(ValueError, match=word):
+        call()
+
+
+# ------------------------------------------------------------------------------- tuning
+
+
+def _small_schedule() -> LaplacianSchedule:
+    ring = np.zeros((4, 4))
+    for i in range(4):
+        ring[i, (i + 1) % 4] = ring[(i + 1) % 4, i] = 1.0
+    return LaplacianSchedule.from_adjacency([0.0, 0.6, 1.0], np.array([ring, np.zeros((4, 4))]))
+
+
+def test_tuning_finds_gains_at_least_as_good_as_any_it_tried() -> None:
+    sched = _small_schedule()
+    res = tune_gains(
+        sched, LIMITS, grid=3, a_range=(0.3, 3.0), b_range=(1.0, 10.0), deltas=(1.0, 3.0)
+    )
+    assert res.certificate.valid
+    assert res.delta == 3.0  # a larger delta never hurts bound (21)
+    assert res.evaluated == 9 + 8
+    finite = res.history[np.isfinite(res.history[:, 3])]
+    assert finite.size and res.value >= finite[:, 3].max() * (1 - 1e-2)
+    # the reported bound is the one of the reported certificate
+    again = admissible_error(
+        res.certificate.kappa1, res.certificate.kappa2, LIMITS, a=res.a, b=res.b,
+        laplacian_norm=sched.laplacian_norm, g_alpha=alpha_gain(6.0, res.delta),
+    )  # fmt: skip
+    assert res.admissible.bound == pytest.approx(again.bound)
+    assert res.to_dict()["tuned_a"] == res.a
+
+
+def test_tuning_for_rate_respects_the_mission() -> None:
+    sched = _small_schedule()
+    res = tune_gains(
+        sched, LIMITS, objective="rate", grid=3, a_range=(0.3, 3.0), b_range=(1.0, 10.0),
+        x_tc0_norm=1e-3, rho=1e-3, deltas=(1.0, 3.0),
+    )  # fmt: skip
+    assert res.certificate.valid and res.admissible.meets
+    assert res.value == pytest.approx(res.certificate.rate, rel=0.05)
+    assert res.delta == 3.0  # ties go to the larger delta
+    with pytest.raises(ValueError, match="objective"):
+        tune_gains(sched, LIMITS, objective="speed")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="a_range"):
+        tune_gains(sched, LIMITS, a_range=(2.0, 1.0))

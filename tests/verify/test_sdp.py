@@ -1,0 +1,277 @@
+"""SDP and transition-matrix certificates: engine pieces, structure, and the paper's all-to-all case."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coordination.graphs import laplacian, q_matrix
+from verify import sdp
+from verify.certificate import LaplacianSchedule
+from verify.paper_bounds import paper_bounds
+from verify.sdp_full import certify_full_state, error_dynamics_matrix, invariant_blocks
+from verify.sdp_reduced import certify_reduced
+
+N8_ALL = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, 8, 8)), "periodic")
+
+
+def _ring(n: int, hops: int = 1) -> np.ndarray:
+    adj = np.zeros((n, n))
+    for i in range(n):
+        for h in range(1, hops + 1):
+            adj[i, (i + h) % n] = adj[(i + h) % n, i] = 1.0
+    return adj
+
+
+def _random_schedule(seed: int, n: int, s: int, p: float = 0.5) -> LaplacianSchedule:
+    rng = np.random.default_rng(seed)
+    adj = []
+    for _ in range(s):
+        a = np.triu((rng.random((n, n)) < p).astype(float), 1)
+        adj.append(a + a.T)
+    adj[0] = np.ones((n, n))  # keeps the union connected
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.2, 0.6, s))])
+    return LaplacianSchedule.from_adjacency(t, np.array(adj), "periodic")
+
+
+# ---------------------------------------------------------------- the paper's all-to-all case
+
+
+def test_paper_all_to_all_sdp_certifies_the_true_rate_where_the_chain_fails() -> None:
+    a, b = 1.5, 3.6
+    # the true rate of the error dynamics: eigenvalues of s^2 + b s + a n = 0
+    true_rate = -np.linalg.eigvals(
+        error_dynamics_matrix(laplacian(np.ones((8, 8))), a, b)
+    ).real.max()
+    assert true_rate == pytest.approx(1.8)
+    assert not paper_bounds(a, b, 8, 1.0, 1.0).valid
+    assert not certify_reduced(N8_ALL, a, b).valid  # the chain fails with SDP constants too
+    for form in ("sampled", "pwl"):
+        cert = certify_full_state(N8_ALL, a, b, form=form)
+        assert cert.valid, cert.reason
+        assert cert.recheck.valid
+        assert 0.9 * true_rate <= cert.rate <= true_rate
+        assert cert.floquet_rate == pytest.approx(true_rate, rel=1e-9)
+        assert 1.0 <= cert.kappa1 < 5.0
+        assert 0.0 < cert.kappa2 < 1.0
+        assert cert.block_sizes == (2, 1)  # n - 1 identical 2x2 blocks certified once, + mean
+
+
+def test_full_state_certificate_lifts_to_original_coordinates() -> None:
+    cert = certify_full_state(N8_ALL, 1.5, 3.6)
+    w = cert.w_knots
+    assert w.shape == (2, 15, 15)
+    a_mat = error_dynamics_matrix(N8_ALL.laplacians[0], 1.5, 3.6)
+    # the sampled condition over the one interval, in the original coordinates [xi; z]
+    f = sla.expm(a_mat * 1.0)
+    gap = w[0] - np.exp(2 * cert.rate * 1.0) * f.T @ w[1] @ f
+    assert np.linalg.eigvalsh(gap)[0] >= -1e-12 * np.abs(w[0]).max()
+    assert np.allclose(w[0], w[1])  # periodic closure
+    d = cert.to_dict()
+    assert d["full_valid"] is True and d["full_recheck_valid"] is True
+    assert d["full_rate_fraction_of_floquet"] > 0.9
+
+
+def test_sdp_tightens_the_transition_matrix_certificate() -> None:
+    sched = _random_schedule(3, 4, 6)
+    lyap = certify_full_state(sched, 1.5, 3.6, engine="lyapunov", with_gain=False)
+    tight = certify_full_state(sched, 1.5, 3.6, engine="sdp", with_gain=False)
+    assert lyap.valid and tight.valid
+    assert tight.engine == "sdp" and lyap.engine == "lyapunov"
+    assert tight.rate >= lyap.rate * 0.999
+    # at a common rate the SDP's transient constant is no worse
+    rate = 0.8 * lyap.floquet_rate
+    lyap = certify_full_state(sched, 1.5, 3.6, engine="lyapunov", rate=rate, with_gain=False)
+    tight = certify_full_state(sched, 1.5, 3.6, engine="sdp", rate=rate, with_gain=False)
+    assert lyap.valid and tight.valid
+    assert tight.kappa1 <= lyap.kappa1 * 1.01
+
+
+def test_fixed_rate_and_unreachable_rate() -> None:
+    sched = _random_schedule(5, 4, 4)
+    top = certify_full_state(sched, 1.0, 2.0, with_gain=False).floquet_rate
+    half = certify_full_state(sched, 1.0, 2.0, rate=0.5 * top, with_gain=False)
+    assert half.valid and half.rate == pytest.approx(0.5 * top, rel=1e-9)
+    over = certify_full_state(sched, 1.0, 2.0, rate=1.01 * top)
+    assert not over.valid and "not below" in over.reason
+
+
+def test_never_connected_network_has_no_certificate() -> None:
+    adj = np.zeros((2, 4, 4))
+    adj[0, 0, 1] = adj[0, 1, 0] = 1.0
+    adj[1, 2, 3] = adj[1, 3, 2] = 1.0  # the union is two components: PE fails
+    sched = LaplacianSchedule.from_adjacency([0.0, 0.5, 1.0], adj)
+    cert = certify_full_state(sched, 1.0, 2.0)
+    assert not cert.valid and "Floquet" in cert.reason
+    red = certify_reduced(sched, 1.0, 2.0)
+    assert not red.valid and not red.p_valid
+
+
+def test_terminal_schedule_with_disconnected_final_graph_fails() -> None:
+    adj = np.ones((2, 4, 4))
+    adj[1] = 0.0
+    sched = LaplacianSchedule.from_adjacency([0.0, 1.0, 2.0], adj, "terminal")
+    assert not certify_full_state(sched, 1.0, 2.0).valid
+    # the same graphs repeated periodically are PE
+    periodic = LaplacianSchedule.from_adjacency([0.0, 1.0, 2.0], adj, "periodic")
+    assert certify_full_state(periodic, 1.0, 2.0).valid
+
+
+# -------------------------------------------------------------------------------- structure
+
+
+def test_all_to_all_with_blackouts_is_one_merged_2x2_block() -> None:
+    n = 6
+    lbar = q_matrix(n) @ laplacian(np.array([np.ones((n, n)), np.zeros((n, n))])) @ q_matrix(n).T
+    blocks = invariant_blocks(lbar)
+    assert len(blocks) == 1 and blocks[0].d == 1 and len(blocks[0].bases) == n - 1
+
+
+def test_circulant_graphs_commute_and_split_into_scalar_blocks() -> None:
+    n = 8
+    q = q_matrix(n)
+    lbar = q @ laplacian(np.array([_ring(n, 1), _ring(n, 2), np.zeros((n, n))])) @ q.T
+    blocks = invariant_blocks(lbar)
+    assert all(blk.d == 1 for blk in blocks)
+    assert sum(len(blk.bases) for blk in blocks) == n - 1
+    assert len(blocks) < n - 1  # the ring spectra repeat: copies are merged
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(3, 7), s=st.integers(1, 4))
+def test_blocks_are_an_orthonormal_invariant_decomposition(seed: int, n: int, s: int) -> None:
+    rng = np.random.default_rng(seed)
+    q = q_matrix(n)
+    kind = seed % 3
+    mats = []
+    for _ in range(s):
+        if kind == 0:  # random graphs: generally nothing to split
+            a = np.triu((rng.random((n, n)) < 0.5).astype(float), 1)
+            mats.append(a + a.T)
+        elif kind == 1:  # circulant: commuting
+            mats.append(_ring(n, int(rng.integers(1, n // 2 + 1))) * rng.uniform(0.5, 2))
+        else:  # all-to-all or nothing
+            mats.append(np.ones((n, n)) * float(rng.integers(0, 2)))
+    lbars = q @ laplacian(np.array(mats)) @ q.T
+    blocks = invariant_blocks(lbars)
+    u = np.hstack([b for blk in blocks for b in blk.bases])
+    assert u.shape == (n - 1, n - 1)
+    assert np.allclose(u.T @ u, np.eye(n - 1), atol=1e-9)
+    for blk in blocks:
+        for basis in blk.bases:
+            for s_i, lb in enumerate(lbars):
+                # invariant, and the copy's restriction is the block's
+                assert np.allclose(lb @ basis, basis @ (basis.T @ lb @ basis), atol=1e-8)
+                assert np.allclose(basis.T @ lb @ basis, blk.lbars[s_i], atol=1e-8)
+
+
+# ---------------------------------------------------------------------------- engine pieces
+
+
+def test_floquet_rate_of_a_constant_system_is_its_spectral_abscissa() -> None:
+    a_mat = np.array([[0.0, 1.0], [-4.0, -1.0]])
+    system = sdp.PiecewiseSystem(np.array([0.0, 0.3, 1.0]), np.array([a_mat, a_mat]), "periodic")
+    assert sdp.floquet_rate(system) == pytest.approx(0.5, rel=1e-10)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), frac=st.floats(0.05, 0.95))
+def test_transition_matrix_certificate_satisfies_its_knot_lmis(seed: int, frac: float) -> None:
+    sched = _random_schedule(seed, 4, 3)
+    q = q_matrix(4)
+    blk = invariant_blocks(q @ sched.laplacians @ q.T)[0]
+    a_seg = np.array([blk.a_matrix(s, 1.5, 3.0) for s in range(sched.num_intervals)])
+    system = sdp.PiecewiseSystem(sched.switch_times, a_seg, "periodic")
+    f = sdp.transition_matrices(system)
+    rate = frac * sdp.floquet_rate(system, f)
+    qk = system.steps[:, None, None] * np.eye(system.m)[None]
+    w = sdp.sampled_lyapunov(f, system.steps, rate, qk, "periodic")
+    assert w is not None
+    for k in range(system.num_intervals):
+        gap = w[k] - np.exp(2 * rate * system.steps[k]) * f[k].T @ w[k + 1] @ f[k]
+        assert np.linalg.eigvalsh(gap)[0] > 0
+    assert np.all(sdp.sampled_rates(f, system.steps, w, "periodic") >= rate)
+
+
+def test_sdp_problems_are_dpp_so_bisection_compiles_once() -> None:
+    a_mat = np.array([[0.0, 1.0], [-2.0, -1.5]])
+    system = sdp.PiecewiseSystem(np.array([0.0, 0.5, 1.0]), np.array([a_mat, a_mat]), "periodic")
+    f = sdp.transition_matrices(system)
+    for prob in (
+        sdp.SampledSDP(system, f),
+        sdp.PwlSDP(system),
+        sdp.PwlGainSDP(system, np.array([[0.0], [-1.0]])),
+    ):
+        assert prob.problem.is_dcp(dpp=True)
+    solver = sdp.SampledSDP(system, f)
+    w1, w2 = solver.solve(0.2), solver.solve(0.6)
+    assert w1 is not None and w2 is not None
+    assert np.all(sdp.sampled_rates(f, system.steps, w2, "periodic") >= 0.6)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), h=st.floats(0.05, 2.0))
+def test_expm_enclosure_bounds_the_sampled_norms(seed: int, h: float) -> None:
+    rng = np.random.default_rng(seed)
+    m = 3
+    a_mat = rng.standard_normal((m, m))
+    w = rng.standard_normal((m, m))
+    w = w @ w.T + 0.5 * np.eye(m)
+    ev, v = np.linalg.eigh(w)
+    w_inv_sqrt = (v / np.sqrt(ev)) @ v.T
+    growth = sdp.log_norm_in_metric(a_mat, w)
+    sup, integral = sdp.expm_norm_enclosure(a_mat, h, None, w_inv_sqrt, growth)
+    s = np.linspace(0.0, h, 2001)
+    vals = np.array([np.linalg.norm(sla.expm(a_mat * si) @ w_inv_sqrt, 2) for si in s])
+    assert sup >= vals.max() * (1 - 1e-12)
+    assert integral >= np.trapezoid(vals, s) * (1 - 1e-3)
+    assert sup <= vals.max() * 1.05  # and not wildly loose
+
+
+def test_schedule_validation_names_the_problem() -> None:
+    lap = laplacian(np.ones((2, 3, 3)))
+    with pytest.raises(ValueError, match="start at 0"):
+        LaplacianSchedule(np.array([1.0, 2.0, 3.0]), lap)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        LaplacianSchedule(np.array([0.0, 2.0, 1.0]), lap)
+    with pytest.raises(ValueError, match="shape"):
+        LaplacianSchedule(np.array([0.0, 1.0]), lap)
+    directed = lap.copy()
+    directed[0, 0, 1] -= 0.5
+    directed[0, 0, 0] += 0.5
+    with pytest.raises(ValueError, match="symmetric"):
+        LaplacianSchedule(np.array([0.0, 1.0, 2.0]), directed)
+    with pytest.raises(ValueError, match="closure"):
+        LaplacianSchedule(np.array([0.0, 1.0, 2.0]), lap, "forever")
+    with pytest.raises(ValueError, match="form"):
+        certify_full_state(N8_ALL, 1.5, 3.6, form="spline")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="b must"):
+        certify_full_state(N8_ALL, 1.5, -3.6)
+    with pytest.raises(ValueError, match="kappa1_max"):
+        certify_full_state(N8_ALL, 1.5, 3.6, kappa1_max=0.5)
+
+
+def test_reduced_certificate_constants_bound_p_between_knots() -> None:
+    sched = _random_schedule(11, 4, 3)
+    cert = certify_reduced(sched, 1.0, 10.0)
+    assert cert.p_valid and cert.recheck.valid
+    # P(t) between knots follows P' = -F P - P F - c3 I from the next knot: sample it densely
+    q = q_matrix(4)
+    c1, c2, c3 = cert.chain.c1, cert.chain.c2, cert.chain.c3
+    ratio = 1.0 / 10.0
+    for k in range(sched.num_intervals):
+        f = -ratio * q @ sched.laplacians[k] @ q.T
+        h = sched.durations[k]
+        p_next = cert.p_knots[k + 1]
+        for tau in np.linspace(0.0, h, 15):
+            e = sla.expm(f * tau)
+            g = sdp.symmetric_gram_integral(f, tau, np.eye(3)) if tau > 0 else np.zeros((3, 3))
+            p_t = e @ p_next @ e + c3 * g
+            ev = np.linalg.eigvalsh(p_t)
+            assert c1 * (1 - 1e-9) <= ev[0] and ev[-1] <= c2 * (1 + 1e-9)
+    assert math.isfinite(cert.chain.kappa1)

@@ -1,0 +1,268 @@
+r"""The paper's analytical certificate of Theorem 1 (Appendix A): (23), (28), (31), (34), (35).
+
+For the reduced system phi' = -(a/b) Lbar(t) phi (27) under PE(mu, T) (17), [34, Lemma 5]
+gives the rate
+
+.. math::
+    \gamma_\lambda \ \ge\ \bar\gamma_\lambda = \frac{a}{b}\,
+        \frac{n\mu}{T\,(1 + \frac{a}{b} n T)^2} \qquad (23)
+
+and a P(t) with c1 I <= P <= c2 I, P' - (a/b)(Lbar P + P Lbar) <= -c3 I (28). With
+V = chi^T P chi + beta1/2 ||z||^2 (30), chi = b xi + Q z, the chain closes if the 2x2 matrix
+of (31) is positive semidefinite; then (22) holds with kappa1 (34) and kappa2 (35).
+
+Everything in (31)-(35) is homogeneous of degree 0 in (c1, c2, c3, beta1), so only ratios
+matter; :func:`chain_bounds` takes any constants of (28) (the paper's, or an SDP's) and
+:func:`paper_bounds` fills in the paper's, recording every free choice in ``conventions``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from verify.certificate import ChainBounds, PaperBounds
+
+__all__ = ["chain_bounds", "gamma_bar", "min_gain_b", "paper_bounds", "s_norms"]
+
+
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be finite and > 0, got {value}")
+    return value
+
+
+def _vehicles(n: int) -> int:
+    if int(n) != n or n < 2:
+        raise ValueError(f"n must be an integer >= 2 (vehicles), got {n}")
+    return int(n)
+
+
+def gamma_bar(a: float, b: float, n: int, mu: float, window_s: float) -> float:
+    r"""The guaranteed rate (23) of phi' = -(a/b) Lbar phi under PE(mu, T), in 1/s.
+
+    .. math:: \bar\gamma_\lambda = \frac{a}{b} \frac{n\mu}{T(1 + \frac{a}{b} n T)^2}
+
+    Parameters
+    ----------
+    a, b : float
+        Gains of (20), > 0.
+    n : int
+        Number of vehicles, >= 2.
+    mu : float
+        QoS of (17), > 0.
+    window_s : float
+        T of (17) (s), > 0.
+    """
+    a, b = _positive("a", a), _positive("b", b)
+    n = _vehicles(n)
+    mu, t = _positive("mu", mu), _positive("window_s", window_s)
+    k = a / b
+    return k * n * mu / (t * (1.0 + k * n * t) ** 2)
+
+
+def s_norms(b: float) -> tuple[float, float]:
+    r"""(||S||, ||S^-1||) for S = [[b I, Q], [0, I]] of x_bar = S x_TC (Appendix A).
+
+    Q has orthonormal rows orthogonal to 1, so on each direction of range(Q^T) S acts as
+    [[b, 1], [0, 1]] and on span(1) as the identity: the singular values are those of the
+    2x2 matrix and 1.
+    """
+    b = _positive("b", b)
+    sv = np.linalg.svd(np.array([[b, 1.0], [0.0, 1.0]]), compute_uv=False)
+    return float(max(sv[0], 1.0)), float(max(1.0 / sv[-1], 1.0))
+
+
+def chain_bounds(
+    c1: float,
+    c2: float,
+    c3: float,
+    *,
+    a: float,
+    b: float,
+    laplacian_norm: float,
+    beta1: float | None = None,
+) -> ChainBounds:
+    r"""(31), (34), (35) from constants (c1, c2, c3) of (28).
+
+    Condition (31), with k = (a/b) ||L||_max and the paper's off-diagonal entry
+    (a/b) n c3/gamma_bar + beta1 (a/b) n written as k (2 c2 + beta1):
+
+    .. math::
+        D(\lambda) = (c_3 - 2\lambda c_2)\,\beta_1 (b - k - \lambda)
+                     - k^2 (2 c_2 + \beta_1)^2 \ \ge 0 .
+
+    D is decreasing on the region where both diagonal entries are >= 0, so the largest
+    admissible lambda_TC is the smaller root of D. beta1 = 2 c2 maximises
+    beta1 / (2 c2 + beta1)^2 and so the set of lambda satisfying (31) (the default).
+
+    Parameters
+    ----------
+    c1, c2, c3 : float
+        Constants of (28), > 0, c1 <= c2.
+    a, b : float
+        Gains of (20).
+    laplacian_norm : float
+        Bound on ||L(t)|| (the paper uses n).
+    beta1 : float, optional
+        Weight of ||z||^2 in V (30); default 2 c2.
+
+    Returns
+    -------
+    ChainBounds
+        With lambda_TC and kappa2 NaN when (31) has no solution for lambda_TC > 0.
+    """
+    c1, c2, c3 = _positive("c1", c1), _positive("c2", c2), _positive("c3", c3)
+    if c1 > c2 * (1.0 + 1e-12):
+        raise ValueError(f"c1 must be <= c2, got c1 = {c1}, c2 = {c2}")
+    a, b = _positive("a", a), _positive("b", b)
+    lnorm = _positive("laplacian_norm", laplacian_norm)
+    beta1 = 2.0 * c2 if beta1 is None else _positive("beta1", beta1)
+    k = (a / b) * lnorm
+    beta = b - k
+    s, s_inv = s_norms(b)
+    lo, hi = min(c1, beta1 / 2.0), max(c2, beta1 / 2.0)
+    kappa1 = s_inv * math.sqrt(hi / lo) * s
+    margin = beta - k * k * (2.0 * c2 + beta1) ** 2 / (c3 * beta1)
+    lam = math.nan
+    if beta > 0.0 and margin > 0.0:
+        # D(lam)/beta1 = 2 c2 lam^2 - (c3 + 2 c2 beta) lam + c3 beta - k^2 (2c2 + beta1)^2 / beta1
+        qa = 2.0 * c2
+        qb = -(c3 + 2.0 * c2 * beta)
+        qc = c3 * beta - k * k * (2.0 * c2 + beta1) ** 2 / beta1
+        disc = max(qb * qb - 4.0 * qa * qc, 0.0)
+        # smaller root, written to avoid cancellation
+        lam = 2.0 * qc / (-qb + math.sqrt(disc))
+    solvable = math.isfinite(lam) and lam > 0.0
+    if solvable:
+        kappa2 = s_inv * (2.0 * c2 + beta1) / (lam * lo)
+        kappa2_lit = s_inv * math.sqrt(hi / lo) * (2.0 * c2) + beta1
+    else:
+        lam, kappa2, kappa2_lit = math.nan, math.nan, math.nan
+    return ChainBounds(
+        c1=c1,
+        c2=c2,
+        c3=c3,
+        beta1=beta1,
+        lambda_tc=lam,
+        solvable=solvable,
+        condition31_margin=margin,
+        s_norm=s,
+        s_inv_norm=s_inv,
+        kappa1=kappa1,
+        kappa2=kappa2,
+        kappa2_paper_literal=kappa2_lit,
+    )
+
+
+def _paper_c1(a: float, b: float, n: int, c3: float) -> float:
+    # ERRATA: c3/(2n) assumes a/b <= 1; the converse-Lyapunov value c3/(2 (a/b) n) is valid always
+    return c3 / (2.0 * n * max(1.0, a / b))
+
+
+def _paper_margin(a: float, b: float, n: int, mu: float, window_s: float) -> float:
+    """(31) at lambda_TC -> 0 with the paper's constants, > 0 iff (31) is solvable."""
+    g = gamma_bar(a, b, n, mu, window_s)
+    c3 = 1.0
+    c2 = c3 / (2.0 * g)
+    return chain_bounds(
+        _paper_c1(a, b, n, c3), c2, c3, a=a, b=b, laplacian_norm=n
+    ).condition31_margin
+
+
+def min_gain_b(a: float, n: int, mu: float, window_s: float) -> float:
+    r"""Smallest b for which (31) has a solution lambda_TC > 0 under the paper's conventions.
+
+    With c2 = c3/(2 gamma_bar) and beta1 = c3/gamma_bar, (31) is solvable iff
+
+    .. math:: (b - \tfrac{a n}{b})\,\bar\gamma_\lambda(b) > 4 (\tfrac{a n}{b})^2 ,
+
+    which holds for all large b (the left side tends to a n mu / T). The first crossing is
+    found on a logarithmic scan and refined by Brent's method.
+
+    Returns
+    -------
+    float
+        b_min (> sqrt(a n)); inf if no b up to 1e9 works.
+    """
+    a = _positive("a", a)
+    n = _vehicles(n)
+    mu, window_s = _positive("mu", mu), _positive("window_s", window_s)
+    b_lo = math.sqrt(a * n) * (1.0 + 1e-9)
+    grid = np.geomspace(b_lo, 1e9, 400)
+    values = np.array([_paper_margin(a, float(bb), n, mu, window_s) for bb in grid])
+    pos = np.flatnonzero(values > 0.0)
+    if pos.size == 0:
+        return math.inf
+    i = int(pos[0])
+    if i == 0:
+        return float(grid[0])
+    return float(
+        brentq(lambda bb: _paper_margin(a, bb, n, mu, window_s), grid[i - 1], grid[i], xtol=1e-10)
+    )
+
+
+def paper_bounds(a: float, b: float, n: int, mu: float, window_s: float) -> PaperBounds:
+    r"""The paper's chain (23) -> (28) -> (31) -> (34), (35) for gains (a, b) under PE(mu, T).
+
+    Conventions (the proof leaves these free; all are recorded in the result):
+
+    - c3 = 1 (every quantity in (31)-(35) is homogeneous of degree 0 in the constants);
+    - c4 = c3 and gamma_lambda = gamma_bar (the only value of gamma_lambda the theorem
+      guarantees), so c2 = c4/(2 gamma_lambda) = c3/(2 gamma_bar);
+    - c1 = c3/(2n) if a/b <= 1, else c3/(2 (a/b) n) (ERRATA: the valid one for the gains);
+    - ||L(t)|| <= n ([33, Cor. 13.1.4]);
+    - beta1 = c3/gamma_bar (= 2 c2), which maximises the set of lambda_TC satisfying (31);
+    - lambda_TC = the largest value satisfying (31) (strictly below gamma_bar);
+    - kappa2 in ERRATA's derived form (the literal print is reported as well).
+
+    Returns
+    -------
+    PaperBounds
+        ``valid`` is False, with the reason and the b that would be needed, when (31) has no
+        solution: the bound is then vacuous.
+    """
+    a, b = _positive("a", a), _positive("b", b)
+    n = _vehicles(n)
+    mu, window_s = _positive("mu", mu), _positive("window_s", window_s)
+    g = gamma_bar(a, b, n, mu, window_s)
+    c3 = 1.0
+    c4 = c3
+    c2 = c4 / (2.0 * g)
+    c1 = _paper_c1(a, b, n, c3)
+    chain = chain_bounds(c1, c2, c3, a=a, b=b, laplacian_norm=float(n), beta1=c3 / g)
+    b_min = min_gain_b(a, n, mu, window_s)
+    reason = ""
+    if not chain.solvable:
+        reason = (
+            f"condition (31) has no solution for any lambda_TC > 0: the bound is vacuous for "
+            f"a = {a:g}, b = {b:g}, n = {n}, mu = {mu:g}, T = {window_s:g} s "
+            f"(b must exceed {b_min:.4g} for these a, n, mu, T)"
+        )
+    conventions = (
+        "c3 = 1 (only ratios of the constants matter)",
+        "c4 = c3, gamma_lambda = gamma_bar, c2 = c3/(2 gamma_bar)",
+        "c1 = c3/(2 n max(1, a/b)) (ERRATA)",
+        "||L(t)|| <= n",
+        "beta1 = c3/gamma_bar (= 2 c2, widest lambda_TC range in (31))",
+        "lambda_TC = largest value satisfying (31)",
+        "kappa2 = ERRATA derived form; paper's literal (35) reported separately",
+    )
+    return PaperBounds(
+        a=a,
+        b=b,
+        n=n,
+        mu=mu,
+        window_s=window_s,
+        gamma_bar=g,
+        c4=c4,
+        chain=chain,
+        b_min=b_min,
+        valid=chain.solvable,
+        reason=reason,
+        conventions=conventions,
+        covers=f"any undirected network of {n} vehicles with PE(mu = {mu:g}, T = {window_s:g} s)",
+    )

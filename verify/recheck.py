@@ -1,0 +1,531 @@
+r"""Independent numpy re-check of the coordination certificates, in the original coordinates.
+
+Nothing here uses the solver code of :mod:`verify.sdp`, :mod:`verify.sdp_full` or
+:mod:`verify.sdp_reduced`: the error dynamics are rebuilt from the schedule and the gains,
+
+.. math::
+    A(t) = \begin{bmatrix} 0 & Q \\ -a L(t) Q^T & -b I \end{bmatrix}, \quad
+    B = \begin{bmatrix} 0 \\ -I \end{bmatrix} \quad\text{on } x_{TC} = [\xi; z],
+
+(and F(t) = -(a/b) Q L(t) Q^T for (28)), and the constants a certificate proves are
+recomputed from its knot matrices alone: each LMI at every knot gives, through a generalised
+eigenvalue, the largest rate (or c3) it holds for; a certificate is valid only if those are at
+least what it claims, and the numbers reported are the recomputed ones.
+
+Knot conditions checked (K intervals [t_k, t_{k+1}], every switching time must be a knot):
+
+- sampled: W_k >= e^{2 lambda h_k} F_k^T W_{k+1} F_k with F_k = e^{A_k h_k} (W_K := W_0 when
+  periodic), terminal: A_T^T W_K + W_K A_T + 2 lambda W_K <= 0. Then
+  kappa1 = sqrt(lambda_max W_0) max_k sup_{tau <= h_k} ||e^{(A_k + lambda) tau} W_k^{-1/2}||
+  (the terminal tail contributes ||W_K^{-1/2}||), by a rigorous enclosure of the sup;
+- pwl: (W_{k+1} - W_k)/h_k + A_k^T W_e + W_e A_k + 2 lambda W_e <= 0 at e = k, k+1;
+  kappa1 = sqrt(c2/c1) with c1, c2 the extreme eigenvalues at the knots (W affine: they
+  are attained there);
+- gain, sampled: with x(0) = 0 and ||alpha|| <= 1, r_k >= ||x(t_k)||_{W_k} obeys
+  r_{k+1} <= e^{-lambda_u h_k} r_k + int_0^{h_k} ||W_{k+1}^{1/2} e^{A_k s} B|| ds, and between
+  knots ||x|| <= sup ||e^{A_k tau} W_k^{-1/2}|| r_k + int_0^{h_k} ||e^{A_k s} B|| ds: kappa2 is
+  the largest of these bounds (periodic: the fixed point of the recursion over a period);
+- gain, pwl: [[M, W B], [B^T W, -sigma I]] <= 0 with M = W' + A^T W + W A + 2 lambda_u W at both
+  ends: sigma >= lambda_max(B^T W (-M)^{-1} W B), kappa2 = sqrt(sigma / (2 lambda_u c1_u));
+- (28), sampled: P_k - E_k P_{k+1} E_k >= c3 G_k with E_k = e^{F_k h_k}, G_k = int_0^{h_k} E^2;
+  c1, c2 from closed-form bounds between knots (F is symmetric); pwl: -(P' + F P + P F) >= c3 I
+  at both ends.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from coordination.graphs import q_matrix
+from verify.certificate import LaplacianSchedule, RecheckReport
+
+__all__ = ["recheck_full_state", "recheck_reduced"]
+
+FloatArray = NDArray[np.float64]
+_EPS = float(np.finfo(np.float64).eps)
+_REL_CLAIM = 1e-6  # a claim may exceed the recomputed value by this relative amount only
+
+
+def _sym(x: FloatArray) -> FloatArray:
+    return 0.5 * (x + np.swapaxes(x, -1, -2))
+
+
+def _interval_laplacians(
+    schedule: LaplacianSchedule, knot_times: FloatArray, failures: list[str]
+) -> FloatArray | None:
+    """Laplacian in force on each knot interval; None (with a failure) if the grid is unfit."""
+    t = schedule.switch_times
+    kt = np.asarray(knot_times, dtype=float)
+    if kt.ndim != 1 or kt.size < 2 or np.any(np.diff(kt) <= 0):
+        failures.append("knot times must be strictly increasing")
+        return None
+    scale = max(1.0, t[-1])
+    if abs(kt[0] - t[0]) > 1e-12 * scale or abs(kt[-1] - t[-1]) > 1e-12 * scale:
+        failures.append(f"knots must span [{t[0]:g}, {t[-1]:g}] s")
+        return None
+    missing = [s for s in t if np.abs(kt - s).min() > 1e-12 * scale]
+    if missing:
+        failures.append(
+            f"switching time {missing[0]:g} s is not a knot (A must be constant on intervals)"
+        )
+        return None
+    mid = 0.5 * (kt[1:] + kt[:-1])
+    seg = np.clip(np.searchsorted(t, mid, side="right") - 1, 0, schedule.num_intervals - 1)
+    return schedule.laplacians[seg]
+
+
+def _dynamics(lap: FloatArray, a: float, b: float, q: FloatArray) -> FloatArray:
+    n = lap.shape[0]
+    out = np.zeros((2 * n - 1, 2 * n - 1))
+    out[: n - 1, n - 1 :] = q
+    out[n - 1 :, : n - 1] = -a * lap @ q.T
+    out[n - 1 :, n - 1 :] = -b * np.eye(n)
+    return out
+
+
+def _gen_max(m: FloatArray, w: FloatArray) -> float:
+    """Largest generalised eigenvalue of (m, w), w positive definite; inflated for rounding."""
+    w = _sym(w)
+    ev_w = np.linalg.eigvalsh(w)
+    val = float(sla.eigh(_sym(m), w, eigvals_only=True)[-1])
+    cond = ev_w[-1] / ev_w[0]
+    err = 64.0 * _EPS * w.shape[0] * cond * (abs(val) + np.abs(m).max() / ev_w[0])
+    return val + err
+
+
+def _inv_sqrt(w: FloatArray) -> FloatArray:
+    ev, v = np.linalg.eigh(_sym(w))
+    return (v / np.sqrt(ev)) @ v.T
+
+
+def _sqrt(w: FloatArray) -> FloatArray:
+    ev, v = np.linalg.eigh(_sym(w))
+    return (v * np.sqrt(ev)) @ v.T
+
+
+def _metric_growth(a_mat: FloatArray, w: FloatArray) -> float:
+    """Growth rate of ||x||_W along x' = A x (log norm of A in the W metric)."""
+    return float(sla.eigh(_sym(w @ a_mat), _sym(w), eigvals_only=True)[-1])
+
+
+def _enclose(
+    a_mat: FloatArray,
+    h: float,
+    left: FloatArray | None,
+    right: FloatArray,
+    growth: float,
+    rel_tol: float,
+    max_points: int = 4096,
+) -> tuple[float, float]:
+    """Upper bounds of sup and integral over [0, h] of ||left e^{A s} right||_2.
+
+    Exact values on a grid s_j = j delta; between grid points the norm grows by at most
+    e^{growth delta} (``growth`` bounds its logarithmic rate in the metric the caller uses).
+    """
+    g = max(growth, 0.0)
+    pts = int(min(max_points, max(8, math.ceil(g * h / math.log1p(rel_tol)))))
+    delta = h / pts
+    step = sla.expm(a_mat * delta)
+    ys = np.empty((pts + 1, *right.shape))
+    ys[0] = right
+    for j in range(pts):
+        ys[j + 1] = step @ ys[j]
+    if left is not None:
+        ys = left @ ys
+    vals = np.linalg.norm(ys, ord=2, axis=(1, 2)) * (1.0 + 64.0 * _EPS * a_mat.shape[0])
+    factor = math.exp(g * delta)
+    return float(vals.max() * factor), float(delta * factor * vals[:-1].sum())
+
+
+def _fail(form: str, failures: list[str]) -> RecheckReport:
+    nan = math.nan
+    return RecheckReport(False, form, nan, nan, nan, nan, nan, nan, nan, tuple(failures))
+
+
+def _check_knots(
+    w: FloatArray, k_int: int, m: int, name: str, failures: list[str]
+) -> FloatArray | None:
+    w = np.asarray(w, dtype=float)
+    if w.shape != (k_int + 1, m, m):
+        failures.append(f"{name} must have shape {(k_int + 1, m, m)}, got {w.shape}")
+        return None
+    if not np.all(np.isfinite(w)):
+        failures.append(f"{name} has non-finite entries")
+        return None
+    scale = max(1.0, float(np.abs(w).max()))
+    if np.abs(w - np.swapaxes(w, 1, 2)).max() > 1e-9 * scale:
+        failures.append(f"{name} is not symmetric")
+        return None
+    w = _sym(w)
+    ev = np.linalg.eigvalsh(w)[:, 0]
+    if ev.min() <= 0:
+        k = int(np.argmin(ev))
+        failures.append(f"{name}[{k}] is not positive definite (lambda_min = {ev[k]:.3g})")
+        return None
+    return w
+
+
+# ---------------------------------------------------------------------------- full state
+
+
+def recheck_full_state(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    *,
+    form: str,
+    knot_times: ArrayLike,
+    w_knots: ArrayLike,
+    rate: float,
+    gain_form: str | None = None,
+    gain_rate: float | None = None,
+    w_gain_knots: ArrayLike | None = None,
+    sigma: float | None = None,
+    rel_tol: float = 5e-3,
+) -> RecheckReport:
+    r"""Re-check a full-state certificate (module docstring) in the coordinates [xi; z].
+
+    Parameters
+    ----------
+    schedule : LaplacianSchedule
+    a, b : float
+        Gains of (20).
+    form : {"sampled", "pwl"}
+    knot_times : array_like, shape (K+1,)
+        Knots (s); every switching time must be one.
+    w_knots : array_like, shape (K+1, 2n-1, 2n-1)
+        W at the knots.
+    rate : float
+        Claimed decay rate (1/s).
+    gain_form : {"sampled", "pwl"}, optional
+        Form of the gain certificate (default: ``form``); the two bounds are independent
+        (the response is the sum of the free and the forced one), so the forms may differ.
+    gain_rate, w_gain_knots, sigma : optional
+        The gain certificate (sigma only for "pwl"); kappa2 is NaN without it.
+    rel_tol : float
+        Relative looseness allowed in the enclosures of sup and integral norms.
+
+    Returns
+    -------
+    RecheckReport
+        rate = min(claimed, recomputed); valid iff every matrix is positive definite, the
+        recomputed rate is at least (1 - 1e-6) x the claim and, if given, the gain
+        certificate holds.
+    """
+    failures: list[str] = []
+    if form not in ("sampled", "pwl") or gain_form not in (None, "sampled", "pwl"):
+        return _fail(str(form), [f"unknown form {form!r} / gain form {gain_form!r}"])
+    n = schedule.n
+    q = q_matrix(n)
+    laps = _interval_laplacians(schedule, np.asarray(knot_times, dtype=float), failures)
+    if laps is None:
+        return _fail(form, failures)
+    kt = np.asarray(knot_times, dtype=float)
+    h = np.diff(kt)
+    k_int = h.size
+    m = 2 * n - 1
+    w = _check_knots(np.asarray(w_knots), k_int, m, "w_knots", failures)
+    if w is None:
+        return _fail(form, failures)
+    a_mats = np.array([_dynamics(lap, a, b, q) for lap in laps])
+    a_term = _dynamics(schedule.laplacians[-1], a, b, q)
+    periodic = schedule.closure == "periodic"
+    b_mat = np.zeros((m, n))
+    b_mat[n - 1 :] = -np.eye(n)
+
+    if form == "sampled":
+        proved, kappa1, c1, c2 = _sampled_decay(a_mats, h, w, periodic, a_term, rate, rel_tol)
+    else:
+        proved, kappa1, c1, c2 = _pwl_decay(a_mats, h, w, periodic, a_term, failures)
+    if not math.isfinite(proved) or proved <= 0:
+        failures.append(f"the knot matrices prove no positive rate (got {proved:.6g} 1/s)")
+    elif proved < rate * (1.0 - _REL_CLAIM):
+        failures.append(
+            f"claimed rate {rate:.6g} 1/s but the LMIs hold only up to {proved:.6g} 1/s"
+        )
+    lam = min(rate, proved) if math.isfinite(proved) else math.nan
+
+    kappa2 = math.nan
+    if w_gain_knots is not None and gain_rate is not None:
+        wg = _check_knots(np.asarray(w_gain_knots), k_int, m, "w_gain_knots", failures)
+        if wg is not None:
+            if (gain_form or form) == "sampled":
+                kappa2 = _sampled_gain(
+                    a_mats, h, wg, periodic, a_term, b_mat, gain_rate, rel_tol, failures
+                )
+            else:
+                kappa2 = _pwl_gain(
+                    a_mats, h, wg, periodic, a_term, b_mat, gain_rate, sigma, failures
+                )
+    margin = proved - rate if math.isfinite(proved) else math.nan
+    valid = not failures
+    return RecheckReport(
+        valid=valid,
+        form=form,
+        rate=lam if valid else math.nan,
+        kappa1=kappa1 if valid else math.nan,
+        kappa2=kappa2 if valid else math.nan,
+        c1=c1,
+        c2=c2,
+        c3=math.nan,
+        worst_margin=margin,
+        failures=tuple(failures),
+    )
+
+
+def _sampled_decay(
+    a_mats: FloatArray,
+    h: FloatArray,
+    w: FloatArray,
+    periodic: bool,
+    a_term: FloatArray,
+    rate: float,
+    rel_tol: float,
+) -> tuple[float, float, float, float]:
+    k_int, m, _ = a_mats.shape
+    f = sla.expm(a_mats * h[:, None, None])
+    nxt = [w[(k + 1) % k_int] if periodic else w[k + 1] for k in range(k_int)]
+    proved = math.inf
+    for k in range(k_int):
+        mu = _gen_max(f[k].T @ nxt[k] @ f[k], w[k])
+        proved = min(proved, -math.log(mu) / (2.0 * h[k]) if mu > 0 else math.inf)
+    if not periodic:
+        proved = min(proved, -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1]))
+    lam = min(rate, proved)
+    eye = np.eye(m)
+    sup = 0.0
+    for k in range(k_int):
+        al = a_mats[k] + lam * eye
+        s, _ = _enclose(al, h[k], None, _inv_sqrt(w[k]), _metric_growth(al, w[k]), rel_tol)
+        sup = max(sup, s)
+    if not periodic:
+        sup = max(sup, 1.0 / math.sqrt(np.linalg.eigvalsh(w[-1])[0]))
+    used = w[:k_int] if periodic else w
+    ev = np.linalg.eigvalsh(used)
+    kappa1 = math.sqrt(ev[0, -1]) * sup
+    return proved, kappa1, float(ev[:, 0].min()), float(ev[:, -1].max())
+
+
+def _sampled_gain(
+    a_mats: FloatArray,
+    h: FloatArray,
+    w: FloatArray,
+    periodic: bool,
+    a_term: FloatArray,
+    b_mat: FloatArray,
+    gain_rate: float,
+    rel_tol: float,
+    failures: list[str],
+) -> float:
+    k_int = a_mats.shape[0]
+    f = sla.expm(a_mats * h[:, None, None])
+    nxt = [w[(k + 1) % k_int] if periodic else w[k + 1] for k in range(k_int)]
+    proved = math.inf
+    for k in range(k_int):
+        mu = _gen_max(f[k].T @ nxt[k] @ f[k], w[k])
+        proved = min(proved, -math.log(mu) / (2.0 * h[k]) if mu > 0 else math.inf)
+    if not periodic:
+        proved = min(proved, -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1]))
+    if not (math.isfinite(proved) and proved > 0) or proved < gain_rate * (1.0 - _REL_CLAIM):
+        failures.append(
+            f"gain certificate: claimed rate {gain_rate:.6g} 1/s, LMIs hold up to {proved:.6g} 1/s"
+        )
+        return math.nan
+    lam_u = min(gain_rate, proved)
+    contraction = np.exp(-lam_u * h)
+    g = np.empty(k_int)
+    sup_free = np.empty(k_int)
+    int_b = np.empty(k_int)
+    for k in range(k_int):
+        ak = a_mats[k]
+        wn = nxt[k]
+        _, g[k] = _enclose(ak, h[k], _sqrt(wn), b_mat, _metric_growth(ak, wn), rel_tol)
+        int_b[k] = g[k] / math.sqrt(np.linalg.eigvalsh(wn)[0])
+        sup_free[k], _ = _enclose(
+            ak, h[k], None, _inv_sqrt(w[k]), _metric_growth(ak, w[k]), rel_tol
+        )
+    r = np.empty(k_int + 1)
+    if periodic:
+        acc = 0.0
+        for k in range(k_int):
+            acc = contraction[k] * acc + g[k]
+        r[0] = acc / (1.0 - float(np.prod(contraction)))
+    else:
+        r[0] = 0.0
+    for k in range(k_int):
+        r[k + 1] = contraction[k] * r[k] + g[k]
+    kappa2 = float(np.max(sup_free * r[:k_int] + int_b))
+    if not periodic:
+        wt = w[-1]
+        tail_r = max(r[k_int], math.sqrt(np.linalg.eigvalsh(b_mat.T @ wt @ b_mat)[-1]) / lam_u)
+        kappa2 = max(kappa2, tail_r / math.sqrt(np.linalg.eigvalsh(wt)[0]))
+    return kappa2
+
+
+def _pwl_decay(
+    a_mats: FloatArray,
+    h: FloatArray,
+    w: FloatArray,
+    periodic: bool,
+    a_term: FloatArray,
+    failures: list[str],
+) -> tuple[float, float, float, float]:
+    k_int = a_mats.shape[0]
+    if periodic:
+        jump = np.linalg.eigvalsh(w[k_int] - w[0])[0]
+        if jump < -1e-9 * max(1.0, np.abs(w).max()):
+            failures.append("periodic closure: W(period) must be >= W(0) (V may not jump up)")
+    proved = math.inf
+    for k in range(k_int):
+        dw = (w[k + 1] - w[k]) / h[k]
+        for we in (w[k], w[k + 1]):
+            proved = min(proved, -0.5 * _gen_max(dw + a_mats[k].T @ we + we @ a_mats[k], we))
+    if not periodic:
+        proved = min(proved, -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1]))
+    ev = np.linalg.eigvalsh(w)
+    c1, c2 = float(ev[:, 0].min()), float(ev[:, -1].max())
+    return proved, math.sqrt(c2 / c1), c1, c2
+
+
+def _pwl_gain(
+    a_mats: FloatArray,
+    h: FloatArray,
+    w: FloatArray,
+    periodic: bool,
+    a_term: FloatArray,
+    b_mat: FloatArray,
+    gain_rate: float,
+    sigma: float | None,
+    failures: list[str],
+) -> float:
+    k_int = a_mats.shape[0]
+    worst = 0.0
+    ends = []
+    for k in range(k_int):
+        dw = (w[k + 1] - w[k]) / h[k]
+        ends += [(dw, a_mats[k], w[k]), (dw, a_mats[k], w[k + 1])]
+    if not periodic:
+        ends.append((np.zeros_like(w[-1]), a_term, w[-1]))
+    for dw, ak, we in ends:
+        mm = _sym(dw + ak.T @ we + we @ ak + 2.0 * gain_rate * we)
+        ev = np.linalg.eigvalsh(mm)
+        if ev[-1] >= -1e-12 * max(1.0, np.abs(mm).max()):
+            failures.append("gain LMI: W' + A^T W + W A + 2 lambda_u W is not negative definite")
+            return math.nan
+        wb = we @ b_mat
+        worst = max(worst, float(np.linalg.eigvalsh(wb.T @ np.linalg.solve(-mm, wb))[-1]))
+    worst *= 1.0 + 1e-9
+    if sigma is not None and worst > sigma * (1.0 + _REL_CLAIM) + 1e-12:
+        failures.append(f"gain LMI: claimed sigma {sigma:.6g}, needs {worst:.6g}")
+        return math.nan
+    c1u = float(np.linalg.eigvalsh(w)[:, 0].min())
+    return math.sqrt(worst / (2.0 * gain_rate * c1u))
+
+
+# ------------------------------------------------------------------------------------ (28)
+
+
+def recheck_reduced(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    *,
+    form: str,
+    knot_times: ArrayLike,
+    p_knots: ArrayLike,
+) -> RecheckReport:
+    r"""Re-check a P(t)-certificate of (28) for phi' = F(t) phi, F = -(a/b) Q L Q^T.
+
+    Returns the constants it proves: c3 (largest dissipation), c1, c2 (bounds of P(t) for all
+    t, between knots too), kappa1 = sqrt(c2/c1); valid iff c3 > 0 and every P_k is positive
+    definite.
+    """
+    failures: list[str] = []
+    n = schedule.n
+    q = q_matrix(n)
+    laps = _interval_laplacians(schedule, np.asarray(knot_times, dtype=float), failures)
+    if laps is None:
+        return _fail(f"p28-{form}", failures)
+    kt = np.asarray(knot_times, dtype=float)
+    h = np.diff(kt)
+    k_int = h.size
+    p = _check_knots(np.asarray(p_knots), k_int, n - 1, "p_knots", failures)
+    if p is None:
+        return _fail(f"p28-{form}", failures)
+    ratio = a / b
+    lbar = q @ laps @ q.T
+    f_mats = -ratio * _sym(lbar)
+    f_term = -ratio * _sym(q @ schedule.laplacians[-1] @ q.T)
+    periodic = schedule.closure == "periodic"
+    nxt = [p[(k + 1) % k_int] if periodic else p[k + 1] for k in range(k_int)]
+    c3 = math.inf
+    c1, c2 = math.inf, 0.0
+    if form == "sampled":
+        spans = []
+        for k in range(k_int):
+            ev, v = np.linalg.eigh(f_mats[k])  # eigenvalues of F_k, all <= 0
+            e = (v * np.exp(ev * h[k])) @ v.T
+            small = np.abs(ev) <= 1e-14
+            safe = np.where(small, 1.0, ev)
+            gdiag = np.where(small, h[k], np.expm1(2.0 * safe * h[k]) / (2.0 * safe))
+            gk = (v * gdiag) @ v.T
+            lhs = _sym(p[k] - e @ nxt[k] @ e)
+            # largest c with lhs >= c G_k (G_k > 0)
+            c3 = min(c3, -_gen_max(-lhs, gk))
+            spans.append((-ev[-1], -ev[0], k))
+        if not periodic:
+            c3 = min(c3, float(np.linalg.eigvalsh(-_sym(f_term @ p[-1] + p[-1] @ f_term))[0]))
+        if c3 > 0:
+            for slow, fast, k in spans:  # slow = (a/b) lambda_min(Lbar_k), fast = (a/b) lambda_max
+                ev_n = np.linalg.eigvalsh(nxt[k])
+                pmax, pmin = ev_n[-1], ev_n[0]
+                if slow > 1e-14:
+                    dec = math.exp(-2.0 * slow * h[k])
+                    top = max(pmax, pmax * dec + c3 * (1.0 - dec) / (2.0 * slow))
+                else:
+                    top = pmax + c3 * h[k]
+                if fast > 1e-14:
+                    dec = math.exp(-2.0 * fast * h[k])
+                    bot = min(pmin, pmin * dec + c3 * (1.0 - dec) / (2.0 * fast))
+                else:
+                    bot = pmin
+                c1, c2 = min(c1, bot), max(c2, top)
+            if not periodic:
+                ev_t = np.linalg.eigvalsh(p[-1])
+                c1, c2 = min(c1, ev_t[0]), max(c2, ev_t[-1])
+    elif form == "pwl":
+        if periodic and np.linalg.eigvalsh(p[k_int] - p[0])[0] < -1e-9 * max(1.0, np.abs(p).max()):
+            failures.append("periodic closure: P(period) must be >= P(0)")
+        for k in range(k_int):
+            dp = (p[k + 1] - p[k]) / h[k]
+            for pe in (p[k], p[k + 1]):
+                mm = _sym(dp + f_mats[k] @ pe + pe @ f_mats[k])
+                c3 = min(c3, float(np.linalg.eigvalsh(-mm)[0]))
+        if not periodic:
+            c3 = min(c3, float(np.linalg.eigvalsh(-_sym(f_term @ p[-1] + p[-1] @ f_term))[0]))
+        ev = np.linalg.eigvalsh(p)
+        c1, c2 = float(ev[:, 0].min()), float(ev[:, -1].max())
+    else:
+        return _fail(f"p28-{form}", [f"unknown form {form!r}"])
+    if not c3 > 0:
+        failures.append(f"(28) does not hold with any c3 > 0 (got {c3:.6g})")
+    if not c1 > 0:
+        failures.append("P(t) is not bounded below by a positive c1")
+    valid = not failures
+    nan = math.nan
+    return RecheckReport(
+        valid=valid,
+        form=f"p28-{form}",
+        rate=0.0 if valid else nan,
+        kappa1=math.sqrt(c2 / c1) if valid else nan,
+        kappa2=nan,
+        c1=c1 if valid else nan,
+        c2=c2 if valid else nan,
+        c3=c3 if valid else nan,
+        worst_margin=c3,
+        failures=tuple(failures),
+    )

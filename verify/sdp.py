@@ -1,0 +1,603 @@
+r"""Lyapunov certificates of a piecewise-constant linear system x' = A(t) x: the shared engine.
+
+The system is given on a knot grid t_0 < ... < t_K with A(t) = A_k on [t_k, t_{k+1}) and a
+closure: "periodic" (the grid spans one period and repeats) or "terminal" (A_terminal for
+t >= t_K). Two certificate forms, both exact on every interval:
+
+**sampled** (from the transition matrices F_k = e^{A_k h_k}): matrices W_k at the knots with
+
+.. math::
+    W_k \ \succeq\ e^{2\lambda h_k} F_k^T W_{k+1} F_k + G_k, \qquad k = 0..K-1,
+
+(W_K = W_0 when periodic; for terminal closure A_T^T W_K + W_K A_T + 2 lambda W_K <= 0).
+Between knots V(t, x) = x^T F(t_{k+1}-t)^T W_{k+1} F(t_{k+1}-t) x e^{2 lambda (t_{k+1}-t)}
++ (dissipation) follows the flow exactly, and V jumps down at every knot, so
+V(t) <= e^{-2 lambda t} V(0) with no interpolation error at all. With G_k = 0 this proves
+the rate lambda; with lambda = 0 and G_k = int_0^{h_k} e^{A^T s} e^{A s} ds it proves
+P' + A^T P + P A = -I between knots (the form of (28)). Engines: :func:`sampled_lyapunov`
+(the periodic discrete Lyapunov equation over the transition matrices, numpy) and
+:class:`SampledSDP` (cvxpy + Clarabel).
+
+**pwl** (DESIGN.md): W(t) continuous and affine on each interval; the LMI
+W' + A^T W + W A + 2 lambda W <= -M is affine in t there, so it holds on the whole interval
+iff it holds at both ends: :class:`PwlSDP`, and the gain LMI :class:`PwlGainSDP`.
+
+The SDP classes are built once and are DPP in the rate (cvxpy compiles them once; a
+bisection only changes parameter values). :func:`expm_norm_enclosure` gives rigorous upper
+bounds of sup and integral of ||L e^{A s} R|| on an interval, used for kappa1 and kappa2.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "BisectionResult",
+    "PiecewiseSystem",
+    "PwlGainSDP",
+    "PwlSDP",
+    "SampledSDP",
+    "bisect_rate",
+    "expm_norm_enclosure",
+    "floquet_rate",
+    "knot_grid",
+    "log_norm_in_metric",
+    "sampled_lyapunov",
+    "sampled_rates",
+    "sdp_solve_estimate_s",
+    "sym",
+    "symmetric_gram_integral",
+    "transition_matrices",
+]
+
+FloatArray = NDArray[np.float64]
+Closure = Literal["periodic", "terminal"]
+_EPS = float(np.finfo(np.float64).eps)
+
+
+def sym(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Symmetric part (X + X^T)/2 over the last two axes."""
+    return 0.5 * (x + np.swapaxes(x, -1, -2))
+
+
+# ------------------------------------------------------------------------------ the system
+
+
+@dataclass(frozen=True, eq=False)
+class PiecewiseSystem:
+    r"""x' = A_k x on [t_k, t_{k+1}), k = 0..K-1, with a closure.
+
+    Attributes
+    ----------
+    knot_times : ndarray, shape (K+1,)
+        Knots (s), strictly increasing.
+    a_mats : ndarray, shape (K, m, m)
+        A on each knot interval (1/s).
+    closure : {"periodic", "terminal"}
+    a_terminal : ndarray, shape (m, m) or None
+        A held for t >= t_K (terminal closure only).
+    """
+
+    knot_times: FloatArray
+    a_mats: FloatArray
+    closure: Closure
+    a_terminal: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.knot_times, dtype=float)
+        a = np.asarray(self.a_mats, dtype=float)
+        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ValueError("knot_times must be 1-D, with >= 2 strictly increasing entries")
+        if a.ndim != 3 or a.shape[0] != t.size - 1 or a.shape[1] != a.shape[2]:
+            raise ValueError(f"a_mats must have shape (K, m, m) with K = {t.size - 1}")
+        if self.closure not in ("periodic", "terminal"):
+            raise ValueError(f"closure must be 'periodic' or 'terminal', got {self.closure!r}")
+        if self.closure == "terminal":
+            if self.a_terminal is None:
+                raise ValueError("a_terminal is required for terminal closure")
+            at = np.asarray(self.a_terminal, dtype=float)
+            if at.shape != a.shape[1:]:
+                raise ValueError(f"a_terminal must have shape {a.shape[1:]}")
+            object.__setattr__(self, "a_terminal", at)
+        object.__setattr__(self, "knot_times", t)
+        object.__setattr__(self, "a_mats", a)
+
+    @property
+    def steps(self) -> FloatArray:
+        """Knot interval lengths h_k (s)."""
+        return np.diff(self.knot_times)
+
+    @property
+    def m(self) -> int:
+        """State dimension."""
+        return int(self.a_mats.shape[1])
+
+    @property
+    def num_intervals(self) -> int:
+        """K."""
+        return int(self.a_mats.shape[0])
+
+
+def knot_grid(
+    switch_times: ArrayLike, subdivisions: int | ArrayLike = 1
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Knots: every switching time, each interval split into ``subdivisions`` equal pieces.
+
+    Returns
+    -------
+    knot_times : ndarray, shape (K+1,)
+    segment : ndarray of int, shape (K,)
+        The schedule interval each knot interval lies in.
+    """
+    t = np.asarray(switch_times, dtype=float)
+    s = t.size - 1
+    sub = np.broadcast_to(np.asarray(subdivisions), (s,)).astype(int)
+    if np.any(sub < 1):
+        raise ValueError("subdivisions must be >= 1")
+    pieces = [np.linspace(t[i], t[i + 1], sub[i] + 1)[:-1] for i in range(s)]
+    knots = np.concatenate([*pieces, t[-1:]])
+    return knots, np.repeat(np.arange(s), sub)
+
+
+def transition_matrices(system: PiecewiseSystem) -> FloatArray:
+    """F_k = expm(A_k h_k), shape (K, m, m)."""
+    return sla.expm(system.a_mats * system.steps[:, None, None])
+
+
+def floquet_rate(system: PiecewiseSystem, transitions: FloatArray | None = None) -> float:
+    r"""Best exponential rate any certificate can prove (1/s).
+
+    Periodic: -ln rho(Phi)/period with Phi = F_{K-1} ... F_0 the monodromy matrix;
+    terminal: -max Re eig(A_terminal) (the transient before t_K does not limit the rate).
+    """
+    if system.closure == "terminal":
+        return float(-np.linalg.eigvals(system.a_terminal).real.max())
+    f = transition_matrices(system) if transitions is None else transitions
+    phi = np.eye(system.m)
+    for fk in f:
+        phi = fk @ phi
+    rho = float(np.abs(np.linalg.eigvals(phi)).max())
+    period = float(system.knot_times[-1] - system.knot_times[0])
+    if rho <= 0.0:
+        return math.inf
+    return -math.log(rho) / period
+
+
+def symmetric_gram_integral(a_mat: FloatArray, h: float, weight: FloatArray) -> FloatArray:
+    r"""G = int_0^h e^{A^T s} R e^{A s} ds by Van Loan's block exponential."""
+    m = a_mat.shape[0]
+    c = np.zeros((2 * m, 2 * m))
+    c[:m, :m] = -a_mat.T
+    c[:m, m:] = weight
+    c[m:, m:] = a_mat
+    f = sla.expm(c * h)
+    return sym(f[m:, m:].T @ f[:m, m:])
+
+
+# --------------------------------------------------------------------- sampled, numpy engine
+
+
+def sampled_lyapunov(
+    transitions: FloatArray,
+    steps: FloatArray,
+    rate: float,
+    dissipation: FloatArray,
+    closure: Closure,
+    a_terminal: FloatArray | None = None,
+    terminal_weight: FloatArray | None = None,
+) -> FloatArray | None:
+    r"""Knot matrices of the sampled certificate from the transition matrices (numpy).
+
+    Solves W_k = e^{2 lambda h_k} F_k^T W_{k+1} F_k + Q_k with Q_k = ``dissipation[k]`` >= 0:
+    for periodic closure W_0 is the solution of the discrete Lyapunov equation of the
+    monodromy, W_0 = Psi^T W_0 Psi + Gamma, which exists iff lambda is below the Floquet rate;
+    for terminal closure W_K solves A_T^T W + W A_T + 2 lambda W = -R_T. Then the knots
+    follow backwards in time, a stable recursion.
+
+    Returns
+    -------
+    ndarray, shape (K+1, m, m), or None if lambda is not below the achievable rate.
+    """
+    k_int, m, _ = transitions.shape
+    g = transitions * np.exp(rate * steps)[:, None, None]
+    if closure == "periodic":
+        psi = np.eye(m)
+        gamma = np.zeros((m, m))
+        for k in range(k_int):
+            gamma += psi.T @ dissipation[k] @ psi
+            psi = g[k] @ psi
+        if float(np.abs(np.linalg.eigvals(psi)).max()) >= 1.0 - 1e-12:
+            return None
+        w_end = sla.solve_discrete_lyapunov(psi.T, sym(gamma))
+    else:
+        assert a_terminal is not None
+        at = a_terminal + rate * np.eye(m)
+        if float(np.linalg.eigvals(at).real.max()) >= -1e-12:
+            return None
+        r_t = np.eye(m) if terminal_weight is None else terminal_weight
+        w_end = sla.solve_continuous_lyapunov(at.T, -r_t)
+    w = np.empty((k_int + 1, m, m))
+    w[k_int] = sym(w_end)
+    for k in range(k_int - 1, -1, -1):
+        w[k] = sym(g[k].T @ w[k + 1] @ g[k] + dissipation[k])
+    if closure == "periodic":
+        w[k_int] = w[0]
+    if not np.all(np.isfinite(w)) or np.linalg.eigvalsh(w)[:, 0].min() <= 0.0:
+        return None
+    return w
+
+
+def sampled_rates(
+    transitions: FloatArray,
+    steps: FloatArray,
+    w: FloatArray,
+    closure: Closure,
+    a_terminal: FloatArray | None = None,
+) -> FloatArray:
+    r"""Largest rate each knot condition of the sampled form proves (1/s), shape (K,) or (K+1,).
+
+    lambda_k = -ln(mu_k)/(2 h_k) with mu_k the largest generalised eigenvalue of
+    (F_k^T W_{k+1} F_k, W_k); for terminal closure one more entry, -max eig(A^T W + W A, W)/2.
+    -inf where W_k is not positive definite.
+    """
+    out = []
+    for k, fk in enumerate(transitions):
+        try:
+            mu = sla.eigh(sym(fk.T @ w[k + 1] @ fk), sym(w[k]), eigvals_only=True)[-1]
+        except np.linalg.LinAlgError:
+            out.append(-math.inf)
+            continue
+        out.append(-math.log(max(mu, 1e-300)) / (2.0 * steps[k]) if mu > 0 else math.inf)
+    if closure == "terminal":
+        assert a_terminal is not None
+        wk = sym(w[-1])
+        try:
+            mu = sla.eigh(sym(a_terminal.T @ wk + wk @ a_terminal), wk, eigvals_only=True)[-1]
+            out.append(-0.5 * mu)
+        except np.linalg.LinAlgError:
+            out.append(-math.inf)
+    return np.asarray(out)
+
+
+# ----------------------------------------------------------------------------- SDP helpers
+
+
+def _clarabel_solve(problem: Any) -> str:
+    """Solve with Clarabel (faer backend when available); return the cvxpy status."""
+    import cvxpy as cp
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            problem.solve(solver=cp.CLARABEL, direct_solve_method="faer")
+        except cp.error.SolverError:
+            try:
+                problem.solve(solver=cp.CLARABEL)
+            except cp.error.SolverError:
+                return "solver_error"
+        except Exception as exc:  # direct_solve_method unknown to an older Clarabel
+            if "direct_solve_method" not in str(exc):
+                raise
+            problem.solve(solver=cp.CLARABEL)
+    return str(problem.status)
+
+
+def sdp_solve_estimate_s(num_cones: int, cone_size: int) -> float:
+    """Rough Clarabel wall time (s) of one solve with ``num_cones`` PSD cones of a size.
+
+    Measured on this project's chained LMIs (2 cores): 0.35 s for 21 cones of size 14,
+    15 s for 21 cones of size 30, i.e. about 17 ms per cone at size 14 growing with the
+    number of entries to the power 2.5.
+    """
+    entries = cone_size * (cone_size + 1) / 2.0
+    return num_cones * 0.017 * (entries / 105.0) ** 2.5
+
+
+class SampledSDP:
+    r"""SDP of the sampled form, DPP in the rate: built once, solved for many rates.
+
+    Variables W_k (knot matrices), t. Constraints
+
+    .. math::
+        W_k - p_k F_k^T W_{k+1} F_k - G_k \succeq \epsilon I, \quad W_k \succeq \ell I,
+
+    p_k = e^{2 lambda h_k} (parameters), terminal A_T^T W_K + W_K A_T + 2 lambda W_K <=
+    -eps I, and the objective: "w0" minimises t with W_0 <= t I (the transient bound from
+    t = 0 only needs W_0), "max" minimises t with every W_k <= t I.
+
+    Parameters
+    ----------
+    system : PiecewiseSystem
+    transitions : ndarray, shape (K, m, m)
+    dissipation : ndarray, shape (K, m, m), optional
+        G_k (constant); None for none.
+    terminal_dissipation : ndarray, shape (m, m), optional
+        D_T in -(A_T^T W_K + W_K A_T) - 2 lambda W_K - D_T >= eps I (terminal closure).
+    objective : {"w0", "max"}
+    lower : float
+        l, the normalisation W_k >= l I.
+    margin : float
+        eps, strictness kept against solver tolerances.
+    """
+
+    def __init__(
+        self,
+        system: PiecewiseSystem,
+        transitions: FloatArray,
+        *,
+        dissipation: FloatArray | None = None,
+        terminal_dissipation: FloatArray | None = None,
+        objective: Literal["w0", "max"] = "w0",
+        lower: float = 1.0,
+        margin: float = 1e-6,
+    ) -> None:
+        import cvxpy as cp
+
+        k_int, m = system.num_intervals, system.m
+        self.system = system
+        self.steps = system.steps
+        self.p = cp.Parameter(k_int, nonneg=True)
+        self.lam = cp.Parameter(nonneg=True)
+        nvar = k_int if system.closure == "periodic" else k_int + 1
+        self.w = [cp.Variable((m, m), symmetric=True) for _ in range(nvar)]
+        self.t = cp.Variable()
+        eye = np.eye(m)
+        cons = []
+        for k in range(k_int):
+            nxt = self.w[(k + 1) % nvar] if system.closure == "periodic" else self.w[k + 1]
+            fk = transitions[k]
+            expr = self.w[k] - self.p[k] * (fk.T @ nxt @ fk)
+            if dissipation is not None:
+                expr = expr - dissipation[k]
+            cons.append(expr >> margin * eye)
+        if system.closure == "terminal":
+            at = system.a_terminal
+            wt = self.w[-1]
+            expr = -(at.T @ wt + wt @ at) - 2.0 * self.lam * wt
+            if terminal_dissipation is not None:
+                expr = expr - terminal_dissipation
+            cons.append(expr >> margin * eye)
+        cons += [wk >> lower * eye for wk in self.w]
+        if objective == "w0":
+            cons.append(self.w[0] << self.t * eye)
+        else:
+            cons += [wk << self.t * eye for wk in self.w]
+        self.problem = cp.Problem(cp.Minimize(self.t), cons)
+        self.num_cones = len(cons)
+        self.last_status = ""
+
+    def solve(self, rate: float) -> FloatArray | None:
+        """Knot matrices (K+1, m, m) at this rate, or None if the solver found none."""
+        self.p.value = np.exp(2.0 * rate * self.steps)
+        self.lam.value = max(rate, 0.0)
+        status = _clarabel_solve(self.problem)
+        self.last_status = status
+        if status not in ("optimal", "optimal_inaccurate") or self.w[0].value is None:
+            return None
+        w = [sym(np.asarray(v.value)) for v in self.w]
+        if self.system.closure == "periodic":
+            w.append(w[0])
+        return np.asarray(w)
+
+
+class PwlSDP:
+    r"""SDP of the piecewise-linear form (DESIGN.md), DPP in the rate.
+
+    W_k at the knots, W affine in between; for each interval and both ends e in {k, k+1}:
+
+    .. math::
+        \frac{W_{k+1} - W_k}{h_k} + A_k^T W_e + W_e A_k + 2\lambda W_e \preceq -M,
+
+    l I <= W_k <= t I, minimise t (periodic: W_K = W_0; terminal: A_T^T W_K + W_K A_T +
+    2 lambda W_K <= -M). M = ``margin`` I (a strictness margin for a rate certificate, or
+    c3 I for (28)).
+    """
+
+    def __init__(
+        self,
+        system: PiecewiseSystem,
+        *,
+        margin: float = 1e-6,
+        lower: float = 1.0,
+    ) -> None:
+        import cvxpy as cp
+
+        k_int, m = system.num_intervals, system.m
+        self.system = system
+        self.lam = cp.Parameter(nonneg=True)
+        nvar = k_int if system.closure == "periodic" else k_int + 1
+        self.w = [cp.Variable((m, m), symmetric=True) for _ in range(nvar)]
+        self.t = cp.Variable()
+        eye = np.eye(m)
+        cons = []
+        steps = system.steps
+        for k in range(k_int):
+            w0 = self.w[k]
+            w1 = self.w[(k + 1) % nvar] if system.closure == "periodic" else self.w[k + 1]
+            ak = system.a_mats[k]
+            dw = (w1 - w0) / steps[k]
+            for we in (w0, w1):
+                cons.append(dw + ak.T @ we + we @ ak + 2.0 * self.lam * we << -margin * eye)
+        if system.closure == "terminal":
+            at = system.a_terminal
+            wt = self.w[-1]
+            cons.append(at.T @ wt + wt @ at + 2.0 * self.lam * wt << -margin * eye)
+        cons += [wk >> lower * eye for wk in self.w]
+        cons += [wk << self.t * eye for wk in self.w]
+        self.problem = cp.Problem(cp.Minimize(self.t), cons)
+        self.num_cones = len(cons)
+        self.last_status = ""
+
+    def solve(self, rate: float) -> FloatArray | None:
+        """Knot matrices (K+1, m, m) at this rate, or None."""
+        self.lam.value = max(rate, 0.0)
+        status = _clarabel_solve(self.problem)
+        self.last_status = status
+        if status not in ("optimal", "optimal_inaccurate") or self.w[0].value is None:
+            return None
+        w = [sym(np.asarray(v.value)) for v in self.w]
+        if self.system.closure == "periodic":
+            w.append(w[0])
+        return np.asarray(w)
+
+
+class PwlGainSDP:
+    r"""Gain LMI of the piecewise-linear form, DPP in the rate lambda_u.
+
+    .. math::
+        \begin{bmatrix} W' + A^T W + W A + 2\lambda_u W & W B \\ B^T W & -\sigma I
+        \end{bmatrix} \preceq -\epsilon I \ \text{at both ends}, \quad W \succeq I,
+
+    minimise sigma. Then V' <= -2 lambda_u V + sigma ||u||^2 and, from x(0) = 0,
+    ||x(t)|| <= sqrt(sigma / (2 lambda_u)) sup ||u||.
+    """
+
+    def __init__(self, system: PiecewiseSystem, b_mat: FloatArray, *, margin: float = 1e-7):
+        import cvxpy as cp
+
+        k_int, m = system.num_intervals, system.m
+        r = b_mat.shape[1]
+        self.system = system
+        self.lam = cp.Parameter(nonneg=True)
+        nvar = k_int if system.closure == "periodic" else k_int + 1
+        self.w = [cp.Variable((m, m), symmetric=True) for _ in range(nvar)]
+        self.sigma = cp.Variable()
+        eye_m, eye_r, eye = np.eye(m), np.eye(r), np.eye(m + r)
+        cons = []
+        steps = system.steps
+
+        def block(lyap: Any, we: Any) -> Any:
+            wb = we @ b_mat
+            return cp.bmat([[lyap, wb], [wb.T, -self.sigma * eye_r]])
+
+        for k in range(k_int):
+            w0 = self.w[k]
+            w1 = self.w[(k + 1) % nvar] if system.closure == "periodic" else self.w[k + 1]
+            ak = system.a_mats[k]
+            dw = (w1 - w0) / steps[k]
+            for we in (w0, w1):
+                cons.append(
+                    block(dw + ak.T @ we + we @ ak + 2.0 * self.lam * we, we) << -margin * eye
+                )
+        if system.closure == "terminal":
+            at = system.a_terminal
+            wt = self.w[-1]
+            cons.append(block(at.T @ wt + wt @ at + 2.0 * self.lam * wt, wt) << -margin * eye)
+        cons += [wk >> eye_m for wk in self.w]
+        self.problem = cp.Problem(cp.Minimize(self.sigma), cons)
+        self.num_cones = len(cons)
+        self.last_status = ""
+
+    def solve(self, rate_u: float) -> tuple[FloatArray, float] | None:
+        """(knot matrices (K+1, m, m), sigma) at this rate, or None."""
+        self.lam.value = max(rate_u, 0.0)
+        status = _clarabel_solve(self.problem)
+        self.last_status = status
+        if status not in ("optimal", "optimal_inaccurate") or self.w[0].value is None:
+            return None
+        w = [sym(np.asarray(v.value)) for v in self.w]
+        if self.system.closure == "periodic":
+            w.append(w[0])
+        return np.asarray(w), float(self.sigma.value)
+
+
+# ----------------------------------------------------------------------------- bisection
+
+
+@dataclass(frozen=True)
+class BisectionResult:
+    """Outcome of :func:`bisect_rate`: the best feasible rate and what its test returned."""
+
+    rate: float
+    payload: Any
+    steps: int
+    elapsed_s: float
+
+
+def bisect_rate(
+    feasible: Callable[[float], Any],
+    lo: float,
+    hi: float,
+    *,
+    rel_tol: float = 1e-3,
+    max_steps: int = 40,
+    try_hi_first: bool = True,
+    lo_payload: Any = None,
+) -> BisectionResult:
+    """Largest rate in [lo, hi] for which ``feasible(rate)`` returns a payload (not None).
+
+    ``lo`` is taken as feasible with ``lo_payload`` (None if unknown). When ``try_hi_first``
+    the top is tried first (it is often feasible: no bisection needed).
+    """
+    t0 = time.perf_counter()
+    best_rate, best = lo, lo_payload
+    steps = 0
+    if try_hi_first and max_steps > 0:
+        steps += 1
+        res = feasible(hi)
+        if res is not None:
+            return BisectionResult(hi, res, steps, time.perf_counter() - t0)
+    while steps < max_steps and (hi - best_rate) > rel_tol * max(hi, 1e-12):
+        mid = 0.5 * (best_rate + hi)
+        steps += 1
+        res = feasible(mid)
+        if res is not None:
+            best_rate, best = mid, res
+        else:
+            hi = mid
+    return BisectionResult(best_rate, best, steps, time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------- enclosures
+
+
+def log_norm_in_metric(a_mat: FloatArray, w: FloatArray) -> float:
+    r"""mu_W(A) = max eig of W^{-1/2} sym(W A) W^{-1/2}: d/dt ||x||_W <= mu_W ||x||_W along x' = A x."""
+    return float(sla.eigh(sym(w @ a_mat), sym(w), eigvals_only=True)[-1])
+
+
+def expm_norm_enclosure(
+    a_mat: FloatArray,
+    h: float,
+    left: FloatArray | None,
+    right: FloatArray,
+    growth: float,
+    *,
+    rel_tol: float = 5e-3,
+    max_points: int = 4096,
+) -> tuple[float, float]:
+    r"""Upper bounds of sup_{0<=s<=h} f(s) and int_0^h f(s) ds, f(s) = ||L e^{A s} R||_2.
+
+    f is evaluated exactly at s_j = j delta; between grid points
+    f(s_j + e) <= e^{max(g, 0) e} f(s_j) for 0 <= e <= delta, where ``growth`` = g must bound
+    the growth rate of the norm (a log norm of A in a metric that makes this hold, see
+    :func:`log_norm_in_metric`). delta is chosen so that e^{g delta} <= 1 + rel_tol, with at
+    most ``max_points`` points (then the factor is larger, still rigorous).
+    """
+    g = max(float(growth), 0.0)
+    n_pts = int(min(max_points, max(8, math.ceil(g * h / math.log1p(rel_tol)))))
+    delta = h / n_pts
+    step = sla.expm(a_mat * delta)
+    y = [right]
+    cur = right
+    for _ in range(n_pts):
+        cur = step @ cur
+        y.append(cur)
+    ys = np.asarray(y)
+    if left is not None:
+        ys = left @ ys
+    vals = np.linalg.norm(ys, ord=2, axis=(1, 2))
+    vals = vals * (1.0 + 64.0 * _EPS * a_mat.shape[0])
+    factor = math.exp(g * delta)
+    sup = float(vals.max() * factor)
+    integral = float(delta * factor * vals[:-1].sum())
+    return sup, integral

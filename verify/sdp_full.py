@@ -1,0 +1,726 @@
+r"""Full-state certificate of the coordination error dynamics (Theorem 1 without the chain).
+
+With xi = Q gamma, z = gamma_dot - 1 and L 1 = 0 the error dynamics are exactly (ERRATA.md)
+
+.. math::
+    \frac{d}{dt}\begin{bmatrix}\xi\\ z\end{bmatrix} =
+    \underbrace{\begin{bmatrix} 0 & Q \\ -a L(t) Q^T & -b I \end{bmatrix}}_{A(t)}
+    \begin{bmatrix}\xi\\ z\end{bmatrix} + \underbrace{\begin{bmatrix}0\\ -I\end{bmatrix}}_{B}\alpha .
+
+A certificate W(t) proves ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} + kappa2 sup||alpha||
+(and ||alpha|| <= ||x_PF||, so (22)).
+
+Structure used (all exact):
+
+- the mean-speed mode decouples: with the orthogonal T x = [xi; Q z; 1^T z / sqrt(n)],
+  T A T^T = blockdiag([[0, I], [-a Lbar, -b I]], -b), so only the (2n-2) block is certified
+  and the mean mode (rate b) is lifted back with W = 1;
+- the eigen-structure of the Laplacians: the reduced block splits further along any
+  orthogonal decomposition of R^{n-1} that every Lbar_s leaves invariant (the eigenspaces of
+  a generic symmetric element of their commutant). When all Laplacians commute (all-to-all,
+  blackouts, circulant graphs) this gives (n-1) 2x2 blocks, and blocks with identical
+  eigenvalue sequences are certified once. A block-diagonal W loses nothing: averaging any
+  certificate over the sign flips of the blocks (which commute with A(t)) gives one;
+- the certificate form "sampled" (default) uses the transition matrices, so knots are needed
+  at switching times only (no interpolation error); "pwl" is the piecewise-linear form of
+  DESIGN.md;
+- the rate bisection runs first on the transition-matrix (Lyapunov-equation) certificate,
+  which is cheap and valid, and the SDP (cvxpy + Clarabel, DPP in the rate: compiled once)
+  only tightens it, on blocks small enough for it to pay.
+
+The result is always re-checked in the original coordinates by :mod:`verify.recheck`; its
+constants are the ones reported.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coordination.graphs import q_matrix
+from verify import sdp
+from verify.certificate import FullStateCertificate, LaplacianSchedule, RecheckReport
+from verify.recheck import recheck_full_state
+
+__all__ = [
+    "Block",
+    "certify_full_state",
+    "error_dynamics_matrix",
+    "input_matrix",
+    "invariant_blocks",
+]
+
+FloatArray = NDArray[np.float64]
+Form = Literal["sampled", "pwl"]
+Engine = Literal["auto", "sdp", "lyapunov"]
+
+_WEIGHTS = (0.1, 1.0, 10.0)  # ratio of the y- to the xi-part of the dissipation, searched
+_GAIN_FRACTIONS = (0.25, 0.4, 0.55, 0.7, 0.85)
+
+
+def error_dynamics_matrix(lap: FloatArray, a: float, b: float) -> FloatArray:
+    """A = [[0, Q], [-a L Q^T, -b I]] of d/dt [xi; z], shape (2n-1, 2n-1)."""
+    n = lap.shape[0]
+    q = q_matrix(n)
+    out = np.zeros((2 * n - 1, 2 * n - 1))
+    out[: n - 1, n - 1 :] = q
+    out[n - 1 :, : n - 1] = -a * lap @ q.T
+    out[n - 1 :, n - 1 :] = -b * np.eye(n)
+    return out
+
+
+def input_matrix(n: int) -> FloatArray:
+    """B = [0; -I] of d/dt [xi; z] = A x + B alpha, shape (2n-1, n)."""
+    out = np.zeros((2 * n - 1, n))
+    out[n - 1 :, :] = -np.eye(n)
+    return out
+
+
+# ------------------------------------------------------------------------------- structure
+
+
+@dataclass(frozen=True, eq=False)
+class Block:
+    r"""An invariant block of the reduced dynamics, certified once for all its copies.
+
+    Attributes
+    ----------
+    bases : tuple of ndarray, each (n-1, d)
+        Orthonormal bases U of the copies (subspaces of R^{n-1} invariant under every Lbar_s,
+        on which the restrictions U^T Lbar_s U coincide).
+    lbars : ndarray, shape (S, d, d)
+        U^T Lbar_s U for each schedule interval.
+    """
+
+    bases: tuple[FloatArray, ...]
+    lbars: FloatArray
+
+    @property
+    def d(self) -> int:
+        """Dimension of the subspace (the block state has 2d)."""
+        return int(self.lbars.shape[1])
+
+    def a_matrix(self, s: int, a: float, b: float) -> FloatArray:
+        """[[0, I], [-a U^T Lbar_s U, -b I]], shape (2d, 2d)."""
+        d = self.d
+        out = np.zeros((2 * d, 2 * d))
+        out[:d, d:] = np.eye(d)
+        out[d:, :d] = -a * self.lbars[s]
+        out[d:, d:] = -b * np.eye(d)
+        return out
+
+    def b_matrix(self) -> FloatArray:
+        """[0; -I], shape (2d, d): the block's share U^T Q alpha of the input."""
+        d = self.d
+        return np.vstack([np.zeros((d, d)), -np.eye(d)])
+
+
+def _unique_matrices(mats: FloatArray, tol: float) -> list[FloatArray]:
+    out: list[FloatArray] = []
+    for m in mats:
+        if not any(np.abs(m - u).max() <= tol for u in out):
+            out.append(m)
+    return out
+
+
+def invariant_blocks(
+    lbars: FloatArray, *, tol: float = 1e-9, max_commutant_dim: int = 40
+) -> list[Block]:
+    r"""Orthogonal decomposition of R^{n-1} into subspaces invariant under every Lbar_s.
+
+    If the Lbar_s commute, a generic combination sum_s r_s Lbar_s has the common eigenvectors
+    (on a repeated eigenvalue every Lbar_s is scalar), so the blocks are 1-dimensional; those
+    with the same eigenvalue sequence over s are merged into one Block. Otherwise the
+    eigenspaces of a generic symmetric element of the commutant {X : X Lbar_s = Lbar_s X}
+    are invariant; its dimension is found from the null space of the commutator map (for
+    n - 1 <= ``max_commutant_dim``). The random coefficients use a fixed seed.
+
+    Parameters
+    ----------
+    lbars : ndarray, shape (S, d, d)
+        Reduced Laplacians Q L_s Q^T.
+    """
+    lbars = np.asarray(lbars, dtype=float)
+    s_int, d, _ = lbars.shape
+    scale = max(1.0, float(np.abs(lbars).max()))
+    uniq = _unique_matrices(lbars, tol * scale)
+    rng = np.random.default_rng(20150101)
+    commuting = all(
+        np.abs(x @ y - y @ x).max() <= 1e3 * tol * scale * scale
+        for i, x in enumerate(uniq)
+        for y in uniq[i + 1 :]
+    )
+    if commuting:
+        combo = sum(rng.standard_normal() * u for u in uniq)
+        _, vecs = np.linalg.eigh(sdp.sym(combo))
+        ell = np.einsum("ji,sjk,ki->si", vecs, lbars, vecs)  # (S, d)
+        groups: dict[tuple[float, ...], list[int]] = {}
+        for i in range(d):
+            key = tuple(np.round(ell[:, i] / (1e-7 * scale)).astype(np.int64).tolist())
+            groups.setdefault(key, []).append(i)
+        return [
+            Block(
+                bases=tuple(vecs[:, [i]] for i in idx),
+                lbars=ell[:, idx[0]].reshape(s_int, 1, 1).copy(),
+            )
+            for idx in groups.values()
+        ]
+    if d <= max_commutant_dim:
+        eye = np.eye(d)
+        gram = np.zeros((d * d, d * d))
+        for u in uniq:
+            k = np.kron(u, eye) - np.kron(eye, u)
+            gram += k.T @ k
+        ev, vec = np.linalg.eigh(gram)
+        null = vec[:, ev <= 1e3 * tol * scale * scale * max(1.0, ev.max() / scale**2)]
+        if null.shape[1] > 1:
+            x = (null @ rng.standard_normal(null.shape[1])).reshape(d, d)
+            xv, xs = np.linalg.eigh(sdp.sym(x))
+            cuts = np.flatnonzero(np.diff(xv) > 1e-6 * max(1.0, np.abs(xv).max())) + 1
+            parts = np.split(np.arange(d), cuts)
+            blocks = []
+            for idx in parts:
+                u = xs[:, idx]
+                leak = max(np.abs(lb @ u - u @ (u.T @ lb @ u)).max() for lb in uniq)
+                if leak > 1e-7 * scale:
+                    blocks = []
+                    break
+                blocks.append(Block(bases=(u,), lbars=np.einsum("ji,sjk,kl->sil", u, lbars, u)))
+            if len(blocks) > 1:
+                return blocks
+    return [Block(bases=(np.eye(d),), lbars=lbars.copy())]
+
+
+def _block_transform(block: Block, copy: int, q: FloatArray) -> FloatArray:
+    """Rows of T for one copy: [[U^T, 0], [0, U^T Q]], shape (2d, 2n-1)."""
+    u = block.bases[copy]
+    d = u.shape[1]
+    n1 = u.shape[0]
+    n = n1 + 1
+    out = np.zeros((2 * d, 2 * n - 1))
+    out[:d, :n1] = u.T
+    out[d:, n1:] = u.T @ q
+    return out
+
+
+def _lift(
+    blocks: list[Block], w_blocks: list[FloatArray], n: int, mean_weight: float
+) -> FloatArray:
+    """W_full(t_k) = sum_copies T_c^T W_block T_c + w_mean t_m^T t_m, shape (K+1, 2n-1, 2n-1)."""
+    q = q_matrix(n)
+    k1 = w_blocks[0].shape[0]
+    out = np.zeros((k1, 2 * n - 1, 2 * n - 1))
+    for blk, wb in zip(blocks, w_blocks, strict=True):
+        for c in range(len(blk.bases)):
+            t = _block_transform(blk, c, q)
+            out += t.T @ wb @ t
+    t_mean = np.zeros(2 * n - 1)
+    t_mean[n - 1 :] = 1.0 / math.sqrt(n)
+    out += mean_weight * np.outer(t_mean, t_mean)[None]
+    return sdp.sym(out)
+
+
+# --------------------------------------------------------------------------- block engines
+
+
+@dataclass
+class _BlockProblem:
+    """One block on the fine knot grid, and the coarse grid its sampled SDP is solved on."""
+
+    block: Block
+    system: sdp.PiecewiseSystem
+    transitions: FloatArray
+    top: float
+    use_sdp: bool
+    coarse: NDArray[np.int64]
+    sdp_problem: object | None = None
+    gain_problem: object | None = None
+
+    def weights(self, ratio: float) -> tuple[FloatArray, FloatArray]:
+        d = self.block.d
+        r = np.diag(np.r_[np.ones(d), ratio * np.ones(d)])
+        return self.system.steps[:, None, None] * r[None], r
+
+    def coarse_system(self) -> tuple[sdp.PiecewiseSystem, FloatArray]:
+        """The system on the coarse knots: F over a coarse interval = product of the fine ones."""
+        idx = self.coarse
+        m = self.system.m
+        prods = []
+        for i in range(idx.size - 1):
+            p = np.eye(m)
+            for j in range(idx[i], idx[i + 1]):
+                p = self.transitions[j] @ p
+            prods.append(p)
+        sys_c = sdp.PiecewiseSystem(
+            self.system.knot_times[idx],
+            self.system.a_mats[idx[:-1]],  # not used by the sampled SDP, only for shapes
+            self.system.closure,
+            self.system.a_terminal,
+        )
+        return sys_c, np.asarray(prods)
+
+    def expand(self, w_coarse: FloatArray, rate: float) -> FloatArray:
+        r"""Knot matrices on the fine grid: W_j = e^{2 rate h_j} F_j^T W_{j+1} F_j inside each coarse interval.
+
+        V then follows the flow exactly between coarse knots (the fine LMIs hold with equality)
+        and still jumps down at the coarse knots.
+        """
+        idx = self.coarse
+        steps = self.system.steps
+        out = np.empty((self.system.num_intervals + 1, self.system.m, self.system.m))
+        for i in range(idx.size - 1):
+            out[idx[i + 1]] = w_coarse[i + 1]
+            for j in range(idx[i + 1] - 1, idx[i], -1):
+                f = self.transitions[j]
+                out[j] = sdp.sym(math.exp(2.0 * rate * steps[j]) * f.T @ out[j + 1] @ f)
+            out[idx[i]] = w_coarse[i]
+        return out
+
+
+def _coarse_indices(knot_times: FloatArray, count: int) -> NDArray[np.int64]:
+    """About ``count`` coarse intervals: the knots nearest to equally spaced times, ends included."""
+    k_int = knot_times.size - 1
+    if count >= k_int:
+        return np.arange(k_int + 1)
+    targets = np.linspace(knot_times[0], knot_times[-1], count + 1)
+    idx = np.searchsorted(knot_times, targets)
+    idx = np.clip(idx, 0, k_int)
+    return np.unique(np.concatenate([[0], idx, [k_int]]))
+
+
+def _proxy_kappa(w: FloatArray) -> float:
+    """sqrt(lambda_max(W_0) / min_k lambda_min(W_k)): kappa1 at the knots."""
+    ev = np.linalg.eigvalsh(w)
+    return math.sqrt(ev[0, -1] / ev[:, 0].min())
+
+
+def _lyapunov_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray, float] | None:
+    best: tuple[FloatArray, float] | None = None
+    for ratio in _WEIGHTS:
+        q, r = bp.weights(ratio)
+        w = sdp.sampled_lyapunov(
+            bp.transitions, bp.system.steps, rate, q, bp.system.closure, bp.system.a_terminal, r
+        )
+        if w is None:
+            continue
+        rates = sdp.sampled_rates(
+            bp.transitions, bp.system.steps, w, bp.system.closure, bp.system.a_terminal
+        )
+        if rates.min() < rate * (1.0 - 1e-9):
+            continue
+        kap = _proxy_kappa(w)
+        if kap <= cap and (best is None or kap < best[1]):
+            best = (w, kap)
+    return best
+
+
+def _sampled_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray, float] | None:
+    if bp.sdp_problem is None:
+        sys_c, f_c = bp.coarse_system()
+        bp.sdp_problem = sdp.SampledSDP(sys_c, f_c, objective="w0")
+    w_c = bp.sdp_problem.solve(rate)  # type: ignore[attr-defined]
+    if w_c is None:
+        return None
+    w = bp.expand(w_c, rate)
+    if not np.all(np.isfinite(w)) or np.linalg.eigvalsh(w)[:, 0].min() <= 0:
+        return None
+    rates = sdp.sampled_rates(
+        bp.transitions, bp.system.steps, w, bp.system.closure, bp.system.a_terminal
+    )
+    if rates.min() < rate * (1.0 - 1e-9):
+        return None
+    kap = _proxy_kappa(w)
+    return (w, kap) if kap <= cap else None
+
+
+def _pwl_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray, float] | None:
+    if bp.sdp_problem is None:
+        bp.sdp_problem = sdp.PwlSDP(bp.system)
+    w = bp.sdp_problem.solve(rate)  # type: ignore[attr-defined]
+    if w is None:
+        return None
+    ev = np.linalg.eigvalsh(w)
+    if ev[:, 0].min() <= 0:
+        return None
+    if _pwl_rate(bp.system, w) < rate * (1.0 - 1e-9):
+        return None
+    kap = math.sqrt(ev[:, -1].max() / ev[:, 0].min())
+    return (w, kap) if kap <= cap else None
+
+
+def _pwl_rate(system: sdp.PiecewiseSystem, w: FloatArray) -> float:
+    """Largest rate the PWL LMIs prove for these knot matrices (block coordinates)."""
+    import scipy.linalg as sla
+
+    best = math.inf
+    steps = system.steps
+    for k in range(system.num_intervals):
+        ak = system.a_mats[k]
+        dw = (w[k + 1] - w[k]) / steps[k]
+        for we in (w[k], w[k + 1]):
+            m = sdp.sym(dw + ak.T @ we + we @ ak)
+            best = min(best, -0.5 * sla.eigh(m, we, eigvals_only=True)[-1])
+    if system.closure == "terminal":
+        at, wt = system.a_terminal, w[-1]
+        best = min(best, -0.5 * sla.eigh(sdp.sym(at.T @ wt + wt @ at), wt, eigvals_only=True)[-1])
+    return best
+
+
+# ------------------------------------------------------------------------------ main entry
+
+
+def _check_gains(a: float, b: float) -> tuple[float, float]:
+    for name, v in (("a", a), ("b", b)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {v}")
+    return float(a), float(b)
+
+
+def _invalid(
+    reason: str,
+    schedule: LaplacianSchedule,
+    form: str,
+    engine: str,
+    floquet: float,
+    t0: float,
+    steps: int,
+    block_sizes: tuple[int, ...],
+) -> FullStateCertificate:
+    n = schedule.n
+    empty = np.zeros((0, 2 * n - 1, 2 * n - 1))
+    nan = math.nan
+    rc = RecheckReport(False, form, nan, nan, nan, nan, nan, nan, nan, (reason,))
+    return FullStateCertificate(
+        valid=False,
+        reason=reason,
+        rate=nan,
+        floquet_rate=floquet,
+        kappa1=nan,
+        kappa2=nan,
+        form=form,
+        engine=engine,
+        knot_times=np.zeros(0),
+        w_knots=empty,
+        gain_rate=nan,
+        w_gain_knots=empty,
+        sigma=nan,
+        block_sizes=block_sizes,
+        bisection_steps=steps,
+        solve_time_s=time.perf_counter() - t0,
+        recheck=rc,
+        covers=schedule.covers(),
+    )
+
+
+def certify_full_state(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    *,
+    form: Form = "sampled",
+    engine: Engine = "auto",
+    rate: float | None = None,
+    kappa1_max: float = 10.0,
+    subdivisions: int = 1,
+    sdp_knots: int = 10,
+    rate_tol: float = 1e-3,
+    max_sdp_solves: int = 5,
+    sdp_budget_s: float = 0.5,
+    with_gain: bool = True,
+) -> FullStateCertificate:
+    r"""Certify ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} + kappa2 sup ||alpha|| for a schedule.
+
+    The rate is the largest lambda (up to ``rate_tol`` relative, below the Floquet rate and
+    b) for which a certificate with kappa1 <= ``kappa1_max`` at the knots is found; or the
+    given ``rate``. kappa2 comes from a second certificate at a rate lambda_u chosen among
+    fractions of lambda: the gain LMI (piecewise linear) where the SDP is cheap, else the
+    transition-matrix certificate and the recursion of :func:`verify.recheck.recheck_full_state`.
+
+    Parameters
+    ----------
+    schedule : LaplacianSchedule
+    a, b : float
+        Gains of (20).
+    form : {"sampled", "pwl"}
+        Decay certificate form (see :mod:`verify.sdp`).
+    engine : {"auto", "sdp", "lyapunov"}
+        "lyapunov": transition-matrix Lyapunov equations only (sampled form); "sdp": cvxpy +
+        Clarabel on every block, bracketed by the Lyapunov certificate; "auto": the SDP on
+        blocks whose estimated solve time is below ``sdp_budget_s``.
+    rate : float, optional
+        Certify this rate (1/s) instead of searching for the largest.
+    kappa1_max : float
+        Cap on kappa1 at the knots that defines "feasible" in the bisection.
+    subdivisions : int
+        Knots per schedule interval (1: the switching times).
+    sdp_knots : int
+        Knots per period the sampled SDP is solved on (equally spaced among the knots); the
+        solution is expanded to every knot by the flow.
+    rate_tol : float
+        Relative tolerance of the Lyapunov bisection (the SDP one uses max(rate_tol, 1e-2)).
+    max_sdp_solves : int
+        SDP solves allowed per block in the bisection.
+    sdp_budget_s : float
+        "auto" uses the SDP on a block if one solve is estimated below this (s).
+    with_gain : bool
+        Compute kappa2 (else NaN).
+
+    Returns
+    -------
+    FullStateCertificate
+        ``valid`` False (with the reason) if no certificate was found or the re-check failed.
+    """
+    t0 = time.perf_counter()
+    a, b = _check_gains(a, b)
+    if form not in ("sampled", "pwl"):
+        raise ValueError(f"form must be 'sampled' or 'pwl', got {form!r}")
+    if engine not in ("auto", "sdp", "lyapunov"):
+        raise ValueError(f"engine must be 'auto', 'sdp' or 'lyapunov', got {engine!r}")
+    if form == "pwl" and engine == "lyapunov":
+        raise ValueError("engine='lyapunov' gives sampled certificates only; use form='sampled'")
+    if not kappa1_max > 1.0:
+        raise ValueError(f"kappa1_max must be > 1, got {kappa1_max}")
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate must be finite and > 0 (1/s), got {rate}")
+    for name, v in (("subdivisions", subdivisions), ("sdp_knots", sdp_knots)):
+        if int(v) != v or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v}")
+
+    n = schedule.n
+    q = q_matrix(n)
+    lbars = q @ schedule.laplacians @ q.T
+    blocks = invariant_blocks(lbars)
+    block_sizes = (*(2 * blk.d for blk in blocks), 1)
+    knots, segment = sdp.knot_grid(schedule.switch_times, subdivisions)
+    coarse = _coarse_indices(knots, int(sdp_knots))
+
+    problems: list[_BlockProblem] = []
+    for blk in blocks:
+        a_seg = np.array([blk.a_matrix(s, a, b) for s in range(schedule.num_intervals)])
+        system = sdp.PiecewiseSystem(
+            knots,
+            a_seg[segment],
+            schedule.closure,
+            a_seg[-1] if schedule.closure == "terminal" else None,
+        )
+        trans = sdp.transition_matrices(system)
+        top = min(sdp.floquet_rate(system, trans), b)
+        if form == "sampled":
+            cones = 2 * (coarse.size - 1) + 2
+        else:
+            cones = 4 * system.num_intervals + 1
+        est = sdp.sdp_solve_estimate_s(cones, 2 * blk.d)
+        use_sdp = form == "pwl" or engine == "sdp" or (engine == "auto" and est <= sdp_budget_s)
+        problems.append(_BlockProblem(blk, system, trans, top, use_sdp, coarse))
+    floquet = min(min(bp.top for bp in problems), b)
+    used = {bp.use_sdp for bp in problems}
+    engine_used = "sdp" if used == {True} else ("lyapunov" if used == {False} else "mixed")
+
+    if not floquet > 0.0:
+        return _invalid(
+            "the schedule is not exponentially stable (Floquet rate <= 0): the network is not "
+            "connected in the integral sense (PE fails) or a terminal Laplacian is disconnected",
+            schedule, form, engine_used, floquet, t0, 0, block_sizes,
+        )  # fmt: skip
+    top = floquet * (1.0 - 1e-6)
+    if rate is not None and rate >= top:
+        return _invalid(
+            f"rate {rate:g} 1/s is not below the best achievable rate {floquet:.6g} 1/s",
+            schedule, form, engine_used, floquet, t0, 0, block_sizes,
+        )  # fmt: skip
+
+    # --- decay certificate per block: Lyapunov bracket, then SDP tightening
+    steps_total = 0
+    results: list[tuple[float, FloatArray]] = []
+    for bp in problems:
+        hi = min(top, bp.top * (1.0 - 1e-6)) if rate is None else rate
+        lam_b, payload = 0.0, None
+        if form == "sampled":
+            lyap = sdp.bisect_rate(
+                lambda lam, bp=bp: _lyapunov_at(bp, lam, kappa1_max),
+                0.0,
+                hi,
+                rel_tol=rate_tol,
+                max_steps=1 if rate is not None else 40,
+            )
+            steps_total += lyap.steps
+            lam_b, payload = lyap.rate, lyap.payload
+        if bp.use_sdp and (rate is None or payload is None):
+            solver = _sampled_sdp_at if form == "sampled" else _pwl_sdp_at
+            # not at the very top: the SDP is ill-posed on the boundary of feasibility
+            sres = sdp.bisect_rate(
+                lambda lam, bp=bp, solver=solver: solver(bp, lam, kappa1_max),
+                lam_b,
+                hi if rate is not None else max(lam_b, hi * (1.0 - max(rate_tol, 5e-3))),
+                rel_tol=max(rate_tol, 1e-2),
+                max_steps=max_sdp_solves if rate is None else 1,
+                lo_payload=payload,
+            )
+            steps_total += sres.steps
+            if sres.payload is not None:
+                lam_b, payload = sres.rate, sres.payload
+        if payload is None:
+            return _invalid(
+                f"no certificate with kappa1 <= {kappa1_max:g} was found for a block of size "
+                f"{2 * bp.block.d} (try a larger kappa1_max, more sdp_knots, or engine='sdp')",
+                schedule, form, engine_used, floquet, t0, steps_total, block_sizes,
+            )  # fmt: skip
+        results.append((lam_b, payload[0]))
+
+    lam = min(r for r, _ in results)
+    # a certificate for a higher rate is one for a lower rate; re-solve cheap blocks at lam
+    w_blocks: list[FloatArray] = []
+    for bp, (lam_b, w) in zip(problems, results, strict=True):
+        if lam_b > lam and form == "sampled" and not bp.use_sdp:
+            again = _lyapunov_at(bp, lam, kappa1_max)
+            if again is not None:
+                w = again[0]
+        # normalise: sampled -> lambda_max(W_0) = 1 (then kappa1 = max over blocks);
+        # pwl -> lambda_min = 1 at the knots (W >= I)
+        ev = np.linalg.eigvalsh(w)
+        w_blocks.append(w / (ev[0, -1] if form == "sampled" else ev[:, 0].min()))
+    w_full = _lift(blocks, w_blocks, n, 1.0)
+
+    # --- gain certificate for kappa2
+    gain_form, gain_rate, w_gain, sigma = form, math.nan, None, None
+    if with_gain:
+        gain_form, gain_rate, w_gain, sigma, g_steps = _gain_certificate(
+            problems, lam, b, n, blocks, sdp_budget_s, engine
+        )
+        steps_total += g_steps
+
+    rc = recheck_full_state(
+        schedule,
+        a,
+        b,
+        form=form,
+        knot_times=knots,
+        w_knots=w_full,
+        rate=lam,
+        gain_form=gain_form,
+        gain_rate=gain_rate if w_gain is not None else None,
+        w_gain_knots=w_gain,
+        sigma=sigma,
+    )
+    notes = (
+        f"bisection top = min(Floquet rate, b) = {floquet:.6g} 1/s",
+        f"kappa1 cap at the knots = {kappa1_max:g}",
+        f"knots: switching times x {subdivisions}; sampled SDP on {coarse.size - 1} of them",
+        f"kappa2 from a {gain_form} gain certificate",
+    )
+    valid = rc.valid
+    empty = np.zeros((0, 2 * n - 1, 2 * n - 1))
+    return FullStateCertificate(
+        valid=valid,
+        reason="" if valid else "re-check failed: " + "; ".join(rc.failures),
+        rate=rc.rate if valid else math.nan,
+        floquet_rate=floquet,
+        kappa1=rc.kappa1 if valid else math.nan,
+        kappa2=rc.kappa2 if valid else math.nan,
+        form=form,
+        engine=engine_used,
+        knot_times=knots,
+        w_knots=w_full,
+        gain_rate=gain_rate,
+        w_gain_knots=empty if w_gain is None else w_gain,
+        sigma=math.nan if sigma is None else sigma,
+        block_sizes=block_sizes,
+        bisection_steps=steps_total,
+        solve_time_s=time.perf_counter() - t0,
+        recheck=rc,
+        covers=schedule.covers(),
+        notes=notes,
+        gain_form=gain_form,
+    )
+
+
+def _gain_certificate(
+    problems: list[_BlockProblem],
+    lam: float,
+    b: float,
+    n: int,
+    blocks: list[Block],
+    sdp_budget_s: float,
+    engine: str,
+) -> tuple[str, float, FloatArray | None, float | None, int]:
+    """(form, lambda_u, W_u full (K+1, 2n-1, 2n-1), sigma, solves) minimising a kappa2 estimate.
+
+    The piecewise-linear gain LMI is used when every block's SDP is cheap (it is much tighter
+    than the recursion); otherwise transition-matrix certificates at lambda_u, chosen by the
+    continuous-time estimate sup_k ||W_k^{1/2} B|| / lambda_u of the recursion.
+    """
+    k_int = problems[0].system.num_intervals
+    cheap = engine != "lyapunov" and all(
+        sdp.sdp_solve_estimate_s(3 * k_int + 1, 3 * bp.block.d) <= sdp_budget_s for bp in problems
+    )
+    if cheap:
+        got = _gain_search(problems, "pwl", lam, b, n, blocks)
+        if got[2] is not None:
+            return got
+        # the PWL gain LMI may need more knots than the grid has: fall back
+        fallback = _gain_search(problems, "sampled", lam, b, n, blocks)
+        return (*fallback[:4], fallback[4] + got[4])
+    return _gain_search(problems, "sampled", lam, b, n, blocks)
+
+
+def _gain_search(
+    problems: list[_BlockProblem],
+    gain_form: str,
+    lam: float,
+    b: float,
+    n: int,
+    blocks: list[Block],
+) -> tuple[str, float, FloatArray | None, float | None, int]:
+    best: tuple[float, float, list[FloatArray], float] | None = None
+    solves = 0
+    for frac in _GAIN_FRACTIONS:
+        lam_u = frac * lam
+        w_list: list[FloatArray] = []
+        sig = 0.0
+        estimate = 1.0 / lam_u  # the mean-speed mode with W = 1
+        ok = True
+        for bp in problems:
+            bmat = bp.block.b_matrix()
+            if gain_form == "sampled":
+                got = _lyapunov_at(bp, lam_u, math.inf)
+                solves += 1
+                if got is None:
+                    ok = False
+                    break
+                w = got[0] / np.linalg.eigvalsh(got[0])[:, 0].min()
+                est = max(math.sqrt(np.linalg.eigvalsh(bmat.T @ wk @ bmat)[-1]) for wk in w)
+                estimate = max(estimate, est / lam_u)
+            else:
+                if bp.gain_problem is None:
+                    bp.gain_problem = sdp.PwlGainSDP(bp.system, bmat)
+                res = bp.gain_problem.solve(lam_u)  # type: ignore[attr-defined]
+                solves += 1
+                if res is None:
+                    ok = False
+                    break
+                w, s_b = res
+                w = w / min(1.0, np.linalg.eigvalsh(w)[:, 0].min())
+                sig = max(sig, s_b)
+            w_list.append(w)
+        if not ok:
+            continue
+        if gain_form == "pwl":
+            sig = max(sig, 1.0 / (2.0 * (b - lam_u)))  # mean-speed mode with w = 1
+            estimate = math.sqrt(sig / (2.0 * lam_u))
+        if best is None or estimate < best[0]:
+            best = (estimate, lam_u, w_list, sig)
+    if best is None:
+        return gain_form, math.nan, None, None, solves
+    _, lam_u, w_list, sig = best
+    return (
+        gain_form,
+        lam_u,
+        _lift(blocks, w_list, n, 1.0),
+        sig if gain_form == "pwl" else None,
+        solves,
+    )

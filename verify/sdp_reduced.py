@@ -1,0 +1,208 @@
+r"""The P(t)-certificate of (28) for the reduced system (27), and the chain (31)-(35) on it.
+
+For phi' = F(t) phi with F = -(a/b) Lbar(t), Lbar = Q L Q^T (27), a certificate is a P(t)
+with
+
+.. math::
+    c_1 I \le P(t) \le c_2 I, \qquad \dot P - \frac{a}{b}(\bar L P + P \bar L) \le -c_3 I \quad (28),
+
+from which :func:`verify.paper_bounds.chain_bounds` builds (31), (34), (35) exactly as the
+paper does, with the numerical c1, c2, c3 in place of the paper's c3/(2n), c3/(2 gamma_bar),
+and ||L|| bounded by the schedule's largest Laplacian norm.
+
+Forms (see :mod:`verify.sdp`): "sampled" (default) P_k >= E_k^T P_{k+1} E_k + c3 G_k with
+E_k = e^{F_k h_k}, G_k = int_0^{h_k} e^{F_k s} e^{F_k s} ds, P following the Lyapunov flow
+P' + F P + P F = -c3 I between knots (exact); "pwl" P affine between knots, (28) at both
+ends (DESIGN.md). Engines: the periodic Lyapunov equation over the transition matrices
+("lyapunov", any size) and the SDP minimising max_k lambda_max(P_k) with c3 = 1 ("sdp",
+cvxpy + Clarabel). P is block diagonal along the invariant subspaces of the Laplacians
+(:func:`verify.sdp_full.invariant_blocks`).
+
+The constants c1, c2, c3 used are those recomputed by :func:`verify.recheck.recheck_reduced`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coordination.graphs import q_matrix
+from verify import sdp
+from verify.certificate import ChainBounds, LaplacianSchedule, ReducedCertificate
+from verify.paper_bounds import chain_bounds
+from verify.recheck import recheck_reduced
+from verify.sdp_full import invariant_blocks
+
+__all__ = ["certify_reduced"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _nan_chain() -> ChainBounds:
+    nan = math.nan
+    return ChainBounds(nan, nan, nan, nan, nan, False, nan, nan, nan, nan, nan, nan)
+
+
+def _gram_integrals(system: sdp.PiecewiseSystem) -> FloatArray:
+    """G_k = int_0^{h_k} e^{F_k^T s} e^{F_k s} ds for every knot interval."""
+    eye = np.eye(system.m)
+    return np.array(
+        [
+            sdp.symmetric_gram_integral(fk, hk, eye)
+            for fk, hk in zip(system.a_mats, system.steps, strict=True)
+        ]
+    )
+
+
+def certify_reduced(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    *,
+    form: Literal["sampled", "pwl"] = "sampled",
+    engine: Literal["auto", "sdp", "lyapunov"] = "auto",
+    subdivisions: int = 1,
+    sdp_budget_s: float = 0.5,
+) -> ReducedCertificate:
+    r"""P(t)-certificate of (28) for this schedule, and (31)-(35) with its constants.
+
+    Parameters
+    ----------
+    schedule : LaplacianSchedule
+    a, b : float
+        Gains of (20), > 0.
+    form : {"sampled", "pwl"}
+    engine : {"auto", "sdp", "lyapunov"}
+        "lyapunov" is available for the sampled form only; "auto" uses the SDP on blocks whose
+        estimated solve time is below ``sdp_budget_s`` (s), and falls back to the Lyapunov
+        equation when the SDP fails.
+    subdivisions : int
+        Knots per schedule interval.
+
+    Returns
+    -------
+    ReducedCertificate
+        ``valid`` only if the P certificate passes its re-check and (31) is solvable with its
+        constants.
+    """
+    t0 = time.perf_counter()
+    for name, v in (("a", a), ("b", b)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {v}")
+    if form not in ("sampled", "pwl"):
+        raise ValueError(f"form must be 'sampled' or 'pwl', got {form!r}")
+    if engine not in ("auto", "sdp", "lyapunov"):
+        raise ValueError(f"engine must be 'auto', 'sdp' or 'lyapunov', got {engine!r}")
+    if form == "pwl" and engine == "lyapunov":
+        raise ValueError("engine='lyapunov' gives sampled certificates only")
+    if int(subdivisions) != subdivisions or subdivisions < 1:
+        raise ValueError(f"subdivisions must be an integer >= 1, got {subdivisions}")
+    n = schedule.n
+    q = q_matrix(n)
+    ratio = a / b
+    lbars = q @ schedule.laplacians @ q.T
+    blocks = invariant_blocks(lbars)
+    knots, segment = sdp.knot_grid(schedule.switch_times, subdivisions)
+    closure = schedule.closure
+    engines_used: set[str] = set()
+    p_full = np.zeros((knots.size, n - 1, n - 1))
+    failure = ""
+    for blk in blocks:
+        f_seg = -ratio * blk.lbars
+        system = sdp.PiecewiseSystem(
+            knots, f_seg[segment], closure, f_seg[-1] if closure == "terminal" else None
+        )
+        eye = np.eye(blk.d)
+        lmax = max(float(np.linalg.eigvalsh(lb)[-1]) for lb in blk.lbars)
+        p_lower = 1.0 / (2.0 * ratio * max(lmax, 1e-12))
+        p_b = None
+        est_cones = (2 if form == "sampled" else 4) * system.num_intervals + 1
+        want_sdp = (
+            form == "pwl"
+            or engine == "sdp"
+            or (engine == "auto" and sdp.sdp_solve_estimate_s(est_cones, blk.d) <= sdp_budget_s)
+        )
+        if want_sdp:
+            if form == "sampled":
+                prob = sdp.SampledSDP(
+                    system,
+                    sdp.transition_matrices(system),
+                    dissipation=_gram_integrals(system),
+                    terminal_dissipation=eye if closure == "terminal" else None,
+                    objective="max",
+                    lower=p_lower,
+                )
+            else:
+                prob = sdp.PwlSDP(system, margin=1.0, lower=p_lower)
+            p_b = prob.solve(0.0)
+            if p_b is not None:
+                engines_used.add("sdp")
+        if p_b is None and form == "sampled" and engine != "sdp":
+            p_b = sdp.sampled_lyapunov(
+                sdp.transition_matrices(system),
+                system.steps,
+                0.0,
+                _gram_integrals(system),
+                closure,
+                system.a_terminal,
+                eye,
+            )
+            if p_b is not None:
+                engines_used.add("lyapunov")
+        if p_b is None:
+            failure = (
+                "no P(t) satisfies (28) for a block: phi' = -(a/b) Lbar phi is not exponentially "
+                "stable for this schedule (the network is not PE, or the final graph of a "
+                "terminal schedule is disconnected)"
+            )
+            break
+        for u in blk.bases:
+            p_full += u @ p_b @ u.T
+    engine_used = "+".join(sorted(engines_used)) or "none"
+    if failure:
+        rc = recheck_reduced(schedule, a, b, form=form, knot_times=knots, p_knots=p_full[:0])
+        return ReducedCertificate(
+            valid=False,
+            p_valid=False,
+            reason=failure,
+            chain=_nan_chain(),
+            form=form,
+            engine=engine_used,
+            knot_times=knots,
+            p_knots=p_full,
+            recheck=rc,
+            solve_time_s=time.perf_counter() - t0,
+            covers=schedule.covers(),
+        )
+    rc = recheck_reduced(schedule, a, b, form=form, knot_times=knots, p_knots=p_full)
+    if not rc.valid:
+        chain, reason = _nan_chain(), "re-check failed: " + "; ".join(rc.failures)
+    else:
+        chain = chain_bounds(
+            rc.c1, rc.c2, rc.c3, a=a, b=b, laplacian_norm=max(schedule.laplacian_norm, 1e-12)
+        )
+        reason = (
+            ""
+            if chain.solvable
+            else (
+                "condition (31) has no solution with the certified c1, c2, c3 "
+                f"(margin {chain.condition31_margin:.4g} < 0): the chain is vacuous for these gains"
+            )
+        )
+    return ReducedCertificate(
+        valid=rc.valid and chain.solvable,
+        p_valid=rc.valid,
+        reason=reason,
+        chain=chain,
+        form=form,
+        engine=engine_used,
+        knot_times=knots,
+        p_knots=p_full,
+        recheck=rc,
+        solve_time_s=time.perf_counter() - t0,
+        covers=schedule.covers(),
+    )
