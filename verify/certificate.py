@@ -262,7 +262,10 @@ class PaperBounds:
     window_s : float
         T of (17) (s).
     gamma_bar : float
-        (23) (1/s).
+        (23) as printed.
+    gamma_lambda : float
+        The rate the chain uses (1/s): min of (23) and its dimensionally consistent form
+        (:func:`verify.paper_bounds.gamma_lambda_used`); equal to gamma_bar at T = 1 s.
     c4 : float
         The paper's c4 (= c3 by its convention).
     chain : ChainBounds
@@ -285,6 +288,7 @@ class PaperBounds:
     mu: float
     window_s: float
     gamma_bar: float
+    gamma_lambda: float
     c4: float
     chain: ChainBounds
     b_min: float
@@ -318,7 +322,8 @@ class PaperBounds:
             "paper_n": self.n,
             "paper_mu": _num(self.mu),
             "paper_window_s": _num(self.window_s),
-            "paper_gamma_bar_per_s": _num(self.gamma_bar),
+            "paper_gamma_bar": _num(self.gamma_bar),
+            "paper_gamma_lambda_per_s": _num(self.gamma_lambda),
             "paper_c4": _num(self.c4),
             "paper_b_min": _num(self.b_min),
             "paper_rate_per_s": _num(self.rate),

@@ -23,9 +23,17 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from verify.certificate import ChainBounds, PaperBounds
+from verify.certificate import ChainBounds, LaplacianSchedule, PaperBounds
 
-__all__ = ["chain_bounds", "gamma_bar", "min_gain_b", "paper_bounds", "s_norms"]
+__all__ = [
+    "chain_bounds",
+    "gamma_bar",
+    "gamma_lambda_used",
+    "min_gain_b",
+    "paper_bounds",
+    "paper_bounds_for_schedule",
+    "s_norms",
+]
 
 
 def _positive(name: str, value: float) -> float:
@@ -62,6 +70,19 @@ def gamma_bar(a: float, b: float, n: int, mu: float, window_s: float) -> float:
     mu, t = _positive("mu", mu), _positive("window_s", window_s)
     k = a / b
     return k * n * mu / (t * (1.0 + k * n * t) ** 2)
+
+
+def gamma_lambda_used(a: float, b: float, n: int, mu: float, window_s: float) -> float:
+    r"""The rate the chain uses: min of (23) as printed and its dimensionally consistent form.
+
+    (23) as printed, (a/b) n mu / (T (1 + (a/b) n T)^2), has units 1/s^2 (mu is
+    dimensionless); the form (a/b) n mu / (1 + (a/b) n T)^2 (1/s) is what a PE lemma with
+    int_t^{t+T} Lbar >= n T mu I gives. They agree at T = 1 s (all the paper's figures); for
+    T < 1 s the printed form can exceed the true rate of (27) (e.g. a constant network with
+    lambda_2 = n mu decays at exactly (a/b) n mu), so the smaller one is used.
+    """
+    g = gamma_bar(a, b, n, mu, window_s)
+    return min(g, g * window_s)
 
 
 def s_norms(b: float) -> tuple[float, float]:
@@ -165,7 +186,9 @@ def _paper_c1(a: float, b: float, n: int, c3: float) -> float:
 
 def _paper_margin(a: float, b: float, n: int, mu: float, window_s: float) -> float:
     """(31) at lambda_TC -> 0 with the paper's constants, > 0 iff (31) is solvable."""
-    g = gamma_bar(a, b, n, mu, window_s)
+    g = gamma_lambda_used(a, b, n, mu, window_s)
+    if g > (a / b) * n:
+        return -math.inf  # (23) outside its range, see paper_bounds
     c3 = 1.0
     c2 = c3 / (2.0 * g)
     return chain_bounds(
@@ -176,9 +199,10 @@ def _paper_margin(a: float, b: float, n: int, mu: float, window_s: float) -> flo
 def min_gain_b(a: float, n: int, mu: float, window_s: float) -> float:
     r"""Smallest b for which (31) has a solution lambda_TC > 0 under the paper's conventions.
 
-    With c2 = c3/(2 gamma_bar) and beta1 = c3/gamma_bar, (31) is solvable iff
+    With c2 = c3/(2 gamma_lambda) and beta1 = c3/gamma_lambda (:func:`gamma_lambda_used`),
+    (31) is solvable iff
 
-    .. math:: (b - \tfrac{a n}{b})\,\bar\gamma_\lambda(b) > 4 (\tfrac{a n}{b})^2 ,
+    .. math:: (b - \tfrac{a n}{b})\,\gamma_\lambda(b) > 4 (\tfrac{a n}{b})^2 ,
 
     which holds for all large b (the left side tends to a n mu / T). The first crossing is
     found on a logarithmic scan and refined by Brent's method.
@@ -228,15 +252,27 @@ def paper_bounds(a: float, b: float, n: int, mu: float, window_s: float) -> Pape
     a, b = _positive("a", a), _positive("b", b)
     n = _vehicles(n)
     mu, window_s = _positive("mu", mu), _positive("window_s", window_s)
-    g = gamma_bar(a, b, n, mu, window_s)
+    g_printed = gamma_bar(a, b, n, mu, window_s)
+    g = gamma_lambda_used(a, b, n, mu, window_s)
     c3 = 1.0
     c4 = c3
     c2 = c4 / (2.0 * g)
     c1 = _paper_c1(a, b, n, c3)
-    chain = chain_bounds(c1, c2, c3, a=a, b=b, laplacian_norm=float(n), beta1=c3 / g)
     b_min = min_gain_b(a, n, mu, window_s)
     reason = ""
-    if not chain.solvable:
+    fastest = (a / b) * n
+    if g > fastest:
+        # no P can satisfy (28) with c2 = c3/(2 gamma_bar) < c3/(2 (a/b) n) <= inf P
+        chain = chain_bounds(c1, max(c1, c2), c3, a=a, b=b, laplacian_norm=float(n))
+        chain = ChainBounds(**{**chain.__dict__, "lambda_tc": math.nan, "solvable": False,
+                               "kappa2": math.nan, "kappa2_paper_literal": math.nan})  # fmt: skip
+        reason = (
+            f"(23) gives gamma_bar = {g:.4g} 1/s, above (a/b) n = {fastest:.4g} 1/s, the fastest "
+            f"rate (27) can have: mu = {mu:g} is outside the range of the lemma; no bound"
+        )
+    else:
+        chain = chain_bounds(c1, c2, c3, a=a, b=b, laplacian_norm=float(n), beta1=c3 / g)
+    if not reason and not chain.solvable:
         reason = (
             f"condition (31) has no solution for any lambda_TC > 0: the bound is vacuous for "
             f"a = {a:g}, b = {b:g}, n = {n}, mu = {mu:g}, T = {window_s:g} s "
@@ -244,10 +280,12 @@ def paper_bounds(a: float, b: float, n: int, mu: float, window_s: float) -> Pape
         )
     conventions = (
         "c3 = 1 (only ratios of the constants matter)",
-        "c4 = c3, gamma_lambda = gamma_bar, c2 = c3/(2 gamma_bar)",
+        "gamma_lambda = min((23) as printed, (a/b) n mu/(1 + (a/b) n T)^2): equal at T = 1 s, "
+        "the printed form has units 1/s^2 and over-claims for T < 1 s",
+        "c4 = c3, c2 = c3/(2 gamma_lambda)",
         "c1 = c3/(2 n max(1, a/b)) (ERRATA)",
         "||L(t)|| <= n",
-        "beta1 = c3/gamma_bar (= 2 c2, widest lambda_TC range in (31))",
+        "beta1 = c3/gamma_lambda (= 2 c2, widest lambda_TC range in (31))",
         "lambda_TC = largest value satisfying (31)",
         "kappa2 = ERRATA derived form; paper's literal (35) reported separately",
     )
@@ -257,12 +295,53 @@ def paper_bounds(a: float, b: float, n: int, mu: float, window_s: float) -> Pape
         n=n,
         mu=mu,
         window_s=window_s,
-        gamma_bar=g,
+        gamma_bar=g_printed,
+        gamma_lambda=g,
         c4=c4,
         chain=chain,
         b_min=b_min,
-        valid=chain.solvable,
+        valid=chain.solvable and not reason,
         reason=reason,
         conventions=conventions,
         covers=f"any undirected network of {n} vehicles with PE(mu = {mu:g}, T = {window_s:g} s)",
     )
+
+
+def paper_bounds_for_schedule(
+    schedule: LaplacianSchedule, a: float, b: float, window_s: float
+) -> PaperBounds:
+    r"""The paper's chain for a schedule: mu from the exact QoS (17) of its Laplacians.
+
+    mu = inf_t lambda_min((1/(nT)) int_t^{t+T} Lbar) by :func:`coordination.qos.mu_exact`
+    (periodic schedules repeat; terminal ones hold the last Laplacian). When mu = 0 (PE fails
+    for this T) the chain has nothing to start from and the result is vacuous. The chain
+    bounds ||L(t)|| by n, as the paper does: a schedule with heavier weights than 0/1 links
+    is outside its class and reported so.
+    """
+    from coordination.qos import mu_exact
+
+    a, b = _positive("a", a), _positive("b", b)
+    window_s = _positive("window_s", window_s)
+    n = schedule.n
+    ext = "periodic" if schedule.closure == "periodic" else "hold"
+    qos = mu_exact(schedule.switch_times, schedule.laplacians, window_s, extension=ext)
+    reason = ""
+    if schedule.laplacian_norm > n * (1.0 + 1e-9):
+        reason = (
+            f"||L(t)|| reaches {schedule.laplacian_norm:.4g} > n = {n}: weighted links are "
+            "outside the paper's class (||L|| <= n)"
+        )
+    elif not qos.mu > 1e-12:
+        reason = (
+            f"PE (17) fails for T = {window_s:g} s: mu = {qos.mu:.3g} (worst window at "
+            f"t = {qos.t_at:g} s); the paper's chain has nothing to start from"
+        )
+    if reason:
+        nan = math.nan
+        chain = ChainBounds(nan, nan, nan, nan, nan, False, nan, *s_norms(b), nan, nan, nan)
+        return PaperBounds(
+            a=a, b=b, n=n, mu=qos.mu, window_s=window_s, gamma_bar=nan, gamma_lambda=nan,
+            c4=nan, chain=chain, b_min=nan, valid=False, reason=reason, conventions=(),
+            covers=schedule.covers(),
+        )  # fmt: skip
+    return paper_bounds(a, b, n, qos.mu, window_s)

@@ -90,10 +90,12 @@ def _dynamics(lap: FloatArray, a: float, b: float, q: FloatArray) -> FloatArray:
 def _gen_max(m: FloatArray, w: FloatArray) -> float:
     """Largest generalised eigenvalue of (m, w), w positive definite; inflated for rounding."""
     w = _sym(w)
+    m = _sym(m)
     ev_w = np.linalg.eigvalsh(w)
-    val = float(sla.eigh(_sym(m), w, eigvals_only=True)[-1])
+    val = float(sla.eigh(m, w, eigvals_only=True)[-1])
+    # backward-stable Cholesky reduction: |error| <~ c m eps (||M|| / lambda_min(W) + |val| cond(W))
     cond = ev_w[-1] / ev_w[0]
-    err = 64.0 * _EPS * w.shape[0] * cond * (abs(val) + np.abs(m).max() / ev_w[0])
+    err = 64.0 * _EPS * w.shape[0] * (np.linalg.norm(m, 2) / ev_w[0] + abs(val) * cond)
     return val + err
 
 

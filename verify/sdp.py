@@ -246,26 +246,31 @@ def sampled_rates(
     r"""Largest rate each knot condition of the sampled form proves (1/s), shape (K,) or (K+1,).
 
     lambda_k = -ln(mu_k)/(2 h_k) with mu_k the largest generalised eigenvalue of
-    (F_k^T W_{k+1} F_k, W_k); for terminal closure one more entry, -max eig(A^T W + W A, W)/2.
-    -inf where W_k is not positive definite.
+    (F_k^T W_{k+1} F_k, W_k), computed for all knots at once through the Cholesky factors of
+    the W_k; for terminal closure one more entry, -max eig(A^T W + W A, W)/2. -inf where a
+    W_k is not positive definite.
     """
-    out = []
-    for k, fk in enumerate(transitions):
-        try:
-            mu = sla.eigh(sym(fk.T @ w[k + 1] @ fk), sym(w[k]), eigvals_only=True)[-1]
-        except np.linalg.LinAlgError:
-            out.append(-math.inf)
-            continue
-        out.append(-math.log(max(mu, 1e-300)) / (2.0 * steps[k]) if mu > 0 else math.inf)
+    k_int = transitions.shape[0]
+    ws = sym(w[: k_int + 1])
+    try:
+        chol = np.linalg.cholesky(ws)
+    except np.linalg.LinAlgError:
+        return np.full(k_int + (closure == "terminal"), -math.inf)
+    nxt = ws[1 : k_int + 1]
+    lhs = sym(np.swapaxes(transitions, 1, 2) @ nxt @ transitions)
+    left = np.linalg.solve(chol[:k_int], lhs)
+    red = np.linalg.solve(chol[:k_int], np.swapaxes(left, 1, 2))
+    mu = np.linalg.eigvalsh(sym(red))[:, -1]
+    with np.errstate(divide="ignore"):
+        out = np.where(mu > 0, -np.log(np.maximum(mu, 1e-300)) / (2.0 * steps), math.inf)
     if closure == "terminal":
         assert a_terminal is not None
-        wk = sym(w[-1])
-        try:
-            mu = sla.eigh(sym(a_terminal.T @ wk + wk @ a_terminal), wk, eigvals_only=True)[-1]
-            out.append(-0.5 * mu)
-        except np.linalg.LinAlgError:
-            out.append(-math.inf)
-    return np.asarray(out)
+        wk = ws[-1]
+        lt = chol[-1]
+        m = sym(a_terminal.T @ wk + wk @ a_terminal)
+        red_t = np.linalg.solve(lt, np.linalg.solve(lt, m).T)
+        out = np.append(out, -0.5 * np.linalg.eigvalsh(sym(red_t))[-1])
+    return np.asarray(out, dtype=float)
 
 
 # ----------------------------------------------------------------------------- SDP helpers
@@ -278,7 +283,14 @@ def _clarabel_solve(problem: Any) -> str:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            problem.solve(solver=cp.CLARABEL, direct_solve_method="faer")
+            # the re-check decides validity and the LMIs carry a margin: 1e-6 gaps suffice
+            problem.solve(
+                solver=cp.CLARABEL,
+                direct_solve_method="faer",
+                tol_gap_abs=1e-6,
+                tol_gap_rel=1e-6,
+                tol_feas=1e-7,
+            )
         except cp.error.SolverError:
             try:
                 problem.solve(solver=cp.CLARABEL)

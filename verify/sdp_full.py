@@ -60,6 +60,7 @@ Form = Literal["sampled", "pwl"]
 Engine = Literal["auto", "sdp", "lyapunov"]
 
 _WEIGHTS = (0.1, 1.0, 10.0)  # ratio of the y- to the xi-part of the dissipation, searched
+_GAIN_WEIGHTS = (0.1, 1.0, 10.0, 100.0)
 _GAIN_FRACTIONS = (0.25, 0.4, 0.55, 0.7, 0.85)
 
 
@@ -299,9 +300,27 @@ def _proxy_kappa(w: FloatArray) -> float:
     return math.sqrt(ev[0, -1] / ev[:, 0].min())
 
 
-def _lyapunov_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray, float] | None:
+def _gain_estimate(w: FloatArray, bmat: FloatArray) -> float:
+    """max_k ||W_k^{1/2} B|| / sqrt(min_k lambda_min(W_k)): the recursion's bound times lambda_u."""
+    ev = np.linalg.eigvalsh(w)[:, 0].min()
+    top = max(float(np.linalg.eigvalsh(bmat.T @ wk @ bmat)[-1]) for wk in w)
+    return math.sqrt(top / ev)
+
+
+def _lyapunov_at(
+    bp: _BlockProblem,
+    rate: float,
+    cap: float,
+    weights: tuple[float, ...] = _WEIGHTS,
+    for_gain: bool = False,
+) -> tuple[FloatArray, float] | None:
+    """Transition-matrix certificate at this rate, the best over dissipation weights.
+
+    Scored by kappa1 at the knots (decay) or by the gain estimate (``for_gain``); None if no
+    weight gives one (with kappa1 <= cap for decay).
+    """
     best: tuple[FloatArray, float] | None = None
-    for ratio in _WEIGHTS:
+    for ratio in weights:
         q, r = bp.weights(ratio)
         w = sdp.sampled_lyapunov(
             bp.transitions, bp.system.steps, rate, q, bp.system.closure, bp.system.a_terminal, r
@@ -313,7 +332,7 @@ def _lyapunov_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray
         )
         if rates.min() < rate * (1.0 - 1e-9):
             continue
-        kap = _proxy_kappa(w)
+        kap = _gain_estimate(w, bp.block.b_matrix()) if for_gain else _proxy_kappa(w)
         if kap <= cap and (best is None or kap < best[1]):
             best = (w, kap)
     return best
@@ -351,6 +370,64 @@ def _pwl_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray,
         return None
     kap = math.sqrt(ev[:, -1].max() / ev[:, 0].min())
     return (w, kap) if kap <= cap else None
+
+
+def _sdp_rate_search(
+    solver: object,
+    bp: _BlockProblem,
+    lo: float,
+    lo_payload: tuple[FloatArray, float] | None,
+    hi: float,
+    top: float,
+    cap: float,
+    max_solves: int,
+    rel_tol: float,
+) -> tuple[float, tuple[FloatArray, float] | None, int]:
+    r"""Largest rate in [lo, hi] with an SDP certificate of kappa1 <= cap, in few solves.
+
+    Near the top rate the smallest kappa1 grows like (top - lambda)^(-p) (p = 1/2 for a simple
+    Floquet pole); each solve returns kappa1(lambda), so the next rate is where that model
+    (p fitted from two solves, 1/2 from one) meets 0.97 cap, kept inside the bracket of known
+    feasible/infeasible rates (bisection when the model points outside it); it stops once a
+    certificate within 7 % of the cap is found.
+    """
+    best_rate, best = lo, lo_payload
+    bad = hi * (1.0 + 1e-12)  # smallest rate known infeasible (none yet: just above hi)
+    points: list[tuple[float, float]] = []
+    solves = 0
+    guess = 0.5 * (lo + hi)
+    while solves < max_solves and (bad - best_rate) > rel_tol * top:
+        lam = min(
+            max(guess, best_rate + 0.05 * (bad - best_rate)),
+            min(hi, bad - 0.05 * (bad - best_rate)),
+        )
+        solves += 1
+        res = solver(bp, lam, math.inf)  # type: ignore[operator]
+        if res is None:
+            bad = lam
+        else:
+            points.append((lam, res[1]))
+            if res[1] <= cap:
+                best_rate, best = lam, res
+            else:
+                bad = lam
+        guess = 0.5 * (best_rate + bad)
+        if points:
+            (l1, k1) = points[-1]
+            p = 0.5
+            if len(points) >= 2:
+                (l0, k0) = points[-2]
+                den = math.log((top - l0) / (top - l1)) if l0 != l1 else 0.0
+                if den != 0.0 and k1 > 0 and k0 > 0:
+                    p = min(max(math.log(k1 / k0) / den, 0.1), 2.0)
+            predicted = top - (top - l1) * (k1 / (0.97 * cap)) ** (1.0 / p)
+            if best_rate < predicted < bad:
+                guess = predicted
+        if bad >= hi and best_rate >= hi * (1.0 - rel_tol):
+            break
+        if best is not None and best[1] >= 0.93 * cap and best_rate > lo:
+            break  # at the cap already: more rate would cost solves for little
+    return best_rate, best, solves
 
 
 def _pwl_rate(system: sdp.PiecewiseSystem, w: FloatArray) -> float:
@@ -427,9 +504,9 @@ def certify_full_state(
     rate: float | None = None,
     kappa1_max: float = 10.0,
     subdivisions: int = 1,
-    sdp_knots: int = 10,
+    sdp_knots: int = 8,
     rate_tol: float = 1e-3,
-    max_sdp_solves: int = 5,
+    max_sdp_solves: int = 4,
     sdp_budget_s: float = 0.5,
     with_gain: bool = True,
 ) -> FullStateCertificate:
@@ -459,8 +536,9 @@ def certify_full_state(
     subdivisions : int
         Knots per schedule interval (1: the switching times).
     sdp_knots : int
-        Knots per period the sampled SDP is solved on (equally spaced among the knots); the
-        solution is expanded to every knot by the flow.
+        Knots per period the sampled SDP is solved on (equally spaced among the knots) when
+        solving on every knot would exceed ``sdp_budget_s``; the solution is expanded to every
+        knot by the flow.
     rate_tol : float
         Relative tolerance of the Lyapunov bisection (the SDP one uses max(rate_tol, 1e-2)).
     max_sdp_solves : int
@@ -497,9 +575,11 @@ def certify_full_state(
     blocks = invariant_blocks(lbars)
     block_sizes = (*(2 * blk.d for blk in blocks), 1)
     knots, segment = sdp.knot_grid(schedule.switch_times, subdivisions)
-    coarse = _coarse_indices(knots, int(sdp_knots))
+    all_knots = np.arange(knots.size)
+    few_knots = _coarse_indices(knots, int(sdp_knots))
 
     problems: list[_BlockProblem] = []
+    estimates: list[float] = []
     for blk in blocks:
         a_seg = np.array([blk.a_matrix(s, a, b) for s in range(schedule.num_intervals)])
         system = sdp.PiecewiseSystem(
@@ -510,6 +590,10 @@ def certify_full_state(
         )
         trans = sdp.transition_matrices(system)
         top = min(sdp.floquet_rate(system, trans), b)
+        # every knot for the sampled SDP when that is cheap (small blocks), else a few
+        coarse = all_knots
+        if sdp.sdp_solve_estimate_s(2 * system.num_intervals + 2, 2 * blk.d) > sdp_budget_s:
+            coarse = few_knots
         if form == "sampled":
             cones = 2 * (coarse.size - 1) + 2
         else:
@@ -517,6 +601,7 @@ def certify_full_state(
         est = sdp.sdp_solve_estimate_s(cones, 2 * blk.d)
         use_sdp = form == "pwl" or engine == "sdp" or (engine == "auto" and est <= sdp_budget_s)
         problems.append(_BlockProblem(blk, system, trans, top, use_sdp, coarse))
+        estimates.append(est)
     floquet = min(min(bp.top for bp in problems), b)
     used = {bp.use_sdp for bp in problems}
     engine_used = "sdp" if used == {True} else ("lyapunov" if used == {False} else "mixed")
@@ -537,33 +622,42 @@ def certify_full_state(
     # --- decay certificate per block: Lyapunov bracket, then SDP tightening
     steps_total = 0
     results: list[tuple[float, FloatArray]] = []
-    for bp in problems:
+    for bp, est in zip(problems, estimates, strict=True):
         hi = min(top, bp.top * (1.0 - 1e-6)) if rate is None else rate
         lam_b, payload = 0.0, None
         if form == "sampled":
+            # only a bracket when the SDP follows: a coarse tolerance is enough
             lyap = sdp.bisect_rate(
                 lambda lam, bp=bp: _lyapunov_at(bp, lam, kappa1_max),
                 0.0,
                 hi,
-                rel_tol=rate_tol,
+                rel_tol=max(rate_tol, 2e-2) if bp.use_sdp else rate_tol,
                 max_steps=1 if rate is not None else 40,
             )
             steps_total += lyap.steps
             lam_b, payload = lyap.rate, lyap.payload
         if bp.use_sdp and (rate is None or payload is None):
             solver = _sampled_sdp_at if form == "sampled" else _pwl_sdp_at
-            # not at the very top: the SDP is ill-posed on the boundary of feasibility
-            sres = sdp.bisect_rate(
-                lambda lam, bp=bp, solver=solver: solver(bp, lam, kappa1_max),
-                lam_b,
-                hi if rate is not None else max(lam_b, hi * (1.0 - max(rate_tol, 5e-3))),
-                rel_tol=max(rate_tol, 1e-2),
-                max_steps=max_sdp_solves if rate is None else 1,
-                lo_payload=payload,
-            )
-            steps_total += sres.steps
-            if sres.payload is not None:
-                lam_b, payload = sres.rate, sres.payload
+            if rate is not None:
+                res = solver(bp, rate, kappa1_max)
+                steps_total += 1
+                if res is not None:
+                    lam_b, payload = rate, res
+            else:
+                # not at the very top: the SDP is ill-posed on the boundary of feasibility
+                top_b = min(top, bp.top)
+                s_hi = max(lam_b, hi * (1.0 - max(rate_tol, 5e-3)))
+                if est < 0.05:  # cheap: the top itself is often feasible (e.g. all-to-all)
+                    res = solver(bp, s_hi, kappa1_max)
+                    steps_total += 1
+                    if res is not None:
+                        lam_b, payload = s_hi, res
+                if lam_b < s_hi:
+                    lam_b, payload, used = _sdp_rate_search(
+                        solver, bp, lam_b, payload, s_hi, top_b, kappa1_max,
+                        max_sdp_solves, max(rate_tol, 1e-2),
+                    )  # fmt: skip
+                    steps_total += used
         if payload is None:
             return _invalid(
                 f"no certificate with kappa1 <= {kappa1_max:g} was found for a block of size "
@@ -601,16 +695,20 @@ def certify_full_state(
         form=form,
         knot_times=knots,
         w_knots=w_full,
-        rate=lam,
+        # knots filled in by the flow hold their LMI with equality: claim a hair less
+        rate=lam * (1.0 - 1e-7),
         gain_form=gain_form,
         gain_rate=gain_rate if w_gain is not None else None,
         w_gain_knots=w_gain,
-        sigma=sigma,
+        # the solver's sigma is only approximately the Schur complement the LMI needs: the
+        # re-check recomputes it from W (kappa2 is the re-check's)
+        sigma=None,
     )
     notes = (
         f"bisection top = min(Floquet rate, b) = {floquet:.6g} 1/s",
         f"kappa1 cap at the knots = {kappa1_max:g}",
-        f"knots: switching times x {subdivisions}; sampled SDP on {coarse.size - 1} of them",
+        f"knots: switching times x {subdivisions}; sampled SDP on "
+        f"{min(bp.coarse.size for bp in problems) - 1} of them",
         f"kappa2 from a {gain_form} gain certificate",
     )
     valid = rc.valid
@@ -687,14 +785,13 @@ def _gain_search(
         for bp in problems:
             bmat = bp.block.b_matrix()
             if gain_form == "sampled":
-                got = _lyapunov_at(bp, lam_u, math.inf)
+                got = _lyapunov_at(bp, lam_u, math.inf, _GAIN_WEIGHTS, for_gain=True)
                 solves += 1
                 if got is None:
                     ok = False
                     break
                 w = got[0] / np.linalg.eigvalsh(got[0])[:, 0].min()
-                est = max(math.sqrt(np.linalg.eigvalsh(bmat.T @ wk @ bmat)[-1]) for wk in w)
-                estimate = max(estimate, est / lam_u)
+                estimate = max(estimate, got[1] / lam_u)
             else:
                 if bp.gain_problem is None:
                     bp.gain_problem = sdp.PwlGainSDP(bp.system, bmat)

@@ -146,3 +146,41 @@ def test_chain_rejects_inconsistent_constants() -> None:
         chain_bounds(2.0, 1.0, 1.0, a=1.0, b=1.0, laplacian_norm=1.0)
     with pytest.raises(ValueError, match="laplacian_norm"):
         chain_bounds(1.0, 1.0, 1.0, a=1.0, b=1.0, laplacian_norm=0.0)
+
+
+def test_printed_23_over_claims_for_short_windows_and_is_not_used_there() -> None:
+    # all-to-all, n = 3, T = 0.08 s: mu = 1 and (27) decays at exactly (a/b) n mu = 3 1/s
+    a, b, n, t = 1.0, 1.0, 3, 0.08
+    true_rate = (a / b) * n * 1.0
+    res = paper_bounds(a, b, n, 1.0, t)
+    assert res.gamma_bar > true_rate  # (23) as printed claims a faster decay than exists
+    assert res.gamma_lambda <= true_rate
+    assert res.gamma_lambda == pytest.approx((a / b) * n / (1 + (a / b) * n * t) ** 2)
+    # at T = 1 s both forms agree: every figure of the paper is unchanged
+    one = paper_bounds(1.5, 3.6, 8, 1.0, 1.0)
+    assert one.gamma_lambda == pytest.approx(one.gamma_bar)
+
+
+def test_rate_above_the_fastest_possible_is_reported_not_used() -> None:
+    # weighted links can give mu > 1; (23) then exceeds (a/b) n, which no P of (28) can match
+    res = paper_bounds(0.3, 3.0, 3, 5.0, 1.0)
+    assert res.gamma_lambda > 0.3
+    assert not res.valid and "outside the range" in res.reason
+    assert math.isnan(res.rate)
+
+
+def test_paper_bounds_for_a_schedule_uses_its_exact_qos() -> None:
+    from verify.certificate import LaplacianSchedule
+    from verify.paper_bounds import paper_bounds_for_schedule
+
+    n = 8
+    all_to_all = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, n, n)))
+    res = paper_bounds_for_schedule(all_to_all, 1.5, 3.6, 1.0)
+    assert res.mu == pytest.approx(1.0) and not res.valid  # the paper's case, vacuous
+    assert paper_bounds_for_schedule(all_to_all, 1.5, 20.0, 1.0).valid
+    # a blackout longer than the window: PE fails for that T
+    adj = np.array([np.ones((n, n)), np.zeros((n, n))])
+    gappy = LaplacianSchedule.from_adjacency([0.0, 1.0, 3.0], adj)
+    res = paper_bounds_for_schedule(gappy, 1.5, 20.0, 1.0)
+    assert not res.valid and "PE (17) fails" in res.reason
+    assert paper_bounds_for_schedule(gappy, 1.5, 20.0, 3.0).mu > 0

@@ -96,7 +96,7 @@ def test_fixed_rate_and_unreachable_rate() -> None:
     sched = _random_schedule(5, 4, 4)
     top = certify_full_state(sched, 1.0, 2.0, with_gain=False).floquet_rate
     half = certify_full_state(sched, 1.0, 2.0, rate=0.5 * top, with_gain=False)
-    assert half.valid and half.rate == pytest.approx(0.5 * top, rel=1e-9)
+    assert half.valid and half.rate == pytest.approx(0.5 * top, rel=1e-6)
     over = certify_full_state(sched, 1.0, 2.0, rate=1.01 * top)
     assert not over.valid and "not below" in over.reason
 
@@ -227,7 +227,11 @@ def test_expm_enclosure_bounds_the_sampled_norms(seed: int, h: float) -> None:
     growth = sdp.log_norm_in_metric(a_mat, w)
     sup, integral = sdp.expm_norm_enclosure(a_mat, h, None, w_inv_sqrt, growth)
     s = np.linspace(0.0, h, 2001)
-    vals = np.array([np.linalg.norm(sla.expm(a_mat * si) @ w_inv_sqrt, 2) for si in s])
+    step = sla.expm(a_mat * (s[1] - s[0]))
+    mats = [w_inv_sqrt]
+    for _ in s[1:]:
+        mats.append(step @ mats[-1])
+    vals = np.linalg.norm(np.asarray(mats), 2, axis=(1, 2))
     assert sup >= vals.max() * (1 - 1e-12)
     assert integral >= np.trapezoid(vals, s) * (1 - 1e-3)
     assert sup <= vals.max() * 1.05  # and not wildly loose

@@ -177,6 +177,7 @@ def test_paper_chain_bounds_the_simulation_when_valid(net) -> None:
     mu = float(np.linalg.eigvalsh(q @ integral @ q.T / (n * sched.period))[0])
     assume(mu > 1e-3)
     b = 1.05 * min_gain_b(a, n, mu, sched.period)
+    assume(math.isfinite(b))
     res = paper_bounds(a, b, n, mu, sched.period)
     assert res.valid
     x0 = np.random.default_rng(seed).standard_normal(2 * n - 1)

@@ -1,0 +1,103 @@
+"""Benchmark of the full-state coordination certificate (bisection included), one JSON line per case.
+
+Periodic switching schedules with K intervals (K knots: the switching times) among random
+graphs (edge probability 0.3, every 10th interval a blackout with no links), durations drawn
+in [0.05, 0.2] s, gains a = 1.5, b = 3.6 (the paper's); and a commuting family (all-to-all
+with blackouts) to show the eigen-structure split. Every certificate is re-checked in the
+original coordinates; the figures are those of the re-check.
+
+    python bench/certify.py                      # all cases, engine "auto"
+    python bench/certify.py --engine lyapunov    # transition-matrix certificates only
+    python bench/certify.py --cases 8x50 32x50   # a subset
+
+Small dense LAPACK calls dominate; BLAS threads only cost on a loaded 2-core machine, so
+OPENBLAS_NUM_THREADS defaults to 1 here (set it to override). solve_time_s is the wall time
+of certify_full_state (problem construction, cvxpy compilation, all solves, re-check), not of
+importing cvxpy. The script measures, it never asserts a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+# set before numpy is imported (the imports below are lazy for that reason)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+CASES = {
+    "8x50": (8, 50, "random"),
+    "16x50": (16, 50, "random"),
+    "32x50": (32, 50, "random"),
+    "32x10": (32, 10, "random"),
+    "32x50-all": (32, 50, "all-to-all"),
+}
+
+
+def schedule(n: int, k: int, kind: str, seed: int = 2015):  # -> LaplacianSchedule
+    """Periodic switching schedule with k intervals (module docstring)."""
+    import numpy as np
+
+    from verify.certificate import LaplacianSchedule
+
+    rng = np.random.default_rng(seed)
+    adj = np.empty((k, n, n))
+    for s in range(k):
+        if kind == "all-to-all":
+            a = np.ones((n, n))
+        else:
+            a = np.triu((rng.random((n, n)) < 0.3).astype(float), 1)
+            a = a + a.T
+        adj[s] = 0.0 if s % 10 == 3 else a
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 0.2, k))])
+    return LaplacianSchedule.from_adjacency(times, adj, "periodic")
+
+
+def run(name: str, engine: str, form: str, kappa1_max: float) -> dict[str, object]:
+    from verify.sdp_full import certify_full_state
+
+    n, k, kind = CASES[name]
+    sched = schedule(n, k, kind)
+    t0 = time.perf_counter()
+    cert = certify_full_state(sched, 1.5, 3.6, engine=engine, form=form, kappa1_max=kappa1_max)  # type: ignore[arg-type]
+    wall = time.perf_counter() - t0
+    return {
+        "case": name,
+        "n": n,
+        "K": k,
+        "network": kind,
+        "form": cert.form,
+        "engine": cert.engine,
+        "block_sizes": list(cert.block_sizes),
+        "solve_time_s": round(wall, 3),
+        "bisection_steps": cert.bisection_steps,
+        "rate_certified_per_s": round(cert.rate, 5) if cert.valid else None,
+        "floquet_rate_per_s": round(cert.floquet_rate, 5),
+        "rate_fraction": round(cert.rate / cert.floquet_rate, 4) if cert.valid else None,
+        "kappa1": round(cert.kappa1, 4) if cert.valid else None,
+        "kappa1_cap": kappa1_max,
+        "kappa2": round(cert.kappa2, 4) if cert.valid else None,
+        "gain_form": cert.gain_form,
+        "recheck_valid": cert.recheck.valid,
+        "reason": cert.reason,
+        "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    parser.add_argument("--engine", default="auto", choices=["auto", "sdp", "lyapunov"])
+    parser.add_argument("--form", default="sampled", choices=["sampled", "pwl"])
+    parser.add_argument("--kappa1-max", type=float, default=10.0)
+    args = parser.parse_args()
+    import cvxpy  # noqa: F401  (import time, ~0.6 s, is not part of a certificate's cost)
+
+    for name in args.cases:
+        print(json.dumps(run(name, args.engine, args.form, args.kappa1_max)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
