@@ -136,6 +136,39 @@ class LaplacianSchedule:
 
         return cls(np.asarray(switch_times, dtype=float), laplacian(adjacency), closure)
 
+    @classmethod
+    def from_samples(
+        cls, times: ArrayLike, adjacency_history: ArrayLike, closure: Closure = "terminal"
+    ) -> LaplacianSchedule:
+        """Schedule from a sampled adjacency history (sample and hold, as :func:`mu_hat` reads it).
+
+        The adjacency sampled at t_j holds on [t_j, t_{j+1}); the last sample only closes the
+        last interval. Consecutive equal samples are merged into one interval. Use it for a
+        network sampled along planned trajectories (e.g. a range-limited one at gamma = t):
+        the certificate then covers that nominal schedule only.
+
+        Parameters
+        ----------
+        times : array_like, shape (K,)
+            Sample times (s), t_0 = 0, strictly increasing, K >= 2.
+        adjacency_history : array_like, shape (K, n, n)
+            Adjacency at each sample (bool or weights).
+        closure : {"periodic", "terminal"}
+        """
+        from coordination.graphs import laplacian
+
+        t = np.asarray(times, dtype=np.float64)
+        adj = np.asarray(adjacency_history, dtype=np.float64)
+        if t.ndim != 1 or t.size < 2:
+            raise ValueError(f"times must be 1-D with >= 2 samples, got shape {t.shape}")
+        if adj.ndim != 3 or adj.shape[0] != t.size or adj.shape[1] != adj.shape[2]:
+            raise ValueError(
+                f"adjacency_history must have shape (K, n, n) with K = {t.size}, got {adj.shape}"
+            )
+        laps = laplacian(adj[:-1])
+        keep = [0] + [j for j in range(1, laps.shape[0]) if np.any(laps[j] != laps[j - 1])]
+        return cls(np.append(t[keep], t[-1]), laps[keep], closure)
+
     @property
     def n(self) -> int:
         """Number of vehicles."""
@@ -503,7 +536,8 @@ class FullStateCertificate:
     w_gain_knots : ndarray, shape (K+1, 2n-1, 2n-1)
         W of the gain certificate (empty if none).
     sigma : float
-        Gain LMI sigma (gain_form "pwl" only, else NaN).
+        The solver's gain LMI sigma (gain_form "pwl" only, else NaN); the re-check
+        recomputes the sigma the LMI needs from the matrices and kappa2 uses that one.
     block_sizes : tuple of int
         Sizes of the invariant blocks certified separately (2 x dim of each Laplacian block,
         and 1 for the decoupled mean-speed mode).
@@ -557,7 +591,7 @@ class FullStateCertificate:
             "full_num_knots": int(self.knot_times.size),
             "full_gain_form": self.gain_form,
             "full_gain_rate_per_s": _num(self.gain_rate),
-            "full_sigma": _num(self.sigma),
+            "full_sigma_solver": _num(self.sigma),
             "full_block_sizes": ",".join(str(s) for s in self.block_sizes),
             "full_bisection_steps": int(self.bisection_steps),
             "full_solve_time_s": float(self.solve_time_s),

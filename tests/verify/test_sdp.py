@@ -279,3 +279,16 @@ def test_reduced_certificate_constants_bound_p_between_knots() -> None:
             ev = np.linalg.eigvalsh(p_t)
             assert c1 * (1 - 1e-9) <= ev[0] and ev[-1] <= c2 * (1 + 1e-9)
     assert math.isfinite(cert.chain.kappa1)
+
+
+def test_schedule_from_samples_merges_held_samples() -> None:
+    n = 3
+    full, empty = np.ones((n, n)), np.zeros((n, n))
+    times = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    hist = np.array([full, full, empty, empty, full, full])
+    sched = LaplacianSchedule.from_samples(times, hist, "terminal")
+    assert np.allclose(sched.switch_times, [0.0, 0.2, 0.4, 0.5])
+    assert np.allclose(sched.laplacians[1], 0.0)
+    assert np.allclose(sched.laplacians[0], sched.laplacians[2])
+    with pytest.raises(ValueError, match="adjacency_history"):
+        LaplacianSchedule.from_samples(times, hist[:-1])
