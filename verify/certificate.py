@@ -394,7 +394,8 @@ class RecheckReport:
     c1, c2, c3 : float
         Matrix bounds proved (c3 only for "p28").
     worst_margin : float
-        Smallest eigenvalue margin over all LMIs (>= 0 when valid), relative to the matrix scale.
+        Full state: recomputed rate minus claimed rate (1/s, >= 0 up to rounding when valid);
+        (28): the recomputed c3.
     failures : tuple of str
         Human-readable reasons the certificate is invalid.
     """
