@@ -56,6 +56,111 @@ def validate(mission: MissionArg) -> None:
     console.print(mission_summary(m))
 
 
+OutOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--out", "-o", help="Run folder (default runs/<mission name>).", show_default=False
+    ),
+]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite results already in the folder.")]
+
+
+@app.command()
+def plan(mission: MissionArg, out: OutOpt = None, force: ForceOpt = False) -> None:
+    """Plan certified trajectories (Problem 1) and write plan.json and figures."""
+    from mission.commands import command_plan
+
+    command_plan(mission, out, force, console)
+
+
+@app.command()
+def simulate(mission: MissionArg, out: OutOpt = None, force: ForceOpt = False) -> None:
+    """Plan, then simulate the closed loop (law (20) over the network, the mission's follower)."""
+    from mission.commands import command_simulate
+
+    command_simulate(mission, out, force, console)
+
+
+RhoOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--rho",
+        help="Bound rho on the path-following error ||x_PF|| (14), for (21) and the separation "
+        "guarantee (default 0 for ideal following).",
+        show_default=False,
+    ),
+]
+
+
+@app.command()
+def certify(
+    mission: MissionArg,
+    out: OutOpt = None,
+    force: ForceOpt = False,
+    rho: RhoOpt = None,
+    tune: Annotated[
+        bool,
+        typer.Option("--tune", help="Also search a, b, delta for the largest admissible error."),
+    ] = False,
+) -> None:
+    """Certify coordination: QoS (mu, T), kappa1, kappa2, lambda (paper, SDP), (21), separation."""
+    from mission.commands import command_certify
+
+    command_certify(mission, out, force, rho, tune, console)
+
+
+@app.command()
+def run(
+    mission: MissionArg, out: OutOpt = None, force: ForceOpt = False, rho: RhoOpt = None
+) -> None:
+    """Plan, certify and simulate a mission; write figures and report.md into one run folder."""
+    from mission.commands import command_run
+
+    command_run(mission, out, force, rho, console)
+
+
+@app.command()
+def view(
+    target: Annotated[
+        Path, typer.Argument(help="A run folder, or a mission YAML (planned and simulated first).")
+    ],
+    port: Annotated[
+        int, typer.Option(help="Port of the viewer (the next free one if taken).")
+    ] = 8080,
+    host: Annotated[str, typer.Option(help="Address to listen on.")] = "127.0.0.1",
+    export: Annotated[
+        Path | None,
+        typer.Option("--export", help="Write one self-contained HTML file instead of serving."),
+    ] = None,
+    fps: Annotated[float, typer.Option(help="Frames per second of the exported file.")] = 20.0,
+) -> None:
+    """Show a mission in 3D in the browser (Viser), or export it as one HTML file."""
+    from mission.commands import command_view
+
+    command_view(target, host, port, export, fps, console)
+
+
+@app.command()
+def export(
+    run_dir: Annotated[Path, typer.Argument(help="A run folder with plan.json.")],
+    format: Annotated[
+        str, typer.Option("--format", help="crazyswarm (uav_trajectories polynomials) or csv.")
+    ] = "crazyswarm",
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Folder (default RUN/export).")
+    ] = None,
+    rate: Annotated[float, typer.Option(help="Sample rate of --format csv, Hz.")] = 100.0,
+    force: ForceOpt = False,
+) -> None:
+    """Export the plan for a flight stack: one file per vehicle."""
+    from mission.commands import command_export
+    from mission.errors import BadInput
+
+    if format not in ("crazyswarm", "csv"):
+        raise BadInput(f"--format must be crazyswarm or csv, got {format!r}")
+    command_export(run_dir, format, out, rate, force, console)
+
+
 def main() -> None:
     """Console entry point: run the app, turning user-facing errors into exit codes."""
     try:

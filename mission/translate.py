@@ -11,14 +11,29 @@ from numpy.typing import NDArray
 
 from coordination.networks import AllToAll, Delayed, Lossy, NetworkModel, RangeLimited, Scheduled
 from mission.errors import BadInput
-from mission.spec import Mission
+from mission.spec import BoxObstacle, CylinderObstacle, Mission, SphereObstacle
+from planner.obstacles import Box, Cylinder, Sphere
 
 __all__ = [
     "initial_gamma",
     "initial_gamma_dot",
     "network_model",
     "offset_schedule_arrays",
+    "planner_obstacles",
 ]
+
+
+def planner_obstacles(m: Mission) -> list[Sphere | Box | Cylinder]:
+    """The mission's static obstacles as :mod:`planner.obstacles` shapes."""
+    out: list[Sphere | Box | Cylinder] = []
+    for ob in m.obstacles:
+        if isinstance(ob, SphereObstacle):
+            out.append(Sphere(np.array(ob.center), ob.radius))
+        elif isinstance(ob, BoxObstacle):
+            out.append(Box(np.array(ob.center), np.array(ob.size) / 2.0))
+        elif isinstance(ob, CylinderObstacle):
+            out.append(Cylinder(np.array(ob.center), ob.radius, ob.height / 2.0))
+    return out
 
 
 def _index(m: Mission) -> dict[str, int]:

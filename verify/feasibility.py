@@ -48,12 +48,13 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-def _vec(name: str, value: ArrayLike, n: int | None) -> FloatArray:
+def _vec(name: str, value: ArrayLike, n: int | None, allow_zero: bool = False) -> FloatArray:
     arr = np.atleast_1d(np.asarray(value, dtype=float))
     if arr.ndim != 1 or (n is not None and arr.size not in (1, n)):
         raise ValueError(f"{name} must be a scalar or have shape ({n},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ValueError(f"{name} must be finite and > 0 (SI units), got {arr}")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or (not allow_zero and np.any(arr == 0)):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be finite and {bound} (SI units), got {arr}")
     return arr
 
 
@@ -82,7 +83,8 @@ class MissionLimits:
         sizes = {np.atleast_1d(np.asarray(getattr(self, k))).size for k in self._names()}
         n = max(sizes)
         for k in self._names():
-            object.__setattr__(self, k, _vec(k, getattr(self, k), n))
+            # (1a) allows a vehicle that can hover: 0 <= v_min < v_d,min
+            object.__setattr__(self, k, _vec(k, getattr(self, k), n, allow_zero=k == "v_min"))
 
     @staticmethod
     def _names() -> tuple[str, ...]:

@@ -1,0 +1,195 @@
+"""The certify stage: QoS of the mission's network and the coordination certificates.
+
+Along the planned mission at its nominal pace (gamma = t) the network model gives an
+adjacency history; held between samples it is the piecewise-constant schedule that every
+certificate here covers (a range-limited network's links depend on where the vehicles
+really are, so the certificate covers the nominal schedule only, and says so). On it:
+
+- the QoS (17): the exact mu for the window T, and mu_hat(t) of Fig. 5;
+- three sources of (lambda, kappa1, kappa2): the paper's chain (23)-(35), the SDP
+  P(t)-certificate of (28) with the chain on its constants, and the full-state certificate;
+- for each, bound (21) (ERRATA form) and the guaranteed separation of Remark 6;
+- optionally, gains (a, b, delta) tuned for the largest admissible error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coordination.qos import mu_exact, mu_hat
+from mission.spec import Mission
+from mission.translate import (
+    initial_gamma,
+    initial_gamma_dot,
+    network_model,
+    offset_schedule_arrays,
+)
+from planner.trajectory import Trajectory
+
+__all__ = ["CertifyOutcome", "certify_mission", "nominal_schedule"]
+
+SAMPLE_DT_S = 0.02
+
+
+@dataclass(frozen=True)
+class CertifyOutcome:
+    """certificate.json's content (flat keys, SI) and the comparison table."""
+
+    document: dict[str, Any]
+    table: list[dict[str, Any]]
+    times: np.ndarray
+    mu_hat: np.ndarray
+
+
+def nominal_schedule(
+    m: Mission, trajectories: Sequence[Trajectory], dt_s: float = SAMPLE_DT_S
+) -> tuple[np.ndarray, np.ndarray]:
+    """The network's adjacency along the plan at gamma = t: (times (K,), adjacency (K, n, n))."""
+    horizon = max(tr.duration for tr in trajectories)
+    times = np.arange(0.0, horizon + 0.5 * dt_s, dt_s)
+    model = network_model(m, horizon)
+    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
+    adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
+    return times, adjacency
+
+
+def _limits(m: Mission) -> Any:
+    from verify.feasibility import MissionLimits
+
+    def arr(section: str, key: str) -> np.ndarray:
+        return np.array([getattr(getattr(v, section), key) for v in m.vehicles])
+
+    return MissionLimits(
+        v_min=arr("limits", "v_min"),
+        v_max=arr("limits", "v_max"),
+        a_max=arr("limits", "a_max"),
+        v_dmin=arr("planning_limits", "v_min"),
+        v_dmax=arr("planning_limits", "v_max"),
+        a_dmax=arr("planning_limits", "a_max"),
+    )
+
+
+def certify_mission(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    *,
+    planned_separation_m: float,
+    rho: float | None = None,
+    tune: bool = False,
+) -> CertifyOutcome:
+    """Certify the coordination of a planned mission (module docstring).
+
+    Parameters
+    ----------
+    planned_separation_m : float
+        The certified minimum separation of the plan (lower bound), m.
+    rho : float, optional
+        Bound on the path-following error ||x_PF|| (14); 0 for ideal following, which is
+        the default when the mission follows ideally.
+    tune : bool
+        Also search gains for the largest admissible error.
+    """
+    from verify.certificate import LaplacianSchedule
+    from verify.feasibility import admissible_error, alpha_gain, guaranteed_separation, x_tc_norm
+    from verify.paper_bounds import paper_bounds_for_schedule
+    from verify.sdp_full import certify_full_state
+    from verify.sdp_reduced import certify_reduced
+
+    c = m.coordination
+    window = m.network.qos_window_s
+    times, adjacency = nominal_schedule(m, trajectories)
+    closure = "terminal"
+    schedule = LaplacianSchedule.from_samples(times, adjacency, closure=closure)
+    qos = mu_exact(schedule.switch_times, schedule.laplacians, window, extension="hold")
+    estimate = mu_hat(times, adjacency, window)
+    if rho is None and m.following.type == "ideal":
+        rho = 0.0
+    _, offsets = offset_schedule_arrays(m)
+    x0 = x_tc_norm(initial_gamma(m), initial_gamma_dot(m), offsets[0])
+    limits = _limits(m)
+    v_dmax = float(max(v.planning_limits.v_max for v in m.vehicles))
+    g_alpha = alpha_gain(float(max(v.limits.v_max for v in m.vehicles)), c.delta)
+    lap_norm = float(max(np.linalg.norm(lap, 2) for lap in schedule.laplacians))
+
+    paper = paper_bounds_for_schedule(schedule, c.a, c.b, window)
+    reduced = certify_reduced(schedule, c.a, c.b)
+    full = certify_full_state(schedule, c.a, c.b)
+
+    doc: dict[str, Any] = {
+        "format": "fleetsync.certificate/1",
+        "mission": m.name,
+        "a": c.a,
+        "b": c.b,
+        "delta": c.delta,
+        "n_vehicles": len(m.vehicles),
+        "network": m.network.type,
+        "qos_window_s": window,
+        "qos_mu": qos.mu,
+        "qos_mu_t_s": qos.t_at,
+        "qos_mu_hat_max": float(np.nanmax(estimate)) if np.isfinite(estimate).any() else None,
+        "schedule_intervals": len(schedule.laplacians),
+        "schedule_sample_dt_s": SAMPLE_DT_S,
+        "schedule_closure": closure,
+        "covers": schedule.covers(),
+        "x_tc0_norm": x0,
+        "rho": rho,
+        "g_alpha": g_alpha,
+        "laplacian_norm_max": lap_norm,
+        "planned_separation_m": planned_separation_m,
+    }
+    doc.update(paper.to_dict())
+    doc.update(reduced.to_dict())
+    doc.update(full.to_dict())
+
+    table = []
+    sources = (
+        ("paper", paper.valid, paper.chain.lambda_tc, paper.chain.kappa1, paper.chain.kappa2,
+         paper.reason, paper.covers),
+        ("SDP (28)", reduced.valid, reduced.chain.lambda_tc, reduced.chain.kappa1,
+         reduced.chain.kappa2, reduced.reason, reduced.covers),
+        ("SDP full", full.valid, full.rate, full.kappa1, full.kappa2, full.reason,
+         getattr(full, "covers", schedule.covers())),
+    )  # fmt: skip
+    for name, valid, rate, k1, k2, reason, covers in sources:
+        prefix = {"paper": "paper_", "SDP (28)": "sdp28_", "SDP full": "full_"}[name]
+        row: dict[str, Any] = {
+            "source": name,
+            "valid": bool(valid),
+            "lambda": rate if valid else None,
+            "kappa1": k1 if valid else None,
+            "kappa2": k2 if valid else None,
+            "reason": reason,
+            "covers": covers,
+            "admissible_error": None,
+            "meets_21": None,
+            "binding": None,
+            "guaranteed_separation_m": None,
+        }
+        if valid:
+            adm = admissible_error(
+                k1, k2, limits, a=c.a, b=c.b, laplacian_norm=lap_norm, g_alpha=g_alpha,
+                x_tc0_norm=x0, rho=rho,
+            )  # fmt: skip
+            doc.update(adm.to_dict(prefix))
+            row.update(admissible_error=adm.bound, meets_21=adm.meets, binding=adm.binding)
+            if rho is not None:
+                sep = guaranteed_separation(
+                    planned_separation_m, kappa1=k1, kappa2=k2, x_tc0_norm=x0, rho=rho,
+                    v_dmax=v_dmax, g_alpha=g_alpha,
+                )  # fmt: skip
+                doc.update(sep.to_dict(prefix))
+                row["guaranteed_separation_m"] = sep.guaranteed_m
+                row["required_clearance_m"] = sep.required_clearance_m
+        table.append(row)
+    doc["table"] = table
+
+    if tune:
+        from verify.tuning import tune_gains
+
+        tuned = tune_gains(schedule, limits, x_tc0_norm=x0, rho=rho)
+        doc.update(tuned.to_dict())
+    return CertifyOutcome(doc, table, times, estimate)

@@ -1,0 +1,538 @@
+"""What each ``fleetsync`` command does: run the pipeline's stages, print tables, write the run
+folder. The CLI module only parses arguments and calls these functions.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from mission.errors import BadInput, NotCertified
+from mission.loader import load_mission
+from mission.runfolder import RunFolder
+from mission.spec import Mission
+
+__all__ = ["Stages", "default_run_dir"]
+
+
+def default_run_dir(m: Mission) -> Path:
+    """``runs/<mission name>`` under the current folder."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in m.name)
+    return Path("runs") / safe
+
+
+class Stages:
+    """A console that times and shows the stages of a command."""
+
+    def __init__(self, console: Console) -> None:
+        self.console = console
+        self.timings: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str, status: str) -> Iterator[None]:
+        start = time.perf_counter()
+        with self.console.status(f"[bold]{status}[/]", spinner="dots"):
+            yield
+        self.timings[name] = time.perf_counter() - start
+        self.console.print(f"[green]done[/] {name} in {self.timings[name]:.2f} s")
+
+    @contextmanager
+    def bar(self, name: str, description: str) -> Iterator[Callable[[float, float], None]]:
+        """A progress bar; yields ``update(done, total)``."""
+        start = time.perf_counter()
+        progress = Progress(
+            TextColumn(f"[bold]{description}[/]"),
+            BarColumn(),
+            TextColumn("{task.completed:.1f}/{task.total:.1f}"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=self.console,
+            transient=True,
+        )
+        with progress:
+            task = progress.add_task(description, total=None)
+
+            def update(done: float, total: float) -> None:
+                progress.update(task, completed=done, total=total)
+
+            yield update
+        self.timings[name] = time.perf_counter() - start
+        self.console.print(f"[green]done[/] {name} in {self.timings[name]:.2f} s")
+
+
+def write_mission(run: RunFolder, m: Mission) -> None:
+    """The input as resolved (defaults filled in), so a run folder is self-describing."""
+    doc = m.model_dump(mode="json", exclude={"vehicle_defaults"})
+    run.write_text("mission.yaml", yaml.safe_dump(doc, sort_keys=False))
+
+
+# --------------------------------------------------------------------------- plan
+def plan_table(outcome: Any) -> Table:
+    """Per vehicle: length, t*, certified speed range, max acceleration, closest neighbour."""
+    cert = outcome.certificate
+    d = cert.to_dict()
+    table = Table(title="certified plan", title_justify="left")
+    for col in (
+        "vehicle",
+        "length [m]",
+        "t* [s]",
+        "speed [m/s]",
+        "max accel [m/s2]",
+        "closest",
+        "separation [m]",
+    ):
+        table.add_column(col, justify="right" if col != "vehicle" else "left")
+    for tr, v in zip(outcome.plan.trajectories, d["vehicles"], strict=True):
+        sep = v["closest_separation_lower_m"]
+        table.add_row(
+            v["name"],
+            f"{tr.length():.2f}",
+            f"{tr.duration:.3f}",
+            f"{v['speed_min_lower_mps']:.2f} - {v['speed_max_upper_mps']:.2f}",
+            f"{v['accel_max_upper_mps2']:.2f}",
+            str(v["closest_neighbour"] or "-"),
+            "-" if sep is None else f">= {sep:.3f}",
+        )
+    return table
+
+
+def plan_summary_lines(outcome: Any) -> list[str]:
+    d = outcome.certificate.to_dict()
+    lines = []
+    if d["min_separation_lower_m"] is not None:
+        a, b = d["min_separation_pair"]
+        lines.append(
+            f"certified minimum separation {d['min_separation_lower_m']:.4f} .. "
+            f"{d['min_separation_upper_m']:.4f} m ({a}-{b} at t = {d['min_separation_t_s']:.3f} s), "
+            f"E = {d['clearance_m']:g} m, tightness {d['tightness']:.4f}"
+        )
+    stats = getattr(outcome.plan, "stats", None)
+    if stats is not None and not outcome.given:
+        lines.append(
+            f"IPOPT: {stats.iterations} iterations, {stats.n_constraints} constraints, "
+            f"{stats.n_pair_rounds} lazy round(s), build {stats.build_time_s:.3f} s, "
+            f"solve {stats.solve_time_s:.3f} s"
+        )
+    verdict = "[bold green]feasible[/]" if d["feasible"] else "[bold red]NOT feasible[/]"
+    lines.append(f"plan is {verdict} (every certified bound against its limit)")
+    for v in d["violations"]:
+        lines.append(f"  [red]violation:[/] {v}")
+    return lines
+
+
+def plan_document(m: Mission, outcome: Any) -> dict[str, Any]:
+    """plan.json (DESIGN.md): the curves and their certificate."""
+    doc = outcome.plan.to_dict()
+    doc["mission"] = m.name
+    doc["given_paths"] = outcome.given
+    doc["certified"] = outcome.certificate.to_dict()
+    return doc
+
+
+def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
+    from planner import figures as plan_figures
+
+    run.write_json("plan.json", plan_document(m, outcome))
+    plan = outcome.plan
+    run.write_figure("plan_paths", plan_figures.paths_figure(plan))
+    run.write_figure(
+        "plan_speed_accel",
+        plan_figures.speed_accel_figure(
+            plan,
+            v_min=[v.planning_limits.v_min for v in m.vehicles],
+            v_max=[v.planning_limits.v_max for v in m.vehicles],
+            a_max=[v.planning_limits.a_max for v in m.vehicles],
+        ),
+    )
+    run.write_figure("plan_separation", plan_figures.separation_figure(plan, m.clearance))
+
+
+def command_plan(mission_path: Path, out: Path | None, force: bool, console: Console) -> None:
+    """``fleetsync plan``: plan, certify, write plan.json and figures; exit 3 if infeasible."""
+    from mission.pipeline import plan_mission
+
+    m = load_mission(mission_path)
+    run = RunFolder(out or default_run_dir(m), force=force)
+    run.prepare()
+    stages = Stages(console)
+    with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)"):
+        outcome = plan_mission(m)
+    console.print(plan_table(outcome))
+    for line in plan_summary_lines(outcome):
+        console.print(line)
+    write_mission(run, m)
+    if not outcome.certificate.feasible:
+        raise NotCertified(
+            "the given paths fail their certificate: " + "; ".join(outcome.certificate.violations)
+        )
+    write_plan(run, m, outcome)
+    console.print(f"wrote {run.path}/plan.json and figures/")
+
+
+# --------------------------------------------------------------------------- simulate
+def sim_figures(run: RunFolder, m: Mission, log: Any) -> None:
+    from coordination.qos import mu_hat
+    from mission import figures
+
+    run.write_figure(
+        "sim_coordination",
+        figures.coordination_figure(log.t, log.gamma, log.gamma_dot, log.gamma_ddot, m.names),
+    )
+    run.write_figure(
+        "sim_qos",
+        figures.qos_figure(
+            log.t, mu_hat(log.t, log.adjacency, m.network.qos_window_s), m.network.qos_window_s
+        ),
+    )
+    run.write_figure("sim_x_tc", figures.x_tc_figure({m.following.type: (log.t, log.x_tc_norm)}))
+    run.write_figure(
+        "sim_separation", figures.separation_figure({"flown": (log.t, log.x)}, m.clearance)
+    )
+
+
+def metrics_table(metrics: dict[str, Any]) -> Table:
+    table = Table(title="simulation", title_justify="left", show_header=False)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+
+    def fmt(value: Any, unit: str = "") -> str:
+        if value is None:
+            return "never"
+        if isinstance(value, bool):
+            return "yes" if value else "no"
+        if isinstance(value, float):
+            return f"{value:.4g}{unit}"
+        return f"{value}{unit}"
+
+    pair = metrics.get("min_separation_pair") or ["-", "-"]
+    rows = [
+        ("coordinated", fmt(metrics["coordinated"])),
+        ("coordination time", fmt(metrics["coordination_time_s"], " s")),
+        ("arrival spread", fmt(metrics["arrival_spread_s"], " s")),
+        ("final ||x_TC||", fmt(metrics["final_x_tc_norm"])),
+        (
+            "min separation",
+            f"{fmt(metrics['min_separation_m'], ' m')} ({pair[0]}-{pair[1]} at "
+            f"{fmt(metrics['min_separation_time_s'], ' s')}), E = {metrics['clearance_m']:g} m",
+        ),
+        ("kept E", fmt(metrics["separation_ok"])),
+        ("gamma_dot range", f"{metrics['gamma_dot_min']:.3f} .. {metrics['gamma_dot_max']:.3f}"),
+        (
+            "within v_max / a_max",
+            f"{fmt(metrics['speed_limit_ok'])} / {fmt(metrics['accel_limit_ok'])}",
+        ),
+    ]
+    for k, v in rows:
+        table.add_row(k, v)
+    return table
+
+
+def run_simulation(m: Mission, trajectories: list[Any], stages: Stages) -> Any:
+    from mission.simulate import simulate_mission
+
+    with stages.bar("simulate", "simulating") as update:
+        return simulate_mission(m, trajectories, progress=update)
+
+
+def write_simulation(run: RunFolder, m: Mission, outcome: Any) -> None:
+    from mission.simulate import sim_arrays
+
+    run.write_npz("sim.npz", **sim_arrays(m, outcome.log))
+    run.write_json("metrics.json", outcome.metrics)
+    sim_figures(run, m, outcome.log)
+
+
+def command_simulate(mission_path: Path, out: Path | None, force: bool, console: Console) -> None:
+    """``fleetsync simulate``: plan (or take the given paths), simulate, write the results."""
+    from mission.pipeline import plan_mission
+
+    m = load_mission(mission_path)
+    run = RunFolder(out or default_run_dir(m), force=force)
+    run.prepare()
+    stages = Stages(console)
+    with stages.stage("plan", "planning trajectories"):
+        outcome = plan_mission(m)
+    write_mission(run, m)
+    write_plan(run, m, outcome)
+    sim = run_simulation(m, list(outcome.plan.trajectories), stages)
+    console.print(metrics_table(sim.metrics))
+    write_simulation(run, m, sim)
+    console.print(f"wrote {run.path}/sim.npz, metrics.json and figures/")
+
+
+def check_array(name: str, value: np.ndarray) -> None:
+    if not np.all(np.isfinite(value)):
+        raise BadInput(f"{name}: contains NaN or infinite values")
+
+
+# --------------------------------------------------------------------------- view, export
+def _view_source(target: Path, console: Console) -> Any:
+    """A run folder as it is, or a mission file planned (and simulated) in memory."""
+    from web.rundata import load_run, run_from_mission, sim_from_arrays
+
+    if target.is_dir():
+        return load_run(target)
+    if not target.exists():
+        raise BadInput(f"{target}: no such run folder or mission file")
+    from mission.pipeline import plan_mission
+    from mission.simulate import sim_arrays
+
+    m = load_mission(target)
+    stages = Stages(console)
+    with stages.stage("plan", "planning trajectories"):
+        outcome = plan_mission(m)
+    trajectories = list(outcome.plan.trajectories)
+    sim = run_simulation(m, trajectories, stages)
+    return run_from_mission(
+        m,
+        m.names,
+        trajectories,
+        sim=sim_from_arrays(sim_arrays(m, sim.log), len(m.names), source=str(target)),
+        source=str(target),
+        metrics=sim.metrics,
+    )
+
+
+def command_view(
+    target: Path, host: str, port: int, export: Path | None, fps: float, console: Console
+) -> None:
+    """``fleetsync view``: serve the 3D viewer, or write a self-contained HTML file."""
+    run = _view_source(target, console)
+    if export is not None:
+        from web.export import export_html
+
+        try:
+            path = export_html(run, export, fps=fps)
+        except ValueError as exc:
+            raise BadInput(f"--export: {exc}") from None
+        console.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it in a browser")
+        return
+    from web.viewer import serve
+
+    serve(run, host=host, port=port)
+
+
+def command_export(
+    run_dir: Path, fmt: str, out: Path | None, rate_hz: float, force: bool, console: Console
+) -> None:
+    """``fleetsync export``: per-vehicle files for flight stacks, from a run folder's plan."""
+    from planner.export import sampled_csv, to_uav_trajectories, uav_trajectories_csv
+    from web.rundata import load_run
+
+    run = load_run(run_dir)
+    folder = RunFolder(out or Path(run_dir) / "export", force=True)
+    target = folder.path
+    files = [target / f"{name}.csv" for name in run.names]
+    clash = [f.name for f in files if f.exists()]
+    if clash and not force:
+        raise BadInput(f"{target}: already holds {', '.join(clash)}; pass --force to overwrite")
+    table = Table(title=f"export ({fmt})", title_justify="left")
+    for col in ("vehicle", "pieces", "max deviation [m]", "file"):
+        table.add_column(col)
+    for name, tr, f in zip(run.names, run.trajectories, files, strict=True):
+        if fmt == "crazyswarm":
+            poly = to_uav_trajectories(tr)
+            text = uav_trajectories_csv(poly)
+            dev = "0 (exact)" if poly.exact else f"{poly.max_deviation_m:.2e} (certified)"
+            pieces = str(poly.n_pieces)
+        else:
+            if not rate_hz > 0:
+                raise BadInput(f"--rate must be > 0 Hz, got {rate_hz}")
+            text = sampled_csv(tr, rate_hz)
+            dev, pieces = "-", "-"
+        folder.write_text(f.name, text)
+        table.add_row(name, pieces, dev, str(f))
+    console.print(table)
+
+
+# --------------------------------------------------------------------------- certify
+def certificate_table(table: list[dict[str, Any]]) -> Table:
+    """Paper vs SDP(28) vs SDP(full): rate, kappas, (21) and the guaranteed separation."""
+    out = Table(title="coordination certificates", title_justify="left")
+    for col in ("source", "valid", "lambda [1/s]", "kappa1", "kappa2", "admissible (21)",
+                "meets (21)", "guaranteed sep. [m]"):  # fmt: skip
+        out.add_column(col, justify="left" if col == "source" else "right")
+
+    def f(v: Any) -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        return f"{v:.4g}"
+
+    for r in table:
+        out.add_row(
+            r["source"],
+            "[green]yes[/]" if r["valid"] else "[red]no[/]",
+            f(r["lambda"]),
+            f(r["kappa1"]),
+            f(r["kappa2"]),
+            f(r["admissible_error"]),
+            f(r["meets_21"]),
+            f(r["guaranteed_separation_m"]),
+        )
+    return out
+
+
+def certificate_notes(doc: dict[str, Any]) -> list[str]:
+    notes = [
+        f"QoS along the plan: mu = {doc['qos_mu']:.4g} for T = {doc['qos_window_s']:g} s "
+        f"(worst window at t = {doc['qos_mu_t_s']:.3g} s); ||x_TC(0)|| = {doc['x_tc0_norm']:.4g}"
+        + ("" if doc["rho"] is None else f", rho = {doc['rho']:g}"),
+        f"covers: {doc['covers']}",
+    ]
+    for r in doc["table"]:
+        if not r["valid"]:
+            notes.append(f"{r['source']}: {r['reason']}")
+        elif r.get("binding"):
+            notes.append(f"{r['source']}: (21) bound set by {r['binding']}")
+    if doc["rho"] is None:
+        notes.append("no guaranteed separation: give --rho, the path-following error bound (14)")
+    if "tuned_a" in doc:
+        notes.append(
+            f"tuned gains: a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, "
+            f"delta = {doc['tuned_delta']:.4g} ({doc['tuned_objective']} = {doc['tuned_value']:.4g})"
+        )
+    return notes
+
+
+def run_certify(m: Mission, outcome: Any, stages: Stages, *, rho: float | None, tune: bool) -> Any:
+    from mission.certify import certify_mission
+
+    planned = outcome.certificate.to_dict()["min_separation_lower_m"]
+    with stages.stage("certify", "certifying coordination (cvxpy + Clarabel)"):
+        return certify_mission(
+            m, list(outcome.plan.trajectories), planned_separation_m=planned, rho=rho, tune=tune
+        )
+
+
+def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
+    from mission import figures
+
+    run.write_json("certificate.json", cert.document)
+    run.write_figure(
+        "certify_qos",
+        figures.qos_figure(cert.times, cert.mu_hat, m.network.qos_window_s,
+                           title="QoS along the plan (gamma = t)"),
+    )  # fmt: skip
+
+
+def command_certify(
+    mission_path: Path,
+    out: Path | None,
+    force: bool,
+    rho: float | None,
+    tune: bool,
+    console: Console,
+) -> None:
+    """``fleetsync certify``: QoS, the three certificates, (21), separation; certificate.json."""
+    from mission.pipeline import plan_mission
+
+    m = load_mission(mission_path)
+    if rho is not None and not (np.isfinite(rho) and rho >= 0):
+        raise BadInput(f"--rho must be a finite number >= 0, got {rho}")
+    run = RunFolder(out or default_run_dir(m), force=force)
+    run.prepare()
+    stages = Stages(console)
+    with stages.stage("plan", "planning trajectories"):
+        outcome = plan_mission(m)
+    cert = run_certify(m, outcome, stages, rho=rho, tune=tune)
+    console.print(certificate_table(cert.table))
+    for note in certificate_notes(cert.document):
+        console.print(f"- {note}", highlight=False)
+    write_mission(run, m)
+    write_plan(run, m, outcome)
+    write_certificate(run, m, cert)
+    console.print(f"wrote {run.path}/certificate.json")
+    if not any(r["valid"] for r in cert.table):
+        raise NotCertified("no certificate is valid for this mission's gains and network")
+
+
+# --------------------------------------------------------------------------- run
+def summary_table(outcome: Any, cert: Any, sim: Any) -> Table:
+    plan = outcome.certificate.to_dict()
+    best = max((r for r in cert.table if r["valid"]), key=lambda r: r["admissible_error"] or 0,
+               default=None)  # fmt: skip
+    metrics = sim.metrics
+    out = Table(title="mission summary", title_justify="left", show_header=False)
+    out.add_column("item")
+    out.add_column("value", justify="right")
+
+    def f(v: Any, unit: str = "") -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        return f"{v:.4g}{unit}"
+
+    out.add_row("plan feasible", f(plan["feasible"]))
+    out.add_row("certified separation", f(plan["min_separation_lower_m"], " m"))
+    out.add_row(
+        "admissible error (21)",
+        "no valid certificate"
+        if best is None
+        else f"{f(best['admissible_error'])} ({best['source']})",
+    )
+    out.add_row("coordination time", f(metrics["coordination_time_s"], " s") if metrics["coordinated"]
+                else "never coordinated")  # fmt: skip
+    out.add_row("min separation in simulation", f(metrics["min_separation_m"], " m"))
+    out.add_row("arrival spread", f(metrics["arrival_spread_s"], " s"))
+    return out
+
+
+def command_run(
+    mission_path: Path,
+    out: Path | None,
+    force: bool,
+    rho: float | None,
+    console: Console,
+) -> None:
+    """``fleetsync run``: plan, certify, simulate, figures and report.md in one folder."""
+    from mission.pipeline import plan_mission
+    from mission.report import mission_report
+
+    m = load_mission(mission_path)
+    run = RunFolder(out or default_run_dir(m), force=force)
+    run.prepare()
+    stages = Stages(console)
+    write_mission(run, m)
+    with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)"):
+        outcome = plan_mission(m)
+    console.print(plan_table(outcome))
+    for line in plan_summary_lines(outcome):
+        console.print(line)
+    write_plan(run, m, outcome)
+    cert = run_certify(m, outcome, stages, rho=rho, tune=False)
+    console.print(certificate_table(cert.table))
+    for note in certificate_notes(cert.document):
+        console.print(f"- {note}", highlight=False)
+    write_certificate(run, m, cert)
+    sim = run_simulation(m, list(outcome.plan.trajectories), stages)
+    console.print(metrics_table(sim.metrics))
+    write_simulation(run, m, sim)
+    report = mission_report(
+        m,
+        plan_doc=plan_document(m, outcome),
+        lengths=[tr.length() for tr in outcome.plan.trajectories],
+        certificate=cert.document | {"notes": certificate_notes(cert.document)},
+        metrics=sim.metrics,
+        timings=stages.timings,
+    )
+    run.write_text("report.md", report)
+    timing = ", ".join(f"{k} {v:.2f} s" for k, v in stages.timings.items())
+    console.print(summary_table(outcome, cert, sim))
+    console.print(f"stages: {timing}")
+    console.print(f"wrote {run.path}/ (report.md, plan.json, certificate.json, sim.npz, "
+                  "metrics.json, figures/)")  # fmt: skip
+    if not outcome.certificate.feasible:
+        raise NotCertified("the plan fails its certificate: "
+                           + "; ".join(outcome.certificate.violations))  # fmt: skip

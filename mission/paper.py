@@ -1,0 +1,142 @@
+"""Section V of the paper in one run: V-A, V-B, V-C and the alpha ablation of Fig. 9.
+
+:func:`reproduce_section_v` plans swap8 once and simulates it four times:
+
+- V-A: all-to-all network, ideal following;
+- V-B: range-limited network (R = 20 m), ideal following;
+- V-C: range-limited network, SE(3) controller with bounded input disturbances and
+  initial offsets, law (20) with alpha;
+- V-C without alpha: the same, with (20) lacking its third term (Fig. 9, red).
+
+The paper's reported figures are set beside ours in :func:`comparison_rows`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mission.pipeline import PlanOutcome, plan_mission
+from mission.simulate import SimulationOutcome, simulate_mission
+from mission.spec import Mission
+
+__all__ = ["PAPER", "SectionV", "comparison_rows", "reproduce_section_v"]
+
+#: What the paper reports (Section V), with the text it comes from.
+PAPER = {
+    "arrival_time_s": (8.8, "'final destination, at time t ~ 8.8 s' (V-A)"),
+    "coordination_time_V-A_s": (2.0, "'until, at time t ~ 2 s, coordination is achieved' (V-A)"),
+    "coordination_time_V-B_s": (4.0, "'converge to the desired values at time t ~ 4 s' (V-B)"),
+    "mu_hat_peak_s": (4.5, "'highest around t ~ 4-5 s ... smaller at the begin and end' (Fig. 5)"),
+}
+
+
+@dataclass(frozen=True)
+class SectionV:
+    """The plan and the four runs of Section V."""
+
+    plan: PlanOutcome
+    runs: dict[str, SimulationOutcome]  # "V-A", "V-B", "V-C", "V-C no alpha"
+    mu_hat_v_b: np.ndarray
+
+
+def reproduce_section_v(
+    m: Mission,
+    *,
+    stage: Callable[[str], Any] | None = None,
+    progress: Callable[[str], Callable[[float, float], None]] | None = None,
+) -> SectionV:
+    """Plan ``m`` (swap8) and run the four simulations of Section V.
+
+    Parameters
+    ----------
+    stage : callable(name) -> context manager, optional
+        Wraps each stage (for a progress display).
+    progress : callable(name) -> update(done, total), optional
+    """
+    from contextlib import nullcontext
+
+    from coordination.qos import mu_hat
+
+    def ctx(name: str) -> Any:
+        return stage(name) if stage is not None else nullcontext()
+
+    with ctx("plan"):
+        plan = plan_mission(m)
+    trajectories = list(plan.plan.trajectories)
+    cases = {
+        "V-A": {"network_type": "all_to_all", "follower": "ideal", "use_alpha": True},
+        "V-B": {"network_type": "range", "follower": "ideal", "use_alpha": True},
+        "V-C": {"network_type": "range", "follower": "se3", "use_alpha": True},
+        "V-C no alpha": {"network_type": "range", "follower": "se3", "use_alpha": False},
+    }
+    runs = {}
+    for name, overrides in cases.items():
+        update = progress(name) if progress is not None else None
+        runs[name] = simulate_mission(m, trajectories, progress=update, **overrides)
+    log_b = runs["V-B"].log
+    mu = mu_hat(log_b.t, log_b.adjacency, m.network.qos_window_s)
+    return SectionV(plan, runs, mu)
+
+
+def comparison_rows(result: SectionV) -> list[tuple[str, str, str, str]]:
+    """(quantity, paper, fleetsync, note) rows of the comparison table."""
+    runs = result.runs
+    rows = []
+    arrival = runs["V-A"].metrics["arrival_times_s"]
+    t_final = max(tr.duration for tr in result.plan.plan.trajectories)
+    rows.append(
+        (
+            "arrival time, V-A [s]",
+            f"~{PAPER['arrival_time_s'][0]:g}",
+            "never" if None in arrival else f"{max(arrival):.2f}",
+            f"planned t* = {t_final:.2f} s",
+        )
+    )
+    for case in ("V-A", "V-B"):
+        ct = runs[case].metrics["coordination_time_s"]
+        rows.append(
+            (
+                f"coordination time, {case} [s]",
+                f"~{PAPER[f'coordination_time_{case}_s'][0]:g}",
+                "never" if ct is None else f"{ct:.2f}",
+                "first t after which the gamma spread stays below 1 % of its start",
+            )
+        )
+    t = runs["V-B"].log.t
+    mu = result.mu_hat_v_b
+    finite = np.isfinite(mu)
+    if finite.any():
+        k = int(np.nanargmax(mu))
+        first = mu[finite][0]
+        last = mu[finite][-1]
+        rows.append(
+            (
+                "mu_hat peak, V-B [s]",
+                "~4-5",
+                f"{t[k]:.2f} (mu_hat {mu[k]:.3f})",
+                f"start {first:.3f}, end {last:.3f}",
+            )
+        )
+    sep = {case: runs[case].metrics["min_separation_m"] for case in runs}
+    rows.append(
+        (
+            "min separation, ideal / alpha / no alpha [m]",
+            "ideal >= E; with alpha > without (Fig. 9)",
+            f"{sep['V-B']:.2f} / {sep['V-C']:.2f} / {sep['V-C no alpha']:.2f}",
+            "alpha helps" if sep["V-C"] > sep["V-C no alpha"] else "alpha does not help here",
+        )
+    )
+    x_tc = runs["V-C"].metrics["final_x_tc_norm"]
+    rows.append(
+        (
+            "||x_TC||, V-C",
+            "converges to a neighbourhood, bounded (Fig. 8)",
+            f"max {runs['V-C'].metrics['max_x_tc_norm']:.3f}, final {x_tc:.3f}",
+            "",
+        )
+    )
+    return rows

@@ -1,0 +1,119 @@
+"""The mission pipeline: plan (or take the given paths), certify, simulate.
+
+Each stage is a function of the mission and the earlier stages' results; the command line
+(:mod:`mission.commands`) writes what they return into a run folder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mission.errors import BadInput, NotCertified
+from mission.spec import BezierPath, CirclePath, Mission
+from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
+
+__all__ = [
+    "PlanOutcome",
+    "given_trajectories",
+    "mission_trajectories",
+    "plan_mission",
+]
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    """The paths of a mission and their certificate.
+
+    Attributes
+    ----------
+    plan : planner.Plan
+        The trajectories (planned, or the mission's given paths).
+    certificate : verify.plan_check.PlanCertificate
+        Certified bounds of the plan on its polynomials.
+    given : bool
+        True when the paths came from the mission file rather than the planner.
+    """
+
+    plan: Any
+    certificate: Any
+    given: bool
+
+
+def given_trajectories(m: Mission) -> list[Trajectory]:
+    """The mission's given paths as trajectories, in vehicle order."""
+    out = []
+    for name in m.names:
+        path = m.paths[name]
+        if isinstance(path, CirclePath):
+            out.append(
+                circle_trajectory(
+                    path.center, path.radius, path.speed, np.radians(path.phase_deg), path.duration
+                )
+            )
+        elif isinstance(path, BezierPath):
+            out.append(bezier_trajectory(path.control_points, path.duration))
+        else:  # pragma: no cover - the schema admits no other type
+            raise BadInput(f"paths.{name}: unsupported path type")
+    return out
+
+
+def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> Any:
+    """Certify speed, acceleration, clearance, obstacles and geofence on the polynomials."""
+    from mission.translate import planner_obstacles
+    from verify.plan_check import certify_plan
+
+    geofence = None
+    if m.geofence is not None:
+        geofence = (np.array(m.geofence.min), np.array(m.geofence.max))
+    return certify_plan(
+        trajectories,
+        v_min=np.array([v.planning_limits.v_min for v in m.vehicles]),
+        v_max=np.array([v.planning_limits.v_max for v in m.vehicles]),
+        a_max=np.array([v.planning_limits.a_max for v in m.vehicles]),
+        clearance=m.clearance,
+        obstacles=planner_obstacles(m),
+        obstacle_clearance=m.planner.obstacle_clearance,
+        geofence=geofence,
+        names=m.names,
+    )
+
+
+def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -> PlanOutcome:
+    """Plan the mission (Problem 1) or take its given paths, then certify the result.
+
+    Raises
+    ------
+    NotCertified
+        The planner found the mission infeasible, or the certificate rejects the plan.
+    """
+    from mission.translate import planning_problem
+    from planner import Plan, PlanningInfeasible, plan
+
+    if m.paths:
+        trajectories = given_trajectories(m)
+        result = Plan.from_trajectories(m.names, trajectories)
+        certificate = certify_trajectories(m, trajectories)
+        return PlanOutcome(result, certificate, given=True)
+    problem = planning_problem(m)
+    try:
+        result = plan(problem, progress=progress)
+    except PlanningInfeasible as exc:
+        raise NotCertified(f"mission '{m.name}' is infeasible: {exc}") from None
+    certificate = certify_trajectories(m, list(result.trajectories))
+    if not certificate.feasible:
+        raise NotCertified(
+            f"mission '{m.name}': the planner's result fails its certificate: "
+            + "; ".join(certificate.violations)
+        )
+    return PlanOutcome(result, certificate, given=False)
+
+
+def mission_trajectories(m: Mission) -> list[Trajectory]:
+    """The paths the vehicles fly: given, or planned (and certified)."""
+    if m.paths:
+        return given_trajectories(m)
+    return list(plan_mission(m).plan.trajectories)

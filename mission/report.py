@@ -1,0 +1,195 @@
+"""``report.md``: a run folder described in Markdown, with its figures embedded.
+
+The report is built from the same dictionaries that go into plan.json, certificate.json and
+metrics.json, so it never says anything the files do not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from mission.spec import Mission
+from mission.summary import stages_description
+
+__all__ = ["markdown_table", "mission_report"]
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}"
+    if isinstance(value, list | tuple):
+        return ", ".join(_fmt(v, digits) for v in value)
+    return str(value)
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A GitHub-flavoured Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
+    return "\n".join(lines)
+
+
+def _plan_section(plan_doc: dict[str, Any], lengths: Sequence[float]) -> list[str]:
+    cert = plan_doc["certified"]
+    rows = []
+    for v, length, veh in zip(cert["vehicles"], lengths, plan_doc["vehicles"], strict=True):
+        rows.append(
+            [
+                v["name"],
+                length,
+                veh["t_final"],
+                f"{v['speed_min_lower_mps']:.3f} .. {v['speed_max_upper_mps']:.3f}",
+                v["accel_max_upper_mps2"],
+                v["closest_neighbour"],
+                v["closest_separation_lower_m"],
+            ]
+        )
+    out = [
+        "## Plan",
+        "",
+        "Certified on the Bernstein polynomials (branch and bound), not sampled: every speed, "
+        "acceleration and separation below is a bound that holds for all t.",
+        "",
+        markdown_table(
+            [
+                "vehicle",
+                "length [m]",
+                "t* [s]",
+                "speed [m/s]",
+                "max accel [m/s^2]",
+                "closest",
+                "separation >= [m]",
+            ],
+            rows,
+        ),
+        "",
+        f"- feasible: **{_fmt(cert['feasible'])}**",
+        f"- certified minimum separation: {_fmt(cert['min_separation_lower_m'])} .. "
+        f"{_fmt(cert['min_separation_upper_m'])} m between {_fmt(cert['min_separation_pair'])} "
+        f"(E = {_fmt(cert['clearance_m'])} m, tightness {_fmt(cert['tightness'])})",
+    ]
+    for v in cert["violations"]:
+        out.append(f"- violation: {v}")
+    out += [
+        "",
+        "![paths](figures/plan_paths.png)",
+        "",
+        "![speed and acceleration](figures/plan_speed_accel.png)",
+        "",
+        "![separation](figures/plan_separation.png)",
+        "",
+    ]
+    return out
+
+
+def _certificate_section(cert: dict[str, Any]) -> list[str]:
+    out = ["## Coordination certificate", ""]
+    rows = cert.get("table", [])
+    if rows:
+        out.append(
+            markdown_table(
+                [
+                    "source",
+                    "valid",
+                    "lambda [1/s]",
+                    "kappa1",
+                    "kappa2",
+                    "admissible error",
+                    "guaranteed separation [m]",
+                    "covers",
+                ],
+                [
+                    [
+                        r.get(k)
+                        for k in (
+                            "source",
+                            "valid",
+                            "lambda",
+                            "kappa1",
+                            "kappa2",
+                            "admissible_error",
+                            "guaranteed_separation_m",
+                            "covers",
+                        )
+                    ]
+                    for r in rows
+                ],
+            )
+        )
+    for note in cert.get("notes", []):
+        out.append(f"- {note}")
+    out.append("")
+    return out
+
+
+def _metrics_section(metrics: dict[str, Any]) -> list[str]:
+    keys = [
+        ("coordinated", "coordinated"),
+        ("coordination_time_s", "coordination time [s]"),
+        ("arrival_spread_s", "arrival spread [s]"),
+        ("max_x_tc_norm", "max ||x_TC||"),
+        ("final_x_tc_norm", "final ||x_TC||"),
+        ("min_separation_m", "minimum separation [m]"),
+        ("min_separation_time_s", "at t [s]"),
+        ("min_separation_pair", "between"),
+        ("separation_ok", "kept E"),
+        ("gamma_dot_min", "min gamma_dot"),
+        ("gamma_dot_max", "max gamma_dot"),
+        ("speed_limit_ok", "within v_max"),
+        ("accel_limit_ok", "within a_max"),
+    ]
+    return [
+        "## Simulation",
+        "",
+        f"Follower: {metrics.get('follower')}, network: {metrics.get('network')}, "
+        f"step {metrics.get('step_s')} s over {metrics.get('duration_s')} s.",
+        "",
+        markdown_table(["metric", "value"], [[label, metrics.get(k)] for k, label in keys]),
+        "",
+        "![coordination](figures/sim_coordination.png)",
+        "",
+        "![QoS](figures/sim_qos.png)",
+        "",
+        "![x_TC](figures/sim_x_tc.png)",
+        "",
+        "![separation](figures/sim_separation.png)",
+        "",
+    ]
+
+
+def mission_report(
+    m: Mission,
+    *,
+    plan_doc: dict[str, Any] | None,
+    lengths: Sequence[float] = (),
+    certificate: dict[str, Any] | None = None,
+    metrics: dict[str, Any] | None = None,
+    timings: dict[str, float] | None = None,
+) -> str:
+    """The Markdown text of report.md."""
+    out = [f"# Mission report: {m.name}", ""]
+    if m.description:
+        out += [m.description, ""]
+    out += ["## Mission", "", f"{len(m.vehicles)} vehicles, clearance E = {m.clearance:g} m.", ""]
+    out += [f"- {line}" for line in stages_description(m)]
+    out.append("")
+    if plan_doc is not None:
+        out += _plan_section(plan_doc, lengths)
+    if certificate is not None:
+        out += _certificate_section(certificate)
+    if metrics is not None:
+        out += _metrics_section(metrics)
+    if timings:
+        out += [
+            "## Timings",
+            "",
+            markdown_table(["stage", "seconds"], [[k, v] for k, v in timings.items()]),
+            "",
+        ]
+    return "\n".join(out)

@@ -1,0 +1,291 @@
+"""Monte Carlo campaigns: many closed-loop runs of one mission, on Dask.
+
+A campaign varies mission settings across N runs (``--vary``):
+
+- ``KEY`` where KEY names a seed (e.g. ``following.disturbances.seed``): run k uses the
+  mission's seed + k;
+- ``KEY=A:B``: values evenly spaced from A to B over the runs (e.g.
+  ``network.loss_probability=0:0.5``);
+- ``KEY=V1,V2,...``: the listed values, cycled over the runs;
+- ``initial_gamma_spread=A:B`` (a pseudo-key): gamma_i(0) drawn uniformly from [0, s] with
+  s spaced from A to B, from a generator seeded by (mission seed, k).
+
+Every run is a pure function of (mission, k), so the table does not depend on how many
+workers ran it or in which order: a serial run and a Dask cluster give identical rows.
+The paths are planned once when no varied key changes what the planner sees.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mission.errors import BadInput
+from mission.loader import mission_from_dict
+from mission.spec import Mission
+
+__all__ = ["SweepResult", "Variation", "parse_variation", "run_sweep", "sweep_payloads"]
+
+#: top-level sections of the mission that the planner never reads
+_SIM_ONLY = ("coordination", "network", "following", "simulation", "seed")
+GAMMA_SPREAD = "initial_gamma_spread"
+
+#: the metrics of one run that go into the table, in column order
+COLUMNS = (
+    "coordinated",
+    "coordination_time_s",
+    "min_separation_m",
+    "min_separation_time_s",
+    "separation_ok",
+    "arrival_spread_s",
+    "max_x_tc_norm",
+    "final_x_tc_norm",
+    "gamma_dot_min",
+    "gamma_dot_max",
+    "speed_limit_ok",
+    "accel_limit_ok",
+    "all_finite",
+)
+
+
+@dataclass(frozen=True)
+class Variation:
+    """One ``--vary`` option: a mission key and the value it takes in run k."""
+
+    key: str
+    kind: str  # "seed" | "range" | "list"
+    values: tuple[float, ...] = ()
+
+    def value(self, base: Any, k: int, runs: int) -> Any:
+        if self.kind == "seed":
+            return int(base or 0) + k
+        if self.kind == "range":
+            lo, hi = self.values
+            return lo if runs == 1 else lo + (hi - lo) * k / (runs - 1)
+        return self.values[k % len(self.values)]
+
+
+def parse_variation(text: str) -> Variation:
+    """Parse one ``--vary`` option (module docstring)."""
+    key, sep, spec = text.partition("=")
+    key = key.strip()
+    if not key:
+        raise BadInput(f"--vary {text!r}: no key")
+    if not sep:
+        if key.split(".")[-1] != "seed" and not key.endswith("_seed"):
+            raise BadInput(f"--vary {key}: give values (KEY=A:B or KEY=V1,V2), or vary a seed")
+        return Variation(key, "seed")
+    try:
+        if ":" in spec:
+            lo, hi = (float(s) for s in spec.split(":"))
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ValueError
+            return Variation(key, "range", (lo, hi))
+        values = tuple(float(s) for s in spec.split(","))
+        if not values or not all(math.isfinite(v) for v in values):
+            raise ValueError
+        return Variation(key, "list", values)
+    except ValueError:
+        raise BadInput(f"--vary {text!r}: expected KEY=A:B or KEY=V1,V2,... with numbers") from None
+
+
+def _get(doc: dict[str, Any], path: list[str]) -> Any:
+    node: Any = doc
+    for part in path:
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _set(doc: dict[str, Any], path: list[str], value: Any, key: str) -> None:
+    node: Any = doc
+    for part in path[:-1]:
+        if not isinstance(node, dict):
+            raise BadInput(f"--vary {key}: '{part}' is not a section of the mission")
+        node = node.setdefault(part, {})
+    if not isinstance(node, dict):
+        raise BadInput(f"--vary {key}: cannot set '{path[-1]}' there")
+    node[path[-1]] = value
+
+
+def _integral(value: Any, base: Any) -> Any:
+    if isinstance(base, int) and not isinstance(base, bool) and float(value).is_integer():
+        return int(value)
+    return value
+
+
+def run_document(m: Mission, variations: Sequence[Variation], k: int, runs: int) -> dict[str, Any]:
+    """The mission document of run k, and the values it varied (under '__varied__')."""
+    doc = m.model_dump(mode="json")
+    varied: dict[str, Any] = {}
+    for var in variations:
+        if var.key == GAMMA_SPREAD:
+            spread = var.value(None, k, runs)
+            rng = np.random.default_rng([int(m.seed), k])
+            gammas = rng.uniform(0.0, spread, size=len(m.vehicles))
+            doc["coordination"]["initial_gamma"] = {
+                name: float(g) for name, g in zip(m.names, gammas, strict=True)
+            }
+            varied[GAMMA_SPREAD] = spread
+            continue
+        path = var.key.split(".")
+        base = _get(doc, path)
+        value = _integral(var.value(base, k, runs), base)
+        _set(doc, path, value, var.key)
+        varied[var.key] = value
+    doc["__varied__"] = varied
+    return doc
+
+
+def _plans_once(variations: Sequence[Variation]) -> bool:
+    return all(v.key == GAMMA_SPREAD or v.key.split(".")[0] in _SIM_ONLY for v in variations)
+
+
+def sweep_payloads(m: Mission, variations: Sequence[Variation], runs: int) -> list[dict[str, Any]]:
+    """The documents of all runs, each validated (a bad --vary value is reported once)."""
+    docs = []
+    for k in range(runs):
+        doc = run_document(m, variations, k, runs)
+        varied = doc.pop("__varied__")
+        try:
+            mission_from_dict(doc, f"run {k} of the sweep")
+        except BadInput as exc:
+            raise BadInput(f"--vary gives an invalid mission: {exc}") from None
+        docs.append({"run": k, "doc": doc, "varied": varied})
+    return docs
+
+
+def simulate_run(payload: dict[str, Any], trajectories: Any = None) -> dict[str, Any]:
+    """One run of a campaign: plan if needed, simulate, return its row (a pure function)."""
+    from mission.pipeline import mission_trajectories
+    from mission.simulate import simulate_mission
+
+    m = mission_from_dict(payload["doc"], f"run {payload['run']}")
+    if trajectories is None:
+        trajectories = mission_trajectories(m)
+    metrics = simulate_mission(m, trajectories).metrics
+    row: dict[str, Any] = {"run": payload["run"], **payload["varied"]}
+    for key in COLUMNS:
+        row[key] = metrics.get(key)
+    return row
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """The rows of a campaign (one dict per run, in run order) and its summary."""
+
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+
+
+def summarise(rows: Sequence[dict[str, Any]], clearance_m: float) -> dict[str, Any]:
+    """Fractions and quantiles over the runs."""
+    sep = np.array([r["min_separation_m"] for r in rows if r["min_separation_m"] is not None])
+    ct = np.array([r["coordination_time_s"] for r in rows if r["coordination_time_s"] is not None])
+    n = len(rows)
+
+    def q(a: np.ndarray) -> dict[str, float | None]:
+        if a.size == 0:
+            return {"min": None, "median": None, "max": None}
+        return {"min": float(a.min()), "median": float(np.median(a)), "max": float(a.max())}
+
+    return {
+        "runs": n,
+        "clearance_m": clearance_m,
+        "fraction_kept_clearance": sum(bool(r["separation_ok"]) for r in rows) / n,
+        "fraction_coordinated": sum(bool(r["coordinated"]) for r in rows) / n,
+        "min_separation_m": q(sep),
+        "coordination_time_s": q(ct),
+    }
+
+
+def run_sweep(
+    m: Mission,
+    variations: Sequence[Variation],
+    runs: int,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    serial: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> SweepResult:
+    """Run a campaign on Dask (a local cluster of processes by default) or serially.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://HOST:PORT``).
+    workers : int, optional
+        Worker processes of the local cluster (default: one per core).
+    serial : bool
+        Run in this process, without Dask (the reference the tests compare against).
+    progress : callable(done, total), optional
+    """
+    if runs < 1:
+        raise BadInput(f"--runs must be >= 1, got {runs}")
+    payloads = sweep_payloads(m, variations, runs)
+    trajectories = None
+    if _plans_once(variations):
+        from mission.pipeline import mission_trajectories
+
+        trajectories = mission_trajectories(m)
+    rows: list[dict[str, Any]] = []
+    if serial:
+        for p in payloads:
+            rows.append(simulate_run(p, trajectories))
+            if progress:
+                progress(len(rows), runs)
+    else:
+        rows = _run_on_dask(payloads, trajectories, scheduler, workers, progress)
+    rows.sort(key=lambda r: r["run"])
+    return SweepResult(rows, summarise(rows, m.clearance))
+
+
+def _run_on_dask(
+    payloads: list[dict[str, Any]],
+    trajectories: Any,
+    scheduler: str | None,
+    workers: int | None,
+    progress: Callable[[int, int], None] | None,
+) -> list[dict[str, Any]]:
+    import os
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    try:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise BadInput(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        else:
+            cluster = LocalCluster(
+                n_workers=workers or os.cpu_count() or 1,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            )
+            client = Client(cluster)
+        with client:
+            shared = client.scatter(trajectories, broadcast=True) if trajectories else None
+            futures = client.map(simulate_run, payloads, trajectories=shared, pure=False)
+            rows = []
+            for future in as_completed(futures):
+                rows.append(future.result())
+                if progress:
+                    progress(len(rows), len(payloads))
+            return rows
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def copy_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    return copy.deepcopy(list(rows))
