@@ -161,6 +161,50 @@ def export(
     command_export(run_dir, format, out, rate, force, console)
 
 
+@app.command()
+def sweep(
+    mission: MissionArg,
+    runs: Annotated[int, typer.Option("--runs", "-n", help="Number of closed-loop runs.")] = 16,
+    vary: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--vary",
+            help="KEY (a seed: +1 per run), KEY=A:B (evenly spaced) or KEY=V1,V2; "
+            "initial_gamma_spread=A:B draws gamma_i(0). Repeatable.",
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Folder (default runs/<name>-sweep).")
+    ] = None,
+    force: ForceOpt = False,
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="An existing Dask scheduler, tcp://HOST:PORT."),
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Local worker processes (default: cores).")
+    ] = None,
+) -> None:
+    """Monte Carlo campaign on Dask: per-run metrics (runs.csv) and summary figures."""
+    from mission.commands import command_sweep
+
+    command_sweep(mission, runs, vary or [], out, force, scheduler, workers, console)
+
+
+@app.command()
+def paper(
+    mission: Annotated[Path, typer.Argument(help="The swap8 mission.")] = Path(
+        "examples/swap8.yaml"
+    ),
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("runs/paper"),
+    force: ForceOpt = False,
+) -> None:
+    """Reproduce the paper's Section V (V-A, V-B, V-C and the alpha ablation) with figures."""
+    from mission.commands import command_paper
+
+    command_paper(mission, out, force, console)
+
+
 def main() -> None:
     """Console entry point: run the app, turning user-facing errors into exit codes."""
     try:

@@ -536,3 +536,129 @@ def command_run(
     if not outcome.certificate.feasible:
         raise NotCertified("the plan fails its certificate: "
                            + "; ".join(outcome.certificate.violations))  # fmt: skip
+
+
+# --------------------------------------------------------------------------- sweep
+def command_sweep(
+    mission_path: Path,
+    runs: int,
+    vary: list[str],
+    out: Path | None,
+    force: bool,
+    scheduler: str | None,
+    workers: int | None,
+    console: Console,
+) -> None:
+    """``fleetsync sweep``: N closed-loop runs on Dask; runs.csv, summary.json, figures."""
+    import csv
+    import io
+
+    from mission import figures
+    from mission.sweep import parse_variation, run_sweep
+
+    m = load_mission(mission_path)
+    variations = [parse_variation(v) for v in vary]
+    folder = RunFolder(out or default_run_dir(m).with_name(default_run_dir(m).name + "-sweep"),
+                       force=force)  # fmt: skip
+    if (folder.path / "runs.csv").exists() and not force:
+        raise BadInput(f"{folder.path}: already holds runs.csv; pass --force to overwrite")
+    folder.path.joinpath("figures").mkdir(parents=True, exist_ok=True)
+    where = scheduler or f"a local Dask cluster ({workers or 'one worker per core'})"
+    console.print(f"{runs} runs of '{m.name}' on {where}")
+    progress = Progress(
+        TextColumn("[bold]runs[/]"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=True,
+    )  # fmt: skip
+    with progress:
+        task = progress.add_task("runs", total=runs)
+        result = run_sweep(
+            m, variations, runs, scheduler=scheduler, workers=workers,
+            progress=lambda done, total: progress.update(task, completed=done),
+        )  # fmt: skip
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(result.rows[0]))
+    writer.writeheader()
+    writer.writerows(result.rows)
+    folder.write_text("runs.csv", buffer.getvalue())
+    folder.write_json("summary.json", result.summary)
+    folder.write_figure("sweep_distributions", figures.sweep_figure(result.rows, m.clearance))
+    s = result.summary
+    console.print(
+        f"kept E in {100 * s['fraction_kept_clearance']:.0f} % of runs, coordinated in "
+        f"{100 * s['fraction_coordinated']:.0f} %; min separation median "
+        f"{s['min_separation_m']['median']} m"
+    )
+    console.print(f"wrote {folder.path}/runs.csv, summary.json and figures/")
+
+
+# --------------------------------------------------------------------------- paper
+def command_paper(mission_path: Path, out: Path, force: bool, console: Console) -> None:
+    """``fleetsync paper``: Section V (V-A, V-B, V-C, alpha ablation) with figures and a table."""
+    from mission import figures
+    from mission.paper import comparison_rows, reproduce_section_v
+    from mission.report import markdown_table
+    from planner import figures as plan_figures
+
+    m = load_mission(mission_path)
+    folder = RunFolder(out, force=force)
+    if (folder.path / "paper.md").exists() and not force:
+        raise BadInput(f"{folder.path}: already holds paper.md; pass --force to overwrite")
+    folder.path.joinpath("figures").mkdir(parents=True, exist_ok=True)
+    stages = Stages(console)
+    bars: dict[str, Any] = {}
+
+    def progress(name: str) -> Callable[[float, float], None]:
+        console.print(f"simulating {name}")
+        bars[name] = time.perf_counter()
+        return lambda done, total: None
+
+    result = reproduce_section_v(m, stage=lambda name: stages.stage(name, f"{name}..."),
+                                 progress=progress)  # fmt: skip
+    runs = result.runs
+    folder.write_figure(
+        "fig3_paths",
+        plan_figures.paths_figure(result.plan.plan, flown=runs["V-C"].log.x),
+    )
+    for fig, case in (("fig4_V-A", "V-A"), ("fig6_V-B", "V-B"), ("fig7_V-C", "V-C")):
+        log = runs[case].log
+        folder.write_figure(
+            fig,
+            figures.coordination_figure(
+                log.t, log.gamma, log.gamma_dot, log.gamma_ddot, m.names, title=f"Section {case}"
+            ),
+        )
+    folder.write_figure(
+        "fig5_mu_hat",
+        figures.qos_figure(
+            runs["V-B"].log.t, result.mu_hat_v_b, m.network.qos_window_s, title="Fig. 5 (V-B)"
+        ),
+    )
+    folder.write_figure(
+        "fig8_x_tc",
+        figures.x_tc_figure(
+            {case: (runs[case].log.t, runs[case].log.x_tc_norm) for case in ("V-A", "V-B", "V-C")}
+        ),
+    )
+    folder.write_figure("fig9_separation", figures.separation_figure(
+        {"ideal": (runs["V-B"].log.t, runs["V-B"].log.x),
+         "with alpha": (runs["V-C"].log.t, runs["V-C"].log.x),
+         "without alpha": (runs["V-C no alpha"].log.t, runs["V-C no alpha"].log.x)},
+        m.clearance))  # fmt: skip
+    rows = comparison_rows(result)
+    table = Table(title="Section V: the paper and fleetsync", title_justify="left")
+    for col in ("quantity", "paper", "fleetsync", "note"):
+        table.add_column(col)
+    for row in rows:
+        table.add_row(*row)
+    console.print(table)
+    metrics = {case: run.metrics for case, run in runs.items()}
+    folder.write_json("paper_metrics.json", metrics)
+    text = "\n".join([
+        f"# Section V of Cichella et al. (2015), reproduced on '{m.name}'", "",
+        markdown_table(["quantity", "paper", "fleetsync", "note"], rows), "",
+        *[f"![{name}](figures/{name}.png)\n" for name in (
+            "fig3_paths", "fig4_V-A", "fig5_mu_hat", "fig6_V-B", "fig7_V-C", "fig8_x_tc",
+            "fig9_separation")],
+    ])  # fmt: skip
+    folder.write_text("paper.md", text)
+    console.print(f"wrote {folder.path}/paper.md, paper_metrics.json and figures/")

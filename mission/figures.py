@@ -126,3 +126,23 @@ def min_pairwise_distance(x: ArrayLike) -> np.ndarray:
     iu, ju = np.triu_indices(n, 1)
     d = np.linalg.norm(x[:, iu] - x[:, ju], axis=-1)
     return d.min(axis=1)
+
+
+def sweep_figure(rows: Sequence[dict], clearance_m: float) -> Figure:
+    """Distributions of the minimum separation and the coordination time over a campaign."""
+    fig = Figure(figsize=(9.0, 3.4), layout="constrained")
+    ax_sep, ax_ct = fig.subplots(1, 2)
+    sep = [r["min_separation_m"] for r in rows if r["min_separation_m"] is not None]
+    ct = [r["coordination_time_s"] for r in rows if r["coordination_time_s"] is not None]
+    kept = sum(bool(r["separation_ok"]) for r in rows) / max(len(rows), 1)
+    ax_sep.hist(sep, bins=max(5, min(30, len(sep) // 2 or 1)), color="tab:blue", alpha=0.8)
+    ax_sep.axvline(clearance_m, color="k", ls="--", label=f"E = {clearance_m:g} m")
+    ax_sep.set_xlabel("minimum separation [m]")
+    ax_sep.set_ylabel("runs")
+    ax_sep.set_title(f"kept E in {100 * kept:.0f} % of {len(rows)} runs")
+    ax_sep.legend(fontsize=8)
+    ax_ct.hist(ct, bins=max(5, min(30, len(ct) // 2 or 1)), color="tab:green", alpha=0.8)
+    ax_ct.set_xlabel("coordination time [s]")
+    never = len(rows) - len(ct)
+    ax_ct.set_title(f"coordination time ({never} run(s) never coordinated)")
+    return fig
