@@ -33,7 +33,7 @@ def _phase_deg(log, k):
 
 
 def test_given_circles_are_the_paths(orbit2):
-    m, trajectories = orbit2
+    _, trajectories = orbit2
     pts = np.stack([tr.evaluate(np.linspace(0, 50, 200)) for tr in trajectories])
     assert np.allclose(np.linalg.norm(pts[..., :2], axis=-1), 2.0, atol=1e-6)
     assert np.allclose(trajectories[1].evaluate(0.0), [-2, 0, 1], atol=1e-9)
