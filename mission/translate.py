@@ -13,6 +13,7 @@ from coordination.networks import AllToAll, Delayed, Lossy, NetworkModel, RangeL
 from mission.errors import BadInput
 from mission.spec import BoxObstacle, CylinderObstacle, Mission, SphereObstacle
 from planner.obstacles import Box, Cylinder, Sphere
+from planner.problem import PlanningProblem
 
 __all__ = [
     "initial_gamma",
@@ -20,7 +21,52 @@ __all__ = [
     "network_model",
     "offset_schedule_arrays",
     "planner_obstacles",
+    "planning_problem",
 ]
+
+
+def planning_problem(m: Mission) -> PlanningProblem:
+    """Problem 1 of the mission: ends, desired limits, E, arrival, geofence, obstacles."""
+    ft = m.planner.final_time
+    offsets = np.zeros(len(m.vehicles))
+    if m.arrival.type == "offsets":
+        offsets = np.array([m.arrival.offsets.get(name, 0.0) for name in m.names])
+    if ft.type == "free" and np.any(offsets != 0):
+        raise BadInput(
+            "planner.final_time: arrival offsets need a fixed final time (type: fixed, value: ...)"
+        )
+
+    def rows(field: str) -> np.ndarray:
+        out = np.full((len(m.vehicles), 3), np.nan)
+        for i, v in enumerate(m.vehicles):
+            value = getattr(v, field)
+            if value is not None:
+                out[i] = value
+        return out
+
+    geofence = None
+    if m.geofence is not None:
+        geofence = (np.array(m.geofence.min), np.array(m.geofence.max))
+    return PlanningProblem(
+        names=tuple(m.names),
+        starts=np.array([v.start for v in m.vehicles]),
+        goals=np.array([v.goal for v in m.vehicles]),
+        v_min=np.array([v.planning_limits.v_min for v in m.vehicles]),
+        v_max=np.array([v.planning_limits.v_max for v in m.vehicles]),
+        a_max=np.array([v.planning_limits.a_max for v in m.vehicles]),
+        clearance=m.clearance,
+        degree=m.planner.degree,
+        t_final=ft.value if ft.type == "fixed" else None,
+        t_final_bounds=(ft.min, ft.max),
+        arrival_offsets=offsets,
+        objective=m.planner.objective,
+        time_weight=m.planner.time_weight,
+        start_velocities=rows("start_velocity"),
+        goal_velocities=rows("goal_velocity"),
+        geofence=geofence,
+        obstacles=tuple(planner_obstacles(m)),
+        obstacle_clearance=m.planner.obstacle_clearance,
+    )
 
 
 def planner_obstacles(m: Mission) -> list[Sphere | Box | Cylinder]:
