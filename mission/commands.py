@@ -52,14 +52,14 @@ class Stages:
         progress = Progress(
             TextColumn(f"[bold]{description}[/]"),
             BarColumn(),
-            TextColumn("{task.completed:.1f}/{task.total:.1f}"),
+            TextColumn("{task.completed:.1f}/{task.total:.1f} s"),
             TimeElapsedColumn(),
             TimeRemainingColumn(),
             console=self.console,
             transient=True,
         )
         with progress:
-            task = progress.add_task(description, total=None)
+            task = progress.add_task(description, total=1.0)
 
             def update(done: float, total: float) -> None:
                 progress.update(task, completed=done, total=total)

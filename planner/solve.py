@@ -28,6 +28,7 @@ few tenths of a second; the number of rounds is reported.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -118,7 +119,7 @@ def _dyadic(count: int, extra: FloatArray | None = None) -> list[tuple[float, fl
     if extra is not None:
         cuts |= {float(c) for c in extra if 0.0 < c < 1.0}
     edges = sorted(cuts)
-    return list(zip(edges[:-1], edges[1:], strict=True))
+    return list(itertools.pairwise(edges))
 
 
 class _Formulation:

@@ -688,22 +688,31 @@ def certify_full_state(
         )
         steps_total += g_steps
 
-    rc = recheck_full_state(
-        schedule,
-        a,
-        b,
-        form=form,
-        knot_times=knots,
-        w_knots=w_full,
-        # knots filled in by the flow hold their LMI with equality: claim a hair less
-        rate=lam * (1.0 - 1e-7),
-        gain_form=gain_form,
-        gain_rate=gain_rate if w_gain is not None else None,
-        w_gain_knots=w_gain,
-        # the solver's sigma is only approximately the Schur complement the LMI needs: the
-        # re-check recomputes it from W (kappa2 is the re-check's)
-        sigma=None,
-    )
+    def recheck(claim: float) -> RecheckReport:
+        return recheck_full_state(
+            schedule,
+            a,
+            b,
+            form=form,
+            knot_times=knots,
+            w_knots=w_full,
+            rate=claim,
+            gain_form=gain_form,
+            gain_rate=gain_rate if w_gain is not None else None,
+            w_gain_knots=w_gain,
+            # the solver's sigma is only approximately the Schur complement the LMI needs:
+            # the re-check recomputes it from W (kappa2 is the re-check's)
+            sigma=None,
+        )
+
+    # knots filled in by the flow hold their LMI with equality: claim a hair less
+    claim = lam * (1.0 - 1e-7)
+    rc = recheck(claim)
+    proved = claim + rc.worst_margin  # what the knot matrices prove
+    if not rc.valid and math.isfinite(proved) and 0.99 * lam < proved < claim:
+        # the independent re-check proves a rate a rounding error below the solver's:
+        # claim the re-check's own figure (it decides validity either way)
+        rc = recheck(proved * (1.0 - 1e-6))
     notes = (
         f"bisection top = min(Floquet rate, b) = {floquet:.6g} 1/s",
         f"kappa1 cap at the knots = {kappa1_max:g}",
