@@ -17,7 +17,6 @@ The paths are planned once when no varied key changes what the planner sees.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -285,7 +284,3 @@ def _run_on_dask(
     finally:
         if cluster is not None:
             cluster.close()
-
-
-def copy_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    return copy.deepcopy(list(rows))

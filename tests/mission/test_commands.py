@@ -1,0 +1,193 @@
+"""The commands end to end on a small mission: files, exit codes, determinism, --force,
+SIGINT, export, sweep."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.conftest import ROOT
+
+SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """`fleetsync run` on square4, once for the module."""
+    out = tmp_path_factory.mktemp("runs") / "square4"
+    r = subprocess.run(
+        [sys.executable, "-m", "mission.cli", "run", str(SQUARE4), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert r.returncode == 0, r.stderr + r.stdout
+    return out, r
+
+
+def test_run_writes_the_whole_run_folder(run_dir):
+    out, r = run_dir
+    for name in (
+        "mission.yaml",
+        "plan.json",
+        "certificate.json",
+        "sim.npz",
+        "metrics.json",
+        "report.md",
+    ):
+        assert (out / name).is_file(), name
+    figures = {p.name for p in (out / "figures").iterdir()}
+    assert {"plan_paths.png", "sim_coordination.png", "sim_qos.png", "sim_x_tc.png"} <= figures
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["format"] == "fleetsync.plan/1"
+    assert plan["certified"]["feasible"] is True
+    assert plan["certified"]["min_separation_lower_m"] >= 1.0
+    sim = np.load(out / "sim.npz")
+    assert sim["gamma"].shape[1] == 4 and sim["x"].shape[1:] == (4, 3)
+    assert sim["adjacency"].dtype == bool
+    report = (out / "report.md").read_text()
+    assert "## Plan" in report and "## Coordination certificate" in report
+    assert "![coordination](figures/sim_coordination.png)" in report
+    assert "mission summary" in r.stdout and "stages:" in r.stdout
+
+
+def test_existing_run_folder_needs_force(run_dir, cli):
+    out, _ = run_dir
+    before = (out / "plan.json").read_bytes()
+    r = cli("run", SQUARE4, "-o", out)
+    assert r.exit_code == 2
+    assert "--force" in r.stderr
+    assert (out / "plan.json").read_bytes() == before
+
+
+def test_same_mission_same_metrics(run_dir, tmp_path, cli):
+    out, _ = run_dir
+    r = cli("simulate", SQUARE4, "-o", tmp_path / "again")
+    assert r.exit_code == 0, r.stderr
+    first = json.loads((out / "metrics.json").read_text())
+    second = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    assert first == second
+
+
+def _write_variant(tmp_path: Path, change) -> Path:
+    doc = yaml.safe_load(SQUARE4.read_text())
+    change(doc)
+    f = tmp_path / "variant.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    return f
+
+
+def test_final_time_too_short_is_diagnosed(tmp_path, cli):
+    f = _write_variant(tmp_path, lambda d: d["planner"]["final_time"].update(value=2.0))
+    r = cli("plan", f, "-o", tmp_path / "run")
+    assert r.exit_code == 3
+    assert "speed limit v_d,max (1a)" in r.stderr
+    assert "a, b, c, d" in r.stderr and "final time" in r.stderr
+    assert not (tmp_path / "run" / "plan.json").exists()
+
+
+def test_obstacle_on_a_start_is_diagnosed(tmp_path, cli):
+    f = _write_variant(
+        tmp_path,
+        lambda d: d.update(obstacles=[{"type": "sphere", "center": [-6, -6, 5], "radius": 1.0}]),
+    )
+    r = cli("plan", f, "-o", tmp_path / "run")
+    assert r.exit_code == 3
+    assert "obstacle clearance" in r.stderr and "start of a" in r.stderr
+
+
+def test_clearance_larger_than_the_room_is_diagnosed(tmp_path, cli):
+    def change(d):
+        # two vehicles swap ends of a corridor 4 m wide and 2 m high: they can never be
+        # 9 m apart when they pass each other
+        d["clearance"] = 9.0
+        d["geofence"] = {"min": [-7, -2, 4], "max": [7, 2, 6]}
+        d["vehicles"] = [
+            {"name": "a", "start": [-6, 0, 5], "goal": [6, 0, 5]},
+            {"name": "b", "start": [6, 0, 5], "goal": [-6, 0, 5]},
+        ]
+        d["coordination"]["initial_gamma"] = {}
+
+    r = cli("plan", _write_variant(tmp_path, change), "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stderr
+    assert "clearance E (3) cannot be met for a, b" in r.stderr
+    assert "lower the clearance E" in r.stderr
+    assert not (tmp_path / "run" / "plan.json").exists()
+
+
+def test_export_round_trips_within_a_millimetre(run_dir, tmp_path, cli):
+    from planner import Plan
+    from planner.export import PolynomialExport, evaluate_uav_trajectories  # noqa: F401
+
+    out, _ = run_dir
+    r = cli("export", out, "--format", "crazyswarm", "-o", tmp_path / "cs")
+    assert r.exit_code == 0, r.stderr
+    plan = Plan.from_dict(json.loads((out / "plan.json").read_text()))
+    for name, tr in zip(plan.names, plan.trajectories, strict=True):
+        table = np.loadtxt(tmp_path / "cs" / f"{name}.csv", delimiter=",", skiprows=1, ndmin=2)
+        t = np.linspace(0, tr.duration, 501)
+        starts = np.concatenate([[0.0], np.cumsum(table[:, 0])])
+        k = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(table) - 1)
+        local = t - starts[k]
+        pos = np.stack(
+            [np.polynomial.polynomial.polyval(local, table[k, 1 + 8 * ax : 9 + 8 * ax].T).diagonal()
+             for ax in range(3)], axis=-1)  # fmt: skip
+        assert np.abs(pos - tr.evaluate(t)).max() < 1e-3
+    r = cli("export", out, "--format", "csv", "--rate", "50", "-o", tmp_path / "csv")
+    assert r.exit_code == 0
+    rows = np.loadtxt(tmp_path / "csv" / "a.csv", delimiter=",", skiprows=1)
+    assert rows.shape[1] == 10 and rows[-1, 0] == pytest.approx(plan.trajectories[0].duration)
+
+
+def test_view_export_writes_one_html_file(run_dir, tmp_path, cli):
+    out, _ = run_dir
+    r = cli("view", out, "--export", tmp_path / "mission.html")
+    assert r.exit_code == 0, r.stderr
+    html = (tmp_path / "mission.html").read_text()
+    assert html.lstrip().lower().startswith("<!doctype html") or "<html" in html[:500].lower()
+
+
+def test_view_missing_run_folder(cli, tmp_path):
+    r = cli("view", tmp_path / "nothing-here")
+    assert r.exit_code == 2
+    assert "no such run folder" in r.stderr
+
+
+def test_sigint_leaves_no_half_written_file(tmp_path):
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mission.cli", "run", str(SQUARE4), "-o", str(out)],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "COLUMNS": "120"},
+    )
+    # interrupt while files are being written (the plan stage writes first)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "mission.yaml").exists():
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert b"Traceback" not in err
+    for f in out.rglob("*"):
+        if f.is_dir():
+            continue
+        assert not f.name.startswith("."), f"temporary file left: {f}"
+        if f.suffix == ".json":
+            json.loads(f.read_text())
+        elif f.suffix == ".npz":
+            np.load(f)["t"]
+        elif f.suffix == ".png":
+            assert f.read_bytes()[-8:] == b"IEND\xaeB`\x82"
+        elif f.suffix in (".yaml", ".md"):
+            assert f.read_text().strip()

@@ -1,0 +1,81 @@
+"""The paper's Section V on swap8 with the planner's trajectories (V-A, V-B, a cut network)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coordination.qos import mu_hat
+from mission.loader import mission_from_dict
+from mission.simulate import simulate_mission
+
+
+def test_plan_is_certified(swap8_plan, swap8):
+    cert = swap8_plan.certificate
+    assert cert.feasible
+    assert cert.tightness >= 1.0
+    # the certified interval contains the dense-sampled truth
+    t = np.linspace(0, 8.8, 4001)
+    x = swap8_plan.plan.evaluate(t)
+    iu, ju = np.triu_indices(8, 1)
+    dense = np.linalg.norm(x[iu] - x[ju], axis=-1).min()
+    best = cert.min_separation
+    assert best.lower - 1e-9 <= dense <= best.upper + 1e-6
+    assert dense >= swap8.clearance
+    speed = np.linalg.norm(swap8_plan.plan.evaluate(t, derivative=1), axis=-1)
+    assert speed.max() <= 10.0 and speed.min() >= 0.5
+    assert np.allclose(swap8_plan.plan.t_final, 8.8)
+
+
+@pytest.fixture(scope="module")
+def v_a(swap8, swap8_plan):
+    return simulate_mission(
+        swap8, list(swap8_plan.plan.trajectories), network_type="all_to_all", follower="ideal"
+    )
+
+
+@pytest.fixture(scope="module")
+def v_b(swap8, swap8_plan):
+    return simulate_mission(
+        swap8, list(swap8_plan.plan.trajectories), network_type="range", follower="ideal"
+    )
+
+
+def test_v_a_all_to_all_coordinates_in_about_2_s(v_a):
+    m = v_a.metrics
+    assert m["coordinated"]
+    assert 1.5 <= m["coordination_time_s"] <= 3.0
+    assert m["separation_ok"]
+    # simultaneous arrival: all vehicles reach their goals within a few milliseconds
+    assert m["arrival_spread_s"] < 0.05
+
+
+def test_v_b_range_coordinates_later_than_v_a_with_mid_mission_qos(v_a, v_b, swap8):
+    m = v_b.metrics
+    assert m["coordinated"]
+    # The paper reads ~4 s off Fig. 6; on fleetsync's plan the 1 % criterion is met at
+    # about 3 s (2.8-3.0 s over every numbering of the vehicles), so the window is 2.5-5.5 s
+    # here, and the ordering the paper reports (range-limited slower than all-to-all) holds.
+    assert 2.5 <= m["coordination_time_s"] <= 5.5
+    assert m["coordination_time_s"] > v_a.metrics["coordination_time_s"]
+    log = v_b.log
+    mu = mu_hat(log.t, log.adjacency, swap8.network.qos_window_s)
+    valid = np.isfinite(mu)
+    t = log.t[valid]
+    mu = mu[valid]
+    peak = t[np.argmax(mu)]
+    assert 2.0 <= peak <= 6.5  # vehicles near the centre, all close to each other
+    start = mu[t < 2.0].mean()
+    end = mu[(t > 7.0) & (t < 8.8)].mean()
+    assert mu.max() > 1.5 * max(start, end)
+
+
+def test_cut_network_never_coordinates(swap8, swap8_plan):
+    doc = swap8.model_dump(mode="json")
+    doc["network"].update(type="schedule", schedule=[{"t_start": 0.0, "t_end": 1.0, "edges": []}])
+    doc["following"]["type"] = "ideal"
+    cut = mission_from_dict(doc)
+    out = simulate_mission(cut, list(swap8_plan.plan.trajectories))
+    assert out.metrics["coordinated"] is False
+    assert out.metrics["coordination_time_s"] is None
+    assert out.metrics["all_finite"]
