@@ -24,7 +24,7 @@ def test_parse_variation():
 
 def test_invalid_varied_value_is_reported_once():
     m = load_mission(SQUARE4)
-    with pytest.raises(BadInput, match="network.loss_probability"):
+    with pytest.raises(BadInput, match=r"network\.loss_probability"):
         sweep_payloads(m, [parse_variation("network.loss_probability=0:3")], 4)
 
 
