@@ -170,7 +170,7 @@ def test_swap8_style_separation_with_a_certificate() -> None:
 @pytest.mark.parametrize(
     "call, word",
     [
-        (lambda: MissionLimits(v_min=0.0, v_max=6, a_max=8, v_dmin=1, v_dmax=5, a_dmax=3), "v_min"),
+        (lambda: MissionLimits(v_min=-0.1, v_max=6, a_max=8, v_dmin=1, v_dmax=5, a_dmax=3), "v_min"),
         (
             lambda: MissionLimits(
                 v_min=[1, 2], v_max=[1, 2, 3], a_max=8, v_dmin=1, v_dmax=5, a_dmax=3
@@ -238,3 +238,9 @@ def test_tuning_for_rate_respects_the_mission() -> None:
         tune_gains(sched, LIMITS, objective="speed")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="a_range"):
         tune_gains(sched, LIMITS, a_range=(2.0, 1.0))
+
+
+def test_a_hovering_vehicle_is_allowed():
+    # (1a): 0 <= v_min < v_d,min, so a multirotor that can hover has v_min = 0
+    lim = MissionLimits(v_min=0.0, v_max=6.0, a_max=8.0, v_dmin=1.0, v_dmax=5.0, a_dmax=3.0)
+    assert float(lim.v_min[0]) == 0.0
