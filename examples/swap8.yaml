@@ -65,9 +65,9 @@ following:
     thrust: {kind: random, bound: 1.0, frequency_hz: 2.0}     # N
     moment: {kind: random, bound: 0.02, frequency_hz: 2.0}    # N m
     seed: 7
-  initial_offsets:           # initial displacement from the reference
+  initial_offsets:           # initial displacement from the reference (behind on the path)
     uav8: {position: [-3.0, 2.0, 0.0]}
-    uav3: {position: [0.5, 0.5, 0.0]}
+    uav3: {position: [5.0, -5.0, 0.0]}
 
 simulation:
   step_s: 0.001              # 1 kHz fixed step

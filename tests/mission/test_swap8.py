@@ -79,3 +79,20 @@ def test_cut_network_never_coordinates(swap8, swap8_plan):
     assert out.metrics["coordinated"] is False
     assert out.metrics["coordination_time_s"] is None
     assert out.metrics["all_finite"]
+
+
+def test_v_c_se3_error_converges_and_alpha_keeps_vehicles_apart(swap8, swap8_plan):
+    """Figs. 8-9: SE(3) following, disturbances, vehicles displaced from their references."""
+    trajectories = list(swap8_plan.plan.trajectories)
+    with_alpha = simulate_mission(swap8, trajectories, use_alpha=True)
+    without = simulate_mission(swap8, trajectories, use_alpha=False)
+    m = with_alpha.metrics
+    assert m["follower"] == "se3" and m["all_finite"]
+    # ||x_TC|| converges to a neighbourhood of zero and stays bounded (Fig. 8, green)
+    x_tc = with_alpha.log.x_tc_norm
+    assert m["final_x_tc_norm"] < 0.05 * m["max_x_tc_norm"]
+    assert np.all(x_tc[with_alpha.log.t > 6.0] < 0.1)
+    # the path-following error is really there: the displaced vehicle starts metres off
+    assert with_alpha.log.e_x_norm[0].max() > 5.0
+    # alpha makes the fleet wait for the vehicle that lags: more separation (Fig. 9)
+    assert m["min_separation_m"] > without.metrics["min_separation_m"] + 0.05
