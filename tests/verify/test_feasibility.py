@@ -170,7 +170,10 @@ def test_swap8_style_separation_with_a_certificate() -> None:
 @pytest.mark.parametrize(
     "call, word",
     [
-        (lambda: MissionLimits(v_min=-0.1, v_max=6, a_max=8, v_dmin=1, v_dmax=5, a_dmax=3), "v_min"),
+        (
+            lambda: MissionLimits(v_min=-0.1, v_max=6, a_max=8, v_dmin=1, v_dmax=5, a_dmax=3),
+            "v_min",
+        ),
         (
             lambda: MissionLimits(
                 v_min=[1, 2], v_max=[1, 2, 3], a_max=8, v_dmin=1, v_dmax=5, a_dmax=3
