@@ -400,7 +400,7 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
     if "tuned_a" in doc:
         notes.append(
             f"tuned gains: a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, "
-            f"delta = {doc['tuned_delta']:.4g} ({doc['tuned_objective']} = {doc['tuned_value']:.4g})"
+            f"delta = {doc['tuned_delta_m_per_s']:.4g} ({doc['tuned_objective']} = {doc['tuned_value']:.4g}, certificate valid: {doc['tuned_full_valid']})"
         )
     return notes
 

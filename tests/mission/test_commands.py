@@ -191,3 +191,32 @@ def test_sigint_leaves_no_half_written_file(tmp_path):
             assert f.read_bytes()[-8:] == b"IEND\xaeB`\x82"
         elif f.suffix in (".yaml", ".md"):
             assert f.read_text().strip()
+
+
+def test_certify_command_with_tuning(tmp_path, cli):
+    out = tmp_path / "cert"
+    r = cli("certify", SQUARE4, "-o", out, "--tune")
+    assert r.exit_code == 0, r.stderr
+    doc = json.loads((out / "certificate.json").read_text())
+    assert doc["format"] == "fleetsync.certificate/1"
+    assert doc["qos_mu"] == pytest.approx(1.0)  # all-to-all
+    assert doc["full_valid"] is True and doc["full_recheck_valid"] is True
+    sources = {row["source"]: row for row in doc["table"]}
+    assert set(sources) == {"paper", "SDP (28)", "SDP full"}
+    assert sources["paper"]["valid"] is False  # (31) is vacuous for a = 1.5, b = 3.6
+    assert "tuned gains: a =" in r.stdout
+    assert doc["tuned_full_valid"] is True
+    assert "coordination certificates" in r.stdout
+
+
+def test_qos_window_longer_than_the_mission(tmp_path, cli):
+    f = _write_variant(tmp_path, lambda d: d["network"].update(qos_window_s=50.0))
+    r = cli("simulate", f, "-o", tmp_path / "run")
+    assert r.exit_code == 2
+    assert "network.qos_window_s" in r.stderr and "longer than the mission" in r.stderr
+
+
+def test_view_of_a_mission_file_plans_and_exports(tmp_path, cli):
+    r = cli("view", SQUARE4, "--export", tmp_path / "m.html")
+    assert r.exit_code == 0, r.stderr
+    assert (tmp_path / "m.html").stat().st_size > 10_000

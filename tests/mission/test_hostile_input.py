@@ -54,10 +54,13 @@ def _set(doc, path, value):
     return out
 
 
-def _check(cli, tmp_path: Path, payload: bytes):
+def _check(cli, tmp_path: Path, payload: bytes, command: str = "validate"):
     f = tmp_path / "m.yaml"
     f.write_bytes(payload)
-    r = cli("validate", f)
+    args = (
+        [command, f] if command == "validate" else [command, f, "-o", tmp_path / "run", "--force"]
+    )
+    r = cli(*args)
     assert "Traceback" not in r.stderr + r.stdout
     if r.exit_code != 0:
         assert r.exit_code == 2, r.stderr
