@@ -20,6 +20,7 @@ from mission.errors import BadInput, NotCertified
 from mission.loader import load_mission
 from mission.runfolder import RunFolder
 from mission.spec import Mission
+from mission.summary import format_value
 
 __all__ = ["Stages", "default_run_dir"]
 
@@ -67,6 +68,16 @@ class Stages:
             yield update
         self.timings[name] = time.perf_counter() - start
         self.console.print(f"[green]done[/] {name} in {self.timings[name]:.2f} s")
+
+
+def _start(
+    mission_path: Path, out: Path | None, force: bool, console: Console
+) -> tuple[Mission, RunFolder, Stages]:
+    """Load the mission and prepare its run folder (refusing to overwrite without force)."""
+    m = load_mission(mission_path)
+    run = RunFolder(out or default_run_dir(m), force=force)
+    run.prepare()
+    return m, run, Stages(console)
 
 
 def write_mission(run: RunFolder, m: Mission) -> None:
@@ -160,10 +171,7 @@ def command_plan(mission_path: Path, out: Path | None, force: bool, console: Con
     """``fleetsync plan``: plan, certify, write plan.json and figures; exit 3 if infeasible."""
     from mission.pipeline import plan_mission
 
-    m = load_mission(mission_path)
-    run = RunFolder(out or default_run_dir(m), force=force)
-    run.prepare()
-    stages = Stages(console)
+    m, run, stages = _start(mission_path, out, force, console)
     with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)"):
         outcome = plan_mission(m)
     console.print(plan_table(outcome))
@@ -205,13 +213,7 @@ def metrics_table(metrics: dict[str, Any]) -> Table:
     table.add_column("value", justify="right")
 
     def fmt(value: Any, unit: str = "") -> str:
-        if value is None:
-            return "never"
-        if isinstance(value, bool):
-            return "yes" if value else "no"
-        if isinstance(value, float):
-            return f"{value:.4g}{unit}"
-        return f"{value}{unit}"
+        return format_value(value, unit, none="never")
 
     pair = metrics.get("min_separation_pair") or ["-", "-"]
     rows = [
@@ -255,10 +257,7 @@ def command_simulate(mission_path: Path, out: Path | None, force: bool, console:
     """``fleetsync simulate``: plan (or take the given paths), simulate, write the results."""
     from mission.pipeline import plan_mission
 
-    m = load_mission(mission_path)
-    run = RunFolder(out or default_run_dir(m), force=force)
-    run.prepare()
-    stages = Stages(console)
+    m, run, stages = _start(mission_path, out, force, console)
     with stages.stage("plan", "planning trajectories"):
         outcome = plan_mission(m)
     write_mission(run, m)
@@ -362,12 +361,7 @@ def certificate_table(table: list[dict[str, Any]]) -> Table:
                 "meets (21)", "guaranteed sep. [m]"):  # fmt: skip
         out.add_column(col, justify="left" if col == "source" else "right")
 
-    def f(v: Any) -> str:
-        if v is None:
-            return "-"
-        if isinstance(v, bool):
-            return "yes" if v else "no"
-        return f"{v:.4g}"
+    f = format_value
 
     for r in table:
         out.add_row(
@@ -405,6 +399,11 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
     return notes
 
 
+def _check_rho(rho: float | None) -> None:
+    if rho is not None and not (np.isfinite(rho) and rho >= 0):
+        raise BadInput(f"--rho must be a finite number >= 0, got {rho}")
+
+
 def run_certify(m: Mission, outcome: Any, stages: Stages, *, rho: float | None, tune: bool) -> Any:
     from mission.certify import certify_mission
 
@@ -437,12 +436,8 @@ def command_certify(
     """``fleetsync certify``: QoS, the three certificates, (21), separation; certificate.json."""
     from mission.pipeline import plan_mission
 
-    m = load_mission(mission_path)
-    if rho is not None and not (np.isfinite(rho) and rho >= 0):
-        raise BadInput(f"--rho must be a finite number >= 0, got {rho}")
-    run = RunFolder(out or default_run_dir(m), force=force)
-    run.prepare()
-    stages = Stages(console)
+    _check_rho(rho)
+    m, run, stages = _start(mission_path, out, force, console)
     with stages.stage("plan", "planning trajectories"):
         outcome = plan_mission(m)
     cert = run_certify(m, outcome, stages, rho=rho, tune=tune)
@@ -467,12 +462,7 @@ def summary_table(outcome: Any, cert: Any, sim: Any) -> Table:
     out.add_column("item")
     out.add_column("value", justify="right")
 
-    def f(v: Any, unit: str = "") -> str:
-        if v is None:
-            return "-"
-        if isinstance(v, bool):
-            return "yes" if v else "no"
-        return f"{v:.4g}{unit}"
+    f = format_value
 
     out.add_row("plan feasible", f(plan["feasible"]))
     out.add_row("certified separation", f(plan["min_separation_lower_m"], " m"))
@@ -500,10 +490,8 @@ def command_run(
     from mission.pipeline import plan_mission
     from mission.report import mission_report
 
-    m = load_mission(mission_path)
-    run = RunFolder(out or default_run_dir(m), force=force)
-    run.prepare()
-    stages = Stages(console)
+    _check_rho(rho)
+    m, run, stages = _start(mission_path, out, force, console)
     write_mission(run, m)
     with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)"):
         outcome = plan_mission(m)

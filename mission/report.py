@@ -10,21 +10,10 @@ from collections.abc import Sequence
 from typing import Any
 
 from mission.spec import Mission
+from mission.summary import format_value as _fmt
 from mission.summary import stages_description
 
 __all__ = ["markdown_table", "mission_report"]
-
-
-def _fmt(value: Any, digits: int = 4) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}"
-    if isinstance(value, list | tuple):
-        return ", ".join(_fmt(v, digits) for v in value)
-    return str(value)
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:

@@ -2,13 +2,28 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
 from mission.spec import IdealModel, Mission
 
-__all__ = ["mission_summary", "network_description", "stages_description"]
+__all__ = ["format_value", "mission_summary", "network_description", "stages_description"]
+
+
+def format_value(value: Any, unit: str = "", none: str = "-", digits: int = 4) -> str:
+    """One value for a table: None as ``none``, booleans as yes/no, floats to ``digits``."""
+    if value is None:
+        return none
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}{unit}"
+    if isinstance(value, list | tuple):
+        return ", ".join(format_value(v, "", none, digits) for v in value)
+    return f"{value}{unit}"
 
 
 def network_description(m: Mission) -> str:
