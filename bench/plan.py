@@ -1,17 +1,28 @@
 """Planner benchmark: one JSON line per case (swap8, and rings of N vehicles).
 
     python bench/plan.py                 # swap8, ring8, ring16, ring32, ring64
-    python bench/plan.py --quick         # swap8 and ring8
+    python bench/plan.py --quick         # swap8 and ring8 (CI smoke)
     python bench/plan.py --cases ring16  # chosen cases
+    python bench/plan.py --repeat 3      # each case three times (the machine is shared)
 
-ringN: N vehicles on a circle of radius 2N m at 10 m height, each flying to the antipodal
-point, E = 1 m, swap8's limits (v_d in [0.5, 10] m/s, a_d,max = 5 m/s^2) and objective
-(energy), with a fixed final time that scales with the radius: t* = 8.8 s * 2N / 20.
-The figures: build and solve time of the NLP (s), IPOPT iterations, constraint count,
-lazy rounds, certification time (s) and the certified tightness (min separation / E).
+Cases (planner.scenarios): swap8 of the paper (fixed t* = 8.8 s, energy, degree 8, planar at
+10 m) and ringN, N vehicles on a circle of radius 2N m at 10 m height, each flying to the
+antipodal point, E = 1 m, swap8's limits (v_d in [0.5, 10] m/s, a_d,max = 5 m/s^2) and
+objective, t* = 8.8 s * 2N / 20. Every line prints its settings and: the NLP build and IPOPT
+solve time (s, summed over the lazy rounds), the planner's wall time, IPOPT iterations,
+constraint rows and variables of the last round, lazy rounds, pairs with clearance rows, the
+certification time of verify.plan_check.certify_plan (s) and its verdict and tightness
+(certified minimum separation / E). Figures only: nothing is asserted.
+
+OpenBLAS threads are set to 1 unless OPENBLAS_NUM_THREADS is set: on this 2-core machine
+shared with other jobs, the threaded BLAS inside MUMPS spent most of its time spinning.
 """
 
 from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import json
@@ -19,87 +30,90 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mission.loader import load_mission  # noqa: E402
-from mission.translate import planning_problem  # noqa: E402
 from planner import PlanningProblem, plan  # noqa: E402
+from planner.scenarios import certify_arguments, ring_problem, swap8_problem  # noqa: E402
 from verify.plan_check import certify_plan  # noqa: E402
 
-
-def ring_problem(n: int) -> PlanningProblem:
-    radius = 2.0 * n
-    angles = 2 * np.pi * np.arange(n) / n
-    starts = np.stack([radius * np.cos(angles), radius * np.sin(angles), np.full(n, 10.0)], 1)
-    return PlanningProblem(
-        names=tuple(f"uav{i + 1}" for i in range(n)),
-        starts=starts,
-        goals=starts * np.array([-1.0, -1.0, 1.0]),
-        v_min=np.full(n, 0.5),
-        v_max=np.full(n, 10.0),
-        a_max=np.full(n, 5.0),
-        clearance=1.0,
-        degree=8,
-        t_final=8.8 * radius / 20.0,
-        objective="energy",
-    )
+ALL_CASES = ("swap8", "ring8", "ring16", "ring32", "ring64")
+QUICK_CASES = ("swap8", "ring8")
 
 
-def run_case(name: str, problem: PlanningProblem) -> dict:
+def problem_for(case: str) -> PlanningProblem:
+    """The PlanningProblem of a case name (swap8, swap8_3d, ringN)."""
+    if case == "swap8":
+        return swap8_problem()
+    if case == "swap8_3d":
+        return swap8_problem(planar=False)
+    if case.startswith("ring") and case[4:].isdigit():
+        return ring_problem(int(case[4:]))
+    raise SystemExit(f"unknown case {case!r} (swap8, swap8_3d or ringN)")
+
+
+def settings_of(problem: PlanningProblem) -> dict:
+    """The problem's settings as printed in the JSON line."""
+    fence = problem.geofence
+    return {
+        "n": problem.n,
+        "degree": problem.degree,
+        "t_final_s": None if problem.t_final is None else round(problem.t_final, 6),
+        "objective": problem.objective,
+        "clearance_m": problem.clearance,
+        "v_min_mps": float(problem.v_min.min()),
+        "v_max_mps": float(problem.v_max.max()),
+        "a_max_mps2": float(problem.a_max.max()),
+        "radius_m": float(max(abs(problem.starts[:, :2]).max(), 0.0)),
+        "geofence_m": None if fence is None else [fence[0].tolist(), fence[1].tolist()],
+    }
+
+
+def run_case(case: str, problem: PlanningProblem) -> dict:
+    """Plan, certify, and collect the figures of one case."""
     t0 = time.perf_counter()
     result = plan(problem)
     t1 = time.perf_counter()
-    cert = certify_plan(
-        result.trajectories,
-        v_min=problem.v_min,
-        v_max=problem.v_max,
-        a_max=problem.a_max,
-        clearance=problem.clearance,
-        geofence=problem.geofence,
-        names=problem.names,
-    )
+    cert = certify_plan(list(result.trajectories), **certify_arguments(problem))
     t2 = time.perf_counter()
     s = result.stats
+    closest = cert.min_separation
     return {
-        "case": name,
-        "n": problem.n,
-        "degree": problem.degree,
-        "t_final_s": float(result.t_final.max()),
-        "objective": problem.objective,
-        "clearance_m": problem.clearance,
+        "case": case,
+        "settings": settings_of(problem),
         "build_time_s": round(s.build_time_s, 4),
         "solve_time_s": round(s.solve_time_s, 4),
+        "check_time_s": round(s.check_time_s, 4),
         "plan_time_s": round(t1 - t0, 4),
         "certify_time_s": round(t2 - t1, 4),
         "total_time_s": round(t2 - t0, 4),
         "ipopt_iterations": s.iterations,
         "n_constraints": s.n_constraints,
         "n_variables": s.n_variables,
+        "n_pairs_constrained": s.n_pairs_constrained,
+        "n_pairs": problem.n * (problem.n - 1) // 2,
         "lazy_rounds": s.n_pair_rounds,
         "status": s.status,
-        "feasible": cert.feasible,
+        "feasible": bool(cert.feasible),
         "tightness": round(float(cert.tightness), 5),
+        "min_separation_lower_m": None if closest is None else round(float(closest.lower), 6),
+        "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="only swap8 and ring8")
-    parser.add_argument("--cases", nargs="*", help="e.g. swap8 ring16")
-    args = parser.parse_args()
-    cases = args.cases or (["swap8", "ring8"] if args.quick else
-                           ["swap8", "ring8", "ring16", "ring32", "ring64"])  # fmt: skip
-    for name in cases:
-        if name == "swap8":
-            problem = planning_problem(load_mission(ROOT / "examples" / "swap8.yaml"))
-        elif name.startswith("ring"):
-            problem = ring_problem(int(name[4:]))
-        else:
-            raise SystemExit(f"unknown case {name!r}")
-        print(json.dumps(run_case(name, problem)), flush=True)
+    parser.add_argument("--cases", nargs="*", help="e.g. swap8 ring16 (also swap8_3d)")
+    parser.add_argument("--repeat", type=int, default=1, help="runs per case")
+    args = parser.parse_args(argv)
+    cases = args.cases or (QUICK_CASES if args.quick else ALL_CASES)
+    for case in cases:
+        problem = problem_for(case)
+        for k in range(max(args.repeat, 1)):
+            line = run_case(case, problem)
+            line["run"] = k + 1
+            print(json.dumps(line), flush=True)
 
 
 if __name__ == "__main__":

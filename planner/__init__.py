@@ -6,8 +6,16 @@ algebra every part of fleetsync uses is :mod:`planner.bernstein`, paths are
 """
 
 from planner.plan import Plan, SolverStats
-from planner.problem import PlanningInfeasible, PlanningProblem
+from planner.problem import PlannerSettings, PlanningInfeasible, PlanningProblem
 from planner.solve import plan
 from planner.trajectory import Trajectory
 
-__all__ = ["Plan", "PlanningInfeasible", "PlanningProblem", "SolverStats", "Trajectory", "plan"]
+__all__ = [
+    "Plan",
+    "PlannerSettings",
+    "PlanningInfeasible",
+    "PlanningProblem",
+    "SolverStats",
+    "Trajectory",
+    "plan",
+]

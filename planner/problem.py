@@ -1,24 +1,168 @@
-"""Problem 1 of the paper as data: what the planner must find.
+r"""The trajectory-generation problem (Problem 1 of the paper, Section II-A) as plain data.
 
-A :class:`PlanningProblem` holds numpy arrays only, so the planner can be used from Python
-without any mission file.
+A :class:`PlanningProblem` holds, in SI units, everything :func:`planner.plan` needs:
+
+- n vehicles with fixed start and goal positions (m) and optional boundary velocity (m/s)
+  and acceleration (m/s^2);
+- the desired limits of (1a)-(1b) per vehicle: v_d,min <= ||x'(t)|| <= v_d,max and
+  ||x''(t)|| <= a_d,max;
+- the arrival rule: simultaneous arrival (2), :math:`t_i^* = t^*`, or a schedule
+  :math:`t_i^* = t^* + o_i` of arrival offsets; t* fixed or free within bounds;
+- the temporal clearance (3) :math:`\|x_i(t) - x_j(t)\| \ge E` for every pair at the same t;
+- a geofence box and static obstacles (sphere, box, cylinder) with a clearance;
+- the objective: "energy" (:math:`\sum_i \int_0^{t_i^*} \|x_i''\|^2 dt`), "time" (t*) or
+  "weighted" (energy + time_weight * t*).
+
+The dataclasses validate their input (ValueError naming the argument) and store read-only
+numpy arrays. :class:`PlanningInfeasible` is what :func:`planner.plan` raises when a
+pre-check or the solve shows the problem cannot be met.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from planner.obstacles import Box, Cylinder, Sphere
 
-__all__ = ["PlanningInfeasible", "PlanningProblem"]
+__all__ = ["Objective", "PlannerSettings", "PlanningInfeasible", "PlanningProblem"]
 
 FloatArray = NDArray[np.float64]
 Objective = Literal["energy", "time", "weighted"]
+_OBJECTIVES = ("energy", "time", "weighted")
+
+
+def _readonly(a: FloatArray) -> FloatArray:
+    a = np.array(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+def _points(value: ArrayLike, name: str, n: int | None = None) -> FloatArray:
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] < 1:
+        raise ValueError(f"{name} must have shape (n, 3), got {a.shape}")
+    if n is not None and a.shape[0] != n:
+        raise ValueError(f"{name} must have shape ({n}, 3) to match start, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return _readonly(a)
+
+
+def _per_vehicle(value: ArrayLike, n: int, name: str, *, positive: bool) -> FloatArray:
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ValueError(f"{name} must be a float or have shape ({n},), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    if positive and np.any(a <= 0.0):
+        raise ValueError(f"{name} must be > 0, got {a.tolist()}")
+    if not positive and np.any(a < 0.0):
+        raise ValueError(f"{name} must be >= 0, got {a.tolist()}")
+    return _readonly(a)
+
+
+def _boundary_rows(value: ArrayLike | None, name: str, n: int) -> FloatArray:
+    """Boundary velocities/accelerations (n, 3); NaN rows are free (None: all free)."""
+    if value is None:
+        return _readonly(np.full((n, 3), np.nan))
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape != (n, 3):
+        raise ValueError(f"{name} must have shape ({n}, 3) or be None, got {a.shape}")
+    nan = np.isnan(a)
+    if np.any(nan.any(axis=1) & ~nan.all(axis=1)):
+        raise ValueError(f"{name}: a row must be all finite or all NaN (free)")
+    if np.any(np.isinf(a)):
+        raise ValueError(f"{name} must not hold infinities")
+    return _readonly(a)
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Numerical settings of the planner (defaults are what the benchmarks use).
+
+    Attributes
+    ----------
+    speed_pieces : int
+        Pieces per vehicle for the speed and acceleration coefficients when they are added.
+    obstacle_pieces : int
+        Pieces per vehicle for the obstacle conditions (a box face or cylinder side holds
+        for a whole piece, so a path around a corner needs several).
+    trust_radius_m : float or None
+        Bound on the move of every control point coordinate per lazy round, m. Pairs (and
+        obstacle pieces) whose certified distance exceeds E + 2 sqrt(3) * trust_radius_m are
+        pruned: they cannot come within E during the round. None: max(E, 1 m).
+    detour_factor : float
+        Lateral detour of the initial guess: vehicles that meet near a common point pass it
+        on a regular polygon of side detour_factor * E (a consistent rotation that breaks the
+        symmetry of head-on swaps).
+    detour_spread : float
+        Relative variation of the detour with the vehicle's heading, d (1 + spread cos h).
+    tightness_tol : float
+        An active clearance piece whose true minimum exceeds E (1 + tightness_tol) is bisected.
+    margin : float
+        Relative planning margin on every limit, so that the certificate (with its tolerance)
+        still proves the plan feasible: E (1 + margin), v_d,max (1 - margin), ...
+    certify_tol : float
+        Width of the certified intervals of the final check (m, m/s, m/s^2).
+    max_rounds : int
+        Most lazy rounds (solve, certify, add constraints, re-centre the trust region).
+    round_iter_cap : int
+        IPOPT iterations of a round in the first half of max_rounds; a round that reaches it
+        is continued from its point like one whose trust region binds (0: no cap). The last
+        round always converges within ipopt_max_iter.
+    ipopt_max_iter : int
+        IPOPT iteration limit per round.
+    ipopt_tol : float
+        IPOPT convergence tolerance.
+    max_wall_time_s : float
+        IPOPT wall-time limit per round, s.
+    """
+
+    speed_pieces: int = 2
+    obstacle_pieces: int = 8
+    trust_radius_m: float | None = None
+    detour_factor: float = 1.1
+    detour_spread: float = 0.0
+    tightness_tol: float = 0.01
+    margin: float = 1e-3
+    certify_tol: float = 1e-4
+    max_rounds: int = 30
+    round_iter_cap: int = 15
+    ipopt_max_iter: int = 1000
+    ipopt_tol: float = 1e-7
+    max_wall_time_s: float = 600.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "speed_pieces",
+            "obstacle_pieces",
+            "max_rounds",
+            "ipopt_max_iter",
+            "round_iter_cap",
+        ):
+            v = getattr(self, name)
+            low = 0 if name == "round_iter_cap" else 1
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+        for name in ("detour_factor", "certify_tol", "ipopt_tol", "max_wall_time_s"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        for name in ("tightness_tol", "margin", "detour_spread"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0.0 or v >= 0.5:
+                raise ValueError(f"{name} must be in [0, 0.5), got {v!r}")
+        r = self.trust_radius_m
+        if r is not None and (not math.isfinite(r) or r <= 0.0):
+            raise ValueError(f"trust_radius_m must be None or finite and > 0, got {r!r}")
 
 
 class PlanningInfeasible(Exception):
@@ -30,6 +174,8 @@ class PlanningInfeasible(Exception):
         The constraint that cannot be met, e.g. ``"clearance (3)"``.
     vehicles : tuple of str
         The vehicles involved.
+    detail : str
+        What was found (numbers in SI units).
     suggestion : str
         What to relax.
     """
@@ -45,39 +191,49 @@ class PlanningInfeasible(Exception):
 
 @dataclass(frozen=True, eq=False)
 class PlanningProblem:
-    r"""Problem 1: n Bezier trajectories meeting (1a)-(1b), (2) or a schedule, and (3).
+    r"""Problem 1 (paper, Section II-A): n Bezier trajectories x_i on [0, t_i^*].
 
     Attributes
     ----------
     names : tuple of str
-    starts, goals : ndarray (n, 3)
-        Fixed end points, m.
-    v_min, v_max, a_max : ndarray (n,)
-        Desired limits v_d,min, v_d,max (m/s), a_d,max (m/s^2) of (1a)-(1b).
+        Vehicle names.
+    starts, goals : ndarray, shape (n, 3)
+        Fixed end points x_i(0) and x_i(t_i^*), m.
+    v_min, v_max, a_max : ndarray, shape (n,)
+        Desired limits v_d,min, v_d,max (m/s) and a_d,max (m/s^2) of (1a)-(1b); a float is
+        broadcast. v_min may be 0.
     clearance : float
-        E of (3), m: ||x_i(t) - x_j(t)|| >= E for all t and pairs (same time t).
+        E of (3), m: ||x_i(t) - x_j(t)|| >= E for every pair at the same time t.
     degree : int
-        Bezier degree N.
+        Bezier degree N (3 <= N <= 20).
     t_final : float or None
-        Fixed shared final time t* (s); None for a free one in ``t_final_bounds``.
+        Fixed shared t* (s), or None for a free final time within t_final_bounds.
     t_final_bounds : (float, float)
-        Bounds of a free t* (s).
-    arrival_offsets : ndarray (n,)
-        t_i* = t* + offset_i (s); zeros for simultaneous arrival (2).
-    objective : "energy" | "time" | "weighted"
-        energy: sum_i int_0^{t_i*} ||x_i''||^2 dt (exact in the control points); time: t*;
-        weighted: energy + time_weight t*.
+        Bounds of a free t*, s.
+    arrival_offsets : ndarray, shape (n,)
+        o_i with t_i^* = t* + o_i, s (zeros: simultaneous arrival (2)). Non-zero offsets need
+        a fixed t_final (the shared time grid of the pair conditions depends on it).
+    objective : {"energy", "time", "weighted"}
+        energy :math:`\sum_i \int_0^{t_i^*} \|x_i''(t)\|^2 dt` (m^2/s^3, exact in the control
+        points); time t*; weighted energy + time_weight * t*. With a fixed t_final every
+        objective reduces to the energy.
     time_weight : float
+        Weight of t* in "weighted", m^2/s^4 (energy per second of mission).
     start_velocities, goal_velocities : ndarray (n, 3)
-        Boundary velocities, m/s; NaN rows are free.
+        Boundary velocities x'(0), x'(t_i^*), m/s; NaN rows (or None) are free.
+    start_accelerations, goal_accelerations : ndarray (n, 3)
+        Boundary accelerations, m/s^2; NaN rows (or None) are free.
     geofence : (ndarray (3,), ndarray (3,)) or None
-        Box every position must stay in, m.
+        Box lo <= x_i(t) <= hi every path must stay in, m; lo == hi on an axis pins it (a
+        planar mission at one height).
     obstacles : tuple of Sphere | Box | Cylinder
+        Static obstacles.
     obstacle_clearance : float
-        Distance kept from every obstacle, m.
+        Required distance from every path to every obstacle, m.
     pieces : int
-        Initial de Casteljau pieces per curve for the speed, acceleration and clearance
-        conditions (a power of 2; pieces are split further where a condition is tight).
+        Initial number of de Casteljau pieces of the clearance time grid (refined where needed).
+    settings : PlannerSettings
+        Numerical settings.
     """
 
     names: tuple[str, ...]
@@ -95,60 +251,146 @@ class PlanningProblem:
     time_weight: float = 10.0
     start_velocities: FloatArray | None = None
     goal_velocities: FloatArray | None = None
+    start_accelerations: FloatArray | None = None
+    goal_accelerations: FloatArray | None = None
     geofence: tuple[FloatArray, FloatArray] | None = None
     obstacles: tuple[Sphere | Box | Cylinder, ...] = field(default_factory=tuple)
     obstacle_clearance: float = 0.0
     pieces: int = 4
+    settings: PlannerSettings = field(default_factory=PlannerSettings)
 
     def __post_init__(self) -> None:
-        n = len(self.names)
-        if n < 1:
-            raise ValueError("names must name at least one vehicle")
+        names = tuple(str(s) for s in self.names)
+        n = len(names)
+        if n < 1 or len(set(names)) != n:
+            raise ValueError(f"names must be at least one distinct name, got {list(names)}")
+        setattr_ = object.__setattr__
+        setattr_(self, "names", names)
+        setattr_(self, "starts", _points(self.starts, "starts", n))
+        setattr_(self, "goals", _points(self.goals, "goals", n))
+        setattr_(self, "v_min", _per_vehicle(self.v_min, n, "v_min", positive=False))
+        setattr_(self, "v_max", _per_vehicle(self.v_max, n, "v_max", positive=True))
+        setattr_(self, "a_max", _per_vehicle(self.a_max, n, "a_max", positive=True))
+        if np.any(self.v_min >= self.v_max):
+            raise ValueError(
+                f"v_min must be < v_max for every vehicle, got v_min={self.v_min.tolist()} "
+                f"v_max={self.v_max.tolist()}"
+            )
+        e = float(self.clearance)
+        if not math.isfinite(e) or e <= 0.0:
+            raise ValueError(f"clearance must be finite and > 0 m, got {self.clearance!r}")
+        setattr_(self, "clearance", e)
+        deg = self.degree
+        if isinstance(deg, bool) or not isinstance(deg, (int, np.integer)) or not 3 <= deg <= 20:
+            raise ValueError(f"degree must be an integer in [3, 20], got {deg!r}")
+        setattr_(self, "degree", int(deg))
+        self._check_time(n)
+        if self.objective not in _OBJECTIVES:
+            raise ValueError(f"objective must be one of {_OBJECTIVES}, got {self.objective!r}")
+        w = float(self.time_weight)
+        if not math.isfinite(w) or w < 0.0:
+            raise ValueError(f"time_weight must be finite and >= 0, got {self.time_weight!r}")
+        setattr_(self, "time_weight", w)
+        for name in (
+            "start_velocities",
+            "goal_velocities",
+            "start_accelerations",
+            "goal_accelerations",
+        ):
+            setattr_(self, name, _boundary_rows(getattr(self, name), name, n))
+        self._check_geofence()
+        self._check_obstacles()
+        has_acc = np.isfinite(self.start_accelerations).all(axis=1) | np.isfinite(
+            self.goal_accelerations
+        ).all(axis=1)
+        if np.any(has_acc) and self.degree < 5:
+            raise ValueError(
+                f"degree must be >= 5 when boundary accelerations are given, got {self.degree}"
+            )
+        p = self.pieces
+        if isinstance(p, bool) or not isinstance(p, (int, np.integer)) or not 1 <= p <= 64:
+            raise ValueError(f"pieces must be an integer in [1, 64], got {p!r}")
+        setattr_(self, "pieces", int(p))
+        if not isinstance(self.settings, PlannerSettings):
+            raise ValueError(f"settings must be a PlannerSettings, got {type(self.settings)}")
 
-        def arr(name: str, shape: tuple[int, ...], fill: float | None = None) -> None:
-            value = getattr(self, name)
-            if value is None:
-                if fill is None:
-                    raise ValueError(f"{name} is required")
-                value = np.full(shape, fill)
-            a = np.array(value, dtype=float)
-            if a.shape == () and len(shape) == 1:
-                a = np.full(shape, float(a))
-            if a.shape != shape:
-                raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
+    def _check_time(self, n: int) -> None:
+        setattr_ = object.__setattr__
+        if self.t_final is not None:
+            t = float(self.t_final)
+            if not math.isfinite(t) or t <= 0.0:
+                raise ValueError(f"t_final must be None or finite and > 0 s, got {self.t_final!r}")
+            setattr_(self, "t_final", t)
+        try:
+            bounds = tuple(float(b) for b in self.t_final_bounds)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"t_final_bounds must be two floats: {exc}") from None
+        if len(bounds) != 2 or not all(math.isfinite(b) for b in bounds):
+            raise ValueError(f"t_final_bounds must be two finite floats, got {self.t_final_bounds}")
+        if not 0.0 < bounds[0] < bounds[1]:
+            raise ValueError(f"t_final_bounds must satisfy 0 < lo < hi, got {bounds}")
+        setattr_(self, "t_final_bounds", bounds)
+        offsets = np.zeros(n) if self.arrival_offsets is None else self.arrival_offsets
+        offsets = np.asarray(offsets, dtype=np.float64)
+        if offsets.shape == ():
+            offsets = np.full(n, float(offsets))
+        if offsets.shape != (n,) or not np.all(np.isfinite(offsets)):
+            raise ValueError(
+                f"arrival_offsets must be finite with shape ({n},), got {self.arrival_offsets!r}"
+            )
+        if np.any(offsets != 0.0) and self.t_final is None:
+            raise ValueError(
+                "arrival_offsets need a fixed t_final (the time grid of the clearance "
+                "conditions depends on it)"
+            )
+        if self.t_final is not None and np.any(self.t_final + offsets <= 0.0):
+            raise ValueError(
+                f"arrival_offsets must keep every t_final + offset > 0 s, got {offsets.tolist()}"
+            )
+        setattr_(self, "arrival_offsets", _readonly(offsets))
 
-        arr("starts", (n, 3))
-        arr("goals", (n, 3))
-        arr("v_min", (n,))
-        arr("v_max", (n,))
-        arr("a_max", (n,))
-        arr("arrival_offsets", (n,), 0.0)
-        arr("start_velocities", (n, 3), np.nan)
-        arr("goal_velocities", (n, 3), np.nan)
-        for name in ("starts", "goals", "v_min", "v_max", "a_max", "arrival_offsets"):
-            if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"{name} must be finite")
-        if np.any(self.v_min < 0) or np.any(self.v_max <= self.v_min) or np.any(self.a_max <= 0):
-            raise ValueError("limits must satisfy 0 <= v_min < v_max and a_max > 0")
-        if not self.clearance > 0:
-            raise ValueError(f"clearance must be > 0 m, got {self.clearance}")
-        if not 3 <= self.degree <= 20:
-            raise ValueError(f"degree must be in 3..20, got {self.degree}")
-        if self.t_final is not None and not self.t_final > 0:
-            raise ValueError(f"t_final must be > 0 s, got {self.t_final}")
-        lo, hi = self.t_final_bounds
-        if not 0 < lo < hi:
-            raise ValueError(f"t_final_bounds must satisfy 0 < lo < hi, got {self.t_final_bounds}")
-        if self.objective not in ("energy", "time", "weighted"):
-            raise ValueError(f"objective must be energy, time or weighted, got {self.objective!r}")
-        if self.pieces < 1 or self.pieces & (self.pieces - 1):
-            raise ValueError(f"pieces must be a power of 2, got {self.pieces}")
-        if self.t_final is None and np.any(self.arrival_offsets != 0):
-            raise ValueError("arrival offsets need a fixed t_final (the time grid depends on it)")
-        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+    def _check_geofence(self) -> None:
+        if self.geofence is None:
+            return
+        try:
+            lo, hi = (np.asarray(b, dtype=np.float64) for b in self.geofence)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"geofence must be (lo (3,), hi (3,)) or None: {exc}") from None
+        if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(np.r_[lo, hi])):
+            raise ValueError(f"geofence must be (lo (3,), hi (3,)) finite, got {self.geofence!r}")
+        if np.any(lo > hi):
+            raise ValueError(f"geofence must have lo <= hi, got lo={lo.tolist()} hi={hi.tolist()}")
+        object.__setattr__(self, "geofence", (_readonly(lo), _readonly(hi)))
+
+    def _check_obstacles(self) -> None:
+        obstacles = tuple(self.obstacles)
+        for k, ob in enumerate(obstacles):
+            if not isinstance(ob, (Sphere, Box, Cylinder)):
+                raise ValueError(
+                    f"obstacles[{k}] must be a Sphere, Box or Cylinder, got {type(ob).__name__}"
+                )
+        object.__setattr__(self, "obstacles", obstacles)
+        c = float(self.obstacle_clearance)
+        if not math.isfinite(c) or c < 0.0:
+            raise ValueError(f"obstacle_clearance must be finite and >= 0 m, got {c!r}")
+        object.__setattr__(self, "obstacle_clearance", c)
+
+    # ------------------------------------------------------------------ derived quantities
 
     @property
     def n(self) -> int:
+        """Number of vehicles."""
         return len(self.names)
+
+    @property
+    def free_final_time(self) -> bool:
+        """True when t* is a decision variable."""
+        return self.t_final is None
+
+    def durations(self, t_final: float) -> FloatArray:
+        """t_i^* = t* + o_i, s, shape (n,)."""
+        return t_final + np.asarray(self.arrival_offsets)
+
+    def with_settings(self, **changes: object) -> PlanningProblem:
+        """A copy with some PlannerSettings fields replaced."""
+        return replace(self, settings=replace(self.settings, **changes))

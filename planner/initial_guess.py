@@ -1,0 +1,143 @@
+r"""Initial guess of Problem 1: straight lines bent by a consistent lateral detour.
+
+Straight lines flown at constant speed meet head-on when vehicles swap through a common point
+(swap8, rings): there the clearance conditions have no preferred side and IPOPT stalls on
+the symmetric saddle. The guess bends every conflicting vehicle to the same side of its
+direction of travel by a lateral bump :math:`b(\tau) = d_i\, \beta(\tau)`, so the fleet passes
+the meeting point as a roundabout: a consistent rotation, the same for every vehicle
+relative to its own heading.
+
+:math:`\beta` is the least-energy bump with :math:`\beta(0) = \beta(1) = 0`,
+:math:`\beta(1/2) = 1` and free end slopes, the natural cubic spline
+:math:`\beta = 3\sigma - 4\sigma^3`, :math:`\sigma = \min(\tau, 1 - \tau)`, fitted in the
+degree-N Bernstein basis by least squares (on rings the solved lateral offsets keep this
+shape to a few per cent). The size is chosen so that m vehicles meeting at one point pass
+it on a regular m-gon of side ``detour_factor * E``,
+:math:`d = \text{detour\_factor}\, E / (2 \sin(\pi / m))`, optionally varied with the heading
+by ``detour_spread`` (default 0: measured on rings, a +-2 % variation made IPOPT wander to
+other local optima and doubled the solve time). Obstacles on a path add a bump away from
+them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner import bernstein as bz
+from planner.problem import PlanningProblem
+
+__all__ = ["initial_guess", "initial_t_final"]
+
+FloatArray = NDArray[np.float64]
+
+
+def initial_t_final(problem: PlanningProblem) -> float:
+    """t* to start from: the fixed one, or a pace of ~75 % of v_d,max within the bounds, s."""
+    p = problem
+    if p.t_final is not None:
+        return float(p.t_final)
+    length = np.linalg.norm(p.goals - p.starts, axis=1)
+    need = np.maximum(1.2 * length / (0.75 * p.v_max), 2.0 * np.sqrt(length / p.a_max))
+    lo, hi = p.t_final_bounds
+    return float(np.clip(np.max(need - p.arrival_offsets), lo, hi))
+
+
+def _lateral(direction: FloatArray) -> FloatArray:
+    """Unit horizontal vector to the left of a direction of travel (z x d)."""
+    left = np.cross([0.0, 0.0, 1.0], direction)
+    norm = np.linalg.norm(left)
+    if norm < 1e-9:
+        return np.array([1.0, 0.0, 0.0])
+    return left / norm
+
+
+def _spline_bump(degree: int) -> FloatArray:
+    """Bernstein coefficients (N+1,) of the natural-spline bump (module docstring), ends 0."""
+    tau = np.linspace(0.0, 1.0, 8 * degree + 1)
+    sigma = np.minimum(tau, 1.0 - tau)
+    target = 3.0 * sigma - 4.0 * sigma**3
+    basis = bz.evaluate(np.eye(degree + 1), tau)  # (m, N+1): b_{k,N}(tau)
+    inner, *_ = np.linalg.lstsq(basis[:, 1:-1], target, rcond=None)
+    return np.r_[0.0, inner, 0.0]
+
+
+def _conflicts(problem: PlanningProblem, lines: FloatArray, reach: float) -> NDArray[np.int64]:
+    """Per vehicle, how many others come within ``reach`` of it at the same time on the lines."""
+    n = problem.n
+    if n < 2:
+        return np.zeros(n, dtype=np.int64)
+    iu, ju = np.triu_indices(n, 1)
+    coeffs = bz.squared_norm_batch(lines[iu] - lines[ju])
+    lower, _, _ = bz.certified_minimum_batch(coeffs, 1e-3 * reach**2)
+    close = lower < reach**2
+    count = np.zeros(n, dtype=np.int64)
+    np.add.at(count, iu[close], 1)
+    np.add.at(count, ju[close], 1)
+    return count
+
+
+def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
+    """Control points (n, N+1, 3), m: bent straight lines (module docstring).
+
+    Boundary velocities and accelerations fix the second and third control points; pinned
+    geofence axes are held; interior points are clipped into the geofence.
+    """
+    p = problem
+    n, big_n = p.n, p.degree
+    s = np.linspace(0.0, 1.0, big_n + 1)
+    delta = p.goals - p.starts
+    lines = p.starts[:, None, :] + s[None, :, None] * delta[:, None, :]
+    e = p.clearance
+    factor = p.settings.detour_factor
+    conflicts = _conflicts(p, lines, 2.0 * factor * e)
+    m = int(conflicts.max()) + 1 if n > 1 else 1
+    d = factor * e / (2.0 * np.sin(np.pi / m)) if m >= 2 else 0.0
+    bump = _spline_bump(big_n)
+    taus = np.linspace(0.0, 1.0, 65)
+    points = lines.copy()
+    for i in range(n):
+        length = float(np.linalg.norm(delta[i]))
+        u = _lateral(delta[i])
+        heading = np.arctan2(delta[i, 1], delta[i, 0])
+        d_i = 0.0
+        if conflicts[i] > 0:
+            spread = 1.0 + p.settings.detour_spread * np.cos(heading)
+            d_i = min(d * spread, 0.25 * length)
+        points[i] += d_i * bump[:, None] * u[None, :]
+        for ob in p.obstacles:
+            path = bz.evaluate(points[i], taus)
+            dist = np.asarray(ob.signed_distance(path))
+            q = int(np.argmin(dist))
+            need = p.obstacle_clearance + 0.5 * e - float(dist[q])
+            shape = 4.0 * taus[q] * (1.0 - taus[q])
+            if need <= 0.0 or shape < 0.2:  # clear, or at an end point (the pre-check's case)
+                continue
+            side = float((ob.center - path[q]) @ u)
+            away = -1.0 if side > 0.0 else 1.0
+            points[i] += away * 1.2 * need / shape * bump[:, None] * u[None, :]
+    _apply_boundary(p, points, t_final)
+    if p.geofence is not None:
+        lo, hi = p.geofence
+        points[:, 1:-1] = np.clip(points[:, 1:-1], lo, hi)
+    return points
+
+
+def _apply_boundary(p: PlanningProblem, points: FloatArray, t_final: float) -> None:
+    """Set the control points fixed by boundary velocities and accelerations, in place."""
+    big_n = p.degree
+    durations = t_final + p.arrival_offsets
+    for i in range(p.n):
+        t = durations[i]
+        v0, vf = p.start_velocities[i], p.goal_velocities[i]
+        a0, af = p.start_accelerations[i], p.goal_accelerations[i]
+        if np.all(np.isfinite(v0)):
+            points[i, 1] = points[i, 0] + v0 * t / big_n
+        if np.all(np.isfinite(vf)):
+            points[i, big_n - 1] = points[i, big_n] - vf * t / big_n
+        if np.all(np.isfinite(a0)):
+            points[i, 2] = 2 * points[i, 1] - points[i, 0] + a0 * t**2 / (big_n * (big_n - 1))
+        if np.all(np.isfinite(af)):
+            points[i, big_n - 2] = (
+                2 * points[i, big_n - 1] - points[i, big_n] + af * t**2 / (big_n * (big_n - 1))
+            )
