@@ -51,6 +51,7 @@ __all__ = [
     "TimeTerm",
     "assemble",
     "build_solver",
+    "nlp_functions",
     "row_values",
 ]
 
@@ -344,14 +345,8 @@ def _dm(a: sp.spmatrix) -> Any:
     return ca.DM(spy, csc.data)
 
 
-def build_solver(
-    st: NlpStructure,
-    objective: Any,
-    z_sym: Any,
-    options: dict[str, Any],
-    name: str = "fleet_plan",
-) -> Any:
-    r"""An IPOPT ``nlpsol`` for min f(z) s.t. lb <= g(z) <= ub with the exact structured derivatives.
+def nlp_functions(st: NlpStructure, objective: Any, z_sym: Any) -> dict[str, Any]:
+    r"""The CasADi functions IPOPT calls, with the structured exact derivatives.
 
     Parameters
     ----------
@@ -361,13 +356,12 @@ def build_solver(
         (the objective is small: one quadratic form per vehicle).
     z_sym : casadi.MX
         The symbol z, shape (nz, 1).
-    options : dict
-        nlpsol options (``ipopt.*``).
 
     Returns
     -------
-    casadi.Function
-        The solver; call it with x0, lbx, ubx, lbg, ubg (and lam_g0, lam_x0).
+    dict
+        ``grad_f`` (z, p) -> (f, grad f), ``jac_g`` (z, p) -> (g, dg/dz) and ``hess_lag``
+        (z, p, lam_f, lam_g) -> triu(lam_f Hf + sum_r lam_g,r H_r), plus the expression ``g``.
     """
     import casadi as ca
 
@@ -410,8 +404,43 @@ def build_solver(
         hess = hess + ca.MX(sph2, ca.mtimes(_dm(hsel2), lam_g))
     hf, gf = ca.hessian(objective, z)
     hess = ca.triu(hess + lam_f * hf)
+    return {
+        "g": g,
+        "grad_f": ca.Function("grad_f", [z, p], [objective, gf]),
+        "jac_g": ca.Function("jac_g", [z, p], [g, jac]),
+        "hess_lag": ca.Function("hess_lag", [z, p, lam_f, lam_g], [hess]),
+    }
+
+
+def build_solver(
+    st: NlpStructure,
+    objective: Any,
+    z_sym: Any,
+    options: dict[str, Any],
+    name: str = "fleet_plan",
+) -> Any:
+    """An IPOPT ``nlpsol`` for min f(z) s.t. lb <= g(z) <= ub with :func:`nlp_functions`.
+
+    Parameters
+    ----------
+    st : NlpStructure
+    objective : casadi.MX
+        f(z) in ``z_sym``.
+    z_sym : casadi.MX
+        The symbol z, shape (nz, 1).
+    options : dict
+        nlpsol options (``ipopt.*``).
+
+    Returns
+    -------
+    casadi.Function
+        The solver; call it with x0, lbx, ubx, lbg, ubg (and lam_g0, lam_x0).
+    """
+    import casadi as ca
+
+    fns = nlp_functions(st, objective, z_sym)
     opts = dict(options)
-    opts["grad_f"] = ca.Function("grad_f", [z, p], [objective, gf])
-    opts["jac_g"] = ca.Function("jac_g", [z, p], [g, jac])
-    opts["hess_lag"] = ca.Function("hess_lag", [z, p, lam_f, lam_g], [hess])
-    return ca.nlpsol(name, "ipopt", {"x": z, "f": objective, "g": g}, opts)
+    opts["grad_f"] = fns["grad_f"]
+    opts["jac_g"] = fns["jac_g"]
+    opts["hess_lag"] = fns["hess_lag"]
+    return ca.nlpsol(name, "ipopt", {"x": z_sym, "f": objective, "g": fns["g"]}, opts)

@@ -1,6 +1,7 @@
 """Figures of a plan: paths from above (Fig. 3), speed and acceleration, separation.
 
-Each function returns a :class:`matplotlib.figure.Figure` built without pyplot.
+Each function returns a :class:`matplotlib.figure.Figure` built without pyplot (no global
+state; ``fig.savefig`` renders with the Agg canvas), from samples of the plan's curves.
 """
 
 from __future__ import annotations
@@ -9,11 +10,13 @@ from collections.abc import Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from planner.plan import Plan
 
 __all__ = ["paths_figure", "separation_figure", "speed_accel_figure"]
+
+_LABELLED = 16  # fleets up to this size get IC_i / FC_i labels and a legend
 
 
 def _colors(n: int) -> list:
@@ -24,92 +27,155 @@ def _colors(n: int) -> list:
     return [colormaps["turbo"](i / max(n - 1, 1)) for i in range(n)]
 
 
-def _times(plan: Plan, samples: int = 600) -> np.ndarray:
-    return np.linspace(0.0, float(plan.t_final.max()), samples)
+def _times(plan: Plan, samples: int) -> NDArray[np.float64]:
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ValueError(f"samples must be an integer >= 2, got {samples!r}")
+    return np.linspace(0.0, float(plan.t_final.max()), int(samples))
 
 
-def paths_figure(plan: Plan, flown: ArrayLike | None = None, title: str = "") -> Figure:
+def _limits(value: float | Sequence[float], n: int, name: str) -> NDArray[np.float64]:
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a finite float or have shape ({n},), got {value!r}")
+    return a
+
+
+def paths_figure(
+    plan: Plan, flown: ArrayLike | None = None, title: str = "", samples: int = 600
+) -> Figure:
     """The planned paths seen from above with IC_i / FC_i marks (Fig. 3 style).
 
-    ``flown`` (K, n, 3), if given, is drawn dashed (the paths flown in simulation).
+    Parameters
+    ----------
+    plan : Plan
+    flown : array_like, shape (K, n, 3), optional
+        Positions flown in simulation (m), drawn dashed.
+    title : str
+    samples : int
+        Time samples per path.
     """
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan must be a Plan, got {type(plan).__name__}")
+    n = len(plan.names)
     fig = Figure(figsize=(6.4, 6.0), layout="constrained")
     ax = fig.subplots()
-    t = _times(plan)
-    x = plan.evaluate(t)
-    colors = _colors(len(plan.names))
+    x = plan.evaluate(_times(plan, samples))
+    colors = _colors(n)
     for i, name in enumerate(plan.names):
-        ax.plot(x[i, :, 0], x[i, :, 1], color=colors[i], lw=1.6, label=name)
-        ax.plot(*x[i, 0, :2], "o", color=colors[i])
-        ax.plot(*x[i, -1, :2], "s", color=colors[i])
-        ax.annotate(
-            f"IC{i + 1}", x[i, 0, :2], textcoords="offset points", xytext=(4, 4), fontsize=7
-        )
-        ax.annotate(f"FC{i + 1}", x[i, -1, :2], textcoords="offset points", xytext=(4, -10),
-                    fontsize=7)  # fmt: skip
+        ax.plot(x[i, :, 0], x[i, :, 1], color=colors[i], lw=1.4, label=name)
+        ax.plot(*x[i, 0, :2], "o", color=colors[i], ms=5)
+        ax.plot(*x[i, -1, :2], "s", color=colors[i], ms=5)
+        if n <= _LABELLED:
+            ax.annotate(f"IC{i + 1}", x[i, 0, :2], textcoords="offset points", xytext=(4, 4),
+                        fontsize=7)  # fmt: skip
+            ax.annotate(f"FC{i + 1}", x[i, -1, :2], textcoords="offset points",
+                        xytext=(4, -10), fontsize=7)  # fmt: skip
     if flown is not None:
-        f = np.asarray(flown)
-        for i in range(f.shape[1]):
+        f = np.asarray(flown, dtype=np.float64)
+        if f.ndim != 3 or f.shape[1] != n or f.shape[2] != 3:
+            raise ValueError(f"flown must have shape (K, {n}, 3), got {f.shape}")
+        for i in range(n):
             ax.plot(f[:, i, 0], f[:, i, 1], "--", color=colors[i], lw=1.0)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="best")
-    ax.set_title(title or "Planned paths (o start, square goal)")
+    if n <= _LABELLED:
+        ax.legend(fontsize=7, ncol=2, loc="best")
+    ax.set_title(title or "Planned paths (o start IC, square goal FC)")
     return fig
 
 
 def speed_accel_figure(
     plan: Plan,
     *,
-    v_min: Sequence[float],
-    v_max: Sequence[float],
-    a_max: Sequence[float],
+    v_min: float | Sequence[float],
+    v_max: float | Sequence[float],
+    a_max: float | Sequence[float],
+    samples: int = 600,
 ) -> Figure:
-    """||x_i'(t)|| and ||x_i''(t)|| against the desired limits of (1a)-(1b)."""
+    """||x_i'(t)|| (m/s) and ||x_i''(t)|| (m/s^2) against the desired limits of (1a)-(1b).
+
+    Parameters
+    ----------
+    plan : Plan
+    v_min, v_max, a_max : float or sequence (n,)
+        v_d,min, v_d,max (m/s) and a_d,max (m/s^2); per-vehicle limits are drawn as the
+        tightest of them (dashed) with the others faint.
+    samples : int
+    """
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan must be a Plan, got {type(plan).__name__}")
+    n = len(plan.names)
+    lo = _limits(v_min, n, "v_min")
+    hi = _limits(v_max, n, "v_max")
+    acc = _limits(a_max, n, "a_max")
     fig = Figure(figsize=(7.5, 5.5), layout="constrained")
     ax_v, ax_a = fig.subplots(2, 1, sharex=True)
-    t = _times(plan)
-    speed = np.linalg.norm(plan.evaluate(t, derivative=1), axis=-1)
-    accel = np.linalg.norm(plan.evaluate(t, derivative=2), axis=-1)
-    colors = _colors(len(plan.names))
+    t = _times(plan, samples)
+    # each vehicle only up to its own arrival: afterwards it is held (speed 0 is no violation)
+    arrived = t[None, :] > plan.t_final[:, None]
+    speed = np.ma.masked_array(np.linalg.norm(plan.evaluate(t, derivative=1), axis=-1), arrived)
+    accel = np.ma.masked_array(np.linalg.norm(plan.evaluate(t, derivative=2), axis=-1), arrived)
+    colors = _colors(n)
     for i, name in enumerate(plan.names):
-        ax_v.plot(t, speed[i], color=colors[i], lw=1.2, label=name)
-        ax_a.plot(t, accel[i], color=colors[i], lw=1.2)
-    ax_v.axhline(max(v_max), color="k", ls="--", lw=1.0, label="v_d,max")
-    ax_v.axhline(min(v_min), color="k", ls=":", lw=1.0, label="v_d,min")
-    ax_a.axhline(max(a_max), color="k", ls="--", lw=1.0, label="a_d,max")
+        ax_v.plot(t, speed[i], color=colors[i], lw=1.1, label=name)
+        ax_a.plot(t, accel[i], color=colors[i], lw=1.1)
+    for values, ax, label, style in (
+        (hi, ax_v, "v_d,max", "--"),
+        (lo, ax_v, "v_d,min", ":"),
+        (acc, ax_a, "a_d,max", "--"),
+    ):
+        tight = values.min() if label != "v_d,min" else values.max()
+        for v in np.unique(values):
+            ax.axhline(v, color="k", ls=style, lw=0.6, alpha=0.35)
+        ax.axhline(tight, color="k", ls=style, lw=1.0, label=label)
     ax_v.set_ylabel("speed [m/s]")
     ax_a.set_ylabel("acceleration [m/s^2]")
     ax_a.set_xlabel("t [s]")
     for ax in (ax_v, ax_a):
         ax.grid(alpha=0.3)
         ax.set_ylim(bottom=0)
-    ax_v.legend(fontsize=7, ncol=4)
+    ax_v.legend(fontsize=7, ncol=4 if n <= _LABELLED else 1)
     ax_a.legend(fontsize=7)
-    ax_v.set_title("Speed and acceleration against the planning limits")
+    ax_v.set_title("Speed and acceleration against the planning limits (1a)-(1b)")
     return fig
 
 
-def separation_figure(plan: Plan, clearance: float) -> Figure:
-    """||x_i(t) - x_j(t)|| for every pair (faint) and their minimum (bold) against E."""
+def separation_figure(plan: Plan, clearance: float, samples: int = 600) -> Figure:
+    """||x_i(t) - x_j(t)|| (m) for every pair (faint) and their minimum (bold) against E.
+
+    Parameters
+    ----------
+    plan : Plan
+    clearance : float
+        E of (3), m.
+    samples : int
+    """
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan must be a Plan, got {type(plan).__name__}")
+    e = float(clearance)
+    if not np.isfinite(e) or e <= 0.0:
+        raise ValueError(f"clearance must be finite and > 0 m, got {clearance!r}")
     fig = Figure(figsize=(7.0, 3.6), layout="constrained")
     ax = fig.subplots()
-    t = _times(plan)
+    t = _times(plan, samples)
     x = plan.evaluate(t)
     n = x.shape[0]
     iu, ju = np.triu_indices(n, 1)
     d = np.linalg.norm(x[iu] - x[ju], axis=-1)
-    for row in d:
-        ax.plot(t, row, color="0.6", lw=0.6, alpha=0.6)
     if d.size:
+        alpha = max(0.05, min(0.6, 20.0 / d.shape[0]))
+        ax.plot(t, d.T, color="0.55", lw=0.6, alpha=alpha)
         ax.plot(t, d.min(axis=0), color="tab:blue", lw=2.0, label="minimum over pairs")
-    ax.axhline(clearance, color="tab:red", ls="--", lw=1.2, label=f"E = {clearance:g} m")
+    ax.axhline(e, color="tab:red", ls="--", lw=1.2, label=f"E = {e:g} m")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("separation [m]")
-    ax.set_ylim(0, max(3 * clearance, float(np.percentile(d, 50)) if d.size else 1.0))
+    top = max(3.0 * e, float(np.percentile(d, 50)) if d.size else 1.0)
+    ax.set_ylim(0, top)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title("Pairwise separation at the same time t")
+    ax.set_title("Pairwise separation at the same time t (3)")
     return fig

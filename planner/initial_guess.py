@@ -15,8 +15,11 @@ shape to a few per cent). The size is chosen so that m vehicles meeting at one p
 it on a regular m-gon of side ``detour_factor * E``,
 :math:`d = \text{detour\_factor}\, E / (2 \sin(\pi / m))`, optionally varied with the heading
 by ``detour_spread`` (default 0: measured on rings, a +-2 % variation made IPOPT wander to
-other local optima and doubled the solve time). Obstacles on a path add a bump away from
-them.
+other local optima and doubled the solve time). When z is free, the conflicting vehicles
+also climb or descend by ``detour_lift * E`` (alternating, in heading order): a planar
+roundabout is a saddle of the 3-D problem, which IPOPT leaves only with tiny, heavily
+regularised steps (swap8 in 3-D: 5.3 s without the lift, 0.4 s with it). Obstacles on a path
+add a bump away from them.
 """
 
 from __future__ import annotations
@@ -62,6 +65,19 @@ def _spline_bump(degree: int) -> FloatArray:
     return np.r_[0.0, inner, 0.0]
 
 
+def _vertical_signs(
+    p: PlanningProblem, conflicts: NDArray[np.int64], delta: FloatArray
+) -> FloatArray:
+    """+1 / -1 alternating over conflicting vehicles sorted by heading; 0 if z is pinned."""
+    out = np.zeros(p.n)
+    if p.geofence is not None and p.geofence[0][2] == p.geofence[1][2]:
+        return out
+    who = np.flatnonzero(conflicts > 0)
+    order = who[np.argsort(np.arctan2(delta[who, 1], delta[who, 0]), kind="stable")]
+    out[order] = np.where(np.arange(order.size) % 2 == 0, 1.0, -1.0)
+    return out
+
+
 def _conflicts(problem: PlanningProblem, lines: FloatArray, reach: float) -> NDArray[np.int64]:
     """Per vehicle, how many others come within ``reach`` of it at the same time on the lines."""
     n = problem.n
@@ -94,6 +110,7 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
     m = int(conflicts.max()) + 1 if n > 1 else 1
     d = factor * e / (2.0 * np.sin(np.pi / m)) if m >= 2 else 0.0
     bump = _spline_bump(big_n)
+    lift = _vertical_signs(p, conflicts, delta)
     taus = np.linspace(0.0, 1.0, 65)
     points = lines.copy()
     for i in range(n):
@@ -105,6 +122,9 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
             spread = 1.0 + p.settings.detour_spread * np.cos(heading)
             d_i = min(d * spread, 0.25 * length)
         points[i] += d_i * bump[:, None] * u[None, :]
+        if lift[i] != 0.0:
+            # off the common plane too: a planar roundabout is a saddle when z is free
+            points[i, :, 2] += lift[i] * p.settings.detour_lift * e * bump
         for ob in p.obstacles:
             path = bz.evaluate(points[i], taus)
             dist = np.asarray(ob.signed_distance(path))

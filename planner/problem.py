@@ -105,6 +105,8 @@ class PlannerSettings:
         symmetry of head-on swaps).
     detour_spread : float
         Relative variation of the detour with the vehicle's heading, d (1 + spread cos h).
+    detour_lift : float
+        Vertical detour of the guess, in units of E, alternating up and down (z free only).
     tightness_tol : float
         An active clearance piece whose true minimum exceeds E (1 + tightness_tol) is bisected.
     margin : float
@@ -131,6 +133,7 @@ class PlannerSettings:
     trust_radius_m: float | None = None
     detour_factor: float = 1.1
     detour_spread: float = 0.0
+    detour_lift: float = 0.5
     tightness_tol: float = 0.01
     margin: float = 1e-3
     certify_tol: float = 1e-4
@@ -152,6 +155,8 @@ class PlannerSettings:
             low = 0 if name == "round_iter_cap" else 1
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+        if not math.isfinite(self.detour_lift) or self.detour_lift < 0.0:
+            raise ValueError(f"detour_lift must be finite and >= 0, got {self.detour_lift!r}")
         for name in ("detour_factor", "certify_tol", "ipopt_tol", "max_wall_time_s"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0.0:

@@ -1,0 +1,77 @@
+"""planner.figures: Fig. 3-style paths, speed/acceleration and separation figures."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+from matplotlib.image import imread
+
+from planner import Plan, figures
+from planner.trajectory import bezier_trajectory
+
+
+@pytest.fixture(scope="module")
+def plan() -> Plan:
+    rng = np.random.default_rng(1)
+    trajectories = []
+    for k in range(4):
+        pts = np.cumsum(rng.normal(size=(7, 3)), axis=0) + 3.0 * k
+        trajectories.append(bezier_trajectory(pts, 4.0 + k))
+    return Plan(tuple(f"uav{k + 1}" for k in range(4)), tuple(trajectories))
+
+
+def _png(fig: Figure) -> np.ndarray:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=60)
+    buf.seek(0)
+    return imread(buf)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda p: figures.paths_figure(p, flown=p.evaluate(np.linspace(0, 7, 40)).swapaxes(0, 1)),
+        lambda p: figures.speed_accel_figure(p, v_min=0.5, v_max=[10, 10, 9, 10], a_max=5.0),
+        lambda p: figures.separation_figure(p, 1.0),
+    ],
+    ids=["paths", "speed_accel", "separation"],
+)
+def test_figures_render_non_empty_images(plan, make):
+    fig = make(plan)
+    assert isinstance(fig, Figure)
+    img = _png(fig)
+    assert img.shape[0] > 100 and img.shape[1] > 100
+    assert img[..., :3].std() > 0.05  # drawn content, not a blank canvas
+    assert any(ax.lines for ax in fig.axes)
+
+
+def test_paths_figure_labels_initial_and_final_conditions(plan):
+    fig = figures.paths_figure(plan)
+    texts = {t.get_text() for t in fig.axes[0].texts}
+    assert {"IC1", "FC1", "IC4", "FC4"} <= texts
+
+
+def test_separation_figure_draws_every_pair_and_their_minimum(plan):
+    fig = figures.separation_figure(plan, 1.0)
+    ax = fig.axes[0]
+    labels = [line.get_label() for line in ax.lines]
+    assert "minimum over pairs" in labels
+    assert len(ax.lines) == 6 + 2  # 4 choose 2 pairs, the minimum, E
+
+
+@pytest.mark.parametrize(
+    ("call", "word"),
+    [
+        (lambda p: figures.separation_figure(p, -1.0), "clearance"),
+        (lambda p: figures.speed_accel_figure(p, v_min=0, v_max=[1, 2], a_max=1), "v_max"),
+        (lambda p: figures.paths_figure(p, flown=np.zeros((5, 2, 3))), "flown"),
+        (lambda p: figures.paths_figure("plan"), "plan"),
+        (lambda p: figures.separation_figure(p, 1.0, samples=1), "samples"),
+    ],
+)
+def test_bad_input_raises_value_error(plan, call, word):
+    with pytest.raises(ValueError, match=word):
+        call(plan)

@@ -1,0 +1,453 @@
+"""planner.plan: certified trajectories for Problem 1, its formulation and its diagnoses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner import PlannerSettings, PlanningInfeasible, PlanningProblem, plan
+from planner import bernstein as bz
+from planner.constraints import SquaredNormBlock, TimeTerm, assemble, nlp_functions, row_values
+from planner.formulation import Layout
+from planner.obstacles import Box, Cylinder, Sphere
+from planner.scenarios import certify_arguments, ring_problem, swap8_problem
+from verify.plan_check import certify_plan
+
+DENSE = 8001
+
+
+def _certify(problem: PlanningProblem, result):
+    return certify_plan(list(result.trajectories), **certify_arguments(problem))
+
+
+def _dense_separation(result, t_end: float) -> float:
+    t = np.linspace(0.0, t_end, DENSE)
+    x = result.evaluate(t)
+    iu, ju = np.triu_indices(x.shape[0], 1)
+    return float(np.linalg.norm(x[iu] - x[ju], axis=-1).min())
+
+
+def _crossing(**changes) -> PlanningProblem:
+    """Two vehicles crossing at right angles through the origin at 5 m height."""
+    args = dict(
+        names=("a", "b"),
+        starts=np.array([[-10.0, 0.0, 5.0], [0.0, -10.0, 5.0]]),
+        goals=np.array([[10.0, 0.0, 5.0], [0.0, 10.0, 5.0]]),
+        v_min=0.5,
+        v_max=10.0,
+        a_max=5.0,
+        clearance=1.0,
+        t_final=5.0,
+        objective="energy",
+    )
+    args.update(changes)
+    return PlanningProblem(**args)
+
+
+@pytest.fixture(scope="module")
+def swap8():
+    problem = swap8_problem()
+    return problem, plan(problem)
+
+
+def test_swap8_is_certified_tight_and_agrees_with_dense_sampling(swap8):
+    problem, result = swap8
+    cert = _certify(problem, result)
+    assert cert.feasible, cert.violations
+    assert 1.0 <= cert.tightness <= 1.05
+    dense = _dense_separation(result, 8.8)
+    assert dense >= problem.clearance - 1e-6
+    best = cert.min_separation
+    assert best.lower - 1e-9 <= dense <= best.upper + 1e-4
+    np.testing.assert_allclose(result.t_final, 8.8)  # simultaneous arrival (2)
+    ends = result.evaluate(np.array([0.0, 8.8]))
+    np.testing.assert_allclose(ends[:, 0], problem.starts, atol=1e-12)
+    np.testing.assert_allclose(ends[:, 1], problem.goals, atol=1e-12)
+
+
+def test_swap8_speed_and_acceleration_hold_on_dense_samples(swap8):
+    _, result = swap8
+    t = np.linspace(0.0, 8.8, DENSE)
+    speed = np.linalg.norm(result.evaluate(t, derivative=1), axis=-1)
+    accel = np.linalg.norm(result.evaluate(t, derivative=2), axis=-1)
+    assert speed.max() <= 10.0 and speed.min() >= 0.5
+    assert accel.max() <= 5.0
+    # planar at 10 m: the geofence pins z
+    np.testing.assert_allclose(result.evaluate(t)[:, :, 2], 10.0, atol=1e-12)
+
+
+def test_swap8_stats_describe_the_solve(swap8):
+    _, result = swap8
+    s = result.stats
+    assert s.status == "Solve_Succeeded"
+    assert s.iterations > 0 and s.n_constraints > 0 and s.n_pair_rounds >= 1
+    assert 0 < s.n_pairs_constrained <= 28
+    assert s.total_time_s >= s.build_time_s + s.solve_time_s
+
+
+def test_swap8_in_3d_leaves_the_plane_and_stays_in_the_geofence():
+    problem = swap8_problem(planar=False)
+    result = plan(problem)
+    cert = _certify(problem, result)
+    assert cert.feasible, cert.violations
+    assert cert.tightness <= 1.05
+    x = result.evaluate(np.linspace(0.0, 8.8, DENSE))
+    lo, hi = problem.geofence
+    assert np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
+    assert np.ptp(x[:, :, 2]) > 0.1  # the height is used once it is free
+
+
+def test_arrival_offsets_schedule_is_met():
+    offsets = np.array([0.0, 1.0, 2.0, 3.0, 0.5, 1.5, 2.5, 3.5])
+    problem = swap8_problem()
+    problem = PlanningProblem(
+        **{**_fields(problem), "arrival_offsets": offsets, "settings": problem.settings}
+    )
+    result = plan(problem)
+    np.testing.assert_allclose(result.t_final, 8.8 + offsets)
+    for i, tr in enumerate(result.trajectories):
+        late = tr.evaluate(np.array([tr.duration, tr.duration + 2.0]))
+        np.testing.assert_allclose(late, np.tile(problem.goals[i], (2, 1)), atol=1e-12)
+    cert = _certify(problem, result)  # pairs with one vehicle already held at its goal
+    assert cert.feasible, cert.violations
+    assert _dense_separation(result, float(result.t_final.max())) >= 1.0 - 1e-6
+
+
+def _fields(problem: PlanningProblem) -> dict:
+    keys = (
+        "names starts goals v_min v_max a_max clearance degree t_final t_final_bounds "
+        "objective time_weight geofence obstacles obstacle_clearance"
+    ).split()
+    return {k: getattr(problem, k) for k in keys}
+
+
+def test_free_final_time_is_shorter_than_fixed_and_meets_the_speed_limit(swap8):
+    problem, fixed = swap8
+    base = _fields(problem)
+    base.update(t_final=None, t_final_bounds=(1.0, 60.0))
+    fastest = plan(PlanningProblem(**{**base, "objective": "time"}))
+    slow = plan(PlanningProblem(**{**base, "objective": "weighted", "time_weight": 0.1}))
+    quick = plan(PlanningProblem(**{**base, "objective": "weighted", "time_weight": 10.0}))
+    lower = np.linalg.norm(problem.goals - problem.starts, axis=1).max() / 10.0
+    t_fast, t_slow, t_quick = (float(r.t_final[0]) for r in (fastest, slow, quick))
+    assert lower <= t_fast < float(fixed.t_final[0])
+    assert t_fast <= t_quick + 1e-6 <= t_slow + 2e-6  # a heavier time weight flies faster
+    for r in (fastest, slow, quick):
+        assert np.ptp(r.t_final) == 0.0  # one shared t*
+        cert = _certify(problem, r)
+        assert cert.feasible, cert.violations
+    speed = np.linalg.norm(fastest.evaluate(np.linspace(0, t_fast, DENSE), derivative=1), axis=-1)
+    assert speed.max() <= 10.0 and speed.max() > 9.0  # minimum time runs near v_d,max
+
+
+@pytest.mark.parametrize(
+    "obstacle",
+    [
+        Sphere(np.array([0.0, 0.0, 5.0]), 2.0),
+        Box(np.array([0.0, 0.0, 5.0]), np.array([1.5, 1.5, 3.0])),
+        Cylinder(np.array([0.0, 0.0, 5.0]), 2.0, 3.0),
+    ],
+    ids=["sphere", "box", "cylinder"],
+)
+def test_obstacles_are_respected(obstacle):
+    problem = _crossing(obstacles=(obstacle,), obstacle_clearance=0.5)
+    result = plan(problem)
+    cert = _certify(problem, result)
+    assert cert.feasible, cert.violations
+    x = result.evaluate(np.linspace(0.0, 5.0, DENSE))
+    d = np.asarray(obstacle.signed_distance(x.reshape(-1, 3)))
+    assert d.min() >= 0.5 - 1e-6
+    # the straight lines would have gone through it
+    assert obstacle.signed_distance(np.array([0.0, 0.0, 5.0])) < 0
+
+
+def test_geofence_narrow_corridor_is_respected():
+    fence = (np.array([-11.0, -1.5, 4.0]), np.array([11.0, 1.5, 6.0]))
+    problem = PlanningProblem(
+        names=("a", "b"),
+        starts=np.array([[-10.0, 0.0, 5.0], [10.0, 0.0, 5.0]]),
+        goals=np.array([[10.0, 0.0, 5.0], [-10.0, 0.0, 5.0]]),
+        v_min=0.5,
+        v_max=10.0,
+        a_max=5.0,
+        clearance=2.0,
+        t_final=6.0,
+        objective="energy",
+        geofence=fence,
+    )
+    result = plan(problem)
+    x = result.evaluate(np.linspace(0.0, 6.0, DENSE))
+    assert np.all(x >= fence[0] - 1e-9) and np.all(x <= fence[1] + 1e-9)
+    assert _dense_separation(result, 6.0) >= 2.0 - 1e-6
+    assert _certify(problem, result).feasible
+
+
+def test_boundary_velocities_and_accelerations_are_met():
+    v0 = np.array([[2.0, 1.0, 0.0], [1.0, 2.0, 0.0]])
+    vf = np.array([[3.0, 0.0, 0.0], [0.0, 3.0, 0.0]])
+    a0 = np.array([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    problem = _crossing(
+        start_velocities=v0, goal_velocities=vf, start_accelerations=a0, t_final=6.0
+    )
+    result = plan(problem)
+    np.testing.assert_allclose(result.evaluate(0.0, derivative=1)[:, 0], v0, atol=1e-9)
+    np.testing.assert_allclose(result.evaluate(6.0 - 1e-12, derivative=1)[:, 0], vf, atol=1e-6)
+    np.testing.assert_allclose(result.evaluate(0.0, derivative=2)[:, 0], a0, atol=1e-9)
+    assert _certify(problem, result).feasible
+
+
+def test_free_final_time_with_boundary_velocity_scales_it():
+    v0 = np.array([[4.0, 0.0, 0.0], [0.0, 4.0, 0.0]])
+    problem = _crossing(start_velocities=v0, t_final=None, objective="time",
+                        t_final_bounds=(1.0, 30.0))  # fmt: skip
+    result = plan(problem)
+    np.testing.assert_allclose(result.evaluate(0.0, derivative=1)[:, 0], v0, atol=1e-7)
+    assert _certify(problem, result).feasible
+
+
+@pytest.mark.parametrize(
+    ("changes", "constraint", "vehicles"),
+    [
+        ({"starts": np.array([[-0.3, 0.0, 5.0], [0.3, 0.0, 5.0]])}, "clearance (3)", {"a", "b"}),
+        ({"t_final": 1.0}, "max speed (1a)", {"a", "b"}),
+        (
+            {"obstacles": (Sphere(np.array([-10.0, 0.5, 5.0]), 1.0),), "obstacle_clearance": 0.5},
+            "obstacle clearance",
+            {"a"},
+        ),
+        (
+            {"start_velocities": np.array([[12.0, 0.0, 0.0], [np.nan] * 3])},
+            "max speed (1a)",
+            {"a"},
+        ),
+        (
+            {
+                "start_velocities": np.zeros((2, 3)),
+                "goal_velocities": np.zeros((2, 3)),
+                "v_min": 0.0,
+                "t_final": 2.5,
+            },
+            "max acceleration (1b)",
+            {"a", "b"},
+        ),
+        (
+            {"geofence": (np.array([-5.0, -20.0, 0.0]), np.array([20.0, 20.0, 10.0]))},
+            "geofence",
+            {"a"},
+        ),
+    ],
+    ids=[
+        "starts-too-close",
+        "time-too-short",
+        "obstacle-on-start",
+        "start-too-fast",
+        "rest-to-rest-accel",
+        "start-outside-geofence",
+    ],
+)
+def test_pre_checks_name_the_constraint_and_the_vehicles(changes, constraint, vehicles):
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(_crossing(**changes))
+    err = info.value
+    assert err.constraint == constraint
+    assert set(err.vehicles) == vehicles
+    assert err.suggestion and constraint in str(err)
+
+
+def test_clearance_larger_than_the_room_is_diagnosed_after_the_solve():
+    problem = PlanningProblem(
+        names=("a", "b"),
+        starts=np.array([[-6.0, 0.0, 5.0], [6.0, 0.0, 5.0]]),
+        goals=np.array([[6.0, 0.0, 5.0], [-6.0, 0.0, 5.0]]),
+        v_min=0.3,
+        v_max=5.0,
+        a_max=4.0,
+        clearance=9.0,
+        t_final=5.0,
+        objective="energy",
+        geofence=(np.array([-7.0, -2.0, 4.0]), np.array([7.0, 2.0, 6.0])),
+    )
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(problem)
+    err = info.value
+    assert err.constraint == "clearance (3)"
+    assert set(err.vehicles) == {"a", "b"}
+    assert "IPOPT" in err.detail and "reduce E" in err.suggestion
+
+
+def test_same_problem_gives_the_same_plan(swap8):
+    problem, first = swap8
+    again = plan(problem)
+    for a, b in zip(first.trajectories, again.trajectories, strict=True):
+        np.testing.assert_array_equal(a.control_points, b.control_points)
+
+
+@settings(max_examples=6, deadline=None)
+@given(
+    seed=st.integers(0, 2**16),
+    n=st.integers(2, 4),
+    clearance=st.floats(0.5, 2.0),
+)
+def test_whatever_plan_returns_is_certified(seed, n, clearance):
+    rng = np.random.default_rng(seed)
+    starts = np.c_[rng.uniform(-10, 10, (n, 2)), np.full(n, 5.0)]
+    goals = np.c_[rng.uniform(-10, 10, (n, 2)), np.full(n, 5.0)]
+    problem = PlanningProblem(
+        names=tuple(f"v{k}" for k in range(n)),
+        starts=starts,
+        goals=goals,
+        v_min=0.0,
+        v_max=8.0,
+        a_max=6.0,
+        clearance=clearance,
+        t_final=6.0,
+        objective="energy",
+        settings=PlannerSettings(max_rounds=20),
+    )
+    try:
+        result = plan(problem)
+    except PlanningInfeasible as err:
+        assert err.constraint  # a diagnosis, never a silent failure
+        return
+    cert = _certify(problem, result)
+    assert cert.feasible, cert.violations
+    assert _dense_separation(result, 6.0) >= clearance - 1e-6
+
+
+def test_ring16_prunes_far_pairs_and_certifies():
+    problem = ring_problem(16)
+    result = plan(problem)
+    assert result.stats.n_pairs_constrained < 16 * 15 // 2  # far pairs have no rows
+    cert = _certify(problem, result)
+    assert cert.feasible and cert.tightness <= 1.05
+
+
+# --------------------------------------------------------------------------- formulation
+
+
+def test_structured_derivatives_equal_automatic_differentiation():
+    """jac_g and hess_lag assembled from the sparse structure equal CasADi's AD of g."""
+    import casadi as ca
+
+    rng = np.random.default_rng(3)
+    nz = 7
+    blocks = []
+    for k, (deg, dim) in enumerate([(3, 3), (2, 2), (4, 3)]):
+        ymap = rng.normal(size=((deg + 1) * dim, nz))
+        ymap[rng.random(ymap.shape) < 0.4] = 0.0
+        time = TimeTerm(6, 0.7, 0.2, -1.3) if k == 1 else None
+        blocks.append(
+            SquaredNormBlock(
+                ("b", k),
+                ymap,
+                rng.normal(size=(deg + 1) * dim),
+                deg,
+                dim,
+                rng.uniform(0.5, 2.0),
+                -np.inf,
+                np.inf,
+                time,
+            )
+        )
+    struct = assemble(blocks, nz)
+    z = ca.MX.sym("z", nz)
+    fns = nlp_functions(struct, ca.sumsqr(z), z)
+    z0 = rng.normal(size=nz)
+    lam = rng.normal(size=struct.m)
+    g_num = np.asarray(fns["jac_g"](z0, [])[0]).ravel()
+    np.testing.assert_allclose(g_num, row_values(struct, z0), rtol=1e-12, atol=1e-12)
+    # the same rows by the definition: coefficients of the squared norm (+ time term)
+    expect = []
+    for blk in blocks:
+        y = (blk.ymap @ z0 + blk.y0).reshape(blk.degree + 1, blk.dim)
+        c = blk.scale * bz.squared_norm(y)
+        if blk.time is not None:
+            c = c + blk.time.beta * (blk.time.alpha * z0[blk.time.var] + blk.time.gamma) ** 2
+        expect.append(c)
+    np.testing.assert_allclose(g_num, np.concatenate(expect), rtol=1e-12, atol=1e-12)
+    zs = ca.SX.sym("z", nz)
+    g_ref = ca.Function("g", [zs], [_rows_sx(blocks, zs)])
+    jac_ref = ca.Function("J", [zs], [ca.jacobian(g_ref(zs), zs)])
+    np.testing.assert_allclose(
+        np.asarray(ca.densify(fns["jac_g"](z0, [])[1])),
+        np.asarray(ca.densify(jac_ref(z0))),
+        rtol=1e-11,
+        atol=1e-11,
+    )
+    lag = 2.0 * ca.sumsqr(zs) + ca.dot(ca.DM(lam), g_ref(zs))
+    hess_ref = np.asarray(ca.densify(ca.Function("H", [zs], [ca.hessian(lag, zs)[0]])(z0)))
+    hess = np.asarray(ca.densify(fns["hess_lag"](z0, [], 2.0, lam)))
+    np.testing.assert_allclose(hess, np.triu(hess_ref), rtol=1e-11, atol=1e-11)
+
+
+def _rows_sx(blocks, zs):
+    import casadi as ca
+
+    rows = []
+    for blk in blocks:
+        y = ca.mtimes(ca.DM(blk.ymap), zs) + blk.y0
+        y = ca.reshape(y, blk.dim, blk.degree + 1).T
+        pm = bz.product_matrix(blk.degree, blk.degree)
+        c = blk.scale * ca.mtimes(ca.DM(pm), ca.reshape(ca.mtimes(y, y.T), -1, 1))
+        if blk.time is not None:
+            t = blk.time
+            c = c + t.beta * (t.alpha * zs[t.var] + t.gamma) ** 2
+        rows.append(c)
+    return ca.vertcat(*rows)
+
+
+def test_layout_maps_boundary_velocity_with_a_free_final_time():
+    v0 = np.array([[2.0, -1.0, 0.5], [np.nan] * 3])
+    problem = _crossing(start_velocities=v0, t_final=None, objective="time")
+    layout = Layout(problem, 4.0)
+    points = layout.points(layout.pack(np.zeros((2, 9, 3)), 6.0))
+    # P_1 = P_0 + v0 t* / N at the packed t* = 6 s
+    np.testing.assert_allclose(points[0, 1], problem.starts[0] + v0[0] * 6.0 / 8, atol=1e-12)
+    assert layout.t_final(layout.pack(points, 6.0)) == pytest.approx(6.0)
+
+
+def test_energy_is_the_exact_integral_of_the_squared_acceleration():
+    rng = np.random.default_rng(5)
+    problem = _crossing()
+    layout = Layout(problem, 5.0)
+    points = rng.normal(size=(2, 9, 3))
+    durations = np.array([5.0, 5.0])
+    t = np.linspace(0.0, 5.0, 20001)
+    acc = np.stack([bz.evaluate(bz.derivative(bz.derivative(pt)), t / 5.0) / 25.0 for pt in points])
+    sq = np.sum(acc**2, axis=-1)
+    quad = np.sum((sq[:, 1:] + sq[:, :-1]) * 0.5 * np.diff(t), axis=1).sum()
+    assert layout.energy_value(points, durations) == pytest.approx(quad, rel=1e-6)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    ("changes", "word"),
+    [
+        ({"names": ("a",)}, "starts"),
+        ({"clearance": -1.0}, "clearance"),
+        ({"v_min": 11.0}, "v_min"),
+        ({"t_final": None, "arrival_offsets": np.array([0.0, 1.0])}, "arrival_offsets"),
+        ({"geofence": (np.zeros(3), -np.ones(3))}, "geofence"),
+        ({"degree": 2}, "degree"),
+        ({"objective": "fastest"}, "objective"),
+        ({"start_velocities": np.array([[1.0, np.nan, 0.0], [0.0, 0.0, 0.0]])}, "start_velocities"),
+        ({"start_accelerations": np.zeros((2, 3)), "degree": 4}, "degree"),
+        ({"obstacles": ("sphere",)}, "obstacles"),
+    ],
+)
+def test_bad_problem_raises_value_error_naming_the_argument(changes, word):
+    with pytest.raises(ValueError, match=word):
+        _crossing(**changes)
+
+
+def test_bad_settings_raise_value_error():
+    with pytest.raises(ValueError, match="trust_radius_m"):
+        PlannerSettings(trust_radius_m=-1.0)
+    with pytest.raises(ValueError, match="margin"):
+        PlannerSettings(margin=0.7)
+    with pytest.raises(ValueError, match="problem"):
+        plan("swap8")  # type: ignore[arg-type]
