@@ -47,6 +47,7 @@ from planner import bernstein as bz
 __all__ = [
     "LinearBlock",
     "NlpStructure",
+    "SquaredNormBatch",
     "SquaredNormBlock",
     "TimeTerm",
     "assemble",
@@ -108,6 +109,42 @@ class SquaredNormBlock:
 
 
 @dataclass(frozen=True)
+class SquaredNormBatch:
+    """B squared-norm blocks of one degree and dimension, built at once (same bounds).
+
+    Attributes
+    ----------
+    keys : tuple of tuple
+        One key per block.
+    ymap : scipy.sparse matrix, shape (B * (M+1) * dim, nz)
+        The blocks' Y maps stacked in key order.
+    y0 : ndarray, shape (B * (M+1) * dim,)
+    degree, dim : int
+    scale : ndarray, shape (B,)
+    lb, ub : float
+    """
+
+    keys: tuple[tuple, ...]
+    ymap: sp.csr_matrix
+    y0: FloatArray
+    degree: int
+    dim: int
+    scale: FloatArray
+    lb: float
+    ub: float
+
+    @property
+    def n_blocks(self) -> int:
+        """B."""
+        return len(self.keys)
+
+    @property
+    def n_rows(self) -> int:
+        """B (2M + 1)."""
+        return self.n_blocks * (2 * self.degree + 1)
+
+
+@dataclass(frozen=True)
 class LinearBlock:
     """Rows a @ z + c (+ time term) in [lb, ub].
 
@@ -132,7 +169,7 @@ class LinearBlock:
         return int(self.a.shape[0])
 
 
-Block = SquaredNormBlock | LinearBlock
+Block = SquaredNormBlock | SquaredNormBatch | LinearBlock
 
 
 @dataclass(frozen=True)
@@ -220,53 +257,66 @@ def _templates(degree: int, dim: int) -> tuple[IntArray, ...]:
 
 
 def assemble(blocks: Sequence[Block], nz: int) -> NlpStructure:
-    """Stack the blocks into one :class:`NlpStructure` (vectorised per block type)."""
-    row_start = np.zeros(len(blocks) + 1, dtype=np.int64)
-    for b, blk in enumerate(blocks):
-        row_start[b + 1] = row_start[b] + blk.n_rows
+    """Stack the blocks into one :class:`NlpStructure` (vectorised per batch)."""
+    keys: list[tuple] = []
+    sizes: list[int] = []
+    for blk in blocks:
+        if isinstance(blk, SquaredNormBatch):
+            keys.extend(blk.keys)
+            sizes.extend([2 * blk.degree + 1] * blk.n_blocks)
+        else:
+            keys.append(blk.key)
+            sizes.append(blk.n_rows)
+    row_start = np.zeros(len(keys) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=row_start[1:])
     m = int(row_start[-1])
     lb = np.empty(m)
     ub = np.empty(m)
     ymaps, y0s = [], []
-    jy = [[] for _ in range(4)]
-    hy = [[] for _ in range(4)]
-    lin_blocks: list[sp.spmatrix] = []
+    jy: list[list[NDArray]] = [[] for _ in range(4)]
+    hy: list[list[NDArray]] = [[] for _ in range(4)]
+    lin_blocks: list[sp.coo_matrix] = []
     lin_rows: list[IntArray] = []
     lin_c = np.zeros(m)
     t_rows, t_var, t_alpha, t_gamma, t_beta = [], [], [], [], []
     y_off = 0
-    kinds = []
-    for b, blk in enumerate(blocks):
-        r0, r1 = int(row_start[b]), int(row_start[b + 1])
-        kinds.append(str(blk.key[0]))
-        if isinstance(blk, SquaredNormBlock):
-            lb[r0:r1] = blk.lb
-            ub[r0:r1] = blk.ub
+    r0 = 0
+    for blk in blocks:
+        r1 = r0 + blk.n_rows
+        lb[r0:r1] = blk.lb
+        ub[r0:r1] = blk.ub
+        if isinstance(blk, (SquaredNormBlock, SquaredNormBatch)):
+            count = blk.n_blocks if isinstance(blk, SquaredNormBatch) else 1
+            scale = np.broadcast_to(np.asarray(blk.scale, dtype=np.float64), (count,))
             ymaps.append(sp.csr_matrix(blk.ymap))
             y0s.append(np.asarray(blk.y0, dtype=np.float64))
             jr, jc, js, jw, hr, hc, hl, hw = _templates(blk.degree, blk.dim)
-            jy[0].append(jr + r0)
-            jy[1].append(jc + y_off)
-            jy[2].append(js + y_off)
-            jy[3].append(jw * blk.scale)
-            hy[0].append(hr + y_off)
-            hy[1].append(hc + y_off)
-            hy[2].append(hl + r0)
-            hy[3].append(hw * blk.scale)
-            y_off += blk.ymap.shape[0]
+            rows_per = 2 * blk.degree + 1
+            y_per = (blk.degree + 1) * blk.dim
+            r_off = (r0 + rows_per * np.arange(count))[:, None]
+            y_offs = (y_off + y_per * np.arange(count))[:, None]
+            jy[0].append((jr[None, :] + r_off).ravel())
+            jy[1].append((jc[None, :] + y_offs).ravel())
+            jy[2].append((js[None, :] + y_offs).ravel())
+            jy[3].append((jw[None, :] * scale[:, None]).ravel())
+            hy[0].append((hr[None, :] + y_offs).ravel())
+            hy[1].append((hc[None, :] + y_offs).ravel())
+            hy[2].append((hl[None, :] + r_off).ravel())
+            hy[3].append((hw[None, :] * scale[:, None]).ravel())
+            y_off += count * y_per
         else:
-            lb[r0:r1] = blk.lb
-            ub[r0:r1] = blk.ub
             lin_blocks.append(sp.coo_matrix(blk.a))
             lin_rows.append(np.arange(r0, r1))
             lin_c[r0:r1] = blk.c
-        if blk.time is not None:
-            t = blk.time
+        time_term = getattr(blk, "time", None)
+        if time_term is not None:
             t_rows.append(np.arange(r0, r1))
-            t_var.append(np.full(r1 - r0, t.var))
-            t_alpha.append(np.full(r1 - r0, t.alpha))
-            t_gamma.append(np.full(r1 - r0, t.gamma))
-            t_beta.append(np.full(r1 - r0, t.beta))
+            t_var.append(np.full(r1 - r0, time_term.var))
+            t_alpha.append(np.full(r1 - r0, time_term.alpha))
+            t_gamma.append(np.full(r1 - r0, time_term.gamma))
+            t_beta.append(np.full(r1 - r0, time_term.beta))
+        r0 = r1
+    kinds = [str(k[0]) for k in keys]
 
     def cat(parts: list, dtype: type = np.float64) -> NDArray:
         return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype=dtype)
@@ -282,7 +332,7 @@ def assemble(blocks: Sequence[Block], nz: int) -> NlpStructure:
     return NlpStructure(
         nz=nz,
         m=m,
-        keys=tuple(blk.key for blk in blocks),
+        keys=tuple(keys),
         row_start=row_start,
         a=a,
         y0=cat(y0s),

@@ -41,7 +41,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from planner import bernstein as bz
-from planner.constraints import LinearBlock, SquaredNormBlock, TimeTerm
+from planner.constraints import LinearBlock, SquaredNormBatch, SquaredNormBlock, TimeTerm
 from planner.obstacles import Box, Cylinder, Sphere
 from planner.problem import PlanningProblem
 
@@ -135,6 +135,18 @@ class Layout:
             k += 2
         self.nz = k
         self.maps = tuple(self._vehicle_map(i) for i in range(n))
+        # the maps padded to one width, for blocks built many at once
+        width = max(vm.cols.size for vm in self.maps)
+        self._dense = np.zeros((n, big_n + 1, 3 * width))
+        self._cols = -np.ones((n, width), dtype=np.int64)
+        self._const = np.stack([vm.const.reshape(big_n + 1, 3) for vm in self.maps])
+        for i, vm in enumerate(self.maps):
+            q = vm.cols.size
+            padded = np.zeros((big_n + 1, 3, width))
+            padded[:, :, :q] = vm.dense.reshape(big_n + 1, 3, q)
+            self._dense[i] = padded.reshape(big_n + 1, 3 * width)
+            self._cols[i, :q] = vm.cols
+        self._width = width
 
     # ------------------------------------------------------------------ layout
 
@@ -289,6 +301,47 @@ class Layout:
         y0 = parts[0][1] - parts[1][1]
         return SquaredNormBlock(key, ymap, y0, big_n, 3, 1.0 / clearance**2, 1.0, np.inf)
 
+    def held_matrix(self) -> FloatArray:
+        """(N+1, N+1) matrix whose rows all pick P_N: a vehicle held at its goal."""
+        held = np.zeros((self.N + 1, self.N + 1))
+        held[:, self.N] = 1.0
+        return held
+
+    def pair_batch(
+        self,
+        keys: list[tuple],
+        i: NDArray[np.int64],
+        j: NDArray[np.int64],
+        mat_i: FloatArray,
+        mat_j: FloatArray,
+        clearance: float,
+    ) -> SquaredNormBatch:
+        """Clearance (3) blocks at once: Y_b = mat_i[b] P_i[b] - mat_j[b] P_j[b].
+
+        mat_i, mat_j : (B, N+1, N+1) restriction matrices (or :meth:`held_matrix`).
+        """
+        big_n, width = self.N, self._width
+        b = len(keys)
+        rows_per = (big_n + 1) * 3
+        ymap_parts, y0 = [], np.zeros((b, big_n + 1, 3))
+        base = (np.arange(b) * rows_per)[:, None, None, None] + (
+            np.arange(big_n + 1)[None, :, None, None] * 3 + np.arange(3)[None, None, :, None]
+        )
+        for sign, v, mat in ((1.0, i, mat_i), (-1.0, j, mat_j)):
+            dense = np.einsum("bak,bkm->bam", mat, self._dense[v]).reshape(b, big_n + 1, 3, width)
+            cols = np.broadcast_to(self._cols[v][:, None, None, :], dense.shape)
+            keep = (cols >= 0) & (dense != 0.0)
+            rows = np.broadcast_to(base, dense.shape)
+            ymap_parts.append((sign * dense[keep], rows[keep], cols[keep]))
+            y0 += sign * np.einsum("bak,bkd->bad", mat, self._const[v])
+        vals = np.concatenate([p[0] for p in ymap_parts])
+        rows = np.concatenate([p[1] for p in ymap_parts])
+        cols = np.concatenate([p[2] for p in ymap_parts])
+        ymap = sp.csr_matrix((vals, (rows, cols)), shape=(b * rows_per, self.nz))
+        return SquaredNormBatch(
+            tuple(keys), ymap, y0.reshape(-1), big_n, 3, np.full(b, 1.0 / clearance**2), 1.0, np.inf
+        )
+
     def speed_blocks(
         self, key: tuple, i: int, piece: tuple[float, float], v_lo: float, v_hi: float
     ) -> list[SquaredNormBlock]:
@@ -338,8 +391,9 @@ class Layout:
         ymap, y0 = self._curve(i, mat)
         if not self.free_time:
             t_i = float(self.problem.t_final + self.problem.arrival_offsets[i])
-            return SquaredNormBlock(key, ymap, y0, big_n - 2, 3, 1.0 / (a_hi * t_i**2) ** 2,
-                                    -np.inf, 1.0)  # fmt: skip
+            return SquaredNormBlock(
+                key, ymap, y0, big_n - 2, 3, 1.0 / (a_hi * t_i**2) ** 2, -np.inf, 1.0
+            )
         return SquaredNormBlock(
             key,
             ymap,
@@ -374,14 +428,30 @@ class Layout:
         kind, axis, sign = mode
         if kind == "sphere":
             r = obstacle.radius + clearance
-            return SquaredNormBlock(key, ymap, y0 - np.tile(obstacle.center, big_n + 1), big_n, 3,
-                                    1.0 / r**2, 1.0, np.inf)  # fmt: skip
+            return SquaredNormBlock(
+                key,
+                ymap,
+                y0 - np.tile(obstacle.center, big_n + 1),
+                big_n,
+                3,
+                1.0 / r**2,
+                1.0,
+                np.inf,
+            )
         if kind == "radial":
             r = obstacle.radius + clearance
             rows = np.arange(big_n + 1)[:, None] * 3 + np.arange(2)[None, :]
             rows = rows.ravel()
-            return SquaredNormBlock(key, ymap[rows], y0[rows] - np.tile(obstacle.center[:2],
-                                    big_n + 1), big_n, 2, 1.0 / r**2, 1.0, np.inf)  # fmt: skip
+            return SquaredNormBlock(
+                key,
+                ymap[rows],
+                y0[rows] - np.tile(obstacle.center[:2], big_n + 1),
+                big_n,
+                2,
+                1.0 / r**2,
+                1.0,
+                np.inf,
+            )
         # a face: sign * (P_a[axis] - c[axis]) >= h[axis] + clearance for every control point
         half = obstacle.half_extents[axis] if isinstance(obstacle, Box) else obstacle.half_height
         rows = np.arange(big_n + 1) * 3 + axis

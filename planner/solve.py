@@ -41,7 +41,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner import bernstein as bz
-from planner.constraints import LinearBlock, NlpStructure, SquaredNormBlock, assemble, build_solver
+from planner.constraints import (
+    LinearBlock,
+    NlpStructure,
+    SquaredNormBatch,
+    SquaredNormBlock,
+    assemble,
+    build_solver,
+)
 from planner.diagnosis import diagnose, pre_check
 from planner.formulation import Layout, restriction
 from planner.initial_guess import initial_guess, initial_t_final
@@ -277,15 +284,17 @@ def _blocks(
     lim: _Limits,
     points: FloatArray,
     durations: FloatArray,
-) -> tuple[list[SquaredNormBlock | LinearBlock], int]:
+) -> tuple[list[SquaredNormBlock | SquaredNormBatch | LinearBlock], int]:
     """All condition blocks of one round, after trust-region pruning; and the pair count."""
     n = layout.n
     reach = 2.0 * math.sqrt(layout.free_axes) * state.delta
-    blocks: list[SquaredNormBlock | LinearBlock] = []
+    blocks: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = []
     pairs_with_rows: set[tuple[int, int]] = set()
     if n > 1:
         table = _pair_table(n, state.grid, state.pair_grids, points, durations)
         hull = table.coeffs.min(axis=1)
+        keys, i_idx, j_idx, mats_i, mats_j = [], [], [], [], []
+        held = layout.held_matrix()
         for e in np.flatnonzero(hull < (lim.clearance + reach) ** 2):
             i, j = int(table.i[e]), int(table.j[e])
             u0, u1 = float(table.u0[e]), float(table.u1[e])
@@ -293,16 +302,33 @@ def _blocks(
             pj = _vehicle_piece(u0, u1, float(table.ratio[j]))
             if pi is None and pj is None:
                 continue  # both at their goals: checked before the solve
-            blocks.append(layout.pair_block(("pair", i, j, u0, u1), i, j, pi, pj, lim.clearance))
+            keys.append(("pair", i, j, u0, u1))
+            i_idx.append(i)
+            j_idx.append(j)
+            mats_i.append(held if pi is None else restriction(layout.N, *pi))
+            mats_j.append(held if pj is None else restriction(layout.N, *pj))
             pairs_with_rows.add((i, j))
+        if keys:
+            blocks.append(
+                layout.pair_batch(
+                    keys,
+                    np.array(i_idx),
+                    np.array(j_idx),
+                    np.array(mats_i),
+                    np.array(mats_j),
+                    lim.clearance,
+                )
+            )
     for i in np.flatnonzero(state.dynamics_on):
         g = state.vehicle_grid[i]
         for t0, t1 in itertools.pairwise(g):
             piece = (float(t0), float(t1))
-            blocks += layout.speed_blocks(("speed", int(i), *piece), int(i), piece,
-                                          float(lim.v_lo[i]), float(lim.v_hi[i]))  # fmt: skip
-            blocks.append(layout.accel_block(("accel", int(i), *piece), int(i), piece,
-                                             float(lim.a_hi[i])))  # fmt: skip
+            blocks += layout.speed_blocks(
+                ("speed", int(i), *piece), int(i), piece, float(lim.v_lo[i]), float(lim.v_hi[i])
+            )
+            blocks.append(
+                layout.accel_block(("accel", int(i), *piece), int(i), piece, float(lim.a_hi[i]))
+            )
     if p.obstacles:
         blocks += _obstacle_blocks(p, layout, state, lim, points)
     blocks += layout.geofence_blocks()
@@ -313,8 +339,8 @@ def _blocks(
 
 def _obstacle_blocks(
     p: PlanningProblem, layout: Layout, state: _State, lim: _Limits, points: FloatArray
-) -> list[SquaredNormBlock | LinearBlock]:
-    out: list[SquaredNormBlock | LinearBlock] = []
+) -> list[SquaredNormBlock | SquaredNormBatch | LinearBlock]:
+    out: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = []
     big_n = layout.N
     for i in range(layout.n):
         g = state.obstacle_grid[i]
@@ -547,8 +573,9 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
                 state.delta *= 4.0
                 state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
                 continue
-            floor = _pair_minima(p.n, state, layout.points(z_new), layout.durations(z_new),
-                                 lim.clearance)[0]  # fmt: skip
+            floor = _pair_minima(
+                p.n, state, layout.points(z_new), layout.durations(z_new), lim.clearance
+            )[0]
             raise diagnose(p, st, z_new, status, iterations, floor)
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
@@ -568,8 +595,9 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
             changed = True
         if not (tr_active or changed or status not in _SUCCESS):
             if state.refine_rounds < _MAX_REFINE_ROUNDS:
-                splits = _tightness_splits(p.n, st, g, state, points, durations, lim,
-                                           s.tightness_tol)  # fmt: skip
+                splits = _tightness_splits(
+                    p.n, st, g, state, points, durations, lim, s.tightness_tol
+                )
                 if splits:
                     state.pair_grids.update(splits)
                     state.refine_rounds += 1

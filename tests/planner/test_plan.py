@@ -20,8 +20,15 @@ def _plan(seed: int = 0, n: int = 3, degree: int = 5) -> Plan:
         bezier_trajectory(rng.normal(size=(degree + 1, 3)), float(rng.uniform(1.0, 5.0)))
         for _ in range(n)
     ]
-    stats = SolverStats(build_time_s=0.1, solve_time_s=0.2, iterations=7, n_constraints=30,
-                        n_pair_rounds=2, n_variables=12, status="Solve_Succeeded")  # fmt: skip
+    stats = SolverStats(
+        build_time_s=0.1,
+        solve_time_s=0.2,
+        iterations=7,
+        n_constraints=30,
+        n_pair_rounds=2,
+        n_variables=12,
+        status="Solve_Succeeded",
+    )
     return Plan(tuple(f"v{k}" for k in range(n)), tuple(trajectories), stats, "demo")
 
 

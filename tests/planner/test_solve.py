@@ -200,8 +200,9 @@ def test_boundary_velocities_and_accelerations_are_met():
 
 def test_free_final_time_with_boundary_velocity_scales_it():
     v0 = np.array([[4.0, 0.0, 0.0], [0.0, 4.0, 0.0]])
-    problem = _crossing(start_velocities=v0, t_final=None, objective="time",
-                        t_final_bounds=(1.0, 30.0))  # fmt: skip
+    problem = _crossing(
+        start_velocities=v0, t_final=None, objective="time", t_final_bounds=(1.0, 30.0)
+    )
     result = plan(problem)
     np.testing.assert_allclose(result.evaluate(0.0, derivative=1)[:, 0], v0, atol=1e-7)
     assert _certify(problem, result).feasible
