@@ -214,6 +214,28 @@ class Layout:
             np.asarray(allcols, dtype=np.int64),
         )
 
+    def time_moves_points(self) -> bool:
+        """True if some control point depends on t* (boundary conditions, free t*)."""
+        if not self.free_time:
+            return False
+        return any(np.any(vm.dense[:, np.isin(vm.cols, [self.i_t, self.i_s])]) for vm in self.maps)
+
+    def movement(self, step: FloatArray) -> FloatArray:
+        """Bound per vehicle and axis on how far its curve moves when |dz| <= step, m.
+
+        A point of the curve is a convex combination of control points, so it moves at most
+        as far as the farthest control point: max_b sum_l |dP_b,d / dz_l| step_l.
+        """
+        big_n = self.N
+        out = np.zeros((self.n, 3))
+        for i, vm in enumerate(self.maps):
+            coef = np.abs(vm.dense.reshape(big_n + 1, 3, -1))
+            s = step[vm.cols]
+            with np.errstate(invalid="ignore"):
+                per = np.where(coef > 0.0, coef * s[None, None, :], 0.0).sum(axis=2)
+            out[i] = per.max(axis=0)
+        return out
+
     # ------------------------------------------------------------------ values
 
     def points(self, z: FloatArray) -> FloatArray:

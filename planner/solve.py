@@ -134,6 +134,7 @@ class _State:
     obstacle_grid: list[FloatArray]  # per vehicle, tau breaks for the obstacle conditions
     dynamics_on: NDArray[np.bool_]  # vehicles with speed and acceleration rows
     delta: float  # trust radius, m
+    time_step: float = 0.1  # relative trust radius of t* (only when curves depend on it)
     multipliers: dict[tuple, FloatArray] = field(default_factory=dict)
     refine_rounds: int = 0
     uncapped: bool = False
@@ -284,10 +285,14 @@ def _blocks(
     lim: _Limits,
     points: FloatArray,
     durations: FloatArray,
+    move: FloatArray,
 ) -> tuple[list[SquaredNormBlock | SquaredNormBatch | LinearBlock], int]:
-    """All condition blocks of one round, after trust-region pruning; and the pair count."""
+    """All condition blocks of one round, after trust-region pruning; and the pair count.
+
+    ``move`` (n, 3) bounds how far each vehicle's curve can move per axis in the round (m).
+    """
     n = layout.n
-    reach = 2.0 * math.sqrt(layout.free_axes) * state.delta
+    reach = np.linalg.norm(move, axis=1)
     blocks: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = []
     pairs_with_rows: set[tuple[int, int]] = set()
     if n > 1:
@@ -295,7 +300,8 @@ def _blocks(
         hull = table.coeffs.min(axis=1)
         keys, i_idx, j_idx, mats_i, mats_j = [], [], [], [], []
         held = layout.held_matrix()
-        for e in np.flatnonzero(hull < (lim.clearance + reach) ** 2):
+        limit = (lim.clearance + reach[table.i] + reach[table.j]) ** 2
+        for e in np.flatnonzero(hull < limit):
             i, j = int(table.i[e]), int(table.j[e])
             u0, u1 = float(table.u0[e]), float(table.u1[e])
             pi = _vehicle_piece(u0, u1, float(table.ratio[i]))
@@ -330,7 +336,7 @@ def _blocks(
                 layout.accel_block(("accel", int(i), *piece), int(i), piece, float(lim.a_hi[i]))
             )
     if p.obstacles:
-        blocks += _obstacle_blocks(p, layout, state, lim, points)
+        blocks += _obstacle_blocks(p, layout, state, lim, points, move)
     blocks += layout.geofence_blocks()
     if layout.free_time:
         blocks.append(layout.time_definition_block())
@@ -338,7 +344,12 @@ def _blocks(
 
 
 def _obstacle_blocks(
-    p: PlanningProblem, layout: Layout, state: _State, lim: _Limits, points: FloatArray
+    p: PlanningProblem,
+    layout: Layout,
+    state: _State,
+    lim: _Limits,
+    points: FloatArray,
+    move: FloatArray,
 ) -> list[SquaredNormBlock | SquaredNormBatch | LinearBlock]:
     out: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = []
     big_n = layout.N
@@ -347,7 +358,7 @@ def _obstacle_blocks(
         for t0, t1 in itertools.pairwise(g):
             piece = (float(t0), float(t1))
             q = restriction(big_n, *piece) @ points[i]
-            lo, hi = q.min(axis=0) - state.delta, q.max(axis=0) + state.delta
+            lo, hi = q.min(axis=0) - move[i], q.max(axis=0) + move[i]
             for k, ob in enumerate(p.obstacles):
                 if float(ob.box_distance(lo[None], hi[None])[0]) >= lim.obstacle_clearance:
                     continue  # cannot reach the obstacle within the trust region
@@ -355,6 +366,26 @@ def _obstacle_blocks(
                 key = ("obstacle", i, k, *piece, *mode)
                 out.append(layout.obstacle_block(key, i, piece, ob, mode, lim.obstacle_clearance))
     return out
+
+
+def _steps(layout: Layout, state: _State, z: FloatArray) -> FloatArray:
+    """Trust region per entry of z: delta for positions; t* only where curves depend on it."""
+    step = np.full(layout.nz, np.inf)
+    step[: layout.n_position] = state.delta / layout.scale
+    if layout.free_time and layout.time_moves_points():
+        step[layout.i_t] = state.time_step * abs(z[layout.i_t])
+        step[layout.i_s] = 2.0 * state.time_step * abs(z[layout.i_s])
+    return step
+
+
+def _binds(
+    z: FloatArray, z_new: FloatArray, step: FloatArray, lo: FloatArray, hi: FloatArray
+) -> bool:
+    """Did some entry stop at its trust-region bound (and not at its own bound)?"""
+    finite = np.isfinite(step)
+    at_step = np.abs(z_new[finite] - z[finite]) > 0.999 * step[finite]
+    own = (np.abs(z_new[finite] - lo[finite]) < 1e-9) | (np.abs(z_new[finite] - hi[finite]) < 1e-9)
+    return bool(np.any(at_step & ~own))
 
 
 # --------------------------------------------------------------------------- checks
@@ -522,11 +553,12 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
     n_pairs = 0
     z_sym = ca.MX.sym("z", layout.nz)
     objective = layout.objective(z_sym, energy_ref)
-    pos = np.arange(layout.n_position)
     while rounds < s.max_rounds:
         rounds += 1
         t0 = time.perf_counter()
-        blocks, n_pairs = _blocks(p, layout, state, lim, points, durations)
+        step = _steps(layout, state, z)
+        move = layout.movement(step)
+        blocks, n_pairs = _blocks(p, layout, state, lim, points, durations, move)
         st = assemble(blocks, layout.nz)
         round_options = dict(options)
         if state.multipliers:
@@ -536,10 +568,8 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
         if capped:
             round_options["ipopt.max_iter"] = min(s.round_iter_cap, s.ipopt_max_iter)
         solver = build_solver(st, objective, z_sym, round_options)
-        lbz, ubz = lbz_fence.copy(), ubz_fence.copy()
-        step = state.delta / layout.scale
-        lbz[pos] = np.maximum(lbz[pos], z[pos] - step)
-        ubz[pos] = np.minimum(ubz[pos], z[pos] + step)
+        lbz = np.maximum(lbz_fence, z - step)
+        ubz = np.minimum(ubz_fence, z + step)
         x0 = np.clip(z, lbz, ubz)
         lam0 = np.zeros(st.m)
         for b, key in enumerate(st.keys):
@@ -562,15 +592,12 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
         if early and viol > 1e-6:
             state.uncapped = True  # stuck infeasible: let the next rounds converge or fail
         if status not in _SUCCESS and viol > 1e-7 and not early:
-            at_step = np.abs(z_new[pos] - z[pos]) > 0.999 * step
-            fenced = (np.abs(z_new[pos] - lbz_fence[pos]) < 1e-9) | (
-                np.abs(z_new[pos] - ubz_fence[pos]) < 1e-9
-            )
-            if escalations < _MAX_ESCALATIONS and bool(np.any(at_step & ~fenced)):
+            if escalations < _MAX_ESCALATIONS and _binds(z, z_new, step, lbz_fence, ubz_fence):
                 # the trust region, or obstacle pieces too long for one face each, may be
                 # what makes this round infeasible: widen the one, halve the others
                 escalations += 1
                 state.delta *= 4.0
+                state.time_step *= 4.0
                 state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
                 continue
             floor = _pair_minima(
@@ -579,11 +606,7 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
             raise diagnose(p, st, z_new, status, iterations, floor)
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
-        moved = np.abs(z_new[pos] - z[pos])
-        at_fence = (np.abs(z_new[pos] - lbz_fence[pos]) < 1e-9) | (
-            np.abs(z_new[pos] - ubz_fence[pos]) < 1e-9
-        )
-        tr_active = bool(np.any((moved > 0.999 * step) & ~at_fence)) or early
+        tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early
         z = z_new
         points = layout.points(z)
         durations = layout.durations(z)
