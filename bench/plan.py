@@ -5,14 +5,15 @@
     python bench/plan.py --cases ring16  # chosen cases
     python bench/plan.py --repeat 3      # each case three times (the machine is shared)
 
-Cases (planner.scenarios): swap8 of the paper (fixed t* = 8.8 s, energy, degree 8, planar at
-10 m) and ringN, N vehicles on a circle of radius 2N m at 10 m height, each flying to the
-antipodal point, E = 1 m, swap8's limits (v_d in [0.5, 10] m/s, a_d,max = 5 m/s^2) and
-objective, t* = 8.8 s * 2N / 20. Every line prints its settings and: the NLP build and IPOPT
-solve time (s, summed over the lazy rounds), the planner's wall time, IPOPT iterations,
-constraint rows and variables of the last round, lazy rounds, pairs with clearance rows, the
-certification time of verify.plan_check.certify_plan (s) and its verdict and tightness
-(certified minimum separation / E). Figures only: nothing is asserted.
+Cases (planner.scenarios): swap8 of the paper as examples/swap8.yaml states it (a test keeps
+the two equal): fixed t* = 9.74 s, so that the fleet arrives at 8.8 s after its gamma offsets,
+energy, degree 8, planar at 10 m; and ringN, N vehicles on a circle of radius 2N m at 10 m
+height, each flying to the antipodal point, E = 1 m, swap8's limits (v_d in [0.5, 10] m/s,
+a_d,max = 5 m/s^2) and objective, t* = 8.8 s * 2N / 20. Every line prints its settings and: the
+NLP build and IPOPT solve time (s, summed over the lazy rounds), the planner's wall time, IPOPT
+iterations, constraint rows and variables of the last round, lazy rounds, pairs with clearance
+rows, the certification time of verify.plan_check.certify_plan (s) and its verdict and
+tightness (certified minimum separation / E). Figures only: nothing is asserted.
 
 OpenBLAS threads are set to 1 unless OPENBLAS_NUM_THREADS is set: on this 2-core machine
 shared with other jobs, the threaded BLAS inside MUMPS spent most of its time spinning.

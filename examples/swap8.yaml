@@ -1,8 +1,8 @@
 # swap8: the scenario of Section V of Cichella et al. (IEEE T-ASE 2015).
 #
 # Eight quadrotors start on the perimeter of a 40 m x 40 m room (corners and edge midpoints),
-# all at 10 m, and each flies to the opposite point. They must arrive at the same time
-# (t* ~ 8.8 s) and keep E = 1 m from each other at every instant. They coordinate over a
+# all at 10 m, and each flies to the opposite point at that height. They must arrive at the
+# same time (at t ~ 8.8 s, as in the paper) and keep E = 1 m from each other at every instant. They coordinate over a
 # range-limited network (a link iff two vehicles are within 20 m, Section V-B) and follow
 # their paths with an SE(3) geometric controller under bounded disturbances; UAV 8 starts
 # far from its reference (Section V-C).
@@ -39,13 +39,15 @@ vehicles:
 
 clearance: 1.0               # E of (3): vehicles at least 1 m apart at every time, m
 arrival: {type: simultaneous}   # or {type: offsets, offsets: {uav1: 0.0, uav2: 2.0}}
-geofence: {min: [-25, -25, 0], max: [25, 25, 20]}
+geofence: {min: [-25, -25, 10], max: [25, 25, 10]}   # min == max on z: constant height
 obstacles: []                # e.g. [{type: sphere, center: [0, 0, 10], radius: 1.5}]
 
 planner:
   degree: 8                  # Bezier degree N of every trajectory
   objective: energy          # energy (int ||x''||^2) | time | weighted
-  final_time: {type: fixed, value: 8.8}   # or {type: free, min: 1, max: 60}
+  # The fleet starts with the gamma offsets below and law (20) settles every gamma on t plus
+  # their mean, 0.94 s; paths of 8.8 + 0.94 s therefore end at t ~ 8.8 s, the paper's arrival.
+  final_time: {type: fixed, value: 9.74}   # or {type: free, min: 1, max: 60}
 
 coordination:                # law (20): gamma_ddot = -b (gamma_dot - 1) - a L gamma - alpha
   a: 1.5

@@ -110,15 +110,16 @@ def comparison_rows(result: SectionV) -> list[tuple[str, str, str, str]]:
     mu = result.mu_hat_v_b
     finite = np.isfinite(mu)
     if finite.any():
-        k = int(np.nanargmax(mu))
-        first = mu[finite][0]
-        last = mu[finite][-1]
+        # mu_hat saturates at 1 while the graph is complete: report where it is highest
+        # (within 1 % of its peak) rather than an argmax somewhere on that plateau
+        top = np.flatnonzero(finite & (mu >= 0.99 * np.nanmax(mu)))
+        t_top = t[top]
         rows.append(
             (
-                "mu_hat peak, V-B [s]",
+                "mu_hat highest, V-B [s]",
                 "~4-5",
-                f"{t[k]:.2f} (mu_hat {mu[k]:.3f})",
-                f"start {first:.3f}, end {last:.3f}",
+                f"{t_top[0]:.2f} .. {t_top[-1]:.2f}, centre {(t_top[0] + t_top[-1]) / 2:.2f}",
+                f"peak {np.nanmax(mu):.3f}; start {mu[finite][0]:.3f}, end {mu[finite][-1]:.3f}",
             )
         )
     sep = {case: runs[case].metrics["min_separation_m"] for case in runs}

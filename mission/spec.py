@@ -135,16 +135,22 @@ class Vehicle(_Model):
 
 # --------------------------------------------------------------------------- geometry
 class Geofence(_Model):
-    """An axis-aligned box every position of the mission must stay inside, m."""
+    """An axis-aligned box every position of the mission must stay inside, m.
+
+    An axis with min == max pins every vehicle to that coordinate: ``min: [-25, -25, 10],
+    max: [25, 25, 10]`` is a planar mission at 10 m ("constant equal height", Section V).
+    """
 
     min: Vec3 = Field(description="Lower corner, m.")
-    max: Vec3 = Field(description="Upper corner, m.")
+    max: Vec3 = Field(
+        description="Upper corner, m; equal to min on an axis to pin that coordinate."
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> Geofence:
         for axis, (lo, hi) in enumerate(zip(self.min, self.max, strict=True)):
-            if not lo < hi:
-                raise MissionFieldError(f"max[{axis}]", f"must exceed min[{axis}] = {lo}")
+            if not lo <= hi:
+                raise MissionFieldError(f"max[{axis}]", f"must not be below min[{axis}] = {lo}")
         return self
 
 

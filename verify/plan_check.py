@@ -20,7 +20,9 @@ Every quantity is bounded on the polynomials themselves, never on samples alone
   the best sample are bisected. A piece whose control-point bounding box is far from the
   obstacle is bounded by the box's distance (convex hull) without sampling;
 - **geofence**: each coordinate is bounded by its coefficients (convex hull), refined by
-  certified minima/maxima where the hull reaches a face.
+  certified minima/maxima where the hull reaches a face. An axis with lo == hi pins every
+  path to that coordinate (a planar mission); a plane cannot be certified through rounded
+  arithmetic, so such an axis is checked within ``PINNED_AXIS_SLACK_M`` on either side.
 
 A square-distance tolerance is chosen per polynomial so that the width of the interval of
 the distance itself, :math:`\sqrt{U} - \sqrt{L}`, is at most ``tol``. Lower bounds
@@ -54,6 +56,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 _EPS = float(np.finfo(np.float64).eps)
+PINNED_AXIS_SLACK_M = 1e-6  # half-width of a geofence axis with lo == hi, m
 _SAMPLE_TAUS = np.linspace(0.0, 1.0, 9)
 
 
@@ -346,11 +349,12 @@ def _check_inputs(
             raise ValueError(
                 f"geofence must be a pair (lo (3,), hi (3,)) of finite values, got {geofence!r}"
             )
-        if np.any(lo >= hi):
+        if np.any(lo > hi):
             raise ValueError(
-                f"geofence lo must be < hi on every axis, got lo={lo.tolist()}, hi={hi.tolist()}"
+                f"geofence lo must be <= hi on every axis, got lo={lo.tolist()}, hi={hi.tolist()}"
             )
-        box = (lo, hi)
+        pinned = lo == hi
+        box = (lo - PINNED_AXIS_SLACK_M * pinned, hi + PINNED_AXIS_SLACK_M * pinned)
     return names, box
 
 
@@ -759,7 +763,8 @@ def certify_plan(
     obstacle_clearance : float
         Required distance from each vehicle to each obstacle, m.
     geofence : (lo (3,), hi (3,)) or None
-        Box every path must stay in, m.
+        Box every path must stay in, m; lo == hi on an axis pins it (checked within
+        ``PINNED_AXIS_SLACK_M``).
     tol : float
         Requested width of each refined interval (m, m/s, m/s^2).
     names : sequence of str, optional

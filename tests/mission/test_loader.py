@@ -138,7 +138,15 @@ def test_point_outside_geofence():
 def test_geofence_must_be_ordered():
     d = base()
     d["geofence"] = {"min": [0, 0, 0], "max": [10, -1, 10]}
-    assert "geofence.max[1]: must exceed min[1]" in message(d)
+    assert "geofence.max[1]: must not be below min[1]" in message(d)
+
+
+def test_geofence_axis_with_min_equal_max_pins_the_height():
+    d = base()
+    d["geofence"] = {"min": [-25, -25, 10], "max": [25, 25, 10]}
+    assert mission_from_dict(d, "m.yaml").geofence.max[2] == 10  # a planar mission
+    d["vehicles"][2]["start"] = [20, -20, 10.5]
+    assert "vehicles[2].start: uav3 start [20.0, -20.0, 10.5] is outside the geofence" in message(d)
 
 
 def test_unknown_vehicle_in_schedule_and_gamma():

@@ -15,7 +15,8 @@ def test_plan_is_certified(swap8_plan, swap8):
     assert cert.feasible
     assert cert.tightness >= 1.0
     # the certified interval contains the dense-sampled truth
-    t = np.linspace(0, 8.8, 4001)
+    t_star = swap8.planner.final_time.value
+    t = np.linspace(0, t_star, 4001)
     x = swap8_plan.plan.evaluate(t)
     iu, ju = np.triu_indices(8, 1)
     dense = np.linalg.norm(x[iu] - x[ju], axis=-1).min()
@@ -24,7 +25,8 @@ def test_plan_is_certified(swap8_plan, swap8):
     assert dense >= swap8.clearance
     speed = np.linalg.norm(swap8_plan.plan.evaluate(t, derivative=1), axis=-1)
     assert speed.max() <= 10.0 and speed.min() >= 0.5
-    assert np.allclose(swap8_plan.plan.t_final, 8.8)
+    assert np.allclose(swap8_plan.plan.t_final, t_star)
+    assert np.allclose(x[..., 2], 10.0)  # constant equal height: the geofence pins z
 
 
 @pytest.fixture(scope="module")
@@ -52,10 +54,9 @@ def test_v_a_all_to_all_coordinates_in_about_2_s(v_a):
 def test_v_b_range_coordinates_later_than_v_a_with_mid_mission_qos(v_a, v_b, swap8):
     m = v_b.metrics
     assert m["coordinated"]
-    # The paper reads ~4 s off Fig. 6; on fleetsync's plan the 1 % criterion is met at
-    # about 3 s (2.8-3.0 s over every numbering of the vehicles), so the window is 2.5-5.5 s
-    # here, and the ordering the paper reports (range-limited slower than all-to-all) holds.
-    assert 2.5 <= m["coordination_time_s"] <= 5.5
+    # the paper reads ~4 s off Fig. 6 (the issue accepts 3-5.5 s), and range-limited links
+    # coordinate more slowly than all-to-all ones
+    assert 3.0 <= m["coordination_time_s"] <= 5.5
     assert m["coordination_time_s"] > v_a.metrics["coordination_time_s"]
     log = v_b.log
     mu = mu_hat(log.t, log.adjacency, swap8.network.qos_window_s)
@@ -106,3 +107,20 @@ def test_v_c_se3_error_converges_and_alpha_keeps_vehicles_apart(swap8):
     assert with_alpha.log.e_x_norm[0].max() > 5.0
     # alpha makes the fleet wait for the vehicle that lags: more separation (Fig. 9)
     assert m["min_separation_m"] > without.metrics["min_separation_m"] + 0.05
+
+
+def test_example_is_the_benchmarked_swap8(swap8):
+    """bench/plan.py's swap8 (planner.scenarios) is the problem examples/swap8.yaml states."""
+    from mission.translate import planning_problem
+    from planner.scenarios import swap8_problem
+
+    mine, ref = planning_problem(swap8), swap8_problem()
+    assert mine.names == ref.names and mine.degree == ref.degree
+    assert mine.objective == ref.objective and mine.t_final == ref.t_final
+    assert mine.clearance == ref.clearance
+    for field in ("starts", "goals", "v_min", "v_max", "a_max"):
+        np.testing.assert_array_equal(
+            np.broadcast_to(getattr(mine, field), getattr(ref, field).shape), getattr(ref, field)
+        )
+    for a, b in zip(mine.geofence, ref.geofence, strict=True):
+        np.testing.assert_array_equal(a, b)

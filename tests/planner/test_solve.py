@@ -57,19 +57,20 @@ def test_swap8_is_certified_tight_and_agrees_with_dense_sampling(swap8):
     cert = _certify(problem, result)
     assert cert.feasible, cert.violations
     assert 1.0 <= cert.tightness <= 1.05
-    dense = _dense_separation(result, 8.8)
+    t_star = problem.t_final
+    dense = _dense_separation(result, t_star)
     assert dense >= problem.clearance - 1e-6
     best = cert.min_separation
     assert best.lower - 1e-9 <= dense <= best.upper + 1e-4
-    np.testing.assert_allclose(result.t_final, 8.8)  # simultaneous arrival (2)
-    ends = result.evaluate(np.array([0.0, 8.8]))
+    np.testing.assert_allclose(result.t_final, t_star)  # simultaneous arrival (2)
+    ends = result.evaluate(np.array([0.0, t_star]))
     np.testing.assert_allclose(ends[:, 0], problem.starts, atol=1e-12)
     np.testing.assert_allclose(ends[:, 1], problem.goals, atol=1e-12)
 
 
 def test_swap8_speed_and_acceleration_hold_on_dense_samples(swap8):
-    _, result = swap8
-    t = np.linspace(0.0, 8.8, DENSE)
+    problem, result = swap8
+    t = np.linspace(0.0, problem.t_final, DENSE)
     speed = np.linalg.norm(result.evaluate(t, derivative=1), axis=-1)
     accel = np.linalg.norm(result.evaluate(t, derivative=2), axis=-1)
     assert speed.max() <= 10.0 and speed.min() >= 0.5
@@ -93,7 +94,7 @@ def test_swap8_in_3d_leaves_the_plane_and_stays_in_the_geofence():
     cert = _certify(problem, result)
     assert cert.feasible, cert.violations
     assert cert.tightness <= 1.05
-    x = result.evaluate(np.linspace(0.0, 8.8, DENSE))
+    x = result.evaluate(np.linspace(0.0, problem.t_final, DENSE))
     lo, hi = problem.geofence
     assert np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
     assert np.ptp(x[:, :, 2]) > 0.1  # the height is used once it is free
@@ -106,7 +107,7 @@ def test_arrival_offsets_schedule_is_met():
         **{**_fields(problem), "arrival_offsets": offsets, "settings": problem.settings}
     )
     result = plan(problem)
-    np.testing.assert_allclose(result.t_final, 8.8 + offsets)
+    np.testing.assert_allclose(result.t_final, problem.t_final + offsets)
     for i, tr in enumerate(result.trajectories):
         late = tr.evaluate(np.array([tr.duration, tr.duration + 2.0]))
         np.testing.assert_allclose(late, np.tile(problem.goals[i], (2, 1)), atol=1e-12)

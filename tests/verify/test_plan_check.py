@@ -233,6 +233,18 @@ def test_geofence_margin_contains_the_true_extent():
     assert bad.violations == tuple(v for v in bad.violations if "geofence: arc" in v)
 
 
+def test_geofence_axis_with_lo_equal_hi_pins_the_paths_to_a_plane():
+    p = np.array([[0.0, 0.0, 1.0], [2.0, 5.0, 1.0], [4.0, 0.0, 1.0]])
+    flat = [bezier_trajectory(p, 4.0), bezier_trajectory(p + np.array([0.0, -3.0, 0.0]), 4.0)]
+    plane = (np.array([-1.0, -4.0, 1.0]), np.array([5.0, 3.0, 1.0]))
+    assert certify_plan(flat, clearance=1.0, geofence=plane, **LOOSE).feasible
+    lifted = p.copy()
+    lifted[1, 2] += 1e-3  # the middle of the curve rises 0.5 mm off the plane
+    off = [bezier_trajectory(lifted, 4.0), flat[1]]
+    cert = certify_plan(off, clearance=1.0, geofence=plane, names=["up", "flat"], **LOOSE)
+    assert not cert.feasible and not cert.geofence[0].inside and cert.geofence[1].inside
+
+
 def test_certificate_of_a_ring_of_circles_and_to_dict():
     # eight vehicles on one circle, 45 degrees apart: separation 2 r sin(pi/8) at all times
     r = 4.0
@@ -296,7 +308,7 @@ def test_deterministic():
         ({"tol": 0.0}, "tol"),
         ({"names": ["a"]}, "names"),
         ({"names": ["a", "a"]}, "unique"),
-        ({"geofence": (np.zeros(3), np.zeros(3))}, "geofence"),
+        ({"geofence": (np.ones(3), np.zeros(3))}, "geofence"),
         ({"obstacle_clearance": -1.0}, "obstacle_clearance"),
         ({"obstacles": ["rock"]}, r"obstacles\[0\]"),
     ],
