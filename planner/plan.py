@@ -26,6 +26,7 @@ from planner.trajectory import Trajectory
 __all__ = ["PLAN_FORMAT", "Plan", "SolverStats"]
 
 PLAN_FORMAT = "fleetsync.plan/1"
+FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -160,28 +161,81 @@ class Plan:
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> Plan:
-        """Read plan.json's content; ValueError names what is wrong."""
-        if not isinstance(doc, Mapping) or doc.get("format") != PLAN_FORMAT:
-            raise ValueError(f"doc must be a {PLAN_FORMAT} document (key 'format')")
+        """Read plan.json's content (module docstring).
+
+        Raises
+        ------
+        ValueError
+            The document is not a plan; the message names the key, e.g.
+            ``vehicles[2].t_final must be finite and > 0 s, got -1``.
+        """
+        if not isinstance(doc, Mapping):
+            raise ValueError(f"a plan must be a JSON object with 'format': {PLAN_FORMAT!r}")
+        if doc.get("format") != PLAN_FORMAT:
+            raise ValueError(f"format is {doc.get('format')!r}, expected {PLAN_FORMAT!r}")
         vehicles = doc.get("vehicles")
         if not isinstance(vehicles, list) or not vehicles:
-            raise ValueError("doc['vehicles'] must be a non-empty list")
-        names, trajectories = [], []
-        for k, v in enumerate(vehicles):
-            try:
-                name = str(v["name"])
-                points = np.asarray(v["control_points"], dtype=np.float64)
-                if "breaks" in v:
-                    tr = Trajectory(np.asarray(v["breaks"], dtype=np.float64), points)
-                else:
-                    tr = Trajectory(np.array([0.0, float(v["t_final"])]), points[None])
-            except (KeyError, TypeError, ValueError) as exc:
-                raise ValueError(f"doc['vehicles'][{k}]: {exc}") from None
-            names.append(name)
-            trajectories.append(tr)
+            raise ValueError("'vehicles' must be a non-empty list")
+        parsed = [_vehicle_from_dict(v, f"vehicles[{k}]") for k, v in enumerate(vehicles)]
+        names = tuple(name for name, _ in parsed)
+        if len(set(names)) != len(names):
+            dup = next(n for n in names if names.count(n) > 1)
+            raise ValueError(f"vehicle name {dup!r} appears more than once")
+        trajectories = tuple(tr for _, tr in parsed)
         solver = doc.get("solver") or {}
         if not isinstance(solver, Mapping):
-            raise ValueError("doc['solver'] must be a mapping")
+            raise ValueError("'solver' must be a mapping")
         known = {f.name for f in fields(SolverStats)}
         stats = SolverStats(**{k: solver[k] for k in known if k in solver})
-        return cls(tuple(names), tuple(trajectories), stats, str(doc.get("mission", "")))
+        mission = doc.get("mission")
+        return cls(names, trajectories, stats, str(mission) if mission else "")
+
+
+def _points_from_list(value: Any, where: str) -> FloatArray:
+    """(N+1, 3) finite control points, m."""
+    try:
+        pts = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be a list of [x, y, z] points in m") from None
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1:
+        raise ValueError(f"{where} must be a list of [x, y, z] points in m, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError(f"{where} holds a non-finite coordinate")
+    return pts
+
+
+def _vehicle_from_dict(entry: Any, where: str) -> tuple[str, Trajectory]:
+    """One vehicle of plan.json: a single Bezier curve, or K pieces with "breaks"."""
+    if not isinstance(entry, Mapping):
+        raise ValueError(f"{where} must be an object with name, t_final, control_points")
+    for key in ("name", "t_final", "control_points"):
+        if key not in entry:
+            raise ValueError(f"{where}.{key} is missing")
+    name = entry["name"]
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"{where}.name must be a non-empty string")
+    t_final = entry["t_final"]
+    if isinstance(t_final, bool) or not isinstance(t_final, int | float):
+        raise ValueError(f"{where}.t_final must be a number of seconds")
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"{where}.t_final must be finite and > 0 s, got {t_final}")
+    try:
+        if "breaks" in entry:
+            pieces = entry["control_points"]
+            if not isinstance(pieces, list) or not pieces:
+                raise ValueError(f"{where}.control_points must list K pieces of points")
+            points = np.stack(
+                [_points_from_list(p, f"{where}.control_points[{j}]") for j, p in enumerate(pieces)]
+            )
+            trajectory = Trajectory(np.array(entry["breaks"], dtype=np.float64), points)
+        else:
+            points = _points_from_list(entry["control_points"], f"{where}.control_points")
+            trajectory = Trajectory(np.array([0.0, float(t_final)]), points[None])
+    except (TypeError, ValueError) as exc:
+        message = str(exc)
+        raise ValueError(message if message.startswith(where) else f"{where}: {message}") from None
+    if abs(trajectory.duration - float(t_final)) > 1e-9 * max(1.0, float(t_final)):
+        raise ValueError(
+            f"{where}.breaks end at {trajectory.duration} s but t_final is {t_final} s"
+        )
+    return name, trajectory

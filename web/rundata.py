@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from mission.errors import BadInput
 from planner.obstacles import Box, Cylinder, Sphere
-from planner.trajectory import Trajectory, bezier_trajectory
+from planner.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from mission.spec import Mission
@@ -186,90 +186,23 @@ def _read_json(path: Path) -> Any:
         ) from None
 
 
-def _points(value: Any, where: str, path: Path) -> FloatArray:
-    try:
-        pts = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise BadInput(f"{path}: {where} must be a list of [x, y, z] points in m") from None
-    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1:
-        raise BadInput(
-            f"{path}: {where} must be a list of [x, y, z] points in m, got shape {pts.shape}"
-        )
-    if not np.all(np.isfinite(pts)):
-        raise BadInput(f"{path}: {where} holds a non-finite coordinate")
-    return pts
-
-
-def _vehicle_trajectory(entry: Any, k: int, path: Path) -> tuple[str, Trajectory]:
-    """One vehicle of plan.json: a single Bezier curve, or K pieces with "breaks"."""
-    where = f"vehicles[{k}]"
-    if not isinstance(entry, dict):
-        raise BadInput(f"{path}: {where} must be an object with name, t_final, control_points")
-    for key in ("name", "t_final", "control_points"):
-        if key not in entry:
-            raise BadInput(f"{path}: {where}.{key} is missing")
-    name = entry["name"]
-    if not isinstance(name, str) or not name:
-        raise BadInput(f"{path}: {where}.name must be a non-empty string")
-    t_final = entry["t_final"]
-    if isinstance(t_final, bool) or not isinstance(t_final, int | float):
-        raise BadInput(f"{path}: {where}.t_final must be a number of seconds")
-    if not (np.isfinite(t_final) and t_final > 0):
-        raise BadInput(f"{path}: {where}.t_final must be finite and > 0 s, got {t_final}")
-    try:
-        if "breaks" in entry:
-            pieces = entry["control_points"]
-            if not isinstance(pieces, list) or not pieces:
-                raise BadInput(f"{path}: {where}.control_points must list K pieces of points")
-            points = np.stack(
-                [_points(p, f"{where}.control_points[{j}]", path) for j, p in enumerate(pieces)]
-            )
-            breaks = np.array(entry["breaks"], dtype=np.float64)
-            trajectory = Trajectory(breaks, points)
-        else:
-            points = _points(entry["control_points"], f"{where}.control_points", path)
-            trajectory = bezier_trajectory(points, float(t_final))
-    except BadInput:
-        raise
-    except (TypeError, ValueError) as exc:
-        raise BadInput(f"{path}: {where}: {exc}") from None
-    if abs(trajectory.duration - float(t_final)) > 1e-9 * max(1.0, float(t_final)):
-        raise BadInput(
-            f"{path}: {where}.breaks end at {trajectory.duration} s but t_final is {t_final} s"
-        )
-    return name, trajectory
-
-
 def read_plan(path: Path) -> tuple[str, tuple[str, ...], tuple[Trajectory, ...]]:
     """Read plan.json (format fleetsync.plan/1): mission name, vehicle names, trajectories.
 
     Raises
     ------
     BadInput
-        The file is missing, not JSON, has another format tag, or a vehicle is malformed.
+        The file is missing, not JSON, or not a plan (``planner.Plan.from_dict``'s message).
     """
+    from planner.plan import Plan
+
     if not path.is_file():
         raise BadInput(f"{path}: no plan.json in the run folder (run `fleetsync plan` first)")
-    data = _read_json(path)
-    if not isinstance(data, dict):
-        raise BadInput(f"{path}: a plan must be a JSON object, got {type(data).__name__}")
-    tag = data.get("format")
-    if tag != PLAN_FORMAT:
-        raise BadInput(f"{path}: format is {tag!r}, expected {PLAN_FORMAT!r}")
-    vehicles = data.get("vehicles")
-    if not isinstance(vehicles, list) or not vehicles:
-        raise BadInput(f"{path}: 'vehicles' must be a non-empty list")
-    parsed = [_vehicle_trajectory(v, k, path) for k, v in enumerate(vehicles)]
-    names = tuple(name for name, _ in parsed)
-    if len(set(names)) != len(names):
-        dup = next(n for n in names if names.count(n) > 1)
-        raise BadInput(f"{path}: vehicle name {dup!r} appears more than once")
-    mission = data.get("mission", "mission")
-    return (
-        str(mission) if mission else "mission",
-        names,
-        tuple(tr for _, tr in parsed),
-    )
+    try:
+        plan = Plan.from_dict(_read_json(path))
+    except ValueError as exc:
+        raise BadInput(f"{path}: {exc}") from None
+    return plan.mission or "mission", plan.names, plan.trajectories
 
 
 # --------------------------------------------------------------------------- sim.npz

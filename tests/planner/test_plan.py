@@ -86,7 +86,10 @@ def test_evaluate_has_shape_fleet_by_time_by_axis_and_holds_arrived_vehicles():
     [
         ({"format": "other/1"}, "format"),
         ({"format": PLAN_FORMAT, "vehicles": []}, "vehicles"),
-        ({"format": PLAN_FORMAT, "vehicles": [{"name": "a"}]}, r"vehicles'\]\[0\]"),
+        (
+            {"format": PLAN_FORMAT, "vehicles": [{"name": "a"}]},
+            r"vehicles\[0\]\.t_final is missing",
+        ),
         (
             {
                 "format": PLAN_FORMAT,
