@@ -82,6 +82,21 @@ def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> Any:
     )
 
 
+# PlannerSettings fields that the planner's diagnoses name, and the mission keys that set them
+_SETTING_KEYS = {
+    "settings.ipopt_max_iter": "planner.max_iterations",
+    "settings.max_wall_time_s": "planner.max_wall_time_s",
+    "settings.margin": "planner.margin",
+}
+
+
+def _mission_keys(message: str) -> str:
+    """A planner diagnosis with its PlannerSettings names replaced by the mission's keys."""
+    for setting, key in _SETTING_KEYS.items():
+        message = message.replace(setting, key)
+    return message
+
+
 def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -> PlanOutcome:
     """Plan the mission (Problem 1) or take its given paths, then certify the result.
 
@@ -102,7 +117,7 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
     try:
         result = plan(problem, progress=progress)
     except PlanningInfeasible as exc:
-        raise NotCertified(f"mission '{m.name}' is infeasible: {exc}") from None
+        raise NotCertified(f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}") from None
     certificate = certify_trajectories(m, list(result.trajectories))
     if not certificate.feasible:
         raise NotCertified(

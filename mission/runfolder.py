@@ -102,14 +102,17 @@ class RunFolder:
         return found
 
     def prepare(self) -> None:
-        """Create the folder, refusing to overwrite earlier results unless forced."""
+        """Refuse to overwrite earlier results unless forced.
+
+        Nothing is created here: each write creates the folders it needs, so a command that
+        fails before writing (an infeasible plan, say) leaves no empty run folder behind.
+        """
         existing = self.existing_results()
         if existing and not self.force:
             raise BadInput(
                 f"{self.path}: already holds results ({', '.join(existing)}); "
                 "choose another folder with -o, or pass --force to overwrite"
             )
-        (self.path / "figures").mkdir(parents=True, exist_ok=True)
 
     def file(self, name: str) -> Path:
         return self.path / name

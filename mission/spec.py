@@ -126,6 +126,12 @@ class Vehicle(_Model):
     goal: Vec3 = Field(description="Goal position x_i(t_i*), m.")
     start_velocity: Vec3 | None = Field(None, description="Boundary velocity at the start, m/s.")
     goal_velocity: Vec3 | None = Field(None, description="Boundary velocity at the goal, m/s.")
+    start_acceleration: Vec3 | None = Field(
+        None, description="Boundary acceleration at the start, m/s^2."
+    )
+    goal_acceleration: Vec3 | None = Field(
+        None, description="Boundary acceleration at the goal, m/s^2."
+    )
     limits: Limits = Field(default_factory=Limits, description="Physical limits.")
     planning_limits: PlanningLimits = Field(
         default_factory=PlanningLimits, description="Desired limits for planning."
@@ -236,6 +242,15 @@ class PlannerSettings(_Model):
     obstacle_clearance: NonNegativeFloat = Field(
         0.5, description="Distance kept from obstacles, m."
     )
+    margin: Annotated[float, Field(ge=0.0, le=0.1)] = Field(
+        1e-3,
+        description="Relative margin the planner keeps on every limit (E (1 + margin), "
+        "v_d,max (1 - margin), ...) so that the certificate proves the plan.",
+    )
+    max_iterations: Annotated[int, Field(ge=1, le=100_000)] = Field(
+        1000, description="IPOPT iteration limit per lazy round."
+    )
+    max_wall_time_s: PositiveFloat = Field(600.0, description="IPOPT wall-time limit per round, s.")
 
 
 class OffsetStep(_Model):
@@ -364,6 +379,8 @@ class VehicleDefaults(_Model):
     model: dict[str, Any] | None = None
     start_velocity: Vec3 | None = None
     goal_velocity: Vec3 | None = None
+    start_acceleration: Vec3 | None = None
+    goal_acceleration: Vec3 | None = None
 
 
 # --------------------------------------------------------------------------- mission
@@ -531,6 +548,18 @@ def check_mission(m: Mission) -> None:
     ft = m.planner.final_time
     if ft.type == "fixed" and ft.value is None:
         raise MissionFieldError("planner.final_time.value", "a fixed final time needs a value, s")
+    if m.arrival.type == "offsets" and not m.paths:
+        if ft.type == "free" and any(d != 0 for d in m.arrival.offsets.values()):
+            raise MissionFieldError(
+                "planner.final_time", "arrival offsets need a fixed final time (type: fixed)"
+            )
+        for name, d in m.arrival.offsets.items():
+            if ft.type == "fixed" and ft.value + d <= 0:
+                raise MissionFieldError(
+                    f"arrival.offsets.{name}",
+                    f"{name} would arrive at t* + {d} = {ft.value + d:.6g} s; "
+                    "an arrival time must be > 0 s",
+                )
     if ft.type == "free" and not ft.min < ft.max:
         raise MissionFieldError("planner.final_time.max", f"must exceed min = {ft.min}")
 

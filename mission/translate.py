@@ -13,7 +13,7 @@ from coordination.networks import AllToAll, Delayed, Lossy, NetworkModel, RangeL
 from mission.errors import BadInput
 from mission.spec import BoxObstacle, CylinderObstacle, Mission, SphereObstacle
 from planner.obstacles import Box, Cylinder, Sphere
-from planner.problem import PlanningProblem
+from planner.problem import PlannerSettings, PlanningProblem
 
 __all__ = [
     "initial_gamma",
@@ -29,12 +29,8 @@ def planning_problem(m: Mission) -> PlanningProblem:
     """Problem 1 of the mission: ends, desired limits, E, arrival, geofence, obstacles."""
     ft = m.planner.final_time
     offsets = np.zeros(len(m.vehicles))
-    if m.arrival.type == "offsets":
+    if m.arrival.type == "offsets":  # check_mission keeps them with a fixed final time
         offsets = np.array([m.arrival.offsets.get(name, 0.0) for name in m.names])
-    if ft.type == "free" and np.any(offsets != 0):
-        raise BadInput(
-            "planner.final_time: arrival offsets need a fixed final time (type: fixed, value: ...)"
-        )
 
     def rows(field: str) -> np.ndarray:
         out = np.full((len(m.vehicles), 3), np.nan)
@@ -63,9 +59,16 @@ def planning_problem(m: Mission) -> PlanningProblem:
         time_weight=m.planner.time_weight,
         start_velocities=rows("start_velocity"),
         goal_velocities=rows("goal_velocity"),
+        start_accelerations=rows("start_acceleration"),
+        goal_accelerations=rows("goal_acceleration"),
         geofence=geofence,
         obstacles=tuple(planner_obstacles(m)),
         obstacle_clearance=m.planner.obstacle_clearance,
+        settings=PlannerSettings(
+            margin=m.planner.margin,
+            ipopt_max_iter=m.planner.max_iterations,
+            max_wall_time_s=m.planner.max_wall_time_s,
+        ),
     )
 
 

@@ -104,6 +104,7 @@ def test_obstacle_on_a_start_is_diagnosed(tmp_path, cli):
     r = cli("plan", f, "-o", tmp_path / "run")
     assert r.exit_code == 3
     assert "obstacle clearance" in r.stderr and "start of a" in r.stderr
+    assert not (tmp_path / "run").exists()  # a failed plan leaves no (empty) run folder
 
 
 def test_clearance_larger_than_the_room_is_diagnosed(tmp_path, cli):
@@ -221,3 +222,87 @@ def test_view_of_a_mission_file_plans_and_exports(tmp_path, cli):
     r = cli("view", SQUARE4, "--export", tmp_path / "m.html")
     assert r.exit_code == 0, r.stderr
     assert (tmp_path / "m.html").stat().st_size > 10_000
+
+
+def test_plan_prints_the_certified_table_and_writes_its_figures(tmp_path, cli):
+    from planner import Plan
+
+    out = tmp_path / "run"
+    r = cli("plan", SQUARE4, "-o", out)
+    assert r.exit_code == 0, r.stderr
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["certified"]["feasible"] is True
+    assert {p.name for p in (out / "figures").iterdir()} == {
+        "plan_paths.png",
+        "plan_speed_accel.png",
+        "plan_separation.png",
+    }
+    plan = Plan.from_dict(doc)
+    certified = {v["name"]: v for v in doc["certified"]["vehicles"]}
+    rows = {line.split("│")[1].strip(): line for line in r.stdout.splitlines() if "│" in line}
+    for name, tr in zip(plan.names, plan.trajectories, strict=True):
+        t = np.linspace(0.0, tr.duration, 4001)
+        length = np.linalg.norm(np.diff(tr.evaluate(t), axis=0), axis=1).sum()
+        cells = [c.strip() for c in rows[name].split("│")[2:-1]]
+        v = certified[name]
+        assert float(cells[0]) == pytest.approx(length, abs=0.01)  # path length, m
+        assert float(cells[1]) == pytest.approx(tr.duration, abs=1e-3)  # t*, s
+        low, high = (float(x) for x in cells[2].split(" - "))  # certified speed range, m/s
+        assert low == pytest.approx(v["speed_min_lower_mps"], abs=0.006)
+        assert high == pytest.approx(v["speed_max_upper_mps"], abs=0.006)
+        assert float(cells[3]) == pytest.approx(v["accel_max_upper_mps2"], abs=0.006)
+        assert cells[4] == v["closest_neighbour"] and cells[4] in plan.names
+        assert float(cells[5].removeprefix(">=")) == pytest.approx(
+            v["closest_separation_lower_m"], abs=6e-4
+        )
+
+
+def test_arrival_offsets_in_yaml_are_met(tmp_path, cli):
+    from planner import Plan
+
+    def change(d):
+        d["arrival"] = {"type": "offsets", "offsets": {"b": 1.0, "d": 2.0}}
+
+    out = tmp_path / "run"
+    r = cli("plan", _write_variant(tmp_path, change), "-o", out)
+    assert r.exit_code == 0, r.stderr
+    plan = Plan.from_dict(json.loads((out / "plan.json").read_text()))
+    np.testing.assert_allclose(plan.t_final, [5.0, 6.0, 5.0, 7.0])
+
+
+def test_arrival_before_the_start_is_a_field_error(tmp_path, cli):
+    def change(d):
+        d["arrival"] = {"type": "offsets", "offsets": {"c": -6.0}}
+
+    r = cli("plan", _write_variant(tmp_path, change), "-o", tmp_path / "run")
+    assert r.exit_code == 2
+    assert "arrival.offsets.c" in r.stderr and "> 0 s" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_solver_limit_names_the_mission_key_to_raise(tmp_path, cli):
+    f = _write_variant(tmp_path, lambda d: d["planner"].update(max_iterations=1))
+    r = cli("plan", f, "-o", tmp_path / "run")
+    assert r.exit_code == 3
+    assert "planner.max_iterations" in r.stderr and "settings." not in r.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_boundary_accelerations_from_yaml_are_met(tmp_path, cli):
+    from planner import Plan
+
+    def change(d):
+        d["vehicles"][0]["start_velocity"] = [1.0, 1.0, 0.0]
+        d["vehicles"][0]["start_acceleration"] = [0.5, 0.0, 0.0]
+        d["vehicle_defaults"]["goal_acceleration"] = [0.0, 0.0, 0.0]
+
+    out = tmp_path / "run"
+    r = cli("plan", _write_variant(tmp_path, change), "-o", out)
+    assert r.exit_code == 0, r.stderr
+    plan = Plan.from_dict(json.loads((out / "plan.json").read_text()))
+    a = plan.trajectories[0]
+    np.testing.assert_allclose(a.evaluate(np.array([0.0]), derivative=1)[0], [1, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(a.evaluate(np.array([0.0]), derivative=2)[0], [0.5, 0, 0], atol=1e-6)
+    for tr in plan.trajectories:
+        end = np.array([tr.duration])
+        np.testing.assert_allclose(tr.evaluate(end, derivative=2)[0], 0.0, atol=1e-6)
