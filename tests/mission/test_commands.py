@@ -306,3 +306,22 @@ def test_boundary_accelerations_from_yaml_are_met(tmp_path, cli):
     for tr in plan.trajectories:
         end = np.array([tr.duration])
         np.testing.assert_allclose(tr.evaluate(end, derivative=2)[0], 0.0, atol=1e-6)
+
+
+def test_a_plan_its_certificate_rejects_is_never_written(tmp_path, cli, monkeypatch):
+    """The planner's own check is not trusted: the independent certificate decides."""
+    import dataclasses
+
+    from mission import pipeline
+
+    real = pipeline.certify_trajectories
+
+    def rejecting(m, trajectories):
+        cert = real(m, trajectories)
+        return dataclasses.replace(cert, feasible=False, violations=("clearance: a-b 0.9 m",))
+
+    monkeypatch.setattr(pipeline, "certify_trajectories", rejecting)
+    r = cli("plan", SQUARE4, "-o", tmp_path / "run")
+    assert r.exit_code == 3
+    assert "fails its certificate" in r.stderr and "a-b 0.9 m" in r.stderr
+    assert not (tmp_path / "run" / "plan.json").exists()
