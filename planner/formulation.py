@@ -214,6 +214,12 @@ class Layout:
             np.asarray(allcols, dtype=np.int64),
         )
 
+    @property
+    def determined(self) -> NDArray[np.bool_]:
+        """Per vehicle: True if its curve has no free coordinate (fixed by t* and its
+        boundary conditions, e.g. degree 3 with both boundary velocities given)."""
+        return np.array([vm.cols.size == 0 for vm in self.maps], dtype=bool)
+
     def time_moves_points(self) -> bool:
         """True if some control point depends on t* (boundary conditions, free t*)."""
         if not self.free_time:
@@ -292,8 +298,10 @@ class Layout:
         """Y = (mat kron I3) P_i as (ymap, y0): mat (M+1, N+1)."""
         vm = self.maps[i]
         nloc = vm.cols.size
-        dense = (mat @ vm.dense.reshape(self.N + 1, 3 * nloc)).reshape(-1, nloc)
         const = (mat @ vm.const.reshape(self.N + 1, 3)).reshape(-1)
+        if nloc == 0:  # a curve fixed by its boundary conditions: Y is a constant
+            return sp.csr_matrix((const.size, self.nz)), const
+        dense = (mat @ vm.dense.reshape(self.N + 1, 3 * nloc)).reshape(-1, nloc)
         coo = sp.coo_matrix(dense)
         ymap = sp.csr_matrix(
             (coo.data, (coo.row, vm.cols[coo.col])), shape=(dense.shape[0], self.nz)

@@ -300,6 +300,7 @@ def _blocks(
         hull = table.coeffs.min(axis=1)
         keys, i_idx, j_idx, mats_i, mats_j = [], [], [], [], []
         held = layout.held_matrix()
+        fixed = layout.determined
         limit = (lim.clearance + reach[table.i] + reach[table.j]) ** 2
         for e in np.flatnonzero(hull < limit):
             i, j = int(table.i[e]), int(table.j[e])
@@ -308,6 +309,8 @@ def _blocks(
             pj = _vehicle_piece(u0, u1, float(table.ratio[j]))
             if pi is None and pj is None:
                 continue  # both at their goals: checked before the solve
+            if fixed[i] and fixed[j]:
+                continue  # two fixed curves: constant, checked before the solve
             keys.append(("pair", i, j, u0, u1))
             i_idx.append(i)
             j_idx.append(j)
@@ -325,7 +328,7 @@ def _blocks(
                     lim.clearance,
                 )
             )
-    for i in np.flatnonzero(state.dynamics_on):
+    for i in np.flatnonzero(state.dynamics_on & ~layout.determined):
         g = state.vehicle_grid[i]
         for t0, t1 in itertools.pairwise(g):
             piece = (float(t0), float(t1))
@@ -353,7 +356,7 @@ def _obstacle_blocks(
 ) -> list[SquaredNormBlock | SquaredNormBatch | LinearBlock]:
     out: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = []
     big_n = layout.N
-    for i in range(layout.n):
+    for i in map(int, np.flatnonzero(~layout.determined)):
         g = state.obstacle_grid[i]
         for t0, t1 in itertools.pairwise(g):
             piece = (float(t0), float(t1))
@@ -482,6 +485,106 @@ def _tightness_splits(
     return out
 
 
+def _check_determined(
+    p: PlanningProblem, layout: Layout, points: FloatArray, durations: FloatArray
+) -> None:
+    """Certified checks of the curves that have no free coordinate (``Layout.determined``).
+
+    Such a curve is fixed by its end points, boundary conditions and t* (fixed), so the NLP
+    cannot change it: it gets no rows of its own (a constant row whose coefficient hull is
+    conservative could make the NLP infeasible for a curve that meets the limit), and it is
+    checked here instead against the desired limits, with the same certified extrema as
+    the final check. Its pairs with free vehicles keep their rows; a pair of two determined
+    curves is constant, gets no rows, and is checked here too.
+
+    Raises
+    ------
+    PlanningInfeasible
+        Naming the limit and every determined vehicle that violates it.
+    """
+    fixed = np.flatnonzero(layout.determined)
+    if fixed.size == 0:
+        return
+    names = p.names
+    v_up, v_low, a_up = _dynamics_extrema(points[fixed], durations[fixed])
+    for label, bad, value, limit in (
+        ("max speed (1a)", v_up > p.v_max[fixed], v_up, p.v_max[fixed]),
+        ("min speed (1a)", v_low < p.v_min[fixed], v_low, p.v_min[fixed]),
+        ("max acceleration (1b)", a_up > p.a_max[fixed], a_up, p.a_max[fixed]),
+    ):
+        if np.any(bad):
+            k = int(np.flatnonzero(bad)[0])
+            raise PlanningInfeasible(
+                label,
+                [names[fixed[q]] for q in np.flatnonzero(bad)],
+                f"the curve of {names[fixed[k]]} is fixed by its end points, boundary "
+                f"velocities and t* (no free control point at degree {p.degree}), and its "
+                f"certified bound is {value[k]:.6g}, limit {limit[k]:g}",
+                "raise the degree (free control points), change the boundary velocities or "
+                "the final time, or relax the limit",
+            )
+    suggestion = "raise the degree (free control points) or change the boundary velocities"
+    if fixed.size > 1:
+        # pairs of two fixed curves, on the shared time grid (arrivals are breaks)
+        u = durations[fixed] / float(np.max(durations))
+        grid = np.unique(np.r_[np.linspace(0.0, 1.0, p.pieces + 1), u[u < 1.0]])
+        table = _pair_table(fixed.size, grid, {}, points[fixed], durations[fixed])
+        lower, upper, tau = bz.certified_minimum_batch(table.coeffs, 1e-7 * p.clearance**2)
+        bad = lower < p.clearance**2
+        if np.any(bad):
+            k = int(np.argmin(lower))
+            i, j = int(fixed[table.i[k]]), int(fixed[table.j[k]])
+            t_at = (table.u0[k] + tau[k] * (table.u1[k] - table.u0[k])) * table.t_max
+            who = sorted(
+                {names[fixed[q]] for q in np.r_[table.i[bad], table.j[bad]]},
+                key=names.index,
+            )
+            raise PlanningInfeasible(
+                "clearance (3)",
+                who,
+                f"the curves of {names[i]} and {names[j]} are fixed (no free control point) "
+                f"and come {np.sqrt(max(upper[k], 0.0)):.4g} m apart near t = {t_at:.3f} s, "
+                f"E = {p.clearance:g} m",
+                suggestion + ", or reduce E",
+            )
+    if p.geofence is not None:
+        lo, hi = p.geofence
+        coords = points[fixed].transpose(0, 2, 1).reshape(-1, layout.N + 1)  # (f*3, N+1)
+        c_lo, _, _ = bz.certified_minimum_batch(coords, 1e-9)
+        _, c_hi, _ = bz.certified_maximum_batch(coords, 1e-9)
+        out = (c_lo.reshape(-1, 3) < lo - 1e-6) | (c_hi.reshape(-1, 3) > hi + 1e-6)
+        bad = np.flatnonzero(out.any(axis=1))
+        if bad.size:
+            raise PlanningInfeasible(
+                "geofence",
+                [names[fixed[q]] for q in bad],
+                f"the fixed curve of {names[fixed[bad[0]]]} (no free control point) leaves the "
+                f"geofence {lo.tolist()} .. {hi.tolist()} m",
+                suggestion + ", or enlarge the geofence",
+            )
+    # obstacles: the control-point box of each of 256 pieces bounds the piece (convex hull)
+    pieces = np.linspace(0.0, 1.0, 257)
+    for q in fixed:
+        parts = np.stack(
+            [
+                restriction(layout.N, float(a), float(b)) @ points[q]
+                for a, b in itertools.pairwise(pieces)
+            ]
+        )
+        lo_b, hi_b = parts.min(axis=1), parts.max(axis=1)
+        for k, ob in enumerate(p.obstacles):
+            d = float(np.min(ob.box_distance(lo_b, hi_b)))
+            if d < p.obstacle_clearance or d <= 0.0:
+                raise PlanningInfeasible(
+                    "obstacle clearance",
+                    [names[q]],
+                    f"the fixed curve of {names[q]} (no free control point) comes within "
+                    f"{d:.4g} m (certified lower bound) of obstacle {k} "
+                    f"({type(ob).__name__.lower()}), required {p.obstacle_clearance:g} m",
+                    suggestion + ", or move the obstacle",
+                )
+
+
 # --------------------------------------------------------------------------- main entry
 
 
@@ -523,6 +626,7 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
     points = layout.points(z)
     durations = layout.durations(z)
     t_check = time.perf_counter()
+    _check_determined(p, layout, points, durations)
     grid = np.linspace(0.0, 1.0, p.pieces + 1)
     arrivals = durations / durations.max()
     grid = np.unique(np.r_[grid, arrivals[arrivals < 1.0]])

@@ -1,0 +1,103 @@
+"""planner.plan with curves that have no free control point (degree 3, both velocities given)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import PlanningInfeasible, PlanningProblem, plan
+from planner.obstacles import Sphere
+from planner.scenarios import certify_arguments
+from verify.plan_check import certify_plan
+
+V = np.array([[2.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+
+
+def _parallel(**changes) -> PlanningProblem:
+    """Two vehicles flying 10 m along x, 5 m apart, at 2 m/s at both ends (degree 3)."""
+    args = dict(
+        names=("a", "b"),
+        starts=np.array([[0.0, 0.0, 5.0], [0.0, 5.0, 5.0]]),
+        goals=np.array([[10.0, 0.0, 5.0], [10.0, 5.0, 5.0]]),
+        v_min=0.3,
+        v_max=5.0,
+        a_max=4.0,
+        clearance=1.0,
+        degree=3,
+        t_final=5.0,
+        objective="energy",
+        start_velocities=V,
+        goal_velocities=V,
+    )
+    args.update(changes)
+    return PlanningProblem(**args)
+
+
+def _determined_points(p: PlanningProblem, i: int) -> np.ndarray:
+    """P0, P0 + v0 T / 3, P3 - v3 T / 3, P3 of a cubic."""
+    t = p.t_final
+    return np.array(
+        [
+            p.starts[i],
+            p.starts[i] + p.start_velocities[i] * t / 3.0,
+            p.goals[i] - p.goal_velocities[i] * t / 3.0,
+            p.goals[i],
+        ]
+    )
+
+
+def test_fully_determined_curves_are_planned_as_given_and_certified():
+    problem = _parallel()
+    result = plan(problem)
+    for i, tr in enumerate(result.trajectories):
+        np.testing.assert_allclose(tr.control_points[0], _determined_points(problem, i), atol=1e-12)
+    cert = certify_plan(list(result.trajectories), **certify_arguments(problem))
+    assert cert.feasible, cert.violations
+
+
+def test_a_free_curve_is_planned_around_a_determined_one():
+    # b crosses a's fixed straight line; only b can move (its goal velocity is free)
+    problem = _parallel(
+        starts=np.array([[0.0, 0.0, 5.0], [5.0, -5.0, 5.0]]),
+        goals=np.array([[10.0, 0.0, 5.0], [5.0, 5.0, 5.0]]),
+        start_velocities=np.array([[2.0, 0.0, 0.0], [0.0, 2.0, 0.0]]),
+        goal_velocities=np.array([[2.0, 0.0, 0.0], [np.nan] * 3]),
+    )
+    result = plan(problem)
+    np.testing.assert_allclose(
+        result.trajectories[0].control_points[0], _determined_points(problem, 0), atol=1e-12
+    )
+    cert = certify_plan(list(result.trajectories), **certify_arguments(problem))
+    assert cert.feasible, cert.violations
+
+
+@pytest.mark.parametrize(
+    ("changes", "constraint", "vehicles"),
+    [
+        # 4 m/s at both ends over 10 m in 5 s: the cubic overshoots, |x''| = 2.4 m/s^2
+        (
+            {
+                "start_velocities": np.array([[4.0, 0.0, 0.0], [2.0, 0.0, 0.0]]),
+                "goal_velocities": np.array([[4.0, 0.0, 0.0], [2.0, 0.0, 0.0]]),
+                "a_max": 1.0,
+            },
+            "max acceleration (1b)",
+            {"a"},
+        ),
+        # the two fixed straight lines cross at t = 2.5 s
+        (
+            {"goals": np.array([[10.0, 5.0, 5.0], [10.0, 0.0, 5.0]])},
+            "clearance (3)",
+            {"a", "b"},
+        ),
+        ({"obstacles": (Sphere(np.array([5.0, 0.0, 5.0]), 0.5),)}, "obstacle clearance", {"a"}),
+    ],
+    ids=["accel", "clearance", "obstacle"],
+)
+def test_a_determined_curve_that_violates_a_limit_is_named(changes, constraint, vehicles):
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(_parallel(**changes))
+    err = info.value
+    assert err.constraint == constraint
+    assert set(err.vehicles) == vehicles
+    assert "fixed" in err.detail and "degree" in err.suggestion
