@@ -13,7 +13,9 @@ description: Flight test of Fig. 10 - phase-on-orbit changes between two vehicle
 seed: 3
 
 vehicle_defaults:
-  limits: {v_min: 0.0, v_max: 3.0, a_max: 4.0}
+  # a_max: a Crazyflie's thrust-to-weight of 2.3 allows about 20 m/s^2 at constant height;
+  # catching up a quarter revolution with the flight test's gains commands about 9.5 m/s^2
+  limits: {v_min: 0.0, v_max: 3.0, a_max: 12.0}
   planning_limits: {v_min: 0.5, v_max: 1.2, a_max: 0.8}
   model: {type: quadrotor, preset: crazyflie}
 

@@ -256,10 +256,12 @@ def write_simulation(run: RunFolder, m: Mission, outcome: Any) -> None:
 def command_simulate(mission_path: Path, out: Path | None, force: bool, console: Console) -> None:
     """``fleetsync simulate``: plan (or take the given paths), simulate, write the results."""
     from mission.pipeline import plan_mission
+    from mission.simulate import check_simulation
 
     m, run, stages = _start(mission_path, out, force, console)
     with stages.stage("plan", "planning trajectories"):
         outcome = plan_mission(m)
+    check_simulation(m, list(outcome.plan.trajectories))
     write_mission(run, m)
     write_plan(run, m, outcome)
     sim = run_simulation(m, list(outcome.plan.trajectories), stages)
@@ -489,15 +491,17 @@ def command_run(
     """``fleetsync run``: plan, certify, simulate, figures and report.md in one folder."""
     from mission.pipeline import plan_mission
     from mission.report import mission_report
+    from mission.simulate import check_simulation
 
     _check_rho(rho)
     m, run, stages = _start(mission_path, out, force, console)
-    write_mission(run, m)
     with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)"):
         outcome = plan_mission(m)
+    check_simulation(m, list(outcome.plan.trajectories))
     console.print(plan_table(outcome))
     for line in plan_summary_lines(outcome):
         console.print(line)
+    write_mission(run, m)
     write_plan(run, m, outcome)
     cert = run_certify(m, outcome, stages, rho=rho, tune=False)
     console.print(certificate_table(cert.table))

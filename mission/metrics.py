@@ -5,10 +5,16 @@ order of ``names``; ``None`` where a quantity does not exist):
 
 Coordination (law (20), Section III-A)
     ``initial_gamma_spread_s``    max_ij |e_i - e_j| at the first sample, e = gamma - o (s)
-    ``coordination_threshold_s``  1 % of it (1e-9 s if the fleet starts coordinated)
+    ``peak_gamma_spread_s``       the largest spread of the run (s); the initial one unless
+                                  an offset switch or a disturbance later pulls the fleet apart
+    ``coordination_threshold_s``  1 % of the peak spread, at least 1e-9 s
     ``coordination_time_s``       first sample time after which the spread stays below the
                                   threshold to the end of the run; None if it never does
     ``coordinated``               whether that happened
+    ``offset_switch_times_s``     times at which the desired offsets o(t) change
+    ``settling_times_s``          per switch, how long the spread takes to stay below 1 % of
+                                  its peak after that switch (until the next one); None for a
+                                  switch the fleet does not settle from (Fig. 10b)
     ``max_gamma_spread_final``    the spread at the last sample (s)
     ``max_x_tc_norm``, ``final_x_tc_norm``
                                   ||x_TC|| = ||[xi; z]||, xi = Q (gamma - o) (18),
@@ -54,7 +60,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from coordination.graphs import q_matrix
 
-__all__ = ["coordination_time", "gamma_spread", "simulation_metrics", "x_tc_norm"]
+__all__ = [
+    "coordination_time",
+    "gamma_spread",
+    "settling_times",
+    "simulation_metrics",
+    "x_tc_norm",
+]
 
 _COORDINATED_FRACTION = 0.01
 _ABS_THRESHOLD_S = 1e-9
@@ -105,10 +117,12 @@ def gamma_spread(gamma: ArrayLike, offsets: ArrayLike | None = None) -> NDArray[
 def coordination_time(
     t: ArrayLike, spread: ArrayLike, fraction: float = _COORDINATED_FRACTION
 ) -> tuple[float | None, float]:
-    """First sample time after which spread stays below fraction * spread[0].
+    """First sample time after which spread stays below fraction * max(spread).
 
-    Returns (time or None if the last sample is not below, threshold). A fleet that starts
-    coordinated (spread[0] = 0) uses an absolute threshold of 1e-9 s.
+    The reference is the largest spread of the run: the initial one for a fleet that starts
+    apart (Section V), and the disagreement an offset switch or a disturbance causes for a
+    fleet that starts coordinated (the flight test, Fig. 10). Returns (time or None if the
+    last sample is not below, threshold); the threshold is at least 1e-9 s.
     """
     tt = np.asarray(t, dtype=np.float64)
     s = np.asarray(spread, dtype=np.float64)
@@ -116,13 +130,40 @@ def coordination_time(
         raise ValueError(f"t and spread must be 1-D of equal length, got {tt.shape}, {s.shape}")
     if not 0 < fraction < 1:
         raise ValueError(f"fraction must be in (0, 1), got {fraction}")
-    threshold = fraction * s[0] if s[0] > 0 else _ABS_THRESHOLD_S
+    peak = float(np.nanmax(s)) if np.any(np.isfinite(s)) else 0.0
+    threshold = max(fraction * peak, _ABS_THRESHOLD_S)  # below 1 ns is rounding, not disagreement
     below = s < threshold  # NaN (a diverged run) counts as not below
     if not below[-1]:
         return None, float(threshold)
     above = np.flatnonzero(~below)
     k = int(above[-1]) + 1 if above.size else 0
     return float(tt[k]), float(threshold)
+
+
+def settling_times(
+    t: ArrayLike, spread: ArrayLike, offsets: ArrayLike | None
+) -> tuple[list[float], list[float | None]]:
+    """Switch times of the desired offsets, and how long the fleet takes to settle after each.
+
+    Between one switch and the next, the settling time is :func:`coordination_time` of that
+    stretch of the spread, counted from the switch; None if the fleet is not settled when the
+    next switch (or the end of the run) comes.
+    """
+    tt = np.asarray(t, dtype=np.float64)
+    s = np.asarray(spread, dtype=np.float64)
+    if offsets is None:
+        return [], []
+    o = np.asarray(offsets, dtype=np.float64)
+    starts = np.flatnonzero(np.any(o[1:] != o[:-1], axis=1)) + 1
+    if starts.size == 0:
+        return [], []
+    ends = np.append(starts[1:], tt.size)
+    times, settle = [], []
+    for a, b in zip(starts, ends, strict=True):
+        done, _ = coordination_time(tt[a:b], s[a:b])
+        times.append(float(tt[a]))
+        settle.append(None if done is None else float(done - tt[a]))
+    return times, settle
 
 
 def x_tc_norm(
@@ -287,6 +328,7 @@ def simulation_metrics(
 
     spread = gamma_spread(g, off)
     t_coord, threshold = coordination_time(tt, spread)
+    switch_times, settle = settling_times(tt, spread, off)
     xtc = x_tc_norm(g, gd, off)
 
     arrivals = _arrival_times(tt, g, tfin)
@@ -314,9 +356,12 @@ def simulation_metrics(
         "all_finite": finite,
         # coordination
         "initial_gamma_spread_s": _f(spread[0]),
+        "peak_gamma_spread_s": _f(np.nanmax(spread)) if np.any(np.isfinite(spread)) else None,
         "coordination_threshold_s": _f(threshold),
         "coordination_time_s": t_coord,
         "coordinated": t_coord is not None,
+        "offset_switch_times_s": switch_times,
+        "settling_times_s": settle,
         "max_gamma_spread_final": _f(spread[-1]),
         "max_x_tc_norm": _f(np.nanmax(xtc)) if np.any(np.isfinite(xtc)) else None,
         "final_x_tc_norm": _f(xtc[-1]),

@@ -28,7 +28,7 @@ from mission.closed_loop import SE3Follower, SimulationLog, simulate_closed_loop
 from mission.metrics import simulation_metrics
 from mission.spec import Disturbance, Mission, QuadrotorModel
 from mission.translate import (
-    check_qos_window,
+    check_time_settings,
     initial_gamma,
     initial_gamma_dot,
     network_model,
@@ -131,6 +131,16 @@ def simulation_duration(m: Mission, trajectories: Sequence[Trajectory]) -> float
     return float(max(tr.duration for tr in trajectories) + 2.0)
 
 
+def simulation_step(m: Mission) -> float:
+    """The integration step: the mission's, or 1 ms for SE(3) following and 10 ms ideal."""
+    return m.simulation.step_s or (1e-3 if m.following.type == "se3" else 1e-2)
+
+
+def check_simulation(m: Mission, trajectories: Sequence[Trajectory]) -> None:
+    """Refuse (BadInput) time settings that cannot work on these paths, before any writing."""
+    check_time_settings(m, simulation_duration(m, trajectories), simulation_step(m))
+
+
 def simulate_mission(
     m: Mission,
     trajectories: Sequence[Trajectory],
@@ -160,17 +170,17 @@ def simulate_mission(
         if use_alpha is not None:
             changes["coordination"] = m.coordination.model_copy(update={"use_alpha": use_alpha})
         m = m.model_copy(update=changes)
+    check_simulation(m, trajectories)
     duration = simulation_duration(m, trajectories)
-    check_qos_window(m, duration)
+    step = simulation_step(m)
+    is_se3 = m.following.type == "se3"
     n = len(m.vehicles)
     times, values = offset_schedule_arrays(m)
     offsets = OffsetSchedule(times, values)
     leader = None
     if m.coordination.leader:
         leader = VirtualLeader([m.names.index(name) for name in m.coordination.leader], n)
-    is_se3 = m.following.type == "se3"
     follow: Any = se3_follower(m, duration) if is_se3 else "ideal"
-    step = m.simulation.step_s or (1e-3 if is_se3 else 1e-2)
     log_dt = 1.0 / m.simulation.log_rate_hz
     log_dt = max(step, round(log_dt / step) * step)
     c = m.coordination

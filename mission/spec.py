@@ -53,6 +53,7 @@ __all__ = [
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegativeFloat = Annotated[float, Field(ge=0)]
+NonNegativeInt = Annotated[int, Field(ge=0, le=2**63 - 1)]  # a seed
 
 
 class MissionFieldError(ValueError):
@@ -301,7 +302,7 @@ class Network(_Model):
         0.2, description="Probability that a link drops per update, for type lossy."
     )
     update_period_s: PositiveFloat = Field(0.1, description="Update period of a lossy network, s.")
-    seed: int = Field(0, description="Seed of the link drops.")
+    seed: NonNegativeInt = Field(0, description="Seed of the link drops.")
     schedule: list[ScheduleInterval] = Field(
         default_factory=list, description="Intervals of links for type schedule."
     )
@@ -326,7 +327,7 @@ class Disturbance(_Model):
 class Disturbances(_Model):
     thrust: Disturbance = Field(default_factory=Disturbance, description="On total thrust, N.")
     moment: Disturbance = Field(default_factory=Disturbance, description="On body moments, N m.")
-    seed: int = Field(0, description="Seed of random disturbances.")
+    seed: NonNegativeInt = Field(0, description="Seed of random disturbances.")
 
 
 class InitialOffset(_Model):
@@ -418,7 +419,9 @@ class Mission(_Model):
 
     name: str = Field("mission", min_length=1, max_length=128, description="Mission name.")
     description: str = Field("", description="Free text.")
-    seed: int = Field(0, description="Master seed (used where a stage has none of its own).")
+    seed: NonNegativeInt = Field(
+        0, description="Master seed (used where a stage has none of its own)."
+    )
     vehicle_defaults: VehicleDefaults = Field(
         default_factory=VehicleDefaults, description="Settings shared by all vehicles."
     )
@@ -595,6 +598,8 @@ def check_mission(m: Mission) -> None:
     for k, name in enumerate(c.leader):
         if name not in seen:
             raise MissionFieldError(f"coordination.leader[{k}]", _unknown_vehicle(name, m.names))
+        if name in c.leader[:k]:
+            raise MissionFieldError(f"coordination.leader[{k}]", f"'{name}' is listed twice")
 
     net = m.network
     if net.type == "schedule" and not net.schedule:

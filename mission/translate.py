@@ -168,10 +168,31 @@ def offset_schedule_arrays(m: Mission) -> tuple[NDArray[np.float64], NDArray[np.
     return np.array([*times, np.inf]), np.array(values)
 
 
-def check_qos_window(m: Mission, mission_duration_s: float) -> None:
-    """The QoS window T of (17) must fit in the mission."""
+def check_time_settings(m: Mission, mission_duration_s: float, step_s: float) -> None:
+    """Times that must fit in the simulated mission (known only once the paths are).
+
+    The QoS window T of (17) and a communication delay must be shorter than the mission; the
+    integration step must leave at least ten steps, and a delay must be at least one step
+    (it is held in whole steps).
+    """
     if m.network.qos_window_s > mission_duration_s:
         raise BadInput(
             f"network.qos_window_s: the QoS window T = {m.network.qos_window_s:g} s is longer "
             f"than the mission ({mission_duration_s:.3g} s)"
+        )
+    if step_s > mission_duration_s / 10.0:
+        raise BadInput(
+            f"simulation.step_s: a {step_s:g} s step leaves fewer than ten steps in the "
+            f"{mission_duration_s:.3g} s mission"
+        )
+    delay = m.network.delay_s
+    if delay >= mission_duration_s:
+        raise BadInput(
+            f"network.delay_s: a {delay:g} s delay is not shorter than the mission "
+            f"({mission_duration_s:.3g} s)"
+        )
+    if 0.0 < delay < step_s:
+        raise BadInput(
+            f"network.delay_s: a {delay:g} s delay is shorter than one {step_s:g} s step "
+            "(delays are held in whole steps); use 0 or at least the step"
         )

@@ -211,11 +211,23 @@ def test_certify_command_with_tuning(tmp_path, cli):
     assert "coordination certificates" in r.stdout
 
 
-def test_qos_window_longer_than_the_mission(tmp_path, cli):
-    f = _write_variant(tmp_path, lambda d: d["network"].update(qos_window_s=50.0))
-    r = cli("simulate", f, "-o", tmp_path / "run")
-    assert r.exit_code == 2
-    assert "network.qos_window_s" in r.stderr and "longer than the mission" in r.stderr
+@pytest.mark.parametrize(
+    ("change", "field", "words"),
+    [
+        (lambda d: d["network"].update(qos_window_s=50.0), "network.qos_window_s", "longer"),
+        (lambda d: d["network"].update(delay_s=1e6), "network.delay_s", "not shorter"),
+        (lambda d: d["network"].update(delay_s=0.0049), "network.delay_s", "one 0.01 s step"),
+        (lambda d: d["simulation"].update(step_s=10.0), "simulation.step_s", "ten steps"),
+        (lambda d: d["network"].update(type="lossy", seed=-1), "network.seed", "greater than"),
+        (lambda d: d["coordination"].update(leader=["a", "a"]), "leader[1]", "twice"),
+    ],
+)
+def test_times_and_seeds_that_cannot_work_are_field_errors(tmp_path, cli, change, field, words):
+    """Checks that need the mission's length run before anything is simulated or written."""
+    r = cli("simulate", _write_variant(tmp_path, change), "-o", tmp_path / "run")
+    assert r.exit_code == 2, r.stderr
+    assert field in r.stderr and words in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_view_of_a_mission_file_plans_and_exports(tmp_path, cli):

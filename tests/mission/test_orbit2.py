@@ -50,10 +50,17 @@ def test_phase_error_converges_after_each_switch(orbit2_run):
         assert abs(_phase_deg(log, just_after) - target) > 10.0  # a real step to follow
         assert abs(_phase_deg(log, settled) - target) < 2.0
         assert abs(desired[settled] - target) < 0.01  # the YAML rounds pi to 3.1416
-    assert orbit2_run.metrics["separation_ok"]
-    # catching up a quarter revolution stays within the vehicles' speed limit, and the
-    # fleet is back at the nominal pace at the end
-    assert orbit2_run.metrics["speed_limit_ok"]
+    m = orbit2_run.metrics
+    assert m["separation_ok"]
+    # the fleet starts coordinated: each switch is what it settles from (Fig. 10b)
+    assert m["offset_switch_times_s"] == pytest.approx(switches, abs=0.01)
+    assert all(s is not None and 1.0 < s < 8.0 for s in m["settling_times_s"])
+    assert m["coordinated"] and m["coordination_time_s"] == pytest.approx(
+        90.0 + m["settling_times_s"][-1], abs=0.01
+    )
+    # catching up a quarter revolution stays within the vehicles' speed and acceleration
+    # limits, and the fleet is back at the nominal pace at the end
+    assert m["speed_limit_ok"] and m["accel_limit_ok"]
     assert np.allclose(log.gamma_dot[-1], 1.0, atol=1e-3)
 
 
