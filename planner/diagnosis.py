@@ -12,20 +12,25 @@ The pre-checks are necessary conditions (a violated one proves infeasibility):
 - rest to rest over a distance L in time t needs an acceleration of at least 4 L / t^2 at
   some instant (the bang-bang bound).
 
-After an IPOPT failure (or a result the planner's own check rejects) every row is evaluated
-at IPOPT's last iterate and the worst violated group names the constraint, the vehicles and
-what to relax. A failure is never returned as a plan.
+After an IPOPT failure the planner measures IPOPT's last point against the desired limits
+themselves (:class:`Violation`: certified extrema and attained values, not the Bernstein
+coefficient rows, which are sufficient conditions with a planning margin and can be violated
+by a point that meets every limit). Only a limit that the point actually violates is blamed;
+a point that violates none is a solver stop (an iteration or time limit, or another IPOPT
+failure), and the diagnosis names IPOPT's status and the setting to raise. A failure is never
+returned as a plan.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.constraints import NlpStructure, row_values
 from planner.problem import PlanningInfeasible, PlanningProblem
 
-__all__ = ["diagnose", "pre_check"]
+__all__ = ["Violation", "diagnose", "pre_check", "solver_stop"]
 
 FloatArray = NDArray[np.float64]
 
@@ -165,83 +170,101 @@ _SUGGEST = {
     "accel": "give more time (final time) or raise a_d,max",
     "obstacle": "lower the obstacle clearance, move the obstacle, or give the vehicle more room",
     "geofence": "enlarge the geofence or change the boundary velocities",
-    "time": "widen the bounds of the free final time",
 }
-_NAME = {
+NAMES = {
     "pair": "clearance (3)",
     "speed_max": "max speed (1a)",
     "speed_min": "min speed (1a)",
     "accel": "max acceleration (1b)",
     "obstacle": "obstacle clearance",
     "geofence": "geofence",
-    "time": "final time",
 }
+#: IPOPT statuses that mean it stopped on a limit of its own, not on the problem
+LIMIT_STATUSES = {
+    "Maximum_Iterations_Exceeded": "settings.ipopt_max_iter",
+    "Maximum_WallTime_Exceeded": "settings.max_wall_time_s",
+    "Maximum_CpuTime_Exceeded": "settings.max_wall_time_s",
+}
+
+
+@dataclass(frozen=True)
+class Violation:
+    """A desired limit that a point actually violates (an attained value beyond the limit).
+
+    Attributes
+    ----------
+    kind : str
+        ``pair``, ``speed_max``, ``speed_min``, ``accel``, ``obstacle`` or ``geofence``.
+    amount : float
+        Relative violation, > 0: 1 - d / E, v / v_d,max - 1, 1 - v / v_d,min, a / a_d,max - 1,
+        (c - d) / max(c, E) for an obstacle clearance c, excess / max(E, 1 m) for the geofence.
+    vehicles : tuple of int
+        Every vehicle that violates this limit at the point.
+    detail : str
+        The worst instance, in SI units.
+    """
+
+    kind: str
+    amount: float
+    vehicles: tuple[int, ...]
+    detail: str
+
+
+def _limit_hint(status: str, p: PlanningProblem) -> str:
+    field = LIMIT_STATUSES.get(status)
+    if field is None:
+        return ""
+    value = getattr(p.settings, field.split(".", 1)[1])
+    return f"raise {field} (now {value:g}, IPOPT stopped on it), or "
+
+
+def solver_stop(p: PlanningProblem, status: str, iterations: int) -> PlanningInfeasible:
+    """IPOPT stopped without a plan, and its last point violates none of the limits."""
+    field = LIMIT_STATUSES.get(status)
+    if field is not None:
+        value = getattr(p.settings, field.split(".", 1)[1])
+        suggestion = f"raise {field} (now {value:g})"
+        other = (
+            "settings.max_wall_time_s"
+            if field == "settings.ipopt_max_iter"
+            else "settings.ipopt_max_iter"
+        )
+        suggestion += f" or {other}"
+        why = "stopped on its limit before it converged"
+    else:
+        suggestion = (
+            "raise settings.ipopt_max_iter or settings.max_wall_time_s, or relax the limits "
+            "slightly (or lower settings.margin)"
+        )
+        why = "ended without a plan that meets the certified conditions with their margin"
+    return PlanningInfeasible(
+        "solver (IPOPT)",
+        [],
+        f"IPOPT {why}, with status {status} after {iterations} iterations; its last point "
+        "violates none of the limits (clearance, speed, acceleration, obstacles, geofence), "
+        "so nothing shows the problem infeasible",
+        suggestion,
+    )
 
 
 def diagnose(
     p: PlanningProblem,
-    st: NlpStructure,
-    z: FloatArray,
     status: str,
     iterations: int,
-    pair_floor: float | None = None,
+    violations: list[Violation],
 ) -> PlanningInfeasible:
-    """The diagnosis of a failed solve at IPOPT's last iterate z (module docstring).
+    """The diagnosis of a failed solve from the limits its last point violates.
 
-    Parameters
-    ----------
-    pair_floor : float, optional
-        The smallest certified separation of the last iterate, m, quoted for clearance.
+    The worst relative violation is blamed, with every vehicle that violates that limit;
+    with no violation it is a solver stop (:func:`solver_stop`). A status that is an IPOPT
+    limit (iterations, time) adds the setting to raise to the suggestion.
     """
-    g = row_values(st, z)
-    with np.errstate(invalid="ignore"):
-        low = np.where(np.isfinite(st.lb), st.lb - g, 0.0)
-        high = np.where(np.isfinite(st.ub), g - st.ub, 0.0)
-    worst: dict[str, tuple[float, tuple, str]] = {}
-    involved: dict[str, set[int]] = {}
-    for b, key in enumerate(st.keys):
-        rows = st.rows_of(b)
-        lo_v = float(np.max(low[rows], initial=0.0))
-        hi_v = float(np.max(high[rows], initial=0.0))
-        v = max(lo_v, hi_v)
-        if v <= 1e-6:
-            continue
-        kind = str(key[0])
-        if kind == "speed":
-            kind = "speed_max" if hi_v >= lo_v else "speed_min"
-        if kind == "pair":
-            involved.setdefault(kind, set()).update((int(key[1]), int(key[2])))
-        if v > worst.get(kind, (0.0, (), ""))[0]:
-            worst[kind] = (v, key, kind)
-    if not worst:
-        return PlanningInfeasible(
-            "solver",
-            [],
-            f"IPOPT stopped with status {status} after {iterations} iterations although every "
-            "condition holds at its last iterate",
-            "raise the iteration limit (settings.ipopt_max_iter) or relax the limits slightly",
-        )
-    order = ("pair", "obstacle", "speed_max", "accel", "speed_min", "geofence", "time")
-    kind = max(worst, key=lambda k: (worst[k][0], -order.index(k) if k in order else 0))
-    v, key, _ = worst[kind]
+    if not violations:
+        return solver_stop(p, status, iterations)
+    worst = max(violations, key=lambda v: v.amount)
     names = p.names
-    vehicles: list[str] = []
-    detail = ""
-    if kind == "pair":
-        i, j = int(key[1]), int(key[2])
-        vehicles = [names[k] for k in sorted(involved.get("pair", {i, j}))]
-        got = p.clearance * np.sqrt(max(1.0 - v, 0.0)) if pair_floor is None else pair_floor
-        detail = (
-            f"IPOPT ({status}) could not keep {names[i]} and {names[j]} E = {p.clearance:g} m "
-            f"apart (at its last point the closest pair is {got:.4g} m apart)"
-        )
-    else:
-        i = int(key[1]) if len(key) > 1 and isinstance(key[1], (int, np.integer)) else -1
-        if i >= 0:
-            vehicles = [names[i]]
-        detail = f"IPOPT ({status}) ended with this condition violated by {v:.3g} (relative)"
-        if kind.startswith("speed") or kind == "accel":
-            detail += f" for {names[i]}"
-        if kind == "obstacle":
-            detail += f" for {names[i]} and obstacle {int(key[2])}"
-    return PlanningInfeasible(_NAME.get(kind, kind), vehicles, detail, _SUGGEST.get(kind, ""))
+    vehicles = [names[i] for i in sorted(worst.vehicles)]
+    detail = f"IPOPT ({status}, {iterations} iterations) ended at a point where {worst.detail}"
+    return PlanningInfeasible(
+        NAMES[worst.kind], vehicles, detail, _limit_hint(status, p) + _SUGGEST[worst.kind]
+    )

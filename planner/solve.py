@@ -49,7 +49,7 @@ from planner.constraints import (
     assemble,
     build_solver,
 )
-from planner.diagnosis import diagnose, pre_check
+from planner.diagnosis import Violation, diagnose, pre_check
 from planner.formulation import Layout, restriction
 from planner.initial_guess import initial_guess, initial_t_final
 from planner.plan import Plan, SolverStats
@@ -585,6 +585,128 @@ def _check_determined(
                 )
 
 
+def _violations(
+    p: PlanningProblem, state: _State, points: FloatArray, durations: FloatArray
+) -> list[Violation]:
+    """The desired limits the curves actually violate (attained values beyond the limit).
+
+    Clearance: the attained value of the certified pair minima (its upper end); speed and
+    acceleration: the attained ends of the certified extrema; obstacles and the geofence:
+    dense samples. A coefficient row that fails while the curve meets the limit is not a
+    violation (the rows are sufficient conditions with the planning margin).
+    """
+    names, out = p.names, []
+    e = p.clearance
+    if p.n > 1:
+        table = _pair_table(p.n, state.grid, state.pair_grids, points, durations)
+        near = np.flatnonzero(table.coeffs.min(axis=1) < e**2)
+        if near.size:
+            _, upper, tau = bz.certified_minimum_batch(table.coeffs[near], 1e-7 * e**2)
+            bad = upper < e**2 * (1.0 - 1e-9)
+            if np.any(bad):
+                q = int(np.argmin(upper))
+                k = int(near[q])
+                i, j = int(table.i[k]), int(table.j[k])
+                d = math.sqrt(max(float(upper[q]), 0.0))
+                t_at = (table.u0[k] + tau[q] * (table.u1[k] - table.u0[k])) * table.t_max
+                out.append(
+                    Violation(
+                        "pair",
+                        1.0 - d / e,
+                        tuple(
+                            sorted({int(v) for v in np.r_[table.i[near[bad]], table.j[near[bad]]]})
+                        ),
+                        f"{names[i]} and {names[j]} are {d:.4g} m apart near t = {t_at:.3f} s, "
+                        f"E = {e:g} m",
+                    )
+                )
+    vel = np.stack([bz.derivative(pt) for pt in points]) / durations[:, None, None]
+    acc = np.stack([bz.derivative(v) for v in vel]) / durations[:, None, None]
+    v2 = bz.squared_norm_batch(vel)
+    a2 = bz.squared_norm_batch(acc)
+    v_hi = np.sqrt(
+        np.maximum(bz.certified_maximum_batch(v2, 1e-9 * max(float(v2.max()), 1e-12))[0], 0)
+    )
+    v_lo = np.sqrt(
+        np.maximum(bz.certified_minimum_batch(v2, 1e-9 * max(float(v2.max()), 1e-12))[1], 0)
+    )
+    a_hi = np.sqrt(
+        np.maximum(bz.certified_maximum_batch(a2, 1e-9 * max(float(a2.max()), 1e-12))[0], 0)
+    )
+    for kind, amount, what, unit, value, limit in (
+        ("speed_max", v_hi / p.v_max - 1.0, "speed", "m/s", v_hi, p.v_max),
+        (
+            "speed_min",
+            1.0 - v_lo / np.where(p.v_min > 0, p.v_min, 1.0),
+            "speed",
+            "m/s",
+            v_lo,
+            p.v_min,
+        ),
+        ("accel", a_hi / p.a_max - 1.0, "acceleration", "m/s^2", a_hi, p.a_max),
+    ):
+        if kind == "speed_min":
+            amount = np.where(p.v_min > 0, amount, 0.0)
+        bad = np.flatnonzero(amount > 1e-9)
+        if bad.size:
+            w = int(bad[np.argmax(amount[bad])])
+            side = "reaches" if kind != "speed_min" else "drops to"
+            out.append(
+                Violation(
+                    kind,
+                    float(amount[w]),
+                    tuple(int(b) for b in bad),
+                    f"the {what} of {names[w]} {side} {value[w]:.4g} {unit}, limit {limit[w]:g} "
+                    f"{unit}",
+                )
+            )
+    if p.obstacles or p.geofence is not None:
+        tau = np.linspace(0.0, 1.0, 401)
+        x = np.stack([bz.evaluate(pt, tau) for pt in points])  # (n, 401, 3)
+        for k, ob in enumerate(p.obstacles):
+            c = p.obstacle_clearance
+            d = np.asarray(ob.signed_distance(x.reshape(-1, 3))).reshape(p.n, -1).min(axis=1)
+            bad = np.flatnonzero(d < c - 1e-9)
+            if bad.size:
+                w = int(bad[np.argmin(d[bad])])
+                out.append(
+                    Violation(
+                        "obstacle",
+                        float((c - d[w]) / max(c, e)),
+                        tuple(int(b) for b in bad),
+                        f"{names[w]} comes {d[w]:.4g} m from obstacle {k} "
+                        f"({type(ob).__name__.lower()}), required {c:g} m",
+                    )
+                )
+        if p.geofence is not None:
+            lo, hi = p.geofence
+            excess = np.maximum(lo - x, x - hi).max(axis=(1, 2))
+            bad = np.flatnonzero(excess > 1e-6)
+            if bad.size:
+                w = int(bad[np.argmax(excess[bad])])
+                out.append(
+                    Violation(
+                        "geofence",
+                        float(excess[w] / max(e, 1.0)),
+                        tuple(int(b) for b in bad),
+                        f"{names[w]} leaves the geofence by {excess[w]:.4g} m",
+                    )
+                )
+    return out
+
+
+def _failure(
+    p: PlanningProblem,
+    state: _State,
+    points: FloatArray,
+    durations: FloatArray,
+    status: str,
+    iterations: int,
+) -> PlanningInfeasible:
+    """The diagnosis of a failed solve at IPOPT's last point (diagnosis module docstring)."""
+    return diagnose(p, status, iterations, _violations(p, state, points, durations))
+
+
 # --------------------------------------------------------------------------- main entry
 
 
@@ -704,10 +826,14 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
                 state.time_step *= 4.0
                 state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
                 continue
-            floor = _pair_minima(
-                p.n, state, layout.points(z_new), layout.durations(z_new), lim.clearance
-            )[0]
-            raise diagnose(p, st, z_new, status, iterations, floor)
+            raise _failure(
+                p,
+                state,
+                layout.points(z_new),
+                layout.durations(z_new),
+                status,
+                iterations,
+            )
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
         tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early
@@ -740,7 +866,7 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
             break
     if status not in _SUCCESS:
         assert st is not None
-        raise diagnose(p, st, z, status, iterations)
+        raise _failure(p, state, points, durations, status, iterations)
     t4 = time.perf_counter()
     _final_check(p, state, points, durations)
     check_time += time.perf_counter() - t4
