@@ -28,6 +28,10 @@ Arrival
     ``arrival_spread_s``          max - min of the arrival times; None unless all arrived
     ``arrival_schedule_error_s``  max - min of (arrival_i - t_i*): 0 when every vehicle is
                                   late or early by the same amount; None unless all arrived
+    ``arrival_speed_mps``         commanded speed at the last sample before arrival, per
+                                  vehicle (None if it never arrives). The reference then holds
+                                  the goal, a step to zero velocity that the peaks below leave
+                                  out: a real vehicle brakes from this speed at its goal
 Separation (Fig. 9, (26))
     ``min_separation_m``, ``min_separation_time_s``, ``min_separation_pair``
                                   least ||x_i - x_j|| over samples and pairs of the flown
@@ -332,6 +336,11 @@ def simulation_metrics(
     xtc = x_tc_norm(g, gd, off)
 
     arrivals = _arrival_times(tt, g, tfin)
+    speed = np.linalg.norm(vel, axis=2)
+    arrival_speed = []
+    for i in range(n):
+        hit = np.flatnonzero(g[:, i] >= tfin[i])
+        arrival_speed.append(None if hit.size == 0 else _f(speed[max(int(hit[0]) - 1, 0), i]))
     all_arrived = all(a is not None for a in arrivals)
     arr = np.array([a if a is not None else np.nan for a in arrivals])
 
@@ -373,6 +382,7 @@ def simulation_metrics(
         "arrival_times_s": arrivals,
         "arrival_spread_s": _f(np.ptp(arr)) if all_arrived else None,
         "arrival_schedule_error_s": _f(np.ptp(arr - tfin)) if all_arrived else None,
+        "arrival_speed_mps": arrival_speed,
         # separation
         "min_separation_m": None if sep is None else _f(sep[0]),
         "min_separation_time_s": None if sep is None else float(tt[sep[1]]),

@@ -337,3 +337,15 @@ def test_a_plan_its_certificate_rejects_is_never_written(tmp_path, cli, monkeypa
     assert r.exit_code == 3
     assert "fails its certificate" in r.stderr and "a-b 0.9 m" in r.stderr
     assert not (tmp_path / "run" / "plan.json").exists()
+
+
+def test_metrics_report_the_speed_each_vehicle_arrives_with(run_dir):
+    """The reference holds the goal after arrival: the speed it stops from is reported."""
+    from planner import Plan
+
+    out, _ = run_dir
+    metrics = json.loads((out / "metrics.json").read_text())
+    plan = Plan.from_dict(json.loads((out / "plan.json").read_text()))
+    for tr, v in zip(plan.trajectories, metrics["arrival_speed_mps"], strict=True):
+        end = np.linalg.norm(tr.evaluate(np.array([tr.duration]), derivative=1)[0])
+        assert v == pytest.approx(end, rel=0.01)  # gamma_dot ~ 1 at arrival
