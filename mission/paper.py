@@ -103,7 +103,7 @@ def comparison_rows(result: SectionV) -> list[tuple[str, str, str, str]]:
                 f"coordination time, {case} [s]",
                 f"~{PAPER[f'coordination_time_{case}_s'][0]:g}",
                 "never" if ct is None else f"{ct:.2f}",
-                "first t after which the gamma spread stays below 1 % of its start",
+                "first t after which the gamma spread stays below 1 % of its peak (its start here)",
             )
         )
     t = runs["V-B"].log.t

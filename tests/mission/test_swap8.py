@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -124,3 +126,21 @@ def test_example_is_the_benchmarked_swap8(swap8):
         )
     for a, b in zip(mine.geofence, ref.geofence, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_paper_command_writes_section_v_beside_the_paper(tmp_path, cli):
+    from tests.conftest import EXAMPLES
+
+    out = tmp_path / "paper"
+    r = cli("paper", EXAMPLES / "swap8.yaml", "-o", out)
+    assert r.exit_code == 0, r.stderr
+    figures = {p.name for p in (out / "figures").iterdir()}
+    assert {f"fig{k}" for k in range(3, 10)} == {name.split("_")[0] for name in figures}
+    runs = json.loads((out / "paper_metrics.json").read_text())
+    assert set(runs) == {"V-A", "V-B", "V-C", "V-C no alpha"}
+    # the paper's fleet arrives at ~8.8 s (Section V); V-B coordinates later than V-A
+    assert max(runs["V-A"]["arrival_times_s"]) == pytest.approx(8.8, abs=0.1)
+    assert runs["V-B"]["coordination_time_s"] > runs["V-A"]["coordination_time_s"]
+    table = (out / "paper.md").read_text()
+    assert "| coordination time, V-B [s] | ~4 |" in table
+    assert f"{runs['V-B']['coordination_time_s']:.2f}" in table
