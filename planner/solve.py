@@ -34,7 +34,7 @@ import itertools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -49,7 +49,7 @@ from planner.constraints import (
     assemble,
     build_solver,
 )
-from planner.diagnosis import Violation, diagnose, pre_check
+from planner.diagnosis import LIMIT_STATUSES, NAMES, Violation, diagnose, pre_check
 from planner.formulation import Layout, restriction
 from planner.initial_guess import initial_guess, initial_t_final
 from planner.plan import Plan, SolverStats
@@ -695,6 +695,10 @@ def _violations(
     return out
 
 
+_DYNAMICS = ("speed_max", "speed_min", "accel")
+_DYNAMICS_NAMES = tuple(NAMES[k] for k in _DYNAMICS)
+
+
 def _failure(
     p: PlanningProblem,
     state: _State,
@@ -702,9 +706,74 @@ def _failure(
     durations: FloatArray,
     status: str,
     iterations: int,
+    analyse: bool,
 ) -> PlanningInfeasible:
-    """The diagnosis of a failed solve at IPOPT's last point (diagnosis module docstring)."""
-    return diagnose(p, status, iterations, _violations(p, state, points, durations))
+    """The diagnosis of a failed solve at IPOPT's last point (diagnosis module docstring).
+
+    When the worst violated limit is a speed or acceleration limit and IPOPT did not stop on
+    a limit of its own, the blame is checked (``analyse``):
+
+    1. every vehicle is planned alone (same limits, geofence, obstacles, time): the
+       vehicles that cannot meet a speed or acceleration limit even alone are all named;
+    2. otherwise the detours the others need do not fit the limits in the time: the speed
+       or acceleration stays blamed, with every vehicle that violates it.
+    """
+    violations = _violations(p, state, points, durations)
+    err = diagnose(p, status, iterations, violations)
+    dynamic = [v for v in violations if v.kind in _DYNAMICS]
+    if not (analyse and p.n > 1 and err.constraint in _DYNAMICS_NAMES):
+        return err
+    if status in LIMIT_STATUSES:
+        return err
+    alone: dict[str, list[int]] = {}
+    first: dict[str, str] = {}
+    for i in range(p.n):
+        try:
+            _plan(_single(p, i), None, analyse=False)
+        except PlanningInfeasible as exc:
+            if exc.constraint in _DYNAMICS_NAMES:
+                alone.setdefault(exc.constraint, []).append(i)
+                first.setdefault(exc.constraint, exc.detail)
+    if alone:
+        constraint = (
+            err.constraint if err.constraint in alone else max(alone, key=lambda c: len(alone[c]))
+        )
+        who = alone[constraint]
+        return PlanningInfeasible(
+            constraint,
+            [p.names[i] for i in who],
+            f"{', '.join(p.names[i] for i in who)} cannot meet it even when planned alone "
+            f"({first[constraint]})",
+            err.suggestion,
+        )
+    kind = err.constraint
+    who = sorted({i for v in dynamic if NAMES[v.kind] == kind for i in v.vehicles})
+    return PlanningInfeasible(
+        kind,
+        [p.names[i] for i in who],
+        f"{err.detail}; every vehicle meets the speed and acceleration limits alone, so the "
+        "detours the fleet needs do not fit these limits in the time",
+        err.suggestion,
+    )
+
+
+def _single(p: PlanningProblem, i: int) -> PlanningProblem:
+    """Vehicle i alone, with its limits, boundary conditions, time, geofence and obstacles."""
+    sel = [i]
+    return replace(
+        p,
+        names=(p.names[i],),
+        starts=p.starts[sel],
+        goals=p.goals[sel],
+        v_min=p.v_min[sel],
+        v_max=p.v_max[sel],
+        a_max=p.a_max[sel],
+        arrival_offsets=np.asarray(p.arrival_offsets)[sel],
+        start_velocities=p.start_velocities[sel],
+        goal_velocities=p.goal_velocities[sel],
+        start_accelerations=p.start_accelerations[sel],
+        goal_accelerations=p.goal_accelerations[sel],
+    )
 
 
 # --------------------------------------------------------------------------- main entry
@@ -732,6 +801,13 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
         A pre-check proves the problem infeasible, IPOPT fails, or the final check rejects
         the result; the exception names the constraint, the vehicles and what to relax.
     """
+    return _plan(problem, progress, analyse=True)
+
+
+def _plan(
+    problem: PlanningProblem, progress: Callable[[str], None] | None, *, analyse: bool
+) -> Plan:
+    """:func:`plan`; ``analyse`` allows the re-plans that check a diagnosis (_failure)."""
     import casadi as ca
 
     if not isinstance(problem, PlanningProblem):
@@ -833,6 +909,7 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
                 layout.durations(z_new),
                 status,
                 iterations,
+                analyse,
             )
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
@@ -866,7 +943,7 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
             break
     if status not in _SUCCESS:
         assert st is not None
-        raise _failure(p, state, points, durations, status, iterations)
+        raise _failure(p, state, points, durations, status, iterations, analyse)
     t4 = time.perf_counter()
     _final_check(p, state, points, durations)
     check_time += time.perf_counter() - t4
