@@ -17,8 +17,12 @@ themselves (:class:`Violation`: certified extrema and attained values, not the B
 coefficient rows, which are sufficient conditions with a planning margin and can be violated
 by a point that meets every limit). Only a limit that the point actually violates is blamed;
 a point that violates none is a solver stop (an iteration or time limit, or another IPOPT
-failure), and the diagnosis names IPOPT's status and the setting to raise. A failure is never
-returned as a plan.
+failure), and the diagnosis names IPOPT's status and the setting to raise. When IPOPT
+declares the problem infeasible and a speed or acceleration limit is worst, the planner
+checks the blame with re-plans (``planner.solve._failure``): every vehicle alone (all that
+cannot meet the limit alone are named), then the fleet without speed and acceleration
+limits (if that is infeasible too, the clearance binds whatever the time or v_d,max, and it
+is blamed instead). A failure is never returned as a plan.
 """
 
 from __future__ import annotations

@@ -715,8 +715,11 @@ def _failure(
 
     1. every vehicle is planned alone (same limits, geofence, obstacles, time): the
        vehicles that cannot meet a speed or acceleration limit even alone are all named;
-    2. otherwise the detours the others need do not fit the limits in the time: the speed
-       or acceleration stays blamed, with every vehicle that violates it.
+    2. if each can alone, the fleet is planned without speed and acceleration limits: if
+       that is infeasible too, the clearance (or obstacle, geofence) is what binds, whatever
+       the time or v_d,max, and it is blamed instead;
+    3. otherwise the detours the clearance needs do not fit the speed limits in the time:
+       the speed or acceleration stays blamed.
     """
     violations = _violations(p, state, points, durations)
     err = diagnose(p, status, iterations, violations)
@@ -746,13 +749,29 @@ def _failure(
             f"({first[constraint]})",
             err.suggestion,
         )
+    try:
+        _plan(_without_dynamics(p), None, analyse=False)
+    except PlanningInfeasible as exc:
+        if exc.constraint not in _DYNAMICS_NAMES:
+            suggestion = {
+                "clearance (3)": "reduce E or enlarge the geofence (more time or a higher "
+                "v_d,max does not help)",
+            }.get(exc.constraint, exc.suggestion)
+            return PlanningInfeasible(
+                exc.constraint,
+                exc.vehicles,
+                "it cannot be met even without the speed and acceleration limits (every "
+                f"vehicle meets those alone): {exc.detail}",
+                suggestion,
+            )
     kind = err.constraint
     who = sorted({i for v in dynamic if NAMES[v.kind] == kind for i in v.vehicles})
     return PlanningInfeasible(
         kind,
         [p.names[i] for i in who],
-        f"{err.detail}; every vehicle meets the speed and acceleration limits alone, so the "
-        "detours the fleet needs do not fit these limits in the time",
+        f"{err.detail}; every vehicle meets the speed and acceleration limits alone and the "
+        "fleet meets the clearance without them, so the detours the clearance needs do not "
+        "fit these limits in the time",
         err.suggestion,
     )
 
@@ -774,6 +793,15 @@ def _single(p: PlanningProblem, i: int) -> PlanningProblem:
         start_accelerations=p.start_accelerations[sel],
         goal_accelerations=p.goal_accelerations[sel],
     )
+
+
+def _without_dynamics(p: PlanningProblem) -> PlanningProblem:
+    """The fleet without speed and acceleration limits (v_d,min = 0, the others far away)."""
+    reach = float(np.max(np.abs(np.r_[p.starts, p.goals]))) + 1.0
+    t_lo = p.t_final if p.t_final is not None else p.t_final_bounds[0]
+    big_v = 1e3 * max(reach / max(t_lo, 1e-3), float(np.max(p.v_max)))
+    big_a = 1e3 * max(reach / max(t_lo, 1e-3) ** 2, float(np.max(p.a_max)))
+    return replace(p, v_min=np.zeros(p.n), v_max=np.full(p.n, big_v), a_max=np.full(p.n, big_a))
 
 
 # --------------------------------------------------------------------------- main entry

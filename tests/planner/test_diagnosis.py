@@ -55,3 +55,30 @@ def test_every_vehicle_that_cannot_meet_the_speed_limit_is_named():
     err = info.value
     assert err.constraint == "max speed (1a)"
     assert set(err.vehicles) == {"a", "b"}
+
+
+def _room(t_final: float, v_max: float) -> PlanningProblem:
+    """Four vehicles swap diagonal corners of a 14 m room with E = 10.5 m (never possible)."""
+    starts = np.array([[-6, -6, 5], [6, -6, 5], [6, 6, 5], [-6, 6, 5]], float)
+    return PlanningProblem(
+        names=("a", "b", "c", "d"),
+        starts=starts,
+        goals=-starts * [1, 1, -1],
+        v_min=0.3,
+        v_max=v_max,
+        a_max=4.0 * v_max / 5.0,
+        clearance=10.5,
+        degree=6,
+        t_final=t_final,
+        objective="energy",
+        geofence=(np.array([-7.0, -7.0, 4.9]), np.array([7.0, 7.0, 5.1])),
+    )
+
+
+@pytest.mark.parametrize(("t_final", "v_max"), [(5.0, 5.0), (20.0, 5.0), (5.0, 50.0)])
+def test_clearance_that_no_time_can_meet_is_blamed_not_the_speed(t_final, v_max):
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(_room(t_final, v_max))
+    err = info.value
+    assert err.constraint == "clearance (3)"
+    assert "reduce E" in err.suggestion
