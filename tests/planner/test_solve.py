@@ -453,3 +453,36 @@ def test_bad_settings_raise_value_error():
         PlannerSettings(margin=0.7)
     with pytest.raises(ValueError, match="problem"):
         plan("swap8")  # type: ignore[arg-type]
+
+
+def _braking(v_min: float) -> PlanningProblem:
+    """10 m in 5 s from and to 4 m/s: the energy optimum slows to 1 m/s in the middle."""
+    v = np.array([[4.0, 0.0, 0.0]])
+    return PlanningProblem(
+        names=("a",),
+        starts=np.array([[0.0, 0.0, 5.0]]),
+        goals=np.array([[10.0, 0.0, 5.0]]),
+        v_min=v_min,
+        v_max=6.0,
+        a_max=4.0,
+        clearance=1.0,
+        t_final=5.0,
+        objective="energy",
+        start_velocities=v,
+        goal_velocities=v,
+    )
+
+
+def test_binding_minimum_speed_is_met_and_certified():
+    t = np.linspace(0.0, 5.0, DENSE)
+    free = plan(_braking(0.0))
+    slowest_free = float(np.linalg.norm(free.evaluate(t, derivative=1), axis=-1).min())
+    problem = _braking(1.5)
+    result = plan(problem)
+    speed = np.linalg.norm(result.evaluate(t, derivative=1), axis=-1)
+    assert speed.min() >= 1.5
+    cert = _certify(problem, result)
+    assert cert.feasible, cert.violations
+    assert cert.vehicles[0].speed_min.lower >= 1.5
+    # without v_d,min the plan slows well below it: the limit is what keeps the speed up
+    assert slowest_free < 1.5 - 0.3
