@@ -77,27 +77,21 @@ def coordination_acceleration(
     ndarray, shape (n,)
         gamma_ddot (1/s).
     """
-    n = gamma.shape[0]
-    if gamma_dot.shape[0] != n or alpha.shape[0] != n or offsets.shape[0] != n:
+    if offsets.shape[0] != gamma.shape[0]:
         raise ValueError("coordination_acceleration: gamma_dot, alpha and offsets must be (n,)")
-    if leader_gain_mask.shape[0] != n:
-        raise ValueError("coordination_acceleration: leader_gain_mask must be (n,)")
-    if adjacency.shape[0] != n or adjacency.shape[1] != n:
-        raise ValueError("coordination_acceleration: adjacency must be (n, n)")
-    if a < 0.0 or b < 0.0:
-        raise ValueError("coordination_acceleration: gains a and b must be >= 0")
-    out = np.empty(n)
-    for i in range(n):
-        e_i = gamma[i] - offsets[i]
-        consensus = 0.0
-        for j in range(n):
-            if j != i:
-                w = adjacency[i, j]
-                if w != 0.0:
-                    consensus += w * (e_i - (gamma[j] - offsets[j]))
-        leader = leader_gain_mask[i] * (e_i - leader_gamma)
-        out[i] = -b * (gamma_dot[i] - 1.0) - a * (consensus + leader) - alpha[i]
-    return out
+    # what every neighbour hears without delay is its own coordination state gamma_j - o_j
+    return coordination_acceleration_delayed(
+        gamma,
+        gamma_dot,
+        gamma - offsets,
+        adjacency,
+        alpha,
+        offsets,
+        a,
+        b,
+        leader_gain_mask,
+        leader_gamma,
+    )
 
 
 @njit(cache=True)
