@@ -21,6 +21,15 @@ polynomials on de Casteljau pieces, with exact structured derivatives
    itself), so the plan tightens toward E;
 4. *repeat* while the trust region binds (re-centred at the new point) or a check added rows.
 
+With a free final time, t* is held at its initial value (a generous pace, see
+:func:`planner.initial_guess.initial_t_final`) until a round ends with every row met, and is
+free from the next round on (at once if a held round fails). From the infeasible initial
+guess, rounds that move the control points and t* together made IPOPT's multipliers and
+Hessian regularisation blow up (dual infeasibility ~1e10, ~1e8 regularisation, 0.3-1.7 s per
+iteration on 20 vehicles); with t* held the early rounds are fixed-time rounds (~0.03 s per
+iteration), and t* is then optimised from a feasible point. Only the path to the optimum
+changes: every row, check and certificate is the same.
+
 The initial guess (:mod:`planner.initial_guess`) bends the straight lines into a consistent
 roundabout; the pair grid is bisected until the guess itself meets the coefficient
 conditions of the pairs that start close, so IPOPT starts feasible. Limits carry a relative
@@ -138,6 +147,7 @@ class _State:
     multipliers: dict[tuple, FloatArray] = field(default_factory=dict)
     refine_rounds: int = 0
     uncapped: bool = False
+    time_frozen: bool = False  # free t* held at its value until a round ends feasible
 
 
 # --------------------------------------------------------------------------- numeric pieces
@@ -869,6 +879,8 @@ def _plan(
         obstacle_grid=[np.linspace(0.0, 1.0, s.obstacle_pieces + 1) for _ in range(p.n)],
         dynamics_on=dynamics,
         delta=s.trust_radius_m or max(p.clearance, 1.0),
+        # a free t* is held at the guess's until the geometry is feasible (module docstring)
+        time_frozen=layout.free_time,
     )
     check_time = time.perf_counter() - t_check
     energy_ref = max(layout.energy_value(points, durations), 1e-6)
@@ -900,6 +912,10 @@ def _plan(
         solver = build_solver(st, objective, z_sym, round_options)
         lbz = np.maximum(lbz_fence, z - step)
         ubz = np.minimum(ubz_fence, z + step)
+        held = state.time_frozen
+        if held:
+            for k in (layout.i_t, layout.i_s):
+                lbz[k] = ubz[k] = z[k]
         x0 = np.clip(z, lbz, ubz)
         lam0 = np.zeros(st.m)
         for b, key in enumerate(st.keys):
@@ -922,6 +938,9 @@ def _plan(
         if early and viol > 1e-6:
             state.uncapped = True  # stuck infeasible: let the next rounds converge or fail
         if status not in _SUCCESS and viol > 1e-7 and not early:
+            if state.time_frozen:
+                state.time_frozen = False  # no feasible point at this t*: let it move
+                continue
             if escalations < _MAX_ESCALATIONS and _binds(z, z_new, step, lbz_fence, ubz_fence):
                 # the trust region, or obstacle pieces too long for one face each, may be
                 # what makes this round infeasible: widen the one, halve the others
@@ -947,6 +966,9 @@ def _plan(
         durations = layout.durations(z)
         t3 = time.perf_counter()
         changed = False
+        if state.time_frozen and viol <= 1e-7:
+            state.time_frozen = False  # feasible geometry: now optimise t* too
+            changed = True
         late = _needs_dynamics(points, durations, lim, 1.0) & ~state.dynamics_on
         if late.any():
             state.dynamics_on |= late
@@ -966,6 +988,7 @@ def _plan(
                 f"round {rounds}: {status}, {st.m} conditions on {n_pairs} pairs, "
                 f"{int(stats.get('iter_count', 0))} iterations"
                 + (", trust region binds" if tr_active else "")
+                + (", t* held" if held else "")
             )
         if not (tr_active or changed or status not in _SUCCESS):
             break

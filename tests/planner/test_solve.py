@@ -486,3 +486,15 @@ def test_binding_minimum_speed_is_met_and_certified():
     assert cert.vehicles[0].speed_min.lower >= 1.5
     # without v_d,min the plan slows well below it: the limit is what keeps the speed up
     assert slowest_free < 1.5 - 0.3
+
+
+def test_free_final_time_that_the_initial_guess_cannot_hold_is_still_planned():
+    # t* is held at the guess's pace (~0.6 v_d,max) until the geometry is feasible; with
+    # v_d,min = 0.8 v_d,max no curve meets the limits at that t*, so t* must be freed
+    problem = _crossing(v_min=8.0, t_final=None, t_final_bounds=(1.0, 30.0))
+    result = plan(problem)
+    cert = _certify(problem, result)
+    assert cert.feasible, cert.violations
+    t = np.linspace(0.0, float(result.t_final[0]), DENSE)
+    speed = np.linalg.norm(result.evaluate(t, derivative=1), axis=-1)
+    assert speed.min() >= 8.0 and speed.max() <= 10.0
