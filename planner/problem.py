@@ -176,7 +176,8 @@ class PlanningInfeasible(Exception):
     Attributes
     ----------
     constraint : str
-        The constraint that cannot be met, e.g. ``"clearance (3)"``.
+        The constraint that cannot be met, e.g. ``"clearance (3)"``; ``"solver (IPOPT)"``
+        when IPOPT stopped (an iteration or time limit) at a point that violates no limit.
     vehicles : tuple of str
         The vehicles involved.
     detail : str
@@ -191,7 +192,9 @@ class PlanningInfeasible(Exception):
         self.detail = detail
         self.suggestion = suggestion
         who = f" for {', '.join(self.vehicles)}" if self.vehicles else ""
-        super().__init__(f"{constraint} cannot be met{who}: {detail}; {suggestion}")
+        # a solver stop is not a constraint that fails: say what happened instead
+        verb = "stopped without a plan" if constraint.startswith("solver") else "cannot be met"
+        super().__init__(f"{constraint} {verb}{who}: {detail}; {suggestion}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -26,6 +26,8 @@ def test_ipopt_stopping_on_its_limit_is_a_solver_stop_not_a_clearance(changes, s
     assert status in err.detail
     assert setting in err.suggestion
     assert "reduce E" not in err.suggestion
+    # the message does not call a solver stop a constraint that "cannot be met"
+    assert str(err).startswith("solver (IPOPT) stopped without a plan")
 
 
 def _pair(**changes) -> PlanningProblem:
