@@ -280,7 +280,7 @@ def _export() -> PolynomialExport:
         (lambda: to_uav_trajectories(TRAJ, yaw="north"), "yaw"),
         (lambda: to_uav_trajectories(TRAJ, yaw=True), "yaw"),
         (lambda: to_uav_trajectories(TRAJ, yaw=lambda t: 0.0), "yaw"),
-        (lambda: to_uav_trajectories(TRAJ, yaw=lambda t: t * np.inf), "yaw"),
+        (lambda: to_uav_trajectories(TRAJ, yaw=lambda t: t + np.inf), "yaw"),
         (lambda: to_uav_trajectories(TRAJ, max_degree=0), "max_degree"),
         (lambda: to_uav_trajectories(TRAJ, max_degree=8), "max_degree"),
         (lambda: to_uav_trajectories(TRAJ, max_degree=7.0), "max_degree"),
