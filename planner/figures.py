@@ -59,7 +59,7 @@ def paths_figure(
     if not isinstance(plan, Plan):
         raise ValueError(f"plan must be a Plan, got {type(plan).__name__}")
     n = len(plan.names)
-    fig = Figure(figsize=(6.4, 6.0), layout="constrained")
+    fig = Figure(figsize=(7.4, 6.0), layout="constrained")
     ax = fig.subplots()
     x = plan.evaluate(_times(plan, samples))
     colors = _colors(n)
@@ -85,7 +85,7 @@ def paths_figure(
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
     if n <= _LABELLED:
-        ax.legend(fontsize=7, ncol=2, loc="best")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))  # off the marks
     ax.set_title(title or "Planned paths (o start IC, square goal FC)")
     return fig
 
