@@ -39,10 +39,17 @@ class Stages:
         self.timings: dict[str, float] = {}
 
     @contextmanager
-    def stage(self, name: str, status: str) -> Iterator[None]:
+    def stage(self, name: str, status: str) -> Iterator[Callable[[str], None]]:
+        """A spinner with ``status``; yields ``note(text)``, which shows the latest step."""
+        from rich.markup import escape
+
         start = time.perf_counter()
-        with self.console.status(f"[bold]{status}[/]", spinner="dots"):
-            yield
+        with self.console.status(f"[bold]{status}[/]", spinner="dots") as spinner:
+
+            def note(text: str) -> None:
+                spinner.update(f"[bold]{status}[/] - {escape(text)}")
+
+            yield note
         self.timings[name] = time.perf_counter() - start
         self.console.print(f"[green]done[/] {name} in {self.timings[name]:.2f} s")
 
@@ -172,8 +179,8 @@ def command_plan(mission_path: Path, out: Path | None, force: bool, console: Con
     from mission.pipeline import plan_mission
 
     m, run, stages = _start(mission_path, out, force, console)
-    with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)"):
-        outcome = plan_mission(m)
+    with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)") as note:
+        outcome = plan_mission(m, progress=note)
     console.print(plan_table(outcome))
     for line in plan_summary_lines(outcome):
         console.print(line)
@@ -259,8 +266,8 @@ def command_simulate(mission_path: Path, out: Path | None, force: bool, console:
     from mission.simulate import check_simulation
 
     m, run, stages = _start(mission_path, out, force, console)
-    with stages.stage("plan", "planning trajectories"):
-        outcome = plan_mission(m)
+    with stages.stage("plan", "planning trajectories") as note:
+        outcome = plan_mission(m, progress=note)
     check_simulation(m, list(outcome.plan.trajectories))
     write_mission(run, m)
     write_plan(run, m, outcome)
@@ -289,8 +296,8 @@ def _view_source(target: Path, console: Console) -> Any:
 
     m = load_mission(target)
     stages = Stages(console)
-    with stages.stage("plan", "planning trajectories"):
-        outcome = plan_mission(m)
+    with stages.stage("plan", "planning trajectories") as note:
+        outcome = plan_mission(m, progress=note)
     trajectories = list(outcome.plan.trajectories)
     sim = run_simulation(m, trajectories, stages)
     return run_from_mission(
@@ -440,8 +447,8 @@ def command_certify(
 
     _check_rho(rho)
     m, run, stages = _start(mission_path, out, force, console)
-    with stages.stage("plan", "planning trajectories"):
-        outcome = plan_mission(m)
+    with stages.stage("plan", "planning trajectories") as note:
+        outcome = plan_mission(m, progress=note)
     cert = run_certify(m, outcome, stages, rho=rho, tune=tune)
     console.print(certificate_table(cert.table))
     for note in certificate_notes(cert.document):
@@ -495,8 +502,8 @@ def command_run(
 
     _check_rho(rho)
     m, run, stages = _start(mission_path, out, force, console)
-    with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)"):
-        outcome = plan_mission(m)
+    with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)") as note:
+        outcome = plan_mission(m, progress=note)
     check_simulation(m, list(outcome.plan.trajectories))
     console.print(plan_table(outcome))
     for line in plan_summary_lines(outcome):

@@ -349,3 +349,21 @@ def test_metrics_report_the_speed_each_vehicle_arrives_with(run_dir):
     for tr, v in zip(plan.trajectories, metrics["arrival_speed_mps"], strict=True):
         end = np.linalg.norm(tr.evaluate(np.array([tr.duration]), derivative=1)[0])
         assert v == pytest.approx(end, rel=0.01)  # gamma_dot ~ 1 at arrival
+
+
+def test_plan_stage_shows_the_planners_rounds():
+    """Each lazy round reaches the spinner of the plan stage (long plans show progress)."""
+    import io
+
+    from rich.console import Console
+
+    from mission import commands
+    from mission.loader import load_mission
+    from mission.pipeline import plan_mission
+
+    shown: list[str] = []
+    console = Console(file=io.StringIO(), force_terminal=True)
+    with commands.Stages(console).stage("plan", "planning") as note:
+        plan_mission(load_mission(SQUARE4), progress=lambda text: (shown.append(text), note(text)))
+    assert shown and shown[0].startswith("round 1: ")
+    assert "conditions on" in shown[0] and "iterations" in shown[0]
