@@ -280,8 +280,33 @@ class ChainBounds:
         }
 
 
+class _ChainConstants:
+    """rate, kappa1 and kappa2 of a certificate's chain (22)-(35), NaN unless it is valid.
+
+    For the certificates that hold ``chain: ChainBounds`` and ``valid: bool``.
+    """
+
+    chain: ChainBounds
+    valid: bool
+
+    @property
+    def rate(self) -> float:
+        """lambda_TC (1/s), NaN if not valid."""
+        return self.chain.lambda_tc if self.valid else math.nan
+
+    @property
+    def kappa1(self) -> float:
+        """kappa1 (34), NaN if not valid."""
+        return self.chain.kappa1 if self.valid else math.nan
+
+    @property
+    def kappa2(self) -> float:
+        """kappa2 (35, ERRATA form), NaN if not valid."""
+        return self.chain.kappa2 if self.valid else math.nan
+
+
 @dataclass(frozen=True)
-class PaperBounds:
+class PaperBounds(_ChainConstants):
     r"""The paper's analytical certificate: gamma_bar (23), c1..c4 of (28), (31), (34), (35).
 
     Attributes
@@ -329,21 +354,6 @@ class PaperBounds:
     reason: str
     conventions: tuple[str, ...]
     covers: str
-
-    @property
-    def rate(self) -> float:
-        """lambda_TC (1/s), NaN if vacuous."""
-        return self.chain.lambda_tc if self.valid else math.nan
-
-    @property
-    def kappa1(self) -> float:
-        """kappa1 (34), NaN if vacuous."""
-        return self.chain.kappa1 if self.valid else math.nan
-
-    @property
-    def kappa2(self) -> float:
-        """kappa2 (35, ERRATA form), NaN if vacuous."""
-        return self.chain.kappa2 if self.valid else math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """Flat keys with prefix ``paper_``."""
@@ -431,7 +441,7 @@ class RecheckReport:
 
 
 @dataclass(frozen=True, eq=False)
-class ReducedCertificate:
+class ReducedCertificate(_ChainConstants):
     r"""SDP/Lyapunov certificate of (28) for phi' = -(a/b) Lbar(t) phi, and the chain on it.
 
     Attributes
@@ -467,21 +477,6 @@ class ReducedCertificate:
     recheck: RecheckReport
     solve_time_s: float
     covers: str
-
-    @property
-    def rate(self) -> float:
-        """lambda_TC (1/s), NaN if not valid."""
-        return self.chain.lambda_tc if self.valid else math.nan
-
-    @property
-    def kappa1(self) -> float:
-        """kappa1 (34), NaN if not valid."""
-        return self.chain.kappa1 if self.valid else math.nan
-
-    @property
-    def kappa2(self) -> float:
-        """kappa2 (35, ERRATA form), NaN if not valid."""
-        return self.chain.kappa2 if self.valid else math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """Flat keys with prefix ``sdp28_``."""
