@@ -314,6 +314,20 @@ def sdp_solve_estimate_s(num_cones: int, cone_size: int) -> float:
     return num_cones * 0.017 * (entries / 105.0) ** 2.5
 
 
+def _solve_knots(problem: Any, w: list[Any], closure: str) -> tuple[str, FloatArray | None]:
+    """Solve with Clarabel; (status, knot matrices (K+1, m, m) or None if none was found).
+
+    A periodic closure shares W_K = W_0, so the first knot is repeated at the end.
+    """
+    status = _clarabel_solve(problem)
+    if status not in ("optimal", "optimal_inaccurate") or w[0].value is None:
+        return status, None
+    knots = [sym(np.asarray(v.value)) for v in w]
+    if closure == "periodic":
+        knots.append(knots[0])
+    return status, np.asarray(knots)
+
+
 class SampledSDP:
     r"""SDP of the sampled form, DPP in the rate: built once, solved for many rates.
 
@@ -391,14 +405,8 @@ class SampledSDP:
         """Knot matrices (K+1, m, m) at this rate, or None if the solver found none."""
         self.p.value = np.exp(2.0 * rate * self.steps)
         self.lam.value = max(rate, 0.0)
-        status = _clarabel_solve(self.problem)
-        self.last_status = status
-        if status not in ("optimal", "optimal_inaccurate") or self.w[0].value is None:
-            return None
-        w = [sym(np.asarray(v.value)) for v in self.w]
-        if self.system.closure == "periodic":
-            w.append(w[0])
-        return np.asarray(w)
+        self.last_status, knots = _solve_knots(self.problem, self.w, self.system.closure)
+        return knots
 
 
 class PwlSDP:
@@ -452,14 +460,8 @@ class PwlSDP:
     def solve(self, rate: float) -> FloatArray | None:
         """Knot matrices (K+1, m, m) at this rate, or None."""
         self.lam.value = max(rate, 0.0)
-        status = _clarabel_solve(self.problem)
-        self.last_status = status
-        if status not in ("optimal", "optimal_inaccurate") or self.w[0].value is None:
-            return None
-        w = [sym(np.asarray(v.value)) for v in self.w]
-        if self.system.closure == "periodic":
-            w.append(w[0])
-        return np.asarray(w)
+        self.last_status, knots = _solve_knots(self.problem, self.w, self.system.closure)
+        return knots
 
 
 class PwlGainSDP:
