@@ -279,6 +279,27 @@ def recheck_full_state(
     )
 
 
+def _proved_rate(
+    a_mats: FloatArray, h: FloatArray, w: FloatArray, periodic: bool, a_term: FloatArray
+) -> float:
+    """Largest rate (1/s) the knot matrices prove through the exact transition matrices.
+
+    On interval k, x' W_{k+1} x decays against x' W_k x over h_k by the generalised
+    eigenvalue mu_k = lambda_max(F_k^T W_{k+1} F_k, W_k), F_k = exp(A_k h_k): the rate is
+    -ln(mu_k) / (2 h_k); a terminal closure adds -lambda_max(A_T^T W_K + W_K A_T, W_K) / 2.
+    """
+    k_int = a_mats.shape[0]
+    f = sla.expm(a_mats * h[:, None, None])
+    nxt = [w[(k + 1) % k_int] if periodic else w[k + 1] for k in range(k_int)]
+    proved = math.inf
+    for k in range(k_int):
+        mu = _gen_max(f[k].T @ nxt[k] @ f[k], w[k])
+        proved = min(proved, -math.log(mu) / (2.0 * h[k]) if mu > 0 else math.inf)
+    if not periodic:
+        proved = min(proved, -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1]))
+    return proved
+
+
 def _sampled_decay(
     a_mats: FloatArray,
     h: FloatArray,
@@ -289,14 +310,7 @@ def _sampled_decay(
     rel_tol: float,
 ) -> tuple[float, float, float, float]:
     k_int, m, _ = a_mats.shape
-    f = sla.expm(a_mats * h[:, None, None])
-    nxt = [w[(k + 1) % k_int] if periodic else w[k + 1] for k in range(k_int)]
-    proved = math.inf
-    for k in range(k_int):
-        mu = _gen_max(f[k].T @ nxt[k] @ f[k], w[k])
-        proved = min(proved, -math.log(mu) / (2.0 * h[k]) if mu > 0 else math.inf)
-    if not periodic:
-        proved = min(proved, -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1]))
+    proved = _proved_rate(a_mats, h, w, periodic, a_term)
     lam = min(rate, proved)
     eye = np.eye(m)
     sup = 0.0
@@ -324,20 +338,14 @@ def _sampled_gain(
     failures: list[str],
 ) -> float:
     k_int = a_mats.shape[0]
-    f = sla.expm(a_mats * h[:, None, None])
-    nxt = [w[(k + 1) % k_int] if periodic else w[k + 1] for k in range(k_int)]
-    proved = math.inf
-    for k in range(k_int):
-        mu = _gen_max(f[k].T @ nxt[k] @ f[k], w[k])
-        proved = min(proved, -math.log(mu) / (2.0 * h[k]) if mu > 0 else math.inf)
-    if not periodic:
-        proved = min(proved, -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1]))
+    proved = _proved_rate(a_mats, h, w, periodic, a_term)
     if not (math.isfinite(proved) and proved > 0) or proved < gain_rate * (1.0 - _REL_CLAIM):
         failures.append(
             f"gain certificate: claimed rate {gain_rate:.6g} 1/s, LMIs hold up to {proved:.6g} 1/s"
         )
         return math.nan
     lam_u = min(gain_rate, proved)
+    nxt = [w[(k + 1) % k_int] if periodic else w[k + 1] for k in range(k_int)]
     contraction = np.exp(-lam_u * h)
     g = np.empty(k_int)
     sup_free = np.empty(k_int)
