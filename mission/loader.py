@@ -169,7 +169,14 @@ def _describe(err: dict[str, Any]) -> str:
 
 
 def mission_from_dict(data: Any, source: str = "mission") -> Mission:
-    """Validate a parsed mission document; raise :class:`BadInput` with the first problem."""
+    """Validate a parsed mission document.
+
+    Raises
+    ------
+    BadInput
+        Naming every problem pydantic found, one ``field.path: what is wrong`` per line, so a
+        user fixes a file in one pass instead of one error per run.
+    """
     if not isinstance(data, dict):
         raise BadInput(
             f"{source}: a mission must be a YAML mapping with 'vehicles', got {type(data).__name__}"
@@ -177,10 +184,11 @@ def mission_from_dict(data: Any, source: str = "mission") -> Mission:
     try:
         return Mission.model_validate(data)
     except ValidationError as exc:
-        errors = exc.errors()
-        first = _describe(errors[0])
-        more = f" (and {len(errors) - 1} more problem(s))" if len(errors) > 1 else ""
-        raise BadInput(f"{source}: {first}{more}") from None
+        problems = list(dict.fromkeys(_describe(err) for err in exc.errors()))
+        if len(problems) == 1:
+            raise BadInput(f"{source}: {problems[0]}") from None
+        listed = "".join(f"\n  {p}" for p in problems)
+        raise BadInput(f"{source}: {len(problems)} problems:{listed}") from None
     except MissionFieldError as exc:
         raise BadInput(f"{source}: {exc}") from None
     except RecursionError:

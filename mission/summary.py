@@ -8,9 +8,15 @@ from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
-from mission.spec import IdealModel, Mission
+from mission.spec import BoxObstacle, CylinderObstacle, IdealModel, Mission, SphereObstacle
 
-__all__ = ["format_value", "mission_summary", "network_description", "stages_description"]
+__all__ = [
+    "format_value",
+    "mission_summary",
+    "network_description",
+    "space_description",
+    "stages_description",
+]
 
 
 def format_value(value: Any, unit: str = "", none: str = "-", digits: int = 4) -> str:
@@ -50,6 +56,33 @@ def network_description(m: Mission) -> str:
     if extras:
         text += f" ({', '.join(extras)}: outside the paper's guarantee)"
     return f"{text}; QoS window T = {net.qos_window_s:g} s"
+
+
+def _obstacle_text(o: SphereObstacle | BoxObstacle | CylinderObstacle) -> str:
+    c = _vec(o.center)
+    if isinstance(o, SphereObstacle):
+        return f"sphere r = {o.radius:g} m at {c}"
+    if isinstance(o, BoxObstacle):
+        return f"box {'x'.join(f'{s:g}' for s in o.size)} m at {c}"
+    return f"cylinder r = {o.radius:g} m, h = {o.height:g} m at {c}"
+
+
+def space_description(m: Mission) -> str:
+    """Where the fleet may fly: the geofence (a pinned axis is named) and the obstacles."""
+    if m.geofence is None:
+        fence = "no geofence"
+    else:
+        axes = []
+        for axis, lo, hi in zip("xyz", m.geofence.min, m.geofence.max, strict=True):
+            axes.append(
+                f"{axis} = {lo:g} m (pinned)" if lo == hi else f"{axis} in [{lo:g}, {hi:g}] m"
+            )
+        fence = "geofence " + ", ".join(axes)
+    if not m.obstacles:
+        return f"{fence}; no obstacles"
+    kept = f", kept {m.planner.obstacle_clearance:g} m away" if not m.paths else ""
+    listed = "; ".join(_obstacle_text(o) for o in m.obstacles)
+    return f"{fence}; {len(m.obstacles)} obstacle(s){kept}: {listed}"
 
 
 def stages_description(m: Mission) -> list[str]:
@@ -92,6 +125,7 @@ def stages_description(m: Mission) -> list[str]:
     step = m.simulation.step_s or (0.001 if f.type == "se3" else 0.01)
     duration = f"{m.simulation.duration_s:g} s" if m.simulation.duration_s else "path length + 2 s"
     return [
+        f"space:      {space_description(m)}",
         f"plan:       {plan}",
         f"network:    {network_description(m)}",
         f"coordinate: {coord}",
