@@ -184,11 +184,21 @@ def sweep(
     workers: Annotated[
         int | None, typer.Option("--workers", help="Local worker processes (default: cores).")
     ] = None,
+    fixed_seeds: Annotated[
+        bool,
+        typer.Option(
+            "--fixed-seeds",
+            help="Keep the mission's disturbance and loss seeds in every run "
+            "(default: each run draws its own from the master seed).",
+        ),
+    ] = False,
 ) -> None:
     """Monte Carlo campaign on Dask: per-run metrics (runs.csv) and summary figures."""
     from mission.commands import command_sweep
 
-    command_sweep(mission, runs, vary or [], out, force, scheduler, workers, console)
+    command_sweep(
+        mission, runs, vary or [], out, force, scheduler, workers, console, fixed_seeds=fixed_seeds
+    )
 
 
 @app.command()

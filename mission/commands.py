@@ -547,6 +547,8 @@ def command_sweep(
     scheduler: str | None,
     workers: int | None,
     console: Console,
+    *,
+    fixed_seeds: bool = False,
 ) -> None:
     """``fleetsync sweep``: N closed-loop runs on Dask; runs.csv, summary.json, figures."""
     import csv
@@ -571,7 +573,7 @@ def command_sweep(
     with progress:
         task = progress.add_task("runs", total=runs)
         result = run_sweep(
-            m, variations, runs, scheduler=scheduler, workers=workers,
+            m, variations, runs, scheduler=scheduler, workers=workers, fixed_seeds=fixed_seeds,
             progress=lambda done, total: progress.update(task, completed=done),
         )  # fmt: skip
     buffer = io.StringIO()

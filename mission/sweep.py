@@ -10,6 +10,15 @@ A campaign varies mission settings across N runs (``--vary``):
 - ``initial_gamma_spread=A:B`` (a pseudo-key): gamma_i(0) drawn uniformly from [0, s] with
   s spaced from A to B, from a generator seeded by (mission seed, k).
 
+Each run draws its own seeds for what is random in the mission, so ``--runs N`` alone is a
+Monte Carlo campaign: the seed of random disturbances (``following.disturbances.seed``, when a
+disturbance is of kind ``random``) and of link drops (``network.seed``, for a ``lossy``
+network) of run k are the first words of ``numpy.random.SeedSequence([seed, k])`` with the
+mission's master ``seed``. They are columns of the table, so any run can be flown again alone.
+A ``--vary`` of one of these seeds sets it instead, and ``fixed_seeds=True``
+(``--fixed-seeds``) keeps the mission's own seeds in every run (a parameter study without
+noise between runs).
+
 Every run is a pure function of (mission, k), so the table does not depend on how many
 workers ran it or in which order: a serial run and a Dask cluster give identical rows.
 The paths are planned once when no varied key changes what the planner sees.
@@ -28,11 +37,20 @@ from mission.errors import BadInput
 from mission.loader import mission_from_dict
 from mission.spec import Mission
 
-__all__ = ["SweepResult", "Variation", "parse_variation", "run_sweep", "sweep_payloads"]
+__all__ = [
+    "SweepResult",
+    "Variation",
+    "parse_variation",
+    "run_seeds",
+    "run_sweep",
+    "sweep_payloads",
+]
 
 #: top-level sections of the mission that the planner never reads
 _SIM_ONLY = ("coordination", "network", "following", "simulation", "seed")
 GAMMA_SPREAD = "initial_gamma_spread"
+DISTURBANCE_SEED = "following.disturbances.seed"
+NETWORK_SEED = "network.seed"
 
 #: the metrics of one run that go into the table, in column order
 COLUMNS = (
@@ -119,10 +137,41 @@ def _integral(value: Any, base: Any) -> Any:
     return value
 
 
-def run_document(m: Mission, variations: Sequence[Variation], k: int, runs: int) -> dict[str, Any]:
+def random_seed_keys(m: Mission) -> tuple[str, ...]:
+    """The seed keys of the parts of ``m`` that are random (module docstring)."""
+    keys = []
+    dist = m.following.disturbances
+    if m.following.type == "se3" and "random" in (dist.thrust.kind, dist.moment.kind):
+        keys.append(DISTURBANCE_SEED)
+    if m.network.type == "lossy":
+        keys.append(NETWORK_SEED)
+    return tuple(keys)
+
+
+def run_seeds(m: Mission, k: int) -> dict[str, int]:
+    """The seeds run k draws from the master seed: ``SeedSequence([m.seed, k])``'s first words."""
+    keys = random_seed_keys(m)
+    words = np.random.SeedSequence([int(m.seed), k]).generate_state(len(keys), dtype=np.uint32)
+    return {key: int(w) for key, w in zip(keys, words, strict=True)}
+
+
+def run_document(
+    m: Mission,
+    variations: Sequence[Variation],
+    k: int,
+    runs: int,
+    *,
+    fixed_seeds: bool = False,
+) -> dict[str, Any]:
     """The mission document of run k, and the values it varied (under '__varied__')."""
     doc = m.model_dump(mode="json")
     varied: dict[str, Any] = {}
+    explicit = {v.key for v in variations}
+    if not fixed_seeds:
+        for key, seed in run_seeds(m, k).items():
+            if key not in explicit:
+                _set(doc, key.split("."), seed, key)
+                varied[key] = seed
     for var in variations:
         if var.key == GAMMA_SPREAD:
             spread = var.value(None, k, runs)
@@ -146,11 +195,13 @@ def _plans_once(variations: Sequence[Variation]) -> bool:
     return all(v.key == GAMMA_SPREAD or v.key.split(".")[0] in _SIM_ONLY for v in variations)
 
 
-def sweep_payloads(m: Mission, variations: Sequence[Variation], runs: int) -> list[dict[str, Any]]:
+def sweep_payloads(
+    m: Mission, variations: Sequence[Variation], runs: int, *, fixed_seeds: bool = False
+) -> list[dict[str, Any]]:
     """The documents of all runs, each validated (a bad --vary value is reported once)."""
     docs = []
     for k in range(runs):
-        doc = run_document(m, variations, k, runs)
+        doc = run_document(m, variations, k, runs, fixed_seeds=fixed_seeds)
         varied = doc.pop("__varied__")
         try:
             mission_from_dict(doc, f"run {k} of the sweep")
@@ -212,6 +263,7 @@ def run_sweep(
     scheduler: str | None = None,
     workers: int | None = None,
     serial: bool = False,
+    fixed_seeds: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> SweepResult:
     """Run a campaign on Dask (a local cluster of processes by default) or serially.
@@ -224,11 +276,13 @@ def run_sweep(
         Worker processes of the local cluster (default: one per core).
     serial : bool
         Run in this process, without Dask (the reference the tests compare against).
+    fixed_seeds : bool
+        Every run keeps the mission's own random seeds instead of drawing its own.
     progress : callable(done, total), optional
     """
     if runs < 1:
         raise BadInput(f"--runs must be >= 1, got {runs}")
-    payloads = sweep_payloads(m, variations, runs)
+    payloads = sweep_payloads(m, variations, runs, fixed_seeds=fixed_seeds)
     trajectories = None
     if _plans_once(variations):
         from mission.pipeline import mission_trajectories

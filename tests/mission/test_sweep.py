@@ -46,3 +46,108 @@ def test_dask_local_cluster_equals_serial():
     assert serial.rows[-1]["network.loss_probability"] == 0.5
     assert 0.0 <= serial.summary["fraction_kept_clearance"] <= 1.0
     assert serial.summary["runs"] == 4
+
+
+def _lossy_disturbed(tmp_path):
+    """square4 on a lossy network with SE(3) following and random disturbances."""
+    import yaml
+
+    doc = yaml.safe_load(SQUARE4.read_text())
+    doc["network"] = {"type": "lossy", "loss_probability": 0.3, "update_period_s": 0.1}
+    doc["following"] = {
+        "type": "se3",
+        "disturbances": {"thrust": {"kind": "random", "bound": 0.5}, "seed": 7},
+    }
+    doc["simulation"] = {"step_s": 0.002, "duration_s": 6.0}
+    path = tmp_path / "lossy4.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_runs_draw_their_own_seeds_from_the_master_seed(tmp_path):
+    m = load_mission(_lossy_disturbed(tmp_path))
+    payloads = sweep_payloads(m, [], 3)
+    seeds = [
+        (p["doc"]["following"]["disturbances"]["seed"], p["doc"]["network"]["seed"])
+        for p in payloads
+    ]
+    assert len(set(seeds)) == 3  # three different draws: a Monte Carlo campaign
+    assert all(p["varied"]["network.seed"] == p["doc"]["network"]["seed"] for p in payloads)
+    # reproducible: the same mission and master seed give the same seeds
+    assert seeds == [
+        (p["doc"]["following"]["disturbances"]["seed"], p["doc"]["network"]["seed"])
+        for p in sweep_payloads(m, [], 3)
+    ]
+    other = m.model_copy(update={"seed": m.seed + 1})
+    assert sweep_payloads(other, [], 1)[0]["doc"]["network"]["seed"] != seeds[0][1]
+    # an explicit --vary of a seed wins, and --fixed-seeds keeps the mission's own
+    varied = sweep_payloads(m, [parse_variation("network.seed")], 2)
+    assert [p["doc"]["network"]["seed"] for p in varied] == [0, 1]
+    fixed = sweep_payloads(m, [], 2, fixed_seeds=True)
+    assert {p["doc"]["following"]["disturbances"]["seed"] for p in fixed} == {7}
+    assert all("network.seed" not in p["varied"] for p in fixed)
+
+
+def test_deterministic_missions_draw_no_seeds():
+    payloads = sweep_payloads(load_mission(SQUARE4), [], 2)
+    assert all(p["varied"] == {} for p in payloads)
+
+
+def test_campaign_on_a_real_dask_cluster_equals_a_local_run(cli, tmp_path):
+    """A `dask scheduler` and two `dask worker` processes, as a user starts them on a cluster."""
+    import csv
+    import json
+    import shutil
+    import subprocess
+    import time
+
+    dask = shutil.which("dask")
+    assert dask, "the dask command-line tools come with dask[distributed]"
+    mission = _lossy_disturbed(tmp_path)
+    info = tmp_path / "scheduler.json"
+    common = {"cwd": ROOT, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    procs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--scheduler-file", str(info)],
+            **common,
+        )
+    ]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not info.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert info.exists(), "the scheduler did not start"
+        for _ in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [dask, "worker", "--scheduler-file", str(info), "--nthreads", "1",
+                     "--no-dashboard", "--no-nanny"],
+                    **common,
+                )
+            )  # fmt: skip
+        address = json.loads(info.read_text())["address"]
+        r = cli("sweep", mission, "--runs", "4", "--scheduler", address, "-o", tmp_path / "c")
+        assert r.exit_code == 0, r.stderr
+        with open(tmp_path / "c" / "runs.csv") as f:
+            rows = list(csv.DictReader(f))
+        from dask.distributed import Client
+
+        with Client(address, timeout="20s") as client:
+            ran = client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.task_prefixes))
+            workers = client.scheduler_info()["workers"]
+        assert "simulate_run" in ran  # the runs went through this scheduler
+        assert len(workers) == 2
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    local = run_sweep(load_mission(mission), [], 4, serial=True)
+    assert [int(row["run"]) for row in rows] == [0, 1, 2, 3]
+    assert len({row["network.seed"] for row in rows}) == 4
+    for row, ref in zip(rows, local.rows, strict=True):
+        assert row == {key: "" if value is None else str(value) for key, value in ref.items()}
