@@ -53,9 +53,12 @@ def reproduce_section_v(
 
     Parameters
     ----------
+    m : Mission
+        The swap8 mission; V-A to V-C change only its network, follower and alpha.
     stage : callable(name) -> context manager, optional
         Wraps each stage (for a progress display).
     progress : callable(name) -> update(done, total), optional
+        Reports the progress of each simulation, in simulated seconds.
     """
     from contextlib import nullcontext
 

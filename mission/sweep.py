@@ -270,6 +270,12 @@ def run_sweep(
 
     Parameters
     ----------
+    m : Mission
+        The campaign's mission; run k flies ``run_document(m, variations, k, runs)``.
+    variations : sequence of Variation
+        The ``--vary`` options, applied in order.
+    runs : int
+        Number of runs, >= 1.
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://HOST:PORT``).
     workers : int, optional
@@ -279,6 +285,7 @@ def run_sweep(
     fixed_seeds : bool
         Every run keeps the mission's own random seeds instead of drawing its own.
     progress : callable(done, total), optional
+        Called after each finished run.
     """
     if runs < 1:
         raise BadInput(f"--runs must be >= 1, got {runs}")
