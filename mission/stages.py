@@ -1,0 +1,206 @@
+"""Which stages of a run folder can be reused: the inputs each stage read, as content hashes.
+
+A stage's result is a function of the mission sections it reads (and of command options such
+as ``--rho``). Every stage that writes into a run folder records a SHA-256 of each of those
+sections, canonicalised (the resolved mission as JSON with sorted keys), in ``stages.json``:
+
+.. code-block:: json
+
+    {"format": "fleetsync.stages/1",
+     "stages": {"plan": {"inputs": {"planner": "3f1c...", "vehicles": "..."},
+                         "files": ["plan.json"]}}}
+
+A later command reuses a stage whose recorded inputs equal the mission's and whose files are
+all there, and re-runs only the stages whose inputs changed: editing the network re-certifies
+and re-simulates but does not replan. Replacing a result whose inputs changed needs
+``--force``, and the refusal names the sections that changed. A folder written before
+``stages.json`` existed has results of unknown inputs: they are replaced only with ``--force``.
+
+Sections each stage reads (:data:`STAGE_INPUTS`):
+
+- plan: ``vehicles`` (without their ``model``), ``clearance``, ``arrival``, ``geofence``,
+  ``obstacles``, ``paths``, ``planner``;
+- certify: the plan's, and ``coordination``, ``network``, ``following`` and the options;
+- simulate: the plan's, and ``vehicles.model``, ``coordination``, ``network``,
+  ``following``, ``simulation``, ``seed``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mission.errors import BadInput
+from mission.spec import Mission
+
+__all__ = [
+    "STAGE_FILES",
+    "STAGE_INPUTS",
+    "StageCheck",
+    "check_stage",
+    "read_stages",
+    "record_stage",
+    "refusal",
+    "stage_inputs",
+]
+
+FORMAT = "fleetsync.stages/1"
+FILENAME = "stages.json"
+
+_PLAN = ("vehicles", "clearance", "arrival", "geofence", "obstacles", "paths", "planner")
+#: the mission sections each stage reads; ``vehicles`` is hashed without the vehicle models,
+#: which only the simulation reads (as ``vehicles.model``)
+STAGE_INPUTS: Mapping[str, tuple[str, ...]] = {
+    "plan": _PLAN,
+    "certify": (*_PLAN, "coordination", "network", "following"),
+    "simulate": (
+        *_PLAN,
+        "vehicles.model",
+        "coordination",
+        "network",
+        "following",
+        "simulation",
+        "seed",
+    ),
+}
+#: the files each stage writes into the run folder (figures aside)
+STAGE_FILES: Mapping[str, tuple[str, ...]] = {
+    "plan": ("plan.json",),
+    "certify": ("certificate.json",),
+    "simulate": ("sim.npz", "metrics.json"),
+}
+
+
+def _digest(value: Any) -> str:
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def stage_inputs(
+    m: Mission, stage: str, options: Mapping[str, Any] | None = None
+) -> dict[str, str]:
+    """The content hash of every input of ``stage``, by section name.
+
+    Parameters
+    ----------
+    m : Mission
+        The resolved mission (vehicle defaults merged into each vehicle).
+    stage : {"plan", "certify", "simulate"}
+        The stage.
+    options : mapping, optional
+        Command options that change the stage's result (e.g. ``{"rho": 0.3}``), hashed as
+        one more input named ``options``.
+
+    Returns
+    -------
+    dict
+        Section name -> SHA-256 hex digest of its canonical JSON.
+    """
+    doc = m.model_dump(mode="json")
+    out = {}
+    for section in STAGE_INPUTS[stage]:
+        if section == "vehicles":
+            value: Any = [{k: v for k, v in veh.items() if k != "model"} for veh in doc["vehicles"]]
+        elif section == "vehicles.model":
+            value = [veh["model"] for veh in doc["vehicles"]]
+        else:
+            value = doc[section]
+        out[section] = _digest(value)
+    if options:
+        out["options"] = _digest(dict(options))
+    return out
+
+
+def read_stages(folder: Path) -> dict[str, Any]:
+    """The stage records of a run folder (empty when it has none).
+
+    Raises
+    ------
+    BadInput
+        ``stages.json`` exists but is not a record this version reads.
+    """
+    path = Path(folder) / FILENAME
+    if not path.exists():
+        return {}
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BadInput(f"{path}: not a readable stage record ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise BadInput(f"{path}: not a {FORMAT} record; pass --force to start the folder afresh")
+    stages = doc.get("stages")
+    if not isinstance(stages, dict):
+        raise BadInput(f"{path}: 'stages' must be a mapping")
+    return stages
+
+
+def record_stage(folder: Path, stage: str, inputs: Mapping[str, str]) -> dict[str, Any]:
+    """The stage records of ``folder`` with ``stage`` set to ``inputs`` (for writing back)."""
+    stages = dict(read_stages(folder))
+    stages[stage] = {"inputs": dict(inputs), "files": list(STAGE_FILES[stage])}
+    return {"format": FORMAT, "stages": stages}
+
+
+@dataclass(frozen=True)
+class StageCheck:
+    """What a run folder holds for one stage.
+
+    Attributes
+    ----------
+    stage : str
+        The stage.
+    reusable : bool
+        Its files are all there and were made from the same inputs.
+    present : tuple of str
+        Its result files that exist in the folder.
+    changed : tuple of str
+        The inputs that differ from the recorded ones (``("unknown",)`` for results without
+        a record).
+    """
+
+    stage: str
+    reusable: bool
+    present: tuple[str, ...]
+    changed: tuple[str, ...]
+
+    @property
+    def needs_force(self) -> bool:
+        """Re-running the stage would replace results made from other inputs."""
+        return bool(self.present) and bool(self.changed)
+
+
+def check_stage(folder: Path, stage: str, inputs: Mapping[str, str]) -> StageCheck:
+    """Compare a folder's record of ``stage`` with the inputs it would have now."""
+    folder = Path(folder)
+    present = tuple(f for f in STAGE_FILES[stage] if (folder / f).exists())
+    record = read_stages(folder).get(stage)
+    if not isinstance(record, dict) or not isinstance(record.get("inputs"), dict):
+        changed: tuple[str, ...] = ("unknown",) if present else ()
+        return StageCheck(stage, False, present, changed)
+    old = record["inputs"]
+    changed = tuple(sorted(k for k in set(old) | set(inputs) if old.get(k) != inputs.get(k)))
+    complete = len(present) == len(STAGE_FILES[stage])
+    return StageCheck(stage, complete and not changed, present, changed)
+
+
+def refusal(folder: Path, checks: Sequence[StageCheck]) -> str | None:
+    """The message refusing to replace results whose inputs changed, or None."""
+    blocked = [c for c in checks if c.needs_force]
+    if not blocked:
+        return None
+    parts = []
+    for c in blocked:
+        why = (
+            "of unknown inputs (no stages.json)"
+            if c.changed == ("unknown",)
+            else f"made from other {', '.join(c.changed)}"
+        )
+        parts.append(f"{', '.join(c.present)} {why}")
+    return (
+        f"{folder}: holds {'; '.join(parts)}; pass --force to replace them, or choose another "
+        "folder with -o"
+    )
