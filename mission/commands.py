@@ -316,12 +316,13 @@ def command_view(
     """``fleetsync view``: serve the 3D viewer, or write a self-contained HTML file."""
     run = _view_source(target, console)
     if export is not None:
-        from web.export import export_html
+        from web.export import FrameRateError, export_html
 
+        # only the user's --fps is bad input; any other ValueError is a bug (exit 1)
         try:
             path = export_html(run, export, fps=fps)
-        except ValueError as exc:
-            raise BadInput(f"--export: {exc}") from None
+        except FrameRateError as exc:
+            raise BadInput(f"--fps: {exc}") from None
         console.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it in a browser")
         return
     from web.viewer import serve

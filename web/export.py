@@ -16,21 +16,31 @@ from mission.runfolder import atomic_write
 from web.rundata import RunData, load_run
 from web.viewer import build_scene, close_server, open_server
 
-__all__ = ["MAX_FRAMES", "export_html", "frame_times"]
+__all__ = ["MAX_FRAMES", "FrameRateError", "export_html", "frame_times"]
 
 #: Upper bound on recorded frames (the file grows with every frame).
 MAX_FRAMES = 3000
 
 
+class FrameRateError(ValueError):
+    """The frame rate asked of an export is unusable (a setting the user chose)."""
+
+
 def frame_times(duration_s: float, fps: float) -> np.ndarray:
-    """Frame times 0, 1/fps, ... up to and including the end of the timeline, s."""
+    """Frame times 0, 1/fps, ... up to and including the end of the timeline, s.
+
+    Raises
+    ------
+    FrameRateError
+        fps is not a positive number, or gives more than MAX_FRAMES frames.
+    """
     if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be finite and > 0 Hz, got {fps}")
+        raise FrameRateError(f"fps must be finite and > 0 Hz, got {fps}")
     if not (np.isfinite(duration_s) and duration_s >= 0):
         raise ValueError(f"duration_s must be finite and >= 0 s, got {duration_s}")
     count = int(np.floor(duration_s * fps + 1e-9)) + 1
     if count > MAX_FRAMES:
-        raise ValueError(
+        raise FrameRateError(
             f"fps = {fps} Hz over {duration_s:.3g} s is {count} frames, more than "
             f"{MAX_FRAMES}; lower fps"
         )
@@ -76,7 +86,7 @@ def export_html(
     ------
     BadInput
         The run folder is missing or corrupt.
-    ValueError
+    FrameRateError
         fps is not positive, or asks for more than MAX_FRAMES frames.
     """
     data = run if isinstance(run, RunData) else load_run(run)

@@ -154,20 +154,30 @@ def sphere_mesh(
 
 
 def box_edges(lo: ArrayLike, hi: ArrayLike) -> FloatArray:
-    """The 12 edges of the axis-aligned box [lo, hi] as segments, shape (12, 2, 3), m."""
+    """The edges of the axis-aligned box [lo, hi] as segments, shape (S, 2, 3), m.
+
+    A full box has S = 12. An axis with lo == hi (a geofence that pins the height, say)
+    flattens the box: its zero-length edges are dropped and coinciding edges drawn once,
+    so a rectangle has 4 edges, a segment 1 and a point none.
+    """
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    if lo.shape != (3,) or hi.shape != (3,) or np.any(hi <= lo):
-        raise ValueError(f"lo and hi must be (3,) with hi > lo, got {lo} and {hi}")
+    if lo.shape != (3,) or hi.shape != (3,) or not np.all(hi >= lo):
+        raise ValueError(f"lo and hi must be (3,) with hi >= lo, got {lo} and {hi}")
     corners = np.array(
         [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     )
-    edges = []
+    edges: list[list[NDArray[np.float64]]] = []
+    seen: set[tuple[float, ...]] = set()
     for i in range(8):
         for j in range(i + 1, 8):
             # corners differ in exactly one coordinate (index bits 4, 2, 1)
-            if bin(i ^ j).count("1") == 1:
+            if bin(i ^ j).count("1") != 1 or np.array_equal(corners[i], corners[j]):
+                continue
+            key = tuple(np.concatenate([corners[i], corners[j]]))
+            if key not in seen:
+                seen.add(key)
                 edges.append([corners[i], corners[j]])
-    return np.array(edges)
+    return np.array(edges, dtype=np.float64).reshape(-1, 2, 3)
 
 
 def sample_path(trajectory: Trajectory, samples_per_piece: int = 64) -> FloatArray:

@@ -290,13 +290,10 @@ class MissionViewer:
             section_size=5 * cell,
             position=(float(center[0]), float(center[1]), ground_z),
         )
-        if run.geofence is not None:
+        fence = geometry.box_edges(*run.geofence) if run.geofence is not None else None
+        if fence is not None and len(fence):
             scene.add_line_segments(
-                "/geofence",
-                geometry.box_edges(*run.geofence),
-                (120, 120, 120),
-                thickness=1.5,
-                thickness_units="screen",
+                "/geofence", fence, (120, 120, 120), thickness=1.5, thickness_units="screen"
             )
         self._add_obstacles()
 

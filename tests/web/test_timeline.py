@@ -132,3 +132,15 @@ def test_sphere_mesh_vertices_lie_on_the_sphere_and_faces_are_valid():
     v, f = geometry.sphere_mesh(0.5)
     np.testing.assert_allclose(np.linalg.norm(v, axis=1), 0.5, rtol=1e-6)
     assert f.min() == 0 and f.max() == len(v) - 1
+
+
+def test_a_box_flat_on_one_axis_is_drawn_as_its_rectangle():
+    # a geofence with min == max on z (examples/swap8.yaml) pins the height
+    edges = geometry.box_edges([-25, -25, 10], [25, 25, 10])
+    assert edges.shape == (4, 2, 3)
+    assert np.all(edges[..., 2] == 10)
+    np.testing.assert_allclose(np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1), 50.0)
+    assert geometry.box_edges([0, 0, 0], [0, 0, 2]).shape == (1, 2, 3)
+    assert geometry.box_edges([1, 1, 1], [1, 1, 1]).shape == (0, 2, 3)
+    with pytest.raises(ValueError, match="hi >= lo"):
+        geometry.box_edges([0, 0, 1], [1, 1, 0])

@@ -1,0 +1,59 @@
+"""The shipped examples in the viewer, and exit codes of ``fleetsync view``: only the user's
+wrong input is exit 2; a failure of the viewer's own code is an internal error (exit 1)."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+from rich.console import Console
+
+from tests.conftest import EXAMPLES
+from web.rundata import load_run
+from web.viewer import build_scene, close_server, open_server
+
+
+@pytest.fixture(scope="module")
+def swap8_plan(tmp_path_factory):
+    """examples/swap8.yaml planned (no simulation): its geofence is flat on z."""
+    from mission.commands import command_plan
+
+    folder = tmp_path_factory.mktemp("swap8") / "run"
+    command_plan(EXAMPLES / "swap8.yaml", folder, False, Console(file=io.StringIO()))
+    return folder
+
+
+def test_swap8_with_its_flat_geofence_views_and_exports(cli, swap8_plan, tmp_path):
+    run = load_run(swap8_plan)
+    server = open_server("127.0.0.1", 0)
+    try:
+        viewer = build_scene(server, run, environment_map=False)
+        viewer.seek(4.13)
+        assert viewer.time == pytest.approx(4.13)
+    finally:
+        close_server(server)
+    out = tmp_path / "swap8.html"
+    result = cli("view", swap8_plan, "--export", out, "--fps", "5")
+    assert result.exit_code == 0, result.stderr
+    assert out.stat().st_size > 100_000
+
+
+def test_a_bad_fps_is_bad_input_naming_the_option(cli, swap8_plan, tmp_path):
+    result = cli("view", swap8_plan, "--export", tmp_path / "m.html", "--fps", "0")
+    assert result.exit_code == 2
+    assert "--fps" in result.stderr
+    assert not (tmp_path / "m.html").exists()
+
+
+def test_a_value_error_of_the_viewers_own_code_is_an_internal_error(
+    cli, swap8_plan, tmp_path, monkeypatch
+):
+    import web.viewer
+
+    def broken(*args, **kwargs):
+        raise ValueError("lo and hi must be (3,)")
+
+    monkeypatch.setattr(web.viewer.MissionViewer, "_build_scene", broken)
+    result = cli("view", swap8_plan, "--export", tmp_path / "m.html")
+    assert result.exit_code == 1
+    assert "internal error" in result.stderr and "ValueError" in result.stderr
