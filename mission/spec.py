@@ -243,6 +243,12 @@ class PlannerSettings(_Model):
     obstacle_clearance: NonNegativeFloat = Field(
         0.5, description="Distance kept from obstacles, m."
     )
+    clearance_margin: Literal["auto"] | NonNegativeFloat = Field(
+        0.0,
+        description="Added to E for planning, m, so that the separation lost to timing and "
+        "following errors (Remark 6) still leaves E; 'auto' takes it from the certificate and "
+        "replans until the guaranteed separation of the flown plan is at least E.",
+    )
     margin: Annotated[float, Field(ge=0.0, le=0.1)] = Field(
         1e-3,
         description="Relative margin the planner keeps on every limit (E (1 + margin), "

@@ -1,0 +1,350 @@
+r"""The safety chain: a tracking bound rho, and the clearance margin that makes Remark 6 hold.
+
+Theorem 1 and Remark 6 turn a certificate into a separation the flown fleet keeps. A plan
+whose certified minimum separation is E_plan, flown under a coordination certificate
+(kappa1, kappa2) with initial error ||x_TC(0)|| and a path-following bound rho, keeps
+
+.. math::
+    \|x_i - x_j\| \ge E_{plan} - \sqrt2\, v_{d,\max}
+        \big(\kappa_1 \|x_{TC}(0)\| + \kappa_2 g_\alpha \rho\big) - \sqrt2 \rho
+
+(docs/math.md, "The safety chain"; :func:`verify.feasibility.guaranteed_separation`). The
+two subtracted terms are the separation lost to timing and to following. With
+``planner.clearance_margin: auto`` the mission is planned at E plus that loss, certified
+again (the loss depends on the plan through the network schedule and, when measured, rho),
+and replanned until the guaranteed separation of the plan that is flown is at least E.
+
+rho bounds the fleet's position error sup_t ||(e_x,1, ..., e_x,n)(t)||. Both places it
+enters use only position errors: the following loss ||e_x,i|| + ||e_x,j|| <=
+sqrt(2) ||e_x|| and the coupling alpha_i = xdot_d,i^T e_x,i / (||xdot_d,i|| + delta) of law
+(20), whose norm is at most g_alpha ||e_x||. Its sources, in order of precedence:
+
+- ``--rho`` on the command line, then ``following.tracking_bound_m`` (declared by the user:
+  the guarantee holds if the vehicles do track that well);
+- 0 for ideal following (x = x_d, proved);
+- otherwise measured from the closed-loop simulation under the mission's disturbances,
+  labelled *measured, not proved*: the guarantee then holds for the flights the simulation
+  represents, not for every disturbance within the bounds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from mission.spec import Mission
+
+__all__ = [
+    "ChainOutcome",
+    "ChainRound",
+    "TrackingBound",
+    "close_chain",
+    "declared_tracking_bound",
+    "measured_tracking_bound",
+    "next_margin",
+    "planning_mission",
+]
+
+RhoSource = Literal["option", "declared", "ideal", "measured"]
+
+#: how a rho source is written in the certificate and the report
+RHO_SOURCES: dict[str, str] = {
+    "option": "given with --rho",
+    "declared": "declared (following.tracking_bound_m)",
+    "ideal": "ideal following (proved: x = x_d)",
+    "measured": "measured in the closed-loop simulation (not proved)",
+}
+
+
+@dataclass(frozen=True)
+class TrackingBound:
+    """rho, the bound on the fleet's path-following (position) error, and where it came from.
+
+    Attributes
+    ----------
+    rho_m : float
+        sup_t ||(e_x,1(t), ..., e_x,n(t))||, m.
+    source : {"option", "declared", "ideal", "measured"}
+        See the module docstring.
+    """
+
+    rho_m: float
+    source: RhoSource
+
+    @property
+    def proved(self) -> bool:
+        """Whether the bound is a proof (ideal following) rather than a claim or a measurement."""
+        return self.source == "ideal"
+
+    def describe(self) -> str:
+        """``rho = 0.12 m, measured in the closed-loop simulation (not proved)``."""
+        return f"rho = {self.rho_m:.4g} m, {RHO_SOURCES[self.source]}"
+
+
+def measured_tracking_bound(e_x_norm: ArrayLike) -> float:
+    r"""rho measured on a flight: :math:`\max_t \sqrt{\sum_i \|e_{x,i}(t)\|^2}`, m.
+
+    Parameters
+    ----------
+    e_x_norm : (K, n) array_like
+        ||e_x,i|| at each logged time (sim.npz ``e_x_norm``), m.
+
+    Returns
+    -------
+    float
+        The largest fleet position error of the flight, m.
+
+    Examples
+    --------
+    >>> measured_tracking_bound([[0.3, 0.4], [0.0, 0.1]])
+    0.5
+    """
+    e = np.asarray(e_x_norm, dtype=float)
+    if e.ndim != 2 or e.size == 0 or not np.all(np.isfinite(e)) or np.any(e < 0):
+        raise ValueError(f"e_x_norm must be a finite (K, n) array of norms, got shape {e.shape}")
+    return float(np.sqrt(np.max(np.sum(e * e, axis=1))))
+
+
+def next_margin(clearance_m: float, margin_m: float, loss_m: float) -> float:
+    """The margin of the next round: the loss just certified, with a little to spare.
+
+    Planning at E + loss makes the next plan's guaranteed separation E when the loss does
+    not change with the plan; 0.1 % of E more absorbs the planner's own rounding.
+
+    Parameters
+    ----------
+    clearance_m : float
+        E of (3), m.
+    margin_m : float
+        The margin of the round just certified, m.
+    loss_m : float
+        Separation that round lost to timing and following, m.
+
+    Returns
+    -------
+    float
+        The margin to plan with next, m (never below ``margin_m``).
+    """
+    return max(margin_m, loss_m + 1e-3 * clearance_m)
+
+
+@dataclass(frozen=True)
+class ChainRound:
+    """One round of the clearance-margin iteration.
+
+    Attributes
+    ----------
+    margin_m : float
+        Margin the round planned with: the plan was asked for E + margin, m.
+    planned_separation_m : float
+        Certified lower bound of the plan's minimum separation, m.
+    loss_m : float
+        Separation lost to timing and following under the round's certificate, m.
+    guaranteed_m : float
+        planned - loss, m (negative when the loss exceeds what was planned).
+    """
+
+    margin_m: float
+    planned_separation_m: float
+    loss_m: float
+    guaranteed_m: float
+
+
+@dataclass(frozen=True)
+class ChainOutcome:
+    """The plan that is flown, its certificate, rho, and whether Remark 6 guarantees E.
+
+    Attributes
+    ----------
+    plan : mission.pipeline.PlanOutcome
+        The last round's plan (planned at E + ``margin_m``).
+    certificate : mission.certify.CertifyOutcome
+        Its coordination certificate, computed with ``tracking``.
+    tracking : TrackingBound or None
+        rho and its source; None when none could be had (no simulation to measure it).
+    simulation : mission.simulate.SimulationOutcome or None
+        The flight rho was measured on (the last round's plan), when it was measured.
+    margin_m : float
+        The clearance margin of the plan that is flown, m.
+    rounds : tuple of ChainRound
+        Every round certified, in order.
+    closed : bool
+        The guaranteed separation of the flown plan is at least E.
+    reason : str or None
+        Why the chain did not close, and what to change.
+    """
+
+    plan: Any
+    certificate: Any
+    tracking: TrackingBound | None
+    simulation: Any
+    margin_m: float
+    rounds: tuple[ChainRound, ...]
+    closed: bool
+    reason: str | None
+
+    @property
+    def guaranteed_m(self) -> float | None:
+        """The guaranteed separation of the flown plan, m (None without a certificate)."""
+        return self.rounds[-1].guaranteed_m if self.rounds else None
+
+
+def declared_tracking_bound(m: Mission, rho_option: float | None) -> TrackingBound | None:
+    """rho from ``--rho``, ``following.tracking_bound_m`` or ideal following; else None."""
+    if rho_option is not None:
+        return TrackingBound(float(rho_option), "option")
+    declared = getattr(m.following, "tracking_bound_m", None)
+    if declared is not None:
+        return TrackingBound(float(declared), "declared")
+    if m.following.type == "ideal":
+        return TrackingBound(0.0, "ideal")
+    return None
+
+
+def planning_mission(m: Mission, margin_m: float) -> Mission:
+    """``m`` with its clearance raised to E + margin for the planner (and its certificate)."""
+    if margin_m == 0:
+        return m
+    return m.model_copy(update={"clearance": m.clearance + margin_m})
+
+
+def _best_row(table: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    rows = [r for r in table if r["valid"] and r.get("guaranteed_separation_m") is not None]
+    return max(rows, key=lambda r: r["guaranteed_separation_m"], default=None)
+
+
+def _closest_ends(m: Mission) -> tuple[float, str]:
+    """The smallest start-start or goal-goal distance and the pair, which E + margin cannot pass."""
+    best = (float("inf"), "")
+    for field in ("start", "goal"):
+        pts = np.array([getattr(v, field) for v in m.vehicles], dtype=float)
+        for i in range(len(pts)):
+            for j in range(i):
+                d = float(np.linalg.norm(pts[i] - pts[j]))
+                if d < best[0]:
+                    best = (d, f"{m.vehicles[j].name} and {m.vehicles[i].name} {field}s")
+    return best
+
+
+WHAT_SHRINKS_THE_LOSS = (
+    "smaller initial coordination errors (coordination.initial_gamma, ||x_TC(0)||), a tighter "
+    "tracking bound (gains of the follower, smaller disturbances) or a lower v_d,max "
+    "(planning_limits.v_max: the timing loss is sqrt(2) v_d,max sup||xi||)"
+)
+
+
+def close_chain(
+    m: Mission,
+    *,
+    rho_option: float | None,
+    plan: Callable[[Mission], Any],
+    certify: Callable[[Mission, Any, float | None], Any],
+    simulate: Callable[[Mission, Any], Any] | None = None,
+    max_rounds: int = 8,
+    progress: Callable[[str], None] | None = None,
+) -> ChainOutcome:
+    """Plan, find rho, certify, and (``planner.clearance_margin: auto``) replan with a margin.
+
+    Parameters
+    ----------
+    m : Mission
+        The mission; E is ``m.clearance`` and the margin is ``m.planner.clearance_margin``.
+    rho_option : float, optional
+        rho given on the command line, m (it wins over the mission's declaration).
+    plan : callable(Mission) -> PlanOutcome
+        Plans a mission (called with the clearance raised by the margin).
+    certify : callable(Mission, PlanOutcome, rho) -> CertifyOutcome
+        Certifies the coordination of ``m`` along a plan, with rho (m) for the separation.
+    simulate : callable(Mission, PlanOutcome) -> SimulationOutcome, optional
+        Flies ``m`` along a plan; used to measure rho when no other source gives it.
+    max_rounds : int
+        Most plans to try with ``auto``.
+    progress : callable(str), optional
+        Told what each round does.
+
+    Returns
+    -------
+    ChainOutcome
+        ``closed`` says whether the guaranteed separation of the last plan reaches E.
+    """
+    from mission.errors import NotCertified
+
+    clearance = m.clearance
+    setting = m.planner.clearance_margin
+    auto = setting == "auto"
+    margin = 0.0 if auto else float(setting)
+    room, ends = _closest_ends(m)
+    fixed = declared_tracking_bound(m, rho_option)
+    rounds: list[ChainRound] = []
+    reason: str | None = None
+    while True:
+        if progress:
+            progress(f"round {len(rounds) + 1}: plan at E + {margin:.4g} m")
+        try:
+            outcome = plan(planning_mission(m, margin))
+        except NotCertified as exc:
+            if not rounds:
+                raise
+            raise NotCertified(
+                f"clearance margin auto: the plan at E + {margin:.4g} m = "
+                f"{clearance + margin:.4g} m is infeasible ({exc}); to need a smaller margin: "
+                f"{WHAT_SHRINKS_THE_LOSS}"
+            ) from None
+        tracking, flight = fixed, None
+        if tracking is None and simulate is not None:
+            if progress:
+                progress(f"round {len(rounds) + 1}: fly the plan to measure rho")
+            flight = simulate(m, outcome)
+            tracking = TrackingBound(measured_tracking_bound(flight.log.e_x_norm), "measured")
+        cert = certify(m, outcome, None if tracking is None else tracking.rho_m)
+        planned = float(outcome.certificate.to_dict()["min_separation_lower_m"])
+        best = _best_row(cert.table)
+        if tracking is None:
+            reason = (
+                "no tracking bound rho: give --rho or following.tracking_bound_m, or simulate "
+                "to measure it"
+            )
+            break
+        if best is None:
+            reason = "no coordination certificate is valid, so no separation is guaranteed"
+            break
+        guaranteed = float(best["guaranteed_separation_m"])
+        rounds.append(ChainRound(margin, planned, planned - guaranteed, guaranteed))
+        if guaranteed >= clearance:
+            break
+        loss = planned - guaranteed
+        if not auto:
+            reason = (
+                f"the guaranteed separation {guaranteed:.4g} m is below E = {clearance:g} m: "
+                f"timing and following lose {loss:.4g} m; plan with planner.clearance_margin: "
+                f"auto (or a margin of at least {loss:.4g} m), or make the "
+                f"loss smaller: {WHAT_SHRINKS_THE_LOSS}"
+            )
+            break
+        new = next_margin(clearance, margin, loss)
+        if clearance + new >= room:
+            reason = (
+                f"the plan would need E + margin = {clearance + new:.4g} m, but {ends} are only "
+                f"{room:.4g} m apart; make the loss ({loss:.4g} m) smaller: "
+                f"{WHAT_SHRINKS_THE_LOSS}"
+            )
+            break
+        # margin = loss(margin) is a fixed-point iteration: it converges only while the loss
+        # grows more slowly than the margin that causes it
+        if len(rounds) >= 2 and loss - rounds[-2].loss_m >= margin - rounds[-2].margin_m:
+            reason = (
+                f"the loss grows with the margin ({rounds[-2].loss_m:.4g} m -> {loss:.4g} m "
+                f"for a margin of {rounds[-2].margin_m:.4g} -> {margin:.4g} m), so no margin "
+                f"closes the chain; make the loss smaller: {WHAT_SHRINKS_THE_LOSS}"
+            )
+            break
+        if len(rounds) >= max_rounds:
+            reason = f"no margin closed the chain in {max_rounds} rounds"
+            break
+        margin = new
+    closed = reason is None and bool(rounds) and rounds[-1].guaranteed_m >= clearance
+    return ChainOutcome(outcome, cert, tracking, flight, margin, tuple(rounds), closed, reason)

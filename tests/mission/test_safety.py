@@ -1,0 +1,128 @@
+"""The safety chain: rho, and a clearance margin whose plan keeps E under Remark 6."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from mission.certify import certify_mission
+from mission.errors import NotCertified
+from mission.loader import mission_from_dict
+from mission.pipeline import plan_mission
+from mission.safety import (
+    TrackingBound,
+    close_chain,
+    declared_tracking_bound,
+    measured_tracking_bound,
+)
+from mission.simulate import simulate_mission
+from tests.conftest import ROOT
+
+SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"
+
+
+def mission(gamma_a: float = 0.05, margin: object = 0.0, **sections):
+    d = yaml.safe_load(SQUARE4.read_text())
+    d["coordination"]["initial_gamma"] = {"a": gamma_a}
+    d["planner"]["clearance_margin"] = margin
+    d.update(sections)
+    return mission_from_dict(d)
+
+
+def certify(m, outcome, rho):
+    return certify_mission(
+        m,
+        list(outcome.plan.trajectories),
+        planned_separation_m=outcome.certificate.to_dict()["min_separation_lower_m"],
+        rho=rho,
+    )
+
+
+def fly(m, outcome):
+    return simulate_mission(m, list(outcome.plan.trajectories))
+
+
+def chain(m, rho=None):
+    return close_chain(m, rho_option=rho, plan=plan_mission, certify=certify, simulate=fly)
+
+
+def test_auto_margin_guarantees_and_keeps_E_where_no_margin_does_not():
+    m = mission(margin="auto")
+    out = chain(m)
+    assert out.closed and out.reason is None
+    assert out.tracking == TrackingBound(0.0, "ideal")
+    assert out.guaranteed_m >= m.clearance
+    assert out.margin_m > 0 and len(out.rounds) >= 2
+    flown = fly(m, out.plan).metrics["min_separation_m"]
+    assert flown >= m.clearance
+
+    bare = chain(mission(margin=0.0))
+    assert not bare.closed and bare.guaranteed_m < m.clearance
+    assert "planner.clearance_margin: auto" in bare.reason
+    # the same fleet, flown on the bare plan, does break E: the margin is not decoration
+    assert fly(m, bare.plan).metrics["min_separation_m"] < m.clearance
+
+
+def test_a_given_margin_is_planned_and_certified():
+    m = mission(margin=1.5)
+    out = chain(m)
+    assert out.rounds[0].margin_m == 1.5
+    assert out.rounds[0].planned_separation_m >= m.clearance + 1.5
+    assert out.closed
+
+
+def test_a_loss_no_margin_can_pay_says_what_to_change():
+    m = mission(gamma_a=1.5, margin="auto")  # a timing loss larger than the square
+    out = chain(m)
+    assert not out.closed
+    assert "initial_gamma" in out.reason and "planning_limits.v_max" in out.reason
+    assert out.guaranteed_m < m.clearance
+
+
+def test_rho_sources_in_order_of_precedence():
+    m = mission(following={"type": "se3"})
+    assert declared_tracking_bound(m, None) is None  # to be measured
+    assert declared_tracking_bound(m, 0.2) == TrackingBound(0.2, "option")
+    assert declared_tracking_bound(mission(), None) == TrackingBound(0.0, "ideal")
+    assert TrackingBound(0.0, "ideal").proved and not TrackingBound(0.1, "measured").proved
+    assert "not proved" in TrackingBound(0.1, "measured").describe()
+
+
+def test_no_certificate_no_margin():
+    m = mission(margin="auto")
+
+    def invalid(m, outcome, rho):
+        cert = certify(m, outcome, rho)
+        for row in cert.table:
+            row["valid"] = False
+        return cert
+
+    out = close_chain(m, rho_option=None, plan=plan_mission, certify=invalid)
+    assert not out.closed and "no coordination certificate is valid" in out.reason
+
+
+def test_an_infeasible_first_plan_is_the_planners_message():
+    planner = {"final_time": {"type": "fixed", "value": 0.5}, "clearance_margin": "auto"}
+    m = mission(margin="auto", planner=planner)  # 17 m in 0.5 s at v_d,max = 5 m/s
+    with pytest.raises(NotCertified, match="infeasible"):
+        chain(m)
+
+
+@given(arrays(float, st.tuples(st.integers(1, 20), st.integers(1, 6)), elements=st.floats(0, 50)))
+def test_measured_rho_bounds_every_vehicle_and_every_pair(e):
+    rho = measured_tracking_bound(e)
+    assert rho >= e.max() - 1e-12
+    if e.shape[1] >= 2:
+        # the following loss of Remark 6: ||e_i|| + ||e_j|| <= sqrt(2) rho for every pair
+        pair = e[:, 0] + e[:, 1]
+        assert np.all(pair <= np.sqrt(2) * rho * (1 + 1e-12) + 1e-12)
+
+
+def test_measured_rho_refuses_what_is_not_a_log():
+    for bad in ([], [[np.nan]], [[-1.0]], [1.0, 2.0]):
+        with pytest.raises(ValueError):
+            measured_tracking_bound(bad)
