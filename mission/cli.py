@@ -133,11 +133,27 @@ def view(
         typer.Option("--export", help="Write one self-contained HTML file instead of serving."),
     ] = None,
     fps: Annotated[float, typer.Option(help="Frames per second of the exported file.")] = 20.0,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            help="For a mission file: the run folder to write (default: a temporary one).",
+            show_default=False,
+        ),
+    ] = None,
+    force: ForceOpt = False,
+    plan_only: Annotated[
+        bool,
+        typer.Option("--plan-only", help="For a mission file: plan only, do not simulate."),
+    ] = False,
 ) -> None:
     """Show a mission in 3D in the browser (Viser), or export it as one HTML file."""
     from mission.commands import command_view
 
-    command_view(target, host, port, export, fps, console)
+    command_view(
+        target, host, port, export, fps, console, out=out, force=force, plan_only=plan_only
+    )
 
 
 @app.command()

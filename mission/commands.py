@@ -4,6 +4,7 @@ folder. The CLI module only parses arguments and calls these functions.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -18,7 +19,7 @@ from rich.table import Table
 
 from mission.errors import BadInput, NotCertified
 from mission.loader import load_mission
-from mission.runfolder import RunFolder
+from mission.runfolder import RunFolder, scene_document
 from mission.spec import Mission
 from mission.summary import format_value
 
@@ -88,9 +89,11 @@ def _start(
 
 
 def write_mission(run: RunFolder, m: Mission) -> None:
-    """The input as resolved (defaults filled in), so a run folder is self-describing."""
+    """The input as resolved (defaults filled in), so a run folder is self-describing, and
+    scene.json, what the viewer reads of it (``mission.runfolder.scene_document``)."""
     doc = m.model_dump(mode="json", exclude={"vehicle_defaults"})
     run.write_text("mission.yaml", yaml.safe_dump(doc, sort_keys=False))
+    run.write_json("scene.json", scene_document(m))
 
 
 # --------------------------------------------------------------------------- plan
@@ -283,51 +286,86 @@ def check_array(name: str, value: np.ndarray) -> None:
 
 
 # --------------------------------------------------------------------------- view, export
-def _view_source(target: Path, console: Console) -> Any:
-    """A run folder as it is, or a mission file planned (and simulated) in memory."""
-    from web.rundata import load_run, run_from_mission, sim_from_arrays
+@contextmanager
+def _viewer_errors() -> Iterator[None]:
+    """A run folder the viewer cannot read is the user's bad input (exit 2, naming the file);
+    any other error of the viewer's code stays an internal error (exit 1)."""
+    from web.errors import RunDataError
 
-    if target.is_dir():
-        return load_run(target)
-    if not target.exists():
-        raise BadInput(f"{target}: no such run folder or mission file")
+    try:
+        yield
+    except RunDataError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _view_source(target: Path, out: Path, force: bool, plan_only: bool, console: Console) -> Path:
+    """The run folder of a mission file: planned (and, unless plan_only, simulated) into out."""
     from mission.pipeline import plan_mission
-    from mission.simulate import sim_arrays
+    from mission.simulate import check_simulation
 
     m = load_mission(target)
+    run = RunFolder(out, force=force)
+    run.prepare()
     stages = Stages(console)
     with stages.stage("plan", "planning trajectories") as note:
         outcome = plan_mission(m, progress=note)
     trajectories = list(outcome.plan.trajectories)
-    sim = run_simulation(m, trajectories, stages)
-    return run_from_mission(
-        m,
-        m.names,
-        trajectories,
-        sim=sim_from_arrays(sim_arrays(m, sim.log), len(m.names), source=str(target)),
-        source=str(target),
-        metrics=sim.metrics,
-    )
+    if not plan_only:
+        check_simulation(m, trajectories)
+    write_mission(run, m)
+    write_plan(run, m, outcome)
+    if not plan_only:
+        write_simulation(run, m, run_simulation(m, trajectories, stages))
+    return run.path
 
 
 def command_view(
-    target: Path, host: str, port: int, export: Path | None, fps: float, console: Console
+    target: Path,
+    host: str,
+    port: int,
+    export: Path | None,
+    fps: float,
+    console: Console,
+    *,
+    out: Path | None = None,
+    force: bool = False,
+    plan_only: bool = False,
 ) -> None:
-    """``fleetsync view``: serve the 3D viewer, or write a self-contained HTML file."""
-    run = _view_source(target, console)
-    if export is not None:
-        from web.export import FrameRateError, export_html
+    """``fleetsync view``: serve the 3D viewer, or write a self-contained HTML file.
 
-        # only the user's --fps is bad input; any other ValueError is a bug (exit 1)
-        try:
-            path = export_html(run, export, fps=fps)
-        except FrameRateError as exc:
-            raise BadInput(f"--fps: {exc}") from None
-        console.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it in a browser")
-        return
-    from web.viewer import serve
+    A mission file is planned (and, unless plan_only, simulated) into the run folder out,
+    or into a temporary folder removed afterwards; the viewer then reads that folder.
+    """
+    import tempfile
 
-    serve(run, host=host, port=port)
+    if not target.exists():
+        raise BadInput(f"{target}: no such run folder or mission file")
+    if target.is_dir() and (plan_only or out is not None):
+        raise BadInput("--plan-only and --out apply to a mission file, not a run folder")
+    with contextlib.ExitStack() as stack:
+        folder = target
+        if not target.is_dir():
+            if out is None:
+                temporary = stack.enter_context(tempfile.TemporaryDirectory(prefix="fleetsync-"))
+                out, force = Path(temporary) / "run", True
+            folder = _view_source(target, out, force, plan_only, console)
+        if export is not None:
+            from web.export import FrameRateError, export_html
+
+            # only the user's --fps is bad input; any other ValueError is a bug (exit 1)
+            try:
+                with _viewer_errors():
+                    path = export_html(folder, export, fps=fps)
+            except FrameRateError as exc:
+                raise BadInput(f"--fps: {exc}") from None
+            console.print(
+                f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it in a browser"
+            )
+            return
+        from web.viewer import serve
+
+        with _viewer_errors():
+            serve(folder, host=host, port=port)
 
 
 def command_export(
@@ -335,27 +373,30 @@ def command_export(
 ) -> None:
     """``fleetsync export``: per-vehicle files for flight stacks, from a run folder's plan."""
     from planner.export import sampled_csv, to_uav_trajectories, uav_trajectories_csv
-    from web.rundata import load_run
+    from web.rundata import read_plan
 
-    run = load_run(run_dir)
+    if not Path(run_dir).is_dir():
+        raise BadInput(f"{run_dir}: no such run folder")
+    with _viewer_errors():
+        _, names, trajectories = read_plan(Path(run_dir) / "plan.json")
     folder = RunFolder(out or Path(run_dir) / "export", force=True)
     target = folder.path
-    files = [target / f"{name}.csv" for name in run.names]
+    files = [target / f"{name}.csv" for name in names]
     clash = [f.name for f in files if f.exists()]
     if clash and not force:
         raise BadInput(f"{target}: already holds {', '.join(clash)}; pass --force to overwrite")
+    if fmt == "csv" and not rate_hz > 0:
+        raise BadInput(f"--rate must be > 0 Hz, got {rate_hz}")
     table = Table(title=f"export ({fmt})", title_justify="left")
     for col in ("vehicle", "pieces", "max deviation [m]", "file"):
         table.add_column(col)
-    for name, tr, f in zip(run.names, run.trajectories, files, strict=True):
+    for name, tr, f in zip(names, trajectories, files, strict=True):
         if fmt == "crazyswarm":
             poly = to_uav_trajectories(tr)
             text = uav_trajectories_csv(poly)
             dev = "0 (exact)" if poly.exact else f"{poly.max_deviation_m:.2e} (certified)"
             pieces = str(poly.n_pieces)
         else:
-            if not rate_hz > 0:
-                raise BadInput(f"--rate must be > 0 Hz, got {rate_hz}")
             text = sampled_csv(tr, rate_hz)
             dev, pieces = "-", "-"
         folder.write_text(f.name, text)

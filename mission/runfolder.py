@@ -13,17 +13,24 @@ import os
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 from mission.errors import BadInput
 
-__all__ = ["RESULT_FILES", "RunFolder", "atomic_write"]
+if TYPE_CHECKING:
+    from mission.spec import Mission
 
-#: The files a run folder may hold (DESIGN.md, "Files a run writes").
+__all__ = ["RESULT_FILES", "SCENE_FORMAT", "RunFolder", "atomic_write", "scene_document"]
+
+#: The format tag of scene.json, the viewer's contract with the mission layer.
+SCENE_FORMAT = "fleetsync.scene/1"
+
+#: The files a run folder may hold (README, "Files a run writes").
 RESULT_FILES = (
     "mission.yaml",
+    "scene.json",
     "plan.json",
     "certificate.json",
     "sim.npz",
@@ -51,6 +58,51 @@ def atomic_write(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def scene_document(m: Mission) -> dict[str, Any]:
+    """scene.json: what a viewer of the run folder needs to know of the mission, and no more.
+
+    The viewer (``web``) reads this small file instead of the mission schema, so a change of
+    the schema never makes a run folder unviewable. Keys (SI units; README, "Files a run
+    writes"): ``format`` ("fleetsync.scene/1"), ``mission`` (name), ``names`` (vehicles in
+    mission order), ``clearance_m`` (E of (3)), ``geofence`` ({"min", "max"} corners or
+    null), ``obstacles`` (a list of {"type": "sphere", "center", "radius"}, {"type": "box",
+    "center", "size"} or {"type": "cylinder", "center", "radius", "height"}),
+    ``qos_window_s`` (T of (17)), ``limits`` (per vehicle, physical: ``v_max_mps``,
+    ``a_max_mps2`` of (1a)-(1b)) and ``planning_limits`` (per vehicle, desired:
+    ``v_min_mps``, ``v_max_mps``, ``a_max_mps2``).
+
+    Parameters
+    ----------
+    m : mission.spec.Mission
+
+    Returns
+    -------
+    dict
+        JSON-ready.
+    """
+    geofence = None
+    if m.geofence is not None:
+        geofence = {"min": list(m.geofence.min), "max": list(m.geofence.max)}
+    return {
+        "format": SCENE_FORMAT,
+        "mission": m.name,
+        "names": list(m.names),
+        "clearance_m": float(m.clearance),
+        "geofence": geofence,
+        "obstacles": [ob.model_dump(mode="json") for ob in m.obstacles],
+        "qos_window_s": float(m.network.qos_window_s),
+        "limits": {
+            "v_max_mps": [v.limits.v_max for v in m.vehicles],
+            "a_max_mps2": [v.limits.a_max for v in m.vehicles],
+        },
+        "planning_limits": {
+            "v_min_mps": [v.planning_limits.v_min for v in m.vehicles],
+            "v_max_mps": [v.planning_limits.v_max for v in m.vehicles],
+            "a_max_mps2": [v.planning_limits.a_max for v in m.vehicles],
+        },
+    }
 
 
 def _json_default(value: Any) -> Any:

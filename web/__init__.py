@@ -1,13 +1,14 @@
 """The browser viewer of a run: a live Viser scene with a timeline, and a shareable HTML file.
 
-- :func:`web.rundata.load_run` reads a run folder (plan.json, sim.npz, mission.yaml,
-  metrics.json) into a :class:`web.rundata.RunData`, raising ``mission.errors.BadInput``
-  for a missing or corrupt folder;
+- :func:`web.rundata.load_run` reads a run folder (plan.json, sim.npz, scene.json,
+  metrics.json) into a :class:`web.rundata.RunData`, raising
+  :class:`web.errors.RunDataError` (naming the file) for a missing or corrupt folder;
 - :func:`web.viewer.serve` serves it until Ctrl-C; :func:`web.viewer.build_scene` draws it
   on a server of your own;
 - :func:`web.export.export_html` writes one self-contained HTML file that plays it.
 
-The names are loaded on first use, so ``import web`` stays cheap (``fleetsync --help``).
+``web`` reads run folders and imports nothing of the mission layer: the run folder is the
+contract between the two (README, "Files a run writes"). The names are loaded on first use, so ``import web`` stays cheap (``fleetsync --help``).
 """
 
 from __future__ import annotations
@@ -15,10 +16,11 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-__all__ = ["RunData", "build_scene", "export_html", "load_run", "serve"]
+__all__ = ["RunData", "RunDataError", "build_scene", "export_html", "load_run", "serve"]
 
 _HOME = {
     "RunData": "web.rundata",
+    "RunDataError": "web.errors",
     "load_run": "web.rundata",
     "build_scene": "web.viewer",
     "serve": "web.viewer",

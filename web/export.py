@@ -8,11 +8,13 @@ GUI panels and plots are not part of a recording; the file holds the scene and a
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from mission.runfolder import atomic_write
 from web.rundata import RunData, load_run
 from web.viewer import build_scene, close_server, open_server
 
@@ -56,7 +58,7 @@ def export_html(
     fps: float = 20.0,
     *,
     layers: dict[str, bool] | None = None,
-    environment_map: bool = True,
+    environment_map: bool = False,
     dark_mode: bool = False,
 ) -> Path:
     """Write the mission as one HTML file that plays in a browser from file://.
@@ -73,7 +75,8 @@ def export_html(
         Which layers to record ("paths", "links", "labels", "trails", "references");
         defaults as in the live viewer.
     environment_map : bool
-        Keep Viser's HDRI lighting (False: plain lights, lighter for software WebGL).
+        Use Viser's HDRI lighting (default off: plain lights; the HDRI stalls software
+        WebGL for seconds before the first frame).
     dark_mode : bool
         Dark colour scheme of the player.
 
@@ -84,7 +87,7 @@ def export_html(
 
     Raises
     ------
-    BadInput
+    RunDataError
         The run folder is missing or corrupt.
     FrameRateError
         fps is not positive, or asks for more than MAX_FRAMES frames.
@@ -107,6 +110,23 @@ def export_html(
         html = serializer.as_html(dark_mode=dark_mode)
     finally:
         close_server(server)
-    with atomic_write(target, "wb") as handle:
-        handle.write(html.encode("utf-8"))
+    _write_atomically(target, html)
     return target
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """Write a temporary file next to path, then rename it onto path (atomic on POSIX), so
+    an interrupted export leaves no half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 is not what an exported page needs
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise

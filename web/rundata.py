@@ -1,48 +1,49 @@
 """Read a run folder into what the viewer shows: plans, the simulation log, mission geometry.
 
-A run folder (DESIGN.md, "Files a run writes") holds ``plan.json`` (required here),
-``sim.npz`` (optional: without it the viewer animates the plan at nominal pace),
-``mission.yaml`` and ``metrics.json`` (optional). Every problem with a file becomes
-:class:`mission.errors.BadInput` naming the file and what is wrong, so ``fleetsync view``
-prints one clear line instead of a traceback.
+A run folder (README, "Files a run writes") holds ``plan.json`` (required here, read through
+``planner.Plan.from_dict``), ``sim.npz`` (optional: without it the viewer animates the plan
+at nominal pace), ``scene.json`` (the mission facts: names, E, geofence, obstacles, QoS
+window, limits; :mod:`web.scenefile`) and ``metrics.json`` (optional; its flight verdict,
+:mod:`web.verdict`). Folders written before scene.json existed are read from the plain keys
+of their ``mission.yaml``. Every problem with a file becomes :class:`web.errors.RunDataError`
+naming the file and what is wrong. Nothing here imports the mission layer: the run folder
+is the contract between the two.
 """
 
 from __future__ import annotations
 
-import json
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from mission.errors import BadInput
 from planner.obstacles import Box, Cylinder, Sphere
 from planner.trajectory import Trajectory
-
-if TYPE_CHECKING:
-    from mission.spec import Mission
+from web.errors import RunDataError
+from web.scenefile import Limits, Scene, read_json, read_legacy_mission, read_scene
+from web.verdict import FlightVerdict, verdict_from_metrics
 
 __all__ = [
     "PLAN_FORMAT",
+    "Limits",
     "RunData",
+    "RunDataError",
     "SimData",
     "load_run",
     "read_plan",
     "read_sim",
-    "run_from_mission",
     "sim_from_arrays",
 ]
-
 PLAN_FORMAT = "fleetsync.plan/1"
 FloatArray = NDArray[np.float64]
 Obstacle = Sphere | Box | Cylinder
 
-#: Arrays sim.npz must hold for the viewer (DESIGN.md); x_des, R and names are optional.
+#: Arrays sim.npz must hold for the viewer (README); x_des, v, R and names are optional.
 _SIM_REQUIRED = ("t", "gamma", "gamma_dot", "x", "adjacency")
 
 
@@ -68,6 +69,8 @@ class SimData:
         Communication links at each log time (A_ij: i hears j).
     wxyz : ndarray, shape (K, n, 4), or None
         Attitude quaternions (scalar first) from the logged rotation matrices R, if any.
+    v : ndarray, shape (K, n, 3), or None
+        Logged velocities, m/s, if any.
     """
 
     t: FloatArray
@@ -77,6 +80,7 @@ class SimData:
     x_des: FloatArray
     adjacency: NDArray[np.bool_]
     wxyz: FloatArray | None = None
+    v: FloatArray | None = None
 
     @property
     def n_vehicles(self) -> int:
@@ -107,6 +111,10 @@ class RunData:
         QoS window T of (17), s, for the mu_hat estimate.
     metrics : mapping
         metrics.json as read (empty if absent).
+    limits : Limits or None
+        Per-vehicle speed and acceleration limits, in the order of ``names``.
+    verdict : FlightVerdict or None
+        The flight verdict of metrics.json, if the run has one.
     """
 
     source: str
@@ -119,6 +127,8 @@ class RunData:
     obstacles: tuple[Obstacle, ...] = ()
     qos_window_s: float = 1.0
     metrics: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    limits: Limits | None = None
+    verdict: FlightVerdict | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -134,6 +144,8 @@ class RunData:
             np.isfinite(self.clearance_m) and self.clearance_m > 0
         ):
             raise ValueError(f"clearance_m must be finite and > 0 m, got {self.clearance_m}")
+        if self.limits is not None and self.limits.v_max_mps.shape != (n,):
+            raise ValueError(f"limits must have one entry per vehicle ({n})")
         if not (np.isfinite(self.qos_window_s) and self.qos_window_s > 0):
             raise ValueError(f"qos_window_s must be finite and > 0 s, got {self.qos_window_s}")
         object.__setattr__(self, "names", tuple(self.names))
@@ -171,37 +183,22 @@ class RunData:
 # --------------------------------------------------------------------------- plan.json
 
 
-def _read_json(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise BadInput(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
-    except OSError as exc:
-        raise BadInput(f"{path}: cannot read: {exc.strerror}") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise BadInput(
-            f"{path}: not valid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
-        ) from None
-
-
 def read_plan(path: Path) -> tuple[str, tuple[str, ...], tuple[Trajectory, ...]]:
     """Read plan.json (format fleetsync.plan/1): mission name, vehicle names, trajectories.
 
     Raises
     ------
-    BadInput
+    RunDataError
         The file is missing, not JSON, or not a plan (``planner.Plan.from_dict``'s message).
     """
     from planner.plan import Plan
 
     if not path.is_file():
-        raise BadInput(f"{path}: no plan.json in the run folder (run `fleetsync plan` first)")
+        raise RunDataError(path, "no plan.json in the run folder (run `fleetsync plan` first)")
     try:
-        plan = Plan.from_dict(_read_json(path))
+        plan = Plan.from_dict(read_json(path))
     except ValueError as exc:
-        raise BadInput(f"{path}: {exc}") from None
+        raise RunDataError(path, str(exc)) from None
     return plan.mission or "mission", plan.names, plan.trajectories
 
 
@@ -215,7 +212,8 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
     ----------
     arrays : mapping
         At least t (K,), gamma, gamma_dot (K, n), x (K, n, 3), adjacency (K, n, n);
-        optionally x_des (K, n, 3) (defaults to x) and the attitude R (K, n, 3, 3).
+        optionally x_des (K, n, 3) (defaults to x), the velocity v (K, n, 3) and the attitude
+        R (K, n, 3, 3).
     n : int
         Number of vehicles of the plan.
     source : str
@@ -223,45 +221,47 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
 
     Raises
     ------
-    BadInput
+    RunDataError
         An array is missing, has the wrong shape, or holds non-finite values.
     """
     missing = [key for key in _SIM_REQUIRED if key not in arrays]
     if missing:
-        raise BadInput(f"{source}: missing array(s) {', '.join(missing)}")
+        raise RunDataError(source, f"missing array(s) {', '.join(missing)}")
 
     def get(key: str, dtype: Any = np.float64) -> NDArray[Any]:
         try:
             return np.asarray(arrays[key], dtype=dtype)
         except (TypeError, ValueError):
-            raise BadInput(f"{source}: array {key!r} is not numeric") from None
+            raise RunDataError(source, f"array {key!r} is not numeric") from None
 
     t = get("t")
     if t.ndim != 1 or t.shape[0] < 2:
-        raise BadInput(f"{source}: t must have shape (K,) with K >= 2, got {t.shape}")
+        raise RunDataError(source, f"t must have shape (K,) with K >= 2, got {t.shape}")
     k = t.shape[0]
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise BadInput(f"{source}: t must be finite and strictly increasing")
+        raise RunDataError(source, "t must be finite and strictly increasing")
     expected = {
         "gamma": (k, n),
         "gamma_dot": (k, n),
         "x": (k, n, 3),
         "x_des": (k, n, 3),
+        "v": (k, n, 3),
         "adjacency": (k, n, n),
         "R": (k, n, 3, 3),
     }
     out: dict[str, NDArray[Any]] = {"t": t}
     for key, shape in expected.items():
-        if key in ("x_des", "R") and key not in arrays:
+        if key in ("x_des", "v", "R") and key not in arrays:
             continue
         a = get(key, bool if key == "adjacency" else np.float64)
         if a.shape != shape:
-            raise BadInput(
-                f"{source}: {key} must have shape {shape} (K = {k} log times, n = {n} "
-                f"vehicles of plan.json), got {a.shape}"
+            raise RunDataError(
+                source,
+                f"{key} must have shape {shape} (K = {k} log times, n = {n} "
+                f"vehicles of plan.json), got {a.shape}",
             )
         if a.dtype != bool and not np.all(np.isfinite(a)):
-            raise BadInput(f"{source}: {key} holds non-finite values")
+            raise RunDataError(source, f"{key} holds non-finite values")
         out[key] = a
     out.setdefault("x_des", out["x"])
     wxyz = None
@@ -276,6 +276,7 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
         gamma_dot=_readonly(out["gamma_dot"]),
         x=_readonly(out["x"]),
         x_des=_readonly(out["x_des"]),
+        v=_readonly(out["v"]) if "v" in out else None,
         adjacency=_readonly(out["adjacency"], bool),
         wxyz=wxyz,
     )
@@ -287,16 +288,16 @@ def read_sim(path: Path, names: tuple[str, ...]) -> SimData:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {key: npz[key] for key in npz.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise BadInput(f"{path}: not a readable .npz archive ({exc})") from None
+        raise RunDataError(path, f"not a readable .npz archive ({exc})") from None
     if "names" in arrays:
         logged = [str(s) for s in np.asarray(arrays["names"]).ravel()]
         if sorted(logged) != sorted(names) or len(logged) != len(names):
-            raise BadInput(
-                f"{path}: names {logged} do not match the vehicles of plan.json {list(names)}"
+            raise RunDataError(
+                path, f"names {logged} do not match the vehicles of plan.json {list(names)}"
             )
         if logged != list(names):
             order = np.array([logged.index(name) for name in names])
-            for key in ("gamma", "gamma_dot", "x", "x_des", "R"):
+            for key in ("gamma", "gamma_dot", "x", "x_des", "v", "R"):
                 if key in arrays and np.ndim(arrays[key]) >= 2:
                     if np.shape(arrays[key])[1] == len(order):
                         arrays[key] = np.asarray(arrays[key])[:, order]
@@ -307,26 +308,23 @@ def read_sim(path: Path, names: tuple[str, ...]) -> SimData:
     return sim_from_arrays(arrays, len(names), str(path))
 
 
-# --------------------------------------------------------------------------- mission bits
+# --------------------------------------------------------------------------- run folder
 
 
-def _obstacles(spec_obstacles: Any) -> tuple[Obstacle, ...]:
-    out: list[Obstacle] = []
-    for ob in spec_obstacles:
-        if ob.type == "sphere":
-            out.append(Sphere(ob.center, ob.radius))
-        elif ob.type == "box":
-            out.append(Box(ob.center, 0.5 * np.asarray(ob.size)))
-        else:
-            out.append(Cylinder(ob.center, ob.radius, 0.5 * ob.height))
-    return tuple(out)
+def _scene(folder: Path) -> Scene | None:
+    """scene.json, else (an older run folder) the plain keys of mission.yaml, else None."""
+    if (folder / "scene.json").exists():
+        return read_scene(folder / "scene.json")
+    if (folder / "mission.yaml").exists():
+        return read_legacy_mission(folder / "mission.yaml")
+    return None
 
 
 def load_run(run_dir: str | Path) -> RunData:
     """Load a run folder for the viewer.
 
-    Reads ``plan.json`` (required), ``sim.npz``, ``mission.yaml`` (clearance E, geofence,
-    obstacles, QoS window T) and ``metrics.json`` when present.
+    Reads ``plan.json`` (required), ``sim.npz``, ``scene.json`` (or, in a folder written
+    before it, ``mission.yaml``) and ``metrics.json`` when present.
 
     Parameters
     ----------
@@ -339,35 +337,36 @@ def load_run(run_dir: str | Path) -> RunData:
 
     Raises
     ------
-    BadInput
+    RunDataError
         The folder is missing, or a file in it is missing or corrupt; the message names the
         file and what is wrong.
     """
     folder = Path(run_dir)
     if not folder.exists():
-        raise BadInput(f"{folder}: no such run folder")
+        raise RunDataError(folder, "no such run folder")
     if not folder.is_dir():
-        raise BadInput(f"{folder}: is not a folder (expected a run folder with plan.json)")
+        raise RunDataError(folder, "is not a folder (expected a run folder with plan.json)")
     mission_name, names, trajectories = read_plan(folder / "plan.json")
 
-    spec = None
-    mission_file = folder / "mission.yaml"
-    if mission_file.exists():
-        from mission.loader import load_mission
-
-        spec = load_mission(mission_file)
-        unknown = [name for name in names if name not in spec.names]
+    scene = _scene(folder)
+    limits = None
+    if scene is not None:
+        unknown = [name for name in names if name not in scene.names]
         if unknown:
-            raise BadInput(
-                f"{folder / 'plan.json'}: vehicle(s) {', '.join(unknown)} are not in {mission_file}"
+            raise RunDataError(
+                folder / "plan.json",
+                f"vehicle(s) {', '.join(unknown)} are not in the mission's names "
+                f"{list(scene.names)}",
             )
+        if scene.limits is not None:
+            limits = scene.limits.reordered([scene.names.index(name) for name in names])
 
     metrics: dict[str, Any] = {}
     metrics_file = folder / "metrics.json"
     if metrics_file.exists():
-        data = _read_json(metrics_file)
+        data = read_json(metrics_file)
         if not isinstance(data, dict):
-            raise BadInput(f"{metrics_file}: metrics must be a JSON object")
+            raise RunDataError(metrics_file, "metrics must be a JSON object")
         metrics = data
 
     sim = None
@@ -375,48 +374,17 @@ def load_run(run_dir: str | Path) -> RunData:
     if sim_file.exists():
         sim = read_sim(sim_file, names)
 
-    if spec is None:
-        return RunData(str(folder), mission_name, names, trajectories, sim, metrics=metrics)
-    return run_from_mission(spec, names, trajectories, sim=sim, source=str(folder), metrics=metrics)
-
-
-def run_from_mission(
-    mission: Mission,
-    names: tuple[str, ...] | list[str],
-    trajectories: tuple[Trajectory, ...] | list[Trajectory],
-    *,
-    sim: SimData | None = None,
-    source: str = "",
-    metrics: Mapping[str, Any] | None = None,
-) -> RunData:
-    """A RunData from a validated mission and its trajectories, without files.
-
-    For ``fleetsync view M.yaml``, which plans first: the clearance E, geofence, obstacles,
-    QoS window T and name come from the mission.
-
-    Parameters
-    ----------
-    mission : mission.spec.Mission
-    names, trajectories : sequences of equal length
-        Vehicle names and planned x_i(t), in the same order.
-    sim : SimData or None
-        From :func:`sim_from_arrays`; None animates at nominal pace.
-    source : str
-        Shown in titles (defaults to the mission name).
-    metrics : mapping or None
-    """
-    geofence = None
-    if mission.geofence is not None:
-        geofence = (_readonly(mission.geofence.min), _readonly(mission.geofence.max))
     return RunData(
-        source=source or mission.name,
-        mission_name=mission.name,
-        names=tuple(names),
-        trajectories=tuple(trajectories),
+        source=str(folder),
+        mission_name=scene.mission if scene is not None else mission_name,
+        names=names,
+        trajectories=trajectories,
         sim=sim,
-        clearance_m=float(mission.clearance),
-        geofence=geofence,
-        obstacles=_obstacles(mission.obstacles),
-        qos_window_s=float(mission.network.qos_window_s),
-        metrics=metrics or {},
+        clearance_m=scene.clearance_m if scene is not None else None,
+        geofence=scene.geofence if scene is not None else None,
+        obstacles=scene.obstacles if scene is not None else (),
+        qos_window_s=(scene.qos_window_s or 1.0) if scene is not None else 1.0,
+        metrics=metrics,
+        limits=limits,
+        verdict=verdict_from_metrics(metrics, metrics_file),
     )

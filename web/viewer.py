@@ -719,7 +719,7 @@ def build_scene(
     gui: bool = True,
     batched: bool | None = None,
     layers: dict[str, bool] | None = None,
-    environment_map: bool = True,
+    environment_map: bool = False,
 ) -> MissionViewer:
     """Draw a run on a Viser server and add its controls.
 
@@ -735,7 +735,8 @@ def build_scene(
     layers : dict or None
         Initial visibility of "paths", "links", "labels", "trails", "references".
     environment_map : bool
-        Keep Viser's HDRI lighting; False uses plain lights (software WebGL stalls on it).
+        Use Viser's HDRI lighting (default off: plain lights; under software WebGL the HDRI
+        stalls the page for 8-13 s before the first frame).
 
     Returns
     -------
@@ -779,7 +780,7 @@ def serve(
 
     Raises
     ------
-    BadInput
+    RunDataError
         The run folder is missing or corrupt.
     """
     run = run_dir if isinstance(run_dir, RunData) else load_run(run_dir)

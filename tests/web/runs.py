@@ -78,16 +78,86 @@ network: {{type: range, range_m: 12, qos_window_s: 1.0}}
 """
 
 
-def write_run(folder: Path, n: int = 4, *, sim: bool = True, mission: bool = True) -> Path:
-    """Write plan.json (+ sim.npz, mission.yaml) for n <= 4 crossing vehicles."""
+V_MAX = [6.0, 6.0, 7.0, 7.0]
+A_MAX = [4.0, 4.0, 4.5, 4.5]
+
+
+def scene_dict(n: int = 4) -> dict:
+    """scene.json (fleetsync.scene/1) of the crossing: the facts of MISSION_YAML."""
+    return {
+        "format": "fleetsync.scene/1",
+        "mission": "crossing",
+        "names": NAMES[:n],
+        "clearance_m": 1.0,
+        "geofence": {"min": [-12, -12, 0], "max": [12, 12, 10]},
+        "obstacles": [
+            {"type": "sphere", "center": [5, 3, 8], "radius": 1.0},
+            {"type": "box", "center": [-5, 3, 1], "size": [2, 1, 2]},
+            {"type": "cylinder", "center": [5, -3, 1.5], "radius": 0.8, "height": 3},
+        ],
+        "qos_window_s": 1.0,
+        "limits": {"v_max_mps": V_MAX[:n], "a_max_mps2": A_MAX[:n]},
+        "planning_limits": {
+            "v_min_mps": [0.5] * n,
+            "v_max_mps": [4.0] * n,
+            "a_max_mps2": [2.0] * n,
+        },
+    }
+
+
+def write_run(
+    folder: Path, n: int = 4, *, sim: bool = True, mission: bool = True, legacy: bool = False
+) -> Path:
+    """Write plan.json (+ sim.npz, scene.json) for n <= 4 crossing vehicles.
+
+    legacy writes a mission.yaml instead of scene.json, as run folders did before it.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "plan.json").write_text(json.dumps(plan_dict(n), indent=1))
     if sim:
         np.savez_compressed(folder / "sim.npz", **sim_arrays(n))
-    if mission:
+    if mission and not legacy:
+        (folder / "scene.json").write_text(json.dumps(scene_dict(n), indent=1))
+    elif mission:
         vehicles = "\n".join(
-            f"  - {{name: {NAMES[i]}, start: {list(STARTS[i])}, goal: {list(GOALS[i])}}}"
+            f"  - {{name: {NAMES[i]}, start: {list(STARTS[i])}, goal: {list(GOALS[i])}, "
+            f"limits: {{v_min: 0.0, v_max: {V_MAX[i]}, a_max: {A_MAX[i]}}}, "
+            f"planning_limits: {{v_min: 0.5, v_max: 4.0, a_max: 2.0}}}}"
             for i in range(n)
         )
         (folder / "mission.yaml").write_text(MISSION_YAML.format(vehicles=vehicles))
     return folder
+
+
+#: A flight verdict as metrics.json holds it (mission.metrics): separation broken near the
+#: crossing at t = 3 s, acceleration kept.
+VERDICT = {
+    "ok": False,
+    "checks": [
+        {
+            "key": "separation",
+            "label": "separation >= E",
+            "ok": False,
+            "worst": 0.4,
+            "limit": 1.0,
+            "unit": "m",
+            "vehicles": ["uav1", "uav2"],
+            "t_s": 3.0,
+            "message": "uav1-uav2 0.40 m apart at t = 3.00 s, E = 1 m",
+        },
+        {
+            "key": "accel",
+            "label": "acceleration",
+            "ok": True,
+            "worst": 2.0,
+            "limit": 4.0,
+            "unit": "m/s^2",
+            "vehicles": [],
+            "t_s": None,
+            "message": "",
+        },
+    ],
+    "intervals": [
+        {"key": "separation", "t_start_s": 2.9, "t_end_s": 3.1, "vehicles": ["uav1", "uav2"]}
+    ],
+}

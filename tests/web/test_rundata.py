@@ -1,4 +1,4 @@
-"""Loading run folders: what the viewer reads, and a clear BadInput for a broken folder."""
+"""Loading run folders: what the viewer reads, and a clear RunDataError for a broken folder."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from mission.errors import BadInput
 from tests.web import runs
+from web.errors import RunDataError
 from web.rundata import load_run
 
 
@@ -82,6 +82,15 @@ def _write_sim(change):
     return corrupt
 
 
+def _edit_scene(change):
+    def corrupt(folder):
+        doc = json.loads((folder / "scene.json").read_text())
+        change(doc)
+        (folder / "scene.json").write_text(json.dumps(doc))
+
+    return corrupt
+
+
 CORRUPTIONS = {
     "no plan.json": (lambda f: (f / "plan.json").unlink(), "plan.json", "no plan.json"),
     "bad JSON": (lambda f: (f / "plan.json").write_text('{"format": '), "plan.json", "line 1"),
@@ -118,10 +127,47 @@ CORRUPTIONS = {
         "sim.npz",
         "do not match",
     ),
-    "bad mission.yaml": (
-        lambda f: (f / "mission.yaml").write_text("vehicles: [\n"),
-        "mission.yaml",
-        "YAML",
+    "scene.json not JSON": (
+        lambda f: (f / "scene.json").write_text("{"),
+        "scene.json",
+        "not valid JSON",
+    ),
+    "scene.json wrong format": (
+        _edit_scene(lambda d: d.update(format="fleetsync.scene/0")),
+        "scene.json",
+        "fleetsync.scene/1",
+    ),
+    "scene.json geofence inverted": (
+        _edit_scene(lambda d: d["geofence"].update(max=[12, 12, -1])),
+        "scene.json",
+        "geofence",
+    ),
+    "scene.json obstacle type": (
+        _edit_scene(lambda d: d["obstacles"][1].update(type="cone")),
+        "scene.json",
+        "obstacles[1].type",
+    ),
+    "scene.json limits length": (
+        _edit_scene(lambda d: d["limits"].update(v_max_mps=[1.0])),
+        "scene.json",
+        "limits.v_max_mps",
+    ),
+    "scene.json clearance": (
+        _edit_scene(lambda d: d.update(clearance_m="one")),
+        "scene.json",
+        "clearance_m",
+    ),
+    "scene.json without a plan vehicle": (
+        _edit_scene(lambda d: d.update(names=["uav1", "uav2", "uav3", "x"])),
+        "plan.json",
+        "uav4",
+    ),
+    "bad metrics.json verdict": (
+        lambda f: (f / "metrics.json").write_text(
+            json.dumps({"flight_verdict": {"ok": True, "checks": [{"key": "sep"}]}})
+        ),
+        "metrics.json",
+        "flight_verdict.checks[0].ok",
     ),
     "bad metrics.json": (
         lambda f: (f / "metrics.json").write_text("[1, 2"),
@@ -136,7 +182,7 @@ def test_a_corrupt_run_folder_raises_bad_input_naming_the_file(tmp_path, case):
     corrupt, filename, phrase = CORRUPTIONS[case]
     folder = runs.write_run(tmp_path / "run")
     corrupt(folder)
-    with pytest.raises(BadInput) as info:
+    with pytest.raises(RunDataError) as info:
         load_run(folder)
     message = str(info.value)
     assert filename in message
@@ -144,26 +190,64 @@ def test_a_corrupt_run_folder_raises_bad_input_naming_the_file(tmp_path, case):
 
 
 def test_a_missing_folder_or_a_file_raises_bad_input(tmp_path):
-    with pytest.raises(BadInput, match="no such run folder"):
+    with pytest.raises(RunDataError, match="no such run folder"):
         load_run(tmp_path / "nowhere")
     (tmp_path / "file").write_text("x")
-    with pytest.raises(BadInput, match="not a folder"):
+    with pytest.raises(RunDataError, match="not a folder"):
         load_run(tmp_path / "file")
 
 
-def test_a_mission_and_trajectories_give_the_same_run_as_the_folder(tmp_path):
-    from mission.loader import load_mission
-    from web.rundata import run_from_mission
+def test_an_old_folder_with_only_mission_yaml_gives_the_same_scene(tmp_path):
+    new = load_run(runs.write_run(tmp_path / "new"))
+    old = load_run(runs.write_run(tmp_path / "old", legacy=True))
+    assert not (tmp_path / "old" / "scene.json").exists()
+    assert old.mission_name == new.mission_name == "crossing"
+    assert old.clearance_m == new.clearance_m == 1.0
+    assert old.qos_window_s == new.qos_window_s
+    for a, b in zip(old.geofence, new.geofence, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert [type(ob) for ob in old.obstacles] == [type(ob) for ob in new.obstacles]
+    np.testing.assert_allclose(old.obstacles[2].half_height, new.obstacles[2].half_height)
+    np.testing.assert_array_equal(old.limits.v_max_mps, runs.V_MAX)
+    np.testing.assert_array_equal(new.limits.a_max_mps2, runs.A_MAX)
+    np.testing.assert_array_equal(old.limits.v_d_max_mps, new.limits.v_d_max_mps)
 
-    folder = runs.write_run(tmp_path / "run", sim=False)
-    from_folder = load_run(folder)
-    direct = run_from_mission(
-        load_mission(folder / "mission.yaml"), from_folder.names, from_folder.trajectories
-    )
-    assert direct.clearance_m == from_folder.clearance_m
-    assert len(direct.obstacles) == len(from_folder.obstacles) == 3
-    np.testing.assert_array_equal(direct.geofence[1], from_folder.geofence[1])
-    assert direct.source == "crossing" and direct.sim is None
+
+def test_a_bad_legacy_mission_yaml_raises_naming_the_file(tmp_path):
+    folder = runs.write_run(tmp_path / "run", legacy=True)
+    (folder / "mission.yaml").write_text("vehicles: [\n")
+    with pytest.raises(RunDataError, match=r"mission\.yaml: not valid YAML"):
+        load_run(folder)
+    (folder / "mission.yaml").write_text("vehicles: [{name: uav1}]\ngeofence: {min: [0, 0]}\n")
+    with pytest.raises(RunDataError, match=r"mission\.yaml: geofence\.min"):
+        load_run(folder)
+
+
+def test_limits_are_reordered_to_the_plan_order(tmp_path):
+    folder = runs.write_run(tmp_path / "run")
+    doc = runs.scene_dict()
+    order = [3, 1, 0, 2]
+    doc["names"] = [doc["names"][i] for i in order]
+    doc["limits"]["v_max_mps"] = [runs.V_MAX[i] for i in order]
+    doc["limits"]["a_max_mps2"] = [runs.A_MAX[i] for i in order]
+    (folder / "scene.json").write_text(json.dumps(doc))
+    run = load_run(folder)
+    np.testing.assert_array_equal(run.limits.v_max_mps, runs.V_MAX)
+    np.testing.assert_array_equal(run.limits.a_max_mps2, runs.A_MAX)
+
+
+def test_the_flight_verdict_of_metrics_json_is_read_and_its_absence_tolerated(tmp_path):
+    folder = runs.write_run(tmp_path / "run")
+    assert load_run(folder).verdict is None
+    (folder / "metrics.json").write_text(json.dumps({"flight_verdict": runs.VERDICT}))
+    verdict = load_run(folder).verdict
+    assert verdict.ok is False
+    assert [c.key for c in verdict.checks] == ["separation", "accel"]
+    sep = verdict.checks[0]
+    assert (sep.ok, sep.worst, sep.limit, sep.unit) == (False, 0.4, 1.0, "m")
+    assert sep.vehicles == ("uav1", "uav2") and sep.t_s == 3.0
+    assert verdict.intervals[0].t_start_s == 2.9 and verdict.intervals[0].t_end_s == 3.1
+    assert verdict.label_of("accel") == "acceleration"
 
 
 def test_a_vehicle_with_breaks_is_read_as_a_piecewise_trajectory(tmp_path):
@@ -184,3 +268,15 @@ def test_a_vehicle_with_breaks_is_read_as_a_piecewise_trajectory(tmp_path):
     t = np.linspace(0.0, 12.0, 37)
     np.testing.assert_allclose(run.trajectories[1].evaluate(t), circle.evaluate(t))
     assert run.duration_s == 12.0
+
+
+def test_the_viewer_imports_nothing_of_the_mission_layer():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, web, web.viewer, web.export, web.rundata, web.timeline\n"
+        "print(sorted(m for m in sys.modules if m == 'mission' or m.startswith('mission.')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -12,9 +12,9 @@ import urllib.request
 import numpy as np
 import pytest
 
-from mission.errors import BadInput
 from tests.web import runs
 from tests.web.conftest import wait_until
+from web.errors import RunDataError
 from web.export import MAX_FRAMES, export_html, frame_times
 from web.rundata import load_run
 from web.viewer import build_scene, close_server, open_server, serve
@@ -167,7 +167,7 @@ def test_serve_exits_cleanly_on_ctrl_c(run_dir):
 def test_serve_refuses_a_corrupt_run_folder_before_listening(tmp_path):
     folder = runs.write_run(tmp_path / "run")
     (folder / "plan.json").write_text("{")
-    with pytest.raises(BadInput, match=r"plan\.json"):
+    with pytest.raises(RunDataError, match=r"plan\.json"):
         serve(folder, port=0)
 
 
@@ -183,7 +183,7 @@ def test_export_writes_one_html_file_atomically(tmp_path, run_dir):
 def test_export_of_a_corrupt_folder_raises_and_writes_nothing(tmp_path):
     folder = runs.write_run(tmp_path / "run")
     (folder / "sim.npz").write_bytes(b"junk")
-    with pytest.raises(BadInput, match=r"sim\.npz"):
+    with pytest.raises(RunDataError, match=r"sim\.npz"):
         export_html(folder, tmp_path / "mission.html")
     assert not (tmp_path / "mission.html").exists()
 
