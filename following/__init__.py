@@ -5,6 +5,10 @@ Usable alone from Python; imports nothing else of fleetsync.
 - :mod:`following.quadrotor`: :class:`QuadrotorParams` (presets :func:`quadrotor_1p5kg`,
   :func:`crazyflie`), :class:`QuadrotorState`, :class:`FleetParams`, rigid-body RK4 and rotor
   saturation kernels.
+
+The numba kernels take grouped arguments, NamedTuples of arrays named once:
+:class:`FleetArrays` (vehicle parameters), :class:`DisturbanceArrays`, :class:`ControlOutput`
+and :class:`FleetScratch` (buffers written in place).
 - :mod:`following.controller`: Lee-Leok-McClamroch controller, :class:`GeometricGains`.
 - :mod:`following.reference`: chain rule for x_d(gamma(t)).
 - :mod:`following.disturbances`: bounded thrust/moment disturbances.
@@ -21,6 +25,7 @@ from following.controller import (
     pack_gains,
 )
 from following.disturbances import (
+    DisturbanceArrays,
     InputDisturbance,
     constant_disturbance,
     disturbance_kernel,
@@ -31,6 +36,7 @@ from following.disturbances import (
 from following.errors import attitude_error, hat, path_following_error, vee
 from following.quadrotor import (
     STATE_SIZE,
+    FleetArrays,
     FleetParams,
     QuadrotorParams,
     QuadrotorState,
@@ -45,6 +51,8 @@ from following.tracking import FleetScratch, TrackingLog, fleet_step_kernel, sim
 __all__ = [
     "STATE_SIZE",
     "ControlOutput",
+    "DisturbanceArrays",
+    "FleetArrays",
     "FleetParams",
     "FleetScratch",
     "GeometricGains",

@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -56,7 +57,7 @@ __all__ = [
 def _axis_gain(value: ArrayLike, name: str) -> NDArray[np.float64]:
     g = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
     if not np.all(np.isfinite(g)) or np.any(g <= 0):
-        raise ValueError(f"{name} must be positive (scalar or 3 per-axis values), got {value}")
+        raise ValueError(f"{name} must be positive (scalar or 3 per-axis values), got {g.tolist()}")
     g.setflags(write=False)
     return g
 
@@ -114,8 +115,8 @@ class GeometricGains:
         j = np.diag(params.inertia_kgm2)
         w_att = np.array([attitude_bandwidth_rad_s, attitude_bandwidth_rad_s, yaw_bandwidth_rad_s])
         return GeometricGains(
-            k_x=m * position_bandwidth_rad_s**2,
-            k_v=2 * damping_ratio * m * position_bandwidth_rad_s,
+            k_x=np.full(3, m * position_bandwidth_rad_s**2),
+            k_v=np.full(3, 2 * damping_ratio * m * position_bandwidth_rad_s),
             k_R=j * w_att**2,
             k_Omega=2 * damping_ratio * j * w_att,
         )
@@ -133,9 +134,60 @@ def pack_gains(gains: GeometricGains | Sequence[GeometricGains], n: int) -> NDAr
     )
 
 
+class ControlOutput(NamedTuple):
+    """Controller outputs for a fleet (one row per vehicle), written in place by the kernel.
+
+    A NamedTuple so that :func:`geometric_control_kernel` takes the group as one argument.
+
+    Attributes
+    ----------
+    thrust_n : ndarray (n,)
+        Commanded total thrust f (N).
+    moment_nm : ndarray (n, 3)
+        Commanded body moment M (N m).
+    x_pf : ndarray (n, 9)
+        [e_x, e_v, e_R] of (11).
+    R_d : ndarray (n, 3, 3)
+        Desired attitude R_c.
+    Omega_d : ndarray (n, 3)
+        Omega_c in the desired body frame (rad/s).
+    e_Omega : ndarray (n, 3)
+        Omega - R^T R_d Omega_d (rad/s).
+    """
+
+    thrust_n: NDArray[np.float64]
+    moment_nm: NDArray[np.float64]
+    x_pf: NDArray[np.float64]
+    R_d: NDArray[np.float64]
+    Omega_d: NDArray[np.float64]
+    e_Omega: NDArray[np.float64]
+
+    @staticmethod
+    def empty(n: int) -> ControlOutput:
+        """Zeroed outputs for n vehicles."""
+        return ControlOutput(
+            np.zeros(n),
+            np.zeros((n, 3)),
+            np.zeros((n, 9)),
+            np.zeros((n, 3, 3)),
+            np.zeros((n, 3)),
+            np.zeros((n, 3)),
+        )
+
+
 @njit(cache=True)
-def _control_one(x, v, r, w, xd, xd1, xd2, xd3, xd4, yaw, yaw1, yaw2, m, jm, g, kx, kv, kr, kw):
-    """The controller for one vehicle on tuples; see the module docstring for the equations."""
+def _control_one(s, ref, psi, body, k):
+    """The controller for one vehicle on tuples; see the module docstring for the equations.
+
+    s = (x, v, R, Omega) (R a row-major 9-tuple); ref = (x_d, x_d^(1), ..., x_d^(4)); psi =
+    (psi_d, its rate, its acceleration); body = (m, J as a 9-tuple, g); k = (k_x, k_v, k_R,
+    k_Omega), 3-tuples. Returns (f, M, e_x, e_v, e_R, R_c, Omega_c, e_Omega).
+    """
+    x, v, r, w = s
+    xd, xd1, xd2, xd3, xd4 = ref
+    yaw, yaw1, yaw2 = psi
+    m, jm, g = body
+    kx, kv, kr, kw = k
     e3 = (0.0, 0.0, 1.0)
     ex = so3.sub(xd, x)
     ev = so3.sub(xd1, v)
@@ -204,22 +256,8 @@ def _row3(a, i):
 
 
 @njit(cache=True)
-def geometric_control_kernel(
-    state,
-    reference,
-    yaw,
-    mass,
-    inertia,
-    gravity,
-    gains,
-    thrust_out,
-    moment_out,
-    x_pf_out,
-    r_d_out,
-    omega_d_out,
-    e_omega_out,
-):
-    """Geometric controller for every vehicle (see the module docstring), writing into outputs.
+def geometric_control_kernel(state, reference, yaw, fleet, gains, out):
+    """Geometric controller for every vehicle (see the module docstring), writing into ``out``.
 
     Parameters
     ----------
@@ -229,27 +267,17 @@ def geometric_control_kernel(
         x_d and its first four time derivatives (m, m/s, m/s^2, m/s^3, m/s^4).
     yaw : ndarray (n, 3)
         psi_d, its rate and acceleration (rad, rad/s, rad/s^2).
-    mass : ndarray (n,)
-    inertia : ndarray (n, 3, 3)
-    gravity : float
+    fleet : FleetArrays
+        :meth:`following.quadrotor.FleetParams.kernel_arrays` (mass, inertia, gravity read).
     gains : ndarray (n, 4, 3)
         [k_x, k_v, k_R, k_Omega] per vehicle (:func:`pack_gains`).
-    thrust_out : ndarray (n,)
-        Commanded total thrust f (N).
-    moment_out : ndarray (n, 3)
-        Commanded body moment M (N m).
-    x_pf_out : ndarray (n, 9)
-        Path-following error [e_x, e_v, e_R] of (11).
-    r_d_out : ndarray (n, 3, 3)
-        Desired attitude R_c.
-    omega_d_out : ndarray (n, 3)
-        Desired body rate Omega_c in the desired frame (rad/s).
-    e_omega_out : ndarray (n, 3)
-        Body-rate error e_Omega = Omega - R^T R_c Omega_c (rad/s).
+    out : ControlOutput
+        Written: commanded wrench, x_PF (11), R_c, Omega_c, e_Omega.
     """
     n = state.shape[0]
     if state.shape[1] != 18 or reference.shape[0] != n or yaw.shape[0] != n:
         raise ValueError("geometric_control_kernel: state (n, 18), reference (n, 5, 3), yaw (n, 3)")
+    inertia = fleet.inertia
     for i in range(n):
         s = state[i]
         x = (s[0], s[1], s[2])
@@ -270,36 +298,22 @@ def geometric_control_kernel(
         ref = reference[i]
         k = gains[i]
         f, moment, ex, ev, e_r, rc, wc, e_w = _control_one(
-            x,
-            v,
-            r,
-            w,
-            _row3(ref, 0),
-            _row3(ref, 1),
-            _row3(ref, 2),
-            _row3(ref, 3),
-            _row3(ref, 4),
-            yaw[i, 0],
-            yaw[i, 1],
-            yaw[i, 2],
-            mass[i],
-            jm,
-            gravity,
-            _row3(k, 0),
-            _row3(k, 1),
-            _row3(k, 2),
-            _row3(k, 3),
+            (x, v, r, w),
+            (_row3(ref, 0), _row3(ref, 1), _row3(ref, 2), _row3(ref, 3), _row3(ref, 4)),
+            (yaw[i, 0], yaw[i, 1], yaw[i, 2]),
+            (fleet.mass[i], jm, fleet.gravity),
+            (_row3(k, 0), _row3(k, 1), _row3(k, 2), _row3(k, 3)),
         )
-        thrust_out[i] = f
+        out.thrust_n[i] = f
         for c in range(3):
-            moment_out[i, c] = moment[c]
-            x_pf_out[i, c] = ex[c]
-            x_pf_out[i, 3 + c] = ev[c]
-            x_pf_out[i, 6 + c] = e_r[c]
-            omega_d_out[i, c] = wc[c]
-            e_omega_out[i, c] = e_w[c]
+            out.moment_nm[i, c] = moment[c]
+            out.x_pf[i, c] = ex[c]
+            out.x_pf[i, 3 + c] = ev[c]
+            out.x_pf[i, 6 + c] = e_r[c]
+            out.Omega_d[i, c] = wc[c]
+            out.e_Omega[i, c] = e_w[c]
             for d in range(3):
-                r_d_out[i, c, d] = rc[3 * c + d]
+                out.R_d[i, c, d] = rc[3 * c + d]
 
 
 @njit(cache=True)
@@ -334,31 +348,6 @@ def flat_attitude_kernel(acceleration, yaw, gravity, r_out):
                 r_out[i, a, b] = rc[3 * a + b]
 
 
-@dataclass(frozen=True)
-class ControlOutput:
-    """Controller outputs for a fleet (one row per vehicle).
-
-    Attributes
-    ----------
-    thrust_n : ndarray (n,)
-    moment_nm : ndarray (n, 3)
-    x_pf : ndarray (n, 9)
-        [e_x, e_v, e_R] of (11).
-    R_d : ndarray (n, 3, 3)
-    Omega_d : ndarray (n, 3)
-        In the desired body frame (rad/s).
-    e_Omega : ndarray (n, 3)
-        Omega - R^T R_d Omega_d (rad/s).
-    """
-
-    thrust_n: NDArray[np.float64]
-    moment_nm: NDArray[np.float64]
-    x_pf: NDArray[np.float64]
-    R_d: NDArray[np.float64]
-    Omega_d: NDArray[np.float64]
-    e_Omega: NDArray[np.float64]
-
-
 def geometric_control(
     state: QuadrotorState,
     reference: ArrayLike,
@@ -387,27 +376,8 @@ def geometric_control(
         raise ValueError(f"yaw must have shape ({n}, 3), got {yaw_arr.shape}")
     if fleet.n != n:
         raise ValueError(f"fleet has {fleet.n} vehicles, state has {n}")
-    out = ControlOutput(
-        thrust_n=np.empty(n),
-        moment_nm=np.empty((n, 3)),
-        x_pf=np.empty((n, 9)),
-        R_d=np.empty((n, 3, 3)),
-        Omega_d=np.empty((n, 3)),
-        e_Omega=np.empty((n, 3)),
-    )
+    out = ControlOutput.empty(n)
     geometric_control_kernel(
-        state.packed(),
-        ref,
-        yaw_arr,
-        fleet.mass_kg,
-        fleet.inertia,
-        fleet.gravity_mps2,
-        pack_gains(gains, n),
-        out.thrust_n,
-        out.moment_nm,
-        out.x_pf,
-        out.R_d,
-        out.Omega_d,
-        out.e_Omega,
+        state.packed(), ref, yaw_arr, fleet.kernel_arrays(), pack_gains(gains, n), out
     )
     return out

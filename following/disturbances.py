@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "DisturbanceArrays",
     "InputDisturbance",
     "constant_disturbance",
     "disturbance_kernel",
@@ -35,7 +37,7 @@ __all__ = [
 def _finite(value: ArrayLike, name: str) -> NDArray[np.float64]:
     a = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {value}")
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
     return a
 
 
@@ -57,6 +59,21 @@ def _frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
     a = np.ascontiguousarray(a, dtype=float)
     a.setflags(write=False)
     return a
+
+
+class DisturbanceArrays(NamedTuple):
+    """An :class:`InputDisturbance` as :func:`disturbance_kernel` takes it (one argument).
+
+    constant, amplitude, angular_frequency (rad/s), phase (rad): (n, 4); period: the knot
+    spacing of the random part (s); table: (U, n, 4) random values at the knots.
+    """
+
+    constant: NDArray[np.float64]
+    amplitude: NDArray[np.float64]
+    angular_frequency: NDArray[np.float64]
+    phase: NDArray[np.float64]
+    period: float
+    table: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -115,21 +132,12 @@ class InputDisturbance:
     def evaluate(self, t: float) -> NDArray[np.float64]:
         """d(t), shape (n, 4)."""
         out = np.empty((self.n, 4))
-        disturbance_kernel(float(t), *self.kernel_arrays(), out)
+        disturbance_kernel(float(t), self.kernel_arrays(), out)
         return out
 
-    def kernel_arrays(
-        self,
-    ) -> tuple[
-        NDArray[np.float64],
-        NDArray[np.float64],
-        NDArray[np.float64],
-        NDArray[np.float64],
-        float,
-        NDArray[np.float64],
-    ]:
-        """Arguments of :func:`disturbance_kernel` before ``t`` is dropped and ``out`` added."""
-        return (
+    def kernel_arrays(self) -> DisturbanceArrays:
+        """The arrays :func:`disturbance_kernel` takes, as one :class:`DisturbanceArrays`."""
+        return DisturbanceArrays(
             self.constant,
             self.amplitude,
             self.angular_frequency_rad_s,
@@ -209,7 +217,7 @@ def sinusoidal_disturbance(
             f"got {np.shape(frequency_hz)} and {np.shape(phase_rad)}"
         ) from None
     if np.any(freq < 0) or not np.all(np.isfinite(freq)):
-        raise ValueError(f"frequency_hz must be finite and >= 0, got {frequency_hz}")
+        raise ValueError(f"frequency_hz must be finite and >= 0, got {freq.tolist()}")
     base = no_disturbance(n)
     return InputDisturbance(base.constant, amp, 2 * np.pi * freq, phase, 1.0, base.random_table)
 
@@ -254,8 +262,14 @@ def random_disturbance(
 
 
 @njit(cache=True)
-def disturbance_kernel(t, constant, amplitude, angular_frequency, phase, period, table, out):
-    """d(t) for every vehicle into ``out`` (n, 4) (arrays of :class:`InputDisturbance`)."""
+def disturbance_kernel(t, d, out):
+    """d(t) (module docstring) for every vehicle into ``out`` (n, 4), at time t (s).
+
+    ``d`` is a :class:`DisturbanceArrays` (:meth:`InputDisturbance.kernel_arrays`).
+    """
+    constant = d.constant
+    table = d.table
+    period = d.period
     n = constant.shape[0]
     u = table.shape[0]
     s = t / period
@@ -271,7 +285,7 @@ def disturbance_kernel(t, constant, amplitude, angular_frequency, phase, period,
     for i in range(n):
         for c in range(4):
             value = constant[i, c] + (1.0 - frac) * table[k, i, c] + frac * table[k1, i, c]
-            a = amplitude[i, c]
+            a = d.amplitude[i, c]
             if a != 0.0:
-                value += a * math.sin(angular_frequency[i, c] * t + phase[i, c])
+                value += a * math.sin(d.angular_frequency[i, c] * t + d.phase[i, c])
             out[i, c] = value

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -33,6 +33,7 @@ from following import _so3 as so3
 
 __all__ = [
     "STATE_SIZE",
+    "FleetArrays",
     "FleetParams",
     "QuadrotorParams",
     "QuadrotorState",
@@ -120,12 +121,6 @@ class QuadrotorParams:
         """Total thrust m g that holds the vehicle level at rest (N)."""
         return self.mass_kg * self.gravity_mps2
 
-    @property
-    def thrust_to_weight(self) -> float:
-        """4 u_max / (m g); inf without gravity."""
-        weight = self.mass_kg * self.gravity_mps2
-        return math.inf if weight == 0 else 4 * self.rotor_thrust_max_n / weight
-
     def allocation_matrix(self) -> NDArray[np.float64]:
         """B (4, 4) with [f, M_1, M_2, M_3] = B u for rotor thrusts u (N)."""
         first = math.pi / 4 if self.configuration == "x" else 0.0
@@ -185,6 +180,24 @@ def _frozen(a: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
+class FleetArrays(NamedTuple):
+    """Per-vehicle parameters as the kernels take them (:meth:`FleetParams.kernel_arrays`).
+
+    A NamedTuple so that numba passes the group as one argument with named fields.
+    mass (n,) kg; inertia, inertia_inv (n, 3, 3) kg m^2 and its inverse; allocation,
+    allocation_inv (n, 4, 4) B and B^-1; rotor_min, rotor_max (n,) N; gravity g (m/s^2).
+    """
+
+    mass: NDArray[np.float64]
+    inertia: NDArray[np.float64]
+    inertia_inv: NDArray[np.float64]
+    allocation: NDArray[np.float64]
+    allocation_inv: NDArray[np.float64]
+    rotor_min: NDArray[np.float64]
+    rotor_max: NDArray[np.float64]
+    gravity: float
+
+
 @dataclass(frozen=True)
 class FleetParams:
     """Per-vehicle parameter arrays for the kernels (one row per vehicle).
@@ -215,6 +228,19 @@ class FleetParams:
     @property
     def n(self) -> int:
         return int(self.mass_kg.shape[0])
+
+    def kernel_arrays(self) -> FleetArrays:
+        """The arrays the kernels take, as one :class:`FleetArrays`."""
+        return FleetArrays(
+            self.mass_kg,
+            self.inertia,
+            self.inertia_inv,
+            self.allocation,
+            self.allocation_inv,
+            self.rotor_min_n,
+            self.rotor_max_n,
+            float(self.gravity_mps2),
+        )
 
     @staticmethod
     def from_params(params: QuadrotorParams | Sequence[QuadrotorParams], n: int) -> FleetParams:
@@ -309,12 +335,26 @@ class QuadrotorState:
 
 
 @njit(cache=True)
-def rigid_body_derivative(x, v, r, w, thrust, moment, mass, jm, jinv, gravity):
+def rigid_body_derivative(s, wrench, body):
     """Right-hand side of the equations of motion for one vehicle, on tuples.
 
-    Parameters are 3-tuples (x, v, w, moment), 9-tuples row-major (r, jm = J, jinv = J^-1) and
-    floats. Returns (xdot, vdot, Rdot, Omegadot).
+    Parameters
+    ----------
+    s : tuple (x, v, R, Omega)
+        3-tuples x (m), v (m/s), Omega (rad/s) and the row-major 9-tuple R.
+    wrench : tuple (f, M)
+        Total thrust f (N) and body moment M, a 3-tuple (N m).
+    body : tuple (m, J, J^-1, g)
+        Mass (kg), row-major 9-tuples J and J^-1 (kg m^2), gravity (m/s^2).
+
+    Returns
+    -------
+    tuple (xdot, vdot, Rdot, Omegadot)
+        In the layout of ``s``.
     """
+    _, v, r, w = s
+    thrust, moment = wrench
+    mass, jm, jinv, gravity = body
     b3 = so3.column(r, 2)
     acc = so3.axpy((0.0, 0.0, -gravity), thrust / mass, b3)
     jw = so3.matvec(jm, w)
@@ -353,6 +393,17 @@ def _axpy9(a, s, b):
 
 
 @njit(cache=True)
+def _state_axpy(s, h, k):
+    """s + h k for a state tuple (x, v, R, Omega) and its derivative."""
+    return (
+        so3.axpy(s[0], h, k[0]),
+        so3.axpy(s[1], h, k[1]),
+        _axpy9(s[2], h, k[2]),
+        so3.axpy(s[3], h, k[3]),
+    )
+
+
+@njit(cache=True)
 def _rk4_sum3(a, h, k1, k2, k3, k4):
     s = h / 6.0
     return (
@@ -379,7 +430,7 @@ def _rk4_sum9(a, h, k1, k2, k3, k4):
 
 
 @njit(cache=True)
-def rigid_body_rk4_kernel(state, thrust, moment, mass, inertia, inertia_inv, gravity, dt):
+def rigid_body_rk4_kernel(state, thrust, moment, fleet, dt):
     """Advance every vehicle by one RK4 step of length dt (s), in place.
 
     Parameters
@@ -390,10 +441,8 @@ def rigid_body_rk4_kernel(state, thrust, moment, mass, inertia, inertia_inv, gra
         Total thrust f (N) applied over the step.
     moment : ndarray (n, 3)
         Body moment M (N m) applied over the step.
-    mass : ndarray (n,)
-    inertia, inertia_inv : ndarray (n, 3, 3)
-    gravity : float
-        g (m/s^2).
+    fleet : FleetArrays
+        :meth:`FleetParams.kernel_arrays` (mass, inertia and its inverse, gravity are read).
     dt : float
         Step (s).
     """
@@ -407,53 +456,22 @@ def rigid_body_rk4_kernel(state, thrust, moment, mass, inertia, inertia_inv, gra
         v = (s[3], s[4], s[5])
         r = (s[6], s[7], s[8], s[9], s[10], s[11], s[12], s[13], s[14])
         w = (s[15], s[16], s[17])
-        f = thrust[i]
-        m_body = (moment[i, 0], moment[i, 1], moment[i, 2])
-        mi = mass[i]
-        jm = _load9(inertia, i)
-        ji = _load9(inertia_inv, i)
-
-        k1x, k1v, k1r, k1w = rigid_body_derivative(x, v, r, w, f, m_body, mi, jm, ji, gravity)
-        k2x, k2v, k2r, k2w = rigid_body_derivative(
-            so3.axpy(x, 0.5 * h, k1x),
-            so3.axpy(v, 0.5 * h, k1v),
-            _axpy9(r, 0.5 * h, k1r),
-            so3.axpy(w, 0.5 * h, k1w),
-            f,
-            m_body,
-            mi,
-            jm,
-            ji,
-            gravity,
+        y = (x, v, r, w)
+        wrench = (thrust[i], (moment[i, 0], moment[i, 1], moment[i, 2]))
+        body = (
+            fleet.mass[i],
+            _load9(fleet.inertia, i),
+            _load9(fleet.inertia_inv, i),
+            fleet.gravity,
         )
-        k3x, k3v, k3r, k3w = rigid_body_derivative(
-            so3.axpy(x, 0.5 * h, k2x),
-            so3.axpy(v, 0.5 * h, k2v),
-            _axpy9(r, 0.5 * h, k2r),
-            so3.axpy(w, 0.5 * h, k2w),
-            f,
-            m_body,
-            mi,
-            jm,
-            ji,
-            gravity,
-        )
-        k4x, k4v, k4r, k4w = rigid_body_derivative(
-            so3.axpy(x, h, k3x),
-            so3.axpy(v, h, k3v),
-            _axpy9(r, h, k3r),
-            so3.axpy(w, h, k3w),
-            f,
-            m_body,
-            mi,
-            jm,
-            ji,
-            gravity,
-        )
-        xn = _rk4_sum3(x, h, k1x, k2x, k3x, k4x)
-        vn = _rk4_sum3(v, h, k1v, k2v, k3v, k4v)
-        rn = so3.orthonormalise(_rk4_sum9(r, h, k1r, k2r, k3r, k4r))
-        wn = _rk4_sum3(w, h, k1w, k2w, k3w, k4w)
+        k1 = rigid_body_derivative(y, wrench, body)
+        k2 = rigid_body_derivative(_state_axpy(y, 0.5 * h, k1), wrench, body)
+        k3 = rigid_body_derivative(_state_axpy(y, 0.5 * h, k2), wrench, body)
+        k4 = rigid_body_derivative(_state_axpy(y, h, k3), wrench, body)
+        xn = _rk4_sum3(x, h, k1[0], k2[0], k3[0], k4[0])
+        vn = _rk4_sum3(v, h, k1[1], k2[1], k3[1], k4[1])
+        rn = so3.orthonormalise(_rk4_sum9(r, h, k1[2], k2[2], k3[2], k4[2]))
+        wn = _rk4_sum3(w, h, k1[3], k2[3], k3[3], k4[3])
         for k in range(3):
             s[k] = xn[k]
             s[3 + k] = vn[k]
@@ -463,9 +481,7 @@ def rigid_body_rk4_kernel(state, thrust, moment, mass, inertia, inertia_inv, gra
 
 
 @njit(cache=True)
-def saturate_wrench_kernel(
-    thrust, moment, allocation, allocation_inv, rotor_min, rotor_max, thrust_out, moment_out
-):
+def saturate_wrench_kernel(thrust, moment, fleet, thrust_out, moment_out):
     """Rotor-level saturation: u = B^-1 [f; M], clip each u_j to [u_min, u_max], [f; M] = B u.
 
     Parameters
@@ -474,14 +490,14 @@ def saturate_wrench_kernel(
         Commanded total thrust (N).
     moment : ndarray (n, 3)
         Commanded body moment (N m).
-    allocation, allocation_inv : ndarray (n, 4, 4)
-    rotor_min, rotor_max : ndarray (n,)
-        Rotor thrust limits (N).
+    fleet : FleetArrays
+        :meth:`FleetParams.kernel_arrays` (B, B^-1 and the rotor limits are read).
     thrust_out : ndarray (n,)
         Achieved total thrust (N), written.
     moment_out : ndarray (n, 3)
         Achieved moment (N m), written.
     """
+    allocation_inv = fleet.allocation_inv
     n = thrust.shape[0]
     for i in range(n):
         w0 = thrust[i]
@@ -499,7 +515,7 @@ def saturate_wrench_kernel(
                 + allocation_inv[i, j, 2] * w2
                 + allocation_inv[i, j, 3] * w3
             )
-            u = min(max(u, rotor_min[i]), rotor_max[i])
+            u = min(max(u, fleet.rotor_min[i]), fleet.rotor_max[i])
             if j == 0:
                 u0 = u
             elif j == 1:
@@ -508,7 +524,7 @@ def saturate_wrench_kernel(
                 u2 = u
             else:
                 u3 = u
-        b = allocation
+        b = fleet.allocation
         thrust_out[i] = b[i, 0, 0] * u0 + b[i, 0, 1] * u1 + b[i, 0, 2] * u2 + b[i, 0, 3] * u3
         for k in range(3):
             moment_out[i, k] = (

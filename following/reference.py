@@ -75,10 +75,10 @@ def chain_rule(
     if p.ndim != 3 or p.shape[1:] != (5, 3):
         raise ValueError(f"path must have shape (n, 5, 3), got {p.shape}")
     n = p.shape[0]
-    args = [
+    g1, g2, g3, g4 = (
         np.ascontiguousarray(np.broadcast_to(np.asarray(g, dtype=float), (n,)))
         for g in (gamma_dot, gamma_ddot, gamma_dddot, gamma_ddddot)
-    ]
+    )
     out = np.empty_like(p)
-    chain_rule_kernel(p, *args, out)
+    chain_rule_kernel(p, g1, g2, g3, g4, out)
     return out

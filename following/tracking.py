@@ -15,12 +15,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from following.controller import GeometricGains, geometric_control_kernel, pack_gains
+from following.controller import (
+    ControlOutput,
+    GeometricGains,
+    geometric_control_kernel,
+    pack_gains,
+)
 from following.disturbances import InputDisturbance, disturbance_kernel, no_disturbance
 from following.quadrotor import (
     FleetParams,
@@ -32,86 +38,35 @@ from following.quadrotor import (
 __all__ = ["FleetScratch", "TrackingLog", "fleet_step_kernel", "simulate_tracking"]
 
 
-@dataclass(frozen=True)
-class FleetScratch:
+class FleetScratch(NamedTuple):
     """Preallocated outputs of :func:`fleet_step_kernel` for n vehicles (overwritten each step).
 
-    thrust_cmd (n,), moment_cmd (n, 3): controller output; thrust (n,), moment (n, 3): the
-    wrench applied (saturated, plus disturbance); x_pf (n, 9); r_d (n, 3, 3); omega_d (n, 3);
-    e_omega (n, 3); disturbance (n, 4).
+    Attributes
+    ----------
+    control : ControlOutput
+        The controller's output: commanded wrench, x_PF (11) at the start of the step, R_c,
+        Omega_c, e_Omega.
+    thrust_n : ndarray (n,)
+        Total thrust applied over the step: saturated, plus the disturbance (N).
+    moment_nm : ndarray (n, 3)
+        Body moment applied over the step, likewise (N m).
+    disturbance : ndarray (n, 4)
+        d(t) of :mod:`following.disturbances`.
     """
 
-    thrust_cmd: NDArray[np.float64]
-    moment_cmd: NDArray[np.float64]
-    thrust: NDArray[np.float64]
-    moment: NDArray[np.float64]
-    x_pf: NDArray[np.float64]
-    r_d: NDArray[np.float64]
-    omega_d: NDArray[np.float64]
-    e_omega: NDArray[np.float64]
+    control: ControlOutput
+    thrust_n: NDArray[np.float64]
+    moment_nm: NDArray[np.float64]
     disturbance: NDArray[np.float64]
 
     @staticmethod
     def empty(n: int) -> FleetScratch:
-        return FleetScratch(
-            thrust_cmd=np.zeros(n),
-            moment_cmd=np.zeros((n, 3)),
-            thrust=np.zeros(n),
-            moment=np.zeros((n, 3)),
-            x_pf=np.zeros((n, 9)),
-            r_d=np.zeros((n, 3, 3)),
-            omega_d=np.zeros((n, 3)),
-            e_omega=np.zeros((n, 3)),
-            disturbance=np.zeros((n, 4)),
-        )
-
-    def arrays(self) -> tuple[NDArray[np.float64], ...]:
-        """In the order :func:`fleet_step_kernel` takes them."""
-        return (
-            self.thrust_cmd,
-            self.moment_cmd,
-            self.thrust,
-            self.moment,
-            self.x_pf,
-            self.r_d,
-            self.omega_d,
-            self.e_omega,
-            self.disturbance,
-        )
+        """Zeroed buffers for n vehicles."""
+        return FleetScratch(ControlOutput.empty(n), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 4)))
 
 
 @njit(cache=True)
-def fleet_step_kernel(
-    t,
-    dt,
-    state,
-    reference,
-    yaw,
-    mass,
-    inertia,
-    inertia_inv,
-    allocation,
-    allocation_inv,
-    rotor_min,
-    rotor_max,
-    gravity,
-    gains,
-    d_constant,
-    d_amplitude,
-    d_angular_frequency,
-    d_phase,
-    d_period,
-    d_table,
-    thrust_cmd,
-    moment_cmd,
-    thrust,
-    moment,
-    x_pf,
-    r_d,
-    omega_d,
-    e_omega,
-    disturbance,
-):
+def fleet_step_kernel(t, dt, state, reference, yaw, fleet, gains, disturbance, scratch):
     """Control, saturate, disturb and integrate every vehicle over [t, t + dt], in place.
 
     Parameters
@@ -124,98 +79,63 @@ def fleet_step_kernel(
         x_d and four time derivatives at t.
     yaw : ndarray (n, 3)
         psi_d and two derivatives at t.
-    mass ... gravity
-        Arrays of :class:`following.quadrotor.FleetParams`.
+    fleet : FleetArrays
+        :meth:`following.quadrotor.FleetParams.kernel_arrays`.
     gains : ndarray (n, 4, 3)
         :func:`following.controller.pack_gains`.
-    d_constant ... d_table
+    disturbance : DisturbanceArrays
         :meth:`following.disturbances.InputDisturbance.kernel_arrays`.
-    thrust_cmd ... disturbance
-        :class:`FleetScratch` arrays, written: x_pf holds x_PF at t (before the step).
+    scratch : FleetScratch
+        Written; ``scratch.control.x_pf`` holds x_PF at t (before the step).
     """
-    geometric_control_kernel(
-        state, reference, yaw, mass, inertia, gravity, gains, thrust_cmd, moment_cmd, x_pf, r_d,
-        omega_d, e_omega,
-    )  # fmt: skip
-    saturate_wrench_kernel(
-        thrust_cmd, moment_cmd, allocation, allocation_inv, rotor_min, rotor_max, thrust, moment
-    )
-    disturbance_kernel(
-        t, d_constant, d_amplitude, d_angular_frequency, d_phase, d_period, d_table, disturbance
-    )
+    control = scratch.control
+    thrust = scratch.thrust_n
+    moment = scratch.moment_nm
+    geometric_control_kernel(state, reference, yaw, fleet, gains, control)
+    saturate_wrench_kernel(control.thrust_n, control.moment_nm, fleet, thrust, moment)
+    disturbance_kernel(t, disturbance, scratch.disturbance)
     n = state.shape[0]
     for i in range(n):
-        thrust[i] += disturbance[i, 0]
+        thrust[i] += scratch.disturbance[i, 0]
         for c in range(3):
-            moment[i, c] += disturbance[i, 1 + c]
-    rigid_body_rk4_kernel(state, thrust, moment, mass, inertia, inertia_inv, gravity, dt)
+            moment[i, c] += scratch.disturbance[i, 1 + c]
+    rigid_body_rk4_kernel(state, thrust, moment, fleet, dt)
+
+
+class _TrackingBuffers(NamedTuple):
+    """Per-sample logs of :func:`_tracking_loop`: packed state, applied wrench, x_PF."""
+
+    state: NDArray[np.float64]
+    thrust: NDArray[np.float64]
+    moment: NDArray[np.float64]
+    x_pf: NDArray[np.float64]
 
 
 @njit(cache=True)
-def _tracking_loop(
-    state,
-    reference,
-    yaw,
-    t0,
-    dt,
-    mass,
-    inertia,
-    inertia_inv,
-    allocation,
-    allocation_inv,
-    rotor_min,
-    rotor_max,
-    gravity,
-    gains,
-    d_constant,
-    d_amplitude,
-    d_angular_frequency,
-    d_phase,
-    d_period,
-    d_table,
-    thrust_cmd,
-    moment_cmd,
-    thrust,
-    moment,
-    x_pf,
-    r_d,
-    omega_d,
-    e_omega,
-    disturbance,
-    log_state,
-    log_thrust,
-    log_moment,
-    log_x_pf,
-):
+def _tracking_loop(t0, dt, state, reference, yaw, fleet, gains, disturbance, scratch, log):
     steps = reference.shape[0] - 1
     n = state.shape[0]
+    control = scratch.control
     for k in range(steps + 1):
         for i in range(n):
             for c in range(18):
-                log_state[k, i, c] = state[i, c]
+                log.state[k, i, c] = state[i, c]
         if k == steps:
             # Last sample: outputs only, nothing to integrate.
-            geometric_control_kernel(
-                state, reference[k], yaw[k], mass, inertia, gravity, gains, thrust_cmd,
-                moment_cmd, x_pf, r_d, omega_d, e_omega,
-            )  # fmt: skip
+            geometric_control_kernel(state, reference[k], yaw[k], fleet, gains, control)
             saturate_wrench_kernel(
-                thrust_cmd, moment_cmd, allocation, allocation_inv, rotor_min, rotor_max,
-                thrust, moment,
-            )  # fmt: skip
+                control.thrust_n, control.moment_nm, fleet, scratch.thrust_n, scratch.moment_nm
+            )
         else:
             fleet_step_kernel(
-                t0 + k * dt, dt, state, reference[k], yaw[k], mass, inertia, inertia_inv,
-                allocation, allocation_inv, rotor_min, rotor_max, gravity, gains, d_constant,
-                d_amplitude, d_angular_frequency, d_phase, d_period, d_table, thrust_cmd,
-                moment_cmd, thrust, moment, x_pf, r_d, omega_d, e_omega, disturbance,
-            )  # fmt: skip
+                t0 + k * dt, dt, state, reference[k], yaw[k], fleet, gains, disturbance, scratch
+            )
         for i in range(n):
-            log_thrust[k, i] = thrust[i]
+            log.thrust[k, i] = scratch.thrust_n[i]
             for c in range(3):
-                log_moment[k, i, c] = moment[i, c]
+                log.moment[k, i, c] = scratch.moment_nm[i, c]
             for c in range(9):
-                log_x_pf[k, i, c] = x_pf[i, c]
+                log.x_pf[k, i, c] = control.x_pf[i, c]
 
 
 @dataclass(frozen=True)
@@ -282,25 +202,31 @@ def simulate_tracking(
     if dist.n != n:
         raise ValueError(f"disturbance is for {dist.n} vehicles, not {n}")
     samples = ref.shape[0]
-    state = initial.packed()
-    scratch = FleetScratch.empty(n)
-    log_state = np.empty((samples, n, 18))
-    log_thrust = np.empty((samples, n))
-    log_moment = np.empty((samples, n, 3))
-    log_x_pf = np.empty((samples, n, 9))
+    log = _TrackingBuffers(
+        np.empty((samples, n, 18)),
+        np.empty((samples, n)),
+        np.empty((samples, n, 3)),
+        np.empty((samples, n, 9)),
+    )
     _tracking_loop(
-        state, ref, yaw_arr, float(t0_s), float(dt_s), fleet.mass_kg, fleet.inertia,
-        fleet.inertia_inv, fleet.allocation, fleet.allocation_inv, fleet.rotor_min_n,
-        fleet.rotor_max_n, fleet.gravity_mps2, pack_gains(gains, n), *dist.kernel_arrays(),
-        *scratch.arrays(), log_state, log_thrust, log_moment, log_x_pf,
-    )  # fmt: skip
+        float(t0_s),
+        float(dt_s),
+        initial.packed(),
+        ref,
+        yaw_arr,
+        fleet.kernel_arrays(),
+        pack_gains(gains, n),
+        dist.kernel_arrays(),
+        FleetScratch.empty(n),
+        log,
+    )
     return TrackingLog(
-        t=t0_s + dt_s * np.arange(samples),
-        x=log_state[:, :, 0:3],
-        v=log_state[:, :, 3:6],
-        R=log_state[:, :, 6:15].reshape(samples, n, 3, 3),
-        Omega=log_state[:, :, 15:18],
-        thrust_n=log_thrust,
-        moment_nm=log_moment,
-        x_pf=log_x_pf,
+        t=np.asarray(t0_s + dt_s * np.arange(samples), dtype=np.float64),
+        x=log.state[:, :, 0:3],
+        v=log.state[:, :, 3:6],
+        R=log.state[:, :, 6:15].reshape(samples, n, 3, 3),
+        Omega=log.state[:, :, 15:18],
+        thrust_n=log.thrust,
+        moment_nm=log.moment,
+        x_pf=log.x_pf,
     )

@@ -41,7 +41,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -57,8 +57,14 @@ from following.controller import (
     geometric_control_kernel,
     pack_gains,
 )
-from following.disturbances import InputDisturbance, no_disturbance
-from following.quadrotor import FleetParams, QuadrotorParams, QuadrotorState, quadrotor_1p5kg
+from following.disturbances import DisturbanceArrays, InputDisturbance, no_disturbance
+from following.quadrotor import (
+    FleetArrays,
+    FleetParams,
+    QuadrotorParams,
+    QuadrotorState,
+    quadrotor_1p5kg,
+)
 from following.reference import chain_rule_kernel
 from following.tracking import FleetScratch, fleet_step_kernel
 from planner.bernstein import elevate, evaluate_kernel, trajectory_state_kernel
@@ -172,18 +178,19 @@ class SimulationLog:
     compile_time_s: float
 
 
-@dataclass(frozen=True)
-class _PaddedPaths:
+class _PaddedPaths(NamedTuple):
     """Reference arrays for the kernel, padded over vehicles to one degree N and K pieces.
 
-    coeffs[d] : (n, K, N + 1 - d, 3), control points of d^d x / dgamma^d per piece (d = 0..4;
-    the kernel reads d = 0, 3, 4);
-    breaks : (n, K + 1) (padded after each vehicle's own breaks); n_pieces : (n,) int64.
+    breaks (n, K + 1) (padded after each vehicle's own breaks); n_pieces (n,) int64; c0, c3,
+    c4 (n, K, N + 1 - d, 3): control points of d^d x / dgamma^d per piece for d = 0, 3, 4 (the
+    first two derivatives come from c0 in the same de Casteljau pass).
     """
 
-    coeffs: tuple[NDArray[np.float64], ...]
     breaks: NDArray[np.float64]
     n_pieces: NDArray[np.int64]
+    c0: NDArray[np.float64]
+    c3: NDArray[np.float64]
+    c4: NDArray[np.float64]
 
 
 def _pad_paths(trajectories: Sequence[Trajectory]) -> _PaddedPaths:
@@ -192,7 +199,8 @@ def _pad_paths(trajectories: Sequence[Trajectory]) -> _PaddedPaths:
     n = len(trajectories)
     breaks = np.empty((n, k_max + 1))
     n_pieces = np.empty(n, dtype=np.int64)
-    coeffs = [np.empty((n, k_max, degree + 1 - d, 3)) for d in range(_DERIVATIVES)]
+    orders = (0, 3, 4)
+    coeffs = [np.empty((n, k_max, degree + 1 - d, 3)) for d in orders]
     for i, tr in enumerate(trajectories):
         # Degree elevation is exact, so every vehicle can share one array shape.
         points = np.stack([elevate(p, degree - tr.degree) for p in tr.control_points])
@@ -201,15 +209,16 @@ def _pad_paths(trajectories: Sequence[Trajectory]) -> _PaddedPaths:
         n_pieces[i] = k
         breaks[i, : k + 1] = tr.breaks
         breaks[i, k + 1 :] = tr.breaks[-1]
-        for d in range(_DERIVATIVES):
+        for c, d in zip(coeffs, orders, strict=True):
             dp = lifted.derivative_points(d)
-            coeffs[d][i, :k] = dp
-            coeffs[d][i, k:] = dp[-1]  # unused padding
-    return _PaddedPaths(tuple(np.ascontiguousarray(c) for c in coeffs), breaks, n_pieces)
+            c[i, :k] = dp
+            c[i, k:] = dp[-1]  # unused padding
+    c0, c3, c4 = (np.ascontiguousarray(c) for c in coeffs)
+    return _PaddedPaths(breaks, n_pieces, c0, c3, c4)
 
 
 @njit(cache=True)
-def _path_at(gamma, breaks, n_pieces, c0, c3, c4, orders, out):
+def _path_at(gamma, paths, orders, out):
     """x_d,i and its first ``orders - 1`` gamma-derivatives at gamma_i into out (n, 5, 3).
 
     Position, first and second derivative come from one de Casteljau pass
@@ -217,11 +226,12 @@ def _path_at(gamma, breaks, n_pieces, c0, c3, c4, orders, out):
     outside [0, t_i*]); the third and fourth, needed by the SE(3) feed-forward only, from the
     derivative curves (:func:`planner.bernstein.evaluate_kernel`).
     """
+    breaks = paths.breaks
     n = gamma.shape[0]
     for i in range(n):
-        k_i = n_pieces[i]
+        k_i = paths.n_pieces[i]
         g = gamma[i]
-        pva = trajectory_state_kernel(breaks[i, : k_i + 1], c0[i, :k_i], g)
+        pva = trajectory_state_kernel(breaks[i, : k_i + 1], paths.c0[i, :k_i], g)
         for d in range(3):
             for c in range(3):
                 out[i, d, c] = pva[d, c]
@@ -236,40 +246,187 @@ def _path_at(gamma, breaks, n_pieces, c0, c3, c4, orders, out):
         tau = (g - breaks[i, k]) / (breaks[i, k + 1] - breaks[i, k])
         if tau > 1.0:
             tau = 1.0
-        p = evaluate_kernel(c3[i, k], tau)
-        q = evaluate_kernel(c4[i, k], tau)
+        p = evaluate_kernel(paths.c3[i, k], tau)
+        q = evaluate_kernel(paths.c4[i, k], tau)
         for c in range(3):
             out[i, 3, c] = p[c]
             out[i, 4, c] = q[c]
 
 
+class _Loop(NamedTuple):
+    """Fixed settings of a run: steps K, log every L steps, step h (s), SE(3) follower or not."""
+
+    steps: int
+    log_every: int
+    dt: float
+    se3: bool
+
+
+class _Coordination(NamedTuple):
+    """State and settings of law (20): gamma, gamma_dot (n,) advanced in place; gains a, b,
+    delta; alpha on or off; leader gain mask (n,) and gamma_0(0); offset schedule (times (S,),
+    values (S, n)); the ring of what each vehicle sent (D + 1, n) and the delay D (steps)."""
+
+    gamma: NDArray[np.float64]
+    gamma_dot: NDArray[np.float64]
+    a: float
+    b: float
+    delta: float
+    use_alpha: bool
+    leader_mask: NDArray[np.float64]
+    leader_gamma0: float
+    offset_times: NDArray[np.float64]
+    offset_values: NDArray[np.float64]
+    heard_ring: NDArray[np.float64]
+    delay_steps: int
+
+
+class _Network(NamedTuple):
+    """The arrays of a :class:`coordination.networks.CompiledNetwork` for its kernel."""
+
+    schedule_times: NDArray[np.float64]
+    schedule_adjacency: NDArray[np.float64]
+    range_m: float
+    loss_period_s: float
+    loss_masks: NDArray[np.float64]
+
+
+class _Vehicles(NamedTuple):
+    """The SE(3) fleet: packed state (n, 18) advanced in place, parameters, gains (n, 4, 3),
+    input disturbance, yaw reference (n, 3)."""
+
+    state: NDArray[np.float64]
+    fleet: FleetArrays
+    gains: NDArray[np.float64]
+    disturbance: DisturbanceArrays
+    yaw: NDArray[np.float64]
+
+
+class _Scratch(NamedTuple):
+    """Per-step buffers: path derivatives and time derivatives (n, 5, 3), positions and
+    velocities at t_k, e_x and xdot_d (n, 3), zeros (n,) for gamma^(3), gamma^(4), the SE(3)
+    step's buffers, and the attitude logged (n, 3, 3)."""
+
+    path: NDArray[np.float64]
+    reference: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    velocities: NDArray[np.float64]
+    e_x: NDArray[np.float64]
+    xdot_d: NDArray[np.float64]
+    zeros: NDArray[np.float64]
+    step: FleetScratch
+    r_log: NDArray[np.float64]
+
+
+class _Log(NamedTuple):
+    """The logged signals, as in :class:`SimulationLog` (one row per log sample)."""
+
+    t: NDArray[np.float64]
+    gamma: NDArray[np.float64]
+    gamma_dot: NDArray[np.float64]
+    gamma_ddot: NDArray[np.float64]
+    x: NDArray[np.float64]
+    v: NDArray[np.float64]
+    R: NDArray[np.float64]
+    x_des: NDArray[np.float64]
+    xdot_des: NDArray[np.float64]
+    xddot_des: NDArray[np.float64]
+    e_x_norm: NDArray[np.float64]
+    x_pf_norm: NDArray[np.float64]
+    alpha: NDArray[np.float64]
+    offsets: NDArray[np.float64]
+    adjacency: NDArray[np.bool_]
+    x_tc_norm: NDArray[np.float64]
+
+    @staticmethod
+    def empty(samples: int, n: int) -> _Log:
+        k = samples
+        return _Log(
+            t=np.empty(k),
+            gamma=np.empty((k, n)),
+            gamma_dot=np.empty((k, n)),
+            gamma_ddot=np.empty((k, n)),
+            x=np.empty((k, n, 3)),
+            v=np.empty((k, n, 3)),
+            R=np.empty((k, n, 3, 3)),
+            x_des=np.empty((k, n, 3)),
+            xdot_des=np.empty((k, n, 3)),
+            xddot_des=np.empty((k, n, 3)),
+            e_x_norm=np.empty((k, n)),
+            x_pf_norm=np.empty((k, n)),
+            alpha=np.empty((k, n)),
+            offsets=np.empty((k, n)),
+            adjacency=np.empty((k, n, n), dtype=np.bool_),
+            x_tc_norm=np.empty(k),
+        )
+
+
 @njit(cache=True)
-def _run_steps(
-    k_begin, k_end, steps, log_every, dt, se3,
-    # coordination
-    gamma, gamma_dot, a, b, delta, use_alpha, leader_mask, leader_gamma0,
-    offset_times, offset_values, heard_ring, delay_steps,
-    # network
-    schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks,
-    # paths
-    breaks, n_pieces, c0, c3, c4,
-    # vehicles
-    state, mass, inertia, inertia_inv, allocation, allocation_inv, rotor_min, rotor_max,
-    gravity, gains, d_constant, d_amplitude, d_angular_frequency, d_phase, d_period, d_table,
-    # scratch
-    path, reference, positions, velocities, e_x, xdot_d, yaw_ref, gamma_ddot_zero,
-    thrust_cmd, moment_cmd, thrust, moment, x_pf, r_d, omega_d, e_omega, disturbance, r_log,
-    # logs
-    log_t, log_gamma, log_gamma_dot, log_gamma_ddot, log_x, log_v, log_R, log_x_des,
-    log_xdot_des, log_xddot_des, log_e_x, log_x_pf, log_alpha, log_offsets, log_adjacency,
-    log_x_tc,
-):  # fmt: skip
+def _log_sample(j, t, se3, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log):
+    """Row j of the log at time t (s): the steps 1-6 of the module docstring, before step 7."""
+    gamma = coord.gamma
+    gamma_dot = coord.gamma_dot
+    reference = scr.reference
+    n = gamma.shape[0]
+    log.t[j] = t
+    mean_e = 0.0
+    for i in range(n):
+        mean_e += gamma[i] - offsets[i]
+    mean_e /= n
+    x_tc = 0.0
+    for i in range(n):
+        dev = gamma[i] - offsets[i] - mean_e
+        x_tc += dev * dev + (gamma_dot[i] - 1.0) * (gamma_dot[i] - 1.0)
+    log.x_tc_norm[j] = math.sqrt(x_tc)
+    if not se3:
+        accel = reference[:, 2, :].copy()
+        flat_attitude_kernel(accel, vehicles.yaw[:, 0].copy(), vehicles.fleet.gravity, scr.r_log)
+    x_pf = scr.step.control.x_pf
+    for i in range(n):
+        log.gamma[j, i] = gamma[i]
+        log.gamma_dot[j, i] = gamma_dot[i]
+        log.gamma_ddot[j, i] = gamma_ddot[i]
+        log.alpha[j, i] = alpha[i]
+        log.offsets[j, i] = offsets[i]
+        ex2 = 0.0
+        pf2 = 0.0
+        for c in range(3):
+            log.x[j, i, c] = scr.positions[i, c]
+            log.v[j, i, c] = scr.velocities[i, c]
+            log.x_des[j, i, c] = reference[i, 0, c]
+            log.xdot_des[j, i, c] = reference[i, 1, c]
+            log.xddot_des[j, i, c] = reference[i, 2, c]
+            ex2 += scr.e_x[i, c] * scr.e_x[i, c]
+            for d in range(3):
+                log.R[j, i, c, d] = scr.r_log[i, c, d]
+        if se3:
+            for c in range(9):
+                pf2 += x_pf[i, c] * x_pf[i, c]
+        log.e_x_norm[j, i] = math.sqrt(ex2)
+        log.x_pf_norm[j, i] = math.sqrt(pf2)
+        for m in range(n):
+            log.adjacency[j, i, m] = adjacency[i, m] != 0.0
+
+
+@njit(cache=True)
+def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
+    """Steps k_begin <= k < k_end of the closed loop (module docstring), in place."""
+    gamma = coord.gamma
+    gamma_dot = coord.gamma_dot
+    heard_ring = coord.heard_ring
+    state = vehicles.state
+    path = scr.path
+    reference = scr.reference
+    positions = scr.positions
+    velocities = scr.velocities
+    se3 = loop.se3
+    dt = loop.dt
     n = gamma.shape[0]
     ring = heard_ring.shape[0]
     orders = 5 if se3 else 3
     for k in range(k_begin, k_end):
         t = k * dt
-        _path_at(gamma, breaks, n_pieces, c0, c3, c4, orders, path)
+        _path_at(gamma, paths, orders, path)
         if se3:
             # State at t_k, kept for the log (the step below advances ``state``).
             for i in range(n):
@@ -277,20 +434,21 @@ def _run_steps(
                     positions[i, c] = state[i, c]
                     velocities[i, c] = state[i, 3 + c]
                     for d in range(3):
-                        r_log[i, c, d] = state[i, 6 + 3 * c + d]
+                        scr.r_log[i, c, d] = state[i, 6 + 3 * c + d]
         for i in range(n):
             for c in range(3):
-                xdot_d[i, c] = path[i, 1, c] * gamma_dot[i]
+                scr.xdot_d[i, c] = path[i, 1, c] * gamma_dot[i]
                 if not se3:
                     positions[i, c] = path[i, 0, c]
-                e_x[i, c] = path[i, 0, c] - positions[i, c]
+                scr.e_x[i, c] = path[i, 0, c] - positions[i, c]
         adjacency = adjacency_kernel(
-            schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks, t, positions
-        )
-        alpha = alpha_term(xdot_d, e_x, delta)
-        if not use_alpha:
+            net.schedule_times, net.schedule_adjacency, net.range_m, net.loss_period_s,
+            net.loss_masks, t, positions,
+        )  # fmt: skip
+        alpha = alpha_term(scr.xdot_d, scr.e_x, coord.delta)
+        if not coord.use_alpha:
             alpha[:] = 0.0
-        offsets = offsets_kernel(offset_times, offset_values, t)
+        offsets = offsets_kernel(coord.offset_times, coord.offset_values, t)
         # What vehicle j sent D steps ago: gamma_j - o_j (the ring holds the last D + 1).
         # Slot (k + 1) mod (D + 1) = (k - D) mod (D + 1) was written at step k - D (or holds
         # the initial value while k < D: the history before t = 0 is taken as gamma(0) - o(0)).
@@ -298,68 +456,32 @@ def _run_steps(
             heard_ring[k % ring, i] = gamma[i] - offsets[i]
         heard = heard_ring[(k + 1) % ring]
         gamma_ddot = coordination_acceleration_delayed(
-            gamma, gamma_dot, heard, adjacency, alpha, offsets, a, b, leader_mask,
-            leader_gamma0 + t,
+            gamma, gamma_dot, heard, adjacency, alpha, offsets, coord.a, coord.b,
+            coord.leader_mask, coord.leader_gamma0 + t,
         )  # fmt: skip
-        chain_rule_kernel(path, gamma_dot, gamma_ddot, gamma_ddot_zero, gamma_ddot_zero, reference)
+        chain_rule_kernel(path, gamma_dot, gamma_ddot, scr.zeros, scr.zeros, reference)
         if se3:
-            if k < steps:
+            fleet = vehicles.fleet
+            if k < loop.steps:
                 fleet_step_kernel(
-                    t, dt, state, reference, yaw_ref, mass, inertia, inertia_inv, allocation,
-                    allocation_inv, rotor_min, rotor_max, gravity, gains, d_constant,
-                    d_amplitude, d_angular_frequency, d_phase, d_period, d_table, thrust_cmd,
-                    moment_cmd, thrust, moment, x_pf, r_d, omega_d, e_omega, disturbance,
+                    t, dt, state, reference, vehicles.yaw, fleet, vehicles.gains,
+                    vehicles.disturbance, scr.step,
                 )  # fmt: skip
             else:
                 geometric_control_kernel(
-                    state, reference, yaw_ref, mass, inertia, gravity, gains, thrust_cmd,
-                    moment_cmd, x_pf, r_d, omega_d, e_omega,
-                )  # fmt: skip
+                    state, reference, vehicles.yaw, fleet, vehicles.gains, scr.step.control
+                )
         else:
             for i in range(n):
                 for c in range(3):
                     velocities[i, c] = reference[i, 1, c]
 
-        if k % log_every == 0:
-            j = k // log_every
-            log_t[j] = t
-            mean_e = 0.0
-            for i in range(n):
-                mean_e += gamma[i] - offsets[i]
-            mean_e /= n
-            x_tc = 0.0
-            for i in range(n):
-                dev = gamma[i] - offsets[i] - mean_e
-                x_tc += dev * dev + (gamma_dot[i] - 1.0) * (gamma_dot[i] - 1.0)
-            log_x_tc[j] = math.sqrt(x_tc)
-            if not se3:
-                accel = reference[:, 2, :].copy()
-                flat_attitude_kernel(accel, yaw_ref[:, 0].copy(), gravity, r_log)
-            for i in range(n):
-                log_gamma[j, i] = gamma[i]
-                log_gamma_dot[j, i] = gamma_dot[i]
-                log_gamma_ddot[j, i] = gamma_ddot[i]
-                log_alpha[j, i] = alpha[i]
-                log_offsets[j, i] = offsets[i]
-                ex2 = 0.0
-                pf2 = 0.0
-                for c in range(3):
-                    log_x[j, i, c] = positions[i, c]
-                    log_v[j, i, c] = velocities[i, c]
-                    log_x_des[j, i, c] = reference[i, 0, c]
-                    log_xdot_des[j, i, c] = reference[i, 1, c]
-                    log_xddot_des[j, i, c] = reference[i, 2, c]
-                    ex2 += e_x[i, c] * e_x[i, c]
-                    for d in range(3):
-                        log_R[j, i, c, d] = r_log[i, c, d]
-                if se3:
-                    for c in range(9):
-                        pf2 += x_pf[i, c] * x_pf[i, c]
-                log_e_x[j, i] = math.sqrt(ex2)
-                log_x_pf[j, i] = math.sqrt(pf2)
-                for m in range(n):
-                    log_adjacency[j, i, m] = adjacency[i, m] != 0.0
-        if k < steps:
+        if k % loop.log_every == 0:
+            _log_sample(
+                k // loop.log_every, t, se3, coord, gamma_ddot, alpha, offsets, adjacency,
+                vehicles, scr, log,
+            )  # fmt: skip
+        if k < loop.steps:
             h = dt
             for i in range(n):
                 gamma[i] += h * gamma_dot[i] + 0.5 * h * h * gamma_ddot[i]
@@ -504,7 +626,7 @@ def simulate_closed_loop(
         raise ValueError(f"disturbance is for {disturbance.n} vehicles, not {n}")
     yaw_ref = np.zeros((n, 3))
     yaw_ref[:, 0] = _per_vehicle(setup_.yaw_rad, (n,), "yaw_rad")
-    _path_at(gamma, *_path_args(paths), _DERIVATIVES, path)
+    _path_at(gamma, paths, _DERIVATIVES, path)
     zeros = np.zeros(n)
     chain_rule_kernel(path, gamma_dot, zeros, zeros, zeros, reference)
     r_flat = np.zeros((n, 3, 3))
@@ -526,43 +648,25 @@ def simulate_closed_loop(
         state = initial.packed()
     else:
         state = np.zeros((n, 18))
-    scratch = FleetScratch.empty(n)
-
     ring = np.zeros((delay_steps + 1, n))
     ring[:] = gamma - offsets.at(0.0)
-    logs = dict(
-        t=np.empty(samples),
-        gamma=np.empty((samples, n)),
-        gamma_dot=np.empty((samples, n)),
-        gamma_ddot=np.empty((samples, n)),
-        x=np.empty((samples, n, 3)),
-        v=np.empty((samples, n, 3)),
-        R=np.empty((samples, n, 3, 3)),
-        x_des=np.empty((samples, n, 3)),
-        xdot_des=np.empty((samples, n, 3)),
-        xddot_des=np.empty((samples, n, 3)),
-        e_x_norm=np.empty((samples, n)),
-        x_pf_norm=np.empty((samples, n)),
-        alpha=np.empty((samples, n)),
-        offsets=np.empty((samples, n)),
-        adjacency=np.empty((samples, n, n), dtype=np.bool_),
-        x_tc_norm=np.empty(samples),
-    )
+    log = _Log.empty(samples, n)
     chunk_steps = max(1, round(chunk_s / dt))
-    args_static = (
-        steps, log_every, dt, se3,
-        gamma, gamma_dot, a, b, delta, bool(use_alpha), leader_mask, leader_gamma0,
+    loop = _Loop(steps, log_every, float(dt), se3)
+    coord = _Coordination(
+        gamma, gamma_dot, a, b, delta, bool(use_alpha), leader_mask, float(leader_gamma0),
         offsets.times, offsets.offsets, ring, delay_steps,
-        net.schedule_times, net.schedule_adjacency, float(net.range_m), float(net.loss_period_s),
-        net.loss_masks,
-        *_path_args(paths),
-        state, fleet.mass_kg, fleet.inertia, fleet.inertia_inv, fleet.allocation,
-        fleet.allocation_inv, fleet.rotor_min_n, fleet.rotor_max_n, fleet.gravity_mps2, gains,
-        *disturbance.kernel_arrays(),
-        path, reference, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
-        yaw_ref, zeros, *scratch.arrays(), r_flat,
-        *logs.values(),
     )  # fmt: skip
+    network_arrays = _Network(
+        net.schedule_times, net.schedule_adjacency, float(net.range_m),
+        float(net.loss_period_s), net.loss_masks,
+    )  # fmt: skip
+    vehicles = _Vehicles(state, fleet.kernel_arrays(), gains, disturbance.kernel_arrays(), yaw_ref)
+    scr = _Scratch(
+        path, reference, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
+        zeros, FleetScratch.empty(n), r_flat,
+    )  # fmt: skip
+    args_static = (loop, coord, network_arrays, paths, vehicles, scr, log)
     # Zero steps: compiles (or loads from numba's cache) without running, timed apart.
     start = time.perf_counter()
     _run_steps(0, 0, *args_static)
@@ -581,7 +685,7 @@ def simulate_closed_loop(
         if progress is not None:
             progress(k1 * dt, total_s)
     return SimulationLog(
-        **logs,
+        **log._asdict(),
         follower="se3" if se3 else "ideal",
         dt_s=dt,
         log_dt_s=log_every * dt,
@@ -592,7 +696,3 @@ def simulate_closed_loop(
         cpu_time_s=cpu,
         compile_time_s=compile_s,
     )
-
-
-def _path_args(paths: _PaddedPaths) -> tuple:
-    return (paths.breaks, paths.n_pieces, paths.coeffs[0], paths.coeffs[3], paths.coeffs[4])

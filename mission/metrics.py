@@ -245,7 +245,7 @@ def _peaks(
     norms = np.linalg.norm(v, axis=-1)
     peak = np.where(np.all(np.isfinite(norms), axis=0), norms.max(axis=0), np.nan)
     ratio = peak / limit
-    over = [names[i] for i in np.flatnonzero(~(ratio <= 1.0))]
+    over = [names[int(i)] for i in np.flatnonzero(~(ratio <= 1.0))]
     return [_f(p) for p in peak], [_f(r) for r in ratio], not over, over
 
 
@@ -256,6 +256,7 @@ def simulation_metrics(
     gamma_ddot: ArrayLike,
     x: ArrayLike,
     x_des: ArrayLike,
+    *,
     xdot_d: ArrayLike | None,
     xddot_d: ArrayLike | None,
     names: Sequence[str],

@@ -26,7 +26,7 @@ from following.disturbances import (
 from following.quadrotor import QuadrotorParams, crazyflie, quadrotor_1p5kg
 from mission.closed_loop import SE3Follower, SimulationLog, simulate_closed_loop
 from mission.metrics import simulation_metrics
-from mission.spec import Disturbance, Mission, QuadrotorModel
+from mission.spec import Disturbance, IdealModel, Mission, QuadrotorModel
 from mission.translate import (
     check_time_settings,
     initial_gamma,
@@ -85,10 +85,17 @@ def _channel(
     )
 
 
+def _quadrotor_model(model: IdealModel | QuadrotorModel) -> QuadrotorModel:
+    # Mission validation refuses following.type se3 with an ideal vehicle model.
+    if not isinstance(model, QuadrotorModel):
+        raise ValueError("following.type se3 needs a quadrotor model for every vehicle")
+    return model
+
+
 def se3_follower(m: Mission, duration_s: float) -> SE3Follower:
     """The SE(3) follower set-up of a mission: vehicles, gains, disturbances, offsets."""
     n = len(m.vehicles)
-    vehicles = [quadrotor_params(v.model) for v in m.vehicles]  # type: ignore[arg-type]
+    vehicles = [quadrotor_params(_quadrotor_model(v.model)) for v in m.vehicles]
     g = m.following.gains
     gains: list[GeometricGains] | None = None
     if any(k is not None for k in (g.k_x, g.k_v, g.k_R, g.k_omega)):
@@ -97,10 +104,10 @@ def se3_follower(m: Mission, duration_s: float) -> SE3Follower:
             base = GeometricGains.for_vehicle(params)
             gains.append(
                 GeometricGains(
-                    base.k_x if g.k_x is None else g.k_x,
-                    base.k_v if g.k_v is None else g.k_v,
-                    base.k_R if g.k_R is None else g.k_R,
-                    base.k_Omega if g.k_omega is None else g.k_omega,
+                    base.k_x if g.k_x is None else np.full(3, g.k_x),
+                    base.k_v if g.k_v is None else np.full(3, g.k_v),
+                    base.k_R if g.k_R is None else np.full(3, g.k_R),
+                    base.k_Omega if g.k_omega is None else np.full(3, g.k_omega),
                 )
             )
     dist = m.following.disturbances
@@ -208,13 +215,13 @@ def simulate_mission(
         log.gamma_ddot,
         log.x,
         log.x_des,
-        log.xdot_des,
-        log.xddot_des,
-        m.names,
-        m.clearance,
-        np.array([v.limits.v_max for v in m.vehicles]),
-        np.array([v.limits.a_max for v in m.vehicles]),
-        np.array([tr.duration for tr in trajectories]),
+        xdot_d=log.xdot_des,
+        xddot_d=log.xddot_des,
+        names=m.names,
+        clearance_m=m.clearance,
+        v_max=np.array([v.limits.v_max for v in m.vehicles]),
+        a_max=np.array([v.limits.a_max for v in m.vehicles]),
+        t_final_nominal=np.array([tr.duration for tr in trajectories]),
         offsets=log.offsets,
     )
     metrics["follower"] = m.following.type

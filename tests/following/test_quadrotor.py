@@ -60,8 +60,7 @@ def test_torque_free_body_conserves_energy_momentum_and_stays_on_so3(w, axis, an
     state = s0.copy()
     zero_f, zero_m = np.zeros(1), np.zeros((1, 3))
     for _ in range(3000):
-        rigid_body_rk4_kernel(state, zero_f, zero_m, fleet.mass_kg, fleet.inertia,
-                              fleet.inertia_inv, 0.0, 1e-3)  # fmt: skip
+        rigid_body_rk4_kernel(state, zero_f, zero_m, fleet.kernel_arrays(), 1e-3)
     e1, h1 = energy_and_momentum(state, p.mass_kg, J)
     scale = max(e0[0], 1e-3)
     assert abs(e1[0] - e0[0]) <= 1e-7 * scale
@@ -84,7 +83,7 @@ def test_rk4_kernel_matches_numpy_reference_step():
     f = rng.uniform(5, 20, n)
     M = rng.normal(scale=0.3, size=(n, 3))
     state = s.packed()
-    rigid_body_rk4_kernel(state, f, M, fleet.mass_kg, fleet.inertia, fleet.inertia_inv, 9.81, 2e-3)
+    rigid_body_rk4_kernel(state, f, M, fleet.kernel_arrays(), 2e-3)
     for i in range(n):
         x, v, Ri, W = ref.rk4(s.x[i], s.v[i], s.R[i], s.Omega[i], f[i], M[i], p.mass_kg,
                               p.inertia_kgm2, 9.81, 2e-3)  # fmt: skip
@@ -113,8 +112,7 @@ def test_saturation_keeps_every_rotor_within_limits_and_passes_feasible_wrenches
     p = quadrotor_1p5kg()
     fleet = FleetParams.from_params(p, 1)
     f_out, m_out = np.empty(1), np.empty((1, 3))
-    saturate_wrench_kernel(np.array([f]), np.array([m]), fleet.allocation, fleet.allocation_inv,
-                           fleet.rotor_min_n, fleet.rotor_max_n, f_out, m_out)  # fmt: skip
+    saturate_wrench_kernel(np.array([f]), np.array([m]), fleet.kernel_arrays(), f_out, m_out)
     B = p.allocation_matrix()
     u_cmd = np.linalg.solve(B, np.concatenate([[f], m]))
     u_out = np.linalg.solve(B, np.concatenate([f_out, m_out[0]]))
