@@ -22,6 +22,7 @@ import argparse
 import json
 import os
 import time
+from typing import Literal
 
 # set before numpy is imported (the imports below are lazy for that reason)
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -55,13 +56,18 @@ def schedule(n: int, k: int, kind: str, seed: int = 2015):  # -> LaplacianSchedu
     return LaplacianSchedule.from_adjacency(times, adj, "periodic")
 
 
-def run(name: str, engine: str, form: str, kappa1_max: float) -> dict[str, object]:
+def run(
+    name: str,
+    engine: Literal["auto", "sdp", "lyapunov"],
+    form: Literal["sampled", "pwl"],
+    kappa1_max: float,
+) -> dict[str, object]:
     from verify.sdp_full import certify_full_state
 
     n, k, kind = CASES[name]
     sched = schedule(n, k, kind)
     t0 = time.perf_counter()
-    cert = certify_full_state(sched, 1.5, 3.6, engine=engine, form=form, kappa1_max=kappa1_max)  # type: ignore[arg-type]
+    cert = certify_full_state(sched, 1.5, 3.6, engine=engine, form=form, kappa1_max=kappa1_max)
     wall = time.perf_counter() - t0
     return {
         "case": name,

@@ -29,6 +29,7 @@ from mission.translate import (
     offset_schedule_arrays,
 )
 from planner.trajectory import Trajectory
+from verify.certificate import Closure
 
 __all__ = ["CertifyOutcome", "certify_mission", "nominal_schedule"]
 
@@ -102,7 +103,7 @@ def certify_mission(
     c = m.coordination
     window = m.network.qos_window_s
     times, adjacency = nominal_schedule(m, trajectories)
-    closure = "terminal"
+    closure: Closure = "terminal"
     schedule = LaplacianSchedule.from_samples(times, adjacency, closure=closure)
     qos = mu_exact(schedule.switch_times, schedule.laplacians, window, extension="hold")
     estimate = mu_hat(times, adjacency, window)

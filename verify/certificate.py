@@ -13,7 +13,7 @@ times in s, gains and kappas dimensionless):
 - :class:`ReducedCertificate`: the P(t)-certificate of (28) and the chain built on it;
 - :class:`FullStateCertificate`: a Lyapunov certificate W(t) of the full error dynamics;
 - :class:`RecheckReport`: the independent numpy re-check of a certificate;
-- :class:`AdmissibleError`: bound (21) (corrected, ERRATA.md);
+- :class:`AdmissibleError`: bound (21) (corrected, docs/errata.md);
 - :class:`SeparationBound`: the guaranteed separation of Remark 6;
 - :class:`TuningResult`: the gains found by :mod:`verify.tuning`.
 
@@ -520,7 +520,7 @@ class FullStateCertificate:
     form : str
         "sampled": V(t, x) = x^T Phi(t_{k+1}, t)^T W_{k+1} Phi(t_{k+1}, t) x e^{2 rate (...)}
         between knots, jumping down at knots (exact, from the transition matrices); "pwl":
-        W(t) piecewise linear, LMI at both ends of every interval (DESIGN.md).
+        W(t) piecewise linear, LMI at both ends of every interval (docs/math.md).
     engine : str
         "sdp" (cvxpy + Clarabel), "lyapunov" (transition-matrix Lyapunov equations), or
         "mixed" (per block).
@@ -603,7 +603,7 @@ class FullStateCertificate:
 
 @dataclass(frozen=True)
 class AdmissibleError:
-    r"""Bound (21) (ERRATA.md): the largest m = max(||x_TC(0)||, rho) for which (6)-(7) hold.
+    r"""Bound (21) (docs/errata.md): the largest m = max(||x_TC(0)||, rho) for which (6)-(7) hold.
 
     Attributes
     ----------

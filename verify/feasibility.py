@@ -1,4 +1,4 @@
-r"""Bound (21) (as corrected in ERRATA.md) and the guaranteed separation of Remark 6.
+r"""Bound (21) (as corrected in docs/errata.md) and the guaranteed separation of Remark 6.
 
 With m = max(||x_TC(0)||, rho), a certificate ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} +
 kappa2 sup ||alpha|| and ||alpha|| <= g_alpha ||x_PF|| <= g_alpha rho
@@ -173,9 +173,9 @@ def admissible_error(
             raise ValueError(f"{name} must be >= 0, got {v}")
     if not (0 < g_alpha <= 1):
         raise ValueError(f"g_alpha must be in (0, 1], got {g_alpha}")
-    for name, v in (("x_tc0_norm", x_tc0_norm), ("rho", rho)):
-        if v is not None and not (math.isfinite(v) and v >= 0):
-            raise ValueError(f"{name} must be finite and >= 0, got {v}")
+    for name, given in (("x_tc0_norm", x_tc0_norm), ("rho", rho)):
+        if given is not None and not (math.isfinite(given) and given >= 0):
+            raise ValueError(f"{name} must be finite and >= 0, got {given}")
     kappa = kappa1 + g_alpha * kappa2
     g = coordination_gain_bound(a, b, laplacian_norm)
     nan = math.nan

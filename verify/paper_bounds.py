@@ -323,8 +323,12 @@ def paper_bounds_for_schedule(
     a, b = _positive("a", a), _positive("b", b)
     window_s = _positive("window_s", window_s)
     n = schedule.n
-    ext = "periodic" if schedule.closure == "periodic" else "hold"
-    qos = mu_exact(schedule.switch_times, schedule.laplacians, window_s, extension=ext)
+    qos = mu_exact(
+        schedule.switch_times,
+        schedule.laplacians,
+        window_s,
+        extension="periodic" if schedule.closure == "periodic" else "hold",
+    )
     reason = ""
     if schedule.laplacian_norm > n * (1.0 + 1e-9):
         reason = (

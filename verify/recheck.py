@@ -371,7 +371,9 @@ def _sampled_gain(
     kappa2 = float(np.max(sup_free * r[:k_int] + int_b))
     if not periodic:
         wt = w[-1]
-        tail_r = max(r[k_int], math.sqrt(np.linalg.eigvalsh(b_mat.T @ wt @ b_mat)[-1]) / lam_u)
+        tail_r = max(
+            float(r[k_int]), math.sqrt(float(np.linalg.eigvalsh(b_mat.T @ wt @ b_mat)[-1])) / lam_u
+        )
         kappa2 = max(kappa2, tail_r / math.sqrt(np.linalg.eigvalsh(wt)[0]))
     return kappa2
 

@@ -18,19 +18,18 @@ P' + A^T P + P A = -I between knots (the form of (28)). Engines: :func:`sampled_
 (the periodic discrete Lyapunov equation over the transition matrices, numpy) and
 :class:`SampledSDP` (cvxpy + Clarabel).
 
-**pwl** (DESIGN.md): W(t) continuous and affine on each interval; the LMI
+**pwl** (docs/math.md): W(t) continuous and affine on each interval; the LMI
 W' + A^T W + W A + 2 lambda W <= -M is affine in t there, so it holds on the whole interval
 iff it holds at both ends: :class:`PwlSDP`, and the gain LMI :class:`PwlGainSDP`.
 
 The SDP classes are built once and are DPP in the rate (cvxpy compiles them once; a
-bisection only changes parameter values). :func:`expm_norm_enclosure` gives rigorous upper
-bounds of sup and integral of ||L e^{A s} R|| on an interval, used for kappa1 and kappa2.
+bisection only changes parameter values). The constants kappa1, kappa2 of a certificate
+are computed by the independent re-check, :mod:`verify.recheck`.
 """
 
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -47,13 +46,11 @@ __all__ = [
     "PwlSDP",
     "SampledSDP",
     "bisect_rate",
-    "expm_norm_enclosure",
     "floquet_rate",
     "knot_grid",
-    "log_norm_in_metric",
     "sampled_lyapunov",
     "sampled_rates",
-    "sdp_solve_estimate_s",
+    "sdp_size",
     "sym",
     "symmetric_gram_integral",
     "transition_matrices",
@@ -61,7 +58,6 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 Closure = Literal["periodic", "terminal"]
-_EPS = float(np.finfo(np.float64).eps)
 
 
 def sym(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -117,6 +113,13 @@ class PiecewiseSystem:
         return np.diff(self.knot_times)
 
     @property
+    def terminal_matrix(self) -> FloatArray:
+        """A_terminal (terminal closure only; ValueError for a periodic system)."""
+        if self.a_terminal is None:
+            raise ValueError("a periodic system has no terminal matrix")
+        return self.a_terminal
+
+    @property
     def m(self) -> int:
         """State dimension."""
         return int(self.a_mats.shape[1])
@@ -160,7 +163,7 @@ def floquet_rate(system: PiecewiseSystem, transitions: FloatArray | None = None)
     terminal: -max Re eig(A_terminal) (the transient before t_K does not limit the rate).
     """
     if system.closure == "terminal":
-        return float(-np.linalg.eigvals(system.a_terminal).real.max())
+        return float(-np.linalg.eigvals(system.terminal_matrix).real.max())
     f = transition_matrices(system) if transitions is None else transitions
     phi = np.eye(system.m)
     for fk in f:
@@ -303,15 +306,19 @@ def _clarabel_solve(problem: Any) -> str:
     return str(problem.status)
 
 
-def sdp_solve_estimate_s(num_cones: int, cone_size: int) -> float:
-    """Rough Clarabel wall time (s) of one solve with ``num_cones`` PSD cones of a size.
+def sdp_size(num_cones: int, cone_size: int) -> float:
+    r"""Size of a chained-LMI SDP, the quantity the engine rule compares (dimensionless).
 
-    Measured on this project's chained LMIs (2 cores): 0.35 s for 21 cones of size 14,
-    15 s for 21 cones of size 30, i.e. about 17 ms per cone at size 14 growing with the
-    number of entries to the power 2.5.
+    size = C (e / 105)^{2.5}, with C PSD cones of side m and e = m(m+1)/2 entries each:
+    one 14 x 14 cone (105 entries) counts 1. An interior-point iteration on these chained
+    LMIs factors a banded KKT system whose blocks have e^2 entries, and the iteration count
+    grows slowly, so the work per solve grows like C e^{2.5} (fitted on 21 cones of side 14
+    and of side 30, whose solve times differ by a factor 43 = (465/105)^{2.5}). A size is a
+    property of the problem, the same on every machine; the threshold the engine compares it
+    with (:data:`verify.sdp_full.SDP_MAX_SIZE`) is what fixes the cost one accepts.
     """
     entries = cone_size * (cone_size + 1) / 2.0
-    return num_cones * 0.017 * (entries / 105.0) ** 2.5
+    return num_cones * (entries / 105.0) ** 2.5
 
 
 def _solve_knots(problem: Any, w: list[Any], closure: str) -> tuple[str, FloatArray | None]:
@@ -386,7 +393,7 @@ class SampledSDP:
                 expr = expr - dissipation[k]
             cons.append(expr >> margin * eye)
         if system.closure == "terminal":
-            at = system.a_terminal
+            at = system.terminal_matrix
             wt = self.w[-1]
             expr = -(at.T @ wt + wt @ at) - 2.0 * self.lam * wt
             if terminal_dissipation is not None:
@@ -398,19 +405,17 @@ class SampledSDP:
         else:
             cons += [wk << self.t * eye for wk in self.w]
         self.problem = cp.Problem(cp.Minimize(self.t), cons)
-        self.num_cones = len(cons)
-        self.last_status = ""
 
     def solve(self, rate: float) -> FloatArray | None:
         """Knot matrices (K+1, m, m) at this rate, or None if the solver found none."""
         self.p.value = np.exp(2.0 * rate * self.steps)
         self.lam.value = max(rate, 0.0)
-        self.last_status, knots = _solve_knots(self.problem, self.w, self.system.closure)
+        _, knots = _solve_knots(self.problem, self.w, self.system.closure)
         return knots
 
 
 class PwlSDP:
-    r"""SDP of the piecewise-linear form (DESIGN.md), DPP in the rate.
+    r"""SDP of the piecewise-linear form (docs/math.md), DPP in the rate.
 
     W_k at the knots, W affine in between; for each interval and both ends e in {k, k+1}:
 
@@ -448,19 +453,17 @@ class PwlSDP:
             for we in (w0, w1):
                 cons.append(dw + ak.T @ we + we @ ak + 2.0 * self.lam * we << -margin * eye)
         if system.closure == "terminal":
-            at = system.a_terminal
+            at = system.terminal_matrix
             wt = self.w[-1]
             cons.append(at.T @ wt + wt @ at + 2.0 * self.lam * wt << -margin * eye)
         cons += [wk >> lower * eye for wk in self.w]
         cons += [wk << self.t * eye for wk in self.w]
         self.problem = cp.Problem(cp.Minimize(self.t), cons)
-        self.num_cones = len(cons)
-        self.last_status = ""
 
     def solve(self, rate: float) -> FloatArray | None:
         """Knot matrices (K+1, m, m) at this rate, or None."""
         self.lam.value = max(rate, 0.0)
-        self.last_status, knots = _solve_knots(self.problem, self.w, self.system.closure)
+        _, knots = _solve_knots(self.problem, self.w, self.system.closure)
         return knots
 
 
@@ -503,25 +506,22 @@ class PwlGainSDP:
                     block(dw + ak.T @ we + we @ ak + 2.0 * self.lam * we, we) << -margin * eye
                 )
         if system.closure == "terminal":
-            at = system.a_terminal
+            at = system.terminal_matrix
             wt = self.w[-1]
             cons.append(block(at.T @ wt + wt @ at + 2.0 * self.lam * wt, wt) << -margin * eye)
         cons += [wk >> eye_m for wk in self.w]
         self.problem = cp.Problem(cp.Minimize(self.sigma), cons)
-        self.num_cones = len(cons)
-        self.last_status = ""
 
     def solve(self, rate_u: float) -> tuple[FloatArray, float] | None:
         """(knot matrices (K+1, m, m), sigma) at this rate, or None."""
         self.lam.value = max(rate_u, 0.0)
         status = _clarabel_solve(self.problem)
-        self.last_status = status
         if status not in ("optimal", "optimal_inaccurate") or self.w[0].value is None:
             return None
         w = [sym(np.asarray(v.value)) for v in self.w]
         if self.system.closure == "periodic":
             w.append(w[0])
-        return np.asarray(w), float(self.sigma.value)
+        return np.asarray(w), float(np.asarray(self.sigma.value))
 
 
 # ----------------------------------------------------------------------------- bisection
@@ -534,7 +534,6 @@ class BisectionResult:
     rate: float
     payload: Any
     steps: int
-    elapsed_s: float
 
 
 def bisect_rate(
@@ -552,14 +551,13 @@ def bisect_rate(
     ``lo`` is taken as feasible with ``lo_payload`` (None if unknown). When ``try_hi_first``
     the top is tried first (it is often feasible: no bisection needed).
     """
-    t0 = time.perf_counter()
     best_rate, best = lo, lo_payload
     steps = 0
     if try_hi_first and max_steps > 0:
         steps += 1
         res = feasible(hi)
         if res is not None:
-            return BisectionResult(hi, res, steps, time.perf_counter() - t0)
+            return BisectionResult(hi, res, steps)
     while steps < max_steps and (hi - best_rate) > rel_tol * max(hi, 1e-12):
         mid = 0.5 * (best_rate + hi)
         steps += 1
@@ -568,50 +566,4 @@ def bisect_rate(
             best_rate, best = mid, res
         else:
             hi = mid
-    return BisectionResult(best_rate, best, steps, time.perf_counter() - t0)
-
-
-# ----------------------------------------------------------------------------- enclosures
-
-
-def log_norm_in_metric(a_mat: FloatArray, w: FloatArray) -> float:
-    r"""mu_W(A) = max eig of W^{-1/2} sym(W A) W^{-1/2}: d/dt ||x||_W <= mu_W ||x||_W along x' = A x."""
-    return float(sla.eigh(sym(w @ a_mat), sym(w), eigvals_only=True)[-1])
-
-
-def expm_norm_enclosure(
-    a_mat: FloatArray,
-    h: float,
-    left: FloatArray | None,
-    right: FloatArray,
-    growth: float,
-    *,
-    rel_tol: float = 5e-3,
-    max_points: int = 4096,
-) -> tuple[float, float]:
-    r"""Upper bounds of sup_{0<=s<=h} f(s) and int_0^h f(s) ds, f(s) = ||L e^{A s} R||_2.
-
-    f is evaluated exactly at s_j = j delta; between grid points
-    f(s_j + e) <= e^{max(g, 0) e} f(s_j) for 0 <= e <= delta, where ``growth`` = g must bound
-    the growth rate of the norm (a log norm of A in a metric that makes this hold, see
-    :func:`log_norm_in_metric`). delta is chosen so that e^{g delta} <= 1 + rel_tol, with at
-    most ``max_points`` points (then the factor is larger, still rigorous).
-    """
-    g = max(float(growth), 0.0)
-    n_pts = int(min(max_points, max(8, math.ceil(g * h / math.log1p(rel_tol)))))
-    delta = h / n_pts
-    step = sla.expm(a_mat * delta)
-    y = [right]
-    cur = right
-    for _ in range(n_pts):
-        cur = step @ cur
-        y.append(cur)
-    ys = np.asarray(y)
-    if left is not None:
-        ys = left @ ys
-    vals = np.linalg.norm(ys, ord=2, axis=(1, 2))
-    vals = vals * (1.0 + 64.0 * _EPS * a_mat.shape[0])
-    factor = math.exp(g * delta)
-    sup = float(vals.max() * factor)
-    integral = float(delta * factor * vals[:-1].sum())
-    return sup, integral
+    return BisectionResult(best_rate, best, steps)

@@ -1,6 +1,6 @@
 r"""Full-state certificate of the coordination error dynamics (Theorem 1 without the chain).
 
-With xi = Q gamma, z = gamma_dot - 1 and L 1 = 0 the error dynamics are exactly (ERRATA.md)
+With xi = Q gamma, z = gamma_dot - 1 and L 1 = 0 the error dynamics are exactly (docs/errata.md)
 
 .. math::
     \frac{d}{dt}\begin{bmatrix}\xi\\ z\end{bmatrix} =
@@ -23,7 +23,7 @@ Structure used (all exact):
   certificate over the sign flips of the blocks (which commute with A(t)) gives one;
 - the certificate form "sampled" (default) uses the transition matrices, so knots are needed
   at switching times only (no interpolation error); "pwl" is the piecewise-linear form of
-  DESIGN.md;
+  docs/math.md;
 - the rate bisection runs first on the transition-matrix (Lyapunov-equation) certificate,
   which is cheap and valid, and the SDP (cvxpy + Clarabel, DPP in the rate: compiled once)
   only tightens it, on blocks small enough for it to pay.
@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -48,10 +49,9 @@ from verify.certificate import FullStateCertificate, LaplacianSchedule, RecheckR
 from verify.recheck import recheck_full_state
 
 __all__ = [
+    "SDP_MAX_SIZE",
     "Block",
     "certify_full_state",
-    "error_dynamics_matrix",
-    "input_matrix",
     "invariant_blocks",
 ]
 
@@ -63,23 +63,11 @@ _WEIGHTS = (0.1, 1.0, 10.0)  # ratio of the y- to the xi-part of the dissipation
 _GAIN_WEIGHTS = (0.1, 1.0, 10.0, 100.0)
 _GAIN_FRACTIONS = (0.25, 0.4, 0.55, 0.7, 0.85)
 
-
-def error_dynamics_matrix(lap: FloatArray, a: float, b: float) -> FloatArray:
-    """A = [[0, Q], [-a L Q^T, -b I]] of d/dt [xi; z], shape (2n-1, 2n-1)."""
-    n = lap.shape[0]
-    q = q_matrix(n)
-    out = np.zeros((2 * n - 1, 2 * n - 1))
-    out[: n - 1, n - 1 :] = q
-    out[n - 1 :, : n - 1] = -a * lap @ q.T
-    out[n - 1 :, n - 1 :] = -b * np.eye(n)
-    return out
-
-
-def input_matrix(n: int) -> FloatArray:
-    """B = [0; -I] of d/dt [xi; z] = A x + B alpha, shape (2n-1, n)."""
-    out = np.zeros((2 * n - 1, n))
-    out[n - 1 :, :] = -np.eye(n)
-    return out
+SDP_MAX_SIZE = 30.0
+"""Largest :func:`verify.sdp.sdp_size` the "auto" engine solves as an SDP (about 30 chained
+14 x 14 cones, a fraction of a second with Clarabel on a laptop core); larger blocks get the
+transition-matrix Lyapunov certificate."""
+_SMALL_SDP_SIZE = 3.0  # below this one SDP solve at the top rate is tried before the search
 
 
 # ------------------------------------------------------------------------------- structure
@@ -157,7 +145,9 @@ def invariant_blocks(
         for y in uniq[i + 1 :]
     )
     if commuting:
-        combo = sum(rng.standard_normal() * u for u in uniq)
+        combo = np.zeros_like(uniq[0])
+        for u in uniq:
+            combo = combo + rng.standard_normal() * u
         _, vecs = np.linalg.eigh(sdp.sym(combo))
         ell = np.einsum("ji,sjk,ki->si", vecs, lbars, vecs)  # (S, d)
         groups: dict[tuple[float, ...], list[int]] = {}
@@ -184,7 +174,7 @@ def invariant_blocks(
             xv, xs = np.linalg.eigh(sdp.sym(x))
             cuts = np.flatnonzero(np.diff(xv) > 1e-6 * max(1.0, np.abs(xv).max())) + 1
             parts = np.split(np.arange(d), cuts)
-            blocks = []
+            blocks: list[Block] = []
             for idx in parts:
                 u = xs[:, idx]
                 leak = max(np.abs(lb @ u - u @ (u.T @ lb @ u)).max() for lb in uniq)
@@ -239,8 +229,8 @@ class _BlockProblem:
     top: float
     use_sdp: bool
     coarse: NDArray[np.int64]
-    sdp_problem: object | None = None
-    gain_problem: object | None = None
+    sdp_problem: sdp.SampledSDP | sdp.PwlSDP | None = None
+    gain_problem: sdp.PwlGainSDP | None = None
 
     def weights(self, ratio: float) -> tuple[FloatArray, FloatArray]:
         d = self.block.d
@@ -342,7 +332,7 @@ def _sampled_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatAr
     if bp.sdp_problem is None:
         sys_c, f_c = bp.coarse_system()
         bp.sdp_problem = sdp.SampledSDP(sys_c, f_c, objective="w0")
-    w_c = bp.sdp_problem.solve(rate)  # type: ignore[attr-defined]
+    w_c = bp.sdp_problem.solve(rate)
     if w_c is None:
         return None
     w = bp.expand(w_c, rate)
@@ -360,7 +350,7 @@ def _sampled_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatAr
 def _pwl_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray, float] | None:
     if bp.sdp_problem is None:
         bp.sdp_problem = sdp.PwlSDP(bp.system)
-    w = bp.sdp_problem.solve(rate)  # type: ignore[attr-defined]
+    w = bp.sdp_problem.solve(rate)
     if w is None:
         return None
     ev = np.linalg.eigvalsh(w)
@@ -372,8 +362,11 @@ def _pwl_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray,
     return (w, kap) if kap <= cap else None
 
 
+_BlockSolver = Callable[[_BlockProblem, float, float], "tuple[FloatArray, float] | None"]
+
+
 def _sdp_rate_search(
-    solver: object,
+    solver: _BlockSolver,
     bp: _BlockProblem,
     lo: float,
     lo_payload: tuple[FloatArray, float] | None,
@@ -402,7 +395,7 @@ def _sdp_rate_search(
             min(hi, bad - 0.05 * (bad - best_rate)),
         )
         solves += 1
-        res = solver(bp, lam, math.inf)  # type: ignore[operator]
+        res = solver(bp, lam, math.inf)
         if res is None:
             bad = lam
         else:
@@ -443,7 +436,7 @@ def _pwl_rate(system: sdp.PiecewiseSystem, w: FloatArray) -> float:
             m = sdp.sym(dw + ak.T @ we + we @ ak)
             best = min(best, -0.5 * sla.eigh(m, we, eigvals_only=True)[-1])
     if system.closure == "terminal":
-        at, wt = system.a_terminal, w[-1]
+        at, wt = system.terminal_matrix, w[-1]
         best = min(best, -0.5 * sla.eigh(sdp.sym(at.T @ wt + wt @ at), wt, eigvals_only=True)[-1])
     return best
 
@@ -451,11 +444,227 @@ def _pwl_rate(system: sdp.PiecewiseSystem, w: FloatArray) -> float:
 # ------------------------------------------------------------------------------ main entry
 
 
-def _check_gains(a: float, b: float) -> tuple[float, float]:
+def _check_options(
+    a: float,
+    b: float,
+    form: str,
+    engine: str,
+    rate: float | None,
+    kappa1_max: float,
+    subdivisions: int,
+    sdp_knots: int,
+) -> tuple[float, float]:
+    """Validate certify_full_state's arguments; (a, b) as floats."""
     for name, v in (("a", a), ("b", b)):
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be finite and > 0, got {v}")
+    if form not in ("sampled", "pwl"):
+        raise ValueError(f"form must be 'sampled' or 'pwl', got {form!r}")
+    if engine not in ("auto", "sdp", "lyapunov"):
+        raise ValueError(f"engine must be 'auto', 'sdp' or 'lyapunov', got {engine!r}")
+    if form == "pwl" and engine == "lyapunov":
+        raise ValueError("engine='lyapunov' gives sampled certificates only; use form='sampled'")
+    if not kappa1_max > 1.0:
+        raise ValueError(f"kappa1_max must be > 1, got {kappa1_max}")
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate must be finite and > 0 (1/s), got {rate}")
+    for name, v in (("subdivisions", subdivisions), ("sdp_knots", sdp_knots)):
+        if int(v) != v or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v}")
     return float(a), float(b)
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """Phase 1's result: the invariant blocks, their systems on the knot grid, the engine rule."""
+
+    blocks: list[Block]
+    problems: list[_BlockProblem]
+    sizes: list[float]  # sdp.sdp_size of each block's decay SDP
+    knots: FloatArray
+    floquet: float  # min(Floquet rate over the blocks, b), 1/s
+    engine_used: str  # "sdp", "lyapunov" or "mixed"
+    block_sizes: tuple[int, ...]
+
+
+def _setup(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    form: Form,
+    engine: Engine,
+    subdivisions: int,
+    sdp_knots: int,
+    sdp_max_size: float,
+) -> _Setup:
+    r"""Phase 1: blocks, knot grid, transition matrices, Floquet rates and the engine rule.
+
+    Engine rule (problem size, :func:`verify.sdp.sdp_size`): a block's sampled SDP is solved
+    on every knot when that problem's size is at most ``sdp_max_size``, else on the
+    ``sdp_knots`` coarse knots; "auto" uses the SDP on a block when its decay SDP (on the
+    grid just chosen; every interval for "pwl") has size <= ``sdp_max_size``, and the
+    transition-matrix Lyapunov equations otherwise.
+    """
+    n = schedule.n
+    q = q_matrix(n)
+    lbars = q @ schedule.laplacians @ q.T
+    blocks = invariant_blocks(lbars)
+    block_sizes = (*(2 * blk.d for blk in blocks), 1)
+    knots, segment = sdp.knot_grid(schedule.switch_times, subdivisions)
+    all_knots = np.arange(knots.size)
+    few_knots = _coarse_indices(knots, int(sdp_knots))
+    problems: list[_BlockProblem] = []
+    sizes: list[float] = []
+    for blk in blocks:
+        a_seg = np.array([blk.a_matrix(s, a, b) for s in range(schedule.num_intervals)])
+        system = sdp.PiecewiseSystem(
+            knots,
+            a_seg[segment],
+            schedule.closure,
+            a_seg[-1] if schedule.closure == "terminal" else None,
+        )
+        trans = sdp.transition_matrices(system)
+        top = min(sdp.floquet_rate(system, trans), b)
+        coarse = all_knots
+        if sdp.sdp_size(2 * system.num_intervals + 2, 2 * blk.d) > sdp_max_size:
+            coarse = few_knots
+        if form == "sampled":
+            cones = 2 * (coarse.size - 1) + 2
+        else:
+            cones = 4 * system.num_intervals + 1
+        size = sdp.sdp_size(cones, 2 * blk.d)
+        use_sdp = form == "pwl" or engine == "sdp" or (engine == "auto" and size <= sdp_max_size)
+        problems.append(_BlockProblem(blk, system, trans, top, use_sdp, coarse))
+        sizes.append(size)
+    engines = {bp.use_sdp for bp in problems}
+    engine_used = "sdp" if engines == {True} else ("lyapunov" if engines == {False} else "mixed")
+    floquet = min(min(bp.top for bp in problems), b)
+    return _Setup(blocks, problems, sizes, knots, floquet, engine_used, block_sizes)
+
+
+def _block_decay(
+    bp: _BlockProblem,
+    size: float,
+    hi: float,
+    top: float,
+    form: Form,
+    rate: float | None,
+    kappa1_max: float,
+    rate_tol: float,
+    max_sdp_solves: int,
+) -> tuple[float, tuple[FloatArray, float] | None, int]:
+    """Phase 2, one block: (rate, (W knots, kappa1 at the knots) or None, solves).
+
+    The transition-matrix bisection first (the whole answer for a Lyapunov block, a bracket
+    for an SDP block), then the SDP search tightens it below ``hi``.
+    """
+    steps = 0
+    lam_b: float = 0.0
+    payload: tuple[FloatArray, float] | None = None
+    if form == "sampled":
+        # only a bracket when the SDP follows: a coarse tolerance is enough
+        lyap = sdp.bisect_rate(
+            lambda lam: _lyapunov_at(bp, lam, kappa1_max),
+            0.0,
+            hi,
+            rel_tol=max(rate_tol, 2e-2) if bp.use_sdp else rate_tol,
+            max_steps=1 if rate is not None else 40,
+        )
+        steps += lyap.steps
+        lam_b, payload = lyap.rate, lyap.payload
+    if not bp.use_sdp or (rate is not None and payload is not None):
+        return lam_b, payload, steps
+    solver = _sampled_sdp_at if form == "sampled" else _pwl_sdp_at
+    if rate is not None:
+        res = solver(bp, rate, kappa1_max)
+        return (rate, res, steps + 1) if res is not None else (lam_b, payload, steps + 1)
+    # not at the very top: the SDP is ill-posed on the boundary of feasibility
+    s_hi = max(lam_b, hi * (1.0 - max(rate_tol, 5e-3)))
+    if size <= _SMALL_SDP_SIZE:  # small: the top itself is often feasible (e.g. all-to-all)
+        res = solver(bp, s_hi, kappa1_max)
+        steps += 1
+        if res is not None:
+            lam_b, payload = s_hi, res
+    if lam_b < s_hi:
+        lam_b, payload, solves = _sdp_rate_search(
+            solver, bp, lam_b, payload, s_hi, min(top, bp.top), kappa1_max,
+            max_sdp_solves, max(rate_tol, 1e-2),
+        )  # fmt: skip
+        steps += solves
+    return lam_b, payload, steps
+
+
+def _common_rate_knots(
+    setup: _Setup, results: list[tuple[float, FloatArray]], form: Form, kappa1_max: float, n: int
+) -> tuple[float, FloatArray]:
+    """Phase 3: the common rate (the smallest block's) and W in the original coordinates.
+
+    A certificate for a higher rate is one for a lower rate; cheap (Lyapunov) blocks are
+    re-solved at the common rate, where their kappa1 is smaller.
+    """
+    lam = min(r for r, _ in results)
+    w_blocks: list[FloatArray] = []
+    for bp, (lam_b, w) in zip(setup.problems, results, strict=True):
+        if lam_b > lam and form == "sampled" and not bp.use_sdp:
+            again = _lyapunov_at(bp, lam, kappa1_max)
+            if again is not None:
+                w = again[0]
+        # normalise: sampled -> lambda_max(W_0) = 1 (then kappa1 = max over blocks);
+        # pwl -> lambda_min = 1 at the knots (W >= I)
+        ev = np.linalg.eigvalsh(w)
+        w_blocks.append(w / (ev[0, -1] if form == "sampled" else ev[:, 0].min()))
+    return lam, _lift(setup.blocks, w_blocks, n, 1.0)
+
+
+@dataclass(frozen=True)
+class _Gain:
+    """Phase 4's result: the gain certificate for kappa2 (none: w is None)."""
+
+    form: str
+    rate: float
+    w: FloatArray | None
+    sigma: float | None
+    solves: int
+
+
+def _recheck_claim(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    form: Form,
+    knots: FloatArray,
+    w_full: FloatArray,
+    lam: float,
+    gain: _Gain,
+) -> RecheckReport:
+    """Phase 5: the independent re-check of the claimed rate, the gain certificate with it."""
+
+    def recheck(claim: float) -> RecheckReport:
+        return recheck_full_state(
+            schedule,
+            a,
+            b,
+            form=form,
+            knot_times=knots,
+            w_knots=w_full,
+            rate=claim,
+            gain_form=gain.form,
+            gain_rate=gain.rate if gain.w is not None else None,
+            w_gain_knots=gain.w,
+            # the solver's sigma is only approximately the Schur complement the LMI needs:
+            # the re-check recomputes it from W (kappa2 is the re-check's)
+            sigma=None,
+        )
+
+    # knots filled in by the flow hold their LMI with equality: claim a hair less
+    claim = lam * (1.0 - 1e-7)
+    rc = recheck(claim)
+    proved = claim + rc.worst_margin  # what the knot matrices prove
+    if not rc.valid and math.isfinite(proved) and 0.99 * lam < proved < claim:
+        # the independent re-check proves a rate a rounding error below the solver's:
+        # claim the re-check's own figure (it decides validity either way)
+        rc = recheck(proved * (1.0 - 1e-6))
+    return rc
 
 
 def _invalid(
@@ -507,7 +716,7 @@ def certify_full_state(
     sdp_knots: int = 8,
     rate_tol: float = 1e-3,
     max_sdp_solves: int = 4,
-    sdp_budget_s: float = 0.5,
+    sdp_max_size: float = SDP_MAX_SIZE,
     with_gain: bool = True,
 ) -> FullStateCertificate:
     r"""Certify ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} + kappa2 sup ||alpha|| for a schedule.
@@ -515,8 +724,13 @@ def certify_full_state(
     The rate is the largest lambda (up to ``rate_tol`` relative, below the Floquet rate and
     b) for which a certificate with kappa1 <= ``kappa1_max`` at the knots is found; or the
     given ``rate``. kappa2 comes from a second certificate at a rate lambda_u chosen among
-    fractions of lambda: the gain LMI (piecewise linear) where the SDP is cheap, else the
+    fractions of lambda: the gain LMI (piecewise linear) where the SDP is small, else the
     transition-matrix certificate and the recursion of :func:`verify.recheck.recheck_full_state`.
+
+    Phases: (1) blocks, systems and the engine rule (:func:`_setup`); (2) a decay certificate
+    per block (:func:`_block_decay`); (3) the common rate and W in the original coordinates
+    (:func:`_common_rate_knots`); (4) the gain certificate (:func:`_gain_certificate`);
+    (5) the independent re-check, whose constants are the ones reported.
 
     Parameters
     ----------
@@ -528,7 +742,7 @@ def certify_full_state(
     engine : {"auto", "sdp", "lyapunov"}
         "lyapunov": transition-matrix Lyapunov equations only (sampled form); "sdp": cvxpy +
         Clarabel on every block, bracketed by the Lyapunov certificate; "auto": the SDP on
-        blocks whose estimated solve time is below ``sdp_budget_s``.
+        blocks whose SDP size (:func:`verify.sdp.sdp_size`) is at most ``sdp_max_size``.
     rate : float, optional
         Certify this rate (1/s) instead of searching for the largest.
     kappa1_max : float
@@ -537,14 +751,15 @@ def certify_full_state(
         Knots per schedule interval (1: the switching times).
     sdp_knots : int
         Knots per period the sampled SDP is solved on (equally spaced among the knots) when
-        solving on every knot would exceed ``sdp_budget_s``; the solution is expanded to every
-        knot by the flow.
+        the SDP on every knot would be larger than ``sdp_max_size``; the solution is expanded
+        to every knot by the flow.
     rate_tol : float
         Relative tolerance of the Lyapunov bisection (the SDP one uses max(rate_tol, 1e-2)).
     max_sdp_solves : int
         SDP solves allowed per block in the bisection.
-    sdp_budget_s : float
-        "auto" uses the SDP on a block if one solve is estimated below this (s).
+    sdp_max_size : float
+        Largest SDP solved (:func:`verify.sdp.sdp_size`; the default, 30, is about 30
+        chained 14 x 14 PSD cones).
     with_gain : bool
         Compute kappa2 (else NaN).
 
@@ -554,171 +769,52 @@ def certify_full_state(
         ``valid`` False (with the reason) if no certificate was found or the re-check failed.
     """
     t0 = time.perf_counter()
-    a, b = _check_gains(a, b)
-    if form not in ("sampled", "pwl"):
-        raise ValueError(f"form must be 'sampled' or 'pwl', got {form!r}")
-    if engine not in ("auto", "sdp", "lyapunov"):
-        raise ValueError(f"engine must be 'auto', 'sdp' or 'lyapunov', got {engine!r}")
-    if form == "pwl" and engine == "lyapunov":
-        raise ValueError("engine='lyapunov' gives sampled certificates only; use form='sampled'")
-    if not kappa1_max > 1.0:
-        raise ValueError(f"kappa1_max must be > 1, got {kappa1_max}")
-    if rate is not None and not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate must be finite and > 0 (1/s), got {rate}")
-    for name, v in (("subdivisions", subdivisions), ("sdp_knots", sdp_knots)):
-        if int(v) != v or v < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {v}")
-
+    a, b = _check_options(a, b, form, engine, rate, kappa1_max, subdivisions, sdp_knots)
     n = schedule.n
-    q = q_matrix(n)
-    lbars = q @ schedule.laplacians @ q.T
-    blocks = invariant_blocks(lbars)
-    block_sizes = (*(2 * blk.d for blk in blocks), 1)
-    knots, segment = sdp.knot_grid(schedule.switch_times, subdivisions)
-    all_knots = np.arange(knots.size)
-    few_knots = _coarse_indices(knots, int(sdp_knots))
-
-    problems: list[_BlockProblem] = []
-    estimates: list[float] = []
-    for blk in blocks:
-        a_seg = np.array([blk.a_matrix(s, a, b) for s in range(schedule.num_intervals)])
-        system = sdp.PiecewiseSystem(
-            knots,
-            a_seg[segment],
-            schedule.closure,
-            a_seg[-1] if schedule.closure == "terminal" else None,
-        )
-        trans = sdp.transition_matrices(system)
-        top = min(sdp.floquet_rate(system, trans), b)
-        # every knot for the sampled SDP when that is cheap (small blocks), else a few
-        coarse = all_knots
-        if sdp.sdp_solve_estimate_s(2 * system.num_intervals + 2, 2 * blk.d) > sdp_budget_s:
-            coarse = few_knots
-        if form == "sampled":
-            cones = 2 * (coarse.size - 1) + 2
-        else:
-            cones = 4 * system.num_intervals + 1
-        est = sdp.sdp_solve_estimate_s(cones, 2 * blk.d)
-        use_sdp = form == "pwl" or engine == "sdp" or (engine == "auto" and est <= sdp_budget_s)
-        problems.append(_BlockProblem(blk, system, trans, top, use_sdp, coarse))
-        estimates.append(est)
-    floquet = min(min(bp.top for bp in problems), b)
-    used = {bp.use_sdp for bp in problems}
-    engine_used = "sdp" if used == {True} else ("lyapunov" if used == {False} else "mixed")
-
+    setup = _setup(schedule, a, b, form, engine, subdivisions, sdp_knots, sdp_max_size)
+    floquet = setup.floquet
     if not floquet > 0.0:
         return _invalid(
             "the schedule is not exponentially stable (Floquet rate <= 0): the network is not "
             "connected in the integral sense (PE fails) or a terminal Laplacian is disconnected",
-            schedule, form, engine_used, floquet, t0, 0, block_sizes,
+            schedule, form, setup.engine_used, floquet, t0, 0, setup.block_sizes,
         )  # fmt: skip
     top = floquet * (1.0 - 1e-6)
     if rate is not None and rate >= top:
         return _invalid(
             f"rate {rate:g} 1/s is not below the best achievable rate {floquet:.6g} 1/s",
-            schedule, form, engine_used, floquet, t0, 0, block_sizes,
+            schedule, form, setup.engine_used, floquet, t0, 0, setup.block_sizes,
         )  # fmt: skip
 
-    # --- decay certificate per block: Lyapunov bracket, then SDP tightening
     steps_total = 0
     results: list[tuple[float, FloatArray]] = []
-    for bp, est in zip(problems, estimates, strict=True):
+    for bp, size in zip(setup.problems, setup.sizes, strict=True):
         hi = min(top, bp.top * (1.0 - 1e-6)) if rate is None else rate
-        lam_b, payload = 0.0, None
-        if form == "sampled":
-            # only a bracket when the SDP follows: a coarse tolerance is enough
-            lyap = sdp.bisect_rate(
-                lambda lam, bp=bp: _lyapunov_at(bp, lam, kappa1_max),
-                0.0,
-                hi,
-                rel_tol=max(rate_tol, 2e-2) if bp.use_sdp else rate_tol,
-                max_steps=1 if rate is not None else 40,
-            )
-            steps_total += lyap.steps
-            lam_b, payload = lyap.rate, lyap.payload
-        if bp.use_sdp and (rate is None or payload is None):
-            solver = _sampled_sdp_at if form == "sampled" else _pwl_sdp_at
-            if rate is not None:
-                res = solver(bp, rate, kappa1_max)
-                steps_total += 1
-                if res is not None:
-                    lam_b, payload = rate, res
-            else:
-                # not at the very top: the SDP is ill-posed on the boundary of feasibility
-                top_b = min(top, bp.top)
-                s_hi = max(lam_b, hi * (1.0 - max(rate_tol, 5e-3)))
-                if est < 0.05:  # cheap: the top itself is often feasible (e.g. all-to-all)
-                    res = solver(bp, s_hi, kappa1_max)
-                    steps_total += 1
-                    if res is not None:
-                        lam_b, payload = s_hi, res
-                if lam_b < s_hi:
-                    lam_b, payload, used = _sdp_rate_search(
-                        solver, bp, lam_b, payload, s_hi, top_b, kappa1_max,
-                        max_sdp_solves, max(rate_tol, 1e-2),
-                    )  # fmt: skip
-                    steps_total += used
+        lam_b, payload, steps = _block_decay(
+            bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves
+        )
+        steps_total += steps
         if payload is None:
             return _invalid(
                 f"no certificate with kappa1 <= {kappa1_max:g} was found for a block of size "
                 f"{2 * bp.block.d} (try a larger kappa1_max, more sdp_knots, or engine='sdp')",
-                schedule, form, engine_used, floquet, t0, steps_total, block_sizes,
+                schedule, form, setup.engine_used, floquet, t0, steps_total, setup.block_sizes,
             )  # fmt: skip
         results.append((lam_b, payload[0]))
+    lam, w_full = _common_rate_knots(setup, results, form, kappa1_max, n)
 
-    lam = min(r for r, _ in results)
-    # a certificate for a higher rate is one for a lower rate; re-solve cheap blocks at lam
-    w_blocks: list[FloatArray] = []
-    for bp, (lam_b, w) in zip(problems, results, strict=True):
-        if lam_b > lam and form == "sampled" and not bp.use_sdp:
-            again = _lyapunov_at(bp, lam, kappa1_max)
-            if again is not None:
-                w = again[0]
-        # normalise: sampled -> lambda_max(W_0) = 1 (then kappa1 = max over blocks);
-        # pwl -> lambda_min = 1 at the knots (W >= I)
-        ev = np.linalg.eigvalsh(w)
-        w_blocks.append(w / (ev[0, -1] if form == "sampled" else ev[:, 0].min()))
-    w_full = _lift(blocks, w_blocks, n, 1.0)
-
-    # --- gain certificate for kappa2
-    gain_form, gain_rate, w_gain, sigma = form, math.nan, None, None
+    gain = _Gain(form, math.nan, None, None, 0)
     if with_gain:
-        gain_form, gain_rate, w_gain, sigma, g_steps = _gain_certificate(
-            problems, lam, b, n, blocks, sdp_budget_s, engine
-        )
-        steps_total += g_steps
+        gain = _gain_certificate(setup.problems, lam, b, n, setup.blocks, sdp_max_size, engine)
+        steps_total += gain.solves
 
-    def recheck(claim: float) -> RecheckReport:
-        return recheck_full_state(
-            schedule,
-            a,
-            b,
-            form=form,
-            knot_times=knots,
-            w_knots=w_full,
-            rate=claim,
-            gain_form=gain_form,
-            gain_rate=gain_rate if w_gain is not None else None,
-            w_gain_knots=w_gain,
-            # the solver's sigma is only approximately the Schur complement the LMI needs:
-            # the re-check recomputes it from W (kappa2 is the re-check's)
-            sigma=None,
-        )
-
-    # knots filled in by the flow hold their LMI with equality: claim a hair less
-    claim = lam * (1.0 - 1e-7)
-    rc = recheck(claim)
-    proved = claim + rc.worst_margin  # what the knot matrices prove
-    if not rc.valid and math.isfinite(proved) and 0.99 * lam < proved < claim:
-        # the independent re-check proves a rate a rounding error below the solver's:
-        # claim the re-check's own figure (it decides validity either way)
-        rc = recheck(proved * (1.0 - 1e-6))
+    rc = _recheck_claim(schedule, a, b, form, setup.knots, w_full, lam, gain)
     notes = (
         f"bisection top = min(Floquet rate, b) = {floquet:.6g} 1/s",
         f"kappa1 cap at the knots = {kappa1_max:g}",
         f"knots: switching times x {subdivisions}; sampled SDP on "
-        f"{min(bp.coarse.size for bp in problems) - 1} of them",
-        f"kappa2 from a {gain_form} gain certificate",
+        f"{min(bp.coarse.size for bp in setup.problems) - 1} of them",
+        f"kappa2 from a {gain.form} gain certificate",
     )
     valid = rc.valid
     empty = np.zeros((0, 2 * n - 1, 2 * n - 1))
@@ -730,19 +826,19 @@ def certify_full_state(
         kappa1=rc.kappa1 if valid else math.nan,
         kappa2=rc.kappa2 if valid else math.nan,
         form=form,
-        engine=engine_used,
-        knot_times=knots,
+        engine=setup.engine_used,
+        knot_times=setup.knots,
         w_knots=w_full,
-        gain_rate=gain_rate,
-        w_gain_knots=empty if w_gain is None else w_gain,
-        sigma=math.nan if sigma is None else sigma,
-        block_sizes=block_sizes,
+        gain_rate=gain.rate,
+        w_gain_knots=empty if gain.w is None else gain.w,
+        sigma=math.nan if gain.sigma is None else gain.sigma,
+        block_sizes=setup.block_sizes,
         bisection_steps=steps_total,
         solve_time_s=time.perf_counter() - t0,
         recheck=rc,
         covers=schedule.covers(),
         notes=notes,
-        gain_form=gain_form,
+        gain_form=gain.form,
     )
 
 
@@ -752,26 +848,28 @@ def _gain_certificate(
     b: float,
     n: int,
     blocks: list[Block],
-    sdp_budget_s: float,
+    sdp_max_size: float,
     engine: str,
-) -> tuple[str, float, FloatArray | None, float | None, int]:
-    """(form, lambda_u, W_u full (K+1, 2n-1, 2n-1), sigma, solves) minimising a kappa2 estimate.
+) -> _Gain:
+    """Phase 4: the gain certificate (lambda_u, W_u (K+1, 2n-1, 2n-1)) minimising a kappa2 estimate.
 
-    The piecewise-linear gain LMI is used when every block's SDP is cheap (it is much tighter
-    than the recursion); otherwise transition-matrix certificates at lambda_u, chosen by the
-    continuous-time estimate sup_k ||W_k^{1/2} B|| / lambda_u of the recursion.
+    The piecewise-linear gain LMI is used when every block's gain SDP has size at most
+    ``sdp_max_size`` (it is much tighter than the recursion); otherwise transition-matrix
+    certificates at lambda_u, chosen by the continuous-time estimate
+    sup_k ||W_k^{1/2} B|| / lambda_u of the recursion.
     """
     k_int = problems[0].system.num_intervals
-    cheap = engine != "lyapunov" and all(
-        sdp.sdp_solve_estimate_s(3 * k_int + 1, 3 * bp.block.d) <= sdp_budget_s for bp in problems
+    small = engine != "lyapunov" and all(
+        sdp.sdp_size(3 * k_int + 1, 3 * bp.block.d) <= sdp_max_size for bp in problems
     )
-    if cheap:
+    if small:
         got = _gain_search(problems, "pwl", lam, b, n, blocks)
-        if got[2] is not None:
+        if got.w is not None:
             return got
         # the PWL gain LMI may need more knots than the grid has: fall back
         fallback = _gain_search(problems, "sampled", lam, b, n, blocks)
-        return (*fallback[:4], fallback[4] + got[4])
+        return _Gain(fallback.form, fallback.rate, fallback.w, fallback.sigma,
+                     fallback.solves + got.solves)  # fmt: skip
     return _gain_search(problems, "sampled", lam, b, n, blocks)
 
 
@@ -782,7 +880,8 @@ def _gain_search(
     b: float,
     n: int,
     blocks: list[Block],
-) -> tuple[str, float, FloatArray | None, float | None, int]:
+) -> _Gain:
+    """The best gain certificate of one form over the rates lambda_u = f lambda, f in _GAIN_FRACTIONS."""
     best: tuple[float, float, list[FloatArray], float] | None = None
     solves = 0
     for frac in _GAIN_FRACTIONS:
@@ -792,7 +891,6 @@ def _gain_search(
         estimate = 1.0 / lam_u  # the mean-speed mode with W = 1
         ok = True
         for bp in problems:
-            bmat = bp.block.b_matrix()
             if gain_form == "sampled":
                 got = _lyapunov_at(bp, lam_u, math.inf, _GAIN_WEIGHTS, for_gain=True)
                 solves += 1
@@ -803,8 +901,8 @@ def _gain_search(
                 estimate = max(estimate, got[1] / lam_u)
             else:
                 if bp.gain_problem is None:
-                    bp.gain_problem = sdp.PwlGainSDP(bp.system, bmat)
-                res = bp.gain_problem.solve(lam_u)  # type: ignore[attr-defined]
+                    bp.gain_problem = sdp.PwlGainSDP(bp.system, bp.block.b_matrix())
+                res = bp.gain_problem.solve(lam_u)
                 solves += 1
                 if res is None:
                     ok = False
@@ -821,9 +919,9 @@ def _gain_search(
         if best is None or estimate < best[0]:
             best = (estimate, lam_u, w_list, sig)
     if best is None:
-        return gain_form, math.nan, None, None, solves
+        return _Gain(gain_form, math.nan, None, None, solves)
     _, lam_u, w_list, sig = best
-    return (
+    return _Gain(
         gain_form,
         lam_u,
         _lift(blocks, w_list, n, 1.0),

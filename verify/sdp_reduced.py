@@ -13,7 +13,7 @@ and ||L|| bounded by the schedule's largest Laplacian norm.
 Forms (see :mod:`verify.sdp`): "sampled" (default) P_k >= E_k^T P_{k+1} E_k + c3 G_k with
 E_k = e^{F_k h_k}, G_k = int_0^{h_k} e^{F_k s} e^{F_k s} ds, P following the Lyapunov flow
 P' + F P + P F = -c3 I between knots (exact); "pwl" P affine between knots, (28) at both
-ends (DESIGN.md). Engines: the periodic Lyapunov equation over the transition matrices
+ends (docs/math.md). Engines: the periodic Lyapunov equation over the transition matrices
 ("lyapunov", any size) and the SDP minimising max_k lambda_max(P_k) with c3 = 1 ("sdp",
 cvxpy + Clarabel). P is block diagonal along the invariant subspaces of the Laplacians
 (:func:`verify.sdp_full.invariant_blocks`).
@@ -35,7 +35,7 @@ from verify import sdp
 from verify.certificate import ChainBounds, LaplacianSchedule, ReducedCertificate
 from verify.paper_bounds import chain_bounds
 from verify.recheck import recheck_reduced
-from verify.sdp_full import invariant_blocks
+from verify.sdp_full import SDP_MAX_SIZE, invariant_blocks
 
 __all__ = ["certify_reduced"]
 
@@ -66,7 +66,7 @@ def certify_reduced(
     form: Literal["sampled", "pwl"] = "sampled",
     engine: Literal["auto", "sdp", "lyapunov"] = "auto",
     subdivisions: int = 1,
-    sdp_budget_s: float = 0.5,
+    sdp_max_size: float = SDP_MAX_SIZE,
 ) -> ReducedCertificate:
     r"""P(t)-certificate of (28) for this schedule, and (31)-(35) with its constants.
 
@@ -78,8 +78,8 @@ def certify_reduced(
     form : {"sampled", "pwl"}
     engine : {"auto", "sdp", "lyapunov"}
         "lyapunov" is available for the sampled form only; "auto" uses the SDP on blocks whose
-        estimated solve time is below ``sdp_budget_s`` (s), and falls back to the Lyapunov
-        equation when the SDP fails.
+        SDP size (:func:`verify.sdp.sdp_size`) is at most ``sdp_max_size``, and falls back to
+        the Lyapunov equation when the SDP fails.
     subdivisions : int
         Knots per schedule interval.
 
@@ -119,14 +119,15 @@ def certify_reduced(
         eye = np.eye(blk.d)
         lmax = max(float(np.linalg.eigvalsh(lb)[-1]) for lb in blk.lbars)
         p_lower = 1.0 / (2.0 * ratio * max(lmax, 1e-12))
-        p_b = None
+        p_b: FloatArray | None = None
         est_cones = (2 if form == "sampled" else 4) * system.num_intervals + 1
         want_sdp = (
             form == "pwl"
             or engine == "sdp"
-            or (engine == "auto" and sdp.sdp_solve_estimate_s(est_cones, blk.d) <= sdp_budget_s)
+            or (engine == "auto" and sdp.sdp_size(est_cones, blk.d) <= sdp_max_size)
         )
         if want_sdp:
+            prob: sdp.SampledSDP | sdp.PwlSDP
             if form == "sampled":
                 prob = sdp.SampledSDP(
                     system,

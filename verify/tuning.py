@@ -28,7 +28,7 @@ import numpy as np
 
 from verify.certificate import FullStateCertificate, LaplacianSchedule, TuningResult
 from verify.feasibility import MissionLimits, admissible_error, alpha_gain
-from verify.sdp_full import certify_full_state
+from verify.sdp_full import Engine, certify_full_state
 
 __all__ = ["tune_gains"]
 
@@ -70,7 +70,7 @@ def tune_gains(
     x_tc0_norm: float | None = None,
     rho: float | None = None,
     kappa1_max: float = 10.0,
-    engine: Literal["auto", "sdp", "lyapunov"] = "auto",
+    engine: Engine = "auto",
 ) -> TuningResult:
     r"""Search gains (a, b, delta) for the best certified coordination (module docstring).
 
@@ -116,11 +116,11 @@ def tune_gains(
     history: list[tuple[float, float, float, float]] = []
     cache: dict[tuple[float, float], FullStateCertificate] = {}
 
-    def certify(a: float, b: float, eng: str) -> FullStateCertificate:
+    def certify(a: float, b: float, eng: Engine) -> FullStateCertificate:
         key = (round(a, 12), round(b, 12))
         if eng == "lyapunov" and key in cache:
             return cache[key]
-        cert = certify_full_state(schedule, a, b, engine=eng, kappa1_max=kappa1_max, rate_tol=1e-2)  # type: ignore[arg-type]
+        cert = certify_full_state(schedule, a, b, engine=eng, kappa1_max=kappa1_max, rate_tol=1e-2)
         if eng == "lyapunov":
             cache[key] = cert
         return cert

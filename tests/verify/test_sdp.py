@@ -11,10 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coordination.graphs import laplacian, q_matrix
+from coordination.law import error_dynamics_matrix
 from verify import sdp
 from verify.certificate import LaplacianSchedule
 from verify.paper_bounds import paper_bounds
-from verify.sdp_full import certify_full_state, error_dynamics_matrix, invariant_blocks
+from verify.sdp_full import certify_full_state, invariant_blocks
 from verify.sdp_reduced import certify_reduced
 
 N8_ALL = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, 8, 8)), "periodic")
@@ -45,9 +46,7 @@ def _random_schedule(seed: int, n: int, s: int, p: float = 0.5) -> LaplacianSche
 def test_paper_all_to_all_sdp_certifies_the_true_rate_where_the_chain_fails() -> None:
     a, b = 1.5, 3.6
     # the true rate of the error dynamics: eigenvalues of s^2 + b s + a n = 0
-    true_rate = -np.linalg.eigvals(
-        error_dynamics_matrix(laplacian(np.ones((8, 8))), a, b)
-    ).real.max()
+    true_rate = -np.linalg.eigvals(error_dynamics_matrix(np.ones((8, 8)), a, b)).real.max()
     assert true_rate == pytest.approx(1.8)
     assert not paper_bounds(a, b, 8, 1.0, 1.0).valid
     assert not certify_reduced(N8_ALL, a, b).valid  # the chain fails with SDP constants too
@@ -66,7 +65,7 @@ def test_full_state_certificate_lifts_to_original_coordinates() -> None:
     cert = certify_full_state(N8_ALL, 1.5, 3.6)
     w = cert.w_knots
     assert w.shape == (2, 15, 15)
-    a_mat = error_dynamics_matrix(N8_ALL.laplacians[0], 1.5, 3.6)
+    a_mat = error_dynamics_matrix(np.ones((8, 8)), 1.5, 3.6)
     # the sampled condition over the one interval, in the original coordinates [xi; z]
     f = sla.expm(a_mat * 1.0)
     gap = w[0] - np.exp(2 * cert.rate * 1.0) * f.T @ w[1] @ f
@@ -212,29 +211,6 @@ def test_sdp_problems_are_dpp_so_bisection_compiles_once() -> None:
     w1, w2 = solver.solve(0.2), solver.solve(0.6)
     assert w1 is not None and w2 is not None
     assert np.all(sdp.sampled_rates(f, system.steps, w2, "periodic") >= 0.6)
-
-
-@settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 10_000), h=st.floats(0.05, 2.0))
-def test_expm_enclosure_bounds_the_sampled_norms(seed: int, h: float) -> None:
-    rng = np.random.default_rng(seed)
-    m = 3
-    a_mat = rng.standard_normal((m, m))
-    w = rng.standard_normal((m, m))
-    w = w @ w.T + 0.5 * np.eye(m)
-    ev, v = np.linalg.eigh(w)
-    w_inv_sqrt = (v / np.sqrt(ev)) @ v.T
-    growth = sdp.log_norm_in_metric(a_mat, w)
-    sup, integral = sdp.expm_norm_enclosure(a_mat, h, None, w_inv_sqrt, growth)
-    s = np.linspace(0.0, h, 2001)
-    step = sla.expm(a_mat * (s[1] - s[0]))
-    mats = [w_inv_sqrt]
-    for _ in s[1:]:
-        mats.append(step @ mats[-1])
-    vals = np.linalg.norm(np.asarray(mats), 2, axis=(1, 2))
-    assert sup >= vals.max() * (1 - 1e-12)
-    assert integral >= np.trapezoid(vals, s) * (1 - 1e-3)
-    assert sup <= vals.max() * 1.05  # and not wildly loose
 
 
 def test_schedule_validation_names_the_problem() -> None:
