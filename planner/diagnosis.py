@@ -19,7 +19,7 @@ by a point that meets every limit). Only a limit that the point actually violate
 a point that violates none is a solver stop (an iteration or time limit, or another IPOPT
 failure), and the diagnosis names IPOPT's status and the setting to raise. When IPOPT
 declares the problem infeasible and a speed or acceleration limit is worst, the planner
-checks the blame with re-plans (``planner.solve._failure``): every vehicle alone (all that
+checks the blame with re-plans (:func:`explain_failure`): every vehicle alone (all that
 cannot meet the limit alone are named), then the fleet without speed and acceleration
 limits (if that is infeasible too, the clearance binds whatever the time or v_d,max, and it
 is blamed instead). A failure is never returned as a plan.
@@ -27,14 +27,29 @@ is blamed instead). A failure is never returned as a plan.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from planner import bernstein as bz
+from planner.checks import limit_excess
+from planner.constraint_names import Constraint
+from planner.extrema import dynamics_bounds
+from planner.pairs import pair_table
 from planner.problem import PlanningInfeasible, PlanningProblem
 
-__all__ = ["Violation", "diagnose", "pre_check", "solver_stop"]
+__all__ = [
+    "SolveFailure",
+    "Violation",
+    "diagnose",
+    "explain_failure",
+    "pre_check",
+    "solver_stop",
+    "violations",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -56,7 +71,7 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
         if iu.size:
             k = int(np.argmin(d))
             raise PlanningInfeasible(
-                "clearance (3)",
+                Constraint.CLEARANCE,
                 sorted({names[i] for i in np.r_[iu, ju]}),
                 f"the {label} points of {names[iu[k]]} and {names[ju[k]]} are {d[k]:.4g} m apart "
                 f"at {when}, E = {p.clearance:g} m",
@@ -68,7 +83,7 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
             out = np.flatnonzero(np.any((pts < lo - 1e-9) | (pts > hi + 1e-9), axis=1))
             if out.size:
                 raise PlanningInfeasible(
-                    "geofence",
+                    Constraint.GEOFENCE,
                     [names[i] for i in out],
                     f"the {label} of {names[out[0]]} {pts[out[0]].tolist()} m is outside the "
                     f"geofence {lo.tolist()} .. {hi.tolist()} m",
@@ -82,7 +97,7 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
             if hit.size:
                 where = "inside" if d[hit[0]] < 0 else f"{d[hit[0]]:.3g} m from"
                 raise PlanningInfeasible(
-                    "obstacle clearance",
+                    Constraint.OBSTACLE,
                     [names[i] for i in hit],
                     f"the {label} of {names[hit[0]]} is {where} obstacle {k} "
                     f"({type(ob).__name__.lower()}), required clearance "
@@ -98,7 +113,7 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
         w = slow[np.argmax(length[slow] / durations[slow] - v_hi[slow])]
         which = "final time" if p.t_final is not None else "upper bound of the free final time"
         raise PlanningInfeasible(
-            "max speed (1a)",
+            Constraint.SPEED_MAX,
             [names[i] for i in slow],
             f"{names[w]} must cover at least {length[w]:.4g} m (the straight line) in "
             f"{durations[w]:.4g} s, {length[w] / durations[w]:.4g} m/s > v_d,max = "
@@ -120,7 +135,7 @@ def _check_boundary(
         if fast.size:
             i = fast[0]
             raise PlanningInfeasible(
-                "max speed (1a)",
+                Constraint.SPEED_MAX,
                 [names[k] for k in fast],
                 f"the {label} velocity of {names[i]} has speed {speed[i]:.4g} m/s > v_d,max = "
                 f"{p.v_max[i]:g} m/s",
@@ -130,7 +145,7 @@ def _check_boundary(
         if slow.size:
             i = slow[0]
             raise PlanningInfeasible(
-                "min speed (1a)",
+                Constraint.SPEED_MIN,
                 [names[k] for k in slow],
                 f"the {label} velocity of {names[i]} has speed {speed[i]:.4g} m/s < v_d,min = "
                 f"{p.v_min[i]:g} m/s",
@@ -143,7 +158,7 @@ def _check_boundary(
         if big.size:
             i = big[0]
             raise PlanningInfeasible(
-                "max acceleration (1b)",
+                Constraint.ACCEL_MAX,
                 [names[k] for k in big],
                 f"the {label} acceleration of {names[i]} is {mag[i]:.4g} m/s^2 > a_d,max = "
                 f"{p.a_max[i]:g} m/s^2",
@@ -159,7 +174,7 @@ def _check_boundary(
     if hard.size:
         i = hard[0]
         raise PlanningInfeasible(
-            "max acceleration (1b)",
+            Constraint.ACCEL_MAX,
             [names[k] for k in hard],
             f"{names[i]} flies {length[i]:.4g} m rest to rest in {durations[i]:.4g} s, which needs "
             f"at least 4 L / t^2 = {need[i]:.4g} m/s^2 > a_d,max = {p.a_max[i]:g} m/s^2",
@@ -168,20 +183,14 @@ def _check_boundary(
 
 
 _SUGGEST = {
-    "pair": "reduce E, enlarge the geofence or give more time (a longer or free final time)",
-    "speed_max": "give more time (final time) or raise v_d,max",
-    "speed_min": "lower v_d,min (0 allows hovering) or shorten the final time",
-    "accel": "give more time (final time) or raise a_d,max",
-    "obstacle": "lower the obstacle clearance, move the obstacle, or give the vehicle more room",
-    "geofence": "enlarge the geofence or change the boundary velocities",
-}
-NAMES = {
-    "pair": "clearance (3)",
-    "speed_max": "max speed (1a)",
-    "speed_min": "min speed (1a)",
-    "accel": "max acceleration (1b)",
-    "obstacle": "obstacle clearance",
-    "geofence": "geofence",
+    Constraint.CLEARANCE: "reduce E, enlarge the geofence or give more time (a longer or free "
+    "final time)",
+    Constraint.SPEED_MAX: "give more time (final time) or raise v_d,max",
+    Constraint.SPEED_MIN: "lower v_d,min (0 allows hovering) or shorten the final time",
+    Constraint.ACCEL_MAX: "give more time (final time) or raise a_d,max",
+    Constraint.OBSTACLE: "lower the obstacle clearance, move the obstacle, or give the vehicle "
+    "more room",
+    Constraint.GEOFENCE: "enlarge the geofence or change the boundary velocities",
 }
 #: IPOPT statuses that mean it stopped on a limit of its own, not on the problem
 LIMIT_STATUSES = {
@@ -197,8 +206,8 @@ class Violation:
 
     Attributes
     ----------
-    kind : str
-        ``pair``, ``speed_max``, ``speed_min``, ``accel``, ``obstacle`` or ``geofence``.
+    constraint : Constraint
+        The violated condition (never ``Constraint.SOLVER``).
     amount : float
         Relative violation, > 0: 1 - d / E, v / v_d,max - 1, 1 - v / v_d,min, a / a_d,max - 1,
         (c - d) / max(c, E) for an obstacle clearance c, excess / max(E, 1 m) for the geofence.
@@ -208,7 +217,7 @@ class Violation:
         The worst instance, in SI units.
     """
 
-    kind: str
+    constraint: Constraint
     amount: float
     vehicles: tuple[int, ...]
     detail: str
@@ -242,7 +251,7 @@ def solver_stop(p: PlanningProblem, status: str, iterations: int) -> PlanningInf
         )
         why = "ended without a plan that meets the certified conditions with their margin"
     return PlanningInfeasible(
-        "solver (IPOPT)",
+        Constraint.SOLVER,
         [],
         f"IPOPT {why}, with status {status} after {iterations} iterations; its last point "
         "violates none of the limits (clearance, speed, acceleration, obstacles, geofence), "
@@ -270,5 +279,231 @@ def diagnose(
     vehicles = [names[i] for i in sorted(worst.vehicles)]
     detail = f"IPOPT ({status}, {iterations} iterations) ended at a point where {worst.detail}"
     return PlanningInfeasible(
-        NAMES[worst.kind], vehicles, detail, _limit_hint(status, p) + _SUGGEST[worst.kind]
+        worst.constraint,
+        vehicles,
+        detail,
+        _limit_hint(status, p) + _SUGGEST[worst.constraint],
     )
+
+
+def violations(
+    p: PlanningProblem,
+    grid: NDArray[np.float64],
+    pair_grids: dict[tuple[int, int], NDArray[np.float64]],
+    points: FloatArray,
+    durations: FloatArray,
+) -> list[Violation]:
+    """The desired limits the curves actually violate (attained values beyond the limit).
+
+    Clearance: the attained value of the certified pair minima (its upper end) on the
+    clearance grid (``planner.pairs``); speed and acceleration: the attained ends of the
+    certified extrema (``planner.checks.limit_excess``); obstacles and the geofence: dense
+    samples. A coefficient row that fails while the curve meets the limit is not a violation
+    (the rows are sufficient conditions with the planning margin).
+    """
+    names = p.names
+    out: list[Violation] = []
+    e = p.clearance
+    if p.n > 1:
+        table = pair_table(p.n, grid, pair_grids, points, durations)
+        near = np.flatnonzero(table.coeffs.min(axis=1) < e**2)
+        if near.size:
+            _, upper, tau = bz.certified_minimum_batch(table.coeffs[near], 1e-7 * e**2)
+            bad = upper < e**2 * (1.0 - 1e-9)
+            if np.any(bad):
+                q = int(np.argmin(upper))
+                k = int(near[q])
+                i, j = int(table.i[k]), int(table.j[k])
+                d = math.sqrt(max(float(upper[q]), 0.0))
+                t_at = float(table.time_at(k, tau[q]))
+                who = {int(v) for v in np.r_[table.i[near[bad]], table.j[near[bad]]]}
+                out.append(
+                    Violation(
+                        Constraint.CLEARANCE,
+                        1.0 - d / e,
+                        tuple(sorted(who)),
+                        f"{names[i]} and {names[j]} are {d:.4g} m apart near t = {t_at:.3f} s, "
+                        f"E = {e:g} m",
+                    )
+                )
+    bounds = dynamics_bounds(points, durations, 1e-9)
+    for row in limit_excess(bounds, p.v_min, p.v_max, p.a_max, attained=True):
+        bad = np.flatnonzero(row.amount > 1e-9)
+        if bad.size:
+            w = int(bad[np.argmax(row.amount[bad])])
+            c, unit = row.constraint, row.constraint.unit
+            what = "speed" if c in (Constraint.SPEED_MAX, Constraint.SPEED_MIN) else "acceleration"
+            side = "drops to" if c is Constraint.SPEED_MIN else "reaches"
+            out.append(
+                Violation(
+                    c,
+                    float(row.amount[w]),
+                    tuple(int(b) for b in bad),
+                    f"the {what} of {names[w]} {side} {row.value[w]:.4g} {unit}, limit "
+                    f"{row.limit[w]:g} {unit}",
+                )
+            )
+    if p.obstacles or p.geofence is not None:
+        out += _sampled_violations(p, points)
+    return out
+
+
+def _sampled_violations(p: PlanningProblem, points: FloatArray) -> list[Violation]:
+    """Obstacle and geofence violations on 401 samples per curve."""
+    names, e, out = p.names, p.clearance, []
+    tau = np.linspace(0.0, 1.0, 401)
+    x = np.stack([bz.evaluate(pt, tau) for pt in points])  # (n, 401, 3)
+    for k, ob in enumerate(p.obstacles):
+        c = p.obstacle_clearance
+        d = np.asarray(ob.signed_distance(x.reshape(-1, 3))).reshape(p.n, -1).min(axis=1)
+        bad = np.flatnonzero(d < c - 1e-9)
+        if bad.size:
+            w = int(bad[np.argmin(d[bad])])
+            out.append(
+                Violation(
+                    Constraint.OBSTACLE,
+                    float((c - d[w]) / max(c, e)),
+                    tuple(int(b) for b in bad),
+                    f"{names[w]} comes {d[w]:.4g} m from obstacle {k} "
+                    f"({type(ob).__name__.lower()}), required {c:g} m",
+                )
+            )
+    if p.geofence is not None:
+        lo, hi = p.geofence
+        excess = np.maximum(lo - x, x - hi).max(axis=(1, 2))
+        bad = np.flatnonzero(excess > 1e-6)
+        if bad.size:
+            w = int(bad[np.argmax(excess[bad])])
+            out.append(
+                Violation(
+                    Constraint.GEOFENCE,
+                    float(excess[w] / max(e, 1.0)),
+                    tuple(int(b) for b in bad),
+                    f"{names[w]} leaves the geofence by {excess[w]:.4g} m",
+                )
+            )
+    return out
+
+
+class SolveFailure(PlanningInfeasible):
+    """A failed solve's diagnosis (:func:`diagnose`) with what :func:`explain_failure` needs.
+
+    Attributes
+    ----------
+    status : str
+        IPOPT's return status.
+    violations : tuple of Violation
+        The limits IPOPT's last point violates.
+    """
+
+    def __init__(self, base: PlanningInfeasible, status: str, found: Sequence[Violation]) -> None:
+        super().__init__(base.constraint, base.vehicles, base.detail, base.suggestion)
+        self.status = status
+        self.violations = tuple(found)
+
+
+def explain_failure(
+    p: PlanningProblem,
+    failure: SolveFailure,
+    replan: Callable[[PlanningProblem], object],
+) -> PlanningInfeasible:
+    """Check the blame of a failed solve with re-plans (module docstring).
+
+    When the worst violated limit is a speed or acceleration limit and IPOPT did not stop
+    on a limit of its own:
+
+    1. every vehicle is planned alone (same limits, geofence, obstacles, time): the
+       vehicles that cannot meet a speed or acceleration limit even alone are all named;
+    2. if each can alone, the fleet is planned without speed and acceleration limits: if
+       that is infeasible too, the clearance (or obstacle, geofence) is what binds, whatever
+       the time or v_d,max, and it is blamed instead;
+    3. otherwise the detours the clearance needs do not fit the speed limits in the time:
+       the speed or acceleration stays blamed.
+
+    Parameters
+    ----------
+    p : PlanningProblem
+    failure : SolveFailure
+    replan : callable
+        Plans a problem without this analysis; raises PlanningInfeasible when it fails.
+    """
+    if not (p.n > 1 and failure.constraint.is_dynamic) or failure.status in LIMIT_STATUSES:
+        return failure
+    alone: dict[Constraint, list[int]] = {}
+    first: dict[Constraint, str] = {}
+    for i in range(p.n):
+        try:
+            replan(_single(p, i))
+        except PlanningInfeasible as exc:
+            if exc.constraint.is_dynamic:
+                alone.setdefault(exc.constraint, []).append(i)
+                first.setdefault(exc.constraint, exc.detail)
+    if alone:
+        constraint = (
+            failure.constraint
+            if failure.constraint in alone
+            else max(alone, key=lambda c: len(alone[c]))
+        )
+        who = alone[constraint]
+        return PlanningInfeasible(
+            constraint,
+            [p.names[i] for i in who],
+            f"{', '.join(p.names[i] for i in who)} cannot meet it even when planned alone "
+            f"({first[constraint]})",
+            failure.suggestion,
+        )
+    try:
+        replan(_without_dynamics(p))
+    except PlanningInfeasible as exc:
+        if not exc.constraint.is_dynamic:
+            suggestion = exc.suggestion
+            if exc.constraint is Constraint.CLEARANCE:
+                suggestion = (
+                    "reduce E or enlarge the geofence (more time or a higher v_d,max does not help)"
+                )
+            return PlanningInfeasible(
+                exc.constraint,
+                exc.vehicles,
+                "it cannot be met even without the speed and acceleration limits (every "
+                f"vehicle meets those alone): {exc.detail}",
+                suggestion,
+            )
+    who = sorted(
+        {i for v in failure.violations if v.constraint is failure.constraint for i in v.vehicles}
+    )
+    return PlanningInfeasible(
+        failure.constraint,
+        [p.names[i] for i in who],
+        f"{failure.detail}; every vehicle meets the speed and acceleration limits alone and "
+        "the fleet meets the clearance without them, so the detours the clearance needs do "
+        "not fit these limits in the time",
+        failure.suggestion,
+    )
+
+
+def _single(p: PlanningProblem, i: int) -> PlanningProblem:
+    """Vehicle i alone, with its limits, boundary conditions, time, geofence and obstacles."""
+    sel = [i]
+    return replace(
+        p,
+        names=(p.names[i],),
+        starts=p.starts[sel],
+        goals=p.goals[sel],
+        v_min=p.v_min[sel],
+        v_max=p.v_max[sel],
+        a_max=p.a_max[sel],
+        arrival_offsets=np.asarray(p.arrival_offsets)[sel],
+        start_velocities=p.start_velocities[sel],
+        goal_velocities=p.goal_velocities[sel],
+        start_accelerations=p.start_accelerations[sel],
+        goal_accelerations=p.goal_accelerations[sel],
+    )
+
+
+def _without_dynamics(p: PlanningProblem) -> PlanningProblem:
+    """The fleet without speed and acceleration limits (v_d,min = 0, the others far away)."""
+    reach = float(np.max(np.abs(np.r_[p.starts, p.goals]))) + 1.0
+    t_lo = p.t_final if p.t_final is not None else p.t_final_bounds[0]
+    big_v = 1e3 * max(reach / max(t_lo, 1e-3), float(np.max(p.v_max)))
+    big_a = 1e3 * max(reach / max(t_lo, 1e-3) ** 2, float(np.max(p.a_max)))
+    return replace(p, v_min=np.zeros(p.n), v_max=np.full(p.n, big_v), a_max=np.full(p.n, big_a))

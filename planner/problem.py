@@ -28,6 +28,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planner.constraint_names import Constraint
 from planner.obstacles import Box, Cylinder, Sphere
 
 __all__ = ["Objective", "PlannerSettings", "PlanningInfeasible", "PlanningProblem"]
@@ -175,9 +176,10 @@ class PlanningInfeasible(Exception):
 
     Attributes
     ----------
-    constraint : str
-        The constraint that cannot be met, e.g. ``"clearance (3)"``; ``"solver (IPOPT)"``
-        when IPOPT stopped (an iteration or time limit) at a point that violates no limit.
+    constraint : Constraint
+        The constraint that cannot be met, e.g. ``Constraint.CLEARANCE`` (printed
+        ``clearance (3)``); ``Constraint.SOLVER`` when IPOPT stopped (an iteration or time
+        limit) at a point that violates no limit.
     vehicles : tuple of str
         The vehicles involved.
     detail : str
@@ -186,15 +188,19 @@ class PlanningInfeasible(Exception):
         What to relax.
     """
 
-    def __init__(self, constraint: str, vehicles: Sequence[str], detail: str, suggestion: str):
+    def __init__(
+        self, constraint: Constraint, vehicles: Sequence[str], detail: str, suggestion: str
+    ):
+        if not isinstance(constraint, Constraint):
+            raise TypeError(f"constraint must be a Constraint, got {constraint!r}")
         self.constraint = constraint
         self.vehicles = tuple(vehicles)
         self.detail = detail
         self.suggestion = suggestion
         who = f" for {', '.join(self.vehicles)}" if self.vehicles else ""
         # a solver stop is not a constraint that fails: say what happened instead
-        verb = "stopped without a plan" if constraint.startswith("solver") else "cannot be met"
-        super().__init__(f"{constraint} {verb}{who}: {detail}; {suggestion}")
+        verb = "stopped without a plan" if constraint is Constraint.SOLVER else "cannot be met"
+        super().__init__(f"{constraint.label} {verb}{who}: {detail}; {suggestion}")
 
 
 @dataclass(frozen=True, eq=False)

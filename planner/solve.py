@@ -40,16 +40,16 @@ proves the plan.
 from __future__ import annotations
 
 import itertools
-import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planner import bernstein as bz
+from planner.checks import CHECK_REL_TOL, check_determined, final_check
 from planner.constraints import (
     LinearBlock,
     NlpStructure,
@@ -58,11 +58,13 @@ from planner.constraints import (
     assemble,
     build_solver,
 )
-from planner.diagnosis import LIMIT_STATUSES, NAMES, Violation, diagnose, pre_check
+from planner.diagnosis import SolveFailure, diagnose, explain_failure, pre_check, violations
+from planner.extrema import dynamics_bounds
 from planner.formulation import Layout, restriction
 from planner.initial_guess import initial_guess, initial_t_final
+from planner.pairs import MIN_PIECE, pair_table, refine_grid_for_guess, vehicle_piece
 from planner.plan import Plan, SolverStats
-from planner.problem import PlanningInfeasible, PlanningProblem
+from planner.problem import PlanningProblem
 from planner.trajectory import Trajectory
 
 __all__ = ["ipopt_options", "plan"]
@@ -70,7 +72,6 @@ __all__ = ["ipopt_options", "plan"]
 FloatArray = NDArray[np.float64]
 
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-_MIN_PIECE = 1.0 / 512.0  # narrowest pair piece (in normalised time) a split may create
 _MAX_REFINE_ROUNDS = 4
 _MAX_ESCALATIONS = 3
 # later rounds start from the previous round's primal and dual point
@@ -150,139 +151,9 @@ class _State:
     time_frozen: bool = False  # free t* held at its value until a round ends feasible
 
 
-# --------------------------------------------------------------------------- numeric pieces
-
-
 def _bisect(breaks: FloatArray) -> FloatArray:
     """Every piece split in two."""
     return np.unique(np.r_[breaks, 0.5 * (breaks[:-1] + breaks[1:])])
-
-
-def _vehicle_piece(u0: float, u1: float, ratio: float) -> tuple[float, float] | None:
-    """tau interval of a vehicle on [u0, u1] of normalised time (ratio = t_max / t_i*)."""
-    if u0 * ratio >= 1.0 - 1e-12:
-        return None  # arrived: held at the goal
-    return (u0 * ratio, min(u1 * ratio, 1.0))
-
-
-def _pair_pieces(grid: FloatArray, durations: FloatArray) -> list[list[tuple[float, float] | None]]:
-    """Per grid piece and vehicle: its tau interval, or None once it has arrived (held)."""
-    ratio = float(np.max(durations)) / durations
-    return [
-        [_vehicle_piece(float(u0), float(u1), float(r)) for r in ratio]
-        for u0, u1 in itertools.pairwise(grid)
-    ]
-
-
-def _restricted_points(
-    points: FloatArray, pieces: list[list[tuple[float, float] | None]]
-) -> FloatArray:
-    """Control points of every vehicle on every pair piece, shape (K, n, N+1, 3)."""
-    big_n = points.shape[1] - 1
-    out = np.empty((len(pieces), *points.shape))
-    for k, row in enumerate(pieces):
-        for v, piece in enumerate(row):
-            if piece is None:
-                out[k, v] = points[v, -1]
-            else:
-                out[k, v] = restriction(big_n, *piece) @ points[v]
-    return out
-
-
-def _pair_coefficients(
-    restricted: FloatArray, iu: NDArray[np.int64], ju: NDArray[np.int64]
-) -> FloatArray:
-    """Squared-distance coefficients, shape (K, pairs, 2N+1)."""
-    k, _, n1, _ = restricted.shape
-    diff = restricted[:, iu] - restricted[:, ju]
-    return bz.squared_norm_batch(diff.reshape(-1, n1, 3)).reshape(k, iu.size, -1)
-
-
-@dataclass(frozen=True)
-class _PairTable:
-    """Every (pair, piece) of the clearance conditions with its distance coefficients."""
-
-    i: NDArray[np.int64]
-    j: NDArray[np.int64]
-    u0: FloatArray
-    u1: FloatArray
-    coeffs: FloatArray  # (entries, 2N+1), squared distance on the piece
-    ratio: FloatArray  # t_max / t_i* per vehicle
-    t_max: float
-
-
-def _pair_table(
-    n: int,
-    grid: FloatArray,
-    pair_grids: dict[tuple[int, int], FloatArray],
-    points: FloatArray,
-    durations: FloatArray,
-) -> _PairTable:
-    """The shared grid for most pairs (vectorised), a pair's own grid once it was refined."""
-    iu, ju = np.triu_indices(n, 1)
-    ratio = float(np.max(durations)) / durations
-    coeffs = _pair_coefficients(_restricted_points(points, _pair_pieces(grid, durations)), iu, ju)
-    k_idx, q_idx = np.meshgrid(np.arange(grid.size - 1), np.arange(iu.size), indexing="ij")
-    keep = np.ones(iu.size, dtype=bool)
-    for i, j in pair_grids:
-        keep[i * n - i * (i + 1) // 2 + (j - i - 1)] = False
-    mask = np.broadcast_to(keep[None, :], k_idx.shape)
-    parts_i, parts_j = [iu[q_idx[mask]]], [ju[q_idx[mask]]]
-    parts_u0, parts_u1 = [grid[k_idx[mask]]], [grid[k_idx[mask] + 1]]
-    parts_c = [coeffs[mask]]
-    big_n = points.shape[1] - 1
-    for (i, j), g in pair_grids.items():
-        rows = []
-        for u0, u1 in itertools.pairwise(g):
-            q = []
-            for v in (i, j):
-                piece = _vehicle_piece(float(u0), float(u1), float(ratio[v]))
-                if piece is None:
-                    q.append(np.broadcast_to(points[v, -1], points[v].shape))
-                else:
-                    q.append(restriction(big_n, *piece) @ points[v])
-            rows.append(q[0] - q[1])
-        parts_c.append(bz.squared_norm_batch(np.array(rows)))
-        parts_i.append(np.full(g.size - 1, i))
-        parts_j.append(np.full(g.size - 1, j))
-        parts_u0.append(g[:-1])
-        parts_u1.append(g[1:])
-    return _PairTable(
-        np.concatenate(parts_i),
-        np.concatenate(parts_j),
-        np.concatenate(parts_u0),
-        np.concatenate(parts_u1),
-        np.concatenate(parts_c),
-        ratio,
-        float(np.max(durations)),
-    )
-
-
-def _refine_grid_for_guess(
-    layout: Layout, grid: FloatArray, points: FloatArray, durations: FloatArray, e: float
-) -> FloatArray:
-    """Bisect pair pieces until the guess meets the coefficient conditions where it can."""
-    n = layout.n
-    if n < 2:
-        return grid
-    iu, ju = np.triu_indices(n, 1)
-    for _ in range(8):
-        pieces = _pair_pieces(grid, durations)
-        coeffs = _pair_coefficients(_restricted_points(points, pieces), iu, ju)
-        hull = coeffs.min(axis=2)
-        short = hull < (1.02 * e) ** 2
-        if not short.any():
-            break
-        rows = np.argwhere(short)
-        lower, _, _ = bz.certified_minimum_batch(coeffs[short], 1e-6 * e**2)
-        fixable = lower >= (1.05 * e) ** 2  # refining can only help where the curve is clear
-        split = {int(rows[q, 0]) for q in np.flatnonzero(fixable)}
-        split = {k for k in split if grid[k + 1] - grid[k] > 2 * _MIN_PIECE}
-        if not split:
-            break
-        mids = [0.5 * (grid[k] + grid[k + 1]) for k in split]
-        grid = np.unique(np.r_[grid, mids])
-    return grid
 
 
 # --------------------------------------------------------------------------- blocks
@@ -306,7 +177,7 @@ def _blocks(
     blocks: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = []
     pairs_with_rows: set[tuple[int, int]] = set()
     if n > 1:
-        table = _pair_table(n, state.grid, state.pair_grids, points, durations)
+        table = pair_table(n, state.grid, state.pair_grids, points, durations)
         hull = table.coeffs.min(axis=1)
         keys, i_idx, j_idx, mats_i, mats_j = [], [], [], [], []
         held = layout.held_matrix()
@@ -315,8 +186,8 @@ def _blocks(
         for e in np.flatnonzero(hull < limit):
             i, j = int(table.i[e]), int(table.j[e])
             u0, u1 = float(table.u0[e]), float(table.u1[e])
-            pi = _vehicle_piece(u0, u1, float(table.ratio[i]))
-            pj = _vehicle_piece(u0, u1, float(table.ratio[j]))
+            pi = vehicle_piece(u0, u1, float(table.ratio[i]))
+            pj = vehicle_piece(u0, u1, float(table.ratio[j]))
             if pi is None and pj is None:
                 continue  # both at their goals: checked before the solve
             if fixed[i] and fixed[j]:
@@ -404,53 +275,16 @@ def _binds(
 # --------------------------------------------------------------------------- checks
 
 
-def _dynamics_extrema(
-    points: FloatArray, durations: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Certified bounds per vehicle: (speed max upper, speed min lower, accel max upper)."""
-    vel = np.stack([bz.derivative(pt) for pt in points]) / durations[:, None, None]
-    acc = np.stack([bz.derivative(v) for v in vel]) / durations[:, None, None]
-    v2 = bz.squared_norm_batch(vel)
-    a2 = bz.squared_norm_batch(acc)
-    _, v_up, _ = bz.certified_maximum_batch(v2, 1e-6 * max(float(v2.max()), 1e-12))
-    v_lo, _, _ = bz.certified_minimum_batch(v2, 1e-6 * max(float(v2.max()), 1e-12))
-    _, a_up, _ = bz.certified_maximum_batch(a2, 1e-6 * max(float(a2.max()), 1e-12))
-    return np.sqrt(np.maximum(v_up, 0)), np.sqrt(np.maximum(v_lo, 0)), np.sqrt(np.maximum(a_up, 0))
-
-
 def _needs_dynamics(
     points: FloatArray, durations: FloatArray, lim: _Limits, slack: float
 ) -> NDArray[np.bool_]:
     """Vehicles whose certified speed or acceleration comes within ``slack`` of a limit."""
-    v_up, v_low, a_up = _dynamics_extrema(points, durations)
+    b = dynamics_bounds(points, durations, CHECK_REL_TOL)
     return (
-        (v_up > slack * lim.v_hi)
-        | ((lim.v_lo > 0) & (v_low < lim.v_lo / slack))
-        | (a_up > slack * lim.a_hi)
+        (b.speed_max_upper > slack * lim.v_hi)
+        | ((lim.v_lo > 0) & (b.speed_min_lower < lim.v_lo / slack))
+        | (b.accel_max_upper > slack * lim.a_hi)
     )
-
-
-def _pair_minima(
-    n: int,
-    state: _State,
-    points: FloatArray,
-    durations: FloatArray,
-    e: float,
-) -> tuple[float, tuple[int, int], float]:
-    """Certified lower bound of the smallest separation over all pairs: (m, pair, t_s)."""
-    if n < 2:
-        return math.inf, (-1, -1), 0.0
-    table = _pair_table(n, state.grid, state.pair_grids, points, durations)
-    hull = table.coeffs.min(axis=1)
-    near = np.flatnonzero(hull < (1.5 * e) ** 2)
-    if near.size == 0:
-        k = int(np.argmin(hull))
-        return math.sqrt(max(hull[k], 0.0)), (int(table.i[k]), int(table.j[k])), 0.0
-    lower, _, tau = bz.certified_minimum_batch(table.coeffs[near], 1e-7 * e**2)
-    q = int(np.argmin(lower))
-    k = int(near[q])
-    u = table.u0[k] + tau[q] * (table.u1[k] - table.u0[k])
-    return math.sqrt(max(lower[q], 0.0)), (int(table.i[k]), int(table.j[k])), float(u * table.t_max)
 
 
 def _tightness_splits(
@@ -474,7 +308,7 @@ def _tightness_splits(
             binding.add((int(key[1]), int(key[2]), float(key[3]), float(key[4])))
     if not binding:
         return {}
-    table = _pair_table(n, state.grid, state.pair_grids, points, durations)
+    table = pair_table(n, state.grid, state.pair_grids, points, durations)
     rows = [
         e
         for e in range(table.i.size)
@@ -486,332 +320,13 @@ def _tightness_splits(
     out: dict[tuple[int, int], FloatArray] = {}
     for e, lo, t in zip(rows, lower, tau, strict=True):
         width = float(table.u1[e] - table.u0[e])
-        if lo <= ((1.0 + tol) * lim.clearance) ** 2 or width <= 2 * _MIN_PIECE:
+        if lo <= ((1.0 + tol) * lim.clearance) ** 2 or width <= 2 * MIN_PIECE:
             continue
         pair = (int(table.i[e]), int(table.j[e]))
         t_c = min(max(float(t), 0.15), 0.85)  # at the minimiser, away from the ends
         base = out.get(pair, state.pair_grids.get(pair, state.grid))
         out[pair] = np.unique(np.r_[base, table.u0[e] + t_c * width])
     return out
-
-
-def _check_determined(
-    p: PlanningProblem, layout: Layout, points: FloatArray, durations: FloatArray
-) -> None:
-    """Certified checks of the curves that have no free coordinate (``Layout.determined``).
-
-    Such a curve is fixed by its end points, boundary conditions and t* (fixed), so the NLP
-    cannot change it: it gets no rows of its own (a constant row whose coefficient hull is
-    conservative could make the NLP infeasible for a curve that meets the limit), and it is
-    checked here instead against the desired limits, with the same certified extrema as
-    the final check. Its pairs with free vehicles keep their rows; a pair of two determined
-    curves is constant, gets no rows, and is checked here too.
-
-    Raises
-    ------
-    PlanningInfeasible
-        Naming the limit and every determined vehicle that violates it.
-    """
-    fixed = np.flatnonzero(layout.determined)
-    if fixed.size == 0:
-        return
-    names = p.names
-    v_up, v_low, a_up = _dynamics_extrema(points[fixed], durations[fixed])
-    for label, bad, value, limit in (
-        ("max speed (1a)", v_up > p.v_max[fixed], v_up, p.v_max[fixed]),
-        ("min speed (1a)", v_low < p.v_min[fixed], v_low, p.v_min[fixed]),
-        ("max acceleration (1b)", a_up > p.a_max[fixed], a_up, p.a_max[fixed]),
-    ):
-        if np.any(bad):
-            k = int(np.flatnonzero(bad)[0])
-            raise PlanningInfeasible(
-                label,
-                [names[fixed[q]] for q in np.flatnonzero(bad)],
-                f"the curve of {names[fixed[k]]} is fixed by its end points, boundary "
-                f"velocities and t* (no free control point at degree {p.degree}), and its "
-                f"certified bound is {value[k]:.6g}, limit {limit[k]:g}",
-                "raise the degree (free control points), change the boundary velocities or "
-                "the final time, or relax the limit",
-            )
-    suggestion = "raise the degree (free control points) or change the boundary velocities"
-    if fixed.size > 1:
-        # pairs of two fixed curves, on the shared time grid (arrivals are breaks)
-        u = durations[fixed] / float(np.max(durations))
-        grid = np.unique(np.r_[np.linspace(0.0, 1.0, p.pieces + 1), u[u < 1.0]])
-        table = _pair_table(fixed.size, grid, {}, points[fixed], durations[fixed])
-        lower, upper, tau = bz.certified_minimum_batch(table.coeffs, 1e-7 * p.clearance**2)
-        bad = lower < p.clearance**2
-        if np.any(bad):
-            k = int(np.argmin(lower))
-            i, j = int(fixed[table.i[k]]), int(fixed[table.j[k]])
-            t_at = (table.u0[k] + tau[k] * (table.u1[k] - table.u0[k])) * table.t_max
-            who = sorted(
-                {names[fixed[q]] for q in np.r_[table.i[bad], table.j[bad]]},
-                key=names.index,
-            )
-            raise PlanningInfeasible(
-                "clearance (3)",
-                who,
-                f"the curves of {names[i]} and {names[j]} are fixed (no free control point) "
-                f"and come {np.sqrt(max(upper[k], 0.0)):.4g} m apart near t = {t_at:.3f} s, "
-                f"E = {p.clearance:g} m",
-                suggestion + ", or reduce E",
-            )
-    if p.geofence is not None:
-        lo, hi = p.geofence
-        coords = points[fixed].transpose(0, 2, 1).reshape(-1, layout.N + 1)  # (f*3, N+1)
-        c_lo, _, _ = bz.certified_minimum_batch(coords, 1e-9)
-        _, c_hi, _ = bz.certified_maximum_batch(coords, 1e-9)
-        out = (c_lo.reshape(-1, 3) < lo - 1e-6) | (c_hi.reshape(-1, 3) > hi + 1e-6)
-        bad = np.flatnonzero(out.any(axis=1))
-        if bad.size:
-            raise PlanningInfeasible(
-                "geofence",
-                [names[fixed[q]] for q in bad],
-                f"the fixed curve of {names[fixed[bad[0]]]} (no free control point) leaves the "
-                f"geofence {lo.tolist()} .. {hi.tolist()} m",
-                suggestion + ", or enlarge the geofence",
-            )
-    # obstacles: the control-point box of each of 256 pieces bounds the piece (convex hull)
-    pieces = np.linspace(0.0, 1.0, 257)
-    for q in fixed:
-        parts = np.stack(
-            [
-                restriction(layout.N, float(a), float(b)) @ points[q]
-                for a, b in itertools.pairwise(pieces)
-            ]
-        )
-        lo_b, hi_b = parts.min(axis=1), parts.max(axis=1)
-        for k, ob in enumerate(p.obstacles):
-            d = float(np.min(ob.box_distance(lo_b, hi_b)))
-            if d < p.obstacle_clearance or d <= 0.0:
-                raise PlanningInfeasible(
-                    "obstacle clearance",
-                    [names[q]],
-                    f"the fixed curve of {names[q]} (no free control point) comes within "
-                    f"{d:.4g} m (certified lower bound) of obstacle {k} "
-                    f"({type(ob).__name__.lower()}), required {p.obstacle_clearance:g} m",
-                    suggestion + ", or move the obstacle",
-                )
-
-
-def _violations(
-    p: PlanningProblem, state: _State, points: FloatArray, durations: FloatArray
-) -> list[Violation]:
-    """The desired limits the curves actually violate (attained values beyond the limit).
-
-    Clearance: the attained value of the certified pair minima (its upper end); speed and
-    acceleration: the attained ends of the certified extrema; obstacles and the geofence:
-    dense samples. A coefficient row that fails while the curve meets the limit is not a
-    violation (the rows are sufficient conditions with the planning margin).
-    """
-    names, out = p.names, []
-    e = p.clearance
-    if p.n > 1:
-        table = _pair_table(p.n, state.grid, state.pair_grids, points, durations)
-        near = np.flatnonzero(table.coeffs.min(axis=1) < e**2)
-        if near.size:
-            _, upper, tau = bz.certified_minimum_batch(table.coeffs[near], 1e-7 * e**2)
-            bad = upper < e**2 * (1.0 - 1e-9)
-            if np.any(bad):
-                q = int(np.argmin(upper))
-                k = int(near[q])
-                i, j = int(table.i[k]), int(table.j[k])
-                d = math.sqrt(max(float(upper[q]), 0.0))
-                t_at = (table.u0[k] + tau[q] * (table.u1[k] - table.u0[k])) * table.t_max
-                out.append(
-                    Violation(
-                        "pair",
-                        1.0 - d / e,
-                        tuple(
-                            sorted({int(v) for v in np.r_[table.i[near[bad]], table.j[near[bad]]]})
-                        ),
-                        f"{names[i]} and {names[j]} are {d:.4g} m apart near t = {t_at:.3f} s, "
-                        f"E = {e:g} m",
-                    )
-                )
-    vel = np.stack([bz.derivative(pt) for pt in points]) / durations[:, None, None]
-    acc = np.stack([bz.derivative(v) for v in vel]) / durations[:, None, None]
-    v2 = bz.squared_norm_batch(vel)
-    a2 = bz.squared_norm_batch(acc)
-    v_hi = np.sqrt(
-        np.maximum(bz.certified_maximum_batch(v2, 1e-9 * max(float(v2.max()), 1e-12))[0], 0)
-    )
-    v_lo = np.sqrt(
-        np.maximum(bz.certified_minimum_batch(v2, 1e-9 * max(float(v2.max()), 1e-12))[1], 0)
-    )
-    a_hi = np.sqrt(
-        np.maximum(bz.certified_maximum_batch(a2, 1e-9 * max(float(a2.max()), 1e-12))[0], 0)
-    )
-    for kind, amount, what, unit, value, limit in (
-        ("speed_max", v_hi / p.v_max - 1.0, "speed", "m/s", v_hi, p.v_max),
-        (
-            "speed_min",
-            1.0 - v_lo / np.where(p.v_min > 0, p.v_min, 1.0),
-            "speed",
-            "m/s",
-            v_lo,
-            p.v_min,
-        ),
-        ("accel", a_hi / p.a_max - 1.0, "acceleration", "m/s^2", a_hi, p.a_max),
-    ):
-        if kind == "speed_min":
-            amount = np.where(p.v_min > 0, amount, 0.0)
-        bad = np.flatnonzero(amount > 1e-9)
-        if bad.size:
-            w = int(bad[np.argmax(amount[bad])])
-            side = "reaches" if kind != "speed_min" else "drops to"
-            out.append(
-                Violation(
-                    kind,
-                    float(amount[w]),
-                    tuple(int(b) for b in bad),
-                    f"the {what} of {names[w]} {side} {value[w]:.4g} {unit}, limit {limit[w]:g} "
-                    f"{unit}",
-                )
-            )
-    if p.obstacles or p.geofence is not None:
-        tau = np.linspace(0.0, 1.0, 401)
-        x = np.stack([bz.evaluate(pt, tau) for pt in points])  # (n, 401, 3)
-        for k, ob in enumerate(p.obstacles):
-            c = p.obstacle_clearance
-            d = np.asarray(ob.signed_distance(x.reshape(-1, 3))).reshape(p.n, -1).min(axis=1)
-            bad = np.flatnonzero(d < c - 1e-9)
-            if bad.size:
-                w = int(bad[np.argmin(d[bad])])
-                out.append(
-                    Violation(
-                        "obstacle",
-                        float((c - d[w]) / max(c, e)),
-                        tuple(int(b) for b in bad),
-                        f"{names[w]} comes {d[w]:.4g} m from obstacle {k} "
-                        f"({type(ob).__name__.lower()}), required {c:g} m",
-                    )
-                )
-        if p.geofence is not None:
-            lo, hi = p.geofence
-            excess = np.maximum(lo - x, x - hi).max(axis=(1, 2))
-            bad = np.flatnonzero(excess > 1e-6)
-            if bad.size:
-                w = int(bad[np.argmax(excess[bad])])
-                out.append(
-                    Violation(
-                        "geofence",
-                        float(excess[w] / max(e, 1.0)),
-                        tuple(int(b) for b in bad),
-                        f"{names[w]} leaves the geofence by {excess[w]:.4g} m",
-                    )
-                )
-    return out
-
-
-_DYNAMICS = ("speed_max", "speed_min", "accel")
-_DYNAMICS_NAMES = tuple(NAMES[k] for k in _DYNAMICS)
-
-
-def _failure(
-    p: PlanningProblem,
-    state: _State,
-    points: FloatArray,
-    durations: FloatArray,
-    status: str,
-    iterations: int,
-    analyse: bool,
-) -> PlanningInfeasible:
-    """The diagnosis of a failed solve at IPOPT's last point (diagnosis module docstring).
-
-    When the worst violated limit is a speed or acceleration limit and IPOPT did not stop on
-    a limit of its own, the blame is checked (``analyse``):
-
-    1. every vehicle is planned alone (same limits, geofence, obstacles, time): the
-       vehicles that cannot meet a speed or acceleration limit even alone are all named;
-    2. if each can alone, the fleet is planned without speed and acceleration limits: if
-       that is infeasible too, the clearance (or obstacle, geofence) is what binds, whatever
-       the time or v_d,max, and it is blamed instead;
-    3. otherwise the detours the clearance needs do not fit the speed limits in the time:
-       the speed or acceleration stays blamed.
-    """
-    violations = _violations(p, state, points, durations)
-    err = diagnose(p, status, iterations, violations)
-    dynamic = [v for v in violations if v.kind in _DYNAMICS]
-    if not (analyse and p.n > 1 and err.constraint in _DYNAMICS_NAMES):
-        return err
-    if status in LIMIT_STATUSES:
-        return err
-    alone: dict[str, list[int]] = {}
-    first: dict[str, str] = {}
-    for i in range(p.n):
-        try:
-            _plan(_single(p, i), None, analyse=False)
-        except PlanningInfeasible as exc:
-            if exc.constraint in _DYNAMICS_NAMES:
-                alone.setdefault(exc.constraint, []).append(i)
-                first.setdefault(exc.constraint, exc.detail)
-    if alone:
-        constraint = (
-            err.constraint if err.constraint in alone else max(alone, key=lambda c: len(alone[c]))
-        )
-        who = alone[constraint]
-        return PlanningInfeasible(
-            constraint,
-            [p.names[i] for i in who],
-            f"{', '.join(p.names[i] for i in who)} cannot meet it even when planned alone "
-            f"({first[constraint]})",
-            err.suggestion,
-        )
-    try:
-        _plan(_without_dynamics(p), None, analyse=False)
-    except PlanningInfeasible as exc:
-        if exc.constraint not in _DYNAMICS_NAMES:
-            suggestion = {
-                "clearance (3)": "reduce E or enlarge the geofence (more time or a higher "
-                "v_d,max does not help)",
-            }.get(exc.constraint, exc.suggestion)
-            return PlanningInfeasible(
-                exc.constraint,
-                exc.vehicles,
-                "it cannot be met even without the speed and acceleration limits (every "
-                f"vehicle meets those alone): {exc.detail}",
-                suggestion,
-            )
-    kind = err.constraint
-    who = sorted({i for v in dynamic if NAMES[v.kind] == kind for i in v.vehicles})
-    return PlanningInfeasible(
-        kind,
-        [p.names[i] for i in who],
-        f"{err.detail}; every vehicle meets the speed and acceleration limits alone and the "
-        "fleet meets the clearance without them, so the detours the clearance needs do not "
-        "fit these limits in the time",
-        err.suggestion,
-    )
-
-
-def _single(p: PlanningProblem, i: int) -> PlanningProblem:
-    """Vehicle i alone, with its limits, boundary conditions, time, geofence and obstacles."""
-    sel = [i]
-    return replace(
-        p,
-        names=(p.names[i],),
-        starts=p.starts[sel],
-        goals=p.goals[sel],
-        v_min=p.v_min[sel],
-        v_max=p.v_max[sel],
-        a_max=p.a_max[sel],
-        arrival_offsets=np.asarray(p.arrival_offsets)[sel],
-        start_velocities=p.start_velocities[sel],
-        goal_velocities=p.goal_velocities[sel],
-        start_accelerations=p.start_accelerations[sel],
-        goal_accelerations=p.goal_accelerations[sel],
-    )
-
-
-def _without_dynamics(p: PlanningProblem) -> PlanningProblem:
-    """The fleet without speed and acceleration limits (v_d,min = 0, the others far away)."""
-    reach = float(np.max(np.abs(np.r_[p.starts, p.goals]))) + 1.0
-    t_lo = p.t_final if p.t_final is not None else p.t_final_bounds[0]
-    big_v = 1e3 * max(reach / max(t_lo, 1e-3), float(np.max(p.v_max)))
-    big_a = 1e3 * max(reach / max(t_lo, 1e-3) ** 2, float(np.max(p.a_max)))
-    return replace(p, v_min=np.zeros(p.n), v_max=np.full(p.n, big_v), a_max=np.full(p.n, big_a))
 
 
 # --------------------------------------------------------------------------- main entry
@@ -839,13 +354,15 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
         A pre-check proves the problem infeasible, IPOPT fails, or the final check rejects
         the result; the exception names the constraint, the vehicles and what to relax.
     """
-    return _plan(problem, progress, analyse=True)
+    try:
+        return _solve(problem, progress)
+    except SolveFailure as failure:
+        # the diagnosis checks its blame with re-plans that do not analyse again
+        raise explain_failure(problem, failure, lambda q: _solve(q, None)) from None
 
 
-def _plan(
-    problem: PlanningProblem, progress: Callable[[str], None] | None, *, analyse: bool
-) -> Plan:
-    """:func:`plan`; ``analyse`` allows the re-plans that check a diagnosis (_failure)."""
+def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> Plan:
+    """:func:`plan` without the re-planning analysis of a failure (raises SolveFailure)."""
     import casadi as ca
 
     if not isinstance(problem, PlanningProblem):
@@ -862,11 +379,11 @@ def _plan(
     points = layout.points(z)
     durations = layout.durations(z)
     t_check = time.perf_counter()
-    _check_determined(p, layout, points, durations)
+    check_determined(p, layout, points, durations)
     grid = np.linspace(0.0, 1.0, p.pieces + 1)
     arrivals = durations / durations.max()
     grid = np.unique(np.r_[grid, arrivals[arrivals < 1.0]])
-    grid = _refine_grid_for_guess(layout, grid, points, durations, lim.clearance)
+    grid = refine_grid_for_guess(grid, points, durations, lim.clearance)
     dynamics = (
         np.ones(p.n, dtype=bool)
         if layout.free_time
@@ -950,13 +467,7 @@ def _plan(
                 state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
                 continue
             raise _failure(
-                p,
-                state,
-                layout.points(z_new),
-                layout.durations(z_new),
-                status,
-                iterations,
-                analyse,
+                p, state, layout.points(z_new), layout.durations(z_new), status, iterations
             )
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
@@ -994,9 +505,9 @@ def _plan(
             break
     if status not in _SUCCESS:
         assert st is not None
-        raise _failure(p, state, points, durations, status, iterations, analyse)
+        raise _failure(p, state, points, durations, status, iterations)
     t4 = time.perf_counter()
-    _final_check(p, state, points, durations)
+    final_check(p, state.grid, state.pair_grids, points, durations)
     check_time += time.perf_counter() - t4
     trajectories = tuple(
         Trajectory(np.array([0.0, durations[i]]), points[i][None]) for i in range(p.n)
@@ -1016,31 +527,14 @@ def _plan(
     return Plan(p.names, trajectories, stats_out)
 
 
-def _final_check(
-    p: PlanningProblem, state: _State, points: FloatArray, durations: FloatArray
-) -> None:
-    """The planner's own certified check against the desired limits (not the margins)."""
-    sep, (i, j), t_at = _pair_minima(p.n, state, points, durations, p.clearance)
-    if sep < p.clearance:
-        raise PlanningInfeasible(
-            "clearance (3)",
-            [p.names[i], p.names[j]],
-            f"the solved plan's certified separation of {p.names[i]} and {p.names[j]} is "
-            f"{sep:.6g} m near t = {t_at:.3f} s, below E = {p.clearance:g} m",
-            "raise settings.margin or reduce E slightly",
-        )
-    v_up, v_low, a_up = _dynamics_extrema(points, durations)
-    for name, bad, value, limit in (
-        ("max speed (1a)", v_up > p.v_max, v_up, p.v_max),
-        ("min speed (1a)", v_low < p.v_min, v_low, p.v_min),
-        ("max acceleration (1b)", a_up > p.a_max, a_up, p.a_max),
-    ):
-        if np.any(bad):
-            k = int(np.flatnonzero(bad)[0])
-            raise PlanningInfeasible(
-                name,
-                [p.names[q] for q in np.flatnonzero(bad)],
-                f"the solved plan's certified bound for {p.names[k]} is {value[k]:.6g}, "
-                f"limit {limit[k]:g}",
-                "raise settings.margin or relax the limit slightly",
-            )
+def _failure(
+    p: PlanningProblem,
+    state: _State,
+    points: FloatArray,
+    durations: FloatArray,
+    status: str,
+    iterations: int,
+) -> SolveFailure:
+    """The diagnosis of a failed solve at IPOPT's last point (``planner.diagnosis``)."""
+    found = violations(p, state.grid, state.pair_grids, points, durations)
+    return SolveFailure(diagnose(p, status, iterations, found), status, found)

@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planner import bernstein as bz
+from planner.constraint_names import Constraint
 from planner.obstacles import Obstacle
 from planner.trajectory import Trajectory
 
@@ -851,7 +852,7 @@ def _violations(
     for p in sorted(pairs, key=lambda p: p.lower):
         if p.lower < clearance:
             out.append(
-                f"clearance (3) {_verdict(p.upper < clearance)}: {names[p.i]} and {names[p.j]} "
+                f"{Constraint.CLEARANCE} {_verdict(p.upper < clearance)}: {names[p.i]} and {names[p.j]} "
                 f"separation in [{p.lower:.4g}, {p.upper:.4g}] m near t = {p.t_at:.3f} s, "
                 f"E = {clearance:.4g} m"
             )
@@ -860,26 +861,26 @@ def _violations(
         k = v.index
         if v.speed_max.upper > v_max[k]:
             out.append(
-                f"max speed (1a) {_verdict(v.speed_max.lower > v_max[k])}: {v.name} speed up to "
+                f"{Constraint.SPEED_MAX} {_verdict(v.speed_max.lower > v_max[k])}: {v.name} speed up to "
                 f"[{v.speed_max.lower:.4g}, {v.speed_max.upper:.4g}] m/s near t = "
                 f"{v.speed_max.t:.3f} s, v_d,max = {v_max[k]:.4g} m/s"
             )
         if v.speed_min.lower < v_min[k]:
             out.append(
-                f"min speed (1a) {_verdict(v.speed_min.upper < v_min[k])}: {v.name} speed down to "
+                f"{Constraint.SPEED_MIN} {_verdict(v.speed_min.upper < v_min[k])}: {v.name} speed down to "
                 f"[{v.speed_min.lower:.4g}, {v.speed_min.upper:.4g}] m/s near t = "
                 f"{v.speed_min.t:.3f} s, v_d,min = {v_min[k]:.4g} m/s"
             )
         if v.accel_max.upper > a_max[k]:
             out.append(
-                f"max acceleration (1b) {_verdict(v.accel_max.lower > a_max[k])}: {v.name} "
+                f"{Constraint.ACCEL_MAX} {_verdict(v.accel_max.lower > a_max[k])}: {v.name} "
                 f"acceleration up to [{v.accel_max.lower:.4g}, {v.accel_max.upper:.4g}] m/s^2 "
                 f"near t = {v.accel_max.t:.3f} s, a_d,max = {a_max[k]:.4g} m/s^2"
             )
     for o in obstacle_d:
         if o.lower < obstacle_clearance or o.upper <= 0.0:
             out.append(
-                f"obstacle clearance {_verdict(o.upper < obstacle_clearance or o.upper <= 0.0)}: "
+                f"{Constraint.OBSTACLE} {_verdict(o.upper < obstacle_clearance or o.upper <= 0.0)}: "
                 f"{names[o.vehicle]} to obstacle {o.obstacle} distance in "
                 f"[{o.lower:.4g}, {o.upper:.4g}] m near t = {o.t_at:.3f} s, "
                 f"required {obstacle_clearance:.4g} m"
@@ -887,7 +888,7 @@ def _violations(
     for g in fence:
         if not g.inside:
             out.append(
-                f"geofence: {names[g.vehicle]} path may leave the box by up to {-g.margin:.4g} m "
+                f"{Constraint.GEOFENCE}: {names[g.vehicle]} path may leave the box by up to {-g.margin:.4g} m "
                 f"(certified extent {list(np.round(g.position_min, 4))} to "
                 f"{list(np.round(g.position_max, 4))} m)"
             )

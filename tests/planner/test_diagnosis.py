@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import PlanningInfeasible, PlanningProblem, plan
+from planner import Constraint, PlanningInfeasible, PlanningProblem, plan
 from planner.scenarios import swap8_problem
 
 
@@ -22,7 +22,7 @@ def test_ipopt_stopping_on_its_limit_is_a_solver_stop_not_a_clearance(changes, s
     with pytest.raises(PlanningInfeasible) as info:
         plan(swap8_problem().with_settings(**changes))
     err = info.value
-    assert err.constraint == "solver (IPOPT)"
+    assert err.constraint == Constraint.SOLVER
     assert status in err.detail
     assert setting in err.suggestion
     assert "reduce E" not in err.suggestion
@@ -55,7 +55,7 @@ def test_every_vehicle_that_cannot_meet_the_speed_limit_is_named():
     with pytest.raises(PlanningInfeasible) as info:
         plan(_pair())
     err = info.value
-    assert err.constraint == "max speed (1a)"
+    assert err.constraint == Constraint.SPEED_MAX
     assert set(err.vehicles) == {"a", "b"}
 
 
@@ -82,5 +82,5 @@ def test_clearance_that_no_time_can_meet_is_blamed_not_the_speed(t_final, v_max)
     with pytest.raises(PlanningInfeasible) as info:
         plan(_room(t_final, v_max))
     err = info.value
-    assert err.constraint == "clearance (3)"
+    assert err.constraint == Constraint.CLEARANCE
     assert "reduce E" in err.suggestion

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import PlanningInfeasible, PlanningProblem, plan
+from planner import Constraint, PlanningInfeasible, PlanningProblem, plan
 from planner.obstacles import Sphere
 from planner.scenarios import certify_arguments
 from verify.plan_check import certify_plan
@@ -81,16 +81,16 @@ def test_a_free_curve_is_planned_around_a_determined_one():
                 "goal_velocities": np.array([[4.0, 0.0, 0.0], [2.0, 0.0, 0.0]]),
                 "a_max": 1.0,
             },
-            "max acceleration (1b)",
+            Constraint.ACCEL_MAX,
             {"a"},
         ),
         # the two fixed straight lines cross at t = 2.5 s
         (
             {"goals": np.array([[10.0, 5.0, 5.0], [10.0, 0.0, 5.0]])},
-            "clearance (3)",
+            Constraint.CLEARANCE,
             {"a", "b"},
         ),
-        ({"obstacles": (Sphere(np.array([5.0, 0.0, 5.0]), 0.5),)}, "obstacle clearance", {"a"}),
+        ({"obstacles": (Sphere(np.array([5.0, 0.0, 5.0]), 0.5),)}, Constraint.OBSTACLE, {"a"}),
     ],
     ids=["accel", "clearance", "obstacle"],
 )

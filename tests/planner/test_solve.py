@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import PlannerSettings, PlanningInfeasible, PlanningProblem, plan
+from planner import Constraint, PlannerSettings, PlanningInfeasible, PlanningProblem, plan
 from planner import bernstein as bz
 from planner.constraints import SquaredNormBlock, TimeTerm, assemble, nlp_functions, row_values
 from planner.formulation import Layout
@@ -212,16 +212,20 @@ def test_free_final_time_with_boundary_velocity_scales_it():
 @pytest.mark.parametrize(
     ("changes", "constraint", "vehicles"),
     [
-        ({"starts": np.array([[-0.3, 0.0, 5.0], [0.3, 0.0, 5.0]])}, "clearance (3)", {"a", "b"}),
-        ({"t_final": 1.0}, "max speed (1a)", {"a", "b"}),
+        (
+            {"starts": np.array([[-0.3, 0.0, 5.0], [0.3, 0.0, 5.0]])},
+            Constraint.CLEARANCE,
+            {"a", "b"},
+        ),
+        ({"t_final": 1.0}, Constraint.SPEED_MAX, {"a", "b"}),
         (
             {"obstacles": (Sphere(np.array([-10.0, 0.5, 5.0]), 1.0),), "obstacle_clearance": 0.5},
-            "obstacle clearance",
+            Constraint.OBSTACLE,
             {"a"},
         ),
         (
             {"start_velocities": np.array([[12.0, 0.0, 0.0], [np.nan] * 3])},
-            "max speed (1a)",
+            Constraint.SPEED_MAX,
             {"a"},
         ),
         (
@@ -231,12 +235,12 @@ def test_free_final_time_with_boundary_velocity_scales_it():
                 "v_min": 0.0,
                 "t_final": 2.5,
             },
-            "max acceleration (1b)",
+            Constraint.ACCEL_MAX,
             {"a", "b"},
         ),
         (
             {"geofence": (np.array([-5.0, -20.0, 0.0]), np.array([20.0, 20.0, 10.0]))},
-            "geofence",
+            Constraint.GEOFENCE,
             {"a"},
         ),
     ],
@@ -255,7 +259,7 @@ def test_pre_checks_name_the_constraint_and_the_vehicles(changes, constraint, ve
     err = info.value
     assert err.constraint == constraint
     assert set(err.vehicles) == vehicles
-    assert err.suggestion and constraint in str(err)
+    assert err.suggestion and constraint.label in str(err)
 
 
 def test_clearance_larger_than_the_room_is_diagnosed_after_the_solve():
@@ -274,7 +278,7 @@ def test_clearance_larger_than_the_room_is_diagnosed_after_the_solve():
     with pytest.raises(PlanningInfeasible) as info:
         plan(problem)
     err = info.value
-    assert err.constraint == "clearance (3)"
+    assert err.constraint == Constraint.CLEARANCE
     assert set(err.vehicles) == {"a", "b"}
     assert "IPOPT" in err.detail and "reduce E" in err.suggestion
 
@@ -311,7 +315,7 @@ def test_whatever_plan_returns_is_certified(seed, n, clearance):
     try:
         result = plan(problem)
     except PlanningInfeasible as err:
-        assert err.constraint  # a diagnosis, never a silent failure
+        assert isinstance(err.constraint, Constraint)  # a diagnosis, never a silent failure
         return
     cert = _certify(problem, result)
     assert cert.feasible, cert.violations
