@@ -248,11 +248,10 @@ def main() -> None:
         sys.exit(130)
     except Exception as exc:
         # Usage errors of the click layer (vendored by recent typer) carry their own exit code.
-        if callable(getattr(exc, "show", None)) and isinstance(
-            getattr(exc, "exit_code", None), int
-        ):
-            exc.show()
-            sys.exit(exc.exit_code)
+        show, code = getattr(exc, "show", None), getattr(exc, "exit_code", None)
+        if callable(show) and isinstance(code, int):
+            show()
+            sys.exit(code)
         if os.environ.get("FLEETSYNC_DEBUG"):
             raise
         err_console.print(

@@ -70,7 +70,7 @@ def reproduce_section_v(
     with ctx("plan"):
         plan = plan_mission(m)
     trajectories = list(plan.plan.trajectories)
-    cases = {
+    cases: dict[str, dict[str, Any]] = {
         "V-A": {"network_type": "all_to_all", "follower": "ideal", "use_alpha": True},
         "V-B": {"network_type": "range", "follower": "ideal", "use_alpha": True},
         "V-C": {"network_type": "range", "follower": "se3", "use_alpha": True},

@@ -563,7 +563,7 @@ def check_mission(m: Mission) -> None:
                 "planner.final_time", "arrival offsets need a fixed final time (type: fixed)"
             )
         for name, d in m.arrival.offsets.items():
-            if ft.type == "fixed" and ft.value + d <= 0:
+            if ft.type == "fixed" and ft.value is not None and ft.value + d <= 0:
                 raise MissionFieldError(
                     f"arrival.offsets.{name}",
                     f"{name} would arrive at t* + {d} = {ft.value + d:.6g} s; "
@@ -592,19 +592,19 @@ def check_mission(m: Mission) -> None:
                 ):
                     raise MissionFieldError(f"paths.{name}", "the circle leaves the geofence")
 
-    c = m.coordination
-    _check_names(m, c.initial_gamma, "coordination.initial_gamma")
-    _check_names(m, c.initial_gamma_dot, "coordination.initial_gamma_dot")
-    for k, step in enumerate(c.offsets):
+    coord = m.coordination
+    _check_names(m, coord.initial_gamma, "coordination.initial_gamma")
+    _check_names(m, coord.initial_gamma_dot, "coordination.initial_gamma_dot")
+    for k, step in enumerate(coord.offsets):
         _check_names(m, step.offsets, f"coordination.offsets[{k}].offsets")
-        if k and step.t <= c.offsets[k - 1].t:
+        if k and step.t <= coord.offsets[k - 1].t:
             raise MissionFieldError(
                 f"coordination.offsets[{k}].t", "offset steps must have increasing times"
             )
-    for k, name in enumerate(c.leader):
+    for k, name in enumerate(coord.leader):
         if name not in seen:
             raise MissionFieldError(f"coordination.leader[{k}]", _unknown_vehicle(name, m.names))
-        if name in c.leader[:k]:
+        if name in coord.leader[:k]:
             raise MissionFieldError(f"coordination.leader[{k}]", f"'{name}' is listed twice")
 
     net = m.network
@@ -635,9 +635,9 @@ def check_mission(m: Mission) -> None:
                 raise MissionFieldError(
                     f"vehicles[{i}].model", "following.type se3 needs a quadrotor model"
                 )
-    s = m.simulation
-    step = s.step_s or (0.001 if f.type == "se3" else 0.01)
-    if s.duration_s is not None and s.duration_s / step > 50 * _KNOWN_STEP_LIMIT:
+    sim = m.simulation
+    step_s = sim.step_s or (0.001 if f.type == "se3" else 0.01)
+    if sim.duration_s is not None and sim.duration_s / step_s > 50 * _KNOWN_STEP_LIMIT:
         raise MissionFieldError(
-            "simulation.duration_s", f"{s.duration_s} s at a {step} s step is too many steps"
+            "simulation.duration_s", f"{sim.duration_s} s at a {step_s} s step is too many steps"
         )
