@@ -3,22 +3,27 @@
 The scene of :mod:`web.viewer` is built on a private Viser server, recorded with Viser's
 scene serializer while the timeline is stepped at a fixed frame rate (``insert_sleep``
 between frames), and written as Viser's standalone player with the recording embedded.
-GUI panels and plots are not part of a recording; the file holds the scene and a timeline.
+GUI panels and plots are not part of a recording: the file adds its own page title (the
+mission name), a heading with the fleet, duration and flight verdict, and a readout (the
+closest pair and its distance) that follows the player's time. It opens paused at t = 0
+(:mod:`web.pagescript`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from web import pagescript, timeline
 from web.rundata import RunData, load_run
 from web.viewer import build_scene, close_server, open_server
 
-__all__ = ["MAX_FRAMES", "FrameRateError", "export_html", "frame_times"]
+__all__ = ["MAX_FRAMES", "FrameRateError", "export_html", "frame_times", "summary_line"]
 
 #: Upper bound on recorded frames (the file grows with every frame).
 MAX_FRAMES = 3000
@@ -101,17 +106,53 @@ def export_html(
             server, data, gui=False, layers=layers, environment_map=environment_map
         )
         serializer = server.get_scene_serializer()
+        readouts: list[tuple[float, str]] = []
         previous = 0.0
         for t in times:
             serializer.insert_sleep(float(t - previous))
             viewer.seek(float(t))
             previous = float(t)
+            readouts.append((float(t), _plain(viewer.readout())))
         serializer.insert_sleep(1.0)  # hold the final state before the player loops
         html = serializer.as_html(dark_mode=dark_mode)
     finally:
         close_server(server)
+    html = _decorate(html, data, readouts)
     _write_atomically(target, html)
     return target
+
+
+def _plain(markup: str) -> str:
+    """The readout without its HTML (the exported overlay shows text)."""
+    return re.sub(r"<[^>]+>", " ", markup.replace("<br>", " · ")).replace("  ", " ").strip()
+
+
+def summary_line(run: RunData) -> str:
+    """Fleet, duration, source, closest approach and flight verdict, in one line."""
+    source = "simulation" if run.sim is not None else "plan at nominal pace"
+    parts = [f"{run.n_vehicles} vehicles, {run.duration_s:.2f} s, from {source}"]
+    if run.n_vehicles >= 2:
+        t, i, j, d = timeline.separation(run).closest
+        e = "" if run.clearance_m is None else f" (E = {run.clearance_m:g} m)"
+        parts.append(f"closest approach {run.names[i]}-{run.names[j]} {d:.2f} m at {t:.2f} s{e}")
+    if run.verdict is not None:
+        failed = [c.label for c in run.verdict.checks if not c.ok]
+        parts.append(
+            "flight verdict: all limits kept"
+            if not failed
+            else "flight verdict: failed " + ", ".join(failed)
+        )
+    return " · ".join(parts)
+
+
+def _decorate(html: str, run: RunData, readouts: list[tuple[float, str]]) -> str:
+    """Viser's player with the mission's title, heading, readout, starting paused at 0."""
+    title, body = pagescript.export_head(run.mission_name, summary_line(run), readouts)
+    html = re.sub(r"<title>.*?</title>", lambda _: title, html, count=1, flags=re.S)
+    if title not in html:
+        html = html.replace("</head>", title + "</head>", 1)
+    at = html.rfind("</body>")
+    return html[:at] + body + html[at:] if at >= 0 else html + body
 
 
 def _write_atomically(path: Path, text: str) -> None:

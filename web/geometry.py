@@ -31,15 +31,16 @@ FloatArray = NDArray[np.float64]
 def vehicle_colors(n: int) -> NDArray[np.uint8]:
     """n RGB colours (uint8, shape (n, 3)), deterministic, all distinct for n <= 400.
 
-    Hues step by the golden angle so that neighbours in the list stay far apart for any n;
-    pure red is kept free for the pairs closer than E.
+    Hues step by the golden angle so that neighbours in the list stay far apart for any n,
+    within [0.07, 0.92] of the colour wheel: red (hue near 0) is kept free for the
+    pairs closer than E, the viewer's only use of red.
     """
     if n < 0:
         raise ValueError(f"n must be >= 0, got {n}")
     golden = 0.381966011250105
     out = np.empty((n, 3), dtype=np.uint8)
     for i in range(n):
-        hue = (0.08 + i * golden) % 1.0
+        hue = 0.07 + 0.85 * ((0.01 + i * golden) % 1.0)
         value = 0.85 if (i // 7) % 2 == 0 else 0.65
         rgb = colorsys.hsv_to_rgb(hue, 0.75, value)
         out[i] = np.round(np.array(rgb) * 255).astype(np.uint8)

@@ -21,6 +21,8 @@ from web.rundata import RunData
 
 __all__ = [
     "Frame",
+    "Separation",
+    "below_intervals",
     "close_pairs",
     "frame_at",
     "link_pairs",
@@ -28,6 +30,8 @@ __all__ = [
     "min_separation",
     "plot_indices",
     "positions_at",
+    "separation",
+    "speeds_and_accels",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -180,3 +184,89 @@ def plot_indices(count: int, max_points: int) -> NDArray[np.intp]:
     if count <= max_points:
         return np.arange(count)
     return np.unique(np.linspace(0, count - 1, max_points).round().astype(np.intp))
+
+
+@dataclass(frozen=True, eq=False)
+class Separation:
+    """The closest pair of the fleet at each sample time.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Sample times, s.
+    d : ndarray, shape (K,)
+        min_{i<j} ||x_i - x_j||, m.
+    pair : ndarray, shape (K, 2), int
+        The pair (i < j) that attains it.
+    """
+
+    t: FloatArray
+    d: FloatArray
+    pair: NDArray[np.intp]
+
+    @property
+    def closest(self) -> tuple[float, int, int, float]:
+        """The closest approach over the timeline: (t s, i, j, distance m), first if tied."""
+        k = int(np.argmin(self.d))
+        return float(self.t[k]), int(self.pair[k, 0]), int(self.pair[k, 1]), float(self.d[k])
+
+
+def separation(run: RunData, times: ArrayLike | None = None) -> Separation:
+    """The closest pair and its distance at each time (the log times by default).
+
+    Raises
+    ------
+    ValueError
+        The fleet has fewer than two vehicles.
+    """
+    if run.n_vehicles < 2:
+        raise ValueError("separation needs at least two vehicles")
+    tt = log_times(run) if times is None else np.asarray(times, dtype=np.float64)
+    x = positions_at(run, tt)
+    n = run.n_vehicles
+    i, j = np.triu_indices(n, k=1)
+    d = np.empty(len(tt))
+    pair = np.empty((len(tt), 2), dtype=np.intp)
+    for k, frame in enumerate(x):
+        dist = pdist(frame)  # condensed order = triu_indices order
+        m = int(np.argmin(dist))
+        d[k], pair[k] = dist[m], (i[m], j[m])
+    return Separation(t=tt, d=d, pair=pair)
+
+
+def below_intervals(t: ArrayLike, values: ArrayLike, limit: float) -> list[tuple[float, float]]:
+    """Maximal time intervals [t_a, t_b] over which samples are strictly below limit.
+
+    An interval runs from its first to its last sample below the limit (a single sample
+    gives a zero-length interval), so that every flagged sample is covered.
+
+    Parameters
+    ----------
+    t : array_like, shape (K,)
+        Increasing times, s.
+    values : array_like, shape (K,)
+    limit : float
+    """
+    tt, v = np.asarray(t, dtype=np.float64), np.asarray(values, dtype=np.float64)
+    below = np.concatenate([[False], v < limit, [False]])
+    edges = np.flatnonzero(np.diff(below.astype(np.int8)))
+    return [(float(tt[a]), float(tt[b - 1])) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def speeds_and_accels(run: RunData, times: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Speed ||v_i|| (m/s) and acceleration magnitude ||a_i|| (m/s^2), shape (K, n) each.
+
+    From the simulation log: the logged velocity when there is one (else the derivative of
+    the positions), differentiated once more for the acceleration. Without a log: the
+    planned derivatives x_i'(t), x_i''(t) at nominal pace.
+    """
+    if run.sim is None:
+        v = np.stack([tr.evaluate(times, derivative=1) for tr in run.trajectories], axis=1)
+        a = np.stack([tr.evaluate(times, derivative=2) for tr in run.trajectories], axis=1)
+        return np.linalg.norm(v, axis=-1), np.linalg.norm(a, axis=-1)
+    sim = run.sim
+    vel = sim.v if sim.v is not None else np.gradient(sim.x, sim.t, axis=0)
+    acc = np.gradient(vel, sim.t, axis=0)
+    speed = _interpolate(sim.t, np.linalg.norm(vel, axis=-1), times)
+    accel = _interpolate(sim.t, np.linalg.norm(acc, axis=-1), times)
+    return speed, accel

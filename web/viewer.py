@@ -1,17 +1,23 @@
 """The mission in a browser: a Viser scene with a timeline, toggles and plots.
 
-The scene (z up) holds a ground grid, the geofence box, obstacles, each vehicle's planned
-path in its own colour, the vehicles as small quadrotors with labels, their trails, the
+The scene (z up) holds a ground grid, the geofence (a rectangle when it pins one axis),
+obstacles, each vehicle's planned path in its own colour, the vehicles as small quadrotors
+with labels, their trails, their references x_d,i(gamma_i(t)) as pale beads, the
 communication links of the current instant and, in red, every pair closer than the
-clearance E (a segment between them and a halo of radius E/2 around each, so halos overlap
-exactly when a pair is too close). The GUI has play/pause, a time slider, the playback speed, toggles for the
-layers and uPlot charts of gamma_i(t), gamma_dot_i(t), mu_hat(t) (Fig. 5) and the minimum
-separation against E, each with the current time marked.
+clearance E of (3): a segment between them and a halo around each. Red is used for nothing
+else. Vehicles and halos keep a minimum size on screen whatever the zoom, and labels that
+would overlap on screen are thinned out (vehicles of a close pair first).
+
+The panel has play/pause, step, start/end and loop controls (keys: space, arrows, Home/End),
+a time slider with the flagged intervals (separation below E, failures of the flight
+verdict) marked under it, a "closest approach" control, a readout naming the closest pair,
+the flight verdict, camera views (fit, top, side, follow a vehicle), layer toggles and the
+charts of :mod:`web.charts`.
 
 All state lives on the server (scene nodes and GUI values are shared by every client), so a
-browser that reconnects is sent the current scene. Above :data:`BATCH_THRESHOLD` vehicles the
-bodies are one batched mesh (instanced on the client) and the references one batched axes
-node, so a frame is a handful of messages whatever the fleet size.
+browser that reconnects is sent the current scene; the camera is each tab's own. The fleet is
+one batched mesh (instanced on the client), so a frame is a handful of messages whatever
+the fleet size.
 """
 
 from __future__ import annotations
@@ -28,15 +34,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from web import geometry, timeline
+from web import camera, geometry, pagescript, timeline
+from web.charts import VIOLATION_HEX, Charts
 from web.rundata import RunData, load_run
 
 if TYPE_CHECKING:
     import viser
 
 __all__ = [
-    "BATCH_THRESHOLD",
     "LAYERS",
+    "LINKS_DEFAULT_MAX",
     "MissionViewer",
     "build_scene",
     "close_server",
@@ -44,27 +51,32 @@ __all__ = [
     "serve",
 ]
 
-#: Fleets larger than this are drawn with batched (instanced) nodes.
-BATCH_THRESHOLD = 24
 #: The layers a user can toggle.
 LAYERS = ("paths", "links", "labels", "trails", "references")
+#: Links are shown by default up to this fleet size (n(n-1)/2 lines above it fill the view).
+LINKS_DEFAULT_MAX = 16
 #: Trail length behind each vehicle, s, and its number of points.
 TRAIL_S = 3.0
-TRAIL_POINTS = 24
-#: Playback loop rate, Hz, and how often the plots' time marker follows it, s.
+TRAIL_POINTS = 16
+#: Playback loop rate, Hz, and how often the charts' time marker follows it, s.
 PLAYBACK_FPS = 30.0
 PLOT_PERIOD_S = 0.25
-#: Largest number of points per plotted series (a side panel is a few hundred pixels wide).
-PLOT_POINTS = 400
-#: Series drawn one per vehicle up to this fleet size; above it min / mean / max.
-PLOT_SERIES_MAX = 12
-#: Largest K * n^2 handed to mu_hat at once (memory of the window integrals, 8 bytes each).
-MU_HAT_BUDGET = 4_000_000
+#: Smallest on-screen size of a vehicle's arm and of a halo's radius, px.
+MIN_ARM_PX = 7.0
+MIN_HALO_PX = 12.0
+#: Labels closer than this on screen are thinned out, px.
+LABEL_SPACING_PX = 46.0
+#: Width of Viser's control panel ("large"), px: the camera frames the fleet beside it.
+PANEL_PX = 24 * 16
+#: Pairs named in the readout at most.
+READOUT_PAIRS = 4
 
 _LINK_RGB = (90, 120, 200)
-_CLOSE_RGB = (230, 20, 20)
+_CLOSE_RGB = (224, 20, 20)
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 _HIDDEN_SCALE = 1e-6  # a batched instance that is not shown
+_DEFAULT_FOV = np.deg2rad(50.0)  # Viser's default vertical field of view
+_ASSUMED_VIEW = (1280.0, 800.0)  # image size assumed before a client reports its own
 
 
 def _hex(rgb: Any) -> str:
@@ -82,6 +94,17 @@ def _nice_step(span: float) -> float:
     return float(10.0 * power)
 
 
+def _assign(handle: Any, value: Any) -> None:
+    """Set a GUI input's value (Viser's setter, which mypy misses: it is not declared next
+    to its getter)."""
+    handle.value = value
+
+
+def _vec3(a: Any) -> tuple[float, float, float]:
+    v = np.asarray(a, dtype=np.float64).reshape(3)
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 def _default_layers(run: RunData) -> dict[str, bool]:
     n = run.n_vehicles
     following_error = 0.0
@@ -89,12 +112,37 @@ def _default_layers(run: RunData) -> dict[str, bool]:
         following_error = float(np.max(np.linalg.norm(run.sim.x - run.sim.x_des, axis=-1)))
     return {
         "paths": True,
-        # all-to-all links of a big fleet are n(n-1)/2 lines per frame: opt in
-        "links": run.sim is not None and n <= 64,
-        "labels": n <= BATCH_THRESHOLD,
+        "links": run.sim is not None and n <= LINKS_DEFAULT_MAX,
+        "labels": True,
         "trails": True,
         "references": run.sim is not None and following_error > 0.05,
     }
+
+
+def thin_labels(
+    screen_xy: NDArray[np.float64], spacing: float, priority: NDArray[np.intp]
+) -> NDArray[np.bool_]:
+    """Which labels to show so that no two shown are closer than spacing.
+
+    Greedy in priority order: a label is shown if it is at least spacing from every label
+    already shown. Positions and spacing in the same unit (pixels, or metres at one scale).
+
+    Parameters
+    ----------
+    screen_xy : ndarray, shape (n, 2) or (n, 3)
+        Label anchor positions.
+    spacing : float
+    priority : ndarray, shape (n,), int
+        Indices in the order labels are considered (a permutation of range(n)).
+    """
+    shown = np.zeros(len(screen_xy), dtype=bool)
+    kept: list[NDArray[np.float64]] = []
+    for i in priority:
+        p = screen_xy[i]
+        if all(float(np.linalg.norm(p - q)) >= spacing for q in kept):
+            shown[i] = True
+            kept.append(p)
+    return shown
 
 
 class MissionViewer:
@@ -110,12 +158,10 @@ class MissionViewer:
         run: RunData,
         *,
         gui: bool = True,
-        batched: bool | None = None,
         layers: dict[str, bool] | None = None,
     ) -> None:
         self.server = server
         self.run = run
-        self.batched = run.n_vehicles > BATCH_THRESHOLD if batched is None else bool(batched)
         self.layers = _default_layers(run)
         for key, value in (layers or {}).items():
             if key not in LAYERS:
@@ -124,18 +170,27 @@ class MissionViewer:
         self._lock = threading.RLock()
         self._time = 0.0
         self._playing = False
+        self._loop_playback = False
         self._speed = 1.0
         self._plot_time = float("nan")
         self._plot_wall = 0.0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.frames_rendered = 0  # scene updates sent so far (for benchmarks)
+        self._size = 1.0  # the user's vehicle size factor
+        self._meters_per_px = 0.0  # of the most zoomed-out client at the fleet
+        self._scale = 1.0  # the body scale last sent
+        self._follow: int | None = None
         self._frame = timeline.frame_at(run, 0.0)
         self._oriented = run.sim is not None and run.sim.wxyz is not None
         self._colors = geometry.vehicle_colors(run.n_vehicles)
         self._times = timeline.log_times(run)
+        self.separation = timeline.separation(run) if run.n_vehicles >= 2 else None
+        self.intervals = self._flagged_intervals()
         self._build_scene()
-        self.gui = _Gui(self) if gui else None
+        self.gui = _Panel(self) if gui else None
+        if gui:
+            server.on_client_connect(self._on_connect)
         self._render(0.0, force_plots=True)
 
     # ------------------------------------------------------------------ state
@@ -163,13 +218,27 @@ class MissionViewer:
             raise ValueError(f"speed must be finite and > 0, got {value}")
         self._speed = float(value)
         if self.gui is not None and self.gui.speed.value != self._speed:
-            self.gui.speed.value = self._speed
+            _assign(self.gui.speed, self._speed)
+
+    @property
+    def loop(self) -> bool:
+        """Whether playback starts over at the end instead of stopping."""
+        return self._loop_playback
+
+    @loop.setter
+    def loop(self, value: bool) -> None:
+        self._loop_playback = bool(value)
+        if self.gui is not None and self.gui.loop.value != self._loop_playback:
+            _assign(self.gui.loop, self._loop_playback)
+
+    @property
+    def vehicle_scale(self) -> float:
+        """Scale of the vehicle meshes as sent: the size factor, or more to keep MIN_ARM_PX."""
+        return self._scale
 
     def vehicle_positions(self) -> NDArray[np.float64]:
         """Positions (n, 3) of the vehicles as last sent to the scene, m."""
-        if self.batched:
-            return np.array(self._bodies.batched_positions, dtype=np.float64)
-        return np.stack([np.asarray(f.position, dtype=np.float64) for f in self._frames])
+        return np.array(self._bodies.batched_positions, dtype=np.float64)
 
     def layer_visible(self, layer: str) -> bool:
         """Whether a layer ("paths", "links", ...) is shown."""
@@ -180,12 +249,16 @@ class MissionViewer:
     def current_frame(self) -> timeline.Frame:
         return self._frame
 
+    def labels_shown(self) -> list[str]:
+        """Names whose labels are visible now."""
+        return [self.run.names[i] for i, lab in enumerate(self._labels) if lab.visible]
+
     # ------------------------------------------------------------------ control
     def seek(self, t: float) -> None:
         """Show mission time t (clamped to [0, duration]), s."""
         t = float(np.clip(t, 0.0, self.duration_s))
         if self.gui is not None and self.gui.time.value != t:
-            self.gui.time.value = t  # its callback renders, and every client sees it
+            _assign(self.gui.time, t)  # its callback renders, and every client sees it
         else:
             self._render(t)
 
@@ -205,11 +278,41 @@ class MissionViewer:
                 self.gui.show_playing(False)
             self._update_plots(force=True)
 
+    def step(self, count: int = 1) -> None:
+        """Pause and move count samples of the timeline forward (negative: back)."""
+        with self._lock:
+            self.pause()
+            times, t = self._times, self._time
+            if count > 0:  # the count-th sample after t
+                k = int(np.searchsorted(times, t + 1e-9, side="right")) + count - 1
+            else:  # the |count|-th sample before t
+                k = int(np.searchsorted(times, t - 1e-9, side="left")) + count
+            self.seek(float(times[int(np.clip(k, 0, len(times) - 1))]))
+
+    def closest_approach(self) -> tuple[float, str, str, float] | None:
+        """The closest approach of the run: (t s, name, name, distance m); None for one vehicle."""
+        if self.separation is None:
+            return None
+        t, i, j, d = self.separation.closest
+        return t, self.run.names[i], self.run.names[j], d
+
+    def go_to_closest_approach(self) -> float:
+        """Pause at the closest approach of the run (t = 0 for one vehicle); returns t, s."""
+        best = self.closest_approach()
+        t = 0.0 if best is None else best[0]
+        self.pause()
+        self.seek(t)
+        self._update_plots(force=True)
+        return t
+
     def tick(self, wall_dt: float) -> None:
         """Advance playback by wall_dt seconds of wall-clock time (times the speed)."""
         with self._lock:
             if self._playing:
-                t = min(self._time + wall_dt * self._speed, self.duration_s)
+                t = self._time + wall_dt * self._speed
+                if t >= self.duration_s and self._loop_playback:
+                    t = 0.0
+                t = min(t, self.duration_s)
                 self.seek(t)
                 if t >= self.duration_s:
                     self.pause()
@@ -242,14 +345,48 @@ class MissionViewer:
             self.layers[layer] = bool(visible)
             toggle = self.gui.toggles.get(layer) if self.gui is not None else None
             if toggle is not None and toggle.value != bool(visible):
-                toggle.value = bool(visible)
+                _assign(toggle, bool(visible))
                 return  # the checkbox callback comes back here
             self._render(self._time)
-            if layer == "paths":
-                self._paths.visible = bool(visible)
-            elif layer == "labels":
-                for label in self._labels:
-                    label.visible = bool(visible)
+
+    def set_vehicle_size(self, factor: float) -> None:
+        """Scale the vehicles (and their references) by factor; MIN_ARM_PX still holds."""
+        if not (np.isfinite(factor) and factor > 0):
+            raise ValueError(f"vehicle size must be finite and > 0, got {factor}")
+        with self._lock:
+            self._size = float(factor)
+            self._render(self._time)
+
+    def follow(self, name: str | None) -> None:
+        """Keep every tab's camera on a vehicle (None: free camera)."""
+        if name is not None and name not in self.run.names:
+            raise ValueError(f"no vehicle {name!r}; vehicles are {', '.join(self.run.names)}")
+        with self._lock:
+            self._follow = None if name is None else self.run.names.index(name)
+            self._render(self._time)
+
+    def set_view(self, view: str, client: viser.ClientHandle | None = None) -> None:
+        """Point one tab's camera (every tab's if client is None) at the fleet.
+
+        view is "fit" (the whole scene beside the panel), "top" or "side".
+        """
+        if view not in camera.VIEWS:
+            raise ValueError(f"view must be one of {', '.join(camera.VIEWS)}, got {view!r}")
+        clients = [client] if client is not None else list(self.server.get_clients().values())
+        for c in clients:
+            width, height = c.camera.image_width or 0, c.camera.image_height or 0
+            if width < 2 or height < 2:
+                width, height = int(_ASSUMED_VIEW[0]), int(_ASSUMED_VIEW[1])
+            pose = camera.frame_sphere(
+                self._center, self._radius, camera.VIEWS[view],
+                fov_rad=float(c.camera.fov or _DEFAULT_FOV), width_px=width, height_px=height,
+                panel_px=PANEL_PX if self.gui is not None else 0.0,
+            )  # fmt: skip
+            with c.atomic():
+                c.camera.up_direction = (0.0, 0.0, 1.0)
+                # Viser moves look_at with the position: position first, then look_at
+                c.camera.position = pose.position
+                c.camera.look_at = pose.look_at
 
     def _loop(self, period: float) -> None:
         last = time.monotonic()
@@ -263,7 +400,50 @@ class MissionViewer:
             self.tick(now - last)
             last = now
 
+    # ------------------------------------------------------------------ clients
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        framed = threading.Event()
+
+        def on_camera(_: Any) -> None:
+            if not framed.is_set() and client.camera.image_width > 1:
+                framed.set()
+                self.set_view("fit", client)  # the tab's own size is known now
+            self._camera_moved()
+
+        client.camera.on_update(on_camera)
+
+    def _camera_moved(self) -> None:
+        """Recompute metres per pixel (most zoomed-out tab) and resize what must stay visible."""
+        worst = 0.0
+        for c in self.server.get_clients().values():
+            cam = c.camera
+            try:
+                distance = float(np.linalg.norm(np.asarray(cam.position) - self._center))
+                height = float(cam.image_height)
+            except Exception:  # a tab that has not reported its camera yet
+                continue
+            if height > 1:
+                worst = max(worst, camera.meters_per_pixel(distance, float(cam.fov), height))
+        if worst > 0 and abs(worst - self._meters_per_px) > 0.05 * max(self._meters_per_px, 1e-9):
+            with self._lock:
+                self._meters_per_px = worst
+                self._render(self._time)
+
     # ------------------------------------------------------------------ scene
+    def _flagged_intervals(self) -> list[tuple[float, float, str]]:
+        """(t_start, t_end, what) of separation below E and of the verdict's failures, s."""
+        out: list[tuple[float, float, str]] = []
+        if self.separation is not None and self.run.clearance_m is not None:
+            for t0, t1 in timeline.below_intervals(
+                self.separation.t, self.separation.d, self.run.clearance_m
+            ):
+                out.append((t0, t1, "separation below E"))
+        verdict = self.run.verdict
+        if verdict is not None:
+            for iv in verdict.intervals:
+                out.append((iv.t_start_s, iv.t_end_s, verdict.label_of(iv.key)))
+        return sorted(out)
+
     def _build_scene(self) -> None:
         run, scene = self.run, self.server.scene
         scene.set_up_direction("+z")
@@ -275,8 +455,9 @@ class MissionViewer:
         if run.clearance_m is not None:
             arm = min(arm, 0.5 * run.clearance_m)
         self._arm = arm
-        self._label_offset = np.array([0.0, 0.0, 1.6 * arm])
         center = 0.5 * (lo + hi)
+        self._center = center
+        self._radius = float(max(0.5 * np.linalg.norm(hi - lo), 1.0))
 
         ground_z = min(0.0, float(lo[2]))
         cell = _nice_step(span)
@@ -310,64 +491,46 @@ class MissionViewer:
             visible=self.layers["paths"],
         )
 
+        n = run.n_vehicles
         vertices, faces = geometry.quadrotor_mesh(arm)
         x0 = self._frame.x
-        self._labels = []
-        if self.batched:
-            self._bodies = scene.add_batched_meshes_simple(
-                "/fleet/bodies",
-                vertices,
-                faces,
-                batched_wxyzs=np.tile(_IDENTITY, (run.n_vehicles, 1)),
-                batched_positions=x0,
-                batched_colors=self._colors,
-                side="double",
-                cast_shadow=False,
-                receive_shadow=False,
+        self._bodies = scene.add_batched_meshes_simple(
+            "/fleet/bodies",
+            vertices,
+            faces,
+            batched_wxyzs=np.tile(_IDENTITY, (n, 1)),
+            batched_positions=x0,
+            batched_scales=np.ones(n),
+            batched_colors=self._colors,
+            side="double",
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        self._label_offset = np.array([0.0, 0.0, 1.6 * arm])
+        self._labels = [
+            scene.add_label(
+                f"/fleet/labels/{i}",
+                name,
+                position=_vec3(x0[i] + self._label_offset),
+                anchor="bottom-center",
+                visible=False,
             )
-            for i, name in enumerate(run.names):
-                self._labels.append(
-                    scene.add_label(
-                        f"/fleet/labels/{i}",
-                        name,
-                        position=x0[i] + self._label_offset,
-                        anchor="bottom-center",
-                        visible=self.layers["labels"],
-                    )
-                )
-            self._frames = []
-        else:
-            self._frames = []
-            for i, name in enumerate(run.names):
-                frame = scene.add_frame(f"/vehicles/{i}", show_axes=False, position=x0[i])
-                scene.add_mesh_simple(
-                    f"/vehicles/{i}/body",
-                    vertices,
-                    faces,
-                    color=tuple(int(c) for c in self._colors[i]),
-                    side="double",
-                    cast_shadow=False,
-                    receive_shadow=False,
-                )
-                self._labels.append(
-                    scene.add_label(
-                        f"/vehicles/{i}/label",
-                        name,
-                        position=self._label_offset,
-                        anchor="bottom-center",
-                        visible=self.layers["labels"],
-                    )
-                )
-                self._frames.append(frame)
+            for i, name in enumerate(run.names)
+        ]
 
         self._references = None
         if run.sim is not None:
-            self._references = scene.add_batched_axes(
+            rv, rf = geometry.sphere_mesh(0.25 * arm, rings=4, segments=8)
+            self._references = scene.add_batched_meshes_simple(
                 "/references",
-                batched_wxyzs=np.tile(_IDENTITY, (run.n_vehicles, 1)),
+                rv,
+                rf,
+                batched_wxyzs=np.tile(_IDENTITY, (n, 1)),
                 batched_positions=self._frame.x_des,
-                axes_length=1.2 * arm,
-                axes_radius=0.06 * arm,
+                batched_scales=np.ones(n),
+                batched_colors=np.stack([self._pale(i) for i in range(n)]),
+                cast_shadow=False,
+                receive_shadow=False,
                 visible=self.layers["references"],
             )
         empty = np.zeros((1, 2, 3))
@@ -382,16 +545,18 @@ class MissionViewer:
             visible=False,
         )  # fmt: skip
         self._halos = None
+        self._halo_radius = 0.0
         if run.clearance_m is not None:
             # radius E/2: two halos overlap exactly when their vehicles are closer than E
-            hv, hf = geometry.sphere_mesh(0.5 * run.clearance_m)
+            self._halo_radius = 0.5 * run.clearance_m
+            hv, hf = geometry.sphere_mesh(self._halo_radius)
             self._halos = scene.add_batched_meshes_simple(
                 "/close_halos",
                 hv,
                 hf,
-                batched_wxyzs=np.tile(_IDENTITY, (run.n_vehicles, 1)),
+                batched_wxyzs=np.tile(_IDENTITY, (n, 1)),
                 batched_positions=x0,
-                batched_scales=np.full(run.n_vehicles, _HIDDEN_SCALE),
+                batched_scales=np.full(n, _HIDDEN_SCALE),
                 batched_colors=_CLOSE_RGB,
                 opacity=0.35,
                 cast_shadow=False,
@@ -399,29 +564,35 @@ class MissionViewer:
                 visible=False,
             )
         self._trail_colors = np.broadcast_to(
-            self._colors[:, None, None, :], (run.n_vehicles, TRAIL_POINTS - 1, 2, 3)
+            self._colors[:, None, None, :], (n, TRAIL_POINTS - 1, 2, 3)
         ).reshape(-1, 2, 3)
+        self._trail_count = -1
+        self._label_visible = np.zeros(n, dtype=bool)
 
-        extent = float(max(np.max(hi - lo), 1.0))
-        self.server.initial_camera.look_at = tuple(float(c) for c in center)
-        self.server.initial_camera.position = (
-            float(center[0] - 0.7 * extent),
-            float(center[1] - 0.9 * extent),
-            float(center[2] + 0.7 * extent),
+        pose = camera.frame_sphere(
+            center, self._radius, camera.VIEWS["fit"], fov_rad=float(_DEFAULT_FOV),
+            width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1], panel_px=PANEL_PX,
+        )  # fmt: skip
+        self.server.initial_camera.look_at = pose.look_at
+        self.server.initial_camera.position = pose.position
+        self._meters_per_px = camera.meters_per_pixel(
+            float(np.linalg.norm(np.asarray(pose.position) - center)),
+            float(_DEFAULT_FOV),
+            _ASSUMED_VIEW[1],
         )
 
     def _pale(self, i: int) -> NDArray[np.uint8]:
-        """The vehicle's colour mixed with white, for its planned path."""
+        """The vehicle's colour mixed with white, for its planned path and reference."""
         return (0.55 * self._colors[i] + 0.45 * 255).astype(np.uint8)
 
     def _add_obstacles(self) -> None:
         from planner.obstacles import Box, Cylinder, Sphere
 
         scene = self.server.scene
-        color = (200, 120, 60)
+        color = (150, 130, 110)
         for k, ob in enumerate(self.run.obstacles):
             name = f"/obstacles/{k}"
-            pos = tuple(float(c) for c in ob.center)
+            pos = _vec3(ob.center)
             if isinstance(ob, Sphere):
                 scene.add_icosphere(
                     name, radius=ob.radius, color=color, opacity=0.6, position=pos, subdivisions=3
@@ -430,7 +601,7 @@ class MissionViewer:
                 scene.add_box(
                     name,
                     color=color,
-                    dimensions=tuple(float(2 * h) for h in ob.half_extents),
+                    dimensions=_vec3(2.0 * np.asarray(ob.half_extents)),
                     opacity=0.6,
                     position=pos,
                 )
@@ -439,71 +610,111 @@ class MissionViewer:
                 scene.add_mesh_simple(name, v, f, color=color, opacity=0.6, position=pos)
 
     # ------------------------------------------------------------------ per frame
-    def _set_segments(self, handle: Any, points: NDArray, colors: Any, show: bool) -> None:
+    def _set_segments(self, handle: Any, points: NDArray[Any], show: bool) -> None:
         if show and len(points):
             handle.points = points
-            if not isinstance(colors, tuple):
-                handle.colors = colors
             handle.visible = True
         elif handle.visible:
             handle.visible = False
+
+    def _screen_scale(self) -> float:
+        """Body scale: the user's factor, at least MIN_ARM_PX on the most zoomed-out tab."""
+        floor = MIN_ARM_PX * self._meters_per_px / self._arm
+        return float(max(self._size, floor))
+
+    def _update_labels(self, frame: timeline.Frame) -> None:
+        n = self.run.n_vehicles
+        show = np.zeros(n, dtype=bool)
+        if self.layers["labels"]:
+            close: list[int] = []
+            if len(frame.close):  # the closest pair first
+                gap = np.linalg.norm(
+                    frame.x[frame.close[:, 0]] - frame.x[frame.close[:, 1]], axis=1
+                )
+                close = frame.close[np.argsort(gap)].ravel().tolist()
+            first = [self._follow] if self._follow is not None else []
+            order = np.array(list(dict.fromkeys([*first, *close, *range(n)])), dtype=np.intp)
+            spacing = LABEL_SPACING_PX * max(self._meters_per_px, 1e-9)
+            show = thin_labels(frame.x, spacing, order)
+        for i, label in enumerate(self._labels):
+            if show[i]:
+                label.position = _vec3(frame.x[i] + self._label_offset * self._scale)
+            if show[i] != self._label_visible[i]:
+                label.visible = bool(show[i])
+        self._label_visible = show
 
     def _render(self, t: float, *, force_plots: bool = False) -> None:
         """Send the scene at mission time t to every client."""
         with self._lock:
             run = self.run
             frame = timeline.frame_at(run, t)
+            n = run.n_vehicles
+            scale = self._screen_scale()
             with self.server.atomic():
-                if self.batched:
-                    self._bodies.batched_positions = frame.x
-                    if self._oriented:
-                        self._bodies.batched_wxyzs = frame.wxyz
-                    if self.layers["labels"]:
-                        for i, label in enumerate(self._labels):
-                            label.position = frame.x[i] + self._label_offset
-                else:
-                    for i, handle in enumerate(self._frames):
-                        handle.position = frame.x[i]
-                        if self._oriented:
-                            handle.wxyz = frame.wxyz[i]
+                self._bodies.batched_positions = frame.x.astype(np.float32)
+                if self._oriented:
+                    self._bodies.batched_wxyzs = frame.wxyz.astype(np.float32)
+                if scale != self._scale:
+                    self._scale = scale
+                    self._bodies.batched_scales = np.full(n, scale)
+                    if self._references is not None:
+                        self._references.batched_scales = np.full(n, scale)
+                self._update_labels(frame)
                 if self._references is not None:
                     if self.layers["references"]:
-                        self._references.batched_positions = frame.x_des
-                    self._references.visible = self.layers["references"]
-                self._paths.visible = self.layers["paths"]
+                        self._references.batched_positions = frame.x_des.astype(np.float32)
+                    if self._references.visible != self.layers["references"]:
+                        self._references.visible = self.layers["references"]
+                if self._paths.visible != self.layers["paths"]:
+                    self._paths.visible = self.layers["paths"]
                 if self.layers["trails"]:
                     times = np.linspace(max(0.0, frame.t - TRAIL_S), frame.t, TRAIL_POINTS)
                     trail = timeline.positions_at(run, times)  # (m, n, 3)
                     segs = geometry.polyline_segments(np.swapaxes(trail, 0, 1)).reshape(-1, 2, 3)
-                    self._set_segments(self._trails, segs, self._trail_colors, True)
+                    if self._trail_count != len(segs):
+                        self._trails.colors = self._trail_colors
+                        self._trail_count = len(segs)
+                    self._set_segments(self._trails, segs.astype(np.float32), True)
                 else:
-                    self._set_segments(self._trails, np.empty((0, 2, 3)), None, False)
+                    self._set_segments(self._trails, np.empty((0, 2, 3)), False)
                 x = frame.x
                 self._set_segments(
                     self._links,
                     np.stack([x[frame.links[:, 0]], x[frame.links[:, 1]]], axis=1),
-                    _LINK_RGB,
                     self.layers["links"],
                 )
                 self._set_segments(
                     self._close,
                     np.stack([x[frame.close[:, 0]], x[frame.close[:, 1]]], axis=1),
-                    _CLOSE_RGB,
                     True,
                 )
                 if self._halos is not None:
                     if len(frame.close):
-                        scales = np.full(run.n_vehicles, _HIDDEN_SCALE)
-                        scales[np.unique(frame.close)] = 1.0
-                        self._halos.batched_positions = x
+                        # a halo stays at least MIN_HALO_PX in radius however far the camera
+                        grow = max(1.0, MIN_HALO_PX * self._meters_per_px / self._halo_radius)
+                        scales = np.full(n, _HIDDEN_SCALE)
+                        scales[np.unique(frame.close)] = grow
+                        self._halos.batched_positions = x.astype(np.float32)
                         self._halos.batched_scales = scales
                         self._halos.visible = True
                     elif self._halos.visible:
                         self._halos.visible = False
+                if self._follow is not None:
+                    self._follow_camera(x[self._follow])
             self._frame = frame
             self._time = frame.t
             self.frames_rendered += 1
             self._update_plots(force=force_plots)
+
+    def _follow_camera(self, target: NDArray[np.float64]) -> None:
+        for c in self.server.get_clients().values():
+            try:
+                offset = np.asarray(c.camera.position) - np.asarray(c.camera.look_at)
+            except Exception:  # a tab that has not reported its camera yet
+                continue
+            with c.atomic():
+                c.camera.position = _vec3(target + offset)  # carries look_at along
+                c.camera.look_at = _vec3(target)
 
     def _update_plots(self, force: bool) -> None:
         if self.gui is None or self._plot_time == self._time:
@@ -515,41 +726,125 @@ class MissionViewer:
         self._plot_time = self._time
         self.gui.mark_time(self._time, self._frame)
 
+    def readout(self, frame: timeline.Frame | None = None) -> str:
+        """The readout of an instant (the current one by default), as markdown."""
+        frame = self._frame if frame is None else frame
+        run = self.run
+        parts = [f"t = {frame.t:.2f} s"]
+        if run.n_vehicles > 1:
+            d = _pair_distances(frame.x)
+            i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+            e = run.clearance_m
+            rel = "" if e is None else (f" < E = {e:g} m" if d[i, j] < e else f", E = {e:g} m")
+            parts.append(f"closest {run.names[i]}-{run.names[j]} {d[i, j]:.2f} m{rel}")
+        if run.sim is not None:
+            k = int(
+                np.clip(
+                    np.searchsorted(run.sim.t, frame.t, side="right") - 1, 0, len(run.sim.t) - 1
+                )
+            )
+            parts.append(f"{len(frame.links)} links")
+            parts.append(f"gamma spread {float(np.ptp(run.sim.gamma[k])):.3f} s")
+        text = " · ".join(parts)
+        if len(frame.close):
+            d = np.linalg.norm(frame.x[frame.close[:, 0]] - frame.x[frame.close[:, 1]], axis=1)
+            order = np.argsort(d)[:READOUT_PAIRS]
+            names = ", ".join(
+                f"{run.names[frame.close[k, 0]]}-{run.names[frame.close[k, 1]]} {d[k]:.2f} m"
+                for k in order
+            )
+            more = f" (+{len(d) - READOUT_PAIRS} more)" if len(d) > READOUT_PAIRS else ""
+            text += (
+                f'<br><span style="color:{VIOLATION_HEX}"><b>{len(d)} pair(s) closer than E:'
+                f"</b> {names}{more}</span>"
+            )
+        return text
 
-class _Gui:
-    """The control panel: playback, layer toggles, readout and plots."""
+
+def _pair_distances(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """||x_i - x_j|| for every pair, with the diagonal at +inf, shape (n, n), m."""
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    return d
+
+
+class _Panel:
+    """The control panel: playback, readout, verdict, view, layer toggles and charts."""
 
     def __init__(self, viewer: MissionViewer) -> None:
+        from viser import Icon
+
         self.viewer = viewer
         run = viewer.run
         gui = viewer.server.gui
         gui.configure_theme(control_width="large")
-        source = "simulation (sim.npz)" if run.sim is not None else "plan only, nominal pace"
+        gui.set_panel_label(run.mission_name)
+        gui.add_html(pagescript.live_page_html(f"{run.mission_name} - fleetsync view"))
+        source = "simulation (sim.npz)" if run.sim is not None else "the plan at nominal pace"
         gui.add_markdown(
             f"**{run.mission_name}**: {run.n_vehicles} vehicles, {run.duration_s:.2f} s, "
             f"from {source}"
         )
+        self.verdict = gui.add_html(_verdict_html(run)) if run.verdict is not None else None
         with gui.add_folder("Playback"):
-            self.play = gui.add_button("Play", icon="player-play")
-            dt = float(np.min(np.diff(viewer._times))) if len(viewer._times) > 1 else 0.01
+            self.play = gui.add_button("Play", icon=Icon.PLAYER_PLAY)
+            self.steps = gui.add_button_group("step", ("Start", "Back", "Step", "End"))
+            times = viewer._times
+            dt = float(np.min(np.diff(times))) if len(times) > 1 else 0.01
             step = float(max(1e-3, round(dt, 3)))
-            self.time = gui.add_slider("time (s)", 0.0, run.duration_s, step, 0.0)
+            marks = tuple((round(t0, 3), "") for t0, _, _ in viewer.intervals[:12])
+            self.time = gui.add_slider(
+                "time (s)", 0.0, run.duration_s, step, 0.0, marks=marks or None
+            )
+            if viewer.intervals:
+                gui.add_html(_strip_html(viewer.intervals, run.duration_s))
+            self.readout = gui.add_html("")
+            self.closest = gui.add_button(
+                "Go to closest approach", icon=Icon.TARGET, disabled=viewer.separation is None
+            )
             self.speed = gui.add_slider("speed (x)", 0.1, 10.0, 0.1, 1.0)
-            self.readout = gui.add_markdown("")
+            self.loop = gui.add_checkbox("loop", False)
+        with gui.add_folder("View"):
+            self.views = gui.add_button_group("camera", ("Fit", "Top", "Side"))
+            self.follow = gui.add_dropdown("follow", ("none", *run.names), initial_value="none")
+            self.size = gui.add_slider("vehicle size (x)", 0.25, 8.0, 0.25, 1.0)
         with gui.add_folder("Layers"):
-            self.toggles = {}
+            self.toggles: dict[str, Any] = {}
             for layer in LAYERS:
                 if layer == "references" and run.sim is None:
                     continue
                 self.toggles[layer] = gui.add_checkbox(layer, viewer.layers[layer])
         with gui.add_folder("Plots"):
-            self.plots = _Plots(viewer)
+            self.plots = Charts(
+                gui,
+                run,
+                viewer._times,
+                [_hex(c) for c in viewer._colors],
+                [(t0, t1) for t0, t1, _ in viewer.intervals],
+                viewer.separation,
+            )
 
         self.play.on_click(lambda _: self._toggle_play())
+        self.steps.on_click(lambda event: self._step(str(event.target.value)))
         self.time.on_update(lambda _: viewer._render(float(self.time.value)))
+        self.closest.on_click(lambda _: self._go_to_closest())
         self.speed.on_update(lambda _: setattr(viewer, "speed", float(self.speed.value)))
+        self.loop.on_update(lambda _: setattr(viewer, "loop", bool(self.loop.value)))
+        self.views.on_click(
+            lambda event: viewer.set_view(str(event.target.value).lower(), event.client)
+        )
+        self.follow.on_update(
+            lambda _: viewer.follow(None if self.follow.value == "none" else str(self.follow.value))
+        )
+        self.size.on_update(lambda _: viewer.set_vehicle_size(float(self.size.value)))
         for layer, box in self.toggles.items():
-            box.on_update(lambda _, layer=layer, box=box: viewer.set_layer(layer, box.value))
+            box.on_update(self._toggle_handler(layer, box))
+
+    def _toggle_handler(self, layer: str, box: Any) -> Callable[[Any], None]:
+        return lambda _: self.viewer.set_layer(layer, bool(box.value))
+
+    def _go_to_closest(self) -> None:
+        self.viewer.go_to_closest_approach()
 
     def _toggle_play(self) -> None:
         if self.viewer.playing:
@@ -557,141 +852,80 @@ class _Gui:
         else:
             self.viewer.play()
 
+    def _step(self, which: str) -> None:
+        v = self.viewer
+        if which == "Start":
+            v.pause()
+            v.seek(0.0)
+        elif which == "End":
+            v.pause()
+            v.seek(v.duration_s)
+        else:
+            v.step(1 if which == "Step" else -1)
+
     def show_playing(self, playing: bool) -> None:
+        from viser import Icon
+
         self.play.label = "Pause" if playing else "Play"
-        self.play.icon = "player-pause" if playing else "player-play"
+        self.play.icon = Icon.PLAYER_PAUSE if playing else Icon.PLAYER_PLAY
 
     def mark_time(self, t: float, frame: timeline.Frame) -> None:
-        run = self.viewer.run
-        parts = [f"t = {t:.2f} s"]
-        if run.n_vehicles > 1:
-            d = timeline.min_separation(frame.x[None])[0]
-            e = f" (E = {run.clearance_m:g} m)" if run.clearance_m is not None else ""
-            parts.append(f"min separation {d:.2f} m{e}")
-        if run.sim is not None:
-            k = int(np.clip(np.searchsorted(run.sim.t, t, side="right") - 1, 0, len(run.sim.t) - 1))
-            spread = float(np.ptp(run.sim.gamma[k]))
-            parts.append(f"{len(frame.links)} links")
-            parts.append(f"gamma spread {spread:.3f} s")
-        if len(frame.close):
-            parts.append(f"**{len(frame.close)} pair(s) closer than E**")
-        self.readout.content = " · ".join(parts)
+        self.readout.content = f'<div style="font-size:0.85em">{self.viewer.readout(frame)}</div>'
         self.plots.mark(t)
 
 
-class _Plots:
-    """uPlot charts with a vertical marker at the current time."""
+def _verdict_html(run: RunData) -> str:
+    """The flight verdict as a short list: each check, its worst value against the limit."""
+    import html
 
-    def __init__(self, viewer: MissionViewer) -> None:
-        from viser import uplot
+    verdict = run.verdict
+    assert verdict is not None
+    failed = [c for c in verdict.checks if not c.ok]
+    head = (
+        "<b>Flight verdict: all limits kept</b>"
+        if verdict.ok
+        else f'<b style="color:{VIOLATION_HEX}">Flight verdict: {len(failed)} of '
+        f"{len(verdict.checks)} checks failed</b>"
+    )
+    rows = []
+    for c in verdict.checks:
+        mark = "&#10003;" if c.ok else f'<span style="color:{VIOLATION_HEX}">&#10007;</span>'
+        value = ""
+        if c.worst is not None:
+            limit = "" if c.limit is None else f" (limit {c.limit:.4g} {html.escape(c.unit)})"
+            value = f": {c.worst:.4g} {html.escape(c.unit)}{limit}"
+        where = ""
+        if not c.ok and (c.vehicles or c.t_s is not None):
+            who = ", ".join(c.vehicles[:4]) + (" ..." if len(c.vehicles) > 4 else "")
+            at = "" if c.t_s is None else f" at t = {c.t_s:.2f} s"
+            where = f" - {html.escape(who)}{at}"
+        rows.append(f"<li>{mark} {html.escape(c.label)}{value}{where}</li>")
+    return (
+        f'<div style="font-size:0.85em">{head}'
+        f'<ul style="margin:2px 0 0 0;padding-left:1.2em">{"".join(rows)}</ul></div>'
+    )
 
-        self._uplot = uplot
-        run = viewer.run
-        gui = viewer.server.gui
-        times = viewer._times
-        idx = timeline.plot_indices(len(times), PLOT_POINTS)
-        self.x = times[idx]
-        self.charts: list[tuple[Any, tuple[NDArray, ...], list[Any], float, float]] = []
-        colors = [_hex(c) for c in viewer._colors]
 
-        if run.sim is not None:
-            gamma, gamma_dot = run.sim.gamma[idx], run.sim.gamma_dot[idx]
-        else:
-            gamma = np.repeat(np.clip(self.x, 0.0, None)[:, None], run.n_vehicles, axis=1)
-            gamma_dot = np.ones_like(gamma)
-        self._add_fleet_chart(gui, "gamma_i(t) (s)", gamma, run.names, colors)
-        self._add_fleet_chart(gui, "gamma_dot_i(t)", gamma_dot, run.names, colors)
+def _strip_html(intervals: list[tuple[float, float, str]], duration_s: float) -> str:
+    """A bar as wide as the time slider with the flagged intervals in red."""
+    import html
 
-        self.mu_note = None
-        if run.sim is not None and run.n_vehicles >= 2:
-            mu, note = self._mu_hat(run)
-            if mu is not None:
-                self._add_chart(
-                    gui,
-                    f"mu_hat(t), T = {run.qos_window_s:g} s{note}",
-                    (mu[idx],),
-                    [{"label": "mu_hat", "stroke": "#3060c0", "width": 1.5}],
-                )
-            else:
-                self.mu_note = note
-                gui.add_markdown(f"mu_hat(t): {note}")
-
-        if run.n_vehicles >= 2:
-            positions = run.sim.x if run.sim is not None else timeline.positions_at(run, times)
-            dmin = timeline.min_separation(positions)
-            # the smallest value in each plotted bin, so that no close approach is hidden
-            bins = np.minimum.reduceat(dmin, idx) if len(idx) < len(dmin) else dmin
-            cols: tuple[NDArray, ...] = (bins,)
-            series = [{"label": "min ||x_i - x_j|| (m)", "stroke": "#202020", "width": 1.5}]
-            if run.clearance_m is not None:
-                cols = (bins, np.full_like(bins, run.clearance_m))
-                series.append({"label": "E", "stroke": "#e01414", "width": 1.0, "dash": [6, 4]})
-            self._add_chart(gui, "minimum separation (m)", cols, series)
-
-    def _mu_hat(self, run: RunData) -> tuple[NDArray | None, str]:
-        from coordination.qos import mu_hat
-
-        sim = run.sim
-        assert sim is not None
-        k, n = sim.adjacency.shape[:2]
-        stride = int(np.ceil(k * n * n / MU_HAT_BUDGET))
-        sub = np.arange(0, k, stride)
-        if sub[-1] != k - 1:
-            sub = np.append(sub, k - 1)
-        note = f" (log subsampled by {stride})" if stride > 1 else ""
-        try:
-            mu_sub = mu_hat(sim.t[sub], sim.adjacency[sub], run.qos_window_s)
-        except ValueError as exc:
-            return None, f"not shown: {exc}"
-        return np.interp(sim.t, sim.t[sub], mu_sub, left=np.nan), note
-
-    def _add_fleet_chart(self, gui: Any, title: str, values: NDArray, names, colors) -> None:
-        if values.shape[1] <= PLOT_SERIES_MAX:
-            cols = tuple(values[:, i] for i in range(values.shape[1]))
-            series = [
-                {"label": name, "stroke": colors[i], "width": 1.2} for i, name in enumerate(names)
-            ]
-        else:
-            cols = (values.min(axis=1), values.mean(axis=1), values.max(axis=1))
-            series = [
-                {"label": "min", "stroke": "#5080c0", "width": 1.0},
-                {"label": "mean", "stroke": "#202020", "width": 1.5},
-                {"label": "max", "stroke": "#c05050", "width": 1.0},
-            ]
-            title = f"{title}, min / mean / max over {values.shape[1]} vehicles"
-        self._add_chart(gui, title, cols, series)
-
-    def _add_chart(self, gui: Any, title: str, cols: tuple[NDArray, ...], series: list) -> None:
-        finite = np.concatenate([c[np.isfinite(c)] for c in cols] + [np.zeros(0)])
-        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-        pad = 0.05 * max(hi - lo, 1e-6)
-        lo, hi = lo - pad, hi + pad
-        all_series = [
-            {"label": "t (s)"},
-            *series,
-            {"label": "now", "stroke": "#000000", "width": 1.0, "points": {"show": False}},
-        ]
-        data = (self.x, *cols, self._marker(float(self.x[0]), lo, hi))
-        handle = gui.add_uplot(
-            data,
-            tuple(all_series),
-            title=title,
-            scales={"x": {"time": False}, "y": {"range": [lo, hi]}},
-            legend={"show": len(series) <= 4},
-            aspect=1.6,
+    spans = []
+    for t0, t1, what in intervals:
+        left = 100.0 * t0 / max(duration_s, 1e-9)
+        width = 100.0 * max(t1 - t0, 0.0) / max(duration_s, 1e-9)
+        spans.append(
+            f'<div title="{html.escape(what)}: {t0:.2f}-{t1:.2f} s" style="position:absolute;'
+            f"left:{left:.3f}%;width:max({width:.3f}%,3px);top:0;bottom:0;"
+            f'background:{VIOLATION_HEX}"></div>'
         )
-        self.charts.append((handle, (self.x, *cols), all_series, lo, hi))
-
-    def _marker(self, t: float, lo: float, hi: float) -> NDArray:
-        """A near-vertical segment at t: the two samples around t go from lo to hi."""
-        col = np.full(self.x.shape, np.nan)
-        k = int(np.clip(np.searchsorted(self.x, t), 1, len(self.x) - 1))
-        col[k - 1], col[k] = lo, hi
-        return col
-
-    def mark(self, t: float) -> None:
-        for handle, data, _, lo, hi in self.charts:
-            handle.data = (*data, self._marker(t, lo, hi))
+    legend = html.escape(", ".join(sorted({w for _, _, w in intervals})))
+    return (
+        '<div style="padding:0 0.75em">'
+        '<div style="position:relative;height:8px;background:#e6e6e6;border-radius:2px">'
+        f'{"".join(spans)}</div><div style="font-size:0.75em;color:#555">flagged: '
+        f"{legend} ({len(intervals)} interval(s))</div></div>"
+    )
 
 
 def open_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
@@ -717,7 +951,6 @@ def build_scene(
     run: RunData,
     *,
     gui: bool = True,
-    batched: bool | None = None,
     layers: dict[str, bool] | None = None,
     environment_map: bool = False,
 ) -> MissionViewer:
@@ -730,8 +963,6 @@ def build_scene(
         From :func:`web.rundata.load_run`.
     gui : bool
         Add the control panel and plots (the HTML export has no use for them).
-    batched : bool or None
-        Draw the fleet as one batched mesh; None decides by size (> BATCH_THRESHOLD).
     layers : dict or None
         Initial visibility of "paths", "links", "labels", "trails", "references".
     environment_map : bool
@@ -746,7 +977,7 @@ def build_scene(
     if not environment_map:
         server.scene.configure_environment_map(None)
         server.scene.configure_default_lights(cast_shadow=False)
-    return MissionViewer(server, run, gui=gui, batched=batched, layers=layers)
+    return MissionViewer(server, run, gui=gui, layers=layers)
 
 
 def serve(

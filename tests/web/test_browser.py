@@ -1,10 +1,12 @@
-"""The viewer in a real headless Chromium: connect, play, seek, toggle, reconnect, export."""
+"""The viewer in a real headless Chromium: connect, play, seek, toggle, reconnect, keys, the
+closest-approach control, the shipped examples, and the exported file (offline, paused)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from tests.conftest import EXAMPLES
 from tests.web import runs
 from tests.web.conftest import changed_fraction, non_blank_fraction, wait_until
 from web.export import export_html
@@ -21,7 +23,7 @@ def run_dir(tmp_path_factory):
 def live(browser, run_dir):
     """A served run with its playback loop, and one connected page."""
     server = open_server("127.0.0.1", 0)
-    viewer = build_scene(server, load_run(run_dir), environment_map=False)
+    viewer = build_scene(server, load_run(run_dir))
     viewer.start()
     page = browser.new_page(viewport={"width": 1280, "height": 800})
     page.goto(f"http://127.0.0.1:{server.get_port()}")
@@ -86,19 +88,125 @@ def test_a_reloaded_page_gets_the_current_time(live):
     wait_until(lambda: slider.get_attribute("aria-valuenow") == "4.5", what="the replayed time")
 
 
-def test_the_exported_html_animates_from_a_file_url(browser, run_dir, tmp_path):
-    out = export_html(run_dir, tmp_path / "mission.html", fps=10, environment_map=False)
-    assert out.read_text(encoding="utf-8").lstrip().lower().startswith("<!doctype html")
+def test_the_page_title_is_the_mission_name(live):
+    _, _, page = live
+    wait_until(lambda: page.title().startswith("crossing"), what="the page title")
+
+
+def test_keys_play_step_and_jump_to_the_ends(live):
+    _, viewer, page = live
+    viewer.pause()
+    viewer.seek(1.0)
+    page.mouse.click(200, 300)  # away from the slider, which keeps its own keys
+    page.keyboard.press("ArrowRight")
+    wait_until(lambda: viewer.time == pytest.approx(1.01), what="a step forward")
+    page.keyboard.press("ArrowLeft")
+    wait_until(lambda: viewer.time == pytest.approx(1.0), what="a step back")
+    page.keyboard.press("End")
+    wait_until(lambda: viewer.time == viewer.duration_s, what="End")
+    page.keyboard.press("Home")
+    wait_until(lambda: viewer.time == 0.0, what="Home")
+    page.keyboard.press("Space")
+    wait_until(lambda: viewer.playing, what="space to play")
+    page.keyboard.press("Space")
+    wait_until(lambda: not viewer.playing, what="space to pause")
+
+
+def test_the_closest_approach_control_moves_time_to_the_worst_pair(live):
+    _, viewer, page = live
+    run = viewer.run
+    viewer.seek(0.2)
+    d01 = np.linalg.norm(run.sim.x[:, 0] - run.sim.x[:, 1], axis=1)
+    k = int(np.argmin(d01))
+    page.get_by_role("button", name="Go to closest approach").click()
+    wait_until(lambda: viewer.time == pytest.approx(run.sim.t[k]), what="the closest approach")
+    readout = page.get_by_text("closest uav1-uav2")
+    wait_until(
+        lambda: f"{d01[k]:.2f} m < E" in (readout.first.text_content() or ""), what="readout"
+    )
+    assert page.get_by_text("1 pair(s) closer than E").count() == 1
+
+
+def _plan_folder(example, folder):
+    import io
+
+    from rich.console import Console
+
+    from mission.commands import command_plan
+
+    command_plan(example, folder, False, Console(file=io.StringIO()))
+    return folder
+
+
+@pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_example_views_live_and_exports(browser, tmp_path, example):
+    folder = _plan_folder(example, tmp_path / "run")
+    server = open_server("127.0.0.1", 0)
+    viewer = build_scene(server, load_run(folder))
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    try:
+        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        wait_until(server.get_clients, what="the page's websocket")
+        next(iter(server.get_clients().values())).get_render(64, 64, timeout=60)
+        viewer.seek(0.5 * viewer.duration_s)
+        page.wait_for_timeout(500)
+        assert non_blank_fraction(page.locator("canvas").first.screenshot()) > 0.02
+    finally:
+        page.close()
+        close_server(server)
+    out = export_html(folder, tmp_path / "m.html", fps=2)
+    assert f"<title>{example.stem}</title>" in out.read_text(encoding="utf-8")
+
+
+def test_links_default_off_at_64_vehicles_in_the_page(browser):
+    from bench.view import ring_run
+
+    server = open_server("127.0.0.1", 0)
+    viewer = build_scene(server, ring_run(64))
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    try:
+        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        wait_until(server.get_clients, what="the page's websocket")
+        box = page.get_by_role("checkbox", name="links")
+        box.wait_for(timeout=60_000)
+        assert not box.is_checked()
+        viewer.seek(2.0)
+        assert not viewer._links.visible
+    finally:
+        page.close()
+        close_server(server)
+
+
+def test_the_exported_html_opens_offline_paused_at_zero_and_plays(browser, run_dir, tmp_path):
+    out = export_html(run_dir, tmp_path / "mission.html", fps=10)
+    text = out.read_text(encoding="utf-8")
+    assert text.lstrip().lower().startswith("<!doctype html")
+    assert "<title>crossing</title>" in text
     page = browser.new_page(viewport={"width": 1000, "height": 700})
+    outside: list[str] = []
+    page.on(
+        "request",
+        lambda r: None if r.url.startswith(("file:", "data:", "blob:")) else outside.append(r.url),
+    )
     try:
         page.goto(out.resolve().as_uri())
         canvas = page.locator("canvas").first
         canvas.wait_for(timeout=60_000)
-        page.wait_for_timeout(1000)
+        slider = page.locator('[role="slider"]')
+        slider.wait_for(state="attached", timeout=60_000)
+        page.wait_for_timeout(1500)
+        assert slider.get_attribute("aria-valuenow") == "0"  # paused at the start
         first = canvas.screenshot()
-        page.wait_for_timeout(2000)
-        second = canvas.screenshot()
         assert non_blank_fraction(first) > 0.02
-        assert changed_fraction(first, second) > 0.001
+        readout = page.locator("#fleetsync-readout")
+        assert (readout.text_content() or "").startswith("t = 0.00 s · closest")
+        assert "crossing" in (page.locator("#fleetsync-overlay").text_content() or "")
+        page.wait_for_timeout(1000)
+        assert changed_fraction(first, canvas.screenshot()) < 0.001  # still paused
+        page.keyboard.press("Space")  # the player's own play/pause key
+        wait_until(lambda: float(slider.get_attribute("aria-valuenow") or 0) > 1.0, what="playback")
+        assert changed_fraction(first, canvas.screenshot()) > 0.001
+        assert not (readout.text_content() or "").startswith("t = 0.00 s")
     finally:
         page.close()
+    assert outside == []

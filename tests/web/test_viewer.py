@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import colorsys
 import os
 import signal
 import subprocess
@@ -14,6 +15,8 @@ import pytest
 
 from tests.web import runs
 from tests.web.conftest import wait_until
+from web import geometry
+from web.charts import VIOLATION_HEX
 from web.errors import RunDataError
 from web.export import MAX_FRAMES, export_html, frame_times
 from web.rundata import load_run
@@ -34,11 +37,9 @@ def server():
     close_server(s)
 
 
-@pytest.mark.parametrize("batched", [False, True])
-def test_seeking_moves_every_vehicle_to_its_logged_position(server, run_dir, batched):
+def test_seeking_moves_every_vehicle_to_its_logged_position(server, run_dir):
     run = load_run(run_dir)
-    viewer = build_scene(server, run, batched=batched, environment_map=False)
-    assert viewer.batched is batched
+    viewer = build_scene(server, run)
     np.testing.assert_allclose(viewer.vehicle_positions(), run.sim.x[0], atol=1e-6)
     k = 333
     viewer.seek(float(run.sim.t[k]))
@@ -49,7 +50,7 @@ def test_seeking_moves_every_vehicle_to_its_logged_position(server, run_dir, bat
 
 
 def test_the_time_slider_drives_the_scene_and_follows_seek(server, run_dir):
-    viewer = build_scene(server, load_run(run_dir), environment_map=False)
+    viewer = build_scene(server, load_run(run_dir))
     viewer.gui.time.value = 2.5
     assert viewer.time == 2.5
     viewer.seek(4.0)
@@ -57,7 +58,7 @@ def test_the_time_slider_drives_the_scene_and_follows_seek(server, run_dir):
 
 
 def test_playback_advances_at_the_chosen_speed_and_stops_at_the_end(server, run_dir):
-    viewer = build_scene(server, load_run(run_dir), environment_map=False)
+    viewer = build_scene(server, load_run(run_dir))
     viewer.speed = 2.0
     viewer.play()
     viewer.tick(0.5)
@@ -73,7 +74,7 @@ def test_playback_advances_at_the_chosen_speed_and_stops_at_the_end(server, run_
 
 
 def test_hidden_layers_are_hidden_in_the_scene(server, run_dir):
-    viewer = build_scene(server, load_run(run_dir), environment_map=False)
+    viewer = build_scene(server, load_run(run_dir))
     viewer.seek(1.0)
     assert viewer._links.visible and viewer._trails.visible and viewer._paths.visible
     viewer.set_layer("links", False)
@@ -82,14 +83,14 @@ def test_hidden_layers_are_hidden_in_the_scene(server, run_dir):
     viewer.set_layer("labels", False)
     assert not viewer.gui.toggles["links"].value
     assert not (viewer._links.visible or viewer._trails.visible or viewer._paths.visible)
-    assert not any(label.visible for label in viewer._labels)
+    assert viewer.labels_shown() == []
     with pytest.raises(ValueError, match="layer"):
         viewer.set_layer("clouds", True)
 
 
 def test_pairs_closer_than_e_are_drawn_only_while_they_are(server, run_dir):
     run = load_run(run_dir)
-    viewer = build_scene(server, run, environment_map=False)
+    viewer = build_scene(server, run)
     k = int(np.argmin(np.linalg.norm(run.sim.x[:, 0] - run.sim.x[:, 1], axis=1)))
     viewer.seek(float(run.sim.t[k]))
     assert viewer._close.visible
@@ -102,7 +103,7 @@ def test_pairs_closer_than_e_are_drawn_only_while_they_are(server, run_dir):
 
 def test_a_plan_only_run_animates_at_nominal_pace(server, tmp_path):
     run = load_run(runs.write_run(tmp_path / "run", sim=False))
-    viewer = build_scene(server, run, environment_map=False)
+    viewer = build_scene(server, run)
     viewer.seek(runs.DURATION_S / 2)
     expected = np.stack([tr.evaluate(runs.DURATION_S / 2) for tr in run.trajectories])
     np.testing.assert_allclose(viewer.vehicle_positions(), expected, atol=1e-5)
@@ -110,15 +111,30 @@ def test_a_plan_only_run_animates_at_nominal_pace(server, tmp_path):
     assert not viewer._links.visible
 
 
-def test_plots_mark_the_current_time(server, run_dir):
-    viewer = build_scene(server, load_run(run_dir), environment_map=False)
-    assert len(viewer.gui.plots.charts) == 4  # gamma, gamma_dot, mu_hat, min separation
+def test_charts_mark_the_current_time_without_resending_their_series(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir))
+    handles = viewer.gui.plots.handles
+    # gamma, gamma_dot, mu_hat, min separation, speed, acceleration
+    assert len(handles) == 6
+    before = [h.data for h in handles]
     viewer.seek(3.0)
     viewer.pause()  # forces the marker update
-    for handle, *_ in viewer.gui.plots.charts:
-        x, marker = handle.data[0], handle.data[-1]
-        marked = x[np.isfinite(marker)]
-        assert marked.min() <= 3.0 <= marked.max()
+    for handle, data in zip(handles, before, strict=True):
+        assert handle.data is data  # the series were not sent again
+        marker = handle.axes[-1]
+        assert marker["scale"] == "x" and marker["splits"] == (3.0,)
+    assert all(h.legend["show"] for h in handles)
+
+
+def test_speed_and_acceleration_charts_are_drawn_against_the_limits(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir))
+    speed, accel = viewer.gui.plots.handles[-2:]
+    labels = [s["label"] for s in speed.series]
+    assert "v_max 6" in labels and "v_d,max 4" in labels
+    assert "a_max 4" in [s["label"] for s in accel.series]
+    # the crossing flies 20 m in 6 s: 3.33 m/s, under v_max everywhere
+    over = speed.data[labels.index("over v_max")]
+    assert np.all(np.isnan(over))
 
 
 def test_serve_prints_nothing_itself_when_given_on_ready_and_serves_the_page(run_dir, capsys):
@@ -198,8 +214,7 @@ def test_frame_times_cover_the_timeline_and_refuse_bad_rates():
         frame_times(MAX_FRAMES, 10.0)
 
 
-@pytest.mark.parametrize("batched", [False, True])
-def test_logged_attitudes_turn_the_vehicles(server, tmp_path, batched):
+def test_logged_attitudes_turn_the_vehicles(server, tmp_path):
     folder = runs.write_run(tmp_path / "run", mission=False)
     arrays = runs.sim_arrays()
     k, n = arrays["x"].shape[:2]
@@ -210,12 +225,109 @@ def test_logged_attitudes_turn_the_vehicles(server, tmp_path, batched):
     rot[..., 2, 2] = 1.0
     np.savez(folder / "sim.npz", R=rot, **arrays)
     run = load_run(folder)
-    viewer = build_scene(server, run, batched=batched, environment_map=False)
+    viewer = build_scene(server, run)
     j = 400
     viewer.seek(float(run.sim.t[j]))
-    if batched:
-        wxyz = np.asarray(viewer._bodies.batched_wxyzs, dtype=float)
-    else:
-        wxyz = np.stack([np.asarray(f.wxyz, dtype=float) for f in viewer._frames])
+    wxyz = np.asarray(viewer._bodies.batched_wxyzs, dtype=float)
     expected = np.stack([np.cos(yaw[j] / 2), 0 * yaw[j], 0 * yaw[j], np.sin(yaw[j] / 2)], axis=1)
     np.testing.assert_allclose(np.abs(np.sum(wxyz * expected, axis=1)), 1.0, atol=1e-5)
+
+
+def test_closest_approach_goes_to_the_worst_pair_and_the_readout_names_it(server, run_dir):
+    run = load_run(run_dir)
+    viewer = build_scene(server, run)
+    d01 = np.linalg.norm(run.sim.x[:, 0] - run.sim.x[:, 1], axis=1)
+    k = int(np.argmin(d01))
+    assert viewer.closest_approach()[:3] == (pytest.approx(run.sim.t[k]), "uav1", "uav2")
+    viewer.play()
+    t = viewer.go_to_closest_approach()
+    assert not viewer.playing
+    assert t == pytest.approx(run.sim.t[k]) and viewer.time == pytest.approx(t)
+    assert viewer.gui.time.value == pytest.approx(t)
+    text = viewer.gui.readout.content
+    assert f"closest uav1-uav2 {d01[k]:.2f} m < E = 1 m" in text
+    assert "1 pair(s) closer than E" in text and VIOLATION_HEX in text
+    viewer.seek(0.5)
+    viewer.pause()
+    assert VIOLATION_HEX not in viewer.gui.readout.content
+
+
+def test_intervals_below_e_are_marked_on_the_slider_and_every_chart(server, run_dir):
+    run = load_run(run_dir)
+    viewer = build_scene(server, run)
+    d = np.min(
+        [np.linalg.norm(run.sim.x[:, i] - run.sim.x[:, j], axis=1) for i, j in [(0, 1)]], axis=0
+    )
+    below = run.sim.t[d < 1.0]
+    assert len(viewer.intervals) == 1
+    t0, t1, what = viewer.intervals[0]
+    assert (t0, t1) == (pytest.approx(below[0]), pytest.approx(below[-1]))
+    assert what == "separation below E"
+    assert viewer.gui.time._marks[0].value == pytest.approx(t0, abs=1e-3)
+    for handle in viewer.gui.plots.handles:
+        flagged = handle.data[-1]
+        assert handle.series[-1]["label"] == "flagged"
+        x = handle.data[0]
+        assert np.all(np.isnan(flagged[x < t0 - 0.1])) and np.all(np.isnan(flagged[x > t1 + 0.1]))
+        assert np.any(np.isfinite(flagged))
+
+
+def test_the_flight_verdict_is_shown_and_its_intervals_marked(server, tmp_path, run_dir):
+    assert build_scene(open_server("127.0.0.1", 0), load_run(run_dir)).gui.verdict is None
+    import json
+
+    folder = runs.write_run(tmp_path / "run")
+    (folder / "metrics.json").write_text(json.dumps({"flight_verdict": runs.VERDICT}))
+    viewer = build_scene(server, load_run(folder))
+    assert (2.9, 3.1, "separation >= E") in viewer.intervals
+    html = viewer.gui.verdict.content
+    assert "Flight verdict: 1 of 2 checks failed" in html
+    assert "separation &gt;= E: 0.4 m (limit 1 m) - uav1, uav2 at t = 3.00 s" in html
+
+
+def test_nothing_but_violations_is_red(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir))
+    colors = geometry.vehicle_colors(64)
+    hue = np.array([colorsys.rgb_to_hsv(*(c / 255.0))[0] for c in colors])
+    assert np.all((hue > 0.05) & (hue < 0.93))  # no vehicle is red
+    for handle in viewer.gui.plots.handles:
+        for spec in handle.series[1:]:
+            if spec.get("stroke") == VIOLATION_HEX:
+                assert spec["label"] in ("below E", "flagged") or spec["label"].startswith("over")
+    assert viewer._references is not None  # beads in the vehicle's pale colour, not RGB axes
+    assert "batched_axes" not in type(viewer._references).__name__.lower()
+
+
+def test_links_are_off_by_default_above_16_vehicles(server):
+    from bench.view import ring_run
+
+    assert not build_scene(server, ring_run(64)).layer_visible("links")
+    assert build_scene(open_server("127.0.0.1", 0), ring_run(8)).layer_visible("links")
+
+
+def test_step_moves_one_log_sample_and_loop_starts_over(server, run_dir):
+    run = load_run(run_dir)
+    viewer = build_scene(server, run)
+    viewer.seek(float(run.sim.t[100]))
+    viewer.step(1)
+    assert viewer.time == pytest.approx(run.sim.t[101])
+    viewer.step(-3)
+    assert viewer.time == pytest.approx(run.sim.t[98])
+    viewer.loop = True
+    viewer.seek(viewer.duration_s - 0.01)
+    viewer.play()
+    viewer.tick(0.5)
+    assert viewer.playing and viewer.time < 0.5
+
+
+def test_vehicles_keep_a_minimum_size_on_screen_when_zoomed_out(server, run_dir):
+    from web.viewer import MIN_ARM_PX
+
+    viewer = build_scene(server, load_run(run_dir))
+    viewer._meters_per_px = 0.001  # close up: the user's size holds
+    viewer.set_vehicle_size(2.0)
+    assert viewer.vehicle_scale == 2.0
+    viewer._meters_per_px = 1.0  # far away: the floor
+    viewer.set_vehicle_size(1.0)
+    assert viewer.vehicle_scale * viewer._arm == pytest.approx(MIN_ARM_PX * 1.0)
+    np.testing.assert_allclose(viewer._bodies.batched_scales, viewer.vehicle_scale)

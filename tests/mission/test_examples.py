@@ -1,0 +1,92 @@
+"""Every shipped example through every command a user runs on it (issue 16).
+
+A file added to examples/ joins the matrix by being there. Each command that takes a mission
+file runs once; the commands that take a run folder (``view --export``, ``export``) reuse the
+folder of ``run``. ``simulate`` and ``run`` may exit 3 when the simulated flight breaks a
+limit (swap8 breaks E in flight, as in the paper); then every file is still written and the
+message names the failing check.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.conftest import EXAMPLES
+
+EXAMPLE_FILES = sorted(EXAMPLES.glob("*.yaml"))
+
+PLAN_FILES = ("mission.yaml", "scene.json", "plan.json", "figures/plan_paths.png")
+SIM_FILES = (*PLAN_FILES, "sim.npz", "metrics.json", "figures/sim_separation.png")
+RUN_FILES = (*SIM_FILES, "certificate.json", "report.md")
+
+
+def _ok(result, command: str, allowed=(0,)) -> None:
+    assert result.exit_code in allowed, (
+        f"`fleetsync {command}` exited {result.exit_code}\n{result.stderr[-2000:]}"
+    )
+    assert "internal error" not in result.stderr and "Traceback" not in result.stderr
+
+
+def _written(folder, names, command: str) -> None:
+    missing = [name for name in names if not (folder / name).exists()]
+    assert not missing, f"`fleetsync {command}` did not write {missing} in {folder}"
+
+
+def _failed_checks_named(result, folder, command: str) -> None:
+    """Exit 3 of a flight: the message names a failing check of the flight verdict."""
+    if result.exit_code != 3:
+        return
+    verdict = json.loads((folder / "metrics.json").read_text()).get("flight_verdict")
+    assert verdict is not None and not verdict["ok"], (
+        f"`fleetsync {command}` exited 3 without a failing flight verdict in metrics.json"
+    )
+    failing = [c for c in verdict["checks"] if not c["ok"]]
+    assert failing
+    assert any(c["label"] in result.stderr or c["key"] in result.stderr for c in failing), (
+        f"exit 3 names none of the failing checks {[c['label'] for c in failing]}: "
+        f"{result.stderr[-500:]}"
+    )
+
+
+def test_there_are_examples():
+    assert len(EXAMPLE_FILES) >= 2
+
+
+@pytest.mark.parametrize("example", EXAMPLE_FILES, ids=lambda p: p.stem)
+def test_every_command_runs_on_the_example(cli, tmp_path, example):
+    result = cli("validate", example)
+    _ok(result, "validate")
+    assert example.stem in result.stdout
+
+    plan_dir = tmp_path / "plan"
+    _ok(cli("plan", example, "-o", plan_dir), "plan")
+    _written(plan_dir, PLAN_FILES, "plan")
+
+    cert_dir = tmp_path / "certify"
+    _ok(cli("certify", example, "-o", cert_dir), "certify")
+    _written(cert_dir, ("plan.json", "certificate.json", "scene.json"), "certify")
+
+    sim_dir = tmp_path / "simulate"
+    result = cli("simulate", example, "-o", sim_dir)
+    _ok(result, "simulate", (0, 3))
+    _written(sim_dir, SIM_FILES, "simulate")
+    _failed_checks_named(result, sim_dir, "simulate")
+
+    run_dir = tmp_path / "run"
+    result = cli("run", example, "-o", run_dir)
+    _ok(result, "run", (0, 3))
+    _written(run_dir, RUN_FILES, "run")
+    _failed_checks_named(result, run_dir, "run")
+
+    html = tmp_path / f"{example.stem}.html"
+    _ok(cli("view", run_dir, "--export", html, "--fps", "4"), "view --export")
+    text = html.read_text(encoding="utf-8")
+    assert "__VISER_EMBED_DATA__" in text
+
+    names = json.loads((run_dir / "scene.json").read_text())["names"]
+    for fmt in ("crazyswarm", "csv"):
+        out = tmp_path / f"export-{fmt}"
+        _ok(cli("export", run_dir, "--format", fmt, "-o", out), f"export --format {fmt}")
+        _written(out, [f"{name}.csv" for name in names], f"export --format {fmt}")
