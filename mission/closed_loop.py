@@ -5,8 +5,9 @@ One compiled (numba) loop advances the whole fleet with a fixed step h. At t_k =
 1. each vehicle's reference and its gamma-derivatives at gamma_i(t_k), from the padded Bezier
    arrays (:func:`planner.bernstein.trajectory_state_kernel` for x_d, x_d', x_d'' in one de
    Casteljau pass, :func:`planner.bernstein.evaluate_kernel` on the derivative curves for
-   x_d''', x_d''''); outside [0, t_i*] the reference is held at the start or goal with zero
-   derivatives (the vehicle holds its goal);
+   x_d''', x_d''''); after t_i* each path goes on with the braking piece of
+   :mod:`mission.braking` (continuous position, velocity and acceleration, at most the braking
+   limit) and then holds its stopping point at rest; before 0 it holds the start;
 2. the links A(t_k) from the vehicles' actual positions (:func:`coordination.networks.
    adjacency_kernel`);
 3. alpha_i = xdot_d,i . e_x,i / (||xdot_d,i|| + delta) with xdot_d = x_d' gamma_dot
@@ -67,6 +68,7 @@ from following.quadrotor import (
 )
 from following.reference import chain_rule_kernel
 from following.tracking import FleetScratch, fleet_step_kernel
+from mission.braking import with_braking
 from planner.bernstein import elevate, evaluate_kernel, trajectory_state_kernel
 from planner.trajectory import Trajectory
 
@@ -522,6 +524,7 @@ def simulate_closed_loop(
     offsets: OffsetSchedule | None = None,
     leader: VirtualLeader | None = None,
     follower: Literal["ideal", "se3"] | SE3Follower = "ideal",
+    braking_accel_mps2: ArrayLike = 5.0,
     dt_s: float | None = None,
     log_dt_s: float = 0.01,
     chunk_s: float = 1.0,
@@ -549,6 +552,9 @@ def simulate_closed_loop(
         gamma_0(t) = t + gamma0_at_zero heard by the linked vehicles.
     follower : "ideal", "se3" or SE3Follower
         "se3" is SE3Follower() (1.5 kg class, no disturbance, no offsets).
+    braking_accel_mps2 : float or array_like (n,)
+        Braking limit A of :mod:`mission.braking` per vehicle (m/s^2): how hard the reference
+        may stop after t_i* (default 5, a_d,max of the 1.5 kg-class vehicle).
     dt_s : float, optional
         Fixed step (s); default 1e-3 for se3, 1e-2 for ideal. log_dt_s must be a multiple.
     log_dt_s : float
@@ -610,7 +616,12 @@ def simulate_closed_loop(
     leader_mask = np.zeros(n) if leader is None else leader.gain_mask()
     leader_gamma0 = 0.0 if leader is None else leader.gamma0_at_zero
 
-    paths = _pad_paths(trajectories)
+    braking = _per_vehicle(braking_accel_mps2, (n,), "braking_accel_mps2")
+    if not np.all(braking > 0):
+        raise ValueError(f"braking_accel_mps2 must be > 0, got {braking.tolist()}")
+    paths = _pad_paths(
+        [with_braking(tr, float(a)) for tr, a in zip(trajectories, braking, strict=True)]
+    )
     path = np.zeros((n, _DERIVATIVES, 3))
     reference = np.zeros((n, _DERIVATIVES, 3))
 

@@ -29,9 +29,9 @@ Arrival
     ``arrival_schedule_error_s``  max - min of (arrival_i - t_i*): 0 when every vehicle is
                                   late or early by the same amount; None unless all arrived
     ``arrival_speed_mps``         commanded speed at the last sample before arrival, per
-                                  vehicle (None if it never arrives). The reference then holds
-                                  the goal, a step to zero velocity that the peaks below leave
-                                  out: a real vehicle brakes from this speed at its goal
+                                  vehicle (None if it never arrives). The reference then
+                                  brakes to rest with continuous acceleration
+                                  (:mod:`mission.braking`); the peaks below include the braking
 Separation (Fig. 9, (26))
     ``min_separation_m``, ``min_separation_time_s``, ``min_separation_pair``
                                   least ||x_i - x_j|| over samples and pairs of the flown

@@ -204,6 +204,7 @@ def simulate_mission(
         offsets=offsets,
         leader=leader,
         follower=follow,
+        braking_accel_mps2=np.array([v.planning_limits.a_max for v in m.vehicles]),
         dt_s=step,
         log_dt_s=log_dt,
         progress=progress,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.linalg import expm
 
 from coordination.graphs import laplacian, q_matrix
@@ -19,6 +21,7 @@ from following import (
     random_disturbance,
     simulate_tracking,
 )
+from mission.braking import MIN_BRAKING_S, braking_duration, with_braking
 from mission.closed_loop import SE3Follower, simulate_closed_loop
 from planner.trajectory import bezier_trajectory, circle_trajectory
 
@@ -241,3 +244,55 @@ def test_log_grid_and_bad_input():
             simulate_closed_loop(trajs, **args)
     with pytest.raises(ValueError, match="trajectories"):
         simulate_closed_loop([], AllToAll(), duration_s=1.0)
+
+
+vector = st.lists(st.floats(-8.0, 8.0), min_size=3, max_size=3).map(np.array)
+
+
+@settings(max_examples=40, deadline=None)
+@given(v0=vector, a0=vector, limit=st.floats(0.5, 12.0))
+def test_braking_piece_continues_the_path_and_stops_within_its_bound(v0, a0, limit):
+    """After t* the reference stops: continuous x, x', x'' at t*, at rest at the end, and
+    ||x''|| at most max(A, ||a_0|| + A/2) in between (mission.braking)."""
+    assume(np.any(v0 != 0) or np.any(a0 != 0))  # at rest: test_a_path_that_ends_at_rest_...
+    t_star, end = 2.0, np.array([1.0, -2.0, 3.0])
+    # A cubic whose end has velocity v0 and acceleration a0 (Bezier end derivatives).
+    b2 = end - t_star * v0 / 3
+    b1 = 2 * b2 - end + t_star**2 * a0 / 6
+    path = bezier_trajectory(np.array([b1 - 1.0, b1, b2, end]), t_star)
+    braked = with_braking(path, limit)
+    for d in range(3):
+        np.testing.assert_allclose(braked.evaluate(t_star - 1e-9, d),
+                                   braked.evaluate(t_star + 1e-9, d), atol=1e-6)  # fmt: skip
+    t_stop = braked.duration
+    assert t_stop - t_star == pytest.approx(braking_duration(v0, a0, limit), rel=1e-12)
+    assert braking_duration(v0, a0, limit) >= MIN_BRAKING_S
+    for d in (1, 2, 3):
+        np.testing.assert_allclose(braked.evaluate(t_stop, d), 0.0, atol=1e-9)
+    accel = np.linalg.norm(braked.evaluate(np.linspace(t_star, t_stop, 2001), 2), axis=-1)
+    bound = max(limit, np.linalg.norm(a0) + limit / 2)
+    assert accel.max() <= bound * (1 + 1e-9)
+
+
+def test_a_path_that_ends_at_rest_gets_no_braking_piece():
+    rest = np.array([[0, 0, 1], [0, 0, 1], [0, 0, 1], [6, 2, 1], [6, 2, 1], [6, 2, 1.0]])
+    path = bezier_trajectory(rest, 1.2)
+    assert with_braking(path, 5.0) is path
+
+
+def test_reference_brakes_after_arrival_instead_of_stepping_to_rest():
+    """A line that ends at 3 m/s: x_des goes on past the goal and stops with the acceleration
+    the braking limit allows; its finite-difference acceleration never jumps."""
+    limit = 2.0
+    trajs = [line([0, 0, 1], [3, 0, 0], 2.0), line([0, 4, 1], [3, 0, 0], 2.0)]
+    log = simulate_closed_loop(trajs, AllToAll(), duration_s=6.0, braking_accel_mps2=limit)
+    t = log.t
+    speed = np.linalg.norm(np.gradient(log.x_des, t, axis=0), axis=-1)
+    accel = np.linalg.norm(np.gradient(np.gradient(log.x_des, t, axis=0), t, axis=0), axis=-1)
+    inner = slice(2, -2)  # np.gradient's one-sided edges
+    assert accel[inner].max() <= limit * 1.02
+    np.testing.assert_allclose(log.xdot_des[-1], 0.0, atol=1e-12)
+    assert speed[t > 1.9].max() <= 3.0 + 1e-6
+    # It stops 0.4 T v0 past the goal, T = (16/9) v0 / A.
+    overshoot = 0.4 * (16 / 9 * 3.0 / limit) * 3.0
+    np.testing.assert_allclose(log.x_des[-1, :, 0], 6.0 + overshoot, atol=1e-9)

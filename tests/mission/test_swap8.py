@@ -83,22 +83,27 @@ def test_cut_network_never_coordinates(swap8, swap8_plan):
     assert out.metrics["all_finite"]
 
 
-def test_v_c_se3_error_converges_and_alpha_keeps_vehicles_apart(swap8):
-    """Figs. 8-9: SE(3) following, disturbances, vehicles displaced from their references.
-
-    On a fixed reference plan of swap8 (tests/data/swap8_plan.json, certified minimum
+@pytest.fixture(scope="module")
+def fixed_trajectories():
+    """A fixed reference plan of swap8 (tests/data/swap8_plan.json, certified minimum
     separation 1.247 m, closest pair uav2-uav3), so that the coordination behaviour is
-    tested apart from how the planner evolves: which pair comes closest depends on the plan.
-    """
-    import json
-
+    tested apart from how the planner evolves: which pair comes closest depends on the plan."""
     from planner import Plan
     from tests.conftest import ROOT
 
     doc = json.loads((ROOT / "tests" / "data" / "swap8_plan.json").read_text())
-    trajectories = list(Plan.from_dict(doc).trajectories)
-    with_alpha = simulate_mission(swap8, trajectories, use_alpha=True)
-    without = simulate_mission(swap8, trajectories, use_alpha=False)
+    return list(Plan.from_dict(doc).trajectories)
+
+
+@pytest.fixture(scope="module")
+def v_c(swap8, fixed_trajectories):
+    return simulate_mission(swap8, fixed_trajectories, use_alpha=True)
+
+
+def test_v_c_se3_error_converges_and_alpha_keeps_vehicles_apart(swap8, fixed_trajectories, v_c):
+    """Figs. 8-9: SE(3) following, disturbances, vehicles displaced from their references."""
+    with_alpha = v_c
+    without = simulate_mission(swap8, fixed_trajectories, use_alpha=False)
     m = with_alpha.metrics
     assert m["follower"] == "se3" and m["all_finite"]
     # ||x_TC|| converges to a neighbourhood of zero and stays bounded (Fig. 8, green)
@@ -109,6 +114,24 @@ def test_v_c_se3_error_converges_and_alpha_keeps_vehicles_apart(swap8):
     assert with_alpha.log.e_x_norm[0].max() > 5.0
     # alpha makes the fleet wait for the vehicle that lags: more separation (Fig. 9)
     assert m["min_separation_m"] > without.metrics["min_separation_m"] + 0.05
+
+
+def test_v_c_vehicles_brake_after_arrival_instead_of_flipping(swap8, v_c):
+    """The goal velocity is ~5 m/s: the reference brakes within a_d,max (mission.braking), so
+    the quadrotors stay upright and at height after arrival (a step to rest flipped four of
+    them past 105 deg)."""
+    log, m = v_c.log, v_c.metrics
+    after = log.t > max(m["arrival_times_s"])
+    assert after.sum() > 100
+    tilt = np.degrees(np.arccos(np.clip(log.R[after, :, 2, 2], -1.0, 1.0)))
+    assert tilt.max() < 45.0
+    assert np.abs(log.x[after, :, 2] - 10.0).max() < 0.5
+    accel = np.linalg.norm(
+        np.gradient(np.gradient(log.x_des, log.t, axis=0), log.t, axis=0), axis=-1
+    )
+    a_d = swap8.vehicles[0].planning_limits.a_max
+    assert accel[after][1:-2].max() <= 1.2 * a_d
+    np.testing.assert_allclose(log.xdot_des[-1], 0.0, atol=1e-9)  # at rest when the run ends
 
 
 def test_example_is_the_benchmarked_swap8(swap8):

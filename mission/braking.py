@@ -1,0 +1,97 @@
+r"""What a vehicle's reference does after its path ends: a stop with continuous acceleration.
+
+A planned path x_d,i(gamma) ends at t_i* with the goal velocity v_0 = x_d'(t*) and acceleration
+a_0 = x_d''(t*) (gamma-derivatives; the commanded motion is x_d' gamma_dot and x_d'' gamma_dot^2 +
+x_d' gamma_ddot, (13)). Holding the goal from there on would step the commanded velocity from
+v_0 to 0 and flip a real vehicle (issue 14). Instead the reference goes on for sigma = gamma - t*
+in [0, T] along the quintic with Bezier control points
+
+.. math::
+    b_0 = x^*, \quad b_1 = x^* + \tfrac{T}{5} v_0, \quad
+    b_2 = b_3 = b_4 = b_5 = x^* + \tfrac{2T}{5} v_0 + \tfrac{T^2}{20} a_0,
+
+which matches position, velocity and acceleration of the path at sigma = 0 and has zero
+velocity, acceleration and jerk at sigma = T; after that the reference holds b_5 at rest. With
+s = sigma / T its velocity and acceleration are
+
+.. math::
+    x'(s) = (1 - s)^3 \bigl(v_0 + (a_0 T + 3 v_0) s\bigr), \qquad
+    x''(s) = (1 - s)^2 (1 - 4 s)\, a_0 - 12 s (1 - s)^2 \frac{v_0}{T},
+
+so, since |(1 - s)^2 (1 - 4 s)| <= 1 and 12 s (1 - s)^2 <= 16/9 on [0, 1],
+
+.. math::
+    \|x''\| \le \|a_0\| + \frac{16}{9} \frac{\|v_0\|}{T}.
+
+:func:`braking_duration` picks the shortest T for which this bound is at most
+max(A, ||a_0|| + A/2), A the braking limit (the mission passes a_d,max of (1b), the planning
+limit); that is A itself for a vehicle that arrives with ||a_0|| <= A/2, as a cruising one
+does. The vehicle stops (2 T/5) ||v_0|| + (T^2/20) ||a_0|| past its goal, along its arrival
+direction. Where the goal velocity and acceleration are both zero nothing is appended: the path
+ends at rest by construction. Every braking segment lasts at least :data:`MIN_BRAKING_S`, so
+that the jerk at its start, -(6 a_0 + 12 v_0 / T) / T, stays bounded when v_0 = 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.bernstein import elevate
+from planner.trajectory import Trajectory
+
+__all__ = ["MIN_BRAKING_S", "braking_duration", "with_braking"]
+
+MIN_BRAKING_S = 0.5
+"""Shortest braking segment (s)."""
+
+_BRAKING_DEGREE = 5
+
+
+def braking_duration(v0: NDArray[np.float64], a0: NDArray[np.float64], limit_mps2: float) -> float:
+    """T (s) of the stop from velocity v0 (m/s) and acceleration a0 (m/s^2); 0 if at rest.
+
+    The shortest T >= MIN_BRAKING_S with ||a_0|| + (16/9) ||v_0|| / T <= max(A, ||a_0|| + A/2)
+    (module docstring), A = ``limit_mps2`` > 0.
+    """
+    if not (math.isfinite(limit_mps2) and limit_mps2 > 0):
+        raise ValueError(f"limit_mps2 must be > 0, got {limit_mps2}")
+    speed = float(np.linalg.norm(v0))
+    accel = float(np.linalg.norm(a0))
+    if speed == 0.0 and accel == 0.0:
+        return 0.0
+    headroom = max(limit_mps2 - accel, 0.5 * limit_mps2)
+    return max(16.0 / 9.0 * speed / headroom, MIN_BRAKING_S)
+
+
+def with_braking(trajectory: Trajectory, limit_mps2: float) -> Trajectory:
+    """The trajectory with the braking piece of the module docstring appended after t*.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        x_d,i(gamma) on [0, t*].
+    limit_mps2 : float
+        Braking limit A (m/s^2) of :func:`braking_duration`.
+
+    Returns
+    -------
+    Trajectory
+        The same pieces (degree-elevated to at least 5, which is exact) and one more on
+        [t*, t* + T]; the trajectory itself when it ends at rest (T = 0).
+    """
+    t_end = trajectory.duration
+    x_end = trajectory.evaluate(t_end)
+    v0 = trajectory.evaluate(t_end, 1)
+    a0 = trajectory.evaluate(t_end, 2)
+    duration = braking_duration(v0, a0, limit_mps2)
+    if duration == 0.0:
+        return trajectory
+    stop = x_end + 0.4 * duration * v0 + duration**2 / 20.0 * a0
+    points = np.array([x_end, x_end + duration / 5.0 * v0, stop, stop, stop, stop])
+    degree = max(trajectory.degree, _BRAKING_DEGREE)
+    pieces = [elevate(p, degree - trajectory.degree) for p in trajectory.control_points]
+    pieces.append(elevate(points, degree - _BRAKING_DEGREE))
+    return Trajectory(np.append(trajectory.breaks, t_end + duration), np.stack(pieces))
