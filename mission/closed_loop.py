@@ -136,6 +136,9 @@ class SimulationLog:
         Links A(t) (row i: whom vehicle i hears).
     x_tc_norm : (K,)
         ||[Q (gamma - o); gamma_dot - 1]|| (Theorem 1, Fig. 8).
+    rotor_thrust_n : (K, n, 4)
+        Rotor thrusts u = B^-1 [f; M] the controller commands, before saturation (N); 0 for
+        the ideal follower.
     follower : str
         "ideal" or "se3".
     dt_s, log_dt_s : float
@@ -169,6 +172,7 @@ class SimulationLog:
     offsets: NDArray[np.float64]
     adjacency: NDArray[np.bool_]
     x_tc_norm: NDArray[np.float64]
+    rotor_thrust_n: NDArray[np.float64]
     follower: str
     dt_s: float
     log_dt_s: float
@@ -339,6 +343,7 @@ class _Log(NamedTuple):
     offsets: NDArray[np.float64]
     adjacency: NDArray[np.bool_]
     x_tc_norm: NDArray[np.float64]
+    rotor_thrust_n: NDArray[np.float64]
 
     @staticmethod
     def empty(samples: int, n: int) -> _Log:
@@ -360,6 +365,7 @@ class _Log(NamedTuple):
             offsets=np.empty((k, n)),
             adjacency=np.empty((k, n, n), dtype=np.bool_),
             x_tc_norm=np.empty(k),
+            rotor_thrust_n=np.zeros((k, n, 4)),
         )
 
 
@@ -404,6 +410,14 @@ def _log_sample(j, t, se3, coord, gamma_ddot, alpha, offsets, adjacency, vehicle
         if se3:
             for c in range(9):
                 pf2 += x_pf[i, c] * x_pf[i, c]
+            # Commanded rotor thrusts u = B^-1 [f; M], before the rotors clip them.
+            control = scr.step.control
+            b_inv = vehicles.fleet.allocation_inv
+            for r in range(4):
+                u = b_inv[i, r, 0] * control.thrust_n[i]
+                for c in range(3):
+                    u += b_inv[i, r, 1 + c] * control.moment_nm[i, c]
+                log.rotor_thrust_n[j, i, r] = u
         log.e_x_norm[j, i] = math.sqrt(ex2)
         log.x_pf_norm[j, i] = math.sqrt(pf2)
         for m in range(n):

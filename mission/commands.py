@@ -245,11 +245,29 @@ def metrics_table(metrics: dict[str, Any]) -> Table:
     return table
 
 
-def run_simulation(m: Mission, trajectories: list[Any], stages: Stages) -> Any:
+def verdict_table(verdict: dict[str, Any]) -> Table:
+    """The flight verdict (mission.verdict), one line per check: pass, or the worst case."""
+    from rich.markup import escape
+
+    ok = verdict["ok"]
+    title = "flight verdict: " + ("[green]every check passes[/]" if ok else "[red]FAILS[/]")
+    table = Table(title=title, title_justify="left", show_header=False)
+    table.add_column("check")
+    table.add_column("result")
+    table.add_column("detail")
+    for c in verdict["checks"]:
+        table.add_row(c["label"], "[green]pass[/]" if c["ok"] else "[bold red]FAIL[/]",
+                      escape(c["message"]))  # fmt: skip
+    return table
+
+
+def run_simulation(
+    m: Mission, trajectories: list[Any], stages: Stages, rho: float | None = None
+) -> Any:
     from mission.simulate import simulate_mission
 
     with stages.bar("simulate", "simulating") as update:
-        return simulate_mission(m, trajectories, progress=update)
+        return simulate_mission(m, trajectories, progress=update, rho=rho)
 
 
 def write_simulation(run: RunFolder, m: Mission, outcome: Any) -> None:
@@ -273,8 +291,11 @@ def command_simulate(mission_path: Path, out: Path | None, force: bool, console:
     write_plan(run, m, outcome)
     sim = run_simulation(m, list(outcome.plan.trajectories), stages)
     console.print(metrics_table(sim.metrics))
+    console.print(verdict_table(sim.metrics["flight_verdict"]))
     write_simulation(run, m, sim)
     console.print(f"wrote {run.path}/sim.npz, metrics.json and figures/")
+    if not sim.verdict.ok:
+        raise NotCertified(sim.verdict.summary())
 
 
 def check_array(name: str, value: np.ndarray) -> None:
@@ -485,6 +506,9 @@ def summary_table(outcome: Any, cert: Any, sim: Any) -> Table:
                 else "never coordinated")  # fmt: skip
     out.add_row("min separation in simulation", f(metrics["min_separation_m"], " m"))
     out.add_row("arrival spread", f(metrics["arrival_spread_s"], " s"))
+    failed = [c["key"] for c in metrics["flight_verdict"]["checks"] if not c["ok"]]
+    out.add_row("flight verdict", "[green]pass[/]" if not failed
+                else "[red]FAILS[/]: " + ", ".join(failed))  # fmt: skip
     return out
 
 
@@ -515,8 +539,9 @@ def command_run(
     for note in certificate_notes(cert.document):
         console.print(f"- {note}", highlight=False)
     write_certificate(run, m, cert)
-    sim = run_simulation(m, list(outcome.plan.trajectories), stages)
+    sim = run_simulation(m, list(outcome.plan.trajectories), stages, rho=rho)
     console.print(metrics_table(sim.metrics))
+    console.print(verdict_table(sim.metrics["flight_verdict"]))
     write_simulation(run, m, sim)
     report = mission_report(
         m,
@@ -535,6 +560,8 @@ def command_run(
     if not outcome.certificate.feasible:
         raise NotCertified("the plan fails its certificate: "
                            + "; ".join(outcome.certificate.violations))  # fmt: skip
+    if not sim.verdict.ok:
+        raise NotCertified(sim.verdict.summary())
 
 
 # --------------------------------------------------------------------------- sweep

@@ -117,6 +117,41 @@ def _certificate_section(cert: dict[str, Any]) -> list[str]:
     return out
 
 
+def _verdict_section(verdict: dict[str, Any] | None) -> list[str]:
+    """The flight verdict of mission.verdict: one row per check, and where checks fail."""
+    if verdict is None:
+        return []
+    rows = [
+        [c["label"], "pass" if c["ok"] else "**FAIL**", c["worst"], c["limit"], c["unit"],
+         ", ".join(c["vehicles"]) or "-", c["t_s"], c["message"]]
+        for c in verdict["checks"]
+    ]  # fmt: skip
+    out = [
+        "### Flight verdict",
+        "",
+        "The flown state against E, the obstacles, the geofence and the physical limits "
+        "(mission.verdict): "
+        + ("**every check passes**." if verdict["ok"] else "**the flight breaks a limit**."),
+        "",
+        markdown_table(
+            ["check", "result", "worst", "limit", "unit", "vehicles", "t [s]", "detail"], rows
+        ),
+        "",
+    ]
+    if verdict["intervals"]:
+        out += [
+            markdown_table(
+                ["failing check", "from t [s]", "to t [s]", "vehicles"],
+                [
+                    [i["key"], i["t_start_s"], i["t_end_s"], ", ".join(i["vehicles"])]
+                    for i in verdict["intervals"]
+                ],
+            ),
+            "",
+        ]
+    return out
+
+
 def _metrics_section(metrics: dict[str, Any]) -> list[str]:
     keys = [
         ("coordinated", "coordinated"),
@@ -141,6 +176,7 @@ def _metrics_section(metrics: dict[str, Any]) -> list[str]:
         "",
         markdown_table(["metric", "value"], [[label, metrics.get(k)] for k, label in keys]),
         "",
+        *_verdict_section(metrics.get("flight_verdict")),
         "![coordination](figures/sim_coordination.png)",
         "",
         "![QoS](figures/sim_qos.png)",

@@ -2,12 +2,14 @@
 
 :func:`simulate_mission` turns the mission's coordination, network, following and
 simulation settings into the inputs of :func:`mission.closed_loop.simulate_closed_loop`,
-runs it, and computes the metrics of :mod:`mission.metrics`.
+runs it, and computes the metrics of :mod:`mission.metrics` and the flight verdict of
+:mod:`mission.verdict` (metrics key ``flight_verdict``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -33,18 +35,27 @@ from mission.translate import (
     initial_gamma_dot,
     network_model,
     offset_schedule_arrays,
+    planner_obstacles,
 )
+from mission.verdict import FlightEnvelope, FlightVerdict, flight_verdict
 from planner.trajectory import Trajectory
 
-__all__ = ["SimulationOutcome", "quadrotor_params", "se3_follower", "simulate_mission"]
+__all__ = [
+    "SimulationOutcome",
+    "flight_envelope",
+    "quadrotor_params",
+    "se3_follower",
+    "simulate_mission",
+]
 
 
 @dataclass(frozen=True)
 class SimulationOutcome:
-    """A closed-loop run and its metrics (flat dict, SI units)."""
+    """A closed-loop run, its metrics (flat dict, SI units) and its flight verdict."""
 
     log: SimulationLog
     metrics: dict[str, Any]
+    verdict: FlightVerdict
 
 
 def quadrotor_params(model: QuadrotorModel) -> QuadrotorParams:
@@ -143,6 +154,52 @@ def simulation_step(m: Mission) -> float:
     return m.simulation.step_s or (1e-3 if m.following.type == "se3" else 1e-2)
 
 
+def _tilt_limit_deg(model: IdealModel | QuadrotorModel) -> float:
+    """arccos(m g / (4 u_max)): past it full thrust no longer holds the altitude."""
+    if not isinstance(model, QuadrotorModel):
+        return 90.0
+    p = quadrotor_params(model)
+    return math.degrees(math.acos(min(1.0, p.hover_thrust_n / (4 * p.rotor_thrust_max_n))))
+
+
+def flight_envelope(
+    m: Mission, trajectories: Sequence[Trajectory], rho: float | None = None
+) -> FlightEnvelope:
+    """What :func:`mission.verdict.flight_verdict` holds a flight of mission ``m`` to.
+
+    Rotor limits apply to the SE(3) follower only; the ground is z = 0 or the geofence floor
+    if that is lower; ``rho`` bounds the position error when given (14).
+    """
+    rotors = None
+    if m.following.type == "se3":
+        rotors = [quadrotor_params(_quadrotor_model(v.model)) for v in m.vehicles]
+    geofence = None
+    ground = 0.0
+    if m.geofence is not None:
+        geofence = (np.array(m.geofence.min, dtype=float), np.array(m.geofence.max, dtype=float))
+        ground = min(0.0, float(m.geofence.min[2]))
+    return FlightEnvelope(
+        names=tuple(m.names),
+        clearance_m=m.clearance,
+        v_min_mps=np.array([v.limits.v_min for v in m.vehicles]),
+        v_max_mps=np.array([v.limits.v_max for v in m.vehicles]),
+        a_max_mps2=np.array([v.limits.a_max for v in m.vehicles]),
+        t_final_s=np.array([tr.duration for tr in trajectories]),
+        tilt_max_deg=np.array([_tilt_limit_deg(v.model) for v in m.vehicles]),
+        rotor_thrust_min_n=None
+        if rotors is None
+        else np.array([p.rotor_thrust_min_n for p in rotors]),
+        rotor_thrust_max_n=None
+        if rotors is None
+        else np.array([p.rotor_thrust_max_n for p in rotors]),
+        obstacles=tuple(planner_obstacles(m)),
+        obstacle_clearance_m=m.planner.obstacle_clearance,
+        geofence=geofence,
+        ground_z_m=ground,
+        position_error_max_m=rho,
+    )
+
+
 def check_simulation(m: Mission, trajectories: Sequence[Trajectory]) -> None:
     """Refuse (BadInput) time settings that cannot work on these paths, before any writing."""
     check_time_settings(m, simulation_duration(m, trajectories), simulation_step(m))
@@ -156,6 +213,7 @@ def simulate_mission(
     network_type: str | None = None,
     follower: str | None = None,
     progress: Callable[[float, float], None] | None = None,
+    rho: float | None = None,
 ) -> SimulationOutcome:
     """Simulate a mission along its paths.
 
@@ -167,6 +225,8 @@ def simulate_mission(
     use_alpha, network_type, follower : optional
         Overrides of the mission's settings (the paper's ablations).
     progress : callable(t_done_s, t_total_s), optional
+    rho : float, optional
+        Path-following error bound of (14) (m) that the verdict holds the position error to.
     """
     if network_type is not None or follower is not None or use_alpha is not None:
         changes: dict[str, Any] = {}
@@ -231,11 +291,23 @@ def simulate_mission(
     metrics["within_paper_guarantee"] = bool(log.within_paper_guarantee)
     metrics["step_s"] = step
     metrics["duration_s"] = duration
-    return SimulationOutcome(log, metrics)
+    verdict = flight_verdict(
+        log.t,
+        log.x,
+        R=log.R,
+        xdot_des=log.xdot_des,
+        xddot_des=log.xddot_des,
+        gamma=log.gamma,
+        e_x_norm=log.e_x_norm,
+        rotor_thrust_n=log.rotor_thrust_n if is_se3 else None,
+        envelope=flight_envelope(m, trajectories, rho),
+    )
+    metrics["flight_verdict"] = verdict.to_dict()
+    return SimulationOutcome(log, metrics, verdict)
 
 
 def sim_arrays(m: Mission, log: SimulationLog) -> dict[str, np.ndarray]:
-    """The arrays of ``sim.npz`` (DESIGN.md), plus the extra logged signals."""
+    """The arrays of ``sim.npz``, the logged signals the viewer and the verdict read."""
     return {
         "t": log.t,
         "names": np.array(m.names),
@@ -246,6 +318,8 @@ def sim_arrays(m: Mission, log: SimulationLog) -> dict[str, np.ndarray]:
         "x_des": log.x_des,
         "v": log.v,
         "xdot_des": log.xdot_des,
+        "xddot_des": log.xddot_des,
+        "rotor_thrust_n": log.rotor_thrust_n,
         "adjacency": log.adjacency.astype(bool),
         "e_x_norm": log.e_x_norm,
         "x_pf_norm": log.x_pf_norm,

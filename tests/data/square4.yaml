@@ -15,6 +15,7 @@ geofence: {min: [-10, -10, 0], max: [10, 10, 10]}
 planner:
   degree: 6
   objective: energy
+  margin: 0.05   # E (1 + margin) planned: room for the flight, whose gammas start 0.5 s apart
   final_time: {type: fixed, value: 5.0}
 coordination: {a: 1.5, b: 3.6, delta: 3.0, initial_gamma: {a: 0.5, c: 0.2}}
 network: {type: all_to_all, qos_window_s: 1.0}

@@ -254,7 +254,8 @@ vector = st.lists(st.floats(-8.0, 8.0), min_size=3, max_size=3).map(np.array)
 def test_braking_piece_continues_the_path_and_stops_within_its_bound(v0, a0, limit):
     """After t* the reference stops: continuous x, x', x'' at t*, at rest at the end, and
     ||x''|| at most max(A, ||a_0|| + A/2) in between (mission.braking)."""
-    assume(np.any(v0 != 0) or np.any(a0 != 0))  # at rest: test_a_path_that_ends_at_rest_...
+    # at rest: test_a_path_that_ends_at_rest_...; far from it, so the cubic's end is not
+    assume(np.linalg.norm(v0) + np.linalg.norm(a0) > 1e-6)  # rounded to rest
     t_star, end = 2.0, np.array([1.0, -2.0, 3.0])
     # A cubic whose end has velocity v0 and acceleration a0 (Bezier end derivatives).
     b2 = end - t_star * v0 / 3

@@ -246,7 +246,10 @@ def test_lossy_simulate_command_is_reproducible(base, tmp_path, cli):
     runs = (tmp_path / "one", tmp_path / "two")
     for out in runs:
         r = cli("simulate", f, "-o", out)
-        assert r.exit_code == 0, r.stderr
+        # half the links drop, the fleet coordinates late and comes closer than E: exit 3,
+        # with every file written
+        verdict = json.loads((out / "metrics.json").read_text())["flight_verdict"]
+        assert r.exit_code == (0 if verdict["ok"] else 3), r.stderr
     one, two = runs
     assert json.loads((one / "metrics.json").read_text()) == json.loads(
         (two / "metrics.json").read_text()
