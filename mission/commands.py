@@ -225,7 +225,12 @@ def metrics_table(metrics: dict[str, Any]) -> Table:
     pair = metrics.get("min_separation_pair") or ["-", "-"]
     rows = [
         ("coordinated", fmt(metrics["coordinated"])),
-        ("coordination time", fmt(metrics["coordination_time_s"], " s")),
+        (
+            "coordination time",
+            "already coordinated (0 s)"
+            if metrics["already_coordinated"]
+            else fmt(metrics["coordination_time_s"], " s"),
+        ),
         ("arrival spread", fmt(metrics["arrival_spread_s"], " s")),
         ("final ||x_TC||", fmt(metrics["final_x_tc_norm"])),
         (

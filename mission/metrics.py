@@ -7,10 +7,18 @@ Coordination (law (20), Section III-A)
     ``initial_gamma_spread_s``    max_ij |e_i - e_j| at the first sample, e = gamma - o (s)
     ``peak_gamma_spread_s``       the largest spread of the run (s); the initial one unless
                                   an offset switch or a disturbance later pulls the fleet apart
-    ``coordination_threshold_s``  1 % of the peak spread, at least 1e-9 s
+    ``coordination_threshold_s``  the coordination band: 1 % of the peak spread, but at least
+                                  0.01 E / max v_max (s), the time disagreement that moves no
+                                  vehicle by more than 1 % of the clearance E along its path
+                                  (a smaller one is rounding as far as the mission is
+                                  concerned, whatever its relative size)
     ``coordination_time_s``       first sample time after which the spread stays below the
-                                  threshold to the end of the run; None if it never does
+                                  threshold to the end of the run; None if it never does;
+                                  the first sample's time (0 s) for a fleet that is already
+                                  coordinated
     ``coordinated``               whether that happened
+    ``already_coordinated``       the spread is inside the band at every sample: the fleet
+                                  never needed coordinating (coordination time 0 s)
     ``offset_switch_times_s``     times at which the desired offsets o(t) change
     ``settling_times_s``          per switch, how long the spread takes to stay below 1 % of
                                   its peak after that switch (until the next one); None for a
@@ -74,6 +82,7 @@ __all__ = [
 
 _COORDINATED_FRACTION = 0.01
 _ABS_THRESHOLD_S = 1e-9
+_CLEARANCE_FRACTION = 0.01  # the band's floor: 1 % of E at the fastest vehicle's v_max
 _PAIR_CHUNK = 2_000_000  # pair-samples per chunk of the separation scan (bounded memory)
 
 
@@ -119,14 +128,19 @@ def gamma_spread(gamma: ArrayLike, offsets: ArrayLike | None = None) -> NDArray[
 
 
 def coordination_time(
-    t: ArrayLike, spread: ArrayLike, fraction: float = _COORDINATED_FRACTION
+    t: ArrayLike,
+    spread: ArrayLike,
+    fraction: float = _COORDINATED_FRACTION,
+    floor_s: float = _ABS_THRESHOLD_S,
 ) -> tuple[float | None, float]:
-    """First sample time after which spread stays below fraction * max(spread).
+    """First sample time after which spread stays below max(fraction * max(spread), floor_s).
 
     The reference is the largest spread of the run: the initial one for a fleet that starts
     apart (Section V), and the disagreement an offset switch or a disturbance causes for a
-    fleet that starts coordinated (the flight test, Fig. 10). Returns (time or None if the
-    last sample is not below, threshold); the threshold is at least 1e-9 s.
+    fleet that starts coordinated (the flight test, Fig. 10). ``floor_s`` is the band below
+    which a spread does not matter (the metrics pass 0.01 E / v_max, module docstring); a
+    fleet inside it at every sample gives t[0]. Returns (time or None if the last sample is not
+    below, threshold); the threshold is at least 1e-9 s.
     """
     tt = np.asarray(t, dtype=np.float64)
     s = np.asarray(spread, dtype=np.float64)
@@ -135,7 +149,8 @@ def coordination_time(
     if not 0 < fraction < 1:
         raise ValueError(f"fraction must be in (0, 1), got {fraction}")
     peak = float(np.nanmax(s)) if np.any(np.isfinite(s)) else 0.0
-    threshold = max(fraction * peak, _ABS_THRESHOLD_S)  # below 1 ns is rounding, not disagreement
+    # below 1 ns is rounding, not disagreement
+    threshold = max(fraction * peak, floor_s, _ABS_THRESHOLD_S)
     below = s < threshold  # NaN (a diverged run) counts as not below
     if not below[-1]:
         return None, float(threshold)
@@ -145,7 +160,7 @@ def coordination_time(
 
 
 def settling_times(
-    t: ArrayLike, spread: ArrayLike, offsets: ArrayLike | None
+    t: ArrayLike, spread: ArrayLike, offsets: ArrayLike | None, floor_s: float = _ABS_THRESHOLD_S
 ) -> tuple[list[float], list[float | None]]:
     """Switch times of the desired offsets, and how long the fleet takes to settle after each.
 
@@ -164,7 +179,7 @@ def settling_times(
     ends = np.append(starts[1:], tt.size)
     times, settle = [], []
     for a, b in zip(starts, ends, strict=True):
-        done, _ = coordination_time(tt[a:b], s[a:b])
+        done, _ = coordination_time(tt[a:b], s[a:b], floor_s=floor_s)
         times.append(float(tt[a]))
         settle.append(None if done is None else float(done - tt[a]))
     return times, settle
@@ -332,8 +347,9 @@ def simulation_metrics(
     )
 
     spread = gamma_spread(g, off)
-    t_coord, threshold = coordination_time(tt, spread)
-    switch_times, settle = settling_times(tt, spread, off)
+    band_floor = _CLEARANCE_FRACTION * float(clearance_m) / float(vmax.max())
+    t_coord, threshold = coordination_time(tt, spread, floor_s=band_floor)
+    switch_times, settle = settling_times(tt, spread, off, floor_s=band_floor)
     xtc = x_tc_norm(g, gd, off)
 
     arrivals = _arrival_times(tt, g, tfin)
@@ -370,6 +386,7 @@ def simulation_metrics(
         "coordination_threshold_s": _f(threshold),
         "coordination_time_s": t_coord,
         "coordinated": t_coord is not None,
+        "already_coordinated": bool(np.all(spread < threshold)),
         "offset_switch_times_s": switch_times,
         "settling_times_s": settle,
         "max_gamma_spread_final": _f(spread[-1]),

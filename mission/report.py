@@ -16,11 +16,18 @@ from mission.summary import stages_description
 __all__ = ["markdown_table", "mission_report"]
 
 
+def _cell(value: Any) -> str:
+    """A table cell: a literal ``|`` would end the cell, a newline the row."""
+    text = value if isinstance(value, str) else _fmt(value)
+    return text.replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
+
+
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    """A GitHub-flavoured Markdown table."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    """A GitHub-flavoured Markdown table; ``|`` in a cell is escaped, so ``||x_TC||`` stays
+    one cell."""
+    lines = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "---|" * len(header)]
     for row in rows:
-        lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
+        lines.append("| " + " | ".join(_cell(v) for v in row) + " |")
     return "\n".join(lines)
 
 
@@ -155,6 +162,7 @@ def _verdict_section(verdict: dict[str, Any] | None) -> list[str]:
 def _metrics_section(metrics: dict[str, Any]) -> list[str]:
     keys = [
         ("coordinated", "coordinated"),
+        ("already_coordinated", "already coordinated (inside the band throughout)"),
         ("coordination_time_s", "coordination time [s]"),
         ("arrival_spread_s", "arrival spread [s]"),
         ("max_x_tc_norm", "max ||x_TC||"),

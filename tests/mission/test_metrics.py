@@ -186,3 +186,54 @@ def test_bad_input_raises() -> None:
         _run(t[::-1], gamma)
     with pytest.raises(ValueError, match="x must have shape"):
         _run(t, gamma, x=np.zeros((5, 2, 2)))
+
+
+def test_a_fleet_inside_the_band_is_already_coordinated() -> None:
+    """Spread of at most 1.3 ms over 11 s: below 0.01 E / v_max = 3.5 ms throughout, so the
+    fleet is already coordinated (0 s), not coordinated at 10.8 s by 1 % of its own jitter."""
+    t = np.arange(0.0, 11.0, 0.01)
+    jitter = 1.3e-3 * np.sin(np.outer(t, [1.0, 2.3, 3.7]) * 7.0) / 2
+    gamma = t[:, None] + jitter
+    m = _run(t, gamma, clearance_m=0.35, v_max=np.full(3, 1.0))
+    assert m["already_coordinated"] is True and m["coordinated"] is True
+    assert m["coordination_time_s"] == 0.0
+    assert m["coordination_threshold_s"] == pytest.approx(0.01 * 0.35 / 1.0)
+    # the band is set by E and v_max: for a fleet 100 times faster the jitter matters
+    fast = _run(t, gamma, clearance_m=0.35, v_max=np.full(3, 100.0))
+    assert fast["already_coordinated"] is False
+    assert fast["coordination_time_s"] is None or fast["coordination_time_s"] > 5.0
+
+
+def test_report_tables_render_every_cell(tmp_path) -> None:
+    """report.md parsed by a Markdown parser (markdown-it-py): every row has as many cells as
+    its header, and ||x_TC|| stays one cell with its value beside it."""
+    from markdown_it import MarkdownIt
+
+    from mission.loader import load_mission
+    from mission.pipeline import plan_mission
+    from mission.report import mission_report
+    from mission.simulate import simulate_mission
+    from tests.conftest import ROOT
+
+    m = load_mission(ROOT / "tests" / "data" / "square4.yaml")
+    outcome = plan_mission(m)
+    sim = simulate_mission(m, list(outcome.plan.trajectories))
+    text = mission_report(m, plan_doc=None, metrics=sim.metrics)
+    tokens = MarkdownIt("commonmark").enable("table").parse(text)
+    tables: list[list[list[str]]] = []
+    for i, tok in enumerate(tokens):
+        if tok.type == "table_open":
+            tables.append([])
+        elif tok.type == "tr_open":
+            tables[-1].append([])
+        elif tok.type == "inline" and tokens[i - 1].type in ("th_open", "td_open"):
+            # the cell's text as rendered: escapes resolved
+            tables[-1][-1].append("".join(c.content for c in tok.children or ()))
+    assert len(tables) >= 2  # metrics and flight verdict
+    for table in tables:
+        width = len(table[0])
+        assert all(len(row) == width for row in table), table
+    cells = {row[0]: row[1:] for table in tables for row in table}
+    assert "max \\|\\|x_TC\\|\\|" in text
+    assert float(cells["max ||x_TC||"][0]) == pytest.approx(sim.metrics["max_x_tc_norm"], rel=1e-3)
+    assert cells["minimum separation [m]"][0] != ""
