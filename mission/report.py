@@ -16,11 +16,18 @@ from mission.summary import stages_description
 __all__ = ["markdown_table", "mission_report"]
 
 
+def _cell(value: Any) -> str:
+    """A table cell: a literal ``|`` would end the cell, a newline the row."""
+    text = value if isinstance(value, str) else _fmt(value)
+    return text.replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
+
+
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    """A GitHub-flavoured Markdown table."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    """A GitHub-flavoured Markdown table; ``|`` in a cell is escaped, so ``||x_TC||`` stays
+    one cell."""
+    lines = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "---|" * len(header)]
     for row in rows:
-        lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
+        lines.append("| " + " | ".join(_cell(v) for v in row) + " |")
     return "\n".join(lines)
 
 
@@ -117,9 +124,45 @@ def _certificate_section(cert: dict[str, Any]) -> list[str]:
     return out
 
 
+def _verdict_section(verdict: dict[str, Any] | None) -> list[str]:
+    """The flight verdict of mission.verdict: one row per check, and where checks fail."""
+    if verdict is None:
+        return []
+    rows = [
+        [c["label"], "pass" if c["ok"] else "**FAIL**", c["worst"], c["limit"], c["unit"],
+         ", ".join(c["vehicles"]) or "-", c["t_s"], c["message"]]
+        for c in verdict["checks"]
+    ]  # fmt: skip
+    out = [
+        "### Flight verdict",
+        "",
+        "The flown state against E, the obstacles, the geofence and the physical limits "
+        "(mission.verdict): "
+        + ("**every check passes**." if verdict["ok"] else "**the flight breaks a limit**."),
+        "",
+        markdown_table(
+            ["check", "result", "worst", "limit", "unit", "vehicles", "t [s]", "detail"], rows
+        ),
+        "",
+    ]
+    if verdict["intervals"]:
+        out += [
+            markdown_table(
+                ["failing check", "from t [s]", "to t [s]", "vehicles"],
+                [
+                    [i["key"], i["t_start_s"], i["t_end_s"], ", ".join(i["vehicles"])]
+                    for i in verdict["intervals"]
+                ],
+            ),
+            "",
+        ]
+    return out
+
+
 def _metrics_section(metrics: dict[str, Any]) -> list[str]:
     keys = [
         ("coordinated", "coordinated"),
+        ("already_coordinated", "already coordinated (inside the band throughout)"),
         ("coordination_time_s", "coordination time [s]"),
         ("arrival_spread_s", "arrival spread [s]"),
         ("max_x_tc_norm", "max ||x_TC||"),
@@ -141,6 +184,7 @@ def _metrics_section(metrics: dict[str, Any]) -> list[str]:
         "",
         markdown_table(["metric", "value"], [[label, metrics.get(k)] for k, label in keys]),
         "",
+        *_verdict_section(metrics.get("flight_verdict")),
         "![coordination](figures/sim_coordination.png)",
         "",
         "![QoS](figures/sim_qos.png)",
