@@ -14,6 +14,7 @@ really are, so the certificate covers the nominal schedule only, and says so). O
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -31,7 +32,7 @@ from mission.translate import (
 from planner.trajectory import Trajectory
 from verify.certificate import Closure
 
-__all__ = ["CertifyOutcome", "certify_mission", "nominal_schedule"]
+__all__ = ["CertifyOutcome", "certify_mission", "held_to_window", "nominal_schedule"]
 
 SAMPLE_DT_S = 0.02
 
@@ -56,6 +57,33 @@ def nominal_schedule(
     positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
     adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
     return times, adjacency
+
+
+def held_to_window(
+    times: np.ndarray, adjacency: np.ndarray, window_s: float, dt_s: float = SAMPLE_DT_S
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The plan's network history, its final network held up to t = T if the plan is shorter.
+
+    mu_hat (Fig. 5) needs a full window [t - T, t]; a mission shorter than the QoS window T
+    (t* < T, e.g. a 2 m hop with T = 1 s) has none. The certificates hold the schedule's final
+    Laplacian for every t >= t* (terminal closure of
+    :meth:`verify.certificate.LaplacianSchedule.from_samples`: the adjacency sampled at
+    t_{K-2}, since the sample at t* only closes the last interval), so holding that network
+    from t* to T is the network the certificates cover, not an assumption of its own. Returns
+    (times, adjacency, held_s), held_s the length added (0 when the plan spans a window).
+    """
+    span = float(times[-1] - times[0])
+    if window_s <= span:
+        return times, adjacency, 0.0
+    count = math.ceil((window_s - span) / dt_s - 1e-9)
+    extra = times[-1] + dt_s * np.arange(1, count + 1)
+    final = adjacency[-2:-1] if adjacency.shape[0] >= 2 else adjacency[-1:]
+    held = np.repeat(final, count + 1, axis=0)
+    return (
+        np.concatenate([times, extra]),
+        np.concatenate([adjacency[:-1], held]),
+        float(extra[-1] - times[-1]),
+    )
 
 
 def _limits(m: Mission) -> Any:
@@ -106,7 +134,8 @@ def certify_mission(
     closure: Closure = "terminal"
     schedule = LaplacianSchedule.from_samples(times, adjacency, closure=closure)
     qos = mu_exact(schedule.switch_times, schedule.laplacians, window, extension="hold")
-    estimate = mu_hat(times, adjacency, window)
+    times, adjacency_held, held_s = held_to_window(times, adjacency, window)
+    estimate = mu_hat(times, adjacency_held, window)
     if rho is None and m.following.type == "ideal":
         rho = 0.0
     _, offsets = offset_schedule_arrays(m)
@@ -132,7 +161,9 @@ def certify_mission(
         "qos_mu": qos.mu,
         "qos_mu_t_s": qos.t_at,
         "qos_mu_hat_max": float(np.nanmax(estimate)) if np.isfinite(estimate).any() else None,
+        "qos_final_network_held_s": held_s,
         "schedule_intervals": len(schedule.laplacians),
+        "schedule_horizon_s": schedule.period,
         "schedule_sample_dt_s": SAMPLE_DT_S,
         "schedule_closure": closure,
         "covers": schedule.covers(),

@@ -393,6 +393,12 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
         + ("" if doc["rho"] is None else f", rho = {doc['rho']:g}"),
         f"covers: {doc['covers']}",
     ]
+    if doc.get("qos_final_network_held_s"):
+        notes.append(
+            f"the plan (t* = {doc['schedule_horizon_s']:.3g} s) is shorter than the QoS window "
+            f"T = {doc['qos_window_s']:g} s (network.qos_window_s): mu_hat holds the final network "
+            f"for {doc['qos_final_network_held_s']:.3g} s more, as the certificates do after t*"
+        )
     for r in doc["table"]:
         if not r["valid"]:
             notes.append(f"{r['source']}: {r['reason']}")
