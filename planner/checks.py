@@ -137,7 +137,7 @@ def final_check(
             Constraint.CLEARANCE,
             [p.names[i], p.names[j]],
             f"the solved plan's certified separation of {p.names[i]} and {p.names[j]} is "
-            f"{sep.lower:.6g} m near t = {sep.t_s:.3f} s, below E = {p.clearance:g} m",
+            f"{sep.lower:.9g} m near t = {sep.t_s:.3f} s, below E = {p.clearance:g} m",
             "raise settings.margin or reduce E slightly",
         )
     bounds = dynamics_bounds(points, durations, CHECK_REL_TOL)

@@ -34,7 +34,7 @@ the row count, not the graph size, sets the solve time.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
@@ -222,7 +222,6 @@ class NlpStructure:
     t_beta: FloatArray
     lb: FloatArray
     ub: FloatArray
-    block_kind: tuple[str, ...] = field(default=())
 
     def rows_of(self, b: int) -> slice:
         """Row slice of block b."""
@@ -316,7 +315,6 @@ def assemble(blocks: Sequence[Block], nz: int) -> NlpStructure:
             t_gamma.append(np.full(r1 - r0, time_term.gamma))
             t_beta.append(np.full(r1 - r0, time_term.beta))
         r0 = r1
-    kinds = [str(k[0]) for k in keys]
 
     def cat(parts: list, dtype: type = np.float64) -> NDArray:
         return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype=dtype)
@@ -353,7 +351,6 @@ def assemble(blocks: Sequence[Block], nz: int) -> NlpStructure:
         t_beta=cat(t_beta),
         lb=lb,
         ub=ub,
-        block_kind=tuple(kinds),
     )
 
 

@@ -115,7 +115,6 @@ class Layout:
         if p.geofence is not None:
             pinned = p.geofence[0] == p.geofence[1]
         self.pinned = pinned
-        self.free_axes = int(3 - pinned.sum())
         fixed = self._fixed_points()
         index = -np.ones((n, big_n + 1, 3), dtype=np.int64)
         k = 0
@@ -307,29 +306,6 @@ class Layout:
             (coo.data, (coo.row, vm.cols[coo.col])), shape=(dense.shape[0], self.nz)
         )
         return ymap, const
-
-    def pair_block(
-        self,
-        key: tuple,
-        i: int,
-        j: int,
-        piece_i: tuple[float, float] | None,
-        piece_j: tuple[float, float] | None,
-        clearance: float,
-    ) -> SquaredNormBlock:
-        """Clearance (3) on one piece of the shared time grid; None = held at the goal."""
-        big_n = self.N
-        parts = []
-        for v, piece in ((i, piece_i), (j, piece_j)):
-            if piece is None:
-                held = np.zeros((big_n + 1, big_n + 1))
-                held[:, big_n] = 1.0  # every control point at P_N, the goal
-                parts.append(self._curve(v, held))
-            else:
-                parts.append(self._curve(v, restriction(big_n, *piece)))
-        ymap = parts[0][0] - parts[1][0]
-        y0 = parts[0][1] - parts[1][1]
-        return SquaredNormBlock(key, ymap, y0, big_n, 3, 1.0 / clearance**2, 1.0, np.inf)
 
     def held_matrix(self) -> FloatArray:
         """(N+1, N+1) matrix whose rows all pick P_N: a vehicle held at its goal."""

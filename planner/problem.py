@@ -113,8 +113,6 @@ class PlannerSettings:
     margin : float
         Relative planning margin on every limit, so that the certificate (with its tolerance)
         still proves the plan feasible: E (1 + margin), v_d,max (1 - margin), ...
-    certify_tol : float
-        Width of the certified intervals of the final check (m, m/s, m/s^2).
     max_rounds : int
         Most lazy rounds (solve, certify, add constraints, re-centre the trust region).
     round_iter_cap : int
@@ -137,7 +135,6 @@ class PlannerSettings:
     detour_lift: float = 0.5
     tightness_tol: float = 0.01
     margin: float = 1e-3
-    certify_tol: float = 1e-4
     max_rounds: int = 30
     round_iter_cap: int = 15
     ipopt_max_iter: int = 1000
@@ -158,7 +155,7 @@ class PlannerSettings:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
         if not math.isfinite(self.detour_lift) or self.detour_lift < 0.0:
             raise ValueError(f"detour_lift must be finite and >= 0, got {self.detour_lift!r}")
-        for name in ("detour_factor", "certify_tol", "ipopt_tol", "max_wall_time_s"):
+        for name in ("detour_factor", "ipopt_tol", "max_wall_time_s"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0.0:
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
@@ -395,11 +392,6 @@ class PlanningProblem:
     def n(self) -> int:
         """Number of vehicles."""
         return len(self.names)
-
-    @property
-    def free_final_time(self) -> bool:
-        """True when t* is a decision variable."""
-        return self.t_final is None
 
     def durations(self, t_final: float) -> FloatArray:
         """t_i^* = t* + o_i, s, shape (n,)."""

@@ -502,3 +502,17 @@ def test_free_final_time_that_the_initial_guess_cannot_hold_is_still_planned():
     t = np.linspace(0.0, float(result.t_final[0]), DENSE)
     speed = np.linalg.norm(result.evaluate(t, derivative=1), axis=-1)
     assert speed.min() >= 8.0 and speed.max() <= 10.0
+
+
+def test_a_plan_that_breaks_E_by_rounding_is_refused_not_returned():
+    """Without a planning margin IPOPT's rows bind at E within its tolerance (1e-9), so the
+    solved curves come a hair closer than E. The planner's final check must refuse them
+    with a diagnosis that says what to change; a plan it returns always certifies."""
+    problem = swap8_problem(settings=PlannerSettings(margin=0.0))
+    try:
+        result = plan(problem)
+    except PlanningInfeasible as err:
+        assert err.constraint is Constraint.CLEARANCE
+        assert "settings.margin" in err.suggestion
+    else:
+        assert _certify(problem, result).feasible

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from fractions import Fraction
 
 import fcl
 import numpy as np
@@ -328,3 +329,29 @@ def test_trajectories_must_be_trajectories():
             clearance=1.0,
             **LOOSE,
         )
+
+
+@SETTINGS
+@given(st.integers(0, 2**32 - 1))
+def test_separation_lower_bound_is_sound_for_the_computed_curves_in_exact_arithmetic(seed):
+    """The certificate's lower bound never exceeds a distance the curves actually attain.
+
+    Two vehicles fly apart from a random start gap, so the closest approach is at t = 0,
+    where the coefficient of the squared distance is the value itself: without the
+    floating-point rounding allowance the bound is the rounded value, above the exact one
+    about half the time. The exact value comes from the control points as rationals.
+    """
+    rng = np.random.default_rng(seed)
+    start_a = rng.uniform(-50.0, 50.0, 3)
+    u = rng.normal(size=3)
+    u /= np.linalg.norm(u)
+    start_b = start_a + rng.uniform(1.0, 3.0) * u
+    duration = rng.uniform(1.0, 10.0)
+    s = np.linspace(0.0, 1.0, 6)[:, None]
+    a = bezier_trajectory(start_a - s * rng.uniform(0.5, 3.0) * duration * u, duration)
+    b = bezier_trajectory(start_b + s * rng.uniform(0.5, 3.0) * duration * u, duration)
+    cert = certify_plan([a, b], clearance=0.5, **LOOSE)
+    pa, pb = a.control_points[0][0], b.control_points[0][0]
+    exact_sq = sum((Fraction(x) - Fraction(y)) ** 2 for x, y in zip(pa, pb, strict=True))
+    assert Fraction(cert.pairs[0].lower) ** 2 <= exact_sq
+    assert cert.pairs[0].lower > 0.99 * float(np.linalg.norm(pa - pb))  # and still tight
