@@ -108,7 +108,7 @@ def _raise_dynamics(
             unit = row.constraint.unit
             raise PlanningInfeasible(
                 row.constraint,
-                [names[q] for q in bad],
+                [names[int(q)] for q in bad],
                 what.format(name=names[k])
                 + f" {row.value[k]:.6g} {unit}, limit {row.limit[k]:g} {unit}",
                 suggestion,

@@ -328,9 +328,9 @@ def violations(
                 )
     bounds = dynamics_bounds(points, durations, 1e-9)
     for row in limit_excess(bounds, p.v_min, p.v_max, p.a_max, attained=True):
-        bad = np.flatnonzero(row.amount > 1e-9)
-        if bad.size:
-            w = int(bad[np.argmax(row.amount[bad])])
+        over = np.flatnonzero(row.amount > 1e-9)
+        if over.size:
+            w = int(over[np.argmax(row.amount[over])])
             c, unit = row.constraint, row.constraint.unit
             what = "speed" if c in (Constraint.SPEED_MAX, Constraint.SPEED_MIN) else "acceleration"
             side = "drops to" if c is Constraint.SPEED_MIN else "reaches"
@@ -338,7 +338,7 @@ def violations(
                 Violation(
                     c,
                     float(row.amount[w]),
-                    tuple(int(b) for b in bad),
+                    tuple(int(b) for b in over),
                     f"the {what} of {names[w]} {side} {row.value[w]:.4g} {unit}, limit "
                     f"{row.limit[w]:g} {unit}",
                 )

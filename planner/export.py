@@ -184,11 +184,12 @@ def _positive(value: object, name: str) -> float:
 
 
 def _integer(value: object, name: str, lo: int, hi: int | None = None) -> int:
-    bad = isinstance(value, bool) or not isinstance(value, (int, np.integer))
-    if bad or value < lo or (hi is not None and value > hi):
-        span = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
-        raise ValueError(f"{name} must be an integer {span}, got {value!r}")
-    return int(value)
+    if not isinstance(value, bool) and isinstance(value, (int, np.integer)):
+        v = int(value)
+        if v >= lo and (hi is None or v <= hi):
+            return v
+    span = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
+    raise ValueError(f"{name} must be an integer {span}, got {value!r}")
 
 
 def _check_derivative(derivative: object) -> int:
@@ -265,7 +266,8 @@ def _local_monomials(bernstein: FloatArray, durations: FloatArray) -> FloatArray
 def _lobatto_inverse(degree: int) -> tuple[FloatArray, FloatArray]:
     """Chebyshev-Lobatto nodes on [0, 1] (ends included) and the inverse of their Vandermonde."""
     tau = 0.5 * (1.0 - np.cos(np.pi * np.arange(degree + 1) / degree))
-    return tau, np.linalg.inv(np.vander(tau, degree + 1, increasing=True))
+    inverse = np.linalg.inv(np.vander(tau, degree + 1, increasing=True)).astype(np.float64)
+    return tau, inverse
 
 
 def _yaw_values(yaw: Callable[[FloatArray], ArrayLike], t: FloatArray) -> FloatArray:

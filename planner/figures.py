@@ -69,10 +69,18 @@ def paths_figure(
         ax.plot(*x[i, -1, :2], "s", color=colors[i], ms=5)
         if n <= _LABELLED:
             ax.annotate(
-                f"IC{i + 1}", x[i, 0, :2], textcoords="offset points", xytext=(4, 4), fontsize=7
+                f"IC{i + 1}",
+                (x[i, 0, 0], x[i, 0, 1]),
+                textcoords="offset points",
+                xytext=(4, 4),
+                fontsize=7,
             )
             ax.annotate(
-                f"FC{i + 1}", x[i, -1, :2], textcoords="offset points", xytext=(4, -10), fontsize=7
+                f"FC{i + 1}",
+                (x[i, -1, 0], x[i, -1, 1]),
+                textcoords="offset points",
+                xytext=(4, -10),
+                fontsize=7,
             )
     if flown is not None:
         f = np.asarray(flown, dtype=np.float64)

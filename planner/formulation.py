@@ -252,8 +252,9 @@ class Layout:
 
     def t_final(self, z: FloatArray) -> float:
         """t*, s, at z."""
-        if not self.free_time:
-            return float(self.problem.t_final)
+        fixed = self.problem.t_final
+        if fixed is not None:
+            return float(fixed)
         return float(self.t_ref * z[self.i_t])
 
     def durations(self, z: FloatArray) -> FloatArray:
@@ -432,7 +433,7 @@ class Layout:
         big_n = self.N
         ymap, y0 = self._curve(i, restriction(big_n, *piece))
         kind, axis, sign = mode
-        if kind == "sphere":
+        if isinstance(obstacle, Sphere):
             r = obstacle.radius + clearance
             return SquaredNormBlock(
                 key,
@@ -444,7 +445,7 @@ class Layout:
                 1.0,
                 np.inf,
             )
-        if kind == "radial":
+        if kind == "radial" and isinstance(obstacle, Cylinder):
             r = obstacle.radius + clearance
             rows = np.arange(big_n + 1)[:, None] * 3 + np.arange(2)[None, :]
             rows = rows.ravel()
@@ -483,7 +484,7 @@ class Layout:
             radial = np.min(np.hypot(rel[:, 0], rel[:, 1])) - obstacle.radius - clearance
             options.append((radial, ("radial", -1, 0.0)))
             half = np.array([np.inf, np.inf, obstacle.half_height])
-            axes = (2,)
+            axes: tuple[int, ...] = (2,)
         else:
             half = obstacle.half_extents
             axes = (0, 1, 2)

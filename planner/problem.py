@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -70,9 +70,22 @@ def _per_vehicle(value: ArrayLike, n: int, name: str, *, positive: bool) -> Floa
     return _readonly(a)
 
 
+_UNSET = np.empty(0)
+_UNSET.setflags(write=False)
+
+
+def _unset() -> FloatArray:
+    """Default of the optional per-vehicle arrays: not given (``None`` means the same)."""
+    return _UNSET
+
+
+def _given(value: object) -> bool:
+    return value is not None and value is not _UNSET
+
+
 def _boundary_rows(value: ArrayLike | None, name: str, n: int) -> FloatArray:
     """Boundary velocities/accelerations (n, 3); NaN rows are free (None: all free)."""
-    if value is None:
+    if not _given(value):
         return _readonly(np.full((n, 3), np.nan))
     a = np.asarray(value, dtype=np.float64)
     if a.shape != (n, 3):
@@ -257,18 +270,48 @@ class PlanningProblem:
     degree: int = 8
     t_final: float | None = None
     t_final_bounds: tuple[float, float] = (0.5, 600.0)
-    arrival_offsets: FloatArray | None = None
+    # the stored (validated) types; __init__ accepts the wider input types of the stub below
+    arrival_offsets: FloatArray = field(default_factory=_unset)
     objective: Objective = "weighted"
     time_weight: float = 10.0
-    start_velocities: FloatArray | None = None
-    goal_velocities: FloatArray | None = None
-    start_accelerations: FloatArray | None = None
-    goal_accelerations: FloatArray | None = None
+    start_velocities: FloatArray = field(default_factory=_unset)
+    goal_velocities: FloatArray = field(default_factory=_unset)
+    start_accelerations: FloatArray = field(default_factory=_unset)
+    goal_accelerations: FloatArray = field(default_factory=_unset)
     geofence: tuple[FloatArray, FloatArray] | None = None
     obstacles: tuple[Sphere | Box | Cylinder, ...] = field(default_factory=tuple)
     obstacle_clearance: float = 0.0
     pieces: int = 4
     settings: PlannerSettings = field(default_factory=PlannerSettings)
+
+    if TYPE_CHECKING:
+        # what the generated __init__ accepts: __post_init__ converts and validates it
+
+        def __init__(
+            self,
+            names: Sequence[str],
+            starts: ArrayLike,
+            goals: ArrayLike,
+            v_min: ArrayLike,
+            v_max: ArrayLike,
+            a_max: ArrayLike,
+            clearance: float,
+            degree: int = 8,
+            t_final: float | None = None,
+            t_final_bounds: tuple[float, float] = (0.5, 600.0),
+            arrival_offsets: ArrayLike | None = None,
+            objective: Objective = "weighted",
+            time_weight: float = 10.0,
+            start_velocities: ArrayLike | None = None,
+            goal_velocities: ArrayLike | None = None,
+            start_accelerations: ArrayLike | None = None,
+            goal_accelerations: ArrayLike | None = None,
+            geofence: tuple[ArrayLike, ArrayLike] | None = None,
+            obstacles: Sequence[Sphere | Box | Cylinder] = (),
+            obstacle_clearance: float = 0.0,
+            pieces: int = 4,
+            settings: PlannerSettings = ...,
+        ) -> None: ...
 
     def __post_init__(self) -> None:
         names = tuple(str(s) for s in self.names)
@@ -341,7 +384,7 @@ class PlanningProblem:
         if not 0.0 < bounds[0] < bounds[1]:
             raise ValueError(f"t_final_bounds must satisfy 0 < lo < hi, got {bounds}")
         setattr_(self, "t_final_bounds", bounds)
-        offsets = np.zeros(n) if self.arrival_offsets is None else self.arrival_offsets
+        offsets = self.arrival_offsets if _given(self.arrival_offsets) else np.zeros(n)
         offsets = np.asarray(offsets, dtype=np.float64)
         if offsets.shape == ():
             offsets = np.full(n, float(offsets))
@@ -397,6 +440,6 @@ class PlanningProblem:
         """t_i^* = t* + o_i, s, shape (n,)."""
         return t_final + np.asarray(self.arrival_offsets)
 
-    def with_settings(self, **changes: object) -> PlanningProblem:
+    def with_settings(self, **changes: Any) -> PlanningProblem:
         """A copy with some PlannerSettings fields replaced."""
         return replace(self, settings=replace(self.settings, **changes))

@@ -209,7 +209,7 @@ def _blocks(
                     lim.clearance,
                 )
             )
-    for i in np.flatnonzero(state.dynamics_on & ~layout.determined):
+    for i in map(int, np.flatnonzero(state.dynamics_on & ~layout.determined)):
         g = state.vehicle_grid[i]
         for t0, t1 in itertools.pairwise(g):
             piece = (float(t0), float(t1))

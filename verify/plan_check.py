@@ -56,6 +56,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 _EPS = float(np.finfo(np.float64).eps)
 PINNED_AXIS_SLACK_M = 1e-6  # half-width of a geofence axis with lo == hi, m
 _SAMPLE_TAUS = np.linspace(0.0, 1.0, 9)
@@ -384,7 +385,7 @@ def _sqrt0(x: FloatArray) -> FloatArray:
 
 
 def _reduce_min(
-    group: FloatArray, lower: FloatArray, upper: FloatArray, t: FloatArray, n_groups: int
+    group: IntArray, lower: FloatArray, upper: FloatArray, t: FloatArray, n_groups: int
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Per group: min of lower, min of upper and the t of the least upper (rows in any order)."""
     lo = np.full(n_groups, np.inf)
@@ -404,7 +405,7 @@ def _reduce_min(
 
 def _pair_rows(
     trajectories: Sequence[Trajectory], degree: int
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, IntArray, FloatArray, FloatArray, FloatArray, IntArray]:
     """Difference curves x_i - x_j on the union of both break sets, for every pair i < j.
 
     Returns (diff (R, N+1, 3), pair index (R,), t0 (R,), h (R,), scale_p (R,)) plus the
