@@ -97,6 +97,46 @@ def _mission_keys(message: str) -> str:
     return message
 
 
+# a desired upper limit the planner may suggest: its symbol and the physical limit it must
+# stay below (validate's rule (1a)-(1b))
+_PHYSICAL = {"v_max": ("v_d,max", "v_max"), "a_max": ("a_d,max", "a_max")}
+
+
+def _physical_notes(m: Mission, exc: Any) -> str:
+    """What else must change so that the planner's suggested values pass ``validate``.
+
+    The planner knows only the desired limits; a suggested v_d,max or a_d,max must stay below
+    the vehicle's physical limit, and a suggested v_d,min above the physical v_min unless
+    both are 0 (a vehicle that may hover).
+    """
+    notes = []
+    vehicles = [v for v in m.vehicles if v.name in exc.vehicles] or list(m.vehicles)
+    for field, (symbol, physical) in _PHYSICAL.items():
+        if field not in exc.targets:
+            continue
+        value = exc.targets[field]
+        over = [v for v in vehicles if getattr(v.limits, physical) <= value]
+        if over:
+            notes.append(
+                f"{symbol} = {value:g} is not below the physical limits.{physical} = "
+                f"{getattr(over[0].limits, physical):g} of {over[0].name}: raise that too if the "
+                "vehicle can, or take the other change"
+            )
+    if "v_min" in exc.targets:
+        value = exc.targets["v_min"]
+        for v in vehicles:
+            if value == 0.0 and v.limits.v_min > 0.0:
+                notes.append(f"v_d,min = 0 needs limits.v_min = 0 as well for {v.name}")
+                break
+            if 0.0 < value <= v.limits.v_min:
+                notes.append(
+                    f"v_d,min = {value:g} is not above the physical limits.v_min = "
+                    f"{v.limits.v_min:g} of {v.name}: give it a faster boundary velocity instead"
+                )
+                break
+    return "".join(f"; {note}" for note in notes)
+
+
 def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -> PlanOutcome:
     """Plan the mission (Problem 1) or take its given paths, then certify the result.
 
@@ -117,7 +157,9 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
     try:
         result = plan(problem, progress=progress)
     except PlanningInfeasible as exc:
-        raise NotCertified(f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}") from None
+        raise NotCertified(
+            f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}{_physical_notes(m, exc)}"
+        ) from None
     certificate = certify_trajectories(m, list(result.trajectories))
     if not certificate.feasible:
         raise NotCertified(

@@ -7,8 +7,13 @@ is an error rather than a silently ignored setting.
 
 The cross-field rules of the paper are checked here too:
 
-- (1a)-(1b): ``0 <= v_min < v_d,min <= v_d,max < v_max`` and ``a_d,max < a_max`` per vehicle;
-- (3): starts (and goals) at least E apart, since a plan cannot separate them;
+- (1a)-(1b): ``0 <= v_min < v_d,min <= v_d,max < v_max`` and ``a_d,max < a_max`` per vehicle,
+  except that ``v_min = v_d,min = 0`` is allowed: the lower speed bound is then vacuous and
+  the vehicle may hover (start or end at rest, or hold still when its start is its goal);
+- a zero boundary velocity (at rest) needs that vacuous lower bound, ``v_d,min = 0``;
+- (3): starts (and goals) at least E apart, since a plan cannot separate them; when the
+  planner plans the paths, at least E (1 + planner.margin) apart, the clearance it plans with
+  (a certificate cannot prove a distance of exactly E through rounded arithmetic);
 - the geofence contains every start, goal and given path.
 
 Errors raised by these checks are :class:`MissionFieldError` carrying the field path
@@ -71,7 +76,11 @@ class _Model(BaseModel):
 
 # --------------------------------------------------------------------------- vehicles
 class Limits(_Model):
-    """Physical limits of a vehicle, the right-hand sides of (1a)-(1b) and (6)-(7)."""
+    """Physical limits of a vehicle, the right-hand sides of (1a)-(1b) and (6)-(7).
+
+    The defaults are a 1.5 kg-class vehicle's; a vehicle with the ``crazyflie`` preset gets
+    :data:`CRAZYFLIE_LIMITS` for every key its mission does not give.
+    """
 
     v_min: NonNegativeFloat = Field(
         0.0, description="Minimum speed v_min the vehicle can fly, m/s."
@@ -84,7 +93,9 @@ class PlanningLimits(_Model):
     """Desired (planning) limits v_d,min, v_d,max, a_d,max of (1a)-(1b).
 
     They must lie strictly inside the physical limits, so that the coordination law has room
-    to speed vehicles up and slow them down ((6)-(7)).
+    to speed vehicles up and slow them down ((6)-(7)); the one exception is a vehicle that
+    may hover, ``v_d,min = v_min = 0`` (the lower speed bound of (1a) is then vacuous). A
+    ``crazyflie`` vehicle gets :data:`CRAZYFLIE_PLANNING_LIMITS` for the keys not given.
     """
 
     v_min: NonNegativeFloat = Field(0.5, description="Desired minimum speed v_d,min, m/s.")
@@ -118,6 +129,45 @@ class QuadrotorModel(_Model):
 
 VehicleModel = Annotated[IdealModel | QuadrotorModel, Field(discriminator="type")]
 
+#: Physical limits of a Crazyflie 2.x-class vehicle (following.quadrotor.crazyflie: 27 g,
+#: four rotors of 0.15 N, thrust-to-weight 0.6 N / 0.265 N = 2.3). Full thrust gives
+#: 0.6 / 0.027 = 22 m/s^2 along the body axis; straight up that leaves 22 - 9.81 = 12 m/s^2,
+#: the least over all directions, hence a_max = 12 m/s^2 (examples/orbit2.yaml flies these).
+#: 3 m/s is an indoor speed at which its position estimate and the controller still track.
+CRAZYFLIE_LIMITS = {"v_min": 0.0, "v_max": 3.0, "a_max": 12.0}
+#: Desired limits of a Crazyflie: half the physical speed, and a_d,max = 5 m/s^2, which needs
+#: (9.81 + 5) * 0.027 = 0.40 N climbing, two thirds of the thrust, the rest left to the
+#: coordination law and the attitude control.
+CRAZYFLIE_PLANNING_LIMITS = {"v_min": 0.2, "v_max": 1.5, "a_max": 5.0}
+
+
+def _preset(model: Any) -> str | None:
+    """The quadrotor preset of a vehicle's (raw or parsed) model, if any."""
+    if isinstance(model, QuadrotorModel):
+        return model.preset
+    if isinstance(model, dict) and model.get("type", "quadrotor") == "quadrotor":
+        preset = model.get("preset", "1.5kg")
+        return preset if isinstance(preset, str) else None
+    return None
+
+
+def _with_preset_limits(data: Any) -> Any:
+    """Fill a crazyflie vehicle's limits and planning limits with the preset's defaults.
+
+    Keys the mission gives (on the vehicle or in vehicle_defaults, merged before) win.
+    """
+    if not isinstance(data, dict) or _preset(data.get("model")) != "crazyflie":
+        return data
+    out = dict(data)
+    for key, preset in (
+        ("limits", CRAZYFLIE_LIMITS),
+        ("planning_limits", CRAZYFLIE_PLANNING_LIMITS),
+    ):
+        own = out.get(key, {})
+        if isinstance(own, dict):
+            out[key] = {**preset, **own}
+    return out
+
 
 class Vehicle(_Model):
     """One vehicle: its name, where it starts and ends, and its limits."""
@@ -138,6 +188,16 @@ class Vehicle(_Model):
         default_factory=PlanningLimits, description="Desired limits for planning."
     )
     model: VehicleModel = Field(default_factory=QuadrotorModel, description="Vehicle model.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _preset_limits(cls, data: Any) -> Any:
+        return _with_preset_limits(data)
+
+    @property
+    def may_hover(self) -> bool:
+        """True when the lower speed bound of (1a) is vacuous: v_min = v_d,min = 0."""
+        return self.limits.v_min == 0.0 and self.planning_limits.v_min == 0.0
 
 
 # --------------------------------------------------------------------------- geometry
@@ -498,11 +558,13 @@ def check_mission(m: Mission) -> None:
     for i, v in enumerate(m.vehicles):
         lim, des = v.limits, v.planning_limits
         p = f"vehicles[{i}]"
-        # (1a): 0 <= v_min < v_d,min <= v_d,max < v_max ; (1b): a_d,max < a_max
-        if not lim.v_min < des.v_min:
+        # (1a): 0 <= v_min < v_d,min <= v_d,max < v_max, or v_min = v_d,min = 0 (hovering);
+        # (1b): a_d,max < a_max
+        if not (lim.v_min < des.v_min or v.may_hover):
             raise MissionFieldError(
                 f"{p}.planning_limits.v_min",
-                f"v_d,min = {des.v_min} must exceed the physical v_min = {lim.v_min} (1a)",
+                f"v_d,min = {des.v_min} must exceed the physical v_min = {lim.v_min} (1a), "
+                "or both be 0 (a vehicle that may hover)",
             )
         if not des.v_min <= des.v_max:
             raise MissionFieldError(
@@ -519,17 +581,34 @@ def check_mission(m: Mission) -> None:
                 f"{p}.limits.a_max",
                 f"the physical a_max = {lim.a_max} must exceed a_d,max = {des.a_max} (1b)",
             )
+        for field in ("start_velocity", "goal_velocity"):
+            vel = getattr(v, field)
+            if vel is not None and not any(vel) and not v.may_hover:
+                raise MissionFieldError(
+                    f"{p}.{field}",
+                    f"{v.name} is at rest there, below v_d,min = {des.v_min} m/s (1a); to start "
+                    "or end hovering set both limits.v_min and planning_limits.v_min to 0",
+                )
+
+    # the planner keeps E (1 + margin): ends closer than that cannot be planned and certified
+    e_ends = m.clearance if m.paths else m.clearance * (1.0 + m.planner.margin)
 
     for field in ("start", "goal"):
         pts = [getattr(v, field) for v in m.vehicles]
         for i in range(len(pts)):
             for j in range(i):
                 d = _distance(pts[i], pts[j])
-                if d < m.clearance:
+                if d < e_ends:
+                    planned = (
+                        ""
+                        if m.paths
+                        else f" times (1 + planner.margin) = {e_ends:.9g} m, the clearance the "
+                        "planner keeps"
+                    )
                     raise MissionFieldError(
                         f"vehicles[{i}].{field}",
-                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {d:.3g} m apart, "
-                        f"closer than the clearance E = {m.clearance} m",
+                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {d:.9g} m apart, "
+                        f"closer than the clearance E = {m.clearance} m{planned}",
                     )
 
     if m.geofence is not None:

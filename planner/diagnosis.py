@@ -47,11 +47,29 @@ __all__ = [
     "diagnose",
     "explain_failure",
     "pre_check",
+    "round_down",
+    "round_up",
     "solver_stop",
     "violations",
 ]
 
 FloatArray = NDArray[np.float64]
+
+
+def round_up(x: float, digits: int = 4) -> float:
+    """x rounded up to ``digits`` significant digits: a hint "at least" that still holds."""
+    if x == 0.0 or not math.isfinite(x):
+        return x
+    near = float(f"{x:.{digits}g}")
+    if near >= x:
+        return near
+    step = 10.0 ** (math.floor(math.log10(abs(near))) - digits + 1)
+    return float(f"{near + step:.{digits}g}")
+
+
+def round_down(x: float, digits: int = 4) -> float:
+    """x rounded down to ``digits`` significant digits: a hint "at most" that still holds."""
+    return -round_up(-x, digits)
 
 
 def _pairs_closer(points: FloatArray, limit: float) -> tuple[NDArray[np.int64], ...]:
@@ -73,9 +91,12 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
             raise PlanningInfeasible(
                 Constraint.CLEARANCE,
                 sorted({names[i] for i in np.r_[iu, ju]}),
-                f"the {label} points of {names[iu[k]]} and {names[ju[k]]} are {d[k]:.4g} m apart "
-                f"at {when}, E = {p.clearance:g} m",
-                f"reduce E below {d.min():.4g} m or move the {label} points apart",
+                f"the {label} points of {names[iu[k]]} and {names[ju[k]]} are {d[k]:.9g} m apart "
+                f"at {when}, closer than E (1 + margin) = {e_plan:.9g} m, the clearance the "
+                "planner keeps",
+                f"reduce E to at most {round_down(float(d.min()) / (1.0 + margin), 6):g} m or "
+                f"move the {label} points apart",
+                targets={"clearance": round_down(float(d.min()) / (1.0 + margin), 6)},
             )
     if p.geofence is not None:
         lo, hi = p.geofence
@@ -110,16 +131,24 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
     v_hi = p.v_max * (1.0 - margin)
     slow = np.flatnonzero(length > v_hi * durations)
     if slow.size:
-        w = slow[np.argmax(length[slow] / durations[slow] - v_hi[slow])]
+        # the vehicle that needs the most time sets the time; each needs its own speed
+        need_t = length / v_hi - p.arrival_offsets
+        w = int(slow[np.argmax(need_t[slow])])
         which = "final time" if p.t_final is not None else "upper bound of the free final time"
+        t_hint = round_up(float(need_t[w]))
+        v_hint = round_up(float(length[w] / durations[w] / (1 - margin)))
         raise PlanningInfeasible(
             Constraint.SPEED_MAX,
             [names[i] for i in slow],
             f"{names[w]} must cover at least {length[w]:.4g} m (the straight line) in "
             f"{durations[w]:.4g} s, {length[w] / durations[w]:.4g} m/s > v_d,max = "
             f"{p.v_max[w]:g} m/s",
-            f"raise the {which} to at least {length[w] / v_hi[w] - p.arrival_offsets[w]:.4g} s "
-            f"or v_d,max to {length[w] / durations[w] / (1 - margin):.4g} m/s",
+            f"raise the {which} to at least {t_hint:g} s or v_d,max of {names[w]} to "
+            f"{v_hint:g} m/s",
+            targets={
+                "t_final" if p.t_final is not None else "t_final_max": t_hint,
+                "v_max": v_hint,
+            },
         )
     _check_boundary(p, margin, length, durations)
 
@@ -144,12 +173,23 @@ def _check_boundary(
         slow = np.flatnonzero(given & (speed < p.v_min * (1.0 + margin)) & (p.v_min > 0))
         if slow.size:
             i = slow[0]
+            if speed[i] > 0.0:
+                floor = round_down(float(speed[i]) / (1.0 + margin))
+                hint = f"raise the {label} speed or lower v_d,min of {names[i]} to {floor:g} m/s"
+                targets = {"v_min": floor}
+            else:
+                hint = (
+                    f"{names[i]} is at rest at its {label}: allow hovering with v_d,min = 0 (and a "
+                    "physical v_min of 0), or give it a moving boundary velocity"
+                )
+                targets = {"v_min": 0.0}
             raise PlanningInfeasible(
                 Constraint.SPEED_MIN,
                 [names[k] for k in slow],
                 f"the {label} velocity of {names[i]} has speed {speed[i]:.4g} m/s < v_d,min = "
                 f"{p.v_min[i]:g} m/s",
-                f"raise the {label} speed or lower v_d,min to 0 (hovering allowed)",
+                hint,
+                targets=targets,
             )
     for label, acc in (("start", p.start_accelerations), ("goal", p.goal_accelerations)):
         given = np.all(np.isfinite(acc), axis=1)
@@ -170,15 +210,26 @@ def _check_boundary(
     rest &= np.all(np.nan_to_num(p.start_velocities) == 0, axis=1)
     rest &= np.all(np.nan_to_num(p.goal_velocities) == 0, axis=1)
     need = 4.0 * length / durations**2
-    hard = np.flatnonzero(rest & (need > p.a_max * (1.0 - margin)))
+    a_hi = p.a_max * (1.0 - margin)
+    hard = np.flatnonzero(rest & (need > a_hi))
     if hard.size:
-        i = hard[0]
+        # 4 L / t_i^2 <= a_d,max (1 - margin) with t_i = t* + o_i
+        need_t = 2.0 * np.sqrt(length / a_hi) - p.arrival_offsets
+        i = int(hard[np.argmax(need_t[hard])])
+        which = "final time" if p.t_final is not None else "upper bound of the free final time"
+        t_hint = round_up(float(need_t[i]))
+        a_hint = round_up(float(need[i] / (1.0 - margin)))
         raise PlanningInfeasible(
             Constraint.ACCEL_MAX,
             [names[k] for k in hard],
             f"{names[i]} flies {length[i]:.4g} m rest to rest in {durations[i]:.4g} s, which needs "
             f"at least 4 L / t^2 = {need[i]:.4g} m/s^2 > a_d,max = {p.a_max[i]:g} m/s^2",
-            f"give it at least {2.0 * np.sqrt(length[i] / p.a_max[i]):.4g} s or raise a_d,max",
+            f"raise the {which} to at least {t_hint:g} s or a_d,max of {names[i]} to "
+            f"{a_hint:g} m/s^2",
+            targets={
+                "t_final" if p.t_final is not None else "t_final_max": t_hint,
+                "a_max": a_hint,
+            },
         )
 
 
@@ -186,7 +237,8 @@ _SUGGEST = {
     Constraint.CLEARANCE: "reduce E, enlarge the geofence or give more time (a longer or free "
     "final time)",
     Constraint.SPEED_MAX: "give more time (final time) or raise v_d,max",
-    Constraint.SPEED_MIN: "lower v_d,min (0 allows hovering) or shorten the final time",
+    Constraint.SPEED_MIN: "lower v_d,min (v_d,min = 0 with a physical v_min of 0 allows "
+    "hovering) or shorten the final time",
     Constraint.ACCEL_MAX: "give more time (final time) or raise a_d,max",
     Constraint.OBSTACLE: "lower the obstacle clearance, move the obstacle, or give the vehicle "
     "more room",
@@ -397,7 +449,9 @@ class SolveFailure(PlanningInfeasible):
     """
 
     def __init__(self, base: PlanningInfeasible, status: str, found: Sequence[Violation]) -> None:
-        super().__init__(base.constraint, base.vehicles, base.detail, base.suggestion)
+        super().__init__(
+            base.constraint, base.vehicles, base.detail, base.suggestion, targets=base.targets
+        )
         self.status = status
         self.violations = tuple(found)
 

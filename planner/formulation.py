@@ -111,6 +111,7 @@ class Layout:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         self.center = 0.5 * (lo + hi)
         self.scale = max(float(0.5 * np.max(hi - lo)), p.clearance, 1.0)
+        self._held = p.holds_still
         pinned = np.zeros(3, dtype=bool)
         if p.geofence is not None:
             pinned = p.geofence[0] == p.geofence[1]
@@ -153,6 +154,7 @@ class Layout:
         p, big_n = self.problem, self.N
         fixed = np.zeros((self.n, big_n + 1), dtype=bool)
         fixed[:, 0] = fixed[:, big_n] = True
+        fixed[self._held] = True  # the constant curve at its start
         fixed[:, 1] |= np.all(np.isfinite(p.start_velocities), axis=1)
         fixed[:, big_n - 1] |= np.all(np.isfinite(p.goal_velocities), axis=1)
         fixed[:, 2] |= np.all(np.isfinite(p.start_accelerations), axis=1)
@@ -178,6 +180,12 @@ class Layout:
                     const[b, d] = self.center[d]
                 elif self.pinned[d] and 0 < b < big_n:
                     const[b, d] = pinned_value[d]
+        if self._held[i]:
+            # every control point at the start, independent of t*: a determined curve
+            const[:] = p.starts[i]
+            return VehicleMap(
+                np.zeros(((big_n + 1) * 3, 0)), const.reshape(-1), np.zeros(0, dtype=np.int64)
+            )
         # end points and boundary conditions (affine in t*, t*^2 when the time is free)
         dense[0], const[0] = 0.0, p.starts[i]
         dense[big_n], const[big_n] = 0.0, p.goals[i]

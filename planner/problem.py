@@ -5,7 +5,9 @@ A :class:`PlanningProblem` holds, in SI units, everything :func:`planner.plan` n
 - n vehicles with fixed start and goal positions (m) and optional boundary velocity (m/s)
   and acceleration (m/s^2);
 - the desired limits of (1a)-(1b) per vehicle: v_d,min <= ||x'(t)|| <= v_d,max and
-  ||x''(t)|| <= a_d,max;
+  ||x''(t)|| <= a_d,max; with v_d,min = 0 the lower bound is vacuous and a vehicle may start
+  and end hovering (zero boundary velocity and acceleration, planned and certified like any
+  other boundary condition) or hold still for the whole mission (start = goal, at rest);
 - the arrival rule: simultaneous arrival (2), :math:`t_i^* = t^*`, or a schedule
   :math:`t_i^* = t^* + o_i` of arrival offsets; t* fixed or free within bounds;
 - the temporal clearance (3) :math:`\|x_i(t) - x_j(t)\| \ge E` for every pair at the same t;
@@ -21,7 +23,7 @@ pre-check or the solve shows the problem cannot be met.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -196,10 +198,21 @@ class PlanningInfeasible(Exception):
         What was found (numbers in SI units).
     suggestion : str
         What to relax.
+    targets : dict of str to float
+        The values the suggestion names, by PlanningProblem field (``t_final``,
+        ``t_final_max`` for the upper bound of a free t*, ``v_max``, ``v_min``, ``a_max``,
+        ``clearance``), rounded so that each one alone passes the check that failed; empty
+        when the suggestion names no value.
     """
 
     def __init__(
-        self, constraint: Constraint, vehicles: Sequence[str], detail: str, suggestion: str
+        self,
+        constraint: Constraint,
+        vehicles: Sequence[str],
+        detail: str,
+        suggestion: str,
+        *,
+        targets: Mapping[str, float] | None = None,
     ):
         if not isinstance(constraint, Constraint):
             raise TypeError(f"constraint must be a Constraint, got {constraint!r}")
@@ -207,6 +220,7 @@ class PlanningInfeasible(Exception):
         self.vehicles = tuple(vehicles)
         self.detail = detail
         self.suggestion = suggestion
+        self.targets = dict(targets or {})
         who = f" for {', '.join(self.vehicles)}" if self.vehicles else ""
         # a solver stop is not a constraint that fails: say what happened instead
         verb = "stopped without a plan" if constraint is Constraint.SOLVER else "cannot be met"
@@ -225,7 +239,9 @@ class PlanningProblem:
         Fixed end points x_i(0) and x_i(t_i^*), m.
     v_min, v_max, a_max : ndarray, shape (n,)
         Desired limits v_d,min, v_d,max (m/s) and a_d,max (m/s^2) of (1a)-(1b); a float is
-        broadcast. v_min may be 0.
+        broadcast. v_min = 0 makes the lower speed bound vacuous: the vehicle may start or
+        end at rest (a zero boundary velocity, which needs v_min = 0) and holds still when
+        its start is its goal (:attr:`holds_still`).
     clearance : float
         E of (3), m: ||x_i(t) - x_j(t)|| >= E for every pair at the same time t.
     degree : int
@@ -435,6 +451,33 @@ class PlanningProblem:
     def n(self) -> int:
         """Number of vehicles."""
         return len(self.names)
+
+    @property
+    def holds_still(self) -> NDArray[np.bool_]:
+        """Per vehicle: True if it hovers in place for the whole mission.
+
+        A vehicle whose goal is its start and whose boundary velocities are both given as
+        zero (boundary accelerations zero or free) is planned as the constant curve
+        x_i(t) = start: it holds still, and the clearance (3) of every other vehicle is kept
+        from it. This needs v_d,min = 0 (a lower speed bound cannot hold at rest; the
+        pre-check says so).
+        """
+
+        def zero_or_free(rows: FloatArray) -> NDArray[np.bool_]:
+            return np.all(np.nan_to_num(rows, nan=0.0) == 0.0, axis=1)
+
+        given_zero = (
+            np.all(np.isfinite(self.start_velocities), axis=1)
+            & np.all(np.isfinite(self.goal_velocities), axis=1)
+            & zero_or_free(self.start_velocities)
+            & zero_or_free(self.goal_velocities)
+        )
+        return (
+            np.all(self.starts == self.goals, axis=1)
+            & given_zero
+            & zero_or_free(self.start_accelerations)
+            & zero_or_free(self.goal_accelerations)
+        )
 
     def durations(self, t_final: float) -> FloatArray:
         """t_i^* = t* + o_i, s, shape (n,)."""

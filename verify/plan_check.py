@@ -757,6 +757,8 @@ def certify_plan(
         arrived is held at its goal, so different durations (arrival offsets) are handled.
     v_min, v_max : float or array_like (n,)
         Desired speed limits v_d,min, v_d,max of (1a), m/s, over each vehicle's [0, t_i*].
+        v_min = 0 makes the lower bound vacuous (a vehicle that may start or end at rest, or
+        hold still): it is then never a violation, and no ratio to it is formed.
     a_max : float or array_like (n,)
         Desired acceleration limit a_d,max of (1b), m/s^2.
     clearance : float
@@ -866,7 +868,8 @@ def _violations(
                 f"[{v.speed_max.lower:.4g}, {v.speed_max.upper:.4g}] m/s near t = "
                 f"{v.speed_max.t:.3f} s, v_d,max = {v_max[k]:.4g} m/s"
             )
-        if v.speed_min.lower < v_min[k]:
+        # v_d,min = 0 (a vehicle that may hover) makes the lower bound of (1a) vacuous
+        if v_min[k] > 0.0 and v.speed_min.lower < v_min[k]:
             out.append(
                 f"{Constraint.SPEED_MIN} {_verdict(v.speed_min.upper < v_min[k])}: {v.name} speed down to "
                 f"[{v.speed_min.lower:.4g}, {v.speed_min.upper:.4g}] m/s near t = "

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -223,3 +225,103 @@ def test_model_is_frozen_and_copyable():
     m = load_mission(EXAMPLES / "swap8.yaml")
     m2 = copy.deepcopy(m)
     assert m2 == m
+
+
+# --------------------------------------------------------------------------- hovering
+
+
+def _hover_mission(**vehicle_changes) -> dict:
+    """Three vehicles hover to hover across a room (start and goal at rest)."""
+    rest = [0.0, 0.0, 0.0]
+    vehicle = {"start_velocity": rest, "goal_velocity": rest, **vehicle_changes}
+    return {
+        "name": "hover",
+        "vehicle_defaults": {
+            "limits": {"v_min": 0.0},
+            "planning_limits": {"v_min": 0.0, "v_max": 2.0, "a_max": 3.0},
+            "model": {"type": "ideal"},
+        },
+        "vehicles": [
+            {"name": "a", "start": [-4, 0, 1], "goal": [4, 0, 1], **vehicle},
+            {"name": "b", "start": [4, 0, 1], "goal": [-4, 0, 1], **vehicle},
+            {"name": "c", "start": [0, -4, 1], "goal": [0, 0, 1], **vehicle},
+        ],
+        "clearance": 0.5,
+        "planner": {"final_time": {"type": "fixed", "value": 9.0}},
+    }
+
+
+def test_a_vehicle_may_hover_when_both_lower_speed_bounds_are_zero():
+    m = mission_from_dict(_hover_mission())
+    assert all(v.may_hover for v in m.vehicles)
+    d = _hover_mission()
+    d["vehicle_defaults"]["limits"]["v_min"] = 0.1  # v_d,min = 0 below a physical v_min > 0
+    msg = message(d)
+    assert "vehicles[0].planning_limits.v_min" in msg and "both be 0" in msg
+
+
+def test_rest_at_an_end_needs_a_zero_lower_speed_bound_and_says_which_fields(cli, tmp_path):
+    d = _hover_mission()
+    d["vehicle_defaults"]["planning_limits"]["v_min"] = 0.5
+    msg = message(d)
+    assert "vehicles[0].start_velocity" in msg
+    assert "set both limits.v_min and planning_limits.v_min to 0" in msg
+    f = tmp_path / "m.yaml"
+    f.write_text(yaml.safe_dump(d))
+    r = cli("validate", f)
+    assert r.exit_code == 2 and "start_velocity" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_hover_to_hover_mission_plans_and_certifies():
+    from mission.pipeline import plan_mission
+
+    outcome = plan_mission(mission_from_dict(_hover_mission()))
+    assert outcome.certificate.feasible
+    speeds = outcome.plan.evaluate([0.0, 9.0], derivative=1)
+    assert abs(speeds).max() < 1e-9
+
+
+def test_crazyflie_preset_gets_crazyflie_sized_limits_unless_the_mission_gives_them():
+    from mission.spec import CRAZYFLIE_LIMITS, CRAZYFLIE_PLANNING_LIMITS
+
+    d = _hover_mission()
+    d["vehicle_defaults"] = {"model": {"type": "quadrotor", "preset": "crazyflie"}}
+    for v in d["vehicles"]:
+        v.pop("start_velocity"), v.pop("goal_velocity")
+    d["vehicles"][1]["planning_limits"] = {"v_max": 1.0}
+    m = mission_from_dict(d)
+    a, b = m.vehicles[0], m.vehicles[1]
+    assert a.limits.model_dump() == CRAZYFLIE_LIMITS
+    assert a.planning_limits.model_dump() == CRAZYFLIE_PLANNING_LIMITS
+    assert b.planning_limits.v_max == 1.0  # given keys win
+    assert b.planning_limits.a_max == CRAZYFLIE_PLANNING_LIMITS["a_max"]  # the rest from the preset
+    one_five = mission_from_dict(_hover_mission())
+    assert one_five.vehicles[0].limits.v_max == 14.0  # other presets keep the general defaults
+
+
+def _at_gap(gap: float) -> dict:
+    d = _hover_mission()
+    d["planner"]["margin"] = 1e-3
+    d["vehicles"][0]["start"] = [0.0, 0.0, 1.0]
+    d["vehicles"][2]["start"] = [-gap, 0.0, 1.0]  # beside a: exactly gap apart in floats
+    d["vehicles"][2]["goal"] = [-gap, 4.0, 1.0]
+    return d
+
+
+def test_validate_and_plan_agree_at_the_clearance_boundary():
+    """Starts exactly E (1 + margin) apart pass validate and plan; one ulp closer fails both."""
+    from mission.pipeline import plan_mission
+    from mission.translate import planning_problem
+    from planner import Constraint, PlanningInfeasible, plan
+
+    gap = 0.5 * (1.0 + 1e-3)
+    m = mission_from_dict(_at_gap(gap))
+    assert plan_mission(m).certificate.feasible
+    closer = float(np.nextafter(gap, 0.0))
+    assert "vehicles[2].start" in message(_at_gap(closer))
+    problem = planning_problem(m)
+    starts = np.array(problem.starts)
+    starts[2, 0] = -closer
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(dataclasses.replace(problem, starts=starts))
+    assert info.value.constraint is Constraint.CLEARANCE

@@ -1,0 +1,93 @@
+"""Hover-to-hover missions: vehicles that start and end at rest, or hold still in place."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import Constraint, PlanningInfeasible, PlanningProblem, plan
+from planner.scenarios import certify_arguments
+from planner.trajectory import bezier_trajectory
+from verify.plan_check import certify_plan
+
+ZERO = np.zeros((4, 3))
+
+
+def _cross(**changes) -> PlanningProblem:
+    """Three vehicles crossing over the origin at 1 m height, the fourth hovering there."""
+    args = {
+        "names": ("a", "b", "c", "d"),
+        "starts": np.array([[-4.0, 0.0, 1.0], [4.0, 0.0, 1.0], [0.0, -4.0, 1.0], [0.0, 0.0, 1.0]]),
+        "goals": np.array([[4.0, 0.0, 1.0], [-4.0, 0.0, 1.0], [0.0, 4.0, 1.0], [0.0, 0.0, 1.0]]),
+        "v_min": 0.0,
+        "v_max": 2.0,
+        "a_max": 3.0,
+        "clearance": 0.5,
+        "degree": 8,
+        "t_final": 9.0,
+        "start_velocities": ZERO,
+        "goal_velocities": ZERO,
+        "start_accelerations": ZERO,
+        "goal_accelerations": ZERO,
+        "geofence": (np.array([-6.0, -6.0, 0.2]), np.array([6.0, 6.0, 3.0])),
+    }
+    args.update(changes)
+    return PlanningProblem(**args)
+
+
+@pytest.fixture(scope="module")
+def hover():
+    problem = _cross()
+    return problem, plan(problem)
+
+
+def test_hover_to_hover_plan_is_certified_with_zero_end_speed_and_acceleration(hover):
+    problem, result = hover
+    cert = certify_plan(list(result.trajectories), **certify_arguments(problem))
+    assert cert.feasible, cert.violations
+    assert cert.tightness >= 1.0
+    for k in (1, 2):  # at rest at both ends: velocity and acceleration zero
+        for tr in result.trajectories:
+            ends = tr.evaluate(np.array([0.0, tr.duration]), derivative=k)
+            np.testing.assert_allclose(ends, 0.0, atol=1e-9)
+    # the certified minimum speed is the hover itself, and it meets v_d,min = 0
+    assert min(v.speed_min.lower for v in cert.vehicles) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_vehicle_whose_start_is_its_goal_holds_still_and_the_others_keep_clear(hover):
+    problem, result = hover
+    held = result.trajectories[3]
+    np.testing.assert_array_equal(held.control_points[0], np.broadcast_to([0.0, 0.0, 1.0], (9, 3)))
+    t = np.linspace(0.0, 9.0, 2001)
+    x = result.evaluate(t)
+    gaps = np.linalg.norm(x[:3] - x[3][None], axis=-1)
+    assert gaps.min() >= problem.clearance  # the crossing vehicles go around it
+    assert np.ptp(x[:3, :, :2], axis=1).max() > 7.0  # and still fly to their goals
+
+
+def test_holding_still_follows_the_boundary_velocities_not_only_the_position():
+    moving_end = ZERO.copy()
+    moving_end[3] = [0.5, 0.0, 0.0]  # d must leave its spot: not a hover
+    problem = _cross(goal_velocities=moving_end)
+    assert problem.holds_still.tolist() == [False, False, False, False]
+    assert _cross().holds_still.tolist() == [False, False, False, True]
+
+
+def test_rest_at_an_end_with_a_positive_lower_speed_bound_is_refused_with_a_valid_hint():
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(_cross(v_min=0.2))
+    err = info.value
+    assert err.constraint is Constraint.SPEED_MIN
+    assert err.targets == {"v_min": 0.0}
+    assert "v_d,min = 0" in err.suggestion
+
+
+def test_the_min_speed_certificate_is_vacuous_at_zero_lower_bound_and_never_divides():
+    still = bezier_trajectory(np.full((6, 3), 1.0), 5.0)
+    mover = bezier_trajectory(np.linspace([5.0, 0.0, 1.0], [9.0, 0.0, 1.0], 6), 5.0)
+    with np.errstate(all="raise"):
+        cert = certify_plan([still, mover], v_min=0.0, v_max=2.0, a_max=1.0, clearance=1.0)
+    assert cert.feasible
+    assert cert.vehicles[0].speed_min.upper == 0.0
+    refused = certify_plan([still, mover], v_min=0.1, v_max=2.0, a_max=1.0, clearance=1.0)
+    assert not refused.feasible and "min speed (1a) violated" in refused.violations[0]
