@@ -111,11 +111,11 @@ class Layout:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         self.center = 0.5 * (lo + hi)
         self.scale = max(float(0.5 * np.max(hi - lo)), p.clearance, 1.0)
+        self._held = p.holds_still
         pinned = np.zeros(3, dtype=bool)
         if p.geofence is not None:
             pinned = p.geofence[0] == p.geofence[1]
         self.pinned = pinned
-        self.free_axes = int(3 - pinned.sum())
         fixed = self._fixed_points()
         index = -np.ones((n, big_n + 1, 3), dtype=np.int64)
         k = 0
@@ -154,6 +154,7 @@ class Layout:
         p, big_n = self.problem, self.N
         fixed = np.zeros((self.n, big_n + 1), dtype=bool)
         fixed[:, 0] = fixed[:, big_n] = True
+        fixed[self._held] = True  # the constant curve at its start
         fixed[:, 1] |= np.all(np.isfinite(p.start_velocities), axis=1)
         fixed[:, big_n - 1] |= np.all(np.isfinite(p.goal_velocities), axis=1)
         fixed[:, 2] |= np.all(np.isfinite(p.start_accelerations), axis=1)
@@ -179,6 +180,12 @@ class Layout:
                     const[b, d] = self.center[d]
                 elif self.pinned[d] and 0 < b < big_n:
                     const[b, d] = pinned_value[d]
+        if self._held[i]:
+            # every control point at the start, independent of t*: a determined curve
+            const[:] = p.starts[i]
+            return VehicleMap(
+                np.zeros(((big_n + 1) * 3, 0)), const.reshape(-1), np.zeros(0, dtype=np.int64)
+            )
         # end points and boundary conditions (affine in t*, t*^2 when the time is free)
         dense[0], const[0] = 0.0, p.starts[i]
         dense[big_n], const[big_n] = 0.0, p.goals[i]
@@ -253,8 +260,9 @@ class Layout:
 
     def t_final(self, z: FloatArray) -> float:
         """t*, s, at z."""
-        if not self.free_time:
-            return float(self.problem.t_final)
+        fixed = self.problem.t_final
+        if fixed is not None:
+            return float(fixed)
         return float(self.t_ref * z[self.i_t])
 
     def durations(self, z: FloatArray) -> FloatArray:
@@ -307,29 +315,6 @@ class Layout:
             (coo.data, (coo.row, vm.cols[coo.col])), shape=(dense.shape[0], self.nz)
         )
         return ymap, const
-
-    def pair_block(
-        self,
-        key: tuple,
-        i: int,
-        j: int,
-        piece_i: tuple[float, float] | None,
-        piece_j: tuple[float, float] | None,
-        clearance: float,
-    ) -> SquaredNormBlock:
-        """Clearance (3) on one piece of the shared time grid; None = held at the goal."""
-        big_n = self.N
-        parts = []
-        for v, piece in ((i, piece_i), (j, piece_j)):
-            if piece is None:
-                held = np.zeros((big_n + 1, big_n + 1))
-                held[:, big_n] = 1.0  # every control point at P_N, the goal
-                parts.append(self._curve(v, held))
-            else:
-                parts.append(self._curve(v, restriction(big_n, *piece)))
-        ymap = parts[0][0] - parts[1][0]
-        y0 = parts[0][1] - parts[1][1]
-        return SquaredNormBlock(key, ymap, y0, big_n, 3, 1.0 / clearance**2, 1.0, np.inf)
 
     def held_matrix(self) -> FloatArray:
         """(N+1, N+1) matrix whose rows all pick P_N: a vehicle held at its goal."""
@@ -456,7 +441,7 @@ class Layout:
         big_n = self.N
         ymap, y0 = self._curve(i, restriction(big_n, *piece))
         kind, axis, sign = mode
-        if kind == "sphere":
+        if isinstance(obstacle, Sphere):
             r = obstacle.radius + clearance
             return SquaredNormBlock(
                 key,
@@ -468,7 +453,7 @@ class Layout:
                 1.0,
                 np.inf,
             )
-        if kind == "radial":
+        if kind == "radial" and isinstance(obstacle, Cylinder):
             r = obstacle.radius + clearance
             rows = np.arange(big_n + 1)[:, None] * 3 + np.arange(2)[None, :]
             rows = rows.ravel()
@@ -507,7 +492,7 @@ class Layout:
             radial = np.min(np.hypot(rel[:, 0], rel[:, 1])) - obstacle.radius - clearance
             options.append((radial, ("radial", -1, 0.0)))
             half = np.array([np.inf, np.inf, obstacle.half_height])
-            axes = (2,)
+            axes: tuple[int, ...] = (2,)
         else:
             half = obstacle.half_extents
             axes = (0, 1, 2)

@@ -5,7 +5,9 @@ A :class:`PlanningProblem` holds, in SI units, everything :func:`planner.plan` n
 - n vehicles with fixed start and goal positions (m) and optional boundary velocity (m/s)
   and acceleration (m/s^2);
 - the desired limits of (1a)-(1b) per vehicle: v_d,min <= ||x'(t)|| <= v_d,max and
-  ||x''(t)|| <= a_d,max;
+  ||x''(t)|| <= a_d,max; with v_d,min = 0 the lower bound is vacuous and a vehicle may start
+  and end hovering (zero boundary velocity and acceleration, planned and certified like any
+  other boundary condition) or hold still for the whole mission (start = goal, at rest);
 - the arrival rule: simultaneous arrival (2), :math:`t_i^* = t^*`, or a schedule
   :math:`t_i^* = t^* + o_i` of arrival offsets; t* fixed or free within bounds;
 - the temporal clearance (3) :math:`\|x_i(t) - x_j(t)\| \ge E` for every pair at the same t;
@@ -21,9 +23,9 @@ pre-check or the solve shows the problem cannot be met.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -70,9 +72,22 @@ def _per_vehicle(value: ArrayLike, n: int, name: str, *, positive: bool) -> Floa
     return _readonly(a)
 
 
+_UNSET = np.empty(0)
+_UNSET.setflags(write=False)
+
+
+def _unset() -> FloatArray:
+    """Default of the optional per-vehicle arrays: not given (``None`` means the same)."""
+    return _UNSET
+
+
+def _given(value: object) -> bool:
+    return value is not None and value is not _UNSET
+
+
 def _boundary_rows(value: ArrayLike | None, name: str, n: int) -> FloatArray:
     """Boundary velocities/accelerations (n, 3); NaN rows are free (None: all free)."""
-    if value is None:
+    if not _given(value):
         return _readonly(np.full((n, 3), np.nan))
     a = np.asarray(value, dtype=np.float64)
     if a.shape != (n, 3):
@@ -113,8 +128,6 @@ class PlannerSettings:
     margin : float
         Relative planning margin on every limit, so that the certificate (with its tolerance)
         still proves the plan feasible: E (1 + margin), v_d,max (1 - margin), ...
-    certify_tol : float
-        Width of the certified intervals of the final check (m, m/s, m/s^2).
     max_rounds : int
         Most lazy rounds (solve, certify, add constraints, re-centre the trust region).
     round_iter_cap : int
@@ -137,7 +150,6 @@ class PlannerSettings:
     detour_lift: float = 0.5
     tightness_tol: float = 0.01
     margin: float = 1e-3
-    certify_tol: float = 1e-4
     max_rounds: int = 30
     round_iter_cap: int = 15
     ipopt_max_iter: int = 1000
@@ -158,7 +170,7 @@ class PlannerSettings:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
         if not math.isfinite(self.detour_lift) or self.detour_lift < 0.0:
             raise ValueError(f"detour_lift must be finite and >= 0, got {self.detour_lift!r}")
-        for name in ("detour_factor", "certify_tol", "ipopt_tol", "max_wall_time_s"):
+        for name in ("detour_factor", "ipopt_tol", "max_wall_time_s"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0.0:
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
@@ -186,10 +198,21 @@ class PlanningInfeasible(Exception):
         What was found (numbers in SI units).
     suggestion : str
         What to relax.
+    targets : dict of str to float
+        The values the suggestion names, by PlanningProblem field (``t_final``,
+        ``t_final_max`` for the upper bound of a free t*, ``v_max``, ``v_min``, ``a_max``,
+        ``clearance``), rounded so that each one alone passes the check that failed; empty
+        when the suggestion names no value.
     """
 
     def __init__(
-        self, constraint: Constraint, vehicles: Sequence[str], detail: str, suggestion: str
+        self,
+        constraint: Constraint,
+        vehicles: Sequence[str],
+        detail: str,
+        suggestion: str,
+        *,
+        targets: Mapping[str, float] | None = None,
     ):
         if not isinstance(constraint, Constraint):
             raise TypeError(f"constraint must be a Constraint, got {constraint!r}")
@@ -197,6 +220,7 @@ class PlanningInfeasible(Exception):
         self.vehicles = tuple(vehicles)
         self.detail = detail
         self.suggestion = suggestion
+        self.targets = dict(targets or {})
         who = f" for {', '.join(self.vehicles)}" if self.vehicles else ""
         # a solver stop is not a constraint that fails: say what happened instead
         verb = "stopped without a plan" if constraint is Constraint.SOLVER else "cannot be met"
@@ -215,7 +239,9 @@ class PlanningProblem:
         Fixed end points x_i(0) and x_i(t_i^*), m.
     v_min, v_max, a_max : ndarray, shape (n,)
         Desired limits v_d,min, v_d,max (m/s) and a_d,max (m/s^2) of (1a)-(1b); a float is
-        broadcast. v_min may be 0.
+        broadcast. v_min = 0 makes the lower speed bound vacuous: the vehicle may start or
+        end at rest (a zero boundary velocity, which needs v_min = 0) and holds still when
+        its start is its goal (:attr:`holds_still`).
     clearance : float
         E of (3), m: ||x_i(t) - x_j(t)|| >= E for every pair at the same time t.
     degree : int
@@ -260,18 +286,48 @@ class PlanningProblem:
     degree: int = 8
     t_final: float | None = None
     t_final_bounds: tuple[float, float] = (0.5, 600.0)
-    arrival_offsets: FloatArray | None = None
+    # the stored (validated) types; __init__ accepts the wider input types of the stub below
+    arrival_offsets: FloatArray = field(default_factory=_unset)
     objective: Objective = "weighted"
     time_weight: float = 10.0
-    start_velocities: FloatArray | None = None
-    goal_velocities: FloatArray | None = None
-    start_accelerations: FloatArray | None = None
-    goal_accelerations: FloatArray | None = None
+    start_velocities: FloatArray = field(default_factory=_unset)
+    goal_velocities: FloatArray = field(default_factory=_unset)
+    start_accelerations: FloatArray = field(default_factory=_unset)
+    goal_accelerations: FloatArray = field(default_factory=_unset)
     geofence: tuple[FloatArray, FloatArray] | None = None
     obstacles: tuple[Sphere | Box | Cylinder, ...] = field(default_factory=tuple)
     obstacle_clearance: float = 0.0
     pieces: int = 4
     settings: PlannerSettings = field(default_factory=PlannerSettings)
+
+    if TYPE_CHECKING:
+        # what the generated __init__ accepts: __post_init__ converts and validates it
+
+        def __init__(
+            self,
+            names: Sequence[str],
+            starts: ArrayLike,
+            goals: ArrayLike,
+            v_min: ArrayLike,
+            v_max: ArrayLike,
+            a_max: ArrayLike,
+            clearance: float,
+            degree: int = 8,
+            t_final: float | None = None,
+            t_final_bounds: tuple[float, float] = (0.5, 600.0),
+            arrival_offsets: ArrayLike | None = None,
+            objective: Objective = "weighted",
+            time_weight: float = 10.0,
+            start_velocities: ArrayLike | None = None,
+            goal_velocities: ArrayLike | None = None,
+            start_accelerations: ArrayLike | None = None,
+            goal_accelerations: ArrayLike | None = None,
+            geofence: tuple[ArrayLike, ArrayLike] | None = None,
+            obstacles: Sequence[Sphere | Box | Cylinder] = (),
+            obstacle_clearance: float = 0.0,
+            pieces: int = 4,
+            settings: PlannerSettings = ...,
+        ) -> None: ...
 
     def __post_init__(self) -> None:
         names = tuple(str(s) for s in self.names)
@@ -344,7 +400,7 @@ class PlanningProblem:
         if not 0.0 < bounds[0] < bounds[1]:
             raise ValueError(f"t_final_bounds must satisfy 0 < lo < hi, got {bounds}")
         setattr_(self, "t_final_bounds", bounds)
-        offsets = np.zeros(n) if self.arrival_offsets is None else self.arrival_offsets
+        offsets = self.arrival_offsets if _given(self.arrival_offsets) else np.zeros(n)
         offsets = np.asarray(offsets, dtype=np.float64)
         if offsets.shape == ():
             offsets = np.full(n, float(offsets))
@@ -397,14 +453,36 @@ class PlanningProblem:
         return len(self.names)
 
     @property
-    def free_final_time(self) -> bool:
-        """True when t* is a decision variable."""
-        return self.t_final is None
+    def holds_still(self) -> NDArray[np.bool_]:
+        """Per vehicle: True if it hovers in place for the whole mission.
+
+        A vehicle whose goal is its start and whose boundary velocities are both given as
+        zero (boundary accelerations zero or free) is planned as the constant curve
+        x_i(t) = start: it holds still, and the clearance (3) of every other vehicle is kept
+        from it. This needs v_d,min = 0 (a lower speed bound cannot hold at rest; the
+        pre-check says so).
+        """
+
+        def zero_or_free(rows: FloatArray) -> NDArray[np.bool_]:
+            return np.all(np.nan_to_num(rows, nan=0.0) == 0.0, axis=1)
+
+        given_zero = (
+            np.all(np.isfinite(self.start_velocities), axis=1)
+            & np.all(np.isfinite(self.goal_velocities), axis=1)
+            & zero_or_free(self.start_velocities)
+            & zero_or_free(self.goal_velocities)
+        )
+        return (
+            np.all(self.starts == self.goals, axis=1)
+            & given_zero
+            & zero_or_free(self.start_accelerations)
+            & zero_or_free(self.goal_accelerations)
+        )
 
     def durations(self, t_final: float) -> FloatArray:
         """t_i^* = t* + o_i, s, shape (n,)."""
         return t_final + np.asarray(self.arrival_offsets)
 
-    def with_settings(self, **changes: object) -> PlanningProblem:
+    def with_settings(self, **changes: Any) -> PlanningProblem:
         """A copy with some PlannerSettings fields replaced."""
         return replace(self, settings=replace(self.settings, **changes))

@@ -56,6 +56,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 _EPS = float(np.finfo(np.float64).eps)
 PINNED_AXIS_SLACK_M = 1e-6  # half-width of a geofence axis with lo == hi, m
 _SAMPLE_TAUS = np.linspace(0.0, 1.0, 9)
@@ -384,7 +385,7 @@ def _sqrt0(x: FloatArray) -> FloatArray:
 
 
 def _reduce_min(
-    group: FloatArray, lower: FloatArray, upper: FloatArray, t: FloatArray, n_groups: int
+    group: IntArray, lower: FloatArray, upper: FloatArray, t: FloatArray, n_groups: int
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Per group: min of lower, min of upper and the t of the least upper (rows in any order)."""
     lo = np.full(n_groups, np.inf)
@@ -404,7 +405,7 @@ def _reduce_min(
 
 def _pair_rows(
     trajectories: Sequence[Trajectory], degree: int
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, IntArray, FloatArray, FloatArray, FloatArray, IntArray]:
     """Difference curves x_i - x_j on the union of both break sets, for every pair i < j.
 
     Returns (diff (R, N+1, 3), pair index (R,), t0 (R,), h (R,), scale_p (R,)) plus the
@@ -756,6 +757,8 @@ def certify_plan(
         arrived is held at its goal, so different durations (arrival offsets) are handled.
     v_min, v_max : float or array_like (n,)
         Desired speed limits v_d,min, v_d,max of (1a), m/s, over each vehicle's [0, t_i*].
+        v_min = 0 makes the lower bound vacuous (a vehicle that may start or end at rest, or
+        hold still): it is then never a violation, and no ratio to it is formed.
     a_max : float or array_like (n,)
         Desired acceleration limit a_d,max of (1b), m/s^2.
     clearance : float
@@ -865,7 +868,8 @@ def _violations(
                 f"[{v.speed_max.lower:.4g}, {v.speed_max.upper:.4g}] m/s near t = "
                 f"{v.speed_max.t:.3f} s, v_d,max = {v_max[k]:.4g} m/s"
             )
-        if v.speed_min.lower < v_min[k]:
+        # v_d,min = 0 (a vehicle that may hover) makes the lower bound of (1a) vacuous
+        if v_min[k] > 0.0 and v.speed_min.lower < v_min[k]:
             out.append(
                 f"{Constraint.SPEED_MIN} {_verdict(v.speed_min.upper < v_min[k])}: {v.name} speed down to "
                 f"[{v.speed_min.lower:.4g}, {v.speed_min.upper:.4g}] m/s near t = "
