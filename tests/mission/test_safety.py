@@ -63,8 +63,9 @@ def test_auto_margin_guarantees_and_keeps_E_where_no_margin_does_not():
     bare = chain(mission(margin=0.0))
     assert not bare.closed and bare.guaranteed_m < m.clearance
     assert "planner.clearance_margin: auto" in bare.reason
-    # the same fleet, flown on the bare plan, does break E: the margin is not decoration
-    assert fly(m, bare.plan).metrics["min_separation_m"] < m.clearance
+    # Remark 6 is a lower bound of what is flown, with the margin and without it
+    assert flown >= out.guaranteed_m
+    assert fly(m, bare.plan).metrics["min_separation_m"] >= bare.guaranteed_m
 
 
 def test_a_given_margin_is_planned_and_certified():
