@@ -1,20 +1,26 @@
-"""Sustained scene update rate of the viewer for 8, 64 and 256 vehicles.
+"""The viewer in headless Chromium for 8, 64 and 256 vehicles: first frame, page frame rate
+paused and playing, and websocket traffic.
 
 One JSON line per fleet size. A synthetic run (vehicles on a ring fly to the opposite side,
-a 10 s log at 100 Hz, range-limited links) is served; a headless Chromium (the system
-``chromium``, if installed) connects; then the timeline is stepped as fast as the server
-can send it for a few seconds, and a render request (answered by the page only after it
-has applied every earlier message) closes the measurement.
+a 10 s log at 100 Hz, range-limited links) is served with the viewer's defaults; the system
+``chromium`` (software WebGL, as in BROWSER.md) opens it.
 
 Figures, per case:
-- ``updates_per_s``: scene updates (every vehicle, trail, link and close pair of one
-  instant) per second, up to the page's confirmation;
-- ``server_updates_per_s``: the same without waiting for the page;
-- ``page_fps``: frames the page rendered per second meanwhile (software WebGL here);
-- ``playback_hz``: scene updates per second of the viewer's own playback loop over 3 s
-  (its target is ``playback_target_hz``), and ``playback_page_fps`` the page's frame
-  rate meanwhile;
-- ``build_s``: time to build the scene and plots; ``sync_s``: the closing round trip.
+- ``build_s``: building the scene, panel and charts on the server;
+- ``first_frame_s``: from loading the page until the page has drawn the scene (a render
+  request, answered only after every earlier message has been applied);
+- ``paused_fps``: frames the page draws per second while paused;
+- ``orbit_fps``: the same while paused and the camera is dragged with the mouse: Viser
+  draws on demand, so an idle paused page ticks without drawing, and this is the rate at
+  which the page can draw the scene at all;
+- ``playing_fps``: frames per second while the viewer's playback loop runs at 1x;
+  ``playing_vs_paused`` and ``playing_vs_orbit`` its ratios to the two above (the target is
+  >= 0.8 at 64 vehicles);
+- ``playback_hz``: scene updates per second the loop sent meanwhile (target
+  ``playback_target_hz``);
+- ``ws_kb_per_s_playing`` / ``ws_kb_per_s_paused``: websocket bytes received by the page.
+
+The machine is shared: figures vary by tens of percent between runs.
 
 Usage::
 
@@ -73,90 +79,104 @@ def ring_run(n: int, duration_s: float = 8.0, log_hz: float = 100.0) -> RunData:
     return RunData("bench", f"ring{n}", names, trajectories, sim, clearance_m=1.0)
 
 
+def _frames(page) -> int:
+    return int(page.evaluate("() => window.__frames"))
+
+
 def measure(n: int, seconds: float, browser) -> dict:
     run = ring_run(n)
     server = open_server("127.0.0.1", 0)
+    viewer = None
     try:
         t0 = time.perf_counter()
-        viewer = build_scene(server, run, environment_map=False)
+        viewer = build_scene(server, run)
         build_s = time.perf_counter() - t0
-        page = None
-        client = None
-        if browser is not None:
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(f"http://127.0.0.1:{server.get_port()}")
-            deadline = time.monotonic() + 60
-            while not server.get_clients() and time.monotonic() < deadline:
-                time.sleep(0.05)
-            client = next(iter(server.get_clients().values()))
-            client.get_render(64, 64, timeout=120)
-            page.evaluate(
-                "() => { window.__frames = 0; const f = () => { window.__frames++;"
-                " requestAnimationFrame(f); }; requestAnimationFrame(f); }"
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        received = [0]
+
+        def on_socket(ws) -> None:
+            ws.on(
+                "framereceived", lambda payload: received.__setitem__(0, received[0] + len(payload))
             )
-        times = np.asarray(run.sim.t)
-        updates = 0
-        frames0 = page.evaluate("() => window.__frames") if page else 0
-        start = time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            viewer.seek(float(times[updates % len(times)]))
-            updates += 1
-        pushed = time.perf_counter() - start
-        sync_s = None
-        if client is not None:
-            s0 = time.perf_counter()
-            client.get_render(64, 64, timeout=120)
-            sync_s = time.perf_counter() - s0
-        total = time.perf_counter() - start
-        page_fps = None
-        if page is not None:
-            page_fps = (page.evaluate("() => window.__frames") - frames0) / total
-        # real playback: the viewer's own loop at its nominal rate
-        viewer.seek(0.0)
+
+        page.on("websocket", on_socket)
+        page.add_init_script(
+            "window.__frames = 0; (function f() { window.__frames++;"
+            " requestAnimationFrame(f); })();"
+        )
+        t0 = time.perf_counter()
+        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        deadline = time.monotonic() + 60
+        while not server.get_clients() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        client = next(iter(server.get_clients().values()))
+        client.get_render(64, 64, timeout=120)
+        first_frame_s = time.perf_counter() - t0
+        page.wait_for_timeout(1000)  # let the page settle
+
+        def window(play: bool) -> tuple[float, float, float]:
+            f0, b0, r0, w0 = _frames(page), received[0], viewer.frames_rendered, time.perf_counter()
+            if play:
+                viewer.seek(0.0)
+                viewer.loop = True
+                viewer.play()
+            time.sleep(seconds)
+            elapsed = time.perf_counter() - w0
+            fps = (_frames(page) - f0) / elapsed
+            kbps = (received[0] - b0) / elapsed / 1e3
+            hz = (viewer.frames_rendered - r0) / elapsed
+            if play:
+                viewer.pause()
+            return fps, kbps, hz
+
+        def orbit() -> float:
+            """Page frame rate while paused and the camera is dragged (render-bound)."""
+            f0, w0 = _frames(page), time.perf_counter()
+            page.mouse.move(300, 400)
+            page.mouse.down()
+            k = 0
+            while time.perf_counter() - w0 < seconds:
+                k += 1
+                page.mouse.move(300 + 40 * np.sin(0.05 * k), 400 + 10 * np.cos(0.05 * k))
+            page.mouse.up()
+            return (_frames(page) - f0) / (time.perf_counter() - w0)
+
         viewer.start()
-        f0 = page.evaluate("() => window.__frames") if page else 0
-        before, p0 = viewer.frames_rendered, time.perf_counter()
-        viewer.play()
-        time.sleep(3.0)
-        viewer.pause()
-        elapsed = time.perf_counter() - p0
-        playback_hz = (viewer.frames_rendered - before) / elapsed
-        playback_page_fps = None
-        if page is not None:
-            playback_page_fps = (page.evaluate("() => window.__frames") - f0) / elapsed
-        viewer.stop()
-        if page is not None:
-            page.close()
+        paused_fps, paused_kbps, _ = window(play=False)
+        orbit_fps = orbit()
+        playing_fps, playing_kbps, playback_hz = window(play=True)
+        page.close()
         return {
             "bench": "view",
             "vehicles": n,
-            "batched": viewer.batched,
-            "layers": {k: v for k, v in viewer.layers.items() if v},
-            "client": "chromium (software WebGL)" if client is not None else "none",
-            "updates": updates,
-            "updates_per_s": round(updates / total, 1),
-            "server_updates_per_s": round(updates / pushed, 1),
-            "page_fps": None if page_fps is None else round(page_fps, 1),
+            "layers": sorted(k for k, v in viewer.layers.items() if v),
+            "client": "chromium (software WebGL)",
+            "build_s": round(build_s, 3),
+            "first_frame_s": round(first_frame_s, 2),
+            "paused_fps": round(paused_fps, 1),
+            "playing_fps": round(playing_fps, 1),
+            "orbit_fps": round(orbit_fps, 1),
+            "playing_vs_paused": round(playing_fps / paused_fps, 2) if paused_fps else None,
+            "playing_vs_orbit": round(playing_fps / orbit_fps, 2) if orbit_fps else None,
             "playback_hz": round(playback_hz, 1),
             "playback_target_hz": PLAYBACK_FPS,
-            "playback_page_fps": None if playback_page_fps is None else round(playback_page_fps, 1),
-            "sync_s": None if sync_s is None else round(sync_s, 3),
-            "build_s": round(build_s, 3),
+            "ws_kb_per_s_paused": round(paused_kbps, 1),
+            "ws_kb_per_s_playing": round(playing_kbps, 1),
         }
     finally:
+        if viewer is not None:
+            viewer.stop()
         close_server(server)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=4.0, help="push phase per case, s")
+    parser.add_argument("--seconds", type=float, default=4.0, help="each measured window, s")
     parser.add_argument("--sizes", type=int, nargs="+", default=[8, 64, 256])
     args = parser.parse_args()
     chromium = shutil.which("chromium")
     if chromium is None:
-        for n in args.sizes:
-            print(json.dumps(measure(n, args.seconds, None)), flush=True)
-        return
+        raise SystemExit("bench/view.py needs the system chromium (apt-get install chromium)")
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:

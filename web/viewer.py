@@ -55,9 +55,11 @@ __all__ = [
 LAYERS = ("paths", "links", "labels", "trails", "references")
 #: Links are shown by default up to this fleet size (n(n-1)/2 lines above it fill the view).
 LINKS_DEFAULT_MAX = 16
-#: Trail length behind each vehicle, s, and its number of points.
+#: Trail length behind each vehicle, s, its number of points, and the most trail segments of
+#: a whole fleet (a big fleet gets coarser trails: they are most of a frame's bytes).
 TRAIL_S = 3.0
 TRAIL_POINTS = 16
+TRAIL_SEGMENTS_MAX = 400
 #: Playback loop rate, Hz, and how often the charts' time marker follows it, s.
 PLAYBACK_FPS = 30.0
 PLOT_PERIOD_S = 0.25
@@ -563,8 +565,9 @@ class MissionViewer:
                 receive_shadow=False,
                 visible=False,
             )
+        self._trail_points = int(np.clip(TRAIL_SEGMENTS_MAX // n + 1, 4, TRAIL_POINTS))
         self._trail_colors = np.broadcast_to(
-            self._colors[:, None, None, :], (n, TRAIL_POINTS - 1, 2, 3)
+            self._colors[:, None, None, :], (n, self._trail_points - 1, 2, 3)
         ).reshape(-1, 2, 3)
         self._trail_count = -1
         self._label_visible = np.zeros(n, dtype=bool)
@@ -668,7 +671,7 @@ class MissionViewer:
                 if self._paths.visible != self.layers["paths"]:
                     self._paths.visible = self.layers["paths"]
                 if self.layers["trails"]:
-                    times = np.linspace(max(0.0, frame.t - TRAIL_S), frame.t, TRAIL_POINTS)
+                    times = np.linspace(max(0.0, frame.t - TRAIL_S), frame.t, self._trail_points)
                     trail = timeline.positions_at(run, times)  # (m, n, 3)
                     segs = geometry.polyline_segments(np.swapaxes(trail, 0, 1)).reshape(-1, 2, 3)
                     if self._trail_count != len(segs):

@@ -144,3 +144,59 @@ def test_a_box_flat_on_one_axis_is_drawn_as_its_rectangle():
     assert geometry.box_edges([1, 1, 1], [1, 1, 1]).shape == (0, 2, 3)
     with pytest.raises(ValueError, match="hi >= lo"):
         geometry.box_edges([0, 0, 1], [1, 1, 0])
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    arrays(np.float64, st.tuples(st.integers(1, 6), st.integers(2, 7), st.just(3)), elements=coords)
+)
+def test_separation_names_the_closest_pair_at_every_time(x):
+    from planner.trajectory import bezier_trajectory
+    from web.rundata import RunData, sim_from_arrays
+
+    k, n = x.shape[:2]
+    if k < 2:
+        x = np.concatenate([x, x + 1.0])
+        k = 2
+    t = np.arange(k, dtype=float)
+    sim = sim_from_arrays(
+        {"t": t, "gamma": np.zeros((k, n)), "gamma_dot": np.ones((k, n)), "x": x,
+         "adjacency": np.zeros((k, n, n), bool)}, n,
+    )  # fmt: skip
+    trs = tuple(bezier_trajectory(np.stack([x[0, i], x[-1, i]]), 1.0) for i in range(n))
+    run = RunData("s", "m", tuple(f"v{i}" for i in range(n)), trs, sim)
+    sep = timeline.separation(run)
+    for m in range(k):
+        a, b = sep.pair[m]
+        assert a < b
+        assert sep.d[m] == pytest.approx(np.linalg.norm(x[m, a] - x[m, b]))
+        assert sep.d[m] == pytest.approx(timeline.min_separation(x[m : m + 1])[0])
+    tc, _, _, d = sep.closest
+    assert d == pytest.approx(sep.d.min()) and tc == t[int(np.argmin(sep.d))]
+
+
+@given(st.lists(st.floats(0, 3, allow_nan=False), min_size=1, max_size=40), st.floats(0.5, 2.5))
+def test_below_intervals_cover_exactly_the_samples_below_the_limit(values, limit):
+    t = np.arange(len(values), dtype=float)
+    v = np.asarray(values)
+    intervals = timeline.below_intervals(t, v, limit)
+    covered = np.zeros(len(v), dtype=bool)
+    for a, b in intervals:
+        assert a <= b
+        covered |= (t >= a) & (t <= b)
+    np.testing.assert_array_equal(covered, v < limit)
+    assert all(b1 < a2 for (_, b1), (a2, _) in itertools.pairwise(intervals))
+
+
+def test_plan_speeds_of_a_straight_line_flown_at_constant_speed(plan_only):
+    times = np.linspace(0.5, runs.DURATION_S - 0.5, 20)
+    speed, accel = timeline.speeds_and_accels(plan_only, times)
+    np.testing.assert_allclose(speed[:, :2], 20.0 / runs.DURATION_S)
+    np.testing.assert_allclose(accel, 0.0, atol=1e-9)
+
+
+def test_logged_speeds_are_the_norm_of_the_position_derivative(run):
+    times = run.sim.t[100:110]
+    speed, _ = timeline.speeds_and_accels(run, times)
+    v = np.gradient(run.sim.x, run.sim.t, axis=0)[100:110]
+    np.testing.assert_allclose(speed, np.linalg.norm(v, axis=-1))
