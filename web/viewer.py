@@ -365,6 +365,9 @@ class MissionViewer:
             raise ValueError(f"no vehicle {name!r}; vehicles are {', '.join(self.run.names)}")
         with self._lock:
             self._follow = None if name is None else self.run.names.index(name)
+            if self.gui is not None and self.gui.follow.value != (name or "none"):
+                _assign(self.gui.follow, name or "none")  # its callback comes back here
+                return
             self._render(self._time)
 
     def set_view(self, view: str, client: viser.ClientHandle | None = None) -> None:

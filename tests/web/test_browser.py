@@ -127,6 +127,28 @@ def test_the_closest_approach_control_moves_time_to_the_worst_pair(live):
     assert page.get_by_text("1 pair(s) closer than E").count() == 1
 
 
+def test_camera_views_and_following_a_vehicle(live):
+    server, viewer, page = live
+    client = next(iter(server.get_clients().values()))
+    page.get_by_role("button", name="Top").click()
+    wait_until(
+        lambda: (
+            client.camera.position[2] - client.camera.look_at[2] > 10
+            and np.linalg.norm((client.camera.position - client.camera.look_at)[:2]) < 0.1
+        ),
+        what="the top view",
+    )
+    viewer.pause()
+    viewer.follow("uav3")
+    viewer.seek(2.0)
+    wait_until(
+        lambda: np.allclose(client.camera.look_at, viewer.vehicle_positions()[2], atol=1e-3),
+        what="the camera on uav3",
+    )
+    viewer.follow(None)
+    page.get_by_role("button", name="Fit").click()
+
+
 def _plan_folder(example, folder):
     import io
 

@@ -57,3 +57,27 @@ def test_a_value_error_of_the_viewers_own_code_is_an_internal_error(
     result = cli("view", swap8_plan, "--export", tmp_path / "m.html")
     assert result.exit_code == 1
     assert "internal error" in result.stderr and "ValueError" in result.stderr
+
+
+def test_view_of_a_mission_file_plans_into_a_folder_and_says_it_is_the_plan(cli, tmp_path):
+    folder, out = tmp_path / "run", tmp_path / "m.html"
+    result = cli("view", EXAMPLES / "swap8.yaml", "--plan-only", "-o", folder, "--export", out)
+    assert result.exit_code == 0, result.stderr
+    assert (folder / "scene.json").is_file() and (folder / "plan.json").is_file()
+    assert not (folder / "sim.npz").exists()
+    text = out.read_text(encoding="utf-8")
+    assert "from plan at nominal pace" in text and "from simulation" not in text
+
+
+def test_a_corrupt_scene_file_is_bad_input_naming_it(cli, swap8_plan, tmp_path):
+    import shutil
+
+    folder = tmp_path / "run"
+    shutil.copytree(swap8_plan, folder)
+    (folder / "scene.json").write_text('{"format": "fleetsync.scene/1", "names": []}')
+    result = cli("view", folder, "--export", tmp_path / "m.html")
+    assert result.exit_code == 2
+    assert "scene.json" in result.stderr and "names" in result.stderr
+    (folder / "scene.json").unlink()  # a folder from before scene.json: mission.yaml is read
+    result = cli("view", folder, "--export", tmp_path / "m.html")
+    assert result.exit_code == 0, result.stderr
