@@ -14,8 +14,9 @@ verdict) marked under it, a "closest approach" control, a readout naming the clo
 the flight verdict, camera views (fit, top, side, follow a vehicle), layer toggles and the
 charts of :mod:`web.charts`.
 
-All state lives on the server (scene nodes and GUI values are shared by every client), so a
-browser that reconnects is sent the current scene; the camera is each tab's own. The fleet is
+A viewer draws either one scene that every tab shares (a browser that reconnects is sent the
+current scene) or, as ``serve`` does, a scene, panel and timeline per tab
+(:class:`TabViewers`), so that one tab's seeking does not move another's. The fleet is
 one batched mesh (instanced on the client), so a frame is a handful of messages whatever
 the fleet size.
 """
@@ -45,6 +46,7 @@ __all__ = [
     "LAYERS",
     "LINKS_DEFAULT_MAX",
     "MissionViewer",
+    "TabViewers",
     "build_scene",
     "close_server",
     "open_server",
@@ -161,8 +163,12 @@ class MissionViewer:
         *,
         gui: bool = True,
         layers: dict[str, bool] | None = None,
+        client: viser.ClientHandle | None = None,
     ) -> None:
         self.server = server
+        self.client = client
+        # a tab of its own (client scene and GUI), or one scene every tab shares
+        self._api: Any = client if client is not None else server
         self.run = run
         self.layers = _default_layers(run)
         for key, value in (layers or {}).items():
@@ -191,7 +197,9 @@ class MissionViewer:
         self.intervals = self._flagged_intervals()
         self._build_scene()
         self.gui = _Panel(self) if gui else None
-        if gui:
+        if client is not None:
+            self._on_connect(client)
+        elif gui:
             server.on_client_connect(self._on_connect)
         self._render(0.0, force_plots=True)
 
@@ -377,7 +385,7 @@ class MissionViewer:
         """
         if view not in camera.VIEWS:
             raise ValueError(f"view must be one of {', '.join(camera.VIEWS)}, got {view!r}")
-        clients = [client] if client is not None else list(self.server.get_clients().values())
+        clients = [client] if client is not None else self._clients()
         for c in clients:
             width, height = c.camera.image_width or 0, c.camera.image_height or 0
             if width < 2 or height < 2:
@@ -406,6 +414,12 @@ class MissionViewer:
             last = now
 
     # ------------------------------------------------------------------ clients
+    def _clients(self) -> list[viser.ClientHandle]:
+        """The tabs this viewer draws for: its own, or every connected one."""
+        if self.client is not None:
+            return [self.client]
+        return list(self.server.get_clients().values())
+
     def _on_connect(self, client: viser.ClientHandle) -> None:
         framed = threading.Event()
 
@@ -420,12 +434,12 @@ class MissionViewer:
     def _camera_moved(self) -> None:
         """Recompute metres per pixel (most zoomed-out tab) and resize what must stay visible."""
         worst = 0.0
-        for c in self.server.get_clients().values():
+        for c in self._clients():
             cam = c.camera
             try:
                 distance = float(np.linalg.norm(np.asarray(cam.position) - self._center))
                 height = float(cam.image_height)
-            except Exception:  # a tab that has not reported its camera yet
+            except AssertionError:  # a tab that has not reported its camera yet (Viser)
                 continue
             if height > 1:
                 worst = max(worst, camera.meters_per_pixel(distance, float(cam.fov), height))
@@ -450,7 +464,7 @@ class MissionViewer:
         return sorted(out)
 
     def _build_scene(self) -> None:
-        run, scene = self.run, self.server.scene
+        run, scene = self.run, self._api.scene
         scene.set_up_direction("+z")
         paths = [geometry.sample_path(tr) for tr in run.trajectories]
         everything = np.concatenate([*paths, run.sim.x.reshape(-1, 3)] if run.sim else paths)
@@ -579,8 +593,9 @@ class MissionViewer:
             center, self._radius, camera.VIEWS["fit"], fov_rad=float(_DEFAULT_FOV),
             width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1], panel_px=PANEL_PX,
         )  # fmt: skip
-        self.server.initial_camera.look_at = pose.look_at
-        self.server.initial_camera.position = pose.position
+        if self.client is None:  # a tab of its own is framed when it reports its size
+            self.server.initial_camera.look_at = pose.look_at
+            self.server.initial_camera.position = pose.position
         self._meters_per_px = camera.meters_per_pixel(
             float(np.linalg.norm(np.asarray(pose.position) - center)),
             float(_DEFAULT_FOV),
@@ -594,7 +609,7 @@ class MissionViewer:
     def _add_obstacles(self) -> None:
         from planner.obstacles import Box, Cylinder, Sphere
 
-        scene = self.server.scene
+        scene = self._api.scene
         color = (150, 130, 110)
         for k, ob in enumerate(self.run.obstacles):
             name = f"/obstacles/{k}"
@@ -656,7 +671,7 @@ class MissionViewer:
             frame = timeline.frame_at(run, t)
             n = run.n_vehicles
             scale = self._screen_scale()
-            with self.server.atomic():
+            with self._api.atomic():
                 self._bodies.batched_positions = frame.x.astype(np.float32)
                 if self._oriented:
                     self._bodies.batched_wxyzs = frame.wxyz.astype(np.float32)
@@ -713,10 +728,10 @@ class MissionViewer:
             self._update_plots(force=force_plots)
 
     def _follow_camera(self, target: NDArray[np.float64]) -> None:
-        for c in self.server.get_clients().values():
+        for c in self._clients():
             try:
                 offset = np.asarray(c.camera.position) - np.asarray(c.camera.look_at)
-            except Exception:  # a tab that has not reported its camera yet
+            except AssertionError:  # a tab that has not reported its camera yet (Viser)
                 continue
             with c.atomic():
                 c.camera.position = _vec3(target + offset)  # carries look_at along
@@ -782,7 +797,7 @@ class _Panel:
 
         self.viewer = viewer
         run = viewer.run
-        gui = viewer.server.gui
+        gui = viewer._api.gui
         gui.configure_theme(control_width="large")
         gui.set_panel_label(run.mission_name)
         gui.add_html(pagescript.live_page_html(f"{run.mission_name} - fleetsync view"))
@@ -959,6 +974,7 @@ def build_scene(
     gui: bool = True,
     layers: dict[str, bool] | None = None,
     environment_map: bool = False,
+    client: viser.ClientHandle | None = None,
 ) -> MissionViewer:
     """Draw a run on a Viser server and add its controls.
 
@@ -974,16 +990,63 @@ def build_scene(
     environment_map : bool
         Use Viser's HDRI lighting (default off: plain lights; under software WebGL the HDRI
         stalls the page for 8-13 s before the first frame).
+    client : viser.ClientHandle or None
+        Draw for this tab only, with a timeline of its own (None: one scene and timeline
+        shared by every tab).
 
     Returns
     -------
     MissionViewer
         Showing t = 0, playback stopped; call ``.start()`` for the playback loop.
     """
+    scene = (client if client is not None else server).scene
     if not environment_map:
-        server.scene.configure_environment_map(None)
-        server.scene.configure_default_lights(cast_shadow=False)
-    return MissionViewer(server, run, gui=gui, layers=layers)
+        scene.configure_environment_map(None)
+        scene.configure_default_lights(cast_shadow=False)
+    return MissionViewer(server, run, gui=gui, layers=layers, client=client)
+
+
+class TabViewers:
+    """One :class:`MissionViewer` per connected tab, so that one tab's playback and seeking
+    do not move another's; each is built when its tab connects and stopped when it leaves.
+
+    Parameters
+    ----------
+    server : viser.ViserServer
+    run : RunData
+    """
+
+    def __init__(self, server: viser.ViserServer, run: RunData) -> None:
+        self.server = server
+        self.run = run
+        self._viewers: dict[int, MissionViewer] = {}
+        self._lock = threading.Lock()
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
+
+    def viewers(self) -> dict[int, MissionViewer]:
+        """The viewer of each connected tab, by Viser client id."""
+        with self._lock:
+            return dict(self._viewers)
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        viewer = build_scene(self.server, self.run, client=client)
+        viewer.start()
+        with self._lock:
+            self._viewers[client.client_id] = viewer
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            viewer = self._viewers.pop(client.client_id, None)
+        if viewer is not None:
+            viewer.stop()
+
+    def stop(self) -> None:
+        """Stop every tab's playback loop."""
+        with self._lock:
+            viewers, self._viewers = list(self._viewers.values()), {}
+        for viewer in viewers:
+            viewer.stop()
 
 
 def serve(
@@ -996,6 +1059,9 @@ def serve(
     stop_event: threading.Event | None = None,
 ) -> str | None:
     """Serve a run in the browser until Ctrl-C (or until stop_event is set).
+
+    Every tab gets a scene and timeline of its own (:class:`TabViewers`): playing or seeking
+    in one does not move another.
 
     Parameters
     ----------
@@ -1024,10 +1090,9 @@ def serve(
     url: str | None = None
     try:
         server = open_server(host, port)
-        viewer = None
+        tabs = None
         try:
-            viewer = build_scene(server, run)
-            viewer.start()
+            tabs = TabViewers(server, run)
             url = f"http://{host}:{server.get_port()}"
             if on_ready is not None:
                 on_ready(url)
@@ -1038,8 +1103,8 @@ def serve(
             while not (stop_event is not None and stop_event.is_set()):
                 time.sleep(0.1)
         finally:
-            if viewer is not None:
-                viewer.stop()
+            if tabs is not None:
+                tabs.stop()
             close_server(server)
     except KeyboardInterrupt:
         pass  # Ctrl-C is how a user ends the session: not an error

@@ -232,3 +232,37 @@ def test_the_exported_html_opens_offline_paused_at_zero_and_plays(browser, run_d
     finally:
         page.close()
     assert outside == []
+
+
+def test_each_tab_has_a_timeline_of_its_own(browser, run_dir):
+    from web.viewer import TabViewers
+
+    server = open_server("127.0.0.1", 0)
+    tabs = TabViewers(server, load_run(run_dir))
+    pages = [browser.new_page(viewport={"width": 1280, "height": 800}) for _ in range(2)]
+    try:
+        for page in pages:
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+        wait_until(lambda: len(tabs.viewers()) == 2, what="two tabs")
+        one, two = pages
+        button = one.get_by_role("button", name="End")
+        button.wait_for(timeout=60_000)
+        button.click()
+        wait_until(
+            lambda: [cid for cid, v in tabs.viewers().items() if v.time == v.duration_s],
+            what="the first tab at its end",
+        )
+        ids = [cid for cid, v in tabs.viewers().items() if v.time == v.duration_s]
+        assert len(ids) == 1  # the other tab is still at t = 0
+        other = next(v for cid, v in tabs.viewers().items() if cid not in ids)
+        assert other.time == 0.0
+        slider = two.get_by_role("slider").first
+        assert slider.get_attribute("aria-valuenow") == "0"
+        two.close()
+        wait_until(lambda: len(tabs.viewers()) == 1, what="the closed tab's viewer to stop")
+    finally:
+        for page in pages:
+            if not page.is_closed():
+                page.close()
+        tabs.stop()
+        close_server(server)
