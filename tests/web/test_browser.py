@@ -127,6 +127,28 @@ def test_the_closest_approach_control_moves_time_to_the_worst_pair(live):
     assert page.get_by_text("1 pair(s) closer than E").count() == 1
 
 
+def test_camera_views_and_following_a_vehicle(live):
+    server, viewer, page = live
+    client = next(iter(server.get_clients().values()))
+    page.get_by_role("button", name="Top").click()
+    wait_until(
+        lambda: (
+            client.camera.position[2] - client.camera.look_at[2] > 10
+            and np.linalg.norm((client.camera.position - client.camera.look_at)[:2]) < 0.1
+        ),
+        what="the top view",
+    )
+    viewer.pause()
+    viewer.follow("uav3")
+    viewer.seek(2.0)
+    wait_until(
+        lambda: np.allclose(client.camera.look_at, viewer.vehicle_positions()[2], atol=1e-3),
+        what="the camera on uav3",
+    )
+    viewer.follow(None)
+    page.get_by_role("button", name="Fit").click()
+
+
 def _plan_folder(example, folder):
     import io
 
@@ -210,3 +232,37 @@ def test_the_exported_html_opens_offline_paused_at_zero_and_plays(browser, run_d
     finally:
         page.close()
     assert outside == []
+
+
+def test_each_tab_has_a_timeline_of_its_own(browser, run_dir):
+    from web.viewer import TabViewers
+
+    server = open_server("127.0.0.1", 0)
+    tabs = TabViewers(server, load_run(run_dir))
+    pages = [browser.new_page(viewport={"width": 1280, "height": 800}) for _ in range(2)]
+    try:
+        for page in pages:
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+        wait_until(lambda: len(tabs.viewers()) == 2, what="two tabs")
+        one, two = pages
+        button = one.get_by_role("button", name="End")
+        button.wait_for(timeout=60_000)
+        button.click()
+        wait_until(
+            lambda: [cid for cid, v in tabs.viewers().items() if v.time == v.duration_s],
+            what="the first tab at its end",
+        )
+        ids = [cid for cid, v in tabs.viewers().items() if v.time == v.duration_s]
+        assert len(ids) == 1  # the other tab is still at t = 0
+        other = next(v for cid, v in tabs.viewers().items() if cid not in ids)
+        assert other.time == 0.0
+        slider = two.get_by_role("slider").first
+        assert slider.get_attribute("aria-valuenow") == "0"
+        two.close()
+        wait_until(lambda: len(tabs.viewers()) == 1, what="the closed tab's viewer to stop")
+    finally:
+        for page in pages:
+            if not page.is_closed():
+                page.close()
+        tabs.stop()
+        close_server(server)
