@@ -9,11 +9,17 @@ original coordinates; the figures are those of the re-check.
     python bench/certify.py                      # all cases, engine "auto"
     python bench/certify.py --engine lyapunov    # transition-matrix certificates only
     python bench/certify.py --cases 8x50 32x50   # a subset
+    python bench/certify.py --cases swap8-stage  # the certify stage of a mission, as the CLI runs it
 
 Small dense LAPACK calls dominate; BLAS threads only cost on a loaded 2-core machine, so
 OPENBLAS_NUM_THREADS defaults to 1 here (set it to override). solve_time_s is the wall time
 of certify_full_state (problem construction, cvxpy compilation, all solves, re-check), not of
 importing cvxpy. The script measures, it never asserts a time.
+
+The ``*-stage`` cases time :func:`mission.certify.certify_mission` on an example mission
+(planned once, untimed): QoS, the paper's chain, SDP (28), the full-state certificate and
+(21), i.e. the "certify" stage that ``fleetsync certify`` reports (the stage limits BLAS to
+one thread itself, so the environment does not change it), in wall and CPU seconds.
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ from typing import Literal
 # set before numpy is imported (the imports below are lazy for that reason)
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+STAGES = {"swap8-stage": "examples/swap8.yaml"}
 
 CASES = {
     "8x50": (8, 50, "random"),
@@ -92,9 +100,38 @@ def run(
     }
 
 
+def run_stage(name: str) -> dict[str, object]:
+    from pathlib import Path
+
+    from mission.certify import certify_mission
+    from mission.loader import load_mission
+    from mission.pipeline import plan_mission
+
+    mission = load_mission(Path(__file__).resolve().parents[1] / STAGES[name])
+    outcome = plan_mission(mission)
+    planned = outcome.certificate.to_dict()["min_separation_lower_m"]
+    t0, c0 = time.perf_counter(), time.process_time()
+    cert = certify_mission(mission, list(outcome.plan.trajectories), planned_separation_m=planned)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    doc = cert.document
+    return {
+        "case": name,
+        "n": doc["n_vehicles"],
+        "stage_time_s": round(wall, 3),
+        "stage_cpu_s": round(cpu, 3),
+        "full_valid": doc["full_valid"],
+        "rate_certified_per_s": doc["full_rate_per_s"],
+        "rate_fraction": doc["full_rate_fraction_of_floquet"],
+        "kappa1": doc["full_kappa1"],
+        "kappa2": doc["full_kappa2"],
+        "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    every = [*CASES, *STAGES]
+    parser.add_argument("--cases", nargs="*", default=every, choices=every)
     parser.add_argument("--engine", default="auto", choices=["auto", "sdp", "lyapunov"])
     parser.add_argument("--form", default="sampled", choices=["sampled", "pwl"])
     parser.add_argument("--kappa1-max", type=float, default=10.0)
@@ -102,7 +139,10 @@ def main() -> None:
     import cvxpy  # noqa: F401  (import time, ~0.6 s, is not part of a certificate's cost)
 
     for name in args.cases:
-        print(json.dumps(run(name, args.engine, args.form, args.kappa1_max)), flush=True)
+        if name in STAGES:
+            print(json.dumps(run_stage(name)), flush=True)
+        else:
+            print(json.dumps(run(name, args.engine, args.form, args.kappa1_max)), flush=True)
 
 
 if __name__ == "__main__":

@@ -122,6 +122,26 @@ def certify_mission(
     tune : bool
         Also search gains for the largest admissible error.
     """
+    from threadpoolctl import threadpool_limits
+
+    # The certificates make thousands of small dense LAPACK/BLAS calls (expm, eigh, solves on
+    # matrices of side <= 2n - 1); BLAS threads only add synchronisation to those (77 expm
+    # calls: 0.2-1.25 s with the default threads, 0.004-0.010 s with one), and the Clarabel
+    # solves are single-threaded anyway. One BLAS thread inside this stage, restored on exit.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _certify_mission(
+            m, trajectories, planned_separation_m=planned_separation_m, rho=rho, tune=tune
+        )
+
+
+def _certify_mission(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    *,
+    planned_separation_m: float,
+    rho: float | None,
+    tune: bool,
+) -> CertifyOutcome:
     from verify.certificate import LaplacianSchedule
     from verify.feasibility import admissible_error, alpha_gain, guaranteed_separation, x_tc_norm
     from verify.paper_bounds import paper_bounds_for_schedule

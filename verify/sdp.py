@@ -29,9 +29,9 @@ are computed by the independent re-check, :mod:`verify.recheck`.
 
 from __future__ import annotations
 
+import functools
 import math
-import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "BisectionResult",
+    "ChainedLMIs",
     "PiecewiseSystem",
     "PwlGainSDP",
     "PwlSDP",
@@ -51,6 +52,8 @@ __all__ = [
     "sampled_lyapunov",
     "sampled_rates",
     "sdp_size",
+    "smat",
+    "svec",
     "sym",
     "symmetric_gram_integral",
     "transition_matrices",
@@ -279,33 +282,6 @@ def sampled_rates(
 # ----------------------------------------------------------------------------- SDP helpers
 
 
-def _clarabel_solve(problem: Any) -> str:
-    """Solve with Clarabel (faer backend when available); return the cvxpy status."""
-    import cvxpy as cp
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            # the re-check decides validity and the LMIs carry a margin: 1e-6 gaps suffice
-            problem.solve(
-                solver=cp.CLARABEL,
-                direct_solve_method="faer",
-                tol_gap_abs=1e-6,
-                tol_gap_rel=1e-6,
-                tol_feas=1e-7,
-            )
-        except cp.error.SolverError:
-            try:
-                problem.solve(solver=cp.CLARABEL)
-            except cp.error.SolverError:
-                return "solver_error"
-        except Exception as exc:  # direct_solve_method unknown to an older Clarabel
-            if "direct_solve_method" not in str(exc):
-                raise
-            problem.solve(solver=cp.CLARABEL)
-    return str(problem.status)
-
-
 def sdp_size(num_cones: int, cone_size: int) -> float:
     r"""Size of a chained-LMI SDP, the quantity the engine rule compares (dimensionless).
 
@@ -321,29 +297,175 @@ def sdp_size(num_cones: int, cone_size: int) -> float:
     return num_cones * (entries / 105.0) ** 2.5
 
 
-def _solve_knots(problem: Any, w: list[Any], closure: str) -> tuple[str, FloatArray | None]:
-    """Solve with Clarabel; (status, knot matrices (K+1, m, m) or None if none was found).
+@functools.lru_cache(maxsize=64)
+def _triangle(m: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(rows, cols) of Clarabel's PSD-triangle order: upper triangle, column by column."""
+    cols, rows = np.triu_indices(m)[::-1]
+    order = np.lexsort((rows, cols))
+    r, c = rows[order], cols[order]
+    r.setflags(write=False)
+    c.setflags(write=False)
+    return r, c
 
-    A periodic closure shares W_K = W_0, so the first knot is repeated at the end.
+
+def svec(x: FloatArray) -> FloatArray:
+    r"""Scaled half-vectorisation (..., m, m) -> (..., m(m+1)/2), Clarabel's PSDTriangleConeT order.
+
+    Off-diagonal entries are scaled by sqrt(2), so <svec X, svec Y> = trace(X Y).
     """
-    status = _clarabel_solve(problem)
-    if status not in ("optimal", "optimal_inaccurate") or w[0].value is None:
-        return status, None
-    knots = [sym(np.asarray(v.value)) for v in w]
-    if closure == "periodic":
-        knots.append(knots[0])
-    return status, np.asarray(knots)
+    m = x.shape[-1]
+    r, c = _triangle(m)
+    scale = np.where(r == c, 1.0, math.sqrt(2.0))
+    return np.asarray(x[..., r, c] * scale)
+
+
+def smat(v: FloatArray, m: int) -> FloatArray:
+    """Inverse of :func:`svec`: (..., m(m+1)/2) -> symmetric (..., m, m)."""
+    r, c = _triangle(m)
+    scale = np.where(r == c, 1.0, 1.0 / math.sqrt(2.0))
+    out = np.zeros((*v.shape[:-1], m, m))
+    out[..., r, c] = v * scale
+    out[..., c, r] = v * scale
+    return out
+
+
+def _linear_map(fn: Callable[[FloatArray], FloatArray], m: int) -> FloatArray:
+    """Matrix of the linear map svec(W) -> svec(fn(W)) for symmetric m x m W, (e_out, e_in)."""
+    e_in = m * (m + 1) // 2
+    basis = smat(np.eye(e_in), m)  # (e_in, m, m)
+    return np.asarray(svec(fn(basis)).T)
+
+
+class ChainedLMIs:
+    r"""A linear SDP over symmetric matrix variables W_0..W_{V-1} and scalars, in Clarabel's form.
+
+    Each LMI is C + sum_j coef_j * Map_j(W_{v_j}) + sum_i s_i S_i >= 0 (one PSD cone), where
+    a coefficient is 1 or a parameter p[slot] given at solve time (the rate enters only through
+    such factors). The conic data are assembled once: every Map_j is the matrix of a linear
+    map in scaled half-vectorised coordinates (:func:`svec`), so a re-solve at a new rate only
+    rescales stored entries and calls Clarabel, with no modelling layer to compile. Clarabel
+    solves min q^T x s.t. b - A x in K with x = [svec W_0, ..., svec W_{V-1}, scalars].
+
+    Parameters
+    ----------
+    m : int
+        Side of every matrix variable.
+    num_mats, num_scalars : int
+    """
+
+    def __init__(self, m: int, num_mats: int, num_scalars: int) -> None:
+        self.m, self.num_mats, self.num_scalars = m, num_mats, num_scalars
+        self._e = m * (m + 1) // 2
+        self._rows: list[NDArray[np.int64]] = []
+        self._cols: list[NDArray[np.int64]] = []
+        self._vals: list[FloatArray] = []
+        self._slots: list[NDArray[np.int64]] = []
+        self._b: list[FloatArray] = []
+        self._cones: list[int] = []
+        self._next_row = 0
+        self.objective = np.zeros(num_mats * self._e + num_scalars)
+
+    def scalar_index(self, i: int) -> int:
+        return self.num_mats * self._e + i
+
+    def add(
+        self,
+        size: int,
+        const: FloatArray | None,
+        terms: list[tuple[int, FloatArray, int]],
+        scalars: Sequence[tuple[int, FloatArray]] = (),
+    ) -> None:
+        """One LMI of side ``size``: terms (variable, map (e_out, e_in), slot or -1), scalars (index, S)."""
+        r0 = self._next_row
+        e_out = size * (size + 1) // 2
+        for var, mat, slot in terms:
+            rr, cc = np.nonzero(mat)
+            self._rows.append(r0 + rr)
+            self._cols.append(var * self._e + cc)
+            self._vals.append(-mat[rr, cc])
+            self._slots.append(np.full(rr.size, slot))
+        for idx, s_mat in scalars:
+            col = svec(s_mat)
+            rr = np.flatnonzero(col)
+            self._rows.append(r0 + rr)
+            self._cols.append(np.full(rr.size, self.scalar_index(idx)))
+            self._vals.append(-col[rr])
+            self._slots.append(np.full(rr.size, -1))
+        self._b.append(np.zeros(e_out) if const is None else svec(const))
+        self._cones.append(size)
+        self._next_row += e_out
+
+    def freeze(self) -> None:
+        """Concatenate the stored entries (call once, after the last :meth:`add`)."""
+        self._r = np.concatenate(self._rows)
+        self._c = np.concatenate(self._cols)
+        self._v = np.concatenate(self._vals)
+        self._s = np.concatenate(self._slots)
+        self._bvec = np.concatenate(self._b)
+
+    def solve(self, params: FloatArray) -> FloatArray | None:
+        """x at the optimum for these parameter values, or None if Clarabel found none."""
+        import clarabel
+        import scipy.sparse as sp
+
+        p = np.append(np.asarray(params, dtype=float), 1.0)  # slot -1 -> factor 1
+        nx = self.objective.size
+        a_mat = sp.csc_matrix(
+            (self._v * p[self._s], (self._r, self._c)), shape=(self._next_row, nx)
+        )
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        # the re-check decides validity and the LMIs carry a margin: 1e-6 gaps suffice
+        settings.tol_gap_abs = 1e-6
+        settings.tol_gap_rel = 1e-6
+        settings.tol_feas = 1e-7
+        settings.direct_solve_method = "faer"  # supernodal LDL: faster on the larger blocks
+        cones = [clarabel.PSDTriangleConeT(k) for k in self._cones]
+        solver = clarabel.DefaultSolver(
+            sp.csc_matrix((nx, nx)), self.objective, a_mat, self._bvec, cones, settings
+        )
+        sol = solver.solve()
+        if str(sol.status) not in ("Solved", "AlmostSolved"):
+            return None
+        x = np.asarray(sol.x, dtype=float)
+        return x if np.all(np.isfinite(x)) else None
+
+    def matrices(self, x: FloatArray) -> FloatArray:
+        """The matrix variables of a solution, (V, m, m)."""
+        return smat(x[: self.num_mats * self._e].reshape(self.num_mats, self._e), self.m)
+
+
+def _identity_map(m: int) -> FloatArray:
+    return np.eye(m * (m + 1) // 2)
+
+
+def _congruence_map(f: FloatArray) -> FloatArray:
+    """svec(W) -> svec(F^T W F)."""
+    return _linear_map(lambda w: np.swapaxes(f, 0, 1) @ w @ f, f.shape[0])
+
+
+def _lyapunov_map(a_mat: FloatArray) -> FloatArray:
+    """svec(W) -> svec(A^T W + W A)."""
+    return _linear_map(lambda w: a_mat.T @ w + w @ a_mat, a_mat.shape[0])
+
+
+def _knots(lmis: ChainedLMIs, x: FloatArray | None, closure: str) -> FloatArray | None:
+    """Knot matrices (K+1, m, m) of a solution; a periodic closure repeats W_0 at the end."""
+    if x is None:
+        return None
+    w = sym(lmis.matrices(x))
+    return np.concatenate([w, w[:1]]) if closure == "periodic" else w
 
 
 class SampledSDP:
-    r"""SDP of the sampled form, DPP in the rate: built once, solved for many rates.
+    r"""SDP of the sampled form, assembled once and solved for many rates (Clarabel).
 
     Variables W_k (knot matrices), t. Constraints
 
     .. math::
         W_k - p_k F_k^T W_{k+1} F_k - G_k \succeq \epsilon I, \quad W_k \succeq \ell I,
 
-    p_k = e^{2 lambda h_k} (parameters), terminal A_T^T W_K + W_K A_T + 2 lambda W_K <=
+    p_k = e^{2 lambda h_k} (set per solve), terminal A_T^T W_K + W_K A_T + 2 lambda W_K <=
     -eps I, and the objective: "w0" minimises t with W_0 <= t I (the transient bound from
     t = 0 only needs W_0), "max" minimises t with every W_k <= t I.
 
@@ -373,49 +495,41 @@ class SampledSDP:
         lower: float = 1.0,
         margin: float = 1e-6,
     ) -> None:
-        import cvxpy as cp
-
         k_int, m = system.num_intervals, system.m
         self.system = system
         self.steps = system.steps
-        self.p = cp.Parameter(k_int, nonneg=True)
-        self.lam = cp.Parameter(nonneg=True)
         nvar = k_int if system.closure == "periodic" else k_int + 1
-        self.w = [cp.Variable((m, m), symmetric=True) for _ in range(nvar)]
-        self.t = cp.Variable()
-        eye = np.eye(m)
-        cons = []
+        lmis = ChainedLMIs(m, nvar, 1)
+        eye, ident = np.eye(m), _identity_map(m)
+        lam_slot = k_int  # parameters: p_0..p_{K-1}, lambda
         for k in range(k_int):
-            nxt = self.w[(k + 1) % nvar] if system.closure == "periodic" else self.w[k + 1]
-            fk = transitions[k]
-            expr = self.w[k] - self.p[k] * (fk.T @ nxt @ fk)
-            if dissipation is not None:
-                expr = expr - dissipation[k]
-            cons.append(expr >> margin * eye)
+            nxt = (k + 1) % nvar
+            const = -margin * eye if dissipation is None else -dissipation[k] - margin * eye
+            terms = [(k, ident, -1), (nxt, -_congruence_map(transitions[k]), k)]
+            lmis.add(m, const, terms)
         if system.closure == "terminal":
-            at = system.terminal_matrix
-            wt = self.w[-1]
-            expr = -(at.T @ wt + wt @ at) - 2.0 * self.lam * wt
+            const = -margin * eye
             if terminal_dissipation is not None:
-                expr = expr - terminal_dissipation
-            cons.append(expr >> margin * eye)
-        cons += [wk >> lower * eye for wk in self.w]
-        if objective == "w0":
-            cons.append(self.w[0] << self.t * eye)
-        else:
-            cons += [wk << self.t * eye for wk in self.w]
-        self.problem = cp.Problem(cp.Minimize(self.t), cons)
+                const = const - terminal_dissipation
+            last = nvar - 1
+            lyap = _lyapunov_map(system.terminal_matrix)
+            lmis.add(m, const, [(last, -lyap, -1), (last, -2.0 * ident, lam_slot)])
+        for k in range(nvar):
+            lmis.add(m, -lower * eye, [(k, ident, -1)])
+        for k in range(1 if objective == "w0" else nvar):
+            lmis.add(m, None, [(k, -ident, -1)], [(0, eye)])
+        lmis.objective[lmis.scalar_index(0)] = 1.0
+        lmis.freeze()
+        self.lmis = lmis
 
     def solve(self, rate: float) -> FloatArray | None:
         """Knot matrices (K+1, m, m) at this rate, or None if the solver found none."""
-        self.p.value = np.exp(2.0 * rate * self.steps)
-        self.lam.value = max(rate, 0.0)
-        _, knots = _solve_knots(self.problem, self.w, self.system.closure)
-        return knots
+        params = np.append(np.exp(2.0 * rate * self.steps), max(rate, 0.0))
+        return _knots(self.lmis, self.lmis.solve(params), self.system.closure)
 
 
 class PwlSDP:
-    r"""SDP of the piecewise-linear form (docs/math.md), DPP in the rate.
+    r"""SDP of the piecewise-linear form (docs/math.md), assembled once, solved per rate.
 
     W_k at the knots, W affine in between; for each interval and both ends e in {k, k+1}:
 
@@ -434,41 +548,38 @@ class PwlSDP:
         margin: float = 1e-6,
         lower: float = 1.0,
     ) -> None:
-        import cvxpy as cp
-
         k_int, m = system.num_intervals, system.m
         self.system = system
-        self.lam = cp.Parameter(nonneg=True)
         nvar = k_int if system.closure == "periodic" else k_int + 1
-        self.w = [cp.Variable((m, m), symmetric=True) for _ in range(nvar)]
-        self.t = cp.Variable()
-        eye = np.eye(m)
-        cons = []
+        lmis = ChainedLMIs(m, nvar, 1)
+        eye, ident = np.eye(m), _identity_map(m)
         steps = system.steps
         for k in range(k_int):
-            w0 = self.w[k]
-            w1 = self.w[(k + 1) % nvar] if system.closure == "periodic" else self.w[k + 1]
-            ak = system.a_mats[k]
-            dw = (w1 - w0) / steps[k]
-            for we in (w0, w1):
-                cons.append(dw + ak.T @ we + we @ ak + 2.0 * self.lam * we << -margin * eye)
+            nxt = (k + 1) % nvar
+            lyap = _lyapunov_map(system.a_mats[k])
+            for e in (k, nxt):
+                terms = [(nxt, -ident / steps[k], -1), (k, ident / steps[k], -1)]
+                terms += [(e, -lyap, -1), (e, -2.0 * ident, 0)]
+                lmis.add(m, -margin * eye, terms)
         if system.closure == "terminal":
-            at = system.terminal_matrix
-            wt = self.w[-1]
-            cons.append(at.T @ wt + wt @ at + 2.0 * self.lam * wt << -margin * eye)
-        cons += [wk >> lower * eye for wk in self.w]
-        cons += [wk << self.t * eye for wk in self.w]
-        self.problem = cp.Problem(cp.Minimize(self.t), cons)
+            last = nvar - 1
+            lyap = _lyapunov_map(system.terminal_matrix)
+            lmis.add(m, -margin * eye, [(last, -lyap, -1), (last, -2.0 * ident, 0)])
+        for k in range(nvar):
+            lmis.add(m, -lower * eye, [(k, ident, -1)])
+            lmis.add(m, None, [(k, -ident, -1)], [(0, eye)])
+        lmis.objective[lmis.scalar_index(0)] = 1.0
+        lmis.freeze()
+        self.lmis = lmis
 
     def solve(self, rate: float) -> FloatArray | None:
         """Knot matrices (K+1, m, m) at this rate, or None."""
-        self.lam.value = max(rate, 0.0)
-        _, knots = _solve_knots(self.problem, self.w, self.system.closure)
-        return knots
+        x = self.lmis.solve(np.array([max(rate, 0.0)]))
+        return _knots(self.lmis, x, self.system.closure)
 
 
 class PwlGainSDP:
-    r"""Gain LMI of the piecewise-linear form, DPP in the rate lambda_u.
+    r"""Gain LMI of the piecewise-linear form, assembled once, solved per rate lambda_u.
 
     .. math::
         \begin{bmatrix} W' + A^T W + W A + 2\lambda_u W & W B \\ B^T W & -\sigma I
@@ -479,49 +590,59 @@ class PwlGainSDP:
     """
 
     def __init__(self, system: PiecewiseSystem, b_mat: FloatArray, *, margin: float = 1e-7):
-        import cvxpy as cp
-
         k_int, m = system.num_intervals, system.m
         r = b_mat.shape[1]
+        size = m + r
         self.system = system
-        self.lam = cp.Parameter(nonneg=True)
         nvar = k_int if system.closure == "periodic" else k_int + 1
-        self.w = [cp.Variable((m, m), symmetric=True) for _ in range(nvar)]
-        self.sigma = cp.Variable()
-        eye_m, eye_r, eye = np.eye(m), np.eye(r), np.eye(m + r)
-        cons = []
+        lmis = ChainedLMIs(m, nvar, 1)
         steps = system.steps
 
-        def block(lyap: Any, we: Any) -> Any:
-            wb = we @ b_mat
-            return cp.bmat([[lyap, wb], [wb.T, -self.sigma * eye_r]])
+        def pad(w: FloatArray) -> FloatArray:
+            out = np.zeros((*w.shape[:-2], size, size))
+            out[..., :m, :m] = w
+            return out
 
+        def ends_map(a_mat: FloatArray) -> FloatArray:
+            def fn(w: FloatArray) -> FloatArray:
+                out = pad(a_mat.T @ w + w @ a_mat)
+                wb = w @ b_mat
+                out[..., :m, m:] = wb
+                out[..., m:, :m] = np.swapaxes(wb, -1, -2)
+                return out
+
+            return _linear_map(fn, m)
+
+        pad_map = _linear_map(pad, m)
+        sigma_block = np.zeros((size, size))
+        sigma_block[m:, m:] = np.eye(r)
+        const = -margin * np.eye(size)
         for k in range(k_int):
-            w0 = self.w[k]
-            w1 = self.w[(k + 1) % nvar] if system.closure == "periodic" else self.w[k + 1]
-            ak = system.a_mats[k]
-            dw = (w1 - w0) / steps[k]
-            for we in (w0, w1):
-                cons.append(
-                    block(dw + ak.T @ we + we @ ak + 2.0 * self.lam * we, we) << -margin * eye
-                )
+            nxt = (k + 1) % nvar
+            lyap = ends_map(system.a_mats[k])
+            for e in (k, nxt):
+                terms = [(nxt, -pad_map / steps[k], -1), (k, pad_map / steps[k], -1)]
+                terms += [(e, -lyap, -1), (e, -2.0 * pad_map, 0)]
+                lmis.add(size, const, terms, [(0, sigma_block)])
         if system.closure == "terminal":
-            at = system.terminal_matrix
-            wt = self.w[-1]
-            cons.append(block(at.T @ wt + wt @ at + 2.0 * self.lam * wt, wt) << -margin * eye)
-        cons += [wk >> eye_m for wk in self.w]
-        self.problem = cp.Problem(cp.Minimize(self.sigma), cons)
+            last = nvar - 1
+            lyap = ends_map(system.terminal_matrix)
+            terms = [(last, -lyap, -1), (last, -2.0 * pad_map, 0)]
+            lmis.add(size, const, terms, [(0, sigma_block)])
+        eye, ident = np.eye(m), _identity_map(m)
+        for k in range(nvar):
+            lmis.add(m, -eye, [(k, ident, -1)])
+        lmis.objective[lmis.scalar_index(0)] = 1.0
+        lmis.freeze()
+        self.lmis = lmis
 
     def solve(self, rate_u: float) -> tuple[FloatArray, float] | None:
         """(knot matrices (K+1, m, m), sigma) at this rate, or None."""
-        self.lam.value = max(rate_u, 0.0)
-        status = _clarabel_solve(self.problem)
-        if status not in ("optimal", "optimal_inaccurate") or self.w[0].value is None:
+        x = self.lmis.solve(np.array([max(rate_u, 0.0)]))
+        w = _knots(self.lmis, x, self.system.closure)
+        if x is None or w is None:
             return None
-        w = [sym(np.asarray(v.value)) for v in self.w]
-        if self.system.closure == "periodic":
-            w.append(w[0])
-        return np.asarray(w), float(np.asarray(self.sigma.value))
+        return w, float(x[self.lmis.scalar_index(0)])
 
 
 # ----------------------------------------------------------------------------- bisection

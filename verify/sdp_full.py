@@ -881,22 +881,26 @@ def _gain_search(
     n: int,
     blocks: list[Block],
 ) -> _Gain:
-    """The best gain certificate of one form over the rates lambda_u = f lambda, f in _GAIN_FRACTIONS."""
-    best: tuple[float, float, list[FloatArray], float] | None = None
+    """The best gain certificate of one form over lambda_u = f lambda, f in _GAIN_FRACTIONS.
+
+    The kappa2 estimate is unimodal in f in practice (too small a lambda_u: the 1/lambda_u
+    of the bound; too large: W_u must grow), so the three middle fractions are tried first
+    and an end one only while the best lies at the edge of those tried.
+    """
     solves = 0
-    for frac in _GAIN_FRACTIONS:
+
+    def at(frac: float) -> tuple[float, float, list[FloatArray], float] | None:
+        nonlocal solves
         lam_u = frac * lam
         w_list: list[FloatArray] = []
         sig = 0.0
         estimate = 1.0 / lam_u  # the mean-speed mode with W = 1
-        ok = True
         for bp in problems:
             if gain_form == "sampled":
                 got = _lyapunov_at(bp, lam_u, math.inf, _GAIN_WEIGHTS, for_gain=True)
                 solves += 1
                 if got is None:
-                    ok = False
-                    break
+                    return None
                 w = got[0] / np.linalg.eigvalsh(got[0])[:, 0].min()
                 estimate = max(estimate, got[1] / lam_u)
             else:
@@ -905,19 +909,36 @@ def _gain_search(
                 res = bp.gain_problem.solve(lam_u)
                 solves += 1
                 if res is None:
-                    ok = False
-                    break
+                    return None
                 w, s_b = res
                 w = w / min(1.0, np.linalg.eigvalsh(w)[:, 0].min())
                 sig = max(sig, s_b)
             w_list.append(w)
-        if not ok:
-            continue
         if gain_form == "pwl":
             sig = max(sig, 1.0 / (2.0 * (b - lam_u)))  # mean-speed mode with w = 1
             estimate = math.sqrt(sig / (2.0 * lam_u))
-        if best is None or estimate < best[0]:
-            best = (estimate, lam_u, w_list, sig)
+        return estimate, lam_u, w_list, sig
+
+    fracs = _GAIN_FRACTIONS
+    tried: dict[int, tuple[float, float, list[FloatArray], float] | None] = {}
+    lo, hi = 1, len(fracs) - 2
+    for i in range(lo, hi + 1):
+        tried[i] = at(fracs[i])
+    while True:
+        found = {i: r for i, r in tried.items() if r is not None}
+        if not found:
+            edge = [i for i in (lo - 1, hi + 1) if 0 <= i < len(fracs)]
+        else:
+            arg = min(found, key=lambda i: found[i][0])
+            edge = [i for i in ((lo - 1,) if arg == lo else (hi + 1,) if arg == hi else ())]
+            edge = [i for i in edge if 0 <= i < len(fracs)]
+        if not edge:
+            break
+        for i in edge:
+            tried[i] = at(fracs[i])
+            lo, hi = min(lo, i), max(hi, i)
+    results = [r for r in tried.values() if r is not None]
+    best = min(results, key=lambda r: r[0]) if results else None
     if best is None:
         return _Gain(gain_form, math.nan, None, None, solves)
     _, lam_u, w_list, sig = best

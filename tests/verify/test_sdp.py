@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from coordination.graphs import laplacian, q_matrix
@@ -197,20 +197,111 @@ def test_transition_matrix_certificate_satisfies_its_knot_lmis(seed: int, frac: 
     assert np.all(sdp.sampled_rates(f, system.steps, w, "periodic") >= rate)
 
 
-def test_sdp_problems_are_dpp_so_bisection_compiles_once() -> None:
+@settings(max_examples=30, deadline=None)
+@given(m=st.integers(1, 5), seed=st.integers(0, 10_000))
+def test_svec_is_an_isometry_that_smat_inverts(m: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    x, y = rng.standard_normal((2, m, m))
+    x, y = x + x.T, y + y.T
+    assert np.allclose(sdp.smat(sdp.svec(x), m), x)
+    assert sdp.svec(x) @ sdp.svec(y) == pytest.approx(np.trace(x @ y))
+
+
+def _cvxpy_optimum(system: sdp.PiecewiseSystem, kind: str, rate: float) -> float:
+    """The same SDP written independently in cvxpy: its optimal t (or sigma), or inf."""
+    import cvxpy as cp
+
+    k_int, m = system.num_intervals, system.m
+    periodic = system.closure == "periodic"
+    nvar = k_int if periodic else k_int + 1
+    w = [cp.Variable((m, m), symmetric=True) for _ in range(nvar)]
+    t = cp.Variable()
+    eye = np.eye(m)
+    cons = [wk >> eye for wk in w]
+    f = sdp.transition_matrices(system)
+    b_mat = np.vstack([np.zeros((m - m // 2, m // 2)), -np.eye(m // 2)])
+
+    def lmi(lyap: cp.Expression, we: cp.Variable) -> cp.Constraint:
+        if kind != "gain":
+            return lyap << -1e-6 * eye
+        wb = we @ b_mat
+        big = cp.bmat([[lyap, wb], [wb.T, -t * np.eye(m // 2)]])
+        return big << -1e-7 * np.eye(m + m // 2)
+
+    for k in range(k_int):
+        nxt = w[(k + 1) % nvar]
+        ak, hk = system.a_mats[k], system.steps[k]
+        if kind == "sampled":
+            cons.append(w[k] - np.exp(2 * rate * hk) * (f[k].T @ nxt @ f[k]) >> 1e-6 * eye)
+            continue
+        for we in (w[k], nxt):
+            cons.append(lmi((nxt - w[k]) / hk + ak.T @ we + we @ ak + 2 * rate * we, we))
+    if not periodic:
+        at, wt = system.terminal_matrix, w[-1]
+        cons.append(lmi(at.T @ wt + wt @ at + 2 * rate * wt, wt))
+    if kind == "sampled":
+        cons.append(w[0] << t * eye)
+    elif kind == "pwl":
+        cons += [wk << t * eye for wk in w]
+    prob = cp.Problem(cp.Minimize(t), cons)
+    try:
+        prob.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError:
+        return math.nan  # no verdict
+    if prob.status == "infeasible":
+        return math.inf
+    return float(t.value) if prob.status == "optimal" else math.nan
+
+
+@settings(max_examples=10, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    kind=st.sampled_from(["sampled", "pwl", "gain"]),
+    closure=st.sampled_from(["periodic", "terminal"]),
+    frac=st.floats(0.1, 0.6),
+)
+def test_sdps_assembled_for_clarabel_match_the_same_sdp_written_in_cvxpy(
+    seed: int, kind: str, closure: str, frac: float
+) -> None:
+    """The conic data built directly for Clarabel are the LMIs of the docstrings, at every rate."""
+    sched = _random_schedule(seed, 3, 3)
+    q = q_matrix(3)
+    blk = invariant_blocks(q @ sched.laplacians @ q.T)[0]
+    a_seg = np.array([blk.a_matrix(s, 1.5, 3.0) for s in range(sched.num_intervals)])
+    system = sdp.PiecewiseSystem(
+        sched.switch_times, a_seg, closure, a_seg[-1] if closure == "terminal" else None
+    )
+    rate = frac * sdp.floquet_rate(system)
+    assume(rate > 1e-3)  # a disconnected final graph of a terminal schedule: no decay to certify
+    m = system.m
+    if kind == "sampled":
+        w = sdp.SampledSDP(system, sdp.transition_matrices(system)).solve(rate)
+        ours = math.inf if w is None else float(np.linalg.eigvalsh(w[0])[-1])
+    elif kind == "pwl":
+        w = sdp.PwlSDP(system).solve(rate)
+        ours = math.inf if w is None else float(np.linalg.eigvalsh(w)[:, -1].max())
+    else:
+        b_mat = np.vstack([np.zeros((m - m // 2, m // 2)), -np.eye(m // 2)])
+        got = sdp.PwlGainSDP(system, b_mat).solve(rate)
+        ours = math.inf if got is None else got[1]
+    theirs = _cvxpy_optimum(system, kind, rate)
+    assume(not math.isnan(theirs))  # cvxpy's own solve inaccurate: nothing to compare with
+    if math.isinf(theirs):
+        assert math.isinf(ours)
+    else:
+        assert ours == pytest.approx(theirs, rel=2e-3, abs=1e-5)
+
+
+def test_one_assembled_sdp_is_solved_at_many_rates() -> None:
     a_mat = np.array([[0.0, 1.0], [-2.0, -1.5]])
     system = sdp.PiecewiseSystem(np.array([0.0, 0.5, 1.0]), np.array([a_mat, a_mat]), "periodic")
     f = sdp.transition_matrices(system)
-    for prob in (
-        sdp.SampledSDP(system, f),
-        sdp.PwlSDP(system),
-        sdp.PwlGainSDP(system, np.array([[0.0], [-1.0]])),
-    ):
-        assert prob.problem.is_dcp(dpp=True)
     solver = sdp.SampledSDP(system, f)
     w1, w2 = solver.solve(0.2), solver.solve(0.6)
     assert w1 is not None and w2 is not None
+    assert np.all(sdp.sampled_rates(f, system.steps, w1, "periodic") >= 0.2)
     assert np.all(sdp.sampled_rates(f, system.steps, w2, "periodic") >= 0.6)
+    assert solver.solve(0.76) is None  # above the true rate 0.75 no certificate exists
 
 
 def test_schedule_validation_names_the_problem() -> None:
