@@ -9,7 +9,20 @@ really are, so the certificate covers the nominal schedule only, and says so). O
 - three sources of (lambda, kappa1, kappa2): the paper's chain (23)-(35), the SDP
   P(t)-certificate of (28) with the chain on its constants, and the full-state certificate;
 - for each, bound (21) (ERRATA form) and the guaranteed separation of Remark 6;
+- (21) in the user's terms: the initial gamma offset (s, and m along the path at v_d,max)
+  it tolerates beside the mission's own; when it fails, the binding limit and what would
+  restore it (gains, lower planning limits, smaller initial errors; :func:`verdict`);
 - optionally, gains (a, b, delta) tuned for the largest admissible error.
+
+Exit codes of ``fleetsync certify`` (mission/commands.py), after certificate.json is written:
+
+- 0: the mission is certified: a valid certificate meets (21) for its ||x_TC(0)|| and rho,
+  so (6)-(7) hold for all t (Theorem 1), and guarantees a positive separation (Remark 6);
+- 3: not certified, with what to change: no valid certificate, (21) fails (a valid
+  certificate whose bound the mission's initial errors exceed is a proof of convergence
+  with these gains, not of the limits (6)-(7)), no positive guaranteed separation, or no
+  path-following bound rho to decide them (``--rho`` or ``following.tracking_bound_m``);
+- 2: bad input (e.g. a negative ``--rho``); 1: internal error.
 """
 
 from __future__ import annotations
@@ -32,7 +45,15 @@ from mission.translate import (
 from planner.trajectory import Trajectory
 from verify.certificate import Closure
 
-__all__ = ["CertifyOutcome", "certify_mission", "held_to_window", "nominal_schedule"]
+__all__ = [
+    "TABLE_COLUMNS",
+    "CertifyOutcome",
+    "certify_mission",
+    "display_row",
+    "held_to_window",
+    "nominal_schedule",
+    "verdict",
+]
 
 SAMPLE_DT_S = 0.02
 
@@ -84,6 +105,123 @@ def held_to_window(
         np.concatenate([adjacency[:-1], held]),
         float(extra[-1] - times[-1]),
     )
+
+
+TABLE_COLUMNS = (
+    "source", "valid", "lambda [1/s]", "kappa1", "kappa2", "admissible (21)", "offset [s]",
+    "meets (21)", "guaranteed sep. [m]",
+)  # fmt: skip
+
+
+def display_row(r: dict[str, Any]) -> list[str]:
+    """One certificate row as the CLI table and report.md show it (:data:`TABLE_COLUMNS`).
+
+    "offset [s]": the initial gamma offset (21) tolerates (every gamma_i(0) - o_i within that
+    many seconds of a common value, gamma_dot(0) = 1). "meets (21)" is yes or no whenever the
+    answer is known ("? rho" when it needs a path-following bound). A guaranteed separation
+    <= 0 m is not a distance: "none".
+    """
+    from mission.summary import format_value as f
+
+    unknown = "? rho" if r["valid"] else "-"
+    meets, sep = r["meets_21"], r["guaranteed_separation_m"]
+    offset = r.get("admissible_gamma_offset_s")
+    return [
+        r["source"],
+        f(bool(r["valid"])),
+        f(r["lambda"]),
+        f(r["kappa1"]),
+        f(r["kappa2"]),
+        f(r["admissible_error"]),
+        "-" if offset is None else f"+-{offset:.3g}",
+        unknown if meets is None else f(bool(meets)),
+        unknown if sep is None else (f(sep) if sep > 0 else "none"),
+    ]
+
+
+def _json_num(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _restore_text(
+    adm: Any, fix: Any, limits: Any, spread_s: float, n: int, v_dmax: float
+) -> list[str]:
+    """What would make (21) hold: gains, lower planning limits, smaller initial errors."""
+    needed = fix.needed
+    out = [
+        f"(21) fails: max(||x_TC(0)||, rho) = {needed:.4g} > bound {adm.bound:.4g}, set by "
+        f"{adm.binding}"
+    ]
+    # kappa = kappa1 + g_alpha kappa2 >= 1 for every gain: these terms at kappa = 1 cap (21)
+    low = float(
+        np.min(
+            np.where(
+                limits.v_dmin > 0,
+                1.0 - limits.v_min / np.where(limits.v_dmin > 0, limits.v_dmin, 1.0),
+                math.inf,
+            )
+        )
+    )
+    accel = float(np.min(np.sqrt(limits.a_max / limits.a_dmax) - 1.0))
+    caps = {"speed (6), 1 - v_min/v_d,min": low, "acceleration (7), sqrt(a_max/a_d,max) - 1": accel}
+    name, cap = min(caps.items(), key=lambda kv: kv[1])
+    if needed > cap:
+        out.append(
+            f"no gains can: {name} = {cap:.4g} < {needed:.4g} caps (21) at kappa = 1, the "
+            "smallest any certificate has; change the planning limits or the initial errors"
+        )
+    else:
+        out.append("gains: `fleetsync certify --tune` searches a, b, delta for a larger bound")
+    if fix.feasible:
+        lim = [
+            f"planning_limits.v_max <= {fix.v_dmax_max:.4g} m/s",
+            f"planning_limits.a_max <= {fix.a_dmax_max:.4g} m/s^2",
+        ]
+        if fix.v_dmin_zero:
+            lim.append("planning_limits.v_min = 0 (a plan that may stop; limits.v_min = 0)")
+        elif fix.v_dmin_min > float(np.min(limits.v_dmin)):
+            lim.append(f"planning_limits.v_min >= {fix.v_dmin_min:.4g} m/s")
+        out.append("lower planning limits (with these gains): " + ", ".join(lim))
+    else:
+        room = float(np.min(1.0 - limits.v_min / np.where(limits.v_dmin > 0, limits.v_dmin, 1.0)))
+        why = (
+            f"speed (6) low side: (1 - v_min/v_d,min)/kappa <= {room / adm.kappa:.4g}"
+            if not math.isfinite(fix.v_dmin_min)
+            else "acceleration (7): a_d,max would have to be <= 0"
+        )
+        out.append(f"no planning limits reach {needed:.4g} with these gains ({why})")
+    ok_s = adm.bound / math.sqrt(n)
+    out.append(
+        f"smaller initial errors: every gamma_i(0) - o_i within +-{ok_s:.3g} s of a common "
+        f"value ({v_dmax * ok_s:.3g} m along the path at v_d,max) with gamma_dot(0) = 1, and "
+        f"rho <= {adm.bound:.3g} m; this mission: +-{spread_s:.3g} s ({v_dmax * spread_s:.3g} m)"
+    )
+    return out
+
+
+def verdict(table: Sequence[dict[str, Any]], rho: float | None) -> tuple[bool, list[str]]:
+    """Whether the mission is certified (Theorem 1 and Remark 6), and if not, why.
+
+    Certified: some valid certificate meets (21) for the mission's ||x_TC(0)|| and rho
+    (so (6)-(7) hold for all t) and guarantees a positive separation (no two vehicles ever
+    meet). Without a path-following bound rho neither can be decided.
+    """
+    valid = [r for r in table if r["valid"]]
+    if not valid:
+        return False, ["no certificate is valid for this mission's gains and network"]
+    if any(r["meets_21"] and (r["guaranteed_separation_m"] or 0.0) > 0.0 for r in valid):
+        return True, []
+    why = []
+    if rho is None:
+        why.append("no path-following bound rho: give --rho (m) or following.tracking_bound_m")
+    if not any(r["meets_21"] for r in valid):
+        best = max(valid, key=lambda r: r["admissible_error"] or 0.0)
+        if best["meets_21"] is False:
+            why.append(f"(21) fails for every certificate (best: {best['source']}, bound "
+                       f"{best['admissible_error']:.4g})")  # fmt: skip
+    elif rho is not None:
+        why.append("no certificate that meets (21) guarantees a positive separation")
+    return False, why
 
 
 def _limits(m: Mission) -> Any:
@@ -143,7 +281,13 @@ def _certify_mission(
     tune: bool,
 ) -> CertifyOutcome:
     from verify.certificate import LaplacianSchedule
-    from verify.feasibility import admissible_error, alpha_gain, guaranteed_separation, x_tc_norm
+    from verify.feasibility import (
+        admissible_error,
+        alpha_gain,
+        guaranteed_separation,
+        restoring_limits,
+        x_tc_norm,
+    )
     from verify.paper_bounds import paper_bounds_for_schedule
     from verify.sdp_full import certify_full_state
     from verify.sdp_reduced import certify_reduced
@@ -159,7 +303,11 @@ def _certify_mission(
     if rho is None and m.following.type == "ideal":
         rho = 0.0
     _, offsets = offset_schedule_arrays(m)
-    x0 = x_tc_norm(initial_gamma(m), initial_gamma_dot(m), offsets[0])
+    gamma0 = initial_gamma(m)
+    x0 = x_tc_norm(gamma0, initial_gamma_dot(m), offsets[0])
+    n = len(m.vehicles)
+    lag = np.asarray(gamma0, dtype=float) - np.asarray(offsets[0], dtype=float)
+    spread_s = 0.5 * float(lag.max() - lag.min())
     limits = _limits(m)
     v_dmax = float(max(v.planning_limits.v_max for v in m.vehicles))
     g_alpha = alpha_gain(float(max(v.limits.v_max for v in m.vehicles)), c.delta)
@@ -188,6 +336,8 @@ def _certify_mission(
         "schedule_closure": closure,
         "covers": schedule.covers(),
         "x_tc0_norm": x0,
+        "gamma_offset_s": spread_s,
+        "gamma_offset_position_m": v_dmax * spread_s,
         "rho": rho,
         "g_alpha": g_alpha,
         "laplacian_norm_max": lap_norm,
@@ -228,6 +378,16 @@ def _certify_mission(
             )  # fmt: skip
             doc.update(adm.to_dict(prefix))
             row.update(admissible_error=adm.bound, meets_21=adm.meets, binding=adm.binding)
+            offset_s = adm.bound / math.sqrt(n) if math.isfinite(adm.bound) else None
+            row["admissible_gamma_offset_s"] = offset_s
+            row["admissible_position_offset_m"] = None if offset_s is None else v_dmax * offset_s
+            if adm.meets is False:
+                needed = max(x0, 0.0 if rho is None else rho)
+                fix = restoring_limits(adm, limits, needed, g_alpha=g_alpha)
+                row["restore"] = _restore_text(adm, fix, limits, spread_s, n, v_dmax)
+                doc[f"{prefix}restoring_v_dmax"] = _json_num(fix.v_dmax_max)
+                doc[f"{prefix}restoring_v_dmin"] = _json_num(fix.v_dmin_min)
+                doc[f"{prefix}restoring_a_dmax"] = _json_num(fix.a_dmax_max)
             if rho is not None:
                 sep = guaranteed_separation(
                     planned_separation_m, kappa1=k1, kappa2=k2, x_tc0_norm=x0, rho=rho,
@@ -236,8 +396,11 @@ def _certify_mission(
                 doc.update(sep.to_dict(prefix))
                 row["guaranteed_separation_m"] = sep.guaranteed_m
                 row["required_clearance_m"] = sep.required_clearance_m
+                row["timing_loss_m"] = sep.timing_loss_m
+                row["following_loss_m"] = sep.following_loss_m
         table.append(row)
     doc["table"] = table
+    doc["certified"], doc["not_certified_because"] = verdict(table, rho)
 
     if tune:
         from verify.tuning import tune_gains

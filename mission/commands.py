@@ -364,33 +364,27 @@ def command_export(
 
 # --------------------------------------------------------------------------- certify
 def certificate_table(table: list[dict[str, Any]]) -> Table:
-    """Paper vs SDP(28) vs SDP(full): rate, kappas, (21) and the guaranteed separation."""
+    """Paper vs SDP(28) vs SDP(full): rate, kappas, (21) in the user's terms, separation
+    (:func:`mission.certify.display_row`)."""
+    from mission.certify import TABLE_COLUMNS, display_row
+
     out = Table(title="coordination certificates", title_justify="left")
-    for col in ("source", "valid", "lambda [1/s]", "kappa1", "kappa2", "admissible (21)",
-                "meets (21)", "guaranteed sep. [m]"):  # fmt: skip
+    for col in TABLE_COLUMNS:
         out.add_column(col, justify="left" if col == "source" else "right")
-
-    f = format_value
-
     for r in table:
-        out.add_row(
-            r["source"],
-            "[green]yes[/]" if r["valid"] else "[red]no[/]",
-            f(r["lambda"]),
-            f(r["kappa1"]),
-            f(r["kappa2"]),
-            f(r["admissible_error"]),
-            f(r["meets_21"]),
-            f(r["guaranteed_separation_m"]),
-        )
+        out.add_row(*display_row(r))
     return out
 
 
 def certificate_notes(doc: dict[str, Any]) -> list[str]:
+    """What the table means for this mission, and what to change when it is not certified."""
     notes = [
         f"QoS along the plan: mu = {doc['qos_mu']:.4g} for T = {doc['qos_window_s']:g} s "
         f"(worst window at t = {doc['qos_mu_t_s']:.3g} s); ||x_TC(0)|| = {doc['x_tc0_norm']:.4g}"
-        + ("" if doc["rho"] is None else f", rho = {doc['rho']:g}"),
+        + ("" if doc["rho"] is None else f", rho = {doc['rho']:g} m"),
+        f"initial coordination error of this mission: gamma_i(0) - o_i within "
+        f"+-{doc['gamma_offset_s']:.3g} s of a common value "
+        f"({doc['gamma_offset_position_m']:.3g} m along the path at v_d,max)",
         f"covers: {doc['covers']}",
     ]
     if doc.get("qos_final_network_held_s"):
@@ -402,8 +396,17 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
     for r in doc["table"]:
         if not r["valid"]:
             notes.append(f"{r['source']}: {r['reason']}")
-        elif r.get("binding"):
-            notes.append(f"{r['source']}: (21) bound set by {r['binding']}")
+            continue
+        notes.extend(f"{r['source']}: {line}" for line in r.get("restore", []))
+        sep = r["guaranteed_separation_m"]
+        if sep is not None and sep <= 0:
+            notes.append(
+                f"{r['source']}: guaranteed separation: none (bound {sep:.4g} m = planned "
+                f"{doc['planned_separation_m']:.4g} m - {r['timing_loss_m']:.4g} m lost to "
+                f"timing (sqrt2 v_d,max sup||xi||) - {r['following_loss_m']:.4g} m to following"
+                f" (sqrt2 rho)); a positive one needs a planned separation above "
+                f"{r['required_clearance_m']:.4g} m"
+            )
     if doc["rho"] is None:
         notes.append("no guaranteed separation: give --rho, the path-following error bound (14)")
     if "tuned_a" in doc:
@@ -411,6 +414,10 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
             f"tuned gains: a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, "
             f"delta = {doc['tuned_delta_m_per_s']:.4g} ({doc['tuned_objective']} = {doc['tuned_value']:.4g}, certificate valid: {doc['tuned_full_valid']})"
         )
+    notes.append(
+        "mission certified (Theorem 1, Remark 6): "
+        + ("yes" if doc["certified"] else "no - " + "; ".join(doc["not_certified_because"]))
+    )
     return notes
 
 
@@ -457,14 +464,17 @@ def command_certify(
         outcome = plan_mission(m, progress=note)
     cert = run_certify(m, outcome, stages, rho=rho, tune=tune)
     console.print(certificate_table(cert.table))
-    for note in certificate_notes(cert.document):
-        console.print(f"- {note}", highlight=False)
+    for line in certificate_notes(cert.document):
+        console.print(f"- {line}", highlight=False)
     write_mission(run, m)
     write_plan(run, m, outcome)
     write_certificate(run, m, cert)
     console.print(f"wrote {run.path}/certificate.json")
-    if not any(r["valid"] for r in cert.table):
-        raise NotCertified("no certificate is valid for this mission's gains and network")
+    if not cert.document["certified"]:
+        # exit 3 (mission/certify.py): the files are written, the mission is not promised
+        raise NotCertified(
+            "the mission is not certified: " + "; ".join(cert.document["not_certified_because"])
+        )
 
 
 # --------------------------------------------------------------------------- run

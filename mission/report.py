@@ -78,37 +78,14 @@ def _plan_section(plan_doc: dict[str, Any], lengths: Sequence[float]) -> list[st
 
 
 def _certificate_section(cert: dict[str, Any]) -> list[str]:
+    from mission.certify import TABLE_COLUMNS, display_row
+
     out = ["## Coordination certificate", ""]
     rows = cert.get("table", [])
     if rows:
         out.append(
             markdown_table(
-                [
-                    "source",
-                    "valid",
-                    "lambda [1/s]",
-                    "kappa1",
-                    "kappa2",
-                    "admissible error",
-                    "guaranteed separation [m]",
-                    "covers",
-                ],
-                [
-                    [
-                        r.get(k)
-                        for k in (
-                            "source",
-                            "valid",
-                            "lambda",
-                            "kappa1",
-                            "kappa2",
-                            "admissible_error",
-                            "guaranteed_separation_m",
-                            "covers",
-                        )
-                    ]
-                    for r in rows
-                ],
+                [*TABLE_COLUMNS, "covers"], [[*display_row(r), r.get("covers")] for r in rows]
             )
         )
     for note in cert.get("notes", []):

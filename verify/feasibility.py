@@ -37,11 +37,13 @@ from verify.certificate import AdmissibleError, SeparationBound
 
 __all__ = [
     "MissionLimits",
+    "RestoringLimits",
     "admissible_error",
     "alpha_gain",
     "coordination_gain_bound",
     "guaranteed_separation",
     "required_clearance",
+    "restoring_limits",
     "x_tc_norm",
 ]
 
@@ -83,8 +85,12 @@ class MissionLimits:
         sizes = {np.atleast_1d(np.asarray(getattr(self, k))).size for k in self._names()}
         n = max(sizes)
         for k in self._names():
-            # (1a) allows a vehicle that can hover: 0 <= v_min < v_d,min
-            object.__setattr__(self, k, _vec(k, getattr(self, k), n, allow_zero=k == "v_min"))
+            # (1a) allows a vehicle that can hover, 0 <= v_min, and a hover mission plans
+            # v_min = v_d,min = 0 (a plan that may stop)
+            zero_ok = k in ("v_min", "v_dmin")
+            object.__setattr__(self, k, _vec(k, getattr(self, k), n, allow_zero=zero_ok))
+        if np.any((self.v_dmin == 0) & (self.v_min > 0)):
+            raise ValueError("v_dmin = 0 (a plan that may stop) needs v_min = 0 (1a)")
 
     @staticmethod
     def _names() -> tuple[str, ...]:
@@ -184,7 +190,7 @@ def admissible_error(
                                nan if x_tc0_norm is None else x_tc0_norm,
                                nan if rho is None else rho, None)  # fmt: skip
     lim = limits
-    speed_i = np.minimum(1.0 - lim.v_min / lim.v_dmin, lim.v_max / lim.v_dmax - 1.0)
+    speed_i = np.minimum(_min_speed_room(lim), lim.v_max / lim.v_dmax - 1.0)
     speed = max(float(speed_i.min()), 0.0) / kappa
     ratio = lim.a_max / lim.a_dmax
     accel = max(float(np.min(np.sqrt(ratio) - 1.0)), 0.0) / kappa
@@ -204,6 +210,8 @@ def admissible_error(
     meets = None
     if x_tc0_norm is not None and rho is not None:
         meets = bool(max(x_tc0_norm, rho) <= bound)
+    elif (x_tc0_norm is not None and x_tc0_norm > bound) or (rho is not None and rho > bound):
+        meets = False  # the other one cannot make max(||x_TC(0)||, rho) smaller
     return AdmissibleError(
         bound=bound,
         speed_term=speed,
@@ -216,6 +224,77 @@ def admissible_error(
         rho=nan if rho is None else float(rho),
         meets=meets,
     )
+
+
+def _min_speed_room(lim: MissionLimits) -> FloatArray:
+    """1 - v_min / v_d,min of (6), per vehicle; inf where v_d,min = 0 (= v_min: nothing to keep)."""
+    safe = np.where(lim.v_dmin > 0, lim.v_dmin, 1.0)
+    return np.where(lim.v_dmin > 0, 1.0 - lim.v_min / safe, math.inf)
+
+
+@dataclass(frozen=True)
+class RestoringLimits:
+    r"""What would make bound (21) reach a needed m = max(||x_TC(0)||, rho), gains kept.
+
+    Each (6)-(7) term of :func:`admissible_error` must be >= m (kappa = kappa1 + g_alpha
+    kappa2, G as there; vehicle limits v_min, v_max, a_max fixed, so the planning limits are
+    what can move):
+
+    - (6) high side: v_max / v_d,max - 1 >= kappa m  <=>  v_d,max <= v_max / (1 + kappa m);
+    - (6) low side: 1 - v_min / v_d,min >= kappa m  <=>  v_d,min >= v_min / (1 - kappa m)
+      (impossible for kappa m >= 1 unless v_min = 0 and the plan may stop, v_d,min = 0,
+      which makes the term vacuous);
+    - (7) gamma_dot^2 term: a_d,max <= a_max / (1 + kappa m)^2;
+    - (7) combined, with v_d,max as above: a_d,max <= (a_max - v_d,max (G kappa + g) m) /
+      (1 + kappa m)^2 (impossible when the numerator is <= 0).
+
+    Attributes
+    ----------
+    needed : float
+        m.
+    v_dmax_max, v_dmin_min, a_dmax_max : float
+        Most permissive planning limits that meet (21) (fleet-wide: the min / max over the
+        vehicles), m/s and m/s^2; NaN where no value can (see ``v_dmin_zero``).
+    v_dmin_zero : bool
+        The low-speed side needs v_d,min = 0 (kappa m >= 1 and v_min = 0).
+    feasible : bool
+        Every term can be met by planning limits alone.
+    """
+
+    needed: float
+    v_dmax_max: float
+    v_dmin_min: float
+    a_dmax_max: float
+    v_dmin_zero: bool
+    feasible: bool
+
+
+def restoring_limits(
+    adm: AdmissibleError, limits: MissionLimits, needed: float, *, g_alpha: float = 1.0
+) -> RestoringLimits:
+    """Planning limits v_d,max, v_d,min, a_d,max under which (21) admits ``needed`` (:class:`RestoringLimits`)."""
+    if not (math.isfinite(needed) and needed >= 0):
+        raise ValueError(f"needed must be finite and >= 0, got {needed}")
+    km = adm.kappa * needed
+    lim = limits
+    v_dmax = float(np.min(lim.v_max / (1.0 + km)))
+    v_dmin_zero = False
+    feasible = True
+    if km < 1.0:
+        v_dmin = float(np.max(lim.v_min / (1.0 - km)))
+    elif np.all(lim.v_min == 0):
+        v_dmin, v_dmin_zero = 0.0, True
+    else:
+        v_dmin, feasible = math.nan, False
+    v_dmax_use = np.minimum(lim.v_dmax, v_dmax)
+    combined = (lim.a_max - v_dmax_use * (adm.g_gain * adm.kappa + g_alpha) * needed) / (
+        1.0 + km
+    ) ** 2
+    a_dmax_i = np.minimum(lim.a_max / (1.0 + km) ** 2, combined)
+    a_dmax = float(np.min(a_dmax_i))
+    if not a_dmax > 0:
+        a_dmax, feasible = math.nan, False
+    return RestoringLimits(needed, v_dmax, v_dmin, a_dmax, v_dmin_zero, feasible)
 
 
 def _timing_and_following(

@@ -198,7 +198,7 @@ def test_sigint_leaves_no_half_written_file(tmp_path):
 def test_certify_command_with_tuning(tmp_path, cli):
     out = tmp_path / "cert"
     r = cli("certify", SQUARE4, "-o", out, "--tune")
-    assert r.exit_code == 0, r.stderr
+    assert r.exit_code == 3, r.stderr  # square4's initial gammas exceed (21): not certified
     doc = json.loads((out / "certificate.json").read_text())
     assert doc["format"] == "fleetsync.certificate/1"
     assert doc["qos_mu"] == pytest.approx(1.0)  # all-to-all

@@ -247,3 +247,56 @@ def test_a_hovering_vehicle_is_allowed():
     # (1a): 0 <= v_min < v_d,min, so a multirotor that can hover has v_min = 0
     lim = MissionLimits(v_min=0.0, v_max=6.0, a_max=8.0, v_dmin=1.0, v_dmax=5.0, a_dmax=3.0)
     assert float(lim.v_min[0]) == 0.0
+
+
+def test_a_plan_that_may_stop_makes_the_min_speed_term_vacuous() -> None:
+    """v_min = v_d,min = 0 (hover missions): (6)'s low side holds for any gamma_dot >= 0."""
+    hover = MissionLimits(v_min=0.0, v_max=6.0, a_max=80.0, v_dmin=0.0, v_dmax=1.0, a_dmax=1.0)
+    adm = admissible_error(1.0, 0.0, hover, a=1.0, b=1.0, laplacian_norm=1.0)
+    assert math.isfinite(adm.speed_term)
+    assert adm.speed_term == pytest.approx(5.0)  # v_max / v_d,max - 1 alone
+    moving = MissionLimits(v_min=0.0, v_max=6.0, a_max=80.0, v_dmin=0.5, v_dmax=1.0, a_dmax=1.0)
+    assert admissible_error(1.0, 0.0, moving, a=1.0, b=1.0, laplacian_norm=1.0).speed_term == 1.0
+    with pytest.raises(ValueError, match="v_min = 0"):
+        MissionLimits(v_min=0.1, v_max=6.0, a_max=8.0, v_dmin=0.0, v_dmax=1.0, a_dmax=1.0)
+
+
+def test_meets_is_no_when_the_initial_error_alone_exceeds_the_bound() -> None:
+    big = admissible_error(2.0, 1.0, LIMITS, a=1.5, b=3.6, laplacian_norm=4.0, x_tc0_norm=5.0)
+    assert big.meets is False  # whatever rho is, max(||x_TC(0)||, rho) >= 5 > bound
+    small = admissible_error(2.0, 1.0, LIMITS, a=1.5, b=3.6, laplacian_norm=4.0, x_tc0_norm=0.0)
+    assert small.meets is None  # rho decides
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    kappa1=st.floats(1.0, 20.0),
+    kappa2=st.floats(0.0, 10.0),
+    needed=st.floats(0.0, 2.0),
+    v_min=st.sampled_from([0.0, 0.2]),
+    g_alpha=st.floats(0.05, 1.0),
+)
+def test_restoring_limits_make_21_admit_the_needed_error(
+    kappa1, kappa2, needed, v_min, g_alpha
+) -> None:
+    from verify.feasibility import restoring_limits
+
+    lim = MissionLimits(v_min=v_min, v_max=8.0, a_max=12.0, v_dmin=0.5, v_dmax=6.0, a_dmax=5.0)
+    kw = dict(a=1.5, b=3.6, laplacian_norm=4.0, g_alpha=g_alpha)
+    adm = admissible_error(kappa1, kappa2, lim, **kw)
+    fix = restoring_limits(adm, lim, needed, g_alpha=g_alpha)
+    if not fix.feasible:
+        return
+    v_dmin = 0.0 if fix.v_dmin_zero else max(fix.v_dmin_min, 1e-9)
+    if v_dmin == 0.0 and v_min > 0:
+        return
+    new = MissionLimits(
+        v_min=v_min,
+        v_max=8.0,
+        a_max=12.0,
+        v_dmin=max(v_dmin, 0.0) if fix.v_dmin_zero else max(v_dmin, 0.5 * (v_min > 0)),
+        v_dmax=min(6.0, fix.v_dmax_max),
+        a_dmax=fix.a_dmax_max,
+    )
+    again = admissible_error(kappa1, kappa2, new, **kw)
+    assert again.bound >= needed * (1 - 1e-9) - 1e-12

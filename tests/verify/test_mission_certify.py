@@ -61,3 +61,43 @@ def test_held_history_gives_mu_hat_no_smaller_than_the_exact_mu(
     full = np.isfinite(est)
     assert full.any()
     assert np.all(est[full] >= mu - 1e-9)
+
+
+def _rows(stdout: str) -> dict[str, list[str]]:
+    """The certificate table's rows by source (box-drawn rich table, one line per row)."""
+    out = {}
+    for line in stdout.splitlines():
+        cells = [c.strip() for c in line.strip("│┃ ").split("│")]
+        if cells and cells[0] in ("paper", "SDP (28)", "SDP full"):
+            out[cells[0]] = cells
+    return out
+
+
+def test_swap8_is_not_certified_and_says_why_and_what_to_change(tmp_path, cli) -> None:
+    """swap8's initial errors (||x_TC(0)|| = 3.04) exceed (21): exit 3, "no", remedies."""
+    from tests.conftest import EXAMPLES
+
+    r = cli("certify", EXAMPLES / "swap8.yaml", "-o", tmp_path / "run", "--rho", "0.3")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    text = " ".join(r.stdout.split())
+    full = _rows(r.stdout)["SDP full"]
+    assert full[7] == "no"  # meets (21): answered, never "-"
+    assert full[8] == "none"  # the separation bound is negative: no distance printed
+    assert "guaranteed separation: none (bound -" in text
+    assert "no gains can" in text and "smaller initial errors" in text
+    doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
+    assert doc["certified"] is False
+    assert doc["full_guaranteed_separation_m"] < 0
+    assert "(21) fails" in r.stderr
+
+
+def test_a_mission_within_21_is_certified_and_exits_0(tmp_path, cli) -> None:
+    """Starting coordinated (x_TC(0) = 0) with ideal following: (21) holds, separation > 0."""
+    mission = tmp_path / "hop.yaml"
+    mission.write_text(HOP + "following: {type: ideal}\n")
+    r = cli("certify", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 0, r.stdout + r.stderr
+    full = _rows(r.stdout)["SDP full"]
+    assert full[7] == "yes"
+    assert float(full[8]) > 0
+    assert "mission certified (Theorem 1, Remark 6): yes" in " ".join(r.stdout.split())
