@@ -139,6 +139,59 @@ def display_row(r: dict[str, Any]) -> list[str]:
     ]
 
 
+def _valid_if(
+    table: list[dict[str, Any]],
+    doc: dict[str, Any],
+    paper: Any,
+    reduced: Any,
+    schedule: Any,
+    a: float,
+    b: float,
+    window: float,
+) -> None:
+    """For the paper and SDP (28) rows that are invalid: the smallest change that validates them.
+
+    Paper: the smallest b (a, mu, T kept; :func:`verify.paper_bounds.min_gain_b`), the
+    smallest QoS mu (:func:`~verify.paper_bounds.min_qos_mu`) and the range of a
+    (:func:`~verify.paper_bounds.valid_gains_a`). SDP (28): the smallest b, re-certifying
+    (28) per candidate (:func:`verify.sdp_reduced.min_gain_b_reduced`, within 10 %).
+    """
+    from verify.paper_bounds import min_qos_mu, valid_gains_a
+    from verify.sdp_reduced import min_gain_b_reduced
+
+    rows = {r["source"]: r for r in table}
+    if (
+        not paper.valid
+        and math.isfinite(paper.mu)
+        and paper.mu > 1e-12
+        and math.isfinite(paper.b_min)
+    ):
+        n = schedule.n
+        text = [f"b >= {paper.b_min:.4g} (a, mu, T kept)"]
+        mu_min = min_qos_mu(a, b, n, window)
+        doc["paper_mu_min"] = _json_num(mu_min)
+        if math.isfinite(mu_min):
+            text.append(f"QoS mu >= {mu_min:.4g} for T = {window:g} s (now {paper.mu:.4g})")
+        a_range = valid_gains_a(b, n, paper.mu, window)
+        if a_range is not None:
+            doc["paper_a_min"], doc["paper_a_max"] = a_range
+            lo = "" if a_range[0] <= 1.01e-4 else f"{a_range[0]:.3g} <= "
+            text.append(f"{lo}a <= {a_range[1]:.3g} (b, mu, T kept)")
+        rows["paper"]["valid_if"] = text
+        if not math.isfinite(mu_min):
+            rows["paper"]["valid_if_note"] = (
+                f"no QoS mu <= 1 makes it valid with a = {a:g}, b = {b:g}"
+            )
+    if not reduced.valid and reduced.p_valid:
+        b_min = min_gain_b_reduced(schedule, a, b)
+        doc["sdp28_b_min"] = _json_num(b_min)
+        rows["SDP (28)"]["valid_if"] = [
+            f"b >= {b_min:.4g} (a kept; the smallest such b is within 10 % below)"
+            if math.isfinite(b_min)
+            else f"no b <= {1e4 * b:.3g} with a = {a:g}"
+        ]
+
+
 def _json_num(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -399,6 +452,7 @@ def _certify_mission(
                 row["timing_loss_m"] = sep.timing_loss_m
                 row["following_loss_m"] = sep.following_loss_m
         table.append(row)
+    _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
     doc["table"] = table
     doc["certified"], doc["not_certified_because"] = verdict(table, rho)
 

@@ -396,6 +396,9 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
     for r in doc["table"]:
         if not r["valid"]:
             notes.append(f"{r['source']}: {r['reason']}")
+            if r.get("valid_if"):
+                note = f"; {r['valid_if_note']}" if r.get("valid_if_note") else ""
+                notes.append(f"{r['source']}: valid if " + ", or ".join(r["valid_if"]) + note)
             continue
         notes.extend(f"{r['source']}: {line}" for line in r.get("restore", []))
         sep = r["guaranteed_separation_m"]

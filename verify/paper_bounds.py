@@ -30,9 +30,11 @@ __all__ = [
     "gamma_bar",
     "gamma_lambda_used",
     "min_gain_b",
+    "min_qos_mu",
     "paper_bounds",
     "paper_bounds_for_schedule",
     "s_norms",
+    "valid_gains_a",
 ]
 
 
@@ -227,6 +229,58 @@ def min_gain_b(a: float, n: int, mu: float, window_s: float) -> float:
     return float(
         brentq(lambda bb: _paper_margin(a, bb, n, mu, window_s), grid[i - 1], grid[i], xtol=1e-10)
     )
+
+
+def min_qos_mu(a: float, b: float, n: int, window_s: float) -> float:
+    r"""Smallest QoS mu in (0, 1] for which (31) is solvable with the paper's constants.
+
+    (23) grows with mu, so c2 = c3/(2 gamma_lambda) shrinks and the margin of (31) grows:
+    the set of mu that work is an interval [mu_min, mu_top), mu_top where (23) leaves the
+    lemma's range. mu <= lambda_2(L)/n <= 1 for 0/1 links. Returns inf if no mu <= 1 works.
+    """
+    a, b = _positive("a", a), _positive("b", b)
+    n = _vehicles(n)
+    window_s = _positive("window_s", window_s)
+    grid = np.geomspace(1e-6, 1.0, 200)
+    values = np.array([_paper_margin(a, b, n, float(m), window_s) for m in grid])
+    pos = np.flatnonzero(values > 0.0)
+    if pos.size == 0:
+        return math.inf
+    i = int(pos[0])
+    if i == 0:
+        return float(grid[0])
+    return float(
+        brentq(lambda m: _paper_margin(a, b, n, m, window_s), grid[i - 1], grid[i], xtol=1e-12)
+    )
+
+
+def valid_gains_a(b: float, n: int, mu: float, window_s: float) -> tuple[float, float] | None:
+    r"""The range (a_lo, a_hi) of a for which (31) is solvable with b, mu, T fixed, or None.
+
+    Found on a logarithmic scan of a in [1e-4, 1e4] (200 points) and refined at both ends
+    by Brent's method; the valid set is an interval there (too small an a: (23) is too slow;
+    too large: the coupling k = (a/b) n exceeds what b damps).
+    """
+    b = _positive("b", b)
+    n = _vehicles(n)
+    mu, window_s = _positive("mu", mu), _positive("window_s", window_s)
+    grid = np.geomspace(1e-4, 1e4, 200)
+    values = np.array([_paper_margin(float(aa), b, n, mu, window_s) for aa in grid])
+    pos = np.flatnonzero(values > 0.0)
+    if pos.size == 0:
+        return None
+
+    def margin(aa: float) -> float:
+        return _paper_margin(aa, b, n, mu, window_s)
+
+    i, j = int(pos[0]), int(pos[-1])
+    lo = float(grid[0]) if i == 0 else float(brentq(margin, grid[i - 1], grid[i], xtol=1e-12))
+    hi = (
+        float(grid[-1])
+        if j == grid.size - 1
+        else float(brentq(margin, grid[j], grid[j + 1], xtol=1e-12))
+    )
+    return lo, hi
 
 
 def paper_bounds(a: float, b: float, n: int, mu: float, window_s: float) -> PaperBounds:

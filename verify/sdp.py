@@ -178,15 +178,26 @@ def floquet_rate(system: PiecewiseSystem, transitions: FloatArray | None = None)
     return -math.log(rho) / period
 
 
-def symmetric_gram_integral(a_mat: FloatArray, h: float, weight: FloatArray) -> FloatArray:
-    r"""G = int_0^h e^{A^T s} R e^{A s} ds by Van Loan's block exponential."""
-    m = a_mat.shape[0]
-    c = np.zeros((2 * m, 2 * m))
-    c[:m, :m] = -a_mat.T
-    c[:m, m:] = weight
-    c[m:, m:] = a_mat
-    f = sla.expm(c * h)
-    return sym(f[m:, m:].T @ f[:m, m:])
+def symmetric_gram_integral(
+    a_mat: FloatArray, h: float | FloatArray, weight: FloatArray
+) -> FloatArray:
+    r"""G = int_0^h e^{A^T s} R e^{A s} ds by Van Loan's block exponential.
+
+    ``a_mat`` (m, m) with a scalar ``h``, or a stack (K, m, m) with h of shape (K,): one
+    batched matrix exponential for all of them.
+    """
+    a = np.asarray(a_mat, dtype=float)
+    stack = a.ndim == 3
+    a = a if stack else a[None]
+    steps = np.broadcast_to(np.asarray(h, dtype=float), (a.shape[0],))
+    m = a.shape[1]
+    c = np.zeros((a.shape[0], 2 * m, 2 * m))
+    c[:, :m, :m] = -np.swapaxes(a, 1, 2)
+    c[:, :m, m:] = weight
+    c[:, m:, m:] = a
+    f = sla.expm(c * steps[:, None, None])
+    g = sym(np.swapaxes(f[:, m:, m:], 1, 2) @ f[:, :m, m:])
+    return g if stack else g[0]
 
 
 # --------------------------------------------------------------------- sampled, numpy engine

@@ -37,7 +37,7 @@ from verify.paper_bounds import chain_bounds
 from verify.recheck import recheck_reduced
 from verify.sdp_full import SDP_MAX_SIZE, invariant_blocks
 
-__all__ = ["certify_reduced"]
+__all__ = ["certify_reduced", "min_gain_b_reduced"]
 
 FloatArray = NDArray[np.float64]
 
@@ -49,13 +49,7 @@ def _nan_chain() -> ChainBounds:
 
 def _gram_integrals(system: sdp.PiecewiseSystem) -> FloatArray:
     """G_k = int_0^{h_k} e^{F_k^T s} e^{F_k s} ds for every knot interval."""
-    eye = np.eye(system.m)
-    return np.array(
-        [
-            sdp.symmetric_gram_integral(fk, hk, eye)
-            for fk, hk in zip(system.a_mats, system.steps, strict=True)
-        ]
-    )
+    return sdp.symmetric_gram_integral(system.a_mats, system.steps, np.eye(system.m))
 
 
 def certify_reduced(
@@ -207,3 +201,39 @@ def certify_reduced(
         solve_time_s=time.perf_counter() - t0,
         covers=schedule.covers(),
     )
+
+
+def min_gain_b_reduced(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    *,
+    b_max_factor: float = 1e4,
+    rel_tol: float = 1e-2,
+) -> float:
+    r"""Smallest b' >= b for which the SDP (28) certificate and its chain (31) are valid, a kept.
+
+    A larger b slows (27) (F = -(a/b) Lbar) but widens the first diagonal entry b - k of (31)
+    and shrinks its coupling k = (a/b) ||L||, so the chain closes for all large b in
+    practice; b' is found by doubling b until :func:`certify_reduced` is valid, then by
+    bisection to ``rel_tol`` (each step re-certifies (28)). inf if no b' <= ``b_max_factor``
+    b is valid. Returns b itself when the certificate is already valid.
+    """
+
+    def ok(bb: float) -> bool:
+        return certify_reduced(schedule, a, bb).valid
+
+    if ok(b):
+        return float(b)
+    lo, hi = b, 2.0 * b
+    while not ok(hi):
+        lo, hi = hi, 2.0 * hi
+        if hi > b_max_factor * b:
+            return math.inf
+    while hi - lo > rel_tol * hi:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    return float(hi)

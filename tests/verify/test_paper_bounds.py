@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coordination.graphs import q_matrix
+from verify.certificate import LaplacianSchedule
 from verify.paper_bounds import chain_bounds, gamma_bar, min_gain_b, paper_bounds, s_norms
 
 
@@ -184,3 +185,30 @@ def test_paper_bounds_for_a_schedule_uses_its_exact_qos() -> None:
     res = paper_bounds_for_schedule(gappy, 1.5, 20.0, 1.0)
     assert not res.valid and "PE (17) fails" in res.reason
     assert paper_bounds_for_schedule(gappy, 1.5, 20.0, 3.0).mu > 0
+
+
+def test_smallest_qos_and_range_of_a_that_make_the_paper_chain_valid() -> None:
+    from verify.paper_bounds import min_qos_mu, valid_gains_a
+
+    a, b, n, t = 1.0, 30.0, 4, 1.0
+    mu_min = min_qos_mu(a, b, n, t)
+    assert 0 < mu_min < 1
+    assert paper_bounds(a, b, n, mu_min * 1.001, t).valid
+    assert not paper_bounds(a, b, n, mu_min * 0.999, t).valid
+    a_range = valid_gains_a(b, n, 0.5, t)
+    assert a_range is not None
+    lo, hi = a_range
+    assert paper_bounds(math.sqrt(lo * hi), b, n, 0.5, t).valid
+    assert paper_bounds(hi * 0.999, b, n, 0.5, t).valid
+    assert not paper_bounds(hi * 1.001, b, n, 0.5, t).valid
+    assert min_qos_mu(1.5, 3.6, 8, 1.0) == math.inf  # swap8's gains: no network can help
+
+
+def test_smallest_b_that_makes_the_sdp28_chain_valid() -> None:
+    from verify.sdp_reduced import certify_reduced, min_gain_b_reduced
+
+    sched = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, 8, 8)), "periodic")
+    assert not certify_reduced(sched, 1.5, 3.6).valid
+    b_min = min_gain_b_reduced(sched, 1.5, 3.6)
+    assert certify_reduced(sched, 1.5, b_min).valid
+    assert not certify_reduced(sched, 1.5, 0.85 * b_min).valid
