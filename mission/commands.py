@@ -157,11 +157,12 @@ def plan_document(m: Mission, outcome: Any) -> dict[str, Any]:
 
 
 def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
+    from mission.translate import scene_arguments
     from planner import figures as plan_figures
 
     run.write_json("plan.json", plan_document(m, outcome))
     plan = outcome.plan
-    run.write_figure("plan_paths", plan_figures.paths_figure(plan))
+    run.write_figure("plan_paths", plan_figures.paths_figure(plan, **scene_arguments(m)))
     run.write_figure(
         "plan_speed_accel",
         plan_figures.speed_accel_figure(

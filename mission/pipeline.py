@@ -63,22 +63,17 @@ def given_trajectories(m: Mission) -> list[Trajectory]:
 
 def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> Any:
     """Certify speed, acceleration, clearance, obstacles and geofence on the polynomials."""
-    from mission.translate import planner_obstacles
+    from mission.translate import scene_arguments
     from verify.plan_check import certify_plan
 
-    geofence = None
-    if m.geofence is not None:
-        geofence = (np.array(m.geofence.min), np.array(m.geofence.max))
     return certify_plan(
         trajectories,
         v_min=np.array([v.planning_limits.v_min for v in m.vehicles]),
         v_max=np.array([v.planning_limits.v_max for v in m.vehicles]),
         a_max=np.array([v.planning_limits.a_max for v in m.vehicles]),
         clearance=m.clearance,
-        obstacles=planner_obstacles(m),
-        obstacle_clearance=m.planner.obstacle_clearance,
-        geofence=geofence,
         names=m.names,
+        **scene_arguments(m),
     )
 
 

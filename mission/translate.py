@@ -6,6 +6,8 @@ module is the one place that knows both sides.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -22,6 +24,7 @@ __all__ = [
     "offset_schedule_arrays",
     "planner_obstacles",
     "planning_problem",
+    "scene_arguments",
 ]
 
 
@@ -70,6 +73,19 @@ def planning_problem(m: Mission) -> PlanningProblem:
             max_wall_time_s=m.planner.max_wall_time_s,
         ),
     )
+
+
+def scene_arguments(m: Mission) -> dict[str, Any]:
+    """Obstacles, obstacle clearance and geofence of the mission, as the keyword arguments of
+    ``planner.figures.paths_figure`` (and ``verify.plan_check.certify_plan``)."""
+    geofence = None
+    if m.geofence is not None:
+        geofence = (np.array(m.geofence.min), np.array(m.geofence.max))
+    return {
+        "obstacles": tuple(planner_obstacles(m)),
+        "obstacle_clearance": m.planner.obstacle_clearance,
+        "geofence": geofence,
+    }
 
 
 def planner_obstacles(m: Mission) -> list[Sphere | Box | Cylinder]:

@@ -1,4 +1,4 @@
-"""Figures of a plan: paths from above (Fig. 3), speed and acceleration, separation.
+"""Figures of a plan: paths from above and the side (Fig. 3), speed and acceleration, separation.
 
 Each function returns a :class:`matplotlib.figure.Figure` built without pyplot (no global
 state; ``fig.savefig`` renders with the Agg canvas), from samples of the plan's curves.
@@ -7,11 +7,13 @@ state; ``fig.savefig`` renders with the Agg canvas), from samples of the plan's 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
+from planner.obstacles import Box, Cylinder, Sphere
 from planner.plan import Plan
 
 __all__ = ["paths_figure", "separation_figure", "speed_accel_figure"]
@@ -42,10 +44,79 @@ def _limits(value: float | Sequence[float], n: int, name: str) -> NDArray[np.flo
     return a
 
 
+def _draw_obstacles(
+    ax: Any,
+    obstacles: Sequence[Sphere | Box | Cylinder],
+    axes: tuple[int, int],
+    clearance: float,
+) -> None:
+    """Obstacles projected on the plane of two coordinate axes (0 x, 1 y, 2 z), grey; the
+    clearance they must be kept from, dashed."""
+    from matplotlib.patches import Circle, Patch, Rectangle
+
+    a, b = axes
+    for ob in obstacles:
+        c = np.asarray(ob.center, dtype=np.float64)
+        if isinstance(ob, Sphere) or (isinstance(ob, Cylinder) and axes == (0, 1)):
+            r = float(ob.radius)
+            shapes: list[Patch] = [Circle((c[a], c[b]), r), Circle((c[a], c[b]), r + clearance)]
+        else:
+            if isinstance(ob, Box):
+                half = np.asarray(ob.half_extents, dtype=np.float64)
+            else:  # a cylinder from the side
+                half = np.array([ob.radius, ob.radius, ob.half_height])
+            shapes = [
+                Rectangle((c[a] - half[a], c[b] - half[b]), 2 * half[a], 2 * half[b]),
+                Rectangle(
+                    (c[a] - half[a] - clearance, c[b] - half[b] - clearance),
+                    2 * (half[a] + clearance),
+                    2 * (half[b] + clearance),
+                ),
+            ]
+        body, ring = shapes
+        body.set(facecolor="0.6", edgecolor="0.35", alpha=0.55, zorder=1)
+        ax.add_patch(body)
+        if clearance > 0.0:
+            ring.set(fill=False, edgecolor="0.35", ls=":", lw=0.8, zorder=1)
+            ax.add_patch(ring)
+
+
+def _draw_geofence(ax: Any, geofence: tuple[ArrayLike, ArrayLike], axes: tuple[int, int]) -> None:
+    """The geofence box on the plane of two axes, dashed; a pinned axis is a line."""
+    from matplotlib.patches import Rectangle
+
+    lo, hi = (np.asarray(v, dtype=np.float64) for v in geofence)
+    a, b = axes
+    ax.add_patch(
+        Rectangle(
+            (lo[a], lo[b]),
+            hi[a] - lo[a],
+            hi[b] - lo[b],
+            fill=False,
+            edgecolor="tab:red",
+            ls="--",
+            lw=1.0,
+            zorder=1,
+            label="geofence",
+        )
+    )
+
+
 def paths_figure(
-    plan: Plan, flown: ArrayLike | None = None, title: str = "", samples: int = 600
+    plan: Plan,
+    flown: ArrayLike | None = None,
+    title: str = "",
+    samples: int = 600,
+    *,
+    obstacles: Sequence[Sphere | Box | Cylinder] = (),
+    obstacle_clearance: float = 0.0,
+    geofence: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> Figure:
-    """The planned paths seen from above with IC_i / FC_i marks (Fig. 3 style).
+    """The planned paths from above (Fig. 3 style) and from the side, with the scene.
+
+    The top view (x, y, equal scales) carries IC_i / FC_i marks; the side view (x, z) below
+    it shows the height of every path. Both draw the obstacles (grey, with the
+    clearance they must be kept from dotted) and the geofence (dashed red).
 
     Parameters
     ----------
@@ -55,46 +126,62 @@ def paths_figure(
     title : str
     samples : int
         Time samples per path.
+    obstacles : sequence of planner.obstacles.Sphere | Box | Cylinder
+    obstacle_clearance : float
+        Distance the paths keep from the obstacles, m (drawn around each one).
+    geofence : (lo (3,), hi (3,)) or None
+        The box the paths stay in, m.
     """
     if not isinstance(plan, Plan):
         raise ValueError(f"plan must be a Plan, got {type(plan).__name__}")
     n = len(plan.names)
-    fig = Figure(figsize=(7.4, 6.0), layout="constrained")
-    ax = fig.subplots()
+    # fixed margins instead of a layout engine: constrained layout was half of savefig's time
+    fig = Figure(figsize=(7.4, 7.6))
+    fig.subplots_adjust(left=0.09, right=0.84, bottom=0.07, top=0.95, hspace=0.25)
+    ax, side = fig.subplots(2, 1, height_ratios=(3, 1.2))
     x = plan.evaluate(_times(plan, samples))
-    colors = _colors(n)
-    for i, name in enumerate(plan.names):
-        ax.plot(x[i, :, 0], x[i, :, 1], color=colors[i], lw=1.4, label=name)
-        ax.plot(*x[i, 0, :2], "o", color=colors[i], ms=5)
-        ax.plot(*x[i, -1, :2], "s", color=colors[i], ms=5)
-        if n <= _LABELLED:
-            ax.annotate(
-                f"IC{i + 1}",
-                (x[i, 0, 0], x[i, 0, 1]),
-                textcoords="offset points",
-                xytext=(4, 4),
-                fontsize=7,
-            )
-            ax.annotate(
-                f"FC{i + 1}",
-                (x[i, -1, 0], x[i, -1, 1]),
-                textcoords="offset points",
-                xytext=(4, -10),
-                fontsize=7,
-            )
+    f = None
     if flown is not None:
         f = np.asarray(flown, dtype=np.float64)
         if f.ndim != 3 or f.shape[1] != n or f.shape[2] != 3:
             raise ValueError(f"flown must have shape (K, {n}, 3), got {f.shape}")
+    colors = _colors(n)
+    for view, axes in ((ax, (0, 1)), (side, (0, 2))):
+        _draw_obstacles(view, obstacles, axes, float(obstacle_clearance))
+        if geofence is not None:
+            _draw_geofence(view, geofence, axes)
+        a, b = axes
+        for i, name in enumerate(plan.names):
+            view.plot(x[i, :, a], x[i, :, b], color=colors[i], lw=1.4, label=name)
+            view.plot(x[i, 0, a], x[i, 0, b], "o", color=colors[i], ms=5)
+            view.plot(x[i, -1, a], x[i, -1, b], "s", color=colors[i], ms=5)
+            if f is not None:
+                view.plot(f[:, i, a], f[:, i, b], "--", color=colors[i], lw=1.0)
+        view.grid(alpha=0.3)
+    if n <= _LABELLED:
         for i in range(n):
-            ax.plot(f[:, i, 0], f[:, i, 1], "--", color=colors[i], lw=1.0)
+            for k, text, offset in ((0, "IC", (4, 4)), (-1, "FC", (4, -10))):
+                ax.annotate(
+                    f"{text}{i + 1}",
+                    (x[i, k, 0], x[i, k, 1]),
+                    textcoords="offset points",
+                    xytext=offset,
+                    fontsize=7,
+                )
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.grid(alpha=0.3)
+    lo, hi = side.get_ylim()
+    if hi - lo < 2.0:  # a planar mission: show its height, not a rounding-error scale
+        mid = 0.5 * (lo + hi)
+        side.set_ylim(mid - 1.0, mid + 1.0)
+    side.ticklabel_format(axis="y", useOffset=False)
+    side.set_xlabel("x [m]")
+    side.set_ylabel("z [m]")
+    side.set_title("side view: height", fontsize=9)
     if n <= _LABELLED:
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))  # off the marks
-    ax.set_title(title or "Planned paths (o start IC, square goal FC)")
+    ax.set_title(title or "Planned paths from above (o start IC, square goal FC)")
     return fig
 
 

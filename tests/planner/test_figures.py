@@ -75,3 +75,35 @@ def test_separation_figure_draws_every_pair_and_their_minimum(plan):
 def test_bad_input_raises_value_error(plan, call, word):
     with pytest.raises(ValueError, match=word):
         call(plan)
+
+
+def test_paths_figure_shows_the_obstacles_the_geofence_and_the_height(plan):
+    from matplotlib.patches import Circle, Rectangle
+
+    from planner.obstacles import Box, Cylinder, Sphere
+
+    scene = {
+        "obstacles": (
+            Sphere(np.array([1.0, 1.0, 1.0]), 0.5),
+            Box(np.array([4.0, 4.0, 2.0]), np.array([0.5, 0.5, 2.0])),
+            Cylinder(np.array([8.0, 8.0, 1.0]), 0.4, 1.0),
+        ),
+        "obstacle_clearance": 0.3,
+        "geofence": (np.array([-5.0, -5.0, -5.0]), np.array([20.0, 20.0, 20.0])),
+    }
+    fig = figures.paths_figure(plan, **scene)
+    top, side = fig.axes[:2]
+    x = plan.evaluate(np.linspace(0.0, 7.0, 50))
+    # the side view plots the height of every path: its y data are z coordinates
+    heights = np.concatenate([line.get_ydata() for line in side.lines])
+    assert heights.min() == pytest.approx(x[..., 2].min(), abs=0.5)
+    assert heights.max() == pytest.approx(x[..., 2].max(), abs=0.5)
+    for ax in (top, side):
+        kinds = [type(p) for p in ax.patches]
+        # three obstacles, each with its clearance outline, and the geofence box
+        assert len(kinds) == 7
+    # from above the cylinder is a disc, from the side a rectangle
+    assert sum(k is Circle for k in map(type, top.patches)) == 4
+    assert sum(k is Circle for k in map(type, side.patches)) == 2
+    assert sum(k is Rectangle for k in map(type, side.patches)) == 5
+    assert _png(fig)[..., :3].std() > 0.05
