@@ -305,6 +305,10 @@ def certify_mission(
 
     Parameters
     ----------
+    m : Mission
+        The mission: its gains, network, initial errors and limits.
+    trajectories : sequence of Trajectory
+        Its paths, in the order of ``m.vehicles``; the network is evaluated along them.
     planned_separation_m : float
         The certified minimum separation of the plan (lower bound), m.
     rho : float, optional

@@ -477,6 +477,8 @@ def build_solver(
         The symbol z, shape (nz, 1).
     options : dict
         nlpsol options (``ipopt.*``).
+    name : str
+        Name of the CasADi function (shown in its errors and statistics).
 
     Returns
     -------

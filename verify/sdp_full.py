@@ -133,6 +133,10 @@ def invariant_blocks(
     ----------
     lbars : ndarray, shape (S, d, d)
         Reduced Laplacians Q L_s Q^T.
+    tol : float
+        Relative tolerance for equal matrices, commutation and eigenvalue clusters.
+    max_commutant_dim : int
+        Largest d for which the commutant is computed; above it the space is one block.
     """
     lbars = np.asarray(lbars, dtype=float)
     s_int, d, _ = lbars.shape

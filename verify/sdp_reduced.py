@@ -76,6 +76,8 @@ def certify_reduced(
         the Lyapunov equation when the SDP fails.
     subdivisions : int
         Knots per schedule interval.
+    sdp_max_size : float
+        Largest SDP size (:func:`verify.sdp.sdp_size`) the "auto" engine gives to the SDP.
 
     Returns
     -------
