@@ -603,8 +603,8 @@ def command_run(
     write_plan(run, m, outcome)
     cert = run_certify(m, outcome, stages, rho=rho, tune=False)
     console.print(certificate_table(cert.table))
-    for note in certificate_notes(cert.document):
-        console.print(f"- {note}", highlight=False)
+    for line in certificate_notes(cert.document):
+        console.print(f"- {line}", highlight=False)
     write_certificate(run, m, cert)
     sim = run_simulation(m, list(outcome.plan.trajectories), stages, rho=rho)
     console.print(metrics_table(sim.metrics))
