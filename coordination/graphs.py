@@ -28,6 +28,17 @@ def q_matrix(n: int) -> NDArray[np.float64]:
     ----------
     n : int
         Number of vehicles, n >= 2.
+
+    Returns
+    -------
+    ndarray, shape (n - 1, n)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> q = q_matrix(4)
+    >>> bool(np.allclose(q @ np.ones(4), 0) and np.allclose(q @ q.T, np.eye(3)))
+    True
     """
     if n < 2:
         raise ValueError(f"q_matrix needs n >= 2, got {n}")
@@ -53,12 +64,21 @@ def laplacian(adjacency: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., n, n)
         L with L 1 = 0.
+
+    Examples
+    --------
+    A path of three vehicles, 1 - 2 - 3:
+
+    >>> laplacian([[0, 1, 0], [1, 0, 1], [0, 1, 0]])
+    array([[ 1., -1.,  0.],
+           [-1.,  2., -1.],
+           [ 0., -1.,  1.]])
     """
     a = np.asarray(adjacency, dtype=float).copy()
     n = a.shape[-1]
     idx = np.arange(n)
     a[..., idx, idx] = 0.0
-    lap = -a
+    lap = 0.0 - a  # not -a, which prints the zeros of missing links as -0.
     lap[..., idx, idx] = a.sum(axis=-1)
     return lap
 

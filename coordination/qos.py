@@ -182,6 +182,18 @@ def mu_exact(
     Returns
     -------
     QoS
+
+    Examples
+    --------
+    Four vehicles linked all-to-all for one second, then silent for one, repeating: every
+    window of T = 2 s holds the complete graph for half its length, so mu = 1/2.
+
+    >>> import numpy as np
+    >>> from coordination.graphs import laplacian
+    >>> full, silent = laplacian(np.ones((4, 4))), np.zeros((4, 4))
+    >>> qos = mu_exact([0.0, 1.0, 2.0], [full, silent], window_s=2.0, extension="periodic")
+    >>> round(qos.mu, 12)
+    0.5
     """
     t = _check_times(switch_times, "switch_times", 2)
     laps = np.asarray(laplacians, dtype=np.float64)

@@ -197,7 +197,39 @@ def mission_from_dict(data: Any, source: str = "mission") -> Mission:
 
 
 def mission_from_text(text: str, source: str = "mission") -> Mission:
-    """Parse and validate mission YAML text."""
+    """Parse and validate mission YAML text.
+
+    Parameters
+    ----------
+    text : str
+        The YAML document.
+    source : str
+        What to call it in messages (a file name, say).
+
+    Returns
+    -------
+    Mission
+        The validated mission, vehicle defaults merged into each vehicle.
+
+    Raises
+    ------
+    BadInput
+        Naming every field that is wrong.
+
+    Examples
+    --------
+    >>> m = mission_from_text('''
+    ... vehicles:
+    ...   - {name: a, start: [0, 0, 1], goal: [10, 0, 1]}
+    ...   - {name: b, start: [0, 3, 1], goal: [10, 3, 1]}
+    ... ''')
+    >>> m.names, m.clearance
+    (['a', 'b'], 1.0)
+    >>> mission_from_text("vehicles: []", "m.yaml")
+    Traceback (most recent call last):
+    ...
+    mission.errors.BadInput: m.yaml: vehicles: a cooperative mission needs at least 2 vehicles, got 0
+    """
     return mission_from_dict(_parse_yaml(text, source), source)
 
 

@@ -131,6 +131,11 @@ def evaluate(coeffs: ArrayLike, tau: ArrayLike) -> FloatArray:
     Returns
     -------
     ndarray, shape (m, *s), or (*s) for a scalar tau.
+
+    Examples
+    --------
+    >>> evaluate([0.0, 1.0, 0.0], [0.0, 0.5, 1.0])  # 2 tau (1 - tau)
+    array([0. , 0.5, 0. ])
     """
     c = _coeffs(coeffs)
     t = np.asarray(tau, dtype=np.float64)
@@ -454,9 +459,19 @@ def squared_norm_batch(coeffs: ArrayLike) -> FloatArray:
 def integral(coeffs: ArrayLike) -> FloatArray:
     r"""Integral over [0, 1]: :math:`\int_0^1 p = \sum_k c_k / (N+1)`.
 
+    Parameters
+    ----------
+    coeffs : array_like, shape (N+1, *s)
+        Bernstein coefficients along axis 0.
+
     Returns
     -------
     ndarray, shape (*s) (a 0-d array for a scalar polynomial)
+
+    Examples
+    --------
+    >>> float(integral([0.0, 1.0, 0.0]))  # int_0^1 2 tau (1 - tau) dtau
+    0.3333333333333333
     """
     c = _coeffs(coeffs)
     return c.sum(axis=0) / c.shape[0]

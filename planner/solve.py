@@ -353,6 +353,27 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
     PlanningInfeasible
         A pre-check proves the problem infeasible, IPOPT fails, or the final check rejects
         the result; the exception names the constraint, the vehicles and what to relax.
+
+    Examples
+    --------
+    Four vehicles swap the corners of a 12 m square in 5 s and keep 1 m apart; the
+    independent certificate bounds the separation on the polynomials, not on samples:
+
+    >>> import numpy as np
+    >>> from verify.plan_check import certify_plan
+    >>> starts = np.array([[-6, -6, 5], [6, -6, 5], [6, 6, 5], [-6, 6, 5]], float)
+    >>> problem = PlanningProblem(
+    ...     names=("a", "b", "c", "d"), starts=starts, goals=-starts * [1, 1, -1],
+    ...     v_min=np.full(4, 0.3), v_max=np.full(4, 5.0), a_max=np.full(4, 4.0),
+    ...     clearance=1.0, degree=6, t_final=5.0, objective="energy",
+    ... )
+    >>> result = plan(problem)
+    >>> result.evaluate(np.linspace(0.0, 5.0, 100)).shape  # (vehicles, times, xyz)
+    (4, 100, 3)
+    >>> cert = certify_plan(result.trajectories, v_min=problem.v_min, v_max=problem.v_max,
+    ...                     a_max=problem.a_max, clearance=1.0)
+    >>> bool(cert.feasible and cert.to_dict()["min_separation_lower_m"] >= 1.0)
+    True
     """
     try:
         return _solve(problem, progress)
