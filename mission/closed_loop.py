@@ -369,7 +369,7 @@ class _Log(NamedTuple):
         )
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def _log_sample(j, t, se3, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log):
     """Row j of the log at time t (s): the steps 1-6 of the module docstring, before step 7."""
     gamma = coord.gamma

@@ -267,11 +267,18 @@ def verdict_table(verdict: dict[str, Any]) -> Table:
 
 
 def run_simulation(
-    m: Mission, trajectories: list[Any], stages: Stages, rho: float | None = None
+    m: Mission,
+    trajectories: list[Any],
+    stages: Stages,
+    rho: float | None = None,
+    compiling: Any = None,
 ) -> Any:
-    from mission.simulate import simulate_mission
+    """The simulation stage; ``compiling`` is a :func:`mission.simulate.compile_in_background`
+    process, waited for first so that the loop comes from numba's cache."""
+    from mission.simulate import simulate_mission, wait_for_compilation
 
     with stages.bar("simulate", "simulating") as update:
+        wait_for_compilation(compiling)
         return simulate_mission(m, trajectories, progress=update, rho=rho)
 
 
@@ -286,15 +293,16 @@ def write_simulation(run: RunFolder, m: Mission, outcome: Any) -> None:
 def command_simulate(mission_path: Path, out: Path | None, force: bool, console: Console) -> None:
     """``fleetsync simulate``: plan (or take the given paths), simulate, write the results."""
     from mission.pipeline import plan_mission
-    from mission.simulate import check_simulation
+    from mission.simulate import check_simulation, compile_in_background
 
     m, run, stages = _start(mission_path, out, force, console)
+    compiling = compile_in_background(mission_path)
     with stages.stage("plan", "planning trajectories") as note:
         outcome = plan_mission(m, progress=note)
     check_simulation(m, list(outcome.plan.trajectories))
     write_mission(run, m)
     write_plan(run, m, outcome)
-    sim = run_simulation(m, list(outcome.plan.trajectories), stages)
+    sim = run_simulation(m, list(outcome.plan.trajectories), stages, compiling=compiling)
     console.print(metrics_table(sim.metrics))
     console.print(verdict_table(sim.metrics["flight_verdict"]))
     write_simulation(run, m, sim)
@@ -527,10 +535,11 @@ def command_run(
     """``fleetsync run``: plan, certify, simulate, figures and report.md in one folder."""
     from mission.pipeline import plan_mission
     from mission.report import mission_report
-    from mission.simulate import check_simulation
+    from mission.simulate import check_simulation, compile_in_background
 
     _check_rho(rho)
     m, run, stages = _start(mission_path, out, force, console)
+    compiling = compile_in_background(mission_path)
     with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)") as note:
         outcome = plan_mission(m, progress=note)
     check_simulation(m, list(outcome.plan.trajectories))
@@ -544,7 +553,7 @@ def command_run(
     for note in certificate_notes(cert.document):
         console.print(f"- {note}", highlight=False)
     write_certificate(run, m, cert)
-    sim = run_simulation(m, list(outcome.plan.trajectories), stages, rho=rho)
+    sim = run_simulation(m, list(outcome.plan.trajectories), stages, rho=rho, compiling=compiling)
     console.print(metrics_table(sim.metrics))
     console.print(verdict_table(sim.metrics["flight_verdict"]))
     write_simulation(run, m, sim)

@@ -141,9 +141,13 @@ class RunFolder:
             writer(handle)
         return target
 
-    def write_figure(self, name: str, figure: Any, dpi: int = 120) -> Path:
-        """Save a matplotlib Figure as ``figures/NAME.png``."""
+    def write_figure(self, name: str, figure: Any, dpi: int = 90) -> Path:
+        """Save a matplotlib Figure as ``figures/NAME.png``.
+
+        The figures lay themselves out (``layout="constrained"``), so no tight bounding box
+        (a second draw) is needed; 90 dpi keeps a 7-inch figure 630 pixels wide.
+        """
         return self.write_with(
             f"figures/{name}.png",
-            lambda handle: figure.savefig(handle, format="png", dpi=dpi, bbox_inches="tight"),
+            lambda handle: figure.savefig(handle, format="png", dpi=dpi),
         )

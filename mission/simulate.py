@@ -4,14 +4,23 @@
 simulation settings into the inputs of :func:`mission.closed_loop.simulate_closed_loop`,
 runs it, and computes the metrics of :mod:`mission.metrics` and the flight verdict of
 :mod:`mission.verdict` (metrics key ``flight_verdict``).
+
+The closed loop is one numba kernel; compiling it takes several seconds the first time after
+an install (numba then keeps it in its on-disk cache). :func:`compile_in_background` starts
+that compilation in a second process, on the mission's own argument types, while the command
+plans and certifies; :func:`wait_for_compilation` lets it finish before the simulation loads
+the result from the cache. With a warm cache it does nothing.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import subprocess
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,10 +51,12 @@ from planner.trajectory import Trajectory
 
 __all__ = [
     "SimulationOutcome",
+    "compile_in_background",
     "flight_envelope",
     "quadrotor_params",
     "se3_follower",
     "simulate_mission",
+    "wait_for_compilation",
 ]
 
 
@@ -327,3 +338,69 @@ def sim_arrays(m: Mission, log: SimulationLog) -> dict[str, np.ndarray]:
         "offsets": log.offsets,
         "R": log.R,
     }
+
+
+def _loop_is_cached() -> bool:
+    """Whether numba's cache holds a compiled closed loop for the current source."""
+    from mission.closed_loop import _run_steps
+
+    try:  # numba's cache internals; if they move, take the cache as warm and do nothing
+        return bool(_run_steps._cache._cache_file._load_index())
+    except Exception:
+        return True
+
+
+def compile_in_background(mission_path: Path) -> subprocess.Popen[bytes] | None:
+    """On a cold numba cache, compile the closed loop for this mission in a second process.
+
+    Returns the process (see :func:`wait_for_compilation`), or None when the cache is warm.
+    """
+    if _loop_is_cached():
+        return None
+    root = str(Path(__file__).resolve().parents[1])
+    code = (
+        f"import sys; sys.path.insert(0, {root!r}); "
+        f"from mission.simulate import warm_up; warm_up({str(mission_path)!r})"
+    )
+    return subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def wait_for_compilation(process: subprocess.Popen[bytes] | None, timeout_s: float = 120.0) -> None:
+    """Let a :func:`compile_in_background` process finish (it writes numba's cache)."""
+    if process is None:
+        return
+    try:
+        process.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+def warm_up(mission_path: str) -> None:
+    """Simulate the mission along straight lines from start to goal, to compile its loop.
+
+    The argument types (network, follower, vehicles) are the mission's, so the simulation
+    that follows loads this compilation from numba's cache. Best effort: any problem is left
+    for the real run to report.
+    """
+    from mission.loader import load_mission
+    from planner.trajectory import bezier_trajectory
+
+    try:
+        m = load_mission(Path(mission_path))
+        degree = m.planner.degree
+        duration = max(1.0, (m.simulation.duration_s or 10.0) - 2.0)
+        # (nudged off the line, so that a vehicle whose start is its goal still moves)
+        nudge = 1e-3 * np.arange(degree + 1)[:, None]
+        lines = [
+            bezier_trajectory(np.linspace(v.start, v.goal, degree + 1) + nudge, duration)
+            for v in m.vehicles
+        ]
+        simulate_mission(m, lines)
+    except Exception:  # a warm-up: the real run reports problems
+        return

@@ -297,3 +297,27 @@ def test_reference_brakes_after_arrival_instead_of_stepping_to_rest():
     # It stops 0.4 T v0 past the goal, T = (16/9) v0 / A.
     overshoot = 0.4 * (16 / 9 * 3.0 / limit) * 3.0
     np.testing.assert_allclose(log.x_des[-1, :, 0], 6.0 + overshoot, atol=1e-9)
+
+
+def test_a_cold_numba_cache_is_filled_by_the_background_compilation(tmp_path):
+    """`run` and `simulate` compile the loop in a second process while they plan: after it,
+    a fresh process finds the mission's loop in numba's cache (here an empty NUMBA_CACHE_DIR,
+    as after a fresh install)."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    env = os.environ | {"NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": str(ROOT)}
+    mission = ROOT / "tests" / "data" / "square4.yaml"
+    code = (
+        "import sys; from pathlib import Path; from mission import simulate as s; "
+        "print(s._loop_is_cached()); p = s.compile_in_background(Path(sys.argv[1])); "
+        "s.wait_for_compilation(p); print(p is not None and p.returncode == 0)"
+    )
+    run = dict(env=env, capture_output=True, text=True, cwd=ROOT, check=True)
+    first = subprocess.run([sys.executable, "-c", code, str(mission)], **run)
+    assert first.stdout.split() == ["False", "True"], first.stderr
+    again = subprocess.run([sys.executable, "-c", code, str(mission)], **run)
+    assert again.stdout.split() == ["True", "False"], again.stderr  # warm: nothing started
