@@ -9,53 +9,59 @@ the dynamics and the controller on the stack: a vector is a 3-tuple, a matrix a 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from numba import njit
 
+INTERNAL: dict[str, Any] = {"cache": True, "no_cpython_wrapper": True}
+"""njit options of a kernel only ever called from compiled code: it needs no CPython wrapper,
+whose generation is a good part of a cold compilation (``no_cpython_wrapper`` is a numba
+option its type stubs omit)."""
 
-@njit(cache=True, no_cpython_wrapper=True)
+
+@njit(**INTERNAL)
 def add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def scale(s, a):
     return (s * a[0], s * a[1], s * a[2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def axpy(a, s, b):
     """a + s b."""
     return (a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def mul(a, b):
     """Componentwise product (diagonal gain times vector)."""
     return (a[0] * b[0], a[1] * b[1], a[2] * b[2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def norm(a):
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def matvec(m, a):
     """M a."""
     return (
@@ -65,7 +71,7 @@ def matvec(m, a):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def tmatvec(m, a):
     """M^T a."""
     return (
@@ -75,7 +81,7 @@ def tmatvec(m, a):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def matmul(p, q):
     """P Q."""
     return (
@@ -91,7 +97,7 @@ def matmul(p, q):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def tmatmul(p, q):
     """P^T Q."""
     return (
@@ -107,23 +113,23 @@ def tmatmul(p, q):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def columns(c0, c1, c2):
     """The matrix [c0 c1 c2] with the given columns."""
     return (c0[0], c1[0], c2[0], c0[1], c1[1], c2[1], c0[2], c1[2], c2[2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def column(m, j):
     return (m[j], m[3 + j], m[6 + j])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def row(m, i):
     return (m[3 * i], m[3 * i + 1], m[3 * i + 2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def r_hat(m, w):
     """R hat(w): row i is row_i(R) x w, since r^T hat(w) = (r x w)^T."""
     r0 = cross(row(m, 0), w)
@@ -132,13 +138,13 @@ def r_hat(m, w):
     return (r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def skew_vee(m):
     """(M - M^T)^vee / 2, the vee of the skew part of M."""
     return (0.5 * (m[7] - m[5]), 0.5 * (m[2] - m[6]), 0.5 * (m[3] - m[1]))
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def orthonormalise(m):
     """One Newton-Schulz step towards the polar factor: R (3 I - R^T R) / 2.
 
@@ -161,7 +167,7 @@ def orthonormalise(m):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**INTERNAL)
 def unit_with_derivatives(u, du, ddu):
     r"""b = u/|u| and its first two time derivatives.
 

@@ -175,7 +175,7 @@ class ControlOutput(NamedTuple):
         )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def _control_one(s, ref, psi, body, k):
     """The controller for one vehicle on tuples; see the module docstring for the equations.
 
@@ -250,7 +250,7 @@ def _control_one(s, ref, psi, body, k):
     return f, moment, ex, ev, e_r, rc, wc, e_w
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def _row3(a, i):
     return (a[i, 0], a[i, 1], a[i, 2])
 

@@ -334,7 +334,7 @@ class QuadrotorState:
         return QuadrotorState(x=x, v=np.zeros((n, 3)), R=R, Omega=np.zeros((n, 3)))
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def rigid_body_derivative(s, wrench, body):
     """Right-hand side of the equations of motion for one vehicle, on tuples.
 
@@ -362,7 +362,7 @@ def rigid_body_derivative(s, wrench, body):
     return v, acc, so3.r_hat(r, w), wdot
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def _load9(a, i):
     return (
         a[i, 0, 0],
@@ -377,7 +377,7 @@ def _load9(a, i):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def _axpy9(a, s, b):
     return (
         a[0] + s * b[0],
@@ -392,7 +392,7 @@ def _axpy9(a, s, b):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def _state_axpy(s, h, k):
     """s + h k for a state tuple (x, v, R, Omega) and its derivative."""
     return (
@@ -403,7 +403,7 @@ def _state_axpy(s, h, k):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def _rk4_sum3(a, h, k1, k2, k3, k4):
     s = h / 6.0
     return (
@@ -413,7 +413,7 @@ def _rk4_sum3(a, h, k1, k2, k3, k4):
     )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def _rk4_sum9(a, h, k1, k2, k3, k4):
     s = h / 6.0
     return (

@@ -52,6 +52,7 @@ from scipy.spatial.transform import Rotation
 from coordination.law import alpha_term, coordination_acceleration_delayed
 from coordination.networks import CompiledNetwork, NetworkModel, adjacency_kernel
 from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
+from following import _so3 as so3
 from following.controller import (
     GeometricGains,
     flat_attitude_kernel,
@@ -369,7 +370,7 @@ class _Log(NamedTuple):
         )
 
 
-@njit(cache=True, no_cpython_wrapper=True)
+@njit(**so3.INTERNAL)
 def _log_sample(j, t, se3, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log):
     """Row j of the log at time t (s): the steps 1-6 of the module docstring, before step 7."""
     gamma = coord.gamma

@@ -345,7 +345,8 @@ def _loop_is_cached() -> bool:
     from mission.closed_loop import _run_steps
 
     try:  # numba's cache internals; if they move, take the cache as warm and do nothing
-        return bool(_run_steps._cache._cache_file._load_index())
+        cache: Any = getattr(_run_steps, "_cache", None)
+        return bool(cache._cache_file._load_index())
     except Exception:
         return True
 
