@@ -28,6 +28,21 @@ console = Console()
 err_console = Console(stderr=True)
 
 MissionArg = Annotated[Path, typer.Argument(help="Mission YAML file.", show_default=False)]
+TargetArg = Annotated[
+    Path,
+    typer.Argument(
+        help="Mission YAML file, or a run folder (its mission.yaml; results go back into it).",
+        show_default=False,
+    ),
+]
+PlanOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--plan",
+        help="Use this plan.json instead of planning (certified on its polynomials first).",
+        show_default=False,
+    ),
+]
 
 
 def _version(value: bool) -> None:
@@ -62,11 +77,18 @@ OutOpt = Annotated[
         "--out", "-o", help="Run folder (default runs/<mission name>).", show_default=False
     ),
 ]
-ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite results already in the folder.")]
+ForceOpt = Annotated[
+    bool,
+    typer.Option(
+        "--force",
+        help="Replace results made from other inputs (results whose inputs did not change are "
+        "reused without it).",
+    ),
+]
 
 
 @app.command()
-def plan(mission: MissionArg, out: OutOpt = None, force: ForceOpt = False) -> None:
+def plan(mission: TargetArg, out: OutOpt = None, force: ForceOpt = False) -> None:
     """Plan certified trajectories (Problem 1) and write plan.json and figures."""
     from mission.commands import command_plan
 
@@ -74,19 +96,22 @@ def plan(mission: MissionArg, out: OutOpt = None, force: ForceOpt = False) -> No
 
 
 @app.command()
-def simulate(mission: MissionArg, out: OutOpt = None, force: ForceOpt = False) -> None:
-    """Plan, then simulate the closed loop (law (20) over the network, the mission's follower)."""
+def simulate(
+    mission: TargetArg, out: OutOpt = None, force: ForceOpt = False, plan: PlanOpt = None
+) -> None:
+    """Plan (or reuse the plan), then fly the closed loop: law (20), network, follower."""
     from mission.commands import command_simulate
 
-    command_simulate(mission, out, force, console)
+    command_simulate(mission, out, force, console, plan_file=plan)
 
 
 RhoOpt = Annotated[
     float | None,
     typer.Option(
         "--rho",
-        help="Bound rho on the path-following error ||x_PF|| (14), for (21) and the separation "
-        "guarantee (default 0 for ideal following).",
+        help="Bound rho on the fleet's path-following (position) error (14), m, for (21) and "
+        "the separation guarantee (default: following.tracking_bound_m, 0 for ideal "
+        "following, else measured in simulation).",
         show_default=False,
     ),
 ]
@@ -94,9 +119,10 @@ RhoOpt = Annotated[
 
 @app.command()
 def certify(
-    mission: MissionArg,
+    mission: TargetArg,
     out: OutOpt = None,
     force: ForceOpt = False,
+    plan: PlanOpt = None,
     rho: RhoOpt = None,
     tune: Annotated[
         bool,
@@ -106,12 +132,12 @@ def certify(
     """Certify coordination: QoS (mu, T), kappa1, kappa2, lambda (paper, SDP), (21), separation."""
     from mission.commands import command_certify
 
-    command_certify(mission, out, force, rho, tune, console)
+    command_certify(mission, out, force, rho, tune, console, plan_file=plan)
 
 
 @app.command()
 def run(
-    mission: MissionArg, out: OutOpt = None, force: ForceOpt = False, rho: RhoOpt = None
+    mission: TargetArg, out: OutOpt = None, force: ForceOpt = False, rho: RhoOpt = None
 ) -> None:
     """Plan, certify and simulate a mission; write figures and report.md into one run folder."""
     from mission.commands import command_run

@@ -78,14 +78,56 @@ class Stages:
         self.console.print(f"[green]done[/] {name} in {self.timings[name]:.2f} s")
 
 
-def _start(
-    mission_path: Path, out: Path | None, force: bool, console: Console
+def open_run(
+    target: Path, out: Path | None, force: bool, console: Console, *, plan_file: Path | None = None
 ) -> tuple[Mission, RunFolder, Stages]:
-    """Load the mission and prepare its run folder (refusing to overwrite without force)."""
-    m = load_mission(mission_path)
-    run = RunFolder(out or default_run_dir(m), force=force)
-    run.prepare()
+    """The mission and the run folder of a command.
+
+    ``target`` is a mission file (results go to ``out`` or ``runs/<name>``) or a run folder
+    (its ``mission.yaml``; results go back into it unless ``out`` says otherwise). With
+    ``plan_file`` (``--plan``) that plan becomes the folder's plan: it is checked against the
+    mission's vehicles and certified on its polynomials like any plan, never replanned.
+    """
+    if target.is_dir():
+        source = target / "mission.yaml"
+        if not source.exists():
+            raise BadInput(f"{target}: not a run folder (it has no mission.yaml)")
+        m = load_mission(source)
+        run = RunFolder(out or target, force=force)
+    else:
+        m = load_mission(target)
+        run = RunFolder(out or default_run_dir(m), force=force)
+    if plan_file is not None:
+        adopt_plan(m, run, plan_file)
     return m, run, Stages(console)
+
+
+def adopt_plan(m: Mission, run: RunFolder, plan_file: Path) -> None:
+    """Make ``plan_file`` the run folder's plan.json, recorded as this mission's plan."""
+    from mission.pipeline import certify_trajectories
+    from mission.runner import read_plan_outcome
+    from mission.stages import record_stage, stage_inputs
+
+    if not plan_file.is_file():
+        raise BadInput(f"--plan {plan_file}: no such file")
+    read_plan_outcome(m, plan_file, certify_trajectories)  # refuses another fleet's plan
+    target = run.path / "plan.json"
+    if target.exists() and target.resolve() == plan_file.resolve():
+        return
+    if target.exists() and not run.force and target.read_bytes() != plan_file.read_bytes():
+        raise BadInput(f"{run.path}: already holds another plan.json; pass --force to replace it")
+    run.write_text("plan.json", plan_file.read_text())
+    run.write_json("stages.json", record_stage(run.path, "plan", stage_inputs(m, "plan")))
+
+
+def _mission_run(m: Mission, run: RunFolder, stages: Stages, **options: Any) -> Any:
+    from mission.runner import MissionRun
+
+    return MissionRun(m, run, stage=stages.stage, bar=stages.bar, **options)
+
+
+def _reused(console: Console, run: RunFolder, files: str) -> None:
+    console.print(f"[green]reused[/] {run.path}/{files} (its inputs did not change)")
 
 
 def write_mission(run: RunFolder, m: Mission) -> None:
@@ -178,22 +220,59 @@ def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
     run.write_figure("plan_separation", plan_figures.separation_figure(plan, m.clearance))
 
 
-def command_plan(mission_path: Path, out: Path | None, force: bool, console: Console) -> None:
-    """``fleetsync plan``: plan, certify, write plan.json and figures; exit 3 if infeasible."""
-    from mission.pipeline import plan_mission
-
-    m, run, stages = _start(mission_path, out, force, console)
-    with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)") as note:
-        outcome = plan_mission(m, progress=note)
-    console.print(plan_table(outcome))
-    for line in plan_summary_lines(outcome):
-        console.print(line)
-    write_mission(run, m)
+def write_plan_checked(run: RunFolder, m: Mission, outcome: Any) -> None:
+    """Write plan.json and its figures, or refuse (exit 3) given paths that fail the certificate."""
     if not outcome.certificate.feasible:
         raise NotCertified(
             "the given paths fail their certificate: " + "; ".join(outcome.certificate.violations)
         )
+    write_mission(run, m)
     write_plan(run, m, outcome)
+
+
+def plan_writer(run: RunFolder, m: Mission, *, simulates: bool) -> Callable[[Any], None]:
+    """What writes a fresh plan: for a command that flies it, the simulation's time settings
+    are checked first, so a mission that cannot be simulated leaves nothing behind."""
+    from mission.simulate import check_simulation
+
+    def write(outcome: Any) -> None:
+        if simulates:
+            check_simulation(m, list(outcome.plan.trajectories))
+        write_plan_checked(run, m, outcome)
+
+    return write
+
+
+def show_plan(console: Console, run: RunFolder, planned: Any) -> None:
+    if planned.reused:
+        _reused(console, run, "plan.json")
+    console.print(plan_table(planned.value))
+    for line in plan_summary_lines(planned.value):
+        console.print(line)
+
+
+def command_plan(
+    target: Path, out: Path | None, force: bool, console: Console, *, rho: float | None = None
+) -> None:
+    """``fleetsync plan``: plan, certify, write plan.json and figures; exit 3 if infeasible.
+
+    With ``planner.clearance_margin: auto`` the plan comes out of the safety chain, so its
+    certificate is computed (and written) too.
+    """
+    m, run, stages = open_run(target, out, force, console)
+    job = _mission_run(m, run, stages, rho=rho)
+    if job.chained:
+        job.refuse_stale(["plan", "certify"])
+        planned, cert = job.plan_and_certify(
+            lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
+        )
+        show_plan(console, run, planned)
+        show_chain(console, cert.value.document)
+    else:
+        job.refuse_stale(["plan"])
+        planned = job.plan(lambda o: write_plan_checked(run, m, o))
+        show_plan(console, run, planned)
+    write_mission(run, m)
     console.print(f"wrote {run.path}/plan.json and figures/")
 
 
@@ -270,22 +349,6 @@ def verdict_table(verdict: dict[str, Any]) -> Table:
     return table
 
 
-def run_simulation(
-    m: Mission,
-    trajectories: list[Any],
-    stages: Stages,
-    rho: float | None = None,
-    compiling: Any = None,
-) -> Any:
-    """The simulation stage; ``compiling`` is a :func:`mission.simulate.compile_in_background`
-    process, waited for first so that the loop comes from numba's cache."""
-    from mission.simulate import simulate_mission, wait_for_compilation
-
-    with stages.bar("simulate", "simulating") as update:
-        wait_for_compilation(compiling)
-        return simulate_mission(m, trajectories, progress=update, rho=rho)
-
-
 def write_simulation(run: RunFolder, m: Mission, outcome: Any) -> None:
     from mission.simulate import sim_arrays
 
@@ -294,30 +357,52 @@ def write_simulation(run: RunFolder, m: Mission, outcome: Any) -> None:
     sim_figures(run, m, outcome.log)
 
 
-def command_simulate(mission_path: Path, out: Path | None, force: bool, console: Console) -> None:
-    """``fleetsync simulate``: plan (or take the given paths), simulate, write the results."""
-    from mission.pipeline import plan_mission
+def show_simulation(console: Console, run: RunFolder, flown: Any) -> dict[str, Any]:
+    metrics = flown.value.metrics
+    if flown.reused:
+        _reused(console, run, "sim.npz, metrics.json")
+    console.print(metrics_table(metrics))
+    console.print(verdict_table(metrics["flight_verdict"]))
+    return metrics
+
+
+def raise_if_flight_fails(metrics: dict[str, Any]) -> None:
+    """Exit 3 (after every file is written) when the flown state breaks the mission."""
+    from mission.runner import ReusedSimulation
+
+    verdict = ReusedSimulation(metrics)
+    if not verdict.ok:
+        raise NotCertified(verdict.summary)
+
+
+def command_simulate(
+    target: Path,
+    out: Path | None,
+    force: bool,
+    console: Console,
+    *,
+    plan_file: Path | None = None,
+) -> None:
+    """``fleetsync simulate``: plan (or reuse the folder's plan), fly it, write the results."""
     from mission.simulate import check_simulation, compile_in_background
 
-    m, run, stages = _start(mission_path, out, force, console)
-    compiling = compile_in_background(mission_path)
-    with stages.stage("plan", "planning trajectories") as note:
-        outcome = plan_mission(m, progress=note)
-    check_simulation(m, list(outcome.plan.trajectories))
+    m, run, stages = open_run(target, out, force, console, plan_file=plan_file)
+    job = _mission_run(m, run, stages)
+    job.refuse_stale(["plan", "simulate"])
+    if not job.check("simulate").reusable:
+        job.compiling = compile_in_background(_mission_file(target))
+    planned = job.plan(plan_writer(run, m, simulates=True))
+    check_simulation(m, list(planned.value.plan.trajectories))
+    show_plan(console, run, planned)
+    flown = job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
     write_mission(run, m)
-    write_plan(run, m, outcome)
-    sim = run_simulation(m, list(outcome.plan.trajectories), stages, compiling=compiling)
-    console.print(metrics_table(sim.metrics))
-    console.print(verdict_table(sim.metrics["flight_verdict"]))
-    write_simulation(run, m, sim)
+    metrics = show_simulation(console, run, flown)
     console.print(f"wrote {run.path}/sim.npz, metrics.json and figures/")
-    if not sim.verdict.ok:
-        raise NotCertified(sim.verdict.summary())
+    raise_if_flight_fails(metrics)
 
 
-def check_array(name: str, value: np.ndarray) -> None:
-    if not np.all(np.isfinite(value)):
-        raise BadInput(f"{name}: contains NaN or infinite values")
+def _mission_file(target: Path) -> Path:
+    return target / "mission.yaml" if target.is_dir() else target
 
 
 # --------------------------------------------------------------------------- view, export
@@ -335,22 +420,16 @@ def _viewer_errors() -> Iterator[None]:
 
 def _view_source(target: Path, out: Path, force: bool, plan_only: bool, console: Console) -> Path:
     """The run folder of a mission file: planned (and, unless plan_only, simulated) into out."""
-    from mission.pipeline import plan_mission
     from mission.simulate import check_simulation
 
-    m = load_mission(target)
-    run = RunFolder(out, force=force)
-    run.prepare()
-    stages = Stages(console)
-    with stages.stage("plan", "planning trajectories") as note:
-        outcome = plan_mission(m, progress=note)
-    trajectories = list(outcome.plan.trajectories)
-    if not plan_only:
-        check_simulation(m, trajectories)
+    m, run, stages = open_run(target, out, force, console)
+    job = _mission_run(m, run, stages)
+    job.refuse_stale(["plan"] if plan_only else ["plan", "simulate"])
+    planned = job.plan(plan_writer(run, m, simulates=not plan_only))
     write_mission(run, m)
-    write_plan(run, m, outcome)
     if not plan_only:
-        write_simulation(run, m, run_simulation(m, trajectories, stages))
+        check_simulation(m, list(planned.value.plan.trajectories))
+        job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
     return run.path
 
 
@@ -506,14 +585,50 @@ def _check_rho(rho: float | None) -> None:
         raise BadInput(f"--rho must be a finite number >= 0, got {rho}")
 
 
-def run_certify(m: Mission, outcome: Any, stages: Stages, *, rho: float | None, tune: bool) -> Any:
-    from mission.certify import certify_mission
+def show_certificate(console: Console, run: RunFolder, certified: Any) -> dict[str, Any]:
+    doc = certified.value.document
+    if certified.reused:
+        _reused(console, run, "certificate.json")
+    console.print(certificate_table(doc["table"]))
+    for line in certificate_notes(doc):
+        console.print(f"- {line}", highlight=False)
+    show_chain(console, doc)
+    return doc
 
-    planned = outcome.certificate.to_dict()["min_separation_lower_m"]
-    with stages.stage("certify", "certifying coordination (cvxpy + Clarabel)"):
-        return certify_mission(
-            m, list(outcome.plan.trajectories), planned_separation_m=planned, rho=rho, tune=tune
+
+def show_chain(console: Console, doc: dict[str, Any]) -> None:
+    """The safety chain's lines: rho and its source, the margin, the guaranteed separation."""
+    from mission.safety import RHO_SOURCES
+
+    if doc.get("rho_source"):
+        console.print(f"- rho = {doc['rho']:.4g} m, {RHO_SOURCES[doc['rho_source']]}",
+                      highlight=False)  # fmt: skip
+    if "chain_closed" not in doc:
+        return
+    rounds = doc["chain_rounds"]
+    console.print(
+        f"- clearance margin {doc['clearance_margin_setting']}: planned at E + "
+        f"{doc['clearance_margin_m']:.4g} m = {doc['planned_clearance_m']:.4g} m "
+        f"after {len(rounds)} round(s)",
+        highlight=False,
+    )
+    if doc["chain_closed"]:
+        console.print(
+            f"- [green]guaranteed separation {doc['guaranteed_separation_m']:.4g} m >= "
+            f"E = {doc['clearance_m']:g} m[/] (Remark 6, on the plan that is flown)"
         )
+    else:
+        console.print(f"- [red]the safety chain does not close:[/] {doc['chain_reason']}",
+                      highlight=False)  # fmt: skip
+
+
+def raise_if_not_certified(doc: dict[str, Any]) -> None:
+    """Exit 3 (after every file is written): the certificate does not promise the mission."""
+    reasons = list(doc.get("not_certified_because") or [])
+    if doc.get("chain_closed") is False and doc.get("chain_reason"):
+        reasons.append(doc["chain_reason"])
+    if not doc.get("certified", False) or reasons:
+        raise NotCertified("the mission is not certified: " + "; ".join(reasons))
 
 
 def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
@@ -528,41 +643,41 @@ def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
 
 
 def command_certify(
-    mission_path: Path,
+    target: Path,
     out: Path | None,
     force: bool,
     rho: float | None,
     tune: bool,
     console: Console,
+    *,
+    plan_file: Path | None = None,
 ) -> None:
-    """``fleetsync certify``: QoS, the three certificates, (21), separation; certificate.json."""
-    from mission.pipeline import plan_mission
+    """``fleetsync certify``: QoS, the three certificates, (21), separation; certificate.json.
 
+    Uses the folder's plan when its inputs did not change (or ``--plan``); measures rho in a
+    simulation when neither ``--rho``, ``following.tracking_bound_m`` nor ideal following
+    gives it. Exit 3 when the mission is not certified (mission/certify.py).
+    """
     _check_rho(rho)
-    m, run, stages = _start(mission_path, out, force, console)
-    with stages.stage("plan", "planning trajectories") as note:
-        outcome = plan_mission(m, progress=note)
-    cert = run_certify(m, outcome, stages, rho=rho, tune=tune)
-    console.print(certificate_table(cert.table))
-    for line in certificate_notes(cert.document):
-        console.print(f"- {line}", highlight=False)
+    m, run, stages = open_run(target, out, force, console, plan_file=plan_file)
+    job = _mission_run(m, run, stages, rho=rho, tune=tune)
+    job.refuse_stale(["plan", "certify"])
+    planned, certified = job.plan_and_certify(
+        lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
+    )
     write_mission(run, m)
-    write_plan(run, m, outcome)
-    write_certificate(run, m, cert)
+    show_plan(console, run, planned)
+    doc = show_certificate(console, run, certified)
     console.print(f"wrote {run.path}/certificate.json")
-    if not cert.document["certified"]:
-        # exit 3 (mission/certify.py): the files are written, the mission is not promised
-        raise NotCertified(
-            "the mission is not certified: " + "; ".join(cert.document["not_certified_because"])
-        )
+    raise_if_not_certified(doc)
 
 
 # --------------------------------------------------------------------------- run
-def summary_table(outcome: Any, cert: Any, sim: Any) -> Table:
+def summary_table(outcome: Any, cert_doc: dict[str, Any], metrics: dict[str, Any]) -> Table:
+    """The closing summary of ``run``: planned E and margin, guaranteed and flown separation."""
     plan = outcome.certificate.to_dict()
-    best = max((r for r in cert.table if r["valid"]), key=lambda r: r["admissible_error"] or 0,
-               default=None)  # fmt: skip
-    metrics = sim.metrics
+    best = max((r for r in cert_doc["table"] if r["valid"]),
+               key=lambda r: r["admissible_error"] or 0, default=None)  # fmt: skip
     out = Table(title="mission summary", title_justify="left", show_header=False)
     out.add_column("item")
     out.add_column("value", justify="right")
@@ -570,7 +685,14 @@ def summary_table(outcome: Any, cert: Any, sim: Any) -> Table:
     f = format_value
 
     out.add_row("plan feasible", f(plan["feasible"]))
-    out.add_row("certified separation", f(plan["min_separation_lower_m"], " m"))
+    margin = cert_doc.get("clearance_margin_m") or 0.0
+    out.add_row("clearance E, planned at", f"{f(cert_doc.get('clearance_m', plan['clearance_m']), ' m')}, "
+                f"E + {f(float(margin), ' m')}")  # fmt: skip
+    out.add_row("certified separation of the plan", f(plan["min_separation_lower_m"], " m"))
+    guaranteed = cert_doc.get("guaranteed_separation_m",
+                              None if best is None else best.get("guaranteed_separation_m"))  # fmt: skip
+    out.add_row("guaranteed separation (Remark 6)",
+                "none" if guaranteed is None or guaranteed <= 0 else f(guaranteed, " m"))  # fmt: skip
     out.add_row(
         "admissible error (21)",
         "no valid certificate"
@@ -588,56 +710,53 @@ def summary_table(outcome: Any, cert: Any, sim: Any) -> Table:
 
 
 def command_run(
-    mission_path: Path,
+    target: Path,
     out: Path | None,
     force: bool,
     rho: float | None,
     console: Console,
 ) -> None:
-    """``fleetsync run``: plan, certify, simulate, figures and report.md in one folder."""
-    from mission.pipeline import plan_mission
+    """``fleetsync run``: plan, certify, simulate, figures and report.md in one folder.
+
+    Each stage whose inputs did not change since the folder's last run is reused, so editing
+    the network re-certifies and re-simulates but does not replan. Exit 3 when the plan, the
+    certificate or the flight verdict fails, after every file is written.
+    """
     from mission.report import mission_report
     from mission.simulate import check_simulation, compile_in_background
 
     _check_rho(rho)
-    m, run, stages = _start(mission_path, out, force, console)
-    compiling = compile_in_background(mission_path)
-    with stages.stage("plan", "planning and certifying trajectories (CasADi/IPOPT)") as note:
-        outcome = plan_mission(m, progress=note)
+    m, run, stages = open_run(target, out, force, console)
+    job = _mission_run(m, run, stages, rho=rho)
+    job.refuse_stale(["plan", "certify", "simulate"])
+    if not job.check("simulate").reusable:
+        job.compiling = compile_in_background(_mission_file(target))
+    planned, certified = job.plan_and_certify(
+        plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
+    )
+    outcome = planned.value
     check_simulation(m, list(outcome.plan.trajectories))
-    console.print(plan_table(outcome))
-    for line in plan_summary_lines(outcome):
-        console.print(line)
     write_mission(run, m)
-    write_plan(run, m, outcome)
-    cert = run_certify(m, outcome, stages, rho=rho, tune=False)
-    console.print(certificate_table(cert.table))
-    for line in certificate_notes(cert.document):
-        console.print(f"- {line}", highlight=False)
-    write_certificate(run, m, cert)
-    sim = run_simulation(m, list(outcome.plan.trajectories), stages, rho=rho, compiling=compiling)
-    console.print(metrics_table(sim.metrics))
-    console.print(verdict_table(sim.metrics["flight_verdict"]))
-    write_simulation(run, m, sim)
+    show_plan(console, run, planned)
+    cert_doc = show_certificate(console, run, certified)
+    flown = job.simulate(outcome, lambda sim: write_simulation(run, m, sim))
+    metrics = show_simulation(console, run, flown)
     report = mission_report(
         m,
         plan_doc=plan_document(m, outcome),
         lengths=[tr.length() for tr in outcome.plan.trajectories],
-        certificate=cert.document | {"notes": certificate_notes(cert.document)},
-        metrics=sim.metrics,
+        certificate=cert_doc | {"notes": certificate_notes(cert_doc)},
+        metrics=metrics,
         timings=stages.timings,
     )
     run.write_text("report.md", report)
     timing = ", ".join(f"{k} {v:.2f} s" for k, v in stages.timings.items())
-    console.print(summary_table(outcome, cert, sim))
+    console.print(summary_table(outcome, cert_doc, metrics))
     console.print(f"stages: {timing}")
     console.print(f"wrote {run.path}/ (report.md, plan.json, certificate.json, sim.npz, "
                   "metrics.json, figures/)")  # fmt: skip
-    if not outcome.certificate.feasible:
-        raise NotCertified("the plan fails its certificate: "
-                           + "; ".join(outcome.certificate.violations))  # fmt: skip
-    if not sim.verdict.ok:
-        raise NotCertified(sim.verdict.summary())
+    raise_if_flight_fails(metrics)
+    raise_if_not_certified(cert_doc)
 
 
 # --------------------------------------------------------------------------- sweep

@@ -42,7 +42,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from planner.obstacles import Box, Cylinder, Sphere
 
-__all__ = ["Check", "FlightEnvelope", "FlightVerdict", "Interval", "flight_verdict"]
+__all__ = [
+    "Check",
+    "FlightEnvelope",
+    "FlightVerdict",
+    "Interval",
+    "flight_verdict",
+    "verdict_summary",
+]
 
 _PAIR_CHUNK = 2_000_000  # pair-samples per block of the separation scan (bounded memory)
 _TOL = 1e-9  # relative rounding allowance on every limit
@@ -190,22 +197,26 @@ class FlightVerdict:
 
     def summary(self) -> str:
         """What broke, where, when and what to change (the exit-3 message)."""
-        if self.ok:
-            return "the flown mission keeps every limit"
-        parts = [f"{c.label}: {c.message}" for c in self.failed]
-        return (
-            "the flown mission breaks "
-            + ", ".join(c.key for c in self.failed)
-            + ". "
-            + ("; ".join(parts))
-        )
+        return verdict_summary(self.to_dict())
+
+
+def verdict_summary(verdict: dict[str, Any]) -> str:
+    """:meth:`FlightVerdict.summary` of a verdict read back from metrics.json."""
+    failed = [c for c in verdict["checks"] if not c["ok"]]
+    if not failed:
+        return "the flown mission keeps every limit"
+    parts = [f"{c['label']}: {c['message']}" for c in failed]
+    return (
+        "the flown mission breaks " + ", ".join(c["key"] for c in failed) + ". " + "; ".join(parts)
+    )
 
 
 _ADVICE = {
-    "separation": "raise planner.margin (the plan keeps E (1 + margin)) for the room the "
-    "flight needs: the vehicles leave their planned relative positions while law (20) brings "
-    "their gammas together (smaller initial gamma offsets need less) and by their position "
-    "error (initial offsets, disturbances, following gains)",
+    "separation": "plan with planner.clearance_margin: auto, which adds the room the flight "
+    "needs as the certificate bounds it (Remark 6), or give a margin in metres: the vehicles "
+    "leave their planned relative positions while law (20) brings their gammas together "
+    "(smaller initial gamma offsets need less) and by their position error (initial offsets, "
+    "disturbances, following gains)",
     "obstacle": "raise planner.obstacle_clearance by the position error, or reduce it",
     "geofence": "enlarge the geofence or move the goals inward: a vehicle that arrives at "
     "speed brakes past its goal (set goal_velocity: [0, 0, 0] to end at rest)",

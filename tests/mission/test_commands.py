@@ -30,7 +30,10 @@ def run_dir(tmp_path_factory):
         text=True,
         cwd=ROOT,
     )
-    assert r.returncode == 0, r.stderr + r.stdout
+    # square4's initial gamma offsets (0.5 s) are far beyond its admissible error (21): the
+    # run writes every file and then says the mission is not certified (exit 3)
+    assert r.returncode == 3, r.stderr + r.stdout
+    assert "not certified" in r.stderr and "(21)" in r.stderr
     return out, r
 
 
@@ -60,13 +63,32 @@ def test_run_writes_the_whole_run_folder(run_dir):
     assert "mission summary" in r.stdout and "stages:" in r.stdout
 
 
-def test_existing_run_folder_needs_force(run_dir, cli):
-    out, _ = run_dir
-    before = (out / "plan.json").read_bytes()
+def test_a_rerun_reuses_what_did_not_change_and_needs_force_for_what_did(run_dir, cli, tmp_path):
+    import shutil
+
+    out, first = run_dir
+    out = Path(shutil.copytree(out, tmp_path / "copy"))  # the module's folder stays as it was
+    before = {f: (out / f).read_bytes() for f in ("plan.json", "certificate.json", "sim.npz")}
     r = cli("run", SQUARE4, "-o", out)
+    assert r.exit_code == first.returncode
+    for name in ("plan.json", "certificate.json", "sim.npz, metrics.json"):
+        assert f"reused {out}/{name}" in " ".join(r.stdout.split())
+    assert {f: (out / f).read_bytes() for f in before} == before
+    # another network: the certificate and the flight must be replaced, the plan need not
+    changed = _write_variant(tmp_path, lambda d: d["network"].update(type="range", range_m=30.0))
+    r = cli("run", changed, "-o", out)
     assert r.exit_code == 2
-    assert "--force" in r.stderr
-    assert (out / "plan.json").read_bytes() == before
+    assert "made from other network" in r.stderr and "--force" in r.stderr
+    assert {f: (out / f).read_bytes() for f in before} == before
+    r = cli("run", changed, "-o", out, "--force")
+    assert r.exit_code in (0, 3), r.stderr
+    assert f"reused {out}/plan.json" in " ".join(r.stdout.split())
+    assert (out / "plan.json").read_bytes() == before["plan.json"]
+    assert json.loads((out / "certificate.json").read_text())["network"] == "range"
+    # a planner setting replans
+    replanned = _write_variant(tmp_path, lambda d: d["planner"].update(degree=7))
+    r = cli("plan", replanned, "-o", out)
+    assert r.exit_code == 2 and "made from other planner" in r.stderr
 
 
 def test_same_mission_same_metrics(run_dir, tmp_path, cli):

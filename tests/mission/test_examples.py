@@ -34,11 +34,22 @@ def _written(folder, names, command: str) -> None:
     assert not missing, f"`fleetsync {command}` did not write {missing} in {folder}"
 
 
+def _not_certified_explained(result, folder, command: str) -> bool:
+    """Exit 3 of certify or run: certificate.json says why the mission is not promised."""
+    cert = json.loads((folder / "certificate.json").read_text())
+    if cert["certified"] and cert.get("chain_closed", True):
+        return False
+    assert "not certified" in result.stderr, f"`fleetsync {command}`: {result.stderr[-500:]}"
+    return True
+
+
 def _failed_checks_named(result, folder, command: str) -> None:
     """Exit 3 of a flight: the message names a failing check of the flight verdict."""
     if result.exit_code != 3:
         return
     verdict = json.loads((folder / "metrics.json").read_text()).get("flight_verdict")
+    if verdict["ok"] and command == "run" and _not_certified_explained(result, folder, command):
+        return
     assert verdict is not None and not verdict["ok"], (
         f"`fleetsync {command}` exited 3 without a failing flight verdict in metrics.json"
     )
@@ -65,8 +76,11 @@ def test_every_command_runs_on_the_example(cli, tmp_path, example):
     _written(plan_dir, PLAN_FILES, "plan")
 
     cert_dir = tmp_path / "certify"
-    _ok(cli("certify", example, "-o", cert_dir), "certify")
+    result = cli("certify", example, "-o", cert_dir)
+    _ok(result, "certify", (0, 3))
     _written(cert_dir, ("plan.json", "certificate.json", "scene.json"), "certify")
+    if result.exit_code == 3:
+        assert _not_certified_explained(result, cert_dir, "certify")
 
     sim_dir = tmp_path / "simulate"
     result = cli("simulate", example, "-o", sim_dir)
@@ -79,6 +93,11 @@ def test_every_command_runs_on_the_example(cli, tmp_path, example):
     _ok(result, "run", (0, 3))
     _written(run_dir, RUN_FILES, "run")
     _failed_checks_named(result, run_dir, "run")
+
+    # a run folder is a target too: nothing changed, so every stage is reused
+    again = cli("run", run_dir)
+    assert again.exit_code == result.exit_code
+    assert "reused" in again.stdout and "done simulate" not in again.stdout
 
     html = tmp_path / f"{example.stem}.html"
     _ok(cli("view", run_dir, "--export", html, "--fps", "4"), "view --export")

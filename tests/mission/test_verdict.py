@@ -193,7 +193,11 @@ def test_a_flight_that_breaks_e_exits_3_after_writing_every_file(tmp_path, cli, 
     out = tmp_path / "out"
     r = cli(command, _violating(tmp_path), "-o", out)
     assert r.exit_code == 3, r.stderr
-    assert "separation" in r.stderr and "E = 1 m" in r.stderr and "planner.margin" in r.stderr
+    assert (
+        "separation" in r.stderr
+        and "E = 1 m" in r.stderr
+        and "planner.clearance_margin" in r.stderr
+    )
     names = ["mission.yaml", "plan.json", "sim.npz", "metrics.json"]
     if command == "run":
         names += ["certificate.json", "report.md"]

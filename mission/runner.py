@@ -1,0 +1,360 @@
+"""The stages of one command in one run folder: each reused when its inputs did not change.
+
+A :class:`MissionRun` plans, certifies and simulates a mission into a run folder, and every
+stage first asks :mod:`mission.stages` whether the folder already holds its result, made
+from the same inputs; then it reads that result instead of computing it again (the plan is
+re-certified on its polynomials all the same: a file is never trusted for a guarantee).
+The certificate and the simulation record the digest of the plan they were made from, so a
+replaced plan re-runs them.
+
+The safety chain (:mod:`mission.safety`) runs inside :meth:`MissionRun.plan_and_certify`:
+with ``planner.clearance_margin: auto``, or when rho has to be measured in simulation, the
+plan and its certificate come out of one loop, and the plan's inputs then include what the
+certificate reads.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mission.errors import BadInput
+from mission.runfolder import RunFolder
+from mission.safety import (
+    ChainOutcome,
+    TrackingBound,
+    close_chain,
+    declared_tracking_bound,
+    measured_tracking_bound,
+)
+from mission.spec import Mission
+from mission.stages import (
+    STAGE_INPUTS,
+    StageCheck,
+    check_stage,
+    record_stage,
+    refusal,
+    stage_inputs,
+)
+
+__all__ = [
+    "MissionRun",
+    "ReusedSimulation",
+    "StageResult",
+    "chain_document",
+    "read_certificate",
+    "read_plan_outcome",
+]
+
+#: what measuring rho in simulation adds to the certificate's inputs
+_FLIGHT_SECTIONS = tuple(s for s in STAGE_INPUTS["simulate"] if s not in STAGE_INPUTS["certify"])
+
+
+@dataclass(frozen=True)
+class StageResult:
+    """A stage's result and whether it was read from the folder.
+
+    Attributes
+    ----------
+    value : Any
+        PlanOutcome, CertifyOutcome or SimulationOutcome; a reused certificate or simulation
+        is the document read back (``CertifyOutcome`` with ``times = mu_hat = None``, or a
+        ``ReusedSimulation``).
+    reused : bool
+        Read from the run folder instead of computed.
+    """
+
+    value: Any
+    reused: bool
+
+
+@dataclass(frozen=True)
+class ReusedSimulation:
+    """A simulation read back from ``metrics.json`` (its log stays in ``sim.npz``)."""
+
+    metrics: dict[str, Any]
+
+    @property
+    def ok(self) -> bool:
+        """The flight verdict passed."""
+        verdict = self.metrics.get("flight_verdict")
+        return bool(verdict is None or verdict.get("ok", False))
+
+    @property
+    def summary(self) -> str:
+        """What broke, where, when and what to change (:func:`mission.verdict.verdict_summary`)."""
+        from mission.verdict import verdict_summary
+
+        return verdict_summary(self.metrics["flight_verdict"])
+
+
+def _digest_file(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+class MissionRun:
+    """One command's stages of mission ``m`` in run folder ``run``.
+
+    Parameters
+    ----------
+    m : Mission
+        The mission (resolved).
+    run : RunFolder
+        Where the results go; its ``force`` allows replacing results of other inputs.
+    rho : float, optional
+        ``--rho``: the tracking bound to certify with, m.
+    tune : bool
+        ``--tune``: the certificate also searches gains.
+    stage : callable(name, status) -> context manager yielding note(str)
+        Shows a stage running (``mission.commands.Stages.stage``).
+    bar : callable(name, description) -> context manager yielding update(done, total)
+        Shows the simulation's progress (``mission.commands.Stages.bar``).
+    """
+
+    def __init__(
+        self,
+        m: Mission,
+        run: RunFolder,
+        *,
+        rho: float | None = None,
+        tune: bool = False,
+        stage: Callable[[str, str], Any],
+        bar: Callable[[str, str], Any],
+    ) -> None:
+        self.m = m
+        self.run = run
+        self.rho = rho
+        self.tune = tune
+        self._stage = stage
+        self._bar = bar
+        self.chain: ChainOutcome | None = None
+        self.tracking: TrackingBound | None = declared_tracking_bound(m, rho)
+        #: rho is measured in simulation: no --rho, no declared bound, not ideal following
+        self.measures_rho = self.tracking is None
+        #: a flight already flown for rho: (the plan it flew, its SimulationOutcome)
+        self.flight: tuple[Any, Any] | None = None
+        #: a :func:`mission.simulate.compile_in_background` process the first flight waits for
+        self.compiling: Any = None
+
+    # ------------------------------------------------------------------ inputs
+    @property
+    def chained(self) -> bool:
+        """Plan and certificate come out of the safety chain's loop (module docstring)."""
+        return self.m.planner.clearance_margin == "auto"
+
+    def inputs(self, stage: str) -> dict[str, str]:
+        """The inputs of ``stage`` now: its mission sections, options and the plan's digest.
+
+        A plan that comes out of the safety chain reads what the certificate reads; a
+        certificate whose rho is measured in flight reads what the simulation reads.
+        """
+        if stage == "plan" and not self.chained:
+            return stage_inputs(self.m, "plan")
+        if stage == "simulate":
+            inputs = stage_inputs(self.m, "simulate")
+        else:
+            options = {"rho": self.rho, "tune": self.tune if stage == "certify" else False}
+            inputs = stage_inputs(self.m, "certify", options)
+            if self.measures_rho:
+                flight = stage_inputs(self.m, "simulate")
+                inputs |= {s: flight[s] for s in _FLIGHT_SECTIONS}
+        plan_file = self.run.path / "plan.json"
+        if stage != "plan" and plan_file.exists():
+            inputs["plan.json"] = _digest_file(plan_file)
+        return inputs
+
+    def check(self, stage: str) -> StageCheck:
+        """What the folder holds for ``stage``."""
+        return check_stage(self.run.path, stage, self.inputs(stage))
+
+    def refuse_stale(self, stages: Sequence[str]) -> None:
+        """Before any work: refuse to replace results of other inputs unless forced.
+
+        Raises
+        ------
+        BadInput
+            Naming the files and the inputs that changed.
+        """
+        if self.run.force:
+            return
+        checks = [self.check(s) for s in stages]
+        plan_reruns = "plan" in stages and not checks[list(stages).index("plan")].reusable
+        if plan_reruns:
+            # a new plan replaces everything made from the old one
+            checks = [
+                c if c.stage == "plan" or not c.present or c.needs_force
+                else StageCheck(c.stage, False, c.present, ("plan.json",))
+                for c in checks
+            ]  # fmt: skip
+        message = refusal(self.run.path, checks)
+        if message:
+            raise BadInput(message)
+
+    def _record(self, stage: str) -> None:
+        self.run.write_json("stages.json", record_stage(self.run.path, stage, self.inputs(stage)))
+
+    # ------------------------------------------------------------------ stages
+    def plan(self, write: Callable[[Any], None]) -> StageResult:
+        """Plan (or reuse plan.json, re-certified); ``write(outcome)`` writes its files."""
+        from mission.pipeline import certify_trajectories, plan_mission
+
+        if self.check("plan").reusable:
+            with self._stage("plan", "re-certifying plan.json (inputs unchanged)"):
+                outcome = read_plan_outcome(self.m, self.run.path / "plan.json",
+                                            certify_trajectories)  # fmt: skip
+            return StageResult(outcome, True)
+        with self._stage("plan", "planning and certifying trajectories (CasADi/IPOPT)") as note:
+            outcome = plan_mission(self.m, progress=note)
+        write(outcome)
+        self._record("plan")
+        return StageResult(outcome, False)
+
+    def certify(self, outcome: Any, write: Callable[[Any], None]) -> StageResult:
+        """Certify the coordination along ``outcome`` with the declared rho (or reuse it)."""
+        if self.check("certify").reusable:
+            return StageResult(read_certificate(self.run.path / "certificate.json"), True)
+        if self.measures_rho:
+            self.flight = (outcome, self.simulate_fresh(outcome, rho=None))
+            self.tracking = measured(self.flight[1])
+        assert self.tracking is not None
+        cert = self._certify(self.m, outcome, self.tracking.rho_m, tune=self.tune)
+        cert.document["rho_source"] = self.tracking.source
+        write(cert)
+        self._record("certify")
+        return StageResult(cert, False)
+
+    def _certify(self, m: Mission, outcome: Any, rho: float | None, *, tune: bool = False) -> Any:
+        from mission.certify import certify_mission
+
+        planned = outcome.certificate.to_dict()["min_separation_lower_m"]
+        status = "searching gains and certifying" if tune else "certifying coordination"
+        with self._stage("certify", f"{status} (cvxpy + Clarabel)"):
+            return certify_mission(m, list(outcome.plan.trajectories),
+                                   planned_separation_m=planned, rho=rho, tune=tune)  # fmt: skip
+
+    def plan_and_certify(
+        self, write_plan: Callable[[Any], None], write_certificate: Callable[[Any], None]
+    ) -> tuple[StageResult, StageResult]:
+        """Plan and certify; through the safety chain when it is needed (module docstring)."""
+        if not self.chained:
+            planned = self.plan(write_plan)
+            return planned, self.certify(planned.value, write_certificate)
+        if self.check("plan").reusable and self.check("certify").reusable:
+            planned = self.plan(write_plan)
+            return planned, StageResult(read_certificate(self.run.path / "certificate.json"), True)
+        from mission.pipeline import plan_mission
+
+        def plan(m: Mission) -> Any:
+            with self._stage("plan", f"planning at E = {m.clearance:.4g} m (CasADi/IPOPT)") as note:
+                return plan_mission(m, progress=note)
+
+        def fly(m: Mission, outcome: Any) -> Any:
+            return self.simulate_fresh(outcome, rho=None)
+
+        chain = close_chain(self.m, rho_option=self.rho, plan=plan, certify=self._certify,
+                            simulate=fly)  # fmt: skip
+        self.chain, self.tracking = chain, chain.tracking
+        if chain.simulation is not None:
+            self.flight = (chain.plan, chain.simulation)
+        cert = chain.certificate
+        write_plan(chain.plan)
+        self._record("plan")
+        if self.tune:
+            cert = self._certify(self.m, chain.plan, None if chain.tracking is None
+                                 else chain.tracking.rho_m, tune=True)  # fmt: skip
+        cert.document.update(chain_document(self.m, chain))
+        write_certificate(cert)
+        self._record("certify")
+        return StageResult(chain.plan, False), StageResult(cert, False)
+
+    def simulate_fresh(self, outcome: Any, *, rho: float | None) -> Any:
+        """A closed-loop flight along ``outcome`` (not written)."""
+        from mission.simulate import simulate_mission, wait_for_compilation
+
+        with self._bar("simulate", "simulating") as update:
+            wait_for_compilation(self.compiling)
+            self.compiling = None
+            return simulate_mission(self.m, list(outcome.plan.trajectories), progress=update,
+                                    rho=rho)  # fmt: skip
+
+    def simulate(self, outcome: Any, write: Callable[[Any], None]) -> StageResult:
+        """Fly the plan (or reuse metrics.json); the flight that measured rho is reused."""
+        if self.check("simulate").reusable:
+            metrics = json.loads((self.run.path / "metrics.json").read_text())
+            return StageResult(ReusedSimulation(metrics), True)
+        rho = None if self.tracking is None else self.tracking.rho_m
+        if self.flight is not None and self.flight[0] is outcome:
+            flight = self.flight[1]  # the flight that measured rho: the same plan and mission
+        else:
+            flight = self.simulate_fresh(outcome, rho=rho)
+        write(flight)
+        self._record("simulate")
+        return StageResult(flight, False)
+
+
+def measured(flight: Any) -> TrackingBound:
+    """rho measured on a flight (:func:`mission.safety.measured_tracking_bound`)."""
+    return TrackingBound(measured_tracking_bound(flight.log.e_x_norm), "measured")
+
+
+def chain_document(m: Mission, chain: ChainOutcome) -> dict[str, Any]:
+    """certificate.json's keys of the safety chain (flat, SI)."""
+    last = chain.rounds[-1] if chain.rounds else None
+    return {
+        "clearance_m": m.clearance,
+        "clearance_margin_setting": m.planner.clearance_margin,
+        "clearance_margin_m": chain.margin_m,
+        "planned_clearance_m": m.clearance + chain.margin_m,
+        "rho": None if chain.tracking is None else chain.tracking.rho_m,
+        "rho_source": None if chain.tracking is None else chain.tracking.source,
+        "guaranteed_separation_m": None if last is None else last.guaranteed_m,
+        "chain_closed": chain.closed,
+        "chain_reason": chain.reason,
+        "chain_rounds": [
+            {
+                "margin_m": r.margin_m,
+                "planned_separation_m": r.planned_separation_m,
+                "loss_m": r.loss_m,
+                "guaranteed_m": r.guaranteed_m,
+            }
+            for r in chain.rounds
+        ],
+    }
+
+
+def read_plan_outcome(m: Mission, path: Path, certify: Callable[[Mission, list[Any]], Any]) -> Any:
+    """plan.json as a PlanOutcome, certified again on its polynomials.
+
+    Raises
+    ------
+    BadInput
+        The file is not a plan of this mission's vehicles.
+    """
+    from mission.pipeline import PlanOutcome
+    from planner import Plan
+
+    try:
+        doc = json.loads(path.read_text())
+        plan = Plan.from_dict(doc)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as exc:
+        raise BadInput(f"{path}: not a readable plan ({exc})") from None
+    if list(plan.names) != m.names:
+        raise BadInput(
+            f"{path}: plans vehicles {', '.join(plan.names)}, the mission has {', '.join(m.names)}"
+        )
+    trajectories = list(plan.trajectories)
+    return PlanOutcome(plan, certify(m, trajectories), given=bool(doc.get("given_paths", False)))
+
+
+def read_certificate(path: Path) -> Any:
+    """certificate.json as a CertifyOutcome (without the mu_hat curve, whose figure exists)."""
+    import numpy as np
+
+    from mission.certify import CertifyOutcome
+
+    doc = json.loads(path.read_text())
+    return CertifyOutcome(doc, doc["table"], np.empty(0), np.empty(0))
