@@ -430,9 +430,17 @@ def flight_verdict(
         u = np.asarray(rotor_thrust_n, dtype=np.float64)
         u_hi = env.rotor_thrust_max_n
         u_lo = env.rotor_thrust_min_n if env.rotor_thrust_min_n is not None else np.zeros(n)
-        peak = u.max(axis=-1)
-        bad = (peak > u_hi * (1 + _TOL)) | (u.min(axis=-1) < u_lo - _TOL * u_hi)
-        add(_limit_check("thrust", "rotor saturation", "N", tt, peak, bad, u_hi, names))
+        peak, low = u.max(axis=-1), u.min(axis=-1)
+        above = peak > u_hi * (1 + _TOL)
+        below = low < u_lo - _TOL * u_hi
+        if below.any() and not above.any():
+            # a rotor asked for less than it can give (the controller wants a moment that
+            # only a negative thrust would make): report the lowest rotor, not the highest
+            add(_limit_check("thrust", "rotor saturation", "N", tt, low, below, u_lo, names,
+                             worst_is_max=False))  # fmt: skip
+        else:
+            add(_limit_check("thrust", "rotor saturation", "N", tt, peak, above | below, u_hi,
+                             names))  # fmt: skip
 
     gg = np.asarray(gamma, dtype=np.float64)
     speed = np.linalg.norm(np.asarray(xdot_des, dtype=np.float64), axis=-1)

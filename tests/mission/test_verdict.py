@@ -140,7 +140,9 @@ def test_thrust_trips_on_saturation_and_does_not_apply_without_rotors():
     c = verdict(f).check("thrust")
     assert not c.ok and c.worst == pytest.approx(12.0) and c.limit == 9.2
     f["rotor_thrust_n"][10, 0, 2] = -1.0  # below u_min = 0 saturates too
-    assert not verdict(f).check("thrust").ok
+    low = verdict(f).check("thrust")
+    assert not low.ok and low.worst == pytest.approx(-1.0) and low.limit == 0.0  # the low rotor
+    assert low.t_s == pytest.approx(T[10]) and low.vehicles == ("a",)
     f["rotor_thrust_n"] = None
     c = verdict(f).check("thrust")
     assert c.ok and c.worst is None and "not applicable" in c.message
