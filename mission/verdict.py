@@ -210,10 +210,11 @@ _ADVICE = {
     "geofence": "enlarge the geofence or move the goals inward: a vehicle that arrives at "
     "speed brakes past its goal (set goal_velocity: [0, 0, 0] to end at rest)",
     "altitude": "raise the paths (start, goal, geofence floor) or reduce the position error",
-    "tilt": "lower planning_limits.a_max, the coordination gains a, b or the initial gamma "
-    "offsets, whose catch-up commands the acceleration that tilts the vehicle",
-    "thrust": "lower planning_limits.a_max or the coordination gains, or use a vehicle with "
-    "more thrust (model.rotor_thrust_max_n)",
+    "tilt": "reduce following.initial_offsets (the controller pulls a displaced vehicle back "
+    "hard), planning_limits.a_max, the coordination gains a, b or the initial gamma offsets, "
+    "whose catch-up commands the acceleration that tilts the vehicle",
+    "thrust": "reduce following.initial_offsets, planning_limits.a_max or the coordination "
+    "gains, or use a vehicle with more thrust (model.rotor_thrust_max_n)",
     "speed": "lower planning_limits.v_max or the coordination gains: law (20) speeds a "
     "vehicle up to catch up",
     "acceleration": "lower the coordination gains a, b or the initial gamma offsets: x' "
@@ -272,7 +273,9 @@ def _limit_check(
     ok = not bad.any()
     rel = "<=" if worst_is_max else ">="
     at = f"{names[int(i)]} at t = {t[k]:.2f} s"
-    if ok:
+    if ok and key == "geofence":
+        message = "every vehicle inside the fence"
+    elif ok:
         message = f"worst {worst:.3g} {unit} ({at}) {rel} {limit[i]:.3g} {unit}"
     else:
         message = f"{worst:.3g} {unit} ({at}), limit {limit[i]:.3g} {unit}; {_ADVICE[key]}"
