@@ -52,7 +52,6 @@ from scipy.spatial.transform import Rotation
 from coordination.law import alpha_term, coordination_acceleration_delayed
 from coordination.networks import CompiledNetwork, NetworkModel, adjacency_kernel
 from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
-from following import _so3 as so3
 from following.controller import (
     GeometricGains,
     flat_attitude_kernel,
@@ -370,7 +369,9 @@ class _Log(NamedTuple):
         )
 
 
-@njit(**so3.INTERNAL)
+# Inlined into its one caller: a separate compilation of this function costs more than it
+# saves.
+@njit(cache=True, inline="always")
 def _log_sample(j, t, se3, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log):
     """Row j of the log at time t (s): the steps 1-6 of the module docstring, before step 7."""
     gamma = coord.gamma
