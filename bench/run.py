@@ -10,9 +10,9 @@ Each case runs the command in a fresh Python process, as a user would; one JSON 
 Fields: ``total_s`` (the process, start to exit, as the user waits), ``imports_s`` (importing
 the CLI and the stages' libraries: numpy, scipy, cvxpy, casadi, matplotlib, numba), the
 stages ``plan_s``, ``certify_s``, ``simulate_s`` (as the CLI times them; ``simulate_s``
-includes ``numba_s``, the loop's compilation or cache load, and the verdict), ``figures_s``
-(every PNG written, inside the stages and after them), ``other_s`` (the rest of the command:
-tables, report, files) and ``startup_shutdown_s`` (interpreter start and exit, what the
+includes ``numba_s``, the loop's compilation or cache load, the wait for the background
+compilation of a cold cache, and the verdict), ``figures_s`` (every PNG written, all after the
+stages), ``other_s`` (the rest of the command: tables, report, files) and ``startup_shutdown_s`` (interpreter start and exit, what the
 process took beyond the command). ``exit_code`` is the command's: swap8 is the paper's
 scenario and its flight breaks the vehicles' limits, so it exits 3 after writing every file.
 
@@ -111,8 +111,8 @@ def run_case(mission: Path, out: Path) -> dict:
         raise SystemExit(f"driver failed ({r.returncode}):\n{r.stderr}")
     inner = json.loads(r.stdout.strip().splitlines()[-1])
     stages = inner["stages"]
-    # the stage figures are inside the stage times; the others come after them
-    accounted = sum(stages.values())
+    # the figures are written after the stages (write_plan, write_certificate, ...)
+    accounted = sum(stages.values()) + inner["figures_s"]
     return {
         "total_s": round(total, 2),
         "imports_s": round(inner["imports_s"], 2),
