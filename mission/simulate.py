@@ -371,7 +371,7 @@ def compile_in_background(mission_path: Path) -> subprocess.Popen[bytes] | None:
     )
 
 
-def wait_for_compilation(process: subprocess.Popen[bytes] | None, timeout_s: float = 120.0) -> None:
+def wait_for_compilation(process: subprocess.Popen[bytes] | None, timeout_s: float = 300.0) -> None:
     """Let a :func:`compile_in_background` process finish (it writes numba's cache)."""
     if process is None:
         return
