@@ -168,7 +168,7 @@ def plan_table(outcome: Any) -> Table:
     return table
 
 
-def plan_summary_lines(outcome: Any) -> list[str]:
+def plan_summary_lines(outcome: Any, m: Mission | None = None) -> list[str]:
     d = outcome.certificate.to_dict()
     lines = []
     if d["min_separation_lower_m"] is not None:
@@ -185,6 +185,30 @@ def plan_summary_lines(outcome: Any) -> list[str]:
             f"{stats.n_pair_rounds} lazy round(s), build {stats.build_time_s:.3f} s, "
             f"solve {stats.solve_time_s:.3f} s"
         )
+    if d.get("obstacles"):
+        worst = min(d["obstacles"], key=lambda o: o["distance_lower_m"])
+        lines.append(
+            f"certified obstacle distance >= {worst['distance_lower_m']:.4f} m "
+            f"({worst['vehicle']} from obstacle {worst['obstacle']} at t = {worst['t_s']:.3f} s), "
+            f"kept {d['obstacle_clearance_m']:g} m"
+        )
+    if d.get("geofence") and m is not None and m.geofence is not None:
+        lo, hi = m.geofence.min, m.geofence.max
+        walls = [  # the walls of axes that are not pinned (min == max holds the height)
+            (g[f"{axis}_min_lower_m"] - lo[k], hi[k] - g[f"{axis}_max_upper_m"], g["vehicle"])
+            for g in d["geofence"]
+            for k, axis in enumerate("xyz")
+            if lo[k] < hi[k]
+        ]
+        inside = "inside" if d["geofence_inside"] else "[red]OUTSIDE[/]"
+        pinned = [axis for k, axis in enumerate("xyz") if lo[k] == hi[k]]
+        text = f"certified {inside} the geofence"
+        if walls:
+            gap, who = min((min(a, b), v) for a, b, v in walls)
+            text += f", closest {gap:.4g} m from a wall ({who})"
+        if pinned:
+            text += f"; {', '.join(pinned)} held constant"
+        lines.append(text)
     verdict = "[bold green]feasible[/]" if d["feasible"] else "[bold red]NOT feasible[/]"
     lines.append(f"plan is {verdict} (every certified bound against its limit)")
     for v in d["violations"]:
@@ -243,11 +267,11 @@ def plan_writer(run: RunFolder, m: Mission, *, simulates: bool) -> Callable[[Any
     return write
 
 
-def show_plan(console: Console, run: RunFolder, planned: Any) -> None:
+def show_plan(console: Console, run: RunFolder, planned: Any, m: Mission) -> None:
     if planned.reused:
         _reused(console, run, "plan.json")
     console.print(plan_table(planned.value))
-    for line in plan_summary_lines(planned.value):
+    for line in plan_summary_lines(planned.value, m):
         console.print(line)
 
 
@@ -266,12 +290,12 @@ def command_plan(
         planned, cert = job.plan_and_certify(
             lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
         )
-        show_plan(console, run, planned)
+        show_plan(console, run, planned, m)
         show_chain(console, cert.value.document)
     else:
         job.refuse_stale(["plan"])
         planned = job.plan(lambda o: write_plan_checked(run, m, o))
-        show_plan(console, run, planned)
+        show_plan(console, run, planned, m)
     write_mission(run, m)
     console.print(f"wrote {run.path}/plan.json and figures/")
 
@@ -393,7 +417,7 @@ def command_simulate(
         job.compiling = compile_in_background(_mission_file(target))
     planned = job.plan(plan_writer(run, m, simulates=True))
     check_simulation(m, list(planned.value.plan.trajectories))
-    show_plan(console, run, planned)
+    show_plan(console, run, planned, m)
     flown = job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
     write_mission(run, m)
     metrics = show_simulation(console, run, flown)
@@ -666,7 +690,7 @@ def command_certify(
         lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
     )
     write_mission(run, m)
-    show_plan(console, run, planned)
+    show_plan(console, run, planned, m)
     doc = show_certificate(console, run, certified)
     console.print(f"wrote {run.path}/certificate.json")
     raise_if_not_certified(doc)
@@ -737,7 +761,7 @@ def command_run(
     outcome = planned.value
     check_simulation(m, list(outcome.plan.trajectories))
     write_mission(run, m)
-    show_plan(console, run, planned)
+    show_plan(console, run, planned, m)
     cert_doc = show_certificate(console, run, certified)
     flown = job.simulate(outcome, lambda sim: write_simulation(run, m, sim))
     metrics = show_simulation(console, run, flown)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
+
 import yaml
 
-from tests.conftest import EXAMPLES
+from tests.conftest import EXAMPLES, ROOT
 
 
 def test_every_schema_problem_is_reported_at_once(cli, tmp_path):
@@ -46,3 +48,19 @@ def test_summary_names_geofence_and_obstacles(cli, tmp_path):
     text = " ".join(r.stdout.split())  # rich wraps long lines
     assert "z in [0, 20] m" in text
     assert "1 obstacle(s), kept 0.5 m away" in text and "cylinder r = 2 m, h = 30 m" in text
+
+
+def test_plan_summary_names_the_certified_obstacle_distance_and_geofence(cli, tmp_path):
+    d = yaml.safe_load((ROOT / "tests" / "data" / "square4.yaml").read_text())
+    d["obstacles"] = [{"type": "sphere", "center": [0, 0, 5], "radius": 1.0}]
+    d["geofence"] = {"min": [-10, -10, 5], "max": [10, 10, 5]}  # constant height
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(d))
+    r = cli("plan", path, "-o", tmp_path / "run")
+    assert r.exit_code == 0, r.stderr
+    text = " ".join(r.stdout.split())
+    cert = json.loads((tmp_path / "run" / "plan.json").read_text())["certified"]
+    worst = min(o["distance_lower_m"] for o in cert["obstacles"])
+    assert f"certified obstacle distance >= {worst:.4f} m" in text
+    assert worst >= 0.5  # planner.obstacle_clearance's default
+    assert "certified inside the geofence" in text and "z held constant" in text
