@@ -61,7 +61,10 @@ LINKS_DEFAULT_MAX = 16
 #: a whole fleet (a big fleet gets coarser trails: they are most of a frame's bytes).
 TRAIL_S = 3.0
 TRAIL_POINTS = 16
-TRAIL_SEGMENTS_MAX = 400
+TRAIL_SEGMENTS_MAX = 200
+#: The most segments of all planned paths together (each piece gets 8 to 64): a software
+#: renderer draws the whole scene on every frame, and thousands of lines dominate it.
+PATH_SEGMENTS_MAX = 1500
 #: Playback loop rate, Hz, and how often the charts' time marker follows it, s.
 PLAYBACK_FPS = 30.0
 PLOT_PERIOD_S = 0.25
@@ -466,7 +469,9 @@ class MissionViewer:
     def _build_scene(self) -> None:
         run, scene = self.run, self._api.scene
         scene.set_up_direction("+z")
-        paths = [geometry.sample_path(tr) for tr in run.trajectories]
+        pieces = sum(tr.n_pieces for tr in run.trajectories)
+        per_piece = int(np.clip(PATH_SEGMENTS_MAX // max(pieces, 1), 8, 64))
+        paths = [geometry.sample_path(tr, per_piece) for tr in run.trajectories]
         everything = np.concatenate([*paths, run.sim.x.reshape(-1, 3)] if run.sim else paths)
         lo, hi = geometry.scene_bounds(everything, run.geofence)
         span = float(max(np.max(hi[:2] - lo[:2]), 1.0))
