@@ -3,8 +3,8 @@
 - :func:`web.rundata.load_run` reads a run folder (plan.json, sim.npz, scene.json,
   metrics.json) into a :class:`web.rundata.RunData`, raising
   :class:`web.errors.RunDataError` (naming the file) for a missing or corrupt folder;
-- :func:`web.viewer.serve` serves it until Ctrl-C; :func:`web.viewer.build_scene` draws it
-  on a server of your own;
+- :func:`web.viewer.serve` serves it until Ctrl-C, each browser tab with a timeline of its
+  own; :func:`web.viewer.build_scene` draws it on a server of your own;
 - :func:`web.export.export_html` writes one self-contained HTML file that plays it.
 
 ``web`` reads run folders and imports nothing of the mission layer: the run folder is the

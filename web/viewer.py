@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from web import camera, geometry, pagescript, timeline
 from web.charts import VIOLATION_HEX, Charts
 from web.rundata import RunData, load_run
+from web.verdict import FlightVerdict
 
 if TYPE_CHECKING:
     import viser
@@ -82,7 +83,7 @@ _LINK_RGB = (90, 120, 200)
 _CLOSE_RGB = (224, 20, 20)
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 _HIDDEN_SCALE = 1e-6  # a batched instance that is not shown
-_DEFAULT_FOV = np.deg2rad(50.0)  # Viser's default vertical field of view
+_DEFAULT_FOV = np.deg2rad(75.0)  # Viser's initial vertical field of view (three.js default)
 _ASSUMED_VIEW = (1280.0, 800.0)  # image size assumed before a client reports its own
 
 
@@ -198,6 +199,7 @@ class MissionViewer:
         self._times = timeline.log_times(run)
         self.separation = timeline.separation(run) if run.n_vehicles >= 2 else None
         self.intervals = self._flagged_intervals()
+        self._panel_shown = gui
         self._build_scene()
         self.gui = _Panel(self) if gui else None
         if client is not None:
@@ -396,7 +398,7 @@ class MissionViewer:
             pose = camera.frame_sphere(
                 self._center, self._radius, camera.VIEWS[view],
                 fov_rad=float(c.camera.fov or _DEFAULT_FOV), width_px=width, height_px=height,
-                panel_px=PANEL_PX if self.gui is not None else 0.0,
+                panel_px=PANEL_PX if self._panel_shown else 0.0,
             )  # fmt: skip
             with c.atomic():
                 c.camera.up_direction = (0.0, 0.0, 1.0)
@@ -596,7 +598,8 @@ class MissionViewer:
 
         pose = camera.frame_sphere(
             center, self._radius, camera.VIEWS["fit"], fov_rad=float(_DEFAULT_FOV),
-            width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1], panel_px=PANEL_PX,
+            width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1],
+            panel_px=PANEL_PX if self._panel_shown else 0.0,
         )  # fmt: skip
         if self.client is None:  # a tab of its own is framed when it reports its size
             self.server.initial_camera.look_at = pose.look_at
@@ -811,7 +814,7 @@ class _Panel:
             f"**{run.mission_name}**: {run.n_vehicles} vehicles, {run.duration_s:.2f} s, "
             f"from {source}"
         )
-        self.verdict = gui.add_html(_verdict_html(run)) if run.verdict is not None else None
+        self.verdict = gui.add_html(_verdict_html(run.verdict)) if run.verdict else None
         with gui.add_folder("Playback"):
             self.play = gui.add_button("Play", icon=Icon.PLAYER_PLAY)
             self.steps = gui.add_button_group("step", ("Start", "Back", "Step", "End"))
@@ -900,12 +903,10 @@ class _Panel:
         self.plots.mark(t)
 
 
-def _verdict_html(run: RunData) -> str:
+def _verdict_html(verdict: FlightVerdict) -> str:
     """The flight verdict as a short list: each check, its worst value against the limit."""
     import html
 
-    verdict = run.verdict
-    assert verdict is not None
     failed = [c for c in verdict.checks if not c.ok]
     head = (
         "<b>Flight verdict: all limits kept</b>"
