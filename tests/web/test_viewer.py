@@ -331,3 +331,17 @@ def test_vehicles_keep_a_minimum_size_on_screen_when_zoomed_out(server, run_dir)
     viewer.set_vehicle_size(1.0)
     assert viewer.vehicle_scale * viewer._arm == pytest.approx(MIN_ARM_PX * 1.0)
     np.testing.assert_allclose(viewer._bodies.batched_scales, viewer.vehicle_scale)
+
+
+def test_halos_of_close_pairs_keep_a_minimum_size_on_screen(server, run_dir):
+    from web.viewer import MIN_HALO_PX
+
+    run = load_run(run_dir)
+    viewer = build_scene(server, run)
+    k = int(np.argmin(np.linalg.norm(run.sim.x[:, 0] - run.sim.x[:, 1], axis=1)))
+    viewer._meters_per_px = 0.2  # zoomed far out: E/2 = 0.5 m would be 2.5 px
+    viewer.seek(float(run.sim.t[k]))
+    scales = np.asarray(viewer._halos.batched_scales)
+    radius_px = scales[:2] * 0.5 * run.clearance_m / 0.2
+    np.testing.assert_allclose(radius_px, MIN_HALO_PX)
+    assert np.all(scales[2:] < 1e-3)  # the others have none
