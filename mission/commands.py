@@ -342,6 +342,8 @@ def command_view(
         raise BadInput(f"{target}: no such run folder or mission file")
     if target.is_dir() and (plan_only or out is not None):
         raise BadInput("--plan-only and --out apply to a mission file, not a run folder")
+    if export is not None and not (np.isfinite(fps) and fps > 0):
+        raise BadInput(f"--fps must be finite and > 0 Hz, got {fps}")  # before any planning
     with contextlib.ExitStack() as stack:
         folder = target
         if not target.is_dir():

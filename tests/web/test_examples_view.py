@@ -81,3 +81,14 @@ def test_a_corrupt_scene_file_is_bad_input_naming_it(cli, swap8_plan, tmp_path):
     (folder / "scene.json").unlink()  # a folder from before scene.json: mission.yaml is read
     result = cli("view", folder, "--export", tmp_path / "m.html")
     assert result.exit_code == 0, result.stderr
+
+
+def test_a_bad_fps_for_a_mission_file_is_refused_before_planning(cli, tmp_path, monkeypatch):
+    import mission.pipeline
+
+    def must_not_plan(*args, **kwargs):
+        raise AssertionError("planned before checking --fps")
+
+    monkeypatch.setattr(mission.pipeline, "plan_mission", must_not_plan)
+    result = cli("view", EXAMPLES / "swap8.yaml", "--export", tmp_path / "m.html", "--fps", "-1")
+    assert result.exit_code == 2 and "--fps" in result.stderr
