@@ -68,7 +68,7 @@ TRAIL_SEGMENTS_MAX = 200
 PATH_SEGMENTS_MAX = 1500
 #: Playback loop rate, Hz, and how often the charts' time marker follows it, s.
 PLAYBACK_FPS = 30.0
-PLOT_PERIOD_S = 0.25
+PLOT_PERIOD_S = 0.5
 #: Smallest on-screen size of a vehicle's arm and of a halo's radius, px.
 MIN_ARM_PX = 7.0
 MIN_HALO_PX = 12.0
