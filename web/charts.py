@@ -11,6 +11,7 @@ bar along the top of every chart; red is used for nothing else.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -22,7 +23,15 @@ from web.rundata import RunData
 if TYPE_CHECKING:
     import viser
 
-__all__ = ["PLOT_POINTS", "PLOT_SERIES_MAX", "VIOLATION_HEX", "Charts"]
+__all__ = [
+    "PLOT_POINTS",
+    "PLOT_SERIES_MAX",
+    "VIOLATION_HEX",
+    "Analysis",
+    "Charts",
+    "analyse",
+    "mu_hat_series",
+]
 
 #: Largest number of points per plotted series (a side panel is a few hundred pixels wide).
 PLOT_POINTS = 400
@@ -35,6 +44,57 @@ VIOLATION_HEX = "#e01414"
 _LIMIT_HEX = "#505050"
 
 FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    """What the panel computes from a run once, whoever looks at it (each tab reuses it).
+
+    Attributes
+    ----------
+    separation : timeline.Separation or None
+        The closest pair at each log time (None for a single vehicle).
+    mu_hat : ndarray, shape (K,), or None
+        The QoS estimate mu_hat(t) of (17) at the log times (None without a log, or when it
+        cannot be computed; then ``mu_note`` says why).
+    mu_note : str
+        A note for the chart's title, or why mu_hat is not shown.
+    """
+
+    separation: timeline.Separation | None
+    mu_hat: FloatArray | None
+    mu_note: str
+
+
+def mu_hat_series(run: RunData) -> tuple[FloatArray | None, str]:
+    """mu_hat(t) of (17) over the log (window T = the run's QoS window) and a note.
+
+    The adjacency log is subsampled so that K n^2 stays within MU_HAT_BUDGET; the note
+    says by how much, or why there is no estimate.
+    """
+    from coordination.qos import mu_hat
+
+    sim = run.sim
+    if sim is None or run.n_vehicles < 2:
+        return None, "no simulation"
+    k, n = sim.adjacency.shape[:2]
+    stride = int(np.ceil(k * n * n / MU_HAT_BUDGET))
+    sub = np.arange(0, k, stride)
+    if sub[-1] != k - 1:
+        sub = np.append(sub, k - 1)
+    note = f" (log subsampled by {stride})" if stride > 1 else ""
+    try:
+        mu_sub = mu_hat(sim.t[sub], sim.adjacency[sub], run.qos_window_s)
+    except ValueError as exc:
+        return None, f"not shown: {exc}"
+    return np.interp(sim.t, sim.t[sub], mu_sub, left=np.nan), note
+
+
+def analyse(run: RunData) -> Analysis:
+    """The closest pairs and mu_hat of a run (the slow part of building a panel)."""
+    mu, note = mu_hat_series(run)
+    separation = timeline.separation(run) if run.n_vehicles >= 2 else None
+    return Analysis(separation=separation, mu_hat=mu, mu_note=note)
 
 
 def _axes(t: float) -> tuple[dict[str, Any], ...]:
@@ -68,8 +128,8 @@ class Charts:
         Hex colour per vehicle.
     intervals : sequence of (t_start s, t_end s)
         Flagged intervals, drawn on every chart.
-    separation : timeline.Separation or None
-        The closest pair at each time (None for a single vehicle).
+    analysis : Analysis
+        The run's closest pairs and mu_hat (:func:`analyse`).
     """
 
     def __init__(
@@ -79,7 +139,7 @@ class Charts:
         times: FloatArray,
         colors: Sequence[str],
         intervals: Sequence[tuple[float, float]],
-        separation: timeline.Separation | None,
+        analysis: Analysis,
     ) -> None:
         self.idx = timeline.plot_indices(len(times), PLOT_POINTS)
         self.x = times[self.idx]
@@ -102,7 +162,7 @@ class Charts:
         self._fleet_chart(gui, "gamma_dot_i(t)", gamma_dot, names, colors)
 
         if run.sim is not None and run.n_vehicles >= 2:
-            mu, note = self._mu_hat(run)
+            mu, note = analysis.mu_hat, analysis.mu_note
             if mu is not None:
                 self._chart(
                     gui,
@@ -113,6 +173,7 @@ class Charts:
                 self.mu_note = note
                 gui.add_markdown(f"mu_hat(t): {note}")
 
+        separation = analysis.separation
         if separation is not None:
             # the smallest value in each plotted bin, so that no close approach is hidden
             d = separation.d
@@ -141,24 +202,6 @@ class Charts:
         )  # fmt: skip
 
     # ------------------------------------------------------------------ building
-    def _mu_hat(self, run: RunData) -> tuple[FloatArray | None, str]:
-        from coordination.qos import mu_hat
-
-        sim = run.sim
-        if sim is None:
-            return None, "no simulation"
-        k, n = sim.adjacency.shape[:2]
-        stride = int(np.ceil(k * n * n / MU_HAT_BUDGET))
-        sub = np.arange(0, k, stride)
-        if sub[-1] != k - 1:
-            sub = np.append(sub, k - 1)
-        note = f" (log subsampled by {stride})" if stride > 1 else ""
-        try:
-            mu_sub = mu_hat(sim.t[sub], sim.adjacency[sub], run.qos_window_s)
-        except ValueError as exc:
-            return None, f"not shown: {exc}"
-        return np.interp(sim.t, sim.t[sub], mu_sub, left=np.nan), note
-
     def _per_vehicle(
         self, values: FloatArray, names: Sequence[str], colors: Sequence[str]
     ) -> tuple[list[tuple[FloatArray, dict[str, Any]]], str]:

@@ -117,7 +117,7 @@ def export_html(
         html = serializer.as_html(dark_mode=dark_mode)
     finally:
         close_server(server)
-    html = _decorate(html, data, readouts)
+    html = _decorate(html, data, readouts, viewer.separation)
     _write_atomically(target, html)
     return target
 
@@ -127,12 +127,16 @@ def _plain(markup: str) -> str:
     return re.sub(r"<[^>]+>", " ", markup.replace("<br>", " · ")).replace("  ", " ").strip()
 
 
-def summary_line(run: RunData) -> str:
-    """Fleet, duration, source, closest approach and flight verdict, in one line."""
+def summary_line(run: RunData, separation: timeline.Separation | None = None) -> str:
+    """Fleet, duration, source, closest approach and flight verdict, in one line.
+
+    separation is the run's (``timeline.separation``), computed here when not given.
+    """
     source = "simulation" if run.sim is not None else "plan at nominal pace"
     parts = [f"{run.n_vehicles} vehicles, {run.duration_s:.2f} s, from {source}"]
     if run.n_vehicles >= 2:
-        t, i, j, d = timeline.separation(run).closest
+        sep = separation if separation is not None else timeline.separation(run)
+        t, i, j, d = sep.closest
         e = "" if run.clearance_m is None else f" (E = {run.clearance_m:g} m)"
         parts.append(f"closest approach {run.names[i]}-{run.names[j]} {d:.2f} m at {t:.2f} s{e}")
     if run.verdict is not None:
@@ -145,9 +149,14 @@ def summary_line(run: RunData) -> str:
     return " · ".join(parts)
 
 
-def _decorate(html: str, run: RunData, readouts: list[tuple[float, str]]) -> str:
+def _decorate(
+    html: str,
+    run: RunData,
+    readouts: list[tuple[float, str]],
+    separation: timeline.Separation | None,
+) -> str:
     """Viser's player with the mission's title, heading, readout, starting paused at 0."""
-    title, body = pagescript.export_head(run.mission_name, summary_line(run), readouts)
+    title, body = pagescript.export_head(run.mission_name, summary_line(run, separation), readouts)
     html = re.sub(r"<title>.*?</title>", lambda _: title, html, count=1, flags=re.S)
     if title not in html:
         html = html.replace("</head>", title + "</head>", 1)

@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from web import camera, geometry, pagescript, timeline
-from web.charts import VIOLATION_HEX, Charts
+from web.charts import VIOLATION_HEX, Analysis, Charts, analyse
 from web.rundata import RunData, load_run
 from web.verdict import FlightVerdict
 
@@ -168,6 +168,7 @@ class MissionViewer:
         gui: bool = True,
         layers: dict[str, bool] | None = None,
         client: viser.ClientHandle | None = None,
+        analysis: Analysis | None = None,
     ) -> None:
         self.server = server
         self.client = client
@@ -197,7 +198,8 @@ class MissionViewer:
         self._oriented = run.sim is not None and run.sim.wxyz is not None
         self._colors = geometry.vehicle_colors(run.n_vehicles)
         self._times = timeline.log_times(run)
-        self.separation = timeline.separation(run) if run.n_vehicles >= 2 else None
+        self.analysis = analysis if analysis is not None else analyse(run)
+        self.separation = self.analysis.separation
         self.intervals = self._flagged_intervals()
         self._panel_shown = gui
         self._build_scene()
@@ -850,7 +852,7 @@ class _Panel:
                 viewer._times,
                 [_hex(c) for c in viewer._colors],
                 [(t0, t1) for t0, t1, _ in viewer.intervals],
-                viewer.separation,
+                viewer.analysis,
             )
 
         self.play.on_click(lambda _: self._toggle_play())
@@ -981,6 +983,7 @@ def build_scene(
     layers: dict[str, bool] | None = None,
     environment_map: bool = False,
     client: viser.ClientHandle | None = None,
+    analysis: Analysis | None = None,
 ) -> MissionViewer:
     """Draw a run on a Viser server and add its controls.
 
@@ -999,6 +1002,8 @@ def build_scene(
     client : viser.ClientHandle or None
         Draw for this tab only, with a timeline of its own (None: one scene and timeline
         shared by every tab).
+    analysis : web.charts.Analysis or None
+        The run's closest pairs and mu_hat, if already computed (``web.charts.analyse``).
 
     Returns
     -------
@@ -1009,7 +1014,7 @@ def build_scene(
     if not environment_map:
         scene.configure_environment_map(None)
         scene.configure_default_lights(cast_shadow=False)
-    return MissionViewer(server, run, gui=gui, layers=layers, client=client)
+    return MissionViewer(server, run, gui=gui, layers=layers, client=client, analysis=analysis)
 
 
 class TabViewers:
@@ -1025,6 +1030,7 @@ class TabViewers:
     def __init__(self, server: viser.ViserServer, run: RunData) -> None:
         self.server = server
         self.run = run
+        self.analysis = analyse(run)  # once, not per tab: mu_hat of a big fleet takes seconds
         self._viewers: dict[int, MissionViewer] = {}
         self._lock = threading.Lock()
         server.on_client_connect(self._connect)
@@ -1036,7 +1042,7 @@ class TabViewers:
             return dict(self._viewers)
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        viewer = build_scene(self.server, self.run, client=client)
+        viewer = build_scene(self.server, self.run, client=client, analysis=self.analysis)
         viewer.start()
         with self._lock:
             self._viewers[client.client_id] = viewer

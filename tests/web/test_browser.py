@@ -244,6 +244,7 @@ def test_each_tab_has_a_timeline_of_its_own(browser, run_dir):
         for page in pages:
             page.goto(f"http://127.0.0.1:{server.get_port()}")
         wait_until(lambda: len(tabs.viewers()) == 2, what="two tabs")
+        assert all(v.analysis is tabs.analysis for v in tabs.viewers().values())  # once
         one, two = pages
         button = one.get_by_role("button", name="End")
         button.wait_for(timeout=60_000)
