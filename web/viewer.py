@@ -36,8 +36,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from web import camera, geometry, pagescript, timeline
-from web.charts import VIOLATION_HEX, Charts
+from web.charts import VIOLATION_HEX, Analysis, Charts, analyse
 from web.rundata import RunData, load_run
+from web.verdict import FlightVerdict
 
 if TYPE_CHECKING:
     import viser
@@ -61,10 +62,13 @@ LINKS_DEFAULT_MAX = 16
 #: a whole fleet (a big fleet gets coarser trails: they are most of a frame's bytes).
 TRAIL_S = 3.0
 TRAIL_POINTS = 16
-TRAIL_SEGMENTS_MAX = 400
+TRAIL_SEGMENTS_MAX = 200
+#: The most segments of all planned paths together (each piece gets 8 to 64): a software
+#: renderer draws the whole scene on every frame, and thousands of lines dominate it.
+PATH_SEGMENTS_MAX = 1500
 #: Playback loop rate, Hz, and how often the charts' time marker follows it, s.
 PLAYBACK_FPS = 30.0
-PLOT_PERIOD_S = 0.25
+PLOT_PERIOD_S = 0.5
 #: Smallest on-screen size of a vehicle's arm and of a halo's radius, px.
 MIN_ARM_PX = 7.0
 MIN_HALO_PX = 12.0
@@ -79,7 +83,7 @@ _LINK_RGB = (90, 120, 200)
 _CLOSE_RGB = (224, 20, 20)
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 _HIDDEN_SCALE = 1e-6  # a batched instance that is not shown
-_DEFAULT_FOV = np.deg2rad(50.0)  # Viser's default vertical field of view
+_DEFAULT_FOV = np.deg2rad(75.0)  # Viser's initial vertical field of view (three.js default)
 _ASSUMED_VIEW = (1280.0, 800.0)  # image size assumed before a client reports its own
 
 
@@ -164,6 +168,7 @@ class MissionViewer:
         gui: bool = True,
         layers: dict[str, bool] | None = None,
         client: viser.ClientHandle | None = None,
+        analysis: Analysis | None = None,
     ) -> None:
         self.server = server
         self.client = client
@@ -193,8 +198,10 @@ class MissionViewer:
         self._oriented = run.sim is not None and run.sim.wxyz is not None
         self._colors = geometry.vehicle_colors(run.n_vehicles)
         self._times = timeline.log_times(run)
-        self.separation = timeline.separation(run) if run.n_vehicles >= 2 else None
+        self.analysis = analysis if analysis is not None else analyse(run)
+        self.separation = self.analysis.separation
         self.intervals = self._flagged_intervals()
+        self._panel_shown = gui
         self._build_scene()
         self.gui = _Panel(self) if gui else None
         if client is not None:
@@ -393,7 +400,7 @@ class MissionViewer:
             pose = camera.frame_sphere(
                 self._center, self._radius, camera.VIEWS[view],
                 fov_rad=float(c.camera.fov or _DEFAULT_FOV), width_px=width, height_px=height,
-                panel_px=PANEL_PX if self.gui is not None else 0.0,
+                panel_px=PANEL_PX if self._panel_shown else 0.0,
             )  # fmt: skip
             with c.atomic():
                 c.camera.up_direction = (0.0, 0.0, 1.0)
@@ -466,7 +473,9 @@ class MissionViewer:
     def _build_scene(self) -> None:
         run, scene = self.run, self._api.scene
         scene.set_up_direction("+z")
-        paths = [geometry.sample_path(tr) for tr in run.trajectories]
+        pieces = sum(tr.n_pieces for tr in run.trajectories)
+        per_piece = int(np.clip(PATH_SEGMENTS_MAX // max(pieces, 1), 8, 64))
+        paths = [geometry.sample_path(tr, per_piece) for tr in run.trajectories]
         everything = np.concatenate([*paths, run.sim.x.reshape(-1, 3)] if run.sim else paths)
         lo, hi = geometry.scene_bounds(everything, run.geofence)
         span = float(max(np.max(hi[:2] - lo[:2]), 1.0))
@@ -591,7 +600,8 @@ class MissionViewer:
 
         pose = camera.frame_sphere(
             center, self._radius, camera.VIEWS["fit"], fov_rad=float(_DEFAULT_FOV),
-            width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1], panel_px=PANEL_PX,
+            width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1],
+            panel_px=PANEL_PX if self._panel_shown else 0.0,
         )  # fmt: skip
         if self.client is None:  # a tab of its own is framed when it reports its size
             self.server.initial_camera.look_at = pose.look_at
@@ -806,7 +816,7 @@ class _Panel:
             f"**{run.mission_name}**: {run.n_vehicles} vehicles, {run.duration_s:.2f} s, "
             f"from {source}"
         )
-        self.verdict = gui.add_html(_verdict_html(run)) if run.verdict is not None else None
+        self.verdict = gui.add_html(_verdict_html(run.verdict)) if run.verdict else None
         with gui.add_folder("Playback"):
             self.play = gui.add_button("Play", icon=Icon.PLAYER_PLAY)
             self.steps = gui.add_button_group("step", ("Start", "Back", "Step", "End"))
@@ -842,7 +852,7 @@ class _Panel:
                 viewer._times,
                 [_hex(c) for c in viewer._colors],
                 [(t0, t1) for t0, t1, _ in viewer.intervals],
-                viewer.separation,
+                viewer.analysis,
             )
 
         self.play.on_click(lambda _: self._toggle_play())
@@ -895,12 +905,10 @@ class _Panel:
         self.plots.mark(t)
 
 
-def _verdict_html(run: RunData) -> str:
+def _verdict_html(verdict: FlightVerdict) -> str:
     """The flight verdict as a short list: each check, its worst value against the limit."""
     import html
 
-    verdict = run.verdict
-    assert verdict is not None
     failed = [c for c in verdict.checks if not c.ok]
     head = (
         "<b>Flight verdict: all limits kept</b>"
@@ -975,6 +983,7 @@ def build_scene(
     layers: dict[str, bool] | None = None,
     environment_map: bool = False,
     client: viser.ClientHandle | None = None,
+    analysis: Analysis | None = None,
 ) -> MissionViewer:
     """Draw a run on a Viser server and add its controls.
 
@@ -993,6 +1002,8 @@ def build_scene(
     client : viser.ClientHandle or None
         Draw for this tab only, with a timeline of its own (None: one scene and timeline
         shared by every tab).
+    analysis : web.charts.Analysis or None
+        The run's closest pairs and mu_hat, if already computed (``web.charts.analyse``).
 
     Returns
     -------
@@ -1003,7 +1014,7 @@ def build_scene(
     if not environment_map:
         scene.configure_environment_map(None)
         scene.configure_default_lights(cast_shadow=False)
-    return MissionViewer(server, run, gui=gui, layers=layers, client=client)
+    return MissionViewer(server, run, gui=gui, layers=layers, client=client, analysis=analysis)
 
 
 class TabViewers:
@@ -1019,6 +1030,7 @@ class TabViewers:
     def __init__(self, server: viser.ViserServer, run: RunData) -> None:
         self.server = server
         self.run = run
+        self.analysis = analyse(run)  # once, not per tab: mu_hat of a big fleet takes seconds
         self._viewers: dict[int, MissionViewer] = {}
         self._lock = threading.Lock()
         server.on_client_connect(self._connect)
@@ -1030,7 +1042,7 @@ class TabViewers:
             return dict(self._viewers)
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        viewer = build_scene(self.server, self.run, client=client)
+        viewer = build_scene(self.server, self.run, client=client, analysis=self.analysis)
         viewer.start()
         with self._lock:
             self._viewers[client.client_id] = viewer
