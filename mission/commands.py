@@ -217,7 +217,7 @@ def plan_summary_lines(outcome: Any, m: Mission | None = None) -> list[str]:
 
 
 def plan_document(m: Mission, outcome: Any) -> dict[str, Any]:
-    """plan.json (DESIGN.md): the curves and their certificate."""
+    """plan.json (README, "Files a run writes"): the curves and their certificate."""
     doc = outcome.plan.to_dict()
     doc["mission"] = m.name
     doc["given_paths"] = outcome.given
