@@ -17,7 +17,8 @@ Knot conditions checked (K intervals [t_k, t_{k+1}], every switching time must b
 - sampled: W_k >= e^{2 lambda h_k} F_k^T W_{k+1} F_k with F_k = e^{A_k h_k} (W_K := W_0 when
   periodic), terminal: A_T^T W_K + W_K A_T + 2 lambda W_K <= 0. Then
   kappa1 = sqrt(lambda_max W_0) max_k sup_{tau <= h_k} ||e^{(A_k + lambda) tau} W_k^{-1/2}||
-  (the terminal tail contributes ||W_K^{-1/2}||), by a rigorous enclosure of the sup;
+  (the terminal tail contributes ||W_K^{-1/2}||), by an enclosure of the sup whose growth
+  bound holds for that 2-norm function (:func:`_enclose`);
 - pwl: (W_{k+1} - W_k)/h_k + A_k^T W_e + W_e A_k + 2 lambda W_e <= 0 at e = k, k+1;
   kappa1 = sqrt(c2/c1) with c1, c2 the extreme eigenvalues at the knots (W affine: they
   are attained there);
@@ -119,15 +120,37 @@ def _enclose(
     h: float,
     left: FloatArray | None,
     right: FloatArray,
-    growth: float,
     rel_tol: float,
     max_points: int = 4096,
 ) -> tuple[float, float]:
-    """Upper bounds of sup and integral over [0, h] of ||left e^{A s} right||_2.
+    r"""Upper bounds of sup and integral over [0, h] of f(s) = ||L e^{A s} R||_2 (L = I if None).
 
-    Exact values on a grid s_j = j delta; between grid points the norm grows by at most
-    e^{growth delta} (``growth`` bounds its logarithmic rate in the metric the caller uses).
+    f is evaluated on the grid s_j = j delta. Between grid points (0 <= e <= delta) e^{A s}
+    commutes with e^{A e}, so the step can be split off on either side:
+
+    .. math::
+        L e^{A(s_j+e)} R = (L e^{Ae} L^{-1})(L e^{A s_j} R) = (L e^{A s_j} R)(R^{-1} e^{Ae} R),
+
+    the second for square invertible R. Hence f(s_j + e) <= f(s_j) ||L e^{Ae} L^{-1}||_2 and
+    f(s_j + e) <= f(s_j) ||R^{-1} e^{Ae} R||_2. Each factor is the norm of e^{Ae} in a metric
+    ||x||_M = sqrt(x^T M x): M = L^T L for the left one, M = R^{-T} R^{-1} for the right one
+    (x = R y). Along x' = A x, d/dt ||x||_M^2 = 2 x^T sym(M A) x <= 2 mu_M ||x||_M^2 with
+    mu_M = lambda_max(M^{-1/2} sym(M A) M^{-1/2}), the log norm of A in that metric, so by
+    Groenwall the factor is <= e^{mu_M e}. Both are valid; the smaller mu is used (for the
+    decay function ||e^{(A+lambda)s} W_k^{-1/2}|| the right one, M = W_k; for the gain
+    integrand ||W^{1/2} e^{As} B|| the left one, M = W). With g = max(mu, 0):
+    sup f <= e^{g delta} max_j f(s_j), int f <= delta e^{g delta} sum_{j<N} f(s_j).
+
+    delta makes e^{g delta} <= 1 + rel_tol, with at most ``max_points`` points (then the
+    factor is larger, still an upper bound). The sampled norms are inflated for the rounding
+    of N products of the step matrix (a relative 64 N m eps).
     """
+    m = a_mat.shape[0]
+    metric = np.eye(m) if left is None else left.T @ left
+    growth = _metric_growth(a_mat, metric)
+    if right.shape[0] == right.shape[1] and np.linalg.cond(right) < 1e12:
+        r_inv = np.linalg.inv(right)
+        growth = min(growth, _metric_growth(a_mat, r_inv.T @ r_inv))
     g = max(growth, 0.0)
     pts = int(min(max_points, max(8, math.ceil(g * h / math.log1p(rel_tol)))))
     delta = h / pts
@@ -138,7 +161,8 @@ def _enclose(
         ys[j + 1] = step @ ys[j]
     if left is not None:
         ys = left @ ys
-    vals = np.linalg.norm(ys, ord=2, axis=(1, 2)) * (1.0 + 64.0 * _EPS * a_mat.shape[0])
+    rounding = 1.0 + 64.0 * _EPS * m * (pts + 1)
+    vals = np.linalg.norm(ys, ord=2, axis=(1, 2)) * rounding
     factor = math.exp(g * delta)
     return float(vals.max() * factor), float(delta * factor * vals[:-1].sum())
 
@@ -316,7 +340,7 @@ def _sampled_decay(
     sup = 0.0
     for k in range(k_int):
         al = a_mats[k] + lam * eye
-        s, _ = _enclose(al, h[k], None, _inv_sqrt(w[k]), _metric_growth(al, w[k]), rel_tol)
+        s, _ = _enclose(al, h[k], None, _inv_sqrt(w[k]), rel_tol)
         sup = max(sup, s)
     if not periodic:
         sup = max(sup, 1.0 / math.sqrt(np.linalg.eigvalsh(w[-1])[0]))
@@ -353,11 +377,9 @@ def _sampled_gain(
     for k in range(k_int):
         ak = a_mats[k]
         wn = nxt[k]
-        _, g[k] = _enclose(ak, h[k], _sqrt(wn), b_mat, _metric_growth(ak, wn), rel_tol)
+        _, g[k] = _enclose(ak, h[k], _sqrt(wn), b_mat, rel_tol)
         int_b[k] = g[k] / math.sqrt(np.linalg.eigvalsh(wn)[0])
-        sup_free[k], _ = _enclose(
-            ak, h[k], None, _inv_sqrt(w[k]), _metric_growth(ak, w[k]), rel_tol
-        )
+        sup_free[k], _ = _enclose(ak, h[k], None, _inv_sqrt(w[k]), rel_tol)
     r = np.empty(k_int + 1)
     if periodic:
         acc = 0.0
@@ -378,6 +400,12 @@ def _sampled_gain(
     return kappa2
 
 
+def _jumps_up(w: FloatArray) -> bool:
+    """W(period) - W(0) is not >= 0: V would jump up where the period restarts (PWL form)."""
+    jump = float(np.linalg.eigvalsh(_sym(w[-1] - w[0]))[0])
+    return jump < -1e-9 * max(1.0, float(np.abs(w).max()))
+
+
 def _pwl_decay(
     a_mats: FloatArray,
     h: FloatArray,
@@ -387,10 +415,8 @@ def _pwl_decay(
     failures: list[str],
 ) -> tuple[float, float, float, float]:
     k_int = a_mats.shape[0]
-    if periodic:
-        jump = np.linalg.eigvalsh(w[k_int] - w[0])[0]
-        if jump < -1e-9 * max(1.0, np.abs(w).max()):
-            failures.append("periodic closure: W(period) must be >= W(0) (V may not jump up)")
+    if periodic and _jumps_up(w):
+        failures.append("periodic closure: W(period) must be >= W(0) (V may not jump up)")
     proved = math.inf
     for k in range(k_int):
         dw = (w[k + 1] - w[k]) / h[k]
@@ -415,6 +441,9 @@ def _pwl_gain(
     failures: list[str],
 ) -> float:
     k_int = a_mats.shape[0]
+    if periodic and _jumps_up(w):
+        failures.append("gain certificate, periodic closure: W(period) must be >= W(0)")
+        return math.nan
     worst = 0.0
     ends = []
     for k in range(k_int):

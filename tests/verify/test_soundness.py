@@ -272,3 +272,59 @@ def test_a_perturbed_certificate_is_caught(which: str, k: int) -> None:
     assert not rc.valid
     assert rc.failures
     assert math.isnan(rc.rate) and math.isnan(rc.kappa1)
+
+
+def _dense_norms(a_mat, h, left, right, points=4001):
+    s = np.linspace(0.0, h, points)
+    step = sla.expm(a_mat * (s[1] - s[0]))
+    cur, vals = right.copy(), []
+    for _ in s:
+        y = cur if left is None else left @ cur
+        vals.append(np.linalg.norm(y, 2))
+        cur = step @ cur
+    return s, np.asarray(vals)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 100_000),
+    h=st.floats(0.05, 2.0),
+    rotation=st.floats(0.0, 30.0),
+    shape=st.sampled_from(["decay", "gain"]),
+)
+def test_the_recheck_enclosure_bounds_the_norm_it_encloses(seed, h, rotation, shape) -> None:
+    """sup and integral of ||L e^{As} R|| are bounded even on a coarse grid (rel_tol 0.5)."""
+    from verify.recheck import _enclose
+
+    rng = np.random.default_rng(seed)
+    m = 3
+    a_mat = rng.standard_normal((m, m)) + rotation * np.array(
+        [[0, 1, 0], [-1, 0, 0], [0, 0, 0]]
+    )  # fast rotation: the norm oscillates between grid points
+    w = rng.standard_normal((m, m))
+    w = w @ w.T + 0.05 * np.eye(m)
+    ev, v = np.linalg.eigh(w)
+    if shape == "decay":  # ||e^{As} W^{-1/2}||, the kappa1 integrand
+        left, right = None, (v / np.sqrt(ev)) @ v.T
+    else:  # ||W^{1/2} e^{As} B||, the kappa2 integrand
+        left, right = (v * np.sqrt(ev)) @ v.T, rng.standard_normal((m, 2))
+    sup, integral = _enclose(a_mat, h, left, right, rel_tol=0.5)
+    s, vals = _dense_norms(a_mat, h, left, right)
+    assert sup >= vals.max() * (1 - 1e-9)
+    assert integral >= np.trapezoid(vals, s) * (1 - 1e-6)
+
+
+def test_a_periodic_pwl_gain_certificate_whose_w_jumps_up_at_the_period_is_rejected() -> None:
+    sched = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, 4, 4)), "periodic")
+    cert = certify_full_state(sched, 1.5, 3.6, form="pwl")
+    assert cert.valid and cert.gain_form == "pwl"
+    wg = cert.w_gain_knots.copy()
+    args = dict(
+        form="pwl", knot_times=cert.knot_times, w_knots=cert.w_knots, rate=cert.rate,
+        gain_form="pwl", gain_rate=cert.gain_rate,
+    )  # fmt: skip
+    assert recheck_full_state(sched, 1.5, 3.6, w_gain_knots=wg, **args).valid
+    wg[-1] = 0.5 * wg[0]  # V would drop by half along the period and jump back up at its end
+    rc = recheck_full_state(sched, 1.5, 3.6, w_gain_knots=wg, **args)
+    assert not rc.valid
+    assert any("gain certificate, periodic closure" in f for f in rc.failures)
