@@ -381,7 +381,7 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
     notes = [
         f"QoS along the plan: mu = {doc['qos_mu']:.4g} for T = {doc['qos_window_s']:g} s "
         f"(worst window at t = {doc['qos_mu_t_s']:.3g} s); ||x_TC(0)|| = {doc['x_tc0_norm']:.4g}"
-        + ("" if doc["rho"] is None else f", rho = {doc['rho']:g} m"),
+        + ("" if doc["rho"] is None else f", rho = {doc['rho']:.4g} m ({doc['rho_source']})"),
         f"initial coordination error of this mission: gamma_i(0) - o_i within "
         f"+-{doc['gamma_offset_s']:.3g} s of a common value "
         f"({doc['gamma_offset_position_m']:.3g} m along the path at v_d,max)",
@@ -411,7 +411,10 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
                 f"{r['required_clearance_m']:.4g} m"
             )
     if doc["rho"] is None:
-        notes.append("no guaranteed separation: give --rho, the path-following error bound (14)")
+        notes.append(
+            "no guaranteed separation: give --rho or declare following.tracking_bound_m, the "
+            "path-following error bound (14)"
+        )
     if "tuned_a" in doc:
         notes.append(
             f"tuned gains: a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, "

@@ -349,6 +349,9 @@ class GeometricGains(_Model):
     k_omega: PositiveFloat | None = Field(None, description="Angular-rate gain, N m s.")
 
 
+_Bound = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
 class Following(_Model):
     """How the vehicles follow their references."""
 
@@ -357,6 +360,15 @@ class Following(_Model):
     disturbances: Disturbances = Field(default_factory=Disturbances)
     initial_offsets: dict[str, InitialOffset] = Field(
         default_factory=dict, description="Initial offsets per vehicle name."
+    )
+    tracking_bound_m: _Bound | dict[str, _Bound] | None = Field(
+        None,
+        description=(
+            "Declared path-following bound rho of (14), m: a number bounds the fleet's "
+            "||x_PF(t)|| (as --rho does); a mapping gives each vehicle's ||e_x,i(t)|| bound "
+            "(every vehicle named), combined as sqrt(sum rho_i^2). certify uses it when --rho "
+            "is not given."
+        ),
     )
 
 

@@ -101,3 +101,28 @@ def test_a_mission_within_21_is_certified_and_exits_0(tmp_path, cli) -> None:
     assert full[7] == "yes"
     assert float(full[8]) > 0
     assert "mission certified (Theorem 1, Remark 6): yes" in " ".join(r.stdout.split())
+
+
+def test_declared_tracking_bound_is_rho_unless_rho_is_given(tmp_path, cli) -> None:
+    def certify(following: str, *extra: str):
+        mission = tmp_path / "m.yaml"
+        mission.write_text(HOP + f"following: {following}\n")
+        out = tmp_path / f"run{len(list(tmp_path.iterdir()))}"
+        r = cli("certify", mission, "-o", out, *extra)
+        doc = json.loads((out / "certificate.json").read_text()) if out.exists() else None
+        return r, doc
+
+    r, doc = certify("{type: ideal, tracking_bound_m: 0.2}")
+    assert doc["rho"] == 0.2 and doc["rho_source"] == "declared"
+    assert "rho = 0.2 m (declared)" in " ".join(r.stdout.split())
+    r, doc = certify("{type: ideal, tracking_bound_m: {a: 0.3, b: 0.4}}")
+    assert doc["rho"] == 0.5 and doc["rho_source"] == "declared"  # sqrt(0.3^2 + 0.4^2)
+    r, doc = certify("{type: ideal, tracking_bound_m: 0.2}", "--rho", "0.1")
+    assert doc["rho"] == 0.1 and doc["rho_source"] == "--rho"
+    r, doc = certify("{type: ideal}")
+    assert doc["rho"] == 0.0 and doc["rho_source"] == "ideal following"
+    r, doc = certify("{type: ideal, tracking_bound_m: {a: 0.3}}")
+    assert r.exit_code == 2 and doc is None
+    assert "following.tracking_bound_m" in r.stderr and "'b'" in r.stderr
+    r, doc = certify("{type: ideal, tracking_bound_m: -1}")
+    assert r.exit_code == 2 and "tracking_bound_m" in r.stderr
