@@ -10,6 +10,12 @@ original coordinates; the figures are those of the re-check.
     python bench/certify.py --engine lyapunov    # transition-matrix certificates only
     python bench/certify.py --cases 8x50 32x50   # a subset
     python bench/certify.py --cases swap8-stage  # the certify stage of a mission, as the CLI runs it
+    python bench/certify.py --cases floquet-distribution --schedules 60
+
+``floquet-distribution``: certified rate / Floquet rate over random stable periodic
+schedules (n in {4, 8, 12, 16}, 4-24 intervals of 0.05-0.4 s, edge probability 0.15-0.6,
+10 % blackouts, a in [0.5, 3], b in [1, 12] log-uniform, seeds 0, 1, ...): median, 5 %
+quantile, minimum and the share at least 0.95 (the goal: 95 % of schedules).
 
 Small dense LAPACK calls dominate; BLAS threads only cost on a loaded 2-core machine, so
 OPENBLAS_NUM_THREADS defaults to 1 here (set it to override). solve_time_s is the wall time
@@ -128,19 +134,85 @@ def run_stage(name: str) -> dict[str, object]:
     }
 
 
+def random_schedule(seed: int):  # -> (LaplacianSchedule, a, b)
+    """A random periodic schedule of the engine-quality distribution (module docstring)."""
+    import numpy as np
+
+    from verify.certificate import LaplacianSchedule
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.choice([4, 8, 12, 16]))
+    k = int(rng.integers(4, 25))
+    adj = np.empty((k, n, n))
+    for s in range(k):
+        a = np.triu((rng.random((n, n)) < rng.uniform(0.15, 0.6)).astype(float), 1)
+        adj[s] = a + a.T
+        if rng.random() < 0.1:
+            adj[s] = 0.0  # a blackout
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 0.4, k))])
+    a_gain = float(np.exp(rng.uniform(np.log(0.5), np.log(3.0))))
+    b_gain = float(np.exp(rng.uniform(np.log(1.0), np.log(12.0))))
+    return LaplacianSchedule.from_adjacency(times, adj, "periodic"), a_gain, b_gain
+
+
+def run_distribution(count: int, engine: Literal["auto", "sdp", "lyapunov"]) -> dict[str, object]:
+    """Certified rate / Floquet rate over ``count`` random stable schedules up to n = 16."""
+    import numpy as np
+
+    from verify.sdp_full import certify_full_state
+
+    fractions: list[float] = []
+    times: list[float] = []
+    sizes: list[int] = []
+    invalid = 0
+    seed = 0
+    while len(times) < count:
+        sched, a, b = random_schedule(seed)
+        seed += 1
+        t0 = time.perf_counter()
+        cert = certify_full_state(sched, a, b, engine=engine)
+        if not cert.floquet_rate > 1e-9:
+            continue  # not exponentially stable: nothing to certify
+        times.append(time.perf_counter() - t0)
+        sizes.append(sched.n)
+        if cert.valid:
+            fractions.append(cert.rate / cert.floquet_rate)
+        else:
+            invalid += 1
+            fractions.append(0.0)
+    frac = np.asarray(fractions)
+    return {
+        "case": "floquet-distribution",
+        "engine": engine,
+        "schedules": count,
+        "n_values": sorted(set(sizes)),
+        "invalid": invalid,
+        "rate_fraction_median": round(float(np.median(frac)), 4),
+        "rate_fraction_p05": round(float(np.quantile(frac, 0.05)), 4),
+        "rate_fraction_min": round(float(frac.min()), 4),
+        "share_at_least_0.95": round(float(np.mean(frac >= 0.95)), 4),
+        "goal": "share_at_least_0.95 >= 0.95",
+        "time_median_s": round(float(np.median(times)), 3),
+        "time_max_s": round(float(np.max(times)), 3),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    every = [*CASES, *STAGES]
+    every = [*CASES, *STAGES, "floquet-distribution"]
     parser.add_argument("--cases", nargs="*", default=every, choices=every)
     parser.add_argument("--engine", default="auto", choices=["auto", "sdp", "lyapunov"])
     parser.add_argument("--form", default="sampled", choices=["sampled", "pwl"])
     parser.add_argument("--kappa1-max", type=float, default=10.0)
+    parser.add_argument("--schedules", type=int, default=60, help="floquet-distribution size")
     args = parser.parse_args()
     import cvxpy  # noqa: F401  (import time, ~0.6 s, is not part of a certificate's cost)
 
     for name in args.cases:
         if name in STAGES:
             print(json.dumps(run_stage(name)), flush=True)
+        elif name == "floquet-distribution":
+            print(json.dumps(run_distribution(args.schedules, args.engine)), flush=True)
         else:
             print(json.dumps(run(name, args.engine, args.form, args.kappa1_max)), flush=True)
 

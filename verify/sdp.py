@@ -414,8 +414,11 @@ class ChainedLMIs:
         self._s = np.concatenate(self._slots)
         self._bvec = np.concatenate(self._b)
 
-    def solve(self, params: FloatArray) -> FloatArray | None:
-        """x at the optimum for these parameter values, or None if Clarabel found none."""
+    def solve(self, params: FloatArray, time_limit_s: float = math.inf) -> FloatArray | None:
+        """x at the optimum for these parameter values, or None if Clarabel found none.
+
+        ``time_limit_s`` is Clarabel's own time limit: a solve stopped by it returns None.
+        """
         import clarabel
         import scipy.sparse as sp
 
@@ -431,6 +434,8 @@ class ChainedLMIs:
         settings.tol_gap_rel = 1e-6
         settings.tol_feas = 1e-7
         settings.direct_solve_method = "faer"  # supernodal LDL: faster on the larger blocks
+        if math.isfinite(time_limit_s):
+            settings.time_limit = max(float(time_limit_s), 1e-3)
         cones = [clarabel.PSDTriangleConeT(k) for k in self._cones]
         solver = clarabel.DefaultSolver(
             sp.csc_matrix((nx, nx)), self.objective, a_mat, self._bvec, cones, settings
@@ -533,10 +538,10 @@ class SampledSDP:
         lmis.freeze()
         self.lmis = lmis
 
-    def solve(self, rate: float) -> FloatArray | None:
+    def solve(self, rate: float, time_limit_s: float = math.inf) -> FloatArray | None:
         """Knot matrices (K+1, m, m) at this rate, or None if the solver found none."""
         params = np.append(np.exp(2.0 * rate * self.steps), max(rate, 0.0))
-        return _knots(self.lmis, self.lmis.solve(params), self.system.closure)
+        return _knots(self.lmis, self.lmis.solve(params, time_limit_s), self.system.closure)
 
 
 class PwlSDP:
@@ -583,9 +588,9 @@ class PwlSDP:
         lmis.freeze()
         self.lmis = lmis
 
-    def solve(self, rate: float) -> FloatArray | None:
+    def solve(self, rate: float, time_limit_s: float = math.inf) -> FloatArray | None:
         """Knot matrices (K+1, m, m) at this rate, or None."""
-        x = self.lmis.solve(np.array([max(rate, 0.0)]))
+        x = self.lmis.solve(np.array([max(rate, 0.0)]), time_limit_s)
         return _knots(self.lmis, x, self.system.closure)
 
 
@@ -647,9 +652,11 @@ class PwlGainSDP:
         lmis.freeze()
         self.lmis = lmis
 
-    def solve(self, rate_u: float) -> tuple[FloatArray, float] | None:
+    def solve(
+        self, rate_u: float, time_limit_s: float = math.inf
+    ) -> tuple[FloatArray, float] | None:
         """(knot matrices (K+1, m, m), sigma) at this rate, or None."""
-        x = self.lmis.solve(np.array([max(rate_u, 0.0)]))
+        x = self.lmis.solve(np.array([max(rate_u, 0.0)]), time_limit_s)
         w = _knots(self.lmis, x, self.system.closure)
         if x is None or w is None:
             return None

@@ -67,6 +67,7 @@ SDP_MAX_SIZE = 30.0
 """Largest :func:`verify.sdp.sdp_size` the "auto" engine solves as an SDP (about 30 chained
 14 x 14 cones, a fraction of a second with Clarabel on a laptop core); larger blocks get the
 transition-matrix Lyapunov certificate."""
+POOR_FRACTION = 0.95  # "auto" tries the other engine on a block below this share of its top
 _SMALL_SDP_SIZE = 3.0  # below this one SDP solve at the top rate is tried before the search
 
 
@@ -231,6 +232,11 @@ class _BlockProblem:
     coarse: NDArray[np.int64]
     sdp_problem: sdp.SampledSDP | sdp.PwlSDP | None = None
     gain_problem: sdp.PwlGainSDP | None = None
+    deadline: float = math.inf  # time.perf_counter() after which no SDP solve starts
+
+    def time_left(self) -> float:
+        """Seconds an SDP solve may take (Clarabel's time limit); <= 0: none may start."""
+        return self.deadline - time.perf_counter()
 
     def weights(self, ratio: float) -> tuple[FloatArray, FloatArray]:
         d = self.block.d
@@ -332,7 +338,9 @@ def _sampled_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatAr
     if bp.sdp_problem is None:
         sys_c, f_c = bp.coarse_system()
         bp.sdp_problem = sdp.SampledSDP(sys_c, f_c, objective="w0")
-    w_c = bp.sdp_problem.solve(rate)
+    if bp.time_left() <= 0:
+        return None
+    w_c = bp.sdp_problem.solve(rate, bp.time_left())
     if w_c is None:
         return None
     w = bp.expand(w_c, rate)
@@ -350,7 +358,9 @@ def _sampled_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatAr
 def _pwl_sdp_at(bp: _BlockProblem, rate: float, cap: float) -> tuple[FloatArray, float] | None:
     if bp.sdp_problem is None:
         bp.sdp_problem = sdp.PwlSDP(bp.system)
-    w = bp.sdp_problem.solve(rate)
+    if bp.time_left() <= 0:
+        return None
+    w = bp.sdp_problem.solve(rate, bp.time_left())
     if w is None:
         return None
     ev = np.linalg.eigvalsh(w)
@@ -718,6 +728,7 @@ def certify_full_state(
     max_sdp_solves: int = 4,
     sdp_max_size: float = SDP_MAX_SIZE,
     with_gain: bool = True,
+    time_budget_s: float = 20.0,
 ) -> FullStateCertificate:
     r"""Certify ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} + kappa2 sup ||alpha|| for a schedule.
 
@@ -762,6 +773,14 @@ def certify_full_state(
         chained 14 x 14 PSD cones).
     with_gain : bool
         Compute kappa2 (else NaN).
+    time_budget_s : float
+        Wall time (s) since the call within which fallbacks run (their SDP solves under
+        Clarabel's time limit, so a fallback may end unfinished on a slow machine: the
+        primary result, which has no time limit and is deterministic, is kept then):
+        "auto" tries the SDP (on the coarse knots) on a block where the Lyapunov engine found
+        no certificate or a rate below POOR_FRACTION (0.95) of the block's top, keeping the
+        better; a certificate the re-check rejects is computed again with the Lyapunov engine
+        (or, from the Lyapunov engine, on twice the knots) before it is given up.
 
     Returns
     -------
@@ -788,12 +807,32 @@ def certify_full_state(
 
     steps_total = 0
     results: list[tuple[float, FloatArray]] = []
+    deadline = t0 + time_budget_s
+    fallbacks: list[str] = []
     for bp, size in zip(setup.problems, setup.sizes, strict=True):
         hi = min(top, bp.top * (1.0 - 1e-6)) if rate is None else rate
         lam_b, payload, steps = _block_decay(
             bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves
         )
         steps_total += steps
+        poor = payload is None or (rate is None and lam_b < POOR_FRACTION * hi)
+        if poor and engine == "auto" and not bp.use_sdp and time.perf_counter() < deadline:
+            # the Lyapunov engine failed or is poor on a block too large for the SDP rule:
+            # try the SDP on the coarse knots before giving up, and keep the better one
+            bp.use_sdp, bp.deadline = True, deadline
+            lam2, pay2, steps2 = _block_decay(
+                bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves
+            )
+            bp.deadline = math.inf
+            steps_total += steps2
+            if pay2 is not None and (payload is None or lam2 > lam_b):
+                fallbacks.append(
+                    f"block of size {2 * bp.block.d}: SDP on {bp.coarse.size - 1} knots "
+                    f"({lam2 / hi:.3f} of its top rate, Lyapunov {lam_b / hi:.3f})"
+                )
+                lam_b, payload = lam2, pay2
+            else:
+                bp.use_sdp = False
         if payload is None:
             return _invalid(
                 f"no certificate with kappa1 <= {kappa1_max:g} was found for a block of size "
@@ -809,12 +848,28 @@ def certify_full_state(
         steps_total += gain.solves
 
     rc = _recheck_claim(schedule, a, b, form, setup.knots, w_full, lam, gain)
+    if not rc.valid and form == "sampled" and time.perf_counter() < deadline:
+        # a certificate the independent re-check rejects: refine (more SDP knots) or change
+        # engine before giving up, within what is left of the budget
+        retry_engine: Engine = "lyapunov"
+        retry_subdivisions = subdivisions if engine != "lyapunov" else 2 * subdivisions
+        other = certify_full_state(
+            schedule, a, b, form=form, engine=retry_engine, rate=rate, kappa1_max=kappa1_max,
+            subdivisions=retry_subdivisions, sdp_knots=2 * sdp_knots, rate_tol=rate_tol,
+            max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size, with_gain=with_gain,
+            time_budget_s=max(deadline - time.perf_counter(), 0.0),
+        )  # fmt: skip
+        if other.valid:
+            return other
+    engines = {bp.use_sdp for bp in setup.problems}
+    engine_used = "sdp" if engines == {True} else ("lyapunov" if engines == {False} else "mixed")
     notes = (
         f"bisection top = min(Floquet rate, b) = {floquet:.6g} 1/s",
         f"kappa1 cap at the knots = {kappa1_max:g}",
         f"knots: switching times x {subdivisions}; sampled SDP on "
         f"{min(bp.coarse.size for bp in setup.problems) - 1} of them",
         f"kappa2 from a {gain.form} gain certificate",
+        *(f"fallback: {f}" for f in fallbacks),
     )
     valid = rc.valid
     empty = np.zeros((0, 2 * n - 1, 2 * n - 1))
@@ -826,7 +881,7 @@ def certify_full_state(
         kappa1=rc.kappa1 if valid else math.nan,
         kappa2=rc.kappa2 if valid else math.nan,
         form=form,
-        engine=setup.engine_used,
+        engine=engine_used,
         knot_times=setup.knots,
         w_knots=w_full,
         gain_rate=gain.rate,
@@ -906,7 +961,7 @@ def _gain_search(
             else:
                 if bp.gain_problem is None:
                     bp.gain_problem = sdp.PwlGainSDP(bp.system, bp.block.b_matrix())
-                res = bp.gain_problem.solve(lam_u)
+                res = bp.gain_problem.solve(lam_u, bp.time_left())
                 solves += 1
                 if res is None:
                     return None
