@@ -52,7 +52,6 @@ __all__ = [
     "display_row",
     "held_to_window",
     "nominal_schedule",
-    "resolve_rho",
     "verdict",
 ]
 
@@ -79,37 +78,6 @@ def nominal_schedule(
     positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
     adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
     return times, adjacency
-
-
-def resolve_rho(m: Mission, rho: float | None) -> tuple[float | None, str]:
-    """The path-following bound rho on ||x_PF(t)|| (14) the certificates use, and its source.
-
-    "--rho" when given on the command line; else "declared" from
-    ``following.tracking_bound_m`` (a number: the fleet bound; a mapping of per-vehicle
-    bounds rho_i on ||e_x,i||: rho = sqrt(sum rho_i^2), since x_PF stacks the e_x,i);
-    else "ideal following" (rho = 0, x = x_d); else none (rho unknown).
-    """
-    from mission.errors import BadInput
-
-    if rho is not None:
-        return rho, "--rho"
-    declared = m.following.tracking_bound_m
-    if isinstance(declared, dict):
-        names = [v.name for v in m.vehicles]
-        unknown = sorted(set(declared) - set(names))
-        missing = [name for name in names if name not in declared]
-        if unknown or missing:
-            what = f"unknown vehicle {unknown[0]!r}" if unknown else f"no bound for {missing[0]!r}"
-            raise BadInput(
-                f"following.tracking_bound_m: {what} (name every vehicle, or give one number "
-                "for the fleet)"
-            )
-        return math.sqrt(sum(declared[name] ** 2 for name in names)), "declared"
-    if declared is not None:
-        return float(declared), "declared"
-    if m.following.type == "ideal":
-        return 0.0, "ideal following"
-    return None, "none"
 
 
 def held_to_window(
@@ -331,6 +299,7 @@ def certify_mission(
     *,
     planned_separation_m: float,
     rho: float | None = None,
+    rho_source: str | None = None,
     tune: bool = False,
 ) -> CertifyOutcome:
     """Certify the coordination of a planned mission (module docstring).
@@ -344,8 +313,12 @@ def certify_mission(
     planned_separation_m : float
         The certified minimum separation of the plan (lower bound), m.
     rho : float, optional
-        Bound on the path-following error ||x_PF|| (14); 0 for ideal following, which is
-        the default when the mission follows ideally.
+        Bound on the path-following error ||x_PF|| (14), m; by default
+        :func:`mission.safety.declared_tracking_bound` (``following.tracking_bound_m``, or 0
+        for ideal following).
+    rho_source : str, optional
+        Where a given ``rho`` came from (a key of :data:`mission.safety.RHO_SOURCES`, e.g.
+        "measured"); "--rho" when ``rho`` is given without it.
     tune : bool
         Also search gains for the largest admissible error.
     """
@@ -357,7 +330,12 @@ def certify_mission(
     # solves are single-threaded anyway. One BLAS thread inside this stage, restored on exit.
     with threadpool_limits(limits=1, user_api="blas"):
         return _certify_mission(
-            m, trajectories, planned_separation_m=planned_separation_m, rho=rho, tune=tune
+            m,
+            trajectories,
+            planned_separation_m=planned_separation_m,
+            rho=rho,
+            rho_source=rho_source,
+            tune=tune,
         )
 
 
@@ -367,8 +345,10 @@ def _certify_mission(
     *,
     planned_separation_m: float,
     rho: float | None,
+    rho_source: str | None,
     tune: bool,
 ) -> CertifyOutcome:
+    from mission.safety import declared_tracking_bound
     from verify.certificate import LaplacianSchedule
     from verify.feasibility import (
         admissible_error,
@@ -389,7 +369,11 @@ def _certify_mission(
     qos = mu_exact(schedule.switch_times, schedule.laplacians, window, extension="hold")
     times, adjacency_held, held_s = held_to_window(times, adjacency, window)
     estimate = mu_hat(times, adjacency_held, window)
-    rho, rho_source = resolve_rho(m, rho)
+    if rho is not None and rho_source is not None:
+        source: str | None = rho_source
+    else:
+        bound = declared_tracking_bound(m, rho)
+        rho, source = (None, None) if bound is None else (bound.rho_m, bound.source)
     _, offsets = offset_schedule_arrays(m)
     gamma0 = initial_gamma(m)
     x0 = x_tc_norm(gamma0, initial_gamma_dot(m), offsets[0])
@@ -427,7 +411,7 @@ def _certify_mission(
         "gamma_offset_s": spread_s,
         "gamma_offset_position_m": v_dmax * spread_s,
         "rho": rho,
-        "rho_source": rho_source,
+        "rho_source": source,
         "g_alpha": g_alpha,
         "laplacian_norm_max": lap_norm,
         "planned_separation_m": planned_separation_m,

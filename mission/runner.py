@@ -222,19 +222,26 @@ class MissionRun:
             self.tracking = measured(self.flight[1])
         assert self.tracking is not None
         cert = self._certify(self.m, outcome, self.tracking.rho_m, tune=self.tune)
-        cert.document["rho_source"] = self.tracking.source
         write(cert)
         self._record("certify")
         return StageResult(cert, False)
 
     def _certify(self, m: Mission, outcome: Any, rho: float | None, *, tune: bool = False) -> Any:
+        """certify_mission with this run's rho and its source (measured when not declared)."""
         from mission.certify import certify_mission
+
+        if self.measures_rho:
+            source: str | None = "measured"
+        else:
+            source = None if self.tracking is None else self.tracking.source
 
         planned = outcome.certificate.to_dict()["min_separation_lower_m"]
         status = "searching gains and certifying" if tune else "certifying coordination"
         with self._stage("certify", f"{status} (cvxpy + Clarabel)"):
             return certify_mission(m, list(outcome.plan.trajectories),
-                                   planned_separation_m=planned, rho=rho, tune=tune)  # fmt: skip
+                                   planned_separation_m=planned, rho=rho,
+                                   rho_source=source if rho is not None else None,
+                                   tune=tune)  # fmt: skip
 
     def plan_and_certify(
         self, write_plan: Callable[[Any], None], write_certificate: Callable[[Any], None]

@@ -49,13 +49,13 @@ __all__ = [
     "planning_mission",
 ]
 
-RhoSource = Literal["option", "declared", "ideal", "measured"]
+RhoSource = Literal["--rho", "declared", "ideal following", "measured"]
 
-#: how a rho source is written in the certificate and the report
+#: certificate.json's ``rho_source`` values, and how the report says them
 RHO_SOURCES: dict[str, str] = {
-    "option": "given with --rho",
+    "--rho": "given with --rho",
     "declared": "declared (following.tracking_bound_m)",
-    "ideal": "ideal following (proved: x = x_d)",
+    "ideal following": "ideal following (proved: x = x_d)",
     "measured": "measured in the closed-loop simulation (not proved)",
 }
 
@@ -68,7 +68,7 @@ class TrackingBound:
     ----------
     rho_m : float
         sup_t ||(e_x,1(t), ..., e_x,n(t))||, m.
-    source : {"option", "declared", "ideal", "measured"}
+    source : {"--rho", "declared", "ideal following", "measured"}
         See the module docstring.
     """
 
@@ -78,7 +78,7 @@ class TrackingBound:
     @property
     def proved(self) -> bool:
         """Whether the bound is a proof (ideal following) rather than a claim or a measurement."""
-        return self.source == "ideal"
+        return self.source == "ideal following"
 
     def describe(self) -> str:
         """``rho = 0.12 m, measured in the closed-loop simulation (not proved)``."""
@@ -194,14 +194,35 @@ class ChainOutcome:
 
 
 def declared_tracking_bound(m: Mission, rho_option: float | None) -> TrackingBound | None:
-    """rho from ``--rho``, ``following.tracking_bound_m`` or ideal following; else None."""
+    """rho from ``--rho``, ``following.tracking_bound_m`` or ideal following; else None.
+
+    A mapping ``following.tracking_bound_m`` of per-vehicle bounds rho_i on ||e_x,i|| gives
+    rho = sqrt(sum rho_i^2), the bound on the stacked fleet error.
+
+    Raises
+    ------
+    BadInput
+        The mapping leaves a vehicle out or names one the mission does not have.
+    """
+    from mission.errors import BadInput
+
     if rho_option is not None:
-        return TrackingBound(float(rho_option), "option")
-    declared = getattr(m.following, "tracking_bound_m", None)
+        return TrackingBound(float(rho_option), "--rho")
+    declared = m.following.tracking_bound_m
+    if isinstance(declared, dict):
+        unknown = sorted(set(declared) - set(m.names))
+        missing = [name for name in m.names if name not in declared]
+        if unknown or missing:
+            what = f"unknown vehicle {unknown[0]!r}" if unknown else f"no bound for {missing[0]!r}"
+            raise BadInput(
+                f"following.tracking_bound_m: {what} (name every vehicle, or give one number "
+                "for the fleet)"
+            )
+        return TrackingBound(float(np.sqrt(sum(declared[n] ** 2 for n in m.names))), "declared")
     if declared is not None:
         return TrackingBound(float(declared), "declared")
     if m.following.type == "ideal":
-        return TrackingBound(0.0, "ideal")
+        return TrackingBound(0.0, "ideal following")
     return None
 
 

@@ -54,7 +54,7 @@ def test_auto_margin_guarantees_and_keeps_E_where_no_margin_does_not():
     m = mission(margin="auto")
     out = chain(m)
     assert out.closed and out.reason is None
-    assert out.tracking == TrackingBound(0.0, "ideal")
+    assert out.tracking == TrackingBound(0.0, "ideal following")
     assert out.guaranteed_m >= m.clearance
     assert out.margin_m > 0 and len(out.rounds) >= 2
     flown = fly(m, out.plan).metrics["min_separation_m"]
@@ -87,9 +87,10 @@ def test_a_loss_no_margin_can_pay_says_what_to_change():
 def test_rho_sources_in_order_of_precedence():
     m = mission(following={"type": "se3"})
     assert declared_tracking_bound(m, None) is None  # to be measured
-    assert declared_tracking_bound(m, 0.2) == TrackingBound(0.2, "option")
-    assert declared_tracking_bound(mission(), None) == TrackingBound(0.0, "ideal")
-    assert TrackingBound(0.0, "ideal").proved and not TrackingBound(0.1, "measured").proved
+    assert declared_tracking_bound(m, 0.2) == TrackingBound(0.2, "--rho")
+    assert declared_tracking_bound(mission(), None) == TrackingBound(0.0, "ideal following")
+    assert TrackingBound(0.0, "ideal following").proved
+    assert not TrackingBound(0.1, "measured").proved
     assert "not proved" in TrackingBound(0.1, "measured").describe()
 
 
