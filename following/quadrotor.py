@@ -161,6 +161,16 @@ def crazyflie() -> QuadrotorParams:
 
     Inertia diag(1.395, 1.436, 2.173) 1e-5 kg m^2, arm 46 mm, c_tau = 0.006 m, about 0.15 N per
     rotor (thrust-to-weight 2.3).
+
+    Returns
+    -------
+    QuadrotorParams
+
+    Examples
+    --------
+    >>> cf = crazyflie()
+    >>> round(4 * cf.rotor_thrust_max_n / (cf.mass_kg * 9.81), 2)  # thrust-to-weight
+    2.27
     """
     return QuadrotorParams(
         mass_kg=0.027,

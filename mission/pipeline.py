@@ -135,10 +135,37 @@ def _physical_notes(m: Mission, exc: Any) -> str:
 def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -> PlanOutcome:
     """Plan the mission (Problem 1) or take its given paths, then certify the result.
 
+    Parameters
+    ----------
+    m : Mission
+        The mission (:func:`mission.loader.load_mission`).
+    progress : callable(str), optional
+        Told about every lazy round of the planner.
+
+    Returns
+    -------
+    PlanOutcome
+        The plan and its independent certificate (:func:`verify.plan_check.certify_plan`).
+
     Raises
     ------
     NotCertified
         The planner found the mission infeasible, or the certificate rejects the plan.
+
+    Examples
+    --------
+    >>> from mission.loader import mission_from_text
+    >>> m = mission_from_text('''
+    ... vehicles:
+    ...   - {name: a, start: [0, 0, 1], goal: [10, 0, 1]}
+    ...   - {name: b, start: [10, 0.5, 1], goal: [0, 0.5, 1]}
+    ... clearance: 1.0
+    ... planner: {final_time: {type: fixed, value: 4.0}}
+    ... ''')
+    >>> outcome = plan_mission(m)
+    >>> cert = outcome.certificate.to_dict()
+    >>> cert["feasible"], cert["min_separation_lower_m"] >= 1.0
+    (True, True)
     """
     from mission.translate import planning_problem
     from planner import Plan, PlanningInfeasible, plan
