@@ -8,7 +8,8 @@
 - :func:`web.export.export_html` writes one self-contained HTML file that plays it.
 
 ``web`` reads run folders and imports nothing of the mission layer: the run folder is the
-contract between the two (README, "Files a run writes"). The names are loaded on first use, so ``import web`` stays cheap (``fleetsync --help``).
+contract between the two (README, "Files a run writes"). The names are loaded on first use,
+so ``import web`` stays cheap (``fleetsync --help``).
 """
 
 from __future__ import annotations
