@@ -11,6 +11,7 @@ original coordinates; the figures are those of the re-check.
     python bench/certify.py --cases 8x50 32x50   # a subset
     python bench/certify.py --cases swap8-stage  # the certify stage of a mission, as the CLI runs it
     python bench/certify.py --cases floquet-distribution --schedules 60
+    python bench/certify.py --cases swap8-tune range12-tune   # certify --tune, goal < 20 s
 
 ``floquet-distribution``: certified rate / Floquet rate over random stable periodic
 schedules (n in {4, 8, 12, 16}, 4-24 intervals of 0.05-0.4 s, edge probability 0.15-0.6,
@@ -41,6 +42,36 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 STAGES = {"swap8-stage": "examples/swap8.yaml"}
+TUNE = ("swap8-tune", "range12-tune")
+
+
+def range12_mission():  # -> Mission
+    """12 vehicles on a 16 m circle swap to the antipodal point, range network R = 20 m."""
+    import math
+
+    from mission.loader import mission_from_dict
+
+    vehicles = []
+    for i in range(12):
+        th = 2 * math.pi * i / 12
+        start = [16 * math.cos(th), 16 * math.sin(th), 5.0 + 0.5 * (i % 3)]
+        goal = [-start[0], -start[1], start[2]]
+        vehicles.append({"name": f"v{i}", "start": start, "goal": goal})
+    return mission_from_dict(
+        {
+            "name": "range12",
+            "vehicles": vehicles,
+            "vehicle_defaults": {
+                "limits": {"v_min": 0.0, "v_max": 14.0, "a_max": 12.0},
+                "planning_limits": {"v_min": 0.5, "v_max": 10.0, "a_max": 5.0},
+            },
+            "clearance": 1.0,
+            "planner": {"degree": 7, "final_time": {"type": "fixed", "value": 12.0}},
+            "coordination": {"initial_gamma": {"v0": 0.5}},
+            "network": {"type": "range", "range_m": 20.0, "qos_window_s": 1.0},
+        }
+    )
+
 
 CASES = {
     "8x50": (8, 50, "random"),
@@ -197,9 +228,45 @@ def run_distribution(count: int, engine: Literal["auto", "sdp", "lyapunov"]) -> 
     }
 
 
+def run_tune(name: str) -> dict[str, object]:
+    """certify_mission with --tune's search (mission planned once, untimed)."""
+    from pathlib import Path
+
+    from mission.certify import certify_mission
+    from mission.loader import load_mission
+    from mission.pipeline import plan_mission
+
+    root = Path(__file__).resolve().parents[1]
+    mission = (
+        load_mission(root / STAGES["swap8-stage"]) if name == "swap8-tune" else range12_mission()
+    )
+    outcome = plan_mission(mission)
+    planned = outcome.certificate.to_dict()["min_separation_lower_m"]
+    t0, c0 = time.perf_counter(), time.process_time()
+    cert = certify_mission(
+        mission, list(outcome.plan.trajectories), planned_separation_m=planned, tune=True
+    )
+    doc = cert.document
+    return {
+        "case": name,
+        "n": doc["n_vehicles"],
+        "stage_time_s": round(time.perf_counter() - t0, 3),
+        "stage_cpu_s": round(time.process_time() - c0, 3),
+        "goal_s": 20.0,
+        "objective": doc["tuned_objective"],
+        "own_value": doc["tuned_own_value"],
+        "tuned_value": doc["tuned_value"],
+        "tuned_a": doc["tuned_a"],
+        "tuned_b": doc["tuned_b"],
+        "tuned_delta": doc["tuned_delta_m_per_s"],
+        "evaluated": doc["tuned_evaluated"],
+        "tuned_engine": doc["tuned_full_engine"],
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    every = [*CASES, *STAGES, "floquet-distribution"]
+    every = [*CASES, *STAGES, *TUNE, "floquet-distribution"]
     parser.add_argument("--cases", nargs="*", default=every, choices=every)
     parser.add_argument("--engine", default="auto", choices=["auto", "sdp", "lyapunov"])
     parser.add_argument("--form", default="sampled", choices=["sampled", "pwl"])
@@ -211,6 +278,8 @@ def main() -> None:
     for name in args.cases:
         if name in STAGES:
             print(json.dumps(run_stage(name)), flush=True)
+        elif name in TUNE:
+            print(json.dumps(run_tune(name)), flush=True)
         elif name == "floquet-distribution":
             print(json.dumps(run_distribution(args.schedules, args.engine)), flush=True)
         else:

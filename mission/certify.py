@@ -12,7 +12,7 @@ really are, so the certificate covers the nominal schedule only, and says so). O
 - (21) in the user's terms: the initial gamma offset (s, and m along the path at v_d,max)
   it tolerates beside the mission's own; when it fails, the binding limit and what would
   restore it (gains, lower planning limits, smaller initial errors; :func:`verdict`);
-- optionally, gains (a, b, delta) tuned for the largest admissible error.
+- optionally, gains (a, b, delta) tuned for what the mission needs (``--tune``).
 
 Exit codes of ``fleetsync certify`` (mission/commands.py), after certificate.json is written:
 
@@ -28,9 +28,9 @@ Exit codes of ``fleetsync certify`` (mission/commands.py), after certificate.jso
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -332,6 +332,7 @@ def certify_mission(
     planned_separation_m: float,
     rho: float | None = None,
     tune: bool = False,
+    progress: Callable[[str], None] | None = None,
 ) -> CertifyOutcome:
     """Certify the coordination of a planned mission (module docstring).
 
@@ -343,7 +344,11 @@ def certify_mission(
         Bound on the path-following error ||x_PF|| (14); 0 for ideal following, which is
         the default when the mission follows ideally.
     tune : bool
-        Also search gains for the largest admissible error.
+        Also search a, b, delta (:func:`verify.tuning.tune_gains`, default engine) for what
+        the mission needs: the largest guaranteed separation when rho is known, else the
+        largest admissible error (21); the mission's own gains are the starting point.
+    progress : callable, optional
+        progress(text) while tuning.
     """
     from threadpoolctl import threadpool_limits
 
@@ -353,8 +358,9 @@ def certify_mission(
     # solves are single-threaded anyway. One BLAS thread inside this stage, restored on exit.
     with threadpool_limits(limits=1, user_api="blas"):
         return _certify_mission(
-            m, trajectories, planned_separation_m=planned_separation_m, rho=rho, tune=tune
-        )
+            m, trajectories, planned_separation_m=planned_separation_m, rho=rho, tune=tune,
+            progress=progress,
+        )  # fmt: skip
 
 
 def _certify_mission(
@@ -364,6 +370,7 @@ def _certify_mission(
     planned_separation_m: float,
     rho: float | None,
     tune: bool,
+    progress: Callable[[str], None] | None,
 ) -> CertifyOutcome:
     from verify.certificate import LaplacianSchedule
     from verify.feasibility import (
@@ -491,6 +498,20 @@ def _certify_mission(
     if tune:
         from verify.tuning import tune_gains
 
-        tuned = tune_gains(schedule, limits, x_tc0_norm=x0, rho=rho)
+        objective: Literal["admissible_error", "separation"] = (
+            "admissible_error" if rho is None else "separation"
+        )
+
+        def step(done: int, total: int) -> None:
+            if progress is not None:
+                progress(f"tuning a, b, delta for the {objective.replace('_', ' ')}: "
+                         f"candidate {done} of ~{total} (default engine)")  # fmt: skip
+
+        tuned = tune_gains(
+            schedule, limits, objective=objective, start=(c.a, c.b),
+            deltas=(c.delta, 2.0 * c.delta, 4.0 * c.delta), x_tc0_norm=x0, rho=rho,
+            planned_separation_m=planned_separation_m, v_dmax=v_dmax, progress=step,
+        )  # fmt: skip
         doc.update(tuned.to_dict())
+        doc["tuned_own_value"] = _json_num(float(tuned.history[0, 3]))
     return CertifyOutcome(doc, table, times, estimate)

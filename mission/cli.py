@@ -100,13 +100,21 @@ def certify(
     rho: RhoOpt = None,
     tune: Annotated[
         bool,
-        typer.Option("--tune", help="Also search a, b, delta for the largest admissible error."),
+        typer.Option(
+            "--tune",
+            help="Also search a, b, delta for the largest guaranteed separation (with rho) or "
+            "admissible error (21); writes tuned.yaml.",
+        ),
+    ] = False,
+    apply: Annotated[
+        bool,
+        typer.Option("--apply", help="With --tune: also write mission_tuned.yaml (validated)."),
     ] = False,
 ) -> None:
     """Certify coordination: QoS (mu, T), kappa1, kappa2, lambda (paper, SDP), (21), separation."""
     from mission.commands import command_certify
 
-    command_certify(mission, out, force, rho, tune, console)
+    command_certify(mission, out, force, rho, tune, console, apply=apply)
 
 
 @app.command()

@@ -436,10 +436,11 @@ def run_certify(m: Mission, outcome: Any, stages: Stages, *, rho: float | None, 
     from mission.certify import certify_mission
 
     planned = outcome.certificate.to_dict()["min_separation_lower_m"]
-    with stages.stage("certify", "certifying coordination (cvxpy + Clarabel)"):
+    with stages.stage("certify", "certifying coordination (Clarabel)") as note:
         return certify_mission(
-            m, list(outcome.plan.trajectories), planned_separation_m=planned, rho=rho, tune=tune
-        )
+            m, list(outcome.plan.trajectories), planned_separation_m=planned, rho=rho,
+            tune=tune, progress=note,
+        )  # fmt: skip
 
 
 def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
@@ -453,6 +454,36 @@ def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
     )  # fmt: skip
 
 
+def tuned_fragment(doc: dict[str, Any]) -> str:
+    """tuned.yaml: the tuned gains as a coordination section to paste into the mission."""
+    own = doc.get("tuned_own_value")
+    head = (
+        f"# fleetsync certify --tune: gains that maximise the {doc['tuned_objective']} "
+        f"({format_value(doc['tuned_value'])}; the mission's own gains: {format_value(own)}),\n"
+        f"# each scored with the certificate the mission is certified with (default engine).\n"
+    )
+    body = {"coordination": {"a": float(doc["tuned_a"]), "b": float(doc["tuned_b"]),
+                             "delta": float(doc["tuned_delta_m_per_s"])}}  # fmt: skip
+    return head + yaml.safe_dump(body, sort_keys=False)
+
+
+def write_tuned_mission(run: RunFolder, mission_path: Path, doc: dict[str, Any]) -> Path:
+    """A copy of the mission with the tuned gains, validated like any mission (--apply)."""
+    from mission.loader import mission_from_text
+
+    data = yaml.safe_load(mission_path.read_text())
+    coordination = dict(data.get("coordination") or {})
+    coordination.update(a=float(doc["tuned_a"]), b=float(doc["tuned_b"]),
+                        delta=float(doc["tuned_delta_m_per_s"]))  # fmt: skip
+    data["coordination"] = coordination
+    text = (
+        f"# {mission_path.name} with the gains of tuned.yaml (fleetsync certify --tune --apply)\n"
+    )
+    text += yaml.safe_dump(data, sort_keys=False)
+    mission_from_text(text, source="mission_tuned.yaml")  # raises BadInput if it does not validate
+    return run.write_text("mission_tuned.yaml", text)
+
+
 def command_certify(
     mission_path: Path,
     out: Path | None,
@@ -460,11 +491,18 @@ def command_certify(
     rho: float | None,
     tune: bool,
     console: Console,
+    apply: bool = False,
 ) -> None:
-    """``fleetsync certify``: QoS, the three certificates, (21), separation; certificate.json."""
+    """``fleetsync certify``: QoS, the three certificates, (21), separation; certificate.json.
+
+    With ``tune``: tuned.yaml (the gains as a coordination section); with ``apply`` also
+    mission_tuned.yaml, the mission with those gains (validated).
+    """
     from mission.pipeline import plan_mission
 
     _check_rho(rho)
+    if apply and not tune:
+        raise BadInput("--apply needs --tune (it applies the tuned gains)")
     m, run, stages = _start(mission_path, out, force, console)
     with stages.stage("plan", "planning trajectories") as note:
         outcome = plan_mission(m, progress=note)
@@ -476,6 +514,11 @@ def command_certify(
     write_plan(run, m, outcome)
     write_certificate(run, m, cert)
     console.print(f"wrote {run.path}/certificate.json")
+    if tune:
+        run.write_text("tuned.yaml", tuned_fragment(cert.document))
+        console.print(f"wrote {run.path}/tuned.yaml")
+        if apply:
+            console.print(f"wrote {write_tuned_mission(run, mission_path, cert.document)}")
     if not cert.document["certified"]:
         # exit 3 (mission/certify.py): the files are written, the mission is not promised
         raise NotCertified(

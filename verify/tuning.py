@@ -1,38 +1,46 @@
-r"""Gain tuning: search a, b (and delta) for the best certified coordination.
+r"""Gain tuning: search a, b (and delta) for the best certified coordination of a mission.
 
-Objectives (for a fixed network schedule):
+Objectives (for a fixed network schedule), each scored with the certificate of the default
+engine (:func:`verify.sdp_full.certify_full_state`, ``engine="auto"``), the one the mission
+is certified with, so a tuned value is a value the user gets:
 
-- ``"admissible_error"``: maximise bound (21) (:func:`verify.feasibility.admissible_error`)
-  with the full-state certificate's kappa1, kappa2: the largest max(||x_TC(0)||, rho) for which
-  (6)-(7) are guaranteed;
+- ``"admissible_error"``: maximise bound (21) (:func:`verify.feasibility.admissible_error`),
+  the largest max(||x_TC(0)||, rho) for which (6)-(7) are guaranteed;
+- ``"separation"``: maximise the guaranteed separation of Remark 6
+  (:func:`verify.feasibility.guaranteed_separation`) for the mission's ||x_TC(0)||, rho;
 - ``"rate"``: maximise the certified rate lambda subject to (6)-(7) being guaranteed for the
-  mission, i.e. max(||x_TC(0)||, rho) <= bound (21) (or bound (21) > 0 if the mission's
-  ||x_TC(0)|| and rho are not given).
+  mission, i.e. max(||x_TC(0)||, rho) <= bound (21) (or bound (21) > 0 if not given).
 
 delta enters only through g_alpha = v_max/(v_max + delta) (:func:`verify.feasibility.alpha_gain`),
-which shrinks kappa2's share; every bound improves as delta grows, so delta is searched over
-the values the user allows (the paper asks delta > v_max - v_min).
+so the certificate is computed once per (a, b) and every allowed delta is scored on it.
 
-The search is a logarithmic grid over (a, b) evaluated with the cheap transition-matrix
-certificate, refined once around the best point; the winner is certified again with the
-requested engine. Deterministic: no random choices.
+Search (deterministic): the mission's own gains, then a 3 x 3 logarithmic grid over the
+box, then a pattern search from the best point (steps x2 in log a and log b, halved when no
+neighbour improves) until the step is below 10 % or the time budget is spent. The result is
+never worse than the mission's own gains, which are always evaluated first.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from typing import Literal
 
 import numpy as np
 
 from verify.certificate import FullStateCertificate, LaplacianSchedule, TuningResult
-from verify.feasibility import MissionLimits, admissible_error, alpha_gain
+from verify.feasibility import (
+    MissionLimits,
+    admissible_error,
+    alpha_gain,
+    guaranteed_separation,
+)
 from verify.sdp_full import Engine, certify_full_state
 
 __all__ = ["tune_gains"]
 
-Objective = Literal["admissible_error", "rate"]
+Objective = Literal["admissible_error", "separation", "rate"]
 
 
 def _score(
@@ -45,9 +53,17 @@ def _score(
     g_alpha: float,
     x_tc0_norm: float | None,
     rho: float | None,
+    separation: tuple[float, float] | None,
 ) -> float:
     if not cert.valid:
         return -math.inf
+    if objective == "separation":
+        assert separation is not None and x_tc0_norm is not None and rho is not None
+        planned, v_dmax = separation
+        return guaranteed_separation(
+            planned, kappa1=cert.kappa1, kappa2=cert.kappa2, x_tc0_norm=x_tc0_norm, rho=rho,
+            v_dmax=v_dmax, g_alpha=g_alpha,
+        ).guaranteed_m  # fmt: skip
     adm = admissible_error(
         cert.kappa1, cert.kappa2, limits, a=a, b=b, laplacian_norm=lnorm, g_alpha=g_alpha,
         x_tc0_norm=x_tc0_norm, rho=rho,
@@ -63,14 +79,18 @@ def tune_gains(
     limits: MissionLimits,
     *,
     objective: Objective = "admissible_error",
+    start: tuple[float, float] | None = None,
     a_range: tuple[float, float] = (0.2, 5.0),
     b_range: tuple[float, float] = (0.5, 20.0),
     deltas: Sequence[float] = (3.0,),
-    grid: int = 5,
     x_tc0_norm: float | None = None,
     rho: float | None = None,
+    planned_separation_m: float | None = None,
+    v_dmax: float | None = None,
     kappa1_max: float = 10.0,
     engine: Engine = "auto",
+    time_budget_s: float = 12.0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> TuningResult:
     r"""Search gains (a, b, delta) for the best certified coordination (module docstring).
 
@@ -80,92 +100,117 @@ def tune_gains(
         The network the certificates must cover.
     limits : MissionLimits
         Vehicle and planned limits for (21).
-    objective : {"admissible_error", "rate"}
+    objective : {"admissible_error", "separation", "rate"}
+    start : (float, float), optional
+        The mission's own (a, b), evaluated first: the result is never worse.
     a_range, b_range : (float, float)
-        Search intervals (log scale), 0 < lo < hi.
+        Search box (log scale), 0 < lo < hi; the pattern search stays inside it.
     deltas : sequence of float
         delta values allowed (m/s), > 0.
-    grid : int
-        Points per axis of the coarse grid (>= 2); the refinement uses 3 x 3 more.
     x_tc0_norm, rho : float, optional
-        The mission's ||x_TC(0)|| and path-following bound (needed for ``"rate"`` to mean
-        "guaranteed for this mission").
+        The mission's ||x_TC(0)|| and path-following bound (``"separation"`` needs both).
+    planned_separation_m, v_dmax : float, optional
+        The plan's certified separation (m) and largest planned speed (m/s), for
+        ``"separation"``.
     kappa1_max : float
         Cap of the certificates' bisection.
     engine : str
-        Engine of the final certificate (the search itself uses "lyapunov").
+        Engine of every certificate (default: the mission's, "auto").
+    time_budget_s : float
+        No new candidate is certified after this (s); the grid is always completed.
+    progress : callable, optional
+        progress(done, total) after each candidate (total is an estimate, >= done).
 
     Returns
     -------
     TuningResult
         With ``value = -inf`` and an invalid certificate if no candidate was certified.
     """
-    if objective not in ("admissible_error", "rate"):
-        raise ValueError(f"objective must be 'admissible_error' or 'rate', got {objective!r}")
+    t0 = time.perf_counter()
+    if objective not in ("admissible_error", "separation", "rate"):
+        raise ValueError(
+            f"objective must be admissible_error, separation or rate, got {objective!r}"
+        )
     for name, (lo, hi) in (("a_range", a_range), ("b_range", b_range)):
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
             raise ValueError(f"{name} must satisfy 0 < lo < hi, got {(lo, hi)}")
-    if int(grid) != grid or grid < 2:
-        raise ValueError(f"grid must be an integer >= 2, got {grid}")
     deltas = [float(d) for d in deltas]
     if not deltas or any(not (math.isfinite(d) and d > 0) for d in deltas):
         raise ValueError(f"deltas must be a non-empty list of values > 0 (m/s), got {deltas}")
+    separation = None
+    if objective == "separation":
+        if None in (x_tc0_norm, rho, planned_separation_m, v_dmax):
+            raise ValueError(
+                "objective 'separation' needs x_tc0_norm, rho, planned_separation_m and v_dmax"
+            )
+        assert planned_separation_m is not None and v_dmax is not None
+        separation = (planned_separation_m, v_dmax)
     lnorm = schedule.laplacian_norm
     v_top = float(limits.v_max.max())
     g_alphas = {d: alpha_gain(v_top, d) for d in deltas}
     history: list[tuple[float, float, float, float]] = []
-    cache: dict[tuple[float, float], FullStateCertificate] = {}
-
-    def certify(a: float, b: float, eng: Engine) -> FullStateCertificate:
-        key = (round(a, 12), round(b, 12))
-        if eng == "lyapunov" and key in cache:
-            return cache[key]
-        cert = certify_full_state(schedule, a, b, engine=eng, kappa1_max=kappa1_max, rate_tol=1e-2)
-        if eng == "lyapunov":
-            cache[key] = cert
-        return cert
+    certs: dict[tuple[float, float], FullStateCertificate] = {}
+    scores: dict[tuple[float, float], tuple[float, float]] = {}
+    expected = [1 + 9 + 8]
 
     def evaluate(a: float, b: float) -> tuple[float, float]:
-        cert = certify(a, b, "lyapunov")
+        key = (round(a, 12), round(b, 12))
+        if key in scores:
+            return scores[key]
+        cert = certify_full_state(
+            schedule, a, b, engine=engine, kappa1_max=kappa1_max, rate_tol=1e-2
+        )
+        certs[key] = cert
         best_val, best_delta = -math.inf, max(deltas)
         for d in sorted(deltas, reverse=True):  # ties go to the larger delta (smaller g_alpha)
-            val = _score(cert, objective, limits, a, b, lnorm, g_alphas[d], x_tc0_norm, rho)
+            val = _score(
+                cert, objective, limits, a, b, lnorm, g_alphas[d], x_tc0_norm, rho, separation
+            )
             if val > best_val:
                 best_val, best_delta = val, d
         history.append((a, b, best_delta, best_val if math.isfinite(best_val) else math.nan))
-        return best_val, best_delta
+        scores[key] = (best_val, best_delta)
+        if progress is not None:
+            expected[0] = max(expected[0], len(history) + 4)
+            progress(len(history), expected[0])
+        return scores[key]
 
-    a_grid = np.geomspace(*a_range, grid)
-    b_grid = np.geomspace(*b_range, grid)
-    best = (-math.inf, float(a_grid[0]), float(b_grid[0]), deltas[0])
-    for a in a_grid:
-        for b in b_grid:
+    best = (-math.inf, 0.0, 0.0, deltas[0])
+    if start is not None:
+        val, d = evaluate(*start)
+        best = (val, float(start[0]), float(start[1]), d)
+    for a in np.geomspace(*a_range, 3):
+        for b in np.geomspace(*b_range, 3):
             val, d = evaluate(float(a), float(b))
             if val > best[0]:
                 best = (val, float(a), float(b), d)
-    # one refinement: 3 x 3 around the best, half a coarse step apart (log scale)
-    sa = (math.log(a_range[1]) - math.log(a_range[0])) / (grid - 1) / 2.0
-    sb = (math.log(b_range[1]) - math.log(b_range[0])) / (grid - 1) / 2.0
-    a0, b0 = best[1], best[2]
-    for da in (-1, 0, 1):
-        for db in (-1, 0, 1):
-            if da == 0 and db == 0:
-                continue
-            a = float(np.clip(a0 * math.exp(da * sa), *a_range))
-            b = float(np.clip(b0 * math.exp(db * sb), *b_range))
+    step = 2.0
+    while step > 1.1 and time.perf_counter() - t0 < time_budget_s and math.isfinite(best[0]):
+        improved = False
+        for fa, fb in ((step, 1.0), (1.0 / step, 1.0), (1.0, step), (1.0, 1.0 / step)):
+            if time.perf_counter() - t0 >= time_budget_s:
+                break
+            a = float(np.clip(best[1] * fa, *a_range))
+            b = float(np.clip(best[2] * fb, *b_range))
             val, d = evaluate(a, b)
             if val > best[0]:
-                best = (val, a, b, d)
-    _, a_best, b_best, d_best = best
-    final = certify(a_best, b_best, engine)
+                best, improved = (val, a, b, d), True
+                break
+        if not improved:
+            step = math.sqrt(step)
+    value, a_best, b_best, d_best = best
+    if not math.isfinite(value):  # nothing certified: report the first candidate
+        a_best, b_best = history[0][0], history[0][1]
+    final = certs[(round(a_best, 12), round(b_best, 12))]
     g_alpha = g_alphas[d_best]
-    value = _score(final, objective, limits, a_best, b_best, lnorm, g_alpha, x_tc0_norm, rho)
     adm = admissible_error(
         final.kappa1 if final.valid else math.nan,
         final.kappa2 if final.valid else math.nan,
         limits, a=a_best, b=b_best, laplacian_norm=lnorm, g_alpha=g_alpha,
         x_tc0_norm=x_tc0_norm, rho=rho,
     )  # fmt: skip
+    if progress is not None:
+        progress(len(history), len(history))
     return TuningResult(
         a=a_best,
         b=b_best,

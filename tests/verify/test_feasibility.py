@@ -209,29 +209,52 @@ def _small_schedule() -> LaplacianSchedule:
     return LaplacianSchedule.from_adjacency([0.0, 0.6, 1.0], np.array([ring, np.zeros((4, 4))]))
 
 
-def test_tuning_finds_gains_at_least_as_good_as_any_it_tried() -> None:
+def test_tuning_strictly_improves_the_missions_own_gains_and_reports_the_best_it_tried() -> None:
     sched = _small_schedule()
+    own = (1.5, 3.6)
+    calls = []
     res = tune_gains(
-        sched, LIMITS, grid=3, a_range=(0.3, 3.0), b_range=(1.0, 10.0), deltas=(1.0, 3.0)
-    )
+        sched, LIMITS, start=own, a_range=(0.3, 3.0), b_range=(1.0, 10.0), deltas=(1.0, 3.0),
+        progress=lambda done, total: calls.append((done, total)),
+    )  # fmt: skip
     assert res.certificate.valid
     assert res.delta == 3.0  # a larger delta never hurts bound (21)
-    assert res.evaluated == 9 + 8
+    first = res.history[0]
+    assert tuple(first[:2]) == own
+    assert res.value > first[3]  # strictly better than the mission's own gains
     finite = res.history[np.isfinite(res.history[:, 3])]
-    assert finite.size and res.value >= finite[:, 3].max() * (1 - 1e-2)
-    # the reported bound is the one of the reported certificate
+    assert res.value == finite[:, 3].max()
+    # the reported certificate is the default engine's at the tuned gains
+    default = certify_full_state(sched, res.a, res.b, rate_tol=1e-2)
+    assert res.certificate.kappa1 == pytest.approx(default.kappa1)
     again = admissible_error(
         res.certificate.kappa1, res.certificate.kappa2, LIMITS, a=res.a, b=res.b,
         laplacian_norm=sched.laplacian_norm, g_alpha=alpha_gain(6.0, res.delta),
     )  # fmt: skip
     assert res.admissible.bound == pytest.approx(again.bound)
     assert res.to_dict()["tuned_a"] == res.a
+    assert calls and calls[-1][0] == calls[-1][1] == res.evaluated  # progress reached the end
+    assert all(done <= total for done, total in calls)
+
+
+def test_tuning_for_separation_maximises_the_guaranteed_separation() -> None:
+    sched = _small_schedule()
+    kw = dict(x_tc0_norm=0.5, rho=0.1, planned_separation_m=30.0, v_dmax=5.0)
+    res = tune_gains(sched, LIMITS, objective="separation", start=(1.5, 3.6), **kw)
+    sep = guaranteed_separation(
+        30.0, kappa1=res.certificate.kappa1, kappa2=res.certificate.kappa2, x_tc0_norm=0.5,
+        rho=0.1, v_dmax=5.0, g_alpha=alpha_gain(6.0, res.delta),
+    )  # fmt: skip
+    assert res.value == pytest.approx(sep.guaranteed_m)
+    assert res.value > res.history[0, 3]
+    with pytest.raises(ValueError, match="separation"):
+        tune_gains(sched, LIMITS, objective="separation")
 
 
 def test_tuning_for_rate_respects_the_mission() -> None:
     sched = _small_schedule()
     res = tune_gains(
-        sched, LIMITS, objective="rate", grid=3, a_range=(0.3, 3.0), b_range=(1.0, 10.0),
+        sched, LIMITS, objective="rate", a_range=(0.3, 3.0), b_range=(1.0, 10.0),
         x_tc0_norm=1e-3, rho=1e-3, deltas=(1.0, 3.0),
     )  # fmt: skip
     assert res.certificate.valid and res.admissible.meets

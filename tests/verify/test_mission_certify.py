@@ -126,3 +126,27 @@ def test_declared_tracking_bound_is_rho_unless_rho_is_given(tmp_path, cli) -> No
     assert "following.tracking_bound_m" in r.stderr and "'b'" in r.stderr
     r, doc = certify("{type: ideal, tracking_bound_m: -1}")
     assert r.exit_code == 2 and "tracking_bound_m" in r.stderr
+
+
+def test_tune_writes_gains_that_improve_the_objective_and_a_valid_tuned_mission(
+    tmp_path, cli
+) -> None:
+    import yaml
+
+    from mission.loader import load_mission
+
+    mission = tmp_path / "hop.yaml"
+    mission.write_text(HOP.replace("name: hop", "name: hop\ncoordination: {initial_gamma: {a: 0.3}}"))
+    r = cli("certify", mission, "-o", tmp_path / "run", "--tune", "--apply")
+    assert r.exit_code in (0, 3), r.stdout + r.stderr
+    doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
+    assert doc["tuned_objective"] == "separation"  # rho = 0: ideal following (the default)
+    assert doc["tuned_value"] > doc["tuned_own_value"]
+    fragment = yaml.safe_load((tmp_path / "run" / "tuned.yaml").read_text())
+    assert fragment["coordination"]["a"] == doc["tuned_a"]
+    assert fragment["coordination"]["b"] == doc["tuned_b"]
+    tuned = load_mission(tmp_path / "run" / "mission_tuned.yaml")
+    assert (tuned.coordination.a, tuned.coordination.b) == (doc["tuned_a"], doc["tuned_b"])
+    assert tuned.coordination.initial_gamma == {"a": 0.3}  # the rest of the mission is kept
+    r = cli("certify", mission, "-o", tmp_path / "run2", "--apply")
+    assert r.exit_code == 2 and "--apply needs --tune" in r.stderr
