@@ -43,13 +43,14 @@ from mission.translate import (
     offset_schedule_arrays,
 )
 from planner.trajectory import Trajectory
-from verify.certificate import Closure
+from verify.certificate import Closure, LaplacianSchedule
 
 __all__ = [
     "TABLE_COLUMNS",
     "CertifyOutcome",
     "certify_mission",
     "display_row",
+    "flown_link_classes",
     "held_to_window",
     "nominal_schedule",
     "resolve_rho",
@@ -79,6 +80,47 @@ def nominal_schedule(
     positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
     adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
     return times, adjacency
+
+
+def flown_link_classes(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    range_m: float,
+    error_m: float,
+    window_s: float,
+    dt_s: float = SAMPLE_DT_S,
+) -> dict[str, Any]:
+    r"""Which planned range links the flown fleet keeps, loses or may gain (a diagnostic).
+
+    Against the plan at the fleet's mean virtual time tau = mean_i gamma_i, vehicle i is
+    at most eps = rho + v_d,max sup||xi|| away (||e_x,i|| <= ||x_PF|| <= rho, and
+    |gamma_i - tau| <= ||Q^T xi|| = ||xi|| moves it along its path at <= v_d,max), with
+    sup||xi|| <= kappa1 ||x_TC(0)|| + kappa2 g_alpha rho from the full-state certificate.
+    A link of planned distance d is then guaranteed if d + 2 eps <= R, absent if
+    d - 2 eps > R, possible otherwise. This classifies the flown network; the certificate
+    itself still covers the planned schedule only (no certificate over the family yet).
+    Returns flat certificate.json keys ``flown_*``, incl. the QoS mu (17) of the
+    guaranteed links alone.
+    """
+    horizon = max(tr.duration for tr in trajectories)
+    times = np.arange(0.0, horizon + 0.5 * dt_s, dt_s)
+    pos = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)  # (K, n, 3)
+    dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)
+    off = ~np.eye(len(trajectories), dtype=bool)[None]
+    planned = (dist <= range_m) & off
+    sure = (dist + 2.0 * error_m <= range_m) & off
+    maybe = (np.abs(dist - range_m) < 2.0 * error_m) & off
+    sched = LaplacianSchedule.from_samples(times, sure.astype(float), closure="terminal")
+    mu_sure = mu_exact(sched.switch_times, sched.laplacians, window_s, extension="hold").mu
+    return {
+        "flown_position_error_m": error_m,
+        "flown_links_planned": int(planned.sum() // 2),
+        "flown_links_guaranteed": int(sure.sum() // 2),
+        "flown_links_possible": int(maybe.sum() // 2),
+        "flown_guaranteed_qos_mu": float(mu_sure),
+        "flown_covers": "this schedule only (the links of the planned positions); flown links "
+        "classified, not certified",
+    }
 
 
 def resolve_rho(m: Mission, rho: float | None) -> tuple[float | None, str]:
@@ -494,6 +536,13 @@ def _certify_mission(
     _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
     doc["table"] = table
     doc["certified"], doc["not_certified_because"] = verdict(table, rho)
+    if m.network.type == "range" and rho is not None and full.valid:
+        xi_sup = full.kappa1 * x0 + full.kappa2 * g_alpha * rho
+        doc.update(
+            flown_link_classes(
+                m, trajectories, float(m.network.range_m), rho + v_dmax * xi_sup, window
+            )
+        )
 
     if tune:
         from verify.tuning import tune_gains

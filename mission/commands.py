@@ -410,6 +410,15 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
                 f" (sqrt2 rho)); a positive one needs a planned separation above "
                 f"{r['required_clearance_m']:.4g} m"
             )
+    if "flown_links_planned" in doc:
+        notes.append(
+            f"flown range network (position error <= {doc['flown_position_error_m']:.3g} m per "
+            f"vehicle from the certified errors): of {doc['flown_links_planned']} planned link-"
+            f"samples {doc['flown_links_guaranteed']} are guaranteed, "
+            f"{doc['flown_links_possible']} may differ; the guaranteed links alone have "
+            f"mu = {doc['flown_guaranteed_qos_mu']:.4g}. covers: this schedule only (the flown "
+            "links are classified, not certified)"
+        )
     if doc["rho"] is None:
         notes.append(
             "no guaranteed separation: give --rho or declare following.tracking_bound_m, the "
