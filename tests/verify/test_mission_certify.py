@@ -136,7 +136,9 @@ def test_tune_writes_gains_that_improve_the_objective_and_a_valid_tuned_mission(
     from mission.loader import load_mission
 
     mission = tmp_path / "hop.yaml"
-    mission.write_text(HOP.replace("name: hop", "name: hop\ncoordination: {initial_gamma: {a: 0.3}}"))
+    mission.write_text(
+        HOP.replace("name: hop", "name: hop\ncoordination: {initial_gamma: {a: 0.3}}")
+    )
     r = cli("certify", mission, "-o", tmp_path / "run", "--tune", "--apply")
     assert r.exit_code in (0, 3), r.stdout + r.stderr
     doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
