@@ -54,6 +54,8 @@ __all__ = [
     "held_to_window",
     "nominal_schedule",
     "resolve_rho",
+    "tuned_fragment",
+    "tuned_mission_text",
     "verdict",
 ]
 
@@ -80,6 +82,43 @@ def nominal_schedule(
     positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
     adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
     return times, adjacency
+
+
+def tuned_fragment(doc: dict[str, Any]) -> str:
+    """tuned.yaml: the tuned gains as a coordination section to paste into the mission."""
+    import yaml
+
+    from mission.summary import format_value
+
+    own = doc.get("tuned_own_value")
+    head = (
+        f"# fleetsync certify --tune: gains that maximise the {doc['tuned_objective']} "
+        f"({format_value(doc['tuned_value'])}; the mission's own gains: {format_value(own)}),\n"
+        "# each scored with the certificate the mission is certified with (default engine).\n"
+    )
+    body = {"coordination": {"a": float(doc["tuned_a"]), "b": float(doc["tuned_b"]),
+                             "delta": float(doc["tuned_delta_m_per_s"])}}  # fmt: skip
+    return head + yaml.safe_dump(body, sort_keys=False)
+
+
+def tuned_mission_text(text: str, name: str, doc: dict[str, Any]) -> str:
+    """The mission YAML ``text`` with the tuned gains (--apply), validated like any mission.
+
+    Raises BadInput (via :func:`mission.loader.mission_from_text`) if it does not validate.
+    """
+    import yaml
+
+    from mission.loader import mission_from_text
+
+    data = yaml.safe_load(text)
+    coordination = dict(data.get("coordination") or {})
+    coordination.update(a=float(doc["tuned_a"]), b=float(doc["tuned_b"]),
+                        delta=float(doc["tuned_delta_m_per_s"]))  # fmt: skip
+    data["coordination"] = coordination
+    out = f"# {name} with the gains of tuned.yaml (fleetsync certify --tune --apply)\n"
+    out += yaml.safe_dump(data, sort_keys=False)
+    mission_from_text(out, source="mission_tuned.yaml")
+    return out
 
 
 def flown_link_classes(

@@ -463,36 +463,6 @@ def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
     )  # fmt: skip
 
 
-def tuned_fragment(doc: dict[str, Any]) -> str:
-    """tuned.yaml: the tuned gains as a coordination section to paste into the mission."""
-    own = doc.get("tuned_own_value")
-    head = (
-        f"# fleetsync certify --tune: gains that maximise the {doc['tuned_objective']} "
-        f"({format_value(doc['tuned_value'])}; the mission's own gains: {format_value(own)}),\n"
-        f"# each scored with the certificate the mission is certified with (default engine).\n"
-    )
-    body = {"coordination": {"a": float(doc["tuned_a"]), "b": float(doc["tuned_b"]),
-                             "delta": float(doc["tuned_delta_m_per_s"])}}  # fmt: skip
-    return head + yaml.safe_dump(body, sort_keys=False)
-
-
-def write_tuned_mission(run: RunFolder, mission_path: Path, doc: dict[str, Any]) -> Path:
-    """A copy of the mission with the tuned gains, validated like any mission (--apply)."""
-    from mission.loader import mission_from_text
-
-    data = yaml.safe_load(mission_path.read_text())
-    coordination = dict(data.get("coordination") or {})
-    coordination.update(a=float(doc["tuned_a"]), b=float(doc["tuned_b"]),
-                        delta=float(doc["tuned_delta_m_per_s"]))  # fmt: skip
-    data["coordination"] = coordination
-    text = (
-        f"# {mission_path.name} with the gains of tuned.yaml (fleetsync certify --tune --apply)\n"
-    )
-    text += yaml.safe_dump(data, sort_keys=False)
-    mission_from_text(text, source="mission_tuned.yaml")  # raises BadInput if it does not validate
-    return run.write_text("mission_tuned.yaml", text)
-
-
 def command_certify(
     mission_path: Path,
     out: Path | None,
@@ -524,10 +494,13 @@ def command_certify(
     write_certificate(run, m, cert)
     console.print(f"wrote {run.path}/certificate.json")
     if tune:
+        from mission.certify import tuned_fragment, tuned_mission_text
+
         run.write_text("tuned.yaml", tuned_fragment(cert.document))
         console.print(f"wrote {run.path}/tuned.yaml")
         if apply:
-            console.print(f"wrote {write_tuned_mission(run, mission_path, cert.document)}")
+            text = tuned_mission_text(mission_path.read_text(), mission_path.name, cert.document)
+            console.print(f"wrote {run.write_text('mission_tuned.yaml', text)}")
     if not cert.document["certified"]:
         # exit 3 (mission/certify.py): the files are written, the mission is not promised
         raise NotCertified(
