@@ -12,7 +12,7 @@ really are, so the certificate covers the nominal schedule only, and says so). O
 - (21) in the user's terms: the initial gamma offset (s, and m along the path at v_d,max)
   it tolerates beside the mission's own; when it fails, the binding limit and what would
   restore it (gains, lower planning limits, smaller initial errors; :func:`verdict`);
-- optionally, gains (a, b, delta) tuned for the largest admissible error.
+- optionally, gains (a, b, delta) tuned for what the mission needs (``--tune``).
 
 Exit codes of ``fleetsync certify`` (mission/commands.py), after certificate.json is written:
 
@@ -28,9 +28,9 @@ Exit codes of ``fleetsync certify`` (mission/commands.py), after certificate.jso
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -43,15 +43,18 @@ from mission.translate import (
     offset_schedule_arrays,
 )
 from planner.trajectory import Trajectory
-from verify.certificate import Closure
+from verify.certificate import Closure, LaplacianSchedule
 
 __all__ = [
     "TABLE_COLUMNS",
     "CertifyOutcome",
     "certify_mission",
     "display_row",
+    "flown_link_classes",
     "held_to_window",
     "nominal_schedule",
+    "tuned_fragment",
+    "tuned_mission_text",
     "verdict",
 ]
 
@@ -78,6 +81,84 @@ def nominal_schedule(
     positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
     adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
     return times, adjacency
+
+
+def tuned_fragment(doc: dict[str, Any]) -> str:
+    """tuned.yaml: the tuned gains as a coordination section to paste into the mission."""
+    import yaml
+
+    from mission.summary import format_value
+
+    own = doc.get("tuned_own_value")
+    head = (
+        f"# fleetsync certify --tune: gains that maximise the {doc['tuned_objective']} "
+        f"({format_value(doc['tuned_value'])}; the mission's own gains: {format_value(own)}),\n"
+        "# each scored with the certificate the mission is certified with (default engine).\n"
+    )
+    body = {"coordination": {"a": float(doc["tuned_a"]), "b": float(doc["tuned_b"]),
+                             "delta": float(doc["tuned_delta_m_per_s"])}}  # fmt: skip
+    return head + yaml.safe_dump(body, sort_keys=False)
+
+
+def tuned_mission_text(text: str, name: str, doc: dict[str, Any]) -> str:
+    """The mission YAML ``text`` with the tuned gains (--apply), validated like any mission.
+
+    Raises BadInput (via :func:`mission.loader.mission_from_text`) if it does not validate.
+    """
+    import yaml
+
+    from mission.loader import mission_from_text
+
+    data = yaml.safe_load(text)
+    coordination = dict(data.get("coordination") or {})
+    coordination.update(a=float(doc["tuned_a"]), b=float(doc["tuned_b"]),
+                        delta=float(doc["tuned_delta_m_per_s"]))  # fmt: skip
+    data["coordination"] = coordination
+    out = f"# {name} with the gains of tuned.yaml (fleetsync certify --tune --apply)\n"
+    out += yaml.safe_dump(data, sort_keys=False)
+    mission_from_text(out, source="mission_tuned.yaml")
+    return out
+
+
+def flown_link_classes(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    range_m: float,
+    error_m: float,
+    window_s: float,
+    dt_s: float = SAMPLE_DT_S,
+) -> dict[str, Any]:
+    r"""Which planned range links the flown fleet keeps, loses or may gain (a diagnostic).
+
+    Against the plan at the fleet's mean virtual time tau = mean_i gamma_i, vehicle i is
+    at most eps = rho + v_d,max sup||xi|| away (||e_x,i|| <= ||x_PF|| <= rho, and
+    |gamma_i - tau| <= ||Q^T xi|| = ||xi|| moves it along its path at <= v_d,max), with
+    sup||xi|| <= kappa1 ||x_TC(0)|| + kappa2 g_alpha rho from the full-state certificate.
+    A link of planned distance d is then guaranteed if d + 2 eps <= R, absent if
+    d - 2 eps > R, possible otherwise. This classifies the flown network; the certificate
+    itself still covers the planned schedule only (no certificate over the family yet).
+    Returns flat certificate.json keys ``flown_*``, incl. the QoS mu (17) of the
+    guaranteed links alone.
+    """
+    horizon = max(tr.duration for tr in trajectories)
+    times = np.arange(0.0, horizon + 0.5 * dt_s, dt_s)
+    pos = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)  # (K, n, 3)
+    dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)
+    off = ~np.eye(len(trajectories), dtype=bool)[None]
+    planned = (dist <= range_m) & off
+    sure = (dist + 2.0 * error_m <= range_m) & off
+    maybe = (np.abs(dist - range_m) < 2.0 * error_m) & off
+    sched = LaplacianSchedule.from_samples(times, sure.astype(float), closure="terminal")
+    mu_sure = mu_exact(sched.switch_times, sched.laplacians, window_s, extension="hold").mu
+    return {
+        "flown_position_error_m": error_m,
+        "flown_links_planned": int(planned.sum() // 2),
+        "flown_links_guaranteed": int(sure.sum() // 2),
+        "flown_links_possible": int(maybe.sum() // 2),
+        "flown_guaranteed_qos_mu": float(mu_sure),
+        "flown_covers": "this schedule only (the links of the planned positions); flown links "
+        "classified, not certified",
+    }
 
 
 def held_to_window(
@@ -301,6 +382,7 @@ def certify_mission(
     rho: float | None = None,
     rho_source: str | None = None,
     tune: bool = False,
+    progress: Callable[[str], None] | None = None,
 ) -> CertifyOutcome:
     """Certify the coordination of a planned mission (module docstring).
 
@@ -320,7 +402,11 @@ def certify_mission(
         Where a given ``rho`` came from (a key of :data:`mission.safety.RHO_SOURCES`, e.g.
         "measured"); "--rho" when ``rho`` is given without it.
     tune : bool
-        Also search gains for the largest admissible error.
+        Also search a, b, delta (:func:`verify.tuning.tune_gains`, default engine) for what
+        the mission needs: the largest guaranteed separation when rho is known, else the
+        largest admissible error (21); the mission's own gains are the starting point.
+    progress : callable, optional
+        progress(text) while tuning.
     """
     from threadpoolctl import threadpool_limits
 
@@ -336,6 +422,7 @@ def certify_mission(
             rho=rho,
             rho_source=rho_source,
             tune=tune,
+            progress=progress,
         )
 
 
@@ -347,6 +434,7 @@ def _certify_mission(
     rho: float | None,
     rho_source: str | None,
     tune: bool,
+    progress: Callable[[str], None] | None,
 ) -> CertifyOutcome:
     from mission.safety import declared_tracking_bound
     from verify.certificate import LaplacianSchedule
@@ -475,10 +563,31 @@ def _certify_mission(
     _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
     doc["table"] = table
     doc["certified"], doc["not_certified_because"] = verdict(table, rho)
+    if m.network.type == "range" and rho is not None and full.valid:
+        xi_sup = full.kappa1 * x0 + full.kappa2 * g_alpha * rho
+        doc.update(
+            flown_link_classes(
+                m, trajectories, float(m.network.range_m), rho + v_dmax * xi_sup, window
+            )
+        )
 
     if tune:
         from verify.tuning import tune_gains
 
-        tuned = tune_gains(schedule, limits, x_tc0_norm=x0, rho=rho)
+        objective: Literal["admissible_error", "separation"] = (
+            "admissible_error" if rho is None else "separation"
+        )
+
+        def step(done: int, total: int) -> None:
+            if progress is not None:
+                progress(f"tuning a, b, delta for the {objective.replace('_', ' ')}: "
+                         f"candidate {done} of ~{total} (default engine)")  # fmt: skip
+
+        tuned = tune_gains(
+            schedule, limits, objective=objective, start=(c.a, c.b),
+            deltas=(c.delta, 2.0 * c.delta, 4.0 * c.delta), x_tc0_norm=x0, rho=rho,
+            planned_separation_m=planned_separation_m, v_dmax=v_dmax, progress=step,
+        )  # fmt: skip
         doc.update(tuned.to_dict())
+        doc["tuned_own_value"] = _json_num(float(tuned.history[0, 3]))
     return CertifyOutcome(doc, table, times, estimate)

@@ -592,6 +592,15 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
                 f" (sqrt2 rho)); a positive one needs a planned separation above "
                 f"{r['required_clearance_m']:.4g} m"
             )
+    if "flown_links_planned" in doc:
+        notes.append(
+            f"flown range network (position error <= {doc['flown_position_error_m']:.3g} m per "
+            f"vehicle from the certified errors): of {doc['flown_links_planned']} planned link-"
+            f"samples {doc['flown_links_guaranteed']} are guaranteed, "
+            f"{doc['flown_links_possible']} may differ; the guaranteed links alone have "
+            f"mu = {doc['flown_guaranteed_qos_mu']:.4g}. covers: this schedule only (the flown "
+            "links are classified, not certified)"
+        )
     if doc["rho"] is None:
         notes.append(
             "no guaranteed separation: give --rho or declare following.tracking_bound_m, the "
@@ -680,14 +689,19 @@ def command_certify(
     console: Console,
     *,
     plan_file: Path | None = None,
+    apply: bool = False,
 ) -> None:
     """``fleetsync certify``: QoS, the three certificates, (21), separation; certificate.json.
 
     Uses the folder's plan when its inputs did not change (or ``--plan``); measures rho in a
     simulation when neither ``--rho``, ``following.tracking_bound_m`` nor ideal following
-    gives it. Exit 3 when the mission is not certified (mission/certify.py).
+    gives it. With ``tune``: tuned.yaml (the gains as a coordination section); with ``apply``
+    also mission_tuned.yaml, the mission with those gains (validated). Exit 3 when the
+    mission is not certified (mission/certify.py).
     """
     _check_rho(rho)
+    if apply and not tune:
+        raise BadInput("--apply needs --tune (it applies the tuned gains)")
     m, run, stages = open_run(target, out, force, console, plan_file=plan_file)
     job = _mission_run(m, run, stages, rho=rho, tune=tune)
     job.refuse_stale(["plan", "certify"])
@@ -698,6 +712,15 @@ def command_certify(
     show_plan(console, run, planned, m)
     doc = show_certificate(console, run, certified)
     console.print(f"wrote {run.path}/certificate.json")
+    if tune:
+        from mission.certify import tuned_fragment, tuned_mission_text
+
+        run.write_text("tuned.yaml", tuned_fragment(doc))
+        console.print(f"wrote {run.path}/tuned.yaml")
+        if apply:
+            source = _mission_file(target)
+            text = tuned_mission_text(source.read_text(), source.name, doc)
+            console.print(f"wrote {run.write_text('mission_tuned.yaml', text)}")
     raise_if_not_certified(doc)
 
 

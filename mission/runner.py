@@ -237,11 +237,11 @@ class MissionRun:
 
         planned = outcome.certificate.to_dict()["min_separation_lower_m"]
         status = "searching gains and certifying" if tune else "certifying coordination"
-        with self._stage("certify", f"{status} (cvxpy + Clarabel)"):
+        with self._stage("certify", f"{status} (Clarabel)") as note:
             return certify_mission(m, list(outcome.plan.trajectories),
                                    planned_separation_m=planned, rho=rho,
                                    rho_source=source if rho is not None else None,
-                                   tune=tune)  # fmt: skip
+                                   tune=tune, progress=note)  # fmt: skip
 
     def plan_and_certify(
         self, write_plan: Callable[[Any], None], write_certificate: Callable[[Any], None]
