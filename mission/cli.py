@@ -1,7 +1,7 @@
 """The ``fleetsync`` command line: parses arguments and calls library functions, nothing else.
 
 Exit codes: 0 ok, 2 bad input, 3 infeasible or not certified, 1 internal error. Heavy
-libraries (casadi, cvxpy, viser) are imported inside the commands, so ``--help`` is instant.
+libraries (casadi, clarabel, viser) are imported inside the commands, so ``--help`` is instant.
 """
 
 from __future__ import annotations

@@ -522,7 +522,7 @@ class FullStateCertificate:
         between knots, jumping down at knots (exact, from the transition matrices); "pwl":
         W(t) piecewise linear, LMI at both ends of every interval (docs/math.md).
     engine : str
-        "sdp" (cvxpy + Clarabel), "lyapunov" (transition-matrix Lyapunov equations), or
+        "sdp" (Clarabel), "lyapunov" (transition-matrix Lyapunov equations), or
         "mixed" (per block).
     knot_times : ndarray, shape (K+1,)
     w_knots : ndarray, shape (K+1, 2n-1, 2n-1)

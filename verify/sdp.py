@@ -16,15 +16,20 @@ V(t) <= e^{-2 lambda t} V(0) with no interpolation error at all. With G_k = 0 th
 the rate lambda; with lambda = 0 and G_k = int_0^{h_k} e^{A^T s} e^{A s} ds it proves
 P' + A^T P + P A = -I between knots (the form of (28)). Engines: :func:`sampled_lyapunov`
 (the periodic discrete Lyapunov equation over the transition matrices, numpy) and
-:class:`SampledSDP` (cvxpy + Clarabel).
+:class:`SampledSDP` (an SDP solved by Clarabel).
 
 **pwl** (docs/math.md): W(t) continuous and affine on each interval; the LMI
 W' + A^T W + W A + 2 lambda W <= -M is affine in t there, so it holds on the whole interval
 iff it holds at both ends: :class:`PwlSDP`, and the gain LMI :class:`PwlGainSDP`.
 
-The SDP classes are built once and are DPP in the rate (cvxpy compiles them once; a
-bisection only changes parameter values). The constants kappa1, kappa2 of a certificate
-are computed by the independent re-check, :mod:`verify.recheck`.
+The SDP classes are built once per block and handed to Clarabel in its own conic form by
+:class:`ChainedLMIs`: every LMI is a sum of linear maps of the matrix variables in scaled
+half-vectorised coordinates, and the rate only rescales stored entries, so a bisection step
+is one Clarabel solve. Performance note: written in cvxpy the same problems are DPP and
+compile once per block, but that compilation (0.1-0.3 s for each of the ~15 block problems
+of swap8) was most of the certify stage; the tests build every problem in cvxpy as well and
+check that both give the same optimum (``tests/verify/test_sdp.py``). The constants kappa1,
+kappa2 of a certificate are computed by the independent re-check, :mod:`verify.recheck`.
 """
 
 from __future__ import annotations

@@ -25,8 +25,8 @@ Structure used (all exact):
   at switching times only (no interpolation error); "pwl" is the piecewise-linear form of
   docs/math.md;
 - the rate bisection runs first on the transition-matrix (Lyapunov-equation) certificate,
-  which is cheap and valid, and the SDP (cvxpy + Clarabel, DPP in the rate: compiled once)
-  only tightens it, on blocks small enough for it to pay.
+  which is cheap and valid, and the SDP (Clarabel, assembled once per block by
+  verify.sdp.ChainedLMIs) only tightens it, on blocks small enough for it to pay.
 
 The result is always re-checked in the original coordinates by :mod:`verify.recheck`; its
 constants are the ones reported.
@@ -755,7 +755,7 @@ def certify_full_state(
     form : {"sampled", "pwl"}
         Decay certificate form (see :mod:`verify.sdp`).
     engine : {"auto", "sdp", "lyapunov"}
-        "lyapunov": transition-matrix Lyapunov equations only (sampled form); "sdp": cvxpy +
+        "lyapunov": transition-matrix Lyapunov equations only (sampled form); "sdp":
         Clarabel on every block, bracketed by the Lyapunov certificate; "auto": the SDP on
         blocks whose SDP size (:func:`verify.sdp.sdp_size`) is at most ``sdp_max_size``.
     rate : float, optional

@@ -15,7 +15,7 @@ E_k = e^{F_k h_k}, G_k = int_0^{h_k} e^{F_k s} e^{F_k s} ds, P following the Lya
 P' + F P + P F = -c3 I between knots (exact); "pwl" P affine between knots, (28) at both
 ends (docs/math.md). Engines: the periodic Lyapunov equation over the transition matrices
 ("lyapunov", any size) and the SDP minimising max_k lambda_max(P_k) with c3 = 1 ("sdp",
-cvxpy + Clarabel). P is block diagonal along the invariant subspaces of the Laplacians
+Clarabel, :class:`verify.sdp.SampledSDP`). P is block diagonal along the invariant subspaces of the Laplacians
 (:func:`verify.sdp_full.invariant_blocks`).
 
 The constants c1, c2, c3 used are those recomputed by :func:`verify.recheck.recheck_reduced`.
