@@ -1,8 +1,9 @@
-"""Planner benchmark: one JSON line per case (swap8, and rings of N vehicles).
+"""Planner benchmark: one JSON line per case (swap8, rings, and the hard cases users fly).
 
     python bench/plan.py                 # swap8, ring8, ring16, ring32, ring64
+    python bench/plan.py --hard          # circle-antipodal 16-128 (planar, 3-D), show25, clutter12
     python bench/plan.py --quick         # swap8 and ring8 (CI smoke)
-    python bench/plan.py --cases ring16  # chosen cases
+    python bench/plan.py --cases ring16 circle-antipodal64-3d show25   # chosen cases
     python bench/plan.py --repeat 3      # each case three times (the machine is shared)
 
 Cases (planner.scenarios): swap8 of the paper as examples/swap8.yaml states it (a test keeps
@@ -13,7 +14,12 @@ a_d,max = 5 m/s^2) and objective, t* = 8.8 s * 2N / 20. Every line prints its se
 NLP build and IPOPT solve time (s, summed over the lazy rounds), the planner's wall time, IPOPT
 iterations, constraint rows and variables of the last round, lazy rounds, pairs with clearance
 rows, the certification time of verify.plan_check.certify_plan (s) and its verdict and
-tightness (certified minimum separation / E). Figures only: nothing is asserted.
+tightness (certified minimum separation / E). The hard cases (planner.scenarios:
+circle-antipodalN[-3d], show25, clutter12) and ring64 print their goal beside the figures
+(``goal_s``, plan + certify wall time) and ``goal_met`` (certified and within the goal).
+``total_cpu_s`` is the process's CPU time for the same span: on a machine shared with other
+jobs it moves much less than the wall time (IPOPT and MUMPS run in this process, one BLAS
+thread). Figures only: nothing is asserted.
 
 OpenBLAS threads are set to 1 unless OPENBLAS_NUM_THREADS is set: on this 2-core machine
 shared with other jobs, the threaded BLAS inside MUMPS spent most of its time spinning.
@@ -35,11 +41,33 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from planner import PlanningProblem, plan  # noqa: E402
-from planner.scenarios import certify_arguments, ring_problem, swap8_problem  # noqa: E402
+from planner.scenarios import (  # noqa: E402
+    certify_arguments,
+    circle_antipodal_problem,
+    cluttered_problem,
+    ring_problem,
+    show_transition_problem,
+    swap8_problem,
+)
 from verify.plan_check import certify_plan  # noqa: E402
 
 ALL_CASES = ("swap8", "ring8", "ring16", "ring32", "ring64")
 QUICK_CASES = ("swap8", "ring8")
+HARD_CASES = (
+    *(f"circle-antipodal{n}" for n in (16, 32, 64, 128)),
+    *(f"circle-antipodal{n}-3d" for n in (16, 32, 64, 128)),
+    "show25",
+    "clutter12",
+)
+# plan + certify wall time to reach on the 2-core machine, s (issue 17)
+GOALS_S = {
+    "ring64": 10.0,
+    "circle-antipodal64": 30.0,
+    "circle-antipodal64-3d": 30.0,
+    "circle-antipodal128": 120.0,
+    "circle-antipodal128-3d": 120.0,
+    "show25": 3.0,
+}
 
 
 def problem_for(case: str) -> PlanningProblem:
@@ -50,7 +78,19 @@ def problem_for(case: str) -> PlanningProblem:
         return swap8_problem(planar=False)
     if case.startswith("ring") and case[4:].isdigit():
         return ring_problem(int(case[4:]))
-    raise SystemExit(f"unknown case {case!r} (swap8, swap8_3d or ringN)")
+    if case.startswith("circle-antipodal"):
+        rest = case[len("circle-antipodal") :]
+        planar = not rest.endswith("-3d")
+        count = rest.removesuffix("-3d")
+        if count.isdigit():
+            return circle_antipodal_problem(int(count), planar=planar)
+    if case == "show25":
+        return show_transition_problem()
+    if case == "clutter12":
+        return cluttered_problem()
+    raise SystemExit(
+        f"unknown case {case!r} (swap8, swap8_3d, ringN, circle-antipodalN[-3d], show25, clutter12)"
+    )
 
 
 def settings_of(problem: PlanningProblem) -> dict:
@@ -72,11 +112,11 @@ def settings_of(problem: PlanningProblem) -> dict:
 
 def run_case(case: str, problem: PlanningProblem) -> dict:
     """Plan, certify, and collect the figures of one case."""
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     result = plan(problem)
     t1 = time.perf_counter()
     cert = certify_plan(list(result.trajectories), **certify_arguments(problem))
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     s = result.stats
     closest = cert.min_separation
     return {
@@ -88,6 +128,7 @@ def run_case(case: str, problem: PlanningProblem) -> dict:
         "plan_time_s": round(t1 - t0, 4),
         "certify_time_s": round(t2 - t1, 4),
         "total_time_s": round(t2 - t0, 4),
+        "total_cpu_s": round(c2 - c0, 4),
         "ipopt_iterations": s.iterations,
         "n_constraints": s.n_constraints,
         "n_variables": s.n_variables,
@@ -98,6 +139,10 @@ def run_case(case: str, problem: PlanningProblem) -> dict:
         "feasible": bool(cert.feasible),
         "tightness": round(float(cert.tightness), 5),
         "min_separation_lower_m": None if closest is None else round(float(closest.lower), 6),
+        "goal_s": GOALS_S.get(case),
+        "goal_met": None
+        if case not in GOALS_S
+        else bool(cert.feasible and t2 - t0 < GOALS_S[case]),
         "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
 
@@ -105,10 +150,11 @@ def run_case(case: str, problem: PlanningProblem) -> dict:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="only swap8 and ring8")
+    parser.add_argument("--hard", action="store_true", help="the hard cases (module docstring)")
     parser.add_argument("--cases", nargs="*", help="e.g. swap8 ring16 (also swap8_3d)")
     parser.add_argument("--repeat", type=int, default=1, help="runs per case")
     args = parser.parse_args(argv)
-    cases = args.cases or (QUICK_CASES if args.quick else ALL_CASES)
+    cases = args.cases or (QUICK_CASES if args.quick else HARD_CASES if args.hard else ALL_CASES)
     for case in cases:
         problem = problem_for(case)
         for k in range(max(args.repeat, 1)):

@@ -36,14 +36,38 @@ FloatArray = NDArray[np.float64]
 
 
 def initial_t_final(problem: PlanningProblem) -> float:
-    """t* to start from: the fixed one, or a pace of ~75 % of v_d,max within the bounds, s."""
+    r"""t* to start from: the fixed one, or a generous pace the guess itself can fly, s.
+
+    The pace is :math:`t \ge 1.2 L / (0.75 v_{d,\max})` and :math:`2 \sqrt{L / a_{d,\max}}`
+    from the straight lines. Boundary conditions and detours change the guess's speed
+    profile: from rest to rest it peaks near twice its mean speed, and on show25 that pace
+    left the guess at 2.87 of 3 m/s and 2.96 of 3 m/s^2. A first round held at such a t*
+    (module docstring of planner.solve) has no room for the detours the clearance needs
+    and was spent proving that (185 IPOPT iterations, 350 in all; 84 with the room). The
+    certified peaks of the guess are therefore measured and t* stretched until they are
+    within 95 % of the limits (speed scales as 1/t and acceleration as 1/t^2 where the
+    boundary conditions are zero, so two passes settle it).
+    """
+    from planner.extrema import dynamics_bounds
+
     p = problem
     if p.t_final is not None:
         return float(p.t_final)
     length = np.linalg.norm(p.goals - p.starts, axis=1)
     need = np.maximum(1.2 * length / (0.75 * p.v_max), 2.0 * np.sqrt(length / p.a_max))
     lo, hi = p.t_final_bounds
-    return float(np.clip(np.max(need - p.arrival_offsets), lo, hi))
+    t = float(np.clip(np.max(need - p.arrival_offsets), lo, hi))
+    for _ in range(2):
+        durations = t + p.arrival_offsets
+        peaks = dynamics_bounds(initial_guess(p, t), durations, 1e-3)
+        scale = max(
+            float(np.max(peaks.speed_max_upper / (0.95 * p.v_max))),
+            float(np.sqrt(np.max(peaks.accel_max_upper / (0.95 * p.a_max)))),
+        )
+        if scale <= 1.0:
+            break
+        t = float(np.clip(t * scale, lo, hi))
+    return t
 
 
 def _lateral(direction: FloatArray) -> FloatArray:

@@ -18,6 +18,19 @@ planner's limits or objective; these settings reproduce its timeline:
 ringN: N vehicles on a circle of radius 2N m at z = 10 m, each flying to the antipodal point,
 with swap8's limits and objective, E = 1 m, and t* = 8.8 s * (2N m) / (20 m): 8.8 s per 20 m
 of radius, the paper's pace across the room, scaled with the radius.
+
+The hard cases users fly (issue 17), where every straight line meets the others in one point:
+
+- circle-antipodalN: N vehicles on one circle of radius 60 m at 10 m height, each to the
+  antipodal point through the shared centre, fixed t* = 20 s (6 m/s on average), E = 1 m,
+  swap8's limits and energy objective; planar (z pinned at 10 m) or 3-D (z in [0, 20] m);
+- show25: a drone-show transition, 25 vehicles from a 5 x 5 grid of 2 m spacing to a ring of
+  radius 8 m at 5 m height, grid point to ring slot in order of angle, hover to hover (zero
+  boundary velocity and acceleration, v_d,min = 0), v_d,max = 3 m/s, a_d,max = 3 m/s^2,
+  E = 1 m, minimum time (free t* in [1, 60] s), z free in [1, 10] m;
+- clutter12: 8 vehicles on a circle of radius 16 m swap through a field of 12 obstacles
+  (8 cylinders of radius 0.7 m and 4 boxes of 1.6 m, on a jittered 4 x 3 lattice, seed 12),
+  planar at 3 m, obstacle clearance 0.5 m, t* = 12 s, v_d in [0.5, 6] m/s, a_d,max = 4.
 """
 
 from __future__ import annotations
@@ -26,13 +39,25 @@ from typing import Any
 
 import numpy as np
 
+from planner.obstacles import Box, Cylinder, Sphere
 from planner.problem import PlannerSettings, PlanningProblem
 
-__all__ = ["certify_arguments", "ring_problem", "swap8_problem"]
+__all__ = [
+    "certify_arguments",
+    "circle_antipodal_problem",
+    "cluttered_problem",
+    "ring_problem",
+    "show_transition_problem",
+    "swap8_problem",
+]
 
 SWAP8_T_FINAL_S = 9.74
 SWAP8_HEIGHT_M = 10.0
 RING_PACE_S_PER_M = 8.8 / 20.0  # t* per metre of ring radius
+CIRCLE_RADIUS_M = 60.0
+CIRCLE_T_FINAL_S = 20.0
+SHOW_HEIGHT_M = 5.0
+SHOW_RING_M = 8.0
 
 
 def swap8_problem(
@@ -87,6 +112,102 @@ def ring_problem(n: int, *, settings: PlannerSettings | None = None) -> Planning
         t_final=RING_PACE_S_PER_M * radius,
         objective="energy",
         geofence=(np.array([-half, -half, SWAP8_HEIGHT_M]), np.array([half, half, SWAP8_HEIGHT_M])),
+        settings=settings or PlannerSettings(),
+    )
+
+
+def circle_antipodal_problem(
+    n: int, *, planar: bool = True, settings: PlannerSettings | None = None
+) -> PlanningProblem:
+    """circle-antipodalN (module docstring): n vehicles on a 60 m circle swap through its centre."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    radius = CIRCLE_RADIUS_M
+    angle = 2.0 * np.pi * np.arange(n) / n
+    starts = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(n, SWAP8_HEIGHT_M)]
+    goals = np.c_[-starts[:, :2], starts[:, 2]]
+    half = radius + 5.0
+    z_lo, z_hi = (SWAP8_HEIGHT_M, SWAP8_HEIGHT_M) if planar else (0.0, 2.0 * SWAP8_HEIGHT_M)
+    return PlanningProblem(
+        names=tuple(f"c{k + 1}" for k in range(n)),
+        starts=starts,
+        goals=goals,
+        v_min=0.5,
+        v_max=10.0,
+        a_max=5.0,
+        clearance=1.0,
+        degree=8,
+        t_final=CIRCLE_T_FINAL_S,
+        objective="energy",
+        geofence=(np.array([-half, -half, z_lo]), np.array([half, half, z_hi])),
+        settings=settings or PlannerSettings(),
+    )
+
+
+def show_transition_problem(*, settings: PlannerSettings | None = None) -> PlanningProblem:
+    """show25 (module docstring): a 5 x 5 grid to a ring, hover to hover, at minimum time."""
+    g = 2.0 * (np.arange(5) - 2.0)
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    grid = np.c_[gx.ravel(), gy.ravel(), np.full(25, SHOW_HEIGHT_M)]
+    # the ring slot of each grid point: both in order of their angle around the centre
+    order = np.argsort(np.arctan2(grid[:, 1], grid[:, 0]) + 10.0 * (np.hypot(*grid[:, :2].T) == 0))
+    slot = 2.0 * np.pi * np.arange(25) / 25 - np.pi
+    ring = np.c_[SHOW_RING_M * np.cos(slot), SHOW_RING_M * np.sin(slot), np.full(25, SHOW_HEIGHT_M)]
+    goals = np.empty_like(grid)
+    goals[order] = ring
+    rest = np.zeros((25, 3))
+    half = SHOW_RING_M + 3.0
+    return PlanningProblem(
+        names=tuple(f"s{k + 1}" for k in range(25)),
+        starts=grid,
+        goals=goals,
+        v_min=0.0,
+        v_max=3.0,
+        a_max=3.0,
+        clearance=1.0,
+        degree=8,
+        t_final=None,
+        t_final_bounds=(1.0, 60.0),
+        objective="time",
+        start_velocities=rest,
+        goal_velocities=rest,
+        start_accelerations=rest,
+        goal_accelerations=rest,
+        geofence=(np.array([-half, -half, 1.0]), np.array([half, half, 2.0 * SHOW_HEIGHT_M])),
+        settings=settings or PlannerSettings(),
+    )
+
+
+def cluttered_problem(*, settings: PlannerSettings | None = None) -> PlanningProblem:
+    """clutter12 (module docstring): 8 vehicles cross a field of 12 pillars and boxes."""
+    n = 8
+    angle = 2.0 * np.pi * np.arange(n) / n
+    radius = 16.0
+    starts = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(n, 3.0)]
+    goals = np.c_[-starts[:, :2], starts[:, 2]]
+    rng = np.random.default_rng(12)
+    obstacles: list[Sphere | Box | Cylinder] = []
+    centres = np.array([[x, y] for x in (-9.0, -3.0, 3.0, 9.0) for y in (-6.0, 0.0, 6.0)])
+    centres += rng.uniform(-1.0, 1.0, centres.shape)
+    for k, (x, y) in enumerate(centres):
+        if k % 3 == 2:
+            obstacles.append(Box(np.array([x, y, 3.0]), np.array([0.8, 0.8, 3.0])))
+        else:
+            obstacles.append(Cylinder(np.array([x, y, 3.0]), 0.7, 3.0))
+    return PlanningProblem(
+        names=tuple(f"k{k + 1}" for k in range(n)),
+        starts=starts,
+        goals=goals,
+        v_min=0.5,
+        v_max=6.0,
+        a_max=4.0,
+        clearance=1.0,
+        degree=8,
+        t_final=12.0,
+        objective="energy",
+        geofence=(np.array([-20.0, -20.0, 3.0]), np.array([20.0, 20.0, 3.0])),
+        obstacles=tuple(obstacles),
+        obstacle_clearance=0.5,
         settings=settings or PlannerSettings(),
     )
 

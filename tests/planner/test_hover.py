@@ -91,3 +91,19 @@ def test_the_min_speed_certificate_is_vacuous_at_zero_lower_bound_and_never_divi
     assert cert.vehicles[0].speed_min.upper == 0.0
     refused = certify_plan([still, mover], v_min=0.1, v_max=2.0, a_max=1.0, clearance=1.0)
     assert not refused.feasible and "min speed (1a) violated" in refused.violations[0]
+
+
+def test_a_free_final_time_starts_where_the_rest_to_rest_guess_has_room_below_the_limits():
+    """The show transition from rest to rest: at the starting t* the guess must stay below
+    95 % of v_d,max and a_d,max, or the first (held) round has no room for detours."""
+    from planner.extrema import dynamics_bounds
+    from planner.initial_guess import initial_guess, initial_t_final
+    from planner.scenarios import show_transition_problem
+
+    problem = show_transition_problem()
+    t = initial_t_final(problem)
+    bounds = dynamics_bounds(initial_guess(problem, t), np.full(problem.n, t), 1e-6)
+    assert np.all(bounds.speed_max_upper <= 0.95 * problem.v_max)
+    assert np.all(bounds.accel_max_upper <= 0.95 * problem.a_max)
+    longest = float(np.max(np.linalg.norm(problem.goals - problem.starts, axis=1)))
+    assert t < 2.5 * longest / float(problem.v_max[0])  # and not needlessly slow
