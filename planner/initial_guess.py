@@ -18,7 +18,12 @@ by ``detour_spread`` (default 0: measured on rings, a +-2 % variation made IPOPT
 other local optima and doubled the solve time). When z is free, the conflicting vehicles
 also climb or descend by ``detour_lift * E`` (alternating, in heading order): a planar
 roundabout is a saddle of the 3-D problem, which IPOPT leaves only with tiny, heavily
-regularised steps (swap8 in 3-D: 5.3 s without the lift, 0.4 s with it). Obstacles on a path
+regularised steps (swap8 in 3-D: 5.3 s without the lift, 0.4 s with it). When many vehicles
+meet at one point (m >= 18) they are spread over L ~ sqrt(m / 2) levels ``detour_factor * E``
+apart (in turn by heading, as far as the geofence allows), and each level's vehicles share a
+roundabout of m / L sides, so the detour shrinks with the number of levels: on
+circle-antipodal32 in 3-D, four levels took the plan from 201 IPOPT iterations in 15 lazy
+rounds to 44 in 3 (57.5 s to 14.5 s of CPU). Obstacles on a path
 add a bump away from them.
 """
 
@@ -89,16 +94,33 @@ def _spline_bump(degree: int) -> FloatArray:
     return np.r_[0.0, inner, 0.0]
 
 
-def _vertical_signs(
-    p: PlanningProblem, conflicts: NDArray[np.int64], delta: FloatArray
+def _levels(
+    p: PlanningProblem, conflicts: NDArray[np.int64], delta: FloatArray, m: int
 ) -> FloatArray:
-    """+1 / -1 alternating over conflicting vehicles sorted by heading; 0 if z is pinned."""
+    """Height offset (in units of E) of each vehicle at the meeting point; 0 if z is pinned.
+
+    Conflicting vehicles sorted by heading take levels 0, 1, ..., L-1 in turn, the levels
+    ``detour_factor`` E apart around the common height: L = 2 (+-0.5 E) for a few vehicles,
+    up to about sqrt(m) for m vehicles meeting at one point, as far as the geofence allows.
+    """
     out = np.zeros(p.n)
     if p.geofence is not None and p.geofence[0][2] == p.geofence[1][2]:
         return out
     who = np.flatnonzero(conflicts > 0)
+    if who.size == 0:
+        return out
     order = who[np.argsort(np.arctan2(delta[who, 1], delta[who, 0]), kind="stable")]
-    out[order] = np.where(np.arange(order.size) % 2 == 0, 1.0, -1.0)
+    spacing = p.settings.detour_factor
+    levels = max(2, int(np.floor(np.sqrt(m / 2.0))))
+    if p.geofence is not None:
+        z = np.r_[p.starts[:, 2], p.goals[:, 2]]
+        room = min(z.min() - p.geofence[0][2], p.geofence[1][2] - z.max())  # m each way
+        levels = max(2, min(levels, int(2.0 * room / (spacing * p.clearance)) + 1))
+    if levels == 2:
+        # two levels: the alternating +-detour_lift of the smaller fleets
+        out[order] = np.where(np.arange(order.size) % 2 == 0, 1.0, -1.0) * p.settings.detour_lift
+        return out
+    out[order] = ((np.arange(order.size) % levels) - 0.5 * (levels - 1)) * spacing
     return out
 
 
@@ -132,9 +154,14 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
     factor = p.settings.detour_factor
     conflicts = _conflicts(p, lines, 2.0 * factor * e)
     m = int(conflicts.max()) + 1 if n > 1 else 1
-    d = factor * e / (2.0 * np.sin(np.pi / m)) if m >= 2 else 0.0
+    lift = _levels(p, conflicts, delta, m)
+    # vehicles on one level share the roundabout: a polygon of m / levels sides
+    per_level = m
+    n_levels = np.unique(lift[conflicts > 0]).size
+    if n_levels > 2:
+        per_level = int(np.ceil(m / n_levels))
+    d = factor * e / (2.0 * np.sin(np.pi / per_level)) if per_level >= 2 else 0.0
     bump = _spline_bump(big_n)
-    lift = _vertical_signs(p, conflicts, delta)
     taus = np.linspace(0.0, 1.0, 65)
     points = lines.copy()
     for i in range(n):
@@ -148,7 +175,7 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
         points[i] += d_i * bump[:, None] * u[None, :]
         if lift[i] != 0.0:
             # off the common plane too: a planar roundabout is a saddle when z is free
-            points[i, :, 2] += lift[i] * p.settings.detour_lift * e * bump
+            points[i, :, 2] += lift[i] * e * bump
         for ob in p.obstacles:
             path = bz.evaluate(points[i], taus)
             dist = np.asarray(ob.signed_distance(path))

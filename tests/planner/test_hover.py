@@ -107,3 +107,28 @@ def test_a_free_final_time_starts_where_the_rest_to_rest_guess_has_room_below_th
     assert np.all(bounds.accel_max_upper <= 0.95 * problem.a_max)
     longest = float(np.max(np.linalg.norm(problem.goals - problem.starts, axis=1)))
     assert t < 2.5 * longest / float(problem.v_max[0])  # and not needlessly slow
+
+
+def test_many_vehicles_meeting_in_3d_are_layered_at_the_meeting_point():
+    """32 vehicles through one point with z free: the guess spreads them over levels at least
+    E apart, neighbours in heading on different levels, all inside the geofence."""
+    from planner.initial_guess import initial_guess
+    from planner.scenarios import circle_antipodal_problem
+
+    problem = circle_antipodal_problem(32, planar=False)
+    guess = initial_guess(problem, 20.0)
+    heights = _midpoints(guess)[:, 2]
+    levels = np.unique(np.round(heights, 9))
+    assert levels.size >= 3
+    assert np.min(np.diff(levels)) >= problem.clearance
+    heading = np.arctan2(*(problem.goals - problem.starts)[:, 1::-1].T)
+    order = np.argsort(heading)
+    assert np.all(np.abs(np.diff(heights[order])) >= problem.clearance)
+    lo, hi = problem.geofence
+    assert np.all((guess >= lo) & (guess <= hi))
+
+
+def _midpoints(points: np.ndarray) -> np.ndarray:
+    from planner import bernstein
+
+    return np.stack([bernstein.evaluate(p, np.array([0.5]))[0] for p in points])
