@@ -333,17 +333,19 @@ def _restore_text(
     return out
 
 
-def verdict(table: Sequence[dict[str, Any]], rho: float | None) -> tuple[bool, list[str]]:
+def verdict(
+    table: Sequence[dict[str, Any]], rho: float | None, clearance_m: float
+) -> tuple[bool, list[str]]:
     """Whether the mission is certified (Theorem 1 and Remark 6), and if not, why.
 
     Certified: some valid certificate meets (21) for the mission's ||x_TC(0)|| and rho
-    (so (6)-(7) hold for all t) and guarantees a positive separation (no two vehicles ever
-    meet). Without a path-following bound rho neither can be decided.
+    (so (6)-(7) hold for all t) and guarantees a separation of at least E (``clearance_m``)
+    for the flown fleet. Without a path-following bound rho neither can be decided.
     """
     valid = [r for r in table if r["valid"]]
     if not valid:
         return False, ["no certificate is valid for this mission's gains and network"]
-    if any(r["meets_21"] and (r["guaranteed_separation_m"] or 0.0) > 0.0 for r in valid):
+    if any(r["meets_21"] and (r["guaranteed_separation_m"] or 0.0) >= clearance_m for r in valid):
         return True, []
     why = []
     if rho is None:
@@ -354,7 +356,12 @@ def verdict(table: Sequence[dict[str, Any]], rho: float | None) -> tuple[bool, l
             why.append(f"(21) fails for every certificate (best: {best['source']}, bound "
                        f"{best['admissible_error']:.4g})")  # fmt: skip
     elif rho is not None:
-        why.append("no certificate that meets (21) guarantees a positive separation")
+        kept = max(r["guaranteed_separation_m"] or -math.inf for r in valid if r["meets_21"])
+        shown = "none" if kept <= 0 else f"{kept:.4g} m"
+        why.append(
+            f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: plan with "
+            "planner.clearance_margin: auto (or a margin in metres) to keep E in flight"
+        )
     return False, why
 
 
@@ -562,7 +569,7 @@ def _certify_mission(
         table.append(row)
     _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
     doc["table"] = table
-    doc["certified"], doc["not_certified_because"] = verdict(table, rho)
+    doc["certified"], doc["not_certified_because"] = verdict(table, rho, m.clearance)
     if m.network.type == "range" and rho is not None and full.valid:
         xi_sup = full.kappa1 * x0 + full.kappa2 * g_alpha * rho
         doc.update(

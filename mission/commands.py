@@ -51,8 +51,9 @@ class Stages:
                 spinner.update(f"[bold]{status}[/] - {escape(text)}")
 
             yield note
-        self.timings[name] = time.perf_counter() - start
-        self.console.print(f"[green]done[/] {name} in {self.timings[name]:.2f} s")
+        took = time.perf_counter() - start
+        self.timings[name] = self.timings.get(name, 0.0) + took  # the chain runs stages again
+        self.console.print(f"[green]done[/] {name} in {took:.2f} s")
 
     @contextmanager
     def bar(self, name: str, description: str) -> Iterator[Callable[[float, float], None]]:
@@ -74,19 +75,18 @@ class Stages:
                 progress.update(task, completed=done, total=total)
 
             yield update
-        self.timings[name] = time.perf_counter() - start
-        self.console.print(f"[green]done[/] {name} in {self.timings[name]:.2f} s")
+        took = time.perf_counter() - start
+        self.timings[name] = self.timings.get(name, 0.0) + took
+        self.console.print(f"[green]done[/] {name} in {took:.2f} s")
 
 
 def open_run(
-    target: Path, out: Path | None, force: bool, console: Console, *, plan_file: Path | None = None
+    target: Path, out: Path | None, force: bool, console: Console
 ) -> tuple[Mission, RunFolder, Stages]:
     """The mission and the run folder of a command.
 
     ``target`` is a mission file (results go to ``out`` or ``runs/<name>``) or a run folder
-    (its ``mission.yaml``; results go back into it unless ``out`` says otherwise). With
-    ``plan_file`` (``--plan``) that plan becomes the folder's plan: it is checked against the
-    mission's vehicles and certified on its polynomials like any plan, never replanned.
+    (its ``mission.yaml``; results go back into it unless ``out`` says otherwise).
     """
     if target.is_dir():
         source = target / "mission.yaml"
@@ -97,33 +97,19 @@ def open_run(
     else:
         m = load_mission(target)
         run = RunFolder(out or default_run_dir(m), force=force)
-    if plan_file is not None:
-        adopt_plan(m, run, plan_file)
     return m, run, Stages(console)
 
 
-def adopt_plan(m: Mission, run: RunFolder, plan_file: Path) -> None:
-    """Make ``plan_file`` the run folder's plan.json, recorded as this mission's plan."""
-    from mission.pipeline import certify_trajectories
-    from mission.runner import read_plan_outcome
-    from mission.stages import record_stage, stage_inputs
-
-    if not plan_file.is_file():
-        raise BadInput(f"--plan {plan_file}: no such file")
-    read_plan_outcome(m, plan_file, certify_trajectories)  # refuses another fleet's plan
-    target = run.path / "plan.json"
-    if target.exists() and target.resolve() == plan_file.resolve():
-        return
-    if target.exists() and not run.force and target.read_bytes() != plan_file.read_bytes():
-        raise BadInput(f"{run.path}: already holds another plan.json; pass --force to replace it")
-    run.write_text("plan.json", plan_file.read_text())
-    run.write_json("stages.json", record_stage(run.path, "plan", stage_inputs(m, "plan")))
-
-
-def _mission_run(m: Mission, run: RunFolder, stages: Stages, **options: Any) -> Any:
+def _mission_run(
+    m: Mission, run: RunFolder, stages: Stages, *, plan_file: Path | None = None, **options: Any
+) -> Any:
+    """The stages of this command; ``plan_file`` (``--plan``) becomes the folder's plan."""
     from mission.runner import MissionRun
 
-    return MissionRun(m, run, stage=stages.stage, bar=stages.bar, **options)
+    job = MissionRun(m, run, stage=stages.stage, bar=stages.bar, **options)
+    if plan_file is not None:
+        job.adopt(plan_file)
+    return job
 
 
 def _reused(console: Console, run: RunFolder, files: str) -> None:
@@ -410,12 +396,14 @@ def command_simulate(
     """``fleetsync simulate``: plan (or reuse the folder's plan), fly it, write the results."""
     from mission.simulate import check_simulation, compile_in_background
 
-    m, run, stages = open_run(target, out, force, console, plan_file=plan_file)
-    job = _mission_run(m, run, stages)
-    job.refuse_stale(["plan", "simulate"])
+    m, run, stages = open_run(target, out, force, console)
+    job = _mission_run(m, run, stages, plan_file=plan_file)
+    job.refuse_stale(job.stages_to_fly())
     if not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
-    planned = job.plan(plan_writer(run, m, simulates=True))
+    planned = job.plan_to_fly(
+        plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
+    )
     check_simulation(m, list(planned.value.plan.trajectories))
     show_plan(console, run, planned, m)
     flown = job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
@@ -448,8 +436,10 @@ def _view_source(target: Path, out: Path, force: bool, plan_only: bool, console:
 
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages)
-    job.refuse_stale(["plan"] if plan_only else ["plan", "simulate"])
-    planned = job.plan(plan_writer(run, m, simulates=not plan_only))
+    job.refuse_stale(job.stages_to_fly()[:-1] if plan_only else job.stages_to_fly())
+    planned = job.plan_to_fly(
+        plan_writer(run, m, simulates=not plan_only), lambda c: write_certificate(run, m, c)
+    )
     write_mission(run, m)
     if not plan_only:
         check_simulation(m, list(planned.value.plan.trajectories))
@@ -702,8 +692,8 @@ def command_certify(
     _check_rho(rho)
     if apply and not tune:
         raise BadInput("--apply needs --tune (it applies the tuned gains)")
-    m, run, stages = open_run(target, out, force, console, plan_file=plan_file)
-    job = _mission_run(m, run, stages, rho=rho, tune=tune)
+    m, run, stages = open_run(target, out, force, console)
+    job = _mission_run(m, run, stages, plan_file=plan_file, rho=rho, tune=tune)
     job.refuse_stale(["plan", "certify"])
     planned, certified = job.plan_and_certify(
         lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
@@ -807,8 +797,14 @@ def command_run(
     console.print(f"stages: {timing}")
     console.print(f"wrote {run.path}/ (report.md, plan.json, certificate.json, sim.npz, "
                   "metrics.json, figures/)")  # fmt: skip
-    raise_if_flight_fails(metrics)
-    raise_if_not_certified(cert_doc)
+    reasons = []
+    for check in (lambda: raise_if_flight_fails(metrics), lambda: raise_if_not_certified(cert_doc)):
+        try:
+            check()
+        except NotCertified as exc:
+            reasons.append(str(exc))
+    if reasons:
+        raise NotCertified("; and ".join(reasons))
 
 
 # --------------------------------------------------------------------------- sweep

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mission.errors import BadInput
+from mission.errors import BadInput, NotCertified
 from mission.runfolder import RunFolder
 from mission.safety import (
     ChainOutcome,
@@ -30,6 +30,7 @@ from mission.safety import (
     close_chain,
     declared_tracking_bound,
     measured_tracking_bound,
+    planning_mission,
 )
 from mission.spec import Mission
 from mission.stages import (
@@ -81,8 +82,7 @@ class ReusedSimulation:
     @property
     def ok(self) -> bool:
         """The flight verdict passed."""
-        verdict = self.metrics.get("flight_verdict")
-        return bool(verdict is None or verdict.get("ok", False))
+        return bool(self.metrics["flight_verdict"]["ok"])
 
     @property
     def summary(self) -> str:
@@ -139,12 +139,24 @@ class MissionRun:
         self.flight: tuple[Any, Any] | None = None
         #: a :func:`mission.simulate.compile_in_background` process the first flight waits for
         self.compiling: Any = None
+        #: the folder's plan was given (``--plan``): certified as it is, never replanned
+        self.given_plan = False
 
     # ------------------------------------------------------------------ inputs
     @property
     def chained(self) -> bool:
-        """Plan and certificate come out of the safety chain's loop (module docstring)."""
-        return self.m.planner.clearance_margin == "auto"
+        """Plan and certificate come out of the safety chain's loop (module docstring).
+
+        Only for ``clearance_margin: auto`` and a plan the tool makes: a plan given with
+        ``--plan`` is certified as it is, never replanned.
+        """
+        return self.m.planner.clearance_margin == "auto" and not self.given_plan
+
+    @property
+    def margin_m(self) -> float:
+        """A numeric ``planner.clearance_margin`` (0 for auto, whose margin the chain finds)."""
+        setting = self.m.planner.clearance_margin
+        return 0.0 if setting == "auto" else float(setting)
 
     def inputs(self, stage: str) -> dict[str, str]:
         """The inputs of ``stage`` now: its mission sections, options and the plan's digest.
@@ -155,7 +167,7 @@ class MissionRun:
         if stage == "plan" and not self.chained:
             return stage_inputs(self.m, "plan")
         if stage == "simulate":
-            inputs = stage_inputs(self.m, "simulate")
+            inputs = stage_inputs(self.m, "simulate", {"rho": self.rho})  # the verdict reads rho
         else:
             options = {"rho": self.rho, "tune": self.tune if stage == "certify" else False}
             inputs = stage_inputs(self.m, "certify", options)
@@ -168,8 +180,13 @@ class MissionRun:
         return inputs
 
     def check(self, stage: str) -> StageCheck:
-        """What the folder holds for ``stage``."""
-        return check_stage(self.run.path, stage, self.inputs(stage))
+        """What the folder holds for ``stage`` (with --force, an unreadable record is none)."""
+        try:
+            return check_stage(self.run.path, stage, self.inputs(stage))
+        except BadInput:
+            if not self.run.force:
+                raise
+            return StageCheck(stage, False, (), ())
 
     def refuse_stale(self, stages: Sequence[str]) -> None:
         """Before any work: refuse to replace results of other inputs unless forced.
@@ -195,7 +212,48 @@ class MissionRun:
             raise BadInput(message)
 
     def _record(self, stage: str) -> None:
-        self.run.write_json("stages.json", record_stage(self.run.path, stage, self.inputs(stage)))
+        try:
+            doc = record_stage(self.run.path, stage, self.inputs(stage))
+        except BadInput:  # an unreadable record (only reached with --force): start afresh
+            (self.run.path / "stages.json").unlink()
+            doc = record_stage(self.run.path, stage, self.inputs(stage))
+        self.run.write_json("stages.json", doc)
+
+    def _reuse(self, read: Callable[[], Any]) -> Any:
+        """``read()`` of a reusable result; None to compute it again when --force is given and
+        the file does not read (edited or cut short by hand)."""
+        try:
+            return read()
+        except BadInput:
+            if self.run.force:
+                return None
+            raise
+
+    def adopt(self, plan_file: Path) -> None:
+        """Make ``plan_file`` (``--plan``) the folder's plan.json, recorded as this mission's.
+
+        Raises
+        ------
+        BadInput
+            No such file, not a plan of this fleet, or the folder holds another plan and
+            ``--force`` was not given.
+        """
+        from mission.pipeline import certify_trajectories
+
+        self.given_plan = True
+        if not plan_file.is_file():
+            raise BadInput(f"--plan {plan_file}: no such file")
+        read_plan_outcome(self.m, plan_file, certify_trajectories)  # refuses another fleet's plan
+        target = self.run.path / "plan.json"
+        if target.exists() and target.resolve() == plan_file.resolve():
+            self._record("plan")
+            return
+        if target.exists() and not self.run.force and target.read_bytes() != plan_file.read_bytes():
+            raise BadInput(
+                f"{self.run.path}: already holds another plan.json; pass --force to replace it"
+            )
+        self.run.write_text("plan.json", plan_file.read_text())
+        self._record("plan")
 
     # ------------------------------------------------------------------ stages
     def plan(self, write: Callable[[Any], None]) -> StageResult:
@@ -206,9 +264,18 @@ class MissionRun:
             with self._stage("plan", "re-certifying plan.json (inputs unchanged)"):
                 outcome = read_plan_outcome(self.m, self.run.path / "plan.json",
                                             certify_trajectories)  # fmt: skip
+            if not outcome.certificate.feasible:
+                raise NotCertified(
+                    f"{self.run.path / 'plan.json'} fails this mission's plan certificate: "
+                    + "; ".join(outcome.certificate.violations)
+                )
             return StageResult(outcome, True)
-        with self._stage("plan", "planning and certifying trajectories (CasADi/IPOPT)") as note:
-            outcome = plan_mission(self.m, progress=note)
+        planning = planning_mission(self.m, self.margin_m)
+        status = "planning and certifying trajectories (CasADi/IPOPT)"
+        if self.margin_m:
+            status += f" at E + {self.margin_m:g} m"
+        with self._stage("plan", status) as note:
+            outcome = plan_mission(planning, progress=note)
         write(outcome)
         self._record("plan")
         return StageResult(outcome, False)
@@ -216,7 +283,9 @@ class MissionRun:
     def certify(self, outcome: Any, write: Callable[[Any], None]) -> StageResult:
         """Certify the coordination along ``outcome`` with the declared rho (or reuse it)."""
         if self.check("certify").reusable:
-            return StageResult(read_certificate(self.run.path / "certificate.json"), True)
+            reused = self._reuse(lambda: read_certificate(self.run.path / "certificate.json"))
+            if reused is not None:
+                return StageResult(reused, True)
         if self.measures_rho:
             self.flight = (outcome, self.simulate_fresh(outcome, rho=None))
             self.tracking = measured(self.flight[1])
@@ -251,8 +320,9 @@ class MissionRun:
             planned = self.plan(write_plan)
             return planned, self.certify(planned.value, write_certificate)
         if self.check("plan").reusable and self.check("certify").reusable:
-            planned = self.plan(write_plan)
-            return planned, StageResult(read_certificate(self.run.path / "certificate.json"), True)
+            reused = self._reuse(lambda: read_certificate(self.run.path / "certificate.json"))
+            if reused is not None:
+                return self.plan(write_plan), StageResult(reused, True)
         from mission.pipeline import plan_mission
 
         def plan(m: Mission) -> Any:
@@ -278,6 +348,19 @@ class MissionRun:
         self._record("certify")
         return StageResult(chain.plan, False), StageResult(cert, False)
 
+    def plan_to_fly(
+        self, write_plan: Callable[[Any], None], write_certificate: Callable[[Any], None]
+    ) -> StageResult:
+        """The plan a flight uses: out of the safety chain when chained (its certificate is
+        written too), else :meth:`plan`."""
+        if self.chained:
+            return self.plan_and_certify(write_plan, write_certificate)[0]
+        return self.plan(write_plan)
+
+    def stages_to_fly(self) -> list[str]:
+        """The stages a command that flies the plan runs (the chain's plan needs certify)."""
+        return ["plan", "certify", "simulate"] if self.chained else ["plan", "simulate"]
+
     def simulate_fresh(self, outcome: Any, *, rho: float | None) -> Any:
         """A closed-loop flight along ``outcome`` (not written)."""
         from mission.simulate import simulate_mission, wait_for_compilation
@@ -291,8 +374,10 @@ class MissionRun:
     def simulate(self, outcome: Any, write: Callable[[Any], None]) -> StageResult:
         """Fly the plan (or reuse metrics.json); the flight that measured rho is reused."""
         if self.check("simulate").reusable:
-            metrics = json.loads((self.run.path / "metrics.json").read_text())
-            return StageResult(ReusedSimulation(metrics), True)
+            reused = self._reuse(lambda: _read_result(self.run.path / "metrics.json",
+                                                      ("flight_verdict",)))  # fmt: skip
+            if reused is not None:
+                return StageResult(ReusedSimulation(reused), True)
         rho = None if self.tracking is None else self.tracking.rho_m
         if self.flight is not None and self.flight[0] is outcome:
             flight = self.flight[1]  # the flight that measured rho: the same plan and mission
@@ -363,5 +448,23 @@ def read_certificate(path: Path) -> Any:
 
     from mission.certify import CertifyOutcome
 
-    doc = json.loads(path.read_text())
+    doc = _read_result(path, ("table", "certified"))
     return CertifyOutcome(doc, doc["table"], np.empty(0), np.empty(0))
+
+
+def _read_result(path: Path, keys: Sequence[str]) -> dict[str, Any]:
+    """A result file to reuse, with the keys it must have.
+
+    Raises
+    ------
+    BadInput
+        It is not readable JSON or lacks a key (edited or cut short by hand).
+    """
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BadInput(f"{path}: not readable ({exc}); pass --force to compute it again") from None
+    missing = [k for k in keys if not isinstance(doc, dict) or k not in doc]
+    if missing:
+        raise BadInput(f"{path}: has no {', '.join(missing)}; pass --force to compute it again")
+    return doc

@@ -196,28 +196,14 @@ class ChainOutcome:
 def declared_tracking_bound(m: Mission, rho_option: float | None) -> TrackingBound | None:
     """rho from ``--rho``, ``following.tracking_bound_m`` or ideal following; else None.
 
-    A mapping ``following.tracking_bound_m`` of per-vehicle bounds rho_i on ||e_x,i|| gives
-    rho = sqrt(sum rho_i^2), the bound on the stacked fleet error.
-
-    Raises
-    ------
-    BadInput
-        The mapping leaves a vehicle out or names one the mission does not have.
+    A mapping ``following.tracking_bound_m`` of per-vehicle bounds rho_i on ||e_x,i|| (the
+    schema makes it name every vehicle) gives rho = sqrt(sum rho_i^2), the bound on the
+    stacked fleet error.
     """
-    from mission.errors import BadInput
-
     if rho_option is not None:
         return TrackingBound(float(rho_option), "--rho")
     declared = m.following.tracking_bound_m
     if isinstance(declared, dict):
-        unknown = sorted(set(declared) - set(m.names))
-        missing = [name for name in m.names if name not in declared]
-        if unknown or missing:
-            what = f"unknown vehicle {unknown[0]!r}" if unknown else f"no bound for {missing[0]!r}"
-            raise BadInput(
-                f"following.tracking_bound_m: {what} (name every vehicle, or give one number "
-                "for the fleet)"
-            )
         return TrackingBound(float(np.sqrt(sum(declared[n] ** 2 for n in m.names))), "declared")
     if declared is not None:
         return TrackingBound(float(declared), "declared")

@@ -720,6 +720,15 @@ def check_mission(m: Mission) -> None:
 
     f = m.following
     _check_names(m, f.initial_offsets, "following.initial_offsets")
+    if isinstance(f.tracking_bound_m, dict):
+        _check_names(m, f.tracking_bound_m, "following.tracking_bound_m")
+        missing = [name for name in m.names if name not in f.tracking_bound_m]
+        if missing:
+            raise MissionFieldError(
+                "following.tracking_bound_m",
+                f"no bound for {', '.join(map(repr, missing))}: name every vehicle, or give one number "
+                "for the fleet",
+            )
     if f.type == "se3":
         for i, v in enumerate(m.vehicles):
             if not isinstance(v.model, QuadrotorModel):

@@ -182,7 +182,11 @@ def check_stage(folder: Path, stage: str, inputs: Mapping[str, str]) -> StageChe
         changed: tuple[str, ...] = ("unknown",) if present else ()
         return StageCheck(stage, False, present, changed)
     old = record["inputs"]
-    changed = tuple(sorted(k for k in set(old) | set(inputs) if old.get(k) != inputs.get(k)))
+    # a section read both times and different is the news; only when there is none, the
+    # inputs differ in which sections were read (e.g. rho now declared instead of measured)
+    changed = tuple(sorted(k for k in set(old) & set(inputs) if old[k] != inputs[k]))
+    if not changed and set(old) != set(inputs):
+        changed = tuple(sorted(set(old) ^ set(inputs)))
     complete = len(present) == len(STAGE_FILES[stage])
     return StageCheck(stage, complete and not changed, present, changed)
 

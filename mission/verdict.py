@@ -466,8 +466,12 @@ def flight_verdict(
                             f"largest {worst:.3g} m ({names[int(ii)]} at t = {tt[kk]:.2f} s); "
                             "no bound rho given"))  # fmt: skip
     else:
+        # rho bounds the stacked fleet error ||(e_x,1, ..., e_x,n)|| (mission/safety.py), so
+        # that is what is held to it; the vehicle named is the largest contributor
+        fleet = np.sqrt(np.sum(ex * ex, axis=1, keepdims=True))
         lim = np.full(n, env.position_error_max_m)
-        add(_limit_check("position_error", "position error", "m", tt, ex,
-                         ex > lim * (1 + _TOL), lim, names))  # fmt: skip
+        share = np.where(ex == ex.max(axis=1, keepdims=True), fleet, 0.0)
+        add(_limit_check("position_error", "fleet position error", "m", tt, share,
+                         share > lim * (1 + _TOL), lim, names))  # fmt: skip
     intervals.sort(key=lambda iv: (iv.t_start_s, iv.key))
     return FlightVerdict(tuple(checks), tuple(intervals))

@@ -171,7 +171,17 @@ def test_position_error_is_held_to_rho_when_given():
     f["e_x_norm"][30, 1] = 0.4
     assert verdict(f).check("position_error").ok  # no bound: reported only
     c = verdict(f, position_error_max_m=0.3).check("position_error")
-    assert not c.ok and c.worst == pytest.approx(0.4) and c.vehicles == ("b",)
+    fleet = float(np.sqrt(np.sum(f["e_x_norm"][30] ** 2)))  # rho bounds the stacked error
+    assert not c.ok and c.worst == pytest.approx(fleet) and c.vehicles == ("b",)
+    # every vehicle within rho alone, but not the fleet together: still a failure
+    g = clean_flight()
+    g["e_x_norm"][30] = 0.25
+    assert not verdict(g, position_error_max_m=0.3).check("position_error").ok
+    assert (
+        verdict(g, position_error_max_m=0.25 * np.sqrt(g["e_x_norm"].shape[1]) + 1e-9)
+        .check("position_error")
+        .ok
+    )
 
 
 def test_a_diverged_flight_fails():

@@ -1,0 +1,124 @@
+"""Run folders across commands: what is reused, what is refused, and what a given plan does."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+import yaml
+
+from tests.conftest import ROOT
+
+SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"
+
+
+def variant(tmp_path, name: str, **changes) -> object:
+    """square4, with small initial gamma errors (so (21) can hold), and ``changes``."""
+    d = yaml.safe_load(SQUARE4.read_text())
+    d["name"] = name
+    d["coordination"]["initial_gamma"] = {"a": 0.004}
+    for key, value in changes.items():
+        section, _, field = key.partition("__")
+        if field:
+            d.setdefault(section, {})[field] = value
+        else:
+            d[section] = value
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def cert(folder) -> dict:
+    return json.loads((folder / "certificate.json").read_text())
+
+
+def plan_sep(folder) -> float:
+    return json.loads((folder / "plan.json").read_text())["certified"]["min_separation_lower_m"]
+
+
+def test_a_numeric_clearance_margin_is_planned(cli, tmp_path):
+    r = cli("plan", variant(tmp_path, "m05", planner__clearance_margin=0.5), "-o", tmp_path / "a")
+    assert r.exit_code == 0, r.stderr
+    assert plan_sep(tmp_path / "a") >= 1.5
+
+
+def test_certified_means_a_guaranteed_separation_of_at_least_E(cli, tmp_path):
+    out = tmp_path / "bare"
+    r = cli("certify", variant(tmp_path, "bare"), "-o", out)
+    doc = cert(out)
+    best = max(row["guaranteed_separation_m"] or -1 for row in doc["table"] if row["valid"])
+    assert best < 1.0  # planned at E, timing costs some of it
+    assert r.exit_code == 3 and not doc["certified"]
+    assert "below E" in r.stderr and "clearance_margin" in r.stderr
+    out = tmp_path / "auto"
+    r = cli("certify", variant(tmp_path, "auto", planner__clearance_margin="auto"), "-o", out)
+    assert r.exit_code == 0, r.stderr
+    assert cert(out)["certified"] and cert(out)["guaranteed_separation_m"] >= 1.0
+
+
+def test_a_given_plan_is_certified_as_it_is_and_never_replanned(cli, tmp_path):
+    auto = variant(tmp_path, "auto", planner__clearance_margin="auto")
+    assert cli("certify", auto, "-o", tmp_path / "first").exit_code == 0
+    given = tmp_path / "first" / "plan.json"
+    r = cli("certify", auto, "-o", tmp_path / "second", "--plan", given)
+    assert r.exit_code == 0, r.stderr
+    assert (tmp_path / "second" / "plan.json").read_bytes() == given.read_bytes()
+    # a plan that breaks the mission's own limits is not certified
+    assert cli("plan", variant(tmp_path, "bare"), "-o", tmp_path / "bare").exit_code == 0
+    strict = variant(tmp_path, "strict", clearance=1.6)
+    r = cli("certify", strict, "-o", tmp_path / "third", "--plan", tmp_path / "bare" / "plan.json")
+    assert r.exit_code == 3 and "fails this mission's plan certificate" in r.stderr
+
+
+def test_simulating_an_auto_margin_mission_flies_the_chains_plan(cli, tmp_path):
+    auto = variant(tmp_path, "auto", planner__clearance_margin="auto")
+    r = cli("simulate", auto, "-o", tmp_path / "s")
+    assert r.exit_code == 0, r.stderr
+    assert cert(tmp_path / "s")["chain_closed"]  # the plan came out of the chain
+    assert plan_sep(tmp_path / "s") > 1.05
+
+
+def test_a_new_rho_judges_the_flight_again(cli, tmp_path):
+    m = variant(tmp_path, "se3", following={"type": "se3"}, simulation={"step_s": 0.002})
+    out = tmp_path / "r"
+    cli("run", m, "-o", out)
+    r = cli("run", out, "--rho", "0.001", "--force")
+    assert "reused " + str(out) + "/sim.npz" not in " ".join(r.stdout.split())
+    metrics = json.loads((out / "metrics.json").read_text())
+    check = next(c for c in metrics["flight_verdict"]["checks"] if c["key"] == "position_error")
+    assert not check["ok"] and check["limit"] == 0.001
+
+
+def test_a_damaged_result_is_bad_input_and_force_recomputes_it(cli, tmp_path):
+    m = variant(tmp_path, "dmg")
+    out = tmp_path / "d"
+    first = cli("certify", m, "-o", out).exit_code
+    (out / "certificate.json").write_text("{}")
+    r = cli("certify", out)
+    assert r.exit_code == 2 and "certificate.json" in r.stderr and "--force" in r.stderr
+    assert cli("certify", out, "--force").exit_code == first
+    assert "table" in cert(out)
+    (out / "stages.json").write_text("garbage")
+    assert cli("certify", out).exit_code == 2
+    assert cli("certify", out, "--force").exit_code == first
+    assert json.loads((out / "stages.json").read_text())["format"] == "fleetsync.stages/1"
+
+
+@pytest.mark.parametrize("missing", ["plan.json"])
+def test_a_deleted_plan_is_planned_again(cli, tmp_path, missing):
+    m = variant(tmp_path, "del")
+    out = tmp_path / "x"
+    cli("plan", m, "-o", out)
+
+    def curves(folder):
+        return [
+            v["control_points"] for v in json.loads((folder / "plan.json").read_text())["vehicles"]
+        ]
+
+    before = curves(out)
+    copy = shutil.copytree(out, tmp_path / "y")
+    (copy / missing).unlink()
+    r = cli("plan", copy)
+    assert r.exit_code == 0, r.stderr
+    assert curves(copy) == before  # deterministic: the same curves
