@@ -12,7 +12,9 @@ sections, canonicalised (the resolved mission as JSON with sorted keys), in ``st
 
 A later command reuses a stage whose recorded inputs equal the mission's and whose files are
 all there, and re-runs only the stages whose inputs changed: editing the network re-certifies
-and re-simulates but does not replan. Replacing a result whose inputs changed needs
+and re-simulates but does not replan (unless ``planner.clearance_margin: auto`` makes the plan
+depend on the certificate: :class:`mission.runner.MissionRun` then gives the plan the
+certificate's inputs). Replacing a result whose inputs changed needs
 ``--force``, and the refusal names the sections that changed. A folder written before
 ``stages.json`` existed has results of unknown inputs: they are replaced only with ``--force``.
 
