@@ -11,7 +11,7 @@ Conventions: the coefficient axis is axis 0 and any trailing axes are components
 available as a matrix ``A`` acting on axis 0 (``A @ coeffs``) so that the CasADi planner can
 apply it to symbolic control points; the matrices are plain numpy arrays.
 
-Facts used everywhere (DESIGN.md, Problem 1):
+Facts used everywhere (docs/math.md, "Problem 1"):
 
 - convex hull: :math:`\min_k c_k \le p(\tau) \le \max_k c_k`, with equality at the ends
   (:math:`p(0) = c_0`, :math:`p(1) = c_N`);

@@ -7,7 +7,7 @@ scaled decision vector z (control points and, for a free final time, the time va
 obstacles). A block is a curve piece of degree M in ``dim`` coordinates whose control points
 are affine in z, :math:`Y = A_b z + y_b` (restriction matrices of de Casteljau subdivision
 and derivative matrices applied to the control points). Its rows are the Bernstein
-coefficients of the squared norm (DESIGN.md, "products"),
+coefficients of the squared norm (docs/math.md, "Problem 1", products),
 
 .. math::
     c_k(Y) = s_b \sum_{a + c = k} w_{ac} \langle Y_a, Y_c \rangle, \qquad

@@ -27,7 +27,7 @@ matrix, both from :mod:`planner.bernstein`:
 
 The energy :math:`\sum_i \int_0^{t_i^*} \|x_i''\|^2 dt = \sum_i t_i^{*-3} \sum_d P_{i,d}^\top
 D_2^\top G D_2 P_{i,d}` with G the Gram matrix of the degree N-2 Bernstein basis
-(:math:`\int_0^1 b_a b_c = w_{ac} / (2N - 3)`, DESIGN.md "integral"): exact in the control points.
+(:math:`\int_0^1 b_a b_c = w_{ac} / (2N - 3)`, docs/math.md "Problem 1", integral): exact in the control points.
 """
 
 from __future__ import annotations

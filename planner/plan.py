@@ -1,6 +1,6 @@
 """The planner's result: one trajectory per vehicle, with solver statistics, and plan.json.
 
-plan.json (format ``fleetsync.plan/1``, DESIGN.md)::
+plan.json (format ``fleetsync.plan/1``)::
 
     {"format": "fleetsync.plan/1", "mission": str, "degree": N,
      "vehicles": [{"name": str, "t_final": float, "control_points": [[x, y, z], ...]}],

@@ -1,6 +1,6 @@
-"""Reference problems: swap8 of the paper (Section V) and the ringN benchmark family.
+"""Reference problems: swap8 of the paper (Section V), the ringN family and the hard cases.
 
-swap8 (DESIGN.md, "Reference scenarios"; the same problem as ``examples/swap8.yaml``): eight
+swap8 (the same problem as ``examples/swap8.yaml``, a test keeps them equal): eight
 quadrotors at the corners and edge midpoints of a 40 m x 40 m room at one height (z = 10 m),
 each flying to the opposite point, arriving together, E = 1 m. The paper does not give its
 planner's limits or objective; these settings reproduce its timeline:

@@ -8,7 +8,7 @@ A trajectory with breaks :math:`0 = t_0 < t_1 < \dots < t_K` and control points
     \quad h_k = t_{k+1} - t_k,
 
 so by the chain rule :math:`x^{(d)}(t) = h_k^{-d}\, d^d x / d\tau^d`. A planned vehicle has
-K = 1 (DESIGN.md, Problem 1: :math:`x_i(t) = \sum_k P_{ik} b_{k,N}(t / t_i^*)`); a given
+K = 1 (docs/math.md, "Problem 1": :math:`x_i(t) = \sum_k P_{ik} b_{k,N}(t / t_i^*)`); a given
 circle has K > 1. Before t = 0 and after t = duration the vehicle is held at its start or
 goal with zero derivatives (a vehicle that has arrived waits there).
 """

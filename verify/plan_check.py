@@ -1,7 +1,7 @@
 r"""Certificate of a planned fleet: separation, speed, acceleration, obstacles, geofence.
 
 Every quantity is bounded on the polynomials themselves, never on samples alone
-(DESIGN.md, "Certification of a returned plan"):
+(docs/math.md, "Problem 1", certification of a returned plan):
 
 - **separation (3)**: for vehicles i, j at the *same* time t, the two trajectories are split
   on the union of their breaks (a vehicle that has arrived is held at its goal), and on
