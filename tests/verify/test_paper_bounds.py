@@ -22,7 +22,7 @@ def _condition31(c1, c2, c3, beta1, lam, a, b, lnorm):
 
 
 def test_paper_gains_give_a_vacuous_bound_and_the_b_they_would_need() -> None:
-    # DESIGN.md / ERRATA.md: a = 1.5, b = 3.6, n = 8, T = 1, mu = 1 (all-to-all)
+    # docs/errata.md, "(23), (31)": a = 1.5, b = 3.6, n = 8, T = 1, mu = 1 (all-to-all)
     res = paper_bounds(1.5, 3.6, 8, 1.0, 1.0)
     assert not res.valid
     assert math.isnan(res.rate) and math.isnan(res.kappa1) and math.isnan(res.kappa2)
