@@ -516,8 +516,11 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
                     changed = True
         check_time += time.perf_counter() - t3
         if progress is not None:
+            # an early round is capped by design (the next round continues from its point),
+            # so IPOPT's Maximum_Iterations_Exceeded there is progress, not a failure
+            shown = "capped early round, continuing" if early else status
             progress(
-                f"round {rounds}: {status}, {st.m} conditions on {n_pairs} pairs, "
+                f"round {rounds}: {shown}, {st.m} conditions on {n_pairs} pairs, "
                 f"{int(stats.get('iter_count', 0))} iterations"
                 + (", trust region binds" if tr_active else "")
                 + (", t* held" if held else "")
