@@ -135,14 +135,16 @@ def main() -> None:
     machine = {"python": platform.python_version(), "cpus": os.cpu_count(),
                "load_1min": round(os.getloadavg()[0], 2)}  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "run"
+        # a new folder per run: in the same folder every stage would be reused ("reuse" below)
         cleared = clear_numba_cache()
-        cold = run_case(args.mission, out)
+        cold = run_case(args.mission, Path(tmp) / "cold")
         print(json.dumps({"case": "cold", "mission": args.mission.name,
                           "cache_files_cleared": cleared, **cold, **machine}))  # fmt: skip
-        warm = min((run_case(args.mission, out) for _ in range(args.repeats)),
+        warm = min((run_case(args.mission, Path(tmp) / f"warm{k}") for k in range(args.repeats)),
                    key=lambda r: r["total_s"])  # fmt: skip
         print(json.dumps({"case": "warm", "mission": args.mission.name, **warm, **machine}))
+        reuse = run_case(args.mission, Path(tmp) / "cold")  # every stage's inputs unchanged
+        print(json.dumps({"case": "reuse", "mission": args.mission.name, **reuse, **machine}))
 
 
 if __name__ == "__main__":
