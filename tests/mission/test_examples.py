@@ -16,6 +16,8 @@ import pytest
 from tests.conftest import EXAMPLES
 
 EXAMPLE_FILES = sorted(EXAMPLES.glob("*.yaml"))
+#: examples that close the safety chain (README): run must exit 0 on them
+CLOSES_THE_CHAIN = ("swap8-certified", "crazyflie5")
 
 PLAN_FILES = ("mission.yaml", "scene.json", "plan.json", "figures/plan_paths.png")
 SIM_FILES = (*PLAN_FILES, "sim.npz", "metrics.json", "figures/sim_separation.png")
@@ -93,6 +95,16 @@ def test_every_command_runs_on_the_example(cli, tmp_path, example):
     _ok(result, "run", (0, 3))
     _written(run_dir, RUN_FILES, "run")
     _failed_checks_named(result, run_dir, "run")
+
+    if example.stem in CLOSES_THE_CHAIN:
+        # the missions the README promises: certified, E guaranteed on the flown plan, clean
+        assert result.exit_code == 0, result.stderr
+        doc = json.loads((run_dir / "certificate.json").read_text())
+        metrics = json.loads((run_dir / "metrics.json").read_text())
+        assert doc["certified"] and doc["chain_closed"]
+        assert doc["guaranteed_separation_m"] >= doc["clearance_m"]
+        assert metrics["min_separation_m"] >= doc["guaranteed_separation_m"]
+        assert metrics["flight_verdict"]["ok"]
 
     # a run folder is a target too: nothing changed, so every stage is reused
     again = cli("run", run_dir)
