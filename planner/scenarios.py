@@ -93,43 +93,36 @@ def swap8_problem(
 
 def ring_problem(n: int, *, settings: PlannerSettings | None = None) -> PlanningProblem:
     """ringN (module docstring): n >= 2 vehicles, radius 2n m, antipodal goals."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise ValueError(f"n must be an integer >= 2, got {n!r}")
-    radius = 2.0 * n
-    angle = 2.0 * np.pi * np.arange(n) / n
-    starts = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(n, SWAP8_HEIGHT_M)]
-    goals = np.c_[-starts[:, :2], starts[:, 2]]
-    half = radius + 5.0
-    return PlanningProblem(
-        names=tuple(f"r{k + 1}" for k in range(n)),
-        starts=starts,
-        goals=goals,
-        v_min=0.5,
-        v_max=10.0,
-        a_max=5.0,
-        clearance=1.0,
-        degree=8,
-        t_final=RING_PACE_S_PER_M * radius,
-        objective="energy",
-        geofence=(np.array([-half, -half, SWAP8_HEIGHT_M]), np.array([half, half, SWAP8_HEIGHT_M])),
-        settings=settings or PlannerSettings(),
-    )
+    radius = 2.0 * n if isinstance(n, (int, np.integer)) else 0.0
+    return _antipodal(n, radius, "r", RING_PACE_S_PER_M * radius, planar=True, settings=settings)
 
 
 def circle_antipodal_problem(
     n: int, *, planar: bool = True, settings: PlannerSettings | None = None
 ) -> PlanningProblem:
     """circle-antipodalN (module docstring): n vehicles on a 60 m circle swap through its centre."""
+    return _antipodal(n, CIRCLE_RADIUS_M, "c", CIRCLE_T_FINAL_S, planar=planar, settings=settings)
+
+
+def _antipodal(
+    n: int,
+    radius_m: float,
+    prefix: str,
+    t_final_s: float,
+    *,
+    planar: bool,
+    settings: PlannerSettings | None,
+) -> PlanningProblem:
+    """n vehicles evenly on a circle of ``radius_m`` at swap8's height, each to its antipode."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
         raise ValueError(f"n must be an integer >= 2, got {n!r}")
-    radius = CIRCLE_RADIUS_M
     angle = 2.0 * np.pi * np.arange(n) / n
-    starts = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(n, SWAP8_HEIGHT_M)]
+    starts = np.c_[radius_m * np.cos(angle), radius_m * np.sin(angle), np.full(n, SWAP8_HEIGHT_M)]
     goals = np.c_[-starts[:, :2], starts[:, 2]]
-    half = radius + 5.0
+    half = radius_m + 5.0
     z_lo, z_hi = (SWAP8_HEIGHT_M, SWAP8_HEIGHT_M) if planar else (0.0, 2.0 * SWAP8_HEIGHT_M)
     return PlanningProblem(
-        names=tuple(f"c{k + 1}" for k in range(n)),
+        names=tuple(f"{prefix}{k + 1}" for k in range(n)),
         starts=starts,
         goals=goals,
         v_min=0.5,
@@ -137,7 +130,7 @@ def circle_antipodal_problem(
         a_max=5.0,
         clearance=1.0,
         degree=8,
-        t_final=CIRCLE_T_FINAL_S,
+        t_final=t_final_s,
         objective="energy",
         geofence=(np.array([-half, -half, z_lo]), np.array([half, half, z_hi])),
         settings=settings or PlannerSettings(),
