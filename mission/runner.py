@@ -238,12 +238,11 @@ class MissionRun:
             No such file, not a plan of this fleet, or the folder holds another plan and
             ``--force`` was not given.
         """
-        from mission.pipeline import certify_trajectories
-
         self.given_plan = True
         if not plan_file.is_file():
             raise BadInput(f"--plan {plan_file}: no such file")
-        read_plan_outcome(self.m, plan_file, certify_trajectories)  # refuses another fleet's plan
+        # refuses another fleet's plan; the certificate comes when the plan stage reads it
+        read_plan_outcome(self.m, plan_file, lambda m, trajectories: None)
         target = self.run.path / "plan.json"
         if target.exists() and target.resolve() == plan_file.resolve():
             self._record("plan")
