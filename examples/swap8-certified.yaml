@@ -1,8 +1,12 @@
 # swap8-certified: the geometry of Section V flown as a mission the tool can promise.
 #
-# The same eight quadrotors, room, height, E = 1 m, gains and range-limited network as
-# swap8.yaml, but with what closes the safety chain of Theorem 1 and Remark 6:
-# - initial coordination errors of a few hundredths of a second (the paper's 1-3 s are about
+# The same eight quadrotors, room, height, E = 1 m and gains as swap8.yaml, over the all-to-all
+# network of Section V-A, with what closes the safety chain of Theorem 1 and Remark 6:
+# - a network the flown fleet cannot change: a range-limited one (swap8.yaml, Section V-B)
+#   links the *flown* positions, and on these crossing paths its links within the timing and
+#   tracking errors of R = 20 m differ from the planned ones for about 28 s of link-time,
+#   far beyond what the certificate tolerates (about 0.06 s; `fleetsync certify` prints both);
+# - initial coordination errors of a few thousandths of a second (the paper's 1-3 s are about
 #   175 times what bound (21) admits for any gains, see swap8.yaml), and no initial
 #   displacement from the references;
 # - the disturbances of a calm flight;
@@ -56,11 +60,10 @@ coordination:                # law (20): gamma_ddot = -b (gamma_dot - 1) - a L g
   b: 3.6
   delta: 3.0
   use_alpha: true
-  initial_gamma: {uav1: 0.01, uav4: 0.02, uav8: 0.005}   # s; the rest start at 0
+  initial_gamma: {uav1: 0.005, uav4: 0.01, uav8: 0.0025}   # s; the rest start at 0
 
 network:
-  type: range                # all_to_all | range | lossy | schedule
-  range_m: 20.0              # a link iff ||x_i - x_j|| <= 20 m (Section V-B)
+  type: all_to_all           # all_to_all | range | lossy | schedule (Section V-A)
   qos_window_s: 1.0          # T of the PE condition (17)
 
 following:

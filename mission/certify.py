@@ -50,7 +50,6 @@ __all__ = [
     "CertifyOutcome",
     "certify_mission",
     "display_row",
-    "flown_link_classes",
     "held_to_window",
     "nominal_schedule",
     "tuned_fragment",
@@ -118,47 +117,6 @@ def tuned_mission_text(text: str, name: str, doc: dict[str, Any]) -> str:
     out += yaml.safe_dump(data, sort_keys=False)
     mission_from_text(out, source="mission_tuned.yaml")
     return out
-
-
-def flown_link_classes(
-    m: Mission,
-    trajectories: Sequence[Trajectory],
-    range_m: float,
-    error_m: float,
-    window_s: float,
-    dt_s: float = SAMPLE_DT_S,
-) -> dict[str, Any]:
-    r"""Which planned range links the flown fleet keeps, loses or may gain (a diagnostic).
-
-    Against the plan at the fleet's mean virtual time tau = mean_i gamma_i, vehicle i is
-    at most eps = rho + v_d,max sup||xi|| away (||e_x,i|| <= ||x_PF|| <= rho, and
-    |gamma_i - tau| <= ||Q^T xi|| = ||xi|| moves it along its path at <= v_d,max), with
-    sup||xi|| <= kappa1 ||x_TC(0)|| + kappa2 g_alpha rho from the full-state certificate.
-    A link of planned distance d is then guaranteed if d + 2 eps <= R, absent if
-    d - 2 eps > R, possible otherwise. This classifies the flown network; the certificate
-    itself still covers the planned schedule only (no certificate over the family yet).
-    Returns flat certificate.json keys ``flown_*``, incl. the QoS mu (17) of the
-    guaranteed links alone.
-    """
-    horizon = max(tr.duration for tr in trajectories)
-    times = np.arange(0.0, horizon + 0.5 * dt_s, dt_s)
-    pos = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)  # (K, n, 3)
-    dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)
-    off = ~np.eye(len(trajectories), dtype=bool)[None]
-    planned = (dist <= range_m) & off
-    sure = (dist + 2.0 * error_m <= range_m) & off
-    maybe = (np.abs(dist - range_m) < 2.0 * error_m) & off
-    sched = LaplacianSchedule.from_samples(times, sure.astype(float), closure="terminal")
-    mu_sure = mu_exact(sched.switch_times, sched.laplacians, window_s, extension="hold").mu
-    return {
-        "flown_position_error_m": error_m,
-        "flown_links_planned": int(planned.sum() // 2),
-        "flown_links_guaranteed": int(sure.sum() // 2),
-        "flown_links_possible": int(maybe.sum() // 2),
-        "flown_guaranteed_qos_mu": float(mu_sure),
-        "flown_covers": "this schedule only (the links of the planned positions); flown links "
-        "classified, not certified",
-    }
 
 
 def held_to_window(
@@ -338,29 +296,43 @@ def verdict(
 ) -> tuple[bool, list[str]]:
     """Whether the mission is certified (Theorem 1 and Remark 6), and if not, why.
 
-    Certified: some valid certificate meets (21) for the mission's ||x_TC(0)|| and rho
-    (so (6)-(7) hold for all t) and guarantees a separation of at least E (``clearance_m``)
-    for the flown fleet. Without a path-following bound rho neither can be decided.
+    Certified: some valid certificate that covers the network that is flown (``covers_flown``:
+    every certificate for a network that does not depend on positions; for a range network
+    only the "flown network" row) meets (21) for the mission's ||x_TC(0)|| and rho (so
+    (6)-(7) hold for all t) and guarantees a separation of at least E (``clearance_m``) for
+    the flown fleet. Without a path-following bound rho neither can be decided. Every reason
+    that applies is listed.
     """
     valid = [r for r in table if r["valid"]]
+    covering = [r for r in valid if r.get("covers_flown", True)]
+    if any(
+        r["meets_21"] and (r["guaranteed_separation_m"] or 0.0) >= clearance_m for r in covering
+    ):
+        return True, []
     if not valid:
         return False, ["no certificate is valid for this mission's gains and network"]
-    if any(r["meets_21"] and (r["guaranteed_separation_m"] or 0.0) >= clearance_m for r in valid):
-        return True, []
     why = []
     if rho is None:
         why.append("no path-following bound rho: give --rho (m) or following.tracking_bound_m")
-    if not any(r["meets_21"] for r in valid):
-        best = max(valid, key=lambda r: r["admissible_error"] or 0.0)
+    pool = covering or valid  # (21) and Remark 6 fail on the family if they fail on the plan
+    if not any(r["meets_21"] for r in pool):
+        best = max(pool, key=lambda r: r["admissible_error"] or 0.0)
         if best["meets_21"] is False:
             why.append(f"(21) fails for every certificate (best: {best['source']}, bound "
                        f"{best['admissible_error']:.4g})")  # fmt: skip
     elif rho is not None:
-        kept = max(r["guaranteed_separation_m"] or -math.inf for r in valid if r["meets_21"])
-        shown = "none" if kept <= 0 else f"{kept:.4g} m"
+        kept = max(r["guaranteed_separation_m"] or -math.inf for r in pool if r["meets_21"])
+        if kept < clearance_m:
+            shown = "none" if kept <= 0 else f"{kept:.4g} m"
+            why.append(
+                f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: plan with "
+                "planner.clearance_margin: auto (or a margin in metres) to keep E in flight"
+            )
+    if not covering and rho is not None:
+        flown = [r for r in table if r["source"] == "flown network"]
         why.append(
-            f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: plan with "
-            "planner.clearance_margin: auto (or a margin in metres) to keep E in flight"
+            "the certificates cover the planned network only, not the range network that is "
+            "flown: " + (flown[0]["reason"] if flown else "no certificate over the flown network")
         )
     return False, why
 
@@ -379,6 +351,121 @@ def _limits(m: Mission) -> Any:
         v_dmax=arr("planning_limits", "v_max"),
         a_dmax=arr("planning_limits", "a_max"),
     )
+
+
+@dataclass(frozen=True)
+class _RowContext:
+    """What every certificate row's (21) and Remark 6 entries need (SI)."""
+
+    limits: Any
+    a: float
+    b: float
+    lap_norm: float
+    g_alpha: float
+    x0: float
+    rho: float | None
+    spread_s: float
+    n: int
+    v_dmax: float
+    planned_separation_m: float
+
+
+def _certificate_row(
+    ctx: _RowContext,
+    doc: dict[str, Any],
+    name: str,
+    prefix: str,
+    valid: bool,
+    rate: float,
+    k1: float,
+    k2: float,
+    reason: str,
+    covers: str,
+    *,
+    covers_flown: bool,
+) -> dict[str, Any]:
+    """One table row: the certificate's constants, (21) and the guaranteed separation.
+
+    ``covers_flown``: the row covers the network that is flown (not only the planned one);
+    only such rows can certify the mission (:func:`verdict`). Adds ``prefix``-ed keys to doc.
+    """
+    from verify.feasibility import admissible_error, guaranteed_separation, restoring_limits
+
+    row: dict[str, Any] = {
+        "source": name,
+        "valid": valid,
+        "lambda": rate if valid else None,
+        "kappa1": k1 if valid else None,
+        "kappa2": k2 if valid else None,
+        "reason": reason,
+        "covers": covers,
+        "covers_flown": covers_flown,
+        "admissible_error": None,
+        "meets_21": None,
+        "binding": None,
+        "guaranteed_separation_m": None,
+    }
+    if not valid:
+        return row
+    rho = ctx.rho
+    adm = admissible_error(
+        k1, k2, ctx.limits, a=ctx.a, b=ctx.b, laplacian_norm=ctx.lap_norm, g_alpha=ctx.g_alpha,
+        x_tc0_norm=ctx.x0, rho=rho,
+    )  # fmt: skip
+    doc.update(adm.to_dict(prefix))
+    row.update(admissible_error=adm.bound, meets_21=adm.meets, binding=adm.binding)
+    offset_s = adm.bound / math.sqrt(ctx.n) if math.isfinite(adm.bound) else None
+    row["admissible_gamma_offset_s"] = offset_s
+    row["admissible_position_offset_m"] = None if offset_s is None else ctx.v_dmax * offset_s
+    if adm.meets is False:
+        needed = max(ctx.x0, 0.0 if rho is None else rho)
+        fix = restoring_limits(adm, ctx.limits, needed, g_alpha=ctx.g_alpha)
+        row["restore"] = _restore_text(adm, fix, ctx.limits, ctx.spread_s, ctx.n, ctx.v_dmax)
+        doc[f"{prefix}restoring_v_dmax"] = _json_num(fix.v_dmax_max)
+        doc[f"{prefix}restoring_v_dmin"] = _json_num(fix.v_dmin_min)
+        doc[f"{prefix}restoring_a_dmax"] = _json_num(fix.a_dmax_max)
+    if rho is not None:
+        sep = guaranteed_separation(
+            ctx.planned_separation_m, kappa1=k1, kappa2=k2, x_tc0_norm=ctx.x0, rho=rho,
+            v_dmax=ctx.v_dmax, g_alpha=ctx.g_alpha,
+        )  # fmt: skip
+        doc.update(sep.to_dict(prefix))
+        row["guaranteed_separation_m"] = sep.guaranteed_m
+        row["required_clearance_m"] = sep.required_clearance_m
+        row["timing_loss_m"] = sep.timing_loss_m
+        row["following_loss_m"] = sep.following_loss_m
+    return row
+
+
+def _flown_family(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    schedule: LaplacianSchedule,
+    full: Any,
+    *,
+    rho: float,
+    x0: float,
+    v_dmax: float,
+    g_alpha: float,
+) -> Any:
+    """The full-state certificate over every flown range network (:mod:`verify.family`)."""
+    from verify.family import certify_range_family
+
+    horizon = max(tr.duration for tr in trajectories)
+    times = np.arange(0.0, horizon + 1.5 * SAMPLE_DT_S, SAMPLE_DT_S)  # a sample at or after t*
+    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
+    _, offsets = offset_schedule_arrays(m)
+    gamma0, gamma_dot0 = initial_gamma(m), initial_gamma_dot(m)
+    b = m.coordination.b
+    # |tau(t) - t| <= |tau(0)| + |m(0)|/b + (alpha drift), and each offset step moves tau
+    drift = abs(float(np.mean(gamma0 - offsets[0]))) + abs(float(np.mean(gamma_dot0)) - 1.0) / b
+    drift += float(np.abs(np.diff(offsets, axis=0).mean(axis=1)).sum())
+    return certify_range_family(
+        schedule, full, m.coordination.a, b, positions, times,
+        [tr.duration for tr in trajectories], range_m=float(m.network.range_m), v_dmax=v_dmax,
+        rho_m=rho, g_alpha=g_alpha, x_tc0_norm=x0, offsets_s=np.abs(offsets).max(axis=0),
+        drift_s=drift,
+    )  # fmt: skip
 
 
 def certify_mission(
@@ -445,13 +532,7 @@ def _certify_mission(
 ) -> CertifyOutcome:
     from mission.safety import declared_tracking_bound
     from verify.certificate import LaplacianSchedule
-    from verify.feasibility import (
-        admissible_error,
-        alpha_gain,
-        guaranteed_separation,
-        restoring_limits,
-        x_tc_norm,
-    )
+    from verify.feasibility import alpha_gain, x_tc_norm
     from verify.paper_bounds import paper_bounds_for_schedule
     from verify.sdp_full import certify_full_state
     from verify.sdp_reduced import certify_reduced
@@ -524,59 +605,24 @@ def _certify_mission(
         ("SDP full", full.valid, full.rate, full.kappa1, full.kappa2, full.reason,
          getattr(full, "covers", schedule.covers())),
     )  # fmt: skip
+    ctx = _RowContext(limits, c.a, c.b, lap_norm, g_alpha, x0, rho, spread_s, n, v_dmax,
+                      planned_separation_m)  # fmt: skip
+    # A range network links the flown positions: only the family row covers what is flown.
+    position_free = m.network.type != "range"
     for name, valid, rate, k1, k2, reason, covers in sources:
         prefix = {"paper": "paper_", "SDP (28)": "sdp28_", "SDP full": "full_"}[name]
-        row: dict[str, Any] = {
-            "source": name,
-            "valid": bool(valid),
-            "lambda": rate if valid else None,
-            "kappa1": k1 if valid else None,
-            "kappa2": k2 if valid else None,
-            "reason": reason,
-            "covers": covers,
-            "admissible_error": None,
-            "meets_21": None,
-            "binding": None,
-            "guaranteed_separation_m": None,
-        }
-        if valid:
-            adm = admissible_error(
-                k1, k2, limits, a=c.a, b=c.b, laplacian_norm=lap_norm, g_alpha=g_alpha,
-                x_tc0_norm=x0, rho=rho,
-            )  # fmt: skip
-            doc.update(adm.to_dict(prefix))
-            row.update(admissible_error=adm.bound, meets_21=adm.meets, binding=adm.binding)
-            offset_s = adm.bound / math.sqrt(n) if math.isfinite(adm.bound) else None
-            row["admissible_gamma_offset_s"] = offset_s
-            row["admissible_position_offset_m"] = None if offset_s is None else v_dmax * offset_s
-            if adm.meets is False:
-                needed = max(x0, 0.0 if rho is None else rho)
-                fix = restoring_limits(adm, limits, needed, g_alpha=g_alpha)
-                row["restore"] = _restore_text(adm, fix, limits, spread_s, n, v_dmax)
-                doc[f"{prefix}restoring_v_dmax"] = _json_num(fix.v_dmax_max)
-                doc[f"{prefix}restoring_v_dmin"] = _json_num(fix.v_dmin_min)
-                doc[f"{prefix}restoring_a_dmax"] = _json_num(fix.a_dmax_max)
-            if rho is not None:
-                sep = guaranteed_separation(
-                    planned_separation_m, kappa1=k1, kappa2=k2, x_tc0_norm=x0, rho=rho,
-                    v_dmax=v_dmax, g_alpha=g_alpha,
-                )  # fmt: skip
-                doc.update(sep.to_dict(prefix))
-                row["guaranteed_separation_m"] = sep.guaranteed_m
-                row["required_clearance_m"] = sep.required_clearance_m
-                row["timing_loss_m"] = sep.timing_loss_m
-                row["following_loss_m"] = sep.following_loss_m
-        table.append(row)
+        table.append(_certificate_row(ctx, doc, name, prefix, bool(valid), rate, k1, k2,
+                                      reason, covers, covers_flown=position_free))  # fmt: skip
     _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
+    if not position_free and rho is not None and full.valid:
+        family = _flown_family(m, trajectories, schedule, full, rho=rho, x0=x0,
+                               v_dmax=v_dmax, g_alpha=g_alpha)  # fmt: skip
+        doc.update(family.to_dict())
+        table.append(_certificate_row(ctx, doc, "flown network", "flown_", family.valid,
+                                      family.rate, family.kappa1, family.kappa2, family.reason,
+                                      family.covers, covers_flown=True))  # fmt: skip
     doc["table"] = table
     doc["certified"], doc["not_certified_because"] = verdict(table, rho, m.clearance)
-    if m.network.type == "range" and rho is not None and full.valid:
-        xi_sup = full.kappa1 * x0 + full.kappa2 * g_alpha * rho
-        doc.update(
-            flown_link_classes(
-                m, trajectories, float(m.network.range_m), rho + v_dmax * xi_sup, window
-            )
-        )
 
     if tune:
         from verify.tuning import tune_gains

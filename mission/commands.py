@@ -582,15 +582,16 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
                 f" (sqrt2 rho)); a positive one needs a planned separation above "
                 f"{r['required_clearance_m']:.4g} m"
             )
-    if "flown_links_planned" in doc:
+    if doc.get("flown_valid"):
         notes.append(
-            f"flown range network (position error <= {doc['flown_position_error_m']:.3g} m per "
-            f"vehicle from the certified errors): of {doc['flown_links_planned']} planned link-"
-            f"samples {doc['flown_links_guaranteed']} are guaranteed, "
-            f"{doc['flown_links_possible']} may differ; the guaranteed links alone have "
-            f"mu = {doc['flown_guaranteed_qos_mu']:.4g}. covers: this schedule only (the flown "
-            "links are classified, not certified)"
+            f"flown network: links may differ from the planned ones on "
+            f"{doc['flown_possible_link_intervals']} sample intervals (position error <= "
+            f"{doc['flown_position_error_m']:.3g} m per vehicle from the certified errors), "
+            f"certified over all of them (small gain {doc['flown_small_gain']:.3g} < 1); "
+            f"covers: {doc['flown_covers']}"
         )
+    elif doc["network"] == "range" and doc["rho"] is not None and "flown_valid" not in doc:
+        notes.append("flown network: not certified (no valid full-state certificate)")
     if doc["rho"] is None:
         notes.append(
             "no guaranteed separation: give --rho or declare following.tracking_bound_m, the "

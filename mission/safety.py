@@ -220,7 +220,13 @@ def planning_mission(m: Mission, margin_m: float) -> Mission:
 
 
 def _best_row(table: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
-    rows = [r for r in table if r["valid"] and r.get("guaranteed_separation_m") is not None]
+    rows = [
+        r
+        for r in table
+        if r["valid"]
+        and r.get("covers_flown", True)
+        and r.get("guaranteed_separation_m") is not None
+    ]
     return max(rows, key=lambda r: r["guaranteed_separation_m"], default=None)
 
 
@@ -317,7 +323,14 @@ def close_chain(
             )
             break
         if best is None:
-            reason = "no coordination certificate is valid, so no separation is guaranteed"
+            flown = [r for r in cert.table if r["source"] == "flown network"]
+            if any(r["valid"] for r in cert.table) and flown:
+                reason = (
+                    "no coordination certificate covers the range network that is flown "
+                    f"({flown[0]['reason']}), so no separation is guaranteed"
+                )
+            else:
+                reason = "no coordination certificate is valid, so no separation is guaranteed"
             break
         guaranteed = float(best["guaranteed_separation_m"])
         rounds.append(ChainRound(margin, planned, planned - guaranteed, guaranteed))

@@ -18,7 +18,7 @@ Knot conditions checked (K intervals [t_k, t_{k+1}], every switching time must b
   periodic), terminal: A_T^T W_K + W_K A_T + 2 lambda W_K <= 0. Then
   kappa1 = sqrt(lambda_max W_0) max_k sup_{tau <= h_k} ||e^{(A_k + lambda) tau} W_k^{-1/2}||
   (the terminal tail contributes ||W_K^{-1/2}||), by an enclosure of the sup whose growth
-  bound holds for that 2-norm function (:func:`_enclose`);
+  bound holds for that 2-norm function (:func:`enclose`);
 - pwl: (W_{k+1} - W_k)/h_k + A_k^T W_e + W_e A_k + 2 lambda W_e <= 0 at e = k, k+1;
   kappa1 = sqrt(c2/c1) with c1, c2 the extreme eigenvalues at the knots (W affine: they
   are attained there);
@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from coordination.graphs import q_matrix
 from verify.certificate import LaplacianSchedule, RecheckReport
 
-__all__ = ["recheck_full_state", "recheck_reduced"]
+__all__ = ["dynamics_matrix", "enclose", "inverse_sqrt", "recheck_full_state", "recheck_reduced"]
 
 FloatArray = NDArray[np.float64]
 _EPS = float(np.finfo(np.float64).eps)
@@ -79,7 +79,8 @@ def _interval_laplacians(
     return schedule.laplacians[seg]
 
 
-def _dynamics(lap: FloatArray, a: float, b: float, q: FloatArray) -> FloatArray:
+def dynamics_matrix(lap: FloatArray, a: float, b: float, q: FloatArray) -> FloatArray:
+    """A = [[0, Q], [-a L Q^T, -b I]] of the error dynamics on [xi; z], rebuilt here (2n-1)."""
     n = lap.shape[0]
     out = np.zeros((2 * n - 1, 2 * n - 1))
     out[: n - 1, n - 1 :] = q
@@ -100,7 +101,8 @@ def _gen_max(m: FloatArray, w: FloatArray) -> float:
     return val + err
 
 
-def _inv_sqrt(w: FloatArray) -> FloatArray:
+def inverse_sqrt(w: FloatArray) -> FloatArray:
+    """W^{-1/2} of a symmetric positive definite W (eigendecomposition)."""
     ev, v = np.linalg.eigh(_sym(w))
     return (v / np.sqrt(ev)) @ v.T
 
@@ -115,7 +117,7 @@ def _metric_growth(a_mat: FloatArray, w: FloatArray) -> float:
     return float(sla.eigh(_sym(w @ a_mat), _sym(w), eigvals_only=True)[-1])
 
 
-def _enclose(
+def enclose(
     a_mat: FloatArray,
     h: float,
     left: FloatArray | None,
@@ -257,8 +259,8 @@ def recheck_full_state(
     w = _check_knots(np.asarray(w_knots), k_int, m, "w_knots", failures)
     if w is None:
         return _fail(form, failures)
-    a_mats = np.array([_dynamics(lap, a, b, q) for lap in laps])
-    a_term = _dynamics(schedule.laplacians[-1], a, b, q)
+    a_mats = np.array([dynamics_matrix(lap, a, b, q) for lap in laps])
+    a_term = dynamics_matrix(schedule.laplacians[-1], a, b, q)
     periodic = schedule.closure == "periodic"
     b_mat = np.zeros((m, n))
     b_mat[n - 1 :] = -np.eye(n)
@@ -340,7 +342,7 @@ def _sampled_decay(
     sup = 0.0
     for k in range(k_int):
         al = a_mats[k] + lam * eye
-        s, _ = _enclose(al, h[k], None, _inv_sqrt(w[k]), rel_tol)
+        s, _ = enclose(al, h[k], None, inverse_sqrt(w[k]), rel_tol)
         sup = max(sup, s)
     if not periodic:
         sup = max(sup, 1.0 / math.sqrt(np.linalg.eigvalsh(w[-1])[0]))
@@ -377,9 +379,9 @@ def _sampled_gain(
     for k in range(k_int):
         ak = a_mats[k]
         wn = nxt[k]
-        _, g[k] = _enclose(ak, h[k], _sqrt(wn), b_mat, rel_tol)
+        _, g[k] = enclose(ak, h[k], _sqrt(wn), b_mat, rel_tol)
         int_b[k] = g[k] / math.sqrt(np.linalg.eigvalsh(wn)[0])
-        sup_free[k], _ = _enclose(ak, h[k], None, _inv_sqrt(w[k]), rel_tol)
+        sup_free[k], _ = enclose(ak, h[k], None, inverse_sqrt(w[k]), rel_tol)
     r = np.empty(k_int + 1)
     if periodic:
         acc = 0.0

@@ -152,22 +152,3 @@ def test_tune_writes_gains_that_improve_the_objective_and_a_valid_tuned_mission(
     assert tuned.coordination.initial_gamma == {"a": 0.3}  # the rest of the mission is kept
     r = cli("certify", mission, "-o", tmp_path / "run2", "--apply")
     assert r.exit_code == 2 and "--apply needs --tune" in r.stderr
-
-
-def test_flown_range_links_are_classified_by_the_certified_position_error(tmp_path) -> None:
-    """Two vehicles 3 m apart with R = 3.5 m: guaranteed for eps = 0.1 m, possible for 0.3 m."""
-    from mission.certify import flown_link_classes
-    from mission.loader import mission_from_text
-    from mission.pipeline import plan_mission
-
-    m = mission_from_text(HOP.replace("all_to_all", "range, range_m: 3.5"))
-    trajectories = list(plan_mission(m).plan.trajectories)
-    tight = flown_link_classes(m, trajectories, 3.5, 0.1, 1.0)
-    assert tight["flown_links_guaranteed"] == tight["flown_links_planned"] > 0
-    assert tight["flown_links_possible"] == 0
-    assert tight["flown_guaranteed_qos_mu"] > 0
-    loose = flown_link_classes(m, trajectories, 3.5, 0.3, 1.0)
-    assert loose["flown_links_guaranteed"] == 0
-    assert loose["flown_links_possible"] == loose["flown_links_planned"]
-    assert loose["flown_guaranteed_qos_mu"] == 0.0  # PE fails on the guaranteed links alone
-    assert "this schedule only" in loose["flown_covers"]

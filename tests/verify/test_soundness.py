@@ -294,7 +294,7 @@ def _dense_norms(a_mat, h, left, right, points=4001):
 )
 def test_the_recheck_enclosure_bounds_the_norm_it_encloses(seed, h, rotation, shape) -> None:
     """sup and integral of ||L e^{As} R|| are bounded even on a coarse grid (rel_tol 0.5)."""
-    from verify.recheck import _enclose
+    from verify.recheck import enclose
 
     rng = np.random.default_rng(seed)
     m = 3
@@ -308,7 +308,7 @@ def test_the_recheck_enclosure_bounds_the_norm_it_encloses(seed, h, rotation, sh
         left, right = None, (v / np.sqrt(ev)) @ v.T
     else:  # ||W^{1/2} e^{As} B||, the kappa2 integrand
         left, right = (v * np.sqrt(ev)) @ v.T, rng.standard_normal((m, 2))
-    sup, integral = _enclose(a_mat, h, left, right, rel_tol=0.5)
+    sup, integral = enclose(a_mat, h, left, right, rel_tol=0.5)
     s, vals = _dense_norms(a_mat, h, left, right)
     assert sup >= vals.max() * (1 - 1e-9)
     assert integral >= np.trapezoid(vals, s) * (1 - 1e-6)

@@ -1,0 +1,213 @@
+"""The certificate over every flown range network (verify/family.py) against flown systems.
+
+Two laws are checked against simulation: every flown link pattern stays within the family's
+bound d(t) on ||L_F - L_N||, and every system in the family obeys the family's constants.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coordination.graphs import laplacian, q_matrix
+from verify.certificate import LaplacianSchedule
+from verify.family import (
+    RangeFamily,
+    certify_range_family,
+    exposure,
+    perturbed_constants,
+    range_family,
+    transition_bound,
+)
+from verify.recheck import dynamics_matrix
+from verify.sdp_full import certify_full_state
+
+A_GAIN, B_GAIN = 1.0, 2.0
+
+
+def _line_positions(starts, goals, tstar, t):
+    """Straight lines flown at constant speed over [0, t*_i], clamped: p_i(t), shape (K, n, 3)."""
+    frac = np.clip(t[:, None] / tstar[None], 0.0, 1.0)[..., None]
+    return starts[None] + frac * (goals - starts)[None]
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 100_000), range_m=st.floats(2.0, 9.0))
+def test_every_flown_link_pattern_is_within_the_family(seed: int, range_m: float) -> None:
+    """Flown positions p_i(gamma_i) + e_i with |gamma_i - t| <= Delta_i, ||e_i|| <= rho."""
+    rng = np.random.default_rng(seed)
+    n, dt = 4, 0.02
+    starts = rng.uniform(-4, 4, (n, 3))
+    goals = rng.uniform(-4, 4, (n, 3))
+    tstar = rng.uniform(1.0, 3.0, n)
+    v_dmax = float((np.linalg.norm(goals - starts, axis=1) / tstar).max())
+    times = np.arange(0.0, tstar.max() + 1.5 * dt, dt)  # a sample at or after max t*
+    pos = _line_positions(starts, goals, tstar, times)
+    adj = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1) <= range_m
+    adj &= ~np.eye(n, dtype=bool)[None]
+    schedule = LaplacianSchedule.from_samples(times, adj.astype(float), closure="terminal")
+    rho, s_bound, drift, drift_rate = 0.05, 0.03, 0.01, 0.002
+    offsets = np.zeros(n)
+    fam = range_family(
+        schedule, pos, times, tstar, range_m=range_m, v_dmax=v_dmax, rho_m=rho,
+        timing_bound_s=s_bound, offsets_s=offsets, drift_s=drift, drift_rate=drift_rate,
+    )  # fmt: skip
+    # a flown realisation: smooth timing errors and tracking errors at their bounds' edges
+    probe = np.sort(rng.uniform(0.0, fam.times[-1] + 1.0, 400))
+    phase = rng.uniform(0, 2 * np.pi, n)
+    delta = (s_bound + drift + drift_rate * probe)[:, None] * np.sin(7.0 * probe[:, None] + phase)
+    gamma = probe[:, None] + delta
+    flown = _line_positions(starts, goals, tstar, gamma.ravel()).reshape(probe.size, n, n, 3)
+    flown = flown[:, np.arange(n), np.arange(n)]  # vehicle i at its own gamma_i
+    err = rng.normal(size=(probe.size, n, 3))
+    flown += rho * err / np.linalg.norm(err, axis=-1, keepdims=True)
+    linked = np.linalg.norm(flown[:, :, None] - flown[:, None], axis=-1) <= range_m
+    linked &= ~np.eye(n, dtype=bool)[None]
+    lap_f = laplacian(linked.astype(float))
+    seg = np.clip(np.searchsorted(schedule.switch_times, probe, side="right") - 1, 0, None)
+    lap_n = schedule.laplacians[np.minimum(seg, schedule.num_intervals - 1)]
+    k = np.searchsorted(fam.times, probe, side="right") - 1
+    bound = np.where(k < fam.deviation.size, fam.deviation[np.minimum(k, fam.deviation.size - 1)],
+                     fam.tail)  # fmt: skip
+    gap = np.linalg.norm(lap_f - lap_n, ord=2, axis=(1, 2))
+    assert np.all(gap <= bound + 1e-9), (gap - bound).max()
+
+
+def _flown_transition(schedule, extra, t_end, switches, steps_per_unit=100):
+    """Phi_F(t, 0) of x' = A(L_N + D) x on a fine grid holding every switch of L_N and D."""
+    n = schedule.n
+    q = q_matrix(n)
+    grid = np.linspace(0.0, t_end, int(steps_per_unit * t_end) + 1)
+    grid = np.unique(np.concatenate([grid, schedule.switch_times, switches]))
+    phi = np.eye(2 * n - 1)
+    norms = [1.0]
+    for t0, t1 in itertools.pairwise(grid):
+        mid = 0.5 * (t0 + t1)
+        s = min(int(np.searchsorted(schedule.switch_times, mid, side="right") - 1),
+                schedule.num_intervals - 1)  # fmt: skip
+        lap = schedule.laplacians[s] + extra(mid)
+        phi = sla.expm(dynamics_matrix(lap, A_GAIN, B_GAIN, q) * (t1 - t0)) @ phi
+        norms.append(float(np.linalg.norm(phi, 2)))
+    return grid, np.array(norms)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 100_000), share=st.floats(0.2, 0.9))
+def test_every_system_in_the_family_obeys_its_constants(seed: int, share: float) -> None:
+    """||Phi_F(t, 0)|| <= kappa1_F e^{-rate_F t} for links toggling anywhere in the family."""
+    rng = np.random.default_rng(seed)
+    n = 3
+    adj = np.ones((n, n)) - np.eye(n)
+    first = adj.copy()
+    first[0, 1] = first[1, 0] = 0.0
+    schedule = LaplacianSchedule.from_adjacency([0.0, 1.0, 2.5], np.stack([first, adj]),
+                                                closure="terminal")  # fmt: skip
+    cert = certify_full_state(schedule, A_GAIN, B_GAIN)
+    assert cert.valid
+    k_bound = transition_bound(schedule, A_GAIN, B_GAIN, cert)
+    assert k_bound >= cert.kappa1 - 1e-9
+    # one possible link (0, 1) (present in L_N only after t = 1) over a window sized so that
+    # the small gain K a J_lambda is about ``share``
+    width = share / (k_bound * A_GAIN * 2.0)
+    dt = 2.5 / math.ceil(2.5 / min(0.01, width / 10))
+    times = np.linspace(0.0, 2.5, round(2.5 / dt) + 1)
+    start = rng.uniform(0.2, 2.5 - width)
+    dev = np.where((times[:-1] >= start) & (times[:-1] < start + width), 2.0, 0.0)
+    fam = RangeFamily(times, dev, 0.0, 0.0, 0.0, int((dev > 0).sum()), 0)
+    constants = perturbed_constants(cert, k_bound, A_GAIN, fam)
+    assert constants is not None
+    rate, kappa1, _, gain = constants
+    assert 0.0 < gain < 1.0
+    edge = np.zeros((n, n))
+    edge[0, 0] = edge[1, 1] = 1.0
+    edge[0, 1] = edge[1, 0] = -1.0
+    flips = np.sort(rng.uniform(start, start + width, 6))
+
+    def extra(t: float) -> np.ndarray:
+        if not start <= t < start + width or np.searchsorted(flips, t) % 2:
+            return np.zeros((n, n))
+        return edge if t < 1.0 else -edge  # add the link where L_N lacks it, cut it where not
+
+    switches = np.concatenate([[start, start + width], flips])
+    grid, norms = _flown_transition(schedule, extra, 5.0, switches)
+    assert np.all(norms <= kappa1 * np.exp(-rate * grid) * (1 + 1e-6))
+
+
+def test_exposure_is_the_discounted_integral_of_the_deviation() -> None:
+    times = np.linspace(0.0, 2.0, 201)
+    dev = np.zeros(200)
+    dev[50:60] = 3.0  # 0.1 s at d = 3
+    fam = RangeFamily(times, dev, 0.0, 0.0, 0.0, 10, 0)
+    assert exposure(fam, 0.0) == pytest.approx(0.3)
+    assert exposure(fam, 2.0) == pytest.approx(3.0 * (1 - math.exp(-0.2)) / 2.0)
+    tail = RangeFamily(times, dev, 1.0, 0.0, 0.0, 10, 0)
+    assert exposure(tail, 0.0) == math.inf and exposure(tail, 2.0) == pytest.approx(0.5)
+
+
+def _two_vehicle_case(gap_m: float, range_m: float):
+    times = np.arange(0.0, 2.0 + 1e-9, 0.02)
+    starts = np.array([[0.0, 0.0, 1.0], [0.0, gap_m, 1.0]])
+    goals = starts + np.array([2.0, 0.0, 0.0])
+    tstar = np.array([2.0, 2.0])
+    pos = _line_positions(starts, goals, tstar, times)
+    adj = np.broadcast_to(
+        np.array([[0.0, 1.0], [1.0, 0.0]]) * (gap_m <= range_m), (times.size, 2, 2)
+    )
+    schedule = LaplacianSchedule.from_samples(times, adj, closure="terminal")
+    cert = certify_full_state(schedule, A_GAIN, B_GAIN)
+    return certify_range_family(
+        schedule, cert, A_GAIN, B_GAIN, pos, times, tstar, range_m=range_m, v_dmax=1.0,
+        rho_m=0.05, g_alpha=0.5, x_tc0_norm=0.01, offsets_s=np.zeros(2), drift_s=0.0,
+    )  # fmt: skip
+
+
+def test_links_far_from_the_range_leave_the_nominal_certificate_unchanged() -> None:
+    fam = _two_vehicle_case(3.0, 5.0)
+    assert fam.valid and fam.small_gain == 0.0 and fam.family is not None
+    assert fam.family.possible_links == 0
+    assert "every network the flown fleet can produce" in fam.covers
+
+
+def test_links_at_the_range_are_not_covered_and_say_what_to_change() -> None:
+    fam = _two_vehicle_case(3.0, 3.05)
+    assert not fam.valid and fam.family is not None and fam.family.possible_links > 0
+    assert "range R" in fam.reason and "small gain" in fam.reason
+
+
+def test_transition_bound_holds_from_every_start_time() -> None:
+    """K >= sup_{s <= t} ||Phi_N(t, s)|| e^{lambda (t - s)}, starts inside intervals included."""
+    n = 3
+    full = np.ones((n, n)) - np.eye(n)
+    first, second = full.copy(), full.copy()
+    first[0, 1] = first[1, 0] = 0.0
+    second[1, 2] = second[2, 1] = 0.0
+    schedule = LaplacianSchedule.from_adjacency(
+        [0.0, 1.0, 2.5, 4.0], np.stack([first, full, second]), closure="terminal"
+    )
+    cert = certify_full_state(schedule, A_GAIN, B_GAIN)
+    k_bound = transition_bound(schedule, A_GAIN, B_GAIN, cert)
+    q = q_matrix(n)
+    grid = np.unique(np.concatenate([np.linspace(0.0, 7.0, 281), schedule.switch_times]))
+    steps = []
+    for t0, t1 in itertools.pairwise(grid):
+        s = min(int(np.searchsorted(schedule.switch_times, 0.5 * (t0 + t1), side="right") - 1),
+                schedule.num_intervals - 1)  # fmt: skip
+        steps.append(
+            sla.expm(dynamics_matrix(schedule.laplacians[s], A_GAIN, B_GAIN, q) * (t1 - t0))
+        )
+    worst = 0.0
+    for i in range(0, len(steps), 4):
+        phi = np.eye(2 * n - 1)
+        for j in range(i, len(steps)):
+            phi = steps[j] @ phi
+            worst = max(
+                worst, np.linalg.norm(phi, 2) * math.exp(cert.rate * (grid[j + 1] - grid[i]))
+            )
+    assert worst > 1.0  # the transient is real
+    assert k_bound >= worst

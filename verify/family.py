@@ -1,0 +1,496 @@
+r"""A certificate that covers every network a range-limited fleet can fly (docs/math.md).
+
+A full-state certificate (:mod:`verify.sdp_full`) covers one schedule: the nominal
+Laplacian L_N(t) of the planned positions at gamma = t. A range-limited network links the
+*flown* positions, which differ from the planned ones by the timing error and the tracking
+error, so the flown Laplacian L_F(t) differs from L_N(t) on the links whose planned
+distance is within those errors of the range R. This module certifies the family of every
+L_F(t) the flown fleet can produce.
+
+**The family.** Vehicle i flies at p_d,i(gamma_i(t)) + e_x,i(t) with ||e_x,i|| <= rho, and
+
+.. math::
+    |\gamma_i(t) - t| \le \Delta_i(t) = S + |o_i| + \Theta(t), \qquad
+    \Theta(t) = |\tau(0)| + \frac{|m(0)|}{b} + \frac{g_\alpha \rho}{b \sqrt n}\, t,
+
+with S >= sup ||xi|| (|gamma_i - o_i - tau| <= ||Q^T xi|| = ||xi||), tau = mean(gamma - o)
+and m = mean(gamma_dot) - 1: the mean of law (20) obeys m' = -b m - mean(alpha) (1^T L = 0)
+and |mean(alpha)| <= ||alpha|| / sqrt(n) <= g_alpha rho / sqrt(n), so |tau(t) - t| <= Theta(t).
+A path flown at most v_d,max then puts vehicle i within
+
+.. math::
+    \epsilon_i(t) = \rho + v_{d,\max} \max\big(
+        |[t, t + \Delta_i(t)] \cap [0, t^*_i]|,\ |[t - \Delta_i(t), t] \cap [0, t^*_i]|\big)
+
+of p_d,i(t) (the time between t and gamma_i it spends moving). On a sample
+interval [t_k, t_{k+1}] of length h the planned distance d_ij lies within
+[min(d_k, d_{k+1}) - v_d,max h, max(d_k, d_{k+1}) + v_d,max h], and each epsilon_i within
+its larger end value plus v_d,max h. A link is then certainly present where the upper end
+plus eps_i + eps_j is <= R, certainly absent where the lower end minus it is > R, possible
+otherwise. Relative to L_N on the interval, D = L_F - L_N is a difference of two Laplacians
+of link sets P+ (possible or certain, not in L_N) and P- (possible or absent, in L_N):
+-L(P-) <= D <= L(P+), so
+
+.. math::
+    \|D(t)\|_2 \le d(t) = \max(\lambda_{\max} L(P_+), \lambda_{\max} L(P_-)).
+
+**The bound.** The flown dynamics are the nominal ones with the extra input a D Q^T xi
+entering like alpha: x' = A_N x + B (alpha + a D Q^T xi). The nominal certificate gives
+||Phi_N(t, 0)|| <= kappa1 e^{-lambda t}, ||x_alpha(t)|| <= kappa2 sup ||alpha|| from rest,
+and (:func:`transition_bound`) ||Phi_N(t, s)|| <= K e^{-lambda (t - s)} for all s <= t.
+With J_mu = sup_t int_0^t e^{-mu (t - s)} d(s) ds (:func:`exposure`) and ||xi|| <= ||x||,
+variation of constants and superposition give, for every flown link pattern in the family,
+
+.. math::
+    \|x_{TC}(t)\| \le \frac{\kappa_1}{1 - K a J_\mu} e^{-(\lambda - \mu) t} \|x_{TC}(0)\|
+    + \frac{\kappa_2}{1 - K a J_\lambda} \sup \|\alpha\|
+    \qquad (K a J_\lambda \le K a J_\mu < 1),
+
+the first from y = e^{(lambda - mu) t} ||x|| and Groenwall-free small gain on [0, t], the
+second with x(0) = 0. S enters the family, so it is a fixed point: a family built with S
+whose bound gives sup ||xi|| <= S' < S proves it (the first time ||xi|| reached S the
+bound, which only uses [0, t], would give S' < S).
+
+Cost: O(K n^2) for the classification and one eigenvalue per sample interval; the
+transition bound needs a few hundred small matrix exponentials.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coordination.graphs import laplacian, q_matrix
+from verify.certificate import FullStateCertificate, LaplacianSchedule
+
+__all__ = [
+    "FamilyCertificate",
+    "RangeFamily",
+    "certify_range_family",
+    "exposure",
+    "perturbed_constants",
+    "range_family",
+    "transition_bound",
+]
+
+FloatArray = NDArray[np.float64]
+_RATE_FRACTIONS = (1.0, 0.9, 0.75, 0.5, 0.35, 0.25, 0.15, 0.1, 0.05)
+_GAIN_SLACK = 0.25  # the decay's small gain may use this share of the room 1 - g_sup
+_MAX_ROUNDS = 12
+
+
+@dataclass(frozen=True, eq=False)
+class RangeFamily:
+    r"""The flown networks of a range-limited fleet, against the nominal schedule.
+
+    Attributes
+    ----------
+    times : ndarray, shape (K+1,)
+        Sample times (s), from 0 past the time every vehicle has certainly arrived.
+    deviation : ndarray, shape (K,)
+        d on each sample interval: a bound on ||L_F(t) - L_N(t)||_2.
+    tail : float
+        d after ``times[-1]`` (the fleet at its goals, links within 2 rho of R).
+    timing_bound_s : float
+        S, the bound on sup ||xi|| the family was built with (s).
+    max_position_error_m : float
+        Largest eps_i(t) (m).
+    possible_links : int
+        Link-intervals that may differ from the nominal schedule.
+    certain_links : int
+        Link-intervals certainly present.
+    """
+
+    times: FloatArray
+    deviation: FloatArray
+    tail: float
+    timing_bound_s: float
+    max_position_error_m: float
+    possible_links: int
+    certain_links: int
+
+    @property
+    def exposure_s(self) -> float:
+        """int d(t) dt over the grid (s): how long, and how strongly, links may differ."""
+        return float(np.dot(self.deviation, np.diff(self.times)))
+
+
+def range_family(
+    schedule: LaplacianSchedule,
+    positions: ArrayLike,
+    times: ArrayLike,
+    durations_s: ArrayLike,
+    *,
+    range_m: float,
+    v_dmax: float,
+    rho_m: float,
+    timing_bound_s: float,
+    offsets_s: ArrayLike,
+    drift_s: float,
+    drift_rate: float,
+) -> RangeFamily:
+    r"""Classify the flown links on every sample interval (module docstring, "The family").
+
+    Parameters
+    ----------
+    schedule : LaplacianSchedule
+        The nominal schedule the certificate covers (terminal closure).
+    positions : array_like, shape (K+1, n, 3)
+        Planned positions p_d,i(t) at ``times`` (m), held at the goals after t*_i.
+    times : array_like, shape (K+1,)
+        Uniform sample times from 0 (s) up to at least max t*_i; the grid is extended, with
+        the goals held, until every vehicle has certainly arrived.
+    durations_s : array_like, shape (n,)
+        t*_i (s).
+    range_m, v_dmax, rho_m : float
+        R, the planning speed bound and the path-following bound rho (m, m/s, m).
+    timing_bound_s : float
+        S >= sup ||xi|| (s).
+    offsets_s : array_like, shape (n,)
+        |o_i|, the largest desired offset of each vehicle (s).
+    drift_s, drift_rate : float
+        Theta(t) = drift_s + drift_rate t bounds |tau(t) - t| (s, dimensionless).
+
+    Returns
+    -------
+    RangeFamily
+    """
+    t = np.asarray(times, dtype=float)
+    pos = np.asarray(positions, dtype=float)
+    tstar = np.asarray(durations_s, dtype=float)
+    n = pos.shape[1]
+    step = float(t[1] - t[0])
+    if t[-1] < tstar.max() - 1e-9 or not 0.0 <= drift_rate < 1.0:
+        raise ValueError("times must reach max t*_i, and drift_rate must be in [0, 1)")
+    # Grid on, goals held, until t - Delta_i(t) > t*_i for all i: every vehicle has arrived.
+    arrived = tstar.max() + timing_bound_s + float(np.max(offsets_s)) + drift_s
+    extra = max(0, math.ceil((arrived / (1.0 - drift_rate) - t[-1]) / step) + 1)
+    t = np.concatenate([t, t[-1] + step * np.arange(1, extra + 1)])
+    pos = np.concatenate([pos, np.repeat(pos[-1:], extra, axis=0)])
+    h = np.diff(t)
+    window = timing_bound_s + np.asarray(offsets_s, dtype=float)[None, :]
+    window = window + (drift_s + drift_rate * t)[:, None]  # Delta_i(t), (K+1, n)
+    # |p_d,i(gamma) - p_d,i(t)| <= v_d,max x (time spent moving between t and gamma)
+    now = np.minimum(t[:, None], tstar[None])
+    ahead = np.minimum(t[:, None] + window, tstar[None]) - now
+    behind = now - np.maximum(t[:, None] - window, 0.0)
+    eps = rho_m + v_dmax * np.clip(np.maximum(ahead, behind), 0.0, None)
+    eps_int = np.maximum(eps[:-1], eps[1:]) + v_dmax * h[:, None]
+    dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)
+    lo = np.minimum(dist[:-1], dist[1:]) - v_dmax * h[:, None, None]
+    hi = np.maximum(dist[:-1], dist[1:]) + v_dmax * h[:, None, None]
+    band = eps_int[:, :, None] + eps_int[:, None, :]
+    mid = 0.5 * (t[:-1] + t[1:])
+    seg = np.clip(
+        np.searchsorted(schedule.switch_times, mid, side="right") - 1,
+        0,
+        schedule.num_intervals - 1,
+    )
+    nominal = schedule.laplacians[seg] < 0.0  # off-diagonal: linked in L_N
+    off = ~np.eye(n, dtype=bool)[None]
+    may_link = (lo - band <= range_m) & off
+    may_cut = (hi + band > range_m) & off
+    plus = may_link & ~nominal
+    minus = may_cut & nominal
+    deviation = np.maximum(_lambda_max(plus), _lambda_max(minus))
+    # After times[-1] every vehicle is at its goal within rho (the grid ends past arrival).
+    goal = np.linalg.norm(pos[-1, :, None] - pos[-1, None, :], axis=-1)
+    final = schedule.laplacians[-1] < 0.0
+    tail_plus = (goal - 2.0 * rho_m <= range_m) & ~final & off[0]
+    tail_minus = (goal + 2.0 * rho_m > range_m) & final & off[0]
+    tail = float(max(_lambda_max(tail_plus[None])[0], _lambda_max(tail_minus[None])[0]))
+    return RangeFamily(
+        times=t,
+        deviation=deviation,
+        tail=tail,
+        timing_bound_s=float(timing_bound_s),
+        max_position_error_m=float(eps_int.max()),
+        possible_links=int((plus | minus).sum() // 2),
+        certain_links=int(((hi + band <= range_m) & off).sum() // 2),
+    )
+
+
+def _lambda_max(links: NDArray[np.bool_]) -> FloatArray:
+    """Largest Laplacian eigenvalue of each link set (K, n, n) -> (K,); 0 for no links."""
+    out = np.zeros(links.shape[0])
+    some = links.any(axis=(1, 2))
+    if some.any():
+        out[some] = np.linalg.eigvalsh(laplacian(links[some].astype(float)))[:, -1]
+    return out
+
+
+def exposure(family: RangeFamily, mu: float) -> float:
+    r"""J_mu = sup_t int_0^t e^{-mu (t - s)} d(s) ds, exact for piecewise-constant d (1/s * s).
+
+    On an interval with d = d_k, j(t) moves monotonically from j(t_k) towards d_k / mu, so
+    the sup is attained at an interval end or, with a non-zero tail, approached as
+    t -> inf (d_tail / mu; infinite for mu = 0).
+    """
+    h = np.diff(family.times)
+    j = 0.0
+    best = 0.0
+    for d_k, h_k in zip(family.deviation, h, strict=True):
+        if mu > 0.0:
+            decay = math.exp(-mu * h_k)
+            j = decay * j + d_k * (-math.expm1(-mu * h_k)) / mu
+        else:
+            j += d_k * h_k
+        best = max(best, j)
+    if family.tail > 0.0:
+        best = max(best, family.tail / mu if mu > 0.0 else math.inf)
+    return best
+
+
+def transition_bound(
+    schedule: LaplacianSchedule, a: float, b: float, certificate: FullStateCertificate
+) -> float:
+    r"""K with ||Phi_N(t, s)|| <= K e^{-lambda (t - s)} for every 0 <= s <= t.
+
+    From knot t_j the certificate's V (anchored at W_j) gives ||Phi(t, t_j)|| <=
+    sqrt(lambda_max W_j) F e^{-lambda (t - t_j)}, F = max_k sup_{tau <= h_k}
+    ||e^{(A_k + lambda) tau} W_k^{-1/2}|| (and ||W_K^{-1/2}|| on the tail); from s inside
+    interval k, Phi(t, s) = Phi(t, t_{k+1}) e^{A_k (t_{k+1} - s)}, so
+
+    .. math::
+        K = \max_j \sqrt{\lambda_{\max} W_j}\; F\;
+            \max\big(1, \max_k \sup_{\sigma \le h_k} \|e^{(A_k + \lambda)\sigma}\|\big).
+
+    Both sups are upper bounds from the re-check's enclosure. For the "pwl" form V = x^T W(t)
+    x directly: K = kappa1 = sqrt(c2 / c1). NaN for an invalid certificate.
+    """
+    from verify.recheck import dynamics_matrix, enclose, inverse_sqrt
+
+    if not certificate.valid:
+        return math.nan
+    if certificate.form == "pwl":
+        return float(certificate.kappa1)
+    n = schedule.n
+    q = q_matrix(n)
+    knots = certificate.knot_times
+    w = certificate.w_knots
+    lam = certificate.rate
+    eye = np.eye(2 * n - 1)
+    mid = 0.5 * (knots[1:] + knots[:-1])
+    seg = np.clip(np.searchsorted(schedule.switch_times, mid, side="right") - 1, 0, None)
+    f_sup = 1.0 / math.sqrt(float(np.linalg.eigvalsh(w[-1])[0]))
+    e_sup = 1.0
+    for k, s in enumerate(seg):
+        shifted = dynamics_matrix(schedule.laplacians[s], a, b, q) + lam * eye
+        step = float(knots[k + 1] - knots[k])
+        f_sup = max(f_sup, enclose(shifted, step, None, inverse_sqrt(w[k]), 1e-3)[0])
+        e_sup = max(e_sup, enclose(shifted, step, None, eye, 1e-3)[0])
+    w_top = math.sqrt(float(np.linalg.eigvalsh(w)[:, -1].max()))
+    return w_top * f_sup * e_sup
+
+
+@dataclass(frozen=True)
+class FamilyCertificate:
+    r"""The full-state certificate extended to every flown range network (module docstring).
+
+    Proves ||x_TC(t)|| <= kappa1 e^{-rate t} ||x_TC(0)|| + kappa2 sup ||alpha|| for every link
+    pattern the flown fleet can produce within its certified errors, and sup ||xi|| <=
+    ``xi_sup``.
+
+    Attributes
+    ----------
+    valid : bool
+    reason : str
+        Why it is not valid (with what would make it so), or "".
+    rate : float
+        lambda - mu (1/s).
+    kappa1, kappa2 : float
+    xi_sup : float
+        S' = kappa1_sup ||x_TC(0)|| + kappa2 g_alpha rho, the proven sup ||xi|| (s).
+    small_gain : float
+        K a J_lambda (< 1 for a valid certificate).
+    transition_bound : float
+        K.
+    family : RangeFamily or None
+        The last family built.
+    rounds : int
+        Fixed-point rounds on S.
+    covers : str
+    """
+
+    valid: bool
+    reason: str
+    rate: float
+    kappa1: float
+    kappa2: float
+    xi_sup: float
+    small_gain: float
+    transition_bound: float
+    family: RangeFamily | None
+    rounds: int
+    covers: str = field(default="")
+
+    def to_dict(self, prefix: str = "flown_") -> dict[str, Any]:
+        """Flat keys with ``prefix`` (SI; NaN as None)."""
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        fam = self.family
+        return {
+            f"{prefix}valid": bool(self.valid),
+            f"{prefix}reason": self.reason,
+            f"{prefix}rate_per_s": num(self.rate),
+            f"{prefix}kappa1": num(self.kappa1),
+            f"{prefix}kappa2": num(self.kappa2),
+            f"{prefix}xi_sup": num(self.xi_sup),
+            f"{prefix}small_gain": num(self.small_gain),
+            f"{prefix}transition_bound": num(self.transition_bound),
+            f"{prefix}rounds": int(self.rounds),
+            f"{prefix}covers": self.covers,
+            f"{prefix}position_error_m": None if fam is None else fam.max_position_error_m,
+            f"{prefix}possible_link_intervals": None if fam is None else fam.possible_links,
+            f"{prefix}certain_link_intervals": None if fam is None else fam.certain_links,
+            f"{prefix}exposure_s": None if fam is None else fam.exposure_s,
+            f"{prefix}tail_deviation": None if fam is None else fam.tail,
+        }
+
+
+def certify_range_family(
+    schedule: LaplacianSchedule,
+    certificate: FullStateCertificate,
+    a: float,
+    b: float,
+    positions: ArrayLike,
+    times: ArrayLike,
+    durations_s: ArrayLike,
+    *,
+    range_m: float,
+    v_dmax: float,
+    rho_m: float,
+    g_alpha: float,
+    x_tc0_norm: float,
+    offsets_s: ArrayLike,
+    drift_s: float,
+) -> FamilyCertificate:
+    r"""Certify every flown range network (module docstring), or say why not.
+
+    Parameters
+    ----------
+    schedule : LaplacianSchedule
+        The nominal schedule ``certificate`` covers.
+    certificate : FullStateCertificate
+        Its full-state certificate (re-checked).
+    a, b : float
+        Gains of (20).
+    positions, times, durations_s
+        Planned positions (K+1, n, 3) on uniform ``times`` (K+1,) up to at least max t*_i
+        (see :func:`range_family`), and t*_i.
+    range_m, v_dmax, rho_m, g_alpha : float
+        R (m), v_d,max (m/s), rho (m) and the alpha gain g_alpha.
+    x_tc0_norm : float
+        ||x_TC(0)||.
+    offsets_s : array_like, shape (n,)
+        |o_i| (s).
+    drift_s : float
+        |tau(0)| + |m(0)|/b (s); the drift rate is g_alpha rho / (b sqrt(n)).
+
+    Returns
+    -------
+    FamilyCertificate
+    """
+    n = schedule.n
+    nan = math.nan
+    covers = (
+        f"every network the flown fleet can produce within the certified errors (range "
+        f"{range_m:g} m, timing and rho = {rho_m:.3g} m)"
+    )
+
+    def fail(reason: str, fam: RangeFamily | None, rounds: int, gain: float, k: float) -> Any:
+        return FamilyCertificate(False, reason, nan, nan, nan, nan, gain, k, fam, rounds, covers)
+
+    if not certificate.valid:
+        return fail("the nominal full-state certificate is not valid", None, 0, nan, nan)
+    k_bound = transition_bound(schedule, a, b, certificate)
+    lam, kappa1, kappa2 = certificate.rate, certificate.kappa1, certificate.kappa2
+    nominal_xi = kappa1 * x_tc0_norm + kappa2 * g_alpha * rho_m
+    drift_rate = g_alpha * rho_m / (b * math.sqrt(n))
+    if not drift_rate < 1.0:
+        return fail(f"rho = {rho_m:.3g} m lets the fleet's virtual time drift faster than t",
+                    None, 0, nan, k_bound)  # fmt: skip
+    s_bound = 1.05 * nominal_xi + 1e-9
+    fam: RangeFamily | None = None
+    gain = nan
+    for rounds in range(1, _MAX_ROUNDS + 1):
+        fam = range_family(
+            schedule, positions, times, durations_s, range_m=range_m, v_dmax=v_dmax,
+            rho_m=rho_m, timing_bound_s=s_bound, offsets_s=offsets_s, drift_s=drift_s,
+            drift_rate=drift_rate,
+        )  # fmt: skip
+        gain = k_bound * a * exposure(fam, lam)
+        if not gain < 1.0:
+            tolerated = 1.0 / (k_bound * a)
+            return fail(
+                f"the flown links may differ from the planned ones on {fam.possible_links} "
+                f"sample intervals (exposure int d dt = {fam.exposure_s:.3g} s, position "
+                f"error up to {fam.max_position_error_m:.3g} m); the certificate tolerates a "
+                f"discounted exposure of {tolerated:.3g} s (small gain K a J = {gain:.3g} >= 1)."
+                " To cover the flown network: keep the planned pair distances farther than "
+                "the position error from the range R, lower the initial errors or rho, or "
+                "use a network that does not depend on positions",
+                fam, rounds, gain, k_bound,
+            )  # fmt: skip
+        xi = (kappa1 * x_tc0_norm + kappa2 * g_alpha * rho_m) / (1.0 - gain)
+        if xi < s_bound:
+            break
+        s_bound = 1.05 * xi
+    else:
+        return fail(
+            "no self-consistent timing bound: the family grows as fast as the bound it needs",
+            fam, _MAX_ROUNDS, gain, k_bound,
+        )  # fmt: skip
+    assert fam is not None
+    constants = perturbed_constants(certificate, k_bound, a, fam)
+    if constants is None:
+        return fail("no positive decay rate survives the flown links", fam, rounds, gain, k_bound)
+    rate, k1, k2, _ = constants
+    return FamilyCertificate(
+        valid=True, reason="", rate=rate, kappa1=k1, kappa2=k2, xi_sup=xi, small_gain=gain,
+        transition_bound=k_bound, family=fam, rounds=rounds, covers=covers,
+    )  # fmt: skip
+
+
+def perturbed_constants(
+    certificate: FullStateCertificate, k_bound: float, a: float, family: RangeFamily
+) -> tuple[float, float, float, float] | None:
+    r"""(rate, kappa1, kappa2, g) of every system x' = A_N x + B (alpha + a D Q^T xi) in ``family``.
+
+    g = K a J_lambda must be < 1; the rate is lambda - mu for the largest listed fraction
+    (lambda - mu)/lambda whose decay gain K a J_mu stays within a quarter of the room 1 - g,
+    kappa1 = kappa1_N / (1 - K a J_mu) and kappa2 = kappa2_N / (1 - g) (module docstring).
+    None when g >= 1 or no rate is left.
+
+    Parameters
+    ----------
+    certificate : FullStateCertificate
+        The nominal certificate (its rate, kappa1 and kappa2).
+    k_bound : float
+        K of :func:`transition_bound`.
+    a : float
+        Gain a of (20).
+    family : RangeFamily
+        d(t) on the sample intervals and after them.
+    """
+    lam = certificate.rate
+    gain = k_bound * a * exposure(family, lam)
+    if not gain < 1.0:
+        return None
+    limit = gain + _GAIN_SLACK * (1.0 - gain)
+    for frac in _RATE_FRACTIONS:
+        decay_gain = k_bound * a * exposure(family, lam * (1.0 - frac))
+        if decay_gain <= limit:
+            return (
+                frac * lam,
+                certificate.kappa1 / (1.0 - decay_gain),
+                certificate.kappa2 / (1.0 - gain),
+                gain,
+            )
+    return None
