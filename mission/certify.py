@@ -468,6 +468,70 @@ def _flown_family(
     )  # fmt: skip
 
 
+LOSSY_DRAWS = 20
+"""Independent loss realisations a lossy network's certificate is tried on."""
+
+
+def _lossy_draws(
+    m: Mission, trajectories: Sequence[Trajectory], ctx: _RowContext
+) -> dict[str, Any]:
+    """How likely a flight's own loss realisation is certified (a lossy network's coverage).
+
+    The table certifies the realisation of ``network.seed``, the one the simulation flies;
+    a real flight draws its own. Each of :data:`LOSSY_DRAWS` realisations (seeds from
+    ``SeedSequence([network.seed, 1])``) is certified with the Lyapunov engine (fast, sound,
+    at most as tight as the default) and held to (21) and the separation E; with k of N
+    certified, ``lossy_probability_lower`` is the one-sided 95 % Clopper-Pearson lower
+    bound on the probability that a realisation is.
+    """
+    from scipy.stats import beta
+
+    from verify.feasibility import admissible_error, guaranteed_separation
+    from verify.sdp_full import certify_full_state
+
+    net = m.network
+    seeds = np.random.SeedSequence([net.seed, 1]).generate_state(LOSSY_DRAWS)
+    valid = certified = 0
+    rates = []
+    for seed in seeds:
+        draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
+        times, adjacency = nominal_schedule(draw, trajectories)
+        schedule = LaplacianSchedule.from_samples(times, adjacency, closure="terminal")
+        cert = certify_full_state(schedule, ctx.a, ctx.b, engine="lyapunov")
+        if not cert.valid:
+            continue
+        valid += 1
+        rates.append(cert.rate)
+        lap_norm = float(max(np.linalg.norm(lap, 2) for lap in schedule.laplacians))
+        adm = admissible_error(
+            cert.kappa1, cert.kappa2, ctx.limits, a=ctx.a, b=ctx.b, laplacian_norm=lap_norm,
+            g_alpha=ctx.g_alpha, x_tc0_norm=ctx.x0, rho=ctx.rho,
+        )  # fmt: skip
+        if ctx.rho is None or not adm.meets:
+            continue
+        sep = guaranteed_separation(
+            ctx.planned_separation_m, kappa1=cert.kappa1, kappa2=cert.kappa2, x_tc0_norm=ctx.x0,
+            rho=ctx.rho, v_dmax=ctx.v_dmax, g_alpha=ctx.g_alpha,
+        )  # fmt: skip
+        certified += sep.guaranteed_m >= m.clearance
+    lower = float(beta.ppf(0.05, certified, LOSSY_DRAWS - certified + 1)) if certified else 0.0
+    horizon = max(tr.duration for tr in trajectories)
+    return {
+        "lossy_draws": LOSSY_DRAWS,
+        "lossy_valid": valid,
+        "lossy_certified": certified,
+        "lossy_probability_lower": lower,
+        "lossy_min_rate_per_s": min(rates) if rates else None,
+        "lossy_covers": (
+            f"a loss realisation (each link lost with p = {net.loss_probability:g}, redrawn "
+            f"every {net.update_period_s:g} s over the {horizon:.3g} s mission, then the final "
+            f"network held) is certified with probability >= {lower:.3g} (95 % confidence: "
+            f"{certified} of {LOSSY_DRAWS} independent draws certified, {valid} with a valid "
+            "certificate)"
+        ),
+    }
+
+
 def certify_mission(
     m: Mission,
     trajectories: Sequence[Trajectory],
@@ -621,6 +685,8 @@ def _certify_mission(
         table.append(_certificate_row(ctx, doc, "flown network", "flown_", family.valid,
                                       family.rate, family.kappa1, family.kappa2, family.reason,
                                       family.covers, covers_flown=True))  # fmt: skip
+    if m.network.type == "lossy":
+        doc.update(_lossy_draws(m, trajectories, ctx))
     doc["table"] = table
     doc["certified"], doc["not_certified_because"] = verdict(table, rho, m.clearance)
 

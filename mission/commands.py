@@ -590,7 +590,12 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
             f"certified over all of them (small gain {doc['flown_small_gain']:.3g} < 1); "
             f"covers: {doc['flown_covers']}"
         )
-    elif doc["network"] == "range" and doc["rho"] is not None and "flown_valid" not in doc:
+    if "lossy_covers" in doc:
+        notes.append(
+            "lossy network: the table certifies the loss realisation of network.seed (the one "
+            f"simulated); a flight draws its own: {doc['lossy_covers']}"
+        )
+    if doc["network"] == "range" and doc["rho"] is not None and "flown_valid" not in doc:
         notes.append("flown network: not certified (no valid full-state certificate)")
     if doc["rho"] is None:
         notes.append(
@@ -602,6 +607,11 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
             f"tuned gains: a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, "
             f"delta = {doc['tuned_delta_m_per_s']:.4g} ({doc['tuned_objective']} = {doc['tuned_value']:.4g}, certificate valid: {doc['tuned_full_valid']})"
         )
+        if doc.get("tuned_at_edge"):
+            notes.append(
+                f"tuned gains on the edge of the search: {doc['tuned_at_edge']}; better gains may "
+                "lie beyond it (verify.tuning.tune_gains a_range, b_range, deltas)"
+            )
     notes.append(
         "mission certified (Theorem 1, Remark 6): "
         + ("yes" if doc["certified"] else "no - " + "; ".join(doc["not_certified_because"]))

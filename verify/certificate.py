@@ -715,6 +715,8 @@ class TuningResult:
         Gain candidates certified.
     history : ndarray, shape (evaluated, 4)
         Rows (a, b, delta, objective value) in evaluation order (NaN where no certificate).
+    at_edge : tuple of str
+        The best gains that sit on the edge of the search (the optimum may lie beyond).
     """
 
     a: float
@@ -726,10 +728,12 @@ class TuningResult:
     admissible: AdmissibleError
     evaluated: int
     history: FloatArray
+    at_edge: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """Flat keys with prefix ``tuned_``."""
         d: dict[str, Any] = {
+            "tuned_at_edge": "; ".join(self.at_edge),
             "tuned_a": self.a,
             "tuned_b": self.b,
             "tuned_delta_m_per_s": self.delta,

@@ -211,6 +211,14 @@ def tune_gains(
     )  # fmt: skip
     if progress is not None:
         progress(len(history), len(history))
+    edges = [
+        f"{name} = {val:.4g} at the {end} end of its range {rng}"
+        for name, val, rng in (("a", a_best, a_range), ("b", b_best, b_range))
+        for end, bound in (("lower", rng[0]), ("upper", rng[1]))
+        if math.isclose(val, bound, rel_tol=1e-9)
+    ]
+    if len(deltas) > 1 and d_best == max(deltas):
+        edges.append(f"delta = {d_best:.4g} m/s, the largest tried")
     return TuningResult(
         a=a_best,
         b=b_best,
@@ -221,4 +229,5 @@ def tune_gains(
         admissible=adm,
         evaluated=len(history),
         history=np.asarray(history, dtype=float).reshape(-1, 4),
+        at_edge=tuple(edges),
     )

@@ -235,6 +235,9 @@ def test_tuning_strictly_improves_the_missions_own_gains_and_reports_the_best_it
     assert res.to_dict()["tuned_a"] == res.a
     assert calls and calls[-1][0] == calls[-1][1] == res.evaluated  # progress reached the end
     assert all(done <= total for done, total in calls)
+    assert "delta = 3 m/s, the largest tried" in res.at_edge  # the optimum may lie beyond
+    on_edge = [e for e in res.at_edge if e.startswith(("a =", "b ="))]
+    assert bool(on_edge) == (res.a in (0.3, 3.0) or res.b in (1.0, 10.0))
 
 
 def test_tuning_for_separation_maximises_the_guaranteed_separation() -> None:

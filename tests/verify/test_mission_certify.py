@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -152,3 +153,45 @@ def test_tune_writes_gains_that_improve_the_objective_and_a_valid_tuned_mission(
     assert tuned.coordination.initial_gamma == {"a": 0.3}  # the rest of the mission is kept
     r = cli("certify", mission, "-o", tmp_path / "run2", "--apply")
     assert r.exit_code == 2 and "--apply needs --tune" in r.stderr
+
+
+def _certificate(tmp_path, cli, text: str, *args: str) -> tuple[object, dict]:
+    mission = tmp_path / "m.yaml"
+    mission.write_text(text)
+    r = cli("certify", mission, "-o", tmp_path / "run", *args)
+    assert "internal error" not in r.stdout + r.stderr
+    return r, json.loads((tmp_path / "run" / "certificate.json").read_text())
+
+
+def test_a_range_network_is_certified_only_over_the_links_the_flown_fleet_can_make(
+    tmp_path, cli
+) -> None:
+    """Far inside R the flown links are the planned ones; at R they are not covered: exit 3."""
+    inside, doc = _certificate(tmp_path, cli, HOP.replace("all_to_all", "range, range_m: 10"),
+                               "--rho", "0.01")  # fmt: skip
+    rows = {r["source"]: r for r in doc["table"]}
+    assert rows["flown network"]["valid"] and rows["flown network"]["covers_flown"]
+    assert not rows["SDP full"]["covers_flown"]  # it covers the planned links only
+    assert doc["flown_possible_link_intervals"] == 0 and doc["certified"] is True
+    assert inside.exit_code == 0, inside.stdout + inside.stderr
+    at_range, doc = _certificate(tmp_path, cli, HOP.replace("all_to_all", "range, range_m: 3.02"),
+                                 "--rho", "0.01", "--force")  # fmt: skip
+    assert doc["full_valid"] and not doc["flown_valid"] and doc["certified"] is False
+    assert at_range.exit_code == 3
+    assert "range network that is flown" in " ".join(at_range.stderr.split())
+
+
+def test_a_lossy_network_says_how_likely_a_flights_own_losses_are_certified(tmp_path, cli) -> None:
+    _, doc = _certificate(
+        tmp_path, cli,
+        HOP.replace("{type: all_to_all", "{type: lossy, loss_probability: 0.0"), "--rho", "0",
+    )  # fmt: skip
+    assert doc["lossy_certified"] == doc["lossy_draws"] == 20
+    assert doc["lossy_probability_lower"] == pytest.approx(0.05 ** (1 / 20))
+    _, doc = _certificate(
+        tmp_path, cli,
+        HOP.replace("{type: all_to_all", "{type: lossy, loss_probability: 0.9"), "--rho", "0",
+        "--force",
+    )  # fmt: skip
+    assert doc["lossy_certified"] < 20 and doc["lossy_probability_lower"] < 0.8
+    assert "probability >=" in doc["lossy_covers"]
