@@ -497,7 +497,7 @@ def _lossy_draws(
         draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
         times, adjacency = nominal_schedule(draw, trajectories)
         schedule = LaplacianSchedule.from_samples(times, adjacency, closure="terminal")
-        cert = certify_full_state(schedule, ctx.a, ctx.b, engine="lyapunov")
+        cert = certify_full_state(schedule, ctx.a, ctx.b, engine="lyapunov", envelope=())
         if not cert.valid:
             continue
         valid += 1

@@ -590,6 +590,11 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
             f"certified over all of them (small gain {doc['flown_small_gain']:.3g} < 1); "
             f"covers: {doc['flown_covers']}"
         )
+    if doc.get("full_valid") and ";" in (doc.get("full_envelope") or ""):
+        notes.append(
+            f"SDP full: faster decay is certified too, with larger kappa1 ({doc['full_envelope']};"
+            f" the Floquet rate is {doc['full_floquet_rate_per_s']:.4g} 1/s); (21) uses the first"
+        )
     if "lossy_covers" in doc:
         notes.append(
             "lossy network: the table certifies the loss realisation of network.seed (the one "

@@ -547,6 +547,10 @@ class FullStateCertificate:
         Settings that shaped the result.
     gain_form : str
         Form of the gain certificate ("pwl": gain LMI; "sampled": transition-matrix recursion).
+    envelope : tuple of (float, float)
+        Re-checked (rate, kappa1) pairs, by rate, this one's included: each proves
+        ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-rate t} (alpha = 0), so the decay is below their
+        minimum; faster rates come with larger kappa1. The pair above is the one (21) uses.
     """
 
     valid: bool
@@ -569,6 +573,12 @@ class FullStateCertificate:
     covers: str
     notes: tuple[str, ...] = field(default=())
     gain_form: str = "sampled"
+    envelope: tuple[tuple[float, float], ...] = field(default=())
+
+    @property
+    def best_rate(self) -> float:
+        """The fastest certified decay rate (1/s): the envelope's, or ``rate``."""
+        return max((r for r, _ in self.envelope), default=self.rate)
 
     def to_dict(self) -> dict[str, Any]:
         """Flat keys with prefix ``full_`` (arrays omitted; sizes reported)."""
@@ -579,6 +589,13 @@ class FullStateCertificate:
             "full_floquet_rate_per_s": _num(self.floquet_rate),
             "full_rate_fraction_of_floquet": _num(
                 self.rate / self.floquet_rate if self.floquet_rate > 0 else math.nan
+            ),
+            "full_best_rate_per_s": _num(self.best_rate),
+            "full_best_rate_fraction_of_floquet": _num(
+                self.best_rate / self.floquet_rate if self.floquet_rate > 0 else math.nan
+            ),
+            "full_envelope": "; ".join(
+                f"rate {r:.4g} 1/s with kappa1 {k:.4g}" for r, k in self.envelope
             ),
             "full_kappa1": _num(self.kappa1),
             "full_kappa2": _num(self.kappa2),

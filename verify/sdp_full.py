@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -67,6 +67,10 @@ SDP_MAX_SIZE = 30.0
 """Largest :func:`verify.sdp.sdp_size` the "auto" engine solves as an SDP (about 30 chained
 14 x 14 cones, a fraction of a second with Clarabel on a laptop core); larger blocks get the
 transition-matrix Lyapunov certificate."""
+ENVELOPE_FRACTIONS = (0.95, 0.99)
+"""Fractions of the top rate certified beside the kappa1-capped one (see certify_full_state)."""
+ENVELOPE_KAPPA1_MAX = 1e6
+ENVELOPE_FALLBACK = 0.5
 POOR_FRACTION = 0.95  # "auto" tries the other engine on a block below this share of its top
 _SMALL_SDP_SIZE = 3.0  # below this one SDP solve at the top rate is tried before the search
 
@@ -733,6 +737,7 @@ def certify_full_state(
     sdp_max_size: float = SDP_MAX_SIZE,
     with_gain: bool = True,
     time_budget_s: float = 20.0,
+    envelope: tuple[float, ...] = ENVELOPE_FRACTIONS,
 ) -> FullStateCertificate:
     r"""Certify ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} + kappa2 sup ||alpha|| for a schedule.
 
@@ -777,6 +782,13 @@ def certify_full_state(
         chained 14 x 14 PSD cones).
     with_gain : bool
         Compute kappa2 (else NaN).
+    envelope : tuple of float
+        Fractions of the top rate min(Floquet, b) also certified, with the Lyapunov engine and
+        no kappa1 cap (``ENVELOPE_KAPPA1_MAX``), when the searched rate is below them: faster
+        decay at the price of a larger kappa1, re-checked like the rest
+        (``FullStateCertificate.envelope``). When no certificate meets ``kappa1_max`` the
+        first is tried at ``ENVELOPE_FALLBACK`` of the top rate, uncapped, before giving up.
+        Not used with a given ``rate`` or the "pwl" form; () turns it off.
     time_budget_s : float
         Wall time (s) since the call within which fallbacks run (their SDP solves under
         Clarabel's time limit, so a fallback may end unfinished on a slow machine: the
@@ -791,6 +803,60 @@ def certify_full_state(
     FullStateCertificate
         ``valid`` False (with the reason) if no certificate was found or the re-check failed.
     """
+    cert = _certify_once(
+        schedule, a, b, form=form, engine=engine, rate=rate, kappa1_max=kappa1_max,
+        subdivisions=subdivisions, sdp_knots=sdp_knots, rate_tol=rate_tol,
+        max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size, with_gain=with_gain,
+        time_budget_s=time_budget_s,
+    )  # fmt: skip
+    if rate is not None or not envelope or form != "sampled" or not cert.floquet_rate > 0.0:
+        return cert
+    top = cert.floquet_rate * (1.0 - 1e-6)
+
+    def uncapped(frac: float, gain: bool) -> FullStateCertificate:
+        return _certify_once(
+            schedule, a, b, form=form, engine="lyapunov", rate=frac * top,
+            kappa1_max=ENVELOPE_KAPPA1_MAX, subdivisions=subdivisions, sdp_knots=sdp_knots,
+            rate_tol=rate_tol, max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size,
+            with_gain=gain, time_budget_s=0.0,
+        )  # fmt: skip
+
+    if not cert.valid and cert.reason.startswith("no certificate with kappa1"):
+        rescue = uncapped(ENVELOPE_FALLBACK, with_gain)
+        if rescue.valid:
+            cert = replace(
+                rescue, notes=(*rescue.notes, f"no certificate met kappa1 <= {kappa1_max:g}: "
+                               f"certified at {ENVELOPE_FALLBACK:g} of the top rate, uncapped"),
+            )  # fmt: skip
+    if not cert.valid:
+        return cert
+    pairs = [(cert.rate, cert.kappa1)]
+    for frac in envelope:
+        if frac * top > cert.rate * (1.0 + 1e-9):
+            extra = uncapped(frac, False)
+            if extra.valid:
+                pairs.append((extra.rate, extra.kappa1))
+    return replace(cert, envelope=tuple(sorted(pairs)))
+
+
+def _certify_once(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    *,
+    form: Form = "sampled",
+    engine: Engine = "auto",
+    rate: float | None = None,
+    kappa1_max: float = 10.0,
+    subdivisions: int = 1,
+    sdp_knots: int = 8,
+    rate_tol: float = 1e-3,
+    max_sdp_solves: int = 4,
+    sdp_max_size: float = SDP_MAX_SIZE,
+    with_gain: bool = True,
+    time_budget_s: float = 20.0,
+) -> FullStateCertificate:
+    """One certificate search (:func:`certify_full_state` without the envelope)."""
     t0 = time.perf_counter()
     a, b = _check_options(a, b, form, engine, rate, kappa1_max, subdivisions, sdp_knots)
     n = schedule.n
@@ -857,7 +923,7 @@ def certify_full_state(
         # engine before giving up, within what is left of the budget
         retry_engine: Engine = "lyapunov"
         retry_subdivisions = subdivisions if engine != "lyapunov" else 2 * subdivisions
-        other = certify_full_state(
+        other = _certify_once(
             schedule, a, b, form=form, engine=retry_engine, rate=rate, kappa1_max=kappa1_max,
             subdivisions=retry_subdivisions, sdp_knots=2 * sdp_knots, rate_tol=rate_tol,
             max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size, with_gain=with_gain,
