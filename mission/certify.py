@@ -222,7 +222,7 @@ def _valid_if(
                 f"no QoS mu <= 1 makes it valid with a = {a:g}, b = {b:g}"
             )
     if not reduced.valid and reduced.p_valid:
-        b_min = min_gain_b_reduced(schedule, a, b)
+        b_min = min_gain_b_reduced(schedule, a, b, rel_tol=0.1, known_invalid=True)
         doc["sdp28_b_min"] = _json_num(b_min)
         rows["SDP (28)"]["valid_if"] = [
             f"b >= {b_min:.4g} (a kept; the smallest such b is within 10 % below)"

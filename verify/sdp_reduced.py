@@ -212,6 +212,7 @@ def min_gain_b_reduced(
     *,
     b_max_factor: float = 1e4,
     rel_tol: float = 1e-2,
+    known_invalid: bool = False,
 ) -> float:
     r"""Smallest b' >= b for which the SDP (28) certificate and its chain (31) are valid, a kept.
 
@@ -219,13 +220,14 @@ def min_gain_b_reduced(
     and shrinks its coupling k = (a/b) ||L||, so the chain closes for all large b in
     practice; b' is found by doubling b until :func:`certify_reduced` is valid, then by
     bisection to ``rel_tol`` (each step re-certifies (28)). inf if no b' <= ``b_max_factor``
-    b is valid. Returns b itself when the certificate is already valid.
+    b is valid. Returns b itself when the certificate is already valid (``known_invalid``:
+    the caller has just found b invalid, so it is not certified again).
     """
 
     def ok(bb: float) -> bool:
         return certify_reduced(schedule, a, bb).valid
 
-    if ok(b):
+    if not known_invalid and ok(b):
         return float(b)
     lo, hi = b, 2.0 * b
     while not ok(hi):
