@@ -11,8 +11,9 @@ coordinated when gamma_i - gamma_j = o_i - o_j; o = 0 is the paper's simultaneou
 the last term is an optional virtual leader gamma_0(t) (absolute time) heard by the vehicles
 with m_i > 0 (m = 0 recovers the paper exactly).
 
-The kernels are compiled with ``@njit(cache=True)`` so that the simulation loop can call them at
-every step; they are ordinary callables from Python as well. Argument shapes are checked with
+The kernels are compiled with ``@njit(cache=True)`` so that they are ordinary callables from
+Python; the simulation loop calls their ``*_core`` versions at every step (the same code
+without the Python wrapper, :mod:`coordination._jit`). Argument shapes are checked with
 constant-message ValueErrors (numba cannot format messages).
 """
 
@@ -22,12 +23,15 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from coordination._jit import INTERNAL
 from coordination.graphs import laplacian, q_matrix
 
 __all__ = [
     "alpha_term",
+    "alpha_term_core",
     "coordination_acceleration",
     "coordination_acceleration_delayed",
+    "coordination_acceleration_delayed_core",
     "error_dynamics_matrix",
 ]
 
@@ -80,7 +84,7 @@ def coordination_acceleration(
     if offsets.shape[0] != gamma.shape[0]:
         raise ValueError("coordination_acceleration: gamma_dot, alpha and offsets must be (n,)")
     # what every neighbour hears without delay is its own coordination state gamma_j - o_j
-    return coordination_acceleration_delayed(
+    return coordination_acceleration_delayed_core(
         gamma,
         gamma_dot,
         gamma - offsets,
@@ -124,6 +128,16 @@ def coordination_acceleration_delayed(
 
     The other parameters are those of :func:`coordination_acceleration`.
     """
+    return coordination_acceleration_delayed_core(
+        gamma, gamma_dot, heard, adjacency, alpha, offsets, a, b, leader_gain_mask, leader_gamma
+    )
+
+
+@njit(**INTERNAL)
+def coordination_acceleration_delayed_core(
+    gamma, gamma_dot, heard, adjacency, alpha, offsets, a, b, leader_gain_mask, leader_gamma
+):
+    """:func:`coordination_acceleration_delayed` for compiled callers (no Python wrapper)."""
     n = gamma.shape[0]
     if heard.shape[0] != n:
         raise ValueError("coordination_acceleration_delayed: heard must be (n,)")
@@ -177,6 +191,12 @@ def alpha_term(
     ndarray, shape (n,)
         alpha; it carries the units of e_x (m) and enters gamma_ddot (1/s) as is, as in (20).
     """
+    return alpha_term_core(xdot_d, e_x, delta)
+
+
+@njit(**INTERNAL)
+def alpha_term_core(xdot_d, e_x, delta):
+    """:func:`alpha_term` for compiled callers (no Python wrapper compiled)."""
     n = xdot_d.shape[0]
     if e_x.shape[0] != n or xdot_d.shape[1] != 3 or e_x.shape[1] != 3:
         raise ValueError("alpha_term: xdot_d and e_x must both be (n, 3)")

@@ -33,6 +33,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from coordination._jit import INTERNAL
+
 __all__ = [
     "TIME_SLACK",
     "AllToAll",
@@ -42,6 +44,7 @@ __all__ = [
     "NetworkModel",
     "RangeLimited",
     "Scheduled",
+    "adjacency_core",
     "adjacency_kernel",
 ]
 
@@ -125,6 +128,16 @@ def adjacency_kernel(
     Parameters are the fields of :class:`CompiledNetwork`, the time t (s) and the positions
     (n, 3) (m) of the vehicles at t. Returns float64 weights (0 or the schedule's weight).
     """
+    return adjacency_core(
+        schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks, t, positions
+    )
+
+
+@njit(**INTERNAL)
+def adjacency_core(
+    schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks, t, positions
+):
+    """:func:`adjacency_kernel` for compiled callers (no Python wrapper compiled)."""
     n = positions.shape[0]
     if schedule_adjacency.shape[1] != n or loss_masks.shape[1] != n:
         raise ValueError("adjacency_kernel: positions must be (n, 3) for the compiled n")

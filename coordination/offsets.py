@@ -17,9 +17,10 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from coordination._jit import INTERNAL
 from coordination.networks import TIME_SLACK
 
-__all__ = ["OffsetSchedule", "VirtualLeader", "offsets_kernel"]
+__all__ = ["OffsetSchedule", "VirtualLeader", "offsets_core", "offsets_kernel"]
 
 
 @njit(cache=True)
@@ -31,6 +32,12 @@ def offsets_kernel(
     Row s of ``offsets`` holds on [times[s], times[s+1]) (with the networks' TIME_SLACK at the
     switches); the first row holds before times[0], the last after times[-1].
     """
+    return offsets_core(times, offsets, t)
+
+
+@njit(**INTERNAL)
+def offsets_core(times, offsets, t):
+    """:func:`offsets_kernel` for compiled callers (no Python wrapper compiled)."""
     n_seg = offsets.shape[0]
     seg = 0
     for s in range(1, n_seg):

@@ -13,10 +13,16 @@ from typing import Any
 
 from numba import njit
 
-INTERNAL: dict[str, Any] = {"cache": True, "no_cpython_wrapper": True}
-"""njit options of a kernel only ever called from compiled code: it needs no CPython wrapper,
-whose generation is a good part of a cold compilation (``no_cpython_wrapper`` is a numba
-option its type stubs omit)."""
+INTERNAL: dict[str, Any] = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+"""njit options of a kernel only ever called from compiled code: it needs neither a CPython
+wrapper nor a C-callable one, whose generation (and their LLVM optimisation and machine code,
+again in every caller that links the kernel) is a good part of a cold compilation
+(``no_cpython_wrapper`` and ``no_cfunc_wrapper`` are numba options its type stubs omit).
+
+A public kernel that Python calls too is a thin ``@njit(cache=True)`` function around such a
+core, so that compiled callers call the core and never compile the wrappers. Constant integer
+arguments are avoided in calls between kernels: numba compiles a separate specialisation of
+the callee for each literal value (``row(m, 0)``, ``row(m, 1)``, ... were three compilations)."""
 
 
 @njit(**INTERNAL)
@@ -120,21 +126,17 @@ def columns(c0, c1, c2):
 
 
 @njit(**INTERNAL)
-def column(m, j):
-    return (m[j], m[3 + j], m[6 + j])
-
-
-@njit(**INTERNAL)
-def row(m, i):
-    return (m[3 * i], m[3 * i + 1], m[3 * i + 2])
+def third_column(m):
+    """R e3, the body z axis b3 of an attitude R."""
+    return (m[2], m[5], m[8])
 
 
 @njit(**INTERNAL)
 def r_hat(m, w):
     """R hat(w): row i is row_i(R) x w, since r^T hat(w) = (r x w)^T."""
-    r0 = cross(row(m, 0), w)
-    r1 = cross(row(m, 1), w)
-    r2 = cross(row(m, 2), w)
+    r0 = cross((m[0], m[1], m[2]), w)
+    r1 = cross((m[3], m[4], m[5]), w)
+    r2 = cross((m[6], m[7], m[8]), w)
     return (r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
 
 

@@ -47,8 +47,10 @@ from following.quadrotor import FleetParams, QuadrotorParams, QuadrotorState
 __all__ = [
     "ControlOutput",
     "GeometricGains",
+    "flat_attitude_core",
     "flat_attitude_kernel",
     "geometric_control",
+    "geometric_control_core",
     "geometric_control_kernel",
     "pack_gains",
 ]
@@ -194,7 +196,7 @@ def _control_one(s, ref, psi, body, k):
     a_cmd = so3.add(
         so3.add(so3.mul(kx, ex), so3.mul(kv, ev)), so3.axpy(so3.scale(m * g, e3), m, xd2)
     )
-    b3 = so3.column(r, 2)
+    b3 = so3.third_column(r)
     f = so3.dot(a_cmd, b3)
 
     # Derivatives of A along the nominal model, for the feed-forward Omega_c, Omegadot_c.
@@ -251,8 +253,9 @@ def _control_one(s, ref, psi, body, k):
 
 
 @njit(**so3.INTERNAL)
-def _row3(a, i):
-    return (a[i, 0], a[i, 1], a[i, 2])
+def _vec3(a):
+    """The 3-vector a[0:3] of a 1-D array as a tuple."""
+    return (a[0], a[1], a[2])
 
 
 @njit(cache=True)
@@ -274,6 +277,12 @@ def geometric_control_kernel(state, reference, yaw, fleet, gains, out):
     out : ControlOutput
         Written: commanded wrench, x_PF (11), R_c, Omega_c, e_Omega.
     """
+    geometric_control_core(state, reference, yaw, fleet, gains, out)
+
+
+@njit(**so3.INTERNAL)
+def geometric_control_core(state, reference, yaw, fleet, gains, out):
+    """:func:`geometric_control_kernel` for compiled callers (no Python wrapper compiled)."""
     n = state.shape[0]
     if state.shape[1] != 18 or reference.shape[0] != n or yaw.shape[0] != n:
         raise ValueError("geometric_control_kernel: state (n, 18), reference (n, 5, 3), yaw (n, 3)")
@@ -299,10 +308,10 @@ def geometric_control_kernel(state, reference, yaw, fleet, gains, out):
         k = gains[i]
         f, moment, ex, ev, e_r, rc, wc, e_w = _control_one(
             (x, v, r, w),
-            (_row3(ref, 0), _row3(ref, 1), _row3(ref, 2), _row3(ref, 3), _row3(ref, 4)),
+            (_vec3(ref[0]), _vec3(ref[1]), _vec3(ref[2]), _vec3(ref[3]), _vec3(ref[4])),
             (yaw[i, 0], yaw[i, 1], yaw[i, 2]),
             (fleet.mass[i], jm, fleet.gravity),
-            (_row3(k, 0), _row3(k, 1), _row3(k, 2), _row3(k, 3)),
+            (_vec3(k[0]), _vec3(k[1]), _vec3(k[2]), _vec3(k[3])),
         )
         out.thrust_n[i] = f
         for c in range(3):
@@ -333,6 +342,12 @@ def flat_attitude_kernel(acceleration, yaw, gravity, r_out):
     r_out : ndarray (n, 3, 3)
         Written.
     """
+    flat_attitude_core(acceleration, yaw, gravity, r_out)
+
+
+@njit(**so3.INTERNAL)
+def flat_attitude_core(acceleration, yaw, gravity, r_out):
+    """:func:`flat_attitude_kernel` for compiled callers (no Python wrapper compiled)."""
     n = acceleration.shape[0]
     for i in range(n):
         u = (acceleration[i, 0], acceleration[i, 1], acceleration[i, 2] + gravity)

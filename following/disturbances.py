@@ -23,10 +23,13 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from following import _so3 as so3
+
 __all__ = [
     "DisturbanceArrays",
     "InputDisturbance",
     "constant_disturbance",
+    "disturbance_core",
     "disturbance_kernel",
     "no_disturbance",
     "random_disturbance",
@@ -267,6 +270,12 @@ def disturbance_kernel(t, d, out):
 
     ``d`` is a :class:`DisturbanceArrays` (:meth:`InputDisturbance.kernel_arrays`).
     """
+    disturbance_core(t, d, out)
+
+
+@njit(**so3.INTERNAL)
+def disturbance_core(t, d, out):
+    """:func:`disturbance_kernel` for compiled callers (no Python wrapper compiled)."""
     constant = d.constant
     table = d.table
     period = d.period
@@ -281,7 +290,7 @@ def disturbance_kernel(t, d, out):
         frac = 0.0
     else:
         frac = s - k
-    k1 = min(k + 1, u - 1)
+    k1 = k + 1 if k + 1 < u - 1 else u - 1  # min(), without compiling the builtin
     for i in range(n):
         for c in range(4):
             value = constant[i, c] + (1.0 - frac) * table[k, i, c] + frac * table[k1, i, c]

@@ -40,7 +40,9 @@ __all__ = [
     "crazyflie",
     "quadrotor_1p5kg",
     "rigid_body_derivative",
+    "rigid_body_rk4_core",
     "rigid_body_rk4_kernel",
+    "saturate_wrench_core",
     "saturate_wrench_kernel",
 ]
 
@@ -365,7 +367,7 @@ def rigid_body_derivative(s, wrench, body):
     _, v, r, w = s
     thrust, moment = wrench
     mass, jm, jinv, gravity = body
-    b3 = so3.column(r, 2)
+    b3 = so3.third_column(r)
     acc = so3.axpy((0.0, 0.0, -gravity), thrust / mass, b3)
     jw = so3.matvec(jm, w)
     wdot = so3.matvec(jinv, so3.sub(moment, so3.cross(w, jw)))
@@ -456,6 +458,12 @@ def rigid_body_rk4_kernel(state, thrust, moment, fleet, dt):
     dt : float
         Step (s).
     """
+    rigid_body_rk4_core(state, thrust, moment, fleet, dt)
+
+
+@njit(**so3.INTERNAL)
+def rigid_body_rk4_core(state, thrust, moment, fleet, dt):
+    """:func:`rigid_body_rk4_kernel` for compiled callers (no Python wrapper compiled)."""
     n = state.shape[0]
     if state.shape[1] != 18 or thrust.shape[0] != n or moment.shape[0] != n:
         raise ValueError("rigid_body_rk4_kernel: state must be (n, 18), thrust (n,), moment (n, 3)")
@@ -507,6 +515,12 @@ def saturate_wrench_kernel(thrust, moment, fleet, thrust_out, moment_out):
     moment_out : ndarray (n, 3)
         Achieved moment (N m), written.
     """
+    saturate_wrench_core(thrust, moment, fleet, thrust_out, moment_out)
+
+
+@njit(**so3.INTERNAL)
+def saturate_wrench_core(thrust, moment, fleet, thrust_out, moment_out):
+    """:func:`saturate_wrench_kernel` for compiled callers (no Python wrapper compiled)."""
     allocation_inv = fleet.allocation_inv
     n = thrust.shape[0]
     for i in range(n):
@@ -525,7 +539,11 @@ def saturate_wrench_kernel(thrust, moment, fleet, thrust_out, moment_out):
                 + allocation_inv[i, j, 2] * w2
                 + allocation_inv[i, j, 3] * w3
             )
-            u = min(max(u, fleet.rotor_min[i]), fleet.rotor_max[i])
+            # min(max(u, u_min), u_max) without the builtins, which are two more compilations
+            if u < fleet.rotor_min[i]:
+                u = fleet.rotor_min[i]
+            if u > fleet.rotor_max[i]:
+                u = fleet.rotor_max[i]
             if j == 0:
                 u0 = u
             elif j == 1:

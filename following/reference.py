@@ -21,7 +21,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["chain_rule", "chain_rule_kernel"]
+from following import _so3 as so3
+
+__all__ = ["chain_rule", "chain_rule_core", "chain_rule_kernel"]
 
 
 @njit(cache=True)
@@ -37,6 +39,12 @@ def chain_rule_kernel(path, gamma_dot, gamma_ddot, gamma_dddot, gamma_ddddot, ou
     out : ndarray (n, 5, 3)
         x_d and its first four time derivatives.
     """
+    chain_rule_core(path, gamma_dot, gamma_ddot, gamma_dddot, gamma_ddddot, out)
+
+
+@njit(**so3.INTERNAL)
+def chain_rule_core(path, gamma_dot, gamma_ddot, gamma_dddot, gamma_ddddot, out):
+    """:func:`chain_rule_kernel` for compiled callers (no Python wrapper compiled)."""
     n = path.shape[0]
     for i in range(n):
         g1 = gamma_dot[i]

@@ -21,21 +21,23 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from following.controller import (
-    ControlOutput,
-    GeometricGains,
-    geometric_control_kernel,
-    pack_gains,
-)
-from following.disturbances import InputDisturbance, disturbance_kernel, no_disturbance
+from following import _so3 as so3
+from following.controller import ControlOutput, GeometricGains, geometric_control_core, pack_gains
+from following.disturbances import InputDisturbance, disturbance_core, no_disturbance
 from following.quadrotor import (
     FleetParams,
     QuadrotorState,
-    rigid_body_rk4_kernel,
-    saturate_wrench_kernel,
+    rigid_body_rk4_core,
+    saturate_wrench_core,
 )
 
-__all__ = ["FleetScratch", "TrackingLog", "fleet_step_kernel", "simulate_tracking"]
+__all__ = [
+    "FleetScratch",
+    "TrackingLog",
+    "fleet_step_core",
+    "fleet_step_kernel",
+    "simulate_tracking",
+]
 
 
 class FleetScratch(NamedTuple):
@@ -88,18 +90,24 @@ def fleet_step_kernel(t, dt, state, reference, yaw, fleet, gains, disturbance, s
     scratch : FleetScratch
         Written; ``scratch.control.x_pf`` holds x_PF at t (before the step).
     """
+    fleet_step_core(t, dt, state, reference, yaw, fleet, gains, disturbance, scratch)
+
+
+@njit(**so3.INTERNAL)
+def fleet_step_core(t, dt, state, reference, yaw, fleet, gains, disturbance, scratch):
+    """:func:`fleet_step_kernel` for compiled callers (no Python wrapper compiled)."""
     control = scratch.control
     thrust = scratch.thrust_n
     moment = scratch.moment_nm
-    geometric_control_kernel(state, reference, yaw, fleet, gains, control)
-    saturate_wrench_kernel(control.thrust_n, control.moment_nm, fleet, thrust, moment)
-    disturbance_kernel(t, disturbance, scratch.disturbance)
+    geometric_control_core(state, reference, yaw, fleet, gains, control)
+    saturate_wrench_core(control.thrust_n, control.moment_nm, fleet, thrust, moment)
+    disturbance_core(t, disturbance, scratch.disturbance)
     n = state.shape[0]
     for i in range(n):
         thrust[i] += scratch.disturbance[i, 0]
         for c in range(3):
             moment[i, c] += scratch.disturbance[i, 1 + c]
-    rigid_body_rk4_kernel(state, thrust, moment, fleet, dt)
+    rigid_body_rk4_core(state, thrust, moment, fleet, dt)
 
 
 class _TrackingBuffers(NamedTuple):
@@ -122,12 +130,12 @@ def _tracking_loop(t0, dt, state, reference, yaw, fleet, gains, disturbance, scr
                 log.state[k, i, c] = state[i, c]
         if k == steps:
             # Last sample: outputs only, nothing to integrate.
-            geometric_control_kernel(state, reference[k], yaw[k], fleet, gains, control)
-            saturate_wrench_kernel(
+            geometric_control_core(state, reference[k], yaw[k], fleet, gains, control)
+            saturate_wrench_core(
                 control.thrust_n, control.moment_nm, fleet, scratch.thrust_n, scratch.moment_nm
             )
         else:
-            fleet_step_kernel(
+            fleet_step_core(
                 t0 + k * dt, dt, state, reference[k], yaw[k], fleet, gains, disturbance, scratch
             )
         for i in range(n):

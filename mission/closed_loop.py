@@ -49,13 +49,14 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from coordination.law import alpha_term, coordination_acceleration_delayed
-from coordination.networks import CompiledNetwork, NetworkModel, adjacency_kernel
-from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
+from coordination.law import alpha_term_core, coordination_acceleration_delayed_core
+from coordination.networks import CompiledNetwork, NetworkModel, adjacency_core
+from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_core
+from following._so3 import INTERNAL
 from following.controller import (
     GeometricGains,
-    flat_attitude_kernel,
-    geometric_control_kernel,
+    flat_attitude_core,
+    geometric_control_core,
     pack_gains,
 )
 from following.disturbances import DisturbanceArrays, InputDisturbance, no_disturbance
@@ -66,8 +67,8 @@ from following.quadrotor import (
     QuadrotorState,
     quadrotor_1p5kg,
 )
-from following.reference import chain_rule_kernel
-from following.tracking import FleetScratch, fleet_step_kernel
+from following.reference import chain_rule_core
+from following.tracking import FleetScratch, fleet_step_core
 from mission.braking import with_braking
 from planner.bernstein import elevate, evaluate_kernel, trajectory_state_kernel
 from planner.trajectory import Trajectory
@@ -223,7 +224,7 @@ def _pad_paths(trajectories: Sequence[Trajectory]) -> _PaddedPaths:
     return _PaddedPaths(breaks, n_pieces, c0, c3, c4)
 
 
-@njit(cache=True)
+@njit(**INTERNAL)
 def _path_at(gamma, paths, orders, out):
     """x_d,i and its first ``orders - 1`` gamma-derivatives at gamma_i into out (n, 5, 3).
 
@@ -390,7 +391,7 @@ def _log_sample(j, t, se3, coord, gamma_ddot, alpha, offsets, adjacency, vehicle
     log.x_tc_norm[j] = math.sqrt(x_tc)
     if not se3:
         accel = reference[:, 2, :].copy()
-        flat_attitude_kernel(accel, vehicles.yaw[:, 0].copy(), vehicles.fleet.gravity, scr.r_log)
+        flat_attitude_core(accel, vehicles.yaw[:, 0].copy(), vehicles.fleet.gravity, scr.r_log)
     x_pf = scr.step.control.x_pf
     for i in range(n):
         log.gamma[j, i] = gamma[i]
@@ -459,34 +460,34 @@ def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
                 if not se3:
                     positions[i, c] = path[i, 0, c]
                 scr.e_x[i, c] = path[i, 0, c] - positions[i, c]
-        adjacency = adjacency_kernel(
+        adjacency = adjacency_core(
             net.schedule_times, net.schedule_adjacency, net.range_m, net.loss_period_s,
             net.loss_masks, t, positions,
         )  # fmt: skip
-        alpha = alpha_term(scr.xdot_d, scr.e_x, coord.delta)
+        alpha = alpha_term_core(scr.xdot_d, scr.e_x, coord.delta)
         if not coord.use_alpha:
             alpha[:] = 0.0
-        offsets = offsets_kernel(coord.offset_times, coord.offset_values, t)
+        offsets = offsets_core(coord.offset_times, coord.offset_values, t)
         # What vehicle j sent D steps ago: gamma_j - o_j (the ring holds the last D + 1).
         # Slot (k + 1) mod (D + 1) = (k - D) mod (D + 1) was written at step k - D (or holds
         # the initial value while k < D: the history before t = 0 is taken as gamma(0) - o(0)).
         for i in range(n):
             heard_ring[k % ring, i] = gamma[i] - offsets[i]
         heard = heard_ring[(k + 1) % ring]
-        gamma_ddot = coordination_acceleration_delayed(
+        gamma_ddot = coordination_acceleration_delayed_core(
             gamma, gamma_dot, heard, adjacency, alpha, offsets, coord.a, coord.b,
             coord.leader_mask, coord.leader_gamma0 + t,
         )  # fmt: skip
-        chain_rule_kernel(path, gamma_dot, gamma_ddot, scr.zeros, scr.zeros, reference)
+        chain_rule_core(path, gamma_dot, gamma_ddot, scr.zeros, scr.zeros, reference)
         if se3:
             fleet = vehicles.fleet
             if k < loop.steps:
-                fleet_step_kernel(
+                fleet_step_core(
                     t, dt, state, reference, vehicles.yaw, fleet, vehicles.gains,
                     vehicles.disturbance, scr.step,
                 )  # fmt: skip
             else:
-                geometric_control_kernel(
+                geometric_control_core(
                     state, reference, vehicles.yaw, fleet, vehicles.gains, scr.step.control
                 )
         else:
@@ -504,6 +505,18 @@ def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
             for i in range(n):
                 gamma[i] += h * gamma_dot[i] + 0.5 * h * h * gamma_ddot[i]
                 gamma_dot[i] += h * gamma_ddot[i]
+
+
+@njit(cache=True)
+def _initial_reference(gamma, gamma_dot, paths, orders, yaw, gravity, zeros, path, reference, r):
+    """The reference at t = 0 into path, reference (n, 5, 3) and the flat attitude r (n, 3, 3).
+
+    One entry from Python for the three kernels, so that only one Python wrapper is compiled
+    (the kernels themselves are the loop's: compiled once, or loaded from the cache).
+    """
+    _path_at(gamma, paths, orders, path)
+    chain_rule_core(path, gamma_dot, zeros, zeros, zeros, reference)
+    flat_attitude_core(reference[:, 2, :].copy(), yaw[:, 0].copy(), gravity, r)
 
 
 def _per_vehicle(value: ArrayLike | None, shape: tuple[int, ...], name: str) -> NDArray:
@@ -653,13 +666,12 @@ def simulate_closed_loop(
         raise ValueError(f"disturbance is for {disturbance.n} vehicles, not {n}")
     yaw_ref = np.zeros((n, 3))
     yaw_ref[:, 0] = _per_vehicle(setup_.yaw_rad, (n,), "yaw_rad")
-    _path_at(gamma, paths, _DERIVATIVES, path)
     zeros = np.zeros(n)
-    chain_rule_kernel(path, gamma_dot, zeros, zeros, zeros, reference)
     r_flat = np.zeros((n, 3, 3))
-    flat_attitude_kernel(
-        np.ascontiguousarray(reference[:, 2]), yaw_ref[:, 0].copy(), fleet.gravity_mps2, r_flat
-    )
+    _initial_reference(
+        gamma, gamma_dot, paths, _DERIVATIVES, yaw_ref, fleet.gravity_mps2, zeros, path,
+        reference, r_flat,
+    )  # fmt: skip
     if se3:
         rot = Rotation.from_rotvec(
             # scipy needs a writable buffer, and _per_vehicle may return a read-only broadcast
