@@ -7,14 +7,20 @@ Each case runs the command in a fresh Python process, as a user would; one JSON 
   install: numba compiles every kernel the run needs;
 - ``warm``: the same command again (best of ``--repeats``), the kernels loaded from the cache.
 
-Fields: ``total_s`` (the process, start to exit, as the user waits), ``imports_s`` (importing
-the CLI and the stages' libraries: numpy, scipy, cvxpy, casadi, matplotlib, numba), the
-stages ``plan_s``, ``certify_s``, ``simulate_s`` (as the CLI times them; ``simulate_s``
-includes ``numba_s``, the loop's compilation or cache load, the wait for the background
-compilation of a cold cache, and the verdict), ``figures_s`` (every PNG written, all after the
-stages), ``other_s`` (the rest of the command: tables, report, files) and ``startup_shutdown_s`` (interpreter start and exit, what the
-process took beyond the command). ``exit_code`` is the command's: swap8 is the paper's
-scenario and its flight breaks the vehicles' limits, so it exits 3 after writing every file.
+The process imports what ``fleetsync run`` imports, in the same order: the CLI first, each
+stage's libraries in that stage, so that a cold run starts compiling as early as the command
+does. Fields: ``total_s`` (the process, start to exit, as the user waits); ``imports_s`` (all
+the time spent in import statements, wherever they ran: the CLI's, and numpy, scipy, cvxpy,
+casadi, matplotlib, numba inside the stages); the stages ``plan_s``, ``certify_s``,
+``simulate_s`` as the CLI times them (each with the imports it does; ``simulate_s`` includes
+``numba_s``, the loop's compilation or cache load, the wait for the background compilation of
+a cold cache, and the verdict); ``figures_s`` (every PNG written,
+after each stage); ``other_s`` (the command beyond its stages: tables, report, files);
+``startup_shutdown_s`` (interpreter start, the CLI's import and exit: the process beyond the
+command); ``cpu_s`` and ``children_cpu_s`` (CPU time of the process and of the compilation
+processes it waited for: less sensitive to a shared machine than the wall times). ``exit_code``
+is the command's: swap8 is the paper's scenario and its flight breaks the vehicles' limits, so
+it exits 3 after writing every file.
 
 The machine is shared: run it when it is quiet, and read the numbers as such. Usage::
 
@@ -38,14 +44,42 @@ KERNEL_PACKAGES = ("following", "mission", "coordination", "planner", "verify")
 
 # Runs in the fresh process: times the imports, the command and its figures.
 DRIVER = r"""
-import io, json, sys, time
+import builtins, io, json, resource, sys, time
 t0 = time.perf_counter()
+# Imports are timed where they happen (the CLI imports each stage's libraries in that stage):
+# the outermost import statements, summed. The simulation is wrapped once mission.simulate is
+# imported, to read the loop's compilation time.
+imports = [0.0]
+depth = [0]
+numba = [0.0]
+real_import = builtins.__import__
+def wrap_simulation():
+    simulate = sys.modules["mission.simulate"]
+    inner = simulate.simulate_closed_loop
+    def timed_sim(*a, **k):
+        log = inner(*a, **k)
+        numba[0] += log.compile_time_s
+        return log
+    simulate.simulate_closed_loop = timed_sim
+    wrap_simulation.done = True
+wrap_simulation.done = False
+def timed_import(*args, **kwargs):
+    if depth[0]:
+        return real_import(*args, **kwargs)
+    depth[0] += 1
+    start = time.perf_counter()
+    try:
+        return real_import(*args, **kwargs)
+    finally:
+        imports[0] += time.perf_counter() - start
+        depth[0] -= 1
+        if not wrap_simulation.done and "mission.simulate" in sys.modules:
+            wrap_simulation()
+builtins.__import__ = timed_import
 from rich.console import Console
+import mission.cli
 import mission.commands as commands
 from mission.errors import FleetsyncError
-import mission.closed_loop, mission.certify, mission.pipeline, mission.simulate, mission.report
-import planner, verify, matplotlib.figure, cvxpy, casadi, scipy.linalg
-imports = time.perf_counter() - t0
 from mission.runfolder import RunFolder
 figures = [0.0]
 write_figure = RunFolder.write_figure
@@ -56,14 +90,6 @@ def timed(self, *a, **k):
     finally:
         figures[0] += time.perf_counter() - s
 RunFolder.write_figure = timed
-numba = [0.0]
-simulate = mission.closed_loop.simulate_closed_loop
-def timed_sim(*a, **k):
-    log = simulate(*a, **k)
-    numba[0] += log.compile_time_s
-    return log
-mission.closed_loop.simulate_closed_loop = timed_sim
-mission.simulate.simulate_closed_loop = timed_sim
 stages = {}
 Stages = commands.Stages
 class Timed(Stages):
@@ -73,6 +99,7 @@ class Timed(Stages):
 commands.Stages = Timed
 from pathlib import Path
 t1 = time.perf_counter()
+startup = t1 - t0
 code = 0
 try:
     commands.command_run(Path(sys.argv[1]), Path(sys.argv[2]), True, None,
@@ -80,8 +107,12 @@ try:
 except FleetsyncError as exc:
     code = exc.exit_code
 command = time.perf_counter() - t1
-print(json.dumps({"imports_s": imports, "command_s": command, "stages": stages,
-                  "figures_s": figures[0], "numba_s": numba[0], "exit_code": code}))
+own = resource.getrusage(resource.RUSAGE_SELF)
+kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(json.dumps({"imports_s": imports[0], "startup_s": startup, "command_s": command,
+                  "stages": stages, "figures_s": figures[0], "numba_s": numba[0],
+                  "cpu_s": own.ru_utime + own.ru_stime,
+                  "children_cpu_s": kids.ru_utime + kids.ru_stime, "exit_code": code}))
 """
 
 
@@ -122,7 +153,9 @@ def run_case(mission: Path, out: Path) -> dict:
         "numba_s": round(inner["numba_s"], 2),
         "figures_s": round(inner["figures_s"], 2),
         "other_s": round(inner["command_s"] - accounted, 2),
-        "startup_shutdown_s": round(total - inner["imports_s"] - inner["command_s"], 2),
+        "startup_shutdown_s": round(total - inner["command_s"], 2),
+        "cpu_s": round(inner["cpu_s"], 2),
+        "children_cpu_s": round(inner["children_cpu_s"], 2),
         "exit_code": inner["exit_code"],
     }
 

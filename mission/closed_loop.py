@@ -42,12 +42,11 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 from coordination.law import alpha_term_core, coordination_acceleration_delayed_core
 from coordination.networks import CompiledNetwork, NetworkModel, adjacency_core
@@ -73,7 +72,7 @@ from mission.braking import with_braking
 from planner.bernstein import elevate, evaluate_kernel, trajectory_state_kernel
 from planner.trajectory import Trajectory
 
-__all__ = ["SE3Follower", "SimulationLog", "simulate_closed_loop"]
+__all__ = ["SE3Follower", "SimulationLog", "compile_closed_loop", "simulate_closed_loop"]
 
 _DERIVATIVES = 5  # x_d and 4 gamma-derivatives (snap enters the attitude feed-forward)
 
@@ -539,7 +538,25 @@ def _check_gain(value: float, name: str, positive: bool) -> float:
     return v
 
 
-def simulate_closed_loop(
+class _Prepared(NamedTuple):
+    """The checked inputs of a run: the loop's arguments after (k_begin, k_end) (the last is
+    the log), its step count, step h (s), log interval and progress chunk (steps), the follower,
+    the delay (steps), alpha on or off, whether the network is within the paper's guarantee,
+    and the time of the first kernel call (s, mostly its compilation or cache load)."""
+
+    args: tuple[Any, ...]
+    steps: int
+    dt: float
+    log_every: int
+    chunk_steps: int
+    se3: bool
+    delay_steps: int
+    use_alpha: bool
+    within_paper_guarantee: bool
+    init_s: float
+
+
+def _prepare(
     trajectories: Sequence[Trajectory],
     network: CompiledNetwork | NetworkModel,
     *,
@@ -557,41 +574,12 @@ def simulate_closed_loop(
     dt_s: float | None = None,
     log_dt_s: float = 0.01,
     chunk_s: float = 1.0,
-    progress: Callable[[float, float], None] | None = None,
-) -> SimulationLog:
-    """Run the mission's closed loop (module docstring) and return its log.
+    start_reference: bool = True,
+) -> _Prepared:
+    """Check the inputs of :func:`simulate_closed_loop` and build the loop's arguments.
 
-    Parameters
-    ----------
-    trajectories : sequence of n Trajectory
-        Desired paths x_d,i, parametrised by the virtual time gamma_i (s).
-    network : CompiledNetwork or a network model
-        A model is compiled for n vehicles and the run's duration.
-    duration_s : float
-        Simulated time (s); rounded up to a whole number of log intervals.
-    a, b, delta : float
-        Gains of (20) (1/s^2, 1/s) and delta of alpha (m/s); the paper's 1.5, 3.6, 3 by default.
-    gamma0, gamma_dot0 : array_like (n,), optional
-        gamma(0) (default 0) and gamma_dot(0) (default 1).
-    use_alpha : bool
-        False drops alpha from (20) (the ablation of Fig. 9, red).
-    offsets : OffsetSchedule, optional
-        Desired offsets o(t) (default 0: simultaneous arrival).
-    leader : VirtualLeader, optional
-        gamma_0(t) = t + gamma0_at_zero heard by the linked vehicles.
-    follower : "ideal", "se3" or SE3Follower
-        "se3" is SE3Follower() (1.5 kg class, no disturbance, no offsets).
-    braking_accel_mps2 : float or array_like (n,)
-        Braking limit A of :mod:`mission.braking` per vehicle (m/s^2): how hard the reference
-        may stop after t_i* (default 5, a_d,max of the 1.5 kg-class vehicle).
-    dt_s : float, optional
-        Fixed step (s); default 1e-3 for se3, 1e-2 for ideal. log_dt_s must be a multiple.
-    log_dt_s : float
-        Log interval (s).
-    chunk_s : float
-        Simulated time between progress calls (s).
-    progress : callable(t_done_s, t_total_s), optional
-        Called after every chunk.
+    ``start_reference=False`` leaves the initial reference (and so the initial state) at zero: for
+    :func:`compile_closed_loop`, which needs the arguments' types only.
     """
     trajectories = tuple(trajectories)
     n = len(trajectories)
@@ -668,15 +656,22 @@ def simulate_closed_loop(
     yaw_ref[:, 0] = _per_vehicle(setup_.yaw_rad, (n,), "yaw_rad")
     zeros = np.zeros(n)
     r_flat = np.zeros((n, 3, 3))
-    _initial_reference(
-        gamma, gamma_dot, paths, _DERIVATIVES, yaw_ref, fleet.gravity_mps2, zeros, path,
-        reference, r_flat,
-    )  # fmt: skip
+    start = time.perf_counter()
+    if start_reference:
+        _initial_reference(
+            gamma, gamma_dot, paths, _DERIVATIVES, yaw_ref, fleet.gravity_mps2, zeros, path,
+            reference, r_flat,
+        )  # fmt: skip
+    init_s = time.perf_counter() - start  # mostly compiling it (or loading it from the cache)
     if se3:
-        rot = Rotation.from_rotvec(
-            # scipy needs a writable buffer, and _per_vehicle may return a read-only broadcast
-            np.array(_per_vehicle(setup_.attitude_offset_rad, (n, 3), "attitude_offset_rad"))
-        ).as_matrix()
+        # scipy needs a writable buffer, and _per_vehicle may return a read-only broadcast
+        rotvec = np.array(_per_vehicle(setup_.attitude_offset_rad, (n, 3), "attitude_offset_rad"))
+        if np.any(rotvec != 0.0):
+            from scipy.spatial.transform import Rotation  # 0.6-1 s to import: only when needed
+
+            rot = Rotation.from_rotvec(rotvec).as_matrix()
+        else:
+            rot = np.tile(np.eye(3), (n, 1, 1))  # what scipy returns for r = 0, exactly
         initial = QuadrotorState(
             x=reference[:, 0] + _per_vehicle(setup_.position_offset_m, (n, 3), "position_offset_m"),
             v=reference[:, 1]
@@ -705,11 +700,80 @@ def simulate_closed_loop(
         path, reference, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
         zeros, FleetScratch.empty(n), r_flat,
     )  # fmt: skip
-    args_static = (loop, coord, network_arrays, paths, vehicles, scr, log)
+    return _Prepared(
+        (loop, coord, network_arrays, paths, vehicles, scr, log),
+        steps, float(dt), log_every, chunk_steps, se3, delay_steps, bool(use_alpha),
+        bool(net.within_paper_guarantee), init_s,
+    )  # fmt: skip
+
+
+def simulate_closed_loop(
+    trajectories: Sequence[Trajectory],
+    network: CompiledNetwork | NetworkModel,
+    *,
+    duration_s: float,
+    a: float = 1.5,
+    b: float = 3.6,
+    delta: float = 3.0,
+    gamma0: ArrayLike | None = None,
+    gamma_dot0: ArrayLike | None = None,
+    use_alpha: bool = True,
+    offsets: OffsetSchedule | None = None,
+    leader: VirtualLeader | None = None,
+    follower: Literal["ideal", "se3"] | SE3Follower = "ideal",
+    braking_accel_mps2: ArrayLike = 5.0,
+    dt_s: float | None = None,
+    log_dt_s: float = 0.01,
+    chunk_s: float = 1.0,
+    progress: Callable[[float, float], None] | None = None,
+) -> SimulationLog:
+    """Run the mission's closed loop (module docstring) and return its log.
+
+    Parameters
+    ----------
+    trajectories : sequence of n Trajectory
+        Desired paths x_d,i, parametrised by the virtual time gamma_i (s).
+    network : CompiledNetwork or a network model
+        A model is compiled for n vehicles and the run's duration.
+    duration_s : float
+        Simulated time (s); rounded up to a whole number of log intervals.
+    a, b, delta : float
+        Gains of (20) (1/s^2, 1/s) and delta of alpha (m/s); the paper's 1.5, 3.6, 3 by default.
+    gamma0, gamma_dot0 : array_like (n,), optional
+        gamma(0) (default 0) and gamma_dot(0) (default 1).
+    use_alpha : bool
+        False drops alpha from (20) (the ablation of Fig. 9, red).
+    offsets : OffsetSchedule, optional
+        Desired offsets o(t) (default 0: simultaneous arrival).
+    leader : VirtualLeader, optional
+        gamma_0(t) = t + gamma0_at_zero heard by the linked vehicles.
+    follower : "ideal", "se3" or SE3Follower
+        "se3" is SE3Follower() (1.5 kg class, no disturbance, no offsets).
+    braking_accel_mps2 : float or array_like (n,)
+        Braking limit A of :mod:`mission.braking` per vehicle (m/s^2): how hard the reference
+        may stop after t_i* (default 5, a_d,max of the 1.5 kg-class vehicle).
+    dt_s : float, optional
+        Fixed step (s); default 1e-3 for se3, 1e-2 for ideal. log_dt_s must be a multiple.
+    log_dt_s : float
+        Log interval (s).
+    chunk_s : float
+        Simulated time between progress calls (s).
+    progress : callable(t_done_s, t_total_s), optional
+        Called after every chunk.
+    """
+    run = _prepare(
+        trajectories, network, duration_s=duration_s, a=a, b=b, delta=delta, gamma0=gamma0,
+        gamma_dot0=gamma_dot0, use_alpha=use_alpha, offsets=offsets, leader=leader,
+        follower=follower, braking_accel_mps2=braking_accel_mps2, dt_s=dt_s, log_dt_s=log_dt_s,
+        chunk_s=chunk_s,
+    )  # fmt: skip
+    args_static = run.args
+    log = args_static[-1]
+    steps, dt, chunk_steps = run.steps, run.dt, run.chunk_steps
     # Zero steps: compiles (or loads from numba's cache) without running, timed apart.
     start = time.perf_counter()
     _run_steps(0, 0, *args_static)
-    compile_s = time.perf_counter() - start
+    compile_s = run.init_s + time.perf_counter() - start
     wall = 0.0
     cpu = 0.0
     total_s = steps * dt
@@ -725,13 +789,64 @@ def simulate_closed_loop(
             progress(k1 * dt, total_s)
     return SimulationLog(
         **log._asdict(),
-        follower="se3" if se3 else "ideal",
+        follower="se3" if run.se3 else "ideal",
         dt_s=dt,
-        log_dt_s=log_every * dt,
-        delay_steps=delay_steps,
-        use_alpha=bool(use_alpha),
-        within_paper_guarantee=bool(net.within_paper_guarantee),
+        log_dt_s=run.log_every * dt,
+        delay_steps=run.delay_steps,
+        use_alpha=run.use_alpha,
+        within_paper_guarantee=run.within_paper_guarantee,
         wall_time_s=wall,
         cpu_time_s=cpu,
         compile_time_s=compile_s,
     )
+
+
+def compile_closed_loop(
+    trajectories: Sequence[Trajectory],
+    network: CompiledNetwork | NetworkModel,
+    *,
+    part: Literal["step", "callees", "loop"],
+    **options: Any,
+) -> None:
+    """Compile the kernels of a run with these inputs into numba's cache, without running it.
+
+    The parts split a cold compilation over processes (:func:`mission.simulate.warm_up`):
+    ``"step"`` is the SE(3) fleet step (:func:`following.tracking.fleet_step_core` and the
+    controller, saturation, disturbance and RK4 kernels it calls, about a third of the work);
+    ``"callees"`` every other kernel the loop calls (reference, links, law (20), chain rule,
+    attitude); ``"loop"`` the loop itself, which loads the kernels it calls from the cache
+    when the other parts are done (and compiles those that are not). The types are those of
+    the run's arguments, so the run then loads every kernel from the cache. ``options`` are
+    the keyword arguments of :func:`simulate_closed_loop`.
+    """
+    from numba import typeof
+
+    if part == "loop":
+        _run_steps(0, 0, *_prepare(trajectories, network, **options).args)
+        return
+    # "callees": preparing the run compiles the reference kernels (_initial_reference);
+    # "step" does not need them. The fleet step is compiled for the ideal follower too: the
+    # follower is a run-time switch of the loop.
+    args = _prepare(trajectories, network, start_reference=part == "callees", **options).args
+    _, coord, net, _, vehicles, scr, _ = args
+    f8 = typeof(0.0)
+    if part == "step":
+        fleet_step_core.compile(
+            (f8, f8, typeof(vehicles.state), typeof(scr.reference), typeof(vehicles.yaw),
+             typeof(vehicles.fleet), typeof(vehicles.gains), typeof(vehicles.disturbance),
+             typeof(scr.step))
+        )  # fmt: skip
+        return
+    # The intermediate arrays of a step (links, alpha, offsets, the delayed states heard) are
+    # new contiguous float64 arrays.
+    vector = typeof(np.zeros(1))
+    adjacency_core.compile(
+        (typeof(net.schedule_times), typeof(net.schedule_adjacency), f8, f8,
+         typeof(net.loss_masks), f8, typeof(scr.positions))
+    )  # fmt: skip
+    alpha_term_core.compile((typeof(scr.xdot_d), typeof(scr.e_x), f8))
+    offsets_core.compile((typeof(coord.offset_times), typeof(coord.offset_values), f8))
+    coordination_acceleration_delayed_core.compile(
+        (typeof(coord.gamma), typeof(coord.gamma_dot), vector, typeof(np.zeros((1, 1))), vector,
+         vector, f8, f8, typeof(coord.leader_mask), f8)
+    )  # fmt: skip

@@ -394,7 +394,7 @@ def command_simulate(
     plan_file: Path | None = None,
 ) -> None:
     """``fleetsync simulate``: plan (or reuse the folder's plan), fly it, write the results."""
-    from mission.simulate import check_simulation, compile_in_background
+    from mission.coldstart import compile_in_background  # light: starts before numba imports
 
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, plan_file=plan_file)
@@ -404,6 +404,8 @@ def command_simulate(
     planned = job.plan_to_fly(
         plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
     )
+    from mission.simulate import check_simulation
+
     check_simulation(m, list(planned.value.plan.trajectories))
     show_plan(console, run, planned, m)
     flown = job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
@@ -764,8 +766,7 @@ def command_run(
     the network re-certifies and re-simulates but does not replan. Exit 3 when the plan, the
     certificate or the flight verdict fails, after every file is written.
     """
-    from mission.report import mission_report
-    from mission.simulate import check_simulation, compile_in_background
+    from mission.coldstart import compile_in_background  # light: starts before numba imports
 
     _check_rho(rho)
     m, run, stages = open_run(target, out, force, console)
@@ -776,6 +777,9 @@ def command_run(
     planned, certified = job.plan_and_certify(
         plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
     )
+    from mission.report import mission_report
+    from mission.simulate import check_simulation
+
     outcome = planned.value
     check_simulation(m, list(outcome.plan.trajectories))
     write_mission(run, m)

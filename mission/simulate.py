@@ -6,18 +6,18 @@ runs it, and computes the metrics of :mod:`mission.metrics` and the flight verdi
 :mod:`mission.verdict` (metrics key ``flight_verdict``).
 
 The closed loop is one numba kernel; compiling it takes several seconds the first time after
-an install (numba then keeps it in its on-disk cache). :func:`compile_in_background` starts
-that compilation in a second process, on the mission's own argument types, while the command
-plans and certifies; :func:`wait_for_compilation` lets it finish before the simulation loads
-the result from the cache. With a warm cache it does nothing.
+an install (numba then keeps it in its on-disk cache). :func:`mission.coldstart.
+compile_in_background` (also importable from here) starts that compilation in other processes
+(:func:`warm_up`: the SE(3) fleet step in one, the rest of the loop's kernels in another), on
+the mission's own argument types, while the command plans and certifies;
+:func:`mission.coldstart.wait_for_compilation` lets it finish before the simulation loads the
+result from the cache. With a warm cache it does nothing.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import subprocess
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +36,7 @@ from following.disturbances import (
 )
 from following.quadrotor import QuadrotorParams, crazyflie, quadrotor_1p5kg
 from mission.closed_loop import SE3Follower, SimulationLog, simulate_closed_loop
+from mission.coldstart import compile_in_background, wait_for_compilation, warm_up_process
 from mission.metrics import simulation_metrics
 from mission.spec import Disturbance, IdealModel, Mission, QuadrotorModel
 from mission.translate import (
@@ -216,6 +217,37 @@ def check_simulation(m: Mission, trajectories: Sequence[Trajectory]) -> None:
     check_time_settings(m, simulation_duration(m, trajectories), simulation_step(m))
 
 
+def closed_loop_inputs(
+    m: Mission, trajectories: Sequence[Trajectory]
+) -> tuple[Any, dict[str, Any]]:
+    """The network and the keyword arguments of :func:`mission.closed_loop.simulate_closed_loop`
+    for mission ``m`` along ``trajectories`` (the mission's settings, unchecked)."""
+    duration = simulation_duration(m, trajectories)
+    step = simulation_step(m)
+    n = len(m.vehicles)
+    times, values = offset_schedule_arrays(m)
+    leader = None
+    if m.coordination.leader:
+        leader = VirtualLeader([m.names.index(name) for name in m.coordination.leader], n)
+    log_dt = 1.0 / m.simulation.log_rate_hz
+    c = m.coordination
+    return network_model(m, duration), {
+        "duration_s": duration,
+        "a": c.a,
+        "b": c.b,
+        "delta": c.delta,
+        "gamma0": initial_gamma(m),
+        "gamma_dot0": initial_gamma_dot(m),
+        "use_alpha": c.use_alpha,
+        "offsets": OffsetSchedule(times, values),
+        "leader": leader,
+        "follower": se3_follower(m, duration) if m.following.type == "se3" else "ideal",
+        "braking_accel_mps2": np.array([v.planning_limits.a_max for v in m.vehicles]),
+        "dt_s": step,
+        "log_dt_s": max(step, round(log_dt / step) * step),
+    }
+
+
 def simulate_mission(
     m: Mission,
     trajectories: Sequence[Trajectory],
@@ -252,34 +284,9 @@ def simulate_mission(
     duration = simulation_duration(m, trajectories)
     step = simulation_step(m)
     is_se3 = m.following.type == "se3"
-    n = len(m.vehicles)
-    times, values = offset_schedule_arrays(m)
-    offsets = OffsetSchedule(times, values)
-    leader = None
-    if m.coordination.leader:
-        leader = VirtualLeader([m.names.index(name) for name in m.coordination.leader], n)
-    follow: Any = se3_follower(m, duration) if is_se3 else "ideal"
-    log_dt = 1.0 / m.simulation.log_rate_hz
-    log_dt = max(step, round(log_dt / step) * step)
     c = m.coordination
-    log = simulate_closed_loop(
-        trajectories,
-        network_model(m, duration),
-        duration_s=duration,
-        a=c.a,
-        b=c.b,
-        delta=c.delta,
-        gamma0=initial_gamma(m),
-        gamma_dot0=initial_gamma_dot(m),
-        use_alpha=c.use_alpha,
-        offsets=offsets,
-        leader=leader,
-        follower=follow,
-        braking_accel_mps2=np.array([v.planning_limits.a_max for v in m.vehicles]),
-        dt_s=step,
-        log_dt_s=log_dt,
-        progress=progress,
-    )
+    network, options = closed_loop_inputs(m, trajectories)
+    log = simulate_closed_loop(trajectories, network, progress=progress, **options)
     metrics = simulation_metrics(
         log.t,
         log.gamma,
@@ -340,58 +347,22 @@ def sim_arrays(m: Mission, log: SimulationLog) -> dict[str, np.ndarray]:
     }
 
 
-def _loop_is_cached() -> bool:
-    """Whether numba's cache holds a compiled closed loop for the current source."""
-    from mission.closed_loop import _run_steps
+def warm_up(mission_path: str, part: str = "all") -> None:
+    """Compile the closed loop of a mission into numba's cache, along straight lines.
 
-    try:  # numba's cache internals; if they move, take the cache as warm and do nothing
-        cache: Any = getattr(_run_steps, "_cache", None)
-        return bool(cache._cache_file._load_index())
-    except Exception:
-        return True
-
-
-def compile_in_background(mission_path: Path) -> subprocess.Popen[bytes] | None:
-    """On a cold numba cache, compile the closed loop for this mission in a second process.
-
-    Returns the process (see :func:`wait_for_compilation`), or None when the cache is warm.
+    The lines run from each start to its goal; the argument types (network, follower,
+    vehicles) are the mission's, so the simulation that follows loads every kernel from the
+    cache. ``part="all"`` starts ``warm_up(mission_path, "step")`` in a second process (the
+    SE(3) fleet step, about a third of the work), compiles the loop's other kernels meanwhile,
+    waits for it and compiles the loop itself (:func:`mission.closed_loop.compile_closed_loop`):
+    on two cores, the cold compilation takes about 2/3 of its time in one process. Best
+    effort: any problem is left for the real run to report.
     """
-    if _loop_is_cached():
-        return None
-    root = str(Path(__file__).resolve().parents[1])
-    code = (
-        f"import sys; sys.path.insert(0, {root!r}); "
-        f"from mission.simulate import warm_up; warm_up({str(mission_path)!r})"
-    )
-    return subprocess.Popen(
-        [sys.executable, "-c", code],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-
-
-def wait_for_compilation(process: subprocess.Popen[bytes] | None, timeout_s: float = 300.0) -> None:
-    """Let a :func:`compile_in_background` process finish (it writes numba's cache)."""
-    if process is None:
-        return
-    try:
-        process.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-
-
-def warm_up(mission_path: str) -> None:
-    """Simulate the mission along straight lines from start to goal, to compile its loop.
-
-    The argument types (network, follower, vehicles) are the mission's, so the simulation
-    that follows loads this compilation from numba's cache. Best effort: any problem is left
-    for the real run to report.
-    """
+    from mission.closed_loop import compile_closed_loop
     from mission.loader import load_mission
     from planner.trajectory import bezier_trajectory
 
+    step = warm_up_process(Path(mission_path), "step") if part == "all" else None
     try:
         m = load_mission(Path(mission_path))
         degree = m.planner.degree
@@ -402,6 +373,15 @@ def warm_up(mission_path: str) -> None:
             bezier_trajectory(np.linspace(v.start, v.goal, degree + 1) + nudge, duration)
             for v in m.vehicles
         ]
-        simulate_mission(m, lines)
+        check_simulation(m, lines)
+        network, options = closed_loop_inputs(m, lines)
+        compile_closed_loop(lines, network, part="step" if part == "step" else "callees", **options)
+        if step is not None:
+            wait_for_compilation(step)
+            step = None
+            compile_closed_loop(lines, network, part="loop", **options)
     except Exception:  # a warm-up: the real run reports problems
         return
+    finally:
+        if step is not None:  # this part failed: let the other one finish its cache entries
+            wait_for_compilation(step)

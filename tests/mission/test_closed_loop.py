@@ -312,7 +312,7 @@ def test_a_cold_numba_cache_is_filled_by_the_background_compilation(tmp_path):
     env = os.environ | {"NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": str(ROOT)}
     mission = ROOT / "tests" / "data" / "square4.yaml"
     code = (
-        "import sys; from pathlib import Path; from mission import simulate as s; "
+        "import sys; from pathlib import Path; from mission import coldstart as s; "
         "print(s._loop_is_cached()); p = s.compile_in_background(Path(sys.argv[1])); "
         "s.wait_for_compilation(p); print(p is not None and p.returncode == 0)"
     )
