@@ -76,10 +76,8 @@ def timed_import(*args, **kwargs):
         if not wrap_simulation.done and "mission.simulate" in sys.modules:
             wrap_simulation()
 builtins.__import__ = timed_import
-from rich.console import Console
 import mission.cli
 import mission.commands as commands
-from mission.errors import FleetsyncError
 from mission.runfolder import RunFolder
 figures = [0.0]
 write_figure = RunFolder.write_figure
@@ -97,15 +95,16 @@ class Timed(Stages):
         super().__init__(console)
         self.timings = stages
 commands.Stages = Timed
-from pathlib import Path
 t1 = time.perf_counter()
 startup = t1 - t0
 code = 0
+sys.argv = ["fleetsync", "run", sys.argv[1], "-o", sys.argv[2], "--force"]
+sys.stdout = io.StringIO()  # the command's tables
 try:
-    commands.command_run(Path(sys.argv[1]), Path(sys.argv[2]), True, None,
-                         Console(file=io.StringIO(), width=120))
-except FleetsyncError as exc:
-    code = exc.exit_code
+    mission.cli.main()  # as the console script runs it (garbage collection settings included)
+except SystemExit as exc:
+    code = exc.code or 0
+sys.stdout = sys.__stdout__
 command = time.perf_counter() - t1
 own = resource.getrusage(resource.RUSAGE_SELF)
 kids = resource.getrusage(resource.RUSAGE_CHILDREN)

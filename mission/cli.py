@@ -6,6 +6,7 @@ libraries (casadi, clarabel, viser) are imported inside the commands, so ``--hel
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 from pathlib import Path
@@ -266,7 +267,23 @@ def paper(
 
 
 def main() -> None:
-    """Console entry point: run the app, turning user-facing errors into exit codes."""
+    """Console entry point: run the app, turning user-facing errors into exit codes.
+
+    Garbage collection is tuned for a short-lived process that builds large object graphs
+    (numba's compiler, cvxpy's problems): young collections every 10,000 allocations instead
+    of 700 (a warm ``run`` spent about 10 % of its time in 600 collections, most of them full
+    ones over every imported module), and the heap is frozen before the interpreter exits,
+    whose final collections over it took 0.5-1 s: what is left in reference cycles then goes
+    back to the operating system with the process; exit handlers still run.
+    """
+    gc.set_threshold(10_000, 10, 10)
+    try:
+        _main()
+    finally:
+        gc.freeze()
+
+
+def _main() -> None:
     try:
         app(standalone_mode=False)
     except FleetsyncError as exc:

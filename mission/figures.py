@@ -20,6 +20,25 @@ __all__ = [
 ]
 
 
+def _figure(width_in: float, height_in: float, rows: int = 1, cols: int = 1, **kw) -> Figure:
+    """A figure with fixed margins in inches (left 0.8, right 0.2, bottom 0.55, top 0.35).
+
+    Fixed margins instead of a layout engine: constrained layout measured every text's
+    bounding box at each save, about half of ``savefig``'s time. The margins hold the axis
+    labels and titles of these figures (tick labels of up to 5 characters).
+    """
+    fig = Figure(figsize=(width_in, height_in))
+    fig.subplots_adjust(
+        left=0.8 / width_in,
+        right=1 - 0.2 / width_in,
+        bottom=0.55 / height_in,
+        top=1 - 0.35 / height_in,
+        hspace=0.45 / (height_in / rows) if rows > 1 else None,
+        wspace=0.9 / (width_in / cols) if cols > 1 else None,
+    )
+    return fig
+
+
 def _colors(n: int) -> list:
     from matplotlib import colormaps
 
@@ -37,7 +56,7 @@ def coordination_figure(
 ) -> Figure:
     """gamma_i(t), gamma_dot_i(t) and the coordination input gamma_ddot_i(t) (Figs. 4, 6, 7)."""
     t = np.asarray(t)
-    fig = Figure(figsize=(7.5, 8.0), layout="constrained")
+    fig = _figure(7.5, 8.0, rows=3)
     axes = fig.subplots(3, 1, sharex=True)
     colors = _colors(len(names))
     for data, ax, label in zip(
@@ -61,7 +80,7 @@ def coordination_figure(
 
 def qos_figure(t: ArrayLike, mu_hat: ArrayLike, window_s: float, title: str = "") -> Figure:
     """The QoS estimate mu_hat(t) of Fig. 5."""
-    fig = Figure(figsize=(7.0, 3.2), layout="constrained")
+    fig = _figure(7.0, 3.2)
     ax = fig.subplots()
     ax.plot(np.asarray(t), np.asarray(mu_hat), color="tab:blue", lw=1.5)
     ax.set_xlabel("t [s]")
@@ -74,7 +93,7 @@ def qos_figure(t: ArrayLike, mu_hat: ArrayLike, window_s: float, title: str = ""
 
 def x_tc_figure(curves: dict[str, tuple[ArrayLike, ArrayLike]], title: str = "") -> Figure:
     """||x_TC(t)|| for one or more runs (Fig. 8: blue V-A, red V-B, green V-C)."""
-    fig = Figure(figsize=(7.0, 3.4), layout="constrained")
+    fig = _figure(7.0, 3.4)
     ax = fig.subplots()
     palette = {"V-A": "tab:blue", "V-B": "tab:red", "V-C": "tab:green"}
     for label, (t, norm) in curves.items():
@@ -102,7 +121,7 @@ def separation_figure(
 
     ``curves`` maps a label to (t (K,), x (K, n, 3)).
     """
-    fig = Figure(figsize=(7.0, 3.4), layout="constrained")
+    fig = _figure(7.0, 3.4)
     ax = fig.subplots()
     palette = {"ideal": "tab:blue", "with alpha": "tab:green", "without alpha": "tab:red"}
     for label, (t, x) in curves.items():
@@ -130,7 +149,7 @@ def min_pairwise_distance(x: ArrayLike) -> np.ndarray:
 
 def sweep_figure(rows: Sequence[dict], clearance_m: float) -> Figure:
     """Distributions of the minimum separation and the coordination time over a campaign."""
-    fig = Figure(figsize=(9.0, 3.4), layout="constrained")
+    fig = _figure(9.0, 3.4, cols=2)
     ax_sep, ax_ct = fig.subplots(1, 2)
     sep = [r["min_separation_m"] for r in rows if r["min_separation_m"] is not None]
     ct = [r["coordination_time_s"] for r in rows if r["coordination_time_s"] is not None]

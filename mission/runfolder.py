@@ -196,8 +196,8 @@ class RunFolder:
     def write_figure(self, name: str, figure: Any, dpi: int = 90) -> Path:
         """Save a matplotlib Figure as ``figures/NAME.png``.
 
-        The figures lay themselves out (``layout="constrained"``), so no tight bounding box
-        (a second draw) is needed; 90 dpi keeps a 7-inch figure 630 pixels wide.
+        The figures come with their margins set (fixed, or a layout engine), so no tight
+        bounding box (a second draw) is needed; 90 dpi keeps a 7-inch figure 630 pixels wide.
         """
         return self.write_with(
             f"figures/{name}.png",
