@@ -55,11 +55,21 @@ def _loop_is_cached() -> bool:
 
 
 def warm_up_process(mission_path: Path, part: str) -> subprocess.Popen[bytes]:
-    """``mission.simulate.warm_up(mission_path, part)`` in a new Python process."""
-    code = (
-        f"import sys; sys.path.insert(0, {str(_ROOT)!r}); "
-        f"from mission.simulate import warm_up; warm_up({str(mission_path)!r}, {part!r})"
-    )
+    """``mission.simulate.warm_up(mission_path, part)`` in a new Python process.
+
+    For ``part="all"`` that process starts the ``"step"`` one first thing, before its own
+    imports (about a second), so both compile from the start.
+    """
+    path = str(mission_path)
+    code = f"import sys; sys.path.insert(0, {str(_ROOT)!r}); "
+    if part == "all":
+        code += (
+            "from pathlib import Path; from mission.coldstart import warm_up_process; "
+            f"step = warm_up_process(Path({path!r}), 'step'); "
+            f"from mission.simulate import warm_up; warm_up({path!r}, 'all', step)"
+        )
+    else:
+        code += f"from mission.simulate import warm_up; warm_up({path!r}, {part!r})"
     return subprocess.Popen(
         [sys.executable, "-c", code],
         stdin=subprocess.DEVNULL,

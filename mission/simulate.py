@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import subprocess
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -347,22 +348,26 @@ def sim_arrays(m: Mission, log: SimulationLog) -> dict[str, np.ndarray]:
     }
 
 
-def warm_up(mission_path: str, part: str = "all") -> None:
+def warm_up(
+    mission_path: str, part: str = "all", step: subprocess.Popen[bytes] | None = None
+) -> None:
     """Compile the closed loop of a mission into numba's cache, along straight lines.
 
     The lines run from each start to its goal; the argument types (network, follower,
     vehicles) are the mission's, so the simulation that follows loads every kernel from the
-    cache. ``part="all"`` starts ``warm_up(mission_path, "step")`` in a second process (the
-    SE(3) fleet step, about a third of the work), compiles the loop's other kernels meanwhile,
-    waits for it and compiles the loop itself (:func:`mission.closed_loop.compile_closed_loop`):
-    on two cores, the cold compilation takes about 2/3 of its time in one process. Best
-    effort: any problem is left for the real run to report.
+    cache. ``part="all"`` runs ``warm_up(mission_path, "step")`` in a second process (the
+    SE(3) fleet step, about a third of the work; ``step`` if given is that process, already
+    started), compiles the loop's other kernels meanwhile, waits for it and compiles the loop
+    itself (:func:`mission.closed_loop.compile_closed_loop`): on two cores, the cold
+    compilation takes about 2/3 of its time in one process. Best effort: any problem is left
+    for the real run to report.
     """
     from mission.closed_loop import compile_closed_loop
     from mission.loader import load_mission
     from planner.trajectory import bezier_trajectory
 
-    step = warm_up_process(Path(mission_path), "step") if part == "all" else None
+    if part == "all" and step is None:
+        step = warm_up_process(Path(mission_path), "step")
     try:
         m = load_mission(Path(mission_path))
         degree = m.planner.degree
