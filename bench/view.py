@@ -1,30 +1,50 @@
-"""The viewer in headless Chromium for 8, 64 and 256 vehicles: first frame, page frame rate
-paused and playing, and websocket traffic.
+"""The viewer in headless Chromium for 8, 64 and 256 vehicles: first frame, the page's drawing
+rate paused, orbiting and playing, and websocket traffic.
 
 One JSON line per fleet size. A synthetic run (vehicles on a ring fly to the opposite side,
 a 10 s log at 100 Hz, range-limited links) is served with the viewer's defaults; the system
-``chromium`` (software WebGL, as in BROWSER.md) opens it.
+``chromium`` (software WebGL, as in BROWSER.md) opens it at 1280 x 800.
+
+How frames are counted. Viser draws on demand (three.js ``frameloop="demand"``): an idle page
+keeps ticking requestAnimationFrame at the display rate without drawing anything. So the
+page is instrumented (an init script) at two levels:
+
+- *ticks*: requestAnimationFrame callbacks, whether or not anything is drawn;
+- *draws*: calls of the three.js scene's ``onBeforeRender``, one per drawn frame;
+- *moved draws*: draws in which the fleet differs from the previous draw: a signature of
+  every instanced mesh's instance positions (vehicles, references, halos) is computed at
+  each draw and compared with the last one. A frame where nothing moved does not count.
 
 Figures, per case:
+
 - ``build_s``: building the scene, panel and charts on the server;
 - ``first_frame_s``: from loading the page until the page has drawn the scene (a render
   request, answered only after every earlier message has been applied);
-- ``paused_fps``: frames the page draws per second while paused;
-- ``orbit_fps``: the same while paused and the camera is dragged with the mouse: Viser
-  draws on demand, so an idle paused page ticks without drawing, and this is the rate at
-  which the page can draw the scene at all;
-- ``playing_fps``: frames per second while the viewer's playback loop runs at 1x;
-  ``playing_vs_paused`` and ``playing_vs_orbit`` its ratios to the two above (the target is
-  >= 0.8 at 64 vehicles);
-- ``playback_hz``: scene updates per second the loop sent meanwhile (target
+- ``paused_fps``: rAF ticks per second of the idle paused page (what earlier versions of
+  this script called the paused rate: an upper bound set by the display, not a drawing rate;
+  ``paused_draws_per_s`` is how often it actually drew meanwhile);
+- ``orbit_fps``: draws per second while paused and the camera is dragged with the mouse:
+  every tick redraws the whole scene, so this is the rate at which the page can draw the
+  scene at all (the honest paused baseline);
+- ``playing_fps``: moved draws per second while the viewer's playback loop runs at 1x
+  (``playing_draws_per_s``: all draws; ``playing_ticks_per_s``: rAF ticks);
+- ``playing_vs_orbit``: playing_fps / orbit_fps, what playback costs beyond drawing (the
+  target is >= 0.8 at 64 vehicles); ``playing_vs_paused``: playing_fps / paused_fps;
+- ``frame_ms_orbit`` / ``frame_ms_playing``: median time between consecutive draws;
+- ``playback_hz``: scene updates per second the loop sent meanwhile (its target is
   ``playback_target_hz``);
-- ``ws_kb_per_s_playing`` / ``ws_kb_per_s_paused``: websocket bytes received by the page.
+- ``ws_kb_per_s_paused`` / ``ws_kb_per_s_playing``: websocket bytes received by the page.
 
-The machine is shared: figures vary by tens of percent between runs.
+With ``--breakdown``, a second line per size gives ``orbit_fps`` with each part of the scene
+hidden in turn (what each part costs a drawn frame), and the page's draw cost with
+everything hidden (clearing, antialiasing and compositing the canvas).
+
+The machine is shared: figures vary by tens of percent between runs; give ``uptime`` with
+them.
 
 Usage::
 
-    python bench/view.py [--seconds 4] [--sizes 8 64 256]
+    python bench/view.py [--seconds 4] [--sizes 8 64 256] [--breakdown]
 """
 
 from __future__ import annotations
@@ -79,11 +99,182 @@ def ring_run(n: int, duration_s: float = 8.0, log_hz: float = 100.0) -> RunData:
     return RunData("bench", f"ring{n}", names, trajectories, sim, clearance_m=1.0)
 
 
-def _frames(page) -> int:
-    return int(page.evaluate("() => window.__frames"))
+#: The page's instruments: rAF ticks, draws of the three.js scene, and draws where the fleet
+#: (every instanced mesh's instance positions) moved since the previous draw.
+PAGE_PROBE = """
+(function () {
+  var b = window.__bench = {ticks: 0, draws: 0, moved: 0, gaps: [], last: -1, sig: null};
+  function signature(scene) {
+    var s = 0, k = 1;
+    scene.traverse(function (o) {
+      var m = o.matricesTexture && o.matricesTexture._data;
+      if (!m || !o.visible) return;
+      for (var i = 12; i < m.length; i += 16) { s += k * (m[i] + 3 * m[i + 1] + 7 * m[i + 2]); k++; }
+    });
+    return s;
+  }
+  function hook() {
+    var mutable = window.__viserMutable;
+    var scene = mutable && mutable.scene;
+    if (!scene || scene.__benchHooked) return false;
+    scene.__benchHooked = true;
+    var before = scene.onBeforeRender;
+    scene.onBeforeRender = function () {
+      var now = performance.now();
+      b.draws++;
+      if (b.last >= 0) b.gaps.push(now - b.last);
+      b.last = now;
+      var sig = signature(scene);
+      if (b.sig !== null && sig !== b.sig) b.moved++;
+      b.sig = sig;
+      return before.apply(this, arguments);
+    };
+    return true;
+  }
+  (function tick() { b.ticks++; hook(); requestAnimationFrame(tick); })();
+})();
+"""
 
 
-def measure(n: int, seconds: float, browser) -> dict:
+def _probe(page) -> dict:
+    """The page's counters, and the gaps between draws since the last call (ms)."""
+    return dict(
+        page.evaluate(
+            "() => { const b = window.__bench; const g = b.gaps.splice(0);"
+            " return {ticks: b.ticks, draws: b.draws, moved: b.moved, gaps: g}; }"
+        )
+    )
+
+
+def _descendants_cpu_s() -> float:
+    """CPU time (user + system, s) of every process started by this one: the browser's.
+
+    Under a shared machine a window's wall time says as much about the other jobs as about
+    the page; CPU seconds per drawn frame say what a frame costs the browser.
+    """
+    import os
+
+    tick = os.sysconf("SC_CLK_TCK")
+    parent: dict[int, int] = {}
+    cpu: dict[int, float] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parent[int(entry)] = int(fields[1])
+        cpu[int(entry)] = (int(fields[11]) + int(fields[12])) / tick
+    me, total = os.getpid(), 0.0
+    for pid in cpu:
+        p = pid
+        while p in parent and p not in (0, 1, me):
+            p = parent[p]
+        if p == me and pid != me:
+            total += cpu[pid]
+    return total
+
+
+def _median(values: list[float]) -> float | None:
+    return round(float(np.median(values)), 1) if values else None
+
+
+class _Page:
+    """One tab on a served viewer, with its counters and the websocket bytes it received."""
+
+    def __init__(self, browser, port: int) -> None:
+        self.page = browser.new_page(viewport={"width": 1280, "height": 800})
+        self.received = 0
+        self.page.on("websocket", self._on_socket)
+        self.page.add_init_script(PAGE_PROBE)
+        self.page.goto(f"http://127.0.0.1:{port}")
+
+    def _on_socket(self, ws) -> None:
+        ws.on("framereceived", self._count)
+
+    def _count(self, payload) -> None:
+        self.received += len(payload)
+
+    def window(self, seconds: float, action=None) -> dict:
+        """Rates over a window of about seconds, running action(seconds) (or sleeping)."""
+        a, b0, w0 = _probe(self.page), self.received, time.perf_counter()
+        c0 = _descendants_cpu_s()
+        if action is None:
+            time.sleep(seconds)
+        else:
+            action(seconds)
+        b, elapsed = _probe(self.page), time.perf_counter() - w0
+        draws = b["draws"] - a["draws"]
+        return {
+            "cpu_ms_per_draw": (
+                round(1e3 * (_descendants_cpu_s() - c0) / draws, 1) if draws else None
+            ),
+            "ticks": (b["ticks"] - a["ticks"]) / elapsed,
+            "draws": (b["draws"] - a["draws"]) / elapsed,
+            "moved": (b["moved"] - a["moved"]) / elapsed,
+            "frame_ms": _median(b["gaps"]),
+            "kb_per_s": (self.received - b0) / elapsed / 1e3,
+            "elapsed": elapsed,
+        }
+
+    def orbit(self, seconds: float) -> None:
+        """Drag the camera in small circles for seconds (every tick redraws the scene)."""
+        mouse = self.page.mouse
+        mouse.move(700, 400)
+        mouse.down()
+        k, w0 = 0, time.perf_counter()
+        while time.perf_counter() - w0 < seconds:
+            k += 1
+            mouse.move(700 + 40 * np.sin(0.05 * k), 400 + 10 * np.cos(0.05 * k))
+        mouse.up()
+
+
+def _hideable(viewer) -> dict[str, list]:
+    """Handles of each part of the scene, to hide one at a time (--breakdown)."""
+    nodes = viewer.server.scene._handle_from_node_name  # Viser keeps every node by name
+    parts = {
+        "ground": ["/ground"],
+        "paths": ["/paths"],
+        "trails": ["/trails"],
+        "bodies": ["/fleet/bodies"],
+        "references": ["/references"],
+        "links": ["/links"],
+        "halos": ["/close_halos", "/close_pairs"],
+        "geofence": ["/geofence"],
+    }
+    out = {k: [nodes[p] for p in v if p in nodes] for k, v in parts.items()}
+    out["labels"] = list(viewer._labels)
+    return {k: v for k, v in out.items() if v}
+
+
+def breakdown(viewer, tab: _Page, seconds: float) -> dict:
+    """orbit_fps with each part hidden in turn, then with all of them hidden."""
+
+    def cost(window: dict) -> list:
+        return [round(window["draws"], 1), window["cpu_ms_per_draw"]]
+
+    out: dict[str, list] = {"all": cost(tab.window(seconds, tab.orbit))}
+    parts = _hideable(viewer)
+    viewer.stop()  # no playback loop meanwhile: it would show the parts again
+    for name, handles in parts.items():
+        was = [h.visible for h in handles]
+        for h in handles:
+            h.visible = False
+        tab.page.wait_for_timeout(300)
+        out[f"without_{name}"] = cost(tab.window(seconds, tab.orbit))
+        for h, v in zip(handles, was, strict=True):
+            h.visible = v
+    for handles in parts.values():
+        for h in handles:
+            h.visible = False
+    tab.page.wait_for_timeout(300)
+    out["nothing"] = cost(tab.window(seconds, tab.orbit))
+    return out
+
+
+def measure(n: int, seconds: float, browser, with_breakdown: bool = False) -> list[dict]:
     run = ring_run(n)
     server = open_server("127.0.0.1", 0)
     viewer = None
@@ -91,78 +282,69 @@ def measure(n: int, seconds: float, browser) -> dict:
         t0 = time.perf_counter()
         viewer = build_scene(server, run)
         build_s = time.perf_counter() - t0
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
-        received = [0]
-
-        def on_socket(ws) -> None:
-            ws.on(
-                "framereceived", lambda payload: received.__setitem__(0, received[0] + len(payload))
-            )
-
-        page.on("websocket", on_socket)
-        page.add_init_script(
-            "window.__frames = 0; (function f() { window.__frames++;"
-            " requestAnimationFrame(f); })();"
-        )
         t0 = time.perf_counter()
-        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        tab = _Page(browser, server.get_port())
         deadline = time.monotonic() + 60
         while not server.get_clients() and time.monotonic() < deadline:
             time.sleep(0.02)
         client = next(iter(server.get_clients().values()))
         client.get_render(64, 64, timeout=120)
         first_frame_s = time.perf_counter() - t0
-        page.wait_for_timeout(1000)  # let the page settle
+        tab.page.wait_for_timeout(1500)  # let the page settle
 
-        def window(play: bool) -> tuple[float, float, float]:
-            f0, b0, r0, w0 = _frames(page), received[0], viewer.frames_rendered, time.perf_counter()
-            if play:
-                viewer.seek(0.0)
-                viewer.loop = True
-                viewer.play()
-            time.sleep(seconds)
-            elapsed = time.perf_counter() - w0
-            fps = (_frames(page) - f0) / elapsed
-            kbps = (received[0] - b0) / elapsed / 1e3
-            hz = (viewer.frames_rendered - r0) / elapsed
-            if play:
-                viewer.pause()
-            return fps, kbps, hz
-
-        def orbit() -> float:
-            """Page frame rate while paused and the camera is dragged (render-bound)."""
-            f0, w0 = _frames(page), time.perf_counter()
-            page.mouse.move(300, 400)
-            page.mouse.down()
-            k = 0
-            while time.perf_counter() - w0 < seconds:
-                k += 1
-                page.mouse.move(300 + 40 * np.sin(0.05 * k), 400 + 10 * np.cos(0.05 * k))
-            page.mouse.up()
-            return (_frames(page) - f0) / (time.perf_counter() - w0)
+        def play(window_s: float) -> None:
+            viewer.seek(0.0)
+            viewer.loop = True
+            viewer.play()
+            time.sleep(window_s)
+            viewer.pause()
 
         viewer.start()
-        paused_fps, paused_kbps, _ = window(play=False)
-        orbit_fps = orbit()
-        playing_fps, playing_kbps, playback_hz = window(play=True)
-        page.close()
-        return {
-            "bench": "view",
-            "vehicles": n,
-            "layers": sorted(k for k, v in viewer.layers.items() if v),
-            "client": "chromium (software WebGL)",
-            "build_s": round(build_s, 3),
-            "first_frame_s": round(first_frame_s, 2),
-            "paused_fps": round(paused_fps, 1),
-            "playing_fps": round(playing_fps, 1),
-            "orbit_fps": round(orbit_fps, 1),
-            "playing_vs_paused": round(playing_fps / paused_fps, 2) if paused_fps else None,
-            "playing_vs_orbit": round(playing_fps / orbit_fps, 2) if orbit_fps else None,
-            "playback_hz": round(playback_hz, 1),
-            "playback_target_hz": PLAYBACK_FPS,
-            "ws_kb_per_s_paused": round(paused_kbps, 1),
-            "ws_kb_per_s_playing": round(playing_kbps, 1),
-        }
+        paused = tab.window(seconds)
+        orbit = tab.window(seconds, tab.orbit)
+        r0 = viewer.frames_rendered
+        playing = tab.window(seconds, play)
+        playback_hz = (viewer.frames_rendered - r0) / playing["elapsed"]
+        lines = [
+            {
+                "bench": "view",
+                "vehicles": n,
+                "layers": sorted(k for k, v in viewer.layers.items() if v),
+                "client": "chromium (software WebGL), 1280x800",
+                "build_s": round(build_s, 3),
+                "first_frame_s": round(first_frame_s, 2),
+                "paused_fps": round(paused["ticks"], 1),
+                "paused_draws_per_s": round(paused["draws"], 1),
+                "orbit_fps": round(orbit["draws"], 1),
+                "playing_fps": round(playing["moved"], 1),
+                "playing_draws_per_s": round(playing["draws"], 1),
+                "playing_ticks_per_s": round(playing["ticks"], 1),
+                "playing_vs_orbit": (
+                    round(playing["moved"] / orbit["draws"], 2) if orbit["draws"] else None
+                ),
+                "playing_vs_paused": (
+                    round(playing["moved"] / paused["ticks"], 2) if paused["ticks"] else None
+                ),
+                "frame_ms_orbit": orbit["frame_ms"],
+                "cpu_ms_per_draw_orbit": orbit["cpu_ms_per_draw"],
+                "cpu_ms_per_draw_playing": playing["cpu_ms_per_draw"],
+                "frame_ms_playing": playing["frame_ms"],
+                "playback_hz": round(playback_hz, 1),
+                "playback_target_hz": PLAYBACK_FPS,
+                "ws_kb_per_s_paused": round(paused["kb_per_s"], 1),
+                "ws_kb_per_s_playing": round(playing["kb_per_s"], 1),
+            }
+        ]
+        if with_breakdown:
+            lines.append(
+                {
+                    "bench": "view-breakdown",
+                    "vehicles": n,
+                    "orbit_fps": breakdown(viewer, tab, seconds),
+                }
+            )
+        tab.page.close()
+        return lines
     finally:
         if viewer is not None:
             viewer.stop()
@@ -173,7 +355,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=4.0, help="each measured window, s")
     parser.add_argument("--sizes", type=int, nargs="+", default=[8, 64, 256])
+    parser.add_argument(
+        "--breakdown", action="store_true", help="also orbit_fps with each scene part hidden"
+    )
     args = parser.parse_args()
+    if args.seconds <= 0 or any(n < 1 for n in args.sizes):
+        parser.error("--seconds must be > 0 and every size >= 1")
     chromium = shutil.which("chromium")
     if chromium is None:
         raise SystemExit("bench/view.py needs the system chromium (apt-get install chromium)")
@@ -183,7 +370,8 @@ def main() -> None:
         browser = playwright.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
         try:
             for n in args.sizes:
-                print(json.dumps(measure(n, args.seconds, browser)), flush=True)
+                for line in measure(n, args.seconds, browser, args.breakdown):
+                    print(json.dumps(line), flush=True)
         finally:
             browser.close()
 

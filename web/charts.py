@@ -98,7 +98,9 @@ def analyse(run: RunData) -> Analysis:
 
 
 def _axes(t: float) -> tuple[dict[str, Any], ...]:
-    """x and y axes, and the time marker: a top axis with one split at t, drawn as grid."""
+    """x and y axes, and the time marker: a top axis with one split at t, drawn as grid
+    (none for t = nan)."""
+    marked = bool(np.isfinite(t))
     return (
         {"scale": "x"},
         {"scale": "y"},
@@ -106,8 +108,8 @@ def _axes(t: float) -> tuple[dict[str, Any], ...]:
             "scale": "x",
             "side": 0,
             "size": 0,
-            "splits": (float(t),),
-            "values": ("",),
+            "splits": (float(t),) if marked else (),
+            "values": ("",) if marked else (),
             "ticks": {"show": False},
             "grid": {"show": True, "stroke": "#000000", "width": 1.5},
         },
@@ -278,7 +280,8 @@ class Charts:
 
     # ------------------------------------------------------------------ per frame
     def mark(self, t: float) -> None:
-        """Move every chart's time marker to t, s (axis options only, no series data)."""
+        """Move every chart's time marker to t, s (axis options only, no series data); nan
+        removes it."""
         self._time = float(t)
         axes = _axes(t)
         for handle in self.handles:

@@ -21,6 +21,7 @@ __all__ = [
     "quadrotor_mesh",
     "sample_path",
     "scene_bounds",
+    "simplify_polyline",
     "sphere_mesh",
     "vehicle_colors",
 ]
@@ -84,8 +85,26 @@ def _disc(center: ArrayLike, radius: float, half_height: float, segments: int = 
     return v, np.array(faces)
 
 
+def _flat_disc(center: ArrayLike, radius: float, segments: int) -> tuple[FloatArray, NDArray]:
+    """A flat horizontal polygon (a triangle fan, one face: draw it double-sided)."""
+    ang = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    ring = np.stack([radius * np.cos(ang), radius * np.sin(ang), np.zeros(segments)], axis=1)
+    v = np.vstack([[[0.0, 0.0, 0.0]], ring]) + np.asarray(center, float)
+    k = np.arange(segments)
+    return v, np.stack([np.zeros(segments, int), 1 + k, 1 + (k + 1) % segments], axis=1)
+
+
+#: Sides of a rotor disc of the quadrotor mesh.
+ROTOR_SEGMENTS = 8
+
+
 def quadrotor_mesh(arm_m: float = 0.3) -> tuple[NDArray[np.float32], NDArray[np.uint32]]:
     """A low-poly quadrotor in the X configuration, centred on the origin, z up.
+
+    A centre box, two crossed arm boxes and four flat octagonal rotor discs: 68 triangles.
+    Draw it double-sided (the discs have one face). A software renderer pays for every
+    instanced triangle on every frame, and at a vehicle's few pixels on screen closed
+    12-sided rotor cylinders (228 triangles in all) looked the same at three times the cost.
 
     Parameters
     ----------
@@ -106,7 +125,7 @@ def quadrotor_mesh(arm_m: float = 0.3) -> tuple[NDArray[np.float32], NDArray[np.
     for k in range(4):
         ang = np.pi / 4 + k * np.pi / 2
         tip = [a * np.cos(ang), a * np.sin(ang), 0.1 * a]
-        parts.append(_disc(tip, 0.45 * a, 0.03 * a))
+        parts.append(_flat_disc(tip, 0.45 * a, ROTOR_SEGMENTS))
     vertices, faces, offset = [], [], 0
     for v, f in parts:
         vertices.append(v)
@@ -191,6 +210,55 @@ def sample_path(trajectory: Trajectory, samples_per_piece: int = 64) -> FloatArr
         raise ValueError(f"samples_per_piece must be >= 1, got {samples_per_piece}")
     count = min(trajectory.n_pieces * samples_per_piece + 1, 2000)
     return trajectory.evaluate(np.linspace(0.0, trajectory.duration, count))
+
+
+def simplify_polyline(points: ArrayLike, tolerance_m: float) -> FloatArray:
+    """The fewest points of a polyline (m, 3) that stay within tolerance_m of it (RDP).
+
+    Ramer-Douglas-Peucker: keep both ends; recursively keep the point farthest from the
+    chord of each span while that distance exceeds tolerance_m. Every dropped point is
+    within tolerance_m of the simplified line, so a path drawn with a tolerance of about a
+    pixel looks the same with far fewer segments (a straight piece becomes one segment).
+
+    Parameters
+    ----------
+    points : array_like, shape (m, 3)
+        The polyline, m.
+    tolerance_m : float
+        Largest distance of a dropped point from the simplified polyline, m (>= 0).
+
+    Returns
+    -------
+    ndarray, shape (k, 3), k <= m
+        A subsequence of points including the first and the last.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if not (np.isfinite(tolerance_m) and tolerance_m >= 0):
+        raise ValueError(f"tolerance_m must be finite and >= 0 m, got {tolerance_m}")
+    if len(p) < 3:
+        return p.copy()
+    keep = np.zeros(len(p), dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, len(p) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j - i < 2:
+            continue
+        a, b = p[i], p[j]
+        ab = b - a
+        length2 = float(ab @ ab)
+        inner = p[i + 1 : j]
+        if length2 == 0.0:
+            dist = np.linalg.norm(inner - a, axis=1)
+        else:
+            s = np.clip((inner - a) @ ab / length2, 0.0, 1.0)
+            dist = np.linalg.norm(inner - (a + s[:, None] * ab), axis=1)
+        k = int(np.argmax(dist))
+        if dist[k] > tolerance_m:
+            m = i + 1 + k
+            keep[m] = True
+            stack += [(i, m), (m, j)]
+    return p[keep]
 
 
 def polyline_segments(points: ArrayLike) -> FloatArray:

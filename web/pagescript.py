@@ -1,4 +1,5 @@
-"""Small scripts for the page: its title, playback keys, and the exported player's readout.
+"""Small scripts for the page: its title, playback keys, the charts' moving time marker, and
+the exported player's readout.
 
 Viser has no API for the page title or for keyboard events, and its GUI HTML element does not
 run ``<script>`` tags. The live page therefore gets its script as the error handler of an
@@ -6,6 +7,13 @@ image that cannot load (``<img src="data:,">``: no request leaves the page); the
 sets ``document.title`` and presses the panel's own buttons, so every action still goes
 through Viser's GUI messages and every tab sees it. The exported file is ours to write, and
 gets a plain ``<script>``.
+
+While playing, the charts' time marker is moved by the page itself: the script watches the
+time slider (the input whose range is [0, duration]) and places a 1.5 px line over each uPlot
+chart at that time, with the chart's own scale (``valToPos``), from the chart instances Viser
+registers in ``window.__viserTestpoints.uplots``. Moving a DOM element costs nothing like
+what re-sending a chart's axes did: the page rebuilt all six charts each time. Where that
+registry is missing (another Viser), the server's marker, set when playback pauses, remains.
 """
 
 from __future__ import annotations
@@ -47,13 +55,55 @@ _LIVE_JS = """
     var labels = keys[e.code];
     if (labels && press(labels)) { e.preventDefault(); e.stopPropagation(); }
   }, true);
+
+  var duration = %(duration)s;
+  var shown = NaN;
+  function timeSlider() {
+    var sliders = document.querySelectorAll('[role="slider"]');
+    for (var i = 0; i < sliders.length; i++) {
+      var s = sliders[i];
+      if (parseFloat(s.getAttribute('aria-valuemin')) === 0 &&
+          Math.abs(parseFloat(s.getAttribute('aria-valuemax')) - duration) < 1e-6) return s;
+    }
+    return null;
+  }
+  function markCharts() {
+    var tp = window.__viserTestpoints;
+    var reg = tp && tp.uplots;
+    var slider = timeSlider();
+    if (!reg || !slider) return;
+    var t = parseFloat(slider.getAttribute('aria-valuenow'));
+    if (!isFinite(t)) return;
+    var moved = t !== shown;
+    shown = t;
+    for (var key in reg) {
+      var u = reg[key].chart;
+      if (!u || !u.over) continue;
+      var line = u.over.querySelector('.fleetsync-time');
+      if (!line) {
+        line = document.createElement('div');
+        line.className = 'fleetsync-time';
+        line.style.cssText = 'position:absolute;top:0;bottom:0;width:1.5px;margin-left:-0.75px;' +
+          'background:#000;pointer-events:none;z-index:2';
+        u.over.appendChild(line);
+        moved = true;
+      }
+      if (moved) line.style.left = u.valToPos(t, 'x') + 'px';
+    }
+  }
+  setInterval(markCharts, 50);
 })();
 """
 
 
-def live_page_html(title: str) -> str:
-    """HTML for a hidden GUI element: sets the page title and the playback keys (KEYS)."""
-    js = _LIVE_JS % {"title": json.dumps(title), "keys": json.dumps(KEYS)}
+def live_page_html(title: str, duration_s: float) -> str:
+    """HTML for a hidden GUI element: sets the page title and the playback keys (KEYS) and
+    moves the charts' time marker with the time slider, whose range is [0, duration_s]."""
+    js = _LIVE_JS % {
+        "title": json.dumps(title),
+        "keys": json.dumps(KEYS),
+        "duration": json.dumps(float(duration_s)),
+    }
     return f'<img alt="" src="data:," style="display:none" onerror="{html.escape(js, quote=True)}">'
 
 

@@ -63,9 +63,22 @@ LINKS_DEFAULT_MAX = 16
 TRAIL_S = 3.0
 TRAIL_POINTS = 16
 TRAIL_SEGMENTS_MAX = 200
-#: The most segments of all planned paths together (each piece gets 8 to 64): a software
-#: renderer draws the whole scene on every frame, and thousands of lines dominate it.
+#: A trail is TRAIL_CHUNKS pieces on a fixed time grid: the pieces already flown are sent
+#: once (when time crosses a grid line) and only the newest one, up to the current
+#: instant, on every frame; the page rebuilds each changed line node's geometry, so
+#: re-sending the whole trail every frame cost about as much as drawing it.
+TRAIL_CHUNKS = 3
+#: Above this fleet size, only the labels of vehicles in a pair closer than E (and of the
+#: followed vehicle) are shown while playing: each shown label is a message per frame.
+#: Paused, the thinned-out set of every vehicle's label is shown again.
+LABELS_PLAYING_MAX = 16
+#: The most segments of all planned paths together (each piece is sampled with 8 to 64, then
+#: simplified to PATH_TOLERANCE_PX): a software renderer draws the whole scene on every
+#: frame, and each screen-space segment costs it about as much as a hundred triangles
+#: (about 40 us: 1500 segments were a quarter of a 64-vehicle frame).
 PATH_SEGMENTS_MAX = 1500
+#: Largest distance of a drawn path from the planned one, px at the initial framing.
+PATH_TOLERANCE_PX = 0.75
 #: Playback loop rate, Hz, and how often the charts' time marker follows it, s.
 PLAYBACK_FPS = 30.0
 PLOT_PERIOD_S = 0.5
@@ -185,7 +198,8 @@ class MissionViewer:
         self._playing = False
         self._loop_playback = False
         self._speed = 1.0
-        self._plot_time = float("nan")
+        self._plot_time = float("nan")  # the time the readout shows
+        self._chart_time = 0.0  # the time the charts' marker shows (nan: none), as built
         self._plot_wall = 0.0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -290,9 +304,11 @@ class MissionViewer:
 
     def pause(self) -> None:
         with self._lock:
-            self._playing = False
+            was_playing, self._playing = self._playing, False
             if self.gui is not None:
                 self.gui.show_playing(False)
+            if was_playing and self.run.n_vehicles > LABELS_PLAYING_MAX:
+                self._render(self._time)  # every label again (LABELS_PLAYING_MAX)
             self._update_plots(force=True)
 
     def step(self, count: int = 1) -> None:
@@ -479,13 +495,16 @@ class MissionViewer:
         everything = np.concatenate([*paths, run.sim.x.reshape(-1, 3)] if run.sim else paths)
         lo, hi = geometry.scene_bounds(everything, run.geofence)
         span = float(max(np.max(hi[:2] - lo[:2]), 1.0))
+        radius = float(max(0.5 * np.linalg.norm(hi - lo), 1.0))
+        tolerance = PATH_TOLERANCE_PX * self._initial_meters_per_px(0.5 * (lo + hi), radius)
+        paths = [geometry.simplify_polyline(p, tolerance) for p in paths]
         arm = float(np.clip(0.02 * span, 0.2, 1.5))
         if run.clearance_m is not None:
             arm = min(arm, 0.5 * run.clearance_m)
         self._arm = arm
         center = 0.5 * (lo + hi)
         self._center = center
-        self._radius = float(max(0.5 * np.linalg.norm(hi - lo), 1.0))
+        self._radius = radius
 
         ground_z = min(0.0, float(lo[2]))
         cell = _nice_step(span)
@@ -562,9 +581,17 @@ class MissionViewer:
                 visible=self.layers["references"],
             )
         empty = np.zeros((1, 2, 3))
-        self._trails = scene.add_line_segments(
-            "/trails", empty, (0, 0, 0), thickness=3.0, thickness_units="screen", visible=False
-        )
+        # the newest piece of every trail (up to now), then the older pieces
+        self._trail_nodes = [
+            scene.add_line_segments(
+                f"/trails/{k}", empty, (0, 0, 0), thickness=3.0, thickness_units="screen",
+                visible=False,
+            )
+            for k in range(TRAIL_CHUNKS)
+        ]  # fmt: skip
+        self._trails = self._trail_nodes[0]
+        self._trail_chunk_of = [-1] * TRAIL_CHUNKS  # the piece each node shows (-1: none)
+        self._trail_colored = [False] * TRAIL_CHUNKS
         self._links = scene.add_line_segments(
             "/links", empty, _LINK_RGB, thickness=1.5, thickness_units="screen", visible=False
         )
@@ -591,22 +618,30 @@ class MissionViewer:
                 receive_shadow=False,
                 visible=False,
             )
-        self._trail_points = int(np.clip(TRAIL_SEGMENTS_MAX // n + 1, 4, TRAIL_POINTS))
+        segments_per_trail = int(np.clip(TRAIL_SEGMENTS_MAX // n, 3, TRAIL_POINTS - 1))
+        self._trail_steps = max(1, segments_per_trail // TRAIL_CHUNKS)  # segments per piece
         self._trail_colors = np.broadcast_to(
-            self._colors[:, None, None, :], (n, self._trail_points - 1, 2, 3)
+            self._colors[:, None, None, :], (n, self._trail_steps, 2, 3)
         ).reshape(-1, 2, 3)
-        self._trail_count = -1
         self._label_visible = np.zeros(n, dtype=bool)
 
-        pose = camera.frame_sphere(
-            center, self._radius, camera.VIEWS["fit"], fov_rad=float(_DEFAULT_FOV),
-            width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1],
-            panel_px=PANEL_PX if self._panel_shown else 0.0,
-        )  # fmt: skip
+        pose = self._initial_pose(center, self._radius)
         if self.client is None:  # a tab of its own is framed when it reports its size
             self.server.initial_camera.look_at = pose.look_at
             self.server.initial_camera.position = pose.position
-        self._meters_per_px = camera.meters_per_pixel(
+        self._meters_per_px = self._initial_meters_per_px(center, self._radius)
+
+    def _initial_pose(self, center: NDArray[np.float64], radius: float) -> camera.CameraPose:
+        return camera.frame_sphere(
+            center, radius, camera.VIEWS["fit"], fov_rad=float(_DEFAULT_FOV),
+            width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1],
+            panel_px=PANEL_PX if self._panel_shown else 0.0,
+        )  # fmt: skip
+
+    def _initial_meters_per_px(self, center: NDArray[np.float64], radius: float) -> float:
+        """Metres per pixel at the fleet for the initial framing (before a tab reports)."""
+        pose = self._initial_pose(center, radius)
+        return camera.meters_per_pixel(
             float(np.linalg.norm(np.asarray(pose.position) - center)),
             float(_DEFAULT_FOV),
             _ASSUMED_VIEW[1],
@@ -664,7 +699,8 @@ class MissionViewer:
                 )
                 close = frame.close[np.argsort(gap)].ravel().tolist()
             first = [self._follow] if self._follow is not None else []
-            order = np.array(list(dict.fromkeys([*first, *close, *range(n)])), dtype=np.intp)
+            rest = [] if self._playing and n > LABELS_PLAYING_MAX else list(range(n))
+            order = np.array(list(dict.fromkeys([*first, *close, *rest])), dtype=np.intp)
             spacing = LABEL_SPACING_PX * max(self._meters_per_px, 1e-9)
             show = thin_labels(frame.x, spacing, order)
         for i, label in enumerate(self._labels):
@@ -698,16 +734,7 @@ class MissionViewer:
                         self._references.visible = self.layers["references"]
                 if self._paths.visible != self.layers["paths"]:
                     self._paths.visible = self.layers["paths"]
-                if self.layers["trails"]:
-                    times = np.linspace(max(0.0, frame.t - TRAIL_S), frame.t, self._trail_points)
-                    trail = timeline.positions_at(run, times)  # (m, n, 3)
-                    segs = geometry.polyline_segments(np.swapaxes(trail, 0, 1)).reshape(-1, 2, 3)
-                    if self._trail_count != len(segs):
-                        self._trails.colors = self._trail_colors
-                        self._trail_count = len(segs)
-                    self._set_segments(self._trails, segs.astype(np.float32), True)
-                else:
-                    self._set_segments(self._trails, np.empty((0, 2, 3)), False)
+                self._update_trails(frame.t)
                 x = frame.x
                 self._set_segments(
                     self._links,
@@ -737,6 +764,45 @@ class MissionViewer:
             self.frames_rendered += 1
             self._update_plots(force=force_plots)
 
+    def _trail_piece(self, t0: float, t1: float) -> NDArray[np.float32]:
+        """Every vehicle's trail from t0 to t1, as segments (n * steps, 2, 3), m."""
+        times = np.linspace(t0, t1, self._trail_steps + 1)
+        trail = timeline.positions_at(self.run, times)  # (steps + 1, n, 3)
+        segs = geometry.polyline_segments(np.swapaxes(trail, 0, 1)).reshape(-1, 2, 3)
+        return segs.astype(np.float32)
+
+    def _update_trails(self, t: float) -> None:
+        """Trails of the last TRAIL_S: pieces of TRAIL_S / TRAIL_CHUNKS on a fixed time grid.
+
+        Piece c covers [c C, (c + 1) C] with C = TRAIL_S / TRAIL_CHUNKS. At time t the newest
+        node shows [c C, t] with c = floor(t / C) and is sent every frame; node k >= 1 shows
+        piece c - k, sent only when it changes (time crossed a grid line, or a seek).
+        The trail is between TRAIL_S - C and TRAIL_S long.
+        """
+        show = self.layers["trails"]
+        chunk = TRAIL_S / TRAIL_CHUNKS
+        c = int(np.floor(t / chunk + 1e-9))
+        for k, node in enumerate(self._trail_nodes):
+            piece = c - k
+            if not show or piece < 0:
+                self._trail_chunk_of[k] = -1
+                if node.visible:
+                    node.visible = False
+                continue
+            if k == 0:
+                points = self._trail_piece(piece * chunk, max(t, piece * chunk))
+            elif self._trail_chunk_of[k] != piece:
+                points = self._trail_piece(piece * chunk, (piece + 1) * chunk)
+            else:
+                continue  # already shows this piece
+            node.points = points
+            if not self._trail_colored[k]:  # first use: its colours
+                node.colors = self._trail_colors
+                self._trail_colored[k] = True
+            self._trail_chunk_of[k] = piece
+            if not node.visible:
+                node.visible = True
+
     def _follow_camera(self, target: NDArray[np.float64]) -> None:
         for c in self._clients():
             try:
@@ -748,14 +814,30 @@ class MissionViewer:
                 c.camera.look_at = _vec3(target)
 
     def _update_plots(self, force: bool) -> None:
-        if self.gui is None or self._plot_time == self._time:
+        """Readout and charts' time marker, at most every PLOT_PERIOD_S unless forced.
+
+        While playing, the charts' own marker is cleared and the page moves one of its own
+        (:mod:`web.pagescript`): each axes update makes the page rebuild every chart.
+        """
+        if self.gui is None:
             return
         now = time.monotonic()
         if not force and now - self._plot_wall < PLOT_PERIOD_S:
             return
+        chart_t = float("nan") if self._playing else self._time
+        readout_stale = self._plot_time != self._time
+        charts_stale = not (
+            chart_t == self._chart_time or (np.isnan(chart_t) and np.isnan(self._chart_time))
+        )
+        if not (readout_stale or charts_stale):
+            return
         self._plot_wall = now
-        self._plot_time = self._time
-        self.gui.mark_time(self._time, self._frame)
+        if readout_stale:
+            self._plot_time = self._time
+            self.gui.show_readout(self._frame)
+        if charts_stale:
+            self._chart_time = chart_t
+            self.gui.plots.mark(chart_t)
 
     def readout(self, frame: timeline.Frame | None = None) -> str:
         """The readout of an instant (the current one by default), as markdown."""
@@ -810,7 +892,9 @@ class _Panel:
         gui = viewer._api.gui
         gui.configure_theme(control_width="large")
         gui.set_panel_label(run.mission_name)
-        gui.add_html(pagescript.live_page_html(f"{run.mission_name} - fleetsync view"))
+        gui.add_html(
+            pagescript.live_page_html(f"{run.mission_name} - fleetsync view", run.duration_s)
+        )
         source = "simulation (sim.npz)" if run.sim is not None else "the plan at nominal pace"
         gui.add_markdown(
             f"**{run.mission_name}**: {run.n_vehicles} vehicles, {run.duration_s:.2f} s, "
@@ -900,9 +984,8 @@ class _Panel:
         self.play.label = "Pause" if playing else "Play"
         self.play.icon = Icon.PLAYER_PAUSE if playing else Icon.PLAYER_PLAY
 
-    def mark_time(self, t: float, frame: timeline.Frame) -> None:
+    def show_readout(self, frame: timeline.Frame) -> None:
         self.readout.content = f'<div style="font-size:0.85em">{self.viewer.readout(frame)}</div>'
-        self.plots.mark(t)
 
 
 def _verdict_html(verdict: FlightVerdict) -> str:
