@@ -235,7 +235,7 @@ def _hideable(viewer) -> dict[str, list]:
     """Handles of each part of the scene, to hide one at a time (--breakdown)."""
     nodes = viewer.server.scene._handle_from_node_name  # Viser keeps every node by name
     parts = {
-        "ground": ["/ground"],
+        "ground": ["/ground", "/ground/cells", "/ground/sections"],
         "paths": ["/paths"],
         "trails": ["/trails"],
         "bodies": ["/fleet/bodies"],

@@ -17,6 +17,7 @@ from planner.trajectory import Trajectory
 __all__ = [
     "box_edges",
     "cylinder_mesh",
+    "grid_segments",
     "polyline_segments",
     "quadrotor_mesh",
     "sample_path",
@@ -171,6 +172,40 @@ def sphere_mesh(
             b0, b1 = ring(r + 1, k), ring(r + 1, k + 1)
             faces += [[a0, b0, b1], [a0, b1, a1]]
     return v.astype(np.float32), np.array(faces, dtype=np.uint32)
+
+
+def grid_segments(
+    center: ArrayLike, size_m: float, cell_m: float, section_every: int = 5
+) -> tuple[FloatArray, FloatArray]:
+    """A square horizontal grid as line segments: (cell lines, section lines), each (S, 2, 3).
+
+    The square has side size_m (rounded up to whole cells) and is centred on center (its
+    height is center's z). Every section_every-th line, counted from the centre, and the
+    border are section lines; the others are cell lines.
+    """
+    if not (size_m > 0 and cell_m > 0 and section_every >= 1):
+        raise ValueError(
+            f"need size_m > 0 m, cell_m > 0 m, section_every >= 1; got {size_m}, {cell_m}, "
+            f"{section_every}"
+        )
+    c = np.asarray(center, dtype=np.float64).reshape(3)
+    half = int(np.ceil(0.5 * size_m / cell_m))
+    k = np.arange(-half, half + 1)
+    offsets = k * cell_m
+    extent = half * cell_m
+    major = (k % section_every == 0) | (np.abs(k) == half)
+    out = []
+    for keep in (~major, major):
+        o = offsets[keep]
+        along_x = np.stack(
+            [np.stack([-np.full_like(o, extent), o], 1), np.stack([np.full_like(o, extent), o], 1)],
+            axis=1,
+        )  # (m, 2, 2): lines of constant y
+        along_y = along_x[:, :, ::-1]  # lines of constant x
+        xy = np.concatenate([along_x, along_y])
+        segs = np.concatenate([xy, np.zeros((len(xy), 2, 1))], axis=2) + c
+        out.append(segs)
+    return out[0], out[1]
 
 
 def box_edges(lo: ArrayLike, hi: ArrayLike) -> FloatArray:

@@ -93,6 +93,8 @@ PANEL_PX = 24 * 16
 READOUT_PAIRS = 4
 
 _LINK_RGB = (90, 120, 200)
+_GRID_CELL_RGB = (205, 205, 205)
+_GRID_SECTION_RGB = (150, 150, 150)
 _CLOSE_RGB = (224, 20, 20)
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 _HIDDEN_SCALE = 1e-6  # a batched instance that is not shown
@@ -301,6 +303,7 @@ class MissionViewer:
             self._playing = True
             if self.gui is not None:
                 self.gui.show_playing(True)
+            self._update_plots(force=True)  # the charts' marker is the page's while playing
 
     def pause(self) -> None:
         with self._lock:
@@ -509,15 +512,19 @@ class MissionViewer:
         ground_z = min(0.0, float(lo[2]))
         cell = _nice_step(span)
         size = float(np.ceil(1.3 * span / cell) * cell)
-        scene.add_grid(
-            "/ground",
-            width=size,
-            height=size,
-            plane="xy",
-            cell_size=cell,
-            section_size=5 * cell,
-            position=(float(center[0]), float(center[1]), ground_z),
+        # the ground grid as line segments (a few dozen): Viser's shader grid shades every
+        # pixel it covers, about a fifth of a software-rendered frame at the default framing
+        cells, sections = geometry.grid_segments(
+            (float(center[0]), float(center[1]), ground_z), size, cell, 5
         )
+        if len(cells):
+            scene.add_line_segments(
+                "/ground/cells", cells, _GRID_CELL_RGB, thickness=1.0, thickness_units="screen"
+            )
+        scene.add_line_segments(
+            "/ground/sections", sections, _GRID_SECTION_RGB, thickness=1.0,
+            thickness_units="screen",
+        )  # fmt: skip
         fence = geometry.box_edges(*run.geofence) if run.geofence is not None else None
         if fence is not None and len(fence):
             scene.add_line_segments(

@@ -267,3 +267,27 @@ def test_each_tab_has_a_timeline_of_its_own(browser, run_dir):
                 page.close()
         tabs.stop()
         close_server(server)
+
+
+def test_the_charts_time_marker_moves_in_the_page_while_playing(live):
+    """The page moves its own marker over each chart while playing (no axes re-sent)."""
+    _, viewer, page = live
+    viewer.pause()
+    viewer.speed, viewer.loop = 1.0, True  # whatever earlier tests left
+    viewer.seek(0.5)
+    lefts = (
+        "() => Array.from(document.querySelectorAll('.fleetsync-time'))"
+        ".map(e => parseFloat(e.style.left))"
+    )
+    count = len(viewer.gui.plots.handles)
+    wait_until(lambda: len(page.evaluate(lefts)) == count, what="a marker on every chart")
+    first = page.evaluate(lefts)
+    viewer.play()
+    assert all(h.axes[-1]["splits"] == () for h in viewer.gui.plots.handles)
+    wait_until(lambda: viewer.time > 1.5, what="playback to advance")
+    wait_until(
+        lambda: all(b > a + 1 for a, b in zip(first, page.evaluate(lefts), strict=True)),
+        what="every chart's marker to move right",
+    )
+    viewer.pause()
+    viewer.loop = False

@@ -200,3 +200,50 @@ def test_logged_speeds_are_the_norm_of_the_position_derivative(run):
     speed, _ = timeline.speeds_and_accels(run, times)
     v = np.gradient(run.sim.x, run.sim.t, axis=0)[100:110]
     np.testing.assert_allclose(speed, np.linalg.norm(v, axis=-1))
+
+
+def _distance_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each point p (m, 3) to the polyline line (k, 3)."""
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    length2 = np.maximum((ab * ab).sum(axis=1), 1e-300)
+    s = np.clip(((p[:, None] - a[None]) * ab[None]).sum(axis=2) / length2[None], 0.0, 1.0)
+    nearest = a[None] + s[..., None] * ab[None]
+    return np.linalg.norm(p[:, None] - nearest, axis=2).min(axis=1)
+
+
+@given(
+    st.integers(3, 60),
+    st.floats(0.0, 2.0),
+    st.integers(0, 2**31 - 1),
+)
+def test_a_simplified_path_stays_within_its_tolerance_and_keeps_its_ends(m, tol, seed):
+    points = np.cumsum(np.random.default_rng(seed).normal(size=(m, 3)), axis=0)
+    simple = geometry.simplify_polyline(points, tol)
+    np.testing.assert_array_equal(simple[0], points[0])
+    np.testing.assert_array_equal(simple[-1], points[-1])
+    assert len(simple) <= m
+    assert np.all(_distance_to_polyline(points, simple) <= tol + 1e-9)
+
+
+def test_a_straight_path_is_drawn_with_one_segment_and_a_curve_with_few():
+    line = np.linspace([0.0, 0.0, 1.0], [10.0, 5.0, 3.0], 65)
+    assert len(geometry.simplify_polyline(line, 0.01)) == 2
+    ang = np.linspace(0.0, np.pi, 200)
+    arc = np.stack([10 * np.cos(ang), 10 * np.sin(ang), np.zeros_like(ang)], axis=1)
+    simple = geometry.simplify_polyline(arc, 0.05)
+    assert 5 < len(simple) < 40  # a sagitta of 0.05 m on r = 10 m needs about 20 chords
+    with pytest.raises(ValueError, match="tolerance_m"):
+        geometry.simplify_polyline(arc, -1.0)
+
+
+def test_the_ground_grid_covers_its_square_with_sections_on_the_border_and_centre():
+    cells, sections = geometry.grid_segments((1.0, 2.0, -0.5), 20.0, 2.0, 5)
+    both = np.concatenate([cells, sections])
+    np.testing.assert_allclose(both[..., 2], -0.5)
+    np.testing.assert_allclose(both[..., 0].min(), 1.0 - 10.0)
+    np.testing.assert_allclose(both[..., 1].max(), 2.0 + 10.0)
+    assert len(both) == 2 * 11  # 11 lines each way over 10 cells
+    # sections: the border (+-10) and every 5th line from the centre (0, +-10 coincide)
+    xs = sorted({round(float(s[0, 0]), 6) for s in sections if s[0, 0] == s[1, 0]})
+    assert xs == [1.0 - 10.0, 1.0, 1.0 + 10.0]

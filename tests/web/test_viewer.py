@@ -345,3 +345,80 @@ def test_halos_of_close_pairs_keep_a_minimum_size_on_screen(server, run_dir):
     radius_px = scales[:2] * 0.5 * run.clearance_m / 0.2
     np.testing.assert_allclose(radius_px, MIN_HALO_PX)
     assert np.all(scales[2:] < 1e-3)  # the others have none
+
+
+def test_while_playing_a_big_fleet_shows_only_the_labels_of_close_pairs(server):
+    from bench.view import ring_run
+    from web.viewer import LABELS_PLAYING_MAX
+
+    run = ring_run(64)
+    assert run.n_vehicles > LABELS_PLAYING_MAX
+    viewer = build_scene(server, run)
+    viewer.seek(1.0)
+    assert len(viewer.current_frame().close) == 0
+    everyone = viewer.labels_shown()
+    assert everyone  # paused: the thinned-out labels of the whole fleet
+    viewer.play()
+    viewer.tick(0.01)
+    assert viewer.labels_shown() == []  # nobody is closer than E
+    viewer.seek(4.0)  # the ring meets in the middle: pairs closer than E
+    close = {run.names[i] for i in np.unique(viewer.current_frame().close)}
+    assert close
+    shown = set(viewer.labels_shown())
+    assert shown and shown <= close
+    viewer.seek(1.0)
+    assert viewer.labels_shown() == []
+    viewer.pause()  # every label again
+    assert viewer.labels_shown() == everyone
+
+
+def _count_points_sent(node, sent: list[int], k: int) -> None:
+    """Count assignments of node.points into sent[k] (each one is a message to the page)."""
+    base = type(node)
+
+    def setattr_counting(self, name, value):
+        if name == "points":
+            sent[k] += 1
+        base.__setattr__(self, name, value)
+
+    node.__class__ = type("Counting" + base.__name__, (base,), {"__setattr__": setattr_counting})
+
+
+def test_trails_resend_only_their_newest_piece_and_end_at_the_vehicles(server, run_dir):
+    from web import timeline
+    from web.viewer import TRAIL_CHUNKS, TRAIL_S
+
+    viewer = build_scene(server, load_run(run_dir))
+    n, chunk = viewer.run.n_vehicles, TRAIL_S / TRAIL_CHUNKS
+    nodes = viewer._trail_nodes
+    viewer.seek(2.5 * chunk)
+    sent = [0] * len(nodes)
+    for k, node in enumerate(nodes):
+        _count_points_sent(node, sent, k)
+    viewer.seek(2.6 * chunk)
+    viewer.seek(2.7 * chunk)  # the same grid piece: only the newest one is sent, each time
+    assert sent == [2] + [0] * (len(nodes) - 1)
+    head = np.asarray(nodes[0].points).reshape(n, -1, 2, 3)
+    np.testing.assert_allclose(head[:, -1, 1], viewer.vehicle_positions(), atol=1e-5)
+    start = timeline.positions_at(viewer.run, np.array([2.0 * chunk]))[0]
+    np.testing.assert_allclose(head[:, 0, 0], start, atol=1e-5)
+    viewer.seek(3.2 * chunk)  # crossed a grid line: every piece moved back by one
+    assert sent == [3] + [1] * (len(nodes) - 1)
+    piece1 = np.asarray(nodes[1].points).reshape(n, -1, 2, 3)
+    end = timeline.positions_at(viewer.run, np.array([3.0 * chunk]))[0]
+    np.testing.assert_allclose(piece1[:, -1, 1], end, atol=1e-5)
+    viewer.set_layer("trails", False)
+    assert not any(node.visible for node in nodes)
+
+
+def test_charts_drop_their_own_marker_while_playing_and_mark_where_playback_paused(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir))
+    handles = viewer.gui.plots.handles
+    before = [h.data for h in handles]
+    viewer.play()  # the page moves a marker of its own over the charts meanwhile
+    assert all(h.axes[-1]["splits"] == () for h in handles)
+    viewer.tick(0.6)
+    viewer.pause()
+    assert all(h.axes[-1]["splits"] == (viewer.time,) for h in handles)
+    assert all(h.data is d for h, d in zip(handles, before, strict=True))
+    assert f"t = {viewer.time:.2f} s" in viewer.gui.readout.content
