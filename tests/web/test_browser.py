@@ -280,13 +280,18 @@ def test_the_charts_time_marker_moves_in_the_page_while_playing(live):
         ".map(e => parseFloat(e.style.left))"
     )
     count = len(viewer.gui.plots.handles)
-    wait_until(lambda: len(page.evaluate(lefts)) == count, what="a marker on every chart")
-    first = page.evaluate(lefts)
+
+    def markers() -> list[float] | None:
+        """Every chart's marker position, px (None while a chart is being rebuilt)."""
+        now = page.evaluate(lefts)
+        return now if len(now) == count else None
+
+    first = wait_until(markers, what="a marker on every chart")
     viewer.play()
     assert all(h.axes[-1]["splits"] == () for h in viewer.gui.plots.handles)
     wait_until(lambda: viewer.time > 1.5, what="playback to advance")
     wait_until(
-        lambda: all(b > a + 1 for a, b in zip(first, page.evaluate(lefts), strict=True)),
+        lambda: (now := markers()) and all(b > a + 1 for a, b in zip(first, now, strict=True)),
         what="every chart's marker to move right",
     )
     viewer.pause()
