@@ -28,16 +28,22 @@ Figures, per case:
   scene at all (the honest paused baseline);
 - ``playing_fps``: moved draws per second while the viewer's playback loop runs at 1x
   (``playing_draws_per_s``: all draws; ``playing_ticks_per_s``: rAF ticks);
-- ``playing_vs_orbit``: playing_fps / orbit_fps, what playback costs beyond drawing (the
-  target is >= 0.8 at 64 vehicles); ``playing_vs_paused``: playing_fps / paused_fps;
+- ``playing_vs_orbit``: playing_fps / orbit_fps, what playback costs beyond drawing;
+  ``playing_vs_paused``: playing_fps / paused_fps (issue 16 asks >= 0.8 at 64 vehicles; on
+  the idle rAF rate that would need a drawn frame under about 25 ms, while with software
+  WebGL at 1280 x 800 an empty scene already costs about 60-110 ms);
 - ``frame_ms_orbit`` / ``frame_ms_playing``: median time between consecutive draws;
+- ``cpu_ms_per_draw_orbit`` / ``_playing``: CPU time of every browser process (user +
+  system, from /proc) per drawn frame: what a frame costs, less hostage to the other jobs
+  on a shared machine than the wall-clock rates (software WebGL runs on the CPU);
 - ``playback_hz``: scene updates per second the loop sent meanwhile (its target is
   ``playback_target_hz``);
 - ``ws_kb_per_s_paused`` / ``ws_kb_per_s_playing``: websocket bytes received by the page.
 
-With ``--breakdown``, a second line per size gives ``orbit_fps`` with each part of the scene
-hidden in turn (what each part costs a drawn frame), and the page's draw cost with
-everything hidden (clearing, antialiasing and compositing the canvas).
+With ``--breakdown``, a second line per size gives ``[orbit_fps, cpu_ms_per_draw]`` with all
+of the scene, with each part of it hidden in turn (what that part costs a drawn frame), and
+with everything hidden ("nothing": clearing, antialiasing, reading back and compositing the
+canvas, and the panel).
 
 The machine is shared: figures vary by tens of percent between runs; give ``uptime`` with
 them.
@@ -340,7 +346,7 @@ def measure(n: int, seconds: float, browser, with_breakdown: bool = False) -> li
                 {
                     "bench": "view-breakdown",
                     "vehicles": n,
-                    "orbit_fps": breakdown(viewer, tab, seconds),
+                    "orbit_fps_and_cpu_ms_per_draw": breakdown(viewer, tab, seconds),
                 }
             )
         tab.page.close()
