@@ -20,7 +20,6 @@ from math import factorial
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import quad
 
 from planner import bernstein as bz
 
@@ -158,6 +157,8 @@ class Trajectory:
         Adaptive Gauss-Kronrod (scipy.integrate.quad) per piece to 1e-12 relative, so the
         result is accurate to about 1e-9 relative even where the speed has a kink at zero.
         """
+        from scipy.integrate import quad  # 0.45 s to import: only where a length is asked for
+
         total = 0.0
         for points in self.control_points:
             if points.shape[0] == 1:
