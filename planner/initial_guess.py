@@ -25,6 +25,26 @@ roundabout of m / L sides, so the detour shrinks with the number of levels: on
 circle-antipodal32 in 3-D, four levels took the plan from 201 IPOPT iterations in 15 lazy
 rounds to 44 in 3 (57.5 s to 14.5 s of CPU). Obstacles on a path
 add a bump away from them.
+
+In the plane (z pinned) a single roundabout of m vehicles needs a radius of about
+:math:`m E / (2\pi)`: 11.2 m for 64 vehicles, where the planned fleet passes on two
+interleaved rings of about 4.6 and 5.8 m, and the lazy rounds spent 16 trust regions of 1 m
+walking there (225 IPOPT iterations on circle-antipodal64). The guess may therefore split the
+vehicles, in heading order, over L interleaved rings (rank mod L): ring r is a roundabout of
+m / L sides grown by r * detour_factor * E. Interleaved rings alone cross: two neighbours by
+heading on rings of different radius meet where their lateral offsets pass each other
+(0.53 m apart on two rings of 64). The planned fleet avoids that by running its outer rings
+faster through the meeting point (the outer vehicle trails the line's pace by 0.44 m 4 s
+before the centre and leads it by 0.44 m 4 s after, the inner one the reverse), so the rings
+turn together; the guess does the same with an along-track term
+:math:`k (r - (L - 1) / 2)\, \text{detour\_factor}\, E\, (-\sin 2 \pi \tau)`. Of the
+candidates L in {1, 2, 3, 4, 6, 8} (L dividing the conflicting vehicles) and
+k in {1, 1.25, 1.5, 2, 3}, the one of least energy
+:math:`\sum_i \int \|x_i''\|^2 d\tau` whose pairs are certified
+0.99 detour_factor E apart is taken, if it saves at least 20 % of the single roundabout's
+energy (on 32 vehicles the two are within 1 % and the single one is kept). On
+circle-antipodal64 this is L = 2, k = 1.25: 57 IPOPT iterations in 5 rounds instead of 225
+in 16.
 """
 
 from __future__ import annotations
@@ -38,6 +58,11 @@ from planner.problem import PlanningProblem
 __all__ = ["initial_guess", "initial_t_final"]
 
 FloatArray = NDArray[np.float64]
+
+_RING_MIN_MEETING = 18  # vehicles meeting at one point before rings are tried
+_RING_COUNTS = (2, 3, 4, 6, 8)
+_RING_ALONG = (1.0, 1.25, 1.5, 2.0, 3.0)
+_RING_SAVING = 0.8  # rings are taken when their guess needs at most this share of the energy
 
 
 def initial_t_final(problem: PlanningProblem) -> float:
@@ -124,6 +149,47 @@ def _levels(
     return out
 
 
+def _odd_bump(degree: int) -> FloatArray:
+    """Bernstein coefficients (N+1,) of -sin(2 pi tau), least squares, ends 0."""
+    tau = np.linspace(0.0, 1.0, 8 * degree + 1)
+    basis = bz.evaluate(np.eye(degree + 1), tau)
+    inner, *_ = np.linalg.lstsq(basis[:, 1:-1], -np.sin(2.0 * np.pi * tau), rcond=None)
+    return np.r_[0.0, inner, 0.0]
+
+
+def _ring_order(
+    p: PlanningProblem, conflicts: NDArray[np.int64], delta: FloatArray
+) -> NDArray[np.int64]:
+    """Rank of each conflicting vehicle by heading (-1: not conflicting)."""
+    out = np.full(p.n, -1, dtype=np.int64)
+    who = np.flatnonzero(conflicts > 0)
+    order = who[np.argsort(np.arctan2(delta[who, 1], delta[who, 0]), kind="stable")]
+    out[order] = np.arange(order.size)
+    return out
+
+
+def _energy(points: FloatArray) -> float:
+    r""":math:`\sum_i \int_0^1 \|x_i''(\tau)\|^2 d\tau` of control points (n, N+1, 3)."""
+    from planner.formulation import gram_matrix
+
+    big_n = points.shape[1] - 1
+    d2 = bz.derivative_matrix(big_n - 1) @ bz.derivative_matrix(big_n)
+    h = d2.T @ gram_matrix(big_n - 2) @ d2
+    return float(np.einsum("nad,ab,nbd->", points, h, points))
+
+
+def _clear(points: FloatArray, distance: float) -> bool:
+    """Are all pairs certified at least ``distance`` apart on the whole curves?"""
+    n = points.shape[0]
+    iu, ju = np.triu_indices(n, 1)
+    coeffs = bz.squared_norm_batch(points[iu] - points[ju])
+    close = coeffs.min(axis=1) < distance**2  # the hull proves the others
+    if not close.any():
+        return True
+    lower, _, _ = bz.certified_minimum_batch(coeffs[close], 1e-3 * distance**2)
+    return bool(np.all(lower >= distance**2))
+
+
 def _conflicts(problem: PlanningProblem, lines: FloatArray, reach: float) -> NDArray[np.int64]:
     """Per vehicle, how many others come within ``reach`` of it at the same time on the lines."""
     n = problem.n
@@ -143,7 +209,9 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
     """Control points (n, N+1, 3), m: bent straight lines (module docstring).
 
     Boundary velocities and accelerations fix the second and third control points; pinned
-    geofence axes are held; interior points are clipped into the geofence.
+    geofence axes are held; interior points are clipped into the geofence. In the plane,
+    when many vehicles meet at one point, the least-energy clear guess among roundabouts of
+    1, 2, 3, 4, 6 or 8 interleaved rings is taken (module docstring).
     """
     p = problem
     n, big_n = p.n, p.degree
@@ -155,13 +223,62 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
     conflicts = _conflicts(p, lines, 2.0 * factor * e)
     m = int(conflicts.max()) + 1 if n > 1 else 1
     lift = _levels(p, conflicts, delta, m)
+    single = _bent(p, t_final, lines, conflicts, m, lift, None, 1, 0.0)
+    planar = p.geofence is not None and p.geofence[0][2] == p.geofence[1][2]
+    if not planar or m < _RING_MIN_MEETING or p.obstacles:
+        return single
+    rank = _ring_order(p, conflicts, delta)
+    count = int(np.count_nonzero(rank >= 0))
+    e_single = _energy(single)
+    candidates = [(e_single, 0, single)]
+    for rings in _RING_COUNTS:
+        if count % rings != 0 or m // rings < 3:
+            continue  # the last and first by heading would share a ring
+        for k in _RING_ALONG:
+            guess = _bent(p, t_final, lines, conflicts, m, lift, rank % rings, rings, k)
+            candidates.append((_energy(guess), len(candidates), guess))
+    candidates.sort(key=lambda c: (c[0], c[1]))
+    need = 0.99 * factor * e  # the polygon side of the single roundabout
+    for energy, _, guess in candidates:
+        if guess is single or energy > _RING_SAVING * e_single:
+            return single
+        if _clear(guess, need):
+            return guess
+    return single
+
+
+def _bent(
+    p: PlanningProblem,
+    t_final: float,
+    lines: FloatArray,
+    conflicts: NDArray[np.int64],
+    m: int,
+    lift: FloatArray,
+    ring: NDArray[np.int64] | None,
+    n_rings: int,
+    along_gain: float,
+) -> FloatArray:
+    """The bent lines of one roundabout: ``n_rings`` interleaved rings (ring index per vehicle).
+
+    Ring r is ``r * detour_factor * E`` outside the polygon of m / n_rings sides; a vehicle
+    of ring r also runs ``along_gain * (r - (n_rings - 1) / 2) * detour_factor * E`` behind
+    the line's pace before the meeting point and as far ahead after it (-sin(2 pi tau)), so
+    the outer rings pass it faster: the rings turn together and keep their interleaving.
+    """
+    n, big_n = p.n, p.degree
+    delta = p.goals - p.starts
+    e = p.clearance
+    factor = p.settings.detour_factor
     # vehicles on one level share the roundabout: a polygon of m / levels sides
     per_level = m
     n_levels = np.unique(lift[conflicts > 0]).size
     if n_levels > 2:
         per_level = int(np.ceil(m / n_levels))
+    if n_rings > 1:
+        per_level = m // n_rings
     d = factor * e / (2.0 * np.sin(np.pi / per_level)) if per_level >= 2 else 0.0
     bump = _spline_bump(big_n)
+    odd = _odd_bump(big_n)
     taus = np.linspace(0.0, 1.0, 65)
     points = lines.copy()
     for i in range(n):
@@ -171,7 +288,12 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
         d_i = 0.0
         if conflicts[i] > 0:
             spread = 1.0 + p.settings.detour_spread * np.cos(heading)
-            d_i = min(d * spread, 0.25 * length)
+            d_i = d * spread
+            if ring is not None and ring[i] >= 0:
+                d_i += ring[i] * factor * e
+                ahead = along_gain * (ring[i] - 0.5 * (n_rings - 1)) * factor * e
+                points[i] += ahead * odd[:, None] * (delta[i] / length)[None, :]
+            d_i = min(d_i, 0.25 * length)
         points[i] += d_i * bump[:, None] * u[None, :]
         if lift[i] != 0.0:
             # off the common plane too: a planar roundabout is a saddle when z is free

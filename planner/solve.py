@@ -493,6 +493,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
         tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early
+        moved = float(np.max(np.abs(z_new - z)[: layout.n_position], initial=0.0)) * layout.scale
         z = z_new
         points = layout.points(z)
         durations = layout.durations(z)
@@ -521,7 +522,8 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             shown = "capped early round, continuing" if early else status
             progress(
                 f"round {rounds}: {shown}, {st.m} conditions on {n_pairs} pairs, "
-                f"{int(stats.get('iter_count', 0))} iterations"
+                f"{int(stats.get('iter_count', 0))} iterations, "
+                f"largest step {moved:.2f} m of {state.delta:.2f} m, {time.perf_counter() - t0:.2f} s"
                 + (", trust region binds" if tr_active else "")
                 + (", t* held" if held else "")
             )

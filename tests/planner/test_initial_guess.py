@@ -1,0 +1,60 @@
+"""The initial guess where many vehicles meet at one point: interleaved rings, certified clear."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner import bernstein as bz
+from planner.initial_guess import initial_guess
+from planner.scenarios import circle_antipodal_problem
+
+
+def _closest(points: np.ndarray) -> float:
+    """Certified lower bound of the smallest pair distance on the whole curves, m."""
+    iu, ju = np.triu_indices(points.shape[0], 1)
+    coeffs = bz.squared_norm_batch(points[iu] - points[ju])
+    lower, _, _ = bz.certified_minimum_batch(coeffs, 1e-6)
+    return float(np.sqrt(max(float(lower.min()), 0.0)))
+
+
+def _at_middle(points: np.ndarray) -> np.ndarray:
+    """Every vehicle's guessed position halfway through its flight, (n, 3) m."""
+    return np.array([bz.evaluate(p, np.array([0.5]))[0] for p in points])
+
+
+def _one_roundabout_radius(n: int, factor: float, clearance: float) -> float:
+    """Radius of one regular n-gon roundabout of side factor * E, m."""
+    return factor * clearance / (2.0 * np.sin(np.pi / n))
+
+
+def test_planar_guess_for_64_vehicles_is_clear_on_rings_much_tighter_than_one_roundabout():
+    """IPOPT starts feasible, and near the plan: two rings at ~6 m, not one 11.2 m roundabout."""
+    problem = circle_antipodal_problem(64)
+    guess = initial_guess(problem, 20.0)
+    factor = problem.settings.detour_factor
+    assert _closest(guess) >= 0.99 * factor * problem.clearance
+    radius = np.linalg.norm(_at_middle(guess)[:, :2], axis=1)
+    assert radius.max() < 0.7 * _one_roundabout_radius(64, factor, problem.clearance)
+    assert np.unique(np.round(radius, 6)).size >= 2  # more than one ring
+    assert np.all(guess[:, :, 2] == 10.0)  # still in the plane
+    assert np.array_equal(guess, initial_guess(problem, 20.0))  # deterministic
+
+
+def test_sixteen_vehicles_keep_the_single_roundabout():
+    """Below the ring threshold (18 at one point) every vehicle passes on one polygon."""
+    problem = circle_antipodal_problem(16)
+    guess = initial_guess(problem, 20.0)
+    factor = problem.settings.detour_factor
+    assert _closest(guess) >= 0.99 * factor * problem.clearance
+    radius = np.linalg.norm(_at_middle(guess)[:, :2], axis=1)
+    assert np.allclose(radius, radius[0])
+
+
+def test_guess_in_3d_keeps_its_height_levels():
+    """With z free the 3-D guess spreads the fleet over height levels (rings are planar)."""
+    problem = circle_antipodal_problem(64, planar=False)
+    guess = initial_guess(problem, 20.0)
+    heights = _at_middle(guess)[:, 2]
+    assert np.unique(np.round(heights, 6)).size >= 3
+    radius = np.linalg.norm(_at_middle(guess)[:, :2], axis=1)
+    assert np.allclose(radius, radius[0])
