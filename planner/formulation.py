@@ -535,13 +535,17 @@ class Layout:
             consts.append(y0)
         return sp.vstack(mats, format="csr"), np.concatenate(consts)
 
-    def objective(self, z_sym: Any, energy_ref: float) -> Any:
-        """f(z) as a CasADi MX expression, normalised by ``energy_ref`` (m^2/s^3)."""
+    def objective(self, z_sym: Any, energy_ref: float, kind: str | None = None) -> Any:
+        """f(z) as a CasADi MX expression, normalised by ``energy_ref`` (m^2/s^3).
+
+        ``kind`` overrides the problem's objective ("energy", "time", "weighted").
+        """
         import casadi as ca
 
         from planner.constraints import _dm
 
         p = self.problem
+        kind = p.objective if kind is None else kind
         b, b0 = self.energy_map()
         f_rows = ca.mtimes(_dm(b), z_sym) + b0
         rows_per = 3 * (self.N - 1)
@@ -550,9 +554,9 @@ class Layout:
             return ca.dot(w, f_rows * f_rows) / energy_ref
         t = self.t_ref * z_sym[self.i_t]
         energy = ca.sumsqr(f_rows) / t**3
-        if p.objective == "energy":
+        if kind == "energy":
             return energy / energy_ref
-        if p.objective == "time":
+        if kind == "time":
             # t* with a small energy term so that the minimiser is unique
             return t / self.t_ref + 1e-3 * energy / energy_ref
         return (energy + p.time_weight * t) / energy_ref

@@ -433,6 +433,9 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
     n_pairs = 0
     z_sym = ca.MX.sym("z", layout.nz)
     objective = layout.objective(z_sym, energy_ref)
+    # while t* is held, min t* is constant: its 1e-3 energy term alone left the Hessian so flat
+    # that IPOPT regularised it by 1e5 and spent ~20 iterations of a round undoing that (show25)
+    held_objective = layout.objective(z_sym, energy_ref, "energy") if layout.free_time else None
     while rounds < s.max_rounds:
         rounds += 1
         t0 = time.perf_counter()
@@ -447,10 +450,11 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         capped = s.round_iter_cap > 0 and rounds <= s.max_rounds // 2 and not state.uncapped
         if capped:
             round_options["ipopt.max_iter"] = min(s.round_iter_cap, s.ipopt_max_iter)
-        solver = build_solver(st, objective, z_sym, round_options)
+        held = state.time_frozen
+        f_round = held_objective if held and held_objective is not None else objective
+        solver = build_solver(st, f_round, z_sym, round_options)
         lbz = np.maximum(lbz_fence, z - step)
         ubz = np.minimum(ubz_fence, z + step)
-        held = state.time_frozen
         if held:
             for k in (layout.i_t, layout.i_s):
                 lbz[k] = ubz[k] = z[k]
@@ -492,6 +496,12 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             )
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
+        if early and held:
+            # a capped round at a held t* stops far from its central path: its multipliers
+            # started the next round at a dual infeasibility of 1e6 and a Hessian shift of
+            # 1e5 (show25: 36 iterations instead of 20). Capped fixed-time rounds, by
+            # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without)
+            state.multipliers = {}
         tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early
         moved = float(np.max(np.abs(z_new - z)[: layout.n_position], initial=0.0)) * layout.scale
         z = z_new
@@ -501,6 +511,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         changed = False
         if state.time_frozen and viol <= 1e-7:
             state.time_frozen = False  # feasible geometry: now optimise t* too
+            state.multipliers = {}  # they belong to the held rounds' objective, not to min t*
             changed = True
         late = _needs_dynamics(points, durations, lim, 1.0) & ~state.dynamics_on
         if late.any():
