@@ -27,14 +27,17 @@ free from the next round on (at once if a held round fails). From the infeasible
 guess, rounds that move the control points and t* together made IPOPT's multipliers and
 Hessian regularisation blow up (dual infeasibility ~1e10, ~1e8 regularisation, 0.3-1.7 s per
 iteration on 20 vehicles); with t* held the early rounds are fixed-time rounds (~0.03 s per
-iteration), and t* is then optimised from a feasible point. Only the path to the optimum
-changes: every row, check and certificate is the same.
+iteration), and t* is then optimised from a feasible point. A held round minimises the energy
+(min t* is a constant there, and its small energy term alone left the Hessian so flat that
+IPOPT shifted it by 1e5 and spent ~20 iterations undoing that), and the next round starts
+without the held rounds' multipliers. Only the path to the optimum changes: every row, check
+and certificate is the same.
 
 The initial guess (:mod:`planner.initial_guess`) bends the straight lines into a consistent
-roundabout; the pair grid is bisected until the guess itself meets the coefficient
-conditions of the pairs that start close, so IPOPT starts feasible. Limits carry a relative
-planning margin (settings.margin) so that a certificate with its interval width still
-proves the plan.
+roundabout (interleaved rings when many vehicles meet in the plane); the pair grid is
+bisected until the guess itself meets the coefficient conditions of the pairs that start
+close, so IPOPT starts feasible. Limits carry a relative planning margin (settings.margin) so
+that a certificate with its interval width still proves the plan.
 """
 
 from __future__ import annotations
