@@ -132,8 +132,10 @@ class PlannerSettings:
         Most lazy rounds (solve, certify, add constraints, re-centre the trust region).
     round_iter_cap : int
         IPOPT iterations of a round in the first half of max_rounds; a round that reaches it
-        is continued from its point like one whose trust region binds (0: no cap). The last
-        round always converges within ipopt_max_iter.
+        is continued from its point like one whose trust region binds (0: no cap). Once a
+        capped round steps less than half the trust radius, the later rounds are not capped
+        (IPOPT, not the trust region, limits them). The last round always converges within
+        ipopt_max_iter.
     ipopt_max_iter : int
         IPOPT iteration limit per round.
     ipopt_tol : float

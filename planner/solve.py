@@ -507,6 +507,11 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             state.multipliers = {}
         tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early
         moved = float(np.max(np.abs(z_new - z)[: layout.n_position], initial=0.0)) * layout.scale
+        if early and moved < 0.5 * state.delta:
+            # IPOPT, not the trust region, limits this round: restarting it every 15
+            # iterations only rebuilt the NLP (circle-antipodal64-3d: 13 capped rounds that
+            # stepped 0.06-0.5 m of 1 m; uncapped 221 iterations in 7 rounds, not 285 in 18)
+            state.uncapped = True
         z = z_new
         points = layout.points(z)
         durations = layout.durations(z)
