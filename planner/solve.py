@@ -27,14 +27,17 @@ free from the next round on (at once if a held round fails). From the infeasible
 guess, rounds that move the control points and t* together made IPOPT's multipliers and
 Hessian regularisation blow up (dual infeasibility ~1e10, ~1e8 regularisation, 0.3-1.7 s per
 iteration on 20 vehicles); with t* held the early rounds are fixed-time rounds (~0.03 s per
-iteration), and t* is then optimised from a feasible point. Only the path to the optimum
-changes: every row, check and certificate is the same.
+iteration), and t* is then optimised from a feasible point. A held round minimises the energy
+(min t* is a constant there, and its small energy term alone left the Hessian so flat that
+IPOPT shifted it by 1e5 and spent ~20 iterations undoing that), and the next round starts
+without the held rounds' multipliers. Only the path to the optimum changes: every row, check
+and certificate is the same.
 
 The initial guess (:mod:`planner.initial_guess`) bends the straight lines into a consistent
-roundabout; the pair grid is bisected until the guess itself meets the coefficient
-conditions of the pairs that start close, so IPOPT starts feasible. Limits carry a relative
-planning margin (settings.margin) so that a certificate with its interval width still
-proves the plan.
+roundabout (interleaved rings when many vehicles meet in the plane); the pair grid is
+bisected until the guess itself meets the coefficient conditions of the pairs that start
+close, so IPOPT starts feasible. Limits carry a relative planning margin (settings.margin) so
+that a certificate with its interval width still proves the plan.
 """
 
 from __future__ import annotations
@@ -433,6 +436,9 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
     n_pairs = 0
     z_sym = ca.MX.sym("z", layout.nz)
     objective = layout.objective(z_sym, energy_ref)
+    # while t* is held, min t* is constant: its 1e-3 energy term alone left the Hessian so flat
+    # that IPOPT regularised it by 1e5 and spent ~20 iterations of a round undoing that (show25)
+    held_objective = layout.objective(z_sym, energy_ref, "energy") if layout.free_time else None
     while rounds < s.max_rounds:
         rounds += 1
         t0 = time.perf_counter()
@@ -447,10 +453,11 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         capped = s.round_iter_cap > 0 and rounds <= s.max_rounds // 2 and not state.uncapped
         if capped:
             round_options["ipopt.max_iter"] = min(s.round_iter_cap, s.ipopt_max_iter)
-        solver = build_solver(st, objective, z_sym, round_options)
+        held = state.time_frozen
+        f_round = held_objective if held and held_objective is not None else objective
+        solver = build_solver(st, f_round, z_sym, round_options)
         lbz = np.maximum(lbz_fence, z - step)
         ubz = np.minimum(ubz_fence, z + step)
-        held = state.time_frozen
         if held:
             for k in (layout.i_t, layout.i_s):
                 lbz[k] = ubz[k] = z[k]
@@ -492,7 +499,19 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             )
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
+        if early and held:
+            # a capped round at a held t* stops far from its central path: its multipliers
+            # started the next round at a dual infeasibility of 1e6 and a Hessian shift of
+            # 1e5 (show25: 36 iterations instead of 20). Capped fixed-time rounds, by
+            # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without)
+            state.multipliers = {}
         tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early
+        moved = float(np.max(np.abs(z_new - z)[: layout.n_position], initial=0.0)) * layout.scale
+        if early and moved < 0.5 * state.delta:
+            # IPOPT, not the trust region, limits this round: restarting it every 15
+            # iterations only rebuilt the NLP (circle-antipodal64-3d: 13 capped rounds that
+            # stepped 0.06-0.5 m of 1 m; uncapped 221 iterations in 7 rounds, not 285 in 18)
+            state.uncapped = True
         z = z_new
         points = layout.points(z)
         durations = layout.durations(z)
@@ -500,6 +519,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         changed = False
         if state.time_frozen and viol <= 1e-7:
             state.time_frozen = False  # feasible geometry: now optimise t* too
+            state.multipliers = {}  # they belong to the held rounds' objective, not to min t*
             changed = True
         late = _needs_dynamics(points, durations, lim, 1.0) & ~state.dynamics_on
         if late.any():
@@ -521,7 +541,8 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             shown = "capped early round, continuing" if early else status
             progress(
                 f"round {rounds}: {shown}, {st.m} conditions on {n_pairs} pairs, "
-                f"{int(stats.get('iter_count', 0))} iterations"
+                f"{int(stats.get('iter_count', 0))} iterations, "
+                f"largest step {moved:.2f} m of {state.delta:.2f} m, {time.perf_counter() - t0:.2f} s"
                 + (", trust region binds" if tr_active else "")
                 + (", t* held" if held else "")
             )
