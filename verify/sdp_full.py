@@ -803,6 +803,7 @@ def certify_full_state(
     FullStateCertificate
         ``valid`` False (with the reason) if no certificate was found or the re-check failed.
     """
+    t0 = time.perf_counter()
     cert = _certify_once(
         schedule, a, b, form=form, engine=engine, rate=rate, kappa1_max=kappa1_max,
         subdivisions=subdivisions, sdp_knots=sdp_knots, rate_tol=rate_tol,
@@ -836,7 +837,7 @@ def certify_full_state(
             extra = uncapped(frac, False)
             if extra.valid:
                 pairs.append((extra.rate, extra.kappa1))
-    return replace(cert, envelope=tuple(sorted(pairs)))
+    return replace(cert, envelope=tuple(sorted(pairs)), solve_time_s=time.perf_counter() - t0)
 
 
 def _certify_once(
