@@ -139,7 +139,15 @@ class PlannerSettings:
     ipopt_max_iter : int
         IPOPT iteration limit per round.
     ipopt_tol : float
-        IPOPT convergence tolerance.
+        IPOPT convergence tolerance (fixed final time).
+    free_time_tol : float
+        IPOPT convergence tolerance of the rounds of a free final time. Minimum time has a
+        flat valley in the control points (only t* and a small energy term price them):
+        on show25, 1e-4 stops at a t* 0.13 % above the 1e-7 optimum in 45 IPOPT iterations
+        instead of 85 (its closest pair then certifies at 1.36 E, not at E: that optimum
+        is limited by speed and acceleration alone). While t* is held (the rounds only seek a feasible start), 10 times
+        this. Set it to ipopt_tol for the tight optimum. Feasibility is unaffected: the
+        rows are met to 1e-9 and every plan is certified on the polynomial.
     max_wall_time_s : float
         IPOPT wall-time limit per round, s.
     """
@@ -156,6 +164,7 @@ class PlannerSettings:
     round_iter_cap: int = 15
     ipopt_max_iter: int = 1000
     ipopt_tol: float = 1e-7
+    free_time_tol: float = 1e-4
     max_wall_time_s: float = 600.0
 
     def __post_init__(self) -> None:
@@ -172,7 +181,7 @@ class PlannerSettings:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
         if not math.isfinite(self.detour_lift) or self.detour_lift < 0.0:
             raise ValueError(f"detour_lift must be finite and >= 0, got {self.detour_lift!r}")
-        for name in ("detour_factor", "ipopt_tol", "max_wall_time_s"):
+        for name in ("detour_factor", "ipopt_tol", "free_time_tol", "max_wall_time_s"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0.0:
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")

@@ -516,3 +516,16 @@ def test_a_plan_that_breaks_E_by_rounding_is_refused_not_returned():
         assert "settings.margin" in err.suggestion
     else:
         assert _certify(problem, result).feasible
+
+
+def test_minimum_time_at_the_default_free_time_tolerance_is_within_a_percent_of_the_tight_one():
+    # settings.free_time_tol trades the last fraction of t* for IPOPT iterations; a user who
+    # sets it to ipopt_tol gets the tight optimum, and the default stays close to it
+    base = dict(t_final=None, objective="time", t_final_bounds=(1.0, 30.0))
+    default = plan(_crossing(**base))
+    tight = plan(_crossing(**base, settings=PlannerSettings(free_time_tol=1e-7)))
+    t_default, t_tight = float(default.t_final[0]), float(tight.t_final[0])
+    assert t_tight <= t_default * (1.0 + 1e-6)
+    assert t_default <= 1.01 * t_tight
+    with pytest.raises(ValueError, match="free_time_tol"):
+        PlannerSettings(free_time_tol=0.0)
