@@ -409,30 +409,36 @@ def certify_range_family(
 
     if not certificate.valid:
         return fail("the nominal full-state certificate is not valid", None, 0, nan, nan)
-    k_bound = transition_bound(schedule, a, b, certificate)
     lam, kappa1, kappa2 = certificate.rate, certificate.kappa1, certificate.kappa2
     nominal_xi = kappa1 * x_tc0_norm + kappa2 * g_alpha * rho_m
     drift_rate = g_alpha * rho_m / (b * math.sqrt(n))
     if not drift_rate < 1.0:
         return fail(f"rho = {rho_m:.3g} m lets the fleet's virtual time drift faster than t",
-                    None, 0, nan, k_bound)  # fmt: skip
+                    None, 0, nan, nan)  # fmt: skip
     s_bound = 1.05 * nominal_xi + 1e-9
     fam: RangeFamily | None = None
     gain = nan
+    k_bound = nan  # K >= 1 (t = s): computed only once a family passes with K = 1
     for rounds in range(1, _MAX_ROUNDS + 1):
         fam = range_family(
             schedule, positions, times, durations_s, range_m=range_m, v_dmax=v_dmax,
             rho_m=rho_m, timing_bound_s=s_bound, offsets_s=offsets_s, drift_s=drift_s,
             drift_rate=drift_rate,
         )  # fmt: skip
-        gain = k_bound * a * exposure(fam, lam)
+        j_lambda = exposure(fam, lam)
+        if a * j_lambda < 1.0 and math.isnan(k_bound):
+            k_bound = transition_bound(schedule, a, b, certificate)
+        gain = max(k_bound, 1.0) * a * j_lambda if math.isfinite(k_bound) else a * j_lambda
         if not gain < 1.0:
-            tolerated = 1.0 / (k_bound * a)
+            tolerated = (
+                f"a discounted exposure of {1.0 / (k_bound * a):.3g} s" if math.isfinite(k_bound)
+                else f"at most a discounted exposure of {1.0 / a:.3g} s (1/a, as K >= 1)"
+            )  # fmt: skip
             return fail(
                 f"the flown links may differ from the planned ones on {fam.possible_links} "
                 f"sample intervals (exposure int d dt = {fam.exposure_s:.3g} s, position "
-                f"error up to {fam.max_position_error_m:.3g} m); the certificate tolerates a "
-                f"discounted exposure of {tolerated:.3g} s (small gain K a J = {gain:.3g} >= 1)."
+                f"error up to {fam.max_position_error_m:.3g} m); the certificate tolerates "
+                f"{tolerated} (small gain K a J >= {gain:.3g} >= 1)."
                 " To cover the flown network: keep the planned pair distances farther than "
                 "the position error from the range R, lower the initial errors or rho, or "
                 "use a network that does not depend on positions",
