@@ -64,11 +64,22 @@ def _root(
 
 @app.command()
 def validate(mission: MissionArg) -> None:
-    """Load and check a mission file and print a short summary."""
+    """Load and check a mission file and print a short summary.
+
+    Exit 2 names every problem in the file; exit 3 a valid file that cannot be planned (an end
+    point in an obstacle, a distance too long for the time at v_d,max, ...), with what to change.
+    """
+    from mission.errors import NotCertified
     from mission.loader import load_mission
+    from mission.pipeline import pre_check_mission
     from mission.summary import mission_summary
 
     m = load_mission(mission)
+    try:
+        pre_check_mission(m)
+    except NotCertified:
+        console.print(mission_summary(m, plannable=False))
+        raise
     console.print(mission_summary(m))
 
 

@@ -17,7 +17,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from mission.errors import BadInput
-from mission.spec import Mission, MissionFieldError
+from mission.spec import Mission, MissionFieldError, MissionFieldErrors
 
 __all__ = ["format_location", "load_mission", "mission_from_dict", "mission_from_text"]
 
@@ -136,15 +136,22 @@ def _field_model(annotation: Any) -> Any:
     return None
 
 
-def _describe(err: Mapping[str, Any]) -> str:
+def _described_field_error(loc: tuple[Any, ...], error: MissionFieldError) -> list[str]:
+    prefix = format_location(loc)
+    path = f"{prefix}.{error.path}" if prefix else error.path
+    return [f"{path}: {error.message}"]
+
+
+def _describe(err: Mapping[str, Any]) -> list[str]:
+    """The lines of one pydantic error (a cross-field check may report several at once)."""
     loc = tuple(err.get("loc", ()))
     kind = err.get("type", "")
     ctx = err.get("ctx") or {}
     inner = ctx.get("error")
+    if isinstance(inner, MissionFieldErrors):
+        return [line for e in inner.errors for line in _described_field_error(loc, e)]
     if isinstance(inner, MissionFieldError):
-        prefix = format_location(loc)
-        path = f"{prefix}.{inner.path}" if prefix else inner.path
-        return f"{path}: {inner.message}"
+        return _described_field_error(loc, inner)
     path = format_location(loc) or "(top level)"
     if kind == "extra_forbidden":
         key = str(loc[-1]) if loc else ""
@@ -156,9 +163,9 @@ def _describe(err: Mapping[str, Any]) -> str:
                 hint = f"; did you mean '{close[0]}'?"
             else:
                 hint = f"; valid keys are {', '.join(model.model_fields)}"
-        return f"{path}: unknown key '{key}'{hint}"
+        return [f"{path}: unknown key '{key}'{hint}"]
     if kind == "missing":
-        return f"{path}: required field is missing"
+        return [f"{path}: required field is missing"]
     msg = err.get("msg", "invalid value")
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
@@ -166,7 +173,21 @@ def _describe(err: Mapping[str, Any]) -> str:
     shown = repr(got)
     if len(shown) > 60:
         shown = shown[:57] + "..."
-    return f"{path}: {msg} (got {shown})" if kind != "model_type" else f"{path}: {msg}"
+    return [f"{path}: {msg} (got {shown})" if kind != "model_type" else f"{path}: {msg}"]
+
+
+_MAX_PROBLEMS_LISTED = 25
+
+
+def _bad_input(source: str, problems: list[str]) -> BadInput:
+    """One message naming every problem, one ``field.path: what is wrong`` per line."""
+    if len(problems) == 1:
+        return BadInput(f"{source}: {problems[0]}")
+    shown = problems[:_MAX_PROBLEMS_LISTED]
+    listed = "".join(f"\n  {p}" for p in shown)
+    more = len(problems) - len(shown)
+    tail = f"\n  ... and {more} more" if more else ""
+    return BadInput(f"{source}: {len(problems)} problems:{listed}{tail}")
 
 
 def mission_from_dict(data: Any, source: str = "mission") -> Mission:
@@ -185,11 +206,10 @@ def mission_from_dict(data: Any, source: str = "mission") -> Mission:
     try:
         return Mission.model_validate(data)
     except ValidationError as exc:
-        problems = list(dict.fromkeys(_describe(err) for err in exc.errors()))
-        if len(problems) == 1:
-            raise BadInput(f"{source}: {problems[0]}") from None
-        listed = "".join(f"\n  {p}" for p in problems)
-        raise BadInput(f"{source}: {len(problems)} problems:{listed}") from None
+        problems = [line for err in exc.errors() for line in _describe(err)]
+        raise _bad_input(source, list(dict.fromkeys(problems))) from None
+    except MissionFieldErrors as exc:
+        raise _bad_input(source, [str(e) for e in exc.errors]) from None
     except MissionFieldError as exc:
         raise BadInput(f"{source}: {exc}") from None
     except RecursionError:

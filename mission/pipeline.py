@@ -21,6 +21,7 @@ __all__ = [
     "given_trajectories",
     "mission_trajectories",
     "plan_mission",
+    "pre_check_mission",
 ]
 
 
@@ -132,6 +133,38 @@ def _physical_notes(m: Mission, exc: Any) -> str:
     return "".join(f"; {note}" for note in notes)
 
 
+def _infeasible(m: Mission, exc: Any) -> NotCertified:
+    return NotCertified(
+        f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}{_physical_notes(m, exc)}"
+    )
+
+
+def pre_check_mission(m: Mission) -> None:
+    """The planner's necessary conditions on a mission, without solving anything.
+
+    The checks of :func:`planner.diagnosis.pre_check`: the end points keep E from each other
+    and the obstacle clearance from every obstacle, lie in the geofence, and each vehicle can
+    cover its straight-line distance within its arrival time at v_d,max (and meet its boundary
+    velocities and the rest-to-rest acceleration bound). A mission with given paths has none.
+
+    Raises
+    ------
+    NotCertified
+        The first condition that fails, with what to change (as :func:`plan_mission` says it).
+    """
+    if m.paths:
+        return
+    from mission.translate import planning_problem
+    from planner.diagnosis import pre_check
+    from planner.problem import PlanningInfeasible
+
+    problem = planning_problem(m)
+    try:
+        pre_check(problem, problem.settings.margin)
+    except PlanningInfeasible as exc:
+        raise _infeasible(m, exc) from None
+
+
 def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -> PlanOutcome:
     """Plan the mission (Problem 1) or take its given paths, then certify the result.
 
@@ -179,9 +212,7 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
     try:
         result = plan(problem, progress=progress)
     except PlanningInfeasible as exc:
-        raise NotCertified(
-            f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}{_physical_notes(m, exc)}"
-        ) from None
+        raise _infeasible(m, exc) from None
     certificate = certify_trajectories(m, list(result.trajectories))
     if not certificate.feasible:
         raise NotCertified(

@@ -23,6 +23,7 @@ Errors raised by these checks are :class:`MissionFieldError` carrying the field 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -68,6 +69,14 @@ class MissionFieldError(ValueError):
         super().__init__(f"{path}: {message}")
         self.path = path
         self.message = message
+
+
+class MissionFieldErrors(ValueError):
+    """Several mission rules broken at once (:attr:`errors`, each a :class:`MissionFieldError`)."""
+
+    def __init__(self, errors: list[MissionFieldError]) -> None:
+        super().__init__("; ".join(str(e) for e in errors))
+        self.errors = errors
 
 
 class _Model(BaseModel):
@@ -504,7 +513,7 @@ class Mission(_Model):
         default_factory=VehicleDefaults, description="Settings shared by all vehicles."
     )
     vehicles: list[Vehicle] = Field(description="The fleet, at least 2 vehicles.")
-    clearance: float = Field(1.0, description="Clearance E of (3), m.")
+    clearance: PositiveFloat = Field(1.0, description="Clearance E of (3), m.")
     arrival: Arrival = Field(default_factory=Arrival)
     geofence: Geofence | None = Field(None, description="Box the mission must stay inside.")
     obstacles: list[Obstacle] = Field(default_factory=list, description="Static obstacles.")
@@ -541,11 +550,13 @@ def _distance(p: list[float], q: list[float]) -> float:
     return math.dist(p, q)
 
 
-def _check_names(mission: Mission, mapping: dict[str, Any], path: str) -> None:
+def _check_names(
+    mission: Mission, mapping: dict[str, Any], path: str
+) -> Iterator[MissionFieldError]:
     known = set(mission.names)
     for key in mapping:
         if key not in known:
-            raise MissionFieldError(f"{path}.{key}", _unknown_vehicle(key, mission.names))
+            yield MissionFieldError(f"{path}.{key}", _unknown_vehicle(key, mission.names))
 
 
 def _unknown_vehicle(name: str, names: list[str]) -> str:
@@ -557,21 +568,35 @@ def _unknown_vehicle(name: str, names: list[str]) -> str:
 
 
 def check_mission(m: Mission) -> None:
-    """Check the cross-field rules of a mission; raise :class:`MissionFieldError`."""
+    """Check the cross-field rules of a mission.
+
+    Raises
+    ------
+    MissionFieldError
+        The one rule broken; :class:`MissionFieldErrors` when several are, each with its own
+        field path, so that a user fixes a file in one pass.
+    """
+    problems = list(mission_problems(m))
+    if len(problems) == 1:
+        raise problems[0]
+    if problems:
+        raise MissionFieldErrors(problems)
+
+
+def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """Every cross-field rule the mission breaks, in the order of the file's sections."""
     if len(m.vehicles) < 2:
-        raise MissionFieldError(
+        yield MissionFieldError(
             "vehicles", f"a cooperative mission needs at least 2 vehicles, got {len(m.vehicles)}"
         )
     seen: dict[str, int] = {}
     for i, v in enumerate(m.vehicles):
         if v.name in seen:
-            raise MissionFieldError(
+            yield MissionFieldError(
                 f"vehicles[{i}].name",
                 f"duplicate vehicle name '{v.name}' (also vehicles[{seen[v.name]}])",
             )
         seen[v.name] = i
-    if not m.clearance > 0:
-        raise MissionFieldError("clearance", f"clearance E must be > 0 m, got {m.clearance}")
 
     for i, v in enumerate(m.vehicles):
         lim, des = v.limits, v.planning_limits
@@ -579,30 +604,30 @@ def check_mission(m: Mission) -> None:
         # (1a): 0 <= v_min < v_d,min <= v_d,max < v_max, or v_min = v_d,min = 0 (hovering);
         # (1b): a_d,max < a_max
         if not (lim.v_min < des.v_min or v.may_hover):
-            raise MissionFieldError(
+            yield MissionFieldError(
                 f"{p}.planning_limits.v_min",
                 f"v_d,min = {des.v_min} must exceed the physical v_min = {lim.v_min} (1a), "
                 "or both be 0 (a vehicle that may hover)",
             )
         if not des.v_min <= des.v_max:
-            raise MissionFieldError(
+            yield MissionFieldError(
                 f"{p}.planning_limits.v_max",
                 f"v_d,max = {des.v_max} must be at least v_d,min = {des.v_min} (1a)",
             )
         if not des.v_max < lim.v_max:
-            raise MissionFieldError(
+            yield MissionFieldError(
                 f"{p}.limits.v_max",
                 f"the physical v_max = {lim.v_max} must exceed v_d,max = {des.v_max} (1a)",
             )
         if not des.a_max < lim.a_max:
-            raise MissionFieldError(
+            yield MissionFieldError(
                 f"{p}.limits.a_max",
                 f"the physical a_max = {lim.a_max} must exceed a_d,max = {des.a_max} (1b)",
             )
         for field in ("start_velocity", "goal_velocity"):
             vel = getattr(v, field)
             if vel is not None and not any(vel) and not v.may_hover:
-                raise MissionFieldError(
+                yield MissionFieldError(
                     f"{p}.{field}",
                     f"{v.name} is at rest there, below v_d,min = {des.v_min} m/s (1a); to start "
                     "or end hovering set both limits.v_min and planning_limits.v_min to 0",
@@ -623,11 +648,12 @@ def check_mission(m: Mission) -> None:
                         else f" times (1 + planner.margin) = {e_ends:.9g} m, the clearance the "
                         "planner keeps"
                     )
-                    raise MissionFieldError(
+                    yield MissionFieldError(
                         f"vehicles[{i}].{field}",
                         f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {d:.9g} m apart, "
                         f"closer than the clearance E = {m.clearance} m{planned}",
                     )
+                    break  # one message per vehicle: the closest pair is enough
 
     if m.geofence is not None:
         lo, hi = m.geofence.min, m.geofence.max
@@ -635,39 +661,39 @@ def check_mission(m: Mission) -> None:
             for field in ("start", "goal"):
                 pt = getattr(v, field)
                 if any(not lo[k] <= pt[k] <= hi[k] for k in range(3)):
-                    raise MissionFieldError(
+                    yield MissionFieldError(
                         f"vehicles[{i}].{field}",
                         f"{v.name} {field} {pt} is outside the geofence {lo} .. {hi}",
                     )
 
     if m.arrival.type == "offsets":
-        _check_names(m, m.arrival.offsets, "arrival.offsets")
+        yield from _check_names(m, m.arrival.offsets, "arrival.offsets")
     elif m.arrival.offsets:
-        raise MissionFieldError("arrival.offsets", "offsets need arrival.type: offsets")
+        yield MissionFieldError("arrival.offsets", "offsets need arrival.type: offsets")
 
     ft = m.planner.final_time
     if ft.type == "fixed" and ft.value is None:
-        raise MissionFieldError("planner.final_time.value", "a fixed final time needs a value, s")
+        yield MissionFieldError("planner.final_time.value", "a fixed final time needs a value, s")
     if m.arrival.type == "offsets" and not m.paths:
         if ft.type == "free" and any(d != 0 for d in m.arrival.offsets.values()):
-            raise MissionFieldError(
+            yield MissionFieldError(
                 "planner.final_time", "arrival offsets need a fixed final time (type: fixed)"
             )
         for name, d in m.arrival.offsets.items():
             if ft.type == "fixed" and ft.value is not None and ft.value + d <= 0:
-                raise MissionFieldError(
+                yield MissionFieldError(
                     f"arrival.offsets.{name}",
                     f"{name} would arrive at t* + {d} = {ft.value + d:.6g} s; "
                     "an arrival time must be > 0 s",
                 )
     if ft.type == "free" and not ft.min < ft.max:
-        raise MissionFieldError("planner.final_time.max", f"must exceed min = {ft.min}")
+        yield MissionFieldError("planner.final_time.max", f"must exceed min = {ft.min}")
 
     if m.paths:
-        _check_names(m, m.paths, "paths")
+        yield from _check_names(m, m.paths, "paths")
         missing = [n for n in m.names if n not in m.paths]
         if missing:
-            raise MissionFieldError(
+            yield MissionFieldError(
                 "paths", f"given paths must cover every vehicle; missing {', '.join(missing)}"
             )
         for name, path in m.paths.items():
@@ -681,50 +707,50 @@ def check_mission(m: Mission) -> None:
                     and c[1] + r <= hi[1]
                     and lo[2] <= c[2] <= hi[2]
                 ):
-                    raise MissionFieldError(f"paths.{name}", "the circle leaves the geofence")
+                    yield MissionFieldError(f"paths.{name}", "the circle leaves the geofence")
 
     coord = m.coordination
-    _check_names(m, coord.initial_gamma, "coordination.initial_gamma")
-    _check_names(m, coord.initial_gamma_dot, "coordination.initial_gamma_dot")
+    yield from _check_names(m, coord.initial_gamma, "coordination.initial_gamma")
+    yield from _check_names(m, coord.initial_gamma_dot, "coordination.initial_gamma_dot")
     for k, step in enumerate(coord.offsets):
-        _check_names(m, step.offsets, f"coordination.offsets[{k}].offsets")
+        yield from _check_names(m, step.offsets, f"coordination.offsets[{k}].offsets")
         if k and step.t <= coord.offsets[k - 1].t:
-            raise MissionFieldError(
+            yield MissionFieldError(
                 f"coordination.offsets[{k}].t", "offset steps must have increasing times"
             )
     for k, name in enumerate(coord.leader):
         if name not in seen:
-            raise MissionFieldError(f"coordination.leader[{k}]", _unknown_vehicle(name, m.names))
+            yield MissionFieldError(f"coordination.leader[{k}]", _unknown_vehicle(name, m.names))
         if name in coord.leader[:k]:
-            raise MissionFieldError(f"coordination.leader[{k}]", f"'{name}' is listed twice")
+            yield MissionFieldError(f"coordination.leader[{k}]", f"'{name}' is listed twice")
 
     net = m.network
     if net.type == "schedule" and not net.schedule:
-        raise MissionFieldError(
+        yield MissionFieldError(
             "network.schedule", "a schedule network needs at least one interval"
         )
     for k, interval in enumerate(net.schedule):
         p = f"network.schedule[{k}]"
         if not interval.t_start < interval.t_end:
-            raise MissionFieldError(f"{p}.t_end", f"must exceed t_start = {interval.t_start}")
+            yield MissionFieldError(f"{p}.t_end", f"must exceed t_start = {interval.t_start}")
         if k and interval.t_start < net.schedule[k - 1].t_end - 1e-12:
-            raise MissionFieldError(f"{p}.t_start", "intervals must not overlap")
+            yield MissionFieldError(f"{p}.t_start", "intervals must not overlap")
         for e, (u, w) in enumerate(interval.edges):
             for side, name in enumerate((u, w)):
                 if name not in seen:
-                    raise MissionFieldError(
+                    yield MissionFieldError(
                         f"{p}.edges[{e}][{side}]", _unknown_vehicle(name, m.names)
                     )
             if u == w:
-                raise MissionFieldError(f"{p}.edges[{e}]", f"a link from '{u}' to itself")
+                yield MissionFieldError(f"{p}.edges[{e}]", f"a link from '{u}' to itself")
 
     f = m.following
-    _check_names(m, f.initial_offsets, "following.initial_offsets")
+    yield from _check_names(m, f.initial_offsets, "following.initial_offsets")
     if isinstance(f.tracking_bound_m, dict):
-        _check_names(m, f.tracking_bound_m, "following.tracking_bound_m")
+        yield from _check_names(m, f.tracking_bound_m, "following.tracking_bound_m")
         missing = [name for name in m.names if name not in f.tracking_bound_m]
         if missing:
-            raise MissionFieldError(
+            yield MissionFieldError(
                 "following.tracking_bound_m",
                 f"no bound for {', '.join(map(repr, missing))}: name every vehicle, or give one number "
                 "for the fleet",
@@ -732,12 +758,12 @@ def check_mission(m: Mission) -> None:
     if f.type == "se3":
         for i, v in enumerate(m.vehicles):
             if not isinstance(v.model, QuadrotorModel):
-                raise MissionFieldError(
+                yield MissionFieldError(
                     f"vehicles[{i}].model", "following.type se3 needs a quadrotor model"
                 )
     sim = m.simulation
     step_s = sim.step_s or (0.001 if f.type == "se3" else 0.01)
     if sim.duration_s is not None and sim.duration_s / step_s > 50 * _KNOWN_STEP_LIMIT:
-        raise MissionFieldError(
+        yield MissionFieldError(
             "simulation.duration_s", f"{sim.duration_s} s at a {step_s} s step is too many steps"
         )

@@ -134,8 +134,12 @@ def stages_description(m: Mission) -> list[str]:
     ]
 
 
-def mission_summary(m: Mission) -> Group:
-    """A rich renderable: a vehicle table and the stage lines."""
+def mission_summary(m: Mission, plannable: bool = True) -> Group:
+    """A rich renderable: a vehicle table, the stage lines and the verdict of ``validate``.
+
+    ``plannable=False``: the file is valid but a necessary condition of the planner fails
+    (:func:`mission.pipeline.pre_check_mission`, which the caller then reports).
+    """
     table = Table(title=f"mission '{m.name}': {len(m.vehicles)} vehicles", title_justify="left")
     for col in ("vehicle", "start -> goal [m]", "v_d [m/s]", "a_d [m/s2]", "v/a max", "model"):
         table.add_column(col)
@@ -150,7 +154,13 @@ def mission_summary(m: Mission) -> Group:
             model,
         )
     lines = [Text(line) for line in stages_description(m)]
-    return Group(table, *lines, Text("mission is valid", style="bold green"))
+    if not plannable:
+        verdict = Text(
+            "the mission file is valid, but the mission cannot be planned:", style="bold red"
+        )
+    else:
+        verdict = Text("mission is valid", style="bold green")
+    return Group(table, *lines, verdict)
 
 
 def _vec(p: list[float]) -> str:

@@ -118,7 +118,7 @@ def test_limits_break_1a_1b(field, value, path):
 def test_clearance_must_be_positive(value):
     d = base()
     d["clearance"] = value
-    assert "clearance: clearance E must be > 0 m" in message(d)
+    assert f"clearance: Input should be greater than 0 (got {value})" in message(d)
 
 
 def test_starts_and_goals_closer_than_clearance():

@@ -24,6 +24,55 @@ def test_every_schema_problem_is_reported_at_once(cli, tmp_path):
     assert "Traceback" not in r.stderr
 
 
+def test_every_cross_field_problem_is_reported_at_once(cli, tmp_path):
+    d = yaml.safe_load((EXAMPLES / "swap8.yaml").read_text())
+    d["vehicles"][1]["name"] = "uav1"  # a duplicate
+    d["vehicles"][2]["goal"] = [40, 20, 10]  # outside the geofence
+    d["coordination"]["initial_gamma"]["uav9"] = 1.0  # no such vehicle
+    d["clearance"] = -1.0  # a schema problem: the cross-field rules then do not run
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(d))
+    r = cli("validate", path)
+    assert r.exit_code == 2 and "clearance" in r.stderr and "problems" not in r.stderr
+    d["clearance"] = 1.0
+    path.write_text(yaml.safe_dump(d))
+    r = cli("validate", path)
+    assert r.exit_code == 2
+    assert "3 problems" in r.stderr
+    for field in ("vehicles[1].name", "vehicles[2].goal", "coordination.initial_gamma.uav9"):
+        assert field in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_many_problems_are_listed_up_to_a_limit(cli, tmp_path):
+    vehicles = [
+        {"name": f"v{i}", "start": [0, 0, 1], "goal": [2.0 * i + 2, 5, 1]} for i in range(40)
+    ]
+    path = tmp_path / "pile.yaml"
+    path.write_text(yaml.safe_dump({"vehicles": vehicles}))
+    r = cli("validate", path)
+    assert r.exit_code == 2
+    lines = r.stderr.splitlines()
+    assert "39 problems" in lines[0]  # one per vehicle, each naming its closest earlier start
+    assert "... and 14 more" in r.stderr and len(lines) == 27
+
+
+def test_a_valid_file_that_cannot_be_planned_says_why(cli, tmp_path):
+    d = yaml.safe_load((EXAMPLES / "swap8.yaml").read_text())
+    d["obstacles"] = [{"type": "sphere", "center": [20, 0, 10], "radius": 1.0}]  # on uav4's start
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(d))
+    r = cli("validate", path)
+    assert r.exit_code == 3, r.stderr
+    assert "mission is valid" not in r.stdout and "cannot be planned" in r.stdout
+    assert "the start of uav4 is inside obstacle 0" in r.stderr
+    d["obstacles"] = []
+    d["planner"]["final_time"]["value"] = 2.0  # 56.6 m at v_d,max = 10 m/s takes 5.7 s
+    path.write_text(yaml.safe_dump(d))
+    r = cli("validate", path)
+    assert r.exit_code == 3 and "raise the final time to at least 5.663 s" in r.stderr, r.stderr
+
+
 def test_one_problem_reads_as_one_line(cli, tmp_path):
     d = yaml.safe_load((EXAMPLES / "swap8.yaml").read_text())
     d["clearance"] = "fast"
