@@ -178,6 +178,29 @@ def _with_preset_limits(data: Any) -> Any:
     return out
 
 
+def _hover_ends(data: Any) -> Any:
+    """An end at rest is a hover: zero acceleration there too, unless the file gives one.
+
+    A path that reaches its goal at rest but still accelerating cannot stay there: the
+    reference's acceleration (and the vehicle's attitude) would have to jump at arrival, as
+    they would at a start at rest with a free acceleration, and the geometric controller's
+    answer to that jump saturates the rotors. ``goal_acceleration: null`` keeps it free.
+    """
+    if not isinstance(data, dict):
+        return data
+    out = dict(data)
+    for end in ("start", "goal"):
+        velocity = out.get(f"{end}_velocity")
+        at_rest = (
+            isinstance(velocity, list | tuple)
+            and len(velocity) == 3
+            and all(isinstance(c, int | float) and c == 0 for c in velocity)
+        )
+        if at_rest and f"{end}_acceleration" not in out:
+            out[f"{end}_acceleration"] = [0.0, 0.0, 0.0]
+    return out
+
+
 class Vehicle(_Model):
     """One vehicle: its name, where it starts and ends, and its limits."""
 
@@ -187,10 +210,14 @@ class Vehicle(_Model):
     start_velocity: Vec3 | None = Field(None, description="Boundary velocity at the start, m/s.")
     goal_velocity: Vec3 | None = Field(None, description="Boundary velocity at the goal, m/s.")
     start_acceleration: Vec3 | None = Field(
-        None, description="Boundary acceleration at the start, m/s^2."
+        None,
+        description="Boundary acceleration at the start, m/s^2; [0, 0, 0] by default where the "
+        "start velocity is [0, 0, 0] (a hover), free (null) otherwise.",
     )
     goal_acceleration: Vec3 | None = Field(
-        None, description="Boundary acceleration at the goal, m/s^2."
+        None,
+        description="Boundary acceleration at the goal, m/s^2; [0, 0, 0] by default where the "
+        "goal velocity is [0, 0, 0] (a hover), free (null) otherwise.",
     )
     limits: Limits = Field(default_factory=Limits, description="Physical limits.")
     planning_limits: PlanningLimits = Field(
@@ -201,7 +228,7 @@ class Vehicle(_Model):
     @model_validator(mode="before")
     @classmethod
     def _preset_limits(cls, data: Any) -> Any:
-        return _with_preset_limits(data)
+        return _hover_ends(_with_preset_limits(data))
 
     @property
     def may_hover(self) -> bool:

@@ -279,6 +279,22 @@ def test_hover_to_hover_mission_plans_and_certifies():
     assert outcome.certificate.feasible
     speeds = outcome.plan.evaluate([0.0, 9.0], derivative=1)
     assert abs(speeds).max() < 1e-9
+    # an end at rest is a hover: the path does not arrive (or leave) still accelerating
+    accelerations = outcome.plan.evaluate([0.0, 9.0], derivative=2)
+    assert abs(accelerations).max() < 1e-9
+
+
+def test_an_end_at_rest_is_a_hover_unless_the_file_frees_its_acceleration():
+    m = mission_from_dict(_hover_mission())
+    assert all(v.start_acceleration == v.goal_acceleration == [0.0] * 3 for v in m.vehicles)
+    d = _hover_mission(goal_acceleration=None, start_acceleration=[0.5, 0, 0])
+    d["vehicles"][2]["goal_velocity"] = [0.0, 1.0, 0.0]  # arrives moving: acceleration free
+    m = mission_from_dict(d)
+    assert m.vehicles[0].goal_acceleration is None  # null in the file: free
+    assert m.vehicles[0].start_acceleration == [0.5, 0.0, 0.0]  # given: kept
+    d = _hover_mission()
+    d["vehicles"][2]["goal_velocity"] = [0.0, 1.0, 0.0]
+    assert mission_from_dict(d).vehicles[2].goal_acceleration is None
 
 
 def test_crazyflie_preset_gets_crazyflie_sized_limits_unless_the_mission_gives_them():
