@@ -39,6 +39,10 @@ def _figure(width_in: float, height_in: float, rows: int = 1, cols: int = 1, **k
     return fig
 
 
+_LEGEND_MAX_VEHICLES = 16
+"""Largest fleet whose figures name every vehicle in a legend (as :mod:`planner.figures`)."""
+
+
 def _colors(n: int) -> list:
     from matplotlib import colormaps
 
@@ -70,9 +74,19 @@ def coordination_figure(
             ax.plot(t, data[:, i], color=colors[i], lw=1.2, label=name)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+        # short tick labels (the fixed margins hold 5 characters): 1e-4-sized deviations of
+        # gamma_dot from 1 get a common exponent instead of "-0.00015"
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4))
     axes[0].plot(t, t, "k--", lw=0.8, label="t")
     axes[1].axhline(1.0, color="k", ls="--", lw=0.8)
-    axes[0].legend(ncol=min(len(names) + 1, 5), fontsize=7, loc="upper left")
+    if len(names) <= _LEGEND_MAX_VEHICLES:
+        axes[0].legend(ncol=min(len(names) + 1, 5), fontsize=7, loc="upper left")
+    else:  # dozens of names would hide the curves: the colours run along the fleet's order
+        axes[0].legend(handles=axes[0].lines[-1:], fontsize=7, loc="upper left")
+        axes[0].text(
+            0.99, 0.03, f"{len(names)} vehicles, coloured in file order",
+            transform=axes[0].transAxes, ha="right", fontsize=7,
+        )  # fmt: skip
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(title or "Time coordination")
     return fig

@@ -217,8 +217,9 @@ def speed_accel_figure(
     speed = np.ma.masked_array(np.linalg.norm(plan.evaluate(t, derivative=1), axis=-1), arrived)
     accel = np.ma.masked_array(np.linalg.norm(plan.evaluate(t, derivative=2), axis=-1), arrived)
     colors = _colors(n)
+    labelled = n <= _LABELLED
     for i, name in enumerate(plan.names):
-        ax_v.plot(t, speed[i], color=colors[i], lw=1.1, label=name)
+        ax_v.plot(t, speed[i], color=colors[i], lw=1.1, label=name if labelled else None)
         ax_a.plot(t, accel[i], color=colors[i], lw=1.1)
     for values, ax, label, style in (
         (hi, ax_v, "v_d,max", "--"),
@@ -235,9 +236,10 @@ def speed_accel_figure(
     for ax in (ax_v, ax_a):
         ax.grid(alpha=0.3)
         ax.set_ylim(bottom=0)
-    ax_v.legend(fontsize=7, ncol=4 if n <= _LABELLED else 1)
+    ax_v.legend(fontsize=7, ncol=4)  # larger fleets: the limits only, not n names
     ax_a.legend(fontsize=7)
-    ax_v.set_title("Speed and acceleration against the planning limits (1a)-(1b)")
+    fleet = "" if labelled else f" ({n} vehicles)"
+    ax_v.set_title(f"Speed and acceleration against the planning limits (1a)-(1b){fleet}")
     return fig
 
 

@@ -107,3 +107,26 @@ def test_paths_figure_shows_the_obstacles_the_geofence_and_the_height(plan):
     assert sum(k is Circle for k in map(type, side.patches)) == 2
     assert sum(k is Rectangle for k in map(type, side.patches)) == 5
     assert _png(fig)[..., :3].std() > 0.05
+
+
+def test_a_large_fleet_keeps_its_curves_visible(recwarn):
+    """36 vehicles: no legend of 36 names (it squeezed the axes to nothing), no layout warning."""
+    from mission.figures import coordination_figure
+
+    rng = np.random.default_rng(2)
+    trajectories = [
+        bezier_trajectory(np.cumsum(rng.normal(size=(7, 3)), axis=0) + 3.0 * k, 6.0)
+        for k in range(36)
+    ]
+    big = Plan(tuple(f"d{k:02d}" for k in range(36)), tuple(trajectories))
+    fig = figures.speed_accel_figure(big, v_min=0.0, v_max=10.0, a_max=5.0)
+    _png(fig)
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend == ["v_d,max", "v_d,min"]
+    assert fig.axes[0].bbox.height > 100  # the speed axes keep their height
+    t = np.linspace(0.0, 6.0, 50)
+    gamma = np.repeat(t[:, None], 36, axis=1)
+    fig = coordination_figure(t, gamma, 1.0 + 1e-4 * np.sin(gamma), 1e-4 * np.cos(gamma), big.names)
+    _png(fig)
+    assert len(fig.axes[0].get_legend().get_texts()) == 1  # t only
+    assert not [w for w in recwarn if "layout" in str(w.message)]
