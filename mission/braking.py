@@ -28,8 +28,22 @@ max(A, ||a_0|| + A/2), A the braking limit (the mission passes a_d,max of (1b), 
 limit); that is A itself for a vehicle that arrives with ||a_0|| <= A/2, as a cruising one
 does. The vehicle stops (2 T/5) ||v_0|| + (T^2/20) ||a_0|| past its goal, along its arrival
 direction. Where the goal velocity and acceleration are both zero nothing is appended: the path
-ends at rest by construction. Every braking segment lasts at least :data:`MIN_BRAKING_S`, so
-that the jerk at its start, -(6 a_0 + 12 v_0 / T) / T, stays bounded when v_0 = 0.
+ends at rest by construction. Every braking segment lasts at least :data:`MIN_BRAKING_S`.
+
+The quintic matches the path's jerk only where it is zero: its own jerk at sigma = 0 is
+j_b = -(6 a_0 + 12 v_0 / T) / T, so the commanded jerk steps at arrival. The geometric
+controller follows the jerk through the desired angular velocity (Omega_d ~ j / g), so the
+step is an angular-velocity step that its gain turns into a moment impulse; a slow vehicle
+braking in the shortest T spikes it most (1 m/s in 0.5 s: |j_b| = 48 m/s^3, one rotor
+commanded to -0.8 N on a 1.5 kg quadrotor). T is therefore also long enough that
+||j_b|| <= J = :data:`BRAKING_JERK_STEP_MPS3`:
+
+.. math::
+    J T^2 - 6 \|a_0\| T - 12 \|v_0\| \ge 0 \iff
+    T \ge \frac{6 \|a_0\| + \sqrt{36 \|a_0\|^2 + 48 J \|v_0\|}}{2 J},
+
+(the triangle inequality on 6 a_0 + 12 v_0 / T), which a fast vehicle's acceleration bound
+already exceeds (10 m/s at A = 5 m/s^2: T = 3.6 s, |j_b| = 9.5 m/s^3).
 """
 
 from __future__ import annotations
@@ -42,10 +56,14 @@ from numpy.typing import NDArray
 from planner.bernstein import elevate
 from planner.trajectory import Trajectory
 
-__all__ = ["MIN_BRAKING_S", "braking_duration", "with_braking"]
+__all__ = ["BRAKING_JERK_STEP_MPS3", "MIN_BRAKING_S", "braking_duration", "with_braking"]
 
 MIN_BRAKING_S = 0.5
 """Shortest braking segment (s)."""
+
+BRAKING_JERK_STEP_MPS3 = 10.0
+"""Largest jerk of the braking segment at its start, m/s^3 (about a 1 rad/s step of the
+desired angular velocity, j / g)."""
 
 _BRAKING_DEGREE = 5
 
@@ -54,7 +72,8 @@ def braking_duration(v0: NDArray[np.float64], a0: NDArray[np.float64], limit_mps
     """T (s) of the stop from velocity v0 (m/s) and acceleration a0 (m/s^2); 0 if at rest.
 
     The shortest T >= MIN_BRAKING_S with ||a_0|| + (16/9) ||v_0|| / T <= max(A, ||a_0|| + A/2)
-    (module docstring), A = ``limit_mps2`` > 0.
+    and a jerk at the start of at most BRAKING_JERK_STEP_MPS3 (module docstring),
+    A = ``limit_mps2`` > 0.
     """
     if not (math.isfinite(limit_mps2) and limit_mps2 > 0):
         raise ValueError(f"limit_mps2 must be > 0, got {limit_mps2}")
@@ -63,7 +82,9 @@ def braking_duration(v0: NDArray[np.float64], a0: NDArray[np.float64], limit_mps
     if speed == 0.0 and accel == 0.0:
         return 0.0
     headroom = max(limit_mps2 - accel, 0.5 * limit_mps2)
-    return max(16.0 / 9.0 * speed / headroom, MIN_BRAKING_S)
+    jerk = BRAKING_JERK_STEP_MPS3
+    smooth = (6.0 * accel + math.sqrt(36.0 * accel**2 + 48.0 * jerk * speed)) / (2.0 * jerk)
+    return max(16.0 / 9.0 * speed / headroom, smooth, MIN_BRAKING_S)
 
 
 def with_braking(trajectory: Trajectory, limit_mps2: float) -> Trajectory:

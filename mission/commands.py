@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -23,13 +23,37 @@ from mission.runfolder import RunFolder, scene_document
 from mission.spec import Mission
 from mission.summary import format_value
 
-__all__ = ["Stages", "default_run_dir"]
+__all__ = ["Stages", "default_run_dir", "file_stem", "vehicle_files"]
 
 
 def default_run_dir(m: Mission) -> Path:
     """``runs/<mission name>`` under the current folder."""
-    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in m.name)
-    return Path("runs") / safe
+    return Path("runs") / file_stem(m.name)
+
+
+def file_stem(name: str) -> str:
+    """A name as one file or folder name: letters, digits, ``-``, ``_``, ``.``, no leading dot.
+
+    Every other character becomes ``_``, so that a vehicle called ``../a`` or ``cf/1`` writes
+    inside the folder it is exported to, and on every file system.
+    """
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+    return "_" + safe[1:] if safe.startswith(".") else safe
+
+
+def vehicle_files(names: Sequence[str], suffix: str) -> list[str]:
+    """One distinct file name per vehicle (:func:`file_stem`, then ``-2``, ``-3`` on a clash)."""
+    out: list[str] = []
+    taken: set[str] = set()
+    for name in names:
+        stem = file_stem(name)
+        candidate, k = stem, 1
+        while (candidate + suffix).lower() in taken:  # case-insensitive file systems too
+            k += 1
+            candidate = f"{stem}-{k}"
+        taken.add((candidate + suffix).lower())
+        out.append(candidate + suffix)
+    return out
 
 
 class Stages:
@@ -513,7 +537,7 @@ def command_export(
         _, names, trajectories = read_plan(Path(run_dir) / "plan.json")
     folder = RunFolder(out or Path(run_dir) / "export", force=True)
     target = folder.path
-    files = [target / f"{name}.csv" for name in names]
+    files = [target / f for f in vehicle_files(names, ".csv")]
     clash = [f.name for f in files if f.exists()]
     if clash and not force:
         raise BadInput(f"{target}: already holds {', '.join(clash)}; pass --force to overwrite")

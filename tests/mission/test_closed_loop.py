@@ -21,7 +21,12 @@ from following import (
     random_disturbance,
     simulate_tracking,
 )
-from mission.braking import MIN_BRAKING_S, braking_duration, with_braking
+from mission.braking import (
+    BRAKING_JERK_STEP_MPS3,
+    MIN_BRAKING_S,
+    braking_duration,
+    with_braking,
+)
 from mission.closed_loop import SE3Follower, simulate_closed_loop
 from planner.trajectory import bezier_trajectory, circle_trajectory
 
@@ -273,6 +278,10 @@ def test_braking_piece_continues_the_path_and_stops_within_its_bound(v0, a0, lim
     accel = np.linalg.norm(braked.evaluate(np.linspace(t_star, t_stop, 2001), 2), axis=-1)
     bound = max(limit, np.linalg.norm(a0) + limit / 2)
     assert accel.max() <= bound * (1 + 1e-9)
+    # the jerk at the start of the stop stays small: the controller turns its step into a
+    # moment impulse (a slow vehicle stopping in 0.5 s drove a rotor's thrust below 0)
+    jerk = np.linalg.norm(braked.evaluate(t_star + 1e-9, 3))
+    assert jerk <= BRAKING_JERK_STEP_MPS3 * (1 + 1e-6)
 
 
 def test_a_path_that_ends_at_rest_gets_no_braking_piece():
@@ -294,7 +303,7 @@ def test_reference_brakes_after_arrival_instead_of_stepping_to_rest():
     assert accel[inner].max() <= limit * 1.02
     np.testing.assert_allclose(log.xdot_des[-1], 0.0, atol=1e-12)
     assert speed[t > 1.9].max() <= 3.0 + 1e-6
-    # It stops 0.4 T v0 past the goal, T = (16/9) v0 / A.
+    # It stops 0.4 T v0 past the goal, T = (16/9) v0 / A (longer than the jerk bound's).
     overshoot = 0.4 * (16 / 9 * 3.0 / limit) * 3.0
     np.testing.assert_allclose(log.x_des[-1, :, 0], 6.0 + overshoot, atol=1e-9)
 

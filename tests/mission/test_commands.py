@@ -172,6 +172,28 @@ def test_export_round_trips_within_a_millimetre(run_dir, tmp_path, cli):
     assert rows.shape[1] == 10 and rows[-1, 0] == pytest.approx(plan.trajectories[0].duration)
 
 
+def test_export_writes_one_file_per_vehicle_inside_its_folder(tmp_path, cli):
+    """Vehicle names are not file names: ``../a`` stays inside the folder, ``x/1`` and
+    ``x:1`` do not overwrite each other, and the table names the files written."""
+    d = yaml.safe_load(SQUARE4.read_text())
+    names = ["../a", "x/1", "x:1", ".hidden"]
+    for v, name in zip(d["vehicles"], names, strict=True):
+        v["name"] = name
+    for key in ("initial_gamma", "initial_gamma_dot"):
+        d.get("coordination", {}).pop(key, None)
+    mission = tmp_path / "m.yaml"
+    mission.write_text(yaml.safe_dump(d))
+    r = cli("plan", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 0, r.stderr
+    r = cli("export", tmp_path / "run", "--format", "csv", "-o", tmp_path / "out")
+    assert r.exit_code == 0, r.stderr
+    written = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert written == ["_._a.csv", "_hidden.csv", "x_1-2.csv", "x_1.csv"]
+    assert not list(tmp_path.glob("*.csv"))  # nothing outside the export folder
+    for name in written:
+        assert name in r.stdout
+
+
 def test_view_export_writes_one_html_file(run_dir, tmp_path, cli):
     out, _ = run_dir
     r = cli("view", out, "--export", tmp_path / "mission.html")
