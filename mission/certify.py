@@ -51,6 +51,7 @@ __all__ = [
     "certify_mission",
     "display_row",
     "held_to_window",
+    "mission_schedule",
     "nominal_schedule",
     "tuned_fragment",
     "tuned_mission_text",
@@ -80,6 +81,32 @@ def nominal_schedule(
     positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
     adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
     return times, adjacency
+
+
+def mission_schedule(m: Mission, times: np.ndarray, adjacency: np.ndarray) -> LaplacianSchedule:
+    """The Laplacian schedule the coordination certificates hold the mission to.
+
+    A periodic ``schedule`` network is certified on its own intervals over one period, with
+    the periodic closure (:class:`verify.sdp.SwitchedSystem`): exactly the network flown, for
+    every t. Holding its final interval after t* instead (the terminal closure) certified a
+    network that is not flown, and one whose final graph alone is disconnected (links that
+    alternate, as in a TDMA schedule) has no terminal certificate at all. Every other network
+    is its sampled history along the plan (``times``, ``adjacency`` of
+    :func:`nominal_schedule`) with the final Laplacian held.
+    """
+    from coordination.graphs import laplacian
+    from coordination.networks import Delayed, Scheduled
+
+    net = m.network
+    if net.type == "schedule" and net.periodic:
+        model = network_model(m, net.schedule[-1].t_end)
+        if isinstance(model, Delayed):  # delays are certified as undelayed (docs/math.md)
+            model = model.base
+        assert isinstance(model, Scheduled)
+        return LaplacianSchedule(
+            model.times, laplacian(model.segment_adjacency().astype(float)), "periodic"
+        )
+    return LaplacianSchedule.from_samples(times, adjacency, closure="terminal")
 
 
 def tuned_fragment(doc: dict[str, Any]) -> str:
@@ -595,7 +622,6 @@ def _certify_mission(
     progress: Callable[[str], None] | None,
 ) -> CertifyOutcome:
     from mission.safety import declared_tracking_bound
-    from verify.certificate import LaplacianSchedule
     from verify.feasibility import alpha_gain, x_tc_norm
     from verify.paper_bounds import paper_bounds_for_schedule
     from verify.sdp_full import certify_full_state
@@ -604,9 +630,12 @@ def _certify_mission(
     c = m.coordination
     window = m.network.qos_window_s
     times, adjacency = nominal_schedule(m, trajectories)
-    closure: Closure = "terminal"
-    schedule = LaplacianSchedule.from_samples(times, adjacency, closure=closure)
-    qos = mu_exact(schedule.switch_times, schedule.laplacians, window, extension="hold")
+    schedule = mission_schedule(m, times, adjacency)
+    closure: Closure = schedule.closure
+    qos = mu_exact(
+        schedule.switch_times, schedule.laplacians, window,
+        extension="periodic" if closure == "periodic" else "hold",
+    )  # fmt: skip
     times, adjacency_held, held_s = held_to_window(times, adjacency, window)
     estimate = mu_hat(times, adjacency_held, window)
     if rho is not None and rho_source is not None:

@@ -24,7 +24,9 @@ Sections each stage reads (:data:`STAGE_INPUTS`):
   ``obstacles``, ``paths``, ``planner``;
 - certify: the plan's, and ``coordination``, ``network``, ``following`` and the options;
 - simulate: the plan's, and ``vehicles.model``, ``coordination``, ``network``,
-  ``following``, ``simulation``, ``seed``.
+  ``following``, ``simulation``, ``seed``;
+- every stage: the fleetsync version that computed it (``"fleetsync": "0.1.0"``), so that
+  an upgrade recomputes rather than reuses.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mission import __version__
 from mission.errors import BadInput
 from mission.spec import Mission
 
@@ -51,6 +54,8 @@ __all__ = [
 ]
 
 FORMAT = "fleetsync.stages/1"
+VERSION_INPUT = "fleetsync"
+"""The input that records the version of fleetsync that computed a stage."""
 FILENAME = "stages.json"
 
 _PLAN = ("vehicles", "clearance", "arrival", "geofence", "obstacles", "paths", "planner")
@@ -114,6 +119,9 @@ def stage_inputs(
         out[section] = _digest(value)
     if options:
         out["options"] = _digest(dict(options))
+    # results of another fleetsync version are not reused: the same inputs may give other
+    # numbers (a fixed bug, a tighter certificate)
+    out[VERSION_INPUT] = __version__
     return out
 
 
@@ -203,7 +211,8 @@ def refusal(folder: Path, checks: Sequence[StageCheck]) -> str | None:
         why = (
             "of unknown inputs (no stages.json)"
             if c.changed == ("unknown",)
-            else f"made from other {', '.join(c.changed)}"
+            else "made from other "
+            + ", ".join("fleetsync version" if k == VERSION_INPUT else k for k in c.changed)
         )
         parts.append(f"{', '.join(c.present)} {why}")
     return (

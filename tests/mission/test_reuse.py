@@ -122,3 +122,16 @@ def test_a_deleted_plan_is_planned_again(cli, tmp_path, missing):
     r = cli("plan", copy)
     assert r.exit_code == 0, r.stderr
     assert curves(copy) == before  # deterministic: the same curves
+
+
+def test_results_of_another_fleetsync_version_are_recomputed_not_reused(cli, tmp_path):
+    mission, out = variant(tmp_path, "version"), tmp_path / "run"
+    assert cli("plan", mission, "-o", out).exit_code == 0
+    stages = json.loads((out / "stages.json").read_text())
+    assert stages["stages"]["plan"]["inputs"]["fleetsync"]
+    stages["stages"]["plan"]["inputs"]["fleetsync"] = "0.0.1"  # as an older install wrote it
+    (out / "stages.json").write_text(json.dumps(stages))
+    r = cli("plan", mission, "-o", out)
+    assert r.exit_code == 2 and "made from other fleetsync version" in r.stderr, r.stderr
+    assert cli("plan", mission, "-o", out, "--force").exit_code == 0
+    assert cli("plan", mission, "-o", out).exit_code == 0  # the same version: reused

@@ -195,3 +195,40 @@ def test_a_lossy_network_says_how_likely_a_flights_own_losses_are_certified(tmp_
     )  # fmt: skip
     assert doc["lossy_certified"] < 20 and doc["lossy_probability_lower"] < 0.8
     assert "probability >=" in doc["lossy_covers"]
+
+
+TDMA = """
+name: tdma
+vehicles:
+  - {name: a, start: [0, 0, 2], goal: [10, 10, 2]}
+  - {name: b, start: [10, 0, 2], goal: [0, 10, 2]}
+  - {name: c, start: [10, 10, 3], goal: [0, 0, 3]}
+  - {name: d, start: [0, 10, 3], goal: [10, 0, 3]}
+planner: {final_time: {type: fixed, value: 8}, clearance_margin: 0.5}
+network:
+  type: schedule
+  periodic: true
+  schedule:
+    - {t_start: 0, t_end: 0.5, edges: [[a, b], [c, d]]}
+    - {t_start: 0.5, t_end: 1.0, edges: [[b, c], [d, a]]}
+coordination: {initial_gamma: {a: 0.01}}
+following: {type: ideal}
+"""
+
+
+def test_a_periodic_schedule_is_certified_over_its_period_not_its_last_interval(
+    tmp_path, cli
+) -> None:
+    """Alternating links (each graph disconnected, their union a ring) are PE with mu > 0 for
+    T = 1 s, and the flown network repeats them for ever: the certificate must cover that,
+    not the final interval held after t* (which alone is disconnected: nothing certifies)."""
+    mission = tmp_path / "tdma.yaml"
+    mission.write_text(TDMA)
+    r = cli("certify", mission, "-o", tmp_path / "run")
+    assert "internal error" not in r.stdout + r.stderr
+    doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
+    assert doc["schedule_closure"] == "periodic"
+    assert doc["schedule_horizon_s"] == pytest.approx(1.0) and doc["schedule_intervals"] == 2
+    assert doc["qos_mu"] == pytest.approx(0.25, rel=1e-6)
+    assert doc["full_valid"] and doc["full_rate_per_s"] > 0
+    assert r.exit_code == 0, r.stdout + r.stderr
