@@ -121,7 +121,7 @@ def x_tc_figure(curves: dict[str, tuple[ArrayLike, ArrayLike]], title: str = "")
     ax.set_xlabel("t [s]")
     ax.set_ylabel(r"$\|x_{TC}(t)\|$")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")  # an explicit place: "best" scans every point
     ax.set_title(title or "Time-coordination error")
     return fig
 
@@ -147,7 +147,7 @@ def separation_figure(
     ax.set_ylabel(r"$\min_{i\neq j}\|x_i - x_j\|$ [m]")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     ax.set_title(title or "Separation between the vehicles")
     return fig
 
@@ -173,7 +173,7 @@ def sweep_figure(rows: Sequence[dict], clearance_m: float) -> Figure:
     ax_sep.set_xlabel("minimum separation [m]")
     ax_sep.set_ylabel("runs")
     ax_sep.set_title(f"kept E in {100 * kept:.0f} % of {len(rows)} runs")
-    ax_sep.legend(fontsize=8)
+    ax_sep.legend(fontsize=8, loc="upper right")
     ax_ct.hist(ct, bins=max(5, min(30, len(ct) // 2 or 1)), color="tab:green", alpha=0.8)
     ax_ct.set_xlabel("coordination time [s]")
     never = len(rows) - len(ct)

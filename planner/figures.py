@@ -236,8 +236,9 @@ def speed_accel_figure(
     for ax in (ax_v, ax_a):
         ax.grid(alpha=0.3)
         ax.set_ylim(bottom=0)
-    ax_v.legend(fontsize=7, ncol=4)  # larger fleets: the limits only, not n names
-    ax_a.legend(fontsize=7)
+    # explicit places: "best" scans every point of every curve (slow for large fleets)
+    ax_v.legend(fontsize=7, ncol=4, loc="upper right")  # large fleets: the limits only
+    ax_a.legend(fontsize=7, loc="upper right")
     fleet = "" if labelled else f" ({n} vehicles)"
     ax_v.set_title(f"Speed and acceleration against the planning limits (1a)-(1b){fleet}")
     return fig
@@ -275,6 +276,6 @@ def separation_figure(plan: Plan, clearance: float, samples: int = 600) -> Figur
     top = max(3.0 * e, float(np.percentile(d, 50)) if d.size else 1.0)
     ax.set_ylim(0, top)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     ax.set_title("Pairwise separation at the same time t (3)")
     return fig

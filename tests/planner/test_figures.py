@@ -110,7 +110,8 @@ def test_paths_figure_shows_the_obstacles_the_geofence_and_the_height(plan):
 
 
 def test_a_large_fleet_keeps_its_curves_visible(recwarn):
-    """36 vehicles: no legend of 36 names (it squeezed the axes to nothing), no layout warning."""
+    """36 vehicles: no legend of 36 names (it squeezed the axes to nothing), and nothing that
+    makes matplotlib warn on the user's terminal (layout, slow legend placement)."""
     from mission.figures import coordination_figure
 
     rng = np.random.default_rng(2)
@@ -129,4 +130,5 @@ def test_a_large_fleet_keeps_its_curves_visible(recwarn):
     fig = coordination_figure(t, gamma, 1.0 + 1e-4 * np.sin(gamma), 1e-4 * np.cos(gamma), big.names)
     _png(fig)
     assert len(fig.axes[0].get_legend().get_texts()) == 1  # t only
-    assert not [w for w in recwarn if "layout" in str(w.message)]
+    _png(figures.separation_figure(big, 1.0))  # 630 pairs: no slow "best" legend placement
+    assert not [w for w in recwarn if issubclass(w.category, UserWarning)]
