@@ -31,6 +31,10 @@ def default_run_dir(m: Mission) -> Path:
     return Path("runs") / file_stem(m.name)
 
 
+def _metres(value: float | None) -> str:
+    return "-" if value is None else f"{value:.4g} m"
+
+
 def file_stem(name: str) -> str:
     """A name as one file or folder name: letters, digits, ``-``, ``_``, ``.``, no leading dot.
 
@@ -901,7 +905,7 @@ def command_sweep(
     console.print(
         f"kept E in {100 * s['fraction_kept_clearance']:.0f} % of runs, coordinated in "
         f"{100 * s['fraction_coordinated']:.0f} %; min separation median "
-        f"{s['min_separation_m']['median']} m"
+        f"{_metres(s['min_separation_m']['median'])}"
     )
     console.print(f"wrote {folder.path}/runs.csv, summary.json and figures/")
 

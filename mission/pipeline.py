@@ -223,7 +223,34 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
 
 
 def mission_trajectories(m: Mission) -> list[Trajectory]:
-    """The paths the vehicles fly: given, or planned (and certified)."""
+    """The paths the vehicles fly: given, or the plan ``fleetsync run`` flies (certified).
+
+    That is the plan at E plus a numeric ``planner.clearance_margin``, or with ``auto`` the
+    plan out of the safety chain (:func:`mission.safety.close_chain`: planned at E plus the
+    separation timing and following take, rho as ``run`` finds it), so that a campaign or a
+    script flies what ``run`` certified, not a plan at E.
+    """
+    from mission.safety import close_chain, declared_tracking_bound, planning_mission
+
     if m.paths:
         return given_trajectories(m)
-    return list(plan_mission(m).plan.trajectories)
+    setting = m.planner.clearance_margin
+    if setting != "auto":
+        return list(plan_mission(planning_mission(m, float(setting))).plan.trajectories)
+    from mission.certify import certify_mission
+    from mission.simulate import simulate_mission
+
+    declared = declared_tracking_bound(m, None)
+    source = "measured" if declared is None else declared.source
+
+    def certify(mission: Mission, outcome: PlanOutcome, rho: float | None) -> Any:
+        planned = outcome.certificate.to_dict()["min_separation_lower_m"]
+        return certify_mission(mission, list(outcome.plan.trajectories),
+                               planned_separation_m=planned, rho=rho,
+                               rho_source=source if rho is not None else None)  # fmt: skip
+
+    def fly(mission: Mission, outcome: PlanOutcome) -> Any:
+        return simulate_mission(mission, list(outcome.plan.trajectories))
+
+    chain = close_chain(m, rho_option=None, plan=plan_mission, certify=certify, simulate=fly)
+    return list(chain.plan.plan.trajectories)

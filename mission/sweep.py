@@ -314,6 +314,7 @@ def _run_on_dask(
     workers: int | None,
     progress: Callable[[int, int], None] | None,
 ) -> list[dict[str, Any]]:
+    import logging
     import os
 
     from dask.distributed import Client, LocalCluster, as_completed
@@ -331,6 +332,9 @@ def _run_on_dask(
                 threads_per_worker=1,
                 processes=True,
                 dashboard_address=None,
+                # the nanny's "still alive after 4 s, killing" at shutdown is not the user's
+                # business; errors still show
+                silence_logs=logging.ERROR,
             )
             client = Client(cluster)
         with client:

@@ -151,3 +151,32 @@ def test_campaign_on_a_real_dask_cluster_equals_a_local_run(cli, tmp_path):
     assert len({row["network.seed"] for row in rows}) == 4
     for row, ref in zip(rows, local.rows, strict=True):
         assert row == {key: "" if value is None else str(value) for key, value in ref.items()}
+
+
+@pytest.mark.parametrize("margin", [0.4, "auto"])
+def test_a_campaign_flies_the_plan_that_run_certifies(cli, tmp_path, margin):
+    """With planner.clearance_margin the plan `run` flies is planned at E + margin (auto: out
+    of the safety chain); a campaign must fly that plan, not one at E."""
+    import json
+
+    import yaml
+
+    from planner import Plan
+
+    doc = yaml.safe_load(SQUARE4.read_text())
+    doc["coordination"]["initial_gamma"] = {"a": 0.004}
+    doc["planner"]["clearance_margin"] = margin
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    r = cli("plan", path, "-o", tmp_path / "run")
+    assert r.exit_code == 0, r.stderr
+    planned = Plan.from_dict(json.loads((tmp_path / "run" / "plan.json").read_text()))
+    m = load_mission(path)
+    from mission.pipeline import mission_trajectories
+
+    flown = mission_trajectories(m)
+    for a, b in zip(planned.trajectories, flown, strict=True):
+        assert a.duration == pytest.approx(b.duration)
+        assert abs(a.evaluate(0.5 * a.duration) - b.evaluate(0.5 * a.duration)).max() < 1e-6
+    result = run_sweep(m, [], 1, serial=True)
+    assert result.rows[0]["min_separation_m"] > m.clearance + 0.1  # not the plan at E
