@@ -60,6 +60,12 @@ __all__ = [
 
 SAMPLE_DT_S = 0.02
 
+DIRECTED_REASON = (
+    "network.directed: directed links are outside the paper's guarantee (Assumption 2 needs "
+    "undirected ones, L(t) symmetric), so no coordination certificate exists for this "
+    "network; `fleetsync simulate` flies it, or set network.directed: false to certify"
+)
+
 
 @dataclass(frozen=True)
 class CertifyOutcome:
@@ -621,8 +627,12 @@ def _certify_mission(
     tune: bool,
     progress: Callable[[str], None] | None,
 ) -> CertifyOutcome:
+    from mission.errors import NotCertified
     from mission.safety import declared_tracking_bound
     from verify.feasibility import alpha_gain, x_tc_norm
+
+    if m.network.directed:
+        raise NotCertified(DIRECTED_REASON)
     from verify.paper_bounds import paper_bounds_for_schedule
     from verify.sdp_full import certify_full_state
     from verify.sdp_reduced import certify_reduced

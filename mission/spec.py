@@ -752,6 +752,13 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
             yield MissionFieldError(f"coordination.leader[{k}]", f"'{name}' is listed twice")
 
     net = m.network
+    if net.directed and m.planner.clearance_margin == "auto" and not m.paths:
+        yield MissionFieldError(
+            "planner.clearance_margin",
+            "auto takes the margin from the coordination certificate, and a directed network "
+            "(network.directed) has none, being outside the paper's guarantee: give a margin "
+            "in metres, or undirected links",
+        )
     if net.type == "schedule" and not net.schedule:
         yield MissionFieldError(
             "network.schedule", "a schedule network needs at least one interval"

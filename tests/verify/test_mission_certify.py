@@ -232,3 +232,21 @@ def test_a_periodic_schedule_is_certified_over_its_period_not_its_last_interval(
     assert doc["qos_mu"] == pytest.approx(0.25, rel=1e-6)
     assert doc["full_valid"] and doc["full_rate_per_s"] > 0
     assert r.exit_code == 0, r.stdout + r.stderr
+
+
+def test_a_directed_network_is_not_certified_and_says_so(tmp_path, cli) -> None:
+    """Directed links are outside Assumption 2: certify says so (exit 3), never crashes, and
+    clearance_margin: auto, which needs a certificate, is refused by validate."""
+    text = TDMA.replace("periodic: true", "periodic: true\n  directed: true")
+    mission = tmp_path / "directed.yaml"
+    mission.write_text(text)
+    r = cli("certify", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    assert "internal error" not in r.stdout + r.stderr
+    assert "network.directed" in r.stderr and "Assumption 2" in r.stderr
+    mission.write_text(text.replace("clearance_margin: 0.5", "clearance_margin: auto"))
+    r = cli("validate", mission)
+    assert r.exit_code == 2 and "planner.clearance_margin" in r.stderr, r.stderr
+    mission.write_text(text)
+    r = cli("simulate", mission, "-o", tmp_path / "sim")  # flown outside the guarantee
+    assert r.exit_code in (0, 3) and (tmp_path / "sim" / "metrics.json").exists(), r.stderr
