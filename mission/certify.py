@@ -325,13 +325,14 @@ def _restore_text(
 
 
 def verdict(
-    table: Sequence[dict[str, Any]], rho: float | None, clearance_m: float
+    table: Sequence[dict[str, Any]], rho: float | None, clearance_m: float, delay_s: float = 0.0
 ) -> tuple[bool, list[str]]:
     """Whether the mission is certified (Theorem 1 and Remark 6), and if not, why.
 
     Certified: some valid certificate that covers the network that is flown (``covers_flown``:
     every certificate for a network that does not depend on positions; for a range network
-    only the "flown network" row) meets (21) for the mission's ||x_TC(0)|| and rho (so
+    only the "flown network" row; none when messages arrive ``delay_s`` > 0 late, which is
+    outside the paper's guarantee) meets (21) for the mission's ||x_TC(0)|| and rho (so
     (6)-(7) hold for all t) and guarantees a separation of at least E (``clearance_m``) for
     the flown fleet. Without a path-following bound rho neither can be decided. Every reason
     that applies is listed.
@@ -361,7 +362,13 @@ def verdict(
                 f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: plan with "
                 "planner.clearance_margin: auto (or a margin in metres) to keep E in flight"
             )
-    if not covering and rho is not None:
+    if delay_s > 0:
+        why.append(
+            f"the certificates cover the network without its delay, and the flown one delivers "
+            f"every message {delay_s:g} s late (network.delay_s), which is outside the paper's "
+            "guarantee: set delay_s: 0 to certify, or fly it with `fleetsync simulate`"
+        )
+    elif not covering and rho is not None:
         flown = [r for r in table if r["source"] == "flown network"]
         why.append(
             "the certificates cover the planned network only, not the range network that is "
@@ -710,8 +717,10 @@ def _certify_mission(
     )  # fmt: skip
     ctx = _RowContext(limits, c.a, c.b, lap_norm, g_alpha, x0, rho, spread_s, n, v_dmax,
                       planned_separation_m)  # fmt: skip
-    # A range network links the flown positions: only the family row covers what is flown.
-    position_free = m.network.type != "range"
+    # A range network links the flown positions: only the family row covers what is flown;
+    # a delayed network's flown messages are late, which no row covers (outside Theorem 1).
+    delayed = m.network.delay_s > 0
+    position_free = m.network.type != "range" and not delayed
     for name, valid, rate, k1, k2, reason, covers in sources:
         prefix = {"paper": "paper_", "SDP (28)": "sdp28_", "SDP full": "full_"}[name]
         table.append(_certificate_row(ctx, doc, name, prefix, bool(valid), rate, k1, k2,
@@ -723,11 +732,13 @@ def _certify_mission(
         doc.update(family.to_dict())
         table.append(_certificate_row(ctx, doc, "flown network", "flown_", family.valid,
                                       family.rate, family.kappa1, family.kappa2, family.reason,
-                                      family.covers, covers_flown=True))  # fmt: skip
+                                      family.covers, covers_flown=not delayed))  # fmt: skip
     if m.network.type == "lossy":
         doc.update(_lossy_draws(m, trajectories, ctx))
     doc["table"] = table
-    doc["certified"], doc["not_certified_because"] = verdict(table, rho, m.clearance)
+    doc["certified"], doc["not_certified_because"] = verdict(
+        table, rho, m.clearance, delay_s=m.network.delay_s
+    )
 
     if tune:
         from verify.tuning import tune_gains

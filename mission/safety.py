@@ -324,10 +324,16 @@ def close_chain(
             break
         if best is None:
             flown = [r for r in cert.table if r["source"] == "flown network"]
-            if any(r["valid"] for r in cert.table) and flown:
+            delayed = m.network.delay_s > 0
+            if any(r["valid"] for r in cert.table) and (flown or delayed):
+                gap = (
+                    f"messages arrive {m.network.delay_s:g} s late, outside the paper's guarantee"
+                    if delayed
+                    else flown[0]["reason"]
+                )
                 reason = (
-                    "no coordination certificate covers the range network that is flown "
-                    f"({flown[0]['reason']}), so no separation is guaranteed"
+                    f"no coordination certificate covers the network that is flown ({gap}), "
+                    "so no separation is guaranteed"
                 )
             else:
                 reason = "no coordination certificate is valid, so no separation is guaranteed"

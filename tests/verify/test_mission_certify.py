@@ -250,3 +250,16 @@ def test_a_directed_network_is_not_certified_and_says_so(tmp_path, cli) -> None:
     mission.write_text(text)
     r = cli("simulate", mission, "-o", tmp_path / "sim")  # flown outside the guarantee
     assert r.exit_code in (0, 3) and (tmp_path / "sim" / "metrics.json").exists(), r.stderr
+
+
+def test_a_delayed_network_is_not_certified_as_if_it_had_no_delay(tmp_path, cli) -> None:
+    """The rows certify the undelayed network; the flown one is late (outside the paper's
+    guarantee), so the same mission that is certified without delay is not with it."""
+    mission = tmp_path / "tdma.yaml"
+    mission.write_text(TDMA.replace("periodic: true", "periodic: true\n  delay_s: 0.05"))
+    r = cli("certify", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
+    assert doc["full_valid"] and not doc["certified"]
+    assert not any(row["covers_flown"] for row in doc["table"])
+    assert "network.delay_s" in r.stderr and "0.05 s late" in r.stderr
