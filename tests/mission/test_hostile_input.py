@@ -62,7 +62,9 @@ def _check(cli, tmp_path: Path, payload: bytes, command: str = "validate"):
     )
     r = cli(*args)
     assert "Traceback" not in r.stderr + r.stdout
-    if r.exit_code != 0:
+    if r.exit_code == 3:  # a valid file the planner's necessary conditions refuse
+        assert "infeasible" in r.stderr, r.stderr
+    elif r.exit_code != 0:
         assert r.exit_code == 2, r.stderr
         assert "m.yaml" in r.stderr
 
