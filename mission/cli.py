@@ -265,16 +265,22 @@ def sweep(
 
 @app.command()
 def paper(
-    mission: Annotated[Path, typer.Argument(help="The swap8 mission.")] = Path(
-        "examples/swap8.yaml"
-    ),
+    mission: Annotated[
+        Path | None,
+        typer.Argument(
+            help="The swap8 mission (default: the copy of examples/swap8.yaml installed with "
+            "fleetsync).",
+            show_default=False,
+        ),
+    ] = None,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("runs/paper"),
     force: ForceOpt = False,
 ) -> None:
     """Reproduce the paper's Section V (V-A, V-B, V-C and the alpha ablation) with figures."""
     from mission.commands import command_paper
+    from mission.paper import SWAP8_MISSION
 
-    command_paper(mission, out, force, console)
+    command_paper(mission or SWAP8_MISSION, out, force, console)
 
 
 def main() -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,11 @@ from mission.pipeline import PlanOutcome, plan_mission
 from mission.simulate import SimulationOutcome, simulate_mission
 from mission.spec import Mission
 
-__all__ = ["PAPER", "SectionV", "comparison_rows", "reproduce_section_v"]
+__all__ = ["PAPER", "SWAP8_MISSION", "SectionV", "comparison_rows", "reproduce_section_v"]
+
+SWAP8_MISSION = Path(__file__).with_name("data") / "swap8.yaml"
+"""Section V's mission, installed with the package (a copy of ``examples/swap8.yaml``, kept
+equal by the tests), so that ``fleetsync paper`` runs from any folder."""
 
 #: What the paper reports (Section V), with the text it comes from.
 PAPER = {

@@ -24,7 +24,8 @@ apart (in turn by heading, as far as the geofence allows), and each level's vehi
 roundabout of m / L sides, so the detour shrinks with the number of levels: on
 circle-antipodal32 in 3-D, four levels took the plan from 201 IPOPT iterations in 15 lazy
 rounds to 44 in 3 (57.5 s to 14.5 s of CPU). Obstacles on a path
-add a bump away from them.
+add a bump around them: sideways, over or under, whichever the geofence allows with the
+smallest push (a wall across the room is crossed over its top).
 
 In the plane (z pinned) a single roundabout of m vehicles needs a radius of about
 :math:`m E / (2\pi)`: 11.2 m for 64 vehicles, where the planned fleet passes on two
@@ -298,21 +299,58 @@ def _bent(
         if lift[i] != 0.0:
             # off the common plane too: a planar roundabout is a saddle when z is free
             points[i, :, 2] += lift[i] * e * bump
-        for ob in p.obstacles:
-            path = bz.evaluate(points[i], taus)
-            dist = np.asarray(ob.signed_distance(path))
-            q = int(np.argmin(dist))
-            need = p.obstacle_clearance + 0.5 * e - float(dist[q])
-            shape = 4.0 * taus[q] * (1.0 - taus[q])
-            if need <= 0.0 or shape < 0.2:  # clear, or at an end point (the pre-check's case)
-                continue
-            side = float((ob.center - path[q]) @ u)
-            away = -1.0 if side > 0.0 else 1.0
-            points[i] += away * 1.2 * need / shape * bump[:, None] * u[None, :]
+        points[i] = _around_obstacles(p, points[i], u, bump, taus)
     _apply_boundary(p, points, t_final)
     if p.geofence is not None:
         lo, hi = p.geofence
         points[:, 1:-1] = np.clip(points[:, 1:-1], lo, hi)
+    return points
+
+
+def _around_obstacles(
+    p: PlanningProblem, points: FloatArray, lateral: FloatArray, bump: FloatArray, taus: FloatArray
+) -> FloatArray:
+    """One vehicle's control points (N+1, 3) bent off every obstacle its path crosses.
+
+    For each obstacle the path comes closer to than the obstacle clearance plus E/2, the
+    bump is pushed sideways (either side of ``lateral``) or over or under the obstacle, in
+    whichever of these directions the geofence leaves free (not on a pinned axis) clears it
+    with the smallest push (grown by 30 % until the sampled path clears the obstacle inside
+    the geofence): a wall across the whole room is crossed over the top, a pillar around its
+    side. When no direction clears it, the lateral push away from its centre is kept.
+    """
+    e = p.clearance
+    need_clear = p.obstacle_clearance + 0.5 * e
+    lo, hi = p.geofence if p.geofence is not None else (np.full(3, -np.inf), np.full(3, np.inf))
+    free = hi - lo > 1e-9
+    up = np.array([0.0, 0.0, 1.0])
+    directions = [d for d in (lateral, -lateral, up, -up) if not np.any(np.abs(d[~free]) > 1e-12)]
+    for ob in p.obstacles:
+        path = bz.evaluate(points, taus)
+        dist = np.asarray(ob.signed_distance(path))
+        q = int(np.argmin(dist))
+        need = need_clear - float(dist[q])
+        shape = 4.0 * taus[q] * (1.0 - taus[q])
+        if need <= 0.0 or shape < 0.2:  # clear, or at an end point (the pre-check's case)
+            continue
+        best: tuple[float, FloatArray] | None = None
+        for direction in directions:
+            push = need / shape
+            for _ in range(16):
+                moved = points + push * bump[:, None] * direction[None, :]
+                sampled = bz.evaluate(moved, taus)
+                inside = bool(np.all((sampled >= lo - 1e-9) & (sampled <= hi + 1e-9)))
+                if inside and float(np.min(ob.signed_distance(sampled))) >= need_clear:
+                    if best is None or push < best[0]:
+                        best = (push, moved)
+                    break
+                push *= 1.3
+        if best is None:
+            side = float((ob.center - path[q]) @ lateral)
+            away = -1.0 if side > 0.0 else 1.0
+            points = points + away * 1.2 * need / shape * bump[:, None] * lateral[None, :]
+        else:
+            points = best[1]
     return points
 
 

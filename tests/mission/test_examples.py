@@ -121,3 +121,10 @@ def test_every_command_runs_on_the_example(cli, tmp_path, example):
         out = tmp_path / f"export-{fmt}"
         _ok(cli("export", run_dir, "--format", fmt, "-o", out), f"export --format {fmt}")
         _written(out, [f"{name}.csv" for name in names], f"export --format {fmt}")
+
+
+def test_the_installed_paper_mission_is_examples_swap8():
+    """`fleetsync paper` without an argument reads the copy installed with the package."""
+    from mission.paper import SWAP8_MISSION
+
+    assert SWAP8_MISSION.read_bytes() == (EXAMPLES / "swap8.yaml").read_bytes()

@@ -151,11 +151,11 @@ def test_example_is_the_benchmarked_swap8(swap8):
         np.testing.assert_array_equal(a, b)
 
 
-def test_paper_command_writes_section_v_beside_the_paper(tmp_path, cli):
-    from tests.conftest import EXAMPLES
-
+def test_paper_command_writes_section_v_beside_the_paper(tmp_path, cli, monkeypatch):
+    # from a folder of the user's: the paper's mission comes with the package
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / "paper"
-    r = cli("paper", EXAMPLES / "swap8.yaml", "-o", out)
+    r = cli("paper", "-o", out)
     assert r.exit_code == 0, r.stderr
     figures = {p.name for p in (out / "figures").iterdir()}
     assert {f"fig{k}" for k in range(3, 10)} == {name.split("_")[0] for name in figures}

@@ -58,3 +58,48 @@ def test_guess_in_3d_keeps_its_height_levels():
     assert np.unique(np.round(heights, 6)).size >= 3
     radius = np.linalg.norm(_at_middle(guess)[:, :2], axis=1)
     assert np.allclose(radius, radius[0])
+
+
+def _wall_problem(fence_top: float):
+    from planner import PlanningProblem
+    from planner.obstacles import Box
+
+    starts = np.array([[-8.0, -3.0, 2.0], [-8.0, 3.0, 2.0], [8.0, -3.0, 2.0], [8.0, 3.0, 2.0]])
+    return PlanningProblem(
+        names=("w1", "w2", "w3", "w4"),
+        starts=starts,
+        goals=starts * np.array([-1.0, -1.0, 1.0]),
+        v_min=0.0,
+        v_max=3.0,
+        a_max=3.0,
+        clearance=1.0,
+        t_final=14.0,
+        objective="energy",
+        start_velocities=np.zeros((4, 3)),
+        goal_velocities=np.zeros((4, 3)),
+        start_accelerations=np.zeros((4, 3)),
+        goal_accelerations=np.zeros((4, 3)),
+        obstacles=(Box(np.array([0.0, 0.0, 2.5]), np.array([0.5, 10.0, 2.5])),),
+        obstacle_clearance=0.5,
+        geofence=(np.array([-10.0, -10.0, 0.5]), np.array([10.0, 10.0, fence_top])),
+    )
+
+
+def test_a_wall_across_the_room_is_crossed_over_the_top():
+    """A wall as wide as the geofence leaves no way round: the guess climbs over it (the
+    lateral push alone left every path through it and IPOPT declared the mission
+    infeasible), and the plan is found and certified."""
+    from planner import plan
+    from planner.scenarios import certify_arguments
+    from verify.plan_check import certify_plan
+
+    problem = _wall_problem(8.0)
+    guess = initial_guess(problem, 14.0)
+    wall = problem.obstacles[0]
+    taus = np.linspace(0.0, 1.0, 201)
+    for points in guess:
+        assert np.min(wall.signed_distance(bz.evaluate(points, taus))) >= 0.5
+    top = max(float(bz.evaluate(p, taus)[:, 2].max()) for p in guess)
+    assert 5.5 <= top <= 8.0 + 1e-9
+    result = plan(problem)
+    assert certify_plan(list(result.trajectories), **certify_arguments(problem)).feasible
