@@ -29,16 +29,26 @@ Figures, per case:
 - ``playing_fps``: moved draws per second while the viewer's playback loop runs at 1x
   (``playing_draws_per_s``: all draws; ``playing_ticks_per_s``: rAF ticks);
 - ``playing_vs_orbit``: playing_fps / orbit_fps, what playback costs beyond drawing;
-  ``playing_vs_paused``: playing_fps / paused_fps (issue 16 asks >= 0.8 at 64 vehicles; on
-  the idle rAF rate that would need a drawn frame under about 25 ms, while with software
-  WebGL at 1280 x 800 an empty scene already costs about 60-110 ms);
+  ``playing_vs_paused``: playing_fps / paused_fps, which issue 16 asks to be at least
+  ``target_playing_vs_paused`` (0.8) at 64 vehicles; ``meets_target`` says whether it is.
+  ``playing_vs_paused_cap`` = playback_target_hz / paused_fps is the most the playback
+  loop's rate allows however fast the page draws (30 Hz over a ~50 Hz idle page: ~0.6);
+  at 0.8 of the idle rAF rate a drawn frame would have to take under about 25 ms;
 - ``frame_ms_orbit`` / ``frame_ms_playing``: median time between consecutive draws;
 - ``cpu_ms_per_draw_orbit`` / ``_playing``: CPU time of every browser process (user +
   system, from /proc) per drawn frame: what a frame costs, less hostage to the other jobs
   on a shared machine than the wall-clock rates (software WebGL runs on the CPU);
 - ``playback_hz``: scene updates per second the loop sent meanwhile (its target is
   ``playback_target_hz``);
-- ``ws_kb_per_s_paused`` / ``ws_kb_per_s_playing``: websocket bytes received by the page.
+- ``ws_kb_per_s_paused`` / ``ws_kb_per_s_playing``: websocket bytes received by the page;
+- ``canvas_px_playing``: the 3D canvas's drawing buffer while playing (Viser's adaptive pixel
+  ratio lowers it to 0.75 of the CSS size once the page draws slowly; the canvas is the window
+  less the docked panel); ``charts_shown_playing``: whether the panel's charts stayed up;
+- ``load_avg_1m``: the machine's 1-minute load average at the end of the case.
+
+With ``--floor``, a last line ``view-floor`` gives the same orbit figures for an empty Viser
+page (no scene nodes, no panel, the viewer's lights): what any drawn frame of this page costs
+under software WebGL before a single vehicle is drawn, and so the most any fleet can reach.
 
 With ``--breakdown``, a second line per size gives ``[orbit_fps, cpu_ms_per_draw]`` with all
 of the scene, with each part of it hidden in turn (what that part costs a drawn frame), and
@@ -50,13 +60,14 @@ them.
 
 Usage::
 
-    python bench/view.py [--seconds 4] [--sizes 8 64 256] [--breakdown]
+    python bench/view.py [--seconds 4] [--sizes 8 64 256] [--breakdown] [--floor]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import time
 
@@ -104,6 +115,9 @@ def ring_run(n: int, duration_s: float = 8.0, log_hz: float = 100.0) -> RunData:
     names = tuple(f"uav{i + 1}" for i in range(n))
     return RunData("bench", f"ring{n}", names, trajectories, sim, clearance_m=1.0)
 
+
+#: What issue 16 asks of playback at 64 vehicles: playing_fps / paused_fps.
+TARGET_PLAYING_VS_PAUSED = 0.8
 
 #: The page's instruments: rAF ticks, draws of the three.js scene, and draws where the fleet
 #: (every instanced mesh's instance positions) moved since the previous draw.
@@ -225,6 +239,13 @@ class _Page:
             "elapsed": elapsed,
         }
 
+    def canvas_px(self) -> list[int]:
+        """The 3D canvas's drawing buffer, [width, height] px (the largest canvas)."""
+        sizes = self.page.evaluate(
+            "() => Array.from(document.querySelectorAll('canvas'), c => [c.width, c.height])"
+        )
+        return list(max(sizes, key=lambda wh: wh[0] * wh[1], default=[0, 0]))
+
     def orbit(self, seconds: float) -> None:
         """Drag the camera in small circles for seconds (every tick redraws the scene)."""
         mouse = self.page.mouse
@@ -298,19 +319,28 @@ def measure(n: int, seconds: float, browser, with_breakdown: bool = False) -> li
         first_frame_s = time.perf_counter() - t0
         tab.page.wait_for_timeout(1500)  # let the page settle
 
-        def play(window_s: float) -> None:
-            viewer.seek(0.0)
-            viewer.loop = True
-            viewer.play()
-            time.sleep(window_s)
-            viewer.pause()
-
         viewer.start()
         paused = tab.window(seconds)
         orbit = tab.window(seconds, tab.orbit)
         r0 = viewer.frames_rendered
-        playing = tab.window(seconds, play)
+        seen: dict[str, object] = {}
+
+        def play_and_look(window_s: float) -> None:
+            def look() -> None:
+                seen["canvas_px"] = tab.canvas_px()
+                seen["charts"] = viewer.charts_shown()
+
+            viewer.seek(0.0)
+            viewer.loop = True
+            viewer.play()
+            time.sleep(0.5 * window_s)
+            look()
+            time.sleep(0.5 * window_s)
+            viewer.pause()
+
+        playing = tab.window(seconds, play_and_look)
         playback_hz = (viewer.frames_rendered - r0) / playing["elapsed"]
+        ratio = playing["moved"] / paused["ticks"] if paused["ticks"] else None
         lines = [
             {
                 "bench": "view",
@@ -328,8 +358,11 @@ def measure(n: int, seconds: float, browser, with_breakdown: bool = False) -> li
                 "playing_vs_orbit": (
                     round(playing["moved"] / orbit["draws"], 2) if orbit["draws"] else None
                 ),
-                "playing_vs_paused": (
-                    round(playing["moved"] / paused["ticks"], 2) if paused["ticks"] else None
+                "playing_vs_paused": None if ratio is None else round(ratio, 2),
+                "target_playing_vs_paused": TARGET_PLAYING_VS_PAUSED,
+                "meets_target": ratio is not None and ratio >= TARGET_PLAYING_VS_PAUSED,
+                "playing_vs_paused_cap": (
+                    round(PLAYBACK_FPS / paused["ticks"], 2) if paused["ticks"] else None
                 ),
                 "frame_ms_orbit": orbit["frame_ms"],
                 "cpu_ms_per_draw_orbit": orbit["cpu_ms_per_draw"],
@@ -339,6 +372,9 @@ def measure(n: int, seconds: float, browser, with_breakdown: bool = False) -> li
                 "playback_target_hz": PLAYBACK_FPS,
                 "ws_kb_per_s_paused": round(paused["kb_per_s"], 1),
                 "ws_kb_per_s_playing": round(playing["kb_per_s"], 1),
+                "canvas_px_playing": seen.get("canvas_px"),
+                "charts_shown_playing": seen.get("charts"),
+                "load_avg_1m": round(os.getloadavg()[0], 2),
             }
         ]
         if with_breakdown:
@@ -357,12 +393,50 @@ def measure(n: int, seconds: float, browser, with_breakdown: bool = False) -> li
         close_server(server)
 
 
+def floor(seconds: float, browser) -> dict:
+    """Orbit figures of an empty Viser page with the viewer's lights and no panel."""
+    server = open_server("127.0.0.1", 0)
+    try:
+        server.scene.configure_environment_map(None)
+        server.scene.configure_default_lights(cast_shadow=False)
+        tab = _Page(browser, server.get_port())
+        deadline = time.monotonic() + 60
+        while not server.get_clients() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        next(iter(server.get_clients().values())).get_render(64, 64, timeout=120)
+        tab.page.wait_for_timeout(1500)
+        paused = tab.window(seconds)
+        tab.window(seconds, tab.orbit)  # Viser's adaptive pixel ratio settles meanwhile
+        orbit = tab.window(seconds, tab.orbit)
+        line = {
+            "bench": "view-floor",
+            "scene": "empty Viser page, no panel",
+            "client": "chromium (software WebGL), 1280x800",
+            "paused_fps": round(paused["ticks"], 1),
+            "orbit_fps": round(orbit["draws"], 1),
+            "frame_ms_orbit": orbit["frame_ms"],
+            "cpu_ms_per_draw_orbit": orbit["cpu_ms_per_draw"],
+            "canvas_px": tab.canvas_px(),
+            "orbit_vs_paused": (
+                round(orbit["draws"] / paused["ticks"], 2) if paused["ticks"] else None
+            ),
+            "load_avg_1m": round(os.getloadavg()[0], 2),
+        }
+        tab.page.close()
+        return line
+    finally:
+        close_server(server)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=4.0, help="each measured window, s")
     parser.add_argument("--sizes", type=int, nargs="+", default=[8, 64, 256])
     parser.add_argument(
         "--breakdown", action="store_true", help="also orbit_fps with each scene part hidden"
+    )
+    parser.add_argument(
+        "--floor", action="store_true", help="also the orbit figures of an empty Viser page"
     )
     args = parser.parse_args()
     if args.seconds <= 0 or any(n < 1 for n in args.sizes):
@@ -378,6 +452,8 @@ def main() -> None:
             for n in args.sizes:
                 for line in measure(n, args.seconds, browser, args.breakdown):
                     print(json.dumps(line), flush=True)
+            if args.floor:
+                print(json.dumps(floor(args.seconds, browser)), flush=True)
         finally:
             browser.close()
 

@@ -153,6 +153,7 @@ class Charts:
             hit = (self.x <= t1) & (np.append(self.x[1:], np.inf) > t0)
             self._flag |= hit
         self._time = 0.0
+        self.folded = False
         names = list(run.names)
 
         if run.sim is not None:
@@ -202,6 +203,11 @@ class Charts:
             None if limits is None else (limits.a_max_mps2, limits.a_d_max_mps2), "a_max",
             "a_d,max",
         )  # fmt: skip
+        self._folded_note = gui.add_markdown(
+            f"*Charts are folded away while {run.n_vehicles} vehicles play (each drawn frame "
+            "of a software-rendered page pays for them); pause to see them.*",
+            visible=False,
+        )
 
     # ------------------------------------------------------------------ building
     def _per_vehicle(
@@ -279,6 +285,20 @@ class Charts:
         self.handles.append(handle)
 
     # ------------------------------------------------------------------ per frame
+    def fold(self, folded: bool) -> None:
+        """Hide the charts (a note stands in for them) or show them again.
+
+        A chart shown again is rebuilt by the page from the series it already holds, with
+        the axes (time marker) last sent: nothing is re-sent but the visibility.
+        """
+        folded = bool(folded)
+        if folded == self.folded:
+            return
+        self.folded = folded
+        for handle in self.handles:
+            handle.visible = not folded
+        self._folded_note.visible = folded
+
     def mark(self, t: float) -> None:
         """Move every chart's time marker to t, s (axis options only, no series data); nan
         removes it."""

@@ -8,11 +8,12 @@ clearance E of (3): a segment between them and a halo around each. Red is used f
 else. Vehicles and halos keep a minimum size on screen whatever the zoom, and labels that
 would overlap on screen are thinned out (vehicles of a close pair first).
 
-The panel has play/pause, step, start/end and loop controls (keys: space, arrows, Home/End),
+The panel, docked at the right edge beside the 3D canvas, has play/pause, step, start/end and
+loop controls (keys: space, arrows, Home/End),
 a time slider with the flagged intervals (separation below E, failures of the flight
 verdict) marked under it, a "closest approach" control, a readout naming the closest pair,
 the flight verdict, camera views (fit, top, side, follow a vehicle), layer toggles and the
-charts of :mod:`web.charts`.
+charts of :mod:`web.charts` (folded away while a fleet above CHARTS_PLAYING_MAX plays).
 
 A viewer draws either one scene that every tab shares (a browser that reconnects is sent the
 current scene) or, as ``serve`` does, a scene, panel and timeline per tab
@@ -87,8 +88,16 @@ MIN_ARM_PX = 7.0
 MIN_HALO_PX = 12.0
 #: Labels closer than this on screen are thinned out, px.
 LABEL_SPACING_PX = 46.0
-#: Width of Viser's control panel ("large"), px: the camera frames the fleet beside it.
+#: Width of Viser's control panel ("large"), px. The panel is docked to the right edge, so
+#: the 3D canvas is the window less this width: a software-rendered page draws and reads
+#: back 30 % fewer pixels per frame at 1280 px, and composites no panel over the canvas.
 PANEL_PX = 24 * 16
+#: Above this fleet size the charts are folded away while playing and shown again, marked at
+#: the paused time, when playback pauses. A software-rendered page pays about a fifth of
+#: every drawn frame for six charts in the panel (64 vehicles: about 120-150 CPU ms per
+#: drawn frame with them, 90-125 without); a small fleet's page draws fast enough to keep
+#: them and their moving time marker.
+CHARTS_PLAYING_MAX = 16
 #: Pairs named in the readout at most.
 READOUT_PAIRS = 4
 
@@ -99,7 +108,7 @@ _CLOSE_RGB = (224, 20, 20)
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 _HIDDEN_SCALE = 1e-6  # a batched instance that is not shown
 _DEFAULT_FOV = np.deg2rad(75.0)  # Viser's initial vertical field of view (three.js default)
-_ASSUMED_VIEW = (1280.0, 800.0)  # image size assumed before a client reports its own
+_ASSUMED_WINDOW = (1280.0, 800.0)  # window size assumed before a client reports its canvas
 
 
 def _hex(rgb: Any) -> str:
@@ -282,6 +291,11 @@ class MissionViewer:
     def current_frame(self) -> timeline.Frame:
         return self._frame
 
+    def charts_shown(self) -> bool:
+        """Whether the panel shows its charts now (CHARTS_PLAYING_MAX folds them away while a
+        big fleet plays)."""
+        return self.gui is not None and not self.gui.plots.folded
+
     def labels_shown(self) -> list[str]:
         """Names whose labels are visible now."""
         return [self.run.names[i] for i, lab in enumerate(self._labels) if lab.visible]
@@ -304,6 +318,8 @@ class MissionViewer:
             if self.gui is not None:
                 self.gui.show_playing(True)
             self._update_plots(force=True)  # the charts' marker is the page's while playing
+            if self.gui is not None and self.run.n_vehicles > CHARTS_PLAYING_MAX:
+                self.gui.plots.fold(True)
 
     def pause(self) -> None:
         with self._lock:
@@ -312,7 +328,9 @@ class MissionViewer:
                 self.gui.show_playing(False)
             if was_playing and self.run.n_vehicles > LABELS_PLAYING_MAX:
                 self._render(self._time)  # every label again (LABELS_PLAYING_MAX)
-            self._update_plots(force=True)
+            self._update_plots(force=True)  # marked at the paused time before they unfold
+            if self.gui is not None:
+                self.gui.plots.fold(False)
 
     def step(self, count: int = 1) -> None:
         """Pause and move count samples of the timeline forward (negative: back)."""
@@ -415,11 +433,11 @@ class MissionViewer:
         for c in clients:
             width, height = c.camera.image_width or 0, c.camera.image_height or 0
             if width < 2 or height < 2:
-                width, height = int(_ASSUMED_VIEW[0]), int(_ASSUMED_VIEW[1])
+                width, height = (int(v) for v in self._assumed_canvas())
+            # the canvas a tab reports is beside the docked panel: all of it is free
             pose = camera.frame_sphere(
                 self._center, self._radius, camera.VIEWS[view],
                 fov_rad=float(c.camera.fov or _DEFAULT_FOV), width_px=width, height_px=height,
-                panel_px=PANEL_PX if self._panel_shown else 0.0,
             )  # fmt: skip
             with c.atomic():
                 c.camera.up_direction = (0.0, 0.0, 1.0)
@@ -641,9 +659,14 @@ class MissionViewer:
     def _initial_pose(self, center: NDArray[np.float64], radius: float) -> camera.CameraPose:
         return camera.frame_sphere(
             center, radius, camera.VIEWS["fit"], fov_rad=float(_DEFAULT_FOV),
-            width_px=_ASSUMED_VIEW[0], height_px=_ASSUMED_VIEW[1],
-            panel_px=PANEL_PX if self._panel_shown else 0.0,
+            width_px=self._assumed_canvas()[0], height_px=self._assumed_canvas()[1],
         )  # fmt: skip
+
+    def _assumed_canvas(self) -> tuple[float, float]:
+        """The 3D canvas assumed before a tab reports its own: the window less the docked
+        panel, px."""
+        width, height = _ASSUMED_WINDOW
+        return (width - PANEL_PX if self._panel_shown else width, height)
 
     def _initial_meters_per_px(self, center: NDArray[np.float64], radius: float) -> float:
         """Metres per pixel at the fleet for the initial framing (before a tab reports)."""
@@ -651,7 +674,7 @@ class MissionViewer:
         return camera.meters_per_pixel(
             float(np.linalg.norm(np.asarray(pose.position) - center)),
             float(_DEFAULT_FOV),
-            _ASSUMED_VIEW[1],
+            self._assumed_canvas()[1],
         )
 
     def _pale(self, i: int) -> NDArray[np.uint8]:
@@ -898,6 +921,9 @@ class _Panel:
         run = viewer.run
         gui = viewer._api.gui
         gui.configure_theme(control_width="large")
+        # docked, not floating over the canvas: the canvas has fewer pixels to draw and
+        # nothing to composite over it on every frame (PANEL_PX)
+        gui.main_panel.dock_right()
         gui.set_panel_label(run.mission_name)
         gui.add_html(
             pagescript.live_page_html(f"{run.mission_name} - fleetsync view", run.duration_s)

@@ -73,8 +73,11 @@ def test_the_links_toggle_hides_the_links(live):
     viewer.seek(1.0)
     assert viewer._links.visible and len(viewer.current_frame().links) > 0
     page.get_by_role("checkbox", name="links").click()
-    wait_until(lambda: not viewer.layer_visible("links"), what="the links toggle")
-    assert not viewer._links.visible
+    # the checkbox's callback runs on Viser's thread: the layer flag flips before the render
+    wait_until(
+        lambda: not viewer.layer_visible("links") and not viewer._links.visible,
+        what="the links toggle to hide the links",
+    )
     page.get_by_role("checkbox", name="links").click()
     wait_until(lambda: viewer._links.visible, what="the links to come back")
 
@@ -196,6 +199,58 @@ def test_links_default_off_at_64_vehicles_in_the_page(browser):
         assert not viewer._links.visible
     finally:
         page.close()
+        close_server(server)
+
+
+def test_the_panel_is_docked_beside_the_canvas_not_over_it(live):
+    """The 3D canvas ends where the panel begins (a software-rendered page then draws fewer
+    pixels and composites no panel over the scene), and the fleet is framed inside it."""
+    server, viewer, page = live
+    canvas = page.evaluate(
+        "() => { let best = null; for (const c of document.querySelectorAll('canvas')) {"
+        " const r = c.getBoundingClientRect();"
+        " if (!best || r.width * r.height > best.width * best.height) best = r; }"
+        " return {left: best.left, right: best.right, width: best.width}; }"
+    )
+    play = page.get_by_role("button", name="Play").bounding_box()
+    assert play is not None
+    assert canvas["right"] <= play["x"] + 1  # beside the panel
+    assert canvas["width"] < 1280 - 300
+    client = next(iter(server.get_clients().values()))
+    wait_until(lambda: client.camera.image_width > 1, what="the tab's camera")
+    viewer.set_view("fit", client)
+    viewer.seek(1.0)
+    page.wait_for_timeout(500)
+    shot = page.locator("canvas").nth(1).screenshot()
+    assert non_blank_fraction(shot) > 0.02
+
+
+def test_a_big_fleet_folds_its_charts_while_playing_in_the_page(browser):
+    """Above CHARTS_PLAYING_MAX vehicles the page holds no chart while playing and rebuilds
+    all of them, marked at the paused time, when playback pauses."""
+    from bench.view import ring_run
+
+    server = open_server("127.0.0.1", 0)
+    viewer = build_scene(server, ring_run(64))
+    viewer.start()
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    charts = "() => document.querySelectorAll('.uplot').length"
+    try:
+        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        wait_until(server.get_clients, what="the page's websocket")
+        count = len(viewer.gui.plots.handles)
+        wait_until(lambda: page.evaluate(charts) == count, what="every chart in the page")
+        page.get_by_role("button", name="Play").click()
+        wait_until(lambda: viewer.playing, what="playback")
+        wait_until(lambda: page.evaluate(charts) == 0, what="the charts to fold")
+        assert page.get_by_text("Charts are folded away while 64 vehicles play").is_visible()
+        page.get_by_role("button", name="Pause").click()
+        wait_until(lambda: not viewer.playing, what="pause")
+        wait_until(lambda: page.evaluate(charts) == count, what="the charts to come back")
+        assert all(h.axes[-1]["splits"] == (viewer.time,) for h in viewer.gui.plots.handles)
+    finally:
+        page.close()
+        viewer.stop()
         close_server(server)
 
 

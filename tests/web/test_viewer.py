@@ -422,3 +422,28 @@ def test_charts_drop_their_own_marker_while_playing_and_mark_where_playback_paus
     assert all(h.axes[-1]["splits"] == (viewer.time,) for h in handles)
     assert all(h.data is d for h, d in zip(handles, before, strict=True))
     assert f"t = {viewer.time:.2f} s" in viewer.gui.readout.content
+
+
+def test_a_big_fleet_folds_its_charts_while_playing_and_unfolds_them_marked_at_the_pause(server):
+    from bench.view import ring_run
+    from web.viewer import CHARTS_PLAYING_MAX
+
+    viewer = build_scene(server, ring_run(CHARTS_PLAYING_MAX + 8))
+    handles = viewer.gui.plots.handles
+    before = [h.data for h in handles]
+    assert viewer.charts_shown() and all(h.visible for h in handles)
+    viewer.play()
+    assert not viewer.charts_shown() and not any(h.visible for h in handles)
+    viewer.tick(0.6)
+    viewer.pause()
+    assert viewer.charts_shown() and all(h.visible for h in handles)
+    assert all(h.axes[-1]["splits"] == (viewer.time,) for h in handles)
+    assert all(h.data is d for h, d in zip(handles, before, strict=True))  # nothing re-sent
+
+
+def test_a_small_fleet_keeps_its_charts_while_playing(server, run_dir):
+    viewer = build_scene(server, load_run(run_dir))
+    viewer.play()
+    viewer.tick(0.3)
+    assert viewer.charts_shown() and all(h.visible for h in viewer.gui.plots.handles)
+    viewer.pause()
