@@ -55,8 +55,21 @@ of the scene, with each part of it hidden in turn (what that part costs a drawn 
 with everything hidden ("nothing": clearing, antialiasing, reading back and compositing the
 canvas, and the panel).
 
+Why 0.8 of the paused rate is out of reach under software WebGL. The paused rate is the idle
+page's rAF ticks (about 55 Hz), so 0.8 of it needs a drawn frame in under about 23 ms. Viser's
+canvas is antialiased and keeps its drawing buffer (its own ``<Canvas>`` settings; the server
+sets neither), and with software compositing every drawn frame is read back from SwiftShader:
+a trace of playback at 64 vehicles has the page's main thread waiting on the GPU process
+(``CommandBufferProxyImpl::WaitForGetOffset`` under ``GLES2::ReadPixels``) for 2.5-2.8 s of
+every 3.2 s, while that process executes the frame's GL commands. The server cannot lower the
+resolution either: Viser's adaptive pixel ratio already drops to its floor, 0.75, once the page
+draws slowly, and a fixed ratio is only a developer setting of the page (``?fixedDpr=`` in its
+URL). ``--floor`` measures what is left: an empty Viser page draws at about 0.4 of its paused
+rate (36-37 CPU ms per draw, 2 cores at load 6-7), before any vehicle, panel or chart.
+The playback loop's 30 Hz caps the ratio at about 0.55 as well.
+
 The machine is shared: figures vary by tens of percent between runs; give ``uptime`` with
-them.
+them (``load_avg_1m`` is in every line).
 
 Usage::
 
