@@ -513,7 +513,10 @@ LOSSY_DRAWS = 20
 
 
 def _lossy_draws(
-    m: Mission, trajectories: Sequence[Trajectory], ctx: _RowContext
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    ctx: _RowContext,
+    note: Callable[[str], None] = lambda text: None,
 ) -> dict[str, Any]:
     """How likely a flight's own loss realisation is certified (a lossy network's coverage).
 
@@ -533,7 +536,8 @@ def _lossy_draws(
     seeds = np.random.SeedSequence([net.seed, 1]).generate_state(LOSSY_DRAWS)
     valid = certified = 0
     rates = []
-    for seed in seeds:
+    for k, seed in enumerate(seeds):
+        note(f"loss realisation {k + 1} of {LOSSY_DRAWS} ({certified} certified so far)")
         draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
         times, adjacency = nominal_schedule(draw, trajectories)
         schedule = LaplacianSchedule.from_samples(times, adjacency, closure="terminal")
@@ -604,7 +608,7 @@ def certify_mission(
         the mission needs: the largest guaranteed separation when rho is known, else the
         largest admissible error (21); the mission's own gains are the starting point.
     progress : callable, optional
-        progress(text) while tuning.
+        progress(text): which certificate is being computed (and how far the tuning is).
     """
     from threadpoolctl import threadpool_limits
 
@@ -671,8 +675,15 @@ def _certify_mission(
     g_alpha = alpha_gain(float(max(v.limits.v_max for v in m.vehicles)), c.delta)
     lap_norm = float(max(np.linalg.norm(lap, 2) for lap in schedule.laplacians))
 
+    def note(text: str) -> None:
+        if progress is not None:
+            progress(text)
+
+    note(f"the paper's bound over {schedule.num_intervals} network interval(s)")
     paper = paper_bounds_for_schedule(schedule, c.a, c.b, window)
+    note("SDP (28), the reduced certificate")
     reduced = certify_reduced(schedule, c.a, c.b)
+    note(f"the full-state certificate ({2 * n - 1} states)")
     full = certify_full_state(schedule, c.a, c.b)
 
     doc: dict[str, Any] = {
@@ -727,6 +738,7 @@ def _certify_mission(
                                       reason, covers, covers_flown=position_free))  # fmt: skip
     _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
     if not position_free and rho is not None and full.valid:
+        note("the flown range network (every link the flown fleet can make)")
         family = _flown_family(m, trajectories, schedule, full, rho=rho, x0=x0,
                                v_dmax=v_dmax, g_alpha=g_alpha)  # fmt: skip
         doc.update(family.to_dict())
@@ -734,7 +746,7 @@ def _certify_mission(
                                       family.rate, family.kappa1, family.kappa2, family.reason,
                                       family.covers, covers_flown=not delayed))  # fmt: skip
     if m.network.type == "lossy":
-        doc.update(_lossy_draws(m, trajectories, ctx))
+        doc.update(_lossy_draws(m, trajectories, ctx, note))
     doc["table"] = table
     doc["certified"], doc["not_certified_because"] = verdict(
         table, rho, m.clearance, delay_s=m.network.delay_s

@@ -263,3 +263,25 @@ def test_a_delayed_network_is_not_certified_as_if_it_had_no_delay(tmp_path, cli)
     assert doc["full_valid"] and not doc["certified"]
     assert not any(row["covers_flown"] for row in doc["table"])
     assert "network.delay_s" in r.stderr and "0.05 s late" in r.stderr
+
+
+def test_certify_says_which_certificate_it_is_computing() -> None:
+    """A long certify stage is not a silent spinner: every phase and every loss realisation of
+    a lossy network is announced to the progress callback."""
+    from mission.certify import LOSSY_DRAWS, certify_mission
+    from mission.loader import mission_from_text
+    from mission.pipeline import plan_mission
+
+    m = mission_from_text(
+        HOP.replace(
+            "{type: all_to_all, qos_window_s: 1.0}",
+            "{type: lossy, loss_probability: 0.2, update_period_s: 0.5, qos_window_s: 1.0}",
+        )
+    )
+    outcome = plan_mission(m)
+    notes: list[str] = []
+    certify_mission(m, list(outcome.plan.trajectories), planned_separation_m=3.0, rho=0.0,
+                    rho_source="ideal", progress=notes.append)  # fmt: skip
+    assert any("full-state certificate" in n for n in notes)
+    assert any("SDP (28)" in n for n in notes)
+    assert sum("loss realisation" in n for n in notes) == LOSSY_DRAWS
