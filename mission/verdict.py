@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -474,4 +474,35 @@ def flight_verdict(
         add(_limit_check("position_error", "fleet position error", "m", tt, share,
                          share > lim * (1 + _TOL), lim, names))  # fmt: skip
     intervals.sort(key=lambda iv: (iv.t_start_s, iv.key))
+    checks = [_after_arrival(c, tt, gg, env) for c in checks]
     return FlightVerdict(tuple(checks), tuple(intervals))
+
+
+# where a failure after the path's end is the braking's, not the path-following's
+_BRAKING_KEYS = ("separation", "obstacle", "geofence", "altitude")
+
+
+def _after_arrival(
+    check: Check, t: NDArray[np.float64], gamma: NDArray[np.float64], env: FlightEnvelope
+) -> Check:
+    """A failed check whose worst case comes after every vehicle in it passed its path's end.
+
+    There the reference is no longer the certified plan but the stop after arrival
+    (:mod:`mission.braking`: a vehicle that arrives at speed brakes past its goal along its
+    arrival direction), so the advice is about the goal, not about the flight's errors.
+    """
+    if check.ok or check.key not in _BRAKING_KEYS or check.t_s is None or not check.vehicles:
+        return check
+    k = int(np.argmin(np.abs(t - check.t_s)))
+    index = {name: i for i, name in enumerate(env.names)}
+    who = [index[name] for name in check.vehicles if name in index]
+    if not who or not all(gamma[k, i] > env.t_final_s[i] for i in who):
+        return check
+    arrivals = ", ".join(f"{env.names[i]} at t* = {env.t_final_s[i]:.3g} s" for i in who)
+    head = check.message.split("; ")[0]
+    advice = (
+        f"this is after the arrival ({arrivals}), while the vehicle brakes past its goal along "
+        "its arrival direction: end at rest there (goal_velocity: [0, 0, 0]), or leave room "
+        "beyond the goal (move it, or the obstacle, the ground or the geofence)"
+    )
+    return replace(check, message=f"{head}; {advice}")

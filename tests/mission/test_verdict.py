@@ -223,3 +223,17 @@ def test_a_flight_that_breaks_e_exits_3_after_writing_every_file(tmp_path, cli, 
     assert "FAIL" in r.stdout and "flight verdict" in r.stdout
     if command == "run":
         assert "Flight verdict" in (out / "report.md").read_text()
+
+
+def test_a_failure_after_arrival_names_the_braking_not_the_following():
+    """Past t_i* the reference is the stop after arrival: a vehicle that goes below the ground
+    there is told to end at rest or leave room beyond its goal, not to track better."""
+    f = clean_flight()
+    f["x"][180:, 0, 2] = -0.5  # a, after t* = 1.5 s (T[180] = 1.8 s)
+    c = verdict(f).check("altitude")
+    assert not c.ok and "after the arrival (a at t* = 1.5 s)" in c.message
+    assert "goal_velocity: [0, 0, 0]" in c.message
+    f = clean_flight()
+    f["x"][100:110, 0, 2] = -0.5  # before its arrival: the usual advice
+    c = verdict(f).check("altitude")
+    assert not c.ok and "after the arrival" not in c.message
