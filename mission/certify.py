@@ -344,7 +344,10 @@ def verdict(
     ):
         return True, []
     if not valid:
-        return False, ["no certificate is valid for this mission's gains and network"]
+        # the full-state row is the least conservative: its reason says what fails
+        full = [r for r in table if r["source"] == "SDP full" and r.get("reason")]
+        detail = f" (SDP full: {full[0]['reason']})" if full else ""
+        return False, [f"no certificate is valid for this mission's gains and network{detail}"]
     why = []
     if rho is None:
         why.append("no path-following bound rho: give --rho (m) or following.tracking_bound_m")

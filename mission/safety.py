@@ -60,6 +60,10 @@ RHO_SOURCES: dict[str, str] = {
 }
 
 
+CHAIN_NO_CERTIFICATE = "no coordination certificate is valid, so no separation is guaranteed"
+"""Why the chain stops when no row of the certificate is valid."""
+
+
 @dataclass(frozen=True)
 class TrackingBound:
     """rho, the bound on the fleet's path-following (position) error, and where it came from.
@@ -336,7 +340,7 @@ def close_chain(
                     "so no separation is guaranteed"
                 )
             else:
-                reason = "no coordination certificate is valid, so no separation is guaranteed"
+                reason = CHAIN_NO_CERTIFICATE
             break
         guaranteed = float(best["guaranteed_separation_m"])
         rounds.append(ChainRound(margin, planned, planned - guaranteed, guaranteed))

@@ -285,3 +285,17 @@ def test_certify_says_which_certificate_it_is_computing() -> None:
     assert any("full-state certificate" in n for n in notes)
     assert any("SDP (28)" in n for n in notes)
     assert sum("loss realisation" in n for n in notes) == LOSSY_DRAWS
+
+
+def test_no_valid_certificate_says_why_once(tmp_path, cli) -> None:
+    """A schedule that ends on a disconnected graph (not periodic: held after t*) has no
+    certificate; the one error line says why (the full-state row's reason), once."""
+    mission = tmp_path / "ends-cut.yaml"
+    text = TDMA.replace("periodic: true", "periodic: false")
+    mission.write_text(text.replace("clearance_margin: 0.5", "clearance_margin: auto"))
+    r = cli("certify", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    error = r.stderr.strip().splitlines()[-1]
+    assert "no certificate is valid" in error and "(SDP full: " in error
+    assert "not exponentially stable" in error
+    assert "no coordination certificate is valid" not in error  # the chain's, implied
