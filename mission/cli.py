@@ -301,10 +301,15 @@ def main() -> None:
 
 
 def _main() -> None:
+    from rich.markup import escape
+
     try:
         app(standalone_mode=False)
     except FleetsyncError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        # the message is plain text (field paths, names, YAML): never rich markup
+        err_console.print(
+            f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
+        )
         sys.exit(exc.exit_code)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
@@ -323,7 +328,7 @@ def _main() -> None:
         if os.environ.get("FLEETSYNC_DEBUG"):
             raise
         err_console.print(
-            f"[bold red]internal error:[/] {type(exc).__name__}: {exc}\n"
+            f"[bold red]internal error:[/] {type(exc).__name__}: {escape(str(exc))}\n"
             "This is a bug in fleetsync; rerun with FLEETSYNC_DEBUG=1 for the traceback.",
             highlight=False,
         )

@@ -6,7 +6,7 @@ Each stage is a function of the mission and the earlier stages' results; the com
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,6 +18,7 @@ from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
 
 __all__ = [
     "PlanOutcome",
+    "below_ground",
     "given_trajectories",
     "mission_trajectories",
     "plan_mission",
@@ -219,7 +220,38 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
             f"mission '{m.name}': the planner's result fails its certificate: "
             + "; ".join(certificate.violations)
         )
+    below = below_ground(m, list(result.trajectories))
+    if below:
+        raise NotCertified(
+            f"mission '{m.name}': the plan goes below the ground (z = 0): {'; '.join(below)}. "
+            "Without a geofence the planner knows no floor: give one whose floor is the "
+            "ground (geofence.min with z = 0), or raise the starts and goals"
+        )
     return PlanOutcome(result, certificate, given=False)
+
+
+def below_ground(m: Mission, trajectories: Sequence[Trajectory]) -> list[str]:
+    """The vehicles whose path is not certified above the ground z = 0 (m), with where.
+
+    With a geofence the plan certificate holds every path inside it, floor included; without
+    one nothing keeps a path from diving under the others, yet the flight verdict holds the
+    flown fleet to z >= 0. The certified minimum of z on each Bezier piece (branch and bound
+    on its Bernstein coefficients, :func:`planner.bernstein.certified_minimum_batch`) must be
+    >= 0.
+    """
+    if m.geofence is not None:
+        return []
+    from planner.bernstein import certified_minimum_batch
+
+    out = []
+    for name, tr in zip(m.names, trajectories, strict=True):
+        z = np.stack([piece[:, 2] for piece in tr.control_points])
+        lower, upper, where = certified_minimum_batch(z, 1e-6)
+        k = int(np.argmin(lower))
+        if lower[k] < 0.0:
+            t = tr.breaks[k] + float(where[k]) * (tr.breaks[k + 1] - tr.breaks[k])
+            out.append(f"{name} down to z = {upper[k]:.3g} m at t = {t:.3g} s")
+    return out
 
 
 def mission_trajectories(m: Mission) -> list[Trajectory]:

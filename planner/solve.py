@@ -508,10 +508,13 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             )
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
-        if early and held:
+        if early and (held or layout.free_time):
             # a capped round at a held t* stops far from its central path: its multipliers
             # started the next round at a dual infeasibility of 1e6 and a Hessian shift of
-            # 1e5 (show25: 36 iterations instead of 20). Capped fixed-time rounds, by
+            # 1e5 (show25: 36 iterations instead of 20). With a free t* they are worse: their
+            # size scales IPOPT's dual tolerance, and the next round "converged" in 2
+            # iterations at the t* the capped round had wandered to (a 6-vehicle minimum-time
+            # mission at t* = 24.5 s instead of 2.24 s). Capped fixed-time rounds, by
             # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without)
             state.multipliers = {}
         tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early

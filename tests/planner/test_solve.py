@@ -529,3 +529,23 @@ def test_minimum_time_at_the_default_free_time_tolerance_is_within_a_percent_of_
     assert t_default <= 1.01 * t_tight
     with pytest.raises(ValueError, match="free_time_tol"):
         PlannerSettings(free_time_tol=0.0)
+
+
+def test_minimum_time_is_not_stopped_where_a_capped_round_left_t_star():
+    """A capped early round with a free t* ends mid-iteration (t* anywhere inside its
+    bounds); its multipliers must not start the next round, whose tolerance they scale: six
+    vehicles crossing at E = 1.3 m were 'optimal' at t* = 24.5 s, 11 times the minimum."""
+    starts = [[6.16, 2.22, 2.0], [9.78, -0.77, 2.0], [9.44, 3.09, 2.0], [2.27, 8.67, 1.65],
+              [3.99, -7.63, 1.14], [0.26, 7.25, 5.74]]  # fmt: skip
+    goals = [[9.54, -9.03, 2.0], [-9.48, 10.0, 5.54], [-1.97, -5.03, 3.81], [7.54, -4.96, 2.0],
+             [-6.42, 2.86, 3.36], [-8.63, 8.75, 5.72]]  # fmt: skip
+    problem = PlanningProblem(
+        names=tuple(f"v{k}" for k in range(6)), starts=starts, goals=goals, v_min=0.5,
+        v_max=10.0, a_max=5.0, clearance=1.3, t_final_bounds=(1.0, 40.0), objective="time",
+        geofence=(np.array([-15.0, -15.0, 0.0]), np.array([15.0, 15.0, 10.0])),
+        obstacles=(Sphere(np.array([-1.9, -1.9, 2.0]), 0.8),), obstacle_clearance=0.5,
+    )  # fmt: skip
+    result = plan(problem)
+    t_star = result.trajectories[0].duration
+    assert t_star < 3.0, t_star  # the straight lines alone need 2.2 s at v_d,max
+    assert _certify(problem, result).feasible
