@@ -1,0 +1,38 @@
+"""A plan below the ground is refused with what to change; error messages print verbatim."""
+
+from __future__ import annotations
+
+import numpy as np
+import yaml
+
+from mission.loader import mission_from_dict
+from mission.pipeline import below_ground
+from planner.trajectory import bezier_trajectory
+
+MISSION = {
+    "vehicles": [
+        {"name": "a", "start": [0, 0, 1], "goal": [10, 0, 1]},
+        {"name": "b", "start": [0, 5, 1], "goal": [10, 5, 1]},
+    ]
+}
+
+
+def test_a_path_under_the_ground_is_found_on_the_polynomial_not_at_samples():
+    m = mission_from_dict(MISSION)
+    level = bezier_trajectory(np.array([[0, 5, 1], [5, 5, 1], [10, 5, 1.0]]), 4.0)
+    # dips to z = 1 - 2 * 1.05 * 0.5 = -0.05 m at mid-flight only (quadratic Bezier)
+    dipping = bezier_trajectory(np.array([[0, 0, 1], [5, 0, -1.1], [10, 0, 1.0]]), 4.0)
+    (message,) = below_ground(m, [dipping, level])
+    assert message.startswith("a down to z = -0.05 m at t = 2 s")
+    assert below_ground(m, [level, level]) == []
+    fenced = mission_from_dict(MISSION | {"geofence": {"min": [-1, -1, -5], "max": [11, 6, 5]}})
+    assert below_ground(fenced, [dipping, level]) == []  # the fence's floor is certified
+
+
+def test_error_messages_are_printed_as_they_are(cli, tmp_path):
+    """Messages hold field paths, names and YAML: '[x, y]' must not be read as rich markup."""
+    d = MISSION | {"coordination": {"initial_gamma": {"[x, y]": 1.0}}}
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(d))
+    r = cli("validate", path)
+    assert r.exit_code == 2 and "unknown vehicle '[x, y]'" in r.stderr, r.stderr
