@@ -17,6 +17,7 @@ from mission.spec import BezierPath, CirclePath, Mission
 from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
 
 __all__ = [
+    "BelowGround",
     "PlanOutcome",
     "below_ground",
     "given_trajectories",
@@ -223,35 +224,71 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
     below = below_ground(m, list(result.trajectories))
     if below:
         raise NotCertified(
-            f"mission '{m.name}': the plan goes below the ground (z = 0): {'; '.join(below)}. "
-            "Without a geofence the planner knows no floor: give one whose floor is the "
-            "ground (geofence.min with z = 0), or raise the starts and goals"
+            f"mission '{m.name}': the plan goes below the ground: {'; '.join(map(str, below))}"
+            + (
+                ". Without a geofence the planner knows no floor: give one whose floor is the "
+                "ground (geofence.min with z = 0), or raise the starts and goals"
+                if any(not b.after_arrival for b in below)
+                else ""
+            )
         )
     return PlanOutcome(result, certificate, given=False)
 
 
-def below_ground(m: Mission, trajectories: Sequence[Trajectory]) -> list[str]:
-    """The vehicles whose path is not certified above the ground z = 0 (m), with where.
+def below_ground(m: Mission, trajectories: Sequence[Trajectory]) -> list[BelowGround]:
+    """The vehicles whose reference is not certified above the ground (m), with where.
 
-    With a geofence the plan certificate holds every path inside it, floor included; without
-    one nothing keeps a path from diving under the others, yet the flight verdict holds the
-    flown fleet to z >= 0. The certified minimum of z on each Bezier piece (branch and bound
-    on its Bernstein coefficients, :func:`planner.bernstein.certified_minimum_batch`) must be
-    >= 0.
+    The ground is the flight verdict's: z = 0, or the geofence floor if it is below 0. With a
+    geofence the plan certificate holds every path inside it; without one nothing keeps a
+    path from diving under the others. After its arrival a vehicle that arrives at speed
+    brakes past its goal along its arrival direction (:mod:`mission.braking`), which a fast
+    descent at arrival takes under the ground whatever the fence. The certified minimum of z
+    on each Bezier piece of the path (without a geofence) and of the stop (always), by branch
+    and bound on the Bernstein coefficients
+    (:func:`planner.bernstein.certified_minimum_batch`), must be at least the ground.
     """
-    if m.geofence is not None:
-        return []
+    from mission.braking import with_braking
     from planner.bernstein import certified_minimum_batch
 
+    ground = 0.0 if m.geofence is None else min(0.0, float(m.geofence.min[2]))
     out = []
-    for name, tr in zip(m.names, trajectories, strict=True):
-        z = np.stack([piece[:, 2] for piece in tr.control_points])
-        lower, upper, where = certified_minimum_batch(z, 1e-6)
-        k = int(np.argmin(lower))
-        if lower[k] < 0.0:
-            t = tr.breaks[k] + float(where[k]) * (tr.breaks[k + 1] - tr.breaks[k])
-            out.append(f"{name} down to z = {upper[k]:.3g} m at t = {t:.3g} s")
+    for v, tr in zip(m.vehicles, trajectories, strict=True):
+        braked = with_braking(tr, v.planning_limits.a_max)
+        first = 0 if m.geofence is None else tr.n_pieces  # the stop only, inside a fence
+        pieces = range(first, braked.n_pieces)
+        if not pieces:
+            continue
+        z = np.stack([braked.control_points[k][:, 2] for k in pieces])
+        lower, upper, where = certified_minimum_batch(z - ground, 1e-6)
+        j = int(np.argmin(lower))
+        if lower[j] < 0.0:
+            k = pieces[j]
+            t = braked.breaks[k] + float(where[j]) * (braked.breaks[k + 1] - braked.breaks[k])
+            out.append(
+                BelowGround(v.name, float(upper[j]) + ground, t, k >= tr.n_pieces, tr.duration)
+            )
     return out
+
+
+@dataclass(frozen=True)
+class BelowGround:
+    """A reference below the ground: the vehicle, how low (m), when (s), and whether it is
+    the stop after its arrival at ``t_final_s``."""
+
+    vehicle: str
+    z_m: float
+    t_s: float
+    after_arrival: bool
+    t_final_s: float
+
+    def __str__(self) -> str:
+        text = f"{self.vehicle} down to z = {self.z_m:.3g} m at t = {self.t_s:.3g} s"
+        if self.after_arrival:
+            text += (
+                f", braking past its goal after its arrival at t* = {self.t_final_s:.3g} s "
+                "(end at rest there, goal_velocity: [0, 0, 0], or raise the goal)"
+            )
+        return text
 
 
 def mission_trajectories(m: Mission) -> list[Trajectory]:

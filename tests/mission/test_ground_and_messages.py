@@ -22,11 +22,23 @@ def test_a_path_under_the_ground_is_found_on_the_polynomial_not_at_samples():
     level = bezier_trajectory(np.array([[0, 5, 1], [5, 5, 1], [10, 5, 1.0]]), 4.0)
     # dips to z = 1 - 2 * 1.05 * 0.5 = -0.05 m at mid-flight only (quadratic Bezier)
     dipping = bezier_trajectory(np.array([[0, 0, 1], [5, 0, -1.1], [10, 0, 1.0]]), 4.0)
-    (message,) = below_ground(m, [dipping, level])
-    assert message.startswith("a down to z = -0.05 m at t = 2 s")
+    (below,) = below_ground(m, [dipping, level])
+    assert str(below).startswith("a down to z = -0.05 m at t = 2 s") and not below.after_arrival
     assert below_ground(m, [level, level]) == []
     fenced = mission_from_dict(MISSION | {"geofence": {"min": [-1, -1, -5], "max": [11, 6, 5]}})
     assert below_ground(fenced, [dipping, level]) == []  # the fence's floor is certified
+
+
+def test_the_stop_after_a_fast_descending_arrival_is_held_to_the_ground_too():
+    """A vehicle that arrives 0.5 m above the ground descending at 2.2 m/s brakes past its
+    goal along its arrival direction: under the ground, fence or no fence."""
+    descent = bezier_trajectory(np.array([[0, 0, 5.0], [10, 0, 0.5]]), 5.0)
+    level = bezier_trajectory(np.array([[0, 5, 1], [10, 5, 1.0]]), 5.0)
+    fenced = mission_from_dict(MISSION | {"geofence": {"min": [-1, -1, 0], "max": [30, 6, 6]}})
+    for m in (mission_from_dict(MISSION), fenced):
+        (below,) = below_ground(m, [descent, level])
+        assert below.after_arrival and below.vehicle == "a" and below.z_m < 0.0
+        assert below.t_s > 5.0 and "goal_velocity: [0, 0, 0]" in str(below)
 
 
 def test_error_messages_are_printed_as_they_are(cli, tmp_path):
