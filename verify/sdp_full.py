@@ -63,6 +63,12 @@ _WEIGHTS = (0.1, 1.0, 10.0)  # ratio of the y- to the xi-part of the dissipation
 _GAIN_WEIGHTS = (0.1, 1.0, 10.0, 100.0)
 _GAIN_FRACTIONS = (0.25, 0.4, 0.55, 0.7, 0.85)
 
+STABILITY_FLOOR_PER_S = 1e-9
+"""Floquet rates at or below this (1/s) are taken as 0: not exponentially stable. A
+disconnected terminal graph has a zero eigenvalue that rounding returns as +-1e-16, which
+otherwise passed as a positive rate and sent the search after a certificate that cannot
+exist (its failure then blamed kappa1_max)."""
+
 SDP_MAX_SIZE = 30.0
 """Largest :func:`verify.sdp.sdp_size` the "auto" engine solves as an SDP (about 30 chained
 14 x 14 cones, a fraction of a second with Clarabel on a laptop core); larger blocks get the
@@ -810,7 +816,12 @@ def certify_full_state(
         max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size, with_gain=with_gain,
         time_budget_s=time_budget_s,
     )  # fmt: skip
-    if rate is not None or not envelope or form != "sampled" or not cert.floquet_rate > 0.0:
+    if (
+        rate is not None
+        or not envelope
+        or form != "sampled"
+        or not cert.floquet_rate > STABILITY_FLOOR_PER_S
+    ):
         return cert
     top = cert.floquet_rate * (1.0 - 1e-6)
 
@@ -863,7 +874,7 @@ def _certify_once(
     n = schedule.n
     setup = _setup(schedule, a, b, form, engine, subdivisions, sdp_knots, sdp_max_size)
     floquet = setup.floquet
-    if not floquet > 0.0:
+    if not floquet > STABILITY_FLOOR_PER_S:
         return _invalid(
             "the schedule is not exponentially stable (Floquet rate <= 0): the network is not "
             "connected in the integral sense (PE fails) or a terminal Laplacian is disconnected",

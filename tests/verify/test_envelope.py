@@ -63,3 +63,18 @@ def test_a_cap_no_certificate_meets_is_rescued_uncapped_and_says_so() -> None:
     rescued = certify_full_state(schedule, a, b, kappa1_max=1.0001)
     assert rescued.valid and rescued.kappa1 > 1.0001
     assert any("uncapped" in note for note in rescued.notes)
+
+
+def test_a_disconnected_terminal_graph_is_reported_unstable_not_a_kappa1_failure():
+    """A network that ends split in two (a triangle and a lone vehicle, held for ever) has a
+    zero eigenvalue, which rounding returns as +3e-16 here: that is no decay rate to search
+    under, and the reason must say so rather than blame kappa1_max."""
+    from coordination.graphs import laplacian
+
+    first = np.array([[0, 0, 1, 1], [0, 0, 1, 1], [1, 1, 0, 0], [1, 1, 0, 0]], dtype=float)
+    split = np.array([[0, 1, 1, 0], [1, 0, 1, 0], [1, 1, 0, 0], [0, 0, 0, 0]], dtype=float)
+    laps = laplacian(np.stack([first, split]))
+    schedule = LaplacianSchedule(np.array([0.0, 1.0, 2.0]), laps, "terminal")
+    cert = certify_full_state(schedule, 2.725685880011981, 1.9086303741335189)
+    assert not cert.valid
+    assert "not exponentially stable" in cert.reason and "kappa1" not in cert.reason
