@@ -14,11 +14,13 @@ the time spent in import statements, wherever they ran: the CLI's, and numpy, sc
 casadi, matplotlib, numba inside the stages); the stages ``plan_s``, ``certify_s``,
 ``simulate_s`` as the CLI times them (each with the imports it does; ``simulate_s`` includes
 ``numba_s``, the loop's compilation or cache load, the wait for the background compilation of
-a cold cache, and the verdict); ``figures_s`` (every PNG written,
-after each stage); ``other_s`` (the command beyond its stages: tables, report, files);
-``startup_shutdown_s`` (interpreter start, the CLI's import and exit: the process beyond the
-command); ``cpu_s`` and ``children_cpu_s`` (CPU time of the process and of the compilation
-processes it waited for: less sensitive to a shared machine than the wall times). ``exit_code``
+a cold cache, and the verdict); ``figures_s`` (the command's time on the PNGs: handing each
+to the figure process of ``mission.figureproc`` after its stage, and waiting for that process
+at the end; or drawing them, without it); ``other_s`` (the command beyond its stages and
+figures: tables, report, files); ``startup_shutdown_s`` (interpreter start, the CLI's import
+and exit: the process beyond the command); ``cpu_s`` and ``children_cpu_s`` (CPU time of the
+process and of the processes it waited for, the figure process and a cold cache's
+compilation: less sensitive to a shared machine than the wall times). ``exit_code``
 is the command's: swap8 is the paper's scenario and its flight breaks the vehicles' limits, so
 it exits 3 after writing every file.
 
@@ -78,16 +80,21 @@ def timed_import(*args, **kwargs):
 builtins.__import__ = timed_import
 import mission.cli
 import mission.commands as commands
+from mission.figureproc import FigureProcess
 from mission.runfolder import RunFolder
 figures = [0.0]
-write_figure = RunFolder.write_figure
-def timed(self, *a, **k):
-    s = time.perf_counter()
-    try:
-        return write_figure(self, *a, **k)
-    finally:
-        figures[0] += time.perf_counter() - s
-RunFolder.write_figure = timed
+def timed(cls, method):
+    inner = getattr(cls, method)
+    def wrapper(self, *a, **k):
+        s = time.perf_counter()
+        try:
+            return inner(self, *a, **k)
+        finally:
+            figures[0] += time.perf_counter() - s
+    setattr(cls, method, wrapper)
+timed(RunFolder, "write_figure")  # a figure drawn here
+timed(RunFolder, "draw_figure")  # here, or handed to the figure process
+timed(FigureProcess, "finish")  # the wait for the figure process
 stages = {}
 Stages = commands.Stages
 class Timed(Stages):

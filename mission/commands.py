@@ -112,6 +112,12 @@ def _mission_run(
     return job
 
 
+def _computes(job: Any, stages: list[str]) -> bool:
+    """Whether a command computes (so draws the figures of) one of ``stages``, instead of
+    reusing every result of the run folder: the figure process is started only then."""
+    return not all(job.check(name).reusable for name in stages)
+
+
 def _reused(console: Console, run: RunFolder, files: str) -> None:
     console.print(f"[green]reused[/] {run.path}/{files} (its inputs did not change)")
 
@@ -213,21 +219,19 @@ def plan_document(m: Mission, outcome: Any) -> dict[str, Any]:
 
 def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
     from mission.translate import scene_arguments
-    from planner import figures as plan_figures
 
     run.write_json("plan.json", plan_document(m, outcome))
     plan = outcome.plan
-    run.write_figure("plan_paths", plan_figures.paths_figure(plan, **scene_arguments(m)))
-    run.write_figure(
+    run.draw_figure("plan_paths", "planner.figures:paths_figure", plan, **scene_arguments(m))
+    run.draw_figure(
         "plan_speed_accel",
-        plan_figures.speed_accel_figure(
-            plan,
-            v_min=[v.planning_limits.v_min for v in m.vehicles],
-            v_max=[v.planning_limits.v_max for v in m.vehicles],
-            a_max=[v.planning_limits.a_max for v in m.vehicles],
-        ),
+        "planner.figures:speed_accel_figure",
+        plan,
+        v_min=[v.planning_limits.v_min for v in m.vehicles],
+        v_max=[v.planning_limits.v_max for v in m.vehicles],
+        a_max=[v.planning_limits.a_max for v in m.vehicles],
     )
-    run.write_figure("plan_separation", plan_figures.separation_figure(plan, m.clearance))
+    run.draw_figure("plan_separation", "planner.figures:separation_figure", plan, m.clearance)
 
 
 def write_plan_checked(run: RunFolder, m: Mission, outcome: Any) -> None:
@@ -271,17 +275,18 @@ def command_plan(
     """
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, rho=rho)
-    if job.chained:
-        job.refuse_stale(["plan", "certify"])
-        planned, cert = job.plan_and_certify(
-            lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
-        )
-        show_plan(console, run, planned, m)
-        show_chain(console, cert.value.document)
-    else:
-        job.refuse_stale(["plan"])
-        planned = job.plan(lambda o: write_plan_checked(run, m, o))
-        show_plan(console, run, planned, m)
+    names = ["plan", "certify"] if job.chained else ["plan"]
+    job.refuse_stale(names)
+    with run.figures_in_background(start=_computes(job, names)):
+        if job.chained:
+            planned, cert = job.plan_and_certify(
+                lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
+            )
+            show_plan(console, run, planned, m)
+            show_chain(console, cert.value.document)
+        else:
+            planned = job.plan(lambda o: write_plan_checked(run, m, o))
+            show_plan(console, run, planned, m)
     write_mission(run, m)
     console.print(f"wrote {run.path}/plan.json and figures/")
 
@@ -289,22 +294,20 @@ def command_plan(
 # --------------------------------------------------------------------------- simulate
 def sim_figures(run: RunFolder, m: Mission, log: Any) -> None:
     from coordination.qos import mu_hat
-    from mission import figures
 
-    run.write_figure(
-        "sim_coordination",
-        figures.coordination_figure(log.t, log.gamma, log.gamma_dot, log.gamma_ddot, m.names),
-    )
-    run.write_figure(
+    run.draw_figure("sim_coordination", "mission.figures:coordination_figure",
+                    log.t, log.gamma, log.gamma_dot, log.gamma_ddot, m.names)  # fmt: skip
+    run.draw_figure(
         "sim_qos",
-        figures.qos_figure(
-            log.t, mu_hat(log.t, log.adjacency, m.network.qos_window_s), m.network.qos_window_s
-        ),
+        "mission.figures:qos_figure",
+        log.t,
+        mu_hat(log.t, log.adjacency, m.network.qos_window_s),
+        m.network.qos_window_s,
     )
-    run.write_figure("sim_x_tc", figures.x_tc_figure({m.following.type: (log.t, log.x_tc_norm)}))
-    run.write_figure(
-        "sim_separation", figures.separation_figure({"flown": (log.t, log.x)}, m.clearance)
-    )
+    run.draw_figure("sim_x_tc", "mission.figures:x_tc_figure",
+                    {m.following.type: (log.t, log.x_tc_norm)})  # fmt: skip
+    run.draw_figure("sim_separation", "mission.figures:separation_figure",
+                    {"flown": (log.t, log.x)}, m.clearance)  # fmt: skip
 
 
 def metrics_table(metrics: dict[str, Any]) -> Table:
@@ -401,16 +404,17 @@ def command_simulate(
     job.refuse_stale(job.stages_to_fly())
     if not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
-    planned = job.plan_to_fly(
-        plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
-    )
-    from mission.simulate import check_simulation
+    with run.figures_in_background(start=_computes(job, job.stages_to_fly())):
+        planned = job.plan_to_fly(
+            plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
+        )
+        from mission.simulate import check_simulation
 
-    check_simulation(m, list(planned.value.plan.trajectories))
-    show_plan(console, run, planned, m)
-    flown = job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
-    write_mission(run, m)
-    metrics = show_simulation(console, run, flown)
+        check_simulation(m, list(planned.value.plan.trajectories))
+        show_plan(console, run, planned, m)
+        flown = job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
+        write_mission(run, m)
+        metrics = show_simulation(console, run, flown)
     console.print(f"wrote {run.path}/sim.npz, metrics.json and figures/")
     raise_if_flight_fails(metrics)
 
@@ -438,14 +442,16 @@ def _view_source(target: Path, out: Path, force: bool, plan_only: bool, console:
 
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages)
-    job.refuse_stale(job.stages_to_fly()[:-1] if plan_only else job.stages_to_fly())
-    planned = job.plan_to_fly(
-        plan_writer(run, m, simulates=not plan_only), lambda c: write_certificate(run, m, c)
-    )
-    write_mission(run, m)
-    if not plan_only:
-        check_simulation(m, list(planned.value.plan.trajectories))
-        job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
+    names = job.stages_to_fly()[:-1] if plan_only else job.stages_to_fly()
+    job.refuse_stale(names)
+    with run.figures_in_background(start=_computes(job, names)):
+        planned = job.plan_to_fly(
+            plan_writer(run, m, simulates=not plan_only), lambda c: write_certificate(run, m, c)
+        )
+        write_mission(run, m)
+        if not plan_only:
+            check_simulation(m, list(planned.value.plan.trajectories))
+            job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
     return run.path
 
 
@@ -678,14 +684,9 @@ def raise_if_not_certified(doc: dict[str, Any]) -> None:
 
 
 def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
-    from mission import figures
-
     run.write_json("certificate.json", cert.document)
-    run.write_figure(
-        "certify_qos",
-        figures.qos_figure(cert.times, cert.mu_hat, m.network.qos_window_s,
-                           title="QoS along the plan (gamma = t)"),
-    )  # fmt: skip
+    run.draw_figure("certify_qos", "mission.figures:qos_figure", cert.times, cert.mu_hat,
+                    m.network.qos_window_s, title="QoS along the plan (gamma = t)")  # fmt: skip
 
 
 def command_certify(
@@ -713,9 +714,10 @@ def command_certify(
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, plan_file=plan_file, rho=rho, tune=tune)
     job.refuse_stale(["plan", "certify"])
-    planned, certified = job.plan_and_certify(
-        lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
-    )
+    with run.figures_in_background(start=_computes(job, ["plan", "certify"])):
+        planned, certified = job.plan_and_certify(
+            lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
+        )
     write_mission(run, m)
     show_plan(console, run, planned, m)
     doc = show_certificate(console, run, certified)
@@ -790,35 +792,39 @@ def command_run(
     job.refuse_stale(["plan", "certify", "simulate"])
     if not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
-    planned, certified = job.plan_and_certify(
-        plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
-    )
-    from mission.report import mission_report
-    from mission.simulate import check_simulation
+    with run.figures_in_background(start=_computes(job, ["plan", "certify", "simulate"])):
+        planned, certified = job.plan_and_certify(
+            plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
+        )
+        from mission.report import mission_report
+        from mission.simulate import check_simulation
 
-    outcome = planned.value
-    check_simulation(m, list(outcome.plan.trajectories))
-    write_mission(run, m)
-    show_plan(console, run, planned, m)
-    cert_doc = show_certificate(console, run, certified)
-    flown = job.simulate(outcome, lambda sim: write_simulation(run, m, sim))
-    metrics = show_simulation(console, run, flown)
-    report = mission_report(
-        m,
-        plan_doc=plan_document(m, outcome),
-        lengths=[tr.length() for tr in outcome.plan.trajectories],
-        certificate=cert_doc | {"notes": certificate_notes(cert_doc)},
-        metrics=metrics,
-        timings=stages.timings,
-    )
-    run.write_text("report.md", report)
+        outcome = planned.value
+        check_simulation(m, list(outcome.plan.trajectories))
+        write_mission(run, m)
+        show_plan(console, run, planned, m)
+        cert_doc = show_certificate(console, run, certified)
+        flown = job.simulate(outcome, lambda sim: write_simulation(run, m, sim))
+        metrics = show_simulation(console, run, flown)
+        report = mission_report(
+            m,
+            plan_doc=plan_document(m, outcome),
+            lengths=[tr.length() for tr in outcome.plan.trajectories],
+            certificate=cert_doc | {"notes": certificate_notes(cert_doc)},
+            metrics=metrics,
+            timings=stages.timings,
+        )
+        run.write_text("report.md", report)
     timing = ", ".join(f"{k} {v:.2f} s" for k, v in stages.timings.items())
     console.print(summary_table(outcome, cert_doc, metrics))
     console.print(f"stages: {timing}")
     console.print(f"wrote {run.path}/ (report.md, plan.json, certificate.json, sim.npz, "
                   "metrics.json, figures/)")  # fmt: skip
     reasons = []
-    for check in (lambda: raise_if_flight_fails(metrics), lambda: raise_if_not_certified(cert_doc)):
+    for check in (
+        lambda: raise_if_flight_fails(metrics),
+        lambda: raise_if_not_certified(cert_doc),
+    ):
         try:
             check()
         except NotCertified as exc:

@@ -20,6 +20,7 @@ import numpy as np
 from mission.errors import BadInput
 
 if TYPE_CHECKING:
+    from mission.figureproc import FigureProcess
     from mission.spec import Mission
 
 __all__ = ["RESULT_FILES", "SCENE_FORMAT", "RunFolder", "atomic_write", "scene_document"]
@@ -141,6 +142,7 @@ class RunFolder:
     def __init__(self, path: str | Path, *, force: bool = False) -> None:
         self.path = Path(path)
         self.force = force
+        self._figures: FigureProcess | None = None  # figures_in_background()
         if self.path.exists() and not self.path.is_dir():
             raise BadInput(f"{self.path}: exists and is not a folder")
 
@@ -203,3 +205,54 @@ class RunFolder:
             f"figures/{name}.png",
             lambda handle: figure.savefig(handle, format="png", dpi=dpi),
         )
+
+    def draw_figure(self, name: str, builder: str, *args: Any, **kwargs: Any) -> None:
+        """Write ``figures/NAME.png``, the Figure ``builder(*args, **kwargs)`` returns.
+
+        ``builder`` is ``"module:function"`` (``mission.figureproc.BUILDER_MODULES``).
+        Inside :meth:`figures_in_background` the figure is drawn in the folder's figure
+        process and is on disk when that block ends; otherwise it is drawn here, now.
+        """
+        from mission.figureproc import FigureJob, draw
+
+        job = FigureJob(self.path, name, builder, args, kwargs)
+        if self._figures is not None:
+            self._figures.submit(job)
+        else:
+            draw(job)
+
+    @contextlib.contextmanager
+    def figures_in_background(self, start: bool = True) -> Iterator[None]:
+        """Draw the figures of :meth:`draw_figure` in a second process (``mission.figureproc``)
+        while the block runs; every one is written when the block ends.
+
+        With ``start`` False (nothing to draw: every stage reused) no process is started.
+        When the block raises, the figures asked for are still written, except on an
+        interrupt (KeyboardInterrupt, SystemExit), which stops the process; a figure that
+        fails raises ``mission.figureproc.FigureError`` (an internal error) at the end, in
+        place of a FleetsyncError the block raised (whose files are then not all there).
+        """
+        from mission.errors import FleetsyncError
+        from mission.figureproc import FigureError, FigureProcess
+
+        process = FigureProcess.start() if start and self._figures is None else None
+        if process is None:
+            yield
+            return
+        self._figures = process
+        try:
+            yield
+        except Exception as exc:
+            self._figures = None
+            try:
+                process.finish()
+            except FigureError as failed:
+                if isinstance(exc, FleetsyncError):
+                    raise failed from exc
+            raise
+        except BaseException:
+            self._figures = None
+            process.abort()
+            raise
+        self._figures = None
+        process.finish()
