@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -131,10 +131,16 @@ def write_mission(run: RunFolder, m: Mission) -> None:
 
 
 # --------------------------------------------------------------------------- plan
-def plan_table(outcome: Any) -> Table:
-    """Per vehicle: length, t*, certified speed range, max acceleration, closest neighbour."""
+def plan_table(outcome: Any, lengths: Sequence[float] | None = None) -> Table:
+    """Per vehicle: length, t*, certified speed range, max acceleration, closest neighbour.
+
+    ``lengths`` are the paths' arc lengths (m) when the command has them already
+    (``Trajectory.length`` integrates each piece adaptively).
+    """
     cert = outcome.certificate
     d = cert.to_dict()
+    if lengths is None:
+        lengths = [tr.length() for tr in outcome.plan.trajectories]
     table = Table(title="certified plan", title_justify="left")
     for col in (
         "vehicle",
@@ -146,11 +152,11 @@ def plan_table(outcome: Any) -> Table:
         "separation [m]",
     ):
         table.add_column(col, justify="right" if col != "vehicle" else "left")
-    for tr, v in zip(outcome.plan.trajectories, d["vehicles"], strict=True):
+    for tr, v, length in zip(outcome.plan.trajectories, d["vehicles"], lengths, strict=True):
         sep = v["closest_separation_lower_m"]
         table.add_row(
             v["name"],
-            f"{tr.length():.2f}",
+            f"{length:.2f}",
             f"{tr.duration:.3f}",
             f"{v['speed_min_lower_mps']:.2f} - {v['speed_max_upper_mps']:.2f}",
             f"{v['accel_max_upper_mps2']:.2f}",
@@ -257,10 +263,16 @@ def plan_writer(run: RunFolder, m: Mission, *, simulates: bool) -> Callable[[Any
     return write
 
 
-def show_plan(console: Console, run: RunFolder, planned: Any, m: Mission) -> None:
+def show_plan(
+    console: Console,
+    run: RunFolder,
+    planned: Any,
+    m: Mission,
+    lengths: Sequence[float] | None = None,
+) -> None:
     if planned.reused:
         _reused(console, run, "plan.json")
-    console.print(plan_table(planned.value))
+    console.print(plan_table(planned.value, lengths))
     for line in plan_summary_lines(planned.value, m):
         console.print(line)
 
@@ -362,12 +374,30 @@ def verdict_table(verdict: dict[str, Any]) -> Table:
     return table
 
 
-def write_simulation(run: RunFolder, m: Mission, outcome: Any) -> None:
-    from mission.simulate import sim_arrays
+class SimulationWriter:
+    """Writes a flight's files: sim.npz, metrics.json and its figures, possibly early.
 
-    run.write_npz("sim.npz", **sim_arrays(m, outcome.log))
-    run.write_json("metrics.json", outcome.metrics)
-    sim_figures(run, m, outcome.log)
+    ``landed`` (``MissionRun.landed``) draws the figures of the flight that measured rho as
+    soon as it lands, in the figure process while the certificate is computed; ``write``
+    then writes sim.npz and metrics.json and does not draw that flight again.
+    """
+
+    def __init__(self, run: RunFolder, m: Mission) -> None:
+        self.run = run
+        self.m = m
+        self._drawn: Any = None
+
+    def landed(self, outcome: Any) -> None:
+        if self._drawn is not outcome:
+            sim_figures(self.run, self.m, outcome.log)
+            self._drawn = outcome
+
+    def write(self, outcome: Any) -> None:
+        from mission.simulate import sim_arrays
+
+        self.run.write_npz("sim.npz", **sim_arrays(self.m, outcome.log))
+        self.run.write_json("metrics.json", outcome.metrics)
+        self.landed(outcome)
 
 
 def show_simulation(console: Console, run: RunFolder, flown: Any) -> dict[str, Any]:
@@ -412,7 +442,7 @@ def command_simulate(
 
         check_simulation(m, list(planned.value.plan.trajectories))
         show_plan(console, run, planned, m)
-        flown = job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
+        flown = job.simulate(planned.value, SimulationWriter(run, m).write)
         write_mission(run, m)
         metrics = show_simulation(console, run, flown)
     console.print(f"wrote {run.path}/sim.npz, metrics.json and figures/")
@@ -451,7 +481,7 @@ def _view_source(target: Path, out: Path, force: bool, plan_only: bool, console:
         write_mission(run, m)
         if not plan_only:
             check_simulation(m, list(planned.value.plan.trajectories))
-            job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
+            job.simulate(planned.value, SimulationWriter(run, m).write)
     return run.path
 
 
@@ -792,6 +822,8 @@ def command_run(
     job.refuse_stale(["plan", "certify", "simulate"])
     if not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
+    flight_files = SimulationWriter(run, m)
+    job.landed = flight_files.landed  # the flight that measures rho: figures while certifying
     with run.figures_in_background(start=_computes(job, ["plan", "certify", "simulate"])):
         planned, certified = job.plan_and_certify(
             plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
@@ -802,14 +834,15 @@ def command_run(
         outcome = planned.value
         check_simulation(m, list(outcome.plan.trajectories))
         write_mission(run, m)
-        show_plan(console, run, planned, m)
+        lengths = [tr.length() for tr in outcome.plan.trajectories]  # the table's, the report's
+        show_plan(console, run, planned, m, lengths)
         cert_doc = show_certificate(console, run, certified)
-        flown = job.simulate(outcome, lambda sim: write_simulation(run, m, sim))
+        flown = job.simulate(outcome, flight_files.write)
         metrics = show_simulation(console, run, flown)
         report = mission_report(
             m,
             plan_doc=plan_document(m, outcome),
-            lengths=[tr.length() for tr in outcome.plan.trajectories],
+            lengths=lengths,
             certificate=cert_doc | {"notes": certificate_notes(cert_doc)},
             metrics=metrics,
             timings=stages.timings,

@@ -100,6 +100,7 @@ class FigureProcess:
         self._feeder = threading.Thread(target=self._feed, name="figures", daemon=True)
         self._feeder.start()
         self._closed = False
+        self._submitted = 0
 
     @classmethod
     def start(cls) -> FigureProcess | None:
@@ -131,6 +132,7 @@ class FigureProcess:
         if self._closed:
             raise RuntimeError("the figure process has finished")
         self._queue.put(pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL))
+        self._submitted += 1
 
     def finish(self, timeout_s: float = 600.0) -> list[str]:
         """Wait until every queued figure is written; returns the names written.
@@ -140,6 +142,9 @@ class FigureProcess:
         FigureError
             A figure failed, or the process died (its message and traceback's last line).
         """
+        if not self._submitted:  # a command that failed before its first figure: no wait
+            self.abort()
+            return []
         self._closed = True
         self._queue.put(None)
         self._feeder.join(timeout_s)

@@ -239,13 +239,22 @@ class RunFolder:
         if process is None:
             yield
             return
+
+        def drain() -> None:  # every figure asked for; an interrupt while waiting stops them
+            try:
+                process.finish()
+            except BaseException as exc:
+                if not isinstance(exc, FigureError):
+                    process.abort()
+                raise
+
         self._figures = process
         try:
             yield
         except Exception as exc:
             self._figures = None
             try:
-                process.finish()
+                drain()
             except FigureError as failed:
                 if isinstance(exc, FleetsyncError):
                     raise failed from exc
@@ -255,4 +264,4 @@ class RunFolder:
             process.abort()
             raise
         self._figures = None
-        process.finish()
+        drain()

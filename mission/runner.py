@@ -139,6 +139,10 @@ class MissionRun:
         self.flight: tuple[Any, Any] | None = None
         #: a :func:`mission.simulate.compile_in_background` process the first flight waits for
         self.compiling: Any = None
+        #: called with a flight the simulate stage will write, as soon as it lands (the
+        #: flight that measured rho): a command draws its figures while the certificate is
+        #: computed instead of after it
+        self.landed: Callable[[Any], None] | None = None
         #: the folder's plan was given (``--plan``): certified as it is, never replanned
         self.given_plan = False
 
@@ -288,6 +292,8 @@ class MissionRun:
         if self.measures_rho:
             self.flight = (outcome, self.simulate_fresh(outcome, rho=None))
             self.tracking = measured(self.flight[1])
+            if self.landed is not None:
+                self.landed(self.flight[1])
         assert self.tracking is not None
         cert = self._certify(self.m, outcome, self.tracking.rho_m, tune=self.tune)
         write(cert)

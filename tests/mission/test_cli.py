@@ -12,7 +12,7 @@ def test_help_does_not_import_heavy_libraries():
         "sys.argv = ['fleetsync', '--help']\n"
         "from mission.cli import main\n"
         "try:\n    main()\nexcept SystemExit:\n    pass\n"
-        "heavy = [m for m in ('casadi', 'cvxpy', 'viser', 'clarabel', 'numba') if m in sys.modules]\n"
+        "heavy = [m for m in ('casadi', 'cvxpy', 'viser', 'clarabel', 'numba', 'matplotlib', 'scipy') if m in sys.modules]\n"
         "print('HEAVY', heavy)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
