@@ -6,8 +6,10 @@ later stage reads a figure. :class:`FigureProcess` starts one Python process per
 which imports matplotlib while the command plans, and draws each figure from its inputs
 (a :class:`FigureJob`: the builder's name and its arguments, pickled) while the command
 certifies and simulates. On two cores the figures then cost the command only the last
-figure's wait; on one core they cost what they did, plus the second interpreter's start
-(about 0.3 s of CPU).
+figure's wait; on one core the second process would only add its own start and imports
+(about 0.6 s of CPU: the interpreter, numpy and the planner package, which the command has
+imported already), so a process limited to one CPU draws them itself. A busy machine gives
+the same trade: the process pays off when a core is free.
 
 The figures are the same bytes: the builder runs the same code on the same numbers
 (pickle carries floats and arrays exactly) and Agg's output depends on nothing else. Each
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import os
 import pickle
 import signal
 import subprocess
@@ -104,7 +107,11 @@ class FigureProcess:
 
     @classmethod
     def start(cls) -> FigureProcess | None:
-        """Start the process; None when it cannot be started (figures are then drawn here)."""
+        """Start the process; None (figures are then drawn in the command) when this process
+        may use a single CPU, where a second process only adds its start, or when it cannot
+        be started."""
+        if _usable_cpus() < 2:
+            return None
         code = f"import sys; sys.path.insert(0, {str(_ROOT)!r}); from mission.figureproc import serve; serve()"
         try:
             process = subprocess.Popen(
@@ -189,6 +196,14 @@ class FigureProcess:
         except subprocess.TimeoutExpired:
             self._process.kill()
             self._process.communicate()
+
+
+def _usable_cpus() -> int:
+    """CPUs this process may run on (its affinity where the platform tells it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _read_jobs(stdin: IO[bytes], jobs: SimpleQueue[FigureJob | None]) -> None:

@@ -66,3 +66,14 @@ def test_no_process_when_nothing_is_drawn(tmp_path, monkeypatch):
     with run.figures_in_background(start=False):
         _draw_all(run)  # drawn here
     assert (run.path / "figures" / "qos.png").is_file()
+
+
+def test_on_one_cpu_the_figures_are_drawn_in_the_command(tmp_path, monkeypatch):
+    import mission.figureproc
+
+    monkeypatch.setattr(mission.figureproc, "_usable_cpus", lambda: 1)
+    assert FigureProcess.start() is None
+    run = RunFolder(tmp_path / "run")
+    with run.figures_in_background():
+        _draw_all(run)
+    assert {p.name for p in (run.path / "figures").iterdir()} == {"qos.png", "x_tc.png"}
