@@ -6,11 +6,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import mission.figureproc
 from mission.errors import NotCertified
 from mission.figureproc import FigureError, FigureJob, FigureProcess
 from mission.runfolder import RunFolder
 
 T = np.linspace(0.0, 10.0, 201)
+
+
+@pytest.fixture(
+    autouse=True, params=["fork", "spawn"] if mission.figureproc.START == "fork" else ["spawn"]
+)
+def start(request, monkeypatch):
+    """Each test with the process forked from the command (Linux) and as a new interpreter."""
+    monkeypatch.setattr(mission.figureproc, "START", request.param)
+    return request.param
+
+
 MU = 0.5 + 0.4 * np.sin(T)
 
 
@@ -69,8 +81,6 @@ def test_no_process_when_nothing_is_drawn(tmp_path, monkeypatch):
 
 
 def test_on_one_cpu_the_figures_are_drawn_in_the_command(tmp_path, monkeypatch):
-    import mission.figureproc
-
     monkeypatch.setattr(mission.figureproc, "_usable_cpus", lambda: 1)
     assert FigureProcess.start() is None
     run = RunFolder(tmp_path / "run")
