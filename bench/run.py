@@ -83,14 +83,19 @@ import mission.commands as commands
 from mission.figureproc import FigureProcess
 from mission.runfolder import RunFolder
 figures = [0.0]
+in_figure = [0]
 def timed(cls, method):
     inner = getattr(cls, method)
     def wrapper(self, *a, **k):
+        if in_figure[0]:  # draw_figure calls write_figure when it draws here
+            return inner(self, *a, **k)
+        in_figure[0] += 1
         s = time.perf_counter()
         try:
             return inner(self, *a, **k)
         finally:
             figures[0] += time.perf_counter() - s
+            in_figure[0] -= 1
     setattr(cls, method, wrapper)
 timed(RunFolder, "write_figure")  # a figure drawn here
 timed(RunFolder, "draw_figure")  # here, or handed to the figure process
