@@ -303,11 +303,15 @@ def _fork() -> _Forked:
     if pid == 0:  # the child
         status = 1
         try:
-            os.close(jobs_w)
-            os.close(report_r)
             null = os.open(os.devnull, os.O_RDWR)
             for fd in (0, 1, 2):
                 os.dup2(null, fd)
+            # only its own pipes: a copy of another figure process's jobs pipe would keep
+            # that one from ever reading its end (nor are the command's files its own)
+            keep = sorted((jobs_r, report_w))
+            os.closerange(3, keep[0])
+            os.closerange(keep[0] + 1, keep[1])
+            os.closerange(keep[1] + 1, _max_fd())
             signal.signal(signal.SIGINT, signal.default_int_handler)
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
             with os.fdopen(jobs_r, "rb") as jobs_in, os.fdopen(report_w, "wb") as report_to:
@@ -321,6 +325,13 @@ def _fork() -> _Forked:
     os.close(jobs_r)
     os.close(report_w)
     return _Forked(pid, os.fdopen(jobs_w, "wb"), os.fdopen(report_r, "rb"))
+
+
+def _max_fd() -> int:
+    try:
+        return int(os.sysconf("SC_OPEN_MAX"))
+    except (ValueError, OSError):
+        return 4096
 
 
 class _Forked:

@@ -87,3 +87,13 @@ def test_on_one_cpu_the_figures_are_drawn_in_the_command(tmp_path, monkeypatch):
     with run.figures_in_background():
         _draw_all(run)
     assert {p.name for p in (run.path / "figures").iterdir()} == {"qos.png", "x_tc.png"}
+
+
+def test_two_figure_processes_finish_in_any_order(tmp_path):
+    first, second = FigureProcess.start(), FigureProcess.start()
+    assert first is not None and second is not None
+    for process, folder in ((first, tmp_path / "a"), (second, tmp_path / "b")):
+        process.submit(FigureJob(folder, "qos", "mission.figures:qos_figure", (T, MU, 2.0)))
+    # the second, forked after the first, must not hold the first's jobs pipe open
+    assert first.finish(timeout_s=60) == ["qos"]
+    assert second.finish(timeout_s=60) == ["qos"]
