@@ -94,6 +94,5 @@ def test_two_figure_processes_finish_in_any_order(tmp_path):
     assert first is not None and second is not None
     for process, folder in ((first, tmp_path / "a"), (second, tmp_path / "b")):
         process.submit(FigureJob(folder, "qos", "mission.figures:qos_figure", (T, MU, 2.0)))
-    # the second, forked after the first, must not hold the first's jobs pipe open
     assert first.finish(timeout_s=60) == ["qos"]
     assert second.finish(timeout_s=60) == ["qos"]
