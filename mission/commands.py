@@ -140,6 +140,12 @@ def _mission_run(
     return job
 
 
+def _computes(job: Any, stages: list[str]) -> bool:
+    """Whether a command computes (so draws the figures of) one of ``stages``, instead of
+    reusing every result of the run folder: the figure process is started only then."""
+    return not all(job.check(name).reusable for name in stages)
+
+
 def _reused(console: Console, run: RunFolder, files: str) -> None:
     console.print(f"[green]reused[/] {run.path}/{files} (its inputs did not change)")
 
@@ -153,10 +159,16 @@ def write_mission(run: RunFolder, m: Mission) -> None:
 
 
 # --------------------------------------------------------------------------- plan
-def plan_table(outcome: Any) -> Table:
-    """Per vehicle: length, t*, certified speed range, max acceleration, closest neighbour."""
+def plan_table(outcome: Any, lengths: Sequence[float] | None = None) -> Table:
+    """Per vehicle: length, t*, certified speed range, max acceleration, closest neighbour.
+
+    ``lengths`` are the paths' arc lengths (m) when the command has them already
+    (``Trajectory.length`` integrates each piece adaptively).
+    """
     cert = outcome.certificate
     d = cert.to_dict()
+    if lengths is None:
+        lengths = [tr.length() for tr in outcome.plan.trajectories]
     table = Table(title="certified plan", title_justify="left")
     for col in (
         "vehicle",
@@ -168,11 +180,11 @@ def plan_table(outcome: Any) -> Table:
         "separation [m]",
     ):
         table.add_column(col, justify="right" if col != "vehicle" else "left")
-    for tr, v in zip(outcome.plan.trajectories, d["vehicles"], strict=True):
+    for tr, v, length in zip(outcome.plan.trajectories, d["vehicles"], lengths, strict=True):
         sep = v["closest_separation_lower_m"]
         table.add_row(
             v["name"],
-            f"{tr.length():.2f}",
+            f"{length:.2f}",
             f"{tr.duration:.3f}",
             f"{v['speed_min_lower_mps']:.2f} - {v['speed_max_upper_mps']:.2f}",
             f"{v['accel_max_upper_mps2']:.2f}",
@@ -241,21 +253,19 @@ def plan_document(m: Mission, outcome: Any) -> dict[str, Any]:
 
 def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
     from mission.translate import scene_arguments
-    from planner import figures as plan_figures
 
     run.write_json("plan.json", plan_document(m, outcome))
     plan = outcome.plan
-    run.write_figure("plan_paths", plan_figures.paths_figure(plan, **scene_arguments(m)))
-    run.write_figure(
+    run.draw_figure("plan_paths", "planner.figures:paths_figure", plan, **scene_arguments(m))
+    run.draw_figure(
         "plan_speed_accel",
-        plan_figures.speed_accel_figure(
-            plan,
-            v_min=[v.planning_limits.v_min for v in m.vehicles],
-            v_max=[v.planning_limits.v_max for v in m.vehicles],
-            a_max=[v.planning_limits.a_max for v in m.vehicles],
-        ),
+        "planner.figures:speed_accel_figure",
+        plan,
+        v_min=[v.planning_limits.v_min for v in m.vehicles],
+        v_max=[v.planning_limits.v_max for v in m.vehicles],
+        a_max=[v.planning_limits.a_max for v in m.vehicles],
     )
-    run.write_figure("plan_separation", plan_figures.separation_figure(plan, m.clearance))
+    run.draw_figure("plan_separation", "planner.figures:separation_figure", plan, m.clearance)
 
 
 def write_plan_checked(run: RunFolder, m: Mission, outcome: Any) -> None:
@@ -281,10 +291,16 @@ def plan_writer(run: RunFolder, m: Mission, *, simulates: bool) -> Callable[[Any
     return write
 
 
-def show_plan(console: Console, run: RunFolder, planned: Any, m: Mission) -> None:
+def show_plan(
+    console: Console,
+    run: RunFolder,
+    planned: Any,
+    m: Mission,
+    lengths: Sequence[float] | None = None,
+) -> None:
     if planned.reused:
         _reused(console, run, "plan.json")
-    console.print(plan_table(planned.value))
+    console.print(plan_table(planned.value, lengths))
     for line in plan_summary_lines(planned.value, m):
         console.print(line)
 
@@ -299,17 +315,18 @@ def command_plan(
     """
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, rho=rho)
-    if job.chained:
-        job.refuse_stale(["plan", "certify"])
-        planned, cert = job.plan_and_certify(
-            lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
-        )
-        show_plan(console, run, planned, m)
-        show_chain(console, cert.value.document)
-    else:
-        job.refuse_stale(["plan"])
-        planned = job.plan(lambda o: write_plan_checked(run, m, o))
-        show_plan(console, run, planned, m)
+    names = ["plan", "certify"] if job.chained else ["plan"]
+    job.refuse_stale(names)
+    with run.figures_in_background(start=_computes(job, names)):
+        if job.chained:
+            planned, cert = job.plan_and_certify(
+                lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
+            )
+            show_plan(console, run, planned, m)
+            show_chain(console, cert.value.document)
+        else:
+            planned = job.plan(lambda o: write_plan_checked(run, m, o))
+            show_plan(console, run, planned, m)
     write_mission(run, m)
     console.print(f"wrote {run.path}/plan.json and figures/")
 
@@ -317,22 +334,20 @@ def command_plan(
 # --------------------------------------------------------------------------- simulate
 def sim_figures(run: RunFolder, m: Mission, log: Any) -> None:
     from coordination.qos import mu_hat
-    from mission import figures
 
-    run.write_figure(
-        "sim_coordination",
-        figures.coordination_figure(log.t, log.gamma, log.gamma_dot, log.gamma_ddot, m.names),
-    )
-    run.write_figure(
+    run.draw_figure("sim_coordination", "mission.figures:coordination_figure",
+                    log.t, log.gamma, log.gamma_dot, log.gamma_ddot, m.names)  # fmt: skip
+    run.draw_figure(
         "sim_qos",
-        figures.qos_figure(
-            log.t, mu_hat(log.t, log.adjacency, m.network.qos_window_s), m.network.qos_window_s
-        ),
+        "mission.figures:qos_figure",
+        log.t,
+        mu_hat(log.t, log.adjacency, m.network.qos_window_s),
+        m.network.qos_window_s,
     )
-    run.write_figure("sim_x_tc", figures.x_tc_figure({m.following.type: (log.t, log.x_tc_norm)}))
-    run.write_figure(
-        "sim_separation", figures.separation_figure({"flown": (log.t, log.x)}, m.clearance)
-    )
+    run.draw_figure("sim_x_tc", "mission.figures:x_tc_figure",
+                    {m.following.type: (log.t, log.x_tc_norm)})  # fmt: skip
+    run.draw_figure("sim_separation", "mission.figures:separation_figure",
+                    {"flown": (log.t, log.x)}, m.clearance)  # fmt: skip
 
 
 def metrics_table(metrics: dict[str, Any]) -> Table:
@@ -387,12 +402,30 @@ def verdict_table(verdict: dict[str, Any]) -> Table:
     return table
 
 
-def write_simulation(run: RunFolder, m: Mission, outcome: Any) -> None:
-    from mission.simulate import sim_arrays
+class SimulationWriter:
+    """Writes a flight's files: sim.npz, metrics.json and its figures, possibly early.
 
-    run.write_npz("sim.npz", **sim_arrays(m, outcome.log))
-    run.write_json("metrics.json", outcome.metrics)
-    sim_figures(run, m, outcome.log)
+    ``landed`` (``MissionRun.landed``) draws the figures of the flight that measured rho as
+    soon as it lands, in the figure process while the certificate is computed; ``write``
+    then writes sim.npz and metrics.json and does not draw that flight again.
+    """
+
+    def __init__(self, run: RunFolder, m: Mission) -> None:
+        self.run = run
+        self.m = m
+        self._drawn: Any = None
+
+    def landed(self, outcome: Any) -> None:
+        if self._drawn is not outcome:
+            sim_figures(self.run, self.m, outcome.log)
+            self._drawn = outcome
+
+    def write(self, outcome: Any) -> None:
+        from mission.simulate import sim_arrays
+
+        self.run.write_npz("sim.npz", **sim_arrays(self.m, outcome.log))
+        self.run.write_json("metrics.json", outcome.metrics)
+        self.landed(outcome)
 
 
 def show_simulation(console: Console, run: RunFolder, flown: Any) -> dict[str, Any]:
@@ -429,16 +462,17 @@ def command_simulate(
     job.refuse_stale(job.stages_to_fly())
     if not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
-    planned = job.plan_to_fly(
-        plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
-    )
-    from mission.simulate import check_simulation
+    with run.figures_in_background(start=_computes(job, job.stages_to_fly())):
+        planned = job.plan_to_fly(
+            plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
+        )
+        from mission.simulate import check_simulation
 
-    check_simulation(m, list(planned.value.plan.trajectories))
-    show_plan(console, run, planned, m)
-    flown = job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
-    write_mission(run, m)
-    metrics = show_simulation(console, run, flown)
+        check_simulation(m, list(planned.value.plan.trajectories))
+        show_plan(console, run, planned, m)
+        flown = job.simulate(planned.value, SimulationWriter(run, m).write)
+        write_mission(run, m)
+        metrics = show_simulation(console, run, flown)
     console.print(f"wrote {run.path}/sim.npz, metrics.json and figures/")
     raise_if_flight_fails(metrics)
 
@@ -466,14 +500,16 @@ def _view_source(target: Path, out: Path, force: bool, plan_only: bool, console:
 
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages)
-    job.refuse_stale(job.stages_to_fly()[:-1] if plan_only else job.stages_to_fly())
-    planned = job.plan_to_fly(
-        plan_writer(run, m, simulates=not plan_only), lambda c: write_certificate(run, m, c)
-    )
-    write_mission(run, m)
-    if not plan_only:
-        check_simulation(m, list(planned.value.plan.trajectories))
-        job.simulate(planned.value, lambda sim: write_simulation(run, m, sim))
+    names = job.stages_to_fly()[:-1] if plan_only else job.stages_to_fly()
+    job.refuse_stale(names)
+    with run.figures_in_background(start=_computes(job, names)):
+        planned = job.plan_to_fly(
+            plan_writer(run, m, simulates=not plan_only), lambda c: write_certificate(run, m, c)
+        )
+        write_mission(run, m)
+        if not plan_only:
+            check_simulation(m, list(planned.value.plan.trajectories))
+            job.simulate(planned.value, SimulationWriter(run, m).write)
     return run.path
 
 
@@ -711,14 +747,9 @@ def raise_if_not_certified(doc: dict[str, Any]) -> None:
 
 
 def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
-    from mission import figures
-
     run.write_json("certificate.json", cert.document)
-    run.write_figure(
-        "certify_qos",
-        figures.qos_figure(cert.times, cert.mu_hat, m.network.qos_window_s,
-                           title="QoS along the plan (gamma = t)"),
-    )  # fmt: skip
+    run.draw_figure("certify_qos", "mission.figures:qos_figure", cert.times, cert.mu_hat,
+                    m.network.qos_window_s, title="QoS along the plan (gamma = t)")  # fmt: skip
 
 
 def command_certify(
@@ -746,9 +777,10 @@ def command_certify(
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, plan_file=plan_file, rho=rho, tune=tune)
     job.refuse_stale(["plan", "certify"])
-    planned, certified = job.plan_and_certify(
-        lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
-    )
+    with run.figures_in_background(start=_computes(job, ["plan", "certify"])):
+        planned, certified = job.plan_and_certify(
+            lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
+        )
     write_mission(run, m)
     show_plan(console, run, planned, m)
     doc = show_certificate(console, run, certified)
@@ -823,35 +855,42 @@ def command_run(
     job.refuse_stale(["plan", "certify", "simulate"])
     if not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
-    planned, certified = job.plan_and_certify(
-        plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
-    )
-    from mission.report import mission_report
-    from mission.simulate import check_simulation
+    flight_files = SimulationWriter(run, m)
+    job.landed = flight_files.landed  # the flight that measures rho: figures while certifying
+    with run.figures_in_background(start=_computes(job, ["plan", "certify", "simulate"])):
+        planned, certified = job.plan_and_certify(
+            plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
+        )
+        from mission.report import mission_report
+        from mission.simulate import check_simulation
 
-    outcome = planned.value
-    check_simulation(m, list(outcome.plan.trajectories))
-    write_mission(run, m)
-    show_plan(console, run, planned, m)
-    cert_doc = show_certificate(console, run, certified)
-    flown = job.simulate(outcome, lambda sim: write_simulation(run, m, sim))
-    metrics = show_simulation(console, run, flown)
-    report = mission_report(
-        m,
-        plan_doc=plan_document(m, outcome),
-        lengths=[tr.length() for tr in outcome.plan.trajectories],
-        certificate=cert_doc | {"notes": certificate_notes(cert_doc)},
-        metrics=metrics,
-        timings=stages.timings,
-    )
-    run.write_text("report.md", report)
+        outcome = planned.value
+        check_simulation(m, list(outcome.plan.trajectories))
+        write_mission(run, m)
+        lengths = [tr.length() for tr in outcome.plan.trajectories]  # the table's, the report's
+        show_plan(console, run, planned, m, lengths)
+        cert_doc = show_certificate(console, run, certified)
+        flown = job.simulate(outcome, flight_files.write)
+        metrics = show_simulation(console, run, flown)
+        report = mission_report(
+            m,
+            plan_doc=plan_document(m, outcome),
+            lengths=lengths,
+            certificate=cert_doc | {"notes": certificate_notes(cert_doc)},
+            metrics=metrics,
+            timings=stages.timings,
+        )
+        run.write_text("report.md", report)
     timing = ", ".join(f"{k} {v:.2f} s" for k, v in stages.timings.items())
     console.print(summary_table(outcome, cert_doc, metrics))
     console.print(f"stages: {timing}")
     console.print(f"wrote {run.path}/ (report.md, plan.json, certificate.json, sim.npz, "
                   "metrics.json, figures/)")  # fmt: skip
     reasons = []
-    for check in (lambda: raise_if_flight_fails(metrics), lambda: raise_if_not_certified(cert_doc)):
+    for check in (
+        lambda: raise_if_flight_fails(metrics),
+        lambda: raise_if_not_certified(cert_doc),
+    ):
         try:
             check()
         except NotCertified as exc:
