@@ -282,7 +282,13 @@ class PlanningProblem:
     obstacle_clearance : float
         Required distance from every path to every obstacle, m.
     pieces : int
-        Initial number of de Casteljau pieces of the clearance time grid (refined where needed).
+        Initial number of de Casteljau pieces of the clearance time grid (refined where needed:
+        bisected where the initial guess needs it, split at the closest approach where a
+        binding piece is not tight). The default 1 lets the guess alone decide where pieces
+        are needed: every pair piece is 2N + 1 rows, and pairs that start or end close (a
+        drone-show grid of 2 m spacing) otherwise carry rows on every piece near their ends.
+        show25 took 26 IPOPT iterations on 3271 rows (0.9 s CPU) with 1 piece, 45 on 6722
+        (3.1 s) with 4; the circle and ring cases refine to the same grid either way.
     settings : PlannerSettings
         Numerical settings.
     """
@@ -308,7 +314,7 @@ class PlanningProblem:
     geofence: tuple[FloatArray, FloatArray] | None = None
     obstacles: tuple[Sphere | Box | Cylinder, ...] = field(default_factory=tuple)
     obstacle_clearance: float = 0.0
-    pieces: int = 4
+    pieces: int = 1
     settings: PlannerSettings = field(default_factory=PlannerSettings)
 
     if TYPE_CHECKING:
@@ -336,7 +342,7 @@ class PlanningProblem:
             geofence: tuple[ArrayLike, ArrayLike] | None = None,
             obstacles: Sequence[Sphere | Box | Cylinder] = (),
             obstacle_clearance: float = 0.0,
-            pieces: int = 4,
+            pieces: int = 1,
             settings: PlannerSettings = ...,
         ) -> None: ...
 

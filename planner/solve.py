@@ -22,8 +22,11 @@ polynomials on de Casteljau pieces, with exact structured derivatives
 4. *repeat* while the trust region binds (re-centred at the new point) or a check added rows.
 
 With a free final time, t* is held at its initial value (a generous pace, see
-:func:`planner.initial_guess.initial_t_final`) until a round ends with every row met, and is
-free from the next round on (at once if a held round fails). From the infeasible initial
+:func:`planner.initial_guess.initial_t_final`) until a held round converges with every row
+met, and is free from the next round on (at once if a held round fails). A capped held round
+that ends feasible does not free it: its multipliers are dropped (below), and a free round
+started cold from it let the barrier push t* to its upper bound for slack in every speed row
+(swap8 at minimum time on a two-piece grid: t* = 59.5 s of 60 s instead of 5.67 s). From the infeasible initial
 guess, rounds that move the control points and t* together made IPOPT's multipliers and
 Hessian regularisation blow up (dual infeasibility ~1e10, ~1e8 regularisation, 0.3-1.7 s per
 iteration on 20 vehicles); with t* held the early rounds are fixed-time rounds (~0.03 s per
@@ -79,6 +82,11 @@ FloatArray = NDArray[np.float64]
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _MAX_REFINE_ROUNDS = 4
 _MAX_ESCALATIONS = 3
+# a failed round halves the shared pair grid while it has fewer pieces than this: the grid
+# starts as coarse as the guess allows (PlanningProblem.pieces), and one piece over a whole
+# crossing cannot prove the pass (two vehicles crossing on degree-3 curves: infeasible on one
+# piece, 27 iterations on two)
+_COARSE_PAIR_PIECES = 4
 # later rounds start from the previous round's primal and dual point
 _WARM = {
     "ipopt.warm_start_init_point": "yes",
@@ -278,6 +286,16 @@ def _binds(
     at_step = np.abs(z_new[finite] - z[finite]) > 0.999 * step[finite]
     own = (np.abs(z_new[finite] - lo[finite]) < 1e-9) | (np.abs(z_new[finite] - hi[finite]) < 1e-9)
     return bool(np.any(at_step & ~own))
+
+
+def _pair_rows_violated(st: NlpStructure, g: FloatArray) -> bool:
+    """Does some clearance row stay below its bound at IPOPT's last point?"""
+    for b, key in enumerate(st.keys):
+        if key[0] == "pair":
+            rows = st.rows_of(b)
+            if float(np.min(g[rows] - st.lb[rows])) < -1e-7:
+                return True
+    return False
 
 
 # --------------------------------------------------------------------------- checks
@@ -495,13 +513,19 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             if state.time_frozen:
                 state.time_frozen = False  # no feasible point at this t*: let it move
                 continue
-            if escalations < _MAX_ESCALATIONS and _binds(z, z_new, step, lbz_fence, ubz_fence):
-                # the trust region, or obstacle pieces too long for one face each, may be
-                # what makes this round infeasible: widen the one, halve the others
+            binds = _binds(z, z_new, step, lbz_fence, ubz_fence)
+            coarse = state.grid.size - 1 < _COARSE_PAIR_PIECES and _pair_rows_violated(st, g)
+            if escalations < _MAX_ESCALATIONS and (binds or coarse):
+                # the trust region, obstacle pieces too long for one face each, or pair
+                # pieces too long for their coefficients to prove a close pass, may be what
+                # makes this round infeasible: widen the one, halve the others
                 escalations += 1
-                state.delta *= 4.0
-                state.time_step *= 4.0
-                state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
+                if binds:
+                    state.delta *= 4.0
+                    state.time_step *= 4.0
+                    state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
+                if coarse:
+                    state.grid = _bisect(state.grid)
                 continue
             raise _failure(
                 p, state, layout.points(z_new), layout.durations(z_new), status, iterations
@@ -526,8 +550,9 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         durations = layout.durations(z)
         t3 = time.perf_counter()
         changed = False
-        if state.time_frozen and viol <= 1e-7:
-            # feasible geometry: now optimise t* too. The held rounds' multipliers start the
+        if state.time_frozen and viol <= 1e-7 and not early:
+            # feasible geometry at a converged held round: now optimise t* too (not after a
+            # capped one, module docstring). The held rounds' multipliers start the
             # freed round (show25 at free_time_tol 1e-4: 16 iterations, 20 + 10 in two rounds
             # without them; at tol 1e-7 they cost more than they save, 35 + 33 vs 33 + 17)
             state.time_frozen = False
