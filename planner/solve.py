@@ -101,6 +101,12 @@ def ipopt_options(problem: PlanningProblem) -> dict[str, Any]:
     s = problem.settings
     return {
         "print_time": False,
+        # no Lagrangian-gradient function: it serves only lam_p (there are no parameters) and
+        # CasADi built it by reverse-mode AD through the whole constraint graph at every
+        # round (0.47 s per round on circle-antipodal64, 20-70 ms on circle-antipodal32;
+        # 1-2 ms without). x, g and lam_g are IPOPT's own
+        "no_nlp_grad": True,
+        "calc_lam_p": False,
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "ipopt.hessian_approximation": "exact",
