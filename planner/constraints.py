@@ -392,6 +392,25 @@ def _dm(a: sp.spmatrix) -> Any:
     return ca.DM(spy, csc.data)
 
 
+def _weighted_pick(v: Any, w: FloatArray, sel: IntArray, inv: IntArray, nnz: int) -> Any:
+    r"""The nonzeros :math:`\sum_{e: inv_e = q} w_e v_{sel_e}`, q = 0..nnz-1, as a CasADi column.
+
+    Every entry of the squared-norm templates has its own (row, column) (one c = k - a per
+    (k, a), one (a, c) per Hessian entry), so ``inv`` is normally a permutation: then the
+    nonzeros are an indexed pick of v times a constant, which CasADi builds in a fraction of
+    the time of the selection-matrix product it needs when entries must be summed (the same
+    values: each sum has one term).
+    """
+    import casadi as ca
+
+    if inv.size == nnz:
+        order = np.empty_like(inv)
+        order[inv] = np.arange(inv.size)
+        return ca.DM(w[order].tolist()) * v[sel[order].tolist()]
+    pick = sp.csr_matrix((w, (inv, sel)), shape=(nnz, v.shape[0]))
+    return ca.mtimes(_dm(pick), v)
+
+
 def nlp_functions(st: NlpStructure, objective: Any, z_sym: Any) -> dict[str, Any]:
     r"""The CasADi functions IPOPT calls, with the structured exact derivatives.
 
@@ -426,13 +445,11 @@ def nlp_functions(st: NlpStructure, objective: Any, z_sym: Any) -> dict[str, Any
         y = ca.mtimes(a, z) + st.y0
         spy, inv = _sparsity(st.jy_rows, st.jy_cols, (m, ny))
         # one weight times one Y entry per Jacobian nonzero (module docstring)
-        gsel = sp.csr_matrix((st.jy_w, (inv, st.jy_sel)), shape=(spy.nnz(), ny))
-        jy = ca.MX(spy, ca.mtimes(_dm(gsel), y))
+        jy = ca.MX(spy, _weighted_pick(y, st.jy_w, st.jy_sel, inv, spy.nnz()))
         g = g + 0.5 * ca.mtimes(jy, y)  # c(Y) is homogeneous quadratic: Y . grad c = 2 c
         jac = jac + ca.mtimes(jy, a)
         sph, invh = _sparsity(st.hy_rows, st.hy_cols, (ny, ny))
-        hsel = sp.csr_matrix((st.hy_w, (invh, st.hy_lam)), shape=(sph.nnz(), m))
-        hy = ca.MX(sph, ca.mtimes(_dm(hsel), lam_g))
+        hy = ca.MX(sph, _weighted_pick(lam_g, st.hy_w, st.hy_lam, invh, sph.nnz()))
         hess = hess + ca.mtimes(a.T, ca.mtimes(hy, a))
     if st.t_rows.size:
         nt = st.t_rows.size
