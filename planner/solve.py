@@ -545,6 +545,12 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without)
             state.multipliers = {}
         tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early
+        if capped and not early and status in _SUCCESS:
+            # IPOPT converged inside the trust region within the cap: from here on the rounds
+            # re-centre or refine (tightness splits) near an optimum, where capped rounds
+            # stopped short and rebuilt the NLP (circle-antipodal128: after its first
+            # converged round, 9 rounds of 119 iterations, 6 of 112 uncapped)
+            state.uncapped = True
         moved = float(np.max(np.abs(z_new - z)[: layout.n_position], initial=0.0)) * layout.scale
         if early and moved < 0.5 * state.delta:
             # IPOPT, not the trust region, limits this round: restarting it every 15
