@@ -192,9 +192,13 @@ def test_a_diverged_flight_fails():
 
 
 def _violating(tmp_path):
-    """square4 planned tight (margin 0): its flight comes 0.98 m close, E = 1 m."""
+    """square4 planned tight (margin 1e-6): its flight comes 0.98 m close, E = 1 m.
+
+    Not margin 0: a plan at exactly E passes the planner's own final check or not by the
+    rounding allowance of its branch and bound, which depends on the clearance grid.
+    """
     doc = yaml.safe_load(SQUARE4.read_text())
-    doc["planner"]["margin"] = 0.0
+    doc["planner"]["margin"] = 1e-6
     f = tmp_path / "tight.yaml"
     f.write_text(yaml.safe_dump(doc))
     return f
