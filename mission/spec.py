@@ -23,6 +23,7 @@ Errors raised by these checks are :class:`MissionFieldError` carrying the field 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
@@ -603,11 +604,49 @@ def check_mission(m: Mission) -> None:
         The one rule broken; :class:`MissionFieldErrors` when several are, each with its own
         field path, so that a user fixes a file in one pass.
     """
-    problems = list(mission_problems(m))
+    problems = _grouped(list(mission_problems(m)), m.names)
     if len(problems) == 1:
         raise problems[0]
     if problems:
         raise MissionFieldErrors(problems)
+
+
+_VEHICLE_FIELD = re.compile(r"vehicles\[(\d+)\]\.(.+)")
+_GROUP_MIN = 3  # vehicles with the same problem that are reported in one line
+
+
+def _grouped(problems: list[MissionFieldError], names: list[str]) -> list[MissionFieldError]:
+    """The same problem of several vehicles in one line (a setting of vehicle_defaults that
+    breaks a rule breaks it for every vehicle: ten Crazyflies gave twenty lines).
+
+    Problems at ``vehicles[i].<field>`` whose messages differ only in the vehicle's name are
+    merged when :data:`_GROUP_MIN` or more vehicles share them, at the place of the first.
+    """
+    groups: dict[tuple[str, str], list[int]] = {}
+    keys: list[tuple[str, str] | None] = []
+    for problem in problems:
+        match = _VEHICLE_FIELD.fullmatch(problem.path)
+        if match is None or int(match.group(1)) >= len(names):
+            keys.append(None)
+            continue
+        i = int(match.group(1))
+        named = re.compile(rf"(?<![\w]){re.escape(names[i])}(?![\w])")  # the name as a word
+        found = (str(match.group(2)), named.sub("\0", problem.message))
+        groups.setdefault(found, []).append(i)
+        keys.append(found)
+    out: list[MissionFieldError] = []
+    done: set[tuple[str, str]] = set()
+    for problem, key in zip(problems, keys, strict=True):
+        if key is None or len(groups[key]) < _GROUP_MIN:
+            out.append(problem)
+        elif key not in done:
+            done.add(key)
+            which = groups[key]
+            every = len(which) == len(names)
+            index = "*" if every else ", ".join(map(str, which))
+            who = "every vehicle" if every else "each of " + ", ".join(names[i] for i in which)
+            out.append(MissionFieldError(f"vehicles[{index}].{key[0]}", key[1].replace("\0", who)))
+    return out
 
 
 def mission_problems(m: Mission) -> Iterator[MissionFieldError]:

@@ -264,7 +264,7 @@ def test_rest_at_an_end_needs_a_zero_lower_speed_bound_and_says_which_fields(cli
     d = _hover_mission()
     d["vehicle_defaults"]["planning_limits"]["v_min"] = 0.5
     msg = message(d)
-    assert "vehicles[0].start_velocity" in msg
+    assert "vehicles[*].start_velocity: every vehicle is at rest" in msg  # all three, one line
     assert "set both limits.v_min and planning_limits.v_min to 0" in msg
     f = tmp_path / "m.yaml"
     f.write_text(yaml.safe_dump(d))

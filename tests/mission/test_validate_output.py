@@ -45,8 +45,8 @@ def test_every_cross_field_problem_is_reported_at_once(cli, tmp_path):
 
 
 def test_many_problems_are_listed_up_to_a_limit(cli, tmp_path):
-    vehicles = [
-        {"name": f"v{i}", "start": [0, 0, 1], "goal": [2.0 * i + 2, 5, 1]} for i in range(40)
+    vehicles = [  # each 1 cm from the one before: a different neighbour in every message
+        {"name": f"v{i}", "start": [0, 0.01 * i, 1], "goal": [2.0 * i + 2, 5, 1]} for i in range(40)
     ]
     path = tmp_path / "pile.yaml"
     path.write_text(yaml.safe_dump({"vehicles": vehicles}))
@@ -55,6 +55,24 @@ def test_many_problems_are_listed_up_to_a_limit(cli, tmp_path):
     lines = r.stderr.splitlines()
     assert "39 problems" in lines[0]  # one per vehicle, each naming its closest earlier start
     assert "... and 14 more" in r.stderr and len(lines) == 27
+
+
+def test_the_same_problem_of_many_vehicles_is_one_line(cli, tmp_path):
+    """A vehicle_defaults setting that breaks a rule for every vehicle is said once."""
+    d = yaml.safe_load((EXAMPLES / "swap8.yaml").read_text())
+    d["vehicle_defaults"]["goal_velocity"] = [0, 0, 0]  # at rest, but v_d,min = 0.5
+    d["vehicles"][2]["planning_limits"] = {"v_min": 0.0}  # uav3 may hover: it is fine
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(d))
+    r = cli("validate", path)
+    assert r.exit_code == 2
+    text = " ".join(r.stderr.split())
+    assert "vehicles[0, 1, 3, 4, 5, 6, 7].goal_velocity: each of uav1, uav2, uav4" in text
+    assert "uav3" not in text
+    d["vehicles"][2].pop("planning_limits")
+    path.write_text(yaml.safe_dump(d))
+    r = cli("validate", path)
+    assert "vehicles[*].goal_velocity: every vehicle is at rest there" in " ".join(r.stderr.split())
 
 
 def test_a_valid_file_that_cannot_be_planned_says_why(cli, tmp_path):
