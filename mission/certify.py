@@ -413,6 +413,21 @@ class _RowContext:
     planned_separation_m: float
 
 
+# the engines' advice in Python terms (verify.sdp_full options), and what a mission can do
+_ENGINE_ADVICE = {
+    "(try a larger kappa1_max, more sdp_knots, or engine='sdp')": (
+        "(a limit of the certificate search, not a proof that the network fails: other gains "
+        "may be certified, `fleetsync certify --tune` searches them)"
+    ),
+}
+
+
+def _mission_terms(reason: str) -> str:
+    for engine, mission in _ENGINE_ADVICE.items():
+        reason = reason.replace(engine, mission)
+    return reason
+
+
 def _certificate_row(
     ctx: _RowContext,
     doc: dict[str, Any],
@@ -440,7 +455,7 @@ def _certificate_row(
         "lambda": rate if valid else None,
         "kappa1": k1 if valid else None,
         "kappa2": k2 if valid else None,
-        "reason": reason,
+        "reason": _mission_terms(reason),
         "covers": covers,
         "covers_flown": covers_flown,
         "admissible_error": None,
