@@ -49,6 +49,7 @@ __all__ = [
     "TABLE_COLUMNS",
     "CertifyOutcome",
     "certify_mission",
+    "certify_plan_outcome",
     "display_row",
     "held_to_window",
     "mission_schedule",
@@ -557,8 +558,7 @@ def _lossy_draws(
     for k, seed in enumerate(seeds):
         note(f"loss realisation {k + 1} of {LOSSY_DRAWS} ({certified} certified so far)")
         draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
-        times, adjacency = nominal_schedule(draw, trajectories)
-        schedule = LaplacianSchedule.from_samples(times, adjacency, closure="terminal")
+        schedule = mission_schedule(draw, *nominal_schedule(draw, trajectories))
         cert = certify_full_state(schedule, ctx.a, ctx.b, engine="lyapunov", envelope=())
         if not cert.valid:
             continue
@@ -644,6 +644,24 @@ def certify_mission(
             tune=tune,
             progress=progress,
         )
+
+
+def certify_plan_outcome(
+    m: Mission,
+    outcome: Any,
+    rho: float | None,
+    rho_source: str | None,
+    *,
+    tune: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> CertifyOutcome:
+    """:func:`certify_mission` along a :class:`mission.pipeline.PlanOutcome`: its paths, and
+    its certified minimum separation as the planned one; ``rho_source`` counts only with a
+    ``rho``."""
+    planned = outcome.certificate.to_dict()["min_separation_lower_m"]
+    return certify_mission(m, list(outcome.plan.trajectories), planned_separation_m=planned,
+                           rho=rho, rho_source=rho_source if rho is not None else None,
+                           tune=tune, progress=progress)  # fmt: skip
 
 
 def _certify_mission(

@@ -306,17 +306,14 @@ def mission_trajectories(m: Mission) -> list[Trajectory]:
     setting = m.planner.clearance_margin
     if setting != "auto":
         return list(plan_mission(planning_mission(m, float(setting))).plan.trajectories)
-    from mission.certify import certify_mission
+    from mission.certify import certify_plan_outcome
     from mission.simulate import simulate_mission
 
     declared = declared_tracking_bound(m, None)
     source = "measured" if declared is None else declared.source
 
     def certify(mission: Mission, outcome: PlanOutcome, rho: float | None) -> Any:
-        planned = outcome.certificate.to_dict()["min_separation_lower_m"]
-        return certify_mission(mission, list(outcome.plan.trajectories),
-                               planned_separation_m=planned, rho=rho,
-                               rho_source=source if rho is not None else None)  # fmt: skip
+        return certify_plan_outcome(mission, outcome, rho, source)
 
     def fly(mission: Mission, outcome: PlanOutcome) -> Any:
         return simulate_mission(mission, list(outcome.plan.trajectories))

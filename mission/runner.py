@@ -302,20 +302,16 @@ class MissionRun:
 
     def _certify(self, m: Mission, outcome: Any, rho: float | None, *, tune: bool = False) -> Any:
         """certify_mission with this run's rho and its source (measured when not declared)."""
-        from mission.certify import certify_mission
+        from mission.certify import certify_plan_outcome
 
         if self.measures_rho:
             source: str | None = "measured"
         else:
             source = None if self.tracking is None else self.tracking.source
 
-        planned = outcome.certificate.to_dict()["min_separation_lower_m"]
         status = "searching gains and certifying" if tune else "certifying coordination"
         with self._stage("certify", f"{status} (Clarabel)") as note:
-            return certify_mission(m, list(outcome.plan.trajectories),
-                                   planned_separation_m=planned, rho=rho,
-                                   rho_source=source if rho is not None else None,
-                                   tune=tune, progress=note)  # fmt: skip
+            return certify_plan_outcome(m, outcome, rho, source, tune=tune, progress=note)
 
     def plan_and_certify(
         self, write_plan: Callable[[Any], None], write_certificate: Callable[[Any], None]
