@@ -26,7 +26,7 @@ it exits 3 after writing every file.
 
 The machine is shared: run it when it is quiet, and read the numbers as such. Usage::
 
-    python bench/run.py [--repeats 2] [--mission examples/swap8.yaml]
+    python bench/run.py [--repeats 2] [--cold-repeats 1] [--mission examples/swap8.yaml]
 """
 
 from __future__ import annotations
@@ -174,20 +174,28 @@ def run_case(mission: Path, out: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--mission", type=Path, default=ROOT / "examples" / "swap8.yaml")
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=2, help="warm runs (the best is printed)")
+    parser.add_argument(
+        "--cold-repeats", type=int, default=1,
+        help="cold runs, each after clearing the caches (the best is printed, all in cold_runs_s)",
+    )  # fmt: skip
     args = parser.parse_args()
     machine = {"python": platform.python_version(), "cpus": os.cpu_count(),
                "load_1min": round(os.getloadavg()[0], 2)}  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         # a new folder per run: in the same folder every stage would be reused ("reuse" below)
-        cleared = clear_numba_cache()
-        cold = run_case(args.mission, Path(tmp) / "cold")
+        colds = []
+        for k in range(max(1, args.cold_repeats)):
+            cleared = clear_numba_cache()
+            colds.append(run_case(args.mission, Path(tmp) / f"cold{k}"))
+        cold = min(colds, key=lambda r: r["total_s"])
         print(json.dumps({"case": "cold", "mission": args.mission.name,
-                          "cache_files_cleared": cleared, **cold, **machine}))  # fmt: skip
+                          "cache_files_cleared": cleared, **cold,
+                          "cold_runs_s": [r["total_s"] for r in colds], **machine}))  # fmt: skip
         warm = min((run_case(args.mission, Path(tmp) / f"warm{k}") for k in range(args.repeats)),
                    key=lambda r: r["total_s"])  # fmt: skip
         print(json.dumps({"case": "warm", "mission": args.mission.name, **warm, **machine}))
-        reuse = run_case(args.mission, Path(tmp) / "cold")  # every stage's inputs unchanged
+        reuse = run_case(args.mission, Path(tmp) / "cold0")  # every stage's inputs unchanged
         print(json.dumps({"case": "reuse", "mission": args.mission.name, **reuse, **machine}))
 
 
