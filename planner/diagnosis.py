@@ -136,18 +136,21 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
         w = int(slow[np.argmax(need_t[slow])])
         which = "final time" if p.t_final is not None else "upper bound of the free final time"
         t_hint = round_up(float(need_t[w]))
-        v_hint = round_up(float(length[w] / durations[w] / (1 - margin)))
+        order = slow[np.argsort(-need_t[slow], kind="stable")]
+        v_hints = [round_up(float(length[i] / durations[i] / (1 - margin))) for i in order]
+        listed = [f"of {names[i]} to {v:g} m/s" for i, v in zip(order[:4], v_hints, strict=False)]
+        if order.size > 4:
+            listed.append(f"of {order.size - 4} more vehicles (their straight lines / t*)")
         raise PlanningInfeasible(
             Constraint.SPEED_MAX,
             [names[i] for i in slow],
             f"{names[w]} must cover at least {length[w]:.4g} m (the straight line) in "
             f"{durations[w]:.4g} s, {length[w] / durations[w]:.4g} m/s > v_d,max = "
             f"{p.v_max[w]:g} m/s",
-            f"raise the {which} to at least {t_hint:g} s or v_d,max of {names[w]} to "
-            f"{v_hint:g} m/s",
+            f"raise the {which} to at least {t_hint:g} s or v_d,max {' and '.join(listed)}",
             targets={
                 "t_final" if p.t_final is not None else "t_final_max": t_hint,
-                "v_max": v_hint,
+                "v_max": max(v_hints),
             },
         )
     _check_boundary(p, margin, length, durations)

@@ -15,7 +15,7 @@ import pytest
 
 from mission.errors import NotCertified
 from mission.loader import mission_from_dict
-from mission.pipeline import plan_mission
+from mission.pipeline import plan_mission, pre_check_mission
 
 
 def _mission(**planner) -> dict:
@@ -61,6 +61,19 @@ def test_too_short_a_final_time_suggests_a_time_and_a_speed_that_validate_accept
     faster = copy.deepcopy(d)
     faster["vehicles"][0]["planning_limits"] = {"v_max": v_hint}
     mission_from_dict(faster)  # validates (14 m/s physical, above the hint)
+
+
+def test_every_vehicle_too_slow_gets_its_own_speed_hint_and_together_they_fix_it():
+    d = _mission(final_time={"type": "fixed", "value": 2.5})
+    d["vehicles"][1]["goal"] = [0, 14, 5]  # b: 24 m, a: 20 m in 2.5 s, both over 8 m/s
+    d["vehicle_defaults"]["planning_limits"]["v_max"] = 7.0
+    msg = _failure(d)
+    hints = {name: _hint(msg, rf"of {name} to {NUMBER} m/s") for name in ("a", "b")}
+    assert hints["b"] > hints["a"] > 7.0
+    faster = copy.deepcopy(d)
+    for v in faster["vehicles"]:
+        v["planning_limits"] = {"v_max": hints[v["name"]]}
+    pre_check_mission(mission_from_dict(faster))  # the speed check of the hint passes
 
 
 def test_a_speed_hint_above_the_physical_limit_says_so():
