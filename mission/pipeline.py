@@ -65,12 +65,27 @@ def given_trajectories(m: Mission) -> list[Trajectory]:
 
 
 def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> Any:
-    """Certify speed, acceleration, clearance, obstacles and geofence on the polynomials."""
+    """Certify the reference the fleet flies on its polynomials.
+
+    Speed and acceleration (1a)-(1b) on each path, [0, t_i*]; clearance (3), obstacles and
+    the geofence on the path and, after the arrival, on the braking stop that the flown
+    reference appends to a path that ends at speed (:mod:`mission.braking`) and on the
+    point where it stops. A vehicle is never held at its goal while it moves: certifying
+    the paths alone (each held at its goal from t_i*, as the planner sees them) would leave
+    the stop unchecked, where two vehicles arriving side by side at speed, or one arriving
+    at a fence, could meet or leave it.
+    """
+    from mission.braking import with_braking
     from mission.translate import scene_arguments
     from verify.plan_check import certify_plan
 
+    flown = [
+        with_braking(tr, v.planning_limits.a_max)
+        for v, tr in zip(m.vehicles, trajectories, strict=True)
+    ]
     return certify_plan(
-        trajectories,
+        flown,
+        dynamics_pieces=[tr.n_pieces for tr in trajectories],
         v_min=np.array([v.planning_limits.v_min for v in m.vehicles]),
         v_max=np.array([v.planning_limits.v_max for v in m.vehicles]),
         a_max=np.array([v.planning_limits.a_max for v in m.vehicles]),
@@ -217,6 +232,16 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
         raise _infeasible(m, exc) from None
     certificate = certify_trajectories(m, list(result.trajectories))
     if not certificate.feasible:
+        stops = stop_problems(m, list(result.trajectories), certificate)
+        if stops:
+            raise NotCertified(
+                f"mission '{m.name}': the paths are certified, but not the stops after "
+                "arrival (a vehicle that arrives at speed brakes past its goal along its "
+                f"arrival direction, at most planning_limits.a_max): {'; '.join(stops)}. End "
+                "at rest at those goals (goal_velocity: [0, 0, 0], with limits.v_min and "
+                "planning_limits.v_min 0), or move the goals apart and away from the fence "
+                "and the obstacles along the arrival directions"
+            )
         raise NotCertified(
             f"mission '{m.name}': the planner's result fails its certificate: "
             + "; ".join(certificate.violations)
@@ -233,6 +258,49 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
             )
         )
     return PlanOutcome(result, certificate, given=False)
+
+
+def stop_problems(m: Mission, trajectories: Sequence[Trajectory], certificate: Any) -> list[str]:
+    """What the flown certificate (:func:`certify_trajectories`) finds in the braking stops.
+
+    The planner certifies each path with the vehicle held at its goal from t_i*; the
+    reference flown brakes past the goal instead (:mod:`mission.braking`). A pair closer
+    than E after one of the two has arrived, an obstacle too close after the vehicle's
+    arrival, or a braking vehicle outside the geofence (the planner keeps every path inside
+    it) is the stop's doing; each is told in the mission's terms.
+    """
+    from mission.braking import with_braking
+
+    names = m.names
+    t_star = [tr.duration for tr in trajectories]
+    brakes = [
+        with_braking(tr, v.planning_limits.a_max) is not tr
+        for v, tr in zip(m.vehicles, trajectories, strict=True)
+    ]
+    out = []
+    for p in sorted(certificate.pairs, key=lambda p: p.lower):
+        arrived = min(t_star[p.i], t_star[p.j])
+        if p.lower < certificate.clearance and p.t_at >= arrived and (brakes[p.i] or brakes[p.j]):
+            out.append(
+                f"{names[p.i]} and {names[p.j]} come within {p.lower:.3g} m of each other at "
+                f"t = {p.t_at:.3g} s, after the arrival at {arrived:.3g} s (E = "
+                f"{certificate.clearance:g} m)"
+            )
+    for o in certificate.obstacles:
+        late = o.t_at >= t_star[o.vehicle] and brakes[o.vehicle]
+        if late and o.lower < certificate.obstacle_clearance:
+            out.append(
+                f"{names[o.vehicle]} comes within {o.lower:.3g} m of obstacle {o.obstacle} at "
+                f"t = {o.t_at:.3g} s, after its arrival at {t_star[o.vehicle]:.3g} s (planner."
+                f"obstacle_clearance = {certificate.obstacle_clearance:g} m)"
+            )
+    for g in certificate.geofence:
+        if not g.inside and brakes[g.vehicle]:
+            out.append(
+                f"{names[g.vehicle]} leaves the geofence by up to {-g.margin:.3g} m after its "
+                f"arrival at {t_star[g.vehicle]:.3g} s"
+            )
+    return out
 
 
 def below_ground(m: Mission, trajectories: Sequence[Trajectory]) -> list[BelowGround]:

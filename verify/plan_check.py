@@ -8,7 +8,8 @@ Every quantity is bounded on the polynomials themselves, never on samples alone
   each sub-interval :math:`\|x_i - x_j\|^2` is a Bernstein polynomial of degree 2N
   (``bernstein.squared_norm_batch``); its minimum is certified by branch and bound
   (``bernstein.certified_minimum_batch``) for all pairs at once;
-- **speed and acceleration (1a)-(1b)**: on a piece of length h,
+- **speed and acceleration (1a)-(1b)**: on a piece of length h (the leading
+  ``dynamics_pieces`` of each trajectory: the path, not a stop flown after it),
   :math:`\dot x = h^{-1} dx/d\tau` and :math:`\ddot x = h^{-2} d^2x/d\tau^2` (chain rule),
   so :math:`\|\dot x\|^2` and :math:`\|\ddot x\|^2` are Bernstein polynomials whose
   extrema are certified the same way;
@@ -747,6 +748,7 @@ def certify_plan(
     tol: float = 1e-4,
     names: Sequence[str] | None = None,
     prune_factor: float = 2.0,
+    dynamics_pieces: Sequence[int] | None = None,
 ) -> PlanCertificate:
     r"""Certify a fleet plan against (1a)-(1b), (3), obstacles and a geofence.
 
@@ -777,6 +779,11 @@ def certify_plan(
         Pairs whose coefficient bound already exceeds prune_factor * E (and obstacle pieces
         whose hull is that far) are not refined: their interval stays
         [coefficient bound, a point value].
+    dynamics_pieces : sequence of int (n,), optional
+        How many leading pieces of each trajectory the speed and acceleration limits
+        (1a)-(1b) hold on (default: all). The pieces after them (what a vehicle flies once
+        its path has ended, such as a braking stop, which slows to rest below v_d,min) are
+        certified for separation, obstacles and the geofence only.
 
     Returns
     -------
@@ -799,14 +806,17 @@ def certify_plan(
             )
     clearance, obstacle_clearance, tol = float(clearance), float(obstacle_clearance), float(tol)
 
+    dynamic = _leading_pieces(trajectories, dynamics_pieces)
     pairs = _certify_pairs(trajectories, clearance, tol, prune_factor)
-    speed_min, speed_max = _norm_extrema(trajectories, 1, tol)
-    _, accel_max = _norm_extrema(trajectories, 2, tol)
+    speed_min, speed_max = _norm_extrema(dynamic, 1, tol)
+    _, accel_max = _norm_extrema(dynamic, 2, tol)
     vehicles = tuple(
         VehicleBounds(k, names_t[k], speed_min[k], speed_max[k], accel_max[k]) for k in range(n)
     )
+    # the obstacle sampling's Lipschitz bound needs the speed of every piece flown
+    flown_speed = speed_max if dynamic is trajectories else _norm_extrema(trajectories, 1, tol)[1]
     obstacle_d = _certify_obstacles(
-        trajectories, obstacles, speed_max, obstacle_clearance, clearance, tol, prune_factor
+        trajectories, obstacles, flown_speed, obstacle_clearance, clearance, tol, prune_factor
     )
     fence = _certify_geofence(trajectories, box, tol) if box is not None else ()
 
@@ -835,6 +845,32 @@ def certify_plan(
         tightness=float(tightness),
         violations=tuple(violations),
     )
+
+
+def _leading_pieces(
+    trajectories: Sequence[Trajectory], counts: Sequence[int] | None
+) -> Sequence[Trajectory]:
+    """Each trajectory cut to its first ``counts[i]`` pieces (the trajectories if None)."""
+    if counts is None:
+        return trajectories
+    if len(counts) != len(trajectories):
+        raise ValueError(
+            f"dynamics_pieces must give one count per trajectory ({len(trajectories)}), "
+            f"got {len(counts)}"
+        )
+    out: list[Trajectory] = []
+    for i, (tr, k) in enumerate(zip(trajectories, counts, strict=True)):
+        if isinstance(k, bool) or int(k) != k or not 1 <= k <= tr.n_pieces:
+            raise ValueError(
+                f"dynamics_pieces[{i}] must be an integer in [1, {tr.n_pieces}], got {k!r}"
+            )
+        k = int(k)
+        out.append(
+            tr if k == tr.n_pieces else Trajectory(tr.breaks[: k + 1], tr.control_points[:k])
+        )
+    if all(a is b for a, b in zip(out, trajectories, strict=True)):
+        return trajectories
+    return out
 
 
 def _verdict(proved_violated: bool) -> str:
@@ -893,7 +929,7 @@ def _violations(
         if not g.inside:
             out.append(
                 f"{Constraint.GEOFENCE}: {names[g.vehicle]} path may leave the box by up to {-g.margin:.4g} m "
-                f"(certified extent {list(np.round(g.position_min, 4))} to "
-                f"{list(np.round(g.position_max, 4))} m)"
+                f"(certified extent {[round(float(x), 4) for x in g.position_min]} to "
+                f"{[round(float(x), 4) for x in g.position_max]} m)"
             )
     return out

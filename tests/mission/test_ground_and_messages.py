@@ -1,12 +1,15 @@
-"""A plan below the ground is refused with what to change; error messages print verbatim."""
+"""A plan below the ground, or whose stops after arrival meet or leave the fence, is refused
+with what to change; error messages print verbatim."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import yaml
 
+from mission.errors import NotCertified
 from mission.loader import mission_from_dict
-from mission.pipeline import below_ground
+from mission.pipeline import below_ground, plan_mission
 from planner.trajectory import bezier_trajectory
 
 MISSION = {
@@ -48,3 +51,61 @@ def test_error_messages_are_printed_as_they_are(cli, tmp_path):
     path.write_text(yaml.safe_dump(d))
     r = cli("validate", path)
     assert r.exit_code == 2 and "unknown vehicle '[x, y]'" in r.stderr, r.stderr
+
+
+# Two vehicles converge on goals 1.2 m apart and arrive at speed: their paths keep E, but
+# each brakes past its goal along its arrival direction, across the other's.
+CONVERGING = {
+    "vehicles": [
+        {"name": "a", "start": [-10, -4, 5], "goal": [0, -0.6, 5]},
+        {"name": "b", "start": [-10, 4, 5], "goal": [0, 0.6, 5]},
+    ],
+    "planner": {"degree": 6, "final_time": {"type": "fixed", "value": 4.0}},
+}
+
+
+def test_stops_that_cross_after_arrival_are_refused_and_ending_at_rest_plans():
+    with pytest.raises(NotCertified) as info:
+        plan_mission(mission_from_dict(CONVERGING))
+    msg = str(info.value)
+    assert "not the stops after arrival" in msg and "a and b come within" in msg
+    assert "goal_velocity: [0, 0, 0]" in msg
+    at_rest = {
+        **CONVERGING,
+        "vehicle_defaults": {
+            "limits": {"v_min": 0.0},
+            "planning_limits": {"v_min": 0.0},
+            "goal_velocity": [0, 0, 0],
+        },
+    }
+    outcome = plan_mission(mission_from_dict(at_rest))  # what the message says to do
+    assert outcome.certificate.feasible
+
+
+def test_a_stop_past_a_goal_near_the_fence_is_refused_naming_the_vehicle():
+    d = {
+        "vehicles": [
+            {"name": "a", "start": [0, 0, 5], "goal": [19.5, 0, 5], "goal_velocity": [4, 0, 0]},
+            {"name": "b", "start": [0, 5, 5], "goal": [10, 5, 5]},
+        ],
+        "geofence": {"min": [-5, -5, 1], "max": [20, 10, 10]},
+        "planner": {"degree": 6, "final_time": {"type": "fixed", "value": 6.0}},
+    }
+    with pytest.raises(NotCertified, match=r"a leaves the geofence by up to [0-9.]+ m after its"):
+        plan_mission(mission_from_dict(d))
+
+
+def test_the_flown_certificate_bounds_the_separation_through_the_stops():
+    """The plan's certified separation is that of the reference flown, stops included: the
+    margin chain builds its guarantee on it."""
+    from mission.braking import with_braking
+    from mission.pipeline import certify_trajectories
+
+    m = mission_from_dict(MISSION)
+    a = bezier_trajectory(np.array([[0, 0, 1], [10, 0, 1.0]]), 4.0)  # 2.5 m/s, brakes on
+    parked = bezier_trajectory(np.array([[12.3, 0, 1], [12.3, 0, 1.0]]), 4.0)
+    stop_end = with_braking(a, m.vehicles[0].planning_limits.a_max).goal
+    cert = certify_trajectories(m, [a, parked])
+    expected = 12.3 - stop_end[0]
+    assert 0.0 < expected < 1.0
+    assert cert.min_separation.lower == pytest.approx(expected, abs=1e-3)

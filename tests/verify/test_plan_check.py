@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planner.bernstein import elevate
 from planner.obstacles import Box, Cylinder, Sphere
 from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
 from verify.plan_check import certify_plan
@@ -312,6 +313,8 @@ def test_deterministic():
         ({"geofence": (np.ones(3), np.zeros(3))}, "geofence"),
         ({"obstacle_clearance": -1.0}, "obstacle_clearance"),
         ({"obstacles": ["rock"]}, r"obstacles\[0\]"),
+        ({"dynamics_pieces": [1]}, "dynamics_pieces must give one count"),
+        ({"dynamics_pieces": [1, 2]}, r"dynamics_pieces\[1\] must be an integer in \[1, 1\]"),
     ],
 )
 def test_bad_input_names_the_argument(kwargs, match):
@@ -320,6 +323,25 @@ def test_bad_input_names_the_argument(kwargs, match):
     args = {"v_min": 0.0, "v_max": 5.0, "a_max": 5.0, "clearance": 1.0, **kwargs}
     with pytest.raises(ValueError, match=match):
         certify_plan([line, other], **args)
+
+
+def test_dynamics_pieces_hold_the_limits_on_the_path_and_the_rest_to_separation_only():
+    """A path at 2 m/s, then a stop that slows to rest: v_d,min = 1 m/s binds the path only,
+    while the stop still counts for the separation."""
+    path = bezier_trajectory(np.linspace([0.0, 0.0, 0.0], [4.0, 0.0, 0.0], 3), 2.0)
+    stop = np.array([[4.0, 0, 0], [4.4, 0, 0], [4.8, 0, 0], [4.8, 0, 0], [4.8, 0, 0], [4.8, 0, 0]])
+    flown = Trajectory(
+        np.array([0.0, 2.0, 3.0]), np.stack([elevate(path.control_points[0], 3), stop])
+    )
+    parked = bezier_trajectory(np.array([[5.3, 0.0, 0.0], [5.3, 0.0, 0.0]]), 3.0)
+    limits = {"v_min": [1.0, 0.0], "v_max": 5.0, "a_max": 5.0, "clearance": 1.0}
+    whole = certify_plan([flown, parked], **limits)
+    assert any("speed" in v and "v_d,min" in v for v in whole.violations)
+    cert = certify_plan([flown, parked], dynamics_pieces=[1, 1], **limits)
+    assert not any("v_d,min" in v for v in cert.violations)
+    assert cert.vehicles[0].speed_min.lower == pytest.approx(2.0, abs=1e-3)
+    (pair,) = cert.pairs  # the stop ends 0.5 m from the parked vehicle: closer than E
+    assert pair.lower <= 0.5 + 1e-6 and pair.t_at > 2.0 and not cert.feasible
 
 
 def test_trajectories_must_be_trajectories():
