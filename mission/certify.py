@@ -62,9 +62,9 @@ __all__ = [
 SAMPLE_DT_S = 0.02
 
 DIRECTED_REASON = (
-    "network.directed: directed links are outside the paper's guarantee (Assumption 2 needs "
-    "undirected ones, L(t) symmetric), so no coordination certificate exists for this "
-    "network; `fleetsync simulate` flies it, or set network.directed: false to certify"
+    "the certificates cover the network with every link made two-way, and the flown one is "
+    "directed (network.directed), which is outside the paper's guarantee (Assumption 2 needs "
+    "undirected links, L(t) symmetric): set network.directed: false to certify"
 )
 
 
@@ -326,14 +326,18 @@ def _restore_text(
 
 
 def verdict(
-    table: Sequence[dict[str, Any]], rho: float | None, clearance_m: float, delay_s: float = 0.0
+    table: Sequence[dict[str, Any]],
+    rho: float | None,
+    clearance_m: float,
+    delay_s: float = 0.0,
+    directed: bool = False,
 ) -> tuple[bool, list[str]]:
     """Whether the mission is certified (Theorem 1 and Remark 6), and if not, why.
 
     Certified: some valid certificate that covers the network that is flown (``covers_flown``:
     every certificate for a network that does not depend on positions; for a range network
-    only the "flown network" row; none when messages arrive ``delay_s`` > 0 late, which is
-    outside the paper's guarantee) meets (21) for the mission's ||x_TC(0)|| and rho (so
+    only the "flown network" row; none when messages arrive ``delay_s`` > 0 late or the links
+    are ``directed``, both outside the paper's guarantee) meets (21) for the mission's ||x_TC(0)|| and rho (so
     (6)-(7) hold for all t) and guarantees a separation of at least E (``clearance_m``) for
     the flown fleet. Without a path-following bound rho neither can be decided. Every reason
     that applies is listed.
@@ -366,13 +370,15 @@ def verdict(
                 f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: plan with "
                 "planner.clearance_margin: auto (or a margin in metres) to keep E in flight"
             )
+    if directed:
+        why.append(DIRECTED_REASON)
     if delay_s > 0:
         why.append(
             f"the certificates cover the network without its delay, and the flown one delivers "
             f"every message {delay_s:g} s late (network.delay_s), which is outside the paper's "
             "guarantee: set delay_s: 0 to certify, or fly it with `fleetsync simulate`"
         )
-    elif not covering and rho is not None:
+    if not (directed or delay_s > 0) and not covering and rho is not None:
         flown = [r for r in table if r["source"] == "flown network"]
         why.append(
             "the certificates cover the planned network only, not the range network that is "
@@ -674,12 +680,14 @@ def _certify_mission(
     tune: bool,
     progress: Callable[[str], None] | None,
 ) -> CertifyOutcome:
-    from mission.errors import NotCertified
     from mission.safety import declared_tracking_bound
     from verify.feasibility import alpha_gain, x_tc_norm
 
-    if m.network.directed:
-        raise NotCertified(DIRECTED_REASON)
+    # Directed links are outside Assumption 2: the rows certify the network with every link
+    # made two-way (what the user would fly with directed: false) and cover nothing flown.
+    directed = m.network.directed
+    if directed:
+        m = m.model_copy(update={"network": m.network.model_copy(update={"directed": False})})
     from verify.paper_bounds import paper_bounds_for_schedule
     from verify.sdp_full import certify_full_state
     from verify.sdp_reduced import certify_reduced
@@ -765,13 +773,13 @@ def _certify_mission(
     ctx = _RowContext(limits, c.a, c.b, lap_norm, g_alpha, x0, rho, spread_s, n, v_dmax,
                       planned_separation_m)  # fmt: skip
     # A range network links the flown positions: only the family row covers what is flown;
-    # a delayed network's flown messages are late, which no row covers (outside Theorem 1).
+    # a delayed or directed network's flown messages, which no row covers (outside Theorem 1).
     delayed = m.network.delay_s > 0
     position_free = m.network.type != "range" and not delayed
     for name, valid, rate, k1, k2, reason, covers in sources:
         prefix = {"paper": "paper_", "SDP (28)": "sdp28_", "SDP full": "full_"}[name]
         table.append(_certificate_row(ctx, doc, name, prefix, bool(valid), rate, k1, k2,
-                                      reason, covers, covers_flown=position_free))  # fmt: skip
+                                      reason, covers, covers_flown=position_free and not directed))  # fmt: skip
     _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
     if not position_free and rho is not None and full.valid:
         note("the flown range network (every link the flown fleet can make)")
@@ -780,12 +788,12 @@ def _certify_mission(
         doc.update(family.to_dict())
         table.append(_certificate_row(ctx, doc, "flown network", "flown_", family.valid,
                                       family.rate, family.kappa1, family.kappa2, family.reason,
-                                      family.covers, covers_flown=not delayed))  # fmt: skip
+                                      family.covers, covers_flown=not (delayed or directed)))  # fmt: skip
     if m.network.type == "lossy":
         doc.update(_lossy_draws(m, trajectories, ctx, note))
     doc["table"] = table
     doc["certified"], doc["not_certified_because"] = verdict(
-        table, rho, m.clearance, delay_s=m.network.delay_s
+        table, rho, m.clearance, delay_s=m.network.delay_s, directed=directed
     )
 
     if tune:

@@ -235,8 +235,10 @@ def test_a_periodic_schedule_is_certified_over_its_period_not_its_last_interval(
 
 
 def test_a_directed_network_is_not_certified_and_says_so(tmp_path, cli) -> None:
-    """Directed links are outside Assumption 2: certify says so (exit 3), never crashes, and
-    clearance_margin: auto, which needs a certificate, is refused by validate."""
+    """Directed links are outside Assumption 2: certify says so (exit 3), never crashes;
+    its rows certify the two-way network (the same mission undirected is certified) and
+    cover nothing flown; run still flies and writes every file; clearance_margin: auto, which
+    needs a certificate, is refused by validate."""
     text = TDMA.replace("periodic: true", "periodic: true\n  directed: true")
     mission = tmp_path / "directed.yaml"
     mission.write_text(text)
@@ -244,6 +246,13 @@ def test_a_directed_network_is_not_certified_and_says_so(tmp_path, cli) -> None:
     assert r.exit_code == 3, r.stdout + r.stderr
     assert "internal error" not in r.stdout + r.stderr
     assert "network.directed" in r.stderr and "Assumption 2" in r.stderr
+    doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
+    assert not doc["certified"] and doc["full_valid"]
+    assert not any(row["covers_flown"] for row in doc["table"])
+    r = cli("run", mission, "-o", tmp_path / "flown")
+    assert r.exit_code == 3 and "network.directed" in r.stderr, r.stdout + r.stderr
+    for name in ("sim.npz", "metrics.json", "certificate.json", "report.md"):
+        assert (tmp_path / "flown" / name).exists(), name
     mission.write_text(text.replace("clearance_margin: 0.5", "clearance_margin: auto"))
     r = cli("validate", mission)
     assert r.exit_code == 2 and "planner.clearance_margin" in r.stderr, r.stderr
