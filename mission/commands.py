@@ -734,12 +734,12 @@ def show_chain(console: Console, doc: dict[str, Any]) -> None:
 
 def raise_if_not_certified(doc: dict[str, Any]) -> None:
     """Exit 3 (after every file is written): the certificate does not promise the mission."""
-    from mission.safety import CHAIN_NO_CERTIFICATE
+    from mission.safety import CHAIN_NO_BOUND, CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED
 
     reasons = list(doc.get("not_certified_because") or [])
     chain = doc.get("chain_reason")
-    # "no certificate is valid" already says why the chain could not close
-    implied = chain == CHAIN_NO_CERTIFICATE and any("no certificate is valid" in r for r in reasons)
+    # the verdict already says why no row is valid, or which network the rows cover instead
+    implied = chain in (CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED, CHAIN_NO_BOUND) and bool(reasons)
     if doc.get("chain_closed") is False and chain and not implied:
         reasons.append(chain)
     if not doc.get("certified", False) or reasons:

@@ -63,6 +63,19 @@ RHO_SOURCES: dict[str, str] = {
 CHAIN_NO_CERTIFICATE = "no coordination certificate is valid, so no separation is guaranteed"
 """Why the chain stops when no row of the certificate is valid."""
 
+CHAIN_NOT_COVERED = (
+    "no coordination certificate covers the network that is flown, so no separation is guaranteed"
+)
+"""Why the chain stops when valid rows cover only another network than the flown one (a
+range network's planned links, a delayed network without its delay, directed links made
+two-way); the certificate's verdict says which."""
+
+CHAIN_NO_BOUND = (
+    "no coordination certificate bounds the flown coordination error ((21) fails), so no "
+    "separation is guaranteed"
+)
+"""Why the chain stops when the rows that cover the flown network do not meet (21)."""
+
 
 @dataclass(frozen=True)
 class TrackingBound:
@@ -327,20 +340,13 @@ def close_chain(
             )
             break
         if best is None:
-            flown = [r for r in cert.table if r["source"] == "flown network"]
-            delayed = m.network.delay_s > 0
-            if any(r["valid"] for r in cert.table) and (flown or delayed):
-                gap = (
-                    f"messages arrive {m.network.delay_s:g} s late, outside the paper's guarantee"
-                    if delayed
-                    else flown[0]["reason"]
-                )
-                reason = (
-                    f"no coordination certificate covers the network that is flown ({gap}), "
-                    "so no separation is guaranteed"
-                )
-            else:
+            valid = [r for r in cert.table if r["valid"]]
+            if not valid:
                 reason = CHAIN_NO_CERTIFICATE
+            elif not any(r.get("covers_flown", True) for r in valid):
+                reason = CHAIN_NOT_COVERED
+            else:
+                reason = CHAIN_NO_BOUND
             break
         guaranteed = float(best["guaranteed_separation_m"])
         rounds.append(ChainRound(margin, planned, planned - guaranteed, guaranteed))

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from coordination.qos import mu_exact, mu_hat
 from mission.certify import held_to_window
+from mission.safety import CHAIN_NOT_COVERED
 from verify.certificate import LaplacianSchedule
 
 HOP = """
@@ -272,6 +273,16 @@ def test_a_delayed_network_is_not_certified_as_if_it_had_no_delay(tmp_path, cli)
     assert doc["full_valid"] and not doc["certified"]
     assert not any(row["covers_flown"] for row in doc["table"])
     assert "network.delay_s" in r.stderr and "0.05 s late" in r.stderr
+    # with clearance_margin: auto, run closes the safety chain too: its reason is the
+    # verdict's, told once
+    mission.write_text(
+        mission.read_text().replace("clearance_margin: 0.5", "clearance_margin: auto")
+    )
+    r = cli("run", mission, "-o", tmp_path / "flown")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    doc = json.loads((tmp_path / "flown" / "certificate.json").read_text())
+    assert doc["chain_reason"] == CHAIN_NOT_COVERED
+    assert r.stderr.count(" late") == 1, r.stderr
 
 
 def test_certify_says_which_certificate_it_is_computing() -> None:
