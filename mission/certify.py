@@ -360,8 +360,11 @@ def verdict(
     if not any(r["meets_21"] for r in pool):
         best = max(pool, key=lambda r: r["admissible_error"] or 0.0)
         if best["meets_21"] is False:
+            # what would restore (21) for the best row: gains, planning limits, initial errors
+            fixes = list(best.get("restore") or [])[1:]
             why.append(f"(21) fails for every certificate (best: {best['source']}, bound "
-                       f"{best['admissible_error']:.4g})")  # fmt: skip
+                       f"{best['admissible_error']:.4g})"
+                       + (f"; what would meet it: {'; '.join(fixes)}" if fixes else ""))  # fmt: skip
     elif rho is not None:
         kept = max(r["guaranteed_separation_m"] or -math.inf for r in pool if r["meets_21"])
         if kept < clearance_m:

@@ -42,6 +42,9 @@ def _not_certified_explained(result, folder, command: str) -> bool:
     if cert["certified"] and cert.get("chain_closed", True):
         return False
     assert "not certified" in result.stderr, f"`fleetsync {command}`: {result.stderr[-500:]}"
+    valid = [r for r in cert["table"] if r["valid"]]
+    if valid and not any(r.get("meets_21") for r in valid):  # (21) fails: say what meets it
+        assert "what would meet it" in result.stderr, result.stderr[-500:]
     return True
 
 
