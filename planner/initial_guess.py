@@ -19,11 +19,18 @@ other local optima and doubled the solve time). When z is free, the conflicting 
 also climb or descend by ``detour_lift * E`` (alternating, in heading order): a planar
 roundabout is a saddle of the 3-D problem, which IPOPT leaves only with tiny, heavily
 regularised steps (swap8 in 3-D: 5.3 s without the lift, 0.4 s with it). When many vehicles
-meet at one point (m >= 18) they are spread over L ~ sqrt(m / 2) levels ``detour_factor * E``
-apart (in turn by heading, as far as the geofence allows), and each level's vehicles share a
+meet at one point (m >= 18) they are spread over L levels ``detour_factor * E`` apart (in
+turn by heading, as far as the geofence allows), and each level's vehicles share a
 roundabout of m / L sides, so the detour shrinks with the number of levels: on
 circle-antipodal32 in 3-D, four levels took the plan from 201 IPOPT iterations in 15 lazy
-rounds to 44 in 3 (57.5 s to 14.5 s of CPU). Obstacles on a path
+rounds to 44 in 3 (57.5 s to 14.5 s of CPU). L = floor(sqrt(m / 2)) balances the lift against
+the roundabout, but when L does not divide m the last and first vehicles by heading share a
+level only m mod L ranks apart, closer than the polygon side: 64 vehicles on 5 levels passed
+0.90 m apart in the guess, and the plan took 272 IPOPT iterations (~180 s). Of the counts
+3..2 floor(sqrt(m / 2)) the guess therefore takes the least-energy one whose pairs are
+certified 0.99 detour_factor E apart (as for the planar rings): 8 levels for 64 and 128
+vehicles, 4 for 32; on circle-antipodal64-3d 153 iterations instead of 272 (116 s CPU).
+Obstacles on a path
 add a bump around them: sideways, over or under, whichever the geofence allows with the
 smallest push (a wall across the room is crossed over its top).
 
@@ -120,14 +127,36 @@ def _spline_bump(degree: int) -> FloatArray:
     return np.r_[0.0, inner, 0.0]
 
 
+def _level_counts(p: PlanningProblem, m: int) -> tuple[int, ...]:
+    """Candidate numbers of height levels for m vehicles meeting at one point; () if none.
+
+    L0 = floor(sqrt(m / 2)) levels (at least 2), and, when L0 >= 3, every L in
+    [3, 2 L0] the geofence leaves room for (levels ``detour_factor`` E apart around the common
+    height): :func:`initial_guess` takes the least-energy clear one (module docstring).
+    """
+    if p.geofence is not None and p.geofence[0][2] == p.geofence[1][2]:
+        return ()
+    spacing = p.settings.detour_factor
+    base = max(2, int(np.floor(np.sqrt(m / 2.0))))
+    most = 2 * base
+    if p.geofence is not None:
+        z = np.r_[p.starts[:, 2], p.goals[:, 2]]
+        room = min(z.min() - p.geofence[0][2], p.geofence[1][2] - z.max())  # m each way
+        most = min(most, int(2.0 * room / (spacing * p.clearance)) + 1)
+        base = max(2, min(base, most))
+    if base == 2:
+        return (2,)
+    return (base, *(k for k in range(3, most + 1) if k != base))
+
+
 def _levels(
-    p: PlanningProblem, conflicts: NDArray[np.int64], delta: FloatArray, m: int
+    p: PlanningProblem, conflicts: NDArray[np.int64], delta: FloatArray, levels: int
 ) -> FloatArray:
     """Height offset (in units of E) of each vehicle at the meeting point; 0 if z is pinned.
 
     Conflicting vehicles sorted by heading take levels 0, 1, ..., L-1 in turn, the levels
-    ``detour_factor`` E apart around the common height: L = 2 (+-0.5 E) for a few vehicles,
-    up to about sqrt(m) for m vehicles meeting at one point, as far as the geofence allows.
+    ``detour_factor`` E apart around the common height; L = 2 is the alternating
+    +-``detour_lift`` of the smaller fleets.
     """
     out = np.zeros(p.n)
     if p.geofence is not None and p.geofence[0][2] == p.geofence[1][2]:
@@ -136,16 +165,10 @@ def _levels(
     if who.size == 0:
         return out
     order = who[np.argsort(np.arctan2(delta[who, 1], delta[who, 0]), kind="stable")]
-    spacing = p.settings.detour_factor
-    levels = max(2, int(np.floor(np.sqrt(m / 2.0))))
-    if p.geofence is not None:
-        z = np.r_[p.starts[:, 2], p.goals[:, 2]]
-        room = min(z.min() - p.geofence[0][2], p.geofence[1][2] - z.max())  # m each way
-        levels = max(2, min(levels, int(2.0 * room / (spacing * p.clearance)) + 1))
     if levels == 2:
-        # two levels: the alternating +-detour_lift of the smaller fleets
         out[order] = np.where(np.arange(order.size) % 2 == 0, 1.0, -1.0) * p.settings.detour_lift
         return out
+    spacing = p.settings.detour_factor
     out[order] = ((np.arange(order.size) % levels) - 0.5 * (levels - 1)) * spacing
     return out
 
@@ -223,9 +246,12 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
     factor = p.settings.detour_factor
     conflicts = _conflicts(p, lines, 2.0 * factor * e)
     m = int(conflicts.max()) + 1 if n > 1 else 1
-    lift = _levels(p, conflicts, delta, m)
+    counts = _level_counts(p, m)
+    planar = not counts
+    lift = _levels(p, conflicts, delta, counts[0] if counts else 2)
     single = _bent(p, t_final, lines, conflicts, m, lift, None, 1, 0.0)
-    planar = p.geofence is not None and p.geofence[0][2] == p.geofence[1][2]
+    if not planar and len(counts) > 1:
+        return _least_energy_levels(p, t_final, lines, conflicts, delta, m, counts, single)
     if not planar or m < _RING_MIN_MEETING or p.obstacles:
         return single
     rank = _ring_order(p, conflicts, delta)
@@ -246,6 +272,34 @@ def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
         if _clear(guess, need):
             return guess
     return single
+
+
+def _least_energy_levels(
+    p: PlanningProblem,
+    t_final: float,
+    lines: FloatArray,
+    conflicts: NDArray[np.int64],
+    delta: FloatArray,
+    m: int,
+    counts: tuple[int, ...],
+    first: FloatArray,
+) -> FloatArray:
+    """Of the level counts (``first`` is the guess of ``counts[0]``), the least-energy clear one.
+
+    Clear: every pair certified 0.99 ``detour_factor`` E apart. When none is clear,
+    ``first`` is kept.
+    """
+    need = 0.99 * p.settings.detour_factor * p.clearance
+    candidates = [(_energy(first), 0, first)]
+    for k, levels in enumerate(counts[1:], start=1):
+        lift = _levels(p, conflicts, delta, levels)
+        guess = _bent(p, t_final, lines, conflicts, m, lift, None, 1, 0.0)
+        candidates.append((_energy(guess), k, guess))
+    candidates.sort(key=lambda c: (c[0], c[1]))
+    for _, _, guess in candidates:
+        if _clear(guess, need):
+            return guess
+    return first
 
 
 def _bent(

@@ -60,6 +60,19 @@ def test_guess_in_3d_keeps_its_height_levels():
     assert np.allclose(radius, radius[0])
 
 
+def test_3d_guess_takes_a_level_count_whose_roundabouts_close_up():
+    """64 vehicles on floor(sqrt(32)) = 5 levels left the last and first by heading 4 ranks
+    apart on one level (0.90 m at the meeting): the guess takes a clear count instead."""
+    factor = circle_antipodal_problem(2).settings.detour_factor
+    for n in (32, 64):
+        problem = circle_antipodal_problem(n, planar=False)
+        guess = initial_guess(problem, 20.0)
+        assert _closest(guess) >= 0.99 * factor * problem.clearance
+        heights = np.unique(np.round(_at_middle(guess)[:, 2], 6))
+        assert heights.size >= 3 and n % heights.size == 0
+        assert np.array_equal(guess, initial_guess(problem, 20.0))  # deterministic
+
+
 def _wall_problem(fence_top: float):
     from planner import PlanningProblem
     from planner.obstacles import Box
