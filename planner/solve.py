@@ -21,6 +21,25 @@ polynomials on de Casteljau pieces, with exact structured derivatives
    itself), so the plan tightens toward E;
 4. *repeat* while the trust region binds (re-centred at the new point) or a check added rows.
 
+A round that refines (tightness splits after a round that converged inside its trust
+region) gets a trust radius of twice the last round's largest step (at least delta / 4):
+the splits move the plan by tenths of a metre, and in 3-D the prune limit E + 2 sqrt(3) delta
+= 4.46 m at delta = 1 m kept rows on nearly every pair of a fleet bunched at its meeting
+point (circle-antipodal64-3d: refinement rounds of 62-65k rows on ~1900 pairs, 27-40k on
+940-1330 pairs with the smaller radius; 114 s to 83 s of CPU). A refinement round that binds
+its smaller radius gives the next round the full delta.
+
+Quasi-Newton early rounds: for a fleet that moves in 3-D with at least 1000 free position
+variables, the capped early rounds use IPOPT's limited-memory (L-BFGS) Hessian, the later
+rounds the exact one. The exact Lagrangian Hessian of the clearance rows is indefinite, and
+in those rounds IPOPT regularised it at every iteration (lg(rg) -5 to -4) and took short
+steps (alpha 0.2-0.5): on circle-antipodal64-3d a capped exact round moved the fleet 0.50 m
+of its 1 m trust region in 15 iterations, an L-BFGS round 0.95 m in 15 cheaper ones (8.9 s
+against 11.4 s of CPU), and the plan took 82 iterations in 6 rounds instead of 143 in 7
+(57 s against 83 s of CPU, certified, tightness 1.001). Below that size, and in the plane,
+L-BFGS rounds cost more than they save (circle-antipodal32-3d: 50 iterations against 25,
+circle-antipodal64: 90 against 57, swap8 in 3-D 38 against 29), so the exact Hessian stays.
+
 With a free final time, t* is held at its initial value (a generous pace, see
 :func:`planner.initial_guess.initial_t_final`) until a held round converges with every row
 met, and is free from the next round on (at once if a held round fails). A capped held round
@@ -82,6 +101,15 @@ FloatArray = NDArray[np.float64]
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _MAX_REFINE_ROUNDS = 4
 _MAX_ESCALATIONS = 3
+# a refinement round (tightness splits after a round that converged inside its trust region)
+# gets a trust radius of _REFINE_RADIUS times the last round's largest step, at least
+# _REFINE_FLOOR times delta: the splits move the plan by tenths of a metre, and the smaller
+# radius prunes the pairs that cannot come within E + 2 sqrt(d) radius (module docstring)
+_REFINE_RADIUS = 2.0
+_REFINE_FLOOR = 0.25
+# capped early rounds of a fleet that moves in 3-D with at least this many free position
+# variables use IPOPT's limited-memory (L-BFGS) Hessian (module docstring, "quasi-Newton")
+_QUASI_NEWTON_MIN_POSITIONS = 1000
 # a failed round halves the shared pair grid while it has fewer pieces than this: the grid
 # starts as coarse as the guess allows (PlanningProblem.pieces), and one piece over a whole
 # crossing cannot prove the pass (two vehicles crossing on degree-3 curves: infeasible on one
@@ -166,6 +194,8 @@ class _State:
     obstacle_grid: list[FloatArray]  # per vehicle, tau breaks for the obstacle conditions
     dynamics_on: NDArray[np.bool_]  # vehicles with speed and acceleration rows
     delta: float  # trust radius, m
+    # trust radius of a refinement round, m (0: delta); see _REFINE_RADIUS
+    refine_delta: float = 0.0
     time_step: float = 0.1  # relative trust radius of t* (only when curves depend on it)
     multipliers: dict[tuple, FloatArray] = field(default_factory=dict)
     refine_rounds: int = 0
@@ -275,9 +305,9 @@ def _obstacle_blocks(
 
 
 def _steps(layout: Layout, state: _State, z: FloatArray) -> FloatArray:
-    """Trust region per entry of z: delta for positions; t* only where curves depend on it."""
+    """Trust region per entry of z: the radius for positions; t* only where curves depend on it."""
     step = np.full(layout.nz, np.inf)
-    step[: layout.n_position] = state.delta / layout.scale
+    step[: layout.n_position] = (state.refine_delta or state.delta) / layout.scale
     if layout.free_time and layout.time_moves_points():
         step[layout.i_t] = state.time_step * abs(z[layout.i_t])
         step[layout.i_s] = 2.0 * state.time_step * abs(z[layout.i_s])
@@ -468,6 +498,8 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
     # while t* is held, min t* is constant: its 1e-3 energy term alone left the Hessian so flat
     # that IPOPT regularised it by 1e5 and spent ~20 iterations of a round undoing that (show25)
     held_objective = layout.objective(z_sym, energy_ref, "energy") if layout.free_time else None
+    moves_in_z = bool(np.any(layout.movement(_steps(layout, state, z))[:, 2] > 0.0))
+    quasi_newton = moves_in_z and layout.n_position >= _QUASI_NEWTON_MIN_POSITIONS
     while rounds < s.max_rounds:
         rounds += 1
         t0 = time.perf_counter()
@@ -482,6 +514,8 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         capped = s.round_iter_cap > 0 and rounds <= s.max_rounds // 2 and not state.uncapped
         if capped:
             round_options["ipopt.max_iter"] = min(s.round_iter_cap, s.ipopt_max_iter)
+            if quasi_newton:
+                round_options["ipopt.hessian_approximation"] = "limited-memory"
         held = state.time_frozen
         if layout.free_time:
             # a free t*: a looser optimality tolerance (settings.free_time_tol), looser still
@@ -527,6 +561,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
                 # makes this round infeasible: widen the one, halve the others
                 escalations += 1
                 if binds:
+                    state.refine_delta = 0.0
                     state.delta *= 4.0
                     state.time_step *= 4.0
                     state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
@@ -555,6 +590,9 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             # converged round, 9 rounds of 119 iterations, 6 of 112 uncapped)
             state.uncapped = True
         moved = float(np.max(np.abs(z_new - z)[: layout.n_position], initial=0.0)) * layout.scale
+        radius = state.refine_delta or state.delta
+        if tr_active:
+            state.refine_delta = 0.0  # a refinement round that needed more room: the full delta
         if early and moved < 0.5 * state.delta:
             # IPOPT, not the trust region, limits this round: restarting it every 15
             # iterations only rebuilt the NLP (circle-antipodal64-3d: 13 capped rounds that
@@ -585,6 +623,9 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
                     state.pair_grids.update(splits)
                     state.refine_rounds += 1
                     changed = True
+                    state.refine_delta = min(
+                        state.delta, max(_REFINE_RADIUS * moved, _REFINE_FLOOR * state.delta)
+                    )
         check_time += time.perf_counter() - t3
         if progress is not None:
             # an early round is capped by design (the next round continues from its point),
@@ -593,7 +634,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             progress(
                 f"round {rounds}: {shown}, {st.m} conditions on {n_pairs} pairs, "
                 f"{int(stats.get('iter_count', 0))} iterations, "
-                f"largest step {moved:.2f} m of {state.delta:.2f} m, {time.perf_counter() - t0:.2f} s"
+                f"largest step {moved:.2f} m of {radius:.2f} m, {time.perf_counter() - t0:.2f} s"
                 + (", trust region binds" if tr_active else "")
                 + (", t* held" if held else "")
             )

@@ -549,3 +549,39 @@ def test_minimum_time_is_not_stopped_where_a_capped_round_left_t_star():
     t_star = result.trajectories[0].duration
     assert t_star < 3.0, t_star  # the straight lines alone need 2.2 s at v_d,max
     assert _certify(problem, result).feasible
+
+
+def _radii(lines: list[str]) -> list[float]:
+    """The trust radius of every round in the progress lines ("largest step x m of r m"), m."""
+    return [float(line.split(" m of ")[1].split(" m")[0]) for line in lines]
+
+
+def test_refinement_rounds_search_a_smaller_trust_region_and_stay_certified():
+    """swap8 in 3-D: the tightness splits move the plan by tenths of a metre, so those rounds
+    get twice the last step as their trust radius (fewer pairs survive the prune); the plan
+    still meets every clearance and is tight."""
+    problem = swap8_problem(planar=False)
+    lines: list[str] = []
+    result = plan(problem, progress=lines.append)
+    radii = _radii(lines)
+    assert radii[0] == pytest.approx(1.0)
+    assert min(radii) < 0.5
+    cert = _certify(problem, result)
+    assert cert.feasible
+    assert 1.0 <= cert.tightness <= 1.0 + problem.settings.tightness_tol
+
+
+def test_quasi_newton_early_rounds_give_the_same_certified_kind_of_plan(monkeypatch):
+    """The L-BFGS capped rounds of large 3-D fleets, forced on 16 vehicles in 3-D: the exact
+    Hessian rounds after them still end at a certified, tight plan."""
+    import planner.solve as solve
+    from planner.scenarios import circle_antipodal_problem
+
+    problem = circle_antipodal_problem(16, planar=False)
+    monkeypatch.setattr(solve, "_QUASI_NEWTON_MIN_POSITIONS", 0)
+    lines: list[str] = []
+    result = plan(problem, progress=lines.append)
+    assert any("capped early round" in line for line in lines)
+    cert = _certify(problem, result)
+    assert cert.feasible
+    assert 1.0 <= cert.tightness <= 1.0 + problem.settings.tightness_tol
