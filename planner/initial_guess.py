@@ -29,7 +29,7 @@ level only m mod L ranks apart, closer than the polygon side: 64 vehicles on 5 l
 0.90 m apart in the guess, and the plan took 272 IPOPT iterations (~180 s). Of the counts
 3..2 floor(sqrt(m / 2)) the guess therefore takes the least-energy one whose pairs are
 certified 0.99 detour_factor E apart (as for the planar rings): 8 levels for 64 and 128
-vehicles, 4 for 32; on circle-antipodal64-3d 153 iterations instead of 272 (116 s CPU).
+vehicles, 4 for 32; on circle-antipodal64-3d 153 iterations instead of 272 (114 s of CPU).
 Obstacles on a path
 add a bump around them: sideways, over or under, whichever the geofence allows with the
 smallest push (a wall across the room is crossed over its top).
