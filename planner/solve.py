@@ -203,6 +203,16 @@ class _State:
     time_frozen: bool = False  # free t* held at its value until a round ends feasible
 
 
+# IPOPT statuses returned before its first iteration: the iteration count it reports then
+# is uninitialised memory (an Invalid_Option round printed "after -1432127376 iterations")
+_NOT_STARTED = ("Invalid_Option", "Invalid_Problem_Definition", "Not_Enough_Degrees_Of_Freedom")
+
+
+def _iteration_count(stats: dict[str, Any]) -> int:
+    """IPOPT's iterations of one round that it started."""
+    return max(0, int(stats.get("iter_count", 0)))
+
+
 def _bisect(breaks: FloatArray) -> FloatArray:
     """Every piece split in two."""
     return np.unique(np.r_[breaks, 0.5 * (breaks[:-1] + breaks[1:])])
@@ -542,7 +552,11 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         solve_time += t2 - t1
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
-        iterations += int(stats.get("iter_count", 0))
+        if status in _NOT_STARTED:
+            # the planner's own options or formulation, not the mission: an internal error
+            raise RuntimeError(f"IPOPT refused the planner's NLP before iterating ({status})")
+        round_iterations = _iteration_count(stats)
+        iterations += round_iterations
         z_new = np.clip(np.asarray(result["x"]).ravel(), lbz, ubz)
         g = np.asarray(result["g"]).ravel()
         viol = float(np.max(np.r_[st.lb - g, g - st.ub, 0.0]))
@@ -633,7 +647,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             shown = "capped early round, continuing" if early else status
             progress(
                 f"round {rounds}: {shown}, {st.m} conditions on {n_pairs} pairs, "
-                f"{int(stats.get('iter_count', 0))} iterations, "
+                f"{round_iterations} iterations, "
                 f"largest step {moved:.2f} m of {radius:.2f} m, {time.perf_counter() - t0:.2f} s"
                 + (", trust region binds" if tr_active else "")
                 + (", t* held" if held else "")

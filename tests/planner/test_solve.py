@@ -585,3 +585,18 @@ def test_quasi_newton_early_rounds_give_the_same_certified_kind_of_plan(monkeypa
     cert = _certify(problem, result)
     assert cert.feasible
     assert 1.0 <= cert.tightness <= 1.0 + problem.settings.tightness_tol
+
+
+def test_an_ipopt_option_it_refuses_is_an_internal_error_not_an_infeasible_mission(monkeypatch):
+    """Invalid_Option comes from the planner's own options: it must not read as a mission
+    that cannot be planned (whose advice would be to relax limits), nor print the garbage
+    iteration count IPOPT reports then. (HSL's MA27 is an IPOPT option that CasADi's IPOPT
+    accepts but cannot load without the HSL library, which this project does not ship.)"""
+    import planner.solve as solve
+
+    options = solve.ipopt_options
+    monkeypatch.setattr(
+        solve, "ipopt_options", lambda p: {**options(p), "ipopt.linear_solver": "ma27"}
+    )
+    with pytest.raises(RuntimeError, match="Invalid_Option"):
+        plan(swap8_problem())
