@@ -20,10 +20,13 @@ __all__ = [
     "BelowGround",
     "PlanOutcome",
     "below_ground",
+    "certify_trajectories",
+    "flown_references",
     "given_trajectories",
     "mission_trajectories",
     "plan_mission",
     "pre_check_mission",
+    "stop_problems",
 ]
 
 
@@ -64,6 +67,18 @@ def given_trajectories(m: Mission) -> list[Trajectory]:
     return out
 
 
+def flown_references(m: Mission, trajectories: Sequence[Trajectory]) -> list[Trajectory]:
+    """Each path with the braking stop the flown reference appends after its arrival
+    (:func:`mission.braking.with_braking` at planning_limits.a_max; the path itself when it
+    ends at rest)."""
+    from mission.braking import with_braking
+
+    return [
+        with_braking(tr, v.planning_limits.a_max)
+        for v, tr in zip(m.vehicles, trajectories, strict=True)
+    ]
+
+
 def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> Any:
     """Certify the reference the fleet flies on its polynomials.
 
@@ -75,16 +90,11 @@ def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> Any:
     the stop unchecked, where two vehicles arriving side by side at speed, or one arriving
     at a fence, could meet or leave it.
     """
-    from mission.braking import with_braking
     from mission.translate import scene_arguments
     from verify.plan_check import certify_plan
 
-    flown = [
-        with_braking(tr, v.planning_limits.a_max)
-        for v, tr in zip(m.vehicles, trajectories, strict=True)
-    ]
     return certify_plan(
-        flown,
+        flown_references(m, trajectories),
         dynamics_pieces=[tr.n_pieces for tr in trajectories],
         v_min=np.array([v.planning_limits.v_min for v in m.vehicles]),
         v_max=np.array([v.planning_limits.v_max for v in m.vehicles]),
@@ -269,13 +279,10 @@ def stop_problems(m: Mission, trajectories: Sequence[Trajectory], certificate: A
     arrival, or a braking vehicle outside the geofence (the planner keeps every path inside
     it) is the stop's doing; each is told in the mission's terms.
     """
-    from mission.braking import with_braking
-
     names = m.names
     t_star = [tr.duration for tr in trajectories]
     brakes = [
-        with_braking(tr, v.planning_limits.a_max) is not tr
-        for v, tr in zip(m.vehicles, trajectories, strict=True)
+        f is not tr for f, tr in zip(flown_references(m, trajectories), trajectories, strict=True)
     ]
     out = []
     for p in sorted(certificate.pairs, key=lambda p: p.lower):
@@ -315,13 +322,12 @@ def below_ground(m: Mission, trajectories: Sequence[Trajectory]) -> list[BelowGr
     and bound on the Bernstein coefficients
     (:func:`planner.bernstein.certified_minimum_batch`), must be at least the ground.
     """
-    from mission.braking import with_braking
     from planner.bernstein import certified_minimum_batch
 
     ground = 0.0 if m.geofence is None else min(0.0, float(m.geofence.min[2]))
     out = []
-    for v, tr in zip(m.vehicles, trajectories, strict=True):
-        braked = with_braking(tr, v.planning_limits.a_max)
+    flown = flown_references(m, trajectories)
+    for v, tr, braked in zip(m.vehicles, trajectories, flown, strict=True):
         first = 0 if m.geofence is None else tr.n_pieces  # the stop only, inside a fence
         pieces = range(first, braked.n_pieces)
         if not pieces:
