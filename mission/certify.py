@@ -776,13 +776,14 @@ def _certify_mission(
     ctx = _RowContext(limits, c.a, c.b, lap_norm, g_alpha, x0, rho, spread_s, n, v_dmax,
                       planned_separation_m)  # fmt: skip
     # A range network links the flown positions: only the family row covers what is flown;
-    # a delayed or directed network's flown messages, which no row covers (outside Theorem 1).
+    # no row covers a delayed network's late messages or directed links (outside Theorem 1).
     delayed = m.network.delay_s > 0
     position_free = m.network.type != "range" and not delayed
+    outside_theorem = delayed or directed
     for name, valid, rate, k1, k2, reason, covers in sources:
         prefix = {"paper": "paper_", "SDP (28)": "sdp28_", "SDP full": "full_"}[name]
         table.append(_certificate_row(ctx, doc, name, prefix, bool(valid), rate, k1, k2,
-                                      reason, covers, covers_flown=position_free and not directed))  # fmt: skip
+                                      reason, covers, covers_flown=position_free and not outside_theorem))  # fmt: skip
     _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
     if not position_free and rho is not None and full.valid:
         note("the flown range network (every link the flown fleet can make)")
@@ -791,7 +792,7 @@ def _certify_mission(
         doc.update(family.to_dict())
         table.append(_certificate_row(ctx, doc, "flown network", "flown_", family.valid,
                                       family.rate, family.kappa1, family.kappa2, family.reason,
-                                      family.covers, covers_flown=not (delayed or directed)))  # fmt: skip
+                                      family.covers, covers_flown=not outside_theorem))  # fmt: skip
     if m.network.type == "lossy":
         doc.update(_lossy_draws(m, trajectories, ctx, note))
     doc["table"] = table

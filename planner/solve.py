@@ -202,6 +202,11 @@ class _State:
     uncapped: bool = False
     time_frozen: bool = False  # free t* held at its value until a round ends feasible
 
+    @property
+    def radius(self) -> float:
+        """Trust radius of the positions this round, m: a refinement round's, else delta."""
+        return self.refine_delta or self.delta
+
 
 # IPOPT statuses returned before its first iteration: the iteration count it reports then
 # is uninitialised memory (an Invalid_Option round printed "after -1432127376 iterations")
@@ -317,7 +322,7 @@ def _obstacle_blocks(
 def _steps(layout: Layout, state: _State, z: FloatArray) -> FloatArray:
     """Trust region per entry of z: the radius for positions; t* only where curves depend on it."""
     step = np.full(layout.nz, np.inf)
-    step[: layout.n_position] = (state.refine_delta or state.delta) / layout.scale
+    step[: layout.n_position] = state.radius / layout.scale
     if layout.free_time and layout.time_moves_points():
         step[layout.i_t] = state.time_step * abs(z[layout.i_t])
         step[layout.i_s] = 2.0 * state.time_step * abs(z[layout.i_s])
@@ -604,7 +609,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             # converged round, 9 rounds of 119 iterations, 6 of 112 uncapped)
             state.uncapped = True
         moved = float(np.max(np.abs(z_new - z)[: layout.n_position], initial=0.0)) * layout.scale
-        radius = state.refine_delta or state.delta
+        radius = state.radius
         if tr_active:
             state.refine_delta = 0.0  # a refinement round that needed more room: the full delta
         if early and moved < 0.5 * state.delta:
