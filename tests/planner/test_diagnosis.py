@@ -51,9 +51,12 @@ def _pair(**changes) -> PlanningProblem:
 
 
 def test_every_vehicle_that_cannot_meet_the_speed_limit_is_named():
-    # 20 m in 6 s from and to 0.5 m/s: 3.33 m/s on average, more than 4 m/s at the peak
+    # 20 m in 6 s from and to 0.5 m/s: 3.33 m/s on average, within the pre-check's 3.4 m/s,
+    # but no curve that starts and ends at 0.5 m/s keeps under 3.4 m/s. With a_max = 20 m/s^2
+    # only the speed binds: at a_max = 4 m/s^2 the two limits bind together, and which of them
+    # IPOPT's last point shows after 1000 iterations differed between machines
     with pytest.raises(PlanningInfeasible) as info:
-        plan(_pair())
+        plan(_pair(v_max=3.4, a_max=20.0))
     err = info.value
     assert err.constraint == Constraint.SPEED_MAX
     assert set(err.vehicles) == {"a", "b"}
