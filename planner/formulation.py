@@ -322,6 +322,46 @@ class Layout:
         held[:, self.N] = 1.0
         return held
 
+    def trust_ball_batch(self, z_center: FloatArray, radius_m: float) -> SquaredNormBatch | None:
+        r"""Rows :math:`\|P_{i,a}(z) - P_{i,a}(z_c)\|^2 \le r^2` for every control point that moves.
+
+        The Euclidean trust region of a round: every point of every curve, a convex
+        combination of its control points, then moves at most r (m), and a pair's distance at
+        most 2 r, against 2 sqrt(d) r for the box |dz| <= r of the same radius (d free axes).
+        """
+        big_n = self.N
+        keys: list[tuple] = []
+        vals, rows, cols, y0 = [], [], [], []
+        for i, vm in enumerate(self.maps):
+            if vm.cols.size == 0:
+                continue
+            dense = vm.dense.reshape(big_n + 1, 3, -1)
+            moving = np.flatnonzero(np.any(dense != 0.0, axis=(1, 2)))
+            for a in map(int, moving):
+                base = len(keys) * 3
+                rr, cc = np.nonzero(dense[a])
+                vals.append(dense[a][rr, cc])
+                rows.append(base + rr)
+                cols.append(vm.cols[cc])
+                y0.append(-(dense[a] @ z_center[vm.cols]))
+                keys.append(("trust", i, a))
+        if not keys:
+            return None
+        ymap = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(3 * len(keys), self.nz),
+        )
+        return SquaredNormBatch(
+            tuple(keys),
+            ymap,
+            np.concatenate(y0),
+            0,
+            3,
+            np.full(len(keys), radius_m**-2),
+            -np.inf,
+            1.0,
+        )
+
     def pair_batch(
         self,
         keys: list[tuple],

@@ -112,9 +112,10 @@ class PlannerSettings:
         Pieces per vehicle for the obstacle conditions (a box face or cylinder side holds
         for a whole piece, so a path around a corner needs several).
     trust_radius_m : float or None
-        Bound on the move of every control point coordinate per lazy round, m. Pairs (and
-        obstacle pieces) whose certified distance exceeds E + 2 sqrt(3) * trust_radius_m are
-        pruned: they cannot come within E during the round. None: max(E, 1 m).
+        Bound on the move of every control point per lazy round (Euclidean, and per
+        coordinate), m. Pairs whose certified distance exceeds E + 2 * trust_radius_m (and
+        obstacle pieces whose control-point box grown by it keeps the clearance) are pruned:
+        they cannot come within E during the round. None: max(E, 1 m).
     detour_factor : float
         Lateral detour of the initial guess: vehicles that meet near a common point pass it
         on a regular polygon of side detour_factor * E (a consistent rotation that breaks the

@@ -6,12 +6,14 @@ condition on Bernstein coefficients of the squared speed, acceleration and dista
 polynomials on de Casteljau pieces, with exact structured derivatives
 (:mod:`planner.constraints`). A round is:
 
-1. *prune*: every control-point coordinate may move at most :math:`\Delta` (the trust
-   radius) in this round, so a curve point moves at most :math:`\sqrt{d}\,\Delta` (d free
-   axes) and a pair's distance changes by at most :math:`2\sqrt{d}\,\Delta`. A pair piece
-   whose certified lower bound (the coefficient hull) exceeds :math:`E + 2\sqrt{d}\,\Delta`
-   cannot come within E and gets no rows; likewise an obstacle piece whose control-point box
-   grown by :math:`\Delta` keeps the clearance (``box_distance``). Every round's solution
+1. *prune*: every control point may move at most :math:`\Delta` (the trust radius) in this
+   round, in the Euclidean norm (one row :math:`\|P - P_c\|^2 \le \Delta^2` per control
+   point, :meth:`planner.formulation.Layout.trust_ball_batch`) and per coordinate (the
+   bounds on z). A curve point, a convex combination of control points, then moves at most
+   :math:`\Delta` and a pair's distance changes by at most :math:`2\Delta`. A pair piece
+   whose certified lower bound (the coefficient hull) exceeds :math:`E + 2\Delta` cannot
+   come within E and gets no rows; likewise an obstacle piece whose control-point box grown
+   by :math:`\Delta` keeps the clearance (``box_distance``). Every round's solution
    therefore meets every clearance, not only the ones with rows;
 2. *solve* the NLP with IPOPT (warm-started from the previous round's point);
 3. *check* with the certified extrema of :mod:`planner.bernstein`: vehicles whose speed or
@@ -21,24 +23,38 @@ polynomials on de Casteljau pieces, with exact structured derivatives
    itself), so the plan tightens toward E;
 4. *repeat* while the trust region binds (re-centred at the new point) or a check added rows.
 
+Why a Euclidean trust region: with the coordinate bounds alone a curve point could move
+:math:`\sqrt{d}\,\Delta` and the prune limit was :math:`E + 2\sqrt{d}\,\Delta` (4.46 m at
+E = delta = 1 m in 3-D), which kept rows on most pairs of a fleet bunched at its meeting
+point. Those pairs couple every vehicle to every other in IPOPT's KKT systems, and MUMPS's
+factorisation, most of the solve, grows with that coupling. The ball costs one row per
+control point and makes the limit E + 2 delta (3 m); a diagonal step is then at most delta
+instead of sqrt(d) delta, which cost rounds only where the guess is far from the plan
+(show25: 5 rounds and 51 iterations against 2 and 26, still 1.08 s against 1.45 s).
+Measured with ``bench/plan.py``, box against ball, on the same machine one after the other:
+circle-antipodal64-3d 52.8k rows on 1552 pairs, 82 iterations in 6 rounds, 50.5 s against
+32.1k rows on 932 pairs, 29 iterations in 2 rounds, 11.8 s; circle-antipodal64 9.8 s against
+4.6 s; circle-antipodal32-3d 6.7 s against 4.2 s; circle-antipodal128-3d 56 s (236 s with
+the box, measured in an earlier session); swap8, ring32 and ring64 the same or faster; every
+plan certified.
+
 A round that refines (tightness splits after a round that converged inside its trust
 region) gets a trust radius of twice the last round's largest step (at least delta / 4):
-the splits move the plan by tenths of a metre, and in 3-D the prune limit E + 2 sqrt(3) delta
-= 4.46 m at delta = 1 m kept rows on nearly every pair of a fleet bunched at its meeting
-point (circle-antipodal64-3d: refinement rounds of 62-65k rows on ~1900 pairs, 27-40k on
-940-1330 pairs with the smaller radius; 114 s to 83 s of CPU). A refinement round that binds
-its smaller radius gives the next round the full delta.
+the splits move the plan by tenths of a metre, and a smaller radius prunes more pairs
+(circle-antipodal64-3d, with the box trust region: refinement rounds of 62-65k rows on ~1900
+pairs, 27-40k on 940-1330 pairs with the smaller radius; 114 s to 83 s of CPU). A refinement
+round that binds its smaller radius gives the next round the full delta.
 
-Quasi-Newton early rounds: for a fleet that moves in 3-D with at least 1000 free position
+Quasi-Newton early rounds: for a fleet that moves in 3-D with at least 2000 free position
 variables, the capped early rounds use IPOPT's limited-memory (L-BFGS) Hessian, the later
 rounds the exact one. The exact Lagrangian Hessian of the clearance rows is indefinite, and
-in those rounds IPOPT regularised it at every iteration (lg(rg) -5 to -4) and took short
-steps (alpha 0.2-0.5): on circle-antipodal64-3d a capped exact round moved the fleet 0.50 m
-of its 1 m trust region in 15 iterations, an L-BFGS round 0.95 m in 15 cheaper ones (8.9 s
-against 11.4 s of CPU), and the plan took 82 iterations in 6 rounds instead of 143 in 7
-(57 s against 83 s of CPU, certified, tightness 1.001). Below that size, and in the plane,
-L-BFGS rounds cost more than they save (circle-antipodal32-3d: 50 iterations against 25,
-circle-antipodal64: 90 against 57, swap8 in 3-D 38 against 29), so the exact Hessian stays.
+on the largest fleets IPOPT regularised it at every iteration and took short steps:
+circle-antipodal128-3d (2688 positions) took 174 iterations in 4 rounds and 131 s with it,
+54 iterations in 2 rounds and 56 s with L-BFGS early rounds. Below that size the exact
+Hessian is faster: circle-antipodal64-3d (1344 positions) 29 iterations and 11.8 s against
+57 and 21.2 s, circle-antipodal32-3d 4.2 s against 4.8 s, and in the plane L-BFGS rounds
+cost more than they save (circle-antipodal64: 90 iterations against 57, measured with the
+box trust region). The boundary lies between those two measured fleets.
 
 With a free final time, t* is held at its initial value (a generous pace, see
 :func:`planner.initial_guess.initial_t_final`) until a held round converges with every row
@@ -104,12 +120,12 @@ _MAX_ESCALATIONS = 3
 # a refinement round (tightness splits after a round that converged inside its trust region)
 # gets a trust radius of _REFINE_RADIUS times the last round's largest step, at least
 # _REFINE_FLOOR times delta: the splits move the plan by tenths of a metre, and the smaller
-# radius prunes the pairs that cannot come within E + 2 sqrt(d) radius (module docstring)
+# radius prunes the pairs that cannot come within E + 2 radius (module docstring)
 _REFINE_RADIUS = 2.0
 _REFINE_FLOOR = 0.25
 # capped early rounds of a fleet that moves in 3-D with at least this many free position
 # variables use IPOPT's limited-memory (L-BFGS) Hessian (module docstring, "quasi-Newton")
-_QUASI_NEWTON_MIN_POSITIONS = 1000
+_QUASI_NEWTON_MIN_POSITIONS = 2000
 # a failed round halves the shared pair grid while it has fewer pieces than this: the grid
 # starts as coarse as the guess allows (PlanningProblem.pieces), and one piece over a whole
 # crossing cannot prove the pass (two vehicles crossing on degree-3 curves: infeasible on one
@@ -234,14 +250,21 @@ def _blocks(
     points: FloatArray,
     durations: FloatArray,
     move: FloatArray,
+    z: FloatArray,
 ) -> tuple[list[SquaredNormBlock | SquaredNormBatch | LinearBlock], int]:
     """All condition blocks of one round, after trust-region pruning; and the pair count.
 
-    ``move`` (n, 3) bounds how far each vehicle's curve can move per axis in the round (m).
+    ``move`` (n, 3) bounds how far each vehicle's curve can move per axis in the round (m);
+    the Euclidean trust region (:meth:`Layout.trust_ball_batch` about z) bounds its move to
+    the round's radius.
     """
     n = layout.n
+    radius = state.radius
+    ball = layout.trust_ball_batch(z, radius)
     reach = np.linalg.norm(move, axis=1)
-    blocks: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = []
+    if ball is not None:
+        reach = np.minimum(reach, radius)
+    blocks: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = [] if ball is None else [ball]
     pairs_with_rows: set[tuple[int, int]] = set()
     if n > 1:
         table = pair_table(n, state.grid, state.pair_grids, points, durations)
@@ -337,6 +360,14 @@ def _binds(
     at_step = np.abs(z_new[finite] - z[finite]) > 0.999 * step[finite]
     own = (np.abs(z_new[finite] - lo[finite]) < 1e-9) | (np.abs(z_new[finite] - hi[finite]) < 1e-9)
     return bool(np.any(at_step & ~own))
+
+
+def _ball_binds(st: NlpStructure, g: FloatArray) -> bool:
+    """Did some control point stop on the Euclidean trust region's sphere?"""
+    for b, key in enumerate(st.keys):
+        if key[0] == "trust" and float(g[st.row_start[b]]) > 0.998:
+            return True
+    return False
 
 
 def _pair_rows_violated(st: NlpStructure, g: FloatArray) -> bool:
@@ -520,7 +551,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         t0 = time.perf_counter()
         step = _steps(layout, state, z)
         move = layout.movement(step)
-        blocks, n_pairs = _blocks(p, layout, state, lim, points, durations, move)
+        blocks, n_pairs = _blocks(p, layout, state, lim, points, durations, move, z)
         st = assemble(blocks, layout.nz)
         round_options = dict(options)
         if state.multipliers:
@@ -601,7 +632,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             # mission at t* = 24.5 s instead of 2.24 s). Capped fixed-time rounds, by
             # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without)
             state.multipliers = {}
-        tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early
+        tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early or _ball_binds(st, g)
         if capped and not early and status in _SUCCESS:
             # IPOPT converged inside the trust region within the cap: from here on the rounds
             # re-centre or refine (tightness splits) near an optimum, where capped rounds

@@ -600,3 +600,67 @@ def test_an_ipopt_option_it_refuses_is_an_internal_error_not_an_infeasible_missi
     )
     with pytest.raises(RuntimeError, match="Invalid_Option"):
         plan(swap8_problem())
+
+
+# --------------------------------------------------------------------------- trust region
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    radius=st.floats(0.05, 5.0),
+    free_time=st.booleans(),
+)
+def test_trust_ball_rows_are_the_squared_moves_of_the_control_points(seed, radius, free_time):
+    """One row per control point that z moves: ||P(z) - P(z_c)||^2 / r^2, t* included."""
+    v0 = np.array([[2.0, -1.0, 0.5], [np.nan] * 3])
+    problem = _crossing(start_velocities=v0, t_final=None if free_time else 5.0)
+    layout = Layout(problem, 4.0)
+    rng = np.random.default_rng(seed)
+    z_c, z = rng.normal(size=(2, layout.nz))
+    ball = layout.trust_ball_batch(z_c, radius)
+    assert ball is not None
+    struct = assemble([ball], layout.nz)
+    moves = np.sum((layout.points(z) - layout.points(z_c)) ** 2, axis=-1) / radius**2
+    rows = row_values(struct, z)
+    for k, (_, i, a) in enumerate(ball.keys):
+        assert rows[k] == pytest.approx(moves[i, a], rel=1e-10, abs=1e-12)
+    # every control point that moves has its row; fixed ones (ends, and P_1 at a fixed t*) none
+    dz = layout.points(z + 1.0) - layout.points(z)
+    moving = {(i, a) for i, a in zip(*np.nonzero(np.any(dz != 0.0, axis=-1)), strict=True)}
+    assert {(i, a) for _, i, a in ball.keys} == moving
+    assert ball.ub == 1.0
+
+
+def test_a_round_prunes_the_pairs_that_cannot_close_within_twice_the_radius():
+    """Pairs certified farther than E + 2 r apart get no rows; the box alone would need 2 sqrt(3) r."""
+    from planner.initial_guess import initial_guess
+    from planner.solve import _blocks, _Limits, _State, _steps
+
+    # two parallel vehicles 3.6 m apart at E = 1 m: within E + 2 sqrt(3) = 4.46 m, beyond 3 m
+    problem = _crossing(
+        starts=np.array([[-10.0, 0.0, 5.0], [-10.0, 3.6, 5.0]]),
+        goals=np.array([[10.0, 0.0, 5.0], [10.0, 3.6, 5.0]]),
+    )
+    layout = Layout(problem, 5.0)
+    z = layout.pack(initial_guess(problem, 5.0), 5.0)
+    points, durations = layout.points(z), layout.durations(z)
+    lim = _Limits.of(problem)
+
+    def pair_rows(radius: float) -> int:
+        state = _State(
+            grid=np.linspace(0.0, 1.0, 5),
+            pair_grids={},
+            vehicle_grid=[np.linspace(0.0, 1.0, 3)] * 2,
+            obstacle_grid=[np.linspace(0.0, 1.0, 3)] * 2,
+            dynamics_on=np.zeros(2, dtype=bool),
+            delta=radius,
+        )
+        move = layout.movement(_steps(layout, state, z))
+        blocks, n_pairs = _blocks(problem, layout, state, lim, points, durations, move, z)
+        assert any(getattr(b, "keys", ((None,),))[0][0] == "trust" for b in blocks)
+        return n_pairs
+
+    gap = 3.6 - lim.clearance
+    assert pair_rows(0.98 * gap / 2.0) == 0
+    assert pair_rows(1.02 * gap / 2.0) == 1
