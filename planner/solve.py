@@ -217,6 +217,7 @@ class _State:
     refine_rounds: int = 0
     uncapped: bool = False
     time_frozen: bool = False  # free t* held at its value until a round ends feasible
+    ball: bool = True  # the Euclidean trust region (module docstring), until it makes a round fail
 
     @property
     def radius(self) -> float:
@@ -227,6 +228,11 @@ class _State:
 # IPOPT statuses returned before its first iteration: the iteration count it reports then
 # is uninitialised memory (an Invalid_Option round printed "after -1432127376 iterations")
 _NOT_STARTED = ("Invalid_Option", "Invalid_Problem_Definition", "Not_Enough_Degrees_Of_Freedom")
+
+
+def _report(progress: Callable[[str], None] | None, message: str) -> None:
+    if progress is not None:
+        progress(message)
 
 
 def _iteration_count(stats: dict[str, Any]) -> int:
@@ -260,7 +266,7 @@ def _blocks(
     """
     n = layout.n
     radius = state.radius
-    ball = layout.trust_ball_batch(z, radius)
+    ball = layout.trust_ball_batch(z, radius) if state.ball else None
     reach = np.linalg.norm(move, axis=1)
     if ball is not None:
         reach = np.minimum(reach, radius)
@@ -600,8 +606,24 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         if early and viol > 1e-6:
             state.uncapped = True  # stuck infeasible: let the next rounds converge or fail
         if status not in _SUCCESS and viol > 1e-7 and not early:
+            failed = (
+                f"round {rounds}: no plan inside this round's trust region ({status}), continuing: "
+            )
             if state.time_frozen:
                 state.time_frozen = False  # no feasible point at this t*: let it move
+                _report(progress, failed + "t* is free from the next round")
+                continue
+            if state.ball and _ball_binds(st, g):
+                # the ball may be what makes this round infeasible: the box of the same radius
+                # gives sqrt(d) times the room along a diagonal, at once and without more rows
+                # (clutter12: with the ball kept and delta widened to 16 m instead, 42k rows
+                # and 184 s against 7.2k rows and 39 s)
+                state.ball = False
+                _report(
+                    progress,
+                    failed + f"the next rounds move control points up to {state.radius:.2f} m "
+                    "per axis instead of in norm",
+                )
                 continue
             binds = _binds(z, z_new, step, lbz_fence, ubz_fence)
             coarse = state.grid.size - 1 < _COARSE_PAIR_PIECES and _pair_rows_violated(st, g)
@@ -617,6 +639,13 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
                     state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
                 if coarse:
                     state.grid = _bisect(state.grid)
+                _report(
+                    progress,
+                    failed
+                    + (f"trust radius {state.delta:.2f} m, obstacle pieces halved" if binds else "")
+                    + (" and " if binds and coarse else "")
+                    + ("pair pieces halved" if coarse else ""),
+                )
                 continue
             raise _failure(
                 p, state, layout.points(z_new), layout.durations(z_new), status, iterations

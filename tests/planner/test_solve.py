@@ -664,3 +664,29 @@ def test_a_round_prunes_the_pairs_that_cannot_close_within_twice_the_radius():
     gap = 3.6 - lim.clearance
     assert pair_rows(0.98 * gap / 2.0) == 0
     assert pair_rows(1.02 * gap / 2.0) == 1
+
+
+def test_a_round_the_ball_makes_infeasible_is_retried_in_the_box_before_widening():
+    """Two of clutter12's vehicles: the 1 m ball, then the 1 m box, then a 4 m box; certified."""
+    import dataclasses
+
+    from planner.scenarios import cluttered_problem
+
+    base = cluttered_problem()
+    idx = [1, 5]
+    per_vehicle = (
+        "starts goals v_min v_max a_max arrival_offsets start_velocities goal_velocities "
+        "start_accelerations goal_accelerations"
+    ).split()
+    problem = dataclasses.replace(
+        base,
+        names=tuple(base.names[i] for i in idx),
+        **{name: np.asarray(getattr(base, name))[idx] for name in per_vehicle},
+    )
+    messages: list[str] = []
+    result = plan(problem, progress=messages.append)
+    retries = [m for m in messages if "no plan inside this round's trust region" in m]
+    assert len(retries) == 2
+    assert "up to 1.00 m per axis instead of in norm" in retries[0]
+    assert "trust radius 4.00 m" in retries[1]
+    assert _certify(problem, result).feasible
