@@ -9,6 +9,7 @@ can make a small file describe a huge document) and the nesting depth are limite
 from __future__ import annotations
 
 import difflib
+import functools
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -108,32 +109,42 @@ def _parse_yaml(text: str, source: str) -> Any:
 
 
 def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
-    """The pydantic model class that owns the last key of ``loc`` (for suggestions)."""
-    model: Any = Mission
+    """The pydantic model class that owns the last key of ``loc`` (for suggestions).
+
+    A string in ``loc`` that is no field is a discriminated union's tag (``box`` in
+    ``obstacles.2.box.size``: the member whose ``type`` is that tag) or a mapping's key (a
+    vehicle name in ``following.initial_offsets.uav8.position``: the same model).
+    """
+    candidates: list[type[BaseModel]] = [Mission]
     for part in loc[:-1]:
-        if isinstance(part, int) or model is None:
+        if isinstance(part, int):
             continue
-        field = model.model_fields.get(part) if hasattr(model, "model_fields") else None
-        if field is None:
-            # a discriminated union member such as 'sphere' or 'quadrotor'
-            return None if not isinstance(part, str) else model
-        model = _field_model(field.annotation)
-    return model if hasattr(model, "model_fields") else None
+        owner = next((m for m in candidates if part in m.model_fields), None)
+        if owner is not None:
+            candidates = _models_in(owner.model_fields[part].annotation)
+        else:
+            tagged = [m for m in candidates if _tag(m) == part]
+            candidates = tagged or candidates
+        if not candidates:
+            return None
+    return candidates[0] if len(candidates) == 1 else None
 
 
-def _field_model(annotation: Any) -> Any:
+def _tag(model: type[BaseModel]) -> Any:
+    field = model.model_fields.get("type")
+    return None if field is None else field.default
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """Every pydantic model an annotation can hold (through lists, mappings, unions)."""
     import typing
 
-    for arg in (annotation, *typing.get_args(annotation)):
-        if isinstance(arg, type) and issubclass(arg, BaseModel):
-            return arg
-        for inner in typing.get_args(arg):
-            if isinstance(inner, type) and issubclass(inner, BaseModel):
-                return inner
-            for deeper in typing.get_args(inner):
-                if isinstance(deeper, type) and issubclass(deeper, BaseModel):
-                    return deeper
-    return None
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    out: list[type[BaseModel]] = []
+    for arg in typing.get_args(annotation):
+        out += [m for m in _models_in(arg) if m not in out]
+    return out
 
 
 def _described_field_error(loc: tuple[Any, ...], error: MissionFieldError) -> list[str]:
@@ -142,7 +153,54 @@ def _described_field_error(loc: tuple[Any, ...], error: MissionFieldError) -> li
     return [f"{path}: {error.message}"]
 
 
-def _describe(err: Mapping[str, Any]) -> list[str]:
+def _written_at(loc: tuple[Any, ...], data: Any) -> tuple[Any, ...]:
+    """Where the file itself gives the value at ``loc``: ``vehicle_defaults...`` for a key
+    that every vehicle takes from there (merged into each vehicle before validation), else
+    ``loc``. So a typo in vehicle_defaults is reported once, at the line the user wrote."""
+    if len(loc) < 3 or loc[0] != "vehicles" or not isinstance(loc[1], int):
+        return loc
+    try:
+        own, defaults = data["vehicles"][loc[1]], data["vehicle_defaults"]
+    except (KeyError, IndexError, TypeError):
+        return loc
+    own_path, default_path = _keys_along(own, loc[2:]), _keys_along(defaults, loc[2:])
+    if own_path is None and default_path is not None:
+        return ("vehicle_defaults", *default_path)
+    return loc
+
+
+def _keys_along(node: Any, parts: tuple[Any, ...]) -> tuple[Any, ...] | None:
+    """The keys of ``parts`` that ``node`` holds in turn (a union's tag, e.g. ``quadrotor``
+    where ``type: quadrotor`` is given, is skipped), or None if one is not there."""
+    out: list[Any] = []
+    for part in parts:
+        if isinstance(node, dict) and part in node:
+            out.append(part)
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            out.append(part)
+            node = node[part]
+        elif not (
+            part in _union_tags() and isinstance(node, dict) and node.get("type", part) == part
+        ):
+            return None
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=1)
+def _union_tags() -> frozenset[str]:
+    """The ``type`` tags of the schema's union members (``box``, ``quadrotor``, ...)."""
+    seen: set[type[BaseModel]] = set()
+    todo: list[type[BaseModel]] = [Mission]
+    while todo:
+        model = todo.pop()
+        if model not in seen:
+            seen.add(model)
+            todo += [m for f in model.model_fields.values() for m in _models_in(f.annotation)]
+    return frozenset(str(t) for t in map(_tag, seen) if isinstance(t, str))
+
+
+def _describe(err: Mapping[str, Any], data: Any = None) -> list[str]:
     """The lines of one pydantic error (a cross-field check may report several at once)."""
     loc = tuple(err.get("loc", ()))
     kind = err.get("type", "")
@@ -152,7 +210,7 @@ def _describe(err: Mapping[str, Any]) -> list[str]:
         return [line for e in inner.errors for line in _described_field_error(loc, e)]
     if isinstance(inner, MissionFieldError):
         return _described_field_error(loc, inner)
-    path = format_location(loc) or "(top level)"
+    path = format_location(_written_at(loc, data)) or "(top level)"
     if kind == "extra_forbidden":
         key = str(loc[-1]) if loc else ""
         model = _model_at(loc)
@@ -206,7 +264,7 @@ def mission_from_dict(data: Any, source: str = "mission") -> Mission:
     try:
         return Mission.model_validate(data)
     except ValidationError as exc:
-        problems = [line for err in exc.errors() for line in _describe(err)]
+        problems = [line for err in exc.errors() for line in _describe(err, data)]
         raise _bad_input(source, list(dict.fromkeys(problems))) from None
     except MissionFieldErrors as exc:
         raise _bad_input(source, [str(e) for e in exc.errors]) from None

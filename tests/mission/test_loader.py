@@ -71,6 +71,33 @@ def test_unknown_key_suggests_nearest():
     assert "clearence: unknown key 'clearence'; did you mean 'clearance'?" in message(d)
 
 
+def test_unknown_key_of_a_union_member_lists_that_members_keys():
+    d = base()
+    d["obstacles"] = [
+        {"type": "box", "min": [0, 0, 9], "max": [1, 1, 11]},
+        {"type": "cylinder", "center": [5, 5, 0], "radius": 1.0, "hieght": 12.0},
+    ]
+    msg = message(d)
+    assert "obstacles[0].box.min: unknown key 'min'; valid keys are type, center, size" in msg
+    assert "obstacles[1].cylinder.hieght: unknown key 'hieght'; did you mean 'height'?" in msg
+
+
+def test_a_typo_in_vehicle_defaults_is_reported_once_where_it_is_written():
+    d = base()
+    d["vehicle_defaults"]["model"]["masss_kg"] = 1.5
+    d["vehicle_defaults"]["limits"]["v_mx"] = 12.0
+    d["vehicles"][2]["limits"] = {"a_mx": 9.0}  # the vehicle's own typo stays its own
+    msg = message(d)
+    lines = msg.splitlines()[1:]
+    assert (
+        "  vehicle_defaults.model.masss_kg: unknown key 'masss_kg'; did you mean 'mass_kg'?"
+        in lines
+    )
+    assert "  vehicle_defaults.limits.v_mx: unknown key 'v_mx'; did you mean 'v_max'?" in lines
+    assert "  vehicles[2].limits.a_mx: unknown key 'a_mx'; did you mean 'a_max'?" in lines
+    assert len(lines) == 3
+
+
 def test_wrong_type_names_the_field():
     d = base()
     d["vehicles"][3]["limits"] = {"v_max": "fast"}
