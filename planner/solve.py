@@ -376,6 +376,47 @@ def _ball_binds(st: NlpStructure, g: FloatArray) -> bool:
     return False
 
 
+def _halve_violated_pieces(st: NlpStructure, g: FloatArray, state: _State) -> str:
+    """Split the pieces whose rows IPOPT's last point violates; what was split ("" if none).
+
+    Obstacle and speed/acceleration pieces of a vehicle split in its own grids, clearance
+    pieces in the pair's grid; pieces already as short as ``MIN_PIECE`` stay.
+    """
+    split: dict[str, set[str]] = {}
+    for b, key in enumerate(st.keys):
+        rows = st.rows_of(b)
+        if key[0] not in ("obstacle", "pair", "speed", "accel") or not np.any(
+            (g[rows] < st.lb[rows] - 1e-7) | (g[rows] > st.ub[rows] + 1e-7)
+        ):
+            continue
+        # keys: ("pair", i, j, u0, u1), ("obstacle", i, k, t0, t1, ...), ("speed", i, t0, t1, ...)
+        i = int(key[1])
+        u0, u1 = (
+            (float(key[3]), float(key[4]))
+            if key[0] != "speed" and key[0] != "accel"
+            else (
+                float(key[2]),
+                float(key[3]),
+            )
+        )
+        if u1 - u0 <= 2.0 * MIN_PIECE:
+            continue
+        middle = 0.5 * (u0 + u1)
+        if key[0] == "pair":
+            pair = (i, int(key[2]))
+            state.pair_grids[pair] = np.unique(
+                np.r_[state.pair_grids.get(pair, state.grid), middle]
+            )
+        else:
+            grids = state.obstacle_grid if key[0] == "obstacle" else state.vehicle_grid
+            grids[i] = np.unique(np.r_[grids[i], middle])
+        split.setdefault("clearance" if key[0] == "pair" else key[0], set()).add(str(i))
+    return "; ".join(
+        f"{kind} pieces of {len(v)} vehicle{'s' if len(v) > 1 else ''} halved"
+        for kind, v in split.items()
+    )
+
+
 def _pair_rows_violated(st: NlpStructure, g: FloatArray) -> bool:
     """Does some clearance row stay below its bound at IPOPT's last point?"""
     for b, key in enumerate(st.keys):
@@ -625,6 +666,17 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
                     "per axis instead of in norm",
                 )
                 continue
+            if escalations < _MAX_ESCALATIONS:
+                points_new, durations_new = layout.points(z_new), layout.durations(z_new)
+                clear = not violations(p, state.grid, state.pair_grids, points_new, durations_new)
+                halved = _halve_violated_pieces(st, g, state) if clear else ""
+                if halved:
+                    # IPOPT's last point meets every limit but not the rows: the sufficient
+                    # conditions are too coarse there (an obstacle face held over a piece that
+                    # needs two), so the pieces of the violated rows are halved
+                    escalations += 1
+                    _report(progress, failed + halved)
+                    continue
             binds = _binds(z, z_new, step, lbz_fence, ubz_fence)
             coarse = state.grid.size - 1 < _COARSE_PAIR_PIECES and _pair_rows_violated(st, g)
             if escalations < _MAX_ESCALATIONS and (binds or coarse):

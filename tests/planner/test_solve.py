@@ -690,3 +690,27 @@ def test_a_round_the_ball_makes_infeasible_is_retried_in_the_box_before_widening
     assert "up to 1.00 m per axis instead of in norm" in retries[0]
     assert "trust radius 4.00 m" in retries[1]
     assert _certify(problem, result).feasible
+
+
+def test_rows_too_coarse_for_a_curve_that_meets_every_limit_get_shorter_pieces():
+    """A pass beside a box needs two faces on one obstacle piece: IPOPT calls the round
+    infeasible while its last point keeps every limit, so that piece is halved (this
+    mission, from a user's random file, ended 'solver stopped without a plan')."""
+    problem = PlanningProblem(
+        names=("a", "b"),
+        starts=np.array([[12.932, 23.832, 10.0], [-22.0, 15.8, 11.5]]),
+        goals=np.array([[11.137, -9.893, 11.5], [-15.0, -13.4, 11.5]]),
+        v_min=0.5,
+        v_max=10.0,
+        a_max=5.0,
+        clearance=2.0,
+        t_final=16.01,
+        objective="energy",
+        geofence=(np.array([-41.0, -41.0, 7.0]), np.array([41.0, 41.0, 20.0])),
+        obstacles=(Box(np.array([10.994, -4.731, 10.0]), np.array([1.2726, 1.2726, 1.2726])),),
+        obstacle_clearance=0.5,
+    )
+    messages: list[str] = []
+    result = plan(problem, progress=messages.append)
+    assert any("obstacle pieces of 1 vehicle halved" in m for m in messages)
+    assert _certify(problem, result).feasible
