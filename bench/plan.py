@@ -1,7 +1,7 @@
 """Planner benchmark: one JSON line per case (swap8, rings, and the hard cases users fly).
 
     python bench/plan.py                 # swap8, ring8, ring16, ring32, ring64
-    python bench/plan.py --hard          # circle-antipodal 16-128 (planar, 3-D), show25, clutter12
+    python bench/plan.py --hard          # circle-antipodal 16-128 (planar, 3-D), show25, clutter12, lab16-3d
     python bench/plan.py --quick         # swap8 and ring8 (CI smoke)
     python bench/plan.py --cases ring16 circle-antipodal64-3d show25   # chosen cases
     python bench/plan.py --repeat 3      # each case three times (the machine is shared)
@@ -15,7 +15,7 @@ NLP build and IPOPT solve time (s, summed over the lazy rounds), the planner's w
 iterations, constraint rows and variables of the last round, lazy rounds, pairs with clearance
 rows, the certification time of verify.plan_check.certify_plan (s) and its verdict and
 tightness (certified minimum separation / E). The hard cases (planner.scenarios:
-circle-antipodalN[-3d], show25, clutter12) and ring64 print their goal beside the figures
+circle-antipodalN[-3d], show25, clutter12, lab16-3d) and ring64 print their goal beside the figures
 (``goal_s``, plan + certify wall time) and ``goal_met`` (certified and within the goal).
 ``total_cpu_s`` is the process's CPU time for the same span: on a machine shared with other
 jobs it moves much less than the wall time (IPOPT and MUMPS run in this process, one BLAS
@@ -45,6 +45,7 @@ from planner.scenarios import (  # noqa: E402
     certify_arguments,
     circle_antipodal_problem,
     cluttered_problem,
+    lab_swap_problem,
     ring_problem,
     show_transition_problem,
     swap8_problem,
@@ -58,6 +59,7 @@ HARD_CASES = (
     *(f"circle-antipodal{n}-3d" for n in (16, 32, 64, 128)),
     "show25",
     "clutter12",
+    "lab16-3d",
 )
 # plan + certify wall time to reach on the 2-core machine, s (issue 17)
 GOALS_S = {
@@ -88,8 +90,11 @@ def problem_for(case: str) -> PlanningProblem:
         return show_transition_problem()
     if case == "clutter12":
         return cluttered_problem()
+    if case == "lab16-3d":
+        return lab_swap_problem()
     raise SystemExit(
-        f"unknown case {case!r} (swap8, swap8_3d, ringN, circle-antipodalN[-3d], show25, clutter12)"
+        f"unknown case {case!r} (swap8, swap8_3d, ringN, circle-antipodalN[-3d], show25, "
+        "clutter12, lab16-3d)"
     )
 
 

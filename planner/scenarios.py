@@ -30,7 +30,12 @@ The hard cases users fly (issue 17), where every straight line meets the others 
   E = 1 m, minimum time (free t* in [1, 60] s), z free in [1, 10] m;
 - clutter12: 8 vehicles on a circle of radius 16 m swap through a field of 12 obstacles
   (8 cylinders of radius 0.7 m and 4 boxes of 1.6 m, on a jittered 4 x 3 lattice, seed 12),
-  planar at 3 m, obstacle clearance 0.5 m, t* = 12 s, v_d in [0.5, 6] m/s, a_d,max = 4.
+  planar at 3 m, obstacle clearance 0.5 m, t* = 12 s, v_d in [0.5, 6] m/s, a_d,max = 4;
+- lab16-3d: 16 Crazyflies in a 15.8 m lab swap two rows: from x = -6 m to x = 6 m, the
+  vehicle at y to -y (0.9 m apart), so that every line meets at the centre; start and goal
+  heights 1-2 m (a fixed pattern, from a user's random mission), z free in [0.5, 3.5] m,
+  E = 0.3 m, fixed t* = 23.72 s, the Crazyflie preset's desired limits (v_d in [0.2, 1.5] m/s,
+  a_d,max = 5 m/s^2), energy objective.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ __all__ = [
     "certify_arguments",
     "circle_antipodal_problem",
     "cluttered_problem",
+    "lab_swap_problem",
     "ring_problem",
     "show_transition_problem",
     "swap8_problem",
@@ -201,6 +207,32 @@ def cluttered_problem(*, settings: PlannerSettings | None = None) -> PlanningPro
         geofence=(np.array([-20.0, -20.0, 3.0]), np.array([20.0, 20.0, 3.0])),
         obstacles=tuple(obstacles),
         obstacle_clearance=0.5,
+        settings=settings or PlannerSettings(),
+    )
+
+
+_LAB16_START_Z = (1.5, 1.0, 1.0, 2.0, 1.5, 2.0, 1.0, 1.0, 1.0, 1.0, 1.5, 2.0, 1.0, 1.5, 1.5, 1.0)
+_LAB16_GOAL_Z = (2.0, 2.0, 1.0, 1.5, 1.0, 2.0, 1.5, 1.5, 1.0, 1.0, 1.5, 1.5, 1.5, 2.0, 1.5, 2.0)
+
+
+def lab_swap_problem(*, settings: PlannerSettings | None = None) -> PlanningProblem:
+    """lab16-3d (module docstring): 16 Crazyflies swap two rows through one point, in 3-D."""
+    n = 16
+    y = 0.9 * (np.arange(n) - n // 2)
+    starts = np.c_[np.full(n, -6.0), y, _LAB16_START_Z]
+    goals = np.c_[np.full(n, 6.0), -y, _LAB16_GOAL_Z]
+    return PlanningProblem(
+        names=tuple(f"cf{k + 1}" for k in range(n)),
+        starts=starts,
+        goals=goals,
+        v_min=0.2,
+        v_max=1.5,
+        a_max=5.0,
+        clearance=0.3,
+        degree=8,
+        t_final=23.72,
+        objective="energy",
+        geofence=(np.array([-7.9, -7.9, 0.5]), np.array([7.9, 7.9, 3.5])),
         settings=settings or PlannerSettings(),
     )
 

@@ -235,6 +235,13 @@ def _report(progress: Callable[[str], None] | None, message: str) -> None:
         progress(message)
 
 
+def _dual_infeasibility(stats: dict[str, Any]) -> float:
+    """IPOPT's dual infeasibility at the last iteration of a round (0 if not recorded)."""
+    history = stats.get("iterations") or {}
+    values = history.get("inf_du") or [0.0]
+    return float(values[-1])
+
+
 def _iteration_count(stats: dict[str, Any]) -> int:
     """IPOPT's iterations of one round that it started."""
     return max(0, int(stats.get("iter_count", 0)))
@@ -704,14 +711,22 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             )
         lam = np.asarray(result["lam_g"]).ravel()
         state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
-        if early and (held or layout.free_time):
+        if early and (
+            held or layout.free_time or (viol > 1e-6 and _dual_infeasibility(stats) > 1.0)
+        ):
             # a capped round at a held t* stops far from its central path: its multipliers
             # started the next round at a dual infeasibility of 1e6 and a Hessian shift of
             # 1e5 (show25: 36 iterations instead of 20). With a free t* they are worse: their
             # size scales IPOPT's dual tolerance, and the next round "converged" in 2
             # iterations at the t* the capped round had wandered to (a 6-vehicle minimum-time
             # mission at t* = 24.5 s instead of 2.24 s). Capped fixed-time rounds, by
-            # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without)
+            # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without),
+            # unless they end infeasible and far from stationary (dual infeasibility above 1
+            # for an objective normalised to about 1): 16 Crazyflies swapping two rows in 3-D
+            # ended round 1 at 2e6 with a Hessian shift of 2e4, and its multipliers made the
+            # next round 111 iterations and 85 s, against 96 and 6.8 s without them.
+            # circle-antipodal128 ends its capped round 1 infeasible too, but at 0.03 and no
+            # shift: there the multipliers help (384 iterations, 457 without them)
             state.multipliers = {}
         tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early or _ball_binds(st, g)
         if capped and not early and status in _SUCCESS:
