@@ -389,7 +389,7 @@ def _halve_violated_pieces(st: NlpStructure, g: FloatArray, state: _State) -> st
     Obstacle and speed/acceleration pieces of a vehicle split in its own grids, clearance
     pieces in the pair's grid; pieces already as short as ``MIN_PIECE`` stay.
     """
-    split: dict[str, set[str]] = {}
+    split: dict[str, set[int]] = {}
     for b, key in enumerate(st.keys):
         rows = st.rows_of(b)
         if key[0] not in ("obstacle", "pair", "speed", "accel") or not np.any(
@@ -397,15 +397,8 @@ def _halve_violated_pieces(st: NlpStructure, g: FloatArray, state: _State) -> st
         ):
             continue
         # keys: ("pair", i, j, u0, u1), ("obstacle", i, k, t0, t1, ...), ("speed", i, t0, t1, ...)
-        i = int(key[1])
-        u0, u1 = (
-            (float(key[3]), float(key[4]))
-            if key[0] != "speed" and key[0] != "accel"
-            else (
-                float(key[2]),
-                float(key[3]),
-            )
-        )
+        i, first = int(key[1]), 2 if key[0] in ("speed", "accel") else 3
+        u0, u1 = float(key[first]), float(key[first + 1])
         if u1 - u0 <= 2.0 * MIN_PIECE:
             continue
         middle = 0.5 * (u0 + u1)
@@ -417,7 +410,7 @@ def _halve_violated_pieces(st: NlpStructure, g: FloatArray, state: _State) -> st
         else:
             grids = state.obstacle_grid if key[0] == "obstacle" else state.vehicle_grid
             grids[i] = np.unique(np.r_[grids[i], middle])
-        split.setdefault("clearance" if key[0] == "pair" else key[0], set()).add(str(i))
+        split.setdefault("clearance" if key[0] == "pair" else key[0], set()).add(i)
     return "; ".join(
         f"{kind} pieces of {len(v)} vehicle{'s' if len(v) > 1 else ''} halved"
         for kind, v in split.items()
