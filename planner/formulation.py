@@ -474,13 +474,13 @@ class Layout:
         i: int,
         piece: tuple[float, float],
         obstacle: Sphere | Box | Cylinder,
-        mode: tuple[str, int, float],
+        mode: tuple[Any, ...],
         clearance: float,
     ) -> SquaredNormBlock | LinearBlock:
         """One obstacle condition on a piece; mode from :meth:`obstacle_mode`."""
         big_n = self.N
         ymap, y0 = self._curve(i, restriction(big_n, *piece))
-        kind, axis, sign = mode
+        kind, axis, sign = mode[:3]
         if isinstance(obstacle, Sphere):
             r = obstacle.radius + clearance
             return SquaredNormBlock(
@@ -507,6 +507,18 @@ class Layout:
                 1.0,
                 np.inf,
             )
+        if kind == "plane" and isinstance(obstacle, Box):
+            # n . P_a >= n . c + sum_d |n_d| h_d + clearance for every control point
+            normal = np.asarray(mode[3:6], dtype=np.float64)
+            pick = sp.kron(sp.eye(big_n + 1), normal[None, :], format="csr")
+            need = normal @ obstacle.center + np.abs(normal) @ obstacle.half_extents + clearance
+            return LinearBlock(
+                key,
+                sp.csr_matrix(pick @ ymap),
+                pick @ y0,
+                np.full(big_n + 1, need),
+                np.full(big_n + 1, np.inf),
+            )
         # a face: sign * (P_a[axis] - c[axis]) >= h[axis] + clearance for every control point
         half = obstacle.half_extents[axis] if isinstance(obstacle, Box) else obstacle.half_height
         rows = np.arange(big_n + 1) * 3 + axis
@@ -522,12 +534,19 @@ class Layout:
     @staticmethod
     def obstacle_mode(
         obstacle: Sphere | Box | Cylinder, piece_points: FloatArray, clearance: float
-    ) -> tuple[str, int, float]:
-        """The sufficient condition with the largest margin for these control points (N+1, 3)."""
+    ) -> tuple[Any, ...]:
+        """The sufficient condition with the largest margin for these control points (N+1, 3).
+
+        For a box: one of its six faces, or the plane through its corner or edge region whose
+        normal n points from the box to the control point nearest to it; every control point
+        then keeps n . (P - c) >= sum_d |n_d| h_d + clearance, the support of the box grown by
+        the clearance. A face alone is conservative near edges and corners: a start 0.628 m
+        from a box but 0.417 m beyond each face plane meets no face row for 0.5 m.
+        """
         if isinstance(obstacle, Sphere):
             return ("sphere", -1, 0.0)
         rel = piece_points - obstacle.center
-        options: list[tuple[float, tuple[str, int, float]]] = []
+        options: list[tuple[float, tuple[Any, ...]]] = []
         if isinstance(obstacle, Cylinder):
             radial = np.min(np.hypot(rel[:, 0], rel[:, 1])) - obstacle.radius - clearance
             options.append((radial, ("radial", -1, 0.0)))
@@ -536,6 +555,13 @@ class Layout:
         else:
             half = obstacle.half_extents
             axes = (0, 1, 2)
+            outward = rel - np.clip(rel, -half, half)
+            distance = np.linalg.norm(outward, axis=1)
+            nearest = int(np.argmin(distance))
+            if distance[nearest] > 0.0:
+                normal = outward[nearest] / distance[nearest]
+                margin = np.min(rel @ normal) - np.abs(normal) @ half - clearance
+                options.append((margin, ("plane", -1, 0.0, *map(float, normal))))
         for axis in axes:
             for sign in (1.0, -1.0):
                 margin = np.min(sign * rel[:, axis]) - half[axis] - clearance

@@ -714,3 +714,28 @@ def test_rows_too_coarse_for_a_curve_that_meets_every_limit_get_shorter_pieces()
     result = plan(problem, progress=messages.append)
     assert any("obstacle pieces of 1 vehicle halved" in m for m in messages)
     assert _certify(problem, result).feasible
+
+
+def test_a_start_beside_a_box_corner_is_planned_with_an_oblique_plane():
+    """0.628 m from the box (0.5 m required) but only 0.417 m beyond each face plane: no face
+    row holds at the start, the plane through the corner region does (a user's 10-Crazyflie
+    mission failed 'cannot be met even without the speed and acceleration limits')."""
+    box = Box(np.array([0.4013, -1.5521, 1.0]), np.full(3, 0.08275))
+    start = np.array([0.0, -1.125, 1.5])
+    problem = PlanningProblem(
+        names=("a", "b"),
+        starts=np.array([start, [3.0, 3.0, 1.0]]),
+        goals=np.array([[-3.641, -2.645, 2.0], [4.5, 0.0, 2.0]]),
+        v_min=0.2,
+        v_max=1.5,
+        a_max=5.0,
+        clearance=0.3,
+        t_final=14.07,
+        objective="energy",
+        obstacles=(box,),
+        obstacle_clearance=0.5,
+    )
+    gap = np.maximum(np.abs(start - box.center) - box.half_extents, 0.0)
+    assert np.linalg.norm(gap) > 0.6 and gap.max() < 0.5
+    result = plan(problem)
+    assert _certify(problem, result).feasible
