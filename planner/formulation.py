@@ -507,11 +507,11 @@ class Layout:
                 1.0,
                 np.inf,
             )
-        if kind == "plane" and isinstance(obstacle, Box):
-            # n . P_a >= n . c + sum_d |n_d| h_d + clearance for every control point
+        if kind == "plane":
+            # n . P_a >= n . c + support(n) + clearance for every control point
             normal = np.asarray(mode[3:6], dtype=np.float64)
             pick = sp.kron(sp.eye(big_n + 1), normal[None, :], format="csr")
-            need = normal @ obstacle.center + np.abs(normal) @ obstacle.half_extents + clearance
+            need = normal @ obstacle.center + obstacle.support(normal) + clearance
             return LinearBlock(
                 key,
                 sp.csr_matrix(pick @ ymap),
@@ -537,11 +537,12 @@ class Layout:
     ) -> tuple[Any, ...]:
         """The sufficient condition with the largest margin for these control points (N+1, 3).
 
-        For a box: one of its six faces, or the plane through its corner or edge region whose
-        normal n points from the box to the control point nearest to it; every control point
-        then keeps n . (P - c) >= sum_d |n_d| h_d + clearance, the support of the box grown by
-        the clearance. A face alone is conservative near edges and corners: a start 0.628 m
-        from a box but 0.417 m beyond each face plane meets no face row for 0.5 m.
+        For a box: one of its six faces; for a cylinder: its side (radial) or a cap; for both,
+        also the plane whose normal n points from the obstacle to the control point nearest to
+        it, with every control point at n . (P - c) >= support(n) + clearance (the support of
+        the obstacle grown by the clearance). A face or the side alone is conservative near
+        edges and corners: a start 0.628 m from a box but 0.417 m beyond each face plane meets
+        no face row for 0.5 m.
         """
         if isinstance(obstacle, Sphere):
             return ("sphere", -1, 0.0)
@@ -555,13 +556,13 @@ class Layout:
         else:
             half = obstacle.half_extents
             axes = (0, 1, 2)
-            outward = rel - np.clip(rel, -half, half)
-            distance = np.linalg.norm(outward, axis=1)
-            nearest = int(np.argmin(distance))
-            if distance[nearest] > 0.0:
-                normal = outward[nearest] / distance[nearest]
-                margin = np.min(rel @ normal) - np.abs(normal) @ half - clearance
-                options.append((margin, ("plane", -1, 0.0, *map(float, normal))))
+        outward = rel - obstacle.nearest_offsets(rel)
+        distance = np.linalg.norm(outward, axis=1)
+        nearest = int(np.argmin(distance))
+        if distance[nearest] > 0.0:
+            normal = outward[nearest] / distance[nearest]
+            margin = np.min(rel @ normal) - obstacle.support(normal) - clearance
+            options.append((margin, ("plane", -1, 0.0, *map(float, normal))))
         for axis in axes:
             for sign in (1.0, -1.0):
                 margin = np.min(sign * rel[:, axis]) - half[axis] - clearance

@@ -138,6 +138,14 @@ class Box:
         """Axis-aligned bounding box (lo, hi), m."""
         return self.center - self.half_extents, self.center + self.half_extents
 
+    def support(self, normal: FloatArray) -> float:
+        """max over the box of normal . (x - center), m: sum_d |n_d| h_d."""
+        return float(np.abs(normal) @ self.half_extents)
+
+    def nearest_offsets(self, rel: FloatArray) -> FloatArray:
+        """The box's points nearest to points at offsets ``rel`` (m, 3) from its centre, as offsets."""
+        return np.clip(rel, -self.half_extents, self.half_extents)
+
     def box_distance(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
         """Exact distance (m) from the box to axis-aligned boxes [lo, hi] (m, 3); 0 if they meet.
 
@@ -183,6 +191,20 @@ class Cylinder:
         """Axis-aligned bounding box (lo, hi), m."""
         h = np.array([self.radius, self.radius, self.half_height])
         return self.center - h, self.center + h
+
+    def support(self, normal: FloatArray) -> float:
+        """max over the cylinder of normal . (x - center), m: r |n_xy| + h |n_z|."""
+        return float(
+            self.radius * np.hypot(normal[0], normal[1]) + self.half_height * abs(normal[2])
+        )
+
+    def nearest_offsets(self, rel: FloatArray) -> FloatArray:
+        """The cylinder's points nearest to points at offsets ``rel`` (m, 3) from its centre."""
+        rho = np.hypot(rel[:, 0], rel[:, 1])
+        shrink = np.minimum(1.0, self.radius / np.maximum(rho, 1e-300))
+        return np.c_[
+            rel[:, :2] * shrink[:, None], np.clip(rel[:, 2], -self.half_height, self.half_height)
+        ]
 
     def box_distance(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
         """Exact distance (m) from the cylinder to axis-aligned boxes [lo, hi] (m, 3); 0 if they meet.

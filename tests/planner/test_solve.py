@@ -716,12 +716,21 @@ def test_rows_too_coarse_for_a_curve_that_meets_every_limit_get_shorter_pieces()
     assert _certify(problem, result).feasible
 
 
-def test_a_start_beside_a_box_corner_is_planned_with_an_oblique_plane():
-    """0.628 m from the box (0.5 m required) but only 0.417 m beyond each face plane: no face
-    row holds at the start, the plane through the corner region does (a user's 10-Crazyflie
-    mission failed 'cannot be met even without the speed and acceleration limits')."""
-    box = Box(np.array([0.4013, -1.5521, 1.0]), np.full(3, 0.08275))
-    start = np.array([0.0, -1.125, 1.5])
+@pytest.mark.parametrize(
+    ("obstacle", "start"),
+    [
+        (Box(np.array([0.4013, -1.5521, 1.0]), np.full(3, 0.08275)), [0.0, -1.125, 1.5]),
+        # beside and above a pillar's top rim: 0.42 m beyond the side and beyond the cap
+        (Cylinder(np.array([1.0, -1.5, 0.5]), 0.3, 0.5), [1.72, -1.5, 1.42]),
+    ],
+    ids=["box-corner", "cylinder-rim"],
+)
+def test_a_start_beside_an_edge_is_planned_with_an_oblique_plane(obstacle, start):
+    """Farther than 0.6 m from the obstacle (0.5 m required) but less than 0.5 m beyond each
+    face, side or cap: no such row holds at the start, the plane through the edge region
+    does (a user's 10-Crazyflie mission with a box failed 'cannot be met even without the
+    speed and acceleration limits')."""
+    start = np.asarray(start, dtype=float)
     problem = PlanningProblem(
         names=("a", "b"),
         starts=np.array([start, [3.0, 3.0, 1.0]]),
@@ -732,10 +741,14 @@ def test_a_start_beside_a_box_corner_is_planned_with_an_oblique_plane():
         clearance=0.3,
         t_final=14.07,
         objective="energy",
-        obstacles=(box,),
+        obstacles=(obstacle,),
         obstacle_clearance=0.5,
     )
-    gap = np.maximum(np.abs(start - box.center) - box.half_extents, 0.0)
-    assert np.linalg.norm(gap) > 0.6 and gap.max() < 0.5
+    assert float(obstacle.signed_distance(start)) > 0.59
+    beyond = (
+        np.abs(start - obstacle.center)
+        - obstacle.nearest_offsets(np.abs(start - obstacle.center)[None, :])[0]
+    )
+    assert np.all(beyond < 0.5)
     result = plan(problem)
     assert _certify(problem, result).feasible
