@@ -9,6 +9,11 @@ from hypothesis import strategies as st
 from planner.obstacles import Box, Cylinder
 
 _sizes = st.floats(0.05, 3.0)
+_CASES = {
+    "kind": st.sampled_from(["box", "cylinder"]),
+    "size": st.tuples(_sizes, _sizes, _sizes),
+    "seed": st.integers(0, 2**31 - 1),
+}
 
 
 def _obstacle(kind: str, a: float, b: float, c: float) -> Box | Cylinder:
@@ -17,11 +22,7 @@ def _obstacle(kind: str, a: float, b: float, c: float) -> Box | Cylinder:
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    kind=st.sampled_from(["box", "cylinder"]),
-    size=st.tuples(_sizes, _sizes, _sizes),
-    seed=st.integers(0, 2**31 - 1),
-)
+@given(**_CASES)
 def test_support_bounds_every_point_and_is_attained(kind, size, seed):
     ob = _obstacle(kind, *size)
     rng = np.random.default_rng(seed)
@@ -38,11 +39,7 @@ def test_support_bounds_every_point_and_is_attained(kind, size, seed):
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    kind=st.sampled_from(["box", "cylinder"]),
-    size=st.tuples(_sizes, _sizes, _sizes),
-    seed=st.integers(0, 2**31 - 1),
-)
+@given(**_CASES)
 def test_nearest_offsets_give_the_distance_of_outside_points(kind, size, seed):
     ob = _obstacle(kind, *size)
     rel = np.random.default_rng(seed).normal(scale=4.0, size=(100, 3))
