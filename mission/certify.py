@@ -269,10 +269,9 @@ def _json_num(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def _restore_text(
-    adm: Any, fix: Any, limits: Any, spread_s: float, n: int, v_dmax: float
-) -> list[str]:
+def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
     """What would make (21) hold: gains, lower planning limits, smaller initial errors."""
+    limits, n, v_dmax, spread_s = ctx.limits, ctx.n, ctx.v_dmax, ctx.spread_s
     needed = fix.needed
     out = [
         f"(21) fails: max(||x_TC(0)||, rho) = {needed:.4g} > bound {adm.bound:.4g}, set by "
@@ -315,12 +314,21 @@ def _restore_text(
             if not math.isfinite(fix.v_dmin_min)
             else "acceleration (7): a_d,max would have to be <= 0"
         )
-        out.append(f"no planning limits reach {needed:.4g} with these gains ({why})")
+        out.append(f"no planning limits raise the bound to {needed:.4g} with these gains ({why})")
     ok_s = adm.bound / math.sqrt(n)
+    here = f"+-{spread_s:.3g} s ({v_dmax * spread_s:.3g} m)"
+    if ctx.rate_error > 0.0:
+        # ||x_TC(0)|| also holds gamma_dot(0) - 1: an offset-free fleet can still exceed (21)
+        here += (
+            f", |gamma_dot_i(0) - 1| up to {ctx.rate_error:.3g} "
+            f"({ctx.rate_error_vehicle}, coordination.initial_gamma_dot)"
+        )
+    if ctx.rho is not None and ctx.rho > adm.bound:
+        here += f", rho = {ctx.rho:.3g} m"
     out.append(
         f"smaller initial errors: every gamma_i(0) - o_i within +-{ok_s:.3g} s of a common "
         f"value ({v_dmax * ok_s:.3g} m along the path at v_d,max) with gamma_dot(0) = 1, and "
-        f"rho <= {adm.bound:.3g} m; this mission: +-{spread_s:.3g} s ({v_dmax * spread_s:.3g} m)"
+        f"rho <= {adm.bound:.3g} m; this mission: {here}"
     )
     return out
 
@@ -421,6 +429,9 @@ class _RowContext:
     n: int
     v_dmax: float
     planned_separation_m: float
+    rate_error: float = 0.0
+    """max_i |gamma_dot_i(0) - 1|, the speed part of ||x_TC(0)||."""
+    rate_error_vehicle: str = ""
 
 
 # the engines' advice in Python terms (verify.sdp_full options), and what a mission can do
@@ -488,7 +499,7 @@ def _certificate_row(
     if adm.meets is False:
         needed = max(ctx.x0, 0.0 if rho is None else rho)
         fix = restoring_limits(adm, ctx.limits, needed, g_alpha=ctx.g_alpha)
-        row["restore"] = _restore_text(adm, fix, ctx.limits, ctx.spread_s, ctx.n, ctx.v_dmax)
+        row["restore"] = _restore_text(adm, fix, ctx)
         doc[f"{prefix}restoring_v_dmax"] = _json_num(fix.v_dmax_max)
         doc[f"{prefix}restoring_v_dmin"] = _json_num(fix.v_dmin_min)
         doc[f"{prefix}restoring_a_dmax"] = _json_num(fix.a_dmax_max)
@@ -713,7 +724,9 @@ def _certify_mission(
         rho, source = (None, None) if bound is None else (bound.rho_m, bound.source)
     _, offsets = offset_schedule_arrays(m)
     gamma0 = initial_gamma(m)
-    x0 = x_tc_norm(gamma0, initial_gamma_dot(m), offsets[0])
+    gamma_dot0 = np.asarray(initial_gamma_dot(m), dtype=float)
+    x0 = x_tc_norm(gamma0, gamma_dot0, offsets[0])
+    worst_rate = int(np.argmax(np.abs(gamma_dot0 - 1.0)))
     n = len(m.vehicles)
     lag = np.asarray(gamma0, dtype=float) - np.asarray(offsets[0], dtype=float)
     spread_s = 0.5 * float(lag.max() - lag.min())
@@ -774,7 +787,8 @@ def _certify_mission(
          getattr(full, "covers", schedule.covers())),
     )  # fmt: skip
     ctx = _RowContext(limits, c.a, c.b, lap_norm, g_alpha, x0, rho, spread_s, n, v_dmax,
-                      planned_separation_m)  # fmt: skip
+                      planned_separation_m, float(abs(gamma_dot0[worst_rate] - 1.0)),
+                      m.vehicles[worst_rate].name)  # fmt: skip
     # A range network links the flown positions: only the family row covers what is flown;
     # no row covers a delayed network's late messages or directed links (outside Theorem 1).
     delayed = m.network.delay_s > 0

@@ -222,10 +222,13 @@ _ADVICE = {
     "speed brakes past its goal (set goal_velocity: [0, 0, 0] to end at rest)",
     "altitude": "raise the paths (start, goal, geofence floor) or reduce the position error",
     "tilt": "reduce following.initial_offsets (the controller pulls a displaced vehicle back "
-    "hard), planning_limits.a_max, the coordination gains a, b or the initial gamma offsets, "
-    "whose catch-up commands the acceleration that tilts the vehicle",
-    "thrust": "reduce following.initial_offsets, planning_limits.a_max or the coordination "
-    "gains, or use a vehicle with more thrust (model.rotor_thrust_max_n)",
+    "hard), planning_limits.a_max, the coordination gains a, b or the initial gamma offsets "
+    "and rates (coordination.initial_gamma, initial_gamma_dot), whose catch-up commands the "
+    "acceleration that tilts the vehicle",
+    "thrust": "reduce following.initial_offsets, planning_limits.a_max, the coordination "
+    "gains or the initial gamma offsets and rates (coordination.initial_gamma, "
+    "initial_gamma_dot), whose catch-up commands acceleration, or use a vehicle with more "
+    "thrust (model.rotor_thrust_max_n)",
     "speed": "lower planning_limits.v_max or the coordination gains: law (20) speeds a "
     "vehicle up to catch up",
     "acceleration": "lower the coordination gains a, b or the initial gamma offsets: x' "

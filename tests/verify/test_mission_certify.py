@@ -93,6 +93,18 @@ def test_swap8_is_not_certified_and_says_why_and_what_to_change(tmp_path, cli) -
     assert "(21) fails" in r.stderr
 
 
+def test_a_rate_error_alone_is_named_in_what_would_meet_21(tmp_path, cli) -> None:
+    """No gamma offsets, but b starts with gamma_dot(0) = 0: the advice names that, not +-0 s."""
+    mission = tmp_path / "hop.yaml"
+    mission.write_text(
+        HOP + "following: {type: ideal}\ncoordination: {initial_gamma_dot: {b: 0.0}}\n"
+    )
+    r = cli("certify", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    text = " ".join(r.stdout.split())
+    assert "|gamma_dot_i(0) - 1| up to 1 (b, coordination.initial_gamma_dot)" in text
+
+
 def test_a_mission_within_21_is_certified_and_exits_0(tmp_path, cli) -> None:
     """Starting coordinated (x_TC(0) = 0) with ideal following: (21) holds, separation > 0."""
     mission = tmp_path / "hop.yaml"
