@@ -177,11 +177,16 @@ def invariant_blocks(
             for idx in groups.values()
         ]
     if d <= max_commutant_dim:
+        # gram = sum_u K_u^T K_u with K_u = u (x) I - I (x) u, the commutator X -> XU - UX
+        # on vec(X), expanded as sum (u^T u) (x) I + I (x) (u^T u) - C - C^T with
+        # C = sum_u u^T (x) u, one (d^2, S) x (S, d^2) product: forming each K_u^T K_u costs
+        # d^6 flops (seconds per matrix at d = 35, for every distinct graph of a lossy network)
         eye = np.eye(d)
-        gram = np.zeros((d * d, d * d))
-        for u in uniq:
-            k = np.kron(u, eye) - np.kron(eye, u)
-            gram += k.T @ k
+        stack = np.asarray(uniq)
+        uu = np.einsum("sji,sjk->ik", stack, stack)
+        cross = stack.transpose(0, 2, 1).reshape(len(uniq), d * d).T @ stack.reshape(-1, d * d)
+        cross = cross.reshape(d, d, d, d).transpose(0, 2, 1, 3).reshape(d * d, d * d)
+        gram = np.kron(uu, eye) + np.kron(eye, uu) - cross - cross.T
         ev, vec = np.linalg.eigh(gram)
         null = vec[:, ev <= 1e3 * tol * scale * scale * max(1.0, ev.max() / scale**2)]
         if null.shape[1] > 1:

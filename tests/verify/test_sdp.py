@@ -141,23 +141,29 @@ def test_circulant_graphs_commute_and_split_into_scalar_blocks() -> None:
     assert len(blocks) < n - 1  # the ring spectra repeat: copies are merged
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 10_000), n=st.integers(3, 7), s=st.integers(1, 4))
 def test_blocks_are_an_orthonormal_invariant_decomposition(seed: int, n: int, s: int) -> None:
     rng = np.random.default_rng(seed)
     q = q_matrix(n)
-    kind = seed % 3
+    kind = seed % 4
+    mirror = np.eye(n)[::-1]  # the relabelling i -> n - 1 - i
     mats = []
     for _ in range(s):
-        if kind == 0:  # random graphs: generally nothing to split
+        if kind in (0, 3):  # random graphs: generally nothing to split
             a = np.triu((rng.random((n, n)) < 0.5).astype(float), 1)
-            mats.append(a + a.T)
+            a = a + a.T
+            # kind 3: every graph symmetric under the mirror, generally not commuting: only
+            # the commutant (the mirror's eigenspaces, at least) splits them
+            mats.append(np.maximum(a, mirror @ a @ mirror) if kind == 3 else a)
         elif kind == 1:  # circulant: commuting
             mats.append(_ring(n, int(rng.integers(1, n // 2 + 1))) * rng.uniform(0.5, 2))
         else:  # all-to-all or nothing
             mats.append(np.ones((n, n)) * float(rng.integers(0, 2)))
     lbars = q @ laplacian(np.array(mats)) @ q.T
     blocks = invariant_blocks(lbars)
+    if kind == 3:  # split into at least two invariant subspaces (blocks or copies)
+        assert sum(len(blk.bases) for blk in blocks) >= 2
     u = np.hstack([b for blk in blocks for b in blk.bases])
     assert u.shape == (n - 1, n - 1)
     assert np.allclose(u.T @ u, np.eye(n - 1), atol=1e-9)
