@@ -281,8 +281,8 @@ def transition_bound(
     for k, s in enumerate(seg):
         shifted = dynamics_matrix(schedule.laplacians[s], a, b, q) + lam * eye
         step = float(knots[k + 1] - knots[k])
-        f_sup = max(f_sup, enclose(shifted, step, None, inverse_sqrt(w[k]), 1e-3)[0])
-        e_sup = max(e_sup, enclose(shifted, step, None, eye, 1e-3)[0])
+        f_sup = max(f_sup, enclose(shifted, step, None, inverse_sqrt(w[k]), 1e-3, refine="sup")[0])
+        e_sup = max(e_sup, enclose(shifted, step, None, eye, 1e-3, refine="sup")[0])
     w_top = math.sqrt(float(np.linalg.eigvalsh(w)[:, -1].max()))
     return w_top * f_sup * e_sup
 

@@ -36,6 +36,7 @@ Knot conditions checked (K intervals [t_k, t_{k+1}], every switching time must b
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 import scipy.linalg as sla
@@ -117,6 +118,9 @@ def _metric_growth(a_mat: FloatArray, w: FloatArray) -> float:
     return float(sla.eigh(_sym(w @ a_mat), _sym(w), eigvals_only=True)[-1])
 
 
+Refine = Literal["sup", "integral", "both"]
+
+
 def enclose(
     a_mat: FloatArray,
     h: float,
@@ -124,28 +128,47 @@ def enclose(
     right: FloatArray,
     rel_tol: float,
     max_points: int = 4096,
+    *,
+    refine: Refine = "both",
 ) -> tuple[float, float]:
     r"""Upper bounds of sup and integral over [0, h] of f(s) = ||L e^{A s} R||_2 (L = I if None).
 
-    f is evaluated on the grid s_j = j delta. Between grid points (0 <= e <= delta) e^{A s}
-    commutes with e^{A e}, so the step can be split off on either side:
+    Growth bound. For 0 <= e, e^{A s} commutes with e^{A e}, so a step can be split off on
+    either side:
 
     .. math::
-        L e^{A(s_j+e)} R = (L e^{Ae} L^{-1})(L e^{A s_j} R) = (L e^{A s_j} R)(R^{-1} e^{Ae} R),
+        L e^{A(s+e)} R = (L e^{Ae} L^{-1})(L e^{A s} R) = (L e^{A s} R)(R^{-1} e^{Ae} R),
 
-    the second for square invertible R. Hence f(s_j + e) <= f(s_j) ||L e^{Ae} L^{-1}||_2 and
-    f(s_j + e) <= f(s_j) ||R^{-1} e^{Ae} R||_2. Each factor is the norm of e^{Ae} in a metric
+    the second for square invertible R. Hence f(s + e) <= f(s) ||L e^{Ae} L^{-1}||_2 and
+    f(s + e) <= f(s) ||R^{-1} e^{Ae} R||_2. Each factor is the norm of e^{Ae} in a metric
     ||x||_M = sqrt(x^T M x): M = L^T L for the left one, M = R^{-T} R^{-1} for the right one
     (x = R y). Along x' = A x, d/dt ||x||_M^2 = 2 x^T sym(M A) x <= 2 mu_M ||x||_M^2 with
     mu_M = lambda_max(M^{-1/2} sym(M A) M^{-1/2}), the log norm of A in that metric, so by
     Groenwall the factor is <= e^{mu_M e}. Both are valid; the smaller mu is used (for the
     decay function ||e^{(A+lambda)s} W_k^{-1/2}|| the right one, M = W_k; for the gain
-    integrand ||W^{1/2} e^{As} B|| the left one, M = W). With g = max(mu, 0):
-    sup f <= e^{g delta} max_j f(s_j), int f <= delta e^{g delta} sum_{j<N} f(s_j).
+    integrand ||W^{1/2} e^{As} B|| the left one, M = W). With g = max(mu, 0), on a cell
+    [s_c, s_c + w_c]:
 
-    delta makes e^{g delta} <= 1 + rel_tol, with at most ``max_points`` points (then the
-    factor is larger, still an upper bound). The sampled norms are inflated for the rounding
-    of N products of the step matrix (a relative 64 N m eps).
+    .. math::
+        \sup_{cell} f <= f(s_c) e^{g w_c}, \qquad
+        \int_{cell} f <= f(s_c) (e^{g w_c} - 1) / g \quad (f(s_c) w_c \text{ if } g = 0).
+
+    Branch and bound. [0, h] starts as 8 equal cells; a cell is halved (its midpoint
+    y = e^{A w/2} y(s_c), one cached exponential per depth) while it can raise the answer:
+    for the sup, while its bound exceeds (1 + rel_tol) x the largest f evaluated (a lower
+    bound of the sup, so the answer is within rel_tol of it); for the integral, while the
+    bounds exceed the left sums sum_c f(s_c) w_c by more than rel_tol of them in total (the
+    cells with the largest share of the excess first). ``refine`` says which of the two
+    drives the splitting; the other is returned too, a valid but looser bound. Where f is
+    far below its maximum, the cells stay wide: a 2-norm (an SVD) per evaluated point is the
+    cost, and a uniform grid fine enough everywhere needs several times more of them.
+    At most ``max_points`` evaluations (the bounds are then looser, still upper bounds).
+    Every norm is inflated for the rounding of the products of step matrices (a relative
+    64 N m eps, N the number of points evaluated, at least the length of any product).
+
+    Returns
+    -------
+    (sup_bound, integral_bound) : tuple of float
     """
     m = a_mat.shape[0]
     metric = np.eye(m) if left is None else left.T @ left
@@ -154,19 +177,59 @@ def enclose(
         r_inv = np.linalg.inv(right)
         growth = min(growth, _metric_growth(a_mat, r_inv.T @ r_inv))
     g = max(growth, 0.0)
-    pts = int(min(max_points, max(8, math.ceil(g * h / math.log1p(rel_tol)))))
-    delta = h / pts
-    step = sla.expm(a_mat * delta)
-    ys = np.empty((pts + 1, *right.shape))
-    ys[0] = right
-    for j in range(pts):
-        ys[j + 1] = step @ ys[j]
-    if left is not None:
-        ys = left @ ys
-    rounding = 1.0 + 64.0 * _EPS * m * (pts + 1)
-    vals = np.linalg.norm(ys, ord=2, axis=(1, 2)) * rounding
-    factor = math.exp(g * delta)
-    return float(vals.max() * factor), float(delta * factor * vals[:-1].sum())
+
+    def norms(ys: FloatArray) -> FloatArray:
+        return np.linalg.norm(ys if left is None else left @ ys, ord=2, axis=(1, 2))
+
+    cells0 = 8
+    width0 = h / cells0
+    steps = [sla.expm(a_mat * width0)]  # steps[d] = e^{A width0 / 2^d}
+    grid = np.empty((cells0 + 1, *right.shape))
+    grid[0] = right
+    for j in range(cells0):
+        grid[j + 1] = steps[0] @ grid[j]
+    f_grid = norms(grid)
+    best = float(f_grid.max())  # f at evaluated points: a lower bound of the sup
+    ys, f, depth = grid[:-1], f_grid[:-1], np.zeros(cells0, dtype=np.int64)
+    evaluated = cells0 + 1
+
+    def bounds(
+        f: FloatArray, depth: NDArray[np.int64]
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        width = width0 * np.exp2(-depth.astype(float))
+        sup_c = f * np.exp(g * width)
+        int_c = f * (np.expm1(g * width) / g if g > 0.0 else width)
+        return sup_c, int_c, f * width
+
+    while True:
+        sup_c, int_c, left_sum = bounds(f, depth)
+        split = np.zeros(f.size, dtype=bool)
+        if refine in ("sup", "both"):
+            split |= sup_c > best * (1.0 + rel_tol)
+        if refine in ("integral", "both"):
+            slack = int_c - left_sum
+            allowed = rel_tol * float(left_sum.sum())
+            if float(slack.sum()) > allowed:
+                split |= slack > allowed / f.size
+        count = int(split.sum())
+        if count == 0 or evaluated + count > max_points:
+            break
+        d_new = depth[split] + 1
+        while len(steps) <= int(d_new.max()):
+            steps.append(sla.expm(a_mat * (width0 * 2.0 ** -len(steps))))
+        mids = np.empty((count, *right.shape))
+        for d in np.unique(d_new):
+            sel = d_new == d
+            mids[sel] = steps[int(d)] @ ys[split][sel]
+        f_mid = norms(mids)
+        evaluated += count
+        best = max(best, float(f_mid.max()))
+        ys = np.concatenate([ys, mids])
+        f = np.concatenate([f, f_mid])
+        depth[split] += 1
+        depth = np.concatenate([depth, d_new])
+    rounding = 1.0 + 64.0 * _EPS * m * (evaluated + 1)
+    return float(sup_c.max()) * rounding, float(int_c.sum()) * rounding
 
 
 def _fail(form: str, failures: list[str]) -> RecheckReport:
@@ -342,7 +405,7 @@ def _sampled_decay(
     sup = 0.0
     for k in range(k_int):
         al = a_mats[k] + lam * eye
-        s, _ = enclose(al, h[k], None, inverse_sqrt(w[k]), rel_tol)
+        s, _ = enclose(al, h[k], None, inverse_sqrt(w[k]), rel_tol, refine="sup")
         sup = max(sup, s)
     if not periodic:
         sup = max(sup, 1.0 / math.sqrt(np.linalg.eigvalsh(w[-1])[0]))
@@ -379,9 +442,9 @@ def _sampled_gain(
     for k in range(k_int):
         ak = a_mats[k]
         wn = nxt[k]
-        _, g[k] = enclose(ak, h[k], _sqrt(wn), b_mat, rel_tol)
+        _, g[k] = enclose(ak, h[k], _sqrt(wn), b_mat, rel_tol, refine="integral")
         int_b[k] = g[k] / math.sqrt(np.linalg.eigvalsh(wn)[0])
-        sup_free[k], _ = enclose(ak, h[k], None, inverse_sqrt(w[k]), rel_tol)
+        sup_free[k], _ = enclose(ak, h[k], None, inverse_sqrt(w[k]), rel_tol, refine="sup")
     r = np.empty(k_int + 1)
     if periodic:
         acc = 0.0

@@ -277,12 +277,11 @@ def test_a_perturbed_certificate_is_caught(which: str, k: int) -> None:
 def _dense_norms(a_mat, h, left, right, points=4001):
     s = np.linspace(0.0, h, points)
     step = sla.expm(a_mat * (s[1] - s[0]))
-    cur, vals = right.copy(), []
-    for _ in s:
-        y = cur if left is None else left @ cur
-        vals.append(np.linalg.norm(y, 2))
-        cur = step @ cur
-    return s, np.asarray(vals)
+    ys = np.empty((points, *right.shape))
+    ys[0] = right
+    for j in range(1, points):
+        ys[j] = step @ ys[j - 1]
+    return s, np.linalg.norm(ys if left is None else left @ ys, ord=2, axis=(1, 2))
 
 
 @settings(max_examples=60, deadline=None)
@@ -291,11 +290,45 @@ def _dense_norms(a_mat, h, left, right, points=4001):
     h=st.floats(0.05, 2.0),
     rotation=st.floats(0.0, 30.0),
     shape=st.sampled_from(["decay", "gain"]),
+    refine=st.sampled_from(["sup", "integral", "both"]),
 )
-def test_the_recheck_enclosure_bounds_the_norm_it_encloses(seed, h, rotation, shape) -> None:
-    """sup and integral of ||L e^{As} R|| are bounded even on a coarse grid (rel_tol 0.5)."""
+def test_the_recheck_enclosure_bounds_the_norm_it_encloses(
+    seed, h, rotation, shape, refine
+) -> None:
+    """sup and integral of ||L e^{As} R|| are bounded even on coarse cells (rel_tol 0.5),
+    whichever of the two drives the refinement."""
     from verify.recheck import enclose
 
+    left, right, a_mat = _enclosure_case(seed, rotation, shape)
+    sup, integral = enclose(a_mat, h, left, right, rel_tol=0.5, refine=refine)
+    s, vals = _dense_norms(a_mat, h, left, right)
+    assert sup >= vals.max() * (1 - 1e-9)
+    assert integral >= np.trapezoid(vals, s) * (1 - 1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 100_000),
+    h=st.floats(0.05, 2.0),
+    rotation=st.floats(0.0, 30.0),
+    shape=st.sampled_from(["decay", "gain"]),
+    rel_tol=st.sampled_from([0.02, 0.005]),
+)
+def test_the_adaptive_enclosure_of_the_sup_is_within_its_tolerance(
+    seed, h, rotation, shape, rel_tol
+) -> None:
+    """The branch and bound stops only when its bound is within rel_tol of a sampled value:
+    it is never looser than (1 + rel_tol) x the true sup (a dense grid: at an interior
+    maximum its error is second order), however wide it leaves the cells far below it."""
+    from verify.recheck import enclose
+
+    left, right, a_mat = _enclosure_case(seed, rotation, shape)
+    sup, _ = enclose(a_mat, h, left, right, rel_tol=rel_tol, refine="sup")
+    _, vals = _dense_norms(a_mat, h, left, right, points=20001)
+    assert vals.max() * (1 - 1e-9) <= sup <= vals.max() * (1 + rel_tol) * (1 + 1e-5)
+
+
+def _enclosure_case(seed: int, rotation: float, shape: str):
     rng = np.random.default_rng(seed)
     m = 3
     a_mat = rng.standard_normal((m, m)) + rotation * np.array(
@@ -308,10 +341,7 @@ def test_the_recheck_enclosure_bounds_the_norm_it_encloses(seed, h, rotation, sh
         left, right = None, (v / np.sqrt(ev)) @ v.T
     else:  # ||W^{1/2} e^{As} B||, the kappa2 integrand
         left, right = (v * np.sqrt(ev)) @ v.T, rng.standard_normal((m, 2))
-    sup, integral = enclose(a_mat, h, left, right, rel_tol=0.5)
-    s, vals = _dense_norms(a_mat, h, left, right)
-    assert sup >= vals.max() * (1 - 1e-9)
-    assert integral >= np.trapezoid(vals, s) * (1 - 1e-6)
+    return left, right, a_mat
 
 
 def test_a_periodic_pwl_gain_certificate_whose_w_jumps_up_at_the_period_is_rejected() -> None:
