@@ -576,10 +576,16 @@ def _lossy_draws(
     valid = certified = 0
     rates = []
     for k, seed in enumerate(seeds):
-        note(f"loss realisation {k + 1} of {LOSSY_DRAWS} ({certified} certified so far)")
         draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
         schedule = mission_schedule(draw, *nominal_schedule(draw, trajectories))
-        cert = certify_full_state(schedule, ctx.a, ctx.b, engine="lyapunov", envelope=())
+        head = f"loss realisation {k + 1} of {LOSSY_DRAWS} ({certified} certified so far)"
+
+        def step(text: str, head: str = head) -> None:
+            note(f"{head}: {text}")
+
+        cert = certify_full_state(
+            schedule, ctx.a, ctx.b, engine="lyapunov", envelope=(), progress=step
+        )
         if not cert.valid:
             continue
         valid += 1
@@ -743,8 +749,10 @@ def _certify_mission(
     paper = paper_bounds_for_schedule(schedule, c.a, c.b, window)
     note("SDP (28), the reduced certificate")
     reduced = certify_reduced(schedule, c.a, c.b)
-    note(f"the full-state certificate ({2 * n - 1} states)")
-    full = certify_full_state(schedule, c.a, c.b)
+    full = certify_full_state(
+        schedule, c.a, c.b,
+        progress=lambda text: note(f"the full-state certificate ({2 * n - 1} states): {text}"),
+    )  # fmt: skip
 
     doc: dict[str, Any] = {
         "format": "fleetsync.certificate/1",

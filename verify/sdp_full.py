@@ -73,6 +73,12 @@ SDP_MAX_SIZE = 30.0
 """Largest :func:`verify.sdp.sdp_size` the "auto" engine solves as an SDP (about 30 chained
 14 x 14 cones, a fraction of a second with Clarabel on a laptop core); larger blocks get the
 transition-matrix Lyapunov certificate."""
+SDP_FALLBACK_MAX_SIZE = 600.0
+"""Largest SDP the "auto" engine tries as a fallback on a block the Lyapunov engine did
+poorly on. A solve costs about 0.03 s per unit of size on one core of the 2-core reference
+machine (sizes 13, 65, 221: 0.41, 2.4, 6.8 s), so 600 is about the 20 s fallback budget.
+Clarabel checks its time limit only between iterations: a 70-state block on 8 coarse knots
+(size 49 000, a 36-vehicle fleet without symmetry) spent minutes in one solve before this."""
 ENVELOPE_FRACTIONS = (0.95, 0.99)
 """Fractions of the top rate certified beside the kappa1-capped one (see certify_full_state)."""
 ENVELOPE_KAPPA1_MAX = 1e6
@@ -581,6 +587,7 @@ def _block_decay(
     kappa1_max: float,
     rate_tol: float,
     max_sdp_solves: int,
+    note: Callable[[str], None] = lambda text: None,
 ) -> tuple[float, tuple[FloatArray, float] | None, int]:
     """Phase 2, one block: (rate, (W knots, kappa1 at the knots) or None, solves).
 
@@ -590,10 +597,24 @@ def _block_decay(
     steps = 0
     lam_b: float = 0.0
     payload: tuple[FloatArray, float] | None = None
+    tried = 0
+
+    def lyapunov_at(lam: float) -> tuple[FloatArray, float] | None:
+        nonlocal tried
+        tried += 1
+        note(f"Lyapunov certificate at rate {lam:.4g} 1/s (try {tried})")
+        return _lyapunov_at(bp, lam, kappa1_max)
+
+    def sdp_at(bp: _BlockProblem, lam: float, cap: float) -> tuple[FloatArray, float] | None:
+        nonlocal tried
+        tried += 1
+        note(f"SDP on {bp.coarse.size - 1} knots at rate {lam:.4g} 1/s (try {tried})")
+        return (_sampled_sdp_at if form == "sampled" else _pwl_sdp_at)(bp, lam, cap)
+
     if form == "sampled":
         # only a bracket when the SDP follows: a coarse tolerance is enough
         lyap = sdp.bisect_rate(
-            lambda lam: _lyapunov_at(bp, lam, kappa1_max),
+            lyapunov_at,
             0.0,
             hi,
             rel_tol=max(rate_tol, 2e-2) if bp.use_sdp else rate_tol,
@@ -603,7 +624,7 @@ def _block_decay(
         lam_b, payload = lyap.rate, lyap.payload
     if not bp.use_sdp or (rate is not None and payload is not None):
         return lam_b, payload, steps
-    solver = _sampled_sdp_at if form == "sampled" else _pwl_sdp_at
+    solver = sdp_at
     if rate is not None:
         res = solver(bp, rate, kappa1_max)
         return (rate, res, steps + 1) if res is not None else (lam_b, payload, steps + 1)
@@ -749,6 +770,7 @@ def certify_full_state(
     with_gain: bool = True,
     time_budget_s: float = 20.0,
     envelope: tuple[float, ...] = ENVELOPE_FRACTIONS,
+    progress: Callable[[str], None] | None = None,
 ) -> FullStateCertificate:
     r"""Certify ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} + kappa2 sup ||alpha|| for a schedule.
 
@@ -800,13 +822,16 @@ def certify_full_state(
         (``FullStateCertificate.envelope``). When no certificate meets ``kappa1_max`` the
         first is tried at ``ENVELOPE_FALLBACK`` of the top rate, uncapped, before giving up.
         Not used with a given ``rate`` or the "pwl" form; () turns it off.
+    progress : callable, optional
+        progress(text): the phase being computed (block, rate tried, gain certificate,
+        re-check, envelope), for a caller to show while a large certificate runs.
     time_budget_s : float
         Wall time (s) since the call within which fallbacks run (their SDP solves under
         Clarabel's time limit, so a fallback may end unfinished on a slow machine: the
         primary result, which has no time limit and is deterministic, is kept then):
         "auto" tries the SDP (on the coarse knots) on a block where the Lyapunov engine found
         no certificate or a rate below POOR_FRACTION (0.95) of the block's top, keeping the
-        better; a certificate the re-check rejects is computed again with the Lyapunov engine
+        better, if that SDP's size is at most ``SDP_FALLBACK_MAX_SIZE``; a certificate the re-check rejects is computed again with the Lyapunov engine
         (or, from the Lyapunov engine, on twice the knots) before it is given up.
 
     Returns
@@ -815,11 +840,12 @@ def certify_full_state(
         ``valid`` False (with the reason) if no certificate was found or the re-check failed.
     """
     t0 = time.perf_counter()
+    note = progress if progress is not None else (lambda text: None)
     cert = _certify_once(
         schedule, a, b, form=form, engine=engine, rate=rate, kappa1_max=kappa1_max,
         subdivisions=subdivisions, sdp_knots=sdp_knots, rate_tol=rate_tol,
         max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size, with_gain=with_gain,
-        time_budget_s=time_budget_s,
+        time_budget_s=time_budget_s, note=note,
     )  # fmt: skip
     if (
         rate is not None
@@ -831,11 +857,14 @@ def certify_full_state(
     top = cert.floquet_rate * (1.0 - 1e-6)
 
     def uncapped(frac: float, gain: bool) -> FullStateCertificate:
+        def step(text: str) -> None:
+            note(f"faster rate {frac:g} x the top, kappa1 uncapped: {text}")
+
         return _certify_once(
             schedule, a, b, form=form, engine="lyapunov", rate=frac * top,
             kappa1_max=ENVELOPE_KAPPA1_MAX, subdivisions=subdivisions, sdp_knots=sdp_knots,
             rate_tol=rate_tol, max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size,
-            with_gain=gain, time_budget_s=0.0,
+            with_gain=gain, time_budget_s=0.0, note=step,
         )  # fmt: skip
 
     if not cert.valid and cert.reason.startswith("no certificate with kappa1"):
@@ -872,6 +901,7 @@ def _certify_once(
     sdp_max_size: float = SDP_MAX_SIZE,
     with_gain: bool = True,
     time_budget_s: float = 20.0,
+    note: Callable[[str], None] = lambda text: None,
 ) -> FullStateCertificate:
     """One certificate search (:func:`certify_full_state` without the envelope)."""
     t0 = time.perf_counter()
@@ -896,19 +926,30 @@ def _certify_once(
     results: list[tuple[float, FloatArray]] = []
     deadline = t0 + time_budget_s
     fallbacks: list[str] = []
-    for bp, size in zip(setup.problems, setup.sizes, strict=True):
+    count = len(setup.problems)
+    for i, (bp, size) in enumerate(zip(setup.problems, setup.sizes, strict=True)):
         hi = min(top, bp.top * (1.0 - 1e-6)) if rate is None else rate
+
+        def block_note(text: str, i: int = i, d: int = 2 * bp.block.d) -> None:
+            note(f"block {i + 1} of {count} ({d} states): {text}")
+
         lam_b, payload, steps = _block_decay(
-            bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves
+            bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves, block_note
         )
         steps_total += steps
         poor = payload is None or (rate is None and lam_b < POOR_FRACTION * hi)
-        if poor and engine == "auto" and not bp.use_sdp and time.perf_counter() < deadline:
+        if (
+            poor
+            and engine == "auto"
+            and not bp.use_sdp
+            and size <= SDP_FALLBACK_MAX_SIZE
+            and time.perf_counter() < deadline
+        ):
             # the Lyapunov engine failed or is poor on a block too large for the SDP rule:
             # try the SDP on the coarse knots before giving up, and keep the better one
             bp.use_sdp, bp.deadline = True, deadline
             lam2, pay2, steps2 = _block_decay(
-                bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves
+                bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves, block_note
             )
             bp.deadline = math.inf
             steps_total += steps2
@@ -931,9 +972,11 @@ def _certify_once(
 
     gain = _Gain(form, math.nan, None, None, 0)
     if with_gain:
+        note(f"gain certificate (kappa2) below rate {lam:.4g} 1/s")
         gain = _gain_certificate(setup.problems, lam, b, n, setup.blocks, sdp_max_size, engine)
         steps_total += gain.solves
 
+    note(f"independent re-check on {setup.knots.size - 1} intervals ({2 * n - 1} states)")
     rc = _recheck_claim(schedule, a, b, form, setup.knots, w_full, lam, gain)
     if not rc.valid and form == "sampled" and time.perf_counter() < deadline:
         # a certificate the independent re-check rejects: refine (more SDP knots) or change
@@ -945,6 +988,7 @@ def _certify_once(
             subdivisions=retry_subdivisions, sdp_knots=2 * sdp_knots, rate_tol=rate_tol,
             max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size, with_gain=with_gain,
             time_budget_s=max(deadline - time.perf_counter(), 0.0),
+            note=lambda text: note(f"re-check failed, retrying with the Lyapunov engine: {text}"),
         )  # fmt: skip
         if other.valid:
             return other

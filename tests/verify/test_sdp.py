@@ -365,3 +365,48 @@ def test_schedule_from_samples_merges_held_samples() -> None:
     assert np.allclose(sched.laplacians[0], sched.laplacians[2])
     with pytest.raises(ValueError, match="adjacency_history"):
         LaplacianSchedule.from_samples(times, hist[:-1])
+
+
+def test_the_full_state_certificate_reports_each_phase_it_runs() -> None:
+    """progress(text) names the block, the rates tried, the gain certificate and the re-check."""
+    sched = LaplacianSchedule.from_adjacency(
+        [0.0, 0.4, 1.0], np.array([np.ones((4, 4)), np.eye(4)[[1, 0, 3, 2]]]), "periodic"
+    )
+    seen: list[str] = []
+    cert = certify_full_state(sched, 1.5, 3.6, progress=seen.append)
+    assert cert.valid
+    assert any(t.startswith("block 1 of ") and "rate" in t for t in seen)
+    assert any(t.startswith("gain certificate") for t in seen)
+    assert any(t.startswith("independent re-check on 2 intervals (7 states)") for t in seen)
+    assert any(t.endswith("(try 1)") for t in seen)  # each rate the search tries is shown
+
+
+def _random_periodic(n: int, k: int, seed: int) -> LaplacianSchedule:
+    rng = np.random.default_rng(seed)
+    adj = np.triu((rng.random((k, n, n)) < 0.3).astype(float), 1)
+    adj = adj + np.swapaxes(adj, 1, 2)
+    adj[3::10] = 0.0  # blackouts
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 0.2, k))])
+    return LaplacianSchedule.from_adjacency(times, adj, "periodic")
+
+
+def test_auto_falls_back_to_the_sdp_on_a_poor_block_only_when_that_sdp_is_affordable(
+    monkeypatch,
+) -> None:
+    """Lyapunov reaches 0.93 of the top on this block; the SDP fallback lifts it, unless the
+    SDP is larger than SDP_FALLBACK_MAX_SIZE (one Clarabel iteration could outlast the budget)."""
+    import verify.sdp_full as sdp_full
+
+    sched = _random_periodic(8, 20, 2015)
+    seen: list[str] = []
+    cert = certify_full_state(sched, 1.5, 3.6, sdp_max_size=0.0, envelope=(), progress=seen.append)
+    assert cert.valid and any(note.startswith("fallback: block") for note in cert.notes)
+    assert any("SDP on" in t for t in seen)
+    monkeypatch.setattr(sdp_full, "SDP_FALLBACK_MAX_SIZE", 1.0)
+    seen.clear()
+    capped = certify_full_state(
+        sched, 1.5, 3.6, sdp_max_size=0.0, envelope=(), progress=seen.append
+    )
+    assert capped.valid and not any("fallback" in note for note in capped.notes)
+    assert not any("SDP on" in t for t in seen)
+    assert capped.rate < cert.rate
