@@ -579,6 +579,7 @@ def _lossy_draws(
         draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
         schedule = mission_schedule(draw, *nominal_schedule(draw, trajectories))
         head = f"loss realisation {k + 1} of {LOSSY_DRAWS} ({certified} certified so far)"
+        note(head)
 
         def step(text: str, head: str = head) -> None:
             note(f"{head}: {text}")

@@ -54,6 +54,7 @@ __all__ = [
     "bisect_rate",
     "floquet_rate",
     "knot_grid",
+    "sampled_lmis_hold",
     "sampled_lyapunov",
     "sampled_rates",
     "sdp_size",
@@ -253,7 +254,7 @@ def sampled_lyapunov(
         w[k] = sym(g[k].T @ w[k + 1] @ g[k] + dissipation[k])
     if closure == "periodic":
         w[k_int] = w[0]
-    if not np.all(np.isfinite(w)) or np.linalg.eigvalsh(w)[:, 0].min() <= 0.0:
+    if not np.all(np.isfinite(w)) or not _positive_definite(w):
         return None
     return w
 
@@ -293,6 +294,48 @@ def sampled_rates(
         red_t = np.linalg.solve(lt, np.linalg.solve(lt, m).T)
         out = np.append(out, -0.5 * np.linalg.eigvalsh(sym(red_t))[-1])
     return np.asarray(out, dtype=float)
+
+
+def _positive_definite(mats: FloatArray) -> bool:
+    """Whether every matrix of the stack is numerically positive definite (Cholesky succeeds)."""
+    try:
+        np.linalg.cholesky(mats)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def sampled_lmis_hold(
+    transitions: FloatArray,
+    steps: FloatArray,
+    w: FloatArray,
+    rate: float,
+    closure: Closure,
+    a_terminal: FloatArray | None = None,
+) -> bool:
+    r"""Whether the sampled-form knot conditions hold at ``rate``: min(:func:`sampled_rates`) >= rate.
+
+    .. math::
+        W_k - e^{2 \lambda h_k} F_k^T W_{k+1} F_k \succ 0 \; (k < K), \qquad
+        -(A_T^T W_K + W_K A_T) - 2 \lambda W_K \succ 0 \; \text{(terminal closure)},
+
+    each decided by one Cholesky factorisation (a third of the work of the generalised
+    eigenvalues :func:`sampled_rates` computes, and none of its solves): the question a rate
+    search asks of every candidate W. W_k positive definite is required too.
+    """
+    k_int = transitions.shape[0]
+    ws = sym(w[: k_int + 1])
+    if not _positive_definite(ws):
+        return False
+    grow = np.exp(2.0 * rate * steps)[:, None, None]
+    gap = ws[:k_int] - grow * sym(np.swapaxes(transitions, 1, 2) @ ws[1:] @ transitions)
+    if not _positive_definite(sym(gap)):
+        return False
+    if closure == "terminal":
+        assert a_terminal is not None
+        wk = ws[-1]
+        return _positive_definite(-sym(a_terminal.T @ wk + wk @ a_terminal) - 2.0 * rate * wk)
+    return True
 
 
 # ----------------------------------------------------------------------------- SDP helpers

@@ -324,7 +324,7 @@ def _proxy_kappa(w: FloatArray) -> float:
 def _gain_estimate(w: FloatArray, bmat: FloatArray) -> float:
     """max_k ||W_k^{1/2} B|| / sqrt(min_k lambda_min(W_k)): the recursion's bound times lambda_u."""
     ev = np.linalg.eigvalsh(w)[:, 0].min()
-    top = max(float(np.linalg.eigvalsh(bmat.T @ wk @ bmat)[-1]) for wk in w)
+    top = float(np.linalg.eigvalsh(bmat.T @ w @ bmat)[:, -1].max())
     return math.sqrt(top / ev)
 
 
@@ -348,10 +348,11 @@ def _lyapunov_at(
         )
         if w is None:
             continue
-        rates = sdp.sampled_rates(
-            bp.transitions, bp.system.steps, w, bp.system.closure, bp.system.a_terminal
-        )
-        if rates.min() < rate * (1.0 - 1e-9):
+        holds = sdp.sampled_lmis_hold(
+            bp.transitions, bp.system.steps, w, rate * (1.0 - 1e-9), bp.system.closure,
+            bp.system.a_terminal,
+        )  # fmt: skip
+        if not holds:
             continue
         kap = _gain_estimate(w, bp.block.b_matrix()) if for_gain else _proxy_kappa(w)
         if kap <= cap and (best is None or kap < best[1]):

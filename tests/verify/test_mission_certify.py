@@ -316,7 +316,11 @@ def test_certify_says_which_certificate_it_is_computing() -> None:
                     rho_source="ideal", progress=notes.append)  # fmt: skip
     assert any("full-state certificate" in n for n in notes)
     assert any("SDP (28)" in n for n in notes)
-    assert sum("loss realisation" in n for n in notes) == LOSSY_DRAWS
+    draws = {n.split(" (")[0] for n in notes if n.startswith("loss realisation")}
+    assert draws == {f"loss realisation {k + 1} of {LOSSY_DRAWS}" for k in range(LOSSY_DRAWS)}
+    # inside each: the rates tried and the re-check, not one line for minutes
+    assert any(n.startswith("the full-state certificate (") and "(try 1)" in n for n in notes)
+    assert any("loss realisation 1 of" in n and "independent re-check" in n for n in notes)
 
 
 def test_no_valid_certificate_says_why_once(tmp_path, cli) -> None:

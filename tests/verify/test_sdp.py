@@ -204,6 +204,35 @@ def test_transition_matrix_certificate_satisfies_its_knot_lmis(seed: int, frac: 
 
 
 @settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    frac=st.floats(0.05, 0.95),
+    probe=st.floats(0.0, 2.0),
+    closure=st.sampled_from(["periodic", "terminal"]),
+)
+def test_the_cholesky_test_of_the_knot_lmis_agrees_with_the_rates_they_prove(
+    seed: int, frac: float, probe: float, closure: str
+) -> None:
+    """sampled_lmis_hold(W, rate) is min(sampled_rates(W)) >= rate, away from equality."""
+    sched = _random_schedule(seed, 4, 3)
+    q = q_matrix(4)
+    blk = invariant_blocks(q @ sched.laplacians @ q.T)[0]
+    a_seg = np.array([blk.a_matrix(s, 1.5, 3.0) for s in range(sched.num_intervals)])
+    a_term = a_seg[-1] if closure == "terminal" else None
+    system = sdp.PiecewiseSystem(sched.switch_times, a_seg, closure, a_term)
+    f = sdp.transition_matrices(system)
+    rate = frac * sdp.floquet_rate(system, f)
+    assume(rate > 1e-3)
+    qk = system.steps[:, None, None] * np.eye(system.m)[None]
+    w = sdp.sampled_lyapunov(f, system.steps, rate, qk, closure, a_term)
+    assert w is not None
+    proved = float(sdp.sampled_rates(f, system.steps, w, closure, a_term).min())
+    asked = probe * proved
+    assume(abs(asked - proved) > 1e-6 * max(proved, 1.0))
+    assert sdp.sampled_lmis_hold(f, system.steps, w, asked, closure, a_term) == (asked < proved)
+
+
+@settings(max_examples=30, deadline=None)
 @given(m=st.integers(1, 5), seed=st.integers(0, 10_000))
 def test_svec_is_an_isometry_that_smat_inverts(m: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
