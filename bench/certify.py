@@ -2,8 +2,10 @@
 
 Periodic switching schedules with K intervals (K knots: the switching times) among random
 graphs (edge probability 0.3, every 10th interval a blackout with no links), durations drawn
-in [0.05, 0.2] s, gains a = 1.5, b = 3.6 (the paper's); and a commuting family (all-to-all
-with blackouts) to show the eigen-structure split. Every certificate is re-checked in the
+in [0.05, 0.2] s, gains a = 1.5, b = 3.6 (the paper's); a commuting family (all-to-all
+with blackouts) to show the eigen-structure split; and a lossy all-to-all network of 36
+vehicles (each link kept with probability 0.5, redrawn every 0.2 s: one 71-state block
+with no symmetry, the largest dense case a show fleet meets). Every certificate is re-checked in the
 original coordinates; the figures are those of the re-check.
 
     python bench/certify.py                      # all cases, engine "auto"
@@ -81,6 +83,7 @@ CASES = {
     "32x50": (32, 50, "random"),
     "32x10": (32, 10, "random"),
     "32x50-all": (32, 50, "all-to-all"),
+    "36x100-lossy": (36, 100, "lossy"),
 }
 
 
@@ -96,10 +99,11 @@ def schedule(n: int, k: int, kind: str, seed: int = 2015):  # -> LaplacianSchedu
         if kind == "all-to-all":
             a = np.ones((n, n))
         else:
-            a = np.triu((rng.random((n, n)) < 0.3).astype(float), 1)
+            a = np.triu((rng.random((n, n)) < (0.5 if kind == "lossy" else 0.3)).astype(float), 1)
             a = a + a.T
-        adj[s] = 0.0 if s % 10 == 3 else a
-    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 0.2, k))])
+        adj[s] = 0.0 if s % 10 == 3 and kind != "lossy" else a
+    steps = np.full(k, 0.2) if kind == "lossy" else rng.uniform(0.05, 0.2, k)
+    times = np.concatenate([[0.0], np.cumsum(steps)])
     return LaplacianSchedule.from_adjacency(times, adj, "periodic")
 
 

@@ -562,9 +562,12 @@ def _lossy_draws(
     The table certifies the realisation of ``network.seed``, the one the simulation flies;
     a real flight draws its own. Each of :data:`LOSSY_DRAWS` realisations (seeds from
     ``SeedSequence([network.seed, 1])``) is certified with the Lyapunov engine (fast, sound,
-    at most as tight as the default) and held to (21) and the separation E; with k of N
+    at most as tight as the default; its rate searched to 1 %, which costs a third fewer
+    bisection steps than the table's 0.1 %) and held to (21) and the separation E; with k of N
     certified, ``lossy_probability_lower`` is the one-sided 95 % Clopper-Pearson lower
-    bound on the probability that a realisation is.
+    bound on the probability that a realisation is. None is drawn when (21) fails at
+    kappa = 1 with no links, a bound no realisation's certificate can beat (the probability
+    is then 0, not estimated).
     """
     from scipy.stats import beta
 
@@ -572,6 +575,30 @@ def _lossy_draws(
     from verify.sdp_full import certify_full_state
 
     net = m.network
+    horizon = max(tr.duration for tr in trajectories)
+    losses = (
+        f"each link lost with p = {net.loss_probability:g}, redrawn every "
+        f"{net.update_period_s:g} s over the {horizon:.3g} s mission, then the final network held"
+    )
+    # Every certificate has kappa = kappa1 + g_alpha kappa2 >= 1 and (21) shrinks as kappa and
+    # ||L|| grow: if it fails at kappa = 1 with no links, it fails for every realisation.
+    best_case = admissible_error(
+        1.0, 0.0, ctx.limits, a=ctx.a, b=ctx.b, laplacian_norm=0.0, g_alpha=ctx.g_alpha,
+        x_tc0_norm=ctx.x0, rho=ctx.rho,
+    )  # fmt: skip
+    if ctx.rho is not None and best_case.meets is False:
+        return {
+            "lossy_draws": 0,
+            "lossy_valid": None,
+            "lossy_certified": 0,
+            "lossy_probability_lower": 0.0,
+            "lossy_min_rate_per_s": None,
+            "lossy_covers": (
+                f"no loss realisation ({losses}) can be certified, so none was drawn: (21) "
+                f"fails even at kappa = 1 with no links (bound {best_case.bound:.4g} < "
+                f"max(||x_TC(0)||, rho) = {max(ctx.x0, ctx.rho):.4g})"
+            ),
+        }
     seeds = np.random.SeedSequence([net.seed, 1]).generate_state(LOSSY_DRAWS)
     valid = certified = 0
     rates = []
@@ -585,7 +612,7 @@ def _lossy_draws(
             note(f"{head}: {text}")
 
         cert = certify_full_state(
-            schedule, ctx.a, ctx.b, engine="lyapunov", envelope=(), progress=step
+            schedule, ctx.a, ctx.b, engine="lyapunov", envelope=(), rate_tol=1e-2, progress=step
         )
         if not cert.valid:
             continue
@@ -604,7 +631,6 @@ def _lossy_draws(
         )  # fmt: skip
         certified += sep.guaranteed_m >= m.clearance
     lower = float(beta.ppf(0.05, certified, LOSSY_DRAWS - certified + 1)) if certified else 0.0
-    horizon = max(tr.duration for tr in trajectories)
     return {
         "lossy_draws": LOSSY_DRAWS,
         "lossy_valid": valid,
@@ -612,9 +638,8 @@ def _lossy_draws(
         "lossy_probability_lower": lower,
         "lossy_min_rate_per_s": min(rates) if rates else None,
         "lossy_covers": (
-            f"a loss realisation (each link lost with p = {net.loss_probability:g}, redrawn "
-            f"every {net.update_period_s:g} s over the {horizon:.3g} s mission, then the final "
-            f"network held) is certified with probability >= {lower:.3g} (95 % confidence: "
+            f"a loss realisation ({losses}) is certified with probability >= {lower:.3g} "
+            "(95 % confidence: "
             f"{certified} of {LOSSY_DRAWS} independent draws certified, {valid} with a valid "
             "certificate)"
         ),

@@ -208,6 +208,15 @@ def test_a_lossy_network_says_how_likely_a_flights_own_losses_are_certified(tmp_
     )  # fmt: skip
     assert doc["lossy_certified"] < 20 and doc["lossy_probability_lower"] < 0.8
     assert "probability >=" in doc["lossy_covers"]
+    # a rho (21) cannot admit at kappa = 1: no realisation is drawn, the probability is 0
+    _, doc = _certificate(
+        tmp_path, cli,
+        HOP.replace("{type: all_to_all", "{type: lossy, loss_probability: 0.2"), "--rho", "5",
+        "--force",
+    )  # fmt: skip
+    assert doc["lossy_draws"] == doc["lossy_certified"] == 0
+    assert doc["lossy_probability_lower"] == 0.0
+    assert "can be certified, so none was drawn" in doc["lossy_covers"]
 
 
 TDMA = """
