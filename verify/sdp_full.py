@@ -606,11 +606,11 @@ def _block_decay(
         note(f"Lyapunov certificate at rate {lam:.4g} 1/s (try {tried})")
         return _lyapunov_at(bp, lam, kappa1_max)
 
-    def sdp_at(bp: _BlockProblem, lam: float, cap: float) -> tuple[FloatArray, float] | None:
+    def sdp_at(problem: _BlockProblem, lam: float, cap: float) -> tuple[FloatArray, float] | None:
         nonlocal tried
         tried += 1
-        note(f"SDP on {bp.coarse.size - 1} knots at rate {lam:.4g} 1/s (try {tried})")
-        return (_sampled_sdp_at if form == "sampled" else _pwl_sdp_at)(bp, lam, cap)
+        note(f"SDP on {problem.coarse.size - 1} knots at rate {lam:.4g} 1/s (try {tried})")
+        return (_sampled_sdp_at if form == "sampled" else _pwl_sdp_at)(problem, lam, cap)
 
     if form == "sampled":
         # only a bracket when the SDP follows: a coarse tolerance is enough
@@ -823,17 +823,18 @@ def certify_full_state(
         (``FullStateCertificate.envelope``). When no certificate meets ``kappa1_max`` the
         first is tried at ``ENVELOPE_FALLBACK`` of the top rate, uncapped, before giving up.
         Not used with a given ``rate`` or the "pwl" form; () turns it off.
-    progress : callable, optional
-        progress(text): the phase being computed (block, rate tried, gain certificate,
-        re-check, envelope), for a caller to show while a large certificate runs.
     time_budget_s : float
         Wall time (s) since the call within which fallbacks run (their SDP solves under
         Clarabel's time limit, so a fallback may end unfinished on a slow machine: the
         primary result, which has no time limit and is deterministic, is kept then):
         "auto" tries the SDP (on the coarse knots) on a block where the Lyapunov engine found
         no certificate or a rate below POOR_FRACTION (0.95) of the block's top, keeping the
-        better, if that SDP's size is at most ``SDP_FALLBACK_MAX_SIZE``; a certificate the re-check rejects is computed again with the Lyapunov engine
-        (or, from the Lyapunov engine, on twice the knots) before it is given up.
+        better, if that SDP's size is at most ``SDP_FALLBACK_MAX_SIZE``; a certificate the
+        re-check rejects is computed again with the Lyapunov engine (or, from the Lyapunov
+        engine, on twice the knots) before it is given up.
+    progress : callable, optional
+        progress(text): the phase being computed (block, rate tried, gain certificate,
+        re-check, envelope), for a caller to show while a large certificate runs.
 
     Returns
     -------
