@@ -40,6 +40,16 @@ def _random_schedule(seed: int, n: int, s: int, p: float = 0.5) -> LaplacianSche
     return LaplacianSchedule.from_adjacency(t, np.array(adj), "periodic")
 
 
+def _block_system(seed: int, n: int, closure: str = "periodic") -> sdp.PiecewiseSystem:
+    """The first invariant block of a random schedule (gains 1.5, 3.0) as a piecewise system."""
+    sched = _random_schedule(seed, n, 3)
+    q = q_matrix(n)
+    blk = invariant_blocks(q @ sched.laplacians @ q.T)[0]
+    a_seg = np.array([blk.a_matrix(s, 1.5, 3.0) for s in range(sched.num_intervals)])
+    a_term = a_seg[-1] if closure == "terminal" else None
+    return sdp.PiecewiseSystem(sched.switch_times, a_seg, closure, a_term)
+
+
 # ---------------------------------------------------------------- the paper's all-to-all case
 
 
@@ -187,11 +197,7 @@ def test_floquet_rate_of_a_constant_system_is_its_spectral_abscissa() -> None:
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), frac=st.floats(0.05, 0.95))
 def test_transition_matrix_certificate_satisfies_its_knot_lmis(seed: int, frac: float) -> None:
-    sched = _random_schedule(seed, 4, 3)
-    q = q_matrix(4)
-    blk = invariant_blocks(q @ sched.laplacians @ q.T)[0]
-    a_seg = np.array([blk.a_matrix(s, 1.5, 3.0) for s in range(sched.num_intervals)])
-    system = sdp.PiecewiseSystem(sched.switch_times, a_seg, "periodic")
+    system = _block_system(seed, 4)
     f = sdp.transition_matrices(system)
     rate = frac * sdp.floquet_rate(system, f)
     qk = system.steps[:, None, None] * np.eye(system.m)[None]
@@ -214,12 +220,8 @@ def test_the_cholesky_test_of_the_knot_lmis_agrees_with_the_rates_they_prove(
     seed: int, frac: float, probe: float, closure: str
 ) -> None:
     """sampled_lmis_hold(W, rate) is min(sampled_rates(W)) >= rate, away from equality."""
-    sched = _random_schedule(seed, 4, 3)
-    q = q_matrix(4)
-    blk = invariant_blocks(q @ sched.laplacians @ q.T)[0]
-    a_seg = np.array([blk.a_matrix(s, 1.5, 3.0) for s in range(sched.num_intervals)])
-    a_term = a_seg[-1] if closure == "terminal" else None
-    system = sdp.PiecewiseSystem(sched.switch_times, a_seg, closure, a_term)
+    system = _block_system(seed, 4, closure)
+    a_term = system.a_terminal
     f = sdp.transition_matrices(system)
     rate = frac * sdp.floquet_rate(system, f)
     assume(rate > 1e-3)
@@ -299,13 +301,7 @@ def test_sdps_assembled_for_clarabel_match_the_same_sdp_written_in_cvxpy(
     seed: int, kind: str, closure: str, frac: float
 ) -> None:
     """The conic data built directly for Clarabel are the LMIs of the docstrings, at every rate."""
-    sched = _random_schedule(seed, 3, 3)
-    q = q_matrix(3)
-    blk = invariant_blocks(q @ sched.laplacians @ q.T)[0]
-    a_seg = np.array([blk.a_matrix(s, 1.5, 3.0) for s in range(sched.num_intervals)])
-    system = sdp.PiecewiseSystem(
-        sched.switch_times, a_seg, closure, a_seg[-1] if closure == "terminal" else None
-    )
+    system = _block_system(seed, 3, closure)
     rate = frac * sdp.floquet_rate(system)
     assume(rate > 1e-3)  # a disconnected final graph of a terminal schedule: no decay to certify
     m = system.m
