@@ -82,6 +82,14 @@ Clarabel checks its time limit only between iterations: a 70-state block on 8 co
 ENVELOPE_FRACTIONS = (0.95, 0.99)
 """Fractions of the top rate certified beside the kappa1-capped one (see certify_full_state)."""
 ENVELOPE_KAPPA1_MAX = 1e6
+RECHECK_TOL = 5e-3
+"""Relative looseness of the re-check's enclosures of kappa1 and kappa2 (the certificate
+that (21) uses)."""
+ENVELOPE_RECHECK_TOL = 0.05
+"""The same for the envelope's kappa1, a figure only reported. Near the top rate the W_k are
+ill-conditioned and the growth bound between knots is steep: at 0.99 of the top a 5e-3
+enclosure took 222 norms per interval (36 vehicles, 71 states), most of a mission's certify
+stage."""
 ENVELOPE_FALLBACK = 0.5
 POOR_FRACTION = 0.95  # "auto" tries the other engine on a block below this share of its top
 _SMALL_SDP_SIZE = 3.0  # below this one SDP solve at the top rate is tried before the search
@@ -687,6 +695,7 @@ def _recheck_claim(
     w_full: FloatArray,
     lam: float,
     gain: _Gain,
+    rel_tol: float,
 ) -> RecheckReport:
     """Phase 5: the independent re-check of the claimed rate, the gain certificate with it."""
 
@@ -705,6 +714,7 @@ def _recheck_claim(
             # the solver's sigma is only approximately the Schur complement the LMI needs:
             # the re-check recomputes it from W (kappa2 is the re-check's)
             sigma=None,
+            rel_tol=rel_tol,
         )
 
     # knots filled in by the flow hold their LMI with equality: claim a hair less
@@ -819,8 +829,8 @@ def certify_full_state(
     envelope : tuple of float
         Fractions of the top rate min(Floquet, b) also certified, with the Lyapunov engine and
         no kappa1 cap (``ENVELOPE_KAPPA1_MAX``), when the searched rate is below them: faster
-        decay at the price of a larger kappa1, re-checked like the rest
-        (``FullStateCertificate.envelope``). When no certificate meets ``kappa1_max`` the
+        decay at the price of a larger kappa1, re-checked like the rest, with enclosures
+        within ``ENVELOPE_RECHECK_TOL`` (``FullStateCertificate.envelope``). When no certificate meets ``kappa1_max`` the
         first is tried at ``ENVELOPE_FALLBACK`` of the top rate, uncapped, before giving up.
         Not used with a given ``rate`` or the "pwl" form; () turns it off.
     time_budget_s : float
@@ -858,7 +868,7 @@ def certify_full_state(
         return cert
     top = cert.floquet_rate * (1.0 - 1e-6)
 
-    def uncapped(frac: float, gain: bool) -> FullStateCertificate:
+    def uncapped(frac: float, gain: bool, tol: float) -> FullStateCertificate:
         def step(text: str) -> None:
             note(f"faster rate {frac:g} x the top, kappa1 uncapped: {text}")
 
@@ -866,11 +876,11 @@ def certify_full_state(
             schedule, a, b, form=form, engine="lyapunov", rate=frac * top,
             kappa1_max=ENVELOPE_KAPPA1_MAX, subdivisions=subdivisions, sdp_knots=sdp_knots,
             rate_tol=rate_tol, max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size,
-            with_gain=gain, time_budget_s=0.0, note=step,
+            with_gain=gain, time_budget_s=0.0, note=step, recheck_rel_tol=tol,
         )  # fmt: skip
 
     if not cert.valid and cert.reason.startswith("no certificate with kappa1"):
-        rescue = uncapped(ENVELOPE_FALLBACK, with_gain)
+        rescue = uncapped(ENVELOPE_FALLBACK, with_gain, RECHECK_TOL)
         if rescue.valid:
             cert = replace(
                 rescue, notes=(*rescue.notes, f"no certificate met kappa1 <= {kappa1_max:g}: "
@@ -881,7 +891,7 @@ def certify_full_state(
     pairs = [(cert.rate, cert.kappa1)]
     for frac in envelope:
         if frac * top > cert.rate * (1.0 + 1e-9):
-            extra = uncapped(frac, False)
+            extra = uncapped(frac, False, ENVELOPE_RECHECK_TOL)
             if extra.valid:
                 pairs.append((extra.rate, extra.kappa1))
     return replace(cert, envelope=tuple(sorted(pairs)), solve_time_s=time.perf_counter() - t0)
@@ -904,6 +914,7 @@ def _certify_once(
     with_gain: bool = True,
     time_budget_s: float = 20.0,
     note: Callable[[str], None] = lambda text: None,
+    recheck_rel_tol: float = RECHECK_TOL,
 ) -> FullStateCertificate:
     """One certificate search (:func:`certify_full_state` without the envelope)."""
     t0 = time.perf_counter()
@@ -979,7 +990,7 @@ def _certify_once(
         steps_total += gain.solves
 
     note(f"independent re-check on {setup.knots.size - 1} intervals ({2 * n - 1} states)")
-    rc = _recheck_claim(schedule, a, b, form, setup.knots, w_full, lam, gain)
+    rc = _recheck_claim(schedule, a, b, form, setup.knots, w_full, lam, gain, recheck_rel_tol)
     if not rc.valid and form == "sampled" and time.perf_counter() < deadline:
         # a certificate the independent re-check rejects: refine (more SDP knots) or change
         # engine before giving up, within what is left of the budget
