@@ -29,12 +29,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
 from coordination.qos import mu_exact, mu_hat
+from mission.figureproc import usable_cpus
 from mission.spec import Mission
 from mission.translate import (
     initial_gamma,
@@ -600,36 +602,46 @@ def _lossy_draws(
             ),
         }
     seeds = np.random.SeedSequence([net.seed, 1]).generate_state(LOSSY_DRAWS)
-    valid = certified = 0
-    rates = []
-    for k, seed in enumerate(seeds):
+
+    def one(k: int, seed: int) -> tuple[float | None, bool]:
+        """(certified rate or None, certified under (21) and E) of realisation k."""
         draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
         schedule = mission_schedule(draw, *nominal_schedule(draw, trajectories))
-        head = f"loss realisation {k + 1} of {LOSSY_DRAWS} ({certified} certified so far)"
-        note(head)
-
-        def step(text: str, head: str = head) -> None:
-            note(f"{head}: {text}")
-
+        head = f"loss realisation {k + 1} of {LOSSY_DRAWS}"
         cert = certify_full_state(
-            schedule, ctx.a, ctx.b, engine="lyapunov", envelope=(), rate_tol=1e-2, progress=step
-        )
+            schedule, ctx.a, ctx.b, engine="lyapunov", envelope=(), rate_tol=1e-2,
+            progress=lambda text: note(f"{head}: {text}"),
+        )  # fmt: skip
         if not cert.valid:
-            continue
-        valid += 1
-        rates.append(cert.rate)
+            return None, False
         lap_norm = float(max(np.linalg.norm(lap, 2) for lap in schedule.laplacians))
         adm = admissible_error(
             cert.kappa1, cert.kappa2, ctx.limits, a=ctx.a, b=ctx.b, laplacian_norm=lap_norm,
             g_alpha=ctx.g_alpha, x_tc0_norm=ctx.x0, rho=ctx.rho,
         )  # fmt: skip
         if ctx.rho is None or not adm.meets:
-            continue
+            return cert.rate, False
         sep = guaranteed_separation(
             ctx.planned_separation_m, kappa1=cert.kappa1, kappa2=cert.kappa2, x_tc0_norm=ctx.x0,
             rho=ctx.rho, v_dmax=ctx.v_dmax, g_alpha=ctx.g_alpha,
         )  # fmt: skip
-        certified += sep.guaranteed_m >= m.clearance
+        return cert.rate, bool(sep.guaranteed_m >= m.clearance)
+
+    # The draws are independent and their numpy/LAPACK work releases the GIL: two threads
+    # take about 0.63 of the time on two cores (36 vehicles, 100 intervals), same numbers.
+    pool = ThreadPoolExecutor(max_workers=max(1, min(2, usable_cpus())))
+    try:
+        futures = [pool.submit(one, k, int(seed)) for k, seed in enumerate(seeds)]
+        results = []
+        for k, future in enumerate(futures):
+            results.append(future.result())
+            done = sum(ok for _, ok in results)
+            note(f"loss realisation {k + 1} of {LOSSY_DRAWS} done ({done} certified so far)")
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    rates = [rate for rate, _ in results if rate is not None]
+    valid = len(rates)
+    certified = sum(ok for _, ok in results)
     lower = float(beta.ppf(0.05, certified, LOSSY_DRAWS - certified + 1)) if certified else 0.0
     return {
         "lossy_draws": LOSSY_DRAWS,

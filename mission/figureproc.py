@@ -116,7 +116,7 @@ class FigureProcess:
     def start(cls) -> FigureProcess | None:
         """A figure process; None (figures are then drawn in the command) when this process
         may use a single CPU, where a second process only adds its start."""
-        if _usable_cpus() < 2:
+        if usable_cpus() < 2:
             return None
         return cls(START)
 
@@ -176,7 +176,7 @@ class FigureProcess:
             self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _usable_cpus() -> int:
+def usable_cpus() -> int:
     """CPUs this process may run on (its affinity where the platform tells it)."""
     try:
         return len(os.sched_getaffinity(0))

@@ -81,7 +81,7 @@ def test_no_process_when_nothing_is_drawn(tmp_path, monkeypatch):
 
 
 def test_on_one_cpu_the_figures_are_drawn_in_the_command(tmp_path, monkeypatch):
-    monkeypatch.setattr(mission.figureproc, "_usable_cpus", lambda: 1)
+    monkeypatch.setattr(mission.figureproc, "usable_cpus", lambda: 1)
     assert FigureProcess.start() is None
     run = RunFolder(tmp_path / "run")
     with run.figures_in_background():

@@ -325,8 +325,8 @@ def test_certify_says_which_certificate_it_is_computing() -> None:
                     rho_source="ideal", progress=notes.append)  # fmt: skip
     assert any("full-state certificate" in n for n in notes)
     assert any("SDP (28)" in n for n in notes)
-    draws = {n.split(" (")[0] for n in notes if n.startswith("loss realisation")}
-    assert draws == {f"loss realisation {k + 1} of {LOSSY_DRAWS}" for k in range(LOSSY_DRAWS)}
+    done = [n.split(" done")[0] for n in notes if " done (" in n]
+    assert done == [f"loss realisation {k + 1} of {LOSSY_DRAWS}" for k in range(LOSSY_DRAWS)]
     # inside each: the rates tried and the re-check, not one line for minutes
     assert any(n.startswith("the full-state certificate (") and "(try 1)" in n for n in notes)
     assert any("loss realisation 1 of" in n and "independent re-check" in n for n in notes)
@@ -344,3 +344,29 @@ def test_no_valid_certificate_says_why_once(tmp_path, cli) -> None:
     assert "no certificate is valid" in error and "(SDP full: " in error
     assert "not exponentially stable" in error
     assert "no coordination certificate is valid" not in error  # the chain's, implied
+
+
+def test_the_loss_draws_give_the_same_numbers_on_one_thread_or_two(monkeypatch) -> None:
+    """The draws run on two threads where two CPUs are usable: the figures do not depend on it."""
+    import mission.certify as mission_certify
+    from mission.loader import mission_from_text
+    from mission.pipeline import plan_mission
+
+    m = mission_from_text(
+        HOP.replace(
+            "{type: all_to_all, qos_window_s: 1.0}",
+            "{type: lossy, loss_probability: 0.7, update_period_s: 0.3, qos_window_s: 1.0}",
+        )
+    )
+    trajectories = list(plan_mission(m).plan.trajectories)
+
+    def lossy(cpus: int) -> dict:
+        monkeypatch.setattr(mission_certify, "usable_cpus", lambda: cpus)
+        doc = mission_certify.certify_mission(
+            m, trajectories, planned_separation_m=3.0, rho=0.0, rho_source="ideal"
+        ).document
+        return {k: v for k, v in doc.items() if k.startswith("lossy_")}
+
+    two = lossy(2)
+    assert two["lossy_draws"] == 20 and 0 < two["lossy_certified"] < 20
+    assert lossy(1) == two
