@@ -135,11 +135,15 @@ class Block:
 
 
 def _unique_matrices(mats: FloatArray, tol: float) -> list[FloatArray]:
-    out: list[FloatArray] = []
-    for m in mats:
-        if not any(np.abs(m - u).max() <= tol for u in out):
-            out.append(m)
-    return out
+    """The matrices in first-seen order, each dropped if within ``tol`` (max abs) of an earlier
+    kept one; exact repeats (most of a long schedule's graphs) are removed first, at once."""
+    flat = mats.reshape(mats.shape[0], -1)
+    _, first = np.unique(flat, axis=0, return_index=True)
+    kept: list[int] = []
+    for i in np.sort(first):
+        if not kept or np.abs(flat[kept] - flat[i]).max(axis=1).min() > tol:
+            kept.append(int(i))
+    return [mats[i] for i in kept]
 
 
 def invariant_blocks(

@@ -35,7 +35,7 @@ from verify import sdp
 from verify.certificate import ChainBounds, LaplacianSchedule, ReducedCertificate
 from verify.paper_bounds import chain_bounds
 from verify.recheck import recheck_reduced
-from verify.sdp_full import SDP_MAX_SIZE, invariant_blocks
+from verify.sdp_full import SDP_MAX_SIZE, Block, invariant_blocks
 
 __all__ = ["certify_reduced", "min_gain_b_reduced"]
 
@@ -61,6 +61,7 @@ def certify_reduced(
     engine: Literal["auto", "sdp", "lyapunov"] = "auto",
     subdivisions: int = 1,
     sdp_max_size: float = SDP_MAX_SIZE,
+    blocks: list[Block] | None = None,
 ) -> ReducedCertificate:
     r"""P(t)-certificate of (28) for this schedule, and (31)-(35) with its constants.
 
@@ -78,6 +79,9 @@ def certify_reduced(
         Knots per schedule interval.
     sdp_max_size : float
         Largest SDP size (:func:`verify.sdp.sdp_size`) the "auto" engine gives to the SDP.
+    blocks : list of Block, optional
+        :func:`verify.sdp_full.invariant_blocks` of the schedule's Q L Q^T, when the caller
+        certifies one schedule for several gains (they depend on the schedule only).
 
     Returns
     -------
@@ -100,8 +104,8 @@ def certify_reduced(
     n = schedule.n
     q = q_matrix(n)
     ratio = a / b
-    lbars = q @ schedule.laplacians @ q.T
-    blocks = invariant_blocks(lbars)
+    if blocks is None:
+        blocks = invariant_blocks(q @ schedule.laplacians @ q.T)
     knots, segment = sdp.knot_grid(schedule.switch_times, subdivisions)
     closure = schedule.closure
     engines_used: set[str] = set()
@@ -224,8 +228,11 @@ def min_gain_b_reduced(
     the caller has just found b invalid, so it is not certified again).
     """
 
+    q = q_matrix(schedule.n)
+    blocks = invariant_blocks(q @ schedule.laplacians @ q.T)  # shared by every b tried
+
     def ok(bb: float) -> bool:
-        return certify_reduced(schedule, a, bb).valid
+        return certify_reduced(schedule, a, bb, blocks=blocks).valid
 
     if not known_invalid and ok(b):
         return float(b)
