@@ -44,25 +44,6 @@ def _worst_case_limits_hold(m, kappa1, kappa2, lim, g, g_alpha):
     kappa2=st.floats(0.0, 20.0),
     a=st.floats(0.1, 5.0),
     b=st.floats(0.1, 20.0),
-    lnorm=st.floats(0.0, 64.0),
-    g_alpha=st.floats(0.05, 1.0),
-)
-def test_no_certificate_beats_21_at_kappa_one_with_no_links(
-    kappa1, kappa2, a, b, lnorm, g_alpha
-) -> None:
-    """(21) shrinks as kappa = kappa1 + g_alpha kappa2 (>= 1) and ||L|| grow: the bound at
-    kappa = 1, ||L|| = 0 caps every certificate's, the law a lossy network's draws skip by."""
-    args = dict(a=a, b=b, g_alpha=g_alpha)
-    best = admissible_error(1.0, 0.0, LIMITS, laplacian_norm=0.0, **args).bound
-    assert admissible_error(kappa1, kappa2, LIMITS, laplacian_norm=lnorm, **args).bound <= best
-
-
-@settings(max_examples=80, deadline=None)
-@given(
-    kappa1=st.floats(1.0, 50.0),
-    kappa2=st.floats(0.0, 20.0),
-    a=st.floats(0.1, 5.0),
-    b=st.floats(0.1, 20.0),
     lnorm=st.floats(0.5, 32.0),
     g_alpha=st.floats(0.05, 1.0),
     v_dmax=st.floats(0.5, 10.0),
@@ -92,6 +73,10 @@ def test_admissible_error_is_exactly_where_the_limits_stop_holding(
         "acceleration (7), combined",
     }
     assert res.bound == min(res.speed_term, res.accel_term, res.combined_term)
+    # (21) shrinks as kappa = kappa1 + g_alpha kappa2 (>= 1) and ||L|| grow: the bound at
+    # kappa = 1, ||L|| = 0 caps every certificate's (the law a lossy network's draws skip by)
+    best = admissible_error(1.0, 0.0, lim, a=a, b=b, laplacian_norm=0.0, g_alpha=g_alpha)
+    assert res.bound <= best.bound
 
 
 def test_binding_limit_and_meets() -> None:
