@@ -627,9 +627,10 @@ def _lossy_draws(
         )  # fmt: skip
         return cert.rate, bool(sep.guaranteed_m >= m.clearance)
 
-    # The draws are independent and their numpy/LAPACK work releases the GIL: two threads
-    # take about 0.63 of the time on two cores (36 vehicles, 100 intervals), same numbers.
-    pool = ThreadPoolExecutor(max_workers=max(1, min(2, usable_cpus())))
+    # The draws are independent and their LAPACK work releases the GIL: on two cores two
+    # threads take 0.63 of the time at 36 vehicles and 100 intervals, 0.83 at 293 (the
+    # batched SVDs then contend for memory), with the same numbers.
+    pool = ThreadPoolExecutor(max_workers=min(2, usable_cpus()))
     try:
         futures = [pool.submit(one, k, int(seed)) for k, seed in enumerate(seeds)]
         results = []
