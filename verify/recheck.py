@@ -23,9 +23,14 @@ Knot conditions checked (K intervals [t_k, t_{k+1}], every switching time must b
   kappa1 = sqrt(c2/c1) with c1, c2 the extreme eigenvalues at the knots (W affine: they
   are attained there);
 - gain, sampled: with x(0) = 0 and ||alpha|| <= 1, r_k >= ||x(t_k)||_{W_k} obeys
-  r_{k+1} <= e^{-lambda_u h_k} r_k + int_0^{h_k} ||W_{k+1}^{1/2} e^{A_k s} B|| ds, and between
-  knots ||x|| <= sup ||e^{A_k tau} W_k^{-1/2}|| r_k + int_0^{h_k} ||e^{A_k s} B|| ds: kappa2 is
-  the largest of these bounds (periodic: the fixed point of the recursion over a period);
+  r_{k+1} <= e^{-lambda_u h_k} r_k + g_k, and between knots
+  ||x|| <= sup ||e^{A_k tau} W_k^{-1/2}|| r_k + g'_k: kappa2 is the largest of these bounds
+  (periodic: the fixed point of the recursion over a period). g_k bounds
+  ||W_{k+1}^{1/2} int_0^{h_k} e^{A_k(h_k-s)} B alpha(s) ds|| by the smaller of
+  int_0^{h_k} ||W_{k+1}^{1/2} e^{A_k s} B|| ds and sqrt(h_k lambda_max(W_{k+1}^{1/2} G_k
+  W_{k+1}^{1/2})), G_k = int_0^{h_k} e^{A_k s} B B^T e^{A_k^T s} ds (Cauchy-Schwarz:
+  u^T int M alpha <= (u^T int M M^T u)^{1/2} (int ||alpha||^2)^{1/2}); g'_k likewise with
+  W = I, and G_tau <= G_{h_k} for tau <= h_k (:func:`forced_gramian`);
 - gain, pwl: [[M, W B], [B^T W, -sigma I]] <= 0 with M = W' + A^T W + W A + 2 lambda_u W at both
   ends: sigma >= lambda_max(B^T W (-M)^{-1} W B), kappa2 = sqrt(sigma / (2 lambda_u c1_u));
 - (28), sampled: P_k - E_k P_{k+1} E_k >= c3 G_k with E_k = e^{F_k h_k}, G_k = int_0^{h_k} E^2;
@@ -45,7 +50,14 @@ from numpy.typing import ArrayLike, NDArray
 from coordination.graphs import q_matrix
 from verify.certificate import LaplacianSchedule, RecheckReport
 
-__all__ = ["dynamics_matrix", "enclose", "inverse_sqrt", "recheck_full_state", "recheck_reduced"]
+__all__ = [
+    "dynamics_matrix",
+    "enclose",
+    "forced_gramian",
+    "inverse_sqrt",
+    "recheck_full_state",
+    "recheck_reduced",
+]
 
 FloatArray = NDArray[np.float64]
 _EPS = float(np.finfo(np.float64).eps)
@@ -130,6 +142,7 @@ def enclose(
     max_points: int = 4096,
     *,
     refine: Refine = "both",
+    target: float | None = None,
 ) -> tuple[float, float]:
     r"""Upper bounds of sup and integral over [0, h] of f(s) = ||L e^{A s} R||_2 (L = I if None).
 
@@ -159,7 +172,9 @@ def enclose(
     bound of the sup, so the answer is within rel_tol of it); for the integral, while the
     bounds exceed the left sums sum_c f(s_c) w_c by more than rel_tol of them in total (the
     cells with the largest share of the excess first). ``refine`` says which of the two
-    drives the splitting; the other is returned too, a valid but looser bound. Where f is
+    drives the splitting; the other is returned too, a valid but looser bound. A ``target``
+    (another upper bound of the integral the caller has) stops the integral's refinement
+    once the left sums reach it: the enclosure would not come below it. Where f is
     far below its maximum, the cells stay wide: a 2-norm (an SVD) per evaluated point is the
     cost, and a uniform grid fine enough everywhere needs several times more of them.
     At most ``max_points`` evaluations (the bounds are then looser, still upper bounds).
@@ -209,7 +224,8 @@ def enclose(
         if refine in ("integral", "both"):
             slack = int_c - left_sum
             allowed = rel_tol * float(left_sum.sum())
-            if float(slack.sum()) > allowed:
+            beaten = target is not None and float(left_sum.sum()) >= target
+            if float(slack.sum()) > allowed and not beaten:
                 split |= slack > allowed / f.size
         count = int(split.sum())
         if count == 0 or evaluated + count > max_points:
@@ -230,6 +246,46 @@ def enclose(
         depth = np.concatenate([depth, d_new])
     rounding = 1.0 + 64.0 * _EPS * m * (evaluated + 1)
     return float(sup_c.max()) * rounding, float(int_c.sum()) * rounding
+
+
+def forced_gramian(a_mat: FloatArray, h: float, b_mat: FloatArray) -> tuple[FloatArray, float]:
+    r"""G = int_0^h e^{A s} B B^T e^{A^T s} ds, and a bound on the 2-norm of its rounding error.
+
+    On a step delta = h / 2^j with ||A||_1 delta <= 1/2, Van Loan's exponential
+
+    .. math::
+        \exp\left(\begin{bmatrix} -A & B B^T \\ 0 & A^T \end{bmatrix} \delta\right)
+        = \begin{bmatrix} e^{-A\delta} & X \\ 0 & e^{A^T\delta} \end{bmatrix},
+        \quad G_\delta = e^{A \delta} X,
+
+    then j doublings G_{2 delta} = G_delta + e^{A delta} G_delta e^{A^T delta} (PSD sums, no
+    cancellation, where Van Loan on the whole of a long interval would subtract growing
+    exponentials). The error bound is 64 m (j + 2) eps ||G||_2.
+    """
+    m = a_mat.shape[0]
+    norm1 = float(np.abs(a_mat).sum(axis=0).max())
+    halvings = max(0, math.ceil(math.log2(max(norm1 * h / 0.5, 1.0))))
+    delta = h / 2.0**halvings
+    block = np.zeros((2 * m, 2 * m))
+    block[:m, :m] = -a_mat
+    block[:m, m:] = b_mat @ b_mat.T
+    block[m:, m:] = a_mat.T
+    big = sla.expm(block * delta)
+    flow = big[m:, m:].T  # e^{A delta}
+    gram = _sym(flow @ big[:m, m:])
+    for _ in range(halvings):
+        gram = _sym(gram + flow @ gram @ flow.T)
+        flow = flow @ flow
+    err = 64.0 * m * (halvings + 2) * _EPS * float(np.linalg.norm(gram, 2))
+    return gram, err
+
+
+def _forced_bound(gram: FloatArray, err: float, h: float, left: FloatArray | None) -> float:
+    """sqrt(h lambda_max(L G L^T)) >= ||L int_0^h e^{A(h-s)} B alpha ds|| for ||alpha|| <= 1."""
+    lg = gram if left is None else left @ gram @ left.T
+    scale = 1.0 if left is None else float(np.linalg.norm(left, 2)) ** 2
+    top = float(np.linalg.eigvalsh(_sym(lg))[-1])
+    return math.sqrt(h * max(top + err * scale + 64.0 * _EPS * lg.shape[0] * abs(top), 0.0))
 
 
 def _fail(form: str, failures: list[str]) -> RecheckReport:
@@ -442,8 +498,16 @@ def _sampled_gain(
     for k in range(k_int):
         ak = a_mats[k]
         wn = nxt[k]
-        _, g[k] = enclose(ak, h[k], _sqrt(wn), b_mat, rel_tol, refine="integral")
-        int_b[k] = g[k] / math.sqrt(np.linalg.eigvalsh(wn)[0])
+        sw = _sqrt(wn)
+        gram, err = forced_gramian(ak, h[k], b_mat)
+        by_gram = _forced_bound(gram, err, h[k], sw)
+        # the Gramian bound is the smaller on short intervals (0.93-0.99 of the integral on
+        # 0.05-0.2 s, at a third of the cost); the integral where ||W^{1/2} e^{As} B|| decays
+        _, by_norm = enclose(ak, h[k], sw, b_mat, rel_tol, refine="integral", target=by_gram)
+        g[k] = min(by_gram, by_norm)
+        int_b[k] = min(
+            by_norm / math.sqrt(np.linalg.eigvalsh(wn)[0]), _forced_bound(gram, err, h[k], None)
+        )
         sup_free[k], _ = enclose(ak, h[k], None, inverse_sqrt(w[k]), rel_tol, refine="sup")
     r = np.empty(k_int + 1)
     if periodic:

@@ -328,6 +328,48 @@ def test_the_adaptive_enclosure_of_the_sup_is_within_its_tolerance(
     assert vals.max() * (1 - 1e-9) <= sup <= vals.max() * (1 + rel_tol) * (1 + 1e-5)
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 100_000),
+    h=st.floats(0.05, 12.0),
+    scale=st.floats(0.1, 20.0),
+    weighted=st.booleans(),
+)
+def test_the_gramian_bound_holds_for_the_worst_input_direction(seed, h, scale, weighted) -> None:
+    """G = int e^{As} B B^T e^{A^T s} (Van Loan and doubling) matches quadrature, and
+    sqrt(h lambda_max(L G L^T)) bounds ||L int e^{A(h-s)} B alpha|| for the alpha aligned with
+    the top direction u, whose response is int ||B^T e^{A^T s} L^T u|| (Cauchy-Schwarz)."""
+    from scipy.integrate import quad_vec
+
+    from verify.recheck import _forced_bound, forced_gramian
+
+    rng = np.random.default_rng(seed)
+    m, r = 4, 2
+    a_mat = scale * rng.standard_normal((m, m)) / 2 - 0.5 * np.eye(m)
+    b_mat = rng.standard_normal((m, r))
+    assume(np.linalg.eigvals(a_mat * h).real.max() < 30)  # e^{Ah} representable
+    left = None
+    if weighted:
+        w = rng.standard_normal((m, m))
+        left = w @ w.T + 0.1 * np.eye(m)
+    gram, err = forced_gramian(a_mat, h, b_mat)
+    reference, _ = quad_vec(
+        lambda s: sla.expm(a_mat * s) @ b_mat @ b_mat.T @ sla.expm(a_mat.T * s), 0.0, h,
+        epsrel=1e-10, epsabs=0.0,
+    )  # fmt: skip
+    np.testing.assert_allclose(gram, reference, rtol=1e-7, atol=1e-9 * np.abs(reference).max())
+    bound = _forced_bound(gram, err, h, left)
+    lmat = np.eye(m) if left is None else left
+    u = np.linalg.eigh(lmat @ gram @ lmat.T)[1][:, -1]
+    s = np.linspace(0.0, h, 2001)
+    step = sla.expm(a_mat.T * (s[1] - s[0]))
+    v, vals = lmat.T @ u, []
+    for _ in s:
+        vals.append(np.linalg.norm(b_mat.T @ v))
+        v = step @ v
+    assert bound >= np.trapezoid(vals, s) * (1 - 1e-4)
+
+
 def _enclosure_case(seed: int, rotation: float, shape: str):
     rng = np.random.default_rng(seed)
     m = 3
