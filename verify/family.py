@@ -103,6 +103,9 @@ class RangeFamily:
         Link-intervals that may differ from the nominal schedule.
     certain_links : int
         Link-intervals certainly present.
+    sample_motion_m : float
+        v_d,max h, the part of ``max_position_error_m`` that is the planned motion within one
+        sample interval (m): there even with no timing or tracking error.
     """
 
     times: FloatArray
@@ -112,6 +115,7 @@ class RangeFamily:
     max_position_error_m: float
     possible_links: int
     certain_links: int
+    sample_motion_m: float = 0.0
 
     @property
     def exposure_s(self) -> float:
@@ -211,6 +215,7 @@ def range_family(
         max_position_error_m=float(eps_int.max()),
         possible_links=int((plus | minus).sum() // 2),
         certain_links=int(((hi + band <= range_m) & off).sum() // 2),
+        sample_motion_m=float(v_dmax * h.max()),
     )
 
 
@@ -434,14 +439,18 @@ def certify_range_family(
                 f"a discounted exposure of {1.0 / (k_bound * a):.3g} s" if math.isfinite(k_bound)
                 else f"at most a discounted exposure of {1.0 / a:.3g} s (1/a, as K >= 1)"
             )  # fmt: skip
+            sampled = fam.sample_motion_m
+            has_errors = x_tc0_norm > 0.0 or rho_m > 0.0 or drift_s > 0.0
             return fail(
                 f"the flown links may differ from the planned ones on {fam.possible_links} "
                 f"sample intervals (exposure int d dt = {fam.exposure_s:.3g} s, position "
-                f"error up to {fam.max_position_error_m:.3g} m); the certificate tolerates "
-                f"{tolerated} (small gain K a J >= {gain:.3g} >= 1)."
+                f"error up to {fam.max_position_error_m:.3g} m, of which {sampled:.3g} m is "
+                "the planned motion within one sample interval of the network); the "
+                f"certificate tolerates {tolerated} (small gain K a J >= {gain:.3g} >= 1)."
                 " To cover the flown network: keep the planned pair distances farther than "
-                "the position error from the range R, lower the initial errors or rho, or "
-                "use a network that does not depend on positions",
+                "the position error from the range R"
+                + (", lower the initial errors or rho" if has_errors else "")
+                + ", or use a network that does not depend on positions",
                 fam, rounds, gain, k_bound,
             )  # fmt: skip
         xi = (kappa1 * x_tc0_norm + kappa2 * g_alpha * rho_m) / (1.0 - gain)

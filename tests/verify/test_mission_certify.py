@@ -370,3 +370,35 @@ def test_the_loss_draws_give_the_same_numbers_on_one_thread_or_two(monkeypatch) 
     two = lossy(2)
     assert two["lossy_draws"] == 20 and 0 < two["lossy_certified"] < 20
     assert lossy(1) == two
+
+
+RING6 = """
+name: ring6
+vehicles:
+  - {name: a, start: [10, 0, 2], goal: [-10, 0, 2]}
+  - {name: b, start: [5, 8.66, 2], goal: [-5, -8.66, 2]}
+  - {name: c, start: [-5, 8.66, 2], goal: [5, -8.66, 2]}
+  - {name: d, start: [-10, 0, 2], goal: [10, 0, 2]}
+  - {name: e, start: [-5, -8.66, 2], goal: [5, 8.66, 2]}
+  - {name: f, start: [5, -8.66, 2], goal: [-5, 8.66, 2]}
+geofence: {min: [-30, -30, 2], max: [30, 30, 2]}
+network: {type: range, range_m: 12.0}
+following: {type: ideal}
+"""
+
+
+def test_an_uncovered_range_network_says_which_part_of_the_error_is_the_sampling(
+    tmp_path, cli
+) -> None:
+    """With no initial error and ideal following the whole band is the planned motion within a
+    sample interval: the advice does not tell the user to lower errors the mission lacks."""
+    mission = tmp_path / "ring6.yaml"
+    mission.write_text(RING6)
+    r = cli("certify", mission, "-o", tmp_path / "exact")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    assert "the planned motion within one sample interval" in r.stderr
+    assert "lower the initial errors or rho" not in r.stderr
+    mission.write_text(RING6 + "coordination: {initial_gamma: {a: 0.3}}\n")
+    r = cli("certify", mission, "-o", tmp_path / "late")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    assert "lower the initial errors or rho" in r.stderr
