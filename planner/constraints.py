@@ -392,6 +392,18 @@ def _dm(a: sp.spmatrix) -> Any:
     return ca.DM(spy, csc.data)
 
 
+def _entries(v: Any, index: IntArray) -> Any:
+    """The entries ``v[index]`` of a CasADi column as a column.
+
+    CasADi returns a row when it indexes a 1 x 1 matrix with a list, and a fleet's NLP can
+    have a single constraint row (the diagnosis re-plans one vehicle alone) or a single
+    variable.
+    """
+    import casadi as ca
+
+    return ca.reshape(v[index.tolist()], index.size, 1)
+
+
 def _weighted_pick(v: Any, w: FloatArray, sel: IntArray, inv: IntArray, nnz: int) -> Any:
     r"""The nonzeros :math:`\sum_{e: inv_e = q} w_e v_{sel_e}`, q = 0..nnz-1, as a CasADi column.
 
@@ -406,7 +418,7 @@ def _weighted_pick(v: Any, w: FloatArray, sel: IntArray, inv: IntArray, nnz: int
     if inv.size == nnz:
         order = np.empty_like(inv)
         order[inv] = np.arange(inv.size)
-        return ca.DM(w[order].tolist()) * v[sel[order].tolist()]
+        return ca.DM(w[order].tolist()) * _entries(v, sel[order])
     pick = sp.csr_matrix((w, (inv, sel)), shape=(nnz, v.shape[0]))
     return ca.mtimes(_dm(pick), v)
 
@@ -453,7 +465,7 @@ def nlp_functions(st: NlpStructure, objective: Any, z_sym: Any) -> dict[str, Any
         hess = hess + ca.mtimes(a.T, ca.mtimes(hy, a))
     if st.t_rows.size:
         nt = st.t_rows.size
-        u = st.t_alpha * z[st.t_var.tolist()] + st.t_gamma
+        u = st.t_alpha * _entries(z, st.t_var) + st.t_gamma
         scatter = sp.csr_matrix((st.t_beta, (st.t_rows, np.arange(nt))), shape=(m, nt))
         g = g + ca.mtimes(_dm(scatter), u * u)
         spj, invj = _sparsity(st.t_rows, st.t_var, (m, nz))

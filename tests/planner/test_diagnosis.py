@@ -87,3 +87,35 @@ def test_clearance_that_no_time_can_meet_is_blamed_not_the_speed(t_final, v_max)
     err = info.value
     assert err.constraint == Constraint.CLEARANCE
     assert "reduce E" in err.suggestion
+
+
+def _hover_hops(starts, goals) -> PlanningProblem:
+    """Crazyflie-sized hover-to-hover hops in the plane z = 1.25 m on degree 6 (fuzz211)."""
+    rest = np.zeros((len(starts), 3))
+    return PlanningProblem(
+        names=tuple(f"v{i + 1}" for i in range(len(starts))),
+        starts=np.array(starts, dtype=float), goals=np.array(goals, dtype=float),
+        v_min=0.0, v_max=1.0, a_max=2.0, clearance=0.35, degree=6, t_final=9.4,
+        objective="energy", start_velocities=rest, goal_velocities=rest,
+        start_accelerations=rest, goal_accelerations=rest,
+        geofence=(np.array([-4.0, -4.0, 1.25]), np.array([4.0, 4.0, 1.25])),
+    )  # fmt: skip
+
+
+def test_a_vehicle_with_one_free_control_point_is_planned_and_diagnosed():
+    # hover to hover on degree 6 fixes six of the seven control points; in the plane a short
+    # hop's NLP then has a single row (the trust ball of the free point): CasADi indexed its
+    # 1 x 1 multiplier vector into a row and the Hessian build raised a RuntimeError, which
+    # the CLI reported as an internal error while diagnosing a fleet's speed limit
+    hop = _hover_hops([[2.52, 0.71, 1.25]], [[2.61, -0.06, 1.25]])
+    result = plan(hop)
+    assert result.stats.n_constraints == 1
+    assert result.stats.status == "Solve_Succeeded"
+    # 5.3 m in 9.4 s from and to a hover on degree 6 needs more than 1 m/s: the diagnosis
+    # plans each vehicle alone, the hop included, and names the one that cannot make it
+    fleet = _hover_hops([[0.63, 2.41, 1.25], [2.52, 0.71, 1.25]],
+                        [[2.7, -2.5, 1.25], [2.61, -0.06, 1.25]])  # fmt: skip
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(fleet)
+    assert info.value.constraint == Constraint.SPEED_MAX
+    assert "v1 cannot meet it even when planned alone" in str(info.value)
