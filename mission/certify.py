@@ -341,6 +341,7 @@ def verdict(
     clearance_m: float,
     delay_s: float = 0.0,
     directed: bool = False,
+    margin_auto: bool = False,
 ) -> tuple[bool, list[str]]:
     """Whether the mission is certified (Theorem 1 and Remark 6), and if not, why.
 
@@ -350,7 +351,9 @@ def verdict(
     are ``directed``, both outside the paper's guarantee) meets (21) for the mission's ||x_TC(0)|| and rho (so
     (6)-(7) hold for all t) and guarantees a separation of at least E (``clearance_m``) for
     the flown fleet. Without a path-following bound rho neither can be decided. Every reason
-    that applies is listed.
+    that applies is listed; ``margin_auto`` (the plan came out of the safety chain with
+    ``planner.clearance_margin: auto``) points a separation below E to the chain's reason
+    instead of advising auto.
     """
     valid = [r for r in table if r["valid"]]
     covering = [r for r in valid if r.get("covers_flown", True)]
@@ -379,9 +382,15 @@ def verdict(
         kept = max(r["guaranteed_separation_m"] or -math.inf for r in pool if r["meets_21"])
         if kept < clearance_m:
             shown = "none" if kept <= 0 else f"{kept:.4g} m"
+            remedy = (
+                "planner.clearance_margin: auto did not restore it: the safety chain's reason "
+                "says why (a plan given with --plan is certified as it is)"
+                if margin_auto
+                else "plan with planner.clearance_margin: auto (or a margin in metres) to keep E "
+                "in flight"
+            )
             why.append(
-                f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: plan with "
-                "planner.clearance_margin: auto (or a margin in metres) to keep E in flight"
+                f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: {remedy}"
             )
     if directed:
         why.append(DIRECTED_REASON)
@@ -858,8 +867,9 @@ def _certify_mission(
         doc.update(_lossy_draws(m, trajectories, ctx, note))
     doc["table"] = table
     doc["certified"], doc["not_certified_because"] = verdict(
-        table, rho, m.clearance, delay_s=m.network.delay_s, directed=directed
-    )
+        table, rho, m.clearance, delay_s=m.network.delay_s, directed=directed,
+        margin_auto=m.planner.clearance_margin == "auto" and not m.paths,
+    )  # fmt: skip
 
     if tune:
         from verify.tuning import tune_gains

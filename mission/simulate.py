@@ -210,6 +210,7 @@ def flight_envelope(
         geofence=geofence,
         ground_z_m=ground,
         position_error_max_m=rho,
+        clearance_margin=None if m.paths else m.planner.clearance_margin,
     )
 
 

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -86,6 +86,10 @@ class FlightEnvelope:
     ground_z_m : float
     position_error_max_m : float or None
         rho of (14), if the user gave one.
+    clearance_margin : float, "auto" or None
+        planner.clearance_margin of a planned mission (m, or "auto"); None when the paths
+        are given. It decides what a failed separation check advises: a mission already
+        planned with "auto" is not told to use it, and given paths are not replanned.
     """
 
     names: tuple[str, ...]
@@ -102,6 +106,7 @@ class FlightEnvelope:
     geofence: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     ground_z_m: float = 0.0
     position_error_max_m: float | None = None
+    clearance_margin: float | Literal["auto"] | None = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -211,12 +216,33 @@ def verdict_summary(verdict: dict[str, Any]) -> str:
     )
 
 
+_SEPARATION_CAUSE = (
+    "the vehicles leave their planned relative positions while law (20) brings their gammas "
+    "together (smaller initial gamma offsets need less) and by their position error (initial "
+    "offsets, disturbances, following gains)"
+)
+
+
+def _separation_advice(env: FlightEnvelope, flown_m: float) -> str:
+    """What to change when the flight came closer than E, by how the plan was made."""
+    if env.clearance_margin is None:
+        return f"move the given paths farther apart (they are flown as given): {_SEPARATION_CAUSE}"
+    if env.clearance_margin == "auto":
+        lost = env.clearance_m - flown_m if math.isfinite(flown_m) else math.inf
+        return (
+            "planner.clearance_margin: auto sizes the margin only when the safety chain "
+            "closes (a certificate bounds what the flight loses; certificate.json's "
+            f"chain_reason says why it did not); this flight came {lost:.3g} m inside E: give "
+            "a margin in metres instead, larger than that, or make the mission certifiable: "
+            + _SEPARATION_CAUSE
+        )
+    return (
+        "plan with planner.clearance_margin: auto, which adds the room the flight needs as the "
+        "certificate bounds it (Remark 6), or give a larger margin in metres: " + _SEPARATION_CAUSE
+    )
+
+
 _ADVICE = {
-    "separation": "plan with planner.clearance_margin: auto, which adds the room the flight "
-    "needs as the certificate bounds it (Remark 6), or give a margin in metres: the vehicles "
-    "leave their planned relative positions while law (20) brings their gammas together "
-    "(smaller initial gamma offsets need less) and by their position error (initial offsets, "
-    "disturbances, following gains)",
     "obstacle": "raise planner.obstacle_clearance by the position error, or reduce it",
     "geofence": "enlarge the geofence or move the goals inward: a vehicle that arrives at "
     "speed brakes past its goal (set goal_velocity: [0, 0, 0] to end at rest)",
@@ -329,7 +355,8 @@ def _separation(
     if ok:
         message = f"closest {dist:.3f} m ({where}) >= E = {env.clearance_m:g} m"
     else:
-        message = f"{dist:.3f} m ({where}) < E = {env.clearance_m:g} m; {_ADVICE['separation']}"
+        message = f"{dist:.3f} m ({where}) < E = {env.clearance_m:g} m; "
+        message += _separation_advice(env, dist)
     check = Check("separation", "separation", ok, _f(dist), env.clearance_m, "m", pair,
                   float(t[k]), message)  # fmt: skip
     return check, _intervals("separation", t, bad, names)

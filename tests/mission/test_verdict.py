@@ -92,6 +92,27 @@ def test_separation_trips_with_the_pair_time_and_interval():
     assert [c.key for c in v.failed] == ["separation"]
 
 
+@pytest.mark.parametrize(
+    ("margin", "advised", "not_advised"),
+    [
+        (0.0, "plan with planner.clearance_margin: auto", "move the given paths"),
+        ("auto", "give a margin in metres instead, larger than that", "plan with planner"),
+        (None, "move the given paths farther apart", "clearance_margin"),
+    ],
+    ids=["margin", "auto", "given-paths"],
+)
+def test_a_separation_failure_advises_what_the_mission_can_still_change(
+    margin, advised, not_advised
+):
+    # a mission planned with auto whose chain did not close was told to use auto (fuzz209)
+    f = clean_flight()
+    f["x"][:, 1, 1] = f["x"][:, 0, 1] + 0.9  # b flies 0.9 m from a throughout
+    message = verdict(f, clearance_margin=margin).check("separation").message
+    assert advised in message and not_advised not in message
+    if margin == "auto":
+        assert "0.1 m inside E" in message and "chain_reason" in message
+
+
 def test_obstacle_trips_on_the_flown_distance_with_the_planners_clearance():
     f = clean_flight()
     f["x"][100, 0] = [2.0, -3.8, 5.0]  # 0.2 m from the sphere's surface

@@ -402,3 +402,18 @@ def test_an_uncovered_range_network_says_which_part_of_the_error_is_the_sampling
     r = cli("certify", mission, "-o", tmp_path / "late")
     assert r.exit_code == 3, r.stdout + r.stderr
     assert "lower the initial errors or rho" in r.stderr
+
+
+@pytest.mark.parametrize("margin_auto", [False, True], ids=["margin", "auto"])
+def test_a_guaranteed_separation_below_e_says_what_the_mission_can_still_change(margin_auto):
+    # a covering certificate meets (21) but keeps only 0.8 m of E = 1 m: a mission planned
+    # with auto is not told to plan with auto (its safety chain says why the margin fell short)
+    from mission.certify import verdict
+
+    row = {"source": "SDP full", "valid": True, "covers_flown": True, "meets_21": True,
+           "admissible_error": 0.1, "guaranteed_separation_m": 0.8}  # fmt: skip
+    certified, why = verdict([row], rho=0.01, clearance_m=1.0, margin_auto=margin_auto)
+    assert not certified and len(why) == 1
+    assert "guaranteed separation (0.8 m) is below E = 1 m" in why[0]
+    assert ("plan with planner.clearance_margin: auto" in why[0]) is not margin_auto
+    assert ("the safety chain's reason says why" in why[0]) is margin_auto
