@@ -60,12 +60,42 @@ def vehicle_files(names: Sequence[str], suffix: str) -> list[str]:
     return out
 
 
+#: Without a terminal (a log file, a pipe, a batch job) rich draws no spinner or bar, so a
+#: stage prints its status once and then its latest step as a line, at most this often (s).
+LOG_EVERY_S = 2.0
+
+
 class Stages:
-    """A console that times and shows the stages of a command."""
+    """A console that times and shows the stages of a command.
+
+    On a terminal each stage is a spinner (or a bar) that shows its latest step. Without one
+    the stage prints its status as a line when it starts and a step line at most every
+    :data:`LOG_EVERY_S` seconds, so that a long stage in a log still says what it solves and
+    how far along it is.
+    """
 
     def __init__(self, console: Console) -> None:
         self.console = console
         self.timings: dict[str, float] = {}
+
+    def _log_lines(self, name: str, status: str) -> Callable[[str], None]:
+        """Print ``name: status`` now; returns ``line(text)``, which prints rate-limited."""
+        self.console.print(f"{name}: {status}", markup=False, highlight=False, soft_wrap=True)
+        last = [time.perf_counter()]
+
+        def line(text: str) -> None:
+            now = time.perf_counter()
+            if now - last[0] >= LOG_EVERY_S:
+                last[0] = now
+                self.console.print(f"  {name}: {text}", markup=False, highlight=False,
+                                   soft_wrap=True)  # fmt: skip
+
+        return line
+
+    def _done(self, name: str, start: float) -> None:
+        took = time.perf_counter() - start
+        self.timings[name] = self.timings.get(name, 0.0) + took  # the chain runs stages again
+        self.console.print(f"[green]done[/] {name} in {took:.2f} s")
 
     @contextmanager
     def stage(self, name: str, status: str) -> Iterator[Callable[[str], None]]:
@@ -73,20 +103,26 @@ class Stages:
         from rich.markup import escape
 
         start = time.perf_counter()
-        with self.console.status(f"[bold]{status}[/]", spinner="dots") as spinner:
+        if not self.console.is_terminal:
+            yield self._log_lines(name, status)
+        else:
+            with self.console.status(f"[bold]{status}[/]", spinner="dots") as spinner:
 
-            def note(text: str) -> None:
-                spinner.update(f"[bold]{status}[/] - {escape(text)}")
+                def note(text: str) -> None:
+                    spinner.update(f"[bold]{status}[/] - {escape(text)}")
 
-            yield note
-        took = time.perf_counter() - start
-        self.timings[name] = self.timings.get(name, 0.0) + took  # the chain runs stages again
-        self.console.print(f"[green]done[/] {name} in {took:.2f} s")
+                yield note
+        self._done(name, start)
 
     @contextmanager
     def bar(self, name: str, description: str) -> Iterator[Callable[[float, float], None]]:
         """A progress bar; yields ``update(done, total)``."""
         start = time.perf_counter()
+        if not self.console.is_terminal:
+            line = self._log_lines(name, description)
+            yield lambda done, total: line(f"{done:.1f}/{total:.1f} s")
+            self._done(name, start)
+            return
         progress = Progress(
             TextColumn(f"[bold]{description}[/]"),
             BarColumn(),
@@ -103,9 +139,7 @@ class Stages:
                 progress.update(task, completed=done, total=total)
 
             yield update
-        took = time.perf_counter() - start
-        self.timings[name] = self.timings.get(name, 0.0) + took
-        self.console.print(f"[green]done[/] {name} in {took:.2f} s")
+        self._done(name, start)
 
 
 def open_run(

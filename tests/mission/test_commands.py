@@ -411,3 +411,23 @@ def test_plan_stage_shows_the_planners_rounds():
         plan_mission(load_mission(SQUARE4), progress=lambda text: (shown.append(text), note(text)))
     assert shown and shown[0].startswith("round 1: ")
     assert "conditions on" in shown[0] and "iterations" in shown[0]
+
+
+def test_without_a_terminal_every_stage_logs_its_status_and_steps(tmp_path, cli, monkeypatch):
+    # rich draws no spinner into a log or a pipe: a batch job's log of a long plan showed
+    # nothing for minutes. There each stage prints its status, then its steps as lines
+    # (every step here: LOG_EVERY_S = 0), and its time
+    from mission import commands
+
+    monkeypatch.setattr(commands, "LOG_EVERY_S", 0.0)
+    r = cli("run", SQUARE4, "-o", tmp_path / "run")
+    lines = r.stdout.splitlines()
+    assert "plan: planning and certifying trajectories (CasADi/IPOPT)" in lines
+    assert any(line.startswith("  plan: round 1: ") for line in lines)
+    assert any(line.startswith("simulate: ") for line in lines)
+    assert any(line.startswith("  simulate: ") and line.endswith(" s") for line in lines)
+    assert any(line.startswith("done simulate in ") for line in lines)
+    # a stage's lines come before its "done" line, one step per line
+    assert lines.index("plan: planning and certifying trajectories (CasADi/IPOPT)") < min(
+        k for k, line in enumerate(lines) if line.startswith("done plan in ")
+    )
