@@ -194,7 +194,8 @@ def display_row(r: dict[str, Any]) -> list[str]:
     "offset [s]": the initial gamma offset (21) tolerates (every gamma_i(0) - o_i within that
     many seconds of a common value, gamma_dot(0) = 1). "meets (21)" is yes or no whenever the
     answer is known ("? rho" when it needs a path-following bound). A guaranteed separation
-    <= 0 m is not a distance: "none".
+    <= 0 m is not a distance, and where (21) fails nothing guarantees one (Theorem 1 needs
+    (21) for (6)): both read "none".
     """
     from mission.summary import format_value as f
 
@@ -210,7 +211,7 @@ def display_row(r: dict[str, Any]) -> list[str]:
         f(r["admissible_error"]),
         "-" if offset is None else f"+-{offset:.3g}",
         unknown if meets is None else f(bool(meets)),
-        unknown if sep is None else (f(sep) if sep > 0 else "none"),
+        unknown if sep is None else (f(sep) if sep > 0 and meets is not False else "none"),
     ]
 
 

@@ -834,6 +834,8 @@ def command_certify(
 # --------------------------------------------------------------------------- run
 def summary_table(outcome: Any, cert_doc: dict[str, Any], metrics: dict[str, Any]) -> Table:
     """The closing summary of ``run``: planned E and margin, guaranteed and flown separation."""
+    from mission.safety import guaranteeing_rows
+
     plan = outcome.certificate.to_dict()
     best = max((r for r in cert_doc["table"] if r["valid"]),
                key=lambda r: r["admissible_error"] or 0, default=None)  # fmt: skip
@@ -848,8 +850,11 @@ def summary_table(outcome: Any, cert_doc: dict[str, Any], metrics: dict[str, Any
     out.add_row("clearance E, planned at", f"{f(cert_doc.get('clearance_m', plan['clearance_m']), ' m')}, "
                 f"E + {f(float(margin), ' m')}")  # fmt: skip
     out.add_row("certified separation of the plan", f(plan["min_separation_lower_m"], " m"))
-    guaranteed = cert_doc.get("guaranteed_separation_m",
-                              None if best is None else best.get("guaranteed_separation_m"))  # fmt: skip
+    if "chain_closed" in cert_doc:  # the chain's last round (a row that meets (21))
+        guaranteed = cert_doc.get("guaranteed_separation_m")
+    else:
+        guaranteed = max((r["guaranteed_separation_m"] for r in guaranteeing_rows(cert_doc["table"])),
+                         default=None)  # fmt: skip
     out.add_row("guaranteed separation (Remark 6)",
                 "none" if guaranteed is None or guaranteed <= 0 else f(guaranteed, " m"))  # fmt: skip
     out.add_row(

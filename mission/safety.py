@@ -44,6 +44,7 @@ __all__ = [
     "TrackingBound",
     "close_chain",
     "declared_tracking_bound",
+    "guaranteeing_rows",
     "measured_tracking_bound",
     "next_margin",
     "planning_mission",
@@ -236,15 +237,25 @@ def planning_mission(m: Mission, margin_m: float) -> Mission:
     return m.model_copy(update={"clearance": m.clearance + margin_m})
 
 
-def _best_row(table: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
-    rows = [
+def guaranteeing_rows(table: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The certificate rows whose guaranteed separation holds for the flight (Remark 6).
+
+    A row's bound is Theorem 1's: it holds only for a valid certificate that covers the
+    network that is flown and meets (21). A fuzzed auto mission whose (21) failed closed its
+    chain on such a row and printed a separation "guaranteed" that nothing proved.
+    """
+    return [
         r
         for r in table
         if r["valid"]
         and r.get("covers_flown", True)
+        and r.get("meets_21") is True
         and r.get("guaranteed_separation_m") is not None
     ]
-    return max(rows, key=lambda r: r["guaranteed_separation_m"], default=None)
+
+
+def _best_row(table: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    return max(guaranteeing_rows(table), key=lambda r: r["guaranteed_separation_m"], default=None)
 
 
 def _closest_ends(m: Mission) -> tuple[float, str]:

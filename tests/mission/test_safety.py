@@ -14,6 +14,7 @@ from mission.errors import NotCertified
 from mission.loader import mission_from_dict
 from mission.pipeline import plan_mission
 from mission.safety import (
+    CHAIN_NO_BOUND,
     TrackingBound,
     close_chain,
     declared_tracking_bound,
@@ -25,7 +26,9 @@ from tests.conftest import ROOT
 SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"
 
 
-def mission(gamma_a: float = 0.05, margin: object = 0.0, **sections):
+def mission(gamma_a: float = 0.02, margin: object = 0.0, **sections):
+    """square4 with gamma_a(0) = ``gamma_a`` s: 0.02 s meets (21) (admissible 0.021), which
+    the chain's guarantee needs, and still loses about half a metre to timing."""
     d = yaml.safe_load(SQUARE4.read_text())
     d["coordination"]["initial_gamma"] = {"a": gamma_a}
     d["planner"]["clearance_margin"] = margin
@@ -77,11 +80,25 @@ def test_a_given_margin_is_planned_and_certified():
 
 
 def test_a_loss_no_margin_can_pay_says_what_to_change():
-    m = mission(gamma_a=1.5, margin="auto")  # a timing loss larger than the square
+    # two vehicles swap 1.3 m apart: the 0.41 m timing loss needs E + margin = 1.41 m
+    vehicles = [{"name": "a", "start": [-0.65, 0, 5], "goal": [0.65, 0, 5]},
+                {"name": "b", "start": [0.65, 0, 5], "goal": [-0.65, 0, 5]}]  # fmt: skip
+    m = mission(margin="auto", vehicles=vehicles)
     out = chain(m)
-    assert not out.closed
+    assert not out.closed and "only 1.3 m apart" in out.reason
     assert "initial_gamma" in out.reason and "planning_limits.v_max" in out.reason
     assert out.guaranteed_m < m.clearance
+
+
+def test_a_chain_outside_21_guarantees_nothing_and_the_certificate_says_what_to_change():
+    # 1.5 s of initial gamma error is far outside (21): the chain used to replan on the
+    # Remark 6 bound of a certificate that fails (21) and called the result guaranteed
+    m = mission(gamma_a=1.5, margin="auto")
+    out = chain(m)
+    assert not out.closed and out.reason == CHAIN_NO_BOUND and out.rounds == ()
+    assert out.guaranteed_m is None
+    why = " ".join(out.certificate.document["not_certified_because"])
+    assert "(21) fails" in why and "smaller initial errors" in why
 
 
 def test_rho_sources_in_order_of_precedence():

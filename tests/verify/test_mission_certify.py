@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -417,3 +418,29 @@ def test_a_guaranteed_separation_below_e_says_what_the_mission_can_still_change(
     assert "guaranteed separation (0.8 m) is below E = 1 m" in why[0]
     assert ("plan with planner.clearance_margin: auto" in why[0]) is not margin_auto
     assert ("the safety chain's reason says why" in why[0]) is margin_auto
+
+
+@pytest.mark.parametrize("margin", ["2.0", "auto"])
+def test_where_21_fails_no_separation_is_guaranteed(tmp_path, cli, margin) -> None:
+    """Theorem 1 needs (21) for the bound (6) that Remark 6's separation rests on: a fuzzed
+    auto mission whose (21) failed closed its safety chain anyway and printed a guaranteed
+    separation. Now the chain stops with CHAIN_NO_BOUND and nothing reads as guaranteed."""
+    from mission.safety import CHAIN_NO_BOUND
+
+    mission = tmp_path / "rho.yaml"  # rho = 0.03 m: beyond (21)'s 0.018 for these gains
+    mission.write_text(
+        TDMA.replace("following: {type: ideal}", "following: {type: ideal, tracking_bound_m: 0.03}")
+        .replace("clearance_margin: 0.5", f"clearance_margin: {margin}")
+    )  # fmt: skip
+    r = cli("run", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
+    full = next(row for row in doc["table"] if row["source"] == "SDP full")
+    assert full["valid"] and full["meets_21"] is False and not doc["certified"]
+    if margin == "auto":
+        assert doc["chain_closed"] is False and doc["chain_reason"] == CHAIN_NO_BOUND
+        assert doc["guaranteed_separation_m"] is None and doc["clearance_margin_m"] == 0.0
+    else:
+        assert full["guaranteed_separation_m"] > 1.0  # the bound, were (21) met
+    summary = r.stdout[r.stdout.index("mission summary") :]
+    assert re.search(r"guaranteed separation \(Remark 6\) +│ +none", summary), summary
