@@ -187,22 +187,40 @@ def floquet_rate(system: PiecewiseSystem, transitions: FloatArray | None = None)
 def symmetric_gram_integral(
     a_mat: FloatArray, h: float | FloatArray, weight: FloatArray
 ) -> FloatArray:
-    r"""G = int_0^h e^{A^T s} R e^{A s} ds by Van Loan's block exponential.
+    r"""G = int_0^h e^{A^T s} R e^{A s} ds by Van Loan's block exponential, then doublings.
 
     ``a_mat`` (m, m) with a scalar ``h``, or a stack (K, m, m) with h of shape (K,): one
-    batched matrix exponential for all of them.
+    batched matrix exponential for all of them. On a step :math:`\delta = h / 2^j` with
+    :math:`\|A\|_1 \delta \le 1/2`,
+
+    .. math::
+        \exp\left(\begin{bmatrix} -A^T & R \\ 0 & A \end{bmatrix} \delta\right)
+        = \begin{bmatrix} e^{-A^T\delta} & X \\ 0 & e^{A\delta} \end{bmatrix},
+        \quad G_\delta = e^{A^T \delta} X,
+
+    and j doublings :math:`G_{2\delta} = G_\delta + e^{A^T\delta} G_\delta e^{A\delta}`.
+    Van Loan on a whole long interval forms :math:`e^{-A^T h}`, which overflowed for a fast
+    block held long (30 vehicles linked all-to-all, (a/b) n = 25 1/s over one 30 s interval)
+    and turned a PE network's certificate into "not exponentially stable".
     """
     a = np.asarray(a_mat, dtype=float)
     stack = a.ndim == 3
     a = a if stack else a[None]
     steps = np.broadcast_to(np.asarray(h, dtype=float), (a.shape[0],))
     m = a.shape[1]
+    norm1 = np.abs(a).sum(axis=1).max(axis=1)
+    halvings = np.ceil(np.log2(np.maximum(norm1 * steps / 0.5, 1.0))).astype(int)
     c = np.zeros((a.shape[0], 2 * m, 2 * m))
     c[:, :m, :m] = -np.swapaxes(a, 1, 2)
     c[:, :m, m:] = weight
     c[:, m:, m:] = a
-    f = sla.expm(c * steps[:, None, None])
-    g = sym(np.swapaxes(f[:, m:, m:], 1, 2) @ f[:, :m, m:])
+    f = sla.expm(c * (steps / 2.0**halvings)[:, None, None])
+    flow = f[:, m:, m:]  # e^{A delta}
+    g = sym(np.swapaxes(flow, 1, 2) @ f[:, :m, m:])
+    for level in range(int(halvings.max(initial=0))):
+        k = halvings > level
+        g[k] = sym(g[k] + np.swapaxes(flow[k], 1, 2) @ g[k] @ flow[k])
+        flow[k] = flow[k] @ flow[k]
     return g if stack else g[0]
 
 

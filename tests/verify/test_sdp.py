@@ -435,3 +435,29 @@ def test_auto_falls_back_to_the_sdp_on_a_poor_block_only_when_that_sdp_is_afford
     assert capped.valid and not any("fallback" in note for note in capped.notes)
     assert not any("SDP on" in t for t in seen)
     assert capped.rate < cert.rate
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(0.05, 40.0), st.floats(1e-3, 60.0), st.integers(0, 2**31 - 1))
+def test_the_gram_integral_is_exact_on_short_and_long_intervals(rate, t, seed) -> None:
+    # G(t) = int_0^t e^{A^T s} e^{A s} ds = X - e^{A^T t} X e^{A t}, A^T X + X A = -I, for a
+    # stable A whose fastest mode is -rate: Van Loan on the whole interval formed e^{-A^T t},
+    # which overflowed once rate t passed ~700
+    rng = np.random.default_rng(seed)
+    a = -np.diag([rate, 1.0, 0.2]) + 0.1 * rng.standard_normal((3, 3))
+    assume(np.linalg.eigvals(a).real.max() < -0.05)
+    x = sla.solve_continuous_lyapunov(a.T, -np.eye(3))
+    e = sla.expm(a * t)
+    exact = x - e.T @ x @ e
+    g = sdp.symmetric_gram_integral(a, t, np.eye(3))
+    assert np.all(np.isfinite(g))
+    assert np.allclose(g, exact, rtol=1e-8, atol=1e-12 * np.abs(x).max())
+
+
+def test_a_fast_block_held_long_is_certified() -> None:
+    # 30 vehicles linked all-to-all for one 30 s interval: (a/b) n = 25 1/s. The overflow
+    # made SDP (28) report "not exponentially stable" for the most connected network there is
+    n = 30
+    schedule = LaplacianSchedule(np.array([0.0, 30.0]), laplacian(np.ones((n, n)))[None])
+    cert = certify_reduced(schedule, 3.0, 3.6)
+    assert cert.p_valid and cert.recheck.valid, cert.reason
