@@ -305,8 +305,16 @@ def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
 def write_plan_checked(run: RunFolder, m: Mission, outcome: Any) -> None:
     """Write plan.json and its figures, or refuse (exit 3) given paths that fail the certificate."""
     if not outcome.certificate.feasible:
-        raise NotCertified(
-            "the given paths fail their certificate: " + "; ".join(outcome.certificate.violations)
+        from mission.safety import margin_named
+
+        held = float(outcome.certificate.to_dict()["clearance_m"])  # E + margin
+        raise margin_named(
+            NotCertified(
+                "the given paths fail their certificate: "
+                + "; ".join(outcome.certificate.violations)
+            ),
+            m,
+            held - m.clearance,
         )
     write_mission(run, m)
     write_plan(run, m, outcome)

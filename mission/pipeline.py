@@ -373,13 +373,16 @@ def mission_trajectories(m: Mission) -> list[Trajectory]:
     separation timing and following take, rho as ``run`` finds it), so that a campaign or a
     script flies what ``run`` certified, not a plan at E.
     """
-    from mission.safety import close_chain, declared_tracking_bound, planning_mission
+    from mission.safety import close_chain, declared_tracking_bound, margin_named, planning_mission
 
     if m.paths:
         return given_trajectories(m)
     setting = m.planner.clearance_margin
     if setting != "auto":
-        return list(plan_mission(planning_mission(m, float(setting))).plan.trajectories)
+        try:
+            return list(plan_mission(planning_mission(m, float(setting))).plan.trajectories)
+        except NotCertified as exc:
+            raise margin_named(exc, m, float(setting)) from None
     from mission.certify import certify_plan_outcome
     from mission.simulate import simulate_mission
 

@@ -29,6 +29,7 @@ from mission.safety import (
     TrackingBound,
     close_chain,
     declared_tracking_bound,
+    margin_named,
     measured_tracking_bound,
     planning_mission,
 )
@@ -278,7 +279,10 @@ class MissionRun:
         if self.margin_m:
             status += f" at E + {self.margin_m:g} m"
         with self._stage("plan", status) as note:
-            outcome = plan_mission(planning, progress=note)
+            try:
+                outcome = plan_mission(planning, progress=note)
+            except NotCertified as exc:
+                raise margin_named(exc, self.m, self.margin_m) from None
         write(outcome)
         self._record("plan")
         return StageResult(outcome, False)

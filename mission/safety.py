@@ -36,6 +36,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mission.errors import NotCertified
 from mission.spec import Mission
 
 __all__ = [
@@ -45,6 +46,7 @@ __all__ = [
     "close_chain",
     "declared_tracking_bound",
     "guaranteeing_rows",
+    "margin_named",
     "measured_tracking_bound",
     "next_margin",
     "planning_mission",
@@ -237,6 +239,20 @@ def planning_mission(m: Mission, margin_m: float) -> Mission:
     return m.model_copy(update={"clearance": m.clearance + margin_m})
 
 
+def margin_named(exc: NotCertified, m: Mission, margin_m: float) -> NotCertified:
+    """``exc`` of a plan (or given paths) held to E + margin, saying that its "E" is that sum.
+
+    The planner and the path certificate only see the raised clearance: a fuzzed mission with
+    E = 0.35 m and a margin of 0.5 m read "clearance (3) violated ..., E = 0.85 m".
+    """
+    if margin_m == 0:
+        return exc
+    return NotCertified(
+        f"{exc} (E there is E + planner.clearance_margin = {m.clearance:g} + {margin_m:g} = "
+        f"{m.clearance + margin_m:g} m: a smaller margin or E also helps)"
+    )
+
+
 def guaranteeing_rows(table: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The certificate rows whose guaranteed separation holds for the flight (Remark 6).
 
@@ -312,8 +328,6 @@ def close_chain(
     ChainOutcome
         ``closed`` says whether the guaranteed separation of the last plan reaches E.
     """
-    from mission.errors import NotCertified
-
     clearance = m.clearance
     setting = m.planner.clearance_margin
     auto = setting == "auto"

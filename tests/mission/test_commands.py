@@ -148,6 +148,42 @@ def test_clearance_larger_than_the_room_is_diagnosed(tmp_path, cli):
     assert not (tmp_path / "run" / "plan.json").exists()
 
 
+def test_a_clearance_raised_by_the_margin_says_so(tmp_path, cli):
+    # the planner and the path certificate see E + planner.clearance_margin only: a fuzzed
+    # mission with E = 0.35 m and a margin of 0.5 m read "E = 0.85 m"
+    def planned(d):
+        d["clearance"] = 5.0
+        d["planner"]["clearance_margin"] = 4.0
+        d["geofence"] = {"min": [-7, -2, 4], "max": [7, 2, 6]}
+        d["vehicles"] = [
+            {"name": "a", "start": [-6, 0, 5], "goal": [6, 0, 5]},
+            {"name": "b", "start": [6, 0, 5], "goal": [-6, 0, 5]},
+        ]
+        d["coordination"]["initial_gamma"] = {}
+
+    r = cli("plan", _write_variant(tmp_path, planned), "-o", tmp_path / "planned")
+    assert r.exit_code == 3, r.stderr
+    assert "E = 9 m" in r.stderr
+    assert "E there is E + planner.clearance_margin = 5 + 4 = 9 m" in " ".join(r.stderr.split())
+
+    def given(d):  # a circle of radius 2 m flown 180 deg apart: 4 m, held to 3.5 + 1 m
+        d["clearance"] = 3.5
+        d["planner"]["clearance_margin"] = 1.0
+        d["vehicles"] = d["vehicles"][:2]
+        d["coordination"]["initial_gamma"] = {}
+        circle = {"type": "circle", "center": [0, 0, 5], "radius": 2.0, "speed": 1.0,
+                  "duration": 10.0}  # fmt: skip
+        d["paths"] = {"a": {**circle, "phase_deg": 0.0}, "b": {**circle, "phase_deg": 180.0}}
+        d["vehicles"][0].update(start=[2.0, 0.0, 5.0], goal=[2.0, 0.0, 5.0])
+        d["vehicles"][1].update(start=[-2.0, 0.0, 5.0], goal=[-2.0, 0.0, 5.0])
+
+    r = cli("plan", _write_variant(tmp_path, given), "-o", tmp_path / "given")
+    assert r.exit_code == 3, r.stderr
+    text = " ".join(r.stderr.split())
+    assert "the given paths fail their certificate" in text and "E = 4.5 m" in text
+    assert "E there is E + planner.clearance_margin = 3.5 + 1 = 4.5 m" in text
+
+
 def test_export_round_trips_within_a_millimetre(run_dir, tmp_path, cli):
     from planner import Plan
     from planner.export import PolynomialExport, evaluate_uav_trajectories  # noqa: F401
