@@ -228,12 +228,16 @@ def _separation_advice(env: FlightEnvelope, flown_m: float) -> str:
     if env.clearance_margin is None:
         return f"move the given paths farther apart (they are flown as given): {_SEPARATION_CAUSE}"
     if env.clearance_margin == "auto":
-        lost = env.clearance_m - flown_m if math.isfinite(flown_m) else math.inf
+        margin = (
+            f"this flight came {env.clearance_m - flown_m:.3g} m inside E: give a margin in "
+            "metres instead, larger than that"
+            if math.isfinite(flown_m)
+            else "give a margin in metres instead"
+        )
         return (
             "planner.clearance_margin: auto sizes the margin only when the safety chain "
             "closes (a certificate bounds what the flight loses; certificate.json's "
-            f"chain_reason says why it did not); this flight came {lost:.3g} m inside E: give "
-            "a margin in metres instead, larger than that, or make the mission certifiable: "
+            f"chain_reason says why it did not); {margin}, or make the mission certifiable: "
             + _SEPARATION_CAUSE
         )
     return (
