@@ -272,6 +272,23 @@ def _json_num(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+TUNE_HINT = "gains: `fleetsync certify --tune` searches a, b, delta for a larger bound"
+"""The gains remedy of a (21) that fails, replaced by what the search found once it ran."""
+
+
+def _tuned_hint(doc: dict[str, Any]) -> str:
+    """TUNE_HINT after ``--tune``: the tuned gains, and whether they meet (21)."""
+    gains = (
+        f"a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, delta = "
+        f"{doc['tuned_delta_m_per_s']:.4g}"
+    )
+    bound = doc.get("tuned_admissible_error")
+    shown = "-" if bound is None else f"{bound:.4g}"
+    if doc.get("tuned_admissible_met"):
+        return f"gains: the tuned gains ({gains}, tuned.yaml) meet (21), bound {shown}"
+    return f"gains: --tune found none in its search that meets (21) (best: {gains}, bound {shown})"
+
+
 def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
     """What would make (21) hold: gains, lower planning limits, smaller initial errors."""
     limits, n, v_dmax, spread_s = ctx.limits, ctx.n, ctx.v_dmax, ctx.spread_s
@@ -299,7 +316,7 @@ def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
             "smallest any certificate has; change the planning limits or the initial errors"
         )
     else:
-        out.append("gains: `fleetsync certify --tune` searches a, b, delta for a larger bound")
+        out.append(TUNE_HINT)
     if fix.feasible:
         lim = [
             f"planning_limits.v_max <= {fix.v_dmax_max:.4g} m/s",
@@ -891,4 +908,11 @@ def _certify_mission(
         )  # fmt: skip
         doc.update(tuned.to_dict())
         doc["tuned_own_value"] = _json_num(float(tuned.history[0, 3]))
+        hint = _tuned_hint(doc)
+        doc["not_certified_because"] = [
+            why.replace(TUNE_HINT, hint) for why in doc["not_certified_because"]
+        ]
+        for row in table:
+            if row.get("restore"):
+                row["restore"] = [line.replace(TUNE_HINT, hint) for line in row["restore"]]
     return CertifyOutcome(doc, table, times, estimate)

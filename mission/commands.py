@@ -716,10 +716,16 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
             "path-following error bound (14)"
         )
     if "tuned_a" in doc:
-        notes.append(
+        met = doc.get("tuned_admissible_met")
+        note = (
             f"tuned gains: a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, "
-            f"delta = {doc['tuned_delta_m_per_s']:.4g} ({doc['tuned_objective']} = {doc['tuned_value']:.4g}, certificate valid: {doc['tuned_full_valid']})"
+            f"delta = {doc['tuned_delta_m_per_s']:.4g} ({doc['tuned_objective']} = "
+            f"{doc['tuned_value']:.4g}, certificate valid: {doc['tuned_full_valid']}, "
+            f"(21) met: {format_value(met)})"
         )
+        if doc["tuned_objective"] == "separation" and met is False:
+            note += "; no gains of the search meet (21), so no tuned separation is guaranteed"
+        notes.append(note)
         if doc.get("tuned_at_edge"):
             notes.append(
                 f"tuned gains on the edge of the search: {doc['tuned_at_edge']}; better gains may "

@@ -7,7 +7,9 @@ is certified with, so a tuned value is a value the user gets:
 - ``"admissible_error"``: maximise bound (21) (:func:`verify.feasibility.admissible_error`),
   the largest max(||x_TC(0)||, rho) for which (6)-(7) are guaranteed;
 - ``"separation"``: maximise the guaranteed separation of Remark 6
-  (:func:`verify.feasibility.guaranteed_separation`) for the mission's ||x_TC(0)||, rho;
+  (:func:`verify.feasibility.guaranteed_separation`) for the mission's ||x_TC(0)||, rho,
+  among the gains that meet (21), which the guarantee needs; while none does, the search
+  ranks gains by how close they come to meeting it;
 - ``"rate"``: maximise the certified rate lambda subject to (6)-(7) being guaranteed for the
   mission, i.e. max(||x_TC(0)||, rho) <= bound (21) (or bound (21) > 0 if not given).
 
@@ -43,6 +45,10 @@ __all__ = ["tune_gains"]
 Objective = Literal["admissible_error", "separation", "rate"]
 
 
+# a candidate that fails (21) ranks below every one that meets it (objective "separation")
+_FAILS_21 = -1e12
+
+
 def _score(
     cert: FullStateCertificate,
     objective: Objective,
@@ -54,24 +60,34 @@ def _score(
     x_tc0_norm: float | None,
     rho: float | None,
     separation: tuple[float, float] | None,
-) -> float:
+) -> tuple[float, float]:
+    """(rank, value): the search maximises the rank; ``value`` is the objective reported.
+
+    For "separation" the value is Remark 6's bound, which Theorem 1 guarantees only where
+    (21) holds: a candidate that fails (21) ranks at ``_FAILS_21`` plus its shortfall
+    bound (21) - max(||x_TC(0)||, rho), so the search climbs toward (21) first and never
+    prefers a larger separation that nothing guarantees.
+    """
     if not cert.valid:
-        return -math.inf
-    if objective == "separation":
-        assert separation is not None and x_tc0_norm is not None and rho is not None
-        planned, v_dmax = separation
-        return guaranteed_separation(
-            planned, kappa1=cert.kappa1, kappa2=cert.kappa2, x_tc0_norm=x_tc0_norm, rho=rho,
-            v_dmax=v_dmax, g_alpha=g_alpha,
-        ).guaranteed_m  # fmt: skip
+        return -math.inf, math.nan
     adm = admissible_error(
         cert.kappa1, cert.kappa2, limits, a=a, b=b, laplacian_norm=lnorm, g_alpha=g_alpha,
         x_tc0_norm=x_tc0_norm, rho=rho,
     )  # fmt: skip
+    if objective == "separation":
+        assert separation is not None and x_tc0_norm is not None and rho is not None
+        planned, v_dmax = separation
+        value = guaranteed_separation(
+            planned, kappa1=cert.kappa1, kappa2=cert.kappa2, x_tc0_norm=x_tc0_norm, rho=rho,
+            v_dmax=v_dmax, g_alpha=g_alpha,
+        ).guaranteed_m  # fmt: skip
+        if adm.meets is False:
+            return _FAILS_21 + (adm.bound - max(x_tc0_norm, rho)), value
+        return value, value
     if objective == "admissible_error":
-        return adm.bound
+        return adm.bound, adm.bound
     ok = adm.meets if adm.meets is not None else adm.bound > 0
-    return cert.rate if ok else -math.inf
+    return (cert.rate, cert.rate) if ok else (-math.inf, math.nan)
 
 
 def tune_gains(
@@ -151,9 +167,11 @@ def tune_gains(
     history: list[tuple[float, float, float, float]] = []
     certs: dict[tuple[float, float], FullStateCertificate] = {}
     scores: dict[tuple[float, float], tuple[float, float]] = {}
+    values: dict[tuple[float, float], float] = {}
     expected = [1 + 9 + 8]
 
     def evaluate(a: float, b: float) -> tuple[float, float]:
+        """(rank, delta) of the best delta at (a, b); the reported value goes to history."""
         key = (round(a, 12), round(b, 12))
         if key in scores:
             return scores[key]
@@ -161,15 +179,16 @@ def tune_gains(
             schedule, a, b, engine=engine, kappa1_max=kappa1_max, rate_tol=1e-2
         )
         certs[key] = cert
-        best_val, best_delta = -math.inf, max(deltas)
+        best_rank, best_val, best_delta = -math.inf, math.nan, max(deltas)
         for d in sorted(deltas, reverse=True):  # ties go to the larger delta (smaller g_alpha)
-            val = _score(
+            rank, val = _score(
                 cert, objective, limits, a, b, lnorm, g_alphas[d], x_tc0_norm, rho, separation
             )
-            if val > best_val:
-                best_val, best_delta = val, d
+            if rank > best_rank:
+                best_rank, best_val, best_delta = rank, val, d
         history.append((a, b, best_delta, best_val if math.isfinite(best_val) else math.nan))
-        scores[key] = (best_val, best_delta)
+        scores[key] = (best_rank, best_delta)
+        values[key] = best_val
         if progress is not None:
             expected[0] = max(expected[0], len(history) + 4)
             progress(len(history), expected[0])
@@ -198,9 +217,10 @@ def tune_gains(
                 break
         if not improved:
             step = math.sqrt(step)
-    value, a_best, b_best, d_best = best
-    if not math.isfinite(value):  # nothing certified: report the first candidate
+    rank, a_best, b_best, d_best = best
+    if not math.isfinite(rank):  # nothing certified: report the first candidate
         a_best, b_best = history[0][0], history[0][1]
+    value = values[(round(a_best, 12), round(b_best, 12))] if math.isfinite(rank) else -math.inf
     final = certs[(round(a_best, 12), round(b_best, 12))]
     g_alpha = g_alphas[d_best]
     adm = admissible_error(

@@ -289,6 +289,13 @@ def test_certify_command_with_tuning(tmp_path, cli):
     assert "tuned gains: a =" in r.stdout
     assert doc["tuned_full_valid"] is True
     assert "coordination certificates" in r.stdout
+    # after --tune the refusal says what the search found, not to run --tune
+    text = " ".join((r.stdout + r.stderr).split())
+    assert "`fleetsync certify --tune` searches" not in text
+    met = doc["tuned_admissible_met"]
+    assert f"(21) met: {'yes' if met else 'no'}" in text
+    found = "the tuned gains (" if met else "--tune found none in its search that meets (21)"
+    assert found in " ".join(doc["not_certified_because"])
 
 
 @pytest.mark.parametrize(

@@ -258,6 +258,29 @@ def test_tuning_for_separation_maximises_the_guaranteed_separation() -> None:
         tune_gains(sched, LIMITS, objective="separation")
 
 
+def test_tuning_for_separation_takes_the_best_gains_that_meet_21() -> None:
+    # Remark 6's separation is guaranteed only where (21) holds: here the largest bound of
+    # the search (29.57 m) fails (21), and the tuner used to return those gains
+    sched = _small_schedule()
+    kw = dict(x_tc0_norm=0.05, rho=0.01, planned_separation_m=30.0, v_dmax=5.0)
+    res = tune_gains(sched, LIMITS, objective="separation", start=(1.5, 3.6), **kw)
+    assert res.admissible.meets
+    failing = 0
+    for a, b, delta, value in res.history:
+        cert = certify_full_state(sched, a, b, rate_tol=1e-2)
+        if not cert.valid:
+            continue
+        adm = admissible_error(
+            cert.kappa1, cert.kappa2, LIMITS, a=a, b=b, laplacian_norm=sched.laplacian_norm,
+            g_alpha=alpha_gain(6.0, delta), x_tc0_norm=0.05, rho=0.01,
+        )  # fmt: skip
+        if adm.meets:
+            assert value <= res.value  # the best of those that meet (21)
+        elif value > res.value:
+            failing += 1
+    assert failing  # a larger bound that nothing guarantees was on offer
+
+
 def test_tuning_for_rate_respects_the_mission() -> None:
     sched = _small_schedule()
     res = tune_gains(
