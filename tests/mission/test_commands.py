@@ -129,19 +129,22 @@ def test_obstacle_on_a_start_is_diagnosed(tmp_path, cli):
     assert not (tmp_path / "run").exists()  # a failed plan leaves no (empty) run folder
 
 
-def test_clearance_larger_than_the_room_is_diagnosed(tmp_path, cli):
-    def change(d):
-        # two vehicles swap ends of a corridor 4 m wide and 2 m high: they can never be
-        # 9 m apart when they pass each other
-        d["clearance"] = 9.0
-        d["geofence"] = {"min": [-7, -2, 4], "max": [7, 2, 6]}
-        d["vehicles"] = [
-            {"name": "a", "start": [-6, 0, 5], "goal": [6, 0, 5]},
-            {"name": "b", "start": [6, 0, 5], "goal": [-6, 0, 5]},
-        ]
-        d["coordination"]["initial_gamma"] = {}
+def _corridor_swap(d, clearance, margin=0.0):
+    """Two vehicles swap ends of a corridor 4 m wide and 2 m high, E = ``clearance``."""
+    d["clearance"] = clearance
+    d["planner"]["clearance_margin"] = margin
+    d["geofence"] = {"min": [-7, -2, 4], "max": [7, 2, 6]}
+    d["vehicles"] = [
+        {"name": "a", "start": [-6, 0, 5], "goal": [6, 0, 5]},
+        {"name": "b", "start": [6, 0, 5], "goal": [-6, 0, 5]},
+    ]
+    d["coordination"]["initial_gamma"] = {}
 
-    r = cli("plan", _write_variant(tmp_path, change), "-o", tmp_path / "run")
+
+def test_clearance_larger_than_the_room_is_diagnosed(tmp_path, cli):
+    # they can never be 9 m apart when they pass each other
+    r = cli("plan", _write_variant(tmp_path, lambda d: _corridor_swap(d, 9.0)), "-o",
+            tmp_path / "run")  # fmt: skip
     assert r.exit_code == 3, r.stderr
     assert "(3) cannot be met for a, b" in r.stderr
     assert "clearance" in r.stderr and "E" in r.stderr
@@ -151,17 +154,8 @@ def test_clearance_larger_than_the_room_is_diagnosed(tmp_path, cli):
 def test_a_clearance_raised_by_the_margin_says_so(tmp_path, cli):
     # the planner and the path certificate see E + planner.clearance_margin only: a fuzzed
     # mission with E = 0.35 m and a margin of 0.5 m read "E = 0.85 m"
-    def planned(d):
-        d["clearance"] = 5.0
-        d["planner"]["clearance_margin"] = 4.0
-        d["geofence"] = {"min": [-7, -2, 4], "max": [7, 2, 6]}
-        d["vehicles"] = [
-            {"name": "a", "start": [-6, 0, 5], "goal": [6, 0, 5]},
-            {"name": "b", "start": [6, 0, 5], "goal": [-6, 0, 5]},
-        ]
-        d["coordination"]["initial_gamma"] = {}
-
-    r = cli("plan", _write_variant(tmp_path, planned), "-o", tmp_path / "planned")
+    planned = _write_variant(tmp_path, lambda d: _corridor_swap(d, 5.0, margin=4.0))
+    r = cli("plan", planned, "-o", tmp_path / "planned")
     assert r.exit_code == 3, r.stderr
     assert "E = 9 m" in r.stderr
     assert "E there is E + planner.clearance_margin = 5 + 4 = 9 m" in " ".join(r.stderr.split())
