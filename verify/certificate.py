@@ -721,9 +721,10 @@ class TuningResult:
     a, b, delta : float
         Best gains (delta in m/s).
     objective : str
-        "admissible_error" or "rate".
+        "admissible_error", "separation" or "rate".
     value : float
-        Objective value at the best gains.
+        Objective value at the best gains (for "separation" Remark 6's bound, guaranteed
+        only if ``admissible.meets``).
     certificate : FullStateCertificate
         Certificate at the best gains.
     admissible : AdmissibleError
