@@ -715,12 +715,17 @@ def certificate_notes(doc: dict[str, Any]) -> list[str]:
             "no guaranteed separation: give --rho or declare following.tracking_bound_m, the "
             "path-following error bound (14)"
         )
-    if "tuned_a" in doc:
+    if "tuned_a" in doc and not doc["tuned_full_valid"]:
+        notes.append(
+            f"tuned gains: none of the {doc['tuned_evaluated']} gains tried has a valid "
+            "certificate for this network; tuned.yaml keeps the mission's own"
+        )
+    elif "tuned_a" in doc:
         met = doc.get("tuned_admissible_met")
         note = (
             f"tuned gains: a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, "
             f"delta = {doc['tuned_delta_m_per_s']:.4g} ({doc['tuned_objective']} = "
-            f"{doc['tuned_value']:.4g}, certificate valid: {doc['tuned_full_valid']}, "
+            f"{format_value(doc['tuned_value'])}, certificate valid: {doc['tuned_full_valid']}, "
             f"(21) met: {format_value(met)})"
         )
         if doc["tuned_objective"] == "separation" and met is False:

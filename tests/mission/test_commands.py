@@ -292,6 +292,22 @@ def test_certify_command_with_tuning(tmp_path, cli):
     assert found in " ".join(doc["not_certified_because"])
 
 
+def test_tuning_a_network_no_gains_certify_says_so(tmp_path, cli):
+    # links of 1 m between vehicles 12 m apart: never connected, so no gains certify and the
+    # tuned value is undefined; formatting it crashed certify --tune (fuzz600)
+    mission = _write_variant(
+        tmp_path, lambda d: d.update(network={"type": "range", "range_m": 1.0})
+    )
+    r = cli("certify", mission, "-o", tmp_path / "cert", "--tune")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    assert "internal error" not in r.stdout + r.stderr
+    text = " ".join(r.stdout.split())
+    assert "tuned gains: none of the" in text and "has a valid certificate" in text
+    doc = json.loads((tmp_path / "cert" / "certificate.json").read_text())
+    assert doc["tuned_full_valid"] is False and doc["tuned_value"] is None
+    assert (tmp_path / "cert" / "tuned.yaml").exists()
+
+
 @pytest.mark.parametrize(
     ("change", "field", "words"),
     [
