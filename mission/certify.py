@@ -63,6 +63,13 @@ __all__ = [
 
 SAMPLE_DT_S = 0.02
 
+OFFSETS_REASON = (
+    "the desired offsets (coordination.offsets) move the vehicles off the plan's simultaneous "
+    "schedule, and Remark 6 bounds the separation along that schedule only: no separation is "
+    "guaranteed for this mission (fly it with `fleetsync simulate` to see the separation)"
+)
+"""Why no row guarantees a separation when some desired offset is not zero."""
+
 DIRECTED_REASON = (
     "the certificates cover the network with every link made two-way, and the flown one is "
     "directed (network.directed), which is outside the paper's guarantee (Assumption 2 needs "
@@ -360,6 +367,7 @@ def verdict(
     delay_s: float = 0.0,
     directed: bool = False,
     margin_auto: bool = False,
+    offsets_move: bool = False,
 ) -> tuple[bool, list[str]]:
     """Whether the mission is certified (Theorem 1 and Remark 6), and if not, why.
 
@@ -371,7 +379,8 @@ def verdict(
     the flown fleet. Without a path-following bound rho neither can be decided. Every reason
     that applies is listed; ``margin_auto`` (the plan came out of the safety chain with
     ``planner.clearance_margin: auto``) points a separation below E to the chain's reason
-    instead of advising auto.
+    instead of advising auto; ``offsets_move`` (a desired offset is not 0) gives
+    :data:`OFFSETS_REASON`: the rows then bound no separation.
     """
     valid = [r for r in table if r["valid"]]
     covering = [r for r in valid if r.get("covers_flown", True)]
@@ -396,6 +405,8 @@ def verdict(
             why.append(f"(21) fails for every certificate (best: {best['source']}, bound "
                        f"{best['admissible_error']:.4g})"
                        + (f"; what would meet it: {'; '.join(fixes)}" if fixes else ""))  # fmt: skip
+    elif rho is not None and offsets_move:
+        why.append(OFFSETS_REASON)
     elif rho is not None:
         kept = max(r["guaranteed_separation_m"] or -math.inf for r in pool if r["meets_21"])
         if kept < clearance_m:
@@ -461,6 +472,8 @@ class _RowContext:
     rate_error: float = 0.0
     """max_i |gamma_dot_i(0) - 1|, the speed part of ||x_TC(0)||."""
     rate_error_vehicle: str = ""
+    offsets_move: bool = False
+    """Some desired offset o_i(t) is not 0: the plan's separation is not the flown geometry."""
 
 
 # the engines' advice in Python terms (verify.sdp_full options), and what a mission can do
@@ -532,7 +545,7 @@ def _certificate_row(
         doc[f"{prefix}restoring_v_dmax"] = _json_num(fix.v_dmax_max)
         doc[f"{prefix}restoring_v_dmin"] = _json_num(fix.v_dmin_min)
         doc[f"{prefix}restoring_a_dmax"] = _json_num(fix.a_dmax_max)
-    if rho is not None:
+    if rho is not None and not ctx.offsets_move:
         sep = guaranteed_separation(
             ctx.planned_separation_m, kappa1=k1, kappa2=k2, x_tc0_norm=ctx.x0, rho=rho,
             v_dmax=ctx.v_dmax, g_alpha=ctx.g_alpha,
@@ -862,7 +875,7 @@ def _certify_mission(
     )  # fmt: skip
     ctx = _RowContext(limits, c.a, c.b, lap_norm, g_alpha, x0, rho, spread_s, n, v_dmax,
                       planned_separation_m, float(abs(gamma_dot0[worst_rate] - 1.0)),
-                      m.vehicles[worst_rate].name)  # fmt: skip
+                      m.vehicles[worst_rate].name, bool(np.any(offsets != 0.0)))  # fmt: skip
     # A range network links the flown positions: only the family row covers what is flown;
     # no row covers a delayed network's late messages or directed links (outside Theorem 1).
     delayed = m.network.delay_s > 0
@@ -887,6 +900,7 @@ def _certify_mission(
     doc["certified"], doc["not_certified_because"] = verdict(
         table, rho, m.clearance, delay_s=m.network.delay_s, directed=directed,
         margin_auto=m.planner.clearance_margin == "auto" and not m.paths,
+        offsets_move=ctx.offsets_move,
     )  # fmt: skip
 
     if tune:

@@ -787,12 +787,15 @@ def show_chain(console: Console, doc: dict[str, Any]) -> None:
 
 def raise_if_not_certified(doc: dict[str, Any]) -> None:
     """Exit 3 (after every file is written): the certificate does not promise the mission."""
+    from mission.certify import OFFSETS_REASON
     from mission.safety import CHAIN_NO_BOUND, CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED
 
     reasons = list(doc.get("not_certified_because") or [])
     chain = doc.get("chain_reason")
-    # the verdict already says why no row is valid, or which network the rows cover instead
-    implied = chain in (CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED, CHAIN_NO_BOUND) and bool(reasons)
+    # the verdict already says why no row is valid, which network the rows cover instead, or
+    # that the desired offsets leave no separation bound
+    told = (CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED, CHAIN_NO_BOUND, OFFSETS_REASON)
+    implied = chain in told and bool(reasons)
     if doc.get("chain_closed") is False and chain and not implied:
         reasons.append(chain)
     if not doc.get("certified", False) or reasons:

@@ -365,11 +365,16 @@ def close_chain(
             )
             break
         if best is None:
+            from mission.certify import OFFSETS_REASON
+
             valid = [r for r in cert.table if r["valid"]]
+            covering = [r for r in valid if r.get("covers_flown", True)]
             if not valid:
                 reason = CHAIN_NO_CERTIFICATE
-            elif not any(r.get("covers_flown", True) for r in valid):
+            elif not covering:
                 reason = CHAIN_NOT_COVERED
+            elif any(r.get("meets_21") for r in covering):
+                reason = OFFSETS_REASON  # (21) holds, and still no row bounds a separation
             else:
                 reason = CHAIN_NO_BOUND
             break

@@ -79,4 +79,9 @@ def test_certificates_for_orbit2(orbit2):
     # decay rate is b/2 = 2.5 (complex pair); a certificate can never claim more
     assert 0 < full["lambda"] <= 2.5 + 1e-9
     assert full["meets_21"] is True  # orbit2 starts coordinated: x_TC(0) = 0, rho = 0
-    assert full["guaranteed_separation_m"] == pytest.approx(3.9)
+    # the offsets move the phase to 90 and 270 deg, 2.83 m apart on the circle: the 3.9 m of
+    # the paths at 180 deg, which Remark 6 bounds, is not the geometry flown
+    from mission.certify import OFFSETS_REASON
+
+    assert full["guaranteed_separation_m"] is None
+    assert out.document["not_certified_because"] == [OFFSETS_REASON]

@@ -444,3 +444,28 @@ def test_where_21_fails_no_separation_is_guaranteed(tmp_path, cli, margin) -> No
         assert full["guaranteed_separation_m"] > 1.0  # the bound, were (21) met
     summary = r.stdout[r.stdout.index("mission summary") :]
     assert re.search(r"guaranteed separation \(Remark 6\) +│ +none", summary), summary
+
+
+def test_desired_offsets_leave_no_separation_guaranteed(tmp_path, cli) -> None:
+    """Remark 6 bounds the separation along the plan's simultaneous schedule; desired offsets
+    fly another geometry. A fuzzed mission with an offset step of 0.5 s was 'guaranteed'
+    4.39 m and flew 4.26 m apart. The certificate (which the same mission without offsets
+    passes) now guarantees nothing and says why, once."""
+    from mission.certify import OFFSETS_REASON
+
+    mission = tmp_path / "offsets.yaml"
+    mission.write_text(
+        TDMA.replace(
+            "coordination: {initial_gamma: {a: 0.01}}",
+            "coordination:\n  initial_gamma: {a: 0.01}\n"
+            "  offsets: [{t: 0, offsets: {a: 0.0}}, {t: 2, offsets: {a: 0.3}}]",
+        ).replace("clearance_margin: 0.5", "clearance_margin: auto")
+    )
+    r = cli("run", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
+    full = next(row for row in doc["table"] if row["source"] == "SDP full")
+    assert full["valid"] and full["guaranteed_separation_m"] is None
+    assert not doc["certified"] and doc["not_certified_because"] == [OFFSETS_REASON]
+    assert doc["chain_closed"] is False and doc["chain_reason"] == OFFSETS_REASON
+    assert " ".join(r.stderr.split()).count("Remark 6 bounds the separation") == 1
