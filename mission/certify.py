@@ -43,6 +43,7 @@ from mission.translate import (
     initial_gamma_dot,
     network_model,
     offset_schedule_arrays,
+    offsets_move,
 )
 from planner.trajectory import Trajectory
 from verify.certificate import Closure, LaplacianSchedule
@@ -53,6 +54,7 @@ __all__ = [
     "certify_mission",
     "certify_plan_outcome",
     "display_row",
+    "guaranteeing_rows",
     "held_to_window",
     "mission_schedule",
     "nominal_schedule",
@@ -360,6 +362,23 @@ def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
     return out
 
 
+def guaranteeing_rows(table: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The certificate rows whose guaranteed separation holds for the flight (Remark 6).
+
+    A row's bound is Theorem 1's: it holds only for a valid certificate that covers the
+    network that is flown and meets (21). A fuzzed auto mission whose (21) failed closed its
+    chain on such a row and printed a separation "guaranteed" that nothing proved.
+    """
+    return [
+        r
+        for r in table
+        if r["valid"]
+        and r.get("covers_flown", True)
+        and r.get("meets_21") is True
+        and r.get("guaranteed_separation_m") is not None
+    ]
+
+
 def verdict(
     table: Sequence[dict[str, Any]],
     rho: float | None,
@@ -384,9 +403,7 @@ def verdict(
     """
     valid = [r for r in table if r["valid"]]
     covering = [r for r in valid if r.get("covers_flown", True)]
-    if any(
-        r["meets_21"] and (r["guaranteed_separation_m"] or 0.0) >= clearance_m for r in covering
-    ):
+    if any(r["guaranteed_separation_m"] >= clearance_m for r in guaranteeing_rows(table)):
         return True, []
     if not valid:
         # the full-state row is the least conservative: its reason says what fails
@@ -875,7 +892,7 @@ def _certify_mission(
     )  # fmt: skip
     ctx = _RowContext(limits, c.a, c.b, lap_norm, g_alpha, x0, rho, spread_s, n, v_dmax,
                       planned_separation_m, float(abs(gamma_dot0[worst_rate] - 1.0)),
-                      m.vehicles[worst_rate].name, bool(np.any(offsets != 0.0)))  # fmt: skip
+                      m.vehicles[worst_rate].name, offsets_move(m))  # fmt: skip
     # A range network links the flown positions: only the family row covers what is flown;
     # no row covers a delayed network's late messages or directed links (outside Theorem 1).
     delayed = m.network.delay_s > 0

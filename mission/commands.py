@@ -856,7 +856,7 @@ def command_certify(
 # --------------------------------------------------------------------------- run
 def summary_table(outcome: Any, cert_doc: dict[str, Any], metrics: dict[str, Any]) -> Table:
     """The closing summary of ``run``: planned E and margin, guaranteed and flown separation."""
-    from mission.safety import guaranteeing_rows
+    from mission.certify import guaranteeing_rows
 
     plan = outcome.certificate.to_dict()
     best = max((r for r in cert_doc["table"] if r["valid"]),

@@ -45,7 +45,6 @@ __all__ = [
     "TrackingBound",
     "close_chain",
     "declared_tracking_bound",
-    "guaranteeing_rows",
     "margin_named",
     "measured_tracking_bound",
     "next_margin",
@@ -253,24 +252,9 @@ def margin_named(exc: NotCertified, m: Mission, margin_m: float) -> NotCertified
     )
 
 
-def guaranteeing_rows(table: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The certificate rows whose guaranteed separation holds for the flight (Remark 6).
-
-    A row's bound is Theorem 1's: it holds only for a valid certificate that covers the
-    network that is flown and meets (21). A fuzzed auto mission whose (21) failed closed its
-    chain on such a row and printed a separation "guaranteed" that nothing proved.
-    """
-    return [
-        r
-        for r in table
-        if r["valid"]
-        and r.get("covers_flown", True)
-        and r.get("meets_21") is True
-        and r.get("guaranteed_separation_m") is not None
-    ]
-
-
 def _best_row(table: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    from mission.certify import guaranteeing_rows
+
     return max(guaranteeing_rows(table), key=lambda r: r["guaranteed_separation_m"], default=None)
 
 
@@ -366,6 +350,7 @@ def close_chain(
             break
         if best is None:
             from mission.certify import OFFSETS_REASON
+            from mission.translate import offsets_move
 
             valid = [r for r in cert.table if r["valid"]]
             covering = [r for r in valid if r.get("covers_flown", True)]
@@ -373,8 +358,8 @@ def close_chain(
                 reason = CHAIN_NO_CERTIFICATE
             elif not covering:
                 reason = CHAIN_NOT_COVERED
-            elif any(r.get("meets_21") for r in covering):
-                reason = OFFSETS_REASON  # (21) holds, and still no row bounds a separation
+            elif offsets_move(m) and any(r.get("meets_21") for r in covering):
+                reason = OFFSETS_REASON
             else:
                 reason = CHAIN_NO_BOUND
             break

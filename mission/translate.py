@@ -22,6 +22,7 @@ __all__ = [
     "initial_gamma_dot",
     "network_model",
     "offset_schedule_arrays",
+    "offsets_move",
     "planner_obstacles",
     "planning_problem",
     "scene_arguments",
@@ -182,6 +183,12 @@ def offset_schedule_arrays(m: Mission) -> tuple[NDArray[np.float64], NDArray[np.
     for s in steps:
         values.append(np.array([s.offsets.get(name, 0.0) for name in m.names]))
     return np.array([*times, np.inf]), np.array(values)
+
+
+def offsets_move(m: Mission) -> bool:
+    """Whether some desired offset o_i(t) is not 0: the fleet then leaves the plan's
+    simultaneous schedule, which Remark 6's separation bound is about."""
+    return bool(np.any(offset_schedule_arrays(m)[1] != 0.0))
 
 
 def check_time_settings(m: Mission, mission_duration_s: float, step_s: float) -> None:
