@@ -3,8 +3,8 @@ r"""The closed loop of a mission: references x_d,i(gamma_i), network, law (20), 
 One compiled (numba) loop advances the whole fleet with a fixed step h. At t_k = k h:
 
 1. each vehicle's reference and its gamma-derivatives at gamma_i(t_k), from the padded Bezier
-   arrays (:func:`planner.bernstein.trajectory_state_kernel` for x_d, x_d', x_d'' in one de
-   Casteljau pass, :func:`planner.bernstein.evaluate_kernel` on the derivative curves for
+   arrays (:func:`planner.bernstein.trajectory_state_core` for x_d, x_d', x_d'' in one de
+   Casteljau pass, :func:`planner.bernstein.evaluate_core` on the derivative curves for
    x_d''', x_d''''); after t_i* each path goes on with the braking piece of
    :mod:`mission.braking` (continuous position, velocity and acceleration, at most the braking
    limit) and then holds its stopping point at rest; before 0 it holds the start;
@@ -69,7 +69,7 @@ from following.quadrotor import (
 from following.reference import chain_rule_core
 from following.tracking import FleetScratch, fleet_step_core
 from mission.braking import with_braking
-from planner.bernstein import elevate, evaluate_kernel, trajectory_state_kernel
+from planner.bernstein import elevate, evaluate_core, trajectory_state_core
 from planner.trajectory import Trajectory
 
 __all__ = ["SE3Follower", "SimulationLog", "compile_closed_loop", "simulate_closed_loop"]
@@ -228,16 +228,16 @@ def _path_at(gamma, paths, orders, out):
     """x_d,i and its first ``orders - 1`` gamma-derivatives at gamma_i into out (n, 5, 3).
 
     Position, first and second derivative come from one de Casteljau pass
-    (:func:`planner.bernstein.trajectory_state_kernel`, which also holds the start and goal
+    (:func:`planner.bernstein.trajectory_state_core`, which also holds the start and goal
     outside [0, t_i*]); the third and fourth, needed by the SE(3) feed-forward only, from the
-    derivative curves (:func:`planner.bernstein.evaluate_kernel`).
+    derivative curves (:func:`planner.bernstein.evaluate_core`).
     """
     breaks = paths.breaks
     n = gamma.shape[0]
     for i in range(n):
         k_i = paths.n_pieces[i]
         g = gamma[i]
-        pva = trajectory_state_kernel(breaks[i, : k_i + 1], paths.c0[i, :k_i], g)
+        pva = trajectory_state_core(breaks[i, : k_i + 1], paths.c0[i, :k_i], g)
         for d in range(3):
             for c in range(3):
                 out[i, d, c] = pva[d, c]
@@ -252,8 +252,8 @@ def _path_at(gamma, paths, orders, out):
         tau = (g - breaks[i, k]) / (breaks[i, k + 1] - breaks[i, k])
         if tau > 1.0:
             tau = 1.0
-        p = evaluate_kernel(paths.c3[i, k], tau)
-        q = evaluate_kernel(paths.c4[i, k], tau)
+        p = evaluate_core(paths.c3[i, k], tau)
+        q = evaluate_core(paths.c4[i, k], tau)
         for c in range(3):
             out[i, 3, c] = p[c]
             out[i, 4, c] = q[c]
@@ -428,7 +428,13 @@ def _log_sample(j, t, se3, coord, gamma_ddot, alpha, offsets, adjacency, vehicle
 
 @njit(cache=True)
 def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
-    """Steps k_begin <= k < k_end of the closed loop (module docstring), in place."""
+    """Steps k_begin <= k < k_end of the closed loop (module docstring), in place.
+
+    ``k_begin < 0``: only the reference at t = 0, into ``scr.path``, ``scr.reference`` (all
+    five orders) and the flat attitude ``scr.r_log``, from which the initial state is set. One
+    entry from Python for the whole loop: a second compiled entry would optimise and generate
+    the machine code of every kernel it calls again, about a second of a cold start.
+    """
     gamma = coord.gamma
     gamma_dot = coord.gamma_dot
     heard_ring = coord.heard_ring
@@ -441,7 +447,14 @@ def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
     dt = loop.dt
     n = gamma.shape[0]
     ring = heard_ring.shape[0]
-    orders = 5 if se3 else 3
+    orders = 5 if se3 or k_begin < 0 else 3  # a variable: a literal would specialise _path_at
+    if k_begin < 0:
+        _path_at(gamma, paths, orders, path)
+        chain_rule_core(path, gamma_dot, scr.zeros, scr.zeros, scr.zeros, reference)
+        flat_attitude_core(
+            reference[:, 2, :].copy(), vehicles.yaw[:, 0].copy(), vehicles.fleet.gravity, scr.r_log
+        )
+        return
     for k in range(k_begin, k_end):
         t = k * dt
         _path_at(gamma, paths, orders, path)
@@ -504,18 +517,6 @@ def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
             for i in range(n):
                 gamma[i] += h * gamma_dot[i] + 0.5 * h * h * gamma_ddot[i]
                 gamma_dot[i] += h * gamma_ddot[i]
-
-
-@njit(cache=True)
-def _initial_reference(gamma, gamma_dot, paths, orders, yaw, gravity, zeros, path, reference, r):
-    """The reference at t = 0 into path, reference (n, 5, 3) and the flat attitude r (n, 3, 3).
-
-    One entry from Python for the three kernels, so that only one Python wrapper is compiled
-    (the kernels themselves are the loop's: compiled once, or loaded from the cache).
-    """
-    _path_at(gamma, paths, orders, path)
-    chain_rule_core(path, gamma_dot, zeros, zeros, zeros, reference)
-    flat_attitude_core(reference[:, 2, :].copy(), yaw[:, 0].copy(), gravity, r)
 
 
 def _per_vehicle(value: ArrayLike | None, shape: tuple[int, ...], name: str) -> NDArray:
@@ -656,32 +657,12 @@ def _prepare(
     yaw_ref[:, 0] = _per_vehicle(setup_.yaw_rad, (n,), "yaw_rad")
     zeros = np.zeros(n)
     r_flat = np.zeros((n, 3, 3))
-    start = time.perf_counter()
-    if start_reference:
-        _initial_reference(
-            gamma, gamma_dot, paths, _DERIVATIVES, yaw_ref, fleet.gravity_mps2, zeros, path,
-            reference, r_flat,
-        )  # fmt: skip
-    init_s = time.perf_counter() - start  # mostly compiling it (or loading it from the cache)
     if se3:
         # scipy needs a writable buffer, and _per_vehicle may return a read-only broadcast
         rotvec = np.array(_per_vehicle(setup_.attitude_offset_rad, (n, 3), "attitude_offset_rad"))
-        if np.any(rotvec != 0.0):
-            from scipy.spatial.transform import Rotation  # 0.6-1 s to import: only when needed
-
-            rot = Rotation.from_rotvec(rotvec).as_matrix()
-        else:
-            rot = np.tile(np.eye(3), (n, 1, 1))  # what scipy returns for r = 0, exactly
-        initial = QuadrotorState(
-            x=reference[:, 0] + _per_vehicle(setup_.position_offset_m, (n, 3), "position_offset_m"),
-            v=reference[:, 1]
-            + _per_vehicle(setup_.velocity_offset_mps, (n, 3), "velocity_offset_mps"),
-            R=rot @ r_flat,
-            Omega=np.zeros((n, 3)),
-        )
-        state = initial.packed()
-    else:
-        state = np.zeros((n, 18))
+        position_offset = _per_vehicle(setup_.position_offset_m, (n, 3), "position_offset_m")
+        velocity_offset = _per_vehicle(setup_.velocity_offset_mps, (n, 3), "velocity_offset_mps")
+    state = np.zeros((n, 18))
     ring = np.zeros((delay_steps + 1, n))
     ring[:] = gamma - offsets.at(0.0)
     log = _Log.empty(samples, n)
@@ -700,8 +681,27 @@ def _prepare(
         path, reference, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
         zeros, FleetScratch.empty(n), r_flat,
     )  # fmt: skip
+    args = (loop, coord, network_arrays, paths, vehicles, scr, log)
+    start = time.perf_counter()
+    if start_reference:
+        _run_steps(-1, -1, *args)  # the reference at t = 0 into path, reference and r_flat
+    init_s = time.perf_counter() - start  # mostly compiling the loop (or loading it from the cache)
+    if se3 and start_reference:
+        if np.any(rotvec != 0.0):
+            from scipy.spatial.transform import Rotation  # 0.6-1 s to import: only when needed
+
+            rot = Rotation.from_rotvec(rotvec).as_matrix()
+        else:
+            rot = np.tile(np.eye(3), (n, 1, 1))  # what scipy returns for r = 0, exactly
+        initial = QuadrotorState(
+            x=reference[:, 0] + position_offset,
+            v=reference[:, 1] + velocity_offset,
+            R=rot @ r_flat,
+            Omega=np.zeros((n, 3)),
+        )
+        state[:] = initial.packed()
     return _Prepared(
-        (loop, coord, network_arrays, paths, vehicles, scr, log),
+        args,
         steps, float(dt), log_every, chunk_steps, se3, delay_steps, bool(use_alpha),
         bool(net.within_paper_guarantee), init_s,
     )  # fmt: skip
@@ -819,16 +819,15 @@ def compile_closed_loop(
     the run's arguments, so the run then loads every kernel from the cache. ``options`` are
     the keyword arguments of :func:`simulate_closed_loop`.
     """
-    from numba import typeof
+    from numba import typeof, types
 
     if part == "loop":
-        _run_steps(0, 0, *_prepare(trajectories, network, **options).args)
+        _prepare(trajectories, network, **options)  # its first call of the loop compiles it
         return
-    # "callees": preparing the run compiles the reference kernels (_initial_reference);
-    # "step" does not need them. The fleet step is compiled for the ideal follower too: the
-    # follower is a run-time switch of the loop.
-    args = _prepare(trajectories, network, start_reference=part == "callees", **options).args
-    _, coord, net, _, vehicles, scr, _ = args
+    # The fleet step is compiled for the ideal follower too: the follower is a run-time switch
+    # of the loop.
+    args = _prepare(trajectories, network, start_reference=False, **options).args
+    _, coord, net, paths, vehicles, scr, _ = args
     f8 = typeof(0.0)
     if part == "step":
         fleet_step_core.compile(
@@ -840,6 +839,11 @@ def compile_closed_loop(
     # The intermediate arrays of a step (links, alpha, offsets, the delayed states heard) are
     # new contiguous float64 arrays.
     vector = typeof(np.zeros(1))
+    _path_at.compile((typeof(coord.gamma), typeof(paths), types.int64, typeof(scr.path)))
+    chain_rule_core.compile(
+        (typeof(scr.path), typeof(coord.gamma_dot), vector, vector, vector, typeof(scr.reference))
+    )
+    flat_attitude_core.compile((typeof(np.zeros((1, 3))), vector, f8, typeof(scr.r_log)))
     adjacency_core.compile(
         (typeof(net.schedule_times), typeof(net.schedule_adjacency), f8, f8,
          typeof(net.loss_masks), f8, typeof(scr.positions))

@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 from math import comb
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -733,9 +734,16 @@ def certified_maximum(coeffs: ArrayLike, tol: float = 1e-6) -> Extremum:
 # --------------------------------------------------------------------------- numba kernels
 
 
+# Options of a kernel that only compiled code calls: no Python or C wrapper is generated (and
+# optimised again in every caller that links it); see ``following._so3.INTERNAL``.
+_CORE: dict[str, Any] = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+
+
 @njit(cache=True)
 def evaluate_kernel(coeffs: np.ndarray, tau: float) -> np.ndarray:  # pragma: no cover - compiled
     """de Casteljau evaluation of a curve in R^3, compiled for the simulator's hot loop.
+
+    The entry from Python of :func:`evaluate_core`, which compiled callers call.
 
     Parameters
     ----------
@@ -746,6 +754,12 @@ def evaluate_kernel(coeffs: np.ndarray, tau: float) -> np.ndarray:  # pragma: no
     -------
     ndarray, shape (3,)
     """
+    return evaluate_core(coeffs, tau)
+
+
+@njit(**_CORE)
+def evaluate_core(coeffs, tau):  # pragma: no cover - compiled
+    """:func:`evaluate_kernel`, without the Python wrapper."""
     n1 = coeffs.shape[0]
     b = coeffs.copy()
     s = 1.0 - tau
@@ -770,7 +784,8 @@ def trajectory_state_kernel(
     piece of length h, :math:`\dot x = N (r_1 - r_0)/h` and
     :math:`\ddot x = N(N-1)(q_2 - 2 q_1 + q_0)/h^2` (chain rule d/dt = (1/h) d/dtau).
     Outside [0, duration] the position is held at the start or goal and the derivatives
-    are zero, as in ``Trajectory.evaluate``.
+    are zero, as in ``Trajectory.evaluate``. The entry from Python of
+    :func:`trajectory_state_core`, which compiled callers call.
 
     Parameters
     ----------
@@ -782,6 +797,12 @@ def trajectory_state_kernel(
     -------
     ndarray, shape (3, 3): rows position (m), velocity (m/s), acceleration (m/s^2).
     """
+    return trajectory_state_core(breaks, control_points, t)
+
+
+@njit(**_CORE)
+def trajectory_state_core(breaks, control_points, t):  # pragma: no cover - compiled
+    """:func:`trajectory_state_kernel`, without the Python wrapper."""
     n_pieces = control_points.shape[0]
     n1 = control_points.shape[1]
     n = n1 - 1
