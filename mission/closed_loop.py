@@ -58,13 +58,20 @@ from following.controller import (
     geometric_control_core,
     pack_gains,
 )
-from following.disturbances import DisturbanceArrays, InputDisturbance, no_disturbance
+from following.disturbances import (
+    DisturbanceArrays,
+    InputDisturbance,
+    disturbance_core,
+    no_disturbance,
+)
 from following.quadrotor import (
     FleetArrays,
     FleetParams,
     QuadrotorParams,
     QuadrotorState,
     quadrotor_1p5kg,
+    rigid_body_rk4_core,
+    saturate_wrench_core,
 )
 from following.reference import chain_rule_core
 from following.tracking import FleetScratch, fleet_step_core
@@ -812,9 +819,9 @@ def compile_closed_loop(
 
     The parts split a cold compilation over processes (:func:`mission.simulate.warm_up`):
     ``"step"`` is the SE(3) fleet step (:func:`following.tracking.fleet_step_core` and the
-    controller, saturation, disturbance and RK4 kernels it calls, about a third of the work);
-    ``"callees"`` every other kernel the loop calls (reference, links, law (20), chain rule,
-    attitude); ``"loop"`` the loop itself, which loads the kernels it calls from the cache
+    controller, saturation and disturbance kernels it calls, about 30 % of the work);
+    ``"callees"`` every other kernel the loop calls (the rigid-body RK4 first, then the
+    reference, links, law (20), chain rule, attitude); ``"loop"`` the loop itself, which loads the kernels it calls from the cache
     when the other parts are done (and compiles those that are not). The types are those of
     the run's arguments, so the run then loads every kernel from the cache. ``options`` are
     the keyword arguments of :func:`simulate_closed_loop`.
@@ -829,13 +836,26 @@ def compile_closed_loop(
     args = _prepare(trajectories, network, start_reference=False, **options).args
     _, coord, net, paths, vehicles, scr, _ = args
     f8 = typeof(0.0)
+    step = scr.step
+    state, fleet = typeof(vehicles.state), typeof(vehicles.fleet)
+    thrust, moment = typeof(step.thrust_n), typeof(step.moment_nm)
     if part == "step":
+        # Its callees first, but the rigid-body RK4, which "callees" compiles meanwhile: the
+        # loop waits for both parts, and the fleet step was the longer (about 4 s against 2.3 s).
+        geometric_control_core.compile(
+            (state, typeof(scr.reference), typeof(vehicles.yaw), fleet, typeof(vehicles.gains),
+             typeof(step.control))
+        )  # fmt: skip
+        saturate_wrench_core.compile(
+            (typeof(step.control.thrust_n), typeof(step.control.moment_nm), fleet, thrust, moment)
+        )
+        disturbance_core.compile((f8, typeof(vehicles.disturbance), typeof(step.disturbance)))
         fleet_step_core.compile(
-            (f8, f8, typeof(vehicles.state), typeof(scr.reference), typeof(vehicles.yaw),
-             typeof(vehicles.fleet), typeof(vehicles.gains), typeof(vehicles.disturbance),
-             typeof(scr.step))
+            (f8, f8, state, typeof(scr.reference), typeof(vehicles.yaw), fleet,
+             typeof(vehicles.gains), typeof(vehicles.disturbance), typeof(step))
         )  # fmt: skip
         return
+    rigid_body_rk4_core.compile((state, thrust, moment, fleet, f8))
     # The intermediate arrays of a step (links, alpha, offsets, the delayed states heard) are
     # new contiguous float64 arrays.
     vector = typeof(np.zeros(1))

@@ -330,3 +330,55 @@ def test_a_cold_numba_cache_is_filled_by_the_background_compilation(tmp_path):
     assert first.stdout.split() == ["False", "True"], first.stderr
     again = subprocess.run([sys.executable, "-c", code, str(mission)], **run)
     assert again.stdout.split() == ["True", "False"], again.stderr  # warm: nothing started
+
+
+# Flies swap8 (SE(3) follower, range network, disturbances) for 0.1 s and prints the fleetsync
+# kernels that this process compiled (numba cache misses) and those it loaded (hits).
+_FLY_AND_REPORT = """
+import gc, json, sys
+from pathlib import Path
+import numpy as np
+from numba.core.dispatcher import Dispatcher
+from mission.closed_loop import simulate_closed_loop
+from mission.loader import load_mission
+from mission.simulate import closed_loop_inputs
+from planner.trajectory import bezier_trajectory
+m = load_mission(Path(sys.argv[1]))
+lines = [bezier_trajectory(np.linspace(v.start, v.goal, 9), 8.0) for v in m.vehicles]
+network, options = closed_loop_inputs(m, lines)
+simulate_closed_loop(lines, network, **(options | {"duration_s": 0.1}))
+ours = ("following", "mission", "coordination", "planner", "verify")
+kernels = [d for d in gc.get_objects() if isinstance(d, Dispatcher)
+           and d.py_func.__module__.split(".")[0] in ours]
+print(json.dumps({
+    "compiled": sorted(d.py_func.__name__ for d in kernels if d.stats.cache_misses),
+    "loaded": sorted(d.py_func.__name__ for d in kernels if d.stats.cache_hits),
+}))
+"""
+
+
+def test_the_split_compilation_leaves_only_the_loop_to_compile(tmp_path):
+    """The two background parts ("step" and "callees") compile every kernel the loop calls,
+    for the types a real run gives them: the run that follows compiles the loop alone (a type
+    that differs would compile a callee again, on the cold start's serial path), and the next
+    run compiles nothing."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    env = os.environ | {"NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": str(ROOT)}
+    mission = str(ROOT / "examples" / "swap8.yaml")
+    run = dict(env=env, capture_output=True, text=True, cwd=ROOT, check=True)
+    for part in ("step", "callees"):
+        code = f"import sys; from mission.simulate import warm_up; warm_up(sys.argv[1], {part!r})"
+        subprocess.run([sys.executable, "-c", code, mission], **run)
+    first = subprocess.run([sys.executable, "-c", _FLY_AND_REPORT, mission], **run)
+    report = json.loads(first.stdout.splitlines()[-1])
+    assert report["compiled"] == ["_run_steps"], first.stderr
+    assert {"fleet_step_core", "_path_at", "adjacency_core"} <= set(report["loaded"])
+    again = subprocess.run([sys.executable, "-c", _FLY_AND_REPORT, mission], **run)
+    report = json.loads(again.stdout.splitlines()[-1])
+    assert report["compiled"] == [] and "_run_steps" in report["loaded"], again.stderr
