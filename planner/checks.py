@@ -5,7 +5,8 @@ r"""The planner's certified checks against the desired limits (not the planning 
   (1a)-(1b) (:mod:`planner.extrema`), else :class:`PlanningInfeasible`. A failure is never
   returned as a plan.
 - :func:`check_determined` runs before the solve on the curves that have no free coordinate
-  (``Layout.determined``): the NLP cannot change them, so they get no rows of their own.
+  (``Layout.determined``): the NLP cannot change them, so they get no rows of their own; and
+  on the pairs of curves of fixed shape that no free t* separates.
 
 The comparison of certified bounds with the limits (:func:`limit_excess`) is the one used
 by these checks and by the diagnosis (``planner.diagnosis.violations``).
@@ -159,13 +160,18 @@ def check_determined(
     conservative could make the NLP infeasible for a curve that meets the limit), and it is
     checked here instead against the desired limits, with the same certified extrema as
     the final check. Its pairs with free vehicles keep their rows; a pair of two determined
-    curves is constant, gets no rows, and is checked here too.
+    curves is constant, gets no rows, and is checked here too. So are the pairs of curves of
+    fixed shape that a free t* cannot separate (:func:`_check_rigid_pairs`): the NLP would
+    only fail on them after its iterations, and blame the final time.
 
     Raises
     ------
     PlanningInfeasible
         Naming the limit and every determined vehicle that violates it.
     """
+    suggestion = "raise the degree (free control points) or change the boundary velocities"
+    if layout.free_time:
+        _check_rigid_pairs(p, layout, points, durations, suggestion)
     fixed = np.flatnonzero(layout.determined)
     if fixed.size == 0:
         return
@@ -180,9 +186,8 @@ def check_determined(
         "raise the degree (free control points), change the boundary velocities or "
         "the final time, or relax the limit",
     )
-    suggestion = "raise the degree (free control points) or change the boundary velocities"
     if fixed.size > 1:
-        _check_fixed_pairs(p, fixed, points, durations, suggestion)
+        _check_fixed_pairs(p, fixed, points, durations, suggestion, "are fixed")
     if p.geofence is not None:
         lo, hi = p.geofence
         coords = points[fixed].transpose(0, 2, 1).reshape(-1, layout.N + 1)  # (f*3, N+1)
@@ -221,14 +226,37 @@ def check_determined(
                 )
 
 
+def _check_rigid_pairs(
+    p: PlanningProblem, layout: Layout, points: FloatArray, durations: FloatArray, suggestion: str
+) -> None:
+    """Pairs of curves of fixed shape that a free t* cannot separate.
+
+    A curve whose control points depend on no variable (``Layout.shape_fixed``: e.g. degree
+    5 from hover to hover) still has a free t*. With a free t* the vehicles arrive together
+    (arrival offsets need a fixed t*), so two such curves are at the same fraction
+    tau = t / t* of their paths at every t*: their distance at tau, and its minimum, do not
+    depend on t*. They are checked once, at the guess's t*, with the vehicles that hold their
+    start (constant curves).
+    """
+    rigid = np.flatnonzero(layout.shape_fixed)
+    if rigid.size > 1 and not np.all(layout.determined[rigid]):
+        _check_fixed_pairs(
+            p, rigid, points, durations, suggestion,
+            f"have fixed shapes (no free control point at degree {p.degree}) that no final "
+            "time separates",
+        )  # fmt: skip
+
+
 def _check_fixed_pairs(
     p: PlanningProblem,
     fixed: NDArray[np.int64],
     points: FloatArray,
     durations: FloatArray,
     suggestion: str,
+    how: str,
 ) -> None:
-    """Pairs of two fixed curves, on the shared time grid (arrivals are breaks)."""
+    """Pairs of two fixed curves, on the shared time grid (arrivals are breaks); ``how``
+    completes "the curves of a and b ..." in the message."""
     names = p.names
     u = durations[fixed] / float(np.max(durations))
     grid = np.unique(np.r_[np.linspace(0.0, 1.0, p.pieces + 1), u[u < 1.0]])
@@ -246,8 +274,8 @@ def _check_fixed_pairs(
         raise PlanningInfeasible(
             Constraint.CLEARANCE,
             who,
-            f"the curves of {names[i]} and {names[j]} are fixed (no free control point) "
-            f"and come {np.sqrt(max(upper[k], 0.0)):.4g} m apart near t = {t_at:.3f} s, "
+            f"the curves of {names[i]} and {names[j]} {how} and come "
+            f"{np.sqrt(max(upper[k], 0.0)):.4g} m apart near t = {t_at:.3f} s, "
             f"E = {p.clearance:g} m",
             suggestion + ", or reduce E",
         )

@@ -227,6 +227,13 @@ class Layout:
         boundary conditions, e.g. degree 3 with both boundary velocities given)."""
         return np.array([vm.cols.size == 0 for vm in self.maps], dtype=bool)
 
+    @property
+    def shape_fixed(self) -> NDArray[np.bool_]:
+        """Per vehicle: True if its control points depend on no variable, not even a free t*
+        (every point fixed by the end points and boundary conditions, the velocities and
+        accelerations zero or absent): only the time along the curve may change."""
+        return np.array([not np.any(vm.dense) for vm in self.maps], dtype=bool)
+
     def time_moves_points(self) -> bool:
         """True if some control point depends on t* (boundary conditions, free t*)."""
         if not self.free_time:

@@ -572,8 +572,9 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         obstacle_grid=[np.linspace(0.0, 1.0, s.obstacle_pieces + 1) for _ in range(p.n)],
         dynamics_on=dynamics,
         delta=s.trust_radius_m or max(p.clearance, 1.0),
-        # a free t* is held at the guess's until the geometry is feasible (module docstring)
-        time_frozen=layout.free_time,
+        # a free t* is held at the guess's until the geometry is feasible (module docstring);
+        # not when no curve can change its shape: holding t* would fix every variable
+        time_frozen=layout.free_time and not bool(np.all(layout.shape_fixed)),
     )
     check_time = time.perf_counter() - t_check
     energy_ref = max(layout.energy_value(points, durations), 1e-6)

@@ -101,3 +101,59 @@ def test_a_determined_curve_that_violates_a_limit_is_named(changes, constraint, 
     assert err.constraint == constraint
     assert set(err.vehicles) == vehicles
     assert "fixed" in err.detail and "degree" in err.suggestion
+
+
+REST = np.zeros((2, 3))
+
+
+def _hover_cross(**changes) -> PlanningProblem:
+    """Two vehicles from hover to hover across the diagonals of a 12 m square at degree 5: the
+    positions, zero velocities and zero accelerations at both ends fix all six control points,
+    so each curve is its straight line; only a free t* is left to the NLP."""
+    args = dict(
+        names=("a", "b"),
+        starts=np.array([[-6.0, -6.0, 5.0], [6.0, -6.0, 5.0]]),
+        goals=np.array([[6.0, 6.0, 5.0], [-6.0, 6.0, 5.0]]),
+        v_min=0.0,
+        v_max=5.0,
+        a_max=4.0,
+        clearance=1.0,
+        degree=5,
+        t_final=None,
+        t_final_bounds=(1.0, 30.0),
+        objective="time",
+        start_velocities=REST,
+        goal_velocities=REST,
+        start_accelerations=REST,
+        goal_accelerations=REST,
+    )
+    args.update(changes)
+    return PlanningProblem(**args)
+
+
+def test_curves_of_fixed_shape_that_no_final_time_separates_are_refused_before_the_solve(
+    monkeypatch,
+):
+    """Arriving together, the two lines meet at the centre at mid-time whatever t*: the refusal
+    says so and names the degree, instead of IPOPT failing and blaming the final time."""
+    import planner.solve
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("the NLP was built for a problem the pre-check proves infeasible")
+
+    monkeypatch.setattr(planner.solve, "build_solver", no_solve)
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(_hover_cross())
+    err = info.value
+    assert err.constraint == Constraint.CLEARANCE and set(err.vehicles) == {"a", "b"}
+    assert "no final time separates" in err.detail and "degree" in err.suggestion
+    assert "final time" not in err.suggestion
+
+
+def test_a_free_final_time_alone_plans_without_casadi_warnings(capfd):
+    """With every control point fixed, t* is the NLP's only freedom: it is not held at the
+    guess (that fixed every variable, and CasADi printed "NLP is overconstrained")."""
+    p = _hover_cross(goals=np.array([[6.0, -6.0, 5.0], [6.0, 6.0, 5.0]]), objective="time")
+    result = plan(p)
+    assert result.trajectories[0].duration < 30.0
+    assert "overconstrained" not in capfd.readouterr().err
