@@ -821,10 +821,11 @@ def compile_closed_loop(
     ``"step"`` is the SE(3) fleet step (:func:`following.tracking.fleet_step_core` and the
     controller, saturation and disturbance kernels it calls, about 30 % of the work);
     ``"callees"`` every other kernel the loop calls (the rigid-body RK4 first, then the
-    reference, links, law (20), chain rule, attitude); ``"loop"`` the loop itself, which loads the kernels it calls from the cache
-    when the other parts are done (and compiles those that are not). The types are those of
-    the run's arguments, so the run then loads every kernel from the cache. ``options`` are
-    the keyword arguments of :func:`simulate_closed_loop`.
+    reference, links, law (20), chain rule, attitude); ``"loop"`` the loop itself, which
+    loads the kernels it calls from the cache when the other parts are done (and compiles
+    those that are not). The types are those of the run's arguments, so the run then loads
+    every kernel from the cache. ``options`` are the keyword arguments of
+    :func:`simulate_closed_loop`.
     """
     from numba import typeof, types
 
