@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -265,7 +266,13 @@ def sampled_lyapunov(
         if float(np.linalg.eigvals(at).real.max()) >= -1e-12:
             return None
         r_t = np.eye(m) if terminal_weight is None else terminal_weight
-        w_end = sla.solve_continuous_lyapunov(at.T, -r_t)
+        with warnings.catch_warnings():
+            # Near the top rate a critically damped A_T (b^2 = 4 a lambda: a double eigenvalue)
+            # leaves A_T + lambda I a nearly defective pair close to 0, and LAPACK's trsyl
+            # perturbs it (scipy warns). Whatever it returns is checked: positive definite
+            # below, then the LMIs and the independent re-check in the callers.
+            warnings.filterwarnings("ignore", 'Input "a" has an eigenvalue pair', RuntimeWarning)
+            w_end = sla.solve_continuous_lyapunov(at.T, -r_t)
     w = np.empty((k_int + 1, m, m))
     w[k_int] = sym(w_end)
     for k in range(k_int - 1, -1, -1):

@@ -461,3 +461,21 @@ def test_a_fast_block_held_long_is_certified() -> None:
     schedule = LaplacianSchedule(np.array([0.0, 30.0]), laplacian(np.ones((n, n)))[None])
     cert = certify_reduced(schedule, 3.0, 3.6)
     assert cert.p_valid and cert.recheck.valid, cert.reason
+
+
+def test_a_critically_damped_terminal_block_near_its_rate_gives_no_scipy_warning() -> None:
+    """A_T = [[0, 1], [-1, -2]] (b^2 = 4 a lambda: a double eigenvalue -1, from a lossy fuzzed
+    mission) probed 1e-6 below its rate: scipy warned that trsyl perturbed the nearly
+    defective pair, on the user's terminal. The knots returned, if any, are positive definite."""
+    import warnings
+
+    a_term = np.array([[0.0, 1.0], [-0.9999999999999999, -2.0]])
+    steps = np.array([0.5])
+    transitions = sla.expm(a_term * steps[0])[None]
+    q = steps[:, None, None] * np.eye(2)[None]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        w = sdp.sampled_lyapunov(
+            transitions, steps, 0.9999989850988537, q, "terminal", a_term, np.diag([1.0, 0.1])
+        )
+    assert w is None or np.all(np.linalg.eigvalsh(w)[:, 0] > 0)
