@@ -443,12 +443,14 @@ def certify_range_family(
             has_errors = x_tc0_norm > 0.0 or rho_m > 0.0 or drift_s > 0.0
             return fail(
                 f"the flown links may differ from the planned ones on {fam.possible_links} "
-                f"sample intervals (exposure int d dt = {fam.exposure_s:.3g} s, position "
-                f"error up to {fam.max_position_error_m:.3g} m, of which {sampled:.3g} m is "
-                "the planned motion within one sample interval of the network); the "
+                f"sample intervals (exposure int d dt = {fam.exposure_s:.3g} s; a vehicle "
+                f"may be up to {fam.max_position_error_m:.3g} m from its planned position at "
+                "the same time, by rho, the timing bound and the clock drift, of which "
+                f"{sampled:.3g} m is the planned motion within one sample interval of the "
+                "network); the "
                 f"certificate tolerates {tolerated} (small gain K a J >= {gain:.3g} >= 1)."
-                " To cover the flown network: keep the planned pair distances farther than "
-                "the position error from the range R"
+                " To cover the flown network: keep the planned pair distances farther from "
+                "the range R than the two vehicles may be from their planned positions"
                 + (", lower the initial errors or rho" if has_errors else "")
                 + ", or use a network that does not depend on positions",
                 fam, rounds, gain, k_bound,
