@@ -292,7 +292,17 @@ def main() -> None:
     ones over every imported module), and the heap is frozen before the interpreter exits,
     whose final collections over it took 0.5-1 s: what is left in reference cycles then goes
     back to the operating system with the process; exit handlers still run.
+
+    OpenBLAS runs one thread unless ``OPENBLAS_NUM_THREADS`` says otherwise; set here, before
+    any stage loads numpy or CasADi (whose IPOPT links a bundled OpenBLAS through MUMPS, out
+    of threadpoolctl's reach). On the 2-core development machine a second BLAS thread in the
+    planner only spun: circle-antipodal64 planned in 5.27 s wall / 9.54 s CPU with two,
+    4.75 s / 4.75 s with one, clutter12 in 19.1 s / 36.2 s against 18.8 s / 18.8 s. That CPU
+    is taken from the background compilation and the figure process. With a fixed count the
+    plan also no longer depends on the machine's cores (circle-antipodal128 took a different
+    path with two threads), and it is the plan ``bench/plan.py`` measures.
     """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     gc.set_threshold(10_000, 10, 10)
     try:
         _main()

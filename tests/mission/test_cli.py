@@ -32,3 +32,35 @@ def test_unknown_command_is_a_usage_error(cli):
     r = cli("fly-to-the-moon")
     assert r.exit_code == 2
     assert "Traceback" not in r.stderr
+
+
+_PLAN_AND_COUNT_BLAS_THREADS = (
+    "import json, sys\n"
+    "sys.argv = ['fleetsync', 'plan', sys.argv[1], '-o', sys.argv[2]]\n"
+    "from mission.cli import main\n"
+    "try:\n    main()\nexcept SystemExit:\n    pass\n"
+    "from threadpoolctl import threadpool_info\n"
+    "print('THREADS', json.dumps(sorted({i['num_threads'] for i in threadpool_info()"
+    " if i['internal_api'] == 'openblas'})))\n"
+)
+
+
+def test_the_stages_run_one_blas_thread_unless_the_user_says_otherwise(tmp_path):
+    """A second OpenBLAS thread only spun in the planner (and made its path depend on the
+    machine's cores): the command runs one, and OPENBLAS_NUM_THREADS still overrides it."""
+    import json
+    import os
+
+    from tests.conftest import ROOT
+
+    mission = str(ROOT / "tests" / "data" / "square4.yaml")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    for given, expected in ((None, [1]), ("2", [2])):
+        run_env = env if given is None else env | {"OPENBLAS_NUM_THREADS": given}
+        out = subprocess.run(
+            [sys.executable, "-c", _PLAN_AND_COUNT_BLAS_THREADS, mission, str(tmp_path / str(given))],
+            capture_output=True, text=True, check=True, env=run_env, cwd=ROOT,
+        )  # fmt: skip
+        line = next(x for x in out.stdout.splitlines() if x.startswith("THREADS"))
+        assert json.loads(line.split(" ", 1)[1]) == expected, out.stderr
+        assert (tmp_path / str(given) / "plan.json").is_file()
