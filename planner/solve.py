@@ -115,6 +115,9 @@ __all__ = ["ipopt_options", "plan"]
 FloatArray = NDArray[np.float64]
 
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: seconds between progress reports from inside a round's IPOPT solve (the first after that
+#: long, so that short rounds only report their end); planner.ipopt_progress
+ITERATION_REPORT_S = 2.0
 _MAX_REFINE_ROUNDS = 4
 _MAX_ESCALATIONS = 3
 # a refinement round (tightness splits after a round that converged inside its trust region)
@@ -616,6 +619,18 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             # while t* is held, where a round only has to reach a feasible start
             round_options["ipopt.tol"] = s.free_time_tol * (10.0 if held else 1.0)
         f_round = held_objective if held and held_objective is not None else objective
+        watch = None
+        if progress is not None:
+            from planner.ipopt_progress import IterationWatch
+
+            def tell(k: int, seconds: float, violation: float, r: int = rounds) -> None:
+                progress(
+                    f"round {r}: IPOPT iteration {k} ({seconds:.0f} s), constraint "
+                    f"violation {violation:.2g}"
+                )
+
+            watch = IterationWatch(layout.nz, st.m, st.lb, st.ub, tell, ITERATION_REPORT_S)
+            round_options["iteration_callback"] = watch
         solver = build_solver(st, f_round, z_sym, round_options)
         lbz = np.maximum(lbz_fence, z - step)
         ubz = np.minimum(ubz_fence, z + step)
