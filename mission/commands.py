@@ -5,6 +5,7 @@ folder. The CLI module only parses arguments and calls these functions.
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -79,16 +80,32 @@ class Stages:
         self.timings: dict[str, float] = {}
 
     def _log_lines(self, name: str, status: str) -> Callable[[str], None]:
-        """Print ``name: status`` now; returns ``line(text)``, which prints rate-limited."""
+        """Print ``name: status`` now; returns ``line(text)``, which prints rate-limited.
+
+        A step is printed if :data:`LOG_EVERY_S` has passed since the last printed line. A
+        step held back that stayed the latest for that long (a lazy round's result, then a
+        quiet start of the next round) is printed before the next one: only a flood of
+        steps is thinned, not the rare ones between them.
+        """
         self.console.print(f"{name}: {status}", markup=False, highlight=False, soft_wrap=True)
         last = [time.perf_counter()]
+        held: list[tuple[str, float]] = []
+
+        def show(text: str) -> None:
+            self.console.print(f"  {name}: {text}", markup=False, highlight=False,
+                               soft_wrap=True)  # fmt: skip
 
         def line(text: str) -> None:
             now = time.perf_counter()
+            if held and now - held[0][1] >= LOG_EVERY_S:
+                show(held[0][0])
+                last[0] = -math.inf
+            held.clear()
             if now - last[0] >= LOG_EVERY_S:
                 last[0] = now
-                self.console.print(f"  {name}: {text}", markup=False, highlight=False,
-                                   soft_wrap=True)  # fmt: skip
+                show(text)
+            else:
+                held.append((text, now))
 
         return line
 

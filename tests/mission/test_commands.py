@@ -484,3 +484,37 @@ def test_without_a_terminal_every_stage_logs_its_status_and_steps(tmp_path, cli,
     assert lines.index("plan: planning and certifying trajectories (CasADi/IPOPT)") < min(
         k for k, line in enumerate(lines) if line.startswith("done plan in ")
     )
+
+
+def test_a_log_thins_a_flood_of_steps_but_keeps_a_step_that_stood(monkeypatch):
+    """Without a terminal a stage prints a step at most every LOG_EVERY_S: a lazy round's
+    result that came just after an iteration report was dropped, because the next round's
+    first report replaced it. A step that stayed the latest for that long is printed now;
+    the steps of a flood are still thinned."""
+    import io
+
+    from rich.console import Console
+
+    from mission import commands
+
+    clock = [0.0]
+    monkeypatch.setattr(commands.time, "perf_counter", lambda: clock[0])
+    out = io.StringIO()
+    console = Console(file=out, force_terminal=False, width=200)
+    with commands.Stages(console).stage("plan", "planning") as note:
+        for t, text in [
+            (2.5, "round 1: IPOPT iteration 5"),  # printed: 2 s since the status line
+            (3.0, "round 1: done"),  # held back: 0.5 s after the last line
+            (5.5, "round 2: IPOPT iteration 3"),  # the result stood 2.5 s: both are printed
+            *[(6.0 + 0.01 * k, f"flood {k}") for k in range(100)],  # thinned away
+            (8.0, "round 2: done"),  # 2.5 s after the last printed line
+        ]:
+            clock[0] = t
+            note(text)
+    steps = [line.strip() for line in out.getvalue().splitlines() if line.startswith("  plan: ")]
+    assert steps == [
+        "plan: round 1: IPOPT iteration 5",
+        "plan: round 1: done",
+        "plan: round 2: IPOPT iteration 3",
+        "plan: round 2: done",
+    ]
