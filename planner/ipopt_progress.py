@@ -5,8 +5,8 @@ in a small room: 308 iterations in 122 s, then 362 in 195 s); the round's own li
 at its end. :class:`IterationWatch` is an nlpsol ``iteration_callback`` (a ``casadi.Callback``
 with the solver's outputs as inputs) that counts IPOPT's iterations and, at most every
 ``every_s`` seconds once the round has run that long, reports the iteration k, the seconds
-so far and the constraint violation max(lb - g, g - ub, 0) of the iterate's g. It never stops the solve and never changes it: a plan made
-with the watch is the plan made without it.
+so far and the constraint violation max(lb - g, g - ub, 0) of the iterate's g. It never
+stops the solve and never changes it: a plan made with the watch is the plan made without it.
 
 This module imports CasADi; :mod:`planner.solve` imports it inside the solve.
 """

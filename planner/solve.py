@@ -619,7 +619,6 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             # while t* is held, where a round only has to reach a feasible start
             round_options["ipopt.tol"] = s.free_time_tol * (10.0 if held else 1.0)
         f_round = held_objective if held and held_objective is not None else objective
-        watch = None
         if progress is not None:
             from planner.ipopt_progress import IterationWatch
 
@@ -629,8 +628,10 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
                     f"violation {violation:.2g}"
                 )
 
-            watch = IterationWatch(layout.nz, st.m, st.lb, st.ub, tell, ITERATION_REPORT_S)
-            round_options["iteration_callback"] = watch
+            # (round_options keeps the callback alive through the solve)
+            round_options["iteration_callback"] = IterationWatch(
+                layout.nz, st.m, st.lb, st.ub, tell, ITERATION_REPORT_S
+            )
         solver = build_solver(st, f_round, z_sym, round_options)
         lbz = np.maximum(lbz_fence, z - step)
         ubz = np.minimum(ubz_fence, z + step)
