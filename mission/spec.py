@@ -578,6 +578,15 @@ def _distance(p: list[float], q: list[float]) -> float:
     return math.dist(p, q)
 
 
+def _below(value: float, bound: float) -> str:
+    """``value`` with the fewest significant digits that still read below ``bound``."""
+    for digits in range(3, 10):
+        shown = f"{value:.{digits}g}"
+        if float(shown) < bound:
+            return shown
+    return repr(float(value))  # the shortest that round-trips: below bound, as value is
+
+
 def _check_names(
     mission: Mission, mapping: dict[str, Any], path: str
 ) -> Iterator[MissionFieldError]:
@@ -716,7 +725,7 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
                     )
                     yield MissionFieldError(
                         f"vehicles[{i}].{field}",
-                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {d:.9g} m apart, "
+                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {_below(d, e_ends)} m apart, "
                         f"closer than the clearance E = {m.clearance} m{planned}",
                     )
                     break  # one message per vehicle: the closest pair is enough

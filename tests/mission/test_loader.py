@@ -351,6 +351,22 @@ def _at_gap(gap: float) -> dict:
     return d
 
 
+@pytest.mark.parametrize(
+    ("gap", "margin", "shown"),
+    [
+        (0.2, 1e-3, "0.2"),
+        (0.156467249, 1e-3, "0.156"),
+        (0.50049, 1e-3, "0.5"),  # below E (1 + margin) = 0.5005 m, which the message gives
+        (float(np.nextafter(0.5, 0.0)), 0.0, "0.49999999999999994"),  # one ulp below E
+    ],
+)
+def test_a_distance_below_the_clearance_reads_below_it(gap, margin, shown):
+    """The distance has the fewest digits that show it below the clearance, never equal to it."""
+    d = _at_gap(gap)
+    d["planner"]["margin"] = margin
+    assert f"start {shown} m apart, closer than" in message(d)
+
+
 def test_validate_and_plan_agree_at_the_clearance_boundary():
     """Starts exactly E (1 + margin) apart pass validate and plan; one ulp closer fails both."""
     from mission.pipeline import plan_mission
