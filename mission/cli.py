@@ -178,7 +178,14 @@ def view(
         Path | None,
         typer.Option("--export", help="Write one self-contained HTML file instead of serving."),
     ] = None,
-    fps: Annotated[float, typer.Option(help="Frames per second of the exported file.")] = 20.0,
+    fps: Annotated[
+        float | None,
+        typer.Option(
+            help="Frames per second of mission time in the exported file (default 20, lower "
+            "for a mission too long for 3000 frames).",
+            show_default=False,
+        ),
+    ] = None,
     out: Annotated[
         Path | None,
         typer.Option(

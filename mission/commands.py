@@ -577,7 +577,7 @@ def command_view(
     host: str,
     port: int,
     export: Path | None,
-    fps: float,
+    fps: float | None,
     console: Console,
     *,
     out: Path | None = None,
@@ -595,7 +595,7 @@ def command_view(
         raise BadInput(f"{target}: no such run folder or mission file")
     if target.is_dir() and (plan_only or out is not None):
         raise BadInput("--plan-only and --out apply to a mission file, not a run folder")
-    if export is not None and not (np.isfinite(fps) and fps > 0):
+    if export is not None and fps is not None and not (np.isfinite(fps) and fps > 0):
         raise BadInput(f"--fps must be finite and > 0 Hz, got {fps}")  # before any planning
     with contextlib.ExitStack() as stack:
         folder = target
@@ -605,16 +605,26 @@ def command_view(
                 out, force = Path(temporary) / "run", True
             folder = _view_source(target, out, force, plan_only, console)
         if export is not None:
-            from web.export import FrameRateError, export_html
+            from web.export import DEFAULT_FPS, FrameRateError, default_fps, export_html
+            from web.rundata import load_run
 
+            with _viewer_errors():
+                data = load_run(folder)
+            rate = default_fps(data.duration_s) if fps is None else fps
             # only the user's --fps is bad input; any other ValueError is a bug (exit 1)
             try:
                 with _viewer_errors():
-                    path = export_html(folder, export, fps=fps)
+                    path = export_html(data, export, fps=rate)
             except FrameRateError as exc:
                 raise BadInput(f"--fps: {exc}") from None
+            lowered = (
+                f", {rate:.3g} frames per second of its {data.duration_s:.0f} s (lower than "
+                f"{DEFAULT_FPS:g} to keep the file small; --fps sets it)"
+                if rate < DEFAULT_FPS and fps is None
+                else ""
+            )
             console.print(
-                f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it in a browser"
+                f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB{lowered}); open it in a browser"
             )
             return
         from web.viewer import serve

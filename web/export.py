@@ -23,14 +23,39 @@ from web import pagescript, timeline
 from web.rundata import RunData, load_run
 from web.viewer import build_scene, close_server, open_server
 
-__all__ = ["MAX_FRAMES", "FrameRateError", "export_html", "frame_times", "summary_line"]
+__all__ = [
+    "DEFAULT_FPS",
+    "MAX_FRAMES",
+    "FrameRateError",
+    "default_fps",
+    "export_html",
+    "frame_times",
+    "max_fps",
+    "summary_line",
+]
 
 #: Upper bound on recorded frames (the file grows with every frame).
 MAX_FRAMES = 3000
+#: Frame rate of an export when none is asked for, Hz (lowered for long missions).
+DEFAULT_FPS = 20.0
 
 
 class FrameRateError(ValueError):
     """The frame rate asked of an export is unusable (a setting the user chose)."""
+
+
+def max_fps(duration_s: float) -> float:
+    """The highest frame rate that records ``duration_s`` in at most MAX_FRAMES frames, Hz."""
+    return (MAX_FRAMES - 1) / duration_s if duration_s > 0 else np.inf
+
+
+def default_fps(duration_s: float) -> float:
+    """DEFAULT_FPS, or lower where a mission that long would need more than MAX_FRAMES, Hz.
+
+    A 10-minute mission (a slow minimum-energy plan, say) is recorded at 5 Hz rather than
+    refused: the frame cap bounds the file's size, and the user did not choose the rate.
+    """
+    return float(min(DEFAULT_FPS, max_fps(duration_s)))
 
 
 def frame_times(duration_s: float, fps: float) -> np.ndarray:
@@ -45,22 +70,21 @@ def frame_times(duration_s: float, fps: float) -> np.ndarray:
         raise FrameRateError(f"fps must be finite and > 0 Hz, got {fps}")
     if not (np.isfinite(duration_s) and duration_s >= 0):
         raise ValueError(f"duration_s must be finite and >= 0 s, got {duration_s}")
-    count = int(np.floor(duration_s * fps + 1e-9)) + 1
-    if count > MAX_FRAMES:
-        raise FrameRateError(
-            f"fps = {fps} Hz over {duration_s:.3g} s is {count} frames, more than "
-            f"{MAX_FRAMES}; lower fps"
-        )
-    times = np.arange(count) / fps
+    times = np.arange(int(np.floor(duration_s * fps + 1e-9)) + 1) / fps
     if times[-1] < duration_s - 1e-9:
-        times = np.append(times, duration_s)
+        times = np.append(times, duration_s)  # the last frame shows the end
+    if times.size > MAX_FRAMES:
+        raise FrameRateError(
+            f"fps = {fps:g} Hz over {duration_s:.3g} s is {times.size} frames, more than "
+            f"{MAX_FRAMES}; lower fps to at most {np.floor(max_fps(duration_s) * 100) / 100:g} Hz"
+        )
     return times
 
 
 def export_html(
     run: str | Path | RunData,
     out_path: str | Path,
-    fps: float = 20.0,
+    fps: float | None = None,
     *,
     layers: dict[str, bool] | None = None,
     environment_map: bool = False,
@@ -74,8 +98,9 @@ def export_html(
         A run folder or a loaded run.
     out_path : str or Path
         The HTML file to write; replaced atomically (temporary file, then rename).
-    fps : float
-        Frames per second of mission time recorded, Hz (the file grows linearly in it).
+    fps : float or None
+        Frames per second of mission time recorded, Hz (the file grows linearly in it);
+        None: :func:`default_fps` of the run's duration.
     layers : dict or None
         Which layers to record ("paths", "links", "labels", "trails", "references");
         defaults as in the live viewer.
@@ -98,7 +123,7 @@ def export_html(
         fps is not positive, or asks for more than MAX_FRAMES frames.
     """
     data = run if isinstance(run, RunData) else load_run(run)
-    times = frame_times(data.duration_s, fps)
+    times = frame_times(data.duration_s, default_fps(data.duration_s) if fps is None else fps)
     target = Path(out_path)
     server = open_server("127.0.0.1", 0)
     try:

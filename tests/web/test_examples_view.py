@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 
+import numpy as np
 import pytest
 from rich.console import Console
 
@@ -43,6 +44,29 @@ def test_a_bad_fps_is_bad_input_naming_the_option(cli, swap8_plan, tmp_path):
     assert result.exit_code == 2
     assert "--fps" in result.stderr
     assert not (tmp_path / "m.html").exists()
+
+
+def test_a_mission_too_long_for_the_default_rate_exports_at_a_lower_one(
+    cli, swap8_plan, tmp_path, monkeypatch
+):
+    """Without --fps a long mission is recorded at the rate the frame cap allows; a rate
+    the user asks for that exceeds it is refused with the rate that would do."""
+    import web.export
+
+    monkeypatch.setattr(web.export, "MAX_FRAMES", 60)  # swap8's ~10 s at 20 fps: 200 frames
+    duration = load_run(swap8_plan).duration_s
+    out = tmp_path / "m.html"
+    result = cli("view", swap8_plan, "--export", out)
+    assert result.exit_code == 0, result.stderr
+    rate = 59 / duration
+    assert f"{rate:.3g} frames per second" in " ".join(result.stdout.split())
+    assert out.read_text(encoding="utf-8").count("__VISER_EMBED_DATA__") >= 1
+    result = cli("view", swap8_plan, "--export", tmp_path / "n.html", "--fps", "20")
+    assert result.exit_code == 2
+    assert f"lower fps to at most {np.floor(rate * 100) / 100:g} Hz" in " ".join(
+        result.stderr.split()
+    )
+    assert not (tmp_path / "n.html").exists()
 
 
 def test_a_value_error_of_the_viewers_own_code_is_an_internal_error(

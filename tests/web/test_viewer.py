@@ -12,13 +12,15 @@ import urllib.request
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tests.web import runs
 from tests.web.conftest import wait_until
 from web import geometry
 from web.charts import VIOLATION_HEX
 from web.errors import RunDataError
-from web.export import MAX_FRAMES, export_html, frame_times
+from web.export import DEFAULT_FPS, MAX_FRAMES, default_fps, export_html, frame_times
 from web.rundata import load_run
 from web.viewer import build_scene, close_server, open_server, serve
 
@@ -212,6 +214,17 @@ def test_frame_times_cover_the_timeline_and_refuse_bad_rates():
         frame_times(7.0, 0.0)
     with pytest.raises(ValueError, match="frames"):
         frame_times(MAX_FRAMES, 10.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(min_value=0.0, max_value=1e6, allow_nan=False))
+def test_the_default_frame_rate_records_any_duration_within_the_frame_cap(duration_s):
+    fps = default_fps(duration_s)
+    times = frame_times(duration_s, fps)
+    assert times.size <= MAX_FRAMES and times[-1] == pytest.approx(duration_s)
+    assert 0.0 < fps <= DEFAULT_FPS
+    if duration_s * DEFAULT_FPS < MAX_FRAMES - 1:
+        assert fps == DEFAULT_FPS  # lowered only where it has to be
 
 
 def test_logged_attitudes_turn_the_vehicles(server, tmp_path):
