@@ -22,7 +22,7 @@ from mission.errors import BadInput, NotCertified
 from mission.loader import load_mission
 from mission.runfolder import RunFolder, scene_document
 from mission.spec import Mission
-from mission.summary import format_value
+from mission.summary import final_time_note, format_value
 
 __all__ = ["Stages", "default_run_dir", "file_stem", "vehicle_files"]
 
@@ -288,6 +288,11 @@ def plan_summary_lines(outcome: Any, m: Mission | None = None) -> list[str]:
         lines.append(text)
     verdict = "[bold green]feasible[/]" if d["feasible"] else "[bold red]NOT feasible[/]"
     lines.append(f"plan is {verdict} (every certified bound against its limit)")
+    if m is not None and not outcome.given:
+        t_final = max(tr.duration for tr in outcome.plan.trajectories)
+        bound = final_time_note(m, t_final)
+        if bound is not None:
+            lines.append(f"[yellow]note:[/] {bound}")
     for v in d["violations"]:
         lines.append(f"  [red]violation:[/] {v}")
     return lines

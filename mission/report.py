@@ -10,8 +10,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from mission.spec import Mission
+from mission.summary import final_time_note, stages_description
 from mission.summary import format_value as _fmt
-from mission.summary import stages_description
 
 __all__ = ["markdown_table", "mission_report"]
 
@@ -31,7 +31,7 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     return "\n".join(lines)
 
 
-def _plan_section(plan_doc: dict[str, Any], lengths: Sequence[float]) -> list[str]:
+def _plan_section(m: Mission, plan_doc: dict[str, Any], lengths: Sequence[float]) -> list[str]:
     cert = plan_doc["certified"]
     rows = []
     for v, length, veh in zip(cert["vehicles"], lengths, plan_doc["vehicles"], strict=True):
@@ -72,6 +72,10 @@ def _plan_section(plan_doc: dict[str, Any], lengths: Sequence[float]) -> list[st
     ]
     for v in cert["violations"]:
         out.append(f"- violation: {v}")
+    t_final = max(float(veh["t_final"]) for veh in plan_doc["vehicles"])
+    bound = None if plan_doc.get("given_paths") else final_time_note(m, t_final)
+    if bound is not None:
+        out.append(f"- note: {bound}")
     out += [
         "",
         "![paths](figures/plan_paths.png)",
@@ -190,7 +194,7 @@ def mission_report(
     out += [f"- {line}" for line in stages_description(m)]
     out.append("")
     if plan_doc is not None:
-        out += _plan_section(plan_doc, lengths)
+        out += _plan_section(m, plan_doc, lengths)
     if certificate is not None:
         out += _certificate_section(certificate)
     if metrics is not None:

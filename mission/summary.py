@@ -11,6 +11,7 @@ from rich.text import Text
 from mission.spec import BoxObstacle, CylinderObstacle, IdealModel, Mission, SphereObstacle
 
 __all__ = [
+    "final_time_note",
     "format_value",
     "mission_summary",
     "network_description",
@@ -30,6 +31,41 @@ def format_value(value: Any, unit: str = "", none: str = "-", digits: int = 4) -
     if isinstance(value, list | tuple):
         return ", ".join(format_value(v, "", none, digits) for v in value)
     return f"{value}{unit}"
+
+
+def final_time_note(m: Mission, t_final_s: float) -> str | None:
+    """What to change when a free final time t* of the plan ended on one of its bounds.
+
+    A minimum-energy plan with a free t* gets cheaper the slower it flies (from a hover, the
+    energy of a time-scaled curve falls as t*^-3), so it runs to ``final_time.max``: 600 s
+    by default, a mission of ten minutes at a fraction of its speed limits. None when t* is
+    fixed or inside its bounds.
+    """
+    ft = m.planner.final_time
+    if ft.type != "free":
+        return None
+    objective = m.planner.objective
+    if abs(t_final_s - ft.max) <= 1e-3 * ft.max:
+        change = {
+            "energy": "the energy objective is lower the slower the fleet flies",
+            "weighted": "the energy term outweighs planner.time_weight "
+            f"({m.planner.time_weight:g}) at every t*",
+            "time": "no faster plan was found",
+        }[objective]
+        fix = {
+            "energy": "give planner.final_time a fixed value or a smaller max, or use "
+            "objective: weighted or time",
+            "weighted": "raise planner.time_weight, or give planner.final_time a fixed value "
+            "or a smaller max",
+            "time": "check the speed limits (v_d,max) and planner.final_time.max",
+        }[objective]
+        return f"t* = {t_final_s:.4g} s is planner.final_time.max: {change}; {fix}"
+    if abs(t_final_s - ft.min) <= 1e-3 * ft.min:
+        return (
+            f"t* = {t_final_s:.4g} s is planner.final_time.min: the plan would be faster "
+            "still; lower planner.final_time.min for a faster flight"
+        )
+    return None
 
 
 def network_description(m: Mission) -> str:

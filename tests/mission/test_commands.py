@@ -366,6 +366,34 @@ def test_plan_prints_the_certified_table_and_writes_its_figures(tmp_path, cli):
         )
 
 
+def _hover_free_time(d, objective, t_max):
+    d["vehicle_defaults"].update(start_velocity=[0, 0, 0], goal_velocity=[0, 0, 0])
+    d["vehicle_defaults"]["planning_limits"]["v_min"] = 0.0
+    d["planner"].update(objective=objective, final_time={"type": "free", "max": t_max})
+    d.pop("simulation")
+
+
+def test_a_free_final_time_on_its_bound_says_what_to_change(tmp_path, cli):
+    """Minimum energy from a hover with a free t* flies as slowly as final_time.max allows:
+    plan says so, and what to set; a weighted plan inside its bounds gets no note."""
+    f = _write_variant(tmp_path, lambda d: _hover_free_time(d, "energy", 40.0))
+    r = cli("plan", f, "-o", tmp_path / "run")
+    assert r.exit_code == 0, r.stderr
+    text = " ".join(r.stdout.split())
+    assert "note: t* = 40 s is planner.final_time.max" in text
+    assert "give planner.final_time a fixed value or a smaller max" in text
+    from mission.loader import load_mission
+    from mission.report import mission_report
+
+    plan_doc = json.loads((tmp_path / "run" / "plan.json").read_text())
+    report = mission_report(load_mission(f), plan_doc=plan_doc, lengths=[1.0] * 4)
+    assert "- note: t* = 40 s is planner.final_time.max" in report
+    f = _write_variant(tmp_path, lambda d: _hover_free_time(d, "weighted", 40.0))
+    r = cli("plan", f, "-o", tmp_path / "weighted")
+    assert r.exit_code == 0, r.stderr
+    assert "final_time.max" not in r.stdout
+
+
 def test_arrival_offsets_in_yaml_are_met(tmp_path, cli):
     from planner import Plan
 
