@@ -21,6 +21,14 @@ class BadInput(FleetsyncError):
 
 
 class NotCertified(FleetsyncError):
-    """The mission is infeasible, or a result could not be certified (exit code 3)."""
+    """The mission is infeasible, or a result could not be certified (exit code 3).
+
+    ``clearance_may_help`` is False where the clearance E plays no part in the failure (a
+    vehicle that fails its own limits alone), so no message suggests a smaller E for it.
+    """
 
     exit_code = 3
+
+    def __init__(self, message: str, *, clearance_may_help: bool = True):
+        super().__init__(message)
+        self.clearance_may_help = clearance_may_help

@@ -162,7 +162,8 @@ def _physical_notes(m: Mission, exc: Any) -> str:
 
 def _infeasible(m: Mission, exc: Any) -> NotCertified:
     return NotCertified(
-        f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}{_physical_notes(m, exc)}"
+        f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}{_physical_notes(m, exc)}",
+        clearance_may_help=not exc.each_alone,
     )
 
 

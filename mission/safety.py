@@ -244,7 +244,7 @@ def margin_named(exc: NotCertified, m: Mission, margin_m: float) -> NotCertified
     The planner and the path certificate only see the raised clearance: a fuzzed mission with
     E = 0.35 m and a margin of 0.5 m read "clearance (3) violated ..., E = 0.85 m".
     """
-    if margin_m == 0:
+    if margin_m == 0 or not exc.clearance_may_help:
         return exc
     return NotCertified(
         f"{exc} (E there is E + planner.clearance_margin = {m.clearance:g} + {margin_m:g} = "

@@ -113,6 +113,7 @@ def _raise_dynamics(
                 what.format(name=names[k])
                 + f" {row.value[k]:.6g} {unit}, limit {row.limit[k]:g} {unit}",
                 suggestion,
+                each_alone=True,  # a curve no free control point can change
             )
 
 

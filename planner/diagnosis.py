@@ -152,6 +152,7 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
                 "t_final" if p.t_final is not None else "t_final_max": t_hint,
                 "v_max": max(v_hints),
             },
+            each_alone=True,
         )
     _check_boundary(p, margin, length, durations)
 
@@ -172,6 +173,7 @@ def _check_boundary(
                 f"the {label} velocity of {names[i]} has speed {speed[i]:.4g} m/s > v_d,max = "
                 f"{p.v_max[i]:g} m/s",
                 f"lower the {label} velocity or raise v_d,max",
+                each_alone=True,
             )
         slow = np.flatnonzero(given & (speed < p.v_min * (1.0 + margin)) & (p.v_min > 0))
         if slow.size:
@@ -193,6 +195,7 @@ def _check_boundary(
                 f"{p.v_min[i]:g} m/s",
                 hint,
                 targets=targets,
+                each_alone=True,
             )
     for label, acc in (("start", p.start_accelerations), ("goal", p.goal_accelerations)):
         given = np.all(np.isfinite(acc), axis=1)
@@ -206,6 +209,7 @@ def _check_boundary(
                 f"the {label} acceleration of {names[i]} is {mag[i]:.4g} m/s^2 > a_d,max = "
                 f"{p.a_max[i]:g} m/s^2",
                 f"lower the {label} acceleration or raise a_d,max",
+                each_alone=True,
             )
     rest = np.all(np.isfinite(p.start_velocities), axis=1) & np.all(
         np.isfinite(p.goal_velocities), axis=1
@@ -233,6 +237,7 @@ def _check_boundary(
                 "t_final" if p.t_final is not None else "t_final_max": t_hint,
                 "a_max": a_hint,
             },
+            each_alone=True,
         )
 
 
@@ -508,6 +513,7 @@ def explain_failure(
             f"{', '.join(p.names[i] for i in who)} cannot meet it even when planned alone "
             f"({first[constraint]})",
             failure.suggestion,
+            each_alone=True,
         )
     try:
         replan(_without_dynamics(p))

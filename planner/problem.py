@@ -215,6 +215,9 @@ class PlanningInfeasible(Exception):
         ``t_final_max`` for the upper bound of a free t*, ``v_max``, ``v_min``, ``a_max``,
         ``clearance``), rounded so that each one alone passes the check that failed; empty
         when the suggestion names no value.
+    each_alone : bool
+        Each vehicle named fails on its own (its ends, limits and time): the clearance E and
+        the other vehicles play no part, so a smaller E would not help.
     """
 
     def __init__(
@@ -225,6 +228,7 @@ class PlanningInfeasible(Exception):
         suggestion: str,
         *,
         targets: Mapping[str, float] | None = None,
+        each_alone: bool = False,
     ):
         if not isinstance(constraint, Constraint):
             raise TypeError(f"constraint must be a Constraint, got {constraint!r}")
@@ -233,6 +237,7 @@ class PlanningInfeasible(Exception):
         self.detail = detail
         self.suggestion = suggestion
         self.targets = dict(targets or {})
+        self.each_alone = each_alone
         who = f" for {', '.join(self.vehicles)}" if self.vehicles else ""
         # a solver stop is not a constraint that fails: say what happened instead
         verb = "stopped without a plan" if constraint is Constraint.SOLVER else "cannot be met"

@@ -178,6 +178,27 @@ def test_a_clearance_raised_by_the_margin_says_so(tmp_path, cli):
     assert "E there is E + planner.clearance_margin = 3.5 + 1 = 4.5 m" in text
 
 
+@pytest.mark.parametrize(
+    ("t_final", "words"),
+    [(2.0, "(the straight line)"), (3.6, "even when planned alone")],
+)
+def test_a_vehicle_that_fails_alone_is_not_told_a_smaller_e_helps(tmp_path, cli, t_final, words):
+    """The time is too short for each vehicle on its own (the straight line; a hover-to-hover
+    polynomial's peak speed): E and its margin play no part, so the message leaves them out."""
+
+    def short(d):
+        _corridor_swap(d, 1.0, margin=0.5)
+        d["vehicle_defaults"].update(start_velocity=[0, 0, 0], goal_velocity=[0, 0, 0])
+        d["vehicle_defaults"]["planning_limits"]["v_min"] = 0.0
+        d["planner"]["final_time"]["value"] = t_final
+
+    r = cli("plan", _write_variant(tmp_path, short), "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stderr
+    text = " ".join(r.stderr.split())
+    assert words in text
+    assert "clearance_margin" not in text and "smaller margin" not in text
+
+
 def test_export_round_trips_within_a_millimetre(run_dir, tmp_path, cli):
     from planner import Plan
     from planner.export import PolynomialExport, evaluate_uav_trajectories  # noqa: F401

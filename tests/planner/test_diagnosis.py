@@ -87,6 +87,7 @@ def test_clearance_that_no_time_can_meet_is_blamed_not_the_speed(t_final, v_max)
     err = info.value
     assert err.constraint == Constraint.CLEARANCE
     assert "reduce E" in err.suggestion
+    assert not err.each_alone
 
 
 def _hover_hops(starts, goals) -> PlanningProblem:
@@ -119,3 +120,4 @@ def test_a_vehicle_with_one_free_control_point_is_planned_and_diagnosed():
         plan(fleet)
     assert info.value.constraint == Constraint.SPEED_MAX
     assert "v1 cannot meet it even when planned alone" in str(info.value)
+    assert info.value.each_alone  # E and the other vehicles play no part
