@@ -39,6 +39,7 @@ from planner.checks import limit_excess
 from planner.constraint_names import Constraint
 from planner.extrema import dynamics_bounds
 from planner.pairs import pair_table
+from planner.plan import Plan
 from planner.problem import PlanningInfeasible, PlanningProblem
 
 __all__ = [
@@ -467,7 +468,7 @@ class SolveFailure(PlanningInfeasible):
 def explain_failure(
     p: PlanningProblem,
     failure: SolveFailure,
-    replan: Callable[[PlanningProblem], object],
+    replan: Callable[[PlanningProblem], Plan],
 ) -> PlanningInfeasible:
     """Check the blame of a failed solve with re-plans (module docstring).
 
@@ -512,7 +513,7 @@ def explain_failure(
             [p.names[i] for i in who],
             f"{', '.join(p.names[i] for i in who)} cannot meet it even when planned alone "
             f"({first[constraint]})",
-            failure.suggestion,
+            failure.suggestion + _time_alone_hint(p, who, replan),
             each_alone=True,
         )
     try:
@@ -541,6 +542,60 @@ def explain_failure(
         "the fleet meets the clearance without them, so the detours the clearance needs do "
         "not fit these limits in the time",
         failure.suggestion,
+    )
+
+
+def time_alone(p: PlanningProblem, i: int, replan: Callable[[PlanningProblem], Plan]) -> float:
+    r"""A time in which vehicle i alone meets its speed and acceleration limits, s (or nan).
+
+    Vehicle i is planned alone without those limits, in its own time t_i = t* + o_i; the
+    curve is then flown slower. For ends at rest (zero velocity, and zero or free
+    acceleration) the time-scaled curve :math:`y(t) = x(t / s)` keeps its ends and its
+    path (geofence and obstacles) and has :math:`\max\|\dot y\| = \max\|\dot x\| / s`,
+    :math:`\max\|\ddot y\| = \max\|\ddot x\| / s^2`, so with the certified maxima
+    :math:`\bar v, \bar a` of x and the planning limits held with their margin,
+
+    .. math:: s = \max\left(1, \bar v / v_{d,max}, \sqrt{\bar a / a_{d,max}}\right)
+
+    makes it feasible at s t_i. nan where an end moves (scaling would change its velocity)
+    or the unlimited plan fails.
+    """
+    single = _single(p, i)
+    ends = np.r_[single.start_velocities, single.goal_velocities]
+    accelerations = np.nan_to_num(np.r_[single.start_accelerations, single.goal_accelerations])
+    if not (np.all(ends == 0.0) and np.all(accelerations == 0.0)):
+        return math.nan
+    try:
+        result = replan(_without_dynamics(single))
+    except PlanningInfeasible:
+        return math.nan
+    trajectory = result.trajectories[0]
+    points = np.asarray(trajectory.control_points, dtype=np.float64)
+    duration = float(trajectory.duration)
+    bounds = dynamics_bounds(points, np.array([duration]), 1e-6)
+    margin = 1.0 - p.settings.margin
+    scale = max(
+        1.0,
+        float(bounds.speed_max_upper[0]) / (float(p.v_max[i]) * margin),
+        math.sqrt(float(bounds.accel_max_upper[0]) / (float(p.a_max[i]) * margin)),
+    )
+    return scale * duration
+
+
+def _time_alone_hint(
+    p: PlanningProblem, who: Sequence[int], replan: Callable[[PlanningProblem], Plan]
+) -> str:
+    """The suggestion's tail: a time in which each vehicle of ``who`` alone meets its limits.
+
+    Empty unless :func:`time_alone` gives one for every vehicle of ``who``.
+    """
+    needs = [time_alone(p, i, replan) - float(p.arrival_offsets[i]) for i in who]
+    if not needs or not all(math.isfinite(t) for t in needs):
+        return ""
+    which = "t*" if p.t_final is not None else "an upper bound of the free t*"
+    return (
+        f"; alone, each of them meets its limits with {which} of {round_up(max(needs)):g} s "
+        "(its curve flown slower), the fleet may need more"
     )
 
 

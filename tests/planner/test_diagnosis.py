@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -60,6 +62,7 @@ def test_every_vehicle_that_cannot_meet_the_speed_limit_is_named():
     err = info.value
     assert err.constraint == Constraint.SPEED_MAX
     assert set(err.vehicles) == {"a", "b"}
+    assert "alone, each of them" not in str(err)  # moving ends: a slower curve changes them
 
 
 def _room(t_final: float, v_max: float) -> PlanningProblem:
@@ -121,3 +124,29 @@ def test_a_vehicle_with_one_free_control_point_is_planned_and_diagnosed():
     assert info.value.constraint == Constraint.SPEED_MAX
     assert "v1 cannot meet it even when planned alone" in str(info.value)
     assert info.value.each_alone  # E and the other vehicles play no part
+
+
+def test_the_time_a_vehicle_needs_alone_is_named_and_is_enough():
+    """From a hover to a hover, the hint's t* is one at which each vehicle named plans alone
+    (its limit-free curve flown slower), and the fleet's hops then plan too."""
+    import re
+
+    from planner.diagnosis import _single
+
+    fleet = _hover_hops([[0.63, 2.41, 1.25], [2.52, 0.71, 1.25]],
+                        [[2.7, -2.5, 1.25], [2.61, -0.06, 1.25]])  # fmt: skip
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(fleet)
+    found = re.search(
+        r"alone, each of them meets its limits with t\* of ([0-9.]+) s", str(info.value)
+    )
+    assert found, str(info.value)
+    t_alone = float(found.group(1))
+    assert t_alone > fleet.t_final
+    at_hint = dataclasses.replace(fleet, t_final=t_alone)
+    for i in range(fleet.n):
+        assert plan(_single(at_hint, i)).stats.status in (
+            "Solve_Succeeded",
+            "Solved_To_Acceptable_Level",
+        )
+    assert plan(at_hint).stats.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
