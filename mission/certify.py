@@ -327,9 +327,15 @@ def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
     else:
         out.append(TUNE_HINT)
     if fix.feasible:
+        # only the limits that have to change (a_d,max is computed with v_d,max kept when
+        # that already meets its bound): "v_max <= 1.865" beside a v_d,max of 1.5 misled
         lim = [
-            f"planning_limits.v_max <= {fix.v_dmax_max:.4g} m/s",
-            f"planning_limits.a_max <= {fix.a_dmax_max:.4g} m/s^2",
+            f"planning_limits.{key} <= {bound:.4g} {unit} (now {now:.4g})"
+            for key, bound, now, unit in (
+                ("v_max", fix.v_dmax_max, float(np.max(limits.v_dmax)), "m/s"),
+                ("a_max", fix.a_dmax_max, float(np.max(limits.a_dmax)), "m/s^2"),
+            )
+            if now > bound
         ]
         if fix.v_dmin_zero:
             lim.append("planning_limits.v_min = 0 (a plan that may stop; limits.v_min = 0)")

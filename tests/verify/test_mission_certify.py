@@ -106,6 +106,47 @@ def test_a_rate_error_alone_is_named_in_what_would_meet_21(tmp_path, cli) -> Non
     assert "|gamma_dot_i(0) - 1| up to 1 (b, coordination.initial_gamma_dot)" in text
 
 
+ORBIT4 = (
+    """\
+name: orbit4
+vehicle_defaults:
+  limits: {v_min: 0.0, v_max: 3.0, a_max: 12.0}
+  planning_limits: {v_min: 0.3, v_max: 1.5, a_max: 1.5}
+  model: {type: quadrotor, preset: crazyflie}
+vehicles:
+"""
+    + "".join(
+        f"  - {{name: u{i}, start: [{3 * c:.6f}, {3 * s:.6f}, 1.0], goal: [{3 * c:.6f}, {3 * s:.6f}, 1.0]}}\n"
+        for i, (c, s) in enumerate([(1, 0), (0, 1), (-1, 0), (0, -1)])
+    )
+    + "paths:\n"
+    + "".join(
+        f"  u{i}: {{type: circle, center: [0, 0, 1.0], radius: 3.0, speed: 1.0, phase_deg: {90 * i}, "
+        "duration: 49.5}\n"
+        for i in range(4)
+    )
+    + """\
+clearance: 0.4
+coordination: {a: 3.0, b: 5.0, delta: 5.0}
+network: {type: all_to_all}
+following: {type: se3, tracking_bound_m: 0.112}
+"""
+)
+
+
+def test_what_would_meet_21_names_only_the_planning_limits_that_must_change(tmp_path, cli):
+    """Four Crazyflies on one orbit (a fuzzed mission): v_d,max = 1.5 m/s already meets its
+    bound, so only a_d,max is named, with its value now; the advice read "v_max <= 1.865"."""
+    mission = tmp_path / "orbit4.yaml"
+    mission.write_text(ORBIT4)
+    r = cli("certify", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    text = " ".join(r.stdout.split())
+    pattern = r"lower planning limits \(with these gains\): planning_limits\.a_max <= [0-9.]+ m/s\^2 \(now 1\.5\)( -|;|$)"
+    assert re.search(pattern, text), text
+    assert "planning_limits.v_max <=" not in text
+
+
 def test_a_mission_within_21_is_certified_and_exits_0(tmp_path, cli) -> None:
     """Starting coordinated (x_TC(0) = 0) with ideal following: (21) holds, separation > 0."""
     mission = tmp_path / "hop.yaml"
