@@ -545,7 +545,7 @@ def explain_failure(
     )
 
 
-def time_alone(p: PlanningProblem, i: int, replan: Callable[[PlanningProblem], Plan]) -> float:
+def _time_alone(p: PlanningProblem, i: int, replan: Callable[[PlanningProblem], Plan]) -> float:
     r"""A time in which vehicle i alone meets its speed and acceleration limits, s (or nan).
 
     Vehicle i is planned alone without those limits, in its own time t_i = t* + o_i; the
@@ -587,9 +587,9 @@ def _time_alone_hint(
 ) -> str:
     """The suggestion's tail: a time in which each vehicle of ``who`` alone meets its limits.
 
-    Empty unless :func:`time_alone` gives one for every vehicle of ``who``.
+    Empty unless :func:`_time_alone` gives one for every vehicle of ``who``.
     """
-    needs = [time_alone(p, i, replan) - float(p.arrival_offsets[i]) for i in who]
+    needs = [_time_alone(p, i, replan) - float(p.arrival_offsets[i]) for i in who]
     if not needs or not all(math.isfinite(t) for t in needs):
         return ""
     which = "t*" if p.t_final is not None else "an upper bound of the free t*"
