@@ -29,6 +29,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from mission.numbers import shown_below
+
 __all__ = [
     "Arrival",
     "BezierPath",
@@ -578,15 +580,6 @@ def _distance(p: list[float], q: list[float]) -> float:
     return math.dist(p, q)
 
 
-def _below(value: float, bound: float) -> str:
-    """``value`` with the fewest significant digits that still read below ``bound``."""
-    for digits in range(3, 10):
-        shown = f"{value:.{digits}g}"
-        if float(shown) < bound:
-            return shown
-    return repr(float(value))  # the shortest that round-trips: below bound, as value is
-
-
 def _check_names(
     mission: Mission, mapping: dict[str, Any], path: str
 ) -> Iterator[MissionFieldError]:
@@ -725,7 +718,7 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
                     )
                     yield MissionFieldError(
                         f"vehicles[{i}].{field}",
-                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {_below(d, e_ends)} m apart, "
+                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {shown_below(d, e_ends)} m apart, "
                         f"closer than the clearance E = {m.clearance} m{planned}",
                     )
                     break  # one message per vehicle: the closest pair is enough

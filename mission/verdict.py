@@ -40,6 +40,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mission.numbers import shown_below
 from planner.obstacles import Box, Cylinder, Sphere
 
 __all__ = [
@@ -359,7 +360,7 @@ def _separation(
     if ok:
         message = f"closest {dist:.3f} m ({where}) >= E = {env.clearance_m:g} m"
     else:
-        message = f"{dist:.3f} m ({where}) < E = {env.clearance_m:g} m; "
+        message = f"{shown_below(dist, env.clearance_m)} m ({where}) < E = {env.clearance_m:g} m; "
         message += _separation_advice(env, dist)
     check = Check("separation", "separation", ok, _f(dist), env.clearance_m, "m", pair,
                   float(t[k]), message)  # fmt: skip

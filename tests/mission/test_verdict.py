@@ -92,6 +92,15 @@ def test_separation_trips_with_the_pair_time_and_interval():
     assert [c.key for c in v.failed] == ["separation"]
 
 
+def test_a_separation_just_below_e_is_printed_below_it():
+    # a fuzzed flight came 0.29995 m close at E = 0.3 m and read "0.300 m ... < E = 0.3 m"
+    f = clean_flight()
+    f["x"][:, 1, 1] = f["x"][:, 0, 1] + 0.99996
+    c = verdict(f).check("separation")
+    assert not c.ok
+    assert c.message.startswith("0.99996 m (a-b at t = 0.00 s) < E = 1 m")
+
+
 @pytest.mark.parametrize(
     ("margin", "advised", "not_advised"),
     [
