@@ -121,6 +121,16 @@ def space_description(m: Mission) -> str:
     return f"{fence}; {len(m.obstacles)} obstacle(s){kept}: {listed}"
 
 
+def _all_at_rest(m: Mission) -> bool:
+    """Every vehicle starts and ends at rest (zero velocity, zero or free acceleration)."""
+    return all(
+        getattr(v, f"{end}_velocity") == [0.0, 0.0, 0.0]
+        and getattr(v, f"{end}_acceleration") in (None, [0.0, 0.0, 0.0])
+        for v in m.vehicles
+        for end in ("start", "goal")
+    )
+
+
 def stages_description(m: Mission) -> list[str]:
     """What each stage will do with this mission."""
     if m.paths:
@@ -137,6 +147,9 @@ def stages_description(m: Mission) -> list[str]:
             f"plan degree-{m.planner.degree} Bezier curves, {m.planner.objective} objective, "
             f"{final}, {arrival}, E = {m.clearance:g} m"
         )
+        if ft.type == "free" and m.planner.objective == "energy" and _all_at_rest(m):
+            # the energy of a rest-to-rest curve flown s times slower is s^-3 times its own
+            plan += f" (minimum energy hover to hover: t* goes to its upper bound, {ft.max:g} s)"
     c = m.coordination
     coord = f"law (20) with a = {c.a:g}, b = {c.b:g}, delta = {c.delta:g}" + (
         "" if c.use_alpha else ", without alpha"

@@ -398,6 +398,10 @@ def test_a_free_final_time_on_its_bound_says_what_to_change(tmp_path, cli):
     """Minimum energy from a hover with a free t* flies as slowly as final_time.max allows:
     plan says so, and what to set; a weighted plan inside its bounds gets no note."""
     f = _write_variant(tmp_path, lambda d: _hover_free_time(d, "energy", 40.0))
+    r = cli("validate", f)
+    assert "minimum energy hover to hover: t* goes to its upper bound, 40 s" in " ".join(
+        r.stdout.split()
+    )
     r = cli("plan", f, "-o", tmp_path / "run")
     assert r.exit_code == 0, r.stderr
     text = " ".join(r.stdout.split())
@@ -413,6 +417,7 @@ def test_a_free_final_time_on_its_bound_says_what_to_change(tmp_path, cli):
     r = cli("plan", f, "-o", tmp_path / "weighted")
     assert r.exit_code == 0, r.stderr
     assert "final_time.max" not in r.stdout
+    assert "goes to its upper bound" not in cli("validate", f).stdout
 
 
 def test_arrival_offsets_in_yaml_are_met(tmp_path, cli):
