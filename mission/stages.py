@@ -99,8 +99,8 @@ def stage_inputs(
     stage : {"plan", "certify", "simulate"}
         The stage.
     options : mapping, optional
-        Command options that change the stage's result (e.g. ``{"rho": 0.3}``), hashed as
-        one more input named ``options``.
+        Command options that change the stage's result (e.g. ``{"rho": 0.3}``), each hashed
+        as one more input named after its flag (``--rho``), so a refusal can name it.
 
     Returns
     -------
@@ -117,8 +117,8 @@ def stage_inputs(
         else:
             value = doc[section]
         out[section] = _digest(value)
-    if options:
-        out["options"] = _digest(dict(options))
+    for name, value in (options or {}).items():
+        out[f"--{name}"] = _digest(value)
     # results of another fleetsync version are not reused: the same inputs may give other
     # numbers (a fixed bug, a tighter certificate)
     out[VERSION_INPUT] = __version__
@@ -212,7 +212,12 @@ def refusal(folder: Path, checks: Sequence[StageCheck]) -> str | None:
             "of unknown inputs (no stages.json)"
             if c.changed == ("unknown",)
             else "made from other "
-            + ", ".join("fleetsync version" if k == VERSION_INPUT else k for k in c.changed)
+            + ", ".join(
+                "fleetsync version"
+                if k == VERSION_INPUT
+                else (f"option {k}" if k.startswith("--") else k)
+                for k in c.changed
+            )
         )
         parts.append(f"{', '.join(c.present)} {why}")
     return (

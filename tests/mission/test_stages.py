@@ -102,6 +102,17 @@ def test_check_stage_reuses_only_complete_results_of_the_same_inputs(tmp_path):
     assert "sim.npz, metrics.json made from other network" in message and "--force" in message
 
 
+def test_a_refusal_names_the_option_that_changed(tmp_path):
+    """A certificate made without --tune, asked for again with it, names --tune."""
+    m = mission_from_dict(doc())
+    before = stage_inputs(m, "certify", {"rho": 0.1, "tune": False})
+    (tmp_path / "certificate.json").write_text("x")
+    (tmp_path / "stages.json").write_text(json.dumps(record_stage(tmp_path, "certify", before)))
+    c = check_stage(tmp_path, "certify", stage_inputs(m, "certify", {"rho": 0.1, "tune": True}))
+    assert c.changed == ("--tune",) and c.needs_force
+    assert "certificate.json made from other option --tune;" in refusal(tmp_path, [c])
+
+
 def test_a_foreign_stage_record_is_bad_input(tmp_path):
     (tmp_path / "stages.json").write_text('{"format": "other/9"}')
     with pytest.raises(BadInput, match=r"stages\.json"):
