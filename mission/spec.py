@@ -716,9 +716,10 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
                         else f" times (1 + planner.margin) = {e_ends:.9g} m, the clearance the "
                         "planner keeps"
                     )
+                    apart = shown_below(d, e_ends)
                     yield MissionFieldError(
                         f"vehicles[{i}].{field}",
-                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {shown_below(d, e_ends)} m apart, "
+                        f"{m.vehicles[i].name} and {m.vehicles[j].name} {field} {apart} m apart, "
                         f"closer than the clearance E = {m.clearance} m{planned}",
                     )
                     break  # one message per vehicle: the closest pair is enough

@@ -48,8 +48,8 @@ def final_time_note(m: Mission, t_final_s: float) -> str | None:
     if abs(t_final_s - ft.max) <= 1e-3 * ft.max:
         change = {
             "energy": "the energy objective is lower the slower the fleet flies",
-            "weighted": "the energy term outweighs planner.time_weight "
-            f"({m.planner.time_weight:g}) at every t*",
+            "weighted": "its energy term, lower the slower the fleet flies, outweighs "
+            f"planner.time_weight ({m.planner.time_weight:g}) times t*",
             "time": "no faster plan was found",
         }[objective]
         fix = {

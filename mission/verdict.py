@@ -360,7 +360,8 @@ def _separation(
     if ok:
         message = f"closest {dist:.3f} m ({where}) >= E = {env.clearance_m:g} m"
     else:
-        message = f"{shown_below(dist, env.clearance_m)} m ({where}) < E = {env.clearance_m:g} m; "
+        shown = shown_below(dist, env.clearance_m)
+        message = f"{shown} m ({where}) < E = {env.clearance_m:g} m; "
         message += _separation_advice(env, dist)
     check = Check("separation", "separation", ok, _f(dist), env.clearance_m, "m", pair,
                   float(t[k]), message)  # fmt: skip

@@ -12,6 +12,7 @@ closest pair and its distance) that follows the player's time. It opens paused a
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import re
 import tempfile
@@ -58,6 +59,12 @@ def default_fps(duration_s: float) -> float:
     return float(min(DEFAULT_FPS, max_fps(duration_s)))
 
 
+def _three_digits_down(x: float) -> float:
+    """x > 0 rounded down to three significant digits (a rate that still fits)."""
+    unit = 10.0 ** (math.floor(math.log10(x)) - 2)
+    return math.floor(x / unit) * unit
+
+
 def frame_times(duration_s: float, fps: float) -> np.ndarray:
     """Frame times 0, 1/fps, ... up to and including the end of the timeline, s.
 
@@ -70,15 +77,17 @@ def frame_times(duration_s: float, fps: float) -> np.ndarray:
         raise FrameRateError(f"fps must be finite and > 0 Hz, got {fps}")
     if not (np.isfinite(duration_s) and duration_s >= 0):
         raise ValueError(f"duration_s must be finite and >= 0 s, got {duration_s}")
-    times = np.arange(int(np.floor(duration_s * fps + 1e-9)) + 1) / fps
-    if times[-1] < duration_s - 1e-9:
-        times = np.append(times, duration_s)  # the last frame shows the end
-    if times.size > MAX_FRAMES:
+    steps = np.floor(duration_s * fps + 1e-9)
+    # counted before any array is made: an --fps of 1e12 must not allocate its frames
+    end = 1 if steps / fps < duration_s - 1e-9 else 0  # a last frame that shows the end
+    count = steps + 1 + end
+    if count > MAX_FRAMES:
         raise FrameRateError(
-            f"fps = {fps:g} Hz over {duration_s:.3g} s is {times.size} frames, more than "
-            f"{MAX_FRAMES}; lower fps to at most {np.floor(max_fps(duration_s) * 100) / 100:g} Hz"
+            f"fps = {fps:g} Hz over {duration_s:.3g} s is {count:.0f} frames, more than "
+            f"{MAX_FRAMES}; lower fps to at most {_three_digits_down(max_fps(duration_s)):g} Hz"
         )
-    return times
+    times = np.arange(int(steps) + 1) / fps
+    return np.append(times, duration_s) if end else times
 
 
 def export_html(

@@ -63,7 +63,7 @@ def test_a_mission_too_long_for_the_default_rate_exports_at_a_lower_one(
     assert out.read_text(encoding="utf-8").count("__VISER_EMBED_DATA__") >= 1
     result = cli("view", swap8_plan, "--export", tmp_path / "n.html", "--fps", "20")
     assert result.exit_code == 2
-    assert f"lower fps to at most {np.floor(rate * 100) / 100:g} Hz" in " ".join(
+    assert f"lower fps to at most {np.floor(rate * 100) / 100:.3g} Hz" in " ".join(
         result.stderr.split()
     )
     assert not (tmp_path / "n.html").exists()

@@ -214,6 +214,8 @@ def test_frame_times_cover_the_timeline_and_refuse_bad_rates():
         frame_times(7.0, 0.0)
     with pytest.raises(ValueError, match="frames"):
         frame_times(MAX_FRAMES, 10.0)
+    with pytest.raises(ValueError, match=r"at most 0\.00499 Hz"):  # refused before allocating
+        frame_times(6e5, 1e12)
 
 
 @settings(max_examples=300, deadline=None)
@@ -221,7 +223,7 @@ def test_frame_times_cover_the_timeline_and_refuse_bad_rates():
 def test_the_default_frame_rate_records_any_duration_within_the_frame_cap(duration_s):
     fps = default_fps(duration_s)
     times = frame_times(duration_s, fps)
-    assert times.size <= MAX_FRAMES and times[-1] == pytest.approx(duration_s)
+    assert times.size <= MAX_FRAMES and times[-1] == pytest.approx(duration_s, abs=1e-9)
     assert 0.0 < fps <= DEFAULT_FPS
     if duration_s * DEFAULT_FPS < MAX_FRAMES - 1:
         assert fps == DEFAULT_FPS  # lowered only where it has to be
