@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner import bernstein as bz
+from planner.obstacles import Obstacle
 from planner.problem import PlanningProblem
 
 __all__ = ["initial_guess", "initial_t_final"]
@@ -371,7 +372,11 @@ def _around_obstacles(
     whichever of these directions the geofence leaves free (not on a pinned axis) clears it
     with the smallest push (grown by 30 % until the sampled path clears the obstacle inside
     the geofence): a wall across the whole room is crossed over the top, a pillar around its
-    side. When no direction clears it, the lateral push away from its centre is kept.
+    side. A push that clears it but runs into an obstacle already passed is taken only when
+    no push clears both: a box and a sphere 0.4 m apart across a path were passed one at a
+    time, the box on the side of the sphere and the sphere back into the box, and IPOPT
+    stopped infeasible between them (a 12-vehicle mission with room to go round both). When
+    no direction clears it, the lateral push away from its centre is kept.
     """
     e = p.clearance
     need_clear = p.obstacle_clearance + 0.5 * e
@@ -379,6 +384,7 @@ def _around_obstacles(
     free = hi - lo > 1e-9
     up = np.array([0.0, 0.0, 1.0])
     directions = [d for d in (lateral, -lateral, up, -up) if not np.any(np.abs(d[~free]) > 1e-12)]
+    passed: list[Obstacle] = []  # obstacles handled so far (cleared where a push could)
     for ob in p.obstacles:
         path = bz.evaluate(points, taus)
         dist = np.asarray(ob.signed_distance(path))
@@ -386,8 +392,10 @@ def _around_obstacles(
         need = need_clear - float(dist[q])
         shape = 4.0 * taus[q] * (1.0 - taus[q])
         if need <= 0.0 or shape < 0.2:  # clear, or at an end point (the pre-check's case)
+            if need <= 0.0:
+                passed.append(ob)
             continue
-        best: tuple[float, FloatArray] | None = None
+        best: tuple[bool, float, FloatArray] | None = None  # (runs into a passed one, push, ...)
         for direction in directions:
             push = need / shape
             for _ in range(16):
@@ -395,16 +403,23 @@ def _around_obstacles(
                 sampled = bz.evaluate(moved, taus)
                 inside = bool(np.all((sampled >= lo - 1e-9) & (sampled <= hi + 1e-9)))
                 if inside and float(np.min(ob.signed_distance(sampled))) >= need_clear:
-                    if best is None or push < best[0]:
-                        best = (push, moved)
-                    break
+                    hits = any(
+                        float(np.min(other.signed_distance(sampled))) < need_clear
+                        for other in passed
+                    )
+                    if best is None or (hits, push) < best[:2]:
+                        best = (hits, push, moved)
+                    if not hits:
+                        break
                 push *= 1.3
+        if best is not None:
+            passed.append(ob)
         if best is None:
             side = float((ob.center - path[q]) @ lateral)
             away = -1.0 if side > 0.0 else 1.0
             points = points + away * 1.2 * need / shape * bump[:, None] * lateral[None, :]
         else:
-            points = best[1]
+            points = best[2]
     return points
 
 

@@ -116,3 +116,70 @@ def test_a_wall_across_the_room_is_crossed_over_the_top():
     assert 5.5 <= top <= 8.0 + 1e-9
     result = plan(problem)
     assert certify_plan(list(result.trajectories), **certify_arguments(problem)).feasible
+
+
+def _box_and_sphere_problem():
+    """Twelve vehicles in the plane, hover to hover; one path crosses a box and a sphere
+    0.4 m apart (a fuzzed mission, f323), with room to go round both."""
+    from planner import PlanningProblem
+    from planner.obstacles import Box, Sphere
+
+    starts = [
+        [23.079, -29.745],
+        [0.674, 31.42],
+        [9.885, 27.203],
+        [-26.569, 19.177],
+        [-2.943, -21.618],
+        [-3.774, -0.897],
+        [37.276, -31.847],
+        [1.334, 22.585],
+        [16.105, -33.238],
+        [-35.226, -36.037],
+        [6.69, 5.78],
+        [2.786, -20.306],
+    ]
+    goals = [[-27.024, -16.854], [-3.057, -10.895], [-20.192, 4.196], [11.118, 35.159],
+             [17.26, 2.532], [18.078, 11.098], [-7.134, -11.527], [-0.748, 4.073],
+             [30.225, 36.243], [-13.425, 9.935], [-14.913, 9.156], [-38.756, 31.164]]  # fmt: skip
+    n = len(starts)
+    rest = np.zeros((n, 3))
+    return PlanningProblem(
+        names=tuple(f"v{i}" for i in range(n)),
+        starts=np.c_[starts, np.full(n, 10.0)],
+        goals=np.c_[goals, np.full(n, 10.0)],
+        v_min=0.0,
+        v_max=8.0,
+        a_max=4.0,
+        clearance=0.5,
+        degree=10,
+        t_final=27.5,
+        objective="energy",
+        start_velocities=rest,
+        goal_velocities=rest,
+        start_accelerations=rest,
+        goal_accelerations=rest,
+        obstacles=(
+            Box(np.array([-14.318, -2.497, 10.0]), np.array([1.67, 1.67, 1.67])),
+            Sphere(np.array([-10.46, 0.595, 10.0]), 2.23),
+        ),
+        obstacle_clearance=0.5,
+        geofence=(np.array([-43.5, -43.5, 10.0]), np.array([43.5, 43.5, 10.0])),
+    )
+
+
+def test_a_detour_round_one_obstacle_does_not_run_into_the_last():
+    """The box was passed on the side of the sphere and the sphere back into the box: the
+    guess ended inside the box, and IPOPT stopped infeasible (a feasible mission reported as
+    'obstacle clearance cannot be met'). Now every path of the guess keeps both clear, and
+    the plan is found and certified."""
+    from planner import plan
+    from planner.scenarios import certify_arguments
+    from verify.plan_check import certify_plan
+
+    problem = _box_and_sphere_problem()
+    taus = np.linspace(0.0, 1.0, 401)
+    for points in initial_guess(problem, 27.5):
+        path = bz.evaluate(points, taus)
+        assert all(np.min(ob.signed_distance(path)) > 0.5 for ob in problem.obstacles)
+    result = plan(problem)
+    assert certify_plan(list(result.trajectories), **certify_arguments(problem)).feasible
