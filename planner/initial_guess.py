@@ -354,7 +354,8 @@ def _bent(
         if lift[i] != 0.0:
             # off the common plane too: a planar roundabout is a saddle when z is free
             points[i, :, 2] += lift[i] * e * bump
-        points[i] = _around_obstacles(p, points[i], u, bump, taus)
+        duration = t_final + float(p.arrival_offsets[i])
+        points[i] = _around_obstacles(p, i, points[i], duration, u, bump, taus)
     _apply_boundary(p, points, t_final)
     if p.geofence is not None:
         lo, hi = p.geofence
@@ -363,9 +364,15 @@ def _bent(
 
 
 def _around_obstacles(
-    p: PlanningProblem, points: FloatArray, lateral: FloatArray, bump: FloatArray, taus: FloatArray
+    p: PlanningProblem,
+    i: int,
+    points: FloatArray,
+    duration: float,
+    lateral: FloatArray,
+    bump: FloatArray,
+    taus: FloatArray,
 ) -> FloatArray:
-    """One vehicle's control points (N+1, 3) bent off every obstacle its path crosses.
+    """Vehicle i's control points (N+1, 3) bent off every obstacle its path crosses.
 
     For each obstacle the path comes closer to than the obstacle clearance plus E/2, the
     bump is pushed sideways (either side of ``lateral``) or over or under the obstacle, in
@@ -377,6 +384,11 @@ def _around_obstacles(
     time, the box on the side of the sphere and the sphere back into the box, and IPOPT
     stopped infeasible between them (a 12-vehicle mission with room to go round both). When
     no direction clears it, the lateral push away from its centre is kept.
+
+    Clearances are measured on the curve with its boundary control points set
+    (:func:`_with_boundary`): from a hover on degree 6 those fix all but the middle point, and
+    a push measured without them climbed 2 m over a box on paper but 0.55 m short of its top
+    once the ends were set, so IPOPT started inside the box and stopped infeasible.
     """
     e = p.clearance
     need_clear = p.obstacle_clearance + 0.5 * e
@@ -386,7 +398,7 @@ def _around_obstacles(
     directions = [d for d in (lateral, -lateral, up, -up) if not np.any(np.abs(d[~free]) > 1e-12)]
     passed: list[Obstacle] = []  # obstacles handled so far (cleared where a push could)
     for ob in p.obstacles:
-        path = bz.evaluate(points, taus)
+        path = bz.evaluate(_with_boundary(p, i, points, duration), taus)
         dist = np.asarray(ob.signed_distance(path))
         q = int(np.argmin(dist))
         need = need_clear - float(dist[q])
@@ -400,7 +412,7 @@ def _around_obstacles(
             push = need / shape
             for _ in range(16):
                 moved = points + push * bump[:, None] * direction[None, :]
-                sampled = bz.evaluate(moved, taus)
+                sampled = bz.evaluate(_with_boundary(p, i, moved, duration), taus)
                 inside = bool(np.all((sampled >= lo - 1e-9) & (sampled <= hi + 1e-9)))
                 if inside and float(np.min(ob.signed_distance(sampled))) >= need_clear:
                     hits = any(
@@ -425,19 +437,28 @@ def _around_obstacles(
 
 def _apply_boundary(p: PlanningProblem, points: FloatArray, t_final: float) -> None:
     """Set the control points fixed by boundary velocities and accelerations, in place."""
-    big_n = p.degree
     durations = t_final + p.arrival_offsets
     for i in range(p.n):
-        t = durations[i]
-        v0, vf = p.start_velocities[i], p.goal_velocities[i]
-        a0, af = p.start_accelerations[i], p.goal_accelerations[i]
-        if np.all(np.isfinite(v0)):
-            points[i, 1] = points[i, 0] + v0 * t / big_n
-        if np.all(np.isfinite(vf)):
-            points[i, big_n - 1] = points[i, big_n] - vf * t / big_n
-        if np.all(np.isfinite(a0)):
-            points[i, 2] = 2 * points[i, 1] - points[i, 0] + a0 * t**2 / (big_n * (big_n - 1))
-        if np.all(np.isfinite(af)):
-            points[i, big_n - 2] = (
-                2 * points[i, big_n - 1] - points[i, big_n] + af * t**2 / (big_n * (big_n - 1))
-            )
+        points[i] = _with_boundary(p, i, points[i], float(durations[i]))
+
+
+def _with_boundary(p: PlanningProblem, i: int, points: FloatArray, duration: float) -> FloatArray:
+    r"""Vehicle i's control points (N+1, 3) with those its boundary conditions fix, a copy.
+
+    :math:`P_1 = P_0 + v_0 t_i / N`, :math:`P_2 = 2 P_1 - P_0 + a_0 t_i^2 / (N (N - 1))`, and
+    the same from the goal end, for the boundary velocities and accelerations given.
+    """
+    big_n = p.degree
+    out = points.copy()
+    t = duration
+    v0, vf = p.start_velocities[i], p.goal_velocities[i]
+    a0, af = p.start_accelerations[i], p.goal_accelerations[i]
+    if np.all(np.isfinite(v0)):
+        out[1] = out[0] + v0 * t / big_n
+    if np.all(np.isfinite(vf)):
+        out[big_n - 1] = out[big_n] - vf * t / big_n
+    if np.all(np.isfinite(a0)):
+        out[2] = 2 * out[1] - out[0] + a0 * t**2 / (big_n * (big_n - 1))
+    if np.all(np.isfinite(af)):
+        out[big_n - 2] = 2 * out[big_n - 1] - out[big_n] + af * t**2 / (big_n * (big_n - 1))
+    return out

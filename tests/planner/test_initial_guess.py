@@ -183,3 +183,46 @@ def test_a_detour_round_one_obstacle_does_not_run_into_the_last():
         assert all(np.min(ob.signed_distance(path)) > 0.5 for ob in problem.obstacles)
     result = plan(problem)
     assert certify_plan(list(result.trajectories), **certify_arguments(problem)).feasible
+
+
+def test_a_detour_is_measured_on_the_curve_its_hover_ends_leave():
+    """From a hover on degree 6 the ends fix all but the middle control point: a detour
+    measured before they were set left the guess 0.12 m from a sphere where 0.35 m was asked
+    (obstacle clearance 0.2 m + E/2), and IPOPT stopped infeasible (a fuzzed mission, f427).
+    The guess now keeps the clearance, and the plan is found and certified."""
+    from planner import PlanningProblem, plan
+    from planner.obstacles import Box, Cylinder, Sphere
+    from planner.scenarios import certify_arguments
+    from verify.plan_check import certify_plan
+
+    rest = np.zeros((2, 3))
+    problem = PlanningProblem(
+        names=("v0", "v1"),
+        starts=np.array([[2.5, 0.0, 0.861], [-2.5, 0.0, 1.247]]),
+        goals=np.array([[-2.5, 0.0, 1.043], [2.5, 0.0, 0.903]]),
+        v_min=0.0,
+        v_max=1.0,
+        a_max=2.0,
+        clearance=0.3,
+        degree=6,
+        t_final=12.0,
+        objective="energy",
+        start_velocities=rest,
+        goal_velocities=rest,
+        start_accelerations=rest,
+        goal_accelerations=rest,
+        obstacles=(
+            Sphere(np.array([0.4757, 0.3827, 1.2]), 0.28),
+            Box(np.array([0.7892, 0.3890, 1.2]), np.array([0.195, 0.195, 0.195])),
+            Sphere(np.array([0.7082, 0.7555, 1.2]), 0.19),
+            Cylinder(np.array([0.4171, -0.0483, 0.0]), 0.12, 15.0),
+        ),
+        obstacle_clearance=0.2,
+        geofence=(np.array([-5.4, -5.4, 0.2]), np.array([5.4, 5.4, 2.7])),
+    )
+    taus = np.linspace(0.0, 1.0, 401)
+    for points in initial_guess(problem, 12.0):
+        path = bz.evaluate(points, taus)
+        assert min(np.min(ob.signed_distance(path)) for ob in problem.obstacles) >= 0.35 - 1e-9
+    result = plan(problem)
+    assert certify_plan(list(result.trajectories), **certify_arguments(problem)).feasible
