@@ -85,7 +85,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -550,6 +550,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
     p = problem
     s = p.settings
     pre_check(p, s.margin)
+    p = _slowest_when_energy_from_rest(p)
     lim = _Limits.of(p)
     t_ref = initial_t_final(p)
     layout = Layout(p, t_ref)
@@ -818,6 +819,26 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         n_pairs_constrained=n_pairs,
     )
     return Plan(p.names, trajectories, stats_out)
+
+
+def _slowest_when_energy_from_rest(p: PlanningProblem) -> PlanningProblem:
+    r"""Minimum energy with a free t* and every vehicle at rest at both ends: t* = its upper bound.
+
+    Any plan flown s >= 1 times slower, :math:`y_i(t) = x_i(t / s)` for every vehicle, keeps
+    its paths and ends (zero velocity, zero or free acceleration), its pair distances at
+    corresponding times, and lowers every speed and acceleration (v_d,min is 0 at a rest end),
+    while its energy :math:`\int \|\ddot y\|^2 dt` is :math:`s^{-3}` times that of x. So
+    the optimum has t* at ``t_final_bounds[1]``, and the problem is solved with t* fixed
+    there. Left free, IPOPT pushed t* against its bound along an ever flatter objective: a
+    fuzzed 3-Crazyflie mission ran out of its 1000 iterations in the first free round.
+    """
+    if p.t_final is not None or p.objective != "energy":
+        return p
+    ends = np.r_[p.start_velocities, p.goal_velocities]
+    accelerations = np.nan_to_num(np.r_[p.start_accelerations, p.goal_accelerations])
+    if not (np.all(ends == 0.0) and np.all(accelerations == 0.0)):
+        return p
+    return replace(p, t_final=float(p.t_final_bounds[1]))
 
 
 def _failure(

@@ -109,6 +109,22 @@ def test_a_free_final_time_starts_where_the_rest_to_rest_guess_has_room_below_th
     assert t < 2.5 * longest / float(problem.v_max[0])  # and not needlessly slow
 
 
+def test_minimum_energy_from_rest_with_a_free_time_flies_at_its_upper_bound():
+    """Flown slower, a rest-to-rest plan keeps its paths and clearances and has s^-3 of its
+    energy: the optimum is t* = t_final_bounds[1] exactly, planned as a fixed time (left free,
+    IPOPT ran out of iterations pushing t* there on a fuzzed mission). The same fleet at a
+    fixed t* of its bound has the same plan; with a weighted objective t* stays inside."""
+    free = _cross(t_final=None, t_final_bounds=(0.5, 40.0), objective="energy")
+    result = plan(free)
+    assert all(tr.duration == 40.0 for tr in result.trajectories)
+    assert certify_plan(list(result.trajectories), **certify_arguments(free)).feasible
+    fixed = plan(_cross(t_final=40.0, objective="energy"))
+    for a, b in zip(result.trajectories, fixed.trajectories, strict=True):
+        np.testing.assert_allclose(a.control_points, b.control_points, atol=1e-9)
+    weighted = plan(_cross(t_final=None, t_final_bounds=(0.5, 40.0), objective="weighted"))
+    assert max(tr.duration for tr in weighted.trajectories) < 40.0
+
+
 def test_many_vehicles_meeting_in_3d_are_layered_at_the_meeting_point():
     """32 vehicles through one point with z free: the guess spreads them over levels at least
     E apart, neighbours in heading on different levels, all inside the geofence."""
