@@ -118,6 +118,16 @@ def test_a_wall_across_the_room_is_crossed_over_the_top():
     assert certify_plan(list(result.trajectories), **certify_arguments(problem)).feasible
 
 
+def _at_rest(n: int) -> dict:
+    """Zero boundary velocities and accelerations for n vehicles: hover to hover."""
+    rest = np.zeros((n, 3))
+    return {
+        f"{end}_{kind}": rest
+        for end in ("start", "goal")
+        for kind in ("velocities", "accelerations")
+    }
+
+
 def _box_and_sphere_problem():
     """Twelve vehicles in the plane, hover to hover; one path crosses a box and a sphere
     0.4 m apart (a fuzzed mission, f323), with room to go round both."""
@@ -142,7 +152,6 @@ def _box_and_sphere_problem():
              [17.26, 2.532], [18.078, 11.098], [-7.134, -11.527], [-0.748, 4.073],
              [30.225, 36.243], [-13.425, 9.935], [-14.913, 9.156], [-38.756, 31.164]]  # fmt: skip
     n = len(starts)
-    rest = np.zeros((n, 3))
     return PlanningProblem(
         names=tuple(f"v{i}" for i in range(n)),
         starts=np.c_[starts, np.full(n, 10.0)],
@@ -154,10 +163,7 @@ def _box_and_sphere_problem():
         degree=10,
         t_final=27.5,
         objective="energy",
-        start_velocities=rest,
-        goal_velocities=rest,
-        start_accelerations=rest,
-        goal_accelerations=rest,
+        **_at_rest(n),
         obstacles=(
             Box(np.array([-14.318, -2.497, 10.0]), np.array([1.67, 1.67, 1.67])),
             Sphere(np.array([-10.46, 0.595, 10.0]), 2.23),
@@ -195,7 +201,6 @@ def test_a_detour_is_measured_on_the_curve_its_hover_ends_leave():
     from planner.scenarios import certify_arguments
     from verify.plan_check import certify_plan
 
-    rest = np.zeros((2, 3))
     problem = PlanningProblem(
         names=("v0", "v1"),
         starts=np.array([[2.5, 0.0, 0.861], [-2.5, 0.0, 1.247]]),
@@ -207,10 +212,7 @@ def test_a_detour_is_measured_on_the_curve_its_hover_ends_leave():
         degree=6,
         t_final=12.0,
         objective="energy",
-        start_velocities=rest,
-        goal_velocities=rest,
-        start_accelerations=rest,
-        goal_accelerations=rest,
+        **_at_rest(2),
         obstacles=(
             Sphere(np.array([0.4757, 0.3827, 1.2]), 0.28),
             Box(np.array([0.7892, 0.3890, 1.2]), np.array([0.195, 0.195, 0.195])),
