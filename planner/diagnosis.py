@@ -560,11 +560,9 @@ def _time_alone(p: PlanningProblem, i: int, replan: Callable[[PlanningProblem], 
     makes it feasible at s t_i. nan where an end moves (scaling would change its velocity)
     or the unlimited plan fails.
     """
-    single = _single(p, i)
-    ends = np.r_[single.start_velocities, single.goal_velocities]
-    accelerations = np.nan_to_num(np.r_[single.start_accelerations, single.goal_accelerations])
-    if not (np.all(ends == 0.0) and np.all(accelerations == 0.0)):
+    if not p.at_rest[i]:
         return math.nan
+    single = _single(p, i)
     try:
         result = replan(_without_dynamics(single))
     except PlanningInfeasible:

@@ -476,31 +476,35 @@ class PlanningProblem:
         return len(self.names)
 
     @property
-    def holds_still(self) -> NDArray[np.bool_]:
-        """Per vehicle: True if it hovers in place for the whole mission.
+    def at_rest(self) -> NDArray[np.bool_]:
+        """Per vehicle: True if it starts and ends at rest (hover to hover).
 
-        A vehicle whose goal is its start and whose boundary velocities are both given as
-        zero (boundary accelerations zero or free) is planned as the constant curve
-        x_i(t) = start: it holds still, and the clearance (3) of every other vehicle is kept
-        from it. This needs v_d,min = 0 (a lower speed bound cannot hold at rest; the
-        pre-check says so).
+        Both boundary velocities are given as zero, and the boundary accelerations are zero
+        or free. Such a curve flown slower, x(t / s), keeps its ends.
         """
 
         def zero_or_free(rows: FloatArray) -> NDArray[np.bool_]:
             return np.all(np.nan_to_num(rows, nan=0.0) == 0.0, axis=1)
 
-        given_zero = (
+        return (
             np.all(np.isfinite(self.start_velocities), axis=1)
             & np.all(np.isfinite(self.goal_velocities), axis=1)
             & zero_or_free(self.start_velocities)
             & zero_or_free(self.goal_velocities)
-        )
-        return (
-            np.all(self.starts == self.goals, axis=1)
-            & given_zero
             & zero_or_free(self.start_accelerations)
             & zero_or_free(self.goal_accelerations)
         )
+
+    @property
+    def holds_still(self) -> NDArray[np.bool_]:
+        """Per vehicle: True if it hovers in place for the whole mission.
+
+        A vehicle whose goal is its start and that is :attr:`at_rest` at both ends is planned
+        as the constant curve x_i(t) = start: it holds still, and the clearance (3) of every
+        other vehicle is kept from it. This needs v_d,min = 0 (a lower speed bound cannot
+        hold at rest; the pre-check says so).
+        """
+        return np.all(self.starts == self.goals, axis=1) & self.at_rest
 
     def durations(self, t_final: float) -> FloatArray:
         """t_i^* = t* + o_i, s, shape (n,)."""

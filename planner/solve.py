@@ -832,11 +832,7 @@ def _slowest_when_energy_from_rest(p: PlanningProblem) -> PlanningProblem:
     there. Left free, IPOPT pushed t* against its bound along an ever flatter objective: a
     fuzzed 3-Crazyflie mission ran out of its 1000 iterations in the first free round.
     """
-    if p.t_final is not None or p.objective != "energy":
-        return p
-    ends = np.r_[p.start_velocities, p.goal_velocities]
-    accelerations = np.nan_to_num(np.r_[p.start_accelerations, p.goal_accelerations])
-    if not (np.all(ends == 0.0) and np.all(accelerations == 0.0)):
+    if p.t_final is not None or p.objective != "energy" or not np.all(p.at_rest):
         return p
     return replace(p, t_final=float(p.t_final_bounds[1]))
 
