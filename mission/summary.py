@@ -122,13 +122,10 @@ def space_description(m: Mission) -> str:
 
 
 def _all_at_rest(m: Mission) -> bool:
-    """Every vehicle starts and ends at rest (zero velocity, zero or free acceleration)."""
-    return all(
-        getattr(v, f"{end}_velocity") == [0.0, 0.0, 0.0]
-        and getattr(v, f"{end}_acceleration") in (None, [0.0, 0.0, 0.0])
-        for v in m.vehicles
-        for end in ("start", "goal")
-    )
+    """Every vehicle starts and ends at rest (``planner.PlanningProblem.at_rest``)."""
+    from mission.translate import planning_problem
+
+    return bool(planning_problem(m).at_rest.all())
 
 
 def stages_description(m: Mission) -> list[str]:
