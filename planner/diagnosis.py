@@ -571,11 +571,11 @@ def _time_alone(p: PlanningProblem, i: int, replan: Callable[[PlanningProblem], 
     points = np.asarray(trajectory.control_points, dtype=np.float64)
     duration = float(trajectory.duration)
     bounds = dynamics_bounds(points, np.array([duration]), 1e-6)
-    margin = 1.0 - p.settings.margin
+    kept = 1.0 - p.settings.margin  # the share of each limit the planner plans to
     scale = max(
         1.0,
-        float(bounds.speed_max_upper[0]) / (float(p.v_max[i]) * margin),
-        math.sqrt(float(bounds.accel_max_upper[0]) / (float(p.a_max[i]) * margin)),
+        float(bounds.speed_max_upper[0]) / (float(p.v_max[i]) * kept),
+        math.sqrt(float(bounds.accel_max_upper[0]) / (float(p.a_max[i]) * kept)),
     )
     return scale * duration
 

@@ -424,14 +424,13 @@ def _around_obstacles(
                     if not hits:
                         break
                 push *= 1.3
-        if best is not None:
-            passed.append(ob)
         if best is None:
             side = float((ob.center - path[q]) @ lateral)
             away = -1.0 if side > 0.0 else 1.0
             points = points + away * 1.2 * need / shape * bump[:, None] * lateral[None, :]
         else:
             points = best[2]
+            passed.append(ob)
     return points
 
 
