@@ -311,6 +311,9 @@ def main() -> None:
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     gc.set_threshold(10_000, 10, 10)
+    from mission.interrupt import install
+
+    install()  # Ctrl-C during a kernel's compilation stops the command (mission.interrupt)
     try:
         _main()
     finally:
@@ -321,7 +324,11 @@ def _main() -> None:
     from rich.markup import escape
 
     try:
-        app(standalone_mode=False)
+        # typer 0.2x turns a KeyboardInterrupt into Exit(130) and, not standalone, returns
+        # that code instead of raising: an interrupted run exited 0 without a word
+        code = app(standalone_mode=False)
+        if isinstance(code, int) and code != 0:
+            raise typer.Exit(code)
     except FleetsyncError as exc:
         # the message is plain text (field paths, names, YAML): never rich markup
         err_console.print(
@@ -329,6 +336,8 @@ def _main() -> None:
         )
         sys.exit(exc.exit_code)
     except typer.Exit as exc:
+        if exc.exit_code == 130:
+            err_console.print("[bold red]interrupted[/]")
         sys.exit(exc.exit_code)
     except typer.Abort:
         err_console.print("[bold red]aborted[/]")

@@ -276,6 +276,8 @@ def test_sigint_leaves_no_half_written_file(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert b"Traceback" not in err
+    # an interrupted run is not a success (typer returned its 130, and the run exited 0)
+    assert proc.returncode == 130 and b"interrupted" in err, (proc.returncode, err[-300:])
     for f in out.rglob("*"):
         if f.is_dir():
             continue

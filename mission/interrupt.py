@@ -1,0 +1,49 @@
+"""Ctrl-C that is never lost inside a compiled kernel's loading or compilation.
+
+Python runs a signal handler at the next bytecode. When that bytecode belongs to a callback
+that C code called through ctypes (llvmlite's object-cache notifier, which numba's LLVM
+engine calls whenever a kernel compiles or loads from its cache), the KeyboardInterrupt
+cannot unwind through the C frames: Python prints "Exception ignored on calling ctypes
+callback function" with a traceback, drops the exception, and the command went on to the
+end of the run as if no key had been pressed.
+
+:func:`install` puts a handler in place that raises KeyboardInterrupt as the default one
+does, except inside such a callback, where it sends SIGINT to the process again a moment
+later, so that it lands in ordinary Python code.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from types import FrameType
+
+__all__ = ["install", "on_interrupt"]
+
+#: modules whose Python code runs as callbacks from C (an exception there is lost)
+CALLBACK_MODULES = ("llvmlite.",)
+#: seconds before an interrupt that fell into a callback is delivered again
+RETRY_S = 0.05
+
+
+def _in_callback(frame: FrameType | None) -> bool:
+    while frame is not None:
+        if str(frame.f_globals.get("__name__", "")).startswith(CALLBACK_MODULES):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def on_interrupt(signum: int, frame: FrameType | None) -> None:
+    """SIGINT handler: KeyboardInterrupt, or the same signal again soon inside a callback."""
+    if _in_callback(frame):
+        threading.Timer(RETRY_S, os.kill, (os.getpid(), signum)).start()
+        return
+    raise KeyboardInterrupt
+
+
+def install() -> None:
+    """Use :func:`on_interrupt` for SIGINT, where Python's default handler is in place."""
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, on_interrupt)

@@ -1,0 +1,46 @@
+"""Ctrl-C is delivered again when it falls into a callback that C code called."""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+import pytest
+
+import mission.interrupt as interrupt
+
+
+def test_an_interrupt_in_ordinary_code_raises_keyboard_interrupt():
+    with pytest.raises(KeyboardInterrupt):
+        interrupt.on_interrupt(signal.SIGINT, sys._getframe())
+
+
+def test_an_interrupt_inside_an_llvmlite_callback_is_sent_again_not_raised(monkeypatch):
+    # numba's object-cache notifier is such a callback: a KeyboardInterrupt raised in it is
+    # printed as "Exception ignored" and lost, and the interrupted run went on to its end
+    sent = []
+    monkeypatch.setattr(interrupt.os, "kill", lambda pid, sig: sent.append((pid, sig)))
+    monkeypatch.setattr(interrupt, "RETRY_S", 0.0)
+    callback = {"__name__": "llvmlite.binding.executionengine"}
+    exec(
+        "def notify(handler):\n    handler(2, sys._getframe())\n",
+        {"sys": sys, **callback},
+        callback,
+    )
+    callback["notify"](interrupt.on_interrupt)  # does not raise
+    for thread in list(interrupt.threading.enumerate()):
+        if isinstance(thread, interrupt.threading.Timer):
+            thread.join(1.0)
+    assert sent == [(interrupt.os.getpid(), signal.SIGINT)]
+
+
+def test_install_replaces_only_the_default_handler(monkeypatch):
+    installed = {}
+    monkeypatch.setattr(interrupt.signal, "signal", lambda sig, h: installed.update({sig: h}))
+    monkeypatch.setattr(interrupt.signal, "getsignal", lambda sig: signal.default_int_handler)
+    interrupt.install()
+    assert installed == {signal.SIGINT: interrupt.on_interrupt}
+    installed.clear()
+    monkeypatch.setattr(interrupt.signal, "getsignal", lambda sig: signal.SIG_IGN)
+    interrupt.install()  # a parent that ignores SIGINT (nohup, a test runner) keeps it so
+    assert installed == {}
