@@ -27,7 +27,7 @@ OPENBLAS_NUM_THREADS defaults to 1 here (set it to override). solve_time_s is th
 of certify_full_state (problem construction, cvxpy compilation, all solves, re-check), not of
 importing cvxpy. The script measures, it never asserts a time.
 
-The ``*-stage`` cases time :func:`mission.certify.certify_mission` on an example mission
+The ``*-stage`` cases time :func:`fleetsync.mission.certify.certify_mission` on an example mission
 (planned once, untimed): QoS, the paper's chain, SDP (28), the full-state certificate and
 (21), i.e. the "certify" stage that ``fleetsync certify`` reports (the stage limits BLAS to
 one thread itself, so the environment does not change it), in wall and CPU seconds.
@@ -53,7 +53,7 @@ def range12_mission():  # -> Mission
     """12 vehicles on a 16 m circle swap to the antipodal point, range network R = 20 m."""
     import math
 
-    from mission.loader import mission_from_dict
+    from fleetsync.mission.loader import mission_from_dict
 
     vehicles = []
     for i in range(12):
@@ -91,7 +91,7 @@ def schedule(n: int, k: int, kind: str, seed: int = 2015):  # -> LaplacianSchedu
     """Periodic switching schedule with k intervals (module docstring)."""
     import numpy as np
 
-    from verify.certificate import LaplacianSchedule
+    from fleetsync.verify.certificate import LaplacianSchedule
 
     rng = np.random.default_rng(seed)
     adj = np.empty((k, n, n))
@@ -113,7 +113,7 @@ def run(
     form: Literal["sampled", "pwl"],
     kappa1_max: float,
 ) -> dict[str, object]:
-    from verify.sdp_full import certify_full_state
+    from fleetsync.verify.sdp_full import certify_full_state
 
     n, k, kind = CASES[name]
     sched = schedule(n, k, kind)
@@ -146,9 +146,9 @@ def run(
 def run_stage(name: str) -> dict[str, object]:
     from pathlib import Path
 
-    from mission.certify import certify_mission
-    from mission.loader import load_mission
-    from mission.pipeline import plan_mission
+    from fleetsync.mission.certify import certify_mission
+    from fleetsync.mission.loader import load_mission
+    from fleetsync.mission.pipeline import plan_mission
 
     mission = load_mission(Path(__file__).resolve().parents[1] / STAGES[name])
     outcome = plan_mission(mission)
@@ -175,7 +175,7 @@ def random_schedule(seed: int):  # -> (LaplacianSchedule, a, b)
     """A random periodic schedule of the engine-quality distribution (module docstring)."""
     import numpy as np
 
-    from verify.certificate import LaplacianSchedule
+    from fleetsync.verify.certificate import LaplacianSchedule
 
     rng = np.random.default_rng(seed)
     n = int(rng.choice([4, 8, 12, 16]))
@@ -196,7 +196,7 @@ def run_distribution(count: int, engine: Literal["auto", "sdp", "lyapunov"]) -> 
     """Certified rate / Floquet rate over ``count`` random stable schedules up to n = 16."""
     import numpy as np
 
-    from verify.sdp_full import certify_full_state
+    from fleetsync.verify.sdp_full import certify_full_state
 
     fractions: list[float] = []
     best: list[float] = []
@@ -244,9 +244,9 @@ def run_tune(name: str) -> dict[str, object]:
     """certify_mission with --tune's search (mission planned once, untimed)."""
     from pathlib import Path
 
-    from mission.certify import certify_mission
-    from mission.loader import load_mission
-    from mission.pipeline import plan_mission
+    from fleetsync.mission.certify import certify_mission
+    from fleetsync.mission.loader import load_mission
+    from fleetsync.mission.pipeline import plan_mission
 
     root = Path(__file__).resolve().parents[1]
     mission = (

@@ -40,8 +40,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from planner import PlanningProblem, plan  # noqa: E402
-from planner.scenarios import (  # noqa: E402
+from fleetsync.planner import PlanningProblem, plan  # noqa: E402
+from fleetsync.planner.scenarios import (  # noqa: E402
     certify_arguments,
     circle_antipodal_problem,
     cluttered_problem,
@@ -50,7 +50,7 @@ from planner.scenarios import (  # noqa: E402
     show_transition_problem,
     swap8_problem,
 )
-from verify.plan_check import certify_plan  # noqa: E402
+from fleetsync.verify.plan_check import certify_plan  # noqa: E402
 
 ALL_CASES = ("swap8", "ring8", "ring16", "ring32", "ring64")
 QUICK_CASES = ("swap8", "ring8")

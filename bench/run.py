@@ -78,10 +78,10 @@ def timed_import(*args, **kwargs):
         if not wrap_simulation.done and "mission.simulate" in sys.modules:
             wrap_simulation()
 builtins.__import__ = timed_import
-import mission.cli
-import mission.commands as commands
-from mission.figureproc import FigureProcess
-from mission.runfolder import RunFolder
+import fleetsync.mission.cli
+import fleetsync.mission.commands as commands
+from fleetsync.mission.figureproc import FigureProcess
+from fleetsync.mission.runfolder import RunFolder
 figures = [0.0]
 in_figure = [0]
 def timed(cls, method):
@@ -113,7 +113,7 @@ code = 0
 sys.argv = ["fleetsync", "run", sys.argv[1], "-o", sys.argv[2], "--force"]
 sys.stdout = io.StringIO()  # the command's tables
 try:
-    mission.cli.main()  # as the console script runs it (garbage collection settings included)
+    fleetsync.mission.cli.main()  # as the console script runs it (garbage collection settings included)
 except SystemExit as exc:
     code = exc.code or 0
 sys.stdout = sys.__stdout__

@@ -49,8 +49,8 @@ import time
 def _paths(starts, duration_s, degree=8, bend_m=5.0):
     import numpy as np
 
-    from planner.bernstein import elevate
-    from planner.trajectory import bezier_trajectory
+    from fleetsync.geometry.bernstein import elevate
+    from fleetsync.geometry.trajectory import bezier_trajectory
 
     # Cubic smoothstep s(tau) = 3 tau^2 - 2 tau^3 (Bernstein [0, 0, 1, 1]): rest to rest, peak
     # speed 1.5 L / t*, peak acceleration 6 L / t*^2 (9.6 m/s and 4.4 m/s^2 for 57 m in 8.8 s).
@@ -72,9 +72,9 @@ def _paths(starts, duration_s, degree=8, bend_m=5.0):
 def _case(name, starts, gamma0, offsets, args, gamma0_text):
     import numpy as np
 
-    from coordination.networks import RangeLimited
-    from following import random_disturbance
-    from mission.closed_loop import SE3Follower, simulate_closed_loop
+    from fleetsync.coordination.networks import RangeLimited
+    from fleetsync.following import random_disturbance
+    from fleetsync.mission.closed_loop import SE3Follower, simulate_closed_loop
 
     n = len(starts)
     trajectories = _paths(np.asarray(starts, dtype=float), 8.8)

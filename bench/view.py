@@ -86,9 +86,9 @@ import time
 
 import numpy as np
 
-from planner.trajectory import bezier_trajectory
-from web.rundata import RunData, sim_from_arrays
-from web.viewer import PLAYBACK_FPS, build_scene, close_server, open_server
+from fleetsync.geometry.trajectory import bezier_trajectory
+from fleetsync.web.rundata import RunData, sim_from_arrays
+from fleetsync.web.viewer import PLAYBACK_FPS, build_scene, close_server, open_server
 
 CHROMIUM_ARGS = [
     "--no-sandbox",

@@ -5,14 +5,14 @@ network models that give the adjacency A(t), the network's quality of service (1
 offsets o(t). Imports nothing else of fleetsync.
 """
 
-from coordination.graphs import laplacian, projected_laplacian, q_matrix
-from coordination.law import (
+from fleetsync.coordination.graphs import laplacian, projected_laplacian, q_matrix
+from fleetsync.coordination.law import (
     alpha_term,
     coordination_acceleration,
     coordination_acceleration_delayed,
     error_dynamics_matrix,
 )
-from coordination.networks import (
+from fleetsync.coordination.networks import (
     AllToAll,
     CompiledNetwork,
     Delayed,
@@ -22,8 +22,8 @@ from coordination.networks import (
     Scheduled,
     adjacency_kernel,
 )
-from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
-from coordination.qos import QoS, mu_exact, mu_hat, window_lambda_min
+from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
+from fleetsync.coordination.qos import QoS, mu_exact, mu_hat, window_lambda_min
 
 __all__ = [
     "AllToAll",

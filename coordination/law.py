@@ -13,7 +13,7 @@ with m_i > 0 (m = 0 recovers the paper exactly).
 
 The kernels are compiled with ``@njit(cache=True)`` so that they are ordinary callables from
 Python; the simulation loop calls their ``*_core`` versions at every step (the same code
-without the Python wrapper, :mod:`coordination._jit`). Argument shapes are checked with
+without the Python wrapper, :mod:`fleetsync.coordination._jit`). Argument shapes are checked with
 constant-message ValueErrors (numba cannot format messages).
 """
 
@@ -23,8 +23,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from coordination._jit import INTERNAL
-from coordination.graphs import laplacian, q_matrix
+from fleetsync.coordination._jit import INTERNAL
+from fleetsync.coordination.graphs import laplacian, q_matrix
 
 __all__ = [
     "alpha_term",

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from coordination._jit import INTERNAL
+from fleetsync.coordination._jit import INTERNAL
 
 __all__ = [
     "TIME_SLACK",
@@ -75,7 +75,7 @@ class CompiledNetwork:
     delay_s : float
         Communication delay (s), 0 for none. The kernel gives which links exist; a delay is
         applied by the loop, which feeds the neighbours' states of t - delay_s to
-        :func:`coordination.law.coordination_acceleration_delayed`.
+        :func:`fleetsync.coordination.law.coordination_acceleration_delayed`.
     directed : bool
         True if A(t) may be non-symmetric.
     within_paper_guarantee : bool

@@ -17,8 +17,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from coordination._jit import INTERNAL
-from coordination.networks import TIME_SLACK
+from fleetsync.coordination._jit import INTERNAL
+from fleetsync.coordination.networks import TIME_SLACK
 
 __all__ = ["OffsetSchedule", "VirtualLeader", "offsets_core", "offsets_kernel"]
 
@@ -195,7 +195,7 @@ class VirtualLeader:
         object.__setattr__(self, "gamma0_at_zero", float(gamma0_at_zero))
 
     def gain_mask(self) -> NDArray[np.float64]:
-        """leader_gain_mask of :func:`coordination.law.coordination_acceleration`, shape (n,)."""
+        """leader_gain_mask of :func:`fleetsync.coordination.law.coordination_acceleration`, shape (n,)."""
         m = np.zeros(self.n_vehicles)
         m[list(self.linked)] = self.weight
         return m

@@ -25,7 +25,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coordination.graphs import laplacian, q_matrix
+from fleetsync.coordination.graphs import laplacian, q_matrix
 
 __all__ = ["QoS", "mu_exact", "mu_hat", "window_lambda_min"]
 

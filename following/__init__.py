@@ -2,21 +2,21 @@
 
 Usable alone from Python; imports nothing else of fleetsync.
 
-- :mod:`following.quadrotor`: :class:`QuadrotorParams` (presets :func:`quadrotor_1p5kg`,
+- :mod:`fleetsync.following.quadrotor`: :class:`QuadrotorParams` (presets :func:`quadrotor_1p5kg`,
   :func:`crazyflie`), :class:`QuadrotorState`, :class:`FleetParams`, rigid-body RK4 and rotor
   saturation kernels.
 
 The numba kernels take grouped arguments, NamedTuples of arrays named once:
 :class:`FleetArrays` (vehicle parameters), :class:`DisturbanceArrays`, :class:`ControlOutput`
 and :class:`FleetScratch` (buffers written in place).
-- :mod:`following.controller`: Lee-Leok-McClamroch controller, :class:`GeometricGains`.
-- :mod:`following.reference`: chain rule for x_d(gamma(t)).
-- :mod:`following.disturbances`: bounded thrust/moment disturbances.
-- :mod:`following.errors`: x_PF = [e_x; e_v; e_R] (11).
-- :mod:`following.tracking`: one fleet step, and a tracking run along sampled references.
+- :mod:`fleetsync.following.controller`: Lee-Leok-McClamroch controller, :class:`GeometricGains`.
+- :mod:`fleetsync.following.reference`: chain rule for x_d(gamma(t)).
+- :mod:`fleetsync.following.disturbances`: bounded thrust/moment disturbances.
+- :mod:`fleetsync.following.errors`: x_PF = [e_x; e_v; e_R] (11).
+- :mod:`fleetsync.following.tracking`: one fleet step, and a tracking run along sampled references.
 """
 
-from following.controller import (
+from fleetsync.following.controller import (
     ControlOutput,
     GeometricGains,
     flat_attitude_kernel,
@@ -24,7 +24,7 @@ from following.controller import (
     geometric_control_kernel,
     pack_gains,
 )
-from following.disturbances import (
+from fleetsync.following.disturbances import (
     DisturbanceArrays,
     InputDisturbance,
     constant_disturbance,
@@ -33,8 +33,8 @@ from following.disturbances import (
     random_disturbance,
     sinusoidal_disturbance,
 )
-from following.errors import attitude_error, hat, path_following_error, vee
-from following.quadrotor import (
+from fleetsync.following.errors import attitude_error, hat, path_following_error, vee
+from fleetsync.following.quadrotor import (
     STATE_SIZE,
     FleetArrays,
     FleetParams,
@@ -45,8 +45,13 @@ from following.quadrotor import (
     rigid_body_rk4_kernel,
     saturate_wrench_kernel,
 )
-from following.reference import chain_rule, chain_rule_kernel
-from following.tracking import FleetScratch, TrackingLog, fleet_step_kernel, simulate_tracking
+from fleetsync.following.reference import chain_rule, chain_rule_kernel
+from fleetsync.following.tracking import (
+    FleetScratch,
+    TrackingLog,
+    fleet_step_kernel,
+    simulate_tracking,
+)
 
 __all__ = [
     "STATE_SIZE",

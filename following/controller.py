@@ -24,7 +24,7 @@ hat(Omegadot_c) = R_c^T Rddot_c - hat(Omega_c)^2. The derivatives of R_c come fr
 where e_a = xddot_d - (f/m) b_3 + g e_3 and e_j = x_d^(3) - (fdot b_3 + f bdot_3)/m use the
 nominal model (the controller does not know the disturbance), bdot_3 = R hat(Omega) e_3 and
 fdot = Adot . b_3 + A . bdot_3. For a reference x_d(gamma(t)) the time derivatives follow from
-the path derivatives by the chain rule (:mod:`following.reference`).
+the path derivatives by the chain rule (:mod:`fleetsync.following.reference`).
 
 Gains are per axis (diagonal matrices), so that a slow yaw loop can be paired with a fast
 roll/pitch loop; the scalar gains of Lee et al. are the special case of equal entries.
@@ -41,8 +41,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from following import _so3 as so3
-from following.quadrotor import FleetParams, QuadrotorParams, QuadrotorState
+from fleetsync.following import _so3 as so3
+from fleetsync.following.quadrotor import FleetParams, QuadrotorParams, QuadrotorState
 
 __all__ = [
     "ControlOutput",
@@ -265,13 +265,13 @@ def geometric_control_kernel(state, reference, yaw, fleet, gains, out):
     Parameters
     ----------
     state : ndarray (n, 18)
-        Packed states (:mod:`following.quadrotor`).
+        Packed states (:mod:`fleetsync.following.quadrotor`).
     reference : ndarray (n, 5, 3)
         x_d and its first four time derivatives (m, m/s, m/s^2, m/s^3, m/s^4).
     yaw : ndarray (n, 3)
         psi_d, its rate and acceleration (rad, rad/s, rad/s^2).
     fleet : FleetArrays
-        :meth:`following.quadrotor.FleetParams.kernel_arrays` (mass, inertia, gravity read).
+        :meth:`fleetsync.following.quadrotor.FleetParams.kernel_arrays` (mass, inertia, gravity read).
     gains : ndarray (n, 4, 3)
         [k_x, k_v, k_R, k_Omega] per vehicle (:func:`pack_gains`).
     out : ControlOutput

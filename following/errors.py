@@ -4,7 +4,7 @@ r"""Path-following error x_PF = [e_x; e_v; e_R] of (11), and the SO(3) maps it u
     e_x = x_d - x \ (8), \qquad e_v = \dot x_d - \dot x \ (9), \qquad
     e_R = \tfrac12 (R_d^T R - R^T R_d)^\vee \ (10)
 
-The kernels compute these inline (:func:`following.controller.geometric_control_kernel` returns
+The kernels compute these inline (:func:`fleetsync.following.controller.geometric_control_kernel` returns
 x_PF); the functions here are the plain numpy form for analysis, logs and tests.
 """
 

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from following import _so3 as so3
+from fleetsync.following import _so3 as so3
 
 __all__ = ["chain_rule", "chain_rule_core", "chain_rule_kernel"]
 

@@ -21,10 +21,15 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from following import _so3 as so3
-from following.controller import ControlOutput, GeometricGains, geometric_control_core, pack_gains
-from following.disturbances import InputDisturbance, disturbance_core, no_disturbance
-from following.quadrotor import (
+from fleetsync.following import _so3 as so3
+from fleetsync.following.controller import (
+    ControlOutput,
+    GeometricGains,
+    geometric_control_core,
+    pack_gains,
+)
+from fleetsync.following.disturbances import InputDisturbance, disturbance_core, no_disturbance
+from fleetsync.following.quadrotor import (
     FleetParams,
     QuadrotorState,
     rigid_body_rk4_core,
@@ -53,7 +58,7 @@ class FleetScratch(NamedTuple):
     moment_nm : ndarray (n, 3)
         Body moment applied over the step, likewise (N m).
     disturbance : ndarray (n, 4)
-        d(t) of :mod:`following.disturbances`.
+        d(t) of :mod:`fleetsync.following.disturbances`.
     """
 
     control: ControlOutput
@@ -82,11 +87,11 @@ def fleet_step_kernel(t, dt, state, reference, yaw, fleet, gains, disturbance, s
     yaw : ndarray (n, 3)
         psi_d and two derivatives at t.
     fleet : FleetArrays
-        :meth:`following.quadrotor.FleetParams.kernel_arrays`.
+        :meth:`fleetsync.following.quadrotor.FleetParams.kernel_arrays`.
     gains : ndarray (n, 4, 3)
-        :func:`following.controller.pack_gains`.
+        :func:`fleetsync.following.controller.pack_gains`.
     disturbance : DisturbanceArrays
-        :meth:`following.disturbances.InputDisturbance.kernel_arrays`.
+        :meth:`fleetsync.following.disturbances.InputDisturbance.kernel_arrays`.
     scratch : FleetScratch
         Written; ``scratch.control.x_pf`` holds x_PF at t (before the step).
     """

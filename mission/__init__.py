@@ -10,9 +10,9 @@
       v                                  v
     planner  coordination  following  verify        run folder  <-- read by web/
 
-The engines (:mod:`planner`, :mod:`coordination`, :mod:`following`, :mod:`verify`) know
-nothing of missions; this package translates a :class:`mission.spec.Mission` into their
-inputs and composes them. :mod:`web` never imports this package: it reads the run folder
+The engines (:mod:`fleetsync.planner`, :mod:`fleetsync.coordination`, :mod:`fleetsync.following`, :mod:`fleetsync.verify`) know
+nothing of missions; this package translates a :class:`fleetsync.mission.spec.Mission` into their
+inputs and composes them. :mod:`fleetsync.web` never imports this package: it reads the run folder
 this package writes (README, "Files a run writes").
 """
 

@@ -53,8 +53,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.bernstein import elevate
-from planner.trajectory import Trajectory
+from fleetsync.geometry.bernstein import elevate
+from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = ["BRAKING_JERK_STEP_MPS3", "MIN_BRAKING_S", "braking_duration", "with_braking"]
 

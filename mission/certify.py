@@ -35,18 +35,18 @@ from typing import Any, Literal
 
 import numpy as np
 
-from coordination.qos import mu_exact, mu_hat
-from mission.figureproc import usable_cpus
-from mission.spec import Mission
-from mission.translate import (
+from fleetsync.coordination.qos import mu_exact, mu_hat
+from fleetsync.geometry.trajectory import Trajectory
+from fleetsync.mission.figureproc import usable_cpus
+from fleetsync.mission.spec import Mission
+from fleetsync.mission.translate import (
     initial_gamma,
     initial_gamma_dot,
     network_model,
     offset_schedule_arrays,
     offsets_move,
 )
-from planner.trajectory import Trajectory
-from verify.certificate import Closure, LaplacianSchedule
+from fleetsync.verify.certificate import Closure, LaplacianSchedule
 
 __all__ = [
     "TABLE_COLUMNS",
@@ -105,15 +105,15 @@ def mission_schedule(m: Mission, times: np.ndarray, adjacency: np.ndarray) -> La
     """The Laplacian schedule the coordination certificates hold the mission to.
 
     A periodic ``schedule`` network is certified on its own intervals over one period, with
-    the periodic closure (:class:`verify.sdp.SwitchedSystem`): exactly the network flown, for
+    the periodic closure (:class:`fleetsync.verify.sdp.SwitchedSystem`): exactly the network flown, for
     every t. Holding its final interval after t* instead (the terminal closure) certified a
     network that is not flown, and one whose final graph alone is disconnected (links that
     alternate, as in a TDMA schedule) has no terminal certificate at all. Every other network
     is its sampled history along the plan (``times``, ``adjacency`` of
     :func:`nominal_schedule`) with the final Laplacian held.
     """
-    from coordination.graphs import laplacian
-    from coordination.networks import Delayed, Scheduled
+    from fleetsync.coordination.graphs import laplacian
+    from fleetsync.coordination.networks import Delayed, Scheduled
 
     net = m.network
     if net.type == "schedule" and net.periodic:
@@ -131,7 +131,7 @@ def tuned_fragment(doc: dict[str, Any]) -> str:
     """tuned.yaml: the tuned gains as a coordination section to paste into the mission."""
     import yaml
 
-    from mission.summary import format_value
+    from fleetsync.mission.summary import format_value
 
     own = doc.get("tuned_own_value")
     head = (
@@ -147,11 +147,11 @@ def tuned_fragment(doc: dict[str, Any]) -> str:
 def tuned_mission_text(text: str, name: str, doc: dict[str, Any]) -> str:
     """The mission YAML ``text`` with the tuned gains (--apply), validated like any mission.
 
-    Raises BadInput (via :func:`mission.loader.mission_from_text`) if it does not validate.
+    Raises BadInput (via :func:`fleetsync.mission.loader.mission_from_text`) if it does not validate.
     """
     import yaml
 
-    from mission.loader import mission_from_text
+    from fleetsync.mission.loader import mission_from_text
 
     data = yaml.safe_load(text)
     coordination = dict(data.get("coordination") or {})
@@ -172,7 +172,7 @@ def held_to_window(
     mu_hat (Fig. 5) needs a full window [t - T, t]; a mission shorter than the QoS window T
     (t* < T, e.g. a 2 m hop with T = 1 s) has none. The certificates hold the schedule's final
     Laplacian for every t >= t* (terminal closure of
-    :meth:`verify.certificate.LaplacianSchedule.from_samples`: the adjacency sampled at
+    :meth:`fleetsync.verify.certificate.LaplacianSchedule.from_samples`: the adjacency sampled at
     t_{K-2}, since the sample at t* only closes the last interval), so holding that network
     from t* to T is the network the certificates cover, not an assumption of its own. Returns
     (times, adjacency, held_s), held_s the length added (0 when the plan spans a window).
@@ -206,7 +206,7 @@ def display_row(r: dict[str, Any]) -> list[str]:
     <= 0 m is not a distance, and where (21) fails nothing guarantees one (Theorem 1 needs
     (21) for (6)): both read "none".
     """
-    from mission.summary import format_value as f
+    from fleetsync.mission.summary import format_value as f
 
     unknown = "? rho" if r["valid"] else "-"
     meets, sep = r["meets_21"], r["guaranteed_separation_m"]
@@ -236,13 +236,13 @@ def _valid_if(
 ) -> None:
     """For the paper and SDP (28) rows that are invalid: the smallest change that validates them.
 
-    Paper: the smallest b (a, mu, T kept; :func:`verify.paper_bounds.min_gain_b`), the
-    smallest QoS mu (:func:`~verify.paper_bounds.min_qos_mu`) and the range of a
-    (:func:`~verify.paper_bounds.valid_gains_a`). SDP (28): the smallest b, re-certifying
-    (28) per candidate (:func:`verify.sdp_reduced.min_gain_b_reduced`, within 10 %).
+    Paper: the smallest b (a, mu, T kept; :func:`fleetsync.verify.paper_bounds.min_gain_b`), the
+    smallest QoS mu (:func:`~fleetsync.verify.paper_bounds.min_qos_mu`) and the range of a
+    (:func:`~fleetsync.verify.paper_bounds.valid_gains_a`). SDP (28): the smallest b, re-certifying
+    (28) per candidate (:func:`fleetsync.verify.sdp_reduced.min_gain_b_reduced`, within 10 %).
     """
-    from verify.paper_bounds import min_qos_mu, valid_gains_a
-    from verify.sdp_reduced import min_gain_b_reduced
+    from fleetsync.verify.paper_bounds import min_qos_mu, valid_gains_a
+    from fleetsync.verify.sdp_reduced import min_gain_b_reduced
 
     rows = {r["source"]: r for r in table}
     if (
@@ -462,7 +462,7 @@ def verdict(
 
 
 def _limits(m: Mission) -> Any:
-    from verify.feasibility import MissionLimits
+    from fleetsync.verify.feasibility import MissionLimits
 
     def arr(section: str, key: str) -> np.ndarray:
         return np.array([getattr(getattr(v, section), key) for v in m.vehicles])
@@ -533,7 +533,11 @@ def _certificate_row(
     ``covers_flown``: the row covers the network that is flown (not only the planned one);
     only such rows can certify the mission (:func:`verdict`). Adds ``prefix``-ed keys to doc.
     """
-    from verify.feasibility import admissible_error, guaranteed_separation, restoring_limits
+    from fleetsync.verify.feasibility import (
+        admissible_error,
+        guaranteed_separation,
+        restoring_limits,
+    )
 
     row: dict[str, Any] = {
         "source": name,
@@ -592,8 +596,8 @@ def _flown_family(
     v_dmax: float,
     g_alpha: float,
 ) -> Any:
-    """The full-state certificate over every flown range network (:mod:`verify.family`)."""
-    from verify.family import certify_range_family
+    """The full-state certificate over every flown range network (:mod:`fleetsync.verify.family`)."""
+    from fleetsync.verify.family import certify_range_family
 
     horizon = max(tr.duration for tr in trajectories)
     times = np.arange(0.0, horizon + 1.5 * SAMPLE_DT_S, SAMPLE_DT_S)  # a sample at or after t*
@@ -636,8 +640,8 @@ def _lossy_draws(
     """
     from scipy.stats import beta
 
-    from verify.feasibility import admissible_error, guaranteed_separation
-    from verify.sdp_full import certify_full_state
+    from fleetsync.verify.feasibility import admissible_error, guaranteed_separation
+    from fleetsync.verify.sdp_full import certify_full_state
 
     net = m.network
     horizon = max(tr.duration for tr in trajectories)
@@ -744,13 +748,13 @@ def certify_mission(
         The certified minimum separation of the plan (lower bound), m.
     rho : float, optional
         Bound on the path-following error ||x_PF|| (14), m; by default
-        :func:`mission.safety.declared_tracking_bound` (``following.tracking_bound_m``, or 0
+        :func:`fleetsync.mission.safety.declared_tracking_bound` (``following.tracking_bound_m``, or 0
         for ideal following).
     rho_source : str, optional
-        Where a given ``rho`` came from (a key of :data:`mission.safety.RHO_SOURCES`, e.g.
+        Where a given ``rho`` came from (a key of :data:`fleetsync.mission.safety.RHO_SOURCES`, e.g.
         "measured"); "--rho" when ``rho`` is given without it.
     tune : bool
-        Also search a, b, delta (:func:`verify.tuning.tune_gains`, default engine) for what
+        Also search a, b, delta (:func:`fleetsync.verify.tuning.tune_gains`, default engine) for what
         the mission needs: the largest guaranteed separation when rho is known, else the
         largest admissible error (21); the mission's own gains are the starting point.
     progress : callable, optional
@@ -783,7 +787,7 @@ def certify_plan_outcome(
     tune: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> CertifyOutcome:
-    """:func:`certify_mission` along a :class:`mission.pipeline.PlanOutcome`: its paths, and
+    """:func:`certify_mission` along a :class:`fleetsync.mission.pipeline.PlanOutcome`: its paths, and
     its certified minimum separation as the planned one; ``rho_source`` counts only with a
     ``rho``."""
     planned = outcome.certificate.to_dict()["min_separation_lower_m"]
@@ -802,17 +806,17 @@ def _certify_mission(
     tune: bool,
     progress: Callable[[str], None] | None,
 ) -> CertifyOutcome:
-    from mission.safety import declared_tracking_bound
-    from verify.feasibility import alpha_gain, x_tc_norm
+    from fleetsync.mission.safety import declared_tracking_bound
+    from fleetsync.verify.feasibility import alpha_gain, x_tc_norm
 
     # Directed links are outside Assumption 2: the rows certify the network with every link
     # made two-way (what the user would fly with directed: false) and cover nothing flown.
     directed = m.network.directed
     if directed:
         m = m.model_copy(update={"network": m.network.model_copy(update={"directed": False})})
-    from verify.paper_bounds import paper_bounds_for_schedule
-    from verify.sdp_full import certify_full_state
-    from verify.sdp_reduced import certify_reduced
+    from fleetsync.verify.paper_bounds import paper_bounds_for_schedule
+    from fleetsync.verify.sdp_full import certify_full_state
+    from fleetsync.verify.sdp_reduced import certify_reduced
 
     c = m.coordination
     window = m.network.qos_window_s
@@ -927,7 +931,7 @@ def _certify_mission(
     )  # fmt: skip
 
     if tune:
-        from verify.tuning import tune_gains
+        from fleetsync.verify.tuning import tune_gains
 
         objective: Literal["admissible_error", "separation"] = (
             "admissible_error" if rho is None else "separation"

@@ -15,8 +15,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from mission import __version__
-from mission.errors import FleetsyncError
+from fleetsync.mission import __version__
+from fleetsync.mission.errors import FleetsyncError
 
 app = typer.Typer(
     name="fleetsync",
@@ -69,10 +69,10 @@ def validate(mission: MissionArg) -> None:
     Exit 2 names every problem in the file; exit 3 a valid file that cannot be planned (an end
     point in an obstacle, a distance too long for the time at v_d,max, ...), with what to change.
     """
-    from mission.errors import NotCertified
-    from mission.loader import load_mission
-    from mission.pipeline import pre_check_mission
-    from mission.summary import mission_summary
+    from fleetsync.mission.errors import NotCertified
+    from fleetsync.mission.loader import load_mission
+    from fleetsync.mission.pipeline import pre_check_mission
+    from fleetsync.mission.summary import mission_summary
 
     m = load_mission(mission)
     try:
@@ -102,7 +102,7 @@ ForceOpt = Annotated[
 @app.command()
 def plan(mission: TargetArg, out: OutOpt = None, force: ForceOpt = False) -> None:
     """Plan certified trajectories (Problem 1) and write plan.json and figures."""
-    from mission.commands import command_plan
+    from fleetsync.mission.commands import command_plan
 
     command_plan(mission, out, force, console)
 
@@ -112,7 +112,7 @@ def simulate(
     mission: TargetArg, out: OutOpt = None, force: ForceOpt = False, plan: PlanOpt = None
 ) -> None:
     """Plan (or reuse the plan), then fly the closed loop: law (20), network, follower."""
-    from mission.commands import command_simulate
+    from fleetsync.mission.commands import command_simulate
 
     command_simulate(mission, out, force, console, plan_file=plan)
 
@@ -150,7 +150,7 @@ def certify(
     ] = False,
 ) -> None:
     """Certify coordination: QoS (mu, T), kappa1, kappa2, lambda (paper, SDP), (21), separation."""
-    from mission.commands import command_certify
+    from fleetsync.mission.commands import command_certify
 
     command_certify(mission, out, force, rho, tune, console, plan_file=plan, apply=apply)
 
@@ -160,7 +160,7 @@ def run(
     mission: TargetArg, out: OutOpt = None, force: ForceOpt = False, rho: RhoOpt = None
 ) -> None:
     """Plan, certify and simulate a mission; write figures and report.md into one run folder."""
-    from mission.commands import command_run
+    from fleetsync.mission.commands import command_run
 
     command_run(mission, out, force, rho, console)
 
@@ -202,7 +202,7 @@ def view(
     ] = False,
 ) -> None:
     """Show a mission in 3D in the browser (Viser), or export it as one HTML file."""
-    from mission.commands import command_view
+    from fleetsync.mission.commands import command_view
 
     command_view(
         target, host, port, export, fps, console, out=out, force=force, plan_only=plan_only
@@ -222,8 +222,8 @@ def export(
     force: ForceOpt = False,
 ) -> None:
     """Export the plan for a flight stack: one file per vehicle."""
-    from mission.commands import command_export
-    from mission.errors import BadInput
+    from fleetsync.mission.commands import command_export
+    from fleetsync.mission.errors import BadInput
 
     if format not in ("crazyswarm", "csv"):
         raise BadInput(f"--format must be crazyswarm or csv, got {format!r}")
@@ -263,7 +263,7 @@ def sweep(
     ] = False,
 ) -> None:
     """Monte Carlo campaign on Dask: per-run metrics (runs.csv) and summary figures."""
-    from mission.commands import command_sweep
+    from fleetsync.mission.commands import command_sweep
 
     command_sweep(
         mission, runs, vary or [], out, force, scheduler, workers, console, fixed_seeds=fixed_seeds
@@ -284,8 +284,8 @@ def paper(
     force: ForceOpt = False,
 ) -> None:
     """Reproduce the paper's Section V (V-A, V-B, V-C and the alpha ablation) with figures."""
-    from mission.commands import command_paper
-    from mission.paper import SWAP8_MISSION
+    from fleetsync.mission.commands import command_paper
+    from fleetsync.mission.paper import SWAP8_MISSION
 
     command_paper(mission or SWAP8_MISSION, out, force, console)
 
@@ -311,7 +311,7 @@ def main() -> None:
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     gc.set_threshold(10_000, 10, 10)
-    from mission.interrupt import install
+    from fleetsync.mission.interrupt import install
 
     install()  # Ctrl-C during a kernel's compilation stops the command (mission.interrupt)
     try:

@@ -3,25 +3,25 @@ r"""The closed loop of a mission: references x_d,i(gamma_i), network, law (20), 
 One compiled (numba) loop advances the whole fleet with a fixed step h. At t_k = k h:
 
 1. each vehicle's reference and its gamma-derivatives at gamma_i(t_k), from the padded Bezier
-   arrays (:func:`planner.bernstein.trajectory_state_core` for x_d, x_d', x_d'' in one de
-   Casteljau pass, :func:`planner.bernstein.evaluate_core` on the derivative curves for
+   arrays (:func:`fleetsync.geometry.bernstein.trajectory_state_core` for x_d, x_d', x_d'' in one de
+   Casteljau pass, :func:`fleetsync.geometry.bernstein.evaluate_core` on the derivative curves for
    x_d''', x_d''''); after t_i* each path goes on with the braking piece of
-   :mod:`mission.braking` (continuous position, velocity and acceleration, at most the braking
+   :mod:`fleetsync.mission.braking` (continuous position, velocity and acceleration, at most the braking
    limit) and then holds its stopping point at rest; before 0 it holds the start;
-2. the links A(t_k) from the vehicles' actual positions (:func:`coordination.networks.
+2. the links A(t_k) from the vehicles' actual positions (:func:`fleetsync.coordination.networks.
    adjacency_kernel`);
 3. alpha_i = xdot_d,i . e_x,i / (||xdot_d,i|| + delta) with xdot_d = x_d' gamma_dot
-   (:func:`coordination.law.alpha_term`; zero when switched off, the red curve of Fig. 9);
+   (:func:`fleetsync.coordination.law.alpha_term`; zero when switched off, the red curve of Fig. 9);
 4. the coordination input gamma_ddot of (20) with desired offsets o(t_k) and an optional
-   virtual leader (:mod:`coordination.law`); with a communication delay of D = delay_s / h
+   virtual leader (:mod:`fleetsync.coordination.law`); with a communication delay of D = delay_s / h
    steps the neighbours' gamma_j - o_j are those of step k - D (a ring buffer; outside the
    paper's guarantee);
 5. the commanded motion by the chain rule, xdot_d = x' gamma_dot, xddot_d = x'' gamma_dot^2 +
    x' gamma_ddot (and jerk and snap with gamma^(3) = gamma^(4) = 0, for the attitude
-   feed-forward only; :mod:`following.reference`);
+   feed-forward only; :mod:`fleetsync.following.reference`);
 6. the follower: "ideal", x = x_d and x_PF = 0; or "se3", the quadrotor with the geometric
    controller, rotor saturation and input disturbances, one RK4 step of h
-   (:func:`following.tracking.fleet_step_kernel`);
+   (:func:`fleetsync.following.tracking.fleet_step_kernel`);
 7. gamma, gamma_dot integrated exactly for gamma_ddot held over the step:
    gamma += h gamma_dot + h^2/2 gamma_ddot, gamma_dot += h gamma_ddot.
 
@@ -33,7 +33,7 @@ it has no randomness of its own (a random disturbance is drawn from its seed bef
 same inputs give the same numbers, whatever the chunk size.
 
 Note: numba's on-disk cache keys a compiled function on its own source file only; after editing
-an engine kernel, clear ``__pycache__`` of :mod:`mission` to recompile this loop.
+an engine kernel, clear ``__pycache__`` of :mod:`fleetsync.mission` to recompile this loop.
 """
 
 from __future__ import annotations
@@ -48,23 +48,23 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from coordination.law import alpha_term_core, coordination_acceleration_delayed_core
-from coordination.networks import CompiledNetwork, NetworkModel, adjacency_core
-from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_core
-from following._so3 import INTERNAL
-from following.controller import (
+from fleetsync.coordination.law import alpha_term_core, coordination_acceleration_delayed_core
+from fleetsync.coordination.networks import CompiledNetwork, NetworkModel, adjacency_core
+from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader, offsets_core
+from fleetsync.following._so3 import INTERNAL
+from fleetsync.following.controller import (
     GeometricGains,
     flat_attitude_core,
     geometric_control_core,
     pack_gains,
 )
-from following.disturbances import (
+from fleetsync.following.disturbances import (
     DisturbanceArrays,
     InputDisturbance,
     disturbance_core,
     no_disturbance,
 )
-from following.quadrotor import (
+from fleetsync.following.quadrotor import (
     FleetArrays,
     FleetParams,
     QuadrotorParams,
@@ -73,11 +73,11 @@ from following.quadrotor import (
     rigid_body_rk4_core,
     saturate_wrench_core,
 )
-from following.reference import chain_rule_core
-from following.tracking import FleetScratch, fleet_step_core
-from mission.braking import with_braking
-from planner.bernstein import elevate, evaluate_core, trajectory_state_core
-from planner.trajectory import Trajectory
+from fleetsync.following.reference import chain_rule_core
+from fleetsync.following.tracking import FleetScratch, fleet_step_core
+from fleetsync.geometry.bernstein import elevate, evaluate_core, trajectory_state_core
+from fleetsync.geometry.trajectory import Trajectory
+from fleetsync.mission.braking import with_braking
 
 __all__ = ["SE3Follower", "SimulationLog", "compile_closed_loop", "simulate_closed_loop"]
 
@@ -91,7 +91,7 @@ class SE3Follower:
     Attributes
     ----------
     vehicle : QuadrotorParams or sequence of n
-        Default: :func:`following.quadrotor.quadrotor_1p5kg`.
+        Default: :func:`fleetsync.following.quadrotor.quadrotor_1p5kg`.
     gains : GeometricGains, sequence of n, or None
         None: :meth:`GeometricGains.for_vehicle` of each vehicle.
     disturbance : InputDisturbance or None
@@ -235,9 +235,9 @@ def _path_at(gamma, paths, orders, out):
     """x_d,i and its first ``orders - 1`` gamma-derivatives at gamma_i into out (n, 5, 3).
 
     Position, first and second derivative come from one de Casteljau pass
-    (:func:`planner.bernstein.trajectory_state_core`, which also holds the start and goal
+    (:func:`fleetsync.geometry.bernstein.trajectory_state_core`, which also holds the start and goal
     outside [0, t_i*]); the third and fourth, needed by the SE(3) feed-forward only, from the
-    derivative curves (:func:`planner.bernstein.evaluate_core`).
+    derivative curves (:func:`fleetsync.geometry.bernstein.evaluate_core`).
     """
     breaks = paths.breaks
     n = gamma.shape[0]
@@ -295,7 +295,7 @@ class _Coordination(NamedTuple):
 
 
 class _Network(NamedTuple):
-    """The arrays of a :class:`coordination.networks.CompiledNetwork` for its kernel."""
+    """The arrays of a :class:`fleetsync.coordination.networks.CompiledNetwork` for its kernel."""
 
     schedule_times: NDArray[np.float64]
     schedule_adjacency: NDArray[np.float64]
@@ -757,7 +757,7 @@ def simulate_closed_loop(
     follower : "ideal", "se3" or SE3Follower
         "se3" is SE3Follower() (1.5 kg class, no disturbance, no offsets).
     braking_accel_mps2 : float or array_like (n,)
-        Braking limit A of :mod:`mission.braking` per vehicle (m/s^2): how hard the reference
+        Braking limit A of :mod:`fleetsync.mission.braking` per vehicle (m/s^2): how hard the reference
         may stop after t_i* (default 5, a_d,max of the 1.5 kg-class vehicle).
     dt_s : float, optional
         Fixed step (s); default 1e-3 for se3, 1e-2 for ideal. log_dt_s must be a multiple.
@@ -817,8 +817,8 @@ def compile_closed_loop(
 ) -> None:
     """Compile the kernels of a run with these inputs into numba's cache, without running it.
 
-    The parts split a cold compilation over processes (:func:`mission.simulate.warm_up`):
-    ``"step"`` is the SE(3) fleet step (:func:`following.tracking.fleet_step_core` and the
+    The parts split a cold compilation over processes (:func:`fleetsync.mission.simulate.warm_up`):
+    ``"step"`` is the SE(3) fleet step (:func:`fleetsync.following.tracking.fleet_step_core` and the
     controller, saturation and disturbance kernels it calls, about 30 % of the work);
     ``"callees"`` every other kernel the loop calls (the rigid-body RK4 first, then the
     reference, links, law (20), chain rule, attitude); ``"loop"`` the loop itself, which

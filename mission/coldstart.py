@@ -1,7 +1,7 @@
 """Start compiling the closed loop early, in other processes, when numba's cache is cold.
 
 The first simulation after an install compiles the closed loop (several seconds of numba).
-:func:`compile_in_background` starts :func:`mission.simulate.warm_up` in a second process as
+:func:`compile_in_background` starts :func:`fleetsync.mission.simulate.warm_up` in a second process as
 soon as a command knows that it will fly a mission, so the compilation runs while the command
 imports its libraries, plans and certifies; :func:`wait_for_compilation` lets it finish before
 the simulation loads every kernel from the cache.
@@ -9,7 +9,7 @@ the simulation loads every kernel from the cache.
 This module imports neither numpy nor numba: the decision whether to start is taken from the
 cache files themselves, before the command's heavy imports. When numba keeps its cache next to
 the sources (``__pycache__``, the default for a writable install) the loop is taken as
-compiled when the index of :func:`mission.closed_loop._run_steps` is newer than its source, as
+compiled when the index of :func:`fleetsync.mission.closed_loop._run_steps` is newer than its source, as
 numba itself decides; otherwise (``NUMBA_CACHE_DIR``, a read-only install) numba is asked.
 """
 
@@ -45,7 +45,9 @@ def _loop_is_cached() -> bool:
     state = _in_tree_cache_state()
     if state is not None:
         return state
-    from mission.closed_loop import _run_steps  # imports numba: only when the files can't tell
+    from fleetsync.mission.closed_loop import (
+        _run_steps,
+    )  # imports numba: only when the files can't tell
 
     try:  # numba's cache internals; if they move, take the cache as warm and do nothing
         cache: Any = getattr(_run_steps, "_cache", None)
@@ -64,12 +66,12 @@ def warm_up_process(mission_path: Path, part: str) -> subprocess.Popen[bytes]:
     code = f"import sys; sys.path.insert(0, {str(_ROOT)!r}); "
     if part == "all":
         code += (
-            "from pathlib import Path; from mission.coldstart import warm_up_process; "
+            "from pathlib import Path; from fleetsync.mission.coldstart import warm_up_process; "
             f"step = warm_up_process(Path({path!r}), 'step'); "
-            f"from mission.simulate import warm_up; warm_up({path!r}, 'all', step)"
+            f"from fleetsync.mission.simulate import warm_up; warm_up({path!r}, 'all', step)"
         )
     else:
-        code += f"from mission.simulate import warm_up; warm_up({path!r}, {part!r})"
+        code += f"from fleetsync.mission.simulate import warm_up; warm_up({path!r}, {part!r})"
     return subprocess.Popen(
         [sys.executable, "-c", code],
         stdin=subprocess.DEVNULL,
@@ -82,7 +84,7 @@ def compile_in_background(mission_path: Path) -> subprocess.Popen[bytes] | None:
     """On a cold numba cache, compile the closed loop for this mission in other processes.
 
     Returns the process (see :func:`wait_for_compilation`), or None when the cache is warm.
-    The process is :func:`mission.simulate.warm_up`, which splits the compilation over two
+    The process is :func:`fleetsync.mission.simulate.warm_up`, which splits the compilation over two
     processes.
     """
     if _loop_is_cached():

@@ -18,11 +18,11 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from mission.errors import BadInput, NotCertified
-from mission.loader import load_mission
-from mission.runfolder import RunFolder, scene_document
-from mission.spec import Mission
-from mission.summary import final_time_note, format_value
+from fleetsync.mission.errors import BadInput, NotCertified
+from fleetsync.mission.loader import load_mission
+from fleetsync.mission.runfolder import RunFolder, scene_document
+from fleetsync.mission.spec import Mission
+from fleetsync.mission.summary import final_time_note, format_value
 
 __all__ = ["Stages", "default_run_dir", "file_stem", "vehicle_files"]
 
@@ -183,7 +183,7 @@ def _mission_run(
     m: Mission, run: RunFolder, stages: Stages, *, plan_file: Path | None = None, **options: Any
 ) -> Any:
     """The stages of this command; ``plan_file`` (``--plan``) becomes the folder's plan."""
-    from mission.runner import MissionRun
+    from fleetsync.mission.runner import MissionRun
 
     job = MissionRun(m, run, stage=stages.stage, bar=stages.bar, **options)
     if plan_file is not None:
@@ -308,26 +308,30 @@ def plan_document(m: Mission, outcome: Any) -> dict[str, Any]:
 
 
 def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
-    from mission.translate import scene_arguments
+    from fleetsync.mission.translate import scene_arguments
 
     run.write_json("plan.json", plan_document(m, outcome))
     plan = outcome.plan
-    run.draw_figure("plan_paths", "planner.figures:paths_figure", plan, **scene_arguments(m))
+    run.draw_figure(
+        "plan_paths", "fleetsync.planner.figures:paths_figure", plan, **scene_arguments(m)
+    )
     run.draw_figure(
         "plan_speed_accel",
-        "planner.figures:speed_accel_figure",
+        "fleetsync.planner.figures:speed_accel_figure",
         plan,
         v_min=[v.planning_limits.v_min for v in m.vehicles],
         v_max=[v.planning_limits.v_max for v in m.vehicles],
         a_max=[v.planning_limits.a_max for v in m.vehicles],
     )
-    run.draw_figure("plan_separation", "planner.figures:separation_figure", plan, m.clearance)
+    run.draw_figure(
+        "plan_separation", "fleetsync.planner.figures:separation_figure", plan, m.clearance
+    )
 
 
 def write_plan_checked(run: RunFolder, m: Mission, outcome: Any) -> None:
     """Write plan.json and its figures, or refuse (exit 3) given paths that fail the certificate."""
     if not outcome.certificate.feasible:
-        from mission.safety import margin_named
+        from fleetsync.mission.safety import margin_named
 
         held = float(outcome.certificate.to_dict()["clearance_m"])  # E + margin
         raise margin_named(
@@ -345,7 +349,7 @@ def write_plan_checked(run: RunFolder, m: Mission, outcome: Any) -> None:
 def plan_writer(run: RunFolder, m: Mission, *, simulates: bool) -> Callable[[Any], None]:
     """What writes a fresh plan: for a command that flies it, the simulation's time settings
     are checked first, so a mission that cannot be simulated leaves nothing behind."""
-    from mission.simulate import check_simulation
+    from fleetsync.mission.simulate import check_simulation
 
     def write(outcome: Any) -> None:
         if simulates:
@@ -397,20 +401,20 @@ def command_plan(
 
 # --------------------------------------------------------------------------- simulate
 def sim_figures(run: RunFolder, m: Mission, log: Any) -> None:
-    from coordination.qos import mu_hat
+    from fleetsync.coordination.qos import mu_hat
 
-    run.draw_figure("sim_coordination", "mission.figures:coordination_figure",
+    run.draw_figure("sim_coordination", "fleetsync.mission.figures:coordination_figure",
                     log.t, log.gamma, log.gamma_dot, log.gamma_ddot, m.names)  # fmt: skip
     run.draw_figure(
         "sim_qos",
-        "mission.figures:qos_figure",
+        "fleetsync.mission.figures:qos_figure",
         log.t,
         mu_hat(log.t, log.adjacency, m.network.qos_window_s),
         m.network.qos_window_s,
     )
-    run.draw_figure("sim_x_tc", "mission.figures:x_tc_figure",
+    run.draw_figure("sim_x_tc", "fleetsync.mission.figures:x_tc_figure",
                     {m.following.type: (log.t, log.x_tc_norm)})  # fmt: skip
-    run.draw_figure("sim_separation", "mission.figures:separation_figure",
+    run.draw_figure("sim_separation", "fleetsync.mission.figures:separation_figure",
                     {"flown": (log.t, log.x)}, m.clearance)  # fmt: skip
 
 
@@ -485,7 +489,7 @@ class SimulationWriter:
             self._drawn = outcome
 
     def write(self, outcome: Any) -> None:
-        from mission.simulate import sim_arrays
+        from fleetsync.mission.simulate import sim_arrays
 
         self.run.write_npz("sim.npz", **sim_arrays(self.m, outcome.log))
         self.run.write_json("metrics.json", outcome.metrics)
@@ -503,7 +507,7 @@ def show_simulation(console: Console, run: RunFolder, flown: Any) -> dict[str, A
 
 def raise_if_flight_fails(metrics: dict[str, Any]) -> None:
     """Exit 3 (after every file is written) when the flown state breaks the mission."""
-    from mission.runner import ReusedSimulation
+    from fleetsync.mission.runner import ReusedSimulation
 
     verdict = ReusedSimulation(metrics)
     if not verdict.ok:
@@ -519,7 +523,9 @@ def command_simulate(
     plan_file: Path | None = None,
 ) -> None:
     """``fleetsync simulate``: plan (or reuse the folder's plan), fly it, write the results."""
-    from mission.coldstart import compile_in_background  # light: starts before numba imports
+    from fleetsync.mission.coldstart import (
+        compile_in_background,
+    )  # light: starts before numba imports
 
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, plan_file=plan_file)
@@ -530,7 +536,7 @@ def command_simulate(
         planned = job.plan_to_fly(
             plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
         )
-        from mission.simulate import check_simulation
+        from fleetsync.mission.simulate import check_simulation
 
         check_simulation(m, list(planned.value.plan.trajectories))
         show_plan(console, run, planned, m)
@@ -550,7 +556,7 @@ def _mission_file(target: Path) -> Path:
 def _viewer_errors() -> Iterator[None]:
     """A run folder the viewer cannot read is the user's bad input (exit 2, naming the file);
     any other error of the viewer's code stays an internal error (exit 1)."""
-    from web.errors import RunDataError
+    from fleetsync.web.errors import RunDataError
 
     try:
         yield
@@ -560,7 +566,7 @@ def _viewer_errors() -> Iterator[None]:
 
 def _view_source(target: Path, out: Path, force: bool, plan_only: bool, console: Console) -> Path:
     """The run folder of a mission file: planned (and, unless plan_only, simulated) into out."""
-    from mission.simulate import check_simulation
+    from fleetsync.mission.simulate import check_simulation
 
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages)
@@ -610,8 +616,8 @@ def command_view(
                 out, force = Path(temporary) / "run", True
             folder = _view_source(target, out, force, plan_only, console)
         if export is not None:
-            from web.export import DEFAULT_FPS, FrameRateError, default_fps, export_html
-            from web.rundata import load_run
+            from fleetsync.web.export import DEFAULT_FPS, FrameRateError, default_fps, export_html
+            from fleetsync.web.rundata import load_run
 
             with _viewer_errors():
                 data = load_run(folder)
@@ -632,7 +638,7 @@ def command_view(
                 f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB{lowered}); open it in a browser"
             )
             return
-        from web.viewer import serve
+        from fleetsync.web.viewer import serve
 
         with _viewer_errors():
             serve(folder, host=host, port=port)
@@ -642,8 +648,8 @@ def command_export(
     run_dir: Path, fmt: str, out: Path | None, rate_hz: float, force: bool, console: Console
 ) -> None:
     """``fleetsync export``: per-vehicle files for flight stacks, from a run folder's plan."""
-    from planner.export import sampled_csv, to_uav_trajectories, uav_trajectories_csv
-    from web.rundata import read_plan
+    from fleetsync.planner.export import sampled_csv, to_uav_trajectories, uav_trajectories_csv
+    from fleetsync.web.rundata import read_plan
 
     if not Path(run_dir).is_dir():
         raise BadInput(f"{run_dir}: no such run folder")
@@ -677,8 +683,8 @@ def command_export(
 # --------------------------------------------------------------------------- certify
 def certificate_table(table: list[dict[str, Any]]) -> Table:
     """Paper vs SDP(28) vs SDP(full): rate, kappas, (21) in the user's terms, separation
-    (:func:`mission.certify.display_row`)."""
-    from mission.certify import TABLE_COLUMNS, display_row
+    (:func:`fleetsync.mission.certify.display_row`)."""
+    from fleetsync.mission.certify import TABLE_COLUMNS, display_row
 
     out = Table(title="coordination certificates", title_justify="left")
     for col in TABLE_COLUMNS:
@@ -793,7 +799,7 @@ def show_certificate(console: Console, run: RunFolder, certified: Any) -> dict[s
 
 def show_chain(console: Console, doc: dict[str, Any]) -> None:
     """The safety chain's lines: rho and its source, the margin, the guaranteed separation."""
-    from mission.safety import RHO_SOURCES
+    from fleetsync.mission.safety import RHO_SOURCES
 
     if doc.get("rho_source"):
         console.print(f"- rho = {doc['rho']:.4g} m, {RHO_SOURCES[doc['rho_source']]}",
@@ -819,8 +825,8 @@ def show_chain(console: Console, doc: dict[str, Any]) -> None:
 
 def raise_if_not_certified(doc: dict[str, Any]) -> None:
     """Exit 3 (after every file is written): the certificate does not promise the mission."""
-    from mission.certify import OFFSETS_REASON
-    from mission.safety import CHAIN_NO_BOUND, CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED
+    from fleetsync.mission.certify import OFFSETS_REASON
+    from fleetsync.mission.safety import CHAIN_NO_BOUND, CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED
 
     reasons = list(doc.get("not_certified_because") or [])
     chain = doc.get("chain_reason")
@@ -836,7 +842,7 @@ def raise_if_not_certified(doc: dict[str, Any]) -> None:
 
 def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
     run.write_json("certificate.json", cert.document)
-    run.draw_figure("certify_qos", "mission.figures:qos_figure", cert.times, cert.mu_hat,
+    run.draw_figure("certify_qos", "fleetsync.mission.figures:qos_figure", cert.times, cert.mu_hat,
                     m.network.qos_window_s, title="QoS along the plan (gamma = t)")  # fmt: skip
 
 
@@ -874,7 +880,7 @@ def command_certify(
     doc = show_certificate(console, run, certified)
     console.print(f"wrote {run.path}/certificate.json")
     if tune:
-        from mission.certify import tuned_fragment, tuned_mission_text
+        from fleetsync.mission.certify import tuned_fragment, tuned_mission_text
 
         run.write_text("tuned.yaml", tuned_fragment(doc))
         console.print(f"wrote {run.path}/tuned.yaml")
@@ -888,7 +894,7 @@ def command_certify(
 # --------------------------------------------------------------------------- run
 def summary_table(outcome: Any, cert_doc: dict[str, Any], metrics: dict[str, Any]) -> Table:
     """The closing summary of ``run``: planned E and margin, guaranteed and flown separation."""
-    from mission.certify import guaranteeing_rows
+    from fleetsync.mission.certify import guaranteeing_rows
 
     plan = outcome.certificate.to_dict()
     best = max((r for r in cert_doc["table"] if r["valid"]),
@@ -940,7 +946,9 @@ def command_run(
     the network re-certifies and re-simulates but does not replan. Exit 3 when the plan, the
     certificate or the flight verdict fails, after every file is written.
     """
-    from mission.coldstart import compile_in_background  # light: starts before numba imports
+    from fleetsync.mission.coldstart import (
+        compile_in_background,
+    )  # light: starts before numba imports
 
     _check_rho(rho)
     m, run, stages = open_run(target, out, force, console)
@@ -954,8 +962,8 @@ def command_run(
         planned, certified = job.plan_and_certify(
             plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
         )
-        from mission.report import mission_report
-        from mission.simulate import check_simulation
+        from fleetsync.mission.report import mission_report
+        from fleetsync.mission.simulate import check_simulation
 
         outcome = planned.value
         check_simulation(m, list(outcome.plan.trajectories))
@@ -1009,8 +1017,8 @@ def command_sweep(
     import csv
     import io
 
-    from mission import figures
-    from mission.sweep import parse_variation, run_sweep
+    from fleetsync.mission import figures
+    from fleetsync.mission.sweep import parse_variation, run_sweep
 
     m = load_mission(mission_path)
     variations = [parse_variation(v) for v in vary]
@@ -1050,10 +1058,10 @@ def command_sweep(
 # --------------------------------------------------------------------------- paper
 def command_paper(mission_path: Path, out: Path, force: bool, console: Console) -> None:
     """``fleetsync paper``: Section V (V-A, V-B, V-C, alpha ablation) with figures and a table."""
-    from mission import figures
-    from mission.paper import comparison_rows, reproduce_section_v
-    from mission.report import markdown_table
-    from planner import figures as plan_figures
+    from fleetsync.mission import figures
+    from fleetsync.mission.paper import comparison_rows, reproduce_section_v
+    from fleetsync.mission.report import markdown_table
+    from fleetsync.planner import figures as plan_figures
 
     m = load_mission(mission_path)
     folder = RunFolder(out, force=force)

@@ -44,7 +44,7 @@ START = "fork" if sys.platform == "linux" else "spawn"
 
 #: Modules whose functions may build a figure (``module:function``): the worker imports
 #: these (and matplotlib) first thing, before its first job.
-BUILDER_MODULES = ("mission.figures", "planner.figures")
+BUILDER_MODULES = ("fleetsync.mission.figures", "fleetsync.planner.figures")
 
 
 class FigureError(RuntimeError):
@@ -80,7 +80,7 @@ class FigureJob:
 
 def draw(job: FigureJob) -> Path:
     """Build the job's figure and write it (atomically), in this process."""
-    from mission.runfolder import RunFolder
+    from fleetsync.mission.runfolder import RunFolder
 
     module, _, function = job.builder.partition(":")
     if module not in BUILDER_MODULES:

@@ -40,7 +40,7 @@ def _figure(width_in: float, height_in: float, rows: int = 1, cols: int = 1, **k
 
 
 _LEGEND_MAX_VEHICLES = 16
-"""Largest fleet whose figures name every vehicle in a legend (as :mod:`planner.figures`)."""
+"""Largest fleet whose figures name every vehicle in a legend (as :mod:`fleetsync.planner.figures`)."""
 
 
 def _colors(n: int) -> list:

@@ -1,6 +1,6 @@
-"""Read a mission file into a :class:`mission.spec.Mission`, with one clear message on error.
+"""Read a mission file into a :class:`fleetsync.mission.spec.Mission`, with one clear message on error.
 
-Every failure becomes :class:`mission.errors.BadInput` whose message names the file, the
+Every failure becomes :class:`fleetsync.mission.errors.BadInput` whose message names the file, the
 field path (``vehicles[3].limits.v_max``) or the YAML line and column, and what is wrong.
 Hostile input is bounded: the file size, the expanded node count of the YAML graph (aliases
 can make a small file describe a huge document) and the nesting depth are limited.
@@ -17,8 +17,8 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from mission.errors import BadInput
-from mission.spec import Mission, MissionFieldError, MissionFieldErrors
+from fleetsync.mission.errors import BadInput
+from fleetsync.mission.spec import Mission, MissionFieldError, MissionFieldErrors
 
 __all__ = ["format_location", "load_mission", "mission_from_dict", "mission_from_text"]
 

@@ -39,7 +39,7 @@ Arrival
     ``arrival_speed_mps``         commanded speed at the last sample before arrival, per
                                   vehicle (None if it never arrives). The reference then
                                   brakes to rest with continuous acceleration
-                                  (:mod:`mission.braking`); the peaks below include the braking
+                                  (:mod:`fleetsync.mission.braking`); the peaks below include the braking
 Separation (Fig. 9, (26))
     ``min_separation_m``, ``min_separation_time_s``, ``min_separation_pair``
                                   least ||x_i - x_j|| over samples and pairs of the flown
@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coordination.graphs import q_matrix
+from fleetsync.coordination.graphs import q_matrix
 
 __all__ = [
     "coordination_time",

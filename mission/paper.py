@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from mission.pipeline import PlanOutcome, plan_mission
-from mission.simulate import SimulationOutcome, simulate_mission
-from mission.spec import Mission
+from fleetsync.mission.pipeline import PlanOutcome, plan_mission
+from fleetsync.mission.simulate import SimulationOutcome, simulate_mission
+from fleetsync.mission.spec import Mission
 
 __all__ = ["PAPER", "SWAP8_MISSION", "SectionV", "comparison_rows", "reproduce_section_v"]
 
@@ -67,7 +67,7 @@ def reproduce_section_v(
     """
     from contextlib import nullcontext
 
-    from coordination.qos import mu_hat
+    from fleetsync.coordination.qos import mu_hat
 
     def ctx(name: str) -> Any:
         return stage(name) if stage is not None else nullcontext()

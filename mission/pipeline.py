@@ -1,7 +1,7 @@
 """The mission pipeline: plan (or take the given paths), certify, simulate.
 
 Each stage is a function of the mission and the earlier stages' results; the command line
-(:mod:`mission.commands`) writes what they return into a run folder.
+(:mod:`fleetsync.mission.commands`) writes what they return into a run folder.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from mission.errors import BadInput, NotCertified
-from mission.spec import BezierPath, CirclePath, Mission
-from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
+from fleetsync.geometry.trajectory import Trajectory, bezier_trajectory, circle_trajectory
+from fleetsync.mission.errors import BadInput, NotCertified
+from fleetsync.mission.spec import BezierPath, CirclePath, Mission
 
 __all__ = [
     "BelowGround",
@@ -69,9 +69,9 @@ def given_trajectories(m: Mission) -> list[Trajectory]:
 
 def flown_references(m: Mission, trajectories: Sequence[Trajectory]) -> list[Trajectory]:
     """Each path with the braking stop the flown reference appends after its arrival
-    (:func:`mission.braking.with_braking` at planning_limits.a_max; the path itself when it
+    (:func:`fleetsync.mission.braking.with_braking` at planning_limits.a_max; the path itself when it
     ends at rest)."""
-    from mission.braking import with_braking
+    from fleetsync.mission.braking import with_braking
 
     return [
         with_braking(tr, v.planning_limits.a_max)
@@ -84,14 +84,14 @@ def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> Any:
 
     Speed and acceleration (1a)-(1b) on each path, [0, t_i*]; clearance (3), obstacles and
     the geofence on the path and, after the arrival, on the braking stop that the flown
-    reference appends to a path that ends at speed (:mod:`mission.braking`) and on the
+    reference appends to a path that ends at speed (:mod:`fleetsync.mission.braking`) and on the
     point where it stops. A vehicle is never held at its goal while it moves: certifying
     the paths alone (each held at its goal from t_i*, as the planner sees them) would leave
     the stop unchecked, where two vehicles arriving side by side at speed, or one arriving
     at a fence, could meet or leave it.
     """
-    from mission.translate import scene_arguments
-    from verify.plan_check import certify_plan
+    from fleetsync.mission.translate import scene_arguments
+    from fleetsync.verify.plan_check import certify_plan
 
     return certify_plan(
         flown_references(m, trajectories),
@@ -170,7 +170,7 @@ def _infeasible(m: Mission, exc: Any) -> NotCertified:
 def pre_check_mission(m: Mission) -> None:
     """The planner's necessary conditions on a mission, without solving anything.
 
-    The checks of :func:`planner.diagnosis.pre_check`: the end points keep E from each other
+    The checks of :func:`fleetsync.planner.diagnosis.pre_check`: the end points keep E from each other
     and the obstacle clearance from every obstacle, lie in the geofence, and each vehicle can
     cover its straight-line distance within its arrival time at v_d,max (and meet its boundary
     velocities and the rest-to-rest acceleration bound). A mission with given paths has none.
@@ -182,9 +182,9 @@ def pre_check_mission(m: Mission) -> None:
     """
     if m.paths:
         return
-    from mission.translate import planning_problem
-    from planner.diagnosis import pre_check
-    from planner.problem import PlanningInfeasible
+    from fleetsync.mission.translate import planning_problem
+    from fleetsync.planner.diagnosis import pre_check
+    from fleetsync.planner.problem import PlanningInfeasible
 
     problem = planning_problem(m)
     try:
@@ -199,14 +199,14 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
     Parameters
     ----------
     m : Mission
-        The mission (:func:`mission.loader.load_mission`).
+        The mission (:func:`fleetsync.mission.loader.load_mission`).
     progress : callable(str), optional
         Told about every lazy round of the planner.
 
     Returns
     -------
     PlanOutcome
-        The plan and its independent certificate (:func:`verify.plan_check.certify_plan`).
+        The plan and its independent certificate (:func:`fleetsync.verify.plan_check.certify_plan`).
 
     Raises
     ------
@@ -228,8 +228,8 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
     >>> cert["feasible"], cert["min_separation_lower_m"] >= 1.0
     (True, True)
     """
-    from mission.translate import planning_problem
-    from planner import Plan, PlanningInfeasible, plan
+    from fleetsync.mission.translate import planning_problem
+    from fleetsync.planner import Plan, PlanningInfeasible, plan
 
     if m.paths:
         trajectories = given_trajectories(m)
@@ -275,7 +275,7 @@ def stop_problems(m: Mission, trajectories: Sequence[Trajectory], certificate: A
     """What the flown certificate (:func:`certify_trajectories`) finds in the braking stops.
 
     The planner certifies each path with the vehicle held at its goal from t_i*; the
-    reference flown brakes past the goal instead (:mod:`mission.braking`). A pair closer
+    reference flown brakes past the goal instead (:mod:`fleetsync.mission.braking`). A pair closer
     than E after one of the two has arrived, an obstacle too close after the vehicle's
     arrival, or a braking vehicle outside the geofence (the planner keeps every path inside
     it) is the stop's doing; each is told in the mission's terms.
@@ -317,13 +317,13 @@ def below_ground(m: Mission, trajectories: Sequence[Trajectory]) -> list[BelowGr
     The ground is the flight verdict's: z = 0, or the geofence floor if it is below 0. With a
     geofence the plan certificate holds every path inside it; without one nothing keeps a
     path from diving under the others. After its arrival a vehicle that arrives at speed
-    brakes past its goal along its arrival direction (:mod:`mission.braking`), which a fast
+    brakes past its goal along its arrival direction (:mod:`fleetsync.mission.braking`), which a fast
     descent at arrival takes under the ground whatever the fence. The certified minimum of z
     on each Bezier piece of the path (without a geofence) and of the stop (always), by branch
     and bound on the Bernstein coefficients
-    (:func:`planner.bernstein.certified_minimum_batch`), must be at least the ground.
+    (:func:`fleetsync.geometry.bernstein.certified_minimum_batch`), must be at least the ground.
     """
-    from planner.bernstein import certified_minimum_batch
+    from fleetsync.geometry.bernstein import certified_minimum_batch
 
     ground = 0.0 if m.geofence is None else min(0.0, float(m.geofence.min[2]))
     out = []
@@ -370,11 +370,16 @@ def mission_trajectories(m: Mission) -> list[Trajectory]:
     """The paths the vehicles fly: given, or the plan ``fleetsync run`` flies (certified).
 
     That is the plan at E plus a numeric ``planner.clearance_margin``, or with ``auto`` the
-    plan out of the safety chain (:func:`mission.safety.close_chain`: planned at E plus the
+    plan out of the safety chain (:func:`fleetsync.mission.safety.close_chain`: planned at E plus the
     separation timing and following take, rho as ``run`` finds it), so that a campaign or a
     script flies what ``run`` certified, not a plan at E.
     """
-    from mission.safety import close_chain, declared_tracking_bound, margin_named, planning_mission
+    from fleetsync.mission.safety import (
+        close_chain,
+        declared_tracking_bound,
+        margin_named,
+        planning_mission,
+    )
 
     if m.paths:
         return given_trajectories(m)
@@ -384,8 +389,8 @@ def mission_trajectories(m: Mission) -> list[Trajectory]:
             return list(plan_mission(planning_mission(m, float(setting))).plan.trajectories)
         except NotCertified as exc:
             raise margin_named(exc, m, float(setting)) from None
-    from mission.certify import certify_plan_outcome
-    from mission.simulate import simulate_mission
+    from fleetsync.mission.certify import certify_plan_outcome
+    from fleetsync.mission.simulate import simulate_mission
 
     declared = declared_tracking_bound(m, None)
     source = "measured" if declared is None else declared.source

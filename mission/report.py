@@ -9,9 +9,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from mission.spec import Mission
-from mission.summary import final_time_note, stages_description
-from mission.summary import format_value as _fmt
+from fleetsync.mission.spec import Mission
+from fleetsync.mission.summary import final_time_note, stages_description
+from fleetsync.mission.summary import format_value as _fmt
 
 __all__ = ["markdown_table", "mission_report"]
 
@@ -89,7 +89,7 @@ def _plan_section(m: Mission, plan_doc: dict[str, Any], lengths: Sequence[float]
 
 
 def _certificate_section(cert: dict[str, Any]) -> list[str]:
-    from mission.certify import TABLE_COLUMNS, display_row
+    from fleetsync.mission.certify import TABLE_COLUMNS, display_row
 
     out = ["## Coordination certificate", ""]
     rows = cert.get("table", [])

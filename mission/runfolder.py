@@ -17,11 +17,11 @@ from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
-from mission.errors import BadInput
+from fleetsync.mission.errors import BadInput
 
 if TYPE_CHECKING:
-    from mission.figureproc import FigureProcess
-    from mission.spec import Mission
+    from fleetsync.mission.figureproc import FigureProcess
+    from fleetsync.mission.spec import Mission
 
 __all__ = ["RESULT_FILES", "SCENE_FORMAT", "RunFolder", "atomic_write", "scene_document"]
 
@@ -213,7 +213,7 @@ class RunFolder:
         Inside :meth:`figures_in_background` the figure is drawn in the folder's figure
         process and is on disk when that block ends; otherwise it is drawn here, now.
         """
-        from mission.figureproc import FigureJob, draw
+        from fleetsync.mission.figureproc import FigureJob, draw
 
         job = FigureJob(self.path, name, builder, args, kwargs)
         if self._figures is not None:
@@ -232,8 +232,8 @@ class RunFolder:
         fails raises ``mission.figureproc.FigureError`` (an internal error) at the end, in
         place of a FleetsyncError the block raised (whose files are then not all there).
         """
-        from mission.errors import FleetsyncError
-        from mission.figureproc import FigureError, FigureProcess
+        from fleetsync.mission.errors import FleetsyncError
+        from fleetsync.mission.figureproc import FigureError, FigureProcess
 
         process = FigureProcess.start() if start and self._figures is None else None
         if process is None:

@@ -1,13 +1,13 @@
 """The stages of one command in one run folder: each reused when its inputs did not change.
 
 A :class:`MissionRun` plans, certifies and simulates a mission into a run folder, and every
-stage first asks :mod:`mission.stages` whether the folder already holds its result, made
+stage first asks :mod:`fleetsync.mission.stages` whether the folder already holds its result, made
 from the same inputs; then it reads that result instead of computing it again (the plan is
 re-certified on its polynomials all the same: a file is never trusted for a guarantee).
 The certificate and the simulation record the digest of the plan they were made from, so a
 replaced plan re-runs them.
 
-The safety chain (:mod:`mission.safety`) runs inside :meth:`MissionRun.plan_and_certify`:
+The safety chain (:mod:`fleetsync.mission.safety`) runs inside :meth:`MissionRun.plan_and_certify`:
 with ``planner.clearance_margin: auto``, or when rho has to be measured in simulation, the
 plan and its certificate come out of one loop, and the plan's inputs then include what the
 certificate reads.
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mission.errors import BadInput, NotCertified
-from mission.runfolder import RunFolder
-from mission.safety import (
+from fleetsync.mission.errors import BadInput, NotCertified
+from fleetsync.mission.runfolder import RunFolder
+from fleetsync.mission.safety import (
     ChainOutcome,
     TrackingBound,
     close_chain,
@@ -33,8 +33,8 @@ from mission.safety import (
     measured_tracking_bound,
     planning_mission,
 )
-from mission.spec import Mission
-from mission.stages import (
+from fleetsync.mission.spec import Mission
+from fleetsync.mission.stages import (
     STAGE_INPUTS,
     StageCheck,
     check_stage,
@@ -87,8 +87,8 @@ class ReusedSimulation:
 
     @property
     def summary(self) -> str:
-        """What broke, where, when and what to change (:func:`mission.verdict.verdict_summary`)."""
-        from mission.verdict import verdict_summary
+        """What broke, where, when and what to change (:func:`fleetsync.mission.verdict.verdict_summary`)."""
+        from fleetsync.mission.verdict import verdict_summary
 
         return verdict_summary(self.metrics["flight_verdict"])
 
@@ -138,7 +138,7 @@ class MissionRun:
         self.measures_rho = self.tracking is None
         #: a flight already flown for rho: (the plan it flew, its SimulationOutcome)
         self.flight: tuple[Any, Any] | None = None
-        #: a :func:`mission.simulate.compile_in_background` process the first flight waits for
+        #: a :func:`fleetsync.mission.simulate.compile_in_background` process the first flight waits for
         self.compiling: Any = None
         #: called with a flight the simulate stage will write, as soon as it lands (the
         #: flight that measured rho): a command draws its figures while the certificate is
@@ -262,7 +262,7 @@ class MissionRun:
     # ------------------------------------------------------------------ stages
     def plan(self, write: Callable[[Any], None]) -> StageResult:
         """Plan (or reuse plan.json, re-certified); ``write(outcome)`` writes its files."""
-        from mission.pipeline import certify_trajectories, plan_mission
+        from fleetsync.mission.pipeline import certify_trajectories, plan_mission
 
         if self.check("plan").reusable:
             with self._stage("plan", "re-certifying plan.json (inputs unchanged)"):
@@ -306,7 +306,7 @@ class MissionRun:
 
     def _certify(self, m: Mission, outcome: Any, rho: float | None, *, tune: bool = False) -> Any:
         """certify_mission with this run's rho and its source (measured when not declared)."""
-        from mission.certify import certify_plan_outcome
+        from fleetsync.mission.certify import certify_plan_outcome
 
         if self.measures_rho:
             source: str | None = "measured"
@@ -328,7 +328,7 @@ class MissionRun:
             reused = self._reuse(lambda: read_certificate(self.run.path / "certificate.json"))
             if reused is not None:
                 return self.plan(write_plan), StageResult(reused, True)
-        from mission.pipeline import plan_mission
+        from fleetsync.mission.pipeline import plan_mission
 
         def plan(m: Mission) -> Any:
             with self._stage("plan", f"planning at E = {m.clearance:.4g} m (CasADi/IPOPT)") as note:
@@ -368,7 +368,7 @@ class MissionRun:
 
     def simulate_fresh(self, outcome: Any, *, rho: float | None) -> Any:
         """A closed-loop flight along ``outcome`` (not written)."""
-        from mission.simulate import simulate_mission, wait_for_compilation
+        from fleetsync.mission.simulate import simulate_mission, wait_for_compilation
 
         with self._bar("simulate", "simulating") as update:
             wait_for_compilation(self.compiling)
@@ -394,7 +394,7 @@ class MissionRun:
 
 
 def measured(flight: Any) -> TrackingBound:
-    """rho measured on a flight (:func:`mission.safety.measured_tracking_bound`)."""
+    """rho measured on a flight (:func:`fleetsync.mission.safety.measured_tracking_bound`)."""
     return TrackingBound(measured_tracking_bound(flight.log.e_x_norm), "measured")
 
 
@@ -431,8 +431,8 @@ def read_plan_outcome(m: Mission, path: Path, certify: Callable[[Mission, list[A
     BadInput
         The file is not a plan of this mission's vehicles.
     """
-    from mission.pipeline import PlanOutcome
-    from planner import Plan
+    from fleetsync.mission.pipeline import PlanOutcome
+    from fleetsync.planner import Plan
 
     try:
         doc = json.loads(path.read_text())
@@ -451,7 +451,7 @@ def read_certificate(path: Path) -> Any:
     """certificate.json as a CertifyOutcome (without the mu_hat curve, whose figure exists)."""
     import numpy as np
 
-    from mission.certify import CertifyOutcome
+    from fleetsync.mission.certify import CertifyOutcome
 
     doc = _read_result(path, ("table", "certified"))
     return CertifyOutcome(doc, doc["table"], np.empty(0), np.empty(0))

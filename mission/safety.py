@@ -8,7 +8,7 @@ whose certified minimum separation is E_plan, flown under a coordination certifi
     \|x_i - x_j\| \ge E_{plan} - \sqrt2\, v_{d,\max}
         \big(\kappa_1 \|x_{TC}(0)\| + \kappa_2 g_\alpha \rho\big) - \sqrt2 \rho
 
-(docs/math.md, "The safety chain"; :func:`verify.feasibility.guaranteed_separation`). The
+(docs/math.md, "The safety chain"; :func:`fleetsync.verify.feasibility.guaranteed_separation`). The
 two subtracted terms are the separation lost to timing and to following. With
 ``planner.clearance_margin: auto`` the mission is planned at E plus that loss, certified
 again (the loss depends on the plan through the network schedule and, when measured, rho),
@@ -36,8 +36,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mission.errors import NotCertified
-from mission.spec import Mission
+from fleetsync.mission.errors import NotCertified
+from fleetsync.mission.spec import Mission
 
 __all__ = [
     "ChainOutcome",
@@ -253,7 +253,7 @@ def margin_named(exc: NotCertified, m: Mission, margin_m: float) -> NotCertified
 
 
 def _best_row(table: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
-    from mission.certify import guaranteeing_rows
+    from fleetsync.mission.certify import guaranteeing_rows
 
     return max(guaranteeing_rows(table), key=lambda r: r["guaranteed_separation_m"], default=None)
 
@@ -349,8 +349,8 @@ def close_chain(
             )
             break
         if best is None:
-            from mission.certify import OFFSETS_REASON
-            from mission.translate import offsets_move
+            from fleetsync.mission.certify import OFFSETS_REASON
+            from fleetsync.mission.translate import offsets_move
 
             valid = [r for r in cert.table if r["valid"]]
             covering = [r for r in valid if r.get("covers_flown", True)]

@@ -1,16 +1,16 @@
 """The simulation stage: a mission's closed loop (law (20) over its network, its follower).
 
 :func:`simulate_mission` turns the mission's coordination, network, following and
-simulation settings into the inputs of :func:`mission.closed_loop.simulate_closed_loop`,
-runs it, and computes the metrics of :mod:`mission.metrics` and the flight verdict of
-:mod:`mission.verdict` (metrics key ``flight_verdict``).
+simulation settings into the inputs of :func:`fleetsync.mission.closed_loop.simulate_closed_loop`,
+runs it, and computes the metrics of :mod:`fleetsync.mission.metrics` and the flight verdict of
+:mod:`fleetsync.mission.verdict` (metrics key ``flight_verdict``).
 
 The closed loop is one numba kernel; compiling it takes several seconds the first time after
-an install (numba then keeps it in its on-disk cache). :func:`mission.coldstart.
+an install (numba then keeps it in its on-disk cache). :func:`fleetsync.mission.coldstart.
 compile_in_background` (also importable from here) starts that compilation in other processes
 (:func:`warm_up`: the SE(3) fleet step in one, the rest of the loop's kernels in another), on
 the mission's own argument types, while the command plans and certifies;
-:func:`mission.coldstart.wait_for_compilation` lets it finish before the simulation loads the
+:func:`fleetsync.mission.coldstart.wait_for_compilation` lets it finish before the simulation loads the
 result from the cache. With a warm cache it does nothing.
 """
 
@@ -26,21 +26,22 @@ from typing import Any
 
 import numpy as np
 
-from coordination.offsets import OffsetSchedule, VirtualLeader
-from following.controller import GeometricGains
-from following.disturbances import (
+from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader
+from fleetsync.following.controller import GeometricGains
+from fleetsync.following.disturbances import (
     InputDisturbance,
     constant_disturbance,
     no_disturbance,
     random_disturbance,
     sinusoidal_disturbance,
 )
-from following.quadrotor import QuadrotorParams, crazyflie, quadrotor_1p5kg
-from mission.closed_loop import SE3Follower, SimulationLog, simulate_closed_loop
-from mission.coldstart import compile_in_background, wait_for_compilation, warm_up_process
-from mission.metrics import simulation_metrics
-from mission.spec import Disturbance, IdealModel, Mission, QuadrotorModel
-from mission.translate import (
+from fleetsync.following.quadrotor import QuadrotorParams, crazyflie, quadrotor_1p5kg
+from fleetsync.geometry.trajectory import Trajectory
+from fleetsync.mission.closed_loop import SE3Follower, SimulationLog, simulate_closed_loop
+from fleetsync.mission.coldstart import compile_in_background, wait_for_compilation, warm_up_process
+from fleetsync.mission.metrics import simulation_metrics
+from fleetsync.mission.spec import Disturbance, IdealModel, Mission, QuadrotorModel
+from fleetsync.mission.translate import (
     check_time_settings,
     initial_gamma,
     initial_gamma_dot,
@@ -48,8 +49,7 @@ from mission.translate import (
     offset_schedule_arrays,
     planner_obstacles,
 )
-from mission.verdict import FlightEnvelope, FlightVerdict, flight_verdict
-from planner.trajectory import Trajectory
+from fleetsync.mission.verdict import FlightEnvelope, FlightVerdict, flight_verdict
 
 __all__ = [
     "SimulationOutcome",
@@ -72,7 +72,7 @@ class SimulationOutcome:
 
 
 def quadrotor_params(model: QuadrotorModel) -> QuadrotorParams:
-    """The :class:`following.quadrotor.QuadrotorParams` of a mission's vehicle model."""
+    """The :class:`fleetsync.following.quadrotor.QuadrotorParams` of a mission's vehicle model."""
     params = quadrotor_1p5kg() if model.preset == "1.5kg" else crazyflie()
     overrides: dict[str, Any] = {}
     if model.mass_kg is not None:
@@ -178,7 +178,7 @@ def _tilt_limit_deg(model: IdealModel | QuadrotorModel) -> float:
 def flight_envelope(
     m: Mission, trajectories: Sequence[Trajectory], rho: float | None = None
 ) -> FlightEnvelope:
-    """What :func:`mission.verdict.flight_verdict` holds a flight of mission ``m`` to.
+    """What :func:`fleetsync.mission.verdict.flight_verdict` holds a flight of mission ``m`` to.
 
     Rotor limits apply to the SE(3) follower only; the ground is z = 0 or the geofence floor
     if that is lower; ``rho`` bounds the position error when given (14).
@@ -222,7 +222,7 @@ def check_simulation(m: Mission, trajectories: Sequence[Trajectory]) -> None:
 def closed_loop_inputs(
     m: Mission, trajectories: Sequence[Trajectory]
 ) -> tuple[Any, dict[str, Any]]:
-    """The network and the keyword arguments of :func:`mission.closed_loop.simulate_closed_loop`
+    """The network and the keyword arguments of :func:`fleetsync.mission.closed_loop.simulate_closed_loop`
     for mission ``m`` along ``trajectories`` (the mission's settings, unchecked)."""
     duration = simulation_duration(m, trajectories)
     step = simulation_step(m)
@@ -359,13 +359,13 @@ def warm_up(
     cache. ``part="all"`` runs ``warm_up(mission_path, "step")`` in a second process (the
     SE(3) fleet step, about a third of the work; ``step`` if given is that process, already
     started), compiles the loop's other kernels meanwhile, waits for it and compiles the loop
-    itself (:func:`mission.closed_loop.compile_closed_loop`): on two cores, the cold
+    itself (:func:`fleetsync.mission.closed_loop.compile_closed_loop`): on two cores, the cold
     compilation takes about 2/3 of its time in one process. Best effort: any problem is left
     for the real run to report.
     """
-    from mission.closed_loop import compile_closed_loop
-    from mission.loader import load_mission
-    from planner.trajectory import bezier_trajectory
+    from fleetsync.geometry.trajectory import bezier_trajectory
+    from fleetsync.mission.closed_loop import compile_closed_loop
+    from fleetsync.mission.loader import load_mission
 
     if part == "all" and step is None:
         step = warm_up_process(Path(mission_path), "step")

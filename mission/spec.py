@@ -17,7 +17,7 @@ The cross-field rules of the paper are checked here too:
 - the geofence contains every start, goal and given path.
 
 Errors raised by these checks are :class:`MissionFieldError` carrying the field path
-(``vehicles[3].limits.v_max``), which :mod:`mission.loader` turns into one clear message.
+(``vehicles[3].limits.v_max``), which :mod:`fleetsync.mission.loader` turns into one clear message.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from mission.numbers import shown_below
+from fleetsync.mission.numbers import shown_below
 
 __all__ = [
     "Arrival",

@@ -13,7 +13,7 @@ sections, canonicalised (the resolved mission as JSON with sorted keys), in ``st
 A later command reuses a stage whose recorded inputs equal the mission's and whose files are
 all there, and re-runs only the stages whose inputs changed: editing the network re-certifies
 and re-simulates but does not replan (unless ``planner.clearance_margin: auto`` makes the plan
-depend on the certificate: :class:`mission.runner.MissionRun` then gives the plan the
+depend on the certificate: :class:`fleetsync.mission.runner.MissionRun` then gives the plan the
 certificate's inputs). Replacing a result whose inputs changed needs
 ``--force``, and the refusal names the sections that changed. A folder written before
 ``stages.json`` existed has results of unknown inputs: they are replaced only with ``--force``.
@@ -38,9 +38,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mission import __version__
-from mission.errors import BadInput
-from mission.spec import Mission
+from fleetsync.mission import __version__
+from fleetsync.mission.errors import BadInput
+from fleetsync.mission.spec import Mission
 
 __all__ = [
     "STAGE_FILES",

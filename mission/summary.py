@@ -8,7 +8,13 @@ from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
-from mission.spec import BoxObstacle, CylinderObstacle, IdealModel, Mission, SphereObstacle
+from fleetsync.mission.spec import (
+    BoxObstacle,
+    CylinderObstacle,
+    IdealModel,
+    Mission,
+    SphereObstacle,
+)
 
 __all__ = [
     "final_time_note",
@@ -123,7 +129,7 @@ def space_description(m: Mission) -> str:
 
 def _all_at_rest(m: Mission) -> bool:
     """Every vehicle starts and ends at rest (``planner.PlanningProblem.at_rest``)."""
-    from mission.translate import planning_problem
+    from fleetsync.mission.translate import planning_problem
 
     return bool(planning_problem(m).at_rest.all())
 
@@ -184,7 +190,7 @@ def mission_summary(m: Mission, plannable: bool = True) -> Group:
     """A rich renderable: a vehicle table, the stage lines and the verdict of ``validate``.
 
     ``plannable=False``: the file is valid but a necessary condition of the planner fails
-    (:func:`mission.pipeline.pre_check_mission`, which the caller then reports).
+    (:func:`fleetsync.mission.pipeline.pre_check_mission`, which the caller then reports).
     """
     table = Table(title=f"mission '{m.name}': {len(m.vehicles)} vehicles", title_justify="left")
     for col in ("vehicle", "start -> goal [m]", "v_d [m/s]", "a_d [m/s2]", "v/a max", "model"):

@@ -33,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from mission.errors import BadInput
-from mission.loader import mission_from_dict
-from mission.spec import Mission
+from fleetsync.mission.errors import BadInput
+from fleetsync.mission.loader import mission_from_dict
+from fleetsync.mission.spec import Mission
 
 __all__ = [
     "SweepResult",
@@ -213,8 +213,8 @@ def sweep_payloads(
 
 def simulate_run(payload: dict[str, Any], trajectories: Any = None) -> dict[str, Any]:
     """One run of a campaign: plan if needed, simulate, return its row (a pure function)."""
-    from mission.pipeline import mission_trajectories
-    from mission.simulate import simulate_mission
+    from fleetsync.mission.pipeline import mission_trajectories
+    from fleetsync.mission.simulate import simulate_mission
 
     m = mission_from_dict(payload["doc"], f"run {payload['run']}")
     if trajectories is None:
@@ -292,7 +292,7 @@ def run_sweep(
     payloads = sweep_payloads(m, variations, runs, fixed_seeds=fixed_seeds)
     trajectories = None
     if _plans_once(variations):
-        from mission.pipeline import mission_trajectories
+        from fleetsync.mission.pipeline import mission_trajectories
 
         trajectories = mission_trajectories(m)
     rows: list[dict[str, Any]] = []

@@ -1,4 +1,4 @@
-"""Translate a :class:`mission.spec.Mission` into the engines' inputs.
+"""Translate a :class:`fleetsync.mission.spec.Mission` into the engines' inputs.
 
 The engines take numpy arrays and their own small dataclasses and never see the YAML; this
 module is the one place that knows both sides.
@@ -11,11 +11,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from coordination.networks import AllToAll, Delayed, Lossy, NetworkModel, RangeLimited, Scheduled
-from mission.errors import BadInput
-from mission.spec import BoxObstacle, CylinderObstacle, Mission, SphereObstacle
-from planner.obstacles import Box, Cylinder, Sphere
-from planner.problem import PlannerSettings, PlanningProblem
+from fleetsync.coordination.networks import (
+    AllToAll,
+    Delayed,
+    Lossy,
+    NetworkModel,
+    RangeLimited,
+    Scheduled,
+)
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.mission.errors import BadInput
+from fleetsync.mission.spec import BoxObstacle, CylinderObstacle, Mission, SphereObstacle
+from fleetsync.planner.problem import PlannerSettings, PlanningProblem
 
 __all__ = [
     "initial_gamma",
@@ -90,7 +97,7 @@ def scene_arguments(m: Mission) -> dict[str, Any]:
 
 
 def planner_obstacles(m: Mission) -> list[Sphere | Box | Cylinder]:
-    """The mission's static obstacles as :mod:`planner.obstacles` shapes."""
+    """The mission's static obstacles as :mod:`fleetsync.geometry.obstacles` shapes."""
     out: list[Sphere | Box | Cylinder] = []
     for ob in m.obstacles:
         if isinstance(ob, SphereObstacle):
@@ -107,7 +114,7 @@ def _index(m: Mission) -> dict[str, int]:
 
 
 def network_model(m: Mission, horizon_s: float) -> NetworkModel:
-    """The coordination network of the mission as a :mod:`coordination.networks` model.
+    """The coordination network of the mission as a :mod:`fleetsync.coordination.networks` model.
 
     A ``schedule`` network holds each interval's links over [t_start, t_end); gaps between
     intervals have no links, and after the last interval its links are held (or, with

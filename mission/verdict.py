@@ -1,6 +1,6 @@
 r"""The flight verdict: the flown state of a simulation held to the mission's limits.
 
-The plan is certified on its polynomials (:mod:`verify`); this module checks what the
+The plan is certified on its polynomials (:mod:`fleetsync.verify`); this module checks what the
 closed loop actually flew, sample by sample of the log, so that a flight that breaks E, an
 obstacle, the geofence or a physical limit is reported as such even though its plan is
 correct. :func:`flight_verdict` returns one :class:`Check` per key, each passing or giving
@@ -8,7 +8,7 @@ its worst case (value, vehicle(s), time), and the time intervals where a check f
 
 ``separation``    min over pairs of ||x_i - x_j|| (flown) >= E, the clearance of (3)
 ``obstacle``      min over obstacles of the signed distance of the flown x_i (the exact
-                  distances of :mod:`planner.obstacles`) >= ``planner.obstacle_clearance``
+                  distances of :mod:`fleetsync.geometry.obstacles`) >= ``planner.obstacle_clearance``
 ``geofence``      excursion max(lo - x, x - hi, 0) of the flown x_i = 0 on every axis with
                   lo < hi; an axis with lo == hi ("constant height", Section V) states where
                   the plan lies, and the flown deviation from it is the position error
@@ -40,8 +40,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mission.numbers import shown_below
-from planner.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.mission.numbers import shown_below
 
 __all__ = [
     "Check",
@@ -524,7 +524,7 @@ def _after_arrival(
     """A failed check whose worst case comes after every vehicle in it passed its path's end.
 
     There the reference is no longer the certified plan but the stop after arrival
-    (:mod:`mission.braking`: a vehicle that arrives at speed brakes past its goal along its
+    (:mod:`fleetsync.mission.braking`: a vehicle that arrives at speed brakes past its goal along its
     arrival direction), so the advice is about the goal, not about the flight's errors.
     """
     if check.ok or check.key not in _BRAKING_KEYS or check.t_s is None or not check.vehicles:

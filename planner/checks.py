@@ -2,7 +2,7 @@ r"""The planner's certified checks against the desired limits (not the planning 
 
 - :func:`final_check` runs on the solved plan before it is returned: the certified minimum
   separation (3) must be at least E and the certified speed and acceleration bounds must meet
-  (1a)-(1b) (:mod:`planner.extrema`), else :class:`PlanningInfeasible`. A failure is never
+  (1a)-(1b) (:mod:`fleetsync.planner.extrema`), else :class:`PlanningInfeasible`. A failure is never
   returned as a plan.
 - :func:`check_determined` runs before the solve on the curves that have no free coordinate
   (``Layout.determined``): the NLP cannot change them, so they get no rows of their own; and
@@ -21,12 +21,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner import bernstein as bz
-from planner.constraint_names import Constraint
-from planner.extrema import DynamicsBounds, dynamics_bounds, pair_minimum
-from planner.formulation import Layout, restriction
-from planner.pairs import pair_table
-from planner.problem import PlanningInfeasible, PlanningProblem
+from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.constraint_names import Constraint
+from fleetsync.planner.extrema import DynamicsBounds, dynamics_bounds, pair_minimum
+from fleetsync.planner.formulation import Layout, restriction
+from fleetsync.planner.pairs import pair_table
+from fleetsync.planner.problem import PlanningInfeasible, PlanningProblem
 
 __all__ = ["LimitExcess", "check_determined", "final_check", "limit_excess"]
 

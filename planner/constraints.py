@@ -42,7 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from planner import bernstein as bz
+from fleetsync.geometry import bernstein as bz
 
 __all__ = [
     "LinearBlock",

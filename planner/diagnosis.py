@@ -34,13 +34,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from planner import bernstein as bz
-from planner.checks import limit_excess
-from planner.constraint_names import Constraint
-from planner.extrema import dynamics_bounds
-from planner.pairs import pair_table
-from planner.plan import Plan
-from planner.problem import PlanningInfeasible, PlanningProblem
+from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.constraint_names import Constraint
+from fleetsync.planner.checks import limit_excess
+from fleetsync.planner.extrema import dynamics_bounds
+from fleetsync.planner.pairs import pair_table
+from fleetsync.planner.plan import Plan
+from fleetsync.planner.problem import PlanningInfeasible, PlanningProblem
 
 __all__ = [
     "SolveFailure",

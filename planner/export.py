@@ -10,7 +10,7 @@ The uav_trajectories / Crazyswarm format is piecewise polynomial: piece p lasts
 one CSV row per piece: the duration, then 8 ascending coefficients each for x, y, z and
 yaw (m, rad, s). A Bezier piece of degree :math:`N \le 7` on :math:`[t_k, t_k + h]` is
 exported exactly: with :math:`\tau = s / h`, the Bernstein coefficients become ascending
-powers of tau (:func:`planner.bernstein.to_monomial`) and :math:`a_k = c_k / h^k`.
+powers of tau (:func:`fleetsync.geometry.bernstein.to_monomial`) and :math:`a_k = c_k / h^k`.
 
 For :math:`N > d` (d = max_degree, 7 by default) each piece is split by de Casteljau
 bisection and every sub-piece q (degree N, on tau in [0, 1]) is replaced by the degree-d
@@ -24,7 +24,7 @@ acceleration at every joint are the trajectory's) and is otherwise the least-squ
 
 E the degree elevation from d to N. The error e = E p - q is itself a degree-N Bernstein
 polynomial, so :math:`\max_\tau \|e(\tau)\|^2` is bounded soundly by the branch and bound
-on the Bernstein coefficients of :math:`\|e\|^2` (:func:`planner.bernstein.certified_maximum_batch`);
+on the Bernstein coefficients of :math:`\|e\|^2` (:func:`fleetsync.geometry.bernstein.certified_maximum_batch`);
 pieces whose certified bound exceeds tol_m are bisected again. The reported deviation is
 recomputed from the exported monomials themselves (converted back to Bernstein form), and
 also checked on a dense grid (Horner on the monomials against de Casteljau on the source).
@@ -43,8 +43,8 @@ from math import comb, factorial
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner import bernstein as bz
-from planner.trajectory import Trajectory
+from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = [
     "UAV_TRAJECTORIES_HEADER",
@@ -163,7 +163,7 @@ class PolynomialExport:
 def _check_trajectory(trajectory: object, name: str = "trajectory") -> Trajectory:
     if not isinstance(trajectory, Trajectory):
         raise ValueError(
-            f"{name} must be a planner.trajectory.Trajectory, got {type(trajectory).__name__}"
+            f"{name} must be a geometry.trajectory.Trajectory, got {type(trajectory).__name__}"
         )
     return trajectory
 

@@ -10,7 +10,7 @@ kept: the sound end (upper bound of a maximum, lower bound of a minimum) proves 
 attained end shows that a point violates one (the diagnosis blames only those).
 
 This is the planner's own check. ``verify.plan_check`` certifies the returned plan again on
-its own, with a rounding allowance, and shares only :mod:`planner.bernstein`.
+its own, with a rounding allowance, and shares only :mod:`fleetsync.geometry.bernstein`.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner import bernstein as bz
-from planner.pairs import pair_table
+from fleetsync.geometry import bernstein as bz
+from fleetsync.planner.pairs import pair_table
 
 __all__ = ["DynamicsBounds", "PairMinimum", "dynamics_bounds", "pair_minimum"]
 

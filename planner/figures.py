@@ -13,8 +13,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
-from planner.obstacles import Box, Cylinder, Sphere
-from planner.plan import Plan
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.planner.plan import Plan
 
 __all__ = ["paths_figure", "separation_figure", "speed_accel_figure"]
 
@@ -126,7 +126,7 @@ def paths_figure(
     title : str
     samples : int
         Time samples per path.
-    obstacles : sequence of planner.obstacles.Sphere | Box | Cylinder
+    obstacles : sequence of geometry.obstacles.Sphere | Box | Cylinder
     obstacle_clearance : float
         Distance the paths keep from the obstacles, m (drawn around each one).
     geofence : (lo (3,), hi (3,)) or None

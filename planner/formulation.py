@@ -13,9 +13,9 @@ A boundary velocity fixes :math:`P_1 = P_0 + v_0 t_i^*/N`, a boundary accelerati
 :math:`P_2 = 2 P_1 - P_0 + a_0 t_i^{*2} / (N (N-1))` (and symmetrically at the goal), so with a
 free t* those points are affine in z_T and z_S.
 
-Blocks (see :mod:`planner.constraints`) on a piece :math:`[\tau_0, \tau_1]` of a curve, with
+Blocks (see :mod:`fleetsync.planner.constraints`) on a piece :math:`[\tau_0, \tau_1]` of a curve, with
 :math:`R` the restriction matrix of de Casteljau subdivision and :math:`D` the derivative
-matrix, both from :mod:`planner.bernstein`:
+matrix, both from :mod:`fleetsync.geometry.bernstein`:
 
 - speed (1a):  :math:`v_{d,\min}^2 t_i^{*2} \le \mathrm{coef}\,\|R D P_i\|^2 \le v_{d,\max}^2 t_i^{*2}`;
 - acceleration (1b): :math:`\mathrm{coef}\,\|R D^2 P_i\|^2 \le a_{d,\max}^2 t_i^{*4}`;
@@ -40,10 +40,10 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from planner import bernstein as bz
-from planner.constraints import LinearBlock, SquaredNormBatch, SquaredNormBlock, TimeTerm
-from planner.obstacles import Box, Cylinder, Sphere
-from planner.problem import PlanningProblem
+from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.planner.constraints import LinearBlock, SquaredNormBatch, SquaredNormBlock, TimeTerm
+from fleetsync.planner.problem import PlanningProblem
 
 __all__ = ["Layout", "gram_matrix", "restriction"]
 
@@ -616,7 +616,7 @@ class Layout:
         """
         import casadi as ca
 
-        from planner.constraints import _dm
+        from fleetsync.planner.constraints import _dm
 
         p = self.problem
         kind = p.objective if kind is None else kind

@@ -60,9 +60,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from planner import bernstein as bz
-from planner.obstacles import Obstacle
-from planner.problem import PlanningProblem
+from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.obstacles import Obstacle
+from fleetsync.planner.problem import PlanningProblem
 
 __all__ = ["initial_guess", "initial_t_final"]
 
@@ -87,7 +87,7 @@ def initial_t_final(problem: PlanningProblem) -> float:
     within 95 % of the limits (speed scales as 1/t and acceleration as 1/t^2 where the
     boundary conditions are zero, so two passes settle it).
     """
-    from planner.extrema import dynamics_bounds
+    from fleetsync.planner.extrema import dynamics_bounds
 
     p = problem
     if p.t_final is not None:
@@ -195,7 +195,7 @@ def _ring_order(
 
 def _energy(points: FloatArray) -> float:
     r""":math:`\sum_i \int_0^1 \|x_i''(\tau)\|^2 d\tau` of control points (n, N+1, 3)."""
-    from planner.formulation import gram_matrix
+    from fleetsync.planner.formulation import gram_matrix
 
     big_n = points.shape[1] - 1
     d2 = bz.derivative_matrix(big_n - 1) @ bz.derivative_matrix(big_n)

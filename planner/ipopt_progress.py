@@ -8,7 +8,7 @@ with the solver's outputs as inputs) that counts IPOPT's iterations and, at most
 so far and the constraint violation max(lb - g, g - ub, 0) of the iterate's g. It never
 stops the solve and never changes it: a plan made with the watch is the plan made without it.
 
-This module imports CasADi; :mod:`planner.solve` imports it inside the solve.
+This module imports CasADi; :mod:`fleetsync.planner.solve` imports it inside the solve.
 """
 
 from __future__ import annotations

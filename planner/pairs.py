@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner import bernstein as bz
-from planner.formulation import restriction
+from fleetsync.geometry import bernstein as bz
+from fleetsync.planner.formulation import restriction
 
 __all__ = [
     "MIN_PIECE",

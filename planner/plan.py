@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.trajectory import Trajectory
+from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = ["PLAN_FORMAT", "Plan", "SolverStats"]
 
@@ -52,7 +52,7 @@ class SolverStats:
     check_time_s : float
         Time in the planner's own certified checks between rounds, s.
     total_time_s : float
-        Wall time of :func:`planner.plan`, s.
+        Wall time of :func:`fleetsync.planner.plan`, s.
     n_pairs_constrained : int
         Vehicle pairs with clearance conditions in the last NLP (of n (n - 1) / 2).
     """

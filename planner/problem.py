@@ -1,6 +1,6 @@
 r"""The trajectory-generation problem (Problem 1 of the paper, Section II-A) as plain data.
 
-A :class:`PlanningProblem` holds, in SI units, everything :func:`planner.plan` needs:
+A :class:`PlanningProblem` holds, in SI units, everything :func:`fleetsync.planner.plan` needs:
 
 - n vehicles with fixed start and goal positions (m) and optional boundary velocity (m/s)
   and acceleration (m/s^2);
@@ -16,7 +16,7 @@ A :class:`PlanningProblem` holds, in SI units, everything :func:`planner.plan` n
   "weighted" (energy + time_weight * t*).
 
 The dataclasses validate their input (ValueError naming the argument) and store read-only
-numpy arrays. :class:`PlanningInfeasible` is what :func:`planner.plan` raises when a
+numpy arrays. :class:`PlanningInfeasible` is what :func:`fleetsync.planner.plan` raises when a
 pre-check or the solve shows the problem cannot be met.
 """
 
@@ -30,8 +30,8 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.constraint_names import Constraint
-from planner.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.constraint_names import Constraint
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
 
 __all__ = ["Objective", "PlannerSettings", "PlanningInfeasible", "PlanningProblem"]
 

@@ -44,8 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.obstacles import Box, Cylinder, Sphere
-from planner.problem import PlannerSettings, PlanningProblem
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.planner.problem import PlannerSettings, PlanningProblem
 
 __all__ = [
     "certify_arguments",

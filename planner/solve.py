@@ -1,14 +1,14 @@
 r"""Problem 1 with CasADi and IPOPT: certified Bernstein conditions in lazy trust-region rounds.
 
 The decision variables are the free control points of every vehicle's Bezier curve and, when
-it is free, the final time (:mod:`planner.formulation`). Every condition is a sufficient
+it is free, the final time (:mod:`fleetsync.planner.formulation`). Every condition is a sufficient
 condition on Bernstein coefficients of the squared speed, acceleration and distance
 polynomials on de Casteljau pieces, with exact structured derivatives
-(:mod:`planner.constraints`). A round is:
+(:mod:`fleetsync.planner.constraints`). A round is:
 
 1. *prune*: every control point may move at most :math:`\Delta` (the trust radius) in this
    round, in the Euclidean norm (one row :math:`\|P - P_c\|^2 \le \Delta^2` per control
-   point, :meth:`planner.formulation.Layout.trust_ball_batch`) and per coordinate (the
+   point, :meth:`fleetsync.planner.formulation.Layout.trust_ball_batch`) and per coordinate (the
    bounds on z). A curve point, a convex combination of control points, then moves at most
    :math:`\Delta` and a pair's distance changes by at most :math:`2\Delta`. A pair piece
    whose certified lower bound (the coefficient hull) exceeds :math:`E + 2\Delta` cannot
@@ -16,7 +16,7 @@ polynomials on de Casteljau pieces, with exact structured derivatives
    by :math:`\Delta` keeps the clearance (``box_distance``). Every round's solution
    therefore meets every clearance, not only the ones with rows;
 2. *solve* the NLP with IPOPT (warm-started from the previous round's point);
-3. *check* with the certified extrema of :mod:`planner.bernstein`: vehicles whose speed or
+3. *check* with the certified extrema of :mod:`fleetsync.geometry.bernstein`: vehicles whose speed or
    acceleration leaves its limits get speed and acceleration rows; a clearance piece that
    binds while its true minimum stays above :math:`E (1 + \text{tightness\_tol})` is split at
    its minimiser (the closest approach becomes a break, where the coefficient is the value
@@ -57,7 +57,7 @@ cost more than they save (circle-antipodal64: 90 iterations against 57, measured
 box trust region). The boundary lies between those two measured fleets.
 
 With a free final time, t* is held at its initial value (a generous pace, see
-:func:`planner.initial_guess.initial_t_final`) until a held round converges with every row
+:func:`fleetsync.planner.initial_guess.initial_t_final`) until a held round converges with every row
 met, and is free from the next round on (at once if a held round fails). A capped held round
 that ends feasible does not free it: its multipliers are dropped (below), and a free round
 started cold from it let the barrier push t* to its upper bound for slack in every speed row
@@ -73,7 +73,7 @@ settings.free_time_tol (10 times that while t* is held): min t* is flat in the c
 and the last 0.13 % of t* on show25 cost 40 IPOPT iterations (85 instead of 45). Only the path
 to the optimum changes: every row, check and certificate is the same.
 
-The initial guess (:mod:`planner.initial_guess`) bends the straight lines into a consistent
+The initial guess (:mod:`fleetsync.planner.initial_guess`) bends the straight lines into a consistent
 roundabout (interleaved rings when many vehicles meet in the plane); the pair grid is
 bisected until the guess itself meets the coefficient conditions of the pairs that start
 close, so IPOPT starts feasible. Limits carry a relative planning margin (settings.margin) so
@@ -91,9 +91,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner import bernstein as bz
-from planner.checks import CHECK_REL_TOL, check_determined, final_check
-from planner.constraints import (
+from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.trajectory import Trajectory
+from fleetsync.planner.checks import CHECK_REL_TOL, check_determined, final_check
+from fleetsync.planner.constraints import (
     LinearBlock,
     NlpStructure,
     SquaredNormBatch,
@@ -101,14 +102,19 @@ from planner.constraints import (
     assemble,
     build_solver,
 )
-from planner.diagnosis import SolveFailure, diagnose, explain_failure, pre_check, violations
-from planner.extrema import dynamics_bounds
-from planner.formulation import Layout, restriction
-from planner.initial_guess import initial_guess, initial_t_final
-from planner.pairs import MIN_PIECE, pair_table, refine_grid_for_guess, vehicle_piece
-from planner.plan import Plan, SolverStats
-from planner.problem import PlanningProblem
-from planner.trajectory import Trajectory
+from fleetsync.planner.diagnosis import (
+    SolveFailure,
+    diagnose,
+    explain_failure,
+    pre_check,
+    violations,
+)
+from fleetsync.planner.extrema import dynamics_bounds
+from fleetsync.planner.formulation import Layout, restriction
+from fleetsync.planner.initial_guess import initial_guess, initial_t_final
+from fleetsync.planner.pairs import MIN_PIECE, pair_table, refine_grid_for_guess, vehicle_piece
+from fleetsync.planner.plan import Plan, SolverStats
+from fleetsync.planner.problem import PlanningProblem
 
 __all__ = ["ipopt_options", "plan"]
 
@@ -621,7 +627,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
             round_options["ipopt.tol"] = s.free_time_tol * (10.0 if held else 1.0)
         f_round = held_objective if held and held_objective is not None else objective
         if progress is not None:
-            from planner.ipopt_progress import IterationWatch
+            from fleetsync.planner.ipopt_progress import IterationWatch
 
             def tell(k: int, seconds: float, violation: float, r: int = rounds) -> None:
                 progress(

@@ -22,7 +22,7 @@ class CliResult:
 @pytest.fixture
 def cli(capsys, monkeypatch):
     """Run ``fleetsync ARGS`` in-process through the real entry point (mission.cli.main)."""
-    from mission.cli import main
+    from fleetsync.mission.cli import main
 
     def run(*args: str) -> CliResult:
         monkeypatch.setattr(sys, "argv", ["fleetsync", *map(str, args)])

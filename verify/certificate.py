@@ -15,7 +15,7 @@ times in s, gains and kappas dimensionless):
 - :class:`RecheckReport`: the independent numpy re-check of a certificate;
 - :class:`AdmissibleError`: bound (21) (corrected, docs/errata.md);
 - :class:`SeparationBound`: the guaranteed separation of Remark 6;
-- :class:`TuningResult`: the gains found by :mod:`verify.tuning`.
+- :class:`TuningResult`: the gains found by :mod:`fleetsync.verify.tuning`.
 
 Every certificate says which class of networks it covers (``covers``) and whether it is
 valid; a certificate that failed its re-check has ``valid = False`` and NaN constants.
@@ -132,7 +132,7 @@ class LaplacianSchedule:
         cls, switch_times: ArrayLike, adjacency: ArrayLike, closure: Closure = "periodic"
     ) -> LaplacianSchedule:
         """Schedule from adjacency matrices (S, n, n) (bool or weights, diagonal ignored)."""
-        from coordination.graphs import laplacian
+        from fleetsync.coordination.graphs import laplacian
 
         return cls(np.asarray(switch_times, dtype=float), laplacian(adjacency), closure)
 
@@ -155,7 +155,7 @@ class LaplacianSchedule:
             Adjacency at each sample (bool or weights).
         closure : {"periodic", "terminal"}
         """
-        from coordination.graphs import laplacian
+        from fleetsync.coordination.graphs import laplacian
 
         t = np.asarray(times, dtype=np.float64)
         adj = np.asarray(adjacency_history, dtype=np.float64)
@@ -323,7 +323,7 @@ class PaperBounds(_ChainConstants):
         (23) as printed.
     gamma_lambda : float
         The rate the chain uses (1/s): min of (23) and its dimensionally consistent form
-        (:func:`verify.paper_bounds.gamma_lambda_used`); equal to gamma_bar at T = 1 s.
+        (:func:`fleetsync.verify.paper_bounds.gamma_lambda_used`); equal to gamma_bar at T = 1 s.
     c4 : float
         The paper's c4 (= c3 by its convention).
     chain : ChainBounds
@@ -383,7 +383,7 @@ class PaperBounds(_ChainConstants):
 
 @dataclass(frozen=True)
 class RecheckReport:
-    r"""Independent numpy re-check of a certificate (:mod:`verify.recheck`).
+    r"""Independent numpy re-check of a certificate (:mod:`fleetsync.verify.recheck`).
 
     The re-check rebuilds A(t) in the original coordinates x_TC = [xi; z] from the schedule
     and the gains alone, and recomputes from the certificate's matrices the constants it
@@ -714,7 +714,7 @@ class SeparationBound:
 
 @dataclass(frozen=True, eq=False)
 class TuningResult:
-    r"""Gains found by :func:`verify.tuning.tune_gains`.
+    r"""Gains found by :func:`fleetsync.verify.tuning.tune_gains`.
 
     Attributes
     ----------

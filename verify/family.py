@@ -1,6 +1,6 @@
 r"""A certificate that covers every network a range-limited fleet can fly (docs/math.md).
 
-A full-state certificate (:mod:`verify.sdp_full`) covers one schedule: the nominal
+A full-state certificate (:mod:`fleetsync.verify.sdp_full`) covers one schedule: the nominal
 Laplacian L_N(t) of the planned positions at gamma = t. A range-limited network links the
 *flown* positions, which differ from the planned ones by the timing error and the tracking
 error, so the flown Laplacian L_F(t) differs from L_N(t) on the links whose planned
@@ -64,8 +64,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coordination.graphs import laplacian, q_matrix
-from verify.certificate import FullStateCertificate, LaplacianSchedule
+from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule
 
 __all__ = [
     "FamilyCertificate",
@@ -267,7 +267,7 @@ def transition_bound(
     Both sups are upper bounds from the re-check's enclosure. For the "pwl" form V = x^T W(t)
     x directly: K = kappa1 = sqrt(c2 / c1). NaN for an invalid certificate.
     """
-    from verify.recheck import dynamics_matrix, enclose, inverse_sqrt
+    from fleetsync.verify.recheck import dynamics_matrix, enclose, inverse_sqrt
 
     if not certificate.valid:
         return math.nan

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coordination.graphs import q_matrix
-from verify.certificate import AdmissibleError, SeparationBound
+from fleetsync.coordination.graphs import q_matrix
+from fleetsync.verify.certificate import AdmissibleError, SeparationBound
 
 __all__ = [
     "MissionLimits",

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from verify.certificate import ChainBounds, LaplacianSchedule, PaperBounds
+from fleetsync.verify.certificate import ChainBounds, LaplacianSchedule, PaperBounds
 
 __all__ = [
     "chain_bounds",
@@ -366,13 +366,13 @@ def paper_bounds_for_schedule(
 ) -> PaperBounds:
     r"""The paper's chain for a schedule: mu from the exact QoS (17) of its Laplacians.
 
-    mu = inf_t lambda_min((1/(nT)) int_t^{t+T} Lbar) by :func:`coordination.qos.mu_exact`
+    mu = inf_t lambda_min((1/(nT)) int_t^{t+T} Lbar) by :func:`fleetsync.coordination.qos.mu_exact`
     (periodic schedules repeat; terminal ones hold the last Laplacian). When mu = 0 (PE fails
     for this T) the chain has nothing to start from and the result is vacuous. The chain
     bounds ||L(t)|| by n, as the paper does: a schedule with heavier weights than 0/1 links
     is outside its class and reported so.
     """
-    from coordination.qos import mu_exact
+    from fleetsync.coordination.qos import mu_exact
 
     a, b = _positive("a", a), _positive("b", b)
     window_s = _positive("window_s", window_s)

@@ -41,10 +41,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner import bernstein as bz
-from planner.constraint_names import Constraint
-from planner.obstacles import Obstacle
-from planner.trajectory import Trajectory
+from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.constraint_names import Constraint
+from fleetsync.geometry.obstacles import Obstacle
+from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = [
     "GeofenceCheck",

@@ -1,7 +1,7 @@
 r"""Independent numpy re-check of the coordination certificates, in the original coordinates.
 
-Nothing here uses the solver code of :mod:`verify.sdp`, :mod:`verify.sdp_full` or
-:mod:`verify.sdp_reduced`: the error dynamics are rebuilt from the schedule and the gains,
+Nothing here uses the solver code of :mod:`fleetsync.verify.sdp`, :mod:`fleetsync.verify.sdp_full` or
+:mod:`fleetsync.verify.sdp_reduced`: the error dynamics are rebuilt from the schedule and the gains,
 
 .. math::
     A(t) = \begin{bmatrix} 0 & Q \\ -a L(t) Q^T & -b I \end{bmatrix}, \quad
@@ -47,8 +47,8 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from coordination.graphs import q_matrix
-from verify.certificate import LaplacianSchedule, RecheckReport
+from fleetsync.coordination.graphs import q_matrix
+from fleetsync.verify.certificate import LaplacianSchedule, RecheckReport
 
 __all__ = [
     "dynamics_matrix",

@@ -29,7 +29,7 @@ is one Clarabel solve. Performance note: written in cvxpy the same problems are 
 compile once per block, but that compilation (0.1-0.3 s for each of the ~15 block problems
 of swap8) was most of the certify stage; the tests build every problem in cvxpy as well and
 check that both give the same optimum (``tests/verify/test_sdp.py``). The constants kappa1,
-kappa2 of a certificate are computed by the independent re-check, :mod:`verify.recheck`.
+kappa2 of a certificate are computed by the independent re-check, :mod:`fleetsync.verify.recheck`.
 """
 
 from __future__ import annotations
@@ -375,7 +375,7 @@ def sdp_size(num_cones: int, cone_size: int) -> float:
     grows slowly, so the work per solve grows like C e^{2.5} (fitted on 21 cones of side 14
     and of side 30, whose solve times differ by a factor 43 = (465/105)^{2.5}). A size is a
     property of the problem, the same on every machine; the threshold the engine compares it
-    with (:data:`verify.sdp_full.SDP_MAX_SIZE`) is what fixes the cost one accepts.
+    with (:data:`fleetsync.verify.sdp_full.SDP_MAX_SIZE`) is what fixes the cost one accepts.
     """
     entries = cone_size * (cone_size + 1) / 2.0
     return num_cones * (entries / 105.0) ** 2.5

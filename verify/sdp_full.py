@@ -28,7 +28,7 @@ Structure used (all exact):
   which is cheap and valid, and the SDP (Clarabel, assembled once per block by
   verify.sdp.ChainedLMIs) only tightens it, on blocks small enough for it to pay.
 
-The result is always re-checked in the original coordinates by :mod:`verify.recheck`; its
+The result is always re-checked in the original coordinates by :mod:`fleetsync.verify.recheck`; its
 constants are the ones reported.
 """
 
@@ -43,10 +43,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from coordination.graphs import q_matrix
-from verify import sdp
-from verify.certificate import FullStateCertificate, LaplacianSchedule, RecheckReport
-from verify.recheck import recheck_full_state
+from fleetsync.coordination.graphs import q_matrix
+from fleetsync.verify import sdp
+from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule, RecheckReport
+from fleetsync.verify.recheck import recheck_full_state
 
 __all__ = [
     "SDP_MAX_SIZE",
@@ -70,7 +70,7 @@ otherwise passed as a positive rate and sent the search after a certificate that
 exist (its failure then blamed kappa1_max)."""
 
 SDP_MAX_SIZE = 30.0
-"""Largest :func:`verify.sdp.sdp_size` the "auto" engine solves as an SDP (about 30 chained
+"""Largest :func:`fleetsync.verify.sdp.sdp_size` the "auto" engine solves as an SDP (about 30 chained
 14 x 14 cones, a fraction of a second with Clarabel on a laptop core); larger blocks get the
 transition-matrix Lyapunov certificate."""
 SDP_FALLBACK_MAX_SIZE = 600.0
@@ -547,7 +547,7 @@ def _setup(
 ) -> _Setup:
     r"""Phase 1: blocks, knot grid, transition matrices, Floquet rates and the engine rule.
 
-    Engine rule (problem size, :func:`verify.sdp.sdp_size`): a block's sampled SDP is solved
+    Engine rule (problem size, :func:`fleetsync.verify.sdp.sdp_size`): a block's sampled SDP is solved
     on every knot when that problem's size is at most ``sdp_max_size``, else on the
     ``sdp_knots`` coarse knots; "auto" uses the SDP on a block when its decay SDP (on the
     grid just chosen; every interval for "pwl") has size <= ``sdp_max_size``, and the
@@ -793,7 +793,7 @@ def certify_full_state(
     b) for which a certificate with kappa1 <= ``kappa1_max`` at the knots is found; or the
     given ``rate``. kappa2 comes from a second certificate at a rate lambda_u chosen among
     fractions of lambda: the gain LMI (piecewise linear) where the SDP is small, else the
-    transition-matrix certificate and the recursion of :func:`verify.recheck.recheck_full_state`.
+    transition-matrix certificate and the recursion of :func:`fleetsync.verify.recheck.recheck_full_state`.
 
     Phases: (1) blocks, systems and the engine rule (:func:`_setup`); (2) a decay certificate
     per block (:func:`_block_decay`); (3) the common rate and W in the original coordinates
@@ -806,11 +806,11 @@ def certify_full_state(
     a, b : float
         Gains of (20).
     form : {"sampled", "pwl"}
-        Decay certificate form (see :mod:`verify.sdp`).
+        Decay certificate form (see :mod:`fleetsync.verify.sdp`).
     engine : {"auto", "sdp", "lyapunov"}
         "lyapunov": transition-matrix Lyapunov equations only (sampled form); "sdp":
         Clarabel on every block, bracketed by the Lyapunov certificate; "auto": the SDP on
-        blocks whose SDP size (:func:`verify.sdp.sdp_size`) is at most ``sdp_max_size``.
+        blocks whose SDP size (:func:`fleetsync.verify.sdp.sdp_size`) is at most ``sdp_max_size``.
     rate : float, optional
         Certify this rate (1/s) instead of searching for the largest.
     kappa1_max : float
@@ -826,7 +826,7 @@ def certify_full_state(
     max_sdp_solves : int
         SDP solves allowed per block in the bisection.
     sdp_max_size : float
-        Largest SDP solved (:func:`verify.sdp.sdp_size`; the default, 30, is about 30
+        Largest SDP solved (:func:`fleetsync.verify.sdp.sdp_size`; the default, 30, is about 30
         chained 14 x 14 PSD cones).
     with_gain : bool
         Compute kappa2 (else NaN).

@@ -6,19 +6,19 @@ with
 .. math::
     c_1 I \le P(t) \le c_2 I, \qquad \dot P - \frac{a}{b}(\bar L P + P \bar L) \le -c_3 I \quad (28),
 
-from which :func:`verify.paper_bounds.chain_bounds` builds (31), (34), (35) exactly as the
+from which :func:`fleetsync.verify.paper_bounds.chain_bounds` builds (31), (34), (35) exactly as the
 paper does, with the numerical c1, c2, c3 in place of the paper's c3/(2n), c3/(2 gamma_bar),
 and ||L|| bounded by the schedule's largest Laplacian norm.
 
-Forms (see :mod:`verify.sdp`): "sampled" (default) P_k >= E_k^T P_{k+1} E_k + c3 G_k with
+Forms (see :mod:`fleetsync.verify.sdp`): "sampled" (default) P_k >= E_k^T P_{k+1} E_k + c3 G_k with
 E_k = e^{F_k h_k}, G_k = int_0^{h_k} e^{F_k s} e^{F_k s} ds, P following the Lyapunov flow
 P' + F P + P F = -c3 I between knots (exact); "pwl" P affine between knots, (28) at both
 ends (docs/math.md). Engines: the periodic Lyapunov equation over the transition matrices
 ("lyapunov", any size) and the SDP minimising max_k lambda_max(P_k) with c3 = 1 ("sdp",
-Clarabel, :class:`verify.sdp.SampledSDP`). P is block diagonal along the invariant subspaces of the Laplacians
-(:func:`verify.sdp_full.invariant_blocks`).
+Clarabel, :class:`fleetsync.verify.sdp.SampledSDP`). P is block diagonal along the invariant subspaces of the Laplacians
+(:func:`fleetsync.verify.sdp_full.invariant_blocks`).
 
-The constants c1, c2, c3 used are those recomputed by :func:`verify.recheck.recheck_reduced`.
+The constants c1, c2, c3 used are those recomputed by :func:`fleetsync.verify.recheck.recheck_reduced`.
 """
 
 from __future__ import annotations
@@ -30,12 +30,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from coordination.graphs import q_matrix
-from verify import sdp
-from verify.certificate import ChainBounds, LaplacianSchedule, ReducedCertificate
-from verify.paper_bounds import chain_bounds
-from verify.recheck import recheck_reduced
-from verify.sdp_full import SDP_MAX_SIZE, Block, invariant_blocks
+from fleetsync.coordination.graphs import q_matrix
+from fleetsync.verify import sdp
+from fleetsync.verify.certificate import ChainBounds, LaplacianSchedule, ReducedCertificate
+from fleetsync.verify.paper_bounds import chain_bounds
+from fleetsync.verify.recheck import recheck_reduced
+from fleetsync.verify.sdp_full import SDP_MAX_SIZE, Block, invariant_blocks
 
 __all__ = ["certify_reduced", "min_gain_b_reduced"]
 
@@ -73,14 +73,14 @@ def certify_reduced(
     form : {"sampled", "pwl"}
     engine : {"auto", "sdp", "lyapunov"}
         "lyapunov" is available for the sampled form only; "auto" uses the SDP on blocks whose
-        SDP size (:func:`verify.sdp.sdp_size`) is at most ``sdp_max_size``, and falls back to
+        SDP size (:func:`fleetsync.verify.sdp.sdp_size`) is at most ``sdp_max_size``, and falls back to
         the Lyapunov equation when the SDP fails.
     subdivisions : int
         Knots per schedule interval.
     sdp_max_size : float
-        Largest SDP size (:func:`verify.sdp.sdp_size`) the "auto" engine gives to the SDP.
+        Largest SDP size (:func:`fleetsync.verify.sdp.sdp_size`) the "auto" engine gives to the SDP.
     blocks : list of Block, optional
-        :func:`verify.sdp_full.invariant_blocks` of the schedule's Q L Q^T, when the caller
+        :func:`fleetsync.verify.sdp_full.invariant_blocks` of the schedule's Q L Q^T, when the caller
         certifies one schedule for several gains (they depend on the schedule only).
 
     Returns

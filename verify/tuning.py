@@ -1,19 +1,19 @@
 r"""Gain tuning: search a, b (and delta) for the best certified coordination of a mission.
 
 Objectives (for a fixed network schedule), each scored with the certificate of the default
-engine (:func:`verify.sdp_full.certify_full_state`, ``engine="auto"``), the one the mission
+engine (:func:`fleetsync.verify.sdp_full.certify_full_state`, ``engine="auto"``), the one the mission
 is certified with, so a tuned value is a value the user gets:
 
-- ``"admissible_error"``: maximise bound (21) (:func:`verify.feasibility.admissible_error`),
+- ``"admissible_error"``: maximise bound (21) (:func:`fleetsync.verify.feasibility.admissible_error`),
   the largest max(||x_TC(0)||, rho) for which (6)-(7) are guaranteed;
 - ``"separation"``: maximise the guaranteed separation of Remark 6
-  (:func:`verify.feasibility.guaranteed_separation`) for the mission's ||x_TC(0)||, rho,
+  (:func:`fleetsync.verify.feasibility.guaranteed_separation`) for the mission's ||x_TC(0)||, rho,
   among the gains that meet (21), which the guarantee needs; while none does, the search
   ranks gains by how close they come to meeting it;
 - ``"rate"``: maximise the certified rate lambda subject to (6)-(7) being guaranteed for the
   mission, i.e. max(||x_TC(0)||, rho) <= bound (21) (or bound (21) > 0 if not given).
 
-delta enters only through g_alpha = v_max/(v_max + delta) (:func:`verify.feasibility.alpha_gain`),
+delta enters only through g_alpha = v_max/(v_max + delta) (:func:`fleetsync.verify.feasibility.alpha_gain`),
 so the certificate is computed once per (a, b) and every allowed delta is scored on it.
 
 Search (deterministic): the mission's own gains, then a 3 x 3 logarithmic grid over the
@@ -31,14 +31,14 @@ from typing import Literal
 
 import numpy as np
 
-from verify.certificate import FullStateCertificate, LaplacianSchedule, TuningResult
-from verify.feasibility import (
+from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule, TuningResult
+from fleetsync.verify.feasibility import (
     MissionLimits,
     admissible_error,
     alpha_gain,
     guaranteed_separation,
 )
-from verify.sdp_full import Engine, certify_full_state
+from fleetsync.verify.sdp_full import Engine, certify_full_state
 
 __all__ = ["tune_gains"]
 

@@ -1,11 +1,11 @@
 """The browser viewer of a run: a live Viser scene with a timeline, and a shareable HTML file.
 
-- :func:`web.rundata.load_run` reads a run folder (plan.json, sim.npz, scene.json,
-  metrics.json) into a :class:`web.rundata.RunData`, raising
-  :class:`web.errors.RunDataError` (naming the file) for a missing or corrupt folder;
-- :func:`web.viewer.serve` serves it until Ctrl-C, each browser tab with a timeline of its
-  own; :func:`web.viewer.build_scene` draws it on a server of your own;
-- :func:`web.export.export_html` writes one self-contained HTML file that plays it.
+- :func:`fleetsync.web.rundata.load_run` reads a run folder (plan.json, sim.npz, scene.json,
+  metrics.json) into a :class:`fleetsync.web.rundata.RunData`, raising
+  :class:`fleetsync.web.errors.RunDataError` (naming the file) for a missing or corrupt folder;
+- :func:`fleetsync.web.viewer.serve` serves it until Ctrl-C, each browser tab with a timeline of its
+  own; :func:`fleetsync.web.viewer.build_scene` draws it on a server of your own;
+- :func:`fleetsync.web.export.export_html` writes one self-contained HTML file that plays it.
 
 ``web`` reads run folders and imports nothing of the mission layer: the run folder is the
 contract between the two (README, "Files a run writes"). The names are loaded on first use,
@@ -20,12 +20,12 @@ from typing import Any
 __all__ = ["RunData", "RunDataError", "build_scene", "export_html", "load_run", "serve"]
 
 _HOME = {
-    "RunData": "web.rundata",
-    "RunDataError": "web.errors",
-    "load_run": "web.rundata",
-    "build_scene": "web.viewer",
-    "serve": "web.viewer",
-    "export_html": "web.export",
+    "RunData": "fleetsync.web.rundata",
+    "RunDataError": "fleetsync.web.errors",
+    "load_run": "fleetsync.web.rundata",
+    "build_scene": "fleetsync.web.viewer",
+    "serve": "fleetsync.web.viewer",
+    "export_html": "fleetsync.web.export",
 }
 
 

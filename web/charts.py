@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from web import timeline
-from web.rundata import RunData
+from fleetsync.web import timeline
+from fleetsync.web.rundata import RunData
 
 if TYPE_CHECKING:
     import viser
@@ -72,7 +72,7 @@ def mu_hat_series(run: RunData) -> tuple[FloatArray | None, str]:
     The adjacency log is subsampled so that K n^2 stays within MU_HAT_BUDGET; the note
     says by how much, or why there is no estimate.
     """
-    from coordination.qos import mu_hat
+    from fleetsync.coordination.qos import mu_hat
 
     sim = run.sim
     if sim is None or run.n_vehicles < 2:

@@ -1,12 +1,12 @@
 """A run as one self-contained HTML file that plays the mission from file:// (no server).
 
-The scene of :mod:`web.viewer` is built on a private Viser server, recorded with Viser's
+The scene of :mod:`fleetsync.web.viewer` is built on a private Viser server, recorded with Viser's
 scene serializer while the timeline is stepped at a fixed frame rate (``insert_sleep``
 between frames), and written as Viser's standalone player with the recording embedded.
 GUI panels and plots are not part of a recording: the file adds its own page title (the
 mission name), a heading with the fleet, duration and flight verdict, and a readout (the
 closest pair and its distance) that follows the player's time. It opens paused at t = 0
-(:mod:`web.pagescript`).
+(:mod:`fleetsync.web.pagescript`).
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from web import pagescript, timeline
-from web.rundata import RunData, load_run
-from web.viewer import build_scene, close_server, open_server
+from fleetsync.web import pagescript, timeline
+from fleetsync.web.rundata import RunData, load_run
+from fleetsync.web.viewer import build_scene, close_server, open_server
 
 __all__ = [
     "DEFAULT_FPS",

@@ -12,7 +12,7 @@ import colorsys
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.trajectory import Trajectory
+from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = [
     "box_edges",

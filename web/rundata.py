@@ -3,9 +3,9 @@
 A run folder (README, "Files a run writes") holds ``plan.json`` (required here, read through
 ``planner.Plan.from_dict``), ``sim.npz`` (optional: without it the viewer animates the plan
 at nominal pace), ``scene.json`` (the mission facts: names, E, geofence, obstacles, QoS
-window, limits; :mod:`web.scenefile`) and ``metrics.json`` (optional; its flight verdict,
-:mod:`web.verdict`). Folders written before scene.json existed are read from the plain keys
-of their ``mission.yaml``. Every problem with a file becomes :class:`web.errors.RunDataError`
+window, limits; :mod:`fleetsync.web.scenefile`) and ``metrics.json`` (optional; its flight verdict,
+:mod:`fleetsync.web.verdict`). Folders written before scene.json existed are read from the plain keys
+of their ``mission.yaml``. Every problem with a file becomes :class:`fleetsync.web.errors.RunDataError`
 naming the file and what is wrong. Nothing here imports the mission layer: the run folder
 is the contract between the two.
 """
@@ -22,11 +22,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.obstacles import Box, Cylinder, Sphere
-from planner.trajectory import Trajectory
-from web.errors import RunDataError
-from web.scenefile import Limits, Scene, read_json, read_legacy_mission, read_scene
-from web.verdict import FlightVerdict, verdict_from_metrics
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.trajectory import Trajectory
+from fleetsync.web.errors import RunDataError
+from fleetsync.web.scenefile import Limits, Scene, read_json, read_legacy_mission, read_scene
+from fleetsync.web.verdict import FlightVerdict, verdict_from_metrics
 
 __all__ = [
     "PLAN_FORMAT",
@@ -191,7 +191,7 @@ def read_plan(path: Path) -> tuple[str, tuple[str, ...], tuple[Trajectory, ...]]
     RunDataError
         The file is missing, not JSON, or not a plan (``planner.Plan.from_dict``'s message).
     """
-    from planner.plan import Plan
+    from fleetsync.planner.plan import Plan
 
     if not path.is_file():
         raise RunDataError(path, "no plan.json in the run folder (run `fleetsync plan` first)")

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.obstacles import Box, Cylinder, Sphere
-from web.errors import RunDataError
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.web.errors import RunDataError
 
 __all__ = ["SCENE_FORMAT", "Limits", "Scene", "read_json", "read_legacy_mission", "read_scene"]
 

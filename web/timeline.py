@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
-from web.rundata import RunData
+from fleetsync.web.rundata import RunData
 
 __all__ = [
     "Frame",

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from web.errors import RunDataError
+from fleetsync.web.errors import RunDataError
 
 __all__ = ["Check", "FlightVerdict", "Interval", "verdict_from_metrics"]
 

@@ -13,7 +13,7 @@ loop controls (keys: space, arrows, Home/End),
 a time slider with the flagged intervals (separation below E, failures of the flight
 verdict) marked under it, a "closest approach" control, a readout naming the closest pair,
 the flight verdict, camera views (fit, top, side, follow a vehicle), layer toggles and the
-charts of :mod:`web.charts` (folded away while a fleet above CHARTS_PLAYING_MAX plays).
+charts of :mod:`fleetsync.web.charts` (folded away while a fleet above CHARTS_PLAYING_MAX plays).
 
 A viewer draws either one scene that every tab shares (a browser that reconnects is sent the
 current scene) or, as ``serve`` does, a scene, panel and timeline per tab
@@ -36,10 +36,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from web import camera, geometry, pagescript, timeline
-from web.charts import VIOLATION_HEX, Analysis, Charts, analyse
-from web.rundata import RunData, load_run
-from web.verdict import FlightVerdict
+from fleetsync.web import camera, geometry, pagescript, timeline
+from fleetsync.web.charts import VIOLATION_HEX, Analysis, Charts, analyse
+from fleetsync.web.rundata import RunData, load_run
+from fleetsync.web.verdict import FlightVerdict
 
 if TYPE_CHECKING:
     import viser
@@ -682,7 +682,7 @@ class MissionViewer:
         return (0.55 * self._colors[i] + 0.45 * 255).astype(np.uint8)
 
     def _add_obstacles(self) -> None:
-        from planner.obstacles import Box, Cylinder, Sphere
+        from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
 
         scene = self._api.scene
         color = (150, 130, 110)
@@ -847,7 +847,7 @@ class MissionViewer:
         """Readout and charts' time marker, at most every PLOT_PERIOD_S unless forced.
 
         While playing, the charts' own marker is cleared and the page moves one of its own
-        (:mod:`web.pagescript`): each axes update makes the page rebuild every chart.
+        (:mod:`fleetsync.web.pagescript`): each axes update makes the page rebuild every chart.
         """
         if self.gui is None:
             return
@@ -1107,7 +1107,7 @@ def build_scene(
     ----------
     server : viser.ViserServer
     run : RunData
-        From :func:`web.rundata.load_run`.
+        From :func:`fleetsync.web.rundata.load_run`.
     gui : bool
         Add the control panel and plots (the HTML export has no use for them).
     layers : dict or None

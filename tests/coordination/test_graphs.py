@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import laplacian, projected_laplacian, q_matrix
+from fleetsync.coordination.graphs import laplacian, projected_laplacian, q_matrix
 
 
 @settings(max_examples=20, deadline=None)

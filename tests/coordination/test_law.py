@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from coordination.graphs import laplacian, q_matrix
-from coordination.law import alpha_term, coordination_acceleration, error_dynamics_matrix
+from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.coordination.law import alpha_term, coordination_acceleration, error_dynamics_matrix
 
 PAPER_A, PAPER_B = 1.5, 3.6
 

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.law import coordination_acceleration, coordination_acceleration_delayed
-from coordination.networks import (
+from fleetsync.coordination.law import coordination_acceleration, coordination_acceleration_delayed
+from fleetsync.coordination.networks import (
     AllToAll,
     Delayed,
     Lossy,

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.law import coordination_acceleration
-from coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
+from fleetsync.coordination.law import coordination_acceleration
+from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
 
 
 def test_at_is_piecewise_constant_and_holds_the_ends() -> None:

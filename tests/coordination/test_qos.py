@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import laplacian, projected_laplacian
-from coordination.qos import QoS, mu_exact, mu_hat
+from fleetsync.coordination.graphs import laplacian, projected_laplacian
+from fleetsync.coordination.qos import QoS, mu_exact, mu_hat
 
 N = 4
 MATCHING_A = np.zeros((N, N))

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from following import (
+from fleetsync.following import (
     FleetParams,
     GeometricGains,
     QuadrotorState,

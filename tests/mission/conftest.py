@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from mission.loader import load_mission
-from mission.pipeline import plan_mission
+from fleetsync.mission.loader import load_mission
+from fleetsync.mission.pipeline import plan_mission
 from tests.conftest import EXAMPLES
 
 

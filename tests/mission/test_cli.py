@@ -10,7 +10,7 @@ def test_help_does_not_import_heavy_libraries():
     code = (
         "import sys\n"
         "sys.argv = ['fleetsync', '--help']\n"
-        "from mission.cli import main\n"
+        "from fleetsync.mission.cli import main\n"
         "try:\n    main()\nexcept SystemExit:\n    pass\n"
         "heavy = [m for m in ('casadi', 'cvxpy', 'viser', 'clarabel', 'numba', 'matplotlib', 'scipy') if m in sys.modules]\n"
         "print('HEAVY', heavy)\n"
@@ -21,7 +21,7 @@ def test_help_does_not_import_heavy_libraries():
 
 
 def test_version(cli):
-    from mission import __version__
+    from fleetsync.mission import __version__
 
     r = cli("--version")
     assert r.exit_code == 0
@@ -37,7 +37,7 @@ def test_unknown_command_is_a_usage_error(cli):
 _PLAN_AND_COUNT_BLAS_THREADS = (
     "import json, sys\n"
     "sys.argv = ['fleetsync', 'plan', sys.argv[1], '-o', sys.argv[2]]\n"
-    "from mission.cli import main\n"
+    "from fleetsync.mission.cli import main\n"
     "try:\n    main()\nexcept SystemExit:\n    pass\n"
     "from threadpoolctl import threadpool_info\n"
     "print('THREADS', json.dumps(sorted({i['num_threads'] for i in threadpool_info()"

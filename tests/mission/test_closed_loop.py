@@ -8,10 +8,10 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 
-from coordination.graphs import laplacian, q_matrix
-from coordination.networks import AllToAll, Delayed, RangeLimited
-from coordination.offsets import OffsetSchedule, VirtualLeader
-from following import (
+from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.coordination.networks import AllToAll, Delayed, RangeLimited
+from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader
+from fleetsync.following import (
     FleetParams,
     GeometricGains,
     QuadrotorState,
@@ -21,14 +21,14 @@ from following import (
     random_disturbance,
     simulate_tracking,
 )
-from mission.braking import (
+from fleetsync.geometry.trajectory import bezier_trajectory, circle_trajectory
+from fleetsync.mission.braking import (
     BRAKING_JERK_STEP_MPS3,
     MIN_BRAKING_S,
     braking_duration,
     with_braking,
 )
-from mission.closed_loop import SE3Follower, simulate_closed_loop
-from planner.trajectory import bezier_trajectory, circle_trajectory
+from fleetsync.mission.closed_loop import SE3Follower, simulate_closed_loop
 
 
 def line(start, velocity, duration):
@@ -339,17 +339,17 @@ import gc, json, sys
 from pathlib import Path
 import numpy as np
 from numba.core.dispatcher import Dispatcher
-from mission.closed_loop import simulate_closed_loop
-from mission.loader import load_mission
-from mission.simulate import closed_loop_inputs
-from planner.trajectory import bezier_trajectory
+from fleetsync.mission.closed_loop import simulate_closed_loop
+from fleetsync.mission.loader import load_mission
+from fleetsync.mission.simulate import closed_loop_inputs
+from fleetsync.geometry.trajectory import bezier_trajectory
 m = load_mission(Path(sys.argv[1]))
 lines = [bezier_trajectory(np.linspace(v.start, v.goal, 9), 8.0) for v in m.vehicles]
 network, options = closed_loop_inputs(m, lines)
 simulate_closed_loop(lines, network, **(options | {"duration_s": 0.1}))
-ours = ("following", "mission", "coordination", "planner", "verify")
+ours = ("following", "mission", "coordination", "planner", "verify", "geometry")
 kernels = [d for d in gc.get_objects() if isinstance(d, Dispatcher)
-           and d.py_func.__module__.split(".")[0] in ours]
+           and d.py_func.__module__.split(".")[1:2] in [[o] for o in ours]]
 print(json.dumps({
     "compiled": sorted(d.py_func.__name__ for d in kernels if d.stats.cache_misses),
     "loaded": sorted(d.py_func.__name__ for d in kernels if d.stats.cache_hits),
@@ -373,7 +373,7 @@ def test_the_split_compilation_leaves_only_the_loop_to_compile(tmp_path):
     mission = str(ROOT / "examples" / "swap8.yaml")
     run = dict(env=env, capture_output=True, text=True, cwd=ROOT, check=True)
     for part in ("step", "callees"):
-        code = f"import sys; from mission.simulate import warm_up; warm_up(sys.argv[1], {part!r})"
+        code = f"import sys; from fleetsync.mission.simulate import warm_up; warm_up(sys.argv[1], {part!r})"
         subprocess.run([sys.executable, "-c", code, mission], **run)
     first = subprocess.run([sys.executable, "-c", _FLY_AND_REPORT, mission], **run)
     report = json.loads(first.stdout.splitlines()[-1])

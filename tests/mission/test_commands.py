@@ -25,7 +25,7 @@ def run_dir(tmp_path_factory):
     """`fleetsync run` on square4, once for the module."""
     out = tmp_path_factory.mktemp("runs") / "square4"
     r = subprocess.run(
-        [sys.executable, "-m", "mission.cli", "run", str(SQUARE4), "-o", str(out)],
+        [sys.executable, "-m", "fleetsync.mission.cli", "run", str(SQUARE4), "-o", str(out)],
         capture_output=True,
         text=True,
         cwd=ROOT,
@@ -200,8 +200,8 @@ def test_a_vehicle_that_fails_alone_is_not_told_a_smaller_e_helps(tmp_path, cli,
 
 
 def test_export_round_trips_within_a_millimetre(run_dir, tmp_path, cli):
-    from planner import Plan
-    from planner.export import PolynomialExport, evaluate_uav_trajectories  # noqa: F401
+    from fleetsync.planner import Plan
+    from fleetsync.planner.export import PolynomialExport, evaluate_uav_trajectories  # noqa: F401
 
     out, _ = run_dir
     r = cli("export", out, "--format", "crazyswarm", "-o", tmp_path / "cs")
@@ -262,7 +262,7 @@ def test_view_missing_run_folder(cli, tmp_path):
 def test_sigint_leaves_no_half_written_file(tmp_path):
     out = tmp_path / "interrupted"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mission.cli", "run", str(SQUARE4), "-o", str(out)],
+        [sys.executable, "-m", "fleetsync.mission.cli", "run", str(SQUARE4), "-o", str(out)],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
@@ -357,7 +357,7 @@ def test_view_of_a_mission_file_plans_and_exports(tmp_path, cli):
 
 
 def test_plan_prints_the_certified_table_and_writes_its_figures(tmp_path, cli):
-    from planner import Plan
+    from fleetsync.planner import Plan
 
     out = tmp_path / "run"
     r = cli("plan", SQUARE4, "-o", out)
@@ -409,8 +409,8 @@ def test_a_free_final_time_on_its_bound_says_what_to_change(tmp_path, cli):
     text = " ".join(r.stdout.split())
     assert "note: t* = 40 s is planner.final_time.max" in text
     assert "give planner.final_time a fixed value or a smaller max" in text
-    from mission.loader import load_mission
-    from mission.report import mission_report
+    from fleetsync.mission.loader import load_mission
+    from fleetsync.mission.report import mission_report
 
     plan_doc = json.loads((tmp_path / "run" / "plan.json").read_text())
     report = mission_report(load_mission(f), plan_doc=plan_doc, lengths=[1.0] * 4)
@@ -423,7 +423,7 @@ def test_a_free_final_time_on_its_bound_says_what_to_change(tmp_path, cli):
 
 
 def test_arrival_offsets_in_yaml_are_met(tmp_path, cli):
-    from planner import Plan
+    from fleetsync.planner import Plan
 
     def change(d):
         d["arrival"] = {"type": "offsets", "offsets": {"b": 1.0, "d": 2.0}}
@@ -454,7 +454,7 @@ def test_solver_limit_names_the_mission_key_to_raise(tmp_path, cli):
 
 
 def test_boundary_accelerations_from_yaml_are_met(tmp_path, cli):
-    from planner import Plan
+    from fleetsync.planner import Plan
 
     def change(d):
         d["vehicles"][0]["start_velocity"] = [1.0, 1.0, 0.0]
@@ -477,7 +477,7 @@ def test_a_plan_its_certificate_rejects_is_never_written(tmp_path, cli, monkeypa
     """The planner's own check is not trusted: the independent certificate decides."""
     import dataclasses
 
-    from mission import pipeline
+    from fleetsync.mission import pipeline
 
     real = pipeline.certify_trajectories
 
@@ -494,7 +494,7 @@ def test_a_plan_its_certificate_rejects_is_never_written(tmp_path, cli, monkeypa
 
 def test_metrics_report_the_speed_each_vehicle_arrives_with(run_dir):
     """The reference holds the goal after arrival: the speed it stops from is reported."""
-    from planner import Plan
+    from fleetsync.planner import Plan
 
     out, _ = run_dir
     metrics = json.loads((out / "metrics.json").read_text())
@@ -510,9 +510,9 @@ def test_plan_stage_shows_the_planners_rounds():
 
     from rich.console import Console
 
-    from mission import commands
-    from mission.loader import load_mission
-    from mission.pipeline import plan_mission
+    from fleetsync.mission import commands
+    from fleetsync.mission.loader import load_mission
+    from fleetsync.mission.pipeline import plan_mission
 
     shown: list[str] = []
     console = Console(file=io.StringIO(), force_terminal=True)
@@ -526,7 +526,7 @@ def test_without_a_terminal_every_stage_logs_its_status_and_steps(tmp_path, cli,
     # rich draws no spinner into a log or a pipe: a batch job's log of a long plan showed
     # nothing for minutes. There each stage prints its status, then its steps as lines
     # (every step here: LOG_EVERY_S = 0), and its time
-    from mission import commands
+    from fleetsync.mission import commands
 
     monkeypatch.setattr(commands, "LOG_EVERY_S", 0.0)
     r = cli("run", SQUARE4, "-o", tmp_path / "run")
@@ -551,7 +551,7 @@ def test_a_log_thins_a_flood_of_steps_but_keeps_a_step_that_stood(monkeypatch):
 
     from rich.console import Console
 
-    from mission import commands
+    from fleetsync.mission import commands
 
     clock = [0.0]
     monkeypatch.setattr(commands.time, "perf_counter", lambda: clock[0])

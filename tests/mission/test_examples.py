@@ -128,6 +128,6 @@ def test_every_command_runs_on_the_example(cli, tmp_path, example):
 
 def test_the_installed_paper_mission_is_examples_swap8():
     """`fleetsync paper` without an argument reads the copy installed with the package."""
-    from mission.paper import SWAP8_MISSION
+    from fleetsync.mission.paper import SWAP8_MISSION
 
     assert SWAP8_MISSION.read_bytes() == (EXAMPLES / "swap8.yaml").read_bytes()

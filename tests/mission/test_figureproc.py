@@ -6,20 +6,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import mission.figureproc
-from mission.errors import NotCertified
-from mission.figureproc import FigureError, FigureJob, FigureProcess
-from mission.runfolder import RunFolder
+import fleetsync.mission.figureproc
+from fleetsync.mission.errors import NotCertified
+from fleetsync.mission.figureproc import FigureError, FigureJob, FigureProcess
+from fleetsync.mission.runfolder import RunFolder
 
 T = np.linspace(0.0, 10.0, 201)
 
 
 @pytest.fixture(
-    autouse=True, params=["fork", "spawn"] if mission.figureproc.START == "fork" else ["spawn"]
+    autouse=True,
+    params=["fork", "spawn"] if fleetsync.mission.figureproc.START == "fork" else ["spawn"],
 )
 def start(request, monkeypatch):
     """Each test with the process forked from the command (Linux) and as a new interpreter."""
-    monkeypatch.setattr(mission.figureproc, "START", request.param)
+    monkeypatch.setattr(fleetsync.mission.figureproc, "START", request.param)
     return request.param
 
 
@@ -27,9 +28,11 @@ MU = 0.5 + 0.4 * np.sin(T)
 
 
 def _draw_all(run: RunFolder) -> None:
-    run.draw_figure("qos", "mission.figures:qos_figure", T, MU, 2.0, title="QoS")
+    run.draw_figure("qos", "fleetsync.mission.figures:qos_figure", T, MU, 2.0, title="QoS")
     run.draw_figure(
-        "x_tc", "mission.figures:x_tc_figure", {"V-A": (T, np.exp(-T)), "V-B": (T, np.exp(-2 * T))}
+        "x_tc",
+        "fleetsync.mission.figures:x_tc_figure",
+        {"V-A": (T, np.exp(-T)), "V-B": (T, np.exp(-2 * T))},
     )
 
 
@@ -56,7 +59,9 @@ def test_figures_asked_for_are_written_when_the_block_raises_a_user_error(tmp_pa
 def test_a_failing_figure_is_an_internal_error_naming_it_after_the_others(tmp_path):
     run = RunFolder(tmp_path / "run")
     with pytest.raises(FigureError, match="figure broken failed: "), run.figures_in_background():
-        run.draw_figure("broken", "mission.figures:qos_figure", T, MU[:5], 2.0)  # lengths differ
+        run.draw_figure(
+            "broken", "fleetsync.mission.figures:qos_figure", T, MU[:5], 2.0
+        )  # lengths differ
         _draw_all(run)
     assert {p.name for p in (run.path / "figures").iterdir()} == {"qos.png", "x_tc.png"}
 
@@ -81,7 +86,7 @@ def test_no_process_when_nothing_is_drawn(tmp_path, monkeypatch):
 
 
 def test_on_one_cpu_the_figures_are_drawn_in_the_command(tmp_path, monkeypatch):
-    monkeypatch.setattr(mission.figureproc, "usable_cpus", lambda: 1)
+    monkeypatch.setattr(fleetsync.mission.figureproc, "usable_cpus", lambda: 1)
     assert FigureProcess.start() is None
     run = RunFolder(tmp_path / "run")
     with run.figures_in_background():
@@ -93,6 +98,8 @@ def test_two_figure_processes_finish_in_any_order(tmp_path):
     first, second = FigureProcess.start(), FigureProcess.start()
     assert first is not None and second is not None
     for process, folder in ((first, tmp_path / "a"), (second, tmp_path / "b")):
-        process.submit(FigureJob(folder, "qos", "mission.figures:qos_figure", (T, MU, 2.0)))
+        process.submit(
+            FigureJob(folder, "qos", "fleetsync.mission.figures:qos_figure", (T, MU, 2.0))
+        )
     assert first.finish(timeout_s=60) == ["qos"]
     assert second.finish(timeout_s=60) == ["qos"]

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import yaml
 
-from mission.errors import NotCertified
-from mission.loader import mission_from_dict
-from mission.pipeline import below_ground, plan_mission
-from planner.trajectory import bezier_trajectory
+from fleetsync.geometry.trajectory import bezier_trajectory
+from fleetsync.mission.errors import NotCertified
+from fleetsync.mission.loader import mission_from_dict
+from fleetsync.mission.pipeline import below_ground, plan_mission
 
 MISSION = {
     "vehicles": [
@@ -98,8 +98,8 @@ def test_a_stop_past_a_goal_near_the_fence_is_refused_naming_the_vehicle():
 def test_the_flown_certificate_bounds_the_separation_through_the_stops():
     """The plan's certified separation is that of the reference flown, stops included: the
     margin chain builds its guarantee on it."""
-    from mission.braking import with_braking
-    from mission.pipeline import certify_trajectories
+    from fleetsync.mission.braking import with_braking
+    from fleetsync.mission.pipeline import certify_trajectories
 
     m = mission_from_dict(MISSION)
     a = bezier_trajectory(np.array([[0, 0, 1], [10, 0, 1.0]]), 4.0)  # 2.5 m/s, brakes on

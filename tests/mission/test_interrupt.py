@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-import mission.interrupt as interrupt
+import fleetsync.mission.interrupt as interrupt
 
 
 def test_an_interrupt_in_ordinary_code_raises_keyboard_interrupt():

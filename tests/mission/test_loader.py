@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
-from mission.errors import BadInput
-from mission.loader import load_mission, mission_from_dict
+from fleetsync.mission.errors import BadInput
+from fleetsync.mission.loader import load_mission, mission_from_dict
 from tests.conftest import EXAMPLES
 
 
@@ -300,7 +300,7 @@ def test_rest_at_an_end_needs_a_zero_lower_speed_bound_and_says_which_fields(cli
 
 
 def test_hover_to_hover_mission_plans_and_certifies():
-    from mission.pipeline import plan_mission
+    from fleetsync.mission.pipeline import plan_mission
 
     outcome = plan_mission(mission_from_dict(_hover_mission()))
     assert outcome.certificate.feasible
@@ -325,7 +325,7 @@ def test_an_end_at_rest_is_a_hover_unless_the_file_frees_its_acceleration():
 
 
 def test_crazyflie_preset_gets_crazyflie_sized_limits_unless_the_mission_gives_them():
-    from mission.spec import CRAZYFLIE_LIMITS, CRAZYFLIE_PLANNING_LIMITS
+    from fleetsync.mission.spec import CRAZYFLIE_LIMITS, CRAZYFLIE_PLANNING_LIMITS
 
     d = _hover_mission()
     d["vehicle_defaults"] = {"model": {"type": "quadrotor", "preset": "crazyflie"}}
@@ -369,9 +369,9 @@ def test_a_distance_below_the_clearance_reads_below_it(gap, margin, shown):
 
 def test_validate_and_plan_agree_at_the_clearance_boundary():
     """Starts exactly E (1 + margin) apart pass validate and plan; one ulp closer fails both."""
-    from mission.pipeline import plan_mission
-    from mission.translate import planning_problem
-    from planner import Constraint, PlanningInfeasible, plan
+    from fleetsync.mission.pipeline import plan_mission
+    from fleetsync.mission.translate import planning_problem
+    from fleetsync.planner import Constraint, PlanningInfeasible, plan
 
     gap = 0.5 * (1.0 + 1e-3)
     m = mission_from_dict(_at_gap(gap))

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import q_matrix
-from mission.metrics import coordination_time, simulation_metrics, x_tc_norm
+from fleetsync.coordination.graphs import q_matrix
+from fleetsync.mission.metrics import coordination_time, simulation_metrics, x_tc_norm
 
 
 def _run(t, gamma, gamma_dot=None, x=None, names=None, offsets=None, **kw):
@@ -209,10 +209,10 @@ def test_report_tables_render_every_cell(tmp_path) -> None:
     its header, and ||x_TC|| stays one cell with its value beside it."""
     from markdown_it import MarkdownIt
 
-    from mission.loader import load_mission
-    from mission.pipeline import plan_mission
-    from mission.report import mission_report
-    from mission.simulate import simulate_mission
+    from fleetsync.mission.loader import load_mission
+    from fleetsync.mission.pipeline import plan_mission
+    from fleetsync.mission.report import mission_report
+    from fleetsync.mission.simulate import simulate_mission
     from tests.conftest import ROOT
 
     m = load_mission(ROOT / "tests" / "data" / "square4.yaml")

@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 import yaml
 
-from mission.loader import mission_from_dict
-from mission.pipeline import mission_trajectories
-from mission.simulate import simulate_mission
-from mission.translate import network_model
+from fleetsync.mission.loader import mission_from_dict
+from fleetsync.mission.pipeline import mission_trajectories
+from fleetsync.mission.simulate import simulate_mission
+from fleetsync.mission.translate import network_model
 from tests.conftest import ROOT
 
 SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"

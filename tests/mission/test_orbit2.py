@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mission.certify import certify_mission
-from mission.loader import load_mission
-from mission.pipeline import given_trajectories
-from mission.simulate import simulate_mission
+from fleetsync.mission.certify import certify_mission
+from fleetsync.mission.loader import load_mission
+from fleetsync.mission.pipeline import given_trajectories
+from fleetsync.mission.simulate import simulate_mission
 from tests.conftest import EXAMPLES
 
 PERIOD_S = 2 * np.pi * 2.0 / 1.0  # one revolution of the 2 m circle at 1 m/s
@@ -81,7 +81,7 @@ def test_certificates_for_orbit2(orbit2):
     assert full["meets_21"] is True  # orbit2 starts coordinated: x_TC(0) = 0, rho = 0
     # the offsets move the phase to 90 and 270 deg, 2.83 m apart on the circle: the 3.9 m of
     # the paths at 180 deg, which Remark 6 bounds, is not the geometry flown
-    from mission.certify import OFFSETS_REASON
+    from fleetsync.mission.certify import OFFSETS_REASON
 
     assert full["guaranteed_separation_m"] is None
     assert out.document["not_certified_because"] == [OFFSETS_REASON]

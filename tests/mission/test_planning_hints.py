@@ -13,9 +13,9 @@ import re
 
 import pytest
 
-from mission.errors import NotCertified
-from mission.loader import mission_from_dict
-from mission.pipeline import plan_mission, pre_check_mission
+from fleetsync.mission.errors import NotCertified
+from fleetsync.mission.loader import mission_from_dict
+from fleetsync.mission.pipeline import plan_mission, pre_check_mission
 
 
 def _mission(**planner) -> dict:

@@ -9,18 +9,18 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from mission.certify import certify_mission
-from mission.errors import NotCertified
-from mission.loader import mission_from_dict
-from mission.pipeline import plan_mission
-from mission.safety import (
+from fleetsync.mission.certify import certify_mission
+from fleetsync.mission.errors import NotCertified
+from fleetsync.mission.loader import mission_from_dict
+from fleetsync.mission.pipeline import plan_mission
+from fleetsync.mission.safety import (
     CHAIN_NO_BOUND,
     TrackingBound,
     close_chain,
     declared_tracking_bound,
     measured_tracking_bound,
 )
-from mission.simulate import simulate_mission
+from fleetsync.mission.simulate import simulate_mission
 from tests.conftest import ROOT
 
 SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"

@@ -9,9 +9,9 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mission.errors import BadInput
-from mission.loader import mission_from_dict
-from mission.stages import (
+from fleetsync.mission.errors import BadInput
+from fleetsync.mission.loader import mission_from_dict
+from fleetsync.mission.stages import (
     STAGE_FILES,
     check_stage,
     read_stages,

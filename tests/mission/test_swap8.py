@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from coordination.qos import mu_hat
-from mission.loader import mission_from_dict
-from mission.simulate import simulate_mission
+from fleetsync.coordination.qos import mu_hat
+from fleetsync.mission.loader import mission_from_dict
+from fleetsync.mission.simulate import simulate_mission
 
 
 def test_plan_is_certified(swap8_plan, swap8):
@@ -88,7 +88,7 @@ def fixed_trajectories():
     """A fixed reference plan of swap8 (tests/data/swap8_plan.json, certified minimum
     separation 1.247 m, closest pair uav2-uav3), so that the coordination behaviour is
     tested apart from how the planner evolves: which pair comes closest depends on the plan."""
-    from planner import Plan
+    from fleetsync.planner import Plan
     from tests.conftest import ROOT
 
     doc = json.loads((ROOT / "tests" / "data" / "swap8_plan.json").read_text())
@@ -136,8 +136,8 @@ def test_v_c_vehicles_brake_after_arrival_instead_of_flipping(swap8, v_c):
 
 def test_example_is_the_benchmarked_swap8(swap8):
     """bench/plan.py's swap8 (planner.scenarios) is the problem examples/swap8.yaml states."""
-    from mission.translate import planning_problem
-    from planner.scenarios import swap8_problem
+    from fleetsync.mission.translate import planning_problem
+    from fleetsync.planner.scenarios import swap8_problem
 
     mine, ref = planning_problem(swap8), swap8_problem()
     assert mine.names == ref.names and mine.degree == ref.degree

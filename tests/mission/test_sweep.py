@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from mission.errors import BadInput
-from mission.loader import load_mission
-from mission.sweep import parse_variation, run_sweep, sweep_payloads
+from fleetsync.mission.errors import BadInput
+from fleetsync.mission.loader import load_mission
+from fleetsync.mission.sweep import parse_variation, run_sweep, sweep_payloads
 from tests.conftest import ROOT
 
 SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"
@@ -161,7 +161,7 @@ def test_a_campaign_flies_the_plan_that_run_certifies(cli, tmp_path, margin):
 
     import yaml
 
-    from planner import Plan
+    from fleetsync.planner import Plan
 
     doc = yaml.safe_load(SQUARE4.read_text())
     doc["coordination"]["initial_gamma"] = {"a": 0.004}
@@ -172,7 +172,7 @@ def test_a_campaign_flies_the_plan_that_run_certifies(cli, tmp_path, margin):
     assert r.exit_code == 0, r.stderr
     planned = Plan.from_dict(json.loads((tmp_path / "run" / "plan.json").read_text()))
     m = load_mission(path)
-    from mission.pipeline import mission_trajectories
+    from fleetsync.mission.pipeline import mission_trajectories
 
     flown = mission_trajectories(m)
     for a, b in zip(planned.trajectories, flown, strict=True):

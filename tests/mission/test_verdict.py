@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from mission.verdict import FlightEnvelope, flight_verdict
-from planner.obstacles import Sphere
+from fleetsync.geometry.obstacles import Sphere
+from fleetsync.mission.verdict import FlightEnvelope, flight_verdict
 from tests.conftest import ROOT
 
 SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from planner import Constraint, PlanningInfeasible, PlanningProblem, plan
-from planner.scenarios import swap8_problem
+from fleetsync.planner import Constraint, PlanningInfeasible, PlanningProblem, plan
+from fleetsync.planner.scenarios import swap8_problem
 
 
 @pytest.mark.parametrize(
@@ -131,7 +131,7 @@ def test_the_time_a_vehicle_needs_alone_is_named_and_is_enough():
     (its limit-free curve flown slower), and the fleet's hops then plan too."""
     import re
 
-    from planner.diagnosis import _single
+    from fleetsync.planner.diagnosis import _single
 
     fleet = _hover_hops([[0.63, 2.41, 1.25], [2.52, 0.71, 1.25]],
                         [[2.7, -2.5, 1.25], [2.61, -0.06, 1.25]])  # fmt: skip

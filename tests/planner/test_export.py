@@ -15,7 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import polynomial as npoly
 
-from planner.export import (
+from fleetsync.geometry.trajectory import Trajectory, bezier_trajectory, circle_trajectory
+from fleetsync.planner.export import (
     UAV_TRAJECTORIES_HEADER,
     PolynomialExport,
     evaluate_uav_trajectories,
@@ -25,7 +26,6 @@ from planner.export import (
     to_uav_trajectories,
     uav_trajectories_csv,
 )
-from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
 
 SETTINGS = settings(max_examples=25, deadline=None, derandomize=True)
 

@@ -1,4 +1,4 @@
-"""planner.figures: Fig. 3-style paths, speed/acceleration and separation figures."""
+"""fleetsync.planner.figures: Fig. 3-style paths, speed/acceleration and separation figures."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.image import imread
 
-from planner import Plan, figures
-from planner.trajectory import bezier_trajectory
+from fleetsync.geometry.trajectory import bezier_trajectory
+from fleetsync.planner import Plan, figures
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +80,7 @@ def test_bad_input_raises_value_error(plan, call, word):
 def test_paths_figure_shows_the_obstacles_the_geofence_and_the_height(plan):
     from matplotlib.patches import Circle, Rectangle
 
-    from planner.obstacles import Box, Cylinder, Sphere
+    from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
 
     scene = {
         "obstacles": (
@@ -112,7 +112,7 @@ def test_paths_figure_shows_the_obstacles_the_geofence_and_the_height(plan):
 def test_a_large_fleet_keeps_its_curves_visible(recwarn):
     """36 vehicles: no legend of 36 names (it squeezed the axes to nothing), and nothing that
     makes matplotlib warn on the user's terminal (layout, slow legend placement)."""
-    from mission.figures import coordination_figure
+    from fleetsync.mission.figures import coordination_figure
 
     rng = np.random.default_rng(2)
     trajectories = [

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import Constraint, PlanningInfeasible, PlanningProblem, plan
-from planner.obstacles import Sphere
-from planner.scenarios import certify_arguments
-from verify.plan_check import certify_plan
+from fleetsync.geometry.obstacles import Sphere
+from fleetsync.planner import Constraint, PlanningInfeasible, PlanningProblem, plan
+from fleetsync.planner.scenarios import certify_arguments
+from fleetsync.verify.plan_check import certify_plan
 
 V = np.array([[2.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
 
@@ -136,12 +136,12 @@ def test_curves_of_fixed_shape_that_no_final_time_separates_are_refused_before_t
 ):
     """Arriving together, the two lines meet at the centre at mid-time whatever t*: the refusal
     says so and names the degree, instead of IPOPT failing and blaming the final time."""
-    import planner.solve
+    import fleetsync.planner.solve
 
     def no_solve(*args, **kwargs):
         raise AssertionError("the NLP was built for a problem the pre-check proves infeasible")
 
-    monkeypatch.setattr(planner.solve, "build_solver", no_solve)
+    monkeypatch.setattr(fleetsync.planner.solve, "build_solver", no_solve)
     with pytest.raises(PlanningInfeasible) as info:
         plan(_hover_cross())
     err = info.value

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import Constraint, PlanningInfeasible, PlanningProblem, plan
-from planner.scenarios import certify_arguments
-from planner.trajectory import bezier_trajectory
-from verify.plan_check import certify_plan
+from fleetsync.geometry.trajectory import bezier_trajectory
+from fleetsync.planner import Constraint, PlanningInfeasible, PlanningProblem, plan
+from fleetsync.planner.scenarios import certify_arguments
+from fleetsync.verify.plan_check import certify_plan
 
 ZERO = np.zeros((4, 3))
 
@@ -96,9 +96,9 @@ def test_the_min_speed_certificate_is_vacuous_at_zero_lower_bound_and_never_divi
 def test_a_free_final_time_starts_where_the_rest_to_rest_guess_has_room_below_the_limits():
     """The show transition from rest to rest: at the starting t* the guess must stay below
     95 % of v_d,max and a_d,max, or the first (held) round has no room for detours."""
-    from planner.extrema import dynamics_bounds
-    from planner.initial_guess import initial_guess, initial_t_final
-    from planner.scenarios import show_transition_problem
+    from fleetsync.planner.extrema import dynamics_bounds
+    from fleetsync.planner.initial_guess import initial_guess, initial_t_final
+    from fleetsync.planner.scenarios import show_transition_problem
 
     problem = show_transition_problem()
     t = initial_t_final(problem)
@@ -128,8 +128,8 @@ def test_minimum_energy_from_rest_with_a_free_time_flies_at_its_upper_bound():
 def test_many_vehicles_meeting_in_3d_are_layered_at_the_meeting_point():
     """32 vehicles through one point with z free: the guess spreads them over levels at least
     E apart, neighbours in heading on different levels, all inside the geofence."""
-    from planner.initial_guess import initial_guess
-    from planner.scenarios import circle_antipodal_problem
+    from fleetsync.planner.initial_guess import initial_guess
+    from fleetsync.planner.scenarios import circle_antipodal_problem
 
     problem = circle_antipodal_problem(32, planar=False)
     guess = initial_guess(problem, 20.0)
@@ -145,6 +145,6 @@ def test_many_vehicles_meeting_in_3d_are_layered_at_the_meeting_point():
 
 
 def _midpoints(points: np.ndarray) -> np.ndarray:
-    from planner import bernstein
+    from fleetsync.geometry import bernstein
 
     return np.stack([bernstein.evaluate(p, np.array([0.5]))[0] for p in points])

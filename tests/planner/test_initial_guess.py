@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner import bernstein as bz
-from planner.initial_guess import initial_guess
-from planner.scenarios import circle_antipodal_problem
+from fleetsync.geometry import bernstein as bz
+from fleetsync.planner.initial_guess import initial_guess
+from fleetsync.planner.scenarios import circle_antipodal_problem
 
 
 def _closest(points: np.ndarray) -> float:
@@ -74,8 +74,8 @@ def test_3d_guess_takes_a_level_count_whose_roundabouts_close_up():
 
 
 def _wall_problem(fence_top: float):
-    from planner import PlanningProblem
-    from planner.obstacles import Box
+    from fleetsync.geometry.obstacles import Box
+    from fleetsync.planner import PlanningProblem
 
     starts = np.array([[-8.0, -3.0, 2.0], [-8.0, 3.0, 2.0], [8.0, -3.0, 2.0], [8.0, 3.0, 2.0]])
     return PlanningProblem(
@@ -102,9 +102,9 @@ def test_a_wall_across_the_room_is_crossed_over_the_top():
     """A wall as wide as the geofence leaves no way round: the guess climbs over it (the
     lateral push alone left every path through it and IPOPT declared the mission
     infeasible), and the plan is found and certified."""
-    from planner import plan
-    from planner.scenarios import certify_arguments
-    from verify.plan_check import certify_plan
+    from fleetsync.planner import plan
+    from fleetsync.planner.scenarios import certify_arguments
+    from fleetsync.verify.plan_check import certify_plan
 
     problem = _wall_problem(8.0)
     guess = initial_guess(problem, 14.0)
@@ -131,8 +131,8 @@ def _at_rest(n: int) -> dict:
 def _box_and_sphere_problem():
     """Twelve vehicles in the plane, hover to hover; one path crosses a box and a sphere
     0.4 m apart (a fuzzed mission, f323), with room to go round both."""
-    from planner import PlanningProblem
-    from planner.obstacles import Box, Sphere
+    from fleetsync.geometry.obstacles import Box, Sphere
+    from fleetsync.planner import PlanningProblem
 
     starts = [
         [23.079, -29.745],
@@ -178,9 +178,9 @@ def test_a_detour_round_one_obstacle_does_not_run_into_the_last():
     guess ended inside the box, and IPOPT stopped infeasible (a feasible mission reported as
     'obstacle clearance cannot be met'). Now every path of the guess keeps both clear, and
     the plan is found and certified."""
-    from planner import plan
-    from planner.scenarios import certify_arguments
-    from verify.plan_check import certify_plan
+    from fleetsync.planner import plan
+    from fleetsync.planner.scenarios import certify_arguments
+    from fleetsync.verify.plan_check import certify_plan
 
     problem = _box_and_sphere_problem()
     taus = np.linspace(0.0, 1.0, 401)
@@ -196,10 +196,10 @@ def test_a_detour_is_measured_on_the_curve_its_hover_ends_leave():
     measured before they were set left the guess 0.12 m from a sphere where 0.35 m was asked
     (obstacle clearance 0.2 m + E/2), and IPOPT stopped infeasible (a fuzzed mission, f427).
     The guess now keeps the clearance, and the plan is found and certified."""
-    from planner import PlanningProblem, plan
-    from planner.obstacles import Box, Cylinder, Sphere
-    from planner.scenarios import certify_arguments
-    from verify.plan_check import certify_plan
+    from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+    from fleetsync.planner import PlanningProblem, plan
+    from fleetsync.planner.scenarios import certify_arguments
+    from fleetsync.verify.plan_check import certify_plan
 
     problem = PlanningProblem(
         names=("v0", "v1"),

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import Plan, SolverStats
-from planner.plan import PLAN_FORMAT
-from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
+from fleetsync.geometry.trajectory import Trajectory, bezier_trajectory, circle_trajectory
+from fleetsync.planner import Plan, SolverStats
+from fleetsync.planner.plan import PLAN_FORMAT
 
 
 def _plan(seed: int = 0, n: int = 3, degree: int = 5) -> Plan:

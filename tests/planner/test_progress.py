@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from planner import plan
-from planner.scenarios import circle_antipodal_problem
+from fleetsync.planner import plan
+from fleetsync.planner.scenarios import circle_antipodal_problem
 
 
 def test_capped_early_rounds_read_as_progress_not_as_failures():
@@ -29,11 +29,11 @@ def test_a_round_reports_its_iterations_as_it_goes_and_the_plan_does_not_change(
 
     import numpy as np
 
-    import planner.solve
+    import fleetsync.planner.solve
 
     problem = circle_antipodal_problem(8, planar=False)
     quiet = plan(problem)
-    monkeypatch.setattr(planner.solve, "ITERATION_REPORT_S", 0.0)
+    monkeypatch.setattr(fleetsync.planner.solve, "ITERATION_REPORT_S", 0.0)
     lines: list[str] = []
     loud = plan(problem, progress=lines.append)
     for a, b in zip(quiet.trajectories, loud.trajectories, strict=True):

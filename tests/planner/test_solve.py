@@ -1,4 +1,4 @@
-"""planner.plan: certified trajectories for Problem 1, its formulation and its diagnoses."""
+"""fleetsync.planner.plan: certified trajectories for Problem 1, its formulation and its diagnoses."""
 
 from __future__ import annotations
 
@@ -7,13 +7,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import Constraint, PlannerSettings, PlanningInfeasible, PlanningProblem, plan
-from planner import bernstein as bz
-from planner.constraints import SquaredNormBlock, TimeTerm, assemble, nlp_functions, row_values
-from planner.formulation import Layout
-from planner.obstacles import Box, Cylinder, Sphere
-from planner.scenarios import certify_arguments, ring_problem, swap8_problem
-from verify.plan_check import certify_plan
+from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.planner import Constraint, PlannerSettings, PlanningInfeasible, PlanningProblem, plan
+from fleetsync.planner.constraints import (
+    SquaredNormBlock,
+    TimeTerm,
+    assemble,
+    nlp_functions,
+    row_values,
+)
+from fleetsync.planner.formulation import Layout
+from fleetsync.planner.scenarios import certify_arguments, ring_problem, swap8_problem
+from fleetsync.verify.plan_check import certify_plan
 
 DENSE = 8001
 
@@ -574,8 +580,8 @@ def test_refinement_rounds_search_a_smaller_trust_region_and_stay_certified():
 def test_quasi_newton_early_rounds_give_the_same_certified_kind_of_plan(monkeypatch):
     """The L-BFGS capped rounds of large 3-D fleets, forced on 16 vehicles in 3-D: the exact
     Hessian rounds after them still end at a certified, tight plan."""
-    import planner.solve as solve
-    from planner.scenarios import circle_antipodal_problem
+    import fleetsync.planner.solve as solve
+    from fleetsync.planner.scenarios import circle_antipodal_problem
 
     problem = circle_antipodal_problem(16, planar=False)
     monkeypatch.setattr(solve, "_QUASI_NEWTON_MIN_POSITIONS", 0)
@@ -592,7 +598,7 @@ def test_an_ipopt_option_it_refuses_is_an_internal_error_not_an_infeasible_missi
     that cannot be planned (whose advice would be to relax limits), nor print the garbage
     iteration count IPOPT reports then. (HSL's MA27 is an IPOPT option that CasADi's IPOPT
     accepts but cannot load without the HSL library, which this project does not ship.)"""
-    import planner.solve as solve
+    import fleetsync.planner.solve as solve
 
     options = solve.ipopt_options
     monkeypatch.setattr(
@@ -634,8 +640,8 @@ def test_trust_ball_rows_are_the_squared_moves_of_the_control_points(seed, radiu
 
 def test_a_round_prunes_the_pairs_that_cannot_close_within_twice_the_radius():
     """Pairs certified farther than E + 2 r apart get no rows; the box alone would need 2 sqrt(3) r."""
-    from planner.initial_guess import initial_guess
-    from planner.solve import _blocks, _Limits, _State, _steps
+    from fleetsync.planner.initial_guess import initial_guess
+    from fleetsync.planner.solve import _blocks, _Limits, _State, _steps
 
     # two parallel vehicles 3.6 m apart at E = 1 m: within E + 2 sqrt(3) = 4.46 m, beyond 3 m
     problem = _crossing(
@@ -670,7 +676,7 @@ def test_a_round_the_ball_makes_infeasible_is_retried_in_the_box_before_widening
     """Two of clutter12's vehicles: the 1 m ball, then the 1 m box, then a 4 m box; certified."""
     import dataclasses
 
-    from planner.scenarios import cluttered_problem
+    from fleetsync.planner.scenarios import cluttered_problem
 
     base = cluttered_problem()
     idx = [1, 5]

@@ -7,10 +7,10 @@ import scipy.linalg as sla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import q_matrix
-from verify.certificate import LaplacianSchedule
-from verify.recheck import dynamics_matrix
-from verify.sdp_full import certify_full_state
+from fleetsync.coordination.graphs import q_matrix
+from fleetsync.verify.certificate import LaplacianSchedule
+from fleetsync.verify.recheck import dynamics_matrix
+from fleetsync.verify.sdp_full import certify_full_state
 
 
 def _random_periodic(seed: int, n: int) -> tuple[LaplacianSchedule, float, float]:
@@ -69,7 +69,7 @@ def test_a_disconnected_terminal_graph_is_reported_unstable_not_a_kappa1_failure
     """A network that ends split in two (a triangle and a lone vehicle, held for ever) has a
     zero eigenvalue, which rounding returns as +3e-16 here: that is no decay rate to search
     under, and the reason must say so rather than blame kappa1_max."""
-    from coordination.graphs import laplacian
+    from fleetsync.coordination.graphs import laplacian
 
     first = np.array([[0, 0, 1, 1], [0, 0, 1, 1], [1, 1, 0, 0], [1, 1, 0, 0]], dtype=float)
     split = np.array([[0, 1, 1, 0], [1, 0, 1, 0], [1, 1, 0, 0], [0, 0, 0, 0]], dtype=float)

@@ -15,9 +15,9 @@ import scipy.linalg as sla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import laplacian, q_matrix
-from verify.certificate import LaplacianSchedule
-from verify.family import (
+from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.verify.certificate import LaplacianSchedule
+from fleetsync.verify.family import (
     RangeFamily,
     certify_range_family,
     exposure,
@@ -25,8 +25,8 @@ from verify.family import (
     range_family,
     transition_bound,
 )
-from verify.recheck import dynamics_matrix
-from verify.sdp_full import certify_full_state
+from fleetsync.verify.recheck import dynamics_matrix
+from fleetsync.verify.sdp_full import certify_full_state
 
 A_GAIN, B_GAIN = 1.0, 2.0
 

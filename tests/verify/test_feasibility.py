@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import laplacian, q_matrix
-from verify.certificate import LaplacianSchedule
-from verify.feasibility import (
+from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.verify.certificate import LaplacianSchedule
+from fleetsync.verify.feasibility import (
     MissionLimits,
     admissible_error,
     alpha_gain,
@@ -20,8 +20,8 @@ from verify.feasibility import (
     required_clearance,
     x_tc_norm,
 )
-from verify.sdp_full import certify_full_state
-from verify.tuning import tune_gains
+from fleetsync.verify.sdp_full import certify_full_state
+from fleetsync.verify.tuning import tune_gains
 
 LIMITS = MissionLimits(v_min=0.5, v_max=6.0, a_max=8.0, v_dmin=1.0, v_dmax=5.0, a_dmax=3.0)
 
@@ -332,7 +332,7 @@ def test_meets_is_no_when_the_initial_error_alone_exceeds_the_bound() -> None:
 def test_restoring_limits_make_21_admit_the_needed_error(
     kappa1, kappa2, needed, v_min, g_alpha
 ) -> None:
-    from verify.feasibility import restoring_limits
+    from fleetsync.verify.feasibility import restoring_limits
 
     lim = MissionLimits(v_min=v_min, v_max=8.0, a_max=12.0, v_dmin=0.5, v_dmax=6.0, a_dmax=5.0)
     kw = dict(a=1.5, b=3.6, laplacian_norm=4.0, g_alpha=g_alpha)

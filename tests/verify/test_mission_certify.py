@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.qos import mu_exact, mu_hat
-from mission.certify import held_to_window
-from mission.safety import CHAIN_NOT_COVERED
-from verify.certificate import LaplacianSchedule
+from fleetsync.coordination.qos import mu_exact, mu_hat
+from fleetsync.mission.certify import held_to_window
+from fleetsync.mission.safety import CHAIN_NOT_COVERED
+from fleetsync.verify.certificate import LaplacianSchedule
 
 HOP = """
 name: hop
@@ -189,7 +189,7 @@ def test_tune_writes_gains_that_improve_the_objective_and_a_valid_tuned_mission(
 ) -> None:
     import yaml
 
-    from mission.loader import load_mission
+    from fleetsync.mission.loader import load_mission
 
     mission = tmp_path / "hop.yaml"
     mission.write_text(
@@ -351,9 +351,9 @@ def test_a_delayed_network_is_not_certified_as_if_it_had_no_delay(tmp_path, cli)
 def test_certify_says_which_certificate_it_is_computing() -> None:
     """A long certify stage is not a silent spinner: every phase and every loss realisation of
     a lossy network is announced to the progress callback."""
-    from mission.certify import LOSSY_DRAWS, certify_mission
-    from mission.loader import mission_from_text
-    from mission.pipeline import plan_mission
+    from fleetsync.mission.certify import LOSSY_DRAWS, certify_mission
+    from fleetsync.mission.loader import mission_from_text
+    from fleetsync.mission.pipeline import plan_mission
 
     m = mission_from_text(
         HOP.replace(
@@ -390,9 +390,9 @@ def test_no_valid_certificate_says_why_once(tmp_path, cli) -> None:
 
 def test_the_loss_draws_give_the_same_numbers_on_one_thread_or_two(monkeypatch) -> None:
     """The draws run on two threads where two CPUs are usable: the figures do not depend on it."""
-    import mission.certify as mission_certify
-    from mission.loader import mission_from_text
-    from mission.pipeline import plan_mission
+    import fleetsync.mission.certify as mission_certify
+    from fleetsync.mission.loader import mission_from_text
+    from fleetsync.mission.pipeline import plan_mission
 
     m = mission_from_text(
         HOP.replace(
@@ -450,7 +450,7 @@ def test_an_uncovered_range_network_says_which_part_of_the_error_is_the_sampling
 def test_a_guaranteed_separation_below_e_says_what_the_mission_can_still_change(margin_auto):
     # a covering certificate meets (21) but keeps only 0.8 m of E = 1 m: a mission planned
     # with auto is not told to plan with auto (its safety chain says why the margin fell short)
-    from mission.certify import verdict
+    from fleetsync.mission.certify import verdict
 
     row = {"source": "SDP full", "valid": True, "covers_flown": True, "meets_21": True,
            "admissible_error": 0.1, "guaranteed_separation_m": 0.8}  # fmt: skip
@@ -466,7 +466,7 @@ def test_where_21_fails_no_separation_is_guaranteed(tmp_path, cli, margin) -> No
     """Theorem 1 needs (21) for the bound (6) that Remark 6's separation rests on: a fuzzed
     auto mission whose (21) failed closed its safety chain anyway and printed a guaranteed
     separation. Now the chain stops with CHAIN_NO_BOUND and nothing reads as guaranteed."""
-    from mission.safety import CHAIN_NO_BOUND
+    from fleetsync.mission.safety import CHAIN_NO_BOUND
 
     mission = tmp_path / "rho.yaml"  # rho = 0.03 m: beyond (21)'s 0.018 for these gains
     mission.write_text(
@@ -492,7 +492,7 @@ def test_desired_offsets_leave_no_separation_guaranteed(tmp_path, cli) -> None:
     fly another geometry. A fuzzed mission with an offset step of 0.5 s was 'guaranteed'
     4.39 m and flew 4.26 m apart. The certificate (which the same mission without offsets
     passes) now guarantees nothing and says why, once."""
-    from mission.certify import OFFSETS_REASON
+    from fleetsync.mission.certify import OFFSETS_REASON
 
     mission = tmp_path / "offsets.yaml"
     mission.write_text(

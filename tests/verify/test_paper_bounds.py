@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import q_matrix
-from verify.certificate import LaplacianSchedule
-from verify.paper_bounds import chain_bounds, gamma_bar, min_gain_b, paper_bounds, s_norms
+from fleetsync.coordination.graphs import q_matrix
+from fleetsync.verify.certificate import LaplacianSchedule
+from fleetsync.verify.paper_bounds import chain_bounds, gamma_bar, min_gain_b, paper_bounds, s_norms
 
 
 def _condition31(c1, c2, c3, beta1, lam, a, b, lnorm):
@@ -171,8 +171,8 @@ def test_rate_above_the_fastest_possible_is_reported_not_used() -> None:
 
 
 def test_paper_bounds_for_a_schedule_uses_its_exact_qos() -> None:
-    from verify.certificate import LaplacianSchedule
-    from verify.paper_bounds import paper_bounds_for_schedule
+    from fleetsync.verify.certificate import LaplacianSchedule
+    from fleetsync.verify.paper_bounds import paper_bounds_for_schedule
 
     n = 8
     all_to_all = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, n, n)))
@@ -188,7 +188,7 @@ def test_paper_bounds_for_a_schedule_uses_its_exact_qos() -> None:
 
 
 def test_smallest_qos_and_range_of_a_that_make_the_paper_chain_valid() -> None:
-    from verify.paper_bounds import min_qos_mu, valid_gains_a
+    from fleetsync.verify.paper_bounds import min_qos_mu, valid_gains_a
 
     a, b, n, t = 1.0, 30.0, 4, 1.0
     mu_min = min_qos_mu(a, b, n, t)
@@ -205,7 +205,7 @@ def test_smallest_qos_and_range_of_a_that_make_the_paper_chain_valid() -> None:
 
 
 def test_smallest_b_that_makes_the_sdp28_chain_valid() -> None:
-    from verify.sdp_reduced import certify_reduced, min_gain_b_reduced
+    from fleetsync.verify.sdp_reduced import certify_reduced, min_gain_b_reduced
 
     sched = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, 8, 8)), "periodic")
     assert not certify_reduced(sched, 1.5, 3.6).valid

@@ -11,10 +11,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.bernstein import elevate
-from planner.obstacles import Box, Cylinder, Sphere
-from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
-from verify.plan_check import certify_plan
+from fleetsync.geometry.bernstein import elevate
+from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.trajectory import Trajectory, bezier_trajectory, circle_trajectory
+from fleetsync.verify.plan_check import certify_plan
 
 SETTINGS = settings(max_examples=25, deadline=None, derandomize=True)
 LOOSE = {"v_min": 0.0, "v_max": 1e6, "a_max": 1e6}

@@ -10,13 +10,13 @@ import scipy.linalg as sla
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import laplacian, q_matrix
-from coordination.law import error_dynamics_matrix
-from verify import sdp
-from verify.certificate import LaplacianSchedule
-from verify.paper_bounds import paper_bounds
-from verify.sdp_full import certify_full_state, invariant_blocks
-from verify.sdp_reduced import certify_reduced
+from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.coordination.law import error_dynamics_matrix
+from fleetsync.verify import sdp
+from fleetsync.verify.certificate import LaplacianSchedule
+from fleetsync.verify.paper_bounds import paper_bounds
+from fleetsync.verify.sdp_full import certify_full_state, invariant_blocks
+from fleetsync.verify.sdp_reduced import certify_reduced
 
 N8_ALL = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, 8, 8)), "periodic")
 
@@ -420,7 +420,7 @@ def test_auto_falls_back_to_the_sdp_on_a_poor_block_only_when_that_sdp_is_afford
 ) -> None:
     """Lyapunov reaches 0.93 of the top on this block; the SDP fallback lifts it, unless the
     SDP is larger than SDP_FALLBACK_MAX_SIZE (one Clarabel iteration could outlast the budget)."""
-    import verify.sdp_full as sdp_full
+    import fleetsync.verify.sdp_full as sdp_full
 
     sched = _random_periodic(8, 20, 2015)
     seen: list[str] = []

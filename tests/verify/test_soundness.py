@@ -15,12 +15,12 @@ import scipy.linalg as sla
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from coordination.graphs import laplacian, q_matrix
-from verify.certificate import LaplacianSchedule
-from verify.paper_bounds import min_gain_b, paper_bounds
-from verify.recheck import recheck_full_state
-from verify.sdp_full import certify_full_state
-from verify.sdp_reduced import certify_reduced
+from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.verify.certificate import LaplacianSchedule
+from fleetsync.verify.paper_bounds import min_gain_b, paper_bounds
+from fleetsync.verify.recheck import recheck_full_state
+from fleetsync.verify.sdp_full import certify_full_state
+from fleetsync.verify.sdp_reduced import certify_reduced
 
 
 def _a_matrix(lap: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -297,7 +297,7 @@ def test_the_recheck_enclosure_bounds_the_norm_it_encloses(
 ) -> None:
     """sup and integral of ||L e^{As} R|| are bounded even on coarse cells (rel_tol 0.5),
     whichever of the two drives the refinement."""
-    from verify.recheck import enclose
+    from fleetsync.verify.recheck import enclose
 
     left, right, a_mat = _enclosure_case(seed, rotation, shape)
     sup, integral = enclose(a_mat, h, left, right, rel_tol=0.5, refine=refine)
@@ -320,7 +320,7 @@ def test_the_adaptive_enclosure_of_the_sup_is_within_its_tolerance(
     """The branch and bound stops only when its bound is within rel_tol of a sampled value:
     it is never looser than (1 + rel_tol) x the true sup (a dense grid: at an interior
     maximum its error is second order), however wide it leaves the cells far below it."""
-    from verify.recheck import enclose
+    from fleetsync.verify.recheck import enclose
 
     left, right, a_mat = _enclosure_case(seed, rotation, shape)
     sup, _ = enclose(a_mat, h, left, right, rel_tol=rel_tol, refine="sup")
@@ -341,7 +341,7 @@ def test_the_gramian_bound_holds_for_the_worst_input_direction(seed, h, scale, w
     the top direction u, whose response is int ||B^T e^{A^T s} L^T u|| (Cauchy-Schwarz)."""
     from scipy.integrate import quad_vec
 
-    from verify.recheck import _forced_bound, forced_gramian
+    from fleetsync.verify.recheck import _forced_bound, forced_gramian
 
     rng = np.random.default_rng(seed)
     m, r = 4, 2

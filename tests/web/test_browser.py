@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fleetsync.web.export import export_html
+from fleetsync.web.rundata import load_run
+from fleetsync.web.viewer import build_scene, close_server, open_server
 from tests.conftest import EXAMPLES
 from tests.web import runs
 from tests.web.conftest import changed_fraction, non_blank_fraction, wait_until
-from web.export import export_html
-from web.rundata import load_run
-from web.viewer import build_scene, close_server, open_server
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +157,7 @@ def _plan_folder(example, folder):
 
     from rich.console import Console
 
-    from mission.commands import command_plan
+    from fleetsync.mission.commands import command_plan
 
     command_plan(example, folder, False, Console(file=io.StringIO()))
     return folder
@@ -290,7 +290,7 @@ def test_the_exported_html_opens_offline_paused_at_zero_and_plays(browser, run_d
 
 
 def test_each_tab_has_a_timeline_of_its_own(browser, run_dir):
-    from web.viewer import TabViewers
+    from fleetsync.web.viewer import TabViewers
 
     server = open_server("127.0.0.1", 0)
     tabs = TabViewers(server, load_run(run_dir))

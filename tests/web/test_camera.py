@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from web import camera
-from web.viewer import thin_labels
+from fleetsync.web import camera
+from fleetsync.web.viewer import thin_labels
 
 
 def _project(pose, point, fov, width, height):

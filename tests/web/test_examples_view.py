@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from rich.console import Console
 
+from fleetsync.web.rundata import load_run
+from fleetsync.web.viewer import build_scene, close_server, open_server
 from tests.conftest import EXAMPLES
-from web.rundata import load_run
-from web.viewer import build_scene, close_server, open_server
 
 
 @pytest.fixture(scope="module")
 def swap8_plan(tmp_path_factory):
     """examples/swap8.yaml planned (no simulation): its geofence is flat on z."""
-    from mission.commands import command_plan
+    from fleetsync.mission.commands import command_plan
 
     folder = tmp_path_factory.mktemp("swap8") / "run"
     command_plan(EXAMPLES / "swap8.yaml", folder, False, Console(file=io.StringIO()))
@@ -51,9 +51,11 @@ def test_a_mission_too_long_for_the_default_rate_exports_at_a_lower_one(
 ):
     """Without --fps a long mission is recorded at the rate the frame cap allows; a rate
     the user asks for that exceeds it is refused with the rate that would do."""
-    import web.export
+    import fleetsync.web.export
 
-    monkeypatch.setattr(web.export, "MAX_FRAMES", 60)  # swap8's ~10 s at 20 fps: 200 frames
+    monkeypatch.setattr(
+        fleetsync.web.export, "MAX_FRAMES", 60
+    )  # swap8's ~10 s at 20 fps: 200 frames
     duration = load_run(swap8_plan).duration_s
     out = tmp_path / "m.html"
     result = cli("view", swap8_plan, "--export", out)
@@ -72,12 +74,12 @@ def test_a_mission_too_long_for_the_default_rate_exports_at_a_lower_one(
 def test_a_value_error_of_the_viewers_own_code_is_an_internal_error(
     cli, swap8_plan, tmp_path, monkeypatch
 ):
-    import web.viewer
+    import fleetsync.web.viewer
 
     def broken(*args, **kwargs):
         raise ValueError("lo and hi must be (3,)")
 
-    monkeypatch.setattr(web.viewer.MissionViewer, "_build_scene", broken)
+    monkeypatch.setattr(fleetsync.web.viewer.MissionViewer, "_build_scene", broken)
     result = cli("view", swap8_plan, "--export", tmp_path / "m.html")
     assert result.exit_code == 1
     assert "internal error" in result.stderr and "ValueError" in result.stderr
@@ -108,11 +110,11 @@ def test_a_corrupt_scene_file_is_bad_input_naming_it(cli, swap8_plan, tmp_path):
 
 
 def test_a_bad_fps_for_a_mission_file_is_refused_before_planning(cli, tmp_path, monkeypatch):
-    import mission.pipeline
+    import fleetsync.mission.pipeline
 
     def must_not_plan(*args, **kwargs):
         raise AssertionError("planned before checking --fps")
 
-    monkeypatch.setattr(mission.pipeline, "plan_mission", must_not_plan)
+    monkeypatch.setattr(fleetsync.mission.pipeline, "plan_mission", must_not_plan)
     result = cli("view", EXAMPLES / "swap8.yaml", "--export", tmp_path / "m.html", "--fps", "-1")
     assert result.exit_code == 2 and "--fps" in result.stderr

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
+from fleetsync.web.errors import RunDataError
+from fleetsync.web.rundata import load_run
 from tests.web import runs
-from web.errors import RunDataError
-from web.rundata import load_run
 
 
 def test_a_full_run_folder_gives_plan_sim_and_mission_geometry(tmp_path):
@@ -251,7 +251,7 @@ def test_the_flight_verdict_of_metrics_json_is_read_and_its_absence_tolerated(tm
 
 
 def test_a_vehicle_with_breaks_is_read_as_a_piecewise_trajectory(tmp_path):
-    from planner.trajectory import circle_trajectory
+    from fleetsync.geometry.trajectory import circle_trajectory
 
     circle = circle_trajectory([0, 0, 2], 2.0, 1.0, 0.0, 12.0)
     plan = runs.plan_dict(2)

@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from fleetsync.web import geometry, timeline
+from fleetsync.web.rundata import load_run
 from tests.web import runs
-from web import geometry, timeline
-from web.rundata import load_run
 
 coords = st.floats(-20, 20, allow_nan=False, allow_infinity=False)
 
@@ -151,8 +151,8 @@ def test_a_box_flat_on_one_axis_is_drawn_as_its_rectangle():
     arrays(np.float64, st.tuples(st.integers(1, 6), st.integers(2, 7), st.just(3)), elements=coords)
 )
 def test_separation_names_the_closest_pair_at_every_time(x):
-    from planner.trajectory import bezier_trajectory
-    from web.rundata import RunData, sim_from_arrays
+    from fleetsync.geometry.trajectory import bezier_trajectory
+    from fleetsync.web.rundata import RunData, sim_from_arrays
 
     k, n = x.shape[:2]
     if k < 2:

@@ -15,14 +15,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from fleetsync.web import geometry
+from fleetsync.web.charts import VIOLATION_HEX
+from fleetsync.web.errors import RunDataError
+from fleetsync.web.export import DEFAULT_FPS, MAX_FRAMES, default_fps, export_html, frame_times
+from fleetsync.web.rundata import load_run
+from fleetsync.web.viewer import build_scene, close_server, open_server, serve
 from tests.web import runs
 from tests.web.conftest import wait_until
-from web import geometry
-from web.charts import VIOLATION_HEX
-from web.errors import RunDataError
-from web.export import DEFAULT_FPS, MAX_FRAMES, default_fps, export_html, frame_times
-from web.rundata import load_run
-from web.viewer import build_scene, close_server, open_server, serve
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -161,7 +161,7 @@ def test_serve_prints_nothing_itself_when_given_on_ready_and_serves_the_page(run
 
 
 def test_serve_exits_cleanly_on_ctrl_c(run_dir):
-    code = f"from web.viewer import serve; print('returned', serve({str(run_dir)!r}, port=0))"
+    code = f"from fleetsync.web.viewer import serve; print('returned', serve({str(run_dir)!r}, port=0))"
     proc = subprocess.Popen(
         [sys.executable, "-c", code],
         cwd=ROOT,
@@ -336,7 +336,7 @@ def test_step_moves_one_log_sample_and_loop_starts_over(server, run_dir):
 
 
 def test_vehicles_keep_a_minimum_size_on_screen_when_zoomed_out(server, run_dir):
-    from web.viewer import MIN_ARM_PX
+    from fleetsync.web.viewer import MIN_ARM_PX
 
     viewer = build_scene(server, load_run(run_dir))
     viewer._meters_per_px = 0.001  # close up: the user's size holds
@@ -349,7 +349,7 @@ def test_vehicles_keep_a_minimum_size_on_screen_when_zoomed_out(server, run_dir)
 
 
 def test_halos_of_close_pairs_keep_a_minimum_size_on_screen(server, run_dir):
-    from web.viewer import MIN_HALO_PX
+    from fleetsync.web.viewer import MIN_HALO_PX
 
     run = load_run(run_dir)
     viewer = build_scene(server, run)
@@ -364,7 +364,7 @@ def test_halos_of_close_pairs_keep_a_minimum_size_on_screen(server, run_dir):
 
 def test_while_playing_a_big_fleet_shows_only_the_labels_of_close_pairs(server):
     from bench.view import ring_run
-    from web.viewer import LABELS_PLAYING_MAX
+    from fleetsync.web.viewer import LABELS_PLAYING_MAX
 
     run = ring_run(64)
     assert run.n_vehicles > LABELS_PLAYING_MAX
@@ -400,8 +400,8 @@ def _count_points_sent(node, sent: list[int], k: int) -> None:
 
 
 def test_trails_resend_only_their_newest_piece_and_end_at_the_vehicles(server, run_dir):
-    from web import timeline
-    from web.viewer import TRAIL_CHUNKS, TRAIL_S
+    from fleetsync.web import timeline
+    from fleetsync.web.viewer import TRAIL_CHUNKS, TRAIL_S
 
     viewer = build_scene(server, load_run(run_dir))
     n, chunk = viewer.run.n_vehicles, TRAIL_S / TRAIL_CHUNKS
@@ -441,7 +441,7 @@ def test_charts_drop_their_own_marker_while_playing_and_mark_where_playback_paus
 
 def test_a_big_fleet_folds_its_charts_while_playing_and_unfolds_them_marked_at_the_pause(server):
     from bench.view import ring_run
-    from web.viewer import CHARTS_PLAYING_MAX
+    from fleetsync.web.viewer import CHARTS_PLAYING_MAX
 
     viewer = build_scene(server, ring_run(CHARTS_PLAYING_MAX + 8))
     handles = viewer.gui.plots.handles

@@ -21,7 +21,7 @@ from math import factorial
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner import bernstein as bz
+from fleetsync.geometry import bernstein as bz
 
 __all__ = ["Trajectory", "bezier_trajectory", "circle_trajectory"]
 

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.obstacles import Box, Cylinder
+from fleetsync.geometry.obstacles import Box, Cylinder
 
 _sizes = st.floats(0.05, 3.0)
 _CASES = {

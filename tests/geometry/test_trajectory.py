@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.trajectory import Trajectory, bezier_trajectory, circle_trajectory
+from fleetsync.geometry.trajectory import Trajectory, bezier_trajectory, circle_trajectory
 
 SETTINGS = settings(max_examples=30, deadline=None, derandomize=True)
 

@@ -1,7 +1,7 @@
 """Bernstein algebra against an independent reference built with numpy.polynomial.
 
 The reference writes p(tau) = sum_k c_k C(N,k) tau^k (1-tau)^(N-k) with Polynomial
-arithmetic, so it shares no code with planner.bernstein.
+arithmetic, so it shares no code with geometry.bernstein.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import Polynomial
 
-from planner import bernstein as bz
+from fleetsync.geometry import bernstein as bz
 
 DENSE = np.linspace(0.0, 1.0, 1001)
 EPS = np.finfo(np.float64).eps

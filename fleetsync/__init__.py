@@ -1,0 +1,85 @@
+"""fleetsync: plan, certify, simulate and preview time-critical missions for multirotor fleets.
+
+After Cichella et al., "Cooperative Path Following of Multiple Multirotors Over Time-Varying
+Networks" (IEEE T-ASE 2015). The few calls a Python user needs are here; each engine is a
+subpackage usable alone on numpy arrays (CONTRIBUTING.md, "Layout")::
+
+    fleetsync.mission       the user's layer: YAML schema, pipeline, run folder, CLI
+    fleetsync.web           Viser viewer and HTML export (reads run folders)
+    fleetsync.verify        certificates: plan checks, kappa bounds, SDPs, the mission's
+    fleetsync.planner       Problem 1: Bernstein trajectories with CasADi/IPOPT
+    fleetsync.coordination  graphs, network models, QoS (17), law (20)
+    fleetsync.following     quadrotor on SE(3), geometric controller
+    fleetsync.geometry      Bernstein algebra, trajectories, obstacles
+
+Examples
+--------
+>>> import fleetsync
+>>> sorted(set(fleetsync.__all__) & {"load_mission", "plan_mission", "certify_mission"})
+['certify_mission', 'load_mission', 'plan_mission']
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING, Any
+
+try:
+    __version__ = version("fleetsync")
+except PackageNotFoundError:  # a source tree without installation
+    __version__ = "0.0.0+unknown"
+
+#: public name -> module that defines it; imported on first use so that ``import fleetsync``
+#: (and ``fleetsync --help``) does not load CasADi, numba or cvxpy
+_HOME = {
+    "Mission": "fleetsync.mission.spec",
+    "BadInput": "fleetsync.mission.errors",
+    "NotCertified": "fleetsync.mission.errors",
+    "load_mission": "fleetsync.mission.loader",
+    "mission_from_text": "fleetsync.mission.loader",
+    "PlanOutcome": "fleetsync.mission.pipeline",
+    "plan_mission": "fleetsync.mission.pipeline",
+    "CertifyOutcome": "fleetsync.mission.certify",
+    "certify_mission": "fleetsync.mission.certify",
+    "SimulationOutcome": "fleetsync.mission.simulate",
+    "simulate_mission": "fleetsync.mission.simulate",
+    "RunResult": "fleetsync.mission.api",
+    "run_mission": "fleetsync.mission.api",
+}
+
+__all__ = [
+    "BadInput",
+    "CertifyOutcome",
+    "Mission",
+    "NotCertified",
+    "PlanOutcome",
+    "RunResult",
+    "SimulationOutcome",
+    "__version__",
+    "certify_mission",
+    "load_mission",
+    "mission_from_text",
+    "plan_mission",
+    "run_mission",
+    "simulate_mission",
+]
+
+if TYPE_CHECKING:
+    from fleetsync.mission.api import RunResult, run_mission
+    from fleetsync.mission.certify import CertifyOutcome, certify_mission
+    from fleetsync.mission.errors import BadInput, NotCertified
+    from fleetsync.mission.loader import load_mission, mission_from_text
+    from fleetsync.mission.pipeline import PlanOutcome, plan_mission
+    from fleetsync.mission.simulate import SimulationOutcome, simulate_mission
+    from fleetsync.mission.spec import Mission
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOME:
+        return getattr(import_module(_HOME[name]), name)
+    raise AttributeError(f"module 'fleetsync' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
