@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
-import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
+from fleetsync.mission.atomicfile import SavesFigure, atomic_write, write_figure
 from fleetsync.mission.errors import BadInput
 
 if TYPE_CHECKING:
@@ -38,27 +37,6 @@ RESULT_FILES = (
     "metrics.json",
     "report.md",
 )
-
-
-@contextlib.contextmanager
-def atomic_write(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
-    """Open a temporary file next to ``path``; rename it onto ``path`` only on success."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    # mkstemp makes the file private (0600); results are ordinary files (0666 less umask)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    try:
-        with os.fdopen(fd, mode) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def scene_document(m: Mission) -> dict[str, Any]:
@@ -154,22 +132,6 @@ class RunFolder:
         if (self.path / "figures").is_dir() and any((self.path / "figures").iterdir()):
             found.append("figures/")
         return found
-
-    def prepare(self) -> None:
-        """Refuse to overwrite earlier results unless forced.
-
-        Nothing is created here: each write creates the folders it needs, so a command that
-        fails before writing (an infeasible plan, say) leaves no empty run folder behind.
-        """
-        existing = self.existing_results()
-        if existing and not self.force:
-            raise BadInput(
-                f"{self.path}: already holds results ({', '.join(existing)}); "
-                "choose another folder with -o, or pass --force to overwrite"
-            )
-
-    def file(self, name: str) -> Path:
-        return self.path / name
 
     def write_text(self, name: str, text: str) -> Path:
         target = self.path / name
