@@ -37,6 +37,7 @@ import numpy as np
 
 from fleetsync.coordination.qos import mu_exact, mu_hat
 from fleetsync.geometry.trajectory import Trajectory
+from fleetsync.mission.certfile import OFFSETS_REASON, guaranteeing_rows
 from fleetsync.mission.figureproc import usable_cpus
 from fleetsync.mission.spec import Mission
 from fleetsync.mission.translate import (
@@ -49,6 +50,7 @@ from fleetsync.mission.translate import (
 from fleetsync.verify.certificate import Closure, LaplacianSchedule
 
 __all__ = [
+    "OFFSETS_REASON",
     "TABLE_COLUMNS",
     "CertifyOutcome",
     "certify_mission",
@@ -64,13 +66,6 @@ __all__ = [
 ]
 
 SAMPLE_DT_S = 0.02
-
-OFFSETS_REASON = (
-    "the desired offsets (coordination.offsets) move the vehicles off the plan's simultaneous "
-    "schedule, and Remark 6 bounds the separation along that schedule only: no separation is "
-    "guaranteed for this mission (fly it with `fleetsync simulate` to see the separation)"
-)
-"""Why no row guarantees a separation when some desired offset is not zero."""
 
 DIRECTED_REASON = (
     "the certificates cover the network with every link made two-way, and the flown one is "
@@ -366,23 +361,6 @@ def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
         f"rho <= {adm.bound:.3g} m; this mission: {here}"
     )
     return out
-
-
-def guaranteeing_rows(table: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The certificate rows whose guaranteed separation holds for the flight (Remark 6).
-
-    A row's bound is Theorem 1's: it holds only for a valid certificate that covers the
-    network that is flown and meets (21). A fuzzed auto mission whose (21) failed closed its
-    chain on such a row and printed a separation "guaranteed" that nothing proved.
-    """
-    return [
-        r
-        for r in table
-        if r["valid"]
-        and r.get("covers_flown", True)
-        and r.get("meets_21") is True
-        and r.get("guaranteed_separation_m") is not None
-    ]
 
 
 def verdict(

@@ -14,7 +14,7 @@ trade: the process pays off when a core is free.
 
 The figures are the same bytes: the builder runs the same code on the same numbers
 (pickle carries floats and arrays exactly) and Agg's output depends on nothing else. Each
-file is written atomically (``mission.runfolder.atomic_write``), so an interrupted command
+file is written atomically (``mission.atomicfile.write_figure``), so an interrupted command
 leaves each figure complete or absent: Ctrl-C reaches the worker too (it is in the
 command's process group), whose KeyboardInterrupt removes its temporary file, and
 :meth:`FigureProcess.abort` cancels the figures not yet started.
@@ -34,6 +34,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from fleetsync.mission.atomicfile import write_figure
 
 __all__ = ["START", "FigureError", "FigureJob", "FigureProcess", "draw"]
 
@@ -80,13 +82,11 @@ class FigureJob:
 
 def draw(job: FigureJob) -> Path:
     """Build the job's figure and write it (atomically), in this process."""
-    from fleetsync.mission.runfolder import RunFolder
-
     module, _, function = job.builder.partition(":")
     if module not in BUILDER_MODULES:
         raise ValueError(f"{job.builder}: not a figure builder of {', '.join(BUILDER_MODULES)}")
     figure = getattr(importlib.import_module(module), function)(*job.args, **job.kwargs)
-    return RunFolder(job.folder, force=True).write_figure(job.name, figure, dpi=job.dpi)
+    return write_figure(job.folder, job.name, figure, dpi=job.dpi)
 
 
 def _prepare_worker() -> None:

@@ -157,16 +157,10 @@ class RunFolder:
             writer(handle)
         return target
 
-    def write_figure(self, name: str, figure: Any, dpi: int = 90) -> Path:
-        """Save a matplotlib Figure as ``figures/NAME.png``.
-
-        The figures come with their margins set (fixed, or a layout engine), so no tight
-        bounding box (a second draw) is needed; 90 dpi keeps a 7-inch figure 630 pixels wide.
-        """
-        return self.write_with(
-            f"figures/{name}.png",
-            lambda handle: figure.savefig(handle, format="png", dpi=dpi),
-        )
+    def write_figure(self, name: str, figure: SavesFigure, dpi: int = 90) -> Path:
+        """Save a matplotlib Figure as ``figures/NAME.png``
+        (:func:`fleetsync.mission.atomicfile.write_figure`)."""
+        return write_figure(self.path, name, figure, dpi=dpi)
 
     def draw_figure(self, name: str, builder: str, *args: Any, **kwargs: Any) -> None:
         """Write ``figures/NAME.png``, the Figure ``builder(*args, **kwargs)`` returns.

@@ -36,6 +36,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fleetsync.mission.certfile import OFFSETS_REASON, guaranteeing_rows
 from fleetsync.mission.errors import NotCertified
 from fleetsync.mission.spec import Mission
 
@@ -253,8 +254,6 @@ def margin_named(exc: NotCertified, m: Mission, margin_m: float) -> NotCertified
 
 
 def _best_row(table: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
-    from fleetsync.mission.certify import guaranteeing_rows
-
     return max(guaranteeing_rows(table), key=lambda r: r["guaranteed_separation_m"], default=None)
 
 
@@ -349,7 +348,6 @@ def close_chain(
             )
             break
         if best is None:
-            from fleetsync.mission.certify import OFFSETS_REASON
             from fleetsync.mission.translate import offsets_move
 
             valid = [r for r in cert.table if r["valid"]]

@@ -1,0 +1,59 @@
+"""Atomic writes of one file: a temporary file next to it, renamed into place on success.
+
+``os.replace`` is atomic on POSIX, so an interrupted command leaves each file either complete
+or absent. The run folder (:mod:`fleetsync.mission.runfolder`) writes every result through
+:func:`atomic_write`, and the figure process (:mod:`fleetsync.mission.figureproc`) its PNGs
+through :func:`write_figure`; both stand on this module, which imports neither numpy nor
+matplotlib (the figure worker must stay light to start).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any, Protocol
+
+__all__ = ["SavesFigure", "atomic_write", "write_figure"]
+
+
+class SavesFigure(Protocol):
+    """What :func:`write_figure` needs of a figure: matplotlib's ``Figure.savefig``."""
+
+    def savefig(self, fname: IO[bytes], *, format: str, dpi: int) -> None:
+        """Write the figure to a file handle (matplotlib's signature)."""
+
+
+@contextlib.contextmanager
+def atomic_write(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary file next to ``path``; rename it onto ``path`` only on success."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # mkstemp makes the file private (0600); results are ordinary files (0666 less umask)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    try:
+        with os.fdopen(fd, mode) as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_figure(folder: Path, name: str, figure: SavesFigure, dpi: int = 90) -> Path:
+    """Save a matplotlib Figure as ``folder/figures/NAME.png``, atomically.
+
+    The figures come with their margins set (fixed, or a layout engine), so no tight
+    bounding box (a second draw) is needed; 90 dpi keeps a 7-inch figure 630 pixels wide.
+    """
+    target = Path(folder) / "figures" / f"{name}.png"
+    with atomic_write(target, "wb") as handle:
+        figure.savefig(handle, format="png", dpi=dpi)
+    return target
