@@ -547,12 +547,95 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
 
 
 def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> Plan:
-    """:func:`plan` without the re-planning analysis of a failure (raises SolveFailure)."""
-    import casadi as ca
+    """:func:`plan` without the re-planning analysis of a failure (raises SolveFailure).
 
+    The lazy rounds (module docstring): :func:`_solve_round` solves one, the round policy
+    (:func:`_round_options`, :func:`_escalate`, :func:`_accept_round`) decides what the next
+    one holds and whether there is one.
+    """
     if not isinstance(problem, PlanningProblem):
         raise ValueError(f"problem must be a PlanningProblem, got {type(problem).__name__}")
     t_begin = time.perf_counter()
+    setup, state, run = _setup(problem)
+    while run.rounds < setup.problem.settings.max_rounds:
+        run.rounds += 1
+        rnd = _solve_round(setup, state, run, progress)
+        if rnd.failed:
+            _escalate(setup, state, run, rnd, progress)  # raises when nothing is left to try
+            continue
+        if not _accept_round(setup, state, run, rnd, progress):
+            break
+    return _finish(setup, state, run, t_begin)
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What every round of one solve shares (built once by :func:`_setup`)."""
+
+    problem: PlanningProblem  # after _slowest_when_energy_from_rest
+    lim: _Limits
+    layout: Layout
+    options: dict[str, Any]  # ipopt_options of the problem; every round adjusts a copy
+    lbz_fence: FloatArray
+    ubz_fence: FloatArray
+    z_sym: Any  # casadi.MX, the decision variables
+    objective: Any  # casadi.MX
+    # the energy alone, the objective of the rounds that hold a free t* (None: t* fixed)
+    held_objective: Any
+    quasi_newton: bool  # capped rounds use L-BFGS (_QUASI_NEWTON_MIN_POSITIONS)
+
+
+@dataclass
+class _Run:
+    """The current point of one solve and its accounting across rounds."""
+
+    z: FloatArray
+    points: FloatArray
+    durations: FloatArray
+    check_time: float
+    build_time: float = 0.0
+    solve_time: float = 0.0
+    iterations: int = 0
+    rounds: int = 0
+    escalations: int = 0
+    status: str = ""  # IPOPT's status of the last round
+    st: NlpStructure | None = None  # the NLP of the last round
+    n_pairs: int = 0  # pairs with clearance rows in the last round
+
+
+@dataclass(frozen=True)
+class _Round:
+    """One round's NLP and what IPOPT returned for it."""
+
+    number: int
+    started: float  # perf_counter at the round's start
+    capped: bool  # an early round with an iteration cap
+    held: bool  # t* held at its value in this round
+    step: FloatArray  # trust region per entry of z
+    st: NlpStructure
+    status: str
+    stats: dict[str, Any]
+    iterations: int
+    z_new: FloatArray  # IPOPT's last point, inside the round's bounds
+    g: FloatArray
+    lam_g: FloatArray
+    violation: float  # largest row violation at z_new
+
+    @property
+    def early(self) -> bool:
+        """Capped and stopped at its cap: by design, the next round continues from here."""
+        return self.capped and self.status == "Maximum_Iterations_Exceeded"
+
+    @property
+    def failed(self) -> bool:
+        """No plan inside this round's trust region."""
+        return self.status not in _SUCCESS and self.violation > 1e-7 and not self.early
+
+
+def _setup(problem: PlanningProblem) -> tuple[_Setup, _State, _Run]:
+    """Pre-checks, the initial guess and its grids, and the NLP pieces every round shares."""
+    import casadi as ca
+
     p = problem
     s = p.settings
     pre_check(p, s.margin)
@@ -592,11 +675,6 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         energy_ref = max(energy_ref, p.time_weight * t_ref)
     lbz_fence, ubz_fence = layout.bounds()
     options = ipopt_options(p)
-    build_time = solve_time = 0.0
-    iterations = rounds = escalations = 0
-    status = ""
-    st: NlpStructure | None = None
-    n_pairs = 0
     z_sym = ca.MX.sym("z", layout.nz)
     objective = layout.objective(z_sym, energy_ref)
     # while t* is held, min t* is constant: its 1e-3 energy term alone left the Hessian so flat
@@ -604,225 +682,331 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
     held_objective = layout.objective(z_sym, energy_ref, "energy") if layout.free_time else None
     moves_in_z = bool(np.any(layout.movement(_steps(layout, state, z))[:, 2] > 0.0))
     quasi_newton = moves_in_z and layout.n_position >= _QUASI_NEWTON_MIN_POSITIONS
-    while rounds < s.max_rounds:
-        rounds += 1
-        t0 = time.perf_counter()
-        step = _steps(layout, state, z)
-        move = layout.movement(step)
-        blocks, n_pairs = _blocks(p, layout, state, lim, points, durations, move, z)
-        st = assemble(blocks, layout.nz)
-        round_options = dict(options)
-        if state.multipliers:
-            round_options.update(_WARM)
-        # early rounds only need a step, not the optimum inside their trust region
-        capped = s.round_iter_cap > 0 and rounds <= s.max_rounds // 2 and not state.uncapped
-        if capped:
-            round_options["ipopt.max_iter"] = min(s.round_iter_cap, s.ipopt_max_iter)
-            if quasi_newton:
-                round_options["ipopt.hessian_approximation"] = "limited-memory"
-        held = state.time_frozen
-        if layout.free_time:
-            # a free t*: a looser optimality tolerance (settings.free_time_tol), looser still
-            # while t* is held, where a round only has to reach a feasible start
-            round_options["ipopt.tol"] = s.free_time_tol * (10.0 if held else 1.0)
-        f_round = held_objective if held and held_objective is not None else objective
-        if progress is not None:
-            from fleetsync.planner.ipopt_progress import IterationWatch
+    setup = _Setup(
+        problem=p,
+        lim=lim,
+        layout=layout,
+        options=options,
+        lbz_fence=lbz_fence,
+        ubz_fence=ubz_fence,
+        z_sym=z_sym,
+        objective=objective,
+        held_objective=held_objective,
+        quasi_newton=quasi_newton,
+    )
+    return setup, state, _Run(z=z, points=points, durations=durations, check_time=check_time)
 
-            def tell(k: int, seconds: float, violation: float, r: int = rounds) -> None:
-                progress(
-                    f"round {r}: IPOPT iteration {k} ({seconds:.0f} s), constraint "
-                    f"violation {violation:.2g}"
-                )
 
-            # (round_options keeps the callback alive through the solve)
-            round_options["iteration_callback"] = IterationWatch(
-                layout.nz, st.m, st.lb, st.ub, tell, ITERATION_REPORT_S
-            )
-        solver = build_solver(st, f_round, z_sym, round_options)
-        lbz = np.maximum(lbz_fence, z - step)
-        ubz = np.minimum(ubz_fence, z + step)
-        if held:
-            for k in (layout.i_t, layout.i_s):
-                lbz[k] = ubz[k] = z[k]
-        x0 = np.clip(z, lbz, ubz)
-        lam0 = np.zeros(st.m)
-        for b, key in enumerate(st.keys):
-            prev = state.multipliers.get(key)
-            rows = st.rows_of(b)
-            if prev is not None and prev.size == rows.stop - rows.start:
-                lam0[rows] = prev
-        t1 = time.perf_counter()
-        result = solver(x0=x0, lbx=lbz, ubx=ubz, lbg=st.lb, ubg=st.ub, lam_g0=lam0)
-        t2 = time.perf_counter()
-        build_time += t1 - t0
-        solve_time += t2 - t1
-        stats = solver.stats()
-        status = str(stats.get("return_status", "unknown"))
-        if status in _NOT_STARTED:
-            # the planner's own options or formulation, not the mission: an internal error
-            raise RuntimeError(f"IPOPT refused the planner's NLP before iterating ({status})")
-        round_iterations = _iteration_count(stats)
-        iterations += round_iterations
-        z_new = np.clip(np.asarray(result["x"]).ravel(), lbz, ubz)
-        g = np.asarray(result["g"]).ravel()
-        viol = float(np.max(np.r_[st.lb - g, g - st.ub, 0.0]))
-        early = capped and status == "Maximum_Iterations_Exceeded"
-        if early and viol > 1e-6:
-            state.uncapped = True  # stuck infeasible: let the next rounds converge or fail
-        if status not in _SUCCESS and viol > 1e-7 and not early:
-            failed = (
-                f"round {rounds}: no plan inside this round's trust region ({status}), continuing: "
-            )
-            if state.time_frozen:
-                state.time_frozen = False  # no feasible point at this t*: let it move
-                _report(progress, failed + "t* is free from the next round")
-                continue
-            if state.ball and _ball_binds(st, g):
-                # the ball may be what makes this round infeasible: the box of the same radius
-                # gives sqrt(d) times the room along a diagonal, at once and without more rows
-                # (clutter12: with the ball kept and delta widened to 16 m instead, 42k rows
-                # and 184 s against 7.2k rows and 39 s)
-                state.ball = False
-                _report(
-                    progress,
-                    failed + f"the next rounds move control points up to {state.radius:.2f} m "
-                    "per axis instead of in norm",
-                )
-                continue
-            if escalations < _MAX_ESCALATIONS:
-                points_new, durations_new = layout.points(z_new), layout.durations(z_new)
-                clear = not violations(p, state.grid, state.pair_grids, points_new, durations_new)
-                halved = _halve_violated_pieces(st, g, state) if clear else ""
-                if halved:
-                    # IPOPT's last point meets every limit but not the rows: the sufficient
-                    # conditions are too coarse there (an obstacle face held over a piece that
-                    # needs two), so the pieces of the violated rows are halved
-                    escalations += 1
-                    _report(progress, failed + halved)
-                    continue
-            binds = _binds(z, z_new, step, lbz_fence, ubz_fence)
-            coarse = state.grid.size - 1 < _COARSE_PAIR_PIECES and _pair_rows_violated(st, g)
-            if escalations < _MAX_ESCALATIONS and (binds or coarse):
-                # the trust region, obstacle pieces too long for one face each, or pair
-                # pieces too long for their coefficients to prove a close pass, may be what
-                # makes this round infeasible: widen the one, halve the others
-                escalations += 1
-                if binds:
-                    state.refine_delta = 0.0
-                    state.delta *= 4.0
-                    state.time_step *= 4.0
-                    state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
-                if coarse:
-                    state.grid = _bisect(state.grid)
-                _report(
-                    progress,
-                    failed
-                    + (f"trust radius {state.delta:.2f} m, obstacle pieces halved" if binds else "")
-                    + (" and " if binds and coarse else "")
-                    + ("pair pieces halved" if coarse else ""),
-                )
-                continue
-            raise _failure(
-                p, state, layout.points(z_new), layout.durations(z_new), status, iterations
-            )
-        lam = np.asarray(result["lam_g"]).ravel()
-        state.multipliers = {key: lam[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
-        if early and (
-            held or layout.free_time or (viol > 1e-6 and _dual_infeasibility(stats) > 1.0)
-        ):
-            # a capped round at a held t* stops far from its central path: its multipliers
-            # started the next round at a dual infeasibility of 1e6 and a Hessian shift of
-            # 1e5 (show25: 36 iterations instead of 20). With a free t* they are worse: their
-            # size scales IPOPT's dual tolerance, and the next round "converged" in 2
-            # iterations at the t* the capped round had wandered to (a 6-vehicle minimum-time
-            # mission at t* = 24.5 s instead of 2.24 s). Capped fixed-time rounds, by
-            # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without),
-            # unless they end infeasible and far from stationary (dual infeasibility above 1
-            # for an objective normalised to about 1): 16 Crazyflies swapping two rows in 3-D
-            # ended round 1 at 2e6 with a Hessian shift of 2e4, and its multipliers made the
-            # next round 111 iterations and 85 s, against 96 and 6.8 s without them.
-            # circle-antipodal128 ends its capped round 1 infeasible too, but at 0.03 and no
-            # shift: there the multipliers help (384 iterations, 457 without them)
-            state.multipliers = {}
-        tr_active = _binds(z, z_new, step, lbz_fence, ubz_fence) or early or _ball_binds(st, g)
-        if capped and not early and status in _SUCCESS:
-            # IPOPT converged inside the trust region within the cap: from here on the rounds
-            # re-centre or refine (tightness splits) near an optimum, where capped rounds
-            # stopped short and rebuilt the NLP (circle-antipodal128: after its first
-            # converged round, 9 rounds of 119 iterations, 6 of 112 uncapped)
-            state.uncapped = True
-        moved = float(np.max(np.abs(z_new - z)[: layout.n_position], initial=0.0)) * layout.scale
-        radius = state.radius
-        if tr_active:
-            state.refine_delta = 0.0  # a refinement round that needed more room: the full delta
-        if early and moved < 0.5 * state.delta:
-            # IPOPT, not the trust region, limits this round: restarting it every 15
-            # iterations only rebuilt the NLP (circle-antipodal64-3d: 13 capped rounds that
-            # stepped 0.06-0.5 m of 1 m; uncapped 221 iterations in 7 rounds, not 285 in 18)
-            state.uncapped = True
-        z = z_new
-        points = layout.points(z)
-        durations = layout.durations(z)
-        t3 = time.perf_counter()
-        changed = False
-        if state.time_frozen and viol <= 1e-7 and not early:
-            # feasible geometry at a converged held round: now optimise t* too (not after a
-            # capped one, module docstring). The held rounds' multipliers start the
-            # freed round (show25 at free_time_tol 1e-4: 16 iterations, 20 + 10 in two rounds
-            # without them; at tol 1e-7 they cost more than they save, 35 + 33 vs 33 + 17)
-            state.time_frozen = False
-            changed = True
-        late = _needs_dynamics(points, durations, lim, 1.0) & ~state.dynamics_on
-        if late.any():
-            state.dynamics_on |= late
-            changed = True
-        if not (tr_active or changed or status not in _SUCCESS):
-            if state.refine_rounds < _MAX_REFINE_ROUNDS:
-                splits = _tightness_splits(
-                    p.n, st, g, state, points, durations, lim, s.tightness_tol
-                )
-                if splits:
-                    state.pair_grids.update(splits)
-                    state.refine_rounds += 1
-                    changed = True
-                    state.refine_delta = min(
-                        state.delta, max(_REFINE_RADIUS * moved, _REFINE_FLOOR * state.delta)
-                    )
-        check_time += time.perf_counter() - t3
-        if progress is not None:
-            # an early round is capped by design (the next round continues from its point),
-            # so IPOPT's Maximum_Iterations_Exceeded there is progress, not a failure
-            shown = "capped early round, continuing" if early else status
+# --------------------------------------------------------------------------- one round
+
+
+def _solve_round(
+    setup: _Setup, state: _State, run: _Run, progress: Callable[[str], None] | None
+) -> _Round:
+    """Build round ``run.rounds``'s NLP about ``run.z``, solve it, and add up its figures."""
+    layout, z, number = setup.layout, run.z, run.rounds
+    t0 = time.perf_counter()
+    step = _steps(layout, state, z)
+    move = layout.movement(step)
+    blocks, run.n_pairs = _blocks(
+        setup.problem, layout, state, setup.lim, run.points, run.durations, move, z
+    )
+    st = run.st = assemble(blocks, layout.nz)
+    round_options, capped = _round_options(setup, state, number)
+    held = state.time_frozen
+    f_round = setup.held_objective if held and setup.held_objective is not None else setup.objective
+    if progress is not None:
+        from fleetsync.planner.ipopt_progress import IterationWatch
+
+        def tell(k: int, seconds: float, violation: float, r: int = number) -> None:
             progress(
-                f"round {rounds}: {shown}, {st.m} conditions on {n_pairs} pairs, "
-                f"{round_iterations} iterations, "
-                f"largest step {moved:.2f} m of {radius:.2f} m, {time.perf_counter() - t0:.2f} s"
-                + (", trust region binds" if tr_active else "")
-                + (", t* held" if held else "")
+                f"round {r}: IPOPT iteration {k} ({seconds:.0f} s), constraint "
+                f"violation {violation:.2g}"
             )
-        if not (tr_active or changed or status not in _SUCCESS):
-            break
-    if status not in _SUCCESS:
-        assert st is not None
-        raise _failure(p, state, points, durations, status, iterations)
+
+        # (round_options keeps the callback alive through the solve)
+        round_options["iteration_callback"] = IterationWatch(
+            layout.nz, st.m, st.lb, st.ub, tell, ITERATION_REPORT_S
+        )
+    solver = build_solver(st, f_round, setup.z_sym, round_options)
+    lbz = np.maximum(setup.lbz_fence, z - step)
+    ubz = np.minimum(setup.ubz_fence, z + step)
+    if held:
+        for k in (layout.i_t, layout.i_s):
+            lbz[k] = ubz[k] = z[k]
+    x0 = np.clip(z, lbz, ubz)
+    lam0 = _warm_multipliers(st, state)
+    t1 = time.perf_counter()
+    result = solver(x0=x0, lbx=lbz, ubx=ubz, lbg=st.lb, ubg=st.ub, lam_g0=lam0)
+    t2 = time.perf_counter()
+    run.build_time += t1 - t0
+    run.solve_time += t2 - t1
+    stats = solver.stats()
+    status = run.status = str(stats.get("return_status", "unknown"))
+    if status in _NOT_STARTED:
+        # the planner's own options or formulation, not the mission: an internal error
+        raise RuntimeError(f"IPOPT refused the planner's NLP before iterating ({status})")
+    round_iterations = _iteration_count(stats)
+    run.iterations += round_iterations
+    g = np.asarray(result["g"]).ravel()
+    return _Round(
+        number=number,
+        started=t0,
+        capped=capped,
+        held=held,
+        step=step,
+        st=st,
+        status=status,
+        stats=stats,
+        iterations=round_iterations,
+        z_new=np.clip(np.asarray(result["x"]).ravel(), lbz, ubz),
+        g=g,
+        lam_g=np.asarray(result["lam_g"]).ravel(),
+        violation=float(np.max(np.r_[st.lb - g, g - st.ub, 0.0])),
+    )
+
+
+def _warm_multipliers(st: NlpStructure, state: _State) -> FloatArray:
+    """Initial row multipliers: the previous round's of every block that kept its size."""
+    lam0 = np.zeros(st.m)
+    for b, key in enumerate(st.keys):
+        prev = state.multipliers.get(key)
+        rows = st.rows_of(b)
+        if prev is not None and prev.size == rows.stop - rows.start:
+            lam0[rows] = prev
+    return lam0
+
+
+# --------------------------------------------------------------------------- round policy
+
+
+def _round_options(setup: _Setup, state: _State, number: int) -> tuple[dict[str, Any], bool]:
+    """IPOPT's options of round ``number`` (warm start, cap, Hessian, tolerance); capped?"""
+    s = setup.problem.settings
+    round_options = dict(setup.options)
+    if state.multipliers:
+        round_options.update(_WARM)
+    # early rounds only need a step, not the optimum inside their trust region
+    capped = s.round_iter_cap > 0 and number <= s.max_rounds // 2 and not state.uncapped
+    if capped:
+        round_options["ipopt.max_iter"] = min(s.round_iter_cap, s.ipopt_max_iter)
+        if setup.quasi_newton:
+            round_options["ipopt.hessian_approximation"] = "limited-memory"
+    if setup.layout.free_time:
+        # a free t*: a looser optimality tolerance (settings.free_time_tol), looser still
+        # while t* is held, where a round only has to reach a feasible start
+        round_options["ipopt.tol"] = s.free_time_tol * (10.0 if state.time_frozen else 1.0)
+    return round_options, capped
+
+
+def _escalate(
+    setup: _Setup,
+    state: _State,
+    run: _Run,
+    rnd: _Round,
+    progress: Callable[[str], None] | None,
+) -> None:
+    """After a failed round, change what the next one holds; raise when nothing is left."""
+    p, layout, st, g = setup.problem, setup.layout, rnd.st, rnd.g
+    failed = (
+        f"round {rnd.number}: no plan inside this round's trust region ({rnd.status}), continuing: "
+    )
+    if state.time_frozen:
+        state.time_frozen = False  # no feasible point at this t*: let it move
+        _report(progress, failed + "t* is free from the next round")
+        return
+    if state.ball and _ball_binds(st, g):
+        # the ball may be what makes this round infeasible: the box of the same radius
+        # gives sqrt(d) times the room along a diagonal, at once and without more rows
+        # (clutter12: with the ball kept and delta widened to 16 m instead, 42k rows
+        # and 184 s against 7.2k rows and 39 s)
+        state.ball = False
+        _report(
+            progress,
+            failed + f"the next rounds move control points up to {state.radius:.2f} m "
+            "per axis instead of in norm",
+        )
+        return
+    if run.escalations < _MAX_ESCALATIONS:
+        points_new, durations_new = layout.points(rnd.z_new), layout.durations(rnd.z_new)
+        clear = not violations(p, state.grid, state.pair_grids, points_new, durations_new)
+        halved = _halve_violated_pieces(st, g, state) if clear else ""
+        if halved:
+            # IPOPT's last point meets every limit but not the rows: the sufficient
+            # conditions are too coarse there (an obstacle face held over a piece that
+            # needs two), so the pieces of the violated rows are halved
+            run.escalations += 1
+            _report(progress, failed + halved)
+            return
+    binds = _binds(run.z, rnd.z_new, rnd.step, setup.lbz_fence, setup.ubz_fence)
+    coarse = state.grid.size - 1 < _COARSE_PAIR_PIECES and _pair_rows_violated(st, g)
+    if run.escalations < _MAX_ESCALATIONS and (binds or coarse):
+        # the trust region, obstacle pieces too long for one face each, or pair
+        # pieces too long for their coefficients to prove a close pass, may be what
+        # makes this round infeasible: widen the one, halve the others
+        run.escalations += 1
+        if binds:
+            state.refine_delta = 0.0
+            state.delta *= 4.0
+            state.time_step *= 4.0
+            state.obstacle_grid = [_bisect(g) for g in state.obstacle_grid]
+        if coarse:
+            state.grid = _bisect(state.grid)
+        _report(
+            progress,
+            failed
+            + (f"trust radius {state.delta:.2f} m, obstacle pieces halved" if binds else "")
+            + (" and " if binds and coarse else "")
+            + ("pair pieces halved" if coarse else ""),
+        )
+        return
+    raise _failure(
+        p, state, layout.points(rnd.z_new), layout.durations(rnd.z_new), rnd.status, run.iterations
+    )
+
+
+def _accept_round(
+    setup: _Setup,
+    state: _State,
+    run: _Run,
+    rnd: _Round,
+    progress: Callable[[str], None] | None,
+) -> bool:
+    """Move to a round's point and set up the next round; is there one?"""
+    layout, early = setup.layout, rnd.early
+    if early and rnd.violation > 1e-6:
+        state.uncapped = True  # stuck infeasible: let the next rounds converge or fail
+    _keep_multipliers(setup, state, rnd)
+    tr_active = (
+        _binds(run.z, rnd.z_new, rnd.step, setup.lbz_fence, setup.ubz_fence)
+        or early
+        or _ball_binds(rnd.st, rnd.g)
+    )
+    if rnd.capped and not early and rnd.status in _SUCCESS:
+        # IPOPT converged inside the trust region within the cap: from here on the rounds
+        # re-centre or refine (tightness splits) near an optimum, where capped rounds
+        # stopped short and rebuilt the NLP (circle-antipodal128: after its first
+        # converged round, 9 rounds of 119 iterations, 6 of 112 uncapped)
+        state.uncapped = True
+    moved = (
+        float(np.max(np.abs(rnd.z_new - run.z)[: layout.n_position], initial=0.0)) * layout.scale
+    )
+    radius = state.radius
+    if tr_active:
+        state.refine_delta = 0.0  # a refinement round that needed more room: the full delta
+    if early and moved < 0.5 * state.delta:
+        # IPOPT, not the trust region, limits this round: restarting it every 15
+        # iterations only rebuilt the NLP (circle-antipodal64-3d: 13 capped rounds that
+        # stepped 0.06-0.5 m of 1 m; uncapped 221 iterations in 7 rounds, not 285 in 18)
+        state.uncapped = True
+    run.z = rnd.z_new
+    run.points = layout.points(run.z)
+    run.durations = layout.durations(run.z)
+    t3 = time.perf_counter()
+    changed = _next_round_changes(setup, state, run, rnd, tr_active, moved)
+    run.check_time += time.perf_counter() - t3
+    if progress is not None:
+        # an early round is capped by design (the next round continues from its point),
+        # so IPOPT's Maximum_Iterations_Exceeded there is progress, not a failure
+        shown = "capped early round, continuing" if early else rnd.status
+        progress(
+            f"round {rnd.number}: {shown}, {rnd.st.m} conditions on {run.n_pairs} pairs, "
+            f"{rnd.iterations} iterations, "
+            f"largest step {moved:.2f} m of {radius:.2f} m, {time.perf_counter() - rnd.started:.2f} s"
+            + (", trust region binds" if tr_active else "")
+            + (", t* held" if rnd.held else "")
+        )
+    return tr_active or changed or rnd.status not in _SUCCESS
+
+
+def _keep_multipliers(setup: _Setup, state: _State, rnd: _Round) -> None:
+    """The warm start of the next round: this round's multipliers, unless they mislead."""
+    st = rnd.st
+    state.multipliers = {key: rnd.lam_g[st.rows_of(b)].copy() for b, key in enumerate(st.keys)}
+    if rnd.early and (
+        rnd.held
+        or setup.layout.free_time
+        or (rnd.violation > 1e-6 and _dual_infeasibility(rnd.stats) > 1.0)
+    ):
+        # a capped round at a held t* stops far from its central path: its multipliers
+        # started the next round at a dual infeasibility of 1e6 and a Hessian shift of
+        # 1e5 (show25: 36 iterations instead of 20). With a free t* they are worse: their
+        # size scales IPOPT's dual tolerance, and the next round "converged" in 2
+        # iterations at the t* the capped round had wandered to (a 6-vehicle minimum-time
+        # mission at t* = 24.5 s instead of 2.24 s). Capped fixed-time rounds, by
+        # contrast, warm-start well (circle-antipodal64: 57 iterations, 462 without),
+        # unless they end infeasible and far from stationary (dual infeasibility above 1
+        # for an objective normalised to about 1): 16 Crazyflies swapping two rows in 3-D
+        # ended round 1 at 2e6 with a Hessian shift of 2e4, and its multipliers made the
+        # next round 111 iterations and 85 s, against 96 and 6.8 s without them.
+        # circle-antipodal128 ends its capped round 1 infeasible too, but at 0.03 and no
+        # shift: there the multipliers help (384 iterations, 457 without them)
+        state.multipliers = {}
+
+
+def _next_round_changes(
+    setup: _Setup, state: _State, run: _Run, rnd: _Round, tr_active: bool, moved: float
+) -> bool:
+    """Free a held t*, add speed rows, or split pieces that are not tight; changed any?"""
+    changed = False
+    if state.time_frozen and rnd.violation <= 1e-7 and not rnd.early:
+        # feasible geometry at a converged held round: now optimise t* too (not after a
+        # capped one, module docstring). The held rounds' multipliers start the
+        # freed round (show25 at free_time_tol 1e-4: 16 iterations, 20 + 10 in two rounds
+        # without them; at tol 1e-7 they cost more than they save, 35 + 33 vs 33 + 17)
+        state.time_frozen = False
+        changed = True
+    late = _needs_dynamics(run.points, run.durations, setup.lim, 1.0) & ~state.dynamics_on
+    if late.any():
+        state.dynamics_on |= late
+        changed = True
+    if tr_active or changed or rnd.status not in _SUCCESS:
+        return changed
+    if state.refine_rounds < _MAX_REFINE_ROUNDS:
+        p = setup.problem
+        splits = _tightness_splits(
+            p.n,
+            rnd.st,
+            rnd.g,
+            state,
+            run.points,
+            run.durations,
+            setup.lim,
+            p.settings.tightness_tol,
+        )
+        if splits:
+            state.pair_grids.update(splits)
+            state.refine_rounds += 1
+            changed = True
+            state.refine_delta = min(
+                state.delta, max(_REFINE_RADIUS * moved, _REFINE_FLOOR * state.delta)
+            )
+    return changed
+
+
+def _finish(setup: _Setup, state: _State, run: _Run, t_begin: float) -> Plan:
+    """The plan at the last round's point, after the final check (SolveFailure if none)."""
+    p = setup.problem
+    if run.status not in _SUCCESS:
+        assert run.st is not None
+        raise _failure(p, state, run.points, run.durations, run.status, run.iterations)
     t4 = time.perf_counter()
-    final_check(p, state.grid, state.pair_grids, points, durations)
-    check_time += time.perf_counter() - t4
+    final_check(p, state.grid, state.pair_grids, run.points, run.durations)
+    run.check_time += time.perf_counter() - t4
     trajectories = tuple(
-        Trajectory(np.array([0.0, durations[i]]), points[i][None]) for i in range(p.n)
+        Trajectory(np.array([0.0, run.durations[i]]), run.points[i][None]) for i in range(p.n)
     )
     stats_out = SolverStats(
-        build_time_s=build_time,
-        solve_time_s=solve_time,
-        iterations=iterations,
-        n_constraints=int(st.m) if st is not None else 0,
-        n_pair_rounds=rounds,
-        n_variables=layout.nz,
-        status=status,
-        check_time_s=check_time,
+        build_time_s=run.build_time,
+        solve_time_s=run.solve_time,
+        iterations=run.iterations,
+        n_constraints=int(run.st.m) if run.st is not None else 0,
+        n_pair_rounds=run.rounds,
+        n_variables=setup.layout.nz,
+        status=run.status,
+        check_time_s=run.check_time,
         total_time_s=time.perf_counter() - t_begin,
-        n_pairs_constrained=n_pairs,
+        n_pairs_constrained=run.n_pairs,
     )
     return Plan(p.names, trajectories, stats_out)
 
