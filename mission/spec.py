@@ -653,6 +653,21 @@ def _grouped(problems: list[MissionFieldError], names: list[str]) -> list[Missio
 
 def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
     """Every cross-field rule the mission breaks, in the order of the file's sections."""
+    for section in (
+        _vehicle_problems,
+        _end_problems,
+        _arrival_problems,
+        _path_problems,
+        _coordination_problems,
+        _network_problems,
+        _following_problems,
+        _simulation_problems,
+    ):
+        yield from section(m)
+
+
+def _vehicle_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """The fleet's size, its names, and each vehicle's limits (1a)-(1b)."""
     if len(m.vehicles) < 2:
         yield MissionFieldError(
             "vehicles", f"a cooperative mission needs at least 2 vehicles, got {len(m.vehicles)}"
@@ -665,42 +680,48 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
                 f"duplicate vehicle name '{v.name}' (also vehicles[{seen[v.name]}])",
             )
         seen[v.name] = i
-
     for i, v in enumerate(m.vehicles):
-        lim, des = v.limits, v.planning_limits
-        p = f"vehicles[{i}]"
-        # (1a): 0 <= v_min < v_d,min <= v_d,max < v_max, or v_min = v_d,min = 0 (hovering);
-        # (1b): a_d,max < a_max
-        if not (lim.v_min < des.v_min or v.may_hover):
-            yield MissionFieldError(
-                f"{p}.planning_limits.v_min",
-                f"v_d,min = {des.v_min} must exceed the physical v_min = {lim.v_min} (1a), "
-                "or both be 0 (a vehicle that may hover)",
-            )
-        if not des.v_min <= des.v_max:
-            yield MissionFieldError(
-                f"{p}.planning_limits.v_max",
-                f"v_d,max = {des.v_max} must be at least v_d,min = {des.v_min} (1a)",
-            )
-        if not des.v_max < lim.v_max:
-            yield MissionFieldError(
-                f"{p}.limits.v_max",
-                f"the physical v_max = {lim.v_max} must exceed v_d,max = {des.v_max} (1a)",
-            )
-        if not des.a_max < lim.a_max:
-            yield MissionFieldError(
-                f"{p}.limits.a_max",
-                f"the physical a_max = {lim.a_max} must exceed a_d,max = {des.a_max} (1b)",
-            )
-        for field in ("start_velocity", "goal_velocity"):
-            vel = getattr(v, field)
-            if vel is not None and not any(vel) and not v.may_hover:
-                yield MissionFieldError(
-                    f"{p}.{field}",
-                    f"{v.name} is at rest there, below v_d,min = {des.v_min} m/s (1a); to start "
-                    "or end hovering set both limits.v_min and planning_limits.v_min to 0",
-                )
+        yield from _limit_problems(f"vehicles[{i}]", v)
 
+
+def _limit_problems(p: str, v: Vehicle) -> Iterator[MissionFieldError]:
+    """The limits of one vehicle (at ``p``) and its boundary velocities."""
+    lim, des = v.limits, v.planning_limits
+    # (1a): 0 <= v_min < v_d,min <= v_d,max < v_max, or v_min = v_d,min = 0 (hovering);
+    # (1b): a_d,max < a_max
+    if not (lim.v_min < des.v_min or v.may_hover):
+        yield MissionFieldError(
+            f"{p}.planning_limits.v_min",
+            f"v_d,min = {des.v_min} must exceed the physical v_min = {lim.v_min} (1a), "
+            "or both be 0 (a vehicle that may hover)",
+        )
+    if not des.v_min <= des.v_max:
+        yield MissionFieldError(
+            f"{p}.planning_limits.v_max",
+            f"v_d,max = {des.v_max} must be at least v_d,min = {des.v_min} (1a)",
+        )
+    if not des.v_max < lim.v_max:
+        yield MissionFieldError(
+            f"{p}.limits.v_max",
+            f"the physical v_max = {lim.v_max} must exceed v_d,max = {des.v_max} (1a)",
+        )
+    if not des.a_max < lim.a_max:
+        yield MissionFieldError(
+            f"{p}.limits.a_max",
+            f"the physical a_max = {lim.a_max} must exceed a_d,max = {des.a_max} (1b)",
+        )
+    for field in ("start_velocity", "goal_velocity"):
+        vel = getattr(v, field)
+        if vel is not None and not any(vel) and not v.may_hover:
+            yield MissionFieldError(
+                f"{p}.{field}",
+                f"{v.name} is at rest there, below v_d,min = {des.v_min} m/s (1a); to start "
+                "or end hovering set both limits.v_min and planning_limits.v_min to 0",
+            )
+
+
+def _end_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """Starts and goals: apart by the clearance (3), inside the geofence."""
     # the planner keeps E (1 + margin): ends closer than that cannot be planned and certified
     e_ends = m.clearance if m.paths else m.clearance * (1.0 + m.planner.margin)
 
@@ -735,6 +756,9 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
                         f"{v.name} {field} {pt} is outside the geofence {lo} .. {hi}",
                     )
 
+
+def _arrival_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """The arrival schedule and the planner's final time it needs."""
     if m.arrival.type == "offsets":
         yield from _check_names(m, m.arrival.offsets, "arrival.offsets")
     elif m.arrival.offsets:
@@ -758,26 +782,33 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
     if ft.type == "free" and not ft.min < ft.max:
         yield MissionFieldError("planner.final_time.max", f"must exceed min = {ft.min}")
 
-    if m.paths:
-        yield from _check_names(m, m.paths, "paths")
-        missing = [n for n in m.names if n not in m.paths]
-        if missing:
-            yield MissionFieldError(
-                "paths", f"given paths must cover every vehicle; missing {', '.join(missing)}"
-            )
-        for name, path in m.paths.items():
-            if isinstance(path, CirclePath) and m.geofence is not None:
-                lo, hi = m.geofence.min, m.geofence.max
-                c, r = path.center, path.radius
-                if not (
-                    lo[0] <= c[0] - r
-                    and c[0] + r <= hi[0]
-                    and lo[1] <= c[1] - r
-                    and c[1] + r <= hi[1]
-                    and lo[2] <= c[2] <= hi[2]
-                ):
-                    yield MissionFieldError(f"paths.{name}", "the circle leaves the geofence")
 
+def _path_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """Given paths: one per vehicle, circles inside the geofence."""
+    if not m.paths:
+        return
+    yield from _check_names(m, m.paths, "paths")
+    missing = [n for n in m.names if n not in m.paths]
+    if missing:
+        yield MissionFieldError(
+            "paths", f"given paths must cover every vehicle; missing {', '.join(missing)}"
+        )
+    for name, path in m.paths.items():
+        if isinstance(path, CirclePath) and m.geofence is not None:
+            lo, hi = m.geofence.min, m.geofence.max
+            c, r = path.center, path.radius
+            if not (
+                lo[0] <= c[0] - r
+                and c[0] + r <= hi[0]
+                and lo[1] <= c[1] - r
+                and c[1] + r <= hi[1]
+                and lo[2] <= c[2] <= hi[2]
+            ):
+                yield MissionFieldError(f"paths.{name}", "the circle leaves the geofence")
+
+
+def _coordination_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """Initial states, offset steps and leaders of the coordination."""
     coord = m.coordination
     yield from _check_names(m, coord.initial_gamma, "coordination.initial_gamma")
     yield from _check_names(m, coord.initial_gamma_dot, "coordination.initial_gamma_dot")
@@ -787,13 +818,17 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
             yield MissionFieldError(
                 f"coordination.offsets[{k}].t", "offset steps must have increasing times"
             )
+    names = m.names
     for k, name in enumerate(coord.leader):
-        if name not in seen:
-            yield MissionFieldError(f"coordination.leader[{k}]", _unknown_vehicle(name, m.names))
+        if name not in names:
+            yield MissionFieldError(f"coordination.leader[{k}]", _unknown_vehicle(name, names))
         if name in coord.leader[:k]:
             yield MissionFieldError(f"coordination.leader[{k}]", f"'{name}' is listed twice")
 
-    net = m.network
+
+def _network_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """The network: directed links and the automatic margin, the schedule's intervals."""
+    net, names = m.network, m.names
     if net.directed and m.planner.clearance_margin == "auto" and not m.paths:
         yield MissionFieldError(
             "planner.clearance_margin",
@@ -813,13 +848,16 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
             yield MissionFieldError(f"{p}.t_start", "intervals must not overlap")
         for e, (u, w) in enumerate(interval.edges):
             for side, name in enumerate((u, w)):
-                if name not in seen:
+                if name not in names:
                     yield MissionFieldError(
-                        f"{p}.edges[{e}][{side}]", _unknown_vehicle(name, m.names)
+                        f"{p}.edges[{e}][{side}]", _unknown_vehicle(name, names)
                     )
             if u == w:
                 yield MissionFieldError(f"{p}.edges[{e}]", f"a link from '{u}' to itself")
 
+
+def _following_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """Path following: initial offsets, tracking bounds, the models se3 needs."""
     f = m.following
     yield from _check_names(m, f.initial_offsets, "following.initial_offsets")
     if isinstance(f.tracking_bound_m, dict):
@@ -837,8 +875,12 @@ def mission_problems(m: Mission) -> Iterator[MissionFieldError]:
                 yield MissionFieldError(
                     f"vehicles[{i}].model", "following.type se3 needs a quadrotor model"
                 )
+
+
+def _simulation_problems(m: Mission) -> Iterator[MissionFieldError]:
+    """The simulation's length in steps."""
     sim = m.simulation
-    step_s = sim.step_s or (0.001 if f.type == "se3" else 0.01)
+    step_s = sim.step_s or (0.001 if m.following.type == "se3" else 0.01)
     if sim.duration_s is not None and sim.duration_s / step_s > 50 * _KNOWN_STEP_LIMIT:
         yield MissionFieldError(
             "simulation.duration_s", f"{sim.duration_s} s at a {step_s} s step is too many steps"
