@@ -65,6 +65,7 @@ Run
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -73,6 +74,8 @@ from numpy.typing import ArrayLike, NDArray
 from fleetsync.coordination.graphs import q_matrix
 
 __all__ = [
+    "FleetLimits",
+    "RunSamples",
     "coordination_time",
     "gamma_spread",
     "settling_times",
@@ -264,26 +267,11 @@ def _peaks(
     return [_f(p) for p in peak], [_f(r) for r in ratio], not over, over
 
 
-def simulation_metrics(
-    t: ArrayLike,
-    gamma: ArrayLike,
-    gamma_dot: ArrayLike,
-    gamma_ddot: ArrayLike,
-    x: ArrayLike,
-    x_des: ArrayLike,
-    *,
-    xdot_d: ArrayLike | None,
-    xddot_d: ArrayLike | None,
-    names: Sequence[str],
-    clearance_m: float,
-    v_max: ArrayLike,
-    a_max: ArrayLike,
-    t_final_nominal: ArrayLike,
-    offsets: ArrayLike | None = None,
-) -> dict[str, Any]:
-    """Metrics of one closed-loop run (the keys are listed in the module docstring).
+@dataclass(frozen=True)
+class RunSamples:
+    """The sampled arrays of one closed-loop run that :func:`simulation_metrics` reads.
 
-    Parameters
+    Attributes
     ----------
     t : array_like, shape (K,)
         Sample times (s), strictly increasing.
@@ -293,94 +281,173 @@ def simulation_metrics(
         Flown and desired positions (m).
     xdot_d, xddot_d : array_like, shape (K, n, 3), or None
         Commanded velocity (m/s) and acceleration (m/s^2); None: estimated from x_des.
+    offsets : array_like, shape (K, n), or None
+        Desired offsets o(t_k) (s); None: zeros.
+    """
+
+    t: ArrayLike
+    gamma: ArrayLike
+    gamma_dot: ArrayLike
+    gamma_ddot: ArrayLike
+    x: ArrayLike
+    x_des: ArrayLike
+    xdot_d: ArrayLike | None = None
+    xddot_d: ArrayLike | None = None
+    offsets: ArrayLike | None = None
+
+
+@dataclass(frozen=True)
+class FleetLimits:
+    """What the metrics of a run hold it to: the fleet's names, clearance, limits, durations.
+
+    Attributes
+    ----------
     names : sequence of str, length n
+        Vehicle names.
     clearance_m : float
         Required separation E (m), >= 0.
     v_max, a_max : array_like, shape (n,)
         Vehicle limits v_i,max (m/s), a_i,max (m/s^2) of (13), > 0.
     t_final_nominal : array_like, shape (n,)
         Path durations t_i* (s), > 0.
-    offsets : array_like, shape (K, n), optional
-        Desired offsets o(t_k) (s); zeros if omitted.
-
-    Returns
-    -------
-    dict
-        Flat, JSON-serialisable (floats, ints, bools, lists, None; no NaN).
     """
-    tt = np.asarray(t, dtype=np.float64)
+
+    names: Sequence[str]
+    clearance_m: float
+    v_max: ArrayLike
+    a_max: ArrayLike
+    t_final_nominal: ArrayLike
+
+
+@dataclass(frozen=True)
+class _Checked:
+    """The validated arrays of a run and its limits, with the commanded motion."""
+
+    t: NDArray[np.float64]
+    gamma: NDArray[np.float64]
+    gamma_dot: NDArray[np.float64]
+    gamma_ddot: NDArray[np.float64]
+    x: NDArray[np.float64]
+    x_des: NDArray[np.float64]
+    vel: NDArray[np.float64]
+    acc: NDArray[np.float64]
+    offsets: NDArray[np.float64] | None
+    names: list[str]
+    clearance_m: float
+    v_max: NDArray[np.float64]
+    a_max: NDArray[np.float64]
+    t_final: NDArray[np.float64]
+    finite_diff: bool  # vel and acc estimated from x_des
+
+
+def _checked(run: RunSamples, fleet: FleetLimits) -> _Checked:
+    """Validate a run and its limits (ValueError naming the argument), in argument order."""
+    tt = np.asarray(run.t, dtype=np.float64)
     if tt.ndim != 1 or tt.size < 1:
         raise ValueError(f"t must be 1-D with at least one sample, got shape {tt.shape}")
     if not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
         raise ValueError("t must be finite and strictly increasing")
     k = tt.size
-    g = _as_2d("gamma", gamma, k)
+    g = _as_2d("gamma", run.gamma, k)
     n = g.shape[1]
     if n < 1:
         raise ValueError("gamma must have at least one vehicle (column)")
-    gd = _as_2d("gamma_dot", gamma_dot, k, n)
-    gdd = _as_2d("gamma_ddot", gamma_ddot, k, n)
-    xx = _as_3d("x", x, k, n)
-    xd = _as_3d("x_des", x_des, k, n)
-    names = [str(s) for s in names]
+    gd = _as_2d("gamma_dot", run.gamma_dot, k, n)
+    gdd = _as_2d("gamma_ddot", run.gamma_ddot, k, n)
+    xx = _as_3d("x", run.x, k, n)
+    xd = _as_3d("x_des", run.x_des, k, n)
+    names = [str(s) for s in fleet.names]
     if len(names) != n:
         raise ValueError(f"names must have {n} entries (one per vehicle), got {len(names)}")
+    clearance_m = fleet.clearance_m
     if not (np.isfinite(clearance_m) and clearance_m >= 0):
         raise ValueError(f"clearance_m must be finite and >= 0 (m), got {clearance_m}")
-    vmax = _as_per_vehicle("v_max", v_max, n, positive=True)
-    amax = _as_per_vehicle("a_max", a_max, n, positive=True)
-    tfin = _as_per_vehicle("t_final_nominal", t_final_nominal, n, positive=True)
-    off = None if offsets is None else _as_2d("offsets", offsets, k, n)
+    vmax = _as_per_vehicle("v_max", fleet.v_max, n, positive=True)
+    amax = _as_per_vehicle("a_max", fleet.a_max, n, positive=True)
+    tfin = _as_per_vehicle("t_final_nominal", fleet.t_final_nominal, n, positive=True)
+    off = None if run.offsets is None else _as_2d("offsets", run.offsets, k, n)
 
-    finite_diff = xdot_d is None or xddot_d is None
+    finite_diff = run.xdot_d is None or run.xddot_d is None
     if finite_diff and k < 3:
         raise ValueError("xdot_d and xddot_d must be given when there are fewer than 3 samples")
     vel = (
         np.gradient(xd, tt, axis=0, edge_order=2)
-        if xdot_d is None
-        else _as_3d("xdot_d", xdot_d, k, n)
+        if run.xdot_d is None
+        else _as_3d("xdot_d", run.xdot_d, k, n)
     )
     acc = (
         np.gradient(vel, tt, axis=0, edge_order=2)
-        if xddot_d is None
-        else _as_3d("xddot_d", xddot_d, k, n)
+        if run.xddot_d is None
+        else _as_3d("xddot_d", run.xddot_d, k, n)
+    )
+    return _Checked(
+        t=tt,
+        gamma=g,
+        gamma_dot=gd,
+        gamma_ddot=gdd,
+        x=xx,
+        x_des=xd,
+        vel=vel,
+        acc=acc,
+        offsets=off,
+        names=names,
+        clearance_m=clearance_m,
+        v_max=vmax,
+        a_max=amax,
+        t_final=tfin,
+        finite_diff=finite_diff,
     )
 
+
+def simulation_metrics(run: RunSamples, fleet: FleetLimits) -> dict[str, Any]:
+    """Metrics of one closed-loop run (the keys are listed in the module docstring).
+
+    Parameters
+    ----------
+    run : RunSamples
+        The run's sampled arrays (times, coordination states, positions, commanded motion).
+    fleet : FleetLimits
+        Names, clearance E, limits and path durations the run is held to.
+
+    Returns
+    -------
+    dict
+        Flat, JSON-serialisable (floats, ints, bools, lists, None; no NaN).
+
+    Raises
+    ------
+    ValueError
+        An array of the wrong shape or a value out of range, named.
+    """
+    c = _checked(run, fleet)
+    finite = bool(
+        np.all(np.isfinite(c.gamma))
+        and np.all(np.isfinite(c.gamma_dot))
+        and np.all(np.isfinite(c.x))
+    )
+    return {
+        "names": c.names,
+        "n_vehicles": c.gamma.shape[1],
+        "n_samples": c.t.size,
+        "t_start_s": float(c.t[0]),
+        "t_end_s": float(c.t[-1]),
+        "all_finite": finite,
+        **_coordination_metrics(c),
+        **_arrival_metrics(c),
+        **_separation_metrics(c, finite),
+        **_motion_metrics(c),
+    }
+
+
+def _coordination_metrics(c: _Checked) -> dict[str, Any]:
+    """The coordination keys of :func:`simulation_metrics` (module docstring)."""
+    tt, g, gd, off = c.t, c.gamma, c.gamma_dot, c.offsets
     spread = gamma_spread(g, off)
-    band_floor = _CLEARANCE_FRACTION * float(clearance_m) / float(vmax.max())
+    band_floor = _CLEARANCE_FRACTION * float(c.clearance_m) / float(c.v_max.max())
     t_coord, threshold = coordination_time(tt, spread, floor_s=band_floor)
     switch_times, settle = settling_times(tt, spread, off, floor_s=band_floor)
     xtc = x_tc_norm(g, gd, off)
-
-    arrivals = _arrival_times(tt, g, tfin)
-    speed = np.linalg.norm(vel, axis=2)
-    arrival_speed = []
-    for i in range(n):
-        hit = np.flatnonzero(g[:, i] >= tfin[i])
-        arrival_speed.append(None if hit.size == 0 else _f(speed[max(int(hit[0]) - 1, 0), i]))
-    all_arrived = all(a is not None for a in arrivals)
-    arr = np.array([a if a is not None else np.nan for a in arrivals])
-
-    sep = _min_separation(xx)
-    sep_des = _min_separation(xd)
-
-    speed_peak, speed_ratio, speed_ok, speed_over = _peaks(vel, vmax, names)
-    accel_peak, accel_ratio, accel_ok, accel_over = _peaks(acc, amax, names)
-    finite = bool(np.all(np.isfinite(g)) and np.all(np.isfinite(gd)) and np.all(np.isfinite(xx)))
-    # a diverged run (NaN) never counts as separated: the NaN samples could hide a collision
-    if n < 2:
-        separation_ok = True
-    else:
-        separation_ok = finite and sep is not None and sep[0] >= clearance_m
-
     return {
-        "names": names,
-        "n_vehicles": n,
-        "n_samples": k,
-        "t_start_s": float(tt[0]),
-        "t_end_s": float(tt[-1]),
-        "all_finite": finite,
-        # coordination
         "initial_gamma_spread_s": _f(spread[0]),
         "peak_gamma_spread_s": _f(np.nanmax(spread)) if np.any(np.isfinite(spread)) else None,
         "coordination_threshold_s": _f(threshold),
@@ -394,14 +461,41 @@ def simulation_metrics(
         "final_x_tc_norm": _f(xtc[-1]),
         "gamma_dot_min": _f(np.nanmin(gd)),
         "gamma_dot_max": _f(np.nanmax(gd)),
-        "gamma_ddot_abs_max": _f(np.nanmax(np.abs(gdd))),
-        # arrival
+        "gamma_ddot_abs_max": _f(np.nanmax(np.abs(c.gamma_ddot))),
+    }
+
+
+def _arrival_metrics(c: _Checked) -> dict[str, Any]:
+    """The arrival keys of :func:`simulation_metrics` (module docstring)."""
+    g, tfin = c.gamma, c.t_final
+    arrivals = _arrival_times(c.t, g, tfin)
+    speed = np.linalg.norm(c.vel, axis=2)
+    arrival_speed = []
+    for i in range(g.shape[1]):
+        hit = np.flatnonzero(g[:, i] >= tfin[i])
+        arrival_speed.append(None if hit.size == 0 else _f(speed[max(int(hit[0]) - 1, 0), i]))
+    all_arrived = all(a is not None for a in arrivals)
+    arr = np.array([a if a is not None else np.nan for a in arrivals])
+    return {
         "t_final_nominal_s": [float(v) for v in tfin],
         "arrival_times_s": arrivals,
         "arrival_spread_s": _f(np.ptp(arr)) if all_arrived else None,
         "arrival_schedule_error_s": _f(np.ptp(arr - tfin)) if all_arrived else None,
         "arrival_speed_mps": arrival_speed,
-        # separation
+    }
+
+
+def _separation_metrics(c: _Checked, finite: bool) -> dict[str, Any]:
+    """The separation keys of :func:`simulation_metrics`; ``finite``: the run has no NaN."""
+    tt, names, clearance_m = c.t, c.names, c.clearance_m
+    sep = _min_separation(c.x)
+    sep_des = _min_separation(c.x_des)
+    # a diverged run (NaN) never counts as separated: the NaN samples could hide a collision
+    if c.gamma.shape[1] < 2:
+        separation_ok = True
+    else:
+        separation_ok = finite and sep is not None and sep[0] >= clearance_m
+    return {
         "min_separation_m": None if sep is None else _f(sep[0]),
         "min_separation_time_s": None if sep is None else float(tt[sep[1]]),
         "min_separation_pair": None if sep is None else [names[sep[2]], names[sep[3]]],
@@ -409,16 +503,23 @@ def simulation_metrics(
         "min_separation_desired_time_s": None if sep_des is None else float(tt[sep_des[1]]),
         "clearance_m": float(clearance_m),
         "separation_ok": bool(separation_ok),
-        # commanded motion
+    }
+
+
+def _motion_metrics(c: _Checked) -> dict[str, Any]:
+    """The commanded-motion keys of :func:`simulation_metrics` (module docstring)."""
+    speed_peak, speed_ratio, speed_ok, speed_over = _peaks(c.vel, c.v_max, c.names)
+    accel_peak, accel_ratio, accel_ok, accel_over = _peaks(c.acc, c.a_max, c.names)
+    return {
         "peak_commanded_speed_mps": speed_peak,
         "peak_commanded_accel_mps2": accel_peak,
-        "v_max_mps": [float(v) for v in vmax],
-        "a_max_mps2": [float(v) for v in amax],
+        "v_max_mps": [float(v) for v in c.v_max],
+        "a_max_mps2": [float(v) for v in c.a_max],
         "speed_ratio": speed_ratio,
         "accel_ratio": accel_ratio,
         "speed_limit_ok": speed_ok,
         "accel_limit_ok": accel_ok,
         "speed_limit_violations": speed_over,
         "accel_limit_violations": accel_over,
-        "commanded_from_finite_differences": bool(finite_diff),
+        "commanded_from_finite_differences": bool(c.finite_diff),
     }

@@ -39,7 +39,7 @@ from fleetsync.following.quadrotor import QuadrotorParams, crazyflie, quadrotor_
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.mission.closed_loop import SE3Follower, SimulationLog, simulate_closed_loop
 from fleetsync.mission.coldstart import compile_in_background, wait_for_compilation, warm_up_process
-from fleetsync.mission.metrics import simulation_metrics
+from fleetsync.mission.metrics import FleetLimits, RunSamples, simulation_metrics
 from fleetsync.mission.spec import Disturbance, IdealModel, Mission, QuadrotorModel
 from fleetsync.mission.translate import (
     check_time_settings,
@@ -290,20 +290,24 @@ def simulate_mission(
     network, options = closed_loop_inputs(m, trajectories)
     log = simulate_closed_loop(trajectories, network, progress=progress, **options)
     metrics = simulation_metrics(
-        log.t,
-        log.gamma,
-        log.gamma_dot,
-        log.gamma_ddot,
-        log.x,
-        log.x_des,
-        xdot_d=log.xdot_des,
-        xddot_d=log.xddot_des,
-        names=m.names,
-        clearance_m=m.clearance,
-        v_max=np.array([v.limits.v_max for v in m.vehicles]),
-        a_max=np.array([v.limits.a_max for v in m.vehicles]),
-        t_final_nominal=np.array([tr.duration for tr in trajectories]),
-        offsets=log.offsets,
+        RunSamples(
+            log.t,
+            log.gamma,
+            log.gamma_dot,
+            log.gamma_ddot,
+            log.x,
+            log.x_des,
+            xdot_d=log.xdot_des,
+            xddot_d=log.xddot_des,
+            offsets=log.offsets,
+        ),
+        FleetLimits(
+            names=m.names,
+            clearance_m=m.clearance,
+            v_max=np.array([v.limits.v_max for v in m.vehicles]),
+            a_max=np.array([v.limits.a_max for v in m.vehicles]),
+            t_final_nominal=np.array([tr.duration for tr in trajectories]),
+        ),
     )
     metrics["follower"] = m.following.type
     metrics["network"] = m.network.type

@@ -10,7 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fleetsync.coordination.graphs import q_matrix
-from fleetsync.mission.metrics import coordination_time, simulation_metrics, x_tc_norm
+from fleetsync.mission.metrics import (
+    FleetLimits,
+    RunSamples,
+    coordination_time,
+    simulation_metrics,
+    x_tc_norm,
+)
 
 
 def _run(t, gamma, gamma_dot=None, x=None, names=None, offsets=None, **kw):
@@ -36,7 +42,10 @@ def _run(t, gamma, gamma_dot=None, x=None, names=None, offsets=None, **kw):
         offsets=offsets,
     )
     args.update(kw)
-    return simulation_metrics(**args)
+    limits = {
+        key: args.pop(key) for key in ("names", "clearance_m", "v_max", "a_max", "t_final_nominal")
+    }
+    return simulation_metrics(RunSamples(**args), FleetLimits(**limits))
 
 
 @settings(max_examples=30, deadline=None)
