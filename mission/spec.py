@@ -29,6 +29,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from fleetsync.geometry import obstacles as geometry_obstacles
 from fleetsync.mission.numbers import shown_below
 
 __all__ = [
@@ -260,13 +261,22 @@ class Geofence(_Model):
         return self
 
 
-class SphereObstacle(_Model):
+class _ObstacleModel(_Model):
+    """An obstacle of the mission file: its keys are the plain form of its
+    :mod:`fleetsync.geometry.obstacles` shape (the same form scene.json carries)."""
+
+    def geometry(self) -> geometry_obstacles.Obstacle:
+        """The obstacle as its geometry shape (``geometry.obstacles.from_scene``)."""
+        return geometry_obstacles.from_scene(self.model_dump(mode="json"))
+
+
+class SphereObstacle(_ObstacleModel):
     type: Literal["sphere"] = "sphere"
     center: Vec3 = Field(description="Centre, m.")
     radius: PositiveFloat = Field(description="Radius, m.")
 
 
-class BoxObstacle(_Model):
+class BoxObstacle(_ObstacleModel):
     type: Literal["box"] = "box"
     center: Vec3 = Field(description="Centre, m.")
     size: Annotated[list[PositiveFloat], Field(min_length=3, max_length=3)] = Field(
@@ -274,7 +284,7 @@ class BoxObstacle(_Model):
     )
 
 
-class CylinderObstacle(_Model):
+class CylinderObstacle(_ObstacleModel):
     type: Literal["cylinder"] = "cylinder"
     center: Vec3 = Field(description="Centre, m (the axis is vertical).")
     radius: PositiveFloat = Field(description="Radius, m.")

@@ -8,13 +8,7 @@ from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
-from fleetsync.mission.spec import (
-    BoxObstacle,
-    CylinderObstacle,
-    IdealModel,
-    Mission,
-    SphereObstacle,
-)
+from fleetsync.mission.spec import IdealModel, Mission
 
 __all__ = [
     "final_time_note",
@@ -100,15 +94,6 @@ def network_description(m: Mission) -> str:
     return f"{text}; QoS window T = {net.qos_window_s:g} s"
 
 
-def _obstacle_text(o: SphereObstacle | BoxObstacle | CylinderObstacle) -> str:
-    c = _vec(o.center)
-    if isinstance(o, SphereObstacle):
-        return f"sphere r = {o.radius:g} m at {c}"
-    if isinstance(o, BoxObstacle):
-        return f"box {'x'.join(f'{s:g}' for s in o.size)} m at {c}"
-    return f"cylinder r = {o.radius:g} m, h = {o.height:g} m at {c}"
-
-
 def space_description(m: Mission) -> str:
     """Where the fleet may fly: the geofence (a pinned axis is named) and the obstacles."""
     if m.geofence is None:
@@ -123,7 +108,7 @@ def space_description(m: Mission) -> str:
     if not m.obstacles:
         return f"{fence}; no obstacles"
     kept = f", kept {m.planner.obstacle_clearance:g} m away" if not m.paths else ""
-    listed = "; ".join(_obstacle_text(o) for o in m.obstacles)
+    listed = "; ".join(o.geometry().describe() for o in m.obstacles)
     return f"{fence}; {len(m.obstacles)} obstacle(s){kept}: {listed}"
 
 

@@ -19,9 +19,9 @@ from fleetsync.coordination.networks import (
     RangeLimited,
     Scheduled,
 )
-from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import Obstacle
 from fleetsync.mission.errors import BadInput
-from fleetsync.mission.spec import BoxObstacle, CylinderObstacle, Mission, SphereObstacle
+from fleetsync.mission.spec import Mission
 from fleetsync.planner.problem import PlannerSettings, PlanningProblem
 
 __all__ = [
@@ -96,17 +96,10 @@ def scene_arguments(m: Mission) -> dict[str, Any]:
     }
 
 
-def planner_obstacles(m: Mission) -> list[Sphere | Box | Cylinder]:
-    """The mission's static obstacles as :mod:`fleetsync.geometry.obstacles` shapes."""
-    out: list[Sphere | Box | Cylinder] = []
-    for ob in m.obstacles:
-        if isinstance(ob, SphereObstacle):
-            out.append(Sphere(np.array(ob.center), ob.radius))
-        elif isinstance(ob, BoxObstacle):
-            out.append(Box(np.array(ob.center), np.array(ob.size) / 2.0))
-        elif isinstance(ob, CylinderObstacle):
-            out.append(Cylinder(np.array(ob.center), ob.radius, ob.height / 2.0))
-    return out
+def planner_obstacles(m: Mission) -> list[Obstacle]:
+    """The mission's static obstacles as :mod:`fleetsync.geometry.obstacles` shapes (each
+    schema model's ``geometry()``)."""
+    return [ob.geometry() for ob in m.obstacles]
 
 
 def _index(m: Mission) -> dict[str, int]:

@@ -40,7 +40,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import Obstacle
 from fleetsync.mission.numbers import shown_below
 
 __all__ = [
@@ -102,7 +102,7 @@ class FlightEnvelope:
     tilt_max_deg: NDArray[np.float64]
     rotor_thrust_min_n: NDArray[np.float64] | None = None
     rotor_thrust_max_n: NDArray[np.float64] | None = None
-    obstacles: tuple[Sphere | Box | Cylinder, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
     obstacle_clearance_m: float = 0.0
     geofence: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     ground_z_m: float = 0.0

@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
-from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import Obstacle, Outline
 from fleetsync.planner.plan import Plan
 
 __all__ = ["paths_figure", "separation_figure", "speed_accel_figure"]
@@ -44,39 +44,33 @@ def _limits(value: float | Sequence[float], n: int, name: str) -> NDArray[np.flo
     return a
 
 
+def _patch(outline: Outline) -> Any:
+    """The matplotlib patch of an obstacle's outline (geometry.obstacles.Outline)."""
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    pts = outline.points
+    if outline.shape == "circle":
+        return Circle((pts[0, 0], pts[0, 1]), outline.radius)
+    if outline.shape == "rectangle":
+        size = pts[1] - pts[0]
+        return Rectangle((pts[0, 0], pts[0, 1]), size[0], size[1])
+    return Polygon(pts, closed=True)
+
+
 def _draw_obstacles(
     ax: Any,
-    obstacles: Sequence[Sphere | Box | Cylinder],
+    obstacles: Sequence[Obstacle],
     axes: tuple[int, int],
     clearance: float,
 ) -> None:
     """Obstacles projected on the plane of two coordinate axes (0 x, 1 y, 2 z), grey; the
-    clearance they must be kept from, dashed."""
-    from matplotlib.patches import Circle, Patch, Rectangle
-
-    a, b = axes
+    clearance they must be kept from, dashed (each obstacle's ``outline``)."""
     for ob in obstacles:
-        c = np.asarray(ob.center, dtype=np.float64)
-        if isinstance(ob, Sphere) or (isinstance(ob, Cylinder) and axes == (0, 1)):
-            r = float(ob.radius)
-            shapes: list[Patch] = [Circle((c[a], c[b]), r), Circle((c[a], c[b]), r + clearance)]
-        else:
-            if isinstance(ob, Box):
-                half = np.asarray(ob.half_extents, dtype=np.float64)
-            else:  # a cylinder from the side
-                half = np.array([ob.radius, ob.radius, ob.half_height])
-            shapes = [
-                Rectangle((c[a] - half[a], c[b] - half[b]), 2 * half[a], 2 * half[b]),
-                Rectangle(
-                    (c[a] - half[a] - clearance, c[b] - half[b] - clearance),
-                    2 * (half[a] + clearance),
-                    2 * (half[b] + clearance),
-                ),
-            ]
-        body, ring = shapes
+        body = _patch(ob.outline(axes))
         body.set(facecolor="0.6", edgecolor="0.35", alpha=0.55, zorder=1)
         ax.add_patch(body)
         if clearance > 0.0:
+            ring = _patch(ob.outline(axes, clearance))
             ring.set(fill=False, edgecolor="0.35", ls=":", lw=0.8, zorder=1)
             ax.add_patch(ring)
 
@@ -108,7 +102,7 @@ def paths_figure(
     title: str = "",
     samples: int = 600,
     *,
-    obstacles: Sequence[Sphere | Box | Cylinder] = (),
+    obstacles: Sequence[Obstacle] = (),
     obstacle_clearance: float = 0.0,
     geofence: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> Figure:
@@ -126,7 +120,7 @@ def paths_figure(
     title : str
     samples : int
         Time samples per path.
-    obstacles : sequence of geometry.obstacles.Sphere | Box | Cylinder
+    obstacles : sequence of geometry.obstacles.Obstacle
     obstacle_clearance : float
         Distance the paths keep from the obstacles, m (drawn around each one).
     geofence : (lo (3,), hi (3,)) or None

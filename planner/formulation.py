@@ -41,7 +41,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from fleetsync.geometry import bernstein as bz
-from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import BallKeepOut, KeepOut, Obstacle
 from fleetsync.planner.constraints import LinearBlock, SquaredNormBatch, SquaredNormBlock, TimeTerm
 from fleetsync.planner.problem import PlanningProblem
 
@@ -476,105 +476,74 @@ class Layout:
         )
 
     def obstacle_block(
-        self,
-        key: tuple,
-        i: int,
-        piece: tuple[float, float],
-        obstacle: Sphere | Box | Cylinder,
-        mode: tuple[Any, ...],
-        clearance: float,
+        self, key: tuple, i: int, piece: tuple[float, float], condition: KeepOut
     ) -> SquaredNormBlock | LinearBlock:
-        """One obstacle condition on a piece; mode from :meth:`obstacle_mode`."""
+        r"""One keep-out condition (:meth:`obstacle_condition`) on a piece of vehicle i.
+
+        A :class:`~fleetsync.geometry.obstacles.BallKeepOut` becomes the squared-norm rows
+        :math:`\|F (P_a - c)\|^2 / \rho^2 \ge 1` (of the coordinates F selects, or of F
+        applied to the control points), a
+        :class:`~fleetsync.geometry.obstacles.HalfSpaceKeepOut` the linear rows
+        :math:`n \cdot P_a \ge b` (of that coordinate alone for a face).
+        """
         big_n = self.N
         ymap, y0 = self._curve(i, restriction(big_n, *piece))
-        kind, axis, sign = mode[:3]
-        if isinstance(obstacle, Sphere):
-            r = obstacle.radius + clearance
-            return SquaredNormBlock(
-                key,
-                ymap,
-                y0 - np.tile(obstacle.center, big_n + 1),
-                big_n,
-                3,
-                1.0 / r**2,
-                1.0,
-                np.inf,
-            )
-        if kind == "radial" and isinstance(obstacle, Cylinder):
-            r = obstacle.radius + clearance
-            rows = np.arange(big_n + 1)[:, None] * 3 + np.arange(2)[None, :]
-            rows = rows.ravel()
-            return SquaredNormBlock(
-                key,
-                ymap[rows],
-                y0[rows] - np.tile(obstacle.center[:2], big_n + 1),
-                big_n,
-                2,
-                1.0 / r**2,
-                1.0,
-                np.inf,
-            )
-        if kind == "plane":
-            # n . P_a >= n . c + support(n) + clearance for every control point
-            normal = np.asarray(mode[3:6], dtype=np.float64)
-            pick = sp.kron(sp.eye(big_n + 1), normal[None, :], format="csr")
-            need = normal @ obstacle.center + obstacle.support(normal) + clearance
+        if isinstance(condition, BallKeepOut):
+            return self._ball_block(key, ymap, y0, condition)
+        if condition.axis is None:
+            # n . P_a >= b for every control point
+            pick = sp.kron(sp.eye(big_n + 1), condition.normal[None, :], format="csr")
             return LinearBlock(
                 key,
                 sp.csr_matrix(pick @ ymap),
                 pick @ y0,
-                np.full(big_n + 1, need),
+                np.full(big_n + 1, condition.bound),
                 np.full(big_n + 1, np.inf),
             )
-        # a face: sign * (P_a[axis] - c[axis]) >= h[axis] + clearance for every control point
-        half = obstacle.half_extents[axis] if isinstance(obstacle, Box) else obstacle.half_height
+        # a face: sign * P_a[axis] >= b for every control point
+        axis = condition.axis
+        sign = float(condition.normal[axis])
         rows = np.arange(big_n + 1) * 3 + axis
-        need = sign * obstacle.center[axis] + half + clearance
         return LinearBlock(
             key,
             sign * ymap[rows],
             sign * y0[rows],
-            np.full(big_n + 1, need),
+            np.full(big_n + 1, condition.bound),
             np.full(big_n + 1, np.inf),
         )
 
+    def _ball_block(
+        self, key: tuple, ymap: sp.csr_matrix, y0: FloatArray, condition: BallKeepOut
+    ) -> SquaredNormBlock:
+        big_n = self.N
+        scale = 1.0 / condition.radius**2
+        axes = condition.axes
+        if axes == (0, 1, 2):
+            centred = y0 - np.tile(condition.center, big_n + 1)
+            return SquaredNormBlock(key, ymap, centred, big_n, 3, scale, 1.0, np.inf)
+        if axes is not None:
+            rows = np.arange(big_n + 1)[:, None] * 3 + np.array(axes)[None, :]
+            rows = rows.ravel()
+            centred = y0[rows] - np.tile(condition.center[list(axes)], big_n + 1)
+            return SquaredNormBlock(key, ymap[rows], centred, big_n, len(axes), scale, 1.0, np.inf)
+        frame = sp.kron(sp.eye(big_n + 1), condition.frame, format="csr")
+        centred = frame @ (y0 - np.tile(condition.center, big_n + 1))
+        dim = condition.frame.shape[0]
+        return SquaredNormBlock(
+            key, sp.csr_matrix(frame @ ymap), centred, big_n, dim, scale, 1.0, np.inf
+        )
+
     @staticmethod
-    def obstacle_mode(
-        obstacle: Sphere | Box | Cylinder, piece_points: FloatArray, clearance: float
-    ) -> tuple[Any, ...]:
+    def obstacle_condition(
+        obstacle: Obstacle, piece_points: FloatArray, clearance: float
+    ) -> KeepOut:
         """The sufficient condition with the largest margin for these control points (N+1, 3).
 
-        For a box: one of its six faces; for a cylinder: its side (radial) or a cap; for both,
-        also the plane whose normal n points from the obstacle to the control point nearest to
-        it, with every control point at n . (P - c) >= support(n) + clearance (the support of
-        the obstacle grown by the clearance). A face or the side alone is conservative near
-        edges and corners: a start 0.628 m from a box but 0.417 m beyond each face plane meets
-        no face row for 0.5 m.
+        The obstacle offers its candidates (``Obstacle.keep_out``: for a box its faces and
+        the plane facing the nearest control point, for a cylinder also its side); the first
+        of those with the largest margin is kept.
         """
-        if isinstance(obstacle, Sphere):
-            return ("sphere", -1, 0.0)
-        rel = piece_points - obstacle.center
-        options: list[tuple[float, tuple[Any, ...]]] = []
-        if isinstance(obstacle, Cylinder):
-            radial = np.min(np.hypot(rel[:, 0], rel[:, 1])) - obstacle.radius - clearance
-            options.append((radial, ("radial", -1, 0.0)))
-            half = np.array([np.inf, np.inf, obstacle.half_height])
-            axes: tuple[int, ...] = (2,)
-        else:
-            half = obstacle.half_extents
-            axes = (0, 1, 2)
-        outward = rel - obstacle.nearest_offsets(rel)
-        distance = np.linalg.norm(outward, axis=1)
-        nearest = int(np.argmin(distance))
-        if distance[nearest] > 0.0:
-            normal = outward[nearest] / distance[nearest]
-            margin = np.min(rel @ normal) - obstacle.support(normal) - clearance
-            options.append((margin, ("plane", -1, 0.0, *map(float, normal))))
-        for axis in axes:
-            for sign in (1.0, -1.0):
-                margin = np.min(sign * rel[:, axis]) - half[axis] - clearance
-                options.append((margin, ("face", axis, sign)))
-        return max(options, key=lambda o: o[0])[1]
+        return max(obstacle.keep_out(piece_points, clearance), key=lambda c: c.margin)
 
     def geofence_blocks(self) -> list[LinearBlock]:
         """lo <= P <= hi for control points that move with a free t* (boundary conditions)."""

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fleetsync.geometry.constraint_names import Constraint
-from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import Obstacle, check_obstacles
 
 __all__ = ["Objective", "PlannerSettings", "PlanningInfeasible", "PlanningProblem"]
 
@@ -283,7 +283,7 @@ class PlanningProblem:
     geofence : (ndarray (3,), ndarray (3,)) or None
         Box lo <= x_i(t) <= hi every path must stay in, m; lo == hi on an axis pins it (a
         planar mission at one height).
-    obstacles : tuple of Sphere | Box | Cylinder
+    obstacles : tuple of geometry.obstacles.Obstacle
         Static obstacles.
     obstacle_clearance : float
         Required distance from every path to every obstacle, m.
@@ -318,7 +318,7 @@ class PlanningProblem:
     start_accelerations: FloatArray = field(default_factory=_unset)
     goal_accelerations: FloatArray = field(default_factory=_unset)
     geofence: tuple[FloatArray, FloatArray] | None = None
-    obstacles: tuple[Sphere | Box | Cylinder, ...] = field(default_factory=tuple)
+    obstacles: tuple[Obstacle, ...] = field(default_factory=tuple)
     obstacle_clearance: float = 0.0
     pieces: int = 1
     settings: PlannerSettings = field(default_factory=PlannerSettings)
@@ -346,7 +346,7 @@ class PlanningProblem:
             start_accelerations: ArrayLike | None = None,
             goal_accelerations: ArrayLike | None = None,
             geofence: tuple[ArrayLike, ArrayLike] | None = None,
-            obstacles: Sequence[Sphere | Box | Cylinder] = (),
+            obstacles: Sequence[Obstacle] = (),
             obstacle_clearance: float = 0.0,
             pieces: int = 1,
             settings: PlannerSettings = ...,
@@ -456,13 +456,7 @@ class PlanningProblem:
         object.__setattr__(self, "geofence", (_readonly(lo), _readonly(hi)))
 
     def _check_obstacles(self) -> None:
-        obstacles = tuple(self.obstacles)
-        for k, ob in enumerate(obstacles):
-            if not isinstance(ob, (Sphere, Box, Cylinder)):
-                raise ValueError(
-                    f"obstacles[{k}] must be a Sphere, Box or Cylinder, got {type(ob).__name__}"
-                )
-        object.__setattr__(self, "obstacles", obstacles)
+        object.__setattr__(self, "obstacles", check_obstacles(self.obstacles))
         c = float(self.obstacle_clearance)
         if not math.isfinite(c) or c < 0.0:
             raise ValueError(f"obstacle_clearance must be finite and >= 0 m, got {c!r}")

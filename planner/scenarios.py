@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import Box, Cylinder, Obstacle
 from fleetsync.planner.problem import PlannerSettings, PlanningProblem
 
 __all__ = [
@@ -185,7 +185,7 @@ def cluttered_problem(*, settings: PlannerSettings | None = None) -> PlanningPro
     starts = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(n, 3.0)]
     goals = np.c_[-starts[:, :2], starts[:, 2]]
     rng = np.random.default_rng(12)
-    obstacles: list[Sphere | Box | Cylinder] = []
+    obstacles: list[Obstacle] = []
     centres = np.array([[x, y] for x in (-9.0, -3.0, 3.0, 9.0) for y in (-6.0, 0.0, 6.0)])
     centres += rng.uniform(-1.0, 1.0, centres.shape)
     for k, (x, y) in enumerate(centres):

@@ -358,9 +358,9 @@ def _obstacle_blocks(
             for k, ob in enumerate(p.obstacles):
                 if float(ob.box_distance(lo[None], hi[None])[0]) >= lim.obstacle_clearance:
                     continue  # cannot reach the obstacle within the trust region
-                mode = layout.obstacle_mode(ob, q, lim.obstacle_clearance)
-                key = ("obstacle", i, k, *piece, *mode)
-                out.append(layout.obstacle_block(key, i, piece, ob, mode, lim.obstacle_clearance))
+                condition = layout.obstacle_condition(ob, q, lim.obstacle_clearance)
+                key = ("obstacle", i, k, *piece, *condition.key)
+                out.append(layout.obstacle_block(key, i, piece, condition))
     return out
 
 

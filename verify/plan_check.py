@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fleetsync.geometry import bernstein as bz
 from fleetsync.geometry.constraint_names import Constraint
-from fleetsync.geometry.obstacles import Obstacle
+from fleetsync.geometry.obstacles import Obstacle, check_obstacles
 from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = [
@@ -765,7 +765,7 @@ def certify_plan(
         Desired acceleration limit a_d,max of (1b), m/s^2.
     clearance : float
         E of (3), m: ||x_i(t) - x_j(t)|| >= E for every pair at every common time t.
-    obstacles : sequence of Sphere | Box | Cylinder
+    obstacles : sequence of geometry.obstacles.Obstacle
     obstacle_clearance : float
         Required distance from each vehicle to each obstacle, m.
     geofence : (lo (3,), hi (3,)) or None
@@ -799,11 +799,7 @@ def certify_plan(
     lim_amax = _per_vehicle(a_max, n, "a_max")
     if not math.isfinite(prune_factor) or prune_factor < 1.0:
         raise ValueError(f"prune_factor must be finite and >= 1, got {prune_factor!r}")
-    for k, ob in enumerate(obstacles):
-        if not hasattr(ob, "fcl_object") or not hasattr(ob, "signed_distance"):
-            raise ValueError(
-                f"obstacles[{k}] must be a Sphere, Box or Cylinder, got {type(ob).__name__}"
-            )
+    obstacles = check_obstacles(obstacles)
     clearance, obstacle_clearance, tol = float(clearance), float(obstacle_clearance), float(tol)
 
     dynamic = _leading_pieces(trajectories, dynamics_pieces)

@@ -1,7 +1,7 @@
 """Read a run folder into what the viewer shows: plans, the simulation log, mission geometry.
 
-A run folder (README, "Files a run writes") holds ``plan.json`` (required here, read through
-``planner.Plan.from_dict``), ``sim.npz`` (optional: without it the viewer animates the plan
+A run folder (README, "Files a run writes") holds ``plan.json`` (required here, read into
+:class:`fleetsync.geometry.trajectory.Trajectory` by :func:`read_plan`, without the planner), ``sim.npz`` (optional: without it the viewer animates the plan
 at nominal pace), ``scene.json`` (the mission facts: names, E, geofence, obstacles, QoS
 window, limits; :mod:`fleetsync.web.scenefile`) and ``metrics.json`` (optional; its flight verdict,
 :mod:`fleetsync.web.verdict`). Folders written before scene.json existed are read from the plain keys
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import Obstacle
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.web.errors import RunDataError
 from fleetsync.web.scenefile import Limits, Scene, read_json, read_legacy_mission, read_scene
@@ -41,7 +41,6 @@ __all__ = [
 ]
 PLAN_FORMAT = "fleetsync.plan/1"
 FloatArray = NDArray[np.float64]
-Obstacle = Sphere | Box | Cylinder
 
 #: Arrays sim.npz must hold for the viewer (README); x_des, v, R and names are optional.
 _SIM_REQUIRED = ("t", "gamma", "gamma_dot", "x", "adjacency")
@@ -106,7 +105,7 @@ class RunData:
         Clearance E of (3), m (None when the folder does not say).
     geofence : (lo (3,), hi (3,)) or None
         Geofence box corners, m.
-    obstacles : tuple of Sphere | Box | Cylinder
+    obstacles : tuple of geometry.obstacles.Obstacle
     qos_window_s : float
         QoS window T of (17), s, for the mu_hat estimate.
     metrics : mapping
@@ -186,20 +185,91 @@ class RunData:
 def read_plan(path: Path) -> tuple[str, tuple[str, ...], tuple[Trajectory, ...]]:
     """Read plan.json (format fleetsync.plan/1): mission name, vehicle names, trajectories.
 
+    Each vehicle is ``{"name", "t_final", "control_points"}``: one Bezier curve of (N+1)
+    points on [0, t_final], or with ``"breaks"`` (K+1 times, s) K pieces of points. The
+    viewer reads the file itself (the run folder is the contract), with the planner's
+    messages.
+
+    Parameters
+    ----------
+    path : Path
+        The plan.json file.
+
     Raises
     ------
     RunDataError
-        The file is missing, not JSON, or not a plan (``planner.Plan.from_dict``'s message).
+        The file is missing, not JSON, or not a plan; the message names the key.
     """
-    from fleetsync.planner.plan import Plan
-
     if not path.is_file():
         raise RunDataError(path, "no plan.json in the run folder (run `fleetsync plan` first)")
+    doc = read_json(path)
     try:
-        plan = Plan.from_dict(read_json(path))
+        if not isinstance(doc, Mapping):
+            raise ValueError(f"a plan must be a JSON object with 'format': {PLAN_FORMAT!r}")
+        if doc.get("format") != PLAN_FORMAT:
+            raise ValueError(f"format is {doc.get('format')!r}, expected {PLAN_FORMAT!r}")
+        vehicles = doc.get("vehicles")
+        if not isinstance(vehicles, list) or not vehicles:
+            raise ValueError("'vehicles' must be a non-empty list")
+        parsed = [_plan_vehicle(v, f"vehicles[{k}]") for k, v in enumerate(vehicles)]
+        names = tuple(name for name, _ in parsed)
+        if len(set(names)) != len(names):
+            dup = next(n for n in names if names.count(n) > 1)
+            raise ValueError(f"vehicle name {dup!r} appears more than once")
     except ValueError as exc:
         raise RunDataError(path, str(exc)) from None
-    return plan.mission or "mission", plan.names, plan.trajectories
+    mission = doc.get("mission")
+    return str(mission) if mission else "mission", names, tuple(tr for _, tr in parsed)
+
+
+def _plan_points(value: Any, where: str) -> FloatArray:
+    """(N+1, 3) finite control points, m."""
+    try:
+        pts = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be a list of [x, y, z] points in m") from None
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1:
+        raise ValueError(f"{where} must be a list of [x, y, z] points in m, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError(f"{where} holds a non-finite coordinate")
+    return pts
+
+
+def _plan_vehicle(entry: Any, where: str) -> tuple[str, Trajectory]:
+    """One vehicle of plan.json: a single Bezier curve, or K pieces with "breaks"."""
+    if not isinstance(entry, Mapping):
+        raise ValueError(f"{where} must be an object with name, t_final, control_points")
+    for key in ("name", "t_final", "control_points"):
+        if key not in entry:
+            raise ValueError(f"{where}.{key} is missing")
+    name = entry["name"]
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"{where}.name must be a non-empty string")
+    t_final = entry["t_final"]
+    if isinstance(t_final, bool) or not isinstance(t_final, int | float):
+        raise ValueError(f"{where}.t_final must be a number of seconds")
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"{where}.t_final must be finite and > 0 s, got {t_final}")
+    try:
+        if "breaks" in entry:
+            pieces = entry["control_points"]
+            if not isinstance(pieces, list) or not pieces:
+                raise ValueError(f"{where}.control_points must list K pieces of points")
+            points = np.stack(
+                [_plan_points(p, f"{where}.control_points[{j}]") for j, p in enumerate(pieces)]
+            )
+            trajectory = Trajectory(np.array(entry["breaks"], dtype=np.float64), points)
+        else:
+            points = _plan_points(entry["control_points"], f"{where}.control_points")
+            trajectory = Trajectory(np.array([0.0, float(t_final)]), points[None])
+    except (TypeError, ValueError) as exc:
+        message = str(exc)
+        raise ValueError(message if message.startswith(where) else f"{where}: {message}") from None
+    if abs(trajectory.duration - float(t_final)) > 1e-9 * max(1.0, float(t_final)):
+        raise ValueError(
+            f"{where}.breaks end at {trajectory.duration} s but t_final is {t_final} s"
+        )
+    return name, trajectory
 
 
 # --------------------------------------------------------------------------- sim.npz

@@ -18,14 +18,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
+from fleetsync.geometry.obstacles import Obstacle, SceneFormError, from_scene
 from fleetsync.web.errors import RunDataError
 
 __all__ = ["SCENE_FORMAT", "Limits", "Scene", "read_json", "read_legacy_mission", "read_scene"]
 
 SCENE_FORMAT = "fleetsync.scene/1"
 FloatArray = NDArray[np.float64]
-Obstacle = Sphere | Box | Cylinder
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +71,8 @@ class Scene:
         Clearance E of (3), m.
     geofence : (lo (3,), hi (3,)) or None
         Geofence corners, m (lo <= hi; equal on an axis the mission pins).
-    obstacles : tuple of Sphere | Box | Cylinder
+    obstacles : tuple of geometry.obstacles.Obstacle
+        Read through ``geometry.obstacles.from_scene``.
     qos_window_s : float or None
         QoS window T of (17), s.
     limits : Limits or None
@@ -155,24 +155,10 @@ class _Reader:
         out: list[Obstacle] = []
         for k, entry in enumerate(value):
             where = f"{key}[{k}]"
-            ob = self.obj(entry, where)
-            kind = ob.get("type")
-            center = self.vector(ob.get("center"), f"{where}.center")
-            if kind == "sphere":
-                out.append(
-                    Sphere(center, self.number(ob.get("radius"), f"{where}.radius", positive=True))
-                )
-            elif kind == "box":
-                size = self.vector(ob.get("size"), f"{where}.size")
-                if np.any(size <= 0):
-                    raise self.fail(f"{where}.size", "edge lengths must be > 0 m")
-                out.append(Box(center, 0.5 * size))
-            elif kind == "cylinder":
-                radius = self.number(ob.get("radius"), f"{where}.radius", positive=True)
-                height = self.number(ob.get("height"), f"{where}.height", positive=True)
-                out.append(Cylinder(center, radius, 0.5 * height))
-            else:
-                raise self.fail(f"{where}.type", f"must be sphere, box or cylinder, got {kind!r}")
+            try:
+                out.append(from_scene(self.obj(entry, where)))
+            except SceneFormError as exc:
+                raise self.fail(f"{where}.{exc.key}" if exc.key else where, exc.message) from None
         return tuple(out)
 
     def per_vehicle(self, value: Any, key: str, n: int) -> FloatArray:

@@ -682,28 +682,18 @@ class MissionViewer:
         return (0.55 * self._colors[i] + 0.45 * 255).astype(np.uint8)
 
     def _add_obstacles(self) -> None:
-        from fleetsync.geometry.obstacles import Box, Cylinder, Sphere
-
+        """Every obstacle as its own mesh (``Obstacle.mesh``, world coordinates)."""
         scene = self._api.scene
         color = (150, 130, 110)
         for k, ob in enumerate(self.run.obstacles):
-            name = f"/obstacles/{k}"
-            pos = _vec3(ob.center)
-            if isinstance(ob, Sphere):
-                scene.add_icosphere(
-                    name, radius=ob.radius, color=color, opacity=0.6, position=pos, subdivisions=3
-                )
-            elif isinstance(ob, Box):
-                scene.add_box(
-                    name,
-                    color=color,
-                    dimensions=_vec3(2.0 * np.asarray(ob.half_extents)),
-                    opacity=0.6,
-                    position=pos,
-                )
-            elif isinstance(ob, Cylinder):
-                v, f = geometry.cylinder_mesh(ob.radius, ob.half_height)
-                scene.add_mesh_simple(name, v, f, color=color, opacity=0.6, position=pos)
+            v, f = ob.mesh()
+            scene.add_mesh_simple(
+                f"/obstacles/{k}",
+                v.astype(np.float32),
+                f.astype(np.uint32),
+                color=color,
+                opacity=0.6,
+            )
 
     # ------------------------------------------------------------------ per frame
     def _set_segments(self, handle: Any, points: NDArray[Any], show: bool) -> None:
