@@ -41,6 +41,7 @@ Knot conditions checked (K intervals [t_k, t_{k+1}], every switching time must b
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -51,6 +52,7 @@ from fleetsync.coordination.graphs import q_matrix
 from fleetsync.verify.certificate import LaplacianSchedule, RecheckReport
 
 __all__ = [
+    "GainClaim",
     "dynamics_matrix",
     "enclose",
     "forced_gramian",
@@ -319,6 +321,31 @@ def _check_knots(
 # ---------------------------------------------------------------------------- full state
 
 
+@dataclass(frozen=True, eq=False)
+class GainClaim:
+    r"""The gain certificate a full-state certificate claims, for :func:`recheck_full_state`.
+
+    Nothing is checked here: the re-check reports what is wrong with a claim as a failure.
+
+    Attributes
+    ----------
+    rate : float
+        lambda_u, the claimed rate of the gain certificate (1/s).
+    w_knots : array_like, shape (K+1, 2n-1, 2n-1)
+        Its matrices at the knots.
+    form : {"sampled", "pwl"}, optional
+        Its form (default: the decay certificate's); the two bounds are independent (the
+        response is the sum of the free and the forced one), so the forms may differ.
+    sigma : float, optional
+        The claimed sigma of the "pwl" gain LMI; None: recomputed from W.
+    """
+
+    rate: float
+    w_knots: ArrayLike
+    form: str | None = None
+    sigma: float | None = None
+
+
 def recheck_full_state(
     schedule: LaplacianSchedule,
     a: float,
@@ -328,10 +355,7 @@ def recheck_full_state(
     knot_times: ArrayLike,
     w_knots: ArrayLike,
     rate: float,
-    gain_form: str | None = None,
-    gain_rate: float | None = None,
-    w_gain_knots: ArrayLike | None = None,
-    sigma: float | None = None,
+    gain: GainClaim | None = None,
     rel_tol: float = 5e-3,
 ) -> RecheckReport:
     r"""Re-check a full-state certificate (module docstring) in the coordinates [xi; z].
@@ -348,11 +372,8 @@ def recheck_full_state(
         W at the knots.
     rate : float
         Claimed decay rate (1/s).
-    gain_form : {"sampled", "pwl"}, optional
-        Form of the gain certificate (default: ``form``); the two bounds are independent
-        (the response is the sum of the free and the forced one), so the forms may differ.
-    gain_rate, w_gain_knots, sigma : optional
-        The gain certificate (sigma only for "pwl"); kappa2 is NaN without it.
+    gain : GainClaim, optional
+        The gain certificate; kappa2 is NaN without it.
     rel_tol : float
         Relative looseness allowed in the enclosures of sup and integral norms.
 
@@ -363,6 +384,7 @@ def recheck_full_state(
         recomputed rate is at least (1 - 1e-6) x the claim and, if given, the gain
         certificate holds.
     """
+    gain_form = None if gain is None else gain.form
     failures: list[str] = []
     if form not in ("sampled", "pwl") or gain_form not in (None, "sampled", "pwl"):
         return _fail(str(form), [f"unknown form {form!r} / gain form {gain_form!r}"])
@@ -397,16 +419,16 @@ def recheck_full_state(
     lam = min(rate, proved) if math.isfinite(proved) else math.nan
 
     kappa2 = math.nan
-    if w_gain_knots is not None and gain_rate is not None:
-        wg = _check_knots(np.asarray(w_gain_knots), k_int, m, "w_gain_knots", failures)
+    if gain is not None:
+        wg = _check_knots(np.asarray(gain.w_knots), k_int, m, "w_gain_knots", failures)
         if wg is not None:
             if (gain_form or form) == "sampled":
                 kappa2 = _sampled_gain(
-                    a_mats, h, wg, periodic, a_term, b_mat, gain_rate, rel_tol, failures
+                    a_mats, h, wg, periodic, a_term, b_mat, gain.rate, rel_tol, failures
                 )
             else:
                 kappa2 = _pwl_gain(
-                    a_mats, h, wg, periodic, a_term, b_mat, gain_rate, sigma, failures
+                    a_mats, h, wg, periodic, a_term, b_mat, gain.rate, gain.sigma, failures
                 )
     margin = proved - rate if math.isfinite(proved) else math.nan
     valid = not failures

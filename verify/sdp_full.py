@@ -37,8 +37,8 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
-from typing import Literal
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,18 +46,20 @@ from numpy.typing import NDArray
 from fleetsync.coordination.graphs import q_matrix
 from fleetsync.verify import sdp
 from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule, RecheckReport
-from fleetsync.verify.recheck import recheck_full_state
+from fleetsync.verify.options import Engine, Form, check_count, check_form_engine, check_gains
+from fleetsync.verify.recheck import GainClaim, recheck_full_state
 
 __all__ = [
     "SDP_MAX_SIZE",
     "Block",
+    "Engine",
+    "Form",
+    "FullStateOptions",
     "certify_full_state",
     "invariant_blocks",
 ]
 
 FloatArray = NDArray[np.float64]
-Form = Literal["sampled", "pwl"]
-Engine = Literal["auto", "sdp", "lyapunov"]
 
 _WEIGHTS = (0.1, 1.0, 10.0)  # ratio of the y- to the xi-part of the dissipation, searched
 _GAIN_WEIGHTS = (0.1, 1.0, 10.0, 100.0)
@@ -492,34 +494,76 @@ def _pwl_rate(system: sdp.PiecewiseSystem, w: FloatArray) -> float:
 # ------------------------------------------------------------------------------ main entry
 
 
-def _check_options(
-    a: float,
-    b: float,
-    form: str,
-    engine: str,
-    rate: float | None,
-    kappa1_max: float,
-    subdivisions: int,
-    sdp_knots: int,
-) -> tuple[float, float]:
-    """Validate certify_full_state's arguments; (a, b) as floats."""
-    for name, v in (("a", a), ("b", b)):
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be finite and > 0, got {v}")
-    if form not in ("sampled", "pwl"):
-        raise ValueError(f"form must be 'sampled' or 'pwl', got {form!r}")
-    if engine not in ("auto", "sdp", "lyapunov"):
-        raise ValueError(f"engine must be 'auto', 'sdp' or 'lyapunov', got {engine!r}")
-    if form == "pwl" and engine == "lyapunov":
-        raise ValueError("engine='lyapunov' gives sampled certificates only; use form='sampled'")
-    if not kappa1_max > 1.0:
-        raise ValueError(f"kappa1_max must be > 1, got {kappa1_max}")
-    if rate is not None and not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate must be finite and > 0 (1/s), got {rate}")
-    for name, v in (("subdivisions", subdivisions), ("sdp_knots", sdp_knots)):
-        if int(v) != v or v < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {v}")
-    return float(a), float(b)
+@dataclass(frozen=True)
+class FullStateOptions:
+    r"""How :func:`certify_full_state` searches for its certificate (one argument check).
+
+    Attributes
+    ----------
+    form : {"sampled", "pwl"}
+        Decay certificate form (see :mod:`fleetsync.verify.sdp`).
+    engine : {"auto", "sdp", "lyapunov"}
+        "lyapunov": transition-matrix Lyapunov equations only (sampled form); "sdp":
+        Clarabel on every block, bracketed by the Lyapunov certificate; "auto": the SDP on
+        blocks whose SDP size (:func:`fleetsync.verify.sdp.sdp_size`) is at most ``sdp_max_size``.
+    rate : float, optional
+        Certify this rate (1/s) instead of searching for the largest.
+    kappa1_max : float
+        Cap on kappa1 at the knots that defines "feasible" in the bisection, > 1.
+    subdivisions : int
+        Knots per schedule interval (1: the switching times).
+    sdp_knots : int
+        Knots per period the sampled SDP is solved on (equally spaced among the knots) when
+        the SDP on every knot would be larger than ``sdp_max_size``; the solution is expanded
+        to every knot by the flow.
+    rate_tol : float
+        Relative tolerance of the Lyapunov bisection (the SDP one uses max(rate_tol, 1e-2)).
+    max_sdp_solves : int
+        SDP solves allowed per block in the bisection.
+    sdp_max_size : float
+        Largest SDP solved (:func:`fleetsync.verify.sdp.sdp_size`; the default, 30, is about 30
+        chained 14 x 14 PSD cones).
+    with_gain : bool
+        Compute kappa2 (else NaN).
+    time_budget_s : float
+        Wall time (s) since the call within which fallbacks run (their SDP solves under
+        Clarabel's time limit, so a fallback may end unfinished on a slow machine: the
+        primary result, which has no time limit and is deterministic, is kept then):
+        "auto" tries the SDP (on the coarse knots) on a block where the Lyapunov engine found
+        no certificate or a rate below POOR_FRACTION (0.95) of the block's top, keeping the
+        better, if that SDP's size is at most ``SDP_FALLBACK_MAX_SIZE``; a certificate the
+        re-check rejects is computed again with the Lyapunov engine (or, from the Lyapunov
+        engine, on twice the knots) before it is given up.
+    envelope : tuple of float
+        Fractions of the top rate min(Floquet, b) also certified, with the Lyapunov engine and
+        no kappa1 cap (``ENVELOPE_KAPPA1_MAX``), when the searched rate is below them: faster
+        decay at the price of a larger kappa1, re-checked like the rest, with enclosures
+        within ``ENVELOPE_RECHECK_TOL`` (``FullStateCertificate.envelope``). When no
+        certificate meets ``kappa1_max`` the first is tried at ``ENVELOPE_FALLBACK`` of the
+        top rate, uncapped, before giving up. Not used with a given ``rate`` or the "pwl"
+        form; () turns it off.
+    """
+
+    form: Form = "sampled"
+    engine: Engine = "auto"
+    rate: float | None = None
+    kappa1_max: float = 10.0
+    subdivisions: int = 1
+    sdp_knots: int = 8
+    rate_tol: float = 1e-3
+    max_sdp_solves: int = 4
+    sdp_max_size: float = SDP_MAX_SIZE
+    with_gain: bool = True
+    time_budget_s: float = 20.0
+    envelope: tuple[float, ...] = ENVELOPE_FRACTIONS
+
+    def __post_init__(self) -> None:
+        check_form_engine(self.form, self.engine, self.subdivisions)
+        if not self.kappa1_max > 1.0:
+            raise ValueError(f"kappa1_max must be > 1, got {self.kappa1_max}")
+        if self.rate is not None and not (math.isfinite(self.rate) and self.rate > 0):
+            raise ValueError(f"rate must be finite and > 0 (1/s), got {self.rate}")
+        check_count("sdp_knots", self.sdp_knots)
 
 
 @dataclass(frozen=True)
@@ -535,16 +579,7 @@ class _Setup:
     block_sizes: tuple[int, ...]
 
 
-def _setup(
-    schedule: LaplacianSchedule,
-    a: float,
-    b: float,
-    form: Form,
-    engine: Engine,
-    subdivisions: int,
-    sdp_knots: int,
-    sdp_max_size: float,
-) -> _Setup:
+def _setup(schedule: LaplacianSchedule, a: float, b: float, opts: FullStateOptions) -> _Setup:
     r"""Phase 1: blocks, knot grid, transition matrices, Floquet rates and the engine rule.
 
     Engine rule (problem size, :func:`fleetsync.verify.sdp.sdp_size`): a block's sampled SDP is solved
@@ -553,14 +588,15 @@ def _setup(
     grid just chosen; every interval for "pwl") has size <= ``sdp_max_size``, and the
     transition-matrix Lyapunov equations otherwise.
     """
+    form, engine, sdp_max_size = opts.form, opts.engine, opts.sdp_max_size
     n = schedule.n
     q = q_matrix(n)
     lbars = q @ schedule.laplacians @ q.T
     blocks = invariant_blocks(lbars)
     block_sizes = (*(2 * blk.d for blk in blocks), 1)
-    knots, segment = sdp.knot_grid(schedule.switch_times, subdivisions)
+    knots, segment = sdp.knot_grid(schedule.switch_times, opts.subdivisions)
     all_knots = np.arange(knots.size)
-    few_knots = _coarse_indices(knots, int(sdp_knots))
+    few_knots = _coarse_indices(knots, int(opts.sdp_knots))
     problems: list[_BlockProblem] = []
     sizes: list[float] = []
     for blk in blocks:
@@ -595,11 +631,7 @@ def _block_decay(
     size: float,
     hi: float,
     top: float,
-    form: Form,
-    rate: float | None,
-    kappa1_max: float,
-    rate_tol: float,
-    max_sdp_solves: int,
+    opts: FullStateOptions,
     note: Callable[[str], None] = lambda text: None,
 ) -> tuple[float, tuple[FloatArray, float] | None, int]:
     """Phase 2, one block: (rate, (W knots, kappa1 at the knots) or None, solves).
@@ -607,6 +639,7 @@ def _block_decay(
     The transition-matrix bisection first (the whole answer for a Lyapunov block, a bracket
     for an SDP block), then the SDP search tightens it below ``hi``.
     """
+    form, rate, kappa1_max, rate_tol = opts.form, opts.rate, opts.kappa1_max, opts.rate_tol
     steps = 0
     lam_b: float = 0.0
     payload: tuple[FloatArray, float] | None = None
@@ -651,7 +684,7 @@ def _block_decay(
     if lam_b < s_hi:
         lam_b, payload, solves = _sdp_rate_search(
             solver, bp, lam_b, payload, s_hi, min(top, bp.top), kappa1_max,
-            max_sdp_solves, max(rate_tol, 1e-2),
+            opts.max_sdp_solves, max(rate_tol, 1e-2),
         )  # fmt: skip
         steps += solves
     return lam_b, payload, steps
@@ -712,12 +745,9 @@ def _recheck_claim(
             knot_times=knots,
             w_knots=w_full,
             rate=claim,
-            gain_form=gain.form,
-            gain_rate=gain.rate if gain.w is not None else None,
-            w_gain_knots=gain.w,
             # the solver's sigma is only approximately the Schur complement the LMI needs:
             # the re-check recomputes it from W (kappa2 is the re-check's)
-            sigma=None,
+            gain=None if gain.w is None else GainClaim(gain.rate, gain.w, gain.form, sigma=None),
             rel_tol=rel_tol,
         )
 
@@ -772,20 +802,10 @@ def certify_full_state(
     schedule: LaplacianSchedule,
     a: float,
     b: float,
+    options: FullStateOptions | None = None,
     *,
-    form: Form = "sampled",
-    engine: Engine = "auto",
-    rate: float | None = None,
-    kappa1_max: float = 10.0,
-    subdivisions: int = 1,
-    sdp_knots: int = 8,
-    rate_tol: float = 1e-3,
-    max_sdp_solves: int = 4,
-    sdp_max_size: float = SDP_MAX_SIZE,
-    with_gain: bool = True,
-    time_budget_s: float = 20.0,
-    envelope: tuple[float, ...] = ENVELOPE_FRACTIONS,
     progress: Callable[[str], None] | None = None,
+    **overrides: Any,
 ) -> FullStateCertificate:
     r"""Certify ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} + kappa2 sup ||alpha|| for a schedule.
 
@@ -805,50 +825,14 @@ def certify_full_state(
     schedule : LaplacianSchedule
     a, b : float
         Gains of (20).
-    form : {"sampled", "pwl"}
-        Decay certificate form (see :mod:`fleetsync.verify.sdp`).
-    engine : {"auto", "sdp", "lyapunov"}
-        "lyapunov": transition-matrix Lyapunov equations only (sampled form); "sdp":
-        Clarabel on every block, bracketed by the Lyapunov certificate; "auto": the SDP on
-        blocks whose SDP size (:func:`fleetsync.verify.sdp.sdp_size`) is at most ``sdp_max_size``.
-    rate : float, optional
-        Certify this rate (1/s) instead of searching for the largest.
-    kappa1_max : float
-        Cap on kappa1 at the knots that defines "feasible" in the bisection.
-    subdivisions : int
-        Knots per schedule interval (1: the switching times).
-    sdp_knots : int
-        Knots per period the sampled SDP is solved on (equally spaced among the knots) when
-        the SDP on every knot would be larger than ``sdp_max_size``; the solution is expanded
-        to every knot by the flow.
-    rate_tol : float
-        Relative tolerance of the Lyapunov bisection (the SDP one uses max(rate_tol, 1e-2)).
-    max_sdp_solves : int
-        SDP solves allowed per block in the bisection.
-    sdp_max_size : float
-        Largest SDP solved (:func:`fleetsync.verify.sdp.sdp_size`; the default, 30, is about 30
-        chained 14 x 14 PSD cones).
-    with_gain : bool
-        Compute kappa2 (else NaN).
-    envelope : tuple of float
-        Fractions of the top rate min(Floquet, b) also certified, with the Lyapunov engine and
-        no kappa1 cap (``ENVELOPE_KAPPA1_MAX``), when the searched rate is below them: faster
-        decay at the price of a larger kappa1, re-checked like the rest, with enclosures
-        within ``ENVELOPE_RECHECK_TOL`` (``FullStateCertificate.envelope``). When no certificate meets ``kappa1_max`` the
-        first is tried at ``ENVELOPE_FALLBACK`` of the top rate, uncapped, before giving up.
-        Not used with a given ``rate`` or the "pwl" form; () turns it off.
-    time_budget_s : float
-        Wall time (s) since the call within which fallbacks run (their SDP solves under
-        Clarabel's time limit, so a fallback may end unfinished on a slow machine: the
-        primary result, which has no time limit and is deterministic, is kept then):
-        "auto" tries the SDP (on the coarse knots) on a block where the Lyapunov engine found
-        no certificate or a rate below POOR_FRACTION (0.95) of the block's top, keeping the
-        better, if that SDP's size is at most ``SDP_FALLBACK_MAX_SIZE``; a certificate the
-        re-check rejects is computed again with the Lyapunov engine (or, from the Lyapunov
-        engine, on twice the knots) before it is given up.
+    options : FullStateOptions, optional
+        How the certificate is searched for (default: ``FullStateOptions()``).
     progress : callable, optional
         progress(text): the phase being computed (block, rate tried, gain certificate,
         re-check, envelope), for a caller to show while a large certificate runs.
+    **overrides
+        Fields of :class:`FullStateOptions` (``engine="lyapunov"``, ``kappa1_max=3.0``, ...)
+        that replace those of ``options``; an unknown name is a TypeError.
 
     Returns
     -------
@@ -856,17 +840,14 @@ def certify_full_state(
         ``valid`` False (with the reason) if no certificate was found or the re-check failed.
     """
     t0 = time.perf_counter()
+    check_gains(a, b)  # before the options: a wrong gain is named first, as it always was
+    opts = replace(options or FullStateOptions(), **overrides)
     note = progress if progress is not None else (lambda text: None)
-    cert = _certify_once(
-        schedule, a, b, form=form, engine=engine, rate=rate, kappa1_max=kappa1_max,
-        subdivisions=subdivisions, sdp_knots=sdp_knots, rate_tol=rate_tol,
-        max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size, with_gain=with_gain,
-        time_budget_s=time_budget_s, note=note,
-    )  # fmt: skip
+    cert = _certify_once(schedule, a, b, opts, note)
     if (
-        rate is not None
-        or not envelope
-        or form != "sampled"
+        opts.rate is not None
+        or not opts.envelope
+        or opts.form != "sampled"
         or not cert.floquet_rate > STABILITY_FLOOR_PER_S
     ):
         return cert
@@ -876,24 +857,23 @@ def certify_full_state(
         def step(text: str) -> None:
             note(f"faster rate {frac:g} x the top, kappa1 uncapped: {text}")
 
-        return _certify_once(
-            schedule, a, b, form=form, engine="lyapunov", rate=frac * top,
-            kappa1_max=ENVELOPE_KAPPA1_MAX, subdivisions=subdivisions, sdp_knots=sdp_knots,
-            rate_tol=rate_tol, max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size,
-            with_gain=gain, time_budget_s=0.0, note=step, recheck_rel_tol=tol,
+        faster = replace(
+            opts, engine="lyapunov", rate=frac * top, kappa1_max=ENVELOPE_KAPPA1_MAX,
+            with_gain=gain, time_budget_s=0.0,
         )  # fmt: skip
+        return _certify_once(schedule, a, b, faster, step, recheck_rel_tol=tol)
 
     if not cert.valid and cert.reason.startswith("no certificate with kappa1"):
-        rescue = uncapped(ENVELOPE_FALLBACK, with_gain, RECHECK_TOL)
+        rescue = uncapped(ENVELOPE_FALLBACK, opts.with_gain, RECHECK_TOL)
         if rescue.valid:
             cert = replace(
-                rescue, notes=(*rescue.notes, f"no certificate met kappa1 <= {kappa1_max:g}: "
+                rescue, notes=(*rescue.notes, f"no certificate met kappa1 <= {opts.kappa1_max:g}: "
                                f"certified at {ENVELOPE_FALLBACK:g} of the top rate, uncapped"),
             )  # fmt: skip
     if not cert.valid:
         return cert
     pairs = [(cert.rate, cert.kappa1)]
-    for frac in envelope:
+    for frac in opts.envelope:
         if frac * top > cert.rate * (1.0 + 1e-9):
             extra = uncapped(frac, False, ENVELOPE_RECHECK_TOL)
             if extra.valid:
@@ -901,30 +881,93 @@ def certify_full_state(
     return replace(cert, envelope=tuple(sorted(pairs)), solve_time_s=time.perf_counter() - t0)
 
 
+@dataclass
+class _Decays:
+    """Phase 2's result over the blocks: each block's (rate, W knots), until one has none."""
+
+    results: list[tuple[float, FloatArray]]
+    steps: int = 0
+    fallbacks: list[str] = field(default_factory=list)
+    failed_size: int | None = None  # states of the block no certificate was found for
+
+
+def _decay_per_block(
+    setup: _Setup,
+    opts: FullStateOptions,
+    top: float,
+    deadline: float,
+    note: Callable[[str], None],
+) -> _Decays:
+    """Phase 2: a decay certificate for each block, stopping at the first block without one."""
+    out = _Decays([])
+    count = len(setup.problems)
+    for i, (bp, size) in enumerate(zip(setup.problems, setup.sizes, strict=True)):
+        hi = min(top, bp.top * (1.0 - 1e-6)) if opts.rate is None else opts.rate
+
+        def block_note(text: str, i: int = i, d: int = 2 * bp.block.d) -> None:
+            note(f"block {i + 1} of {count} ({d} states): {text}")
+
+        lam_b, payload, steps = _block_decay(bp, size, hi, top, opts, block_note)
+        out.steps += steps
+        poor = payload is None or (opts.rate is None and lam_b < POOR_FRACTION * hi)
+        if (
+            poor
+            and opts.engine == "auto"
+            and not bp.use_sdp
+            and size <= SDP_FALLBACK_MAX_SIZE
+            and time.perf_counter() < deadline
+        ):
+            lam_b, payload = _sdp_fallback(bp, size, hi, top, opts, deadline, block_note,
+                                           (lam_b, payload), out)  # fmt: skip
+        if payload is None:
+            out.failed_size = 2 * bp.block.d
+            return out
+        out.results.append((lam_b, payload[0]))
+    return out
+
+
+def _sdp_fallback(
+    bp: _BlockProblem,
+    size: float,
+    hi: float,
+    top: float,
+    opts: FullStateOptions,
+    deadline: float,
+    note: Callable[[str], None],
+    first: tuple[float, tuple[FloatArray, float] | None],
+    out: _Decays,
+) -> tuple[float, tuple[FloatArray, float] | None]:
+    """The better of ``first`` and the SDP on the coarse knots, for a block the Lyapunov engine
+    failed or did poorly on although it is too large for the SDP rule (solves, and the note of
+    a fallback kept, go to ``out``)."""
+    lam_b, payload = first
+    bp.use_sdp, bp.deadline = True, deadline
+    lam2, pay2, steps2 = _block_decay(bp, size, hi, top, opts, note)
+    bp.deadline = math.inf
+    out.steps += steps2
+    if pay2 is not None and (payload is None or lam2 > lam_b):
+        out.fallbacks.append(
+            f"block of size {2 * bp.block.d}: SDP on {bp.coarse.size - 1} knots "
+            f"({lam2 / hi:.3f} of its top rate, Lyapunov {lam_b / hi:.3f})"
+        )
+        return lam2, pay2
+    bp.use_sdp = False
+    return lam_b, payload
+
+
 def _certify_once(
     schedule: LaplacianSchedule,
     a: float,
     b: float,
-    *,
-    form: Form = "sampled",
-    engine: Engine = "auto",
-    rate: float | None = None,
-    kappa1_max: float = 10.0,
-    subdivisions: int = 1,
-    sdp_knots: int = 8,
-    rate_tol: float = 1e-3,
-    max_sdp_solves: int = 4,
-    sdp_max_size: float = SDP_MAX_SIZE,
-    with_gain: bool = True,
-    time_budget_s: float = 20.0,
+    opts: FullStateOptions,
     note: Callable[[str], None] = lambda text: None,
     recheck_rel_tol: float = RECHECK_TOL,
 ) -> FullStateCertificate:
     """One certificate search (:func:`certify_full_state` without the envelope)."""
     t0 = time.perf_counter()
-    a, b = _check_options(a, b, form, engine, rate, kappa1_max, subdivisions, sdp_knots)
-    n = schedule.n
-    setup = _setup(schedule, a, b, form, engine, subdivisions, sdp_knots, sdp_max_size)
+    a, b = check_gains(a, b)
+    form, rate = opts.form, opts.rate
+    setup = _setup(schedule, a, b, opts)
     floquet = setup.floquet
     if not floquet > STABILITY_FLOOR_PER_S:
         return _invalid(
@@ -939,85 +982,65 @@ def _certify_once(
             schedule, form, setup.engine_used, floquet, t0, 0, setup.block_sizes,
         )  # fmt: skip
 
-    steps_total = 0
-    results: list[tuple[float, FloatArray]] = []
-    deadline = t0 + time_budget_s
-    fallbacks: list[str] = []
-    count = len(setup.problems)
-    for i, (bp, size) in enumerate(zip(setup.problems, setup.sizes, strict=True)):
-        hi = min(top, bp.top * (1.0 - 1e-6)) if rate is None else rate
-
-        def block_note(text: str, i: int = i, d: int = 2 * bp.block.d) -> None:
-            note(f"block {i + 1} of {count} ({d} states): {text}")
-
-        lam_b, payload, steps = _block_decay(
-            bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves, block_note
-        )
-        steps_total += steps
-        poor = payload is None or (rate is None and lam_b < POOR_FRACTION * hi)
-        if (
-            poor
-            and engine == "auto"
-            and not bp.use_sdp
-            and size <= SDP_FALLBACK_MAX_SIZE
-            and time.perf_counter() < deadline
-        ):
-            # the Lyapunov engine failed or is poor on a block too large for the SDP rule:
-            # try the SDP on the coarse knots before giving up, and keep the better one
-            bp.use_sdp, bp.deadline = True, deadline
-            lam2, pay2, steps2 = _block_decay(
-                bp, size, hi, top, form, rate, kappa1_max, rate_tol, max_sdp_solves, block_note
-            )
-            bp.deadline = math.inf
-            steps_total += steps2
-            if pay2 is not None and (payload is None or lam2 > lam_b):
-                fallbacks.append(
-                    f"block of size {2 * bp.block.d}: SDP on {bp.coarse.size - 1} knots "
-                    f"({lam2 / hi:.3f} of its top rate, Lyapunov {lam_b / hi:.3f})"
-                )
-                lam_b, payload = lam2, pay2
-            else:
-                bp.use_sdp = False
-        if payload is None:
-            return _invalid(
-                f"no certificate with kappa1 <= {kappa1_max:g} was found for a block of size "
-                f"{2 * bp.block.d} (try a larger kappa1_max, more sdp_knots, or engine='sdp')",
-                schedule, form, setup.engine_used, floquet, t0, steps_total, setup.block_sizes,
-            )  # fmt: skip
-        results.append((lam_b, payload[0]))
-    lam, w_full = _common_rate_knots(setup, results, form, kappa1_max, n)
+    deadline = t0 + opts.time_budget_s
+    decays = _decay_per_block(setup, opts, top, deadline, note)
+    if decays.failed_size is not None:
+        return _invalid(
+            f"no certificate with kappa1 <= {opts.kappa1_max:g} was found for a block of size "
+            f"{decays.failed_size} (try a larger kappa1_max, more sdp_knots, or engine='sdp')",
+            schedule, form, setup.engine_used, floquet, t0, decays.steps, setup.block_sizes,
+        )  # fmt: skip
+    n = schedule.n
+    lam, w_full = _common_rate_knots(setup, decays.results, form, opts.kappa1_max, n)
 
     gain = _Gain(form, math.nan, None, None, 0)
-    if with_gain:
+    if opts.with_gain:
         note(f"gain certificate (kappa2) below rate {lam:.4g} 1/s")
-        gain = _gain_certificate(setup.problems, lam, b, n, setup.blocks, sdp_max_size, engine)
-        steps_total += gain.solves
+        gain = _gain_certificate(
+            setup.problems, lam, b, n, setup.blocks, opts.sdp_max_size, opts.engine
+        )
+        decays.steps += gain.solves
 
     note(f"independent re-check on {setup.knots.size - 1} intervals ({2 * n - 1} states)")
     rc = _recheck_claim(schedule, a, b, form, setup.knots, w_full, lam, gain, recheck_rel_tol)
     if not rc.valid and form == "sampled" and time.perf_counter() < deadline:
         # a certificate the independent re-check rejects: refine (more SDP knots) or change
         # engine before giving up, within what is left of the budget
-        retry_engine: Engine = "lyapunov"
-        retry_subdivisions = subdivisions if engine != "lyapunov" else 2 * subdivisions
+        retry = replace(
+            opts, engine="lyapunov",
+            subdivisions=opts.subdivisions if opts.engine != "lyapunov" else 2 * opts.subdivisions,
+            sdp_knots=2 * opts.sdp_knots, time_budget_s=max(deadline - time.perf_counter(), 0.0),
+        )  # fmt: skip
         other = _certify_once(
-            schedule, a, b, form=form, engine=retry_engine, rate=rate, kappa1_max=kappa1_max,
-            subdivisions=retry_subdivisions, sdp_knots=2 * sdp_knots, rate_tol=rate_tol,
-            max_sdp_solves=max_sdp_solves, sdp_max_size=sdp_max_size, with_gain=with_gain,
-            time_budget_s=max(deadline - time.perf_counter(), 0.0),
-            note=lambda text: note(f"re-check failed, retrying with the Lyapunov engine: {text}"),
+            schedule, a, b, retry,
+            lambda text: note(f"re-check failed, retrying with the Lyapunov engine: {text}"),
         )  # fmt: skip
         if other.valid:
             return other
+    return _result(schedule, opts, setup, decays, gain, rc, w_full, t0)
+
+
+def _result(
+    schedule: LaplacianSchedule,
+    opts: FullStateOptions,
+    setup: _Setup,
+    decays: _Decays,
+    gain: _Gain,
+    rc: RecheckReport,
+    w_full: FloatArray,
+    t0: float,
+) -> FullStateCertificate:
+    """The certificate of one search, its constants those of the re-check ``rc``."""
+    n = schedule.n
     engines = {bp.use_sdp for bp in setup.problems}
     engine_used = "sdp" if engines == {True} else ("lyapunov" if engines == {False} else "mixed")
     notes = (
-        f"bisection top = min(Floquet rate, b) = {floquet:.6g} 1/s",
-        f"kappa1 cap at the knots = {kappa1_max:g}",
-        f"knots: switching times x {subdivisions}; sampled SDP on "
+        f"bisection top = min(Floquet rate, b) = {setup.floquet:.6g} 1/s",
+        f"kappa1 cap at the knots = {opts.kappa1_max:g}",
+        f"knots: switching times x {opts.subdivisions}; sampled SDP on "
         f"{min(bp.coarse.size for bp in setup.problems) - 1} of them",
         f"kappa2 from a {gain.form} gain certificate",
-        *(f"fallback: {f}" for f in fallbacks),
+        *(f"fallback: {f}" for f in decays.fallbacks),
     )
     valid = rc.valid
     empty = np.zeros((0, 2 * n - 1, 2 * n - 1))
@@ -1025,10 +1048,10 @@ def _certify_once(
         valid=valid,
         reason="" if valid else "re-check failed: " + "; ".join(rc.failures),
         rate=rc.rate if valid else math.nan,
-        floquet_rate=floquet,
+        floquet_rate=setup.floquet,
         kappa1=rc.kappa1 if valid else math.nan,
         kappa2=rc.kappa2 if valid else math.nan,
-        form=form,
+        form=opts.form,
         engine=engine_used,
         knot_times=setup.knots,
         w_knots=w_full,
@@ -1036,7 +1059,7 @@ def _certify_once(
         w_gain_knots=empty if gain.w is None else gain.w,
         sigma=math.nan if gain.sigma is None else gain.sigma,
         block_sizes=setup.block_sizes,
-        bisection_steps=steps_total,
+        bisection_steps=decays.steps,
         solve_time_s=time.perf_counter() - t0,
         recheck=rc,
         covers=schedule.covers(),

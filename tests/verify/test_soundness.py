@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from fleetsync.coordination.graphs import laplacian, q_matrix
 from fleetsync.verify.certificate import LaplacianSchedule
 from fleetsync.verify.paper_bounds import min_gain_b, paper_bounds
-from fleetsync.verify.recheck import recheck_full_state
+from fleetsync.verify.recheck import GainClaim, recheck_full_state
 from fleetsync.verify.sdp_full import certify_full_state
 from fleetsync.verify.sdp_reduced import certify_reduced
 
@@ -217,16 +217,18 @@ def _valid_cert(seed: int = 7):
     return sched, cert
 
 
-def _recheck(sched, cert, **changes):
+def _recheck(sched, cert, gain_rate=None, **changes):
     args = {
         "form": cert.form,
         "knot_times": cert.knot_times,
         "w_knots": cert.w_knots,
         "rate": cert.rate,
-        "gain_form": cert.gain_form,
-        "gain_rate": cert.gain_rate,
-        "w_gain_knots": cert.w_gain_knots,
-        "sigma": None if math.isnan(cert.sigma) else cert.sigma,
+        "gain": GainClaim(
+            cert.gain_rate if gain_rate is None else gain_rate,
+            cert.w_gain_knots,
+            cert.gain_form,
+            sigma=None if math.isnan(cert.sigma) else cert.sigma,
+        ),
     }
     args.update(changes)
     return recheck_full_state(sched, 1.2, 2.5, **args)
@@ -391,12 +393,10 @@ def test_a_periodic_pwl_gain_certificate_whose_w_jumps_up_at_the_period_is_rejec
     cert = certify_full_state(sched, 1.5, 3.6, form="pwl")
     assert cert.valid and cert.gain_form == "pwl"
     wg = cert.w_gain_knots.copy()
-    args = dict(
-        form="pwl", knot_times=cert.knot_times, w_knots=cert.w_knots, rate=cert.rate,
-        gain_form="pwl", gain_rate=cert.gain_rate,
-    )  # fmt: skip
-    assert recheck_full_state(sched, 1.5, 3.6, w_gain_knots=wg, **args).valid
+    args = dict(form="pwl", knot_times=cert.knot_times, w_knots=cert.w_knots, rate=cert.rate)
+    claim = GainClaim(cert.gain_rate, wg.copy(), "pwl")
+    assert recheck_full_state(sched, 1.5, 3.6, gain=claim, **args).valid
     wg[-1] = 0.5 * wg[0]  # V would drop by half along the period and jump back up at its end
-    rc = recheck_full_state(sched, 1.5, 3.6, w_gain_knots=wg, **args)
+    rc = recheck_full_state(sched, 1.5, 3.6, gain=GainClaim(cert.gain_rate, wg, "pwl"), **args)
     assert not rc.valid
     assert any("gain certificate, periodic closure" in f for f in rc.failures)
