@@ -1,8 +1,29 @@
 """Time coordination over time-varying networks (Sections III-IV of Cichella et al. 2015).
 
-Graph matrices (Q_n of Remark 2, Laplacians, Lbar), the coordination law (20) as numba kernels,
-network models that give the adjacency A(t), the network's quality of service (17), and desired
-offsets o(t). Imports nothing else of fleetsync.
+Usable alone from Python on numpy arrays; imports nothing else of fleetsync. The
+network-model protocol, :class:`NetworkModel`, is the extension point for a new network
+(CONTRIBUTING.md, "Adding a network model").
+
+::
+
+    graphs      Q_n of Remark 2, Laplacians L = D - A, Lbar = Q L Q^T
+    law         the coordination law (20) as numba kernels, its alpha term, and the
+                error-dynamics matrix of [xi; z]
+    networks    network models that give the adjacency A(t): AllToAll (V-A), RangeLimited
+                (V-B), Lossy, Scheduled, Delayed, and their compiled form for the closed loop
+    qos         the quality of service (17): mu exactly for a piecewise-constant L(t), the
+                running estimate mu_hat of Fig. 5
+    offsets     desired offsets o(t) and the virtual leader gamma_0(t) = t
+
+The ``*_core`` kernels (called from compiled code only) stay in their modules.
+
+Examples
+--------
+>>> import numpy as np
+>>> from fleetsync.coordination import laplacian, q_matrix
+>>> q = q_matrix(3)
+>>> bool(abs(q @ q.T - np.eye(2)).max() < 1e-12), laplacian(np.ones((3, 3))).diagonal().tolist()
+(True, [2.0, 2.0, 2.0])
 """
 
 from fleetsync.coordination.graphs import laplacian, projected_laplacian, q_matrix

@@ -1,19 +1,30 @@
 """Path following on SE(3) (Section II-B): quadrotor model, geometric controller, disturbances.
 
-Usable alone from Python; imports nothing else of fleetsync.
+Usable alone from Python on numpy arrays; imports nothing else of fleetsync. The closed loop
+of a mission (:mod:`fleetsync.mission.closed_loop`) calls these kernels; a new follower starts
+here (CONTRIBUTING.md, "Adding a follower").
 
-- :mod:`fleetsync.following.quadrotor`: :class:`QuadrotorParams` (presets :func:`quadrotor_1p5kg`,
-  :func:`crazyflie`), :class:`QuadrotorState`, :class:`FleetParams`, rigid-body RK4 and rotor
-  saturation kernels.
+::
+
+    quadrotor      QuadrotorParams (presets quadrotor_1p5kg, crazyflie), QuadrotorState,
+                   FleetParams, the rigid-body RK4 and rotor saturation kernels
+    controller     the geometric controller of Lee, Leok and McClamroch, GeometricGains
+    reference      the chain rule for x_d(gamma(t)) and its derivatives
+    disturbances   bounded thrust and moment disturbances (constant, sinusoid, seeded random)
+    errors         x_PF = [e_x; e_v; e_R] (11), hat and vee on so(3)
+    tracking       one fleet step, and a tracking run along sampled references
+    _so3           3-vector and 3x3 helpers for compiled code
 
 The numba kernels take grouped arguments, NamedTuples of arrays named once:
 :class:`FleetArrays` (vehicle parameters), :class:`DisturbanceArrays`, :class:`ControlOutput`
-and :class:`FleetScratch` (buffers written in place).
-- :mod:`fleetsync.following.controller`: Lee-Leok-McClamroch controller, :class:`GeometricGains`.
-- :mod:`fleetsync.following.reference`: chain rule for x_d(gamma(t)).
-- :mod:`fleetsync.following.disturbances`: bounded thrust/moment disturbances.
-- :mod:`fleetsync.following.errors`: x_PF = [e_x; e_v; e_R] (11).
-- :mod:`fleetsync.following.tracking`: one fleet step, and a tracking run along sampled references.
+and :class:`FleetScratch` (buffers written in place). The ``*_core`` kernels (called from
+compiled code only) stay in their modules.
+
+Examples
+--------
+>>> from fleetsync.following import crazyflie, quadrotor_1p5kg
+>>> quadrotor_1p5kg().mass_kg, round(crazyflie().mass_kg, 3)
+(1.5, 0.027)
 """
 
 from fleetsync.following.controller import (
