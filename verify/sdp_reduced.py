@@ -25,19 +25,26 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Literal
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetsync.coordination.graphs import q_matrix
 from fleetsync.verify import sdp
-from fleetsync.verify.certificate import ChainBounds, LaplacianSchedule, ReducedCertificate
+from fleetsync.verify.certificate import (
+    ChainBounds,
+    LaplacianSchedule,
+    RecheckReport,
+    ReducedCertificate,
+)
+from fleetsync.verify.options import Engine, Form, check_form_engine, check_gains
 from fleetsync.verify.paper_bounds import chain_bounds
 from fleetsync.verify.recheck import recheck_reduced
 from fleetsync.verify.sdp_full import SDP_MAX_SIZE, Block, invariant_blocks
 
-__all__ = ["certify_reduced", "min_gain_b_reduced"]
+__all__ = ["ReducedOptions", "certify_reduced", "min_gain_b_reduced"]
 
 FloatArray = NDArray[np.float64]
 
@@ -52,25 +59,14 @@ def _gram_integrals(system: sdp.PiecewiseSystem) -> FloatArray:
     return sdp.symmetric_gram_integral(system.a_mats, system.steps, np.eye(system.m))
 
 
-def certify_reduced(
-    schedule: LaplacianSchedule,
-    a: float,
-    b: float,
-    *,
-    form: Literal["sampled", "pwl"] = "sampled",
-    engine: Literal["auto", "sdp", "lyapunov"] = "auto",
-    subdivisions: int = 1,
-    sdp_max_size: float = SDP_MAX_SIZE,
-    blocks: list[Block] | None = None,
-) -> ReducedCertificate:
-    r"""P(t)-certificate of (28) for this schedule, and (31)-(35) with its constants.
+@dataclass(frozen=True)
+class ReducedOptions:
+    r"""How :func:`certify_reduced` computes its P(t) certificate (one argument check).
 
-    Parameters
+    Attributes
     ----------
-    schedule : LaplacianSchedule
-    a, b : float
-        Gains of (20), > 0.
     form : {"sampled", "pwl"}
+        Certificate form (module docstring).
     engine : {"auto", "sdp", "lyapunov"}
         "lyapunov" is available for the sampled form only; "auto" uses the SDP on blocks whose
         SDP size (:func:`fleetsync.verify.sdp.sdp_size`) is at most ``sdp_max_size``, and falls back to
@@ -79,9 +75,41 @@ def certify_reduced(
         Knots per schedule interval.
     sdp_max_size : float
         Largest SDP size (:func:`fleetsync.verify.sdp.sdp_size`) the "auto" engine gives to the SDP.
+    """
+
+    form: Form = "sampled"
+    engine: Engine = "auto"
+    subdivisions: int = 1
+    sdp_max_size: float = SDP_MAX_SIZE
+
+    def __post_init__(self) -> None:
+        check_form_engine(self.form, self.engine, self.subdivisions)
+
+
+def certify_reduced(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    options: ReducedOptions | None = None,
+    *,
+    blocks: list[Block] | None = None,
+    **overrides: Any,
+) -> ReducedCertificate:
+    r"""P(t)-certificate of (28) for this schedule, and (31)-(35) with its constants.
+
+    Parameters
+    ----------
+    schedule : LaplacianSchedule
+    a, b : float
+        Gains of (20), > 0.
+    options : ReducedOptions, optional
+        Form, engine and knots (default: ``ReducedOptions()``).
     blocks : list of Block, optional
         :func:`fleetsync.verify.sdp_full.invariant_blocks` of the schedule's Q L Q^T, when the caller
         certifies one schedule for several gains (they depend on the schedule only).
+    **overrides
+        Fields of :class:`ReducedOptions` (``form="pwl"``, ``engine="sdp"``, ...) that replace
+        those of ``options``; an unknown name is a TypeError.
 
     Returns
     -------
@@ -90,70 +118,24 @@ def certify_reduced(
         constants.
     """
     t0 = time.perf_counter()
-    for name, v in (("a", a), ("b", b)):
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be finite and > 0, got {v}")
-    if form not in ("sampled", "pwl"):
-        raise ValueError(f"form must be 'sampled' or 'pwl', got {form!r}")
-    if engine not in ("auto", "sdp", "lyapunov"):
-        raise ValueError(f"engine must be 'auto', 'sdp' or 'lyapunov', got {engine!r}")
-    if form == "pwl" and engine == "lyapunov":
-        raise ValueError("engine='lyapunov' gives sampled certificates only")
-    if int(subdivisions) != subdivisions or subdivisions < 1:
-        raise ValueError(f"subdivisions must be an integer >= 1, got {subdivisions}")
+    check_gains(a, b)
+    opts = replace(options or ReducedOptions(), **overrides)
     n = schedule.n
     q = q_matrix(n)
     ratio = a / b
     if blocks is None:
         blocks = invariant_blocks(q @ schedule.laplacians @ q.T)
-    knots, segment = sdp.knot_grid(schedule.switch_times, subdivisions)
-    closure = schedule.closure
+    knots, segment = sdp.knot_grid(schedule.switch_times, opts.subdivisions)
     engines_used: set[str] = set()
     p_full = np.zeros((knots.size, n - 1, n - 1))
     failure = ""
     for blk in blocks:
         f_seg = -ratio * blk.lbars
         system = sdp.PiecewiseSystem(
-            knots, f_seg[segment], closure, f_seg[-1] if closure == "terminal" else None
-        )
-        eye = np.eye(blk.d)
-        lmax = max(float(np.linalg.eigvalsh(lb)[-1]) for lb in blk.lbars)
-        p_lower = 1.0 / (2.0 * ratio * max(lmax, 1e-12))
-        p_b: FloatArray | None = None
-        est_cones = (2 if form == "sampled" else 4) * system.num_intervals + 1
-        want_sdp = (
-            form == "pwl"
-            or engine == "sdp"
-            or (engine == "auto" and sdp.sdp_size(est_cones, blk.d) <= sdp_max_size)
-        )
-        if want_sdp:
-            prob: sdp.SampledSDP | sdp.PwlSDP
-            if form == "sampled":
-                prob = sdp.SampledSDP(
-                    system,
-                    sdp.transition_matrices(system),
-                    dissipation=_gram_integrals(system),
-                    terminal_dissipation=eye if closure == "terminal" else None,
-                    objective="max",
-                    lower=p_lower,
-                )
-            else:
-                prob = sdp.PwlSDP(system, margin=1.0, lower=p_lower)
-            p_b = prob.solve(0.0)
-            if p_b is not None:
-                engines_used.add("sdp")
-        if p_b is None and form == "sampled" and engine != "sdp":
-            p_b = sdp.sampled_lyapunov(
-                sdp.transition_matrices(system),
-                system.steps,
-                0.0,
-                _gram_integrals(system),
-                closure,
-                system.a_terminal,
-                eye,
-            )
-            if p_b is not None:
-                engines_used.add("lyapunov")
+            knots, f_seg[segment], schedule.closure,
+            f_seg[-1] if schedule.closure == "terminal" else None,
+        )  # fmt: skip
+        p_b, used = _block_certificate(blk, system, ratio, opts)
         if p_b is None:
             failure = (
                 "no P(t) satisfies (28) for a block: phi' = -(a/b) Lbar phi is not exponentially "
@@ -161,17 +143,18 @@ def certify_reduced(
                 "terminal schedule is disconnected)"
             )
             break
+        engines_used.add(used)
         for u in blk.bases:
             p_full += u @ p_b @ u.T
     engine_used = "+".join(sorted(engines_used)) or "none"
     if failure:
-        rc = recheck_reduced(schedule, a, b, form=form, knot_times=knots, p_knots=p_full[:0])
+        rc = recheck_reduced(schedule, a, b, form=opts.form, knot_times=knots, p_knots=p_full[:0])
         return ReducedCertificate(
             valid=False,
             p_valid=False,
             reason=failure,
             chain=_nan_chain(),
-            form=form,
+            form=opts.form,
             engine=engine_used,
             knot_times=knots,
             p_knots=p_full,
@@ -179,33 +162,82 @@ def certify_reduced(
             solve_time_s=time.perf_counter() - t0,
             covers=schedule.covers(),
         )
-    rc = recheck_reduced(schedule, a, b, form=form, knot_times=knots, p_knots=p_full)
-    if not rc.valid:
-        chain, reason = _nan_chain(), "re-check failed: " + "; ".join(rc.failures)
-    else:
-        chain = chain_bounds(
-            rc.c1, rc.c2, rc.c3, a=a, b=b, laplacian_norm=max(schedule.laplacian_norm, 1e-12)
-        )
-        reason = (
-            ""
-            if chain.solvable
-            else (
-                "condition (31) has no solution with the certified c1, c2, c3 "
-                f"(margin {chain.condition31_margin:.4g} < 0): the chain is vacuous for these gains"
-            )
-        )
+    rc = recheck_reduced(schedule, a, b, form=opts.form, knot_times=knots, p_knots=p_full)
+    chain, reason = _chain(rc, a, b, schedule.laplacian_norm)
     return ReducedCertificate(
         valid=rc.valid and chain.solvable,
         p_valid=rc.valid,
         reason=reason,
         chain=chain,
-        form=form,
+        form=opts.form,
         engine=engine_used,
         knot_times=knots,
         p_knots=p_full,
         recheck=rc,
         solve_time_s=time.perf_counter() - t0,
         covers=schedule.covers(),
+    )
+
+
+def _block_certificate(
+    blk: Block, system: sdp.PiecewiseSystem, ratio: float, opts: ReducedOptions
+) -> tuple[FloatArray | None, str]:
+    """One block's P knots (None if neither engine finds one) and the engine that found them.
+
+    The SDP where the engine rule gives it the block, then (sampled form, engine not "sdp")
+    the periodic Lyapunov equation over the transition matrices when the SDP fails.
+    """
+    form, engine, closure = opts.form, opts.engine, system.closure
+    eye = np.eye(blk.d)
+    lmax = max(float(np.linalg.eigvalsh(lb)[-1]) for lb in blk.lbars)
+    p_lower = 1.0 / (2.0 * ratio * max(lmax, 1e-12))
+    est_cones = (2 if form == "sampled" else 4) * system.num_intervals + 1
+    want_sdp = (
+        form == "pwl"
+        or engine == "sdp"
+        or (engine == "auto" and sdp.sdp_size(est_cones, blk.d) <= opts.sdp_max_size)
+    )
+    if want_sdp:
+        prob: sdp.SampledSDP | sdp.PwlSDP
+        if form == "sampled":
+            prob = sdp.SampledSDP(
+                system,
+                sdp.transition_matrices(system),
+                dissipation=_gram_integrals(system),
+                terminal_dissipation=eye if closure == "terminal" else None,
+                objective="max",
+                lower=p_lower,
+            )
+        else:
+            prob = sdp.PwlSDP(system, margin=1.0, lower=p_lower)
+        p_b = prob.solve(0.0)
+        if p_b is not None:
+            return p_b, "sdp"
+    if form == "sampled" and engine != "sdp":
+        p_b = sdp.sampled_lyapunov(
+            sdp.transition_matrices(system),
+            system.steps,
+            0.0,
+            _gram_integrals(system),
+            closure,
+            system.a_terminal,
+            eye,
+        )
+        if p_b is not None:
+            return p_b, "lyapunov"
+    return None, "none"
+
+
+def _chain(rc: RecheckReport, a: float, b: float, laplacian_norm: float) -> tuple[ChainBounds, str]:
+    """(31)-(35) with the re-checked c1, c2, c3, and why the certificate fails ("" if valid)."""
+    if not rc.valid:
+        return _nan_chain(), "re-check failed: " + "; ".join(rc.failures)
+    chain = chain_bounds(rc.c1, rc.c2, rc.c3, a=a, b=b, laplacian_norm=max(laplacian_norm, 1e-12))
+    if chain.solvable:
+        return chain, ""
+    return chain, (
+        "condition (31) has no solution with the certified c1, c2, c3 "
+        f"(margin {chain.condition31_margin:.4g} < 0): the chain is vacuous for these gains"
     )
 
 
