@@ -653,54 +653,10 @@ def recheck_reduced(
     f_mats = -ratio * _sym(lbar)
     f_term = -ratio * _sym(q @ schedule.laplacians[-1] @ q.T)
     periodic = schedule.closure == "periodic"
-    nxt = [p[(k + 1) % k_int] if periodic else p[k + 1] for k in range(k_int)]
-    c3 = math.inf
-    c1, c2 = math.inf, 0.0
     if form == "sampled":
-        spans = []
-        for k in range(k_int):
-            ev, v = np.linalg.eigh(f_mats[k])  # eigenvalues of F_k, all <= 0
-            e = (v * np.exp(ev * h[k])) @ v.T
-            small = np.abs(ev) <= 1e-14
-            safe = np.where(small, 1.0, ev)
-            gdiag = np.where(small, h[k], np.expm1(2.0 * safe * h[k]) / (2.0 * safe))
-            gk = (v * gdiag) @ v.T
-            lhs = _sym(p[k] - e @ nxt[k] @ e)
-            # largest c with lhs >= c G_k (G_k > 0)
-            c3 = min(c3, -_gen_max(-lhs, gk))
-            spans.append((-ev[-1], -ev[0], k))
-        if not periodic:
-            c3 = min(c3, float(np.linalg.eigvalsh(-_sym(f_term @ p[-1] + p[-1] @ f_term))[0]))
-        if c3 > 0:
-            for slow, fast, k in spans:  # slow = (a/b) lambda_min(Lbar_k), fast = (a/b) lambda_max
-                ev_n = np.linalg.eigvalsh(nxt[k])
-                pmax, pmin = ev_n[-1], ev_n[0]
-                if slow > 1e-14:
-                    dec = math.exp(-2.0 * slow * h[k])
-                    top = max(pmax, pmax * dec + c3 * (1.0 - dec) / (2.0 * slow))
-                else:
-                    top = pmax + c3 * h[k]
-                if fast > 1e-14:
-                    dec = math.exp(-2.0 * fast * h[k])
-                    bot = min(pmin, pmin * dec + c3 * (1.0 - dec) / (2.0 * fast))
-                else:
-                    bot = pmin
-                c1, c2 = min(c1, bot), max(c2, top)
-            if not periodic:
-                ev_t = np.linalg.eigvalsh(p[-1])
-                c1, c2 = min(c1, ev_t[0]), max(c2, ev_t[-1])
+        c3, c1, c2 = _p28_sampled(p, h, f_mats, f_term, periodic)
     elif form == "pwl":
-        if periodic and np.linalg.eigvalsh(p[k_int] - p[0])[0] < -1e-9 * max(1.0, np.abs(p).max()):
-            failures.append("periodic closure: P(period) must be >= P(0)")
-        for k in range(k_int):
-            dp = (p[k + 1] - p[k]) / h[k]
-            for pe in (p[k], p[k + 1]):
-                mm = _sym(dp + f_mats[k] @ pe + pe @ f_mats[k])
-                c3 = min(c3, float(np.linalg.eigvalsh(-mm)[0]))
-        if not periodic:
-            c3 = min(c3, float(np.linalg.eigvalsh(-_sym(f_term @ p[-1] + p[-1] @ f_term))[0]))
-        ev = np.linalg.eigvalsh(p)
-        c1, c2 = float(ev[:, 0].min()), float(ev[:, -1].max())
+        c3, c1, c2 = _p28_pwl(p, h, f_mats, f_term, periodic, failures)
     else:
         return _fail(f"p28-{form}", [f"unknown form {form!r}"])
     if not c3 > 0:
@@ -721,3 +677,76 @@ def recheck_reduced(
         worst_margin=c3,
         failures=tuple(failures),
     )
+
+
+def _p28_sampled(
+    p: FloatArray, h: FloatArray, f_mats: FloatArray, f_term: FloatArray, periodic: bool
+) -> tuple[float, float, float]:
+    """(c3, c1, c2) of a sampled P certificate of (28); c1, c2 only when c3 > 0 (else inf, 0).
+
+    c3 is the largest c with P_k - E_k P_{k+1} E_k >= c G_k; c1, c2 bound P(t) between knots
+    in closed form, F being symmetric (the slowest and fastest modes of each interval).
+    """
+    k_int = h.size
+    nxt = [p[(k + 1) % k_int] if periodic else p[k + 1] for k in range(k_int)]
+    c3 = math.inf
+    c1, c2 = math.inf, 0.0
+    spans = []
+    for k in range(k_int):
+        ev, v = np.linalg.eigh(f_mats[k])  # eigenvalues of F_k, all <= 0
+        e = (v * np.exp(ev * h[k])) @ v.T
+        small = np.abs(ev) <= 1e-14
+        safe = np.where(small, 1.0, ev)
+        gdiag = np.where(small, h[k], np.expm1(2.0 * safe * h[k]) / (2.0 * safe))
+        gk = (v * gdiag) @ v.T
+        lhs = _sym(p[k] - e @ nxt[k] @ e)
+        # largest c with lhs >= c G_k (G_k > 0)
+        c3 = min(c3, -_gen_max(-lhs, gk))
+        spans.append((-ev[-1], -ev[0], k))
+    if not periodic:
+        c3 = min(c3, float(np.linalg.eigvalsh(-_sym(f_term @ p[-1] + p[-1] @ f_term))[0]))
+    if not c3 > 0:
+        return c3, c1, c2
+    for slow, fast, k in spans:  # slow = (a/b) lambda_min(Lbar_k), fast = (a/b) lambda_max
+        ev_n = np.linalg.eigvalsh(nxt[k])
+        pmax, pmin = ev_n[-1], ev_n[0]
+        if slow > 1e-14:
+            dec = math.exp(-2.0 * slow * h[k])
+            top = max(pmax, pmax * dec + c3 * (1.0 - dec) / (2.0 * slow))
+        else:
+            top = pmax + c3 * h[k]
+        if fast > 1e-14:
+            dec = math.exp(-2.0 * fast * h[k])
+            bot = min(pmin, pmin * dec + c3 * (1.0 - dec) / (2.0 * fast))
+        else:
+            bot = pmin
+        c1, c2 = min(c1, bot), max(c2, top)
+    if not periodic:
+        ev_t = np.linalg.eigvalsh(p[-1])
+        c1, c2 = min(c1, ev_t[0]), max(c2, ev_t[-1])
+    return c3, c1, c2
+
+
+def _p28_pwl(
+    p: FloatArray,
+    h: FloatArray,
+    f_mats: FloatArray,
+    f_term: FloatArray,
+    periodic: bool,
+    failures: list[str],
+) -> tuple[float, float, float]:
+    """(c3, c1, c2) of a piecewise-linear P certificate of (28): -(P' + F P + P F) >= c3 I at
+    both ends of every interval; P affine, so c1, c2 are attained at the knots."""
+    k_int = h.size
+    c3 = math.inf
+    if periodic and np.linalg.eigvalsh(p[k_int] - p[0])[0] < -1e-9 * max(1.0, np.abs(p).max()):
+        failures.append("periodic closure: P(period) must be >= P(0)")
+    for k in range(k_int):
+        dp = (p[k + 1] - p[k]) / h[k]
+        for pe in (p[k], p[k + 1]):
+            mm = _sym(dp + f_mats[k] @ pe + pe @ f_mats[k])
+            c3 = min(c3, float(np.linalg.eigvalsh(-mm)[0]))
+    if not periodic:
+        c3 = min(c3, float(np.linalg.eigvalsh(-_sym(f_term @ p[-1] + p[-1] @ f_term))[0]))
+    ev = np.linalg.eigvalsh(p)
+    return c3, float(ev[:, 0].min()), float(ev[:, -1].max())
