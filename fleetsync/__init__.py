@@ -1,16 +1,34 @@
 """fleetsync: plan, certify, simulate and preview time-critical missions for multirotor fleets.
 
 After Cichella et al., "Cooperative Path Following of Multiple Multirotors Over Time-Varying
-Networks" (IEEE T-ASE 2015). The few calls a Python user needs are here; each engine is a
-subpackage usable alone on numpy arrays (CONTRIBUTING.md, "Layout")::
+Networks" (IEEE T-ASE 2015). The few calls a Python user needs are here, each what a command
+does, with typed results; they load their libraries on first use, so ``import fleetsync``
+stays cheap:
+
+- :func:`load_mission` (and :func:`mission_from_text`): a validated :class:`Mission` from
+  YAML, or :class:`BadInput` naming the field;
+- :func:`plan_mission` -> :class:`PlanOutcome`: Problem 1 and the plan's certificate;
+- :func:`certify_mission` -> :class:`CertifyOutcome`: the coordination certificate along a
+  plan (QoS (17), kappa1, kappa2, lambda, bound (21), Remark 6);
+- :func:`simulate_mission` -> :class:`SimulationOutcome`: the closed loop and the flight
+  verdict;
+- :func:`run_mission` -> :class:`RunResult`: ``fleetsync run`` into a run folder, stages
+  reused when their inputs did not change.
+
+:class:`NotCertified` is what the stages raise when a mission cannot be planned or
+certified. Each engine is a subpackage usable alone on numpy arrays, in layers, each
+importing only those below it (CONTRIBUTING.md, "Layout" and "Layer rules")::
 
     fleetsync.mission       the user's layer: YAML schema, pipeline, run folder, CLI
     fleetsync.web           Viser viewer and HTML export (reads run folders)
     fleetsync.verify        certificates: plan checks, kappa bounds, SDPs, the mission's
+                            coordination certificate
     fleetsync.planner       Problem 1: Bernstein trajectories with CasADi/IPOPT
     fleetsync.coordination  graphs, network models, QoS (17), law (20)
     fleetsync.following     quadrotor on SE(3), geometric controller
     fleetsync.geometry      Bernstein algebra, trajectories, obstacles
+
+examples/python/ in the repository holds short scripts that use them.
 
 Examples
 --------
