@@ -1,19 +1,26 @@
 """fleetsync's user layer: the mission schema, the run folder, the pipeline and the CLI.
 
-::
+The top of the layers (:mod:`fleetsync`, README "Architecture"); the calls of
+``import fleetsync`` (``load_mission``, ``plan_mission``, ``certify_mission``,
+``simulate_mission``, ``run_mission``) live here. Its modules, in the repository's
+``mission/`` folder (``fleetsync.mission.<module>``)::
 
-    mission/   spec, loader (YAML -> Mission), translate (Mission -> engine inputs),
-               pipeline, certify, simulate, closed_loop, verdict, safety (the chain of
-               Theorem 1 and Remark 6), stages + runner (reuse of a run folder's results),
-               runfolder (atomic writes, scene.json), commands + cli (printing, exit codes)
-      |  imports                         | writes
-      v                                  v
-    planner  coordination  following  verify        run folder  <-- read by web/
+    fleetsync.mission   spec, loader (YAML -> Mission), translate (Mission -> engine inputs),
+                        pipeline, certify, simulate, closed_loop, verdict, safety (the chain
+                        of Theorem 1 and Remark 6), stages + runner (reuse of a run folder's
+                        results), runfolder (the run folder's files, scene.json),
+                        atomicfile (atomic writes), certfile (the typed certificate.json),
+                        api (run_mission), commands + cli (printing, exit codes)
+      |  imports                                      | writes
+      v                                               v
+    fleetsync.verify  .planner  .coordination     run folder  <-- read by fleetsync.web
+    .following  .geometry
 
-The engines (:mod:`fleetsync.planner`, :mod:`fleetsync.coordination`, :mod:`fleetsync.following`, :mod:`fleetsync.verify`) know
-nothing of missions; this package translates a :class:`fleetsync.mission.spec.Mission` into their
-inputs and composes them. :mod:`fleetsync.web` never imports this package: it reads the run folder
-this package writes (README, "Files a run writes").
+The engines (:mod:`fleetsync.verify`, :mod:`fleetsync.planner`, :mod:`fleetsync.coordination`,
+:mod:`fleetsync.following`, :mod:`fleetsync.geometry`) know nothing of missions; this package
+translates a :class:`fleetsync.mission.spec.Mission` (the schema, ``mission/spec.py``) into
+their inputs and composes them. :mod:`fleetsync.web` never imports this package: it reads
+the run folder this package writes (README, "Files a run writes").
 """
 
 from importlib.metadata import PackageNotFoundError, version
