@@ -15,7 +15,7 @@ certificate of :mod:`fleetsync.verify` does not rest on the planner's code.
 """
 
 from fleetsync.geometry.constraint_names import Constraint
-from fleetsync.geometry.obstacles import Box, Cylinder, Obstacle, Sphere
+from fleetsync.geometry.obstacles import Box, Capsule, Cylinder, Obstacle, Sphere
 from fleetsync.geometry.trajectory import Trajectory
 
-__all__ = ["Box", "Constraint", "Cylinder", "Obstacle", "Sphere", "Trajectory"]
+__all__ = ["Box", "Capsule", "Constraint", "Cylinder", "Obstacle", "Sphere", "Trajectory"]

@@ -1,4 +1,5 @@
-r"""Static obstacles: the obstacle protocol and its shapes (metres).
+r"""Static obstacles: the obstacle protocol and its shapes (metres): sphere, axis-aligned box,
+vertical cylinder, capsule.
 
 Every consumer (the planner's keep-out rows, the plan certificate, the mission schema, the
 messages, the scene file, the viewer and the figures) asks an obstacle through the
@@ -35,7 +36,9 @@ Shapes, with their signed distances:
 - box with half extents h: with :math:`q = |p - c| - h`,
   :math:`\phi(p) = \|\max(q, 0)\| + \min(\max_i q_i, 0)`;
 - cylinder (axis z) of radius r and half height hz: with
-  :math:`q = (\|(p - c)_{xy}\| - r,\ |(p - c)_z| - h_z)`, the same formula in 2-D.
+  :math:`q = (\|(p - c)_{xy}\| - r,\ |(p - c)_z| - h_z)`, the same formula in 2-D;
+- capsule (segment ab grown by r): :math:`\phi(p) = \|p - q(p)\| - r`, q(p) the point of the
+  segment nearest to p.
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ if TYPE_CHECKING:  # python-fcl is imported lazily: it costs ~0.1 s
 __all__ = [
     "BallKeepOut",
     "Box",
+    "Capsule",
     "Cylinder",
     "HalfSpaceKeepOut",
     "KeepOut",
@@ -901,3 +905,236 @@ class Cylinder:
             return _circle(self.center, self.radius + grow, axes)
         half = np.array([self.radius, self.radius, self.half_height])
         return _rectangle(self.center, half, axes, grow)
+
+
+def _rotation_to(u: FloatArray) -> FloatArray:
+    """The rotation taking +z to the unit vector u (about z x u; a half turn about x for -z)."""
+    c = float(u[2])
+    if c < -1.0 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    vx = np.array([[0.0, 0.0, u[0]], [0.0, 0.0, u[1]], [-u[0], -u[1], 0.0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def _normal_frame(u: FloatArray) -> FloatArray:
+    """Two orthonormal rows normal to the unit vector u (coordinate axes when u is one)."""
+    e = np.zeros(3)
+    e[int(np.argmin(np.abs(u)))] = 1.0
+    v1 = e - (e @ u) * u
+    v1 /= np.linalg.norm(v1)
+    return np.stack([v1, np.cross(u, v1)])
+
+
+def _segment_box_distance(
+    a: FloatArray, d: FloatArray, lo: FloatArray, hi: FloatArray
+) -> FloatArray:
+    r"""Exact (up to rounding) :math:`\min_{t \in [0, 1]} \mathrm{dist}(a + t d, [lo, hi])`
+    for boxes (m, 3).
+
+    The squared distance to a box is a sum of squared per-axis gaps, each piecewise linear
+    in t with knots where :math:`a_k + t d_k` crosses :math:`lo_k` or :math:`hi_k`: a convex
+    piecewise quadratic in t. Its minimum is at a knot, at an end, or at the stationary point
+    of the quadratic of an interval between knots, so the least distance evaluated at those
+    candidates is the minimum (up to the rounding of the candidates).
+    """
+    m = lo.shape[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = np.concatenate([(lo - a) / d, (hi - a) / d], axis=1)
+        cross = np.where(np.isfinite(cross), np.clip(cross, 0.0, 1.0), 0.0)
+        knots = np.sort(np.concatenate([np.zeros((m, 1)), np.ones((m, 1)), cross], axis=1))
+        t0, t1 = knots[:, :-1], knots[:, 1:]
+        mid = a + (0.5 * (t0 + t1))[..., None] * d
+        below, above = mid < lo[:, None, :], mid > hi[:, None, :]
+        # on an interval, gap_k(t) = alpha_k + beta_k t
+        alpha = np.where(below, lo[:, None, :] - a, np.where(above, a - hi[:, None, :], 0.0))
+        beta = np.where(below, -d, np.where(above, d, 0.0))
+        bb = np.sum(beta * beta, axis=-1)
+        t_star = np.where(bb > 0.0, -np.sum(alpha * beta, axis=-1) / bb, t0)
+    t_star = np.clip(t_star, t0, t1)
+    cand = np.concatenate([knots, t_star], axis=1)
+    p = a + cand[..., None] * d
+    gap = np.maximum(0.0, np.maximum(lo[:, None, :] - p, p - hi[:, None, :]))
+    return np.linalg.norm(gap, axis=-1).min(axis=1)
+
+
+@obstacle_kind
+@dataclass(frozen=True, eq=False)
+class Capsule:
+    r"""Capsule: the segment from ``a`` to ``b`` (m) grown by ``radius`` (m).
+
+    A lying pole or a tilted beam. With :math:`d = b - a`,
+    :math:`t(p) = \mathrm{clip}((p - a) \cdot d / \|d\|^2, 0, 1)` and
+    :math:`q(p) = a + t(p) d` the segment's point nearest to p,
+    :math:`\phi(p) = \|p - q(p)\| - r` (exact inside too); the centre is
+    :math:`c = (a + b) / 2` and :math:`h(n) = |n \cdot d| / 2 + r \|n\|`.
+    """
+
+    kind: ClassVar[str] = "capsule"
+    a: FloatArray
+    b: FloatArray
+    radius: float
+
+    def __post_init__(self) -> None:
+        a, b = _vector3(self.a, "a"), _vector3(self.b, "b")
+        if not np.linalg.norm(b - a) > 0.0:
+            raise ValueError(f"b must differ from a (a ball is a sphere), got {a.tolist()} twice")
+        object.__setattr__(self, "a", a)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "radius", _positive(self.radius, "radius"))
+
+    @property
+    def center(self) -> FloatArray:
+        """(a + b) / 2, m."""
+        return 0.5 * (self.a + self.b)
+
+    @property
+    def length(self) -> float:
+        """||b - a||, m."""
+        return float(np.linalg.norm(self.b - self.a))
+
+    @property
+    def axis(self) -> FloatArray:
+        """(b - a) / ||b - a||."""
+        return (self.b - self.a) / self.length
+
+    @classmethod
+    def from_scene(cls, doc: Mapping[str, Any]) -> Capsule:
+        """From ``{"type": "capsule", "a": [x, y, z], "b": [x, y, z], "radius": r}`` (m).
+
+        Parameters
+        ----------
+        doc : mapping
+        """
+        a, b = _form_vector(doc, "a"), _form_vector(doc, "b")
+        radius = _form_number(doc, "radius", positive=True)
+        if np.array_equal(a, b):
+            raise SceneFormError("b", "must differ from a (a ball is a sphere)")
+        return cls(a, b, radius)
+
+    def to_scene(self) -> dict[str, Any]:
+        """``{"type": "capsule", "a", "b", "radius"}``, m."""
+        return {
+            "type": self.kind,
+            "a": self.a.tolist(),
+            "b": self.b.tolist(),
+            "radius": self.radius,
+        }
+
+    def describe(self) -> str:
+        """``capsule r = 0.3 m from (-4,0,1) to (4,0,5)``."""
+        return f"capsule r = {self.radius:g} m from {_text(self.a)} to {_text(self.b)}"
+
+    def _nearest_on_segment(self, p: FloatArray) -> FloatArray:
+        d = self.b - self.a
+        t = np.clip((p - self.a) @ d / (d @ d), 0.0, 1.0)
+        return self.a + t[:, None] * d
+
+    def signed_distance(self, points: ArrayLike) -> FloatArray | float:
+        """Signed distance (m) of points (m, 3) or (3,): positive outside."""
+        p, single = _points(points)
+        q = self._nearest_on_segment(p)
+        return _result(np.linalg.norm(p - q, axis=1) - self.radius, single)
+
+    def aabb(self) -> tuple[FloatArray, FloatArray]:
+        """Axis-aligned bounding box (lo, hi), m."""
+        return np.minimum(self.a, self.b) - self.radius, np.maximum(self.a, self.b) + self.radius
+
+    def support(self, normal: FloatArray) -> float:
+        """max over the capsule of normal . (x - center), m: |n . (b - a)| / 2 + r |n|."""
+        n = np.asarray(normal, dtype=np.float64)
+        return float(0.5 * abs(n @ (self.b - self.a)) + self.radius * np.linalg.norm(n))
+
+    def nearest_offsets(self, rel: FloatArray) -> FloatArray:
+        """The capsule's points nearest to points at offsets ``rel`` (m, 3) from its centre."""
+        c = self.center
+        p = c + rel
+        q = self._nearest_on_segment(p)
+        w = p - q
+        shrink = np.minimum(1.0, self.radius / np.maximum(np.linalg.norm(w, axis=1), 1e-300))
+        return q + w * shrink[:, None] - c
+
+    def box_distance(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
+        """Distance (m) from the capsule to axis-aligned boxes [lo, hi] (m, 3); 0 if they meet.
+
+        The segment-to-box distance (:func:`_segment_box_distance`, exact up to rounding)
+        less the radius, and less 1e-12 (1 + the largest coordinate) for that rounding: a
+        sound lower bound that is the distance itself to 1e-12.
+        """
+        lo_a, hi_a = _boxes(lo, hi)
+        d = _segment_box_distance(self.a, self.b - self.a, lo_a, hi_a)
+        scale = np.maximum(
+            np.maximum(np.abs(lo_a).max(axis=1), np.abs(hi_a).max(axis=1)),
+            max(np.abs(self.a).max(), np.abs(self.b).max(), self.radius),
+        )
+        return np.maximum(d - self.radius - 1e-12 * (1.0 + scale), 0.0)
+
+    def fcl_object(self) -> fcl.CollisionObject:
+        """python-fcl collision object: fcl's capsule (axis z, centred) turned onto b - a."""
+        import fcl
+
+        return fcl.CollisionObject(
+            fcl.Capsule(self.radius, self.length),
+            fcl.Transform(_rotation_to(self.axis), self.center.copy()),
+        )
+
+    def keep_out(self, points: FloatArray, clearance: float) -> tuple[KeepOut, ...]:
+        r"""Sound candidates: the outside of the infinite cylinder of radius r + e about the
+        line through a and b (:math:`\|F (x - c)\| \ge r + e`, F normal to b - a, which
+        contains the grown capsule), the plane facing the nearest control point
+        (:func:`plane_keep_out`), and the two planes beyond the ends, normal to b - a.
+
+        Parameters
+        ----------
+        points : ndarray, shape (N+1, 3)
+            Control points of the piece, m.
+        clearance : float
+            e, m.
+        """
+        c, u = self.center, self.axis
+        rel = points - c
+        frame = _normal_frame(u)
+        rho = self.radius + clearance
+        radial = float(np.min(np.linalg.norm(rel @ frame.T, axis=1)) - rho)
+        out: list[KeepOut] = [BallKeepOut(("radial", -1, 0.0), radial, c, frame, rho)]
+        plane = plane_keep_out(self, points, clearance)
+        if plane is not None:
+            out.append(plane)
+        for sign in (1.0, -1.0):
+            n = sign * u
+            h = self.support(n)
+            margin = float(np.min(rel @ n) - h - clearance)
+            out.append(HalfSpaceKeepOut(("cap", -1, sign), margin, n, float(n @ c + h + clearance)))
+        return tuple(out)
+
+    def mesh(self, segments: int = 24) -> tuple[FloatArray, IntArray]:
+        """Two hemispheres joined by a tube, vertices (V, 3) in m and outward faces (F, 3).
+
+        Parameters
+        ----------
+        segments : int
+            Vertices around a ring.
+        """
+        rotation = _rotation_to(self.axis)
+        return _rounded_mesh(self.center, rotation, self.radius, 0.5 * self.length, segments)
+
+    def outline(self, axes: tuple[int, int], grow: float = 0.0) -> Outline:
+        """The projected segment grown by r + grow: a stadium (a circle seen end on).
+
+        Parameters
+        ----------
+        axes : (int, int)
+            The coordinate axes of the plane (0 x, 1 y, 2 z).
+        grow : float
+            Distance the outline is grown by, m.
+        """
+        idx = list(axes)
+        a2, b2 = self.a[idx], self.b[idx]
+        r = self.radius + grow
+        span = float(np.linalg.norm(b2 - a2))
+        if span <= 1e-12 * (1.0 + float(np.abs(self.center).max())):
+            return _circle(self.center, r, axes)
+        heading = float(np.arctan2(*(b2 - a2)[::-1]))
+        arc = np.linspace(-0.5 * np.pi, 0.5 * np.pi, 17)
+        ends = [(b2, heading + arc), (a2, heading + np.pi + arc)]
+        pts = np.vstack([p + r * np.c_[np.cos(ang), np.sin(ang)] for p, ang in ends])
+        return Outline("polygon", pts)

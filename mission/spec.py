@@ -36,6 +36,7 @@ __all__ = [
     "Arrival",
     "BezierPath",
     "BoxObstacle",
+    "CapsuleObstacle",
     "CirclePath",
     "Coordination",
     "CylinderObstacle",
@@ -291,7 +292,25 @@ class CylinderObstacle(_ObstacleModel):
     height: PositiveFloat = Field(description="Height, m.")
 
 
-Obstacle = Annotated[SphereObstacle | BoxObstacle | CylinderObstacle, Field(discriminator="type")]
+class CapsuleObstacle(_ObstacleModel):
+    """A segment grown by a radius: a lying pole, a tilted beam."""
+
+    type: Literal["capsule"] = "capsule"
+    a: Vec3 = Field(description="One end of the segment, m.")
+    b: Vec3 = Field(description="The other end, m (not a).")
+    radius: PositiveFloat = Field(description="Radius, m.")
+
+    @model_validator(mode="after")
+    def _two_ends(self) -> CapsuleObstacle:
+        if list(self.a) == list(self.b):
+            raise MissionFieldError("b", "must differ from a (a ball is a sphere)")
+        return self
+
+
+Obstacle = Annotated[
+    SphereObstacle | BoxObstacle | CylinderObstacle | CapsuleObstacle,
+    Field(discriminator="type"),
+]
 
 
 # --------------------------------------------------------------------------- paths
