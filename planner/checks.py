@@ -222,7 +222,7 @@ def check_determined(
                     [names[q]],
                     f"the fixed curve of {names[q]} (no free control point) comes within "
                     f"{d:.4g} m (certified lower bound) of obstacle {k} "
-                    f"({type(ob).__name__.lower()}), required {p.obstacle_clearance:g} m",
+                    f"({ob.kind}), required {p.obstacle_clearance:g} m",
                     suggestion + ", or move the obstacle",
                 )
 

@@ -122,7 +122,7 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
                     Constraint.OBSTACLE,
                     [names[i] for i in hit],
                     f"the {label} of {names[hit[0]]} is {where} obstacle {k} "
-                    f"({type(ob).__name__.lower()}), required clearance "
+                    f"({ob.kind}), required clearance "
                     f"{p.obstacle_clearance:g} m",
                     f"move the obstacle or the {label}, or lower the obstacle clearance",
                 )
@@ -426,7 +426,7 @@ def _sampled_violations(p: PlanningProblem, points: FloatArray) -> list[Violatio
                     float((c - d[w]) / max(c, e)),
                     tuple(int(b) for b in bad),
                     f"{names[w]} comes {d[w]:.4g} m from obstacle {k} "
-                    f"({type(ob).__name__.lower()}), required {c:g} m",
+                    f"({ob.kind}), required {c:g} m",
                 )
             )
     if p.geofence is not None:
