@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from fleetsync.coordination.graphs import laplacian, q_matrix
 from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule
@@ -70,6 +70,7 @@ from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule
 __all__ = [
     "FamilyCertificate",
     "RangeFamily",
+    "RangeFleet",
     "certify_range_family",
     "exposure",
     "perturbed_constants",
@@ -123,17 +124,59 @@ class RangeFamily:
         return float(np.dot(self.deviation, np.diff(self.times)))
 
 
+@dataclass(frozen=True, eq=False)
+class RangeFleet:
+    r"""A range-limited fleet's planned motion and the bounds on how far the flown one strays.
+
+    The input of :func:`range_family` and :func:`certify_range_family`; one argument check
+    (the shapes agree, and the samples reach every arrival).
+
+    Attributes
+    ----------
+    positions : array_like, shape (K+1, n, 3)
+        Planned positions p_d,i(t) at ``times`` (m), held at the goals after t*_i.
+    times : array_like, shape (K+1,)
+        Uniform sample times from 0 (s) up to at least max t*_i; the grid is extended, with
+        the goals held, until every vehicle has certainly arrived.
+    durations_s : array_like, shape (n,)
+        t*_i (s).
+    range_m : float
+        R, the communication range (m).
+    v_dmax : float
+        The planning speed bound v_d,max (m/s).
+    rho_m : float
+        The path-following bound rho (m).
+    offsets_s : array_like, shape (n,)
+        |o_i|, the largest desired offset of each vehicle (s).
+    """
+
+    positions: FloatArray
+    times: FloatArray
+    durations_s: FloatArray
+    range_m: float
+    v_dmax: float
+    rho_m: float
+    offsets_s: FloatArray
+
+    def __post_init__(self) -> None:
+        for name in ("positions", "times", "durations_s", "offsets_s"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
+        k1, n = self.times.size, self.durations_s.size
+        if self.positions.shape != (k1, n, 3) or self.offsets_s.shape != (n,):
+            raise ValueError(
+                f"positions must have shape (K+1, n, 3) = {(k1, n, 3)} and offsets_s (n,) = "
+                f"{(n,)} for {k1} times and {n} durations, got {self.positions.shape} and "
+                f"{self.offsets_s.shape}"
+            )
+        if self.times[-1] < self.durations_s.max() - 1e-9:
+            raise ValueError("times must reach max t*_i")
+
+
 def range_family(
     schedule: LaplacianSchedule,
-    positions: ArrayLike,
-    times: ArrayLike,
-    durations_s: ArrayLike,
+    fleet: RangeFleet,
     *,
-    range_m: float,
-    v_dmax: float,
-    rho_m: float,
     timing_bound_s: float,
-    offsets_s: ArrayLike,
     drift_s: float,
     drift_rate: float,
 ) -> RangeFamily:
@@ -143,19 +186,10 @@ def range_family(
     ----------
     schedule : LaplacianSchedule
         The nominal schedule the certificate covers (terminal closure).
-    positions : array_like, shape (K+1, n, 3)
-        Planned positions p_d,i(t) at ``times`` (m), held at the goals after t*_i.
-    times : array_like, shape (K+1,)
-        Uniform sample times from 0 (s) up to at least max t*_i; the grid is extended, with
-        the goals held, until every vehicle has certainly arrived.
-    durations_s : array_like, shape (n,)
-        t*_i (s).
-    range_m, v_dmax, rho_m : float
-        R, the planning speed bound and the path-following bound rho (m, m/s, m).
+    fleet : RangeFleet
+        Planned positions, times, arrival times, range, speed bound, rho and offsets.
     timing_bound_s : float
         S >= sup ||xi|| (s).
-    offsets_s : array_like, shape (n,)
-        |o_i|, the largest desired offset of each vehicle (s).
     drift_s, drift_rate : float
         Theta(t) = drift_s + drift_rate t bounds |tau(t) - t| (s, dimensionless).
 
@@ -163,13 +197,12 @@ def range_family(
     -------
     RangeFamily
     """
-    t = np.asarray(times, dtype=float)
-    pos = np.asarray(positions, dtype=float)
-    tstar = np.asarray(durations_s, dtype=float)
+    range_m, v_dmax, rho_m, offsets_s = fleet.range_m, fleet.v_dmax, fleet.rho_m, fleet.offsets_s
+    t, pos, tstar = fleet.times, fleet.positions, fleet.durations_s
     n = pos.shape[1]
     step = float(t[1] - t[0])
-    if t[-1] < tstar.max() - 1e-9 or not 0.0 <= drift_rate < 1.0:
-        raise ValueError("times must reach max t*_i, and drift_rate must be in [0, 1)")
+    if not 0.0 <= drift_rate < 1.0:
+        raise ValueError(f"drift_rate must be in [0, 1), got {drift_rate}")
     # Grid on, goals held, until t - Delta_i(t) > t*_i for all i: every vehicle has arrived.
     arrived = tstar.max() + timing_bound_s + float(np.max(offsets_s)) + drift_s
     extra = max(0, math.ceil((arrived / (1.0 - drift_rate) - t[-1]) / step) + 1)
@@ -364,16 +397,10 @@ def certify_range_family(
     certificate: FullStateCertificate,
     a: float,
     b: float,
-    positions: ArrayLike,
-    times: ArrayLike,
-    durations_s: ArrayLike,
+    fleet: RangeFleet,
     *,
-    range_m: float,
-    v_dmax: float,
-    rho_m: float,
     g_alpha: float,
     x_tc0_norm: float,
-    offsets_s: ArrayLike,
     drift_s: float,
 ) -> FamilyCertificate:
     r"""Certify every flown range network (module docstring), or say why not.
@@ -386,15 +413,13 @@ def certify_range_family(
         Its full-state certificate (re-checked).
     a, b : float
         Gains of (20).
-    positions, times, durations_s
-        Planned positions (K+1, n, 3) on uniform ``times`` (K+1,) up to at least max t*_i
-        (see :func:`range_family`), and t*_i.
-    range_m, v_dmax, rho_m, g_alpha : float
-        R (m), v_d,max (m/s), rho (m) and the alpha gain g_alpha.
+    fleet : RangeFleet
+        The planned motion (on uniform times up to at least max t*_i), range R, v_d,max,
+        rho and offsets.
+    g_alpha : float
+        The alpha gain g_alpha.
     x_tc0_norm : float
         ||x_TC(0)||.
-    offsets_s : array_like, shape (n,)
-        |o_i| (s).
     drift_s : float
         |tau(0)| + |m(0)|/b (s); the drift rate is g_alpha rho / (b sqrt(n)).
 
@@ -404,6 +429,7 @@ def certify_range_family(
     """
     n = schedule.n
     nan = math.nan
+    range_m, rho_m = fleet.range_m, fleet.rho_m
     covers = (
         f"every network the flown fleet can produce within the certified errors (range "
         f"{range_m:g} m, timing and rho = {rho_m:.3g} m)"
@@ -426,10 +452,8 @@ def certify_range_family(
     k_bound = nan  # K >= 1 (t = s): computed only once a family passes with K = 1
     for rounds in range(1, _MAX_ROUNDS + 1):
         fam = range_family(
-            schedule, positions, times, durations_s, range_m=range_m, v_dmax=v_dmax,
-            rho_m=rho_m, timing_bound_s=s_bound, offsets_s=offsets_s, drift_s=drift_s,
-            drift_rate=drift_rate,
-        )  # fmt: skip
+            schedule, fleet, timing_bound_s=s_bound, drift_s=drift_s, drift_rate=drift_rate
+        )
         j_lambda = exposure(fam, lam)
         if a * j_lambda < 1.0 and math.isnan(k_bound):
             k_bound = transition_bound(schedule, a, b, certificate)

@@ -19,6 +19,7 @@ from fleetsync.coordination.graphs import laplacian, q_matrix
 from fleetsync.verify.certificate import LaplacianSchedule
 from fleetsync.verify.family import (
     RangeFamily,
+    RangeFleet,
     certify_range_family,
     exposure,
     perturbed_constants,
@@ -54,10 +55,12 @@ def test_every_flown_link_pattern_is_within_the_family(seed: int, range_m: float
     schedule = LaplacianSchedule.from_samples(times, adj.astype(float), closure="terminal")
     rho, s_bound, drift, drift_rate = 0.05, 0.03, 0.01, 0.002
     offsets = np.zeros(n)
+    fleet = RangeFleet(
+        pos, times, tstar, range_m=range_m, v_dmax=v_dmax, rho_m=rho, offsets_s=offsets
+    )
     fam = range_family(
-        schedule, pos, times, tstar, range_m=range_m, v_dmax=v_dmax, rho_m=rho,
-        timing_bound_s=s_bound, offsets_s=offsets, drift_s=drift, drift_rate=drift_rate,
-    )  # fmt: skip
+        schedule, fleet, timing_bound_s=s_bound, drift_s=drift, drift_rate=drift_rate
+    )
     # a flown realisation: smooth timing errors and tracking errors at their bounds' edges
     probe = np.sort(rng.uniform(0.0, fam.times[-1] + 1.0, 400))
     phase = rng.uniform(0, 2 * np.pi, n)
@@ -161,10 +164,12 @@ def _two_vehicle_case(gap_m: float, range_m: float):
     )
     schedule = LaplacianSchedule.from_samples(times, adj, closure="terminal")
     cert = certify_full_state(schedule, A_GAIN, B_GAIN)
+    fleet = RangeFleet(
+        pos, times, tstar, range_m=range_m, v_dmax=1.0, rho_m=0.05, offsets_s=np.zeros(2)
+    )
     return certify_range_family(
-        schedule, cert, A_GAIN, B_GAIN, pos, times, tstar, range_m=range_m, v_dmax=1.0,
-        rho_m=0.05, g_alpha=0.5, x_tc0_norm=0.01, offsets_s=np.zeros(2), drift_s=0.0,
-    )  # fmt: skip
+        schedule, cert, A_GAIN, B_GAIN, fleet, g_alpha=0.5, x_tc0_norm=0.01, drift_s=0.0
+    )
 
 
 def test_links_far_from_the_range_leave_the_nominal_certificate_unchanged() -> None:
@@ -211,3 +216,14 @@ def test_transition_bound_holds_from_every_start_time() -> None:
             )
     assert worst > 1.0  # the transient is real
     assert k_bound >= worst
+
+
+def test_a_fleet_whose_shapes_disagree_or_whose_samples_stop_early_is_refused() -> None:
+    times = np.arange(0.0, 2.0 + 1e-9, 0.5)
+    pos = np.zeros((times.size, 2, 3))
+    with pytest.raises(ValueError, match="shape"):
+        RangeFleet(pos, times, [2.0, 2.0, 2.0], range_m=5.0, v_dmax=1.0, rho_m=0.1,
+                   offsets_s=np.zeros(3))  # fmt: skip
+    with pytest.raises(ValueError, match="times must reach max t"):
+        RangeFleet(pos, times, [2.0, 2.5], range_m=5.0, v_dmax=1.0, rho_m=0.1,
+                   offsets_s=np.zeros(2))  # fmt: skip
