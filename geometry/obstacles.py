@@ -203,7 +203,17 @@ class Obstacle(Protocol):
         ...
 
     def signed_distance(self, points: ArrayLike) -> FloatArray | float:
-        """Signed distance (m) of points (m, 3) or (3,): positive outside."""
+        r"""Signed distance :math:`\phi` (m): positive outside, negative inside, 1-Lipschitz.
+
+        Parameters
+        ----------
+        points : array_like, shape (m, 3) or (3,)
+            Points, m.
+
+        Returns
+        -------
+        ndarray, shape (m,), or float for one point
+        """
         ...
 
     def aabb(self) -> tuple[FloatArray, FloatArray]:
@@ -211,15 +221,36 @@ class Obstacle(Protocol):
         ...
 
     def box_distance(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
-        """Sound lower bound (m) of the distance to axis-aligned boxes [lo, hi] (m, 3)."""
+        r"""Sound lower bound of :math:`\min_{x \in [lo, hi]} \max(\phi(x), 0)`, m.
+
+        The plan certificate settles a sub-piece with it, so it must never exceed the
+        distance; it must tend to the distance as the box shrinks to a point.
+
+        Parameters
+        ----------
+        lo, hi : array_like, shape (m, 3) or (3,)
+            Box corners, m (lo <= hi).
+        """
         ...
 
     def support(self, normal: FloatArray) -> float:
-        """max over the obstacle of normal . (x - center), m."""
+        r"""Support :math:`h(n) = \max_{x \in O} n \cdot (x - c)`, m.
+
+        Parameters
+        ----------
+        normal : ndarray, shape (3,)
+            Direction n (any length).
+        """
         ...
 
     def nearest_offsets(self, rel: FloatArray) -> FloatArray:
-        """The obstacle's points nearest to center + rel (m, 3), as offsets from the centre."""
+        """The obstacle's points nearest to ``center + rel``, as offsets from the centre.
+
+        Parameters
+        ----------
+        rel : ndarray, shape (m, 3)
+            Offsets of the points from the centre, m (a point inside is its own nearest).
+        """
         ...
 
     def fcl_object(self) -> fcl.CollisionObject:
@@ -227,19 +258,53 @@ class Obstacle(Protocol):
         ...
 
     def keep_out(self, points: FloatArray, clearance: float) -> tuple[KeepOut, ...]:
-        """Candidate sufficient conditions for control points (N+1, 3) at ``clearance``, m."""
+        r"""Candidate sufficient conditions for :math:`\phi(x(\tau)) \ge e` on a piece.
+
+        Parameters
+        ----------
+        points : ndarray, shape (N+1, 3)
+            The piece's Bezier control points, m.
+        clearance : float
+            e, m.
+
+        Returns
+        -------
+        tuple of BallKeepOut | HalfSpaceKeepOut
+            At least one; each sound, with its margin at these points.
+        """
         ...
 
     def to_scene(self) -> dict[str, Any]:
-        """The plain form (the mission schema's keys, scene.json)."""
+        """The plain form ``{"type": kind, ...}`` (the mission schema's keys, scene.json)."""
         ...
 
     def mesh(self, segments: int = 24) -> tuple[FloatArray, IntArray]:
-        """A closed triangle mesh: vertices (V, 3) in m and faces (F, 3), outward."""
+        """A closed triangle mesh of the obstacle.
+
+        Parameters
+        ----------
+        segments : int
+            Resolution of curved parts (vertices around a ring).
+
+        Returns
+        -------
+        vertices : ndarray, shape (V, 3)
+            World coordinates, m.
+        faces : ndarray, shape (F, 3)
+            Vertex indices, counter-clockwise seen from outside.
+        """
         ...
 
     def outline(self, axes: tuple[int, int], grow: float = 0.0) -> Outline:
-        """The obstacle grown by ``grow`` (m) projected on two coordinate axes."""
+        """The obstacle grown by ``grow`` projected on the plane of two coordinate axes.
+
+        Parameters
+        ----------
+        axes : (int, int)
+            The axes of the plane (0 x, 1 y, 2 z).
+        grow : float
+            Distance the obstacle is grown by first, m.
+        """
         ...
 
     def describe(self) -> str:
@@ -278,19 +343,19 @@ _T = TypeVar("_T")
 _KINDS: dict[str, Callable[[Mapping[str, Any]], Obstacle]] = {}
 
 
-def obstacle_kind(cls: type[_T]) -> type[_T]:
+def obstacle_kind(shape: type[_T]) -> type[_T]:
     """Class decorator: register a shape's ``from_scene`` under its ``kind``.
 
     Parameters
     ----------
-    cls : type
+    shape : type
         A class with a ``kind`` and a classmethod ``from_scene(doc)``.
     """
-    kind = getattr(cls, "kind")  # noqa: B009
+    kind = getattr(shape, "kind")  # noqa: B009
     if kind in _KINDS:
         raise ValueError(f"obstacle kind {kind!r} is registered twice")
-    _KINDS[kind] = getattr(cls, "from_scene")  # noqa: B009
-    return cls
+    _KINDS[kind] = getattr(shape, "from_scene")  # noqa: B009
+    return shape
 
 
 def obstacle_kinds() -> tuple[str, ...]:
