@@ -74,7 +74,7 @@ def _case(name, starts, gamma0, offsets, args, gamma0_text):
 
     from fleetsync.coordination.networks import RangeLimited
     from fleetsync.following import random_disturbance
-    from fleetsync.mission.closed_loop import SE3Follower, simulate_closed_loop
+    from fleetsync.mission.closed_loop import ClosedLoopOptions, SE3Follower, simulate_closed_loop
 
     n = len(starts)
     trajectories = _paths(np.asarray(starts, dtype=float), 8.8)
@@ -89,7 +89,8 @@ def _case(name, starts, gamma0, offsets, args, gamma0_text):
 
     def run(follower_):
         start = time.perf_counter()
-        log = simulate_closed_loop(trajectories, RangeLimited(20.0), follower=follower_, **kwargs)
+        options = ClosedLoopOptions(follower=follower_, **kwargs)
+        log = simulate_closed_loop(trajectories, RangeLimited(20.0), options)
         return log, time.perf_counter() - start
 
     cold_log, first_s = run(follower)

@@ -79,7 +79,13 @@ from fleetsync.geometry.bernstein import elevate, evaluate_core, trajectory_stat
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.mission.braking import with_braking
 
-__all__ = ["SE3Follower", "SimulationLog", "compile_closed_loop", "simulate_closed_loop"]
+__all__ = [
+    "ClosedLoopOptions",
+    "SE3Follower",
+    "SimulationLog",
+    "compile_closed_loop",
+    "simulate_closed_loop",
+]
 
 _DERIVATIVES = 5  # x_d and 4 gamma-derivatives (snap enters the attitude feed-forward)
 
@@ -379,8 +385,12 @@ class _Log(NamedTuple):
 # Inlined into its one caller: a separate compilation of this function costs more than it
 # saves.
 @njit(cache=True, inline="always")
-def _log_sample(j, t, se3, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log):
-    """Row j of the log at time t (s): the steps 1-6 of the module docstring, before step 7."""
+def _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log):
+    """The log row of step k (a multiple of ``loop.log_every``): the steps 1-6 of the module
+    docstring, before step 7."""
+    j = k // loop.log_every
+    t = k * loop.dt  # as the loop computes it
+    se3 = loop.se3
     gamma = coord.gamma
     gamma_dot = coord.gamma_dot
     reference = scr.reference
@@ -515,10 +525,7 @@ def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
                     velocities[i, c] = reference[i, 1, c]
 
         if k % loop.log_every == 0:
-            _log_sample(
-                k // loop.log_every, t, se3, coord, gamma_ddot, alpha, offsets, adjacency,
-                vehicles, scr, log,
-            )  # fmt: skip
+            _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log)
         if k < loop.steps:
             h = dt
             for i in range(n):
@@ -546,6 +553,113 @@ def _check_gain(value: float, name: str, positive: bool) -> float:
     return v
 
 
+@dataclass(frozen=True)
+class ClosedLoopOptions:
+    """Settings of a closed-loop run (:func:`simulate_closed_loop`), checked when made.
+
+    The settings that depend on the fleet (gamma0, gamma_dot0, offsets, leader and the
+    braking limits against the number of vehicles) are checked by the run.
+
+    Attributes
+    ----------
+    duration_s : float
+        Simulated time (s); rounded up to a whole number of log intervals.
+    a, b, delta : float
+        Gains of (20) (1/s^2, 1/s) and delta of alpha (m/s); the paper's 1.5, 3.6, 3 by default.
+    gamma0, gamma_dot0 : array_like (n,), optional
+        gamma(0) (default 0) and gamma_dot(0) (default 1).
+    use_alpha : bool
+        False drops alpha from (20) (the ablation of Fig. 9, red).
+    offsets : OffsetSchedule, optional
+        Desired offsets o(t) (default 0: simultaneous arrival).
+    leader : VirtualLeader, optional
+        gamma_0(t) = t + gamma0_at_zero heard by the linked vehicles.
+    follower : "ideal", "se3" or SE3Follower
+        "se3" is SE3Follower() (1.5 kg class, no disturbance, no offsets).
+    braking_accel_mps2 : float or array_like (n,)
+        Braking limit A of :mod:`fleetsync.mission.braking` per vehicle (m/s^2): how hard the
+        reference may stop after t_i* (default 5, a_d,max of the 1.5 kg-class vehicle).
+    dt_s : float, optional
+        Fixed step (s); default 1e-3 for se3, 1e-2 for ideal. log_dt_s must be a multiple.
+    log_dt_s : float
+        Log interval (s).
+    chunk_s : float
+        Simulated time between progress calls (s).
+
+    Raises
+    ------
+    ValueError
+        A setting out of range, named (a, b and delta are stored as floats).
+    """
+
+    duration_s: float
+    a: float = 1.5
+    b: float = 3.6
+    delta: float = 3.0
+    gamma0: ArrayLike | None = None
+    gamma_dot0: ArrayLike | None = None
+    use_alpha: bool = True
+    offsets: OffsetSchedule | None = None
+    leader: VirtualLeader | None = None
+    follower: Literal["ideal", "se3"] | SE3Follower = "ideal"
+    braking_accel_mps2: ArrayLike = 5.0
+    dt_s: float | None = None
+    log_dt_s: float = 0.01
+    chunk_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        follower = self.follower
+        if isinstance(follower, str):
+            if follower not in ("ideal", "se3"):
+                raise ValueError(
+                    f"follower must be 'ideal', 'se3' or an SE3Follower, got {follower!r}"
+                )
+        elif not isinstance(follower, SE3Follower):
+            raise ValueError(f"follower must be 'ideal', 'se3' or an SE3Follower, got {follower!r}")
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"duration_s must be > 0, got {self.duration_s}")
+        object.__setattr__(self, "a", _check_gain(self.a, "a", positive=False))
+        object.__setattr__(self, "b", _check_gain(self.b, "b", positive=False))
+        object.__setattr__(self, "delta", _check_gain(self.delta, "delta", positive=True))
+        dt, log_dt_s = self.step_s, self.log_dt_s
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt_s must be > 0, got {self.dt_s}")
+        if not (math.isfinite(log_dt_s) and log_dt_s > 0):
+            raise ValueError(f"log_dt_s must be > 0, got {log_dt_s}")
+        log_every = self.log_every
+        if log_every < 1 or abs(log_every * dt - log_dt_s) > 1e-9 * log_dt_s:
+            raise ValueError(f"log_dt_s ({log_dt_s}) must be a whole multiple of dt_s ({dt})")
+        if not (math.isfinite(self.chunk_s) and self.chunk_s > 0):
+            raise ValueError(f"chunk_s must be > 0, got {self.chunk_s}")
+
+    def se3_follower(self) -> SE3Follower | None:
+        """The SE(3) follower's set-up (a new default one for "se3"); None for "ideal"."""
+        if isinstance(self.follower, SE3Follower):
+            return self.follower
+        return SE3Follower() if self.follower == "se3" else None
+
+    @property
+    def step_s(self) -> float:
+        """The fixed step h (s): dt_s, or the follower's default."""
+        se3 = isinstance(self.follower, SE3Follower) or self.follower == "se3"
+        return (1e-3 if se3 else 1e-2) if self.dt_s is None else float(self.dt_s)
+
+    @property
+    def log_every(self) -> int:
+        """Steps per log interval."""
+        return round(self.log_dt_s / self.step_s)
+
+    @property
+    def samples(self) -> int:
+        """Log samples of the run, t = 0 included."""
+        return math.ceil(self.duration_s / (self.log_every * self.step_s) - 1e-9) + 1
+
+    @property
+    def steps(self) -> int:
+        """Integration steps of the run."""
+        return (self.samples - 1) * self.log_every
+
+
 class _Prepared(NamedTuple):
     """The checked inputs of a run: the loop's arguments after (k_begin, k_end) (the last is
     the log), its step count, step h (s), log interval and progress chunk (steps), the follower,
@@ -567,21 +681,8 @@ class _Prepared(NamedTuple):
 def _prepare(
     trajectories: Sequence[Trajectory],
     network: CompiledNetwork | NetworkModel,
+    options: ClosedLoopOptions,
     *,
-    duration_s: float,
-    a: float = 1.5,
-    b: float = 3.6,
-    delta: float = 3.0,
-    gamma0: ArrayLike | None = None,
-    gamma_dot0: ArrayLike | None = None,
-    use_alpha: bool = True,
-    offsets: OffsetSchedule | None = None,
-    leader: VirtualLeader | None = None,
-    follower: Literal["ideal", "se3"] | SE3Follower = "ideal",
-    braking_accel_mps2: ArrayLike = 5.0,
-    dt_s: float | None = None,
-    log_dt_s: float = 0.01,
-    chunk_s: float = 1.0,
     start_reference: bool = True,
 ) -> _Prepared:
     """Check the inputs of :func:`simulate_closed_loop` and build the loop's arguments.
@@ -593,45 +694,66 @@ def _prepare(
     n = len(trajectories)
     if n < 1 or not all(isinstance(tr, Trajectory) for tr in trajectories):
         raise ValueError("trajectories must be a non-empty sequence of planner Trajectory")
-    if isinstance(follower, str):
-        if follower not in ("ideal", "se3"):
-            raise ValueError(f"follower must be 'ideal', 'se3' or an SE3Follower, got {follower!r}")
-        setup = SE3Follower() if follower == "se3" else None
-    elif isinstance(follower, SE3Follower):
-        setup = follower
-    else:
-        raise ValueError(f"follower must be 'ideal', 'se3' or an SE3Follower, got {follower!r}")
+    if not isinstance(options, ClosedLoopOptions):
+        raise ValueError(f"options must be a ClosedLoopOptions, got {type(options).__name__}")
+    setup = options.se3_follower()
     se3 = setup is not None
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"duration_s must be > 0, got {duration_s}")
-    a = _check_gain(a, "a", positive=False)
-    b = _check_gain(b, "b", positive=False)
-    delta = _check_gain(delta, "delta", positive=True)
-    dt = (1e-3 if se3 else 1e-2) if dt_s is None else float(dt_s)
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt_s must be > 0, got {dt_s}")
-    if not (math.isfinite(log_dt_s) and log_dt_s > 0):
-        raise ValueError(f"log_dt_s must be > 0, got {log_dt_s}")
-    log_every = round(log_dt_s / dt)
-    if log_every < 1 or abs(log_every * dt - log_dt_s) > 1e-9 * log_dt_s:
-        raise ValueError(f"log_dt_s ({log_dt_s}) must be a whole multiple of dt_s ({dt})")
-    if not (math.isfinite(chunk_s) and chunk_s > 0):
-        raise ValueError(f"chunk_s must be > 0, got {chunk_s}")
-    samples = math.ceil(duration_s / (log_every * dt) - 1e-9) + 1
-    steps = (samples - 1) * log_every
+    dt, steps = options.step_s, options.steps
+    net = _compiled_network(network, n, steps * dt)
+    delay_steps = round(net.delay_s / dt)
+    coord = _coordination(options, n, delay_steps)
+    braking = _per_vehicle(options.braking_accel_mps2, (n,), "braking_accel_mps2")
+    if not np.all(braking > 0):
+        raise ValueError(f"braking_accel_mps2 must be > 0, got {braking.tolist()}")
+    paths = _pad_paths(
+        [with_braking(tr, float(a)) for tr, a in zip(trajectories, braking, strict=True)]
+    )
+    vehicles, initial_offsets = _vehicles(setup, n)
+    scr = _Scratch(
+        np.zeros((n, _DERIVATIVES, 3)), np.zeros((n, _DERIVATIVES, 3)), np.zeros((n, 3)),
+        np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), FleetScratch.empty(n),
+        np.zeros((n, 3, 3)),
+    )  # fmt: skip
+    network_arrays = _Network(
+        net.schedule_times, net.schedule_adjacency, float(net.range_m),
+        float(net.loss_period_s), net.loss_masks,
+    )  # fmt: skip
+    loop = _Loop(steps, options.log_every, float(dt), se3)
+    args = (loop, coord, network_arrays, paths, vehicles, scr, _Log.empty(options.samples, n))
+    start = time.perf_counter()
+    if start_reference:
+        _run_steps(-1, -1, *args)  # the reference at t = 0 into path, reference and r_log
+    init_s = time.perf_counter() - start  # mostly compiling the loop (or loading it from the cache)
+    if initial_offsets is not None and start_reference:
+        vehicles.state[:] = _initial_state(scr, *initial_offsets).packed()
+    return _Prepared(
+        args,
+        steps, float(dt), options.log_every, max(1, round(options.chunk_s / dt)), se3,
+        delay_steps, bool(options.use_alpha), bool(net.within_paper_guarantee), init_s,
+    )  # fmt: skip
 
+
+def _compiled_network(
+    network: CompiledNetwork | NetworkModel, n: int, duration_s: float
+) -> CompiledNetwork:
+    """The network compiled for n vehicles over the run (a model is compiled here)."""
     if isinstance(network, CompiledNetwork):
         net = network
     elif isinstance(network, NetworkModel):
-        net = network.compile(n, steps * dt)
+        net = network.compile(n, duration_s)
     else:
         raise ValueError(f"network must be a CompiledNetwork or a network model, got {network!r}")
     if net.n != n:
         raise ValueError(f"network is compiled for {net.n} vehicles, trajectories has {n}")
-    delay_steps = round(net.delay_s / dt)
+    return net
 
-    gamma = _per_vehicle(gamma0, (n,), "gamma0").copy()
-    gamma_dot = _per_vehicle(1.0 if gamma_dot0 is None else gamma_dot0, (n,), "gamma_dot0").copy()
+
+def _coordination(options: ClosedLoopOptions, n: int, delay_steps: int) -> _Coordination:
+    """Initial state and settings of law (20) for n vehicles, checked against n."""
+    gamma = _per_vehicle(options.gamma0, (n,), "gamma0").copy()
+    gamma_dot0 = 1.0 if options.gamma_dot0 is None else options.gamma_dot0
+    gamma_dot = _per_vehicle(gamma_dot0, (n,), "gamma_dot0").copy()
+    offsets, leader = options.offsets, options.leader
     if offsets is None:
         offsets = OffsetSchedule.constant(np.zeros(n))
     if not isinstance(offsets, OffsetSchedule) or offsets.n != n:
@@ -640,17 +762,19 @@ def _prepare(
         raise ValueError(f"leader must be a VirtualLeader for {n} vehicles")
     leader_mask = np.zeros(n) if leader is None else leader.gain_mask()
     leader_gamma0 = 0.0 if leader is None else leader.gamma0_at_zero
+    ring = np.zeros((delay_steps + 1, n))
+    ring[:] = gamma - offsets.at(0.0)
+    return _Coordination(
+        gamma, gamma_dot, options.a, options.b, options.delta, bool(options.use_alpha),
+        leader_mask, float(leader_gamma0), offsets.times, offsets.offsets, ring, delay_steps,
+    )  # fmt: skip
 
-    braking = _per_vehicle(braking_accel_mps2, (n,), "braking_accel_mps2")
-    if not np.all(braking > 0):
-        raise ValueError(f"braking_accel_mps2 must be > 0, got {braking.tolist()}")
-    paths = _pad_paths(
-        [with_braking(tr, float(a)) for tr, a in zip(trajectories, braking, strict=True)]
-    )
-    path = np.zeros((n, _DERIVATIVES, 3))
-    reference = np.zeros((n, _DERIVATIVES, 3))
 
-    # Vehicles (placeholders for the ideal follower, which only needs gravity for R).
+def _vehicles(
+    setup: SE3Follower | None, n: int
+) -> tuple[_Vehicles, tuple[NDArray, NDArray, NDArray] | None]:
+    """The fleet's kernel arrays and, for the SE(3) follower, its initial attitude, position
+    and velocity offsets (placeholders for the ideal follower, which only needs gravity)."""
     setup_ = setup or SE3Follower()
     fleet = FleetParams.from_params(setup_.vehicle, n)
     if setup_.gains is None:
@@ -662,76 +786,44 @@ def _prepare(
         raise ValueError(f"disturbance is for {disturbance.n} vehicles, not {n}")
     yaw_ref = np.zeros((n, 3))
     yaw_ref[:, 0] = _per_vehicle(setup_.yaw_rad, (n,), "yaw_rad")
-    zeros = np.zeros(n)
-    r_flat = np.zeros((n, 3, 3))
-    if se3:
-        # scipy needs a writable buffer, and _per_vehicle may return a read-only broadcast
-        rotvec = np.array(_per_vehicle(setup_.attitude_offset_rad, (n, 3), "attitude_offset_rad"))
-        position_offset = _per_vehicle(setup_.position_offset_m, (n, 3), "position_offset_m")
-        velocity_offset = _per_vehicle(setup_.velocity_offset_mps, (n, 3), "velocity_offset_mps")
-    state = np.zeros((n, 18))
-    ring = np.zeros((delay_steps + 1, n))
-    ring[:] = gamma - offsets.at(0.0)
-    log = _Log.empty(samples, n)
-    chunk_steps = max(1, round(chunk_s / dt))
-    loop = _Loop(steps, log_every, float(dt), se3)
-    coord = _Coordination(
-        gamma, gamma_dot, a, b, delta, bool(use_alpha), leader_mask, float(leader_gamma0),
-        offsets.times, offsets.offsets, ring, delay_steps,
-    )  # fmt: skip
-    network_arrays = _Network(
-        net.schedule_times, net.schedule_adjacency, float(net.range_m),
-        float(net.loss_period_s), net.loss_masks,
-    )  # fmt: skip
-    vehicles = _Vehicles(state, fleet.kernel_arrays(), gains, disturbance.kernel_arrays(), yaw_ref)
-    scr = _Scratch(
-        path, reference, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
-        zeros, FleetScratch.empty(n), r_flat,
-    )  # fmt: skip
-    args = (loop, coord, network_arrays, paths, vehicles, scr, log)
-    start = time.perf_counter()
-    if start_reference:
-        _run_steps(-1, -1, *args)  # the reference at t = 0 into path, reference and r_flat
-    init_s = time.perf_counter() - start  # mostly compiling the loop (or loading it from the cache)
-    if se3 and start_reference:
-        if np.any(rotvec != 0.0):
-            from scipy.spatial.transform import Rotation  # 0.6-1 s to import: only when needed
-
-            rot = Rotation.from_rotvec(rotvec).as_matrix()
-        else:
-            rot = np.tile(np.eye(3), (n, 1, 1))  # what scipy returns for r = 0, exactly
-        initial = QuadrotorState(
-            x=reference[:, 0] + position_offset,
-            v=reference[:, 1] + velocity_offset,
-            R=rot @ r_flat,
-            Omega=np.zeros((n, 3)),
+    initial_offsets = None
+    if setup is not None:
+        initial_offsets = (
+            # scipy needs a writable buffer, and _per_vehicle may return a read-only broadcast
+            np.array(_per_vehicle(setup.attitude_offset_rad, (n, 3), "attitude_offset_rad")),
+            _per_vehicle(setup.position_offset_m, (n, 3), "position_offset_m"),
+            _per_vehicle(setup.velocity_offset_mps, (n, 3), "velocity_offset_mps"),
         )
-        state[:] = initial.packed()
-    return _Prepared(
-        args,
-        steps, float(dt), log_every, chunk_steps, se3, delay_steps, bool(use_alpha),
-        bool(net.within_paper_guarantee), init_s,
-    )  # fmt: skip
+    state = np.zeros((n, 18))
+    vehicles = _Vehicles(state, fleet.kernel_arrays(), gains, disturbance.kernel_arrays(), yaw_ref)
+    return vehicles, initial_offsets
+
+
+def _initial_state(
+    scr: _Scratch, rotvec: NDArray, position_offset: NDArray, velocity_offset: NDArray
+) -> QuadrotorState:
+    """The SE(3) fleet at t = 0: the reference at t = 0 (in ``scr``) moved by the offsets."""
+    n = rotvec.shape[0]
+    if np.any(rotvec != 0.0):
+        from scipy.spatial.transform import Rotation  # 0.6-1 s to import: only when needed
+
+        rot = Rotation.from_rotvec(rotvec).as_matrix()
+    else:
+        rot = np.tile(np.eye(3), (n, 1, 1))  # what scipy returns for r = 0, exactly
+    reference = scr.reference
+    return QuadrotorState(
+        x=reference[:, 0] + position_offset,
+        v=reference[:, 1] + velocity_offset,
+        R=rot @ scr.r_log,
+        Omega=np.zeros((n, 3)),
+    )
 
 
 def simulate_closed_loop(
     trajectories: Sequence[Trajectory],
     network: CompiledNetwork | NetworkModel,
+    options: ClosedLoopOptions,
     *,
-    duration_s: float,
-    a: float = 1.5,
-    b: float = 3.6,
-    delta: float = 3.0,
-    gamma0: ArrayLike | None = None,
-    gamma_dot0: ArrayLike | None = None,
-    use_alpha: bool = True,
-    offsets: OffsetSchedule | None = None,
-    leader: VirtualLeader | None = None,
-    follower: Literal["ideal", "se3"] | SE3Follower = "ideal",
-    braking_accel_mps2: ArrayLike = 5.0,
-    dt_s: float | None = None,
-    log_dt_s: float = 0.01,
-    chunk_s: float = 1.0,
     progress: Callable[[float, float], None] | None = None,
 ) -> SimulationLog:
     """Run the mission's closed loop (module docstring) and return its log.
@@ -742,38 +834,17 @@ def simulate_closed_loop(
         Desired paths x_d,i, parametrised by the virtual time gamma_i (s).
     network : CompiledNetwork or a network model
         A model is compiled for n vehicles and the run's duration.
-    duration_s : float
-        Simulated time (s); rounded up to a whole number of log intervals.
-    a, b, delta : float
-        Gains of (20) (1/s^2, 1/s) and delta of alpha (m/s); the paper's 1.5, 3.6, 3 by default.
-    gamma0, gamma_dot0 : array_like (n,), optional
-        gamma(0) (default 0) and gamma_dot(0) (default 1).
-    use_alpha : bool
-        False drops alpha from (20) (the ablation of Fig. 9, red).
-    offsets : OffsetSchedule, optional
-        Desired offsets o(t) (default 0: simultaneous arrival).
-    leader : VirtualLeader, optional
-        gamma_0(t) = t + gamma0_at_zero heard by the linked vehicles.
-    follower : "ideal", "se3" or SE3Follower
-        "se3" is SE3Follower() (1.5 kg class, no disturbance, no offsets).
-    braking_accel_mps2 : float or array_like (n,)
-        Braking limit A of :mod:`fleetsync.mission.braking` per vehicle (m/s^2): how hard the reference
-        may stop after t_i* (default 5, a_d,max of the 1.5 kg-class vehicle).
-    dt_s : float, optional
-        Fixed step (s); default 1e-3 for se3, 1e-2 for ideal. log_dt_s must be a multiple.
-    log_dt_s : float
-        Log interval (s).
-    chunk_s : float
-        Simulated time between progress calls (s).
+    options : ClosedLoopOptions
+        Duration, gains of (20), initial state, offsets, leader, follower, steps.
     progress : callable(t_done_s, t_total_s), optional
-        Called after every chunk.
+        Called after every chunk of ``options.chunk_s`` simulated seconds.
+
+    Returns
+    -------
+    SimulationLog
+        The samples of the run at ``options.log_dt_s``.
     """
-    run = _prepare(
-        trajectories, network, duration_s=duration_s, a=a, b=b, delta=delta, gamma0=gamma0,
-        gamma_dot0=gamma_dot0, use_alpha=use_alpha, offsets=offsets, leader=leader,
-        follower=follower, braking_accel_mps2=braking_accel_mps2, dt_s=dt_s, log_dt_s=log_dt_s,
-        chunk_s=chunk_s,
-    )  # fmt: skip
+    run = _prepare(trajectories, network, options)
     args_static = run.args
     log = args_static[-1]
     steps, dt, chunk_steps = run.steps, run.dt, run.chunk_steps
@@ -811,9 +882,9 @@ def simulate_closed_loop(
 def compile_closed_loop(
     trajectories: Sequence[Trajectory],
     network: CompiledNetwork | NetworkModel,
+    options: ClosedLoopOptions,
     *,
     part: Literal["step", "callees", "loop"],
-    **options: Any,
 ) -> None:
     """Compile the kernels of a run with these inputs into numba's cache, without running it.
 
@@ -824,17 +895,16 @@ def compile_closed_loop(
     reference, links, law (20), chain rule, attitude); ``"loop"`` the loop itself, which
     loads the kernels it calls from the cache when the other parts are done (and compiles
     those that are not). The types are those of the run's arguments, so the run then loads
-    every kernel from the cache. ``options`` are the keyword arguments of
-    :func:`simulate_closed_loop`.
+    every kernel from the cache. ``options`` are those of :func:`simulate_closed_loop`.
     """
     from numba import typeof, types
 
     if part == "loop":
-        _prepare(trajectories, network, **options)  # its first call of the loop compiles it
+        _prepare(trajectories, network, options)  # its first call of the loop compiles it
         return
     # The fleet step is compiled for the ideal follower too: the follower is a run-time switch
     # of the loop.
-    args = _prepare(trajectories, network, start_reference=False, **options).args
+    args = _prepare(trajectories, network, options, start_reference=False).args
     _, coord, net, paths, vehicles, scr, _ = args
     f8 = typeof(0.0)
     step = scr.step

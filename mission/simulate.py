@@ -37,7 +37,12 @@ from fleetsync.following.disturbances import (
 )
 from fleetsync.following.quadrotor import QuadrotorParams, crazyflie, quadrotor_1p5kg
 from fleetsync.geometry.trajectory import Trajectory
-from fleetsync.mission.closed_loop import SE3Follower, SimulationLog, simulate_closed_loop
+from fleetsync.mission.closed_loop import (
+    ClosedLoopOptions,
+    SE3Follower,
+    SimulationLog,
+    simulate_closed_loop,
+)
 from fleetsync.mission.coldstart import compile_in_background, wait_for_compilation, warm_up_process
 from fleetsync.mission.metrics import FleetLimits, RunSamples, simulation_metrics
 from fleetsync.mission.spec import Disturbance, IdealModel, Mission, QuadrotorModel
@@ -221,9 +226,9 @@ def check_simulation(m: Mission, trajectories: Sequence[Trajectory]) -> None:
 
 def closed_loop_inputs(
     m: Mission, trajectories: Sequence[Trajectory]
-) -> tuple[Any, dict[str, Any]]:
-    """The network and the keyword arguments of :func:`fleetsync.mission.closed_loop.simulate_closed_loop`
-    for mission ``m`` along ``trajectories`` (the mission's settings, unchecked)."""
+) -> tuple[Any, ClosedLoopOptions]:
+    """The network and the options of :func:`fleetsync.mission.closed_loop.simulate_closed_loop`
+    for mission ``m`` along ``trajectories`` (the mission's settings, as the options check them)."""
     duration = simulation_duration(m, trajectories)
     step = simulation_step(m)
     n = len(m.vehicles)
@@ -233,21 +238,21 @@ def closed_loop_inputs(
         leader = VirtualLeader([m.names.index(name) for name in m.coordination.leader], n)
     log_dt = 1.0 / m.simulation.log_rate_hz
     c = m.coordination
-    return network_model(m, duration), {
-        "duration_s": duration,
-        "a": c.a,
-        "b": c.b,
-        "delta": c.delta,
-        "gamma0": initial_gamma(m),
-        "gamma_dot0": initial_gamma_dot(m),
-        "use_alpha": c.use_alpha,
-        "offsets": OffsetSchedule(times, values),
-        "leader": leader,
-        "follower": se3_follower(m, duration) if m.following.type == "se3" else "ideal",
-        "braking_accel_mps2": np.array([v.planning_limits.a_max for v in m.vehicles]),
-        "dt_s": step,
-        "log_dt_s": max(step, round(log_dt / step) * step),
-    }
+    return network_model(m, duration), ClosedLoopOptions(
+        duration_s=duration,
+        a=c.a,
+        b=c.b,
+        delta=c.delta,
+        gamma0=initial_gamma(m),
+        gamma_dot0=initial_gamma_dot(m),
+        use_alpha=c.use_alpha,
+        offsets=OffsetSchedule(times, values),
+        leader=leader,
+        follower=se3_follower(m, duration) if m.following.type == "se3" else "ideal",
+        braking_accel_mps2=np.array([v.planning_limits.a_max for v in m.vehicles]),
+        dt_s=step,
+        log_dt_s=max(step, round(log_dt / step) * step),
+    )
 
 
 def simulate_mission(
@@ -288,7 +293,7 @@ def simulate_mission(
     is_se3 = m.following.type == "se3"
     c = m.coordination
     network, options = closed_loop_inputs(m, trajectories)
-    log = simulate_closed_loop(trajectories, network, progress=progress, **options)
+    log = simulate_closed_loop(trajectories, network, options, progress=progress)
     metrics = simulation_metrics(
         RunSamples(
             log.t,
@@ -385,11 +390,11 @@ def warm_up(
         ]
         check_simulation(m, lines)
         network, options = closed_loop_inputs(m, lines)
-        compile_closed_loop(lines, network, part="step" if part == "step" else "callees", **options)
+        compile_closed_loop(lines, network, options, part="step" if part == "step" else "callees")
         if step is not None:
             wait_for_compilation(step)
             step = None
-            compile_closed_loop(lines, network, part="loop", **options)
+            compile_closed_loop(lines, network, options, part="loop")
     except Exception:  # a warm-up: the real run reports problems
         return
     finally:

@@ -28,6 +28,7 @@ from fleetsync.mission.braking import (
     braking_duration,
     with_braking,
 )
+from fleetsync.mission.closed_loop import ClosedLoopOptions as Options
 from fleetsync.mission.closed_loop import SE3Follower, simulate_closed_loop
 
 
@@ -95,7 +96,7 @@ def test_ideal_loop_matches_a_plain_python_loop(delay_s):
     leader = VirtualLeader([2], 3, weight=0.5, gamma0_at_zero=0.1)
     dt, steps = 0.01, 200
     kw = dict(a=1.5, b=3.6, delta=3.0, gamma0=[0.4, 0.0, 1.0], offsets=offsets, leader=leader)
-    log = simulate_closed_loop(trajs, model, duration_s=steps * dt, dt_s=dt, log_dt_s=dt, **kw)
+    log = simulate_closed_loop(trajs, model, Options(steps * dt, dt_s=dt, log_dt_s=dt, **kw))
     ref = reference_ideal_loop(trajs, model, steps, dt, **kw, delay=round(delay_s / dt))
     assert log.t.shape == (steps + 1,)
     for key in ("gamma", "gamma_dot", "gamma_ddot", "x_des", "xdot_des", "xddot_des",
@@ -119,8 +120,8 @@ def test_two_vehicles_coordinate_at_the_rate_of_the_error_dynamics():
     """All-to-all, n = 2: e = gamma_1 - gamma_2 obeys e'' = -b e' - 2 a e exactly."""
     trajs = [line([0, 0, 1], [3, 0, 0], 20.0), line([0, 5, 1], [3, 0, 0], 20.0)]
     a, b = 1.5, 3.6
-    log = simulate_closed_loop(trajs, AllToAll(), duration_s=8.0, a=a, b=b, gamma0=[0.0, 1.0],
-                               dt_s=1e-3, log_dt_s=0.01)  # fmt: skip
+    log = simulate_closed_loop(trajs, AllToAll(), Options(8.0, a=a, b=b, gamma0=[0.0, 1.0],
+                               dt_s=1e-3, log_dt_s=0.01))  # fmt: skip
     e = log.gamma[:, 0] - log.gamma[:, 1]
     system = np.array([[0.0, 1.0], [-2 * a, -b]])
     exact = np.array([(expm(system * t) @ [-1.0, 0.0])[0] for t in log.t])
@@ -146,8 +147,8 @@ def test_se3_loop_matches_a_python_composition_of_the_engines():
                            position_offset_m=offset, yaw_rad=[0.0, 0.5, -1.0])  # fmt: skip
     gamma0 = np.array([0.2, 0.0, 0.5])
     a, b, delta = 1.5, 3.6, 3.0
-    log = simulate_closed_loop(trajs, model, duration_s=steps * dt, gamma0=gamma0,
-                               follower=follower, dt_s=dt, log_dt_s=dt)  # fmt: skip
+    log = simulate_closed_loop(trajs, model, Options(steps * dt, gamma0=gamma0,
+                               follower=follower, dt_s=dt, log_dt_s=dt))  # fmt: skip
 
     fleet = FleetParams.from_params(params, n)
     gamma, gamma_dot = gamma0.copy(), np.ones(n)
@@ -184,8 +185,8 @@ def test_se3_loop_matches_a_python_composition_of_the_engines():
 def lagging_pair(use_alpha):
     trajs = [line([0, 0, 2], [5, 0, 0], 10.0), line([0, 6, 2], [5, 0, 0], 10.0)]
     behind = np.array([[-2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # vehicle 0 is 2 m behind x_d
-    return simulate_closed_loop(trajs, AllToAll(), duration_s=4.0, use_alpha=use_alpha,
-                                follower=SE3Follower(position_offset_m=behind))  # fmt: skip
+    return simulate_closed_loop(trajs, AllToAll(), Options(4.0, use_alpha=use_alpha,
+                                follower=SE3Follower(position_offset_m=behind)))  # fmt: skip
 
 
 def test_alpha_slows_the_virtual_time_of_a_vehicle_behind_its_reference():
@@ -211,10 +212,10 @@ def test_runs_are_deterministic_and_independent_of_the_chunking():
     dist = random_disturbance(3, 0.5, 0.01, duration_s=2.0, seed=3)
     follower = SE3Follower(disturbance=dist, position_offset_m=[[0.5, 0, 0]] * 3)
     calls = []
-    one = simulate_closed_loop(trajs, RangeLimited(6.0), duration_s=1.5, follower=follower,
-                               chunk_s=0.25, progress=lambda d, t: calls.append((d, t)))  # fmt: skip
-    two = simulate_closed_loop(trajs, RangeLimited(6.0), duration_s=1.5, follower=follower,
-                               chunk_s=10.0)  # fmt: skip
+    one = simulate_closed_loop(trajs, RangeLimited(6.0), Options(1.5, follower=follower,
+                               chunk_s=0.25), progress=lambda d, t: calls.append((d, t)))  # fmt: skip
+    two = simulate_closed_loop(trajs, RangeLimited(6.0), Options(1.5, follower=follower,
+                               chunk_s=10.0))  # fmt: skip
     for key in ("gamma", "gamma_dot", "gamma_ddot", "x", "v", "R", "x_pf_norm", "adjacency"):
         np.testing.assert_array_equal(getattr(one, key), getattr(two, key), err_msg=key)
     done = [d for d, _ in calls]
@@ -222,7 +223,7 @@ def test_runs_are_deterministic_and_independent_of_the_chunking():
     assert all(t == pytest.approx(1.5) for _, t in calls)
     other = SE3Follower(disturbance=random_disturbance(3, 0.5, 0.01, duration_s=2.0, seed=4),
                         position_offset_m=[[0.5, 0, 0]] * 3)  # fmt: skip
-    three = simulate_closed_loop(trajs, RangeLimited(6.0), duration_s=1.5, follower=other)
+    three = simulate_closed_loop(trajs, RangeLimited(6.0), Options(1.5, follower=other))
     assert not np.array_equal(one.x, three.x)
     R = one.R.reshape(-1, 3, 3)
     assert np.abs(np.einsum("kji,kjl->kil", R, R) - np.eye(3)).max() < 1e-12
@@ -230,7 +231,7 @@ def test_runs_are_deterministic_and_independent_of_the_chunking():
 
 def test_log_grid_and_bad_input():
     trajs = mixed_fleet()
-    log = simulate_closed_loop(trajs, AllToAll(), duration_s=1.234, log_dt_s=0.05)
+    log = simulate_closed_loop(trajs, AllToAll(), Options(1.234, log_dt_s=0.05))
     assert log.t[-1] == pytest.approx(1.25) and np.allclose(np.diff(log.t), 0.05)
     assert log.dt_s == 0.01 and log.follower == "ideal"
     cases = [
@@ -244,11 +245,11 @@ def test_log_grid_and_bad_input():
         (dict(offsets=OffsetSchedule.constant([0.0, 1.0])), "offsets"),
     ]
     for kwargs, word in cases:
-        args = dict(duration_s=1.0, network=AllToAll()) | kwargs
-        with pytest.raises(ValueError, match=word):
-            simulate_closed_loop(trajs, **args)
+        network = kwargs.pop("network", AllToAll())
+        with pytest.raises(ValueError, match=word):  # the options check theirs when made
+            simulate_closed_loop(trajs, network, Options(**(dict(duration_s=1.0) | kwargs)))
     with pytest.raises(ValueError, match="trajectories"):
-        simulate_closed_loop([], AllToAll(), duration_s=1.0)
+        simulate_closed_loop([], AllToAll(), Options(1.0))
 
 
 vector = st.lists(st.floats(-8.0, 8.0), min_size=3, max_size=3).map(np.array)
@@ -295,7 +296,7 @@ def test_reference_brakes_after_arrival_instead_of_stepping_to_rest():
     the braking limit allows; its finite-difference acceleration never jumps."""
     limit = 2.0
     trajs = [line([0, 0, 1], [3, 0, 0], 2.0), line([0, 4, 1], [3, 0, 0], 2.0)]
-    log = simulate_closed_loop(trajs, AllToAll(), duration_s=6.0, braking_accel_mps2=limit)
+    log = simulate_closed_loop(trajs, AllToAll(), Options(6.0, braking_accel_mps2=limit))
     t = log.t
     speed = np.linalg.norm(np.gradient(log.x_des, t, axis=0), axis=-1)
     accel = np.linalg.norm(np.gradient(np.gradient(log.x_des, t, axis=0), t, axis=0), axis=-1)
@@ -335,7 +336,7 @@ def test_a_cold_numba_cache_is_filled_by_the_background_compilation(tmp_path):
 # Flies swap8 (SE(3) follower, range network, disturbances) for 0.1 s and prints the fleetsync
 # kernels that this process compiled (numba cache misses) and those it loaded (hits).
 _FLY_AND_REPORT = """
-import gc, json, sys
+import dataclasses, gc, json, sys
 from pathlib import Path
 import numpy as np
 from numba.core.dispatcher import Dispatcher
@@ -346,7 +347,7 @@ from fleetsync.geometry.trajectory import bezier_trajectory
 m = load_mission(Path(sys.argv[1]))
 lines = [bezier_trajectory(np.linspace(v.start, v.goal, 9), 8.0) for v in m.vehicles]
 network, options = closed_loop_inputs(m, lines)
-simulate_closed_loop(lines, network, **(options | {"duration_s": 0.1}))
+simulate_closed_loop(lines, network, dataclasses.replace(options, duration_s=0.1))
 ours = ("following", "mission", "coordination", "planner", "verify", "geometry")
 kernels = [d for d in gc.get_objects() if isinstance(d, Dispatcher)
            and d.py_func.__module__.split(".")[1:2] in [[o] for o in ours]]
