@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -52,6 +52,7 @@ __all__ = [
     "ObstacleDistance",
     "PairSeparation",
     "PlanCertificate",
+    "PlanCheckOptions",
     "VehicleBounds",
     "certify_plan",
 ]
@@ -735,6 +736,38 @@ def _certify_geofence(
 # --------------------------------------------------------------------------- main entry
 
 
+@dataclass(frozen=True)
+class PlanCheckOptions:
+    r"""How :func:`certify_plan` refines its bounds and names the vehicles (one argument check).
+
+    Attributes
+    ----------
+    tol : float
+        Requested width of each refined interval (m, m/s, m/s^2), > 0.
+    names : sequence of str, optional
+        Vehicle names used in violations and to_dict (default v0, v1, ...).
+    prune_factor : float
+        Pairs whose coefficient bound already exceeds prune_factor * E (and obstacle pieces
+        whose hull is that far) are not refined: their interval stays
+        [coefficient bound, a point value]. Finite and >= 1.
+    dynamics_pieces : sequence of int (n,), optional
+        How many leading pieces of each trajectory the speed and acceleration limits
+        (1a)-(1b) hold on (default: all). The pieces after them (what a vehicle flies once
+        its path has ended, such as a braking stop, which slows to rest below v_d,min) are
+        certified for separation, obstacles and the geofence only.
+    """
+
+    tol: float = 1e-4
+    names: Sequence[str] | None = None
+    prune_factor: float = 2.0
+    dynamics_pieces: Sequence[int] | None = None
+
+    def __post_init__(self) -> None:
+        # tol, names and dynamics_pieces are checked with the trajectories they refer to
+        if not math.isfinite(self.prune_factor) or self.prune_factor < 1.0:
+            raise ValueError(f"prune_factor must be finite and >= 1, got {self.prune_factor!r}")
+
+
 def certify_plan(
     trajectories: Sequence[Trajectory],
     *,
@@ -745,10 +778,8 @@ def certify_plan(
     obstacles: Sequence[Obstacle] = (),
     obstacle_clearance: float = 0.0,
     geofence: tuple[ArrayLike, ArrayLike] | None = None,
-    tol: float = 1e-4,
-    names: Sequence[str] | None = None,
-    prune_factor: float = 2.0,
-    dynamics_pieces: Sequence[int] | None = None,
+    options: PlanCheckOptions | None = None,
+    **overrides: Any,
 ) -> PlanCertificate:
     r"""Certify a fleet plan against (1a)-(1b), (3), obstacles and a geofence.
 
@@ -771,38 +802,31 @@ def certify_plan(
     geofence : (lo (3,), hi (3,)) or None
         Box every path must stay in, m; lo == hi on an axis pins it (checked within
         ``PINNED_AXIS_SLACK_M``).
-    tol : float
-        Requested width of each refined interval (m, m/s, m/s^2).
-    names : sequence of str, optional
-        Vehicle names used in violations and to_dict (default v0, v1, ...).
-    prune_factor : float
-        Pairs whose coefficient bound already exceeds prune_factor * E (and obstacle pieces
-        whose hull is that far) are not refined: their interval stays
-        [coefficient bound, a point value].
-    dynamics_pieces : sequence of int (n,), optional
-        How many leading pieces of each trajectory the speed and acceleration limits
-        (1a)-(1b) hold on (default: all). The pieces after them (what a vehicle flies once
-        its path has ended, such as a braking stop, which slows to rest below v_d,min) are
-        certified for separation, obstacles and the geofence only.
+    options : PlanCheckOptions, optional
+        Refinement tolerance, pruning, vehicle names and the pieces the dynamics limits hold
+        on (default: ``PlanCheckOptions()``).
+    **overrides
+        Fields of :class:`PlanCheckOptions` (``tol=1e-3``, ``names=[...]``, ...) that replace
+        those of ``options``; an unknown name is a TypeError.
 
     Returns
     -------
     PlanCertificate
         feasible is True iff every certified bound meets its limit.
     """
+    opts = replace(options or PlanCheckOptions(), **overrides)
+    tol, prune_factor = opts.tol, opts.prune_factor
     names_t, box = _check_inputs(
-        trajectories, names, float(clearance), float(obstacle_clearance), float(tol), geofence
+        trajectories, opts.names, float(clearance), float(obstacle_clearance), float(tol), geofence
     )
     n = len(trajectories)
     lim_vmin = _per_vehicle(v_min, n, "v_min")
     lim_vmax = _per_vehicle(v_max, n, "v_max")
     lim_amax = _per_vehicle(a_max, n, "a_max")
-    if not math.isfinite(prune_factor) or prune_factor < 1.0:
-        raise ValueError(f"prune_factor must be finite and >= 1, got {prune_factor!r}")
     obstacles = check_obstacles(obstacles)
     clearance, obstacle_clearance, tol = float(clearance), float(obstacle_clearance), float(tol)
 
-    dynamic = _leading_pieces(trajectories, dynamics_pieces)
+    dynamic = _leading_pieces(trajectories, opts.dynamics_pieces)
     pairs = _certify_pairs(trajectories, clearance, tol, prune_factor)
     speed_min, speed_max = _norm_extrema(dynamic, 1, tol)
     _, accel_max = _norm_extrema(dynamic, 2, tol)
