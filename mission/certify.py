@@ -29,15 +29,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-from typing import Any, Literal
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from fleetsync.coordination.qos import mu_exact, mu_hat
+from fleetsync.coordination.qos import mu_hat
 from fleetsync.geometry.trajectory import Trajectory
-from fleetsync.mission.certfile import OFFSETS_REASON, guaranteeing_rows
+from fleetsync.mission.certfile import (
+    OFFSETS_REASON,
+    CertificateRow,
+    LossyCoverage,
+    MissionCertificate,
+    RowSeparation,
+    TunedGains,
+    guaranteeing_rows,
+)
 from fleetsync.mission.figureproc import usable_cpus
 from fleetsync.mission.spec import Mission
 from fleetsync.mission.translate import (
@@ -47,9 +54,29 @@ from fleetsync.mission.translate import (
     offset_schedule_arrays,
     offsets_move,
 )
-from fleetsync.verify.certificate import Closure, LaplacianSchedule
+from fleetsync.verify.certificate import AdmissibleError, LaplacianSchedule
+from fleetsync.verify.feasibility import MissionLimits, RestoringLimits
+from fleetsync.verify.mission_certificate import (
+    ScheduleCertificates,
+    SourceRow,
+    Theorem1Inputs,
+    ValidatingChanges,
+    certify_schedule,
+    family_source,
+    flown_family,
+    hold_to_theorem_1,
+    json_num,
+    laplacian_norm_max,
+    lossy_draws,
+    schedule_sources,
+    validating_changes,
+)
+
+if TYPE_CHECKING:
+    from fleetsync.mission.pipeline import PlanOutcome
 
 __all__ = [
+    "LOSSY_DRAWS",
     "OFFSETS_REASON",
     "TABLE_COLUMNS",
     "CertifyOutcome",
@@ -73,15 +100,34 @@ DIRECTED_REASON = (
     "undirected links, L(t) symmetric): set network.directed: false to certify"
 )
 
+LOSSY_DRAWS = 20
+"""Independent loss realisations a lossy network's certificate is tried on."""
+
+TUNE_HINT = "gains: `fleetsync certify --tune` searches a, b, delta for a larger bound"
+"""The gains remedy of a (21) that fails, replaced by what the search found once it ran."""
+
 
 @dataclass(frozen=True)
 class CertifyOutcome:
-    """certificate.json's content (flat keys, SI) and the comparison table."""
+    """The mission certificate and the QoS estimate mu_hat(t) (Fig. 5) along the plan.
 
-    document: dict[str, Any]
-    table: list[dict[str, Any]]
+    A certificate read back from a run folder has empty ``times`` and ``mu_hat`` (its figure
+    is there already).
+    """
+
+    certificate: MissionCertificate
     times: np.ndarray
     mu_hat: np.ndarray
+
+    @property
+    def document(self) -> dict[str, object]:
+        """certificate.json's content (flat keys, SI)."""
+        return self.certificate.to_document()
+
+    @property
+    def table(self) -> list[dict[str, object]]:
+        """The comparison table as certificate.json holds it."""
+        return [r.to_dict() for r in self.certificate.rows]
 
 
 def nominal_schedule(
@@ -122,24 +168,23 @@ def mission_schedule(m: Mission, times: np.ndarray, adjacency: np.ndarray) -> La
     return LaplacianSchedule.from_samples(times, adjacency, closure="terminal")
 
 
-def tuned_fragment(doc: dict[str, Any]) -> str:
+def tuned_fragment(cert: MissionCertificate) -> str:
     """tuned.yaml: the tuned gains as a coordination section to paste into the mission."""
     import yaml
 
     from fleetsync.mission.summary import format_value
 
-    own = doc.get("tuned_own_value")
+    t = _tuned(cert)
     head = (
-        f"# fleetsync certify --tune: gains that maximise the {doc['tuned_objective']} "
-        f"({format_value(doc['tuned_value'])}; the mission's own gains: {format_value(own)}),\n"
+        f"# fleetsync certify --tune: gains that maximise the {t.objective} "
+        f"({format_value(t.value)}; the mission's own gains: {format_value(t.own_value)}),\n"
         "# each scored with the certificate the mission is certified with (default engine).\n"
     )
-    body = {"coordination": {"a": float(doc["tuned_a"]), "b": float(doc["tuned_b"]),
-                             "delta": float(doc["tuned_delta_m_per_s"])}}  # fmt: skip
+    body = {"coordination": {"a": t.a, "b": t.b, "delta": t.delta_m_per_s}}
     return head + yaml.safe_dump(body, sort_keys=False)
 
 
-def tuned_mission_text(text: str, name: str, doc: dict[str, Any]) -> str:
+def tuned_mission_text(text: str, name: str, cert: MissionCertificate) -> str:
     """The mission YAML ``text`` with the tuned gains (--apply), validated like any mission.
 
     Raises BadInput (via :func:`fleetsync.mission.loader.mission_from_text`) if it does not validate.
@@ -148,15 +193,22 @@ def tuned_mission_text(text: str, name: str, doc: dict[str, Any]) -> str:
 
     from fleetsync.mission.loader import mission_from_text
 
+    t = _tuned(cert)
     data = yaml.safe_load(text)
     coordination = dict(data.get("coordination") or {})
-    coordination.update(a=float(doc["tuned_a"]), b=float(doc["tuned_b"]),
-                        delta=float(doc["tuned_delta_m_per_s"]))  # fmt: skip
+    coordination.update(a=t.a, b=t.b, delta=t.delta_m_per_s)
     data["coordination"] = coordination
     out = f"# {name} with the gains of tuned.yaml (fleetsync certify --tune --apply)\n"
     out += yaml.safe_dump(data, sort_keys=False)
     mission_from_text(out, source="mission_tuned.yaml")
     return out
+
+
+def _tuned(cert: MissionCertificate) -> TunedGains:
+    tuned = cert.tuned
+    if tuned is None:
+        raise ValueError("the certificate has no tuned gains (certify with tune=True)")
+    return tuned
 
 
 def held_to_window(
@@ -192,7 +244,7 @@ TABLE_COLUMNS = (
 )  # fmt: skip
 
 
-def display_row(r: dict[str, Any]) -> list[str]:
+def display_row(r: CertificateRow) -> list[str]:
     """One certificate row as the CLI table and report.md show it (:data:`TABLE_COLUMNS`).
 
     "offset [s]": the initial gamma offset (21) tolerates (every gamma_i(0) - o_i within that
@@ -203,99 +255,186 @@ def display_row(r: dict[str, Any]) -> list[str]:
     """
     from fleetsync.mission.summary import format_value as f
 
-    unknown = "? rho" if r["valid"] else "-"
-    meets, sep = r["meets_21"], r["guaranteed_separation_m"]
-    offset = r.get("admissible_gamma_offset_s")
+    unknown = "? rho" if r.valid else "-"
+    meets, sep = r.meets_21, r.guaranteed_separation_m
+    offset = r.admissible_gamma_offset_s
     return [
-        r["source"],
-        f(bool(r["valid"])),
-        f(r["lambda"]),
-        f(r["kappa1"]),
-        f(r["kappa2"]),
-        f(r["admissible_error"]),
+        r.source,
+        f(r.valid),
+        f(r.rate),
+        f(r.kappa1),
+        f(r.kappa2),
+        f(r.admissible_error),
         "-" if offset is None else f"+-{offset:.3g}",
-        unknown if meets is None else f(bool(meets)),
+        unknown if meets is None else f(meets),
         unknown if sep is None else (f(sep) if sep > 0 and meets is not False else "none"),
     ]
 
 
-def _valid_if(
-    table: list[dict[str, Any]],
-    doc: dict[str, Any],
-    paper: Any,
-    reduced: Any,
-    schedule: Any,
-    a: float,
-    b: float,
-    window: float,
-) -> None:
-    """For the paper and SDP (28) rows that are invalid: the smallest change that validates them.
+@dataclass(frozen=True)
+class _Fleet:
+    """The mission as Theorem 1 and Remark 6 see it, and what the advice names (SI)."""
 
-    Paper: the smallest b (a, mu, T kept; :func:`fleetsync.verify.paper_bounds.min_gain_b`), the
-    smallest QoS mu (:func:`~fleetsync.verify.paper_bounds.min_qos_mu`) and the range of a
-    (:func:`~fleetsync.verify.paper_bounds.valid_gains_a`). SDP (28): the smallest b, re-certifying
-    (28) per candidate (:func:`fleetsync.verify.sdp_reduced.min_gain_b_reduced`, within 10 %).
-    """
-    from fleetsync.verify.paper_bounds import min_qos_mu, valid_gains_a
-    from fleetsync.verify.sdp_reduced import min_gain_b_reduced
+    inputs: Theorem1Inputs
+    rho_source: str | None
+    offsets: np.ndarray
+    """(S, n): the desired offsets of each offset segment, s."""
+    gamma0: np.ndarray
+    gamma_dot0: np.ndarray
+    spread_s: float
+    """Half the spread of gamma_i(0) - o_i(0), s."""
+    rate_error: float = 0.0
+    """max_i |gamma_dot_i(0) - 1|, the speed part of ||x_TC(0)||."""
+    rate_error_vehicle: str = ""
 
-    rows = {r["source"]: r for r in table}
-    if (
-        not paper.valid
-        and math.isfinite(paper.mu)
-        and paper.mu > 1e-12
-        and math.isfinite(paper.b_min)
-    ):
-        n = schedule.n
+
+def _fleet(
+    m: Mission,
+    schedule: LaplacianSchedule,
+    planned_separation_m: float,
+    rho: float | None,
+    rho_source: str | None,
+) -> _Fleet:
+    """The mission's ||x_TC(0)||, rho (given, else declared), limits and gains for (21)."""
+    from fleetsync.mission.safety import declared_tracking_bound
+    from fleetsync.verify.feasibility import alpha_gain, x_tc_norm
+
+    if rho is None or rho_source is None:
+        bound = declared_tracking_bound(m, rho)
+        rho, rho_source = (None, None) if bound is None else (bound.rho_m, bound.source)
+    _, offsets = offset_schedule_arrays(m)
+    gamma0 = np.asarray(initial_gamma(m), dtype=float)
+    gamma_dot0 = np.asarray(initial_gamma_dot(m), dtype=float)
+    worst_rate = int(np.argmax(np.abs(gamma_dot0 - 1.0)))
+    lag = gamma0 - np.asarray(offsets[0], dtype=float)
+    inputs = Theorem1Inputs(
+        limits=_limits(m),
+        a=m.coordination.a,
+        b=m.coordination.b,
+        laplacian_norm=laplacian_norm_max(schedule),
+        g_alpha=alpha_gain(float(max(v.limits.v_max for v in m.vehicles)), m.coordination.delta),
+        x_tc0_norm=x_tc_norm(gamma0, gamma_dot0, offsets[0]),
+        rho=rho,
+        n=len(m.vehicles),
+        v_dmax=float(max(v.planning_limits.v_max for v in m.vehicles)),
+        planned_separation_m=planned_separation_m,
+        offsets_move=offsets_move(m),
+    )
+    return _Fleet(
+        inputs, rho_source, offsets, gamma0, gamma_dot0, 0.5 * float(lag.max() - lag.min()),
+        float(abs(gamma_dot0[worst_rate] - 1.0)), m.vehicles[worst_rate].name,
+    )  # fmt: skip
+
+
+def _limits(m: Mission) -> MissionLimits:
+    def arr(section: str, key: str) -> np.ndarray:
+        return np.array([getattr(getattr(v, section), key) for v in m.vehicles])
+
+    return MissionLimits(
+        v_min=arr("limits", "v_min"),
+        v_max=arr("limits", "v_max"),
+        a_max=arr("limits", "a_max"),
+        v_dmin=arr("planning_limits", "v_min"),
+        v_dmax=arr("planning_limits", "v_max"),
+        a_dmax=arr("planning_limits", "a_max"),
+    )
+
+
+# the engines' advice in Python terms (verify.sdp_full options), and what a mission can do
+_ENGINE_ADVICE = {
+    "(try a larger kappa1_max, more sdp_knots, or engine='sdp')": (
+        "(a limit of the certificate search, not a proof that the network fails: other gains "
+        "may be certified, `fleetsync certify --tune` searches them)"
+    ),
+}
+
+
+def _mission_terms(reason: str) -> str:
+    for engine, mission in _ENGINE_ADVICE.items():
+        reason = reason.replace(engine, mission)
+    return reason
+
+
+def _mission_row(held: SourceRow, ctx: _Fleet) -> CertificateRow:
+    """One table row in the mission's terms: the certificate's constants, (21) and what would
+    restore it, the guaranteed separation (``covers_flown``: only such rows can certify the
+    mission, :func:`verdict`)."""
+    src, adm, sep = held.source, held.admissible, held.separation
+    row = CertificateRow(
+        source=src.name,
+        valid=src.valid,
+        rate=src.rate if src.valid else None,
+        kappa1=src.kappa1 if src.valid else None,
+        kappa2=src.kappa2 if src.valid else None,
+        reason=_mission_terms(src.reason),
+        covers=src.covers,
+        covers_flown=held.covers_flown,
+    )
+    if adm is None:
+        return row
+    offset = held.gamma_offset_s
+    return replace(
+        row,
+        admissible_error=adm.bound,
+        meets_21=adm.meets,
+        binding=adm.binding,
+        admissible_gamma_offset_s=offset,
+        admissible_position_offset_m=None if offset is None else ctx.inputs.v_dmax * offset,
+        restore=() if held.restoring is None else tuple(_restore_text(adm, held.restoring, ctx)),
+        separation=None
+        if sep is None
+        else RowSeparation(
+            sep.guaranteed_m, sep.required_clearance_m, sep.timing_loss_m, sep.following_loss_m
+        ),
+    )
+
+
+def _with_valid_if(
+    rows: list[CertificateRow], changes: ValidatingChanges, certs: ScheduleCertificates,
+    window_s: float,
+) -> list[CertificateRow]:  # fmt: skip
+    """The paper and SDP (28) rows with the changes that would validate them, in words
+    (:func:`fleetsync.verify.mission_certificate.validating_changes`)."""
+    paper = certs.paper
+    a, b = paper.a, paper.b
+    out = list(rows)
+    if changes.paper:
         text = [f"b >= {paper.b_min:.4g} (a, mu, T kept)"]
-        mu_min = min_qos_mu(a, b, n, window)
-        doc["paper_mu_min"] = _json_num(mu_min)
+        mu_min = changes.paper_mu_min
         if math.isfinite(mu_min):
-            text.append(f"QoS mu >= {mu_min:.4g} for T = {window:g} s (now {paper.mu:.4g})")
-        a_range = valid_gains_a(b, n, paper.mu, window)
+            text.append(f"QoS mu >= {mu_min:.4g} for T = {window_s:g} s (now {paper.mu:.4g})")
+        a_range = changes.paper_a_range
         if a_range is not None:
-            doc["paper_a_min"], doc["paper_a_max"] = a_range
             lo = "" if a_range[0] <= 1.01e-4 else f"{a_range[0]:.3g} <= "
             text.append(f"{lo}a <= {a_range[1]:.3g} (b, mu, T kept)")
-        rows["paper"]["valid_if"] = text
+        note = None
         if not math.isfinite(mu_min):
-            rows["paper"]["valid_if_note"] = (
-                f"no QoS mu <= 1 makes it valid with a = {a:g}, b = {b:g}"
-            )
-    if not reduced.valid and reduced.p_valid:
-        b_min = min_gain_b_reduced(schedule, a, b, rel_tol=0.1, known_invalid=True)
-        doc["sdp28_b_min"] = _json_num(b_min)
-        rows["SDP (28)"]["valid_if"] = [
+            note = f"no QoS mu <= 1 makes it valid with a = {a:g}, b = {b:g}"
+        out[0] = replace(out[0], valid_if=tuple(text), valid_if_note=note)
+    if changes.sdp28:
+        b_min = changes.sdp28_b_min
+        out[1] = replace(out[1], valid_if=(
             f"b >= {b_min:.4g} (a kept; the smallest such b is within 10 % below)"
             if math.isfinite(b_min)
-            else f"no b <= {1e4 * b:.3g} with a = {a:g}"
-        ]
+            else f"no b <= {1e4 * b:.3g} with a = {a:g}",
+        ))  # fmt: skip
+    return out
 
 
-def _json_num(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-TUNE_HINT = "gains: `fleetsync certify --tune` searches a, b, delta for a larger bound"
-"""The gains remedy of a (21) that fails, replaced by what the search found once it ran."""
-
-
-def _tuned_hint(doc: dict[str, Any]) -> str:
+def _tuned_hint(tuned: TunedGains) -> str:
     """TUNE_HINT after ``--tune``: the tuned gains, and whether they meet (21)."""
-    gains = (
-        f"a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, delta = "
-        f"{doc['tuned_delta_m_per_s']:.4g}"
-    )
-    bound = doc.get("tuned_admissible_error")
+    gains = f"a = {tuned.a:.4g}, b = {tuned.b:.4g}, delta = {tuned.delta_m_per_s:.4g}"
+    bound = tuned.admissible_error
     shown = "-" if bound is None else f"{bound:.4g}"
-    if doc.get("tuned_admissible_met"):
+    if tuned.admissible_met:
         return f"gains: the tuned gains ({gains}, tuned.yaml) meet (21), bound {shown}"
     return f"gains: --tune found none in its search that meets (21) (best: {gains}, bound {shown})"
 
 
-def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
+def _restore_text(adm: AdmissibleError, fix: RestoringLimits, ctx: _Fleet) -> list[str]:
     """What would make (21) hold: gains, lower planning limits, smaller initial errors."""
-    limits, n, v_dmax, spread_s = ctx.limits, ctx.n, ctx.v_dmax, ctx.spread_s
+    inputs = ctx.inputs
+    limits, n, v_dmax, spread_s = inputs.limits, inputs.n, inputs.v_dmax, ctx.spread_s
     needed = fix.needed
     out = [
         f"(21) fails: max(||x_TC(0)||, rho) = {needed:.4g} > bound {adm.bound:.4g}, set by "
@@ -353,8 +492,8 @@ def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
             f", |gamma_dot_i(0) - 1| up to {ctx.rate_error:.3g} "
             f"({ctx.rate_error_vehicle}, coordination.initial_gamma_dot)"
         )
-    if ctx.rho is not None and ctx.rho > adm.bound:
-        here += f", rho = {ctx.rho:.3g} m"
+    if inputs.rho is not None and inputs.rho > adm.bound:
+        here += f", rho = {inputs.rho:.3g} m"
     out.append(
         f"smaller initial errors: every gamma_i(0) - o_i within +-{ok_s:.3g} s of a common "
         f"value ({v_dmax * ok_s:.3g} m along the path at v_d,max) with gamma_dot(0) = 1, and "
@@ -364,7 +503,7 @@ def _restore_text(adm: Any, fix: Any, ctx: _RowContext) -> list[str]:
 
 
 def verdict(
-    table: Sequence[dict[str, Any]],
+    table: Sequence[CertificateRow],
     rho: float | None,
     clearance_m: float,
     delay_s: float = 0.0,
@@ -385,43 +524,71 @@ def verdict(
     instead of advising auto; ``offsets_move`` (a desired offset is not 0) gives
     :data:`OFFSETS_REASON`: the rows then bound no separation.
     """
-    valid = [r for r in table if r["valid"]]
-    covering = [r for r in valid if r.get("covers_flown", True)]
-    if any(r["guaranteed_separation_m"] >= clearance_m for r in guaranteeing_rows(table)):
+    held = [r.guaranteed_separation_m for r in guaranteeing_rows(table)]
+    if any(g is not None and g >= clearance_m for g in held):
         return True, []
+    valid = [r for r in table if r.valid]
     if not valid:
         # the full-state row is the least conservative: its reason says what fails
-        full = [r for r in table if r["source"] == "SDP full" and r.get("reason")]
-        detail = f" (SDP full: {full[0]['reason']})" if full else ""
+        full = [r for r in table if r.source == "SDP full" and r.reason]
+        detail = f" (SDP full: {full[0].reason})" if full else ""
         return False, [f"no certificate is valid for this mission's gains and network{detail}"]
+    covering = [r for r in valid if r.covers_flown]
     why = []
     if rho is None:
         why.append("no path-following bound rho: give --rho (m) or following.tracking_bound_m")
     pool = covering or valid  # (21) and Remark 6 fail on the family if they fail on the plan
-    if not any(r["meets_21"] for r in pool):
-        best = max(pool, key=lambda r: r["admissible_error"] or 0.0)
-        if best["meets_21"] is False:
-            # what would restore (21) for the best row: gains, planning limits, initial errors
-            fixes = list(best.get("restore") or [])[1:]
-            why.append(f"(21) fails for every certificate (best: {best['source']}, bound "
-                       f"{best['admissible_error']:.4g})"
-                       + (f"; what would meet it: {'; '.join(fixes)}" if fixes else ""))  # fmt: skip
-    elif rho is not None and offsets_move:
-        why.append(OFFSETS_REASON)
-    elif rho is not None:
-        kept = max(r["guaranteed_separation_m"] or -math.inf for r in pool if r["meets_21"])
-        if kept < clearance_m:
-            shown = "none" if kept <= 0 else f"{kept:.4g} m"
-            remedy = (
-                "planner.clearance_margin: auto did not restore it: the safety chain's reason "
-                "says why (a plan given with --plan is certified as it is)"
-                if margin_auto
-                else "plan with planner.clearance_margin: auto (or a margin in metres) to keep E "
-                "in flight"
-            )
-            why.append(
-                f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: {remedy}"
-            )
+    why += _bound_reasons(pool, rho, clearance_m, margin_auto=margin_auto,
+                          offsets_move=offsets_move)  # fmt: skip
+    why += _network_reasons(table, covering, rho, delay_s=delay_s, directed=directed)
+    return False, why
+
+
+def _bound_reasons(
+    pool: Sequence[CertificateRow],
+    rho: float | None,
+    clearance_m: float,
+    *,
+    margin_auto: bool,
+    offsets_move: bool,
+) -> list[str]:
+    """Why the rows that count fail (21), bound no separation, or one below E."""
+    if not any(r.meets_21 for r in pool):
+        best = max(pool, key=lambda r: r.admissible_error or 0.0)
+        if best.meets_21 is not False:
+            return []
+        # what would restore (21) for the best row: gains, planning limits, initial errors
+        fixes = list(best.restore)[1:]
+        bound = best.admissible_error if best.admissible_error is not None else math.inf
+        return [f"(21) fails for every certificate (best: {best.source}, bound {bound:.4g})"
+                + (f"; what would meet it: {'; '.join(fixes)}" if fixes else "")]  # fmt: skip
+    if rho is None:
+        return []
+    if offsets_move:
+        return [OFFSETS_REASON]
+    kept = max((r.guaranteed_separation_m or -math.inf) for r in pool if r.meets_21)
+    if kept >= clearance_m:
+        return []
+    shown = "none" if kept <= 0 else f"{kept:.4g} m"
+    remedy = (
+        "planner.clearance_margin: auto did not restore it: the safety chain's reason "
+        "says why (a plan given with --plan is certified as it is)"
+        if margin_auto
+        else "plan with planner.clearance_margin: auto (or a margin in metres) to keep E in flight"
+    )
+    return [f"the guaranteed separation ({shown}) is below E = {clearance_m:g} m: {remedy}"]
+
+
+def _network_reasons(
+    table: Sequence[CertificateRow],
+    covering: Sequence[CertificateRow],
+    rho: float | None,
+    *,
+    delay_s: float,
+    directed: bool,
+) -> list[str]:
+    """Why the certificates do not cover the network that is flown."""
+    why = []
     if directed:
         why.append(DIRECTED_REASON)
     if delay_s > 0:
@@ -431,277 +598,56 @@ def verdict(
             "guarantee: set delay_s: 0 to certify, or fly it with `fleetsync simulate`"
         )
     if not (directed or delay_s > 0) and not covering and rho is not None:
-        flown = [r for r in table if r["source"] == "flown network"]
+        flown = [r for r in table if r.source == "flown network"]
         why.append(
             "the certificates cover the planned network only, not the range network that is "
-            "flown: " + (flown[0]["reason"] if flown else "no certificate over the flown network")
+            "flown: " + (flown[0].reason if flown else "no certificate over the flown network")
         )
-    return False, why
+    return why
 
 
-def _limits(m: Mission) -> Any:
-    from fleetsync.verify.feasibility import MissionLimits
-
-    def arr(section: str, key: str) -> np.ndarray:
-        return np.array([getattr(getattr(v, section), key) for v in m.vehicles])
-
-    return MissionLimits(
-        v_min=arr("limits", "v_min"),
-        v_max=arr("limits", "v_max"),
-        a_max=arr("limits", "a_max"),
-        v_dmin=arr("planning_limits", "v_min"),
-        v_dmax=arr("planning_limits", "v_max"),
-        a_dmax=arr("planning_limits", "a_max"),
-    )
-
-
-@dataclass(frozen=True)
-class _RowContext:
-    """What every certificate row's (21) and Remark 6 entries need (SI)."""
-
-    limits: Any
-    a: float
-    b: float
-    lap_norm: float
-    g_alpha: float
-    x0: float
-    rho: float | None
-    spread_s: float
-    n: int
-    v_dmax: float
-    planned_separation_m: float
-    rate_error: float = 0.0
-    """max_i |gamma_dot_i(0) - 1|, the speed part of ||x_TC(0)||."""
-    rate_error_vehicle: str = ""
-    offsets_move: bool = False
-    """Some desired offset o_i(t) is not 0: the plan's separation is not the flown geometry."""
-
-
-# the engines' advice in Python terms (verify.sdp_full options), and what a mission can do
-_ENGINE_ADVICE = {
-    "(try a larger kappa1_max, more sdp_knots, or engine='sdp')": (
-        "(a limit of the certificate search, not a proof that the network fails: other gains "
-        "may be certified, `fleetsync certify --tune` searches them)"
-    ),
-}
-
-
-def _mission_terms(reason: str) -> str:
-    for engine, mission in _ENGINE_ADVICE.items():
-        reason = reason.replace(engine, mission)
-    return reason
-
-
-def _certificate_row(
-    ctx: _RowContext,
-    doc: dict[str, Any],
-    name: str,
-    prefix: str,
-    valid: bool,
-    rate: float,
-    k1: float,
-    k2: float,
-    reason: str,
-    covers: str,
-    *,
-    covers_flown: bool,
-) -> dict[str, Any]:
-    """One table row: the certificate's constants, (21) and the guaranteed separation.
-
-    ``covers_flown``: the row covers the network that is flown (not only the planned one);
-    only such rows can certify the mission (:func:`verdict`). Adds ``prefix``-ed keys to doc.
-    """
-    from fleetsync.verify.feasibility import (
-        admissible_error,
-        guaranteed_separation,
-        restoring_limits,
-    )
-
-    row: dict[str, Any] = {
-        "source": name,
-        "valid": valid,
-        "lambda": rate if valid else None,
-        "kappa1": k1 if valid else None,
-        "kappa2": k2 if valid else None,
-        "reason": _mission_terms(reason),
-        "covers": covers,
-        "covers_flown": covers_flown,
-        "admissible_error": None,
-        "meets_21": None,
-        "binding": None,
-        "guaranteed_separation_m": None,
-    }
-    if not valid:
-        return row
-    rho = ctx.rho
-    adm = admissible_error(
-        k1, k2, ctx.limits, a=ctx.a, b=ctx.b, laplacian_norm=ctx.lap_norm, g_alpha=ctx.g_alpha,
-        x_tc0_norm=ctx.x0, rho=rho,
-    )  # fmt: skip
-    doc.update(adm.to_dict(prefix))
-    row.update(admissible_error=adm.bound, meets_21=adm.meets, binding=adm.binding)
-    offset_s = adm.bound / math.sqrt(ctx.n) if math.isfinite(adm.bound) else None
-    row["admissible_gamma_offset_s"] = offset_s
-    row["admissible_position_offset_m"] = None if offset_s is None else ctx.v_dmax * offset_s
-    if adm.meets is False:
-        needed = max(ctx.x0, 0.0 if rho is None else rho)
-        fix = restoring_limits(adm, ctx.limits, needed, g_alpha=ctx.g_alpha)
-        row["restore"] = _restore_text(adm, fix, ctx)
-        doc[f"{prefix}restoring_v_dmax"] = _json_num(fix.v_dmax_max)
-        doc[f"{prefix}restoring_v_dmin"] = _json_num(fix.v_dmin_min)
-        doc[f"{prefix}restoring_a_dmax"] = _json_num(fix.a_dmax_max)
-    if rho is not None and not ctx.offsets_move:
-        sep = guaranteed_separation(
-            ctx.planned_separation_m, kappa1=k1, kappa2=k2, x_tc0_norm=ctx.x0, rho=rho,
-            v_dmax=ctx.v_dmax, g_alpha=ctx.g_alpha,
-        )  # fmt: skip
-        doc.update(sep.to_dict(prefix))
-        row["guaranteed_separation_m"] = sep.guaranteed_m
-        row["required_clearance_m"] = sep.required_clearance_m
-        row["timing_loss_m"] = sep.timing_loss_m
-        row["following_loss_m"] = sep.following_loss_m
-    return row
-
-
-def _flown_family(
+def _lossy_coverage(
     m: Mission,
     trajectories: Sequence[Trajectory],
-    schedule: LaplacianSchedule,
-    full: Any,
-    *,
-    rho: float,
-    x0: float,
-    v_dmax: float,
-    g_alpha: float,
-) -> Any:
-    """The full-state certificate over every flown range network (:mod:`fleetsync.verify.family`)."""
-    from fleetsync.verify.family import certify_range_family
-
-    horizon = max(tr.duration for tr in trajectories)
-    times = np.arange(0.0, horizon + 1.5 * SAMPLE_DT_S, SAMPLE_DT_S)  # a sample at or after t*
-    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
-    _, offsets = offset_schedule_arrays(m)
-    gamma0, gamma_dot0 = initial_gamma(m), initial_gamma_dot(m)
-    b = m.coordination.b
-    # |tau(t) - t| <= |tau(0)| + |m(0)|/b + (alpha drift), and each offset step moves tau
-    drift = abs(float(np.mean(gamma0 - offsets[0]))) + abs(float(np.mean(gamma_dot0)) - 1.0) / b
-    drift += float(np.abs(np.diff(offsets, axis=0).mean(axis=1)).sum())
-    return certify_range_family(
-        schedule, full, m.coordination.a, b, positions, times,
-        [tr.duration for tr in trajectories], range_m=float(m.network.range_m), v_dmax=v_dmax,
-        rho_m=rho, g_alpha=g_alpha, x_tc0_norm=x0, offsets_s=np.abs(offsets).max(axis=0),
-        drift_s=drift,
-    )  # fmt: skip
-
-
-LOSSY_DRAWS = 20
-"""Independent loss realisations a lossy network's certificate is tried on."""
-
-
-def _lossy_draws(
-    m: Mission,
-    trajectories: Sequence[Trajectory],
-    ctx: _RowContext,
+    inputs: Theorem1Inputs,
     note: Callable[[str], None] = lambda text: None,
-) -> dict[str, Any]:
+) -> LossyCoverage:
     """How likely a flight's own loss realisation is certified (a lossy network's coverage).
 
     The table certifies the realisation of ``network.seed``, the one the simulation flies;
-    a real flight draws its own. Each of :data:`LOSSY_DRAWS` realisations (seeds from
-    ``SeedSequence([network.seed, 1])``) is certified with the Lyapunov engine (fast, sound,
-    at most as tight as the default; its rate searched to 1 %, which costs a third fewer
-    bisection steps than the table's 0.1 %) and held to (21) and the separation E; with k of N
-    certified, ``lossy_probability_lower`` is the one-sided 95 % Clopper-Pearson lower
-    bound on the probability that a realisation is. None is drawn when (21) fails at
-    kappa = 1 with no links, a bound no realisation's certificate can beat (the probability
-    is then 0, not estimated).
+    a real flight draws its own. :data:`LOSSY_DRAWS` realisations (seeds from
+    ``SeedSequence([network.seed, 1])``) are certified and held to (21) and the separation E
+    (:func:`fleetsync.verify.mission_certificate.lossy_draws`), on up to two threads.
     """
-    from scipy.stats import beta
-
-    from fleetsync.verify.feasibility import admissible_error, guaranteed_separation
-    from fleetsync.verify.sdp_full import certify_full_state
-
     net = m.network
     horizon = max(tr.duration for tr in trajectories)
     losses = (
         f"each link lost with p = {net.loss_probability:g}, redrawn every "
         f"{net.update_period_s:g} s over the {horizon:.3g} s mission, then the final network held"
     )
-    # Every certificate has kappa = kappa1 + g_alpha kappa2 >= 1 and (21) shrinks as kappa and
-    # ||L|| grow: if it fails at kappa = 1 with no links, it fails for every realisation.
-    best_case = admissible_error(
-        1.0, 0.0, ctx.limits, a=ctx.a, b=ctx.b, laplacian_norm=0.0, g_alpha=ctx.g_alpha,
-        x_tc0_norm=ctx.x0, rho=ctx.rho,
-    )  # fmt: skip
-    if ctx.rho is not None and best_case.meets is False:
-        return {
-            "lossy_draws": 0,
-            "lossy_valid": None,
-            "lossy_certified": 0,
-            "lossy_probability_lower": 0.0,
-            "lossy_min_rate_per_s": None,
-            "lossy_covers": (
-                f"no loss realisation ({losses}) can be certified, so none was drawn: (21) "
-                f"fails even at kappa = 1 with no links (bound {best_case.bound:.4g} < "
-                f"max(||x_TC(0)||, rho) = {max(ctx.x0, ctx.rho):.4g})"
-            ),
-        }
     seeds = np.random.SeedSequence([net.seed, 1]).generate_state(LOSSY_DRAWS)
 
-    def one(k: int, seed: int) -> tuple[float | None, bool]:
-        """(certified rate or None, certified under (21) and E) of realisation k."""
+    def schedule_of(seed: int) -> LaplacianSchedule:
         draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
-        schedule = mission_schedule(draw, *nominal_schedule(draw, trajectories))
-        head = f"loss realisation {k + 1} of {LOSSY_DRAWS}"
-        cert = certify_full_state(
-            schedule, ctx.a, ctx.b, engine="lyapunov", envelope=(), rate_tol=1e-2,
-            progress=lambda text: note(f"{head}: {text}"),
-        )  # fmt: skip
-        if not cert.valid:
-            return None, False
-        lap_norm = float(max(np.linalg.norm(lap, 2) for lap in schedule.laplacians))
-        adm = admissible_error(
-            cert.kappa1, cert.kappa2, ctx.limits, a=ctx.a, b=ctx.b, laplacian_norm=lap_norm,
-            g_alpha=ctx.g_alpha, x_tc0_norm=ctx.x0, rho=ctx.rho,
-        )  # fmt: skip
-        if ctx.rho is None or not adm.meets:
-            return cert.rate, False
-        sep = guaranteed_separation(
-            ctx.planned_separation_m, kappa1=cert.kappa1, kappa2=cert.kappa2, x_tc0_norm=ctx.x0,
-            rho=ctx.rho, v_dmax=ctx.v_dmax, g_alpha=ctx.g_alpha,
-        )  # fmt: skip
-        return cert.rate, bool(sep.guaranteed_m >= m.clearance)
+        return mission_schedule(draw, *nominal_schedule(draw, trajectories))
 
-    # The draws are independent and their LAPACK work releases the GIL: on two cores two
-    # threads take 0.63 of the time at 36 vehicles and 100 intervals, 0.83 at 293 (the
-    # batched SVDs then contend for memory), with the same numbers.
-    pool = ThreadPoolExecutor(max_workers=min(2, usable_cpus()))
-    try:
-        futures = [pool.submit(one, k, int(seed)) for k, seed in enumerate(seeds)]
-        results = []
-        for k, future in enumerate(futures):
-            results.append(future.result())
-            done = sum(ok for _, ok in results)
-            note(f"loss realisation {k + 1} of {LOSSY_DRAWS} done ({done} certified so far)")
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-    rates = [rate for rate, _ in results if rate is not None]
-    valid = len(rates)
-    certified = sum(ok for _, ok in results)
-    lower = float(beta.ppf(0.05, certified, LOSSY_DRAWS - certified + 1)) if certified else 0.0
-    return {
-        "lossy_draws": LOSSY_DRAWS,
-        "lossy_valid": valid,
-        "lossy_certified": certified,
-        "lossy_probability_lower": lower,
-        "lossy_min_rate_per_s": min(rates) if rates else None,
-        "lossy_covers": (
-            f"a loss realisation ({losses}) is certified with probability >= {lower:.3g} "
-            "(95 % confidence: "
-            f"{certified} of {LOSSY_DRAWS} independent draws certified, {valid} with a valid "
-            "certificate)"
-        ),
-    }
+    d = lossy_draws(schedule_of, [int(s) for s in seeds], inputs, m.clearance,
+                    workers=min(2, usable_cpus()), note=note)  # fmt: skip
+    if d.draws == 0:
+        needed = max(inputs.x_tc0_norm, inputs.rho or 0.0)
+        covers = (
+            f"no loss realisation ({losses}) can be certified, so none was drawn: (21) "
+            f"fails even at kappa = 1 with no links (bound {d.best_case.bound:.4g} < "
+            f"max(||x_TC(0)||, rho) = {needed:.4g})"
+        )
+    else:
+        covers = (
+            f"a loss realisation ({losses}) is certified with probability >= "
+            f"{d.probability_lower:.3g} (95 % confidence: {d.certified} of {d.draws} "
+            f"independent draws certified, {d.valid} with a valid certificate)"
+        )
+    return LossyCoverage(d.draws, d.valid, d.certified, d.probability_lower, d.min_rate_per_s,
+                         covers)  # fmt: skip
 
 
 def certify_mission(
@@ -752,13 +698,13 @@ def certify_mission(
             rho=rho,
             rho_source=rho_source,
             tune=tune,
-            progress=progress,
+            progress=progress or (lambda text: None),
         )
 
 
 def certify_plan_outcome(
     m: Mission,
-    outcome: Any,
+    outcome: PlanOutcome,
     rho: float | None,
     rho_source: str | None,
     *,
@@ -768,8 +714,8 @@ def certify_plan_outcome(
     """:func:`certify_mission` along a :class:`fleetsync.mission.pipeline.PlanOutcome`: its paths, and
     its certified minimum separation as the planned one; ``rho_source`` counts only with a
     ``rho``."""
-    planned = outcome.certificate.to_dict()["min_separation_lower_m"]
-    return certify_mission(m, list(outcome.plan.trajectories), planned_separation_m=planned,
+    return certify_mission(m, list(outcome.plan.trajectories),
+                           planned_separation_m=outcome.planned_separation_m,
                            rho=rho, rho_source=rho_source if rho is not None else None,
                            tune=tune, progress=progress)  # fmt: skip
 
@@ -782,156 +728,150 @@ def _certify_mission(
     rho: float | None,
     rho_source: str | None,
     tune: bool,
-    progress: Callable[[str], None] | None,
+    progress: Callable[[str], None],
 ) -> CertifyOutcome:
-    from fleetsync.mission.safety import declared_tracking_bound
-    from fleetsync.verify.feasibility import alpha_gain, x_tc_norm
-
     # Directed links are outside Assumption 2: the rows certify the network with every link
     # made two-way (what the user would fly with directed: false) and cover nothing flown.
     directed = m.network.directed
     if directed:
         m = m.model_copy(update={"network": m.network.model_copy(update={"directed": False})})
-    from fleetsync.verify.paper_bounds import paper_bounds_for_schedule
-    from fleetsync.verify.sdp_full import certify_full_state
-    from fleetsync.verify.sdp_reduced import certify_reduced
-
     c = m.coordination
     window = m.network.qos_window_s
     times, adjacency = nominal_schedule(m, trajectories)
     schedule = mission_schedule(m, times, adjacency)
-    closure: Closure = schedule.closure
-    qos = mu_exact(
-        schedule.switch_times, schedule.laplacians, window,
-        extension="periodic" if closure == "periodic" else "hold",
-    )  # fmt: skip
     times, adjacency_held, held_s = held_to_window(times, adjacency, window)
     estimate = mu_hat(times, adjacency_held, window)
-    if rho is not None and rho_source is not None:
-        source: str | None = rho_source
-    else:
-        bound = declared_tracking_bound(m, rho)
-        rho, source = (None, None) if bound is None else (bound.rho_m, bound.source)
-    _, offsets = offset_schedule_arrays(m)
-    gamma0 = initial_gamma(m)
-    gamma_dot0 = np.asarray(initial_gamma_dot(m), dtype=float)
-    x0 = x_tc_norm(gamma0, gamma_dot0, offsets[0])
-    worst_rate = int(np.argmax(np.abs(gamma_dot0 - 1.0)))
-    n = len(m.vehicles)
-    lag = np.asarray(gamma0, dtype=float) - np.asarray(offsets[0], dtype=float)
-    spread_s = 0.5 * float(lag.max() - lag.min())
-    limits = _limits(m)
-    v_dmax = float(max(v.planning_limits.v_max for v in m.vehicles))
-    g_alpha = alpha_gain(float(max(v.limits.v_max for v in m.vehicles)), c.delta)
-    lap_norm = float(max(np.linalg.norm(lap, 2) for lap in schedule.laplacians))
-
-    def note(text: str) -> None:
-        if progress is not None:
-            progress(text)
-
-    note(f"the paper's bound over {schedule.num_intervals} network interval(s)")
-    paper = paper_bounds_for_schedule(schedule, c.a, c.b, window)
-    note("SDP (28), the reduced certificate")
-    reduced = certify_reduced(schedule, c.a, c.b)
-    full = certify_full_state(
-        schedule, c.a, c.b,
-        progress=lambda text: note(f"the full-state certificate ({2 * n - 1} states): {text}"),
-    )  # fmt: skip
-
-    doc: dict[str, Any] = {
-        "format": "fleetsync.certificate/1",
-        "mission": m.name,
-        "a": c.a,
-        "b": c.b,
-        "delta": c.delta,
-        "n_vehicles": len(m.vehicles),
-        "network": m.network.type,
-        "qos_window_s": window,
-        "qos_mu": qos.mu,
-        "qos_mu_t_s": qos.t_at,
-        "qos_mu_hat_max": float(np.nanmax(estimate)) if np.isfinite(estimate).any() else None,
-        "qos_final_network_held_s": held_s,
-        "schedule_intervals": len(schedule.laplacians),
-        "schedule_horizon_s": schedule.period,
-        "schedule_sample_dt_s": SAMPLE_DT_S,
-        "schedule_closure": closure,
-        "covers": schedule.covers(),
-        "x_tc0_norm": x0,
-        "gamma_offset_s": spread_s,
-        "gamma_offset_position_m": v_dmax * spread_s,
-        "rho": rho,
-        "rho_source": source,
-        "g_alpha": g_alpha,
-        "laplacian_norm_max": lap_norm,
-        "planned_separation_m": planned_separation_m,
-    }
-    doc.update(paper.to_dict())
-    doc.update(reduced.to_dict())
-    doc.update(full.to_dict())
-
-    table = []
-    sources = (
-        ("paper", paper.valid, paper.chain.lambda_tc, paper.chain.kappa1, paper.chain.kappa2,
-         paper.reason, paper.covers),
-        ("SDP (28)", reduced.valid, reduced.chain.lambda_tc, reduced.chain.kappa1,
-         reduced.chain.kappa2, reduced.reason, reduced.covers),
-        ("SDP full", full.valid, full.rate, full.kappa1, full.kappa2, full.reason,
-         getattr(full, "covers", schedule.covers())),
-    )  # fmt: skip
-    ctx = _RowContext(limits, c.a, c.b, lap_norm, g_alpha, x0, rho, spread_s, n, v_dmax,
-                      planned_separation_m, float(abs(gamma_dot0[worst_rate] - 1.0)),
-                      m.vehicles[worst_rate].name, offsets_move(m))  # fmt: skip
-    # A range network links the flown positions: only the family row covers what is flown;
-    # no row covers a delayed network's late messages or directed links (outside Theorem 1).
-    delayed = m.network.delay_s > 0
-    position_free = m.network.type != "range" and not delayed
-    outside_theorem = delayed or directed
-    for name, valid, rate, k1, k2, reason, covers in sources:
-        prefix = {"paper": "paper_", "SDP (28)": "sdp28_", "SDP full": "full_"}[name]
-        table.append(_certificate_row(ctx, doc, name, prefix, bool(valid), rate, k1, k2,
-                                      reason, covers, covers_flown=position_free and not outside_theorem))  # fmt: skip
-    _valid_if(table, doc, paper, reduced, schedule, c.a, c.b, window)
-    if not position_free and rho is not None and full.valid:
-        note("the flown range network (every link the flown fleet can make)")
-        family = _flown_family(m, trajectories, schedule, full, rho=rho, x0=x0,
-                               v_dmax=v_dmax, g_alpha=g_alpha)  # fmt: skip
-        doc.update(family.to_dict())
-        table.append(_certificate_row(ctx, doc, "flown network", "flown_", family.valid,
-                                      family.rate, family.kappa1, family.kappa2, family.reason,
-                                      family.covers, covers_flown=not outside_theorem))  # fmt: skip
-    if m.network.type == "lossy":
-        doc.update(_lossy_draws(m, trajectories, ctx, note))
-    doc["table"] = table
-    doc["certified"], doc["not_certified_because"] = verdict(
-        table, rho, m.clearance, delay_s=m.network.delay_s, directed=directed,
+    fleet = _fleet(m, schedule, planned_separation_m, rho, rho_source)
+    inputs = fleet.inputs
+    certs = certify_schedule(schedule, c.a, c.b, window, progress)
+    rows, record = _rows(m, trajectories, schedule, certs, fleet, progress, directed=directed)
+    lossy = (
+        _lossy_coverage(m, trajectories, inputs, progress) if m.network.type == "lossy" else None
+    )
+    certified, why = verdict(
+        rows, inputs.rho, m.clearance, delay_s=m.network.delay_s, directed=directed,
         margin_auto=m.planner.clearance_margin == "auto" and not m.paths,
-        offsets_move=ctx.offsets_move,
+        offsets_move=inputs.offsets_move,
     )  # fmt: skip
-
+    cert = MissionCertificate(
+        mission=m.name,
+        a=c.a,
+        b=c.b,
+        delta=c.delta,
+        n_vehicles=len(m.vehicles),
+        network=m.network.type,
+        qos_window_s=window,
+        qos_mu=certs.qos.mu,
+        qos_mu_t_s=certs.qos.t_at,
+        qos_mu_hat_max=float(np.nanmax(estimate)) if np.isfinite(estimate).any() else None,
+        qos_final_network_held_s=held_s,
+        schedule_intervals=len(schedule.laplacians),
+        schedule_horizon_s=schedule.period,
+        schedule_sample_dt_s=SAMPLE_DT_S,
+        schedule_closure=schedule.closure,
+        covers=schedule.covers(),
+        x_tc0_norm=inputs.x_tc0_norm,
+        gamma_offset_s=fleet.spread_s,
+        gamma_offset_position_m=inputs.v_dmax * fleet.spread_s,
+        rho=inputs.rho,
+        rho_source=fleet.rho_source,
+        g_alpha=inputs.g_alpha,
+        laplacian_norm_max=inputs.laplacian_norm,
+        planned_separation_m=planned_separation_m,
+        record=record,
+        rows=tuple(rows),
+        certified=certified,
+        not_certified_because=tuple(why),
+        lossy=lossy,
+    )
     if tune:
-        from fleetsync.verify.tuning import tune_gains
+        cert = _tune(cert, schedule, fleet, m, progress)
+    return CertifyOutcome(cert, times, estimate)
 
-        objective: Literal["admissible_error", "separation"] = (
-            "admissible_error" if rho is None else "separation"
-        )
 
-        def step(done: int, total: int) -> None:
-            if progress is not None:
-                progress(f"tuning a, b, delta for the {objective.replace('_', ' ')}: "
-                         f"candidate {done} of ~{total} (default engine)")  # fmt: skip
+def _rows(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    schedule: LaplacianSchedule,
+    certs: ScheduleCertificates,
+    fleet: _Fleet,
+    note: Callable[[str], None],
+    *,
+    directed: bool,
+) -> tuple[list[CertificateRow], dict[str, object]]:
+    """The table's rows, and the engines' record (their flat keys, in the order computed).
 
-        tuned = tune_gains(
-            schedule, limits, objective=objective, start=(c.a, c.b),
-            deltas=(c.delta, 2.0 * c.delta, 4.0 * c.delta), x_tc0_norm=x0, rho=rho,
-            planned_separation_m=planned_separation_m, v_dmax=v_dmax, progress=step,
+    A range network links the flown positions: only the family row covers what is flown; no
+    row covers a delayed network's late messages or ``directed`` links (outside Theorem 1;
+    ``m`` has them made two-way already).
+    """
+    net = m.network
+    inputs = fleet.inputs
+    delayed = net.delay_s > 0
+    position_free = net.type != "range" and not delayed
+    outside_theorem = delayed or directed
+    record: dict[str, object] = {
+        **certs.paper.to_dict(), **certs.reduced.to_dict(), **certs.full.to_dict(),
+    }  # fmt: skip
+    held = [
+        hold_to_theorem_1(source, inputs, covers_flown=position_free and not outside_theorem)
+        for source in schedule_sources(certs)
+    ]
+    for h in held:
+        record.update(h.record())
+    changes = validating_changes(certs, schedule, inputs.a, inputs.b, net.qos_window_s)
+    record.update(changes.record())
+    rows = _with_valid_if([_mission_row(h, fleet) for h in held], changes, certs,
+                          net.qos_window_s)  # fmt: skip
+    if not position_free and inputs.rho is not None and certs.full.valid:
+        note("the flown range network (every link the flown fleet can make)")
+        family = flown_family(
+            schedule, certs.full, trajectories, offsets=fleet.offsets, gamma0=fleet.gamma0,
+            gamma_dot0=fleet.gamma_dot0, range_m=float(net.range_m), inputs=inputs,
+            sample_dt_s=SAMPLE_DT_S,
         )  # fmt: skip
-        doc.update(tuned.to_dict())
-        doc["tuned_own_value"] = _json_num(float(tuned.history[0, 3]))
-        hint = _tuned_hint(doc)
-        doc["not_certified_because"] = [
-            why.replace(TUNE_HINT, hint) for why in doc["not_certified_because"]
-        ]
-        for row in table:
-            if row.get("restore"):
-                row["restore"] = [line.replace(TUNE_HINT, hint) for line in row["restore"]]
-    return CertifyOutcome(doc, table, times, estimate)
+        record.update(family.to_dict())
+        flown = hold_to_theorem_1(family_source(family), inputs,
+                                  covers_flown=not outside_theorem)  # fmt: skip
+        record.update(flown.record())
+        rows.append(_mission_row(flown, fleet))
+    return rows, record
+
+
+def _tune(
+    cert: MissionCertificate,
+    schedule: LaplacianSchedule,
+    fleet: _Fleet,
+    m: Mission,
+    progress: Callable[[str], None],
+) -> MissionCertificate:
+    """``cert`` with the gains a, b, delta that --tune found, and its advice updated."""
+    from fleetsync.verify.tuning import tune_gains
+
+    inputs, c = fleet.inputs, m.coordination
+    objective: Literal["admissible_error", "separation"] = (
+        "admissible_error" if inputs.rho is None else "separation"
+    )
+
+    def step(done: int, total: int) -> None:
+        progress(f"tuning a, b, delta for the {objective.replace('_', ' ')}: "
+                 f"candidate {done} of ~{total} (default engine)")  # fmt: skip
+
+    tuned = tune_gains(
+        schedule, inputs.limits, objective=objective, start=(c.a, c.b),
+        deltas=(c.delta, 2.0 * c.delta, 4.0 * c.delta), x_tc0_norm=inputs.x_tc0_norm,
+        rho=inputs.rho, planned_separation_m=inputs.planned_separation_m, v_dmax=inputs.v_dmax,
+        progress=step,
+    )  # fmt: skip
+    record: dict[str, object] = dict(tuned.to_dict())
+    record["tuned_own_value"] = json_num(float(tuned.history[0, 3]))
+    cert = replace(cert, tuned_record=record)
+    hint = _tuned_hint(_tuned(cert))
+    return replace(
+        cert,
+        not_certified_because=tuple(w.replace(TUNE_HINT, hint) for w in cert.not_certified_because),
+        rows=tuple(
+            replace(r, restore=tuple(line.replace(TUNE_HINT, hint) for line in r.restore))
+            for r in cert.rows
+        ),
+    )

@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -18,11 +18,24 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from fleetsync.mission.certfile import (
+    OFFSETS_REASON,
+    CertificateRow,
+    MissionCertificate,
+    TunedGains,
+)
 from fleetsync.mission.errors import BadInput, NotCertified
 from fleetsync.mission.loader import load_mission
 from fleetsync.mission.runfolder import RunFolder, scene_document
 from fleetsync.mission.spec import Mission
 from fleetsync.mission.summary import final_time_note, format_value
+
+if TYPE_CHECKING:
+    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.closed_loop import SimulationLog
+    from fleetsync.mission.pipeline import PlanOutcome
+    from fleetsync.mission.runner import Flight, MissionRun, StageResult
+    from fleetsync.mission.simulate import SimulationOutcome
 
 __all__ = ["Stages", "default_run_dir", "file_stem", "vehicle_files"]
 
@@ -180,18 +193,24 @@ def open_run(
 
 
 def _mission_run(
-    m: Mission, run: RunFolder, stages: Stages, *, plan_file: Path | None = None, **options: Any
-) -> Any:
+    m: Mission,
+    run: RunFolder,
+    stages: Stages,
+    *,
+    plan_file: Path | None = None,
+    rho: float | None = None,
+    tune: bool = False,
+) -> MissionRun:
     """The stages of this command; ``plan_file`` (``--plan``) becomes the folder's plan."""
     from fleetsync.mission.runner import MissionRun
 
-    job = MissionRun(m, run, stage=stages.stage, bar=stages.bar, **options)
+    job = MissionRun(m, run, rho=rho, tune=tune, stage=stages.stage, bar=stages.bar)
     if plan_file is not None:
         job.adopt(plan_file)
     return job
 
 
-def _computes(job: Any, stages: list[str]) -> bool:
+def _computes(job: MissionRun, stages: list[str]) -> bool:
     """Whether a command computes (so draws the figures of) one of ``stages``, instead of
     reusing every result of the run folder: the figure process is started only then."""
     return not all(job.check(name).reusable for name in stages)
@@ -210,7 +229,7 @@ def write_mission(run: RunFolder, m: Mission) -> None:
 
 
 # --------------------------------------------------------------------------- plan
-def plan_table(outcome: Any, lengths: Sequence[float] | None = None) -> Table:
+def plan_table(outcome: PlanOutcome, lengths: Sequence[float] | None = None) -> Table:
     """Per vehicle: length, t*, certified speed range, max acceleration, closest neighbour.
 
     ``lengths`` are the paths' arc lengths (m) when the command has them already
@@ -245,7 +264,7 @@ def plan_table(outcome: Any, lengths: Sequence[float] | None = None) -> Table:
     return table
 
 
-def plan_summary_lines(outcome: Any, m: Mission | None = None) -> list[str]:
+def plan_summary_lines(outcome: PlanOutcome, m: Mission | None = None) -> list[str]:
     d = outcome.certificate.to_dict()
     lines = []
     if d["min_separation_lower_m"] is not None:
@@ -298,7 +317,7 @@ def plan_summary_lines(outcome: Any, m: Mission | None = None) -> list[str]:
     return lines
 
 
-def plan_document(m: Mission, outcome: Any) -> dict[str, Any]:
+def plan_document(m: Mission, outcome: PlanOutcome) -> dict[str, Any]:
     """plan.json (README, "Files a run writes"): the curves and their certificate."""
     doc = outcome.plan.to_dict()
     doc["mission"] = m.name
@@ -307,7 +326,7 @@ def plan_document(m: Mission, outcome: Any) -> dict[str, Any]:
     return doc
 
 
-def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
+def write_plan(run: RunFolder, m: Mission, outcome: PlanOutcome) -> None:
     from fleetsync.mission.translate import scene_arguments
 
     run.write_json("plan.json", plan_document(m, outcome))
@@ -328,7 +347,7 @@ def write_plan(run: RunFolder, m: Mission, outcome: Any) -> None:
     )
 
 
-def write_plan_checked(run: RunFolder, m: Mission, outcome: Any) -> None:
+def write_plan_checked(run: RunFolder, m: Mission, outcome: PlanOutcome) -> None:
     """Write plan.json and its figures, or refuse (exit 3) given paths that fail the certificate."""
     if not outcome.certificate.feasible:
         from fleetsync.mission.safety import margin_named
@@ -346,12 +365,12 @@ def write_plan_checked(run: RunFolder, m: Mission, outcome: Any) -> None:
     write_plan(run, m, outcome)
 
 
-def plan_writer(run: RunFolder, m: Mission, *, simulates: bool) -> Callable[[Any], None]:
+def plan_writer(run: RunFolder, m: Mission, *, simulates: bool) -> Callable[[PlanOutcome], None]:
     """What writes a fresh plan: for a command that flies it, the simulation's time settings
     are checked first, so a mission that cannot be simulated leaves nothing behind."""
     from fleetsync.mission.simulate import check_simulation
 
-    def write(outcome: Any) -> None:
+    def write(outcome: PlanOutcome) -> None:
         if simulates:
             check_simulation(m, list(outcome.plan.trajectories))
         write_plan_checked(run, m, outcome)
@@ -362,7 +381,7 @@ def plan_writer(run: RunFolder, m: Mission, *, simulates: bool) -> Callable[[Any
 def show_plan(
     console: Console,
     run: RunFolder,
-    planned: Any,
+    planned: StageResult[PlanOutcome],
     m: Mission,
     lengths: Sequence[float] | None = None,
 ) -> None:
@@ -391,7 +410,7 @@ def command_plan(
                 lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
             )
             show_plan(console, run, planned, m)
-            show_chain(console, cert.value.document)
+            show_chain(console, cert.value.certificate)
         else:
             planned = job.plan(lambda o: write_plan_checked(run, m, o))
             show_plan(console, run, planned, m)
@@ -400,7 +419,7 @@ def command_plan(
 
 
 # --------------------------------------------------------------------------- simulate
-def sim_figures(run: RunFolder, m: Mission, log: Any) -> None:
+def sim_figures(run: RunFolder, m: Mission, log: SimulationLog) -> None:
     from fleetsync.coordination.qos import mu_hat
 
     run.draw_figure("sim_coordination", "fleetsync.mission.figures:coordination_figure",
@@ -481,14 +500,14 @@ class SimulationWriter:
     def __init__(self, run: RunFolder, m: Mission) -> None:
         self.run = run
         self.m = m
-        self._drawn: Any = None
+        self._drawn: SimulationOutcome | None = None
 
-    def landed(self, outcome: Any) -> None:
+    def landed(self, outcome: SimulationOutcome) -> None:
         if self._drawn is not outcome:
             sim_figures(self.run, self.m, outcome.log)
             self._drawn = outcome
 
-    def write(self, outcome: Any) -> None:
+    def write(self, outcome: SimulationOutcome) -> None:
         from fleetsync.mission.simulate import sim_arrays
 
         self.run.write_npz("sim.npz", **sim_arrays(self.m, outcome.log))
@@ -496,7 +515,7 @@ class SimulationWriter:
         self.landed(outcome)
 
 
-def show_simulation(console: Console, run: RunFolder, flown: Any) -> dict[str, Any]:
+def show_simulation(console: Console, run: RunFolder, flown: StageResult[Flight]) -> dict[str, Any]:
     metrics = flown.value.metrics
     if flown.reused:
         _reused(console, run, "sim.npz, metrics.json")
@@ -681,7 +700,7 @@ def command_export(
 
 
 # --------------------------------------------------------------------------- certify
-def certificate_table(table: list[dict[str, Any]]) -> Table:
+def certificate_table(table: Sequence[CertificateRow]) -> Table:
     """Paper vs SDP(28) vs SDP(full): rate, kappas, (21) in the user's terms, separation
     (:func:`fleetsync.mission.certify.display_row`)."""
     from fleetsync.mission.certify import TABLE_COLUMNS, display_row
@@ -694,90 +713,121 @@ def certificate_table(table: list[dict[str, Any]]) -> Table:
     return out
 
 
-def certificate_notes(doc: dict[str, Any]) -> list[str]:
+def certificate_notes(cert: MissionCertificate) -> list[str]:
     """What the table means for this mission, and what to change when it is not certified."""
+    rho = "" if cert.rho is None else f", rho = {cert.rho:.4g} m ({cert.rho_source})"
     notes = [
-        f"QoS along the plan: mu = {doc['qos_mu']:.4g} for T = {doc['qos_window_s']:g} s "
-        f"(worst window at t = {doc['qos_mu_t_s']:.3g} s); ||x_TC(0)|| = {doc['x_tc0_norm']:.4g}"
-        + ("" if doc["rho"] is None else f", rho = {doc['rho']:.4g} m ({doc['rho_source']})"),
+        f"QoS along the plan: mu = {cert.qos_mu:.4g} for T = {cert.qos_window_s:g} s "
+        f"(worst window at t = {cert.qos_mu_t_s:.3g} s); ||x_TC(0)|| = {cert.x_tc0_norm:.4g}" + rho,
         f"initial coordination error of this mission: gamma_i(0) - o_i within "
-        f"+-{doc['gamma_offset_s']:.3g} s of a common value "
-        f"({doc['gamma_offset_position_m']:.3g} m along the path at v_d,max)",
-        f"covers: {doc['covers']}",
+        f"+-{cert.gamma_offset_s:.3g} s of a common value "
+        f"({cert.gamma_offset_position_m:.3g} m along the path at v_d,max)",
+        f"covers: {cert.covers}",
     ]
-    if doc.get("qos_final_network_held_s"):
+    if cert.qos_final_network_held_s:
         notes.append(
-            f"the plan (t* = {doc['schedule_horizon_s']:.3g} s) is shorter than the QoS window "
-            f"T = {doc['qos_window_s']:g} s (network.qos_window_s): mu_hat holds the final network "
-            f"for {doc['qos_final_network_held_s']:.3g} s more, as the certificates do after t*"
+            f"the plan (t* = {cert.schedule_horizon_s:.3g} s) is shorter than the QoS window "
+            f"T = {cert.qos_window_s:g} s (network.qos_window_s): mu_hat holds the final network "
+            f"for {cert.qos_final_network_held_s:.3g} s more, as the certificates do after t*"
         )
-    for r in doc["table"]:
-        if not r["valid"]:
-            notes.append(f"{r['source']}: {r['reason']}")
-            if r.get("valid_if"):
-                note = f"; {r['valid_if_note']}" if r.get("valid_if_note") else ""
-                notes.append(f"{r['source']}: valid if " + ", or ".join(r["valid_if"]) + note)
-            continue
-        notes.extend(f"{r['source']}: {line}" for line in r.get("restore", []))
-        sep = r["guaranteed_separation_m"]
-        if sep is not None and sep <= 0:
-            notes.append(
-                f"{r['source']}: guaranteed separation: none (bound {sep:.4g} m = planned "
-                f"{doc['planned_separation_m']:.4g} m - {r['timing_loss_m']:.4g} m lost to "
-                f"timing (sqrt2 v_d,max sup||xi||) - {r['following_loss_m']:.4g} m to following"
-                f" (sqrt2 rho)); a positive one needs a planned separation above "
-                f"{r['required_clearance_m']:.4g} m"
-            )
-    if doc.get("flown_valid"):
+    for r in cert.rows:
+        notes.extend(_row_notes(r, cert.planned_separation_m))
+    notes.extend(_network_notes(cert))
+    notes.extend(_tuned_notes(cert.tuned))
+    notes.append(
+        "mission certified (Theorem 1, Remark 6): "
+        + ("yes" if cert.certified else "no - " + "; ".join(cert.not_certified_because))
+    )
+    return notes
+
+
+def _row_notes(r: CertificateRow, planned_separation_m: float) -> list[str]:
+    """A row's notes: why it is invalid and what would validate it, what would restore (21),
+    and why its separation bound is none."""
+    if not r.valid:
+        notes = [f"{r.source}: {r.reason}"]
+        if r.valid_if:
+            note = f"; {r.valid_if_note}" if r.valid_if_note else ""
+            notes.append(f"{r.source}: valid if " + ", or ".join(r.valid_if) + note)
+        return notes
+    notes = [f"{r.source}: {line}" for line in r.restore]
+    sep = r.separation
+    if sep is not None and sep.guaranteed_m is not None and sep.guaranteed_m <= 0:
+        notes.append(
+            f"{r.source}: guaranteed separation: none (bound {sep.guaranteed_m:.4g} m = planned "
+            f"{planned_separation_m:.4g} m - {_num(sep.timing_loss_m)} m lost to "
+            f"timing (sqrt2 v_d,max sup||xi||) - {_num(sep.following_loss_m)} m to following"
+            f" (sqrt2 rho)); a positive one needs a planned separation above "
+            f"{_num(sep.required_clearance_m)} m"
+        )
+    return notes
+
+
+def _num(value: float | None) -> str:
+    """A number of a note to 4 digits (``nan`` for one the file holds as null)."""
+    return f"{math.nan if value is None else value:.4g}"
+
+
+def _network_notes(cert: MissionCertificate) -> list[str]:
+    """The flown range network, the full-state envelope, a lossy network's draws, no rho."""
+    notes = []
+    flown = cert.flown
+    if flown is not None and flown.valid:
         notes.append(
             f"flown network: links may differ from the planned ones on "
-            f"{doc['flown_possible_link_intervals']} sample intervals (position error <= "
-            f"{doc['flown_position_error_m']:.3g} m per vehicle from the certified errors), "
-            f"certified over all of them (small gain {doc['flown_small_gain']:.3g} < 1); "
-            f"covers: {doc['flown_covers']}"
+            f"{flown.possible_link_intervals} sample intervals (position error <= "
+            f"{_num3(flown.position_error_m)} m per vehicle from the certified errors), "
+            f"certified over all of them (small gain {_num3(flown.small_gain)} < 1); "
+            f"covers: {flown.covers}"
         )
-    if doc.get("full_valid") and ";" in (doc.get("full_envelope") or ""):
+    if cert.full_valid and ";" in cert.full_envelope:
         notes.append(
-            f"SDP full: faster decay is certified too, with larger kappa1 ({doc['full_envelope']};"
-            f" the Floquet rate is {doc['full_floquet_rate_per_s']:.4g} 1/s); (21) uses the first"
+            f"SDP full: faster decay is certified too, with larger kappa1 ({cert.full_envelope};"
+            f" the Floquet rate is {cert.full_floquet_rate_per_s:.4g} 1/s); (21) uses the first"
         )
-    if "lossy_covers" in doc:
+    if cert.lossy is not None:
         notes.append(
             "lossy network: the table certifies the loss realisation of network.seed (the one "
-            f"simulated); a flight draws its own: {doc['lossy_covers']}"
+            f"simulated); a flight draws its own: {cert.lossy.covers}"
         )
-    if doc["network"] == "range" and doc["rho"] is not None and "flown_valid" not in doc:
+    if cert.network == "range" and cert.rho is not None and flown is None:
         notes.append("flown network: not certified (no valid full-state certificate)")
-    if doc["rho"] is None:
+    if cert.rho is None:
         notes.append(
             "no guaranteed separation: give --rho or declare following.tracking_bound_m, the "
             "path-following error bound (14)"
         )
-    if "tuned_a" in doc and not doc["tuned_full_valid"]:
-        notes.append(
-            f"tuned gains: none of the {doc['tuned_evaluated']} gains tried has a valid "
+    return notes
+
+
+def _num3(value: float | None) -> str:
+    return f"{math.nan if value is None else value:.3g}"
+
+
+def _tuned_notes(tuned: TunedGains | None) -> list[str]:
+    """What ``--tune`` found."""
+    if tuned is None:
+        return []
+    if not tuned.full_valid:
+        return [
+            f"tuned gains: none of the {tuned.evaluated} gains tried has a valid "
             "certificate for this network; tuned.yaml keeps the mission's own"
-        )
-    elif "tuned_a" in doc:
-        met = doc.get("tuned_admissible_met")
-        note = (
-            f"tuned gains: a = {doc['tuned_a']:.4g}, b = {doc['tuned_b']:.4g}, "
-            f"delta = {doc['tuned_delta_m_per_s']:.4g} ({doc['tuned_objective']} = "
-            f"{format_value(doc['tuned_value'])}, certificate valid: {doc['tuned_full_valid']}, "
-            f"(21) met: {format_value(met)})"
-        )
-        if doc["tuned_objective"] == "separation" and met is False:
-            note += "; no gains of the search meet (21), so no tuned separation is guaranteed"
-        notes.append(note)
-        if doc.get("tuned_at_edge"):
-            notes.append(
-                f"tuned gains on the edge of the search: {doc['tuned_at_edge']}; better gains may "
-                "lie beyond it (verify.tuning.tune_gains a_range, b_range, deltas)"
-            )
-    notes.append(
-        "mission certified (Theorem 1, Remark 6): "
-        + ("yes" if doc["certified"] else "no - " + "; ".join(doc["not_certified_because"]))
+        ]
+    met = tuned.admissible_met
+    note = (
+        f"tuned gains: a = {tuned.a:.4g}, b = {tuned.b:.4g}, "
+        f"delta = {tuned.delta_m_per_s:.4g} ({tuned.objective} = "
+        f"{format_value(tuned.value)}, certificate valid: {tuned.full_valid}, "
+        f"(21) met: {format_value(met)})"
     )
+    if tuned.objective == "separation" and met is False:
+        note += "; no gains of the search meet (21), so no tuned separation is guaranteed"
+    notes = [note]
+    if tuned.at_edge:
+        notes.append(
+            f"tuned gains on the edge of the search: {tuned.at_edge}; better gains may "
+            "lie beyond it (verify.tuning.tune_gains a_range, b_range, deltas)"
+        )
     return notes
 
 
@@ -786,62 +836,63 @@ def _check_rho(rho: float | None) -> None:
         raise BadInput(f"--rho must be a finite number >= 0, got {rho}")
 
 
-def show_certificate(console: Console, run: RunFolder, certified: Any) -> dict[str, Any]:
-    doc = certified.value.document
+def show_certificate(
+    console: Console, run: RunFolder, certified: StageResult[CertifyOutcome]
+) -> MissionCertificate:
+    cert = certified.value.certificate
     if certified.reused:
         _reused(console, run, "certificate.json")
-    console.print(certificate_table(doc["table"]))
-    for line in certificate_notes(doc):
+    console.print(certificate_table(cert.rows))
+    for line in certificate_notes(cert):
         console.print(f"- {line}", highlight=False)
-    show_chain(console, doc)
-    return doc
+    show_chain(console, cert)
+    return cert
 
 
-def show_chain(console: Console, doc: dict[str, Any]) -> None:
+def show_chain(console: Console, cert: MissionCertificate) -> None:
     """The safety chain's lines: rho and its source, the margin, the guaranteed separation."""
     from fleetsync.mission.safety import RHO_SOURCES
 
-    if doc.get("rho_source"):
-        console.print(f"- rho = {doc['rho']:.4g} m, {RHO_SOURCES[doc['rho_source']]}",
+    if cert.rho_source:
+        console.print(f"- rho = {cert.rho:.4g} m, {RHO_SOURCES[cert.rho_source]}",
                       highlight=False)  # fmt: skip
-    if "chain_closed" not in doc:
+    chain = cert.chain
+    if chain is None:
         return
-    rounds = doc["chain_rounds"]
     console.print(
-        f"- clearance margin {doc['clearance_margin_setting']}: planned at E + "
-        f"{doc['clearance_margin_m']:.4g} m = {doc['planned_clearance_m']:.4g} m "
-        f"after {len(rounds)} round(s)",
+        f"- clearance margin {chain.margin_setting}: planned at E + "
+        f"{chain.margin_m:.4g} m = {chain.planned_clearance_m:.4g} m "
+        f"after {len(chain.rounds)} round(s)",
         highlight=False,
     )
-    if doc["chain_closed"]:
+    if chain.closed:
         console.print(
-            f"- [green]guaranteed separation {doc['guaranteed_separation_m']:.4g} m >= "
-            f"E = {doc['clearance_m']:g} m[/] (Remark 6, on the plan that is flown)"
+            f"- [green]guaranteed separation {chain.guaranteed_separation_m:.4g} m >= "
+            f"E = {chain.clearance_m:g} m[/] (Remark 6, on the plan that is flown)"
         )
     else:
-        console.print(f"- [red]the safety chain does not close:[/] {doc['chain_reason']}",
+        console.print(f"- [red]the safety chain does not close:[/] {chain.reason}",
                       highlight=False)  # fmt: skip
 
 
-def raise_if_not_certified(doc: dict[str, Any]) -> None:
+def raise_if_not_certified(cert: MissionCertificate) -> None:
     """Exit 3 (after every file is written): the certificate does not promise the mission."""
-    from fleetsync.mission.certify import OFFSETS_REASON
     from fleetsync.mission.safety import CHAIN_NO_BOUND, CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED
 
-    reasons = list(doc.get("not_certified_because") or [])
-    chain = doc.get("chain_reason")
+    reasons = list(cert.not_certified_because)
+    chain = None if cert.chain is None else cert.chain.reason
     # the verdict already says why no row is valid, which network the rows cover instead, or
     # that the desired offsets leave no separation bound
     told = (CHAIN_NO_CERTIFICATE, CHAIN_NOT_COVERED, CHAIN_NO_BOUND, OFFSETS_REASON)
     implied = chain in told and bool(reasons)
-    if doc.get("chain_closed") is False and chain and not implied:
+    if cert.chain is not None and not cert.chain.closed and chain and not implied:
         reasons.append(chain)
-    if not doc.get("certified", False) or reasons:
+    if not cert.certified or reasons:
         raise NotCertified("the mission is not certified: " + "; ".join(reasons))
 
 
-def write_certificate(run: RunFolder, m: Mission, cert: Any) -> None:
-    run.write_json("certificate.json", cert.document)
+def write_certificate(run: RunFolder, m: Mission, cert: CertifyOutcome) -> None:
+    run.write_json("certificate.json", cert.certificate.to_document())
     run.draw_figure("certify_qos", "fleetsync.mission.figures:qos_figure", cert.times, cert.mu_hat,
                     m.network.qos_window_s, title="QoS along the plan (gamma = t)")  # fmt: skip
 
@@ -877,28 +928,26 @@ def command_certify(
         )
     write_mission(run, m)
     show_plan(console, run, planned, m)
-    doc = show_certificate(console, run, certified)
+    cert = show_certificate(console, run, certified)
     console.print(f"wrote {run.path}/certificate.json")
     if tune:
         from fleetsync.mission.certify import tuned_fragment, tuned_mission_text
 
-        run.write_text("tuned.yaml", tuned_fragment(doc))
+        run.write_text("tuned.yaml", tuned_fragment(cert))
         console.print(f"wrote {run.path}/tuned.yaml")
         if apply:
             source = _mission_file(target)
-            text = tuned_mission_text(source.read_text(), source.name, doc)
+            text = tuned_mission_text(source.read_text(), source.name, cert)
             console.print(f"wrote {run.write_text('mission_tuned.yaml', text)}")
-    raise_if_not_certified(doc)
+    raise_if_not_certified(cert)
 
 
 # --------------------------------------------------------------------------- run
-def summary_table(outcome: Any, cert_doc: dict[str, Any], metrics: dict[str, Any]) -> Table:
+def summary_table(outcome: PlanOutcome, cert: MissionCertificate, metrics: dict[str, Any]) -> Table:
     """The closing summary of ``run``: planned E and margin, guaranteed and flown separation."""
-    from fleetsync.mission.certify import guaranteeing_rows
-
     plan = outcome.certificate.to_dict()
-    best = max((r for r in cert_doc["table"] if r["valid"]),
-               key=lambda r: r["admissible_error"] or 0, default=None)  # fmt: skip
+    best = max((r for r in cert.rows if r.valid),
+               key=lambda r: r.admissible_error or 0, default=None)  # fmt: skip
     out = Table(title="mission summary", title_justify="left", show_header=False)
     out.add_column("item")
     out.add_column("value", justify="right")
@@ -906,22 +955,18 @@ def summary_table(outcome: Any, cert_doc: dict[str, Any], metrics: dict[str, Any
     f = format_value
 
     out.add_row("plan feasible", f(plan["feasible"]))
-    margin = cert_doc.get("clearance_margin_m") or 0.0
-    out.add_row("clearance E, planned at", f"{f(cert_doc.get('clearance_m', plan['clearance_m']), ' m')}, "
-                f"E + {f(float(margin), ' m')}")  # fmt: skip
+    chain = cert.chain
+    margin = 0.0 if chain is None else chain.margin_m
+    clearance = plan["clearance_m"] if chain is None else chain.clearance_m
+    out.add_row("clearance E, planned at", f"{f(clearance, ' m')}, E + {f(float(margin), ' m')}")
     out.add_row("certified separation of the plan", f(plan["min_separation_lower_m"], " m"))
-    if "chain_closed" in cert_doc:  # the chain's last round (a row that meets (21))
-        guaranteed = cert_doc.get("guaranteed_separation_m")
-    else:
-        guaranteed = max((r["guaranteed_separation_m"] for r in guaranteeing_rows(cert_doc["table"])),
-                         default=None)  # fmt: skip
+    # the chain's last round (a row that meets (21)), else the best row that holds in flight
+    guaranteed = cert.guaranteed_separation_m
     out.add_row("guaranteed separation (Remark 6)",
                 "none" if guaranteed is None or guaranteed <= 0 else f(guaranteed, " m"))  # fmt: skip
     out.add_row(
         "admissible error (21)",
-        "no valid certificate"
-        if best is None
-        else f"{f(best['admissible_error'])} ({best['source']})",
+        "no valid certificate" if best is None else f"{f(best.admissible_error)} ({best.source})",
     )
     out.add_row("coordination time", f(metrics["coordination_time_s"], " s") if metrics["coordinated"]
                 else "never coordinated")  # fmt: skip
@@ -970,27 +1015,28 @@ def command_run(
         write_mission(run, m)
         lengths = [tr.length() for tr in outcome.plan.trajectories]  # the table's, the report's
         show_plan(console, run, planned, m, lengths)
-        cert_doc = show_certificate(console, run, certified)
+        cert = show_certificate(console, run, certified)
         flown = job.simulate(outcome, flight_files.write)
         metrics = show_simulation(console, run, flown)
         report = mission_report(
             m,
             plan_doc=plan_document(m, outcome),
             lengths=lengths,
-            certificate=cert_doc | {"notes": certificate_notes(cert_doc)},
+            certificate=cert,
+            notes=certificate_notes(cert),
             metrics=metrics,
             timings=stages.timings,
         )
         run.write_text("report.md", report)
     timing = ", ".join(f"{k} {v:.2f} s" for k, v in stages.timings.items())
-    console.print(summary_table(outcome, cert_doc, metrics))
+    console.print(summary_table(outcome, cert, metrics))
     console.print(f"stages: {timing}")
     console.print(f"wrote {run.path}/ (report.md, plan.json, certificate.json, sim.npz, "
                   "metrics.json, figures/)")  # fmt: skip
     reasons = []
     for check in (
         lambda: raise_if_flight_fails(metrics),
-        lambda: raise_if_not_certified(cert_doc),
+        lambda: raise_if_not_certified(cert),
     ):
         try:
             check()

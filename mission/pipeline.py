@@ -8,13 +8,20 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fleetsync.geometry.trajectory import Trajectory, bezier_trajectory, circle_trajectory
 from fleetsync.mission.errors import BadInput, NotCertified
 from fleetsync.mission.spec import BezierPath, CirclePath, Mission
+
+if TYPE_CHECKING:
+    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.simulate import SimulationOutcome
+    from fleetsync.planner import Plan
+    from fleetsync.planner.problem import PlanningInfeasible
+    from fleetsync.verify.plan_check import PlanCertificate
 
 __all__ = [
     "BelowGround",
@@ -44,9 +51,16 @@ class PlanOutcome:
         True when the paths came from the mission file rather than the planner.
     """
 
-    plan: Any
-    certificate: Any
+    plan: Plan
+    certificate: PlanCertificate
     given: bool
+
+    @property
+    def planned_separation_m(self) -> float:
+        """The certified lower bound of the plan's minimum separation, m (the separation the
+        coordination certificate starts from; NaN for a single vehicle)."""
+        best = self.certificate.min_separation
+        return float("nan") if best is None else float(best.lower)
 
 
 def given_trajectories(m: Mission) -> list[Trajectory]:
@@ -79,7 +93,7 @@ def flown_references(m: Mission, trajectories: Sequence[Trajectory]) -> list[Tra
     ]
 
 
-def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> Any:
+def certify_trajectories(m: Mission, trajectories: list[Trajectory]) -> PlanCertificate:
     """Certify the reference the fleet flies on its polynomials.
 
     Speed and acceleration (1a)-(1b) on each path, [0, t_i*]; clearance (3), obstacles and
@@ -125,7 +139,7 @@ def _mission_keys(message: str) -> str:
 _PHYSICAL = {"v_max": ("v_d,max", "v_max"), "a_max": ("a_d,max", "a_max")}
 
 
-def _physical_notes(m: Mission, exc: Any) -> str:
+def _physical_notes(m: Mission, exc: PlanningInfeasible) -> str:
     """What else must change so that the planner's suggested values pass ``validate``.
 
     The planner knows only the desired limits; a suggested v_d,max or a_d,max must stay below
@@ -160,7 +174,7 @@ def _physical_notes(m: Mission, exc: Any) -> str:
     return "".join(f"; {note}" for note in notes)
 
 
-def _infeasible(m: Mission, exc: Any) -> NotCertified:
+def _infeasible(m: Mission, exc: PlanningInfeasible) -> NotCertified:
     return NotCertified(
         f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}{_physical_notes(m, exc)}",
         clearance_may_help=not exc.each_alone,
@@ -271,7 +285,9 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
     return PlanOutcome(result, certificate, given=False)
 
 
-def stop_problems(m: Mission, trajectories: Sequence[Trajectory], certificate: Any) -> list[str]:
+def stop_problems(
+    m: Mission, trajectories: Sequence[Trajectory], certificate: PlanCertificate
+) -> list[str]:
     """What the flown certificate (:func:`certify_trajectories`) finds in the braking stops.
 
     The planner certifies each path with the vehicle held at its goal from t_i*; the
@@ -395,10 +411,10 @@ def mission_trajectories(m: Mission) -> list[Trajectory]:
     declared = declared_tracking_bound(m, None)
     source = "measured" if declared is None else declared.source
 
-    def certify(mission: Mission, outcome: PlanOutcome, rho: float | None) -> Any:
+    def certify(mission: Mission, outcome: PlanOutcome, rho: float | None) -> CertifyOutcome:
         return certify_plan_outcome(mission, outcome, rho, source)
 
-    def fly(mission: Mission, outcome: PlanOutcome) -> Any:
+    def fly(mission: Mission, outcome: PlanOutcome) -> SimulationOutcome:
         return simulate_mission(mission, list(outcome.plan.trajectories))
 
     chain = close_chain(m, rho_option=None, plan=plan_mission, certify=certify, simulate=fly)

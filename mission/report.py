@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from fleetsync.mission.certfile import MissionCertificate
 from fleetsync.mission.spec import Mission
 from fleetsync.mission.summary import final_time_note, stages_description
 from fleetsync.mission.summary import format_value as _fmt
@@ -88,18 +89,17 @@ def _plan_section(m: Mission, plan_doc: dict[str, Any], lengths: Sequence[float]
     return out
 
 
-def _certificate_section(cert: dict[str, Any]) -> list[str]:
+def _certificate_section(cert: MissionCertificate, notes: Sequence[str]) -> list[str]:
     from fleetsync.mission.certify import TABLE_COLUMNS, display_row
 
     out = ["## Coordination certificate", ""]
-    rows = cert.get("table", [])
-    if rows:
+    if cert.rows:
         out.append(
             markdown_table(
-                [*TABLE_COLUMNS, "covers"], [[*display_row(r), r.get("covers")] for r in rows]
+                [*TABLE_COLUMNS, "covers"], [[*display_row(r), r.covers] for r in cert.rows]
             )
         )
-    for note in cert.get("notes", []):
+    for note in notes:
         out.append(f"- {note}")
     out.append("")
     return out
@@ -182,11 +182,13 @@ def mission_report(
     *,
     plan_doc: dict[str, Any] | None,
     lengths: Sequence[float] = (),
-    certificate: dict[str, Any] | None = None,
+    certificate: MissionCertificate | None = None,
+    notes: Sequence[str] = (),
     metrics: dict[str, Any] | None = None,
     timings: dict[str, float] | None = None,
 ) -> str:
-    """The Markdown text of report.md."""
+    """The Markdown text of report.md (``notes``: what the certificate means, as the command
+    printed it, :func:`fleetsync.mission.commands.certificate_notes`)."""
     out = [f"# Mission report: {m.name}", ""]
     if m.description:
         out += [m.description, ""]
@@ -196,7 +198,7 @@ def mission_report(
     if plan_doc is not None:
         out += _plan_section(m, plan_doc, lengths)
     if certificate is not None:
-        out += _certificate_section(certificate)
+        out += _certificate_section(certificate, notes)
     if metrics is not None:
         out += _metrics_section(metrics)
     if timings:

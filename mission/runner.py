@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import subprocess
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Generic, TypeAlias, TypeVar
 
+from fleetsync.mission.certfile import ChainRecord, MissionCertificate
 from fleetsync.mission.errors import BadInput, NotCertified
 from fleetsync.mission.runfolder import RunFolder
 from fleetsync.mission.safety import (
@@ -43,34 +45,53 @@ from fleetsync.mission.stages import (
     stage_inputs,
 )
 
+if TYPE_CHECKING:
+    from contextlib import AbstractContextManager
+
+    from fleetsync.geometry.trajectory import Trajectory
+    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.pipeline import PlanOutcome
+    from fleetsync.mission.simulate import SimulationOutcome
+    from fleetsync.planner import Plan
+    from fleetsync.verify.plan_check import PlanCertificate
+
 __all__ = [
     "MissionRun",
     "ReusedSimulation",
     "StageResult",
-    "chain_document",
+    "chain_record",
     "read_certificate",
+    "read_plan",
     "read_plan_outcome",
 ]
+
+T = TypeVar("T")
+
+#: ``stage(name, status)``: a context manager showing a stage, yielding ``note(text)``
+StageView: TypeAlias = "Callable[[str, str], AbstractContextManager[Callable[[str], None]]]"
+#: ``bar(name, description)``: a progress bar, yielding ``update(done, total)``
+BarView: TypeAlias = "Callable[[str, str], AbstractContextManager[Callable[[float, float], None]]]"
+#: a flight: fresh, or read back from metrics.json
+Flight: TypeAlias = "SimulationOutcome | ReusedSimulation"
 
 #: what measuring rho in simulation adds to the certificate's inputs
 _FLIGHT_SECTIONS = tuple(s for s in STAGE_INPUTS["simulate"] if s not in STAGE_INPUTS["certify"])
 
 
 @dataclass(frozen=True)
-class StageResult:
+class StageResult(Generic[T]):
     """A stage's result and whether it was read from the folder.
 
     Attributes
     ----------
-    value : Any
-        PlanOutcome, CertifyOutcome or SimulationOutcome; a reused certificate or simulation
-        is the document read back (``CertifyOutcome`` with ``times = mu_hat = None``, or a
-        ``ReusedSimulation``).
+    value : PlanOutcome, CertifyOutcome, SimulationOutcome or ReusedSimulation
+        A reused certificate is the document read back (a ``CertifyOutcome`` with empty
+        ``times`` and ``mu_hat``), a reused simulation a ``ReusedSimulation``.
     reused : bool
         Read from the run folder instead of computed.
     """
 
-    value: Any
+    value: T
     reused: bool
 
 
@@ -123,8 +144,8 @@ class MissionRun:
         *,
         rho: float | None = None,
         tune: bool = False,
-        stage: Callable[[str, str], Any],
-        bar: Callable[[str, str], Any],
+        stage: StageView,
+        bar: BarView,
     ) -> None:
         self.m = m
         self.run = run
@@ -137,13 +158,13 @@ class MissionRun:
         #: rho is measured in simulation: no --rho, no declared bound, not ideal following
         self.measures_rho = self.tracking is None
         #: a flight already flown for rho: (the plan it flew, its SimulationOutcome)
-        self.flight: tuple[Any, Any] | None = None
+        self.flight: tuple[PlanOutcome, SimulationOutcome] | None = None
         #: a :func:`fleetsync.mission.simulate.compile_in_background` process the first flight waits for
-        self.compiling: Any = None
+        self.compiling: subprocess.Popen[bytes] | None = None
         #: called with a flight the simulate stage will write, as soon as it lands (the
         #: flight that measured rho): a command draws its figures while the certificate is
         #: computed instead of after it
-        self.landed: Callable[[Any], None] | None = None
+        self.landed: Callable[[SimulationOutcome], None] | None = None
         #: the folder's plan was given (``--plan``): certified as it is, never replanned
         self.given_plan = False
 
@@ -224,7 +245,7 @@ class MissionRun:
             doc = record_stage(self.run.path, stage, self.inputs(stage))
         self.run.write_json("stages.json", doc)
 
-    def _reuse(self, read: Callable[[], Any]) -> Any:
+    def _reuse(self, read: Callable[[], T]) -> T | None:
         """``read()`` of a reusable result; None to compute it again when --force is given and
         the file does not read (edited or cut short by hand)."""
         try:
@@ -247,7 +268,7 @@ class MissionRun:
         if not plan_file.is_file():
             raise BadInput(f"--plan {plan_file}: no such file")
         # refuses another fleet's plan; the certificate comes when the plan stage reads it
-        read_plan_outcome(self.m, plan_file, lambda m, trajectories: None)
+        read_plan(self.m, plan_file)
         target = self.run.path / "plan.json"
         if target.exists() and target.resolve() == plan_file.resolve():
             self._record("plan")
@@ -260,7 +281,7 @@ class MissionRun:
         self._record("plan")
 
     # ------------------------------------------------------------------ stages
-    def plan(self, write: Callable[[Any], None]) -> StageResult:
+    def plan(self, write: Callable[[PlanOutcome], None]) -> StageResult[PlanOutcome]:
         """Plan (or reuse plan.json, re-certified); ``write(outcome)`` writes its files."""
         from fleetsync.mission.pipeline import certify_trajectories, plan_mission
 
@@ -287,7 +308,9 @@ class MissionRun:
         self._record("plan")
         return StageResult(outcome, False)
 
-    def certify(self, outcome: Any, write: Callable[[Any], None]) -> StageResult:
+    def certify(
+        self, outcome: PlanOutcome, write: Callable[[CertifyOutcome], None]
+    ) -> StageResult[CertifyOutcome]:
         """Certify the coordination along ``outcome`` with the declared rho (or reuse it)."""
         if self.check("certify").reusable:
             reused = self._reuse(lambda: read_certificate(self.run.path / "certificate.json"))
@@ -304,7 +327,9 @@ class MissionRun:
         self._record("certify")
         return StageResult(cert, False)
 
-    def _certify(self, m: Mission, outcome: Any, rho: float | None, *, tune: bool = False) -> Any:
+    def _certify(
+        self, m: Mission, outcome: PlanOutcome, rho: float | None, *, tune: bool = False
+    ) -> CertifyOutcome:
         """certify_mission with this run's rho and its source (measured when not declared)."""
         from fleetsync.mission.certify import certify_plan_outcome
 
@@ -318,8 +343,10 @@ class MissionRun:
             return certify_plan_outcome(m, outcome, rho, source, tune=tune, progress=note)
 
     def plan_and_certify(
-        self, write_plan: Callable[[Any], None], write_certificate: Callable[[Any], None]
-    ) -> tuple[StageResult, StageResult]:
+        self,
+        write_plan: Callable[[PlanOutcome], None],
+        write_certificate: Callable[[CertifyOutcome], None],
+    ) -> tuple[StageResult[PlanOutcome], StageResult[CertifyOutcome]]:
         """Plan and certify; through the safety chain when it is needed (module docstring)."""
         if not self.chained:
             planned = self.plan(write_plan)
@@ -330,11 +357,11 @@ class MissionRun:
                 return self.plan(write_plan), StageResult(reused, True)
         from fleetsync.mission.pipeline import plan_mission
 
-        def plan(m: Mission) -> Any:
+        def plan(m: Mission) -> PlanOutcome:
             with self._stage("plan", f"planning at E = {m.clearance:.4g} m (CasADi/IPOPT)") as note:
                 return plan_mission(m, progress=note)
 
-        def fly(m: Mission, outcome: Any) -> Any:
+        def fly(m: Mission, outcome: PlanOutcome) -> SimulationOutcome:
             return self.simulate_fresh(outcome, rho=None)
 
         chain = close_chain(self.m, rho_option=self.rho, plan=plan, certify=self._certify,
@@ -348,14 +375,20 @@ class MissionRun:
         if self.tune:
             cert = self._certify(self.m, chain.plan, None if chain.tracking is None
                                  else chain.tracking.rho_m, tune=True)  # fmt: skip
-        cert.document.update(chain_document(self.m, chain))
+        cert = replace(cert, certificate=replace(
+            cert.certificate, rho=None if chain.tracking is None else chain.tracking.rho_m,
+            rho_source=None if chain.tracking is None else chain.tracking.source,
+            chain=chain_record(self.m, chain),
+        ))  # fmt: skip
         write_certificate(cert)
         self._record("certify")
         return StageResult(chain.plan, False), StageResult(cert, False)
 
     def plan_to_fly(
-        self, write_plan: Callable[[Any], None], write_certificate: Callable[[Any], None]
-    ) -> StageResult:
+        self,
+        write_plan: Callable[[PlanOutcome], None],
+        write_certificate: Callable[[CertifyOutcome], None],
+    ) -> StageResult[PlanOutcome]:
         """The plan a flight uses: out of the safety chain when chained (its certificate is
         written too), else :meth:`plan`."""
         if self.chained:
@@ -366,7 +399,7 @@ class MissionRun:
         """The stages a command that flies the plan runs (the chain's plan needs certify)."""
         return ["plan", "certify", "simulate"] if self.chained else ["plan", "simulate"]
 
-    def simulate_fresh(self, outcome: Any, *, rho: float | None) -> Any:
+    def simulate_fresh(self, outcome: PlanOutcome, *, rho: float | None) -> SimulationOutcome:
         """A closed-loop flight along ``outcome`` (not written)."""
         from fleetsync.mission.simulate import simulate_mission, wait_for_compilation
 
@@ -376,7 +409,9 @@ class MissionRun:
             return simulate_mission(self.m, list(outcome.plan.trajectories), progress=update,
                                     rho=rho)  # fmt: skip
 
-    def simulate(self, outcome: Any, write: Callable[[Any], None]) -> StageResult:
+    def simulate(
+        self, outcome: PlanOutcome, write: Callable[[SimulationOutcome], None]
+    ) -> StageResult[Flight]:
         """Fly the plan (or reuse metrics.json); the flight that measured rho is reused."""
         if self.check("simulate").reusable:
             reused = self._reuse(lambda: _read_result(self.run.path / "metrics.json",
@@ -393,45 +428,34 @@ class MissionRun:
         return StageResult(flight, False)
 
 
-def measured(flight: Any) -> TrackingBound:
+def measured(flight: SimulationOutcome) -> TrackingBound:
     """rho measured on a flight (:func:`fleetsync.mission.safety.measured_tracking_bound`)."""
     return TrackingBound(measured_tracking_bound(flight.log.e_x_norm), "measured")
 
 
-def chain_document(m: Mission, chain: ChainOutcome) -> dict[str, Any]:
-    """certificate.json's keys of the safety chain (flat, SI)."""
+def chain_record(m: Mission, chain: ChainOutcome) -> ChainRecord:
+    """certificate.json's record of the safety chain (:class:`fleetsync.mission.certfile.ChainRecord`)."""
     last = chain.rounds[-1] if chain.rounds else None
-    return {
-        "clearance_m": m.clearance,
-        "clearance_margin_setting": m.planner.clearance_margin,
-        "clearance_margin_m": chain.margin_m,
-        "planned_clearance_m": m.clearance + chain.margin_m,
-        "rho": None if chain.tracking is None else chain.tracking.rho_m,
-        "rho_source": None if chain.tracking is None else chain.tracking.source,
-        "guaranteed_separation_m": None if last is None else last.guaranteed_m,
-        "chain_closed": chain.closed,
-        "chain_reason": chain.reason,
-        "chain_rounds": [
-            {
-                "margin_m": r.margin_m,
-                "planned_separation_m": r.planned_separation_m,
-                "loss_m": r.loss_m,
-                "guaranteed_m": r.guaranteed_m,
-            }
-            for r in chain.rounds
-        ],
-    }
+    return ChainRecord(
+        clearance_m=m.clearance,
+        margin_setting=m.planner.clearance_margin,
+        margin_m=chain.margin_m,
+        planned_clearance_m=m.clearance + chain.margin_m,
+        guaranteed_separation_m=None if last is None else last.guaranteed_m,
+        closed=chain.closed,
+        reason=chain.reason,
+        rounds=chain.rounds,
+    )
 
 
-def read_plan_outcome(m: Mission, path: Path, certify: Callable[[Mission, list[Any]], Any]) -> Any:
-    """plan.json as a PlanOutcome, certified again on its polynomials.
+def read_plan(m: Mission, path: Path) -> tuple[Plan, bool]:
+    """plan.json's plan, and whether its paths were given (not planned).
 
     Raises
     ------
     BadInput
         The file is not a plan of this mission's vehicles.
     """
-    from fleetsync.mission.pipeline import PlanOutcome
     from fleetsync.planner import Plan
 
     try:
@@ -443,18 +467,46 @@ def read_plan_outcome(m: Mission, path: Path, certify: Callable[[Mission, list[A
         raise BadInput(
             f"{path}: plans vehicles {', '.join(plan.names)}, the mission has {', '.join(m.names)}"
         )
-    trajectories = list(plan.trajectories)
-    return PlanOutcome(plan, certify(m, trajectories), given=bool(doc.get("given_paths", False)))
+    return plan, bool(doc.get("given_paths", False))
 
 
-def read_certificate(path: Path) -> Any:
-    """certificate.json as a CertifyOutcome (without the mu_hat curve, whose figure exists)."""
+def read_plan_outcome(
+    m: Mission, path: Path, certify: Callable[[Mission, list[Trajectory]], PlanCertificate]
+) -> PlanOutcome:
+    """plan.json as a PlanOutcome, certified again on its polynomials (``certify``).
+
+    Raises
+    ------
+    BadInput
+        The file is not a plan of this mission's vehicles.
+    """
+    from fleetsync.mission.pipeline import PlanOutcome
+
+    plan, given = read_plan(m, path)
+    return PlanOutcome(plan, certify(m, list(plan.trajectories)), given=given)
+
+
+def read_certificate(path: Path) -> CertifyOutcome:
+    """certificate.json as a CertifyOutcome (without the mu_hat curve, whose figure exists).
+
+    Raises
+    ------
+    BadInput
+        It is not readable, or not a certificate this version writes (edited by hand).
+    """
     import numpy as np
 
     from fleetsync.mission.certify import CertifyOutcome
 
     doc = _read_result(path, ("table", "certified"))
-    return CertifyOutcome(doc, doc["table"], np.empty(0), np.empty(0))
+    try:
+        cert = MissionCertificate.from_document(doc)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BadInput(
+            f"{path}: not a certificate of this version ({type(exc).__name__}: {exc}); pass "
+            "--force to compute it again"
+        ) from None
+    return CertifyOutcome(cert, np.empty(0), np.empty(0))
 
 
 def _read_result(path: Path, keys: Sequence[str]) -> dict[str, Any]:

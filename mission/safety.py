@@ -31,14 +31,19 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fleetsync.mission.certfile import OFFSETS_REASON, guaranteeing_rows
+from fleetsync.mission.certfile import OFFSETS_REASON, CertificateRow, ChainRound, guaranteeing_rows
 from fleetsync.mission.errors import NotCertified
 from fleetsync.mission.spec import Mission
+
+if TYPE_CHECKING:
+    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.pipeline import PlanOutcome
+    from fleetsync.mission.simulate import SimulationOutcome
 
 __all__ = [
     "ChainOutcome",
@@ -153,28 +158,6 @@ def next_margin(clearance_m: float, margin_m: float, loss_m: float) -> float:
 
 
 @dataclass(frozen=True)
-class ChainRound:
-    """One round of the clearance-margin iteration.
-
-    Attributes
-    ----------
-    margin_m : float
-        Margin the round planned with: the plan was asked for E + margin, m.
-    planned_separation_m : float
-        Certified lower bound of the plan's minimum separation, m.
-    loss_m : float
-        Separation lost to timing and following under the round's certificate, m.
-    guaranteed_m : float
-        planned - loss, m (negative when the loss exceeds what was planned).
-    """
-
-    margin_m: float
-    planned_separation_m: float
-    loss_m: float
-    guaranteed_m: float
-
-
-@dataclass(frozen=True)
 class ChainOutcome:
     """The plan that is flown, its certificate, rho, and whether Remark 6 guarantees E.
 
@@ -198,10 +181,10 @@ class ChainOutcome:
         Why the chain did not close, and what to change.
     """
 
-    plan: Any
-    certificate: Any
+    plan: PlanOutcome
+    certificate: CertifyOutcome
     tracking: TrackingBound | None
-    simulation: Any
+    simulation: SimulationOutcome | None
     margin_m: float
     rounds: tuple[ChainRound, ...]
     closed: bool
@@ -253,8 +236,10 @@ def margin_named(exc: NotCertified, m: Mission, margin_m: float) -> NotCertified
     )
 
 
-def _best_row(table: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
-    return max(guaranteeing_rows(table), key=lambda r: r["guaranteed_separation_m"], default=None)
+def _best_row(table: Sequence[CertificateRow]) -> CertificateRow | None:
+    return max(
+        guaranteeing_rows(table), key=lambda r: r.guaranteed_separation_m or 0.0, default=None
+    )
 
 
 def _closest_ends(m: Mission) -> tuple[float, str]:
@@ -281,9 +266,9 @@ def close_chain(
     m: Mission,
     *,
     rho_option: float | None,
-    plan: Callable[[Mission], Any],
-    certify: Callable[[Mission, Any, float | None], Any],
-    simulate: Callable[[Mission, Any], Any] | None = None,
+    plan: Callable[[Mission], PlanOutcome],
+    certify: Callable[[Mission, PlanOutcome, float | None], CertifyOutcome],
+    simulate: Callable[[Mission, PlanOutcome], SimulationOutcome] | None = None,
     max_rounds: int = 8,
     progress: Callable[[str], None] | None = None,
 ) -> ChainOutcome:
@@ -312,88 +297,117 @@ def close_chain(
         ``closed`` says whether the guaranteed separation of the last plan reaches E.
     """
     clearance = m.clearance
-    setting = m.planner.clearance_margin
-    auto = setting == "auto"
-    margin = 0.0 if auto else float(setting)
+    auto = m.planner.clearance_margin == "auto"
+    margin = 0.0 if auto else float(m.planner.clearance_margin)
     room, ends = _closest_ends(m)
     fixed = declared_tracking_bound(m, rho_option)
     rounds: list[ChainRound] = []
     reason: str | None = None
-    while True:
+
+    def note(text: str) -> None:
         if progress:
-            progress(f"round {len(rounds) + 1}: plan at E + {margin:.4g} m")
-        try:
-            outcome = plan(planning_mission(m, margin))
-        except NotCertified as exc:
-            if not rounds:
-                raise
-            raise NotCertified(
-                f"clearance margin auto: the plan at E + {margin:.4g} m = "
-                f"{clearance + margin:.4g} m is infeasible ({exc}); to need a smaller margin: "
-                f"{WHAT_SHRINKS_THE_LOSS}"
-            ) from None
+            progress(f"round {len(rounds) + 1}: {text}")
+
+    while True:
+        note(f"plan at E + {margin:.4g} m")
+        outcome = _plan_round(plan, m, margin, first=not rounds)
         tracking, flight = fixed, None
         if tracking is None and simulate is not None:
-            if progress:
-                progress(f"round {len(rounds) + 1}: fly the plan to measure rho")
+            note("fly the plan to measure rho")
             flight = simulate(m, outcome)
             tracking = TrackingBound(measured_tracking_bound(flight.log.e_x_norm), "measured")
         cert = certify(m, outcome, None if tracking is None else tracking.rho_m)
-        planned = float(outcome.certificate.to_dict()["min_separation_lower_m"])
-        best = _best_row(cert.table)
+        planned = outcome.planned_separation_m
+        best = _best_row(cert.certificate.rows)
         if tracking is None:
             reason = (
                 "no tracking bound rho: give --rho or following.tracking_bound_m, or simulate "
                 "to measure it"
             )
             break
-        if best is None:
-            from fleetsync.mission.translate import offsets_move
-
-            valid = [r for r in cert.table if r["valid"]]
-            covering = [r for r in valid if r.get("covers_flown", True)]
-            if not valid:
-                reason = CHAIN_NO_CERTIFICATE
-            elif not covering:
-                reason = CHAIN_NOT_COVERED
-            elif offsets_move(m) and any(r.get("meets_21") for r in covering):
-                reason = OFFSETS_REASON
-            else:
-                reason = CHAIN_NO_BOUND
+        if best is None or best.guaranteed_separation_m is None:
+            reason = _no_guarantee_reason(m, cert.certificate.rows)
             break
-        guaranteed = float(best["guaranteed_separation_m"])
+        guaranteed = float(best.guaranteed_separation_m)
         rounds.append(ChainRound(margin, planned, planned - guaranteed, guaranteed))
         if guaranteed >= clearance:
             break
-        loss = planned - guaranteed
-        if not auto:
-            reason = (
-                f"the guaranteed separation {guaranteed:.4g} m is below E = {clearance:g} m: "
-                f"timing and following lose {loss:.4g} m; plan with planner.clearance_margin: "
-                f"auto (or a margin of at least {loss:.4g} m), or make the "
-                f"loss smaller: {WHAT_SHRINKS_THE_LOSS}"
-            )
+        step = _next_margin(rounds, clearance, auto=auto, room=(room, ends), max_rounds=max_rounds)
+        if isinstance(step, str):
+            reason = step
             break
-        new = next_margin(clearance, margin, loss)
-        if clearance + new >= room:
-            reason = (
-                f"the plan would need E + margin = {clearance + new:.4g} m, but {ends} are only "
-                f"{room:.4g} m apart; make the loss ({loss:.4g} m) smaller: "
-                f"{WHAT_SHRINKS_THE_LOSS}"
-            )
-            break
-        # margin = loss(margin) is a fixed-point iteration: it converges only while the loss
-        # grows more slowly than the margin that causes it
-        if len(rounds) >= 2 and loss - rounds[-2].loss_m >= margin - rounds[-2].margin_m:
-            reason = (
-                f"the loss grows with the margin ({rounds[-2].loss_m:.4g} m -> {loss:.4g} m "
-                f"for a margin of {rounds[-2].margin_m:.4g} -> {margin:.4g} m), so no margin "
-                f"closes the chain; make the loss smaller: {WHAT_SHRINKS_THE_LOSS}"
-            )
-            break
-        if len(rounds) >= max_rounds:
-            reason = f"no margin closed the chain in {max_rounds} rounds"
-            break
-        margin = new
+        margin = step
     closed = reason is None and bool(rounds) and rounds[-1].guaranteed_m >= clearance
     return ChainOutcome(outcome, cert, tracking, flight, margin, tuple(rounds), closed, reason)
+
+
+def _plan_round(
+    plan: Callable[[Mission], PlanOutcome], m: Mission, margin: float, *, first: bool
+) -> PlanOutcome:
+    """The plan of one round, at E + margin; infeasible after the first round, says why."""
+    try:
+        return plan(planning_mission(m, margin))
+    except NotCertified as exc:
+        if first:
+            raise
+        raise NotCertified(
+            f"clearance margin auto: the plan at E + {margin:.4g} m = "
+            f"{m.clearance + margin:.4g} m is infeasible ({exc}); to need a smaller margin: "
+            f"{WHAT_SHRINKS_THE_LOSS}"
+        ) from None
+
+
+def _no_guarantee_reason(m: Mission, rows: Sequence[CertificateRow]) -> str:
+    """Why no row guarantees a separation for the flight: none valid, none covers the flown
+    network, the desired offsets move, or (21) fails on those that cover it."""
+    from fleetsync.mission.translate import offsets_move
+
+    valid = [r for r in rows if r.valid]
+    covering = [r for r in valid if r.covers_flown]
+    if not valid:
+        return CHAIN_NO_CERTIFICATE
+    if not covering:
+        return CHAIN_NOT_COVERED
+    if offsets_move(m) and any(r.meets_21 for r in covering):
+        return OFFSETS_REASON
+    return CHAIN_NO_BOUND
+
+
+def _next_margin(
+    rounds: Sequence[ChainRound],
+    clearance: float,
+    *,
+    auto: bool,
+    room: tuple[float, str],
+    max_rounds: int,
+) -> float | str:
+    """The margin of the next round after one whose guarantee fell below E, or why there is
+    none (``room``: the closest ends, which E + margin cannot pass, and which pair they are)."""
+    last = rounds[-1]
+    margin, loss, guaranteed = last.margin_m, last.loss_m, last.guaranteed_m
+    if not auto:
+        return (
+            f"the guaranteed separation {guaranteed:.4g} m is below E = {clearance:g} m: "
+            f"timing and following lose {loss:.4g} m; plan with planner.clearance_margin: "
+            f"auto (or a margin of at least {loss:.4g} m), or make the "
+            f"loss smaller: {WHAT_SHRINKS_THE_LOSS}"
+        )
+    new = next_margin(clearance, margin, loss)
+    distance, ends = room
+    if clearance + new >= distance:
+        return (
+            f"the plan would need E + margin = {clearance + new:.4g} m, but {ends} are only "
+            f"{distance:.4g} m apart; make the loss ({loss:.4g} m) smaller: "
+            f"{WHAT_SHRINKS_THE_LOSS}"
+        )
+    # margin = loss(margin) is a fixed-point iteration: it converges only while the loss
+    # grows more slowly than the margin that causes it
+    if len(rounds) >= 2 and loss - rounds[-2].loss_m >= margin - rounds[-2].margin_m:
+        return (
+            f"the loss grows with the margin ({rounds[-2].loss_m:.4g} m -> {loss:.4g} m "
+            f"for a margin of {rounds[-2].margin_m:.4g} -> {margin:.4g} m), so no margin "
+            f"closes the chain; make the loss smaller: {WHAT_SHRINKS_THE_LOSS}"
+        )
+    if len(rounds) >= max_rounds:
+        return f"no margin closed the chain in {max_rounds} rounds"
+    return new

@@ -19,11 +19,15 @@ matter; :func:`chain_bounds` takes any constants of (28) (the paper's, or an SDP
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import brentq
 
 from fleetsync.verify.certificate import ChainBounds, LaplacianSchedule, PaperBounds
+
+if TYPE_CHECKING:
+    from fleetsync.coordination.qos import QoS
 
 __all__ = [
     "chain_bounds",
@@ -362,7 +366,7 @@ def paper_bounds(a: float, b: float, n: int, mu: float, window_s: float) -> Pape
 
 
 def paper_bounds_for_schedule(
-    schedule: LaplacianSchedule, a: float, b: float, window_s: float
+    schedule: LaplacianSchedule, a: float, b: float, window_s: float, *, qos: QoS | None = None
 ) -> PaperBounds:
     r"""The paper's chain for a schedule: mu from the exact QoS (17) of its Laplacians.
 
@@ -370,19 +374,23 @@ def paper_bounds_for_schedule(
     (periodic schedules repeat; terminal ones hold the last Laplacian). When mu = 0 (PE fails
     for this T) the chain has nothing to start from and the result is vacuous. The chain
     bounds ||L(t)|| by n, as the paper does: a schedule with heavier weights than 0/1 links
-    is outside its class and reported so.
+    is outside its class and reported so. ``qos``: that QoS when the caller has it already
+    (for this schedule and ``window_s``), so that it is computed once.
     """
     from fleetsync.coordination.qos import mu_exact
 
     a, b = _positive("a", a), _positive("b", b)
     window_s = _positive("window_s", window_s)
     n = schedule.n
-    qos = mu_exact(
-        schedule.switch_times,
-        schedule.laplacians,
-        window_s,
-        extension="periodic" if schedule.closure == "periodic" else "hold",
-    )
+    if qos is None:
+        qos = mu_exact(
+            schedule.switch_times,
+            schedule.laplacians,
+            window_s,
+            extension="periodic" if schedule.closure == "periodic" else "hold",
+        )
+    elif qos.window_s != window_s:
+        raise ValueError(f"qos is for T = {qos.window_s} s, not window_s = {window_s} s")
     reason = ""
     if schedule.laplacian_norm > n * (1.0 + 1e-9):
         reason = (

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import yaml
@@ -116,9 +118,8 @@ def test_no_certificate_no_margin():
 
     def invalid(m, outcome, rho):
         cert = certify(m, outcome, rho)
-        for row in cert.table:
-            row["valid"] = False
-        return cert
+        rows = tuple(replace(row, valid=False) for row in cert.certificate.rows)
+        return replace(cert, certificate=replace(cert.certificate, rows=rows))
 
     out = close_chain(m, rho_option=None, plan=plan_mission, certify=invalid)
     assert not out.closed and "no coordination certificate is valid" in out.reason

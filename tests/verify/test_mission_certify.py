@@ -450,10 +450,11 @@ def test_an_uncovered_range_network_says_which_part_of_the_error_is_the_sampling
 def test_a_guaranteed_separation_below_e_says_what_the_mission_can_still_change(margin_auto):
     # a covering certificate meets (21) but keeps only 0.8 m of E = 1 m: a mission planned
     # with auto is not told to plan with auto (its safety chain says why the margin fell short)
+    from fleetsync.mission.certfile import CertificateRow, RowSeparation
     from fleetsync.mission.certify import verdict
 
-    row = {"source": "SDP full", "valid": True, "covers_flown": True, "meets_21": True,
-           "admissible_error": 0.1, "guaranteed_separation_m": 0.8}  # fmt: skip
+    row = CertificateRow("SDP full", True, 1.0, 1.0, 0.1, "", "", True, admissible_error=0.1,
+                         meets_21=True, separation=RowSeparation(0.8, 1.2, 0.1, 0.1))  # fmt: skip
     certified, why = verdict([row], rho=0.01, clearance_m=1.0, margin_auto=margin_auto)
     assert not certified and len(why) == 1
     assert "guaranteed separation (0.8 m) is below E = 1 m" in why[0]
