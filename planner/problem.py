@@ -195,6 +195,29 @@ class PlannerSettings:
             raise ValueError(f"trust_radius_m must be None or finite and > 0, got {r!r}")
 
 
+if TYPE_CHECKING:
+    from typing_extensions import TypedDict, Unpack
+
+    class _ProblemOptions(TypedDict, total=False):
+        """The optional fields of :class:`PlanningProblem` as its constructor accepts them."""
+
+        degree: int
+        t_final: float | None
+        t_final_bounds: tuple[float, float]
+        arrival_offsets: ArrayLike | None
+        objective: Objective
+        time_weight: float
+        start_velocities: ArrayLike | None
+        goal_velocities: ArrayLike | None
+        start_accelerations: ArrayLike | None
+        goal_accelerations: ArrayLike | None
+        geofence: tuple[ArrayLike, ArrayLike] | None
+        obstacles: Sequence[Obstacle]
+        obstacle_clearance: float
+        pieces: int
+        settings: PlannerSettings
+
+
 class PlanningInfeasible(Exception):
     """Problem 1 has no solution the planner can find, with a diagnosis.
 
@@ -324,7 +347,9 @@ class PlanningProblem:
     settings: PlannerSettings = field(default_factory=PlannerSettings)
 
     if TYPE_CHECKING:
-        # what the generated __init__ accepts: __post_init__ converts and validates it
+        # what the generated __init__ (one parameter per field) accepts, for the type checker
+        # only: __post_init__ converts and validates it. The optional fields are given by
+        # keyword (_ProblemOptions), as every caller does
 
         def __init__(
             self,
@@ -335,21 +360,7 @@ class PlanningProblem:
             v_max: ArrayLike,
             a_max: ArrayLike,
             clearance: float,
-            degree: int = 8,
-            t_final: float | None = None,
-            t_final_bounds: tuple[float, float] = (0.5, 600.0),
-            arrival_offsets: ArrayLike | None = None,
-            objective: Objective = "weighted",
-            time_weight: float = 10.0,
-            start_velocities: ArrayLike | None = None,
-            goal_velocities: ArrayLike | None = None,
-            start_accelerations: ArrayLike | None = None,
-            goal_accelerations: ArrayLike | None = None,
-            geofence: tuple[ArrayLike, ArrayLike] | None = None,
-            obstacles: Sequence[Obstacle] = (),
-            obstacle_clearance: float = 0.0,
-            pieces: int = 1,
-            settings: PlannerSettings = ...,
+            **options: Unpack[_ProblemOptions],
         ) -> None: ...
 
     def __post_init__(self) -> None:
