@@ -16,7 +16,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any, Protocol
 
-__all__ = ["SavesFigure", "atomic_write", "write_figure"]
+from fleetsync.mission.errors import OutputNotWritable
+
+__all__ = ["SavesFigure", "atomic_write", "writable_folder", "write_figure"]
 
 
 class SavesFigure(Protocol):
@@ -26,11 +28,41 @@ class SavesFigure(Protocol):
         """Write the figure to a file handle (matplotlib's signature)."""
 
 
+def writable_folder(folder: Path, option: str = "-o") -> None:
+    """Make ``folder`` (and its parents) and check a file can be created in it.
+
+    Called before a command's work, so that an output it cannot write is refused at once, as
+    bad input naming ``option``, not after minutes of planning as an internal error.
+
+    Raises
+    ------
+    OutputNotWritable
+        The folder cannot be made, or no file can be created in it.
+    """
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".fleetsync-probe.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputNotWritable(folder, exc.strerror or type(exc).__name__, option) from None
+
+
 @contextlib.contextmanager
 def atomic_write(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
-    """Open a temporary file next to ``path``; rename it onto ``path`` only on success."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    """Open a temporary file next to ``path``; rename it onto ``path`` only on success.
+
+    Raises
+    ------
+    OutputNotWritable
+        The temporary file cannot be made next to ``path`` (a read-only file system, a
+        folder without write permission, a parent that is a regular file).
+    """
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise OutputNotWritable(path, exc.strerror or type(exc).__name__) from None
     # mkstemp makes the file private (0600); results are ordinary files (0666 less umask)
     umask = os.umask(0)
     os.umask(umask)

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fleetsync.mission.atomicfile import SavesFigure, atomic_write, write_figure
+from fleetsync.mission.atomicfile import SavesFigure, atomic_write, writable_folder, write_figure
 from fleetsync.mission.errors import BadInput
 
 if TYPE_CHECKING:
@@ -39,7 +39,7 @@ RESULT_FILES = (
 )
 
 
-def scene_document(m: Mission) -> dict[str, Any]:
+def scene_document(m: Mission) -> dict[str, object]:
     """scene.json: what a viewer of the run folder needs to know of the mission, and no more.
 
     The viewer (``web``) reads this small file instead of the mission schema, so a change of
@@ -84,7 +84,7 @@ def scene_document(m: Mission) -> dict[str, Any]:
     }
 
 
-def _json_default(value: Any) -> Any:
+def _json_default(value: object) -> object:
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
@@ -94,7 +94,7 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"cannot write {type(value).__name__} to JSON")
 
 
-def _finite(value: Any) -> Any:
+def _finite(value: object) -> object:
     if isinstance(value, dict):
         return {k: _finite(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -112,7 +112,8 @@ class RunFolder:
     Parameters
     ----------
     path : Path
-        The folder; created if missing.
+        The folder; created if missing, and refused (``OutputNotWritable``) if no file can be
+        created in it.
     force : bool
         Allow replacing results that are already there.
     """
@@ -123,6 +124,7 @@ class RunFolder:
         self._figures: FigureProcess | None = None  # figures_in_background()
         if self.path.exists() and not self.path.is_dir():
             raise BadInput(f"{self.path}: exists and is not a folder")
+        writable_folder(self.path)  # refused now, not after the plan
 
     def existing_results(self) -> list[str]:
         """Result files already in the folder."""
@@ -139,22 +141,15 @@ class RunFolder:
             handle.write(text)
         return target
 
-    def write_json(self, name: str, data: Any) -> Path:
+    def write_json(self, name: str, data: object) -> Path:
         """Write JSON; NaN and infinities (not JSON) become null."""
         text = json.dumps(_finite(data), indent=2, default=_json_default, allow_nan=False)
         return self.write_text(name, text + "\n")
 
-    def write_npz(self, name: str, **arrays: Any) -> Path:
+    def write_npz(self, name: str, **arrays: np.ndarray) -> Path:
         target = self.path / name
         with atomic_write(target, "wb") as handle:
-            np.savez_compressed(handle, **arrays)
-        return target
-
-    def write_with(self, name: str, writer: Callable[[IO[Any]], None], mode: str = "wb") -> Path:
-        """Write a file through ``writer(handle)``, atomically (e.g. a matplotlib figure)."""
-        target = self.path / name
-        with atomic_write(target, mode) as handle:
-            writer(handle)
+            np.savez_compressed(handle, allow_pickle=True, **arrays)  # numpy's default
         return target
 
     def write_figure(self, name: str, figure: SavesFigure, dpi: int = 90) -> Path:
@@ -162,7 +157,7 @@ class RunFolder:
         (:func:`fleetsync.mission.atomicfile.write_figure`)."""
         return write_figure(self.path, name, figure, dpi=dpi)
 
-    def draw_figure(self, name: str, builder: str, *args: Any, **kwargs: Any) -> None:
+    def draw_figure(self, name: str, builder: str, *args: object, **kwargs: object) -> None:
         """Write ``figures/NAME.png``, the Figure ``builder(*args, **kwargs)`` returns.
 
         ``builder`` is ``"module:function"`` (``mission.figureproc.BUILDER_MODULES``).
