@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from fleetsync.mission.atomicfile import writable_folder
 from fleetsync.mission.certfile import (
     OFFSETS_REASON,
     CertificateRow,
@@ -627,6 +628,10 @@ def command_view(
         raise BadInput("--plan-only and --out apply to a mission file, not a run folder")
     if export is not None and fps is not None and not (np.isfinite(fps) and fps > 0):
         raise BadInput(f"--fps must be finite and > 0 Hz, got {fps}")  # before any planning
+    if export is not None:
+        if export.is_dir():
+            raise BadInput(f"--export {export}: is a folder; give the HTML file to write")
+        writable_folder(export.parent, "--export")  # refused now, not after planning
     with contextlib.ExitStack() as stack:
         folder = target
         if not target.is_dir():
