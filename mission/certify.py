@@ -64,10 +64,12 @@ from fleetsync.verify.mission_certificate import (
     certify_schedule,
     family_source,
     flown_family,
+    held_to_window,
     hold_to_theorem_1,
     json_num,
     laplacian_norm_max,
     lossy_draws,
+    sampled_adjacency,
     schedule_sources,
     validating_changes,
 )
@@ -133,13 +135,10 @@ class CertifyOutcome:
 def nominal_schedule(
     m: Mission, trajectories: Sequence[Trajectory], dt_s: float = SAMPLE_DT_S
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The network's adjacency along the plan at gamma = t: (times (K,), adjacency (K, n, n))."""
+    """The network's adjacency along the plan at gamma = t: (times (K,), adjacency (K, n, n))
+    (:func:`fleetsync.verify.mission_certificate.sampled_adjacency` of the mission's network)."""
     horizon = max(tr.duration for tr in trajectories)
-    times = np.arange(0.0, horizon + 0.5 * dt_s, dt_s)
-    model = network_model(m, horizon)
-    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
-    adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
-    return times, adjacency
+    return sampled_adjacency(network_model(m, horizon), trajectories, dt_s)
 
 
 def mission_schedule(m: Mission, times: np.ndarray, adjacency: np.ndarray) -> LaplacianSchedule:
@@ -209,33 +208,6 @@ def _tuned(cert: MissionCertificate) -> TunedGains:
     if tuned is None:
         raise ValueError("the certificate has no tuned gains (certify with tune=True)")
     return tuned
-
-
-def held_to_window(
-    times: np.ndarray, adjacency: np.ndarray, window_s: float, dt_s: float = SAMPLE_DT_S
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """The plan's network history, its final network held up to t = T if the plan is shorter.
-
-    mu_hat (Fig. 5) needs a full window [t - T, t]; a mission shorter than the QoS window T
-    (t* < T, e.g. a 2 m hop with T = 1 s) has none. The certificates hold the schedule's final
-    Laplacian for every t >= t* (terminal closure of
-    :meth:`fleetsync.verify.certificate.LaplacianSchedule.from_samples`: the adjacency sampled at
-    t_{K-2}, since the sample at t* only closes the last interval), so holding that network
-    from t* to T is the network the certificates cover, not an assumption of its own. Returns
-    (times, adjacency, held_s), held_s the length added (0 when the plan spans a window).
-    """
-    span = float(times[-1] - times[0])
-    if window_s <= span:
-        return times, adjacency, 0.0
-    count = math.ceil((window_s - span) / dt_s - 1e-9)
-    extra = times[-1] + dt_s * np.arange(1, count + 1)
-    final = adjacency[-2:-1] if adjacency.shape[0] >= 2 else adjacency[-1:]
-    held = np.repeat(final, count + 1, axis=0)
-    return (
-        np.concatenate([times, extra]),
-        np.concatenate([adjacency[:-1], held]),
-        float(extra[-1] - times[-1]),
-    )
 
 
 TABLE_COLUMNS = (

@@ -33,7 +33,6 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from fleetsync.mission.atomicfile import write_figure
 
@@ -75,8 +74,8 @@ class FigureJob:
     folder: Path
     name: str
     builder: str
-    args: tuple[Any, ...] = ()
-    kwargs: dict[str, Any] = field(default_factory=dict)
+    args: tuple[object, ...] = ()
+    kwargs: dict[str, object] = field(default_factory=dict)
     dpi: int = 90
 
 

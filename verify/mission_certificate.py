@@ -3,6 +3,8 @@ r"""A mission's coordination certificate from its schedule: the sources, (21), R
 The engines of this package each certify a schedule; this module assembles what a mission
 needs of them, on plain arrays and the engines' own dataclasses (no mission types):
 
+- :func:`sampled_adjacency`, :func:`held_to_window`: a network's history along the plan, and
+  its final network held to a full QoS window for mu_hat;
 - :func:`certify_schedule`: the QoS (17) of the schedule (computed once) and the three sources
   of (lambda, kappa1, kappa2): the paper's chain, the SDP P(t)-certificate of (28), the
   full-state certificate;
@@ -27,6 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fleetsync.coordination.networks import NetworkModel
 from fleetsync.coordination.qos import QoS, mu_exact
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.verify.certificate import (
@@ -55,9 +58,11 @@ __all__ = [
     "ValidatingChanges",
     "certify_schedule",
     "flown_family",
+    "held_to_window",
     "hold_to_theorem_1",
     "laplacian_norm_max",
     "lossy_draws",
+    "sampled_adjacency",
     "schedule_qos",
     "validating_changes",
 ]
@@ -80,6 +85,45 @@ def schedule_qos(schedule: LaplacianSchedule, window_s: float) -> QoS:
         schedule.switch_times, schedule.laplacians, window_s,
         extension="periodic" if schedule.closure == "periodic" else "hold",
     )  # fmt: skip
+
+
+def sampled_adjacency(
+    model: NetworkModel, trajectories: Sequence[Trajectory], dt_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A network's adjacency along paths at gamma = t, sampled every ``dt_s`` up to the last
+    arrival: (times (K,), adjacency (K, n, n))."""
+    horizon = max(tr.duration for tr in trajectories)
+    times = np.arange(0.0, horizon + 0.5 * dt_s, dt_s)
+    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
+    adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
+    return times, adjacency
+
+
+def held_to_window(
+    times: np.ndarray, adjacency: np.ndarray, window_s: float, dt_s: float = 0.02
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The plan's network history, its final network held up to t = T if the plan is shorter.
+
+    mu_hat (Fig. 5) needs a full window [t - T, t]; a mission shorter than the QoS window T
+    (t* < T, e.g. a 2 m hop with T = 1 s) has none. The certificates hold the schedule's final
+    Laplacian for every t >= t* (terminal closure of
+    :meth:`fleetsync.verify.certificate.LaplacianSchedule.from_samples`: the adjacency sampled at
+    t_{K-2}, since the sample at t* only closes the last interval), so holding that network
+    from t* to T is the network the certificates cover, not an assumption of its own. Returns
+    (times, adjacency, held_s), held_s the length added (0 when the plan spans a window).
+    """
+    span = float(times[-1] - times[0])
+    if window_s <= span:
+        return times, adjacency, 0.0
+    count = math.ceil((window_s - span) / dt_s - 1e-9)
+    extra = times[-1] + dt_s * np.arange(1, count + 1)
+    final = adjacency[-2:-1] if adjacency.shape[0] >= 2 else adjacency[-1:]
+    held = np.repeat(final, count + 1, axis=0)
+    return (
+        np.concatenate([times, extra]),
+        np.concatenate([adjacency[:-1], held]),
+        float(extra[-1] - times[-1]),
+    )
 
 
 @dataclass(frozen=True)

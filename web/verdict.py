@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import cast
 
 from fleetsync.web.errors import RunDataError
 
@@ -61,17 +61,17 @@ def _fail(path: Path, key: str, message: str) -> RunDataError:
     return RunDataError(path, f"flight_verdict.{key}: {message}")
 
 
-def _number(path: Path, value: Any, key: str) -> float:
+def _number(path: Path, value: object, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _fail(path, key, f"must be a number, got {value!r}")
     return float(value)
 
 
-def _maybe_number(path: Path, value: Any, key: str) -> float | None:
+def _maybe_number(path: Path, value: object, key: str) -> float | None:
     return None if value is None else _number(path, value, key)
 
 
-def _names(path: Path, value: Any, key: str) -> tuple[str, ...]:
+def _names(path: Path, value: object, key: str) -> tuple[str, ...]:
     if value is None:
         return ()
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
@@ -79,20 +79,20 @@ def _names(path: Path, value: Any, key: str) -> tuple[str, ...]:
     return tuple(value)
 
 
-def _text(path: Path, value: Any, key: str) -> str:
+def _text(path: Path, value: object, key: str) -> str:
     if not isinstance(value, str):
         raise _fail(path, key, f"must be a string, got {value!r}")
     return value
 
 
-def _entries(path: Path, doc: Mapping[str, Any], key: str) -> list[Mapping[str, Any]]:
+def _entries(path: Path, doc: Mapping[str, object], key: str) -> list[Mapping[str, object]]:
     value = doc.get(key, [])
     if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
         raise _fail(path, key, "must be a list of objects")
-    return value
+    return [cast(Mapping[str, object], v) for v in value]
 
 
-def verdict_from_metrics(metrics: Mapping[str, Any], path: Path) -> FlightVerdict | None:
+def verdict_from_metrics(metrics: Mapping[str, object], path: Path) -> FlightVerdict | None:
     """The flight verdict in metrics.json, or None when the run has none.
 
     Parameters
@@ -107,22 +107,24 @@ def verdict_from_metrics(metrics: Mapping[str, Any], path: Path) -> FlightVerdic
     RunDataError
         ``flight_verdict`` is present but malformed (the message names the key).
     """
-    doc = metrics.get("flight_verdict")
-    if doc is None:
+    found = metrics.get("flight_verdict")
+    if found is None:
         return None
-    if not isinstance(doc, Mapping) or not isinstance(doc.get("ok"), bool):
+    if not isinstance(found, Mapping) or not isinstance(found.get("ok"), bool):
         raise RunDataError(path, 'flight_verdict: must be an object with a boolean "ok"')
+    doc = cast(Mapping[str, object], found)
     checks = []
     for k, c in enumerate(_entries(path, doc, "checks")):
         where = f"checks[{k}]"
-        if not isinstance(c.get("ok"), bool):
+        ok = c.get("ok")
+        if not isinstance(ok, bool):
             raise _fail(path, f"{where}.ok", "must be true or false")
         key = _text(path, c.get("key"), f"{where}.key")
         checks.append(
             Check(
                 key=key,
                 label=_text(path, c.get("label", key), f"{where}.label"),
-                ok=c["ok"],
+                ok=ok,
                 worst=_maybe_number(path, c.get("worst"), f"{where}.worst"),
                 limit=_maybe_number(path, c.get("limit"), f"{where}.limit"),
                 unit=_text(path, c.get("unit") or "", f"{where}.unit"),
@@ -146,4 +148,4 @@ def verdict_from_metrics(metrics: Mapping[str, Any], path: Path) -> FlightVerdic
                 vehicles=_names(path, iv.get("vehicles"), f"{where}.vehicles"),
             )
         )
-    return FlightVerdict(ok=doc["ok"], checks=tuple(checks), intervals=tuple(intervals))
+    return FlightVerdict(ok=bool(doc["ok"]), checks=tuple(checks), intervals=tuple(intervals))
