@@ -15,8 +15,8 @@ from fleetsync.coordination.law import error_dynamics_matrix
 from fleetsync.verify import sdp
 from fleetsync.verify.certificate import LaplacianSchedule
 from fleetsync.verify.paper_bounds import paper_bounds
-from fleetsync.verify.sdp_full import certify_full_state, invariant_blocks
-from fleetsync.verify.sdp_reduced import certify_reduced
+from fleetsync.verify.sdp_full import FullStateOptions, certify_full_state, invariant_blocks
+from fleetsync.verify.sdp_reduced import ReducedOptions, certify_reduced
 
 N8_ALL = LaplacianSchedule.from_adjacency([0.0, 1.0], np.ones((1, 8, 8)), "periodic")
 
@@ -356,6 +356,39 @@ def test_schedule_validation_names_the_problem() -> None:
         certify_full_state(N8_ALL, 1.5, -3.6)
     with pytest.raises(ValueError, match="kappa1_max"):
         certify_full_state(N8_ALL, 1.5, 3.6, kappa1_max=0.5)
+
+
+def test_both_certificates_check_their_options_with_one_message_per_problem() -> None:
+    for make in (FullStateOptions, ReducedOptions):
+        with pytest.raises(ValueError) as err:
+            make(form="pwl", engine="lyapunov")
+        assert (
+            str(err.value)
+            == "engine='lyapunov' gives sampled certificates only; use form='sampled'"
+        )
+        with pytest.raises(ValueError, match="subdivisions must be an integer >= 1, got 0"):
+            make(subdivisions=0)
+    for certify in (certify_full_state, certify_reduced):
+        with pytest.raises(ValueError, match=r"a must be finite and > 0, got -1\.5"):
+            certify(N8_ALL, -1.5, 3.6)
+        with pytest.raises(TypeError, match="unexpected keyword argument 'engines'"):
+            certify(N8_ALL, 1.5, 3.6, engines="sdp")
+    with pytest.raises(ValueError, match="sdp_knots"):
+        FullStateOptions(sdp_knots=0)
+
+
+def test_keywords_replace_the_fields_of_the_option_object() -> None:
+    sched = _random_schedule(5, 4, 3)
+    opts = FullStateOptions(engine="lyapunov", with_gain=False, envelope=())
+    by_object = certify_full_state(sched, 1.5, 3.6, opts)
+    by_keywords = certify_full_state(
+        sched, 1.5, 3.6, engine="lyapunov", with_gain=False, envelope=()
+    )
+    assert by_object.engine == "lyapunov" and math.isnan(by_object.kappa2)
+    assert (by_object.rate, by_object.kappa1) == (by_keywords.rate, by_keywords.kappa1)
+    pinned = certify_full_state(sched, 1.5, 3.6, opts, rate=0.5 * by_object.rate)
+    assert pinned.rate == pytest.approx(0.5 * by_object.rate, rel=1e-6)
+    assert opts.rate is None  # the object itself is not changed
 
 
 def test_reduced_certificate_constants_bound_p_between_knots() -> None:
