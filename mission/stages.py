@@ -36,7 +36,6 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from fleetsync.mission import __version__
 from fleetsync.mission.errors import BadInput
@@ -82,13 +81,13 @@ STAGE_FILES: Mapping[str, tuple[str, ...]] = {
 }
 
 
-def _digest(value: Any) -> str:
+def _digest(value: object) -> str:
     text = json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def stage_inputs(
-    m: Mission, stage: str, options: Mapping[str, Any] | None = None
+    m: Mission, stage: str, options: Mapping[str, object] | None = None
 ) -> dict[str, str]:
     """The content hash of every input of ``stage``, by section name.
 
@@ -111,7 +110,9 @@ def stage_inputs(
     out = {}
     for section in STAGE_INPUTS[stage]:
         if section == "vehicles":
-            value: Any = [{k: v for k, v in veh.items() if k != "model"} for veh in doc["vehicles"]]
+            value: object = [
+                {k: v for k, v in veh.items() if k != "model"} for veh in doc["vehicles"]
+            ]
         elif section == "vehicles.model":
             value = [veh["model"] for veh in doc["vehicles"]]
         else:
@@ -125,7 +126,7 @@ def stage_inputs(
     return out
 
 
-def read_stages(folder: Path) -> dict[str, Any]:
+def read_stages(folder: Path) -> dict[str, object]:
     """The stage records of a run folder (empty when it has none).
 
     Raises
@@ -148,7 +149,7 @@ def read_stages(folder: Path) -> dict[str, Any]:
     return stages
 
 
-def record_stage(folder: Path, stage: str, inputs: Mapping[str, str]) -> dict[str, Any]:
+def record_stage(folder: Path, stage: str, inputs: Mapping[str, str]) -> dict[str, object]:
     """The stage records of ``folder`` with ``stage`` set to ``inputs`` (for writing back)."""
     stages = dict(read_stages(folder))
     stages[stage] = {"inputs": dict(inputs), "files": list(STAGE_FILES[stage])}

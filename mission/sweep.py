@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, SupportsInt, TypedDict, cast
 
 import numpy as np
 
@@ -37,8 +37,13 @@ from fleetsync.mission.errors import BadInput
 from fleetsync.mission.loader import mission_from_dict
 from fleetsync.mission.spec import Mission
 
+if TYPE_CHECKING:
+    from fleetsync.geometry.trajectory import Trajectory
+
 __all__ = [
+    "RunPayload",
     "SweepResult",
+    "SweepSummary",
     "Variation",
     "parse_variation",
     "run_seeds",
@@ -70,6 +75,39 @@ COLUMNS = (
 )
 
 
+#: a cell of runs.csv: a varied value or a metric of the run
+Cell = float | int | bool | str | None
+#: one run's row of runs.csv
+Row = dict[str, Cell]
+
+
+class RunPayload(TypedDict):
+    """What a worker needs to fly run k: its mission document and the values it varied."""
+
+    run: int
+    doc: dict[str, object]
+    varied: dict[str, float | int]
+
+
+class Quantiles(TypedDict):
+    """min, median and max over the runs (None when no run has the value)."""
+
+    min: float | None
+    median: float | None
+    max: float | None
+
+
+class SweepSummary(TypedDict):
+    """summary.json of a campaign."""
+
+    runs: int
+    clearance_m: float
+    fraction_kept_clearance: float
+    fraction_coordinated: float
+    min_separation_m: Quantiles
+    coordination_time_s: Quantiles
+
+
 @dataclass(frozen=True)
 class Variation:
     """One ``--vary`` option: a mission key and the value it takes in run k."""
@@ -78,9 +116,10 @@ class Variation:
     kind: str  # "seed" | "range" | "list"
     values: tuple[float, ...] = ()
 
-    def value(self, base: Any, k: int, runs: int) -> Any:
+    def value(self, base: object, k: int, runs: int) -> float | int:
+        """The value of run k of ``runs`` (``base``: the mission's own, for a seed)."""
         if self.kind == "seed":
-            return int(base or 0) + k
+            return int(cast("SupportsInt | str", base or 0)) + k
         if self.kind == "range":
             lo, hi = self.values
             return lo if runs == 1 else lo + (hi - lo) * k / (runs - 1)
@@ -111,8 +150,8 @@ def parse_variation(text: str) -> Variation:
         raise BadInput(f"--vary {text!r}: expected KEY=A:B or KEY=V1,V2,... with numbers") from None
 
 
-def _get(doc: dict[str, Any], path: list[str]) -> Any:
-    node: Any = doc
+def _get(doc: dict[str, object], path: list[str]) -> object:
+    node: object = doc
     for part in path:
         if not isinstance(node, dict) or part not in node:
             return None
@@ -120,8 +159,8 @@ def _get(doc: dict[str, Any], path: list[str]) -> Any:
     return node
 
 
-def _set(doc: dict[str, Any], path: list[str], value: Any, key: str) -> None:
-    node: Any = doc
+def _set(doc: dict[str, object], path: list[str], value: object, key: str) -> None:
+    node: object = doc
     for part in path[:-1]:
         if not isinstance(node, dict):
             raise BadInput(f"--vary {key}: '{part}' is not a section of the mission")
@@ -131,7 +170,7 @@ def _set(doc: dict[str, Any], path: list[str], value: Any, key: str) -> None:
     node[path[-1]] = value
 
 
-def _integral(value: Any, base: Any) -> Any:
+def _integral(value: float | int, base: object) -> float | int:
     if isinstance(base, int) and not isinstance(base, bool) and float(value).is_integer():
         return int(value)
     return value
@@ -162,10 +201,10 @@ def run_document(
     runs: int,
     *,
     fixed_seeds: bool = False,
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """The mission document of run k, and the values it varied (under '__varied__')."""
-    doc = m.model_dump(mode="json")
-    varied: dict[str, Any] = {}
+    doc: dict[str, object] = m.model_dump(mode="json")
+    varied: dict[str, float | int] = {}
     explicit = {v.key for v in variations}
     if not fixed_seeds:
         for key, seed in run_seeds(m, k).items():
@@ -177,9 +216,8 @@ def run_document(
             spread = var.value(None, k, runs)
             rng = np.random.default_rng([int(m.seed), k])
             gammas = rng.uniform(0.0, spread, size=len(m.vehicles))
-            doc["coordination"]["initial_gamma"] = {
-                name: float(g) for name, g in zip(m.names, gammas, strict=True)
-            }
+            initial = {name: float(g) for name, g in zip(m.names, gammas, strict=True)}
+            _set(doc, ["coordination", "initial_gamma"], initial, GAMMA_SPREAD)
             varied[GAMMA_SPREAD] = spread
             continue
         path = var.key.split(".")
@@ -197,12 +235,12 @@ def _plans_once(variations: Sequence[Variation]) -> bool:
 
 def sweep_payloads(
     m: Mission, variations: Sequence[Variation], runs: int, *, fixed_seeds: bool = False
-) -> list[dict[str, Any]]:
+) -> list[RunPayload]:
     """The documents of all runs, each validated (a bad --vary value is reported once)."""
-    docs = []
+    docs: list[RunPayload] = []
     for k in range(runs):
         doc = run_document(m, variations, k, runs, fixed_seeds=fixed_seeds)
-        varied = doc.pop("__varied__")
+        varied = cast(dict[str, float | int], doc.pop("__varied__"))
         try:
             mission_from_dict(doc, f"run {k} of the sweep")
         except BadInput as exc:
@@ -211,7 +249,7 @@ def sweep_payloads(
     return docs
 
 
-def simulate_run(payload: dict[str, Any], trajectories: Any = None) -> dict[str, Any]:
+def simulate_run(payload: RunPayload, trajectories: Sequence[Trajectory] | None = None) -> Row:
     """One run of a campaign: plan if needed, simulate, return its row (a pure function)."""
     from fleetsync.mission.pipeline import mission_trajectories
     from fleetsync.mission.simulate import simulate_mission
@@ -220,7 +258,7 @@ def simulate_run(payload: dict[str, Any], trajectories: Any = None) -> dict[str,
     if trajectories is None:
         trajectories = mission_trajectories(m)
     metrics = simulate_mission(m, trajectories).metrics
-    row: dict[str, Any] = {"run": payload["run"], **payload["varied"]}
+    row: Row = {"run": payload["run"], **payload["varied"]}
     for key in COLUMNS:
         row[key] = metrics.get(key)
     return row
@@ -230,17 +268,17 @@ def simulate_run(payload: dict[str, Any], trajectories: Any = None) -> dict[str,
 class SweepResult:
     """The rows of a campaign (one dict per run, in run order) and its summary."""
 
-    rows: list[dict[str, Any]]
-    summary: dict[str, Any]
+    rows: list[Row]
+    summary: SweepSummary
 
 
-def summarise(rows: Sequence[dict[str, Any]], clearance_m: float) -> dict[str, Any]:
+def summarise(rows: Sequence[Row], clearance_m: float) -> SweepSummary:
     """Fractions and quantiles over the runs."""
     sep = np.array([r["min_separation_m"] for r in rows if r["min_separation_m"] is not None])
     ct = np.array([r["coordination_time_s"] for r in rows if r["coordination_time_s"] is not None])
     n = len(rows)
 
-    def q(a: np.ndarray) -> dict[str, float | None]:
+    def q(a: np.ndarray) -> Quantiles:
         if a.size == 0:
             return {"min": None, "median": None, "max": None}
         return {"min": float(a.min()), "median": float(np.median(a)), "max": float(a.max())}
@@ -295,7 +333,7 @@ def run_sweep(
         from fleetsync.mission.pipeline import mission_trajectories
 
         trajectories = mission_trajectories(m)
-    rows: list[dict[str, Any]] = []
+    rows: list[Row] = []
     if serial:
         for p in payloads:
             rows.append(simulate_run(p, trajectories))
@@ -303,17 +341,17 @@ def run_sweep(
                 progress(len(rows), runs)
     else:
         rows = _run_on_dask(payloads, trajectories, scheduler, workers, progress)
-    rows.sort(key=lambda r: r["run"])
+    rows.sort(key=lambda r: cast(int, r["run"]))
     return SweepResult(rows, summarise(rows, m.clearance))
 
 
 def _run_on_dask(
-    payloads: list[dict[str, Any]],
-    trajectories: Any,
+    payloads: list[RunPayload],
+    trajectories: Sequence[Trajectory] | None,
     scheduler: str | None,
     workers: int | None,
     progress: Callable[[int, int], None] | None,
-) -> list[dict[str, Any]]:
+) -> list[Row]:
     import logging
     import os
 
