@@ -4,6 +4,10 @@ The fleet kernels run once per vehicle per step (1 kHz); a small numpy temporary
 allocation each, which would dominate the cost. These helpers keep every intermediate value of
 the dynamics and the controller on the stack: a vector is a 3-tuple, a matrix a row-major
 9-tuple (m[3 i + j] = M_ij). LLVM inlines them into the calling kernel.
+
+numba's on-disk cache of these kernels is keyed by this file's path and time stamp, not by
+its module name (``fleetsync.following._so3`` since the package moved under one namespace):
+an entry compiled under the old name is invalidated only when this file changes.
 """
 
 from __future__ import annotations

@@ -14,7 +14,10 @@ import pkgutil
 import pytest
 from numpydoc.validate import validate
 
-PACKAGES = ("planner", "coordination", "following", "verify", "mission", "web")
+PACKAGES = tuple(
+    f"fleetsync.{p}"
+    for p in ("geometry", "planner", "coordination", "following", "verify", "mission", "web")
+)
 
 
 def _public_callables() -> list[str]:
@@ -45,7 +48,8 @@ DOCUMENTED = _public_callables()
 def test_the_scan_finds_the_public_api():
     # a scan that found nothing would pass every parametrised test below
     assert len(DOCUMENTED) > 50
-    assert "planner.plan.plan" in DOCUMENTED or "planner.solve.plan" in DOCUMENTED
+    assert "fleetsync.planner.solve.plan" in DOCUMENTED
+    assert any(p.startswith("fleetsync.geometry.") for p in DOCUMENTED)
 
 
 @pytest.mark.parametrize("path", DOCUMENTED)
