@@ -27,6 +27,7 @@ from fleetsync.mission.certfile import (
 )
 from fleetsync.mission.errors import BadInput, NotCertified
 from fleetsync.mission.loader import load_mission
+from fleetsync.mission.metricsfile import FlightMetrics, VerdictRecord
 from fleetsync.mission.runfolder import RunFolder, scene_document
 from fleetsync.mission.spec import Mission
 from fleetsync.mission.summary import final_time_note, format_value
@@ -438,35 +439,35 @@ def sim_figures(run: RunFolder, m: Mission, log: SimulationLog) -> None:
                     {"flown": (log.t, log.x)}, m.clearance)  # fmt: skip
 
 
-def metrics_table(metrics: dict[str, Any]) -> Table:
+def metrics_table(metrics: FlightMetrics) -> Table:
     table = Table(title="simulation", title_justify="left", show_header=False)
     table.add_column("metric")
     table.add_column("value", justify="right")
 
-    def fmt(value: Any, unit: str = "") -> str:
+    def fmt(value: object, unit: str = "") -> str:
         return format_value(value, unit, none="never")
 
-    pair = metrics.get("min_separation_pair") or ["-", "-"]
+    pair = metrics.min_separation_pair or ("-", "-")
     rows = [
-        ("coordinated", fmt(metrics["coordinated"])),
+        ("coordinated", fmt(metrics.coordinated)),
         (
             "coordination time",
             "already coordinated (0 s)"
-            if metrics["already_coordinated"]
-            else fmt(metrics["coordination_time_s"], " s"),
+            if metrics.already_coordinated
+            else fmt(metrics.coordination_time_s, " s"),
         ),
-        ("arrival spread", fmt(metrics["arrival_spread_s"], " s")),
-        ("final ||x_TC||", fmt(metrics["final_x_tc_norm"])),
+        ("arrival spread", fmt(metrics.arrival_spread_s, " s")),
+        ("final ||x_TC||", fmt(metrics.final_x_tc_norm)),
         (
             "min separation",
-            f"{fmt(metrics['min_separation_m'], ' m')} ({pair[0]}-{pair[1]} at "
-            f"{fmt(metrics['min_separation_time_s'], ' s')}), E = {metrics['clearance_m']:g} m",
+            f"{fmt(metrics.min_separation_m, ' m')} ({pair[0]}-{pair[1]} at "
+            f"{fmt(metrics.min_separation_time_s, ' s')}), E = {metrics.clearance_m:g} m",
         ),
-        ("kept E", fmt(metrics["separation_ok"])),
-        ("gamma_dot range", f"{metrics['gamma_dot_min']:.3f} .. {metrics['gamma_dot_max']:.3f}"),
+        ("kept E", fmt(metrics.separation_ok)),
+        ("gamma_dot range", f"{metrics.gamma_dot_min:.3f} .. {metrics.gamma_dot_max:.3f}"),
         (
             "within v_max / a_max",
-            f"{fmt(metrics['speed_limit_ok'])} / {fmt(metrics['accel_limit_ok'])}",
+            f"{fmt(metrics.speed_limit_ok)} / {fmt(metrics.accel_limit_ok)}",
         ),
     ]
     for k, v in rows:
@@ -474,19 +475,18 @@ def metrics_table(metrics: dict[str, Any]) -> Table:
     return table
 
 
-def verdict_table(verdict: dict[str, Any]) -> Table:
+def verdict_table(verdict: VerdictRecord) -> Table:
     """The flight verdict (mission.verdict), one line per check: pass, or the worst case."""
     from rich.markup import escape
 
-    ok = verdict["ok"]
-    title = "flight verdict: " + ("[green]every check passes[/]" if ok else "[red]FAILS[/]")
+    title = "flight verdict: " + ("[green]every check passes[/]" if verdict.ok else "[red]FAILS[/]")
     table = Table(title=title, title_justify="left", show_header=False)
     table.add_column("check")
     table.add_column("result")
     table.add_column("detail")
-    for c in verdict["checks"]:
-        table.add_row(c["label"], "[green]pass[/]" if c["ok"] else "[bold red]FAIL[/]",
-                      escape(c["message"]))  # fmt: skip
+    for c in verdict.checks:
+        table.add_row(c.label, "[green]pass[/]" if c.ok else "[bold red]FAIL[/]",
+                      escape(c.message))  # fmt: skip
     return table
 
 
@@ -516,20 +516,21 @@ class SimulationWriter:
         self.landed(outcome)
 
 
-def show_simulation(console: Console, run: RunFolder, flown: StageResult[Flight]) -> dict[str, Any]:
-    metrics = flown.value.metrics
+def show_simulation(console: Console, run: RunFolder, flown: StageResult[Flight]) -> FlightMetrics:
+    metrics = FlightMetrics.from_document(flown.value.metrics)
     if flown.reused:
         _reused(console, run, "sim.npz, metrics.json")
     console.print(metrics_table(metrics))
-    console.print(verdict_table(metrics["flight_verdict"]))
+    if metrics.verdict is not None:
+        console.print(verdict_table(metrics.verdict))
     return metrics
 
 
-def raise_if_flight_fails(metrics: dict[str, Any]) -> None:
+def raise_if_flight_fails(metrics: FlightMetrics) -> None:
     """Exit 3 (after every file is written) when the flown state breaks the mission."""
     from fleetsync.mission.runner import ReusedSimulation
 
-    verdict = ReusedSimulation(metrics)
+    verdict = ReusedSimulation(dict(metrics.document))
     if not verdict.ok:
         raise NotCertified(verdict.summary)
 
@@ -948,7 +949,7 @@ def command_certify(
 
 
 # --------------------------------------------------------------------------- run
-def summary_table(outcome: PlanOutcome, cert: MissionCertificate, metrics: dict[str, Any]) -> Table:
+def summary_table(outcome: PlanOutcome, cert: MissionCertificate, metrics: FlightMetrics) -> Table:
     """The closing summary of ``run``: planned E and margin, guaranteed and flown separation."""
     plan = outcome.certificate.to_dict()
     best = max((r for r in cert.rows if r.valid),
@@ -973,11 +974,11 @@ def summary_table(outcome: PlanOutcome, cert: MissionCertificate, metrics: dict[
         "admissible error (21)",
         "no valid certificate" if best is None else f"{f(best.admissible_error)} ({best.source})",
     )
-    out.add_row("coordination time", f(metrics["coordination_time_s"], " s") if metrics["coordinated"]
+    out.add_row("coordination time", f(metrics.coordination_time_s, " s") if metrics.coordinated
                 else "never coordinated")  # fmt: skip
-    out.add_row("min separation in simulation", f(metrics["min_separation_m"], " m"))
-    out.add_row("arrival spread", f(metrics["arrival_spread_s"], " s"))
-    failed = [c["key"] for c in metrics["flight_verdict"]["checks"] if not c["ok"]]
+    out.add_row("min separation in simulation", f(metrics.min_separation_m, " m"))
+    out.add_row("arrival spread", f(metrics.arrival_spread_s, " s"))
+    failed = [] if metrics.verdict is None else metrics.verdict.failed
     out.add_row("flight verdict", "[green]pass[/]" if not failed
                 else "[red]FAILS[/]: " + ", ".join(failed))  # fmt: skip
     return out

@@ -6,10 +6,11 @@ metrics.json, so it never says anything the files do not.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from fleetsync.mission.certfile import MissionCertificate
+from fleetsync.mission.metricsfile import FlightMetrics, VerdictRecord
 from fleetsync.mission.spec import Mission
 from fleetsync.mission.summary import final_time_note, stages_description
 from fleetsync.mission.summary import format_value as _fmt
@@ -105,42 +106,39 @@ def _certificate_section(cert: MissionCertificate, notes: Sequence[str]) -> list
     return out
 
 
-def _verdict_section(verdict: dict[str, Any] | None) -> list[str]:
+def _verdict_section(verdict: VerdictRecord | None) -> list[str]:
     """The flight verdict of mission.verdict: one row per check, and where checks fail."""
     if verdict is None:
         return []
     rows = [
-        [c["label"], "pass" if c["ok"] else "**FAIL**", c["worst"], c["limit"], c["unit"],
-         ", ".join(c["vehicles"]) or "-", c["t_s"], c["message"]]
-        for c in verdict["checks"]
+        [c.label, "pass" if c.ok else "**FAIL**", c.worst, c.limit, c.unit,
+         ", ".join(c.vehicles) or "-", c.t_s, c.message]
+        for c in verdict.checks
     ]  # fmt: skip
     out = [
         "### Flight verdict",
         "",
         "The flown state against E, the obstacles, the geofence and the physical limits "
         "(mission.verdict): "
-        + ("**every check passes**." if verdict["ok"] else "**the flight breaks a limit**."),
+        + ("**every check passes**." if verdict.ok else "**the flight breaks a limit**."),
         "",
         markdown_table(
             ["check", "result", "worst", "limit", "unit", "vehicles", "t [s]", "detail"], rows
         ),
         "",
     ]
-    if verdict["intervals"]:
+    if verdict.intervals:
         out += [
             markdown_table(
                 ["failing check", "from t [s]", "to t [s]", "vehicles"],
-                [
-                    [i["key"], i["t_start_s"], i["t_end_s"], ", ".join(i["vehicles"])]
-                    for i in verdict["intervals"]
-                ],
+                [[i.key, i.t_start_s, i.t_end_s, ", ".join(i.vehicles)] for i in verdict.intervals],
             ),
             "",
         ]
     return out
 
 
-def _metrics_section(metrics: dict[str, Any]) -> list[str]:
+def _metrics_section(metrics: FlightMetrics) -> list[str]:
     keys = [
         ("coordinated", "coordinated"),
         ("already_coordinated", "already coordinated (inside the band throughout)"),
@@ -160,12 +158,20 @@ def _metrics_section(metrics: dict[str, Any]) -> list[str]:
     return [
         "## Simulation",
         "",
-        f"Follower: {metrics.get('follower')}, network: {metrics.get('network')}, "
-        f"step {metrics.get('step_s')} s over {metrics.get('duration_s')} s.",
+        f"Follower: {metrics.follower}, network: {metrics.network}, "
+        f"step {metrics.step_s} s over {metrics.duration_s} s.",
         "",
-        markdown_table(["metric", "value"], [[label, metrics.get(k)] for k, label in keys]),
+        markdown_table(
+            ["metric", "value"],
+            [
+                [label, value]
+                for (_, label), value in zip(
+                    keys, metrics.values([k for k, _ in keys]), strict=True
+                )
+            ],
+        ),
         "",
-        *_verdict_section(metrics.get("flight_verdict")),
+        *_verdict_section(metrics.verdict),
         "![coordination](figures/sim_coordination.png)",
         "",
         "![QoS](figures/sim_qos.png)",
@@ -184,7 +190,7 @@ def mission_report(
     lengths: Sequence[float] = (),
     certificate: MissionCertificate | None = None,
     notes: Sequence[str] = (),
-    metrics: dict[str, Any] | None = None,
+    metrics: FlightMetrics | Mapping[str, object] | None = None,
     timings: dict[str, float] | None = None,
 ) -> str:
     """The Markdown text of report.md (``notes``: what the certificate means, as the command
@@ -200,6 +206,8 @@ def mission_report(
     if certificate is not None:
         out += _certificate_section(certificate, notes)
     if metrics is not None:
+        if not isinstance(metrics, FlightMetrics):  # a simulation's own metrics dict
+            metrics = FlightMetrics.from_document(metrics)
         out += _metrics_section(metrics)
     if timings:
         out += [
