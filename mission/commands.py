@@ -1121,7 +1121,7 @@ def command_paper(mission_path: Path, out: Path, force: bool, console: Console) 
         raise BadInput(f"{folder.path}: already holds paper.md; pass --force to overwrite")
     folder.path.joinpath("figures").mkdir(parents=True, exist_ok=True)
     stages = Stages(console)
-    bars: dict[str, Any] = {}
+    bars: dict[str, float] = {}
 
     def progress(name: str) -> Callable[[float, float], None]:
         console.print(f"simulating {name}")

@@ -18,13 +18,13 @@ from fleetsync.mission.summary import format_value as _fmt
 __all__ = ["markdown_table", "mission_report"]
 
 
-def _cell(value: Any) -> str:
+def _cell(value: object) -> str:
     """A table cell: a literal ``|`` would end the cell, a newline the row."""
     text = value if isinstance(value, str) else _fmt(value)
     return text.replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
 
 
-def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     """A GitHub-flavoured Markdown table; ``|`` in a cell is escaped, so ``||x_TC||`` stays
     one cell."""
     lines = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "---|" * len(header)]
