@@ -243,7 +243,8 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
     (True, True)
     """
     from fleetsync.mission.translate import planning_problem
-    from fleetsync.planner import Plan, PlanningInfeasible, plan
+    from fleetsync.planner import Plan, PlanningInfeasible
+    from fleetsync.planner.solve import plan  # the function (fleetsync.planner.plan is a module)
 
     if m.paths:
         trajectories = given_trajectories(m)
