@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["VIEWS", "CameraPose", "frame_sphere", "meters_per_pixel"]
+__all__ = ["VIEWS", "CameraPose", "frame_pair", "frame_sphere", "meters_per_pixel", "right_vector"]
 
 FloatArray = NDArray[np.float64]
 
@@ -34,6 +34,12 @@ class CameraPose:
 
     position: tuple[float, float, float]
     look_at: tuple[float, float, float]
+
+
+def right_vector(forward: ArrayLike) -> FloatArray:
+    """The screen's right direction for a camera looking along forward, z up (unit)."""
+    f = np.asarray(forward, dtype=np.float64)
+    return _right(f / max(float(np.linalg.norm(f)), 1e-12))
 
 
 def _right(forward: FloatArray) -> FloatArray:
@@ -93,6 +99,60 @@ def frame_sphere(
     return CameraPose(
         position=(float(position[0]), float(position[1]), float(position[2])),
         look_at=(float(target[0]), float(target[1]), float(target[2])),
+    )
+
+
+def frame_pair(
+    p: ArrayLike,
+    q: ArrayLike,
+    direction: ArrayLike,
+    *,
+    fov_rad: float,
+    width_px: float,
+    height_px: float,
+    radius_m: float,
+) -> CameraPose:
+    """A pose that shows the segment p-q across the screen, as long as it can be.
+
+    The viewing direction is ``direction`` with its component along p-q removed (the
+    segment is then seen side on, at its full length), tilted down to at least 30 degrees
+    below the horizon so that the ground stays behind the pair; the sphere of radius_m
+    about the midpoint is framed (:func:`frame_sphere`).
+
+    Parameters
+    ----------
+    p, q : array_like, shape (3,)
+        The two points, m.
+    direction : array_like, shape (3,)
+        The current viewing direction (camera to target), kept as far as it can be.
+    fov_rad, width_px, height_px : float
+        As :func:`frame_sphere`.
+    radius_m : float
+        Radius framed about the midpoint, m (at least half the segment's length).
+    """
+    a, b = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
+    gap = b - a
+    length = float(np.linalg.norm(gap))
+    u = gap / length if length > 1e-9 else np.array([1.0, 0.0, 0.0])
+    f = np.asarray(direction, dtype=np.float64)
+    f = f / max(float(np.linalg.norm(f)), 1e-12)
+    f = f - float(f @ u) * u
+    if float(np.linalg.norm(f)) < 0.2:  # looking along the pair: look across it instead
+        f = np.cross(u, [0.0, 0.0, 1.0])
+        if float(np.linalg.norm(f)) < 0.2:  # a vertical pair: look level
+            f = np.array([0.0, 1.0, 0.0])
+    f = f / float(np.linalg.norm(f))
+    if f[2] > -np.sin(np.deg2rad(30.0)) and abs(u[2]) < 0.9:
+        # 40 degrees down, in the plane across the pair, on the side the camera was
+        level = np.cross([0.0, 0.0, 1.0], u)
+        level = level / float(np.linalg.norm(level))
+        level = level if float(level @ f) >= 0 else -level
+        up = np.cross(u, level)
+        up = up if up[2] >= 0 else -up
+        f = np.cos(np.deg2rad(40.0)) * level - np.sin(np.deg2rad(40.0)) * up
+    radius = max(float(radius_m), 0.5 * length, 1e-3)
+    return frame_sphere(
+        0.5 * (a + b), radius, f, fov_rad=fov_rad, width_px=width_px, height_px=height_px
     )
 
 

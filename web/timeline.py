@@ -28,6 +28,7 @@ __all__ = [
     "link_pairs",
     "log_times",
     "min_separation",
+    "nearest_pairs",
     "plot_indices",
     "positions_at",
     "separation",
@@ -177,6 +178,28 @@ def min_separation(x: ArrayLike) -> FloatArray:
     if p.ndim != 3 or p.shape[2] != 3 or p.shape[1] < 2:
         raise ValueError(f"x must have shape (K, n, 3) with n >= 2, got {p.shape}")
     return np.array([pdist(frame).min() for frame in p])
+
+
+def nearest_pairs(x: ArrayLike, count: int) -> list[tuple[int, int, float]]:
+    """The count closest pairs (i < j, distance m) of one instant, closest first.
+
+    Parameters
+    ----------
+    x : array_like, shape (n, 3)
+        Positions, m.
+    count : int
+        How many pairs at most.
+    """
+    p = np.asarray(x, dtype=np.float64)
+    n = p.shape[0]
+    if n < 2 or count < 1:
+        return []
+    dist = pdist(p)  # condensed order = triu_indices order
+    i, j = np.triu_indices(n, k=1)
+    k = min(count, dist.size)
+    best = np.argpartition(dist, k - 1)[:k] if k < dist.size else np.arange(dist.size)
+    best = best[np.lexsort((best, dist[best]))]
+    return [(int(i[m]), int(j[m]), float(dist[m])) for m in best]
 
 
 def plot_indices(count: int, max_points: int) -> NDArray[np.intp]:

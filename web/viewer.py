@@ -4,9 +4,16 @@ The scene (z up) holds a ground grid, the geofence (a rectangle when it pins one
 obstacles, each vehicle's planned path in its own colour, the vehicles as small quadrotors
 with labels, their trails, their references x_d,i(gamma_i(t)) as pale beads, the
 communication links of the current instant and, in red, every pair closer than the
-clearance E of (3): a segment between them and a halo around each. Red is used for nothing
-else. Vehicles and halos keep a minimum size on screen whatever the zoom, and labels that
-would overlap on screen are thinned out (vehicles of a close pair first).
+clearance E of (3): a segment between them and a halo around each, a darker red the deeper
+inside E (:func:`below_e_rgb`). Red is used for nothing else. Vehicles and halos keep a
+minimum size on screen whatever the zoom, and labels that would overlap on screen are
+thinned out; the labels of a framed pair, of the followed vehicle and its nearest neighbour
+and of the closest pair below E never are.
+
+"Go to closest approach" (and each of the closest pairs of the current instant, listed under
+it) frames a pair: the camera is moved to show both vehicles seen across the segment between
+them, the rest of the fleet is dimmed, and the segment is drawn with a label naming both
+vehicles and its length against E, whether or not the pair is below E.
 
 The panel, docked at the right edge beside the 3D canvas, has play/pause, step, start/end and
 loop controls (keys: space, arrows, Home/End),
@@ -34,7 +41,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from fleetsync.web import camera, geometry, pagescript, timeline
 from fleetsync.web.charts import VIOLATION_HEX, Analysis, Charts, analyse
@@ -100,11 +107,24 @@ PANEL_PX = 24 * 16
 CHARTS_PLAYING_MAX = 16
 #: Pairs named in the readout at most.
 READOUT_PAIRS = 4
+#: The closest pairs of the current instant listed in the panel, each a button that frames it.
+PAIRS_LISTED = 4
+#: Arm of the bodies while a pair is framed, as a fraction of its gap when framed.
+FOCUS_ARM = 0.2
+#: Fraction of white mixed into the vehicles outside a framed pair (the rest of the fleet
+#: dimmed, so that the pair stands out).
+DIM_WHITE = 0.7
 
 _LINK_RGB = (90, 120, 200)
 _GRID_CELL_RGB = (205, 205, 205)
 _GRID_SECTION_RGB = (150, 150, 150)
 _CLOSE_RGB = (224, 20, 20)
+#: A framed pair that keeps E: its segment, halos and label (not red: nothing is broken).
+_FOCUS_RGB = (230, 140, 0)
+#: Pairs below E run from light to dark red with how far below E they are: a pair 1 % inside
+#: E is _SHALLOW_RGB, one 50 % (or more) inside is _DEEP_RGB, logarithmically in between.
+_SHALLOW_RGB = np.array([240.0, 110.0, 110.0])
+_DEEP_RGB = np.array([130.0, 0.0, 0.0])
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 _HIDDEN_SCALE = 1e-6  # a batched instance that is not shown
 _DEFAULT_FOV = np.deg2rad(75.0)  # Viser's initial vertical field of view (three.js default)
@@ -151,13 +171,37 @@ def _default_layers(run: RunData) -> dict[str, bool]:
     }
 
 
+def below_e_rgb(distance_m: ArrayLike, clearance_m: float) -> NDArray[np.uint8]:
+    """The red of a pair closer than E, darker the deeper inside E it is, shape (..., 3).
+
+    1 % inside E (or less) is the lightest red, 50 % inside (or more) the darkest, on a
+    logarithmic scale between (a 7 cm breach of E = 1 m is half-way).
+    """
+    depth = (clearance_m - np.asarray(distance_m, dtype=np.float64)) / clearance_m
+    w = np.clip(np.log10(np.maximum(depth, 1e-6) / 0.01) / np.log10(50.0), 0.0, 1.0)
+    rgb = (1.0 - w)[..., None] * _SHALLOW_RGB + w[..., None] * _DEEP_RGB
+    return np.asarray(np.round(rgb), dtype=np.uint8)
+
+
+def line_rgb(rgb: ArrayLike) -> NDArray[np.uint8]:
+    """Per-vertex colours of a line node as the page needs them to show rgb (sRGB): it
+    takes vertex colours as linear, so an sRGB colour sent as is looks washed out."""
+    c = np.asarray(rgb, dtype=np.float64) / 255.0
+    return np.asarray(np.round(255.0 * c**2.2), dtype=np.uint8)
+
+
 def thin_labels(
-    screen_xy: NDArray[np.float64], spacing: float, priority: NDArray[np.intp]
+    screen_xy: NDArray[np.float64],
+    spacing: float,
+    priority: NDArray[np.intp],
+    always: int = 0,
 ) -> NDArray[np.bool_]:
     """Which labels to show so that no two shown are closer than spacing.
 
     Greedy in priority order: a label is shown if it is at least spacing from every label
-    already shown. Positions and spacing in the same unit (pixels, or metres at one scale).
+    already shown; the first ``always`` of the priority order are shown whatever their
+    spacing (the framed pair, the followed vehicle and its neighbour). Positions and spacing
+    in the same unit (pixels, or metres at one scale).
 
     Parameters
     ----------
@@ -169,9 +213,9 @@ def thin_labels(
     """
     shown = np.zeros(len(screen_xy), dtype=bool)
     kept: list[NDArray[np.float64]] = []
-    for i in priority:
+    for rank, i in enumerate(priority):
         p = screen_xy[i]
-        if all(float(np.linalg.norm(p - q)) >= spacing for q in kept):
+        if rank < always or all(float(np.linalg.norm(p - q)) >= spacing for q in kept):
             shown[i] = True
             kept.append(p)
     return shown
@@ -219,6 +263,10 @@ class MissionViewer:
         self._meters_per_px = 0.0  # of the most zoomed-out client at the fleet
         self._scale = 1.0  # the body scale last sent
         self._follow: int | None = None
+        self._focus: tuple[int, int] | None = None  # the framed pair (i < j)
+        self._focus_gap = 1.0  # its distance when it was framed, m
+        self._dimmed = False  # whether the bodies' colours are the dimmed ones
+        self._pairs_now: list[tuple[int, int, float]] = []  # the pairs the panel lists
         self._frame = timeline.frame_at(run, 0.0)
         self._oriented = run.sim is not None and run.sim.wxyz is not None
         self._colors = geometry.vehicle_colors(run.n_vehicles)
@@ -350,14 +398,77 @@ class MissionViewer:
         t, i, j, d = self.separation.closest
         return t, self.run.names[i], self.run.names[j], d
 
-    def go_to_closest_approach(self) -> float:
-        """Pause at the closest approach of the run (t = 0 for one vehicle); returns t, s."""
-        best = self.closest_approach()
+    def go_to_closest_approach(self, client: viser.ClientHandle | None = None) -> float:
+        """Pause at the closest approach of the run and frame its pair (:meth:`frame_pair`)
+        in one tab's camera (every tab's if client is None); t = 0 for one vehicle.
+
+        Returns the time, s.
+        """
+        best = self.separation.closest if self.separation is not None else None
         t = 0.0 if best is None else best[0]
         self.pause()
         self.seek(t)
+        if best is not None:
+            self.frame_pair(best[1], best[2], client)
         self._update_plots(force=True)
         return t
+
+    @property
+    def focus(self) -> tuple[str, str] | None:
+        """The names of the framed pair, or None."""
+        if self._focus is None:
+            return None
+        return self.run.names[self._focus[0]], self.run.names[self._focus[1]]
+
+    def pairs_now(self, count: int = PAIRS_LISTED) -> list[tuple[str, str, float]]:
+        """The count closest pairs at the current time: (name, name, distance m), closest
+        first."""
+        names = self.run.names
+        return [(names[i], names[j], d) for i, j, d in timeline.nearest_pairs(self._frame.x, count)]
+
+    def frame_pair(
+        self, a: int | str, b: int | str, client: viser.ClientHandle | None = None
+    ) -> None:
+        """Frame two vehicles: the camera of one tab (every tab's if None) is moved to show
+        both, seen across the segment between them, the rest of the fleet is dimmed, and the
+        segment is drawn with its length, both names and how it stands against E, whether
+        or not the pair is below E (until another view is chosen). Following stops.
+        """
+        i, j = (self.run.names.index(v) if isinstance(v, str) else int(v) for v in (a, b))
+        if i == j or not (0 <= i < self.run.n_vehicles and 0 <= j < self.run.n_vehicles):
+            raise ValueError(f"a pair needs two different vehicles, got {a!r} and {b!r}")
+        with self._lock:
+            self._focus = (min(i, j), max(i, j))
+            self._focus_gap = float(np.linalg.norm(self._frame.x[i] - self._frame.x[j]))
+            if self._follow is not None:
+                self.follow(None)
+            self._render(self._time)
+            x = self._frame.x
+            for c in [client] if client is not None else self._clients():
+                self._point_at_pair(c, x[i], x[j])
+
+    def _point_at_pair(
+        self, c: viser.ClientHandle, p: NDArray[np.float64], q: NDArray[np.float64]
+    ) -> None:
+        """One tab's camera on the segment p-q, seen across it from its current side."""
+        try:
+            width, height = float(c.camera.image_width), float(c.camera.image_height)
+            here = np.asarray(c.camera.look_at) - np.asarray(c.camera.position)
+            fov = float(c.camera.fov)
+        except AssertionError:  # a tab that has not reported its camera yet (Viser)
+            width, height = self._assumed_canvas()
+            here, fov = np.asarray(camera.VIEWS["fit"]), float(_DEFAULT_FOV)
+        if width < 2 or height < 2:
+            width, height = self._assumed_canvas()
+        gap = float(np.linalg.norm(q - p))
+        pose = camera.frame_pair(
+            p, q, here, fov_rad=fov, width_px=width, height_px=height,
+            radius_m=max(0.75 * gap, 2.0 * self._arm),
+        )  # fmt: skip
+        with c.atomic():
+            c.camera.up_direction = (0.0, 0.0, 1.0)
+            c.camera.position = pose.position
+            c.camera.look_at = pose.look_at
 
     def tick(self, wall_dt: float) -> None:
         """Advance playback by wall_dt seconds of wall-clock time (times the speed)."""
@@ -429,6 +540,10 @@ class MissionViewer:
         """
         if view not in camera.VIEWS:
             raise ValueError(f"view must be one of {', '.join(camera.VIEWS)}, got {view!r}")
+        if self._focus is not None:  # the whole fleet again
+            with self._lock:
+                self._focus = None
+                self._render(self._time)
         clients = [client] if client is not None else self._clients()
         for c in clients:
             width, height = c.camera.image_width or 0, c.camera.image_height or 0
@@ -480,8 +595,8 @@ class MissionViewer:
         worst = 0.0
         for c in self._clients():
             cam = c.camera
-            try:
-                distance = float(np.linalg.norm(np.asarray(cam.position) - self._center))
+            try:  # at the point the tab looks at (the fleet, a followed or framed vehicle)
+                distance = float(np.linalg.norm(np.asarray(cam.position) - cam.look_at))
                 height = float(cam.image_height)
             except AssertionError:  # a tab that has not reported its camera yet (Viser)
                 continue
@@ -620,9 +735,24 @@ class MissionViewer:
         self._links = scene.add_line_segments(
             "/links", empty, _LINK_RGB, thickness=1.5, thickness_units="screen", visible=False
         )
+
+        # per-vertex colours from the start: the page keeps a line node's uniform colour
+        # and draws it white once per-vertex colours replace it
+        def vertex(rgb: Any) -> NDArray[np.uint8]:
+            return np.broadcast_to(line_rgb(rgb), (1, 2, 3)).copy()
+
         self._close = scene.add_line_segments(
-            "/close_pairs", empty, _CLOSE_RGB, thickness=5.0, thickness_units="screen",
+            "/close_pairs", empty, vertex(_CLOSE_RGB), thickness=5.0, thickness_units="screen",
             visible=False,
+        )  # fmt: skip
+        # the framed pair: its segment (over the close pairs' own) and its length and names
+        self._pair_segment = scene.add_line_segments(
+            "/pair/segment", empty, vertex(_FOCUS_RGB), thickness=6.0, thickness_units="screen",
+            visible=False,
+        )  # fmt: skip
+        self._pair_label = scene.add_label(
+            "/pair/label", "", position=(0.0, 0.0, 0.0), anchor="top-center", visible=False,
+            font_screen_scale=1.15,
         )  # fmt: skip
         self._halos = None
         self._halo_radius = 0.0
@@ -637,7 +767,7 @@ class MissionViewer:
                 batched_wxyzs=np.tile(_IDENTITY, (n, 1)),
                 batched_positions=x0,
                 batched_scales=np.full(n, _HIDDEN_SCALE),
-                batched_colors=_CLOSE_RGB,
+                batched_colors=np.tile(np.array(_CLOSE_RGB, dtype=np.uint8), (n, 1)),
                 opacity=0.35,
                 cast_shadow=False,
                 receive_shadow=False,
@@ -704,9 +834,16 @@ class MissionViewer:
             handle.visible = False
 
     def _screen_scale(self) -> float:
-        """Body scale: the user's factor, at least MIN_ARM_PX on the most zoomed-out tab."""
+        """Body scale: the user's factor, at least MIN_ARM_PX on the most zoomed-out tab.
+
+        A framed pair shrinks the bodies to an arm of FOCUS_ARM of the pair's gap when it
+        was framed, so that the gap between two close vehicles is seen, not their rotors.
+        """
+        size = self._size
+        if self._focus is not None:
+            size = min(size, FOCUS_ARM * self._focus_gap / self._arm)
         floor = MIN_ARM_PX * self._meters_per_px / self._arm
-        return float(max(self._size, floor))
+        return float(max(size, floor))
 
     def _update_labels(self, frame: timeline.Frame) -> None:
         n = self.run.n_vehicles
@@ -718,17 +855,43 @@ class MissionViewer:
                     frame.x[frame.close[:, 0]] - frame.x[frame.close[:, 1]], axis=1
                 )
                 close = frame.close[np.argsort(gap)].ravel().tolist()
-            first = [self._follow] if self._follow is not None else []
+            # never thinned away: the framed pair, the followed vehicle and its nearest
+            # neighbour, and the closest pair below E
+            kept = list(self._focus or ())
+            if self._follow is not None:
+                kept.append(self._follow)
+                if n > 1:
+                    d = np.linalg.norm(frame.x - frame.x[self._follow], axis=1)
+                    d[self._follow] = np.inf
+                    kept.append(int(np.argmin(d)))
+            kept = list(dict.fromkeys([*kept, *close[:2]]))
             rest = [] if self._playing and n > LABELS_PLAYING_MAX else list(range(n))
-            order = np.array(list(dict.fromkeys([*first, *close, *rest])), dtype=np.intp)
+            order = np.array(list(dict.fromkeys([*kept, *close, *rest])), dtype=np.intp)
             spacing = LABEL_SPACING_PX * max(self._meters_per_px, 1e-9)
-            show = thin_labels(frame.x, spacing, order)
+            show = thin_labels(frame.x, spacing, order, always=len(kept))
+            self._spread_labels(frame.x, kept)
         for i, label in enumerate(self._labels):
             if show[i]:
                 label.position = _vec3(frame.x[i] + self._label_offset * self._scale)
             if show[i] != self._label_visible[i]:
                 label.visible = bool(show[i])
         self._label_visible = show
+
+    def _spread_labels(self, x: NDArray[np.float64], kept: list[int]) -> None:
+        """Anchor the labels of the kept pairs away from each other on screen (the left one
+        to its left, the right one to its right), so that two vehicles side by side show
+        two readable names; every other label is centred."""
+        right = camera.right_vector(np.asarray(camera.VIEWS["fit"], dtype=np.float64))
+        for c in self._clients()[:1]:
+            with contextlib.suppress(AssertionError):  # a tab that has not reported
+                right = camera.right_vector(np.asarray(c.camera.look_at) - c.camera.position)
+        anchors = ["bottom-center"] * len(x)
+        for a, b in zip(kept[0::2], kept[1::2], strict=False):
+            left, other = (a, b) if float(x[a] @ right) <= float(x[b] @ right) else (b, a)
+            anchors[left], anchors[other] = "bottom-right", "bottom-left"
+        for label, anchor in zip(self._labels, anchors, strict=True):
+            if label.anchor != anchor:
+                label.anchor = anchor
 
     def _render(self, t: float, *, force_plots: bool = False) -> None:
         """Send the scene at mission time t to every client."""
@@ -756,33 +919,98 @@ class MissionViewer:
                     self._paths.visible = self.layers["paths"]
                 self._update_trails(frame.t)
                 x = frame.x
+                links = self._links_drawn(frame)
                 self._set_segments(
                     self._links,
-                    np.stack([x[frame.links[:, 0]], x[frame.links[:, 1]]], axis=1),
+                    np.stack([x[links[:, 0]], x[links[:, 1]]], axis=1),
                     self.layers["links"],
                 )
-                self._set_segments(
-                    self._close,
-                    np.stack([x[frame.close[:, 0]], x[frame.close[:, 1]]], axis=1),
-                    True,
-                )
-                if self._halos is not None:
-                    if len(frame.close):
-                        # a halo stays at least MIN_HALO_PX in radius however far the camera
-                        grow = max(1.0, MIN_HALO_PX * self._meters_per_px / self._halo_radius)
-                        scales = np.full(n, _HIDDEN_SCALE)
-                        scales[np.unique(frame.close)] = grow
-                        self._halos.batched_positions = x.astype(np.float32)
-                        self._halos.batched_scales = scales
-                        self._halos.visible = True
-                    elif self._halos.visible:
-                        self._halos.visible = False
+                self._update_close(frame)
+                self._update_focus(frame)
                 if self._follow is not None:
                     self._follow_camera(x[self._follow])
             self._frame = frame
             self._time = frame.t
             self.frames_rendered += 1
             self._update_plots(force=force_plots)
+
+    def _links_drawn(self, frame: timeline.Frame) -> NDArray[np.intp]:
+        """The links of the frame less those of pairs drawn in red or framed (the same
+        segment twice would flicker on the page, one line through the other)."""
+        links = frame.links
+        if not len(links) or not (len(frame.close) or self._focus is not None):
+            return links
+        n = self.run.n_vehicles
+        drawn = frame.close[:, 0] * n + frame.close[:, 1]
+        if self._focus is not None:
+            drawn = np.append(drawn, self._focus[0] * n + self._focus[1])
+        return links[~np.isin(links[:, 0] * n + links[:, 1], drawn)]
+
+    def _update_close(self, frame: timeline.Frame) -> None:
+        """Pairs closer than E: a segment and a halo each, red the darker the deeper inside
+        E (below_e_rgb); the framed pair gets halos too, in its own colour if it keeps E."""
+        x, close, e = frame.x, frame.close, self.run.clearance_m
+        gap = np.linalg.norm(x[close[:, 0]] - x[close[:, 1]], axis=1) if len(close) else None
+        if gap is not None and e is not None:
+            self._close.points = np.stack([x[close[:, 0]], x[close[:, 1]]], axis=1)
+            self._close.colors = np.repeat(line_rgb(below_e_rgb(gap, e))[:, None, :], 2, axis=1)
+            self._close.visible = True
+        elif self._close.visible:
+            self._close.visible = False
+        if self._halos is None or e is None:
+            return
+        n = self.run.n_vehicles
+        depth = np.full(n, np.inf)  # each vehicle's closest partner below E
+        if gap is not None:
+            np.minimum.at(depth, close[:, 0], gap)
+            np.minimum.at(depth, close[:, 1], gap)
+        halo = np.isfinite(depth)
+        colors = np.tile(np.array(_FOCUS_RGB, dtype=np.uint8), (n, 1))
+        colors[halo] = below_e_rgb(depth[halo], e)
+        if self._focus is not None:  # the framed pair's halos only: the rest is dimmed
+            halo[:] = False
+            halo[list(self._focus)] = True
+        if not halo.any():
+            if self._halos.visible:
+                self._halos.visible = False
+            return
+        # a halo stays at least MIN_HALO_PX in radius however far the camera
+        grow = max(1.0, MIN_HALO_PX * self._meters_per_px / self._halo_radius)
+        self._halos.batched_positions = x.astype(np.float32)
+        self._halos.batched_scales = np.where(halo, grow, _HIDDEN_SCALE)
+        self._halos.batched_colors = colors
+        self._halos.visible = True
+
+    def _update_focus(self, frame: timeline.Frame) -> None:
+        """The framed pair's segment and label ("uav3-uav4 0.93 m < E = 1 m"), and the rest
+        of the fleet dimmed."""
+        focus = self._focus
+        dim = focus is not None
+        if dim != self._dimmed:
+            colors = self._colors.copy()
+            if focus is not None:
+                others = np.ones(len(colors), dtype=bool)
+                others[list(focus)] = False
+                colors[others] = (1 - DIM_WHITE) * colors[others] + DIM_WHITE * 255
+            self._bodies.batched_colors = colors.astype(np.uint8)
+            self._dimmed = dim
+        if focus is None:
+            if self._pair_segment.visible:
+                self._pair_segment.visible = False
+                self._pair_label.visible = False
+            return
+        i, j = focus
+        p, q = frame.x[i], frame.x[j]
+        d = float(np.linalg.norm(q - p))
+        e = self.run.clearance_m
+        below = e is not None and d < e
+        rgb = below_e_rgb(d, e) if below and e is not None else np.array(_FOCUS_RGB, np.uint8)
+        self._pair_segment.points = np.array([[p, q]], dtype=np.float32)
+        self._pair_segment.colors = np.broadcast_to(line_rgb(rgb), (1, 2, 3)).copy()
+        self._pair_segment.visible = True
+        self._pair_label.text = _pair_text(self.run.names[i], self.run.names[j], d, e)
+        self._pair_label.position = _vec3(0.5 * (p + q) - 0.5 * self._label_offset)
+        self._pair_label.visible = True
 
     def _trail_piece(self, t0: float, t1: float) -> NDArray[np.float32]:
         """Every vehicle's trail from t0 to t1, as segments (n * steps, 2, 3), m."""
@@ -894,6 +1122,13 @@ class MissionViewer:
         return text
 
 
+def _pair_text(a: str, b: str, d: float, e: float | None) -> str:
+    """A pair's distance against E: "uav3-uav4 0.93 m < E = 1 m" (or ">= E", or no E)."""
+    if e is None:
+        return f"{a}-{b} {d:.2f} m"
+    return f"{a}-{b} {d:.2f} m {'<' if d < e else '>='} E = {e:g} m"
+
+
 def _pair_distances(x: NDArray[np.float64]) -> NDArray[np.float64]:
     """||x_i - x_j|| for every pair, with the diagonal at +inf, shape (n, n), m."""
     d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
@@ -940,6 +1175,12 @@ class _Panel:
             self.closest = gui.add_button(
                 "Go to closest approach", icon=Icon.TARGET, disabled=viewer.separation is None
             )
+            # the closest pairs of the current instant, each a button that frames its pair
+            self.pairs_note = gui.add_html("")
+            self.pair_buttons = [
+                gui.add_button(f"pair {k + 1}", icon=Icon.FOCUS_2, visible=False)
+                for k in range(PAIRS_LISTED if run.n_vehicles > 1 else 0)
+            ]
             self.speed = gui.add_slider("speed (x)", 0.1, 10.0, 0.1, 1.0)
             self.loop = gui.add_checkbox("loop", False)
         with gui.add_folder("View"):
@@ -965,7 +1206,9 @@ class _Panel:
         self.play.on_click(lambda _: self._toggle_play())
         self.steps.on_click(lambda event: self._step(str(event.target.value)))
         self.time.on_update(lambda _: viewer._render(float(self.time.value)))
-        self.closest.on_click(lambda _: self._go_to_closest())
+        self.closest.on_click(lambda event: viewer.go_to_closest_approach(event.client))
+        for k, button in enumerate(self.pair_buttons):
+            button.on_click(self._pair_handler(k))
         self.speed.on_update(lambda _: setattr(viewer, "speed", float(self.speed.value)))
         self.loop.on_update(lambda _: setattr(viewer, "loop", bool(self.loop.value)))
         self.views.on_click(
@@ -981,8 +1224,13 @@ class _Panel:
     def _toggle_handler(self, layer: str, box: Any) -> Callable[[Any], None]:
         return lambda _: self.viewer.set_layer(layer, bool(box.value))
 
-    def _go_to_closest(self) -> None:
-        self.viewer.go_to_closest_approach()
+    def _pair_handler(self, k: int) -> Callable[[Any], None]:
+        def frame(event: Any) -> None:
+            pairs = self.viewer._pairs_now
+            if k < len(pairs):
+                self.viewer.frame_pair(pairs[k][0], pairs[k][1], event.client)
+
+        return frame
 
     def _toggle_play(self) -> None:
         if self.viewer.playing:
@@ -1009,6 +1257,22 @@ class _Panel:
 
     def show_readout(self, frame: timeline.Frame) -> None:
         self.readout.content = f'<div style="font-size:0.85em">{self.viewer.readout(frame)}</div>'
+        if not self.pair_buttons:
+            return
+        viewer, run = self.viewer, self.viewer.run
+        pairs = timeline.nearest_pairs(frame.x, len(self.pair_buttons))
+        viewer._pairs_now = pairs
+        e = run.clearance_m
+        self.pairs_note.content = (
+            f'<div style="font-size:0.8em;color:#555">closest pairs at t = {frame.t:.2f} s '
+            "(click one to frame it):</div>"
+        )
+        for button, (i, j, d) in zip(self.pair_buttons, pairs, strict=False):
+            label = _pair_text(run.names[i], run.names[j], d, e)
+            if button.label != label:
+                button.label = label
+            if not button.visible:
+                button.visible = True
 
 
 def _verdict_html(verdict: FlightVerdict) -> str:

@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-#: Straight-line flights at 5 m height; vehicles 0 and 1 cross the origin at t = T / 2.
-STARTS = [(-10.0, 0.0, 5.0), (0.0, -10.0, 5.0), (-10.0, 6.0, 5.0), (10.0, -6.0, 5.0)]
-GOALS = [(10.0, 0.0, 5.0), (0.0, 10.0, 5.0), (10.0, 6.0, 5.0), (-10.0, -6.0, 5.0)]
+#: Straight-line flights at 5 m height (uav2 0.6 m higher); vehicles 0 and 1 cross above
+#: the origin at t = T / 2, 0.6 m apart: closer than E = 1 m.
+STARTS = [(-10.0, 0.0, 5.0), (0.0, -10.0, 5.6), (-10.0, 6.0, 5.0), (10.0, -6.0, 5.0)]
+GOALS = [(10.0, 0.0, 5.0), (0.0, 10.0, 5.6), (10.0, 6.0, 5.0), (-10.0, -6.0, 5.0)]
 NAMES = ["uav1", "uav2", "uav3", "uav4"]
 DURATION_S = 6.0
 SIM_S = 7.0

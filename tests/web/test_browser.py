@@ -115,19 +115,106 @@ def test_keys_play_step_and_jump_to_the_ends(live):
     wait_until(lambda: not viewer.playing, what="space to pause")
 
 
-def test_the_closest_approach_control_moves_time_to_the_worst_pair(live):
-    _, viewer, page = live
+def _project(client, points):
+    """Pixel coordinates (m, 2) of world points in a tab's canvas (its pinhole camera)."""
+    cam = client.camera
+    pos, target = np.asarray(cam.position), np.asarray(cam.look_at)
+    f = (target - pos) / np.linalg.norm(target - pos)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    w, h = float(cam.image_width), float(cam.image_height)
+    tan_v = np.tan(0.5 * float(cam.fov))
+    d = np.asarray(points) - pos
+    depth = d @ f
+    x = (d @ r) / (depth * tan_v * w / h)
+    y = (d @ u) / (depth * tan_v)
+    return np.stack([(x + 1) * w / 2, (1 - y) * h / 2], axis=1)
+
+
+def _canvas_shot(page):
+    """The 3D canvas (the largest one) as PNG bytes."""
+    return page.locator("canvas").nth(1).screenshot()
+
+
+def test_the_closest_approach_control_frames_the_worst_pair(live):
+    """The control moves time to the closest approach and the camera onto its pair: both
+    vehicles inside the canvas, much farther apart on screen than in the fitted view, the
+    segment labelled with both names and its length against E, the rest dimmed."""
+    import io
+
+    from PIL import Image
+
+    server, viewer, page = live
+    client = next(iter(server.get_clients().values()))
     run = viewer.run
     viewer.seek(0.2)
+    viewer.set_view("fit", client)
     d01 = np.linalg.norm(run.sim.x[:, 0] - run.sim.x[:, 1], axis=1)
     k = int(np.argmin(d01))
+    pair = run.sim.x[k, :2]
+    wait_until(lambda: np.allclose(client.camera.look_at, viewer._center, atol=0.5), what="fit")
+    fitted = np.linalg.norm(np.subtract(*_project(client, pair)))
     page.get_by_role("button", name="Go to closest approach").click()
     wait_until(lambda: viewer.time == pytest.approx(run.sim.t[k]), what="the closest approach")
+    wait_until(
+        lambda: np.allclose(client.camera.look_at, pair.mean(axis=0), atol=1e-3),
+        what="the camera on the pair",
+    )
+    assert viewer.focus == ("uav1", "uav2")
+    page.wait_for_timeout(500)
+    shot = Image.open(io.BytesIO(_canvas_shot(page)))
+    assert shot.size == (client.camera.image_width, client.camera.image_height)
+    xy = _project(client, pair)
+    assert np.all((xy > 0) & (xy < np.array(shot.size)))  # both inside the canvas
+    apart = float(np.linalg.norm(xy[0] - xy[1]))
+    assert apart > 4 * fitted and apart > 0.2 * min(shot.size)
+    # the pair's segment, its length and both names, against E (scene labels are drawn on
+    # a canvas of the page: asserted on what it was sent); both names labelled
+    label = f"uav1-uav2 {d01[k]:.2f} m < E = 1 m"
+    assert viewer._pair_label.visible and viewer._pair_label.text == label
+    assert viewer._pair_segment.visible
+    np.testing.assert_allclose(viewer._pair_segment.points[0], pair, atol=1e-5)
+    assert {"uav1", "uav2"} <= set(viewer.labels_shown())
+    assert page.get_by_role("button", name=label).count() == 1  # first of the pairs now
+    rgb = np.asarray(viewer._bodies.batched_colors)
+    assert np.all(rgb[2:].min(axis=1) > rgb[:2].min(axis=1))  # the rest of the fleet dimmed
     readout = page.get_by_text("closest uav1-uav2")
     wait_until(
         lambda: f"{d01[k]:.2f} m < E" in (readout.first.text_content() or ""), what="readout"
     )
     assert page.get_by_text("1 pair(s) closer than E").count() == 1
+
+
+def test_the_closest_pairs_now_are_listed_and_each_frames_its_pair(live):
+    """A pair that keeps E is framed too, with its halo, segment and label against E."""
+    server, viewer, page = live
+    client = next(iter(server.get_clients().values()))
+    viewer.pause()
+    viewer.seek(1.0)
+    pairs = viewer.pairs_now()
+    assert [d for *_, d in pairs] == sorted(d for *_, d in pairs)
+    a, b, d = pairs[1]
+    assert d > viewer.run.clearance_m
+    button = page.get_by_role("button", name=f"{a}-{b} {d:.2f} m >= E = 1 m")
+    button.wait_for(timeout=60_000)
+    button.click()
+    wait_until(lambda: viewer.focus == tuple(sorted((a, b))), what="the pair framed")
+    x = viewer.vehicle_positions()
+    i, j = viewer.run.names.index(a), viewer.run.names.index(b)
+    wait_until(
+        lambda: np.allclose(client.camera.look_at, 0.5 * (x[i] + x[j]), atol=1e-3),
+        what="the camera on the pair",
+    )
+    xy = _project(client, x[[i, j]])
+    assert np.all((xy > 0) & (xy < [client.camera.image_width, client.camera.image_height]))
+    assert viewer._halos.visible
+    assert np.count_nonzero(np.asarray(viewer._halos.batched_scales) > 1e-3) == 2
+    assert viewer._pair_label.visible
+    assert viewer._pair_label.text == f"{a}-{b} {d:.2f} m >= E = 1 m"
+    assert {a, b} <= set(viewer.labels_shown())
+    page.get_by_role("button", name="Fit").click()
+    wait_until(lambda: viewer.focus is None, what="Fit to release the pair")
 
 
 def test_camera_views_and_following_a_vehicle(live):

@@ -462,3 +462,44 @@ def test_a_small_fleet_keeps_its_charts_while_playing(server, run_dir):
     viewer.tick(0.3)
     assert viewer.charts_shown() and all(h.visible for h in viewer.gui.plots.handles)
     viewer.pause()
+
+
+def test_the_followed_vehicle_its_neighbour_and_a_framed_pair_are_never_thinned(server):
+    """At 64 vehicles, zoomed out so far that every label would collide: the followed
+    vehicle, its nearest neighbour and a framed pair keep their labels, playing or not."""
+    from bench.view import ring_run
+
+    run = ring_run(64)
+    viewer = build_scene(server, run)
+    viewer._meters_per_px = 50.0  # every label within the spacing of every other
+    viewer.seek(1.0)
+    x = viewer.current_frame().x
+    d = np.linalg.norm(x - x[42], axis=1)
+    d[42] = np.inf
+    neighbour = run.names[int(np.argmin(d))]
+    viewer.follow("uav43")
+    assert {"uav43", neighbour} <= set(viewer.labels_shown())
+    viewer.play()
+    viewer.tick(0.01)
+    assert {"uav43", neighbour} <= set(viewer.labels_shown())
+    viewer.pause()
+    viewer.frame_pair("uav10", "uav11")
+    assert viewer._follow is None  # framing a pair stops following
+    assert {"uav10", "uav11"} <= set(viewer.labels_shown())
+    anchors = {viewer._labels[i].anchor for i in (9, 10)}
+    assert anchors == {"bottom-left", "bottom-right"}  # side by side, not on top
+
+
+def test_pairs_below_e_are_darker_red_the_deeper_inside_e(server, run_dir):
+    from fleetsync.web.viewer import below_e_rgb
+
+    shades = below_e_rgb(np.array([0.995, 0.93, 0.7, 0.2]), 1.0).astype(int)
+    assert np.all(np.diff(shades.sum(axis=1)) < 0)  # darker and darker
+    assert np.all(shades[:, 0] > shades[:, 1] + 60)  # and every one red
+    run = load_run(run_dir)
+    viewer = build_scene(server, run)
+    k = int(np.argmin(np.linalg.norm(run.sim.x[:, 0] - run.sim.x[:, 1], axis=1)))
+    viewer.seek(float(run.sim.t[k]))
+    halos = np.asarray(viewer._halos.batched_colors)
+    gap = float(np.linalg.norm(run.sim.x[k, 0] - run.sim.x[k, 1]))
+    np.testing.assert_array_equal(halos[:2], [below_e_rgb(gap, 1.0)] * 2)
