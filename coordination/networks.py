@@ -173,17 +173,101 @@ def adjacency_core(
 
 @runtime_checkable
 class NetworkModel(Protocol):
-    """What every network model provides."""
+    r"""What every network model provides: the links A(t) that the law (20) sees.
+
+    A model says, at every time t and for the vehicles' positions at t, which vehicle hears
+    which. It gives that twice, and the two must agree exactly: :meth:`adjacency` in plain
+    numpy, the reference that the certificate samples along the plan, and :meth:`compile`,
+    arrays for the numba :func:`adjacency_kernel` that the simulation loop calls every step.
+    The kernel computes one form only (the module docstring),
+
+    .. math::
+        A_{ij}(t) = S_{ij}(t)\, [\|x_i - x_j\| \le R]\, M_{ij}(\lfloor t / T_u \rfloor),
+
+    so a model is a choice of the schedule S, the range R and the loss masks M (and the
+    delay applied by the loop); one that does not fit this form needs a new kernel term.
+
+    To add a model: write a frozen dataclass with these four members, check its parameters
+    in ``__post_init__`` (``ValueError`` naming the parameter), and let it wrap a ``base``
+    model if it restricts another's links (as :class:`RangeLimited` and :class:`Lossy` do,
+    combining their arrays with ``dataclasses.replace`` of the base's). A mission file
+    reaches it through a network type of :mod:`fleetsync.mission.spec` (a member of the
+    ``Network`` union) whose ``links`` builds it and which says whether it is ``random``
+    and ``needs_positions``. The tests of ``tests/coordination/test_networks.py`` hold a
+    model to the contract: the compiled adjacency equals :meth:`adjacency` at every t.
+
+    Attributes
+    ----------
+    directed : bool
+        True if A(t) may be non-symmetric (i hears j while j does not hear i); the Laplacian
+        is then the in-degree one (:func:`fleetsync.coordination.graphs.laplacian`). Outside
+        Assumption 2 of the paper.
+    within_paper_guarantee : bool
+        True if the model keeps Assumption 2 (two-way links, no delay). Only such a network
+        can be certified as flown: for the others the certificate's rows certify the two-way,
+        undelayed network and say that they cover nothing flown. A wrapping model is within
+        the guarantee only if its base is too.
+
+    Notes
+    -----
+    What is random: a model is deterministic given its parameters. Randomness (the losses
+    of :class:`Lossy`) comes from a seed, one independent stream per update
+    (``numpy.random.default_rng([seed, u])``), so :meth:`adjacency` at any t and
+    :meth:`compile` give the same links, and a rerun the same flight; the mission's network
+    type marks such a model ``random``, and a sweep draws its seed per run.
+
+    What it certifies: the certificate (:mod:`fleetsync.mission.certify`) samples
+    :meth:`adjacency` along the planned positions at gamma = t up to the last arrival and
+    holds the final Laplacian afterwards (a periodic :class:`Scheduled` is certified over
+    one period instead). That is exactly the flown network when the links do not depend on
+    positions; for a :class:`RangeLimited` model the flown fleet links other vehicles than
+    the plan, and only the flown-family row (every link pattern the flown fleet can make)
+    covers the flight.
+    """
 
     @property
-    def directed(self) -> bool: ...
+    def directed(self) -> bool:
+        """True if A(t) may be non-symmetric (outside Assumption 2)."""
+        ...
 
     @property
-    def within_paper_guarantee(self) -> bool: ...
+    def within_paper_guarantee(self) -> bool:
+        """True if the links are two-way and undelayed (Assumption 2 of the paper)."""
+        ...
 
-    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]: ...
+    def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
+        """The links at time ``t``: row i lists the vehicles that vehicle i hears.
 
-    def compile(self, n: int, duration_s: float) -> CompiledNetwork: ...
+        Parameters
+        ----------
+        t : float
+            Mission time, s (before 0 the first links hold, after the last change the last).
+        positions : array_like, shape (n, 3)
+            The vehicles' positions at t, m (read only by models whose links depend on them).
+
+        Returns
+        -------
+        ndarray, shape (n, n), bool
+            A(t), False on the diagonal.
+        """
+        ...
+
+    def compile(self, n: int, duration_s: float) -> CompiledNetwork:
+        """The arrays of :func:`adjacency_kernel` that give :meth:`adjacency` on [0, duration_s].
+
+        Parameters
+        ----------
+        n : int
+            Number of vehicles.
+        duration_s : float
+            The horizon to cover, s (loss masks are drawn for every update up to it).
+
+        Returns
+        -------
+        CompiledNetwork
+            ``compile(n, T).adjacency(t, x)`` equals ``adjacency(t, x)`` for t in [0, T].
+        """
+        ...
 
 
 def _check_positions(positions: ArrayLike, n: int | None = None) -> NDArray[np.float64]:
@@ -229,14 +313,20 @@ def _base_compiled(n: int, duration_s: float) -> CompiledNetwork:
 
 @dataclass(frozen=True)
 class AllToAll:
-    """Every vehicle hears every other at all times (Section V-A: l_ii = n-1, l_ij = -1)."""
+    """Every vehicle hears every other at all times (Section V-A: l_ii = n-1, l_ij = -1).
+
+    Nothing is random and nothing depends on positions: the certificate covers the flown
+    network exactly. The base of the wrapping models.
+    """
 
     @property
     def directed(self) -> bool:
+        """False: every link is two-way."""
         return False
 
     @property
     def within_paper_guarantee(self) -> bool:
+        """True."""
         return True
 
     def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
@@ -253,6 +343,10 @@ class AllToAll:
 @dataclass(frozen=True)
 class RangeLimited:
     """A link between i and j iff ||x_i - x_j|| <= range_m (Section V-B uses 20 m).
+
+    The links depend on the positions: the certificate samples them along the plan, and
+    the flown fleet, off its plan by its timing and tracking errors, links others; the
+    flown-family row of the certificate covers those. Not random.
 
     Parameters
     ----------
@@ -277,10 +371,12 @@ class RangeLimited:
 
     @property
     def directed(self) -> bool:
+        """The base's (range itself is symmetric)."""
         return self._base.directed
 
     @property
     def within_paper_guarantee(self) -> bool:
+        """The base's."""
         return self._base.within_paper_guarantee
 
     def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
@@ -304,6 +400,10 @@ class Lossy:
     state at any t is reproducible without replaying earlier updates), one uniform per link:
     per link and per update independent Bernoulli(1 - p) survivals. Undirected: one draw per
     unordered pair (the mask is symmetric); directed: one per ordered pair.
+
+    The random model: the certificate certifies the realisation of ``seed`` (the one the
+    simulation flies) and estimates, from other seeds, how likely a flight's own draw is
+    certified. The links do not depend on positions (unless the base's do).
 
     Parameters
     ----------
@@ -353,10 +453,12 @@ class Lossy:
 
     @property
     def directed(self) -> bool:
+        """True with directed losses, or a directed base."""
         return self.directed_loss or self._base.directed
 
     @property
     def within_paper_guarantee(self) -> bool:
+        """False with directed losses; else the base's."""
         return not self.directed_loss and self._base.within_paper_guarantee
 
     def update_index(self, t: float) -> int:
@@ -403,7 +505,9 @@ class Scheduled:
     """A scripted switching topology: edge list s holds on [times[s], times[s+1]).
 
     The first list also holds for t < 0 and the last one after times[-1] (a finite schedule
-    ends with its final graph held forever).
+    ends with its final graph held forever). Not random; the links do not depend on
+    positions, so the certificate covers the flown network (a mission's periodic schedule
+    is certified over one period with the periodic closure).
 
     Parameters
     ----------
@@ -472,10 +576,12 @@ class Scheduled:
 
     @property
     def directed(self) -> bool:
+        """True when (i, j) means only that i hears j."""
         return self.directed_links
 
     @property
     def within_paper_guarantee(self) -> bool:
+        """True for two-way links."""
         return not self.directed_links
 
     def segment_adjacency(self) -> NDArray[np.bool_]:
@@ -521,7 +627,9 @@ class Delayed:
     """A base network whose messages arrive delay_s late (outside the paper's guarantee).
 
     The links are those of the base model at t; what crosses them is the sender's state at
-    t - delay_s. The simulation loop keeps that history (CompiledNetwork.delay_s).
+    t - delay_s. The simulation loop keeps that history (CompiledNetwork.delay_s). The
+    certificate certifies the undelayed base and covers nothing flown (Theorem 1 has no
+    delay); nothing here is random but the base.
 
     Parameters
     ----------
@@ -541,10 +649,12 @@ class Delayed:
 
     @property
     def directed(self) -> bool:
+        """The base's."""
         return self.base.directed
 
     @property
     def within_paper_guarantee(self) -> bool:
+        """False for a positive delay; else the base's."""
         return self.delay_s == 0 and self.base.within_paper_guarantee
 
     def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.bool_]:
