@@ -46,7 +46,7 @@ from fleetsync.mission.certfile import (
     guaranteeing_rows,
 )
 from fleetsync.mission.figureproc import usable_cpus
-from fleetsync.mission.spec import Mission
+from fleetsync.mission.spec import LossyNetwork, Mission
 from fleetsync.mission.translate import (
     initial_gamma,
     initial_gamma_dot,
@@ -155,9 +155,9 @@ def mission_schedule(m: Mission, times: np.ndarray, adjacency: np.ndarray) -> La
     from fleetsync.coordination.graphs import laplacian
     from fleetsync.coordination.networks import Delayed, Scheduled
 
-    net = m.network
-    if net.type == "schedule" and net.periodic:
-        model = network_model(m, net.schedule[-1].t_end)
+    period = m.network.period_s
+    if period is not None:
+        model = network_model(m, period)
         if isinstance(model, Delayed):  # delays are certified as undelayed (docs/math.md)
             model = model.base
         assert isinstance(model, Scheduled)
@@ -592,6 +592,7 @@ def _lossy_coverage(
     (:func:`fleetsync.verify.mission_certificate.lossy_draws`), on up to two threads.
     """
     net = m.network
+    assert isinstance(net, LossyNetwork)  # the caller asks net.random
     horizon = max(tr.duration for tr in trajectories)
     losses = (
         f"each link lost with p = {net.loss_probability:g}, redrawn every "
@@ -717,9 +718,7 @@ def _certify_mission(
     inputs = fleet.inputs
     certs = certify_schedule(schedule, c.a, c.b, window, progress)
     rows, record = _rows(m, trajectories, schedule, certs, fleet, progress, directed=directed)
-    lossy = (
-        _lossy_coverage(m, trajectories, inputs, progress) if m.network.type == "lossy" else None
-    )
+    lossy = _lossy_coverage(m, trajectories, inputs, progress) if m.network.random else None
     certified, why = verdict(
         rows, inputs.rho, m.clearance, delay_s=m.network.delay_s, directed=directed,
         margin_auto=m.planner.clearance_margin == "auto" and not m.paths,
@@ -780,7 +779,7 @@ def _rows(
     net = m.network
     inputs = fleet.inputs
     delayed = net.delay_s > 0
-    position_free = net.type != "range" and not delayed
+    position_free = not net.needs_positions and not delayed
     outside_theorem = delayed or directed
     record: dict[str, object] = {
         **certs.paper.to_dict(), **certs.reduced.to_dict(), **certs.full.to_dict(),
@@ -799,7 +798,7 @@ def _rows(
         note("the flown range network (every link the flown fleet can make)")
         family = flown_family(
             schedule, certs.full, trajectories, offsets=fleet.offsets, gamma0=fleet.gamma0,
-            gamma_dot0=fleet.gamma_dot0, range_m=float(net.range_m), inputs=inputs,
+            gamma_dot0=fleet.gamma_dot0, range_m=net.flown_range_m, inputs=inputs,
             sample_dt_s=SAMPLE_DT_S,
         )  # fmt: skip
         record.update(family.to_dict())

@@ -115,19 +115,65 @@ def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
     ``obstacles.2.box.size``: the member whose ``type`` is that tag) or a mapping's key (a
     vehicle name in ``following.initial_offsets.uav8.position``: the same model).
     """
+    candidates, _ = _models_along(loc[:-1])
+    return candidates[0] if len(candidates) == 1 else None
+
+
+def _models_along(parts: tuple[Any, ...]) -> tuple[list[type[BaseModel]], str]:
+    """The models that can hold the value at ``parts`` (several: a union's members), and
+    the name of the last field on the way (``network``, ``obstacles``, ``model``)."""
     candidates: list[type[BaseModel]] = [Mission]
-    for part in loc[:-1]:
+    field = ""
+    for part in parts:
         if isinstance(part, int):
             continue
+        tagged = [m for m in candidates if _tag(m) == part] if len(candidates) > 1 else []
         owner = next((m for m in candidates if part in m.model_fields), None)
-        if owner is not None:
+        if tagged:  # a union's tag first: ``schedule`` is a tag and a field of that member
+            candidates = tagged
+        elif owner is not None:
             candidates = _models_in(owner.model_fields[part].annotation)
-        else:
-            tagged = [m for m in candidates if _tag(m) == part]
-            candidates = tagged or candidates
+            field = str(part)
         if not candidates:
-            return None
-    return candidates[0] if len(candidates) == 1 else None
+            return [], field
+    return candidates, field
+
+
+#: Fields whose union tag is not shown in a path: ``network`` was one model holding every
+#: type's keys before each type had its own, and its paths stay ``network.range_m``.
+_UNTAGGED_FIELDS = frozenset({"network"})
+
+
+def _shown(loc: tuple[Any, ...]) -> tuple[Any, ...]:
+    """``loc`` without the union tags the file does not write (:data:`_UNTAGGED_FIELDS`)."""
+    return tuple(
+        part
+        for k, part in enumerate(loc)
+        if not (k and loc[k - 1] in _UNTAGGED_FIELDS and part in _union_tags())
+    )
+
+
+def _unknown_key(loc: tuple[Any, ...], path: str) -> str:
+    """The message of a key the model at ``loc`` does not have: the key of another member
+    of the same union (``network.range_m`` on a lossy network) says so; a close field name
+    is suggested, else the valid keys are listed."""
+    key = str(loc[-1]) if loc else ""
+    model = _model_at(loc)
+    if model is None:
+        return f"{path}: unknown key '{key}'"
+    keys = ", ".join(model.model_fields)
+    tag = _tag(model)
+    members, field = _models_along(loc[:-2]) if len(loc) >= 2 and loc[-2] == tag else ([], "")
+    owners = [str(_tag(m)) for m in members if m is not model and key in m.model_fields]
+    if owners:
+        types = " or ".join((", ".join(owners[:-1]), owners[-1])) if owners[1:] else owners[0]
+        return (
+            f"{path}: not a field of {field} type {tag}; did you mean type: {types}? "
+            f"(the keys of {tag} are {keys})"
+        )
+    close = difflib.get_close_matches(key, list(model.model_fields), n=1, cutoff=0.5)
+    hint = f"did you mean '{close[0]}'?" if close else f"valid keys are {keys}"
+    return f"{path}: unknown key '{key}'; {hint}"
 
 
 def _tag(model: type[BaseModel]) -> Any:
@@ -210,20 +256,17 @@ def _describe(err: Mapping[str, Any], data: Any = None) -> list[str]:
         return [line for e in inner.errors for line in _described_field_error(loc, e)]
     if isinstance(inner, MissionFieldError):
         return _described_field_error(loc, inner)
-    path = format_location(_written_at(loc, data)) or "(top level)"
+    path = format_location(_written_at(_shown(loc), data)) or "(top level)"
     if kind == "extra_forbidden":
-        key = str(loc[-1]) if loc else ""
-        model = _model_at(loc)
-        hint = ""
-        if model is not None:
-            close = difflib.get_close_matches(key, list(model.model_fields), n=1, cutoff=0.5)
-            if close:
-                hint = f"; did you mean '{close[0]}'?"
-            else:
-                hint = f"; valid keys are {', '.join(model.model_fields)}"
-        return [f"{path}: unknown key '{key}'{hint}"]
+        return [_unknown_key(loc, path)]
     if kind == "missing":
         return [f"{path}: required field is missing"]
+    if kind == "union_tag_invalid":  # the same words as a Literal type's
+        tags = str(ctx.get("expected_tags", "")).split(", ")
+        expected = " or ".join((", ".join(tags[:-1]), tags[-1])) if len(tags) > 1 else tags[0]
+        return [f"{path}.type: Input should be {expected} (got {ctx.get('tag')!r})"]
+    if kind == "number_not_boolean":
+        return [f"{path}: {err.get('msg')}"]
     msg = err.get("msg", "invalid value")
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]

@@ -44,8 +44,15 @@ from fleetsync.mission.closed_loop import (
     simulate_closed_loop,
 )
 from fleetsync.mission.coldstart import compile_in_background, wait_for_compilation, warm_up_process
+from fleetsync.mission.errors import BadInput
 from fleetsync.mission.metrics import FleetLimits, RunSamples, simulation_metrics
-from fleetsync.mission.spec import Disturbance, IdealModel, Mission, QuadrotorModel
+from fleetsync.mission.spec import (
+    IMPLICIT_DURATION_CAP_S,
+    Disturbance,
+    IdealModel,
+    Mission,
+    QuadrotorModel,
+)
 from fleetsync.mission.translate import (
     check_time_settings,
     initial_gamma,
@@ -169,7 +176,7 @@ def simulation_duration(m: Mission, trajectories: Sequence[Trajectory]) -> float
 
 def simulation_step(m: Mission) -> float:
     """The integration step: the mission's, or 1 ms for SE(3) following and 10 ms ideal."""
-    return m.simulation.step_s or (1e-3 if m.following.type == "se3" else 1e-2)
+    return m.simulation_step_s
 
 
 def _tilt_limit_deg(model: IdealModel | QuadrotorModel) -> float:
@@ -220,8 +227,22 @@ def flight_envelope(
 
 
 def check_simulation(m: Mission, trajectories: Sequence[Trajectory]) -> None:
-    """Refuse (BadInput) time settings that cannot work on these paths, before any writing."""
-    check_time_settings(m, simulation_duration(m, trajectories), simulation_step(m))
+    """Refuse (BadInput) time settings that cannot work on these paths, before any writing.
+
+    What the file alone decides was refused when it was loaded (``spec._simulation_problems``);
+    this is the rest, known once the paths are: the planned duration of a free final time,
+    against the step, the QoS window, the delay and :data:`IMPLICIT_DURATION_CAP_S`.
+    """
+    duration = simulation_duration(m, trajectories)
+    if m.simulation.duration_s is None and duration > IMPLICIT_DURATION_CAP_S:
+        raise BadInput(
+            f"simulation.duration_s: the longest planned path ({duration - 2.0:.6g} s, "
+            f"planner.final_time) plus 2 s would simulate {duration:.6g} s "
+            f"({duration / 3600:.2g} h) of mission time, more than the "
+            f"{IMPLICIT_DURATION_CAP_S:g} s simulated without asking: give "
+            "simulation.duration_s to simulate that long, or lower planner.final_time.max"
+        )
+    check_time_settings(m, duration, simulation_step(m))
 
 
 def closed_loop_inputs(
@@ -281,7 +302,7 @@ def simulate_mission(
     if network_type is not None or follower is not None or use_alpha is not None:
         changes: dict[str, Any] = {}
         if network_type is not None:
-            changes["network"] = m.network.model_copy(update={"type": network_type})
+            changes["network"] = m.network.as_type(network_type)
         if follower is not None:
             changes["following"] = m.following.model_copy(update={"type": follower})
         if use_alpha is not None:

@@ -24,15 +24,21 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterator
-from typing import Annotated, Any, Literal
+from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING, Annotated, Any, Literal, NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+import numpy as np
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
+from pydantic_core import PydanticCustomError
 
 from fleetsync.geometry import obstacles as geometry_obstacles
 from fleetsync.mission.numbers import shown_below
 
+if TYPE_CHECKING:
+    from fleetsync.coordination.networks import NetworkModel
+
 __all__ = [
+    "AllToAllNetwork",
     "Arrival",
     "BezierPath",
     "BoxObstacle",
@@ -48,6 +54,7 @@ __all__ = [
     "IdealModel",
     "InitialOffset",
     "Limits",
+    "LossyNetwork",
     "Mission",
     "MissionFieldError",
     "Network",
@@ -55,16 +62,44 @@ __all__ = [
     "PlannerSettings",
     "PlanningLimits",
     "QuadrotorModel",
+    "RangeNetwork",
     "ScheduleInterval",
+    "ScheduleNetwork",
     "Simulation",
     "SphereObstacle",
     "Vehicle",
 ]
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-PositiveFloat = Annotated[float, Field(gt=0)]
-NonNegativeFloat = Annotated[float, Field(ge=0)]
-NonNegativeInt = Annotated[int, Field(ge=0, le=2**63 - 1)]  # a seed
+
+def _not_boolean(value: Any) -> Any:
+    """Refuse a YAML boolean where a number is needed.
+
+    pydantic's lax mode takes ``true`` for 1 and ``false`` for 0, so ``clearance: true``
+    would be a clearance of 1 m; every number of the schema is a :data:`Number` or an
+    :data:`Integer`, which refuse booleans with this error (``number_not_boolean``).
+
+    Raises
+    ------
+    pydantic_core.PydanticCustomError
+        ``value`` is a boolean.
+    """
+    if isinstance(value, bool):
+        raise PydanticCustomError(
+            "number_not_boolean",
+            "a number is needed, not a boolean ({shown})",
+            {"shown": "true" if value else "false"},
+        )
+    return value
+
+
+#: A float of the mission file: an int or a float, never a boolean.
+Number = Annotated[float, BeforeValidator(_not_boolean)]
+#: An int of the mission file, never a boolean.
+Integer = Annotated[int, BeforeValidator(_not_boolean)]
+Vec3 = Annotated[list[Number], Field(min_length=3, max_length=3)]
+PositiveFloat = Annotated[Number, Field(gt=0)]
+NonNegativeFloat = Annotated[Number, Field(ge=0)]
+NonNegativeInt = Annotated[Integer, Field(ge=0, le=2**63 - 1)]  # a seed
 
 
 class MissionFieldError(ValueError):
@@ -321,7 +356,7 @@ class CirclePath(_Model):
     center: Vec3 = Field(description="Centre of the circle, m (horizontal circle).")
     radius: PositiveFloat = Field(description="Radius, m.")
     speed: PositiveFloat = Field(description="Speed along the circle, m/s.")
-    phase_deg: float = Field(0.0, description="Phase at t = 0, degrees, counter-clockwise.")
+    phase_deg: Number = Field(0.0, description="Phase at t = 0, degrees, counter-clockwise.")
     duration: PositiveFloat = Field(description="Duration of the path, s.")
 
 
@@ -343,7 +378,7 @@ class Arrival(_Model):
     """Arrival schedule: simultaneous (2), or per-vehicle offsets t_i* = t* + offset_i."""
 
     type: Literal["simultaneous", "offsets"] = "simultaneous"
-    offsets: dict[str, float] = Field(
+    offsets: dict[str, Number] = Field(
         default_factory=dict, description="Arrival offset per vehicle name, s (type offsets)."
     )
 
@@ -360,7 +395,7 @@ class FinalTime(_Model):
 class PlannerSettings(_Model):
     """Settings of Problem 1."""
 
-    degree: Annotated[int, Field(ge=3, le=20)] = Field(8, description="Bezier degree N.")
+    degree: Annotated[Integer, Field(ge=3, le=20)] = Field(8, description="Bezier degree N.")
     objective: Literal["energy", "time", "weighted"] = Field(
         "weighted", description="energy: int ||x''||^2; time: t*; weighted: both."
     )
@@ -371,18 +406,20 @@ class PlannerSettings(_Model):
     obstacle_clearance: NonNegativeFloat = Field(
         0.5, description="Distance kept from obstacles, m."
     )
-    clearance_margin: Literal["auto"] | NonNegativeFloat = Field(
+    clearance_margin: Annotated[
+        Literal["auto"] | NonNegativeFloat, BeforeValidator(_not_boolean)
+    ] = Field(
         0.0,
         description="Added to E for planning, m, so that the separation lost to timing and "
         "following errors (Remark 6) still leaves E; 'auto' takes it from the certificate and "
         "replans until the guaranteed separation of the flown plan is at least E.",
     )
-    margin: Annotated[float, Field(ge=0.0, le=0.1)] = Field(
+    margin: Annotated[Number, Field(ge=0.0, le=0.1)] = Field(
         1e-3,
         description="Relative margin the planner keeps on every limit (E (1 + margin), "
         "v_d,max (1 - margin), ...) so that the certificate proves the plan.",
     )
-    max_iterations: Annotated[int, Field(ge=1, le=100_000)] = Field(
+    max_iterations: Annotated[Integer, Field(ge=1, le=100_000)] = Field(
         1000, description="IPOPT iteration limit per lazy round."
     )
     max_wall_time_s: PositiveFloat = Field(600.0, description="IPOPT wall-time limit per round, s.")
@@ -392,7 +429,7 @@ class OffsetStep(_Model):
     """From time ``t`` on, the desired offsets gamma_i - gamma_j = d_i - d_j, s."""
 
     t: NonNegativeFloat = Field(description="Start of this step, s.")
-    offsets: dict[str, float] = Field(description="Desired offset d_i per vehicle name, s.")
+    offsets: dict[str, Number] = Field(description="Desired offset d_i per vehicle name, s.")
 
 
 class Coordination(_Model):
@@ -402,10 +439,10 @@ class Coordination(_Model):
     b: PositiveFloat = Field(3.6, description="Speed-tracking gain b, 1/s.")
     delta: PositiveFloat = Field(3.0, description="delta in alpha_i, m/s.")
     use_alpha: bool = Field(True, description="Use the path-following term alpha of (20).")
-    initial_gamma: dict[str, float] = Field(
+    initial_gamma: dict[str, Number] = Field(
         default_factory=dict, description="gamma_i(0) per vehicle name, s (default 0)."
     )
-    initial_gamma_dot: dict[str, float] = Field(
+    initial_gamma_dot: dict[str, Number] = Field(
         default_factory=dict, description="gamma_dot_i(0) per vehicle name (default 1)."
     )
     offsets: list[OffsetStep] = Field(
@@ -415,6 +452,198 @@ class Coordination(_Model):
         default_factory=list,
         description="Vehicles linked to a virtual leader gamma_0(t) = t (absolute time).",
     )
+
+
+#: The range of a ``range`` network when the file gives none, m (Section V-B's 20 m).
+DEFAULT_RANGE_M = 20.0
+
+
+class _NetworkBase(_Model):
+    """What every network type of the mission file shares, and what the stages ask it.
+
+    Each network type is one member of the :data:`Network` union, chosen by ``type``, with
+    the keys of its own (``range_m`` only on ``range``, ...) and these common ones. The
+    stages never switch on the type's name: they ask the model.
+
+    - :meth:`to_model`: the :mod:`fleetsync.coordination.networks` model that the
+      certificate and the simulation use (wrapped in ``Delayed`` when ``delay_s > 0``);
+    - :attr:`random`: its links are drawn at random from ``seed`` (a sweep varies it);
+    - :attr:`needs_positions`: its links depend on where the vehicles are, so the flown
+      network differs from the planned one (certify adds the flown-family row);
+    - :attr:`period_s`: the period of a periodic network, certified over one period;
+    - :meth:`description` and :meth:`problems`: the one-line summary, the cross-field rules.
+    """
+
+    type: str
+    directed: bool = Field(
+        False, description="Directed links (outside the paper's guarantee, Assumption 2)."
+    )
+    delay_s: NonNegativeFloat = Field(
+        0.0, description="Communication delay, s (outside the paper's guarantee)."
+    )
+    qos_window_s: PositiveFloat = Field(1.0, description="QoS window T of (17), s.")
+
+    @property
+    def random(self) -> bool:
+        """True when the links are drawn at random (from the network's ``seed``)."""
+        return False
+
+    @property
+    def needs_positions(self) -> bool:
+        """True when the links depend on the vehicles' positions (a range network)."""
+        return False
+
+    @property
+    def period_s(self) -> float | None:
+        """The period of a network that repeats (s), certified over one period; else None."""
+        return None
+
+    @property
+    def flown_range_m(self) -> float:
+        """The range R (m) that certify's flown-family row links the flown positions with.
+
+        A range network's ``range_m``. The row is also computed, as information (it covers
+        nothing flown), for a delayed network whose links do not depend on positions; it
+        then uses :data:`DEFAULT_RANGE_M`, the value every network type carried before the
+        types had their own keys, so its certificate is unchanged.
+        """
+        return DEFAULT_RANGE_M
+
+    def description(self) -> str:
+        """The network in a few words, without the common settings (``validate``'s line)."""
+        raise NotImplementedError
+
+    def links(self, names: Sequence[str], horizon_s: float) -> NetworkModel:
+        """The coordination model of the links, without the delay.
+
+        Parameters
+        ----------
+        names : sequence of str
+            The vehicles' names, in the order of the mission (index i is vehicle i).
+        horizon_s : float
+            The time the model must cover, s (a periodic schedule is repeated up to it).
+        """
+        raise NotImplementedError
+
+    def to_model(self, names: Sequence[str], horizon_s: float) -> NetworkModel:
+        """The network as a :mod:`fleetsync.coordination.networks` model.
+
+        Parameters
+        ----------
+        names : sequence of str
+            The vehicles' names, in the order of the mission.
+        horizon_s : float
+            The time the model must cover, s.
+
+        Returns
+        -------
+        NetworkModel
+            :meth:`links`, wrapped in ``Delayed`` when ``delay_s > 0``.
+        """
+        from fleetsync.coordination.networks import Delayed
+
+        model = self.links(names, horizon_s)
+        return Delayed(model, self.delay_s) if self.delay_s > 0 else model
+
+    def problems(self, names: Sequence[str]) -> Iterator[MissionFieldError]:
+        """The cross-field rules this network breaks, at paths below ``network``.
+
+        Parameters
+        ----------
+        names : sequence of str
+            The vehicles' names (a schedule's links name them).
+        """
+        return iter(())
+
+    def as_type(self, network_type: str) -> Network:
+        """This network as another type (an ablation: ``simulate_mission(network_type=...)``).
+
+        The common keys, and those of this network that the other type has too, are kept;
+        the other type's own keys take their defaults.
+
+        Parameters
+        ----------
+        network_type : str
+            The other type's tag (``all_to_all``, ``range``, ``lossy``, ``schedule``).
+        """
+        member = _NETWORK_TYPES[network_type]
+        kept = {k: v for k, v in self.model_dump().items() if k in member.model_fields}
+        return member.model_validate({**kept, "type": network_type})
+
+
+class AllToAllNetwork(_NetworkBase):
+    """Every vehicle hears every other at all times (Section V-A)."""
+
+    type: Literal["all_to_all"] = "all_to_all"
+
+    def description(self) -> str:
+        """``all-to-all``."""
+        return "all-to-all"
+
+    def links(self, names: Sequence[str], horizon_s: float) -> NetworkModel:
+        """``AllToAll()``."""
+        from fleetsync.coordination.networks import AllToAll
+
+        return AllToAll()
+
+
+class RangeNetwork(_NetworkBase):
+    """A link between two vehicles iff they are at most ``range_m`` apart (Section V-B)."""
+
+    type: Literal["range"] = "range"
+    range_m: PositiveFloat = Field(DEFAULT_RANGE_M, description="Link range R, m.")
+
+    @property
+    def needs_positions(self) -> bool:
+        """True: the links are those of the flown positions."""
+        return True
+
+    @property
+    def flown_range_m(self) -> float:
+        """``range_m``."""
+        return float(self.range_m)
+
+    def description(self) -> str:
+        """``range-limited, R = 20 m``."""
+        return f"range-limited, R = {self.range_m:g} m"
+
+    def links(self, names: Sequence[str], horizon_s: float) -> NetworkModel:
+        """``RangeLimited(range_m)``."""
+        from fleetsync.coordination.networks import RangeLimited
+
+        return RangeLimited(self.range_m)
+
+
+class LossyNetwork(_NetworkBase):
+    """All-to-all links, each lost with a probability at every update, seeded."""
+
+    type: Literal["lossy"] = "lossy"
+    loss_probability: Annotated[Number, Field(ge=0, le=1)] = Field(
+        0.2, description="Probability that a link drops per update."
+    )
+    update_period_s: PositiveFloat = Field(0.1, description="Update period of the losses, s.")
+    seed: NonNegativeInt = Field(0, description="Seed of the link drops.")
+
+    @property
+    def random(self) -> bool:
+        """True: the losses are drawn from ``seed``."""
+        return True
+
+    def description(self) -> str:
+        """``lossy all-to-all, p = 0.2 per 0.1 s update, seed 0``."""
+        return (
+            f"lossy all-to-all, p = {self.loss_probability:g} per {self.update_period_s:g} s "
+            f"update, seed {self.seed}"
+        )
+
+    def links(self, names: Sequence[str], horizon_s: float) -> NetworkModel:
+        """``Lossy(loss_probability, update_period_s, seed)``, directed losses if ``directed``."""
+        from fleetsync.coordination.networks import Lossy
+
+        return Lossy(
+            self.loss_probability, self.update_period_s, self.seed, base=None,
+            directed=self.directed,
+        )  # fmt: skip
 
 
 class ScheduleInterval(_Model):
@@ -427,27 +656,97 @@ class ScheduleInterval(_Model):
     )
 
 
-class Network(_Model):
-    """The communication network and the QoS window T of (17)."""
+class ScheduleNetwork(_NetworkBase):
+    """Scripted links: edge lists held over time intervals, optionally repeated."""
 
-    type: Literal["all_to_all", "range", "lossy", "schedule"] = "all_to_all"
-    range_m: PositiveFloat = Field(20.0, description="Link range R for type range, m.")
-    loss_probability: Annotated[float, Field(ge=0, le=1)] = Field(
-        0.2, description="Probability that a link drops per update, for type lossy."
-    )
-    update_period_s: PositiveFloat = Field(0.1, description="Update period of a lossy network, s.")
-    seed: NonNegativeInt = Field(0, description="Seed of the link drops.")
+    type: Literal["schedule"] = "schedule"
     schedule: list[ScheduleInterval] = Field(
-        default_factory=list, description="Intervals of links for type schedule."
+        default_factory=list, description="Intervals of links, in time order."
     )
     periodic: bool = Field(False, description="Repeat the schedule after its last interval.")
-    directed: bool = Field(
-        False, description="Directed links (outside the paper's guarantee, Assumption 2)."
-    )
-    delay_s: NonNegativeFloat = Field(
-        0.0, description="Communication delay, s (outside the paper's guarantee)."
-    )
-    qos_window_s: PositiveFloat = Field(1.0, description="QoS window T of (17), s.")
+
+    @property
+    def period_s(self) -> float | None:
+        """The last interval's end when ``periodic`` (the schedule repeats), else None."""
+        return self.schedule[-1].t_end if self.periodic and self.schedule else None
+
+    def description(self) -> str:
+        """``scripted schedule of 2 interval(s), periodic``."""
+        text = f"scripted schedule of {len(self.schedule)} interval(s)"
+        return text + ", periodic" if self.periodic else text
+
+    def links(self, names: Sequence[str], horizon_s: float) -> NetworkModel:
+        """``Scheduled``: each interval's links over [t_start, t_end), no links in the gaps.
+
+        After the last interval its links are held, or, with ``periodic``, the schedule
+        repeats up to ``horizon_s``.
+        """
+        from fleetsync.coordination.networks import Scheduled
+
+        idx = {name: i for i, name in enumerate(names)}
+        intervals = [
+            (iv.t_start, iv.t_end, [(idx[a], idx[b]) for a, b in iv.edges]) for iv in self.schedule
+        ]
+        if self.periodic:
+            period = intervals[-1][1]
+            repeated = []
+            k = 0
+            while k * period < horizon_s:
+                repeated += [(t0 + k * period, t1 + k * period, e) for t0, t1, e in intervals]
+                k += 1
+            intervals = repeated
+        times: list[float] = [0.0]
+        edges: list[list[tuple[int, int]]] = []
+        for t0, t1, e in intervals:
+            if t0 > times[-1] + 1e-12:  # a gap: no links
+                edges.append([])
+                times.append(t0)
+            edges.append(e)
+            times.append(t1)
+        return Scheduled(np.array(times), edges, len(names), directed=self.directed)
+
+    def problems(self, names: Sequence[str]) -> Iterator[MissionFieldError]:
+        """At least one interval; intervals in order, not overlapping; links between two
+        distinct vehicles of the mission."""
+        if not self.schedule:
+            yield MissionFieldError(
+                "network.schedule", "a schedule network needs at least one interval"
+            )
+        for k, interval in enumerate(self.schedule):
+            p = f"network.schedule[{k}]"
+            if not interval.t_start < interval.t_end:
+                yield MissionFieldError(f"{p}.t_end", f"must exceed t_start = {interval.t_start}")
+            if k and interval.t_start < self.schedule[k - 1].t_end - 1e-12:
+                yield MissionFieldError(f"{p}.t_start", "intervals must not overlap")
+            for e, (u, w) in enumerate(interval.edges):
+                for side, name in enumerate((u, w)):
+                    if name not in names:
+                        yield MissionFieldError(
+                            f"{p}.edges[{e}][{side}]", _unknown_vehicle(name, list(names))
+                        )
+                if u == w:
+                    yield MissionFieldError(f"{p}.edges[{e}]", f"a link from '{u}' to itself")
+
+
+_NetworkMember = AllToAllNetwork | RangeNetwork | LossyNetwork | ScheduleNetwork
+
+_NETWORK_TYPES: dict[str, type[_NetworkMember]] = {
+    "all_to_all": AllToAllNetwork,
+    "range": RangeNetwork,
+    "lossy": LossyNetwork,
+    "schedule": ScheduleNetwork,
+}
+
+#: The communication network and the QoS window T of (17): one member per ``type``
+#: (``all_to_all`` when the file gives none), each with its own keys.
+Network = Annotated[_NetworkMember, Field(discriminator="type")]
+
+
+def _network_type_default(data: Any) -> Any:
+    """A network section without ``type`` is ``all_to_all``, as before the types had keys."""
+    if isinstance(data, dict) and "type" not in data:
+        return {"type": "all_to_all", **data}
+    return data
 
 
 class Disturbance(_Model):
@@ -483,7 +782,7 @@ class GeometricGains(_Model):
     k_omega: PositiveFloat | None = Field(None, description="Angular-rate gain, N m s.")
 
 
-_Bound = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+_Bound = Annotated[Number, Field(ge=0, allow_inf_nan=False)]
 
 
 class Following(_Model):
@@ -495,7 +794,9 @@ class Following(_Model):
     initial_offsets: dict[str, InitialOffset] = Field(
         default_factory=dict, description="Initial offsets per vehicle name."
     )
-    tracking_bound_m: _Bound | dict[str, _Bound] | None = Field(
+    tracking_bound_m: Annotated[
+        _Bound | dict[str, _Bound] | None, BeforeValidator(_not_boolean)
+    ] = Field(
         None,
         description=(
             "Declared path-following bound rho of (14), m: a number bounds the fleet's "
@@ -532,6 +833,29 @@ class VehicleDefaults(_Model):
 
 # --------------------------------------------------------------------------- mission
 _KNOWN_STEP_LIMIT = 1_000_000
+
+#: The longest simulation, s of mission time, that a mission gets without asking: a longer
+#: one needs ``simulation.duration_s`` (a fixed t* of 20000 s is more often milliseconds
+#: typed as seconds than a 5.5-hour mission).
+IMPLICIT_DURATION_CAP_S = 3600.0
+
+
+class SimulatedDuration(NamedTuple):
+    """How long a mission's simulation flies, before planning (:attr:`Mission.simulated_duration`).
+
+    Attributes
+    ----------
+    seconds : float
+        The simulated time, s, or an upper bound of it when not ``exact``.
+    exact : bool
+        False for a free final time, whose plan decides the time (up to ``seconds``).
+    source : str
+        The field it comes from (``planner.final_time.value``, ``simulation.duration_s``, ...).
+    """
+
+    seconds: float
+    exact: bool
+    source: str
 
 
 def _merge_defaults(data: Any) -> Any:
@@ -582,7 +906,7 @@ class Mission(_Model):
     )
     planner: PlannerSettings = Field(default_factory=PlannerSettings)
     coordination: Coordination = Field(default_factory=Coordination)
-    network: Network = Field(default_factory=Network)
+    network: Network = Field(default_factory=AllToAllNetwork)
     following: Following = Field(default_factory=Following)
     simulation: Simulation = Field(default_factory=Simulation)
 
@@ -590,6 +914,11 @@ class Mission(_Model):
     @classmethod
     def _apply_defaults(cls, data: Any) -> Any:
         return _merge_defaults(data)
+
+    @field_validator("network", mode="before")
+    @classmethod
+    def _network_type(cls, data: Any) -> Any:
+        return _network_type_default(data)
 
     @model_validator(mode="after")
     def _check(self) -> Mission:
@@ -603,6 +932,33 @@ class Mission(_Model):
     @property
     def uses_given_paths(self) -> bool:
         return bool(self.paths)
+
+    @property
+    def simulation_step_s(self) -> float:
+        """The integration step, s: ``simulation.step_s``, or 1 ms for SE(3) following and
+        10 ms for ideal following."""
+        return self.simulation.step_s or (1e-3 if self.following.type == "se3" else 1e-2)
+
+    @property
+    def simulated_duration(self) -> SimulatedDuration:
+        """How long the simulation flies, as far as the file tells before planning.
+
+        ``simulation.duration_s`` when given; else the longest path plus 2 s, which the file
+        gives for given paths and a fixed final time (t* plus the latest arrival offset),
+        and bounds for a free one (``planner.final_time.max``).
+        """
+        if self.simulation.duration_s is not None:
+            return SimulatedDuration(self.simulation.duration_s, True, "simulation.duration_s")
+        if self.paths:
+            name = max(self.paths, key=lambda n: self.paths[n].duration)
+            longest = self.paths[name].duration
+            return SimulatedDuration(longest + 2.0, True, f"paths.{name}.duration")
+        ft = self.planner.final_time
+        if ft.type == "free" or ft.value is None:
+            return SimulatedDuration(ft.max + 2.0, False, "planner.final_time.max")
+        offsets = self.arrival.offsets if self.arrival.type == "offsets" else {}
+        latest = max(ft.value + offsets.get(name, 0.0) for name in self.names)
+        return SimulatedDuration(latest + 2.0, True, "planner.final_time.value")
 
 
 def _distance(p: list[float], q: list[float]) -> float:
@@ -865,24 +1221,7 @@ def _network_problems(m: Mission) -> Iterator[MissionFieldError]:
             "(network.directed) has none, being outside the paper's guarantee: give a margin "
             "in metres, or undirected links",
         )
-    if net.type == "schedule" and not net.schedule:
-        yield MissionFieldError(
-            "network.schedule", "a schedule network needs at least one interval"
-        )
-    for k, interval in enumerate(net.schedule):
-        p = f"network.schedule[{k}]"
-        if not interval.t_start < interval.t_end:
-            yield MissionFieldError(f"{p}.t_end", f"must exceed t_start = {interval.t_start}")
-        if k and interval.t_start < net.schedule[k - 1].t_end - 1e-12:
-            yield MissionFieldError(f"{p}.t_start", "intervals must not overlap")
-        for e, (u, w) in enumerate(interval.edges):
-            for side, name in enumerate((u, w)):
-                if name not in names:
-                    yield MissionFieldError(
-                        f"{p}.edges[{e}][{side}]", _unknown_vehicle(name, names)
-                    )
-            if u == w:
-                yield MissionFieldError(f"{p}.edges[{e}]", f"a link from '{u}' to itself")
+    yield from net.problems(names)
 
 
 def _following_problems(m: Mission) -> Iterator[MissionFieldError]:
@@ -907,10 +1246,58 @@ def _following_problems(m: Mission) -> Iterator[MissionFieldError]:
 
 
 def _simulation_problems(m: Mission) -> Iterator[MissionFieldError]:
-    """The simulation's length in steps."""
+    """The simulation's length: in steps, against its cap, and the times that must fit in it.
+
+    The rules of :func:`fleetsync.mission.translate.check_time_settings` that the file alone
+    decides (the duration is known, or bounded, before planning) are checked here, so that
+    ``validate`` and ``plan`` refuse them at once rather than after planning.
+    """
     sim = m.simulation
-    step_s = sim.step_s or (0.001 if m.following.type == "se3" else 0.01)
+    step_s = m.simulation_step_s
     if sim.duration_s is not None and sim.duration_s / step_s > 50 * _KNOWN_STEP_LIMIT:
         yield MissionFieldError(
             "simulation.duration_s", f"{sim.duration_s} s at a {step_s} s step is too many steps"
+        )
+    duration = m.simulated_duration
+    if sim.duration_s is None and duration.exact and duration.seconds > IMPLICIT_DURATION_CAP_S:
+        yield MissionFieldError(
+            duration.source,
+            f"the simulation would fly {duration.seconds:.6g} s "
+            f"({duration.seconds / 3600:.2g} h) of mission time (the longest path plus 2 s), "
+            f"more than the {IMPLICIT_DURATION_CAP_S:g} s simulated without asking: give "
+            "simulation.duration_s to simulate that long (or check the unit: seconds, not "
+            "milliseconds)",
+        )
+    yield from _time_setting_problems(m, duration, step_s)
+
+
+def _time_setting_problems(
+    m: Mission, duration: SimulatedDuration, step_s: float
+) -> Iterator[MissionFieldError]:
+    """The QoS window, the step and the delay against the simulated time (an upper bound of
+    it before planning: what does not fit in the bound fits in no plan)."""
+    mission = (
+        f"the {duration.seconds:.3g} s mission"
+        if duration.exact
+        else f"a mission of at most {duration.seconds:.3g} s ({duration.source} + 2 s)"
+    )
+    net = m.network
+    if net.qos_window_s > duration.seconds:
+        yield MissionFieldError(
+            "network.qos_window_s",
+            f"the QoS window T = {net.qos_window_s:g} s is longer than {mission}",
+        )
+    if step_s > duration.seconds / 10.0:
+        yield MissionFieldError(
+            "simulation.step_s", f"a {step_s:g} s step leaves fewer than ten steps in {mission}"
+        )
+    if net.delay_s >= duration.seconds:
+        yield MissionFieldError(
+            "network.delay_s", f"a {net.delay_s:g} s delay is not shorter than {mission}"
+        )
+    if 0.0 < net.delay_s < step_s:
+        yield MissionFieldError(
+            "network.delay_s",
+            f"a {net.delay_s:g} s delay is shorter than one {step_s:g} s step (delays are "
+            "held in whole steps); use 0 or at least the step",
         )

@@ -71,19 +71,7 @@ def final_time_note(m: Mission, t_final_s: float) -> str | None:
 def network_description(m: Mission) -> str:
     """One line that says which network the mission uses."""
     net = m.network
-    if net.type == "all_to_all":
-        text = "all-to-all"
-    elif net.type == "range":
-        text = f"range-limited, R = {net.range_m:g} m"
-    elif net.type == "lossy":
-        text = (
-            f"lossy all-to-all, p = {net.loss_probability:g} per {net.update_period_s:g} s "
-            f"update, seed {net.seed}"
-        )
-    else:
-        text = f"scripted schedule of {len(net.schedule)} interval(s)"
-        if net.periodic:
-            text += ", periodic"
+    text = net.description()
     extras = []
     if net.directed:
         extras.append("directed")
@@ -159,8 +147,13 @@ def stages_description(m: Mission) -> list[str]:
             follow += f", disturbances: {', '.join(kinds)}"
     if f.initial_offsets:
         follow += f", initial offsets for {', '.join(f.initial_offsets)}"
-    step = m.simulation.step_s or (0.001 if f.type == "se3" else 0.01)
-    duration = f"{m.simulation.duration_s:g} s" if m.simulation.duration_s else "path length + 2 s"
+    step = m.simulation_step_s
+    sim = m.simulated_duration
+    duration = (
+        f"{sim.seconds:g} s" + ("" if m.simulation.duration_s else " (path length + 2 s)")
+        if sim.exact
+        else f"path length + 2 s (at most {sim.seconds:g} s)"
+    )
     return [
         f"space:      {space_description(m)}",
         f"plan:       {plan}",

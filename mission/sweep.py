@@ -182,7 +182,7 @@ def random_seed_keys(m: Mission) -> tuple[str, ...]:
     dist = m.following.disturbances
     if m.following.type == "se3" and "random" in (dist.thrust.kind, dist.moment.kind):
         keys.append(DISTURBANCE_SEED)
-    if m.network.type == "lossy":
+    if m.network.random:
         keys.append(NETWORK_SEED)
     return tuple(keys)
 

@@ -11,14 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetsync.coordination.networks import (
-    AllToAll,
-    Delayed,
-    Lossy,
-    NetworkModel,
-    RangeLimited,
-    Scheduled,
-)
+from fleetsync.coordination.networks import NetworkModel
 from fleetsync.geometry.obstacles import Obstacle
 from fleetsync.mission.errors import BadInput
 from fleetsync.mission.spec import Mission
@@ -102,57 +95,15 @@ def planner_obstacles(m: Mission) -> list[Obstacle]:
     return [ob.geometry() for ob in m.obstacles]
 
 
-def _index(m: Mission) -> dict[str, int]:
-    return {name: i for i, name in enumerate(m.names)}
-
-
 def network_model(m: Mission, horizon_s: float) -> NetworkModel:
     """The coordination network of the mission as a :mod:`fleetsync.coordination.networks` model.
 
-    A ``schedule`` network holds each interval's links over [t_start, t_end); gaps between
-    intervals have no links, and after the last interval its links are held (or, with
-    ``periodic``, the schedule repeats up to ``horizon_s``).
+    What the mission's network type makes of itself (``m.network.to_model``): a ``schedule``
+    network holds each interval's links over [t_start, t_end); gaps between intervals have no
+    links, and after the last interval its links are held (or, with ``periodic``, the
+    schedule repeats up to ``horizon_s``); a delay wraps the model in ``Delayed``.
     """
-    net = m.network
-    model: NetworkModel
-    if net.type == "all_to_all":
-        model = AllToAll()
-    elif net.type == "range":
-        model = RangeLimited(net.range_m)
-    elif net.type == "lossy":
-        model = Lossy(
-            net.loss_probability, net.update_period_s, net.seed, base=None, directed=net.directed
-        )
-    else:
-        model = _scheduled(m, horizon_s)
-    if net.delay_s > 0:
-        model = Delayed(model, net.delay_s)
-    return model
-
-
-def _scheduled(m: Mission, horizon_s: float) -> Scheduled:
-    net = m.network
-    idx = _index(m)
-    intervals = [
-        (iv.t_start, iv.t_end, [(idx[a], idx[b]) for a, b in iv.edges]) for iv in net.schedule
-    ]
-    if net.periodic:
-        period = intervals[-1][1]
-        repeated = []
-        k = 0
-        while k * period < horizon_s:
-            repeated += [(t0 + k * period, t1 + k * period, e) for t0, t1, e in intervals]
-            k += 1
-        intervals = repeated
-    times: list[float] = [0.0]
-    edges: list[list[tuple[int, int]]] = []
-    for t0, t1, e in intervals:
-        if t0 > times[-1] + 1e-12:  # a gap: no links
-            edges.append([])
-            times.append(t0)
-        edges.append(e)
-        times.append(t1)
-    return Scheduled(np.array(times), edges, len(m.vehicles), directed=net.directed)
+    return m.network.to_model(m.names, horizon_s)
 
 
 def initial_gamma(m: Mission) -> NDArray[np.float64]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -104,3 +105,114 @@ def test_huge_numbers(cli, tmp_path):
     _check(cli, tmp_path, yaml.safe_dump(doc).encode())
     doc = _set(SWAP8, ("simulation", "duration_s"), 1e300)
     _check(cli, tmp_path, yaml.safe_dump(doc).encode())
+
+
+# --------------------------------------------------------------------------- input that passed
+def _write(tmp_path: Path, doc) -> Path:
+    f = tmp_path / "m.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    return f
+
+
+def _refused(r, *words):
+    assert r.exit_code == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stdout + r.stderr
+    for word in words:
+        assert word in r.stderr, (word, r.stderr)
+
+
+def _numbers(doc, prefix=()):
+    """The path of every number (int or float, not bool) of a mission document."""
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield from _numbers(v, (*prefix, k))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            yield from _numbers(v, (*prefix, i))
+    elif isinstance(doc, int | float) and not isinstance(doc, bool):
+        yield prefix
+
+
+def test_a_boolean_is_not_a_clearance(cli, tmp_path):
+    r = cli("validate", _write(tmp_path, _set(SWAP8, ("clearance",), True)))
+    _refused(r, "clearance: a number is needed, not a boolean (true)")
+
+
+@pytest.mark.parametrize("value", [True, False])
+@pytest.mark.parametrize("path", list(_numbers(SWAP8)), ids=lambda p: ".".join(map(str, p)))
+def test_every_number_of_the_schema_refuses_a_boolean(path, value):
+    from fleetsync.mission.errors import BadInput
+    from fleetsync.mission.loader import format_location, mission_from_dict
+
+    with pytest.raises(BadInput) as info:
+        mission_from_dict(_set(SWAP8, path, value), "m.yaml")
+    shown = "true" if value else "false"
+    assert f"{format_location(path)}: a number is needed, not a boolean ({shown})" in str(
+        info.value
+    )
+
+
+@pytest.mark.parametrize(
+    ("path", "value"),
+    [
+        (("planner", "clearance_margin"), True),
+        (("planner", "degree"), True),
+        (("network", "range_m"), False),
+        (("following", "tracking_bound_m"), True),
+        (("coordination", "offsets"), [{"t": True, "offsets": {"uav1": 1.0}}]),
+    ],
+)
+def test_booleans_in_unions_and_optional_numbers_are_refused(path, value):
+    from fleetsync.mission.errors import BadInput
+    from fleetsync.mission.loader import mission_from_dict
+
+    with pytest.raises(BadInput, match="a number is needed, not a boolean"):
+        mission_from_dict(_set(SWAP8, path, value), "m.yaml")
+
+
+def _without_duration(doc):
+    import copy
+
+    out = copy.deepcopy(doc)
+    del out["simulation"]["duration_s"]
+    return out
+
+
+def test_a_final_time_in_milliseconds_is_refused_unless_the_duration_is_given(cli, tmp_path):
+    doc = _set(
+        _without_duration(SWAP8), ("planner", "final_time"), {"type": "fixed", "value": 20000}
+    )
+    r = cli("validate", _write(tmp_path, doc))
+    _refused(r, "planner.final_time.value", "simulation.duration_s", "20002 s", "3600 s")
+    r = cli("plan", _write(tmp_path, doc), "-o", tmp_path / "run")
+    _refused(r, "planner.final_time.value")
+    assert not (tmp_path / "run").exists()
+    # said explicitly, it is not refused for its length
+    doc["simulation"]["duration_s"] = 20002.0
+    r = cli("validate", _write(tmp_path, doc))
+    assert "3600" not in r.stderr and "Traceback" not in r.stderr + r.stdout
+
+
+def test_validate_prints_the_simulated_duration(cli, tmp_path):
+    r = cli("validate", _write(tmp_path, _without_duration(SWAP8)))
+    assert r.exit_code == 0, r.stderr
+    assert "step 0.001 s for 11.74 s (path length + 2 s)" in r.stdout, r.stdout
+    free = _set(_without_duration(SWAP8), ("planner", "final_time"), {"type": "free", "max": 30})
+    r = cli("validate", _write(tmp_path, free))
+    assert "for path length + 2 s (at most 32 s)" in r.stdout, r.stdout
+
+
+def test_a_step_too_coarse_for_the_mission_is_refused_before_planning(cli, tmp_path):
+    doc = _set(SWAP8, ("simulation", "step_s"), 5)
+    r = cli("validate", _write(tmp_path, doc))
+    _refused(r, "simulation.step_s", "ten steps")
+    r = cli("plan", _write(tmp_path, doc), "-o", tmp_path / "run")
+    _refused(r, "simulation.step_s")
+    assert not (tmp_path / "run").exists()
+    # a free final time: refused when no plan within its bounds leaves ten steps
+    free = _set(_without_duration(doc), ("planner", "final_time"), {"type": "free", "max": 30})
+    r = cli("validate", _write(tmp_path, free))
+    _refused(r, "simulation.step_s", "at most 32 s")
+    # a delay shorter than one step needs no plan either
+    delayed = _set(SWAP8, ("network", "delay_s"), 0.0005)
+    _refused(cli("validate", _write(tmp_path, delayed)), "network.delay_s", "one 0.001 s step")

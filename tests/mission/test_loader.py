@@ -384,3 +384,102 @@ def test_validate_and_plan_agree_at_the_clearance_boundary():
     with pytest.raises(PlanningInfeasible) as info:
         plan(dataclasses.replace(problem, starts=starts))
     assert info.value.constraint is Constraint.CLEARANCE
+
+
+# --------------------------------------------------------------------------- network types
+NETWORKS = {
+    "all_to_all": {"type": "all_to_all"},
+    "range": {"type": "range", "range_m": 12.0},
+    "lossy": {"type": "lossy", "loss_probability": 0.3, "update_period_s": 0.2, "seed": 4},
+    "schedule": {
+        "type": "schedule",
+        "periodic": True,
+        "schedule": [{"t_start": 0.0, "t_end": 1.0, "edges": [["uav1", "uav2"]]}],
+    },
+}
+
+
+@pytest.mark.parametrize(
+    ("network", "key", "owner"),
+    [
+        ("lossy", "range_m", "range"),
+        ("all_to_all", "seed", "lossy"),
+        ("range", "periodic", "schedule"),
+        ("schedule", "loss_probability", "lossy"),
+    ],
+)
+def test_a_key_of_another_network_type_names_the_field_and_the_type(network, key, owner):
+    d = base()
+    d["network"] = {**NETWORKS[network], key: NETWORKS[owner].get(key, 1)}
+    msg = message(d)
+    assert f"network.{key}: not a field of network type {network}" in msg, msg
+    assert f"did you mean type: {owner}?" in msg, msg
+
+
+def test_a_network_without_type_is_all_to_all_and_keeps_its_paths():
+    d = base()
+    d["network"] = {"qos_window_s": 2.0}
+    m = mission_from_dict(d)
+    assert m.network.type == "all_to_all" and m.network.qos_window_s == 2.0
+    d = base()
+    del d["network"]
+    assert mission_from_dict(d).network.type == "all_to_all"
+    # the paths of network errors stay as before the types (no tag in them)
+    d = base()
+    d["network"] = {"type": "lossy", "seed": -1}
+    assert "network.seed: Input should be greater than or equal to 0" in message(d)
+    d["network"] = {"type": "lossy", "sed": 1}
+    assert "network.sed: unknown key 'sed'; did you mean 'seed'?" in message(d)
+    d["network"] = {"type": "star"}
+    msg = message(d)
+    assert "network.type: Input should be 'all_to_all', 'range', 'lossy' or 'schedule'" in msg
+
+
+def test_each_network_type_knows_its_model_what_is_random_and_what_needs_positions():
+    from fleetsync.coordination.networks import AllToAll, Delayed, Lossy, RangeLimited, Scheduled
+
+    kinds = {"all_to_all": AllToAll, "range": RangeLimited, "lossy": Lossy, "schedule": Scheduled}
+    for name, network in NETWORKS.items():
+        d = base()
+        d["network"] = network
+        m = mission_from_dict(d)
+        model = m.network.to_model(m.names, 3.0)
+        assert type(model) is kinds[name]
+        assert m.network.random == (name == "lossy")
+        assert m.network.needs_positions == (name == "range")
+        assert (m.network.period_s is not None) == (name == "schedule")
+        d["network"] = {**network, "delay_s": 0.05}
+        m = mission_from_dict(d)
+        delayed = m.network.to_model(m.names, 3.0)
+        assert isinstance(delayed, Delayed) and type(delayed.base) is kinds[name]
+    d = base()
+    d["network"] = NETWORKS["schedule"]
+    m = mission_from_dict(d)
+    sched = m.network.to_model(m.names, 3.0)
+    assert isinstance(sched, Scheduled)
+    assert list(sched.times) == [0.0, 1.0, 2.0, 3.0]  # periodic: repeated up to the horizon
+
+
+def test_a_network_as_another_type_keeps_the_common_keys():
+    d = base()  # swap8: range, R = 20 m, T = 1 s
+    d["network"]["qos_window_s"] = 2.0
+    m = mission_from_dict(d)
+    lossy = m.network.as_type("lossy")
+    assert lossy.type == "lossy" and lossy.qos_window_s == 2.0 and lossy.seed == 0
+    back = lossy.as_type("range")
+    assert back.type == "range" and back.range_m == 20.0  # the default range, Section V-B
+
+
+def test_network_summary_lines_are_those_of_each_type():
+    from fleetsync.mission.summary import network_description
+
+    expected = {
+        "all_to_all": "all-to-all; QoS window T = 1 s",
+        "range": "range-limited, R = 12 m; QoS window T = 1 s",
+        "lossy": "lossy all-to-all, p = 0.3 per 0.2 s update, seed 4; QoS window T = 1 s",
+        "schedule": "scripted schedule of 1 interval(s), periodic; QoS window T = 1 s",
+    }
+    for name, network in NETWORKS.items():
+        d = base()
+        d["network"] = network
+        assert network_description(mission_from_dict(d)) == expected[name]

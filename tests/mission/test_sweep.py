@@ -31,7 +31,7 @@ def test_invalid_varied_value_is_reported_once():
 def test_dask_local_cluster_equals_serial():
     doc = load_mission(SQUARE4)
     m = doc.model_copy(
-        update={"network": doc.network.model_copy(update={"type": "lossy", "update_period_s": 0.1})}
+        update={"network": doc.network.as_type("lossy").model_copy(update={"update_period_s": 0.1})}
     )
     variations = [
         parse_variation("network.seed"),
