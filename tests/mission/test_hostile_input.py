@@ -138,18 +138,29 @@ def test_a_boolean_is_not_a_clearance(cli, tmp_path):
     _refused(r, "clearance: a number is needed, not a boolean (true)")
 
 
+#: every number of every example (obstacles, given paths, offsets, ...), by example
+EXAMPLE_DOCS = {f.stem: yaml.safe_load(f.read_text()) for f in sorted(EXAMPLES.glob("*.yaml"))}
+EXAMPLE_NUMBERS = [(name, path) for name, doc in EXAMPLE_DOCS.items() for path in _numbers(doc)]
+
+
 @pytest.mark.parametrize("value", [True, False])
-@pytest.mark.parametrize("path", list(_numbers(SWAP8)), ids=lambda p: ".".join(map(str, p)))
-def test_every_number_of_the_schema_refuses_a_boolean(path, value):
+@pytest.mark.parametrize(
+    ("example", "path"),
+    EXAMPLE_NUMBERS,
+    ids=[f"{name}:{'.'.join(map(str, path))}" for name, path in EXAMPLE_NUMBERS],
+)
+def test_every_number_of_the_schema_refuses_a_boolean(example, path, value):
     from fleetsync.mission.errors import BadInput
-    from fleetsync.mission.loader import format_location, mission_from_dict
+    from fleetsync.mission.loader import _union_tags, format_location, mission_from_dict
 
     with pytest.raises(BadInput) as info:
-        mission_from_dict(_set(SWAP8, path, value), "m.yaml")
+        mission_from_dict(_set(EXAMPLE_DOCS[example], path, value), "m.yaml")
     shown = "true" if value else "false"
-    assert f"{format_location(path)}: a number is needed, not a boolean ({shown})" in str(
-        info.value
-    )
+    where, _, what = str(info.value).removeprefix("m.yaml: ").partition(": ")
+    assert what == f"a number is needed, not a boolean ({shown})", info.value
+    # the path of the file's key (a union's tag, obstacles[0].cylinder.radius, may be shown)
+    untagged = ".".join(p for p in where.split(".") if p not in _union_tags())
+    assert untagged == format_location(path), info.value
 
 
 @pytest.mark.parametrize(
