@@ -27,13 +27,12 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from fleetsync.coordination._jit import INTERNAL
+from fleetsync.coordination._jit import TIME_SLACK
 
 __all__ = [
     "TIME_SLACK",
@@ -47,11 +46,6 @@ __all__ = [
     "adjacency_core",
     "adjacency_kernel",
 ]
-
-TIME_SLACK = 1e-9
-"""Allowance at switching instants: update u starts at (u - TIME_SLACK) T_u and a schedule
-segment TIME_SLACK seconds before its time, so that a floating-point t on a boundary falls in the
-interval it names (0.3 / 0.1 = 2.9999999999999996 must be update 3, not 2)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,6 +95,8 @@ class CompiledNetwork:
 
     def adjacency(self, t: float, positions: ArrayLike) -> NDArray[np.float64]:
         """A(t) from the compiled arrays (calls :func:`adjacency_kernel`), shape (n, n)."""
+        from fleetsync.coordination.network_kernels import adjacency_kernel
+
         pos = _check_positions(positions, self.n)
         return adjacency_kernel(
             self.schedule_times,
@@ -113,62 +109,21 @@ class CompiledNetwork:
         )
 
 
-@njit(cache=True)
-def adjacency_kernel(
-    schedule_times: NDArray[np.float64],
-    schedule_adjacency: NDArray[np.float64],
-    range_m: float,
-    loss_period_s: float,
-    loss_masks: NDArray[np.float64],
-    t: float,
-    positions: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """A(t) = S(t) * [||x_i - x_j|| <= R] * M(floor(t / T_u)) off the diagonal, shape (n, n).
+#: the compiled kernels, in :mod:`fleetsync.coordination.network_kernels`: imported (with numba)
+#: on first use, so that the network models (which a mission's validation and the metrics
+#: read) do not load numba
+_KERNELS = ("adjacency_core", "adjacency_kernel")
 
-    Parameters are the fields of :class:`CompiledNetwork`, the time t (s) and the positions
-    (n, 3) (m) of the vehicles at t. Returns float64 weights (0 or the schedule's weight).
-    """
-    return adjacency_core(
-        schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks, t, positions
-    )
+if TYPE_CHECKING:
+    from fleetsync.coordination.network_kernels import adjacency_core, adjacency_kernel
 
 
-@njit(**INTERNAL)
-def adjacency_core(
-    schedule_times, schedule_adjacency, range_m, loss_period_s, loss_masks, t, positions
-):
-    """:func:`adjacency_kernel` for compiled callers (no Python wrapper compiled)."""
-    n = positions.shape[0]
-    if schedule_adjacency.shape[1] != n or loss_masks.shape[1] != n:
-        raise ValueError("adjacency_kernel: positions must be (n, 3) for the compiled n")
-    n_seg = schedule_adjacency.shape[0]
-    seg = 0
-    # last segment whose start is <= t (linear scan: schedules are short)
-    for s in range(1, n_seg):
-        if schedule_times[s] <= t + TIME_SLACK:
-            seg = s
-        else:
-            break
-    upd = 0
-    if t > 0.0 and loss_period_s < np.inf:
-        upd = int(np.floor(t / loss_period_s + TIME_SLACK))
-        if upd > loss_masks.shape[0] - 1:
-            upd = loss_masks.shape[0] - 1
-    r2 = range_m * range_m
-    out = np.zeros((n, n))
-    for i in range(n):
-        for j in range(n):
-            if i == j:
-                continue
-            w = schedule_adjacency[seg, i, j] * loss_masks[upd, i, j]
-            if w == 0.0:
-                continue
-            dx = positions[i, 0] - positions[j, 0]
-            dy = positions[i, 1] - positions[j, 1]
-            dz = positions[i, 2] - positions[j, 2]
-            if dx * dx + dy * dy + dz * dz <= r2:
-                out[i, j] = w
-    return out
+def __getattr__(name: str) -> Any:
+    if name in _KERNELS:
+        from fleetsync.coordination import network_kernels
+
+        return getattr(network_kernels, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @runtime_checkable
