@@ -139,18 +139,17 @@ def _models_along(parts: tuple[Any, ...]) -> tuple[list[type[BaseModel]], str]:
     return candidates, field
 
 
-#: Fields whose union tag is not shown in a path: ``network`` was one model holding every
-#: type's keys before each type had its own, and its paths stay ``network.range_m``.
-_UNTAGGED_FIELDS = frozenset({"network"})
+#: Sections of the mission whose union tag is not shown in a path: ``network`` was one model
+#: holding every type's keys before each type had its own, and its paths stay
+#: ``network.range_m`` (obstacles keep theirs: ``obstacles[0].box.size``).
+_UNTAGGED_SECTIONS = frozenset({"network"})
 
 
 def _shown(loc: tuple[Any, ...]) -> tuple[Any, ...]:
-    """``loc`` without the union tags the file does not write (:data:`_UNTAGGED_FIELDS`)."""
-    return tuple(
-        part
-        for k, part in enumerate(loc)
-        if not (k and loc[k - 1] in _UNTAGGED_FIELDS and part in _union_tags())
-    )
+    """``loc`` without the union tag of a section of :data:`_UNTAGGED_SECTIONS`."""
+    if len(loc) >= 2 and loc[0] in _UNTAGGED_SECTIONS and loc[1] in _union_tags():
+        return (loc[0], *loc[2:])
+    return loc
 
 
 def _unknown_key(loc: tuple[Any, ...], path: str) -> str:
