@@ -26,25 +26,37 @@ Examples
 (True, [2.0, 2.0, 2.0])
 """
 
-from fleetsync.coordination.graphs import laplacian, projected_laplacian, q_matrix
-from fleetsync.coordination.law import (
-    alpha_term,
-    coordination_acceleration,
-    coordination_acceleration_delayed,
-    error_dynamics_matrix,
-)
-from fleetsync.coordination.networks import (
-    AllToAll,
-    CompiledNetwork,
-    Delayed,
-    Lossy,
-    NetworkModel,
-    RangeLimited,
-    Scheduled,
-    adjacency_kernel,
-)
-from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
-from fleetsync.coordination.qos import QoS, mu_exact, mu_hat, window_lambda_min
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+#: public name -> module that defines it, imported on first use: the graphs and QoS modules
+#: (used by the metrics) do not load numba, which the kernels of law, networks, offsets need
+_HOME = {
+    "laplacian": "fleetsync.coordination.graphs",
+    "projected_laplacian": "fleetsync.coordination.graphs",
+    "q_matrix": "fleetsync.coordination.graphs",
+    "alpha_term": "fleetsync.coordination.law",
+    "coordination_acceleration": "fleetsync.coordination.law",
+    "coordination_acceleration_delayed": "fleetsync.coordination.law",
+    "error_dynamics_matrix": "fleetsync.coordination.law",
+    "AllToAll": "fleetsync.coordination.networks",
+    "CompiledNetwork": "fleetsync.coordination.networks",
+    "Delayed": "fleetsync.coordination.networks",
+    "Lossy": "fleetsync.coordination.networks",
+    "NetworkModel": "fleetsync.coordination.networks",
+    "RangeLimited": "fleetsync.coordination.networks",
+    "Scheduled": "fleetsync.coordination.networks",
+    "adjacency_kernel": "fleetsync.coordination.networks",
+    "OffsetSchedule": "fleetsync.coordination.offsets",
+    "VirtualLeader": "fleetsync.coordination.offsets",
+    "offsets_kernel": "fleetsync.coordination.offsets",
+    "QoS": "fleetsync.coordination.qos",
+    "mu_exact": "fleetsync.coordination.qos",
+    "mu_hat": "fleetsync.coordination.qos",
+    "window_lambda_min": "fleetsync.coordination.qos",
+}
 
 __all__ = [
     "AllToAll",
@@ -70,3 +82,34 @@ __all__ = [
     "q_matrix",
     "window_lambda_min",
 ]
+
+if TYPE_CHECKING:
+    from fleetsync.coordination.graphs import laplacian, projected_laplacian, q_matrix
+    from fleetsync.coordination.law import (
+        alpha_term,
+        coordination_acceleration,
+        coordination_acceleration_delayed,
+        error_dynamics_matrix,
+    )
+    from fleetsync.coordination.networks import (
+        AllToAll,
+        CompiledNetwork,
+        Delayed,
+        Lossy,
+        NetworkModel,
+        RangeLimited,
+        Scheduled,
+        adjacency_kernel,
+    )
+    from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader, offsets_kernel
+    from fleetsync.coordination.qos import QoS, mu_exact, mu_hat, window_lambda_min
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOME:
+        return getattr(import_module(_HOME[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -154,22 +154,16 @@ class Trajectory:
     def length(self) -> float:
         r"""Arc length :math:`\int_0^{t^*} \|\dot x\|\,dt = \sum_k \int_0^1 \|dx/d\tau\|\,d\tau`, m.
 
-        Adaptive Gauss-Kronrod (scipy.integrate.quad) per piece to 1e-12 relative, so the
-        result is accurate to about 1e-9 relative even where the speed has a kink at zero.
+        Adaptive Gauss-Kronrod per piece to 1e-12 relative (QUADPACK's 21-point rule and
+        error estimate, as ``scipy.integrate.quad`` uses them, in numpy: that import takes
+        0.3-0.5 s, more than a reused run), so the result is accurate to about 1e-9 relative
+        even where the speed has a kink at zero.
         """
-        from scipy.integrate import quad  # 0.45 s to import: only where a length is asked for
-
         total = 0.0
         for points in self.control_points:
             if points.shape[0] == 1:
                 continue
-            d = bz.derivative(points)
-
-            def speed(tau: float, d: FloatArray = d) -> float:
-                return float(np.linalg.norm(bz.evaluate(d, tau)))
-
-            value, _ = quad(speed, 0.0, 1.0, epsabs=0.0, epsrel=1e-12, limit=500)
-            total += value
+            total += _speed_integral(bz.derivative(points))
         return total
 
     def pieces_on(self, breaks: ArrayLike) -> FloatArray:
@@ -332,3 +326,87 @@ def circle_trajectory(
         rhs[m, :] += c
         points[k] = np.linalg.solve(system, rhs)
     return Trajectory(breaks, points)
+
+
+# QUADPACK's 21-point Gauss-Kronrod rule on [-1, 1] (qk21): the nodes, the Kronrod weights and
+# the weights of the 10-point Gauss rule on the odd nodes (zero on the others)
+_GK21_X = np.array(
+    [
+        0.995657163025808080735527280689003,
+        0.973906528517171720077964012084452,
+        0.930157491355708226001207180059508,
+        0.865063366688984510732096688423493,
+        0.780817726586416897063717578345042,
+        0.679409568299024406234327365114874,
+        0.562757134668604683339000099272694,
+        0.433395394129247190799265943165784,
+        0.294392862701460198131126603103866,
+        0.148874338981631210884826001129720,
+        0.0,
+    ]
+)
+_GK21_X = np.concatenate([_GK21_X, -_GK21_X[-2::-1]])
+_GK21_WK = np.array(
+    [
+        0.011694638867371874278064396062192,
+        0.032558162307964727478818972459390,
+        0.054755896574351996031381300244580,
+        0.075039674810919952767043140916190,
+        0.093125454583697605535065465083366,
+        0.109387158802297641899210590325805,
+        0.123491976262065851077958109831074,
+        0.134709217311473325928054001771707,
+        0.142775938577060080797094273138717,
+        0.147739104901338491374841515972068,
+        0.149445554002916905664936468389821,
+    ]
+)
+_GK21_WK = np.concatenate([_GK21_WK, _GK21_WK[-2::-1]])
+_GK21_WG = np.zeros(21)
+_GK21_WG[1:10:2] = _GK21_WG[19:10:-2] = [
+    0.066671344308688137593568809893332,
+    0.149451349150580593145776339657697,
+    0.219086362515982043995534934228163,
+    0.269266719309996355091226921569469,
+    0.295524224714752870173892994651338,
+]
+_EPS = float(np.finfo(np.float64).eps)
+_TINY = float(np.finfo(np.float64).tiny)
+
+
+def _gk21(d: FloatArray, a: float, b: float) -> tuple[float, float]:
+    """The integral of ||d(tau)|| over [a, b] by the 21-point rule, with QUADPACK's error."""
+    half = 0.5 * (b - a)
+    f = np.linalg.norm(bz.evaluate(d, 0.5 * (a + b) + half * _GK21_X), axis=-1)
+    kronrod = float(_GK21_WK @ f)
+    gauss = float(_GK21_WG @ f)
+    res_abs = abs(half) * float(_GK21_WK @ np.abs(f))
+    res_asc = abs(half) * float(_GK21_WK @ np.abs(f - 0.5 * kronrod))
+    err = abs((kronrod - gauss) * half)
+    if res_asc != 0.0 and err != 0.0:
+        err = res_asc * min(1.0, (200.0 * err / res_asc) ** 1.5)
+    if res_abs > _TINY / (50.0 * _EPS):
+        err = max(50.0 * _EPS * res_abs, err)
+    return kronrod * half, err
+
+
+def _speed_integral(d: FloatArray, rel_tol: float = 1e-12, limit: int = 500) -> float:
+    """The integral over [0, 1] of ||d(tau)|| for a Bernstein curve ``d`` (a derivative).
+
+    Bisects the interval of largest estimated error (as QUADPACK's QAGS, without its
+    extrapolation, which a kink does not need) until the errors sum to at most ``rel_tol`` of
+    the integral or ``limit`` intervals.
+    """
+    pieces = [(0.0, 1.0, *_gk21(d, 0.0, 1.0))]
+    while len(pieces) < limit:
+        total = sum(p[2] for p in pieces)
+        if sum(p[3] for p in pieces) <= rel_tol * abs(total):
+            break
+        worst = max(range(len(pieces)), key=lambda k: pieces[k][3])
+        a, b, _, _ = pieces.pop(worst)
+        mid = 0.5 * (a + b)
+        if not a < mid < b:  # no room left to bisect
+            pieces.append((a, b, *_gk21(d, a, b)))
+            break
+        pieces += [(a, mid, *_gk21(d, a, mid)), (mid, b, *_gk21(d, mid, b))]
+    return sum(p[2] for p in pieces)

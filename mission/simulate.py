@@ -22,27 +22,11 @@ import subprocess
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader
-from fleetsync.following.controller import GeometricGains
-from fleetsync.following.disturbances import (
-    InputDisturbance,
-    constant_disturbance,
-    no_disturbance,
-    random_disturbance,
-    sinusoidal_disturbance,
-)
-from fleetsync.following.quadrotor import QuadrotorParams, crazyflie, quadrotor_1p5kg
 from fleetsync.geometry.trajectory import Trajectory
-from fleetsync.mission.closed_loop import (
-    ClosedLoopOptions,
-    SE3Follower,
-    SimulationLog,
-    simulate_closed_loop,
-)
 from fleetsync.mission.coldstart import compile_in_background, wait_for_compilation, warm_up_process
 from fleetsync.mission.errors import BadInput
 from fleetsync.mission.metrics import FleetLimits, RunSamples, simulation_metrics
@@ -62,6 +46,15 @@ from fleetsync.mission.translate import (
     planner_obstacles,
 )
 from fleetsync.mission.verdict import FlightEnvelope, FlightVerdict, flight_verdict
+
+if TYPE_CHECKING:
+    from fleetsync.following.disturbances import InputDisturbance
+    from fleetsync.following.quadrotor import QuadrotorParams
+    from fleetsync.mission.closed_loop import ClosedLoopOptions, SE3Follower, SimulationLog
+
+# The follower's and the closed loop's modules (numba) are imported where a flight is set up
+# or flown, not here: the commands import this module to check a mission's time settings
+# (:func:`check_simulation`) also when every stage is reused.
 
 __all__ = [
     "SimulationOutcome",
@@ -85,6 +78,8 @@ class SimulationOutcome:
 
 def quadrotor_params(model: QuadrotorModel) -> QuadrotorParams:
     """The :class:`fleetsync.following.quadrotor.QuadrotorParams` of a mission's vehicle model."""
+    from fleetsync.following.quadrotor import crazyflie, quadrotor_1p5kg
+
     params = quadrotor_1p5kg() if model.preset == "1.5kg" else crazyflie()
     overrides: dict[str, Any] = {}
     if model.mass_kg is not None:
@@ -103,6 +98,13 @@ def quadrotor_params(model: QuadrotorModel) -> QuadrotorParams:
 def _channel(
     d: Disturbance, n: int, duration_s: float, seed: int, thrust: bool
 ) -> InputDisturbance:
+    from fleetsync.following.disturbances import (
+        constant_disturbance,
+        no_disturbance,
+        random_disturbance,
+        sinusoidal_disturbance,
+    )
+
     bound = d.bound
     thrust_value, moment_value = (bound, 0.0) if thrust else (0.0, bound)
     if d.kind == "none" or bound == 0:
@@ -130,6 +132,9 @@ def _quadrotor_model(model: IdealModel | QuadrotorModel) -> QuadrotorModel:
 
 def se3_follower(m: Mission, duration_s: float) -> SE3Follower:
     """The SE(3) follower set-up of a mission: vehicles, gains, disturbances, offsets."""
+    from fleetsync.following.controller import GeometricGains
+    from fleetsync.mission.closed_loop import SE3Follower
+
     n = len(m.vehicles)
     vehicles = [quadrotor_params(_quadrotor_model(v.model)) for v in m.vehicles]
     g = m.following.gains
@@ -250,6 +255,9 @@ def closed_loop_inputs(
 ) -> tuple[Any, ClosedLoopOptions]:
     """The network and the options of :func:`fleetsync.mission.closed_loop.simulate_closed_loop`
     for mission ``m`` along ``trajectories`` (the mission's settings, as the options check them)."""
+    from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader
+    from fleetsync.mission.closed_loop import ClosedLoopOptions
+
     duration = simulation_duration(m, trajectories)
     step = simulation_step(m)
     n = len(m.vehicles)
@@ -299,6 +307,8 @@ def simulate_mission(
     rho : float, optional
         Path-following error bound of (14) (m) that the verdict holds the position error to.
     """
+    from fleetsync.mission.closed_loop import simulate_closed_loop
+
     if network_type is not None or follower is not None or use_alpha is not None:
         changes: dict[str, Any] = {}
         if network_type is not None:

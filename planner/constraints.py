@@ -36,13 +36,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from fleetsync.geometry import bernstein as bz
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = [
     "LinearBlock",
@@ -257,6 +259,8 @@ def _templates(degree: int, dim: int) -> tuple[IntArray, ...]:
 
 def assemble(blocks: Sequence[Block], nz: int) -> NlpStructure:
     """Stack the blocks into one :class:`NlpStructure` (vectorised per batch)."""
+    import scipy.sparse as sp
+
     keys: list[tuple] = []
     sizes: list[int] = []
     for blk in blocks:
@@ -373,6 +377,7 @@ def row_values(st: NlpStructure, z: FloatArray) -> FloatArray:
 def _sparsity(rows: IntArray, cols: IntArray, shape: tuple[int, int]) -> tuple[Any, IntArray]:
     """CasADi sparsity of the unique (row, col) entries and each entry's nonzero index."""
     import casadi as ca
+    import scipy.sparse as sp
 
     key = cols.astype(np.int64) * shape[0] + rows.astype(np.int64)  # column-major order
     uniq, inverse = np.unique(key, return_inverse=True)
@@ -384,6 +389,7 @@ def _sparsity(rows: IntArray, cols: IntArray, shape: tuple[int, int]) -> tuple[A
 
 def _dm(a: sp.spmatrix) -> Any:
     import casadi as ca
+    import scipy.sparse as sp
 
     csc = sp.csc_matrix(a)
     csc.sum_duplicates()
@@ -414,6 +420,7 @@ def _weighted_pick(v: Any, w: FloatArray, sel: IntArray, inv: IntArray, nnz: int
     values: each sum has one term).
     """
     import casadi as ca
+    import scipy.sparse as sp
 
     if inv.size == nnz:
         order = np.empty_like(inv)
@@ -442,6 +449,7 @@ def nlp_functions(st: NlpStructure, objective: Any, z_sym: Any) -> dict[str, Any
         (z, p, lam_f, lam_g) -> triu(lam_f Hf + sum_r lam_g,r H_r), plus the expression ``g``.
     """
     import casadi as ca
+    import scipy.sparse as sp
 
     z = z_sym
     nz, m = st.nz, st.m

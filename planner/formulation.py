@@ -34,16 +34,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from fleetsync.geometry import bernstein as bz
 from fleetsync.geometry.obstacles import BallKeepOut, KeepOut, Obstacle
 from fleetsync.planner.constraints import LinearBlock, SquaredNormBatch, SquaredNormBlock, TimeTerm
 from fleetsync.planner.problem import PlanningProblem
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["Layout", "gram_matrix", "restriction"]
 
@@ -311,6 +313,8 @@ class Layout:
 
     def _curve(self, i: int, mat: FloatArray) -> tuple[sp.csr_matrix, FloatArray]:
         """Y = (mat kron I3) P_i as (ymap, y0): mat (M+1, N+1)."""
+        import scipy.sparse as sp
+
         vm = self.maps[i]
         nloc = vm.cols.size
         const = (mat @ vm.const.reshape(self.N + 1, 3)).reshape(-1)
@@ -336,6 +340,8 @@ class Layout:
         combination of its control points, then moves at most r (m), and a pair's distance at
         most 2 r, against 2 sqrt(d) r for the box |dz| <= r of the same radius (d free axes).
         """
+        import scipy.sparse as sp
+
         big_n = self.N
         keys: list[tuple] = []
         vals, rows, cols, y0 = [], [], [], []
@@ -382,6 +388,8 @@ class Layout:
 
         mat_i, mat_j : (B, N+1, N+1) restriction matrices (or :meth:`held_matrix`).
         """
+        import scipy.sparse as sp
+
         big_n, width = self.N, self._width
         b = len(keys)
         rows_per = (big_n + 1) * 3
@@ -470,6 +478,8 @@ class Layout:
 
     def time_definition_block(self) -> LinearBlock:
         """z_S - z_T^2 = 0 (S = t*^2)."""
+        import scipy.sparse as sp
+
         a = sp.csr_matrix(([1.0], ([0], [self.i_s])), shape=(1, self.nz))
         return LinearBlock(
             ("time",), a, np.zeros(1), np.zeros(1), np.zeros(1), TimeTerm(self.i_t, 1.0, 0.0, -1.0)
@@ -486,6 +496,8 @@ class Layout:
         :class:`~fleetsync.geometry.obstacles.HalfSpaceKeepOut` the linear rows
         :math:`n \cdot P_a \ge b` (of that coordinate alone for a face).
         """
+        import scipy.sparse as sp
+
         big_n = self.N
         ymap, y0 = self._curve(i, restriction(big_n, *piece))
         if isinstance(condition, BallKeepOut):
@@ -515,6 +527,8 @@ class Layout:
     def _ball_block(
         self, key: tuple, ymap: sp.csr_matrix, y0: FloatArray, condition: BallKeepOut
     ) -> SquaredNormBlock:
+        import scipy.sparse as sp
+
         big_n = self.N
         scale = 1.0 / condition.radius**2
         axes = condition.axes
@@ -547,6 +561,8 @@ class Layout:
 
     def geofence_blocks(self) -> list[LinearBlock]:
         """lo <= P <= hi for control points that move with a free t* (boundary conditions)."""
+        import scipy.sparse as sp
+
         p = self.problem
         if p.geofence is None or not self.free_time:
             return []
@@ -567,6 +583,8 @@ class Layout:
 
     def energy_map(self) -> tuple[sp.csr_matrix, FloatArray]:
         r"""F = B z + b0 with :math:`\sum_{rows\ of\ i} F^2 = \sum_d P_{i,d}^\top D_2^\top G D_2 P_{i,d}`."""
+        import scipy.sparse as sp
+
         big_n = self.N
         g = gram_matrix(big_n - 2)
         u = np.linalg.cholesky(g).T  # G = U^T U
