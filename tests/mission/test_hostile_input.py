@@ -227,3 +227,18 @@ def test_a_step_too_coarse_for_the_mission_is_refused_before_planning(cli, tmp_p
     # a delay shorter than one step needs no plan either
     delayed = _set(SWAP8, ("network", "delay_s"), 0.0005)
     _refused(cli("validate", _write(tmp_path, delayed)), "network.delay_s", "one 0.001 s step")
+
+
+def test_a_free_final_time_planned_past_the_cap_is_refused_before_simulating():
+    """A free t* is known only once planned: the cap is then checked before the flight."""
+    from types import SimpleNamespace
+
+    from fleetsync.mission.errors import BadInput
+    from fleetsync.mission.loader import mission_from_dict
+    from fleetsync.mission.simulate import check_simulation
+
+    doc = _set(_without_duration(SWAP8), ("planner", "final_time"), {"type": "free", "max": 5000})
+    m = mission_from_dict(doc, "m.yaml")  # the file alone does not say how long the plan is
+    with pytest.raises(BadInput, match=r"simulation\.duration_s: .*simulate 4002 s"):
+        check_simulation(m, [SimpleNamespace(duration=4000.0)] * len(m.vehicles))
+    check_simulation(m, [SimpleNamespace(duration=20.0)] * len(m.vehicles))
