@@ -566,7 +566,9 @@ class _NetworkBase(_Model):
         network_type : str
             The other type's tag (``all_to_all``, ``range``, ``lossy``, ``schedule``).
         """
-        member = _NETWORK_TYPES[network_type]
+        member = _NETWORK_TYPES.get(network_type)
+        if member is None:
+            raise ValueError(f"no network type {network_type!r}; types are {list(_NETWORK_TYPES)}")
         kept = {k: v for k, v in self.model_dump().items() if k in member.model_fields}
         return member.model_validate({**kept, "type": network_type})
 
