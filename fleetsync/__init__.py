@@ -40,13 +40,7 @@ Examples
 from __future__ import annotations
 
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
-
-try:
-    __version__ = version("fleetsync")
-except PackageNotFoundError:  # a source tree without installation
-    __version__ = "0.0.0+unknown"
 
 #: public name -> module that defines it; imported on first use so that ``import fleetsync``
 #: (and ``fleetsync --help``) does not load CasADi, numba or cvxpy
@@ -84,6 +78,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
+    from fleetsync.mission import __version__
     from fleetsync.mission.api import RunResult, run_mission
     from fleetsync.mission.certify import CertifyOutcome, certify_mission
     from fleetsync.mission.errors import BadInput, NotCertified
@@ -94,6 +89,10 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str) -> Any:
+    if name == "__version__":  # importlib.metadata reads the installation: not at every import
+        from fleetsync.mission import __version__
+
+        return __version__
     if name in _HOME:
         return getattr(import_module(_HOME[name]), name)
     raise AttributeError(f"module 'fleetsync' has no attribute {name!r}")

@@ -23,11 +23,23 @@ their inputs and composes them. :mod:`fleetsync.web` never imports this package:
 the run folder this package writes (README, "Files a run writes").
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("fleetsync")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+unknown"
+from __future__ import annotations
 
 __all__ = ["__version__"]
+
+_version: list[str] = []
+
+
+def __getattr__(name: str) -> str:
+    # The installed version, read on first use: importlib.metadata costs 20-40 ms at start-up,
+    # which ``fleetsync --help`` does not need.
+    if name != "__version__":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    if not _version:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            _version.append(version("fleetsync"))
+        except PackageNotFoundError:  # running from a source tree without installation
+            _version.append("0.0.0+unknown")
+    return _version[0]

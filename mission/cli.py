@@ -15,7 +15,6 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from fleetsync.mission import __version__
 from fleetsync.mission.errors import FleetsyncError
 
 app = typer.Typer(
@@ -48,6 +47,8 @@ PlanOpt = Annotated[
 
 def _version(value: bool) -> None:
     if value:
+        from fleetsync.mission import __version__
+
         console.print(f"fleetsync {__version__}")
         raise typer.Exit()
 

@@ -19,10 +19,10 @@ matter; :func:`chain_bounds` takes any constants of (28) (the paper's, or an SDP
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.optimize import brentq
 
 from fleetsync.verify.certificate import ChainBounds, LaplacianSchedule, PaperBounds
 
@@ -40,6 +40,15 @@ __all__ = [
     "s_norms",
     "valid_gains_a",
 ]
+
+
+def _brentq(f: Callable[[float], float], lo: float, hi: float, xtol: float) -> float:
+    """``scipy.optimize.brentq`` (Brent's method on a sign change in [lo, hi]), imported here:
+    scipy.optimize takes 0.1-0.3 s to import, and the certificate's readers (a reused run,
+    ``fleetsync validate``) need none of the roots."""
+    from scipy.optimize import brentq
+
+    return float(brentq(f, lo, hi, xtol=xtol))
 
 
 def _positive(name: str, value: float) -> float:
@@ -231,7 +240,7 @@ def min_gain_b(a: float, n: int, mu: float, window_s: float) -> float:
     if i == 0:
         return float(grid[0])
     return float(
-        brentq(lambda bb: _paper_margin(a, bb, n, mu, window_s), grid[i - 1], grid[i], xtol=1e-10)
+        _brentq(lambda bb: _paper_margin(a, bb, n, mu, window_s), grid[i - 1], grid[i], xtol=1e-10)
     )
 
 
@@ -254,7 +263,7 @@ def min_qos_mu(a: float, b: float, n: int, window_s: float) -> float:
     if i == 0:
         return float(grid[0])
     return float(
-        brentq(lambda m: _paper_margin(a, b, n, m, window_s), grid[i - 1], grid[i], xtol=1e-12)
+        _brentq(lambda m: _paper_margin(a, b, n, m, window_s), grid[i - 1], grid[i], xtol=1e-12)
     )
 
 
@@ -278,11 +287,11 @@ def valid_gains_a(b: float, n: int, mu: float, window_s: float) -> tuple[float, 
         return _paper_margin(aa, b, n, mu, window_s)
 
     i, j = int(pos[0]), int(pos[-1])
-    lo = float(grid[0]) if i == 0 else float(brentq(margin, grid[i - 1], grid[i], xtol=1e-12))
+    lo = float(grid[0]) if i == 0 else float(_brentq(margin, grid[i - 1], grid[i], xtol=1e-12))
     hi = (
         float(grid[-1])
         if j == grid.size - 1
-        else float(brentq(margin, grid[j], grid[j + 1], xtol=1e-12))
+        else float(_brentq(margin, grid[j], grid[j + 1], xtol=1e-12))
     )
     return lo, hi
 
