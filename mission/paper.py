@@ -24,7 +24,14 @@ from fleetsync.mission.pipeline import PlanOutcome, plan_mission
 from fleetsync.mission.simulate import SimulationOutcome, simulate_mission
 from fleetsync.mission.spec import Mission
 
-__all__ = ["PAPER", "SWAP8_MISSION", "SectionV", "comparison_rows", "reproduce_section_v"]
+__all__ = [
+    "PAPER",
+    "SWAP8_MISSION",
+    "SectionV",
+    "comparison_rows",
+    "reproduce_section_v",
+    "separation_note",
+]
 
 SWAP8_MISSION = Path(__file__).with_name("data") / "swap8.yaml"
 """Section V's mission, installed with the package (a copy of ``examples/swap8.yaml``, kept
@@ -136,7 +143,7 @@ def comparison_rows(result: SectionV) -> list[tuple[str, str, str, str]]:
             "min separation, ideal / alpha / no alpha [m]",
             "ideal >= E; with alpha > without (Fig. 9)",
             f"{sep['V-B']:.2f} / {sep['V-C']:.2f} / {sep['V-C no alpha']:.2f}",
-            "alpha helps" if sep["V-C"] > sep["V-C no alpha"] else "alpha does not help here",
+            separation_note(result),
         )
     )
     x_tc = runs["V-C"].metrics["final_x_tc_norm"]
@@ -149,3 +156,87 @@ def comparison_rows(result: SectionV) -> list[tuple[str, str, str, str]]:
         )
     )
     return rows
+
+
+@dataclass(frozen=True)
+class _ClosestApproach:
+    """A run at its minimum separation: the time, and where the fleet's gammas are then."""
+
+    t_s: float
+    ahead_s: float  # mean of gamma_i - o_i - t: how far ahead of the planned timing the fleet is
+    spread_s: float  # max - min of gamma_i - o_i: how far apart its vehicles are in that timing
+    pair: tuple[str, str]  # the closest pair
+    pair_gap_s: float  # |gamma_i - gamma_j| (offsets removed) of the closest pair
+
+
+def _closest_approach(run: SimulationOutcome, names: list[str]) -> _ClosestApproach:
+    log = run.log
+    k = int(np.argmin(np.abs(log.t - run.metrics["min_separation_time_s"])))
+    progress = log.gamma[k] - log.offsets[k]
+    x = log.x[k]
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    i, j = (int(v) for v in np.unravel_index(np.argmin(d), d.shape))
+    i, j = min(i, j), max(i, j)
+    return _ClosestApproach(
+        float(log.t[k]),
+        float(np.mean(progress) - log.t[k]),
+        float(np.ptp(progress)),
+        (names[i], names[j]),
+        float(abs(progress[i] - progress[j])),
+    )
+
+
+def separation_note(result: SectionV) -> str:
+    """Why the minimum separations of V-B (ideal), V-C and V-C without alpha are what they are.
+
+    Built from the run's own numbers: the plan's certified separation against E; at each
+    run's closest approach how far ahead of the planned timing the fleet is (gamma - t) and
+    how far apart its vehicles are in it (the gamma spread, and the closest pair's gap); for
+    alpha, the vehicles that start behind their references (the errors alpha acts on), the
+    coordination times, the separation of the references x_d(gamma) and what following loses
+    on them, with alpha and without.
+    """
+    runs = result.runs
+    names = list(result.plan.plan.names)
+    cert = result.plan.certificate.to_dict()
+    clearance = float(cert["clearance_m"])
+    ideal = runs["V-B"].metrics["min_separation_m"]
+    at = _closest_approach(runs["V-B"], names)
+    if ideal >= clearance:
+        first = f"ideal >= E = {clearance:g} m ({ideal:.3f} m)"
+    else:
+        first = (
+            f"ideal {ideal:.3f} m < E = {clearance:g} m: the plan is certified at E itself "
+            f"({cert['min_separation_lower_m']:.3f} m, closest at planned t = "
+            f"{cert['min_separation_t_s']:.2f} s), which leaves no room for timing errors (the "
+            "paper's ideal flight stayed above E: its paths had that room), and the initial "
+            "gammas are still being coordinated when the paths come closest: at "
+            f"t = {at.t_s:.2f} s (the fleet {at.ahead_s:+.2f} s ahead of the planned timing) "
+            f"law (20) over the range-limited network spreads them by {at.spread_s:.4f} s, "
+            f"{at.pair[0]} and {at.pair[1]} by {at.pair_gap_s:.4f} s"
+        )
+    with_a, without = runs["V-C"], runs["V-C no alpha"]
+    a, n = _closest_approach(with_a, names), _closest_approach(without, names)
+    sep_a, sep_n = with_a.metrics["min_separation_m"], without.metrics["min_separation_m"]
+    ref_a = with_a.metrics["min_separation_desired_m"]
+    ref_n = without.metrics["min_separation_desired_m"]
+    behind = ", ".join(
+        f"{name} {float(e):.2f} m"
+        for name, e in zip(names, with_a.log.e_x_norm[0], strict=True)
+        if e > 0
+    )
+    ct_a, ct_n = with_a.metrics["coordination_time_s"], without.metrics["coordination_time_s"]
+    second = (
+        ("alpha helps" if sep_a > sep_n else "alpha does not help here")
+        + ": it slows the gammas of the vehicles behind their references"
+        + (f" ({behind} at t = 0)" if behind else "")
+        + f" and through (20) the fleet's ({a.ahead_s:+.2f} s ahead at its closest approach, "
+        f"t = {a.t_s:.2f} s, against {n.ahead_s:+.2f} s at {n.t_s:.2f} s without), so the "
+        f"fleet coordinates at {'never' if ct_a is None else f'{ct_a:.2f} s'} against "
+        f"{'never' if ct_n is None else f'{ct_n:.2f} s'} and its gammas still spread by "
+        f"{a.spread_s:.4f} s against {n.spread_s:.4f} s when the paths come closest: the "
+        f"references x_d(gamma) come to {ref_a:.3f} m against {ref_n:.3f} m, and following "
+        f"loses {ref_a - sep_a:.3f} m against {ref_n - sep_n:.3f} m"
+    )
+    return f"{first}; {second}"

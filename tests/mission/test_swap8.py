@@ -167,3 +167,34 @@ def test_paper_command_writes_section_v_beside_the_paper(tmp_path, cli, monkeypa
     table = (out / "paper.md").read_text()
     assert "| coordination time, V-B [s] | ~4 |" in table
     assert f"{runs['V-B']['coordination_time_s']:.2f}" in table
+
+
+def test_paper_notes_say_why_the_separations_differ_from_the_paper(tmp_path, cli):
+    # "ideal >= E" and Fig. 9's "with alpha > without" do not hold on our plan: the note of
+    # that row gives the reason with the run's own numbers, not a fixed text
+    out = tmp_path / "paper"
+    r = cli("paper", "-o", out)
+    assert r.exit_code == 0, r.stderr
+    runs = json.loads((out / "paper_metrics.json").read_text())
+    row = next(
+        line for line in (out / "paper.md").read_text().splitlines() if "min separation" in line
+    )
+    note = row.strip("|").split(" | ")[-1]
+    ideal, alpha, no_alpha = (runs[c] for c in ("V-B", "V-C", "V-C no alpha"))
+    # the ideal flight below E: the plan certified at E itself, timing errors at the closest pass
+    assert ideal["min_separation_m"] < ideal["clearance_m"]
+    assert f"ideal {ideal['min_separation_m']:.3f} m < E = {ideal['clearance_m']:g} m" in note
+    assert "certified at E itself" in note
+    assert f"t = {ideal['min_separation_time_s']:.2f} s" in note
+    # alpha: what it changes (coordination time, the references' separation), both cases named
+    assert alpha["min_separation_m"] < no_alpha["min_separation_m"]
+    assert "alpha does not help here" in note
+    ct = f"coordinates at {alpha['coordination_time_s']:.2f} s against "
+    assert ct + f"{no_alpha['coordination_time_s']:.2f} s" in note
+    refs = (
+        f"{alpha['min_separation_desired_m']:.3f} m against "
+        f"{no_alpha['min_separation_desired_m']:.3f} m"
+    )
+    assert refs in note
+    # the vehicles alpha acts on: those that start behind their references (Section V-C)
+    assert "uav3 7.07 m" in note and "uav8 3.61 m" in note
