@@ -29,21 +29,26 @@ class SavesFigure(Protocol):
 
 
 def writable_folder(folder: Path, option: str = "-o") -> None:
-    """Make ``folder`` (and its parents) and check a file can be created in it.
+    """Check that ``folder`` can be made (if missing) and written, without making it.
 
     Called before a command's work, so that an output it cannot write is refused at once, as
-    bad input naming ``option``, not after minutes of planning as an internal error.
+    bad input naming ``option``, not after minutes of planning as an internal error. A
+    temporary folder is made and removed in the nearest folder that exists, so a command
+    refused later (bad input, an infeasible plan) leaves no empty run folder behind.
 
     Raises
     ------
     OutputNotWritable
-        The folder cannot be made, or no file can be created in it.
+        A part of the path is a regular file, or nothing can be created there (a read-only
+        file system, no permission, /proc).
     """
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputNotWritable(folder, f"{existing} is not a folder", option)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".fleetsync-probe.", dir=folder)
-        os.close(fd)
-        os.unlink(probe)
+        os.rmdir(tempfile.mkdtemp(prefix=".fleetsync-probe.", dir=existing))
     except OSError as exc:
         raise OutputNotWritable(folder, exc.strerror or type(exc).__name__, option) from None
 
