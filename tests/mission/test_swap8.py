@@ -74,7 +74,7 @@ def test_v_b_range_coordinates_later_than_v_a_with_mid_mission_qos(v_a, v_b, swa
 
 def test_cut_network_never_coordinates(swap8, swap8_plan):
     doc = swap8.model_dump(mode="json")
-    doc["network"].update(type="schedule", schedule=[{"t_start": 0.0, "t_end": 1.0, "edges": []}])
+    doc["network"] = {"type": "schedule", "schedule": [{"t_start": 0.0, "t_end": 1.0, "edges": []}]}
     doc["following"]["type"] = "ideal"
     cut = mission_from_dict(doc)
     out = simulate_mission(cut, list(swap8_plan.plan.trajectories))
