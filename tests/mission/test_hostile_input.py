@@ -242,3 +242,9 @@ def test_a_free_final_time_planned_past_the_cap_is_refused_before_simulating():
     with pytest.raises(BadInput, match=r"simulation\.duration_s: .*simulate 4002 s"):
         check_simulation(m, [SimpleNamespace(duration=4000.0)] * len(m.vehicles))
     check_simulation(m, [SimpleNamespace(duration=20.0)] * len(m.vehicles))
+
+
+def test_a_key_of_another_network_type_is_refused_by_validate(cli, tmp_path):
+    doc = _set(SWAP8, ("network",), {"type": "lossy", "range_m": 20.0, "qos_window_s": 1.0})
+    r = cli("validate", _write(tmp_path, doc))
+    _refused(r, "network.range_m: not a field of network type lossy", "did you mean type: range?")
