@@ -1,23 +1,63 @@
-"""The command line itself: help, version, and that help stays light."""
+"""The command line itself: help, version, and that help and validate stay light."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
+#: what the everyday commands must not load (seconds of imports between them: numba alone
+#: 0.2-0.5 s, scipy.optimize 0.1-0.3 s); bench/run.py times them (cases help, validate)
+_HEAVY = (
+    "casadi",
+    "clarabel",
+    "cvxpy",
+    "matplotlib",
+    "matplotlib.pyplot",
+    "numba",
+    "scipy.integrate",
+    "scipy.optimize",
+    "scipy.sparse",
+    "viser",
+)
+
+_RUN_AND_LIST_MODULES = (
+    "import json, sys\n"
+    "sys.argv = ['fleetsync', *sys.argv[1:]]\n"
+    "from fleetsync.mission.cli import main\n"
+    "try:\n    main()\nexcept SystemExit:\n    pass\n"
+    "print('MODULES', json.dumps(sorted(sys.modules)))\n"
+)
+
+
+def _modules_after(*args: str) -> tuple[set[str], str]:
+    """The modules loaded by ``fleetsync ARGS`` in a fresh interpreter, and its output."""
+    from tests.conftest import ROOT
+
+    out = subprocess.run(
+        [sys.executable, "-c", _RUN_AND_LIST_MODULES, *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=ROOT,
+    )
+    line = next(x for x in out.stdout.splitlines() if x.startswith("MODULES "))
+    return set(json.loads(line.removeprefix("MODULES "))), out.stdout
+
 
 def test_help_does_not_import_heavy_libraries():
-    code = (
-        "import sys\n"
-        "sys.argv = ['fleetsync', '--help']\n"
-        "from fleetsync.mission.cli import main\n"
-        "try:\n    main()\nexcept SystemExit:\n    pass\n"
-        "heavy = [m for m in ('casadi', 'cvxpy', 'viser', 'clarabel', 'numba', 'matplotlib', 'scipy') if m in sys.modules]\n"
-        "print('HEAVY', heavy)\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert "HEAVY []" in out.stdout
-    assert "validate" in out.stdout
+    modules, stdout = _modules_after("--help")
+    assert "validate" in stdout
+    assert sorted(modules & set(_HEAVY)) == []
+    assert not any(m == "scipy" or m.startswith("scipy.") for m in modules)
+
+
+def test_validate_does_not_import_heavy_libraries():
+    # validate loads the mission and pre-checks its plan (planner.diagnosis): the schema,
+    # numpy and the Bernstein algebra, not the solver, the kernels or the plots
+    modules, stdout = _modules_after("validate", "examples/swap8-certified.yaml")
+    assert "mission is valid" in stdout
+    assert sorted(modules & set(_HEAVY)) == []
 
 
 def test_version(cli):
