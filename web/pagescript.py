@@ -38,6 +38,11 @@ _LIVE_JS = """
   document.title = %(title)s;
   if (window.__fleetsyncKeys) return;
   window.__fleetsyncKeys = true;
+  // chart titles clear of the expand icon the page shows over a chart's top-right corner
+  var style = document.createElement('style');
+  style.textContent = '.uplot .u-title{padding-left:2.2em;padding-right:2.2em;' +
+    'line-height:1.25;white-space:normal}';
+  document.head.appendChild(style);
   var keys = %(keys)s;
   function press(labels) {
     var names = labels.split('|');

@@ -42,8 +42,10 @@ __all__ = [
 PLAN_FORMAT = "fleetsync.plan/1"
 FloatArray = NDArray[np.float64]
 
-#: Arrays sim.npz must hold for the viewer (README); x_des, v, R and names are optional.
+#: Arrays sim.npz must hold for the viewer (README); x_des, v, R, names and the commanded
+#: xdot_des, xddot_des and the error e_x_norm are optional.
 _SIM_REQUIRED = ("t", "gamma", "gamma_dot", "x", "adjacency")
+_SIM_OPTIONAL = ("x_des", "v", "R", "xdot_des", "xddot_des", "e_x_norm")
 
 
 def _readonly(a: Any, dtype: Any = np.float64) -> NDArray[Any]:
@@ -70,6 +72,11 @@ class SimData:
         Attitude quaternions (scalar first) from the logged rotation matrices R, if any.
     v : ndarray, shape (K, n, 3), or None
         Logged velocities, m/s, if any.
+    xdot_des, xddot_des : ndarray, shape (K, n, 3), or None
+        Commanded velocity and acceleration (13), m/s and m/s^2, if logged: what the
+        flight verdict holds to v_max and a_max.
+    e_x_norm : ndarray, shape (K, n), or None
+        Position error ||x_d - x|| (8), m, if logged.
     """
 
     t: FloatArray
@@ -80,6 +87,9 @@ class SimData:
     adjacency: NDArray[np.bool_]
     wxyz: FloatArray | None = None
     v: FloatArray | None = None
+    xdot_des: FloatArray | None = None
+    xddot_des: FloatArray | None = None
+    e_x_norm: FloatArray | None = None
 
     @property
     def n_vehicles(self) -> int:
@@ -282,8 +292,8 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
     ----------
     arrays : mapping
         At least t (K,), gamma, gamma_dot (K, n), x (K, n, 3), adjacency (K, n, n);
-        optionally x_des (K, n, 3) (defaults to x), the velocity v (K, n, 3) and the attitude
-        R (K, n, 3, 3).
+        optionally x_des (K, n, 3) (defaults to x), the velocity v (K, n, 3), the attitude
+        R (K, n, 3, 3), the commanded xdot_des, xddot_des (K, n, 3) and e_x_norm (K, n).
     n : int
         Number of vehicles of the plan.
     source : str
@@ -318,10 +328,13 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
         "v": (k, n, 3),
         "adjacency": (k, n, n),
         "R": (k, n, 3, 3),
+        "xdot_des": (k, n, 3),
+        "xddot_des": (k, n, 3),
+        "e_x_norm": (k, n),
     }
     out: dict[str, NDArray[Any]] = {"t": t}
     for key, shape in expected.items():
-        if key in ("x_des", "v", "R") and key not in arrays:
+        if key in _SIM_OPTIONAL and key not in arrays:
             continue
         a = get(key, bool if key == "adjacency" else np.float64)
         if a.shape != shape:
@@ -347,6 +360,9 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
         x=_readonly(out["x"]),
         x_des=_readonly(out["x_des"]),
         v=_readonly(out["v"]) if "v" in out else None,
+        xdot_des=_readonly(out["xdot_des"]) if "xdot_des" in out else None,
+        xddot_des=_readonly(out["xddot_des"]) if "xddot_des" in out else None,
+        e_x_norm=_readonly(out["e_x_norm"]) if "e_x_norm" in out else None,
         adjacency=_readonly(out["adjacency"], bool),
         wxyz=wxyz,
     )
@@ -367,7 +383,7 @@ def read_sim(path: Path, names: tuple[str, ...]) -> SimData:
             )
         if logged != list(names):
             order = np.array([logged.index(name) for name in names])
-            for key in ("gamma", "gamma_dot", "x", "x_des", "v", "R"):
+            for key in ("gamma", "gamma_dot", "x", *_SIM_OPTIONAL):
                 if key in arrays and np.ndim(arrays[key]) >= 2:
                     if np.shape(arrays[key])[1] == len(order):
                         arrays[key] = np.asarray(arrays[key])[:, order]

@@ -24,6 +24,8 @@ __all__ = [
     "Separation",
     "below_intervals",
     "close_pairs",
+    "commanded_speeds_and_accels",
+    "extremes",
     "frame_at",
     "link_pairs",
     "log_times",
@@ -202,6 +204,53 @@ def nearest_pairs(x: ArrayLike, count: int) -> list[tuple[int, int, float]]:
     return [(int(i[m]), int(j[m]), float(dist[m])) for m in best]
 
 
+def extremes(times: ArrayLike, values: ArrayLike, max_points: int) -> tuple[FloatArray, FloatArray]:
+    """A series decimated to at most max_points points that keeps each bin's extremes.
+
+    The samples are cut into max_points // 2 bins of consecutive samples; each bin gives two
+    points, at its first sample's time and at its middle sample's time: the bin's smallest
+    and largest value of each column, in the order they occur. Every peak and every dip of
+    the series is therefore plotted at its exact value (moved by less than one bin in time),
+    which keeping every k-th sample does not do. A short series is returned as it is.
+
+    Parameters
+    ----------
+    times : array_like, shape (K,)
+        Increasing sample times, s.
+    values : array_like, shape (K, ...)
+        The series (one or more columns); NaN where undefined.
+    max_points : int
+        At most this many points (>= 2).
+
+    Returns
+    -------
+    (x, y)
+        x of shape (M,) and y of shape (M, ...), M <= max_points.
+    """
+    t = np.asarray(times, dtype=np.float64)
+    v = np.asarray(values, dtype=np.float64)
+    count = t.shape[0]
+    if count <= max_points:
+        return t.copy(), v.copy()
+    edges = np.unique(np.linspace(0, count, max(1, max_points // 2) + 1).round().astype(np.intp))
+    starts, ends = edges[:-1], edges[1:]
+    flat = v.reshape(count, -1)
+    low = np.where(np.isnan(flat), np.inf, flat)
+    high = np.where(np.isnan(flat), -np.inf, flat)
+    cols = np.arange(flat.shape[1])
+    out = np.empty((2 * len(starts), flat.shape[1]))
+    for b, (a, e) in enumerate(zip(starts, ends, strict=True)):
+        k_min = a + np.argmin(low[a:e], axis=0)
+        k_max = a + np.argmax(high[a:e], axis=0)
+        v_min, v_max = flat[k_min, cols], flat[k_max, cols]
+        min_first = k_min <= k_max
+        out[2 * b] = np.where(min_first, v_min, v_max)
+        out[2 * b + 1] = np.where(min_first, v_max, v_min)
+    x = np.empty(2 * len(starts))
+    x[0::2], x[1::2] = t[starts], t[(starts + ends) // 2]
+    return x, out.reshape((2 * len(starts), *v.shape[1:]))
+
+
 def plot_indices(count: int, max_points: int) -> NDArray[np.intp]:
     """At most max_points evenly spread sample indices of 0..count-1, both ends included."""
     if count <= max_points:
@@ -274,6 +323,17 @@ def below_intervals(t: ArrayLike, values: ArrayLike, limit: float) -> list[tuple
     below = np.concatenate([[False], v < limit, [False]])
     edges = np.flatnonzero(np.diff(below.astype(np.int8)))
     return [(float(tt[a]), float(tt[b - 1])) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def commanded_speeds_and_accels(run: RunData) -> tuple[FloatArray, FloatArray] | None:
+    """Commanded speed ||xdot_d,i|| (m/s) and acceleration ||xddot_d,i|| (m/s^2) at the log
+    times, shape (K, n) each: what the flight verdict holds to v_max and a_max (the log's
+    xdot_des, xddot_des). None without them (no log, or a log from before they were kept).
+    """
+    sim = run.sim
+    if sim is None or sim.xdot_des is None or sim.xddot_des is None:
+        return None
+    return np.linalg.norm(sim.xdot_des, axis=-1), np.linalg.norm(sim.xddot_des, axis=-1)
 
 
 def speeds_and_accels(run: RunData, times: FloatArray) -> tuple[FloatArray, FloatArray]:

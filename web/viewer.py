@@ -1292,6 +1292,8 @@ def _verdict_html(verdict: FlightVerdict) -> str:
         value = ""
         if c.worst is not None:
             limit = "" if c.limit is None else f" (limit {c.limit:.4g} {html.escape(c.unit)})"
+            if c.limit is None and c.ok:  # reported only: nothing was held to a bound
+                mark, limit = "&#8211;", " (no bound given: not checked)"
             value = f": {c.worst:.4g} {html.escape(c.unit)}{limit}"
         where = ""
         if not c.ok and (c.vehicles or c.t_s is not None):

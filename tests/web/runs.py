@@ -162,3 +162,50 @@ VERDICT = {
         {"key": "separation", "t_start_s": 2.9, "t_end_s": 3.1, "vehicles": ["uav1", "uav2"]}
     ],
 }
+
+
+#: A one-sample spike of uav3's commanded acceleration (at log index SPIKE_K), m/s^2.
+SPIKE_K = 233
+SPIKE_MPS2 = 9.0
+
+
+def write_verdict_run(folder: Path) -> Path:
+    """The crossing with the commanded derivatives logged (one sample of uav3's commanded
+    acceleration spiking to about SPIKE_MPS2) and its flight verdict, computed by the
+    mission layer's own :func:`fleetsync.mission.verdict.flight_verdict`."""
+    from fleetsync.mission.verdict import FlightEnvelope, flight_verdict
+
+    write_run(folder)
+    arrays = sim_arrays()
+    t, x = arrays["t"], arrays["x"]
+    # x_d = s + (gamma / T) (g - s) on the path: xdot_d = gamma_dot / T (g - s), and
+    # xddot_d = gamma_ddot / T (g - s); at rest before and after it
+    on = ((arrays["gamma"] > 0) & (arrays["gamma"] < DURATION_S))[:, :, None]
+    chord = (np.asarray(GOALS[:4]) - np.asarray(STARTS[:4]))[None] / DURATION_S
+    xdot = on * arrays["gamma_dot"][:, :, None] * chord
+    xddot = on * arrays["gamma_ddot"][:, :, None] * chord
+    xddot[SPIKE_K, 2] += (0.0, 0.0, SPIKE_MPS2)
+    n = x.shape[1]
+    rotations = np.broadcast_to(np.eye(3), (len(t), n, 3, 3)).copy()
+    arrays.update(
+        xdot_des=xdot,
+        xddot_des=xddot,
+        e_x_norm=np.linalg.norm(arrays["x_des"] - x, axis=-1),
+        R=rotations,
+    )
+    np.savez_compressed(folder / "sim.npz", **arrays)
+    envelope = FlightEnvelope(
+        names=tuple(NAMES[:n]),
+        clearance_m=1.0,
+        v_min_mps=np.zeros(n),
+        v_max_mps=np.array(V_MAX[:n]),
+        a_max_mps2=np.array(A_MAX[:n]),
+        t_final_s=np.full(n, DURATION_S),
+        tilt_max_deg=np.full(n, 90.0),
+    )
+    verdict = flight_verdict(
+        t, x, R=rotations, xdot_des=xdot, xddot_des=xddot, gamma=arrays["gamma"],
+        e_x_norm=arrays["e_x_norm"], rotor_thrust_n=None, envelope=envelope,
+    )  # fmt: skip
+    (folder / "metrics.json").write_text(json.dumps({"flight_verdict": verdict.to_dict()}))
+    return folder

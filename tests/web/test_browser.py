@@ -132,9 +132,17 @@ def _project(client, points):
     return np.stack([(x + 1) * w / 2, (1 - y) * h / 2], axis=1)
 
 
+_LARGEST_CANVAS_JS = (
+    "() => { let best = null; for (const c of document.querySelectorAll('canvas')) {"
+    " const r = c.getBoundingClientRect();"
+    " if (!best || r.width * r.height > best.width * best.height) best = r; }"
+    " return {x: best.left, y: best.top, width: best.width, height: best.height}; }"
+)
+
+
 def _canvas_shot(page):
-    """The 3D canvas (the largest one) as PNG bytes."""
-    return page.locator("canvas").nth(1).screenshot()
+    """The 3D canvas (the largest one on the page) as PNG bytes."""
+    return page.screenshot(clip=page.evaluate(_LARGEST_CANVAS_JS))
 
 
 def test_the_closest_approach_control_frames_the_worst_pair(live):
@@ -162,9 +170,14 @@ def test_the_closest_approach_control_frames_the_worst_pair(live):
         what="the camera on the pair",
     )
     assert viewer.focus == ("uav1", "uav2")
-    page.wait_for_timeout(500)
-    shot = Image.open(io.BytesIO(_canvas_shot(page)))
-    assert shot.size == (client.camera.image_width, client.camera.image_height)
+    shot = wait_until(
+        lambda: (
+            (im := Image.open(io.BytesIO(_canvas_shot(page)))).size
+            == (client.camera.image_width, client.camera.image_height)
+            and im
+        ),
+        what="the tab's camera to report the canvas it draws",
+    )
     xy = _project(client, pair)
     assert np.all((xy > 0) & (xy < np.array(shot.size)))  # both inside the canvas
     apart = float(np.linalg.norm(xy[0] - xy[1]))
@@ -438,3 +451,61 @@ def test_the_charts_time_marker_moves_in_the_page_while_playing(live):
     )
     viewer.pause()
     viewer.loop = False
+
+
+_CHARTS_JS = """() => Object.values(window.__viserTestpoints?.uplots || {}).map(r => {
+  const u = r.chart;
+  const title = u.root.querySelector('.u-title');
+  return {
+    title: title ? title.textContent : '',
+    labels: u.series.map(s => s.label),
+    data: u.data.map(col => Array.from(col, v => (v === null || isNaN(v)) ? null : v)),
+    ticks: u.axes.map(a => (a._values || []).map(String)),
+  };
+})"""
+
+
+def _page_charts(page, count):
+    """Every chart of the page once drawn (its y axis has its tick labels)."""
+
+    def drawn():
+        charts = page.evaluate(_CHARTS_JS)
+        return len(charts) == count and all(c["ticks"][1] for c in charts) and charts
+
+    return wait_until(drawn, what="the charts drawn")
+
+
+def test_the_charts_in_the_page_show_the_verdicts_peak_and_readable_ticks(browser, tmp_path):
+    """The commanded acceleration the verdict fails on one sample peaks in the page's chart
+    at the verdict's value; a constant series (gamma_dot of a plan) has distinct ticks."""
+    import json
+
+    folder = runs.write_verdict_run(tmp_path / "run")
+    check = next(
+        c
+        for c in json.loads((folder / "metrics.json").read_text())["flight_verdict"]["checks"]
+        if c["key"] == "acceleration"
+    )
+    plan_only = runs.write_run(tmp_path / "plan", sim=False)
+    for run_folder in (folder, plan_only):
+        server = open_server("127.0.0.1", 0)
+        viewer = build_scene(server, load_run(run_folder))
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        try:
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+            wait_until(server.get_clients, what="the page's websocket")
+            charts = _page_charts(page, len(viewer.gui.plots.handles))
+            if run_folder == folder:
+                accel = next(c for c in charts if c["title"].startswith("commanded accel"))
+                uav3 = [v for v in accel["data"][accel["labels"].index("uav3")] if v is not None]
+                assert max(uav3) == pytest.approx(check["worst"], rel=1e-12)
+                assert "flown (max)" in accel["labels"]
+                caption = f"peak {check['worst']:.4g} m/s^2 (uav3 at t = {check['t_s']:.2f} s)"
+                assert page.get_by_text(caption).count() == 1
+            else:
+                rate = next(c for c in charts if c["title"].startswith("gamma_dot"))
+                ticks = rate["ticks"][1]
+                assert len(ticks) >= 3 and len(set(ticks)) == len(ticks), ticks
+        finally:
+            page.close()
+            close_server(server)

@@ -247,3 +247,22 @@ def test_the_ground_grid_covers_its_square_with_sections_on_the_border_and_centr
     # sections: the border (+-10) and every 5th line from the centre (0, +-10 coincide)
     xs = sorted({round(float(s[0, 0]), 6) for s in sections if s[0, 0] == s[1, 0]})
     assert xs == [1.0 - 10.0, 1.0, 1.0 + 10.0]
+
+
+def test_decimation_keeps_each_bins_extremes_where_every_kth_sample_misses_a_spike():
+    from fleetsync.web.timeline import extremes, plot_indices
+
+    t = np.linspace(0.0, 10.0, 1001)
+    v = np.stack([np.sin(t), np.cos(3 * t)], axis=1)
+    v[334, 0], v[777, 1] = 5.0, -4.0  # one-sample spike and dip
+    x, y = extremes(t, v, 100)
+    assert len(x) <= 100 and np.all(np.diff(x) > 0)
+    assert y.shape == (len(x), 2)
+    assert y[:, 0].max() == 5.0 and y[:, 1].min() == -4.0  # exact, not averaged away
+    assert y[:, 0].min() == v[:, 0].min() and y[:, 1].max() == v[:, 1].max()
+    assert 5.0 not in v[plot_indices(1001, 100), 0]  # what keeping every k-th sample drew
+    # every point lies within the span of the bin it stands for: moved by less than a bin
+    k = np.searchsorted(t, x)
+    assert np.all(np.abs(t[k] - x) < 1e-12)
+    _, short_y = extremes(t[:50], v[:50], 100)
+    np.testing.assert_array_equal(short_y, v[:50])

@@ -116,8 +116,8 @@ def test_a_plan_only_run_animates_at_nominal_pace(server, tmp_path):
 def test_charts_mark_the_current_time_without_resending_their_series(server, run_dir):
     viewer = build_scene(server, load_run(run_dir))
     handles = viewer.gui.plots.handles
-    # gamma, gamma_dot, mu_hat, min separation, speed, acceleration
-    assert len(handles) == 6
+    # gamma, gamma_dot, mu_hat, min separation, position error, speed, acceleration
+    assert len(handles) == 7
     before = [h.data for h in handles]
     viewer.seek(3.0)
     viewer.pause()  # forces the marker update
@@ -503,3 +503,71 @@ def test_pairs_below_e_are_darker_red_the_deeper_inside_e(server, run_dir):
     halos = np.asarray(viewer._halos.batched_colors)
     gap = float(np.linalg.norm(run.sim.x[k, 0] - run.sim.x[k, 1]))
     np.testing.assert_array_equal(halos[:2], [below_e_rgb(gap, 1.0)] * 2)
+
+
+def _chart(viewer, title_start):
+    return next(h for h in viewer.gui.plots.handles if h.title.startswith(title_start))
+
+
+def test_the_acceleration_chart_plots_what_the_verdict_checks_with_its_peak(server, tmp_path):
+    """The verdict fails the commanded acceleration on one sample; the chart plots the
+    commanded ||xddot_d,i|| (beside the flown maximum), and its peak is the verdict's."""
+    import json
+
+    folder = runs.write_verdict_run(tmp_path / "run")
+    check = next(
+        c
+        for c in json.loads((folder / "metrics.json").read_text())["flight_verdict"]["checks"]
+        if c["key"] == "acceleration"
+    )
+    assert not check["ok"]
+    viewer = build_scene(server, load_run(folder))
+    chart = _chart(viewer, "commanded acceleration")
+    labels = [s["label"] for s in chart.series]
+    assert "flown (max)" in labels and "a_max 4" in labels
+    uav3 = np.asarray(chart.data[labels.index("uav3")])
+    assert len(uav3) <= 400 < len(viewer.run.sim.t)  # decimated, and still
+    assert float(np.nanmax(uav3)) == check["worst"]  # the verdict's peak
+    over = np.asarray(chart.data[labels.index("over a_max")])
+    assert float(np.nanmax(over)) == check["worst"]
+    caption = " ".join(c.content for c in viewer.gui.plots.captions)
+    assert (
+        f"peak {check['worst']:.4g} m/s^2 (uav3 at t = {check['t_s']:.2f} s) &gt; a_max" in caption
+    )
+    speed = _chart(viewer, "commanded speed")
+    assert "flown (max)" in [s["label"] for s in speed.series]
+
+
+def test_a_breach_of_e_is_zoomed_onto_and_an_unbounded_error_is_not_ticked(server, tmp_path):
+    folder = runs.write_verdict_run(tmp_path / "run")
+    viewer = build_scene(server, load_run(folder))
+    chart = _chart(viewer, "minimum separation")
+    lo, hi = chart.scales["y"]["range"]
+    assert lo < 0.6 < 1.0 < hi < 2.0  # 0.4 m inside E = 1 m fills the chart's height
+    assert "0.4 m inside E" in " ".join(c.content for c in viewer.gui.plots.captions)
+    html = viewer.gui.verdict.content
+    assert "&#8211; position error: 0 m (no bound given: not checked)" in html
+
+
+def test_a_constant_series_gets_a_readable_axis(server, tmp_path):
+    from fleetsync.web.charts import y_range
+
+    lo, hi = y_range([np.ones(10)])
+    assert hi - lo >= 0.09  # ticks 0.96, 0.98, ..., not 1, 1, 1
+    run = load_run(runs.write_run(tmp_path / "run", sim=False))
+    viewer = build_scene(server, run)
+    lo, hi = _chart(viewer, "gamma_dot").scales["y"]["range"]
+    assert lo < 0.96 and hi > 1.04
+
+
+def test_above_twelve_vehicles_the_charts_name_the_vehicle_of_their_peak(server):
+    from bench.view import ring_run
+
+    run = ring_run(64)
+    viewer = build_scene(server, run)
+    chart = _chart(viewer, "flown speed")
+    labels = [s["label"] for s in chart.series]
+    named = [label for label in labels if label in run.names]
+    assert len(named) == 1 and {"min", "mean", "max"} <= set(labels)
+    captions = " ".join(c.content for c in viewer.gui.plots.captions)
+    assert f"({named[0]} at t = " in captions
