@@ -147,9 +147,16 @@ class RunFolder:
         return self.write_text(name, text + "\n")
 
     def write_npz(self, name: str, **arrays: np.ndarray) -> Path:
+        """Write ``name`` (a .npz archive of ``arrays``), uncompressed.
+
+        ``python bench/run.py --cases npz``: a 49-vehicle flight of 30 s (47 MB of arrays)
+        took 1.8 s wall / 1.3 s CPU to write compressed, for a file 40 % smaller (28 MB), and
+        0.07 s / 0.03 s uncompressed; the viewer also reads it 4 times faster (0.04 s against
+        0.18 s). ``np.load`` reads either.
+        """
         target = self.path / name
         with atomic_write(target, "wb") as handle:
-            np.savez_compressed(handle, allow_pickle=True, **arrays)  # numpy's default
+            np.savez(handle, allow_pickle=True, **arrays)
         return target
 
     def write_figure(self, name: str, figure: SavesFigure, dpi: int = 90) -> Path:
