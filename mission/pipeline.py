@@ -175,8 +175,10 @@ def _physical_notes(m: Mission, exc: PlanningInfeasible) -> str:
 
 
 def _infeasible(m: Mission, exc: PlanningInfeasible) -> NotCertified:
+    # "infeasible" only with a proof; a local solver's failure is a mission not planned
+    verdict = "is infeasible" if exc.proved else "was not planned"
     return NotCertified(
-        f"mission '{m.name}' is infeasible: {_mission_keys(str(exc))}{_physical_notes(m, exc)}",
+        f"mission '{m.name}' {verdict}: {_mission_keys(str(exc))}{_physical_notes(m, exc)}",
         clearance_may_help=not exc.each_alone,
     )
 

@@ -95,7 +95,11 @@ def limit_excess(
 
 
 def _raise_dynamics(
-    excess: Sequence[LimitExcess], names: Sequence[str], what: str, suggestion: str
+    excess: Sequence[LimitExcess],
+    names: Sequence[str],
+    what: str,
+    suggestion: str,
+    proved: bool = True,
 ) -> None:
     """PlanningInfeasible for the first violated limit, naming every vehicle violating it.
 
@@ -114,6 +118,7 @@ def _raise_dynamics(
                 + f" {row.value[k]:.6g} {unit}, limit {row.limit[k]:g} {unit}",
                 suggestion,
                 each_alone=True,  # a curve no free control point can change
+                proved=proved,
             )
 
 
@@ -141,6 +146,7 @@ def final_check(
             f"the solved plan's certified separation of {p.names[i]} and {p.names[j]} is "
             f"{sep.lower:.9g} m near t = {sep.t_s:.3f} s, below E = {p.clearance:g} m",
             "raise settings.margin or reduce E slightly",
+            proved=False,  # the solver's plan falls short, not the problem
         )
     bounds = dynamics_bounds(points, durations, CHECK_REL_TOL)
     _raise_dynamics(
@@ -148,6 +154,7 @@ def final_check(
         p.names,
         "the solved plan's certified bound for {name} is",
         "raise settings.margin or relax the limit slightly",
+        proved=False,
     )
 
 

@@ -253,6 +253,11 @@ _SUGGEST = {
     "more room",
     Constraint.GEOFENCE: "enlarge the geofence or change the boundary velocities",
 }
+#: what else to try when the local solver found no plan (appended to its suggestion)
+_LOCAL_HINT = (
+    "; the local solver may also find a plan from another start: a longer final time, a "
+    "higher degree, or a looser clearance first"
+)
 #: IPOPT statuses that mean it stopped on a limit of its own, not on the problem
 LIMIT_STATUSES = {
     "Maximum_Iterations_Exceeded": "settings.ipopt_max_iter",
@@ -292,8 +297,13 @@ def _limit_hint(status: str, p: PlanningProblem) -> str:
     return f"raise {field} (now {value:g}, IPOPT stopped on it), or "
 
 
-def solver_stop(p: PlanningProblem, status: str, iterations: int) -> PlanningInfeasible:
-    """IPOPT stopped without a plan, and its last point violates none of the limits."""
+def solver_stop(
+    p: PlanningProblem, status: str, iterations: int, tried: str = ""
+) -> PlanningInfeasible:
+    """IPOPT stopped without a plan, and its last point violates none of the limits.
+
+    ``tried`` (what the solve tried: rounds, guesses) is appended to the detail.
+    """
     field = LIMIT_STATUSES.get(status)
     if field is not None:
         value = getattr(p.settings, field.split(".", 1)[1])
@@ -316,8 +326,9 @@ def solver_stop(p: PlanningProblem, status: str, iterations: int) -> PlanningInf
         [],
         f"IPOPT {why}, with status {status} after {iterations} iterations; its last point "
         "violates none of the limits (clearance, speed, acceleration, obstacles, geofence), "
-        "so nothing shows the problem infeasible",
+        f"so nothing shows the problem infeasible{tried}",
         suggestion,
+        proved=False,
     )
 
 
@@ -326,24 +337,30 @@ def diagnose(
     status: str,
     iterations: int,
     violations: list[Violation],
+    tried: str = "",
 ) -> PlanningInfeasible:
     """The diagnosis of a failed solve from the limits its last point violates.
 
     The worst relative violation is blamed, with every vehicle that violates that limit;
     with no violation it is a solver stop (:func:`solver_stop`). A status that is an IPOPT
-    limit (iterations, time) adds the setting to raise to the suggestion.
+    limit (iterations, time) adds the setting to raise to the suggestion. Either way it is
+    not a proof (``proved`` is False): IPOPT is a local solver. ``tried`` (what the solve
+    tried, e.g. "; tried: 6 rounds ...") is appended to the detail.
     """
     if not violations:
-        return solver_stop(p, status, iterations)
+        return solver_stop(p, status, iterations, tried)
     worst = max(violations, key=lambda v: v.amount)
     names = p.names
     vehicles = [names[i] for i in sorted(worst.vehicles)]
-    detail = f"IPOPT ({status}, {iterations} iterations) ended at a point where {worst.detail}"
+    detail = (
+        f"IPOPT ({status}, {iterations} iterations) ended at a point where {worst.detail}{tried}"
+    )
     return PlanningInfeasible(
         worst.constraint,
         vehicles,
         detail,
-        _limit_hint(status, p) + _SUGGEST[worst.constraint],
+        _limit_hint(status, p) + _SUGGEST[worst.constraint] + _LOCAL_HINT,
+        proved=False,
     )
 
 
@@ -459,7 +476,12 @@ class SolveFailure(PlanningInfeasible):
 
     def __init__(self, base: PlanningInfeasible, status: str, found: Sequence[Violation]) -> None:
         super().__init__(
-            base.constraint, base.vehicles, base.detail, base.suggestion, targets=base.targets
+            base.constraint,
+            base.vehicles,
+            base.detail,
+            base.suggestion,
+            targets=base.targets,
+            proved=base.proved,
         )
         self.status = status
         self.violations = tuple(found)
@@ -494,6 +516,7 @@ def explain_failure(
         return failure
     alone: dict[Constraint, list[int]] = {}
     first: dict[Constraint, str] = {}
+    proofs: dict[Constraint, bool] = {}
     for i in range(p.n):
         try:
             replan(_single(p, i))
@@ -501,6 +524,7 @@ def explain_failure(
             if exc.constraint.is_dynamic:
                 alone.setdefault(exc.constraint, []).append(i)
                 first.setdefault(exc.constraint, exc.detail)
+                proofs[exc.constraint] = proofs.get(exc.constraint, True) and exc.proved
     if alone:
         constraint = (
             failure.constraint
@@ -508,29 +532,41 @@ def explain_failure(
             else max(alone, key=lambda c: len(alone[c]))
         )
         who = alone[constraint]
+        names = ", ".join(p.names[i] for i in who)
+        # a proof alone is a proof for the fleet; a local solver's failure alone is not
+        what = (
+            f"{names} cannot meet it even when planned alone"
+            if proofs[constraint]
+            else f"the local solver found no plan for {names} even when planned alone"
+        )
         return PlanningInfeasible(
             constraint,
             [p.names[i] for i in who],
-            f"{', '.join(p.names[i] for i in who)} cannot meet it even when planned alone "
-            f"({first[constraint]})",
+            f"{what} ({first[constraint]})",
             failure.suggestion + _time_alone_hint(p, who, replan),
             each_alone=True,
+            proved=proofs[constraint],
         )
     try:
         replan(_without_dynamics(p))
     except PlanningInfeasible as exc:
         if not exc.constraint.is_dynamic:
             suggestion = exc.suggestion
-            if exc.constraint is Constraint.CLEARANCE:
+            if exc.constraint is Constraint.CLEARANCE and exc.proved:
                 suggestion = (
                     "reduce E or enlarge the geofence (more time or a higher v_d,max does not help)"
                 )
+            what = (
+                "it cannot be met even without the speed and acceleration limits"
+                if exc.proved
+                else "the local solver found no plan even without the speed and acceleration limits"
+            )
             return PlanningInfeasible(
                 exc.constraint,
                 exc.vehicles,
-                "it cannot be met even without the speed and acceleration limits (every "
-                f"vehicle meets those alone): {exc.detail}",
+                f"{what} (every vehicle meets those alone): {exc.detail}",
                 suggestion,
+                proved=exc.proved,
             )
     who = sorted(
         {i for v in failure.violations if v.constraint is failure.constraint for i in v.vehicles}
@@ -542,6 +578,7 @@ def explain_failure(
         "the fleet meets the clearance without them, so the detours the clearance needs do "
         "not fit these limits in the time",
         failure.suggestion,
+        proved=False,
     )
 
 

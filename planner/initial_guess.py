@@ -64,7 +64,7 @@ from fleetsync.geometry import bernstein as bz
 from fleetsync.geometry.obstacles import Obstacle
 from fleetsync.planner.problem import PlanningProblem
 
-__all__ = ["initial_guess", "initial_t_final"]
+__all__ = ["initial_guess", "initial_t_final", "routed_vehicles"]
 
 FloatArray = NDArray[np.float64]
 
@@ -231,13 +231,133 @@ def _conflicts(problem: PlanningProblem, lines: FloatArray, reach: float) -> NDA
 
 
 def initial_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
-    """Control points (n, N+1, 3), m: bent straight lines (module docstring).
+    """Control points (n, N+1, 3), m: bent straight lines, routed through clutter.
 
     Boundary velocities and accelerations fix the second and third control points; pinned
     geofence axes are held; interior points are clipped into the geofence. In the plane,
     when many vehicles meet at one point, the least-energy clear guess among roundabouts of
-    1, 2, 3, 4, 6 or 8 interleaved rings is taken (module docstring).
+    1, 2, 3, 4, 6 or 8 interleaved rings is taken (module docstring). A vehicle whose bent
+    line still comes closer to an obstacle than the obstacle clearance is routed through the
+    free space instead (:func:`_routed`, :mod:`fleetsync.planner.route`).
     """
+    points = _bumped_guess(problem, t_final)
+    _TAKEN.pop("last", None)
+    if problem.obstacles:
+        points = _routed(problem, t_final, points)
+    return points
+
+
+# a route keeps the obstacle clearance plus these shares of E, the first that connects
+_ROUTE_GROW = (0.5, 0.05)
+# the lattice of the last problem routed: initial_t_final and the solve ask for the guess
+# of one problem up to three times (at different t*), the routes do not depend on t*
+_ROUTES: dict[str, tuple[PlanningProblem, dict[int, FloatArray | None]]] = {}
+# the vehicles whose routed curve the last guess of that problem took
+_TAKEN: dict[str, tuple[PlanningProblem, tuple[int, ...]]] = {}
+
+
+def routed_vehicles(problem: PlanningProblem) -> tuple[int, ...]:
+    """The vehicles the last :func:`initial_guess` of this problem routed (free-space routes)."""
+    last = _TAKEN.get("last")
+    return last[1] if last is not None and last[0] is problem else ()
+
+
+def _route_box(p: PlanningProblem, grow: float) -> tuple[FloatArray, FloatArray]:
+    """The region of the lattice: the geofence, cut to the ends and obstacles with room, m."""
+    los = [p.starts.min(axis=0), p.goals.min(axis=0)]
+    his = [p.starts.max(axis=0), p.goals.max(axis=0)]
+    for ob in p.obstacles:
+        lo_o, hi_o = ob.aabb()
+        los.append(np.asarray(lo_o, dtype=np.float64))
+        his.append(np.asarray(hi_o, dtype=np.float64))
+    pad = 2.0 * grow + 2.0 * p.clearance
+    lo, hi = np.min(los, axis=0) - pad, np.max(his, axis=0) + pad
+    if p.geofence is not None:
+        lo = np.clip(lo, p.geofence[0], p.geofence[1])
+        hi = np.clip(hi, p.geofence[0], p.geofence[1])
+    return lo, hi
+
+
+def _routes(p: PlanningProblem, who: list[int]) -> dict[int, FloatArray | None]:
+    """Free-space routes (k, 3) of the vehicles ``who`` (None: no route), cached per problem."""
+    from fleetsync.planner import route as rt
+
+    cached = _ROUTES.get("last")
+    if cached is None or cached[0] is not p:
+        cached = (p, {})
+        _ROUTES["last"] = cached
+    known = cached[1]
+    todo = [i for i in who if i not in known]
+    if todo:
+        for grow in (p.obstacle_clearance + share * p.clearance for share in _ROUTE_GROW):
+            lat = rt.lattice(p.obstacles, _route_box(p, grow), 0.5 * p.clearance, grow)
+            for i in todo:
+                known[i] = rt.route(lat, p.obstacles, p.starts[i], p.goals[i])
+            todo = [i for i in todo if known[i] is None]
+            if not todo:
+                break
+    return {i: known[i] for i in who}
+
+
+def _obstacle_gap(p: PlanningProblem, points: FloatArray, taus: FloatArray) -> float:
+    """Smallest sampled distance of a curve (N+1, 3) to the obstacles, m."""
+    x = bz.evaluate(points, taus)
+    return min(float(np.min(ob.signed_distance(x))) for ob in p.obstacles)
+
+
+def _routed(p: PlanningProblem, t_final: float, points: FloatArray) -> FloatArray:
+    """The guess with the vehicles that come far closer to an obstacle than its clearance routed.
+
+    Far closer: by more than the trust radius of a round (settings.trust_radius_m, or
+    max(E, 1 m)). Such a vehicle's curve is fitted to its free-space route (planner.route: a lattice of
+    the geofence, A* with networkx, string pulling, a least-squares Bezier by arc length
+    with the boundary control points held), and kept when it stays farther from the
+    obstacles than the bent line.
+    """
+    from fleetsync.planner.route import fit_route
+
+    taus = np.linspace(0.0, 1.0, 8 * p.degree + 1)
+    need = p.obstacle_clearance * (1.0 + p.settings.margin) + p.settings.margin * p.clearance
+    gaps = {i: _obstacle_gap(p, points[i], taus) for i in range(p.n)}
+    moving = np.linalg.norm(p.goals - p.starts, axis=1) > 1e-9
+    # a bent line that one round's trust region can push clear is kept: IPOPT moves it out
+    # locally (clutter12: one line 0.8 m short of its 0.5 m clearance; routed, the plan took
+    # 150 IPOPT iterations in 12 rounds instead of 130 in 9)
+    reach = p.settings.trust_radius_m or max(p.clearance, 1.0)
+    who = [i for i in range(p.n) if need - gaps[i] > reach and moving[i]]
+    _TAKEN["last"] = (p, ())
+    if not who:
+        return points
+    taken = []
+    out = points.copy()
+    durations = t_final + np.asarray(p.arrival_offsets)
+    big_n = p.degree
+    for i, way in _routes(p, who).items():
+        if way is None:
+            continue
+        ends = _with_boundary(p, i, points[i], float(durations[i]))
+        fixed = {0: ends[0], big_n: ends[big_n]}
+        for k, given in (
+            (1, p.start_velocities[i]),
+            (big_n - 1, p.goal_velocities[i]),
+            (2, p.start_accelerations[i]),
+            (big_n - 2, p.goal_accelerations[i]),
+        ):
+            if np.all(np.isfinite(given)):
+                fixed[k] = ends[k]
+        fitted = fit_route(way, big_n, fixed)
+        if p.geofence is not None:
+            fitted[1:-1] = np.clip(fitted[1:-1], *p.geofence)
+        fitted = _with_boundary(p, i, fitted, float(durations[i]))
+        if _obstacle_gap(p, fitted, taus) > gaps[i]:
+            out[i] = fitted
+            taken.append(i)
+    _TAKEN["last"] = (p, tuple(taken))
+    return out
+
+
+def _bumped_guess(problem: PlanningProblem, t_final: float) -> FloatArray:
+    """The bent straight lines of :func:`initial_guess`, before routing."""
     p = problem
     n, big_n = p.n, p.degree
     s = np.linspace(0.0, 1.0, big_n + 1)

@@ -241,6 +241,11 @@ class PlanningInfeasible(Exception):
     each_alone : bool
         Each vehicle named fails on its own (its ends, limits and time): the clearance E and
         the other vehicles play no part, so a smaller E would not help.
+    proved : bool
+        The detail is a proof that no plan can meet the constraint (a necessary bound that
+        fails, an end point inside an obstacle, a curve no free control point can change).
+        False when the local solver (IPOPT) found no solution: that proves nothing, and the
+        message says so (with what was tried).
     """
 
     def __init__(
@@ -252,6 +257,7 @@ class PlanningInfeasible(Exception):
         *,
         targets: Mapping[str, float] | None = None,
         each_alone: bool = False,
+        proved: bool = True,
     ):
         if not isinstance(constraint, Constraint):
             raise TypeError(f"constraint must be a Constraint, got {constraint!r}")
@@ -261,10 +267,18 @@ class PlanningInfeasible(Exception):
         self.suggestion = suggestion
         self.targets = dict(targets or {})
         self.each_alone = each_alone
+        self.proved = bool(proved) and constraint is not Constraint.SOLVER
         who = f" for {', '.join(self.vehicles)}" if self.vehicles else ""
-        # a solver stop is not a constraint that fails: say what happened instead
-        verb = "stopped without a plan" if constraint is Constraint.SOLVER else "cannot be met"
-        super().__init__(f"{constraint.label} {verb}{who}: {detail}; {suggestion}")
+        if self.proved:
+            text = f"{constraint.label} cannot be met{who}, no plan can meet it: {detail}"
+        else:
+            # a local solver's failure proves nothing: say what happened, not "cannot"
+            label = "" if constraint is Constraint.SOLVER else f" ({constraint.label})"
+            text = (
+                f"the local solver found no solution{who}{label}, which does not prove that "
+                f"none exists: {detail}"
+            )
+        super().__init__(f"{text}; {suggestion}")
 
 
 @dataclass(frozen=True, eq=False)

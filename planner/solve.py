@@ -82,6 +82,7 @@ that a certificate with its interval width still proves the plan.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
 from collections.abc import Callable
@@ -111,7 +112,7 @@ from fleetsync.planner.diagnosis import (
 )
 from fleetsync.planner.extrema import dynamics_bounds
 from fleetsync.planner.formulation import Layout, restriction
-from fleetsync.planner.initial_guess import initial_guess, initial_t_final
+from fleetsync.planner.initial_guess import initial_guess, initial_t_final, routed_vehicles
 from fleetsync.planner.pairs import MIN_PIECE, pair_table, refine_grid_for_guess, vehicle_piece
 from fleetsync.planner.plan import Plan, SolverStats
 from fleetsync.planner.problem import PlanningProblem
@@ -126,6 +127,14 @@ _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 ITERATION_REPORT_S = 2.0
 _MAX_REFINE_ROUNDS = 4
 _MAX_ESCALATIONS = 3
+# rounds after a failed one (no plan inside its trust region) run at most this many IPOPT
+# iterations and max(_FAILED_ROUND_FLOOR_S, _FAILED_ROUND_FACTOR * the longest round before
+# the first failure) seconds of wall time: a round of a fuzzed 12-vehicle mission ran 84 s before IPOPT
+# declared it infeasible (a later round recovered), one of an 8-vehicle forest 732
+# iterations. A capped round that ends infeasible escalates like any failed one
+_FAILED_ROUND_ITER = 200
+_FAILED_ROUND_FLOOR_S = 10.0
+_FAILED_ROUND_FACTOR = 4.0
 # a refinement round (tightness splits after a round that converged inside its trust region)
 # gets a trust radius of _REFINE_RADIUS times the last round's largest step, at least
 # _REFINE_FLOOR times delta: the splits move the plan by tenths of a metre, and the smaller
@@ -542,8 +551,27 @@ def plan(problem: PlanningProblem, *, progress: Callable[[str], None] | None = N
     try:
         return _solve(problem, progress)
     except SolveFailure as failure:
-        # the diagnosis checks its blame with re-plans that do not analyse again
-        raise explain_failure(problem, failure, lambda q: _solve(q, None)) from None
+        # the diagnosis checks its blame with re-plans that do not analyse again; they
+        # report their rounds too, tagged (a silent diagnosis ran for minutes)
+        def replan(q: PlanningProblem) -> Plan:
+            return _solve(q, _tagged(progress, _replan_tag(problem, q)))
+
+        raise explain_failure(problem, failure, replan) from None
+
+
+def _replan_tag(p: PlanningProblem, q: PlanningProblem) -> str:
+    """How a diagnosis re-plan's progress lines start."""
+    if q.n == 1 and p.n > 1:
+        return f"diagnosis, {q.names[0]} planned alone: "
+    return "diagnosis, the fleet without speed and acceleration limits: "
+
+
+def _tagged(progress: Callable[[str], None] | None, tag: str) -> Callable[[str], None] | None:
+    """``progress`` with every line prefixed by ``tag`` (None stays None)."""
+    if progress is None:
+        return None
+    report = progress
+    return lambda line: report(tag + line)
 
 
 def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> Plan:
@@ -561,6 +589,7 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         run.rounds += 1
         rnd = _solve_round(setup, state, run, progress)
         if rnd.failed:
+            run.failed_rounds += 1
             _escalate(setup, state, run, rnd, progress)  # raises when nothing is left to try
             continue
         if not _accept_round(setup, state, run, rnd, progress):
@@ -601,6 +630,11 @@ class _Run:
     status: str = ""  # IPOPT's status of the last round
     st: NlpStructure | None = None  # the NLP of the last round
     n_pairs: int = 0  # pairs with clearance rows in the last round
+    failed_rounds: int = 0  # rounds with no plan inside their trust region
+    longest_round_s: float = 0.0  # wall time of the longest round before the first failure, s
+    cap_stopped: bool = False  # the last round stopped on the failed-round cap
+    cap: tuple[int, float] = (0, 0.0)  # the failed-round cap last applied (iterations, s)
+    routed: int = 0  # vehicles whose initial guess was routed through the free space
 
 
 @dataclass(frozen=True)
@@ -644,6 +678,7 @@ def _setup(problem: PlanningProblem) -> tuple[_Setup, _State, _Run]:
     t_ref = initial_t_final(p)
     layout = Layout(p, t_ref)
     guess = initial_guess(p, t_ref)
+    routed = len(routed_vehicles(p))
     z = layout.pack(guess, t_ref)
     points = layout.points(z)
     durations = layout.durations(z)
@@ -694,7 +729,8 @@ def _setup(problem: PlanningProblem) -> tuple[_Setup, _State, _Run]:
         held_objective=held_objective,
         quasi_newton=quasi_newton,
     )
-    return setup, state, _Run(z=z, points=points, durations=durations, check_time=check_time)
+    run = _Run(z=z, points=points, durations=durations, check_time=check_time, routed=routed)
+    return setup, state, run
 
 
 # --------------------------------------------------------------------------- one round
@@ -712,9 +748,10 @@ def _solve_round(
         setup.problem, layout, state, setup.lim, run.points, run.durations, move, z
     )
     st = run.st = assemble(blocks, layout.nz)
-    round_options, capped = _round_options(setup, state, number)
+    round_options, capped = _round_options(setup, state, number, run)
     held = state.time_frozen
     f_round = setup.held_objective if held and setup.held_objective is not None else setup.objective
+    heartbeat: contextlib.AbstractContextManager[None] = contextlib.nullcontext()
     if progress is not None:
         from fleetsync.planner.ipopt_progress import IterationWatch
 
@@ -724,10 +761,16 @@ def _solve_round(
                 f"violation {violation:.2g}"
             )
 
+        def still(k: int, seconds: float, violation: float, r: int = number) -> None:
+            last = f", last constraint violation {violation:.2g}" if k > 0 else ""
+            progress(f"round {r}: IPOPT still in iteration {k} ({seconds:.0f} s){last}")
+
         # (round_options keeps the callback alive through the solve)
-        round_options["iteration_callback"] = IterationWatch(
-            layout.nz, st.m, st.lb, st.ub, tell, ITERATION_REPORT_S
+        watch = IterationWatch(
+            layout.nz, st.m, st.lb, st.ub, tell, ITERATION_REPORT_S, stalled=still
         )
+        round_options["iteration_callback"] = watch
+        heartbeat = watch.running()
     solver = build_solver(st, f_round, setup.z_sym, round_options)
     lbz = np.maximum(setup.lbz_fence, z - step)
     ubz = np.minimum(setup.ubz_fence, z + step)
@@ -737,12 +780,21 @@ def _solve_round(
     x0 = np.clip(z, lbz, ubz)
     lam0 = _warm_multipliers(st, state)
     t1 = time.perf_counter()
-    result = solver(x0=x0, lbx=lbz, ubx=ubz, lbg=st.lb, ubg=st.ub, lam_g0=lam0)
+    with heartbeat:
+        result = solver(x0=x0, lbx=lbz, ubx=ubz, lbg=st.lb, ubg=st.ub, lam_g0=lam0)
     t2 = time.perf_counter()
     run.build_time += t1 - t0
     run.solve_time += t2 - t1
+    if not run.failed_rounds:
+        # the capped rounds' own times do not raise the cap (it grew 4-fold every round)
+        run.longest_round_s = max(run.longest_round_s, t2 - t0)
     stats = solver.stats()
     status = run.status = str(stats.get("return_status", "unknown"))
+    s = setup.problem.settings
+    run.cap_stopped = bool(run.failed_rounds) and (
+        (status == "Maximum_Iterations_Exceeded" and run.cap[0] < s.ipopt_max_iter)
+        or (status == "Maximum_WallTime_Exceeded" and run.cap[1] < s.max_wall_time_s)
+    )
     if status in _NOT_STARTED:
         # the planner's own options or formulation, not the mission: an internal error
         raise RuntimeError(f"IPOPT refused the planner's NLP before iterating ({status})")
@@ -780,16 +832,30 @@ def _warm_multipliers(st: NlpStructure, state: _State) -> FloatArray:
 # --------------------------------------------------------------------------- round policy
 
 
-def _round_options(setup: _Setup, state: _State, number: int) -> tuple[dict[str, Any], bool]:
-    """IPOPT's options of round ``number`` (warm start, cap, Hessian, tolerance); capped?"""
+def _round_options(
+    setup: _Setup, state: _State, number: int, run: _Run | None = None
+) -> tuple[dict[str, Any], bool]:
+    """IPOPT's options of round ``number`` (warm start, cap, Hessian, tolerance); capped?
+
+    After a failed round, every round is capped (``_FAILED_ROUND_ITER`` iterations and a
+    wall time): :func:`_failed_round_cap`.
+    """
     s = setup.problem.settings
     round_options = dict(setup.options)
+    if run is not None and run.failed_rounds:
+        iterations, seconds = run.cap = _failed_round_cap(setup.problem, run)
+        round_options["ipopt.max_iter"] = min(int(round_options["ipopt.max_iter"]), iterations)
+        round_options["ipopt.max_wall_time"] = min(
+            float(round_options["ipopt.max_wall_time"]), seconds
+        )
     if state.multipliers:
         round_options.update(_WARM)
     # early rounds only need a step, not the optimum inside their trust region
     capped = s.round_iter_cap > 0 and number <= s.max_rounds // 2 and not state.uncapped
     if capped:
-        round_options["ipopt.max_iter"] = min(s.round_iter_cap, s.ipopt_max_iter)
+        round_options["ipopt.max_iter"] = min(
+            s.round_iter_cap, int(round_options["ipopt.max_iter"])
+        )
         if setup.quasi_newton:
             round_options["ipopt.hessian_approximation"] = "limited-memory"
     if setup.layout.free_time:
@@ -797,6 +863,13 @@ def _round_options(setup: _Setup, state: _State, number: int) -> tuple[dict[str,
         # while t* is held, where a round only has to reach a feasible start
         round_options["ipopt.tol"] = s.free_time_tol * (10.0 if state.time_frozen else 1.0)
     return round_options, capped
+
+
+def _failed_round_cap(p: PlanningProblem, run: _Run) -> tuple[int, float]:
+    """IPOPT iterations and wall seconds of a round after a failed one (``_FAILED_ROUND_*``)."""
+    s = p.settings
+    seconds = max(_FAILED_ROUND_FLOOR_S, _FAILED_ROUND_FACTOR * run.longest_round_s)
+    return min(_FAILED_ROUND_ITER, s.ipopt_max_iter), min(seconds, s.max_wall_time_s)
 
 
 def _escalate(
@@ -860,9 +933,7 @@ def _escalate(
             + ("pair pieces halved" if coarse else ""),
         )
         return
-    raise _failure(
-        p, state, layout.points(rnd.z_new), layout.durations(rnd.z_new), rnd.status, run.iterations
-    )
+    raise _failure(p, state, run, layout.points(rnd.z_new), layout.durations(rnd.z_new))
 
 
 def _accept_round(
@@ -989,7 +1060,7 @@ def _finish(setup: _Setup, state: _State, run: _Run, t_begin: float) -> Plan:
     p = setup.problem
     if run.status not in _SUCCESS:
         assert run.st is not None
-        raise _failure(p, state, run.points, run.durations, run.status, run.iterations)
+        raise _failure(p, state, run, run.points, run.durations)
     t4 = time.perf_counter()
     final_check(p, state.grid, state.pair_grids, run.points, run.durations)
     run.check_time += time.perf_counter() - t4
@@ -1028,13 +1099,32 @@ def _slowest_when_energy_from_rest(p: PlanningProblem) -> PlanningProblem:
 
 
 def _failure(
-    p: PlanningProblem,
-    state: _State,
-    points: FloatArray,
-    durations: FloatArray,
-    status: str,
-    iterations: int,
+    p: PlanningProblem, state: _State, run: _Run, points: FloatArray, durations: FloatArray
 ) -> SolveFailure:
-    """The diagnosis of a failed solve at IPOPT's last point (``planner.diagnosis``)."""
+    """The diagnosis of a failed solve at IPOPT's last point (``planner.diagnosis``).
+
+    IPOPT is a local solver: the diagnosis is not a proof, and it says what was tried (the
+    rounds, the initial guess, the trust radius). A round stopped by the failed-round cap
+    (``_FAILED_ROUND_ITER``) is reported as the planner's cap, not as a settings limit.
+    """
+    status = run.status
+    if run.cap_stopped:
+        iterations, seconds = run.cap
+        status = (
+            f"{status} on the planner's cap of {iterations} iterations and {seconds:.0f} s "
+            "for rounds after a failed one"
+        )
+    guess = "bent straight lines"
+    if run.routed:
+        guess += (
+            f", {run.routed} vehicle{'s' if run.routed > 1 else ''} routed through the free "
+            "space between the obstacles"
+        )
+    tried = (
+        f"; tried: {run.rounds} lazy round{'s' if run.rounds > 1 else ''} "
+        f"({run.failed_rounds} without a plan inside the trust region), "
+        f"{run.iterations} IPOPT iterations, from an initial guess of {guess}, trust radius "
+        f"up to {state.delta:.3g} m"
+    )
     found = violations(p, state.grid, state.pair_grids, points, durations)
-    return SolveFailure(diagnose(p, status, iterations, found), status, found)
+    return SolveFailure(diagnose(p, status, run.iterations, found, tried), run.status, found)

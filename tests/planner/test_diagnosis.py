@@ -28,8 +28,11 @@ def test_ipopt_stopping_on_its_limit_is_a_solver_stop_not_a_clearance(changes, s
     assert status in err.detail
     assert setting in err.suggestion
     assert "reduce E" not in err.suggestion
-    # the message does not call a solver stop a constraint that "cannot be met"
-    assert str(err).startswith("solver (IPOPT) stopped without a plan")
+    # the message does not call a solver stop a constraint that "cannot be met": the
+    # local solver found no solution, which proves nothing
+    assert not err.proved
+    assert str(err).startswith("the local solver found no solution")
+    assert "cannot" not in str(err)
 
 
 def _pair(**changes) -> PlanningProblem:
@@ -122,7 +125,10 @@ def test_a_vehicle_with_one_free_control_point_is_planned_and_diagnosed():
     with pytest.raises(PlanningInfeasible) as info:
         plan(fleet)
     assert info.value.constraint == Constraint.SPEED_MAX
-    assert "v1 cannot meet it even when planned alone" in str(info.value)
+    # IPOPT is a local solver: its failure alone is stated as such, not as "cannot meet"
+    assert "the local solver found no plan for v1 even when planned alone" in str(info.value)
+    assert "cannot meet" not in str(info.value)
+    assert not info.value.proved
     assert info.value.each_alone  # E and the other vehicles play no part
 
 
@@ -150,3 +156,37 @@ def test_the_time_a_vehicle_needs_alone_is_named_and_is_enough():
             "Solved_To_Acceptable_Level",
         )
     assert plan(at_hint).stats.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def test_a_proved_infeasibility_says_no_plan_can_and_a_local_failure_says_what_was_tried():
+    # proved: the straight line is the shortest path, 56.6 m in 1 s needs 56.6 m/s
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(dataclasses.replace(swap8_problem(), t_final=1.0))
+    assert info.value.proved
+    assert "no plan can meet it" in str(info.value)
+    assert "local solver" not in str(info.value)
+    # not proved: IPOPT stopped after one iteration; the message names what was tried
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(swap8_problem().with_settings(ipopt_max_iter=1))
+    assert not info.value.proved
+    message = str(info.value)
+    assert message.startswith("the local solver found no solution")
+    assert "no plan can" not in message and "cannot" not in message
+    assert "tried: " in message and "lazy round" in message and "initial guess" in message
+
+
+def test_rounds_after_a_failed_one_are_capped_in_iterations_and_wall_time():
+    """The 84 s round that ended infeasible: after a failure every round gets at most
+    _FAILED_ROUND_ITER iterations and a wall cap from the rounds before it."""
+    from fleetsync.planner import solve
+
+    setup, state, run = solve._setup(swap8_problem())
+    state.uncapped = True  # past the capped early rounds
+    options, _ = solve._round_options(setup, state, 3, run)
+    assert options["ipopt.max_iter"] == setup.problem.settings.ipopt_max_iter
+    run.failed_rounds, run.longest_round_s = 1, 1.5
+    options, _ = solve._round_options(setup, state, 3, run)
+    assert options["ipopt.max_iter"] == solve._FAILED_ROUND_ITER
+    assert options["ipopt.max_wall_time"] == max(
+        solve._FAILED_ROUND_FLOOR_S, solve._FAILED_ROUND_FACTOR * 1.5
+    )

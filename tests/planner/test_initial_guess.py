@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from fleetsync.geometry import bernstein as bz
@@ -228,3 +230,60 @@ def test_a_detour_is_measured_on_the_curve_its_hover_ends_leave():
         assert min(np.min(ob.signed_distance(path)) for ob in problem.obstacles) >= 0.35 - 1e-9
     result = plan(problem)
     assert certify_plan(list(result.trajectories), **certify_arguments(problem)).feasible
+
+
+def test_a_dense_cluster_is_routed_through_the_free_space_and_the_boundary_conditions_hold():
+    """dense-cluster10: the bent lines of four vehicles run 2 m deep into the obstacles
+    (no single push clears the neighbours too); routed through the lattice of the free
+    space and fitted by arc length, they keep most of the clearance from every obstacle."""
+    from fleetsync.planner.dense_scenarios import dense_cluster_problem
+    from fleetsync.planner.initial_guess import (
+        _bumped_guess,
+        initial_guess,
+        initial_t_final,
+        routed_vehicles,
+    )
+
+    p = dense_cluster_problem(10)
+    t = initial_t_final(p)
+    tau = np.linspace(0.0, 1.0, 401)
+
+    def gap(points):
+        x = bz.evaluate(points, tau)
+        return min(float(np.min(ob.signed_distance(x))) for ob in p.obstacles)
+
+    bent = _bumped_guess(p, t)
+    guess = initial_guess(p, t)
+    routed = routed_vehicles(p)
+    assert len(routed) >= 3
+    for i in range(p.n):
+        if i in routed:
+            assert gap(bent[i]) < -0.5  # the bent line ran into an obstacle
+            assert gap(guess[i]) > 0.6 * p.obstacle_clearance
+        else:
+            np.testing.assert_array_equal(guess[i], bent[i])
+        np.testing.assert_allclose(guess[i, 0], p.starts[i])
+        np.testing.assert_allclose(guess[i, -1], p.goals[i])
+        lo, hi = p.geofence
+        assert np.all(guess[i] >= lo - 1e-9) and np.all(guess[i] <= hi + 1e-9)
+
+
+def test_a_lattice_route_keeps_its_distance_and_the_fit_keeps_the_held_points():
+    from fleetsync.geometry.obstacles import Box, Cylinder
+    from fleetsync.planner.route import fit_route, lattice, route
+
+    wall = (Box(np.array([0.0, -3.0, 2.0]), np.array([0.5, 4.0, 2.0])),
+            Cylinder(np.array([0.0, 4.0, 2.0]), 0.5, 2.0))  # fmt: skip
+    lat = lattice(wall, (np.array([-6.0, -8.0, 2.0]), np.array([6.0, 8.0, 2.0])), 0.5, 1.0)
+    start, goal = np.array([-5.0, 0.0, 2.0]), np.array([5.0, 0.0, 2.0])
+    way = route(lat, wall, start, goal)
+    assert way is not None and np.allclose(way[0], start) and np.allclose(way[-1], goal)
+    s = np.linspace(0.0, 1.0, 50)[:, None]
+    for a, b in itertools.pairwise(way[1:-1]):
+        points = a + s * (b - a)
+        assert min(float(np.min(ob.signed_distance(points))) for ob in wall) >= 1.0 - 1e-9
+    assert np.all(way[:, 2] == 2.0)  # the pinned axis stays pinned
+    # through the gap between the box (y < 1) and the cylinder (y > 3.5)
+    assert np.any(np.abs(way[:, 1] - 2.25) < 1.0)
+    fitted = fit_route(way, 8, {0: start, 1: start, 8: goal})
+    np.testing.assert_array_equal(fitted[[0, 1, 8]], [start, start, goal])
