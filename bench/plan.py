@@ -2,6 +2,7 @@
 
     python bench/plan.py                 # swap8, ring8, ring16, ring32, ring64
     python bench/plan.py --hard          # circle-antipodal 16-128 (planar, 3-D), show25, clutter12, lab16-3d
+    python bench/plan.py --cases dense-cluster10   # 10 vehicles through a dense obstacle cluster
     python bench/plan.py --quick         # swap8 and ring8 (CI smoke)
     python bench/plan.py --cases ring16 circle-antipodal64-3d show25   # chosen cases
     python bench/plan.py --repeat 3      # each case three times (the machine is shared)
@@ -15,7 +16,9 @@ NLP build and IPOPT solve time (s, summed over the lazy rounds), the planner's w
 iterations, constraint rows and variables of the last round, lazy rounds, pairs with clearance
 rows, the certification time of verify.plan_check.certify_plan (s) and its verdict and
 tightness (certified minimum separation / E). The hard cases (planner.scenarios:
-circle-antipodalN[-3d], show25, clutter12, lab16-3d) and ring64 print their goal beside the figures
+circle-antipodalN[-3d], show25, clutter12, lab16-3d; dense-clusterN of planner.dense_scenarios:
+N vehicles through a dense cluster of 19 spheres, boxes and cylinders, which the routed initial
+guess of planner.route threads) and ring64 print their goal beside the figures
 (``goal_s``, plan + certify wall time) and ``goal_met`` (certified and within the goal).
 ``total_cpu_s`` is the process's CPU time for the same span: on a machine shared with other
 jobs it moves much less than the wall time (IPOPT and MUMPS run in this process, one BLAS
@@ -92,9 +95,13 @@ def problem_for(case: str) -> PlanningProblem:
         return cluttered_problem()
     if case == "lab16-3d":
         return lab_swap_problem()
+    if case.startswith("dense-cluster") and case[len("dense-cluster") :].isdigit():
+        from fleetsync.planner.dense_scenarios import dense_cluster_problem
+
+        return dense_cluster_problem(int(case[len("dense-cluster") :]))
     raise SystemExit(
         f"unknown case {case!r} (swap8, swap8_3d, ringN, circle-antipodalN[-3d], show25, "
-        "clutter12, lab16-3d)"
+        "clutter12, lab16-3d, dense-clusterN)"
     )
 
 

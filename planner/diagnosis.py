@@ -23,6 +23,12 @@ checks the blame with re-plans (:func:`explain_failure`): every vehicle alone (a
 cannot meet the limit alone are named), then the fleet without speed and acceleration
 limits (if that is infeasible too, the clearance binds whatever the time or v_d,max, and it
 is blamed instead). A failure is never returned as a plan.
+
+Only the pre-checks (and the checks of curves no free control point can change) prove a
+problem infeasible (``PlanningInfeasible.proved``: "no plan can meet it"). IPOPT is a local
+solver: its failure, and a re-plan's failure alone, are stated as "the local solver found
+no solution" (or "found no plan for ... even when planned alone"), with what was tried and
+what else to try, never as "cannot meet".
 """
 
 from __future__ import annotations

@@ -32,7 +32,11 @@ certified 0.99 detour_factor E apart (as for the planar rings): 8 levels for 64 
 vehicles, 4 for 32; on circle-antipodal64-3d 153 iterations instead of 272 (114 s of CPU).
 Obstacles on a path
 add a bump around them: sideways, over or under, whichever the geofence allows with the
-smallest push (a wall across the room is crossed over its top).
+smallest push (a wall across the room is crossed over its top). In a dense cluster no single
+push clears the neighbours too (dense-cluster10: four bent lines 2 m deep in the obstacles);
+a vehicle whose bent line stays short of the obstacle clearance by more than a round's
+trust radius is routed through the free space instead (:mod:`fleetsync.planner.route`: a
+lattice search with networkx, and a Bezier fitted to the route by arc length).
 
 In the plane (z pinned) a single roundabout of m vehicles needs a radius of about
 :math:`m E / (2\pi)`: 11.2 m for 64 vehicles, where the planned fleet passes on two

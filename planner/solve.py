@@ -73,6 +73,20 @@ settings.free_time_tol (10 times that while t* is held): min t* is flat in the c
 and the last 0.13 % of t* on show25 cost 40 IPOPT iterations (85 instead of 45). Only the path
 to the optimum changes: every row, check and certificate is the same.
 
+Rounds that fail and walks that are long: after a round with no plan inside its trust
+region, every later round is capped at 200 IPOPT iterations and max(10 s, 4 times the
+longest round before the failure) of wall time (a fuzzed 12-vehicle mission ran one
+infeasible round for 84 s, an 8-vehicle forest 732 iterations); a capped round that ends
+infeasible escalates like any failed one, and the refusal names the planner's cap, not a
+setting. After 4 converged rounds in a row that all bind the trust region, its radius
+doubles (up to 4 times its start): a routed guess around a dense cluster whose optimum
+threads its gaps walked there 1 m per round (dense-cluster10: 30 rounds, 921 iterations,
+43 s of CPU; 14 rounds, 440 iterations, 21 s with the widening). A refusal after IPOPT
+failed is not a proof (``PlanningInfeasible.proved`` is False): it says that the local
+solver found no solution and what was tried. With a progress callable, a heartbeat reports
+at least every ITERATION_REPORT_S while IPOPT runs, inside long iterations too
+(:mod:`fleetsync.planner.ipopt_progress`), and the diagnosis's re-plans report, tagged.
+
 The initial guess (:mod:`fleetsync.planner.initial_guess`) bends the straight lines into a consistent
 roundabout (interleaved rings when many vehicles meet in the plane); the pair grid is
 bisected until the guess itself meets the coefficient conditions of the pairs that start
@@ -126,6 +140,10 @@ _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: long, so that short rounds only report their end); planner.ipopt_progress
 ITERATION_REPORT_S = 2.0
 _MAX_REFINE_ROUNDS = 4
+# after this many converged rounds in a row that bind the trust region, its radius doubles,
+# up to _WALK_MAX times its start (_widen_on_a_long_walk)
+_WALK_ROUNDS = 4
+_WALK_MAX = 4.0
 _MAX_ESCALATIONS = 3
 # rounds after a failed one (no plan inside its trust region) run at most this many IPOPT
 # iterations and max(_FAILED_ROUND_FLOOR_S, _FAILED_ROUND_FACTOR * the longest round before
@@ -236,6 +254,8 @@ class _State:
     uncapped: bool = False
     time_frozen: bool = False  # free t* held at its value until a round ends feasible
     ball: bool = True  # the Euclidean trust region (module docstring), until it makes a round fail
+    walk: int = 0  # converged rounds in a row that bound the trust region
+    delta0: float = 1.0  # the trust radius at the start, m
 
     @property
     def radius(self) -> float:
@@ -700,6 +720,7 @@ def _setup(problem: PlanningProblem) -> tuple[_Setup, _State, _Run]:
         obstacle_grid=[np.linspace(0.0, 1.0, s.obstacle_pieces + 1) for _ in range(p.n)],
         dynamics_on=dynamics,
         delta=s.trust_radius_m or max(p.clearance, 1.0),
+        delta0=s.trust_radius_m or max(p.clearance, 1.0),
         # a free t* is held at the guess's until the geometry is feasible (module docstring);
         # not when no curve can change its shape: holding t* would fix every variable
         time_frozen=layout.free_time and not bool(np.all(layout.shape_fixed)),
@@ -965,6 +986,7 @@ def _accept_round(
     radius = state.radius
     if tr_active:
         state.refine_delta = 0.0  # a refinement round that needed more room: the full delta
+    _widen_on_a_long_walk(setup, state, rnd, tr_active)
     if early and moved < 0.5 * state.delta:
         # IPOPT, not the trust region, limits this round: restarting it every 15
         # iterations only rebuilt the NLP (circle-antipodal64-3d: 13 capped rounds that
@@ -988,6 +1010,21 @@ def _accept_round(
             + (", t* held" if rnd.held else "")
         )
     return tr_active or changed or rnd.status not in _SUCCESS
+
+
+def _widen_on_a_long_walk(setup: _Setup, state: _State, rnd: _Round, tr_active: bool) -> None:
+    """Double the trust radius after ``_WALK_ROUNDS`` converged rounds that all bound it.
+
+    A plan far from its guess (a routed guess around a dense cluster whose optimum threads
+    its gaps) walked there 1 m per round: dense-cluster10 ran all 30 rounds with the trust
+    region binding. Only converged, feasible rounds count, and the radius grows to at most
+    ``_WALK_MAX`` times its start.
+    """
+    walking = tr_active and not rnd.early and rnd.status in _SUCCESS and rnd.violation <= 1e-7
+    state.walk = state.walk + 1 if walking else 0
+    if state.walk >= _WALK_ROUNDS and state.delta < _WALK_MAX * state.delta0:
+        state.delta = min(2.0 * state.delta, _WALK_MAX * state.delta0)
+        state.walk = 0
 
 
 def _keep_multipliers(setup: _Setup, state: _State, rnd: _Round) -> None:
