@@ -141,9 +141,14 @@ class PiecewiseSystem:
 
 
 def knot_grid(
-    switch_times: ArrayLike, subdivisions: int | ArrayLike = 1
+    switch_times: ArrayLike, subdivisions: int | ArrayLike = 1, max_step: float = math.inf
 ) -> tuple[FloatArray, NDArray[np.int64]]:
     """Knots: every switching time, each interval split into ``subdivisions`` equal pieces.
+
+    An interval longer than ``max_step`` (s) is split into more pieces, none longer than it:
+    the sampled form is exact on any grid that contains the switching times, and a long
+    interval held on one knot overflows the growth factor e^{lambda h} (one 5000 s interval
+    at b = 10 made e^{lambda h} = inf and the Lyapunov solve raised on NaNs).
 
     Returns
     -------
@@ -156,6 +161,10 @@ def knot_grid(
     sub = np.broadcast_to(np.asarray(subdivisions), (s,)).astype(int)
     if np.any(sub < 1):
         raise ValueError("subdivisions must be >= 1")
+    if not max_step > 0.0:
+        raise ValueError(f"max_step must be > 0 (s), got {max_step}")
+    if math.isfinite(max_step):
+        sub = np.maximum(sub, np.ceil(np.diff(t) / max_step).astype(int))
     pieces = [np.linspace(t[i], t[i + 1], sub[i] + 1)[:-1] for i in range(s)]
     knots = np.concatenate([*pieces, t[-1:]])
     return knots, np.repeat(np.arange(s), sub)
@@ -176,13 +185,19 @@ def floquet_rate(system: PiecewiseSystem, transitions: FloatArray | None = None)
         return float(-np.linalg.eigvals(system.terminal_matrix).real.max())
     f = transition_matrices(system) if transitions is None else transitions
     phi = np.eye(system.m)
+    log_scale = 0.0  # phi is kept at norm 1 (a long period underflowed it to rho = 0: rate inf)
     for fk in f:
         phi = fk @ phi
+        norm = float(np.abs(phi).max())
+        if norm == 0.0 or not math.isfinite(norm):
+            return math.inf if norm == 0.0 else -math.inf
+        phi /= norm
+        log_scale += math.log(norm)
     rho = float(np.abs(np.linalg.eigvals(phi)).max())
     period = float(system.knot_times[-1] - system.knot_times[0])
     if rho <= 0.0:
         return math.inf
-    return -math.log(rho) / period
+    return -(math.log(rho) + log_scale) / period
 
 
 def symmetric_gram_integral(
@@ -250,13 +265,19 @@ def sampled_lyapunov(
     ndarray, shape (K+1, m, m), or None if lambda is not below the achievable rate.
     """
     k_int, m, _ = transitions.shape
-    g = transitions * np.exp(rate * steps)[:, None, None]
+    with np.errstate(over="ignore", invalid="ignore"):
+        g = transitions * np.exp(rate * steps)[:, None, None]
+    if not np.all(np.isfinite(g)):
+        return None  # e^{lambda h} overflowed: no answer at this rate (split long intervals)
     if closure == "periodic":
         psi = np.eye(m)
         gamma = np.zeros((m, m))
-        for k in range(k_int):
-            gamma += psi.T @ dissipation[k] @ psi
-            psi = g[k] @ psi
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(k_int):
+                gamma += psi.T @ dissipation[k] @ psi
+                psi = g[k] @ psi
+        if not (np.all(np.isfinite(psi)) and np.all(np.isfinite(gamma))):
+            return None
         if float(np.abs(np.linalg.eigvals(psi)).max()) >= 1.0 - 1e-12:
             return None
         w_end = sla.solve_discrete_lyapunov(psi.T, sym(gamma))

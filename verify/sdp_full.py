@@ -93,6 +93,10 @@ ill-conditioned and the growth bound between knots is steep: at 0.99 of the top 
 enclosure took 222 norms per interval (36 vehicles, 71 states), most of a mission's certify
 stage."""
 ENVELOPE_FALLBACK = 0.5
+MAX_STEP_SPAN = 100.0
+"""Largest max(b, ||A_s||_2) h of one knot interval: longer schedule intervals get more knots
+(:func:`fleetsync.verify.sdp.knot_grid`), so e^{2 lambda h} (lambda <= b) stays below e^200 and
+the transition matrices far from underflow."""
 POOR_FRACTION = 0.95  # "auto" tries the other engine on a block below this share of its top
 _SMALL_SDP_SIZE = 3.0  # below this one SDP solve at the top rate is tried before the search
 
@@ -594,13 +598,18 @@ def _setup(schedule: LaplacianSchedule, a: float, b: float, opts: FullStateOptio
     lbars = q @ schedule.laplacians @ q.T
     blocks = invariant_blocks(lbars)
     block_sizes = (*(2 * blk.d for blk in blocks), 1)
-    knots, segment = sdp.knot_grid(schedule.switch_times, opts.subdivisions)
+    a_segs = [
+        np.array([blk.a_matrix(s, a, b) for s in range(schedule.num_intervals)]) for blk in blocks
+    ]
+    scale = max([b, *(float(np.linalg.norm(x, 2, axis=(1, 2)).max()) for x in a_segs)])
+    knots, segment = sdp.knot_grid(
+        schedule.switch_times, opts.subdivisions, max_step=MAX_STEP_SPAN / scale
+    )
     all_knots = np.arange(knots.size)
     few_knots = _coarse_indices(knots, int(opts.sdp_knots))
     problems: list[_BlockProblem] = []
     sizes: list[float] = []
-    for blk in blocks:
-        a_seg = np.array([blk.a_matrix(s, a, b) for s in range(schedule.num_intervals)])
+    for blk, a_seg in zip(blocks, a_segs, strict=True):
         system = sdp.PiecewiseSystem(
             knots,
             a_seg[segment],

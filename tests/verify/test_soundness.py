@@ -400,3 +400,40 @@ def test_a_periodic_pwl_gain_certificate_whose_w_jumps_up_at_the_period_is_rejec
     rc = recheck_full_state(sched, 1.5, 3.6, gain=GainClaim(cert.gain_rate, wg, "pwl"), **args)
     assert not rc.valid
     assert any("gain certificate, periodic closure" in f for f in rc.failures)
+
+
+@settings(max_examples=4, deadline=None)
+@given(
+    duration=st.sampled_from([5000.0, 800.0]),
+    b=st.floats(5.0, 10.0),
+    second=st.booleans(),
+)
+def test_a_long_interval_gets_an_answer_that_bounds_the_exact_flow(duration, b, second) -> None:
+    """One 5000 s interval (n = 2, a = 1, b = 10) raised LinAlgError (inf/NaN) in the Lyapunov
+    solve: e^{lambda h} overflowed. Now long intervals are split, and the answer is checked
+    against the exact transition matrices."""
+    lap = laplacian(np.array([[0, 1], [1, 0]]))
+    if second:  # a short blackout after the long interval
+        sched = LaplacianSchedule(
+            np.array([0.0, duration, duration + 1.0]), np.array([lap, 0 * lap]), "periodic"
+        )
+    else:
+        sched = LaplacianSchedule(np.array([0.0, duration]), lap[None], "periodic")
+    cert = certify_full_state(sched, 1.0, b)
+    assert cert.valid, cert.reason
+    assert cert.rate > 0.0 and math.isfinite(cert.kappa1) and math.isfinite(cert.kappa2)
+    assert cert.rate <= cert.floquet_rate * (1 + 1e-9) + 1e-12
+    # the Floquet rate of the exact monodromy (scaled products: no underflow)
+    phi_log = 0.0
+    phi = np.eye(3)
+    for lp, h in zip(sched.laplacians, sched.durations, strict=True):
+        pieces = math.ceil(h)
+        step = sla.expm(_a_matrix(lp, 1.0, b) * (h / pieces))
+        for _ in range(pieces):
+            phi = step @ phi
+            s = np.abs(phi).max()
+            phi /= s
+            phi_log += math.log(s)
+    exact = -(math.log(np.abs(np.linalg.eigvals(phi)).max()) + phi_log) / sched.period
+    assert cert.floquet_rate == pytest.approx(exact, rel=1e-6)
+    _check_bound(sched, 1.0, b, cert, seed=3, periods=2, dt=duration / 400)
