@@ -52,5 +52,10 @@ following:
     thrust: {kind: random, bound: 0.002}
     moment: {kind: random, bound: 0.00001}
     seed: 5
+  # rho, the bound on the fleet's position error, from independent flights of this
+  # disturbance model: 59 flights bound it with probability >= 95 % at confidence
+  # 95 %. The default, epsilon 0.01, flies 299 (minutes on two cores): use it, or a
+  # declared tracking_bound_m, for a mission you fly.
+  tracking_scenario: {epsilon: 0.05, confidence: 0.95}
 
 simulation: {step_s: 0.001}

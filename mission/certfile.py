@@ -422,7 +422,7 @@ HEADER_KEYS = (
     "mission", "a", "b", "delta", "n_vehicles", "network", "qos_window_s", "qos_mu",
     "qos_mu_t_s", "qos_mu_hat_max", "qos_final_network_held_s", "schedule_intervals",
     "schedule_horizon_s", "schedule_sample_dt_s", "schedule_closure", "covers", "x_tc0_norm",
-    "gamma_offset_s", "gamma_offset_position_m", "rho", "rho_source", "g_alpha",
+    "gamma_offset_s", "gamma_offset_position_m", "rho", "rho_source", "rho_statement", "g_alpha",
     "laplacian_norm_max", "planned_separation_m",
 )  # fmt: skip
 _CHAIN_KEYS = frozenset(ChainRecord(0.0, 0.0, 0.0, 0.0, None, False, None, ()).to_dict())
@@ -436,8 +436,9 @@ class MissionCertificate:
     The header fields carry the names of their keys (:data:`HEADER_KEYS`; SI units:
     ``qos_*`` the QoS (17) of the schedule and mu_hat's maximum, ``schedule_*`` the schedule
     certified, ``x_tc0_norm`` ||x_TC(0)||, ``gamma_offset_*`` the mission's initial offset,
-    ``rho`` the path-following bound and ``rho_source`` where it came from (a key of
-    :data:`fleetsync.mission.safety.RHO_SOURCES`), ``g_alpha`` the gain of alpha,
+    ``rho`` the path-following bound, ``rho_source`` where it came from (a key of
+    :data:`fleetsync.mission.safety.RHO_SOURCES`) and ``rho_statement`` what it rests on
+    (proved, with a stated probability, or a measurement), ``g_alpha`` the gain of alpha,
     ``planned_separation_m`` the certified separation of the plan).
 
     Attributes
@@ -490,6 +491,7 @@ class MissionCertificate:
     lossy: LossyCoverage | None = None
     tuned_record: Mapping[str, JSONValue] | None = None
     chain: ChainRecord | None = None
+    rho_statement: str | None = None
 
     # ------------------------------------------------------------ engine facts the notes use
     @property
@@ -605,6 +607,7 @@ class MissionCertificate:
             gamma_offset_position_m=_float(doc["gamma_offset_position_m"]),
             rho=_opt_float(doc["rho"]),
             rho_source=_opt_str(doc["rho_source"]),
+            rho_statement=_opt_str(doc.get("rho_statement")),
             g_alpha=_float(doc["g_alpha"]),
             laplacian_norm_max=_float(doc["laplacian_norm_max"]),
             planned_separation_m=_float(doc["planned_separation_m"]),

@@ -474,6 +474,14 @@ def _restore_text(adm: AdmissibleError, fix: RestoringLimits, ctx: _Fleet) -> li
     return out
 
 
+MEASURED_REASON = (
+    "rho was measured on one flight of a random disturbance model, which is a measurement, "
+    "not a guarantee: declare following.tracking_bound_m, or let the tool bound rho from "
+    "independent flights (following.tracking_scenario)"
+)
+"""Why a mission whose rho comes from one flight is not certified (safety module docstring)."""
+
+
 def verdict(
     table: Sequence[CertificateRow],
     rho: float | None,
@@ -724,6 +732,8 @@ def _certify_mission(
         margin_auto=m.planner.clearance_margin == "auto" and not m.paths,
         offsets_move=inputs.offsets_move,
     )  # fmt: skip
+    if certified and fleet.rho_source == "measured":
+        certified, why = False, [MEASURED_REASON]
     cert = MissionCertificate(
         mission=m.name,
         a=c.a,

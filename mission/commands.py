@@ -491,29 +491,18 @@ def verdict_table(verdict: VerdictRecord) -> Table:
 
 
 class SimulationWriter:
-    """Writes a flight's files: sim.npz, metrics.json and its figures, possibly early.
-
-    ``landed`` (``MissionRun.landed``) draws the figures of the flight that measured rho as
-    soon as it lands, in the figure process while the certificate is computed; ``write``
-    then writes sim.npz and metrics.json and does not draw that flight again.
-    """
+    """Writes a flight's files: sim.npz, metrics.json and its figures."""
 
     def __init__(self, run: RunFolder, m: Mission) -> None:
         self.run = run
         self.m = m
-        self._drawn: SimulationOutcome | None = None
-
-    def landed(self, outcome: SimulationOutcome) -> None:
-        if self._drawn is not outcome:
-            sim_figures(self.run, self.m, outcome.log)
-            self._drawn = outcome
 
     def write(self, outcome: SimulationOutcome) -> None:
         from fleetsync.mission.simulate import sim_arrays
 
         self.run.write_npz("sim.npz", **sim_arrays(self.m, outcome.log))
         self.run.write_json("metrics.json", outcome.metrics)
-        self.landed(outcome)
+        sim_figures(self.run, self.m, outcome.log)
 
 
 def show_simulation(console: Console, run: RunFolder, flown: StageResult[Flight]) -> FlightMetrics:
@@ -576,13 +565,16 @@ def _mission_file(target: Path) -> Path:
 @contextmanager
 def _viewer_errors() -> Iterator[None]:
     """A run folder the viewer cannot read is the user's bad input (exit 2, naming the file);
-    any other error of the viewer's code stays an internal error (exit 1)."""
-    from fleetsync.web.errors import RunDataError
+    so is a --port that is taken; any other error of the viewer's code stays an internal
+    error (exit 1)."""
+    from fleetsync.web.errors import PortInUseError, RunDataError
 
     try:
         yield
     except RunDataError as exc:
         raise BadInput(str(exc)) from None
+    except PortInUseError as exc:
+        raise BadInput(f"--port: {exc}") from None
 
 
 def _view_source(target: Path, out: Path, force: bool, plan_only: bool, console: Console) -> Path:
@@ -721,7 +713,8 @@ def certificate_table(table: Sequence[CertificateRow]) -> Table:
 
 def certificate_notes(cert: MissionCertificate) -> list[str]:
     """What the table means for this mission, and what to change when it is not certified."""
-    rho = "" if cert.rho is None else f", rho = {cert.rho:.4g} m ({cert.rho_source})"
+    said = cert.rho_statement or cert.rho_source
+    rho = "" if cert.rho is None else f", rho = {cert.rho:.4g} m ({said})"
     notes = [
         f"QoS along the plan: mu = {cert.qos_mu:.4g} for T = {cert.qos_window_s:g} s "
         f"(worst window at t = {cert.qos_mu_t_s:.3g} s); ||x_TC(0)|| = {cert.x_tc0_norm:.4g}" + rho,
@@ -860,8 +853,8 @@ def show_chain(console: Console, cert: MissionCertificate) -> None:
     from fleetsync.mission.safety import RHO_SOURCES
 
     if cert.rho_source:
-        console.print(f"- rho = {cert.rho:.4g} m, {RHO_SOURCES[cert.rho_source]}",
-                      highlight=False)  # fmt: skip
+        said = cert.rho_statement or RHO_SOURCES[cert.rho_source]
+        console.print(f"- rho = {cert.rho:.4g} m, {said}", highlight=False)
     chain = cert.chain
     if chain is None:
         return
@@ -970,6 +963,9 @@ def summary_table(outcome: PlanOutcome, cert: MissionCertificate, metrics: Fligh
     guaranteed = cert.guaranteed_separation_m
     out.add_row("guaranteed separation (Remark 6)",
                 "none" if guaranteed is None or guaranteed <= 0 else f(guaranteed, " m"))  # fmt: skip
+    if cert.rho is not None and cert.rho_source:
+        out.add_row("rho, and what it rests on",
+                    f"{cert.rho:.4g} m, {cert.rho_statement or cert.rho_source}")  # fmt: skip
     out.add_row(
         "admissible error (21)",
         "no valid certificate" if best is None else f"{f(best.admissible_error)} ({best.source})",
@@ -1008,7 +1004,6 @@ def command_run(
     if not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
     flight_files = SimulationWriter(run, m)
-    job.landed = flight_files.landed  # the flight that measures rho: figures while certifying
     with run.figures_in_background(start=_computes(job, ["plan", "certify", "simulate"])):
         planned, certified = job.plan_and_certify(
             plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
@@ -1102,9 +1097,19 @@ def command_sweep(
     console.print(
         f"kept E in {100 * s['fraction_kept_clearance']:.0f} % of runs, coordinated in "
         f"{100 * s['fraction_coordinated']:.0f} %; min separation median "
-        f"{_metres(s['min_separation_m']['median'])}"
+        f"{_metres(s['min_separation_m']['median'])}; flight verdict passed in "
+        f"{100 * s['fraction_verdict_ok']:.0f} %"
     )
+    if not variations:  # independent draws of one distribution: a scenario bound
+        console.print(f"rho = {s['rho_m']:.4g} m {s['rho_statement']}")
     console.print(f"wrote {folder.path}/runs.csv, summary.json and figures/")
+    if s["failed_runs"]:
+        shown = ", ".join(s["failed_runs"][:10])
+        more = f" and {len(s['failed_runs']) - 10} more" if len(s["failed_runs"]) > 10 else ""
+        raise NotCertified(
+            f"the flight verdict fails in {len(s['failed_runs'])} of {s['runs']} runs: "
+            f"{shown}{more} (runs.csv has each check's worst value and time)"
+        )
 
 
 # --------------------------------------------------------------------------- paper

@@ -17,8 +17,6 @@ from fleetsync.mission.errors import BadInput, NotCertified
 from fleetsync.mission.spec import BezierPath, CirclePath, Mission
 
 if TYPE_CHECKING:
-    from fleetsync.mission.certify import CertifyOutcome
-    from fleetsync.mission.simulate import SimulationOutcome
     from fleetsync.planner import Plan
     from fleetsync.planner.problem import PlanningInfeasible
     from fleetsync.verify.plan_check import PlanCertificate
@@ -30,7 +28,6 @@ __all__ = [
     "certify_trajectories",
     "flown_references",
     "given_trajectories",
-    "mission_trajectories",
     "plan_mission",
     "pre_check_mission",
     "stop_problems",
@@ -383,42 +380,3 @@ class BelowGround:
                 "(end at rest there, goal_velocity: [0, 0, 0], or raise the goal)"
             )
         return text
-
-
-def mission_trajectories(m: Mission) -> list[Trajectory]:
-    """The paths the vehicles fly: given, or the plan ``fleetsync run`` flies (certified).
-
-    That is the plan at E plus a numeric ``planner.clearance_margin``, or with ``auto`` the
-    plan out of the safety chain (:func:`fleetsync.mission.safety.close_chain`: planned at E plus the
-    separation timing and following take, rho as ``run`` finds it), so that a campaign or a
-    script flies what ``run`` certified, not a plan at E.
-    """
-    from fleetsync.mission.safety import (
-        close_chain,
-        declared_tracking_bound,
-        margin_named,
-        planning_mission,
-    )
-
-    if m.paths:
-        return given_trajectories(m)
-    setting = m.planner.clearance_margin
-    if setting != "auto":
-        try:
-            return list(plan_mission(planning_mission(m, float(setting))).plan.trajectories)
-        except NotCertified as exc:
-            raise margin_named(exc, m, float(setting)) from None
-    from fleetsync.mission.certify import certify_plan_outcome
-    from fleetsync.mission.simulate import simulate_mission
-
-    declared = declared_tracking_bound(m, None)
-    source = "measured" if declared is None else declared.source
-
-    def certify(mission: Mission, outcome: PlanOutcome, rho: float | None) -> CertifyOutcome:
-        return certify_plan_outcome(mission, outcome, rho, source)
-
-    def fly(mission: Mission, outcome: PlanOutcome) -> SimulationOutcome:
-        return simulate_mission(mission, list(outcome.plan.trajectories))
-
-    chain = close_chain(m, rho_option=None, plan=plan_mission, certify=certify, simulate=fly)
-    return list(chain.plan.plan.trajectories)

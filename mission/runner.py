@@ -155,16 +155,10 @@ class MissionRun:
         self._bar = bar
         self.chain: ChainOutcome | None = None
         self.tracking: TrackingBound | None = declared_tracking_bound(m, rho)
-        #: rho is measured in simulation: no --rho, no declared bound, not ideal following
+        #: rho is flown (a campaign): no --rho, no declared bound, not ideal following
         self.measures_rho = self.tracking is None
-        #: a flight already flown for rho: (the plan it flew, its SimulationOutcome)
-        self.flight: tuple[PlanOutcome, SimulationOutcome] | None = None
         #: a :func:`fleetsync.mission.simulate.compile_in_background` process the first flight waits for
         self.compiling: subprocess.Popen[bytes] | None = None
-        #: called with a flight the simulate stage will write, as soon as it lands (the
-        #: flight that measured rho): a command draws its figures while the certificate is
-        #: computed instead of after it
-        self.landed: Callable[[SimulationOutcome], None] | None = None
         #: the folder's plan was given (``--plan``): certified as it is, never replanned
         self.given_plan = False
 
@@ -317,10 +311,7 @@ class MissionRun:
             if reused is not None:
                 return StageResult(reused, True)
         if self.measures_rho:
-            self.flight = (outcome, self.simulate_fresh(outcome, rho=None))
-            self.tracking = measured(self.flight[1])
-            if self.landed is not None:
-                self.landed(self.flight[1])
+            self.tracking = self.flown_tracking_bound(outcome)
         assert self.tracking is not None
         cert = self._certify(self.m, outcome, self.tracking.rho_m, tune=self.tune)
         write(cert)
@@ -330,17 +321,18 @@ class MissionRun:
     def _certify(
         self, m: Mission, outcome: PlanOutcome, rho: float | None, *, tune: bool = False
     ) -> CertifyOutcome:
-        """certify_mission with this run's rho and its source (measured when not declared)."""
+        """certify_mission with this run's rho and its source (flown when not declared)."""
         from fleetsync.mission.certify import certify_plan_outcome
 
-        if self.measures_rho:
-            source: str | None = "measured"
-        else:
-            source = None if self.tracking is None else self.tracking.source
+        source = None if self.tracking is None else self.tracking.source
 
         status = "searching gains and certifying" if tune else "certifying coordination"
         with self._stage("certify", f"{status} (Clarabel)") as note:
-            return certify_plan_outcome(m, outcome, rho, source, tune=tune, progress=note)
+            cert = certify_plan_outcome(m, outcome, rho, source, tune=tune, progress=note)
+        if self.tracking is None or rho is None:
+            return cert
+        said = replace(cert.certificate, rho_statement=self.tracking.statement)
+        return replace(cert, certificate=said)
 
     def plan_and_certify(
         self,
@@ -361,14 +353,13 @@ class MissionRun:
             with self._stage("plan", f"planning at E = {m.clearance:.4g} m (CasADi/IPOPT)") as note:
                 return plan_mission(m, progress=note)
 
-        def fly(m: Mission, outcome: PlanOutcome) -> SimulationOutcome:
-            return self.simulate_fresh(outcome, rho=None)
+        def measure(m: Mission, outcome: PlanOutcome) -> TrackingBound:
+            self.tracking = self.flown_tracking_bound(outcome)  # the round's, for _certify
+            return self.tracking
 
         chain = close_chain(self.m, rho_option=self.rho, plan=plan, certify=self._certify,
-                            simulate=fly)  # fmt: skip
+                            measure=measure)  # fmt: skip
         self.chain, self.tracking = chain, chain.tracking
-        if chain.simulation is not None:
-            self.flight = (chain.plan, chain.simulation)
         cert = chain.certificate
         write_plan(chain.plan)
         self._record("plan")
@@ -378,6 +369,7 @@ class MissionRun:
         cert = replace(cert, certificate=replace(
             cert.certificate, rho=None if chain.tracking is None else chain.tracking.rho_m,
             rho_source=None if chain.tracking is None else chain.tracking.source,
+            rho_statement=None if chain.tracking is None else chain.tracking.statement,
             chain=chain_record(self.m, chain),
         ))  # fmt: skip
         write_certificate(cert)
@@ -399,6 +391,18 @@ class MissionRun:
         """The stages a command that flies the plan runs (the chain's plan needs certify)."""
         return ["plan", "certify", "simulate"] if self.chained else ["plan", "simulate"]
 
+    def flown_tracking_bound(self, outcome: PlanOutcome) -> TrackingBound:
+        """rho of this mission along ``outcome``'s paths (:func:`campaign_tracking_bound`)."""
+        from fleetsync.mission.simulate import wait_for_compilation
+        from fleetsync.mission.sweep import campaign_tracking_bound
+
+        with self._bar("rho", "flying for rho") as update:
+            wait_for_compilation(self.compiling)
+            self.compiling = None
+            return campaign_tracking_bound(
+                self.m, list(outcome.plan.trajectories), lambda done, total: update(done, total)
+            )
+
     def simulate_fresh(self, outcome: PlanOutcome, *, rho: float | None) -> SimulationOutcome:
         """A closed-loop flight along ``outcome`` (not written)."""
         from fleetsync.mission.simulate import simulate_mission, wait_for_compilation
@@ -412,17 +416,14 @@ class MissionRun:
     def simulate(
         self, outcome: PlanOutcome, write: Callable[[SimulationOutcome], None]
     ) -> StageResult[Flight]:
-        """Fly the plan (or reuse metrics.json); the flight that measured rho is reused."""
+        """Fly the plan (or reuse metrics.json), its verdict held to the rho that was used."""
         if self.check("simulate").reusable:
             reused = self._reuse(lambda: _read_result(self.run.path / "metrics.json",
                                                       ("flight_verdict",)))  # fmt: skip
             if reused is not None:
                 return StageResult(ReusedSimulation(reused), True)
         rho = None if self.tracking is None else self.tracking.rho_m
-        if self.flight is not None and self.flight[0] is outcome:
-            flight = self.flight[1]  # the flight that measured rho: the same plan and mission
-        else:
-            flight = self.simulate_fresh(outcome, rho=rho)
+        flight = self.simulate_fresh(outcome, rho=rho)
         write(flight)
         self._record("simulate")
         return StageResult(flight, False)

@@ -22,9 +22,15 @@ sqrt(2) ||e_x|| and the coupling alpha_i = xdot_d,i^T e_x,i / (||xdot_d,i|| + de
 - ``--rho`` on the command line, then ``following.tracking_bound_m`` (declared by the user:
   the guarantee holds if the vehicles do track that well);
 - 0 for ideal following (x = x_d, proved);
-- otherwise measured from the closed-loop simulation under the mission's disturbances,
-  labelled *measured, not proved*: the guarantee then holds for the flights the simulation
-  represents, not for every disturbance within the bounds.
+- otherwise, with a stated probability: the largest fleet position error over N independent
+  flights of the mission's disturbance model (``following.tracking_scenario``: N = 299 for
+  epsilon = 1 %, confidence 95 %; :mod:`fleetsync.verify.scenario`), flown as a campaign
+  (:func:`fleetsync.mission.sweep.fly_campaign`) of the plan that is certified. A model with
+  nothing random (no random disturbance, no lossy links) has one flight, which is flown once.
+
+A rho measured on one flight of a random model ("measured", what earlier versions did) is
+a measurement, never a guarantee: :func:`fleetsync.mission.certify.verdict` does not certify
+a mission on it. The flight verdict holds every flight to the rho that was used.
 """
 
 from __future__ import annotations
@@ -39,11 +45,11 @@ from numpy.typing import ArrayLike
 from fleetsync.mission.certfile import OFFSETS_REASON, CertificateRow, ChainRound, guaranteeing_rows
 from fleetsync.mission.errors import NotCertified
 from fleetsync.mission.spec import Mission
+from fleetsync.verify.scenario import ScenarioBound
 
 if TYPE_CHECKING:
     from fleetsync.mission.certify import CertifyOutcome
     from fleetsync.mission.pipeline import PlanOutcome
-    from fleetsync.mission.simulate import SimulationOutcome
 
 __all__ = [
     "ChainOutcome",
@@ -57,15 +63,26 @@ __all__ = [
     "planning_mission",
 ]
 
-RhoSource = Literal["--rho", "declared", "ideal following", "measured"]
+RhoSource = Literal["--rho", "declared", "ideal following", "scenario", "deterministic", "measured"]
 
 #: certificate.json's ``rho_source`` values, and how the report says them
 RHO_SOURCES: dict[str, str] = {
     "--rho": "given with --rho",
     "declared": "declared (following.tracking_bound_m)",
     "ideal following": "ideal following (proved: x = x_d)",
-    "measured": "measured in the closed-loop simulation (not proved)",
+    "scenario": (
+        "the largest position error of independent flights of the disturbance model (with a "
+        "stated probability, not proved)"
+    ),
+    "deterministic": (
+        "simulated: the disturbance model has nothing random, so its one flight is every "
+        "flight of it (for this model, not proved)"
+    ),
+    "measured": "measured on one flight (not a guarantee)",
 }
+
+#: the sources the certificate may build a guarantee on
+GUARANTEEING_SOURCES = frozenset(RHO_SOURCES) - {"measured"}
 
 
 CHAIN_NO_CERTIFICATE = "no coordination certificate is valid, so no separation is guaranteed"
@@ -93,21 +110,31 @@ class TrackingBound:
     ----------
     rho_m : float
         sup_t ||(e_x,1(t), ..., e_x,n(t))||, m.
-    source : {"--rho", "declared", "ideal following", "measured"}
+    source : {"--rho", "declared", "ideal following", "scenario", "deterministic", "measured"}
         See the module docstring.
+    scenario : ScenarioBound, optional
+        The campaign's bound, for the source "scenario": its flights, epsilon, confidence.
     """
 
     rho_m: float
     source: RhoSource
+    scenario: ScenarioBound | None = None
 
     @property
     def proved(self) -> bool:
         """Whether the bound is a proof (ideal following) rather than a claim or a measurement."""
         return self.source == "ideal following"
 
+    @property
+    def statement(self) -> str:
+        """What the bound rests on, as the summary and certificate.json say it."""
+        if self.scenario is not None:
+            return self.scenario.describe()
+        return RHO_SOURCES[self.source]
+
     def describe(self) -> str:
-        """``rho = 0.12 m, measured in the closed-loop simulation (not proved)``."""
-        return f"rho = {self.rho_m:.4g} m, {RHO_SOURCES[self.source]}"
+        """``rho = 0.12 m, with probability >= 99 % at confidence 95 % (299 ...)``."""
+        return f"rho = {self.rho_m:.4g} m, {self.statement}"
 
 
 def measured_tracking_bound(e_x_norm: ArrayLike) -> float:
@@ -168,9 +195,7 @@ class ChainOutcome:
     certificate : mission.certify.CertifyOutcome
         Its coordination certificate, computed with ``tracking``.
     tracking : TrackingBound or None
-        rho and its source; None when none could be had (no simulation to measure it).
-    simulation : mission.simulate.SimulationOutcome or None
-        The flight rho was measured on (the last round's plan), when it was measured.
+        rho and its source; None when none could be had (no flights to measure it).
     margin_m : float
         The clearance margin of the plan that is flown, m.
     rounds : tuple of ChainRound
@@ -184,7 +209,6 @@ class ChainOutcome:
     plan: PlanOutcome
     certificate: CertifyOutcome
     tracking: TrackingBound | None
-    simulation: SimulationOutcome | None
     margin_m: float
     rounds: tuple[ChainRound, ...]
     closed: bool
@@ -268,7 +292,7 @@ def close_chain(
     rho_option: float | None,
     plan: Callable[[Mission], PlanOutcome],
     certify: Callable[[Mission, PlanOutcome, float | None], CertifyOutcome],
-    simulate: Callable[[Mission, PlanOutcome], SimulationOutcome] | None = None,
+    measure: Callable[[Mission, PlanOutcome], TrackingBound] | None = None,
     max_rounds: int = 8,
     progress: Callable[[str], None] | None = None,
 ) -> ChainOutcome:
@@ -284,8 +308,9 @@ def close_chain(
         Plans a mission (called with the clearance raised by the margin).
     certify : callable(Mission, PlanOutcome, rho) -> CertifyOutcome
         Certifies the coordination of ``m`` along a plan, with rho (m) for the separation.
-    simulate : callable(Mission, PlanOutcome) -> SimulationOutcome, optional
-        Flies ``m`` along a plan; used to measure rho when no other source gives it.
+    measure : callable(Mission, PlanOutcome) -> TrackingBound, optional
+        rho of ``m`` flown along a plan (a campaign of independent flights, or the one
+        flight of a deterministic model), when no other source gives it.
     max_rounds : int
         Most plans to try with ``auto``.
     progress : callable(str), optional
@@ -311,18 +336,17 @@ def close_chain(
     while True:
         note(f"plan at E + {margin:.4g} m")
         outcome = _plan_round(plan, m, margin, first=not rounds)
-        tracking, flight = fixed, None
-        if tracking is None and simulate is not None:
-            note("fly the plan to measure rho")
-            flight = simulate(m, outcome)
-            tracking = TrackingBound(measured_tracking_bound(flight.log.e_x_norm), "measured")
+        tracking = fixed
+        if tracking is None and measure is not None:
+            note("fly the plan to bound rho")
+            tracking = measure(m, outcome)
         cert = certify(m, outcome, None if tracking is None else tracking.rho_m)
         planned = outcome.planned_separation_m
         best = _best_row(cert.certificate.rows)
         if tracking is None:
             reason = (
-                "no tracking bound rho: give --rho or following.tracking_bound_m, or simulate "
-                "to measure it"
+                "no tracking bound rho: give --rho or following.tracking_bound_m, or fly the "
+                "plan to bound it"
             )
             break
         if best is None or best.guaranteed_separation_m is None:
@@ -338,7 +362,7 @@ def close_chain(
             break
         margin = step
     closed = reason is None and bool(rounds) and rounds[-1].guaranteed_m >= clearance
-    return ChainOutcome(outcome, cert, tracking, flight, margin, tuple(rounds), closed, reason)
+    return ChainOutcome(outcome, cert, tracking, margin, tuple(rounds), closed, reason)
 
 
 def _plan_round(

@@ -787,6 +787,25 @@ class GeometricGains(_Model):
 _Bound = Annotated[Number, Field(ge=0, allow_inf_nan=False)]
 
 
+class TrackingScenario(_Model):
+    """rho with a stated probability: the largest position error of independent flights.
+
+    Where no bound is declared and the follower is not ideal, rho is the largest fleet
+    position error over N independent flights of the mission's disturbance model (each
+    with its own seeds for what is random), N = ceil(ln(1 - confidence) / ln(1 - epsilon)):
+    the next flight exceeds it with probability at most ``epsilon``, at ``confidence``
+    (:mod:`fleetsync.verify.scenario`). A model with nothing random is flown once: each of
+    its flights is that one.
+    """
+
+    epsilon: Annotated[Number, Field(gt=0, lt=1)] = Field(
+        0.01, description="Probability that a flight exceeds rho (1 % needs 299 flights)."
+    )
+    confidence: Annotated[Number, Field(gt=0, lt=1)] = Field(
+        0.95, description="Confidence 1 - beta of that statement over the flights drawn."
+    )
+
+
 class Following(_Model):
     """How the vehicles follow their references."""
 
@@ -805,6 +824,13 @@ class Following(_Model):
             "||x_PF(t)|| (as --rho does); a mapping gives each vehicle's ||e_x,i(t)|| bound "
             "(every vehicle named), combined as sqrt(sum rho_i^2). certify uses it when --rho "
             "is not given."
+        ),
+    )
+    tracking_scenario: TrackingScenario = Field(
+        default_factory=TrackingScenario,
+        description=(
+            "Without a declared bound (and not ideal): rho from independent flights, with a "
+            "stated probability."
         ),
     )
 

@@ -27,28 +27,36 @@ The paths are planned once when no varied key changes what the planner sees.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, SupportsInt, TypedDict, cast
 
 import numpy as np
 
-from fleetsync.mission.errors import BadInput
+from fleetsync.mission.errors import BadInput, NotCertified
 from fleetsync.mission.loader import mission_from_dict
 from fleetsync.mission.spec import Mission
 
 if TYPE_CHECKING:
     from fleetsync.geometry.trajectory import Trajectory
+    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.pipeline import PlanOutcome
+    from fleetsync.mission.safety import TrackingBound
 
 __all__ = [
     "RunPayload",
     "SweepResult",
     "SweepSummary",
     "Variation",
+    "campaign_tracking_bound",
+    "failed_runs",
+    "fly_campaign",
+    "mission_trajectories",
     "parse_variation",
     "run_seeds",
     "run_sweep",
     "sweep_payloads",
+    "verdict_columns",
 ]
 
 #: top-level sections of the mission that the planner never reads
@@ -97,15 +105,33 @@ class Quantiles(TypedDict):
     max: float | None
 
 
+#: confidence 1 - beta of the campaign's scenario bound on rho (:mod:`fleetsync.verify.scenario`)
+SUMMARY_CONFIDENCE = 0.95
+
+
 class SweepSummary(TypedDict):
-    """summary.json of a campaign."""
+    """summary.json of a campaign.
+
+    ``fraction_verdict_ok`` is the share of runs whose whole flight verdict passes and
+    ``failed_runs`` names the others with their failing checks. ``rho_m`` is the largest
+    fleet position error over the runs; as a scenario bound it is exceeded by a further run
+    of the same distribution with probability at most ``rho_epsilon`` at confidence
+    ``rho_confidence`` (``rho_statement``), which holds only when the runs are independent
+    draws of one distribution (no ``--vary`` of a setting).
+    """
 
     runs: int
     clearance_m: float
     fraction_kept_clearance: float
     fraction_coordinated: float
+    fraction_verdict_ok: float
+    failed_runs: list[str]
     min_separation_m: Quantiles
     coordination_time_s: Quantiles
+    rho_m: float
+    rho_epsilon: float
+    rho_confidence: float
+    rho_statement: str
 
 
 @dataclass(frozen=True)
@@ -251,17 +277,76 @@ def sweep_payloads(
 
 def simulate_run(payload: RunPayload, trajectories: Sequence[Trajectory] | None = None) -> Row:
     """One run of a campaign: plan if needed, simulate, return its row (a pure function)."""
-    from fleetsync.mission.pipeline import mission_trajectories
+    from fleetsync.mission.safety import measured_tracking_bound
     from fleetsync.mission.simulate import simulate_mission
 
     m = mission_from_dict(payload["doc"], f"run {payload['run']}")
     if trajectories is None:
         trajectories = mission_trajectories(m)
-    metrics = simulate_mission(m, trajectories).metrics
+    flight = simulate_mission(m, trajectories)
+    metrics = flight.metrics
     row: Row = {"run": payload["run"], **payload["varied"]}
     for key in COLUMNS:
         row[key] = metrics.get(key)
+    row["rho_m"] = measured_tracking_bound(flight.log.e_x_norm)
+    row |= verdict_columns(metrics["flight_verdict"])
     return row
+
+
+def verdict_columns(verdict: Mapping[str, object]) -> Row:
+    """The flight verdict of one run as columns: ``verdict_ok``, and per check its ``_ok``,
+    its worst value and when (``_worst``, ``_t_s``), in the verdict's order."""
+    row: Row = {"verdict_ok": bool(verdict["ok"])}
+    for check in cast(list[dict[str, Cell]], verdict["checks"]):
+        key = str(check["key"])
+        row[f"{key}_ok"] = check["ok"]
+        row[f"{key}_worst"] = check["worst"]
+        row[f"{key}_t_s"] = check["t_s"]
+    return row
+
+
+def failed_runs(rows: Sequence[Row]) -> list[str]:
+    """Each run whose flight verdict fails, with the checks it fails: ``run 3 (separation)``."""
+    out = []
+    for r in rows:
+        if r.get("verdict_ok") is False:
+            checks = [k[: -len("_ok")] for k, v in r.items() if k.endswith("_ok") and v is False
+                      and k != "verdict_ok" and f"{k[:-3]}_worst" in r]  # fmt: skip
+            out.append(f"run {r['run']} ({', '.join(checks)})")
+    return out
+
+
+def fly_campaign(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    runs: int,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Row]:
+    """``runs`` independent flights of ``m`` along given paths, each with its own seeds.
+
+    Run k draws the seeds of what is random in ``m`` from ``SeedSequence([m.seed, k])``
+    (:func:`run_seeds`); the flights go to a local Dask cluster when there are enough of them
+    for its start (about 2 s) to pay, and more than one CPU to run them on.
+
+    Returns
+    -------
+    list of dict
+        One row per run, in run order, with ``rho_m`` (the flight's largest fleet position
+        error, m) and the flight verdict's columns (:func:`verdict_columns`).
+    """
+    from fleetsync.mission.figureproc import usable_cpus
+
+    payloads = sweep_payloads(m, [], runs)
+    if runs < 16 or usable_cpus() < 2:
+        rows = []
+        for p in payloads:
+            rows.append(simulate_run(p, trajectories))
+            if progress:
+                progress(len(rows), runs)
+    else:
+        rows = _run_on_dask(payloads, trajectories, None, usable_cpus(), progress)
+    return sorted(rows, key=lambda r: cast(int, r["run"]))
 
 
 @dataclass(frozen=True)
@@ -283,13 +368,22 @@ def summarise(rows: Sequence[Row], clearance_m: float) -> SweepSummary:
             return {"min": None, "median": None, "max": None}
         return {"min": float(a.min()), "median": float(np.median(a)), "max": float(a.max())}
 
+    from fleetsync.verify.scenario import scenario_bound
+
+    rho = scenario_bound([cast(float, r["rho_m"]) for r in rows], SUMMARY_CONFIDENCE)
     return {
         "runs": n,
         "clearance_m": clearance_m,
         "fraction_kept_clearance": sum(bool(r["separation_ok"]) for r in rows) / n,
         "fraction_coordinated": sum(bool(r["coordinated"]) for r in rows) / n,
+        "fraction_verdict_ok": sum(bool(r["verdict_ok"]) for r in rows) / n,
+        "failed_runs": failed_runs(rows),
         "min_separation_m": q(sep),
         "coordination_time_s": q(ct),
+        "rho_m": rho.value,
+        "rho_epsilon": rho.epsilon,
+        "rho_confidence": rho.confidence,
+        "rho_statement": rho.describe(),
     }
 
 
@@ -330,8 +424,6 @@ def run_sweep(
     payloads = sweep_payloads(m, variations, runs, fixed_seeds=fixed_seeds)
     trajectories = None
     if _plans_once(variations):
-        from fleetsync.mission.pipeline import mission_trajectories
-
         trajectories = mission_trajectories(m)
     rows: list[Row] = []
     if serial:
@@ -387,3 +479,67 @@ def _run_on_dask(
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def campaign_tracking_bound(
+    m: Mission,
+    trajectories: Sequence[Trajectory],
+    progress: Callable[[int, int], None] | None = None,
+) -> TrackingBound:
+    """rho of ``m`` flown along ``trajectories``, with what it rests on (safety module docstring).
+
+    As many independent flights (:func:`fly_campaign`) as ``following.tracking_scenario``
+    asks for give a scenario bound; a model with nothing random is one flight, every flight
+    of it.
+    """
+    from fleetsync.mission.safety import TrackingBound
+    from fleetsync.verify.scenario import scenario_bound, scenario_size
+
+    wanted = m.following.tracking_scenario
+    flights = scenario_size(wanted.epsilon, wanted.confidence) if random_seed_keys(m) else 1
+    rows = fly_campaign(m, trajectories, flights, progress=progress)
+    draws = [float(cast(float, r["rho_m"])) for r in rows]
+    if flights == 1:
+        return TrackingBound(draws[0], "deterministic")
+    bound = scenario_bound(draws, wanted.confidence)
+    return TrackingBound(bound.value, "scenario", bound)
+
+
+def mission_trajectories(m: Mission) -> list[Trajectory]:
+    """The paths the vehicles fly: given, or the plan ``fleetsync run`` flies (certified).
+
+    That is the plan at E plus a numeric ``planner.clearance_margin``, or with ``auto`` the
+    plan out of the safety chain (:func:`fleetsync.mission.safety.close_chain`: planned at E
+    plus the separation timing and following take, rho as ``run`` finds it: declared, or
+    bounded by :func:`campaign_tracking_bound`), so that a campaign or a script flies what
+    ``run`` certified, not a plan at E.
+    """
+    from fleetsync.mission.certify import certify_plan_outcome
+    from fleetsync.mission.pipeline import given_trajectories, plan_mission
+    from fleetsync.mission.safety import (
+        close_chain,
+        declared_tracking_bound,
+        margin_named,
+        planning_mission,
+    )
+
+    if m.paths:
+        return given_trajectories(m)
+    setting = m.planner.clearance_margin
+    if setting != "auto":
+        try:
+            return list(plan_mission(planning_mission(m, float(setting))).plan.trajectories)
+        except NotCertified as exc:
+            raise margin_named(exc, m, float(setting)) from None
+    declared = declared_tracking_bound(m, None)
+    found: list[TrackingBound] = [] if declared is None else [declared]
+
+    def measure(mission: Mission, outcome: PlanOutcome) -> TrackingBound:
+        found[:] = [campaign_tracking_bound(mission, list(outcome.plan.trajectories))]
+        return found[0]
+
+    def certify(mission: Mission, outcome: PlanOutcome, rho: float | None) -> CertifyOutcome:
+        return certify_plan_outcome(mission, outcome, rho, found[0].source if found else None)
+
+    chain = close_chain(m, rho_option=None, plan=plan_mission, certify=certify, measure=measure)
+    return list(chain.plan.plan.trajectories)

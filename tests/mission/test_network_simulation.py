@@ -23,8 +23,8 @@ import pytest
 import yaml
 
 from fleetsync.mission.loader import mission_from_dict
-from fleetsync.mission.pipeline import mission_trajectories
 from fleetsync.mission.simulate import simulate_mission
+from fleetsync.mission.sweep import mission_trajectories
 from fleetsync.mission.translate import network_model
 from tests.conftest import ROOT
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -13,7 +14,7 @@ from hypothesis.extra.numpy import arrays
 
 from fleetsync.mission.certify import certify_mission
 from fleetsync.mission.errors import NotCertified
-from fleetsync.mission.loader import mission_from_dict
+from fleetsync.mission.loader import load_mission, mission_from_dict
 from fleetsync.mission.pipeline import plan_mission
 from fleetsync.mission.safety import (
     CHAIN_NO_BOUND,
@@ -23,6 +24,8 @@ from fleetsync.mission.safety import (
     measured_tracking_bound,
 )
 from fleetsync.mission.simulate import simulate_mission
+from fleetsync.mission.sweep import campaign_tracking_bound
+from fleetsync.planner.plan import Plan
 from tests.conftest import ROOT
 
 SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"
@@ -51,8 +54,12 @@ def fly(m, outcome):
     return simulate_mission(m, list(outcome.plan.trajectories))
 
 
+def measure(m, outcome):
+    return campaign_tracking_bound(m, list(outcome.plan.trajectories))
+
+
 def chain(m, rho=None):
-    return close_chain(m, rho_option=rho, plan=plan_mission, certify=certify, simulate=fly)
+    return close_chain(m, rho_option=rho, plan=plan_mission, certify=certify, measure=measure)
 
 
 def test_auto_margin_guarantees_and_keeps_E_where_no_margin_does_not():
@@ -110,7 +117,7 @@ def test_rho_sources_in_order_of_precedence():
     assert declared_tracking_bound(mission(), None) == TrackingBound(0.0, "ideal following")
     assert TrackingBound(0.0, "ideal following").proved
     assert not TrackingBound(0.1, "measured").proved
-    assert "not proved" in TrackingBound(0.1, "measured").describe()
+    assert "not a guarantee" in TrackingBound(0.1, "measured").describe()
 
 
 def test_no_certificate_no_margin():
@@ -146,3 +153,73 @@ def test_measured_rho_refuses_what_is_not_a_log():
     for bad in ([], [[np.nan]], [[-1.0]], [1.0, 2.0]):
         with pytest.raises(ValueError):
             measured_tracking_bound(bad)
+
+
+def _disturbed(tmp_path, epsilon=0.3, **following):
+    """square4 with SE(3) following under random disturbances: rho must be flown for."""
+    d = yaml.safe_load(SQUARE4.read_text())
+    d["following"] = {
+        "type": "se3",
+        "disturbances": {"thrust": {"kind": "random", "bound": 0.3}, "seed": 3},
+        "tracking_scenario": {"epsilon": epsilon, "confidence": 0.9},
+        **following,
+    }
+    d["simulation"] = {"step_s": 0.002, "duration_s": 6.0}
+    d["planner"]["clearance_margin"] = 0.2
+    path = tmp_path / "disturbed.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def test_rho_of_a_random_model_is_a_scenario_bound_that_holds_the_flight(cli, tmp_path):
+    """No declared bound and random disturbances: rho is the largest error of N independent
+    flights (N from epsilon and the confidence), stated so, and the flight is held to it."""
+    from fleetsync.mission.sweep import fly_campaign
+    from fleetsync.verify.scenario import scenario_size
+
+    path = _disturbed(tmp_path)
+    result = cli("run", path, "-o", tmp_path / "run")
+    assert result.exit_code in (0, 3), result.stderr
+    cert = json.loads((tmp_path / "run" / "certificate.json").read_text())
+    flights = scenario_size(0.3, 0.9)
+    assert cert["rho_source"] == "scenario"
+    assert f"({flights} independent flights)" in cert["rho_statement"]
+    assert "at confidence 90 %" in cert["rho_statement"] and "rho" in result.stdout
+    # the bound is the largest error of exactly those flights, recomputed independently
+    m = load_mission(path)
+    planned = Plan.from_dict(json.loads((tmp_path / "run" / "plan.json").read_text()))
+    rows = fly_campaign(m, list(planned.trajectories), flights)
+    assert cert["rho"] == max(r["rho_m"] for r in rows)
+    # and the flight the verdict judges is held to that rho
+    checks = {c["key"]: c for c in json.loads((tmp_path / "run" / "metrics.json").read_text())
+              ["flight_verdict"]["checks"]}  # fmt: skip
+    assert checks["position_error"]["limit"] == cert["rho"]
+
+
+def test_a_deterministic_model_is_flown_once(tmp_path):
+    from fleetsync.mission.sweep import campaign_tracking_bound
+
+    d = yaml.safe_load(SQUARE4.read_text())
+    d["following"] = {"type": "se3"}
+    d["simulation"] = {"step_s": 0.002, "duration_s": 6.0}
+    m = mission_from_dict(d)
+    outcome = plan_mission(m)
+    bound = campaign_tracking_bound(m, list(outcome.plan.trajectories))
+    flown = simulate_mission(m, list(outcome.plan.trajectories))
+    assert bound.source == "deterministic" and bound.scenario is None
+    assert bound.rho_m == measured_tracking_bound(flown.log.e_x_norm)
+    assert "nothing random" in bound.describe()
+
+
+def test_a_rho_measured_on_one_flight_certifies_nothing():
+    m = mission(gamma_a=0.0)
+    outcome = plan_mission(m)
+    trajectories = list(outcome.plan.trajectories)
+    planned = outcome.planned_separation_m
+    declared = certify_mission(m, trajectories, planned_separation_m=planned, rho=1e-4,
+                               rho_source="declared")  # fmt: skip
+    assert declared.certificate.certified
+    measured = certify_mission(m, trajectories, planned_separation_m=planned, rho=1e-4,
+                               rho_source="measured")  # fmt: skip
+    assert not measured.certificate.certified
+    assert "not a guarantee" in measured.certificate.not_certified_because[0]

@@ -128,7 +128,7 @@ def test_campaign_on_a_real_dask_cluster_equals_a_local_run(cli, tmp_path):
             )  # fmt: skip
         address = json.loads(info.read_text())["address"]
         r = cli("sweep", mission, "--runs", "4", "--scheduler", address, "-o", tmp_path / "c")
-        assert r.exit_code == 0, r.stderr
+        assert r.exit_code in (0, 3), r.stderr
         with open(tmp_path / "c" / "runs.csv") as f:
             rows = list(csv.DictReader(f))
         from dask.distributed import Client
@@ -151,6 +151,20 @@ def test_campaign_on_a_real_dask_cluster_equals_a_local_run(cli, tmp_path):
     assert len({row["network.seed"] for row in rows}) == 4
     for row, ref in zip(rows, local.rows, strict=True):
         assert row == {key: "" if value is None else str(value) for key, value in ref.items()}
+    # every run is judged by the whole flight verdict, and one that fails fails the campaign
+    failing = [ref for ref in local.rows if not ref["verdict_ok"]]
+    assert all(
+        {"thrust_ok", "thrust_worst", "separation_ok", "tilt_worst"} <= set(row) for row in rows
+    )
+    assert r.exit_code == (3 if failing else 0), r.stderr
+    for ref in failing:
+        assert f"run {ref['run']} (" in r.stderr
+        assert all(
+            key[: -len("_ok")] in r.stderr
+            for key, ok in ref.items()
+            if key.endswith("_ok") and key != "verdict_ok" and ok is False
+        )
+    assert local.summary["fraction_verdict_ok"] == 1 - len(failing) / 4
 
 
 @pytest.mark.parametrize("margin", [0.4, "auto"])
@@ -172,7 +186,7 @@ def test_a_campaign_flies_the_plan_that_run_certifies(cli, tmp_path, margin):
     assert r.exit_code == 0, r.stderr
     planned = Plan.from_dict(json.loads((tmp_path / "run" / "plan.json").read_text()))
     m = load_mission(path)
-    from fleetsync.mission.pipeline import mission_trajectories
+    from fleetsync.mission.sweep import mission_trajectories
 
     flown = mission_trajectories(m)
     for a, b in zip(planned.trajectories, flown, strict=True):
