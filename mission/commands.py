@@ -418,6 +418,13 @@ def command_plan(
             show_plan(console, run, planned, m)
     write_mission(run, m)
     console.print(f"wrote {run.path}/plan.json and figures/")
+    chain = cert.value.certificate.chain if job.chained else None
+    if chain is not None and not chain.closed:
+        # the plan is written, but it is not the plan auto promises: E + a margin that holds
+        raise NotCertified(
+            f"clearance margin auto: the safety chain does not close, so this plan (at E + "
+            f"{chain.margin_m:.4g} m) guarantees no separation of E: {chain.reason}"
+        )
 
 
 # --------------------------------------------------------------------------- simulate

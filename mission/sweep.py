@@ -496,10 +496,11 @@ def campaign_tracking_bound(
     from fleetsync.verify.scenario import scenario_bound, scenario_size
 
     wanted = m.following.tracking_scenario
-    flights = scenario_size(wanted.epsilon, wanted.confidence) if random_seed_keys(m) else 1
+    random = bool(random_seed_keys(m))
+    flights = scenario_size(wanted.epsilon, wanted.confidence) if random else 1
     rows = fly_campaign(m, trajectories, flights, progress=progress)
     draws = [float(cast(float, r["rho_m"])) for r in rows]
-    if flights == 1:
+    if not random:
         return TrackingBound(draws[0], "deterministic")
     bound = scenario_bound(draws, wanted.confidence)
     return TrackingBound(bound.value, "scenario", bound)

@@ -223,3 +223,15 @@ def test_a_rho_measured_on_one_flight_certifies_nothing():
                                rho_source="measured")  # fmt: skip
     assert not measured.certificate.certified
     assert "not a guarantee" in measured.certificate.not_certified_because[0]
+
+
+def test_plan_under_auto_that_cannot_close_the_chain_exits_3(cli, tmp_path):
+    """`plan` with clearance_margin: auto wrote its plan at "E + 0 m" and exited 0 although
+    the chain guaranteed nothing: the plan is written, and the command says why it is not
+    the plan auto promises."""
+    path = tmp_path / "far-off.yaml"
+    path.write_text(yaml.safe_dump(mission(gamma_a=0.5, margin="auto").model_dump(mode="json")))
+    result = cli("plan", path, "-o", tmp_path / "run")
+    assert result.exit_code == 3, result.stderr
+    assert "safety chain does not close" in result.stderr and "(21)" in result.stderr
+    assert (tmp_path / "run" / "plan.json").exists()
