@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fleetsync.geometry.records import trajectory_from_record, trajectory_record
 from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = ["PLAN_FORMAT", "Plan", "SolverStats"]
@@ -144,13 +145,7 @@ class Plan:
         """plan.json's content (module docstring), with the solver statistics."""
         vehicles = []
         for name, tr in zip(self.names, self.trajectories, strict=True):
-            entry: dict[str, Any] = {"name": name, "t_final": float(tr.duration)}
-            if tr.n_pieces == 1:
-                entry["control_points"] = tr.control_points[0].tolist()
-            else:
-                entry["breaks"] = tr.breaks.tolist()
-                entry["control_points"] = tr.control_points.tolist()
-            vehicles.append(entry)
+            vehicles.append(trajectory_record(name, tr))
         return {
             "format": PLAN_FORMAT,
             "mission": self.mission,
@@ -176,7 +171,7 @@ class Plan:
         vehicles = doc.get("vehicles")
         if not isinstance(vehicles, list) or not vehicles:
             raise ValueError("'vehicles' must be a non-empty list")
-        parsed = [_vehicle_from_dict(v, f"vehicles[{k}]") for k, v in enumerate(vehicles)]
+        parsed = [trajectory_from_record(v, f"vehicles[{k}]") for k, v in enumerate(vehicles)]
         names = tuple(name for name, _ in parsed)
         if len(set(names)) != len(names):
             dup = next(n for n in names if names.count(n) > 1)
@@ -189,53 +184,3 @@ class Plan:
         stats = SolverStats(**{k: solver[k] for k in known if k in solver})
         mission = doc.get("mission")
         return cls(names, trajectories, stats, str(mission) if mission else "")
-
-
-def _points_from_list(value: Any, where: str) -> FloatArray:
-    """(N+1, 3) finite control points, m."""
-    try:
-        pts = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where} must be a list of [x, y, z] points in m") from None
-    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1:
-        raise ValueError(f"{where} must be a list of [x, y, z] points in m, got shape {pts.shape}")
-    if not np.all(np.isfinite(pts)):
-        raise ValueError(f"{where} holds a non-finite coordinate")
-    return pts
-
-
-def _vehicle_from_dict(entry: Any, where: str) -> tuple[str, Trajectory]:
-    """One vehicle of plan.json: a single Bezier curve, or K pieces with "breaks"."""
-    if not isinstance(entry, Mapping):
-        raise ValueError(f"{where} must be an object with name, t_final, control_points")
-    for key in ("name", "t_final", "control_points"):
-        if key not in entry:
-            raise ValueError(f"{where}.{key} is missing")
-    name = entry["name"]
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"{where}.name must be a non-empty string")
-    t_final = entry["t_final"]
-    if isinstance(t_final, bool) or not isinstance(t_final, int | float):
-        raise ValueError(f"{where}.t_final must be a number of seconds")
-    if not (np.isfinite(t_final) and t_final > 0):
-        raise ValueError(f"{where}.t_final must be finite and > 0 s, got {t_final}")
-    try:
-        if "breaks" in entry:
-            pieces = entry["control_points"]
-            if not isinstance(pieces, list) or not pieces:
-                raise ValueError(f"{where}.control_points must list K pieces of points")
-            points = np.stack(
-                [_points_from_list(p, f"{where}.control_points[{j}]") for j, p in enumerate(pieces)]
-            )
-            trajectory = Trajectory(np.array(entry["breaks"], dtype=np.float64), points)
-        else:
-            points = _points_from_list(entry["control_points"], f"{where}.control_points")
-            trajectory = Trajectory(np.array([0.0, float(t_final)]), points[None])
-    except (TypeError, ValueError) as exc:
-        message = str(exc)
-        raise ValueError(message if message.startswith(where) else f"{where}: {message}") from None
-    if abs(trajectory.duration - float(t_final)) > 1e-9 * max(1.0, float(t_final)):
-        raise ValueError(
-            f"{where}.breaks end at {trajectory.duration} s but t_final is {t_final} s"
-        )
-    return name, trajectory
