@@ -15,10 +15,11 @@ the tuned gains (``tuned_*``) and the safety chain (:class:`ChainRecord`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TypeAlias, cast
+
+from fleetsync.mission.jsonvalues import opt_float, req_float
 
 __all__ = [
     "FORMAT",
@@ -46,20 +47,6 @@ OFFSETS_REASON = (
 
 JSONValue: TypeAlias = object
 """A value as JSON holds it (after :meth:`MissionCertificate.to_document`)."""
-
-
-def _opt_float(value: object) -> float | None:
-    """A number of the document, None for JSON null (a non-finite number is written null)."""
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise TypeError(f"expected a number, got {value!r}")
-    return float(value)
-
-
-def _float(value: object) -> float:
-    out = _opt_float(value)
-    return math.nan if out is None else out
 
 
 def _opt_bool(value: object) -> bool | None:
@@ -192,27 +179,27 @@ class CertificateRow:
         separation = None
         if "timing_loss_m" in row:
             separation = RowSeparation(
-                _opt_float(row.get("guaranteed_separation_m")),
-                _opt_float(row.get("required_clearance_m")),
-                _opt_float(row.get("timing_loss_m")),
-                _opt_float(row.get("following_loss_m")),
+                opt_float(row.get("guaranteed_separation_m")),
+                opt_float(row.get("required_clearance_m")),
+                opt_float(row.get("timing_loss_m")),
+                opt_float(row.get("following_loss_m")),
             )
         valid = _opt_bool(row["valid"])
         return cls(
             source=str(row["source"]),
             valid=bool(valid),
-            rate=_opt_float(row.get("lambda")),
-            kappa1=_opt_float(row.get("kappa1")),
-            kappa2=_opt_float(row.get("kappa2")),
+            rate=opt_float(row.get("lambda")),
+            kappa1=opt_float(row.get("kappa1")),
+            kappa2=opt_float(row.get("kappa2")),
             reason=_opt_str(row.get("reason")) or "",
             covers=_opt_str(row.get("covers")) or "",
             covers_flown=bool(_opt_bool(row.get("covers_flown", True))),
-            admissible_error=_opt_float(row.get("admissible_error")),
+            admissible_error=opt_float(row.get("admissible_error")),
             meets_21=_opt_bool(row.get("meets_21")),
             binding=_opt_str(row.get("binding")),
             separation=separation,
-            admissible_gamma_offset_s=_opt_float(row.get("admissible_gamma_offset_s")),
-            admissible_position_offset_m=_opt_float(row.get("admissible_position_offset_m")),
+            admissible_gamma_offset_s=opt_float(row.get("admissible_gamma_offset_s")),
+            admissible_position_offset_m=opt_float(row.get("admissible_position_offset_m")),
             restore=_strings(row.get("restore")),
             valid_if=_strings(row.get("valid_if")),
             valid_if_note=_opt_str(row.get("valid_if_note")),
@@ -279,11 +266,11 @@ class LossyCoverage:
         """From the ``lossy_*`` keys of a document."""
         valid = doc.get("lossy_valid")
         return cls(
-            draws=int(_float(doc["lossy_draws"])),
-            valid=None if valid is None else int(_float(valid)),
-            certified=int(_float(doc["lossy_certified"])),
-            probability_lower=_float(doc["lossy_probability_lower"]),
-            min_rate_per_s=_opt_float(doc.get("lossy_min_rate_per_s")),
+            draws=int(req_float(doc["lossy_draws"])),
+            valid=None if valid is None else int(req_float(valid)),
+            certified=int(req_float(doc["lossy_certified"])),
+            probability_lower=req_float(doc["lossy_probability_lower"]),
+            min_rate_per_s=opt_float(doc.get("lossy_min_rate_per_s")),
             covers=str(doc["lossy_covers"]),
         )
 
@@ -397,19 +384,19 @@ class ChainRecord:
         setting = doc["clearance_margin_setting"]
         rounds = cast(list[Mapping[str, JSONValue]], doc.get("chain_rounds") or [])
         return cls(
-            clearance_m=_float(doc["clearance_m"]),
-            margin_setting=setting if isinstance(setting, str) else _float(setting),
-            margin_m=_float(doc["clearance_margin_m"]),
-            planned_clearance_m=_float(doc["planned_clearance_m"]),
-            guaranteed_separation_m=_opt_float(doc.get("guaranteed_separation_m")),
+            clearance_m=req_float(doc["clearance_m"]),
+            margin_setting=setting if isinstance(setting, str) else req_float(setting),
+            margin_m=req_float(doc["clearance_margin_m"]),
+            planned_clearance_m=req_float(doc["planned_clearance_m"]),
+            guaranteed_separation_m=opt_float(doc.get("guaranteed_separation_m")),
             closed=bool(_opt_bool(doc["chain_closed"])),
             reason=_opt_str(doc.get("chain_reason")),
             rounds=tuple(
                 ChainRound(
-                    _float(r["margin_m"]),
-                    _float(r["planned_separation_m"]),
-                    _float(r["loss_m"]),
-                    _float(r["guaranteed_m"]),
+                    req_float(r["margin_m"]),
+                    req_float(r["planned_separation_m"]),
+                    req_float(r["loss_m"]),
+                    req_float(r["guaranteed_m"]),
                 )
                 for r in rounds
             ),
@@ -507,7 +494,7 @@ class MissionCertificate:
     @property
     def full_floquet_rate_per_s(self) -> float:
         """The Floquet rate, the best any periodic certificate reaches (1/s)."""
-        return _float(self.record.get("full_floquet_rate_per_s"))
+        return req_float(self.record.get("full_floquet_rate_per_s"))
 
     @property
     def flown(self) -> FlownNetwork | None:
@@ -518,9 +505,9 @@ class MissionCertificate:
         links = r.get("flown_possible_link_intervals")
         return FlownNetwork(
             valid=bool(r["flown_valid"]),
-            possible_link_intervals=None if links is None else int(_float(links)),
-            position_error_m=_opt_float(r.get("flown_position_error_m")),
-            small_gain=_opt_float(r.get("flown_small_gain")),
+            possible_link_intervals=None if links is None else int(req_float(links)),
+            position_error_m=opt_float(r.get("flown_position_error_m")),
+            small_gain=opt_float(r.get("flown_small_gain")),
             covers=_opt_str(r.get("flown_covers")) or "",
         )
 
@@ -531,15 +518,15 @@ class MissionCertificate:
         if t is None:
             return None
         return TunedGains(
-            a=_float(t["tuned_a"]),
-            b=_float(t["tuned_b"]),
-            delta_m_per_s=_float(t["tuned_delta_m_per_s"]),
+            a=req_float(t["tuned_a"]),
+            b=req_float(t["tuned_b"]),
+            delta_m_per_s=req_float(t["tuned_delta_m_per_s"]),
             objective=str(t["tuned_objective"]),
-            value=_opt_float(t.get("tuned_value")),
-            own_value=_opt_float(t.get("tuned_own_value")),
+            value=opt_float(t.get("tuned_value")),
+            own_value=opt_float(t.get("tuned_own_value")),
             full_valid=bool(t.get("tuned_full_valid")),
-            evaluated=int(_float(t.get("tuned_evaluated", 0))),
-            admissible_error=_opt_float(t.get("tuned_admissible_error")),
+            evaluated=int(req_float(t.get("tuned_evaluated", 0))),
+            admissible_error=opt_float(t.get("tuned_admissible_error")),
             admissible_met=_opt_bool(t.get("tuned_admissible_met")),
             at_edge=_opt_str(t.get("tuned_at_edge")) or "",
         )
@@ -587,30 +574,30 @@ class MissionCertificate:
         rows = cast(list[Mapping[str, JSONValue]], doc["table"])
         return cls(
             mission=str(doc["mission"]),
-            a=_float(doc["a"]),
-            b=_float(doc["b"]),
-            delta=_float(doc["delta"]),
-            n_vehicles=int(_float(doc["n_vehicles"])),
+            a=req_float(doc["a"]),
+            b=req_float(doc["b"]),
+            delta=req_float(doc["delta"]),
+            n_vehicles=int(req_float(doc["n_vehicles"])),
             network=str(doc["network"]),
-            qos_window_s=_float(doc["qos_window_s"]),
-            qos_mu=_float(doc["qos_mu"]),
-            qos_mu_t_s=_float(doc["qos_mu_t_s"]),
-            qos_mu_hat_max=_opt_float(doc["qos_mu_hat_max"]),
-            qos_final_network_held_s=_float(doc["qos_final_network_held_s"]),
-            schedule_intervals=int(_float(doc["schedule_intervals"])),
-            schedule_horizon_s=_float(doc["schedule_horizon_s"]),
-            schedule_sample_dt_s=_float(doc["schedule_sample_dt_s"]),
+            qos_window_s=req_float(doc["qos_window_s"]),
+            qos_mu=req_float(doc["qos_mu"]),
+            qos_mu_t_s=req_float(doc["qos_mu_t_s"]),
+            qos_mu_hat_max=opt_float(doc["qos_mu_hat_max"]),
+            qos_final_network_held_s=req_float(doc["qos_final_network_held_s"]),
+            schedule_intervals=int(req_float(doc["schedule_intervals"])),
+            schedule_horizon_s=req_float(doc["schedule_horizon_s"]),
+            schedule_sample_dt_s=req_float(doc["schedule_sample_dt_s"]),
             schedule_closure=str(doc["schedule_closure"]),
             covers=str(doc["covers"]),
-            x_tc0_norm=_float(doc["x_tc0_norm"]),
-            gamma_offset_s=_float(doc["gamma_offset_s"]),
-            gamma_offset_position_m=_float(doc["gamma_offset_position_m"]),
-            rho=_opt_float(doc["rho"]),
+            x_tc0_norm=req_float(doc["x_tc0_norm"]),
+            gamma_offset_s=req_float(doc["gamma_offset_s"]),
+            gamma_offset_position_m=req_float(doc["gamma_offset_position_m"]),
+            rho=opt_float(doc["rho"]),
             rho_source=_opt_str(doc["rho_source"]),
             rho_statement=_opt_str(doc.get("rho_statement")),
-            g_alpha=_float(doc["g_alpha"]),
-            laplacian_norm_max=_float(doc["laplacian_norm_max"]),
-            planned_separation_m=_float(doc["planned_separation_m"]),
+            g_alpha=req_float(doc["g_alpha"]),
+            laplacian_norm_max=req_float(doc["laplacian_norm_max"]),
+            planned_separation_m=req_float(doc["planned_separation_m"]),
             record=record,
             rows=tuple(CertificateRow.from_dict(r) for r in rows),
             certified=bool(_opt_bool(doc["certified"])),

@@ -9,25 +9,13 @@ only.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import cast
 
+from fleetsync.mission.jsonvalues import opt_float, req_float
+
 __all__ = ["FlightMetrics", "VerdictCheck", "VerdictInterval", "VerdictRecord"]
-
-
-def _opt_float(value: object) -> float | None:
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise TypeError(f"expected a number, got {value!r}")
-    return float(value)
-
-
-def _float(value: object) -> float:
-    out = _opt_float(value)
-    return math.nan if out is None else out
 
 
 def _names(value: object) -> tuple[str, ...]:
@@ -85,11 +73,11 @@ class VerdictRecord:
                 key=str(c["key"]),
                 label=str(c.get("label", c["key"])),
                 ok=bool(c["ok"]),
-                worst=_opt_float(c.get("worst")),
-                limit=_opt_float(c.get("limit")),
+                worst=opt_float(c.get("worst")),
+                limit=opt_float(c.get("limit")),
                 unit=str(c.get("unit") or ""),
                 vehicles=_names(c.get("vehicles")),
-                t_s=_opt_float(c.get("t_s")),
+                t_s=opt_float(c.get("t_s")),
                 message=str(c.get("message") or ""),
             )
             for c in _records(doc.get("checks", []))
@@ -97,8 +85,8 @@ class VerdictRecord:
         intervals = tuple(
             VerdictInterval(
                 key=str(i["key"]),
-                t_start_s=_float(i["t_start_s"]),
-                t_end_s=_float(i["t_end_s"]),
+                t_start_s=req_float(i["t_start_s"]),
+                t_end_s=req_float(i["t_end_s"]),
                 vehicles=_names(i.get("vehicles")),
             )
             for i in _records(doc.get("intervals", []))
@@ -157,23 +145,23 @@ class FlightMetrics:
             document=doc,
             coordinated=bool(doc["coordinated"]),
             already_coordinated=bool(doc["already_coordinated"]),
-            coordination_time_s=_opt_float(doc.get("coordination_time_s")),
-            arrival_spread_s=_opt_float(doc.get("arrival_spread_s")),
-            max_x_tc_norm=_opt_float(doc.get("max_x_tc_norm")),
-            final_x_tc_norm=_opt_float(doc.get("final_x_tc_norm")),
-            min_separation_m=_opt_float(doc.get("min_separation_m")),
-            min_separation_time_s=_opt_float(doc.get("min_separation_time_s")),
+            coordination_time_s=opt_float(doc.get("coordination_time_s")),
+            arrival_spread_s=opt_float(doc.get("arrival_spread_s")),
+            max_x_tc_norm=opt_float(doc.get("max_x_tc_norm")),
+            final_x_tc_norm=opt_float(doc.get("final_x_tc_norm")),
+            min_separation_m=opt_float(doc.get("min_separation_m")),
+            min_separation_time_s=opt_float(doc.get("min_separation_time_s")),
             min_separation_pair=None if pair is None else _names(pair),
-            clearance_m=_float(doc["clearance_m"]),
+            clearance_m=req_float(doc["clearance_m"]),
             separation_ok=bool(doc["separation_ok"]),
-            gamma_dot_min=_float(doc["gamma_dot_min"]),
-            gamma_dot_max=_float(doc["gamma_dot_max"]),
+            gamma_dot_min=req_float(doc["gamma_dot_min"]),
+            gamma_dot_max=req_float(doc["gamma_dot_max"]),
             speed_limit_ok=bool(doc["speed_limit_ok"]),
             accel_limit_ok=bool(doc["accel_limit_ok"]),
             follower=None if follower is None else str(follower),
             network=None if network is None else str(network),
-            step_s=_opt_float(doc.get("step_s")),
-            duration_s=_opt_float(doc.get("duration_s")),
+            step_s=opt_float(doc.get("step_s")),
+            duration_s=opt_float(doc.get("duration_s")),
             verdict=None
             if verdict is None
             else VerdictRecord.from_dict(cast(Mapping[str, object], verdict)),
