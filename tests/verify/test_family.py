@@ -227,3 +227,143 @@ def test_a_fleet_whose_shapes_disagree_or_whose_samples_stop_early_is_refused() 
     with pytest.raises(ValueError, match="times must reach max t"):
         RangeFleet(pos, times, [2.0, 2.5], range_m=5.0, v_dmax=1.0, rho_m=0.1,
                    offsets_s=np.zeros(2))  # fmt: skip
+
+
+# ----------------------------------------------------- the constants against their inputs
+
+
+def _crossing_fleet(range_m: float, dt: float, rho: float):
+    """Two vehicles passing each other 3 m apart at 2 m/s each, linked at the ends."""
+    times = np.arange(0.0, 2.0 + 1e-9, dt)
+    starts = np.array([[0.0, 0.0, 1.0], [4.0, 3.0, 1.0]])
+    goals = np.array([[4.0, 0.0, 1.0], [0.0, 3.0, 1.0]])
+    tstar = np.array([2.0, 2.0])
+    pos = _line_positions(starts, goals, tstar, times)
+    d = np.linalg.norm(pos[:, 0] - pos[:, 1], axis=-1)
+    adj = np.zeros((times.size, 2, 2))
+    adj[:, 0, 1] = adj[:, 1, 0] = d <= range_m
+    schedule = LaplacianSchedule.from_samples(times, adj, closure="terminal")
+    fleet = RangeFleet(
+        pos, times, tstar, range_m=range_m, v_dmax=2.0, rho_m=rho, offsets_s=np.zeros(2)
+    )
+    return schedule, fleet, starts, goals, tstar
+
+
+def _overlap(lo, hi, a, b):
+    return max(0.0, min(hi, b) - max(lo, a))
+
+
+def _reference_family(schedule, fleet, starts, goals, tstar, times, s_bound, drift, rate):
+    """d on each interval, max eps, possible and certain link-intervals, in plain loops."""
+    n = tstar.size
+    v, rho, r = fleet.v_dmax, fleet.rho_m, fleet.range_m
+    pos = _line_positions(starts, goals, tstar, times)  # clamped lines: the goals held
+    eps = np.empty((times.size, n))
+    for k, t in enumerate(times):
+        for i in range(n):
+            delta = s_bound + fleet.offsets_s[i] + drift + rate * t
+            ahead = _overlap(t, t + delta, 0.0, tstar[i])
+            behind = _overlap(t - delta, t, 0.0, tstar[i])
+            eps[k, i] = rho + v * max(ahead, behind)
+    dev = np.zeros(times.size - 1)
+    worst_eps, possible, certain = 0.0, 0, 0
+    for k in range(times.size - 1):
+        h = times[k + 1] - times[k]
+        mid = 0.5 * (times[k] + times[k + 1])
+        seg = min(int(np.searchsorted(schedule.switch_times, mid, side="right")) - 1,
+                  schedule.num_intervals - 1)  # fmt: skip
+        e = [max(eps[k, i], eps[k + 1, i]) + v * h for i in range(n)]
+        worst_eps = max(worst_eps, *e)
+        plus, minus = np.zeros((n, n)), np.zeros((n, n))
+        for i, j in itertools.combinations(range(n), 2):
+            d0 = np.linalg.norm(pos[k, i] - pos[k, j])
+            d1 = np.linalg.norm(pos[k + 1, i] - pos[k + 1, j])
+            low, high = min(d0, d1) - v * h, max(d0, d1) + v * h
+            linked = schedule.laplacians[seg][i, j] < 0.0
+            may_link = low - e[i] - e[j] <= r
+            may_cut = high + e[i] + e[j] > r
+            certain += high + e[i] + e[j] <= r
+            if may_link and not linked:
+                plus[i, j] = plus[j, i] = 1.0
+            if may_cut and linked:
+                minus[i, j] = minus[j, i] = 1.0
+            possible += (may_link and not linked) or (may_cut and linked)
+        dev[k] = max(np.linalg.eigvalsh(laplacian(plus))[-1],
+                     np.linalg.eigvalsh(laplacian(minus))[-1])  # fmt: skip
+    return dev, worst_eps, possible, certain
+
+
+@pytest.mark.parametrize(
+    ("range_m", "dt", "s_bound", "drift", "rate"),
+    [(5.01, 0.02, 0.03, 0.01, 0.002), (5.3, 0.25, 0.05, 0.0, 0.0), (3.2, 0.1, 0.2, 0.05, 0.01)],
+)
+def test_the_family_is_the_documented_classification_of_its_inputs(
+    range_m, dt, s_bound, drift, rate
+) -> None:
+    """d(t), eps, the link counts and the in-sample motion v h, recomputed pair by pair.
+
+    Kills the mutant that drops the in-sample motion v_d,max h from the distance bounds or
+    from the position errors (the soundness test above samples the flown links only where
+    the bound is loose)."""
+    schedule, fleet, starts, goals, tstar = _crossing_fleet(range_m, dt, 0.01)
+    fam = range_family(schedule, fleet, timing_bound_s=s_bound, drift_s=drift, drift_rate=rate)
+    dev, worst_eps, possible, certain = _reference_family(
+        schedule, fleet, starts, goals, tstar, fam.times, s_bound, drift, rate
+    )
+    assert fam.times[0] == 0.0 and np.allclose(np.diff(fam.times), dt)
+    assert fam.times[-1] - s_bound - drift - rate * fam.times[-1] > tstar.max()  # all arrived
+    assert np.array_equal(fam.deviation > 0, dev > 0)
+    np.testing.assert_allclose(fam.deviation, dev, rtol=1e-12, atol=1e-12)
+    assert fam.max_position_error_m == pytest.approx(worst_eps, rel=1e-12)
+    assert fam.sample_motion_m == pytest.approx(fleet.v_dmax * dt, rel=1e-9)
+    assert (fam.possible_links, fam.certain_links) == (possible, certain)
+
+
+def test_the_in_sample_motion_decides_a_link_at_the_edge() -> None:
+    """Parallel vehicles at a constant 5 m: with R just below 5 - 2 eps, only the v_d,max h
+    widening of the distance (and of eps) makes the link possible (v h = 0.5 m)."""
+    times = np.arange(0.0, 2.0 + 1e-9, 0.25)
+    starts = np.array([[0.0, 0.0, 1.0], [0.0, 5.0, 1.0]])
+    goals = starts + np.array([4.0, 0.0, 0.0])
+    tstar = np.array([2.0, 2.0])
+    pos = _line_positions(starts, goals, tstar, times)
+    range_m = 5.0 - 2 * (0.01 + 2.0 * 0.02) - 0.5 * 1.0  # below every sample's 5 - 2 eps
+    schedule = LaplacianSchedule(np.array([0.0, 4.0]), np.zeros((1, 2, 2)), "terminal")
+    fleet = RangeFleet(pos, times, tstar, range_m=range_m, v_dmax=2.0, rho_m=0.01,
+                       offsets_s=np.zeros(2))  # fmt: skip
+    fam = range_family(schedule, fleet, timing_bound_s=0.02, drift_s=0.0, drift_rate=0.0)
+    moving = fam.times[1:] <= 2.0
+    assert np.all(fam.deviation[moving] == pytest.approx(2.0))  # the link may appear
+
+
+def test_the_family_certificate_is_the_fixed_point_of_its_constants() -> None:
+    """small gain = K a J_lambda with K the transition bound, xi_sup = (kappa1 ||x0|| +
+    kappa2 g_alpha rho) / (1 - gain) below the S the family was built with, kappa2 =
+    kappa2_N / (1 - gain): kills dropping K from the small gain and accepting the first S."""
+    schedule, fleet, *_ = _crossing_fleet(5.01, 0.002, 0.001)
+    cert = certify_full_state(schedule, A_GAIN, B_GAIN)
+    x0, g_alpha = 0.002, 0.5
+    fc = certify_range_family(
+        schedule, cert, A_GAIN, B_GAIN, fleet, g_alpha=g_alpha, x_tc0_norm=x0, drift_s=0.0
+    )
+    assert fc.valid, fc.reason
+    assert fc.family is not None and fc.rounds >= 2  # the first S was not self-consistent
+    k_bound = transition_bound(schedule, A_GAIN, B_GAIN, cert)
+    assert k_bound > 2.0 and fc.transition_bound == k_bound
+    s_bound = fc.family.timing_bound_s
+    drift_rate = g_alpha * fleet.rho_m / (B_GAIN * math.sqrt(2))
+    again = range_family(schedule, fleet, timing_bound_s=s_bound, drift_s=0.0,
+                         drift_rate=drift_rate)  # fmt: skip
+    np.testing.assert_array_equal(again.deviation, fc.family.deviation)
+    j_lambda = exposure(again, cert.rate)
+    gain = k_bound * A_GAIN * j_lambda
+    assert 0.1 < gain < 1.0
+    assert fc.small_gain == pytest.approx(gain, rel=1e-12)
+    xi = (cert.kappa1 * x0 + cert.kappa2 * g_alpha * fleet.rho_m) / (1.0 - gain)
+    assert fc.xi_sup == pytest.approx(xi, rel=1e-12)
+    assert fc.xi_sup < s_bound  # the fixed point: the family built with S proves S' < S
+    assert fc.kappa2 == pytest.approx(cert.kappa2 / (1.0 - gain), rel=1e-12)
+    frac = fc.rate / cert.rate
+    decay_gain = k_bound * A_GAIN * exposure(again, cert.rate - fc.rate)
+    assert 0.0 < frac <= 1.0 and decay_gain <= gain + 0.25 * (1.0 - gain) + 1e-12
+    assert fc.kappa1 == pytest.approx(cert.kappa1 / (1.0 - decay_gain), rel=1e-12)
