@@ -25,9 +25,10 @@ stage's libraries in that stage, so that a cold run starts compiling as early as
 does. Fields: ``total_s`` (the process, start to exit, as the user waits); ``imports_s`` (all
 the time spent in import statements, wherever they ran: the CLI's, and numpy, scipy, cvxpy,
 casadi, matplotlib, numba inside the stages); the stages ``plan_s``, ``certify_s``,
-``simulate_s`` as the CLI times them (each with the imports it does; ``simulate_s`` includes
-``numba_s``, the loop's compilation or cache load, the wait for the background compilation of
-a cold cache, and the verdict); ``figures_s`` (the command's time on the PNGs: handing each
+``simulate_s`` as the CLI times them, and any other stage it times (``rho_s``: the flights
+that bound the tracking error in a safety chain's rounds), each with the imports it does
+(``simulate_s`` includes ``numba_s``, the loop's compilation or cache load, the wait for the
+background compilation of a cold cache, and the verdict); ``figures_s`` (the command's time on the PNGs: handing each
 to the figure process of ``mission.figureproc`` after its stage, and waiting for that process
 at the end; or drawing them, without it); ``other_s`` (the command beyond its stages and
 figures: tables, report, files); ``startup_shutdown_s`` (interpreter start, the CLI's import
@@ -165,6 +166,9 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+STAGES = ("plan", "certify", "simulate")
+
+
 def run_case(mission: Path, out: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cpu0 = _children_cpu()
@@ -191,6 +195,8 @@ def run_case(mission: Path, out: Path) -> dict:
         "plan_s": round(stages.get("plan", 0.0), 2),
         "certify_s": round(stages.get("certify", 0.0), 2),
         "simulate_s": round(stages.get("simulate", 0.0), 2),
+        # any other stage the command timed (e.g. "rho": the flights of a safety chain's rho)
+        **{f"{k}_s": round(v, 2) for k, v in stages.items() if k not in STAGES},
         "numba_s": round(inner["numba_s"], 2),
         "figures_s": round(inner["figures_s"], 2),
         "other_s": round(inner["command_s"] - accounted, 2),
