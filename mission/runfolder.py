@@ -22,21 +22,10 @@ if TYPE_CHECKING:
     from fleetsync.mission.figureproc import FigureProcess
     from fleetsync.mission.spec import Mission
 
-__all__ = ["RESULT_FILES", "SCENE_FORMAT", "RunFolder", "atomic_write", "scene_document"]
+__all__ = ["SCENE_FORMAT", "RunFolder", "atomic_write", "scene_document"]
 
 #: The format tag of scene.json, the viewer's contract with the mission layer.
 SCENE_FORMAT = "fleetsync.scene/1"
-
-#: The files a run folder may hold (README, "Files a run writes").
-RESULT_FILES = (
-    "mission.yaml",
-    "scene.json",
-    "plan.json",
-    "certificate.json",
-    "sim.npz",
-    "metrics.json",
-    "report.md",
-)
 
 
 def scene_document(m: Mission) -> dict[str, object]:
@@ -46,8 +35,10 @@ def scene_document(m: Mission) -> dict[str, object]:
     the schema never makes a run folder unviewable. Keys (SI units; README, "Files a run
     writes"): ``format`` ("fleetsync.scene/1"), ``mission`` (name), ``names`` (vehicles in
     mission order), ``clearance_m`` (E of (3)), ``geofence`` ({"min", "max"} corners or
-    null), ``obstacles`` (a list of {"type": "sphere", "center", "radius"}, {"type": "box",
-    "center", "size"} or {"type": "cylinder", "center", "radius", "height"}),
+    null), ``obstacles`` (each the scene form of its shape,
+    :meth:`fleetsync.geometry.obstacles.Obstacle.to_scene`: {"type": "sphere", "center",
+    "radius"}, {"type": "box", "center", "size"}, {"type": "cylinder", "center", "radius",
+    "height"}, {"type": "capsule", "a", "b", "radius"}, ...),
     ``qos_window_s`` (T of (17)), ``limits`` (per vehicle, physical: ``v_max_mps``,
     ``a_max_mps2`` of (1a)-(1b)) and ``planning_limits`` (per vehicle, desired:
     ``v_min_mps``, ``v_max_mps``, ``a_max_mps2``).
@@ -70,7 +61,7 @@ def scene_document(m: Mission) -> dict[str, object]:
         "names": list(m.names),
         "clearance_m": float(m.clearance),
         "geofence": geofence,
-        "obstacles": [ob.model_dump(mode="json") for ob in m.obstacles],
+        "obstacles": [ob.geometry().to_scene() for ob in m.obstacles],
         "qos_window_s": float(m.network.qos_window_s),
         "limits": {
             "v_max_mps": [v.limits.v_max for v in m.vehicles],
@@ -125,15 +116,6 @@ class RunFolder:
         if self.path.exists() and not self.path.is_dir():
             raise BadInput(f"{self.path}: exists and is not a folder")
         writable_folder(self.path)  # refused now, not after the plan
-
-    def existing_results(self) -> list[str]:
-        """Result files already in the folder."""
-        if not self.path.is_dir():
-            return []
-        found = [name for name in RESULT_FILES if (self.path / name).exists()]
-        if (self.path / "figures").is_dir() and any((self.path / "figures").iterdir()):
-            found.append("figures/")
-        return found
 
     def write_text(self, name: str, text: str) -> Path:
         target = self.path / name
