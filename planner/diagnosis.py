@@ -4,6 +4,8 @@ The pre-checks are necessary conditions (a violated one proves infeasibility):
 
 - the end points keep the clearance E from each other (t = 0 and after every arrival), from
   every obstacle, and lie in the geofence;
+- two vehicles that swap order along an axis share that coordinate at some instant, when
+  the geofence's extent across the other axes bounds their distance;
 - a straight line is the shortest path, so a vehicle needs
   :math:`\\|x_i^{goal} - x_i^{start}\\| / t_i^* \\le v_{d,\\max}` (with t* at its upper bound when
   it is free);
@@ -117,6 +119,7 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
                     f"geofence {lo.tolist()} .. {hi.tolist()} m",
                     f"move the {label} inside or enlarge the geofence",
                 )
+    _check_passing(p, margin)
     need_clear = p.obstacle_clearance * (1.0 + margin)
     for k, ob in enumerate(p.obstacles):
         for label, pts in (("start", p.starts), ("goal", p.goals)):
@@ -162,6 +165,44 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
             each_alone=True,
         )
     _check_boundary(p, margin, length, durations)
+
+
+def _check_passing(p: PlanningProblem, margin: float) -> None:
+    """Two vehicles that swap order along an axis must pass each other inside the geofence.
+
+    If :math:`(s_a - s_b)_k` and :math:`(g_a - g_b)_k` have opposite signs, the continuous
+    :math:`(x_a - x_b)_k` (each vehicle holds its goal after arriving) is 0 at some instant,
+    when the two are at most the geofence's extent across the other axes apart: below
+    E (1 + margin), no plan can keep them E apart.
+    """
+    if p.geofence is None or p.n < 2:
+        return
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in p.geofence)
+    extent2 = (hi - lo) ** 2
+    e_plan = p.clearance * (1.0 + margin)
+    iu, ju = np.triu_indices(p.n, 1)
+    swap = (p.starts[iu] - p.starts[ju]) * (p.goals[iu] - p.goals[ju]) < 0.0  # (pairs, 3)
+    for axis in range(3):
+        room = float(np.sqrt(extent2.sum() - extent2[axis]))
+        hit = np.flatnonzero(swap[:, axis])
+        if room >= e_plan or not hit.size:
+            continue
+        pairs = sorted({int(v) for v in np.r_[iu[hit], ju[hit]]})
+        a, b = p.names[iu[hit[0]]], p.names[ju[hit[0]]]
+        label = "xyz"[axis]
+        others = "".join(c for k, c in enumerate("xyz") if k != axis)
+        limit = round_down(room / (1.0 + margin), 6)
+        raise PlanningInfeasible(
+            Constraint.CLEARANCE,
+            [p.names[i] for i in pairs],
+            f"{a} and {b} swap order along {label} between their starts and goals, so at "
+            f"some instant they share that coordinate, where the geofence (extent across "
+            f"{others}) leaves them at most {room:.4g} m apart, less than E = "
+            f"{p.clearance:g} m (E (1 + margin) = {e_plan:.6g} m, the clearance the planner "
+            "keeps)",
+            f"reduce E to at most {limit:g} m or enlarge the geofence across {others}",
+            targets={"clearance": limit},
+        )
 
 
 def _check_boundary(

@@ -190,3 +190,20 @@ def test_rounds_after_a_failed_one_are_capped_in_iterations_and_wall_time():
     assert options["ipopt.max_wall_time"] == max(
         solve._FAILED_ROUND_FLOOR_S, solve._FAILED_ROUND_FACTOR * 1.5
     )
+
+
+def test_two_vehicles_that_must_pass_in_a_corridor_narrower_than_e_are_proved_infeasible():
+    # a and b swap ends of a corridor 4 m wide and 2 m high: when they pass (same x) they
+    # are at most sqrt(4^2 + 2^2) = 4.47 m apart, so E = 5 m is impossible whatever the path
+    problem = PlanningProblem(
+        names=("a", "b"), starts=np.array([[-6.0, 0, 5], [6.0, 0, 5]]),
+        goals=np.array([[6.0, 0, 5], [-6.0, 0, 5]]), v_min=0.0, v_max=5.0, a_max=5.0,
+        clearance=5.0, degree=6, t_final=10.0, objective="energy",
+        geofence=(np.array([-7.0, -2, 4]), np.array([7.0, 2, 6])),
+    )  # fmt: skip
+    with pytest.raises(PlanningInfeasible) as info:
+        plan(problem)
+    err = info.value
+    assert err.proved and err.constraint == Constraint.CLEARANCE
+    assert "no plan can meet it" in str(err) and "swap order along x" in str(err)
+    assert err.targets["clearance"] <= 20**0.5

@@ -268,7 +268,9 @@ def test_pre_checks_name_the_constraint_and_the_vehicles(changes, constraint, ve
     assert err.suggestion and constraint.label in str(err)
 
 
-def test_clearance_larger_than_the_room_is_diagnosed_after_the_solve():
+def test_clearance_larger_than_the_room_is_proved_before_the_solve():
+    # a and b swap order along x: when they pass they are at most 4.47 m apart inside the
+    # corridor (the pre-check's proof; IPOPT used to be asked, and its failure reported)
     problem = PlanningProblem(
         names=("a", "b"),
         starts=np.array([[-6.0, 0.0, 5.0], [6.0, 0.0, 5.0]]),
@@ -286,7 +288,8 @@ def test_clearance_larger_than_the_room_is_diagnosed_after_the_solve():
     err = info.value
     assert err.constraint == Constraint.CLEARANCE
     assert set(err.vehicles) == {"a", "b"}
-    assert "IPOPT" in err.detail and "reduce E" in err.suggestion
+    assert err.proved and "no plan can meet it" in str(err) and "IPOPT" not in err.detail
+    assert "reduce E" in err.suggestion
 
 
 def test_same_problem_gives_the_same_plan(swap8):
