@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import difflib
 import functools
-from collections.abc import Mapping
+from collections.abc import Hashable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, TypeAlias
 
 import yaml
 from pydantic import BaseModel, ValidationError
@@ -20,14 +20,20 @@ from pydantic import BaseModel, ValidationError
 from fleetsync.mission.errors import BadInput
 from fleetsync.mission.spec import Mission, MissionFieldError, MissionFieldErrors
 
+if TYPE_CHECKING:
+    from pydantic_core import ErrorDetails
+
 __all__ = ["format_location", "load_mission", "mission_from_dict", "mission_from_text"]
 
 MAX_FILE_BYTES = 5 * 1024 * 1024
 MAX_NODES = 200_000
 MAX_DEPTH = 40
 
+#: A pydantic error location: field names, mapping keys and list indices.
+Loc: TypeAlias = tuple[str | int, ...]
 
-def format_location(loc: tuple[Any, ...]) -> str:
+
+def format_location(loc: tuple[object, ...]) -> str:
     """Turn a pydantic location tuple into ``vehicles[3].limits.v_max``."""
     out = ""
     for part in loc:
@@ -42,8 +48,8 @@ class _NoDuplicatesLoader(yaml.SafeLoader):
     """SafeLoader that rejects duplicate mapping keys (a silent overwrite otherwise)."""
 
 
-def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    seen: set[Any] = set()
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Hashable, object]:
+    seen: set[object] = set()
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=True)
         try:
@@ -90,7 +96,7 @@ def _graph_size(node: yaml.Node, source: str) -> None:
     size(node, 0)
 
 
-def _parse_yaml(text: str, source: str) -> Any:
+def _parse_yaml(text: str, source: str) -> object:
     try:
         node = yaml.compose(text, Loader=_NoDuplicatesLoader)
         if node is None:
@@ -108,7 +114,7 @@ def _parse_yaml(text: str, source: str) -> Any:
         raise BadInput(f"{source}: the YAML nests too deeply") from None
 
 
-def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
+def _model_at(loc: Loc) -> type[BaseModel] | None:
     """The pydantic model class that owns the last key of ``loc`` (for suggestions).
 
     A string in ``loc`` that is no field is a discriminated union's tag (``box`` in
@@ -119,7 +125,7 @@ def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
     return candidates[0] if len(candidates) == 1 else None
 
 
-def _models_along(parts: tuple[Any, ...]) -> tuple[list[type[BaseModel]], str]:
+def _models_along(parts: Loc) -> tuple[list[type[BaseModel]], str]:
     """The models that can hold the value at ``parts`` (several: a union's members), and
     the name of the last field on the way (``network``, ``obstacles``, ``model``)."""
     candidates: list[type[BaseModel]] = [Mission]
@@ -145,14 +151,14 @@ def _models_along(parts: tuple[Any, ...]) -> tuple[list[type[BaseModel]], str]:
 _UNTAGGED_SECTIONS = frozenset({"network"})
 
 
-def _shown(loc: tuple[Any, ...]) -> tuple[Any, ...]:
+def _shown(loc: Loc) -> Loc:
     """``loc`` without the union tag of a section of :data:`_UNTAGGED_SECTIONS`."""
     if len(loc) >= 2 and loc[0] in _UNTAGGED_SECTIONS and loc[1] in _union_tags():
         return (loc[0], *loc[2:])
     return loc
 
 
-def _unknown_key(loc: tuple[Any, ...], path: str) -> str:
+def _unknown_key(loc: Loc, path: str) -> str:
     """The message of a key the model at ``loc`` does not have: the key of another member
     of the same union (``network.range_m`` on a lossy network) says so; a close field name
     is suggested, else the valid keys are listed."""
@@ -175,12 +181,12 @@ def _unknown_key(loc: tuple[Any, ...], path: str) -> str:
     return f"{path}: unknown key '{key}'; {hint}"
 
 
-def _tag(model: type[BaseModel]) -> Any:
+def _tag(model: type[BaseModel]) -> object:
     field = model.model_fields.get("type")
     return None if field is None else field.default
 
 
-def _models_in(annotation: Any) -> list[type[BaseModel]]:
+def _models_in(annotation: object) -> list[type[BaseModel]]:
     """Every pydantic model an annotation can hold (through lists, mappings, unions)."""
     import typing
 
@@ -192,20 +198,25 @@ def _models_in(annotation: Any) -> list[type[BaseModel]]:
     return out
 
 
-def _described_field_error(loc: tuple[Any, ...], error: MissionFieldError) -> list[str]:
+def _described_field_error(loc: Loc, error: MissionFieldError) -> list[str]:
     prefix = format_location(loc)
     path = f"{prefix}.{error.path}" if prefix else error.path
     return [f"{path}: {error.message}"]
 
 
-def _written_at(loc: tuple[Any, ...], data: Any) -> tuple[Any, ...]:
+def _written_at(loc: Loc, data: object) -> Loc:
     """Where the file itself gives the value at ``loc``: ``vehicle_defaults...`` for a key
     that every vehicle takes from there (merged into each vehicle before validation), else
     ``loc``. So a typo in vehicle_defaults is reported once, at the line the user wrote."""
     if len(loc) < 3 or loc[0] != "vehicles" or not isinstance(loc[1], int):
         return loc
+    if not isinstance(data, Mapping):
+        return loc  # None or a document that is no mapping: there is nothing to look up
     try:
-        own, defaults = data["vehicles"][loc[1]], data["vehicle_defaults"]
+        vehicles, defaults = data["vehicles"], data["vehicle_defaults"]
+        if not isinstance(vehicles, (Sequence, Mapping)):
+            return loc  # not indexable: the TypeError of vehicles[i]
+        own = vehicles[loc[1]]
     except (KeyError, IndexError, TypeError):
         return loc
     own_path, default_path = _keys_along(own, loc[2:]), _keys_along(defaults, loc[2:])
@@ -214,10 +225,10 @@ def _written_at(loc: tuple[Any, ...], data: Any) -> tuple[Any, ...]:
     return loc
 
 
-def _keys_along(node: Any, parts: tuple[Any, ...]) -> tuple[Any, ...] | None:
+def _keys_along(node: object, parts: Loc) -> Loc | None:
     """The keys of ``parts`` that ``node`` holds in turn (a union's tag, e.g. ``quadrotor``
     where ``type: quadrotor`` is given, is skipped), or None if one is not there."""
-    out: list[Any] = []
+    out: list[str | int] = []
     for part in parts:
         if isinstance(node, dict) and part in node:
             out.append(part)
@@ -245,7 +256,7 @@ def _union_tags() -> frozenset[str]:
     return frozenset(str(t) for t in map(_tag, seen) if isinstance(t, str))
 
 
-def _describe(err: Mapping[str, Any], data: Any = None) -> list[str]:
+def _describe(err: ErrorDetails, data: object = None) -> list[str]:
     """The lines of one pydantic error (a cross-field check may report several at once)."""
     loc = tuple(err.get("loc", ()))
     kind = err.get("type", "")
@@ -290,7 +301,7 @@ def _bad_input(source: str, problems: list[str]) -> BadInput:
     return BadInput(f"{source}: {len(problems)} problems:{listed}{tail}")
 
 
-def mission_from_dict(data: Any, source: str = "mission") -> Mission:
+def mission_from_dict(data: object, source: str = "mission") -> Mission:
     """Validate a parsed mission document.
 
     Raises
