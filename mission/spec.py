@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterator, Sequence
-from typing import TYPE_CHECKING, Annotated, Any, Literal, NamedTuple
+from collections.abc import Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Annotated, Literal, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
@@ -71,7 +71,7 @@ __all__ = [
 ]
 
 
-def _not_boolean(value: Any) -> Any:
+def _not_boolean(value: object) -> object:
     """Refuse a YAML boolean where a number is needed.
 
     pydantic's lax mode takes ``true`` for 1 and ``false`` for 0, so ``clearance: true``
@@ -190,7 +190,7 @@ CRAZYFLIE_LIMITS = {"v_min": 0.0, "v_max": 3.0, "a_max": 12.0}
 CRAZYFLIE_PLANNING_LIMITS = {"v_min": 0.2, "v_max": 1.5, "a_max": 5.0}
 
 
-def _preset(model: Any) -> str | None:
+def _preset(model: object) -> str | None:
     """The quadrotor preset of a vehicle's (raw or parsed) model, if any."""
     if isinstance(model, QuadrotorModel):
         return model.preset
@@ -200,7 +200,7 @@ def _preset(model: Any) -> str | None:
     return None
 
 
-def _with_preset_limits(data: Any) -> Any:
+def _with_preset_limits(data: object) -> object:
     """Fill a crazyflie vehicle's limits and planning limits with the preset's defaults.
 
     Keys the mission gives (on the vehicle or in vehicle_defaults, merged before) win.
@@ -218,7 +218,7 @@ def _with_preset_limits(data: Any) -> Any:
     return out
 
 
-def _hover_ends(data: Any) -> Any:
+def _hover_ends(data: object) -> object:
     """An end at rest is a hover: zero acceleration there too, unless the file gives one.
 
     A path that reaches its goal at rest but still accelerating cannot stay there: the
@@ -267,7 +267,7 @@ class Vehicle(_Model):
 
     @model_validator(mode="before")
     @classmethod
-    def _preset_limits(cls, data: Any) -> Any:
+    def _preset_limits(cls, data: object) -> object:
         return _hover_ends(_with_preset_limits(data))
 
     @property
@@ -744,7 +744,7 @@ _NETWORK_TYPES: dict[str, type[_NetworkMember]] = {
 Network = Annotated[_NetworkMember, Field(discriminator="type")]
 
 
-def _network_type_default(data: Any) -> Any:
+def _network_type_default(data: object) -> object:
     """A network section without ``type`` is ``all_to_all``, as before the types had keys."""
     if isinstance(data, dict) and "type" not in data:
         return {"type": "all_to_all", **data}
@@ -850,9 +850,9 @@ class Simulation(_Model):
 class VehicleDefaults(_Model):
     """Settings shared by every vehicle unless a vehicle overrides them."""
 
-    limits: dict[str, Any] = Field(default_factory=dict)
-    planning_limits: dict[str, Any] = Field(default_factory=dict)
-    model: dict[str, Any] | None = None
+    limits: dict[str, object] = Field(default_factory=dict)
+    planning_limits: dict[str, object] = Field(default_factory=dict)
+    model: dict[str, object] | None = None
     start_velocity: Vec3 | None = None
     goal_velocity: Vec3 | None = None
     start_acceleration: Vec3 | None = None
@@ -886,7 +886,7 @@ class SimulatedDuration(NamedTuple):
     source: str
 
 
-def _merge_defaults(data: Any) -> Any:
+def _merge_defaults(data: object) -> object:
     if not isinstance(data, dict) or "vehicle_defaults" not in data:
         return data
     defaults = data["vehicle_defaults"]
@@ -940,12 +940,12 @@ class Mission(_Model):
 
     @model_validator(mode="before")
     @classmethod
-    def _apply_defaults(cls, data: Any) -> Any:
+    def _apply_defaults(cls, data: object) -> object:
         return _merge_defaults(data)
 
     @field_validator("network", mode="before")
     @classmethod
-    def _network_type(cls, data: Any) -> Any:
+    def _network_type(cls, data: object) -> object:
         return _network_type_default(data)
 
     @model_validator(mode="after")
@@ -994,7 +994,7 @@ def _distance(p: list[float], q: list[float]) -> float:
 
 
 def _check_names(
-    mission: Mission, mapping: dict[str, Any], path: str
+    mission: Mission, mapping: Mapping[str, object], path: str
 ) -> Iterator[MissionFieldError]:
     known = set(mission.names)
     for key in mapping:
