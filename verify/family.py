@@ -29,7 +29,8 @@ its larger end value plus v_d,max h. A link is then certainly present where the 
 plus eps_i + eps_j is <= R, certainly absent where the lower end minus it is > R, possible
 otherwise. Relative to L_N on the interval, D = L_F - L_N is a difference of two Laplacians
 of link sets P+ (possible or certain, not in L_N) and P- (possible or absent, in L_N):
--L(P-) <= D <= L(P+), so
+-L(P-) <= D <= L(P+) (where L_N switches inside a sample interval, P+ takes the links absent
+from L_N somewhere on it and P- those present somewhere), so
 
 .. math::
     \|D(t)\|_2 \le d(t) = \max(\lambda_{\max} L(P_+), \lambda_{\max} L(P_-)).
@@ -221,18 +222,24 @@ def range_family(
     lo = np.minimum(dist[:-1], dist[1:]) - v_dmax * h[:, None, None]
     hi = np.maximum(dist[:-1], dist[1:]) + v_dmax * h[:, None, None]
     band = eps_int[:, :, None] + eps_int[:, None, :]
-    mid = 0.5 * (t[:-1] + t[1:])
-    seg = np.clip(
-        np.searchsorted(schedule.switch_times, mid, side="right") - 1,
-        0,
-        schedule.num_intervals - 1,
-    )
-    nominal = schedule.laplacians[seg] < 0.0  # off-diagonal: linked in L_N
+    # L_N on each sample interval: where the schedule switches inside one (a loss pattern or
+    # schedule whose switches fall off the sample grid), D(t) = L_F - L_N(t) is bounded by the
+    # links absent from some L_N there (P+) and present in some (P-)
+    last = schedule.num_intervals - 1
+    first_seg = np.clip(np.searchsorted(schedule.switch_times, t[:-1], side="right") - 1, 0, last)
+    last_seg = np.clip(np.searchsorted(schedule.switch_times, t[1:], side="left") - 1, 0, last)
+    last_seg = np.maximum(last_seg, first_seg)
+    linked = schedule.laplacians < 0.0  # off-diagonal: linked in L_N
+    in_all = linked[first_seg].copy()
+    in_any = linked[first_seg].copy()
+    for k in np.flatnonzero(last_seg > first_seg):
+        span = linked[first_seg[k] : last_seg[k] + 1]
+        in_all[k], in_any[k] = span.all(axis=0), span.any(axis=0)
     off = ~np.eye(n, dtype=bool)[None]
     may_link = (lo - band <= range_m) & off
     may_cut = (hi + band > range_m) & off
-    plus = may_link & ~nominal
-    minus = may_cut & nominal
+    plus = may_link & ~in_all
+    minus = may_cut & in_any
     deviation = np.maximum(_lambda_max(plus), _lambda_max(minus))
     # After times[-1] every vehicle is at its goal within rho (the grid ends past arrival).
     goal = np.linalg.norm(pos[-1, :, None] - pos[-1, None, :], axis=-1)

@@ -62,6 +62,8 @@ __all__ = [
     "hold_to_theorem_1",
     "laplacian_norm_max",
     "lossy_draws",
+    "model_switch_times",
+    "sample_times",
     "sampled_adjacency",
     "schedule_qos",
     "validating_changes",
@@ -87,13 +89,60 @@ def schedule_qos(schedule: LaplacianSchedule, window_s: float) -> QoS:
     )  # fmt: skip
 
 
+def model_switch_times(model: NetworkModel, horizon_s: float) -> np.ndarray:
+    """The times in (0, horizon_s) where a network's links switch by the clock alone.
+
+    A scripted schedule's switching times and a lossy network's mask updates u T_u, through
+    the wrappers (range, delay, loss on a base); positions add no clock switches.
+    """
+    from fleetsync.coordination.networks import Delayed, Lossy, RangeLimited, Scheduled
+
+    out: list[np.ndarray] = []
+    node: NetworkModel | None = model
+    while node is not None:
+        if isinstance(node, Scheduled):
+            out.append(np.asarray(node.times, dtype=float))
+            node = None
+        elif isinstance(node, Lossy):
+            count = math.floor(horizon_s / node.period_s) + 1
+            out.append(node.period_s * np.arange(1, count + 1))
+            node = node.base
+        elif isinstance(node, (RangeLimited, Delayed)):
+            node = node.base
+        else:
+            node = None
+    if not out:
+        return np.zeros(0)
+    t = np.concatenate(out)
+    return np.unique(t[(t > 0.0) & (t < horizon_s)])
+
+
+def sample_times(horizon_s: float, dt_s: float, switches: ArrayLike = ()) -> np.ndarray:
+    """Every ``dt_s`` from 0 to the horizon, and every switching time in between.
+
+    A schedule sampled on the uniform grid alone holds each link state from the sample before
+    its switch: with mask updates every 0.05 s and samples every 0.02 s the certified
+    Laplacian was not the flown one on 10 % of the mission. A grid point within 1e-9 s (the
+    networks' TIME_SLACK) of a switch is replaced by the switch.
+    """
+    grid = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
+    sw = np.asarray(switches, dtype=float)
+    if sw.size == 0:
+        return grid
+    near = np.abs(grid[:, None] - sw[None, :]).min(axis=1) <= 1e-9 * max(1.0, horizon_s)
+    near[0] = near[-1] = False
+    return np.unique(np.concatenate([grid[~near], sw]))
+
+
 def sampled_adjacency(
     model: NetworkModel, trajectories: Sequence[Trajectory], dt_s: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """A network's adjacency along paths at gamma = t, sampled every ``dt_s`` up to the last
-    arrival: (times (K,), adjacency (K, n, n))."""
+    arrival and at every clock switch of the network (:func:`model_switch_times`), so that
+    sample and hold reproduces a schedule or loss pattern at its own switch times:
+    (times (K,), adjacency (K, n, n))."""
     horizon = max(tr.duration for tr in trajectories)
-    times = np.arange(0.0, horizon + 0.5 * dt_s, dt_s)
+    times = sample_times(horizon, dt_s, model_switch_times(model, horizon))
     positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
     adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
     return times, adjacency

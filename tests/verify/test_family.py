@@ -367,3 +367,25 @@ def test_the_family_certificate_is_the_fixed_point_of_its_constants() -> None:
     decay_gain = k_bound * A_GAIN * exposure(again, cert.rate - fc.rate)
     assert 0.0 < frac <= 1.0 and decay_gain <= gain + 0.25 * (1.0 - gain) + 1e-12
     assert fc.kappa1 == pytest.approx(cert.kappa1 / (1.0 - decay_gain), rel=1e-12)
+
+
+def test_a_nominal_switch_inside_a_sample_interval_is_covered() -> None:
+    """L_N switching off the family's sample grid (a loss update at 0.93 s, samples every
+    0.02 s): the bound holds on both sides of the switch, not only at the midpoint."""
+    times = np.arange(0.0, 2.0 + 1e-9, 0.02)
+    starts = np.array([[0.0, 0.0, 1.0], [0.0, 3.0, 1.0]])
+    goals = starts + np.array([2.0, 0.0, 0.0])
+    tstar = np.array([2.0, 2.0])
+    pos = _line_positions(starts, goals, tstar, times)
+    link = laplacian(np.array([[0.0, 1.0], [1.0, 0.0]]))
+    for first, second in ((0 * link, link), (link, 0 * link)):
+        schedule = LaplacianSchedule(np.array([0.0, 0.93, 4.0]), np.stack([first, second]),
+                                     "terminal")  # fmt: skip
+        fleet = RangeFleet(pos, times, tstar, range_m=10.0, v_dmax=1.0, rho_m=0.01,
+                           offsets_s=np.zeros(2))  # fmt: skip
+        fam = range_family(schedule, fleet, timing_bound_s=0.01, drift_s=0.0, drift_rate=0.0)
+        probe = np.linspace(0.0, 2.0, 2001)[:-1] + 0.0005
+        k = np.searchsorted(fam.times, probe, side="right") - 1
+        nominal = np.where((probe < 0.93)[:, None, None], first, second)
+        gap = np.linalg.norm(link[None] - nominal, ord=2, axis=(1, 2))  # flown: always linked
+        assert np.all(fam.deviation[k] >= gap - 1e-12)

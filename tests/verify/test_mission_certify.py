@@ -511,3 +511,34 @@ def test_desired_offsets_leave_no_separation_guaranteed(tmp_path, cli) -> None:
     assert not doc["certified"] and doc["not_certified_because"] == [OFFSETS_REASON]
     assert doc["chain_closed"] is False and doc["chain_reason"] == OFFSETS_REASON
     assert " ".join(r.stderr.split()).count("Remark 6 bounds the separation") == 1
+
+
+@pytest.mark.parametrize(
+    "network",
+    [
+        "{type: lossy, loss_probability: 0.5, update_period_s: 0.05, seed: 2, qos_window_s: 1.0}",
+        "{type: lossy, loss_probability: 0.4, update_period_s: 0.07, seed: 5, qos_window_s: 1.0}",
+    ],
+)
+def test_the_certified_loss_pattern_is_the_flown_one_at_its_own_switch_times(network) -> None:
+    """Mask updates every 0.05 s fall off the 0.02 s sampling grid: the certified Laplacian
+    was the previous sample's on 10 % of the mission. Now the certified schedule equals the
+    network model (the flown links) at every instant of the mission."""
+    from fleetsync.coordination.graphs import laplacian
+    from fleetsync.mission.certify import mission_schedule, nominal_schedule
+    from fleetsync.mission.loader import mission_from_text
+    from fleetsync.mission.pipeline import plan_mission
+    from fleetsync.mission.translate import network_model
+
+    m = mission_from_text(HOP.replace("{type: all_to_all, qos_window_s: 1.0}", network))
+    trajectories = list(plan_mission(m).plan.trajectories)
+    schedule = mission_schedule(m, *nominal_schedule(m, trajectories))
+    horizon = max(tr.duration for tr in trajectories)
+    model = network_model(m, horizon)
+    probe = np.linspace(0.0, horizon, 4001)[:-1] + 0.5 * horizon / 4000
+    seg = np.searchsorted(schedule.switch_times, probe, side="right") - 1
+    certified = schedule.laplacians[np.minimum(seg, schedule.num_intervals - 1)]
+    positions = np.stack([tr.evaluate(probe) for tr in trajectories], axis=1)
+    flown = laplacian(np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(probe)]))
+    wrong = np.abs(certified - flown).max(axis=(1, 2)) > 0
+    assert not wrong.any(), f"certified != flown on {wrong.mean():.1%} of the mission"
