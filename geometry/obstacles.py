@@ -43,9 +43,17 @@ Shapes, with their signed distances:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar, runtime_checkable
+from typing import (
+    TYPE_CHECKING,
+    ClassVar,
+    Protocol,
+    TypeAlias,
+    TypeVar,
+    cast,
+    runtime_checkable,
+)
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -72,6 +80,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+#: Names a keep-out condition in the planner's row keys: ``("face", 2, 1.0)``,
+#: ``("plane", -1, 0.0, nx, ny, nz)``.
+ConditionKey: TypeAlias = tuple[str | int | float, ...]
 
 
 # --------------------------------------------------------------------------- the contract
@@ -102,7 +113,7 @@ class BallKeepOut:
         :math:`\rho` (obstacle extent plus clearance), m.
     """
 
-    key: tuple[Any, ...]
+    key: ConditionKey
     margin: float
     center: FloatArray
     frame: FloatArray
@@ -141,7 +152,7 @@ class HalfSpaceKeepOut:
         rows alone (a face); None for a general plane.
     """
 
-    key: tuple[Any, ...]
+    key: ConditionKey
     margin: float
     normal: FloatArray
     bound: float
@@ -274,7 +285,7 @@ class Obstacle(Protocol):
         """
         ...
 
-    def to_scene(self) -> dict[str, Any]:
+    def to_scene(self) -> dict[str, object]:
         """The plain form ``{"type": kind, ...}`` (the mission schema's keys, scene.json)."""
         ...
 
@@ -312,7 +323,7 @@ class Obstacle(Protocol):
         ...
 
 
-def check_obstacles(obstacles: Any, name: str = "obstacles") -> tuple[Obstacle, ...]:
+def check_obstacles(obstacles: Iterable[object], name: str = "obstacles") -> tuple[Obstacle, ...]:
     """The obstacles as a tuple, each checked to follow the protocol.
 
     Parameters
@@ -334,13 +345,13 @@ def check_obstacles(obstacles: Any, name: str = "obstacles") -> tuple[Obstacle, 
                 f"{name}[{k}] must follow the obstacle protocol (geometry.obstacles.Obstacle:"
                 f" {', '.join(obstacle_kinds())}), got {type(ob).__name__}"
             )
-    return out
+    return cast("tuple[Obstacle, ...]", out)  # each one checked just above
 
 
 # --------------------------------------------------------------------------- scene forms
 
 _T = TypeVar("_T")
-_KINDS: dict[str, Callable[[Mapping[str, Any]], Obstacle]] = {}
+_KINDS: dict[str, Callable[[Mapping[str, object]], Obstacle]] = {}
 
 
 def obstacle_kind(shape: type[_T]) -> type[_T]:
@@ -363,7 +374,7 @@ def obstacle_kinds() -> tuple[str, ...]:
     return tuple(_KINDS)
 
 
-def from_scene(doc: Mapping[str, Any]) -> Obstacle:
+def from_scene(doc: Mapping[str, object]) -> Obstacle:
     """An obstacle from its plain form (scene.json, the mission schema's dump).
 
     Parameters
@@ -392,7 +403,7 @@ def from_scene(doc: Mapping[str, Any]) -> Obstacle:
         raise SceneFormError("", str(exc)) from None
 
 
-def _form_number(doc: Mapping[str, Any], key: str, *, positive: bool = False) -> float:
+def _form_number(doc: Mapping[str, object], key: str, *, positive: bool = False) -> float:
     value = doc.get(key)
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise SceneFormError(key, f"must be a number, got {value!r}")
@@ -401,7 +412,7 @@ def _form_number(doc: Mapping[str, Any], key: str, *, positive: bool = False) ->
     return float(value)
 
 
-def _form_vector(doc: Mapping[str, Any], key: str) -> FloatArray:
+def _form_vector(doc: Mapping[str, object], key: str) -> FloatArray:
     value = doc.get(key)
     if not isinstance(value, list | tuple) or len(value) != 3:
         raise SceneFormError(key, f"must be a list of 3 numbers, got {value!r}")
@@ -495,7 +506,7 @@ def plane_keep_out(ob: Obstacle, points: FloatArray, clearance: float) -> HalfSp
         return None
     normal = outward[nearest] / distance[nearest]
     margin = np.min(rel @ normal) - ob.support(normal) - clearance
-    key = ("plane", -1, 0.0, *map(float, normal))
+    key: ConditionKey = ("plane", -1, 0.0, *map(float, normal))
     n = np.asarray(key[3:6], dtype=np.float64)
     bound = n @ ob.center + ob.support(n) + clearance
     return HalfSpaceKeepOut(key, float(margin), n, float(bound))
@@ -620,7 +631,7 @@ class Sphere:
         object.__setattr__(self, "radius", _positive(self.radius, "radius"))
 
     @classmethod
-    def from_scene(cls, doc: Mapping[str, Any]) -> Sphere:
+    def from_scene(cls, doc: Mapping[str, object]) -> Sphere:
         """From ``{"type": "sphere", "center": [x, y, z], "radius": r}`` (m).
 
         Parameters
@@ -629,7 +640,7 @@ class Sphere:
         """
         return cls(_form_vector(doc, "center"), _form_number(doc, "radius", positive=True))
 
-    def to_scene(self) -> dict[str, Any]:
+    def to_scene(self) -> dict[str, object]:
         """``{"type": "sphere", "center", "radius"}``, m."""
         return {"type": self.kind, "center": self.center.tolist(), "radius": self.radius}
 
@@ -724,7 +735,7 @@ class Box:
         object.__setattr__(self, "half_extents", h)
 
     @classmethod
-    def from_scene(cls, doc: Mapping[str, Any]) -> Box:
+    def from_scene(cls, doc: Mapping[str, object]) -> Box:
         """From ``{"type": "box", "center": [x, y, z], "size": [sx, sy, sz]}`` (edge lengths, m).
 
         Parameters
@@ -737,7 +748,7 @@ class Box:
             raise SceneFormError("size", "edge lengths must be > 0 m")
         return cls(center, 0.5 * size)
 
-    def to_scene(self) -> dict[str, Any]:
+    def to_scene(self) -> dict[str, object]:
         """``{"type": "box", "center", "size"}`` (edge lengths), m."""
         return {
             "type": self.kind,
@@ -845,7 +856,7 @@ class Cylinder:
         object.__setattr__(self, "half_height", _positive(self.half_height, "half_height"))
 
     @classmethod
-    def from_scene(cls, doc: Mapping[str, Any]) -> Cylinder:
+    def from_scene(cls, doc: Mapping[str, object]) -> Cylinder:
         """From ``{"type": "cylinder", "center", "radius", "height"}`` (full height, m).
 
         Parameters
@@ -857,7 +868,7 @@ class Cylinder:
         height = _form_number(doc, "height", positive=True)
         return cls(center, radius, 0.5 * height)
 
-    def to_scene(self) -> dict[str, Any]:
+    def to_scene(self) -> dict[str, object]:
         """``{"type": "cylinder", "center", "radius", "height"}`` (full height), m."""
         return {
             "type": self.kind,
@@ -1063,7 +1074,7 @@ class Capsule:
         return (self.b - self.a) / self.length
 
     @classmethod
-    def from_scene(cls, doc: Mapping[str, Any]) -> Capsule:
+    def from_scene(cls, doc: Mapping[str, object]) -> Capsule:
         """From ``{"type": "capsule", "a": [x, y, z], "b": [x, y, z], "radius": r}`` (m).
 
         Parameters
@@ -1076,7 +1087,7 @@ class Capsule:
             raise SceneFormError("b", "must differ from a (a ball is a sphere)")
         return cls(a, b, radius)
 
-    def to_scene(self) -> dict[str, Any]:
+    def to_scene(self) -> dict[str, object]:
         """``{"type": "capsule", "a", "b", "radius"}``, m."""
         return {
             "type": self.kind,
