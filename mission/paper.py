@@ -199,17 +199,17 @@ def separation_note(result: SectionV) -> str:
     """
     runs = result.runs
     names = list(result.plan.plan.names)
-    cert = result.plan.certificate.to_dict()
-    clearance = float(cert["clearance_m"])
+    cert = result.plan.certificate
+    clearance = cert.clearance
+    closest = cert.min_separation  # the plan's closest pair, certified
     ideal = runs["V-B"].metrics["min_separation_m"]
     at = _closest_approach(runs["V-B"], names)
-    if ideal >= clearance:
+    if closest is None or ideal >= clearance:
         first = f"ideal >= E = {clearance:g} m ({ideal:.3f} m)"
     else:
         first = (
             f"ideal {ideal:.3f} m < E = {clearance:g} m: the plan is certified at E itself "
-            f"({cert['min_separation_lower_m']:.3f} m, closest at planned t = "
-            f"{cert['min_separation_t_s']:.2f} s), which leaves no room for timing errors (the "
+            f"({closest.lower:.3f} m, closest at planned t = {closest.t_at:.2f} s), which leaves no room for timing errors (the "
             "paper's ideal flight stayed above E: its paths had that room), and the initial "
             "gammas are still being coordinated when the paths come closest: at "
             f"t = {at.t_s:.2f} s (the fleet {at.ahead_s:+.2f} s ahead of the planned timing) "
