@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -261,7 +261,7 @@ class ChainBounds:
     kappa2_paper_literal: float
     kappa2_form: str = "errata-derived: ||S^-1|| (2 c2 + beta1) / (lambda_TC min(c1, beta1/2))"
 
-    def to_dict(self, prefix: str = "") -> dict[str, Any]:
+    def to_dict(self, prefix: str = "") -> dict[str, object]:
         """Flat keys (prefix + name); NaN and inf as None."""
         return {
             f"{prefix}c1": _num(self.c1),
@@ -355,9 +355,9 @@ class PaperBounds(_ChainConstants):
     conventions: tuple[str, ...]
     covers: str
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         """Flat keys with prefix ``paper_``."""
-        d: dict[str, Any] = {
+        d: dict[str, object] = {
             "paper_valid": bool(self.valid),
             "paper_reason": self.reason,
             "paper_a": self.a,
@@ -421,7 +421,7 @@ class RecheckReport:
     worst_margin: float
     failures: tuple[str, ...] = ()
 
-    def to_dict(self, prefix: str = "recheck_") -> dict[str, Any]:
+    def to_dict(self, prefix: str = "recheck_") -> dict[str, object]:
         """Flat keys with ``prefix``."""
         return {
             f"{prefix}valid": bool(self.valid),
@@ -478,9 +478,9 @@ class ReducedCertificate(_ChainConstants):
     solve_time_s: float
     covers: str
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         """Flat keys with prefix ``sdp28_``."""
-        d: dict[str, Any] = {
+        d: dict[str, object] = {
             "sdp28_valid": bool(self.valid),
             "sdp28_p_valid": bool(self.p_valid),
             "sdp28_reason": self.reason,
@@ -580,9 +580,9 @@ class FullStateCertificate:
         """The fastest certified decay rate (1/s): the envelope's, or ``rate``."""
         return max((r for r, _ in self.envelope), default=self.rate)
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         """Flat keys with prefix ``full_`` (arrays omitted; sizes reported)."""
-        d: dict[str, Any] = {
+        d: dict[str, object] = {
             "full_valid": bool(self.valid),
             "full_reason": self.reason,
             "full_rate_per_s": _num(self.rate),
@@ -653,7 +653,7 @@ class AdmissibleError:
     rho: float
     meets: bool | None
 
-    def to_dict(self, prefix: str = "") -> dict[str, Any]:
+    def to_dict(self, prefix: str = "") -> dict[str, object]:
         """Flat keys with ``prefix``."""
         return {
             f"{prefix}admissible_error": _num(self.bound),
@@ -699,7 +699,7 @@ class SeparationBound:
     required_clearance_m: float
     min_separation_m: float
 
-    def to_dict(self, prefix: str = "") -> dict[str, Any]:
+    def to_dict(self, prefix: str = "") -> dict[str, object]:
         """Flat keys with ``prefix``."""
         return {
             f"{prefix}planned_separation_m": _num(self.planned_separation_m),
@@ -748,9 +748,9 @@ class TuningResult:
     history: FloatArray
     at_edge: tuple[str, ...] = ()
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         """Flat keys with prefix ``tuned_``."""
-        d: dict[str, Any] = {
+        d: dict[str, object] = {
             "tuned_at_edge": "; ".join(self.at_edge),
             "tuned_a": self.a,
             "tuned_b": self.b,
