@@ -13,7 +13,6 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -87,7 +86,7 @@ class Scene:
     limits: Limits | None
 
 
-def read_json(path: Path) -> Any:
+def read_json(path: Path) -> object:
     """A JSON file's content; any problem is a RunDataError naming the file."""
     try:
         text = path.read_text(encoding="utf-8")
@@ -112,19 +111,19 @@ class _Reader:
     def fail(self, key: str, message: str) -> RunDataError:
         return RunDataError(self.path, f"{key}: {message}")
 
-    def obj(self, value: Any, key: str) -> Mapping[str, Any]:
+    def obj(self, value: object, key: str) -> Mapping[str, object]:
         if not isinstance(value, Mapping):
             raise self.fail(key, f"must be a mapping, got {type(value).__name__}")
         return value
 
-    def number(self, value: Any, key: str, *, positive: bool = False) -> float:
+    def number(self, value: object, key: str, *, positive: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(key, f"must be a number, got {value!r}")
         if not np.isfinite(value) or (positive and value <= 0):
             raise self.fail(key, f"must be a finite number{' > 0' if positive else ''}")
         return float(value)
 
-    def vector(self, value: Any, key: str, length: int | None = 3) -> FloatArray:
+    def vector(self, value: object, key: str, length: int | None = 3) -> FloatArray:
         if not isinstance(value, list | tuple) or (length is not None and len(value) != length):
             size = f"{length} " if length is not None else ""
             raise self.fail(key, f"must be a list of {size}numbers, got {value!r}")
@@ -132,12 +131,12 @@ class _Reader:
         out.setflags(write=False)
         return out
 
-    def text(self, value: Any, key: str) -> str:
+    def text(self, value: object, key: str) -> str:
         if not isinstance(value, str) or not value:
             raise self.fail(key, f"must be a non-empty string, got {value!r}")
         return value
 
-    def geofence(self, value: Any, key: str) -> tuple[FloatArray, FloatArray] | None:
+    def geofence(self, value: object, key: str) -> tuple[FloatArray, FloatArray] | None:
         if value is None:
             return None
         fence = self.obj(value, key)
@@ -147,7 +146,7 @@ class _Reader:
             raise self.fail(key, f"max {hi.tolist()} is below min {lo.tolist()}")
         return lo, hi
 
-    def obstacles(self, value: Any, key: str) -> tuple[Obstacle, ...]:
+    def obstacles(self, value: object, key: str) -> tuple[Obstacle, ...]:
         if value is None:
             return ()
         if not isinstance(value, list):
@@ -161,14 +160,14 @@ class _Reader:
                 raise self.fail(f"{where}.{exc.key}" if exc.key else where, exc.message) from None
         return tuple(out)
 
-    def per_vehicle(self, value: Any, key: str, n: int) -> FloatArray:
+    def per_vehicle(self, value: object, key: str, n: int) -> FloatArray:
         out = self.vector(value, key, n)
         if np.any(out < 0):
             raise self.fail(key, "limits must be >= 0")
         return out
 
 
-def _names(reader: _Reader, value: Any, key: str) -> tuple[str, ...]:
+def _names(reader: _Reader, value: object, key: str) -> tuple[str, ...]:
     if not isinstance(value, list) or not value:
         raise reader.fail(key, "must be a non-empty list of vehicle names")
     names = tuple(reader.text(v, f"{key}[{i}]") for i, v in enumerate(value))
@@ -254,7 +253,7 @@ def read_legacy_mission(path: Path) -> Scene:
         plan = [r.obj(v["planning_limits"], f"vehicles[{i}].planning_limits")
                 for i, v in enumerate(entries)]  # fmt: skip
 
-        def column(rows: list[Mapping[str, Any]], key: str, where: str) -> FloatArray:
+        def column(rows: list[Mapping[str, object]], key: str, where: str) -> FloatArray:
             return r.per_vehicle([row[key] for row in rows], where, len(rows))
 
         limits = Limits(
