@@ -17,10 +17,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import overload
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from fleetsync.geometry.obstacles import Obstacle
 from fleetsync.geometry.records import trajectory_from_record
@@ -49,7 +49,13 @@ _SIM_REQUIRED = ("t", "gamma", "gamma_dot", "x", "adjacency")
 _SIM_OPTIONAL = ("x_des", "v", "R", "xdot_des", "xddot_des", "e_x_norm")
 
 
-def _readonly(a: Any, dtype: Any = np.float64) -> NDArray[Any]:
+@overload
+def _readonly(a: ArrayLike) -> FloatArray: ...
+@overload
+def _readonly(a: ArrayLike, dtype: type[bool]) -> NDArray[np.bool_]: ...
+
+
+def _readonly(a: ArrayLike, dtype: DTypeLike = np.float64) -> NDArray[np.generic]:
     out = np.array(a, dtype=dtype)
     out.setflags(write=False)
     return out
@@ -136,7 +142,7 @@ class RunData:
     geofence: tuple[FloatArray, FloatArray] | None = None
     obstacles: tuple[Obstacle, ...] = ()
     qos_window_s: float = 1.0
-    metrics: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    metrics: Mapping[str, object] = field(default_factory=lambda: MappingProxyType({}))
     limits: Limits | None = None
     verdict: FlightVerdict | None = None
 
@@ -236,7 +242,7 @@ def read_plan(path: Path) -> tuple[str, tuple[str, ...], tuple[Trajectory, ...]]
 # --------------------------------------------------------------------------- sim.npz
 
 
-def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> SimData:
+def sim_from_arrays(arrays: Mapping[str, object], n: int, source: str = "sim") -> SimData:
     """Check simulation arrays against the sim.npz format and a fleet of n vehicles.
 
     Parameters
@@ -259,7 +265,9 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
     if missing:
         raise RunDataError(source, f"missing array(s) {', '.join(missing)}")
 
-    def get(key: str, dtype: Any = np.float64) -> NDArray[Any]:
+    def get(
+        key: str, dtype: type[np.float64] | type[bool] = np.float64
+    ) -> NDArray[np.float64] | NDArray[np.bool_]:
         try:
             return np.asarray(arrays[key], dtype=dtype)
         except (TypeError, ValueError):
@@ -283,7 +291,7 @@ def sim_from_arrays(arrays: Mapping[str, Any], n: int, source: str = "sim") -> S
         "xddot_des": (k, n, 3),
         "e_x_norm": (k, n),
     }
-    out: dict[str, NDArray[Any]] = {"t": t}
+    out: dict[str, NDArray[np.float64] | NDArray[np.bool_]] = {"t": t}
     for key, shape in expected.items():
         if key in _SIM_OPTIONAL and key not in arrays:
             continue
@@ -398,7 +406,7 @@ def load_run(run_dir: str | Path) -> RunData:
         if scene.limits is not None:
             limits = scene.limits.reordered([scene.names.index(name) for name in names])
 
-    metrics: dict[str, Any] = {}
+    metrics: dict[str, object] = {}
     metrics_file = folder / "metrics.json"
     if metrics_file.exists():
         data = read_json(metrics_file)
