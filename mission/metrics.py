@@ -66,7 +66,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import SupportsFloat
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -89,7 +89,7 @@ _CLEARANCE_FRACTION = 0.01  # the band's floor: 1 % of E at the fastest vehicle'
 _PAIR_CHUNK = 2_000_000  # pair-samples per chunk of the separation scan (bounded memory)
 
 
-def _f(x: Any) -> float | None:
+def _f(x: SupportsFloat | None) -> float | None:
     """A JSON-safe float (None for NaN/inf or None)."""
     if x is None:
         return None
@@ -399,7 +399,7 @@ def _checked(run: RunSamples, fleet: FleetLimits) -> _Checked:
     )
 
 
-def simulation_metrics(run: RunSamples, fleet: FleetLimits) -> dict[str, Any]:
+def simulation_metrics(run: RunSamples, fleet: FleetLimits) -> dict[str, object]:
     """Metrics of one closed-loop run (the keys are listed in the module docstring).
 
     Parameters
@@ -439,7 +439,7 @@ def simulation_metrics(run: RunSamples, fleet: FleetLimits) -> dict[str, Any]:
     }
 
 
-def _coordination_metrics(c: _Checked) -> dict[str, Any]:
+def _coordination_metrics(c: _Checked) -> dict[str, object]:
     """The coordination keys of :func:`simulation_metrics` (module docstring)."""
     tt, g, gd, off = c.t, c.gamma, c.gamma_dot, c.offsets
     spread = gamma_spread(g, off)
@@ -465,7 +465,7 @@ def _coordination_metrics(c: _Checked) -> dict[str, Any]:
     }
 
 
-def _arrival_metrics(c: _Checked) -> dict[str, Any]:
+def _arrival_metrics(c: _Checked) -> dict[str, object]:
     """The arrival keys of :func:`simulation_metrics` (module docstring)."""
     g, tfin = c.gamma, c.t_final
     arrivals = _arrival_times(c.t, g, tfin)
@@ -485,7 +485,7 @@ def _arrival_metrics(c: _Checked) -> dict[str, Any]:
     }
 
 
-def _separation_metrics(c: _Checked, finite: bool) -> dict[str, Any]:
+def _separation_metrics(c: _Checked, finite: bool) -> dict[str, object]:
     """The separation keys of :func:`simulation_metrics`; ``finite``: the run has no NaN."""
     tt, names, clearance_m = c.t, c.names, c.clearance_m
     sep = _min_separation(c.x)
@@ -506,7 +506,7 @@ def _separation_metrics(c: _Checked, finite: bool) -> dict[str, Any]:
     }
 
 
-def _motion_metrics(c: _Checked) -> dict[str, Any]:
+def _motion_metrics(c: _Checked) -> dict[str, object]:
     """The commanded-motion keys of :func:`simulation_metrics` (module docstring)."""
     speed_peak, speed_ratio, speed_ok, speed_over = _peaks(c.vel, c.v_max, c.names)
     accel_peak, accel_ratio, accel_ok, accel_over = _peaks(c.acc, c.a_max, c.names)
