@@ -34,9 +34,9 @@ coefficients.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,6 +45,10 @@ from fleetsync.geometry import bernstein as bz
 from fleetsync.geometry.constraint_names import Constraint
 from fleetsync.geometry.obstacles import Obstacle, check_obstacles
 from fleetsync.geometry.trajectory import Trajectory
+
+if TYPE_CHECKING:  # python-fcl is imported lazily; it has no type stubs
+    import fcl
+    from typing_extensions import Unpack
 
 __all__ = [
     "GeofenceCheck",
@@ -149,6 +153,77 @@ class GeofenceCheck:
     inside: bool
 
 
+class VehicleRecord(TypedDict):
+    """One vehicle of :meth:`PlanCertificate.to_dict` (``vehicles``)."""
+
+    name: str
+    v_min_mps: float
+    v_max_mps: float
+    a_max_mps2: float
+    speed_min_lower_mps: float
+    speed_min_upper_mps: float
+    speed_min_t_s: float
+    speed_max_lower_mps: float
+    speed_max_upper_mps: float
+    speed_max_t_s: float
+    accel_max_lower_mps2: float
+    accel_max_upper_mps2: float
+    accel_max_t_s: float
+    closest_neighbour: str | None
+    closest_separation_lower_m: float | None
+    closest_separation_upper_m: float | None
+
+
+class PairRecord(TypedDict):
+    """One pair of :meth:`PlanCertificate.to_dict` (``pairs``)."""
+
+    vehicle_i: str
+    vehicle_j: str
+    separation_lower_m: float
+    separation_upper_m: float
+    t_s: float
+    refined: bool
+
+
+class ObstacleRecord(TypedDict):
+    """One vehicle-obstacle distance of :meth:`PlanCertificate.to_dict` (``obstacles``)."""
+
+    vehicle: str
+    obstacle: int
+    distance_lower_m: float
+    distance_upper_m: float
+    t_s: float
+
+
+class PlanCertificateRecord(TypedDict):
+    """:meth:`PlanCertificate.to_dict`: flat, JSON-ready (SI units in the key names).
+
+    Two keys stay ``Any`` for a reader outside this module (``mission/commands.py``) until it
+    is typed: it unpacks ``min_separation_pair`` once ``min_separation_lower_m`` is not None,
+    and reads the geofence records by keys it builds (``f"{axis}_min_lower_m"``).
+    """
+
+    feasible: bool
+    tightness: float | None
+    clearance_m: float
+    obstacle_clearance_m: float
+    tol: float
+    tolerance_achieved: float
+    n_vehicles: int
+    n_pairs: int
+    n_pairs_refined: int
+    min_separation_lower_m: float | None
+    min_separation_upper_m: float | None
+    min_separation_t_s: float | None
+    min_separation_pair: Any  # list[str] | None: see the class docstring
+    geofence_inside: bool | None
+    violations: list[str]
+    vehicles: list[VehicleRecord]
+    pairs: list[PairRecord]
+    obstacles: list[ObstacleRecord]
+    geofence: list[dict[str, Any]]  # see the class docstring
+
+
 @dataclass(frozen=True)
 class PlanCertificate:
     """Everything ``certify_plan`` proved about a plan.
@@ -202,7 +277,7 @@ class PlanCertificate:
             widths += [v.speed_min.width, v.speed_max.width, v.accel_max.width]
         return max(widths) if widths else 0.0
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> PlanCertificateRecord:
         """Flat, JSON-ready summary (SI units in the key names; non-finite numbers are None).
 
         Keys: ``feasible``, ``tightness``, ``clearance_m``, ``obstacle_clearance_m``,
@@ -222,7 +297,7 @@ class PlanCertificate:
         names = self.names
         best = self.min_separation
         v_min, v_max, a_max = self.limits
-        vehicles = []
+        vehicles: list[VehicleRecord] = []
         for v in self.vehicles:
             near = self.closest_neighbour(v.index)
             other = None if near is None else names[near.j if near.i == v.index else near.i]
@@ -246,7 +321,7 @@ class PlanCertificate:
                     "closest_separation_upper_m": None if near is None else near.upper,
                 }
             )
-        out: dict[str, Any] = {
+        out: PlanCertificateRecord = {
             "feasible": self.feasible,
             "tightness": _finite_or_none(self.tightness),
             "clearance_m": self.clearance,
@@ -548,7 +623,7 @@ def _piece_obstacle_distance(
     points: FloatArray,
     t0: float,
     h: float,
-    point_distance: Any,
+    point_distance: Callable[[FloatArray], float],
     v_bar: float,
     tol: float,
     n_initial: int = 16,
@@ -637,7 +712,7 @@ def _certify_obstacles(
     for o, ob in enumerate(obstacles):
         obj = ob.fcl_object()
 
-        def point_distance(x: FloatArray, obj: Any = obj) -> float:
+        def point_distance(x: FloatArray, obj: fcl.CollisionObject = obj) -> float:
             probe.setTranslation(x)
             d = fcl.distance(obj, probe, request, fcl.DistanceResult())
             # fcl reports -1 on contact; the unsigned distance 0 keeps the bound 1-Lipschitz
@@ -768,6 +843,15 @@ class PlanCheckOptions:
             raise ValueError(f"prune_factor must be finite and >= 1, got {self.prune_factor!r}")
 
 
+class PlanCheckOverrides(TypedDict, total=False):
+    """The fields of :class:`PlanCheckOptions` that :func:`certify_plan` takes as keywords."""
+
+    tol: float
+    names: Sequence[str] | None
+    prune_factor: float
+    dynamics_pieces: Sequence[int] | None
+
+
 def certify_plan(
     trajectories: Sequence[Trajectory],
     *,
@@ -779,7 +863,7 @@ def certify_plan(
     obstacle_clearance: float = 0.0,
     geofence: tuple[ArrayLike, ArrayLike] | None = None,
     options: PlanCheckOptions | None = None,
-    **overrides: Any,
+    **overrides: Unpack[PlanCheckOverrides],
 ) -> PlanCertificate:
     r"""Certify a fleet plan against (1a)-(1b), (3), obstacles and a geofence.
 
