@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Literal, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -125,6 +125,37 @@ class FlightEnvelope:
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
 
 
+class CheckEntry(TypedDict):
+    """One check of the ``flight_verdict`` entry of metrics.json (:meth:`Check.to_dict`)."""
+
+    key: str
+    label: str
+    ok: bool
+    worst: float | None
+    limit: float | None
+    unit: str
+    vehicles: list[str]
+    t_s: float | None
+    message: str
+
+
+class IntervalEntry(TypedDict):
+    """One failing stretch of the ``flight_verdict`` entry (:meth:`Interval.to_dict`)."""
+
+    key: str
+    t_start_s: float
+    t_end_s: float
+    vehicles: list[str]
+
+
+class FlightVerdictEntry(TypedDict):
+    """The ``flight_verdict`` entry of metrics.json (:meth:`FlightVerdict.to_dict`)."""
+
+    ok: bool
+    checks: list[CheckEntry]
+    intervals: list[IntervalEntry]
+
+
 @dataclass(frozen=True)
 class Check:
     """One check of the verdict: passed, or its worst case.
@@ -143,7 +174,7 @@ class Check:
     t_s: float | None
     message: str
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> CheckEntry:
         return {
             "key": self.key,
             "label": self.label,
@@ -166,7 +197,7 @@ class Interval:
     t_end_s: float
     vehicles: tuple[str, ...]
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> IntervalEntry:
         return {
             "key": self.key,
             "t_start_s": self.t_start_s,
@@ -193,7 +224,7 @@ class FlightVerdict:
     def check(self, key: str) -> Check:
         return next(c for c in self.checks if c.key == key)
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> FlightVerdictEntry:
         """The ``flight_verdict`` entry of metrics.json."""
         return {
             "ok": self.ok,
@@ -206,7 +237,7 @@ class FlightVerdict:
         return verdict_summary(self.to_dict())
 
 
-def verdict_summary(verdict: dict[str, Any]) -> str:
+def verdict_summary(verdict: FlightVerdictEntry) -> str:
     """:meth:`FlightVerdict.summary` of a verdict read back from metrics.json."""
     failed = [c for c in verdict["checks"] if not c["ok"]]
     if not failed:
