@@ -22,9 +22,10 @@ import subprocess
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
+from numpy.typing import NDArray
 
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.mission.coldstart import compile_in_background, wait_for_compilation, warm_up_process
@@ -48,6 +49,7 @@ from fleetsync.mission.translate import (
 from fleetsync.mission.verdict import FlightEnvelope, FlightVerdict, flight_verdict
 
 if TYPE_CHECKING:
+    from fleetsync.coordination.networks import NetworkModel
     from fleetsync.following.disturbances import InputDisturbance
     from fleetsync.following.quadrotor import QuadrotorParams
     from fleetsync.mission.closed_loop import ClosedLoopOptions, SE3Follower, SimulationLog
@@ -72,8 +74,20 @@ class SimulationOutcome:
     """A closed-loop run, its metrics (flat dict, SI units) and its flight verdict."""
 
     log: SimulationLog
+    # Any until its readers (mission/paper.py, mission/sweep.py) take FlightMetrics or
+    # test the values: they do arithmetic on metrics.json's values as they come.
     metrics: dict[str, Any]
     verdict: FlightVerdict
+
+
+class _ParamOverrides(TypedDict, total=False):
+    """The fields of a QuadrotorParams preset that a mission's vehicle model gives."""
+
+    mass_kg: float
+    inertia_kgm2: NDArray[np.float64]
+    arm_length_m: float
+    rotor_thrust_max_n: float
+    yaw_moment_coefficient_m: float
 
 
 def quadrotor_params(model: QuadrotorModel) -> QuadrotorParams:
@@ -81,7 +95,7 @@ def quadrotor_params(model: QuadrotorModel) -> QuadrotorParams:
     from fleetsync.following.quadrotor import crazyflie, quadrotor_1p5kg
 
     params = quadrotor_1p5kg() if model.preset == "1.5kg" else crazyflie()
-    overrides: dict[str, Any] = {}
+    overrides: _ParamOverrides = {}
     if model.mass_kg is not None:
         overrides["mass_kg"] = model.mass_kg
     if model.inertia_kg_m2 is not None:
@@ -252,7 +266,7 @@ def check_simulation(m: Mission, trajectories: Sequence[Trajectory]) -> None:
 
 def closed_loop_inputs(
     m: Mission, trajectories: Sequence[Trajectory]
-) -> tuple[Any, ClosedLoopOptions]:
+) -> tuple[NetworkModel, ClosedLoopOptions]:
     """The network and the options of :func:`fleetsync.mission.closed_loop.simulate_closed_loop`
     for mission ``m`` along ``trajectories`` (the mission's settings, as the options check them)."""
     from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader
@@ -310,7 +324,7 @@ def simulate_mission(
     from fleetsync.mission.closed_loop import simulate_closed_loop
 
     if network_type is not None or follower is not None or use_alpha is not None:
-        changes: dict[str, Any] = {}
+        changes: dict[str, object] = {}
         if network_type is not None:
             changes["network"] = m.network.as_type(network_type)
         if follower is not None:
