@@ -510,7 +510,7 @@ def read_certificate(path: Path) -> CertifyOutcome:
     return CertifyOutcome(cert, np.empty(0), np.empty(0))
 
 
-def _read_result(path: Path, keys: Sequence[str]) -> dict[str, Any]:
+def _read_result(path: Path, keys: Sequence[str]) -> dict[str, object]:
     """A result file to reuse, with the keys it must have.
 
     Raises
