@@ -223,13 +223,21 @@ def display_row(r: CertificateRow) -> list[str]:
     many seconds of a common value, gamma_dot(0) = 1). "meets (21)" is yes or no whenever the
     answer is known ("? rho" when it needs a path-following bound). A guaranteed separation
     <= 0 m is not a distance, and where (21) fails nothing guarantees one (Theorem 1 needs
-    (21) for (6)): both read "none".
+    (21) for (6)): both read "none". A row that does not cover the network that is flown (a
+    delayed or directed network, the nominal rows of a range network) guarantees nothing of
+    the flight: "- (not flown)".
     """
     from fleetsync.mission.summary import format_value as f
 
     unknown = "? rho" if r.valid else "-"
     meets, sep = r.meets_21, r.guaranteed_separation_m
     offset = r.admissible_gamma_offset_s
+    if not r.covers_flown:  # a separation of a network that is not flown guarantees nothing
+        sep_text = "- (not flown)" if r.valid else "-"
+    else:
+        sep_text = (
+            unknown if sep is None else (f(sep) if sep > 0 and meets is not False else "none")
+        )
     return [
         r.source,
         f(r.valid),
@@ -239,7 +247,7 @@ def display_row(r: CertificateRow) -> list[str]:
         f(r.admissible_error),
         "-" if offset is None else f"+-{offset:.3g}",
         unknown if meets is None else f(meets),
-        unknown if sep is None else (f(sep) if sep > 0 and meets is not False else "none"),
+        sep_text,
     ]
 
 
@@ -804,7 +812,7 @@ def _rows(
     record.update(changes.record())
     rows = _with_valid_if([_mission_row(h, fleet) for h in held], changes, certs,
                           net.qos_window_s)  # fmt: skip
-    if not position_free and inputs.rho is not None and certs.full.valid:
+    if net.needs_positions and inputs.rho is not None and certs.full.valid:
         note("the flown range network (every link the flown fleet can make)")
         family = flown_family(
             schedule, certs.full, trajectories, offsets=fleet.offsets, gamma0=fleet.gamma0,
@@ -812,7 +820,12 @@ def _rows(
             sample_dt_s=SAMPLE_DT_S,
         )  # fmt: skip
         record.update(family.to_dict())
-        flown = hold_to_theorem_1(family_source(family), inputs,
+        # (21) over the flown networks: their largest ||L||, not the nominal schedule's
+        fam_norm = math.nan if family.family is None else family.family.laplacian_norm
+        flown_inputs = inputs if not math.isfinite(fam_norm) else replace(
+            inputs, laplacian_norm=max(fam_norm, inputs.laplacian_norm)
+        )  # fmt: skip
+        flown = hold_to_theorem_1(family_source(family), flown_inputs,
                                   covers_flown=not outside_theorem)  # fmt: skip
         record.update(flown.record())
         rows.append(_mission_row(flown, fleet))

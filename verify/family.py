@@ -108,6 +108,10 @@ class RangeFamily:
     sample_motion_m : float
         v_d,max h, the part of ``max_position_error_m`` that is the planned motion within one
         sample interval (m): there even with no timing or tracking error.
+    laplacian_norm : float
+        A bound on max_t ||L_F(t)||_2 over every flown network of the family: the largest
+        Laplacian of the links possible or certain on a sample interval or after the grid
+        (NaN when not computed). (21) of the family's row uses it, not the nominal max ||L||.
     """
 
     times: FloatArray
@@ -118,6 +122,7 @@ class RangeFamily:
     possible_links: int
     certain_links: int
     sample_motion_m: float = 0.0
+    laplacian_norm: float = math.nan
 
     @property
     def exposure_s(self) -> float:
@@ -247,6 +252,9 @@ def range_family(
     tail_plus = (goal - 2.0 * rho_m <= range_m) & ~final & off[0]
     tail_minus = (goal + 2.0 * rho_m > range_m) & final & off[0]
     tail = float(max(_lambda_max(tail_plus[None])[0], _lambda_max(tail_minus[None])[0]))
+    tail_links = (goal - 2.0 * rho_m <= range_m) & off[0]
+    flown_norm = max(float(_lambda_max(may_link).max(initial=0.0)),
+                     float(_lambda_max(tail_links[None])[0]))  # fmt: skip
     return RangeFamily(
         times=t,
         deviation=deviation,
@@ -256,6 +264,7 @@ def range_family(
         possible_links=int((plus | minus).sum() // 2),
         certain_links=int(((hi + band <= range_m) & off).sum() // 2),
         sample_motion_m=float(v_dmax * h.max()),
+        laplacian_norm=flown_norm,
     )
 
 
@@ -396,6 +405,7 @@ class FamilyCertificate:
             f"{prefix}certain_link_intervals": None if fam is None else fam.certain_links,
             f"{prefix}exposure_s": None if fam is None else fam.exposure_s,
             f"{prefix}tail_deviation": None if fam is None else fam.tail,
+            f"{prefix}laplacian_norm_max": None if fam is None else num(fam.laplacian_norm),
         }
 
 

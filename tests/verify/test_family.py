@@ -80,6 +80,8 @@ def test_every_flown_link_pattern_is_within_the_family(seed: int, range_m: float
                      fam.tail)  # fmt: skip
     gap = np.linalg.norm(lap_f - lap_n, ord=2, axis=(1, 2))
     assert np.all(gap <= bound + 1e-9), (gap - bound).max()
+    # and the family's max ||L_F|| (what (21) of its row uses) bounds every flown Laplacian
+    assert np.linalg.norm(lap_f, ord=2, axis=(1, 2)).max() <= fam.laplacian_norm + 1e-9
 
 
 def _flown_transition(schedule, extra, t_end, switches, steps_per_unit=100):

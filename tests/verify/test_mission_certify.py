@@ -85,7 +85,9 @@ def test_swap8_is_not_certified_and_says_why_and_what_to_change(tmp_path, cli) -
     text = " ".join(r.stdout.split())
     full = _rows(r.stdout)["SDP full"]
     assert full[7] == "no"  # meets (21): answered, never "-"
-    assert full[8] == "none"  # the separation bound is negative: no distance printed
+    # the separation bound is negative, and the row covers the planned range links only (not
+    # the flown ones): no distance printed
+    assert full[8] == "- (not flown)"
     assert "guaranteed separation: none (bound -" in text
     assert "no gains can" in text and "smaller initial errors" in text
     doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
@@ -542,3 +544,62 @@ def test_the_certified_loss_pattern_is_the_flown_one_at_its_own_switch_times(net
     flown = laplacian(np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(probe)]))
     wrong = np.abs(certified - flown).max(axis=(1, 2)) > 0
     assert not wrong.any(), f"certified != flown on {wrong.mean():.1%} of the mission"
+
+
+def _planned(text: str):
+    from fleetsync.mission.loader import mission_from_text
+    from fleetsync.mission.pipeline import plan_mission
+
+    m = mission_from_text(text)
+    return m, list(plan_mission(m).plan.trajectories)
+
+
+def test_a_delayed_network_shows_no_guaranteed_separation_and_no_range_row() -> None:
+    """An all-to-all network with a delay: no row covers what is flown, so none shows a
+    guaranteed separation, and there is no range-family row (it used the default 20 m)."""
+    import fleetsync.mission.certify as mission_certify
+
+    delayed = "{type: all_to_all, qos_window_s: 1.0, delay_s: 0.05}"
+    m, trajectories = _planned(HOP.replace("{type: all_to_all, qos_window_s: 1.0}", delayed))
+    cert = mission_certify.certify_mission(
+        m, trajectories, planned_separation_m=3.0, rho=0.01, rho_source="declared"
+    ).certificate
+    assert "flown network" not in [r.source for r in cert.rows]
+    assert not any(k.startswith("flown_") for k in cert.record)
+    assert not any(r.covers_flown for r in cert.rows)
+    full = next(r for r in cert.rows if r.source == "SDP full")
+    assert full.valid and full.meets_21 is True  # the undelayed network would be fine
+    for row in cert.rows:
+        shown = mission_certify.display_row(row)[-1]
+        assert not re.search(r"\d", shown), (row.source, shown)
+    assert not cert.certified
+
+
+def test_the_family_rows_21_uses_the_flown_familys_largest_laplacian(monkeypatch) -> None:
+    """(21) of the flown-network row with the family's max ||L_F||, not the nominal max ||L||."""
+    from dataclasses import replace
+
+    import fleetsync.mission.certify as mission_certify
+
+    m, trajectories = _planned(HOP.replace("all_to_all", "range, range_m: 10"))
+    real = mission_certify.flown_family
+    seen = {}
+
+    def bigger(*args, **kwargs):
+        fam = real(*args, **kwargs)
+        assert fam.family is not None
+        seen["norm"] = 3.0 * fam.family.laplacian_norm  # a family reaching farther links
+        seen["inputs"] = kwargs["inputs"]
+        return replace(fam, family=replace(fam.family, laplacian_norm=seen["norm"]))
+
+    monkeypatch.setattr(mission_certify, "flown_family", bigger)
+    cert = mission_certify.certify_mission(
+        m, trajectories, planned_separation_m=3.0, rho=0.01, rho_source="declared"
+    ).certificate
+    row = next(r for r in cert.rows if r.source == "flown network")
+    inputs = seen["inputs"]
+    assert seen["norm"] > inputs.laplacian_norm
+    want = replace(inputs, laplacian_norm=seen["norm"]).admissible(row.kappa1, row.kappa2)
+    nominal = inputs.admissible(row.kappa1, row.kappa2)
+    assert want.bound != nominal.bound
+    assert row.admissible_error == pytest.approx(want.bound, rel=1e-12)
