@@ -172,7 +172,7 @@ def view(
         Path, typer.Argument(help="A run folder, or a mission YAML (planned and simulated first).")
     ],
     port: Annotated[
-        int, typer.Option(help="Port of the viewer (the next free one if taken).")
+        int, typer.Option(help="Port of the viewer (0: any free port; a taken one is an error).")
     ] = 8080,
     host: Annotated[str, typer.Option(help="Address to listen on.")] = "127.0.0.1",
     export: Annotated[

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["RunDataError"]
+__all__ = ["PortInUseError", "RunDataError"]
 
 
 class RunDataError(Exception):
@@ -25,3 +25,24 @@ class RunDataError(Exception):
         super().__init__(f"{path}: {message}")
         self.path = Path(path)
         self.message = message
+
+
+class PortInUseError(OSError):
+    """The port the viewer was asked to listen on is taken (another viewer, another server).
+
+    Port 0 asks for any free port and never raises this. ``fleetsync view`` maps it to its
+    bad-input exit code 2, naming ``--port``.
+
+    Parameters
+    ----------
+    host : str
+    port : int
+    """
+
+    def __init__(self, host: str, port: int) -> None:
+        super().__init__(
+            f"port {port} on {host} is in use (another viewer or server listens there); "
+            "choose another, or 0 for any free port"
+        )
+        self.host = host
+        self.port = port

@@ -5,7 +5,9 @@ Viser has no API for the page title or for keyboard events, and its GUI HTML ele
 run ``<script>`` tags. The live page therefore gets its script as the error handler of an
 image that cannot load (``<img src="data:,">``: no request leaves the page); the script only
 sets ``document.title`` and presses the panel's own buttons, so every action still goes
-through Viser's GUI messages and every tab sees it. The exported file is ours to write, and
+through Viser's GUI messages and every tab sees it. An arrow key steps one logged frame (the
+panel's Step and Back), on the time slider too, whose own arrow keys would move it by its
+step instead. The exported file is ours to write, and
 gets a plain ``<script>``.
 
 While playing, the charts' time marker is moved by the page itself: the script watches the
@@ -56,7 +58,11 @@ _LIVE_JS = """
     var el = document.activeElement;
     var tag = el ? el.tagName : '';
     if (tag === 'INPUT' || tag === 'TEXTAREA' || tag === 'SELECT') return;
-    if (el && el.getAttribute && el.getAttribute('role') === 'slider') return;
+    if (el && el.getAttribute && el.getAttribute('role') === 'slider') {
+      // the time slider's own arrow keys would move it by its step, not by a logged frame
+      var arrow = e.code === 'ArrowLeft' || e.code === 'ArrowRight';
+      if (!(arrow && el === timeSlider())) return;
+    }
     var labels = keys[e.code];
     if (labels && press(labels)) { e.preventDefault(); e.stopPropagation(); }
   }, true);

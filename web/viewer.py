@@ -129,6 +129,8 @@ _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 _HIDDEN_SCALE = 1e-6  # a batched instance that is not shown
 _DEFAULT_FOV = np.deg2rad(75.0)  # Viser's initial vertical field of view (three.js default)
 _ASSUMED_WINDOW = (1280.0, 800.0)  # window size assumed before a client reports its canvas
+#: How long a new tab's first camera report is waited for to fit its first view, s.
+FIT_WAIT_S = 30.0
 
 
 def _hex(rgb: Any) -> str:
@@ -580,15 +582,48 @@ class MissionViewer:
         return list(self.server.get_clients().values())
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
-        framed = threading.Event()
+        """Fit the tab's first view to the canvas it reports (the window less the panel,
+        whatever its size), and again while that canvas changes (the page reports the
+        whole window first and the canvas beside the docked panel a moment later) until the
+        user moves the camera. The page reports its camera when it connects, possibly
+        before this callback is registered, and then only when the camera or canvas
+        changes, so the report is also polled for FIT_WAIT_S."""
+        lock = threading.Lock()
+        fitted: dict[str, Any] = {"size": None, "position": None, "done": False}
+
+        def fit_once() -> None:
+            with lock:
+                if fitted["done"]:
+                    return
+                try:
+                    size = (int(client.camera.image_width), int(client.camera.image_height))
+                    position = np.asarray(client.camera.position, dtype=np.float64)
+                except AssertionError:  # not reported yet (Viser)
+                    return
+                if size[0] < 2 or size == fitted["size"]:
+                    return
+                if fitted["position"] is not None and not np.allclose(
+                    position, fitted["position"], atol=1e-6
+                ):  # the user moved the camera: leave it where it is
+                    fitted["done"] = True
+                    return
+                self.set_view("fit", client)  # the tab's own size is known now
+                fitted["size"] = size
+                fitted["position"] = np.asarray(client.camera.position, dtype=np.float64)
 
         def on_camera(_: Any) -> None:
-            if not framed.is_set() and client.camera.image_width > 1:
-                framed.set()
-                self.set_view("fit", client)  # the tab's own size is known now
+            fit_once()
             self._camera_moved()
 
+        def poll() -> None:
+            deadline = time.monotonic() + FIT_WAIT_S
+            while not fitted["done"] and time.monotonic() < deadline:
+                fit_once()
+                if self._stop.wait(0.1):
+                    return
+
         client.camera.on_update(on_camera)
+        threading.Thread(target=poll, name="fleetsync-first-fit", daemon=True).start()
 
     def _camera_moved(self) -> None:
         """Recompute metres per pixel (most zoomed-out tab) and resize what must stay visible."""
@@ -1329,16 +1364,42 @@ def _strip_html(intervals: list[tuple[float, float, str]], duration_s: float) ->
     )
 
 
+def _port_taken(host: str, port: int) -> bool:
+    """Whether a listening socket cannot be bound to host:port now."""
+    import socket
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind((host, port))
+        except OSError:
+            return True
+    return False
+
+
 def open_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
     """Start a Viser server without its console banner (fleetsync prints its own URL).
 
-    Port 0 lets the OS choose; a taken port makes Viser try the next ones. The port bound
-    is ``server.get_port()``.
+    Port 0 lets the OS choose any free port; the port bound is ``server.get_port()``.
+
+    Raises
+    ------
+    PortInUseError
+        The port asked for (not 0) is taken: Viser would silently move to the next free
+        one, and the user would look for the viewer where it is not.
     """
     import viser
 
+    from fleetsync.web.errors import PortInUseError
+
+    if port != 0 and _port_taken(host, port):
+        raise PortInUseError(host, port)
     with contextlib.redirect_stdout(io.StringIO()):
-        return viser.ViserServer(host=host, port=port, verbose=False)
+        server = viser.ViserServer(host=host, port=port, verbose=False)
+    if port != 0 and server.get_port() != port:  # taken between the probe and the bind
+        close_server(server)
+        raise PortInUseError(host, port)
+    return server
 
 
 def close_server(server: viser.ViserServer) -> None:
@@ -1452,7 +1513,7 @@ def serve(
     run_dir : str, Path or RunData
         The run folder (or an already loaded run).
     host, port : str, int
-        Where to listen; if the port is taken, Viser tries the next ones.
+        Where to listen (port 0: any free port).
     open_browser : bool
         Open the URL in the default browser.
     on_ready : callable or None
@@ -1462,34 +1523,35 @@ def serve(
 
     Returns
     -------
-    str or None
-        The URL that was served (None if interrupted before the server was up).
+    str
+        The URL that was served.
 
     Raises
     ------
     RunDataError
         The run folder is missing or corrupt.
+    PortInUseError
+        The port (not 0) is taken.
+    KeyboardInterrupt
+        Ctrl-C, after the server has stopped (the command line exits 130, "interrupted",
+        as every other command does).
     """
     run = run_dir if isinstance(run_dir, RunData) else load_run(run_dir)
-    url: str | None = None
+    server = open_server(host, port)
+    tabs = None
     try:
-        server = open_server(host, port)
-        tabs = None
-        try:
-            tabs = TabViewers(server, run)
-            url = f"http://{host}:{server.get_port()}"
-            if on_ready is not None:
-                on_ready(url)
-            else:
-                print(f"fleetsync view: {run.source} at {url} (Ctrl-C to stop)", flush=True)
-            if open_browser:
-                webbrowser.open(url)
-            while not (stop_event is not None and stop_event.is_set()):
-                time.sleep(0.1)
-        finally:
-            if tabs is not None:
-                tabs.stop()
-            close_server(server)
-    except KeyboardInterrupt:
-        pass  # Ctrl-C is how a user ends the session: not an error
+        tabs = TabViewers(server, run)
+        url = f"http://{host}:{server.get_port()}"
+        if on_ready is not None:
+            on_ready(url)
+        else:
+            print(f"fleetsync view: {run.source} at {url} (Ctrl-C to stop)", flush=True)
+        if open_browser:
+            webbrowser.open(url)
+        while not (stop_event is not None and stop_event.is_set()):
+            time.sleep(0.1)
+    finally:
+        if tabs is not None:
+            tabs.stop()
+        close_server(server)
     return url

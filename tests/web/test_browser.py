@@ -162,7 +162,8 @@ def test_the_closest_approach_control_frames_the_worst_pair(live):
     k = int(np.argmin(d01))
     pair = run.sim.x[k, :2]
     wait_until(lambda: np.allclose(client.camera.look_at, viewer._center, atol=0.5), what="fit")
-    fitted = np.linalg.norm(np.subtract(*_project(client, pair)))
+    # apart on screen, as a fraction of the canvas height
+    fitted = np.linalg.norm(np.subtract(*_project(client, pair))) / client.camera.image_height
     page.get_by_role("button", name="Go to closest approach").click()
     wait_until(lambda: viewer.time == pytest.approx(run.sim.t[k]), what="the closest approach")
     wait_until(
@@ -170,18 +171,16 @@ def test_the_closest_approach_control_frames_the_worst_pair(live):
         what="the camera on the pair",
     )
     assert viewer.focus == ("uav1", "uav2")
-    shot = wait_until(
-        lambda: (
-            (im := Image.open(io.BytesIO(_canvas_shot(page)))).size
-            == (client.camera.image_width, client.camera.image_height)
-            and im
-        ),
-        what="the tab's camera to report the canvas it draws",
-    )
-    xy = _project(client, pair)
+    shot = Image.open(io.BytesIO(_canvas_shot(page)))
+    # the tab reports its canvas in drawn pixels (Viser lowers the pixel ratio of a slow
+    # page): the same shape as the screenshot's
+    reported = np.array([client.camera.image_width, client.camera.image_height], dtype=float)
+    scale = np.array(shot.size) / reported
+    assert scale[0] == pytest.approx(scale[1], rel=0.01)
+    xy = _project(client, pair) * scale  # in the screenshot's pixels
     assert np.all((xy > 0) & (xy < np.array(shot.size)))  # both inside the canvas
     apart = float(np.linalg.norm(xy[0] - xy[1]))
-    assert apart > 4 * fitted and apart > 0.2 * min(shot.size)
+    assert apart > 4 * fitted * shot.size[1] and apart > 0.2 * min(shot.size)
     # the pair's segment, its length and both names, against E (scene labels are drawn on
     # a canvas of the page: asserted on what it was sent); both names labelled
     label = f"uav1-uav2 {d01[k]:.2f} m < E = 1 m"
@@ -383,7 +382,10 @@ def test_the_exported_html_opens_offline_paused_at_zero_and_plays(browser, run_d
         page.keyboard.press("Space")  # the player's own play/pause key
         wait_until(lambda: float(slider.get_attribute("aria-valuenow") or 0) > 1.0, what="playback")
         assert changed_fraction(first, canvas.screenshot()) > 0.001
-        assert not (readout.text_content() or "").startswith("t = 0.00 s")
+        wait_until(
+            lambda: not (readout.text_content() or "").startswith("t = 0.00 s"),
+            what="the readout to follow the player",
+        )
     finally:
         page.close()
     assert outside == []
@@ -509,3 +511,62 @@ def test_the_charts_in_the_page_show_the_verdicts_peak_and_readable_ticks(browse
         finally:
             page.close()
             close_server(server)
+
+
+def test_the_first_view_is_fitted_to_the_canvas_beside_the_panel_at_800x600(browser, run_dir):
+    """A small window: the first view (no click) frames the whole scene in the canvas the
+    panel leaves, every geofence corner inside it."""
+    import itertools
+
+    server = open_server("127.0.0.1", 0)
+    viewer = build_scene(server, load_run(run_dir))
+    page = browser.new_page(viewport={"width": 800, "height": 600})
+    try:
+        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        wait_until(server.get_clients, what="the page's websocket")
+        client = next(iter(server.get_clients().values()))
+        wait_until(
+            lambda: 1 < client.camera.image_width < 800 - 300, what="the canvas beside the panel"
+        )
+        width, height = client.camera.image_width, client.camera.image_height
+        lo, hi = viewer.run.geofence
+        corners = np.array(list(itertools.product(*zip(lo, hi, strict=True))))
+
+        def inside():
+            xy = _project(client, corners)
+            return bool(np.all((xy > 0) & (xy < [width, height])))
+
+        wait_until(inside, what="every geofence corner inside the canvas")
+        assert non_blank_fraction(_canvas_shot(page)) > 0.02
+    finally:
+        page.close()
+        close_server(server)
+
+
+def test_an_arrow_key_on_the_time_slider_steps_one_logged_frame(browser, tmp_path):
+    """A 30 Hz log: the slider's own step (0.033 s) is not a frame; the arrow keys step one."""
+    folder = runs.write_run(tmp_path / "run")
+    np.savez_compressed(folder / "sim.npz", **runs.sim_arrays(rate_hz=30.0))
+    server = open_server("127.0.0.1", 0)
+    viewer = build_scene(server, load_run(folder))
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    try:
+        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        wait_until(server.get_clients, what="the page's websocket")
+        t = viewer.run.sim.t
+        viewer.seek(float(t[30]))
+        slider = page.get_by_role("slider").first
+        wait_until(
+            lambda: float(slider.get_attribute("aria-valuenow") or -1) == pytest.approx(t[30]),
+            what="the slider at the time",
+        )
+        slider.focus()
+        page.keyboard.press("ArrowRight")
+        wait_until(lambda: viewer.time == pytest.approx(t[31], abs=1e-9), what="one frame on")
+        page.keyboard.press("ArrowLeft")
+        wait_until(lambda: viewer.time == pytest.approx(t[30], abs=1e-9), what="one frame back")
+        page.keyboard.press("ArrowLeft")
+        wait_until(lambda: viewer.time == pytest.approx(t[29], abs=1e-9), what="two frames back")
+    finally:
+        page.close()
+        close_server(server)

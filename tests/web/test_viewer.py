@@ -160,10 +160,10 @@ def test_serve_prints_nothing_itself_when_given_on_ready_and_serves_the_page(run
     assert capsys.readouterr().out == ""
 
 
-def test_serve_exits_cleanly_on_ctrl_c(run_dir):
-    code = f"from fleetsync.web.viewer import serve; print('returned', serve({str(run_dir)!r}, port=0))"
+def test_ctrl_c_in_view_stops_the_server_exits_130_and_says_interrupted(run_dir):
+    """As every other command: Ctrl-C is not a success (exit 130, "interrupted")."""
     proc = subprocess.Popen(
-        [sys.executable, "-c", code],
+        [sys.executable, "-m", "fleetsync.mission.cli", "view", str(run_dir), "--port", "0"],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -173,13 +173,33 @@ def test_serve_exits_cleanly_on_ctrl_c(run_dir):
         line = proc.stdout.readline()
         assert "http://127.0.0.1:" in line and "Ctrl-C" in line
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0, err
-    assert "Traceback" not in err
-    assert "returned http://127.0.0.1:" in out
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+
+
+def test_a_port_in_use_is_an_error_naming_port_unless_any_port_was_asked(cli, run_dir):
+    import socket
+
+    from fleetsync.web.errors import PortInUseError
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(PortInUseError, match=f"port {port}"):
+            open_server("127.0.0.1", port)
+        result = cli("view", run_dir, "--port", str(port))
+        assert result.exit_code == 2
+        assert "--port" in result.stderr and str(port) in result.stderr
+    server = open_server("127.0.0.1", 0)  # any free port
+    try:
+        assert server.get_port() > 0
+    finally:
+        close_server(server)
 
 
 def test_serve_refuses_a_corrupt_run_folder_before_listening(tmp_path):
