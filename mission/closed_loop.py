@@ -42,7 +42,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -666,7 +666,7 @@ class _Prepared(NamedTuple):
     the delay (steps), alpha on or off, whether the network is within the paper's guarantee,
     and the time of the first kernel call (s, mostly its compilation or cache load)."""
 
-    args: tuple[Any, ...]
+    args: tuple[_Loop, _Coordination, _Network, _PaddedPaths, _Vehicles, _Scratch, _Log]
     steps: int
     dt: float
     log_every: int
