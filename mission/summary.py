@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from rich.console import Group
 from rich.table import Table
 from rich.text import Text
@@ -20,7 +18,7 @@ __all__ = [
 ]
 
 
-def format_value(value: Any, unit: str = "", none: str = "-", digits: int = 4) -> str:
+def format_value(value: object, unit: str = "", none: str = "-", digits: int = 4) -> str:
     """One value for a table: None as ``none``, booleans as yes/no, floats to ``digits``."""
     if value is None:
         return none
