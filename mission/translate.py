@@ -6,7 +6,7 @@ module is the one place that knows both sides.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,7 +76,15 @@ def planning_problem(m: Mission) -> PlanningProblem:
     )
 
 
-def scene_arguments(m: Mission) -> dict[str, Any]:
+class SceneArguments(TypedDict):
+    """The keyword arguments :func:`scene_arguments` gives."""
+
+    obstacles: tuple[Obstacle, ...]
+    obstacle_clearance: float
+    geofence: tuple[NDArray[np.float64], NDArray[np.float64]] | None
+
+
+def scene_arguments(m: Mission) -> SceneArguments:
     """Obstacles, obstacle clearance and geofence of the mission, as the keyword arguments of
     ``planner.figures.paths_figure`` (and ``verify.plan_check.certify_plan``)."""
     geofence = None
