@@ -13,8 +13,9 @@ import contextlib
 import os
 import tempfile
 from collections.abc import Iterator
+from contextlib import AbstractContextManager
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import IO, Literal, Protocol, overload
 
 from fleetsync.mission.errors import OutputNotWritable
 
@@ -53,9 +54,16 @@ def writable_folder(folder: Path, option: str = "-o") -> None:
         raise OutputNotWritable(folder, exc.strerror or type(exc).__name__, option) from None
 
 
-@contextlib.contextmanager
-def atomic_write(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
+@overload
+def atomic_write(path: Path, mode: Literal["w"] = "w") -> AbstractContextManager[IO[str]]: ...
+@overload
+def atomic_write(path: Path, mode: Literal["wb"]) -> AbstractContextManager[IO[bytes]]: ...
+
+
+def atomic_write(path: Path, mode: str = "w") -> AbstractContextManager[IO[str] | IO[bytes]]:
     """Open a temporary file next to ``path``; rename it onto ``path`` only on success.
+
+    Text for ``mode="w"``, bytes for ``"wb"``.
 
     Raises
     ------
@@ -63,6 +71,12 @@ def atomic_write(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
         The temporary file cannot be made next to ``path`` (a read-only file system, a
         folder without write permission, a parent that is a regular file).
     """
+    return _atomic_write(path, mode)
+
+
+@contextlib.contextmanager
+def _atomic_write(path: Path, mode: str) -> Iterator[IO[str] | IO[bytes]]:
+    """:func:`atomic_write`, one generator for both modes (the overloads type its file)."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
