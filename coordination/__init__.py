@@ -29,7 +29,7 @@ Examples
 from __future__ import annotations
 
 from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 #: public name -> module that defines it, imported on first use: the graphs and QoS modules
 #: (used by the metrics) do not load numba, which the kernels of law, networks, offsets need
@@ -105,7 +105,7 @@ if TYPE_CHECKING:
     from fleetsync.coordination.qos import QoS, mu_exact, mu_hat, window_lambda_min
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name in _HOME:
         return getattr(import_module(_HOME[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
