@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+# Any: numba takes these internal options, which its stubs do not list among njit's keywords
 INTERNAL: dict[str, Any] = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 
 TIME_SLACK = 1e-9

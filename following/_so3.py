@@ -17,6 +17,7 @@ from typing import Any
 
 from numba import njit
 
+# Any: numba takes these internal options, which its stubs do not list among njit's keywords
 INTERNAL: dict[str, Any] = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 """njit options of a kernel only ever called from compiled code: it needs neither a CPython
 wrapper nor a C-callable one, whose generation (and their LLVM optimisation and machine code,
