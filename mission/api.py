@@ -46,6 +46,9 @@ class RunResult:
     folder: Path
     promised: bool
     reasons: tuple[str, ...]
+    # Any: the properties below hand the documents' values to float() as they come; the typed
+    # readers (certfile.MissionCertificate, metricsfile.FlightMetrics) check more, and would
+    # change what a hand-edited file raises.
     certificate: dict[str, Any]
     metrics: dict[str, Any]
     log: str
@@ -62,7 +65,7 @@ class RunResult:
         return float(self.metrics["min_separation_m"]) if self.metrics else None
 
 
-def _read(path: Path) -> dict[str, Any]:
+def _read(path: Path) -> dict[str, object]:
     """A result file of the run; empty where the run stopped before writing it (no plan)."""
     return json.loads(path.read_text()) if path.exists() else {}
 
