@@ -50,6 +50,7 @@ def _loop_is_cached() -> bool:
     )  # imports numba: only when the files can't tell
 
     try:  # numba's cache internals; if they move, take the cache as warm and do nothing
+        # Any: numba's private cache object, which its stubs do not describe
         cache: Any = getattr(_run_steps, "_cache", None)
         return bool(cache._cache_file._load_index())
     except Exception:

@@ -33,6 +33,8 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> s
     return "\n".join(lines)
 
 
+# plan_doc: Any values until mission/commands.py's plan_document gives a typed record (its
+# ``certified`` is verify.plan_check's PlanCertificateRecord)
 def _plan_section(m: Mission, plan_doc: dict[str, Any], lengths: Sequence[float]) -> list[str]:
     cert = plan_doc["certified"]
     rows = []

@@ -99,6 +99,7 @@ class StageResult(Generic[T]):
 class ReusedSimulation:
     """A simulation read back from ``metrics.json`` (its log stays in ``sim.npz``)."""
 
+    # Any, as SimulationOutcome.metrics (a Flight is either): read as metrics.json gives it
     metrics: dict[str, Any]
 
     @property
