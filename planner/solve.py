@@ -74,8 +74,8 @@ and the last 0.13 % of t* on show25 cost 40 IPOPT iterations (85 instead of 45).
 to the optimum changes: every row, check and certificate is the same.
 
 Rounds that fail and walks that are long: after a round with no plan inside its trust
-region, every later round is capped at 200 IPOPT iterations and max(10 s, 4 times the
-longest round before the failure) of wall time (a fuzzed 12-vehicle mission ran one
+region, every later round is capped at 200 IPOPT iterations and max(20 s, 4 times the
+longest round before the failure) of CPU time (a fuzzed 12-vehicle mission ran one
 infeasible round for 84 s, an 8-vehicle forest 732 iterations); a capped round that ends
 infeasible escalates like any failed one, and the refusal names the planner's cap, not a
 setting. After 4 converged rounds in a row that all bind the trust region, its radius
@@ -147,11 +147,13 @@ _WALK_MAX = 4.0
 _MAX_ESCALATIONS = 3
 # rounds after a failed one (no plan inside its trust region) run at most this many IPOPT
 # iterations and max(_FAILED_ROUND_FLOOR_S, _FAILED_ROUND_FACTOR * the longest round before
-# the first failure) seconds of wall time: a round of a fuzzed 12-vehicle mission ran 84 s before IPOPT
-# declared it infeasible (a later round recovered), one of an 8-vehicle forest 732
-# iterations. A capped round that ends infeasible escalates like any failed one
+# the first failure) seconds of CPU time (IPOPT's max_cpu_time: a wall cap cut rounds short
+# on a loaded machine, and made the plan depend on the load): a round of a fuzzed
+# 12-vehicle mission ran 84 s before IPOPT declared it infeasible (a later round
+# recovered), one of an 8-vehicle forest 732 iterations. A capped round that ends
+# infeasible escalates like any failed one
 _FAILED_ROUND_ITER = 200
-_FAILED_ROUND_FLOOR_S = 10.0
+_FAILED_ROUND_FLOOR_S = 20.0
 _FAILED_ROUND_FACTOR = 4.0
 # a refinement round (tightness splits after a round that converged inside its trust region)
 # gets a trust radius of _REFINE_RADIUS times the last round's largest step, at least
@@ -651,7 +653,7 @@ class _Run:
     st: NlpStructure | None = None  # the NLP of the last round
     n_pairs: int = 0  # pairs with clearance rows in the last round
     failed_rounds: int = 0  # rounds with no plan inside their trust region
-    longest_round_s: float = 0.0  # wall time of the longest round before the first failure, s
+    longest_round_s: float = 0.0  # CPU time of the longest round before the first failure, s
     cap_stopped: bool = False  # the last round stopped on the failed-round cap
     cap: tuple[int, float] = (0, 0.0)  # the failed-round cap last applied (iterations, s)
     routed: int = 0  # vehicles whose initial guess was routed through the free space
@@ -763,6 +765,7 @@ def _solve_round(
     """Build round ``run.rounds``'s NLP about ``run.z``, solve it, and add up its figures."""
     layout, z, number = setup.layout, run.z, run.rounds
     t0 = time.perf_counter()
+    c0 = time.process_time()
     step = _steps(layout, state, z)
     move = layout.movement(step)
     blocks, run.n_pairs = _blocks(
@@ -808,13 +811,13 @@ def _solve_round(
     run.solve_time += t2 - t1
     if not run.failed_rounds:
         # the capped rounds' own times do not raise the cap (it grew 4-fold every round)
-        run.longest_round_s = max(run.longest_round_s, t2 - t0)
+        run.longest_round_s = max(run.longest_round_s, time.process_time() - c0)
     stats = solver.stats()
     status = run.status = str(stats.get("return_status", "unknown"))
     s = setup.problem.settings
     run.cap_stopped = bool(run.failed_rounds) and (
         (status == "Maximum_Iterations_Exceeded" and run.cap[0] < s.ipopt_max_iter)
-        or (status == "Maximum_WallTime_Exceeded" and run.cap[1] < s.max_wall_time_s)
+        or (status == "Maximum_CpuTime_Exceeded" and run.cap[1] < s.max_wall_time_s)
     )
     if status in _NOT_STARTED:
         # the planner's own options or formulation, not the mission: an internal error
@@ -859,16 +862,15 @@ def _round_options(
     """IPOPT's options of round ``number`` (warm start, cap, Hessian, tolerance); capped?
 
     After a failed round, every round is capped (``_FAILED_ROUND_ITER`` iterations and a
-    wall time): :func:`_failed_round_cap`.
+    CPU time): :func:`_failed_round_cap`.
     """
     s = setup.problem.settings
     round_options = dict(setup.options)
     if run is not None and run.failed_rounds:
         iterations, seconds = run.cap = _failed_round_cap(setup.problem, run)
         round_options["ipopt.max_iter"] = min(int(round_options["ipopt.max_iter"]), iterations)
-        round_options["ipopt.max_wall_time"] = min(
-            float(round_options["ipopt.max_wall_time"]), seconds
-        )
+        if seconds < s.max_wall_time_s:  # else the setting's own wall limit governs
+            round_options["ipopt.max_cpu_time"] = seconds
     if state.multipliers:
         round_options.update(_WARM)
     # early rounds only need a step, not the optimum inside their trust region
@@ -887,7 +889,7 @@ def _round_options(
 
 
 def _failed_round_cap(p: PlanningProblem, run: _Run) -> tuple[int, float]:
-    """IPOPT iterations and wall seconds of a round after a failed one (``_FAILED_ROUND_*``)."""
+    """IPOPT iterations and CPU seconds of a round after a failed one (``_FAILED_ROUND_*``)."""
     s = p.settings
     seconds = max(_FAILED_ROUND_FLOOR_S, _FAILED_ROUND_FACTOR * run.longest_round_s)
     return min(_FAILED_ROUND_ITER, s.ipopt_max_iter), min(seconds, s.max_wall_time_s)

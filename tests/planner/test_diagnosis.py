@@ -177,7 +177,7 @@ def test_a_proved_infeasibility_says_no_plan_can_and_a_local_failure_says_what_w
 
 def test_rounds_after_a_failed_one_are_capped_in_iterations_and_wall_time():
     """The 84 s round that ended infeasible: after a failure every round gets at most
-    _FAILED_ROUND_ITER iterations and a wall cap from the rounds before it."""
+    _FAILED_ROUND_ITER iterations and a CPU-time cap from the rounds before it."""
     from fleetsync.planner import solve
 
     setup, state, run = solve._setup(swap8_problem())
@@ -187,7 +187,7 @@ def test_rounds_after_a_failed_one_are_capped_in_iterations_and_wall_time():
     run.failed_rounds, run.longest_round_s = 1, 1.5
     options, _ = solve._round_options(setup, state, 3, run)
     assert options["ipopt.max_iter"] == solve._FAILED_ROUND_ITER
-    assert options["ipopt.max_wall_time"] == max(
+    assert options["ipopt.max_cpu_time"] == max(
         solve._FAILED_ROUND_FLOOR_S, solve._FAILED_ROUND_FACTOR * 1.5
     )
 
