@@ -81,7 +81,7 @@ infeasible escalates like any failed one, and the refusal names the planner's ca
 setting. After 4 converged rounds in a row that all bind the trust region, its radius
 doubles (up to 4 times its start): a routed guess around a dense cluster whose optimum
 threads its gaps walked there 1 m per round (dense-cluster10: 30 rounds, 921 iterations,
-43 s of CPU; 14 rounds, 440 iterations, 21 s with the widening). A refusal after IPOPT
+43 s of CPU; 15 rounds, 549 iterations, 24 s with the widening). A refusal after IPOPT
 failed is not a proof (``PlanningInfeasible.proved`` is False): it says that the local
 solver found no solution and what was tried. With a progress callable, a heartbeat reports
 at least every ITERATION_REPORT_S while IPOPT runs, inside long iterations too
