@@ -35,6 +35,7 @@ __all__ = [
     "positions_at",
     "separation",
     "speeds_and_accels",
+    "velocities_at",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -353,3 +354,19 @@ def speeds_and_accels(run: RunData, times: FloatArray) -> tuple[FloatArray, Floa
     speed = _interpolate(sim.t, np.linalg.norm(vel, axis=-1), times)
     accel = _interpolate(sim.t, np.linalg.norm(acc, axis=-1), times)
     return speed, accel
+
+
+def velocities_at(run: RunData, t: float, log_velocity: FloatArray | None = None) -> FloatArray:
+    """Every vehicle's velocity at mission time t, shape (n, 3), m/s: the logged v (else the
+    derivative of the logged positions), interpolated; the planned x_i'(t) without a log.
+
+    log_velocity, the velocity at every log time (K, n, 3), saves differentiating the
+    positions again on every call.
+    """
+    t = float(np.clip(t, 0.0, run.duration_s))
+    sim = run.sim
+    if sim is None:
+        return np.stack([tr.evaluate(np.array([t]), derivative=1)[0] for tr in run.trajectories])
+    if log_velocity is None:
+        log_velocity = sim.v if sim.v is not None else np.gradient(sim.x, sim.t, axis=0)
+    return _interpolate(sim.t, log_velocity, np.array([t]))[0]

@@ -15,6 +15,10 @@ it) frames a pair: the camera is moved to show both vehicles seen across the seg
 them, the rest of the fleet is dimmed, and the segment is drawn with a label naming both
 vehicles and its length against E, whether or not the pair is below E.
 
+Clicking a vehicle (or choosing it under "Inspect") shows its state at the current time:
+name, position, speed and acceleration (flown, and commanded where logged), tracking error
+and nearest neighbour; velocity arrows are a layer.
+
 The panel, docked at the right edge beside the 3D canvas, has play/pause, step, start/end and
 loop controls (keys: space, arrows, Home/End),
 a time slider with the flagged intervals (separation below E, failures of the flight
@@ -63,7 +67,7 @@ __all__ = [
 ]
 
 #: The layers a user can toggle.
-LAYERS = ("paths", "links", "labels", "trails", "references")
+LAYERS = ("paths", "links", "labels", "trails", "references", "velocities")
 #: Links are shown by default up to this fleet size (n(n-1)/2 lines above it fill the view).
 LINKS_DEFAULT_MAX = 16
 #: Trail length behind each vehicle, s, its number of points, and the most trail segments of
@@ -109,6 +113,8 @@ CHARTS_PLAYING_MAX = 16
 READOUT_PAIRS = 4
 #: The closest pairs of the current instant listed in the panel, each a button that frames it.
 PAIRS_LISTED = 4
+#: A velocity arrow is as long as the way flown in this time at that velocity, s.
+ARROW_S = 0.5
 #: Arm of the bodies while a pair is framed, as a fraction of its gap when framed.
 FOCUS_ARM = 0.2
 #: Fraction of white mixed into the vehicles outside a framed pair (the rest of the fleet
@@ -170,6 +176,7 @@ def _default_layers(run: RunData) -> dict[str, bool]:
         "labels": True,
         "trails": True,
         "references": run.sim is not None and following_error > 0.05,
+        "velocities": False,
     }
 
 
@@ -269,6 +276,9 @@ class MissionViewer:
         self._focus_gap = 1.0  # its distance when it was framed, m
         self._dimmed = False  # whether the bodies' colours are the dimmed ones
         self._pairs_now: list[tuple[int, int, float]] = []  # the pairs the panel lists
+        self._inspected: int | None = None  # the vehicle whose state the panel shows
+        self._motion: tuple[Any, ...] | None = None  # speeds etc. at the log times, lazily
+        self._log_velocity: NDArray[np.float64] | None = None  # v at the log times, lazily
         self._frame = timeline.frame_at(run, 0.0)
         self._oriented = run.sim is not None and run.sim.wxyz is not None
         self._colors = geometry.vehicle_colors(run.n_vehicles)
@@ -414,6 +424,75 @@ class MissionViewer:
             self.frame_pair(best[1], best[2], client)
         self._update_plots(force=True)
         return t
+
+    @property
+    def inspected(self) -> str | None:
+        """The name of the vehicle whose state the panel shows, or None."""
+        return None if self._inspected is None else self.run.names[self._inspected]
+
+    def inspect(self, name: str | None) -> None:
+        """Show one vehicle's state in the panel (None: none), as a click on it does."""
+        if name is not None and name not in self.run.names:
+            raise ValueError(f"no vehicle {name!r}; vehicles are {', '.join(self.run.names)}")
+        with self._lock:
+            self._inspected = None if name is None else self.run.names.index(name)
+            if self.gui is not None:
+                if self.gui.inspect.value != (name or "none"):
+                    _assign(self.gui.inspect, name or "none")  # its callback comes back here
+                    return
+                self.gui.show_inspect(self._frame)
+
+    def _on_body_click(self, event: Any) -> None:
+        """A click on the fleet: the vehicle hit (Viser's instance, else the one nearest
+        the click's ray) is inspected."""
+        index = getattr(event, "instance_index", None)
+        if index is None or not 0 <= int(index) < self.run.n_vehicles:
+            origin = np.asarray(event.ray_origin, dtype=np.float64)
+            ray = np.asarray(event.ray_direction, dtype=np.float64)
+            ray = ray / max(float(np.linalg.norm(ray)), 1e-12)
+            rel = self._frame.x - origin
+            along = np.clip(rel @ ray, 0.0, None)
+            index = int(np.argmin(np.linalg.norm(rel - along[:, None] * ray, axis=1)))
+        self.inspect(self.run.names[int(index)])
+
+    def inspect_text(self, frame: timeline.Frame | None = None) -> str:
+        """The inspected vehicle at an instant (the current one by default), as HTML: name,
+        time, position, speed, acceleration (flown, and commanded where logged), tracking
+        error and nearest neighbour. Empty when no vehicle is inspected."""
+        if self._inspected is None:
+            return ""
+        frame = self._frame if frame is None else frame
+        run, i = self.run, self._inspected
+        if self._motion is None:
+            times = self._times
+            self._motion = (
+                times, *timeline.speeds_and_accels(run, times),
+                timeline.commanded_speeds_and_accels(run),
+            )  # fmt: skip
+        times, speed, accel, commanded = self._motion
+        k = int(
+            np.clip(np.searchsorted(times, frame.t + 1e-9, side="right") - 1, 0, len(times) - 1)
+        )
+        x = frame.x[i]
+        rows = [
+            f"<b>{run.names[i]}</b> at t = {frame.t:.2f} s",
+            f"position ({x[0]:.2f}, {x[1]:.2f}, {x[2]:.2f}) m",
+            f"speed {speed[k, i]:.2f} m/s flown"
+            + ("" if commanded is None else f", {commanded[0][k, i]:.2f} m/s commanded"),
+            f"acceleration {accel[k, i]:.2f} m/s^2 flown"
+            + ("" if commanded is None else f", {commanded[1][k, i]:.2f} m/s^2 commanded"),
+        ]
+        if run.sim is not None:
+            error = float(np.linalg.norm(frame.x_des[i] - x))
+            rows.append(f"tracking error ||x_d - x|| {error:.3f} m")
+        if run.n_vehicles > 1:
+            d = np.linalg.norm(frame.x - x, axis=1)
+            d[i] = np.inf
+            j = int(np.argmin(d))
+            e = run.clearance_m
+            against = "" if e is None else (f" &lt; E = {e:g} m" if d[j] < e else f", E = {e:g} m")
+            rows.append(f"nearest {run.names[j]} {d[j]:.2f} m{against}")
+        return '<div style="font-size:0.85em">' + "<br>".join(rows) + "</div>"
 
     @property
     def focus(self) -> tuple[str, str] | None:
@@ -740,6 +819,14 @@ class MissionViewer:
             for i, name in enumerate(run.names)
         ]
 
+        # a shaft at least 1.5 px thick at the first framing (its radius is in metres)
+        shaft = max(0.12 * arm, 1.5 * self._initial_meters_per_px(center, radius))
+        self._arrows = scene.add_arrows(
+            "/velocities", np.zeros((1, 2, 3)), np.broadcast_to(self._colors[0], (1, 3)).copy(),
+            shaft_radius=shaft, head_radius=3.0 * shaft, head_length=6.0 * shaft,
+            visible=False,
+        )  # fmt: skip
+        self._bodies.on_click(self._on_body_click)
         self._references = None
         if run.sim is not None:
             rv, rf = geometry.sphere_mesh(0.25 * arm, rings=4, segments=8)
@@ -893,6 +980,8 @@ class MissionViewer:
             # never thinned away: the framed pair, the followed vehicle and its nearest
             # neighbour, and the closest pair below E
             kept = list(self._focus or ())
+            if self._inspected is not None:
+                kept.append(self._inspected)
             if self._follow is not None:
                 kept.append(self._follow)
                 if n > 1:
@@ -962,12 +1051,30 @@ class MissionViewer:
                 )
                 self._update_close(frame)
                 self._update_focus(frame)
+                self._update_arrows(frame)
                 if self._follow is not None:
                     self._follow_camera(x[self._follow])
             self._frame = frame
             self._time = frame.t
             self.frames_rendered += 1
             self._update_plots(force=force_plots)
+
+    def _update_arrows(self, frame: timeline.Frame) -> None:
+        """The velocity arrows: from each vehicle to where it would be ARROW_S later."""
+        if not self.layers["velocities"]:
+            if self._arrows.visible:
+                self._arrows.visible = False
+            return
+        sim = self.run.sim
+        if sim is not None and self._log_velocity is None:
+            self._log_velocity = sim.v if sim.v is not None else np.gradient(sim.x, sim.t, axis=0)
+        v = timeline.velocities_at(self.run, frame.t, self._log_velocity)
+        points = np.stack([frame.x, frame.x + ARROW_S * v], axis=1).astype(np.float32)
+        if self._arrows.points.shape != points.shape:
+            self._arrows.colors = self._colors
+        self._arrows.points = points
+        if not self._arrows.visible:
+            self._arrows.visible = True
 
     def _links_drawn(self, frame: timeline.Frame) -> NDArray[np.intp]:
         """The links of the frame less those of pairs drawn in red or framed (the same
@@ -1222,6 +1329,14 @@ class _Panel:
             self.views = gui.add_button_group("camera", ("Fit", "Top", "Side"))
             self.follow = gui.add_dropdown("follow", ("none", *run.names), initial_value="none")
             self.size = gui.add_slider("vehicle size (x)", 0.25, 8.0, 0.25, 1.0)
+        with gui.add_folder("Inspect"):
+            self.inspect = gui.add_dropdown(
+                "vehicle", ("none", *run.names), initial_value="none",
+                hint="Or click a vehicle in the scene",
+            )  # fmt: skip
+            self.inspected = gui.add_html(
+                '<div style="font-size:0.8em;color:#555">Click a vehicle to see its state.</div>'
+            )
         with gui.add_folder("Layers"):
             self.toggles: dict[str, Any] = {}
             for layer in LAYERS:
@@ -1253,6 +1368,11 @@ class _Panel:
             lambda _: viewer.follow(None if self.follow.value == "none" else str(self.follow.value))
         )
         self.size.on_update(lambda _: viewer.set_vehicle_size(float(self.size.value)))
+        self.inspect.on_update(
+            lambda _: viewer.inspect(
+                None if self.inspect.value == "none" else str(self.inspect.value)
+            )
+        )
         for layer, box in self.toggles.items():
             box.on_update(self._toggle_handler(layer, box))
 
@@ -1290,8 +1410,14 @@ class _Panel:
         self.play.label = "Pause" if playing else "Play"
         self.play.icon = Icon.PLAYER_PAUSE if playing else Icon.PLAYER_PLAY
 
+    def show_inspect(self, frame: timeline.Frame) -> None:
+        text = self.viewer.inspect_text(frame)
+        if text and self.inspected.content != text:
+            self.inspected.content = text
+
     def show_readout(self, frame: timeline.Frame) -> None:
         self.readout.content = f'<div style="font-size:0.85em">{self.viewer.readout(frame)}</div>'
+        self.show_inspect(frame)
         if not self.pair_buttons:
             return
         viewer, run = self.viewer, self.viewer.run

@@ -570,3 +570,40 @@ def test_an_arrow_key_on_the_time_slider_steps_one_logged_frame(browser, tmp_pat
     finally:
         page.close()
         close_server(server)
+
+
+def test_clicking_a_vehicle_inspects_it_and_velocity_arrows_are_a_layer(live):
+    """A click on a vehicle in the canvas shows its name, time, position, speed,
+    acceleration, tracking error and nearest neighbour in the panel."""
+    server, viewer, page = live
+    client = next(iter(server.get_clients().values()))
+    viewer.pause()
+    viewer.set_view("top", client)
+    viewer.seek(1.0)
+    target = viewer.vehicle_positions()[2]  # uav3
+    wait_until(
+        lambda: client.camera.position[2] - client.camera.look_at[2] > 10, what="the top view"
+    )
+    page.wait_for_timeout(300)  # the page has drawn the moved camera
+    box = page.evaluate(_LARGEST_CANVAS_JS)
+    reported = np.array([client.camera.image_width, client.camera.image_height], dtype=float)
+    x, y = _project(client, target[None])[0] * np.array([box["width"], box["height"]]) / reported
+    page.mouse.click(box["x"] + x, box["y"] + y)
+    wait_until(lambda: viewer.inspected == "uav3", what="the click to inspect uav3")
+    panel = page.get_by_text("position (")
+    wait_until(lambda: panel.count() == 1, what="the inspected state in the panel")
+    text = " ".join((panel.first.text_content() or "").split())
+    assert "uav3 at t = 1.00 s" in text
+    assert f"position ({target[0]:.2f}, {target[1]:.2f}, {target[2]:.2f}) m" in text
+    for part in ("speed ", " m/s flown", "acceleration ", "tracking error", "nearest uav"):
+        assert part in text
+    # velocity arrows: off by default, a layer toggle away
+    assert not viewer._arrows.visible
+    page.get_by_role("checkbox", name="velocities").click()
+    wait_until(lambda: viewer._arrows.visible, what="the velocity arrows")
+    points = np.asarray(viewer._arrows.points)
+    np.testing.assert_allclose(points[:, 0], viewer.vehicle_positions(), atol=1e-4)
+    assert np.all(np.linalg.norm(points[:, 1] - points[:, 0], axis=1) > 0.5)  # 3.3 m/s * 0.5 s
+    page.get_by_role("checkbox", name="velocities").click()
+    wait_until(lambda: not viewer._arrows.visible, what="the arrows hidden")
+    viewer.inspect(None)
