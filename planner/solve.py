@@ -607,6 +607,12 @@ def _solve(problem: PlanningProblem, progress: Callable[[str], None] | None) -> 
         raise ValueError(f"problem must be a PlanningProblem, got {type(problem).__name__}")
     t_begin = time.perf_counter()
     setup, state, run = _setup(problem)
+    if run.routed:
+        _report(
+            progress,
+            f"initial guess: {run.routed} vehicle{'s' if run.routed > 1 else ''} routed through "
+            f"the free space between the obstacles ({time.perf_counter() - t_begin:.1f} s)",
+        )
     while run.rounds < setup.problem.settings.max_rounds:
         run.rounds += 1
         rnd = _solve_round(setup, state, run, progress)
