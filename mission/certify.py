@@ -135,10 +135,34 @@ class CertifyOutcome:
 def nominal_schedule(
     m: Mission, trajectories: Sequence[Trajectory], dt_s: float = SAMPLE_DT_S
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The network's adjacency along the plan at gamma = t: (times (K,), adjacency (K, n, n))
-    (:func:`fleetsync.verify.mission_certificate.sampled_adjacency` of the mission's network)."""
-    horizon = max(tr.duration for tr in trajectories)
-    return sampled_adjacency(network_model(m, horizon), trajectories, dt_s)
+    """The network's adjacency along the flown references at gamma = t: (times (K,),
+    adjacency (K, n, n)) (:func:`fleetsync.verify.mission_certificate.sampled_adjacency` of the
+    mission's network).
+
+    The references are the planned paths with the braking stop a path that ends at speed
+    appends after its arrival (:func:`fleetsync.mission.pipeline.flown_references`), not the
+    paths held at their goals: two vehicles crossing 3 m apart at free end velocity with a
+    13 m range were certified while in flight they braked past their goals and lost the link
+    for good."""
+    refs = _references(m, trajectories)
+    horizon = max(tr.duration for tr in refs)
+    return sampled_adjacency(network_model(m, horizon), refs, dt_s)
+
+
+def _references(m: Mission, trajectories: Sequence[Trajectory]) -> list[Trajectory]:
+    from fleetsync.mission.pipeline import flown_references
+
+    return flown_references(m, trajectories)
+
+
+def _braking_speed_bound(trajectories: Sequence[Trajectory], refs: Sequence[Trajectory]) -> float:
+    """max ||x'|| on the braking stops (the Bernstein hull of their hodographs), m/s."""
+    out = 0.0
+    for tr, ref in zip(trajectories, refs, strict=True):
+        if ref.n_pieces > tr.n_pieces:
+            hull = ref.derivative_points(1)[tr.n_pieces :]
+            out = max(out, float(np.linalg.norm(hull, axis=-1).max()))
+    return out
 
 
 def mission_schedule(m: Mission, times: np.ndarray, adjacency: np.ndarray) -> LaplacianSchedule:
@@ -814,16 +838,22 @@ def _rows(
                           net.qos_window_s)  # fmt: skip
     if net.needs_positions and inputs.rho is not None and certs.full.valid:
         note("the flown range network (every link the flown fleet can make)")
+        # the flown references: the paths with their braking stops, at a speed bound that
+        # covers the stops too
+        refs = _references(m, trajectories)
+        family_inputs = replace(
+            inputs, v_dmax=max(inputs.v_dmax, _braking_speed_bound(trajectories, refs))
+        )
         family = flown_family(
-            schedule, certs.full, trajectories, offsets=fleet.offsets, gamma0=fleet.gamma0,
-            gamma_dot0=fleet.gamma_dot0, range_m=net.flown_range_m, inputs=inputs,
+            schedule, certs.full, refs, offsets=fleet.offsets, gamma0=fleet.gamma0,
+            gamma_dot0=fleet.gamma_dot0, range_m=net.flown_range_m, inputs=family_inputs,
             sample_dt_s=SAMPLE_DT_S,
         )  # fmt: skip
         record.update(family.to_dict())
         # (21) over the flown networks: their largest ||L||, not the nominal schedule's
         fam_norm = math.nan if family.family is None else family.family.laplacian_norm
-        flown_inputs = inputs if not math.isfinite(fam_norm) else replace(
-            inputs, laplacian_norm=max(fam_norm, inputs.laplacian_norm)
+        flown_inputs = family_inputs if not math.isfinite(fam_norm) else replace(
+            family_inputs, laplacian_norm=max(fam_norm, inputs.laplacian_norm)
         )  # fmt: skip
         flown = hold_to_theorem_1(family_source(family), flown_inputs,
                                   covers_flown=not outside_theorem)  # fmt: skip

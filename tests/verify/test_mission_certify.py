@@ -80,7 +80,13 @@ def test_swap8_is_not_certified_and_says_why_and_what_to_change(tmp_path, cli) -
     """swap8's initial errors (||x_TC(0)|| = 3.04) exceed (21): exit 3, "no", remedies."""
     from tests.conftest import EXAMPLES
 
-    r = cli("certify", EXAMPLES / "swap8.yaml", "-o", tmp_path / "run", "--rho", "0.3")
+    # ending at rest: no braking stop carries the fleet past its goals, out of range of each
+    # other (swap8 as written ends at speed: its flown network is disconnected at the end)
+    text = re.sub(r"goal: (\[[^]]*\])\}", r"goal: \1, goal_velocity: [0, 0, 0]}",
+                  (EXAMPLES / "swap8.yaml").read_text()).replace("v_min: 0.5", "v_min: 0.0")  # fmt: skip
+    mission = tmp_path / "swap8.yaml"
+    mission.write_text(text)
+    r = cli("certify", mission, "-o", tmp_path / "run", "--rho", "0.3")
     assert r.exit_code == 3, r.stdout + r.stderr
     text = " ".join(r.stdout.split())
     full = _rows(r.stdout)["SDP full"]
@@ -431,18 +437,25 @@ following: {type: ideal}
 """
 
 
+# ending at rest: no braking stop takes the ring apart after the arrival
+RING6_AT_REST = (
+    re.sub(r"goal: (\[[^]]*\])\}", r"goal: \1, goal_velocity: [0, 0, 0]}", RING6)
+    + "vehicle_defaults: {limits: {v_min: 0.0}, planning_limits: {v_min: 0.0}}\n"
+)
+
+
 def test_an_uncovered_range_network_says_which_part_of_the_error_is_the_sampling(
     tmp_path, cli
 ) -> None:
     """With no initial error and ideal following the whole band is the planned motion within a
     sample interval: the advice does not tell the user to lower errors the mission lacks."""
     mission = tmp_path / "ring6.yaml"
-    mission.write_text(RING6)
+    mission.write_text(RING6_AT_REST)
     r = cli("certify", mission, "-o", tmp_path / "exact")
     assert r.exit_code == 3, r.stdout + r.stderr
     assert "the planned motion within one sample interval" in r.stderr
     assert "lower the initial errors or rho" not in r.stderr
-    mission.write_text(RING6 + "coordination: {initial_gamma: {a: 0.3}}\n")
+    mission.write_text(RING6_AT_REST + "coordination: {initial_gamma: {a: 0.3}}\n")
     r = cli("certify", mission, "-o", tmp_path / "late")
     assert r.exit_code == 3, r.stdout + r.stderr
     assert "lower the initial errors or rho" in r.stderr
@@ -603,3 +616,74 @@ def test_the_family_rows_21_uses_the_flown_familys_largest_laplacian(monkeypatch
     nominal = inputs.admissible(row.kappa1, row.kappa2)
     assert want.bound != nominal.bound
     assert row.admissible_error == pytest.approx(want.bound, rel=1e-12)
+
+
+CROSS = """
+name: cross
+vehicles:
+  - {name: a, start: [0, 0, 2], goal: [12, 0, 2]}
+  - {name: b, start: [12, 3, 2], goal: [0, 3, 2]}
+network: {type: range, range_m: 13.0}
+following: {type: ideal}
+"""
+
+
+def test_the_range_network_is_certified_along_the_references_with_their_braking_stops() -> None:
+    """Two ideal vehicles crossing 3 m apart at free end velocity, range 13 m: linked at their
+    goals (12.4 m), but the flown references brake on past the goals and the link drops for
+    good. Certified ("mission certified: yes") while the paths were held at their goals; now
+    the schedule is the flown references' network and nothing certifies the mission."""
+    from fleetsync.coordination.graphs import laplacian
+    from fleetsync.mission.braking import with_braking
+    from fleetsync.mission.certfile import guaranteeing_rows
+    from fleetsync.mission.certify import certify_mission, mission_schedule, nominal_schedule
+
+    m, trajectories = _planned(CROSS)
+    refs = [with_braking(tr, v.planning_limits.a_max)
+            for v, tr in zip(m.vehicles, trajectories, strict=True)]  # fmt: skip
+    assert all(r.duration > tr.duration for r, tr in zip(refs, trajectories, strict=True))
+    schedule = mission_schedule(m, *nominal_schedule(m, trajectories))
+    end = max(r.duration for r in refs)
+    probe = np.linspace(0.0, end + 2.0, 3001)
+    gap = np.linalg.norm(refs[0].evaluate(probe) - refs[1].evaluate(probe), axis=-1)
+    assert gap[-1] > 13.0 and np.linalg.norm(trajectories[0].goal - trajectories[1].goal) < 13.0
+    flown = laplacian(np.array([[[0.0, g <= 13.0], [g <= 13.0, 0.0]] for g in gap]))
+    seg = np.searchsorted(schedule.switch_times, probe, side="right") - 1
+    certified = schedule.laplacians[np.minimum(seg, schedule.num_intervals - 1)]
+    wrong = np.abs(certified - flown).max(axis=(1, 2)) > 0
+    # sampled every 0.02 s: only the samples' own rounding of the one switch may differ
+    assert wrong.mean() < 0.01 and np.all(certified[-1] == flown[-1])
+    cert = certify_mission(
+        m, trajectories, planned_separation_m=3.0, rho=0.0, rho_source="ideal"
+    ).certificate
+    assert not cert.certified
+    assert not guaranteeing_rows(cert.rows)
+
+
+def test_the_flown_family_evaluates_the_references_with_their_stops(monkeypatch) -> None:
+    """The family's positions are the flown references (braking stops included) and its speed
+    bound covers the stops."""
+    import fleetsync.mission.certify as mission_certify
+    from fleetsync.mission.braking import with_braking
+
+    m, trajectories = _planned(HOP.replace("all_to_all", "range, range_m: 10"))
+    refs = [with_braking(tr, v.planning_limits.a_max)
+            for v, tr in zip(m.vehicles, trajectories, strict=True)]  # fmt: skip
+    assert refs[0].duration > trajectories[0].duration  # HOP ends at speed: a stop follows
+    real = mission_certify.flown_family
+    seen = {}
+
+    def spy(schedule, full, paths, **kwargs):
+        seen["paths"], seen["inputs"] = list(paths), kwargs["inputs"]
+        return real(schedule, full, paths, **kwargs)
+
+    monkeypatch.setattr(mission_certify, "flown_family", spy)
+    mission_certify.certify_mission(
+        m, trajectories, planned_separation_m=3.0, rho=0.01, rho_source="declared"
+    )
+    probe = np.linspace(0.0, refs[0].duration + 1.0, 500)
+    for got, want in zip(seen["paths"], refs, strict=True):
+        assert got.duration == pytest.approx(want.duration)
+        np.testing.assert_allclose(got.evaluate(probe), want.evaluate(probe), atol=1e-12)
+        speed = np.linalg.norm(want.evaluate(probe, 1), axis=-1).max()
+        assert seen["inputs"].v_dmax >= speed
