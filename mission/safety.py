@@ -376,7 +376,7 @@ def _plan_round(
             raise
         raise NotCertified(
             f"clearance margin auto: the plan at E + {margin:.4g} m = "
-            f"{m.clearance + margin:.4g} m is infeasible ({exc}); to need a smaller margin: "
+            f"{m.clearance + margin:.4g} m was not planned ({exc}); to need a smaller margin: "
             f"{WHAT_SHRINKS_THE_LOSS}"
         ) from None
 
