@@ -303,7 +303,9 @@ def plan_summary_lines(outcome: PlanOutcome, m: Mission | None = None) -> list[s
         text = f"certified {inside} the geofence"
         if walls:
             gap, who = min((min(a, b), v) for a, b, v in walls)
-            text += f", closest {gap:.4g} m from a wall ({who})"
+            # a certified lower bound on the distance, not the distance (0.2421 m printed
+            # where the plan came 0.3999 m close)
+            text += f", every vehicle >= {gap:.4g} m from the walls (certified lower bound; least: {who})"
         if pinned:
             text += f"; {', '.join(pinned)} held constant"
         lines.append(text)
