@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "RECHECK_ARITHMETIC",
     "AdmissibleError",
     "ChainBounds",
     "Closure",
@@ -381,6 +382,16 @@ class PaperBounds(_ChainConstants):
 # ---------------------------------------------------------------------------- re-check
 
 
+RECHECK_ARITHMETIC = (
+    "floating point (numpy/LAPACK double precision) with stated allowances, not interval "
+    "arithmetic: transition matrices by scipy.linalg.expm with no error bound; generalised "
+    "eigenvalues inflated by 64 m eps (||M||/lambda_min(W) + |mu| cond(W)); enclosed norms by "
+    "a factor 1 + 64 m eps (N + 1); Gramians by 64 m (j + 2) eps ||G||; a claim may exceed "
+    "the recomputed rate by 1e-6 relative (docs/math.md, 'What the re-check is')"
+)
+"""What the re-check's arithmetic is, as every certificate states it (``*_recheck_arithmetic``)."""
+
+
 @dataclass(frozen=True)
 class RecheckReport:
     r"""Independent numpy re-check of a certificate (:mod:`fleetsync.verify.recheck`).
@@ -434,6 +445,7 @@ class RecheckReport:
             f"{prefix}c3": _num(self.c3),
             f"{prefix}worst_margin": _num(self.worst_margin),
             f"{prefix}failures": "; ".join(self.failures),
+            f"{prefix}arithmetic": RECHECK_ARITHMETIC,
         }
 
 

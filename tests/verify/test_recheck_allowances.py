@@ -130,3 +130,19 @@ def test_kappa1_bounds_the_exact_flow_past_the_last_knot(b: float, h: float, sha
     # and the constant is the documented one: sqrt(lambda_max W_0) ||W_K^{-1/2}|| here
     tail = 1.0 / math.sqrt(float(np.linalg.eigvalsh(w[-1])[0]))
     assert rep.kappa1 >= math.sqrt(float(np.linalg.eigvalsh(w[0])[-1])) * tail * (1 - 1e-12)
+
+
+def test_every_certificate_says_its_recheck_is_floating_point() -> None:
+    """The certificate says what its re-check is: floating point with stated allowances."""
+    from fleetsync.verify.certificate import RECHECK_ARITHMETIC
+    from fleetsync.verify.sdp_full import certify_full_state
+    from fleetsync.verify.sdp_reduced import certify_reduced
+
+    lap = laplacian(np.array([[0.0, 1.0], [1.0, 0.0]]))
+    sched = LaplacianSchedule(np.array([0.0, 1.0]), lap[None], "periodic")
+    full = certify_full_state(sched, 1.0, 2.0).to_dict()
+    reduced = certify_reduced(sched, 1.0, 20.0).to_dict()
+    assert full["full_recheck_arithmetic"] == RECHECK_ARITHMETIC
+    assert reduced["sdp28_recheck_arithmetic"] == RECHECK_ARITHMETIC
+    assert "not interval arithmetic" in RECHECK_ARITHMETIC
+    assert "expm with no error bound" in RECHECK_ARITHMETIC
