@@ -105,6 +105,9 @@ class Quantiles(TypedDict):
     max: float | None
 
 
+#: CPU seconds of flights above which a campaign's flights go to a local Dask cluster
+DASK_WORTH_S = 20.0
+
 #: confidence 1 - beta of the campaign's scenario bound on rho (:mod:`fleetsync.verify.scenario`)
 SUMMARY_CONFIDENCE = 0.95
 
@@ -326,8 +329,11 @@ def fly_campaign(
     """``runs`` independent flights of ``m`` along given paths, each with its own seeds.
 
     Run k draws the seeds of what is random in ``m`` from ``SeedSequence([m.seed, k])``
-    (:func:`run_seeds`); the flights go to a local Dask cluster when there are enough of them
-    for its start (about 2 s) to pay, and more than one CPU to run them on.
+    (:func:`run_seeds`). The first flight is flown here; the others go to a local Dask
+    cluster when they would take longer here than :data:`DASK_WORTH_S` and there is more
+    than one CPU (starting the workers, each loading the compiled loop, costs seconds of
+    CPU: 59 flights of swap8-certified take about 6 s in one process). Every run is a pure
+    function of (mission, k), so where it ran does not change the rows.
 
     Returns
     -------
@@ -335,17 +341,29 @@ def fly_campaign(
         One row per run, in run order, with ``rho_m`` (the flight's largest fleet position
         error, m) and the flight verdict's columns (:func:`verdict_columns`).
     """
+    import time
+
     from fleetsync.mission.figureproc import usable_cpus
 
     payloads = sweep_payloads(m, [], runs)
-    if runs < 16 or usable_cpus() < 2:
-        rows = []
-        for p in payloads:
+    start = time.process_time()
+    rows = [simulate_run(payloads[0], trajectories)]
+    took = time.process_time() - start
+    if progress:
+        progress(1, runs)
+    rest = payloads[1:]
+    if rest and usable_cpus() > 1 and took * len(rest) > DASK_WORTH_S:
+
+        def shifted(done: int, total: int) -> None:
+            if progress:
+                progress(done + 1, runs)
+
+        rows += _run_on_dask(rest, trajectories, None, usable_cpus(), shifted)
+    else:
+        for p in rest:
             rows.append(simulate_run(p, trajectories))
             if progress:
                 progress(len(rows), runs)
-    else:
-        rows = _run_on_dask(payloads, trajectories, None, usable_cpus(), progress)
     return sorted(rows, key=lambda r: cast(int, r["run"]))
 
 

@@ -194,3 +194,19 @@ def test_a_campaign_flies_the_plan_that_run_certifies(cli, tmp_path, margin):
         assert abs(a.evaluate(0.5 * a.duration) - b.evaluate(0.5 * a.duration)).max() < 1e-6
     result = run_sweep(m, [], 1, serial=True)
     assert result.rows[0]["min_separation_m"] > m.clearance + 0.1  # not the plan at E
+
+
+def test_a_campaign_flies_the_same_rows_on_dask_as_in_this_process(monkeypatch, tmp_path):
+    """fly_campaign sends its flights to a local Dask cluster only when they would take long
+    here; every run is a pure function of (mission, k), so the rows do not depend on it."""
+    import fleetsync.mission.sweep as sweep
+
+    m = load_mission(_lossy_disturbed(tmp_path))
+    paths = sweep.mission_trajectories(m)
+    here = sweep.fly_campaign(m, paths, 3)
+    monkeypatch.setattr(sweep, "DASK_WORTH_S", 0.0)
+    monkeypatch.setattr("fleetsync.mission.figureproc.usable_cpus", lambda: 2)
+    on_dask = sweep.fly_campaign(m, paths, 3)
+    assert [r["run"] for r in here] == [0, 1, 2]
+    assert on_dask == here
+    assert len({r["rho_m"] for r in here}) == 3  # three independent draws
