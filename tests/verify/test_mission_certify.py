@@ -24,9 +24,16 @@ network: {type: all_to_all, qos_window_s: 1.0}
 """
 
 
+def _at_rest(text: str) -> str:
+    """The mission ending at rest at its goals: no braking stop follows the arrival."""
+    text = re.sub(r"goal: (\[[^]]*\])\}", r"goal: \1, goal_velocity: [0, 0, 0]}", text)
+    return text + "vehicle_defaults: {limits: {v_min: 0.0}, planning_limits: {v_min: 0.0}}\n"
+
+
 def test_a_mission_shorter_than_the_qos_window_is_certified_not_crashed(tmp_path, cli) -> None:
     mission = tmp_path / "hop.yaml"
-    mission.write_text(HOP)
+    # HOP at speed brakes for 2.7 s after its arrival, longer than T: a short hop to rest
+    mission.write_text(_at_rest(HOP.replace("goal: [2, ", "goal: [0.5, ")))
     r = cli("certify", mission, "-o", tmp_path / "run")
     assert "internal error" not in r.stdout + r.stderr
     assert r.exit_code in (0, 3), r.stdout + r.stderr
