@@ -185,7 +185,7 @@ def test_declared_tracking_bound_is_rho_unless_rho_is_given(tmp_path, cli) -> No
 
     r, doc = certify("{type: ideal, tracking_bound_m: 0.2}")
     assert doc["rho"] == 0.2 and doc["rho_source"] == "declared"
-    assert "rho = 0.2 m (declared)" in " ".join(r.stdout.split())
+    assert "rho = 0.2 m (declared (following.tracking_bound_m))" in " ".join(r.stdout.split())
     r, doc = certify("{type: ideal, tracking_bound_m: {a: 0.3, b: 0.4}}")
     assert doc["rho"] == 0.5 and doc["rho_source"] == "declared"  # sqrt(0.3^2 + 0.4^2)
     r, doc = certify("{type: ideal, tracking_bound_m: 0.2}", "--rho", "0.1")
