@@ -4,9 +4,13 @@ The scene of :mod:`fleetsync.web.viewer` is built on a private Viser server, rec
 scene serializer while the timeline is stepped at a fixed frame rate (``insert_sleep``
 between frames), and written as Viser's standalone player with the recording embedded.
 GUI panels and plots are not part of a recording: the file adds its own page title (the
-mission name), a heading with the fleet, duration and flight verdict, and a readout (the
-closest pair and its distance) that follows the player's time. It opens paused at t = 0
-(:mod:`fleetsync.web.pagescript`).
+mission name) and a panel with what the live one shows: a heading with the fleet, duration
+and flight verdict, a readout (the closest pair and its distance) that follows the player's
+time, the verdict's checks, the flagged intervals, the closest approaches of the run and the
+charts, each interval and approach a link that seeks the player there
+(:mod:`fleetsync.web.exportpanel`). It opens paused at t = 0; every key seeks (space,
+arrows one frame, PageUp/PageDown one second, Home/End the mission's start and end:
+:mod:`fleetsync.web.pagescript`).
 """
 
 from __future__ import annotations
@@ -20,9 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
-from fleetsync.web import pagescript, timeline
+from fleetsync.web import exportpanel, pagescript, timeline
 from fleetsync.web.rundata import RunData, load_run
-from fleetsync.web.viewer import build_scene, close_server, open_server
+from fleetsync.web.viewer import (
+    MissionViewer,
+    _strip_html,
+    _verdict_html,
+    build_scene,
+    close_server,
+    open_server,
+)
 
 __all__ = [
     "DEFAULT_FPS",
@@ -151,7 +162,7 @@ def export_html(
         html = serializer.as_html(dark_mode=dark_mode)
     finally:
         close_server(server)
-    html = _decorate(html, data, readouts, viewer.separation)
+    html = _decorate(html, data, readouts, viewer)
     _write_atomically(target, html)
     return target
 
@@ -184,13 +195,21 @@ def summary_line(run: RunData, separation: timeline.Separation | None = None) ->
 
 
 def _decorate(
-    html: str,
-    run: RunData,
-    readouts: list[tuple[float, str]],
-    separation: timeline.Separation | None,
+    html: str, run: RunData, readouts: list[tuple[float, str]], viewer: MissionViewer
 ) -> str:
-    """Viser's player with the mission's title, heading, readout, starting paused at 0."""
-    title, body = pagescript.export_head(run.mission_name, summary_line(run, separation), readouts)
+    """Viser's player with the mission's title and panel, starting paused at 0."""
+    panel = exportpanel.panel_html(
+        viewer,
+        _verdict_html(run.verdict) if run.verdict is not None else "",
+        _strip_html(viewer.intervals, run.duration_s) if viewer.intervals else "",
+    )
+    title, body = pagescript.export_head(
+        run.mission_name,
+        summary_line(run, viewer.separation),
+        readouts,
+        panel=panel,
+        duration_s=run.duration_s,
+    )
     html = re.sub(r"<title>.*?</title>", lambda _: title, html, count=1, flags=re.S)
     if title not in html:
         html = html.replace("</head>", title + "</head>", 1)

@@ -24,6 +24,7 @@ __all__ = [
     "Separation",
     "below_intervals",
     "close_pairs",
+    "closest_pairs_of_run",
     "commanded_speeds_and_accels",
     "extremes",
     "frame_at",
@@ -370,3 +371,25 @@ def velocities_at(run: RunData, t: float, log_velocity: FloatArray | None = None
     if log_velocity is None:
         log_velocity = sim.v if sim.v is not None else np.gradient(sim.x, sim.t, axis=0)
     return _interpolate(sim.t, log_velocity, np.array([t]))[0]
+
+
+def closest_pairs_of_run(run: RunData, count: int) -> list[tuple[int, int, float, float]]:
+    """The count pairs that come closest over the timeline, closest first: (i, j, their
+    smallest distance m, when s), each pair once (at its own closest approach)."""
+    n = run.n_vehicles
+    if n < 2 or count < 1:
+        return []
+    times = log_times(run)
+    i, j = np.triu_indices(n, k=1)
+    best = np.full(i.size, np.inf)
+    when = np.zeros(i.size)
+    chunk = max(1, 2_000_000 // i.size)  # bounded memory: chunk * pairs distances at once
+    for k0 in range(0, len(times), chunk):
+        x = positions_at(run, times[k0 : k0 + chunk])
+        d = np.stack([pdist(frame) for frame in x])  # (chunk, pairs), triu order
+        k = np.argmin(d, axis=0)
+        low = d[k, np.arange(i.size)]
+        better = low < best
+        best[better], when[better] = low[better], times[k0 + k[better]]
+    order = np.lexsort((np.arange(i.size), best))[:count]
+    return [(int(i[m]), int(j[m]), float(best[m]), float(when[m])) for m in order]

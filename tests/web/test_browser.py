@@ -607,3 +607,71 @@ def test_clicking_a_vehicle_inspects_it_and_velocity_arrows_are_a_layer(live):
     page.get_by_role("checkbox", name="velocities").click()
     wait_until(lambda: not viewer._arrows.visible, what="the arrows hidden")
     viewer.inspect(None)
+
+
+def test_the_export_is_the_live_panel_offline_and_every_key_seeks(browser, tmp_path):
+    """The exported file holds the verdict, the flagged intervals, the closest approaches
+    and the charts (the acceleration chart peaking at the verdict's value); a closest
+    approach is a link to its time, and Home, End, the arrows and PageUp/PageDown seek."""
+    import json
+
+    folder = runs.write_verdict_run(tmp_path / "run")
+    out = export_html(folder, tmp_path / "mission.html", fps=10)
+    verdict = json.loads((folder / "metrics.json").read_text())["flight_verdict"]
+    accel = next(c for c in verdict["checks"] if c["key"] == "acceleration")
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    outside: list[str] = []
+    page.on(
+        "request",
+        lambda r: None if r.url.startswith(("file:", "data:", "blob:")) else outside.append(r.url),
+    )
+    try:
+        page.goto(out.resolve().as_uri())
+        slider = page.locator('[role="slider"]')
+        slider.wait_for(state="attached", timeout=60_000)
+        readout = page.locator("#fleetsync-readout")
+        wait_until(lambda: (readout.text_content() or "").startswith("t = 0.00 s"), what="t = 0")
+
+        def at(t):
+            wait_until(
+                lambda: float(slider.get_attribute("aria-valuenow") or -1) == pytest.approx(t),
+                what=f"the player at t = {t}",
+            )
+            wait_until(
+                lambda: (readout.text_content() or "").startswith(f"t = {t:.2f} s"),
+                what=f"the readout at t = {t}",
+            )
+
+        panel = " ".join((page.locator("#fleetsync-panel").text_content() or "").split())
+        assert "Flight verdict: 2 of 9 checks failed" in panel
+        assert "commanded acceleration: 9 m/s^2 (limit 4.5 m/s^2)" in panel
+        assert "Flagged intervals" in panel and "separation below E" in panel
+        assert "Closest approaches" in panel and "uav1-uav2 0.60 m < E = 1 m" in panel
+        titles = page.locator(".fleetsync-chart-box > div:first-child").all_text_contents()
+        assert any(t.startswith("commanded acceleration") for t in titles)
+        assert f"peak {accel['worst']:.4g} m/s^2 (uav3 at t = {accel['t_s']:.2f} s)" in panel
+        # the closest approach, a link to its time
+        page.locator("[data-seek]").filter(has_text="3.00 s").first.click()
+        at(3.0)
+        page.mouse.click(200, 300)  # the canvas
+        page.keyboard.press("End")
+        at(runs.SIM_S)  # the mission's end, not the recording's (where the player restarts)
+        page.keyboard.press("ArrowLeft")
+        at(runs.SIM_S - 0.1)
+        page.keyboard.press("Home")
+        at(0.0)
+        page.keyboard.press("ArrowRight")
+        at(0.1)
+        page.keyboard.press("PageUp")
+        at(1.1)
+        # the charts' time marker follows the player
+        marker = page.locator("svg.fleetsync-chart .fleetsync-marker").first
+        box = page.locator("svg.fleetsync-chart").first
+        left, width = float(box.get_attribute("data-left")), float(box.get_attribute("data-width"))
+        expected = left + width * 1.1 / runs.SIM_S
+        wait_until(
+            lambda: abs(float(marker.get_attribute("x1")) - expected) < 0.5, what="the marker"
+        )
+    finally:
+        page.close()
+    assert outside == []
