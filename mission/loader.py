@@ -359,7 +359,7 @@ def mission_from_text(text: str, source: str = "mission") -> Mission:
     >>> mission_from_text("vehicles: []", "m.yaml")
     Traceback (most recent call last):
     ...
-    mission.errors.BadInput: m.yaml: vehicles: a cooperative mission needs at least 2 vehicles, got 0
+    fleetsync.mission.errors.BadInput: m.yaml: vehicles: a cooperative mission needs at least 2 vehicles, got 0
     """
     return mission_from_dict(_parse_yaml(text, source), source)
 
