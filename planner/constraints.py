@@ -36,7 +36,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeAlias, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,6 +60,20 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+# casadi ships no type stubs: MX/SX/DM/Sparsity/Function/Callback are all this one alias
+CasadiExpr: TypeAlias = Any
+# nlpsol options: IPOPT's numbers, flags and names, and CasADi objects (the derivative
+# functions of :func:`build_solver`, an iteration callback)
+NlpOptions: TypeAlias = "dict[str, bool | int | float | str | CasadiExpr]"
+
+
+class IpoptStats(TypedDict, total=False):
+    """The keys of an IPOPT ``nlpsol``'s ``stats()`` that the planner reads."""
+
+    return_status: str
+    iter_count: int
+    iterations: dict[str, list[float]]  # per-iteration histories (``inf_du``, ...)
 
 
 @dataclass(frozen=True)
@@ -374,7 +388,9 @@ def row_values(st: NlpStructure, z: FloatArray) -> FloatArray:
 # --------------------------------------------------------------------------- CasADi side
 
 
-def _sparsity(rows: IntArray, cols: IntArray, shape: tuple[int, int]) -> tuple[Any, IntArray]:
+def _sparsity(
+    rows: IntArray, cols: IntArray, shape: tuple[int, int]
+) -> tuple[CasadiExpr, IntArray]:
     """CasADi sparsity of the unique (row, col) entries and each entry's nonzero index."""
     import casadi as ca
     import scipy.sparse as sp
@@ -387,7 +403,7 @@ def _sparsity(rows: IntArray, cols: IntArray, shape: tuple[int, int]) -> tuple[A
     return spy, inverse
 
 
-def _dm(a: sp.spmatrix) -> Any:
+def _dm(a: sp.spmatrix) -> CasadiExpr:
     import casadi as ca
     import scipy.sparse as sp
 
@@ -398,7 +414,7 @@ def _dm(a: sp.spmatrix) -> Any:
     return ca.DM(spy, csc.data)
 
 
-def _entries(v: Any, index: IntArray) -> Any:
+def _entries(v: CasadiExpr, index: IntArray) -> CasadiExpr:
     """The entries ``v[index]`` of a CasADi column as a column.
 
     CasADi returns a row when it indexes a 1 x 1 matrix with a list, and a fleet's NLP can
@@ -410,7 +426,9 @@ def _entries(v: Any, index: IntArray) -> Any:
     return ca.reshape(v[index.tolist()], index.size, 1)
 
 
-def _weighted_pick(v: Any, w: FloatArray, sel: IntArray, inv: IntArray, nnz: int) -> Any:
+def _weighted_pick(
+    v: CasadiExpr, w: FloatArray, sel: IntArray, inv: IntArray, nnz: int
+) -> CasadiExpr:
     r"""The nonzeros :math:`\sum_{e: inv_e = q} w_e v_{sel_e}`, q = 0..nnz-1, as a CasADi column.
 
     Every entry of the squared-norm templates has its own (row, column) (one c = k - a per
@@ -430,7 +448,9 @@ def _weighted_pick(v: Any, w: FloatArray, sel: IntArray, inv: IntArray, nnz: int
     return ca.mtimes(_dm(pick), v)
 
 
-def nlp_functions(st: NlpStructure, objective: Any, z_sym: Any) -> dict[str, Any]:
+def nlp_functions(
+    st: NlpStructure, objective: CasadiExpr, z_sym: CasadiExpr
+) -> dict[str, CasadiExpr]:
     r"""The CasADi functions IPOPT calls, with the structured exact derivatives.
 
     Parameters
@@ -498,11 +518,11 @@ def nlp_functions(st: NlpStructure, objective: Any, z_sym: Any) -> dict[str, Any
 
 def build_solver(
     st: NlpStructure,
-    objective: Any,
-    z_sym: Any,
-    options: dict[str, Any],
+    objective: CasadiExpr,
+    z_sym: CasadiExpr,
+    options: NlpOptions,
     name: str = "fleet_plan",
-) -> Any:
+) -> CasadiExpr:
     """An IPOPT ``nlpsol`` for min f(z) s.t. lb <= g(z) <= ub with :func:`nlp_functions`.
 
     Parameters
