@@ -101,7 +101,6 @@ import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -110,7 +109,10 @@ from fleetsync.geometry import bernstein as bz
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.planner.checks import CHECK_REL_TOL, check_determined, final_check
 from fleetsync.planner.constraints import (
+    CasadiExpr,
+    IpoptStats,
     LinearBlock,
+    NlpOptions,
     NlpStructure,
     SquaredNormBatch,
     SquaredNormBlock,
@@ -178,7 +180,7 @@ _WARM = {
 }
 
 
-def ipopt_options(problem: PlanningProblem) -> dict[str, Any]:
+def ipopt_options(problem: PlanningProblem) -> NlpOptions:
     """nlpsol options for IPOPT (exact Hessian; MUMPS with AMD or QAMD ordering, measured)."""
     s = problem.settings
     return {
@@ -275,14 +277,14 @@ def _report(progress: Callable[[str], None] | None, message: str) -> None:
         progress(message)
 
 
-def _dual_infeasibility(stats: dict[str, Any]) -> float:
+def _dual_infeasibility(stats: IpoptStats) -> float:
     """IPOPT's dual infeasibility at the last iteration of a round (0 if not recorded)."""
     history = stats.get("iterations") or {}
     values = history.get("inf_du") or [0.0]
     return float(values[-1])
 
 
-def _iteration_count(stats: dict[str, Any]) -> int:
+def _iteration_count(stats: IpoptStats) -> int:
     """IPOPT's iterations of one round that it started."""
     return max(0, int(stats.get("iter_count", 0)))
 
@@ -632,13 +634,13 @@ class _Setup:
     problem: PlanningProblem  # after _slowest_when_energy_from_rest
     lim: _Limits
     layout: Layout
-    options: dict[str, Any]  # ipopt_options of the problem; every round adjusts a copy
+    options: NlpOptions  # ipopt_options of the problem; every round adjusts a copy
     lbz_fence: FloatArray
     ubz_fence: FloatArray
-    z_sym: Any  # casadi.MX, the decision variables
-    objective: Any  # casadi.MX
+    z_sym: CasadiExpr  # casadi.MX, the decision variables
+    objective: CasadiExpr  # casadi.MX
     # the energy alone, the objective of the rounds that hold a free t* (None: t* fixed)
-    held_objective: Any
+    held_objective: CasadiExpr
     quasi_newton: bool  # capped rounds use L-BFGS (_QUASI_NEWTON_MIN_POSITIONS)
 
 
@@ -676,7 +678,7 @@ class _Round:
     step: FloatArray  # trust region per entry of z
     st: NlpStructure
     status: str
-    stats: dict[str, Any]
+    stats: IpoptStats
     iterations: int
     z_new: FloatArray  # IPOPT's last point, inside the round's bounds
     g: FloatArray
@@ -864,7 +866,7 @@ def _warm_multipliers(st: NlpStructure, state: _State) -> FloatArray:
 
 def _round_options(
     setup: _Setup, state: _State, number: int, run: _Run | None = None
-) -> tuple[dict[str, Any], bool]:
+) -> tuple[NlpOptions, bool]:
     """IPOPT's options of round ``number`` (warm start, cap, Hessian, tolerance); capped?
 
     After a failed round, every round is capped (``_FAILED_ROUND_ITER`` iterations and a
