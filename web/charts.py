@@ -43,6 +43,8 @@ __all__ = [
 PLOT_POINTS = 400
 #: Series drawn one per vehicle up to this fleet size; above it min / mean / max.
 PLOT_SERIES_MAX = 12
+#: The closest approaches of the run the panel lists (each pair at its own closest).
+APPROACHES_LISTED = 8
 #: Largest K * n^2 handed to mu_hat at once (memory of the window integrals, 8 bytes each).
 MU_HAT_BUDGET = 4_000_000
 #: The one red of the viewer: violations only.
@@ -65,11 +67,15 @@ class Analysis:
         cannot be computed; then ``mu_note`` says why).
     mu_note : str
         A note for the chart's title, or why mu_hat is not shown.
+    approaches : tuple of (i, j, distance m, t s)
+        The pairs that come closest over the run, closest first, each at its own closest
+        approach (:func:`fleetsync.web.timeline.closest_pairs_of_run`).
     """
 
     separation: timeline.Separation | None
     mu_hat: FloatArray | None
     mu_note: str
+    approaches: tuple[tuple[int, int, float, float], ...] = ()
 
 
 def mu_hat_series(run: RunData) -> tuple[FloatArray | None, str]:
@@ -100,7 +106,8 @@ def analyse(run: RunData) -> Analysis:
     """The closest pairs and mu_hat of a run (the slow part of building a panel)."""
     mu, note = mu_hat_series(run)
     separation = timeline.separation(run) if run.n_vehicles >= 2 else None
-    return Analysis(separation=separation, mu_hat=mu, mu_note=note)
+    approaches = tuple(timeline.closest_pairs_of_run(run, APPROACHES_LISTED))
+    return Analysis(separation=separation, mu_hat=mu, mu_note=note, approaches=approaches)
 
 
 def _axes(t: float) -> tuple[dict[str, Any], ...]:

@@ -122,7 +122,8 @@ def export_html(
         Frames per second of mission time recorded, Hz (the file grows linearly in it);
         None: :func:`default_fps` of the run's duration.
     layers : dict or None
-        Which layers to record ("paths", "links", "labels", "trails", "references");
+        Which layers to record ("paths", "links", "labels", "trails", "references",
+        "velocities");
         defaults as in the live viewer.
     environment_map : bool
         Use Viser's HDRI lighting (default off: plain lights; the HDRI stalls software

@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetsync.web import timeline
 from fleetsync.web.charts import VIOLATION_HEX, Charts
 
 __all__ = ["PAIRS_LISTED", "RecordedChart", "chart_svg", "panel_html", "record_charts"]
@@ -192,7 +191,7 @@ def panel_html(viewer: Any, verdict_html: str, strip_html: str) -> str:
             f'<div style="margin-top:8px"><b>Flagged intervals</b>{strip_html}'
             f'<ul style="margin:2px 0;padding-left:1.2em">{listed}{tail}</ul></div>'
         )
-    pairs = timeline.closest_pairs_of_run(run, PAIRS_LISTED)
+    pairs = list(viewer.analysis.approaches[:PAIRS_LISTED])
     if pairs:
         rows: list[str] = []
         for i, j, d, t in pairs:

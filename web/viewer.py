@@ -113,6 +113,8 @@ CHARTS_PLAYING_MAX = 16
 READOUT_PAIRS = 4
 #: The closest pairs of the current instant listed in the panel, each a button that frames it.
 PAIRS_LISTED = 4
+#: The closest approaches of the run listed in the panel, each a button that goes there.
+APPROACHES_SHOWN = 4
 #: A velocity arrow is as long as the way flown in this time at that velocity, s.
 ARROW_S = 0.5
 #: Arm of the bodies while a pair is framed, as a fraction of its gap when framed.
@@ -417,13 +419,21 @@ class MissionViewer:
         Returns the time, s.
         """
         best = self.separation.closest if self.separation is not None else None
-        t = 0.0 if best is None else best[0]
+        if best is None:
+            self.pause()
+            self.seek(0.0)
+            return 0.0
+        return self.go_to_approach(best[0], best[1], best[2], client)
+
+    def go_to_approach(
+        self, t: float, a: int | str, b: int | str, client: viser.ClientHandle | None = None
+    ) -> float:
+        """Pause at time t and frame the pair a-b there (:meth:`frame_pair`); returns t, s."""
         self.pause()
         self.seek(t)
-        if best is not None:
-            self.frame_pair(best[1], best[2], client)
+        self.frame_pair(a, b, client)
         self._update_plots(force=True)
-        return t
+        return self._time
 
     @property
     def inspected(self) -> str | None:
@@ -617,7 +627,8 @@ class MissionViewer:
     def set_view(self, view: str, client: viser.ClientHandle | None = None) -> None:
         """Point one tab's camera (every tab's if client is None) at the fleet.
 
-        view is "fit" (the whole scene beside the panel), "top" or "side".
+        view is "fit" (the whole scene beside the panel), "top" or "side"; a framed pair
+        (:meth:`frame_pair`) is released and the fleet shown undimmed again.
         """
         if view not in camera.VIEWS:
             raise ValueError(f"view must be one of {', '.join(camera.VIEWS)}, got {view!r}")
@@ -1317,6 +1328,20 @@ class _Panel:
             self.closest = gui.add_button(
                 "Go to closest approach", icon=Icon.TARGET, disabled=viewer.separation is None
             )
+            # the closest approaches of the run, each a button that goes there and frames it
+            self.approach_buttons = []
+            if viewer.analysis.approaches:
+                gui.add_html(
+                    '<div style="font-size:0.8em;color:#555">closest approaches of the run '
+                    "(click one to go there):</div>"
+                )
+            for k, (i, j, d, t) in enumerate(viewer.analysis.approaches[:APPROACHES_SHOWN]):
+                label = f"t = {t:.2f} s: " + _pair_text(
+                    run.names[i], run.names[j], d, run.clearance_m
+                )
+                button = gui.add_button(label, icon=Icon.TARGET_ARROW)
+                button.on_click(self._approach_handler(k))
+                self.approach_buttons.append(button)
             # the closest pairs of the current instant, each a button that frames its pair
             self.pairs_note = gui.add_html("")
             self.pair_buttons = [
@@ -1378,6 +1403,13 @@ class _Panel:
 
     def _toggle_handler(self, layer: str, box: Any) -> Callable[[Any], None]:
         return lambda _: self.viewer.set_layer(layer, bool(box.value))
+
+    def _approach_handler(self, k: int) -> Callable[[Any], None]:
+        def go(event: Any) -> None:
+            i, j, _, t = self.viewer.analysis.approaches[k]
+            self.viewer.go_to_approach(t, i, j, event.client)
+
+        return go
 
     def _pair_handler(self, k: int) -> Callable[[Any], None]:
         def frame(event: Any) -> None:
@@ -1554,7 +1586,8 @@ def build_scene(
     gui : bool
         Add the control panel and plots (the HTML export has no use for them).
     layers : dict or None
-        Initial visibility of "paths", "links", "labels", "trails", "references".
+        Initial visibility of "paths", "links", "labels", "trails", "references",
+        "velocities".
     environment_map : bool
         Use Viser's HDRI lighting (default off: plain lights; under software WebGL the HDRI
         stalls the page for 8-13 s before the first frame).

@@ -188,7 +188,7 @@ def test_the_closest_approach_control_frames_the_worst_pair(live):
     assert viewer._pair_segment.visible
     np.testing.assert_allclose(viewer._pair_segment.points[0], pair, atol=1e-5)
     assert {"uav1", "uav2"} <= set(viewer.labels_shown())
-    assert page.get_by_role("button", name=label).count() == 1  # first of the pairs now
+    assert page.get_by_role("button", name=label, exact=True).count() == 1  # first pair now
     rgb = np.asarray(viewer._bodies.batched_colors)
     assert np.all(rgb[2:].min(axis=1) > rgb[:2].min(axis=1))  # the rest of the fleet dimmed
     readout = page.get_by_text("closest uav1-uav2")
@@ -208,7 +208,7 @@ def test_the_closest_pairs_now_are_listed_and_each_frames_its_pair(live):
     assert [d for *_, d in pairs] == sorted(d for *_, d in pairs)
     a, b, d = pairs[1]
     assert d > viewer.run.clearance_m
-    button = page.get_by_role("button", name=f"{a}-{b} {d:.2f} m >= E = 1 m")
+    button = page.get_by_role("button", name=f"{a}-{b} {d:.2f} m >= E = 1 m", exact=True)
     button.wait_for(timeout=60_000)
     button.click()
     wait_until(lambda: viewer.focus == tuple(sorted((a, b))), what="the pair framed")
@@ -675,3 +675,23 @@ def test_the_export_is_the_live_panel_offline_and_every_key_seeks(browser, tmp_p
     finally:
         page.close()
     assert outside == []
+
+
+def test_each_closest_approach_of_the_run_is_a_button_that_goes_there(live):
+    server, viewer, page = live
+    client = next(iter(server.get_clients().values()))
+    viewer.pause()
+    viewer.seek(0.5)
+    i, j, d, t = viewer.analysis.approaches[0]
+    assert (viewer.run.names[i], viewer.run.names[j]) == ("uav1", "uav2")
+    page.get_by_role("button", name=f"t = {t:.2f} s: uav1-uav2 {d:.2f} m < E = 1 m").click()
+    wait_until(lambda: viewer.time == pytest.approx(t), what="the approach's time")
+    assert viewer.focus == ("uav1", "uav2")
+    x = viewer.vehicle_positions()
+    wait_until(
+        lambda: np.allclose(client.camera.look_at, 0.5 * (x[0] + x[1]), atol=1e-3),
+        what="the camera on the pair",
+    )
+    assert viewer.analysis.approaches[1][2] >= d  # closest first
+    page.get_by_role("button", name="Fit").click()
+    wait_until(lambda: viewer.focus is None, what="Fit to release the pair")
