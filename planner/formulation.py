@@ -34,14 +34,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetsync.geometry import bernstein as bz
 from fleetsync.geometry.obstacles import BallKeepOut, KeepOut, Obstacle
-from fleetsync.planner.constraints import LinearBlock, SquaredNormBatch, SquaredNormBlock, TimeTerm
+from fleetsync.planner.constraints import (
+    CasadiExpr,
+    LinearBlock,
+    SquaredNormBatch,
+    SquaredNormBlock,
+    TimeTerm,
+)
 from fleetsync.planner.problem import PlanningProblem
 
 if TYPE_CHECKING:
@@ -596,7 +602,9 @@ class Layout:
             consts.append(y0)
         return sp.vstack(mats, format="csr"), np.concatenate(consts)
 
-    def objective(self, z_sym: Any, energy_ref: float, kind: str | None = None) -> Any:
+    def objective(
+        self, z_sym: CasadiExpr, energy_ref: float, kind: str | None = None
+    ) -> CasadiExpr:
         """f(z) as a CasADi MX expression, normalised by ``energy_ref`` (m^2/s^3).
 
         ``kind`` overrides the problem's objective ("energy", "time", "weighted").
