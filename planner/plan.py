@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -69,7 +68,7 @@ class SolverStats:
     total_time_s: float = 0.0
     n_pairs_constrained: int = 0
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         """Flat dict of the fields (SI units)."""
         return asdict(self)
 
@@ -141,7 +140,7 @@ class Plan:
             raise ValueError(f"t must be a float or a 1-D array, got shape {times.shape}")
         return np.stack([tr.evaluate(times, derivative=derivative) for tr in self.trajectories])
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         """plan.json's content (module docstring), with the solver statistics."""
         vehicles = []
         for name, tr in zip(self.names, self.trajectories, strict=True):
@@ -155,7 +154,7 @@ class Plan:
         }
 
     @classmethod
-    def from_dict(cls, doc: Mapping[str, Any]) -> Plan:
+    def from_dict(cls, doc: Mapping[str, object]) -> Plan:
         """Read plan.json's content (module docstring).
 
         Raises
