@@ -7,7 +7,7 @@ state; ``fig.savefig`` renders with the Agg canvas), from samples of the plan's 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -15,6 +15,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from fleetsync.geometry.obstacles import Obstacle, Outline
 from fleetsync.planner.plan import Plan
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.patches import Patch
 
 __all__ = ["paths_figure", "separation_figure", "speed_accel_figure"]
 
@@ -44,7 +48,7 @@ def _limits(value: float | Sequence[float], n: int, name: str) -> NDArray[np.flo
     return a
 
 
-def _patch(outline: Outline) -> Any:
+def _patch(outline: Outline) -> Patch:
     """The matplotlib patch of an obstacle's outline (geometry.obstacles.Outline)."""
     from matplotlib.patches import Circle, Polygon, Rectangle
 
@@ -58,7 +62,7 @@ def _patch(outline: Outline) -> Any:
 
 
 def _draw_obstacles(
-    ax: Any,
+    ax: Axes,
     obstacles: Sequence[Obstacle],
     axes: tuple[int, int],
     clearance: float,
@@ -75,7 +79,7 @@ def _draw_obstacles(
             ax.add_patch(ring)
 
 
-def _draw_geofence(ax: Any, geofence: tuple[ArrayLike, ArrayLike], axes: tuple[int, int]) -> None:
+def _draw_geofence(ax: Axes, geofence: tuple[ArrayLike, ArrayLike], axes: tuple[int, int]) -> None:
     """The geofence box on the plane of two axes, dashed; a pinned axis is a line."""
     from matplotlib.patches import Rectangle
 
