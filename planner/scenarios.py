@@ -40,9 +40,10 @@ The hard cases users fly (issue 17), where every straight line meets the others 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
+from numpy.typing import NDArray
 
 from fleetsync.geometry.obstacles import Box, Cylinder, Obstacle
 from fleetsync.planner.problem import PlannerSettings, PlanningProblem
@@ -237,7 +238,20 @@ def lab_swap_problem(*, settings: PlannerSettings | None = None) -> PlanningProb
     )
 
 
-def certify_arguments(problem: PlanningProblem) -> dict[str, Any]:
+class CertifyArguments(TypedDict):
+    """Keywords of ``verify.plan_check.certify_plan`` (:func:`certify_arguments`)."""
+
+    v_min: NDArray[np.float64]
+    v_max: NDArray[np.float64]
+    a_max: NDArray[np.float64]
+    clearance: float
+    obstacles: tuple[Obstacle, ...]
+    obstacle_clearance: float
+    geofence: tuple[NDArray[np.float64], NDArray[np.float64]] | None
+    names: tuple[str, ...]
+
+
+def certify_arguments(problem: PlanningProblem) -> CertifyArguments:
     """Keyword arguments of ``verify.plan_check.certify_plan`` for a problem's limits."""
     return {
         "v_min": np.asarray(problem.v_min),
