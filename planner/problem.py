@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -216,6 +216,25 @@ if TYPE_CHECKING:
         obstacle_clearance: float
         pieces: int
         settings: PlannerSettings
+
+    class _SettingsChanges(TypedDict, total=False):
+        """The fields of :class:`PlannerSettings` that :meth:`PlanningProblem.with_settings`
+        replaces."""
+
+        speed_pieces: int
+        obstacle_pieces: int
+        trust_radius_m: float | None
+        detour_factor: float
+        detour_spread: float
+        detour_lift: float
+        tightness_tol: float
+        margin: float
+        max_rounds: int
+        round_iter_cap: int
+        ipopt_max_iter: int
+        ipopt_tol: float
+        free_time_tol: float
+        max_wall_time_s: float
 
 
 class PlanningInfeasible(Exception):
@@ -529,6 +548,6 @@ class PlanningProblem:
         """t_i^* = t* + o_i, s, shape (n,)."""
         return t_final + np.asarray(self.arrival_offsets)
 
-    def with_settings(self, **changes: Any) -> PlanningProblem:
+    def with_settings(self, **changes: Unpack[_SettingsChanges]) -> PlanningProblem:
         """A copy with some PlannerSettings fields replaced."""
         return replace(self, settings=replace(self.settings, **changes))
