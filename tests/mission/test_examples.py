@@ -25,11 +25,12 @@ SIM_FILES = (*PLAN_FILES, "sim.npz", "metrics.json", "figures/sim_separation.png
 RUN_FILES = (*SIM_FILES, "certificate.json", "report.md")
 
 
-#: plan, certificate and verdict of every example as `fleetsync run` made them before the
-#: package moved under the fleetsync namespace (commit 40b83c4): the move changed no number
-BEFORE_NAMESPACE = json.loads(
-    (ROOT / "tests" / "data" / "examples_before_namespace.json").read_text()
-)
+#: plan, certificate and verdict of every example as `fleetsync run` makes them. It was
+#: recorded before the package moved under the fleetsync namespace (40b83c4), and the
+#: refactoring kept every number; a commit that changes a number on purpose records the
+#: file again and says which numbers moved and why (first: rho flown for by independent
+#: flights, the braking stops in the certified network, the planner's routed guesses)
+REFERENCE = json.loads((ROOT / "tests" / "data" / "examples_reference.json").read_text())
 
 
 def run_digest(folder) -> dict:
@@ -144,8 +145,8 @@ def test_every_command_runs_on_the_example(cli, tmp_path, example):
     _written(run_dir, RUN_FILES, "run")
     _failed_checks_named(result, run_dir, "run")
 
-    if example.stem in BEFORE_NAMESPACE:
-        changed = _differences(BEFORE_NAMESPACE[example.stem], run_digest(run_dir))
+    if example.stem in REFERENCE:
+        changed = _differences(REFERENCE[example.stem], run_digest(run_dir))
         assert not changed, f"{example.stem}: {len(changed)} differences, {changed[:10]}"
 
     if example.stem in CLOSES_THE_CHAIN:
