@@ -8,16 +8,20 @@ or calls these kernels, does. :mod:`fleetsync.geometry.bernstein` still exports 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 from numba import njit
 
 __all__ = ["evaluate_core", "evaluate_kernel", "trajectory_state_core", "trajectory_state_kernel"]
 
+#: njit's keywords as a dict: Any, since numba takes internal options (``no_cpython_wrapper``,
+#: ``no_cfunc_wrapper``) that its stubs do not list among njit's keywords
+NjitOptions: TypeAlias = dict[str, Any]
+
 # Options of a kernel that only compiled code calls: no Python or C wrapper is generated (and
 # optimised again in every caller that links it); see ``following._so3.INTERNAL``.
-_CORE: dict[str, Any] = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+_CORE: NjitOptions = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 
 
 @njit(cache=True)
