@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 from math import comb
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -737,10 +737,13 @@ def certified_maximum(coeffs: ArrayLike, tol: float = 1e-6) -> Extremum:
 _KERNELS = ("evaluate_core", "evaluate_kernel", "trajectory_state_core", "trajectory_state_kernel")
 
 if TYPE_CHECKING:
+    # the cores are outside __all__: ``x as x`` re-exports them (mission.closed_loop imports them)
+    from fleetsync.geometry.bernstein_kernels import evaluate_core as evaluate_core
     from fleetsync.geometry.bernstein_kernels import evaluate_kernel, trajectory_state_kernel
+    from fleetsync.geometry.bernstein_kernels import trajectory_state_core as trajectory_state_core
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name in _KERNELS:
         from fleetsync.geometry import bernstein_kernels
 
