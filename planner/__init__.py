@@ -7,7 +7,7 @@ algebra every part of fleetsync uses is :mod:`fleetsync.geometry.bernstein`, pat
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from fleetsync.geometry.constraint_names import Constraint
 from fleetsync.geometry.trajectory import Trajectory
@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from fleetsync.planner.solve import plan
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name == "plan":
         from fleetsync.planner.solve import plan
 
