@@ -44,7 +44,7 @@ True
 from __future__ import annotations
 
 from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 #: public name -> module that defines it
 _HOME = {
@@ -156,7 +156,7 @@ if TYPE_CHECKING:
     from fleetsync.verify.tuning import TuningOptions, tune_gains
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name in _HOME:
         return getattr(import_module(f"fleetsync.verify.{_HOME[name]}"), name)
     raise AttributeError(f"module 'fleetsync.verify' has no attribute {name!r}")
