@@ -40,7 +40,7 @@ Examples
 from __future__ import annotations
 
 from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 #: public name -> module that defines it; imported on first use so that ``import fleetsync``
 #: (and ``fleetsync --help``) does not load CasADi, numba or cvxpy
@@ -88,7 +88,7 @@ if TYPE_CHECKING:
     from fleetsync.mission.spec import Mission
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name == "__version__":  # importlib.metadata reads the installation: not at every import
         from fleetsync.mission import __version__
 
