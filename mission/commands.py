@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Literal, TypeAlias, cast
 
 import numpy as np
 import yaml
@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from fleetsync.mission.certify import CertifyOutcome
     from fleetsync.mission.closed_loop import SimulationLog
     from fleetsync.mission.pipeline import PlanOutcome
+    from fleetsync.mission.report import PlanDocument
     from fleetsync.mission.runner import Flight, MissionRun, StageResult
     from fleetsync.mission.simulate import SimulationOutcome
 
@@ -266,11 +267,22 @@ def plan_table(outcome: PlanOutcome, lengths: Sequence[float] | None = None) -> 
     return table
 
 
+_LowKey: TypeAlias = Literal["x_min_lower_m", "y_min_lower_m", "z_min_lower_m"]
+_HighKey: TypeAlias = Literal["x_max_upper_m", "y_max_upper_m", "z_max_upper_m"]
+#: the keys of a geofence record (verify.plan_check.GeofenceRecord) of the x, y and z walls
+_GEOFENCE_WALLS: tuple[tuple[_LowKey, _HighKey], ...] = (
+    ("x_min_lower_m", "x_max_upper_m"),
+    ("y_min_lower_m", "y_max_upper_m"),
+    ("z_min_lower_m", "z_max_upper_m"),
+)
+
+
 def plan_summary_lines(outcome: PlanOutcome, m: Mission | None = None) -> list[str]:
     d = outcome.certificate.to_dict()
     lines = []
     if d["min_separation_lower_m"] is not None:
-        a, b = d["min_separation_pair"]
+        # (the pair is None exactly when the separation is: PlanCertificateRecord)
+        a, b = cast("list[str]", d["min_separation_pair"])
         lines.append(
             f"certified minimum separation {d['min_separation_lower_m']:.4f} .. "
             f"{d['min_separation_upper_m']:.4f} m ({a}-{b} at t = {d['min_separation_t_s']:.3f} s), "
@@ -293,9 +305,9 @@ def plan_summary_lines(outcome: PlanOutcome, m: Mission | None = None) -> list[s
     if d.get("geofence") and m is not None and m.geofence is not None:
         lo, hi = m.geofence.min, m.geofence.max
         walls = [  # the walls of axes that are not pinned (min == max holds the height)
-            (g[f"{axis}_min_lower_m"] - lo[k], hi[k] - g[f"{axis}_max_upper_m"], g["vehicle"])
+            (g[low] - lo[k], hi[k] - g[high], g["vehicle"])
             for g in d["geofence"]
-            for k, axis in enumerate("xyz")
+            for k, (low, high) in enumerate(_GEOFENCE_WALLS)
             if lo[k] < hi[k]
         ]
         inside = "inside" if d["geofence_inside"] else "[red]OUTSIDE[/]"
@@ -321,13 +333,16 @@ def plan_summary_lines(outcome: PlanOutcome, m: Mission | None = None) -> list[s
     return lines
 
 
-def plan_document(m: Mission, outcome: PlanOutcome) -> dict[str, Any]:
+def plan_document(m: Mission, outcome: PlanOutcome) -> PlanDocument:
     """plan.json (README, "Files a run writes"): the curves and their certificate."""
     doc = outcome.plan.to_dict()
-    doc["mission"] = m.name
-    doc["given_paths"] = outcome.given
-    doc["certified"] = outcome.certificate.to_dict()
-    return doc
+    # the plan's keys in their order, "mission" in its place, then the two of plan.json
+    return {
+        **doc,
+        "mission": m.name,
+        "given_paths": outcome.given,
+        "certified": outcome.certificate.to_dict(),
+    }
 
 
 def write_plan(run: RunFolder, m: Mission, outcome: PlanOutcome) -> None:

@@ -7,13 +7,24 @@ metrics.json, so it never says anything the files do not.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, cast
 
 from fleetsync.mission.certfile import MissionCertificate
 from fleetsync.mission.metricsfile import FlightMetrics, VerdictRecord
 from fleetsync.mission.spec import Mission
 from fleetsync.mission.summary import final_time_note, stages_description
 from fleetsync.mission.summary import format_value as _fmt
+
+if TYPE_CHECKING:
+    from fleetsync.planner.plan import PlanRecord
+    from fleetsync.verify.plan_check import PlanCertificateRecord
+
+    class PlanDocument(PlanRecord):
+        """plan.json as :func:`fleetsync.mission.commands.plan_document` writes it."""
+
+        given_paths: bool
+        certified: PlanCertificateRecord
+
 
 __all__ = ["markdown_table", "mission_report"]
 
@@ -33,9 +44,7 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> s
     return "\n".join(lines)
 
 
-# plan_doc: Any values until mission/commands.py's plan_document gives a typed record (its
-# ``certified`` is verify.plan_check's PlanCertificateRecord)
-def _plan_section(m: Mission, plan_doc: dict[str, Any], lengths: Sequence[float]) -> list[str]:
+def _plan_section(m: Mission, plan_doc: PlanDocument, lengths: Sequence[float]) -> list[str]:
     cert = plan_doc["certified"]
     rows = []
     for v, length, veh in zip(cert["vehicles"], lengths, plan_doc["vehicles"], strict=True):
@@ -74,9 +83,10 @@ def _plan_section(m: Mission, plan_doc: dict[str, Any], lengths: Sequence[float]
         f"{_fmt(cert['min_separation_upper_m'])} m between {_fmt(cert['min_separation_pair'])} "
         f"(E = {_fmt(cert['clearance_m'])} m, tightness {_fmt(cert['tightness'])})",
     ]
-    for v in cert["violations"]:
-        out.append(f"- violation: {v}")
-    t_final = max(float(veh["t_final"]) for veh in plan_doc["vehicles"])
+    for violation in cert["violations"]:
+        out.append(f"- violation: {violation}")
+    # (t_final: a float, geometry.records.trajectory_record)
+    t_final = max(float(cast(float, veh["t_final"])) for veh in plan_doc["vehicles"])
     bound = None if plan_doc.get("given_paths") else final_time_note(m, t_final)
     if bound is not None:
         out.append(f"- note: {bound}")
@@ -188,7 +198,7 @@ def _metrics_section(metrics: FlightMetrics) -> list[str]:
 def mission_report(
     m: Mission,
     *,
-    plan_doc: dict[str, Any] | None,
+    plan_doc: PlanDocument | None,
     lengths: Sequence[float] = (),
     certificate: MissionCertificate | None = None,
     notes: Sequence[str] = (),

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,6 +28,16 @@ __all__ = ["PLAN_FORMAT", "Plan", "SolverStats"]
 
 PLAN_FORMAT = "fleetsync.plan/1"
 FloatArray = NDArray[np.float64]
+
+
+class PlanRecord(TypedDict):
+    """:meth:`Plan.to_dict`: plan.json's content (module docstring)."""
+
+    format: str
+    mission: str
+    degree: int
+    vehicles: list[dict[str, object]]  # geometry.records.trajectory_record, one per vehicle
+    solver: dict[str, object]  # SolverStats.to_dict
 
 
 @dataclass(frozen=True)
@@ -140,7 +151,7 @@ class Plan:
             raise ValueError(f"t must be a float or a 1-D array, got shape {times.shape}")
         return np.stack([tr.evaluate(times, derivative=derivative) for tr in self.trajectories])
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> PlanRecord:
         """plan.json's content (module docstring), with the solver statistics."""
         vehicles = []
         for name, tr in zip(self.names, self.trajectories, strict=True):

@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -195,12 +195,24 @@ class ObstacleRecord(TypedDict):
     t_s: float
 
 
+class GeofenceRecord(TypedDict):
+    """One vehicle's geofence check of :meth:`PlanCertificate.to_dict` (``geofence``)."""
+
+    vehicle: str
+    margin_m: float
+    x_min_lower_m: float
+    y_min_lower_m: float
+    z_min_lower_m: float
+    x_max_upper_m: float
+    y_max_upper_m: float
+    z_max_upper_m: float
+    inside: bool
+
+
 class PlanCertificateRecord(TypedDict):
     """:meth:`PlanCertificate.to_dict`: flat, JSON-ready (SI units in the key names).
 
-    Two keys stay ``Any`` for a reader outside this module (``mission/commands.py``) until it
-    is typed: it unpacks ``min_separation_pair`` once ``min_separation_lower_m`` is not None,
-    and reads the geofence records by keys it builds (``f"{axis}_min_lower_m"``).
+    ``min_separation_pair`` is None exactly when ``min_separation_lower_m`` is.
     """
 
     feasible: bool
@@ -215,13 +227,13 @@ class PlanCertificateRecord(TypedDict):
     min_separation_lower_m: float | None
     min_separation_upper_m: float | None
     min_separation_t_s: float | None
-    min_separation_pair: Any  # list[str] | None: see the class docstring
+    min_separation_pair: list[str] | None
     geofence_inside: bool | None
     violations: list[str]
     vehicles: list[VehicleRecord]
     pairs: list[PairRecord]
     obstacles: list[ObstacleRecord]
-    geofence: list[dict[str, Any]]  # see the class docstring
+    geofence: list[GeofenceRecord]
 
 
 @dataclass(frozen=True)
@@ -363,8 +375,12 @@ class PlanCertificate:
                 {
                     "vehicle": names[g.vehicle],
                     "margin_m": g.margin,
-                    **{f"{ax}_min_lower_m": g.position_min[k] for k, ax in enumerate("xyz")},
-                    **{f"{ax}_max_upper_m": g.position_max[k] for k, ax in enumerate("xyz")},
+                    "x_min_lower_m": g.position_min[0],
+                    "y_min_lower_m": g.position_min[1],
+                    "z_min_lower_m": g.position_min[2],
+                    "x_max_upper_m": g.position_max[0],
+                    "y_max_upper_m": g.position_max[1],
+                    "z_max_upper_m": g.position_max[2],
                     "inside": g.inside,
                 }
                 for g in self.geofence
