@@ -39,7 +39,7 @@ import math
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Generic, Literal, TypeVar
 
 import numpy as np
 import scipy.linalg as sla
@@ -760,25 +760,29 @@ class PwlGainSDP:
 # ----------------------------------------------------------------------------- bisection
 
 
+#: what a feasibility test of :func:`bisect_rate` returns for a feasible rate
+PayloadT = TypeVar("PayloadT")
+
+
 @dataclass(frozen=True)
-class BisectionResult:
+class BisectionResult(Generic[PayloadT]):
     """Outcome of :func:`bisect_rate`: the best feasible rate and what its test returned."""
 
     rate: float
-    payload: Any
+    payload: PayloadT | None  # None: only ``lo`` was feasible, without a payload
     steps: int
 
 
 def bisect_rate(
-    feasible: Callable[[float], Any],
+    feasible: Callable[[float], PayloadT | None],
     lo: float,
     hi: float,
     *,
     rel_tol: float = 1e-3,
     max_steps: int = 40,
     try_hi_first: bool = True,
-    lo_payload: Any = None,
-) -> BisectionResult:
+    lo_payload: PayloadT | None = None,
+) -> BisectionResult[PayloadT]:
     """Largest rate in [lo, hi] for which ``feasible(rate)`` returns a payload (not None).
 
     ``lo`` is taken as feasible with ``lo_payload`` (None if unknown). When ``try_hi_first``
