@@ -38,7 +38,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +48,26 @@ from fleetsync.verify import sdp
 from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule, RecheckReport
 from fleetsync.verify.options import Engine, Form, check_count, check_form_engine, check_gains
 from fleetsync.verify.recheck import GainClaim, recheck_full_state
+
+if TYPE_CHECKING:
+    from typing_extensions import TypedDict, Unpack
+
+    class _FullStateOverrides(TypedDict, total=False):
+        """The fields of :class:`FullStateOptions` that :func:`certify_full_state` takes as keywords."""
+
+        form: Form
+        engine: Engine
+        rate: float | None
+        kappa1_max: float
+        subdivisions: int
+        sdp_knots: int
+        rate_tol: float
+        max_sdp_solves: int
+        sdp_max_size: float
+        with_gain: bool
+        time_budget_s: float
+        envelope: tuple[float, ...]
+
 
 __all__ = [
     "SDP_MAX_SIZE",
@@ -814,7 +834,7 @@ def certify_full_state(
     options: FullStateOptions | None = None,
     *,
     progress: Callable[[str], None] | None = None,
-    **overrides: Any,
+    **overrides: Unpack[_FullStateOverrides],
 ) -> FullStateCertificate:
     r"""Certify ||x_TC(t)|| <= kappa1 ||x_TC(0)|| e^{-lambda t} + kappa2 sup ||alpha|| for a schedule.
 
