@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +43,18 @@ from fleetsync.verify.options import Engine, Form, check_form_engine, check_gain
 from fleetsync.verify.paper_bounds import chain_bounds
 from fleetsync.verify.recheck import recheck_reduced
 from fleetsync.verify.sdp_full import SDP_MAX_SIZE, Block, invariant_blocks
+
+if TYPE_CHECKING:
+    from typing_extensions import TypedDict, Unpack
+
+    class _ReducedOverrides(TypedDict, total=False):
+        """The fields of :class:`ReducedOptions` that :func:`certify_reduced` takes as keywords."""
+
+        form: Form
+        engine: Engine
+        subdivisions: int
+        sdp_max_size: float
+
 
 __all__ = ["ReducedOptions", "certify_reduced", "min_gain_b_reduced"]
 
@@ -93,7 +105,7 @@ def certify_reduced(
     options: ReducedOptions | None = None,
     *,
     blocks: list[Block] | None = None,
-    **overrides: Any,
+    **overrides: Unpack[_ReducedOverrides],
 ) -> ReducedCertificate:
     r"""P(t)-certificate of (28) for this schedule, and (31)-(35) with its constants.
 
