@@ -28,7 +28,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -44,6 +44,20 @@ from fleetsync.verify.sdp_full import Engine, certify_full_state
 __all__ = ["TuningOptions", "tune_gains"]
 
 Objective = Literal["admissible_error", "separation", "rate"]
+
+if TYPE_CHECKING:
+    from typing_extensions import TypedDict, Unpack
+
+    class _TuningOverrides(TypedDict, total=False):
+        """The fields of :class:`TuningOptions` that :func:`tune_gains` takes as keywords."""
+
+        objective: Objective
+        a_range: tuple[float, float]
+        b_range: tuple[float, float]
+        deltas: tuple[float, ...]
+        kappa1_max: float
+        engine: Engine
+        time_budget_s: float
 
 
 # a candidate that fails (21) ranks below every one that meets it (objective "separation")
@@ -197,7 +211,7 @@ def tune_gains(
     planned_separation_m: float | None = None,
     v_dmax: float | None = None,
     progress: Callable[[int, int], None] | None = None,
-    **overrides: Any,
+    **overrides: Unpack[_TuningOverrides],
 ) -> TuningResult:
     r"""Search gains (a, b, delta) for the best certified coordination (module docstring).
 
