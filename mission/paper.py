@@ -14,9 +14,10 @@ The paper's reported figures are set beside ours in :func:`comparison_rows`.
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TypedDict, cast
 
 import numpy as np
 
@@ -46,6 +47,25 @@ PAPER = {
 }
 
 
+class _Case(TypedDict):
+    """The settings of one run of Section V (keywords of ``simulate_mission``)."""
+
+    network_type: str
+    follower: str
+    use_alpha: bool
+
+
+def _number(run: SimulationOutcome, key: str) -> float:
+    """A metric that is a number in the runs of Section V (eight vehicles: every separation
+    and x_TC norm of ``mission.metrics.simulation_metrics`` is a float)."""
+    return cast(float, run.metrics[key])
+
+
+def _time_or_none(run: SimulationOutcome, key: str) -> float | None:
+    """A time of the metrics that is None when it never happens (a coordination time)."""
+    return cast("float | None", run.metrics[key])
+
+
 @dataclass(frozen=True)
 class SectionV:
     """The plan and the four runs of Section V."""
@@ -58,7 +78,7 @@ class SectionV:
 def reproduce_section_v(
     m: Mission,
     *,
-    stage: Callable[[str], Any] | None = None,
+    stage: Callable[[str], AbstractContextManager[object]] | None = None,
     progress: Callable[[str], Callable[[float, float], None]] | None = None,
 ) -> SectionV:
     """Plan ``m`` (swap8) and run the four simulations of Section V.
@@ -76,13 +96,13 @@ def reproduce_section_v(
 
     from fleetsync.coordination.qos import mu_hat
 
-    def ctx(name: str) -> Any:
+    def ctx(name: str) -> AbstractContextManager[object]:
         return stage(name) if stage is not None else nullcontext()
 
     with ctx("plan"):
         plan = plan_mission(m)
     trajectories = list(plan.plan.trajectories)
-    cases: dict[str, dict[str, Any]] = {
+    cases: dict[str, _Case] = {
         "V-A": {"network_type": "all_to_all", "follower": "ideal", "use_alpha": True},
         "V-B": {"network_type": "range", "follower": "ideal", "use_alpha": True},
         "V-C": {"network_type": "range", "follower": "se3", "use_alpha": True},
@@ -101,18 +121,19 @@ def comparison_rows(result: SectionV) -> list[tuple[str, str, str, str]]:
     """(quantity, paper, fleetsync, note) rows of the comparison table."""
     runs = result.runs
     rows = []
-    arrival = runs["V-A"].metrics["arrival_times_s"]
+    # (None: a vehicle that never arrived)
+    arrival = cast("list[float | None]", runs["V-A"].metrics["arrival_times_s"])
     t_final = max(tr.duration for tr in result.plan.plan.trajectories)
     rows.append(
         (
             "arrival time, V-A [s]",
             f"~{PAPER['arrival_time_s'][0]:g}",
-            "never" if None in arrival else f"{max(arrival):.2f}",
+            "never" if None in arrival else f"{max(a for a in arrival if a is not None):.2f}",
             f"planned t* = {t_final:.2f} s",
         )
     )
     for case in ("V-A", "V-B"):
-        ct = runs[case].metrics["coordination_time_s"]
+        ct = _time_or_none(runs[case], "coordination_time_s")
         rows.append(
             (
                 f"coordination time, {case} [s]",
@@ -137,7 +158,7 @@ def comparison_rows(result: SectionV) -> list[tuple[str, str, str, str]]:
                 f"peak {np.nanmax(mu):.3f}; start {mu[finite][0]:.3f}, end {mu[finite][-1]:.3f}",
             )
         )
-    sep = {case: runs[case].metrics["min_separation_m"] for case in runs}
+    sep = {case: _number(runs[case], "min_separation_m") for case in runs}
     rows.append(
         (
             "min separation, ideal / alpha / no alpha [m]",
@@ -146,12 +167,12 @@ def comparison_rows(result: SectionV) -> list[tuple[str, str, str, str]]:
             separation_note(result),
         )
     )
-    x_tc = runs["V-C"].metrics["final_x_tc_norm"]
+    x_tc = _number(runs["V-C"], "final_x_tc_norm")
     rows.append(
         (
             "||x_TC||, V-C",
             "converges to a neighbourhood, bounded (Fig. 8)",
-            f"max {runs['V-C'].metrics['max_x_tc_norm']:.3f}, final {x_tc:.3f}",
+            f"max {_number(runs['V-C'], 'max_x_tc_norm'):.3f}, final {x_tc:.3f}",
             "",
         )
     )
@@ -171,7 +192,7 @@ class _ClosestApproach:
 
 def _closest_approach(run: SimulationOutcome, names: list[str]) -> _ClosestApproach:
     log = run.log
-    k = int(np.argmin(np.abs(log.t - run.metrics["min_separation_time_s"])))
+    k = int(np.argmin(np.abs(log.t - _number(run, "min_separation_time_s"))))
     progress = log.gamma[k] - log.offsets[k]
     x = log.x[k]
     d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
@@ -202,7 +223,7 @@ def separation_note(result: SectionV) -> str:
     cert = result.plan.certificate
     clearance = cert.clearance
     closest = cert.min_separation  # the plan's closest pair, certified
-    ideal = runs["V-B"].metrics["min_separation_m"]
+    ideal = _number(runs["V-B"], "min_separation_m")
     at = _closest_approach(runs["V-B"], names)
     if closest is None or ideal >= clearance:
         first = f"ideal >= E = {clearance:g} m ({ideal:.3f} m)"
@@ -218,15 +239,16 @@ def separation_note(result: SectionV) -> str:
         )
     with_a, without = runs["V-C"], runs["V-C no alpha"]
     a, n = _closest_approach(with_a, names), _closest_approach(without, names)
-    sep_a, sep_n = with_a.metrics["min_separation_m"], without.metrics["min_separation_m"]
-    ref_a = with_a.metrics["min_separation_desired_m"]
-    ref_n = without.metrics["min_separation_desired_m"]
+    sep_a, sep_n = _number(with_a, "min_separation_m"), _number(without, "min_separation_m")
+    ref_a = _number(with_a, "min_separation_desired_m")
+    ref_n = _number(without, "min_separation_desired_m")
     behind = ", ".join(
         f"{name} {float(e):.2f} m"
         for name, e in zip(names, with_a.log.e_x_norm[0], strict=True)
         if e > 0
     )
-    ct_a, ct_n = with_a.metrics["coordination_time_s"], without.metrics["coordination_time_s"]
+    ct_a = _time_or_none(with_a, "coordination_time_s")
+    ct_n = _time_or_none(without, "coordination_time_s")
     second = (
         ("alpha helps" if sep_a > sep_n else "alpha does not help here")
         + ": it slows the gammas of the vehicles behind their references"
