@@ -60,7 +60,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -382,7 +381,7 @@ class FamilyCertificate:
     rounds: int
     covers: str = field(default="")
 
-    def to_dict(self, prefix: str = "flown_") -> dict[str, Any]:
+    def to_dict(self, prefix: str = "flown_") -> dict[str, object]:
         """Flat keys with ``prefix`` (SI; NaN as None)."""
 
         def num(x: float) -> float | None:
@@ -452,7 +451,9 @@ def certify_range_family(
         f"{range_m:g} m, timing and rho = {rho_m:.3g} m)"
     )
 
-    def fail(reason: str, fam: RangeFamily | None, rounds: int, gain: float, k: float) -> Any:
+    def fail(
+        reason: str, fam: RangeFamily | None, rounds: int, gain: float, k: float
+    ) -> FamilyCertificate:
         return FamilyCertificate(False, reason, nan, nan, nan, nan, gain, k, fam, rounds, covers)
 
     if not certificate.valid:
