@@ -290,9 +290,9 @@ def simulate_run(payload: RunPayload, trajectories: Sequence[Trajectory] | None 
     metrics = flight.metrics
     row: Row = {"run": payload["run"], **payload["varied"]}
     for key in COLUMNS:
-        row[key] = metrics.get(key)
+        row[key] = cast(Cell, metrics.get(key))  # COLUMNS: scalar metrics
     row["rho_m"] = measured_tracking_bound(flight.log.e_x_norm)
-    row |= verdict_columns(metrics["flight_verdict"])
+    row |= verdict_columns(cast("Mapping[str, object]", metrics["flight_verdict"]))
     return row
 
 
