@@ -21,7 +21,7 @@ import subprocess
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Generic, TypeAlias, TypeVar
+from typing import TYPE_CHECKING, Generic, TypeAlias, TypeVar, cast
 
 from fleetsync.mission.certfile import ChainRecord, MissionCertificate
 from fleetsync.mission.errors import BadInput, NotCertified
@@ -52,6 +52,7 @@ if TYPE_CHECKING:
     from fleetsync.mission.certify import CertifyOutcome
     from fleetsync.mission.pipeline import PlanOutcome
     from fleetsync.mission.simulate import SimulationOutcome
+    from fleetsync.mission.verdict import FlightVerdictEntry
     from fleetsync.planner import Plan
     from fleetsync.verify.plan_check import PlanCertificate
 
@@ -99,20 +100,20 @@ class StageResult(Generic[T]):
 class ReusedSimulation:
     """A simulation read back from ``metrics.json`` (its log stays in ``sim.npz``)."""
 
-    # Any, as SimulationOutcome.metrics (a Flight is either): read as metrics.json gives it
-    metrics: dict[str, Any]
+    # as SimulationOutcome.metrics (a Flight is either): metrics.json as it was read
+    metrics: dict[str, object]
 
     @property
     def ok(self) -> bool:
         """The flight verdict passed."""
-        return bool(self.metrics["flight_verdict"]["ok"])
+        return bool(cast("FlightVerdictEntry", self.metrics["flight_verdict"])["ok"])
 
     @property
     def summary(self) -> str:
         """What broke, where, when and what to change (:func:`fleetsync.mission.verdict.verdict_summary`)."""
         from fleetsync.mission.verdict import verdict_summary
 
-        return verdict_summary(self.metrics["flight_verdict"])
+        return verdict_summary(cast("FlightVerdictEntry", self.metrics["flight_verdict"]))
 
 
 def _digest_file(path: Path) -> str:
