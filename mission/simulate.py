@@ -22,7 +22,7 @@ import subprocess
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,9 +74,9 @@ class SimulationOutcome:
     """A closed-loop run, its metrics (flat dict, SI units) and its flight verdict."""
 
     log: SimulationLog
-    # Any until its readers (mission/paper.py, mission/sweep.py) take FlightMetrics or
-    # test the values: they do arithmetic on metrics.json's values as they come.
-    metrics: dict[str, Any]
+    # metrics.json as written: read through mission.metricsfile.FlightMetrics, or by key
+    # with the value's kind known (mission.metrics.simulation_metrics, its docstring)
+    metrics: dict[str, object]
     verdict: FlightVerdict
 
 
