@@ -14,11 +14,15 @@ import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import SupportsFloat, SupportsIndex, TypeAlias, cast
 
 from fleetsync.mission.errors import NotCertified
 
 __all__ = ["RunResult", "run_mission"]
+
+#: a document's value as :class:`RunResult`'s properties hand it to float(): unchecked, so
+#: that a hand-edited file raises what float() raises
+_FloatLike: TypeAlias = "SupportsFloat | SupportsIndex | str"
 
 
 @dataclass(frozen=True)
@@ -46,23 +50,23 @@ class RunResult:
     folder: Path
     promised: bool
     reasons: tuple[str, ...]
-    # Any: the properties below hand the documents' values to float() as they come; the typed
-    # readers (certfile.MissionCertificate, metricsfile.FlightMetrics) check more, and would
-    # change what a hand-edited file raises.
-    certificate: dict[str, Any]
-    metrics: dict[str, Any]
+    # the JSON documents as read: the properties below hand their values to float() as they
+    # come (_FloatLike); the typed readers (certfile.MissionCertificate,
+    # metricsfile.FlightMetrics) check more, and would change what a hand-edited file raises.
+    certificate: dict[str, object]
+    metrics: dict[str, object]
     log: str
 
     @property
     def guaranteed_separation_m(self) -> float | None:
         """The separation the certificate guarantees on the flown plan (m), if any."""
         value = self.certificate.get("guaranteed_separation_m")
-        return None if value is None else float(value)
+        return None if value is None else float(cast(_FloatLike, value))
 
     @property
     def flown_separation_m(self) -> float | None:
         """The smallest pair separation of the flight (m)."""
-        return float(self.metrics["min_separation_m"]) if self.metrics else None
+        return float(cast(_FloatLike, self.metrics["min_separation_m"])) if self.metrics else None
 
 
 def _read(path: Path) -> dict[str, object]:
