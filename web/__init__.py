@@ -15,7 +15,13 @@ so ``import web`` stays cheap (``fleetsync --help``).
 from __future__ import annotations
 
 from importlib import import_module
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the names as mypy sees them; at run time __getattr__ loads them
+    from fleetsync.web.errors import RunDataError
+    from fleetsync.web.export import export_html
+    from fleetsync.web.rundata import RunData, load_run
+    from fleetsync.web.viewer import build_scene, serve
 
 __all__ = ["RunData", "RunDataError", "build_scene", "export_html", "load_run", "serve"]
 
@@ -29,7 +35,7 @@ _HOME = {
 }
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name in _HOME:
         return getattr(import_module(_HOME[name]), name)
     raise AttributeError(f"module 'web' has no attribute {name!r}")
