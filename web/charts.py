@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +26,13 @@ from fleetsync.web import timeline
 from fleetsync.web.rundata import RunData
 
 if TYPE_CHECKING:
+    from typing import TypeAlias
+
     import viser
+    import viser.uplot
+
+    #: One chart series: its values at the chart's points and its uPlot spec.
+    Column: TypeAlias = tuple[NDArray[np.float64], viser.uplot.Series]
 
 __all__ = [
     "PLOT_POINTS",
@@ -110,7 +116,7 @@ def analyse(run: RunData) -> Analysis:
     return Analysis(separation=separation, mu_hat=mu, mu_note=note, approaches=approaches)
 
 
-def _axes(t: float) -> tuple[dict[str, Any], ...]:
+def _axes(t: float) -> tuple[viser.uplot.Axis, ...]:
     """x and y axes, and the time marker: a top axis with one split at t, drawn as grid
     (none for t = nan)."""
     marked = bool(np.isfinite(t))
@@ -189,8 +195,8 @@ class Charts:
     ) -> None:
         self._times = np.asarray(times, dtype=np.float64)
         self.x, _ = timeline.extremes(self._times, np.zeros(len(self._times)), PLOT_POINTS)
-        self.handles: list[Any] = []
-        self.captions: list[Any] = []
+        self.handles: list[viser.GuiUplotHandle] = []
+        self.captions: list[viser.GuiHtmlHandle] = []
         self.mu_note: str | None = None
         self._flag = np.zeros(len(self.x), dtype=bool)
         for t0, t1 in intervals:
@@ -224,7 +230,7 @@ class Charts:
         """A series at the chart's points: each bin's extremes."""
         return timeline.extremes(self._times, values, PLOT_POINTS)[1]
 
-    def _mu_chart(self, gui: Any, run: RunData, analysis: Analysis) -> None:
+    def _mu_chart(self, gui: viser.GuiApi, run: RunData, analysis: Analysis) -> None:
         if run.sim is None or run.n_vehicles < 2:
             return
         mu, note = analysis.mu_hat, analysis.mu_note
@@ -239,14 +245,16 @@ class Charts:
             caption=note.strip(" ()") if note else None,
         )
 
-    def _separation_chart(self, gui: Any, run: RunData, analysis: Analysis) -> None:
+    def _separation_chart(self, gui: viser.GuiApi, run: RunData, analysis: Analysis) -> None:
         separation = analysis.separation
         if separation is None:
             return
         d = self._bin(separation.d)  # each bin's closest approach kept
         t_min, i, j, d_min = separation.closest
         pair = f"{run.names[i]}-{run.names[j]}"
-        series = [(d, {"label": "min ||x_i - x_j||", "stroke": "#202020", "width": 1.5})]
+        series: list[Column] = [
+            (d, {"label": "min ||x_i - x_j||", "stroke": "#202020", "width": 1.5})
+        ]
         e = run.clearance_m
         y_lim = None
         caption = f"closest {d_min:.4g} m ({pair} at t = {t_min:.2f} s)"
@@ -254,7 +262,7 @@ class Charts:
         if e is not None:
             series.append(
                 (np.full_like(d, e), {"label": f"E = {e:g} m", "stroke": _LIMIT_HEX,
-                                      "width": 1.0, "dash": [6, 4]})
+                                      "width": 1.0, "dash": (6, 4)})
             )  # fmt: skip
             series.append(
                 (np.where(d < e, d, np.nan), {"label": "below E", "stroke": VIOLATION_HEX,
@@ -269,7 +277,7 @@ class Charts:
                 caption += f" &ge; E = {e:g} m"
         self._chart(gui, "minimum separation (m)", series, caption=caption, bad=bad, y_lim=y_lim)
 
-    def _error_chart(self, gui: Any, run: RunData) -> None:
+    def _error_chart(self, gui: viser.GuiApi, run: RunData) -> None:
         sim = run.sim
         if sim is None:
             return
@@ -298,7 +306,7 @@ class Charts:
             caption += "; no bound rho given: reported, not checked"
         self._chart(gui, "position error ||e_x,i|| (m)", series, caption=caption, bad=bad)
 
-    def _motion_charts(self, gui: Any, run: RunData) -> None:
+    def _motion_charts(self, gui: viser.GuiApi, run: RunData) -> None:
         """Speed and acceleration: the commanded ones the verdict checks (and the flown fleet
         maximum) against the limits, or the flown (or planned) ones when none were logged."""
         flown_v, flown_a = timeline.speeds_and_accels(run, self._times)
@@ -321,24 +329,24 @@ class Charts:
                 values, name, what = flown, f"flown {title} ({unit})", "flown"
             else:
                 values, name, what = flown, f"planned {title} ({unit})", "planned"
-            extra = []
+            extra: list[Column] = []
             if commanded is not None:
                 extra.append(
                     (self._bin(np.max(flown, axis=1)),
-                     {"label": "flown (max)", "stroke": "#707070", "width": 1.0, "dash": [3, 3]})
+                     {"label": "flown (max)", "stroke": "#707070", "width": 1.0, "dash": (3, 3)})
                 )  # fmt: skip
             self._limit_chart(gui, name, what, values, limit, (hard, desired, unit), extra)
 
     def _limit_series(
         self, value: float, label: str, dash: tuple[int, int] = (6, 4), stroke: str = _LIMIT_HEX
-    ) -> tuple[FloatArray, dict[str, Any]]:
+    ) -> Column:
         return np.full(len(self.x), value), {
-            "label": label, "stroke": stroke, "width": 1.0, "dash": list(dash),
+            "label": label, "stroke": stroke, "width": 1.0, "dash": dash,
         }  # fmt: skip
 
     def _per_vehicle(
         self, values: FloatArray, peak_of: str | None = None
-    ) -> tuple[list[tuple[FloatArray, dict[str, Any]]], str]:
+    ) -> tuple[list[Column], str]:
         """One series per vehicle, named; above PLOT_SERIES_MAX vehicles min / mean / max
         and the series of the vehicle peak_of (the one with the chart's peak), named."""
         n = values.shape[1]
@@ -349,7 +357,7 @@ class Charts:
                 (binned[:, i], {"label": name, "stroke": colors[i], "width": 1.2})
                 for i, name in enumerate(names)
             ], ""
-        series = [
+        series: list[Column] = [
             (self._bin(values.min(axis=1)), {"label": "min", "stroke": "#5080c0", "width": 1.0}),
             (self._bin(values.mean(axis=1)), {"label": "mean", "stroke": "#202020", "width": 1.5}),
             (self._bin(values.max(axis=1)), {"label": "max", "stroke": "#8050a0", "width": 1.0}),
@@ -359,19 +367,19 @@ class Charts:
             series.append((binned[:, i], {"label": peak_of, "stroke": colors[i], "width": 1.5}))
         return series, f", min / mean / max over {n} vehicles"
 
-    def _fleet_chart(self, gui: Any, title: str, values: FloatArray) -> None:
+    def _fleet_chart(self, gui: viser.GuiApi, title: str, values: FloatArray) -> None:
         series, note = self._per_vehicle(values)
         self._chart(gui, title, series, caption=note.lstrip(", ") or None)
 
     def _limit_chart(
         self,
-        gui: Any,
+        gui: viser.GuiApi,
         title: str,
         what: str,
         values: FloatArray,
         limits: tuple[FloatArray, FloatArray] | None,
         labels: tuple[str, str, str],
-        extra: list[tuple[FloatArray, dict[str, Any]]],
+        extra: list[Column],
     ) -> None:
         """A (K, n) quantity against its hard limit (and the planning one): the over-limit
         part in red, the peak against the limit in the caption."""
@@ -397,9 +405,9 @@ class Charts:
 
     def _chart(
         self,
-        gui: Any,
+        gui: viser.GuiApi,
         title: str,
-        series: list[tuple[FloatArray, dict[str, Any]]],
+        series: list[Column],
         *,
         caption: str | None = None,
         bad: bool = False,
@@ -408,7 +416,7 @@ class Charts:
         cols = [c for c, _ in series]
         lo, hi = y_range(cols) if y_lim is None else y_lim
         data = [self.x, *cols]
-        specs: list[dict[str, Any]] = [{"label": "t (s)"}, *(s for _, s in series)]
+        specs: list[viser.uplot.Series] = [{"label": "t (s)"}, *(s for _, s in series)]
         if self._flag.any():
             data.append(np.where(self._flag, hi - 0.02 * (hi - lo), np.nan))
             specs.append({"label": "flagged", "stroke": VIOLATION_HEX, "width": 5.0})
@@ -438,7 +446,8 @@ class Charts:
         if folded == self.folded:
             return
         self.folded = folded
-        for handle in [*self.handles, *self.captions]:
+        shown: list[viser.GuiUplotHandle | viser.GuiHtmlHandle] = [*self.handles, *self.captions]
+        for handle in shown:
             handle.visible = not folded
         self._folded_note.visible = folded
 
