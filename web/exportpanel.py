@@ -15,12 +15,17 @@ from __future__ import annotations
 
 import html
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetsync.web.charts import VIOLATION_HEX, Charts
+
+if TYPE_CHECKING:
+    import viser.uplot
+
+    from fleetsync.web.viewer import MissionViewer
 
 __all__ = ["PAIRS_LISTED", "RecordedChart", "chart_svg", "panel_html", "record_charts"]
 
@@ -39,7 +44,7 @@ class RecordedChart:
 
     title: str
     data: tuple[FloatArray, ...]
-    series: tuple[dict[str, Any], ...]
+    series: tuple[viser.uplot.Series, ...]
     y_range: tuple[float, float]
     caption: str = ""
 
@@ -50,7 +55,7 @@ class _Handle:
 
     content: str = ""
     visible: bool = True
-    axes: Any = None
+    axes: tuple[viser.uplot.Axis, ...] | None = None
 
 
 @dataclass
@@ -60,23 +65,31 @@ class _RecordingGui:
     charts: list[RecordedChart] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
-    def add_uplot(self, data: Any, series: Any, *, title: str, scales: Any, **_: Any) -> _Handle:
-        lo, hi = scales["y"]["range"]
+    def add_uplot(
+        self,
+        data: tuple[FloatArray, ...],
+        series: tuple[viser.uplot.Series, ...],
+        *,
+        title: str,
+        scales: dict[str, viser.uplot.Scale],
+        **_: object,
+    ) -> _Handle:
+        lo, hi = cast("tuple[float, float]", scales["y"]["range"])  # Charts sets both ends
         self.charts.append(RecordedChart(title, tuple(data), tuple(series), (float(lo), float(hi))))
         return _Handle()
 
-    def add_html(self, content: str, **_: Any) -> _Handle:
+    def add_html(self, content: str, **_: object) -> _Handle:
         if self.charts:
             self.charts[-1].caption = content  # a caption follows its chart
         return _Handle(content)
 
-    def add_markdown(self, content: str, **kwargs: Any) -> _Handle:
+    def add_markdown(self, content: str, **kwargs: object) -> _Handle:
         if kwargs.get("visible", True):
             self.notes.append(content)
         return _Handle(content)
 
 
-def record_charts(viewer: Any) -> tuple[list[RecordedChart], list[str]]:
+def record_charts(viewer: MissionViewer) -> tuple[list[RecordedChart], list[str]]:
     """The live panel's charts of a viewer (a MissionViewer), and its notes."""
     gui = _RecordingGui()
     Charts(
@@ -171,7 +184,7 @@ def _seek_link(t: float, text: str, color: str = "#1c5fb8") -> str:
     return f'<a href="#" data-seek="{t:.6g}" style="color:{color};text-decoration:none">{text}</a>'
 
 
-def panel_html(viewer: Any, verdict_html: str, strip_html: str) -> str:
+def panel_html(viewer: MissionViewer, verdict_html: str, strip_html: str) -> str:
     """The exported panel's body: verdict, flagged intervals, closest pairs, charts."""
     run = viewer.run
     e = run.clearance_m
