@@ -42,7 +42,7 @@ import time
 import webbrowser
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Literal, TypedDict, TypeVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,7 +53,32 @@ from fleetsync.web.rundata import RunData, load_run
 from fleetsync.web.verdict import FlightVerdict
 
 if TYPE_CHECKING:
+    from typing import TypeAlias
+
     import viser
+
+    #: The label anchors the viewer sets (some of Viser's).
+    _Anchor: TypeAlias = Literal["bottom-center", "bottom-right", "bottom-left"]
+
+    #: What the inspect readout reads at the log times: times, flown speeds and
+    #: accelerations (K, n), and the commanded ones when logged.
+    _Motion: TypeAlias = tuple[
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+        tuple[NDArray[np.float64], NDArray[np.float64]] | None,
+    ]
+
+_V = TypeVar("_V")
+
+
+class _Fit(TypedDict):
+    """A tab's first fit: the canvas size and camera position it was fitted to."""
+
+    size: tuple[int, int] | None
+    position: NDArray[np.float64] | None
+    done: bool
+
 
 __all__ = [
     "LAYERS",
@@ -141,7 +166,7 @@ _ASSUMED_WINDOW = (1280.0, 800.0)  # window size assumed before a client reports
 FIT_WAIT_S = 30.0
 
 
-def _hex(rgb: Any) -> str:
+def _hex(rgb: NDArray[np.uint8]) -> str:
     r, g, b = (int(c) for c in rgb)
     return f"#{r:02x}{g:02x}{b:02x}"
 
@@ -156,13 +181,13 @@ def _nice_step(span: float) -> float:
     return float(10.0 * power)
 
 
-def _assign(handle: Any, value: Any) -> None:
+def _assign(handle: viser.GuiInputHandle[_V], value: _V) -> None:
     """Set a GUI input's value (Viser's setter, which mypy misses: it is not declared next
     to its getter)."""
-    handle.value = value
+    setattr(handle, "value", value)  # noqa: B010 (the setter mypy misses)
 
 
-def _vec3(a: Any) -> tuple[float, float, float]:
+def _vec3(a: ArrayLike) -> tuple[float, float, float]:
     v = np.asarray(a, dtype=np.float64).reshape(3)
     return (float(v[0]), float(v[1]), float(v[2]))
 
@@ -252,7 +277,7 @@ class MissionViewer:
         self.server = server
         self.client = client
         # a tab of its own (client scene and GUI), or one scene every tab shares
-        self._api: Any = client if client is not None else server
+        self._api: viser.ClientHandle | viser.ViserServer = client if client is not None else server
         self.run = run
         self.layers = _default_layers(run)
         for key, value in (layers or {}).items():
@@ -279,7 +304,8 @@ class MissionViewer:
         self._dimmed = False  # whether the bodies' colours are the dimmed ones
         self._pairs_now: list[tuple[int, int, float]] = []  # the pairs the panel lists
         self._inspected: int | None = None  # the vehicle whose state the panel shows
-        self._motion: tuple[Any, ...] | None = None  # speeds etc. at the log times, lazily
+        # times, speeds, accelerations and the commanded ones at the log times, lazily
+        self._motion: _Motion | None = None
         self._log_velocity: NDArray[np.float64] | None = None  # v at the log times, lazily
         self._frame = timeline.frame_at(run, 0.0)
         self._oriented = run.sim is not None and run.sim.wxyz is not None
@@ -452,7 +478,7 @@ class MissionViewer:
                     return
                 self.gui.show_inspect(self._frame)
 
-    def _on_body_click(self, event: Any) -> None:
+    def _on_body_click(self, event: viser.SceneNodePointerEvent[viser.BatchedMeshHandle]) -> None:
         """A click on the fleet: the vehicle hit (Viser's instance, else the one nearest
         the click's ray) is inspected."""
         index = getattr(event, "instance_index", None)
@@ -679,7 +705,7 @@ class MissionViewer:
         before this callback is registered, and then only when the camera or canvas
         changes, so the report is also polled for FIT_WAIT_S."""
         lock = threading.Lock()
-        fitted: dict[str, Any] = {"size": None, "position": None, "done": False}
+        fitted: _Fit = {"size": None, "position": None, "done": False}
 
         def fit_once() -> None:
             with lock:
@@ -701,7 +727,7 @@ class MissionViewer:
                 fitted["size"] = size
                 fitted["position"] = np.asarray(client.camera.position, dtype=np.float64)
 
-        def on_camera(_: Any) -> None:
+        def on_camera(_: viser.CameraHandle) -> None:
             fit_once()
             self._camera_moved()
 
@@ -871,7 +897,7 @@ class MissionViewer:
 
         # per-vertex colours from the start: the page keeps a line node's uniform colour
         # and draws it white once per-vertex colours replace it
-        def vertex(rgb: Any) -> NDArray[np.uint8]:
+        def vertex(rgb: ArrayLike) -> NDArray[np.uint8]:
             return np.broadcast_to(line_rgb(rgb), (1, 2, 3)).copy()
 
         self._close = scene.add_line_segments(
@@ -959,9 +985,12 @@ class MissionViewer:
             )
 
     # ------------------------------------------------------------------ per frame
-    def _set_segments(self, handle: Any, points: NDArray[Any], show: bool) -> None:
+    def _set_segments(
+        self, handle: viser.LineSegmentsHandle, points: NDArray[np.float64], show: bool
+    ) -> None:
         if show and len(points):
-            handle.points = points
+            # Viser stores them at its precision (float32 by default), cast on assignment
+            handle.points = cast("NDArray[np.float32]", points)
             handle.visible = True
         elif handle.visible:
             handle.visible = False
@@ -1020,7 +1049,7 @@ class MissionViewer:
         for c in self._clients()[:1]:
             with contextlib.suppress(AssertionError):  # a tab that has not reported
                 right = camera.right_vector(np.asarray(c.camera.look_at) - c.camera.position)
-        anchors = ["bottom-center"] * len(x)
+        anchors: list[_Anchor] = ["bottom-center"] * len(x)
         for a, b in zip(kept[0::2], kept[1::2], strict=False):
             left, other = (a, b) if float(x[a] @ right) <= float(x[b] @ right) else (b, a)
             anchors[left], anchors[other] = "bottom-right", "bottom-left"
@@ -1363,7 +1392,7 @@ class _Panel:
                 '<div style="font-size:0.8em;color:#555">Click a vehicle to see its state.</div>'
             )
         with gui.add_folder("Layers"):
-            self.toggles: dict[str, Any] = {}
+            self.toggles: dict[str, viser.GuiCheckboxHandle] = {}
             for layer in LAYERS:
                 if layer == "references" and run.sim is None:
                     continue
@@ -1381,7 +1410,11 @@ class _Panel:
         self.play.on_click(lambda _: self._toggle_play())
         self.steps.on_click(lambda event: self._step(str(event.target.value)))
         self.time.on_update(lambda _: viewer._render(float(self.time.value)))
-        self.closest.on_click(lambda event: viewer.go_to_closest_approach(event.client))
+
+        def go_to_closest(event: viser.GuiEvent[viser.GuiButtonHandle]) -> None:
+            viewer.go_to_closest_approach(event.client)
+
+        self.closest.on_click(go_to_closest)
         for k, button in enumerate(self.pair_buttons):
             button.on_click(self._pair_handler(k))
         self.speed.on_update(lambda _: setattr(viewer, "speed", float(self.speed.value)))
@@ -1401,18 +1434,20 @@ class _Panel:
         for layer, box in self.toggles.items():
             box.on_update(self._toggle_handler(layer, box))
 
-    def _toggle_handler(self, layer: str, box: Any) -> Callable[[Any], None]:
+    def _toggle_handler(
+        self, layer: str, box: viser.GuiCheckboxHandle
+    ) -> Callable[[viser.GuiEvent[viser.GuiCheckboxHandle]], None]:
         return lambda _: self.viewer.set_layer(layer, bool(box.value))
 
-    def _approach_handler(self, k: int) -> Callable[[Any], None]:
-        def go(event: Any) -> None:
+    def _approach_handler(self, k: int) -> Callable[[viser.GuiEvent[viser.GuiButtonHandle]], None]:
+        def go(event: viser.GuiEvent[viser.GuiButtonHandle]) -> None:
             i, j, _, t = self.viewer.analysis.approaches[k]
             self.viewer.go_to_approach(t, i, j, event.client)
 
         return go
 
-    def _pair_handler(self, k: int) -> Callable[[Any], None]:
-        def frame(event: Any) -> None:
+    def _pair_handler(self, k: int) -> Callable[[viser.GuiEvent[viser.GuiButtonHandle]], None]:
+        def frame(event: viser.GuiEvent[viser.GuiButtonHandle]) -> None:
             pairs = self.viewer._pairs_now
             if k < len(pairs):
                 self.viewer.frame_pair(pairs[k][0], pairs[k][1], event.client)
