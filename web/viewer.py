@@ -246,6 +246,13 @@ def thin_labels(
     spacing : float
     priority : ndarray, shape (n,), int
         Indices in the order labels are considered (a permutation of range(n)).
+    always : int
+        How many of the first labels in ``priority`` are shown whatever their spacing.
+
+    Returns
+    -------
+    ndarray, shape (n,), bool
+        Which labels are shown.
     """
     shown = np.zeros(len(screen_xy), dtype=bool)
     kept: list[NDArray[np.float64]] = []
