@@ -16,7 +16,10 @@ from numpy.typing import NDArray
 
 from fleetsync.geometry.trajectory import Trajectory
 
-__all__ = ["trajectory_from_record", "trajectory_record"]
+__all__ = ["PLAN_FORMAT", "fleet_from_plan", "trajectory_from_record", "trajectory_record"]
+
+#: the format tag of plan.json
+PLAN_FORMAT = "fleetsync.plan/1"
 
 FloatArray = NDArray[np.float64]
 
@@ -111,3 +114,37 @@ def trajectory_from_record(entry: object, where: str) -> tuple[str, Trajectory]:
             f"{where}.breaks end at {trajectory.duration} s but t_final is {t_final} s"
         )
     return name, trajectory
+
+
+def fleet_from_plan(doc: object) -> tuple[tuple[str, ...], tuple[Trajectory, ...]]:
+    """The vehicles' names and trajectories of a plan.json document, checked.
+
+    Parameters
+    ----------
+    doc : object
+        The parsed JSON of plan.json.
+
+    Returns
+    -------
+    names : tuple of str
+        In the plan's order, each once.
+    trajectories : tuple of Trajectory
+
+    Raises
+    ------
+    ValueError
+        Not a plan of this format, or a vehicle record is wrong; the message names the key.
+    """
+    if not isinstance(doc, Mapping):
+        raise ValueError(f"a plan must be a JSON object with 'format': {PLAN_FORMAT!r}")
+    if doc.get("format") != PLAN_FORMAT:
+        raise ValueError(f"format is {doc.get('format')!r}, expected {PLAN_FORMAT!r}")
+    vehicles = doc.get("vehicles")
+    if not isinstance(vehicles, list) or not vehicles:
+        raise ValueError("'vehicles' must be a non-empty list")
+    parsed = [trajectory_from_record(v, f"vehicles[{k}]") for k, v in enumerate(vehicles)]
+    names = tuple(name for name, _ in parsed)
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise ValueError(f"vehicle name {dup!r} appears more than once")
+    return names, tuple(tr for _, tr in parsed)

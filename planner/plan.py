@@ -21,12 +21,11 @@ from typing import TypedDict
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fleetsync.geometry.records import trajectory_from_record, trajectory_record
+from fleetsync.geometry.records import PLAN_FORMAT, fleet_from_plan, trajectory_record
 from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = ["PLAN_FORMAT", "Plan", "SolverStats"]
 
-PLAN_FORMAT = "fleetsync.plan/1"
 FloatArray = NDArray[np.float64]
 
 
@@ -174,23 +173,11 @@ class Plan:
             The document is not a plan; the message names the key, e.g.
             ``vehicles[2].t_final must be finite and > 0 s, got -1``.
         """
-        if not isinstance(doc, Mapping):
-            raise ValueError(f"a plan must be a JSON object with 'format': {PLAN_FORMAT!r}")
-        if doc.get("format") != PLAN_FORMAT:
-            raise ValueError(f"format is {doc.get('format')!r}, expected {PLAN_FORMAT!r}")
-        vehicles = doc.get("vehicles")
-        if not isinstance(vehicles, list) or not vehicles:
-            raise ValueError("'vehicles' must be a non-empty list")
-        parsed = [trajectory_from_record(v, f"vehicles[{k}]") for k, v in enumerate(vehicles)]
-        names = tuple(name for name, _ in parsed)
-        if len(set(names)) != len(names):
-            dup = next(n for n in names if names.count(n) > 1)
-            raise ValueError(f"vehicle name {dup!r} appears more than once")
-        trajectories = tuple(tr for _, tr in parsed)
-        solver = doc.get("solver") or {}
+        names, trajectories = fleet_from_plan(doc)
+        solver = (doc.get("solver") if isinstance(doc, Mapping) else None) or {}
         if not isinstance(solver, Mapping):
             raise ValueError("'solver' must be a mapping")
         known = {f.name for f in fields(SolverStats)}
         stats = SolverStats(**{k: solver[k] for k in known if k in solver})
-        mission = doc.get("mission")
+        mission = doc.get("mission") if isinstance(doc, Mapping) else None
         return cls(names, trajectories, stats, str(mission) if mission else "")

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from fleetsync.geometry.obstacles import Obstacle
-from fleetsync.geometry.records import trajectory_from_record
+from fleetsync.geometry.records import PLAN_FORMAT, fleet_from_plan
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.web.errors import RunDataError
 from fleetsync.web.scenefile import Limits, Scene, read_json, read_legacy_mission, read_scene
@@ -40,7 +40,6 @@ __all__ = [
     "read_sim",
     "sim_from_arrays",
 ]
-PLAN_FORMAT = "fleetsync.plan/1"
 FloatArray = NDArray[np.float64]
 
 #: Arrays sim.npz must hold for the viewer (README); x_des, v, R, names and the commanded
@@ -221,22 +220,11 @@ def read_plan(path: Path) -> tuple[str, tuple[str, ...], tuple[Trajectory, ...]]
         raise RunDataError(path, "no plan.json in the run folder (run `fleetsync plan` first)")
     doc = read_json(path)
     try:
-        if not isinstance(doc, Mapping):
-            raise ValueError(f"a plan must be a JSON object with 'format': {PLAN_FORMAT!r}")
-        if doc.get("format") != PLAN_FORMAT:
-            raise ValueError(f"format is {doc.get('format')!r}, expected {PLAN_FORMAT!r}")
-        vehicles = doc.get("vehicles")
-        if not isinstance(vehicles, list) or not vehicles:
-            raise ValueError("'vehicles' must be a non-empty list")
-        parsed = [trajectory_from_record(v, f"vehicles[{k}]") for k, v in enumerate(vehicles)]
-        names = tuple(name for name, _ in parsed)
-        if len(set(names)) != len(names):
-            dup = next(n for n in names if names.count(n) > 1)
-            raise ValueError(f"vehicle name {dup!r} appears more than once")
+        names, trajectories = fleet_from_plan(doc)
     except ValueError as exc:
         raise RunDataError(path, str(exc)) from None
-    mission = doc.get("mission")
-    return str(mission) if mission else "mission", names, tuple(tr for _, tr in parsed)
+    mission = doc.get("mission") if isinstance(doc, Mapping) else None  # a Mapping by now
+    return str(mission) if mission else "mission", names, trajectories
 
 
 # --------------------------------------------------------------------------- sim.npz
