@@ -514,6 +514,48 @@ MEASURED_REASON = (
 """Why a mission whose rho comes from one flight is not certified (safety module docstring)."""
 
 
+def behind_a_moving_start(
+    names: Sequence[str], gamma0: np.ndarray, trajectories: Sequence[Trajectory]
+) -> str | None:
+    """Why (6)-(7) and (21) do not hold for a vehicle that starts behind a moving start.
+
+    Before gamma_i reaches 0 the reference holds the path's start with zero derivatives
+    (:class:`fleetsync.geometry.trajectory.Trajectory`), then steps to the path's start
+    velocity: for gamma_i(0) < 0 on a path that starts at speed, the commanded speed is 0,
+    below v_min, and then jumps, which Theorem 1's feasibility argument excludes (16 flights
+    with offsets inside (21)'s admissible range tracked 1.3-4.8 m off and saturated).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The vehicles.
+    gamma0 : ndarray, shape (n,)
+        gamma_i(0), s.
+    trajectories : sequence of Trajectory
+        Their paths.
+
+    Returns
+    -------
+    str or None
+        The reason, naming the vehicles and what to change; None when every vehicle starts
+        at gamma_i(0) >= 0 or at rest.
+    """
+    late = []
+    for name, g, tr in zip(names, gamma0, trajectories, strict=True):
+        speed = float(np.linalg.norm(tr.evaluate(np.array([0.0]), derivative=1)[0]))
+        if g < 0.0 and speed > 1e-9:
+            late.append(f"{name} (gamma(0) = {g:.3g} s, {speed:.3g} m/s at its start)")
+    if not late:
+        return None
+    return (
+        f"{', '.join(late)} start behind a path that starts at speed: until gamma reaches 0 "
+        "the reference holds the start at rest, then steps to the path's speed, so (6)-(7) "
+        "and (21) do not hold there; add the same amount to every "
+        "coordination.initial_gamma so that none is below 0 (the coordination errors stay "
+        "the same), or start at rest (start_velocity: [0, 0, 0])"
+    )
+
+
 def verdict(
     table: Sequence[CertificateRow],
     rho: float | None,
@@ -766,6 +808,9 @@ def _certify_mission(
     )  # fmt: skip
     if certified and fleet.rho_source == "measured":
         certified, why = False, [MEASURED_REASON]
+    behind = behind_a_moving_start(m.names, fleet.gamma0, trajectories)
+    if behind:
+        certified, why = False, [*([] if certified else why), behind]
     cert = MissionCertificate(
         mission=m.name,
         a=c.a,

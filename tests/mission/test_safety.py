@@ -235,3 +235,20 @@ def test_plan_under_auto_that_cannot_close_the_chain_exits_3(cli, tmp_path):
     assert result.exit_code == 3, result.stderr
     assert "safety chain does not close" in result.stderr and "(21)" in result.stderr
     assert (tmp_path / "run" / "plan.json").exists()
+
+
+def test_a_vehicle_behind_a_moving_start_is_not_certified():
+    """gamma_i(0) < 0 on a path that starts at speed: the reference holds the start at rest
+    until gamma reaches 0, then steps to the path's speed, outside (6)-(7); the same offsets
+    shifted to gamma_i(0) >= 0 (the same coordination errors) are certified."""
+    shifted = mission(gamma_a=0.001)
+    outcome = plan_mission(shifted)
+    planned = outcome.planned_separation_m
+    paths = list(outcome.plan.trajectories)
+    ok = certify_mission(shifted, paths, planned_separation_m=planned, rho=0.0)
+    assert ok.certificate.certified, ok.certificate.not_certified_because
+    behind = mission(gamma_a=-0.001)
+    refused = certify_mission(behind, paths, planned_separation_m=planned, rho=0.0)
+    assert not refused.certificate.certified
+    (why,) = refused.certificate.not_certified_because
+    assert why.startswith("a (gamma(0) = -0.001 s,") and "coordination.initial_gamma" in why
