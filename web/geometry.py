@@ -16,7 +16,6 @@ from fleetsync.geometry.trajectory import Trajectory
 
 __all__ = [
     "box_edges",
-    "cylinder_mesh",
     "grid_segments",
     "polyline_segments",
     "quadrotor_mesh",
@@ -70,22 +69,6 @@ def _box(center: ArrayLike, half: ArrayLike, yaw: float = 0.0) -> tuple[FloatArr
     return v, f
 
 
-def _disc(center: ArrayLike, radius: float, half_height: float, segments: int = 12):
-    c = np.asarray(center, float)
-    ang = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
-    ring = np.stack([radius * np.cos(ang), radius * np.sin(ang), np.zeros(segments)], axis=1)
-    lift = np.array([0.0, 0.0, half_height])
-    top, bottom = ring + lift, ring - lift
-    v = np.vstack([top, bottom, [[0, 0, half_height]], [[0, 0, -half_height]]]) + c
-    ct, cb = 2 * segments, 2 * segments + 1
-    faces = []
-    for k in range(segments):
-        k1 = (k + 1) % segments
-        faces += [[ct, k, k1], [cb, segments + k1, segments + k]]
-        faces += [[k, segments + k, segments + k1], [k, segments + k1, k1]]
-    return v, np.array(faces)
-
-
 def _flat_disc(center: ArrayLike, radius: float, segments: int) -> tuple[FloatArray, NDArray]:
     """A flat horizontal polygon (a triangle fan, one face: draw it double-sided)."""
     ang = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
@@ -133,16 +116,6 @@ def quadrotor_mesh(arm_m: float = 0.3) -> tuple[NDArray[np.float32], NDArray[np.
         faces.append(f + offset)
         offset += v.shape[0]
     return np.vstack(vertices).astype(np.float32), np.vstack(faces).astype(np.uint32)
-
-
-def cylinder_mesh(
-    radius: float, half_height: float, segments: int = 32
-) -> tuple[NDArray[np.float32], NDArray[np.uint32]]:
-    """A closed vertical cylinder (axis z) centred on the origin, as (vertices, faces), m."""
-    if not (radius > 0 and half_height > 0):
-        raise ValueError(f"radius and half_height must be > 0 m, got {radius}, {half_height}")
-    v, f = _disc([0.0, 0.0, 0.0], radius, half_height, segments)
-    return v.astype(np.float32), f.astype(np.uint32)
 
 
 def sphere_mesh(
