@@ -15,6 +15,10 @@ from typing import cast
 
 from fleetsync.mission.jsonvalues import opt_float, req_float
 
+# the checks and intervals of metrics.json are the verdict's own records, read back
+from fleetsync.mission.verdict import Check as VerdictCheck
+from fleetsync.mission.verdict import Interval as VerdictInterval
+
 __all__ = ["FlightMetrics", "VerdictCheck", "VerdictInterval", "VerdictRecord"]
 
 
@@ -30,31 +34,6 @@ def _records(value: object) -> list[Mapping[str, object]]:
     if not isinstance(value, list):
         raise TypeError(f"expected a list of objects, got {value!r}")
     return [cast(Mapping[str, object], v) for v in value]
-
-
-@dataclass(frozen=True)
-class VerdictCheck:
-    """One judged quantity of the flight: its worst value against its limit."""
-
-    key: str
-    label: str
-    ok: bool
-    worst: float | None
-    limit: float | None
-    unit: str
-    vehicles: tuple[str, ...]
-    t_s: float | None
-    message: str
-
-
-@dataclass(frozen=True)
-class VerdictInterval:
-    """When a check failed: [t_start_s, t_end_s], and which vehicles."""
-
-    key: str
-    t_start_s: float
-    t_end_s: float
-    vehicles: tuple[str, ...]
 
 
 @dataclass(frozen=True)
