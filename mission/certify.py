@@ -593,7 +593,7 @@ def verdict(
         why.append("no path-following bound rho: give --rho (m) or following.tracking_bound_m")
     pool = covering or valid  # (21) and Remark 6 fail on the family if they fail on the plan
     why += _bound_reasons(pool, rho, clearance_m, margin_auto=margin_auto,
-                          offsets_move=offsets_move)  # fmt: skip
+                          offsets_move=offsets_move, covers_flown=bool(covering))  # fmt: skip
     why += _network_reasons(table, covering, rho, delay_s=delay_s, directed=directed)
     return False, why
 
@@ -605,8 +605,12 @@ def _bound_reasons(
     *,
     margin_auto: bool,
     offsets_move: bool,
+    covers_flown: bool = True,
 ) -> list[str]:
-    """Why the rows that count fail (21), bound no separation, or one below E."""
+    """Why the rows that count fail (21), bound no separation, or one below E.
+
+    ``covers_flown`` False: the rows are certificates of the planned network only, so what
+    they would keep is not a guarantee for the flight and is not called one."""
     if not any(r.meets_21 for r in pool):
         best = max(pool, key=lambda r: r.admissible_error or 0.0)
         if best.meets_21 is not False:
@@ -624,6 +628,12 @@ def _bound_reasons(
     if kept >= clearance_m:
         return []
     shown = "none" if kept <= 0 else f"{kept:.4g} m"
+    if not covers_flown:
+        # the network reason says why none covers the flight; a number here would read as
+        # a guarantee that the summary (rightly) says does not exist
+        return [f"the separation that the certificates of the planned network would keep "
+                f"({shown}) is below E = {clearance_m:g} m, and they do not cover the "
+                "network that is flown (below)"]  # fmt: skip
     remedy = (
         "planner.clearance_margin: auto did not restore it: the safety chain's reason "
         "says why (a plan given with --plan is certified as it is)"

@@ -484,6 +484,21 @@ def test_a_guaranteed_separation_below_e_says_what_the_mission_can_still_change(
     assert ("the safety chain's reason says why" in why[0]) is margin_auto
 
 
+def test_a_separation_of_rows_that_do_not_cover_the_flight_is_not_called_guaranteed():
+    # a valid row of the planned network only (a range network is flown): what it would keep
+    # is no guarantee, and the refusal must not print it as one beside "guaranteed: none"
+    from fleetsync.mission.certfile import CertificateRow, RowSeparation
+    from fleetsync.mission.certify import verdict
+
+    row = CertificateRow("SDP full", True, 1.0, 1.0, 0.1, "", "", False, admissible_error=0.1,
+                         meets_21=True, separation=RowSeparation(0.7959, 1.2, 0.1, 0.1))  # fmt: skip
+    certified, why = verdict([row], rho=0.01, clearance_m=1.0)
+    assert not certified
+    assert not any("guaranteed separation" in w for w in why), why
+    assert "would keep (0.7959 m) is below E = 1 m" in why[0]
+    assert any("not the range network that is flown" in w for w in why)
+
+
 @pytest.mark.parametrize("margin", ["2.0", "auto"])
 def test_where_21_fails_no_separation_is_guaranteed(tmp_path, cli, margin) -> None:
     """Theorem 1 needs (21) for the bound (6) that Remark 6's separation rests on: a fuzzed
