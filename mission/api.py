@@ -80,6 +80,7 @@ def run_mission(
     *,
     force: bool = False,
     rho: float | None = None,
+    tune: bool = False,
 ) -> RunResult:
     """Plan, certify and fly a mission into a run folder, as ``fleetsync run`` does.
 
@@ -93,6 +94,8 @@ def run_mission(
         Replace results made from other inputs (``--force``).
     rho : float, optional
         A declared tracking bound, m (``--rho``).
+    tune : bool
+        Search the coordination gains first and fly the tuned ones (``--tune``).
 
     Returns
     -------
@@ -116,7 +119,7 @@ def run_mission(
         folder = target if target.is_dir() else default_run_dir(m)
     reasons: tuple[str, ...] = ()
     try:
-        command_run(target, folder, force, rho, console)
+        command_run(target, folder, force, rho, console, tune=tune)
     except NotCertified as exc:
         reasons = tuple(str(exc).split("; and "))
     return RunResult(

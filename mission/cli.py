@@ -158,12 +158,24 @@ def certify(
 
 @app.command()
 def run(
-    mission: TargetArg, out: OutOpt = None, force: ForceOpt = False, rho: RhoOpt = None
+    mission: TargetArg,
+    out: OutOpt = None,
+    force: ForceOpt = False,
+    rho: RhoOpt = None,
+    tune: Annotated[
+        bool,
+        typer.Option(
+            "--tune",
+            help="First search a, b, delta (as certify --tune), then certify and fly the "
+            "tuned gains; writes tuned.yaml and mission_tuned.yaml (the mission with them). "
+            "The same as coordination.gains: auto.",
+        ),
+    ] = False,
 ) -> None:
     """Plan, certify and simulate a mission; write figures and report.md into one run folder."""
     from fleetsync.mission.commands import command_run
 
-    command_run(mission, out, force, rho, console)
+    command_run(mission, out, force, rho, console, tune=tune)
 
 
 @app.command()

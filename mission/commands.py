@@ -35,6 +35,7 @@ from fleetsync.mission.summary import final_time_note, format_value
 if TYPE_CHECKING:
     from fleetsync.mission.certify import CertifyOutcome
     from fleetsync.mission.closed_loop import SimulationLog
+    from fleetsync.mission.gaintuning import TunedMission
     from fleetsync.mission.pipeline import PlanOutcome
     from fleetsync.mission.report import PlanDocument
     from fleetsync.mission.runner import Flight, MissionRun, StageResult
@@ -211,6 +212,39 @@ def _mission_run(
     if plan_file is not None:
         job.adopt(plan_file)
     return job
+
+
+def _tuning_job(
+    job: MissionRun,
+    target: Path,
+    stages: Stages,
+    console: Console,
+    write_plan: Callable[[PlanOutcome], None],
+    *,
+    rho: float | None = None,
+) -> tuple[MissionRun, TunedMission]:
+    """The job of the tuned mission (``--tune`` or ``coordination.gains: auto``): the gain
+    search runs first (:meth:`MissionRun.tuned`), and the stages after it certify and fly
+    the gains it found. The background compilation goes on to the new job."""
+    source = _mission_file(target)
+    tuned = job.tuned(source.read_text(), source.name, write_plan)
+    console.print(tuned.describe())
+    if not tuned.reused:
+        console.print(f"wrote {job.run.path}/tuned.yaml and mission_tuned.yaml")
+    out = _mission_run(tuned.mission, job.run, stages, rho=rho)
+    out.compiling, job.compiling = job.compiling, None
+    return out, tuned
+
+
+def _refuse_stale_tuning(job: MissionRun, stages: list[str], tuning: bool) -> None:
+    """:meth:`MissionRun.refuse_stale` before any work; a run that tunes changes
+    ``coordination`` itself, so results that differ only there are replaced freely (the
+    search's own files, tuned.yaml and mission_tuned.yaml, are what ``--tune`` writes: the
+    sections it reads are the certificate's, checked here)."""
+    if tuning:
+        job.refuse_stale(stages, new_inputs=("coordination",))
+    else:
+        job.refuse_stale(stages)
 
 
 def _computes(job: MissionRun, stages: list[str]) -> bool:
@@ -563,10 +597,15 @@ def command_simulate(
 
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, plan_file=plan_file)
-    job.refuse_stale(job.stages_to_fly())
-    if not job.check("simulate").reusable:
+    auto = m.coordination.gains == "auto" and plan_file is None
+    _refuse_stale_tuning(job, job.stages_to_fly(), auto)
+    if auto or not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
     with run.figures_in_background(start=_computes(job, job.stages_to_fly())):
+        if auto:
+            job, _ = _tuning_job(job, target, stages, console,
+                                 plan_writer(run, m, simulates=True))  # fmt: skip
+            m = job.m
         planned = job.plan_to_fly(
             plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
         )
@@ -944,8 +983,13 @@ def command_certify(
         raise BadInput("--apply needs --tune (it applies the tuned gains)")
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, plan_file=plan_file, rho=rho, tune=tune)
-    job.refuse_stale(["plan", "certify"])
+    auto = m.coordination.gains == "auto" and plan_file is None
+    _refuse_stale_tuning(job, ["plan", "certify"], auto)
     with run.figures_in_background(start=_computes(job, ["plan", "certify"])):
+        if auto:
+            job, _ = _tuning_job(job, target, stages, console,
+                                 lambda o: write_plan_checked(run, m, o), rho=rho)  # fmt: skip
+            job.tune, m = tune, job.m
         planned, certified = job.plan_and_certify(
             lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)
         )
@@ -1010,25 +1054,36 @@ def command_run(
     force: bool,
     rho: float | None,
     console: Console,
+    tune: bool = False,
 ) -> None:
     """``fleetsync run``: plan, certify, simulate, figures and report.md in one folder.
 
     Each stage whose inputs did not change since the folder's last run is reused, so editing
-    the network re-certifies and re-simulates but does not replan. Exit 3 when the plan, the
+    the network re-certifies and re-simulates but does not replan. With ``tune`` (or
+    ``coordination.gains: auto``) the gains are searched first and the tuned mission is
+    certified and flown (:mod:`fleetsync.mission.gaintuning`). Exit 3 when the plan, the
     certificate or the flight verdict fails, after every file is written.
     """
     from fleetsync.mission.coldstart import (
         compile_in_background,
     )  # light: starts before numba imports
+    from fleetsync.mission.gaintuning import wants_tuning
 
     _check_rho(rho)
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, rho=rho)
-    job.refuse_stale(["plan", "certify", "simulate"])
-    if not job.check("simulate").reusable:
+    tuning = wants_tuning(m, tune)
+    every = ["plan", "certify", "simulate"]
+    _refuse_stale_tuning(job, every, tuning)
+    if tuning or not job.check("simulate").reusable:
         job.compiling = compile_in_background(_mission_file(target))
-    flight_files = SimulationWriter(run, m)
-    with run.figures_in_background(start=_computes(job, ["plan", "certify", "simulate"])):
+    with run.figures_in_background(start=_computes(job, every + ["tune"] * tuning)):
+        tuned_note = []
+        if tuning:
+            job, tuned = _tuning_job(job, target, stages, console,
+                                     plan_writer(run, m, simulates=True), rho=rho)  # fmt: skip
+            m, tuned_note = job.m, [tuned.describe()]
+        flight_files = SimulationWriter(run, m)
         planned, certified = job.plan_and_certify(
             plan_writer(run, m, simulates=True), lambda c: write_certificate(run, m, c)
         )
@@ -1048,7 +1103,7 @@ def command_run(
             plan_doc=plan_document(m, outcome),
             lengths=lengths,
             certificate=cert,
-            notes=certificate_notes(cert),
+            notes=tuned_note + certificate_notes(cert),
             metrics=metrics,
             timings=stages.timings,
         )

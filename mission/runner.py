@@ -50,6 +50,7 @@ if TYPE_CHECKING:
 
     from fleetsync.geometry.trajectory import Trajectory
     from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.gaintuning import TunedMission
     from fleetsync.mission.pipeline import PlanOutcome
     from fleetsync.mission.simulate import SimulationOutcome
     from fleetsync.mission.verdict import FlightVerdictEntry
@@ -114,6 +115,14 @@ class ReusedSimulation:
         from fleetsync.mission.verdict import verdict_summary
 
         return verdict_summary(cast("FlightVerdictEntry", self.metrics["flight_verdict"]))
+
+
+def _read_text(path: Path) -> str:
+    """A result file's text (BadInput naming it when it cannot be read)."""
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BadInput(f"{path}: cannot be read ({exc})") from None
 
 
 def _digest_file(path: Path) -> str:
@@ -190,6 +199,14 @@ class MissionRun:
             return stage_inputs(self.m, "plan")
         if stage == "simulate":
             inputs = stage_inputs(self.m, "simulate", {"rho": self.rho})  # the verdict reads rho
+        elif stage == "tune":
+            # the search's plan is a function of the plan's sections, which it reads: not of
+            # plan.json, which the tuned mission's chain may replace afterwards
+            inputs = stage_inputs(self.m, "tune", {"rho": self.rho})
+            if self.measures_rho:
+                flight = stage_inputs(self.m, "simulate")
+                inputs |= {s: flight[s] for s in _FLIGHT_SECTIONS}
+            return inputs
         else:
             options = {"rho": self.rho, "tune": self.tune if stage == "certify" else False}
             inputs = stage_inputs(self.m, "certify", options)
@@ -210,8 +227,11 @@ class MissionRun:
                 raise
             return StageCheck(stage, False, (), ())
 
-    def refuse_stale(self, stages: Sequence[str]) -> None:
+    def refuse_stale(self, stages: Sequence[str], new_inputs: Sequence[str] = ()) -> None:
         """Before any work: refuse to replace results of other inputs unless forced.
+
+        ``new_inputs``: sections this command changes itself (the tuned ``coordination`` of
+        a run that tunes its gains); results that differ only in them are replaced freely.
 
         Raises
         ------
@@ -221,15 +241,19 @@ class MissionRun:
         if self.run.force:
             return
         checks = [self.check(s) for s in stages]
-        plan_reruns = "plan" in stages and not checks[list(stages).index("plan")].reusable
-        if plan_reruns:
+        plan = checks[list(stages).index("plan")] if "plan" in stages else None
+        if (
+            plan is not None
+            and not plan.reusable
+            and (not plan.present or plan.replaces(new_inputs))
+        ):
             # a new plan replaces everything made from the old one
             checks = [
-                c if c.stage == "plan" or not c.present or c.needs_force
+                c if c.stage == "plan" or not c.present or c.replaces(new_inputs)
                 else StageCheck(c.stage, False, c.present, ("plan.json",))
                 for c in checks
             ]  # fmt: skip
-        message = refusal(self.run.path, checks)
+        message = refusal(self.run.path, checks, new_inputs)
         if message:
             raise BadInput(message)
 
@@ -335,6 +359,41 @@ class MissionRun:
             return cert
         said = replace(cert.certificate, rho_statement=self.tracking.statement)
         return replace(cert, certificate=said)
+
+    def tuned(
+        self, source_text: str, source_name: str, write_plan: Callable[[PlanOutcome], None]
+    ) -> TunedMission:
+        """The mission with the gains of the certificate's search (:mod:`fleetsync.mission.gaintuning`).
+
+        Reuses the folder's mission_tuned.yaml when the search's inputs did not change;
+        else plans (the folder's plan stage, or the chain's first round at E), takes rho
+        along that plan, searches the gains and writes tuned.yaml and mission_tuned.yaml.
+        """
+        from fleetsync.mission.certify import tuned_fragment
+        from fleetsync.mission.gaintuning import (
+            TunedMission,
+            read_tuned_mission,
+            tuned_mission_text,
+        )
+        from fleetsync.mission.pipeline import plan_mission
+
+        if self.check("tune").reusable:
+            text = self._reuse(lambda: _read_text(self.run.path / "mission_tuned.yaml"))
+            if text is not None:
+                return TunedMission(read_tuned_mission(text), text, None, True)
+        if self.chained:
+            with self._stage("plan", "planning at E for the gain search (CasADi/IPOPT)") as note:
+                outcome = plan_mission(planning_mission(self.m, 0.0), progress=note)
+        else:
+            outcome = self.plan(write_plan).value
+        if self.tracking is None:
+            self.tracking = self.flown_tracking_bound(outcome)
+        cert = self._certify(self.m, outcome, self.tracking.rho_m, tune=True).certificate
+        text = tuned_mission_text(source_text, source_name, cert)
+        self.run.write_text("tuned.yaml", tuned_fragment(cert))
+        self.run.write_text("mission_tuned.yaml", text)
+        self._record("tune")
+        return TunedMission(read_tuned_mission(text), text, cert.tuned, False)
 
     def plan_and_certify(
         self,

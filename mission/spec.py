@@ -438,6 +438,13 @@ class Coordination(_Model):
     a: PositiveFloat = Field(1.5, description="Consensus gain a, 1/s^2.")
     b: PositiveFloat = Field(3.6, description="Speed-tracking gain b, 1/s.")
     delta: PositiveFloat = Field(3.0, description="delta in alpha_i, m/s.")
+    gains: Literal["given", "auto"] = Field(
+        "given",
+        description="given: fly a, b, delta as written. auto: `run`, `certify` and `simulate` "
+        "first search a, b, delta for the largest guaranteed separation (or admissible error "
+        "(21)), as `certify --tune` does, starting from the gains written, and then certify "
+        "and fly the tuned gains; the run folder keeps tuned.yaml and mission_tuned.yaml.",
+    )
     use_alpha: bool = Field(True, description="Use the path-following term alpha of (20).")
     initial_gamma: dict[str, Number] = Field(
         default_factory=dict, description="gamma_i(0) per vehicle name, s (default 0)."

@@ -56,6 +56,8 @@ FORMAT = "fleetsync.stages/1"
 VERSION_INPUT = "fleetsync"
 """The input that records the version of fleetsync that computed a stage."""
 FILENAME = "stages.json"
+#: options that add a search to a stage's result and take nothing away from it
+SEARCH_OPTIONS = frozenset({"--tune"})
 
 _PLAN = ("vehicles", "clearance", "arrival", "geofence", "obstacles", "paths", "planner")
 #: the mission sections each stage reads; ``vehicles`` is hashed without the vehicle models,
@@ -63,6 +65,8 @@ _PLAN = ("vehicles", "clearance", "arrival", "geofence", "obstacles", "paths", "
 STAGE_INPUTS: Mapping[str, tuple[str, ...]] = {
     "plan": _PLAN,
     "certify": (*_PLAN, "coordination", "network", "following"),
+    # the gain search of ``--tune`` / ``coordination.gains: auto`` reads what certify reads
+    "tune": (*_PLAN, "coordination", "network", "following"),
     "simulate": (
         *_PLAN,
         "vehicles.model",
@@ -77,6 +81,7 @@ STAGE_INPUTS: Mapping[str, tuple[str, ...]] = {
 STAGE_FILES: Mapping[str, tuple[str, ...]] = {
     "plan": ("plan.json",),
     "certify": ("certificate.json",),
+    "tune": ("tuned.yaml", "mission_tuned.yaml"),
     "simulate": ("sim.npz", "metrics.json"),
 }
 
@@ -180,8 +185,19 @@ class StageCheck:
 
     @property
     def needs_force(self) -> bool:
-        """Re-running the stage would replace results made from other inputs."""
-        return bool(self.present) and bool(self.changed)
+        """Re-running the stage would replace results made from other inputs.
+
+        A change of :data:`SEARCH_OPTIONS` alone does not count: ``--tune`` adds a search to
+        the same certificate (the mission's own rows are computed as before), so nothing the
+        folder holds is lost by it.
+        """
+        return self.replaces(())
+
+    def replaces(self, new_inputs: Sequence[str]) -> bool:
+        """Re-running the stage would replace results of inputs other than ``new_inputs``
+        (and :data:`SEARCH_OPTIONS`), the inputs the command itself changes on purpose."""
+        ignored = SEARCH_OPTIONS | set(new_inputs)
+        return bool(self.present) and any(k not in ignored for k in self.changed)
 
 
 def check_stage(folder: Path, stage: str, inputs: Mapping[str, str]) -> StageCheck:
@@ -202,9 +218,14 @@ def check_stage(folder: Path, stage: str, inputs: Mapping[str, str]) -> StageChe
     return StageCheck(stage, complete and not changed, present, changed)
 
 
-def refusal(folder: Path, checks: Sequence[StageCheck]) -> str | None:
-    """The message refusing to replace results whose inputs changed, or None."""
-    blocked = [c for c in checks if c.needs_force]
+def refusal(
+    folder: Path, checks: Sequence[StageCheck], new_inputs: Sequence[str] = ()
+) -> str | None:
+    """The message refusing to replace results whose inputs changed, or None.
+
+    ``new_inputs``: sections the command changes itself (the tuned ``coordination`` of a
+    run with ``--tune``), whose change alone is no reason to refuse."""
+    blocked = [c for c in checks if c.replaces(new_inputs)]
     if not blocked:
         return None
     parts = []
@@ -218,6 +239,7 @@ def refusal(folder: Path, checks: Sequence[StageCheck]) -> str | None:
                 if k == VERSION_INPUT
                 else (f"option {k}" if k.startswith("--") else k)
                 for k in c.changed
+                if k not in new_inputs
             )
         )
         parts.append(f"{', '.join(c.present)} {why}")

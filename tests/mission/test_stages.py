@@ -103,14 +103,28 @@ def test_check_stage_reuses_only_complete_results_of_the_same_inputs(tmp_path):
 
 
 def test_a_refusal_names_the_option_that_changed(tmp_path):
-    """A certificate made without --tune, asked for again with it, names --tune."""
+    """A certificate made with another --rho must be forced, and the refusal names it; one
+    made without --tune is recomputed with it unforced (the search adds to the same
+    certificate: nothing the folder holds is lost)."""
     m = mission_from_dict(doc())
     before = stage_inputs(m, "certify", {"rho": 0.1, "tune": False})
     (tmp_path / "certificate.json").write_text("x")
     (tmp_path / "stages.json").write_text(json.dumps(record_stage(tmp_path, "certify", before)))
+    c = check_stage(tmp_path, "certify", stage_inputs(m, "certify", {"rho": 0.2, "tune": False}))
+    assert c.changed == ("--rho",) and c.needs_force
+    assert "certificate.json made from other option --rho;" in refusal(tmp_path, [c])
     c = check_stage(tmp_path, "certify", stage_inputs(m, "certify", {"rho": 0.1, "tune": True}))
-    assert c.changed == ("--tune",) and c.needs_force
-    assert "certificate.json made from other option --tune;" in refusal(tmp_path, [c])
+    assert c.changed == ("--tune",) and not c.reusable and not c.needs_force
+    assert refusal(tmp_path, [c]) is None
+    # a command that changes coordination itself (a run that tunes) replaces what differs
+    # there, and nothing else
+    d = doc()
+    d["coordination"] = {"a": 0.7}
+    c = check_stage(tmp_path, "certify", stage_inputs(mission_from_dict(d), "certify",
+                                                      {"rho": 0.1, "tune": False}))  # fmt: skip
+    assert c.changed == ("coordination",) and c.needs_force
+    assert refusal(tmp_path, [c], new_inputs=("coordination",)) is None
+    assert "made from other coordination" in refusal(tmp_path, [c])
 
 
 def test_a_foreign_stage_record_is_bad_input(tmp_path):
