@@ -252,3 +252,39 @@ def test_a_vehicle_behind_a_moving_start_is_not_certified():
     assert not refused.certificate.certified
     (why,) = refused.certificate.not_certified_because
     assert why.startswith("a (gamma(0) = -0.001 s,") and "coordination.initial_gamma" in why
+
+
+@pytest.mark.parametrize("loss_fraction", [0.005, 0.01, 0.019])
+def test_the_chain_closes_at_E_exactly_not_near_it(loss_fraction):
+    """A round whose guarantee falls short of E by 0.5-1.9 % of E is not closed: auto plans
+    another round with a margin, and a fixed margin reports the shortfall (a chain that
+    closed at 0.98 E would print a guarantee below E as kept)."""
+    from types import SimpleNamespace
+
+    from fleetsync.mission.certfile import CertificateRow, RowSeparation
+
+    m = mission(margin="auto")
+    clearance = m.clearance
+    loss = loss_fraction * clearance
+    planned_at: list[float] = []
+
+    def plan(pm):  # the planner meets E + margin exactly, where clearance binds
+        planned_at.append(pm.clearance)
+        return SimpleNamespace(planned_separation_m=pm.clearance)
+
+    def certify_round(_m, outcome, _rho):
+        kept = outcome.planned_separation_m - loss
+        row = CertificateRow("SDP full", True, 1.0, 1.0, 0.1, "", "", True, admissible_error=0.1,
+                             meets_21=True, separation=RowSeparation(kept, None, loss, 0.0))  # fmt: skip
+        return SimpleNamespace(certificate=SimpleNamespace(rows=[row]))
+
+    out = close_chain(m, rho_option=0.0, plan=plan, certify=certify_round)
+    first = out.rounds[0]
+    assert first.guaranteed_m == pytest.approx(clearance - loss) and first.margin_m == 0.0
+    assert len(out.rounds) >= 2 and out.closed
+    assert out.rounds[-1].guaranteed_m >= clearance
+    assert planned_at[-1] >= clearance + loss  # the margin pays the whole loss
+
+    fixed = close_chain(mission(margin=0.0), rho_option=0.0, plan=plan, certify=certify_round)
+    assert not fixed.closed and len(fixed.rounds) == 1
+    assert f"is below E = {clearance:g} m" in fixed.reason
