@@ -8,9 +8,11 @@ Nothing here uses the solver code of :mod:`fleetsync.verify.sdp`, :mod:`fleetsyn
     B = \begin{bmatrix} 0 \\ -I \end{bmatrix} \quad\text{on } x_{TC} = [\xi; z],
 
 (and F(t) = -(a/b) Q L(t) Q^T for (28)), and the constants a certificate proves are
-recomputed from its knot matrices alone: each LMI at every knot gives, through a generalised
-eigenvalue, the largest rate (or c3) it holds for; a certificate is valid only if those are at
-least what it claims, and the numbers reported are the recomputed ones.
+recomputed from its knot matrices alone (:func:`recheck_system`, on any piecewise-constant
+system: :mod:`fleetsync.verify.recheck_blocks` runs it in block coordinates): each LMI at every
+knot gives, through a generalised eigenvalue, the largest rate (or c3) it holds for; a
+certificate is valid only if those are at least what it claims, and the numbers reported are
+the recomputed ones.
 
 Knot conditions checked (K intervals [t_k, t_{k+1}], every switching time must be a knot):
 
@@ -52,13 +54,19 @@ from fleetsync.coordination.graphs import q_matrix
 from fleetsync.verify.certificate import LaplacianSchedule, RecheckReport
 
 __all__ = [
+    "BlockKnots",
     "GainClaim",
+    "Perturbation",
+    "System",
+    "drift",
     "dynamics_matrix",
     "enclose",
     "forced_gramian",
     "inverse_sqrt",
+    "metric_delta",
     "recheck_full_state",
     "recheck_reduced",
+    "recheck_system",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -130,6 +138,61 @@ def _sqrt(w: FloatArray) -> FloatArray:
 def _metric_growth(a_mat: FloatArray, w: FloatArray) -> float:
     """Growth rate of ||x||_W along x' = A x (log norm of A in the W metric)."""
     return float(sla.eigh(_sym(w @ a_mat), _sym(w), eigvals_only=True)[-1])
+
+
+@dataclass(frozen=True, eq=False)
+class Perturbation:
+    r"""Bounds ||E_k||_2 <= delta_k of an unknown perturbation of the A_k the re-check is given.
+
+    The block path (:mod:`fleetsync.verify.recheck_blocks`) re-checks a block-diagonal D_k and
+    carries the true A_k = D_k + E_k through these allowances (:func:`drift`).
+
+    Attributes
+    ----------
+    delta : ndarray, shape (K,)
+        Bound of ||E_k||_2 on each knot interval (1/s).
+    delta_terminal : float
+        The same for the terminal matrix A_T (1/s).
+    """
+
+    delta: FloatArray
+    delta_terminal: float
+
+
+def metric_delta(w: FloatArray, delta: float) -> float:
+    """||W^{1/2} E W^{-1/2}||_2 <= sqrt(cond W) ||E||_2: a perturbation's size in the W metric."""
+    if delta == 0.0:
+        return 0.0
+    ev = np.linalg.eigvalsh(_sym(w))
+    return math.sqrt(ev[-1] / ev[0]) * delta * (1.0 + 64.0 * _EPS * w.shape[0])
+
+
+def drift(a_mat: FloatArray, w: FloatArray, h: float, delta: float) -> float:
+    r"""phi >= sup_{tau <= h} ||W^{1/2} (e^{(A+E) tau} - e^{A tau}) W^{-1/2}||_2, any ||E||_2 <= delta.
+
+    Variation of constants, Delta(tau) = e^{(A+E) tau} - e^{A tau} = int_0^tau e^{(A+E)(tau-s)}
+    E e^{A s} ds. In the metric ||x||_W, with F >= sup_{tau <= h} ||e^{A tau}||_W (enclosed,
+    :func:`enclose`), d_W = ||W^{1/2} E W^{-1/2}|| <= sqrt(cond W) delta and
+    phi(tau) = sup_{sigma <= tau} ||Delta(sigma)||_W, ||e^{(A+E)(tau-s)}||_W <= F + phi(tau), so
+
+    .. math::
+        \phi(\tau) \le \tau\, d_W\, F\, (F + \phi(\tau))
+        \;\Rightarrow\; \phi(h) \le \frac{h\, d_W F^2}{1 - h\, d_W F}
+        \quad (h\, d_W F < 1).
+
+    (A Groenwall bound with the log norm of A in the W metric, e^{mu_W h}, is e^{39} too
+    large on a 0.65 s interval of a 100-vehicle all-to-all network.) 0 for delta = 0 (the
+    full-coordinate re-check); inf when h d_W F >= 1/2.
+    """
+    d_w = metric_delta(w, delta)
+    if d_w == 0.0:
+        return 0.0
+    root = _sqrt(w)
+    f_sup, _ = enclose(a_mat, h, root, inverse_sqrt(w), 0.1, refine="sup")
+    x = h * d_w * f_sup
+    if not x < 0.5:
+        return math.inf
+    return h * d_w * f_sup * f_sup / (1.0 - x)
 
 
 Refine = Literal["sup", "integral", "both"]
@@ -322,6 +385,29 @@ def _check_knots(
 
 
 @dataclass(frozen=True, eq=False)
+class BlockKnots:
+    r"""W at the knots in block coordinates: S^T blockdiag(W_g for each copy of g, w_mean) S.
+
+    The transform S and the groups are those of :mod:`fleetsync.verify.recheck_blocks`, which
+    re-checks a certificate given in this form.
+
+    Attributes
+    ----------
+    ells : ndarray, shape (G, S)
+        Each group's eigenvalue sequence ell(t) of Lbar over the schedule intervals (a
+        Laplacian eigenvalue); a copy belongs to the group whose sequence it matches.
+    w : ndarray, shape (G, K+1, 2, 2)
+        The group's W block at each knot, on (xi_i, z_i) = (u_i^T xi, u_i^T Q z).
+    mean : ndarray, shape (K+1,)
+        The weight of the mean-speed mode 1^T z / sqrt(n).
+    """
+
+    ells: FloatArray
+    w: FloatArray
+    mean: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
 class GainClaim:
     r"""The gain certificate a full-state certificate claims, for :func:`recheck_full_state`.
 
@@ -338,12 +424,16 @@ class GainClaim:
         response is the sum of the free and the forced one), so the forms may differ.
     sigma : float, optional
         The claimed sigma of the "pwl" gain LMI; None: recomputed from W.
+    blocks : BlockKnots, optional
+        The same W in block coordinates (a hint for
+        :func:`fleetsync.verify.recheck_blocks.recheck_with_blocks`).
     """
 
     rate: float
     w_knots: ArrayLike
     form: str | None = None
     sigma: float | None = None
+    blocks: BlockKnots | None = None
 
 
 def recheck_full_state(
@@ -388,28 +478,80 @@ def recheck_full_state(
     failures: list[str] = []
     if form not in ("sampled", "pwl") or gain_form not in (None, "sampled", "pwl"):
         return _fail(str(form), [f"unknown form {form!r} / gain form {gain_form!r}"])
-    n = schedule.n
-    q = q_matrix(n)
-    laps = _interval_laplacians(schedule, np.asarray(knot_times, dtype=float), failures)
+    kt = np.asarray(knot_times, dtype=float)
+    laps = _interval_laplacians(schedule, kt, failures)
     if laps is None:
         return _fail(form, failures)
-    kt = np.asarray(knot_times, dtype=float)
+    n = schedule.n
+    q = q_matrix(n)
     h = np.diff(kt)
     k_int = h.size
     m = 2 * n - 1
     w = _check_knots(np.asarray(w_knots), k_int, m, "w_knots", failures)
     if w is None:
         return _fail(form, failures)
-    a_mats = np.array([dynamics_matrix(lap, a, b, q) for lap in laps])
-    a_term = dynamics_matrix(schedule.laplacians[-1], a, b, q)
-    periodic = schedule.closure == "periodic"
-    b_mat = np.zeros((m, n))
-    b_mat[n - 1 :] = -np.eye(n)
+    wg = None
+    if gain is not None:
+        wg = _check_knots(np.asarray(gain.w_knots), k_int, m, "w_gain_knots", failures)
+    system = System(
+        a_mats=np.array([dynamics_matrix(lap, a, b, q) for lap in laps]),
+        steps=h,
+        a_term=dynamics_matrix(schedule.laplacians[-1], a, b, q),
+        b_mat=np.vstack([np.zeros((n - 1, n)), -np.eye(n)]),
+        periodic=schedule.closure == "periodic",
+    )
+    return recheck_system(system, form, w, rate, gain, wg, rel_tol, failures)
 
+
+@dataclass(frozen=True, eq=False)
+class System:
+    r"""The piecewise-constant system x' = A_k x + B alpha the re-check is run on.
+
+    Attributes
+    ----------
+    a_mats : ndarray, shape (K, m, m)
+        A_k on each knot interval (1/s).
+    steps : ndarray, shape (K,)
+        h_k = t_{k+1} - t_k (s).
+    a_term : ndarray, shape (m, m)
+        A_T, held after the last knot (terminal closure).
+    b_mat : ndarray, shape (m, p)
+        B.
+    periodic : bool
+        Periodic closure (else terminal).
+    pert : Perturbation, optional
+        Bounds of ||A_true - A_k|| carried into every bound (None: A_k exact).
+    """
+
+    a_mats: FloatArray
+    steps: FloatArray
+    a_term: FloatArray
+    b_mat: FloatArray
+    periodic: bool
+    pert: Perturbation | None = None
+
+
+def recheck_system(
+    system: System,
+    form: str,
+    w: FloatArray,
+    rate: float,
+    gain: GainClaim | None,
+    wg: FloatArray | None,
+    rel_tol: float,
+    failures: list[str],
+) -> RecheckReport:
+    """The re-check of knot matrices ``w`` (and gain matrices ``wg``) on ``system`` (module docstring).
+
+    ``failures`` holds what the caller found wrong already (a failure of its own makes the
+    report invalid); the rest is appended.
+    """
+    a_mats, h, a_term = system.a_mats, system.steps, system.a_term
+    periodic, b_mat, pert = system.periodic, system.b_mat, system.pert
     if form == "sampled":
-        proved, kappa1, c1, c2 = _sampled_decay(a_mats, h, w, periodic, a_term, rate, rel_tol)
+        proved, kappa1, c1, c2 = _sampled_decay(a_mats, h, w, periodic, a_term, rate, rel_tol, pert)
     else:
-        proved, kappa1, c1, c2 = _pwl_decay(a_mats, h, w, periodic, a_term, failures)
+        proved, kappa1, c1, c2 = _pwl_decay(a_mats, h, w, periodic, a_term, failures, pert)
     if not math.isfinite(proved) or proved <= 0:
         failures.append(f"the knot matrices prove no positive rate (got {proved:.6g} 1/s)")
     elif proved < rate * (1.0 - _REL_CLAIM):
@@ -419,17 +561,15 @@ def recheck_full_state(
     lam = min(rate, proved) if math.isfinite(proved) else math.nan
 
     kappa2 = math.nan
-    if gain is not None:
-        wg = _check_knots(np.asarray(gain.w_knots), k_int, m, "w_gain_knots", failures)
-        if wg is not None:
-            if (gain_form or form) == "sampled":
-                kappa2 = _sampled_gain(
-                    a_mats, h, wg, periodic, a_term, b_mat, gain.rate, rel_tol, failures
-                )
-            else:
-                kappa2 = _pwl_gain(
-                    a_mats, h, wg, periodic, a_term, b_mat, gain.rate, gain.sigma, failures
-                )
+    if gain is not None and wg is not None:
+        if (gain.form or form) == "sampled":
+            kappa2 = _sampled_gain(
+                a_mats, h, wg, periodic, a_term, b_mat, gain.rate, rel_tol, failures, pert
+            )
+        else:
+            kappa2 = _pwl_gain(
+                a_mats, h, wg, periodic, a_term, b_mat, gain.rate, gain.sigma, failures, pert
+            )
     margin = proved - rate if math.isfinite(proved) else math.nan
     valid = not failures
     return RecheckReport(
@@ -447,13 +587,21 @@ def recheck_full_state(
 
 
 def _proved_rate(
-    a_mats: FloatArray, h: FloatArray, w: FloatArray, periodic: bool, a_term: FloatArray
+    a_mats: FloatArray,
+    h: FloatArray,
+    w: FloatArray,
+    periodic: bool,
+    a_term: FloatArray,
+    pert: Perturbation | None = None,
 ) -> float:
     """Largest rate (1/s) the knot matrices prove through the exact transition matrices.
 
     On interval k, x' W_{k+1} x decays against x' W_k x over h_k by the generalised
     eigenvalue mu_k = lambda_max(F_k^T W_{k+1} F_k, W_k), F_k = exp(A_k h_k): the rate is
     -ln(mu_k) / (2 h_k); a terminal closure adds -lambda_max(A_T^T W_K + W_K A_T, W_K) / 2.
+    With a perturbation (A_k + E_k, ||E_k|| <= delta_k), sqrt(mu_k) grows by at most
+    ||W_{k+1}^{1/2} W_k^{-1/2}|| x :func:`drift` (the transition matrix moves by that in the
+    W_k metric), and the terminal rate falls by ||W_K^{1/2} E_T W_K^{-1/2}||.
     """
     k_int = a_mats.shape[0]
     f = sla.expm(a_mats * h[:, None, None])
@@ -461,9 +609,16 @@ def _proved_rate(
     proved = math.inf
     for k in range(k_int):
         mu = _gen_max(f[k].T @ nxt[k] @ f[k], w[k])
+        if pert is not None and pert.delta[k] > 0.0:
+            rho = math.sqrt(max(_gen_max(nxt[k], w[k]), 0.0))
+            dr = drift(a_mats[k], w[k], float(h[k]), float(pert.delta[k]))
+            mu = (math.sqrt(max(mu, 0.0)) + rho * dr) ** 2
         proved = min(proved, -math.log(mu) / (2.0 * h[k]) if mu > 0 else math.inf)
     if not periodic:
-        proved = min(proved, -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1]))
+        term = -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1])
+        if pert is not None:
+            term -= metric_delta(w[-1], pert.delta_terminal)
+        proved = min(proved, term)
     return proved
 
 
@@ -475,15 +630,20 @@ def _sampled_decay(
     a_term: FloatArray,
     rate: float,
     rel_tol: float,
+    pert: Perturbation | None = None,
 ) -> tuple[float, float, float, float]:
     k_int, m, _ = a_mats.shape
-    proved = _proved_rate(a_mats, h, w, periodic, a_term)
+    proved = _proved_rate(a_mats, h, w, periodic, a_term, pert)
     lam = min(rate, proved)
     eye = np.eye(m)
     sup = 0.0
     for k in range(k_int):
         al = a_mats[k] + lam * eye
         s, _ = enclose(al, h[k], None, inverse_sqrt(w[k]), rel_tol, refine="sup")
+        if pert is not None and pert.delta[k] > 0.0:
+            # e^{(A+E+lam) tau} W^{-1/2} moves by e^{lam tau} W^{-1/2} (W^{1/2} Delta W^{-1/2})
+            dr = drift(a_mats[k], w[k], float(h[k]), float(pert.delta[k]))
+            s += math.exp(max(lam, 0.0) * h[k]) * dr / math.sqrt(np.linalg.eigvalsh(w[k])[0])
         sup = max(sup, s)
     if not periodic:
         sup = max(sup, 1.0 / math.sqrt(np.linalg.eigvalsh(w[-1])[0]))
@@ -503,9 +663,10 @@ def _sampled_gain(
     gain_rate: float,
     rel_tol: float,
     failures: list[str],
+    pert: Perturbation | None = None,
 ) -> float:
     k_int = a_mats.shape[0]
-    proved = _proved_rate(a_mats, h, w, periodic, a_term)
+    proved = _proved_rate(a_mats, h, w, periodic, a_term, pert)
     if not (math.isfinite(proved) and proved > 0) or proved < gain_rate * (1.0 - _REL_CLAIM):
         failures.append(
             f"gain certificate: claimed rate {gain_rate:.6g} 1/s, LMIs hold up to {proved:.6g} 1/s"
@@ -531,6 +692,16 @@ def _sampled_gain(
             by_norm / math.sqrt(np.linalg.eigvalsh(wn)[0]), _forced_bound(gram, err, h[k], None)
         )
         sup_free[k], _ = enclose(ak, h[k], None, inverse_sqrt(w[k]), rel_tol, refine="sup")
+        if pert is not None and pert.delta[k] > 0.0:
+            g[k], int_b[k], sup_free[k] = _gain_allowances(
+                ak,
+                w[k],
+                wn,
+                b_mat,
+                float(h[k]),
+                float(pert.delta[k]),
+                (g[k], int_b[k], sup_free[k]),
+            )
     r = np.empty(k_int + 1)
     if periodic:
         acc = 0.0
@@ -551,6 +722,30 @@ def _sampled_gain(
     return kappa2
 
 
+def _gain_allowances(
+    a_mat: FloatArray,
+    w: FloatArray,
+    w_next: FloatArray,
+    b_mat: FloatArray,
+    h: float,
+    delta: float,
+    bounds: tuple[float, float, float],
+) -> tuple[float, float, float]:
+    r"""(g_k, g'_k, sup_k) of :func:`_sampled_gain` for A + E, ||E|| <= delta, from those for A.
+
+    With d = :func:`drift` (metric W_k) and Delta(tau) = e^{(A+E)tau} - e^{A tau}:
+    ||W_{k+1}^{1/2} int_0^h Delta(h-s) B alpha ds|| <= h ||W_{k+1}^{1/2} W_k^{-1/2}|| d
+    ||W_k^{1/2} B||, its unweighted twin h ||W_k^{-1/2}|| d ||W_k^{1/2} B||, and
+    ||Delta(tau) W_k^{-1/2}|| <= ||W_k^{-1/2}|| d.
+    """
+    g, g_free, sup = bounds
+    dr = drift(a_mat, w, h, delta)
+    rho = math.sqrt(max(_gen_max(w_next, w), 0.0))
+    wb = math.sqrt(float(np.linalg.eigvalsh(_sym(b_mat.T @ w @ b_mat))[-1]))
+    inv = 1.0 / math.sqrt(float(np.linalg.eigvalsh(w)[0]))
+    return g + h * rho * dr * wb, g_free + h * inv * dr * wb, sup + inv * dr
+
+
 def _jumps_up(w: FloatArray) -> bool:
     """W(period) - W(0) is not >= 0: V would jump up where the period restarts (PWL form)."""
     jump = float(np.linalg.eigvalsh(_sym(w[-1] - w[0]))[0])
@@ -564,17 +759,24 @@ def _pwl_decay(
     periodic: bool,
     a_term: FloatArray,
     failures: list[str],
+    pert: Perturbation | None = None,
 ) -> tuple[float, float, float, float]:
     k_int = a_mats.shape[0]
     if periodic and _jumps_up(w):
         failures.append("periodic closure: W(period) must be >= W(0) (V may not jump up)")
+    delta = np.zeros(k_int) if pert is None else pert.delta
     proved = math.inf
     for k in range(k_int):
         dw = (w[k + 1] - w[k]) / h[k]
         for we in (w[k], w[k + 1]):
-            proved = min(proved, -0.5 * _gen_max(dw + a_mats[k].T @ we + we @ a_mats[k], we))
+            # E^T W + W E <= 2 ||W^{1/2} E W^{-1/2}|| W: the rate falls by that norm
+            lmi = -0.5 * _gen_max(dw + a_mats[k].T @ we + we @ a_mats[k], we)
+            proved = min(proved, lmi - metric_delta(we, float(delta[k])))
     if not periodic:
-        proved = min(proved, -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1]))
+        term = -0.5 * _gen_max(a_term.T @ w[-1] + w[-1] @ a_term, w[-1])
+        proved = min(
+            proved, term - (0.0 if pert is None else metric_delta(w[-1], pert.delta_terminal))
+        )
     ev = np.linalg.eigvalsh(w)
     c1, c2 = float(ev[:, 0].min()), float(ev[:, -1].max())
     return proved, math.sqrt(c2 / c1), c1, c2
@@ -590,20 +792,25 @@ def _pwl_gain(
     gain_rate: float,
     sigma: float | None,
     failures: list[str],
+    pert: Perturbation | None = None,
 ) -> float:
     k_int = a_mats.shape[0]
     if periodic and _jumps_up(w):
         failures.append("gain certificate, periodic closure: W(period) must be >= W(0)")
         return math.nan
+    delta = np.zeros(k_int) if pert is None else pert.delta
     worst = 0.0
     ends = []
     for k in range(k_int):
         dw = (w[k + 1] - w[k]) / h[k]
-        ends += [(dw, a_mats[k], w[k]), (dw, a_mats[k], w[k + 1])]
+        ends += [(dw, a_mats[k], w[k], delta[k]), (dw, a_mats[k], w[k + 1], delta[k])]
     if not periodic:
-        ends.append((np.zeros_like(w[-1]), a_term, w[-1]))
-    for dw, ak, we in ends:
-        mm = _sym(dw + ak.T @ we + we @ ak + 2.0 * gain_rate * we)
+        d_t = 0.0 if pert is None else pert.delta_terminal
+        ends.append((np.zeros_like(w[-1]), a_term, w[-1], d_t))
+    for dw, ak, we, d_k in ends:
+        # E^T W + W E <= 2 d_W W: the LMI at lambda_u + d_W holds for A + E at lambda_u
+        shift = metric_delta(we, float(d_k))
+        mm = _sym(dw + ak.T @ we + we @ ak + 2.0 * (gain_rate + shift) * we)
         ev = np.linalg.eigvalsh(mm)
         if ev[-1] >= -1e-12 * max(1.0, np.abs(mm).max()):
             failures.append("gain LMI: W' + A^T W + W A + 2 lambda_u W is not negative definite")

@@ -28,8 +28,10 @@ Structure used (all exact):
   which is cheap and valid, and the SDP (Clarabel, assembled once per block by
   verify.sdp.ChainedLMIs) only tightens it, on blocks small enough for it to pay.
 
-The result is always re-checked in the original coordinates by :mod:`fleetsync.verify.recheck`; its
-constants are the ones reported.
+The result is always re-checked independently, its constants are the ones reported: in block
+coordinates by :mod:`fleetsync.verify.recheck_blocks` when the Laplacians commute (the re-check
+builds and checks its own transform, and carries its defects into every bound), else in the
+original coordinates by :mod:`fleetsync.verify.recheck`.
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ from fleetsync.coordination.graphs import q_matrix
 from fleetsync.verify import sdp
 from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule, RecheckReport
 from fleetsync.verify.options import Engine, Form, check_count, check_form_engine, check_gains
-from fleetsync.verify.recheck import GainClaim, recheck_full_state
+from fleetsync.verify.recheck import BlockKnots, GainClaim
+from fleetsync.verify.recheck_blocks import recheck_with_blocks
 
 if TYPE_CHECKING:
     from typing_extensions import TypedDict, Unpack
@@ -163,10 +166,13 @@ class Block:
 def _unique_matrices(mats: FloatArray, tol: float) -> list[FloatArray]:
     """The matrices in first-seen order, each dropped if within ``tol`` (max abs) of an earlier
     kept one; exact repeats (most of a long schedule's graphs) are removed first, at once."""
-    flat = mats.reshape(mats.shape[0], -1)
-    _, first = np.unique(flat, axis=0, return_index=True)
+    flat = np.ascontiguousarray(mats.reshape(mats.shape[0], -1))
+    # rows as bytes: np.unique(axis=0) views a row as n^2 structured fields, 0.5 s at n = 256
+    seen: dict[bytes, int] = {}
+    for i, row in enumerate(flat):
+        seen.setdefault(row.tobytes(), i)
     kept: list[int] = []
-    for i in np.sort(first):
+    for i in sorted(seen.values()):
         if not kept or np.abs(flat[kept] - flat[i]).max(axis=1).min() > tol:
             kept.append(int(i))
     return [mats[i] for i in kept]
@@ -269,6 +275,8 @@ def _lift(
     """W_full(t_k) = sum_copies T_c^T W_block T_c + w_mean t_m^T t_m, shape (K+1, 2n-1, 2n-1)."""
     q = q_matrix(n)
     k1 = w_blocks[0].shape[0]
+    if all(blk.d == 1 for blk in blocks):
+        return _lift_scalar(blocks, w_blocks, q, mean_weight)
     out = np.zeros((k1, 2 * n - 1, 2 * n - 1))
     for blk, wb in zip(blocks, w_blocks, strict=True):
         for c in range(len(blk.bases)):
@@ -278,6 +286,47 @@ def _lift(
     t_mean[n - 1 :] = 1.0 / math.sqrt(n)
     out += mean_weight * np.outer(t_mean, t_mean)[None]
     return sdp.sym(out)
+
+
+def _lift_scalar(
+    blocks: list[Block], w_blocks: list[FloatArray], q: FloatArray, mean_weight: float
+) -> FloatArray:
+    r""":func:`_lift` for 1-dimensional blocks (commuting Laplacians), by group projectors.
+
+    With P_g = sum_{copies} u u^T and Z_g = Q^T P_g Q (the copies of block g share its 2 x 2
+    W_g = [[p, r], [r, s]]), W_full = [[sum p_g P_g, sum r_g P_g Q], [sum r_g Q^T P_g,
+    sum s_g Z_g + w_mean 1 1^T / n]]: a (K+1, G) x (G, (n-1)^2) product per part instead of
+    a (2n-1)^2 outer product per copy and knot.
+    """
+    n1, n = q.shape
+    k1 = w_blocks[0].shape[0]
+    proj = np.empty((len(blocks), n1, n1))
+    for g, blk in enumerate(blocks):
+        u = np.hstack(blk.bases)
+        proj[g] = sdp.sym(u @ u.T)
+    wb = sdp.sym(np.stack(w_blocks))  # (G, K+1, 2, 2)
+    pq = proj @ q  # (G, n-1, n)
+    out = np.empty((k1, 2 * n - 1, 2 * n - 1))
+    out[:, :n1, :n1] = np.tensordot(wb[:, :, 0, 0].T, proj, axes=1)
+    cross = np.tensordot(wb[:, :, 0, 1].T, pq, axes=1)
+    out[:, :n1, n1:] = cross
+    out[:, n1:, :n1] = np.swapaxes(cross, 1, 2)
+    zz = sdp.sym(q.T @ pq)  # (G, n, n)
+    out[:, n1:, n1:] = np.tensordot(wb[:, :, 1, 1].T, zz, axes=1) + mean_weight / n
+    return out  # symmetric by construction: every part is, and the cross terms are mirrored
+
+
+def _block_knots(
+    blocks: list[Block], w_blocks: list[FloatArray], mean_weight: float
+) -> BlockKnots | None:
+    """The re-check's hint of W in block coordinates (1-dimensional blocks only, else None)."""
+    if not all(blk.d == 1 for blk in blocks):
+        return None
+    return BlockKnots(
+        ells=np.array([blk.lbars[:, 0, 0] for blk in blocks]),
+        w=np.stack(w_blocks),
+        mean=np.full(w_blocks[0].shape[0], mean_weight),
+    )
 
 
 # --------------------------------------------------------------------------- block engines
@@ -721,8 +770,9 @@ def _block_decay(
 
 def _common_rate_knots(
     setup: _Setup, results: list[tuple[float, FloatArray]], form: Form, kappa1_max: float, n: int
-) -> tuple[float, FloatArray]:
-    """Phase 3: the common rate (the smallest block's) and W in the original coordinates.
+) -> tuple[float, FloatArray, BlockKnots | None]:
+    """Phase 3: the common rate (the smallest block's), W in the original coordinates and, for
+    1-dimensional blocks, in block coordinates (the re-check's hint).
 
     A certificate for a higher rate is one for a lower rate; cheap (Lyapunov) blocks are
     re-solved at the common rate, where their kappa1 is smaller.
@@ -738,7 +788,7 @@ def _common_rate_knots(
         # pwl -> lambda_min = 1 at the knots (W >= I)
         ev = np.linalg.eigvalsh(w)
         w_blocks.append(w / (ev[0, -1] if form == "sampled" else ev[:, 0].min()))
-    return lam, _lift(setup.blocks, w_blocks, n, 1.0)
+    return lam, _lift(setup.blocks, w_blocks, n, 1.0), _block_knots(setup.blocks, w_blocks, 1.0)
 
 
 @dataclass(frozen=True)
@@ -750,6 +800,7 @@ class _Gain:
     w: FloatArray | None
     sigma: float | None
     solves: int
+    blocks: BlockKnots | None = None
 
 
 def _recheck_claim(
@@ -762,11 +813,12 @@ def _recheck_claim(
     lam: float,
     gain: _Gain,
     rel_tol: float,
+    w_blocks: BlockKnots | None = None,
 ) -> RecheckReport:
     """Phase 5: the independent re-check of the claimed rate, the gain certificate with it."""
 
     def recheck(claim: float) -> RecheckReport:
-        return recheck_full_state(
+        return recheck_with_blocks(
             schedule,
             a,
             b,
@@ -776,8 +828,11 @@ def _recheck_claim(
             rate=claim,
             # the solver's sigma is only approximately the Schur complement the LMI needs:
             # the re-check recomputes it from W (kappa2 is the re-check's)
-            gain=None if gain.w is None else GainClaim(gain.rate, gain.w, gain.form, sigma=None),
+            gain=None
+            if gain.w is None
+            else GainClaim(gain.rate, gain.w, gain.form, sigma=None, blocks=gain.blocks),
             rel_tol=rel_tol,
+            blocks=w_blocks,
         )
 
     # knots filled in by the flow hold their LMI with equality: claim a hair less
@@ -1020,7 +1075,7 @@ def _certify_once(
             schedule, form, setup.engine_used, floquet, t0, decays.steps, setup.block_sizes,
         )  # fmt: skip
     n = schedule.n
-    lam, w_full = _common_rate_knots(setup, decays.results, form, opts.kappa1_max, n)
+    lam, w_full, w_blocks = _common_rate_knots(setup, decays.results, form, opts.kappa1_max, n)
 
     gain = _Gain(form, math.nan, None, None, 0)
     if opts.with_gain:
@@ -1031,7 +1086,9 @@ def _certify_once(
         decays.steps += gain.solves
 
     note(f"independent re-check on {setup.knots.size - 1} intervals ({2 * n - 1} states)")
-    rc = _recheck_claim(schedule, a, b, form, setup.knots, w_full, lam, gain, recheck_rel_tol)
+    rc = _recheck_claim(
+        schedule, a, b, form, setup.knots, w_full, lam, gain, recheck_rel_tol, w_blocks
+    )
     if not rc.valid and form == "sampled" and time.perf_counter() < deadline:
         # a certificate the independent re-check rejects: refine (more SDP knots) or change
         # engine before giving up, within what is left of the budget
@@ -1123,8 +1180,7 @@ def _gain_certificate(
             return got
         # the PWL gain LMI may need more knots than the grid has: fall back
         fallback = _gain_search(problems, "sampled", lam, b, n, blocks)
-        return _Gain(fallback.form, fallback.rate, fallback.w, fallback.sigma,
-                     fallback.solves + got.solves)  # fmt: skip
+        return replace(fallback, solves=fallback.solves + got.solves)
     return _gain_search(problems, "sampled", lam, b, n, blocks)
 
 
@@ -1203,4 +1259,5 @@ def _gain_search(
         _lift(blocks, w_list, n, 1.0),
         sig if gain_form == "pwl" else None,
         solves,
+        _block_knots(blocks, w_list, 1.0),
     )
