@@ -1,0 +1,557 @@
+r"""Reachable set of the time-coordination dynamics: what separation and (6)-(7) use, bounded directly.
+
+Remark 6 needs the pairwise timing differences gamma_i - gamma_j, (6)-(7) the range of
+gamma_dot and of gamma_ddot. The chain bounds them through sup ||x_TC|| <= kappa1
+||x_TC(0)|| + kappa2 sup ||alpha||; here they are bounded from the exact solution of the
+linear time-varying error dynamics (DESIGN.md "Time coordination", x = [xi; z], xi = Q (gamma
+- o), z = gamma_dot - 1):
+
+.. math::
+    x(t) = \Phi(t, 0) x_0 + \int_0^t \Phi(t, s) B \alpha(s)\, ds, \qquad
+    \dot x = A(t) x + B \alpha, \quad A = \begin{bmatrix} 0 & Q \\ -a L Q^T & -b I
+    \end{bmatrix},\ B = \begin{bmatrix} 0 \\ -I \end{bmatrix}.
+
+Support function. For a direction c, an initial box x_0 in x_c + G [-1, 1]^p and inputs with
+||alpha(s)|| <= r and |alpha_i(s)| <= alpha_bar_i (the path-following coupling of law (20):
+|alpha_i| <= g_alpha ||e_x,i||, ||alpha|| <= g_alpha ||e_x||),
+
+.. math::
+    \sup c^T x(t) = c^T \Phi(t,0) x_c + \|G^T \Phi(t,0)^T c\|_1
+        + \int_0^t \min\big(r \|w(s)\|,\ \textstyle\sum_i \bar\alpha_i |w_i(s)|\big) ds,
+    \quad w(s) = B^T \Phi(t, s)^T c
+
+(the per-instant maximiser is alpha = r w / ||w|| or alpha_i = alpha_bar_i sign w_i; the
+min of the two supports bounds the support of the intersection).
+
+Directions: c_ij = [Q^T... ] with c_ij^T x = (gamma_i - o_i) - (gamma_j - o_j) (c = [Q (u_i
+- u_j); 0], as Q^T Q = I - 1 1^T / n), d_ij with d_ij^T x = z_i - z_j, e_{z,i}, and the unit
+vectors of x (their supports bound |x_k(t)| coordinate by coordinate: the box Z(t)).
+
+Integral, rigorously, on a grid of cells of width h that never straddle a switch. On a cell
+[s_0, s_1] with A constant, w(s)^T = v^T e^{A (s_1 - s)} B, v = Phi(t, s_1)^T c; with f
+vector-valued and smooth, f = (linear interpolation of its ends) + e with ||e(tau)|| <=
+tau (h - tau)/2 sup ||f''|| (Peano kernel), ||f''|| <= ||v|| e^{mu h} ||A^2 B|| (mu = log
+norm of A, clipped at 0), and ||.|| of the interpolation is below the interpolation of ||.||:
+
+.. math::
+    \int_{cell} \|w\| \le \tfrac{h}{2}\big(\|w(s_0)\| + \|w(s_1)\|\big)
+        + \tfrac{h^3}{12} \|v\| e^{\mu h} \|A^2 B\|
+
+and likewise per component with ||A^2 b_i||. Memory: the integral over the last M cells
+is summed so; the older part is c^T Phi(t_k, t_{k-M}) y with y in the input reachable set
+at t_{k-M}, bounded by |Phi(t_k, t_{k-M})^T c|^T Y(t_{k-M}) with Y that set's box (the unit
+directions' input supports), which the grid computes first.
+
+Between samples. Every trajectory has |c^T x(t_k + tau)| <= S_k + tau D and <= S_{k+1} +
+(h - tau) D with D a bound of |d/dt c^T x| on the cell, so sup_cell <= (S_k + S_{k+1} + h D)/2.
+For a pair D = sup_cell |z_i - z_j| (c_ij^T B = 0), itself enclosed so with the crude slope
+||A^T d_ij|| e^{mu h} (||Z_k|| + h r_in) + |alpha_i| + |alpha_j| (||x|| on the cell by
+Groenwall); gamma_ddot_i = -a sum_j L_ij ... gives |gamma_ddot_i| <= a sum_j |L_ij|
+|e_i - e_j| + b |z_i| + |alpha_i| with the cell sups, and for z_i, D = that, solved for its
+own b |z_i| term: zc <= ((Z_k + Z_{k+1})/2 + h/2 (G_i + |alpha_i|)) / (1 - b h/2).
+
+Infinite horizon. The grid covers the switching horizon and then, terminal closure, the final
+Laplacian held for M more cells (periodic closure: whole periods until every grid point of the
+last one has a full window). Beyond it every window is one of the last ones ("steady"):
+|c^T x(t_k)| <= R_c + |Phi_M^T c|^T |x(t_{k-M})| with R_c the window's input support and
+Phi_M its transition matrix. With K = max over the steady phases of |Phi_M| restricted to the
+unit directions, the box U of every |x(t_k)| obeys U <= F(U) = max(Z_grid, R + K U). The
+super-solution S = (I - K)^{-1} (Z_grid + R) > 0 proves rho(K) <= theta = max_j (K S)_j / S_j
+(Collatz-Wielandt); theta < 1 is checked, F is then a contraction, every sub-solution is below
+its fixed point and the iterates F^k(S) stay above it: U <= F^k(S). The steady bound of any
+direction is R_c + |Phi_M^T c|^T U. A theta >= 1 (a window too short for the transient, a
+final network that is not connected) gives no bound (``valid = False``).
+
+Arithmetic: numpy/LAPACK double precision, transition matrices by scipy.linalg.expm without
+an error bound (as :data:`fleetsync.verify.certificate.RECHECK_ARITHMETIC` states for the
+re-check); the cell bounds are inflated by a relative 64 m eps (cells + 2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from fleetsync.coordination.graphs import q_matrix
+from fleetsync.verify.certificate import LaplacianSchedule
+from fleetsync.verify.recheck import dynamics_matrix
+
+__all__ = ["TimingBound", "reachable_timing", "timing_directions"]
+
+FloatArray = NDArray[np.float64]
+_EPS = float(np.finfo(np.float64).eps)
+_BLOCK_ROWS = 2_000_000  # floats of direction rows propagated at once (memory, not result)
+
+
+@dataclass(frozen=True, eq=False)
+class TimingBound:
+    r"""What the reachable set of the coordination dynamics proves (module docstring).
+
+    Attributes
+    ----------
+    valid : bool
+        The infinite-horizon closure was certified (theta < 1); otherwise the arrays are NaN.
+    reason : str
+        Why it is not valid, or "".
+    pair_gap_s : ndarray, shape (n, n)
+        sup_{t >= 0} |(gamma_i - o_i) - (gamma_j - o_j)| (s), symmetric, zero diagonal.
+    gamma_dot_max, gamma_dot_min : ndarray, shape (n,)
+        sup and inf over t >= 0 of gamma_dot_i (dimensionless).
+    gamma_ddot_max : ndarray, shape (n,)
+        sup_{t >= 0} |gamma_ddot_i| (1/s).
+    horizon_s : float
+        End of the grid (s); beyond it, the steady closure.
+    cell_s : float
+        Largest cell width h (s).
+    window_s : float
+        Memory window M h (s) of the input integrals.
+    theta : float
+        Collatz-Wielandt bound of the steady window's box matrix K (< 1 when valid).
+    cells : int
+        Cells on the grid.
+    input_ball : float
+        r: ||alpha(t)|| <= r (1/s... units of alpha, as in (20)).
+    input_box : ndarray, shape (n,)
+        alpha_bar: |alpha_i(t)| <= alpha_bar_i (inf: not used).
+    covers : str
+        The networks it covers (the schedule's, :meth:`LaplacianSchedule.covers`).
+    """
+
+    valid: bool
+    reason: str
+    pair_gap_s: FloatArray
+    gamma_dot_max: FloatArray
+    gamma_dot_min: FloatArray
+    gamma_ddot_max: FloatArray
+    horizon_s: float
+    cell_s: float
+    window_s: float
+    theta: float
+    cells: int
+    input_ball: float
+    input_box: FloatArray
+    covers: str
+
+    @property
+    def max_gap_s(self) -> float:
+        """max_{i, j} sup_t |(gamma_i - o_i) - (gamma_j - o_j)| (s)."""
+        return float(self.pair_gap_s.max())
+
+    def to_dict(self, prefix: str = "reach_") -> dict[str, object]:
+        """Flat keys with ``prefix`` (per-vehicle arrays as their worst value)."""
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            f"{prefix}valid": bool(self.valid),
+            f"{prefix}reason": self.reason,
+            f"{prefix}max_gap_s": num(self.max_gap_s),
+            f"{prefix}gamma_dot_max": num(float(self.gamma_dot_max.max())),
+            f"{prefix}gamma_dot_min": num(float(self.gamma_dot_min.min())),
+            f"{prefix}gamma_ddot_max_per_s": num(float(self.gamma_ddot_max.max())),
+            f"{prefix}horizon_s": num(self.horizon_s),
+            f"{prefix}cell_s": num(self.cell_s),
+            f"{prefix}window_s": num(self.window_s),
+            f"{prefix}theta": num(self.theta),
+            f"{prefix}cells": int(self.cells),
+            f"{prefix}covers": self.covers,
+        }
+
+
+def timing_directions(n: int) -> tuple[FloatArray, NDArray[np.int64]]:
+    r"""Directions c_ij (c_ij^T x = e_i - e_j) for i < j, rows in np.triu_indices order, and the pairs.
+
+    Returns
+    -------
+    (directions, pairs) : ndarray (P, 2n - 1), ndarray of int (P, 2)
+    """
+    q = q_matrix(n)
+    iu, ju = np.triu_indices(n, 1)
+    eye = np.eye(n)
+    out = np.zeros((iu.size, 2 * n - 1))
+    out[:, : n - 1] = (eye[iu] - eye[ju]) @ q.T
+    return out, np.stack([iu, ju], axis=1).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """Cells of the grid: their type (interval of constant A and width) and the type tables."""
+
+    times: FloatArray  # (K + 1,)
+    ctype: NDArray[np.int64]  # (K,)
+    steady: NDArray[np.int64]  # grid indices whose window is one of the steady ones
+    a_mats: FloatArray  # (T, m, m)
+    steps: FloatArray  # (T, m, m) e^{A h}
+    widths: FloatArray  # (T,)
+    grow: FloatArray  # (T,) e^{max(mu, 0) h}
+    laps: FloatArray  # (T, n, n)
+
+
+def _grid(schedule: LaplacianSchedule, a: float, b: float, cell_s: float, window_s: float) -> _Grid:
+    """Cells of width <= cell_s on each interval, then the closure's extra cells (docstring)."""
+    n = schedule.n
+    q = q_matrix(n)
+    durs = schedule.durations
+    counts = np.maximum(1, np.ceil(durs / cell_s - 1e-9).astype(np.int64))
+    per_interval = [(s, float(durs[s] / counts[s]), int(counts[s])) for s in range(durs.size)]
+    typical = min(float(durs.min()), cell_s) if schedule.closure == "periodic" else cell_s
+    m_cells = max(1, math.ceil(window_s / typical - 1e-9))
+    if schedule.closure == "terminal":
+        per_interval.append((durs.size - 1, cell_s, m_cells + 1))
+        base = [(s, w, c) for s, w, c in per_interval]
+    else:
+        per_period = int(counts.sum())
+        periods = max(2, math.ceil((m_cells + per_period) / per_period))
+        base = per_interval * periods
+    types: dict[tuple[int, float], int] = {}
+    ctype: list[int] = []
+    widths: list[float] = []
+    for s, w, c in base:
+        key = (s, w)
+        types.setdefault(key, len(types))
+        ctype += [types[key]] * c
+        widths += [w] * c
+    times = np.concatenate([[0.0], np.cumsum(widths)])
+    ct = np.asarray(ctype, dtype=np.int64)
+    k_total = ct.size
+    if schedule.closure == "terminal":
+        steady = np.array([k_total])
+    else:
+        steady = np.arange(k_total - int(counts.sum()) + 1, k_total + 1)
+    t_count = len(types)
+    m = 2 * n - 1
+    a_mats = np.empty((t_count, m, m))
+    steps = np.empty((t_count, m, m))
+    tw = np.empty(t_count)
+    grow = np.empty(t_count)
+    laps = np.empty((t_count, n, n))
+    for (s, w), k in types.items():
+        a_mats[k] = dynamics_matrix(schedule.laplacians[s], a, b, q)
+        steps[k] = sla.expm(a_mats[k] * w)
+        tw[k] = w
+        mu = float(np.linalg.eigvalsh(0.5 * (a_mats[k] + a_mats[k].T))[-1])
+        grow[k] = math.exp(max(mu, 0.0) * w)
+        laps[k] = schedule.laplacians[s]
+    return _Grid(times, ct, steady, a_mats, steps, tw, grow, laps)
+
+
+def _window_supports(
+    grid: _Grid, dirs: FloatArray, m_cells: int, ball: float, box: FloatArray, units: slice
+) -> tuple[FloatArray, FloatArray]:
+    """Input supports at every grid point, and the steady windows' |Phi_M^T c| (docstring).
+
+    Returns (S_in (K + 1, D), V_steady (len(steady), D, m)).
+    """
+    n = box.size
+    k_total = grid.ctype.size
+    d, m = dirs.shape
+    a2b = np.einsum("tij,tjk->tik", grid.a_mats, grid.a_mats)[:, :, n - 1 :]  # A^2 B up to sign
+    a2b_ball = np.linalg.norm(a2b, ord=2, axis=(1, 2))
+    a2b_cols = np.linalg.norm(a2b, axis=1)  # (T, n)
+    use_ball, use_box = math.isfinite(ball), bool(np.all(np.isfinite(box)))
+    s_in = np.zeros((k_total + 1, d))
+    v_steady = np.zeros((grid.steady.size, d, m))
+    block = max(1, min(m_cells, _BLOCK_ROWS // max(1, d * m)))
+    for k0 in range(1, k_total + 1, block):
+        ks = np.arange(k0, min(k0 + block, k_total + 1))
+        v = np.broadcast_to(dirs, (ks.size, d, m)).copy()
+        acc = np.zeros((ks.size, d))
+        for j in range(min(m_cells, int(ks[-1]))):
+            cell = ks - 1 - j
+            live = cell >= 0
+            types = grid.ctype[np.where(live, cell, 0)]
+            v_new = v.copy()
+            for t in np.unique(types[live]):
+                sel = live & (types == t)
+                v_new[sel] = v[sel] @ grid.steps[t]
+            h = grid.widths[types]
+            tail = (h**3 / 12.0 * grid.grow[types])[:, None] * np.linalg.norm(v, axis=2)
+            w1, w0 = v[:, :, n - 1 :], v_new[:, :, n - 1 :]
+            bound = np.full((ks.size, d), np.inf)
+            if use_ball:
+                ends = np.linalg.norm(w0, axis=2) + np.linalg.norm(w1, axis=2)
+                bound = ball * (0.5 * h[:, None] * ends + tail * a2b_ball[types][:, None])
+            if use_box:
+                ends = (np.abs(w0) + np.abs(w1)) @ box
+                curv = a2b_cols[types] @ box
+                bound = np.minimum(bound, 0.5 * h[:, None] * ends + tail * curv[:, None])
+            acc += np.where(live[:, None], bound, 0.0)
+            v = np.where(live[:, None, None], v_new, v)
+        old = ks >= m_cells
+        if np.any(old):
+            y = s_in[ks[old] - m_cells][:, units]  # input box at t_{k-M}
+            acc[old] += np.einsum("kdm,km->kd", np.abs(v[old]), y)
+        s_in[ks] = acc * (1.0 + 64.0 * m * (k_total + 2) * _EPS)
+        for pos, k in enumerate(grid.steady):
+            hit = np.nonzero(ks == k)[0]
+            if hit.size:
+                v_steady[pos] = v[hit[0]]
+    return s_in, v_steady
+
+
+def _steady_box(
+    z_grid: FloatArray, r_units: FloatArray, k_units: FloatArray
+) -> tuple[FloatArray, float]:
+    """U >= sup_t |x(t)| beyond the grid, and theta (docstring's closure); U = inf if theta >= 1."""
+    m = z_grid.size
+    rhs = z_grid + r_units + 1e-300
+    try:
+        s = np.linalg.solve(np.eye(m) - k_units, rhs)
+    except np.linalg.LinAlgError:
+        return np.full(m, np.inf), math.inf
+    if not np.all(np.isfinite(s)) or np.any(s <= 0.0):
+        return np.full(m, np.inf), math.inf
+    s = s * (1.0 + 1e-9) + 1e-300
+    theta = float(np.max((k_units @ s) / s))
+    if not theta < 1.0 or np.any(k_units @ s + rhs > s):
+        return np.full(m, np.inf), theta
+    u = s
+    for _ in range(64):
+        u = np.maximum(z_grid, r_units + k_units @ u)
+    return u * (1.0 + 1e-12), theta
+
+
+def _default_window(schedule: LaplacianSchedule, a: float, b: float) -> float:
+    """8 / lambda (s) with lambda the decay rate of the tail (terminal) or the Floquet rate."""
+    q = q_matrix(schedule.n)
+    if schedule.closure == "terminal":
+        a_t = dynamics_matrix(schedule.laplacians[-1], a, b, q)
+        rate = -float(np.linalg.eigvals(a_t).real.max())
+    else:
+        phi = np.eye(2 * schedule.n - 1)
+        for lap, h in zip(schedule.laplacians, schedule.durations, strict=True):
+            phi = sla.expm(dynamics_matrix(lap, a, b, q) * h) @ phi
+        top = float(np.abs(np.linalg.eigvals(phi)).max())
+        rate = -math.log(top) / schedule.period if top > 0 else math.inf
+    if not rate > 0:
+        return math.nan
+    return min(8.0 / rate, 60.0)
+
+
+def _invalid(n: int, reason: str, ball: float, box: FloatArray, covers: str) -> TimingBound:
+    nan = np.full(n, np.nan)
+    return TimingBound(False, reason, np.full((n, n), np.nan), nan, nan.copy(), nan.copy(),
+                       math.nan, math.nan, math.nan, math.nan, 0, ball, box, covers)  # fmt: skip
+
+
+def _box_arg(name: str, value: ArrayLike | None, n: int, default: float) -> FloatArray:
+    arr = np.full(n, default) if value is None else np.broadcast_to(
+        np.asarray(value, dtype=float), (n,)
+    ).copy()  # fmt: skip
+    if np.any(np.isnan(arr)) or np.any(arr < 0):
+        raise ValueError(f"{name} must be >= 0 (or inf), got {arr}")
+    return arr
+
+
+def reachable_timing(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    gamma0: ArrayLike,
+    gamma_dot0: ArrayLike,
+    *,
+    alpha_ball: float = 0.0,
+    alpha_box: ArrayLike | None = None,
+    initial_box: tuple[ArrayLike, ArrayLike] | None = None,
+    cell_s: float = 0.025,
+    window_s: float | None = None,
+) -> TimingBound:
+    r"""Bound the timing gaps, gamma_dot and gamma_ddot of law (20) over t >= 0 (module docstring).
+
+    Parameters
+    ----------
+    schedule : LaplacianSchedule
+        L(t), with its closure (what follows its last switching time).
+    a, b : float
+        Gains of (20), 1/s^2 and 1/s.
+    gamma0, gamma_dot0 : array_like, shape (n,)
+        gamma_i(0) - o_i (s, with o_i the constant desired offsets) and gamma_dot_i(0)
+        (dimensionless); the centre of the initial box.
+    alpha_ball : float
+        r >= 0 with ||alpha(t)|| <= r (g_alpha rho for a fleet bound rho); inf: not used.
+    alpha_box : array_like, shape (n,), optional
+        alpha_bar_i with |alpha_i(t)| <= alpha_bar_i (g_alpha rho_i); inf (default) not used.
+    initial_box : (array_like, array_like), optional
+        Radii (s, and dimensionless) of gamma_i(0) and gamma_dot_i(0) about the centre.
+    cell_s : float
+        Largest cell width h (s).
+    window_s : float, optional
+        Memory window (s); default 8 over the tail's decay rate, at most 60 s.
+
+    Returns
+    -------
+    TimingBound
+    """
+    g0 = np.asarray(gamma0, dtype=float)
+    gd0 = np.asarray(gamma_dot0, dtype=float)
+    n = schedule.n
+    if g0.shape != (n,) or gd0.shape != (n,):
+        raise ValueError(f"gamma0 and gamma_dot0 must have shape ({n},)")
+    if not (a >= 0 and b > 0 and cell_s > 0 and math.isfinite(cell_s)):
+        raise ValueError(f"need a >= 0, b > 0, cell_s > 0; got a={a}, b={b}, cell_s={cell_s}")
+    if not alpha_ball >= 0:
+        raise ValueError(f"alpha_ball must be >= 0, got {alpha_ball}")
+    box = _box_arg("alpha_box", alpha_box, n, math.inf)
+    covers = schedule.covers()
+    window = _default_window(schedule, a, b) if window_s is None else float(window_s)
+    if not window > 0:
+        return _invalid(n, "the tail of the schedule does not decay (its final network is not "
+                        "connected, or b = 0): no timing bound holds for all t", alpha_ball, box,
+                        covers)  # fmt: skip
+    grid = _grid(schedule, a, b, cell_s, window)
+    m = 2 * n - 1
+    q = q_matrix(n)
+    pair_dirs, pairs = timing_directions(n)
+    p = pairs.shape[0]
+    eye_n = np.eye(n)
+    zpair = np.zeros((p, m))
+    zpair[:, n - 1 :] = eye_n[pairs[:, 0]] - eye_n[pairs[:, 1]]
+    zdir = np.zeros((n, m))
+    zdir[:, n - 1 :] = eye_n
+    dirs = np.vstack([pair_dirs, zpair, zdir, np.eye(m)])
+    sl_gap, sl_zp, sl_z = slice(0, p), slice(p, 2 * p), slice(2 * p, 2 * p + n)
+    units = slice(2 * p + n, 2 * p + n + m)
+    m_cells = max(1, math.ceil(window / float(grid.widths.min()) - 1e-9))
+    m_cells = min(m_cells, grid.ctype.size)
+
+    # the initial state's part, exactly along the grid
+    rg, rz = (np.zeros(n), np.zeros(n)) if initial_box is None else (
+        _box_arg("initial_box[0]", initial_box[0], n, 0.0),
+        _box_arg("initial_box[1]", initial_box[1], n, 0.0),
+    )  # fmt: skip
+    x0 = np.zeros((m, 1 + 2 * n))
+    x0[: n - 1, 0] = q @ g0
+    x0[n - 1 :, 0] = gd0 - 1.0
+    x0[: n - 1, 1 : 1 + n] = q * rg
+    x0[n - 1 :, 1 + n :] = np.diag(rz)
+    k_total = grid.ctype.size
+    traj = np.empty((k_total + 1, m, 1 + 2 * n))
+    traj[0] = x0
+    for k in range(k_total):
+        traj[k + 1] = grid.steps[grid.ctype[k]] @ traj[k]
+    proj = np.einsum("dm,kmp->kdp", dirs, traj)
+    centre, spread = proj[:, :, 0], np.abs(proj[:, :, 1:]).sum(axis=2)
+
+    s_in, v_steady = _window_supports(grid, dirs, m_cells, alpha_ball, box, units)
+    up = centre + spread + s_in
+    down = -centre + spread + s_in
+    z_box = np.maximum(up, down)[:, units]
+
+    # closure: the steady windows' input part (without their old part) and |Phi_M|
+    steady = grid.steady
+    r_steady = s_in[steady] - np.einsum(
+        "sdm,sm->sd", np.abs(v_steady), s_in[steady - m_cells][:, units]
+    )  # fmt: skip
+    k_units = np.abs(v_steady[:, units, :]).max(axis=0)
+    u_box, theta = _steady_box(z_box.max(axis=0), np.maximum(r_steady[:, units].max(axis=0), 0),
+                               k_units)  # fmt: skip
+    if not math.isfinite(theta) or not theta < 1.0:
+        return _invalid(n, f"the steady closure fails (theta = {theta:.4g} >= 1): a longer "
+                        "window_s or a schedule whose tail decays faster", alpha_ball, box,
+                        covers)  # fmt: skip
+    tail = np.maximum(r_steady, 0.0) + np.einsum("sdm,m->sd", np.abs(v_steady), u_box)
+    prob = _Problem(pairs, dirs, (sl_gap, sl_zp, sl_z), a, b, alpha_ball, box, covers)
+    bound = _enclose_cells(grid, prob, _Samples(up, down, z_box, tail, u_box))
+    return replace(bound, theta=theta, window_s=float(m_cells * grid.widths.min()))
+
+
+@dataclass(frozen=True, eq=False)
+class _Problem:
+    """The directions and the data of the enclosure."""
+
+    pairs: NDArray[np.int64]
+    dirs: FloatArray
+    slices: tuple[slice, slice, slice]
+    a: float
+    b: float
+    ball: float
+    box: FloatArray
+    covers: str
+
+
+@dataclass(frozen=True, eq=False)
+class _Samples:
+    """Supports at the grid points (+c, -c), the unit box Z, the steady bound and its box U."""
+
+    up: FloatArray
+    down: FloatArray
+    z_box: FloatArray
+    tail: FloatArray
+    u_box: FloatArray
+
+
+def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples) -> TimingBound:
+    """Sups over the cells of the grid and of the steady closure (docstring, between samples)."""
+    sl_gap, sl_zp, sl_z = prob.slices
+    pairs, dirs, a, b, ball, box = prob.pairs, prob.dirs, prob.a, prob.b, prob.ball, prob.box
+    up, down, z_box, tail, u_box = smp.up, smp.down, smp.z_box, smp.tail, smp.u_box
+    n = box.size
+    in_i = np.minimum(box, ball)  # |alpha_i| <= min(alpha_bar_i, r)
+    r_in = min(ball, float(np.linalg.norm(box)))
+    # cells of the grid: (left, right) sample supports; steady cells: the tail value both ends
+    steady_types = np.unique(grid.ctype[grid.steady[:, None] - 1 - np.arange(1)].ravel())
+    left_up = np.vstack([up[:-1], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
+    right_up = np.vstack([up[1:], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
+    left_dn = np.vstack([down[:-1], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
+    right_dn = np.vstack([down[1:], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
+    types = np.concatenate([grid.ctype, steady_types])
+    znorm = np.concatenate([np.linalg.norm(z_box[:-1], axis=1),
+                            np.full(steady_types.size, float(np.linalg.norm(u_box)))])  # fmt: skip
+    h = grid.widths[types]
+    cellnorm = grid.grow[types] * (znorm + h * r_in)  # ||x|| on the cell (Groenwall)
+    # crude slopes of z_i - z_j: ||A^T d|| ||x|| + |alpha_i| + |alpha_j|
+    at_d = np.linalg.norm(np.einsum("tji,dj->tdi", grid.a_mats, dirs[sl_zp]), axis=2)[types]
+    crude = at_d * cellnorm[:, None] + (in_i[pairs[:, 0]] + in_i[pairs[:, 1]])[None]
+    zp = 0.5 * (np.maximum(left_up[:, sl_zp], left_dn[:, sl_zp])
+                + np.maximum(right_up[:, sl_zp], right_dn[:, sl_zp]) + h[:, None] * crude)  # fmt: skip
+    gap = 0.5 * (np.maximum(left_up[:, sl_gap], left_dn[:, sl_gap])
+                 + np.maximum(right_up[:, sl_gap], right_dn[:, sl_gap]) + h[:, None] * zp)  # fmt: skip
+    weights = -grid.laps[types]  # off-diagonal link weights w_ij >= 0
+    idx = np.arange(n)
+    weights[:, idx, idx] = 0.0
+    zabs = 0.5 * (np.maximum(left_up[:, sl_z], left_dn[:, sl_z])
+                  + np.maximum(right_up[:, sl_z], right_dn[:, sl_z]))  # fmt: skip
+    denom = 1.0 - 0.5 * b * h
+    if np.any(denom <= 0):
+        raise ValueError("cell_s too large for b: need b h / 2 < 1")
+    zp_ends = 0.5 * (np.maximum(left_up[:, sl_zp], left_dn[:, sl_zp])
+                     + np.maximum(right_up[:, sl_zp], right_dn[:, sl_zp]))  # fmt: skip
+    gap_ends = gap - 0.5 * h[:, None] * zp
+    gap_m = np.zeros((types.size, n, n))
+    for _ in range(3):
+        # each pass bounds gamma_ddot from the gaps, then z_i - z_j from gamma_ddot, then
+        # the gaps again: every quantity stays an upper bound, each pass can only lower it
+        gap_m[:, pairs[:, 0], pairs[:, 1]] = gap
+        gap_m[:, pairs[:, 1], pairs[:, 0]] = gap
+        g_i = a * np.einsum("kij,kij->ki", weights, gap_m)
+        zc = (zabs + 0.5 * h[:, None] * (g_i + in_i[None])) / denom[:, None]
+        slope = g_i + b * zc + in_i[None]  # sup_cell |gamma_ddot_i|
+        zp = np.minimum(zp, zp_ends + 0.5 * h[:, None] * (slope[:, pairs[:, 0]]
+                                                          + slope[:, pairs[:, 1]]))  # fmt: skip
+        gap = np.minimum(gap, gap_ends + 0.5 * h[:, None] * zp)
+    z_hi = 0.5 * (left_up[:, sl_z] + right_up[:, sl_z] + h[:, None] * slope)
+    z_lo = 0.5 * (left_dn[:, sl_z] + right_dn[:, sl_z] + h[:, None] * slope)
+    gap_sup = np.zeros((n, n))
+    gap_sup[pairs[:, 0], pairs[:, 1]] = gap.max(axis=0)
+    gap_sup = gap_sup + gap_sup.T
+    return TimingBound(
+        valid=True,
+        reason="",
+        pair_gap_s=gap_sup,
+        gamma_dot_max=1.0 + z_hi.max(axis=0),
+        gamma_dot_min=1.0 - z_lo.max(axis=0),
+        gamma_ddot_max=slope.max(axis=0),
+        horizon_s=float(grid.times[-1]),
+        cell_s=float(grid.widths.max()),
+        window_s=math.nan,
+        theta=math.nan,
+        cells=int(grid.ctype.size),
+        input_ball=float(ball),
+        input_box=box,
+        covers=prob.covers,
+    )
