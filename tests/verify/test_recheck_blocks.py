@@ -1,0 +1,349 @@
+"""The re-check in block coordinates (verify/recheck_blocks.py) against independent truths.
+
+- its transform's defects (||S S^T - I||, ||S A S^{-1} - D||) against 50-digit arithmetic
+  (mpmath), on transforms deliberately made non-orthogonal in a way the computed residual
+  S A S^T - D does not see (so dropping the S^{-1} - S^T allowance fails);
+- the perturbation allowances (``recheck.drift``, the proved rate of a perturbed system)
+  against exact transition matrices (scipy.linalg.expm) of A + E for the worst-aligned E;
+- certificates of commuting schedules (all-to-all, blackouts, circulant graphs), re-checked in
+  block coordinates: their kappa1, kappa2 and rate bound the exact flow, and agree with the
+  re-check in the original coordinates; a tampered block claim is caught.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mpmath
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.verify import recheck, recheck_blocks
+from fleetsync.verify.certificate import LaplacianSchedule
+from fleetsync.verify.recheck import (
+    BlockKnots,
+    GainClaim,
+    Perturbation,
+    dynamics_matrix,
+    recheck_full_state,
+)
+from fleetsync.verify.recheck_blocks import block_transform, recheck_with_blocks, transform_defects
+from fleetsync.verify.sdp_full import certify_full_state
+
+mpmath.mp.dps = 50
+
+
+def _mp(x: np.ndarray) -> mpmath.matrix:
+    return mpmath.matrix([[mpmath.mpf(float(v)) for v in row] for row in x])
+
+
+def _mp_norm2(x: mpmath.matrix) -> mpmath.mpf:
+    ev = mpmath.eigsy(x.T * x, eigvals_only=True)
+    return mpmath.sqrt(max(ev))
+
+
+def _circulant(n: int, hops: tuple[int, ...]) -> np.ndarray:
+    adj = np.zeros((n, n))
+    for i in range(n):
+        for h in hops:
+            adj[i, (i + h) % n] = adj[(i + h) % n, i] = 1.0
+    return adj
+
+
+def _graph(kind: str, n: int) -> np.ndarray:
+    if kind == "complete":
+        return np.ones((n, n)) - np.eye(n)
+    if kind == "empty":
+        return np.zeros((n, n))
+    if kind == "ring":
+        return _circulant(n, (1,))
+    return _circulant(n, (1, 2))  # ring with chords: commutes with the ring
+
+
+@st.composite
+def commuting_schedules(draw, max_n: int = 7, max_s: int = 5):
+    """Switching among circulant graphs (complete, empty, ring, ring with chords): they commute."""
+    n = draw(st.integers(3, max_n))
+    kinds = draw(
+        st.lists(
+            st.sampled_from(["complete", "empty", "ring", "chords"]), min_size=1, max_size=max_s
+        )
+    )
+    closure = draw(st.sampled_from(["periodic", "terminal"]))
+    if closure == "terminal" and kinds[-1] == "empty":
+        kinds[-1] = "ring"
+    if all(k == "empty" for k in kinds):
+        kinds[0] = "complete"
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    durations = rng.uniform(0.1, 0.6, len(kinds))
+    adj = np.array([_graph(k, n) for k in kinds])
+    sched = LaplacianSchedule.from_adjacency(np.r_[0.0, np.cumsum(durations)], adj, closure)
+    a = draw(st.floats(0.5, 3.0))
+    b = draw(st.floats(1.0, 5.0))
+    return sched, a, b
+
+
+# ----------------------------------------------------------------------- the transform
+
+
+def _skewed(tr_s: np.ndarray, n: int, eps: float) -> np.ndarray:
+    """S (I + F), F = eps diag(I_xi, -I_z): F A + A F has no xi-z coupling, F A - A F has.
+
+    The computed S A S^T - D then stays near 2 eps b while S A S^{-1} - D is near 2 eps a n:
+    only the allowance for S^{-1} != S^T covers the difference."""
+    f = np.diag(np.r_[np.full(n - 1, eps), np.full(n, -eps)])
+    return tr_s @ (np.eye(2 * n - 1) + f)
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    n=st.integers(3, 5),
+    kind=st.sampled_from(["complete", "ring", "chords"]),
+    log_eps=st.floats(-9.0, -4.0),
+    a=st.floats(1.0, 3.0),
+    b=st.floats(0.05, 0.5),
+)
+def test_the_transform_defects_bound_the_exact_ones(n, kind, log_eps, a, b) -> None:
+    lap = laplacian(_graph(kind, n))
+    sched = LaplacianSchedule(np.array([0.0, 1.0]), lap[None], "terminal")
+    tr = block_transform(sched, a, b)
+    assert tr is not None
+    s = _skewed(tr.s, n, 10.0**log_eps)
+    ells = tr.ells[tr.group][:, 0][None]  # (1, n-1): each copy's representative
+    eps, delta = transform_defects(s, lap[None], ells, a, b)
+    s_mp = _mp(s)
+    m = 2 * n - 1
+    exact_eps = _mp_norm2(s_mp * s_mp.T - mpmath.eye(m))
+    assert eps >= exact_eps
+    d = np.zeros((m, m))
+    for i in range(n - 1):
+        d[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = [[0.0, 1.0], [-a * ells[0, i], -b]]
+    d[-1, -1] = -b
+    a_mp = _mp(dynamics_matrix(lap, a, b, q_matrix(n)))
+    exact_delta = _mp_norm2(s_mp * a_mp * mpmath.inverse(s_mp) - _mp(d))
+    assert delta[0] >= exact_delta
+    # the orthogonality defect carries to kappa: ||S|| ||S^{-1}|| <= sqrt((1+eps)/(1-eps))
+    sv = np.linalg.svd(s, compute_uv=False)
+    assert sv[0] / sv[-1] <= math.sqrt((1.0 + eps) / (1.0 - eps)) * (1.0 + 1e-12)
+
+
+def test_the_transform_of_an_all_to_all_network_is_orthogonal_and_decouples() -> None:
+    n = 100
+    adj = np.array([_graph("complete", n), _graph("empty", n)])
+    sched = LaplacianSchedule.from_adjacency(np.array([0.0, 0.3, 0.4]), adj, "periodic")
+    tr = block_transform(sched, 1.5, 3.6)
+    assert tr is not None
+    assert tr.ells.shape == (1, 2)  # one group: every copy sees n, then 0
+    np.testing.assert_allclose(tr.ells[0], [n, 0.0], atol=1e-10)
+    assert tr.eps < 1e-11 and tr.delta.max() < 1e-8
+
+
+def test_laplacians_that_do_not_commute_get_no_transform() -> None:
+    n = 5
+    path = np.zeros((n, n))
+    for i in range(n - 1):
+        path[i, i + 1] = path[i + 1, i] = 1.0
+    star = np.zeros((n, n))
+    star[0, 1:] = star[1:, 0] = 1.0
+    sched = LaplacianSchedule.from_adjacency(np.array([0.0, 0.5, 1.0]), np.array([path, star]))
+    assert block_transform(sched, 1.0, 2.0) is None
+
+
+# ----------------------------------------------------------------- the perturbation bounds
+
+
+def _worst_perturbations(w: np.ndarray, delta: float) -> list[np.ndarray]:
+    """E with ||E|| = delta aligned with W's extreme eigenvectors (largest in the W metric)."""
+    _, v = np.linalg.eigh(w)
+    lo, hi = v[:, :1], v[:, -1:]
+    return [sign * delta * x @ y.T for sign in (1.0, -1.0) for x, y in ((hi, lo), (lo, hi))]
+
+
+def _stable_pair(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    ell = rng.uniform(0.5, 20.0)
+    a_mat = np.array([[0.0, 1.0], [-rng.uniform(0.5, 3.0) * ell, -rng.uniform(1.0, 5.0)]])
+    u, _ = np.linalg.qr(rng.standard_normal((2, 2)))
+    w = u @ np.diag([1.0, 10.0 ** rng.uniform(-4, 0)]) @ u.T
+    return a_mat, 0.5 * (w + w.T)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), h=st.floats(0.05, 0.6), log_delta=st.floats(-5.0, -2.5))
+def test_drift_bounds_the_exact_change_of_the_flow(seed, h, log_delta) -> None:
+    a_mat, w = _stable_pair(seed)
+    delta = 10.0**log_delta
+    bound = recheck.drift(a_mat, w, h, delta)
+    ev, v = np.linalg.eigh(w)
+    root, inv = (v * np.sqrt(ev)) @ v.T, (v / np.sqrt(ev)) @ v.T
+    worst = 0.0
+    for e in _worst_perturbations(w, delta):
+        for tau in np.linspace(0.0, h, 41)[1:]:
+            diff = sla.expm((a_mat + e) * tau) - sla.expm(a_mat * tau)
+            worst = max(worst, float(np.linalg.norm(root @ diff @ inv, 2)))
+    assert worst <= bound
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), h=st.floats(0.05, 0.6), log_delta=st.floats(-5.0, -3.0))
+def test_a_perturbed_system_keeps_the_rate_the_allowance_leaves(seed, h, log_delta) -> None:
+    """The rate proved for A with ||E|| <= delta is at most the exact rate of every A + E."""
+    a_mat, w0 = _stable_pair(seed)
+    f = sla.expm(a_mat * h)
+    w1 = np.linalg.inv(f).T @ w0 @ np.linalg.inv(f) * math.exp(-1.0 * h)  # rate 0.5 exactly
+    w1 = 0.5 * (w1 + w1.T)
+    w = np.array([w0, w1])
+    delta = 10.0**log_delta
+    pert = Perturbation(delta=np.array([delta]), delta_terminal=0.0)
+    steps = np.array([h])
+    proved = recheck._proved_rate(a_mat[None], steps, w, False, -np.eye(2) * 10.0, pert)
+    rates = []
+    for e in _worst_perturbations(w0, delta):
+        fe = sla.expm((a_mat + e) * h)
+        mu = float(sla.eigh(fe.T @ w1 @ fe, w0, eigvals_only=True)[-1])
+        rates.append(-math.log(mu) / (2.0 * h))
+    assert proved <= min(rates)
+    assert proved < recheck._proved_rate(a_mat[None], steps, w, False, -np.eye(2) * 10.0)
+
+
+# ------------------------------------------------------------------------ end to end
+
+
+def _flow_check(sched, a, b, cert, seed, periods=2, dt=0.02) -> None:
+    """||x(t)|| <= kappa1 e^{-rate t} ||x0|| and the forced response <= kappa2, exact flow."""
+    n = sched.n
+    m = 2 * n - 1
+    rng = np.random.default_rng(seed)
+    if sched.closure == "periodic":
+        plan = [
+            (lap, h)
+            for _ in range(periods)
+            for lap, h in zip(sched.laplacians, sched.durations, strict=True)
+        ]
+    else:
+        plan = [*zip(sched.laplacians, sched.durations, strict=True), (sched.laplacians[-1], 2.0)]
+    x0 = rng.standard_normal(m)
+    x, xf, t = x0.copy(), np.zeros(m), 0.0
+    worst_free, worst_forced = 0.0, 0.0
+    for lap, h in plan:
+        steps = max(1, math.ceil(h / dt))
+        aug = np.zeros((m + n, m + n))
+        aug[:m, :m] = dynamics_matrix(lap, a, b, q_matrix(n))
+        aug[:m, m:][n - 1 :] = -np.eye(n)
+        e = sla.expm(aug * (h / steps))
+        for _ in range(steps):
+            alpha = rng.standard_normal(n)
+            alpha /= np.linalg.norm(alpha)
+            x = e[:m, :m] @ x
+            xf = e[:m, :m] @ xf + e[:m, m:] @ alpha
+            t += h / steps
+            bound = cert.kappa1 * np.linalg.norm(x0) * math.exp(-cert.rate * t)
+            worst_free = max(worst_free, float(np.linalg.norm(x)) / bound)
+            worst_forced = max(worst_forced, float(np.linalg.norm(xf)) / cert.kappa2)
+    assert worst_free <= 1.0 + 1e-9
+    assert worst_forced <= 1.0 + 1e-9
+
+
+def _spy_blocks(monkeypatch) -> list[bool]:
+    used: list[bool] = []
+    inner = recheck_blocks.recheck_in_blocks
+
+    def spy(*args, **kwargs):
+        rc = inner(*args, **kwargs)
+        used.append(rc is not None)
+        return rc
+
+    monkeypatch.setattr(recheck_blocks, "recheck_in_blocks", spy)
+    return used
+
+
+@settings(max_examples=25, deadline=None)
+@given(net=commuting_schedules(), seed=st.integers(0, 1000))
+def test_a_block_rechecked_certificate_bounds_the_exact_flow(net, seed) -> None:
+    sched, a, b = net
+    with pytest.MonkeyPatch.context() as mp:
+        used = _spy_blocks(mp)
+        cert = certify_full_state(sched, a, b, engine="lyapunov", envelope=())
+    if not cert.valid:
+        return
+    assert used and all(used)  # commuting: every re-check ran in block coordinates
+    _flow_check(sched, a, b, cert, seed)
+    # the original coordinates prove the same numbers from the same matrices
+    full = recheck_full_state(
+        sched, a, b, form=cert.form, knot_times=cert.knot_times, w_knots=cert.w_knots,
+        rate=cert.rate, gain=GainClaim(cert.gain_rate, cert.w_gain_knots, cert.gain_form),
+    )  # fmt: skip
+    assert full.valid
+    assert cert.kappa1 == pytest.approx(full.kappa1, rel=2e-2)
+    assert cert.kappa2 == pytest.approx(full.kappa2, rel=2e-2)
+
+
+def _all_to_all_case(n: int = 12):
+    adj = np.array([_graph("complete", n), _graph("empty", n), _graph("complete", n)])
+    sched = LaplacianSchedule.from_adjacency(np.array([0.0, 0.2, 0.3, 0.5]), adj, "periodic")
+    cert = certify_full_state(sched, 1.5, 3.6, engine="lyapunov", envelope=())
+    assert cert.valid
+    return sched, cert
+
+
+def _claim(sched, cert, w_full, which):
+    """The block form of a lifted W read back through the re-check's own transform."""
+    tr = block_transform(sched, 1.5, 3.6)
+    w_y = tr.s @ w_full @ tr.s.T  # (K+1, m, m), block-diagonal
+    first = int(np.flatnonzero(tr.group == 0)[0])
+    blocks = w_y[:, 2 * first : 2 * first + 2, 2 * first : 2 * first + 2]
+    return BlockKnots(ells=tr.ells.copy(), w=blocks[None].copy(), mean=w_y[:, -1, -1].copy())
+
+
+def test_a_claim_read_back_from_w_knots_is_rechecked_in_blocks(monkeypatch) -> None:
+    sched, cert = _all_to_all_case()
+    used = _spy_blocks(monkeypatch)
+    rc = recheck_with_blocks(
+        sched, 1.5, 3.6, form="sampled", knot_times=cert.knot_times, w_knots=cert.w_knots,
+        rate=cert.rate, blocks=_claim(sched, cert, cert.w_knots, 0),
+    )  # fmt: skip
+    assert used == [True] and rc.valid
+    assert rc.kappa1 == pytest.approx(cert.kappa1, rel=1e-6)
+
+
+def test_a_tampered_block_claim_is_caught(monkeypatch) -> None:
+    """W_1 of the claim (and w_knots, lifted from it) shrunk: V jumps up, the rate fails."""
+    sched, cert = _all_to_all_case()
+    tr = block_transform(sched, 1.5, 3.6)
+    claim = _claim(sched, cert, cert.w_knots, 0)
+    w = claim.w.copy()
+    w[0, 1] *= 0.5
+    bad = BlockKnots(ells=claim.ells, w=w, mean=claim.mean)
+    d = np.zeros_like(cert.w_knots)
+    for k in range(d.shape[0]):
+        blk = np.kron(np.eye(sched.n - 1), w[0, k])
+        d[k, :-1, :-1] = blk
+        d[k, -1, -1] = claim.mean[k]
+    lifted = tr.s.T @ d @ tr.s
+    used = _spy_blocks(monkeypatch)
+    rc = recheck_with_blocks(
+        sched, 1.5, 3.6, form="sampled", knot_times=cert.knot_times, w_knots=lifted,
+        rate=cert.rate, blocks=bad,
+    )  # fmt: skip
+    assert used == [True]
+    assert not rc.valid
+
+
+def test_a_claim_that_does_not_match_w_knots_is_rechecked_in_the_original_coordinates(
+    monkeypatch,
+) -> None:
+    sched, cert = _all_to_all_case()
+    claim = _claim(sched, cert, cert.w_knots, 0)
+    w = cert.w_knots.copy()
+    w[1] *= 0.5  # the stored matrices, not the claim, are what the re-check must judge
+    used = _spy_blocks(monkeypatch)
+    rc = recheck_with_blocks(
+        sched, 1.5, 3.6, form="sampled", knot_times=cert.knot_times, w_knots=w,
+        rate=cert.rate, blocks=claim,
+    )  # fmt: skip
+    assert used == [False]
+    assert not rc.valid
