@@ -308,7 +308,9 @@ def _steady_box(
         return np.full(m, np.inf), math.inf
     s = s * (1.0 + 1e-9) + 1e-300
     theta = float(np.max((k_units @ s) / s))
-    if not theta < 1.0 or np.any(k_units @ s + rhs > s):
+    # a margin below 1: theta is computed in floating point, and a K with rho(K) = 1 (a mode
+    # that does not decay) must not pass on rounding
+    if not theta < 1.0 - 1e-6 or np.any(k_units @ s + rhs > s):
         return np.full(m, np.inf), theta
     u = s
     for _ in range(64):
@@ -328,7 +330,7 @@ def _default_window(schedule: LaplacianSchedule, a: float, b: float) -> float:
             phi = sla.expm(dynamics_matrix(lap, a, b, q) * h) @ phi
         top = float(np.abs(np.linalg.eigvals(phi)).max())
         rate = -math.log(top) / schedule.period if top > 0 else math.inf
-    if not rate > 0:
+    if not rate > 1e-6 * max(b, 1.0):  # a zero mode in floating point: no decay to use
         return math.nan
     return min(8.0 / rate, 60.0)
 
@@ -450,7 +452,7 @@ def reachable_timing(
     k_units = np.abs(v_steady[:, units, :]).max(axis=0)
     u_box, theta = _steady_box(z_box.max(axis=0), np.maximum(r_steady[:, units].max(axis=0), 0),
                                k_units)  # fmt: skip
-    if not math.isfinite(theta) or not theta < 1.0:
+    if not math.isfinite(theta) or not theta < 1.0 - 1e-6:
         return _invalid(n, f"the steady closure fails (theta = {theta:.4g} >= 1): a longer "
                         "window_s or a schedule whose tail decays faster", alpha_ball, box,
                         covers)  # fmt: skip

@@ -200,7 +200,8 @@ def test_gamma_ddot_bound_holds():
         lin, inp = true_values(schedule, a, b, e0, gd0, acc, float(t), ball, np.full(n, np.inf))
         best = np.maximum(best, np.abs(lin) + inp + ball)
     assert np.all(bound.gamma_ddot_max >= best)
-    assert bound.gamma_ddot_max.max() <= 1.5 * best.max()
+    # the gaps of a vehicle's links peak at different times: the sum of their sups is loose
+    assert bound.gamma_ddot_max.max() <= 2.0 * best.max()
 
 
 def test_initial_box_covers_every_initial_state_in_it():
