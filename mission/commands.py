@@ -451,13 +451,20 @@ def command_plan(
     """``fleetsync plan``: plan, certify, write plan.json and figures; exit 3 if infeasible.
 
     With ``planner.clearance_margin: auto`` the plan comes out of the safety chain, so its
-    certificate is computed (and written) too.
+    certificate is computed (and written) too, with the tuned gains under
+    ``coordination.gains: auto``.
     """
     m, run, stages = open_run(target, out, force, console)
     job = _mission_run(m, run, stages, rho=rho)
     names = ["plan", "certify"] if job.chained else ["plan"]
-    job.refuse_stale(names)
+    # the chain's plan depends on the gains: with gains auto, on the tuned ones
+    auto = job.chained and m.coordination.gains == "auto"
+    _refuse_stale_tuning(job, names, auto)
     with run.figures_in_background(start=_computes(job, names)):
+        if auto:
+            job, _ = _tuning_job(job, target, stages, console,
+                                 lambda o: write_plan_checked(run, m, o), rho=rho)  # fmt: skip
+            m = job.m
         if job.chained:
             planned, cert = job.plan_and_certify(
                 lambda o: write_plan_checked(run, m, o), lambda c: write_certificate(run, m, c)

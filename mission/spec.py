@@ -440,8 +440,8 @@ class Coordination(_Model):
     delta: PositiveFloat = Field(3.0, description="delta in alpha_i, m/s.")
     gains: Literal["given", "auto"] = Field(
         "given",
-        description="given: fly a, b, delta as written. auto: `run`, `certify` and `simulate` "
-        "first search a, b, delta for the largest guaranteed separation (or admissible error "
+        description="given: fly a, b, delta as written. auto: `run`, `certify`, `simulate` (and "
+        "`plan` under clearance_margin: auto) first search a, b, delta for the largest guaranteed separation (or admissible error "
         "(21)), as `certify --tune` does, starting from the gains written, and then certify "
         "and fly the tuned gains; the run folder keeps tuned.yaml and mission_tuned.yaml.",
     )
