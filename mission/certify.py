@@ -9,6 +9,10 @@ really are, so the certificate covers the nominal schedule only, and says so). O
 - three sources of (lambda, kappa1, kappa2): the paper's chain (23)-(35), the SDP
   P(t)-certificate of (28) with the chain on its constants, and the full-state certificate;
 - for each, bound (21) (ERRATA form) and the guaranteed separation of Remark 6;
+- a fourth source, the reachable set of the coordination dynamics on the same schedule
+  (:mod:`fleetsync.verify.timing`): (6)-(7) checked with its gamma_dot range and
+  |gamma_ddot| in place of (21), the separation from its pair timing gaps (the "reachable
+  set" row; it needs rho, as its inputs are bounded by g_alpha rho);
 - (21) in the user's terms: the initial gamma offset (s, and m along the path at v_d,max)
   it tolerates beside the mission's own; when it fails, the binding limit and what would
   restore it (gains, lower planning limits, smaller initial errors; :func:`verdict`);
@@ -57,6 +61,7 @@ from fleetsync.mission.translate import (
 from fleetsync.verify.certificate import AdmissibleError, LaplacianSchedule
 from fleetsync.verify.feasibility import MissionLimits, RestoringLimits
 from fleetsync.verify.mission_certificate import (
+    REACHABLE_SET,
     ScheduleCertificates,
     SourceRow,
     Theorem1Inputs,
@@ -65,6 +70,7 @@ from fleetsync.verify.mission_certificate import (
     family_source,
     flown_family,
     held_to_window,
+    hold_reachable,
     hold_to_theorem_1,
     json_num,
     laplacian_norm_max,
@@ -73,6 +79,7 @@ from fleetsync.verify.mission_certificate import (
     schedule_sources,
     validating_changes,
 )
+from fleetsync.verify.timing import TimingBound
 
 if TYPE_CHECKING:
     from fleetsync.mission.pipeline import PlanOutcome
@@ -367,15 +374,20 @@ def _mission_row(held: SourceRow, ctx: _Fleet) -> CertificateRow:
     row = CertificateRow(
         source=src.name,
         valid=src.valid,
-        rate=src.rate if src.valid else None,
-        kappa1=src.kappa1 if src.valid else None,
-        kappa2=src.kappa2 if src.valid else None,
+        rate=json_num(src.rate) if src.valid else None,
+        kappa1=json_num(src.kappa1) if src.valid else None,
+        kappa2=json_num(src.kappa2) if src.valid else None,
         reason=_mission_terms(src.reason),
         covers=src.covers,
         covers_flown=held.covers_flown,
     )
+    feasible = held.feasibility
+    if feasible is not None:  # the reachable set: (6)-(7) directly, in the (21) columns
+        row = replace(row, meets_21=feasible.meets, binding=feasible.binding)
     if adm is None:
-        return row
+        return row if sep is None else replace(row, separation=RowSeparation(
+            sep.guaranteed_m, sep.required_clearance_m, sep.timing_loss_m, sep.following_loss_m
+        ))  # fmt: skip
     offset = held.gamma_offset_s
     return replace(
         row,
@@ -612,14 +624,20 @@ def _bound_reasons(
     ``covers_flown`` False: the rows are certificates of the planned network only, so what
     they would keep is not a guarantee for the flight and is not called one."""
     if not any(r.meets_21 for r in pool):
-        best = max(pool, key=lambda r: r.admissible_error or 0.0)
+        reach = [r for r in pool if r.source == REACHABLE_SET and r.meets_21 is False]
+        # the reachable-set row has no (21): it checks (6)-(7) directly, and says which fails
+        why = [f"(6)-(7) fail on the reachable set: {r.binding}" for r in reach]
+        chain = [r for r in pool if r.source != REACHABLE_SET]
+        if not chain:
+            return why
+        best = max(chain, key=lambda r: r.admissible_error or 0.0)
         if best.meets_21 is not False:
-            return []
+            return why
         # what would restore (21) for the best row: gains, planning limits, initial errors
         fixes = list(best.restore)[1:]
         bound = best.admissible_error if best.admissible_error is not None else math.inf
         return [f"(21) fails for every certificate (best: {best.source}, bound {bound:.4g})"
-                + (f"; what would meet it: {'; '.join(fixes)}" if fixes else "")]  # fmt: skip
+                + (f"; what would meet it: {'; '.join(fixes)}" if fixes else ""), *why]  # fmt: skip
     if rho is None:
         return []
     if offsets_move:
@@ -891,6 +909,11 @@ def _rows(
     record.update(changes.record())
     rows = _with_valid_if([_mission_row(h, fleet) for h in held], changes, certs,
                           net.qos_window_s)  # fmt: skip
+    reach, timing = _reachable_row(schedule, fleet, note,
+                                   covers_flown=position_free and not outside_theorem)  # fmt: skip
+    record.update(timing.to_dict())
+    record.update(reach.record())
+    rows.append(_mission_row(reach, fleet))
     if net.needs_positions and inputs.rho is not None and certs.full.valid:
         note("the flown range network (every link the flown fleet can make)")
         # the flown references: the paths with their braking stops, at a speed bound that
@@ -914,7 +937,51 @@ def _rows(
                                   covers_flown=not outside_theorem)  # fmt: skip
         record.update(flown.record())
         rows.append(_mission_row(flown, fleet))
+    # the tightest sound source is the one the verdict and the safety chain use: name it
+    best = max(guaranteeing_rows(rows), key=lambda r: r.guaranteed_separation_m or -math.inf,
+               default=None)  # fmt: skip
+    record["guarantee_source"] = None if best is None else best.source
     return rows, record
+
+
+REACH_NEEDS_RHO = (
+    "needs a path-following bound rho: the inputs alpha of law (20) are bounded by g_alpha rho"
+)
+REACH_OFFSETS = (
+    "the desired offsets change in flight: the reachable set covers constant offsets only"
+)
+
+
+def _reachable_row(
+    schedule: LaplacianSchedule,
+    fleet: _Fleet,
+    note: Callable[[str], None],
+    *,
+    covers_flown: bool,
+) -> tuple[SourceRow, TimingBound]:
+    """The reachable-set row (:func:`fleetsync.verify.mission_certificate.hold_reachable`) on
+    the certified schedule, with the inputs ||alpha|| <= g_alpha rho and the mission's exact
+    initial state; invalid, saying why, without rho or with offsets that change in flight."""
+    from fleetsync.verify.timing import reachable_timing
+
+    inputs = fleet.inputs
+    offsets = np.asarray(fleet.offsets, dtype=float)
+    rho = inputs.rho
+    reason = REACH_NEEDS_RHO if rho is None else None
+    if rho is not None and np.any(offsets != offsets[0]):
+        reason = REACH_OFFSETS
+    if reason is not None or rho is None:
+        nan = math.nan
+        empty = np.full(schedule.n, nan)
+        timing = TimingBound(False, reason or REACH_NEEDS_RHO, np.full((schedule.n,) * 2, nan), empty, empty,
+                             empty, nan, nan, nan, nan, 0, nan, empty, schedule.covers())  # fmt: skip
+    else:
+        note("the reachable set of the coordination dynamics")
+        timing = reachable_timing(
+            schedule, inputs.a, inputs.b, fleet.gamma0 - offsets[0], fleet.gamma_dot0,
+            alpha_ball=inputs.g_alpha * rho,
+        )  # fmt: skip
+    return hold_reachable(timing, inputs, covers_flown=covers_flown), timing
 
 
 def _tune(

@@ -22,6 +22,20 @@ E apart at equal times loses at most v_d,max |gamma_i - gamma_j| to timing and
 .. math::
     \|x_i - x_j\| \ge E - \sqrt2\, v_{d,\max} \sup\|\xi\| - \sqrt2 \rho, \qquad
     \sup\|\xi\| \le \kappa_1 \|x_{TC}(0)\| + \kappa_2 g_\alpha \rho .
+
+From the reachable set of the coordination dynamics (:mod:`fleetsync.verify.timing`), the
+same two facts per pair and per vehicle, without kappa1, kappa2 or sqrt(2) ||xi||
+(:func:`reachable_separation`, :func:`range_feasibility`): with g_ij = sup_t |gamma_i -
+gamma_j| and any tau between gamma_i and gamma_j, ||p_i(gamma_i) - p_j(gamma_j)|| >=
+||p_i(tau) - p_j(tau)|| - v_d,max,i |gamma_i - tau| - v_d,max,j |tau - gamma_j|; tau at the
+end of the slower vehicle gives
+
+.. math::
+    \|x_i - x_j\| \ge E_{ij} - \min(v_{d,\max,i}, v_{d,\max,j})\, g_{ij} - \sqrt2 \rho,
+
+and (6)-(7) (ERRATA form) hold when, per vehicle, v_d,min,i gamma_dot_min,i >= v_min,i,
+v_d,max,i gamma_dot_max,i <= v_max,i and a_d,max,i gamma_dot_max,i^2 + v_d,max,i
+sup |gamma_ddot_i| <= a_max,i (commanded motion xddot_d = x'' gamma_dot^2 + x' gamma_ddot).
 """
 
 from __future__ import annotations
@@ -34,14 +48,18 @@ from numpy.typing import ArrayLike, NDArray
 
 from fleetsync.coordination.graphs import q_matrix
 from fleetsync.verify.certificate import AdmissibleError, SeparationBound
+from fleetsync.verify.timing import TimingBound
 
 __all__ = [
     "MissionLimits",
+    "RangeFeasibility",
     "RestoringLimits",
     "admissible_error",
     "alpha_gain",
     "coordination_gain_bound",
     "guaranteed_separation",
+    "range_feasibility",
+    "reachable_separation",
     "required_clearance",
     "restoring_limits",
     "x_tc_norm",
@@ -373,3 +391,116 @@ def guaranteed_separation(
         required_clearance_m=min_separation_m + timing + following,
         min_separation_m=float(min_separation_m),
     )
+
+
+def reachable_separation(
+    timing: TimingBound,
+    planned_separation_m: ArrayLike,
+    *,
+    v_dmax: ArrayLike,
+    rho: float,
+    min_separation_m: float = 0.0,
+) -> SeparationBound:
+    r"""Remark 6 with the reachable set's pair gaps (module docstring): min over pairs.
+
+    .. math::
+        \min_{i<j} \big(E_{ij} - \min(v_{d,\max,i}, v_{d,\max,j}) g_{ij}\big) - \sqrt2 \rho
+
+    Parameters
+    ----------
+    timing : TimingBound
+        A valid bound (its ``pair_gap_s`` are g_ij, s).
+    planned_separation_m : float or array_like, shape (n, n)
+        E, the plan's certified minimum separation, or per-pair lower bounds E_ij (m).
+    v_dmax : float or array_like, shape (n,)
+        Largest planned speed of each vehicle's reference (m/s).
+    rho : float
+        Bound on the fleet's position error ||e_x|| (m).
+    min_separation_m : float
+        Physical separation asked for (m), for the required clearance.
+
+    Returns
+    -------
+    SeparationBound
+        ``xi_sup`` is NaN (no ||xi|| is bounded); ``timing_loss_m`` the largest pair loss.
+    """
+    n = timing.pair_gap_s.shape[0]
+    e = np.broadcast_to(np.asarray(planned_separation_m, dtype=float), (n, n))
+    v = np.broadcast_to(np.asarray(v_dmax, dtype=float), (n,))
+    if not (math.isfinite(rho) and rho >= 0) or np.any(~np.isfinite(v)) or np.any(v < 0):
+        raise ValueError(f"rho and v_dmax must be finite and >= 0, got {rho}, {v}")
+    iu, ju = np.triu_indices(n, 1)
+    loss = np.minimum(v[iu], v[ju]) * timing.pair_gap_s[iu, ju]
+    kept = e[iu, ju] - loss
+    worst = int(np.argmin(kept))
+    following = math.sqrt(2.0) * rho
+    planned = float(e[iu, ju][worst])
+    return SeparationBound(
+        planned_separation_m=planned,
+        xi_sup=math.nan,
+        timing_loss_m=float(loss[worst]),
+        following_loss_m=following,
+        guaranteed_m=float(kept[worst]) - following,
+        required_clearance_m=min_separation_m + float(loss.max()) + following,
+        min_separation_m=float(min_separation_m),
+    )
+
+
+@dataclass(frozen=True)
+class RangeFeasibility:
+    r"""(6)-(7) checked with a bounded gamma_dot range and sup |gamma_ddot| (module docstring).
+
+    Attributes
+    ----------
+    meets : bool
+        Every vehicle meets (6) and (7).
+    speed_low_margin, speed_high_margin, accel_margin : float
+        The smallest over the vehicles of v_d,min gamma_dot_min - v_min, v_max - v_d,max
+        gamma_dot_max (m/s; +inf where v_d,min = 0) and a_max - a_d,max gamma_dot_max^2 -
+        v_d,max sup |gamma_ddot| (m/s^2); >= 0 where met.
+    binding : str
+        The check with the smallest relative margin, and its margin.
+    """
+
+    meets: bool
+    speed_low_margin: float
+    speed_high_margin: float
+    accel_margin: float
+    binding: str
+
+    def to_dict(self, prefix: str = "") -> dict[str, object]:
+        """Flat keys with ``prefix``."""
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            f"{prefix}feasibility_met": bool(self.meets),
+            f"{prefix}speed_low_margin_m_per_s": num(self.speed_low_margin),
+            f"{prefix}speed_high_margin_m_per_s": num(self.speed_high_margin),
+            f"{prefix}accel_margin_m_per_s2": num(self.accel_margin),
+            f"{prefix}feasibility_binding": self.binding,
+        }
+
+
+def range_feasibility(limits: MissionLimits, timing: TimingBound) -> RangeFeasibility:
+    """(6)-(7) for the reachable set's gamma_dot range and |gamma_ddot| (:class:`RangeFeasibility`)."""
+    lim = limits
+    gd_min, gd_max, gdd = timing.gamma_dot_min, timing.gamma_dot_max, timing.gamma_ddot_max
+    low = np.where(lim.v_dmin > 0, lim.v_dmin * gd_min - lim.v_min, math.inf)
+    # a plan that may stop (v_d,min = 0) still needs gamma to advance: gamma_dot > 0
+    low = np.where((lim.v_dmin == 0) & (gd_min <= 0), -math.inf, low)
+    high = lim.v_max - lim.v_dmax * gd_max
+    accel = lim.a_max - lim.a_dmax * gd_max**2 - lim.v_dmax * gdd
+    rel = {
+        "speed (6), low": float(np.min(low / np.maximum(lim.v_min, 1e-300))),
+        "speed (6), high": float(np.min(high / lim.v_max)),
+        "acceleration (7)": float(np.min(accel / lim.a_max)),
+    }
+    binding = min(rel, key=rel.__getitem__)
+    margins = (float(np.min(low)), float(np.min(high)), float(np.min(accel)))
+    meets = bool(timing.valid and all(x >= 0 for x in margins))
+    unit = "m/s^2" if binding.startswith("acc") else "m/s"
+    value = dict(zip(rel, margins, strict=True))[binding]
+    return RangeFeasibility(meets, *margins, f"{binding} from the reachable set, margin "
+                            f"{value:.4g} {unit}")  # fmt: skip

@@ -14,7 +14,11 @@ needs of them, on plain arrays and the engines' own dataclasses (no mission type
   or a that would validate them;
 - :func:`flown_family`: the full-state certificate over every flown range network
   (:mod:`fleetsync.verify.family`), with the drift of tau(t) from the initial errors;
-- :func:`lossy_draws`: how likely a flight's own loss realisation is certified.
+- :func:`lossy_draws`: how likely a flight's own loss realisation is certified;
+- :func:`hold_reachable`: the reachable set of the coordination dynamics
+  (:mod:`fleetsync.verify.timing`) as a row: (6)-(7) from its gamma_dot range and
+  |gamma_ddot| instead of (21), the separation from its pair gaps instead of Remark 6's
+  sqrt(2) v_d,max sup ||xi||.
 
 ``fleetsync.mission.certify`` translates a Mission into these inputs and phrases the results.
 """
@@ -43,13 +47,18 @@ from fleetsync.verify.certificate import (
 from fleetsync.verify.family import FamilyCertificate
 from fleetsync.verify.feasibility import (
     MissionLimits,
+    RangeFeasibility,
     RestoringLimits,
     admissible_error,
     guaranteed_separation,
+    range_feasibility,
+    reachable_separation,
     restoring_limits,
 )
+from fleetsync.verify.timing import TimingBound
 
 __all__ = [
+    "REACHABLE_SET",
     "LossyDraws",
     "ScheduleCertificates",
     "Source",
@@ -59,6 +68,7 @@ __all__ = [
     "certify_schedule",
     "flown_family",
     "held_to_window",
+    "hold_reachable",
     "hold_to_theorem_1",
     "laplacian_norm_max",
     "lossy_draws",
@@ -332,6 +342,8 @@ class SourceRow:
         Remark 6 (None without rho, or when the desired offsets move).
     gamma_offset_s : float or None
         (21) as an initial gamma offset, bound / sqrt(n), s (None when (21) is not finite).
+    feasibility : RangeFeasibility or None
+        (6)-(7) checked directly (the reachable-set row, which has no (21)).
     """
 
     source: Source
@@ -340,6 +352,7 @@ class SourceRow:
     restoring: RestoringLimits | None = None
     separation: SeparationBound | None = None
     gamma_offset_s: float | None = None
+    feasibility: RangeFeasibility | None = None
 
     def record(self) -> dict[str, object]:
         """The row's flat keys (``prefix``-ed): (21), the restoring limits, Remark 6."""
@@ -351,6 +364,8 @@ class SourceRow:
             out[f"{p}restoring_v_dmax"] = json_num(self.restoring.v_dmax_max)
             out[f"{p}restoring_v_dmin"] = json_num(self.restoring.v_dmin_min)
             out[f"{p}restoring_a_dmax"] = json_num(self.restoring.a_dmax_max)
+        if self.feasibility is not None:
+            out.update(self.feasibility.to_dict(p))
         if self.separation is not None:
             out.update(self.separation.to_dict(p))
         return out
@@ -374,6 +389,32 @@ def hold_to_theorem_1(source: Source, inputs: Theorem1Inputs, *, covers_flown: b
         separation = inputs.separation(source.kappa1, source.kappa2, inputs.rho)
     offset = adm.bound / math.sqrt(inputs.n) if math.isfinite(adm.bound) else None
     return SourceRow(source, covers_flown, adm, restoring, separation, offset)
+
+
+REACHABLE_SET = "reachable set"
+"""The name of the reachable-set row (:func:`hold_reachable`)."""
+
+
+def hold_reachable(timing: TimingBound, inputs: Theorem1Inputs, *, covers_flown: bool) -> SourceRow:
+    r"""The reachable set of the coordination dynamics as a row: (6)-(7) and the separation.
+
+    (6)-(7) with its gamma_dot range and sup |gamma_ddot|
+    (:func:`fleetsync.verify.feasibility.range_feasibility`) take the place of (21), and the
+    separation is min over pairs of E - min(v_d,max,i, v_d,max,j) g_ij - sqrt(2) rho
+    (:func:`fleetsync.verify.feasibility.reachable_separation`) with g_ij its pair gaps. The
+    row has no (lambda, kappa1, kappa2): its Source carries NaN there.
+    """
+    source = Source(REACHABLE_SET, "reach_", bool(timing.valid), math.nan, math.nan, math.nan,
+                    timing.reason, timing.covers)  # fmt: skip
+    if not timing.valid:
+        return SourceRow(source, covers_flown)
+    feasible = range_feasibility(inputs.limits, timing)
+    separation = None
+    if inputs.rho is not None and not inputs.offsets_move:
+        separation = reachable_separation(
+            timing, inputs.planned_separation_m, v_dmax=inputs.limits.v_dmax, rho=inputs.rho
+        )
+    return SourceRow(source, covers_flown, separation=separation, feasibility=feasible)
 
 
 @dataclass(frozen=True)
