@@ -18,7 +18,7 @@ from tests.conftest import EXAMPLES, ROOT
 
 EXAMPLE_FILES = sorted(EXAMPLES.glob("*.yaml"))
 #: examples that close the safety chain (README): run must exit 0 on them
-CLOSES_THE_CHAIN = ("swap8-certified", "crazyflie5", "show36", "room6")
+CLOSES_THE_CHAIN = ("swap8-certified", "crazyflie5", "show36", "room6", "survey6")
 
 PLAN_FILES = ("mission.yaml", "scene.json", "plan.json", "figures/plan_paths.png")
 SIM_FILES = (*PLAN_FILES, "sim.npz", "metrics.json", "figures/sim_separation.png")
