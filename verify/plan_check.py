@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
@@ -278,8 +279,24 @@ class PlanCertificate:
 
     def closest_neighbour(self, i: int) -> PairSeparation | None:
         """The pair involving vehicle i with the least certified upper bound."""
-        mine = [p for p in self.pairs if i in (p.i, p.j)]
-        return min(mine, key=lambda p: (p.upper, p.lower)) if mine else None
+        return self.closest_neighbours[i]
+
+    @cached_property
+    def closest_neighbours(self) -> tuple[PairSeparation | None, ...]:
+        """:meth:`closest_neighbour` of every vehicle, in one pass over the pairs.
+
+        O(pairs) for the whole table (asking each vehicle in turn scanned every pair per
+        vehicle: O(n^3), 11.6 s of a 256-drone plan); ties as :meth:`closest_neighbour`
+        breaks them, by (upper, lower), then the first pair in order.
+        """
+        best: list[PairSeparation | None] = [None] * len(self.names)
+        for p in self.pairs:
+            key = (p.upper, p.lower)
+            for v in (p.i, p.j):
+                held = best[v]
+                if held is None or key < (held.upper, held.lower):
+                    best[v] = p
+        return tuple(best)
 
     @property
     def tolerance_achieved(self) -> float:

@@ -57,6 +57,24 @@ def test_separation_intervals_contain_the_same_time_distance(seed):
 
 @SETTINGS
 @given(st.integers(0, 2**32 - 1))
+def test_the_closest_neighbour_table_is_the_closest_pair_of_each_vehicle(seed):
+    # the one-pass table against the definition: of the pairs that involve vehicle i, the
+    # least certified upper bound (then lower bound)
+    rng = np.random.default_rng(seed)
+    trajs = [random_trajectory(rng, spread=6.0) for _ in range(int(rng.integers(2, 9)))]
+    cert = certify_plan(trajs, clearance=0.5, **LOOSE)
+    for i in range(len(trajs)):
+        mine = [p for p in cert.pairs if i in (p.i, p.j)]
+        expected = min(mine, key=lambda p: (p.upper, p.lower))
+        assert cert.closest_neighbour(i) == expected
+        assert (cert.closest_neighbours[i].upper, cert.closest_neighbours[i].lower) == (
+            expected.upper,
+            expected.lower,
+        )
+
+
+@SETTINGS
+@given(st.integers(0, 2**32 - 1))
 def test_pruned_pairs_keep_a_valid_interval(seed):
     rng = np.random.default_rng(seed)
     trajs = [random_trajectory(rng) for _ in range(3)]
