@@ -240,8 +240,42 @@ def _grid(schedule: LaplacianSchedule, a: float, b: float, cell_s: float, window
     return _Grid(times, ct, steady, a_mats, steps, tw, grow, laps)
 
 
+@dataclass(frozen=True, eq=False)
+class _Directions:
+    """Directions as differences of base rows: c_d = base[plus_d] - base[minus_d].
+
+    A pair's row c_ij^T Phi is the difference of two rows of [Q^T, 0] Phi, so only the 3n - 1
+    base rows are propagated (n^3 work per step, not the n^4 of every pair's own row).
+    ``minus`` = len(base) stands for no row.
+    """
+
+    base: FloatArray
+    plus: NDArray[np.int64]
+    minus: NDArray[np.int64]
+
+    @property
+    def rows(self) -> FloatArray:
+        """The directions themselves, (D, m)."""
+        return self.derive(self.base[None])[0]
+
+    def derive(self, v_base: FloatArray) -> FloatArray:
+        """(k, D, m) rows of every direction from (k, D_b, m) rows of the base."""
+        ext = np.concatenate([v_base, np.zeros((v_base.shape[0], 1, v_base.shape[2]))], axis=1)
+        return ext[:, self.plus] - ext[:, self.minus]
+
+
+def _ends(
+    w: FloatArray, use_ball: bool, use_box: bool, box: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """(||w||, sum_i alpha_bar_i |w_i|) per direction, zeros where the input set is not used."""
+    shape = w.shape[:2]
+    ball = np.sqrt(np.einsum("kdi,kdi->kd", w, w)) if use_ball else np.zeros(shape)
+    boxed = np.abs(w) @ box if use_box else np.zeros(shape)
+    return ball, boxed
+
+
 def _window_supports(
-    grid: _Grid, dirs: FloatArray, m_cells: int, ball: float, box: FloatArray, units: slice
+    grid: _Grid, dirs: _Directions, m_cells: int, ball: float, box: FloatArray, units: slice
 ) -> tuple[FloatArray, FloatArray]:
     """Input supports at every grid point, and the steady windows' |Phi_M^T c| (docstring).
 
@@ -249,7 +283,8 @@ def _window_supports(
     """
     n = box.size
     k_total = grid.ctype.size
-    d, m = dirs.shape
+    d_b, m = dirs.base.shape
+    d = dirs.plus.size
     a2b = np.einsum("tij,tjk->tik", grid.a_mats, grid.a_mats)[:, :, n - 1 :]  # A^2 B up to sign
     a2b_ball = np.linalg.norm(a2b, ord=2, axis=(1, 2))
     a2b_cols = np.linalg.norm(a2b, axis=1)  # (T, n)
@@ -259,29 +294,41 @@ def _window_supports(
     block = max(1, min(m_cells, _BLOCK_ROWS // max(1, d * m)))
     for k0 in range(1, k_total + 1, block):
         ks = np.arange(k0, min(k0 + block, k_total + 1))
-        v = np.broadcast_to(dirs, (ks.size, d, m)).copy()
+        vb = np.broadcast_to(dirs.base, (ks.size, d_b, m)).copy()
+        w1 = dirs.derive(vb[:, :, n - 1 :])
+        # ||w|| and sum_i alpha_bar_i |w_i| at the right end of the cell: the left end's of the
+        # cell after it, so each is computed once
+        e1 = _ends(w1, use_ball, use_box, box)
         acc = np.zeros((ks.size, d))
         for j in range(min(m_cells, int(ks[-1]))):
             cell = ks - 1 - j
             live = cell >= 0
             types = grid.ctype[np.where(live, cell, 0)]
-            v_new = v.copy()
+            vb_new = vb.copy()
             for t in np.unique(types[live]):
                 sel = live & (types == t)
-                v_new[sel] = v[sel] @ grid.steps[t]
+                vb_new[sel] = vb[sel] @ grid.steps[t]
+            e0 = _ends(dirs.derive(vb_new[:, :, n - 1 :]), use_ball, use_box, box)
             h = grid.widths[types]
-            tail = (h**3 / 12.0 * grid.grow[types])[:, None] * np.linalg.norm(v, axis=2)
-            w1, w0 = v[:, :, n - 1 :], v_new[:, :, n - 1 :]
+            # ||c^T Phi|| <= ||base_plus|| + ||base_minus||: the h^3 term is small, the
+            # triangle inequality spares a norm over every direction's full row
+            norm_b = np.sqrt(np.einsum("kbm,kbm->kb", vb, vb))
+            norm_b = np.concatenate([norm_b, np.zeros((ks.size, 1))], axis=1)
+            tail = (h**3 / 12.0 * grid.grow[types])[:, None] * (
+                norm_b[:, dirs.plus] + norm_b[:, dirs.minus]
+            )
             bound = np.full((ks.size, d), np.inf)
             if use_ball:
-                ends = np.linalg.norm(w0, axis=2) + np.linalg.norm(w1, axis=2)
+                ends = e0[0] + e1[0]
                 bound = ball * (0.5 * h[:, None] * ends + tail * a2b_ball[types][:, None])
             if use_box:
-                ends = (np.abs(w0) + np.abs(w1)) @ box
+                ends = e0[1] + e1[1]
                 curv = a2b_cols[types] @ box
                 bound = np.minimum(bound, 0.5 * h[:, None] * ends + tail * curv[:, None])
             acc += np.where(live[:, None], bound, 0.0)
-            v = np.where(live[:, None, None], v_new, v)
+            vb = np.where(live[:, None, None], vb_new, vb)
+            e1 = (np.where(live[:, None], e0[0], e1[0]), np.where(live[:, None], e0[1], e1[1]))
+        v = dirs.derive(vb)
         old = ks >= m_cells
         if np.any(old):
             y = s_in[ks[old] - m_cells][:, units]  # input box at t_{k-M}
@@ -415,7 +462,16 @@ def reachable_timing(
     zpair[:, n - 1 :] = eye_n[pairs[:, 0]] - eye_n[pairs[:, 1]]
     zdir = np.zeros((n, m))
     zdir[:, n - 1 :] = eye_n
-    dirs = np.vstack([pair_dirs, zpair, zdir, np.eye(m)])
+    # base rows: [Q^T, 0] (e_i - mean e) and the unit vectors; every direction is a difference
+    base = np.vstack([np.hstack([q.T, np.zeros((n, n))]), np.eye(m)])
+    none = base.shape[0]
+    zrow = n + (n - 1) + np.arange(n)  # the unit rows of z_i
+    plus = np.concatenate([pairs[:, 0], zrow[pairs[:, 0]], zrow, n + np.arange(m)])
+    minus = np.concatenate([pairs[:, 1], zrow[pairs[:, 1]], np.full(n + m, none)])
+    directions = _Directions(base, plus.astype(np.int64), minus.astype(np.int64))
+    dirs = directions.rows
+    assert np.allclose(dirs[:p], pair_dirs) and np.allclose(dirs[p : 2 * p], zpair)
+    assert np.allclose(dirs[2 * p : 2 * p + n], zdir)
     sl_gap, sl_zp, sl_z = slice(0, p), slice(p, 2 * p), slice(2 * p, 2 * p + n)
     units = slice(2 * p + n, 2 * p + n + m)
     m_cells = max(1, math.ceil(window / float(grid.widths.min()) - 1e-9))
@@ -439,7 +495,7 @@ def reachable_timing(
     proj = np.einsum("dm,kmp->kdp", dirs, traj)
     centre, spread = proj[:, :, 0], np.abs(proj[:, :, 1:]).sum(axis=2)
 
-    s_in, v_steady = _window_supports(grid, dirs, m_cells, alpha_ball, box, units)
+    s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units)
     up = centre + spread + s_in
     down = -centre + spread + s_in
     z_box = np.maximum(up, down)[:, units]
