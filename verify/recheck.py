@@ -167,7 +167,7 @@ def metric_delta(w: FloatArray, delta: float) -> float:
     return math.sqrt(ev[-1] / ev[0]) * delta * (1.0 + 64.0 * _EPS * w.shape[0])
 
 
-def drift(a_mat: FloatArray, w: FloatArray, h: float, delta: float) -> float:
+def drift(a_mat: FloatArray, w: FloatArray, h: float, delta: float, shift: float = 0.0) -> float:
     r"""phi >= sup_{tau <= h} ||W^{1/2} (e^{(A+E) tau} - e^{A tau}) W^{-1/2}||_2, any ||E||_2 <= delta.
 
     Variation of constants, Delta(tau) = e^{(A+E) tau} - e^{A tau} = int_0^tau e^{(A+E)(tau-s)}
@@ -181,18 +181,40 @@ def drift(a_mat: FloatArray, w: FloatArray, h: float, delta: float) -> float:
         \quad (h\, d_W F < 1).
 
     (A Groenwall bound with the log norm of A in the W metric, e^{mu_W h}, is e^{39} too
-    large on a 0.65 s interval of a 100-vehicle all-to-all network.) 0 for delta = 0 (the
+    large on a 0.65 s interval of a 100-vehicle all-to-all network.) With ``shift`` = gamma
+    the same is done for A + gamma I (the same E): then ||Delta(tau)||_W <= e^{-gamma tau}
+    phi_gamma, which keeps the allowance relative to a flow that decays over a long interval
+    (12.6 s at rate 2: e^{-25}, below an absolute phi_0 of 1e-12). 0 for delta = 0 (the
     full-coordinate re-check); inf when h d_W F >= 1/2.
     """
     d_w = metric_delta(w, delta)
     if d_w == 0.0:
         return 0.0
     root = _sqrt(w)
-    f_sup, _ = enclose(a_mat, h, root, inverse_sqrt(w), 0.1, refine="sup")
+    shifted = a_mat + shift * np.eye(a_mat.shape[0])
+    f_sup, _ = enclose(shifted, h, root, inverse_sqrt(w), 0.1, refine="sup")
     x = h * d_w * f_sup
     if not x < 0.5:
         return math.inf
     return h * d_w * f_sup * f_sup / (1.0 - x)
+
+
+def _shifts(rate: float) -> tuple[float, ...]:
+    """The decay rates gamma tried in :func:`drift` for a flow decaying at ``rate`` (1/s)."""
+    return (0.0,) if not rate > 0.0 else (0.0, 0.5 * rate, 0.9 * rate)
+
+
+def _end_drift(a_mat: FloatArray, w: FloatArray, h: float, delta: float, rate: float) -> float:
+    """min over gamma of e^{-gamma h} phi_gamma >= ||W^{1/2} Delta(h) W^{-1/2}|| (:func:`drift`)."""
+    return min(math.exp(-g * h) * drift(a_mat, w, h, delta, g) for g in _shifts(rate))
+
+
+def _integral_drift(a_mat: FloatArray, w: FloatArray, h: float, delta: float, rate: float) -> float:
+    """min over gamma of (1 - e^{-gamma h}) / gamma phi_gamma >= int_0^h ||Delta(tau)||_W d tau."""
+    return min(
+        (h if g == 0.0 else -math.expm1(-g * h) / g) * drift(a_mat, w, h, delta, g)
+        for g in _shifts(rate)
+    )
 
 
 Refine = Literal["sup", "integral", "both"]
@@ -600,8 +622,9 @@ def _proved_rate(
     eigenvalue mu_k = lambda_max(F_k^T W_{k+1} F_k, W_k), F_k = exp(A_k h_k): the rate is
     -ln(mu_k) / (2 h_k); a terminal closure adds -lambda_max(A_T^T W_K + W_K A_T, W_K) / 2.
     With a perturbation (A_k + E_k, ||E_k|| <= delta_k), sqrt(mu_k) grows by at most
-    ||W_{k+1}^{1/2} W_k^{-1/2}|| x :func:`drift` (the transition matrix moves by that in the
-    W_k metric), and the terminal rate falls by ||W_K^{1/2} E_T W_K^{-1/2}||.
+    ||W_{k+1}^{1/2} W_k^{-1/2}|| x e^{-gamma h_k} :func:`drift` (the transition matrix moves
+    by that in the W_k metric; gamma up to 0.9 x the interval's own rate), and the terminal
+    rate falls by ||W_K^{1/2} E_T W_K^{-1/2}||.
     """
     k_int = a_mats.shape[0]
     f = sla.expm(a_mats * h[:, None, None])
@@ -611,7 +634,8 @@ def _proved_rate(
         mu = _gen_max(f[k].T @ nxt[k] @ f[k], w[k])
         if pert is not None and pert.delta[k] > 0.0:
             rho = math.sqrt(max(_gen_max(nxt[k], w[k]), 0.0))
-            dr = drift(a_mats[k], w[k], float(h[k]), float(pert.delta[k]))
+            own = -math.log(mu) / (2.0 * h[k]) if mu > 0 else 0.0
+            dr = _end_drift(a_mats[k], w[k], float(h[k]), float(pert.delta[k]), own)
             mu = (math.sqrt(max(mu, 0.0)) + rho * dr) ** 2
         proved = min(proved, -math.log(mu) / (2.0 * h[k]) if mu > 0 else math.inf)
     if not periodic:
@@ -641,9 +665,9 @@ def _sampled_decay(
         al = a_mats[k] + lam * eye
         s, _ = enclose(al, h[k], None, inverse_sqrt(w[k]), rel_tol, refine="sup")
         if pert is not None and pert.delta[k] > 0.0:
-            # e^{(A+E+lam) tau} W^{-1/2} moves by e^{lam tau} W^{-1/2} (W^{1/2} Delta W^{-1/2})
-            dr = drift(a_mats[k], w[k], float(h[k]), float(pert.delta[k]))
-            s += math.exp(max(lam, 0.0) * h[k]) * dr / math.sqrt(np.linalg.eigvalsh(w[k])[0])
+            # e^{(A+E+lam) tau} W^{-1/2} moves by W^{-1/2} (W^{1/2} Delta_lam W^{-1/2})
+            dr = drift(al, w[k], float(h[k]), float(pert.delta[k]))
+            s += dr / math.sqrt(np.linalg.eigvalsh(w[k])[0])
         sup = max(sup, s)
     if not periodic:
         sup = max(sup, 1.0 / math.sqrt(np.linalg.eigvalsh(w[-1])[0]))
@@ -701,6 +725,7 @@ def _sampled_gain(
                 float(h[k]),
                 float(pert.delta[k]),
                 (g[k], int_b[k], sup_free[k]),
+                lam_u,
             )
     r = np.empty(k_int + 1)
     if periodic:
@@ -730,20 +755,23 @@ def _gain_allowances(
     h: float,
     delta: float,
     bounds: tuple[float, float, float],
+    rate: float = 0.0,
 ) -> tuple[float, float, float]:
     r"""(g_k, g'_k, sup_k) of :func:`_sampled_gain` for A + E, ||E|| <= delta, from those for A.
 
-    With d = :func:`drift` (metric W_k) and Delta(tau) = e^{(A+E)tau} - e^{A tau}:
-    ||W_{k+1}^{1/2} int_0^h Delta(h-s) B alpha ds|| <= h ||W_{k+1}^{1/2} W_k^{-1/2}|| d
-    ||W_k^{1/2} B||, its unweighted twin h ||W_k^{-1/2}|| d ||W_k^{1/2} B||, and
+    With Delta(tau) = e^{(A+E)tau} - e^{A tau}, I >= int_0^h ||Delta(tau)||_W d tau
+    (:func:`drift` with decay rates up to 0.9 ``rate``) and d >= sup ||Delta||_W:
+    ||W_{k+1}^{1/2} int_0^h Delta(h-s) B alpha ds|| <= ||W_{k+1}^{1/2} W_k^{-1/2}|| I
+    ||W_k^{1/2} B||, its unweighted twin ||W_k^{-1/2}|| I ||W_k^{1/2} B||, and
     ||Delta(tau) W_k^{-1/2}|| <= ||W_k^{-1/2}|| d.
     """
     g, g_free, sup = bounds
-    dr = drift(a_mat, w, h, delta)
+    dr = min(drift(a_mat, w, h, delta, s) for s in _shifts(rate))
+    total = _integral_drift(a_mat, w, h, delta, rate)
     rho = math.sqrt(max(_gen_max(w_next, w), 0.0))
     wb = math.sqrt(float(np.linalg.eigvalsh(_sym(b_mat.T @ w @ b_mat))[-1]))
     inv = 1.0 / math.sqrt(float(np.linalg.eigvalsh(w)[0]))
-    return g + h * rho * dr * wb, g_free + h * inv * dr * wb, sup + inv * dr
+    return g + rho * total * wb, g_free + inv * total * wb, sup + inv * dr
 
 
 def _jumps_up(w: FloatArray) -> bool:

@@ -347,3 +347,21 @@ def test_a_claim_that_does_not_match_w_knots_is_rechecked_in_the_original_coordi
     )  # fmt: skip
     assert used == [False]
     assert not rc.valid
+
+
+@pytest.mark.parametrize("n", [2, 5])
+def test_long_intervals_keep_the_rate_of_the_original_coordinates(n) -> None:
+    """orbit2's schedule: one graph held 164 s, knots 12.6 s apart, e^{A h} ~ e^{-25}: the
+    allowances must shrink with the flow (absolute ones cost 2.4 % of the rate there)."""
+    full = np.ones((2, n, n)) - np.eye(n)
+    sched = LaplacianSchedule.from_samples(np.array([0.0, 164.44]), full, "terminal")
+    cert = certify_full_state(sched, 3.0, 5.0, envelope=())
+    assert cert.valid
+    rc = recheck_full_state(
+        sched, 3.0, 5.0, form=cert.form, knot_times=cert.knot_times, w_knots=cert.w_knots,
+        rate=cert.rate, gain=GainClaim(cert.gain_rate, cert.w_gain_knots, cert.gain_form),
+    )  # fmt: skip
+    assert rc.valid
+    assert cert.rate == pytest.approx(rc.rate + rc.worst_margin, rel=1e-6)
+    assert cert.kappa1 == pytest.approx(rc.kappa1, rel=1e-6)
+    assert cert.kappa2 == pytest.approx(rc.kappa2, rel=1e-6)
