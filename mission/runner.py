@@ -418,8 +418,21 @@ class MissionRun:
             self.tracking = self.flown_tracking_bound(outcome)  # the round's, for _certify
             return self.tracking
 
+        def probe(m: Mission, outcome: PlanOutcome) -> TrackingBound:
+            from fleetsync.mission.simulate import wait_for_compilation
+            from fleetsync.mission.sweep import probe_tracking_bound
+
+            with self._stage("rho", "flying a few flights to choose the margin") as _:
+                wait_for_compilation(self.compiling)
+                self.compiling = None
+                self.tracking = probe_tracking_bound(m, list(outcome.plan.trajectories))
+            return self.tracking
+
+        from fleetsync.mission.sweep import random_seed_keys
+
         chain = close_chain(self.m, rho_option=self.rho, plan=plan, certify=self._certify,
-                            measure=measure)  # fmt: skip
+                            measure=measure,
+                            probe=probe if random_seed_keys(self.m) else None)  # fmt: skip
         self.chain, self.tracking = chain, chain.tracking
         cert = chain.certificate
         write_plan(chain.plan)

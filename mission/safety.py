@@ -295,8 +295,17 @@ def close_chain(
     measure: Callable[[Mission, PlanOutcome], TrackingBound] | None = None,
     max_rounds: int = 8,
     progress: Callable[[str], None] | None = None,
+    probe: Callable[[Mission, PlanOutcome], TrackingBound] | None = None,
 ) -> ChainOutcome:
     """Plan, find rho, certify, and (``planner.clearance_margin: auto``) replan with a margin.
+
+    With ``auto``, rho flown for (``measure``) and a ``probe``: the margin of the first
+    round is chosen before its campaign. The plan at E is certified with the probe's rho (a
+    few flights, inflated), and the margin that certificate needs is where the first round
+    plans; its full campaign then usually closes the chain at once, where starting at E
+    flew one campaign on a plan that could not close. The probe only places the first
+    margin: every round's guarantee rests on ``measure`` as before, and a margin that turns
+    out short is raised by the rounds that follow.
 
     Parameters
     ----------
@@ -333,6 +342,8 @@ def close_chain(
         if progress:
             progress(f"round {len(rounds) + 1}: {text}")
 
+    if auto and fixed is None and measure is not None and probe is not None:
+        margin = _probed_margin(m, plan, certify, probe, note)
     while True:
         note(f"plan at E + {margin:.4g} m")
         outcome = _plan_round(plan, m, margin, first=not rounds)
@@ -363,6 +374,28 @@ def close_chain(
         margin = step
     closed = reason is None and bool(rounds) and rounds[-1].guaranteed_m >= clearance
     return ChainOutcome(outcome, cert, tracking, margin, tuple(rounds), closed, reason)
+
+
+def _probed_margin(
+    m: Mission,
+    plan: Callable[[Mission], PlanOutcome],
+    certify: Callable[[Mission, PlanOutcome, float | None], CertifyOutcome],
+    probe: Callable[[Mission, PlanOutcome], TrackingBound],
+    note: Callable[[str], None],
+) -> float:
+    """The margin the first round plans at (:func:`close_chain`): 0 where the probe's
+    certificate guarantees nothing or already keeps E, else the margin it needs."""
+    note("plan at E + 0 m to choose the margin")
+    outcome = _plan_round(plan, m, 0.0, first=True)
+    tracking = probe(m, outcome)
+    note(f"probe rho {tracking.rho_m:.3g} m: certify the plan at E with it")
+    best = _best_row(certify(m, outcome, tracking.rho_m).certificate.rows)
+    if best is None or best.guaranteed_separation_m is None:
+        return 0.0
+    guaranteed = float(best.guaranteed_separation_m)
+    if guaranteed >= m.clearance:
+        return 0.0
+    return next_margin(m.clearance, 0.0, outcome.planned_separation_m - guaranteed)
 
 
 def _plan_round(

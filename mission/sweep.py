@@ -524,6 +524,27 @@ def campaign_tracking_bound(
     return TrackingBound(bound.value, "scenario", bound)
 
 
+#: flights of the safety chain's probe, and the factor its largest error is inflated by
+PROBE_FLIGHTS = 8
+PROBE_INFLATION = 1.5
+
+
+def probe_tracking_bound(m: Mission, trajectories: Sequence[Trajectory]) -> TrackingBound:
+    """A quick estimate of rho that places the safety chain's first margin (never a bound).
+
+    The largest fleet position error of :data:`PROBE_FLIGHTS` independent flights (the
+    first flights of the campaign :func:`campaign_tracking_bound` flies), times
+    :data:`PROBE_INFLATION`: the largest of 59 or 299 flights exceeds the largest of 8, and
+    a margin planned a little wide closes the chain in one campaign where one planned short
+    needs another. Its source is "measured": a measurement, never a guarantee.
+    """
+    from fleetsync.mission.safety import TrackingBound
+
+    rows = fly_campaign(m, trajectories, PROBE_FLIGHTS)
+    worst = max(float(cast(float, r["rho_m"])) for r in rows)
+    return TrackingBound(PROBE_INFLATION * worst, "measured")
+
+
 def mission_trajectories(m: Mission) -> list[Trajectory]:
     """The paths the vehicles fly: given, or the plan ``fleetsync run`` flies (certified).
 
@@ -560,5 +581,9 @@ def mission_trajectories(m: Mission) -> list[Trajectory]:
     def certify(mission: Mission, outcome: PlanOutcome, rho: float | None) -> CertifyOutcome:
         return certify_plan_outcome(mission, outcome, rho, found[0].source if found else None)
 
-    chain = close_chain(m, rho_option=None, plan=plan_mission, certify=certify, measure=measure)
+    def probe(mission: Mission, outcome: PlanOutcome) -> TrackingBound:
+        return probe_tracking_bound(mission, list(outcome.plan.trajectories))
+
+    chain = close_chain(m, rho_option=None, plan=plan_mission, certify=certify, measure=measure,
+                        probe=probe if random_seed_keys(m) else None)  # fmt: skip
     return list(chain.plan.plan.trajectories)

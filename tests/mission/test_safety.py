@@ -288,3 +288,41 @@ def test_the_chain_closes_at_E_exactly_not_near_it(loss_fraction):
     fixed = close_chain(mission(margin=0.0), rho_option=0.0, plan=plan, certify=certify_round)
     assert not fixed.closed and len(fixed.rounds) == 1
     assert f"is below E = {clearance:g} m" in fixed.reason
+
+
+@pytest.mark.parametrize(("probe_rho", "campaigns"), [(0.3, 1), (0.05, 2)])
+def test_a_probe_places_the_first_margin_and_the_guarantee_still_rests_on_the_campaign(
+    probe_rho, campaigns
+):
+    """A probe that estimates rho well saves the campaign on the plan at E (one campaign,
+    closed); one that underestimates only costs a round: every round's guarantee is the
+    campaign's, and the chain closes on it."""
+    from types import SimpleNamespace
+
+    from fleetsync.mission.certfile import CertificateRow, RowSeparation
+
+    m = mission(margin="auto", following={"type": "se3"})  # rho is flown for
+    rho = 0.2  # what the campaign finds; the loss is 2 rho (timing and following)
+    flown: list[float] = []
+
+    def plan(pm):
+        return SimpleNamespace(planned_separation_m=pm.clearance)
+
+    def certify_round(_m, outcome, r):
+        kept = outcome.planned_separation_m - 2 * r
+        row = CertificateRow("SDP full", True, 1.0, 1.0, 0.1, "", "", True, admissible_error=1.0,
+                             meets_21=True, separation=RowSeparation(kept, None, r, r))  # fmt: skip
+        return SimpleNamespace(certificate=SimpleNamespace(rows=[row]))
+
+    def measure(_m, outcome):
+        flown.append(outcome.planned_separation_m)
+        return TrackingBound(rho, "scenario")
+
+    out = close_chain(m, rho_option=None, plan=plan, certify=certify_round, measure=measure,
+                      probe=lambda _m, _o: TrackingBound(probe_rho, "measured"))  # fmt: skip
+    assert out.closed and out.tracking.source == "scenario"
+    assert len(flown) == campaigns and len(out.rounds) == campaigns
+    assert out.rounds[-1].guaranteed_m >= m.clearance
+    assert out.rounds[-1].loss_m == pytest.approx(2 * rho)  # the campaign's rho, not the probe's
+    if campaigns == 1:
+        assert flown[0] > m.clearance  # the one campaign flew the plan with the margin
