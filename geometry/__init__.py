@@ -11,6 +11,9 @@
                        the keep-out conditions the planner imposes, the scene form
     constraint_names   the names of the constraints of Problem 1, shared by the planner,
                        its certificate and the messages
+    braking            the stop a vehicle flies after arriving at speed (a quintic within
+                       the braking limit), its control points as a linear map of the path's
+                       (the planner's stop rows) and the shortest distance any stop needs
 
 Nothing here imports another fleetsync package: :mod:`fleetsync.planner`,
 :mod:`fleetsync.verify` and :mod:`fleetsync.web` stand on it side by side, so the plan
@@ -27,6 +30,7 @@ Examples
 """
 
 from fleetsync.geometry import bernstein
+from fleetsync.geometry.braking import braking_duration, stop_matrix, with_braking
 from fleetsync.geometry.constraint_names import Constraint
 from fleetsync.geometry.obstacles import (
     BallKeepOut,
@@ -61,9 +65,12 @@ __all__ = [
     "Trajectory",
     "bernstein",
     "bezier_trajectory",
+    "braking_duration",
     "check_obstacles",
     "circle_trajectory",
     "from_scene",
     "obstacle_kind",
     "obstacle_kinds",
+    "stop_matrix",
+    "with_braking",
 ]

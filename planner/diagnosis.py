@@ -12,7 +12,14 @@ The pre-checks are necessary conditions (a violated one proves infeasibility):
 - a given boundary velocity must lie in [v_d,min, v_d,max] and a given boundary acceleration
   below a_d,max;
 - rest to rest over a distance L in time t needs an acceleration of at least 4 L / t^2 at
-  some instant (the bang-bang bound).
+  some instant (the bang-bang bound);
+- a vehicle that arrives at speed v (at least v_d,min when its goal velocity is free, the
+  given one's norm otherwise) brakes past its goal, and its stop, whose acceleration stays
+  at most 3/2 a_d,max, travels at least v^2 / (3 a_d,max) along the arrival direction
+  (:func:`fleetsync.geometry.braking.shortest_stop_m`) before its velocity along it first
+  vanishes; the stop must stay in the geofence, so the fence must reach that far from the
+  goal along the given direction (its support function) or, for a free one, in some
+  direction (the distance to its farthest corner) (:func:`_check_stops`).
 
 After an IPOPT failure the planner measures IPOPT's last point against the desired limits
 themselves (:class:`Violation`: certified extrema and attained values, not the Bernstein
@@ -81,6 +88,67 @@ def round_down(x: float, digits: int = 4) -> float:
     return -round_up(-x, digits)
 
 
+def _check_stops(p: PlanningProblem) -> None:
+    r"""The stop after arrival must fit in the geofence (module docstring, last pre-check).
+
+    With arrival speed v and braking limit A = a_d,max the stop reaches at least
+    d = v^2 / (3 A) from the goal g along the arrival direction u. The geofence [lo, hi]
+    reaches :math:`h(u) = \sum_d \max(u_d (hi_d - g_d), u_d (lo_d - g_d))` along u, and at
+    most :math:`\|\max(hi - g, g - lo)\|` (its farthest corner) along any u; d beyond that
+    proves that no plan's stop stays inside.
+    """
+    from fleetsync.geometry.braking import shortest_stop_m
+
+    if p.geofence is None:
+        return
+    lo, hi = p.geofence
+    given = np.all(np.isfinite(p.goal_velocities), axis=1)
+    v_goal = np.where(given[:, None], np.nan_to_num(p.goal_velocities), 0.0)
+    speed = np.where(given, np.linalg.norm(v_goal, axis=1), p.v_min)
+    need = shortest_stop_m(speed, p.a_max)
+    for i in np.flatnonzero((speed > 0.0) & ~p.holds_still):
+        g = p.goals[i]
+        room = np.maximum(hi - g, g - lo)
+        if given[i]:
+            u = v_goal[i] / speed[i]
+            reach = float(np.sum(np.maximum(u * (hi - g), u * (lo - g))))
+            axis = int(np.argmax(np.abs(u)))
+            widen = (need[i] - reach) / abs(float(u[axis]))
+            side = "max" if u[axis] > 0 else "min"
+            how = f"along its given goal velocity {v_goal[i].tolist()} m/s"
+        else:
+            reach = float(np.linalg.norm(room))
+            axis = int(np.argmax(room))
+            rest = reach**2 - room[axis] ** 2
+            widen = math.sqrt(max(need[i] ** 2 - rest, 0.0)) - float(room[axis])
+            side = "max" if hi[axis] - g[axis] >= g[axis] - lo[axis] else "min"
+            how = (
+                f"in any direction (its goal velocity is free, so it arrives at v_d,min = "
+                f"{p.v_min[i]:g} m/s or faster)"
+            )
+        if reach >= need[i]:
+            continue
+        name = p.names[i]
+        a_top = float(p.a_max[i])
+        v_fit = math.sqrt(3.0 * a_top * reach)
+        limit = "goal velocity" if given[i] else "v_d,min"
+        raise PlanningInfeasible(
+            Constraint.GEOFENCE,
+            [name],
+            f"proved before any solve: {name} arrives at {g.tolist()} m at {speed[i]:g} m/s, "
+            f"and any stop after arrival within the braking limit a_d,max = {a_top:g} m/s^2 "
+            f"(the stop's acceleration stays at most 1.5 a_d,max) travels at least v^2 / "
+            f"(3 a_d,max) = {need[i]:.4g} m along its arrival direction, but the geofence "
+            f"{lo.tolist()} .. {hi.tolist()} m reaches only {reach:.4g} m from that goal {how}",
+            f"widen the geofence by at least {round_up(widen):g} m toward {side} "
+            f"{'xyz'[axis]} beyond {name}'s goal, lower its {limit} to at most "
+            f"{round_down(v_fit):g} m/s, or end at rest there (goal velocity [0, 0, 0], "
+            "with v_d,min = 0)",
+            targets={} if given[i] else {"v_min": round_down(v_fit)},
+            each_alone=True,
+        )
+
+
 def _pairs_closer(points: FloatArray, limit: float) -> tuple[NDArray[np.int64], ...]:
     n = points.shape[0]
     iu, ju = np.triu_indices(n, 1)
@@ -119,6 +187,7 @@ def pre_check(p: PlanningProblem, margin: float) -> None:
                     f"geofence {lo.tolist()} .. {hi.tolist()} m",
                     f"move the {label} inside or enlarge the geofence",
                 )
+    _check_stops(p)
     _check_passing(p, margin)
     need_clear = p.obstacle_clearance * (1.0 + margin)
     for k, ob in enumerate(p.obstacles):

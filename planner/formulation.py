@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.braking import stop_matrix
 from fleetsync.geometry.obstacles import BallKeepOut, KeepOut, Obstacle
 from fleetsync.planner.constraints import (
     CasadiExpr,
@@ -492,7 +493,12 @@ class Layout:
         )
 
     def obstacle_block(
-        self, key: tuple, i: int, piece: tuple[float, float], condition: KeepOut
+        self,
+        key: tuple,
+        i: int,
+        piece: tuple[float, float],
+        condition: KeepOut,
+        mat: FloatArray | None = None,
     ) -> SquaredNormBlock | LinearBlock:
         r"""One keep-out condition (:meth:`obstacle_condition`) on a piece of vehicle i.
 
@@ -500,42 +506,51 @@ class Layout:
         :math:`\|F (P_a - c)\|^2 / \rho^2 \ge 1` (of the coordinates F selects, or of F
         applied to the control points), a
         :class:`~fleetsync.geometry.obstacles.HalfSpaceKeepOut` the linear rows
-        :math:`n \cdot P_a \ge b` (of that coordinate alone for a face).
+        :math:`n \cdot P_a \ge b` (of that coordinate alone for a face). The control points
+        are :math:`R(\tau_0, \tau_1) P_i`, or ``mat`` :math:`P_i` when it is given (M+1, N+1):
+        the stop after arrival, :math:`R_5(s_0, s_1) S_k P_i`, degree M = 5.
         """
         import scipy.sparse as sp
 
-        big_n = self.N
-        ymap, y0 = self._curve(i, restriction(big_n, *piece))
+        if mat is None:
+            mat = restriction(self.N, *piece)
+        degree = mat.shape[0] - 1
+        ymap, y0 = self._curve(i, mat)
         if isinstance(condition, BallKeepOut):
-            return self._ball_block(key, ymap, y0, condition)
+            return self._ball_block(key, ymap, y0, condition, degree)
         if condition.axis is None:
             # n . P_a >= b for every control point
-            pick = sp.kron(sp.eye(big_n + 1), condition.normal[None, :], format="csr")
+            pick = sp.kron(sp.eye(degree + 1), condition.normal[None, :], format="csr")
             return LinearBlock(
                 key,
                 sp.csr_matrix(pick @ ymap),
                 pick @ y0,
-                np.full(big_n + 1, condition.bound),
-                np.full(big_n + 1, np.inf),
+                np.full(degree + 1, condition.bound),
+                np.full(degree + 1, np.inf),
             )
         # a face: sign * P_a[axis] >= b for every control point
         axis = condition.axis
         sign = float(condition.normal[axis])
-        rows = np.arange(big_n + 1) * 3 + axis
+        rows = np.arange(degree + 1) * 3 + axis
         return LinearBlock(
             key,
             sign * ymap[rows],
             sign * y0[rows],
-            np.full(big_n + 1, condition.bound),
-            np.full(big_n + 1, np.inf),
+            np.full(degree + 1, condition.bound),
+            np.full(degree + 1, np.inf),
         )
 
     def _ball_block(
-        self, key: tuple, ymap: sp.csr_matrix, y0: FloatArray, condition: BallKeepOut
+        self,
+        key: tuple,
+        ymap: sp.csr_matrix,
+        y0: FloatArray,
+        condition: BallKeepOut,
+        degree: int,
     ) -> SquaredNormBlock:
         import scipy.sparse as sp
 
-        big_n = self.N
+        big_n = degree
         scale = 1.0 / condition.radius**2
         axes = condition.axes
         if axes == (0, 1, 2):
@@ -584,6 +599,30 @@ class Layout:
                 a = sp.csr_matrix((coo.data, (coo.row, vm.cols[coo.col])), shape=(3, self.nz))
                 out.append(LinearBlock(("geofence", i, b), a, vm.const.reshape(-1, 3)[b], lo, hi))
         return out
+
+    def stop_fence_block(self, i: int, ratio: float, inset_m: float = 0.0) -> LinearBlock | None:
+        r"""lo + d <= b_a <= hi - d for the stop's control points b_1..b_5 = S_k P_i (geofence).
+
+        S_k is :func:`fleetsync.geometry.braking.stop_matrix` at the stop ratio k = T_i / t_i*
+        (the stop after arrival, linear in the path's control points for a fixed k; b_0 is
+        the goal). By the convex hull property the whole stop then stays in the box. None
+        without a geofence or when the stop does not depend on z; pinned axes get no rows
+        (every control point sits on the pinned value there). ``inset_m`` = d (m) shrinks the
+        box: the rows hold to IPOPT's tolerance and k to the solve's, the certificate exactly.
+        """
+        import scipy.sparse as sp
+
+        p = self.problem
+        if p.geofence is None:
+            return None
+        ymap, y0 = self._curve(i, stop_matrix(self.N, ratio)[1:])
+        free = np.flatnonzero(~self.pinned)
+        rows = (np.arange(5)[:, None] * 3 + free[None, :]).ravel()
+        a = sp.csr_matrix(ymap[rows])
+        if a.nnz == 0:
+            return None
+        lo, hi = p.geofence[0][free] + inset_m, p.geofence[1][free] - inset_m
+        return LinearBlock(("stop_geofence", i), a, y0[rows], np.tile(lo, 5), np.tile(hi, 5))
 
     # ------------------------------------------------------------------ objective
 

@@ -8,17 +8,29 @@ once it has arrived; its control points on the piece are :math:`R(\tau_0, \tau_1
 (de Casteljau restriction), and :math:`\|x_i - x_j\|^2` on the piece is the degree-2N
 Bernstein polynomial of the difference (``bernstein.squared_norm_batch``). A pair that needed
 a finer grid (tightness splits) keeps its own breaks.
+
+The stop after arrival (:mod:`fleetsync.geometry.braking`): with stop ratios
+:math:`k_i = T_i / t_i^*` given, vehicle i brakes on :math:`u \in [1/r_i, (1 + k_i)/r_i]` and is
+held at its stop point :math:`b_5` from then on, instead of at its goal. Its control points on a
+piece of the stop, :math:`s = (u r_i - 1)/k_i \in [s_0, s_1]`, are
+:math:`E_{5 \to N} R_5(s_0, s_1) S_{k_i} P_i` (the stop matrix S of
+:func:`fleetsync.geometry.braking.stop_matrix`, elevated to the path's degree N >= 5): linear in
+the path's control points, so the clearance (3) applies to the stop exactly as to the path. The
+grid is extended past u = 1 to the last stop's end (:func:`stop_breaks`), with the arrivals,
+the stops' ends and their midpoints as breaks.
 """
 
 from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.braking import stop_matrix
 from fleetsync.planner.formulation import restriction
 
 __all__ = [
@@ -28,6 +40,8 @@ __all__ = [
     "pair_pieces",
     "pair_table",
     "refine_grid_for_guess",
+    "stop_breaks",
+    "vehicle_matrix",
     "vehicle_piece",
 ]
 
@@ -35,6 +49,11 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 MIN_PIECE = 1.0 / 512.0  # narrowest pair piece (in normalised time) a split may create
+# breaks of the stop grid closer than this (normalised time) are one: the symmetric stops of a
+# fleet differ by rounding, and one piece per rounding error multiplied the pair table
+_STOP_BREAK_TOL = 1e-9
+#: the stop needs the path's degree at least its own (5) to share the pair rows of degree N
+STOP_MIN_DEGREE = 5
 
 
 def vehicle_piece(u0: float, u1: float, ratio: float) -> tuple[float, float] | None:
@@ -56,18 +75,87 @@ def pair_pieces(grid: FloatArray, durations: FloatArray) -> list[list[tuple[floa
     ]
 
 
+def stop_breaks(durations: FloatArray, stops: FloatArray | None) -> FloatArray:
+    """Breaks (normalised time u = t / t_max) of the stops: their starts, ends and midpoints.
+
+    Empty without stops (``stops`` None or all 0); vehicle i with k_i > 0 stops on
+    [1/r_i, (1 + k_i)/r_i], r_i = t_max / t_i*.
+    """
+    if stops is None or not np.any(stops > 0.0):
+        return np.zeros(0)
+    arrive = durations / float(np.max(durations))
+    k = np.asarray(stops)[stops > 0.0]
+    a = arrive[stops > 0.0]
+    return np.r_[a, a * (1.0 + k), a * (1.0 + 0.5 * k)]
+
+
+def _with_stops(grid: FloatArray, durations: FloatArray, stops: FloatArray | None) -> FloatArray:
+    """The grid with the stop breaks, breaks closer than _STOP_BREAK_TOL merged."""
+    extra = stop_breaks(durations, stops)
+    if extra.size == 0:
+        return grid
+    merged = np.unique(np.r_[grid, extra])
+    keep = np.r_[True, np.diff(merged) > _STOP_BREAK_TOL]
+    return merged[keep]
+
+
+@lru_cache(maxsize=8192)
+def _stop_piece_matrix(degree: int, ratio: float, s0: float, s1: float) -> FloatArray:
+    m = (
+        bz.elevation_matrix(5, degree - 5)
+        @ bz.restriction_matrix(5, s0, s1)
+        @ stop_matrix(degree, ratio)
+    )
+    m.setflags(write=False)
+    return m
+
+
+@lru_cache(maxsize=1024)
+def _stopped_matrix(degree: int, ratio: float) -> FloatArray:
+    m = np.repeat(stop_matrix(degree, ratio)[5:6], degree + 1, axis=0)
+    m.setflags(write=False)
+    return m
+
+
+@lru_cache(maxsize=32)
+def _held_matrix(degree: int) -> FloatArray:
+    held = np.zeros((degree + 1, degree + 1))
+    held[:, degree] = 1.0
+    held.setflags(write=False)
+    return held
+
+
+def vehicle_matrix(u0: float, u1: float, ratio: float, stop: float, degree: int) -> FloatArray:
+    """M (N+1, N+1) with M P_i the control points of vehicle i on [u0, u1] (module docstring).
+
+    ``ratio`` = t_max / t_i*, ``stop`` = k_i (0: no stop, held at the goal once arrived):
+    the path's restriction before the arrival, the stop's piece after it (degree >= 5), the
+    stop point once stopped. A piece that straddles a break is clipped to the phase it starts
+    in (the grids put every break of a vehicle between pieces).
+    """
+    a, b = u0 * ratio, u1 * ratio
+    if a < 1.0 - 1e-12:
+        return restriction(degree, a, min(b, 1.0))
+    if stop <= 0.0 or degree < STOP_MIN_DEGREE:
+        return _held_matrix(degree)
+    s0, s1 = (a - 1.0) / stop, (b - 1.0) / stop
+    if s0 >= 1.0 - 1e-9:
+        return _stopped_matrix(degree, float(stop))
+    return _stop_piece_matrix(degree, float(stop), max(s0, 0.0), min(s1, 1.0))
+
+
 def _restricted_points(
-    points: FloatArray, pieces: list[list[tuple[float, float] | None]]
+    points: FloatArray, grid: FloatArray, durations: FloatArray, stops: FloatArray | None
 ) -> FloatArray:
     """Control points of every vehicle on every pair piece, shape (K, n, N+1, 3)."""
     big_n = points.shape[1] - 1
-    out = np.empty((len(pieces), *points.shape))
-    for k, row in enumerate(pieces):
-        for v, piece in enumerate(row):
-            if piece is None:
-                out[k, v] = points[v, -1]
-            else:
-                out[k, v] = restriction(big_n, *piece) @ points[v]
+    ratio = float(np.max(durations)) / durations
+    k = np.zeros(points.shape[0]) if stops is None else np.asarray(stops)
+    out = np.empty((grid.size - 1, *points.shape))
+    for q, (u0, u1) in enumerate(itertools.pairwise(grid)):
+        for v in range(points.shape[0]):
+            mat = vehicle_matrix(float(u0), float(u1), float(ratio[v]), float(k[v]), big_n)
+            out[q, v] = mat @ points[v]
     return out
 
 
@@ -120,11 +208,17 @@ def pair_table(
     pair_grids: dict[tuple[int, int], FloatArray],
     points: FloatArray,
     durations: FloatArray,
+    stops: FloatArray | None = None,
 ) -> PairTable:
-    """The shared grid for most pairs (vectorised), a pair's own grid once it was refined."""
+    """The shared grid for most pairs (vectorised), a pair's own grid once it was refined.
+
+    ``stops`` (n,): the stop ratios k_i (module docstring); None or 0 holds a vehicle at its
+    goal once it has arrived. Every grid gets the stops' breaks (:func:`stop_breaks`).
+    """
     iu, ju = np.triu_indices(n, 1)
     ratio = float(np.max(durations)) / durations
-    coeffs = _pair_coefficients(_restricted_points(points, pair_pieces(grid, durations)), iu, ju)
+    grid = _with_stops(grid, durations, stops)
+    coeffs = _pair_coefficients(_restricted_points(points, grid, durations, stops), iu, ju)
     k_idx, q_idx = np.meshgrid(np.arange(grid.size - 1), np.arange(iu.size), indexing="ij")
     keep = np.ones(iu.size, dtype=bool)
     for i, j in pair_grids:
@@ -133,19 +227,9 @@ def pair_table(
     parts_i, parts_j = [iu[q_idx[mask]]], [ju[q_idx[mask]]]
     parts_u0, parts_u1 = [grid[k_idx[mask]]], [grid[k_idx[mask] + 1]]
     parts_c = [coeffs[mask]]
-    big_n = points.shape[1] - 1
     for (i, j), g in pair_grids.items():
-        rows = []
-        for u0, u1 in itertools.pairwise(g):
-            q = []
-            for v in (i, j):
-                piece = vehicle_piece(float(u0), float(u1), float(ratio[v]))
-                if piece is None:
-                    q.append(np.broadcast_to(points[v, -1], points[v].shape))
-                else:
-                    q.append(restriction(big_n, *piece) @ points[v])
-            rows.append(q[0] - q[1])
-        parts_c.append(bz.squared_norm_batch(np.array(rows)))
+        g = _with_stops(g, durations, stops)
+        parts_c.append(bz.squared_norm_batch(_pair_points(points, g, durations, stops, i, j)))
         parts_i.append(np.full(g.size - 1, i))
         parts_j.append(np.full(g.size - 1, j))
         parts_u0.append(g[:-1])
@@ -161,6 +245,28 @@ def pair_table(
     )
 
 
+def _pair_points(
+    points: FloatArray,
+    g: FloatArray,
+    durations: FloatArray,
+    stops: FloatArray | None,
+    i: int,
+    j: int,
+) -> FloatArray:
+    """x_i - x_j's control points on every piece of the pair's own grid g, (K, N+1, 3)."""
+    big_n = points.shape[1] - 1
+    ratio = float(np.max(durations)) / durations
+    k = np.zeros(points.shape[0]) if stops is None else np.asarray(stops)
+    rows = []
+    for u0, u1 in itertools.pairwise(g):
+        q = [
+            vehicle_matrix(float(u0), float(u1), float(ratio[v]), float(k[v]), big_n) @ points[v]
+            for v in (i, j)
+        ]
+        rows.append(q[0] - q[1])
+    return np.array(rows)
+
+
 def refine_grid_for_guess(
     grid: FloatArray, points: FloatArray, durations: FloatArray, e: float
 ) -> FloatArray:
@@ -170,8 +276,7 @@ def refine_grid_for_guess(
         return grid
     iu, ju = np.triu_indices(n, 1)
     for _ in range(8):
-        pieces = pair_pieces(grid, durations)
-        coeffs = _pair_coefficients(_restricted_points(points, pieces), iu, ju)
+        coeffs = _pair_coefficients(_restricted_points(points, grid, durations, None), iu, ju)
         hull = coeffs.min(axis=2)
         short = hull < (1.02 * e) ** 2
         if not short.any():

@@ -106,6 +106,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetsync.geometry import bernstein as bz
+from fleetsync.geometry.braking import MIN_BRAKING_S, braking_duration, stop_matrix
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.planner.checks import CHECK_REL_TOL, check_determined, final_check
 from fleetsync.planner.constraints import (
@@ -129,7 +130,13 @@ from fleetsync.planner.diagnosis import (
 from fleetsync.planner.extrema import dynamics_bounds
 from fleetsync.planner.formulation import Layout, restriction
 from fleetsync.planner.initial_guess import initial_guess, initial_t_final, routed_vehicles
-from fleetsync.planner.pairs import MIN_PIECE, pair_table, refine_grid_for_guess, vehicle_piece
+from fleetsync.planner.pairs import (
+    MIN_PIECE,
+    STOP_MIN_DEGREE,
+    pair_table,
+    refine_grid_for_guess,
+    vehicle_matrix,
+)
 from fleetsync.planner.plan import Plan, SolverStats
 from fleetsync.planner.problem import PlanningProblem
 
@@ -142,6 +149,16 @@ _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: long, so that short rounds only report their end); planner.ipopt_progress
 ITERATION_REPORT_S = 2.0
 _MAX_REFINE_ROUNDS = 4
+# the stop ratios k_i (the stop rows, _update_stops) are the flown ones when log k moves less
+# than this; at most _MAX_STOP_UPDATES rounds are added for them
+_STOP_TOL = 1e-7
+# the stop rows keep this far inside the geofence, m: they hold to IPOPT's constraint
+# tolerance (1e-9) and k to _STOP_TOL (a stop of 10 m then moves by ~1e-6 m), and the
+# certificate of the flown stop allows neither (a stop bound to the fence left it by 1e-9 m)
+_STOP_FENCE_INSET_M = 1e-5
+# pieces of each stop for its obstacle conditions (halved where a round violates them)
+_STOP_PIECES = 2
+_MAX_STOP_UPDATES = 12
 # after this many converged rounds in a row that bind the trust region, its radius doubles,
 # up to _WALK_MAX times its start (_widen_on_a_long_walk)
 _WALK_ROUNDS = 4
@@ -260,6 +277,12 @@ class _State:
     ball: bool = True  # the Euclidean trust region (module docstring), until it makes a round fail
     walk: int = 0  # converged rounds in a row that bound the trust region
     delta0: float = 1.0  # the trust radius at the start, m
+    # per vehicle, the stop ratio k_i = T_i / t_i* the stop rows hold (0: no stop); _Stops
+    stops: FloatArray = field(default_factory=lambda: np.zeros(0))
+    stop_grid: list[FloatArray] = field(default_factory=list)  # per vehicle, s breaks
+    # the last update's log k and log(true k) - log k per vehicle, for the secant step
+    stop_last: tuple[FloatArray, FloatArray] | None = None
+    stop_updates: int = 0
 
     @property
     def radius(self) -> float:
@@ -322,26 +345,34 @@ def _blocks(
     blocks: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = [] if ball is None else [ball]
     pairs_with_rows: set[tuple[int, int]] = set()
     if n > 1:
-        table = pair_table(n, state.grid, state.pair_grids, points, durations)
+        stops = _pair_stops(layout, state)
+        table = pair_table(n, state.grid, state.pair_grids, points, durations, stops)
         hull = table.coeffs.min(axis=1)
         keys, i_idx, j_idx, mats_i, mats_j = [], [], [], [], []
-        held = layout.held_matrix()
         fixed = layout.determined
-        limit = (lim.clearance + reach[table.i] + reach[table.j]) ** 2
-        for e in np.flatnonzero(hull < limit):
+        k_of = np.zeros(n) if stops is None else stops
+        # a pair's distance moves at most reach * (the largest row sum of |M|) per vehicle:
+        # 1 on the path (convex combinations), more on the stop, an affine map of P
+        cand = np.flatnonzero(hull < (lim.clearance + 2.0 * _amplified(reach, k_of, layout.N)) ** 2)
+        for e in cand:
             i, j = int(table.i[e]), int(table.j[e])
             u0, u1 = float(table.u0[e]), float(table.u1[e])
-            pi = vehicle_piece(u0, u1, float(table.ratio[i]))
-            pj = vehicle_piece(u0, u1, float(table.ratio[j]))
-            if pi is None and pj is None:
-                continue  # both at their goals: checked before the solve
+            mi = vehicle_matrix(u0, u1, float(table.ratio[i]), float(k_of[i]), layout.N)
+            mj = vehicle_matrix(u0, u1, float(table.ratio[j]), float(k_of[j]), layout.N)
+            if _is_held(mi) and _is_held(mj):
+                # both at rest: a constant pair (goals checked before the solve), or two
+                # stop points whose distance the piece where the later stop ends bounds
+                continue
             if fixed[i] and fixed[j]:
                 continue  # two fixed curves: constant, checked before the solve
+            grow = reach[i] * _row_sum(mi) + reach[j] * _row_sum(mj)
+            if float(hull[e]) >= (lim.clearance + grow) ** 2:
+                continue  # cannot come within E during the round
             keys.append(("pair", i, j, u0, u1))
             i_idx.append(i)
             j_idx.append(j)
-            mats_i.append(held if pi is None else restriction(layout.N, *pi))
-            mats_j.append(held if pj is None else restriction(layout.N, *pj))
+            mats_i.append(mi)
+            mats_j.append(mj)
             pairs_with_rows.add((i, j))
         if keys:
             blocks.append(
@@ -367,9 +398,222 @@ def _blocks(
     if p.obstacles:
         blocks += _obstacle_blocks(p, layout, state, lim, points, move)
     blocks += layout.geofence_blocks()
+    blocks += _stop_blocks(p, layout, state, lim, points, move)
     if layout.free_time:
         blocks.append(layout.time_definition_block())
     return blocks, len(pairs_with_rows)
+
+
+# --------------------------------------------------------------------------- the stop
+
+
+def _stop_ratios(p: PlanningProblem, points: FloatArray, durations: FloatArray) -> FloatArray:
+    r"""k_i = T_i / t_i^* of the stop each path's end asks for (0: it ends at rest).
+
+    T_i = :func:`fleetsync.geometry.braking.braking_duration` of the path's own
+    :math:`v_0 = N (P_N - P_{N-1}) / t_i^*` and :math:`a_0 = N (N-1) (P_N - 2 P_{N-1} +
+    P_{N-2}) / t_i^{*2}` at the braking limit a_d,max (the flown reference's stop), at least
+    MIN_BRAKING_S. A vehicle whose goal velocity and acceleration are both given as zero, or
+    that holds still, has no stop.
+    """
+    big_n = points.shape[1] - 1
+    zero_v = np.all(p.goal_velocities == 0.0, axis=1)
+    zero_a = np.all(p.goal_accelerations == 0.0, axis=1)
+    out = np.zeros(p.n)
+    for i in range(p.n):
+        if (zero_v[i] and zero_a[i]) or p.holds_still[i]:
+            continue
+        t = float(durations[i])
+        q = points[i]
+        v0 = big_n * (q[-1] - q[-2]) / t
+        a0 = big_n * (big_n - 1) * (q[-1] - 2.0 * q[-2] + q[-3]) / t**2
+        out[i] = max(braking_duration(v0, a0, float(p.a_max[i])), MIN_BRAKING_S) / t
+    return out
+
+
+def _stops_in_fence(p: PlanningProblem, t_final: float, points: FloatArray) -> FloatArray:
+    r"""The guess with each free arrival slowed until its stop stays in the geofence.
+
+    Where the guess's stop (:func:`_stop_ratios`, S_k P) leaves the fence, P_{N-1} moves
+    toward P_N by 0.8 at a time: v_0 shrinks, a_0 turns against it, and the stop shortens,
+    while the path at mid-flight moves little (P_{N-1}'s weight there is N / 2^N). Never below
+    v_d,min, and never so that the vehicle's sampled distance to another falls below
+    min(its distance before, 1.1 E) (the guess is built clear, and a guess made unclear
+    made swap8's first point violate the clearance). The stop's rows are hard in every
+    round, and the guess of circle-antipodal8-3d (fence 5 m past the goals, stops of 6.5 m)
+    made its first two rounds infeasible inside their trust region.
+    """
+    if p.geofence is None:
+        return points
+    lo, hi = p.geofence
+    big_n = p.degree
+    free = ~np.all(np.isfinite(p.goal_velocities), axis=1) & ~p.holds_still
+    out = points.copy()
+    durations = p.durations(t_final)
+    t_max = float(np.max(durations))
+    times = np.linspace(0.0, t_max, 129)
+    basis = [
+        bz.evaluate(np.eye(big_n + 1), np.minimum(times / d, 1.0)) for d in durations
+    ]  # per vehicle (times, N+1)
+    xs = np.stack([basis[v] @ out[v] for v in range(p.n)])  # (n, times, 3)
+    for i in map(int, np.flatnonzero(free)):
+        others = np.arange(p.n) != i
+        floor = np.minimum(
+            np.min(np.linalg.norm(xs[others] - xs[i], axis=2), axis=1), 1.1 * p.clearance
+        )
+        for _ in range(8):
+            k = float(_stop_ratios(p, out, durations)[i])
+            stop = stop_matrix(big_n, k) @ out[i]
+            speed = big_n * float(np.linalg.norm(out[i, -1] - out[i, -2])) / durations[i]
+            if (np.all(stop >= lo) and np.all(stop <= hi)) or 0.8 * speed < p.v_min[i]:
+                break
+            trial = out[i].copy()
+            trial[-2] = trial[-1] + 0.8 * (trial[-2] - trial[-1])
+            x_new = basis[i] @ trial
+            if np.any(np.min(np.linalg.norm(xs[others] - x_new, axis=2), axis=1) < floor):
+                break
+            out[i], xs[i] = trial, x_new
+    return out
+
+
+def _pair_stops(layout: Layout, state: _State) -> FloatArray | None:
+    """The stop ratios the pair rows use: None below degree STOP_MIN_DEGREE or without stops
+    (held at the goal once arrived, as before the stop was planned)."""
+    if layout.N < STOP_MIN_DEGREE or not np.any(state.stops > 0.0):
+        return None
+    return state.stops
+
+
+def _is_held(mat: FloatArray) -> bool:
+    """Is this vehicle-piece matrix a point (every row the same: held at the goal or stopped)?"""
+    return bool(np.all(mat == mat[0]))
+
+
+def _row_sum(mat: FloatArray) -> float:
+    """max_a sum_b |M_ab|: how far M P moves when every control point moves at most 1."""
+    return float(np.max(np.sum(np.abs(mat), axis=1)))
+
+
+def _amplified(reach: FloatArray, stops: FloatArray, degree: int) -> float:
+    """An upper bound of reach_i * _row_sum over every vehicle piece (path and stop), m."""
+    amp = np.ones(reach.size)
+    for i in np.flatnonzero(stops > 0.0):
+        amp[i] = max(1.0, _row_sum(stop_matrix(degree, float(stops[i]))))
+    return float(np.max(reach * amp))
+
+
+def _stop_blocks(
+    p: PlanningProblem,
+    layout: Layout,
+    state: _State,
+    lim: _Limits,
+    points: FloatArray,
+    move: FloatArray,
+) -> list[SquaredNormBlock | SquaredNormBatch | LinearBlock]:
+    """The geofence and obstacle rows of every stop (``Layout.stop_fence_block``, and
+    ``Layout.obstacle_block`` on the pieces :math:`R_5(s_0, s_1) S_k` of ``state.stop_grid``)."""
+    out: list[SquaredNormBlock | SquaredNormBatch | LinearBlock] = []
+    for i in map(int, np.flatnonzero(state.stops > 0.0)):
+        k = float(state.stops[i])
+        fence = layout.stop_fence_block(i, k, _STOP_FENCE_INSET_M)
+        if fence is not None:
+            out.append(fence)
+        if not p.obstacles or layout.determined[i]:
+            continue
+        stop = stop_matrix(layout.N, k)
+        for s0, s1 in itertools.pairwise(state.stop_grid[i]):
+            mat = bz.restriction_matrix(5, float(s0), float(s1)) @ stop
+            q = mat @ points[i]
+            grow = move[i] * _row_sum(mat)
+            lo, hi = q.min(axis=0) - grow, q.max(axis=0) + grow
+            for j, ob in enumerate(p.obstacles):
+                if float(ob.box_distance(lo[None], hi[None])[0]) >= lim.obstacle_clearance:
+                    continue  # cannot reach the obstacle within the trust region
+                condition = layout.obstacle_condition(ob, q, lim.obstacle_clearance)
+                key = ("stop_obstacle", i, j, float(s0), float(s1), *condition.key)
+                out.append(layout.obstacle_block(key, i, (float(s0), float(s1)), condition, mat))
+    return out
+
+
+def _stops_hold(
+    p: PlanningProblem,
+    layout: Layout,
+    state: _State,
+    points: FloatArray,
+    durations: FloatArray,
+    stops: FloatArray,
+) -> bool:
+    """Do the stops at ratios ``stops`` (the flown ones) certifiably meet the stop's conditions?
+
+    Their control points S_k P inside the geofence (convex hull); a keep-out condition of
+    non-negative margin (``Obstacle.keep_out``) for every obstacle on every piece of
+    ``state.stop_grid``; and, on the pair grid with these stops, a certified separation of
+    at least E (1 + margin / 2) on every piece after an arrival: half the planning margin,
+    so that the certificate, with its own tolerance, still proves E.
+    """
+    big_n = layout.N
+    for i in map(int, np.flatnonzero(stops > 0.0)):
+        b = stop_matrix(big_n, float(stops[i])) @ points[i]
+        if p.geofence is not None and (np.any(b < p.geofence[0]) or np.any(b > p.geofence[1])):
+            return False
+        for s0, s1 in itertools.pairwise(state.stop_grid[i]):
+            q = bz.restriction_matrix(5, float(s0), float(s1)) @ b
+            for ob in p.obstacles:
+                if max(c.margin for c in ob.keep_out(q, p.obstacle_clearance)) < 0.0:
+                    return False
+    if p.n < 2 or big_n < STOP_MIN_DEGREE:
+        return True
+    table = pair_table(p.n, state.grid, state.pair_grids, points, durations, stops)
+    arrived = table.u1 > float(np.min(durations)) / float(np.max(durations)) + 1e-12
+    need = (p.clearance * (1.0 + 0.5 * p.settings.margin)) ** 2
+    near = np.flatnonzero(arrived & (table.coeffs.min(axis=1) < need))
+    if near.size == 0:
+        return True
+    lower, _, _ = bz.certified_minimum_batch(table.coeffs[near], 1e-7 * p.clearance**2)
+    return bool(np.all(lower >= need))
+
+
+def _update_stops(
+    p: PlanningProblem, layout: Layout, state: _State, points: FloatArray, durations: FloatArray
+) -> bool:
+    r"""Move the stop ratios toward the round's own; did they change (another round)?
+
+    The rows held k fixed; the round's point asks for k' = :func:`_stop_ratios`. Where
+    :math:`|\log k' - \log k| \le` _STOP_TOL everywhere the stops are the flown ones and
+    nothing changes; nor where the flown stops, at k', already meet their conditions
+    (:func:`_stops_hold`: a stop whose rows do not bind need not match its k to IPOPT's
+    noise, 1e-4 of k on circle-antipodal8-3d). Else each k takes a secant step on :math:`g(\log k) = \log k' - \log k`
+    from the last update, its slope clipped to [-3, -1/2] (a plain k' without one): at a
+    fence that binds, the arrival speed goes as 1/k and k' as the speed, so the plain
+    iteration k <- k' alternates between two values, while g is linear in log k there and
+    the secant lands on the fixed point in one step. After _MAX_STOP_UPDATES updates the
+    stops no longer ask for rounds (the certificate of the flown references judges them).
+    """
+    if state.stop_updates >= _MAX_STOP_UPDATES or not np.any(state.stops > 0.0):
+        return False
+    target = _stop_ratios(p, points, durations)
+    on = (state.stops > 0.0) & (target > 0.0)
+    x = np.log(np.where(on, state.stops, 1.0))
+    g = np.where(on, np.log(np.where(on, target, 1.0)) - x, 0.0)
+    if float(np.max(np.abs(g))) <= _STOP_TOL or _stops_hold(
+        p, layout, state, points, durations, target
+    ):
+        return False
+    slope = np.full(x.size, -1.0)  # the plain update k <- k'
+    if state.stop_last is not None:
+        x_prev, g_prev = state.stop_last
+        dx = x - x_prev
+        ok = on & (np.abs(dx) > 1e-12)
+        slope = np.where(ok, (g - g_prev) / np.where(ok, dx, 1.0), -1.0)
+    # dg/dlog k is -1 where k does not change the plan and -2 where a fence binds (the
+    # speed goes as 1/k); a secant outside [-3, -1/2] is noise from a round that moved for
+    # other reasons (a tightness split), and the plain update serves better there
+    slope = np.clip(slope, -3.0, -0.5)
+    new = np.where(on, np.exp(x - g / slope), state.stops)
+    state.stop_last = (x, g)
+    state.stops = new
+    state.stop_updates += 1
+    return True
 
 
 def _obstacle_blocks(
@@ -434,7 +678,7 @@ def _halve_violated_pieces(st: NlpStructure, g: FloatArray, state: _State) -> st
     split: dict[str, set[int]] = {}
     for b, key in enumerate(st.keys):
         rows = st.rows_of(b)
-        if key[0] not in ("obstacle", "pair", "speed", "accel") or not np.any(
+        if key[0] not in ("obstacle", "stop_obstacle", "pair", "speed", "accel") or not np.any(
             (g[rows] < st.lb[rows] - 1e-7) | (g[rows] > st.ub[rows] + 1e-7)
         ):
             continue
@@ -450,7 +694,9 @@ def _halve_violated_pieces(st: NlpStructure, g: FloatArray, state: _State) -> st
                 np.r_[state.pair_grids.get(pair, state.grid), middle]
             )
         else:
-            grids = state.obstacle_grid if key[0] == "obstacle" else state.vehicle_grid
+            grids = {"obstacle": state.obstacle_grid, "stop_obstacle": state.stop_grid}.get(
+                key[0], state.vehicle_grid
+            )
             grids[i] = np.unique(np.r_[grids[i], middle])
         split.setdefault("clearance" if key[0] == "pair" else key[0], set()).add(i)
     return "; ".join(
@@ -493,6 +739,7 @@ def _tightness_splits(
     durations: FloatArray,
     lim: _Limits,
     tol: float,
+    stops: FloatArray | None = None,
 ) -> dict[tuple[int, int], FloatArray]:
     """Refined grids of the pairs whose binding clearance pieces are not yet tight.
 
@@ -505,7 +752,7 @@ def _tightness_splits(
             binding.add((int(key[1]), int(key[2]), float(key[3]), float(key[4])))
     if not binding:
         return {}
-    table = pair_table(n, state.grid, state.pair_grids, points, durations)
+    table = pair_table(n, state.grid, state.pair_grids, points, durations, stops)
     rows = [
         e
         for e in range(table.i.size)
@@ -707,7 +954,7 @@ def _setup(problem: PlanningProblem) -> tuple[_Setup, _State, _Run]:
     lim = _Limits.of(p)
     t_ref = initial_t_final(p)
     layout = Layout(p, t_ref)
-    guess = initial_guess(p, t_ref)
+    guess = _stops_in_fence(p, t_ref, initial_guess(p, t_ref))
     routed = len(routed_vehicles(p))
     z = layout.pack(guess, t_ref)
     points = layout.points(z)
@@ -734,6 +981,8 @@ def _setup(problem: PlanningProblem) -> tuple[_Setup, _State, _Run]:
         # a free t* is held at the guess's until the geometry is feasible (module docstring);
         # not when no curve can change its shape: holding t* would fix every variable
         time_frozen=layout.free_time and not bool(np.all(layout.shape_fixed)),
+        stops=_stop_ratios(p, points, durations),
+        stop_grid=[np.linspace(0.0, 1.0, _STOP_PIECES + 1) for _ in range(p.n)],
     )
     check_time = time.perf_counter() - t_check
     energy_ref = max(layout.energy_value(points, durations), 1e-6)
@@ -1078,6 +1327,8 @@ def _next_round_changes(
     if late.any():
         state.dynamics_on |= late
         changed = True
+    if _update_stops(setup.problem, setup.layout, state, run.points, run.durations):
+        changed = True
     if tr_active or changed or rnd.status not in _SUCCESS:
         return changed
     if state.refine_rounds < _MAX_REFINE_ROUNDS:
@@ -1091,6 +1342,7 @@ def _next_round_changes(
             run.durations,
             setup.lim,
             p.settings.tightness_tol,
+            _pair_stops(setup.layout, state),
         )
         if splits:
             state.pair_grids.update(splits)
