@@ -280,8 +280,11 @@ def _match(tr: BlockTransform, claim: BlockKnots, k1: int) -> IntArray | None:
 def _claim_matches(
     tr: BlockTransform, claim: BlockKnots, which: IntArray, w_knots: FloatArray
 ) -> bool:
-    """S^T blockdiag(W) S V = W_k V for two random probe columns V at every knot (Freivalds)."""
+    """S^T blockdiag(W) S V = W_k V for two random probe columns V at every knot (Freivalds);
+    True for an empty ``w_knots`` (a certificate that keeps only its block form)."""
     w_full = np.asarray(w_knots, dtype=float)
+    if w_full.size == 0:
+        return True  # no matrices stored in the original coordinates: nothing to tie to
     k1 = w_full.shape[0]
     m = tr.s.shape[0]
     if w_full.shape != (k1, m, m) or not np.all(np.isfinite(w_full)):

@@ -295,8 +295,8 @@ def _lift_scalar(
 
     With P_g = sum_{copies} u u^T and Z_g = Q^T P_g Q (the copies of block g share its 2 x 2
     W_g = [[p, r], [r, s]]), W_full = [[sum p_g P_g, sum r_g P_g Q], [sum r_g Q^T P_g,
-    sum s_g Z_g + w_mean 1 1^T / n]]: a (K+1, G) x (G, (n-1)^2) product per part instead of
-    a (2n-1)^2 outer product per copy and knot.
+    sum s_g Z_g + w_mean 1 1^T / n]]: G scaled projectors per part and knot instead of a
+    (2n-1)^2 outer product per copy and knot.
     """
     n1, n = q.shape
     k1 = w_blocks[0].shape[0]
@@ -306,13 +306,21 @@ def _lift_scalar(
         proj[g] = sdp.sym(u @ u.T)
     wb = sdp.sym(np.stack(w_blocks))  # (G, K+1, 2, 2)
     pq = proj @ q  # (G, n-1, n)
-    out = np.empty((k1, 2 * n - 1, 2 * n - 1))
-    out[:, :n1, :n1] = np.tensordot(wb[:, :, 0, 0].T, proj, axes=1)
-    cross = np.tensordot(wb[:, :, 0, 1].T, pq, axes=1)
-    out[:, :n1, n1:] = cross
-    out[:, n1:, :n1] = np.swapaxes(cross, 1, 2)
     zz = sdp.sym(q.T @ pq)  # (G, n, n)
-    out[:, n1:, n1:] = np.tensordot(wb[:, :, 1, 1].T, zz, axes=1) + mean_weight / n
+    out = np.empty((k1, 2 * n - 1, 2 * n - 1))
+    parts = (
+        (out[:, :n1, :n1], wb[:, :, 0, 0], proj),
+        (out[:, :n1, n1:], wb[:, :, 0, 1], pq),
+        (out[:, n1:, :n1], wb[:, :, 0, 1], np.swapaxes(pq, 1, 2)),
+        (out[:, n1:, n1:], wb[:, :, 1, 1], zz),
+    )
+    # written in place, group by group: a (K+1, n, n) temporary per part costs more than the
+    # products (1 GB of W at n = 256 over 120 s)
+    for view, weight, basis in parts:
+        np.multiply(weight[0][:, None, None], basis[0], out=view)
+        for g in range(1, len(blocks)):
+            view += weight[g][:, None, None] * basis[g]
+    out[:, n1:, n1:] += mean_weight / n
     return out  # symmetric by construction: every part is, and the cross terms are mirrored
 
 
@@ -769,7 +777,12 @@ def _block_decay(
 
 
 def _common_rate_knots(
-    setup: _Setup, results: list[tuple[float, FloatArray]], form: Form, kappa1_max: float, n: int
+    setup: _Setup,
+    results: list[tuple[float, FloatArray]],
+    form: Form,
+    kappa1_max: float,
+    n: int,
+    lift: bool = True,
 ) -> tuple[float, FloatArray, BlockKnots | None]:
     """Phase 3: the common rate (the smallest block's), W in the original coordinates and, for
     1-dimensional blocks, in block coordinates (the re-check's hint).
@@ -788,7 +801,10 @@ def _common_rate_knots(
         # pwl -> lambda_min = 1 at the knots (W >= I)
         ev = np.linalg.eigvalsh(w)
         w_blocks.append(w / (ev[0, -1] if form == "sampled" else ev[:, 0].min()))
-    return lam, _lift(setup.blocks, w_blocks, n, 1.0), _block_knots(setup.blocks, w_blocks, 1.0)
+    hint = _block_knots(setup.blocks, w_blocks, 1.0)
+    if not lift and hint is not None:
+        return lam, np.zeros((0, 2 * n - 1, 2 * n - 1)), hint
+    return lam, _lift(setup.blocks, w_blocks, n, 1.0), hint
 
 
 @dataclass(frozen=True)
@@ -945,8 +961,11 @@ def certify_full_state(
             opts, engine="lyapunov", rate=frac * top, kappa1_max=ENVELOPE_KAPPA1_MAX,
             with_gain=gain, time_budget_s=0.0,
         )  # fmt: skip
-        return _certify_once(schedule, a, b, faster, step, recheck_rel_tol=tol)
+        # an envelope entry keeps only (rate, kappa1): no W in the original coordinates
+        # when the re-check can do without (block coordinates), 1 GB at n = 256 over 120 s
+        return _certify_once(schedule, a, b, faster, step, recheck_rel_tol=tol, keep_knots=keep)
 
+    keep = True
     if not cert.valid and cert.reason.startswith("no certificate with kappa1"):
         rescue = uncapped(ENVELOPE_FALLBACK, opts.with_gain, RECHECK_TOL)
         if rescue.valid:
@@ -957,6 +976,7 @@ def certify_full_state(
     if not cert.valid:
         return cert
     pairs = [(cert.rate, cert.kappa1)]
+    keep = False
     for frac in opts.envelope:
         if frac * top > cert.rate * (1.0 + 1e-9):
             extra = uncapped(frac, False, ENVELOPE_RECHECK_TOL)
@@ -1046,8 +1066,13 @@ def _certify_once(
     opts: FullStateOptions,
     note: Callable[[str], None] = lambda text: None,
     recheck_rel_tol: float = RECHECK_TOL,
+    keep_knots: bool = True,
 ) -> FullStateCertificate:
-    """One certificate search (:func:`certify_full_state` without the envelope)."""
+    """One certificate search (:func:`certify_full_state` without the envelope).
+
+    ``keep_knots`` False: W is not lifted to the original coordinates when it has a block form
+    (the certificate's w_knots is then empty and its re-check runs in block coordinates).
+    """
     t0 = time.perf_counter()
     a, b = check_gains(a, b)
     form, rate = opts.form, opts.rate
@@ -1075,7 +1100,9 @@ def _certify_once(
             schedule, form, setup.engine_used, floquet, t0, decays.steps, setup.block_sizes,
         )  # fmt: skip
     n = schedule.n
-    lam, w_full, w_blocks = _common_rate_knots(setup, decays.results, form, opts.kappa1_max, n)
+    lam, w_full, w_blocks = _common_rate_knots(
+        setup, decays.results, form, opts.kappa1_max, n, keep_knots
+    )
 
     gain = _Gain(form, math.nan, None, None, 0)
     if opts.with_gain:
