@@ -75,6 +75,7 @@ COLUMNS = (
     "arrival_spread_s",
     "max_x_tc_norm",
     "final_x_tc_norm",
+    "peak_gamma_spread_s",
     "gamma_dot_min",
     "gamma_dot_max",
     "speed_limit_ok",
