@@ -19,6 +19,8 @@ constant-message ValueErrors (numba cannot format messages).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
@@ -26,12 +28,17 @@ from numpy.typing import ArrayLike, NDArray
 from fleetsync.coordination._jit import INTERNAL
 from fleetsync.coordination.graphs import laplacian, q_matrix
 
+if TYPE_CHECKING:
+    from fleetsync.coordination.network_kernels import LinkScratch
+
 __all__ = [
     "alpha_term",
     "alpha_term_core",
     "coordination_acceleration",
     "coordination_acceleration_delayed",
     "coordination_acceleration_delayed_core",
+    "coordination_acceleration_links",
+    "coordination_acceleration_links_core",
     "error_dynamics_matrix",
 ]
 
@@ -162,6 +169,146 @@ def coordination_acceleration_delayed_core(
                     consensus += w * (e_i - heard[j])
         leader = leader_gain_mask[i] * (e_i - leader_gamma)
         out[i] = -b * (gamma_dot[i] - 1.0) - a * (consensus + leader) - alpha[i]
+    return out
+
+
+@njit(**INTERNAL)
+def _unit_consensus(e, heard, linked, consensus):
+    """consensus_i += sum over j in order of (e_i - h_j) where linked[j, i] (unit weights).
+
+    Four rows of ``linked`` per pass over i, each sum still taking j = 0, 1, 2, ... in turn:
+    the running sums are read and written a quarter as often.
+    """
+    n = e.shape[0]
+    j = 0
+    while j + 4 <= n:
+        h0 = heard[j]
+        h1 = heard[j + 1]
+        h2 = heard[j + 2]
+        h3 = heard[j + 3]
+        r0 = linked[j]
+        r1 = linked[j + 1]
+        r2 = linked[j + 2]
+        r3 = linked[j + 3]
+        for i in range(n):
+            e_i = e[i]
+            acc = consensus[i]
+            acc += (e_i - h0) if r0[i] != 0 else 0.0
+            acc += (e_i - h1) if r1[i] != 0 else 0.0
+            acc += (e_i - h2) if r2[i] != 0 else 0.0
+            acc += (e_i - h3) if r3[i] != 0 else 0.0
+            consensus[i] = acc
+        j += 4
+    while j < n:
+        h_j = heard[j]
+        row = linked[j]
+        for i in range(n):
+            consensus[i] += (e[i] - h_j) if row[i] != 0 else 0.0
+        j += 1
+
+
+@njit(cache=True)
+def coordination_acceleration_links(
+    gamma: NDArray[np.float64],
+    gamma_dot: NDArray[np.float64],
+    heard: NDArray[np.float64],
+    links: LinkScratch,
+    alpha: NDArray[np.float64],
+    offsets: NDArray[np.float64],
+    a: float,
+    b: float,
+    leader_gain_mask: NDArray[np.float64],
+    leader_gamma: float,
+) -> NDArray[np.float64]:
+    r""":func:`coordination_acceleration_links_core` from Python (the closed loop calls the core).
+
+    .. math::
+        \ddot\gamma_i = -b (\dot\gamma_i - 1)
+            - a \sum_j A_{ij} \big((\gamma_i - o_i) - h_j\big) - \bar\alpha_i
+            - a\, m_i (\gamma_i - o_i - \gamma_0)
+
+    with A_ij = links.weights_t[j, i] where links.linked[i, j] (law (20) with delayed states,
+    :func:`coordination_acceleration_delayed`).
+
+    Parameters
+    ----------
+    gamma, gamma_dot : ndarray, shape (n,)
+        Virtual times (s) and their rates (-).
+    heard : ndarray, shape (n,)
+        The coordination states h_j heard (s).
+    links : LinkScratch
+        The links, after :func:`fleetsync.coordination.network_kernels.links_core`.
+    alpha : ndarray, shape (n,)
+        Path-following term of (20).
+    offsets : ndarray, shape (n,)
+        Desired offsets o_i (s).
+    a, b : float
+        Gains of (20), >= 0 (1/s^2, 1/s).
+    leader_gain_mask : ndarray, shape (n,)
+        m_i of the virtual leader.
+    leader_gamma : float
+        gamma_0(t) (s).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        gamma_ddot (1/s), the numbers of :func:`coordination_acceleration_delayed` on the dense
+        adjacency, bit for bit.
+    """
+    return coordination_acceleration_links_core(
+        gamma, gamma_dot, heard, links, alpha, offsets, a, b, leader_gain_mask, leader_gamma
+    )
+
+
+@njit(**INTERNAL)
+def coordination_acceleration_links_core(
+    gamma, gamma_dot, heard, links, alpha, offsets, a, b, leader_gain_mask, leader_gamma
+):
+    r"""Law (20) of :func:`coordination_acceleration_delayed` on the closed loop's links.
+
+    The same numbers as :func:`coordination_acceleration_delayed_core` with the adjacency of
+    ``links`` (a :class:`fleetsync.coordination.network_kernels.LinkScratch`, A_ij =
+    weights_t[j, i] where linked[i, j]), bit for bit: each vehicle's consensus sum
+    sum_j A_ij (e_i - h_j), e_i = gamma_i - o_i, adds its terms in the same order (j = 0, 1,
+    ...), from +0, with the same products; a pair without a link adds +0, which leaves a sum
+    that started at +0 unchanged (x + 0 = x, and a round-to-nearest sum is -0 only if both
+    terms are). The sums of all i advance together over j, so the loop over i is a vector
+    loop over contiguous rows of ``linked`` and ``weights_t`` (w = 1 exactly when every
+    weight is 1: 1 * x = x).
+
+    Parameters are those of :func:`coordination_acceleration_delayed`, ``links`` in place of
+    ``adjacency``.
+    """
+    n = gamma.shape[0]
+    if heard.shape[0] != n or gamma_dot.shape[0] != n or alpha.shape[0] != n:
+        raise ValueError("coordination_acceleration_links: heard, gamma_dot, alpha must be (n,)")
+    if offsets.shape[0] != n or leader_gain_mask.shape[0] != n:
+        raise ValueError("coordination_acceleration_links: offsets, leader mask must be (n,)")
+    linked = links.linked
+    weights_t = links.weights_t
+    if linked.shape[0] != n or linked.shape[1] != n or weights_t.shape[1] != n:
+        raise ValueError("coordination_acceleration_links: links must be for n vehicles")
+    if a < 0.0 or b < 0.0:
+        raise ValueError("coordination_acceleration_links: gains a and b must be >= 0")
+    e = np.empty(n)
+    for i in range(n):
+        e[i] = gamma[i] - offsets[i]
+    consensus = np.zeros(n)
+    if links.key[2] == 1:
+        _unit_consensus(e, heard, linked, consensus)
+    else:
+        for j in range(n):
+            h_j = heard[j]
+            row = linked[j]
+            w_row = weights_t[j]
+            for i in range(n):
+                w = w_row[i]
+                term = w * (e[i] - h_j)
+                consensus[i] += term if (row[i] != 0 and w != 0.0) else 0.0
+    out = np.empty(n)
+    for i in range(n):
+        leader = leader_gain_mask[i] * (e[i] - leader_gamma)
+        out[i] = -b * (gamma_dot[i] - 1.0) - a * (consensus[i] + leader) - alpha[i]
     return out
 
 

@@ -8,12 +8,15 @@ One compiled (numba) loop advances the whole fleet with a fixed step h. At t_k =
    x_d''', x_d''''); after t_i* each path goes on with the braking piece of
    :mod:`fleetsync.mission.braking` (continuous position, velocity and acceleration, at most the braking
    limit) and then holds its stopping point at rest; before 0 it holds the start;
-2. the links A(t_k) from the vehicles' actual positions (:func:`fleetsync.coordination.networks.
-   adjacency_kernel`);
+2. the links A(t_k) from the vehicles' actual positions, in place
+   (:func:`fleetsync.coordination.network_kernels.links_core`: the brute-force
+   :func:`fleetsync.coordination.networks.adjacency_kernel`'s numbers, with the range tested
+   between rebuilds only for the pairs near R);
 3. alpha_i = xdot_d,i . e_x,i / (||xdot_d,i|| + delta) with xdot_d = x_d' gamma_dot
    (:func:`fleetsync.coordination.law.alpha_term`; zero when switched off, the red curve of Fig. 9);
 4. the coordination input gamma_ddot of (20) with desired offsets o(t_k) and an optional
-   virtual leader (:mod:`fleetsync.coordination.law`); with a communication delay of D = delay_s / h
+   virtual leader (:func:`fleetsync.coordination.law.coordination_acceleration_links_core`,
+   the dense law's numbers bit for bit); with a communication delay of D = delay_s / h
    steps the neighbours' gamma_j - o_j are those of step k - D (a ring buffer; outside the
    paper's guarantee);
 5. the commanded motion by the chain rule, xdot_d = x' gamma_dot, xddot_d = x'' gamma_dot^2 +
@@ -48,8 +51,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from fleetsync.coordination.law import alpha_term_core, coordination_acceleration_delayed_core
-from fleetsync.coordination.networks import CompiledNetwork, NetworkModel, adjacency_core
+from fleetsync.coordination.law import alpha_term_core, coordination_acceleration_links_core
+from fleetsync.coordination.network_kernels import LinkScratch, links_core
+from fleetsync.coordination.networks import CompiledNetwork, NetworkModel
 from fleetsync.coordination.offsets import OffsetSchedule, VirtualLeader, offsets_core
 from fleetsync.following._so3 import INTERNAL
 from fleetsync.following.controller import (
@@ -301,13 +305,15 @@ class _Coordination(NamedTuple):
 
 
 class _Network(NamedTuple):
-    """The arrays of a :class:`fleetsync.coordination.networks.CompiledNetwork` for its kernel."""
+    """The arrays of a :class:`fleetsync.coordination.networks.CompiledNetwork` for its kernel,
+    and the run's links A(t_k) (updated in place at every step)."""
 
     schedule_times: NDArray[np.float64]
     schedule_adjacency: NDArray[np.float64]
     range_m: float
     loss_period_s: float
     loss_masks: NDArray[np.float64]
+    links: LinkScratch
 
 
 class _Vehicles(NamedTuple):
@@ -385,7 +391,7 @@ class _Log(NamedTuple):
 # Inlined into its one caller: a separate compilation of this function costs more than it
 # saves.
 @njit(cache=True, inline="always")
-def _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log):
+def _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, links, vehicles, scr, log):
     """The log row of step k (a multiple of ``loop.log_every``): the steps 1-6 of the module
     docstring, before step 7."""
     j = k // loop.log_every
@@ -439,8 +445,17 @@ def _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, adjacency, vehicles,
                 log.rotor_thrust_n[j, i, r] = u
         log.e_x_norm[j, i] = math.sqrt(ex2)
         log.x_pf_norm[j, i] = math.sqrt(pf2)
-        for m in range(n):
-            log.adjacency[j, i, m] = adjacency[i, m] != 0.0
+    # A_im = weights_t[m, i] where linked[i, m] (LinkScratch); with every weight 1, the range
+    # mask alone, read along its rows (the weights' column is a strided read)
+    linked = links.linked
+    if links.key[2] == 1:
+        for i in range(n):
+            for m in range(n):
+                log.adjacency[j, i, m] = linked[i, m] != 0
+    else:
+        for i in range(n):
+            for m in range(n):
+                log.adjacency[j, i, m] = linked[i, m] != 0 and links.weights_t[m, i] != 0.0
 
 
 @njit(cache=True)
@@ -489,9 +504,9 @@ def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
                 if not se3:
                     positions[i, c] = path[i, 0, c]
                 scr.e_x[i, c] = path[i, 0, c] - positions[i, c]
-        adjacency = adjacency_core(
+        links_core(
             net.schedule_times, net.schedule_adjacency, net.range_m, net.loss_period_s,
-            net.loss_masks, t, positions,
+            net.loss_masks, t, positions, net.links,
         )  # fmt: skip
         alpha = alpha_term_core(scr.xdot_d, scr.e_x, coord.delta)
         if not coord.use_alpha:
@@ -503,8 +518,8 @@ def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
         for i in range(n):
             heard_ring[k % ring, i] = gamma[i] - offsets[i]
         heard = heard_ring[(k + 1) % ring]
-        gamma_ddot = coordination_acceleration_delayed_core(
-            gamma, gamma_dot, heard, adjacency, alpha, offsets, coord.a, coord.b,
+        gamma_ddot = coordination_acceleration_links_core(
+            gamma, gamma_dot, heard, net.links, alpha, offsets, coord.a, coord.b,
             coord.leader_mask, coord.leader_gamma0 + t,
         )  # fmt: skip
         chain_rule_core(path, gamma_dot, gamma_ddot, scr.zeros, scr.zeros, reference)
@@ -525,7 +540,7 @@ def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
                     velocities[i, c] = reference[i, 1, c]
 
         if k % loop.log_every == 0:
-            _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, adjacency, vehicles, scr, log)
+            _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, net.links, vehicles, scr, log)
         if k < loop.steps:
             h = dt
             for i in range(n):
@@ -717,6 +732,7 @@ def _prepare(
     network_arrays = _Network(
         net.schedule_times, net.schedule_adjacency, float(net.range_m),
         float(net.loss_period_s), net.loss_masks,
+        LinkScratch.empty(n, _skin_m(float(net.range_m))),
     )  # fmt: skip
     loop = _Loop(steps, options.log_every, float(dt), se3)
     args = (loop, coord, network_arrays, paths, vehicles, scr, _Log.empty(options.samples, n))
@@ -731,6 +747,19 @@ def _prepare(
         steps, float(dt), options.log_every, max(1, round(options.chunk_s / dt)), se3,
         delay_steps, bool(options.use_alpha), bool(net.within_paper_guarantee), init_s,
     )  # fmt: skip
+
+
+def _skin_m(range_m: float) -> float:
+    """Half-width of the links' Verlet band (m) for a range R (m): 0.5 m (0 without a range).
+
+    It sets how often the range mask is rebuilt (when a vehicle has moved s / 2 = 0.25 m:
+    every 25 steps of 1 ms at 10 m/s) against how many pairs are tested between rebuilds
+    (those within s of R); the links are the brute-force ones whatever it is
+    (:func:`fleetsync.coordination.network_kernels.links_core`). On the 1024-vehicle ring of
+    ``bench/simulate.py`` 0.5 m tested 9 300 pairs a step, 1 m 18 800, for the same rebuilds'
+    cost per step within the noise.
+    """
+    return 0.5 if math.isfinite(range_m) and range_m > 0 else 0.0
 
 
 def _compiled_network(
@@ -935,13 +964,13 @@ def compile_closed_loop(
         (typeof(scr.path), typeof(coord.gamma_dot), vector, vector, vector, typeof(scr.reference))
     )
     flat_attitude_core.compile((typeof(np.zeros((1, 3))), vector, f8, typeof(scr.r_log)))
-    adjacency_core.compile(
+    links_core.compile(
         (typeof(net.schedule_times), typeof(net.schedule_adjacency), f8, f8,
-         typeof(net.loss_masks), f8, typeof(scr.positions))
+         typeof(net.loss_masks), f8, typeof(scr.positions), typeof(net.links))
     )  # fmt: skip
     alpha_term_core.compile((typeof(scr.xdot_d), typeof(scr.e_x), f8))
     offsets_core.compile((typeof(coord.offset_times), typeof(coord.offset_values), f8))
-    coordination_acceleration_delayed_core.compile(
-        (typeof(coord.gamma), typeof(coord.gamma_dot), vector, typeof(np.zeros((1, 1))), vector,
+    coordination_acceleration_links_core.compile(
+        (typeof(coord.gamma), typeof(coord.gamma_dot), vector, typeof(net.links), vector,
          vector, f8, f8, typeof(coord.leader_mask), f8)
     )  # fmt: skip
