@@ -5,12 +5,19 @@ graphs (edge probability 0.3, every 10th interval a blackout with no links), dur
 in [0.05, 0.2] s, gains a = 1.5, b = 3.6 (the paper's); a commuting family (all-to-all
 with blackouts) to show the eigen-structure split; and a lossy all-to-all network of 36
 vehicles (each link kept with probability 0.5, redrawn every 0.2 s: one 71-state block
-with no symmetry, the largest dense case a show fleet meets). Every certificate is re-checked in the
-original coordinates; the figures are those of the re-check.
+with no symmetry, the largest dense case a show fleet meets; ``10x100-lossy``, a 10-vehicle lab on
+such a network). ``100-all`` and ``256-all``: a show's all-to-all network held for 20 s (terminal
+closure; ``*-all-120``: 120 s, the knots every 0.26-0.65 s that MAX_STEP_SPAN asks for); ``100x50-all`` and ``256x50-all``: all-to-all with blackouts, 50 intervals. Every
+certificate is re-checked independently, the figures are those of the re-check: in block
+coordinates when the Laplacians commute (``recheck_coordinates``: "blocks",
+:mod:`fleetsync.verify.recheck_blocks`), else in the original ones. ``solve_cpu_s`` is the CPU
+time beside ``solve_time_s``; ``peak_rss_mb`` the process's peak resident memory so far (run a
+case alone, ``--cases 100-all``, for its own figure).
 
     python bench/certify.py                      # all cases, engine "auto"
     python bench/certify.py --engine lyapunov    # transition-matrix certificates only
     python bench/certify.py --cases 8x50 32x50   # a subset
+    python bench/certify.py --cases 100-all      # one case per process: its own peak_rss_mb
     python bench/certify.py --cases swap8-stage  # the certify stage of a mission, as the CLI runs it
     python bench/certify.py --cases floquet-distribution --schedules 60
     python bench/certify.py --cases swap8-tune range12-tune   # certify --tune, goal < 20 s
@@ -84,6 +91,13 @@ CASES = {
     "32x10": (32, 10, "random"),
     "32x50-all": (32, 50, "all-to-all"),
     "36x100-lossy": (36, 100, "lossy"),
+    "10x100-lossy": (10, 100, "lossy"),
+    "100-all": (100, 20, "held"),  # held: the second number is the horizon (s)
+    "256-all": (256, 20, "held"),
+    "100-all-120": (100, 120, "held"),
+    "256-all-120": (256, 120, "held"),
+    "100x50-all": (100, 50, "all-to-all"),
+    "256x50-all": (256, 50, "all-to-all"),
 }
 
 
@@ -93,6 +107,9 @@ def schedule(n: int, k: int, kind: str, seed: int = 2015):  # -> LaplacianSchedu
 
     from fleetsync.verify.certificate import LaplacianSchedule
 
+    if kind == "held":  # a show's all-to-all network, held for k seconds (terminal closure)
+        full = np.ones((2, n, n)) - np.eye(n)
+        return LaplacianSchedule.from_samples(np.array([0.0, float(k)]), full, "terminal")
     rng = np.random.default_rng(seed)
     adj = np.empty((k, n, n))
     for s in range(k):
@@ -113,22 +130,29 @@ def run(
     form: Literal["sampled", "pwl"],
     kappa1_max: float,
 ) -> dict[str, object]:
+    import resource
+
     from fleetsync.verify.sdp_full import certify_full_state
 
     n, k, kind = CASES[name]
     sched = schedule(n, k, kind)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cert = certify_full_state(sched, 1.5, 3.6, engine=engine, form=form, kappa1_max=kappa1_max)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {
         "case": name,
         "n": n,
-        "K": k,
+        "K": sched.num_intervals,
+        "horizon_s": float(sched.switch_times[-1]),
         "network": kind,
         "form": cert.form,
         "engine": cert.engine,
         "block_sizes": list(cert.block_sizes),
         "solve_time_s": round(wall, 3),
+        "solve_cpu_s": round(cpu, 3),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
+        "knot_intervals": int(cert.knot_times.size - 1),
+        "recheck_coordinates": _recheck_coordinates(sched),
         "bisection_steps": cert.bisection_steps,
         "rate_certified_per_s": round(cert.rate, 5) if cert.valid else None,
         "floquet_rate_per_s": round(cert.floquet_rate, 5),
@@ -141,6 +165,15 @@ def run(
         "reason": cert.reason,
         "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
+
+
+def _recheck_coordinates(sched) -> str:  # sched: LaplacianSchedule
+    """ "blocks" when the schedule's Laplacians commute (the re-check's own transform exists)."""
+    try:
+        from fleetsync.verify.recheck_blocks import block_transform
+    except ImportError:  # a tree before the block re-check, measured for comparison
+        return "original"
+    return "original" if block_transform(sched, 1.5, 3.6) is None else "blocks"
 
 
 def run_stage(name: str) -> dict[str, object]:

@@ -1112,7 +1112,8 @@ def _certify_once(
         )
         decays.steps += gain.solves
 
-    note(f"independent re-check on {setup.knots.size - 1} intervals ({2 * n - 1} states)")
+    where = "" if w_blocks is None else ", in blocks if the Laplacians commute"
+    note(f"independent re-check on {setup.knots.size - 1} intervals ({2 * n - 1} states){where}")
     rc = _recheck_claim(
         schedule, a, b, form, setup.knots, w_full, lam, gain, recheck_rel_tol, w_blocks
     )
