@@ -1,10 +1,11 @@
 """The re-check in block coordinates (verify/recheck_blocks.py) against independent truths.
 
-- its transform's defects (||S S^T - I||, ||S A S^{-1} - D||) against 50-digit arithmetic
-  (mpmath), on transforms deliberately made non-orthogonal in a way the computed residual
+- its transform's defects (||S S^T - I||, ||S A S^{-1} - D||) against exact rational
+  arithmetic (fractions), on transforms deliberately made non-orthogonal in a way the computed residual
   S A S^T - D does not see (so dropping the S^{-1} - S^T allowance fails);
 - the perturbation allowances (``recheck.drift``, the proved rate of a perturbed system)
   against exact transition matrices (scipy.linalg.expm) of A + E for the worst-aligned E;
+- the PWL and terminal allowances and the gain LMI's kappa2 against A + E for the worst E;
 - certificates of commuting schedules (all-to-all, blackouts, circulant graphs), re-checked in
   block coordinates: their kappa1, kappa2 and rate bound the exact flow, and agree with the
   re-check in the original coordinates; a tampered block claim is caught.
@@ -13,8 +14,8 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
-import mpmath
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -34,16 +35,59 @@ from fleetsync.verify.recheck import (
 from fleetsync.verify.recheck_blocks import block_transform, recheck_with_blocks, transform_defects
 from fleetsync.verify.sdp_full import certify_full_state
 
-mpmath.mp.dps = 50
+Exact = list[list[Fraction]]
 
 
-def _mp(x: np.ndarray) -> mpmath.matrix:
-    return mpmath.matrix([[mpmath.mpf(float(v)) for v in row] for row in x])
+def _exact(x: np.ndarray) -> Exact:
+    return [[Fraction(float(v)) for v in row] for row in x]
 
 
-def _mp_norm2(x: mpmath.matrix) -> mpmath.mpf:
-    ev = mpmath.eigsy(x.T * x, eigvals_only=True)
-    return mpmath.sqrt(max(ev))
+def _mul(x: Exact, y: Exact) -> Exact:
+    return [
+        [
+            sum((a * b for a, b in zip(row, col, strict=True)), Fraction(0))
+            for col in zip(*y, strict=True)
+        ]
+        for row in x
+    ]
+
+
+def _sub(x: Exact, y: Exact) -> Exact:
+    return [[a - b for a, b in zip(r, t, strict=True)] for r, t in zip(x, y, strict=True)]
+
+
+def _eye(m: int) -> Exact:
+    return [[Fraction(int(i == j)) for j in range(m)] for i in range(m)]
+
+
+def _inverse(x: Exact) -> Exact:
+    """Gauss-Jordan in rationals (exact)."""
+    m = len(x)
+    aug = [row[:] + e for row, e in zip(x, _eye(m), strict=True)]
+    for c in range(m):
+        piv = next(r for r in range(c, m) if aug[r][c] != 0)
+        aug[c], aug[piv] = aug[piv], aug[c]
+        inv = 1 / aug[c][c]
+        aug[c] = [v * inv for v in aug[c]]
+        for r in range(m):
+            if r != c and aug[r][c] != 0:
+                f = aug[r][c]
+                aug[r] = [v - f * p for v, p in zip(aug[r], aug[c], strict=True)]
+    return [row[m:] for row in aug]
+
+
+def _norm_below(x: Exact, bound: float) -> bool:
+    """||X||_2 < bound exactly: bound^2 I - X^T X positive definite (rational LDL^T pivots)."""
+    m = len(x[0])
+    xt = [list(col) for col in zip(*x, strict=True)]
+    g = _sub([[Fraction(bound) ** 2 * e for e in row] for row in _eye(m)], _mul(xt, x))
+    for c in range(m):
+        if g[c][c] <= 0:
+            return False
+        for r in range(c + 1, m):
+            f = g[r][c] / g[c][c]
+            g[r] = [v - f * p for v, p in zip(g[r], g[c], strict=True)]
+    return True
 
 
 def _circulant(n: int, hops: tuple[int, ...]) -> np.ndarray:
@@ -115,17 +159,16 @@ def test_the_transform_defects_bound_the_exact_ones(n, kind, log_eps, a, b) -> N
     s = _skewed(tr.s, n, 10.0**log_eps)
     ells = tr.ells[tr.group][:, 0][None]  # (1, n-1): each copy's representative
     eps, delta = transform_defects(s, lap[None], ells, a, b)
-    s_mp = _mp(s)
+    s_x = _exact(s)
     m = 2 * n - 1
-    exact_eps = _mp_norm2(s_mp * s_mp.T - mpmath.eye(m))
-    assert eps >= exact_eps
+    s_t = [list(col) for col in zip(*s_x, strict=True)]
+    assert _norm_below(_sub(_mul(s_x, s_t), _eye(m)), eps)
     d = np.zeros((m, m))
     for i in range(n - 1):
         d[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = [[0.0, 1.0], [-a * ells[0, i], -b]]
     d[-1, -1] = -b
-    a_mp = _mp(dynamics_matrix(lap, a, b, q_matrix(n)))
-    exact_delta = _mp_norm2(s_mp * a_mp * mpmath.inverse(s_mp) - _mp(d))
-    assert delta[0] >= exact_delta
+    a_x = _exact(dynamics_matrix(lap, a, b, q_matrix(n)))
+    assert _norm_below(_sub(_mul(_mul(s_x, a_x), _inverse(s_x)), _exact(d)), float(delta[0]))
     # the orthogonality defect carries to kappa: ||S|| ||S^{-1}|| <= sqrt((1+eps)/(1-eps))
     sv = np.linalg.svd(s, compute_uv=False)
     assert sv[0] / sv[-1] <= math.sqrt((1.0 + eps) / (1.0 - eps)) * (1.0 + 1e-12)
@@ -365,3 +408,69 @@ def test_long_intervals_keep_the_rate_of_the_original_coordinates(n) -> None:
     assert cert.rate == pytest.approx(rc.rate + rc.worst_margin, rel=1e-6)
     assert cert.kappa1 == pytest.approx(rc.kappa1, rel=1e-6)
     assert cert.kappa2 == pytest.approx(rc.kappa2, rel=1e-6)
+
+
+def _lmi_rate(a_mat: np.ndarray, w0: np.ndarray, w1: np.ndarray, h: float) -> float:
+    """The PWL rate of recheck._pwl_decay for one interval, computed here (both ends)."""
+    dw = (w1 - w0) / h
+    out = math.inf
+    for we in (w0, w1):
+        m = dw + a_mat.T @ we + we @ a_mat
+        out = min(out, -0.5 * float(sla.eigh(0.5 * (m + m.T), we, eigvals_only=True)[-1]))
+    return out
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), h=st.floats(0.05, 0.6), log_delta=st.floats(-4.0, -2.0))
+def test_the_pwl_and_terminal_allowances_cover_the_worst_perturbation(seed, h, log_delta) -> None:
+    """-(1/2) lambda_max(W' + A^T W + W A, W) falls by at most ||W^{1/2} E W^{-1/2}|| (both the
+    PWL and the terminal condition): the re-check's rate with the allowance is at most that
+    of A + E for the worst-aligned E, and the gain LMI's kappa2 at least that of A + E."""
+    a_mat, w0 = _stable_pair(seed)
+    w1 = w0 * (1.0 + 0.3 * h)
+    w = np.array([w0, w1])
+    delta = 10.0**log_delta
+    pert = Perturbation(delta=np.array([delta]), delta_terminal=delta)
+    steps = np.array([h])
+    proved, *_ = recheck._pwl_decay(a_mat[None], steps, w, False, a_mat, [], pert)
+    worst = math.inf
+    for e in _worst_perturbations(w0, delta) + _worst_perturbations(w1, delta):
+        worst = min(worst, _lmi_rate(a_mat + e, w0, w1, h), _lmi_rate(a_mat + e, w1, w1, 1e300))
+    assert proved <= worst + 1e-12 * abs(worst)
+    # the gain LMI on a Lyapunov W of A (A^T P + P A = -I, held constant): kappa2 with the
+    # allowance covers every A + E
+    p = sla.solve_continuous_lyapunov(a_mat.T, -np.eye(2))
+    w = np.array([p, p])
+    b_mat = np.array([[0.0], [-1.0]])
+    ev_p = np.linalg.eigvalsh(p)
+    lam_u = 0.25 / float(ev_p[-1])
+    delta = min(delta, 0.1 * lam_u / math.sqrt(ev_p[-1] / ev_p[0]))  # the LMI holds at 1.1 lam_u
+    pert = Perturbation(delta=np.array([delta]), delta_terminal=delta)
+    failures: list[str] = []
+    k2 = recheck._pwl_gain(a_mat[None], steps, w, False, a_mat, b_mat, lam_u, None, failures, pert)
+    assert not failures
+    for e in _worst_perturbations(p, delta):
+        fails: list[str] = []
+        k2_e = recheck._pwl_gain((a_mat + e)[None], steps, w, False, a_mat + e, b_mat, lam_u,
+                                 None, fails)  # fmt: skip
+        assert fails or k2 >= k2_e * (1.0 - 1e-12)
+
+
+@pytest.mark.parametrize("form", ["sampled", "pwl"])
+def test_sdp_certificates_rechecked_in_blocks_bound_the_exact_flow(form, monkeypatch) -> None:
+    """The "auto" engine (SDP blocks, the PWL gain LMI): decay and gain re-checked in blocks."""
+    n = 6
+    adj = np.array([_graph("complete", n), _graph("empty", n), _graph("ring", n)])
+    sched = LaplacianSchedule.from_adjacency(np.array([0.0, 0.3, 0.45, 0.8]), adj, "periodic")
+    used = _spy_blocks(monkeypatch)
+    cert = certify_full_state(sched, 1.5, 3.6, form=form)
+    assert cert.valid and used and all(used)
+    assert cert.gain_form == "pwl"
+    _flow_check(sched, 1.5, 3.6, cert, seed=3)
+    full = recheck_full_state(
+        sched, 1.5, 3.6, form=cert.form, knot_times=cert.knot_times, w_knots=cert.w_knots,
+        rate=cert.rate, gain=GainClaim(cert.gain_rate, cert.w_gain_knots, cert.gain_form),
+    )  # fmt: skip
+    assert full.valid
+    assert cert.kappa1 == pytest.approx(full.kappa1, rel=2e-2)
+    assert cert.kappa2 == pytest.approx(full.kappa2, rel=1e-6)
