@@ -292,7 +292,12 @@ def enclose(
         grid[j + 1] = steps[0] @ grid[j]
     f_grid = norms(grid)
     best = float(f_grid.max())  # f at evaluated points: a lower bound of the sup
-    ys, f, depth = grid[:-1], f_grid[:-1], np.zeros(cells0, dtype=np.int64)
+    # the cells' points y(s_c), in a buffer that doubles when full: appending to a stack of
+    # full-size matrices with np.concatenate copied all of them on every round
+    ys = np.empty((4 * cells0, *right.shape))
+    ys[:cells0] = grid[:-1]
+    size = cells0
+    f, depth = f_grid[:-1], np.zeros(cells0, dtype=np.int64)
     evaluated = cells0 + 1
 
     def bounds(
@@ -320,14 +325,19 @@ def enclose(
         d_new = depth[split] + 1
         while len(steps) <= int(d_new.max()):
             steps.append(sla.expm(a_mat * (width0 * 2.0 ** -len(steps))))
-        mids = np.empty((count, *right.shape))
+        if size + count > ys.shape[0]:
+            grown = np.empty((max(2 * ys.shape[0], size + count), *right.shape))
+            grown[:size] = ys[:size]
+            ys = grown
+        src = ys[:size][split]
+        mids = ys[size : size + count]
         for d in np.unique(d_new):
             sel = d_new == d
-            mids[sel] = steps[int(d)] @ ys[split][sel]
+            mids[sel] = steps[int(d)] @ src[sel]
         f_mid = norms(mids)
+        size += count
         evaluated += count
         best = max(best, float(f_mid.max()))
-        ys = np.concatenate([ys, mids])
         f = np.concatenate([f, f_mid])
         depth[split] += 1
         depth = np.concatenate([depth, d_new])
