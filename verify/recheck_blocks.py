@@ -307,6 +307,7 @@ def _claim_matches(
 def _rep_knots(claim: BlockKnots, which: IntArray) -> FloatArray:
     """blockdiag(W of each of the re-check's groups, w_mean) at every knot, (K+1, 2G+1, 2G+1)."""
     w = np.asarray(claim.w, dtype=float)[which]  # (G, K+1, 2, 2)
+    w = 0.5 * (w + np.swapaxes(w, -1, -2))  # V = y^T W y sees the symmetric part only
     mean = np.asarray(claim.mean, dtype=float)
     return np.array([_block_diagonal(w[:, k], float(mean[k])) for k in range(mean.size)])
 
