@@ -13,8 +13,14 @@ and then ``--repeats`` times warm; the figures are:
 - ``us_per_step``, ``us_per_vehicle_step``: loop CPU time per fixed step, and per step and
   vehicle;
 - ``ideal_us_per_step``: the same loop with the ideal follower at the same step, i.e. the cost
-  of references, network and law (20) alone; the network and the consensus sum are O(n^2) per
-  step, the followers O(n).
+  of references, network and law (20) alone;
+- ``network``: every case uses the range network of 20 m
+  (:class:`fleetsync.coordination.networks.RangeLimited`, on all-to-all), whose links the loop
+  keeps in place (:func:`fleetsync.coordination.network_kernels.links_core`: the range tested
+  between rebuilds only for the pairs near R) and sums law (20) over; ``mean_link_fraction`` is
+  the share of the n (n - 1) ordered pairs linked, averaged over the logged samples (the ring's
+  vehicles all pass the centre, so its network is dense half the flight: law (20)'s sum stays
+  O(n^2) per step, in vector loops, and the range test is O(n) plus the pairs near R).
 
 Cases: ``swap8`` (8 vehicles, corners and edge midpoints of a 40 m room at 10 m, each to the
 opposite point in t* = 8.8 s, range 20 m, the paper's gains and initial gammas, random input
@@ -29,6 +35,9 @@ vehicles pass the centre on a roundabout instead of all at one point.
 Usage::
 
     python bench/simulate.py [--repeats 3] [--sizes 8 32 128] [--duration 11] [--cold-cache]
+
+(``--sizes 256`` is the size of the goal of issue 33: under 0.6 us per vehicle-step; a
+1024-vehicle run logs its links, (1101, 1024, 1024) booleans, 1.2 GB, for 11 s.)
 
 ``--cold-cache`` points numba at an empty cache directory first, so that ``compile_s`` is a
 real compilation.
@@ -125,6 +134,7 @@ def _case(name, starts, gamma0, offsets, args, gamma0_text):
         "max_e_x_m": round(float(best_log.e_x_norm.max()), 3),
         "final_e_x_m": round(float(best_log.e_x_norm[-1].max()), 4),
         "final_gamma_spread_s": float(spread[-1]),
+        "mean_link_fraction": round(float(best_log.adjacency.mean()) * n / max(n - 1, 1), 3),
         "deterministic": bool(np.array_equal(cold_log.x, best_log.x)),
         "load_average_1min": round(os.getloadavg()[0], 2),
     }

@@ -446,16 +446,20 @@ def _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, links, vehicles, scr
         log.e_x_norm[j, i] = math.sqrt(ex2)
         log.x_pf_norm[j, i] = math.sqrt(pf2)
     # A_im = weights_t[m, i] where linked[i, m] (LinkScratch); with every weight 1, the range
-    # mask alone, read along its rows (the weights' column is a strided read)
-    linked = links.linked
-    if links.key[2] == 1:
-        for i in range(n):
+    # mask alone, read along its rows (the weights' column is a strided read). Row views: numba
+    # vectorises a loop over a 1-D row, not over the last index of a 3-D array (2.1 ms against
+    # 0.07 ms per 1024 x 1024 sample, alone). In a run the sample's first write costs more: the
+    # kernel zeroes the log's fresh pages, 1 MB a sample at 1024 vehicles
+    unit = links.key[2] == 1
+    for i in range(n):
+        linked = links.linked[i]
+        out = log.adjacency[j, i]
+        if unit:
             for m in range(n):
-                log.adjacency[j, i, m] = linked[i, m] != 0
-    else:
-        for i in range(n):
+                out[m] = linked[m] != 0
+        else:
             for m in range(n):
-                log.adjacency[j, i, m] = linked[i, m] != 0 and links.weights_t[m, i] != 0.0
+                out[m] = linked[m] != 0 and links.weights_t[m, i] != 0.0
 
 
 @njit(cache=True)
