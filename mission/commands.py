@@ -233,6 +233,7 @@ def _tuning_job(
         console.print(f"wrote {job.run.path}/tuned.yaml and mission_tuned.yaml")
     out = _mission_run(tuned.mission, job.run, stages, rho=rho)
     out.compiling, job.compiling = job.compiling, None
+    out.gains_tuned = True
     return out, tuned
 
 

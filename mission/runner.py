@@ -117,6 +117,31 @@ class ReusedSimulation:
         return verdict_summary(cast("FlightVerdictEntry", self.metrics["flight_verdict"]))
 
 
+#: what a refusal says of the gains of a run that tuned them
+TUNED_HINT = (
+    "gains: this run's search (tuned.yaml) found none that do better; widen it "
+    "(verify.tuning.tune_gains ranges) or change what else is listed"
+)
+
+
+def _after_tuning(cert: CertifyOutcome) -> CertifyOutcome:
+    """``cert`` with the advice to search the gains replaced by :data:`TUNED_HINT`."""
+    from fleetsync.mission.certify import TUNE_HINT
+
+    doc = cert.certificate
+    said = replace(
+        doc,
+        not_certified_because=tuple(
+            w.replace(TUNE_HINT, TUNED_HINT) for w in doc.not_certified_because
+        ),
+        rows=tuple(
+            replace(r, restore=tuple(line.replace(TUNE_HINT, TUNED_HINT) for line in r.restore))
+            for r in doc.rows
+        ),
+    )
+    return replace(cert, certificate=said)
+
+
 def _read_text(path: Path) -> str:
     """A result file's text (BadInput naming it when it cannot be read)."""
     try:
@@ -172,6 +197,9 @@ class MissionRun:
         self.compiling: subprocess.Popen[bytes] | None = None
         #: the folder's plan was given (``--plan``): certified as it is, never replanned
         self.given_plan = False
+        #: the gains are the search's (``--tune``, ``gains: auto``): a refusal does not
+        #: advise the search that already ran
+        self.gains_tuned = False
 
     # ------------------------------------------------------------------ inputs
     @property
@@ -355,6 +383,8 @@ class MissionRun:
         status = "searching gains and certifying" if tune else "certifying coordination"
         with self._stage("certify", f"{status} (Clarabel)") as note:
             cert = certify_plan_outcome(m, outcome, rho, source, tune=tune, progress=note)
+        if self.gains_tuned:
+            cert = _after_tuning(cert)
         if self.tracking is None or rho is None:
             return cert
         said = replace(cert.certificate, rho_statement=self.tracking.statement)

@@ -10,9 +10,9 @@ import yaml
 
 from fleetsync.mission.loader import load_mission
 
-# Two vehicles 3 m apart, one starting 0.05 s ahead in gamma: with the default gains
-# (a = 1.5, b = 3.6, delta = 3) no certificate keeps E = 1 m in flight; the gain search finds
-# gains that do (ideal following: rho = 0, proved).
+# Two vehicles 3 m apart, one starting 0.05 s ahead in gamma (ideal following: rho = 0,
+# proved); the gain search finds gains that keep more separation than the paper's (a = 1.5,
+# b = 3.6, delta = 3).
 AHEAD = """
 name: ahead
 vehicles:
@@ -35,8 +35,9 @@ def mission(tmp_path):
 
 
 def test_a_run_that_tunes_certifies_and_flies_the_tuned_gains(tmp_path, cli, mission):
-    plain = cli("run", mission, "-o", tmp_path / "plain")
-    assert plain.exit_code == 3, _text(plain)  # the mission's own gains: not certified
+    searched = cli("certify", mission, "-o", tmp_path / "search", "--tune")
+    found = json.loads((tmp_path / "search" / "certificate.json").read_text())
+    assert searched.exit_code == 0 and found["tuned_value"] > found["tuned_own_value"]
 
     out = tmp_path / "tuned"
     r = cli("run", mission, "-o", out, "--tune")
@@ -50,7 +51,8 @@ def test_a_run_that_tunes_certifies_and_flies_the_tuned_gains(tmp_path, cli, mis
     gains = (fragment["a"], fragment["b"], fragment["delta"])
     assert (kept.coordination.a, kept.coordination.b, kept.coordination.delta) == gains
     assert (flown.coordination.a, flown.coordination.b, flown.coordination.delta) == gains
-    assert (cert["a"], cert["b"]) == gains[:2] != (1.5, 3.6)
+    assert (cert["a"], cert["b"]) == gains[:2] == (found["tuned_a"], found["tuned_b"])
+    assert gains[:2] != (1.5, 3.6)
     assert kept.coordination.gains == "given"  # the kept file flies them without a search
     assert kept.coordination.initial_gamma == {"a": 0.05}  # the rest is the user's mission
     assert cert["certified"] is True
@@ -89,7 +91,7 @@ def test_gains_auto_in_the_mission_is_run_tune(tmp_path, cli, mission):
 
 def test_tuning_a_run_folder_needs_no_force_but_other_changes_still_do(tmp_path, cli, mission):
     out = tmp_path / "run"
-    assert cli("run", mission, "-o", out).exit_code == 3
+    assert cli("run", mission, "-o", out).exit_code == 0
     # certify --tune on the folder: the search is a new input, nothing is lost
     r = cli("certify", out, "--tune")
     assert r.exit_code in (0, 3) and "--force" not in _text(r), _text(r)
@@ -103,3 +105,14 @@ def test_tuning_a_run_folder_needs_no_force_but_other_changes_still_do(tmp_path,
     refused = cli("run", edited, "-o", out, "--tune")
     assert refused.exit_code == 2
     assert "made from other network" in _text(refused) and "--force" in _text(refused)
+
+
+def test_a_run_that_tuned_does_not_advise_the_search_it_ran(tmp_path, cli):
+    far = tmp_path / "far.yaml"
+    far.write_text(AHEAD.replace("{a: 0.05}", "{a: 0.3}"))  # 0.3 s ahead: no gains keep E
+    untuned = cli("certify", far, "-o", tmp_path / "certify")
+    assert untuned.exit_code == 3 and "certify --tune` searches" in _text(untuned)
+    r = cli("run", far, "-o", tmp_path / "run", "--tune")
+    assert r.exit_code == 3, _text(r)
+    assert "certify --tune` searches" not in _text(r)
+    assert "this run's search (tuned.yaml) found none that do better" in _text(r)
