@@ -52,19 +52,27 @@ def main() -> None:
     )
     cert = outcome.certificate  # typed; the run folder writes it as certificate.json
     print(f"QoS mu = {cert.qos_mu:.3f} over T = {cert.qos_window_s:g} s")
-    # one row per source of (kappa1, kappa2, lambda): the paper, SDP (28), SDP full, ...
+    # one row per source: the paper, SDP (28), SDP full (kappa1, kappa2, lambda), and the
+    # reachable set, which bounds the timing gaps directly and has no kappas
     for row in cert.rows:
         if not row.valid:
             print(f"{row.source}: no valid certificate ({row.reason})")
             continue
-        print(
-            f"{row.source}: kappa1 = {row.kappa1:.3f}, kappa2 = {row.kappa2:.3f}, "
-            f"rate lambda = {row.rate:.3f} 1/s"
-        )
+        if row.kappa1 is None or row.kappa2 is None or row.rate is None:
+            print(f"{row.source}: timing bounded directly, (6)-(7) met: {row.meets_21}")
+        else:
+            print(
+                f"{row.source}: kappa1 = {row.kappa1:.3f}, kappa2 = {row.kappa2:.3f}, "
+                f"rate lambda = {row.rate:.3f} 1/s"
+            )
         separation = row.guaranteed_separation_m  # Remark 6 with this certificate and rho
         shown = "none" if separation is None else f"{separation:.3f} m"
         print(f"  guaranteed separation (rho = {args.rho:g} m): {shown}")
-    print(f"certified: {cert.certified}")
+    flight = cert.guaranteed_separation_m  # the tightest row that covers the flight
+    print(
+        f"certified: {cert.certified}; guaranteed separation of the flight: "
+        f"{'none' if flight is None else f'{flight:.3f} m'}"
+    )
     for reason in cert.not_certified_because:
         print(f"  because: {reason}")
 

@@ -379,7 +379,7 @@ def test_the_split_compilation_leaves_only_the_loop_to_compile(tmp_path):
     first = subprocess.run([sys.executable, "-c", _FLY_AND_REPORT, mission], **run)
     report = json.loads(first.stdout.splitlines()[-1])
     assert report["compiled"] == ["_run_steps"], first.stderr
-    assert {"fleet_step_core", "_path_at", "adjacency_core"} <= set(report["loaded"])
+    assert {"fleet_step_core", "_path_at", "links_core"} <= set(report["loaded"])
     again = subprocess.run([sys.executable, "-c", _FLY_AND_REPORT, mission], **run)
     report = json.loads(again.stdout.splitlines()[-1])
     assert report["compiled"] == [] and "_run_steps" in report["loaded"], again.stderr

@@ -301,7 +301,7 @@ def test_certify_command_with_tuning(tmp_path, cli):
     assert doc["qos_mu"] == pytest.approx(1.0)  # all-to-all
     assert doc["full_valid"] is True and doc["full_recheck_valid"] is True
     sources = {row["source"]: row for row in doc["table"]}
-    assert set(sources) == {"paper", "SDP (28)", "SDP full"}
+    assert set(sources) == {"paper", "SDP (28)", "SDP full", "reachable set"}
     assert sources["paper"]["valid"] is False  # (31) is vacuous for a = 1.5, b = 3.6
     assert "tuned gains: a =" in r.stdout
     assert doc["tuned_full_valid"] is True

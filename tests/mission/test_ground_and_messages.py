@@ -8,9 +8,8 @@ import pytest
 import yaml
 
 from fleetsync.geometry.trajectory import bezier_trajectory
-from fleetsync.mission.errors import NotCertified
 from fleetsync.mission.loader import mission_from_dict
-from fleetsync.mission.pipeline import below_ground, plan_mission
+from fleetsync.mission.pipeline import below_ground
 
 MISSION = {
     "vehicles": [
@@ -53,46 +52,8 @@ def test_error_messages_are_printed_as_they_are(cli, tmp_path):
     assert r.exit_code == 2 and "unknown vehicle '[x, y]'" in r.stderr, r.stderr
 
 
-# Two vehicles converge on goals 1.2 m apart and arrive at speed: their paths keep E, but
-# each brakes past its goal along its arrival direction, across the other's.
-CONVERGING = {
-    "vehicles": [
-        {"name": "a", "start": [-10, -4, 5], "goal": [0, -0.6, 5]},
-        {"name": "b", "start": [-10, 4, 5], "goal": [0, 0.6, 5]},
-    ],
-    "planner": {"degree": 6, "final_time": {"type": "fixed", "value": 4.0}},
-}
-
-
-def test_stops_that_cross_after_arrival_are_refused_and_ending_at_rest_plans():
-    with pytest.raises(NotCertified) as info:
-        plan_mission(mission_from_dict(CONVERGING))
-    msg = str(info.value)
-    assert "not the stops after arrival" in msg and "a and b come within" in msg
-    assert "goal_velocity: [0, 0, 0]" in msg
-    at_rest = {
-        **CONVERGING,
-        "vehicle_defaults": {
-            "limits": {"v_min": 0.0},
-            "planning_limits": {"v_min": 0.0},
-            "goal_velocity": [0, 0, 0],
-        },
-    }
-    outcome = plan_mission(mission_from_dict(at_rest))  # what the message says to do
-    assert outcome.certificate.feasible
-
-
-def test_a_stop_past_a_goal_near_the_fence_is_refused_naming_the_vehicle():
-    d = {
-        "vehicles": [
-            {"name": "a", "start": [0, 0, 5], "goal": [19.5, 0, 5], "goal_velocity": [4, 0, 0]},
-            {"name": "b", "start": [0, 5, 5], "goal": [10, 5, 5]},
-        ],
-        "geofence": {"min": [-5, -5, 1], "max": [20, 10, 10]},
-        "planner": {"degree": 6, "final_time": {"type": "fixed", "value": 6.0}},
-    }
-    with pytest.raises(NotCertified, match=r"a leaves the geofence by up to [0-9.]+ m after its"):
-        plan_mission(mission_from_dict(d))
+# The stops after arrival are part of the plan now: tests/planner/test_stop_in_plan.py plans
+# converging stops apart and refuses a stop that cannot fit in the fence before any solve.
 
 
 def test_the_flown_certificate_bounds_the_separation_through_the_stops():
