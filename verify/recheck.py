@@ -204,17 +204,23 @@ def _shifts(rate: float) -> tuple[float, ...]:
     return (0.0,) if not rate > 0.0 else (0.0, 0.5 * rate, 0.9 * rate)
 
 
-def _end_drift(a_mat: FloatArray, w: FloatArray, h: float, delta: float, rate: float) -> float:
-    """min over gamma of e^{-gamma h} phi_gamma >= ||W^{1/2} Delta(h) W^{-1/2}|| (:func:`drift`)."""
-    return min(math.exp(-g * h) * drift(a_mat, w, h, delta, g) for g in _shifts(rate))
+_NEGLIGIBLE = 1e-9  # an allowance this small beside what it is added to: no further gamma tried
 
 
-def _integral_drift(a_mat: FloatArray, w: FloatArray, h: float, delta: float, rate: float) -> float:
-    """min over gamma of (1 - e^{-gamma h}) / gamma phi_gamma >= int_0^h ||Delta(tau)||_W d tau."""
-    return min(
-        (h if g == 0.0 else -math.expm1(-g * h) / g) * drift(a_mat, w, h, delta, g)
-        for g in _shifts(rate)
-    )
+def _end_drift(
+    a_mat: FloatArray, w: FloatArray, h: float, delta: float, rate: float, scale: float
+) -> float:
+    """min over gamma of e^{-gamma h} phi_gamma >= ||W^{1/2} Delta(h) W^{-1/2}|| (:func:`drift`).
+
+    The gammas are tried in turn (0 first) until one gives at most 1e-9 ``scale`` (each is a
+    valid bound: the minimum of those tried is one); an enclosure per gamma is the cost.
+    """
+    best = math.inf
+    for g in _shifts(rate):
+        best = min(best, math.exp(-g * h) * drift(a_mat, w, h, delta, g))
+        if best <= _NEGLIGIBLE * scale:
+            break
+    return best
 
 
 Refine = Literal["sup", "integral", "both"]
@@ -645,7 +651,8 @@ def _proved_rate(
         if pert is not None and pert.delta[k] > 0.0:
             rho = math.sqrt(max(_gen_max(nxt[k], w[k]), 0.0))
             own = -math.log(mu) / (2.0 * h[k]) if mu > 0 else 0.0
-            dr = _end_drift(a_mats[k], w[k], float(h[k]), float(pert.delta[k]), own)
+            scale = math.sqrt(max(mu, 0.0)) / max(rho, 1e-300)
+            dr = _end_drift(a_mats[k], w[k], float(h[k]), float(pert.delta[k]), own, scale)
             mu = (math.sqrt(max(mu, 0.0)) + rho * dr) ** 2
         proved = min(proved, -math.log(mu) / (2.0 * h[k]) if mu > 0 else math.inf)
     if not periodic:
@@ -769,18 +776,25 @@ def _gain_allowances(
 ) -> tuple[float, float, float]:
     r"""(g_k, g'_k, sup_k) of :func:`_sampled_gain` for A + E, ||E|| <= delta, from those for A.
 
-    With Delta(tau) = e^{(A+E)tau} - e^{A tau}, I >= int_0^h ||Delta(tau)||_W d tau
-    (:func:`drift` with decay rates up to 0.9 ``rate``) and d >= sup ||Delta||_W:
+    With Delta(tau) = e^{(A+E)tau} - e^{A tau} and phi_gamma of :func:`drift` (decay rates
+    gamma up to 0.9 ``rate``), I = min_gamma (1 - e^{-gamma h}) / gamma phi_gamma >=
+    int_0^h ||Delta(tau)||_W d tau and d = min_gamma phi_gamma >= sup ||Delta||_W:
     ||W_{k+1}^{1/2} int_0^h Delta(h-s) B alpha ds|| <= ||W_{k+1}^{1/2} W_k^{-1/2}|| I
     ||W_k^{1/2} B||, its unweighted twin ||W_k^{-1/2}|| I ||W_k^{1/2} B||, and
     ||Delta(tau) W_k^{-1/2}|| <= ||W_k^{-1/2}|| d.
     """
     g, g_free, sup = bounds
-    dr = min(drift(a_mat, w, h, delta, s) for s in _shifts(rate))
-    total = _integral_drift(a_mat, w, h, delta, rate)
     rho = math.sqrt(max(_gen_max(w_next, w), 0.0))
     wb = math.sqrt(float(np.linalg.eigvalsh(_sym(b_mat.T @ w @ b_mat))[-1]))
     inv = 1.0 / math.sqrt(float(np.linalg.eigvalsh(w)[0]))
+    dr, total = math.inf, math.inf
+    for s in _shifts(rate):  # in turn, until the allowances are negligible beside the bounds
+        phi = drift(a_mat, w, h, delta, s)
+        dr = min(dr, phi)
+        total = min(total, (h if s == 0.0 else -math.expm1(-s * h) / s) * phi)
+        small = rho * total * wb <= _NEGLIGIBLE * g and inv * total * wb <= _NEGLIGIBLE * g_free
+        if small and inv * dr <= _NEGLIGIBLE * sup:
+            break
     return g + rho * total * wb, g_free + inv * total * wb, sup + inv * dr
 
 
