@@ -206,6 +206,17 @@ class CertificateRow:
         )
 
 
+def lossy_guarantee(guaranteed_m: float | None, lossy: LossyCoverage | None) -> float | None:
+    """The separation guaranteed a flight on a lossy network: what the table keeps on the
+    simulated realisation, and no more than the least over the realisations drawn (None
+    where one of them keeps none)."""
+    if lossy is None or guaranteed_m is None:
+        return guaranteed_m
+    if lossy.min_guaranteed_m is None:
+        return None
+    return min(guaranteed_m, lossy.min_guaranteed_m)
+
+
 def guaranteeing_rows(table: Sequence[CertificateRow]) -> list[CertificateRow]:
     """The certificate rows whose guaranteed separation holds for the flight (Remark 6).
 
@@ -241,6 +252,12 @@ class LossyCoverage:
         The smallest certified rate among the valid ones (1/s).
     covers : str
         The sentence that says so.
+    min_guaranteed_m : float or None
+        The smallest guaranteed separation over the realisations, m (None when one has
+        none).
+    epsilon, confidence : float
+        ``network.loss_scenario``: the draws are N = ceil(ln(1 - confidence) /
+        ln(1 - epsilon)).
     """
 
     draws: int
@@ -249,6 +266,24 @@ class LossyCoverage:
     probability_lower: float
     min_rate_per_s: float | None
     covers: str
+    min_guaranteed_m: float | None = None
+    epsilon: float = 0.05
+    confidence: float = 0.95
+
+    @property
+    def all_certified(self) -> bool:
+        """Every realisation drawn is certified: the scenario statement holds."""
+        return self.draws > 0 and self.certified == self.draws
+
+    @property
+    def statement(self) -> str:
+        """``with probability >= 95.05 % over loss realisations, at confidence 95 % (59
+        independent realisations certified)``, the probability 1 - epsilon met by N."""
+        return (
+            f"with probability >= {100 * self.probability_lower:.4g} % over loss realisations, "
+            f"at confidence {100 * self.confidence:.4g} % ({self.draws} independent "
+            "realisations certified)"
+        )
 
     def to_dict(self) -> dict[str, JSONValue]:
         """The ``lossy_*`` keys."""
@@ -259,6 +294,9 @@ class LossyCoverage:
             "lossy_probability_lower": self.probability_lower,
             "lossy_min_rate_per_s": self.min_rate_per_s,
             "lossy_covers": self.covers,
+            "lossy_min_guaranteed_separation_m": self.min_guaranteed_m,
+            "lossy_epsilon": self.epsilon,
+            "lossy_confidence": self.confidence,
         }
 
     @classmethod
@@ -272,6 +310,9 @@ class LossyCoverage:
             probability_lower=req_float(doc["lossy_probability_lower"]),
             min_rate_per_s=opt_float(doc.get("lossy_min_rate_per_s")),
             covers=str(doc["lossy_covers"]),
+            min_guaranteed_m=opt_float(doc.get("lossy_min_guaranteed_separation_m")),
+            epsilon=req_float(doc.get("lossy_epsilon", 0.05)),
+            confidence=req_float(doc.get("lossy_confidence", 0.95)),
         )
 
 
@@ -413,7 +454,9 @@ HEADER_KEYS = (
     "laplacian_norm_max", "planned_separation_m",
 )  # fmt: skip
 _CHAIN_KEYS = frozenset(ChainRecord(0.0, 0.0, 0.0, 0.0, None, False, None, ()).to_dict())
-_VERDICT_KEYS = frozenset(("table", "certified", "not_certified_because", "format"))
+_VERDICT_KEYS = frozenset(
+    ("table", "certified", "not_certified_because", "format", "guaranteed_separation_m")
+)
 
 
 @dataclass(frozen=True)
@@ -538,7 +581,8 @@ class MissionCertificate:
         if self.chain is not None:
             return self.chain.guaranteed_separation_m
         held = [r.guaranteed_separation_m for r in guaranteeing_rows(self.rows)]
-        return max((g for g in held if g is not None), default=None)
+        best = max((g for g in held if g is not None), default=None)
+        return lossy_guarantee(best, self.lossy)
 
     # ------------------------------------------------------------ the document
     def to_document(self) -> dict[str, JSONValue]:
@@ -551,6 +595,8 @@ class MissionCertificate:
         doc["table"] = [r.to_dict() for r in self.rows]
         doc["certified"] = self.certified
         doc["not_certified_because"] = list(self.not_certified_because)
+        # what the flight is promised, in one key (the chain's last round, when it ran)
+        doc["guaranteed_separation_m"] = self.guaranteed_separation_m
         if self.tuned_record is not None:
             doc.update(self.tuned_record)
         if self.chain is not None:

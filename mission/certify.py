@@ -79,13 +79,12 @@ from fleetsync.verify.mission_certificate import (
     schedule_sources,
     validating_changes,
 )
-from fleetsync.verify.timing import TimingBound
 
 if TYPE_CHECKING:
     from fleetsync.mission.pipeline import PlanOutcome
+    from fleetsync.verify.timing import TimingBound
 
 __all__ = [
-    "LOSSY_DRAWS",
     "OFFSETS_REASON",
     "TABLE_COLUMNS",
     "CertifyOutcome",
@@ -108,9 +107,6 @@ DIRECTED_REASON = (
     "directed (network.directed), which is outside the paper's guarantee (Assumption 2 needs "
     "undirected links, L(t) symmetric): set network.directed: false to certify"
 )
-
-LOSSY_DRAWS = 20
-"""Independent loss realisations a lossy network's certificate is tried on."""
 
 TUNE_HINT = "gains: `fleetsync certify --tune` searches a, b, delta for a larger bound"
 """The gains remedy of a (21) that fails, replaced by what the search found once it ran."""
@@ -693,14 +689,22 @@ def _lossy_coverage(
     trajectories: Sequence[Trajectory],
     inputs: Theorem1Inputs,
     note: Callable[[str], None] = lambda text: None,
+    *,
+    initial: tuple[np.ndarray, np.ndarray],
 ) -> LossyCoverage:
     """How likely a flight's own loss realisation is certified (a lossy network's coverage).
 
     The table certifies the realisation of ``network.seed``, the one the simulation flies;
-    a real flight draws its own. :data:`LOSSY_DRAWS` realisations (seeds from
-    ``SeedSequence([network.seed, 1])``) are certified and held to (21) and the separation E
-    (:func:`fleetsync.verify.mission_certificate.lossy_draws`), on up to two threads.
+    a real flight draws its own. N = ceil(ln(1 - confidence) / ln(1 - epsilon)) realisations
+    of ``network.loss_scenario`` (seeds from ``SeedSequence([network.seed, 1])``) are
+    certified, each by the full-state certificate held to (21) and by the reachable set from
+    the ``initial`` state, and held to E
+    (:func:`fleetsync.verify.mission_certificate.lossy_draws`), on up to two threads. With
+    every one certified, a flight's own realisation is, with probability >= 1 - epsilon at
+    that confidence (scenario approach); the verdict asks for that.
     """
+    from fleetsync.verify.scenario import scenario_size
+
     net = m.network
     assert isinstance(net, LossyNetwork)  # the caller asks net.random
     horizon = max(tr.duration for tr in trajectories)
@@ -708,29 +712,43 @@ def _lossy_coverage(
         f"each link lost with p = {net.loss_probability:g}, redrawn every "
         f"{net.update_period_s:g} s over the {horizon:.3g} s mission, then the final network held"
     )
-    seeds = np.random.SeedSequence([net.seed, 1]).generate_state(LOSSY_DRAWS)
+    wanted = net.loss_scenario
+    count = scenario_size(wanted.epsilon, wanted.confidence)
+    seeds = np.random.SeedSequence([net.seed, 1]).generate_state(count)
 
     def schedule_of(seed: int) -> LaplacianSchedule:
         draw = m.model_copy(update={"network": net.model_copy(update={"seed": int(seed)})})
         return mission_schedule(draw, *nominal_schedule(draw, trajectories))
 
-    d = lossy_draws(schedule_of, [int(s) for s in seeds], inputs, m.clearance,
-                    workers=min(2, usable_cpus()), note=note)  # fmt: skip
-    if d.draws == 0:
-        needed = max(inputs.x_tc0_norm, inputs.rho or 0.0)
-        covers = (
-            f"no loss realisation ({losses}) can be certified, so none was drawn: (21) "
-            f"fails even at kappa = 1 with no links (bound {d.best_case.bound:.4g} < "
-            f"max(||x_TC(0)||, rho) = {needed:.4g})"
-        )
-    else:
-        covers = (
-            f"a loss realisation ({losses}) is certified with probability >= "
-            f"{d.probability_lower:.3g} (95 % confidence: {d.certified} of {d.draws} "
-            f"independent draws certified, {d.valid} with a valid certificate)"
-        )
+    d = lossy_draws(schedule_of, [int(s) for s in seeds], inputs, m.clearance, initial=initial,
+                    confidence=wanted.confidence, workers=min(2, usable_cpus()), note=note)  # fmt: skip
+    full = (
+        f"{d.valid} with a valid full-state certificate where the reachable set alone did "
+        "not keep E"
+        if d.valid is not None
+        else f"(21) fails even at kappa = 1 with no links (bound {d.best_case.bound:.4g} < "
+        f"max(||x_TC(0)||, rho) = {max(inputs.x_tc0_norm, inputs.rho or 0.0):.4g}), so only "
+        "the reachable set was computed"
+    )
+    covers = (
+        f"a loss realisation ({losses}) is certified with probability >= "
+        f"{d.probability_lower:.3g} ({100 * wanted.confidence:.3g} % confidence: {d.certified} "
+        f"of {d.draws} independent draws certified; {full})"
+    )
     return LossyCoverage(d.draws, d.valid, d.certified, d.probability_lower, d.min_rate_per_s,
-                         covers)  # fmt: skip
+                         covers, d.min_guaranteed_m, wanted.epsilon, wanted.confidence)  # fmt: skip
+
+
+def _lossy_reason(lossy: LossyCoverage, clearance_m: float) -> str:
+    """Why a lossy mission is not certified for a flight's own loss realisation."""
+    return (
+        f"a flight draws its own loss realisation: only {lossy.certified} of {lossy.draws} "
+        f"independent realisations keep E = {clearance_m:g} m (probability >= "
+        f"{lossy.probability_lower:.3g} at {100 * lossy.confidence:.3g} % confidence, not the "
+        f"{1 - lossy.epsilon:.3g} of network.loss_scenario); lower network.loss_probability or "
+        "update_period_s, tune the gains (--tune), or plan with planner.clearance_margin: auto "
+        "to pay the worst realisation's loss"
+    )
 
 
 def certify_mission(
@@ -828,12 +846,21 @@ def _certify_mission(
     inputs = fleet.inputs
     certs = certify_schedule(schedule, c.a, c.b, window, progress)
     rows, record = _rows(m, trajectories, schedule, certs, fleet, progress, directed=directed)
-    lossy = _lossy_coverage(m, trajectories, inputs, progress) if m.network.random else None
+    initial = (fleet.gamma0 - np.asarray(fleet.offsets, dtype=float)[0], fleet.gamma_dot0)
+    lossy = (
+        _lossy_coverage(m, trajectories, inputs, progress, initial=initial)
+        if m.network.random
+        else None
+    )
     certified, why = verdict(
         rows, inputs.rho, m.clearance, delay_s=m.network.delay_s, directed=directed,
         margin_auto=m.planner.clearance_margin == "auto" and not m.paths,
         offsets_move=inputs.offsets_move,
     )  # fmt: skip
+    if lossy is not None and not lossy.all_certified:
+        # the realisation simulated may be certified; a flight's own is so only as likely
+        why = (list(why) if not certified else []) + [_lossy_reason(lossy, m.clearance)]
+        certified = False
     if certified and fleet.rho_source == "measured":
         certified, why = False, [MEASURED_REASON]
     behind = behind_a_moving_start(m.names, fleet.gamma0, trajectories)
@@ -962,7 +989,8 @@ def _reachable_row(
     """The reachable-set row (:func:`fleetsync.verify.mission_certificate.hold_reachable`) on
     the certified schedule, with the inputs ||alpha|| <= g_alpha rho and the mission's exact
     initial state; invalid, saying why, without rho or with offsets that change in flight."""
-    from fleetsync.verify.timing import reachable_timing
+    # scipy.linalg with it: a reused run never gets here
+    from fleetsync.verify.timing import TimingBound, reachable_timing
 
     inputs = fleet.inputs
     offsets = np.asarray(fleet.offsets, dtype=float)

@@ -1037,8 +1037,15 @@ def summary_table(outcome: PlanOutcome, cert: MissionCertificate, metrics: Fligh
     out.add_row("certified separation of the plan", f(plan["min_separation_lower_m"], " m"))
     # the chain's last round (a row that meets (21)), else the best row that holds in flight
     guaranteed = cert.guaranteed_separation_m
-    out.add_row("guaranteed separation (Remark 6)",
-                "none" if guaranteed is None or guaranteed <= 0 else f(guaranteed, " m"))  # fmt: skip
+    kept = "none" if guaranteed is None or guaranteed <= 0 else f(guaranteed, " m")
+    if kept != "none" and cert.lossy is not None:
+        # a flight draws its own loss realisation: the guarantee is the scenario statement
+        kept += (
+            f", {cert.lossy.statement}"
+            if cert.lossy.all_certified
+            else ", not for every realisation"
+        )
+    out.add_row("guaranteed separation (Remark 6)", kept)
     if cert.rho is not None and cert.rho_source:
         out.add_row("rho, and what it rests on",
                     f"{cert.rho:.4g} m, {cert.rho_statement or cert.rho_source}")  # fmt: skip

@@ -42,7 +42,13 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fleetsync.mission.certfile import OFFSETS_REASON, CertificateRow, ChainRound, guaranteeing_rows
+from fleetsync.mission.certfile import (
+    OFFSETS_REASON,
+    CertificateRow,
+    ChainRound,
+    guaranteeing_rows,
+    lossy_guarantee,
+)
 from fleetsync.mission.errors import NotCertified
 from fleetsync.mission.spec import Mission
 from fleetsync.verify.scenario import ScenarioBound
@@ -100,6 +106,12 @@ CHAIN_NO_BOUND = (
     "separation is guaranteed"
 )
 """Why the chain stops when the rows that cover the flown network do not meet (21)."""
+
+CHAIN_LOSSY_NONE = (
+    "a loss realisation of the lossy network keeps no certified separation, so a flight's "
+    "own realisation is not guaranteed one (the certificate says how many were certified)"
+)
+"""Why the chain stops when some loss realisation drawn has no certificate that holds."""
 
 
 @dataclass(frozen=True)
@@ -320,6 +332,9 @@ def close_chain(
     measure : callable(Mission, PlanOutcome) -> TrackingBound, optional
         rho of ``m`` flown along a plan (a campaign of independent flights, or the one
         flight of a deterministic model), when no other source gives it.
+    probe : callable(Mission, PlanOutcome) -> TrackingBound, optional
+        A cheap rho (a few flights) that places the first margin before ``measure`` runs;
+        never the rho the guarantee rests on.
     max_rounds : int
         Most plans to try with ``auto``.
     progress : callable(str), optional
@@ -363,7 +378,12 @@ def close_chain(
         if best is None or best.guaranteed_separation_m is None:
             reason = _no_guarantee_reason(m, cert.certificate.rows)
             break
-        guaranteed = float(best.guaranteed_separation_m)
+        # a lossy network: no more than the worst loss realisation drawn keeps
+        kept = lossy_guarantee(float(best.guaranteed_separation_m), cert.certificate.lossy)
+        if kept is None:
+            reason = CHAIN_LOSSY_NONE
+            break
+        guaranteed = kept
         rounds.append(ChainRound(margin, planned, planned - guaranteed, guaranteed))
         if guaranteed >= clearance:
             break
@@ -389,10 +409,13 @@ def _probed_margin(
     outcome = _plan_round(plan, m, 0.0, first=True)
     tracking = probe(m, outcome)
     note(f"probe rho {tracking.rho_m:.3g} m: certify the plan at E with it")
-    best = _best_row(certify(m, outcome, tracking.rho_m).certificate.rows)
+    probed = certify(m, outcome, tracking.rho_m).certificate
+    best = _best_row(probed.rows)
     if best is None or best.guaranteed_separation_m is None:
         return 0.0
-    guaranteed = float(best.guaranteed_separation_m)
+    guaranteed = lossy_guarantee(float(best.guaranteed_separation_m), probed.lossy)
+    if guaranteed is None:
+        return 0.0
     if guaranteed >= m.clearance:
         return 0.0
     return next_margin(m.clearance, 0.0, outcome.planned_separation_m - guaranteed)

@@ -623,6 +623,25 @@ class RangeNetwork(_NetworkBase):
         return RangeLimited(self.range_m)
 
 
+class LossScenario(_Model):
+    """How a lossy network's certificate covers the loss realisation a flight draws.
+
+    The simulation flies the realisation of ``network.seed``; a real flight draws its own.
+    N = ceil(ln(1 - confidence) / ln(1 - epsilon)) independent realisations are each
+    certified; when every one is, a flight's own realisation is certified, and keeps the
+    smallest of their guaranteed separations, with probability at least 1 - epsilon, at
+    ``confidence`` (the scenario approach, :mod:`fleetsync.verify.scenario`). When one is
+    not, the mission is not certified, and the refusal says how many were.
+    """
+
+    epsilon: Annotated[Number, Field(gt=0, lt=1)] = Field(
+        0.05, description="Probability that a flight's realisation is not covered (5 %: 59)."
+    )
+    confidence: Annotated[Number, Field(gt=0, lt=1)] = Field(
+        0.95, description="Confidence 1 - beta of that statement over the realisations drawn."
+    )
+
+
 class LossyNetwork(_NetworkBase):
     """All-to-all links, each lost with a probability at every update, seeded."""
 
@@ -632,6 +651,11 @@ class LossyNetwork(_NetworkBase):
     )
     update_period_s: PositiveFloat = Field(0.1, description="Update period of the losses, s.")
     seed: NonNegativeInt = Field(0, description="Seed of the link drops.")
+    loss_scenario: LossScenario = Field(
+        default_factory=LossScenario,
+        description="How many independent loss realisations the certificate covers, and "
+        "what that states of a flight's own.",
+    )
 
     @property
     def random(self) -> bool:

@@ -42,13 +42,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fleetsync.coordination.graphs import q_matrix
 from fleetsync.verify.certificate import AdmissibleError, SeparationBound
-from fleetsync.verify.timing import TimingBound
+
+if TYPE_CHECKING:  # verify.timing pulls scipy.linalg, which a reused run never needs
+    from fleetsync.verify.timing import TimingBound
 
 __all__ = [
     "MissionLimits",

@@ -29,6 +29,7 @@ import math
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -55,7 +56,9 @@ from fleetsync.verify.feasibility import (
     reachable_separation,
     restoring_limits,
 )
-from fleetsync.verify.timing import TimingBound
+
+if TYPE_CHECKING:  # verify.timing pulls scipy.linalg: imported where a bound is computed
+    from fleetsync.verify.timing import TimingBound
 
 __all__ = [
     "REACHABLE_SET",
@@ -548,18 +551,24 @@ class LossyDraws:
     Attributes
     ----------
     draws : int
-        Realisations tried (0 when ``best_case`` shows none can be certified).
+        Realisations tried.
     valid : int or None
-        With a valid certificate (None when none was drawn).
+        With a valid full-state certificate, of those computed (one is where the reachable
+        set does not keep the clearance alone; None when ``best_case`` shows that none can
+        meet (21), so none was computed).
     certified : int
-        Certified under (21) and the clearance.
+        Certified: some certificate of the realisation keeps the clearance.
     probability_lower : float
-        One-sided 95 % Clopper-Pearson lower bound on the probability that a realisation is
-        certified (0 when none is).
+        One-sided Clopper-Pearson lower bound, at the confidence asked, on the probability
+        that a realisation is certified (0 when none is); with all N certified,
+        (1 - confidence)^(1/N).
     min_rate_per_s : float or None
         The smallest rate among the valid certificates, 1/s.
     best_case : AdmissibleError
-        (21) at kappa = 1 with no links, the most any realisation's certificate can reach.
+        (21) at kappa = 1 with no links, the most any realisation's full-state certificate
+        can reach.
+    min_guaranteed_m : float or None
+        The smallest guaranteed separation over the realisations, m (None when one has none).
     """
 
     draws: int
@@ -568,6 +577,7 @@ class LossyDraws:
     probability_lower: float
     min_rate_per_s: float | None
     best_case: AdmissibleError
+    min_guaranteed_m: float | None = None
 
 
 def lossy_draws(
@@ -576,18 +586,23 @@ def lossy_draws(
     inputs: Theorem1Inputs,
     clearance_m: float,
     *,
+    initial: tuple[ArrayLike, ArrayLike],
+    confidence: float = 0.95,
     workers: int = 1,
     note: Callable[[str], None] = lambda text: None,
 ) -> LossyDraws:
     """How likely a flight's own loss realisation is certified (a lossy network's coverage).
 
-    Each realisation (``schedule_of(seed)``, one per seed) is certified with the Lyapunov
-    engine (fast, sound, at most as tight as the default; its rate searched to 1 %, which
-    costs a third fewer bisection steps than the table's 0.1 %) and held to (21) and the
-    separation ``clearance_m``; with k of N certified, ``probability_lower`` is the one-sided
-    95 % Clopper-Pearson lower bound on the probability that a realisation is. None is drawn
-    when (21) fails at kappa = 1 with no links, a bound no realisation's certificate can beat
-    (the probability is then 0, not estimated).
+    Each realisation (``schedule_of(seed)``, one per seed) is certified by the reachable set
+    of its coordination dynamics from the ``initial`` state
+    (:func:`fleetsync.verify.timing.reachable_timing`, (6)-(7) directly) and, unless that
+    already keeps ``clearance_m`` or (21) fails at kappa = 1 with no links (a bound no
+    full-state certificate can beat), by the Lyapunov engine (fast, sound, at most as tight
+    as the default; its rate searched to 1 %, a third fewer bisection steps than the table's
+    0.1 %) held to (21). Its guaranteed separation is the larger of the two that hold, and it
+    is certified when that reaches ``clearance_m``. With k of N certified,
+    ``probability_lower`` is the one-sided Clopper-Pearson lower bound, at ``confidence``,
+    on the probability that a realisation is.
 
     Parameters
     ----------
@@ -599,6 +614,10 @@ def lossy_draws(
         The mission's (21) and Remark 6 inputs.
     clearance_m : float
         E: a realisation is certified when its guaranteed separation reaches it.
+    initial : (ndarray, ndarray)
+        gamma(0) - o and gamma_dot(0), shape (n,) each: the reachable set's initial state.
+    confidence : float
+        1 - beta of ``probability_lower``; with all N certified it is (1 - confidence)^(1/N).
     workers : int
         Threads that certify realisations at once (the results do not depend on it).
     note : callable(str)
@@ -607,6 +626,7 @@ def lossy_draws(
     from scipy.stats import beta
 
     from fleetsync.verify.sdp_full import certify_full_state
+    from fleetsync.verify.timing import reachable_timing
 
     total = len(seeds)
     # Every certificate has kappa = kappa1 + g_alpha kappa2 >= 1 and (21) shrinks as kappa and
@@ -615,25 +635,35 @@ def lossy_draws(
         1.0, 0.0, inputs.limits, a=inputs.a, b=inputs.b, laplacian_norm=0.0,
         g_alpha=inputs.g_alpha, x_tc0_norm=inputs.x_tc0_norm, rho=inputs.rho,
     )  # fmt: skip
-    if inputs.rho is not None and best_case.meets is False:
-        return LossyDraws(0, None, 0, 0.0, None, best_case)
+    full_can_meet = inputs.rho is None or best_case.meets is not False
 
-    def one(k: int, seed: int) -> tuple[float | None, bool]:
-        """(certified rate or None, certified under (21) and E) of realisation k."""
+    def reachable(schedule: LaplacianSchedule, own: Theorem1Inputs) -> float | None:
+        if own.rho is None or own.offsets_move:
+            return None
+        timing = reachable_timing(schedule, own.a, own.b, initial[0], initial[1],
+                                  alpha_ball=own.g_alpha * own.rho)  # fmt: skip
+        row = hold_reachable(timing, own, covers_flown=True)
+        if row.feasibility is None or not row.feasibility.meets or row.separation is None:
+            return None
+        return float(row.separation.guaranteed_m)
+
+    def one(k: int, seed: int) -> tuple[float | None, float | None]:
+        """(certified rate or None, guaranteed separation or None) of realisation k."""
         schedule = schedule_of(seed)
         head = f"loss realisation {k + 1} of {total}"
+        own = replace(inputs, laplacian_norm=laplacian_norm_max(schedule))
+        kept = [reachable(schedule, own)]
+        if not full_can_meet or (kept[0] is not None and kept[0] >= clearance_m):
+            # the reachable set alone certifies it, or no full-state certificate could
+            return None, kept[0]
         cert = certify_full_state(
             schedule, inputs.a, inputs.b, engine="lyapunov", envelope=(), rate_tol=1e-2,
             progress=lambda text: note(f"{head}: {text}"),
         )  # fmt: skip
-        if not cert.valid:
-            return None, False
-        own = replace(inputs, laplacian_norm=laplacian_norm_max(schedule))
-        adm = own.admissible(cert.kappa1, cert.kappa2)
-        if own.rho is None or not adm.meets:
-            return cert.rate, False
-        sep = own.separation(cert.kappa1, cert.kappa2, own.rho)
-        return cert.rate, bool(sep.guaranteed_m >= clearance_m)
+        if cert.valid and own.rho is not None and own.admissible(cert.kappa1, cert.kappa2).meets:
+            kept.append(own.separation(cert.kappa1, cert.kappa2, own.rho).guaranteed_m)
+        held = [g for g in kept if g is not None]
+        return (cert.rate if cert.valid else None), (max(held) if held else None)
 
     # The draws are independent and their LAPACK work releases the GIL: on two cores two
     # threads take 0.63 of the time at 36 vehicles and 100 intervals, 0.83 at 293 (the
@@ -641,14 +671,21 @@ def lossy_draws(
     pool = ThreadPoolExecutor(max_workers=max(1, workers))
     try:
         futures = [pool.submit(one, k, int(seed)) for k, seed in enumerate(seeds)]
-        results: list[tuple[float | None, bool]] = []
+        results: list[tuple[float | None, float | None]] = []
         for k, future in enumerate(futures):
             results.append(future.result())
-            done = sum(ok for _, ok in results)
+            done = sum(g is not None and g >= clearance_m for _, g in results)
             note(f"loss realisation {k + 1} of {total} done ({done} certified so far)")
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     rates = [rate for rate, _ in results if rate is not None]
-    certified = sum(ok for _, ok in results)
-    lower = float(beta.ppf(0.05, certified, total - certified + 1)) if certified else 0.0
-    return LossyDraws(total, len(rates), certified, lower, min(rates) if rates else None, best_case)
+    kept = [g for _, g in results]
+    certified = sum(g is not None and g >= clearance_m for g in kept)
+    lower = (
+        float(beta.ppf(1.0 - confidence, certified, total - certified + 1)) if certified else 0.0
+    )
+    worst = (
+        None if not kept or any(g is None for g in kept) else min(g for g in kept if g is not None)
+    )
+    return LossyDraws(total, len(rates) if full_can_meet else None, certified, lower,
+                      min(rates) if rates else None, best_case, worst)  # fmt: skip

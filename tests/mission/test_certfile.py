@@ -55,7 +55,7 @@ def _certificate() -> MissionCertificate:
                 "full_floquet_rate_per_s": 1.8},
         rows=(invalid, failing, valid), certified=False,
         not_certified_because=("the guaranteed separation is below E",),
-        lossy=LossyCoverage(20, 18, 15, 0.55, 1.2, "a loss realisation ..."),
+        lossy=LossyCoverage(20, 18, 15, 0.55, 1.2, "a loss realisation ...", 1.25),
         tuned_record={"tuned_a": 2.0, "tuned_b": 14.0, "tuned_delta_m_per_s": 3.0,
                       "tuned_objective": "separation", "tuned_value": 1.1,
                       "tuned_full_valid": True, "tuned_evaluated": 40, "tuned_at_edge": "",
@@ -86,6 +86,10 @@ def test_only_valid_covering_rows_that_meet_21_guarantee_a_separation():
     assert [r.source for r in guaranteeing_rows(cert.rows)] == ["SDP full"]
     assert cert.guaranteed_separation_m == 1.2  # the chain's last round
     assert replace(cert, chain=None).guaranteed_separation_m == 1.2
+    # a loss realisation drawn that keeps less: the flight is promised no more than it
+    assert cert.lossy is not None
+    worse = replace(cert.lossy, min_guaranteed_m=0.9)
+    assert replace(cert, chain=None, lossy=worse).guaranteed_separation_m == 0.9
 
 
 def test_a_truncated_certificate_is_refused():

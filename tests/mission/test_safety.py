@@ -89,12 +89,13 @@ def test_a_given_margin_is_planned_and_certified():
 
 
 def test_a_loss_no_margin_can_pay_says_what_to_change():
-    # two vehicles swap 1.3 m apart: the 0.41 m timing loss needs E + margin = 1.41 m
-    vehicles = [{"name": "a", "start": [-0.65, 0, 5], "goal": [0.65, 0, 5]},
-                {"name": "b", "start": [0.65, 0, 5], "goal": [-0.65, 0, 5]}]  # fmt: skip
+    # two vehicles swap 1.06 m apart: the 0.1 m timing loss (the reachable set's) needs
+    # E + margin = 1.1 m, more than the starts allow
+    vehicles = [{"name": "a", "start": [-0.53, 0, 5], "goal": [0.53, 0, 5]},
+                {"name": "b", "start": [0.53, 0, 5], "goal": [-0.53, 0, 5]}]  # fmt: skip
     m = mission(margin="auto", vehicles=vehicles)
     out = chain(m)
-    assert not out.closed and "only 1.3 m apart" in out.reason
+    assert not out.closed and "only 1.06 m apart" in out.reason
     assert "initial_gamma" in out.reason and "planning_limits.v_max" in out.reason
     assert out.guaranteed_m < m.clearance
 
@@ -276,7 +277,7 @@ def test_the_chain_closes_at_E_exactly_not_near_it(loss_fraction):
         kept = outcome.planned_separation_m - loss
         row = CertificateRow("SDP full", True, 1.0, 1.0, 0.1, "", "", True, admissible_error=0.1,
                              meets_21=True, separation=RowSeparation(kept, None, loss, 0.0))  # fmt: skip
-        return SimpleNamespace(certificate=SimpleNamespace(rows=[row]))
+        return SimpleNamespace(certificate=SimpleNamespace(rows=[row], lossy=None))
 
     out = close_chain(m, rho_option=0.0, plan=plan, certify=certify_round)
     first = out.rounds[0]
@@ -312,7 +313,7 @@ def test_a_probe_places_the_first_margin_and_the_guarantee_still_rests_on_the_ca
         kept = outcome.planned_separation_m - 2 * r
         row = CertificateRow("SDP full", True, 1.0, 1.0, 0.1, "", "", True, admissible_error=1.0,
                              meets_21=True, separation=RowSeparation(kept, None, r, r))  # fmt: skip
-        return SimpleNamespace(certificate=SimpleNamespace(rows=[row]))
+        return SimpleNamespace(certificate=SimpleNamespace(rows=[row], lossy=None))
 
     def measure(_m, outcome):
         flown.append(outcome.planned_separation_m)

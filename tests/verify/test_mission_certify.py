@@ -155,7 +155,12 @@ def test_what_would_meet_21_names_only_the_planning_limits_that_must_change(tmp_
     mission = tmp_path / "orbit4.yaml"
     mission.write_text(ORBIT4)
     r = cli("certify", mission, "-o", tmp_path / "run")
-    assert r.exit_code == 3, r.stdout + r.stderr
+    # the reachable set keeps (6)-(7) directly and certifies it; SDP full's (21) still fails,
+    # and its advice is the one under test
+    assert r.exit_code == 0, r.stdout + r.stderr
+    rows = {row["source"]: row for row in json.loads((tmp_path / "run" / "certificate.json")
+                                                   .read_text())["table"]}  # fmt: skip
+    assert rows["reachable set"]["meets_21"] and rows["SDP full"]["meets_21"] is False
     text = " ".join(r.stdout.split())
     pattern = r"lower planning limits \(with these gains\): planning_limits\.a_max <= [0-9.]+ m/s\^2 \(now 1\.5\)( -|;|$)"
     assert re.search(pattern, text), text
@@ -252,28 +257,55 @@ def test_a_range_network_is_certified_only_over_the_links_the_flown_fleet_can_ma
 
 
 def test_a_lossy_network_says_how_likely_a_flights_own_losses_are_certified(tmp_path, cli) -> None:
-    _, doc = _certificate(
+    """network.loss_scenario's N realisations are certified; the mission only when all are."""
+    lossless, doc = _certificate(
         tmp_path, cli,
         HOP.replace("{type: all_to_all", "{type: lossy, loss_probability: 0.0"), "--rho", "0",
     )  # fmt: skip
-    assert doc["lossy_certified"] == doc["lossy_draws"] == 20
-    assert doc["lossy_probability_lower"] == pytest.approx(0.05 ** (1 / 20))
-    _, doc = _certificate(
+    # eps 5 %, confidence 95 %: N = ceil(ln 0.05 / ln 0.95) = 59, and (0.05)^(1/59) >= 0.95
+    assert doc["lossy_certified"] == doc["lossy_draws"] == 59
+    assert doc["lossy_probability_lower"] == pytest.approx(0.05 ** (1 / 59))
+    assert doc["lossy_probability_lower"] >= 1 - doc["lossy_epsilon"]
+    assert doc["certified"] is True and lossless.exit_code == 0
+    # no realisation keeps more than the least of them: the printed guarantee is that one
+    assert doc["guaranteed_separation_m"] <= doc["lossy_min_guaranteed_separation_m"] + 1e-12
+    lossy, doc = _certificate(
         tmp_path, cli,
-        HOP.replace("{type: all_to_all", "{type: lossy, loss_probability: 0.9"), "--rho", "0",
-        "--force",
+        HOP.replace("{type: all_to_all", "{type: lossy, loss_probability: 0.9, "
+                    "loss_scenario: {epsilon: 0.1, confidence: 0.9}"), "--rho", "0", "--force",
     )  # fmt: skip
-    assert doc["lossy_certified"] < 20 and doc["lossy_probability_lower"] < 0.8
-    assert "probability >=" in doc["lossy_covers"]
-    # a rho (21) cannot admit at kappa = 1: no realisation is drawn, the probability is 0
+    assert doc["lossy_draws"] == 22  # ceil(ln 0.1 / ln 0.9)
+    assert 0 < doc["lossy_certified"] < 22 and doc["lossy_probability_lower"] < 0.8
+    assert "probability >=" in doc["lossy_covers"] and "90 % confidence" in doc["lossy_covers"]
+    # the realisation simulated may be certified; a flight's own is not, so neither is the mission
+    assert doc["certified"] is False and lossy.exit_code == 3
+    said = " ".join((lossy.stdout + lossy.stderr).split())
+    assert f"only {doc['lossy_certified']} of 22 independent realisations keep E" in said
+    # a rho (21) cannot admit at kappa = 1: only the reachable set is tried on each draw
     _, doc = _certificate(
         tmp_path, cli,
         HOP.replace("{type: all_to_all", "{type: lossy, loss_probability: 0.2"), "--rho", "5",
         "--force",
     )  # fmt: skip
-    assert doc["lossy_draws"] == doc["lossy_certified"] == 0
-    assert doc["lossy_probability_lower"] == 0.0
-    assert "can be certified, so none was drawn" in doc["lossy_covers"]
+    assert doc["lossy_draws"] == 59 and doc["lossy_valid"] is None
+    assert doc["lossy_certified"] == 0 and doc["lossy_probability_lower"] == 0.0
+    assert "only the reachable set was computed" in doc["lossy_covers"]
+
+
+def test_a_lossy_guarantee_is_the_least_over_the_realisations_drawn() -> None:
+    """The separation printed for a lossy mission is no more than any realisation drawn keeps,
+    and a realisation that keeps none leaves none guaranteed."""
+    from fleetsync.mission.certfile import LossyCoverage, lossy_guarantee
+
+    def coverage(least: float | None) -> LossyCoverage:
+        return LossyCoverage(59, 59, 59, 0.05 ** (1 / 59), 1.0, "", least)
+
+    assert lossy_guarantee(1.3, None) == 1.3  # not lossy: the table's own
+    assert lossy_guarantee(1.3, coverage(1.1)) == 1.1
+    assert lossy_guarantee(1.0, coverage(1.1)) == 1.0
+    assert lossy_guarantee(1.3, coverage(None)) is None
+    assert coverage(1.1).all_certified
+    assert "at confidence 95 % (59 independent realisations certified)" in coverage(1.1).statement
 
 
 TDMA = """
@@ -366,16 +398,18 @@ def test_a_delayed_network_is_not_certified_as_if_it_had_no_delay(tmp_path, cli)
 def test_certify_says_which_certificate_it_is_computing() -> None:
     """A long certify stage is not a silent spinner: every phase and every loss realisation of
     a lossy network is announced to the progress callback."""
-    from fleetsync.mission.certify import LOSSY_DRAWS, certify_mission
+    from fleetsync.mission.certify import certify_mission
     from fleetsync.mission.loader import mission_from_text
     from fleetsync.mission.pipeline import plan_mission
 
     m = mission_from_text(
         HOP.replace(
             "{type: all_to_all, qos_window_s: 1.0}",
-            "{type: lossy, loss_probability: 0.2, update_period_s: 0.5, qos_window_s: 1.0}",
+            "{type: lossy, loss_probability: 0.2, update_period_s: 0.5, qos_window_s: 1.0, "
+            "loss_scenario: {epsilon: 0.14}}",  # 20 realisations
         )
     )
+    LOSSY_DRAWS = 20
     outcome = plan_mission(m)
     notes: list[str] = []
     certify_mission(m, list(outcome.plan.trajectories), planned_separation_m=3.0, rho=0.0,
@@ -384,9 +418,10 @@ def test_certify_says_which_certificate_it_is_computing() -> None:
     assert any("SDP (28)" in n for n in notes)
     done = [n.split(" done")[0] for n in notes if " done (" in n]
     assert done == [f"loss realisation {k + 1} of {LOSSY_DRAWS}" for k in range(LOSSY_DRAWS)]
-    # inside each: the rates tried and the re-check, not one line for minutes
+    # the table's own: the rates tried and the re-check, not one line for minutes
     assert any(n.startswith("the full-state certificate (") and "(try 1)" in n for n in notes)
-    assert any("loss realisation 1 of" in n and "independent re-check" in n for n in notes)
+    # the reachable set keeps E on every realisation: no full-state certificate inside them
+    assert not any("loss realisation" in n and "re-check" in n for n in notes)
 
 
 def test_no_valid_certificate_says_why_once(tmp_path, cli) -> None:
@@ -412,7 +447,8 @@ def test_the_loss_draws_give_the_same_numbers_on_one_thread_or_two(monkeypatch) 
     m = mission_from_text(
         HOP.replace(
             "{type: all_to_all, qos_window_s: 1.0}",
-            "{type: lossy, loss_probability: 0.7, update_period_s: 0.3, qos_window_s: 1.0}",
+            "{type: lossy, loss_probability: 0.7, update_period_s: 0.3, qos_window_s: 1.0, "
+            "loss_scenario: {epsilon: 0.14}}",  # 20 realisations
         )
     )
     trajectories = list(plan_mission(m).plan.trajectories)
@@ -506,21 +542,26 @@ def test_where_21_fails_no_separation_is_guaranteed(tmp_path, cli, margin) -> No
     separation. Now the chain stops with CHAIN_NO_BOUND and nothing reads as guaranteed."""
     from fleetsync.mission.safety import CHAIN_NO_BOUND
 
-    mission = tmp_path / "rho.yaml"  # rho = 0.03 m: beyond (21)'s 0.018 for these gains
+    # rho = 0.3 m: beyond (21)'s 0.018 for these gains, and beyond what the reachable set's
+    # (6)-(7) admit (0.03 m is within them)
+    mission = tmp_path / "rho.yaml"
     mission.write_text(
-        TDMA.replace("following: {type: ideal}", "following: {type: ideal, tracking_bound_m: 0.03}")
+        TDMA.replace("following: {type: ideal}", "following: {type: ideal, tracking_bound_m: 0.3}")
         .replace("clearance_margin: 0.5", f"clearance_margin: {margin}")
     )  # fmt: skip
     r = cli("run", mission, "-o", tmp_path / "run")
     assert r.exit_code == 3, r.stdout + r.stderr
     doc = json.loads((tmp_path / "run" / "certificate.json").read_text())
-    full = next(row for row in doc["table"] if row["source"] == "SDP full")
+    rows = {row["source"]: row for row in doc["table"]}
+    full, reach = rows["SDP full"], rows["reachable set"]
     assert full["valid"] and full["meets_21"] is False and not doc["certified"]
+    assert reach["valid"] and reach["meets_21"] is False
+    assert doc["guaranteed_separation_m"] is None
     if margin == "auto":
         assert doc["chain_closed"] is False and doc["chain_reason"] == CHAIN_NO_BOUND
-        assert doc["guaranteed_separation_m"] is None and doc["clearance_margin_m"] == 0.0
+        assert doc["clearance_margin_m"] == 0.0
     else:
-        assert full["guaranteed_separation_m"] > 1.0  # the bound, were (21) met
+        assert reach["guaranteed_separation_m"] > 0.0  # the bound, were (6)-(7) met
     summary = r.stdout[r.stdout.index("mission summary") :]
     assert re.search(r"guaranteed separation \(Remark 6\) +│ +none", summary), summary
 
