@@ -723,8 +723,8 @@ def _lossy_coverage(
     d = lossy_draws(schedule_of, [int(s) for s in seeds], inputs, m.clearance, initial=initial,
                     confidence=wanted.confidence, workers=min(2, usable_cpus()), note=note)  # fmt: skip
     full = (
-        f"{d.valid} with a valid full-state certificate where the reachable set alone did "
-        "not keep E"
+        f"{d.reachable_only} held by the reachable set alone, {d.valid} of the other "
+        f"{d.draws - d.reachable_only} with a valid full-state certificate"
         if d.valid is not None
         else f"(21) fails even at kappa = 1 with no links (bound {d.best_case.bound:.4g} < "
         f"max(||x_TC(0)||, rho) = {max(inputs.x_tc0_norm, inputs.rho or 0.0):.4g}), so only "

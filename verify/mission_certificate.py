@@ -569,6 +569,8 @@ class LossyDraws:
         can reach.
     min_guaranteed_m : float or None
         The smallest guaranteed separation over the realisations, m (None when one has none).
+    reachable_only : int
+        Realisations held by the reachable set alone (no full-state certificate computed).
     """
 
     draws: int
@@ -578,6 +580,7 @@ class LossyDraws:
     min_rate_per_s: float | None
     best_case: AdmissibleError
     min_guaranteed_m: float | None = None
+    reachable_only: int = 0
 
 
 def lossy_draws(
@@ -647,15 +650,16 @@ def lossy_draws(
             return None
         return float(row.separation.guaranteed_m)
 
-    def one(k: int, seed: int) -> tuple[float | None, float | None]:
-        """(certified rate or None, guaranteed separation or None) of realisation k."""
+    def one(k: int, seed: int) -> tuple[float | None, float | None, bool]:
+        """(certified rate or None, guaranteed separation or None, full-state certificate
+        computed) of realisation k."""
         schedule = schedule_of(seed)
         head = f"loss realisation {k + 1} of {total}"
         own = replace(inputs, laplacian_norm=laplacian_norm_max(schedule))
         kept = [reachable(schedule, own)]
         if not full_can_meet or (kept[0] is not None and kept[0] >= clearance_m):
             # the reachable set alone certifies it, or no full-state certificate could
-            return None, kept[0]
+            return None, kept[0], False
         cert = certify_full_state(
             schedule, inputs.a, inputs.b, engine="lyapunov", envelope=(), rate_tol=1e-2,
             progress=lambda text: note(f"{head}: {text}"),
@@ -663,7 +667,7 @@ def lossy_draws(
         if cert.valid and own.rho is not None and own.admissible(cert.kappa1, cert.kappa2).meets:
             kept.append(own.separation(cert.kappa1, cert.kappa2, own.rho).guaranteed_m)
         held = [g for g in kept if g is not None]
-        return (cert.rate if cert.valid else None), (max(held) if held else None)
+        return (cert.rate if cert.valid else None), (max(held) if held else None), True
 
     # The draws are independent and their LAPACK work releases the GIL: on two cores two
     # threads take 0.63 of the time at 36 vehicles and 100 intervals, 0.83 at 293 (the
@@ -671,15 +675,15 @@ def lossy_draws(
     pool = ThreadPoolExecutor(max_workers=max(1, workers))
     try:
         futures = [pool.submit(one, k, int(seed)) for k, seed in enumerate(seeds)]
-        results: list[tuple[float | None, float | None]] = []
+        results: list[tuple[float | None, float | None, bool]] = []
         for k, future in enumerate(futures):
             results.append(future.result())
-            done = sum(g is not None and g >= clearance_m for _, g in results)
+            done = sum(g is not None and g >= clearance_m for _, g, _ in results)
             note(f"loss realisation {k + 1} of {total} done ({done} certified so far)")
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-    rates = [rate for rate, _ in results if rate is not None]
-    kept = [g for _, g in results]
+    rates = [rate for rate, _, _ in results if rate is not None]
+    kept = [g for _, g, _ in results]
     certified = sum(g is not None and g >= clearance_m for g in kept)
     lower = (
         float(beta.ppf(1.0 - confidence, certified, total - certified + 1)) if certified else 0.0
@@ -688,4 +692,5 @@ def lossy_draws(
         None if not kept or any(g is None for g in kept) else min(g for g in kept if g is not None)
     )
     return LossyDraws(total, len(rates) if full_can_meet else None, certified, lower,
-                      min(rates) if rates else None, best_case, worst)  # fmt: skip
+                      min(rates) if rates else None, best_case, worst,
+                      sum(not full for _, _, full in results))  # fmt: skip
