@@ -15,8 +15,11 @@
 #   steady gust on thrust and a constant moment), so its one flight is every flight of it
 #   and rho is that flight's error; for gusts, use kind: random with a tracking_scenario
 #   (independent flights: a campaign of minutes at this size).
-# coordination.gains: auto searches a, b, delta before certifying: with the paper's gains
-# (1.5, 3.6, 3) bound (21) does not admit this fleet's tracking error.
+# coordination: the paper's gains. With them the full-state certificate's bound (21) does not
+# admit this fleet's tracking error, but the reachable set of the coordination dynamics,
+# which bounds the pairs' timing gaps directly, certifies the show (1.52 m guaranteed for
+# E = 1.2 m). gains: auto would search a, b, delta first (it scores gains by (21), and here
+# finds none better for the reachable set, at five times the certify time).
 name: show36
 description: 36 show drones move from a 6 x 6 grid to a ring of 12 m radius, hover to hover.
 seed: 3
@@ -78,7 +81,9 @@ planner:
   clearance_margin: auto
 
 coordination:
-  gains: auto
+  a: 1.5
+  b: 3.6
+  delta: 3.0
   initial_gamma: {d01: 0.01}   # d01 starts 10 ms ahead (a late start message)
 
 network: {type: all_to_all, qos_window_s: 1.0}   # a show radio: every drone hears every other
