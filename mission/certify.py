@@ -697,8 +697,8 @@ def _lossy_coverage(
     The table certifies the realisation of ``network.seed``, the one the simulation flies;
     a real flight draws its own. N = ceil(ln(1 - confidence) / ln(1 - epsilon)) realisations
     of ``network.loss_scenario`` (seeds from ``SeedSequence([network.seed, 1])``) are
-    certified, each by the full-state certificate held to (21) and by the reachable set from
-    the ``initial`` state, and held to E
+    certified, each by the reachable set from the ``initial`` state and, where that alone
+    does not keep E, by the full-state certificate held to (21)
     (:func:`fleetsync.verify.mission_certificate.lossy_draws`), on up to two threads. With
     every one certified, a flight's own realisation is, with probability >= 1 - epsilon at
     that confidence (scenario approach); the verdict asks for that.
