@@ -294,6 +294,11 @@ class _Fleet:
     """max_i |gamma_dot_i(0) - 1|, the speed part of ||x_TC(0)||."""
     rate_error_vehicle: str = ""
 
+    @property
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(gamma(0) - o(0), gamma_dot(0)), shape (n,) each: the coordination's initial state."""
+        return self.gamma0 - np.asarray(self.offsets, dtype=float)[0], self.gamma_dot0
+
 
 def _fleet(
     m: Mission,
@@ -846,9 +851,8 @@ def _certify_mission(
     inputs = fleet.inputs
     certs = certify_schedule(schedule, c.a, c.b, window, progress)
     rows, record = _rows(m, trajectories, schedule, certs, fleet, progress, directed=directed)
-    initial = (fleet.gamma0 - np.asarray(fleet.offsets, dtype=float)[0], fleet.gamma_dot0)
     lossy = (
-        _lossy_coverage(m, trajectories, inputs, progress, initial=initial)
+        _lossy_coverage(m, trajectories, inputs, progress, initial=fleet.initial_state)
         if m.network.random
         else None
     )
@@ -1006,7 +1010,7 @@ def _reachable_row(
     else:
         note("the reachable set of the coordination dynamics")
         timing = reachable_timing(
-            schedule, inputs.a, inputs.b, fleet.gamma0 - offsets[0], fleet.gamma_dot0,
+            schedule, inputs.a, inputs.b, *fleet.initial_state,
             alpha_ball=inputs.g_alpha * rho,
         )  # fmt: skip
     return hold_reachable(timing, inputs, covers_flown=covers_flown), timing

@@ -688,9 +688,8 @@ def lossy_draws(
     lower = (
         float(beta.ppf(1.0 - confidence, certified, total - certified + 1)) if certified else 0.0
     )
-    worst = (
-        None if not kept or any(g is None for g in kept) else min(g for g in kept if g is not None)
-    )
+    held = [g for g in kept if g is not None]
+    worst = min(held) if held and len(held) == len(kept) else None  # None: one keeps none
     return LossyDraws(total, len(rates) if full_can_meet else None, certified, lower,
                       min(rates) if rates else None, best_case, worst,
                       sum(not full for _, _, full in results))  # fmt: skip
