@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.stats import beta
 
 from fleetsync.coordination.qos import mu_exact, mu_hat
 from fleetsync.mission.certify import held_to_window
@@ -276,6 +277,9 @@ def test_a_lossy_network_says_how_likely_a_flights_own_losses_are_certified(tmp_
     )  # fmt: skip
     assert doc["lossy_draws"] == 22  # ceil(ln 0.1 / ln 0.9)
     assert 0 < doc["lossy_certified"] < 22 and doc["lossy_probability_lower"] < 0.8
+    # the one-sided Clopper-Pearson bound at the confidence asked (90 %), not at 95 %
+    k = doc["lossy_certified"]
+    assert doc["lossy_probability_lower"] == pytest.approx(beta.ppf(0.1, k, 22 - k + 1), rel=1e-12)
     assert "probability >=" in doc["lossy_covers"] and "90 % confidence" in doc["lossy_covers"]
     # the realisation simulated may be certified; a flight's own is not, so neither is the mission
     assert doc["certified"] is False and lossy.exit_code == 3
