@@ -204,11 +204,15 @@ def _mission_run(
     plan_file: Path | None = None,
     rho: float | None = None,
     tune: bool = False,
+    certifies: bool = False,
 ) -> MissionRun:
-    """The stages of this command; ``plan_file`` (``--plan``) becomes the folder's plan."""
+    """The stages of this command; ``plan_file`` (``--plan``) becomes the folder's plan;
+    ``certifies``: the command certifies the plan it flies (``run``)."""
     from fleetsync.mission.runner import MissionRun
 
-    job = MissionRun(m, run, rho=rho, tune=tune, stage=stages.stage, bar=stages.bar)
+    job = MissionRun(
+        m, run, rho=rho, tune=tune, certifies=certifies, stage=stages.stage, bar=stages.bar
+    )
     if plan_file is not None:
         job.adopt(plan_file)
     return job
@@ -231,7 +235,7 @@ def _tuning_job(
     console.print(tuned.describe())
     if not tuned.reused:
         console.print(f"wrote {job.run.path}/tuned.yaml and mission_tuned.yaml")
-    out = _mission_run(tuned.mission, job.run, stages, rho=rho)
+    out = _mission_run(tuned.mission, job.run, stages, rho=rho, certifies=job.certifies)
     out.compiling, job.compiling = job.compiling, None
     out.gains_tuned = True
     return out, tuned
@@ -1086,7 +1090,7 @@ def command_run(
 
     _check_rho(rho)
     m, run, stages = open_run(target, out, force, console)
-    job = _mission_run(m, run, stages, rho=rho)
+    job = _mission_run(m, run, stages, rho=rho, certifies=True)
     tuning = wants_tuning(m, tune)
     every = ["plan", "certify", "simulate"]
     _refuse_stale_tuning(job, every, tuning)

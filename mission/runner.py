@@ -52,6 +52,7 @@ if TYPE_CHECKING:
     from fleetsync.mission.certify import CertifyOutcome
     from fleetsync.mission.gaintuning import TunedMission
     from fleetsync.mission.pipeline import PlanOutcome
+    from fleetsync.mission.safety import RhoSource
     from fleetsync.mission.simulate import SimulationOutcome
     from fleetsync.mission.verdict import FlightVerdictEntry
     from fleetsync.planner import Plan
@@ -167,6 +168,9 @@ class MissionRun:
         ``--rho``: the tracking bound to certify with, m.
     tune : bool
         ``--tune``: the certificate also searches gains.
+    certifies : bool
+        The command certifies the plan it flies (``run``), so a flight whose rho is measured
+        is judged against the certificate's rho (:attr:`judged_by_certificate`).
     stage : callable(name, status) -> context manager yielding note(str)
         Shows a stage running (``mission.commands.Stages.stage``).
     bar : callable(name, description) -> context manager yielding update(done, total)
@@ -180,6 +184,7 @@ class MissionRun:
         *,
         rho: float | None = None,
         tune: bool = False,
+        certifies: bool = False,
         stage: StageView,
         bar: BarView,
     ) -> None:
@@ -187,6 +192,7 @@ class MissionRun:
         self.run = run
         self.rho = rho
         self.tune = tune
+        self.certifies = certifies
         self._stage = stage
         self._bar = bar
         self.chain: ChainOutcome | None = None
@@ -212,6 +218,17 @@ class MissionRun:
         return self.m.planner.clearance_margin == "auto" and not self.given_plan
 
     @property
+    def judged_by_certificate(self) -> bool:
+        """The flight's verdict holds it to the certificate's rho, a bound measured by flights.
+
+        In a command that certifies (``run``) or flies the safety chain's plan; a
+        ``simulate`` of a plan alone has no rho to hold a measured flight to. The simulation
+        then reads ``certificate.json`` too (:meth:`inputs`): a flight judged without it, or
+        against another certificate, is judged again.
+        """
+        return self.measures_rho and (self.certifies or self.chained)
+
+    @property
     def margin_m(self) -> float:
         """A numeric ``planner.clearance_margin`` (0 for auto, whose margin the chain finds)."""
         setting = self.m.planner.clearance_margin
@@ -227,6 +244,9 @@ class MissionRun:
             return stage_inputs(self.m, "plan")
         if stage == "simulate":
             inputs = stage_inputs(self.m, "simulate", {"rho": self.rho})  # the verdict reads rho
+            certificate = self.run.path / "certificate.json"
+            if self.judged_by_certificate and certificate.exists():
+                inputs["certificate.json"] = _digest_file(certificate)
         elif stage == "tune":
             # the search's plan is a function of the plan's sections, which it reads: not of
             # plan.json, which the tuned mission's chain may replace afterwards
@@ -268,6 +288,10 @@ class MissionRun:
         """
         if self.run.force:
             return
+        if self.judged_by_certificate:
+            # the certificate this command makes itself judges the flight: a verdict held to
+            # another certificate's rho (or none) is judged again, never refused
+            new_inputs = (*new_inputs, "certificate.json")
         checks = [self.check(s) for s in stages]
         plan = checks[list(stages).index("plan")] if "plan" in stages else None
         if (
@@ -302,6 +326,19 @@ class MissionRun:
             if self.run.force:
                 return None
             raise
+
+    def _reused_certificate(self) -> CertifyOutcome | None:
+        """The folder's certificate.json, reused (None as :meth:`_reuse`).
+
+        A certificate whose rho was measured by flights gives this command its tracking
+        bound: the flight it flies next is judged against that rho, as the command that
+        certified would have judged it.
+        """
+        reused = self._reuse(lambda: read_certificate(self.run.path / "certificate.json"))
+        said = None if reused is None else reused.certificate
+        if said is not None and self.measures_rho and said.rho is not None:
+            self.tracking = TrackingBound(said.rho, cast("RhoSource", said.rho_source))
+        return reused
 
     def adopt(self, plan_file: Path) -> None:
         """Make ``plan_file`` (``--plan``) the folder's plan.json, recorded as this mission's.
@@ -361,7 +398,7 @@ class MissionRun:
     ) -> StageResult[CertifyOutcome]:
         """Certify the coordination along ``outcome`` with the declared rho (or reuse it)."""
         if self.check("certify").reusable:
-            reused = self._reuse(lambda: read_certificate(self.run.path / "certificate.json"))
+            reused = self._reused_certificate()
             if reused is not None:
                 return StageResult(reused, True)
         if self.measures_rho:
@@ -435,7 +472,7 @@ class MissionRun:
             planned = self.plan(write_plan)
             return planned, self.certify(planned.value, write_certificate)
         if self.check("plan").reusable and self.check("certify").reusable:
-            reused = self._reuse(lambda: read_certificate(self.run.path / "certificate.json"))
+            reused = self._reused_certificate()
             if reused is not None:
                 return self.plan(write_plan), StageResult(reused, True)
         from fleetsync.mission.pipeline import plan_mission

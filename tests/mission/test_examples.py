@@ -119,29 +119,33 @@ def test_there_are_examples():
 
 @pytest.mark.parametrize("example", EXAMPLE_FILES, ids=lambda p: p.stem)
 def test_every_command_runs_on_the_example(cli, tmp_path, example):
+    """A user's session on the file: each command in turn on one run folder.
+
+    ``plan`` starts the folder from the mission file; ``certify``, ``simulate`` and ``run``
+    take the folder (as the README shows), so each does its own stage and reuses what the
+    commands before it made; the final ``run`` must still give the reference digest, which
+    was recorded from a ``run`` of the file into a new folder: reuse changes no number.
+    """
     result = cli("validate", example)
     _ok(result, "validate")
     assert example.stem in result.stdout
 
-    plan_dir = tmp_path / "plan"
-    _ok(cli("plan", example, "-o", plan_dir), "plan")
-    _written(plan_dir, PLAN_FILES, "plan")
-
-    cert_dir = tmp_path / "certify"
-    result = cli("certify", example, "-o", cert_dir)
-    _ok(result, "certify", (0, 3))
-    _written(cert_dir, ("plan.json", "certificate.json", "scene.json"), "certify")
-    if result.exit_code == 3:
-        assert _not_certified_explained(result, cert_dir, "certify")
-
-    sim_dir = tmp_path / "simulate"
-    result = cli("simulate", example, "-o", sim_dir)
-    _ok(result, "simulate", (0, 3))
-    _written(sim_dir, SIM_FILES, "simulate")
-    _failed_checks_named(result, sim_dir, "simulate")
-
     run_dir = tmp_path / "run"
-    result = cli("run", example, "-o", run_dir)
+    _ok(cli("plan", example, "-o", run_dir), "plan")
+    _written(run_dir, PLAN_FILES, "plan")
+
+    result = cli("certify", run_dir)
+    _ok(result, "certify", (0, 3))
+    _written(run_dir, ("plan.json", "certificate.json", "scene.json"), "certify")
+    if result.exit_code == 3:
+        assert _not_certified_explained(result, run_dir, "certify")
+
+    result = cli("simulate", run_dir)
+    _ok(result, "simulate", (0, 3))
+    _written(run_dir, SIM_FILES, "simulate")
+    _failed_checks_named(result, run_dir, "simulate")
+
+    result = cli("run", run_dir)
     _ok(result, "run", (0, 3))
     _written(run_dir, RUN_FILES, "run")
     _failed_checks_named(result, run_dir, "run")

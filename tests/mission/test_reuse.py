@@ -90,6 +90,31 @@ def test_a_new_rho_judges_the_flight_again(cli, tmp_path):
     assert not check["ok"] and check["limit"] == 0.001
 
 
+@pytest.mark.parametrize("first", ["simulate", "certify"])
+def test_a_run_after_another_command_holds_the_flight_to_the_certificates_rho(
+    cli, tmp_path, first
+):
+    """``run`` on a folder that ``simulate`` (a flight judged with no rho) or ``certify`` (a
+    rho measured by flights, no flight) started: the run's verdict holds its flight to the
+    certificate's rho, whether it certifies anew or reuses the certificate; the flight of
+    ``simulate`` is not reused as if it had been judged so (issue 29, item 1)."""
+    m = variant(tmp_path, "se3", following={"type": "se3"}, simulation={"step_s": 0.002})
+    out = tmp_path / "r"
+    assert cli(first, m, "-o", out).exit_code == 0
+    if first == "simulate":
+        alone = json.loads((out / "metrics.json").read_text())["flight_verdict"]["checks"]
+        assert next(c for c in alone if c["key"] == "position_error")["limit"] is None
+    r = cli("run", out)
+    assert r.exit_code == 0, r.stderr  # no --force: the run replaces a verdict it judges anew
+    assert "reused " + str(out) + "/sim.npz" not in " ".join(r.stdout.split())
+    rho = cert(out)["rho"]
+    checks = json.loads((out / "metrics.json").read_text())["flight_verdict"]["checks"]
+    check = next(c for c in checks if c["key"] == "position_error")
+    assert rho > 0 and check["limit"] == rho and check["ok"]
+    again = cli("run", out)  # now the flight was judged by this certificate: reused
+    assert "reused " + str(out) + "/sim.npz" in " ".join(again.stdout.split())
+
+
 def test_a_damaged_result_is_bad_input_and_force_recomputes_it(cli, tmp_path):
     m = variant(tmp_path, "dmg")
     out = tmp_path / "d"
