@@ -24,8 +24,16 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console()
-err_console = Console(stderr=True)
+
+
+def _console(stderr: bool = False) -> Console:
+    """A console for this invocation: its width is the terminal's (``COLUMNS``) now.
+
+    Not one made at import: that would keep the width of whatever terminal imported the
+    module first for every later call of :func:`main` in the same process.
+    """
+    return Console(stderr=stderr)
+
 
 MissionArg = Annotated[Path, typer.Argument(help="Mission YAML file.", show_default=False)]
 TargetArg = Annotated[
@@ -49,7 +57,7 @@ def _version(value: bool) -> None:
     if value:
         from fleetsync.mission import __version__
 
-        console.print(f"fleetsync {__version__}")
+        _console().print(f"fleetsync {__version__}")
         raise typer.Exit()
 
 
@@ -79,9 +87,9 @@ def validate(mission: MissionArg) -> None:
     try:
         pre_check_mission(m)
     except NotCertified:
-        console.print(mission_summary(m, plannable=False))
+        _console().print(mission_summary(m, plannable=False))
         raise
-    console.print(mission_summary(m))
+    _console().print(mission_summary(m))
 
 
 OutOpt = Annotated[
@@ -105,7 +113,7 @@ def plan(mission: TargetArg, out: OutOpt = None, force: ForceOpt = False) -> Non
     """Plan certified trajectories (Problem 1) and write plan.json and figures."""
     from fleetsync.mission.commands import command_plan
 
-    command_plan(mission, out, force, console)
+    command_plan(mission, out, force, _console())
 
 
 @app.command()
@@ -115,7 +123,7 @@ def simulate(
     """Plan (or reuse the plan), then fly the closed loop: law (20), network, follower."""
     from fleetsync.mission.commands import command_simulate
 
-    command_simulate(mission, out, force, console, plan_file=plan)
+    command_simulate(mission, out, force, _console(), plan_file=plan)
 
 
 RhoOpt = Annotated[
@@ -153,7 +161,7 @@ def certify(
     """Certify coordination: QoS (mu, T), kappa1, kappa2, lambda (paper, SDP), (21), separation."""
     from fleetsync.mission.commands import command_certify
 
-    command_certify(mission, out, force, rho, tune, console, plan_file=plan, apply=apply)
+    command_certify(mission, out, force, rho, tune, _console(), plan_file=plan, apply=apply)
 
 
 @app.command()
@@ -175,7 +183,7 @@ def run(
     """Plan, certify and simulate a mission; write figures and report.md into one run folder."""
     from fleetsync.mission.commands import command_run
 
-    command_run(mission, out, force, rho, console, tune=tune)
+    command_run(mission, out, force, rho, _console(), tune=tune)
 
 
 @app.command()
@@ -218,7 +226,7 @@ def view(
     from fleetsync.mission.commands import command_view
 
     command_view(
-        target, host, port, export, fps, console, out=out, force=force, plan_only=plan_only
+        target, host, port, export, fps, _console(), out=out, force=force, plan_only=plan_only
     )
 
 
@@ -240,7 +248,7 @@ def export(
 
     if format not in ("crazyswarm", "csv"):
         raise BadInput(f"--format must be crazyswarm or csv, got {format!r}")
-    command_export(run_dir, format, out, rate, force, console)
+    command_export(run_dir, format, out, rate, force, _console())
 
 
 @app.command()
@@ -279,7 +287,15 @@ def sweep(
     from fleetsync.mission.commands import command_sweep
 
     command_sweep(
-        mission, runs, vary or [], out, force, scheduler, workers, console, fixed_seeds=fixed_seeds
+        mission,
+        runs,
+        vary or [],
+        out,
+        force,
+        scheduler,
+        workers,
+        _console(),
+        fixed_seeds=fixed_seeds,
     )
 
 
@@ -300,7 +316,7 @@ def paper(
     from fleetsync.mission.commands import command_paper
     from fleetsync.mission.paper import SWAP8_MISSION
 
-    command_paper(mission or SWAP8_MISSION, out, force, console)
+    command_paper(mission or SWAP8_MISSION, out, force, _console())
 
 
 def main() -> None:
@@ -344,19 +360,19 @@ def _main() -> None:
             raise typer.Exit(code)
     except FleetsyncError as exc:
         # the message is plain text (field paths, names, YAML): never rich markup
-        err_console.print(
+        _console(stderr=True).print(
             f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
         )
         sys.exit(exc.exit_code)
     except typer.Exit as exc:
         if exc.exit_code == 130:
-            err_console.print("[bold red]interrupted[/]")
+            _console(stderr=True).print("[bold red]interrupted[/]")
         sys.exit(exc.exit_code)
     except typer.Abort:
-        err_console.print("[bold red]aborted[/]")
+        _console(stderr=True).print("[bold red]aborted[/]")
         sys.exit(130)
     except KeyboardInterrupt:
-        err_console.print("[bold red]interrupted[/]")
+        _console(stderr=True).print("[bold red]interrupted[/]")
         sys.exit(130)
     except Exception as exc:
         # Usage errors of the click layer (vendored by recent typer) carry their own exit code.
@@ -366,7 +382,7 @@ def _main() -> None:
             sys.exit(code)
         if os.environ.get("FLEETSYNC_DEBUG"):
             raise
-        err_console.print(
+        _console(stderr=True).print(
             f"[bold red]internal error:[/] {type(exc).__name__}: {escape(str(exc))}\n"
             "This is a bug in fleetsync; rerun with FLEETSYNC_DEBUG=1 for the traceback.",
             highlight=False,

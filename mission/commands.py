@@ -755,7 +755,9 @@ def command_export(
         raise BadInput(f"{target}: already holds {', '.join(clash)}; pass --force to overwrite")
     if fmt == "csv" and not rate_hz > 0:
         raise BadInput(f"--rate must be > 0 Hz, got {rate_hz}")
-    table = Table(title=f"export ({fmt})", title_justify="left")
+    # the folder once, in the title, and each row its file's name: a row's full path would be
+    # cut short (ellipsised) at the terminal's width, hiding the one part that differs
+    table = Table(title=f"export ({fmt}) into {target}/", title_justify="left")
     for col in ("vehicle", "pieces", "max deviation [m]", "file"):
         table.add_column(col)
     for name, tr, f in zip(names, trajectories, files, strict=True):
@@ -768,7 +770,7 @@ def command_export(
             text = sampled_csv(tr, rate_hz)
             dev, pieces = "-", "-"
         folder.write_text(f.name, text)
-        table.add_row(name, pieces, dev, str(f))
+        table.add_row(name, pieces, dev, f.name)
     console.print(table)
 
 
