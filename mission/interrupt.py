@@ -38,7 +38,12 @@ def _in_callback(frame: FrameType | None) -> bool:
 def on_interrupt(signum: int, frame: FrameType | None) -> None:
     """SIGINT handler: KeyboardInterrupt, or the same signal again soon inside a callback."""
     if _in_callback(frame):
-        threading.Timer(RETRY_S, os.kill, (os.getpid(), signum)).start()
+        retry = threading.Timer(RETRY_S, os.kill, (os.getpid(), signum))
+        # a daemon: a retry still pending when the command exits is not waited for at the
+        # interpreter's shutdown, where its KeyboardInterrupt would end the process by the
+        # signal (status -2) instead of with the command's 130
+        retry.daemon = True
+        retry.start()
         return
     raise KeyboardInterrupt
 

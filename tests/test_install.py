@@ -20,6 +20,9 @@ import pytest
 
 from tests.conftest import EXAMPLES, ROOT
 
+# one worker builds the wheel once for the module: `pip wheel` writes the tree's build/ folder
+pytestmark = pytest.mark.xdist_group("wheel")
+
 
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory) -> Path:
