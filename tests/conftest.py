@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import fcntl
+import json
+import os
+import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,3 +40,41 @@ def cli(capsys, monkeypatch):
         return CliResult(code, out.out, out.err)
 
     return run
+
+
+@pytest.fixture(scope="session")
+def planned_example(tmp_path_factory):
+    """``planned_example(path)``: ``fleetsync plan path -o FOLDER`` run once per test session.
+
+    Returns the :class:`CliResult` and the folder. The examples matrix continues a copy of the
+    folder (certify, simulate, run) and the browser tests view it, so that a template whose
+    plan is its safety chain (lab6: flights, 59 loss patterns) is planned once, not once per
+    test: the command runs in a process of its own, as a user runs it, under a lock in the
+    session's shared temporary folder, which every pytest-xdist worker sees. Treat the
+    folder as read-only.
+    """
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the workers' basetemps are popen-gw0, popen-gw1, ... in it
+    root = root / "planned-examples"
+    root.mkdir(exist_ok=True)
+
+    def plan(example: Path) -> tuple[CliResult, Path]:
+        folder = root / example.stem
+        record = root / f"{example.stem}.json"
+        with open(root / f"{example.stem}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not record.exists():
+                command = [sys.executable, "-m", "fleetsync.mission.cli", "plan", str(example)]
+                done = subprocess.run(
+                    [*command, "-o", str(folder)],
+                    capture_output=True,
+                    text=True,
+                    env={**os.environ, "COLUMNS": "120"},
+                )
+                result = {"exit_code": done.returncode, "stdout": done.stdout,
+                          "stderr": done.stderr}  # fmt: skip
+                record.write_text(json.dumps(result))
+        return CliResult(**json.loads(record.read_text())), folder
+
+    return plan

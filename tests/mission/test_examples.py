@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 
 import pytest
 
@@ -118,21 +119,24 @@ def test_there_are_examples():
 
 
 @pytest.mark.parametrize("example", EXAMPLE_FILES, ids=lambda p: p.stem)
-def test_every_command_runs_on_the_example(cli, tmp_path, example):
+def test_every_command_runs_on_the_example(cli, planned_example, tmp_path, example):
     """A user's session on the file: each command in turn on one run folder.
 
-    ``plan`` starts the folder from the mission file; ``certify``, ``simulate`` and ``run``
-    take the folder (as the README shows), so each does its own stage and reuses what the
-    commands before it made; the final ``run`` must still give the reference digest, which
+    ``plan`` starts the folder from the mission file (run once per session,
+    ``planned_example``: the browser tests view the same folder), and a copy of it goes on:
+    ``certify``, ``simulate`` and ``run`` take the folder (as the README shows), so each does
+    its own stage and reuses what the commands before it made; the final ``run`` must still give the reference digest, which
     was recorded from a ``run`` of the file into a new folder: reuse changes no number.
     """
     result = cli("validate", example)
     _ok(result, "validate")
     assert example.stem in result.stdout
 
+    result, planned = planned_example(example)
+    _ok(result, "plan")
+    _written(planned, PLAN_FILES, "plan")
     run_dir = tmp_path / "run"
-    _ok(cli("plan", example, "-o", run_dir), "plan")
-    _written(run_dir, PLAN_FILES, "plan")
+    shutil.copytree(planned, run_dir)
 
     result = cli("certify", run_dir)
     _ok(result, "certify", (0, 3))

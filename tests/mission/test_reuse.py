@@ -91,9 +91,7 @@ def test_a_new_rho_judges_the_flight_again(cli, tmp_path):
 
 
 @pytest.mark.parametrize("first", ["simulate", "certify"])
-def test_a_run_after_another_command_holds_the_flight_to_the_certificates_rho(
-    cli, tmp_path, first
-):
+def test_a_run_after_another_command_holds_the_flight_to_the_certificates_rho(cli, tmp_path, first):
     """``run`` on a folder that ``simulate`` (a flight judged with no rho) or ``certify`` (a
     rho measured by flights, no flight) started: the run's verdict holds its flight to the
     certificate's rho, whether it certifies anew or reuses the certificate; the flight of

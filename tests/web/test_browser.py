@@ -251,20 +251,10 @@ def test_camera_views_and_following_a_vehicle(live):
     page.get_by_role("button", name="Fit").click()
 
 
-def _plan_folder(example, folder):
-    import io
-
-    from rich.console import Console
-
-    from fleetsync.mission.commands import command_plan
-
-    command_plan(example, folder, False, Console(file=io.StringIO()))
-    return folder
-
-
 @pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_example_views_live_and_exports(browser, tmp_path, example):
-    folder = _plan_folder(example, tmp_path / "run")
+def test_every_example_views_live_and_exports(browser, planned_example, tmp_path, example):
+    result, folder = planned_example(example)  # the folder the examples matrix plans
+    assert result.exit_code == 0, result.stderr[-2000:]
     server = open_server("127.0.0.1", 0)
     viewer = build_scene(server, load_run(folder))
     page = browser.new_page(viewport={"width": 1280, "height": 800})
