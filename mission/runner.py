@@ -221,12 +221,17 @@ class MissionRun:
     def judged_by_certificate(self) -> bool:
         """The flight's verdict holds it to the certificate's rho, a bound measured by flights.
 
-        In a command that certifies (``run``) or flies the safety chain's plan; a
-        ``simulate`` of a plan alone has no rho to hold a measured flight to. The simulation
-        then reads ``certificate.json`` too (:meth:`inputs`): a flight judged without it, or
-        against another certificate, is judged again.
+        In a command that certifies (``run``) or flies the safety chain's plan, and in any
+        command that flies a plan whose certificate the folder holds for these inputs
+        (``simulate`` or ``view`` after ``certify`` or ``run``); a ``simulate`` of a plan
+        alone has no rho to hold a measured flight to. The simulation then reads
+        ``certificate.json`` too (:meth:`inputs`): a flight judged without it, or against
+        another certificate, is judged again; one judged against it is reused by every
+        command.
         """
-        return self.measures_rho and (self.certifies or self.chained)
+        if not self.measures_rho:
+            return False
+        return self.certifies or self.chained or self.check("certify").reusable
 
     @property
     def margin_m(self) -> float:
@@ -558,6 +563,8 @@ class MissionRun:
         self, outcome: PlanOutcome, write: Callable[[SimulationOutcome], None]
     ) -> StageResult[Flight]:
         """Fly the plan (or reuse metrics.json), its verdict held to the rho that was used."""
+        if self.tracking is None and self.judged_by_certificate:
+            self._reused_certificate()  # the folder's certificate for this plan: its rho
         if self.check("simulate").reusable:
             reused = self._reuse(lambda: _read_result(self.run.path / "metrics.json",
                                                       ("flight_verdict",)))  # fmt: skip

@@ -111,6 +111,22 @@ def test_a_run_after_another_command_holds_the_flight_to_the_certificates_rho(cl
     assert rho > 0 and check["limit"] == rho and check["ok"]
     again = cli("run", out)  # now the flight was judged by this certificate: reused
     assert "reused " + str(out) + "/sim.npz" in " ".join(again.stdout.split())
+    flown = cli("simulate", out)  # and by a command that does not certify: no --force
+    assert flown.exit_code == 0, flown.stderr
+    assert "reused " + str(out) + "/sim.npz" in " ".join(flown.stdout.split())
+
+
+def test_simulate_after_certify_holds_the_flight_to_the_folders_certificate(cli, tmp_path):
+    """The folder holds a certificate of this plan with a rho measured by flights: the flight
+    ``simulate`` then flies is judged against that rho, as ``run`` would judge it."""
+    m = variant(tmp_path, "se3", following={"type": "se3"}, simulation={"step_s": 0.002})
+    out = tmp_path / "c"
+    assert cli("certify", m, "-o", out).exit_code == 0
+    r = cli("simulate", out)
+    assert r.exit_code == 0, r.stderr
+    checks = json.loads((out / "metrics.json").read_text())["flight_verdict"]["checks"]
+    check = next(c for c in checks if c["key"] == "position_error")
+    assert check["limit"] == cert(out)["rho"] > 0
 
 
 def test_a_damaged_result_is_bad_input_and_force_recomputes_it(cli, tmp_path):
