@@ -39,6 +39,10 @@ same, measured from outside: the process start to exit and every child). ``exit_
 is the command's: 0 for the main example; with ``--mission examples/swap8.yaml`` (the paper's
 scenario, whose flight breaks the vehicles' limits) 3, after writing every file.
 
+Every command runs with Python's bytecode cache as a user's install has it (``child_env``:
+``PYTHONDONTWRITEBYTECODE`` is dropped), and the best of the repeats is taken, so the
+first repeat writes what the others read.
+
 The machine is shared: run it when it is quiet, and read the numbers as such (each line
 holds the load average, ``load_1min``). Usage::
 
@@ -169,8 +173,21 @@ def _children_cpu() -> float:
 STAGES = ("plan", "certify", "simulate")
 
 
-def run_case(mission: Path, out: Path) -> dict:
+def child_env() -> dict[str, str]:
+    """The commands' environment: this one, the tree first on the path, bytecode cached.
+
+    ``PYTHONDONTWRITEBYTECODE`` is dropped: a user's install reads its compiled modules
+    (pip compiles them on install; an editable install writes them on the first import),
+    while with the variable set (as in the development machine's environment) every process
+    compiled fleetsync's sources again, about 0.2 s of a reused ``run`` there.
+    """
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def run_case(mission: Path, out: Path) -> dict:
+    env = child_env()
     cpu0 = _children_cpu()
     start = time.perf_counter()
     r = subprocess.run(
@@ -217,7 +234,7 @@ def console_script() -> list[str]:
 
 def command_case(args: list[str]) -> dict:
     """One run of ``fleetsync ARGS``: wall and CPU time (the process and its children)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = child_env()
     cpu0 = _children_cpu()
     start = time.perf_counter()
     r = subprocess.run(console_script() + args, capture_output=True, cwd=ROOT, env=env)

@@ -44,7 +44,13 @@ def format_location(loc: tuple[object, ...]) -> str:
     return out
 
 
-class _NoDuplicatesLoader(yaml.SafeLoader):
+#: libyaml's parser where PyYAML was built with it (the wheels are), else PyYAML's own: the same
+#: nodes and marks, but the pure-Python composer took 0.15 s of a reused run's 0.9 s on the
+#: main example's 1242 nodes, and the file was composed twice
+_SafeLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _NoDuplicatesLoader(_SafeLoader):  # type: ignore[misc,valid-type]
     """SafeLoader that rejects duplicate mapping keys (a silent overwrite otherwise)."""
 
 
@@ -97,12 +103,14 @@ def _graph_size(node: yaml.Node, source: str) -> None:
 
 
 def _parse_yaml(text: str, source: str) -> object:
+    loader = _NoDuplicatesLoader(text)
     try:
-        node = yaml.compose(text, Loader=_NoDuplicatesLoader)
+        # composed once: the graph is measured before anything is built from it
+        node = loader.get_single_node()
         if node is None:
             raise BadInput(f"{source}: the file is empty; a mission needs at least 'vehicles'")
         _graph_size(node, source)
-        return yaml.load(text, Loader=_NoDuplicatesLoader)
+        return loader.construct_document(node)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -112,6 +120,8 @@ def _parse_yaml(text: str, source: str) -> object:
         raise BadInput(f"{source}: not valid YAML: {exc}") from None
     except RecursionError:
         raise BadInput(f"{source}: the YAML nests too deeply") from None
+    finally:
+        loader.dispose()
 
 
 def _model_at(loc: Loc) -> type[BaseModel] | None:
