@@ -17,15 +17,20 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TypeAlias, cast
+from typing import TYPE_CHECKING, TypeAlias, cast
 
 from fleetsync.mission.jsonvalues import opt_float, req_float
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "FORMAT",
     "HEADER_KEYS",
     "OFFSETS_REASON",
+    "TABLE_COLUMNS",
     "CertificateRow",
+    "CertifyOutcome",
     "ChainRecord",
     "ChainRound",
     "FlownNetwork",
@@ -33,6 +38,7 @@ __all__ = [
     "MissionCertificate",
     "RowSeparation",
     "TunedGains",
+    "display_row",
     "guaranteeing_rows",
 ]
 
@@ -652,3 +658,67 @@ class MissionCertificate:
             tuned_record=tuned or None,
             chain=ChainRecord.from_dict(doc) if "chain_closed" in doc else None,
         )
+
+
+@dataclass(frozen=True)
+class CertifyOutcome:
+    """The mission certificate and the QoS estimate mu_hat(t) (Fig. 5) along the plan.
+
+    A certificate read back from a run folder has empty ``times`` and ``mu_hat`` (its figure
+    is there already).
+    """
+
+    certificate: MissionCertificate
+    times: np.ndarray
+    mu_hat: np.ndarray
+
+    @property
+    def document(self) -> dict[str, object]:
+        """certificate.json's content (flat keys, SI)."""
+        return self.certificate.to_document()
+
+    @property
+    def table(self) -> list[dict[str, object]]:
+        """The comparison table as certificate.json holds it."""
+        return [r.to_dict() for r in self.certificate.rows]
+
+
+TABLE_COLUMNS = (
+    "source", "valid", "lambda [1/s]", "kappa1", "kappa2", "admissible (21)", "offset [s]",
+    "meets (21)", "guaranteed sep. [m]",
+)  # fmt: skip
+
+
+def display_row(r: CertificateRow) -> list[str]:
+    """One certificate row as the CLI table and report.md show it (:data:`TABLE_COLUMNS`).
+
+    "offset [s]": the initial gamma offset (21) tolerates (every gamma_i(0) - o_i within that
+    many seconds of a common value, gamma_dot(0) = 1). "meets (21)" is yes or no whenever the
+    answer is known ("? rho" when it needs a path-following bound). A guaranteed separation
+    <= 0 m is not a distance, and where (21) fails nothing guarantees one (Theorem 1 needs
+    (21) for (6)): both read "none". A row that does not cover the network that is flown (a
+    delayed or directed network, the nominal rows of a range network) guarantees nothing of
+    the flight: "- (not flown)".
+    """
+    from fleetsync.mission.summary import format_value as f
+
+    unknown = "? rho" if r.valid else "-"
+    meets, sep = r.meets_21, r.guaranteed_separation_m
+    offset = r.admissible_gamma_offset_s
+    if not r.covers_flown:  # a separation of a network that is not flown guarantees nothing
+        sep_text = "- (not flown)" if r.valid else "-"
+    else:
+        sep_text = (
+            unknown if sep is None else (f(sep) if sep > 0 and meets is not False else "none")
+        )
+    return [
+        r.source,
+        f(r.valid),
+        f(r.rate),
+        f(r.kappa1),
+        f(r.kappa2),
+        f(r.admissible_error),
+        "-" if offset is None else f"+-{offset:.3g}",
+        unknown if meets is None else f(meets),
+        sep_text,
+    ]

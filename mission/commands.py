@@ -33,7 +33,7 @@ from fleetsync.mission.spec import Mission
 from fleetsync.mission.summary import final_time_note, format_value
 
 if TYPE_CHECKING:
-    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.certfile import CertifyOutcome
     from fleetsync.mission.closed_loop import SimulationLog
     from fleetsync.mission.gaintuning import TunedMission
     from fleetsync.mission.pipeline import PlanOutcome
@@ -777,8 +777,8 @@ def command_export(
 # --------------------------------------------------------------------------- certify
 def certificate_table(table: Sequence[CertificateRow]) -> Table:
     """Paper vs SDP(28) vs SDP(full): rate, kappas, (21) in the user's terms, separation
-    (:func:`fleetsync.mission.certify.display_row`)."""
-    from fleetsync.mission.certify import TABLE_COLUMNS, display_row
+    (:func:`fleetsync.mission.certfile.display_row`)."""
+    from fleetsync.mission.certfile import TABLE_COLUMNS, display_row
 
     out = Table(title="coordination certificates", title_justify="left")
     for col in TABLE_COLUMNS:

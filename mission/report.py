@@ -103,7 +103,7 @@ def _plan_section(m: Mission, plan_doc: PlanDocument, lengths: Sequence[float]) 
 
 
 def _certificate_section(cert: MissionCertificate, notes: Sequence[str]) -> list[str]:
-    from fleetsync.mission.certify import TABLE_COLUMNS, display_row
+    from fleetsync.mission.certfile import TABLE_COLUMNS, display_row
 
     out = ["## Coordination certificate", ""]
     if cert.rows:

@@ -49,7 +49,7 @@ if TYPE_CHECKING:
     from contextlib import AbstractContextManager
 
     from fleetsync.geometry.trajectory import Trajectory
-    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.certfile import CertifyOutcome
     from fleetsync.mission.gaintuning import TunedMission
     from fleetsync.mission.pipeline import PlanOutcome
     from fleetsync.mission.safety import RhoSource
@@ -645,7 +645,7 @@ def read_certificate(path: Path) -> CertifyOutcome:
     """
     import numpy as np
 
-    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.certfile import CertifyOutcome
 
     doc = _read_result(path, ("table", "certified"))
     try:

@@ -54,7 +54,7 @@ from fleetsync.mission.spec import Mission
 from fleetsync.verify.scenario import ScenarioBound
 
 if TYPE_CHECKING:
-    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.certfile import CertifyOutcome
     from fleetsync.mission.pipeline import PlanOutcome
 
 __all__ = [

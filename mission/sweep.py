@@ -39,7 +39,7 @@ from fleetsync.mission.spec import Mission
 
 if TYPE_CHECKING:
     from fleetsync.geometry.trajectory import Trajectory
-    from fleetsync.mission.certify import CertifyOutcome
+    from fleetsync.mission.certfile import CertifyOutcome
     from fleetsync.mission.pipeline import PlanOutcome
     from fleetsync.mission.safety import TrackingBound
 
