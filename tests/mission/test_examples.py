@@ -1,8 +1,8 @@
 """Every shipped example through every command a user runs on it (issue 16).
 
-A file added to examples/ joins the matrix by being there. Each command that takes a mission
-file runs once; the commands that take a run folder (``view --export``, ``export``) reuse the
-folder of ``run``. ``simulate`` and ``run`` may exit 3 when the simulated flight breaks a
+A file added to examples/ joins the matrix by being there. ``validate`` and ``plan`` take the
+mission file; ``certify``, ``simulate``, ``run`` then take the plan's folder, one after the
+other, as a user's session does, and ``view --export`` and ``export`` the folder ``run`` made. ``simulate`` and ``run`` may exit 3 when the simulated flight breaks a
 limit (swap8 breaks E in flight, as in the paper); then every file is still written and the
 message names the failing check.
 """
