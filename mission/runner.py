@@ -549,11 +549,13 @@ class MissionRun:
                 self.m, list(outcome.plan.trajectories), lambda done, total: update(done, total)
             )
 
-    def simulate_fresh(self, outcome: PlanOutcome, *, rho: float | None) -> SimulationOutcome:
+    def simulate_fresh(
+        self, outcome: PlanOutcome, *, rho: float | None, status: str = "simulating"
+    ) -> SimulationOutcome:
         """A closed-loop flight along ``outcome`` (not written)."""
         from fleetsync.mission.simulate import simulate_mission, wait_for_compilation
 
-        with self._bar("simulate", "simulating") as update:
+        with self._bar("simulate", status) as update:
             wait_for_compilation(self.compiling)
             self.compiling = None
             return simulate_mission(self.m, list(outcome.plan.trajectories), progress=update,
@@ -565,13 +567,17 @@ class MissionRun:
         """Fly the plan (or reuse metrics.json), its verdict held to the rho that was used."""
         if self.tracking is None and self.judged_by_certificate:
             self._reused_certificate()  # the folder's certificate for this plan: its rho
-        if self.check("simulate").reusable:
+        check = self.check("simulate")
+        if check.reusable:
             reused = self._reuse(lambda: _read_result(self.run.path / "metrics.json",
                                                       ("flight_verdict",)))  # fmt: skip
             if reused is not None:
                 return StageResult(ReusedSimulation(reused), True)
+        status = "simulating"
+        if check.present and check.changed == ("certificate.json",):
+            status = "simulating again: the flight was not judged against this certificate's rho"
         rho = None if self.tracking is None else self.tracking.rho_m
-        flight = self.simulate_fresh(outcome, rho=rho)
+        flight = self.simulate_fresh(outcome, rho=rho, status=status)
         write(flight)
         self._record("simulate")
         return StageResult(flight, False)

@@ -105,6 +105,8 @@ def test_a_run_after_another_command_holds_the_flight_to_the_certificates_rho(cl
     r = cli("run", out)
     assert r.exit_code == 0, r.stderr  # no --force: the run replaces a verdict it judges anew
     assert "reused " + str(out) + "/sim.npz" not in " ".join(r.stdout.split())
+    if first == "simulate":  # and says why it flies again
+        assert "not judged against this certificate's rho" in " ".join(r.stdout.split())
     rho = cert(out)["rho"]
     checks = json.loads((out / "metrics.json").read_text())["flight_verdict"]["checks"]
     check = next(c for c in checks if c["key"] == "position_error")
