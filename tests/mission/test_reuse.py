@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
 
 import pytest
 import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from tests.conftest import ROOT
+from tests.mission.test_examples import _differences, run_digest
 
 SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"
 
@@ -116,6 +123,47 @@ def test_a_run_after_another_command_holds_the_flight_to_the_certificates_rho(cl
     flown = cli("simulate", out)  # and by a command that does not certify: no --force
     assert flown.exit_code == 0, flown.stderr
     assert "reused " + str(out) + "/sim.npz" in " ".join(flown.stdout.split())
+
+
+@pytest.fixture(scope="module")
+def se3_mission_and_fresh_run(tmp_path_factory):
+    """The SE(3) variant of square4 (rho measured by its one flight: nothing random) and
+    the folder of a ``run`` of it into a new folder, in a process of its own."""
+    tmp = tmp_path_factory.mktemp("order")
+    m = variant(tmp, "se3", following={"type": "se3"}, simulation={"step_s": 0.002})
+    fresh = tmp / "fresh"
+    done = subprocess.run(
+        [sys.executable, "-m", "fleetsync.mission.cli", "run", str(m), "-o", str(fresh)],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    return m, fresh
+
+
+@settings(
+    max_examples=6,
+    deadline=None,
+    derandomize=True,  # the same orders on every machine: CI flies what a developer flies
+    suppress_health_check=[HealthCheck.function_scoped_fixture],  # cli keeps no state
+)
+@given(before=st.lists(st.sampled_from(["plan", "certify", "simulate", "run"]), max_size=3))
+def test_the_order_of_the_commands_on_a_folder_changes_no_number(
+    cli, se3_mission_and_fresh_run, before
+):
+    """Any session of plan, certify, simulate and run on one folder, then run: the folder
+    holds what a run into a new folder holds (plan, certificate, verdict), each flight judged
+    against the certificate's rho, and nothing asked for --force on the way."""
+    m, fresh = se3_mission_and_fresh_run
+    out = Path(tempfile.mkdtemp()) / "session"
+    for k, command in enumerate([*before, "run"]):
+        r = cli(command, m, "-o", out) if k == 0 else cli(command, out)
+        assert r.exit_code == 0, f"{[*before, 'run']}: {command}: {r.stderr[-1000:]}"
+    changed = _differences(run_digest(fresh), run_digest(out))
+    assert not changed, f"after {before}: {changed[:5]}"
+    checks = json.loads((out / "metrics.json").read_text())["flight_verdict"]["checks"]
+    assert next(c for c in checks if c["key"] == "position_error")["limit"] == cert(out)["rho"]
+    shutil.rmtree(out.parent)
 
 
 def test_simulate_after_certify_holds_the_flight_to_the_folders_certificate(cli, tmp_path):
