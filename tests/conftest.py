@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import fcntl
 import json
+import math
 import os
 import subprocess
 import sys
@@ -78,3 +79,40 @@ def planned_example(tmp_path_factory):
         return CliResult(**json.loads(record.read_text())), folder
 
     return plan
+
+
+def run_digest(folder) -> dict:
+    """What must not change in a run folder: the plan, the certificate and the verdict."""
+    plan = json.loads((folder / "plan.json").read_text())
+    cert = json.loads((folder / "certificate.json").read_text())
+    metrics = json.loads((folder / "metrics.json").read_text())
+    return {
+        "plan": [[v["name"], v["t_final"], v["control_points"]] for v in plan["vehicles"]],
+        "certificate": {
+            k: v
+            for k, v in cert.items()
+            if not k.endswith("solve_time_s") and not isinstance(v, (list, dict))
+        },
+        "verdict": [[c["key"], c["ok"], c["worst"]] for c in metrics["flight_verdict"]["checks"]],
+    }
+
+
+def digest_differences(before, now, where="") -> list[str]:
+    """Where two digests differ (numbers within 1e-6 relative are the same)."""
+    if isinstance(before, dict) and isinstance(now, dict):
+        out = [f"{where}.{k}: missing" for k in before.keys() - now.keys()]
+        out += [f"{where}.{k}: new" for k in now.keys() - before.keys()]
+        for k in before.keys() & now.keys():
+            out += digest_differences(before[k], now[k], f"{where}.{k}")
+        return out
+    if isinstance(before, list) and isinstance(now, list) and len(before) == len(now):
+        return [
+            d
+            for k, (b, n) in enumerate(zip(before, now, strict=True))
+            for d in digest_differences(b, n, f"{where}[{k}]")
+        ]
+    numbers = (int, float)
+    if isinstance(before, numbers) and isinstance(now, numbers) and not isinstance(before, bool):
+        same = math.isclose(before, now, rel_tol=1e-6, abs_tol=1e-9)
+        return [] if same else [f"{where}: {before!r} -> {now!r}"]
+    return [] if before == now else [f"{where}: {before!r} -> {now!r}"]

@@ -10,12 +10,11 @@ message names the failing check.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 
 import pytest
 
-from tests.conftest import EXAMPLES, ROOT
+from tests.conftest import EXAMPLES, ROOT, digest_differences, run_digest
 
 EXAMPLE_FILES = sorted(EXAMPLES.glob("*.yaml"))
 #: examples that close the safety chain (README): run must exit 0 on them
@@ -33,43 +32,6 @@ RUN_FILES = (*SIM_FILES, "certificate.json", "report.md")
 #: flights, the braking stops in the certified network, the planner's routed guesses; then
 #: the reachable-set row, which the safety chain closes on, and every template recorded)
 REFERENCE = json.loads((ROOT / "tests" / "data" / "examples_reference.json").read_text())
-
-
-def run_digest(folder) -> dict:
-    """What must not change in a run folder: the plan, the certificate and the verdict."""
-    plan = json.loads((folder / "plan.json").read_text())
-    cert = json.loads((folder / "certificate.json").read_text())
-    metrics = json.loads((folder / "metrics.json").read_text())
-    return {
-        "plan": [[v["name"], v["t_final"], v["control_points"]] for v in plan["vehicles"]],
-        "certificate": {
-            k: v
-            for k, v in cert.items()
-            if not k.endswith("solve_time_s") and not isinstance(v, (list, dict))
-        },
-        "verdict": [[c["key"], c["ok"], c["worst"]] for c in metrics["flight_verdict"]["checks"]],
-    }
-
-
-def _differences(before, now, where="") -> list[str]:
-    """Where two digests differ (numbers within 1e-6 relative are the same)."""
-    if isinstance(before, dict) and isinstance(now, dict):
-        out = [f"{where}.{k}: missing" for k in before.keys() - now.keys()]
-        out += [f"{where}.{k}: new" for k in now.keys() - before.keys()]
-        for k in before.keys() & now.keys():
-            out += _differences(before[k], now[k], f"{where}.{k}")
-        return out
-    if isinstance(before, list) and isinstance(now, list) and len(before) == len(now):
-        return [
-            d
-            for k, (b, n) in enumerate(zip(before, now, strict=True))
-            for d in _differences(b, n, f"{where}[{k}]")
-        ]
-    numbers = (int, float)
-    if isinstance(before, numbers) and isinstance(now, numbers) and not isinstance(before, bool):
-        same = math.isclose(before, now, rel_tol=1e-6, abs_tol=1e-9)
-        return [] if same else [f"{where}: {before!r} -> {now!r}"]
-    return [] if before == now else [f"{where}: {before!r} -> {now!r}"]
 
 
 def _ok(result, command: str, allowed=(0,)) -> None:
@@ -155,7 +117,7 @@ def test_every_command_runs_on_the_example(cli, planned_example, tmp_path, examp
     _failed_checks_named(result, run_dir, "run")
 
     if example.stem in REFERENCE:
-        changed = _differences(REFERENCE[example.stem], run_digest(run_dir))
+        changed = digest_differences(REFERENCE[example.stem], run_digest(run_dir))
         assert not changed, f"{example.stem}: {len(changed)} differences, {changed[:10]}"
 
     if example.stem in CLOSES_THE_CHAIN:

@@ -14,8 +14,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tests.conftest import ROOT
-from tests.mission.test_examples import _differences, run_digest
+from tests.conftest import ROOT, digest_differences, run_digest
 
 SQUARE4 = ROOT / "tests" / "data" / "square4.yaml"
 
@@ -159,7 +158,7 @@ def test_the_order_of_the_commands_on_a_folder_changes_no_number(
     for k, command in enumerate([*before, "run"]):
         r = cli(command, m, "-o", out) if k == 0 else cli(command, out)
         assert r.exit_code == 0, f"{[*before, 'run']}: {command}: {r.stderr[-1000:]}"
-    changed = _differences(run_digest(fresh), run_digest(out))
+    changed = digest_differences(run_digest(fresh), run_digest(out))
     assert not changed, f"after {before}: {changed[:5]}"
     checks = json.loads((out / "metrics.json").read_text())["flight_verdict"]["checks"]
     assert next(c for c in checks if c["key"] == "position_error")["limit"] == cert(out)["rho"]
