@@ -4,6 +4,7 @@
     python bench/plan.py --hard          # circle-antipodal 16-128 (planar, 3-D), show25, clutter12, lab16-3d
     python bench/plan.py --cases dense-cluster10   # 10 vehicles through a dense obstacle cluster
     python bench/plan.py --quick         # swap8 and ring8 (CI smoke)
+    python bench/plan.py --scale         # sphere-swap40, circle-antipodal64/128-3d, show-sphere256/1000
     python bench/plan.py --cases ring16 circle-antipodal64-3d show25   # chosen cases
     python bench/plan.py --repeat 3      # each case three times (the machine is shared)
 
@@ -19,7 +20,10 @@ tightness (certified minimum separation / E). The hard cases (planner.scenarios:
 circle-antipodalN[-3d], show25, clutter12, lab16-3d; dense-clusterN of planner.dense_scenarios:
 N vehicles through a dense cluster of 19 spheres, boxes and cylinders, which the routed initial
 guess of planner.route threads) and ring64 print their goal beside the figures
-(``goal_s``, plan + certify wall time) and ``goal_met`` (certified and within the goal).
+(``goal_s``, plan + certify wall time; ``goal_cpu_s``, CPU time, for the shows) and
+``goal_met`` (certified and within the goal). The scale cases of issue 31 (``--scale``):
+sphere-swapN (N vehicles on a sphere to their antipodes, hover to hover) and show-sphereN
+(N drones from launch pads to a sphere at minimum time) of planner.scenarios.
 ``total_cpu_s`` is the process's CPU time for the same span: on a machine shared with other
 jobs it moves much less than the wall time (IPOPT and MUMPS run in this process, one BLAS
 thread). Figures only: nothing is asserted.
@@ -50,7 +54,9 @@ from fleetsync.planner.scenarios import (  # noqa: E402
     cluttered_problem,
     lab_swap_problem,
     ring_problem,
+    show_sphere_problem,
     show_transition_problem,
+    sphere_swap_problem,
     swap8_problem,
 )
 from fleetsync.verify.plan_check import certify_plan  # noqa: E402
@@ -64,15 +70,27 @@ HARD_CASES = (
     "clutter12",
     "lab16-3d",
 )
-# plan + certify wall time to reach on the 2-core machine, s (issue 17)
+# plan + certify wall time to reach on the 2-core machine, s (issue 17; the 3-D fleets and
+# sphere-swap40 issue 31's)
 GOALS_S = {
     "ring64": 10.0,
     "circle-antipodal64": 30.0,
-    "circle-antipodal64-3d": 30.0,
+    "circle-antipodal64-3d": 20.0,
     "circle-antipodal128": 120.0,
-    "circle-antipodal128-3d": 120.0,
+    "circle-antipodal128-3d": 60.0,
     "show25": 3.0,
+    "sphere-swap40": 20.0,
 }
+# issue 31's scale goals
+SCALE_CASES = (
+    "sphere-swap40",
+    "circle-antipodal64-3d",
+    "circle-antipodal128-3d",
+    "show-sphere256",
+    "show-sphere1000",
+)
+# plan + certify CPU time to reach, s (issue 31: the shows)
+GOALS_CPU_S = {"show-sphere256": 15.0, "show-sphere1000": 120.0}
 
 
 def problem_for(case: str) -> PlanningProblem:
@@ -91,6 +109,9 @@ def problem_for(case: str) -> PlanningProblem:
             return circle_antipodal_problem(int(count), planar=planar)
     if case == "show25":
         return show_transition_problem()
+    for prefix, make in (("sphere-swap", sphere_swap_problem), ("show-sphere", show_sphere_problem)):
+        if case.startswith(prefix) and case[len(prefix) :].isdigit():
+            return make(int(case[len(prefix) :]))
     if case == "clutter12":
         return cluttered_problem()
     if case == "lab16-3d":
@@ -101,7 +122,7 @@ def problem_for(case: str) -> PlanningProblem:
         return dense_cluster_problem(int(case[len("dense-cluster") :]))
     raise SystemExit(
         f"unknown case {case!r} (swap8, swap8_3d, ringN, circle-antipodalN[-3d], show25, "
-        "clutter12, lab16-3d, dense-clusterN)"
+        "clutter12, lab16-3d, dense-clusterN, sphere-swapN, show-sphereN)"
     )
 
 
@@ -152,21 +173,38 @@ def run_case(case: str, problem: PlanningProblem) -> dict:
         "tightness": round(float(cert.tightness), 5),
         "min_separation_lower_m": None if closest is None else round(float(closest.lower), 6),
         "goal_s": GOALS_S.get(case),
-        "goal_met": None
-        if case not in GOALS_S
-        else bool(cert.feasible and t2 - t0 < GOALS_S[case]),
+        "goal_cpu_s": GOALS_CPU_S.get(case),
+        "goal_met": _goal_met(case, bool(cert.feasible), t2 - t0, c2 - c0),
         "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
+
+
+def _goal_met(case: str, certified: bool, wall_s: float, cpu_s: float) -> bool | None:
+    """Certified within the case's goal (None: the case has none)."""
+    if case in GOALS_CPU_S:
+        return certified and cpu_s < GOALS_CPU_S[case]
+    if case in GOALS_S:
+        return certified and wall_s < GOALS_S[case]
+    return None
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="only swap8 and ring8")
     parser.add_argument("--hard", action="store_true", help="the hard cases (module docstring)")
+    parser.add_argument("--scale", action="store_true", help="issue 31's scale goals")
     parser.add_argument("--cases", nargs="*", help="e.g. swap8 ring16 (also swap8_3d)")
     parser.add_argument("--repeat", type=int, default=1, help="runs per case")
     args = parser.parse_args(argv)
-    cases = args.cases or (QUICK_CASES if args.quick else HARD_CASES if args.hard else ALL_CASES)
+    cases = args.cases or (
+        QUICK_CASES
+        if args.quick
+        else HARD_CASES
+        if args.hard
+        else SCALE_CASES
+        if args.scale
+        else ALL_CASES
+    )
     for case in cases:
         problem = problem_for(case)
         for k in range(max(args.repeat, 1)):

@@ -36,6 +36,7 @@ from fleetsync.planner.formulation import restriction
 __all__ = [
     "MIN_PIECE",
     "PairTable",
+    "near_pairs",
     "pair_index",
     "pair_pieces",
     "pair_table",
@@ -209,24 +210,39 @@ def pair_table(
     points: FloatArray,
     durations: FloatArray,
     stops: FloatArray | None = None,
+    within: float | None = None,
 ) -> PairTable:
     """The shared grid for most pairs (vectorised), a pair's own grid once it was refined.
 
     ``stops`` (n,): the stop ratios k_i (module docstring); None or 0 holds a vehicle at its
     goal once it has arrived. Every grid gets the stops' breaks (:func:`stop_breaks`).
+
+    ``within`` (m): the broad phase. Only the shared-grid pieces whose two control-point
+    boxes come closer than ``within`` get an entry (:func:`near_pairs`); every curve lies
+    in the convex hull of its control points, so a pair left out is at least ``within``
+    apart on that piece, and so is anything within ``g`` of either curve at ``within`` - 2g.
+    None expands every pair (O(n^2) entries per piece); refined pairs always get theirs.
     """
     iu, ju = np.triu_indices(n, 1)
     ratio = float(np.max(durations)) / durations
     grid = _with_stops(grid, durations, stops)
-    coeffs = _pair_coefficients(_restricted_points(points, grid, durations, stops), iu, ju)
-    k_idx, q_idx = np.meshgrid(np.arange(grid.size - 1), np.arange(iu.size), indexing="ij")
+    restricted = _restricted_points(points, grid, durations, stops)
     keep = np.ones(iu.size, dtype=bool)
     for i, j in pair_grids:
         keep[pair_index(n, i, j)] = False
-    mask = np.broadcast_to(keep[None, :], k_idx.shape)
-    parts_i, parts_j = [iu[q_idx[mask]]], [ju[q_idx[mask]]]
-    parts_u0, parts_u1 = [grid[k_idx[mask]]], [grid[k_idx[mask] + 1]]
-    parts_c = [coeffs[mask]]
+    if within is None:
+        k_idx, q_idx = np.meshgrid(np.arange(grid.size - 1), np.arange(iu.size), indexing="ij")
+        mask = np.broadcast_to(keep[None, :], k_idx.shape)
+        k_sel, i_sel, j_sel = k_idx[mask], iu[q_idx[mask]], ju[q_idx[mask]]
+    else:
+        k_sel, i_sel, j_sel = near_pairs(restricted, within)
+        shared = keep[i_sel * n - i_sel * (i_sel + 1) // 2 + (j_sel - i_sel - 1)]  # pair_index
+        k_sel, i_sel, j_sel = k_sel[shared], i_sel[shared], j_sel[shared]
+    diff = restricted[k_sel, i_sel] - restricted[k_sel, j_sel]
+    parts_i, parts_j = [i_sel], [j_sel]
+    parts_u0, parts_u1 = [grid[k_sel]], [grid[k_sel + 1]]
+    big_n = points.shape[1] - 1
+    parts_c = [bz.squared_norm_batch(diff) if diff.size else np.zeros((0, 2 * big_n + 1))]
     for (i, j), g in pair_grids.items():
         g = _with_stops(g, durations, stops)
         parts_c.append(bz.squared_norm_batch(_pair_points(points, g, durations, stops, i, j)))
@@ -242,6 +258,44 @@ def pair_table(
         np.concatenate(parts_c),
         ratio,
         float(np.max(durations)),
+    )
+
+
+def near_pairs(restricted: FloatArray, within: float) -> tuple[IntArray, IntArray, IntArray]:
+    r"""(piece, i, j), i < j, of the pieces where the control-point boxes of i and j lie
+    closer than ``within`` (m), in piece-then-pair order.
+
+    ``restricted`` (K, n, N+1, 3): the control points of every vehicle on every piece. The
+    boxes' Euclidean distance bounds the curves' from below (convex hull property). A k-d
+    tree over the boxes' centres (scipy.spatial.cKDTree) finds the pairs whose centres lie
+    within ``within`` + 2 h_max (h the half-diagonal: boxes farther apart cannot come closer
+    than ``within``); the exact box distance then decides. O(n log n + candidates) per piece
+    instead of n (n - 1) / 2.
+    """
+    from scipy.spatial import cKDTree
+
+    lo, hi = restricted.min(axis=2), restricted.max(axis=2)  # (K, n, 3)
+    centre, half = 0.5 * (lo + hi), 0.5 * np.linalg.norm(hi - lo, axis=2)
+    out_k, out_i, out_j = [], [], []
+    for k in range(restricted.shape[0]):
+        radius = float(within) + 2.0 * float(half[k].max())
+        cand = cKDTree(centre[k]).query_pairs(radius, output_type="ndarray")
+        if cand.size == 0:
+            continue
+        i, j = cand[:, 0], cand[:, 1]
+        gap = np.maximum(0.0, np.maximum(lo[k, j] - hi[k, i], lo[k, i] - hi[k, j]))
+        near = np.einsum("ij,ij->i", gap, gap) < float(within) ** 2
+        order = np.lexsort((j[near], i[near]))
+        out_k.append(np.full(int(near.sum()), k))
+        out_i.append(i[near][order])
+        out_j.append(j[near][order])
+    if not out_k:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty
+    return (
+        np.concatenate(out_k).astype(np.int64),
+        np.concatenate(out_i).astype(np.int64),
+        np.concatenate(out_j).astype(np.int64),
     )
 
 

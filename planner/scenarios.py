@@ -36,6 +36,19 @@ The hard cases users fly (issue 17), where every straight line meets the others 
   heights 1-2 m (a fixed pattern, from a user's random mission), z free in [0.5, 3.5] m,
   E = 0.3 m, fixed t* = 23.72 s, the Crazyflie preset's desired limits (v_d in [0.2, 1.5] m/s,
   a_d,max = 5 m/s^2), energy objective.
+
+The scale cases of issue 31:
+
+- sphere-swapN: N vehicles on a sphere of radius 15 m about (0, 0, 20) m (a Fibonacci
+  lattice), each to its antipode through the centre, hover to hover (zero boundary velocity
+  and acceleration, v_d,min = 0), fixed t* = 20 s, E = 1 m, swap8's v_d,max and a_d,max,
+  energy objective, in a box 5 m beyond the sphere;
+- show-sphereN: a drone-show transition of N vehicles from a square grid of 2 m spacing at
+  1 m height (the launch pads) to a Fibonacci lattice on a sphere whose lattice spacing is
+  about 2.2 m, centred 3 m above its own radius, each pad to its slot by the assignment of
+  least total squared distance (scipy's linear_sum_assignment, as show tools assign), hover
+  to hover, v_d,max = 3 m/s, a_d,max = 3 m/s^2, E = 1 m, minimum time (free t* in [1, 120] s),
+  in a box 3 m beyond both shapes (above 0.5 m).
 """
 
 from __future__ import annotations
@@ -51,10 +64,13 @@ from fleetsync.planner.problem import PlannerSettings, PlanningProblem
 __all__ = [
     "certify_arguments",
     "circle_antipodal_problem",
+    "fibonacci_sphere",
     "cluttered_problem",
     "lab_swap_problem",
     "ring_problem",
+    "show_sphere_problem",
     "show_transition_problem",
+    "sphere_swap_problem",
     "swap8_problem",
 ]
 
@@ -208,6 +224,91 @@ def cluttered_problem(*, settings: PlannerSettings | None = None) -> PlanningPro
         geofence=(np.array([-20.0, -20.0, 3.0]), np.array([20.0, 20.0, 3.0])),
         obstacles=tuple(obstacles),
         obstacle_clearance=0.5,
+        settings=settings or PlannerSettings(),
+    )
+
+
+SPHERE_SWAP_RADIUS_M = 15.0
+SPHERE_SWAP_CENTRE_Z_M = 20.0
+SHOW_PAD_SPACING_M = 2.0
+SHOW_SLOT_SPACING_M = 2.2
+
+
+def fibonacci_sphere(n: int, radius_m: float) -> NDArray[np.float64]:
+    """n points spread evenly on a sphere of ``radius_m`` about the origin (golden-angle
+    spiral), (n, 3) m; neighbouring points lie about ``radius_m * sqrt(4 pi / n)`` apart."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    r = np.sqrt(1.0 - z**2)
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * k
+    return radius_m * np.c_[r * np.cos(phi), r * np.sin(phi), z]
+
+
+def sphere_swap_problem(n: int, *, settings: PlannerSettings | None = None) -> PlanningProblem:
+    """sphere-swapN (module docstring): n vehicles on a sphere swap to their antipodes, hover to hover."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    centre = np.array([0.0, 0.0, SPHERE_SWAP_CENTRE_Z_M])
+    offsets = fibonacci_sphere(int(n), SPHERE_SWAP_RADIUS_M)
+    rest = np.zeros((n, 3))
+    half = SPHERE_SWAP_RADIUS_M + 5.0
+    return PlanningProblem(
+        names=tuple(f"p{k + 1}" for k in range(n)),
+        starts=centre + offsets,
+        goals=centre - offsets,
+        v_min=0.0,
+        v_max=10.0,
+        a_max=5.0,
+        clearance=1.0,
+        degree=8,
+        t_final=CIRCLE_T_FINAL_S,
+        objective="energy",
+        start_velocities=rest,
+        goal_velocities=rest,
+        start_accelerations=rest,
+        goal_accelerations=rest,
+        geofence=(centre - half, centre + half),
+        settings=settings or PlannerSettings(),
+    )
+
+
+def show_sphere_problem(n: int, *, settings: PlannerSettings | None = None) -> PlanningProblem:
+    """show-sphereN (module docstring): n drones from launch pads to a sphere, at minimum time."""
+    from scipy.optimize import linear_sum_assignment
+
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    side = int(np.ceil(np.sqrt(n)))
+    g = SHOW_PAD_SPACING_M * (np.arange(side) - 0.5 * (side - 1))
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    pads = np.c_[gx.ravel(), gy.ravel(), np.ones(side * side)][:n]
+    radius = SHOW_SLOT_SPACING_M * np.sqrt(n / (4.0 * np.pi))
+    slots = fibonacci_sphere(int(n), radius) + np.array([0.0, 0.0, radius + 3.0])
+    cost = np.sum((pads[:, None, :] - slots[None, :, :]) ** 2, axis=2)
+    _, slot_of_pad = linear_sum_assignment(cost)
+    goals = slots[slot_of_pad]
+    rest = np.zeros((n, 3))
+    both = np.r_[pads, goals]
+    return PlanningProblem(
+        names=tuple(f"d{k + 1}" for k in range(n)),
+        starts=pads,
+        goals=goals,
+        v_min=0.0,
+        v_max=3.0,
+        a_max=3.0,
+        clearance=1.0,
+        degree=8,
+        t_final=None,
+        t_final_bounds=(1.0, 120.0),
+        objective="time",
+        start_velocities=rest,
+        goal_velocities=rest,
+        start_accelerations=rest,
+        goal_accelerations=rest,
+        geofence=(
+            np.r_[both[:, :2].min(axis=0) - 3.0, 0.5],
+            both.max(axis=0) + 3.0,
+        ),
         settings=settings or PlannerSettings(),
     )
 

@@ -14,7 +14,10 @@ polynomials on de Casteljau pieces, with exact structured derivatives
    whose certified lower bound (the coefficient hull) exceeds :math:`E + 2\Delta` cannot
    come within E and gets no rows; likewise an obstacle piece whose control-point box grown
    by :math:`\Delta` keeps the clearance (``box_distance``). Every round's solution
-   therefore meets every clearance, not only the ones with rows;
+   therefore meets every clearance, not only the ones with rows. A broad phase comes first
+   (:func:`fleetsync.planner.pairs.near_pairs`): a k-d tree over each piece's control-point
+   boxes, so that only the pairs whose boxes lie within :math:`E + 2\Delta` get their
+   distance coefficients computed at all (show-sphere256: 5.3k of 65k pieces);
 2. *solve* the NLP with IPOPT (warm-started from the previous round's point);
 3. *check* with the certified extrema of :mod:`fleetsync.geometry.bernstein`: vehicles whose speed or
    acceleration leaves its limits get speed and acceleration rows; a clearance piece that
@@ -143,6 +146,7 @@ from fleetsync.planner.problem import PlanningProblem
 __all__ = ["ipopt_options", "plan"]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: seconds between progress reports from inside a round's IPOPT solve (the first after that
@@ -346,14 +350,17 @@ def _blocks(
     pairs_with_rows: set[tuple[int, int]] = set()
     if n > 1:
         stops = _pair_stops(layout, state)
-        table = pair_table(n, state.grid, state.pair_grids, points, durations, stops)
+        k_of = np.zeros(n) if stops is None else stops
+        # a pair's distance moves at most reach * (the largest row sum of |M|) per vehicle:
+        # 1 on the path (convex combinations), more on the stop, an affine map of P; pieces
+        # whose control-point boxes lie farther apart than E + twice that cannot come within
+        # E in the round and are not expanded (the broad phase of pair_table)
+        within = lim.clearance + 2.0 * _amplified(reach, k_of, layout.N)
+        table = pair_table(n, state.grid, state.pair_grids, points, durations, stops, within)
         hull = table.coeffs.min(axis=1)
         keys, i_idx, j_idx, mats_i, mats_j = [], [], [], [], []
         fixed = layout.determined
-        k_of = np.zeros(n) if stops is None else stops
-        # a pair's distance moves at most reach * (the largest row sum of |M|) per vehicle:
-        # 1 on the path (convex combinations), more on the stop, an affine map of P
-        cand = np.flatnonzero(hull < (lim.clearance + 2.0 * _amplified(reach, k_of, layout.N)) ** 2)
+        cand = np.flatnonzero(hull < within**2)
         for e in cand:
             i, j = int(table.i[e]), int(table.j[e])
             u0, u1 = float(table.u0[e]), float(table.u1[e])
@@ -435,13 +442,18 @@ def _stops_in_fence(p: PlanningProblem, t_final: float, points: FloatArray) -> F
     r"""The guess with each free arrival slowed until its stop stays in the geofence.
 
     Where the guess's stop (:func:`_stop_ratios`, S_k P) leaves the fence, P_{N-1} moves
-    toward P_N by 0.8 at a time: v_0 shrinks, a_0 turns against it, and the stop shortens,
-    while the path at mid-flight moves little (P_{N-1}'s weight there is N / 2^N). Never below
-    v_d,min, and never so that the vehicle's sampled distance to another falls below
-    min(its distance before, 1.1 E) (the guess is built clear, and a guess made unclear
-    made swap8's first point violate the clearance). The stop's rows are hard in every
-    round, and the guess of circle-antipodal8-3d (fence 5 m past the goals, stops of 6.5 m)
-    made its first two rounds infeasible inside their trust region.
+    toward P_N by a fifth of their gap at a time: v_0 shrinks, a_0 turns against it, and the
+    stop shortens. P_3 .. P_{N-2} move with it by the least-squares compensation
+    (:func:`_slowdown_compensation`) that keeps the curve where it was before its last tenth
+    of time: moved alone, P_{N-1} carried the middle of the path with it (its weight there
+    is N / 2^N) and shifted the crossing of circle-antipodal32-3d by 0.09 m per step, which
+    brought the first step below the clearance and left the guess's stops 1.46 m outside
+    the fence; compensated, the crossing moves by about a millimetre. Never below v_d,min, and
+    never so that the vehicle's sampled distance to another falls below min(its distance
+    before, 1.05 E) (the guess is built clear, and a guess made unclear made swap8's first
+    point violate the clearance). The stop's rows are hard in every round: a guess whose
+    stops leave the fence made circle-antipodal8-3d's first two rounds, and every round of
+    circle-antipodal32-3d and 64-3d, infeasible inside their trust region.
     """
     if p.geofence is None:
         return points
@@ -456,10 +468,11 @@ def _stops_in_fence(p: PlanningProblem, t_final: float, points: FloatArray) -> F
         bz.evaluate(np.eye(big_n + 1), np.minimum(times / d, 1.0)) for d in durations
     ]  # per vehicle (times, N+1)
     xs = np.stack([basis[v] @ out[v] for v in range(p.n)])  # (n, times, 3)
+    movable, weights = _slowdown_compensation(big_n)
     for i in map(int, np.flatnonzero(free)):
         others = np.arange(p.n) != i
         floor = np.minimum(
-            np.min(np.linalg.norm(xs[others] - xs[i], axis=2), axis=1), 1.1 * p.clearance
+            np.min(np.linalg.norm(xs[others] - xs[i], axis=2), axis=1), 1.05 * p.clearance
         )
         for _ in range(8):
             k = float(_stop_ratios(p, out, durations)[i])
@@ -468,12 +481,34 @@ def _stops_in_fence(p: PlanningProblem, t_final: float, points: FloatArray) -> F
             if (np.all(stop >= lo) and np.all(stop <= hi)) or 0.8 * speed < p.v_min[i]:
                 break
             trial = out[i].copy()
-            trial[-2] = trial[-1] + 0.8 * (trial[-2] - trial[-1])
+            shift = 0.2 * (trial[-1] - trial[-2])
+            trial[-2] += shift
+            trial[movable] += weights[:, None] * shift[None, :]
             x_new = basis[i] @ trial
             if np.any(np.min(np.linalg.norm(xs[others] - x_new, axis=2), axis=1) < floor):
                 break
             out[i], xs[i] = trial, x_new
     return out
+
+
+def _slowdown_compensation(degree: int) -> tuple[IntArray, FloatArray]:
+    r"""Control points P_3 .. P_{N-2} and their moves c per unit move of P_{N-1}.
+
+    c minimises :math:`\sum_s w_s \| B_{N-1}(\tau_s) + \sum_k c_k B_k(\tau_s) \|^2` over
+    201 samples of [0, 1], w = 1 before tau = 0.9 and 1e-3 after: the curve keeps its place
+    except in the last tenth of its time, where the arrival slows. P_0 .. P_2 (the start's
+    position, velocity and acceleration) and P_N (the goal) do not move. Empty below degree 5.
+    """
+    movable = np.arange(3, degree - 1)
+    if movable.size == 0:
+        return movable, np.zeros(0)
+    taus = np.linspace(0.0, 1.0, 201)
+    basis = bz.evaluate(np.eye(degree + 1), taus)
+    root_w = np.sqrt(np.where(taus < 0.9, 1.0, 1e-3))
+    c = np.linalg.lstsq(
+        basis[:, movable] * root_w[:, None], -basis[:, degree - 1] * root_w, rcond=None
+    )[0]
+    return movable, c
 
 
 def _pair_stops(layout: Layout, state: _State) -> FloatArray | None:
@@ -563,9 +598,10 @@ def _stops_hold(
                     return False
     if p.n < 2 or big_n < STOP_MIN_DEGREE:
         return True
-    table = pair_table(p.n, state.grid, state.pair_grids, points, durations, stops)
-    arrived = table.u1 > float(np.min(durations)) / float(np.max(durations)) + 1e-12
     need = (p.clearance * (1.0 + 0.5 * p.settings.margin)) ** 2
+    # pieces whose boxes lie sqrt(need) apart keep it (pair_table's broad phase)
+    table = pair_table(p.n, state.grid, state.pair_grids, points, durations, stops, need**0.5)
+    arrived = table.u1 > float(np.min(durations)) / float(np.max(durations)) + 1e-12
     near = np.flatnonzero(arrived & (table.coeffs.min(axis=1) < need))
     if near.size == 0:
         return True
@@ -583,10 +619,14 @@ def _update_stops(
     nothing changes; nor where the flown stops, at k', already meet their conditions
     (:func:`_stops_hold`: a stop whose rows do not bind need not match its k to IPOPT's
     noise, 1e-4 of k on circle-antipodal8-3d). Else each k takes a secant step on :math:`g(\log k) = \log k' - \log k`
-    from the last update, its slope clipped to [-3, -1/2] (a plain k' without one): at a
+    from the last update, its slope clipped to [-3, -1] (a plain k' without one): at a
     fence that binds, the arrival speed goes as 1/k and k' as the speed, so the plain
     iteration k <- k' alternates between two values, while g is linear in log k there and
-    the secant lands on the fixed point in one step. After _MAX_STOP_UPDATES updates the
+    the secant lands on the fixed point in one step. The clip keeps every step between k and
+    k' (at slope -1 it is k' itself): a secant flatter than -1 stepped past k', and where a
+    freed t* had halved in the round (k = T / t* doubled with it) it sent a stop ratio to
+    8.2, put the stop rows 12.8 m outside the fence and made two rounds infeasible (six
+    vehicles at minimum time ended at t* = 3.08 s instead of 2.35 s). After _MAX_STOP_UPDATES updates the
     stops no longer ask for rounds (the certificate of the flown references judges them).
     """
     if state.stop_updates >= _MAX_STOP_UPDATES or not np.any(state.stops > 0.0):
@@ -606,9 +646,9 @@ def _update_stops(
         ok = on & (np.abs(dx) > 1e-12)
         slope = np.where(ok, (g - g_prev) / np.where(ok, dx, 1.0), -1.0)
     # dg/dlog k is -1 where k does not change the plan and -2 where a fence binds (the
-    # speed goes as 1/k); a secant outside [-3, -1/2] is noise from a round that moved for
-    # other reasons (a tightness split), and the plain update serves better there
-    slope = np.clip(slope, -3.0, -0.5)
+    # speed goes as 1/k); a secant steeper than -3 is noise from a round that moved for
+    # other reasons (a tightness split), and one flatter than -1 steps past k' (docstring)
+    slope = np.clip(slope, -3.0, -1.0)
     new = np.where(on, np.exp(x - g / slope), state.stops)
     state.stop_last = (x, g)
     state.stops = new

@@ -27,7 +27,9 @@ from fleetsync.mission.pipeline import (
     plan_mission,
     pre_check_mission,
 )
+from fleetsync.planner.initial_guess import initial_guess, initial_t_final
 from fleetsync.planner.pairs import pair_table
+from fleetsync.planner.scenarios import circle_antipodal_problem
 
 E = 1.0
 
@@ -84,6 +86,49 @@ def test_a_head_on_pair_braking_toward_a_near_fence_is_planned_with_its_stops_in
     assert flown[0].goal[0] == pytest.approx(11.0, abs=1e-3)
     assert flown[1].goal[0] == pytest.approx(-11.0, abs=1e-3)
     assert np.min(np.linalg.norm(x[0] - x[1], axis=1)) >= E
+
+
+def _guess_positions(p, points: np.ndarray, t_final: float) -> np.ndarray:
+    """The guess's positions (n, times, 3) on 257 times, each vehicle held at its goal."""
+    durations = p.durations(t_final)
+    times = np.linspace(0.0, float(np.max(durations)), 257)
+    eye = np.eye(p.degree + 1)
+    return np.stack(
+        [bz.evaluate(eye, np.minimum(times / d, 1.0)) @ q for d, q in zip(durations, points, strict=True)]
+    )
+
+
+def test_the_guess_slows_each_fly_through_arrival_until_its_stop_fits_the_fence():
+    """circle-antipodal32-3d: 32 vehicles swap through the centre of a 60 m circle and arrive
+    at 6 m/s, 5 m from the fence. The bent straight lines brake up to 1.46 m outside it (12
+    of 32 stops), and every round inside the trust region was then infeasible: the plan was
+    refused. The guess must bring every stop inside without taking any pair below
+    min(its distance before, 1.05 E)."""
+    p = solve_module._slowest_when_energy_from_rest(circle_antipodal_problem(32, planar=False))
+    t_final = initial_t_final(p)
+    before = initial_guess(p, t_final)
+    after = solve_module._stops_in_fence(p, t_final, before)
+    durations = p.durations(t_final)
+    lo, hi = p.geofence
+    k_before = solve_module._stop_ratios(p, before, durations)
+    outside = [
+        i
+        for i in range(p.n)
+        if np.any(stop_matrix(p.degree, float(k_before[i])) @ before[i] < lo - 1e-9)
+        or np.any(stop_matrix(p.degree, float(k_before[i])) @ before[i] > hi + 1e-9)
+    ]
+    assert len(outside) >= 4  # the case still tests what it says
+    k_after = solve_module._stop_ratios(p, after, durations)
+    for i in range(p.n):
+        stop = stop_matrix(p.degree, float(k_after[i])) @ after[i]
+        assert np.all(stop >= lo) and np.all(stop <= hi), p.names[i]
+    np.testing.assert_array_equal(after[:, :3], before[:, :3])  # the start is kept
+    np.testing.assert_array_equal(after[:, -1], before[:, -1])  # so is the goal
+    x0, x1 = _guess_positions(p, before, t_final), _guess_positions(p, after, t_final)
+    iu, ju = np.triu_indices(p.n, 1)
+    d0 = np.linalg.norm(x0[iu] - x0[ju], axis=2).min(axis=1)
+    d1 = np.linalg.norm(x1[iu] - x1[ju], axis=2).min(axis=1)
+    assert np.all(d1 >= np.minimum(d0, 1.05 * E) - 2e-3)
 
 
 def test_without_the_stop_rows_the_head_on_pair_is_refused_after_the_solve(monkeypatch):
@@ -241,3 +286,37 @@ def test_the_pair_table_with_stops_is_the_distance_of_the_flown_references():
         np.testing.assert_allclose(
             bz.evaluate(table.coeffs[e], tau), np.sum((xi - xj) ** 2, axis=1), rtol=1e-9, atol=1e-8
         )
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    k=st.floats(0.05, 5.0),
+    target=st.floats(0.05, 5.0),
+    k_prev=st.floats(0.05, 5.0),
+    g_prev=st.floats(-3.0, 3.0),
+)
+def test_a_stop_ratio_update_steps_toward_the_flown_ratio_never_past_it(k, target, k_prev, g_prev):
+    """The secant update of the stop ratio (``_update_stops``) lands between the ratio the
+    rows held (k) and the flown one (k'), whatever the last update was: a secant flatter than
+    -1 stepped past k' (a freed t* that halved in a round sent a ratio from 2.2 to 8.2 and
+    the stop rows 12.8 m outside the fence)."""
+    state = solve_module._State(
+        grid=np.linspace(0.0, 1.0, 3),
+        pair_grids={},
+        vehicle_grid=[],
+        obstacle_grid=[],
+        dynamics_on=np.ones(1, dtype=bool),
+        delta=1.0,
+        delta0=1.0,
+        stops=np.array([k]),
+        stop_last=(np.log(np.array([k_prev])), np.array([g_prev])),
+        stop_updates=1,
+    )
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(solve_module, "_stop_ratios", lambda *args: np.array([target]))
+        patch.setattr(solve_module, "_stops_hold", lambda *args: False)
+        changed = solve_module._update_stops(None, None, state, None, None)
+    assert changed == (abs(np.log(target / k)) > solve_module._STOP_TOL)
+    if changed:
+        low, high = min(k, target), max(k, target)
+        assert low * (1 - 1e-12) <= state.stops[0] <= high * (1 + 1e-12)
