@@ -41,6 +41,15 @@ circle-antipodal64-3d 52.8k rows on 1552 pairs, 82 iterations in 6 rounds, 50.5 
 the box, measured in an earlier session); swap8, ring32 and ring64 the same or faster; every
 plan certified.
 
+Those figures predate the stop after arrival in the plan. circle-antipodal arrives at 6 m/s
+with its fence 5 m past the goals, and the stops of the vehicles that arrive facing the
+fence need a slower arrival (4.3 m/s for four of 32, 5.3 m/s for eight): with fixed t* they
+cross the centre at another time and the fleet's crossing is re-arranged, a walk of many
+trust regions. circle-antipodal32-3d, measured with ``bench/plan.py``: 21 rounds, 966 IPOPT
+iterations, 150 s of CPU, certified at tightness 1.001 (without the stop's rows: 2 rounds,
+26 iterations, 3.6 s, the stops then outside the fence); circle-antipodal64-3d did not
+finish within 25 minutes.
+
 A round that refines (tightness splits after a round that converged inside its trust
 region) gets a trust radius of twice the last round's largest step (at least delta / 4):
 the splits move the plan by tenths of a metre, and a smaller radius prunes more pairs
