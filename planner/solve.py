@@ -172,6 +172,10 @@ _STOP_FENCE_INSET_M = 1e-5
 # pieces of each stop for its obstacle conditions (halved where a round violates them)
 _STOP_PIECES = 2
 _MAX_STOP_UPDATES = 12
+# a guess's stop this close outside the fence is left to the rounds, m: ring32's stops left
+# its pinned height by rounding (1e-15 m), and slowing those arrivals (_stops_in_fence) took
+# the plan from 3 rounds to 17
+_GUESS_FENCE_TOL_M = 1e-6
 # after this many converged rounds in a row that bind the trust region, its radius doubles,
 # up to _WALK_MAX times its start (_widen_on_a_long_walk)
 _WALK_ROUNDS = 4
@@ -452,15 +456,19 @@ def _stops_in_fence(p: PlanningProblem, t_final: float, points: FloatArray) -> F
 
     Where the guess's stop (:func:`_stop_ratios`, S_k P) leaves the fence, P_{N-1} moves
     toward P_N by a fifth of their gap at a time: v_0 shrinks, a_0 turns against it, and the
-    stop shortens. P_3 .. P_{N-2} move with it by the least-squares compensation
-    (:func:`_slowdown_compensation`) that keeps the curve where it was before its last tenth
-    of time: moved alone, P_{N-1} carried the middle of the path with it (its weight there
-    is N / 2^N) and shifted the crossing of circle-antipodal32-3d by 0.09 m per step, which
-    brought the first step below the clearance and left the guess's stops 1.46 m outside
-    the fence; compensated, the crossing moves by about a millimetre. Never below v_d,min, and
-    never so that the vehicle's sampled distance to another falls below min(its distance
-    before, 1.05 E) (the guess is built clear, and a guess made unclear made swap8's first
-    point violate the clearance). The stop's rows are hard in every round: a guess whose
+    stop shortens. Where that step alone would bring the vehicle too near another, P_3 ..
+    P_{N-2} move with it by the least-squares compensation (:func:`_slowdown_compensation`)
+    that keeps the curve where it was before its last tenth of time. Moved alone, P_{N-1}
+    carries the middle of the path with it (its weight there is N / 2^N): on
+    circle-antipodal32-3d the first step took the closest pair at the crossing from 1.099 m
+    to 1.012 m and was refused, which left the guess's stops 1.46 m outside the fence;
+    compensated, it loses 1.2 cm. The compensation is the second choice because its curve
+    moves by up to 0.3 m before the last tenth, with accelerations the plan must undo:
+    taken at every step, it took ring32 from 20 IPOPT iterations in 3 rounds (0.7 s) to 564
+    in 17 (40 s). Never below v_d,min, and never so that the vehicle's
+    sampled distance to another falls below min(its distance before, 1.05 E): the guess is
+    built clear, and a guess made unclear made swap8's first point violate the clearance;
+    with 1.1 E the crossing pairs of the bent lines, 1.099 E apart, refused every step. The stop's rows are hard in every round: a guess whose
     stops leave the fence made circle-antipodal8-3d's first two rounds, and every round of
     circle-antipodal32-3d and 64-3d, infeasible inside their trust region.
     """
@@ -478,6 +486,7 @@ def _stops_in_fence(p: PlanningProblem, t_final: float, points: FloatArray) -> F
     ]  # per vehicle (times, N+1)
     xs = np.stack([basis[v] @ out[v] for v in range(p.n)])  # (n, times, 3)
     movable, weights = _slowdown_compensation(big_n)
+    axes = lo < hi  # a pinned axis holds every control point at its value: no stop leaves it
     for i in map(int, np.flatnonzero(free)):
         others = np.arange(p.n) != i
         floor = np.minimum(
@@ -487,16 +496,23 @@ def _stops_in_fence(p: PlanningProblem, t_final: float, points: FloatArray) -> F
             k = float(_stop_ratios(p, out, durations)[i])
             stop = stop_matrix(big_n, k) @ out[i]
             speed = big_n * float(np.linalg.norm(out[i, -1] - out[i, -2])) / durations[i]
-            if (np.all(stop >= lo) and np.all(stop <= hi)) or 0.8 * speed < p.v_min[i]:
+            inside = np.all(stop[:, axes] >= lo[axes] - _GUESS_FENCE_TOL_M) and np.all(
+                stop[:, axes] <= hi[axes] + _GUESS_FENCE_TOL_M
+            )
+            if inside or 0.8 * speed < p.v_min[i]:
                 break
-            trial = out[i].copy()
-            shift = 0.2 * (trial[-1] - trial[-2])
-            trial[-2] += shift
-            trial[movable] += weights[:, None] * shift[None, :]
-            x_new = basis[i] @ trial
-            if np.any(np.min(np.linalg.norm(xs[others] - x_new, axis=2), axis=1) < floor):
+            shift = 0.2 * (out[i, -1] - out[i, -2])
+            plain = out[i].copy()
+            plain[-2] += shift
+            compensated = plain.copy()
+            compensated[movable] += weights[:, None] * shift[None, :]
+            for trial in (plain, compensated):
+                x_new = basis[i] @ trial
+                if np.all(np.min(np.linalg.norm(xs[others] - x_new, axis=2), axis=1) >= floor):
+                    out[i], xs[i] = trial, x_new
+                    break
+            else:
                 break
-            out[i], xs[i] = trial, x_new
     return out
 
 
