@@ -109,7 +109,10 @@ def problem_for(case: str) -> PlanningProblem:
             return circle_antipodal_problem(int(count), planar=planar)
     if case == "show25":
         return show_transition_problem()
-    for prefix, make in (("sphere-swap", sphere_swap_problem), ("show-sphere", show_sphere_problem)):
+    for prefix, make in (
+        ("sphere-swap", sphere_swap_problem),
+        ("show-sphere", show_sphere_problem),
+    ):
         if case.startswith(prefix) and case[len(prefix) :].isdigit():
             return make(int(case[len(prefix) :]))
     if case == "clutter12":

@@ -64,8 +64,8 @@ from fleetsync.planner.problem import PlannerSettings, PlanningProblem
 __all__ = [
     "certify_arguments",
     "circle_antipodal_problem",
-    "fibonacci_sphere",
     "cluttered_problem",
+    "fibonacci_sphere",
     "lab_swap_problem",
     "ring_problem",
     "show_sphere_problem",

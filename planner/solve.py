@@ -533,7 +533,7 @@ def _slowdown_compensation(degree: int) -> tuple[IntArray, FloatArray]:
     c = np.linalg.lstsq(
         basis[:, movable] * root_w[:, None], -basis[:, degree - 1] * root_w, rcond=None
     )[0]
-    return movable, c
+    return movable, np.asarray(c, dtype=np.float64)
 
 
 def _pair_stops(layout: Layout, state: _State) -> FloatArray | None:

@@ -52,7 +52,9 @@ def test_the_broad_phase_finds_exactly_the_pieces_whose_boxes_come_near(seed, n,
     rng = np.random.default_rng(seed)
     restricted = rng.uniform(-spread, spread, (3, n, 1, 3)) + rng.normal(0.0, 1.0, (3, n, 4, 3))
     k, i, j = near_pairs(restricted, within)
-    assert set(zip(k.tolist(), i.tolist(), j.tolist(), strict=True)) == _brute_near(restricted, within)
+    assert set(zip(k.tolist(), i.tolist(), j.tolist(), strict=True)) == _brute_near(
+        restricted, within
+    )
     assert np.all(i < j)
 
 

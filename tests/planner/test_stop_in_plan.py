@@ -94,7 +94,10 @@ def _guess_positions(p, points: np.ndarray, t_final: float) -> np.ndarray:
     times = np.linspace(0.0, float(np.max(durations)), 257)
     eye = np.eye(p.degree + 1)
     return np.stack(
-        [bz.evaluate(eye, np.minimum(times / d, 1.0)) @ q for d, q in zip(durations, points, strict=True)]
+        [
+            bz.evaluate(eye, np.minimum(times / d, 1.0)) @ q
+            for d, q in zip(durations, points, strict=True)
+        ]
     )
 
 
