@@ -79,12 +79,20 @@ def test_a_piece_the_broad_phase_leaves_out_is_at_least_within_apart(seed, n, wi
     assert len(kept) <= full.i.size
 
 
-def test_a_fleet_far_apart_expands_no_piece_and_a_crowded_one_keeps_its_near_pairs():
-    points, durations = _fleet(1, 40, 400.0)
+def test_every_piece_that_comes_within_reach_is_kept_and_a_spread_fleet_keeps_few():
+    """A piece whose curves come closer than ``within`` (dense samples of its exact
+    coefficients) must keep its entry, in a spread fleet (40 vehicles over 800 m) and a
+    crowded one (over 10 m); the spread one expands a small share of the pieces."""
+    taus = np.linspace(0.0, 1.0, 257)
+    basis = bz.evaluate(np.eye(2 * DEGREE + 1), taus)
     grid = np.linspace(0.0, 1.0, 3)
-    far = pair_table(40, grid, {}, points, durations, within=1.0)
-    full = pair_table(40, grid, {}, points, durations)
-    hull = full.coeffs.min(axis=1)
-    assert far.i.size < full.i.size
-    # every piece whose coefficient hull comes within 1 m has boxes within 1 m too
-    assert far.i.size >= int(np.sum(hull < 1.0))
+    for spread, within in ((400.0, 3.0), (5.0, 3.0)):
+        points, durations = _fleet(1, 40, spread)
+        full = pair_table(40, grid, {}, points, durations)
+        near = pair_table(40, grid, {}, points, durations, within=within)
+        kept = set(zip(near.i.tolist(), near.j.tolist(), near.u0.tolist(), strict=True))
+        closest = np.min(full.coeffs @ basis.T, axis=1)  # squared distance per piece
+        for e in np.flatnonzero(closest < within**2):
+            assert (int(full.i[e]), int(full.j[e]), float(full.u0[e])) in kept
+        if spread > 100.0:
+            assert near.i.size < 0.1 * full.i.size
