@@ -25,6 +25,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -167,8 +168,12 @@ def _pair_coefficients(restricted: FloatArray, iu: IntArray, ju: IntArray) -> Fl
     return bz.squared_norm_batch(diff.reshape(-1, n1, 3)).reshape(k, iu.size, -1)
 
 
-def pair_index(n: int, i: int, j: int) -> int:
-    """Position of pair (i, j), i < j, in ``np.triu_indices(n, 1)`` order."""
+@overload
+def pair_index(n: int, i: int, j: int) -> int: ...
+@overload
+def pair_index(n: int, i: IntArray, j: IntArray) -> IntArray: ...
+def pair_index(n: int, i: int | IntArray, j: int | IntArray) -> int | IntArray:
+    """Position of pair (i, j), i < j, in ``np.triu_indices(n, 1)`` order (elementwise on arrays)."""
     return i * n - i * (i + 1) // 2 + (j - i - 1)
 
 
@@ -236,7 +241,7 @@ def pair_table(
         k_sel, i_sel, j_sel = k_idx[mask], iu[q_idx[mask]], ju[q_idx[mask]]
     else:
         k_sel, i_sel, j_sel = near_pairs(restricted, within)
-        shared = keep[i_sel * n - i_sel * (i_sel + 1) // 2 + (j_sel - i_sel - 1)]  # pair_index
+        shared = keep[pair_index(n, i_sel, j_sel)]
         k_sel, i_sel, j_sel = k_sel[shared], i_sel[shared], j_sel[shared]
     diff = restricted[k_sel, i_sel] - restricted[k_sel, j_sel]
     parts_i, parts_j = [i_sel], [j_sel]

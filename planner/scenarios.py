@@ -83,6 +83,32 @@ SHOW_HEIGHT_M = 5.0
 SHOW_RING_M = 8.0
 
 
+def _check_fleet_size(n: object) -> None:
+    """ValueError unless n is an integer >= 2 (a scenario's vehicle count)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+
+
+class _HoverEnds(TypedDict):
+    """PlanningProblem's boundary keywords (:func:`_hover_ends`)."""
+
+    start_velocities: NDArray[np.float64]
+    goal_velocities: NDArray[np.float64]
+    start_accelerations: NDArray[np.float64]
+    goal_accelerations: NDArray[np.float64]
+
+
+def _hover_ends(n: int) -> _HoverEnds:
+    """PlanningProblem's boundary keywords of n vehicles that start and end hovering."""
+    rest = np.zeros((n, 3))
+    return {
+        "start_velocities": rest,
+        "goal_velocities": rest,
+        "start_accelerations": rest,
+        "goal_accelerations": rest,
+    }
+
+
 def swap8_problem(
     *, planar: bool = True, degree: int = 8, settings: PlannerSettings | None = None
 ) -> PlanningProblem:
@@ -137,8 +163,7 @@ def _antipodal(
     settings: PlannerSettings | None,
 ) -> PlanningProblem:
     """n vehicles evenly on a circle of ``radius_m`` at swap8's height, each to its antipode."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    _check_fleet_size(n)
     angle = 2.0 * np.pi * np.arange(n) / n
     starts = np.c_[radius_m * np.cos(angle), radius_m * np.sin(angle), np.full(n, SWAP8_HEIGHT_M)]
     goals = np.c_[-starts[:, :2], starts[:, 2]]
@@ -162,19 +187,19 @@ def _antipodal(
 
 def show_transition_problem(*, settings: PlannerSettings | None = None) -> PlanningProblem:
     """show25 (module docstring): a 5 x 5 grid to a ring, hover to hover, at minimum time."""
+    n = 25
     g = 2.0 * (np.arange(5) - 2.0)
     gx, gy = np.meshgrid(g, g, indexing="ij")
-    grid = np.c_[gx.ravel(), gy.ravel(), np.full(25, SHOW_HEIGHT_M)]
+    grid = np.c_[gx.ravel(), gy.ravel(), np.full(n, SHOW_HEIGHT_M)]
     # the ring slot of each grid point: both in order of their angle around the centre
     order = np.argsort(np.arctan2(grid[:, 1], grid[:, 0]) + 10.0 * (np.hypot(*grid[:, :2].T) == 0))
-    slot = 2.0 * np.pi * np.arange(25) / 25 - np.pi
-    ring = np.c_[SHOW_RING_M * np.cos(slot), SHOW_RING_M * np.sin(slot), np.full(25, SHOW_HEIGHT_M)]
+    slot = 2.0 * np.pi * np.arange(n) / n - np.pi
+    ring = np.c_[SHOW_RING_M * np.cos(slot), SHOW_RING_M * np.sin(slot), np.full(n, SHOW_HEIGHT_M)]
     goals = np.empty_like(grid)
     goals[order] = ring
-    rest = np.zeros((25, 3))
     half = SHOW_RING_M + 3.0
     return PlanningProblem(
-        names=tuple(f"s{k + 1}" for k in range(25)),
+        names=tuple(f"s{k + 1}" for k in range(n)),
         starts=grid,
         goals=goals,
         v_min=0.0,
@@ -185,10 +210,7 @@ def show_transition_problem(*, settings: PlannerSettings | None = None) -> Plann
         t_final=None,
         t_final_bounds=(1.0, 60.0),
         objective="time",
-        start_velocities=rest,
-        goal_velocities=rest,
-        start_accelerations=rest,
-        goal_accelerations=rest,
+        **_hover_ends(n),
         geofence=(np.array([-half, -half, 1.0]), np.array([half, half, 2.0 * SHOW_HEIGHT_M])),
         settings=settings or PlannerSettings(),
     )
@@ -246,11 +268,9 @@ def fibonacci_sphere(n: int, radius_m: float) -> NDArray[np.float64]:
 
 def sphere_swap_problem(n: int, *, settings: PlannerSettings | None = None) -> PlanningProblem:
     """sphere-swapN (module docstring): n vehicles on a sphere swap to their antipodes, hover to hover."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    _check_fleet_size(n)
     centre = np.array([0.0, 0.0, SPHERE_SWAP_CENTRE_Z_M])
     offsets = fibonacci_sphere(int(n), SPHERE_SWAP_RADIUS_M)
-    rest = np.zeros((n, 3))
     half = SPHERE_SWAP_RADIUS_M + 5.0
     return PlanningProblem(
         names=tuple(f"p{k + 1}" for k in range(n)),
@@ -263,10 +283,7 @@ def sphere_swap_problem(n: int, *, settings: PlannerSettings | None = None) -> P
         degree=8,
         t_final=CIRCLE_T_FINAL_S,
         objective="energy",
-        start_velocities=rest,
-        goal_velocities=rest,
-        start_accelerations=rest,
-        goal_accelerations=rest,
+        **_hover_ends(n),
         geofence=(centre - half, centre + half),
         settings=settings or PlannerSettings(),
     )
@@ -276,8 +293,7 @@ def show_sphere_problem(n: int, *, settings: PlannerSettings | None = None) -> P
     """show-sphereN (module docstring): n drones from launch pads to a sphere, at minimum time."""
     from scipy.optimize import linear_sum_assignment
 
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    _check_fleet_size(n)
     side = int(np.ceil(np.sqrt(n)))
     g = SHOW_PAD_SPACING_M * (np.arange(side) - 0.5 * (side - 1))
     gx, gy = np.meshgrid(g, g, indexing="ij")
@@ -287,7 +303,6 @@ def show_sphere_problem(n: int, *, settings: PlannerSettings | None = None) -> P
     cost = np.sum((pads[:, None, :] - slots[None, :, :]) ** 2, axis=2)
     _, slot_of_pad = linear_sum_assignment(cost)
     goals = slots[slot_of_pad]
-    rest = np.zeros((n, 3))
     both = np.r_[pads, goals]
     return PlanningProblem(
         names=tuple(f"d{k + 1}" for k in range(n)),
@@ -301,10 +316,7 @@ def show_sphere_problem(n: int, *, settings: PlannerSettings | None = None) -> P
         t_final=None,
         t_final_bounds=(1.0, 120.0),
         objective="time",
-        start_velocities=rest,
-        goal_velocities=rest,
-        start_accelerations=rest,
-        goal_accelerations=rest,
+        **_hover_ends(n),
         geofence=(
             np.r_[both[:, :2].min(axis=0) - 3.0, 0.5],
             both.max(axis=0) + 3.0,
