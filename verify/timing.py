@@ -80,11 +80,95 @@ from fleetsync.coordination.graphs import q_matrix
 from fleetsync.verify.certificate import LaplacianSchedule
 from fleetsync.verify.recheck import dynamics_matrix
 
-__all__ = ["TimingBound", "reachable_timing", "timing_directions"]
+__all__ = ["PiecewiseBound", "ReachOptions", "TimingBound", "reachable_timing", "timing_directions"]
 
 FloatArray = NDArray[np.float64]
 _EPS = float(np.finfo(np.float64).eps)
 _BLOCK_ROWS = 2_000_000  # floats of direction rows propagated at once (memory, not result)
+
+
+@dataclass(frozen=True)
+class ReachOptions:
+    """How :func:`reachable_timing` resolves time.
+
+    Attributes
+    ----------
+    cell_s : float
+        Largest cell width h (s).
+    window_s : float or None
+        Memory window (s); None: 8 over the tail's decay rate, at most 60 s.
+    resolve : bool
+        Also return the pair gaps and the deviations of every cell (``pair_gap_cells``,
+        ``deviation_cells``).
+    """
+
+    cell_s: float = 0.025
+    window_s: float | None = None
+    resolve: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class PiecewiseBound:
+    r"""A bound that is constant on the intervals of a grid and after its end.
+
+    ``bounds[k]`` holds on the closed interval [times[k], times[k+1]], ``tail`` on
+    [times[-1], inf): an input envelope |beta_i(t)| <= beta_bar_i(t) of
+    :func:`reachable_timing`, or its per-cell pair gaps (``resolve=True``).
+
+    Attributes
+    ----------
+    times : ndarray, shape (K+1,)
+        Increasing breakpoints from 0 (s).
+    bounds : ndarray, shape (K, c)
+        The bound on each interval (c components).
+    tail : ndarray, shape (c,)
+        The bound after ``times[-1]``.
+    """
+
+    times: FloatArray
+    bounds: FloatArray
+    tail: FloatArray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.times, dtype=float)
+        v = np.asarray(self.bounds, dtype=float)
+        tail = np.asarray(self.tail, dtype=float)
+        if t.ndim != 1 or v.ndim != 2 or v.shape[0] != t.size - 1 or tail.shape != v.shape[1:]:
+            raise ValueError(
+                f"need times (K+1,), bounds (K, c), tail (c,); got {t.shape}, {v.shape}, "
+                f"{tail.shape}"
+            )
+        if t.size and (t[0] != 0.0 or np.any(np.diff(t) <= 0)):
+            raise ValueError("times must increase from 0")
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "bounds", v)
+        object.__setattr__(self, "tail", tail)
+
+    def _reduce(self, lo: FloatArray, hi: FloatArray, op: np.ufunc, closed: bool) -> FloatArray:
+        # every interval that touches [lo_c, hi_c] (closed: a breakpoint belongs to both
+        # sides) or meets its interior (open), the tail as interval K
+        ext = np.vstack([self.bounds, self.tail[None]])
+        first = np.searchsorted(self.times[1:], lo, side="left" if closed else "right")
+        last = np.searchsorted(self.times, hi, side="right" if closed else "left") - 1
+        last = np.maximum(last, first)
+        out = ext[first].copy()
+        for off in range(1, int((last - first).max(initial=0)) + 1):
+            k = np.minimum(first + off, last)
+            out = op(out, ext[k])
+        return out
+
+    def max_over(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
+        """(C, c): the largest bound anywhere on each closed interval [lo_j, hi_j] (lo >= 0).
+
+        At a breakpoint the bound is the larger of its two sides: what holds there."""
+        return self._reduce(np.asarray(lo, float), np.asarray(hi, float), np.maximum, True)
+
+    def min_over(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
+        """(C, c): the smallest bound on the interior of each interval (lo_j, hi_j), lo < hi.
+
+        With breakpoints taking the larger side (:meth:`max_over`), a value below it on
+        every open interval is below the bound at every point of the closed one."""
+        return self._reduce(np.asarray(lo, float), np.asarray(hi, float), np.minimum, False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,6 +203,13 @@ class TimingBound:
         alpha_bar: |alpha_i(t)| <= alpha_bar_i (inf: not used).
     covers : str
         The networks it covers (the schedule's, :meth:`LaplacianSchedule.covers`).
+    pair_gap_cells : PiecewiseBound or None
+        With ``resolve=True``: the pair gaps of every cell (columns in np.triu_indices order)
+        and, as its tail, of the steady closure (s).
+    deviation_cells : PiecewiseBound or None
+        With ``resolve=True``: sup of (e_i - mean e) (columns 0..n-1) and of -(e_i - mean e)
+        (columns n..2n-1) on every cell, e = gamma - o (s): each vehicle's timing relative to
+        the fleet's mean, signed.
     """
 
     valid: bool
@@ -135,6 +226,8 @@ class TimingBound:
     input_ball: float
     input_box: FloatArray
     covers: str
+    pair_gap_cells: PiecewiseBound | None = None
+    deviation_cells: PiecewiseBound | None = None
 
     @property
     def max_gap_s(self) -> float:
@@ -192,8 +285,18 @@ class _Grid:
     laps: FloatArray  # (T, n, n)
 
 
-def _grid(schedule: LaplacianSchedule, a: float, b: float, cell_s: float, window_s: float) -> _Grid:
-    """Cells of width <= cell_s on each interval, then the closure's extra cells (docstring)."""
+def _grid(
+    schedule: LaplacianSchedule,
+    a: float,
+    b: float,
+    cell_s: float,
+    window_s: float,
+    horizon_s: float = 0.0,
+) -> _Grid:
+    """Cells of width <= cell_s on each interval, then the closure's extra cells (docstring).
+
+    A terminal closure holds the final Laplacian on cells up to ``horizon_s`` first, so that
+    the steady window lies past it (an input envelope is constant there)."""
     n = schedule.n
     q = q_matrix(n)
     durs = schedule.durations
@@ -202,7 +305,8 @@ def _grid(schedule: LaplacianSchedule, a: float, b: float, cell_s: float, window
     typical = min(float(durs.min()), cell_s) if schedule.closure == "periodic" else cell_s
     m_cells = max(1, math.ceil(window_s / typical - 1e-9))
     if schedule.closure == "terminal":
-        per_interval.append((durs.size - 1, cell_s, m_cells + 1))
+        held = math.ceil(max(0.0, horizon_s - float(durs.sum())) / cell_s - 1e-9)
+        per_interval.append((durs.size - 1, cell_s, m_cells + 1 + held))
         base = [(s, w, c) for s, w, c in per_interval]
     else:
         per_period = int(counts.sum())
@@ -275,9 +379,19 @@ def _ends(
 
 
 def _window_supports(
-    grid: _Grid, dirs: _Directions, m_cells: int, ball: float, box: FloatArray, units: slice
+    grid: _Grid,
+    dirs: _Directions,
+    m_cells: int,
+    ball: float,
+    box: FloatArray,
+    units: slice,
+    extra: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Input supports at every grid point, and the steady windows' |Phi_M^T c| (docstring).
+
+    ``extra`` (K, n): a second input beta added to alpha, |beta_i| <= extra[k, i] on cell k;
+    its support (the box integral of the docstring with the cell's own box) adds to alpha's
+    (the support of a sum of sets is the sum of their supports).
 
     Returns (S_in (K + 1, D), V_steady (len(steady), D, m)).
     """
@@ -299,6 +413,7 @@ def _window_supports(
         # ||w|| and sum_i alpha_bar_i |w_i| at the right end of the cell: the left end's of the
         # cell after it, so each is computed once
         e1 = _ends(w1, use_ball, use_box, box)
+        w1_abs = np.abs(w1) if extra is not None else None
         acc = np.zeros((ks.size, d))
         for j in range(min(m_cells, int(ks[-1]))):
             cell = ks - 1 - j
@@ -308,7 +423,8 @@ def _window_supports(
             for t in np.unique(types[live]):
                 sel = live & (types == t)
                 vb_new[sel] = vb[sel] @ grid.steps[t]
-            e0 = _ends(dirs.derive(vb_new[:, :, n - 1 :]), use_ball, use_box, box)
+            w0 = dirs.derive(vb_new[:, :, n - 1 :])
+            e0 = _ends(w0, use_ball, use_box, box)
             h = grid.widths[types]
             # ||c^T Phi|| <= ||base_plus|| + ||base_minus||: the h^3 term is small, the
             # triangle inequality spares a norm over every direction's full row
@@ -325,6 +441,16 @@ def _window_supports(
                 ends = e0[1] + e1[1]
                 curv = a2b_cols[types] @ box
                 bound = np.minimum(bound, 0.5 * h[:, None] * ends + tail * curv[:, None])
+            if extra is not None and w1_abs is not None:
+                beta = extra[np.where(live, cell, 0)]  # (k, n): each row's own cell
+                w0_abs = np.abs(w0)
+                ends_b = np.einsum("kdi,ki->kd", w0_abs + w1_abs, beta)
+                bound = (
+                    bound
+                    + 0.5 * h[:, None] * ends_b
+                    + tail * np.einsum("ki,ki->k", a2b_cols[types], beta)[:, None]
+                )
+                w1_abs = np.where(live[:, None, None], w0_abs, w1_abs)
             acc += np.where(live[:, None], bound, 0.0)
             vb = np.where(live[:, None, None], vb_new, vb)
             e1 = (np.where(live[:, None], e0[0], e1[0]), np.where(live[:, None], e0[1], e1[1]))
@@ -344,21 +470,38 @@ def _window_supports(
 def _steady_box(
     z_grid: FloatArray, r_units: FloatArray, k_units: FloatArray
 ) -> tuple[FloatArray, float]:
-    """U >= sup_t |x(t)| beyond the grid, and theta (docstring's closure); U = inf if theta >= 1."""
+    """U >= sup_t |x(t)| beyond the grid, and theta (docstring's closure); U = inf if theta >= 1.
+
+    Any rhs' >= rhs gives a super-solution S = (I - K)^{-1} rhs' ((I - K)^{-1} = sum K^k >= 0),
+    from which the iterates still converge to the fixed point. A component of rhs that is
+    (nearly) 0 (no input, an exact initial state, gamma_dot(0) = 1) puts theta =
+    max (K S)_j / S_j at 1 by rounding; then S is taken from rhs + max(rhs), which proves
+    theta < 1 whenever rho(K) is well below it.
+    """
     m = z_grid.size
-    rhs = z_grid + r_units + 1e-300
-    try:
-        s = np.linalg.solve(np.eye(m) - k_units, rhs)
-    except np.linalg.LinAlgError:
-        return np.full(m, np.inf), math.inf
-    if not np.all(np.isfinite(s)) or np.any(s <= 0.0):
-        return np.full(m, np.inf), math.inf
-    s = s * (1.0 + 1e-9) + 1e-300
-    theta = float(np.max((k_units @ s) / s))
-    # a margin below 1: theta is computed in floating point, and a K with rho(K) = 1 (a mode
-    # that does not decay) must not pass on rounding
-    if not theta < 1.0 - 1e-6 or np.any(k_units @ s + rhs > s):
+    base = z_grid + r_units
+    best: tuple[float, FloatArray] | None = None
+    theta = math.inf
+    for floor in (1e-9, 1.0):
+        rhs = base + floor * float(base.max(initial=0.0)) + 1e-300
+        try:
+            s = np.linalg.solve(np.eye(m) - k_units, rhs)
+        except np.linalg.LinAlgError:
+            return np.full(m, np.inf), math.inf
+        if not np.all(np.isfinite(s)) or np.any(s <= 0.0):
+            return np.full(m, np.inf), math.inf
+        s = s * (1.0 + 1e-9) + 1e-300
+        theta = float(np.max((k_units @ s) / s))
+        # a margin below 1: theta is computed in floating point, and a K with rho(K) = 1 (a
+        # mode that does not decay) must not pass on rounding
+        if theta < 1.0 - 1e-6 and not np.any(k_units @ s + base > s):
+            if best is None or theta < best[0]:
+                best = (theta, s)
+            if theta <= 0.5:
+                break
+    if best is None:
         return np.full(m, np.inf), theta
+    theta, s = best
     u = s
     for _ in range(64):
         u = np.maximum(z_grid, r_units + k_units @ u)
@@ -397,6 +540,18 @@ def _box_arg(name: str, value: ArrayLike | None, n: int, default: float) -> Floa
     return arr
 
 
+def _envelope_horizon(schedule: LaplacianSchedule, envelope: PiecewiseBound | None) -> float:
+    """Where an input envelope's tail begins (0 without one), after checking it."""
+    if envelope is None:
+        return 0.0
+    n = schedule.n
+    if schedule.closure != "terminal":
+        raise ValueError("an input envelope needs the terminal closure")
+    if envelope.bounds.shape[1] != n or np.any(envelope.bounds < 0) or np.any(envelope.tail < 0):
+        raise ValueError(f"input_envelope must bound {n} inputs by values >= 0")
+    return float(envelope.times[-1])
+
+
 def reachable_timing(
     schedule: LaplacianSchedule,
     a: float,
@@ -407,8 +562,8 @@ def reachable_timing(
     alpha_ball: float = 0.0,
     alpha_box: ArrayLike | None = None,
     initial_box: tuple[ArrayLike, ArrayLike] | None = None,
-    cell_s: float = 0.025,
-    window_s: float | None = None,
+    input_envelope: PiecewiseBound | None = None,
+    options: ReachOptions | None = None,
 ) -> TimingBound:
     r"""Bound the timing gaps, gamma_dot and gamma_ddot of law (20) over t >= 0 (module docstring).
 
@@ -427,15 +582,21 @@ def reachable_timing(
         alpha_bar_i with |alpha_i(t)| <= alpha_bar_i (g_alpha rho_i); inf (default) not used.
     initial_box : (array_like, array_like), optional
         Radii (s, and dimensionless) of gamma_i(0) and gamma_dot_i(0) about the centre.
-    cell_s : float
-        Largest cell width h (s).
-    window_s : float, optional
-        Memory window (s); default 8 over the tail's decay rate, at most 60 s.
+    input_envelope : PiecewiseBound, optional
+        A second input beta entering like alpha, |beta_i(t)| <= beta_bar_i(t) (columns n):
+        a flown network's links that may differ from the schedule's
+        (:mod:`fleetsync.verify.flown_timing`). Needs the terminal closure; the grid then
+        runs past ``input_envelope.times[-1]`` before its steady window, where beta_bar is
+        the envelope's tail.
+    options : ReachOptions, optional
+        The cell width, the memory window and whether to resolve the cells.
 
     Returns
     -------
     TimingBound
     """
+    opts = ReachOptions() if options is None else options
+    cell_s, window_s, resolve = opts.cell_s, opts.window_s, opts.resolve
     g0 = np.asarray(gamma0, dtype=float)
     gd0 = np.asarray(gamma_dot0, dtype=float)
     n = schedule.n
@@ -452,7 +613,10 @@ def reachable_timing(
         return _invalid(n, "the tail of the schedule does not decay (its final network is not "
                         "connected, or b = 0): no timing bound holds for all t", alpha_ball, box,
                         covers)  # fmt: skip
-    grid = _grid(schedule, a, b, cell_s, window)
+    grid = _grid(schedule, a, b, cell_s, window, _envelope_horizon(schedule, input_envelope))
+    extra = (
+        None if input_envelope is None else input_envelope.max_over(grid.times[:-1], grid.times[1:])
+    )
     m = 2 * n - 1
     q = q_matrix(n)
     pair_dirs, pairs = timing_directions(n)
@@ -466,14 +630,18 @@ def reachable_timing(
     base = np.vstack([np.hstack([q.T, np.zeros((n, n))]), np.eye(m)])
     none = base.shape[0]
     zrow = n + (n - 1) + np.arange(n)  # the unit rows of z_i
-    plus = np.concatenate([pairs[:, 0], zrow[pairs[:, 0]], zrow, n + np.arange(m)])
-    minus = np.concatenate([pairs[:, 1], zrow[pairs[:, 1]], np.full(n + m, none)])
+    # with resolve, also e_i - mean e itself (the base rows [Q^T, 0]), for each vehicle's
+    # timing window in flight
+    devs = np.arange(n) if resolve else np.zeros(0, dtype=np.int64)
+    plus = np.concatenate([pairs[:, 0], zrow[pairs[:, 0]], zrow, n + np.arange(m), devs])
+    minus = np.concatenate([pairs[:, 1], zrow[pairs[:, 1]], np.full(n + m + devs.size, none)])
     directions = _Directions(base, plus.astype(np.int64), minus.astype(np.int64))
     dirs = directions.rows
     assert np.allclose(dirs[:p], pair_dirs) and np.allclose(dirs[p : 2 * p], zpair)
     assert np.allclose(dirs[2 * p : 2 * p + n], zdir)
     sl_gap, sl_zp, sl_z = slice(0, p), slice(p, 2 * p), slice(2 * p, 2 * p + n)
     units = slice(2 * p + n, 2 * p + n + m)
+    sl_dev = slice(2 * p + n + m, 2 * p + n + m + devs.size)
     m_cells = max(1, math.ceil(window / float(grid.widths.min()) - 1e-9))
     m_cells = min(m_cells, grid.ctype.size)
 
@@ -495,7 +663,7 @@ def reachable_timing(
     proj = np.einsum("dm,kmp->kdp", dirs, traj)
     centre, spread = proj[:, :, 0], np.abs(proj[:, :, 1:]).sum(axis=2)
 
-    s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units)
+    s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units, extra)
     up = centre + spread + s_in
     down = -centre + spread + s_in
     z_box = np.maximum(up, down)[:, units]
@@ -513,8 +681,10 @@ def reachable_timing(
                         "window_s or a schedule whose tail decays faster", alpha_ball, box,
                         covers)  # fmt: skip
     tail = np.maximum(r_steady, 0.0) + np.einsum("sdm,m->sd", np.abs(v_steady), u_box)
-    prob = _Problem(pairs, dirs, (sl_gap, sl_zp, sl_z), a, b, alpha_ball, box, covers)
-    bound = _enclose_cells(grid, prob, _Samples(up, down, z_box, tail, u_box))
+    prob = _Problem(pairs, dirs, (sl_gap, sl_zp, sl_z), a, b, alpha_ball, box, covers,
+                    extra, None if input_envelope is None else input_envelope.tail,
+                    sl_dev if resolve else None)  # fmt: skip
+    bound = _enclose_cells(grid, prob, _Samples(up, down, z_box, tail, u_box), resolve)
     return replace(bound, theta=theta, window_s=float(m_cells * grid.widths.min()))
 
 
@@ -530,6 +700,9 @@ class _Problem:
     ball: float
     box: FloatArray
     covers: str
+    extra: FloatArray | None = None  # (K, n) the envelope's bound on each cell
+    extra_tail: FloatArray | None = None  # (n,) and after the grid
+    deviations: slice | None = None  # the rows of e_i - mean e, when resolved
 
 
 @dataclass(frozen=True, eq=False)
@@ -543,16 +716,22 @@ class _Samples:
     u_box: FloatArray
 
 
-def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples) -> TimingBound:
+def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples, resolve: bool) -> TimingBound:
     """Sups over the cells of the grid and of the steady closure (docstring, between samples)."""
     sl_gap, sl_zp, sl_z = prob.slices
     pairs, dirs, a, b, ball, box = prob.pairs, prob.dirs, prob.a, prob.b, prob.ball, prob.box
     up, down, z_box, tail, u_box = smp.up, smp.down, smp.z_box, smp.tail, smp.u_box
     n = box.size
-    in_i = np.minimum(box, ball)  # |alpha_i| <= min(alpha_bar_i, r)
-    r_in = min(ball, float(np.linalg.norm(box)))
     # cells of the grid: (left, right) sample supports; steady cells: the tail value both ends
     steady_types = np.unique(grid.ctype[grid.steady[:, None] - 1 - np.arange(1)].ravel())
+    cells = grid.ctype.size + steady_types.size
+    # |alpha_i + beta_i| <= min(alpha_bar_i, r) + beta_bar_i on each cell (beta: the envelope)
+    in_i = np.broadcast_to(np.minimum(box, ball), (cells, n)).copy()
+    r_in = np.full(cells, min(ball, float(np.linalg.norm(box))))
+    if prob.extra is not None and prob.extra_tail is not None:
+        beta = np.vstack([prob.extra, np.repeat(prob.extra_tail[None], steady_types.size, 0)])
+        in_i += beta
+        r_in += np.linalg.norm(beta, axis=1)
     left_up = np.vstack([up[:-1], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
     right_up = np.vstack([up[1:], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
     left_dn = np.vstack([down[:-1], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
@@ -564,7 +743,7 @@ def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples) -> TimingBound:
     cellnorm = grid.grow[types] * (znorm + h * r_in)  # ||x|| on the cell (Groenwall)
     # crude slopes of z_i - z_j: ||A^T d|| ||x|| + |alpha_i| + |alpha_j|
     at_d = np.linalg.norm(np.einsum("tji,dj->tdi", grid.a_mats, dirs[sl_zp]), axis=2)[types]
-    crude = at_d * cellnorm[:, None] + (in_i[pairs[:, 0]] + in_i[pairs[:, 1]])[None]
+    crude = at_d * cellnorm[:, None] + in_i[:, pairs[:, 0]] + in_i[:, pairs[:, 1]]
     zp = 0.5 * (np.maximum(left_up[:, sl_zp], left_dn[:, sl_zp])
                 + np.maximum(right_up[:, sl_zp], right_dn[:, sl_zp]) + h[:, None] * crude)  # fmt: skip
     gap = 0.5 * (np.maximum(left_up[:, sl_gap], left_dn[:, sl_gap])
@@ -587,8 +766,8 @@ def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples) -> TimingBound:
         gap_m[:, pairs[:, 0], pairs[:, 1]] = gap
         gap_m[:, pairs[:, 1], pairs[:, 0]] = gap
         g_i = a * np.einsum("kij,kij->ki", weights, gap_m)
-        zc = (zabs + 0.5 * h[:, None] * (g_i + in_i[None])) / denom[:, None]
-        slope = g_i + b * zc + in_i[None]  # sup_cell |gamma_ddot_i|
+        zc = (zabs + 0.5 * h[:, None] * (g_i + in_i)) / denom[:, None]
+        slope = g_i + b * zc + in_i  # sup_cell |gamma_ddot_i|
         zp = np.minimum(zp, zp_ends + 0.5 * h[:, None] * (slope[:, pairs[:, 0]]
                                                           + slope[:, pairs[:, 1]]))  # fmt: skip
         gap = np.minimum(gap, gap_ends + 0.5 * h[:, None] * zp)
@@ -597,6 +776,21 @@ def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples) -> TimingBound:
     gap_sup = np.zeros((n, n))
     gap_sup[pairs[:, 0], pairs[:, 1]] = gap.max(axis=0)
     gap_sup = gap_sup + gap_sup.T
+    k_grid = grid.ctype.size
+    cells_gap = dev_cells = None
+    if resolve:
+        cells_gap = PiecewiseBound(grid.times, gap[:k_grid], gap[k_grid:].max(axis=0))
+    if prob.deviations is not None:
+        # e_i - mean e moves at |z_i - mean z| <= (1/n) sum_j |z_i - z_j| on the cell
+        zp_m = np.zeros((types.size, n, n))
+        zp_m[:, pairs[:, 0], pairs[:, 1]] = zp
+        zp_m[:, pairs[:, 1], pairs[:, 0]] = zp
+        rate = zp_m.sum(axis=2) / n
+        sl = prob.deviations
+        hi = 0.5 * (left_up[:, sl] + right_up[:, sl] + h[:, None] * rate)
+        lo = 0.5 * (left_dn[:, sl] + right_dn[:, sl] + h[:, None] * rate)
+        both = np.hstack([hi, lo])
+        dev_cells = PiecewiseBound(grid.times, both[:k_grid], both[k_grid:].max(axis=0))
     return TimingBound(
         valid=True,
         reason="",
@@ -612,4 +806,6 @@ def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples) -> TimingBound:
         input_ball=float(ball),
         input_box=box,
         covers=prob.covers,
+        pair_gap_cells=cells_gap,
+        deviation_cells=dev_cells,
     )

@@ -50,15 +50,20 @@ def test_a_numeric_clearance_margin_is_planned(cli, tmp_path):
 
 
 def test_certified_means_a_guaranteed_separation_of_at_least_E(cli, tmp_path):
+    # 20 ms of initial error: more separation lost to timing (0.1 m by the reachable set)
+    # than the plan's 5 % of tightness above E leaves
+    late = {"a": 0.02}
     out = tmp_path / "bare"
-    r = cli("certify", variant(tmp_path, "bare"), "-o", out)
+    r = cli("certify", variant(tmp_path, "bare", coordination__initial_gamma=late), "-o", out)
     doc = cert(out)
     best = max(row["guaranteed_separation_m"] or -1 for row in doc["table"] if row["valid"])
     assert best < 1.0  # planned at E, timing costs some of it
     assert r.exit_code == 3 and not doc["certified"]
     assert "below E" in r.stderr and "clearance_margin" in r.stderr
     out = tmp_path / "auto"
-    r = cli("certify", variant(tmp_path, "auto", planner__clearance_margin="auto"), "-o", out)
+    auto = variant(tmp_path, "auto", planner__clearance_margin="auto",
+                   coordination__initial_gamma=late)  # fmt: skip
+    r = cli("certify", auto, "-o", out)
     assert r.exit_code == 0, r.stderr
     assert cert(out)["certified"] and cert(out)["guaranteed_separation_m"] >= 1.0
 
@@ -78,7 +83,9 @@ def test_a_given_plan_is_certified_as_it_is_and_never_replanned(cli, tmp_path):
 
 
 def test_simulating_an_auto_margin_mission_flies_the_chains_plan(cli, tmp_path):
-    auto = variant(tmp_path, "auto", planner__clearance_margin="auto")
+    # errors large enough that the plan at E (5 % above it) cannot be promised
+    auto = variant(tmp_path, "auto", planner__clearance_margin="auto",
+                   coordination__initial_gamma={"a": 0.04})  # fmt: skip
     r = cli("simulate", auto, "-o", tmp_path / "s")
     assert r.exit_code == 0, r.stderr
     assert cert(tmp_path / "s")["chain_closed"]  # the plan came out of the chain

@@ -178,7 +178,8 @@ def test_a_campaign_flies_the_plan_that_run_certifies(cli, tmp_path, margin):
     from fleetsync.planner import Plan
 
     doc = yaml.safe_load(SQUARE4.read_text())
-    doc["coordination"]["initial_gamma"] = {"a": 0.004}
+    # 40 ms: more timing loss than the plan at E (5 % above it) leaves, so auto replans
+    doc["coordination"]["initial_gamma"] = {"a": 0.04}
     doc["planner"]["clearance_margin"] = margin
     path = tmp_path / "m.yaml"
     path.write_text(yaml.safe_dump(doc))

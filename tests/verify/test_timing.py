@@ -22,7 +22,12 @@ from hypothesis import strategies as st
 
 from fleetsync.coordination.graphs import laplacian, q_matrix
 from fleetsync.verify.certificate import LaplacianSchedule
-from fleetsync.verify.timing import TimingBound, reachable_timing, timing_directions
+from fleetsync.verify.timing import (
+    ReachOptions,
+    TimingBound,
+    reachable_timing,
+    timing_directions,
+)
 
 
 def _a_matrix(lap: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -168,6 +173,23 @@ def test_input_term_bounds_a_coordinated_start():
     _check(bound, gap, up, down, pairs, factor=1.25)
 
 
+def test_an_exact_start_with_no_input_is_bounded_where_a_coordinate_stays_zero():
+    """Ideal following (no input) from an exact state with gamma_dot(0) = 1: the fleet's mean
+    speed stays exactly 1, a coordinate of the box is 0, and the steady closure must still
+    prove its contraction (theta, a ratio over that coordinate, was 1 by rounding)."""
+    n = 4
+    adj = np.ones((n, n)) - np.eye(n)
+    schedule = LaplacianSchedule.from_adjacency([0.0, 2.0], adj[None], closure="terminal")
+    e0 = np.array([0.004, 0.0, 0.0, 0.0])
+    bound = reachable_timing(schedule, 1.5, 3.6, e0, np.ones(n), alpha_ball=0.0)
+    assert bound.valid, bound.reason
+    assert bound.theta < 0.1
+    gap, up, down = _truth(schedule, 1.5, 3.6, e0, np.ones(n), 0.0, np.full(n, np.inf),
+                           np.linspace(0.0, 8.0, 81))  # fmt: skip
+    _, pairs = timing_directions(n)
+    _check(bound, gap, up, down, pairs, factor=1.25)
+
+
 def test_sup_between_coarse_samples_is_enclosed():
     """Cells of 0.3 s on an underdamped network: the peaks fall between the samples."""
     n = 3
@@ -176,7 +198,9 @@ def test_sup_between_coarse_samples_is_enclosed():
     a, b = 4.0, 0.8
     e0 = np.array([0.0, 0.0, 0.0])
     gd0 = np.array([1.3, 0.8, 1.0])  # gaps start at 0 and peak inside the first cell
-    bound = reachable_timing(schedule, a, b, e0, gd0, alpha_ball=0.0, cell_s=0.3)
+    bound = reachable_timing(
+        schedule, a, b, e0, gd0, alpha_ball=0.0, options=ReachOptions(cell_s=0.3)
+    )
     gap, up, down = _truth(schedule, a, b, e0, gd0, 0.0, np.full(n, np.inf),
                            np.linspace(0.0, 10.0, 801))  # fmt: skip
     _, pairs = timing_directions(n)
@@ -242,7 +266,7 @@ def test_same_inputs_same_numbers():
     assert np.array_equal(one.gamma_ddot_max, two.gamma_ddot_max)
 
 
-@pytest.mark.parametrize("bad", [{"alpha_ball": -1.0}, {"cell_s": 0.0}])
+@pytest.mark.parametrize("bad", [{"alpha_ball": -1.0}, {"options": ReachOptions(cell_s=0.0)}])
 def test_rejects_bad_arguments(bad):
     schedule = LaplacianSchedule.from_adjacency([0.0, 1.0], (np.ones((2, 2)) - np.eye(2))[None])
     with pytest.raises(ValueError):
