@@ -6,7 +6,7 @@ disturbance model has nothing random, every flight of it), and the certificate o
 with rho the largest position error of those flights. Printed per mission, one JSON line:
 
 - ``gap_certified_s``: the reachable set's max_ij sup_t |gamma_i - gamma_j| (the pair timing
-  gap Remark 6 uses); ``gap_full_state_s``: the same through the full-state certificate,
+  gap Remark 6 uses; for a range network the row over the flown network); ``gap_full_state_s``: the same through the full-state certificate,
   sqrt(2) (kappa1 ||x_TC(0)|| + kappa2 g_alpha rho) (from its timing loss over v_d,max);
 - ``gap_flown_s``: the largest ``peak_gamma_spread_s`` over the flights;
 - ``gamma_dot_excursion_certified`` and ``_flown``: max(gamma_dot_max - 1, 1 - gamma_dot_min);
@@ -35,7 +35,7 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_MISSIONS = ("swap8-certified", "crazyflie5", "show36", "room6", "survey6")
+DEFAULT_MISSIONS = ("swap8-certified", "crazyflie5", "show36", "room6", "survey6", "range6")
 GOAL_RATIO = 3.0
 
 
@@ -79,8 +79,10 @@ def measure(path: Path, flights: int) -> dict[str, object]:
     excursion_flown = _excursion(
         max(float(r["gamma_dot_max"]) for r in rows), min(float(r["gamma_dot_min"]) for r in rows)
     )
-    gap = doc.get("reach_max_gap_s")
-    high, low = doc.get("reach_gamma_dot_max"), doc.get("reach_gamma_dot_min")
+    # a range network: the row over the network that is flown, not the planned one's
+    reach = "reach_flown_" if doc.get("reach_flown_valid") is not None else "reach_"
+    gap = doc.get(f"{reach}max_gap_s")
+    high, low = doc.get(f"{reach}gamma_dot_max"), doc.get(f"{reach}gamma_dot_min")
     excursion = (
         _excursion(float(high), float(low)) if high is not None and low is not None else None
     )

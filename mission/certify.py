@@ -64,7 +64,8 @@ from fleetsync.mission.translate import (
 from fleetsync.verify.certificate import AdmissibleError, LaplacianSchedule
 from fleetsync.verify.feasibility import MissionLimits, RestoringLimits
 from fleetsync.verify.mission_certificate import (
-    REACHABLE_SET,
+    REACHABLE_ROWS,
+    REACHABLE_SET_FLOWN,
     ScheduleCertificates,
     SourceRow,
     Theorem1Inputs,
@@ -72,6 +73,7 @@ from fleetsync.verify.mission_certificate import (
     certify_schedule,
     family_source,
     flown_family,
+    flown_reachable,
     held_to_window,
     hold_reachable,
     hold_to_theorem_1,
@@ -564,10 +566,10 @@ def _bound_reasons(
     ``covers_flown`` False: the rows are certificates of the planned network only, so what
     they would keep is not a guarantee for the flight and is not called one."""
     if not any(r.meets_21 for r in pool):
-        reach = [r for r in pool if r.source == REACHABLE_SET and r.meets_21 is False]
+        reach = [r for r in pool if r.source in REACHABLE_ROWS and r.meets_21 is False]
         # the reachable-set row has no (21): it checks (6)-(7) directly, and says which fails
         why = [f"(6)-(7) fail on the reachable set: {r.binding}" for r in reach]
-        chain = [r for r in pool if r.source != REACHABLE_SET]
+        chain = [r for r in pool if r.source not in REACHABLE_ROWS]
         if not chain:
             return why
         best = max(chain, key=lambda r: r.admissible_error or 0.0)
@@ -884,14 +886,28 @@ def _rows(
     record.update(timing.to_dict())
     record.update(reach.record())
     rows.append(_mission_row(reach, fleet))
-    if net.needs_positions and inputs.rho is not None and certs.full.valid:
-        note("the flown range network (every link the flown fleet can make)")
+    refs: list[Trajectory] = []
+    family_inputs = inputs
+    if net.needs_positions and inputs.rho is not None:
         # the flown references: the paths with their braking stops, at a speed bound that
         # covers the stops too
         refs = _references(m, trajectories)
         family_inputs = replace(
             inputs, v_dmax=max(inputs.v_dmax, _braking_speed_bound(trajectories, refs))
         )
+    if net.needs_positions and inputs.rho is not None and timing.valid:
+        note("the reachable set over the flown range network (every link the fleet can make)")
+        flown_timing = flown_reachable(
+            refs, offsets=fleet.offsets, gamma0=fleet.gamma0, gamma_dot0=fleet.gamma_dot0,
+            range_m=net.flown_range_m, inputs=family_inputs,
+        )  # fmt: skip
+        record.update(flown_timing.to_dict())
+        flown_reach = hold_reachable(flown_timing.bound, inputs, name=REACHABLE_SET_FLOWN,
+                                     prefix="reach_flown_", covers_flown=not outside_theorem)  # fmt: skip
+        record.update(flown_reach.record())
+        rows.append(_mission_row(flown_reach, fleet))
+    if net.needs_positions and inputs.rho is not None and certs.full.valid:
+        note("the flown range network (every link the flown fleet can make)")
         family = flown_family(
             schedule, certs.full, refs, offsets=fleet.offsets, gamma0=fleet.gamma0,
             gamma_dot0=fleet.gamma_dot0, range_m=net.flown_range_m, inputs=family_inputs,

@@ -24,6 +24,10 @@ re-check, not the solver's. The names below are imported on first use, so that
     tuning         gains a, b, delta searched for the best certified (21) or separation
     family         the full-state certificate extended to every network a range-limited
                    fleet can fly within its certified errors
+    timing         the reachable set of the coordination dynamics: pair timing gaps, the
+                   gamma_dot range and sup |gamma_ddot| bounded directly
+    flown_timing   that reachable set over every network a range-limited fleet can fly,
+                   the links that may change a perturbation iterated to a fixed point
     options        the argument checks the certificates share
 
 Wide calls take an option object (:class:`FullStateOptions`, :class:`ReducedOptions`,
@@ -85,26 +89,39 @@ _HOME = {
     "RangeFleet": "family",
     "certify_range_family": "family",
     "range_family": "family",
+    "PiecewiseBound": "timing",
+    "ReachOptions": "timing",
+    "TimingBound": "timing",
+    "reachable_timing": "timing",
+    "FlownTiming": "flown_timing",
+    "RangePaths": "flown_timing",
+    "range_paths": "flown_timing",
+    "reachable_flown_timing": "flown_timing",
 }
 
 __all__ = [
     "AdmissibleError",
     "ChainBounds",
     "FamilyCertificate",
+    "FlownTiming",
     "FullStateCertificate",
     "FullStateOptions",
     "GainClaim",
     "LaplacianSchedule",
     "MissionLimits",
     "PaperBounds",
+    "PiecewiseBound",
     "PlanCertificate",
     "PlanCheckOptions",
     "RangeFamily",
     "RangeFleet",
+    "RangePaths",
+    "ReachOptions",
     "RecheckReport",
     "ReducedCertificate",
     "ReducedOptions",
     "SeparationBound",
+    "TimingBound",
     "TuningOptions",
     "TuningResult",
     "admissible_error",
@@ -118,6 +135,9 @@ __all__ = [
     "min_gain_b_reduced",
     "paper_bounds_for_schedule",
     "range_family",
+    "range_paths",
+    "reachable_flown_timing",
+    "reachable_timing",
     "recheck_full_state",
     "recheck_reduced",
     "tune_gains",
@@ -148,11 +168,18 @@ if TYPE_CHECKING:
         alpha_gain,
         guaranteed_separation,
     )
+    from fleetsync.verify.flown_timing import (
+        FlownTiming,
+        RangePaths,
+        range_paths,
+        reachable_flown_timing,
+    )
     from fleetsync.verify.paper_bounds import chain_bounds, paper_bounds_for_schedule
     from fleetsync.verify.plan_check import PlanCertificate, PlanCheckOptions, certify_plan
     from fleetsync.verify.recheck import GainClaim, recheck_full_state, recheck_reduced
     from fleetsync.verify.sdp_full import FullStateOptions, certify_full_state
     from fleetsync.verify.sdp_reduced import ReducedOptions, certify_reduced, min_gain_b_reduced
+    from fleetsync.verify.timing import PiecewiseBound, ReachOptions, TimingBound, reachable_timing
     from fleetsync.verify.tuning import TuningOptions, tune_gains
 
 

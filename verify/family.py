@@ -16,16 +16,19 @@ L_F(t) the flown fleet can produce.
 with S >= sup ||xi|| (|gamma_i - o_i - tau| <= ||Q^T xi|| = ||xi||), tau = mean(gamma - o)
 and m = mean(gamma_dot) - 1: the mean of law (20) obeys m' = -b m - mean(alpha) (1^T L = 0)
 and |mean(alpha)| <= ||alpha|| / sqrt(n) <= g_alpha rho / sqrt(n), so |tau(t) - t| <= Theta(t).
-A path flown at most v_d,max then puts vehicle i within
+With s_i a bound on the speed of path i on each sample interval (``speed_bound_mps``;
+v_d,max up to t*_i and 0 after, by default) and C_i its integral from 0, vehicle i is within
 
 .. math::
-    \epsilon_i(t) = \rho + v_{d,\max} \max\big(
-        |[t, t + \Delta_i(t)] \cap [0, t^*_i]|,\ |[t - \Delta_i(t), t] \cap [0, t^*_i]|\big)
+    \epsilon_i \le \rho + \max\big(C_i(t_{k+1} + \Delta) - C_i(t_k),\
+        C_i(t_{k+1}) - C_i(t_k - \Delta)\big), \qquad \Delta = \max(\Delta_i(t_k),
+        \Delta_i(t_{k+1}))
 
-of p_d,i(t) (the time between t and gamma_i it spends moving). On a sample
-interval [t_k, t_{k+1}] of length h the planned distance d_ij lies within
-[min(d_k, d_{k+1}) - v_d,max h, max(d_k, d_{k+1}) + v_d,max h], and each epsilon_i within
-its larger end value plus v_d,max h. A link is then certainly present where the upper end
+of p_d,i(t) for every t in the sample interval [t_k, t_{k+1}] (the distance the path
+covers between t and gamma_i, the interval's own motion included). The planned distance
+d_ij moves at most (s_i + s_j) on it, so it stays within the cones from both ends:
+(d_k + d_{k+1}) / 2 +- (C_i + C_j over the interval) / 2.
+A link is then certainly present where the upper end
 plus eps_i + eps_j is <= R, certainly absent where the lower end minus it is > R, possible
 otherwise. Relative to L_N on the interval, D = L_F - L_N is a difference of two Laplacians
 of link sets P+ (possible or certain, not in L_N) and P- (possible or absent, in L_N):
@@ -59,13 +62,18 @@ transition bound needs a few hundred small matrix exponentials.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetsync.coordination.graphs import laplacian, q_matrix
 from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule
+
+if TYPE_CHECKING:  # timing brings scipy.linalg, which a reused run does not import
+    from fleetsync.verify.timing import PiecewiseBound
 
 __all__ = [
     "FamilyCertificate",
@@ -111,6 +119,10 @@ class RangeFamily:
         A bound on max_t ||L_F(t)||_2 over every flown network of the family: the largest
         Laplacian of the links possible or certain on a sample interval or after the grid
         (NaN when not computed). (21) of the family's row uses it, not the nominal max ||L||.
+    differing : ndarray of bool, shape (K, n, n), optional
+        The links that may differ from L_N on each sample interval (P+ or P-, symmetric).
+    tail_differing : ndarray of bool, shape (n, n), optional
+        Those after ``times[-1]``.
     """
 
     times: FloatArray
@@ -122,6 +134,8 @@ class RangeFamily:
     certain_links: int
     sample_motion_m: float = 0.0
     laplacian_norm: float = math.nan
+    differing: NDArray[np.bool_] | None = field(default=None, repr=False)
+    tail_differing: NDArray[np.bool_] | None = field(default=None, repr=False)
 
     @property
     def exposure_s(self) -> float:
@@ -153,6 +167,10 @@ class RangeFleet:
         The path-following bound rho (m).
     offsets_s : array_like, shape (n,)
         |o_i|, the largest desired offset of each vehicle (s).
+    speed_bound_mps : array_like, shape (K, n), optional
+        s_i,k >= sup ||p_d,i'|| on each sample interval [t_k, t_k+1] (m/s); by default
+        v_d,max up to t*_i and 0 after. The distance a vehicle covers in a time window is
+        then at most the integral of s_i over it, not v_d,max times its length.
     """
 
     positions: FloatArray
@@ -162,11 +180,20 @@ class RangeFleet:
     v_dmax: float
     rho_m: float
     offsets_s: FloatArray
+    speed_bound_mps: FloatArray | None = None
 
     def __post_init__(self) -> None:
         for name in ("positions", "times", "durations_s", "offsets_s"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
         k1, n = self.times.size, self.durations_s.size
+        if self.speed_bound_mps is not None:
+            speeds = np.asarray(self.speed_bound_mps, dtype=float)
+            if speeds.shape != (k1 - 1, n) or not np.all(speeds >= 0):
+                raise ValueError(
+                    f"speed_bound_mps must be >= 0 with shape (K, n) = {(k1 - 1, n)}, got "
+                    f"{speeds.shape}"
+                )
+            object.__setattr__(self, "speed_bound_mps", speeds)
         if self.positions.shape != (k1, n, 3) or self.offsets_s.shape != (n,):
             raise ValueError(
                 f"positions must have shape (K+1, n, 3) = {(k1, n, 3)} and offsets_s (n,) = "
@@ -181,7 +208,7 @@ def range_family(
     schedule: LaplacianSchedule,
     fleet: RangeFleet,
     *,
-    timing_bound_s: float,
+    timing_bound_s: float | PiecewiseBound,
     drift_s: float,
     drift_rate: float,
 ) -> RangeFamily:
@@ -193,8 +220,9 @@ def range_family(
         The nominal schedule the certificate covers (terminal closure).
     fleet : RangeFleet
         Planned positions, times, arrival times, range, speed bound, rho and offsets.
-    timing_bound_s : float
-        S >= sup ||xi|| (s).
+    timing_bound_s : float or PiecewiseBound
+        S >= sup ||xi|| (s), which bounds every |gamma_i - o_i - tau|; or, per vehicle and
+        over time, S_i(t) >= |gamma_i - o_i - tau| (columns n).
     drift_s, drift_rate : float
         Theta(t) = drift_s + drift_rate t bounds |tau(t) - t| (s, dimensionless).
 
@@ -202,30 +230,86 @@ def range_family(
     -------
     RangeFamily
     """
-    range_m, v_dmax, rho_m, offsets_s = fleet.range_m, fleet.v_dmax, fleet.rho_m, fleet.offsets_s
+    from fleetsync.verify.timing import PiecewiseBound
+
+    range_m, rho_m, offsets_s = fleet.range_m, fleet.rho_m, fleet.offsets_s
     t, pos, tstar = fleet.times, fleet.positions, fleet.durations_s
     n = pos.shape[1]
     step = float(t[1] - t[0])
     if not 0.0 <= drift_rate < 1.0:
         raise ValueError(f"drift_rate must be in [0, 1), got {drift_rate}")
+    s_top = (
+        max(float(timing_bound_s.bounds.max(initial=0.0)), float(timing_bound_s.tail.max()))
+        if isinstance(timing_bound_s, PiecewiseBound)
+        else float(timing_bound_s)
+    )
     # Grid on, goals held, until t - Delta_i(t) > t*_i for all i: every vehicle has arrived.
-    arrived = tstar.max() + timing_bound_s + float(np.max(offsets_s)) + drift_s
+    arrived = tstar.max() + s_top + float(np.max(offsets_s)) + drift_s
     extra = max(0, math.ceil((arrived / (1.0 - drift_rate) - t[-1]) / step) + 1)
     t = np.concatenate([t, t[-1] + step * np.arange(1, extra + 1)])
     pos = np.concatenate([pos, np.repeat(pos[-1:], extra, axis=0)])
-    h = np.diff(t)
-    window = timing_bound_s + np.asarray(offsets_s, dtype=float)[None, :]
+    s_now = (
+        timing_bound_s.max_over(t, t)
+        if isinstance(timing_bound_s, PiecewiseBound)
+        else np.full((t.size, n), s_top)
+    )
+    window = s_now + np.asarray(offsets_s, dtype=float)[None, :]
     window = window + (drift_s + drift_rate * t)[:, None]  # Delta_i(t), (K+1, n)
-    # |p_d,i(gamma) - p_d,i(t)| <= v_d,max x (time spent moving between t and gamma)
-    now = np.minimum(t[:, None], tstar[None])
-    ahead = np.minimum(t[:, None] + window, tstar[None]) - now
-    behind = now - np.maximum(t[:, None] - window, 0.0)
-    eps = rho_m + v_dmax * np.clip(np.maximum(ahead, behind), 0.0, None)
-    eps_int = np.maximum(eps[:-1], eps[1:]) + v_dmax * h[:, None]
+    win = np.maximum(window[:-1], window[1:])  # on each sample interval (Theta grows)
+    travel = _travel(fleet, t)
+    # |p_d,i(gamma) - p_d,i(t)| <= C_i(t + |gamma - t|) - C_i(t) (ahead) or C_i(t) - C_i(t -
+    # |gamma - t|) (behind), C_i the integral of the speed bound; over the interval,
+    # t in [t_k, t_k+1], so both include the interval's own motion
+    ahead = travel(t[1:, None] + win) - travel(t[:-1, None] + 0.0 * win)
+    behind = travel(t[1:, None] + 0.0 * win) - travel(np.maximum(t[:-1, None] - win, 0.0))
+    eps_int = rho_m + np.maximum(ahead, behind)
+    own = travel(t[1:, None] + 0.0 * win) - travel(t[:-1, None] + 0.0 * win)  # within it
     dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)
-    lo = np.minimum(dist[:-1], dist[1:]) - v_dmax * h[:, None, None]
-    hi = np.maximum(dist[:-1], dist[1:]) + v_dmax * h[:, None, None]
+    # d_ij moves at most (s_i + s_j) on an interval: it stays within both ends' cones
+    mid = 0.5 * (dist[:-1] + dist[1:])
+    cone = 0.5 * (own[:, :, None] + own[:, None, :])
+    lo, hi = mid - cone, mid + cone
     band = eps_int[:, :, None] + eps_int[:, None, :]
+    goal = np.linalg.norm(pos[-1, :, None] - pos[-1, None, :], axis=-1)
+    return classify_links(
+        schedule, t, lo - band, hi + band, goal, range_m=range_m, rho_m=rho_m,
+        timing_bound_s=s_top, max_position_error_m=float(eps_int.max()),
+        sample_motion_m=float(own.max(initial=0.0)),
+    )  # fmt: skip
+
+
+def classify_links(
+    schedule: LaplacianSchedule,
+    times: FloatArray,
+    low: FloatArray,
+    high: FloatArray,
+    goal_distance: FloatArray,
+    *,
+    range_m: float,
+    rho_m: float,
+    timing_bound_s: float,
+    max_position_error_m: float,
+    sample_motion_m: float,
+) -> RangeFamily:
+    """The family of flown links from bounds on the flown pair distances (module docstring).
+
+    Parameters
+    ----------
+    schedule : LaplacianSchedule
+        The nominal schedule L_N the differences are taken against.
+    times : ndarray, shape (K+1,)
+        The sample intervals' ends (s).
+    low, high : ndarray, shape (K, n, n)
+        Bounds on every flown distance ||x_i - x_j|| on each interval (m).
+    goal_distance : ndarray, shape (n, n)
+        Distances between the goals, where the fleet is held after ``times[-1]`` (m).
+    range_m, rho_m : float
+        R, and the tracking bound that moves a vehicle about its goal (m).
+    timing_bound_s, max_position_error_m, sample_motion_m : float
+        Recorded in the family as they are.
+    """
+    t = times
+    n = goal_distance.shape[0]
     # L_N on each sample interval: where the schedule switches inside one (a loss pattern or
     # schedule whose switches fall off the sample grid), D(t) = L_F - L_N(t) is bounded by the
     # links absent from some L_N there (P+) and present in some (P-)
@@ -240,13 +324,13 @@ def range_family(
         span = linked[first_seg[k] : last_seg[k] + 1]
         in_all[k], in_any[k] = span.all(axis=0), span.any(axis=0)
     off = ~np.eye(n, dtype=bool)[None]
-    may_link = (lo - band <= range_m) & off
-    may_cut = (hi + band > range_m) & off
+    may_link = (low <= range_m) & off
+    may_cut = (high > range_m) & off
     plus = may_link & ~in_all
     minus = may_cut & in_any
     deviation = np.maximum(_lambda_max(plus), _lambda_max(minus))
     # After times[-1] every vehicle is at its goal within rho (the grid ends past arrival).
-    goal = np.linalg.norm(pos[-1, :, None] - pos[-1, None, :], axis=-1)
+    goal = goal_distance
     final = schedule.laplacians[-1] < 0.0
     tail_plus = (goal - 2.0 * rho_m <= range_m) & ~final & off[0]
     tail_minus = (goal + 2.0 * rho_m > range_m) & final & off[0]
@@ -258,13 +342,37 @@ def range_family(
         times=t,
         deviation=deviation,
         tail=tail,
-        timing_bound_s=float(timing_bound_s),
-        max_position_error_m=float(eps_int.max()),
+        timing_bound_s=timing_bound_s,
+        max_position_error_m=max_position_error_m,
         possible_links=int((plus | minus).sum() // 2),
-        certain_links=int(((hi + band <= range_m) & off).sum() // 2),
-        sample_motion_m=float(v_dmax * h.max()),
+        certain_links=int(((high <= range_m) & off).sum() // 2),
+        sample_motion_m=sample_motion_m,
         laplacian_norm=flown_norm,
+        differing=plus | minus,
+        tail_differing=tail_plus | tail_minus,
     )
+
+
+def _travel(fleet: RangeFleet, t: FloatArray) -> Callable[[FloatArray], FloatArray]:
+    """C(tau) (..., n): the integral from 0 of vehicle i's speed bound up to tau_(..., i), m.
+
+    With ``speed_bound_mps`` it is piecewise linear on ``fleet.times`` (constant past their
+    end, where the goals are held); without, v_d,max min(tau, t*_i) exactly.
+    """
+    tstar, v_dmax, speeds = fleet.durations_s, fleet.v_dmax, fleet.speed_bound_mps
+    if speeds is None:
+        return lambda tau: v_dmax * np.clip(tau, 0.0, tstar)
+    own = fleet.times
+    cum = np.vstack([np.zeros((1, speeds.shape[1])), np.cumsum(speeds * np.diff(own)[:, None], 0)])
+
+    def travel(tau: FloatArray) -> FloatArray:
+        tau = np.asarray(tau, dtype=float)
+        out = np.empty(tau.shape)
+        for i in range(cum.shape[1]):
+            out[..., i] = np.interp(tau[..., i], own, cum[:, i])
+        return out
+
+    return travel
 
 
 def _lambda_max(links: NDArray[np.bool_]) -> FloatArray:

@@ -58,10 +58,14 @@ from fleetsync.verify.feasibility import (
 )
 
 if TYPE_CHECKING:  # verify.timing pulls scipy.linalg: imported where a bound is computed
+    from fleetsync.verify.family import RangeFleet
+    from fleetsync.verify.flown_timing import FlownTiming
     from fleetsync.verify.timing import TimingBound
 
 __all__ = [
+    "REACHABLE_ROWS",
     "REACHABLE_SET",
+    "REACHABLE_SET_FLOWN",
     "LossyDraws",
     "ScheduleCertificates",
     "Source",
@@ -70,6 +74,7 @@ __all__ = [
     "ValidatingChanges",
     "certify_schedule",
     "flown_family",
+    "flown_reachable",
     "held_to_window",
     "hold_reachable",
     "hold_to_theorem_1",
@@ -396,9 +401,20 @@ def hold_to_theorem_1(source: Source, inputs: Theorem1Inputs, *, covers_flown: b
 
 REACHABLE_SET = "reachable set"
 """The name of the reachable-set row (:func:`hold_reachable`)."""
+REACHABLE_SET_FLOWN = "flown reachable set"
+"""The name of the reachable-set row over the flown range network (:func:`flown_reachable`)."""
+REACHABLE_ROWS = (REACHABLE_SET, REACHABLE_SET_FLOWN)
+"""The rows that check (6)-(7) directly and have no (21)."""
 
 
-def hold_reachable(timing: TimingBound, inputs: Theorem1Inputs, *, covers_flown: bool) -> SourceRow:
+def hold_reachable(
+    timing: TimingBound,
+    inputs: Theorem1Inputs,
+    *,
+    covers_flown: bool,
+    name: str = REACHABLE_SET,
+    prefix: str = "reach_",
+) -> SourceRow:
     r"""The reachable set of the coordination dynamics as a row: (6)-(7) and the separation.
 
     (6)-(7) with its gamma_dot range and sup |gamma_ddot|
@@ -407,7 +423,7 @@ def hold_reachable(timing: TimingBound, inputs: Theorem1Inputs, *, covers_flown:
     (:func:`fleetsync.verify.feasibility.reachable_separation`) with g_ij its pair gaps. The
     row has no (lambda, kappa1, kappa2): its Source carries NaN there.
     """
-    source = Source(REACHABLE_SET, "reach_", bool(timing.valid), math.nan, math.nan, math.nan,
+    source = Source(name, prefix, bool(timing.valid), math.nan, math.nan, math.nan,
                     timing.reason, timing.covers)  # fmt: skip
     if not timing.valid:
         return SourceRow(source, covers_flown)
@@ -490,6 +506,41 @@ def validating_changes(
     return out
 
 
+def _range_fleet(
+    trajectories: Sequence[Trajectory],
+    *,
+    offsets: ArrayLike,
+    gamma0: ArrayLike,
+    gamma_dot0: ArrayLike,
+    range_m: float,
+    inputs: Theorem1Inputs,
+    sample_dt_s: float,
+) -> tuple[RangeFleet, float]:
+    """The planned motion sampled for :mod:`fleetsync.verify.family`, and the initial drift
+    |tau(0)| + |m(0)|/b (with each offset step's move of tau), s."""
+    from fleetsync.verify.family import RangeFleet
+    from fleetsync.verify.flown_timing import speed_bound
+
+    if inputs.rho is None:
+        raise ValueError("the flown range network needs a path-following bound rho")
+    horizon = max(tr.duration for tr in trajectories)
+    times = np.arange(0.0, horizon + 1.5 * sample_dt_s, sample_dt_s)  # a sample at or after t*
+    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
+    offsets = np.asarray(offsets, dtype=float)
+    gamma0, gamma_dot0 = np.asarray(gamma0, dtype=float), np.asarray(gamma_dot0, dtype=float)
+    # |tau(t) - t| <= |tau(0)| + |m(0)|/b + (alpha drift), and each offset step moves tau
+    drift = (
+        abs(float(np.mean(gamma0 - offsets[0]))) + abs(float(np.mean(gamma_dot0)) - 1.0) / inputs.b
+    )
+    drift += float(np.abs(np.diff(offsets, axis=0).mean(axis=1)).sum())
+    fleet = RangeFleet(
+        positions, times, np.array([tr.duration for tr in trajectories]), range_m=float(range_m),
+        v_dmax=inputs.v_dmax, rho_m=inputs.rho, offsets_s=np.abs(offsets).max(axis=0),
+        speed_bound_mps=np.stack([speed_bound(tr, times) for tr in trajectories], axis=1),
+    )  # fmt: skip
+    return fleet, drift
+
+
 def flown_family(
     schedule: LaplacianSchedule,
     full: FullStateCertificate,
@@ -509,7 +560,7 @@ def flown_family(
     schedule, full
         The nominal schedule and its (valid) full-state certificate.
     trajectories : sequence of Trajectory
-        The planned paths, in vehicle order.
+        The flown references, in vehicle order.
     offsets : (S, n) array_like
         The desired offsets o_i of each offset segment, s.
     gamma0, gamma_dot0 : (n,) array_like
@@ -521,27 +572,44 @@ def flown_family(
     sample_dt_s : float
         The sampling step of the positions, s.
     """
-    from fleetsync.verify.family import RangeFleet, certify_range_family
+    from fleetsync.verify.family import certify_range_family
 
-    if inputs.rho is None:
-        raise ValueError("the flown family needs a path-following bound rho")
-    horizon = max(tr.duration for tr in trajectories)
-    times = np.arange(0.0, horizon + 1.5 * sample_dt_s, sample_dt_s)  # a sample at or after t*
-    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
-    offsets = np.asarray(offsets, dtype=float)
-    gamma0, gamma_dot0 = np.asarray(gamma0, dtype=float), np.asarray(gamma_dot0, dtype=float)
-    b = inputs.b
-    # |tau(t) - t| <= |tau(0)| + |m(0)|/b + (alpha drift), and each offset step moves tau
-    drift = abs(float(np.mean(gamma0 - offsets[0]))) + abs(float(np.mean(gamma_dot0)) - 1.0) / b
-    drift += float(np.abs(np.diff(offsets, axis=0).mean(axis=1)).sum())
-    fleet = RangeFleet(
-        positions, times, np.array([tr.duration for tr in trajectories]), range_m=float(range_m),
-        v_dmax=inputs.v_dmax, rho_m=inputs.rho, offsets_s=np.abs(offsets).max(axis=0),
+    fleet, drift = _range_fleet(
+        trajectories, offsets=offsets, gamma0=gamma0, gamma_dot0=gamma_dot0, range_m=range_m,
+        inputs=inputs, sample_dt_s=sample_dt_s,
     )  # fmt: skip
     return certify_range_family(
-        schedule, full, inputs.a, b, fleet, g_alpha=inputs.g_alpha, x_tc0_norm=inputs.x_tc0_norm,
-        drift_s=drift,
+        schedule, full, inputs.a, inputs.b, fleet, g_alpha=inputs.g_alpha,
+        x_tc0_norm=inputs.x_tc0_norm, drift_s=drift,
     )  # fmt: skip
+
+
+def flown_reachable(
+    trajectories: Sequence[Trajectory],
+    *,
+    offsets: ArrayLike,
+    gamma0: ArrayLike,
+    gamma_dot0: ArrayLike,
+    range_m: float,
+    inputs: Theorem1Inputs,
+) -> FlownTiming:
+    """The reachable set over every flown range network (:mod:`fleetsync.verify.flown_timing`).
+
+    Parameters as :func:`flown_family` without its schedule (the row's nominal is the
+    network of the central flight) and with constant offsets (their first segment); the
+    inputs are ||alpha|| <= g_alpha rho.
+    """
+    from fleetsync.verify.flown_timing import range_paths, reachable_flown_timing
+
+    if inputs.rho is None:
+        raise ValueError("the flown range network needs a path-following bound rho")
+    paths = range_paths(
+        trajectories, range_m=range_m, rho_m=inputs.rho,
+        offsets_s=np.asarray(offsets, dtype=float)[0],
+    )  # fmt: skip
+    return reachable_flown_timing(
+        paths, inputs.a, inputs.b, gamma0, gamma_dot0, alpha_ball=inputs.g_alpha * inputs.rho
+    )
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,9 @@ from tests.conftest import EXAMPLES, ROOT, digest_differences, run_digest
 
 EXAMPLE_FILES = sorted(EXAMPLES.glob("*.yaml"))
 #: examples that close the safety chain (README): run must exit 0 on them
-CLOSES_THE_CHAIN = ("swap8-certified", "crazyflie5", "lab6", "show36", "room6", "survey6")
+CLOSES_THE_CHAIN = (
+    "swap8-certified", "crazyflie5", "lab6", "show36", "room6", "survey6", "range6",
+)  # fmt: skip
 
 PLAN_FILES = ("mission.yaml", "scene.json", "plan.json", "figures/plan_paths.png")
 SIM_FILES = (*PLAN_FILES, "sim.npz", "metrics.json", "figures/sim_separation.png")
@@ -30,7 +32,8 @@ RUN_FILES = (*SIM_FILES, "certificate.json", "report.md")
 #: refactoring kept every number; a commit that changes a number on purpose records the
 #: file again and says which numbers moved and why (first: rho flown for by independent
 #: flights, the braking stops in the certified network, the planner's routed guesses; then
-#: the reachable-set row, which the safety chain closes on, and every template recorded)
+#: the reachable-set row, which the safety chain closes on, and every template recorded;
+#: range6 with the reachable set over the flown range network)
 REFERENCE = json.loads((ROOT / "tests" / "data" / "examples_reference.json").read_text())
 
 

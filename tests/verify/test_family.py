@@ -260,27 +260,30 @@ def _reference_family(schedule, fleet, starts, goals, tstar, times, s_bound, dri
     n = tstar.size
     v, rho, r = fleet.v_dmax, fleet.rho_m, fleet.range_m
     pos = _line_positions(starts, goals, tstar, times)  # clamped lines: the goals held
-    eps = np.empty((times.size, n))
-    for k, t in enumerate(times):
-        for i in range(n):
-            delta = s_bound + fleet.offsets_s[i] + drift + rate * t
-            ahead = _overlap(t, t + delta, 0.0, tstar[i])
-            behind = _overlap(t - delta, t, 0.0, tstar[i])
-            eps[k, i] = rho + v * max(ahead, behind)
     dev = np.zeros(times.size - 1)
     worst_eps, possible, certain = 0.0, 0, 0
     for k in range(times.size - 1):
-        h = times[k + 1] - times[k]
-        mid = 0.5 * (times[k] + times[k + 1])
+        t0, t1 = times[k], times[k + 1]
+        mid = 0.5 * (t0 + t1)
         seg = min(int(np.searchsorted(schedule.switch_times, mid, side="right")) - 1,
                   schedule.num_intervals - 1)  # fmt: skip
-        e = [max(eps[k, i], eps[k + 1, i]) + v * h for i in range(n)]
+        # every t in [t0, t1] with |gamma - t| <= Delta(t1) (the larger end: Theta grows):
+        # the time spent moving from t0 to t1 + Delta, or from t0 - Delta to t1
+        e, moving = [], []
+        for i in range(n):
+            delta = s_bound + fleet.offsets_s[i] + drift + rate * t1
+            ahead = _overlap(t0, t1 + delta, 0.0, tstar[i])
+            behind = _overlap(t0 - delta, t1, 0.0, tstar[i])
+            e.append(rho + v * max(ahead, behind))
+            moving.append(v * _overlap(t0, t1, 0.0, tstar[i]))
         worst_eps = max(worst_eps, *e)
         plus, minus = np.zeros((n, n)), np.zeros((n, n))
         for i, j in itertools.combinations(range(n), 2):
             d0 = np.linalg.norm(pos[k, i] - pos[k, j])
             d1 = np.linalg.norm(pos[k + 1, i] - pos[k + 1, j])
-            low, high = min(d0, d1) - v * h, max(d0, d1) + v * h
+            # d moves at most (v_i + v_j) dt: within the cones from both ends
+            spread = 0.5 * (moving[i] + moving[j])
+            low, high = 0.5 * (d0 + d1) - spread, 0.5 * (d0 + d1) + spread
             linked = schedule.laplacians[seg][i, j] < 0.0
             may_link = low - e[i] - e[j] <= r
             may_cut = high + e[i] + e[j] > r

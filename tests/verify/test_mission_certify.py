@@ -494,18 +494,23 @@ RING6_AT_REST = (
 def test_an_uncovered_range_network_says_which_part_of_the_error_is_the_sampling(
     tmp_path, cli
 ) -> None:
-    """With no initial error and ideal following the whole band is the planned motion within a
-    sample interval: the advice does not tell the user to lower errors the mission lacks."""
+    """With no initial error and ideal following the family row's whole band is the planned
+    motion within a sample interval: its advice does not tell the user to lower errors the
+    mission lacks. (That mission flies exactly its central flight, which the reachable set over
+    the flown network certifies; 0.3 s of initial error is certified by neither.)"""
     mission = tmp_path / "ring6.yaml"
     mission.write_text(RING6_AT_REST)
     r = cli("certify", mission, "-o", tmp_path / "exact")
-    assert r.exit_code == 3, r.stdout + r.stderr
-    assert "the planned motion within one sample interval" in r.stderr
-    assert "lower the initial errors or rho" not in r.stderr
+    assert r.exit_code == 0, r.stdout + r.stderr
+    doc = json.loads((tmp_path / "exact" / "certificate.json").read_text())
+    assert doc["guarantee_source"] == "flown reachable set"
+    assert "the planned motion within one sample interval" in doc["flown_reason"]
+    assert "lower the initial errors or rho" not in doc["flown_reason"]
     mission.write_text(RING6_AT_REST + "coordination: {initial_gamma: {a: 0.3}}\n")
     r = cli("certify", mission, "-o", tmp_path / "late")
     assert r.exit_code == 3, r.stdout + r.stderr
-    assert "lower the initial errors or rho" in r.stderr
+    doc = json.loads((tmp_path / "late" / "certificate.json").read_text())
+    assert "lower the initial errors or rho" in doc["flown_reason"]
 
 
 @pytest.mark.parametrize("margin_auto", [False, True], ids=["margin", "auto"])
