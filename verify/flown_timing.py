@@ -313,7 +313,8 @@ def _inflated(
 
 
 def _below(got: PiecewiseBound, hypothesis: PiecewiseBound) -> bool:
-    """G' < G on every closed cell of ``got`` and after its end."""
+    """G' < G on the interior of every cell of ``got`` and after its end (module docstring:
+    with the larger side at a breakpoint, that is G' < G at every point)."""
     t = got.times
     need = hypothesis.min_over(t[:-1], t[1:])
     after = hypothesis.min_over([t[-1]], [max(t[-1], hypothesis.times[-1]) + 1.0])[0]
