@@ -881,17 +881,19 @@ def _rows(
     record.update(changes.record())
     rows = _with_valid_if([_mission_row(h, fleet) for h in held], changes, certs,
                           net.qos_window_s)  # fmt: skip
-    reach, timing = _reachable_row(schedule, fleet, note,
+    # the flown references: the paths with their braking stops
+    refs = _references(m, trajectories)
+    # (6)-(7) and Remark 6 of the reachable rows at the speeds and accelerations the flown
+    # references reach, which the planning limits only bound
+    path_inputs = replace(inputs, limits=_path_limits(inputs.limits, refs))
+    reach, timing = _reachable_row(schedule, fleet, note, path_inputs,
                                    covers_flown=position_free and not outside_theorem)  # fmt: skip
     record.update(timing.to_dict())
     record.update(reach.record())
     rows.append(_mission_row(reach, fleet))
-    refs: list[Trajectory] = []
     family_inputs = inputs
     if net.needs_positions and inputs.rho is not None:
-        # the flown references: the paths with their braking stops, at a speed bound that
-        # covers the stops too
-        refs = _references(m, trajectories)
+        # at a speed bound that covers the stops too
         family_inputs = replace(
             inputs, v_dmax=max(inputs.v_dmax, _braking_speed_bound(trajectories, refs))
         )
@@ -902,7 +904,7 @@ def _rows(
             range_m=net.flown_range_m, inputs=family_inputs,
         )  # fmt: skip
         record.update(flown_timing.to_dict())
-        flown_reach = hold_reachable(flown_timing.bound, inputs, name=REACHABLE_SET_FLOWN,
+        flown_reach = hold_reachable(flown_timing.bound, path_inputs, name=REACHABLE_SET_FLOWN,
                                      prefix="reach_flown_", covers_flown=not outside_theorem)  # fmt: skip
         record.update(flown_reach.record())
         rows.append(_mission_row(flown_reach, fleet))
@@ -942,12 +944,14 @@ def _reachable_row(
     schedule: LaplacianSchedule,
     fleet: _Fleet,
     note: Callable[[str], None],
+    held_to: Theorem1Inputs,
     *,
     covers_flown: bool,
 ) -> tuple[SourceRow, TimingBound]:
     """The reachable-set row (:func:`fleetsync.verify.mission_certificate.hold_reachable`) on
     the certified schedule, with the inputs ||alpha|| <= g_alpha rho and the mission's exact
-    initial state; invalid, saying why, without rho or with offsets that change in flight."""
+    initial state, held to ``held_to``'s limits; invalid, saying why, without rho or with
+    offsets that change in flight."""
     # scipy.linalg with it: a reused run never gets here
     from fleetsync.verify.timing import TimingBound, reachable_timing
 
@@ -968,7 +972,35 @@ def _reachable_row(
             schedule, inputs.a, inputs.b, *fleet.initial_state,
             alpha_ball=inputs.g_alpha * rho,
         )  # fmt: skip
-    return hold_reachable(timing, inputs, covers_flown=covers_flown), timing
+    return hold_reachable(timing, held_to, covers_flown=covers_flown), timing
+
+
+def _path_limits(limits: MissionLimits, references: Sequence[Trajectory]) -> MissionLimits:
+    """``limits`` with v_d,max and a_d,max lowered to what each flown reference reaches.
+
+    (6)-(7) bound ||x_d'(gamma) gamma_dot|| and ||x_d''(gamma) gamma_dot^2 + x_d'(gamma)
+    gamma_ddot|| by the path's own max ||x_d'|| and ||x_d''||, for which the largest control
+    point of each hodograph is a certified bound (convex hull); the planning limits bound
+    those only from above."""
+    speed = np.array([_hodograph_max(r, 1) for r in references])
+    accel = np.array([_hodograph_max(r, 2) for r in references])
+    tiny = 1e-9  # a vehicle that holds still: no speed, but MissionLimits wants it positive
+    return replace(
+        limits,
+        v_dmax=np.minimum(limits.v_dmax, np.maximum(speed, tiny)),
+        a_dmax=np.minimum(limits.a_dmax, np.maximum(accel, tiny)),
+    )
+
+
+def _hodograph_max(reference: Trajectory, order: int, splits: int = 64) -> float:
+    """max ||d^order x / dt^order|| bounded by the hull of its control points on ``splits``
+    equal sub-intervals (with the path's own breaks): the hull of one high-degree piece
+    overestimates (14.2 m/s for a swap8 path that peaks at 7.23), the subdivided one
+    converges to the maximum from above."""
+    fine = np.unique(np.concatenate([reference.breaks,
+                                     np.linspace(0.0, reference.duration, splits + 1)]))  # fmt: skip
+    split = Trajectory(fine, reference.pieces_on(fine))
+    return float(np.linalg.norm(split.derivative_points(order), axis=-1).max())
 
 
 def _tune(

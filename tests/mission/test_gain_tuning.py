@@ -108,8 +108,14 @@ def test_tuning_a_run_folder_needs_no_force_but_other_changes_still_do(tmp_path,
 
 
 def test_a_run_that_tuned_does_not_advise_the_search_it_ran(tmp_path, cli):
+    # 0.5 s ahead in lanes 2 m apart, with a gain a that is four times the paper's: (7)
+    # fails on the reachable set by 7.7 m/s^2 (so the search is advised), and no gains keep
+    # E, since the first 0.5 s of error alone costs 2 m at the speed the paths reach
     far = tmp_path / "far.yaml"
-    far.write_text(AHEAD.replace("{a: 0.05}", "{a: 0.3}"))  # 0.3 s ahead: no gains keep E
+    far.write_text(
+        AHEAD.replace("{a: 0.05}", "{a: 0.5}, a: 4")
+        .replace("[0, 3, 1]", "[0, 2, 1]").replace("[2, 3, 1]", "[2, 2, 1]")
+    )  # fmt: skip
     untuned = cli("certify", far, "-o", tmp_path / "certify")
     assert untuned.exit_code == 3 and "certify --tune` searches" in _text(untuned)
     r = cli("run", far, "-o", tmp_path / "run", "--tune")

@@ -89,10 +89,11 @@ def test_a_given_margin_is_planned_and_certified():
 
 
 def test_a_loss_no_margin_can_pay_says_what_to_change():
-    # two vehicles swap 1.06 m apart: the 0.1 m timing loss (the reachable set's) needs
-    # E + margin = 1.1 m, more than the starts allow
-    vehicles = [{"name": "a", "start": [-0.53, 0, 5], "goal": [0.53, 0, 5]},
-                {"name": "b", "start": [0.53, 0, 5], "goal": [-0.53, 0, 5]}]  # fmt: skip
+    # two vehicles fly 18 m side by side in lanes 1.06 m apart, near v_d,max: the 0.09 m
+    # timing loss (the reachable set's, at the speed the paths reach) needs E + margin =
+    # 1.09 m, more than the lanes allow
+    vehicles = [{"name": "a", "start": [-9, -0.53, 5], "goal": [9, -0.53, 5]},
+                {"name": "b", "start": [-9, 0.53, 5], "goal": [9, 0.53, 5]}]  # fmt: skip
     m = mission(margin="auto", vehicles=vehicles)
     out = chain(m)
     assert not out.closed and "only 1.06 m apart" in out.reason

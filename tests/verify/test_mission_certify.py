@@ -551,11 +551,11 @@ def test_where_21_fails_no_separation_is_guaranteed(tmp_path, cli, margin) -> No
     separation. Now the chain stops with CHAIN_NO_BOUND and nothing reads as guaranteed."""
     from fleetsync.mission.safety import CHAIN_NO_BOUND
 
-    # rho = 0.3 m: beyond (21)'s 0.018 for these gains, and beyond what the reachable set's
-    # (6)-(7) admit (0.03 m is within them)
+    # rho = 1 m: beyond (21)'s 0.018 for these gains, and beyond what the reachable set's
+    # (6)-(7) admit at the speeds and accelerations these paths reach (0.6 m is within them)
     mission = tmp_path / "rho.yaml"
     mission.write_text(
-        TDMA.replace("following: {type: ideal}", "following: {type: ideal, tracking_bound_m: 0.3}")
+        TDMA.replace("following: {type: ideal}", "following: {type: ideal, tracking_bound_m: 1.0}")
         .replace("clearance_margin: 0.5", f"clearance_margin: {margin}")
     )  # fmt: skip
     r = cli("run", mission, "-o", tmp_path / "run")
@@ -759,3 +759,23 @@ def test_the_flown_family_evaluates_the_references_with_their_stops(monkeypatch)
         np.testing.assert_allclose(got.evaluate(probe), want.evaluate(probe), atol=1e-12)
         speed = np.linalg.norm(want.evaluate(probe, 1), axis=-1).max()
         assert seen["inputs"].v_dmax >= speed
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 100_000), pieces=st.integers(1, 3), order=st.sampled_from([1, 2]))
+def test_the_reachable_rows_path_maxima_bound_the_path_and_are_tight(seed, pieces, order):
+    """The speed and acceleration the reachable rows hold (6)-(7) to: never below the path's
+    own (sampled 4000 times), within 3 % of it (one piece's hull alone can be 2x off)."""
+    from fleetsync.geometry.trajectory import Trajectory
+    from fleetsync.mission.certify import _hodograph_max
+
+    rng = np.random.default_rng(seed)
+    breaks = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 3.0, pieces))])
+    points = rng.uniform(-10, 10, (pieces, 9, 3))
+    points[1:, 0] = points[:-1, -1]
+    path = Trajectory(breaks, points)
+    fine = np.linspace(0.0, path.duration, 4000)
+    sampled = float(np.linalg.norm(path.evaluate(fine, order), axis=1).max())
+    bound = _hodograph_max(path, order)
+    assert bound >= sampled * (1 - 1e-9)
+    assert bound <= 1.03 * sampled
