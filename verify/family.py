@@ -64,16 +64,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetsync.coordination.graphs import laplacian, q_matrix
 from fleetsync.verify.certificate import FullStateCertificate, LaplacianSchedule
-
-if TYPE_CHECKING:  # timing brings scipy.linalg, which a reused run does not import
-    from fleetsync.verify.timing import PiecewiseBound
 
 __all__ = [
     "FamilyCertificate",
@@ -208,7 +204,7 @@ def range_family(
     schedule: LaplacianSchedule,
     fleet: RangeFleet,
     *,
-    timing_bound_s: float | PiecewiseBound,
+    timing_bound_s: float,
     drift_s: float,
     drift_rate: float,
 ) -> RangeFamily:
@@ -220,9 +216,8 @@ def range_family(
         The nominal schedule the certificate covers (terminal closure).
     fleet : RangeFleet
         Planned positions, times, arrival times, range, speed bound, rho and offsets.
-    timing_bound_s : float or PiecewiseBound
-        S >= sup ||xi|| (s), which bounds every |gamma_i - o_i - tau|; or, per vehicle and
-        over time, S_i(t) >= |gamma_i - o_i - tau| (columns n).
+    timing_bound_s : float
+        S >= sup ||xi|| (s), which bounds every |gamma_i - o_i - tau|.
     drift_s, drift_rate : float
         Theta(t) = drift_s + drift_rate t bounds |tau(t) - t| (s, dimensionless).
 
@@ -230,30 +225,18 @@ def range_family(
     -------
     RangeFamily
     """
-    from fleetsync.verify.timing import PiecewiseBound
-
     range_m, rho_m, offsets_s = fleet.range_m, fleet.rho_m, fleet.offsets_s
     t, pos, tstar = fleet.times, fleet.positions, fleet.durations_s
-    n = pos.shape[1]
     step = float(t[1] - t[0])
     if not 0.0 <= drift_rate < 1.0:
         raise ValueError(f"drift_rate must be in [0, 1), got {drift_rate}")
-    s_top = (
-        max(float(timing_bound_s.bounds.max(initial=0.0)), float(timing_bound_s.tail.max()))
-        if isinstance(timing_bound_s, PiecewiseBound)
-        else float(timing_bound_s)
-    )
+    s_top = float(timing_bound_s)
     # Grid on, goals held, until t - Delta_i(t) > t*_i for all i: every vehicle has arrived.
     arrived = tstar.max() + s_top + float(np.max(offsets_s)) + drift_s
     extra = max(0, math.ceil((arrived / (1.0 - drift_rate) - t[-1]) / step) + 1)
     t = np.concatenate([t, t[-1] + step * np.arange(1, extra + 1)])
     pos = np.concatenate([pos, np.repeat(pos[-1:], extra, axis=0)])
-    s_now = (
-        timing_bound_s.max_over(t, t)
-        if isinstance(timing_bound_s, PiecewiseBound)
-        else np.full((t.size, n), s_top)
-    )
-    window = s_now + np.asarray(offsets_s, dtype=float)[None, :]
+    window = s_top + np.asarray(offsets_s, dtype=float)[None, :]
     window = window + (drift_s + drift_rate * t)[:, None]  # Delta_i(t), (K+1, n)
     win = np.maximum(window[:-1], window[1:])  # on each sample interval (Theta grows)
     travel = _travel(fleet, t)
