@@ -62,6 +62,13 @@ its fixed point and the iterates F^k(S) stay above it: U <= F^k(S). The steady b
 direction is R_c + |Phi_M^T c|^T U. A theta >= 1 (a window too short for the transient, a
 final network that is not connected) gives no bound (``valid = False``).
 
+Cost. A window of M cells is summed for every grid point, D directions of n inputs a cell:
+K M D n in general. Where the cells of a window are all of one type (a network held
+constant: all-to-all, lossless, or the terminal tail) the rows are the same at every such grid
+point and are summed once (``_window_supports``): M D n, and the examples' shows certify in
+seconds; a range network whose links change every second pays the general cost on the part
+of each window before its current run.
+
 Arithmetic: numpy/LAPACK double precision, transition matrices by scipy.linalg.expm without
 an error bound (as :data:`fleetsync.verify.certificate.RECHECK_ARITHMETIC` states for the
 re-check); the cell bounds are inflated by a relative 64 m eps (cells + 2).
@@ -368,14 +375,77 @@ class _Directions:
         return ext[:, self.plus] - ext[:, self.minus]
 
 
-def _ends(
-    w: FloatArray, use_ball: bool, use_box: bool, box: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """(||w||, sum_i alpha_bar_i |w_i|) per direction, zeros where the input set is not used."""
-    shape = w.shape[:2]
-    ball = np.sqrt(np.einsum("kdi,kdi->kd", w, w)) if use_ball else np.zeros(shape)
-    boxed = np.abs(w) @ box if use_box else np.zeros(shape)
-    return ball, boxed
+@dataclass(frozen=True, eq=False)
+class _CellTerms:
+    """What the input support of one cell needs besides its rows (``_window_supports``)."""
+
+    dirs: _Directions
+    n: int
+    ball: float
+    box: FloatArray
+    use_ball: bool
+    use_box: bool
+    widths: FloatArray  # (T,) h of each cell type
+    grow: FloatArray  # (T,) e^{max(mu, 0) h}
+    a2b_ball: FloatArray  # (T,) ||A^2 B||
+    a2b_cols: FloatArray  # (T, n) ||A^2 b_i||
+
+    @staticmethod
+    def of(grid: _Grid, dirs: _Directions, ball: float, box: FloatArray) -> _CellTerms:
+        n = box.size
+        a2b = np.einsum("tij,tjk->tik", grid.a_mats, grid.a_mats)[:, :, n - 1 :]  # A^2 B up to sign
+        return _CellTerms(dirs, n, ball, box, math.isfinite(ball),
+                          bool(np.all(np.isfinite(box))), grid.widths, grid.grow,
+                          np.linalg.norm(a2b, ord=2, axis=(1, 2)),
+                          np.linalg.norm(a2b, axis=1))  # fmt: skip
+
+    def input_rows(self, vb: FloatArray) -> FloatArray:
+        """w = B^T Phi^T c of every direction (up to sign) from the base rows vb (k, D_b, m)."""
+        return self.dirs.derive(vb[:, :, self.n - 1 :])
+
+    def ends(self, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(||w||, sum_i alpha_bar_i |w_i|) per direction, zeros where the set is not used."""
+        shape = w.shape[:2]
+        ball = np.sqrt(np.einsum("kdi,kdi->kd", w, w)) if self.use_ball else np.zeros(shape)
+        boxed = np.abs(w) @ self.box if self.use_box else np.zeros(shape)
+        return ball, boxed
+
+    def bound(
+        self,
+        vb: FloatArray,
+        e0: tuple[FloatArray, FloatArray],
+        e1: tuple[FloatArray, FloatArray],
+        types: NDArray[np.int64],
+    ) -> tuple[FloatArray, FloatArray]:
+        """alpha's support on a cell of each type (module docstring, "Integral"), (k, D),
+        and the h^3 remainder's factor of each direction (for beta's), from the rows vb at
+        the cell's right end and the ends e0 (left), e1 (right) of w."""
+        dirs = self.dirs
+        h = self.widths[types]
+        # ||c^T Phi|| <= ||base_plus|| + ||base_minus||: the h^3 term is small, the
+        # triangle inequality spares a norm over every direction's full row
+        norm_b = np.sqrt(np.einsum("kbm,kbm->kb", vb, vb))
+        norm_b = np.concatenate([norm_b, np.zeros((vb.shape[0], 1))], axis=1)
+        tail = (h**3 / 12.0 * self.grow[types])[:, None] * (
+            norm_b[:, dirs.plus] + norm_b[:, dirs.minus]
+        )
+        out = np.full(tail.shape, np.inf)
+        if self.use_ball:
+            ends = e0[0] + e1[0]
+            out = self.ball * (0.5 * h[:, None] * ends + tail * self.a2b_ball[types][:, None])
+        if self.use_box:
+            ends = e0[1] + e1[1]
+            curv = self.a2b_cols[types] @ self.box
+            out = np.minimum(out, 0.5 * h[:, None] * ends + tail * curv[:, None])
+        return out, tail
+
+
+def _runs(ctype: NDArray[np.int64]) -> NDArray[np.int64]:
+    """run[k] (k = 0..K): how many cells before t_k, back from cell k - 1, share its type."""
+    run = np.zeros(ctype.size + 1, dtype=np.int64)
+    for k in range(1, ctype.size + 1):
+        run[k] = run[k - 1] + 1 if k >= 2 and ctype[k - 1] == ctype[k - 2] else 1
+    return run
 
 
 def _window_supports(
@@ -393,78 +463,172 @@ def _window_supports(
     its support (the box integral of the docstring with the cell's own box) adds to alpha's
     (the support of a sum of sets is the sum of their supports).
 
+    Grid point k sums the cells k - 1, k - 2, ... of its window (at most M) with the rows
+    Phi(t_k, s)^T c. Where those cells are all of one type t (the run of ``_runs``), the rows
+    are base e^{A_t h j}, the same at every such k: they are propagated once per type (the
+    shared pass), and each grid point takes their prefix sum; only the part of a window
+    beyond its run is propagated for the grid point itself (the continuation), in blocks of
+    grid points in lockstep. A network held constant (all-to-all, a terminal tail) costs M
+    cells, not K M.
+
     Returns (S_in (K + 1, D), V_steady (len(steady), D, m)).
     """
-    n = box.size
+    terms = _CellTerms.of(grid, dirs, ball, box)
     k_total = grid.ctype.size
-    d_b, m = dirs.base.shape
+    m = dirs.base.shape[1]
     d = dirs.plus.size
-    a2b = np.einsum("tij,tjk->tik", grid.a_mats, grid.a_mats)[:, :, n - 1 :]  # A^2 B up to sign
-    a2b_ball = np.linalg.norm(a2b, ord=2, axis=(1, 2))
-    a2b_cols = np.linalg.norm(a2b, axis=1)  # (T, n)
-    use_ball, use_box = math.isfinite(ball), bool(np.all(np.isfinite(box)))
+    ks_all = np.arange(1, k_total + 1)
+    span = np.minimum(m_cells, ks_all)  # cells in each window
+    shared = np.minimum(_runs(grid.ctype)[1:], span)
+    kind = grid.ctype[ks_all - 1]
     s_in = np.zeros((k_total + 1, d))
+    # grid point -> its rows where its run ends (a continuation), or its derived rows at the
+    # end of its window (a steady one without continuation); type -> derived rows of a full
+    # window of that type
+    starts: dict[int, FloatArray] = {}
+    ends: dict[int, FloatArray] = {}
+    canonical: dict[int, FloatArray] = {}
+    steady = set(grid.steady.tolist())
+    for t in np.unique(kind):
+        sel = kind == t
+        _shared_pass(terms, grid, int(t), (ks_all[sel], shared[sel], span[sel]), m_cells,
+                     extra, s_in, (starts, ends, canonical, steady))  # fmt: skip
     v_steady = np.zeros((grid.steady.size, d, m))
+    # blocks of at most M grid points: the old part of k reads s_in[k - M], final before it
     block = max(1, min(m_cells, _BLOCK_ROWS // max(1, d * m)))
+    allowance = 1.0 + 64.0 * m * (k_total + 2) * _EPS
+    abs_canonical = {t: np.abs(rows) for t, rows in canonical.items()}
     for k0 in range(1, k_total + 1, block):
         ks = np.arange(k0, min(k0 + block, k_total + 1))
-        vb = np.broadcast_to(dirs.base, (ks.size, d_b, m)).copy()
-        w1 = dirs.derive(vb[:, :, n - 1 :])
-        # ||w|| and sum_i alpha_bar_i |w_i| at the right end of the cell: the left end's of the
-        # cell after it, so each is computed once
-        e1 = _ends(w1, use_ball, use_box, box)
-        w1_abs = np.abs(w1) if extra is not None else None
-        acc = np.zeros((ks.size, d))
-        for j in range(min(m_cells, int(ks[-1]))):
-            cell = ks - 1 - j
-            live = cell >= 0
-            types = grid.ctype[np.where(live, cell, 0)]
-            vb_new = vb.copy()
-            for t in np.unique(types[live]):
-                sel = live & (types == t)
-                vb_new[sel] = vb[sel] @ grid.steps[t]
-            w0 = dirs.derive(vb_new[:, :, n - 1 :])
-            e0 = _ends(w0, use_ball, use_box, box)
-            h = grid.widths[types]
-            # ||c^T Phi|| <= ||base_plus|| + ||base_minus||: the h^3 term is small, the
-            # triangle inequality spares a norm over every direction's full row
-            norm_b = np.sqrt(np.einsum("kbm,kbm->kb", vb, vb))
-            norm_b = np.concatenate([norm_b, np.zeros((ks.size, 1))], axis=1)
-            tail = (h**3 / 12.0 * grid.grow[types])[:, None] * (
-                norm_b[:, dirs.plus] + norm_b[:, dirs.minus]
-            )
-            bound = np.full((ks.size, d), np.inf)
-            if use_ball:
-                ends = e0[0] + e1[0]
-                bound = ball * (0.5 * h[:, None] * ends + tail * a2b_ball[types][:, None])
-            if use_box:
-                ends = e0[1] + e1[1]
-                curv = a2b_cols[types] @ box
-                bound = np.minimum(bound, 0.5 * h[:, None] * ends + tail * curv[:, None])
-            if extra is not None and w1_abs is not None:
-                beta = extra[np.where(live, cell, 0)]  # (k, n): each row's own cell
-                w0_abs = np.abs(w0)
-                ends_b = np.einsum("kdi,ki->kd", w0_abs + w1_abs, beta)
-                bound = (
-                    bound
-                    + 0.5 * h[:, None] * ends_b
-                    + tail * np.einsum("ki,ki->k", a2b_cols[types], beta)[:, None]
-                )
-                w1_abs = np.where(live[:, None, None], w0_abs, w1_abs)
-            acc += np.where(live[:, None], bound, 0.0)
-            vb = np.where(live[:, None, None], vb_new, vb)
-            e1 = (np.where(live[:, None], e0[0], e1[0]), np.where(live[:, None], e0[1], e1[1]))
-        v = dirs.derive(vb)
+        acc = s_in[ks]
+        cont = shared[ks - 1] < span[ks - 1]
         old = ks >= m_cells
-        if np.any(old):
-            y = s_in[ks[old] - m_cells][:, units]  # input box at t_{k-M}
-            acc[old] += np.einsum("kdm,km->kd", np.abs(v[old]), y)
-        s_in[ks] = acc * (1.0 + 64.0 * m * (k_total + 2) * _EPS)
-        for pos, k in enumerate(grid.steady):
-            hit = np.nonzero(ks == k)[0]
-            if hit.size:
-                v_steady[pos] = v[hit[0]]
+        y = s_in[np.maximum(ks - m_cells, 0)][:, units]  # input box at t_{k-M} (if old)
+        v_cont = np.zeros((0, d, m))
+        if np.any(cont):
+            acc[cont], v_cont = _continue(terms, grid, ks[cont], shared[ks[cont] - 1],
+                                          span[ks[cont] - 1], starts, acc[cont], extra)  # fmt: skip
+            aged = old[cont]
+            acc[cont & old] += np.einsum("kdm,km->kd", np.abs(v_cont[aged]), y[cont & old])
+        # a full window within one run: one |Phi_M^T c| per type, one product for all
+        for t, rows_abs in abs_canonical.items():
+            rows = ~cont & old & (kind[ks - 1] == t)
+            if np.any(rows):
+                acc[rows] += y[rows] @ rows_abs.T
+        s_in[ks] = acc * allowance
+        for pos, k_steady in enumerate(grid.steady.tolist()):
+            if not ks[0] <= k_steady <= ks[-1]:
+                continue
+            row = k_steady - k0
+            if cont[row]:
+                v_steady[pos] = v_cont[int(np.count_nonzero(cont[:row]))]
+            elif k_steady in ends:
+                v_steady[pos] = ends[k_steady]
+            else:
+                v_steady[pos] = canonical[int(kind[k_steady - 1])]
     return s_in, v_steady
+
+
+def _shared_pass(
+    terms: _CellTerms,
+    grid: _Grid,
+    t: int,
+    points: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
+    m_cells: int,
+    extra: FloatArray | None,
+    s_in: FloatArray,
+    out: tuple[dict[int, FloatArray], dict[int, FloatArray], dict[int, FloatArray], set[int]],
+) -> None:
+    """The cells j < shared[k] of the grid points ks whose last cell is of type t
+    (``points`` = (ks, shared, span)), into s_in[ks] (``_window_supports``).
+
+    ``out`` = (starts, ends, canonical, steady): the rows at j = shared[k] of the grid points
+    that continue go into starts[k]; the derived rows at the end of the window of a steady
+    grid point that does not, into ends[k]; those of a full window of type t, into
+    canonical[t]."""
+    ks, shared, span = points
+    starts, ends, canonical, steady = out
+    length = int(shared.max(initial=0))
+    types = np.array([t])
+    vb = terms.dirs.base[None].copy()
+    w1 = terms.input_rows(vb)
+    e1 = terms.ends(w1)
+    w1_abs = np.abs(w1[0])
+    prefix = np.zeros(terms.dirs.plus.size)
+    resume = {int(j): ks[(shared == j) & (shared < span)] for j in np.unique(shared)}
+    finish = {int(k): int(j) for k, j in zip(ks, shared, strict=True) if int(k) in steady}
+    for j in range(length):
+        vb_new = vb @ grid.steps[t]
+        w0 = terms.input_rows(vb_new)
+        e0 = terms.ends(w0)
+        bound, tail = terms.bound(vb, e0, e1, types)
+        prefix = prefix + bound[0]
+        live = ks[shared > j]
+        if extra is not None and live.size:
+            # beta's support on cell k - 1 - j of every grid point whose run covers it
+            w0_abs = np.abs(w0[0])
+            beta = extra[live - 1 - j]  # (k, n)
+            h = float(grid.widths[t])
+            s_in[live] += (0.5 * h * (w0_abs + w1_abs) @ beta.T).T + np.outer(
+                beta @ terms.a2b_cols[t], tail[0]
+            )
+            w1_abs = w0_abs
+        done = ks[shared == j + 1]
+        s_in[done] += prefix
+        vb, e1 = vb_new, e0
+        for k in resume.get(j + 1, ()):
+            starts[int(k)] = vb[0].copy()
+        for k, last in finish.items():
+            if last == j + 1 and k not in starts:
+                ends[k] = terms.dirs.derive(vb)[0]
+        if j + 1 == m_cells:
+            canonical[t] = terms.dirs.derive(vb)[0]
+
+
+def _continue(
+    terms: _CellTerms,
+    grid: _Grid,
+    ks: NDArray[np.int64],
+    start: NDArray[np.int64],
+    span: NDArray[np.int64],
+    starts: dict[int, FloatArray],
+    acc: FloatArray,
+    extra: FloatArray | None,
+) -> tuple[FloatArray, FloatArray]:
+    """The cells start[k] <= j < span[k] of the grid points ks, in lockstep from the rows
+    where their runs end; (acc with them, the derived rows at j = span) (``_window_supports``)."""
+    vb = np.stack([starts[int(k)] for k in ks])
+    w1 = terms.input_rows(vb)
+    e1 = terms.ends(w1)
+    w1_abs = np.abs(w1) if extra is not None else None
+    acc = acc.copy()
+    for jj in range(int((span - start).max())):
+        j = start + jj
+        live = j < span
+        cell = np.where(live, ks - 1 - j, 0)
+        types = grid.ctype[cell]
+        vb_new = vb.copy()
+        for t in np.unique(types[live]):
+            sel = live & (types == t)
+            vb_new[sel] = vb[sel] @ grid.steps[t]
+        w0 = terms.input_rows(vb_new)
+        e0 = terms.ends(w0)
+        bound, tail = terms.bound(vb, e0, e1, types)
+        if extra is not None and w1_abs is not None:
+            beta = extra[cell]  # (k, n): each row's own cell
+            w0_abs = np.abs(w0)
+            h = grid.widths[types]
+            ends_b = np.einsum("kdi,ki->kd", w0_abs + w1_abs, beta)
+            bound = (
+                bound
+                + 0.5 * h[:, None] * ends_b
+                + tail * np.einsum("ki,ki->k", terms.a2b_cols[types], beta)[:, None]
+            )
+            w1_abs = np.where(live[:, None, None], w0_abs, w1_abs)
+        acc += np.where(live[:, None], bound, 0.0)
+        vb = np.where(live[:, None, None], vb_new, vb)
+        e1 = (np.where(live[:, None], e0[0], e1[0]), np.where(live[:, None], e0[1], e1[1]))
+    return acc, terms.dirs.derive(vb)
 
 
 def _steady_box(
@@ -660,8 +824,13 @@ def reachable_timing(
     traj[0] = x0
     for k in range(k_total):
         traj[k + 1] = grid.steps[grid.ctype[k]] @ traj[k]
-    proj = np.einsum("dm,kmp->kdp", dirs, traj)
-    centre, spread = proj[:, :, 0], np.abs(proj[:, :, 1:]).sum(axis=2)
+    centre = np.empty((k_total + 1, dirs.shape[0]))
+    spread = np.empty_like(centre)
+    chunk = max(1, _BLOCK_ROWS // max(1, dirs.shape[0] * (1 + 2 * n)))
+    for k0 in range(0, k_total + 1, chunk):
+        proj = dirs @ traj[k0 : k0 + chunk]  # (k, D, 1 + 2n), in chunks for the memory
+        centre[k0 : k0 + chunk] = proj[:, :, 0]
+        spread[k0 : k0 + chunk] = np.abs(proj[:, :, 1:]).sum(axis=2)
 
     s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units, extra)
     up = centre + spread + s_in

@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 from fleetsync.coordination.graphs import laplacian, q_matrix
 from fleetsync.verify.certificate import LaplacianSchedule
 from fleetsync.verify.timing import (
+    PiecewiseBound,
     ReachOptions,
     TimingBound,
     reachable_timing,
@@ -254,6 +255,48 @@ def test_no_bound_when_the_tail_never_connects():
     bound = reachable_timing(schedule, 1.5, 3.0, np.zeros(n), np.ones(n), alpha_ball=0.1)
     assert not bound.valid and bound.reason
     assert np.all(np.isnan(bound.pair_gap_s))
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**16),
+    n=st.integers(2, 5),
+    cells=st.lists(st.integers(1, 30), min_size=2, max_size=4),
+    envelope=st.booleans(),
+)
+def test_splitting_an_interval_at_a_cell_edge_changes_no_bound(seed, n, cells, envelope):
+    """One Laplacian held over a run of cells, given as one interval or as several: the same
+    system, the same bound. The one interval is summed once for every grid point (the shared
+    pass of a run of one cell type), the split one cell by cell for each grid point (the
+    continuation), so a window that the shared pass sums wrongly, or resumes from the wrong
+    rows, fails here. A second, different interval before the run makes both paths meet."""
+    rng = np.random.default_rng(seed)
+    h = 0.025
+    first = rng.random((n, n)) < 0.6
+    adj_first = np.triu(first, 1) + np.triu(first, 1).T
+    adj_held = np.ones((n, n)) - np.eye(n)
+    lead = int(rng.integers(1, 12))
+    split = np.concatenate([[0.0], np.cumsum([lead, *cells]) * h])
+    merged = np.array([0.0, lead * h, split[-1]])
+    adjacency = np.array([adj_first, *[adj_held] * len(cells)], dtype=float)
+    options = ReachOptions(cell_s=h, window_s=(int(rng.integers(60, 120)) + 0.5) * h,
+                           resolve=True)  # fmt: skip
+    kwargs = {"alpha_ball": float(rng.uniform(0, 0.05)), "alpha_box": rng.uniform(0, 0.05, n),
+              "options": options}  # fmt: skip
+    if envelope:
+        edges = np.linspace(0.0, split[-1] + 0.5, 7)
+        kwargs["input_envelope"] = PiecewiseBound(edges, rng.uniform(0, 0.02, (6, n)),
+                                                  rng.uniform(0, 0.01, n))  # fmt: skip
+    start = (rng.normal(0, 0.05, n), 1.0 + rng.normal(0, 0.02, n))
+    one = reachable_timing(LaplacianSchedule.from_adjacency(merged, adjacency[:2], "terminal"),
+                           1.5, 3.6, *start, **kwargs)  # fmt: skip
+    many = reachable_timing(LaplacianSchedule.from_adjacency(split, adjacency, "terminal"),
+                            1.5, 3.6, *start, **kwargs)  # fmt: skip
+    assert one.valid and many.valid
+    for name in ("pair_gap_s", "gamma_dot_max", "gamma_dot_min", "gamma_ddot_max"):
+        np.testing.assert_allclose(getattr(many, name), getattr(one, name), rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(many.deviation_cells.bounds, one.deviation_cells.bounds,
+                               rtol=1e-9, atol=1e-15)  # fmt: skip
 
 
 def test_same_inputs_same_numbers():
