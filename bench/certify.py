@@ -21,6 +21,7 @@ case alone, ``--cases 100-all``, for its own figure).
     python bench/certify.py --cases swap8-stage  # the certify stage of a mission, as the CLI runs it
     python bench/certify.py --cases floquet-distribution --schedules 60
     python bench/certify.py --cases swap8-tune range12-tune   # certify --tune, goal < 20 s
+    python bench/certify.py --cases paper-vb range6  # Section V-B and range6 through `run`
 
 ``floquet-distribution``: certified rate / Floquet rate over random stable periodic
 schedules (n in {4, 8, 12, 16}, 4-24 intervals of 0.05-0.4 s, edge probability 0.15-0.6,
@@ -38,6 +39,14 @@ The ``*-stage`` cases time :func:`fleetsync.mission.certify.certify_mission` on 
 (planned once, untimed): QoS, the paper's chain, SDP (28), the full-state certificate and
 (21), i.e. the "certify" stage that ``fleetsync certify`` reports (the stage limits BLAS to
 one thread itself, so the environment does not change it), in wall and CPU seconds.
+
+``paper-vb`` (``bench/missions/paper-vb.yaml``: Section V-B's range network, +-0.05 s of
+initial gamma error) and ``range6`` (``examples/range6.yaml``) run ``fleetsync run`` whole
+into a temporary folder: ``promised`` (its exit 0), the row that certifies
+(``guarantee_source``), the guaranteed and the flown separation beside E, the clearance
+margin and the safety chain's rounds, the rounds of the flown reachable set's fixed point,
+the stages' wall times as the command prints them, and ``total_s`` with ``total_cpu_s``
+(this process and its children) beside it.
 """
 
 from __future__ import annotations
@@ -54,6 +63,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 STAGES = {"swap8-stage": "examples/swap8.yaml"}
 TUNE = ("swap8-tune", "range12-tune")
+#: whole missions through ``fleetsync run`` (the safety chain's rounds included): range
+#: networks whose links change, certified over the network that is flown (issue 30's goals)
+MISSIONS = {"paper-vb": "bench/missions/paper-vb.yaml", "range6": "examples/range6.yaml"}
 
 
 def range12_mission():  # -> Mission
@@ -204,6 +216,47 @@ def run_stage(name: str) -> dict[str, object]:
     }
 
 
+def run_whole_mission(name: str) -> dict[str, object]:
+    """``fleetsync run`` of ``MISSIONS[name]`` into a temporary folder (module docstring)."""
+    import re
+    import resource
+    import tempfile
+    from pathlib import Path
+
+    from fleetsync import run_mission
+
+    def cpu() -> float:
+        own, kids = (
+            resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+        )
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    path = Path(__file__).resolve().parents[1] / MISSIONS[name]
+    with tempfile.TemporaryDirectory() as folder:
+        t0, c0 = time.perf_counter(), cpu()
+        result = run_mission(path, Path(folder) / "run")
+        wall, used = time.perf_counter() - t0, cpu() - c0
+    doc = result.certificate
+    stages = re.search(r"stages: (.*)", result.log)
+    return {
+        "case": name,
+        "n": doc.get("n_vehicles"),
+        "promised": result.promised,
+        "certified": doc.get("certified"),
+        "guarantee_source": doc.get("guarantee_source"),
+        "clearance_m": doc.get("clearance_m"),
+        "guaranteed_separation_m": result.guaranteed_separation_m,
+        "flown_separation_m": result.flown_separation_m,
+        "clearance_margin_m": doc.get("clearance_margin_m"),
+        "chain_rounds": doc.get("chain_rounds"),
+        "flown_reachable_rounds": doc.get("reach_flown_rounds"),
+        "stages": stages.group(1) if stages else None,
+        "total_s": round(wall, 3),
+        "total_cpu_s": round(used, 3),
+        "reasons": list(result.reasons),
+    }
+
+
 def random_schedule(seed: int):  # -> (LaplacianSchedule, a, b)
     """A random periodic schedule of the engine-quality distribution (module docstring)."""
     import numpy as np
@@ -311,7 +364,7 @@ def run_tune(name: str) -> dict[str, object]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    every = [*CASES, *STAGES, *TUNE, "floquet-distribution"]
+    every = [*CASES, *STAGES, *TUNE, *MISSIONS, "floquet-distribution"]
     parser.add_argument("--cases", nargs="*", default=every, choices=every)
     parser.add_argument("--engine", default="auto", choices=["auto", "sdp", "lyapunov"])
     parser.add_argument("--form", default="sampled", choices=["sampled", "pwl"])
@@ -325,6 +378,8 @@ def main() -> None:
             print(json.dumps(run_stage(name)), flush=True)
         elif name in TUNE:
             print(json.dumps(run_tune(name)), flush=True)
+        elif name in MISSIONS:
+            print(json.dumps(run_whole_mission(name)), flush=True)
         elif name == "floquet-distribution":
             print(json.dumps(run_distribution(args.schedules, args.engine)), flush=True)
         else:
