@@ -596,39 +596,43 @@ def _continue(
     extra: FloatArray | None,
 ) -> tuple[FloatArray, FloatArray]:
     """The cells start[k] <= j < span[k] of the grid points ks, in lockstep from the rows
-    where their runs end; (acc with them, the derived rows at j = span) (``_window_supports``)."""
+    where their runs end; (acc with them, the derived rows at j = span) (``_window_supports``).
+
+    The grid points are taken longest remainder first, so the ones still summing are always
+    the first ``live`` rows: each step works on slices, and a finished row keeps its rows."""
+    order = np.argsort(start - span, kind="stable")
+    ks, start, span = ks[order], start[order], span[order]
+    remaining = span - start
     vb = np.stack([starts[int(k)] for k in ks])
     w1 = terms.input_rows(vb)
     e1 = terms.ends(w1)
     w1_abs = np.abs(w1) if extra is not None else None
-    acc = acc.copy()
-    for jj in range(int((span - start).max())):
-        j = start + jj
-        live = j < span
-        cell = np.where(live, ks - 1 - j, 0)
+    out = acc[order].copy()
+    for jj in range(int(remaining[0])):
+        live = int(np.count_nonzero(remaining > jj))
+        cell = ks[:live] - 1 - (start[:live] + jj)
         types = grid.ctype[cell]
-        vb_new = vb.copy()
-        for t in np.unique(types[live]):
-            sel = live & (types == t)
-            vb_new[sel] = vb[sel] @ grid.steps[t]
+        vb_new = np.matmul(vb[:live], grid.steps[types])
         w0 = terms.input_rows(vb_new)
         e0 = terms.ends(w0)
-        bound, tail = terms.bound(vb, e0, e1, types)
+        bound, tail = terms.bound(vb[:live], e0, (e1[0][:live], e1[1][:live]), types)
         if extra is not None and w1_abs is not None:
             beta = extra[cell]  # (k, n): each row's own cell
             w0_abs = np.abs(w0)
             h = grid.widths[types]
-            ends_b = np.einsum("kdi,ki->kd", w0_abs + w1_abs, beta)
+            ends_b = np.einsum("kdi,ki->kd", w0_abs + w1_abs[:live], beta)
             bound = (
                 bound
                 + 0.5 * h[:, None] * ends_b
                 + tail * np.einsum("ki,ki->k", terms.a2b_cols[types], beta)[:, None]
             )
-            w1_abs = np.where(live[:, None, None], w0_abs, w1_abs)
-        acc += np.where(live[:, None], bound, 0.0)
-        vb = np.where(live[:, None, None], vb_new, vb)
-        e1 = (np.where(live[:, None], e0[0], e1[0]), np.where(live[:, None], e0[1], e1[1]))
-    return acc, terms.dirs.derive(vb)
+            w1_abs = w0_abs
+        out[:live] += bound
+        vb[:live] = vb_new
+        e1 = e0
+    back = np.empty_like(order)
+    back[order] = np.arange(order.size)
+    return out[back], terms.dirs.derive(vb)[back]
 
 
 def _steady_box(

@@ -284,7 +284,10 @@ def test_splitting_an_interval_at_a_cell_edge_changes_no_bound(seed, n, cells, e
     kwargs = {"alpha_ball": float(rng.uniform(0, 0.05)), "alpha_box": rng.uniform(0, 0.05, n),
               "options": options}  # fmt: skip
     if envelope:
-        edges = np.linspace(0.0, split[-1] + 0.5, 7)
+        # its steps inside cells: a step on a cell edge is, by rounding, on one side of the
+        # edge in one schedule and on the other in the other (both sound, not the same)
+        inner = rng.choice(np.arange(1, lead + sum(cells) + 20), 6, replace=False)
+        edges = np.concatenate([[0.0], (np.sort(inner) + 0.5) * h])
         kwargs["input_envelope"] = PiecewiseBound(edges, rng.uniform(0, 0.02, (6, n)),
                                                   rng.uniform(0, 0.01, n))  # fmt: skip
     start = (rng.normal(0, 0.05, n), 1.0 + rng.normal(0, 0.02, n))
