@@ -823,16 +823,19 @@ def reachable_timing(
     x0[n - 1 :, 0] = gd0 - 1.0
     x0[: n - 1, 1 : 1 + n] = q * rg
     x0[n - 1 :, 1 + n :] = np.diag(rz)
+    # the centre and the box's generators that are not zero (an exact start has none)
+    x0 = x0[:, np.concatenate([[True], rg > 0, rz > 0])]
     k_total = grid.ctype.size
-    traj = np.empty((k_total + 1, m, 1 + 2 * n))
+    traj = np.empty((k_total + 1, m, x0.shape[1]))
     traj[0] = x0
     for k in range(k_total):
         traj[k + 1] = grid.steps[grid.ctype[k]] @ traj[k]
+    # c^T Phi x0 from the base rows' projections (a direction is a difference of two)
     centre = np.empty((k_total + 1, dirs.shape[0]))
     spread = np.empty_like(centre)
-    chunk = max(1, _BLOCK_ROWS // max(1, dirs.shape[0] * (1 + 2 * n)))
+    chunk = max(1, _BLOCK_ROWS // max(1, dirs.shape[0] * x0.shape[1]))
     for k0 in range(0, k_total + 1, chunk):
-        proj = dirs @ traj[k0 : k0 + chunk]  # (k, D, 1 + 2n), in chunks for the memory
+        proj = directions.derive(base @ traj[k0 : k0 + chunk])  # (k, D, columns)
         centre[k0 : k0 + chunk] = proj[:, :, 0]
         spread[k0 : k0 + chunk] = np.abs(proj[:, :, 1:]).sum(axis=2)
 
