@@ -22,6 +22,7 @@ case alone, ``--cases 100-all``, for its own figure).
     python bench/certify.py --cases floquet-distribution --schedules 60
     python bench/certify.py --cases swap8-tune range12-tune   # certify --tune, goal < 20 s
     python bench/certify.py --cases paper-vb range6  # Section V-B and range6 through `run`
+    python bench/certify.py --cases show100-stage    # the certify stage of a 100-drone show
 
 ``floquet-distribution``: certified rate / Floquet rate over random stable periodic
 schedules (n in {4, 8, 12, 16}, 4-24 intervals of 0.05-0.4 s, edge probability 0.15-0.6,
@@ -63,6 +64,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 STAGES = {"swap8-stage": "examples/swap8.yaml"}
 TUNE = ("swap8-tune", "range12-tune")
+#: the certify stage of a generated show (``show_stage``): n drones, grid to a vertical ring
+SHOWS = {"show100-stage": 100}
 #: whole missions through ``fleetsync run`` (the safety chain's rounds included): range
 #: networks whose links change, certified over the network that is flown (issue 30's goals)
 MISSIONS = {"paper-vb": "bench/missions/paper-vb.yaml", "range6": "examples/range6.yaml"}
@@ -216,6 +219,68 @@ def run_stage(name: str) -> dict[str, object]:
     }
 
 
+def show_stage(name: str) -> dict[str, object]:
+    """certify_mission of a generated show: n drones rest to rest from a grid 2.5 m apart at
+    5 m to a vertical ring (spacing 2.5 m) in 20 s, all-to-all, ideal following with a declared
+    rho of 0.01 m, gamma_1(0) = 0.01 s. The paths are straight degree-7 Bezier curves (the
+    certify stage does not need the planner's: the bench times the certificate)."""
+    import math
+    import resource
+
+    import numpy as np
+
+    from fleetsync.geometry.trajectory import Trajectory
+    from fleetsync.mission.certify import certify_mission
+    from fleetsync.mission.loader import mission_from_dict
+
+    n = SHOWS[name]
+    side, radius = math.ceil(math.sqrt(n)), n * 2.5 / (2 * math.pi)
+    vehicles = []
+    for i in range(n):
+        row, col = divmod(i, side)
+        th = 2 * math.pi * i / n
+        vehicles.append({
+            "name": f"d{i:03d}",
+            "start": [2.5 * (col - side / 2), 2.5 * (row - side / 2), 5.0],
+            "goal": [radius * math.cos(th), 0.0, 30.0 + radius * math.sin(th)],
+        })  # fmt: skip
+    mission = mission_from_dict({
+        "name": name,
+        "vehicles": vehicles,
+        "vehicle_defaults": {
+            "limits": {"v_min": 0.0, "v_max": 12.0, "a_max": 10.0},
+            "planning_limits": {"v_min": 0.0, "v_max": 8.0, "a_max": 4.0},
+            "start_velocity": [0, 0, 0],
+            "goal_velocity": [0, 0, 0],
+        },
+        "planner": {"final_time": {"type": "fixed", "value": 20.0}},
+        "network": {"type": "all_to_all", "qos_window_s": 1.0},
+        "coordination": {"initial_gamma": {"d000": 0.01}},
+        "following": {"type": "ideal", "tracking_bound_m": 0.01},
+    })  # fmt: skip
+    share = np.array([0.0, 0.0, 0.0, 0.5, 0.5, 1.0, 1.0, 1.0])  # rest to rest, monotone
+    paths = [
+        Trajectory(np.array([0.0, 20.0]), (np.asarray(v.start) + share[:, None]
+                                           * (np.asarray(v.goal) - np.asarray(v.start)))[None])
+        for v in mission.vehicles
+    ]  # fmt: skip
+    t0, c0 = time.perf_counter(), time.process_time()
+    cert = certify_mission(mission, paths, planned_separation_m=1.5)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    doc = cert.document
+    return {
+        "case": name,
+        "n": n,
+        "stage_time_s": round(wall, 3),
+        "stage_cpu_s": round(cpu, 3),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "certified": doc["certified"],
+        "guarantee_source": doc["guarantee_source"],
+        "reach_max_gap_s": doc.get("reach_max_gap_s"),
+        "full_valid": doc["full_valid"],
+    }
+
+
 def run_whole_mission(name: str) -> dict[str, object]:
     """``fleetsync run`` of ``MISSIONS[name]`` into a temporary folder (module docstring)."""
     import re
@@ -364,7 +429,7 @@ def run_tune(name: str) -> dict[str, object]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    every = [*CASES, *STAGES, *TUNE, *MISSIONS, "floquet-distribution"]
+    every = [*CASES, *STAGES, *SHOWS, *TUNE, *MISSIONS, "floquet-distribution"]
     parser.add_argument("--cases", nargs="*", default=every, choices=every)
     parser.add_argument("--engine", default="auto", choices=["auto", "sdp", "lyapunov"])
     parser.add_argument("--form", default="sampled", choices=["sampled", "pwl"])
@@ -380,6 +445,8 @@ def main() -> None:
             print(json.dumps(run_tune(name)), flush=True)
         elif name in MISSIONS:
             print(json.dumps(run_whole_mission(name)), flush=True)
+        elif name in SHOWS:
+            print(json.dumps(show_stage(name)), flush=True)
         elif name == "floquet-distribution":
             print(json.dumps(run_distribution(args.schedules, args.engine)), flush=True)
         else:

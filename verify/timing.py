@@ -840,8 +840,12 @@ def reachable_timing(
         spread[k0 : k0 + chunk] = np.abs(proj[:, :, 1:]).sum(axis=2)
 
     s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units, extra)
-    up = centre + spread + s_in
-    down = -centre + spread + s_in
+    # in place: (K + 1, D) arrays are what the memory goes to (82 MB each at 100 vehicles)
+    up = centre + spread
+    up += s_in
+    down = np.subtract(spread, centre, out=spread)  # -c + s, the same number
+    down += s_in
+    del centre
     z_box = np.maximum(up, down)[:, units]
 
     # closure: the steady windows' input part (without their old part) and |Phi_M|
@@ -908,10 +912,15 @@ def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples, resolve: bool) ->
         beta = np.vstack([prob.extra, np.repeat(prob.extra_tail[None], steady_types.size, 0)])
         in_i += beta
         r_in += np.linalg.norm(beta, axis=1)
-    left_up = np.vstack([up[:-1], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
-    right_up = np.vstack([up[1:], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
-    left_dn = np.vstack([down[:-1], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
-    right_dn = np.vstack([down[1:], np.repeat(tail.max(axis=0)[None], steady_types.size, 0)])
+    tail_row = tail.max(axis=0)
+    both = np.maximum(up, down)  # sup |c^T x| at every grid point
+
+    def ends(x: FloatArray, sl: slice) -> tuple[FloatArray, FloatArray]:
+        """x on the left and the right end of every cell, in the directions sl (the steady
+        cells: the tail's bound at both)."""
+        held = np.repeat(tail_row[sl][None], steady_types.size, 0)
+        return np.vstack([x[:-1, sl], held]), np.vstack([x[1:, sl], held])
+
     types = np.concatenate([grid.ctype, steady_types])
     znorm = np.concatenate([np.linalg.norm(z_box[:-1], axis=1),
                             np.full(steady_types.size, float(np.linalg.norm(u_box)))])  # fmt: skip
@@ -920,20 +929,18 @@ def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples, resolve: bool) ->
     # crude slopes of z_i - z_j: ||A^T d|| ||x|| + |alpha_i| + |alpha_j|
     at_d = np.linalg.norm(np.einsum("tji,dj->tdi", grid.a_mats, dirs[sl_zp]), axis=2)[types]
     crude = at_d * cellnorm[:, None] + in_i[:, pairs[:, 0]] + in_i[:, pairs[:, 1]]
-    zp = 0.5 * (np.maximum(left_up[:, sl_zp], left_dn[:, sl_zp])
-                + np.maximum(right_up[:, sl_zp], right_dn[:, sl_zp]) + h[:, None] * crude)  # fmt: skip
-    gap = 0.5 * (np.maximum(left_up[:, sl_gap], left_dn[:, sl_gap])
-                 + np.maximum(right_up[:, sl_gap], right_dn[:, sl_gap]) + h[:, None] * zp)  # fmt: skip
+    zp_left, zp_right = ends(both, sl_zp)
+    zp = 0.5 * (zp_left + zp_right + h[:, None] * crude)
+    gap_left, gap_right = ends(both, sl_gap)
+    gap = 0.5 * (gap_left + gap_right + h[:, None] * zp)
     weights = -grid.laps[types]  # off-diagonal link weights w_ij >= 0
     idx = np.arange(n)
     weights[:, idx, idx] = 0.0
-    zabs = 0.5 * (np.maximum(left_up[:, sl_z], left_dn[:, sl_z])
-                  + np.maximum(right_up[:, sl_z], right_dn[:, sl_z]))  # fmt: skip
+    zabs = 0.5 * np.add(*ends(both, sl_z))
     denom = 1.0 - 0.5 * b * h
     if np.any(denom <= 0):
         raise ValueError("cell_s too large for b: need b h / 2 < 1")
-    zp_ends = 0.5 * (np.maximum(left_up[:, sl_zp], left_dn[:, sl_zp])
-                     + np.maximum(right_up[:, sl_zp], right_dn[:, sl_zp]))  # fmt: skip
+    zp_ends = 0.5 * (zp_left + zp_right)
     gap_ends = gap - 0.5 * h[:, None] * zp
     gap_m = np.zeros((types.size, n, n))
     for _ in range(3):
@@ -947,8 +954,8 @@ def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples, resolve: bool) ->
         zp = np.minimum(zp, zp_ends + 0.5 * h[:, None] * (slope[:, pairs[:, 0]]
                                                           + slope[:, pairs[:, 1]]))  # fmt: skip
         gap = np.minimum(gap, gap_ends + 0.5 * h[:, None] * zp)
-    z_hi = 0.5 * (left_up[:, sl_z] + right_up[:, sl_z] + h[:, None] * slope)
-    z_lo = 0.5 * (left_dn[:, sl_z] + right_dn[:, sl_z] + h[:, None] * slope)
+    z_hi = 0.5 * (np.add(*ends(up, sl_z)) + h[:, None] * slope)
+    z_lo = 0.5 * (np.add(*ends(down, sl_z)) + h[:, None] * slope)
     gap_sup = np.zeros((n, n))
     gap_sup[pairs[:, 0], pairs[:, 1]] = gap.max(axis=0)
     gap_sup = gap_sup + gap_sup.T
@@ -963,8 +970,8 @@ def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples, resolve: bool) ->
         zp_m[:, pairs[:, 1], pairs[:, 0]] = zp
         rate = zp_m.sum(axis=2) / n
         sl = prob.deviations
-        hi = 0.5 * (left_up[:, sl] + right_up[:, sl] + h[:, None] * rate)
-        lo = 0.5 * (left_dn[:, sl] + right_dn[:, sl] + h[:, None] * rate)
+        hi = 0.5 * (np.add(*ends(up, sl)) + h[:, None] * rate)
+        lo = 0.5 * (np.add(*ends(down, sl)) + h[:, None] * rate)
         both = np.hstack([hi, lo])
         dev_cells = PiecewiseBound(grid.times, both[:k_grid], both[k_grid:].max(axis=0))
     return TimingBound(
