@@ -897,98 +897,146 @@ class _Samples:
 
 
 def _enclose_cells(grid: _Grid, prob: _Problem, smp: _Samples, resolve: bool) -> TimingBound:
-    """Sups over the cells of the grid and of the steady closure (docstring, between samples)."""
-    sl_gap, sl_zp, sl_z = prob.slices
-    pairs, dirs, a, b, ball, box = prob.pairs, prob.dirs, prob.a, prob.b, prob.ball, prob.box
-    up, down, z_box, tail, u_box = smp.up, smp.down, smp.z_box, smp.tail, smp.u_box
-    n = box.size
-    # cells of the grid: (left, right) sample supports; steady cells: the tail value both ends
+    """Sups over the cells of the grid and of the steady closure (docstring, between samples).
+
+    Cell by cell independent, so computed in chunks of cells (the pairs' (cells, n (n - 1) / 2)
+    arrays are what the memory goes to); the maxima are taken over the chunks."""
+    sl_z = prob.slices[2]
+    n = prob.box.size
+    tail_row = smp.tail.max(axis=0)
     steady_types = np.unique(grid.ctype[grid.steady[:, None] - 1 - np.arange(1)].ravel())
-    cells = grid.ctype.size + steady_types.size
+    # cells of the grid: (left, right) sample supports; steady cells: the tail value both ends
+    types = np.concatenate([grid.ctype, steady_types])
     # |alpha_i + beta_i| <= min(alpha_bar_i, r) + beta_bar_i on each cell (beta: the envelope)
-    in_i = np.broadcast_to(np.minimum(box, ball), (cells, n)).copy()
-    r_in = np.full(cells, min(ball, float(np.linalg.norm(box))))
+    in_i = np.broadcast_to(np.minimum(prob.box, prob.ball), (types.size, n)).copy()
+    r_in = np.full(types.size, min(prob.ball, float(np.linalg.norm(prob.box))))
     if prob.extra is not None and prob.extra_tail is not None:
         beta = np.vstack([prob.extra, np.repeat(prob.extra_tail[None], steady_types.size, 0)])
         in_i += beta
         r_in += np.linalg.norm(beta, axis=1)
-    tail_row = tail.max(axis=0)
-    both = np.maximum(up, down)  # sup |c^T x| at every grid point
-
-    def ends(x: FloatArray, sl: slice) -> tuple[FloatArray, FloatArray]:
-        """x on the left and the right end of every cell, in the directions sl (the steady
-        cells: the tail's bound at both)."""
-        held = np.repeat(tail_row[sl][None], steady_types.size, 0)
-        return np.vstack([x[:-1, sl], held]), np.vstack([x[1:, sl], held])
-
-    types = np.concatenate([grid.ctype, steady_types])
-    znorm = np.concatenate([np.linalg.norm(z_box[:-1], axis=1),
-                            np.full(steady_types.size, float(np.linalg.norm(u_box)))])  # fmt: skip
-    h = grid.widths[types]
-    cellnorm = grid.grow[types] * (znorm + h * r_in)  # ||x|| on the cell (Groenwall)
-    # crude slopes of z_i - z_j: ||A^T d|| ||x|| + |alpha_i| + |alpha_j|
-    at_d = np.linalg.norm(np.einsum("tji,dj->tdi", grid.a_mats, dirs[sl_zp]), axis=2)[types]
-    crude = at_d * cellnorm[:, None] + in_i[:, pairs[:, 0]] + in_i[:, pairs[:, 1]]
-    zp_left, zp_right = ends(both, sl_zp)
-    zp = 0.5 * (zp_left + zp_right + h[:, None] * crude)
-    gap_left, gap_right = ends(both, sl_gap)
-    gap = 0.5 * (gap_left + gap_right + h[:, None] * zp)
-    weights = -grid.laps[types]  # off-diagonal link weights w_ij >= 0
-    idx = np.arange(n)
-    weights[:, idx, idx] = 0.0
-    zabs = 0.5 * np.add(*ends(both, sl_z))
-    denom = 1.0 - 0.5 * b * h
-    if np.any(denom <= 0):
+    znorm = np.concatenate([np.linalg.norm(smp.z_box[:-1], axis=1),
+                            np.full(steady_types.size, float(np.linalg.norm(smp.u_box)))])  # fmt: skip
+    # ||A^T d|| of every z-pair direction, per cell type
+    at_d = np.linalg.norm(np.einsum("tji,dj->tdi", grid.a_mats, prob.dirs[prob.slices[1]]), axis=2)
+    if np.any(1.0 - 0.5 * prob.b * grid.widths <= 0):
         raise ValueError("cell_s too large for b: need b h / 2 < 1")
-    zp_ends = 0.5 * (zp_left + zp_right)
-    gap_ends = gap - 0.5 * h[:, None] * zp
-    gap_m = np.zeros((types.size, n, n))
-    for _ in range(3):
-        # each pass bounds gamma_ddot from the gaps, then z_i - z_j from gamma_ddot, then
-        # the gaps again: every quantity stays an upper bound, each pass can only lower it
-        gap_m[:, pairs[:, 0], pairs[:, 1]] = gap
-        gap_m[:, pairs[:, 1], pairs[:, 0]] = gap
-        g_i = a * np.einsum("kij,kij->ki", weights, gap_m)
-        zc = (zabs + 0.5 * h[:, None] * (g_i + in_i)) / denom[:, None]
-        slope = g_i + b * zc + in_i  # sup_cell |gamma_ddot_i|
-        zp = np.minimum(zp, zp_ends + 0.5 * h[:, None] * (slope[:, pairs[:, 0]]
-                                                          + slope[:, pairs[:, 1]]))  # fmt: skip
-        gap = np.minimum(gap, gap_ends + 0.5 * h[:, None] * zp)
-    z_hi = 0.5 * (np.add(*ends(up, sl_z)) + h[:, None] * slope)
-    z_lo = 0.5 * (np.add(*ends(down, sl_z)) + h[:, None] * slope)
+    p = prob.pairs.shape[0]
+    chunk = max(1, _BLOCK_ROWS // max(1, 4 * p + n * n))
+    gap_cells = np.empty((types.size, p))
+    dev_cells = np.empty((types.size, 2 * n)) if prob.deviations is not None else None
+    z_hi = np.full(n, -np.inf)
+    z_lo = np.full(n, -np.inf)
+    slope_max = np.full(n, -np.inf)
+    for c0 in range(0, types.size, chunk):
+        rows = np.arange(c0, min(c0 + chunk, types.size))
+        cell = _CellChunk(grid, prob, smp, tail_row, rows, types[rows], in_i[rows])
+        cellnorm = grid.grow[cell.types] * (znorm[rows] + cell.h * r_in[rows])  # Groenwall
+        gap, zp, slope = cell.pairs(at_d[cell.types] * cellnorm[:, None])
+        gap_cells[rows] = gap
+        z_hi = np.maximum(
+            z_hi, (0.5 * (cell.sum_ends("up", sl_z) + cell.h[:, None] * slope)).max(0)
+        )
+        z_lo = np.maximum(z_lo, (0.5 * (cell.sum_ends("down", sl_z)
+                                        + cell.h[:, None] * slope)).max(0))  # fmt: skip
+        slope_max = np.maximum(slope_max, slope.max(axis=0))
+        if dev_cells is not None and prob.deviations is not None:
+            # e_i - mean e moves at |z_i - mean z| <= (1/n) sum_j |z_i - z_j| on the cell
+            zp_m = np.zeros((rows.size, n, n))
+            zp_m[:, prob.pairs[:, 0], prob.pairs[:, 1]] = zp
+            zp_m[:, prob.pairs[:, 1], prob.pairs[:, 0]] = zp
+            rate = zp_m.sum(axis=2) / n
+            sl = prob.deviations
+            hi = 0.5 * (cell.sum_ends("up", sl) + cell.h[:, None] * rate)
+            lo = 0.5 * (cell.sum_ends("down", sl) + cell.h[:, None] * rate)
+            dev_cells[rows] = np.hstack([hi, lo])
     gap_sup = np.zeros((n, n))
-    gap_sup[pairs[:, 0], pairs[:, 1]] = gap.max(axis=0)
+    gap_sup[prob.pairs[:, 0], prob.pairs[:, 1]] = gap_cells.max(axis=0)
     gap_sup = gap_sup + gap_sup.T
     k_grid = grid.ctype.size
-    cells_gap = dev_cells = None
+    cells_gap = deviations = None
     if resolve:
-        cells_gap = PiecewiseBound(grid.times, gap[:k_grid], gap[k_grid:].max(axis=0))
-    if prob.deviations is not None:
-        # e_i - mean e moves at |z_i - mean z| <= (1/n) sum_j |z_i - z_j| on the cell
-        zp_m = np.zeros((types.size, n, n))
-        zp_m[:, pairs[:, 0], pairs[:, 1]] = zp
-        zp_m[:, pairs[:, 1], pairs[:, 0]] = zp
-        rate = zp_m.sum(axis=2) / n
-        sl = prob.deviations
-        hi = 0.5 * (np.add(*ends(up, sl)) + h[:, None] * rate)
-        lo = 0.5 * (np.add(*ends(down, sl)) + h[:, None] * rate)
-        both = np.hstack([hi, lo])
-        dev_cells = PiecewiseBound(grid.times, both[:k_grid], both[k_grid:].max(axis=0))
+        cells_gap = PiecewiseBound(grid.times, gap_cells[:k_grid], gap_cells[k_grid:].max(axis=0))
+    if dev_cells is not None:
+        deviations = PiecewiseBound(grid.times, dev_cells[:k_grid], dev_cells[k_grid:].max(axis=0))
     return TimingBound(
         valid=True,
         reason="",
         pair_gap_s=gap_sup,
-        gamma_dot_max=1.0 + z_hi.max(axis=0),
-        gamma_dot_min=1.0 - z_lo.max(axis=0),
-        gamma_ddot_max=slope.max(axis=0),
+        gamma_dot_max=1.0 + z_hi,
+        gamma_dot_min=1.0 - z_lo,
+        gamma_ddot_max=slope_max,
         horizon_s=float(grid.times[-1]),
         cell_s=float(grid.widths.max()),
         window_s=math.nan,
         theta=math.nan,
         cells=int(grid.ctype.size),
-        input_ball=float(ball),
-        input_box=box,
+        input_ball=float(prob.ball),
+        input_box=prob.box,
         covers=prob.covers,
         pair_gap_cells=cells_gap,
-        deviation_cells=dev_cells,
+        deviation_cells=deviations,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class _CellChunk:
+    """Consecutive cells of ``_enclose_cells``: their ends' supports, and the pair bounds."""
+
+    grid: _Grid
+    prob: _Problem
+    smp: _Samples
+    tail_row: FloatArray
+    rows: NDArray[np.int64]
+    types: NDArray[np.int64]
+    in_i: FloatArray
+
+    @property
+    def h(self) -> FloatArray:
+        return self.grid.widths[self.types]
+
+    def _ends(self, x: FloatArray, sl: slice) -> tuple[FloatArray, FloatArray]:
+        """x at the left and the right end of each cell, directions sl; a steady cell (after
+        the grid's cells) has the tail's bound at both."""
+        on_grid = self.rows[self.rows < self.grid.ctype.size]
+        held = np.repeat(self.tail_row[sl][None], self.rows.size - on_grid.size, 0)
+        return np.vstack([x[on_grid, sl], held]), np.vstack([x[on_grid + 1, sl], held])
+
+    def sum_ends(self, which: str, sl: slice) -> FloatArray:
+        """left + right of the support ``which`` ("up", "down", or "both": the larger)."""
+        if which == "both":
+            up, down = self._ends(self.smp.up, sl), self._ends(self.smp.down, sl)
+            return np.maximum(up[0], down[0]) + np.maximum(up[1], down[1])
+        return np.add(*self._ends(self.smp.up if which == "up" else self.smp.down, sl))
+
+    def pairs(self, crude_norm: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(gap, zp, slope) on each cell: the sups of |e_i - e_j|, |z_i - z_j| and
+        |gamma_ddot_i| (module docstring, "Between samples"), from the crude slope's
+        ||A^T d|| ||x|| part."""
+        prob, h, n = self.prob, self.h, self.prob.box.size
+        sl_gap, sl_zp, sl_z = prob.slices
+        first, second = prob.pairs[:, 0], prob.pairs[:, 1]
+        # crude slopes of z_i - z_j: ||A^T d|| ||x|| + |alpha_i| + |alpha_j|
+        crude = crude_norm + self.in_i[:, first] + self.in_i[:, second]
+        zp_ends = self.sum_ends("both", sl_zp)
+        zp = 0.5 * (zp_ends + h[:, None] * crude)
+        zp_ends = 0.5 * zp_ends
+        gap = 0.5 * (self.sum_ends("both", sl_gap) + h[:, None] * zp)
+        weights = -self.grid.laps[self.types]  # off-diagonal link weights w_ij >= 0
+        idx = np.arange(n)
+        weights[:, idx, idx] = 0.0
+        zabs = 0.5 * self.sum_ends("both", sl_z)
+        denom = 1.0 - 0.5 * prob.b * h
+        gap_ends = gap - 0.5 * h[:, None] * zp
+        gap_m = np.zeros((self.rows.size, n, n))
+        slope = np.zeros((self.rows.size, n))
+        for _ in range(3):
+            # each pass bounds gamma_ddot from the gaps, then z_i - z_j from gamma_ddot, then
+            # the gaps again: every quantity stays an upper bound, each pass can only lower it
+            gap_m[:, first, second] = gap
+            gap_m[:, second, first] = gap
+            g_i = prob.a * np.einsum("kij,kij->ki", weights, gap_m)
+            zc = (zabs + 0.5 * h[:, None] * (g_i + self.in_i)) / denom[:, None]
+            slope = g_i + prob.b * zc + self.in_i  # sup_cell |gamma_ddot_i|
+            zp = np.minimum(zp, zp_ends + 0.5 * h[:, None] * (slope[:, first] + slope[:, second]))
+            gap = np.minimum(gap, gap_ends + 0.5 * h[:, None] * zp)
+        return gap, zp, slope
