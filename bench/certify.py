@@ -65,7 +65,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 STAGES = {"swap8-stage": "examples/swap8.yaml"}
 TUNE = ("swap8-tune", "range12-tune")
 #: the certify stage of a generated show (``show_stage``): n drones, grid to a vertical ring
-SHOWS = {"show100-stage": 100}
+SHOWS = {"show100-stage": 100, "show256-stage": 256}
 #: whole missions through ``fleetsync run`` (the safety chain's rounds included): range
 #: networks whose links change, certified over the network that is flown (issue 30's goals)
 MISSIONS = {"paper-vb": "bench/missions/paper-vb.yaml", "range6": "examples/range6.yaml"}
