@@ -830,29 +830,27 @@ def reachable_timing(
     traj[0] = x0
     for k in range(k_total):
         traj[k + 1] = grid.steps[grid.ctype[k]] @ traj[k]
-    # c^T Phi x0 from the base rows' projections (a direction is a difference of two)
-    centre = np.empty((k_total + 1, dirs.shape[0]))
-    spread = np.empty_like(centre)
+    s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units, extra)
+    # up and down: c^T Phi x0 (from the base rows' projections: a direction is a difference
+    # of two) plus the box's spread, plus the input support; in chunks, since (K + 1, D)
+    # arrays are what the memory goes to (82 MB each at 100 vehicles)
+    up = np.empty_like(s_in)
+    down = np.empty_like(s_in)
     chunk = max(1, _BLOCK_ROWS // max(1, dirs.shape[0] * x0.shape[1]))
     for k0 in range(0, k_total + 1, chunk):
-        proj = directions.derive(base @ traj[k0 : k0 + chunk])  # (k, D, columns)
-        centre[k0 : k0 + chunk] = proj[:, :, 0]
-        spread[k0 : k0 + chunk] = np.abs(proj[:, :, 1:]).sum(axis=2)
-
-    s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units, extra)
-    # in place: (K + 1, D) arrays are what the memory goes to (82 MB each at 100 vehicles)
-    up = centre + spread
-    up += s_in
-    down = np.subtract(spread, centre, out=spread)  # -c + s, the same number
-    down += s_in
-    del centre
-    z_box = np.maximum(up, down)[:, units]
+        rows = slice(k0, k0 + chunk)
+        proj = directions.derive(base @ traj[rows])  # (k, D, columns)
+        centre, spread = proj[:, :, 0], np.abs(proj[:, :, 1:]).sum(axis=2)
+        up[rows] = centre + spread + s_in[rows]
+        down[rows] = -centre + spread + s_in[rows]
+    z_box = np.maximum(up[:, units], down[:, units])  # not a view of a (K + 1, D) array
 
     # closure: the steady windows' input part (without their old part) and |Phi_M|
     steady = grid.steady
     r_steady = s_in[steady] - np.einsum(
         "sdm,sm->sd", np.abs(v_steady), s_in[steady - m_cells][:, units]
     )  # fmt: skip
+    del s_in  # up and down hold it: the enclosure runs without it
     k_units = np.abs(v_steady[:, units, :]).max(axis=0)
     u_box, theta = _steady_box(z_box.max(axis=0), np.maximum(r_steady[:, units].max(axis=0), 0),
                                k_units)  # fmt: skip
