@@ -829,10 +829,17 @@ def _row_notes(r: CertificateRow, planned_separation_m: float) -> list[str]:
     notes = [f"{r.source}: {line}" for line in r.restore]
     sep = r.separation
     if sep is not None and sep.guaranteed_m is not None and sep.guaranteed_m <= 0:
+        # a valid row without kappa1 is a reachable set's: it loses each pair's timing gap
+        # at the speed its paths reach (docs/math.md), the others sup ||xi|| at v_d,max
+        timing = (
+            "min(v_i, v_j) g_ij, the paths' top speed times the pair's timing gap"
+            if r.kappa1 is None
+            else "sqrt2 v_d,max sup||xi||"
+        )
         notes.append(
             f"{r.source}: guaranteed separation: none (bound {sep.guaranteed_m:.4g} m = planned "
             f"{planned_separation_m:.4g} m - {_num(sep.timing_loss_m)} m lost to "
-            f"timing (sqrt2 v_d,max sup||xi||) - {_num(sep.following_loss_m)} m to following"
+            f"timing ({timing}) - {_num(sep.following_loss_m)} m to following"
             f" (sqrt2 rho)); a positive one needs a planned separation above "
             f"{_num(sep.required_clearance_m)} m"
         )

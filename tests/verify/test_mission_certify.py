@@ -544,6 +544,29 @@ def test_a_separation_of_rows_that_do_not_cover_the_flight_is_not_called_guarant
     assert any("not the range network that is flown" in w for w in why)
 
 
+def test_a_separation_that_is_none_says_what_each_row_loses_to_timing(tmp_path, cli) -> None:
+    """The note of a row whose separation bound is <= 0 names its own timing loss: the
+    reachable set's is each pair's gap at the speed its paths reach (docs/math.md), not the
+    sqrt2 v_d,max sup||xi|| of the full-state rows, which it printed before."""
+    mission = tmp_path / "lanes.yaml"
+    mission.write_text(
+        "name: lanes\n"
+        "vehicles:\n"
+        "  - {name: a, start: [0, 0, 1], goal: [2, 0, 1]}\n"
+        "  - {name: b, start: [0, 1.2, 1], goal: [2, 1.2, 1]}\n"
+        "network: {type: all_to_all, qos_window_s: 1.0}\n"
+        "coordination: {initial_gamma: {a: 0.6}}\n"  # 0.6 s ahead in lanes 1.2 m apart
+    )
+    r = cli("certify", mission, "-o", tmp_path / "run")
+    assert r.exit_code == 3, r.stdout + r.stderr
+    text = " ".join((r.stdout + r.stderr).split())
+    reach = text.split("reachable set: guaranteed separation: none")[1].split("))")[0]
+    full = text.split("SDP full: guaranteed separation: none")[1].split("))")[0]
+    assert "the paths' top speed times the pair's timing gap" in reach
+    assert "sqrt2 v_d,max" not in reach
+    assert "sqrt2 v_d,max sup||xi||" in full
+
+
 @pytest.mark.parametrize("margin", ["2.0", "auto"])
 def test_where_21_fails_no_separation_is_guaranteed(tmp_path, cli, margin) -> None:
     """Theorem 1 needs (21) for the bound (6) that Remark 6's separation rests on: a fuzzed
