@@ -975,6 +975,10 @@ def _reachable_row(
     return hold_reachable(timing, held_to, covers_flown=covers_flown), timing
 
 
+#: sub-intervals of the references' hulls in _path_limits (their maxima within 3 %)
+PATH_SPLITS = 64
+
+
 def _path_limits(limits: MissionLimits, references: Sequence[Trajectory]) -> MissionLimits:
     """``limits`` with v_d,max and a_d,max lowered to what each flown reference reaches.
 
@@ -982,25 +986,14 @@ def _path_limits(limits: MissionLimits, references: Sequence[Trajectory]) -> Mis
     gamma_ddot|| by the path's own max ||x_d'|| and ||x_d''||, for which the largest control
     point of each hodograph is a certified bound (convex hull); the planning limits bound
     those only from above."""
-    speed = np.array([_hodograph_max(r, 1) for r in references])
-    accel = np.array([_hodograph_max(r, 2) for r in references])
+    speed = np.array([r.derivative_norm_bound(1, PATH_SPLITS) for r in references])
+    accel = np.array([r.derivative_norm_bound(2, PATH_SPLITS) for r in references])
     tiny = 1e-9  # a vehicle that holds still: no speed, but MissionLimits wants it positive
     return replace(
         limits,
         v_dmax=np.minimum(limits.v_dmax, np.maximum(speed, tiny)),
         a_dmax=np.minimum(limits.a_dmax, np.maximum(accel, tiny)),
     )
-
-
-def _hodograph_max(reference: Trajectory, order: int, splits: int = 64) -> float:
-    """max ||d^order x / dt^order|| bounded by the hull of its control points on ``splits``
-    equal sub-intervals (with the path's own breaks): the hull of one high-degree piece
-    overestimates (14.2 m/s for a swap8 path that peaks at 7.23), the subdivided one
-    converges to the maximum from above."""
-    fine = np.unique(np.concatenate([reference.breaks,
-                                     np.linspace(0.0, reference.duration, splits + 1)]))  # fmt: skip
-    split = Trajectory(fine, reference.pieces_on(fine))
-    return float(np.linalg.norm(split.derivative_points(order), axis=-1).max())
 
 
 def _tune(

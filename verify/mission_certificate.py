@@ -58,7 +58,6 @@ from fleetsync.verify.feasibility import (
 )
 
 if TYPE_CHECKING:  # verify.timing pulls scipy.linalg: imported where a bound is computed
-    from fleetsync.verify.family import RangeFleet
     from fleetsync.verify.flown_timing import FlownTiming
     from fleetsync.verify.timing import TimingBound
 
@@ -506,41 +505,6 @@ def validating_changes(
     return out
 
 
-def _range_fleet(
-    trajectories: Sequence[Trajectory],
-    *,
-    offsets: ArrayLike,
-    gamma0: ArrayLike,
-    gamma_dot0: ArrayLike,
-    range_m: float,
-    inputs: Theorem1Inputs,
-    sample_dt_s: float,
-) -> tuple[RangeFleet, float]:
-    """The planned motion sampled for :mod:`fleetsync.verify.family`, and the initial drift
-    |tau(0)| + |m(0)|/b (with each offset step's move of tau), s."""
-    from fleetsync.verify.family import RangeFleet
-    from fleetsync.verify.flown_timing import speed_bound
-
-    if inputs.rho is None:
-        raise ValueError("the flown range network needs a path-following bound rho")
-    horizon = max(tr.duration for tr in trajectories)
-    times = np.arange(0.0, horizon + 1.5 * sample_dt_s, sample_dt_s)  # a sample at or after t*
-    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
-    offsets = np.asarray(offsets, dtype=float)
-    gamma0, gamma_dot0 = np.asarray(gamma0, dtype=float), np.asarray(gamma_dot0, dtype=float)
-    # |tau(t) - t| <= |tau(0)| + |m(0)|/b + (alpha drift), and each offset step moves tau
-    drift = (
-        abs(float(np.mean(gamma0 - offsets[0]))) + abs(float(np.mean(gamma_dot0)) - 1.0) / inputs.b
-    )
-    drift += float(np.abs(np.diff(offsets, axis=0).mean(axis=1)).sum())
-    fleet = RangeFleet(
-        positions, times, np.array([tr.duration for tr in trajectories]), range_m=float(range_m),
-        v_dmax=inputs.v_dmax, rho_m=inputs.rho, offsets_s=np.abs(offsets).max(axis=0),
-        speed_bound_mps=np.stack([speed_bound(tr, times) for tr in trajectories], axis=1),
-    )  # fmt: skip
-    return fleet, drift
-
-
 def flown_family(
     schedule: LaplacianSchedule,
     full: FullStateCertificate,
@@ -572,11 +536,26 @@ def flown_family(
     sample_dt_s : float
         The sampling step of the positions, s.
     """
-    from fleetsync.verify.family import certify_range_family
+    from fleetsync.verify.family import RangeFleet, certify_range_family
+    from fleetsync.verify.flown_timing import speed_bound
 
-    fleet, drift = _range_fleet(
-        trajectories, offsets=offsets, gamma0=gamma0, gamma_dot0=gamma_dot0, range_m=range_m,
-        inputs=inputs, sample_dt_s=sample_dt_s,
+    if inputs.rho is None:
+        raise ValueError("the flown range network needs a path-following bound rho")
+    # the planned motion sampled for the family
+    horizon = max(tr.duration for tr in trajectories)
+    times = np.arange(0.0, horizon + 1.5 * sample_dt_s, sample_dt_s)  # a sample at or after t*
+    positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
+    offsets = np.asarray(offsets, dtype=float)
+    gamma0, gamma_dot0 = np.asarray(gamma0, dtype=float), np.asarray(gamma_dot0, dtype=float)
+    # |tau(t) - t| <= |tau(0)| + |m(0)|/b + (alpha drift), and each offset step moves tau
+    drift = (
+        abs(float(np.mean(gamma0 - offsets[0]))) + abs(float(np.mean(gamma_dot0)) - 1.0) / inputs.b
+    )
+    drift += float(np.abs(np.diff(offsets, axis=0).mean(axis=1)).sum())
+    fleet = RangeFleet(
+        positions, times, np.array([tr.duration for tr in trajectories]), range_m=float(range_m),
+        v_dmax=inputs.v_dmax, rho_m=inputs.rho, offsets_s=np.abs(offsets).max(axis=0),
+        speed_bound_mps=np.stack([speed_bound(tr, times) for tr in trajectories], axis=1),
     )  # fmt: skip
     return certify_range_family(
         schedule, full, inputs.a, inputs.b, fleet, g_alpha=inputs.g_alpha,

@@ -790,7 +790,7 @@ def test_the_reachable_rows_path_maxima_bound_the_path_and_are_tight(seed, piece
     """The speed and acceleration the reachable rows hold (6)-(7) to: never below the path's
     own (sampled 4000 times), within 3 % of it (one piece's hull alone can be 2x off)."""
     from fleetsync.geometry.trajectory import Trajectory
-    from fleetsync.mission.certify import _hodograph_max
+    from fleetsync.mission.certify import PATH_SPLITS
 
     rng = np.random.default_rng(seed)
     breaks = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 3.0, pieces))])
@@ -799,6 +799,6 @@ def test_the_reachable_rows_path_maxima_bound_the_path_and_are_tight(seed, piece
     path = Trajectory(breaks, points)
     fine = np.linspace(0.0, path.duration, 4000)
     sampled = float(np.linalg.norm(path.evaluate(fine, order), axis=1).max())
-    bound = _hodograph_max(path, order)
+    bound = path.derivative_norm_bound(order, PATH_SPLITS)
     assert bound >= sampled * (1 - 1e-9)
     assert bound <= 1.03 * sampled
