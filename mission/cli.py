@@ -352,6 +352,8 @@ def main() -> None:
 def _main() -> None:
     from rich.markup import escape
 
+    from fleetsync.mission.interrupt import stop_listening
+
     try:
         # typer 0.2x turns a KeyboardInterrupt into Exit(130) and, not standalone, returns
         # that code instead of raising: an interrupted run exited 0 without a word
@@ -366,12 +368,14 @@ def _main() -> None:
         sys.exit(exc.exit_code)
     except typer.Exit as exc:
         if exc.exit_code == 130:
+            stop_listening()
             _console(stderr=True).print("[bold red]interrupted[/]")
         sys.exit(exc.exit_code)
     except typer.Abort:
         _console(stderr=True).print("[bold red]aborted[/]")
         sys.exit(130)
     except KeyboardInterrupt:
+        stop_listening()
         _console(stderr=True).print("[bold red]interrupted[/]")
         sys.exit(130)
     except Exception as exc:

@@ -19,7 +19,7 @@ import signal
 import threading
 from types import FrameType
 
-__all__ = ["install", "on_interrupt"]
+__all__ = ["install", "on_interrupt", "stop_listening"]
 
 #: modules whose Python code runs as callbacks from C (an exception there is lost)
 CALLBACK_MODULES = ("llvmlite.",)
@@ -52,3 +52,12 @@ def install() -> None:
     """Use :func:`on_interrupt` for SIGINT, where Python's default handler is in place."""
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, on_interrupt)
+
+
+def stop_listening() -> None:
+    """Ignore SIGINT from here on: for a command that is exiting with 130 already.
+
+    A retry of :func:`on_interrupt` can still be pending when the first interrupt has ended
+    the command; delivered during the interpreter's shutdown, where the default handler is
+    back, it ended the process by the signal (status -2) instead of with 130."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)

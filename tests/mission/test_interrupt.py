@@ -44,3 +44,21 @@ def test_install_replaces_only_the_default_handler(monkeypatch):
     monkeypatch.setattr(interrupt.signal, "getsignal", lambda sig: signal.SIG_IGN)
     interrupt.install()  # a parent that ignores SIGINT (nohup, a test runner) keeps it so
     assert installed == {}
+
+
+def test_a_retry_that_lands_while_the_command_exits_does_not_end_it_by_the_signal():
+    # the first interrupt already ended the command (it prints "interrupted", exits 130); a
+    # retry still pending then arrived at shutdown, with the default handler back, and the
+    # process ended by SIGINT (status -2): CI saw it once in test_sigint_leaves_no_half...
+    import subprocess
+
+    code = (
+        "import os, signal, sys\n"
+        "from fleetsync.mission.interrupt import install, stop_listening\n"
+        "install()\n"
+        "stop_listening()\n"  # what the CLI does once it exits with 130
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "sys.exit(130)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
+    assert done.returncode == 130, done.stderr[-300:]
