@@ -10,7 +10,7 @@ import gc
 import os
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from rich.console import Console
@@ -349,10 +349,18 @@ def main() -> None:
         gc.freeze()
 
 
+def _exit_interrupted() -> NoReturn:
+    from fleetsync.mission.interrupt import stop_listening
+
+    stop_listening()
+    _console(stderr=True).print("[bold red]interrupted[/]")
+    sys.exit(130)
+
+
 def _main() -> None:
     from rich.markup import escape
 
-    from fleetsync.mission.interrupt import stop_listening
+    from fleetsync.mission.interrupt import caused_by_interrupt
 
     try:
         # typer 0.2x turns a KeyboardInterrupt into Exit(130) and, not standalone, returns
@@ -368,17 +376,17 @@ def _main() -> None:
         sys.exit(exc.exit_code)
     except typer.Exit as exc:
         if exc.exit_code == 130:
-            stop_listening()
-            _console(stderr=True).print("[bold red]interrupted[/]")
+            _exit_interrupted()
         sys.exit(exc.exit_code)
     except typer.Abort:
         _console(stderr=True).print("[bold red]aborted[/]")
         sys.exit(130)
     except KeyboardInterrupt:
-        stop_listening()
-        _console(stderr=True).print("[bold red]interrupted[/]")
-        sys.exit(130)
+        _exit_interrupted()
     except Exception as exc:
+        if caused_by_interrupt(exc):
+            # Ctrl-C inside a C extension's initialisation arrives as that module's error
+            _exit_interrupted()
         # Usage errors of the click layer (vendored by recent typer) carry their own exit code.
         show, code = getattr(exc, "show", None), getattr(exc, "exit_code", None)
         if callable(show) and isinstance(code, int):

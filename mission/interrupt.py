@@ -10,6 +10,12 @@ end of the run as if no key had been pressed.
 :func:`install` puts a handler in place that raises KeyboardInterrupt as the default one
 does, except inside such a callback, where it sends SIGINT to the process again a moment
 later, so that it lands in ordinary Python code.
+
+An interrupt can also surface as another exception: pybind11 modules (matplotlib's) turn
+a KeyboardInterrupt raised while they initialise into ``ImportError("initialization
+failed")`` raised from it, which the command reported as an internal error, a bug.
+:func:`caused_by_interrupt` tells the command's last handler that such an error is the
+interrupt.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import signal
 import threading
 from types import FrameType
 
-__all__ = ["install", "on_interrupt", "stop_listening"]
+__all__ = ["caused_by_interrupt", "install", "on_interrupt", "stop_listening"]
 
 #: modules whose Python code runs as callbacks from C (an exception there is lost)
 CALLBACK_MODULES = ("llvmlite.",)
@@ -46,6 +52,25 @@ def on_interrupt(signum: int, frame: FrameType | None) -> None:
         retry.start()
         return
     raise KeyboardInterrupt
+
+
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is a KeyboardInterrupt or was raised while handling one.
+
+    Follows ``__cause__`` and ``__context__``: a C extension that fails to initialise
+    because Ctrl-C arrived raises its own error from the KeyboardInterrupt.
+    """
+    seen: set[int] = set()
+    todo: list[BaseException | None] = [exc]
+    while todo:
+        link = todo.pop()
+        if link is None or id(link) in seen:
+            continue
+        if isinstance(link, KeyboardInterrupt):
+            return True
+        seen.add(id(link))
+        todo += [link.__cause__, link.__context__]
+    return False
 
 
 def install() -> None:

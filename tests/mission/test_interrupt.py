@@ -62,3 +62,41 @@ def test_a_retry_that_lands_while_the_command_exits_does_not_end_it_by_the_signa
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert done.returncode == 130, done.stderr[-300:]
+
+
+def _import_failed_by_interrupt() -> ImportError:
+    # what pybind11 raises when Ctrl-C lands while a module (matplotlib's) initialises
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as pressed:
+            raise ImportError("initialization failed") from pressed
+    except ImportError as failed:
+        return failed
+
+
+def test_an_error_raised_from_an_interrupt_is_the_interrupt():
+    assert interrupt.caused_by_interrupt(_import_failed_by_interrupt())
+    assert interrupt.caused_by_interrupt(KeyboardInterrupt())
+    assert not interrupt.caused_by_interrupt(ImportError("initialization failed"))
+    looped = ValueError("a")
+    looped.__context__ = ValueError("b")
+    looped.__context__.__context__ = looped  # a cycle in the chain still ends
+    assert not interrupt.caused_by_interrupt(looped)
+
+
+def test_the_command_reports_an_interrupted_import_as_interrupted_not_as_a_bug(monkeypatch, capsys):
+    # CI saw "internal error: ImportError: initialization failed ... This is a bug" and exit 1
+    # from test_sigint_leaves_no_half_written_file: the key landed in matplotlib's import
+    from fleetsync.mission import cli
+
+    def command(standalone_mode: bool) -> int:
+        raise _import_failed_by_interrupt()
+
+    monkeypatch.setattr(cli, "app", command)
+    monkeypatch.setattr(interrupt, "stop_listening", lambda: None)
+    with pytest.raises(SystemExit) as ended:
+        cli._main()
+    assert ended.value.code == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "bug" not in err
