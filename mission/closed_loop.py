@@ -462,9 +462,12 @@ def _log_sample(k, loop, coord, gamma_ddot, alpha, offsets, links, vehicles, scr
                 out[m] = linked[m] != 0 and links.weights_t[m, i] != 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _run_steps(k_begin, k_end, loop, coord, net, paths, vehicles, scr, log):
     """Steps k_begin <= k < k_end of the closed loop (module docstring), in place.
+
+    It releases the GIL: every array it writes belongs to one run (:func:`_prepare`), so
+    flights of a campaign run side by side on threads (:func:`fleetsync.mission.sweep.fly_campaign`).
 
     ``k_begin < 0``: only the reference at t = 0, into ``scr.path``, ``scr.reference`` (all
     five orders) and the flat attitude ``scr.r_log``, from which the initial state is set. One

@@ -330,11 +330,12 @@ def fly_campaign(
     """``runs`` independent flights of ``m`` along given paths, each with its own seeds.
 
     Run k draws the seeds of what is random in ``m`` from ``SeedSequence([m.seed, k])``
-    (:func:`run_seeds`). The first flight is flown here; the others go to a local Dask
-    cluster when they would take longer here than :data:`DASK_WORTH_S` and there is more
-    than one CPU (starting the workers, each loading the compiled loop, costs seconds of
-    CPU: 59 flights of swap8-certified take about 6 s in one process). Every run is a pure
-    function of (mission, k), so where it ran does not change the rows.
+    (:func:`run_seeds`). The first flight is flown here (it compiles or loads the loop);
+    with more than one CPU the others go to a local Dask cluster when they would take
+    longer here than :data:`DASK_WORTH_S` (starting the workers, each loading the compiled
+    loop, costs seconds of CPU), and otherwise to threads of this process
+    (:func:`_run_on_threads`). Every run is a pure function of (mission, k), so where it ran
+    does not change the rows.
 
     Returns
     -------
@@ -353,19 +354,50 @@ def fly_campaign(
     if progress:
         progress(1, runs)
     rest = payloads[1:]
-    if rest and usable_cpus() > 1 and took * len(rest) > DASK_WORTH_S:
+    cpus = usable_cpus()
 
-        def shifted(done: int, total: int) -> None:
-            if progress:
-                progress(done + 1, runs)
+    def shifted(done: int, total: int) -> None:
+        if progress:
+            progress(done + 1, runs)
 
-        rows += _run_on_dask(rest, trajectories, None, usable_cpus(), shifted)
+    if rest and cpus > 1 and took * len(rest) > DASK_WORTH_S:
+        rows += _run_on_dask(rest, trajectories, None, cpus, shifted)
+    elif rest and cpus > 1:
+        rows += _run_on_threads(rest, trajectories, cpus, shifted)
     else:
         for p in rest:
             rows.append(simulate_run(p, trajectories))
             if progress:
                 progress(len(rows), runs)
     return sorted(rows, key=lambda r: cast(int, r["run"]))
+
+
+def _run_on_threads(
+    payloads: list[RunPayload],
+    trajectories: Sequence[Trajectory],
+    workers: int,
+    progress: Callable[[int, int], None],
+) -> list[Row]:
+    """Runs on a pool of threads in this process: the compiled loop releases the GIL.
+
+    No worker starts or loads the loop, which is what makes Dask's processes worth it only
+    for long campaigns; the Python around each flight (its setup and metrics, about a
+    quarter of its CPU on swap8-certified) still takes turns.
+    """
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    rows: list[Row] = []
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(simulate_run, p, trajectories) for p in payloads]
+        try:
+            for future in as_completed(futures):
+                rows.append(future.result())
+                progress(len(rows), len(payloads))
+        except BaseException:
+            # Ctrl-C or a failed run: the flights not yet started are not flown
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+    return rows
 
 
 @dataclass(frozen=True)

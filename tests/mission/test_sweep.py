@@ -197,17 +197,25 @@ def test_a_campaign_flies_the_plan_that_run_certifies(cli, tmp_path, margin):
     assert result.rows[0]["min_separation_m"] > m.clearance + 0.1  # not the plan at E
 
 
-def test_a_campaign_flies_the_same_rows_on_dask_as_in_this_process(monkeypatch, tmp_path):
-    """fly_campaign sends its flights to a local Dask cluster only when they would take long
-    here; every run is a pure function of (mission, k), so the rows do not depend on it."""
+def test_a_campaign_flies_the_same_rows_serially_on_threads_and_on_dask(monkeypatch, tmp_path):
+    """fly_campaign flies its flights in turn (one CPU), on threads of this process (the
+    compiled loop releases the GIL) or, when they would take long here, on a local Dask
+    cluster; every run is a pure function of (mission, k), so the rows do not depend on it."""
     import fleetsync.mission.sweep as sweep
 
     m = load_mission(_lossy_disturbed(tmp_path))
     paths = sweep.mission_trajectories(m)
-    here = sweep.fly_campaign(m, paths, 3)
+    cpus = "fleetsync.mission.figureproc.usable_cpus"
+    monkeypatch.setattr(cpus, lambda: 1)
+    serial = sweep.fly_campaign(m, paths, 4)
+    monkeypatch.setattr(cpus, lambda: 2)
+    threads = []
+    real = sweep._run_on_threads
+    monkeypatch.setattr(sweep, "_run_on_threads", lambda *a: threads.append(1) or real(*a))
+    on_threads = sweep.fly_campaign(m, paths, 4)
     monkeypatch.setattr(sweep, "DASK_WORTH_S", 0.0)
-    monkeypatch.setattr("fleetsync.mission.figureproc.usable_cpus", lambda: 2)
-    on_dask = sweep.fly_campaign(m, paths, 3)
-    assert [r["run"] for r in here] == [0, 1, 2]
-    assert on_dask == here
-    assert len({r["rho_m"] for r in here}) == 3  # three independent draws
+    on_dask = sweep.fly_campaign(m, paths, 4)
+    assert threads == [1]  # the second campaign ran on threads, the third did not
+    assert [r["run"] for r in serial] == [0, 1, 2, 3]
+    assert on_threads == serial and on_dask == serial
+    assert len({r["rho_m"] for r in serial}) == 4  # four independent draws
