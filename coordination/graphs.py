@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["laplacian", "projected_laplacian", "q_matrix"]
+__all__ = ["laplacian", "projected_laplacian", "q_matrix", "switch_indices"]
 
 
 def q_matrix(n: int) -> NDArray[np.float64]:
@@ -93,3 +93,35 @@ def projected_laplacian(lap: ArrayLike, q: ArrayLike | None = None) -> NDArray[n
         q = q_matrix(lap.shape[-1])
     q = np.asarray(q, dtype=float)
     return q @ lap @ q.T
+
+
+def switch_indices(adjacency_history: ArrayLike) -> NDArray[np.int64]:
+    """The samples of a history whose graph differs from the one before, with 0 first.
+
+    Two samples are one graph when their off-diagonal weights are equal (the diagonal is
+    ignored, as :func:`laplacian` ignores it; a NaN weight differs from itself), so the
+    Laplacians of the samples between two switches are equal, entry for entry. Compared on
+    the weights as given (bool or float), without forming a float copy of the history.
+
+    Parameters
+    ----------
+    adjacency_history : array_like, shape (K, n, n)
+        Adjacency at each sample, K >= 1.
+
+    Returns
+    -------
+    ndarray of int, shape (S,)
+        Indices 0 = j_0 < j_1 < ... of the first sample of each run of equal graphs.
+
+    Examples
+    --------
+    >>> silent, linked = np.zeros((2, 2), dtype=bool), np.ones((2, 2), dtype=bool)
+    >>> loops = np.eye(2, dtype=bool)  # silent with a diagonal: the same graph
+    >>> switch_indices([silent, loops, linked, linked, silent]).tolist()
+    [0, 2, 4]
+    """
+    adj = np.asarray(adjacency_history)
+    n = adj.shape[-1]
+    off = ~np.eye(n, dtype=bool)
+    differs = np.any((adj[1:] != adj[:-1]) & off, axis=(1, 2))
+    return np.r_[0, 1 + np.flatnonzero(differs)].astype(np.int64)

@@ -25,7 +25,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fleetsync.coordination.graphs import laplacian, q_matrix
+from fleetsync.coordination.graphs import laplacian, q_matrix, switch_indices
 
 __all__ = ["QoS", "mu_exact", "mu_hat", "window_lambda_min"]
 
@@ -104,6 +104,10 @@ def window_lambda_min(window_integrals: ArrayLike, window_s: float) -> NDArray[n
     return np.linalg.eigvalsh(lbar / (n * window_s))[..., 0]
 
 
+#: windows whose integrals are formed at once by :func:`mu_hat` (bounds its memory)
+_WINDOW_CHUNK = 64
+
+
 def mu_hat(times: ArrayLike, adjacency_history: ArrayLike, window_s: float) -> NDArray[np.float64]:
     r"""The running QoS estimate of Fig. 5 from a recorded adjacency history.
 
@@ -112,6 +116,12 @@ def mu_hat(times: ArrayLike, adjacency_history: ArrayLike, window_s: float) -> N
 
     The integral is exact for the sample-and-hold network of a fixed-step simulation: the
     adjacency recorded at t_j holds on [t_j, t_{j+1}) (the last sample is not integrated).
+
+    Consecutive equal samples are one piece of the integrand, and a window inside one piece
+    s has :math:`\hat\mu = \lambda_{\min}(Q L_s Q^T / n)\,(t_k - t_{lo}) / T`, one
+    eigenvalue per piece instead of one per window (a network that never changes, as
+    all-to-all, costs one). The other windows' integrals are formed ``_WINDOW_CHUNK`` at a
+    time, so memory grows with the pieces, not with K n^2.
 
     Parameters
     ----------
@@ -128,7 +138,9 @@ def mu_hat(times: ArrayLike, adjacency_history: ArrayLike, window_s: float) -> N
         mu_hat(t_k); NaN where t_k - T < times[0] (the window is not yet full).
     """
     t = _check_times(times, "times", 2)
-    adj = np.asarray(adjacency_history, dtype=np.float64)
+    adj = np.asarray(adjacency_history)
+    if adj.dtype != np.bool_:
+        adj = adj.astype(np.float64, copy=False)
     if adj.ndim != 3 or adj.shape[0] != t.size or adj.shape[1] != adj.shape[2]:
         raise ValueError(
             f"adjacency_history must have shape (K, n, n) with K = {t.size}, got {adj.shape}"
@@ -141,15 +153,32 @@ def mu_hat(times: ArrayLike, adjacency_history: ArrayLike, window_s: float) -> N
         raise ValueError(
             f"window_s = {window} s is longer than the recorded history ({span:.6g} s)"
         )
-    integral = _PiecewiseIntegral(t, laplacian(adj[:-1]))
+    held = adj[:-1]
+    firsts = switch_indices(held)
+    edges = np.r_[t[firsts], t[-1]]
+    laps = laplacian(held[firsts])
+    integral = _PiecewiseIntegral(edges, laps)
     start = t - window
     full = start >= t[0] - _SLACK_S
     out = np.full(t.size, np.nan)
-    if np.any(full):
-        idx = np.flatnonzero(full)
-        lo = np.maximum(start[idx], t[0])
-        w = integral(t[idx]) - integral(lo)
-        out[idx] = window_lambda_min(w, window)
+    idx = np.flatnonzero(full)
+    if idx.size == 0:
+        return out
+    lo = np.maximum(start[idx], t[0])
+    hi = t[idx]
+    last = len(laps) - 1
+    piece_lo = np.clip(np.searchsorted(edges, lo, side="right") - 1, 0, last)
+    piece_hi = np.clip(np.searchsorted(edges, hi, side="left") - 1, 0, last)
+    inside = piece_lo == piece_hi
+    if np.any(inside):
+        pieces, which = np.unique(piece_lo[inside], return_inverse=True)
+        per_second = window_lambda_min(laps[pieces], 1.0)
+        out[idx[inside]] = per_second[which] * (hi[inside] - lo[inside]) / window
+    across = np.flatnonzero(~inside)
+    for chunk in range(0, across.size, _WINDOW_CHUNK):
+        k = across[chunk : chunk + _WINDOW_CHUNK]
+        w = integral(hi[k]) - integral(lo[k])
+        out[idx[k]] = window_lambda_min(w, window)
     return out
 
 

@@ -156,19 +156,20 @@ class LaplacianSchedule:
             Adjacency at each sample (bool or weights).
         closure : {"periodic", "terminal"}
         """
-        from fleetsync.coordination.graphs import laplacian
+        from fleetsync.coordination.graphs import laplacian, switch_indices
 
         t = np.asarray(times, dtype=np.float64)
-        adj = np.asarray(adjacency_history, dtype=np.float64)
+        adj = np.asarray(adjacency_history)
+        if adj.dtype != np.bool_:
+            adj = adj.astype(np.float64, copy=False)
         if t.ndim != 1 or t.size < 2:
             raise ValueError(f"times must be 1-D with >= 2 samples, got shape {t.shape}")
         if adj.ndim != 3 or adj.shape[0] != t.size or adj.shape[1] != adj.shape[2]:
             raise ValueError(
                 f"adjacency_history must have shape (K, n, n) with K = {t.size}, got {adj.shape}"
             )
-        laps = laplacian(adj[:-1])
-        keep = [0] + [j for j in range(1, laps.shape[0]) if np.any(laps[j] != laps[j - 1])]
-        return cls(np.append(t[keep], t[-1]), laps[keep], closure)
+        keep = switch_indices(adj[:-1])  # the Laplacians of the others repeat these
+        return cls(np.append(t[keep], t[-1]), laplacian(adj[keep]), closure)
 
     @property
     def n(self) -> int:

@@ -831,11 +831,18 @@ def reachable_timing(
     for k in range(k_total):
         traj[k + 1] = grid.steps[grid.ctype[k]] @ traj[k]
     s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units, extra)
+    # closure: the steady windows' input part (without their old part) and |Phi_M|
+    steady = grid.steady
+    abs_steady = np.abs(v_steady)
+    r_steady = s_in[steady] - np.einsum(
+        "sdm,sm->sd", abs_steady, s_in[steady - m_cells][:, units]
+    )  # fmt: skip
     # up and down: c^T Phi x0 (from the base rows' projections: a direction is a difference
-    # of two) plus the box's spread, plus the input support; in chunks, since (K + 1, D)
-    # arrays are what the memory goes to (82 MB each at 100 vehicles)
+    # of two) plus the box's spread, plus the input support; in chunks, and down in the
+    # place of the input support, since (K + 1, D) arrays are what the memory goes to (82 MB
+    # each at 100 vehicles)
     up = np.empty_like(s_in)
-    down = np.empty_like(s_in)
+    down = s_in
     chunk = max(1, _BLOCK_ROWS // max(1, dirs.shape[0] * x0.shape[1]))
     for k0 in range(0, k_total + 1, chunk):
         rows = slice(k0, k0 + chunk)
@@ -843,22 +850,17 @@ def reachable_timing(
         centre, spread = proj[:, :, 0], np.abs(proj[:, :, 1:]).sum(axis=2)
         up[rows] = centre + spread + s_in[rows]
         down[rows] = -centre + spread + s_in[rows]
+    del s_in
     z_box = np.maximum(up[:, units], down[:, units])  # not a view of a (K + 1, D) array
-
-    # closure: the steady windows' input part (without their old part) and |Phi_M|
-    steady = grid.steady
-    r_steady = s_in[steady] - np.einsum(
-        "sdm,sm->sd", np.abs(v_steady), s_in[steady - m_cells][:, units]
-    )  # fmt: skip
-    del s_in  # up and down hold it: the enclosure runs without it
-    k_units = np.abs(v_steady[:, units, :]).max(axis=0)
+    k_units = abs_steady[:, units, :].max(axis=0)
     u_box, theta = _steady_box(z_box.max(axis=0), np.maximum(r_steady[:, units].max(axis=0), 0),
                                k_units)  # fmt: skip
     if not math.isfinite(theta) or not theta < 1.0 - 1e-6:
         return _invalid(n, f"the steady closure fails (theta = {theta:.4g} >= 1): a longer "
                         "window_s or a schedule whose tail decays faster", alpha_ball, box,
                         covers)  # fmt: skip
-    tail = np.maximum(r_steady, 0.0) + np.einsum("sdm,m->sd", np.abs(v_steady), u_box)
+    tail = np.maximum(r_steady, 0.0) + np.einsum("sdm,m->sd", abs_steady, u_box)
+    del abs_steady, v_steady
     prob = _Problem(pairs, dirs, (sl_gap, sl_zp, sl_z), a, b, alpha_ball, box, covers,
                     extra, None if input_envelope is None else input_envelope.tail,
                     sl_dev if resolve else None)  # fmt: skip

@@ -168,6 +168,34 @@ def test_mu_hat_on_a_sampled_schedule_never_goes_below_mu_exact(sched) -> None:
     assert np.nanmin(est) >= qos.mu - 1e-9
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(2, 5),
+    runs=st.lists(st.tuples(st.integers(0, 3), st.integers(1, 12)), min_size=1, max_size=8),
+    seed=st.integers(0, 2**32 - 1),
+    window_fraction=st.floats(0.01, 1.0),
+)
+def test_mu_hat_is_every_window_of_the_held_samples_integrated(n, runs, seed, window_fraction):
+    # runs of equal samples drawn from a pool of four graphs, on uneven sample times: each
+    # window is integrated here sample by sample (the hold of [t_j, t_j+1)), not by pieces
+    rng = np.random.default_rng(seed)
+    pool = (rng.random((4, n, n)) < 0.6) * rng.uniform(0.0, 1.0, (4, n, n))
+    pool = np.triu(pool, 1) + np.swapaxes(np.triu(pool, 1), 1, 2)
+    adj = np.concatenate([np.repeat(pool[g][None], k, axis=0) for g, k in runs] + [pool[:1]])
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.01, 0.3, adj.shape[0] - 1))])
+    window = max(window_fraction * (t[-1] - t[0]), 1e-3)
+    est = mu_hat(t, adj, window)
+    laps = laplacian(adj[:-1])
+    for k, t_k in enumerate(t):
+        lo = t_k - window
+        if lo < t[0] - 1e-9:
+            assert np.isnan(est[k])
+            continue
+        overlap = np.clip(np.minimum(t[1:], t_k) - np.maximum(t[:-1], max(lo, t[0])), 0, None)
+        expected = _lambda_min_of_average(np.einsum("j,jab->ab", overlap, laps), window)
+        assert est[k] == pytest.approx(expected, abs=1e-12)
+
+
 def test_bad_input_raises() -> None:
     lap = laplacian(np.ones((3, 3)))[None]
     with pytest.raises(ValueError, match="window_s"):
