@@ -118,11 +118,21 @@ class Trajectory:
         high-degree piece's hull can be twice the maximum (14.2 m/s for a swap8 path that
         peaks at 7.23), the subdivided hulls converge to it from above (64: within 3 %).
         """
+        split = self.subdivided(splits)
+        return float(np.linalg.norm(split.derivative_points(order), axis=-1).max())
+
+    def subdivided(self, splits: int) -> Trajectory:
+        """The same curve, split at its breaks and at ``splits`` equal sub-intervals of [0, t*].
+
+        For several bounds of one curve (:meth:`derivative_norm_bound` of each order on the
+        result, ``splits=1``) the subdivision is paid once.
+        """
         if isinstance(splits, bool) or not isinstance(splits, (int, np.integer)) or splits < 1:
             raise ValueError(f"splits must be an integer >= 1, got {splits!r}")
+        if splits == 1:
+            return self
         fine = np.unique(np.concatenate([self.breaks, np.linspace(0.0, self.duration, splits + 1)]))
-        split = Trajectory(fine, self.pieces_on(fine))
-        return float(np.linalg.norm(split.derivative_points(order), axis=-1).max())
+        return Trajectory(fine, self.pieces_on(fine))
 
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         """Position (derivative=0) or its time derivatives at times t.

@@ -986,8 +986,9 @@ def _path_limits(limits: MissionLimits, references: Sequence[Trajectory]) -> Mis
     gamma_ddot|| by the path's own max ||x_d'|| and ||x_d''||, for which the largest control
     point of each hodograph is a certified bound (convex hull); the planning limits bound
     those only from above."""
-    speed = np.array([r.derivative_norm_bound(1, PATH_SPLITS) for r in references])
-    accel = np.array([r.derivative_norm_bound(2, PATH_SPLITS) for r in references])
+    fine = [r.subdivided(PATH_SPLITS) for r in references]
+    speed = np.array([r.derivative_norm_bound(1) for r in fine])
+    accel = np.array([r.derivative_norm_bound(2) for r in fine])
     tiny = 1e-9  # a vehicle that holds still: no speed, but MissionLimits wants it positive
     return replace(
         limits,

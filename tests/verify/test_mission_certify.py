@@ -802,3 +802,8 @@ def test_the_reachable_rows_path_maxima_bound_the_path_and_are_tight(seed, piece
     bound = path.derivative_norm_bound(order, PATH_SPLITS)
     assert bound >= sampled * (1 - 1e-9)
     assert bound <= 1.03 * sampled
+    # the subdivision the certify stage pays once for both orders is the same curve
+    split = path.subdivided(PATH_SPLITS)
+    assert split.n_pieces >= PATH_SPLITS and split.derivative_norm_bound(order) == bound
+    np.testing.assert_allclose(split.evaluate(fine, order), path.evaluate(fine, order),
+                               rtol=1e-9, atol=1e-9 * max(1.0, sampled))  # fmt: skip
