@@ -42,8 +42,9 @@ The ``*-stage`` cases time :func:`fleetsync.mission.certify.certify_mission` on 
 one thread itself, so the environment does not change it), in wall and CPU seconds.
 
 ``paper-vb`` (``bench/missions/paper-vb.yaml``: Section V-B's range network, +-0.05 s of
-initial gamma error) and ``range6`` (``examples/range6.yaml``) run ``fleetsync run`` whole
-into a temporary folder: ``promised`` (its exit 0), the row that certifies
+initial gamma error), ``range6`` (``examples/range6.yaml``) and ``lab10``
+(``bench/missions/lab10.yaml``: ten Crazyflies on a lossy radio, 59 loss draws certified in
+each chain round) run ``fleetsync run`` whole into a temporary folder: ``promised`` (its exit 0), the row that certifies
 (``guarantee_source``), the guaranteed and the flown separation beside E, the clearance
 margin and the safety chain's rounds, the rounds of the flown reachable set's fixed point,
 the stages' wall times as the command prints them, and ``total_s`` with ``total_cpu_s``
@@ -68,7 +69,11 @@ TUNE = ("swap8-tune", "range12-tune")
 SHOWS = {"show100-stage": 100, "show256-stage": 256}
 #: whole missions through ``fleetsync run`` (the safety chain's rounds included): range
 #: networks whose links change, certified over the network that is flown (issue 30's goals)
-MISSIONS = {"paper-vb": "bench/missions/paper-vb.yaml", "range6": "examples/range6.yaml"}
+MISSIONS = {
+    "paper-vb": "bench/missions/paper-vb.yaml",
+    "range6": "examples/range6.yaml",
+    "lab10": "bench/missions/lab10.yaml",
+}
 
 
 def range12_mission():  # -> Mission

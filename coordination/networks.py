@@ -45,6 +45,7 @@ __all__ = [
     "Scheduled",
     "adjacency_core",
     "adjacency_kernel",
+    "adjacency_series",
 ]
 
 
@@ -624,3 +625,34 @@ class Delayed:
             delay_s=inner.delay_s + float(self.delay_s),
             within_paper_guarantee=self.within_paper_guarantee,
         )
+
+
+def adjacency_series(
+    model: NetworkModel, times: ArrayLike, positions: ArrayLike
+) -> NDArray[np.bool_]:
+    """``model.adjacency(t_k, positions[k])`` at every sample, shape (K, n, n) bool.
+
+    The same links, drawn once per update where the model is :class:`Lossy` (or a
+    :class:`Delayed` one): a mission's network sampled every 20 ms along its plan redrew the
+    loss mask of the current update at every sample, ten times per 0.2 s update.
+
+    Parameters
+    ----------
+    model : NetworkModel
+    times : array_like, shape (K,)
+        Sample times (s).
+    positions : array_like, shape (K, n, 3)
+        Positions of the vehicles at each sample (m).
+    """
+    t = np.asarray(times, dtype=float)
+    pos = np.asarray(positions, dtype=float)
+    if pos.ndim != 3 or pos.shape[0] != t.shape[0]:
+        raise ValueError(f"positions must have shape ({t.shape[0]}, n, 3), got {pos.shape}")
+    if isinstance(model, Delayed):
+        return adjacency_series(model.base, t, pos)
+    if isinstance(model, Lossy):
+        links = adjacency_series(model._base, t, pos)
+        updates = [model.update_index(float(tk)) for tk in t]
+        masks = {u: model.mask(u, pos.shape[1]) for u in dict.fromkeys(updates)}
+        return links & np.stack([masks[u] for u in updates])
+    return np.stack([model.adjacency(float(tk), pos[k]) for k, tk in enumerate(t)])

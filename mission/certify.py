@@ -668,14 +668,23 @@ def _lossy_coverage(
 
     d = lossy_draws(schedule_of, [int(s) for s in seeds], inputs, m.clearance, initial=initial,
                     confidence=wanted.confidence, workers=min(2, usable_cpus()), note=note)  # fmt: skip
-    full = (
-        f"{d.reachable_only} held by the reachable set alone, {d.valid} of the other "
-        f"{d.draws - d.reachable_only} with a valid full-state certificate"
-        if d.valid is not None
-        else f"(21) fails even at kappa = 1 with no links (bound {d.best_case.bound:.4g} < "
-        f"max(||x_TC(0)||, rho) = {max(inputs.x_tc0_norm, inputs.rho or 0.0):.4g}), so only "
-        "the reachable set was computed"
-    )
+    if d.valid is not None:
+        full = (
+            f"{d.reachable_only} held by the reachable set alone, {d.valid} of the other "
+            f"{d.draws - d.reachable_only} with a valid full-state certificate"
+        )
+    elif d.ceiling_m is not None and d.ceiling_m < m.clearance:
+        full = (
+            f"the plan's separation less the following loss sqrt2 rho is {d.ceiling_m:.4g} m "
+            f"< E = {m.clearance:g} m, which no certificate of a realisation can exceed, so "
+            "only the reachable set was computed"
+        )
+    else:
+        full = (
+            f"(21) fails even at kappa = 1 with no links (bound {d.best_case.bound:.4g} < "
+            f"max(||x_TC(0)||, rho) = {max(inputs.x_tc0_norm, inputs.rho or 0.0):.4g}), so "
+            "only the reachable set was computed"
+        )
     covers = (
         f"a loss realisation ({losses}) is certified with probability >= "
         f"{d.probability_lower:.3g} ({100 * wanted.confidence:.3g} % confidence: {d.certified} "

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fleetsync.coordination.networks import NetworkModel
+from fleetsync.coordination.networks import NetworkModel, adjacency_series
 from fleetsync.coordination.qos import QoS, mu_exact
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.verify.certificate import (
@@ -161,8 +161,7 @@ def sampled_adjacency(
     horizon = max(tr.duration for tr in trajectories)
     times = sample_times(horizon, dt_s, model_switch_times(model, horizon))
     positions = np.stack([tr.evaluate(times) for tr in trajectories], axis=1)
-    adjacency = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
-    return times, adjacency
+    return times, adjacency_series(model, times, positions)
 
 
 def held_to_window(
@@ -618,6 +617,10 @@ class LossyDraws:
         The smallest guaranteed separation over the realisations, m (None when one has none).
     reachable_only : int
         Realisations held by the reachable set alone (no full-state certificate computed).
+    ceiling_m : float or None
+        The plan's separation less the following loss sqrt(2) rho, m: the most any
+        certificate of any realisation guarantees (None without rho). Below the clearance,
+        only the reachable set was computed (``valid`` is None).
     """
 
     draws: int
@@ -628,6 +631,11 @@ class LossyDraws:
     best_case: AdmissibleError
     min_guaranteed_m: float | None = None
     reachable_only: int = 0
+    ceiling_m: float | None = None
+
+
+#: cell width (s) of the first reachable set of each loss draw (:func:`lossy_draws`)
+DRAW_CELL_S = 0.1
 
 
 def lossy_draws(
@@ -645,7 +653,9 @@ def lossy_draws(
 
     Each realisation (``schedule_of(seed)``, one per seed) is certified by the reachable set
     of its coordination dynamics from the ``initial`` state
-    (:func:`fleetsync.verify.timing.reachable_timing`, (6)-(7) directly) and, unless that
+    (:func:`fleetsync.verify.timing.reachable_timing`, (6)-(7) directly; on cells of
+    :data:`DRAW_CELL_S` first, and on the default cells where those do not keep
+    ``clearance_m``) and, unless that
     already keeps ``clearance_m`` or (21) fails at kappa = 1 with no links (a bound no
     full-state certificate can beat), by the Lyapunov engine (fast, sound, at most as tight
     as the default; its rate searched to 1 %, a third fewer bisection steps than the table's
@@ -676,7 +686,7 @@ def lossy_draws(
     from scipy.stats import beta
 
     from fleetsync.verify.sdp_full import certify_full_state
-    from fleetsync.verify.timing import reachable_timing
+    from fleetsync.verify.timing import ReachOptions, reachable_timing
 
     total = len(seeds)
     # Every certificate has kappa = kappa1 + g_alpha kappa2 >= 1 and (21) shrinks as kappa and
@@ -686,16 +696,31 @@ def lossy_draws(
         g_alpha=inputs.g_alpha, x_tc0_norm=inputs.x_tc0_norm, rho=inputs.rho,
     )  # fmt: skip
     full_can_meet = inputs.rho is None or best_case.meets is not False
+    # Remark 6 with no timing loss: what any certificate of any realisation keeps at most.
+    # Below E (the safety chain's plan at E + 0 m) no draw can be certified, and each one's
+    # guarantee (the margin the chain needs) comes from the reachable set alone.
+    ceiling = None if inputs.rho is None else inputs.separation(0.0, 0.0, inputs.rho).guaranteed_m
+    hopeless = ceiling is not None and ceiling < clearance_m
+    full_can_meet = full_can_meet and not hopeless
 
     def reachable(schedule: LaplacianSchedule, own: Theorem1Inputs) -> float | None:
         if own.rho is None or own.offsets_move:
             return None
-        timing = reachable_timing(schedule, own.a, own.b, initial[0], initial[1],
-                                  alpha_ball=own.g_alpha * own.rho)  # fmt: skip
-        row = hold_reachable(timing, own, covers_flown=True)
-        if row.feasibility is None or not row.feasibility.meets or row.separation is None:
-            return None
-        return float(row.separation.guaranteed_m)
+        kept = None
+        # cells of DRAW_CELL_S first: a few times cheaper and within a millimetre of the
+        # default cells' guarantee on lab6 (0.3726 against 0.3734 m); a draw they leave
+        # below E gets the default cells too, where they could reach it, and the larger
+        # guarantee counts (both are sound)
+        cells = [ReachOptions(cell_s=DRAW_CELL_S)] + ([] if hopeless else [ReachOptions()])
+        for options in cells:
+            timing = reachable_timing(schedule, own.a, own.b, initial[0], initial[1],
+                                      alpha_ball=own.g_alpha * own.rho, options=options)  # fmt: skip
+            row = hold_reachable(timing, own, covers_flown=True)
+            if row.feasibility is not None and row.feasibility.meets and row.separation is not None:
+                kept = max(kept or -math.inf, float(row.separation.guaranteed_m))
+            if kept is not None and kept >= clearance_m:
+                break
+        return kept
 
     def one(k: int, seed: int) -> tuple[float | None, float | None, bool]:
         """(certified rate or None, guaranteed separation or None, full-state certificate
@@ -739,4 +764,4 @@ def lossy_draws(
     worst = min(held) if held and len(held) == len(kept) else None  # None: one keeps none
     return LossyDraws(total, len(rates) if full_can_meet else None, certified, lower,
                       min(rates) if rates else None, best_case, worst,
-                      sum(not full for _, _, full in results))  # fmt: skip
+                      sum(not full for _, _, full in results), ceiling)  # fmt: skip

@@ -16,6 +16,7 @@ from fleetsync.coordination.networks import (
     RangeLimited,
     Scheduled,
     adjacency_kernel,
+    adjacency_series,
 )
 
 DURATION = 6.0
@@ -79,6 +80,23 @@ def test_kernel_equals_reference_for_every_model(n: int, seed: int) -> None:
             np.testing.assert_array_equal(compiled.adjacency(t, pos), got)
             if not model.directed:
                 np.testing.assert_array_equal(want, want.T)
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(1, 7), seed=st.integers(0, 2**32 - 1))
+def test_a_series_of_samples_has_the_links_of_each_sample(n: int, seed: int) -> None:
+    # a lossy model draws each update's mask once for the series: the same links as drawn
+    # at every sample, on sample times that repeat updates and cross their boundaries
+    rng = np.random.default_rng(seed)
+    times = np.sort(np.concatenate([rng.uniform(-0.5, DURATION, 30), np.arange(0.0, 2.0, 0.05)]))
+    positions = rng.uniform(-10, 10, (times.size, n, 3))
+    for model in _models(rng, n):
+        got = adjacency_series(model, times, positions)
+        want = np.stack([model.adjacency(t, positions[k]) for k, t in enumerate(times)])
+        assert got.dtype == bool
+        np.testing.assert_array_equal(got, want, err_msg=repr(model))
+    with pytest.raises(ValueError, match="positions"):
+        adjacency_series(AllToAll(), times, positions[1:])
 
 
 def test_range_limited_links_exactly_within_range() -> None:

@@ -296,6 +296,43 @@ def test_a_lossy_network_says_how_likely_a_flights_own_losses_are_certified(tmp_
     assert "only the reachable set was computed" in doc["lossy_covers"]
 
 
+def test_each_loss_draw_takes_the_coarse_cells_first_and_the_fine_ones_only_if_needed(
+    tmp_path, cli, monkeypatch
+) -> None:
+    """A draw the DRAW_CELL_S cells certify is not computed again; one they leave below E is
+    tried on the default cells as well, unless no certificate could reach E."""
+    import fleetsync.verify.timing as timing
+    from fleetsync.verify.mission_certificate import DRAW_CELL_S
+    from fleetsync.verify.timing import ReachOptions
+
+    cells: list[float] = []
+    real = timing.reachable_timing
+
+    def counted(*args, **kwargs):
+        cells.append((kwargs.get("options") or ReachOptions()).cell_s)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(timing, "reachable_timing", counted)
+    lossless = HOP.replace("{type: all_to_all", "{type: lossy, loss_probability: 0.0")
+    _, doc = _certificate(tmp_path, cli, lossless, "--rho", "0")
+    assert doc["lossy_certified"] == 59
+    assert cells.count(DRAW_CELL_S) == 59 and cells.count(ReachOptions().cell_s) == 1  # the table
+    # rho = 1.4 m: 3 m planned less sqrt2 rho is 1.02 m, within reach of E = 1 m, but no draw
+    # keeps it on either cells
+    cells.clear()
+    _, doc = _certificate(tmp_path, cli, lossless, "--rho", "1.4", "--force")
+    assert doc["lossy_certified"] == 0
+    assert cells.count(DRAW_CELL_S) == 59 and cells.count(ReachOptions().cell_s) == 59 + 1
+    # rho = 5 m: 3 m less sqrt2 rho is below E for every realisation: the coarse cells alone
+    # give each draw's guarantee (the margin the safety chain needs), and the covers say why
+    cells.clear()
+    _, doc = _certificate(tmp_path, cli, lossless, "--rho", "5", "--force")
+    assert doc["lossy_certified"] == 0 and doc["lossy_valid"] is None
+    assert cells.count(DRAW_CELL_S) == 59 and cells.count(ReachOptions().cell_s) == 1
+    said = " ".join(doc["lossy_covers"].split())
+    assert "which no certificate of a realisation can exceed" in said
+
+
 def test_a_lossy_guarantee_is_the_least_over_the_realisations_drawn() -> None:
     """The separation printed for a lossy mission is no more than any realisation drawn keeps,
     and a realisation that keeps none leaves none guaranteed."""
