@@ -67,7 +67,12 @@ K M D n in general. Where the cells of a window are all of one type (a network h
 constant: all-to-all, lossless, or the terminal tail) the rows are the same at every such grid
 point and are summed once (``_window_supports``): M D n, and the examples' shows certify in
 seconds; a range network whose links change every second pays the general cost on the part
-of each window before its current run.
+of each window before its current run. Where every link has one weight and the input set
+is a ball or an even box (a show's all-to-all network), every pair direction has the same
+input support, and so has every z pair, z and deviation direction: the shared pass sums one
+of each (``_symmetric_representatives``), M (m + 4) n instead of M D n (256 vehicles: D =
+66 047). The full windows' old part, |Phi_M^T c| against the box at t_{k-M}, is one product
+per type for a block of M grid points.
 
 Arithmetic: numpy/LAPACK double precision, transition matrices by scipy.linalg.expm without
 an error bound (as :data:`fleetsync.verify.certificate.RECHECK_ARITHMETIC` states for the
@@ -440,6 +445,37 @@ class _CellTerms:
         return out, tail
 
 
+def _symmetric_representatives(
+    grid: _Grid, box: FloatArray, extra: FloatArray | None, sizes: tuple[int, int, int, int]
+) -> NDArray[np.int64] | None:
+    r"""The direction whose input support each direction shares, where the fleet is symmetric.
+
+    Where every cell's Laplacian links every pair with one weight (L = w (n I - 1 1^T):
+    all-to-all, lossless, a show's network) and the input set is a ball or a box with equal
+    sides, the dynamics of gamma commute with every permutation P of the vehicles, and so does
+    the input set: the input support of e_i - e_j over a window,
+    :math:`\int \sup_{\alpha} (e_i - e_j)^T \Phi(t, s) B \alpha\, ds`, is that of
+    e_1 - e_2 for every pair, and likewise for z_i - z_j, z_i and e_i - mean e. The shared
+    pass then sums 3 (4 with the deviations) directions and the m unit ones instead of
+    D = n (n - 1) + n + m (+ n), the bulk of a large show's certificate. A second input
+    (``extra``) is per vehicle: no representatives.
+
+    ``sizes`` = (p pairs, n, m, deviations). Returns rep (D,) of direction indices, or None.
+    """
+    p, n, m, devs = sizes
+    if extra is not None or not np.all(box == box[0]) or n < 3:
+        return None
+    off = ~np.eye(n, dtype=bool)
+    for lap in grid.laps:
+        weights = lap[off]
+        if not np.all(weights == weights[0]):
+            return None
+    units = np.arange(2 * p + n, 2 * p + n + m)
+    dev = np.full(devs, 2 * p + n + m, dtype=np.int64)
+    return np.concatenate([np.zeros(p, dtype=np.int64), np.full(p, p), np.full(n, 2 * p),
+                           units, dev]).astype(np.int64)  # fmt: skip
+
+
 def _runs(ctype: NDArray[np.int64]) -> NDArray[np.int64]:
     """run[k] (k = 0..K): how many cells before t_k, back from cell k - 1, share its type."""
     run = np.zeros(ctype.size + 1, dtype=np.int64)
@@ -456,12 +492,16 @@ def _window_supports(
     box: FloatArray,
     units: slice,
     extra: FloatArray | None = None,
+    rep: NDArray[np.int64] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Input supports at every grid point, and the steady windows' |Phi_M^T c| (docstring).
 
     ``extra`` (K, n): a second input beta added to alpha, |beta_i| <= extra[k, i] on cell k;
     its support (the box integral of the docstring with the cell's own box) adds to alpha's
     (the support of a sum of sets is the sum of their supports).
+
+    ``rep`` (D,): the direction whose input support each direction shares
+    (:func:`_symmetric_representatives`); the shared pass then sums only those.
 
     Grid point k sums the cells k - 1, k - 2, ... of its window (at most M) with the rows
     Phi(t_k, s)^T c. Where those cells are all of one type t (the run of ``_runs``), the rows
@@ -474,6 +514,13 @@ def _window_supports(
     Returns (S_in (K + 1, D), V_steady (len(steady), D, m)).
     """
     terms = _CellTerms.of(grid, dirs, ball, box)
+    shared_terms, expand = terms, None
+    if rep is not None:
+        reduced = np.unique(rep)
+        shared_terms = _CellTerms.of(
+            grid, _Directions(dirs.base, dirs.plus[reduced], dirs.minus[reduced]), ball, box
+        )
+        expand = np.searchsorted(reduced, rep)
     k_total = grid.ctype.size
     m = dirs.base.shape[1]
     d = dirs.plus.size
@@ -491,25 +538,35 @@ def _window_supports(
     steady = set(grid.steady.tolist())
     for t in np.unique(kind):
         sel = kind == t
-        _shared_pass(terms, grid, int(t), (ks_all[sel], shared[sel], span[sel]), m_cells,
-                     extra, s_in, (starts, ends, canonical, steady))  # fmt: skip
+        _shared_pass((terms, shared_terms, expand), grid, int(t),
+                     (ks_all[sel], shared[sel], span[sel]), m_cells, extra, s_in,
+                     (starts, ends, canonical, steady))  # fmt: skip
     v_steady = np.zeros((grid.steady.size, d, m))
-    # blocks of at most M grid points: the old part of k reads s_in[k - M], final before it
-    block = max(1, min(m_cells, _BLOCK_ROWS // max(1, d * m)))
+    # blocks of M grid points: the old part of k reads s_in[k - M], final before it; the
+    # continuations within a block in chunks of at most _BLOCK_ROWS floats of rows (their
+    # (k, D, m) rows are the memory), the full windows in one product per type (at 256
+    # vehicles, one grid point at a time read the (D, m) rows from memory 1000 times: 12 s)
+    block = max(1, m_cells)
+    chunk = max(1, _BLOCK_ROWS // max(1, d * m))
     allowance = 1.0 + 64.0 * m * (k_total + 2) * _EPS
     abs_canonical = {t: np.abs(rows) for t, rows in canonical.items()}
+    steady_at = {int(k): pos for pos, k in enumerate(grid.steady.tolist())}
     for k0 in range(1, k_total + 1, block):
         ks = np.arange(k0, min(k0 + block, k_total + 1))
         acc = s_in[ks]
         cont = shared[ks - 1] < span[ks - 1]
         old = ks >= m_cells
         y = s_in[np.maximum(ks - m_cells, 0)][:, units]  # input box at t_{k-M} (if old)
-        v_cont = np.zeros((0, d, m))
-        if np.any(cont):
-            acc[cont], v_cont = _continue(terms, grid, ks[cont], shared[ks[cont] - 1],
-                                          span[ks[cont] - 1], starts, acc[cont], extra)  # fmt: skip
-            aged = old[cont]
-            acc[cont & old] += np.einsum("kdm,km->kd", np.abs(v_cont[aged]), y[cont & old])
+        continuing = np.flatnonzero(cont)
+        for c0 in range(0, continuing.size, chunk):
+            sel = continuing[c0 : c0 + chunk]
+            acc[sel], v_cont = _continue(terms, grid, ks[sel], shared[ks[sel] - 1],
+                                         span[ks[sel] - 1], starts, acc[sel], extra)  # fmt: skip
+            aged = old[sel]
+            acc[sel[aged]] += np.einsum("kdm,km->kd", np.abs(v_cont[aged]), y[sel[aged]])
+            for row, k in enumerate(ks[sel].tolist()):
+                if k in steady_at:
+                    v_steady[steady_at[k]] = v_cont[row]
         # a full window within one run: one |Phi_M^T c| per type, one product for all
         for t, rows_abs in abs_canonical.items():
             rows = ~cont & old & (kind[ks - 1] == t)
@@ -521,7 +578,7 @@ def _window_supports(
                 continue
             row = k_steady - k0
             if cont[row]:
-                v_steady[pos] = v_cont[int(np.count_nonzero(cont[:row]))]
+                continue  # its rows were kept with its continuation
             elif k_steady in ends:
                 v_steady[pos] = ends[k_steady]
             else:
@@ -530,7 +587,7 @@ def _window_supports(
 
 
 def _shared_pass(
-    terms: _CellTerms,
+    all_terms: tuple[_CellTerms, _CellTerms, NDArray[np.int64] | None],
     grid: _Grid,
     t: int,
     points: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
@@ -542,26 +599,31 @@ def _shared_pass(
     """The cells j < shared[k] of the grid points ks whose last cell is of type t
     (``points`` = (ks, shared, span)), into s_in[ks] (``_window_supports``).
 
+    ``all_terms`` = (terms, shared_terms, expand): the directions' terms, those of the
+    directions whose supports are summed (all, or the representatives), and each direction's
+    position among them (None: all are summed).
+
     ``out`` = (starts, ends, canonical, steady): the rows at j = shared[k] of the grid points
     that continue go into starts[k]; the derived rows at the end of the window of a steady
     grid point that does not, into ends[k]; those of a full window of type t, into
     canonical[t]."""
+    terms, summed, expand = all_terms
     ks, shared, span = points
     starts, ends, canonical, steady = out
     length = int(shared.max(initial=0))
     types = np.array([t])
     vb = terms.dirs.base[None].copy()
-    w1 = terms.input_rows(vb)
-    e1 = terms.ends(w1)
+    w1 = summed.input_rows(vb)
+    e1 = summed.ends(w1)
     w1_abs = np.abs(w1[0])
-    prefix = np.zeros(terms.dirs.plus.size)
+    prefix = np.zeros(summed.dirs.plus.size)
     resume = {int(j): ks[(shared == j) & (shared < span)] for j in np.unique(shared)}
     finish = {int(k): int(j) for k, j in zip(ks, shared, strict=True) if int(k) in steady}
     for j in range(length):
         vb_new = vb @ grid.steps[t]
-        w0 = terms.input_rows(vb_new)
-        e0 = terms.ends(w0)
-        bound, tail = terms.bound(vb, e0, e1, types)
+        w0 = summed.input_rows(vb_new)
+        e0 = summed.ends(w0)
+        bound, tail = summed.bound(vb, e0, e1, types)
         prefix = prefix + bound[0]
         live = ks[shared > j]
         if extra is not None and live.size:
@@ -574,7 +636,8 @@ def _shared_pass(
             )
             w1_abs = w0_abs
         done = ks[shared == j + 1]
-        s_in[done] += prefix
+        if done.size:
+            s_in[done] += prefix if expand is None else prefix[expand]
         vb, e1 = vb_new, e0
         for k in resume.get(j + 1, ()):
             starts[int(k)] = vb[0].copy()
@@ -830,7 +893,9 @@ def reachable_timing(
     traj[0] = x0
     for k in range(k_total):
         traj[k + 1] = grid.steps[grid.ctype[k]] @ traj[k]
-    s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units, extra)
+    rep = _symmetric_representatives(grid, box, extra, (p, n, m, devs.size))
+    s_in, v_steady = _window_supports(grid, directions, m_cells, alpha_ball, box, units, extra,
+                                      rep)  # fmt: skip
     # closure: the steady windows' input part (without their old part) and |Phi_M|
     steady = grid.steady
     abs_steady = np.abs(v_steady)

@@ -317,3 +317,67 @@ def test_rejects_bad_arguments(bad):
     schedule = LaplacianSchedule.from_adjacency([0.0, 1.0], (np.ones((2, 2)) - np.eye(2))[None])
     with pytest.raises(ValueError):
         reachable_timing(schedule, 1.0, 1.0, np.zeros(2), np.ones(2), **bad)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(3, 6),
+    weight=st.floats(0.3, 2.0),
+    ball=st.booleans(),
+    resolve=st.booleans(),
+)
+def test_a_symmetric_fleet_sums_one_direction_per_kind_with_the_same_bounds(
+    seed, n, weight, ball, resolve
+):
+    # all-to-all links of one weight commute with every permutation of the vehicles, so the
+    # input support of every pair (and z pair, z, deviation) is one number; the shortcut that
+    # sums one representative of each must give every bound the full sums give, on starts
+    # that are not symmetric at all
+    import fleetsync.verify.timing as timing
+
+    rng = np.random.default_rng(seed)
+    link = weight * (np.ones((n, n)) - np.eye(n))
+    sched = LaplacianSchedule.from_adjacency([0.0, 2.0, 5.0], [link, link], "terminal")
+    g0, gd0 = rng.uniform(-0.05, 0.05, n), 1.0 + rng.uniform(-0.02, 0.02, n)
+    inputs = {"alpha_ball": 0.03} if ball else {"alpha_box": np.full(n, 0.02)}
+    options = ReachOptions(cell_s=0.05, resolve=resolve)
+    real = timing._symmetric_representatives
+    taken = []
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(timing, "_symmetric_representatives",
+                      lambda *a: taken.append(real(*a)) or taken[-1])  # fmt: skip
+        fast = reachable_timing(sched, 1.5, 3.6, g0, gd0, options=options, **inputs)
+        patch.setattr(timing, "_symmetric_representatives", lambda *a: None)
+        full = reachable_timing(sched, 1.5, 3.6, g0, gd0, options=options, **inputs)
+    assert len(taken) == 1 and taken[0] is not None  # the shortcut was taken
+    assert fast.valid and full.valid
+    for name in ("pair_gap_s", "gamma_dot_max", "gamma_dot_min", "gamma_ddot_max"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(full, name), rtol=1e-12,
+                                   atol=1e-15, err_msg=name)  # fmt: skip
+    if resolve:
+        np.testing.assert_allclose(fast.deviation_cells.bounds, full.deviation_cells.bounds,
+                                   rtol=1e-12, atol=1e-15)  # fmt: skip
+
+
+def test_only_a_fleet_that_every_permutation_maps_to_itself_shares_its_supports():
+    import fleetsync.verify.timing as timing
+
+    n = 4
+    link = np.ones((n, n)) - np.eye(n)
+    uneven = link.copy()
+    uneven[0, 1] = uneven[1, 0] = 2.0
+    sizes = (6, n, 2 * n - 1, 0)
+    for adj, box, extra, shared in [
+        (link, np.full(n, np.inf), None, True),
+        (link, np.full(n, 0.1), None, True),
+        (uneven, np.full(n, np.inf), None, False),  # one pair's link is heavier
+        (link, np.array([0.1, 0.1, 0.2, 0.1]), None, False),  # one vehicle's input is larger
+        (link, np.full(n, np.inf), np.ones((5, n)), False),  # a second input, per vehicle
+    ]:
+        sched = LaplacianSchedule.from_adjacency([0.0, 1.0], [adj], "terminal")
+        grid = timing._grid(sched, 1.5, 3.6, 0.25, 1.0)
+        rep = timing._symmetric_representatives(grid, box, extra, sizes)
+        assert (rep is not None) == shared
+        if shared:
+            assert rep.tolist()[:12] == [0] * 6 + [6] * 6 and set(rep[12:16]) == {12}
