@@ -13,7 +13,14 @@ from typing import Any, TypeAlias
 import numpy as np
 from numba import njit
 
-__all__ = ["evaluate_core", "evaluate_kernel", "trajectory_state_core", "trajectory_state_kernel"]
+__all__ = [
+    "evaluate_core",
+    "evaluate_into",
+    "evaluate_kernel",
+    "trajectory_state_core",
+    "trajectory_state_into",
+    "trajectory_state_kernel",
+]
 
 #: njit's keywords as a dict: Any, since numba takes internal options (``no_cpython_wrapper``,
 #: ``no_cfunc_wrapper``) that its stubs do not list among njit's keywords
@@ -45,17 +52,30 @@ def evaluate_kernel(coeffs: np.ndarray, tau: float) -> np.ndarray:  # pragma: no
 @njit(**_CORE)
 def evaluate_core(coeffs, tau):  # pragma: no cover - compiled
     """:func:`evaluate_kernel`, without the Python wrapper."""
+    out = np.empty(3)
+    evaluate_into(coeffs, tau, np.empty((coeffs.shape[0], 3)), out)
+    return out
+
+
+@njit(**_CORE)
+def evaluate_into(coeffs, tau, work, out):  # pragma: no cover - compiled
+    """:func:`evaluate_core` into ``out`` (3,), with ``work`` (>= N+1, 3) as its scratch.
+
+    No array is allocated: the closed loop evaluates every vehicle's path at every step, and
+    the two arrays each call of :func:`evaluate_core` allocates were a third of the loop's
+    reference work at 256 vehicles.
+    """
     n1 = coeffs.shape[0]
-    b = coeffs.copy()
+    for k in range(n1):
+        for d in range(3):
+            work[k, d] = coeffs[k, d]
     s = 1.0 - tau
     for r in range(1, n1):
         for k in range(n1 - r):
             for d in range(3):
-                b[k, d] = s * b[k, d] + tau * b[k + 1, d]
-    out = np.empty(3)
+                work[k, d] = s * work[k, d] + tau * work[k + 1, d]
     for d in range(3):
-        out[d] = b[0, d]
-    return out
+        out[d] = work[0, d]
 
 
 @njit(cache=True)
@@ -88,18 +108,29 @@ def trajectory_state_kernel(
 @njit(**_CORE)
 def trajectory_state_core(breaks, control_points, t):  # pragma: no cover - compiled
     """:func:`trajectory_state_kernel`, without the Python wrapper."""
+    out = np.empty((3, 3))
+    trajectory_state_into(breaks, control_points, t, np.empty((control_points.shape[1], 3)), out)
+    return out
+
+
+@njit(**_CORE)
+def trajectory_state_into(breaks, control_points, t, work, out):  # pragma: no cover - compiled
+    """:func:`trajectory_state_core` into rows 0-2 of ``out`` (>= 3, 3), with ``work``
+    (>= N+1, 3) as its scratch: no array is allocated (:func:`evaluate_into`)."""
     n_pieces = control_points.shape[0]
     n1 = control_points.shape[1]
     n = n1 - 1
-    out = np.zeros((3, 3))
+    for row in range(3):
+        for d in range(3):
+            out[row, d] = 0.0
     if t < breaks[0]:
         for d in range(3):
             out[0, d] = control_points[0, 0, d]
-        return out
+        return
     if t > breaks[n_pieces]:
         for d in range(3):
             out[0, d] = control_points[n_pieces - 1, n, d]
-        return out
+        return
     k = 0
     while k < n_pieces - 1 and t >= breaks[k + 1]:
         k += 1
@@ -108,7 +139,10 @@ def trajectory_state_core(breaks, control_points, t):  # pragma: no cover - comp
     if tau > 1.0:
         tau = 1.0
     s = 1.0 - tau
-    b = control_points[k].copy()
+    b = work
+    for j in range(n1):
+        for d in range(3):
+            b[j, d] = control_points[k, j, d]
     for r in range(1, n1):
         if r == n - 1:
             for d in range(3):
@@ -121,4 +155,3 @@ def trajectory_state_core(breaks, control_points, t):  # pragma: no cover - comp
                 b[j, d] = s * b[j, d] + tau * b[j + 1, d]
     for d in range(3):
         out[0, d] = b[0, d]
-    return out

@@ -3,9 +3,9 @@ r"""The closed loop of a mission: references x_d,i(gamma_i), network, law (20), 
 One compiled (numba) loop advances the whole fleet with a fixed step h. At t_k = k h:
 
 1. each vehicle's reference and its gamma-derivatives at gamma_i(t_k), from the padded Bezier
-   arrays (:func:`fleetsync.geometry.bernstein.trajectory_state_core` for x_d, x_d', x_d'' in one de
-   Casteljau pass, :func:`fleetsync.geometry.bernstein.evaluate_core` on the derivative curves for
-   x_d''', x_d''''); after t_i* each path goes on with the braking piece of
+   arrays (:func:`fleetsync.geometry.bernstein_kernels.trajectory_state_into` for x_d, x_d',
+   x_d'' in one de Casteljau pass, :func:`fleetsync.geometry.bernstein_kernels.evaluate_into`
+   on the derivative curves for x_d''', x_d''''); after t_i* each path goes on with the braking piece of
    :mod:`fleetsync.mission.braking` (continuous position, velocity and acceleration, at most the braking
    limit) and then holds its stopping point at rest; before 0 it holds the start;
 2. the links A(t_k) from the vehicles' actual positions, in place
@@ -79,7 +79,8 @@ from fleetsync.following.quadrotor import (
 )
 from fleetsync.following.reference import chain_rule_core
 from fleetsync.following.tracking import FleetScratch, fleet_step_core
-from fleetsync.geometry.bernstein import elevate, evaluate_core, trajectory_state_core
+from fleetsync.geometry.bernstein import elevate
+from fleetsync.geometry.bernstein_kernels import evaluate_into, trajectory_state_into
 from fleetsync.geometry.trajectory import Trajectory
 from fleetsync.mission.braking import with_braking
 
@@ -245,19 +246,19 @@ def _path_at(gamma, paths, orders, out):
     """x_d,i and its first ``orders - 1`` gamma-derivatives at gamma_i into out (n, 5, 3).
 
     Position, first and second derivative come from one de Casteljau pass
-    (:func:`fleetsync.geometry.bernstein.trajectory_state_core`, which also holds the start and goal
-    outside [0, t_i*]); the third and fourth, needed by the SE(3) feed-forward only, from the
-    derivative curves (:func:`fleetsync.geometry.bernstein.evaluate_core`).
+    (:func:`fleetsync.geometry.bernstein_kernels.trajectory_state_into`, which also holds the
+    start and goal outside [0, t_i*]); the third and fourth, needed by the SE(3) feed-forward
+    only, from the derivative curves (:func:`fleetsync.geometry.bernstein_kernels.evaluate_into`),
+    into ``out`` with one scratch for all vehicles (no array allocated per vehicle).
     """
     breaks = paths.breaks
     n = gamma.shape[0]
+    work = np.empty((paths.c0.shape[2], 3))  # one scratch for every vehicle: no allocation each
     for i in range(n):
         k_i = paths.n_pieces[i]
         g = gamma[i]
-        pva = trajectory_state_core(breaks[i, : k_i + 1], paths.c0[i, :k_i], g)
-        for d in range(3):
-            for c in range(3):
-                out[i, d, c] = pva[d, c]
+        row = out[i]
+        trajectory_state_into(breaks[i, : k_i + 1], paths.c0[i, :k_i], g, work, row)
         for c in range(3):
             out[i, 3, c] = 0.0
             out[i, 4, c] = 0.0
@@ -269,11 +270,8 @@ def _path_at(gamma, paths, orders, out):
         tau = (g - breaks[i, k]) / (breaks[i, k + 1] - breaks[i, k])
         if tau > 1.0:
             tau = 1.0
-        p = evaluate_core(paths.c3[i, k], tau)
-        q = evaluate_core(paths.c4[i, k], tau)
-        for c in range(3):
-            out[i, 3, c] = p[c]
-            out[i, 4, c] = q[c]
+        evaluate_into(paths.c3[i, k], tau, work, row[3])
+        evaluate_into(paths.c4[i, k], tau, work, row[4])
 
 
 class _Loop(NamedTuple):

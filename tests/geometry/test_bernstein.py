@@ -245,6 +245,31 @@ def test_kernels_agree_with_numpy_evaluation():
         np.testing.assert_array_equal(after, np.vstack([c[-1], np.zeros((2, 3))]))
 
 
+def test_the_kernels_into_a_dirty_scratch_give_the_kernels_numbers():
+    # the closed loop evaluates every vehicle into its reference rows with one scratch that
+    # the vehicle before it left full: nothing of it may leak into the next evaluation
+    from numba import njit
+
+    from fleetsync.geometry.bernstein_kernels import evaluate_into, trajectory_state_into
+
+    @njit
+    def into(breaks, points, t, tau, work, out):
+        trajectory_state_into(breaks, points, t, work, out)
+        evaluate_into(points[0], tau, work, out[3])
+
+    rng = np.random.default_rng(5)
+    for degree in (1, 3, 8):
+        c = rng.normal(size=(1, degree + 1, 3))
+        breaks = np.array([0.0, 2.5])
+        for t in (-1.0, 0.0, 1.0, 2.5, 3.0):
+            work = np.full((degree + 4, 3), 1e300)
+            out = np.full((5, 3), np.nan)
+            into(breaks, c, t, 0.37, work, out)
+            np.testing.assert_array_equal(out[:3], bz.trajectory_state_kernel(breaks, c, t))
+            np.testing.assert_array_equal(out[3], bz.evaluate_kernel(c[0], 0.37))
+            assert np.isnan(out[4]).all()  # rows beyond the state are not touched
+
+
 @pytest.mark.parametrize(
     ("call", "match"),
     [
