@@ -601,7 +601,7 @@ class LossyDraws:
     valid : int or None
         With a valid full-state certificate, of those computed (one is where the reachable
         set does not keep the clearance alone; None when ``best_case`` shows that none can
-        meet (21), so none was computed).
+        meet (21), or ``ceiling_m`` that none can keep the clearance, so none was computed).
     certified : int
         Certified: some certificate of the realisation keeps the clearance.
     probability_lower : float
@@ -717,7 +717,8 @@ def lossy_draws(
                                       alpha_ball=own.g_alpha * own.rho, options=options)  # fmt: skip
             row = hold_reachable(timing, own, covers_flown=True)
             if row.feasibility is not None and row.feasibility.meets and row.separation is not None:
-                kept = max(kept or -math.inf, float(row.separation.guaranteed_m))
+                got = float(row.separation.guaranteed_m)
+                kept = got if kept is None else max(kept, got)
             if kept is not None and kept >= clearance_m:
                 break
         return kept
