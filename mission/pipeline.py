@@ -7,7 +7,7 @@ Each stage is a function of the mission and the earlier stages' results; the com
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,7 +18,7 @@ from fleetsync.mission.spec import BezierPath, CirclePath, Mission
 
 if TYPE_CHECKING:
     from fleetsync.planner import Plan
-    from fleetsync.planner.problem import PlanningInfeasible
+    from fleetsync.planner.problem import PlanningInfeasible, PlanningProblem
     from fleetsync.verify.plan_check import PlanCertificate
 
 __all__ = [
@@ -206,7 +206,28 @@ def pre_check_mission(m: Mission) -> None:
         raise _infeasible(m, exc) from None
 
 
-def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -> PlanOutcome:
+def start_guess(problem: PlanningProblem, start: PlanOutcome) -> tuple[np.ndarray, float] | None:
+    """``PlanningProblem.guess`` from a plan of the problem's vehicles: its control points and
+    t*; None where the plan does not fit (given paths, other vehicles, another degree, more
+    than one piece)."""
+    trajectories = list(start.plan.trajectories)
+    fits = (
+        not start.given
+        and tuple(start.plan.names) == tuple(problem.names)
+        and all(tr.n_pieces == 1 and tr.degree == problem.degree for tr in trajectories)
+    )
+    if not fits:
+        return None
+    points = np.stack([tr.control_points[0] for tr in trajectories])
+    return points, float(trajectories[0].duration - problem.arrival_offsets[0])
+
+
+def plan_mission(
+    m: Mission,
+    *,
+    progress: Callable[[str], None] | None = None,
+    start: PlanOutcome | None = None,
+) -> PlanOutcome:
     """Plan the mission (Problem 1) or take its given paths, then certify the result.
 
     Parameters
@@ -215,6 +236,11 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
         The mission (:func:`fleetsync.mission.loader.load_mission`).
     progress : callable(str), optional
         Told about every lazy round of the planner.
+    start : PlanOutcome, optional
+        A plan of the same vehicles the solve starts from (:func:`start_guess`): the safety
+        chain replans at E + margin from its plan at E, a few lazy rounds away, where the
+        bent lines are a walk of trust regions away (lab10's second plan: 52 s of CPU
+        instead of 178 s).
 
     Returns
     -------
@@ -251,6 +277,8 @@ def plan_mission(m: Mission, *, progress: Callable[[str], None] | None = None) -
         certificate = certify_trajectories(m, trajectories)
         return PlanOutcome(result, certificate, given=True)
     problem = planning_problem(m)
+    if start is not None:
+        problem = replace(problem, guess=start_guess(problem, start))
     try:
         result = plan(problem, progress=progress)
     except PlanningInfeasible as exc:

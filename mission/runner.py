@@ -482,9 +482,9 @@ class MissionRun:
                 return self.plan(write_plan), StageResult(reused, True)
         from fleetsync.mission.pipeline import plan_mission
 
-        def plan(m: Mission) -> PlanOutcome:
+        def plan(m: Mission, start: PlanOutcome | None = None) -> PlanOutcome:
             with self._stage("plan", f"planning at E = {m.clearance:.4g} m (CasADi/IPOPT)") as note:
-                return plan_mission(m, progress=note)
+                return plan_mission(m, progress=note, start=start)
 
         def measure(m: Mission, outcome: PlanOutcome) -> TrackingBound:
             self.tracking = self.flown_tracking_bound(outcome)  # the round's, for _certify

@@ -302,7 +302,7 @@ def close_chain(
     m: Mission,
     *,
     rho_option: float | None,
-    plan: Callable[[Mission], PlanOutcome],
+    plan: Callable[..., PlanOutcome],
     certify: Callable[[Mission, PlanOutcome, float | None], CertifyOutcome],
     measure: Callable[[Mission, PlanOutcome], TrackingBound] | None = None,
     max_rounds: int = 8,
@@ -326,7 +326,9 @@ def close_chain(
     rho_option : float, optional
         rho given on the command line, m (it wins over the mission's declaration).
     plan : callable(Mission) -> PlanOutcome
-        Plans a mission (called with the clearance raised by the margin).
+        Plans a mission (called with the clearance raised by the margin); after the first
+        plan it is called with ``start=`` the last plan, to start from
+        (:func:`fleetsync.mission.pipeline.plan_mission`).
     certify : callable(Mission, PlanOutcome, rho) -> CertifyOutcome
         Certifies the coordination of ``m`` along a plan, with rho (m) for the separation.
     measure : callable(Mission, PlanOutcome) -> TrackingBound, optional
@@ -357,11 +359,20 @@ def close_chain(
         if progress:
             progress(f"round {len(rounds) + 1}: {text}")
 
+    # the last plan made: the next one starts from it (plan_mission's start), and a round
+    # at the margin it was planned at takes it as it is
+    last: tuple[float, PlanOutcome] | None = None
     if auto and fixed is None and measure is not None and probe is not None:
-        margin = _probed_margin(m, plan, certify, probe, note)
+        margin, probed = _probed_margin(m, plan, certify, probe, note)
+        last = (0.0, probed)
     while True:
         note(f"plan at E + {margin:.4g} m")
-        outcome = _plan_round(plan, m, margin, first=not rounds)
+        if last is not None and last[0] == margin:
+            outcome = last[1]
+        else:
+            outcome = _plan_round(plan, m, margin, first=not rounds,
+                                  start=None if last is None else last[1])  # fmt: skip
+        last = (margin, outcome)
         tracking = fixed
         if tracking is None and measure is not None:
             note("fly the plan to bound rho")
@@ -398,13 +409,14 @@ def close_chain(
 
 def _probed_margin(
     m: Mission,
-    plan: Callable[[Mission], PlanOutcome],
+    plan: Callable[..., PlanOutcome],
     certify: Callable[[Mission, PlanOutcome, float | None], CertifyOutcome],
     probe: Callable[[Mission, PlanOutcome], TrackingBound],
     note: Callable[[str], None],
-) -> float:
+) -> tuple[float, PlanOutcome]:
     """The margin the first round plans at (:func:`close_chain`): 0 where the probe's
-    certificate guarantees nothing or already keeps E, else the margin it needs."""
+    certificate guarantees nothing or already keeps E, else the margin it needs; and the
+    plan at E it was chosen on."""
     note("plan at E + 0 m to choose the margin")
     outcome = _plan_round(plan, m, 0.0, first=True)
     tracking = probe(m, outcome)
@@ -412,21 +424,26 @@ def _probed_margin(
     probed = certify(m, outcome, tracking.rho_m).certificate
     best = _best_row(probed.rows)
     if best is None or best.guaranteed_separation_m is None:
-        return 0.0
+        return 0.0, outcome
     guaranteed = lossy_guarantee(float(best.guaranteed_separation_m), probed.lossy)
-    if guaranteed is None:
-        return 0.0
-    if guaranteed >= m.clearance:
-        return 0.0
-    return next_margin(m.clearance, 0.0, outcome.planned_separation_m - guaranteed)
+    if guaranteed is None or guaranteed >= m.clearance:
+        return 0.0, outcome
+    return next_margin(m.clearance, 0.0, outcome.planned_separation_m - guaranteed), outcome
 
 
 def _plan_round(
-    plan: Callable[[Mission], PlanOutcome], m: Mission, margin: float, *, first: bool
+    plan: Callable[..., PlanOutcome],
+    m: Mission,
+    margin: float,
+    *,
+    first: bool,
+    start: PlanOutcome | None = None,
 ) -> PlanOutcome:
-    """The plan of one round, at E + margin; infeasible after the first round, says why."""
+    """The plan of one round, at E + margin (from ``start``, the last plan, when there is
+    one); infeasible after the first round, says why."""
     try:
-        return plan(planning_mission(m, margin))
+        mission = planning_mission(m, margin)
+        return plan(mission) if start is None else plan(mission, start=start)
     except NotCertified as exc:
         if first:
             raise

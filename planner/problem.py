@@ -353,6 +353,11 @@ class PlanningProblem:
         (3.1 s) with 4; the circle and ring cases refine to the same grid either way.
     settings : PlannerSettings
         Numerical settings.
+    guess : (ndarray (n, N+1, 3), float) or None
+        Where the solve starts: control points and t* (s) of a plan of these vehicles (the
+        plan at E that the safety chain replans at E + margin), in place of the bent and
+        routed lines of :func:`fleetsync.planner.initial_guess.initial_guess`. The end points
+        and boundary rows are the problem's whatever the guess holds.
     """
 
     names: tuple[str, ...]
@@ -378,6 +383,7 @@ class PlanningProblem:
     obstacle_clearance: float = 0.0
     pieces: int = 1
     settings: PlannerSettings = field(default_factory=PlannerSettings)
+    guess: tuple[FloatArray, float] | None = None
 
     if TYPE_CHECKING:
         # what the generated __init__ (one parameter per field) accepts, for the type checker
@@ -450,6 +456,23 @@ class PlanningProblem:
         setattr_(self, "pieces", int(p))
         if not isinstance(self.settings, PlannerSettings):
             raise ValueError(f"settings must be a PlannerSettings, got {type(self.settings)}")
+        self._check_guess(n)
+
+    def _check_guess(self, n: int) -> None:
+        if self.guess is None:
+            return
+        points, t_guess = self.guess
+        pts = np.array(points, dtype=float)
+        if pts.shape != (n, self.degree + 1, 3) or not np.all(np.isfinite(pts)):
+            raise ValueError(
+                f"guess must hold finite control points of shape ({n}, {self.degree + 1}, 3), "
+                f"got {pts.shape}"
+            )
+        t = float(t_guess)
+        if not math.isfinite(t) or t <= 0.0:
+            raise ValueError(f"guess t* must be finite and > 0 s, got {t_guess!r}")
+        pts.setflags(write=False)
+        object.__setattr__(self, "guess", (pts, t))
 
     def _check_time(self, n: int) -> None:
         setattr_ = object.__setattr__

@@ -1017,10 +1017,16 @@ def _setup(problem: PlanningProblem) -> tuple[_Setup, _State, _Run]:
     pre_check(p, s.margin)
     p = _slowest_when_energy_from_rest(p)
     lim = _Limits.of(p)
-    t_ref = initial_t_final(p)
+    if p.guess is not None:
+        # a plan of these vehicles to start from (PlanningProblem.guess): its t* and points
+        t_ref = float(p.t_final) if p.t_final is not None else p.guess[1]
+        t_ref = float(np.clip(t_ref, *p.t_final_bounds))
+        start, routed = p.guess[0].copy(), 0
+    else:
+        t_ref = initial_t_final(p)
+        start, routed = initial_guess(p, t_ref), len(routed_vehicles(p))
     layout = Layout(p, t_ref)
-    guess = _stops_in_fence(p, t_ref, initial_guess(p, t_ref))
-    routed = len(routed_vehicles(p))
+    guess = _stops_in_fence(p, t_ref, start)
     z = layout.pack(guess, t_ref)
     points = layout.points(z)
     durations = layout.durations(z)

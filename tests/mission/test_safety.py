@@ -22,6 +22,7 @@ from fleetsync.mission.safety import (
     close_chain,
     declared_tracking_bound,
     measured_tracking_bound,
+    planning_mission,
 )
 from fleetsync.mission.simulate import simulate_mission
 from fleetsync.mission.sweep import campaign_tracking_bound
@@ -270,8 +271,11 @@ def test_the_chain_closes_at_E_exactly_not_near_it(loss_fraction):
     loss = loss_fraction * clearance
     planned_at: list[float] = []
 
-    def plan(pm):  # the planner meets E + margin exactly, where clearance binds
+    starts: list[object] = []
+
+    def plan(pm, start=None):  # the planner meets E + margin exactly, where clearance binds
         planned_at.append(pm.clearance)
+        starts.append(start)
         return SimpleNamespace(planned_separation_m=pm.clearance)
 
     def certify_round(_m, outcome, _rho):
@@ -286,6 +290,9 @@ def test_the_chain_closes_at_E_exactly_not_near_it(loss_fraction):
     assert len(out.rounds) >= 2 and out.closed
     assert out.rounds[-1].guaranteed_m >= clearance
     assert planned_at[-1] >= clearance + loss  # the margin pays the whole loss
+    # every round after the first starts from the plan of the round before it
+    assert starts[0] is None and all(s is not None for s in starts[1:])
+    assert [s.planned_separation_m for s in starts[1:]] == planned_at[:-1]
 
     fixed = close_chain(mission(margin=0.0), rho_option=0.0, plan=plan, certify=certify_round)
     assert not fixed.closed and len(fixed.rounds) == 1
@@ -307,7 +314,10 @@ def test_a_probe_places_the_first_margin_and_the_guarantee_still_rests_on_the_ca
     rho = 0.2  # what the campaign finds; the loss is 2 rho (timing and following)
     flown: list[float] = []
 
-    def plan(pm):
+    planned: list[float] = []
+
+    def plan(pm, start=None):
+        planned.append(pm.clearance)
         return SimpleNamespace(planned_separation_m=pm.clearance)
 
     def certify_round(_m, outcome, r):
@@ -326,5 +336,31 @@ def test_a_probe_places_the_first_margin_and_the_guarantee_still_rests_on_the_ca
     assert len(flown) == campaigns and len(out.rounds) == campaigns
     assert out.rounds[-1].guaranteed_m >= m.clearance
     assert out.rounds[-1].loss_m == pytest.approx(2 * rho)  # the campaign's rho, not the probe's
+    # the plan at E that the probe was certified on is planned once: a first round at
+    # margin 0 takes it as it is
+    assert planned.count(m.clearance) == 1
     if campaigns == 1:
         assert flown[0] > m.clearance  # the one campaign flew the plan with the margin
+
+
+def test_a_plan_starts_from_the_last_one_only_where_it_fits():
+    """plan_mission's start: the last plan's points and t* where it plans these vehicles in
+    one piece of the mission's degree; never given paths or another fleet's plan."""
+    from types import SimpleNamespace
+
+    from fleetsync.mission.pipeline import start_guess
+    from fleetsync.mission.translate import planning_problem
+
+    m = mission()
+    outcome = plan_mission(m)
+    problem = planning_problem(planning_mission(m, 0.2))
+    points, t_star = start_guess(problem, outcome)
+    assert points.shape == (len(m.vehicles), problem.degree + 1, 3)
+    assert t_star == pytest.approx(outcome.plan.trajectories[0].duration)
+    widened = plan_mission(planning_mission(m, 0.2), start=outcome)
+    assert widened.planned_separation_m >= m.clearance + 0.2 - 1e-9
+    assert start_guess(problem, replace(outcome, given=True)) is None
+    others = SimpleNamespace(plan=SimpleNamespace(names=("x",) * len(m.vehicles),
+                             trajectories=outcome.plan.trajectories), given=False)  # fmt: skip
+    assert start_guess(problem, others) is None
+    assert start_guess(replace(problem, degree=problem.degree + 1), outcome) is None

@@ -761,3 +761,34 @@ def test_a_start_beside_an_edge_is_planned_with_an_oblique_plane(obstacle, start
     assert np.all(beyond < 0.5)
     result = plan(problem)
     assert _certify(problem, result).feasible
+
+
+def test_a_plan_started_from_a_plan_of_its_vehicles_is_certified_for_its_own_clearance():
+    # the safety chain's next round: the crossing planned at E, replanned at E + 0.3 m from it
+    # (the start violates the wider clearance by 0.3 m; what it saves is timed by bench/)
+    from dataclasses import replace
+
+    at_e = plan(_crossing())
+    wider = _crossing(clearance=1.3)
+    points = np.stack([tr.control_points[0] for tr in at_e.trajectories])
+    warm = plan(replace(wider, guess=(points, 5.0)))
+    assert _certify(wider, warm).feasible and _dense_separation(warm, 5.0) >= 1.3 - 1e-6
+    assert _dense_separation(at_e, 5.0) < 1.3  # the start did not already keep it
+    # the guess only places the start: the end points are the problem's
+    far = points + 3.0
+    moved = plan(replace(wider, guess=(far, 5.0)))
+    np.testing.assert_allclose(moved.evaluate(np.array([0.0]))[:, 0], wider.starts, atol=1e-9)
+    np.testing.assert_allclose(moved.evaluate(np.array([5.0]))[:, 0], wider.goals, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("guess", "match"),
+    [
+        ((np.zeros((2, 8, 3)), 5.0), r"guess must hold finite control points of shape \(2, 9, 3\)"),
+        ((np.full((2, 9, 3), np.nan), 5.0), "guess must hold finite"),
+        ((np.zeros((2, 9, 3)), 0.0), "guess t\\* must be finite and > 0"),
+    ],
+)
+def test_a_guess_that_does_not_fit_the_problem_is_refused(guess, match):
+    with pytest.raises(ValueError, match=match):
+        _crossing(degree=8, guess=guess)
