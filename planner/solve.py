@@ -102,8 +102,10 @@ at least every ITERATION_REPORT_S while IPOPT runs, inside long iterations too
 The initial guess (:mod:`fleetsync.planner.initial_guess`) bends the straight lines into a consistent
 roundabout (interleaved rings when many vehicles meet in the plane); the pair grid is
 bisected until the guess itself meets the coefficient conditions of the pairs that start
-close, so IPOPT starts feasible. Limits carry a relative planning margin (settings.margin) so
-that a certificate with its interval width still proves the plan.
+close, so IPOPT starts feasible. A problem with a ``guess`` (a plan of the same vehicles: the
+safety chain's plan at E, replanned at E + margin) starts from it instead, infeasible by at
+most the margin and a few rounds from the new plan. Limits carry a relative planning margin
+(settings.margin) so that a certificate with its interval width still proves the plan.
 """
 
 from __future__ import annotations
