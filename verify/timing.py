@@ -573,16 +573,10 @@ def _window_supports(
             if np.any(rows):
                 acc[rows] += y[rows] @ rows_abs.T
         s_in[ks] = acc * allowance
-        for pos, k_steady in enumerate(grid.steady.tolist()):
-            if not ks[0] <= k_steady <= ks[-1]:
-                continue
-            row = k_steady - k0
-            if cont[row]:
-                continue  # its rows were kept with its continuation
-            elif k_steady in ends:
-                v_steady[pos] = ends[k_steady]
-            else:
-                v_steady[pos] = canonical[int(kind[k_steady - 1])]
+    # the steady grid points without a continuation (those with one were kept above)
+    for k, pos in steady_at.items():
+        if 1 <= k <= k_total and not shared[k - 1] < span[k - 1]:
+            v_steady[pos] = ends[k] if k in ends else canonical[int(kind[k - 1])]
     return s_in, v_steady
 
 
